@@ -1,0 +1,212 @@
+"""The Panda3D application: builds the services, runs the flow, ticks the frame.
+
+Per frame, in order: the autoplay director (if any) queues its key presses, the controls turn presses
+into actions, the simulated patient moves and publishes on the bus, the current scene updates, notices
+fade. The time of all that is the "logic + input" figure of the frame-time benchmark; rendering is timed
+separately around Panda3D's own render task.
+"""
+from __future__ import annotations
+
+import logging
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+
+from panda3d.core import ClockObject, Filename, loadPrcFileData
+
+from input_plugins.autopilot import Autopilot
+from input_plugins.bus import BusReader, SignalBus
+from input_plugins.clock import SteppedClock, monotonic
+from input_plugins.simulated_patient import SimulatedPatient
+from profiles.datadir import DEMO_PATIENT_ID
+from profiles.session_log import SessionLog
+from profiles.store import inventory_path, load_mapping, save_mapping, settings_path
+
+log = logging.getLogger(__name__)
+
+AUTOPLAY_DT_S = 1 / 30     # the scripted run advances the game clock by this much per frame
+MAX_DT_S = 0.1             # a stalled frame never makes the game jump further than this
+
+
+@dataclass
+class AppOptions:
+    headless: bool = False
+    autoplay: bool = False
+    screenshots: Path | None = None
+    data_dir: Path = Path(".magupta-data")
+    seconds: float | None = None
+    resolution: tuple[int, int] = (1280, 720)
+    fullscreen: bool = False
+    patient: str = DEMO_PATIENT_ID
+    minigame_dirs: list[Path] = field(default_factory=list)
+    play: list[str] | None = None          # autoplay only these mini-games
+    max_frames: int | None = None          # stop after this many frames (benchmarks)
+
+
+def configure_panda(options: AppOptions) -> None:
+    width, height = options.resolution
+    prc = [f"win-size {width} {height}", "window-title Magupta", "framebuffer-alpha false",
+           f"fullscreen {'#t' if options.fullscreen else '#f'}", "sync-video false" if options.headless else "",
+           "notify-level-device error", "notify-level-display error", "default-directnotify-level warning"]
+    if options.headless:
+        # The software renderer first tries X11; without a display that attempt only adds noise.
+        prc += ["load-display p3tinydisplay", "window-type offscreen", "audio-library-name null",
+                "print-pipe-types false", "notify-level-x11display fatal", "notify-level-device fatal"]
+    loadPrcFileData("magupta", "\n".join(line for line in prc if line))
+
+
+class MaguptaApp:
+    """Owns the ShowBase and the services every scene uses."""
+
+    def __init__(self, options: AppOptions) -> None:
+        configure_panda(options)
+        from direct.showbase.ShowBase import ShowBase   # after the PRC is set
+        from game.avatar import load_skeleton
+        from game.controls import Controls
+        from game.discovery import BUILTIN_DIR, discover
+        from game.flow import GameFlow
+        from game.frame_timer import FrameTimer
+        from game.rewards import Inventory, RewardRules
+        from game.audio import Audio
+        from game.notices import NoticeBoard
+
+        self.options = options
+        self.base = ShowBase(windowType="offscreen" if options.headless else None)
+        self.render, self.aspect2d, self.camera = self.base.render, self.base.aspect2d, self.base.camera
+        self.aspect = self.base.getAspectRatio()
+        self.base.disableMouse()
+        self.base.camLens.setFov(70)
+        self.base.camLens.setNearFar(0.1, 2000)
+
+        self.clock = SteppedClock() if options.autoplay else monotonic
+        self.bus = SignalBus(self.clock)
+        self.bus_reader = BusReader(self.bus)
+        self.patient = SimulatedPatient(self.bus)
+        self.autopilot = Autopilot(self.patient) if options.autoplay else None
+        self.controls = Controls()
+        self.controls.bind(self.base)
+        self.timer = FrameTimer()
+        self.notices = NoticeBoard(self.aspect2d, self.aspect)
+        self.skeleton = load_skeleton()
+
+        self.data_dir = Path(options.data_dir)
+        self.rules = RewardRules.load()
+        self._inventory_path = inventory_path(self.data_dir, options.patient)
+        self.inventory = Inventory.from_dict(load_mapping(self._inventory_path) or {}, self._inventory_path)
+        self._settings_path = settings_path(self.data_dir, options.patient)
+        self.settings = load_mapping(self._settings_path)
+        self.patient_values: dict = {}      # baselines and goals: filled by the profiles issue
+        self.session = SessionLog.open(self.data_dir, options.patient)
+        self.audio = Audio(self.base, self.data_dir / "cache" / "sounds")
+
+        report = discover([BUILTIN_DIR, *options.minigame_dirs])
+        self.minigames = report.games
+        for notice in report.notices:
+            self.notices.post(notice)
+            self.session.event("notice", text=notice)
+            log.warning(notice)
+
+        self.flow = GameFlow(self, on_change=self._on_scene_change)
+        self.scene = None
+        self._scene_label = "boot"
+        self._shots = 0
+        self._frames = 0
+        self._started_wall = time.monotonic()
+        self._render_started = 0.0
+        self.director = None
+        if options.autoplay:
+            from game.autoplay import Director
+            self.director = Director(self, options.play)
+        self.base.taskMgr.add(self._frame, "magupta-frame", sort=0)
+        self.base.taskMgr.add(self._before_render, "magupta-before-render", sort=49)
+        self.base.taskMgr.add(self._after_render, "magupta-after-render", sort=51)
+        self.flow.go("Ship")
+
+    # --- the stage the flow drives ---------------------------------------------------------------
+    def show(self, scene: str, **kwargs) -> None:
+        from scenes import SCENES
+        self.controls.release_all()
+        self.scene = SCENES[scene](self)
+        self.scene.enter(**kwargs)
+        self._scene_label = getattr(self.scene, "label", scene)
+
+    def hide(self) -> None:
+        if self.scene is not None:
+            self.scene.exit()
+            self.scene = None
+
+    def _on_scene_change(self, previous: str, state: str, kwargs: dict) -> None:
+        self.session.event("scene", previous=previous, scene=state,
+                           **{k: v for k, v in kwargs.items() if isinstance(v, (str, int, float))})
+
+    # --- per frame -------------------------------------------------------------------------------
+    def _frame(self, task):
+        started = time.perf_counter()
+        if self.options.autoplay:
+            dt = AUTOPLAY_DT_S
+            self.clock.advance(dt)
+        else:
+            dt = min(MAX_DT_S, ClockObject.getGlobalClock().getDt())
+        if self.director:
+            self.director.update(dt)
+        from game.controls import PATIENT_ACTIONS
+        self.controls.begin_frame()
+        if self.autopilot:
+            self.autopilot.update(dt)
+        else:
+            self.patient.update(dt, self.controls.held_set(PATIENT_ACTIONS), self.controls.pressed_set(PATIENT_ACTIONS))
+        if self.controls.consume("screenshot"):
+            self.screenshot("key")
+        if self.scene is not None:
+            self.scene.update(dt)
+        self.notices.update(dt)
+        self.timer.add_logic(self._scene_label, (time.perf_counter() - started) * 1000)
+        self._frames += 1
+        if self.options.seconds is not None and time.monotonic() - self._started_wall > self.options.seconds:
+            log.warning("stopping: the run reached --seconds %s", self.options.seconds)
+            self.session.event("stopped", reason="--seconds reached")
+            self.quit()
+        if self.options.max_frames is not None and self._frames >= self.options.max_frames:
+            self.quit()
+        return task.cont
+
+    def _before_render(self, task):
+        self._render_started = time.perf_counter()
+        return task.cont
+
+    def _after_render(self, task):
+        self.timer.add_render(self._scene_label, (time.perf_counter() - self._render_started) * 1000)
+        return task.cont
+
+    # --- services for scenes ---------------------------------------------------------------------
+    def screenshot(self, tag: str) -> Path | None:
+        """Save what is on screen as ``<scene>-<tag>-NN.png`` in ``--screenshots`` (or the data dir)."""
+        folder = Path(self.options.screenshots or self.data_dir / "screenshots")
+        folder.mkdir(parents=True, exist_ok=True)
+        self._shots += 1
+        path = folder / f"{self._scene_label}-{tag}-{self._shots:02d}.png"
+        self.base.graphicsEngine.renderFrame()   # make sure the picture shows this frame's state
+        self.base.win.saveScreenshot(Filename.fromOsSpecific(str(path)))
+        self.session.event("screenshot", path=str(path))
+        return path
+
+    def save_inventory(self) -> None:
+        save_mapping(self._inventory_path, self.inventory.to_dict())
+
+    def save_settings(self) -> None:
+        save_mapping(self._settings_path, self.settings)
+
+    def setBackgroundColor(self, *rgba) -> None:
+        self.base.setBackgroundColor(*rgba)
+
+    def quit(self) -> None:
+        self.hide()
+        self.save_inventory()
+        self.session.close({"frames": self._frames, "points": self.inventory.points(self.rules),
+                            "tablets": list(self.inventory.tablets), "notices": self.notices.all,
+                            "refused_transitions": self.flow.refusals})
+        self.base.taskMgr.stop()
+
+    def run(self) -> None:
+        self.base.run()
+        self.base.destroy()

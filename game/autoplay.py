@@ -1,0 +1,164 @@
+"""The scripted patient of ``--autoplay``: walks ship -> island -> every mini-game -> ship -> inventory.
+
+It plays the way a person does, by pressing the same actions (menu arrows, Enter, the map key, walking
+forward), while the simulated patient's autopilot moves the body. It saves a screenshot of every scene
+it visits, then configures, and quits.
+"""
+from __future__ import annotations
+
+import logging
+
+log = logging.getLogger(__name__)
+
+SETTLE_FRAMES = 4          # frames a scene is shown before its screenshot (the software renderer needs 2)
+MINIGAME_MID_S = 8.0       # when the mid-play screenshot of a mini-game is taken
+MINIGAME_TIMEOUT_S = 400.0  # a game the autopilot cannot finish is ended with Esc after this long
+ISLAND_TIMEOUT_S = 30.0
+
+
+class Director:
+    def __init__(self, app, play: list[str] | None = None) -> None:
+        self.app = app
+        ids = list(app.minigames)
+        unknown = [g for g in (play or []) if g not in ids]
+        if unknown:
+            raise SystemExit(f"--play: unknown mini-games {unknown}; installed: {ids}")
+        self.plan = list(play) if play else ids
+        self.todo = list(self.plan)
+        self.visits: dict[str, int] = {}
+        self._scene = None
+        self.frames = 0
+        self.time_s = 0.0
+        self.step = 0
+        self.log: list[str] = []
+
+    # --- helpers ---------------------------------------------------------------------------------
+    def shot(self, tag: str) -> None:
+        path = self.app.screenshot(tag)
+        self.log.append(str(path))
+
+    def choose(self, menu, key: str) -> None:
+        """Press Down until ``key`` is highlighted, then Enter (one press per frame)."""
+        target = menu.index_of(key)
+        self.app.controls.inject("select" if menu.index == target else "down")
+
+    def update(self, dt_s: float) -> None:
+        scene = self.app.scene
+        if scene is None:
+            return
+        if scene is not self._scene:
+            self._scene = scene
+            self.visits[scene.name] = self.visits.get(scene.name, 0) + 1
+            self.frames, self.time_s, self.step = 0, 0.0, 0
+        self.frames += 1
+        self.time_s += dt_s
+        getattr(self, f"_on_{scene.name}")(scene)
+
+    # --- per scene -------------------------------------------------------------------------------
+    def _on_ship(self, scene) -> None:
+        if self.frames < SETTLE_FRAMES:
+            return
+        visit = self.visits["ship"]
+        if self.step == 0:
+            self.shot("start" if visit == 1 else f"visit{visit}")
+            self.step = 1
+        if self.todo and visit == 1:
+            self.choose(scene.menu, "island")
+        elif self.visits.get("inventory", 0) == 0:
+            self.choose(scene.menu, "inventory")
+        elif self.visits.get("configure", 0) == 0:
+            self.choose(scene.menu, "configure")
+        else:
+            log.info("autoplay done: %s", ", ".join(self.plan))
+            self.app.quit()
+
+    def _on_island(self, scene) -> None:
+        controls = self.app.controls
+        if self.frames < SETTLE_FRAMES:
+            return
+        if self.step == 0:
+            self.shot("arrive")
+            self.step = 1
+        if not self.todo:
+            controls.inject("back")
+            return
+        target = self.todo[0]
+        if self.step == 1:
+            if not scene.map_open:
+                controls.inject("map")
+            else:
+                self.step, self.frames = 2, 0
+        elif self.step == 2 and self.frames >= SETTLE_FRAMES:
+            if self.visits["island"] == 1 and self.frames == SETTLE_FRAMES:
+                self.shot("map")
+            if scene.map_open:
+                self.choose(scene.travel_menu, target)
+            else:
+                self.step, self.frames = 3, 0
+        elif self.step == 3:
+            if self.visits["island"] == 1 and self.frames == SETTLE_FRAMES:
+                self.shot("symbol")
+            if self.frames > SETTLE_FRAMES:
+                controls.hold("up")       # walk into the symbol
+            if self.time_s > ISLAND_TIMEOUT_S:
+                log.error("autoplay could not reach %s on the island", target)
+                self.todo.pop(0)
+
+    def _on_minigame(self, scene) -> None:
+        if self.frames == SETTLE_FRAMES:
+            self.shot("start")
+        elif abs(self.time_s - MINIGAME_MID_S) < 1e-6 or (self.step == 0 and self.time_s > MINIGAME_MID_S):
+            self.shot("mid")
+            self.step = 1
+        if scene.game.finished and self.step < 2:
+            self.shot("end")
+            self.step = 2
+        if self.time_s > MINIGAME_TIMEOUT_S and not scene.ended:
+            log.error("autoplay: %s did not finish in %s s; ending it", scene.game_id, MINIGAME_TIMEOUT_S)
+            self.app.controls.inject("back")
+
+    def _on_results(self, scene) -> None:
+        if self.frames < SETTLE_FRAMES:
+            return
+        if self.step == 0:
+            self.shot(scene.game_id)
+            if self.todo and self.todo[0] == scene.game_id:
+                self.todo.pop(0)
+            self.step = 1
+        self.choose(scene.menu, "island" if self.todo else "ship")
+
+    def _on_inventory(self, scene) -> None:
+        if self.frames < SETTLE_FRAMES:
+            return
+        if self.step == 0:
+            self.shot("artifacts")
+            self.step = 1
+        elif self.step == 1:
+            self.app.controls.inject("right")
+            self.step, self.frames = 2, 0
+        elif self.step == 2 and self.frames >= SETTLE_FRAMES:
+            self.shot("tablet")
+            self.app.controls.inject("back")
+            self.step = 3
+
+    def _on_configure(self, scene) -> None:
+        if self.frames < SETTLE_FRAMES:
+            return
+        if self.step == 0:
+            self.shot("menu")
+            self.step = 1
+        if self.step == 1:
+            if scene.editor is None:
+                self.choose(scene.menu, self.plan[0]) if self.plan else self.step_to(3)
+            else:
+                self.app.controls.inject("right")
+                self.step, self.frames = 2, 0
+        elif self.step == 2 and self.frames >= SETTLE_FRAMES:
+            self.shot("editor")
+            self.app.controls.inject("back")      # cancel: autoplay does not change the therapist's settings
+            self.step = 3
+        elif self.step == 3 and scene.editor is None:
+            self.choose(scene.menu, "back")
+
+    def step_to(self, step: int) -> None:
+        self.step = step

@@ -1,0 +1,31 @@
+"""Per-scene frame timing: game logic + input versus rendering (the frame-time benchmark reads this)."""
+from __future__ import annotations
+
+from collections import defaultdict
+
+import numpy as np
+
+
+class FrameTimer:
+    def __init__(self) -> None:
+        self.logic_ms: dict[str, list[float]] = defaultdict(list)
+        self.render_ms: dict[str, list[float]] = defaultdict(list)
+
+    def add_logic(self, scene: str, ms: float) -> None:
+        self.logic_ms[scene].append(ms)
+
+    def add_render(self, scene: str, ms: float) -> None:
+        self.render_ms[scene].append(ms)
+
+    def summary(self) -> dict[str, dict[str, float]]:
+        out = {}
+        for scene, logic in self.logic_ms.items():
+            render = self.render_ms.get(scene) or [float("nan")]
+            out[scene] = {
+                "frames": len(logic),
+                "logic_ms_median": round(float(np.median(logic)), 4),
+                "logic_ms_p95": round(float(np.percentile(logic, 95)), 4),
+                "render_ms_median": round(float(np.median(render)), 3),
+                "logic_share_of_frame": round(float(np.median(logic) / (np.median(logic) + np.median(render))), 4),
+            }
+        return out

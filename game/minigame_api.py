@@ -1,0 +1,149 @@
+"""The mini-game API: everything a mini-game may use. A mini-game imports this module and nothing else
+of the game, and never a device or a global: the host hands it its services.
+
+A mini-game is a folder under ``minigames/`` whose ``__init__.py`` sets ``minigame = <class>``::
+
+    from game.minigame_api import MiniGame, Parameter
+
+    class Lanterns(MiniGame):
+        name = "Lantern Lift"
+        description = "Raise a hand above the line to light each lantern."
+        rationale = "Repeated overhead reaching for shoulder mobility."
+        signals = ("reach.left.height_m", "reach.right.height_m")
+        parameters = {"lanterns": Parameter(int, 6, "Lanterns", range=(3, 20))}
+
+        def start(self, services):
+            self.services = services            # bus, hud, audio, avatar, rewards, log, params, world ...
+        def update(self, dt_s):
+            if self.services.bus.value("reach.left.height_m", 0) > 2.0:
+                self.services.rewards.collect("shell")
+                self.finish(success=True, summary=["Well reached!"])
+
+    minigame = Lanterns
+
+See the README section "Add a mini-game".
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Any, Callable
+
+from game.parameters import Parameter
+
+__all__ = ["MiniGame", "MiniGameResult", "MiniGameServices", "Parameter", "RewardCollector", "MovementLog"]
+
+
+@dataclass
+class MiniGameResult:
+    """What a finished (or aborted) game hands to the rewards and the session log."""
+
+    success: bool
+    aborted: bool = False
+    summary: list[str] = field(default_factory=list)      # plain sentences for the end screen
+    artifacts: dict[str, int] = field(default_factory=dict)
+    effort_fraction: float = 0.0                           # 0..1: how much of the game the player was active
+    measures: dict[str, Any] = field(default_factory=dict)  # numbers for the therapist (units in the key names)
+
+
+class RewardCollector:
+    """Artifacts collected during one game; granted to the inventory when the game ends."""
+
+    def __init__(self, artifact_types: dict[str, Any], inventory_counts: dict[str, int],
+                 set_size: int, on_collect: Callable[[str, int, str], None] | None = None) -> None:
+        self.types = artifact_types
+        self._inventory_counts = inventory_counts
+        self.set_size = set_size
+        self.counts: dict[str, int] = {}
+        self._on_collect = on_collect
+
+    def collect(self, kind: str, count: int = 1, reason: str = "") -> None:
+        if kind not in self.types:
+            raise ValueError(f"unknown artifact type {kind!r}; known types: {sorted(self.types)}")
+        self.counts[kind] = self.counts.get(kind, 0) + count
+        if self._on_collect:
+            self._on_collect(kind, count, reason)
+
+    def total(self, kind: str) -> int:
+        """Pieces of ``kind`` owned, counting this game's."""
+        return self._inventory_counts.get(kind, 0) + self.counts.get(kind, 0)
+
+    def to_next_bonus(self, kind: str) -> int:
+        return self.set_size - self.total(kind) % self.set_size
+
+    def label(self, kind: str) -> str:
+        return self.types[kind].label
+
+    def colour(self, kind: str) -> tuple[float, float, float]:
+        return self.types[kind].colour
+
+
+class MovementLog:
+    """Per-movement records of one game (a reach, a head movement, a walking segment)."""
+
+    def __init__(self, sink: Callable[..., None] | None = None) -> None:
+        self.records: list[dict[str, Any]] = []
+        self._sink = sink
+
+    def record(self, kind: str, **fields: Any) -> None:
+        entry = {"movement": kind, **fields}
+        self.records.append(entry)
+        if self._sink:
+            self._sink("movement", **entry)
+
+
+@dataclass
+class MiniGameServices:
+    """What the host hands a mini-game at ``start``."""
+
+    bus: Any            # input_plugins.bus.BusReader: value(name), age_s(name), fresh(name), now_s()
+    hud: Any            # game.hud.Hud bound to this game's 2D layer
+    audio: Any          # game.audio.Audio: play(name), play_at(name, node), tone(...)
+    avatar: Any         # game.avatar.Avatar already placed in ``world``
+    rewards: RewardCollector
+    log: MovementLog
+    params: dict[str, Any]
+    world: Any          # NodePath: the root of this game's 3D world (removed when the game ends)
+    camera: Any         # NodePath: the camera, for the game to place
+    shapes: Any         # assets.shapes: procedural geometry builders
+    notify: Callable[[str], None] = print   # a short visible notice
+
+
+class MiniGame:
+    """Base class of every mini-game. Override ``start`` and ``update``; call ``finish`` when done."""
+
+    name: str = ""
+    description: str = ""
+    rationale: str = ""
+    signals: tuple[str, ...] = ()
+    parameters: dict[str, Parameter] = {}
+    #: where on the island its symbol stands: "temple", "cliff", "beach", "lagoon" or "" for any free spot
+    site: str = ""
+
+    def __init__(self) -> None:
+        self.finished = False
+        self.success = False
+        self.summary: list[str] = []
+        self.services: MiniGameServices | None = None
+
+    def start(self, services: MiniGameServices) -> None:
+        self.services = services
+
+    def update(self, dt_s: float) -> None:
+        raise NotImplementedError
+
+    def finish(self, success: bool, summary: list[str] | None = None) -> None:
+        self.finished, self.success = True, success
+        self.summary = list(summary or [])
+
+    def effort_fraction(self) -> float:
+        """How much effort the player put in, 0..1. Override with the game's own measure."""
+        return 1.0 if self.finished else 0.0
+
+    def measures(self) -> dict[str, Any]:
+        return {}
+
+    def stop(self, aborted: bool = False) -> MiniGameResult:
+        """Called once when the game ends, finished or aborted. Remove nothing: the host clears ``world``."""
+        counts = dict(self.services.rewards.counts) if self.services else {}
+        return MiniGameResult(success=self.success and not aborted, aborted=aborted, summary=self.summary,
+                              artifacts=counts, effort_fraction=self.effort_fraction(), measures=self.measures())

@@ -1,0 +1,45 @@
+"""A scripted patient for ``--autoplay``: walks, reaches and moves the head on a repeating schedule.
+
+It exercises every signal a mini-game may need without knowing any mini-game: brisk walking above a
+typical baseline, alternating full overhead reaches with rests between (so relaxation can be seen),
+and one head movement per axis in turn. Spoken commands follow the reaches ("left" before a left reach).
+
+>>> from input_plugins.bus import SignalBus
+>>> from input_plugins.clock import SteppedClock
+>>> from input_plugins.simulated_patient import SimulatedPatient
+>>> pilot = Autopilot(SimulatedPatient(SignalBus(SteppedClock())))
+>>> for _ in range(30): pilot.update(0.1)
+"""
+from __future__ import annotations
+
+from input_plugins.simulated_patient import SimulatedPatient
+
+REACH_PERIOD_S = 4.0       # one reach, then rest, per period; the arm alternates each period
+REACH_UP_S = 1.8           # time spent raising and holding the arm up within a period
+HEAD_PERIOD_S = 3.0        # one head movement axis per period
+HEAD_AMPLITUDE_DEG = {"flexion": 45.0, "rotation": 60.0, "lateral": 35.0}
+WALK_SPEED_KMH = 4.2
+
+
+class Autopilot:
+    def __init__(self, patient: SimulatedPatient) -> None:
+        self.patient = patient
+        self.time_s = 0.0
+        self._last_period = -1
+
+    def update(self, dt_s: float) -> None:
+        self.time_s += dt_s
+        period = int(self.time_s // REACH_PERIOD_S)
+        side = "left" if period % 2 == 0 else "right"
+        if period != self._last_period:
+            self.patient.say(side)
+            self._last_period = period
+        up = (self.time_s % REACH_PERIOD_S) < REACH_UP_S
+        elevation = {side: 170.0 if up else 0.0, ("right" if side == "left" else "left"): 0.0}
+        axes = list(HEAD_AMPLITUDE_DEG)
+        axis = axes[int(self.time_s // HEAD_PERIOD_S) % len(axes)]
+        head_phase = (self.time_s % HEAD_PERIOD_S) / HEAD_PERIOD_S
+        head = {a: 0.0 for a in axes}
+        if head_phase < 0.6:
+            head[axis] = HEAD_AMPLITUDE_DEG[axis]
+        self.patient.set_targets(dt_s, speed_kmh=WALK_SPEED_KMH, elevation_deg=elevation, head_deg=head)

@@ -1,0 +1,40 @@
+"""The catalogue of bus signals: name, unit and meaning.
+
+Mini-games declare the names they need; the README's signal table is generated from the same facts.
+A signal not in the catalogue may still be published (a plugin's own extra), but a mini-game that asks
+for an unknown name is refused at discovery, which catches typos early.
+"""
+from __future__ import annotations
+
+from typing import NamedTuple
+
+
+class SignalInfo(NamedTuple):
+    unit: str
+    description: str
+
+
+CATALOGUE: dict[str, SignalInfo] = {
+    "gait.speed_kmh": SignalInfo("km/h", "walking speed on the treadmill"),
+    "reach.left.height_m": SignalInfo("m", "left wrist height above the floor"),
+    "reach.right.height_m": SignalInfo("m", "right wrist height above the floor"),
+    "hand.left.pos_m": SignalInfo("m", "left wrist position (x right, y forward, z up)"),
+    "hand.right.pos_m": SignalInfo("m", "right wrist position (x right, y forward, z up)"),
+    "head.flexion_deg": SignalInfo("deg", "head flexion (+) / extension (-) relative to the torso"),
+    "head.rotation_deg": SignalInfo("deg", "head axial rotation, left (+) / right (-)"),
+    "head.lateral_deg": SignalInfo("deg", "head lateral flexion, left (+) / right (-)"),
+    "head.flexion_dps": SignalInfo("deg/s", "angular velocity of head flexion"),
+    "head.rotation_dps": SignalInfo("deg/s", "angular velocity of head rotation"),
+    "head.lateral_dps": SignalInfo("deg/s", "angular velocity of head lateral flexion"),
+    "emg.trapezius_left.rms_uv": SignalInfo("uV", "left upper trapezius EMG, RMS envelope"),
+    "emg.trapezius_right.rms_uv": SignalInfo("uV", "right upper trapezius EMG, RMS envelope"),
+    "speech.command": SignalInfo("", "last spoken command: left, right, stop or go"),
+    "pose": SignalInfo("deg", "the whole skeleton: segment name -> local (h, p, r) rotation"),
+    "pointer.pose": SignalInfo("m, deg", "6-DOF device: (x, y, z, h, p, r)"),
+}
+
+
+def unit_of(name: str) -> str:
+    """The unit of a catalogued signal, or '' for an uncatalogued one."""
+    info = CATALOGUE.get(name)
+    return info.unit if info else ""

@@ -1,0 +1,165 @@
+"""A simulated patient: a virtual person on a treadmill, driven by keys or by an autopilot.
+
+It publishes the same signals a real rig does (walking speed, wrist positions and reach heights, head
+angles and their velocities, trapezius EMG envelopes, spoken commands and the whole pose), so the game
+runs on a machine with no hardware. The input-layer issue grows this into a rig plugin that feeds
+simulated marker clouds through the real tracker.
+
+>>> from input_plugins.bus import SignalBus
+>>> from input_plugins.clock import SteppedClock
+>>> clock = SteppedClock(); bus = SignalBus(clock)
+>>> patient = SimulatedPatient(bus)
+>>> patient.update(0.1, held={"reach_left"})
+>>> bus.value("reach.left.height_m") > patient.body.rest_wrist_height_m
+True
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import AbstractSet, Iterable
+
+import numpy as np
+
+from input_plugins.bus import SignalBus
+
+# Tunable constants -------------------------------------------------------------------------------
+ARM_RAISE_DPS = 120.0        # how fast a held key lifts the simulated arm (deg/s)
+ARM_LOWER_DPS = 160.0        # how fast it falls back when released (deg/s)
+HEAD_DPS = 60.0              # head movement speed while a key is held (deg/s)
+HEAD_RETURN_PER_S = 2.0      # head drifts back to neutral at this rate (1/s) when no key is held
+SPEED_STEP_KMH_PER_S = 1.5   # treadmill speed change while a speed key is held
+MAX_SPEED_KMH = 8.0
+EMG_REST_UV = 6.0            # relaxed trapezius RMS; chronic-pain patients sit higher than healthy ones
+EMG_PER_ELEVATION_UV = 0.45  # RMS added per degree of arm elevation
+EMG_COCONTRACTION = 0.25     # fraction of one side's activation that spills into the other
+EMG_RELAX_TAU_S = 1.2        # slow relaxation after a reach (time constant)
+
+#: One-shot actions that become a spoken command on the bus.
+SPOKEN = {"say_left": "left", "say_right": "right", "say_go": "go", "say_stop": "stop"}
+
+
+@dataclass
+class Body:
+    """Anthropometry of the simulated person (metres)."""
+
+    shoulder_height_m: float = 1.45
+    shoulder_half_width_m: float = 0.20
+    arm_length_m: float = 0.65
+
+    @property
+    def rest_wrist_height_m(self) -> float:
+        return self.shoulder_height_m - self.arm_length_m
+
+
+class SimulatedPatient:
+    """Turns held actions (or the autopilot) into body motion and publishes it on the bus."""
+
+    def __init__(self, bus: SignalBus, body: Body | None = None, seed: int = 7) -> None:
+        self.bus = bus
+        self.body = body or Body()
+        self.rng = np.random.default_rng(seed)
+        self.speed_kmh = 3.0
+        self.elevation_deg = {"left": 0.0, "right": 0.0}   # 0 = arm hanging, 180 = straight overhead
+        self.head_deg = {"flexion": 0.0, "rotation": 0.0, "lateral": 0.0}
+        self.emg_uv = {"left": EMG_REST_UV, "right": EMG_REST_UV}
+        self.walk_phase = 0.0
+
+    # --- stepping --------------------------------------------------------------------------------
+    def update(self, dt_s: float, held: AbstractSet[str] = frozenset(), pressed: Iterable[str] = ()) -> None:
+        """Advance the body by ``dt_s`` with the actions in ``held`` and one-shot ``pressed``."""
+        if "speed_up" in held:
+            self.speed_kmh = min(MAX_SPEED_KMH, self.speed_kmh + SPEED_STEP_KMH_PER_S * dt_s)
+        if "speed_down" in held:
+            self.speed_kmh = max(0.0, self.speed_kmh - SPEED_STEP_KMH_PER_S * dt_s)
+        for side in ("left", "right"):
+            rate = ARM_RAISE_DPS if f"reach_{side}" in held else -ARM_LOWER_DPS
+            self.elevation_deg[side] = float(np.clip(self.elevation_deg[side] + rate * dt_s, 0.0, 175.0))
+        self._move_head(dt_s, held)
+        self._update_emg(dt_s)
+        self.walk_phase = (self.walk_phase + dt_s * self.speed_kmh / 3.6 / 1.4) % 1.0
+        for action in pressed:
+            if action in SPOKEN:
+                self.bus.publish("speech.command", SPOKEN[action])
+        self.publish(dt_s)
+
+    def set_targets(self, dt_s: float, speed_kmh: float | None = None, elevation_deg: dict | None = None,
+                    head_deg: dict | None = None) -> None:
+        """Move towards explicit targets (the autopilot's way of steering), then publish."""
+        if speed_kmh is not None:
+            step = SPEED_STEP_KMH_PER_S * dt_s
+            self.speed_kmh += float(np.clip(speed_kmh - self.speed_kmh, -step, step))
+        for side, target in (elevation_deg or {}).items():
+            rate = ARM_RAISE_DPS if target > self.elevation_deg[side] else ARM_LOWER_DPS
+            delta = float(np.clip(target - self.elevation_deg[side], -rate * dt_s, rate * dt_s))
+            self.elevation_deg[side] += delta
+        for axis, target in (head_deg or {}).items():
+            delta = float(np.clip(target - self.head_deg[axis], -HEAD_DPS * dt_s, HEAD_DPS * dt_s))
+            self.head_deg[axis] += delta
+        self._update_emg(dt_s)
+        self.walk_phase = (self.walk_phase + dt_s * self.speed_kmh / 3.6 / 1.4) % 1.0
+        self.publish(dt_s)
+
+    def say(self, word: str) -> None:
+        self.bus.publish("speech.command", word)
+
+    def _move_head(self, dt_s: float, held: AbstractSet[str]) -> None:
+        keys = {"flexion": ("head_flex", "head_ext"), "rotation": ("head_rot_left", "head_rot_right"),
+                "lateral": ("head_lat_left", "head_lat_right")}
+        for axis, (plus, minus) in keys.items():
+            direction = (plus in held) - (minus in held)
+            if direction:
+                self.head_deg[axis] = float(np.clip(self.head_deg[axis] + direction * HEAD_DPS * dt_s, -80, 80))
+            else:
+                self.head_deg[axis] *= math.exp(-HEAD_RETURN_PER_S * dt_s)
+
+    def _update_emg(self, dt_s: float) -> None:
+        drive = {s: EMG_REST_UV + EMG_PER_ELEVATION_UV * self.elevation_deg[s] for s in ("left", "right")}
+        target = {
+            "left": drive["left"] + EMG_COCONTRACTION * (drive["right"] - EMG_REST_UV),
+            "right": drive["right"] + EMG_COCONTRACTION * (drive["left"] - EMG_REST_UV),
+        }
+        for side in ("left", "right"):
+            # Activation rises quickly but relaxes slowly, as the study saw in chronic-pain patients.
+            tau = 0.15 if target[side] > self.emg_uv[side] else EMG_RELAX_TAU_S
+            self.emg_uv[side] += (target[side] - self.emg_uv[side]) * (1.0 - math.exp(-dt_s / tau))
+
+    # --- publishing ------------------------------------------------------------------------------
+    def wrist_position_m(self, side: str) -> tuple[float, float, float]:
+        """Wrist position for an arm raised forward-up in the sagittal plane (x right, y forward, z up)."""
+        theta = math.radians(self.elevation_deg[side])
+        x = self.body.shoulder_half_width_m * (-1.0 if side == "left" else 1.0)
+        y = self.body.arm_length_m * math.sin(theta)
+        z = self.body.shoulder_height_m - self.body.arm_length_m * math.cos(theta)
+        return (x, y, z)
+
+    def pose(self) -> dict[str, tuple[float, float, float]]:
+        """Local (h, p, r) rotations in degrees for the avatar's segments."""
+        swing = 25.0 * math.sin(2 * math.pi * self.walk_phase) * min(1.0, self.speed_kmh / 4.0)
+        head = self.head_deg
+        return {
+            "upper_arm_l": (0.0, self.elevation_deg["left"] - swing * (self.elevation_deg["left"] < 10), 0.0),
+            "upper_arm_r": (0.0, self.elevation_deg["right"] + swing * (self.elevation_deg["right"] < 10), 0.0),
+            "forearm_l": (0.0, 10.0, 0.0),
+            "forearm_r": (0.0, 10.0, 0.0),
+            "thigh_l": (0.0, swing, 0.0),
+            "thigh_r": (0.0, -swing, 0.0),
+            "shin_l": (0.0, -max(0.0, swing) * 1.2, 0.0),
+            "shin_r": (0.0, -max(0.0, -swing) * 1.2, 0.0),
+            "head": (head["rotation"], -head["flexion"], head["lateral"]),
+        }
+
+    def publish(self, dt_s: float) -> None:
+        bus = self.bus
+        noise = self.rng.normal
+        bus.publish("gait.speed_kmh", max(0.0, self.speed_kmh + noise(0, 0.02)))
+        for side in ("left", "right"):
+            pos = self.wrist_position_m(side)
+            bus.publish(f"hand.{side}.pos_m", pos)
+            bus.publish(f"reach.{side}.height_m", pos[2])
+            bus.publish(f"emg.trapezius_{side}.rms_uv", max(0.0, self.emg_uv[side] + noise(0, 0.4)))
+        for axis, angle in self.head_deg.items():
+            previous = bus.value(f"head.{axis}_deg", angle)
+            bus.publish(f"head.{axis}_deg", angle)
+            bus.publish(f"head.{axis}_dps", (angle - previous) / dt_s if dt_s > 0 else 0.0)
+        bus.publish("pose", self.pose())

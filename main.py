@@ -1,0 +1,86 @@
+"""Start Magupta.
+
+    python main.py                                  # the game on the simulated rig, in a window
+    python main.py --headless --autoplay --screenshots shots --data-dir /tmp/magupta
+    python main.py --patient P-0042 --resolution 1920x1080 --fullscreen
+"""
+from __future__ import annotations
+
+import argparse
+import logging
+import os
+import sys
+from pathlib import Path
+
+from profiles.datadir import DEMO_PATIENT_ID, default_data_dir, validate_patient_id
+
+
+def parse_resolution(text: str) -> tuple[int, int]:
+    try:
+        width, height = (int(v) for v in text.lower().split("x"))
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{text!r} is not WIDTHxHEIGHT, e.g. 1280x720")
+    if not (320 <= width <= 7680 and 240 <= height <= 4320):
+        raise argparse.ArgumentTypeError(f"{text!r}: width 320..7680 and height 240..4320")
+    return width, height
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(prog="magupta", description="Magupta: a serious game for neck and back pain.")
+    parser.add_argument("--headless", action="store_true", help="render offscreen with the software renderer")
+    parser.add_argument("--autoplay", action="store_true", help="a scripted patient plays through every scene")
+    parser.add_argument("--screenshots", type=Path, help="save a PNG of every scene visited here")
+    parser.add_argument("--data-dir", type=Path, default=None, help=f"patient data (default {default_data_dir()})")
+    parser.add_argument("--seconds", type=float, help="stop after this many seconds of wall-clock time")
+    parser.add_argument("--patient", default=DEMO_PATIENT_ID, help="pseudonymous patient ID (never a real name)")
+    parser.add_argument("--resolution", type=parse_resolution, default=None, help="WIDTHxHEIGHT, e.g. 1920x1080")
+    parser.add_argument("--fullscreen", action="store_true")
+    parser.add_argument("--minigames-dir", type=Path, action="append", default=[],
+                        help="another folder of mini-games (repeatable)")
+    parser.add_argument("--play", help="with --autoplay: only these mini-games, comma-separated ids")
+    parser.add_argument("--verbose", action="store_true")
+    return parser
+
+
+def has_display() -> bool:
+    if sys.platform in ("win32", "darwin"):
+        return True
+    return bool(os.environ.get("DISPLAY") or os.environ.get("WAYLAND_DISPLAY"))
+
+
+def main(argv: list[str] | None = None) -> int:
+    args = build_parser().parse_args(argv)
+    logging.basicConfig(level=logging.INFO if args.verbose else logging.WARNING, format="magupta: %(message)s")
+    if not args.headless and not has_display():
+        print("magupta: no display found; run with --headless (e.g. python main.py --headless --autoplay "
+              "--screenshots shots)", file=sys.stderr)
+        return 2
+    try:
+        validate_patient_id(args.patient)
+    except ValueError as exc:
+        print(f"magupta: --patient: {exc}", file=sys.stderr)
+        return 2
+    from game.app import AppOptions, MaguptaApp
+    from game.errors import ConfigError
+    from profiles.errors import ProfileError
+    options = AppOptions(
+        headless=args.headless, autoplay=args.autoplay, screenshots=args.screenshots,
+        data_dir=args.data_dir or default_data_dir(), seconds=args.seconds, patient=args.patient,
+        resolution=args.resolution or ((1024, 576) if args.headless else (1280, 720)), fullscreen=args.fullscreen,
+        minigame_dirs=list(args.minigames_dir), play=[p for p in (args.play or "").split(",") if p] or None)
+    try:
+        app = MaguptaApp(options)
+    except (ConfigError, ProfileError) as exc:
+        print(f"magupta: {exc}", file=sys.stderr)
+        return 2
+    except Exception as exc:
+        if "window" in str(exc).lower():
+            print(f"magupta: could not open a window ({exc}); run with --headless", file=sys.stderr)
+            return 2
+        raise
+    app.run()
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

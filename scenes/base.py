@@ -1,0 +1,57 @@
+"""What every scene shares: a 3D root, a HUD layer, lights, and enter/update/exit hooks."""
+from __future__ import annotations
+
+from typing import Any
+
+from panda3d.core import AmbientLight, DirectionalLight, NodePath, Vec4
+
+from game.hud import Hud
+
+
+class Scene:
+    """Subclasses set ``name`` and override ``setup``, ``update`` and, when needed, ``teardown``."""
+
+    name = "scene"
+    background = (0.55, 0.78, 0.95, 1.0)
+
+    def __init__(self, app: Any) -> None:
+        self.app = app
+        self.world: NodePath | None = None
+        self.hud: Hud | None = None
+        self.elapsed_s = 0.0
+
+    def enter(self, **kwargs: Any) -> None:
+        self.world = self.app.render.attachNewNode(f"scene-{self.name}")
+        self.hud = Hud(self.app.aspect2d, self.app.aspect)
+        self.app.setBackgroundColor(*self.background)
+        self.setup(**kwargs)
+
+    def setup(self, **kwargs: Any) -> None:
+        pass
+
+    def update(self, dt_s: float) -> None:
+        self.elapsed_s += dt_s
+
+    def teardown(self) -> None:
+        pass
+
+    def exit(self) -> None:
+        self.teardown()
+        self.app.render.clearLight()
+        self.world.removeNode()
+        self.hud.clear()
+
+    # --- helpers ---------------------------------------------------------------------------------
+    def add_lights(self, sun_hpr=(30, -50, 0), sun=(1.0, 0.95, 0.85), ambient=(0.45, 0.48, 0.55)) -> None:
+        sun_light = DirectionalLight("sun")
+        sun_light.setColor(Vec4(*sun, 1))
+        sun_np = self.world.attachNewNode(sun_light)
+        sun_np.setHpr(*sun_hpr)
+        ambient_light = AmbientLight("ambient")
+        ambient_light.setColor(Vec4(*ambient, 1))
+        self.app.render.setLight(sun_np)
+        self.app.render.setLight(self.world.attachNewNode(ambient_light))
+
+    def autoplay_menu_choice(self) -> Any:
+        """The Menu a scripted patient should use on this scene (or None)."""
+        return getattr(self, "menu", None)

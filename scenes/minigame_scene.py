@@ -1,0 +1,135 @@
+"""The mini-game host: builds a game's world and services, runs its hooks, pauses on a lost sensor.
+
+Esc ends the game at any moment (player or therapist); P pauses. When a game ends, finished or not,
+what it collected is granted (collected artifacts are never lost) and the flow moves to Results.
+"""
+from __future__ import annotations
+
+import logging
+import traceback
+from datetime import datetime, timezone
+
+from assets import shapes
+from game.avatar import Avatar
+from game.minigame_api import MiniGameResult, MiniGameServices, MovementLog, RewardCollector
+from game.parameters import resolve
+from scenes.base import Scene
+
+log = logging.getLogger(__name__)
+CELEBRATE_S = 1.5     # the finished game stays on screen this long before the results
+
+
+class MiniGameScene(Scene):
+    name = "minigame"
+
+    def setup(self, game: str, **_):
+        app = self.app
+        self.game_id = game
+        self.label = f"minigame_{game}"
+        self.entry = app.minigames[game]
+        self.game = self.entry.cls()
+        self.paused = False
+        self.finished_for_s = 0.0
+        self.ended = False
+        self.active_s = 0.0
+        self.lost_s = 0.0
+        params, notices = resolve(self.entry.cls.parameters, app.settings.get(game), app.patient_values)
+        for notice in notices:
+            app.notices.post(notice)
+            app.session.event("notice", text=notice, game=game)
+        self.add_lights()
+        self.avatar = Avatar(self.world, app.skeleton)
+        collector = RewardCollector(app.rules.artifacts, app.inventory.counts, app.rules.set_size,
+                                    on_collect=self._collected)
+        movements = MovementLog(sink=lambda kind, **fields: app.session.event(kind, game=game, **fields))
+        self.services = MiniGameServices(
+            bus=app.bus_reader, hud=self.hud, audio=app.audio, avatar=self.avatar, rewards=collector,
+            log=movements, params=params, world=self.world, camera=app.camera, shapes=shapes,
+            notify=app.notices.post)
+        app.session.event("minigame_start", game=game, params=params)
+        app.audio.ambience(None)
+        try:
+            self.game.start(self.services)
+        except Exception as exc:
+            self._broken("start", exc)
+            return
+        self.status = self.hud.text("", (0, 0.1), scale=0.12, fg=(1, 0.85, 0.2, 1))
+        self.status_panel = self.hud.panel(-1.2, 1.2, -0.05, 0.28, colour=(0, 0, 0, 0.8))
+        self.status_panel.hide()
+        self.status.reparentTo(self.status_panel)
+
+    def _collected(self, kind: str, count: int, reason: str) -> None:
+        self.app.audio.play("collect")
+        self.app.session.event("artifact", game=self.game_id, type=kind, count=count, reason=reason)
+
+    def _broken(self, hook: str, exc: Exception) -> None:
+        where = traceback.extract_tb(exc.__traceback__)[-1]
+        text = (f"Mini-game {self.entry.cls.name} stopped: {exc.__class__.__name__} in {hook}() at "
+                f"{where.filename}:{where.lineno}")
+        log.error(text)
+        self.app.notices.post(text)
+        self.app.session.event("minigame_error", game=self.game_id, error=text)
+        self.end(aborted=True, error=text)
+
+    def _show_status(self, text: str) -> None:
+        self.status.setText(text)
+        self.status_panel.show() if text else self.status_panel.hide()
+
+    def update(self, dt_s):
+        super().update(dt_s)
+        if self.ended:
+            return
+        app, controls = self.app, self.app.controls
+        if controls.consume("back"):
+            self.end(aborted=True)
+            return
+        if controls.consume("pause"):
+            self.paused = not self.paused
+        lost = app.bus.lost(self.game.signals)
+        if lost:
+            self.lost_s += dt_s
+            self._show_status("Sensor lost: " + ", ".join(lost) + "\nwaiting for it to return")
+            return                                # the game's clock stops until the signal returns
+        if self.paused:
+            self._show_status("Paused: press P to go on")
+            return
+        self._show_status("")
+        self.avatar.apply_pose(app.bus.value("pose"))
+        if self.game.finished:
+            self.finished_for_s += dt_s
+            if self.finished_for_s >= CELEBRATE_S:
+                self.end(aborted=False)
+            return
+        self.active_s += dt_s
+        try:
+            self.game.update(dt_s)
+        except Exception as exc:
+            self._broken("update", exc)
+            return
+        if self.game.finished:
+            app.audio.play("end")
+
+    def end(self, aborted: bool, error: str | None = None) -> None:
+        if self.ended:
+            return
+        self.ended = True
+        app = self.app
+        try:
+            result = self.game.stop(aborted=aborted)
+        except Exception as exc:   # a game whose stop() fails still keeps what was collected
+            log.error("stop() of %s failed: %s", self.game_id, exc)
+            result = MiniGameResult(success=False, aborted=True, artifacts=dict(self.services.rewards.counts))
+        if error:
+            result.summary = [error] + list(result.summary)
+        award = app.rules.grant(app.inventory, result.artifacts, source=self.game_id,
+                                effort_fraction=result.effort_fraction,
+                                when=datetime.now(timezone.utc).isoformat(timespec="seconds"))
+        app.save_inventory()
+        if award.bonus_points:
+            app.audio.play("bonus")
+        if award.new_tablets:
+            app.audio.play("tablet")
+        app.session.event("minigame_end", game=self.game_id, success=result.success, aborted=result.aborted,
+                          active_s=round(self.active_s, 2), sensor_lost_s=round(self.lost_s, 2),
+                          measures=result.measures, award=award.as_dict())
+        app.flow.go("Results", game=self.game_id, result=result, award=award)

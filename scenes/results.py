@@ -1,0 +1,72 @@
+"""The end of a mini-game: what was achieved, what was collected; play again, island or ship."""
+from __future__ import annotations
+
+from assets import shapes
+from game.hud import GREEN, GREY, WHITE, YELLOW
+from scenes.base import Scene
+
+
+class ResultsScene(Scene):
+    name = "results"
+    background = (0.1, 0.16, 0.28, 1)
+
+    def setup(self, game: str, result, award, **_):
+        app, hud = self.app, self.hud
+        self.game_id, self.result, self.award = game, result, award
+        self.label = "results"
+        cls = app.minigames[game].cls
+        self.add_lights()
+        self.gems = []
+        for i, (kind, count) in enumerate(award.artifacts.items()):
+            gem = shapes.octahedron(0.5, app.rules.artifacts[kind].colour)
+            gem.reparentTo(self.world)
+            side = -1 if i % 2 == 0 else 1
+            gem.setPos(side * 5.6, 8, 3.0 - (i // 2) * 1.6)
+            self.gems.append(gem)
+        app.camera.setPos(0, 0, 1.6)
+        app.camera.lookAt(0, 8, 1.6)
+        if result.aborted:
+            headline, colour = "Game ended", WHITE
+        elif result.success:
+            headline, colour = "Well done!", GREEN
+        else:
+            headline, colour = "Good effort: you keep all you found", YELLOW
+        hud.title(cls.name)
+        hud.panel(-1.25, 1.25, -0.95, 0.66)
+        hud.text(headline, (0, 0.52), scale=0.11, fg=colour)
+        y = 0.38
+        for line in result.summary[:5]:
+            hud.text(line, (0, y), wordwrap=30)
+            y -= 0.09 * (1 + len(line) // 60)
+        y -= 0.03
+        found = ", ".join(f"{n} {app.rules.artifacts[k].label}" for k, n in award.artifacts.items()) or "no artifacts"
+        hud.text(f"Collected: {found}", (0, y), fg=YELLOW, wordwrap=30)
+        y -= 0.1
+        if award.effort_topped_up:
+            hud.text("Your effort earned extra shells", (0, y), fg=GREY)
+            y -= 0.09
+        if award.bonus_points:
+            hud.text(f"Set bonus +{award.bonus_points:g} points", (0, y), fg=GREEN)
+            y -= 0.09
+        for number in award.new_tablets:
+            hud.text(f"Story tablet {number} unlocked: see the inventory", (0, y), fg=GREEN)
+            y -= 0.09
+        self.menu = hud.menu([("retry", "Play again"), ("island", "Back to the island"), ("ship", "Sail to the ship")],
+                             pos=(0, -0.5), width=1.2, scale=0.075)
+
+    def update(self, dt_s):
+        super().update(dt_s)
+        for gem in self.gems:
+            gem.setH(self.elapsed_s * 90)
+        choice = self.menu.update(self.app.controls)
+        if choice:
+            self.app.audio.play("select")
+        if choice == "retry":
+            self.app.flow.go("MiniGame", game=self.game_id)
+        elif choice == "island":
+            self.app.flow.go("Island", travel_to=self.game_id)
+        elif choice == "ship" or self.app.controls.consume("back"):
+            self.app.flow.go("Ship", award=self.award)
+
+    def teardown(self):
+        self.menu.destroy()
