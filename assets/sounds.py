@@ -43,8 +43,9 @@ def chime(freqs_hz: list[float], duration_s: float = 0.8, rate: int = RATE_HZ, v
 def pipe(freq_hz: float, duration_s: float = 1.0, rate: int = RATE_HZ, seed: int = 3) -> np.ndarray:
     """A breathy pipe: a fundamental with a little breath noise and vibrato."""
     t = np.arange(int(duration_s * rate)) / rate
-    vibrato = 1 + 0.006 * np.sin(2 * np.pi * 5.0 * t)
-    body = np.sin(2 * np.pi * freq_hz * vibrato * t) + 0.3 * np.sin(4 * np.pi * freq_hz * t)
+    # Vibrato on the phase (not the frequency times t, which would drift further off pitch as t grows).
+    phase = 2 * np.pi * freq_hz * t + 0.5 * np.sin(2 * np.pi * 5.0 * t)
+    body = np.sin(phase) + 0.3 * np.sin(2 * phase)
     breath = np.random.default_rng(seed).normal(0, 0.08, len(t))
     out = (body + breath) * _envelope(len(t), 0.08, 0.25, rate)
     return (0.45 * out / np.abs(out).max()).astype(np.float32)

@@ -41,6 +41,7 @@ class AppOptions:
     minigame_dirs: list[Path] = field(default_factory=list)
     play: list[str] | None = None          # autoplay only these mini-games
     max_frames: int | None = None          # stop after this many frames (benchmarks)
+    fixed_dt_s: float | None = None        # advance a stepped clock by this per frame (autoplay, tests)
 
 
 def configure_panda(options: AppOptions) -> None:
@@ -78,7 +79,8 @@ class MaguptaApp:
         self.base.camLens.setFov(70)
         self.base.camLens.setNearFar(0.1, 2000)
 
-        self.clock = SteppedClock() if options.autoplay else monotonic
+        self.fixed_dt_s = options.fixed_dt_s or (AUTOPLAY_DT_S if options.autoplay else None)
+        self.clock = SteppedClock() if self.fixed_dt_s else monotonic
         self.bus = SignalBus(self.clock)
         self.bus_reader = BusReader(self.bus)
         self.patient = SimulatedPatient(self.bus)
@@ -142,8 +144,8 @@ class MaguptaApp:
     # --- per frame -------------------------------------------------------------------------------
     def _frame(self, task):
         started = time.perf_counter()
-        if self.options.autoplay:
-            dt = AUTOPLAY_DT_S
+        if self.fixed_dt_s:
+            dt = self.fixed_dt_s
             self.clock.advance(dt)
         else:
             dt = min(MAX_DT_S, ClockObject.getGlobalClock().getDt())
@@ -157,6 +159,9 @@ class MaguptaApp:
             self.patient.update(dt, self.controls.held_set(PATIENT_ACTIONS), self.controls.pressed_set(PATIENT_ACTIONS))
         if self.controls.consume("screenshot"):
             self.screenshot("key")
+        if self.controls.consume("sim_unplug"):
+            self.patient.connected = not self.patient.connected
+            self.notices.post("Simulated sensors " + ("plugged in" if self.patient.connected else "unplugged"))
         if self.scene is not None:
             self.scene.update(dt)
         self.notices.update(dt)

@@ -29,6 +29,7 @@ KEYMAP: dict[str, tuple[str, ...]] = {
     "head_rot_left": ("j",), "head_rot_right": ("l",),
     "head_lat_left": ("u",), "head_lat_right": ("o",),
     "say_left": ("z",), "say_right": ("x",), "say_go": ("c",), "say_stop": ("v",),
+    "sim_unplug": ("f8",),   # unplug / replug the simulated sensors, to see "sensor lost"
 }
 
 #: The simulated patient's actions, which the app forwards to it each frame.

@@ -64,6 +64,8 @@ class SimulatedPatient:
         self.head_deg = {"flexion": 0.0, "rotation": 0.0, "lateral": 0.0}
         self.emg_uv = {"left": EMG_REST_UV, "right": EMG_REST_UV}
         self.walk_phase = 0.0
+        #: False simulates unplugged sensors: the body still moves, nothing reaches the bus
+        self.connected = True
 
     # --- stepping --------------------------------------------------------------------------------
     def update(self, dt_s: float, held: AbstractSet[str] = frozenset(), pressed: Iterable[str] = ()) -> None:
@@ -80,7 +82,7 @@ class SimulatedPatient:
         self.walk_phase = (self.walk_phase + dt_s * self.speed_kmh / 3.6 / 1.4) % 1.0
         for action in pressed:
             if action in SPOKEN:
-                self.bus.publish("speech.command", SPOKEN[action])
+                self.say(SPOKEN[action])
         self.publish(dt_s)
 
     def set_targets(self, dt_s: float, speed_kmh: float | None = None, elevation_deg: dict | None = None,
@@ -101,7 +103,8 @@ class SimulatedPatient:
         self.publish(dt_s)
 
     def say(self, word: str) -> None:
-        self.bus.publish("speech.command", word)
+        if self.connected:
+            self.bus.publish("speech.command", word)
 
     def _move_head(self, dt_s: float, held: AbstractSet[str]) -> None:
         keys = {"flexion": ("head_flex", "head_ext"), "rotation": ("head_rot_left", "head_rot_right"),
@@ -150,6 +153,8 @@ class SimulatedPatient:
         }
 
     def publish(self, dt_s: float) -> None:
+        if not self.connected:
+            return
         bus = self.bus
         noise = self.rng.normal
         bus.publish("gait.speed_kmh", max(0.0, self.speed_kmh + noise(0, 0.02)))

@@ -1,0 +1,235 @@
+"""The app in this process, headless, driven frame by frame through the same controls a person uses.
+
+Panda3D allows one ShowBase per process, so one app serves the whole module; every test starts on
+the ship through legal moves.
+"""
+import textwrap
+
+import pytest
+import yaml
+
+from game.app import AppOptions, MaguptaApp
+
+CRASHY = """
+from game.minigame_api import MiniGame
+
+class Crashy(MiniGame):
+    name = "Crashy"
+    description = "fails after half a second"
+    rationale = "tests that a broken game never stops the others"
+    signals = ("gait.speed_kmh",)
+
+    def start(self, services):
+        super().start(services)
+        self.t = 0.0
+        services.rewards.collect("coin", reason="before the crash")
+
+    def update(self, dt_s):
+        self.t += dt_s
+        if self.t > 0.5:
+            raise ZeroDivisionError("on purpose")
+
+minigame = Crashy
+"""
+
+
+@pytest.fixture(scope="module")
+def app(tmp_path_factory):
+    root = tmp_path_factory.mktemp("app")
+    extra = root / "extra_games"
+    (extra / "crashy").mkdir(parents=True)
+    (extra / "crashy" / "__init__.py").write_text(textwrap.dedent(CRASHY))
+    (extra / "broken").mkdir()
+    (extra / "broken" / "__init__.py").write_text("import not_a_module_anywhere\n")
+    instance = MaguptaApp(AppOptions(headless=True, data_dir=root / "data", resolution=(640, 360),
+                                     minigame_dirs=[extra], fixed_dt_s=1 / 30))
+    yield instance
+    instance.quit()
+    instance.base.destroy()
+
+
+def step(app, frames=1):
+    for _ in range(frames):
+        app.base.taskMgr.step()
+
+
+def press(app, action, frames=2):
+    app.controls.inject(action)
+    step(app, frames)
+
+
+def choose(app, menu, key):
+    for _ in range(len(menu.keys) + 1):
+        if menu.keys[menu.index] == key:
+            break
+        press(app, "down")
+    press(app, "select")
+
+
+def to_ship(app):
+    app.controls.release_all()
+    app.patient.connected = True
+    for _ in range(10):
+        if app.flow.state == "Ship":
+            return
+        if app.flow.state == "Results":
+            choose(app, app.scene.menu, "ship")
+        elif app.flow.state == "MiniGame":
+            press(app, "back")
+        else:
+            press(app, "back")
+    assert app.flow.state == "Ship"
+
+
+def start_game(app, game_id):
+    to_ship(app)
+    choose(app, app.scene.menu, "island")
+    assert app.flow.state == "Island"
+    press(app, "map")
+    assert app.scene.map_open
+    choose(app, app.scene.travel_menu, game_id)
+    assert not app.scene.map_open
+    app.controls.hold("up")
+    for _ in range(150):
+        step(app)
+        if app.flow.state == "MiniGame":
+            break
+    app.controls.hold("up", False)
+    assert app.flow.state == "MiniGame" and app.scene.game_id == game_id
+
+
+def test_a_broken_folder_is_a_visible_notice_and_the_rest_runs(app):
+    assert "crashy" in app.minigames and "lantern_lift" in app.minigames and "broken" not in app.minigames
+    assert any("broken" in n and "ModuleNotFoundError" in n for n in app.notices.all)
+
+
+def test_an_illegal_transition_is_refused_without_a_crash(app):
+    to_ship(app)
+    assert not app.flow.go("Results")
+    assert app.flow.state == "Ship"
+    step(app, 3)
+
+
+def test_walking_into_a_symbol_starts_the_game_and_esc_ends_it_keeping_artifacts(app):
+    start_game(app, "lantern_lift")
+    before = dict(app.inventory.counts)
+    app.controls.hold("reach_left")
+    step(app, 60)
+    app.controls.hold("reach_left", False)
+    step(app, 60)
+    assert app.scene.game.lit == 1
+    press(app, "back")
+    assert app.flow.state == "Results"
+    assert app.scene.result.aborted and not app.scene.result.success
+    assert app.inventory.counts.get("shell", 0) >= before.get("shell", 0) + 1
+    saved = yaml.safe_load(app._inventory_path.read_text())
+    assert saved["counts"] == app.inventory.counts
+
+
+def test_retry_from_results_restarts_the_same_game(app):
+    start_game(app, "lantern_lift")
+    press(app, "back")
+    choose(app, app.scene.menu, "retry")
+    assert app.flow.state == "MiniGame" and app.scene.game_id == "lantern_lift"
+    assert app.scene.game.lit == 0
+
+
+def test_a_lost_sensor_pauses_the_game_clock_and_it_resumes(app):
+    start_game(app, "lantern_lift")
+    step(app, 5)
+    game = app.scene.game
+    app.patient.connected = False
+    step(app, 20)                     # 0.67 s: past the 0.5 s limit
+    paused_at = game.time_left_s
+    step(app, 30)
+    assert game.time_left_s == paused_at
+    assert "Sensor lost" in app.scene.status.getText() and "reach.left.height_m" in app.scene.status.getText()
+    app.patient.connected = True
+    step(app, 10)
+    assert game.time_left_s < paused_at
+    assert app.scene.status.getText() == ""
+
+
+def test_pause_key_stops_and_resumes(app):
+    start_game(app, "lantern_lift")
+    game = app.scene.game
+    press(app, "pause")
+    frozen = game.time_left_s
+    step(app, 10)
+    assert game.time_left_s == frozen
+    press(app, "pause")
+    step(app, 5)
+    assert game.time_left_s < frozen
+
+
+def test_a_game_that_crashes_ends_with_a_notice_and_keeps_its_artifacts(app):
+    coins = app.inventory.counts.get("coin", 0)
+    start_game(app, "crashy")
+    step(app, 30)
+    assert app.flow.state == "Results"
+    assert any("Crashy stopped: ZeroDivisionError in update()" in n for n in app.notices.all)
+    assert app.inventory.counts["coin"] == coins + 1
+    to_ship(app)
+
+
+def test_finishing_the_game_shows_the_reward_on_the_ship(app):
+    app.settings["lantern_lift"] = {"lanterns": 2, "hold_s": 0.0}
+    start_game(app, "lantern_lift")
+    for _ in range(2):
+        app.controls.hold("reach_right")
+        step(app, 50)
+        app.controls.hold("reach_right", False)
+        step(app, 40)
+    step(app, 60)
+    assert app.flow.state == "Results" and app.scene.result.success
+    award = app.scene.award
+    assert award.artifacts.get("coin") == 2 and award.artifacts.get("jade") == 1
+    choose(app, app.scene.menu, "ship")
+    assert app.flow.state == "Ship"
+    texts = [n.node().getText() for n in app.scene.hud.root.findAllMatches("**/+TextNode")]
+    assert "You brought back" in texts
+    del app.settings["lantern_lift"]
+
+
+def test_out_of_range_settings_are_clamped_with_a_notice(app):
+    app.settings["lantern_lift"] = {"lanterns": 500}
+    start_game(app, "lantern_lift")
+    assert app.scene.services.params["lanterns"] == 20
+    assert any("500" in n for n in app.notices.all)
+    del app.settings["lantern_lift"]
+    to_ship(app)
+
+
+def test_configure_saves_the_therapists_setting(app):
+    to_ship(app)
+    choose(app, app.scene.menu, "configure")
+    choose(app, app.scene.menu, "lantern_lift")
+    assert app.scene.editor is not None
+    press(app, "right")
+    press(app, "right")
+    press(app, "select")
+    assert app.settings["lantern_lift"]["lanterns"] == 8
+    stored = yaml.safe_load(app._settings_path.read_text())
+    assert stored["lantern_lift"]["lanterns"] == 8
+    press(app, "back")
+    assert app.flow.state == "Ship"
+    del app.settings["lantern_lift"]
+    app.save_settings()
+
+
+def test_inventory_reads_unlocked_tablets(app):
+    to_ship(app)
+    choose(app, app.scene.menu, "inventory")
+    assert app.flow.state == "Inventory"
+    scene = app.scene
+    assert 1 in app.inventory.tablets
+    assert "Tablet 1" in scene.reader_title.getText() and len(scene.reader_text.getText()) > 100
+    press(app, "right")
+    press(app, "back")
+    assert app.flow.state == "Ship"
+
+
+def test_frame_timer_records_every_scene_visited(app):
+    summary = app.timer.summary()
+    assert {"ship", "island", "minigame_lantern_lift", "results"} <= set(summary)
+    assert all(v["frames"] > 0 and v["logic_ms_median"] > 0 for v in summary.values())

@@ -1,0 +1,97 @@
+"""The whole game, headless: a scripted patient plays every scene; screenshots are real and distinct."""
+import json
+from pathlib import Path
+
+import numpy as np
+import pytest
+from panda3d.core import PNMImage
+
+from tests.conftest import run_game
+
+SCENES = ["ship", "island", "minigame_lantern_lift", "results", "inventory", "configure"]
+
+
+def load_png(path: Path) -> np.ndarray:
+    image = PNMImage()
+    assert image.read(str(path)), path
+    w, h = image.getXSize(), image.getYSize()
+    step = 8   # a sampled grid is plenty to tell pictures apart
+    return np.array([[image.getXel(x, y) for x in range(0, w, step)] for y in range(0, h, step)])
+
+
+@pytest.fixture(scope="module")
+def autoplay(tmp_path_factory):
+    root = tmp_path_factory.mktemp("autoplay")
+    shots, data = root / "shots", root / "data"
+    result = run_game("--headless", "--autoplay", "--screenshots", str(shots), "--data-dir", str(data),
+                      "--seconds", "300")
+    return result, shots, data
+
+
+def test_autoplay_exits_cleanly(autoplay):
+    result, _, _ = autoplay
+    assert result.returncode == 0, result.stderr[-3000:]
+
+
+def test_every_scene_has_a_screenshot(autoplay):
+    _, shots, _ = autoplay
+    names = [p.name for p in shots.glob("*.png")]
+    for scene in SCENES:
+        assert any(n.startswith(scene + "-") for n in names), (scene, names)
+    for tag in ("start", "mid", "end"):
+        assert any(n.startswith(f"minigame_lantern_lift-{tag}-") for n in names), tag
+
+
+def test_screenshots_are_not_blank_and_differ_from_each_other(autoplay):
+    _, shots, _ = autoplay
+    images = {p.name: load_png(p) for p in sorted(shots.glob("*.png"))}
+    for name, pixels in images.items():
+        assert pixels.std() > 0.05, f"{name} is (nearly) one colour"
+    per_scene = {}
+    for name, pixels in images.items():
+        per_scene.setdefault(name.split("-")[0], pixels)
+    scenes = list(per_scene)
+    for i, a in enumerate(scenes):
+        for b in scenes[i + 1:]:
+            difference = np.abs(per_scene[a] - per_scene[b]).mean()
+            assert difference > 0.03, f"{a} and {b} look the same ({difference:.3f})"
+
+
+def test_session_data_is_written(autoplay):
+    _, _, data = autoplay
+    patient = data / "patients" / "demo"
+    inventory = patient / "inventory.yaml"
+    assert inventory.exists() and "counts" in inventory.read_text()
+    sessions = list((patient / "sessions").iterdir())
+    assert len(sessions) == 1
+    summary = json.loads((sessions[0] / "summary.json").read_text())
+    assert summary["points"] > 0
+    events = [json.loads(line) for line in (sessions[0] / "events.jsonl").read_text().splitlines()]
+    kinds = [e["kind"] for e in events]
+    for kind in ("scene", "minigame_start", "artifact", "movement", "minigame_end", "screenshot"):
+        assert kind in kinds, kind
+    scenes = [e["scene"] for e in events if e["kind"] == "scene"]
+    assert scenes[:4] == ["Ship", "Island", "MiniGame", "Results"]
+    assert "Inventory" in scenes and "Configure" in scenes
+
+
+def test_without_a_display_it_says_to_use_headless(tmp_path):
+    result = run_game("--data-dir", str(tmp_path), env_extra={"DISPLAY": "", "WAYLAND_DISPLAY": ""})
+    assert result.returncode == 2
+    lines = result.stderr.strip().splitlines()
+    assert len(lines) == 1 and "--headless" in lines[0]
+
+
+def test_a_bad_patient_id_is_a_clear_error(tmp_path):
+    result = run_game("--headless", "--patient", "../x", "--data-dir", str(tmp_path))
+    assert result.returncode == 2 and "pseudonym" in result.stderr
+
+
+def test_a_corrupt_inventory_is_refused_and_kept(tmp_path):
+    patient = tmp_path / "patients" / "demo"
+    patient.mkdir(parents=True)
+    (patient / "inventory.yaml").write_text("counts: [broken\n")
+    result = run_game("--headless", "--autoplay", "--data-dir", str(tmp_path), "--seconds", "20")
+    assert result.returncode == 2
+    assert "inventory.yaml" in result.stderr and ".previous" in result.stderr
+    assert (patient / "inventory.yaml").read_text() == "counts: [broken\n"
