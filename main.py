@@ -38,6 +38,8 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("--minigames-dir", type=Path, action="append", default=[],
                         help="another folder of mini-games (repeatable)")
     parser.add_argument("--play", help="with --autoplay: only these mini-games, comma-separated ids")
+    parser.add_argument("--timing-json", type=Path, help="write per-scene frame timing (JSON) here on exit")
+    parser.add_argument("--autoplay-dwell", type=int, default=4, help="frames autoplay stays in each scene")
     parser.add_argument("--verbose", action="store_true")
     return parser
 
@@ -67,7 +69,8 @@ def main(argv: list[str] | None = None) -> int:
         headless=args.headless, autoplay=args.autoplay, screenshots=args.screenshots,
         data_dir=args.data_dir or default_data_dir(), seconds=args.seconds, patient=args.patient,
         resolution=args.resolution or ((1024, 576) if args.headless else (1280, 720)), fullscreen=args.fullscreen,
-        minigame_dirs=list(args.minigames_dir), play=[p for p in (args.play or "").split(",") if p] or None)
+        minigame_dirs=list(args.minigames_dir), timing_json=args.timing_json,
+        autoplay_dwell_frames=args.autoplay_dwell, play=[p for p in (args.play or "").split(",") if p] or None)
     try:
         app = MaguptaApp(options)
     except (ConfigError, ProfileError) as exc:

@@ -42,6 +42,8 @@ class AppOptions:
     play: list[str] | None = None          # autoplay only these mini-games
     max_frames: int | None = None          # stop after this many frames (benchmarks)
     fixed_dt_s: float | None = None        # advance a stepped clock by this per frame (autoplay, tests)
+    timing_json: Path | None = None        # write per-scene frame timing here on exit (benchmarks)
+    autoplay_dwell_frames: int = 4         # frames autoplay waits in each scene before acting
 
 
 def configure_panda(options: AppOptions) -> None:
@@ -115,10 +117,11 @@ class MaguptaApp:
         self._frames = 0
         self._started_wall = time.monotonic()
         self._render_started = 0.0
+        self._one_off = False
         self.director = None
         if options.autoplay:
             from game.autoplay import Director
-            self.director = Director(self, options.play)
+            self.director = Director(self, options.play, dwell_frames=options.autoplay_dwell_frames)
         self.base.taskMgr.add(self._frame, "magupta-frame", sort=0)
         self.base.taskMgr.add(self._before_render, "magupta-before-render", sort=49)
         self.base.taskMgr.add(self._after_render, "magupta-after-render", sort=51)
@@ -128,6 +131,7 @@ class MaguptaApp:
     def show(self, scene: str, **kwargs) -> None:
         from scenes import SCENES
         self.controls.release_all()
+        self._one_off = True
         self.scene = SCENES[scene](self)
         self.scene.enter(**kwargs)
         self._scene_label = getattr(self.scene, "label", scene)
@@ -165,7 +169,8 @@ class MaguptaApp:
         if self.scene is not None:
             self.scene.update(dt)
         self.notices.update(dt)
-        self.timer.add_logic(self._scene_label, (time.perf_counter() - started) * 1000)
+        self.timer.add_logic(self._scene_label, (time.perf_counter() - started) * 1000, one_off=self._one_off)
+        self._one_off = False
         self._frames += 1
         if self.options.seconds is not None and time.monotonic() - self._started_wall > self.options.seconds:
             log.warning("stopping: the run reached --seconds %s", self.options.seconds)
@@ -192,6 +197,7 @@ class MaguptaApp:
         path = folder / f"{self._scene_label}-{tag}-{self._shots:02d}.png"
         self.base.graphicsEngine.renderFrame()   # make sure the picture shows this frame's state
         self.base.win.saveScreenshot(Filename.fromOsSpecific(str(path)))
+        self._one_off = True
         self.session.event("screenshot", path=str(path))
         return path
 
@@ -205,6 +211,9 @@ class MaguptaApp:
         self.base.setBackgroundColor(*rgba)
 
     def quit(self) -> None:
+        if self.options.timing_json:
+            import json
+            Path(self.options.timing_json).write_text(json.dumps(self.timer.summary(), indent=2))
         self.hide()
         self.save_inventory()
         self.session.close({"frames": self._frames, "points": self.inventory.points(self.rules),

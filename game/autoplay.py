@@ -17,8 +17,9 @@ ISLAND_TIMEOUT_S = 30.0
 
 
 class Director:
-    def __init__(self, app, play: list[str] | None = None) -> None:
+    def __init__(self, app, play: list[str] | None = None, dwell_frames: int = SETTLE_FRAMES) -> None:
         self.app = app
+        self.dwell = max(SETTLE_FRAMES, dwell_frames)
         ids = list(app.minigames)
         unknown = [g for g in (play or []) if g not in ids]
         if unknown:
@@ -56,7 +57,7 @@ class Director:
 
     # --- per scene -------------------------------------------------------------------------------
     def _on_ship(self, scene) -> None:
-        if self.frames < SETTLE_FRAMES:
+        if self.frames < self.dwell:
             return
         visit = self.visits["ship"]
         if self.step == 0:
@@ -74,7 +75,7 @@ class Director:
 
     def _on_island(self, scene) -> None:
         controls = self.app.controls
-        if self.frames < SETTLE_FRAMES:
+        if self.frames < self.dwell:
             return
         if self.step == 0:
             self.shot("arrive")
@@ -88,24 +89,24 @@ class Director:
                 controls.inject("map")
             else:
                 self.step, self.frames = 2, 0
-        elif self.step == 2 and self.frames >= SETTLE_FRAMES:
-            if self.visits["island"] == 1 and self.frames == SETTLE_FRAMES:
+        elif self.step == 2 and self.frames >= self.dwell:
+            if self.visits["island"] == 1 and self.frames == self.dwell:
                 self.shot("map")
             if scene.map_open:
                 self.choose(scene.travel_menu, target)
             else:
                 self.step, self.frames = 3, 0
         elif self.step == 3:
-            if self.visits["island"] == 1 and self.frames == SETTLE_FRAMES:
+            if self.visits["island"] == 1 and self.frames == self.dwell:
                 self.shot("symbol")
-            if self.frames > SETTLE_FRAMES:
+            if self.frames > self.dwell:
                 controls.hold("up")       # walk into the symbol
             if self.time_s > ISLAND_TIMEOUT_S:
                 log.error("autoplay could not reach %s on the island", target)
                 self.todo.pop(0)
 
     def _on_minigame(self, scene) -> None:
-        if self.frames == SETTLE_FRAMES:
+        if self.frames == self.dwell:
             self.shot("start")
         elif abs(self.time_s - MINIGAME_MID_S) < 1e-6 or (self.step == 0 and self.time_s > MINIGAME_MID_S):
             self.shot("mid")
@@ -118,7 +119,7 @@ class Director:
             self.app.controls.inject("back")
 
     def _on_results(self, scene) -> None:
-        if self.frames < SETTLE_FRAMES:
+        if self.frames < self.dwell:
             return
         if self.step == 0:
             self.shot(scene.game_id)
@@ -128,7 +129,7 @@ class Director:
         self.choose(scene.menu, "island" if self.todo else "ship")
 
     def _on_inventory(self, scene) -> None:
-        if self.frames < SETTLE_FRAMES:
+        if self.frames < self.dwell:
             return
         if self.step == 0:
             self.shot("artifacts")
@@ -136,13 +137,13 @@ class Director:
         elif self.step == 1:
             self.app.controls.inject("right")
             self.step, self.frames = 2, 0
-        elif self.step == 2 and self.frames >= SETTLE_FRAMES:
+        elif self.step == 2 and self.frames >= self.dwell:
             self.shot("tablet")
             self.app.controls.inject("back")
             self.step = 3
 
     def _on_configure(self, scene) -> None:
-        if self.frames < SETTLE_FRAMES:
+        if self.frames < self.dwell:
             return
         if self.step == 0:
             self.shot("menu")
@@ -153,7 +154,7 @@ class Director:
             else:
                 self.app.controls.inject("right")
                 self.step, self.frames = 2, 0
-        elif self.step == 2 and self.frames >= SETTLE_FRAMES:
+        elif self.step == 2 and self.frames >= self.dwell:
             self.shot("editor")
             self.app.controls.inject("back")      # cancel: autoplay does not change the therapist's settings
             self.step = 3

@@ -10,9 +10,11 @@ class FrameTimer:
     def __init__(self) -> None:
         self.logic_ms: dict[str, list[float]] = defaultdict(list)
         self.render_ms: dict[str, list[float]] = defaultdict(list)
+        #: frames that built a scene or saved a screenshot: one-off costs, kept out of the per-frame figures
+        self.one_off_ms: dict[str, list[float]] = defaultdict(list)
 
-    def add_logic(self, scene: str, ms: float) -> None:
-        self.logic_ms[scene].append(ms)
+    def add_logic(self, scene: str, ms: float, one_off: bool = False) -> None:
+        (self.one_off_ms if one_off else self.logic_ms)[scene].append(ms)
 
     def add_render(self, scene: str, ms: float) -> None:
         self.render_ms[scene].append(ms)
@@ -27,5 +29,6 @@ class FrameTimer:
                 "logic_ms_p95": round(float(np.percentile(logic, 95)), 4),
                 "render_ms_median": round(float(np.median(render)), 3),
                 "logic_share_of_frame": round(float(np.median(logic) / (np.median(logic) + np.median(render))), 4),
+                "scene_load_ms_max": round(max(self.one_off_ms.get(scene) or [0.0]), 2),
             }
         return out
