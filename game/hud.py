@@ -73,6 +73,8 @@ class Menu:
         self.root.setPos(pos[0], 0, pos[1])
         self.buttons = []
         row_height = scale * 1.75
+        #: distance from the first row's centre to below the last row (to size a panel around the menu)
+        self.height = row_height * 1.12 * (len(items) - 1) + row_height * 0.6
         for i, (key, label) in enumerate(items):
             button = DirectButton(
                 parent=self.root, text=label, text_scale=scale, text_fg=WHITE, text_shadow=(0, 0, 0, 1),

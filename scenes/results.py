@@ -18,10 +18,10 @@ class ResultsScene(Scene):
         self.add_lights()
         self.gems = []
         for i, (kind, count) in enumerate(award.artifacts.items()):
-            gem = shapes.octahedron(0.5, app.rules.artifacts[kind].colour)
+            gem = shapes.octahedron(0.4, app.rules.artifacts[kind].colour)
             gem.reparentTo(self.world)
             side = -1 if i % 2 == 0 else 1
-            gem.setPos(side * 5.6, 8, 3.0 - (i // 2) * 1.6)
+            gem.setPos(side * 4.3, 8, 2.6 - (i // 2) * 1.3)
             self.gems.append(gem)
         app.camera.setPos(0, 0, 1.6)
         app.camera.lookAt(0, 8, 1.6)

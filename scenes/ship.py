@@ -13,6 +13,7 @@ WOOD = (0.55, 0.36, 0.2)
 WOOD_DARK = (0.4, 0.25, 0.13)
 SAIL = (0.96, 0.93, 0.85)
 SEA = (0.08, 0.38, 0.62)
+PANEL_WIDTH = 1.2          # the two side panels leave the middle free: the island ahead, the deck below
 
 
 def build_ship(parent):
@@ -44,9 +45,15 @@ def build_ship(parent):
     yard = shapes.box(6.5, 0.2, 0.2, WOOD_DARK)
     yard.reparentTo(ship)
     yard.setPos(0, 1.5, 9.5)
-    sail = shapes.box(6.0, 0.08, 6.0, SAIL)
+    # At anchor the sail is furled on its yard, which also keeps the view to the island open.
+    sail = shapes.cylinder(0.32, 6.0, SAIL, segments=10)
     sail.reparentTo(ship)
-    sail.setPos(0, 1.7, 3.4)
+    sail.setPos(-3.0, 1.5, 9.2)
+    sail.setR(90)
+    anchor_line = shapes.cylinder(0.05, 6.0, (0.3, 0.25, 0.2), segments=5)
+    anchor_line.reparentTo(ship)
+    anchor_line.setPos(1.2, 8.5, -4.5)
+    anchor_line.setP(25)
     nest = shapes.cylinder(0.7, 0.6, WOOD, radius_top=0.8)
     nest.reparentTo(ship)
     nest.setPos(0, 1.5, 10.2)
@@ -101,12 +108,12 @@ class ShipScene(Scene):
         sea.setZ(-0.9)
         self.ship = build_ship(self.world)
         island = build_distant_island(self.world)
-        island.setPos(-30, 260, -1)
+        island.setPos(-8, 250, -1)
         self.avatar = Avatar(self.world, app.skeleton)
         self.avatar.root.setPos(-1.2, -1.0, 0.06)
         self.avatar.root.setH(200)
-        app.camera.setPos(3.5, -15.5, 5.2)
-        app.camera.lookAt(-2.0, 8, 2.5)
+        app.camera.setPos(2.5, -14.5, 4.6)
+        app.camera.lookAt(-1.0, 10, 3.2)
 
         hud = self.hud
         hud.title("Your ship, anchored off Magupta")
@@ -116,17 +123,18 @@ class ShipScene(Scene):
         if self.suggestion:
             items.insert(0, ("suggested", f"Next: {app.minigames[self.suggestion[0]].cls.name}"))
         items.append(("quit", "Quit"))
-        left = -app.aspect + 0.08
-        hud.panel(left, left + 1.5, -0.95, 0.62)
-        self.menu = hud.menu(items, pos=(left + 0.75, 0.45), width=1.36)
+        left = -app.aspect + 0.06
+        menu_panel = hud.panel(left, left + PANEL_WIDTH, 0.0, 0.62)
+        self.menu = hud.menu(items, pos=(left + PANEL_WIDTH / 2, 0.5), width=PANEL_WIDTH - 0.1, scale=0.075)
+        menu_panel["frameSize"] = (left, left + PANEL_WIDTH, 0.5 - self.menu.height - 0.04, 0.62)
         self._status_panel(award)
         app.audio.ambience("surf")
 
     def _status_panel(self, award):
         app, hud = self.app, self.hud
-        right = app.aspect - 0.08
-        x0 = right - 1.45
-        hud.panel(x0, right, -0.95, 0.62)
+        right = app.aspect - 0.06
+        x0 = right - PANEL_WIDTH
+        self.status_panel = hud.panel(x0, right, -0.3, 0.62)
         rules, inventory = app.rules, app.inventory
         y = 0.5
         if award is not None:
@@ -152,11 +160,14 @@ class ShipScene(Scene):
         upcoming = rules.next_tablet(inventory)
         if upcoming:
             hud.text(f"Tablet {upcoming.number} needs:", (x0 + 0.06, y), fg=GREY, align="left")
-            hud.text(upcoming.describe_needs(inventory, rules), (x0 + 0.06, y - 0.085), fg=GREY, align="left",
-                     scale=BODY_TEXT * 0.9, wordwrap=17)
+            needs = hud.text(upcoming.describe_needs(inventory, rules), (x0 + 0.06, y - 0.085), fg=GREY,
+                             align="left", scale=BODY_TEXT * 0.9, wordwrap=16)
+            y -= 0.085 + 0.075 * needs.textNode.getNumRows()
+        self.status_panel["frameSize"] = (x0, right, y - 0.04, 0.62)
         if self.suggestion:
             game = app.minigames[self.suggestion[0]].cls
-            hud.text(f"Suggested: {game.name} ({self.suggestion[1]})", (0, -0.9), fg=YELLOW)
+            hud.panel(-1.2, 1.2, -0.97, -0.8, colour=(0, 0, 0, 0.6))
+            hud.text(f"Suggested: {game.name} ({self.suggestion[1]})", (0, -0.91), fg=YELLOW)
 
     def update(self, dt_s):
         super().update(dt_s)
