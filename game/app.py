@@ -91,6 +91,9 @@ class MaguptaApp:
         self.controls.bind(self.base)
         self.timer = FrameTimer()
         self.notices = NoticeBoard(self.aspect2d, self.aspect)
+        from game.overlays import Overlays, register_text_properties
+        register_text_properties()
+        self.overlays = Overlays(self.aspect2d, self.aspect, self.bus)
         self.skeleton = load_skeleton()
 
         self.data_dir = Path(options.data_dir)
@@ -163,12 +166,17 @@ class MaguptaApp:
             self.patient.update(dt, self.controls.held_set(PATIENT_ACTIONS), self.controls.pressed_set(PATIENT_ACTIONS))
         if self.controls.consume("screenshot"):
             self.screenshot("key")
+        if self.controls.consume("help"):
+            self.overlays.toggle_help()
+        if self.controls.consume("panel"):
+            self.overlays.toggle_panel()
         if self.controls.consume("sim_unplug"):
             self.patient.connected = not self.patient.connected
             self.notices.post("Simulated sensors " + ("plugged in" if self.patient.connected else "unplugged"))
         if self.scene is not None:
             self.scene.update(dt)
         self.notices.update(dt)
+        self.overlays.update(dt)
         self.timer.add_logic(self._scene_label, (time.perf_counter() - started) * 1000, one_off=self._one_off)
         self._one_off = False
         self._frames += 1

@@ -233,3 +233,18 @@ def test_frame_timer_records_every_scene_visited(app):
     summary = app.timer.summary()
     assert {"ship", "island", "minigame_lantern_lift", "results"} <= set(summary)
     assert all(v["frames"] > 0 and v["logic_ms_median"] > 0 for v in summary.values())
+
+
+def test_help_and_signal_panel_toggle(app):
+    to_ship(app)
+    press(app, "help")
+    assert not app.overlays.help.isHidden()
+    press(app, "help")
+    assert app.overlays.help.isHidden()
+    press(app, "panel")
+    step(app, 8)
+    text = app.overlays.lines.getText()
+    assert "gait.speed_kmh" in text and "km/h" in text
+    app.screenshot("signals")
+    press(app, "panel")
+    assert app.overlays.panel.isHidden()

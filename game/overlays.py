@@ -1,0 +1,78 @@
+"""Overlays any scene can show: the key help (F1) and the live signal panel (Tab).
+
+The signal panel is the single-display form of the therapist's panel: every bus signal with its value,
+unit and age, red when older than the sensor-lost limit.
+"""
+from __future__ import annotations
+
+from direct.gui.DirectGui import DirectFrame
+from direct.gui.OnscreenText import OnscreenText
+from panda3d.core import TextNode
+
+from input_plugins.bus import SENSOR_LOST_AFTER_S
+
+HELP_TEXT = """Menus: arrows or W/S choose, Enter select, Esc back
+Island: W/S walk, A/D turn, drag the mouse to look, M map
+Mini-game: Esc end, P pause        F1 this help, Tab live signals
+Simulated patient: Q/E raise left/right arm, [ ] walking speed
+I/K head extension/flexion, J/L rotation, U/O lateral flexion
+Z/X/C/V say left/right/go/stop, F8 unplug the sensors"""
+PANEL_REFRESH_S = 0.2
+
+
+def _format(value) -> str:
+    if isinstance(value, float):
+        return f"{value:.2f}"
+    if isinstance(value, (tuple, list)) and all(isinstance(v, (int, float)) for v in value):
+        return "(" + ", ".join(f"{v:.2f}" for v in value) + ")"
+    if isinstance(value, dict):
+        return f"{len(value)} segments"
+    return str(value)
+
+
+class Overlays:
+    def __init__(self, parent, aspect: float, bus) -> None:
+        self.bus = bus
+        self.root = parent.attachNewNode("overlays")
+        self.root.setBin("gui-popup", 60)
+        self.help = self.root.attachNewNode("help")
+        DirectFrame(parent=self.help, frameColor=(0, 0, 0, 0.88), frameSize=(-aspect + 0.1, aspect - 0.1, -0.55, 0.55))
+        OnscreenText(parent=self.help, text=HELP_TEXT, scale=0.07, fg=(1, 1, 1, 1), pos=(-aspect + 0.2, 0.38),
+                     align=TextNode.ALeft)
+        self.help.hide()
+        self.panel = self.root.attachNewNode("signals")
+        DirectFrame(parent=self.panel, frameColor=(0, 0, 0, 0.85), frameSize=(-0.05, 1.75, -1.6, 0.08),
+                    pos=(-aspect + 0.05, 0, 0.72))
+        self.lines = OnscreenText(parent=self.panel, text="", scale=0.066, fg=(1, 1, 1, 1), align=TextNode.ALeft,
+                                  pos=(-aspect + 0.08, 0.72), mayChange=True)
+        self.panel.hide()
+        self._since_refresh_s = PANEL_REFRESH_S
+
+    def toggle_help(self) -> None:
+        self.help.show() if self.help.isHidden() else self.help.hide()
+
+    def toggle_panel(self) -> None:
+        self.panel.show() if self.panel.isHidden() else self.panel.hide()
+        self._since_refresh_s = PANEL_REFRESH_S
+
+    def update(self, dt_s: float) -> None:
+        if self.panel.isHidden():
+            return
+        self._since_refresh_s += dt_s
+        if self._since_refresh_s < PANEL_REFRESH_S:
+            return
+        self._since_refresh_s = 0.0
+        rows = []
+        for name, signal in sorted(self.bus.snapshot().items()):
+            age = self.bus.age_s(name)
+            colour = "\1lost\1" if age > SENSOR_LOST_AFTER_S else ""
+            rows.append(f"{colour}{name}: {_format(signal.value)} {signal.unit}  ({age:.1f} s){chr(2) if colour else ''}")
+        self.lines.setText("Live signals\n" + "\n".join(rows[:22]))
+
+
+def register_text_properties() -> None:
+    """A red text style for lost signals (used as \\1lost\\1 ... \\2 inside panel text)."""
+    from panda3d.core import TextProperties, TextPropertiesManager
+    lost = TextProperties()
+    lost.setTextColor(1, 0.35, 0.3, 1)
+    TextPropertiesManager.getGlobalPtr().setProperties("lost", lost)
