@@ -38,6 +38,10 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("--minigames-dir", type=Path, action="append", default=[],
                         help="another folder of mini-games (repeatable)")
     parser.add_argument("--play", help="with --autoplay: only these mini-games, comma-separated ids")
+    parser.add_argument("--rig", type=Path, help="input rig file (default rigs/simulated.yaml)")
+    parser.add_argument("--connect", metavar="HOST:PORT",
+                        help="read signals from `python -m input_plugins run RIG --serve HOST:PORT`")
+    parser.add_argument("--record", type=Path, help="record every input sample the game receives to this file")
     parser.add_argument("--timing-json", type=Path, help="write per-scene frame timing (JSON) here on exit")
     parser.add_argument("--autoplay-dwell", type=int, default=4, help="frames autoplay stays in each scene")
     parser.add_argument("--verbose", action="store_true")
@@ -62,18 +66,26 @@ def main(argv: list[str] | None = None) -> int:
     except ValueError as exc:
         print(f"magupta: --patient: {exc}", file=sys.stderr)
         return 2
+    if args.connect:
+        from input_plugins.tcp import parse_address
+        try:
+            parse_address(args.connect)
+        except ValueError as exc:
+            print(f"magupta: --connect: {exc}", file=sys.stderr)
+            return 2
     from game.app import AppOptions, MaguptaApp
     from game.errors import ConfigError
+    from input_plugins.rig import RigError
     from profiles.errors import ProfileError
     options = AppOptions(
         headless=args.headless, autoplay=args.autoplay, screenshots=args.screenshots,
         data_dir=args.data_dir or default_data_dir(), seconds=args.seconds, patient=args.patient,
         resolution=args.resolution or ((1024, 576) if args.headless else (1280, 720)), fullscreen=args.fullscreen,
         minigame_dirs=list(args.minigames_dir), timing_json=args.timing_json,
-        autoplay_dwell_frames=args.autoplay_dwell, play=[p for p in (args.play or "").split(",") if p] or None)
+        autoplay_dwell_frames=args.autoplay_dwell, rig=args.rig, connect=args.connect, record=args.record, play=[p for p in (args.play or "").split(",") if p] or None)
     try:
         app = MaguptaApp(options)
-    except (ConfigError, ProfileError) as exc:
+    except (ConfigError, ProfileError, RigError) as exc:
         print(f"magupta: {exc}", file=sys.stderr)
         return 2
     except Exception as exc:

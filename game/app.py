@@ -14,10 +14,16 @@ from pathlib import Path
 
 from panda3d.core import ClockObject, Filename, loadPrcFileData
 
-from input_plugins.autopilot import Autopilot
 from input_plugins.bus import BusReader, SignalBus
 from input_plugins.clock import SteppedClock, monotonic
-from input_plugins.simulated_patient import SimulatedPatient
+from input_plugins.graph import Graph
+from input_plugins.node import Context
+from input_plugins.plugins.bus_sink import BusSink
+from input_plugins.plugins.keyboard import KeyState
+from input_plugins.recording import Recorder
+from input_plugins.registry import Registry
+from input_plugins.rig import DEFAULT_RIG, load_rig
+from input_plugins.tcp import TcpClientSource, parse_address
 from profiles.datadir import DEMO_PATIENT_ID
 from profiles.session_log import SessionLog
 from profiles.store import inventory_path, load_mapping, save_mapping, settings_path
@@ -44,6 +50,10 @@ class AppOptions:
     fixed_dt_s: float | None = None        # advance a stepped clock by this per frame (autoplay, tests)
     timing_json: Path | None = None        # write per-scene frame timing here on exit (benchmarks)
     autoplay_dwell_frames: int = 4         # frames autoplay waits in each scene before acting
+    rig: Path | None = None                # the input graph (default rigs/simulated.yaml)
+    connect: str | None = None             # HOST:PORT of a separate input process instead of a rig
+    record: Path | None = None             # record every sample the game receives to this file
+    graph_rate_hz: float = 250.0           # how often the input thread polls the graph (live runs)
 
 
 def configure_panda(options: AppOptions) -> None:
@@ -85,8 +95,16 @@ class MaguptaApp:
         self.clock = SteppedClock() if self.fixed_dt_s else monotonic
         self.bus = SignalBus(self.clock)
         self.bus_reader = BusReader(self.bus)
-        self.patient = SimulatedPatient(self.bus)
-        self.autopilot = Autopilot(self.patient) if options.autoplay else None
+        self.keys = KeyState()
+        self.graph = self._build_graph(options)
+        self.recorder = None
+        if options.record:
+            self.recorder = Recorder(options.record, rig=str(options.connect or options.rig or DEFAULT_RIG))
+            self.graph.tap(self.recorder.write)
+        self.graph.open()
+        # With a stepped clock the game polls the graph once per frame (deterministic); live, a thread does.
+        if not self.fixed_dt_s:
+            self.graph.start(options.graph_rate_hz)
         self.controls = Controls()
         self.controls.bind(self.base)
         self.timer = FrameTimer()
@@ -130,6 +148,20 @@ class MaguptaApp:
         self.base.taskMgr.add(self._after_render, "magupta-after-render", sort=51)
         self.flow.go("Ship")
 
+    def _build_graph(self, options: AppOptions) -> Graph:
+        context = Context(clock=self.clock, bus=self.bus, keyboard=self.keys, autopilot=options.autoplay)
+        if options.connect:
+            host, port = parse_address(options.connect)
+            sink = BusSink({}, context)
+            sink.add_input(TcpClientSource({"host": host, "port": port}, context))
+            return Graph([sink], name=f"connect-{host}:{port}")
+        return load_rig(Path(options.rig or DEFAULT_RIG), Registry.discover(), context)
+
+    @property
+    def patient(self):
+        """The simulated patient node of the rig, if it has one (F8 unplugs its sensors)."""
+        return next((n for n in self.graph.nodes if n.type_name == "simulated_patient"), None)
+
     # --- the stage the flow drives ---------------------------------------------------------------
     def show(self, scene: str, **kwargs) -> None:
         from scenes import SCENES
@@ -160,17 +192,16 @@ class MaguptaApp:
             self.director.update(dt)
         from game.controls import PATIENT_ACTIONS
         self.controls.begin_frame()
-        if self.autopilot:
-            self.autopilot.update(dt)
-        else:
-            self.patient.update(dt, self.controls.held_set(PATIENT_ACTIONS), self.controls.pressed_set(PATIENT_ACTIONS))
+        self.keys.update(self.controls.held_set(PATIENT_ACTIONS), self.controls.pressed_set(PATIENT_ACTIONS))
+        if self.fixed_dt_s:
+            self.graph.poll()
         if self.controls.consume("screenshot"):
             self.screenshot("key")
         if self.controls.consume("help"):
             self.overlays.toggle_help()
         if self.controls.consume("panel"):
             self.overlays.toggle_panel()
-        if self.controls.consume("sim_unplug"):
+        if self.controls.consume("sim_unplug") and self.patient is not None:
             self.patient.connected = not self.patient.connected
             self.notices.post("Simulated sensors " + ("plugged in" if self.patient.connected else "unplugged"))
         if self.scene is not None:
@@ -223,6 +254,9 @@ class MaguptaApp:
             import json
             Path(self.options.timing_json).write_text(json.dumps(self.timer.summary(), indent=2))
         self.hide()
+        self.graph.close()
+        if self.recorder is not None:
+            self.recorder.close()
         self.save_inventory()
         self.session.close({"frames": self._frames, "points": self.inventory.points(self.rules),
                             "tablets": list(self.inventory.tablets), "notices": self.notices.all,
