@@ -31,6 +31,8 @@ CATALOGUE: dict[str, SignalInfo] = {
     "speech.command": SignalInfo("", "last spoken command: left, right, stop or go"),
     "pose": SignalInfo("deg", "the whole skeleton: segment name -> local (h, p, r) rotation"),
     "pointer.pose": SignalInfo("m, deg", "6-DOF device: (x, y, z, h, p, r)"),
+    "pointer.velocity": SignalInfo("", "6-DOF push/twist, each axis -1..1: (x, y, z, h, p, r)"),
+    "pointer.buttons": SignalInfo("", "6-DOF device buttons as a bit mask"),
 }
 
 

@@ -133,8 +133,13 @@ class IslandScene(Scene):
     def _walk(self, dt_s: float) -> None:
         controls = self.app.controls
         turn = controls.held("left") - controls.held("right")
-        self.heading_deg += turn * TURN_DPS * dt_s + controls.mouse_drag_x * MOUSE_TURN_DEG
         forward = controls.held("up") - 0.6 * controls.held("down")
+        bus = self.app.bus
+        if bus.fresh("pointer.velocity"):      # a SpaceNavigator or the Hydra's stick steers too
+            velocity = bus.value("pointer.velocity")
+            forward = max(-0.6, min(1.0, forward + velocity[1]))
+            turn = max(-1.0, min(1.0, turn + velocity[3]))
+        self.heading_deg += turn * TURN_DPS * dt_s + controls.mouse_drag_x * MOUSE_TURN_DEG
         if forward:
             rad = math.radians(self.heading_deg)
             step = np.array([-math.sin(rad), math.cos(rad)]) * forward * WALK_SPEED_M_S * dt_s

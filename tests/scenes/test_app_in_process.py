@@ -248,3 +248,17 @@ def test_help_and_signal_panel_toggle(app):
     app.screenshot("signals")
     press(app, "panel")
     assert app.overlays.panel.isHidden()
+
+
+def test_a_6dof_device_steers_the_island_walk(app):
+    to_ship(app)
+    choose(app, app.scene.menu, "island")
+    scene = app.scene
+    start, heading = scene.player_xy.copy(), scene.heading_deg
+    for _ in range(30):
+        app.bus.publish("pointer.velocity", (0.0, 1.0, 0.0, 0.5, 0.0, 0.0))
+        step(app)
+    assert scene.heading_deg > heading + 10
+    assert float(((scene.player_xy - start) ** 2).sum()) ** 0.5 > 3.0
+    press(app, "back")
+    assert app.flow.state == "Ship"
