@@ -4,9 +4,9 @@ from __future__ import annotations
 import json
 import sys
 
-from bench import frame_time
+from bench import frame_time, input_layer, speech
 
-BENCHMARKS = {"frame_time": frame_time.run}
+BENCHMARKS = {"frame_time": frame_time.run, "input_layer": input_layer.run, "speech": speech.run}
 
 
 def main(argv: list[str]) -> int:

@@ -187,3 +187,9 @@ def test_a_broken_entry_point_is_listed_not_activated(tmp_path, monkeypatch):
     assert "ModuleNotFoundError" in registry.plugins["ghost"].problem
     assert registry.plugins["bad"].origin == "entry point from bad-plugin"
     assert "bus" in registry.types
+
+
+@pytest.mark.parametrize("rig", sorted(DEFAULT_RIG.parent.glob("*.yaml")), ids=lambda p: p.name)
+def test_every_shipped_rig_loads(rig, registry):
+    graph = load_rig(rig, registry, Context(bus=SignalBus(), keyboard=KeyState()))
+    assert graph.sinks and graph.nodes

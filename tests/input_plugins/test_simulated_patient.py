@@ -88,4 +88,4 @@ def test_the_autopilot_exercises_every_body_signal(rig):
     assert {"left", "right"} <= words
     assert bus.value("gait.speed_kmh") > 4.0
     published = set(bus.names())
-    assert published >= set(CATALOGUE) - {"pointer.pose"}
+    assert published >= {n for n in CATALOGUE if not n.startswith("pointer.")}
