@@ -18,7 +18,7 @@ from input_plugins.bus import BusReader, SignalBus
 from input_plugins.clock import SteppedClock, monotonic
 from input_plugins.graph import Graph
 from input_plugins.node import Context
-from input_plugins.plugins.bus_sink import BusSink
+from input_plugins.plugins.bus_sink import bus_graph
 from input_plugins.plugins.keyboard import KeyState
 from input_plugins.recording import Recorder
 from input_plugins.registry import Registry
@@ -152,9 +152,8 @@ class MaguptaApp:
         context = Context(clock=self.clock, bus=self.bus, keyboard=self.keys, autopilot=options.autoplay)
         if options.connect:
             host, port = parse_address(options.connect)
-            sink = BusSink({}, context)
-            sink.add_input(TcpClientSource({"host": host, "port": port}, context))
-            return Graph([sink], name=f"connect-{host}:{port}")
+            return bus_graph([TcpClientSource({"host": host, "port": port}, context)], context,
+                             name=f"connect-{host}:{port}")
         return load_rig(Path(options.rig or DEFAULT_RIG), Registry.discover(), context)
 
     @property

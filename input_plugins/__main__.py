@@ -17,7 +17,7 @@ from pathlib import Path
 from input_plugins.bus import SignalBus
 from input_plugins.graph import Graph
 from input_plugins.node import Context
-from input_plugins.plugins.bus_sink import BusSink
+from input_plugins.plugins.bus_sink import bus_graph
 from input_plugins.recording import Recorder, ReplaySource
 from input_plugins.registry import Registry
 from input_plugins.rig import RigError, load_rig
@@ -104,9 +104,7 @@ def cmd_run(args, record_to: Path | None = None) -> int:
 def cmd_replay(args) -> int:
     context = Context(bus=SignalBus())
     source = ReplaySource({"path": str(args.file), "speed": args.speed}, context)
-    sink = BusSink({}, context)
-    sink.add_input(source)
-    graph = Graph([sink], name="replay")
+    graph = bus_graph([source], context, name="replay")
     server = _serve(graph, args.serve)
     graph.open()
     if source.lost:

@@ -26,11 +26,10 @@ from __future__ import annotations
 import logging
 import socket
 import threading
-import time
 
 from input_plugins.node import BACKOFF_MAX_S, BACKOFF_START_S, Param, Sink, Source
 from input_plugins.sample import Sample
-from input_plugins.wire import (Desynchronised, FrameDecoder, WireError, check_hello, encode, hello, message_sample,
+from input_plugins.wire import (FrameDecoder, WireError, check_hello, encode, hello, message_sample,
                                 sample_message)
 
 log = logging.getLogger(__name__)

@@ -6,7 +6,7 @@ Measuring baselines and goals with the avatar's demonstration comes with the pro
 """
 from __future__ import annotations
 
-from game.hud import BODY_TEXT, GREY, HIGHLIGHT, WHITE, YELLOW
+from game.hud import GREY, HIGHLIGHT, WHITE, YELLOW
 from game.parameters import resolve
 from scenes.base import Scene
 

@@ -45,8 +45,8 @@ class InventoryScene(Scene):
         y = 0.42
         for key, kind in rules.artifacts.items():
             count = inventory.counts.get(key, 0)
-            swatch = DirectFrame(parent=hud.root, frameColor=(*kind.colour, 1), frameSize=(-0.035, 0.035, -0.035, 0.035),
-                                 pos=(left + 0.09, 0, y + 0.02))
+            DirectFrame(parent=hud.root, frameColor=(*kind.colour, 1), frameSize=(-0.035, 0.035, -0.035, 0.035),
+                        pos=(left + 0.09, 0, y + 0.02))
             hud.text(f"{kind.label}", (left + 0.16, y), align="left")
             hud.text(f"{count} x {kind.value} pts  (set in {rules.set_size - count % rules.set_size})",
                      (left + 0.16, y - 0.08), align="left", fg=GREY, scale=BODY_TEXT * 0.9)

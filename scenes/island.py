@@ -15,7 +15,7 @@ from panda3d.core import Texture, TransparencyAttrib
 from assets import shapes
 from assets.terrain import SITES, SPAWN, Island, scatter
 from game.avatar import Avatar
-from game.hud import BODY_TEXT, GREY, YELLOW
+from game.hud import BODY_TEXT, YELLOW
 from scenes import island_props as props
 from scenes.base import Scene
 

@@ -19,6 +19,17 @@ def run_game(*args: str, timeout_s: float = 600, env_extra: dict | None = None) 
                           text=True, timeout=timeout_s)
 
 
+def fake_distribution(root: Path, name: str, entry_points: str, package: str = "", source: str = "") -> None:
+    """An installed-looking distribution under ``root`` (put ``root`` on sys.path to activate it)."""
+    if package:
+        (root / package).mkdir()
+        (root / package / "__init__.py").write_text(source)
+    dist = root / f"{name.replace('-', '_')}-1.0.dist-info"
+    dist.mkdir()
+    (dist / "METADATA").write_text(f"Metadata-Version: 2.1\nName: {name}\nVersion: 1.0\n")
+    (dist / "entry_points.txt").write_text(entry_points)
+
+
 @pytest.fixture
 def shared_data() -> Path:
     if not SHARED_DATA.is_dir():

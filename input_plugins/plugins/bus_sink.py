@@ -29,3 +29,12 @@ class BusSink(Sink):
             return
         name = self.config["prefix"] + self.config["rename"].get(sample.stream, sample.stream)
         bus.publish(name, sample.scalar(), sample.unit or None, sample.time_s)
+
+
+def bus_graph(sources: list, context, name: str = "bus"):
+    """The smallest useful graph: ``sources`` straight into the bus (``--connect``, replay, tests)."""
+    from input_plugins.graph import Graph
+    sink = BusSink({}, context)
+    for source in sources:
+        sink.add_input(source)
+    return Graph([sink], name=name)

@@ -4,6 +4,7 @@ import sys
 import textwrap
 
 from game.discovery import BUILTIN_DIR, discover
+from tests.conftest import fake_distribution
 
 GOOD = """
 from game.minigame_api import MiniGame, Parameter
@@ -72,14 +73,8 @@ def test_a_missing_folder_is_a_notice(tmp_path):
 
 
 def test_entry_points_add_games_and_broken_ones_are_skipped(tmp_path, monkeypatch):
-    package = tmp_path / "kite_game"
-    package.mkdir()
-    (package / "__init__.py").write_text(textwrap.dedent(GOOD.format(name="Kite")))
-    dist = tmp_path / "kite_game-1.0.dist-info"
-    dist.mkdir()
-    (dist / "METADATA").write_text("Metadata-Version: 2.1\nName: kite-game\nVersion: 1.0\n")
-    (dist / "entry_points.txt").write_text(
-        "[magupta.minigames]\nkite = kite_game:Good\nghost = kite_game_missing:Nothing\n")
+    fake_distribution(tmp_path, "kite-game", "[magupta.minigames]\nkite = kite_game:Good\n"
+                      "ghost = kite_game_missing:Nothing\n", "kite_game", textwrap.dedent(GOOD.format(name="Kite")))
     monkeypatch.syspath_prepend(str(tmp_path))
     report = discover([BUILTIN_DIR])
     assert report.games["kite"].cls.name == "Kite"

@@ -11,6 +11,7 @@ from input_plugins.plugins.keyboard import KeyState
 from input_plugins.registry import Registry
 from input_plugins.rig import DEFAULT_RIG, RigError, load_rig
 from input_plugins.sample import Sample
+from tests.conftest import fake_distribution
 
 
 @pytest.fixture(scope="module")
@@ -172,14 +173,8 @@ def test_graph_runs_in_a_thread():
 
 
 def test_a_broken_entry_point_is_listed_not_activated(tmp_path, monkeypatch):
-    package = tmp_path / "bad_plugin"
-    package.mkdir()
-    (package / "__init__.py").write_text("class NotANode: type_name = 'bad'\n")
-    dist = tmp_path / "bad_plugin-1.0.dist-info"
-    dist.mkdir()
-    (dist / "METADATA").write_text("Metadata-Version: 2.1\nName: bad-plugin\nVersion: 1.0\n")
-    (dist / "entry_points.txt").write_text(
-        "[magupta.input_plugins]\nbad = bad_plugin:NotANode\nghost = no_such_module:Thing\n")
+    fake_distribution(tmp_path, "bad-plugin", "[magupta.input_plugins]\nbad = bad_plugin:NotANode\n"
+                      "ghost = no_such_module:Thing\n", "bad_plugin", "class NotANode: type_name = 'bad'\n")
     monkeypatch.syspath_prepend(str(tmp_path))
     registry = Registry.discover()
     assert "bad" not in registry.types and "ghost" not in registry.types

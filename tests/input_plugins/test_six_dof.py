@@ -15,7 +15,7 @@ from input_plugins.clock import SteppedClock
 from input_plugins.graph import Graph
 from input_plugins.node import Context
 from input_plugins.plugins import hidio, hydra, spacenav
-from input_plugins.plugins.bus_sink import BusSink
+from input_plugins.plugins.bus_sink import bus_graph
 from input_plugins.plugins.hydra import HydraSource, feature_report, parse_hydra_report
 from input_plugins.plugins.spacenav import (SPNAV_EVENT, SpaceNavHidSource, SpaceNavSocketSource, SpaceNavState,
                                             parse_spacenav_hid, parse_spnav)
@@ -89,9 +89,7 @@ def test_the_socket_source_against_a_fake_spacenavd(tmp_path):
     clock = SteppedClock()
     context = Context(clock=clock, bus=SignalBus(clock))
     source = SpaceNavSocketSource({"socket": str(path), "speed_m_s": 1.0}, context)
-    sink = BusSink({}, context)
-    sink.add_input(source)
-    graph = Graph([sink])
+    graph = bus_graph([source], context)
     graph.open()
     assert not source.lost
     daemon.send(spnav_motion(0, 0, -350, 0, 0, 0) + SPNAV_EVENT.pack(1, 0, 0, 0, 0, 0, 0, 0) + b"\x07" * 32)
@@ -202,9 +200,7 @@ def test_spacenav_hid_unplugged_is_lost_and_reopened_with_backoff(monkeypatch):
     clock = SteppedClock()
     context = Context(clock=clock, bus=SignalBus(clock))
     source = SpaceNavHidSource({}, context)
-    sink = BusSink({}, context)
-    sink.add_input(source)
-    graph = Graph([sink])
+    graph = bus_graph([source], context)
     graph.open()
     graph.poll()
     assert context.bus.value("pointer.velocity")[1] == pytest.approx(1.0)
@@ -285,9 +281,7 @@ def test_the_hydra_source_asks_for_motion_mode_then_streams(monkeypatch):
     clock = SteppedClock()
     context = Context(clock=clock, bus=SignalBus(clock))
     source = HydraSource({}, context)
-    sink = BusSink({}, context)
-    sink.add_input(source)
-    graph = Graph([sink])
+    graph = bus_graph([source], context)
     graph.open()
     data, control = made
     for _ in range(12):

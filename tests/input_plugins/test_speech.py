@@ -7,9 +7,8 @@ import numpy as np
 import pytest
 
 from input_plugins.bus import SignalBus
-from input_plugins.graph import Graph
 from input_plugins.node import Context, NodeError
-from input_plugins.plugins.bus_sink import BusSink
+from input_plugins.plugins.bus_sink import bus_graph
 from input_plugins.plugins.speech import RATE_HZ, KeywordSpotter, SpeechSource, load_wav_16k
 
 pytestmark = pytest.mark.skipif(shutil.which("espeak-ng") is None,
@@ -77,9 +76,7 @@ def test_the_speech_source_puts_commands_on_the_bus(tmp_path):
         handle.writeframes(audio.tobytes())
     context = Context(bus=SignalBus())
     source = SpeechSource({"wav": str(path), "realtime": False}, context)
-    sink = BusSink({}, context)
-    sink.add_input(source)
-    graph = Graph([sink])
+    graph = bus_graph([source], context)
     graph.open()
     graph.poll()
     graph.close()

@@ -10,9 +10,8 @@ import time
 import pytest
 
 from input_plugins.bus import SignalBus
-from input_plugins.graph import Graph
 from input_plugins.node import Context
-from input_plugins.plugins.bus_sink import BusSink
+from input_plugins.plugins.bus_sink import bus_graph
 from input_plugins.sample import Sample
 from input_plugins.tcp import MAX_BACKLOG_BYTES, TcpClientSource, TcpServerSink, parse_address
 from input_plugins.wire import encode, hello, sample_message
@@ -31,9 +30,7 @@ def wait_for(predicate, timeout_s=5.0):
 def client_graph(port):
     context = Context(bus=SignalBus())
     client = TcpClientSource({"port": port}, context)
-    sink = BusSink({}, context)
-    sink.add_input(client)
-    graph = Graph([sink])
+    graph = bus_graph([client], context)
     graph.open()
     return graph, client, context.bus
 

@@ -13,9 +13,8 @@ from hypothesis import strategies as st
 
 from input_plugins.bus import SignalBus
 from input_plugins.clock import SteppedClock
-from input_plugins.graph import Graph
 from input_plugins.node import Context, NodeError
-from input_plugins.plugins.bus_sink import BusSink
+from input_plugins.plugins.bus_sink import bus_graph
 from input_plugins.recording import Recorder, ReplaySource, read_recording
 from input_plugins.sample import ChannelInfo, Sample
 from input_plugins.wire import (MAX_FRAME_BYTES, Desynchronised, FrameDecoder, WireError, encode, hello,
@@ -104,9 +103,7 @@ def test_record_and_replay_as_fast_as_possible(tmp_path):
     clock = SteppedClock(100.0)
     context = Context(clock=clock, bus=SignalBus(clock))
     source = ReplaySource({"path": str(path), "speed": 0}, context)
-    sink = BusSink({}, context)
-    sink.add_input(source)
-    graph = Graph([sink])
+    graph = bus_graph([source], context)
     graph.open()
     graph.poll()
     assert source.finished and source.emitted == len(SAMPLES)
