@@ -207,6 +207,7 @@ class MaguptaApp:
             self.scene.update(dt)
         self.notices.update(dt)
         self.overlays.update(dt)
+        self._report_devices(dt)
         self.timer.add_logic(self._scene_label, (time.perf_counter() - started) * 1000, one_off=self._one_off)
         self._one_off = False
         self._frames += 1
@@ -217,6 +218,22 @@ class MaguptaApp:
         if self.options.max_frames is not None and self._frames >= self.options.max_frames:
             self.quit()
         return task.cont
+
+    def _report_devices(self, dt_s: float) -> None:
+        """Tell the player and the log when a device is lost or back (checked twice a second)."""
+        self._device_check_s = getattr(self, "_device_check_s", 0.0) + dt_s
+        if self._device_check_s < 0.5:
+            return
+        self._device_check_s = 0.0
+        lost_now = {node.type_name: node.last_error for node in self.graph.nodes if node.lost}
+        previous = getattr(self, "_lost_devices", {})
+        for name in sorted(set(lost_now) - set(previous)):
+            self.notices.post(f"Input {name} lost: {lost_now[name]}; retrying")
+            self.session.event("device_lost", device=name, error=lost_now[name])
+        for name in sorted(set(previous) - set(lost_now)):
+            self.notices.post(f"Input {name} is back")
+            self.session.event("device_back", device=name)
+        self._lost_devices = lost_now
 
     def _before_render(self, task):
         self._render_started = time.perf_counter()

@@ -78,6 +78,8 @@ def _build(spec: Any, path: Path, registry: Registry, context: Context, parent_k
         line = spec.get("__line__") if isinstance(spec, dict) else None
         raise RigError(path, line, "every node needs a `type:`")
     line, type_name = spec["__line__"], spec["type"]
+    if not isinstance(type_name, str):
+        raise RigError(path, line, f"`type:` must be a node type name, not {type_name!r}")
     types = registry.types
     if type_name not in types:
         broken = registry.plugins.get(type_name)

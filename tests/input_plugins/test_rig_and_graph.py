@@ -76,6 +76,9 @@ def test_unknown_type_names_file_line_and_known_types(tmp_path, registry):
     ("nodes: []\n", "graph:"),
     ("schema: 7\ngraph:\n  type: bus\n", "schema 7"),
     ("graph:\n  inputs: []\n", "needs a `type:`"),
+    ("graph:\n  type: [1, 2]\n", "must be a node type name"),
+    ("graph:\n  type: bus\n  inputs: {a: 1}\n", "must be a list"),
+    ("graph:\n  type: bus\n  inputs: [3]\n", "needs a `type:`"),
 ])
 def test_bad_rigs_are_refused_clearly(tmp_path, registry, body, problem):
     with pytest.raises(RigError, match=problem) as error:
@@ -188,3 +191,18 @@ def test_a_broken_entry_point_is_listed_not_activated(tmp_path, monkeypatch):
 def test_every_shipped_rig_loads(rig, registry):
     graph = load_rig(rig, registry, Context(bus=SignalBus(), keyboard=KeyState()))
     assert graph.sinks and graph.nodes
+
+
+from hypothesis import given, settings  # noqa: E402
+from hypothesis import strategies as st  # noqa: E402
+
+
+@settings(max_examples=150, deadline=None)
+@given(st.text(max_size=300))
+def test_random_text_as_a_rig_is_refused_cleanly(tmp_path_factory, text):
+    path = tmp_path_factory.mktemp("fuzz") / "rig.yaml"
+    path.write_text(text)
+    try:
+        load_rig(path, Registry.discover(), Context(bus=SignalBus(), keyboard=KeyState()))
+    except RigError as error:
+        assert str(path) in str(error)

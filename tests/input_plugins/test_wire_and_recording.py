@@ -184,3 +184,14 @@ def test_a_killed_recorder_loses_at_most_the_last_second(tmp_path):
 def test_msgpack_is_the_real_encoding():
     frame = encode({"a": 1})
     assert msgpack.unpackb(frame[4:]) == {"a": 1}
+
+
+@settings(max_examples=150, deadline=None)
+@given(st.binary(max_size=300))
+def test_random_bytes_as_a_recording_are_refused_cleanly(tmp_path_factory, data):
+    path = tmp_path_factory.mktemp("fuzz") / "r.mgrec"
+    path.write_bytes(encode(hello("recording")) + data)
+    try:
+        samples, dropped = read_recording(path)
+    except NodeError as error:
+        assert str(path) in str(error)
