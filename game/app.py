@@ -26,7 +26,7 @@ from input_plugins.rig import DEFAULT_RIG, load_rig
 from input_plugins.tcp import TcpClientSource, parse_address
 from profiles.datadir import DEMO_PATIENT_ID
 from profiles.session_log import SessionLog
-from profiles.store import inventory_path, load_mapping, save_mapping, settings_path
+from profiles.store import inventory_path, load_mapping, results_path, save_mapping, settings_path
 
 log = logging.getLogger(__name__)
 
@@ -120,6 +120,8 @@ class MaguptaApp:
         self.inventory = Inventory.from_dict(load_mapping(self._inventory_path) or {}, self._inventory_path)
         self._settings_path = settings_path(self.data_dir, options.patient)
         self.settings = load_mapping(self._settings_path)
+        self._results_path = results_path(self.data_dir, options.patient)
+        self.results = load_mapping(self._results_path)
         self.patient_values: dict = {}      # baselines and goals: filled by the profiles issue
         self.session = SessionLog.open(self.data_dir, options.patient)
         self.audio = Audio(self.base, self.data_dir / "cache" / "sounds")
@@ -258,6 +260,9 @@ class MaguptaApp:
 
     def save_inventory(self) -> None:
         save_mapping(self._inventory_path, self.inventory.to_dict())
+
+    def save_results(self) -> None:
+        save_mapping(self._results_path, self.results)
 
     def save_settings(self) -> None:
         save_mapping(self._settings_path, self.settings)

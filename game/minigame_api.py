@@ -30,7 +30,8 @@ from typing import Any, Callable
 
 from game.parameters import Parameter
 
-__all__ = ["MiniGame", "MiniGameResult", "MiniGameServices", "Parameter", "RewardCollector", "MovementLog"]
+__all__ = ["KeyReader", "MiniGame", "MiniGameResult", "MiniGameServices", "Parameter", "RewardCollector",
+           "MovementLog"]
 
 
 @dataclass
@@ -106,6 +107,21 @@ class MiniGameServices:
     camera: Any         # NodePath: the camera, for the game to place
     shapes: Any         # assets.shapes: procedural geometry builders
     notify: Callable[[str], None] = print   # a short visible notice
+    keys: Any = None    # KeyReader: pressed(action) / held(action) for key fallbacks ("left", "right", ...)
+    previous: dict[str, Any] = field(default_factory=dict)   # this game's measures from last time
+
+
+class KeyReader:
+    """Read-only key actions for a mini-game's fallbacks (the host's Controls behind it)."""
+
+    def __init__(self, controls: Any) -> None:
+        self._controls = controls
+
+    def pressed(self, action: str) -> bool:
+        return self._controls.consume(action)
+
+    def held(self, action: str) -> bool:
+        return self._controls.held(action)
 
 
 class MiniGame:

@@ -30,6 +30,11 @@ def settings_path(data_dir: Path, patient_id: str) -> Path:
     return ensure_patient_dir(data_dir, patient_id) / "minigame_settings.yaml"
 
 
+def results_path(data_dir: Path, patient_id: str) -> Path:
+    """Each mini-game's measures from its last finished run: ``{game_id: {measure: value}}``."""
+    return ensure_patient_dir(data_dir, patient_id) / "minigame_results.yaml"
+
+
 def load_mapping(path: Path) -> dict[str, Any]:
     """The stored mapping; ``{}`` when the file does not exist yet."""
     path = Path(path)

@@ -11,7 +11,7 @@ from datetime import datetime, timezone
 
 from assets import shapes
 from game.avatar import Avatar
-from game.minigame_api import MiniGameResult, MiniGameServices, MovementLog, RewardCollector
+from game.minigame_api import KeyReader, MiniGameResult, MiniGameServices, MovementLog, RewardCollector
 from game.parameters import resolve
 from scenes.base import Scene
 
@@ -45,7 +45,8 @@ class MiniGameScene(Scene):
         self.services = MiniGameServices(
             bus=app.bus_reader, hud=self.hud, audio=app.audio, avatar=self.avatar, rewards=collector,
             log=movements, params=params, world=self.world, camera=app.camera, shapes=shapes,
-            notify=app.notices.post)
+            notify=app.notices.post, keys=KeyReader(app.controls),
+            previous=dict(app.results.get(game, {})))
         app.session.event("minigame_start", game=game, params=params)
         app.audio.ambience(None)
         try:
@@ -125,6 +126,10 @@ class MiniGameScene(Scene):
                                 effort_fraction=result.effort_fraction,
                                 when=datetime.now(timezone.utc).isoformat(timespec="seconds"))
         app.save_inventory()
+        self.previous_measures = dict(app.results.get(self.game_id, {}))
+        if result.measures and not result.aborted:
+            app.results[self.game_id] = dict(result.measures)
+            app.save_results()
         if award.bonus_points:
             app.audio.play("bonus")
         if award.new_tablets:
@@ -132,4 +137,4 @@ class MiniGameScene(Scene):
         app.session.event("minigame_end", game=self.game_id, success=result.success, aborted=result.aborted,
                           active_s=round(self.active_s, 2), sensor_lost_s=round(self.lost_s, 2),
                           measures=result.measures, award=award.as_dict())
-        app.flow.go("Results", game=self.game_id, result=result, award=award)
+        app.flow.go("Results", game=self.game_id, result=result, award=award, previous=self.previous_measures)

@@ -6,11 +6,20 @@ from game.hud import GREEN, GREY, WHITE, YELLOW
 from scenes.base import Scene
 
 
+def measure_label(key: str) -> str:
+    """'mean_speed_kmh' -> 'mean speed (km/h)': the unit in a name becomes the unit on screen."""
+    units = {"kmh": "km/h", "m": "m", "s": "s", "deg": "deg", "dps": "deg/s", "uv": "uV", "pct": "%"}
+    words = key.split("_")
+    if len(words) > 1 and words[-1] in units:
+        return " ".join(words[:-1]) + f" ({units[words[-1]]})"
+    return " ".join(words)
+
+
 class ResultsScene(Scene):
     name = "results"
     background = (0.1, 0.16, 0.28, 1)
 
-    def setup(self, game: str, result, award, **_):
+    def setup(self, game: str, result, award, previous=None, **_):
         app, hud = self.app, self.hud
         self.game_id, self.result, self.award = game, result, award
         self.label = "results"
@@ -48,11 +57,29 @@ class ResultsScene(Scene):
         if award.bonus_points:
             hud.text(f"Set bonus +{award.bonus_points:g} points", (0, y), fg=GREEN)
             y -= 0.09
-        for number in award.new_tablets:
-            hud.text(f"Story tablet {number} unlocked: see the inventory", (0, y), fg=GREEN)
+        if award.new_tablets:
+            numbers = ", ".join(str(n) for n in award.new_tablets)
+            plural = "s" if len(award.new_tablets) > 1 else ""
+            hud.text(f"Story tablet{plural} {numbers} unlocked: see the inventory", (0, y), fg=GREEN)
             y -= 0.09
+        self._measures_table(result.measures, previous or {}, y - 0.02)
         self.menu = hud.menu([("retry", "Play again"), ("island", "Back to the island"), ("ship", "Sail to the ship")],
-                             pos=(0, -0.5), width=1.2, scale=0.075)
+                             pos=(0, -0.56), width=1.1, scale=0.066)
+
+    def _measures_table(self, measures: dict, previous: dict, top: float) -> None:
+        """This time against last time, for the numbers the game reports (knowledge of results)."""
+        rows = [(k, v) for k, v in measures.items() if isinstance(v, (int, float))][:3]
+        if not rows:
+            return
+        hud = self.hud
+        hud.text("this time", (0.55, top), fg=GREY, scale=0.066)
+        hud.text("last time", (0.95, top), fg=GREY, scale=0.066)
+        for i, (key, value) in enumerate(rows):
+            y = top - 0.07 * (i + 1)
+            hud.text(measure_label(key), (-1.15, y), align="left", scale=0.066)
+            hud.text(f"{value:g}", (0.55, y), scale=0.066, fg=YELLOW)
+            last = previous.get(key)
+            hud.text("-" if last is None else f"{last:g}", (0.95, y), scale=0.066)
 
     def update(self, dt_s):
         super().update(dt_s)

@@ -262,3 +262,39 @@ def test_a_6dof_device_steers_the_island_walk(app):
     assert float(((scene.player_xy - start) ** 2).sum()) ** 0.5 > 3.0
     press(app, "back")
     assert app.flow.state == "Ship"
+
+
+def test_temple_voice_changes_lane_and_slow_walking_runs_out_of_time(app):
+    app.settings["temple_of_magupta"] = {"time_limit_s": 60, "length_m": 2000}
+    start_game(app, "temple_of_magupta")
+    game = app.scene.game
+    lane = game.run.lanes.index
+    app.controls.inject("say_left")              # the simulated patient says "left"
+    step(app, 3)
+    assert game.run.lanes.index == lane - 1
+    press(app, "left")                           # the arrow key is the fallback
+    assert game.run.lanes.index == lane - 2
+    press(app, "left")                           # the outer lane: refused, no crash
+    assert game.run.lanes.index == 0
+    step(app, 60 * 30 + 60)                      # the simulated patient ambles at 3 km/h: red zone
+    assert app.flow.state == "Results"
+    assert not app.scene.result.success and not app.scene.result.aborted
+    assert app.scene.result.measures["mean_speed_kmh"] < 3.2
+    del app.settings["temple_of_magupta"]
+    to_ship(app)
+
+
+def test_temple_brisk_walking_reaches_the_room(app):
+    app.settings["temple_of_magupta"] = {"length_m": 60, "obstacles_per_100m": 0.0}
+    start_game(app, "temple_of_magupta")
+    app.controls.hold("speed_up")                # the treadmill goes faster: green zone
+    for _ in range(60 * 30):
+        step(app)
+        if app.flow.state == "Results":
+            break
+    app.controls.hold("speed_up", False)
+    assert app.flow.state == "Results" and app.scene.result.success
+    assert app.scene.award.artifacts.get("mask") == 1
+    assert app.results["temple_of_magupta"]["distance_m"] == 60
+    del app.settings["temple_of_magupta"]
+    to_ship(app)
