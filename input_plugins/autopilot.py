@@ -14,7 +14,7 @@ from __future__ import annotations
 
 from input_plugins.simulated_patient import SimulatedPatient
 
-REACH_PERIOD_S = 4.0       # one reach, then rest, per period; the arm alternates each period
+REACH_PERIOD_S = 5.0       # one reach, then rest (long enough to relax), per period; the arm alternates
 REACH_UP_S = 1.8           # time spent raising and holding the arm up within a period
 HEAD_PERIOD_S = 3.0        # one head movement axis per period
 HEAD_AMPLITUDE_DEG = {"flexion": 45.0, "rotation": 60.0, "lateral": 35.0}

@@ -1,0 +1,212 @@
+"""Face of Cronos: the rock face, the holds, the muscle bars. Built only on the mini-game API."""
+from __future__ import annotations
+
+from game.minigame_api import MiniGame, Parameter
+
+from .rules import Climb, ReachTracker
+
+ARTIFACT_BY_ARM = {"left": "shell", "right": "coin"}    # the arm chosen decides what is found
+WALL_WIDTH_M = 14.0
+REST_WRIST_M = 0.80            # wrist height with the arm hanging (the simulated and typical adult)
+CLIMB_GLIDE_S = 0.8            # the climber moves up smoothly after a reach
+GREEN, AMBER, RED = (0.2, 0.8, 0.3, 1), (0.95, 0.75, 0.1, 1), (0.9, 0.25, 0.2, 1)
+
+
+class FaceOfCronos(MiniGame):
+    name = "Face of Cronos"
+    description = ("Climb the giant's face. Say \"left\" or \"right\" to choose an arm, reach overhead to the "
+                   "next hold, then let your shoulders relax before the next reach.")
+    rationale = ("Overhead reaching for shoulder mobility with live feedback of both upper trapezius muscles; "
+                 "quick, deep relaxation between reaches is rewarded, because chronic neck pain goes with "
+                 "too little rest in the trapezius.")
+    signals = ("reach.left.height_m", "reach.right.height_m", "emg.trapezius_left.rms_uv",
+               "emg.trapezius_right.rms_uv")
+    site = "cliff"
+    parameters = {
+        "reaches": Parameter(int, 10, "Number of reaches", unit="reaches", range=(3, 40)),
+        "face_height_m": Parameter(float, 6.0, "Height of the rock face", unit="m", range=(2.0, 30.0), step=0.5),
+        "goal_height_m": Parameter(float, 1.9, "Goal reach height (wrist)", unit="m", range=(1.2, 2.6), step=0.05,
+                                   default_from="goal.reach_height_m"),
+        "target_height_m": Parameter(float, 1.85, "Height that reaches a hold", unit="m", range=(1.1, 2.6),
+                                     step=0.05, default_from="baseline.reach_height_m"),
+        "relax_threshold_uv": Parameter(float, 15.0, "Relaxed below", unit="uV", range=(2.0, 80.0), step=1.0,
+                                        default_from="baseline.emg_relax_threshold_uv"),
+        "quick_relax_s": Parameter(float, 3.0, "Quick relaxation within", unit="s", range=(0.5, 10.0), step=0.5),
+    }
+
+    def start(self, services):
+        super().start(services)
+        p = services.params
+        self.climb = Climb(p["face_height_m"], p["reaches"], p["goal_height_m"], REST_WRIST_M)
+        self.trackers = {arm: ReachTracker(arm, REST_WRIST_M) for arm in ("left", "right")}
+        self.arm = None
+        self.records = []
+        self.pending = {}
+        self.shown_m = 0.0
+        self.t_s = 0.0
+        self.last_command_s = getattr(services.bus.get("speech.command"), "time_s", -1.0)
+        self._build_world()
+        self._build_hud()
+        services.audio.play("start")
+
+    def _build_world(self):
+        s, world, p = self.services.shapes, self.services.world, self.services.params
+        height = p["face_height_m"]
+        wall = s.box(WALL_WIDTH_M, 3.0, height + 5.0, (0.5, 0.47, 0.44))
+        wall.reparentTo(world)
+        wall.setPos(0, 2.5, -1.0)
+        ground = s.disc(60, (0.85, 0.78, 0.55))
+        ground.reparentTo(world)
+        ground.setZ(-0.9)
+        for side in (-1, 1):   # the giant's eyes and brow at the top: the goal
+            eye = s.box(1.6, 0.3, 0.8, (0.05, 0.04, 0.04))
+            eye.reparentTo(world)
+            eye.setPos(side * 2.4, 0.95, height + 1.6)
+            brow = s.box(2.6, 0.6, 0.5, (0.4, 0.37, 0.34))
+            brow.reparentTo(world)
+            brow.setPos(side * 2.4, 0.9, height + 2.5)
+        self.holds = []
+        for i in range(p["reaches"]):
+            z = (i + 1) * self.climb.step_m + 1.9
+            hold = s.box(0.5, 0.35, 0.25, (0.75, 0.6, 0.38))
+            hold.reparentTo(world)
+            hold.setPos(-0.35 if i % 2 == 0 else 0.35, 0.85, z)
+            self.holds.append(hold)
+        top = s.box(3.0, 1.2, 0.3, (1.0, 0.8, 0.2))
+        top.reparentTo(world)
+        top.setPos(0, 0.6, height + 0.1)
+        top.setLightOff()
+
+    def _build_hud(self):
+        hud = self.services.hud
+        hud.title(self.name)
+        hud.panel(-1.75, -1.2, -0.98, 0.6)
+        hud.text("Shoulders", (-1.475, 0.5), scale=0.066)
+        self.emg_bars = {arm: hud.bar((x, -0.75), (0.12, 1.1)) for arm, x in (("left", -1.66), ("right", -1.41))}
+        hud.text("L", (-1.6, -0.86), scale=0.066)
+        hud.text("R", (-1.35, -0.86), scale=0.066)
+        self.emg_scale_uv = 120.0
+        for bar in self.emg_bars.values():
+            bar.set_marker(self.services.params["relax_threshold_uv"] / self.emg_scale_uv)
+        hud.panel(1.3, 1.75, -0.98, 0.6)
+        hud.text("Hand", (1.525, 0.5), scale=0.066)
+        self.hand_bar = hud.bar((1.465, -0.75), (0.12, 1.1))
+        self.hand_scale_m = 2.6
+        self.hand_bar.set_marker(self.services.params["target_height_m"] / self.hand_scale_m)
+        self.status = hud.text("", (0, 0.6), scale=0.085)
+        self.prompt = hud.text("Say \"left\" or \"right\" to choose an arm", (0, -0.8), scale=0.085,
+                               fg=(1, 0.9, 0.3, 1))
+
+    # --- frame -----------------------------------------------------------------------------------
+    def update(self, dt_s):
+        services, bus, p = self.services, self.services.bus, self.services.params
+        self.t_s += dt_s
+        self._choose_arm()
+        for arm, tracker in self.trackers.items():
+            height = bus.value(f"reach.{arm}.height_m")
+            if height is None:
+                continue
+            emg = bus.value(f"emg.trapezius_{arm}.rms_uv")
+            ended, relaxed = tracker.update(self.t_s, height, bus.value(f"hand.{arm}.pos_m"), emg,
+                                            p["relax_threshold_uv"])
+            if tracker.current is not None and arm in self.pending:      # reached again before relaxing
+                self._log(self.pending.pop(arm))
+            if ended is not None:
+                self._on_reach(ended)
+            if relaxed is not None:
+                self._on_relaxed(relaxed)
+        self._paint(dt_s)
+        if self.climb.over and not self.trackers["left"].current and not self.trackers["right"].current:
+            self._finish()
+
+    def _choose_arm(self):
+        services = self.services
+        signal = services.bus.get("speech.command")
+        commands = []
+        if signal is not None and signal.time_s > self.last_command_s:
+            self.last_command_s = signal.time_s
+            commands.append(signal.value)
+        commands += [k for k in ("left", "right") if services.keys is not None and services.keys.pressed(k)]
+        for command in commands:
+            if command in ("left", "right") and command != self.arm:
+                self.arm = command
+                services.audio.play("select")
+
+    def _on_reach(self, reach):
+        services, p = self.services, self.services.params
+        if reach.arm != self.arm:
+            self.status.setText("That was the other arm: say its side first")
+            return
+        climbed, reached = self.climb.add(reach.peak_m, p["target_height_m"])
+        if reached:
+            services.rewards.collect(ARTIFACT_BY_ARM[reach.arm], reason=f"{reach.arm} reach to a hold")
+        services.audio.play("collect" if reached else "move")
+        self.status.setText(f"{'A hold!' if reached else 'Not quite the hold'}  +{climbed:.2f} m")
+        self.pending[reach.arm] = reach
+        self.records.append(reach)
+
+    def _on_relaxed(self, reach):
+        services, p = self.services, self.services.params
+        if reach in self.records and reach.relax_s is not None and reach.relax_s <= p["quick_relax_s"]:
+            services.rewards.collect("shell", reason="quick relaxation")
+            self.status.setText(f"Relaxed in {reach.relax_s:.1f} s: a shell for you")
+        if reach.arm in self.pending and self.pending[reach.arm] is reach:
+            self._log(self.pending.pop(reach.arm))
+
+    def _log(self, reach):
+        self.services.log.record("reach", arm=reach.arm, movement_time_s=round(reach.movement_time_s, 3),
+                                 peak_velocity_m_s=round(reach.peak_speed_m_s, 3), max_height_m=round(reach.peak_m, 3),
+                                 relaxation_s=reach.relax_s, wrist_path_m=reach.path)
+
+    def _paint(self, dt_s):
+        services, bus, climb = self.services, self.services.bus, self.climb
+        for arm, bar in self.emg_bars.items():
+            emg = bus.value(f"emg.trapezius_{arm}.rms_uv", 0.0)
+            relaxed = emg < services.params["relax_threshold_uv"]
+            bar.set(emg / self.emg_scale_uv, GREEN if relaxed else (AMBER if emg < 3 * services.params[
+                "relax_threshold_uv"] else RED))
+        arm = self.arm or "left"
+        height = bus.value(f"reach.{arm}.height_m", REST_WRIST_M)
+        self.hand_bar.set(height / self.hand_scale_m, GREEN if height >= services.params["target_height_m"] else AMBER)
+        self.shown_m += (climb.climbed_m - self.shown_m) * min(1.0, dt_s / CLIMB_GLIDE_S * 3)
+        services.avatar.root.setPos(0, 0.45, self.shown_m)
+        services.avatar.apply_pose(bus.value("pose"))
+        services.camera.setPos(0, -9.0, self.shown_m + 1.0)
+        services.camera.lookAt(0, 1.0, self.shown_m + 2.6)     # up the face: the holds still to come
+        next_hold = min(len(self.holds) - 1, climb.reaches_used)
+        for i, hold in enumerate(self.holds):
+            hold.setColorScale((1.6, 1.4, 0.4, 1) if i == next_hold else (1, 1, 1, 1))
+        left = climb.reaches_allowed - climb.reaches_used
+        if self.arm is None:
+            self.prompt.setText("Say \"left\" or \"right\" to choose an arm")
+        else:
+            tense = bus.value(f"emg.trapezius_{self.arm}.rms_uv", 0.0) >= services.params["relax_threshold_uv"]
+            hint = "Let your shoulders drop and relax" if tense and not self.trackers[self.arm].current \
+                else f"Reach up with your {self.arm} arm"
+            self.prompt.setText(f"{hint}   |   {climb.remaining_m:.1f} m to the top, {left} reaches left")
+
+    def _finish(self):
+        climb, services = self.climb, self.services
+        for arm in list(self.pending):
+            self._log(self.pending.pop(arm))
+        if climb.at_top:
+            services.rewards.collect("jade", reason="top of the face")
+            services.rewards.collect("mask", reason="top of the face")
+            self.finish(True, [f"You reached the top with {climb.reaches_used} reaches.",
+                               f"{climb.holds} holds reached; mean reach {self._mean('peak_m'):.2f} m."])
+        else:
+            self.finish(False, [f"{climb.remaining_m:.1f} m short of the top after {climb.reaches_used} reaches.",
+                                "You keep every artifact from the climb."])
+
+    def _mean(self, attribute):
+        values = [getattr(r, attribute) for r in self.records if getattr(r, attribute) is not None]
+        return sum(values) / len(values) if values else 0.0
+
+    def effort_fraction(self):
+        return self.climb.reaches_used / self.climb.reaches_allowed
+
+    def measures(self):
+        relax = [r.relax_s for r in self.records if r.relax_s is not None]
+        return {"mean_reach_m": round(self._mean("peak_m"), 3), "holds": self.climb.holds,
+                "mean_relax_s": round(sum(relax) / len(relax), 2) if relax else None,
+                "climbed_m": round(self.climb.climbed_m, 2), "reaches": self.climb.reaches_used}
