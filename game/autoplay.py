@@ -106,6 +106,10 @@ class Director:
                 self.todo.pop(0)
 
     def _on_minigame(self, scene) -> None:
+        hint = getattr(scene.game, "autopilot_hint", None)
+        node = self.app.patient
+        if callable(hint) and node is not None and getattr(node, "autopilot", None) is not None:
+            node.autopilot.head_request = hint()      # the scripted patient watches the screen
         if self.frames == self.dwell:
             self.shot("start")
         elif abs(self.time_s - MINIGAME_MID_S) < 1e-6 or (self.step == 0 and self.time_s > MINIGAME_MID_S):

@@ -26,6 +26,10 @@ class Autopilot:
         self.patient = patient
         self.time_s = 0.0
         self._last_period = -1
+        #: a head movement asked for by whoever watches the screen (autoplay): used for the next period
+        self.head_request: str | None = None
+        self._head_period = -1
+        self._head_axis = "flexion"
 
     def update(self, dt_s: float) -> None:
         self.time_s += dt_s
@@ -37,7 +41,11 @@ class Autopilot:
         up = (self.time_s % REACH_PERIOD_S) < REACH_UP_S
         elevation = {side: 170.0 if up else 0.0, ("right" if side == "left" else "left"): 0.0}
         axes = list(HEAD_AMPLITUDE_DEG)
-        axis = axes[int(self.time_s // HEAD_PERIOD_S) % len(axes)]
+        head_period = int(self.time_s // HEAD_PERIOD_S)
+        if head_period != self._head_period:      # choose the axis once per movement, never mid-way
+            self._head_period = head_period
+            self._head_axis = self.head_request or axes[head_period % len(axes)]
+        axis = self._head_axis
         head_phase = (self.time_s % HEAD_PERIOD_S) / HEAD_PERIOD_S
         head = {a: 0.0 for a in axes}
         if head_phase < 0.6:

@@ -8,7 +8,8 @@ from panda3d.core import PNMImage
 
 from tests.conftest import run_game
 
-SCENES = ["ship", "island", "minigame_lantern_lift", "minigame_temple_of_magupta", "results", "inventory", "configure"]
+SCENES = ["ship", "island", "minigame_lantern_lift", "minigame_temple_of_magupta", "minigame_face_of_cronos",
+          "minigame_three_wind_gods", "results", "inventory", "configure"]
 
 
 def load_png(path: Path) -> np.ndarray:

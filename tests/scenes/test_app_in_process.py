@@ -298,3 +298,59 @@ def test_temple_brisk_walking_reaches_the_room(app):
     assert app.results["temple_of_magupta"]["distance_m"] == 60
     del app.settings["temple_of_magupta"]
     to_ship(app)
+
+
+def test_cronos_low_reaches_do_not_reach_the_top_but_keep_their_artifacts(app):
+    app.settings["face_of_cronos"] = {"reaches": 3}
+    start_game(app, "face_of_cronos")
+    game = app.scene.game
+    app.controls.inject("say_left")
+    step(app, 3)
+    assert game.arm == "left"
+    for _ in range(3):                          # three half-hearted reaches: about 1.25 m
+        app.controls.hold("reach_left")
+        step(app, 18)
+        app.controls.hold("reach_left", False)
+        step(app, 90)
+    step(app, 60)
+    assert app.flow.state == "Results"
+    result = app.scene.result
+    assert not result.success and not result.aborted
+    assert result.measures["holds"] == 0 and result.measures["climbed_m"] < 6.0
+    reaches = [e for e in _events(app) if e.get("movement") == "reach" and e.get("game") == "face_of_cronos"]
+    assert len(reaches) >= 3 and all(r["arm"] == "left" and r["max_height_m"] < 1.5 for r in reaches[-3:])
+    assert all(len(r["wrist_path_m"]) > 5 for r in reaches[-3:])
+    del app.settings["face_of_cronos"]
+    to_ship(app)
+
+
+def test_wind_gods_wrong_movements_pass_the_melody_over_and_the_game_is_not_won(app):
+    app.settings["three_wind_gods"] = {"levels": 1, "start_length": 1}
+    start_game(app, "three_wind_gods")
+    game = app.scene.game
+    keys = {"flexion": "head_flex", "rotation": "head_rot_left", "lateral": "head_lat_left"}
+    for _ in range(3000):
+        if app.flow.state != "MiniGame":
+            break
+        step(app, 1)
+        if game.finished or game.phase != "play":
+            continue
+        wrong = next(a for a in keys if a != game.level.expected)
+        app.controls.hold(keys[wrong])
+        step(app, 36)                           # 1.2 s at 60 deg/s: past every range
+        app.controls.hold(keys[wrong], False)
+        step(app, 60)
+    step(app, 60)
+    assert app.flow.state == "Results"
+    assert not app.scene.result.success
+    assert app.scene.result.measures["wrong_pipes"] >= 9
+    movements = [e for e in _events(app) if e.get("movement") == "head_movement"]
+    assert movements and all({"axis", "range_deg", "peak_velocity_dps", "log_dimensionless_jerk"} <= set(m)
+                             for m in movements)
+    del app.settings["three_wind_gods"]
+    to_ship(app)
+
+
+def _events(app):
+    import json
+    return [json.loads(line) for line in (app.session.folder / "events.jsonl").read_text().splitlines()]

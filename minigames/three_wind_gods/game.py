@@ -1,0 +1,252 @@
+"""Three Wind Gods: the pipes on the beach, the three gods, the melody. Built only on the mini-game API."""
+from __future__ import annotations
+
+import math
+
+from direct.gui.DirectGui import DirectFrame
+
+from game.minigame_api import MiniGame, Parameter
+
+from .rules import AXES, PIPES, Level, MovementDetector, melody
+
+NOTE_S = 1.6                 # one demonstrated note: the god moves, the pipe glows and sounds
+PAUSE_AFTER_DEMO_S = 0.8
+GOD_COLOURS = {"flexion": (0.95, 0.45, 0.2), "rotation": (0.25, 0.6, 1.0), "lateral": (0.6, 0.9, 0.3)}
+GOD_WORDS = {"flexion": "Nod", "rotation": "Turn", "lateral": "Tilt"}
+PIPE_X = {"flexion": -3.0, "rotation": 0.0, "lateral": 3.0}
+PIPE_HEIGHTS = {"flexion": 2.6, "rotation": 3.4, "lateral": 4.2}
+
+
+class ThreeWindGods(MiniGame):
+    name = "Three Wind Gods"
+    description = ("Listen to the melody of the wind pipes, then play it back with your head: nod, turn or "
+                   "tilt like the god of each pipe, all the way through the range.")
+    rationale = ("Cervical range of motion in flexion-extension, axial rotation and lateral flexion, with a "
+                 "memory task that turns repetition into play; smooth movements earn a bonus.")
+    signals = ("head.flexion_deg", "head.rotation_deg", "head.lateral_deg")
+    site = "beach"
+    parameters = {
+        "levels": Parameter(int, 3, "Levels", range=(1, 10)),
+        "start_length": Parameter(int, 2, "Notes in the first melody", range=(1, 6)),
+        "flexion_range_deg": Parameter(float, 35.0, "Nod range", unit="deg", range=(10.0, 90.0), step=5.0,
+                                       default_from="goal.cervical_flexion_deg"),
+        "rotation_range_deg": Parameter(float, 50.0, "Turn range", unit="deg", range=(10.0, 90.0), step=5.0,
+                                        default_from="goal.cervical_rotation_deg"),
+        "lateral_range_deg": Parameter(float, 25.0, "Tilt range", unit="deg", range=(10.0, 60.0), step=5.0,
+                                       default_from="goal.cervical_lateral_deg"),
+        "smooth_threshold": Parameter(float, -9.0, "Smoothness for a bonus (log jerk)", range=(-20.0, 0.0),
+                                      step=0.5),
+        "show_hints": Parameter(bool, True, "Show which god comes next"),
+        "seed": Parameter(int, 1, "Melodies", range=(1, 999)),
+    }
+
+    def start(self, services):
+        super().start(services)
+        p = services.params
+        self.ranges = {a: p[f"{a}_range_deg"] for a in AXES}
+        self.detector = MovementDetector(self.ranges)
+        self.level_number = 0
+        self.t_s = 0.0
+        self.notes_played = self.smooth = self.mistakes = self.passed_over = 0
+        self.best_deg = {a: 0.0 for a in AXES}
+        self._build_world()
+        self._build_hud()
+        self._next_level()
+
+    def _build_world(self):
+        s, world = self.services.shapes, self.services.world
+        s.disc(80, (0.93, 0.86, 0.62)).reparentTo(world)
+        sea = s.disc(600, (0.1, 0.45, 0.7))
+        sea.reparentTo(world)
+        sea.setPos(0, 260, -0.3)
+        base = s.box(10, 3, 1.0, (0.72, 0.66, 0.55))
+        base.reparentTo(world)
+        base.setY(8)
+        self.pipes, self.gods = {}, {}
+        for axis in AXES:
+            x, height = PIPE_X[axis], PIPE_HEIGHTS[axis]
+            pipe = s.cylinder(0.7, height, GOD_COLOURS[axis], segments=12)
+            pipe.reparentTo(world)
+            pipe.setPos(x, 8, 1.0)
+            mouth = s.cylinder(0.45, 0.15, (0.05, 0.05, 0.05), segments=12)
+            mouth.reparentTo(pipe)
+            mouth.setZ(height)
+            self.pipes[axis] = pipe
+            god = world.attachNewNode(f"god-{axis}")    # a robed figure on the pipe, head on its own joint
+            god.setPos(x, 7.4, 1.0 + height)
+            robe = tuple(0.55 + 0.45 * c for c in GOD_COLOURS[axis])     # lighter than its pipe: easy to see
+            body = s.cylinder(0.45, 1.3, robe, segments=10, radius_top=0.25)
+            body.reparentTo(god)
+            neck = god.attachNewNode("neck")
+            neck.setZ(1.3)
+            head = s.sphere(0.42, (0.95, 0.85, 0.7), rings=6, segments=10)
+            head.reparentTo(neck)
+            head.setZ(0.42)
+            nose = s.box(0.12, 0.2, 0.12, (0.8, 0.6, 0.45), centred_z=True)
+            nose.reparentTo(head)
+            nose.setY(-0.42)                             # the gods face the player
+            for side in (-1, 1):
+                eye = s.box(0.09, 0.05, 0.09, (0.05, 0.05, 0.1), centred_z=True)
+                eye.reparentTo(head)
+                eye.setPos(side * 0.15, -0.39, 0.12)
+            self.gods[axis] = neck
+        self.services.avatar.root.setPos(4.2, 2.0, 0)    # beside the view, so it hides no god
+        self.services.avatar.root.setH(25)
+        self.services.camera.setPos(0, -6.5, 2.6)
+        self.services.camera.lookAt(0, 8, 3.2)
+
+    def _build_hud(self):
+        hud = self.services.hud
+        hud.title(self.name)
+        self.level_text = hud.text("", (-1.35, 0.62), scale=0.08)
+        self.phase_text = hud.text("", (0.35, 0.62), scale=0.085, fg=(1, 0.9, 0.3, 1))
+        for axis in AXES:   # big word under each pipe: which movement each god wants
+            hud.text(GOD_WORDS[axis], (PIPE_X[axis] * 0.33, -0.35), scale=0.1, fg=(*GOD_COLOURS[axis], 1))
+        hud.panel(-1.2, 1.2, -0.98, -0.5)
+        self.dots_root = hud.root.attachNewNode("dots")
+        self.scale_label = hud.text("", (-1.1, -0.9), align="left", scale=0.066)
+        self.scale_bar = hud.bar((-0.2, -0.92), (1.3, 0.07), vertical=False)
+        self.scale_bar.set_marker(0.999)
+
+    def _next_level(self):
+        p = self.services.params
+        self.level_number += 1
+        self.level = Level(self.level_number, melody(self.level_number, p["start_length"], p["seed"]))
+        self._demonstrate()
+
+    def _demonstrate(self):
+        self.phase, self.phase_s, self.demo_note = "listen", 0.0, -1
+        self.phase_text.setText("Listen and watch the gods")
+        self._draw_dots()
+
+    def _draw_dots(self):
+        self.dots_root.getChildren().detach()
+        notes = self.level.notes
+        width = 0.16
+        for i, axis in enumerate(notes):
+            played = i < self.level.position
+            hint = self.services.params["show_hints"] or played
+            colour = (*GOD_COLOURS[axis], 1) if hint else (0.6, 0.6, 0.6, 1)
+            size = 0.055 if i == self.level.position and self.phase == "play" else 0.04
+            dot = DirectFrame(parent=self.dots_root, frameColor=colour if played or self.phase == "listen" or hint
+                              else (0.4, 0.4, 0.4, 1), frameSize=(-size, size, -size, size),
+                              pos=((i - (len(notes) - 1) / 2) * width, 0, -0.62))
+            if not played and self.phase == "play":
+                dot.setColorScale(0.55, 0.55, 0.55, 1) if i != self.level.position else None
+
+    # --- frame -----------------------------------------------------------------------------------
+    def update(self, dt_s):
+        self.t_s += dt_s
+        self.phase_s += dt_s
+        if self.phase == "listen":
+            self._update_demo()
+        else:
+            self._update_play()
+        self._paint()
+
+    def _update_demo(self):
+        note = int(self.phase_s // NOTE_S)
+        for axis, neck in self.gods.items():
+            neck.setHpr(0, 0, 0)
+        if note < len(self.level.notes):
+            axis = self.level.notes[note]
+            if note != self.demo_note:
+                self.demo_note = note
+                self.services.audio.play_at(PIPES[axis], self.pipes[axis])
+            swing = 35 * math.sin(math.pi * (self.phase_s % NOTE_S) / (NOTE_S * 0.8)) if \
+                (self.phase_s % NOTE_S) < NOTE_S * 0.8 else 0.0
+            hpr = {"flexion": (0, -swing, 0), "rotation": (swing, 0, 0), "lateral": (0, 0, swing)}[axis]
+            self.gods[axis].setHpr(*hpr)
+            for other, pipe in self.pipes.items():
+                pipe.setColorScale((1.6, 1.6, 1.6, 1) if other == axis else (0.75, 0.75, 0.75, 1))
+        elif self.phase_s >= len(self.level.notes) * NOTE_S + PAUSE_AFTER_DEMO_S:
+            self.phase, self.phase_s = "play", 0.0
+            self.phase_text.setText("Your turn")
+            for pipe in self.pipes.values():
+                pipe.setColorScale(1, 1, 1, 1)
+            self._draw_dots()
+
+    def _update_play(self):
+        bus, services = self.services.bus, self.services
+        angles = {a: float(bus.value(f"head.{a}_deg", 0.0)) for a in AXES}
+        reached, ended = self.detector.update(self.t_s, angles)
+        if reached is not None:
+            services.audio.play_at(PIPES[reached.axis], self.pipes[reached.axis])
+            self.pipes[reached.axis].setColorScale(1.6, 1.6, 1.6, 1)
+            outcome = self.level.play(reached.axis)
+            self._on_outcome(outcome, reached.axis)
+        if ended is not None:
+            self.pipes[ended.axis].setColorScale(1, 1, 1, 1)
+            self._on_movement_end(ended)
+
+    def _on_outcome(self, outcome, axis):
+        services = self.services
+        if outcome == "correct":
+            self.notes_played += 1
+            services.rewards.collect("shell", reason=f"{axis} note")
+            self.phase_text.setText(f"{GOD_WORDS[axis]}: well played")
+        elif outcome == "mistake":
+            self.mistakes += 1
+            services.audio.play("refuse")
+            self.phase_text.setText(f"That was the {GOD_WORDS[axis].lower()} god: try the next note again")
+        else:
+            self.mistakes += 1
+            if outcome == "passed over":
+                self.passed_over += 1
+        self._draw_dots()
+
+    def _on_movement_end(self, movement):
+        services, p = self.services, self.services.params
+        self.best_deg[movement.axis] = max(self.best_deg[movement.axis], movement.peak_deg)
+        smoothness = movement.smoothness()
+        smooth = movement.sounded and smoothness >= p["smooth_threshold"]
+        if smooth:
+            self.smooth += 1
+            services.rewards.collect("coin", reason="smooth movement")
+        services.log.record("head_movement", axis=movement.axis, level=self.level_number,
+                            range_deg=round(movement.peak_deg, 1), peak_velocity_dps=round(movement.peak_dps, 1),
+                            log_dimensionless_jerk=round(smoothness, 3) if math.isfinite(smoothness) else None,
+                            reached_range=movement.sounded)
+        if self.level.complete:
+            self._level_done()
+        elif self.level.position == 0 and self.level.replays and self.level.mistakes == 0 and movement.sounded:
+            self._demonstrate()          # too many mistakes: the gods play the melody again
+
+    def _level_done(self):
+        if self.level.replays < 3:
+            self.services.rewards.collect("jade", reason=f"melody of level {self.level_number}")
+            self.services.audio.play("bonus")
+        if self.level_number >= self.services.params["levels"]:
+            levels = self.services.params["levels"]
+            if self.passed_over == 0:
+                self.finish(True, [f"You played all {levels} melodies.",
+                                   f"{self.smooth} smooth movements, {self.mistakes} wrong pipes."])
+            else:
+                self.finish(False, [f"{levels - self.passed_over} of {levels} melodies played.",
+                                    "You keep every artifact you earned."])
+            return
+        self._next_level()
+
+    def _paint(self):
+        levels = self.services.params["levels"]
+        self.level_text.setText(f"Level {self.level_number} of {levels}")
+        current = self.detector.current
+        axis = current.axis if current is not None else (self.level.expected or AXES[0])
+        covered = (current.peak_deg if current is not None else 0.0) / self.ranges[axis]
+        self.scale_label.setText(f"{GOD_WORDS[axis]} {covered * self.ranges[axis]:.0f} / {self.ranges[axis]:.0f} deg")
+        self.scale_bar.set(covered, (0.2, 0.8, 0.3, 1) if covered >= 1 else (*GOD_COLOURS[axis], 1))
+        pose = self.services.bus.value("pose")
+        self.services.avatar.apply_pose(pose)
+
+    def autopilot_hint(self) -> str | None:
+        """For the scripted patient of --autoplay: the head movement the melody wants next."""
+        return self.level.expected if self.phase == "play" else None
+
+    def effort_fraction(self):
+        total = sum(len(melody(n, self.services.params["start_length"], self.services.params["seed"]))
+                    for n in range(1, self.level_number + 1))
+        return min(1.0, self.notes_played / max(1, total))
+
+    def measures(self):
+        return {"notes_played": self.notes_played, "smooth_movements": self.smooth, "wrong_pipes": self.mistakes,
+                **{f"best_{a}_deg": round(v, 1) for a, v in self.best_deg.items()}}
