@@ -34,6 +34,9 @@ class ThreeWindGods(MiniGame):
                                         default_from="goal.cervical_rotation_deg"),
         "lateral_range_deg": Parameter(float, 25.0, "Tilt range", unit="deg", range=(10.0, 60.0), step=5.0,
                                        default_from="goal.cervical_lateral_deg"),
+        "range_percent": Parameter(int, 95, "Share of the range required", unit="%", range=(50, 110), step=5,
+                                   description="The first study made the game easier by asking a few percent "
+                                               "less than the goal range (reference 7.4.2)."),
         "smooth_threshold": Parameter(float, -9.0, "Smoothness for a bonus (log jerk)", range=(-20.0, 0.0),
                                       step=0.5),
         "show_hints": Parameter(bool, True, "Show which god comes next"),
@@ -43,7 +46,7 @@ class ThreeWindGods(MiniGame):
     def start(self, services):
         super().start(services)
         p = services.params
-        self.ranges = {a: p[f"{a}_range_deg"] for a in AXES}
+        self.ranges = {a: p[f"{a}_range_deg"] * p["range_percent"] / 100.0 for a in AXES}
         self.detector = MovementDetector(self.ranges)
         self.level_number = 0
         self.t_s = 0.0
