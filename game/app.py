@@ -26,7 +26,7 @@ from input_plugins.rig import DEFAULT_RIG, load_rig
 from input_plugins.tcp import TcpClientSource, parse_address
 from profiles.datadir import DEMO_PATIENT_ID
 from profiles.session_log import SessionLog
-from profiles.store import inventory_path, load_mapping, results_path, save_mapping, settings_path
+from profiles.store import ProfileStore
 
 log = logging.getLogger(__name__)
 
@@ -116,13 +116,11 @@ class MaguptaApp:
 
         self.data_dir = Path(options.data_dir)
         self.rules = RewardRules.load()
-        self._inventory_path = inventory_path(self.data_dir, options.patient)
-        self.inventory = Inventory.from_dict(load_mapping(self._inventory_path) or {}, self._inventory_path)
-        self._settings_path = settings_path(self.data_dir, options.patient)
-        self.settings = load_mapping(self._settings_path)
-        self._results_path = results_path(self.data_dir, options.patient)
-        self.results = load_mapping(self._results_path)
-        self.patient_values: dict = {}      # baselines and goals: filled by the profiles issue
+        self.store = ProfileStore(self.data_dir)
+        self.profile = self.store.load_or_create(options.patient)
+        self.inventory = Inventory.from_dict(self.profile.inventory, str(self.store.path(options.patient)))
+        self.settings = self.profile.minigame_settings      # the therapist's values per mini-game
+        self.results = self.profile.last_results            # each mini-game's measures from last time
         self.session = SessionLog.open(self.data_dir, options.patient)
         self.audio = Audio(self.base, self.data_dir / "cache" / "sounds")
 
@@ -258,14 +256,17 @@ class MaguptaApp:
         self.session.event("screenshot", path=str(path))
         return path
 
-    def save_inventory(self) -> None:
-        save_mapping(self._inventory_path, self.inventory.to_dict())
+    @property
+    def patient_values(self) -> dict:
+        """Baselines and goals as mini-game defaults read them (``baseline.walking_speed_kmh`` ...)."""
+        return self.profile.values()
 
-    def save_results(self) -> None:
-        save_mapping(self._results_path, self.results)
+    def save_profile(self) -> None:
+        self.profile.inventory = self.inventory.to_dict()
+        self.store.save(self.profile)
 
-    def save_settings(self) -> None:
-        save_mapping(self._settings_path, self.settings)
+    # The scenes save after each change; all of it lives in the one profile file.
+    save_inventory = save_results = save_settings = save_profile
 
     def setBackgroundColor(self, *rgba) -> None:
         self.base.setBackgroundColor(*rgba)

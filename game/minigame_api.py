@@ -134,6 +134,9 @@ class MiniGame:
     parameters: dict[str, Parameter] = {}
     #: where on the island its symbol stands: "temple", "cliff", "beach", "lagoon" or "" for any free spot
     site: str = ""
+    #: which of its measures may raise which baseline of the patient's profile, e.g.
+    #: ``{"mean_speed_kmh": "walking_speed_kmh"}`` (only by more than the parameter's minimum difference)
+    baseline_measures: dict[str, str] = {}
 
     def __init__(self) -> None:
         self.finished = False

@@ -65,6 +65,7 @@ class ConfigureScene(Scene):
         if save:
             old = app.settings.get(self.editing, {})
             app.settings[self.editing] = dict(self.values)
+            app.profile.log(f"settings.{self.editing}", old, dict(self.values), "set on the configuration screen")
             app.save_settings()
             app.session.event("configuration", game=self.editing, old=old, new=self.values)
             app.notices.post(f"Saved the settings of {app.minigames[self.editing].cls.name}")

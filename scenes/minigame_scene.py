@@ -110,6 +110,16 @@ class MiniGameScene(Scene):
         if self.game.finished:
             app.audio.play("end")
 
+    def _update_baselines(self, measures: dict) -> None:
+        """A performance beyond the baseline (by more than its threshold) becomes the new baseline."""
+        app = self.app
+        for measure, parameter in self.entry.cls.baseline_measures.items():
+            value = measures.get(measure)
+            if isinstance(value, (int, float)) and app.profile.update_baseline(
+                    parameter, value, why=f"{self.entry.cls.name}: {measure} {value:g}"):
+                app.notices.post(f"New baseline: {parameter.replace('_', ' ')} {value:g}")
+                app.session.event("baseline_update", parameter=parameter, value=value, game=self.game_id)
+
     def end(self, aborted: bool, error: str | None = None) -> None:
         if self.ended:
             return
@@ -129,6 +139,7 @@ class MiniGameScene(Scene):
         self.previous_measures = dict(app.results.get(self.game_id, {}))
         if result.measures and not result.aborted:
             app.results[self.game_id] = dict(result.measures)
+            self._update_baselines(result.measures)
             app.save_results()
         if award.bonus_points:
             app.audio.play("bonus")

@@ -3,6 +3,7 @@ import json
 from pathlib import Path
 
 import numpy as np
+import yaml
 import pytest
 from panda3d.core import PNMImage
 
@@ -61,8 +62,10 @@ def test_screenshots_are_not_blank_and_differ_from_each_other(autoplay):
 def test_session_data_is_written(autoplay):
     _, _, data = autoplay
     patient = data / "patients" / "demo"
-    inventory = patient / "inventory.yaml"
-    assert inventory.exists() and "counts" in inventory.read_text()
+    profile = yaml.safe_load((patient / "profile.yaml").read_text())
+    assert profile["schema"] == 1 and profile["inventory"]["counts"]
+    assert profile["last_results"].keys() >= {"lantern_lift", "temple_of_magupta"}
+    assert any(h["what"].startswith("baseline.") for h in profile["history"])   # the autopilot beat a baseline
     sessions = list((patient / "sessions").iterdir())
     assert len(sessions) == 1
     summary = json.loads((sessions[0] / "summary.json").read_text())
@@ -88,11 +91,13 @@ def test_a_bad_patient_id_is_a_clear_error(tmp_path):
     assert result.returncode == 2 and "pseudonym" in result.stderr
 
 
-def test_a_corrupt_inventory_is_refused_and_kept(tmp_path):
+@pytest.mark.parametrize("content,problem", [("schema: 1\ncounts: [broken\n", ".previous"),
+                                             ("schema: 9\npatient: demo\n", "newer Magupta")])
+def test_a_corrupt_or_newer_profile_is_refused_and_kept(tmp_path, content, problem):
     patient = tmp_path / "patients" / "demo"
     patient.mkdir(parents=True)
-    (patient / "inventory.yaml").write_text("counts: [broken\n")
+    (patient / "profile.yaml").write_text(content)
     result = run_game("--headless", "--autoplay", "--data-dir", str(tmp_path), "--seconds", "20")
     assert result.returncode == 2
-    assert "inventory.yaml" in result.stderr and ".previous" in result.stderr
-    assert (patient / "inventory.yaml").read_text() == "counts: [broken\n"
+    assert "profile.yaml" in result.stderr and problem in result.stderr
+    assert (patient / "profile.yaml").read_text() == content

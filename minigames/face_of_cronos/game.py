@@ -22,6 +22,7 @@ class FaceOfCronos(MiniGame):
     signals = ("reach.left.height_m", "reach.right.height_m", "emg.trapezius_left.rms_uv",
                "emg.trapezius_right.rms_uv")
     site = "cliff"
+    baseline_measures = {"best_left_m": "reach_height_left_m", "best_right_m": "reach_height_right_m"}
     parameters = {
         "reaches": Parameter(int, 10, "Number of reaches", unit="reaches", range=(3, 40)),
         "face_height_m": Parameter(float, 6.0, "Height of the rock face", unit="m", range=(2.0, 30.0), step=0.5),
@@ -207,6 +208,8 @@ class FaceOfCronos(MiniGame):
 
     def measures(self):
         relax = [r.relax_s for r in self.records if r.relax_s is not None]
+        best = {arm: max([r.peak_m for r in self.records if r.arm == arm] or [0.0]) for arm in ("left", "right")}
         return {"mean_reach_m": round(self._mean("peak_m"), 3), "holds": self.climb.holds,
+                "best_left_m": round(best["left"], 3) or None, "best_right_m": round(best["right"], 3) or None,
                 "mean_relax_s": round(sum(relax) / len(relax), 2) if relax else None,
                 "climbed_m": round(self.climb.climbed_m, 2), "reaches": self.climb.reaches_used}

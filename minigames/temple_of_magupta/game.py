@@ -33,6 +33,7 @@ class TempleOfMagupta(MiniGame):
                  "enough to train. Lanes change by voice so the gait and the trapezius stay undisturbed.")
     signals = ("gait.speed_kmh",)
     site = "temple"
+    baseline_measures = {"mean_speed_kmh": "walking_speed_kmh"}
     parameters = {
         "baseline_kmh": Parameter(float, 3.5, "Baseline walking speed", unit="km/h", range=(0.5, 8.0), step=0.1,
                                   default_from="baseline.walking_speed_kmh",

@@ -25,6 +25,8 @@ class ThreeWindGods(MiniGame):
                  "memory task that turns repetition into play; smooth movements earn a bonus.")
     signals = ("head.flexion_deg", "head.rotation_deg", "head.lateral_deg")
     site = "beach"
+    baseline_measures = {"best_flexion_deg": "cervical_flexion_deg", "best_rotation_deg": "cervical_rotation_deg",
+                         "best_lateral_deg": "cervical_lateral_deg"}
     parameters = {
         "levels": Parameter(int, 3, "Levels", range=(1, 10)),
         "start_length": Parameter(int, 2, "Notes in the first melody", range=(1, 6)),

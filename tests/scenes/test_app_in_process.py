@@ -122,8 +122,8 @@ def test_walking_into_a_symbol_starts_the_game_and_esc_ends_it_keeping_artifacts
     assert app.flow.state == "Results"
     assert app.scene.result.aborted and not app.scene.result.success
     assert app.inventory.counts.get("shell", 0) >= before.get("shell", 0) + 1
-    saved = yaml.safe_load(app._inventory_path.read_text())
-    assert saved["counts"] == app.inventory.counts
+    saved = yaml.safe_load(app.store.path("demo").read_text())
+    assert saved["inventory"]["counts"] == app.inventory.counts
 
 
 def test_retry_from_results_restarts_the_same_game(app):
@@ -209,8 +209,9 @@ def test_configure_saves_the_therapists_setting(app):
     press(app, "right")
     press(app, "select")
     assert app.settings["lantern_lift"]["lanterns"] == 8
-    stored = yaml.safe_load(app._settings_path.read_text())
-    assert stored["lantern_lift"]["lanterns"] == 8
+    stored = yaml.safe_load(app.store.path("demo").read_text())
+    assert stored["minigame_settings"]["lantern_lift"]["lanterns"] == 8
+    assert any(h["what"] == "settings.lantern_lift" for h in stored["history"])
     press(app, "back")
     assert app.flow.state == "Ship"
     del app.settings["lantern_lift"]

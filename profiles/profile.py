@@ -1,0 +1,141 @@
+"""A patient's profile: pseudonymous ID and alias, baselines and goals, settings, inventory, history.
+
+Stored as ``patients/<id>/profile.yaml`` (schema-versioned, written atomically, the previous version
+kept as ``profile.yaml.previous``). A corrupt or newer-version file is refused and never overwritten.
+
+>>> profile = Profile.new("P-0042", alias="Sailor")
+>>> profile.set_baseline("walking_speed_kmh", 3.8, why="measured on the ship")
+True
+>>> profile.update_baseline("walking_speed_kmh", 3.9, why="Temple")     # within 0.2 km/h: not yet
+False
+>>> profile.values()["baseline.walking_speed_kmh"], profile.values()["goal.walking_speed_kmh"]
+(3.8, 4.18)
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from datetime import datetime, timezone
+from typing import Any
+
+from profiles.datadir import validate_patient_id
+from profiles.errors import ProfileError
+from profiles.parameters import PARAMETERS, goal_from_baseline
+
+SCHEMA = 1
+
+
+def _now() -> str:
+    return datetime.now(timezone.utc).isoformat(timespec="seconds")
+
+
+@dataclass
+class Profile:
+    patient: str
+    alias: str = ""
+    created: str = ""
+    skeleton: dict | None = None                   # the calibrated skeleton (the mocap issue fills it)
+    baselines: dict[str, float] = field(default_factory=dict)
+    goals: dict[str, float] = field(default_factory=dict)
+    goal_percent: dict[str, float] = field(default_factory=dict)     # per-parameter override of the default %
+    min_difference: dict[str, float] = field(default_factory=dict)   # per-parameter override of the threshold
+    minigame_settings: dict[str, dict] = field(default_factory=dict)
+    last_results: dict[str, dict] = field(default_factory=dict)
+    inventory: dict[str, Any] = field(default_factory=dict)
+    history: list[dict] = field(default_factory=list)
+
+    @classmethod
+    def new(cls, patient: str, alias: str = "") -> "Profile":
+        return cls(validate_patient_id(patient), alias or patient, _now())
+
+    # --- changes, each one logged -------------------------------------------------------------------
+    def log(self, what: str, old: Any, new: Any, why: str) -> None:
+        self.history.append({"when": _now(), "what": what, "old": old, "new": new, "why": why})
+
+    def set_baseline(self, name: str, value: float, why: str, set_goal: bool = True) -> bool:
+        if name not in PARAMETERS:
+            raise KeyError(f"unknown parameter {name!r}; known: {sorted(PARAMETERS)}")
+        old = self.baselines.get(name)
+        self.baselines[name] = round(float(value), 3)
+        self.log(f"baseline.{name}", old, self.baselines[name], why)
+        if set_goal and name not in self.goals:
+            self.set_goal(name, goal_from_baseline(name, value, self.goal_percent.get(name)), "computed from the baseline")
+        return True
+
+    def set_goal(self, name: str, value: float, why: str) -> None:
+        if name not in PARAMETERS:
+            raise KeyError(f"unknown parameter {name!r}; known: {sorted(PARAMETERS)}")
+        old = self.goals.get(name)
+        self.goals[name] = round(float(value), 3)
+        self.log(f"goal.{name}", old, self.goals[name], why)
+
+    def threshold(self, name: str) -> float:
+        return self.min_difference.get(name, PARAMETERS[name].min_difference)
+
+    def update_baseline(self, name: str, measured: float, why: str) -> bool:
+        """Raise the baseline to ``measured`` if it beats it by more than the threshold; True if it did."""
+        old = self.baselines.get(name)
+        if old is not None and measured <= old + self.threshold(name):
+            return False
+        return self.set_baseline(name, measured, why)
+
+    def baseline(self, name: str) -> float:
+        return self.baselines.get(name, PARAMETERS[name].default)
+
+    def goal(self, name: str) -> float:
+        if name in self.goals:
+            return self.goals[name]
+        return goal_from_baseline(name, self.baseline(name), self.goal_percent.get(name))
+
+    def values(self) -> dict[str, float]:
+        """``baseline.<name>`` and ``goal.<name>`` for every parameter: what mini-game defaults read."""
+        out = {}
+        for name in PARAMETERS:
+            out[f"baseline.{name}"] = self.baseline(name)
+            out[f"goal.{name}"] = self.goal(name)
+        # Games that do not pick an arm use the mean of both arms.
+        for kind in ("baseline", "goal"):
+            out[f"{kind}.reach_height_m"] = round((out[f"{kind}.reach_height_left_m"]
+                                                   + out[f"{kind}.reach_height_right_m"]) / 2, 3)
+        return out
+
+    # --- storage -------------------------------------------------------------------------------------
+    def to_dict(self) -> dict[str, Any]:
+        return {"schema": SCHEMA, "patient": self.patient, "alias": self.alias, "created": self.created,
+                "skeleton": self.skeleton, "baselines": dict(self.baselines), "goals": dict(self.goals),
+                "goal_percent": dict(self.goal_percent), "min_difference": dict(self.min_difference),
+                "minigame_settings": dict(self.minigame_settings), "last_results": dict(self.last_results),
+                "inventory": dict(self.inventory), "history": list(self.history)}
+
+    @classmethod
+    def from_dict(cls, data: Any, path: str = "<profile>") -> "Profile":
+        if not isinstance(data, dict):
+            raise ProfileError(path, "is not a mapping", "restore it from profile.yaml.previous beside it")
+        schema = data.get("schema")
+        if not isinstance(schema, int):
+            raise ProfileError(path, "has no schema version", "restore it from profile.yaml.previous beside it")
+        if schema > SCHEMA:
+            raise ProfileError(path, f"was written by a newer Magupta (schema {schema}; this one reads {SCHEMA})",
+                               "update Magupta; the file was left as it is")
+        try:
+            profile = cls(validate_patient_id(str(data["patient"])), str(data.get("alias", "")),
+                          str(data.get("created", "")), data.get("skeleton"))
+        except (KeyError, ValueError) as exc:
+            raise ProfileError(path, f"patient: {exc}", "restore it from profile.yaml.previous beside it") from exc
+        for key in ("baselines", "goals", "goal_percent", "min_difference"):
+            values = data.get(key) or {}
+            if not isinstance(values, dict) or not all(isinstance(v, (int, float)) for v in values.values()):
+                raise ProfileError(path, f"{key}: must map parameter names to numbers")
+            unknown = sorted(set(values) - set(PARAMETERS))
+            if unknown:
+                raise ProfileError(path, f"{key}: unknown parameters {unknown}", f"use {sorted(PARAMETERS)}")
+            setattr(profile, key, {k: float(v) for k, v in values.items()})
+        for key in ("minigame_settings", "last_results", "inventory"):
+            values = data.get(key) or {}
+            if not isinstance(values, dict):
+                raise ProfileError(path, f"{key}: must be a mapping")
+            setattr(profile, key, values)
+        history = data.get("history") or []
+        if not isinstance(history, list):
+            raise ProfileError(path, "history: must be a list of changes")
+        profile.history = history
+        return profile
