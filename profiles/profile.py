@@ -122,7 +122,7 @@ class Profile:
         except (KeyError, ValueError) as exc:
             raise ProfileError(path, f"patient: {exc}", "restore it from profile.yaml.previous beside it") from exc
         for key in ("baselines", "goals", "goal_percent", "min_difference"):
-            values = data.get(key) or {}
+            values = {} if data.get(key) is None else data[key]
             if not isinstance(values, dict) or not all(isinstance(v, (int, float)) for v in values.values()):
                 raise ProfileError(path, f"{key}: must map parameter names to numbers")
             unknown = sorted(set(values) - set(PARAMETERS))
@@ -130,11 +130,11 @@ class Profile:
                 raise ProfileError(path, f"{key}: unknown parameters {unknown}", f"use {sorted(PARAMETERS)}")
             setattr(profile, key, {k: float(v) for k, v in values.items()})
         for key in ("minigame_settings", "last_results", "inventory"):
-            values = data.get(key) or {}
+            values = {} if data.get(key) is None else data[key]
             if not isinstance(values, dict):
                 raise ProfileError(path, f"{key}: must be a mapping")
             setattr(profile, key, values)
-        history = data.get("history") or []
+        history = [] if data.get("history") is None else data["history"]
         if not isinstance(history, list):
             raise ProfileError(path, "history: must be a list of changes")
         profile.history = history
