@@ -121,7 +121,9 @@ class MaguptaApp:
         self.inventory = Inventory.from_dict(self.profile.inventory, str(self.store.path(options.patient)))
         self.settings = self.profile.minigame_settings      # the therapist's values per mini-game
         self.results = self.profile.last_results            # each mini-game's measures from last time
-        self.session = SessionLog.open(self.data_dir, options.patient)
+        self.session = SessionLog.open(self.data_dir, options.patient, clock=self.clock)
+        from game.session_data import SessionData
+        self.session_data = SessionData(self.session.folder, self.bus, self.graph, self.clock())
         self.audio = Audio(self.base, self.data_dir / "cache" / "sounds")
 
         report = discover([BUILTIN_DIR, *options.minigame_dirs])
@@ -139,6 +141,7 @@ class MaguptaApp:
         self._started_wall = time.monotonic()
         self._render_started = 0.0
         self._one_off = False
+        self._stopped = False
         self.director = None
         if options.autoplay:
             from game.autoplay import Director
@@ -189,6 +192,8 @@ class MaguptaApp:
             dt = min(MAX_DT_S, ClockObject.getGlobalClock().getDt())
         if self.director:
             self.director.update(dt)
+        if self._stopped:          # the director (or a menu) just quit: nothing more this frame
+            return task.done
         from game.controls import PATIENT_ACTIONS
         self.controls.begin_frame()
         self.keys.update(self.controls.held_set(PATIENT_ACTIONS), self.controls.pressed_set(PATIENT_ACTIONS))
@@ -205,6 +210,7 @@ class MaguptaApp:
             self.notices.post("Simulated sensors " + ("plugged in" if self.patient.connected else "unplugged"))
         if self.scene is not None:
             self.scene.update(dt)
+        self.session_data.frame(self.clock())
         self.notices.update(dt)
         self.overlays.update(dt)
         self._report_devices(dt)
@@ -215,7 +221,7 @@ class MaguptaApp:
             log.warning("stopping: the run reached --seconds %s", self.options.seconds)
             self.session.event("stopped", reason="--seconds reached")
             self.quit()
-        if self.options.max_frames is not None and self._frames >= self.options.max_frames:
+        elif self.options.max_frames is not None and self._frames >= self.options.max_frames:
             self.quit()
         return task.cont
 
@@ -261,6 +267,11 @@ class MaguptaApp:
         """Baselines and goals as mini-game defaults read them (``baseline.walking_speed_kmh`` ...)."""
         return self.profile.values()
 
+    def record_movement(self, game: str, kind: str, fields: dict) -> None:
+        """One movement of a mini-game: into the event log and the session's movement tables."""
+        self.session.event(kind, game=game, **fields)
+        self.session_data.movement(fields.get("movement", kind), {"game": game, **fields})
+
     def save_profile(self) -> None:
         self.profile.inventory = self.inventory.to_dict()
         self.store.save(self.profile)
@@ -272,11 +283,15 @@ class MaguptaApp:
         self.base.setBackgroundColor(*rgba)
 
     def quit(self) -> None:
+        if self._stopped:
+            return
+        self._stopped = True
         if self.options.timing_json:
             import json
             Path(self.options.timing_json).write_text(json.dumps(self.timer.summary(), indent=2))
         self.hide()
         self.graph.close()
+        self.session_data.close()
         if self.recorder is not None:
             self.recorder.close()
         self.save_inventory()

@@ -1,8 +1,9 @@
 """Record every source sample to an append-only file, and replay it as a source.
 
-The file is the wire format (:mod:`input_plugins.wire`): a hello frame, then one frame per sample. Each
-frame is written whole and flushed to the OS at once, and synced to disk at least every second, so a
-crash loses at most the last second and never corrupts what came before; a torn last frame is ignored.
+The file is the wire format (:mod:`input_plugins.wire`): a hello frame, then one frame per sample. Frames
+are handed to the OS every 0.2 s and synced to disk every second, so a killed process loses at most
+0.2 s, a power cut at most the last second, and nothing before is corrupted; a torn last frame is
+ignored.
 
 Rig snippet (replay instead of live devices)::
 
@@ -26,7 +27,7 @@ from input_plugins.sample import Sample
 from input_plugins.wire import FrameDecoder, WireError, check_hello, encode, hello, message_sample, sample_message
 
 SYNC_EVERY_S = 1.0
-
+FLUSH_EVERY_S = 0.2      # hand frames to the OS this often: a killed process loses at most this much
 
 class Recorder:
     """Appends samples to ``path``; call ``close()`` at the end (a crash without it loses <= 1 s)."""
@@ -40,17 +41,19 @@ class Recorder:
         if fresh:
             self._file.write(encode(hello("recording", rig=rig,
                                           started=datetime.now(timezone.utc).isoformat(timespec="seconds"))))
-        self._last_sync = time.monotonic()
+        self._last_sync = self._last_flush = time.monotonic()
         self.count = 0
 
     def write(self, sample: Sample) -> None:
         self._file.write(encode(sample_message(sample)))
-        self._file.flush()
         self.count += 1
         now = time.monotonic()
-        if now - self._last_sync >= SYNC_EVERY_S:
-            os.fsync(self._file.fileno())
-            self._last_sync = now
+        if now - self._last_flush >= FLUSH_EVERY_S:
+            self._file.flush()
+            self._last_flush = now
+            if now - self._last_sync >= SYNC_EVERY_S:
+                os.fsync(self._file.fileno())
+                self._last_sync = now
 
     def close(self) -> None:
         if not self._file.closed:

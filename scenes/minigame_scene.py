@@ -41,7 +41,7 @@ class MiniGameScene(Scene):
         self.avatar = Avatar(self.world, app.skeleton)
         collector = RewardCollector(app.rules.artifacts, app.inventory.counts, app.rules.set_size,
                                     on_collect=self._collected)
-        movements = MovementLog(sink=lambda kind, **fields: app.session.event(kind, game=game, **fields))
+        movements = MovementLog(sink=lambda kind, **fields: app.record_movement(game, kind, fields))
         self.services = MiniGameServices(
             bus=app.bus_reader, hud=self.hud, audio=app.audio, avatar=self.avatar, rewards=collector,
             log=movements, params=params, world=self.world, camera=app.camera, shapes=shapes,
