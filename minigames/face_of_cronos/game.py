@@ -100,7 +100,7 @@ class FaceOfCronos(MiniGame):
 
     # --- frame -----------------------------------------------------------------------------------
     def update(self, dt_s):
-        services, bus, p = self.services, self.services.bus, self.services.params
+        bus, p = self.services.bus, self.services.params
         self.t_s += dt_s
         self._choose_arm()
         for arm, tracker in self.trackers.items():
