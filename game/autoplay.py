@@ -163,6 +163,26 @@ class Director:
             self.app.controls.inject("back")      # cancel: autoplay does not change the therapist's settings
             self.step = 3
         elif self.step == 3 and scene.editor is None:
+            if scene.baselines is None:
+                self.choose(scene.menu, "baselines")
+            else:
+                self.step, self.frames = 4, 0
+        elif self.step == 4 and self.frames >= self.dwell:
+            self.app.controls.inject("select")          # measure the first parameter: walking speed
+            self.step = 5
+        elif self.step == 5 and scene.measuring is not None:
+            from game.measurement import DEMO_S, MEASURE_S
+            if abs(scene.measure_s - DEMO_S / 2) < 0.02:
+                self.shot("demonstration")
+            if scene.measure_s > DEMO_S + MEASURE_S + 0.2:
+                self.shot("measured")
+                self.app.controls.inject("select")      # keep it as the baseline
+                self.step, self.frames = 6, 0
+        elif self.step == 6 and self.frames >= self.dwell:
+            self.shot("baselines")
+            self.app.controls.inject("back")
+            self.step = 7
+        elif self.step == 7:
             self.choose(scene.menu, "back")
 
     def step_to(self, step: int) -> None:

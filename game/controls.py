@@ -21,7 +21,7 @@ KEYMAP: dict[str, tuple[str, ...]] = {
     "left": ("arrow_left", "a"), "right": ("arrow_right", "d"),
     "select": ("enter", "space"), "back": ("escape",),
     "map": ("m",), "pause": ("p",), "help": ("f1", "h"), "panel": ("tab",),
-    "screenshot": ("f12",), "drag": ("mouse1",),
+    "screenshot": ("f12",), "drag": ("mouse1",), "repeat": ("r",), "goal": ("g",),
     # The simulated patient (see input_plugins.simulated_patient): hold to move, tap to speak.
     "reach_left": ("q",), "reach_right": ("e",),
     "speed_up": ("]",), "speed_down": ("[",),

@@ -1,14 +1,23 @@
-"""The therapist's configuration on the ship: each mini-game's controls, generated from its typed parameters.
+"""The therapist's configuration on the ship (reference 7.3.1).
 
-Choose a game, then Up/Down picks a parameter, Left/Right changes it within its range, Enter saves,
-Esc goes back without saving. Values are stored per patient (``minigame_settings.yaml``).
-Measuring baselines and goals with the avatar's demonstration comes with the profiles issue.
+*Baselines and goals*: pick a parameter; the avatar demonstrates the movement; the patient imitates
+while the system measures from the bus; Enter keeps the value as the baseline (the goal follows by the
+parameter's percentage), R repeats, G keeps it as the goal instead (captured while the therapist
+assists), Left/Right correct the goal for the next session. Every change lands in the profile's history.
+
+*Mini-games*: each game's controls, generated from its typed parameters: Up/Down picks a parameter,
+Left/Right changes it within its range, Enter saves, Esc goes back without saving.
 """
 from __future__ import annotations
 
+from game.avatar import Avatar
 from game.hud import GREY, HIGHLIGHT, WHITE, YELLOW
+from game.measurement import DEMO_S, MEASURE_S, Measurement, demo_pose
 from game.parameters import resolve
+from profiles.parameters import PARAMETERS, goal_from_baseline
 from scenes.base import Scene
+
+GOAL_STEP_PERCENT = 2.0     # Left/Right move the goal by this share of the baseline
 
 
 class ConfigureScene(Scene):
@@ -18,13 +27,28 @@ class ConfigureScene(Scene):
     def setup(self, **_):
         app, hud = self.app, self.hud
         hud.title(f"Configure: patient {app.options.patient}")
-        items = [(g, e.cls.name) for g, e in app.minigames.items()] + [("back", "Back to the ship")]
+        items = [("baselines", "Baselines and goals")] + [(g, e.cls.name) for g, e in app.minigames.items()] + \
+            [("back", "Back to the ship")]
         left = -app.aspect + 0.08
-        hud.panel(left, left + 1.2, -0.95, 0.66)
-        hud.text("Mini-games", (left + 0.6, 0.55), fg=YELLOW)
+        self.left_panel = hud.panel(left, left + 1.2, -0.95, 0.66)
+        self.left_title = hud.text("Configure", (left + 0.6, 0.55), fg=YELLOW)
         self.menu = hud.menu(items, pos=(left + 0.6, 0.4), width=1.1, scale=0.07)
         self.editor = None
         self.editing = None
+        self.baselines = None          # the baselines panel, while it is open
+        self.measuring = None
+        self.add_lights()
+        self.avatar = Avatar(self.world, app.skeleton)
+        self.avatar.root.setPos(0.0, 4.5, -0.9)
+        self.avatar.root.setH(180)     # facing the patient, as a demonstrator does
+        self.avatar.root.hide()
+        app.camera.setPos(0, -1.0, 0.9)
+        app.camera.lookAt(0, 4.5, 0.2)
+        # While a movement is measured the lists step aside: the avatar and one line of text remain.
+        self.measure_layer = hud.root.attachNewNode("measure")
+        hud.panel(-app.aspect + 0.08, app.aspect - 0.08, -0.95, -0.55, parent=self.measure_layer)
+        self.measure_big = hud.text("", (0, -0.67), scale=0.085, fg=WHITE, parent=self.measure_layer)
+        self.measure_layer.hide()
 
     def open_editor(self, game_id: str) -> None:
         app = self.app
@@ -72,9 +96,132 @@ class ConfigureScene(Scene):
         self.editor.removeNode()
         self.editor = self.editing = None
 
+    # --- baselines and goals ---------------------------------------------------------------------
+    def open_baselines(self) -> None:
+        app, hud = self.app, self.hud
+        self.baselines = hud.root.attachNewNode("baselines")
+        x0 = -app.aspect + 1.4
+        hud.panel(x0, app.aspect - 0.08, -0.95, 0.66, parent=self.baselines)
+        hud.text("Baselines and goals", (x0 + 0.05, 0.55), fg=YELLOW, align="left", parent=self.baselines)
+        self.keys = list(PARAMETERS)
+        self.row = 0
+        self.rows = [hud.text("", (x0 + 0.05, 0.42 - 0.09 * i), align="left", scale=0.066, parent=self.baselines)
+                     for i in range(len(self.keys))]
+        self.measure_text = hud.text("", (x0 + 0.05, -0.42), align="left", scale=0.07, fg=WHITE,
+                                     wordwrap=(app.aspect - x0) / 0.075, parent=self.baselines)
+        hud.text("Enter measure   Left/Right goal   Esc back", (x0 + 0.05, -0.86), align="left", fg=GREY,
+                 scale=0.066, parent=self.baselines)
+        self._paint_baselines()
+
+    def _paint_baselines(self) -> None:
+        profile = self.app.profile
+        for i, key in enumerate(self.keys):
+            p = PARAMETERS[key]
+            measured = "" if key in profile.baselines else "  (not measured)"
+            marker = "> " if i == self.row else "   "
+            self.rows[i].setText(f"{marker}{p.label}: {profile.baseline(key):g} -> goal {profile.goal(key):g} "
+                                 f"{p.unit}{measured}")
+            self.rows[i]["fg"] = HIGHLIGHT if i == self.row else WHITE
+
+    def close_baselines(self) -> None:
+        if self.measuring is not None:
+            self._show_measuring(False)
+        self.baselines.removeNode()
+        self.baselines = self.measuring = None
+
+    def _start_measuring(self) -> None:
+        self.measuring = Measurement(self.keys[self.row])
+        self.measure_s = 0.0
+        self._show_measuring(True)
+
+    def _show_measuring(self, on: bool) -> None:
+        for node in (self.left_panel, self.left_title, self.menu.root, self.baselines):
+            node.hide() if on else node.show()
+        self.measure_layer.show() if on else self.measure_layer.hide()
+        self.avatar.root.show() if on else self.avatar.root.hide()
+
+    def _update_measuring(self, dt_s: float) -> None:
+        app, m = self.app, self.measuring
+        controls = app.controls
+        self.measure_s += dt_s
+        label = PARAMETERS[m.parameter].label
+        if self.measure_s < DEMO_S:
+            self.avatar.apply_pose(demo_pose(m.demo, self.measure_s))
+            self.measure_big.setText(f"{label}: watch the avatar.\n{m.instruction}.")
+            return
+        if self.measure_s < DEMO_S + MEASURE_S:
+            self.avatar.apply_pose(demo_pose(m.demo, self.measure_s))
+            m.add(*(app.bus.value(s) for s in m.signals))
+            value = m.result()
+            left = DEMO_S + MEASURE_S - self.measure_s
+            self.measure_big.setText(f"Now you: {m.instruction.lower()}.\nMeasuring {left:.0f} s ... "
+                                      f"{'-' if value is None else f'{value:g}'} {PARAMETERS[m.parameter].unit}")
+            return
+        self.avatar.apply_pose({k: (0, 0, 0) for k in ("upper_arm_l", "upper_arm_r", "head", "thigh_l", "thigh_r")})
+        value = m.result()
+        if value is None:
+            self.measure_big.setText(f"{label}: no signal arrived.\nR repeats, Esc goes back.")
+        else:
+            self.measure_big.setText(f"{label}: measured {value:g} {PARAMETERS[m.parameter].unit}.\n"
+                                      "Enter keep as baseline   G keep as goal   R repeat   Esc back")
+        if controls.consume("repeat"):
+            self._start_measuring()
+        elif value is not None and controls.consume("select"):
+            self._keep(m.parameter, value, as_goal=False)
+        elif value is not None and controls.consume("goal"):
+            self._keep(m.parameter, value, as_goal=True)
+        elif controls.consume("back"):
+            self.measuring = None
+            self._show_measuring(False)
+            self.measure_text.setText("")
+
+    def _keep(self, parameter: str, value: float, as_goal: bool) -> None:
+        app = self.app
+        if as_goal:
+            app.profile.set_goal(parameter, value, why="captured on the ship, the therapist assisting")
+        else:
+            app.profile.set_baseline(parameter, value, why="measured on the ship")
+            if parameter in app.profile.goals:   # a new baseline moves the goal by its percentage too
+                app.profile.set_goal(parameter, goal_from_baseline(parameter, value,
+                                                                   app.profile.goal_percent.get(parameter)),
+                                     why="computed from the new baseline")
+        app.save_profile()
+        app.session.event("configuration", parameter=parameter, value=value, as_goal=as_goal)
+        app.audio.play("collect")
+        self.measuring = None
+        self._show_measuring(False)
+        self.measure_text.setText(f"Saved: {PARAMETERS[parameter].label} {'goal' if as_goal else 'baseline'} "
+                                  f"{value:g} {PARAMETERS[parameter].unit}")
+        self._paint_baselines()
+
+    def _update_baselines(self, dt_s: float) -> None:
+        controls, profile = self.app.controls, self.app.profile
+        if self.measuring is not None:
+            self._update_measuring(dt_s)
+            return
+        if controls.consume("up"):
+            self.row = (self.row - 1) % len(self.keys)
+        if controls.consume("down"):
+            self.row = (self.row + 1) % len(self.keys)
+        for action, direction in (("left", -1), ("right", 1)):
+            if controls.consume(action):
+                key = self.keys[self.row]
+                step = profile.baseline(key) * GOAL_STEP_PERCENT / 100.0
+                profile.set_goal(key, max(0.0, profile.goal(key) + direction * step), why="corrected by the therapist")
+                self.app.save_profile()
+        if controls.consume("select"):
+            self._start_measuring()
+        elif controls.consume("back"):
+            self.close_baselines()
+            return
+        self._paint_baselines()
+
     def update(self, dt_s):
         super().update(dt_s)
         controls = self.app.controls
+        if self.baselines is not None:
+            self._update_baselines(dt_s)
+            return
         if self.editor is not None:
             cls = self.app.minigames[self.editing].cls
             if self.keys:
@@ -96,6 +243,8 @@ class ConfigureScene(Scene):
         choice = self.menu.update(controls)
         if choice == "back" or controls.consume("back"):
             self.app.flow.go("Ship")
+        elif choice == "baselines":
+            self.open_baselines()
         elif choice:
             self.open_editor(choice)
 

@@ -157,6 +157,12 @@ class ShipScene(Scene):
         y -= 0.09
         hud.text(f"Tablets: {len(inventory.tablets)} of 9", (x0 + 0.06, y), align="left")
         y -= 0.09
+        from profiles.parameters import PARAMETERS
+        for name, start, now in app.profile.progress()[:2]:     # the patient's own progress, in plain words
+            p = PARAMETERS[name]
+            hud.text(f"{p.label}: {start:g} -> {now:g} {p.unit}", (x0 + 0.06, y), fg=GREEN, align="left",
+                     scale=BODY_TEXT * 0.9, wordwrap=17)
+            y -= 0.085
         upcoming = rules.next_tablet(inventory)
         if upcoming:
             hud.text(f"Tablet {upcoming.number} needs:", (x0 + 0.06, y), fg=GREY, align="left")

@@ -355,3 +355,38 @@ def test_wind_gods_wrong_movements_pass_the_melody_over_and_the_game_is_not_won(
 def _events(app):
     import json
     return [json.loads(line) for line in (app.session.folder / "events.jsonl").read_text().splitlines()]
+
+
+def test_a_baseline_is_measured_on_the_ship_and_a_goal_captured(app):
+    to_ship(app)
+    choose(app, app.scene.menu, "configure")
+    choose(app, app.scene.menu, "baselines")
+    scene = app.scene
+    for _ in range(scene.keys.index("cervical_rotation_deg")):
+        press(app, "down")
+    press(app, "select")
+    assert scene.measuring is not None and scene.measuring.parameter == "cervical_rotation_deg"
+    step(app, 95)                                 # the avatar demonstrates for 3 s
+    app.controls.hold("head_rot_left")            # then the patient turns the head for a second: 60 deg
+    step(app, 30)
+    app.controls.hold("head_rot_left", False)
+    step(app, 160)
+    measured = scene.measuring.result()
+    assert 50 < measured < 70
+    press(app, "select")                          # keep it as the baseline
+    profile = app.profile
+    assert profile.baselines["cervical_rotation_deg"] == measured
+    assert profile.history[-1]["what"] in ("baseline.cervical_rotation_deg", "goal.cervical_rotation_deg")
+    goal = profile.goal("cervical_rotation_deg")
+    press(app, "right")                           # the therapist corrects the goal for next time
+    assert profile.goal("cervical_rotation_deg") > goal
+    press(app, "select")                          # measure again, and capture it as the goal this time
+    step(app, 95 + 180 + 10)
+    press(app, "goal")
+    assert profile.history[-1]["what"] == "goal.cervical_rotation_deg"
+    assert "captured" in profile.history[-1]["why"]
+    saved = yaml.safe_load(app.store.path("demo").read_text())
+    assert saved["baselines"]["cervical_rotation_deg"] == measured
+    press(app, "back")
+    press(app, "back")
+    assert app.flow.state == "Ship"
