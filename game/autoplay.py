@@ -176,7 +176,8 @@ class Director:
                 self.shot("demonstration")
             if scene.measure_s > DEMO_S + MEASURE_S + 0.2:
                 self.shot("measured")
-                self.app.controls.inject("select")      # keep it as the baseline
+                # Keep it as the baseline; with no signal (another rig) there is nothing to keep.
+                self.app.controls.inject("select" if scene.measuring.result() is not None else "back")
                 self.step, self.frames = 6, 0
         elif self.step == 6 and self.frames >= self.dwell:
             self.shot("baselines")

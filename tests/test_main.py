@@ -74,6 +74,10 @@ def test_session_data_is_written(autoplay):
     kinds = [e["kind"] for e in events]
     for kind in ("scene", "minigame_start", "artifact", "movement", "minigame_end", "screenshot"):
         assert kind in kinds, kind
+    assert "stopped" not in kinds, "the scripted run stalled and was stopped by --seconds"
+    for name in ("signals.csv", "input.mgrec", "pois.c3d", "movements_reach.csv", "movements_walking.csv",
+                 "movements_head_movement.csv"):
+        assert (sessions[0] / name).stat().st_size > 0, name
     scenes = [e["scene"] for e in events if e["kind"] == "scene"]
     assert scenes[:4] == ["Ship", "Island", "MiniGame", "Results"]
     assert "Inventory" in scenes and "Configure" in scenes

@@ -203,6 +203,7 @@ def test_hand_made_packets_drive_the_game(tmp_path):
     assert result.returncode == 0, result.stderr[-2000:]
     session = next((tmp_path / "patients" / "demo" / "sessions").iterdir())
     events = [json.loads(line) for line in (session / "events.jsonl").read_text().splitlines()]
+    assert not [e for e in events if e["kind"] == "stopped"], "the scripted run stalled"
     end = next(e for e in events if e["kind"] == "minigame_end")
     assert end["success"] is True
     reaches = [e for e in events if e["kind"] == "movement"]
