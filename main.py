@@ -33,6 +33,7 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("--data-dir", type=Path, default=None, help=f"patient data (default {default_data_dir()})")
     parser.add_argument("--seconds", type=float, help="stop after this many seconds of wall-clock time")
     parser.add_argument("--patient", default=DEMO_PATIENT_ID, help="pseudonymous patient ID (never a real name)")
+    parser.add_argument("--alias", default="", help="display name for a new profile (a nickname, not a real name)")
     parser.add_argument("--resolution", type=parse_resolution, default=None, help="WIDTHxHEIGHT, e.g. 1920x1080")
     parser.add_argument("--fullscreen", action="store_true")
     parser.add_argument("--minigames-dir", type=Path, action="append", default=[],
@@ -79,7 +80,7 @@ def main(argv: list[str] | None = None) -> int:
     from profiles.errors import ProfileError
     options = AppOptions(
         headless=args.headless, autoplay=args.autoplay, screenshots=args.screenshots,
-        data_dir=args.data_dir or default_data_dir(), seconds=args.seconds, patient=args.patient,
+        data_dir=args.data_dir or default_data_dir(), seconds=args.seconds, patient=args.patient, alias=args.alias,
         resolution=args.resolution or ((1024, 576) if args.headless else (1280, 720)), fullscreen=args.fullscreen,
         minigame_dirs=list(args.minigames_dir), timing_json=args.timing_json,
         autoplay_dwell_frames=args.autoplay_dwell, rig=args.rig, connect=args.connect, record=args.record, play=[p for p in (args.play or "").split(",") if p] or None)

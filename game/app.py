@@ -44,6 +44,7 @@ class AppOptions:
     resolution: tuple[int, int] = (1280, 720)
     fullscreen: bool = False
     patient: str = DEMO_PATIENT_ID
+    alias: str = ""                        # display name of a new profile
     minigame_dirs: list[Path] = field(default_factory=list)
     play: list[str] | None = None          # autoplay only these mini-games
     max_frames: int | None = None          # stop after this many frames (benchmarks)
@@ -117,7 +118,7 @@ class MaguptaApp:
         self.data_dir = Path(options.data_dir)
         self.rules = RewardRules.load()
         self.store = ProfileStore(self.data_dir)
-        self.profile = self.store.load_or_create(options.patient)
+        self.profile = self.store.load_or_create(options.patient, options.alias)
         self.inventory = Inventory.from_dict(self.profile.inventory, str(self.store.path(options.patient)))
         self.settings = self.profile.minigame_settings      # the therapist's values per mini-game
         self.results = self.profile.last_results            # each mini-game's measures from last time

@@ -26,7 +26,7 @@ class ConfigureScene(Scene):
 
     def setup(self, **_):
         app, hud = self.app, self.hud
-        hud.title(f"Configure: patient {app.options.patient}")
+        hud.title(f"Configure: {app.profile.alias} ({app.profile.patient})")
         items = [("baselines", "Baselines and goals")] + [(g, e.cls.name) for g, e in app.minigames.items()] + \
             [("back", "Back to the ship")]
         left = -app.aspect + 0.08
