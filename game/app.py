@@ -302,5 +302,12 @@ class MaguptaApp:
         self.base.taskMgr.stop()
 
     def run(self) -> None:
-        self.base.run()
-        self.base.destroy()
+        # Closing the window or Ctrl-C still closes the session properly (saved, summary written).
+        self.base.exitFunc = self.quit
+        try:
+            self.base.run()
+        except KeyboardInterrupt:
+            pass
+        finally:
+            self.quit()
+            self.base.destroy()

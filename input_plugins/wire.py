@@ -37,20 +37,21 @@ class Desynchronised(WireError):
     """The length prefix is impossible: the byte stream has lost its framing."""
 
 
-def _plain(value: Any) -> Any:
+def _numpy(value: Any) -> Any:
+    """msgpack's hook for what it cannot pack itself (numpy arrays and scalars); called only for those."""
     if isinstance(value, np.ndarray):
         return value.tolist()
     if isinstance(value, np.generic):
         return value.item()
-    if isinstance(value, dict):
-        return {str(k): _plain(v) for k, v in value.items()}
-    if isinstance(value, (list, tuple)):
-        return [_plain(v) for v in value]
-    return value
+    raise TypeError(f"cannot send a {type(value).__name__} over the wire")
+
+
+_PACKER = msgpack.Packer(use_bin_type=True, default=_numpy)
 
 
 def encode(message: dict[str, Any]) -> bytes:
-    payload = msgpack.packb(_plain(message), use_bin_type=True)
+    # One packer reused: no per-message set-up, and no Python walk over the value (the hook handles numpy).
+    payload = _PACKER.pack(message)
     return _LENGTH.pack(len(payload)) + payload
 
 
