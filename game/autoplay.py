@@ -67,6 +67,8 @@ class Director:
             self.choose(scene.menu, "island")
         elif self.visits.get("inventory", 0) == 0:
             self.choose(scene.menu, "inventory")
+        elif self.visits.get("progress", 0) == 0:
+            self.choose(scene.menu, "progress")
         elif self.visits.get("configure", 0) == 0:
             self.choose(scene.menu, "configure")
         else:
@@ -145,6 +147,12 @@ class Director:
             self.shot("tablet")
             self.app.controls.inject("back")
             self.step = 3
+
+    def _on_progress(self, scene) -> None:
+        if self.frames == self.dwell:
+            self.shot("overview")
+        elif self.frames > self.dwell:
+            self.app.controls.inject("back")
 
     def _on_configure(self, scene) -> None:
         if self.frames < self.dwell:

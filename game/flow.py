@@ -1,6 +1,6 @@
 """The game flow (reference Fig. 7.3) as a ``direct.fsm.FSM`` with an explicit transition whitelist.
 
-Ship <-> Island <-> MiniGame, Ship <-> Configure, Ship <-> Inventory; a finished or aborted mini-game
+Ship <-> Island <-> MiniGame, Ship <-> Configure, Ship <-> Inventory, Ship <-> Progress; a finished or aborted mini-game
 goes to Results, from where the player retries, returns to the island or sails back to the ship.
 An illegal request is refused with a logged reason, never a crash.
 
@@ -28,12 +28,13 @@ log = logging.getLogger(__name__)
 
 TRANSITIONS: dict[str, list[str]] = {
     "Off": ["Ship"],
-    "Ship": ["Island", "Configure", "Inventory"],
+    "Ship": ["Island", "Configure", "Inventory", "Progress"],
     "Island": ["Ship", "MiniGame"],
     "MiniGame": ["Results"],
     "Results": ["MiniGame", "Island", "Ship"],
     "Configure": ["Ship"],
     "Inventory": ["Ship"],
+    "Progress": ["Ship"],
 }
 
 
@@ -99,4 +100,10 @@ class GameFlow(FSM):
         self._show("inventory", kwargs)
 
     def exitInventory(self):
+        self.stage.hide()
+
+    def enterProgress(self, kwargs):
+        self._show("progress", kwargs)
+
+    def exitProgress(self):
         self.stage.hide()

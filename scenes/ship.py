@@ -119,7 +119,7 @@ class ShipScene(Scene):
         hud.title("Your ship, anchored off Magupta")
         self.suggestion = suggest_next(list(app.minigames), app.inventory.history)
         items = [("island", "Go to the island"), ("inventory", "Inventory and story"),
-                 ("configure", "Configure (therapist)")]
+                 ("progress", "Your progress"), ("configure", "Configure (therapist)")]
         if self.suggestion:
             items.insert(0, ("suggested", f"Next: {app.minigames[self.suggestion[0]].cls.name}"))
         items.append(("quit", "Quit"))
@@ -189,6 +189,8 @@ class ShipScene(Scene):
             self.app.flow.go("Island", travel_to=self.suggestion[0])
         elif choice == "inventory":
             self.app.flow.go("Inventory")
+        elif choice == "progress":
+            self.app.flow.go("Progress")
         elif choice == "configure":
             self.app.flow.go("Configure")
         elif choice == "quit":

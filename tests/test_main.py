@@ -10,7 +10,7 @@ from panda3d.core import PNMImage
 from tests.conftest import run_game
 
 SCENES = ["ship", "island", "minigame_lantern_lift", "minigame_temple_of_magupta", "minigame_face_of_cronos",
-          "minigame_three_wind_gods", "results", "inventory", "configure"]
+          "minigame_three_wind_gods", "results", "inventory", "configure", "progress"]
 
 
 def load_png(path: Path) -> np.ndarray:

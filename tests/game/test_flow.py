@@ -6,7 +6,7 @@ import pytest
 
 from game.flow import TRANSITIONS, GameFlow
 
-STATES = ["Ship", "Island", "MiniGame", "Results", "Configure", "Inventory"]
+STATES = ["Ship", "Island", "MiniGame", "Results", "Configure", "Inventory", "Progress"]
 
 
 class Stage:
@@ -23,7 +23,8 @@ class Stage:
 def flow_in(state):
     """A flow brought to ``state`` through legal moves only."""
     paths = {"Ship": [], "Island": ["Island"], "MiniGame": ["Island", "MiniGame"],
-             "Results": ["Island", "MiniGame", "Results"], "Configure": ["Configure"], "Inventory": ["Inventory"]}
+             "Results": ["Island", "MiniGame", "Results"], "Configure": ["Configure"], "Inventory": ["Inventory"],
+             "Progress": ["Progress"]}
     flow = GameFlow(Stage())
     assert flow.go("Ship")
     for step in paths[state]:
