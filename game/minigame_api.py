@@ -30,7 +30,7 @@ from typing import Any, Callable
 
 from game.parameters import Parameter
 
-__all__ = ["KeyReader", "MiniGame", "MiniGameResult", "MiniGameServices", "Parameter", "RewardCollector",
+__all__ = ["Commands", "KeyReader", "MiniGame", "MiniGameResult", "MiniGameServices", "Parameter", "RewardCollector",
            "MovementLog"]
 
 
@@ -122,6 +122,29 @@ class KeyReader:
 
     def held(self, action: str) -> bool:
         return self._controls.held(action)
+
+
+class Commands:
+    """New spoken commands since the last call, with the arrow keys as fallback.
+
+    ``Commands(services).poll()`` returns e.g. ``["left"]`` once per "left" said (or Left pressed).
+    """
+
+    def __init__(self, services: "MiniGameServices", words: tuple[str, ...] = ("left", "right")) -> None:
+        self.services, self.words = services, words
+        signal = services.bus.get("speech.command")
+        self._last_s = signal.time_s if signal is not None else float("-inf")   # what was said before is old
+
+    def poll(self) -> list[str]:
+        commands = []
+        signal = self.services.bus.get("speech.command")
+        if signal is not None and signal.time_s > self._last_s:
+            self._last_s = signal.time_s
+            if signal.value in self.words:
+                commands.append(signal.value)
+        keys = self.services.keys
+        commands += [w for w in self.words if keys is not None and keys.pressed(w)]
+        return commands
 
 
 class MiniGame:

@@ -98,14 +98,18 @@ class Profile:
                                                    + out[f"{kind}.reach_height_right_m"]) / 2, 3)
         return out
 
-    def progress(self) -> list[tuple[str, float, float]]:
-        """(parameter, first baseline, current baseline) for every parameter that has improved."""
+    def first_baselines(self) -> dict[str, float]:
+        """Each parameter's first recorded baseline (from the history): where the patient started."""
         first: dict[str, float] = {}
         for change in self.history:
             what = str(change.get("what", ""))
             if what.startswith("baseline.") and what[9:] not in first and isinstance(change.get("new"), (int, float)):
                 first[what[9:]] = float(change["new"])
-        return [(name, start, self.baselines[name]) for name, start in first.items()
+        return first
+
+    def progress(self) -> list[tuple[str, float, float]]:
+        """(parameter, first baseline, current baseline) for every parameter that has improved."""
+        return [(name, start, self.baselines[name]) for name, start in self.first_baselines().items()
                 if name in self.baselines and self.baselines[name] > start]
 
     # --- storage -------------------------------------------------------------------------------------

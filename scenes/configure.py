@@ -20,6 +20,15 @@ from scenes.base import Scene
 GOAL_STEP_PERCENT = 2.0     # Left/Right move the goal by this share of the baseline
 
 
+def move_row(controls, row: int, count: int) -> int:
+    """Up/Down through a list of ``count`` rows, wrapping around."""
+    if controls.consume("up"):
+        row = (row - 1) % count
+    if controls.consume("down"):
+        row = (row + 1) % count
+    return row
+
+
 class ConfigureScene(Scene):
     name = "configure"
     background = (0.08, 0.12, 0.18, 1)
@@ -199,10 +208,7 @@ class ConfigureScene(Scene):
         if self.measuring is not None:
             self._update_measuring(dt_s)
             return
-        if controls.consume("up"):
-            self.row = (self.row - 1) % len(self.keys)
-        if controls.consume("down"):
-            self.row = (self.row + 1) % len(self.keys)
+        self.row = move_row(controls, self.row, len(self.keys))
         for action, direction in (("left", -1), ("right", 1)):
             if controls.consume(action):
                 key = self.keys[self.row]
@@ -225,10 +231,7 @@ class ConfigureScene(Scene):
         if self.editor is not None:
             cls = self.app.minigames[self.editing].cls
             if self.keys:
-                if controls.consume("up"):
-                    self.row = (self.row - 1) % len(self.keys)
-                if controls.consume("down"):
-                    self.row = (self.row + 1) % len(self.keys)
+                self.row = move_row(controls, self.row, len(self.keys))
                 for action, direction in (("left", -1), ("right", 1)):
                     if controls.consume(action):
                         key = self.keys[self.row]

@@ -21,15 +21,6 @@ WORDS = {"walking_speed_kmh": "You walk {delta:.1f} km/h faster than at the star
          "cervical_lateral_deg": "You tilt your head {delta:.0f} degrees further"}
 
 
-def first_baselines(profile) -> dict[str, float]:
-    first = {}
-    for change in profile.history:
-        what = str(change.get("what", ""))
-        if what.startswith("baseline.") and what[9:] not in first and isinstance(change.get("new"), (int, float)):
-            first[what[9:]] = float(change["new"])
-    return first
-
-
 def sentence(name: str, start: float, now: float) -> str:
     delta = now - start
     if delta <= 0:
@@ -45,7 +36,7 @@ class ProgressScene(Scene):
         app, hud = self.app, self.hud
         profile = app.profile
         hud.title(f"Your progress, {profile.alias}")
-        first = first_baselines(profile)
+        first = profile.first_baselines()
         rows = [n for n in SHOWN if n in profile.baselines]
         if not rows:
             hud.text("Nothing measured yet: your therapist measures your starting point in Configure.",

@@ -1,7 +1,7 @@
 """Face of Cronos: the rock face, the holds, the muscle bars. Built only on the mini-game API."""
 from __future__ import annotations
 
-from game.minigame_api import MiniGame, Parameter
+from game.minigame_api import Commands, MiniGame, Parameter
 
 from .rules import Climb, ReachTracker
 
@@ -45,7 +45,7 @@ class FaceOfCronos(MiniGame):
         self.pending = {}
         self.shown_m = 0.0
         self.t_s = 0.0
-        self.last_command_s = getattr(services.bus.get("speech.command"), "time_s", -1.0)
+        self.commands = Commands(services)
         self._build_world()
         self._build_hud()
         services.audio.play("start")
@@ -121,17 +121,10 @@ class FaceOfCronos(MiniGame):
             self._finish()
 
     def _choose_arm(self):
-        services = self.services
-        signal = services.bus.get("speech.command")
-        commands = []
-        if signal is not None and signal.time_s > self.last_command_s:
-            self.last_command_s = signal.time_s
-            commands.append(signal.value)
-        commands += [k for k in ("left", "right") if services.keys is not None and services.keys.pressed(k)]
-        for command in commands:
-            if command in ("left", "right") and command != self.arm:
+        for command in self.commands.poll():
+            if command != self.arm:
                 self.arm = command
-                services.audio.play("select")
+                self.services.audio.play("select")
 
     def _on_reach(self, reach):
         services, p = self.services, self.services.params

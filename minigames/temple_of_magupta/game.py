@@ -5,7 +5,7 @@ import math
 
 from direct.gui.DirectGui import DirectFrame
 
-from game.minigame_api import MiniGame, Parameter
+from game.minigame_api import Commands, MiniGame, Parameter
 
 from .rules import LANES, ZONE_BAND, TempleRun, make_course, speed_zone
 
@@ -54,7 +54,7 @@ class TempleOfMagupta(MiniGame):
         course = make_course(p["length_m"], types[:3], p["artifacts_per_100m"], p["obstacles_per_100m"], p["seed"])
         self.run = TempleRun(course, p["length_m"], p["time_limit_s"], p["baseline_kmh"], p["max_speed_m_s"])
         self.lane_x_m = lane_x(self.run.lanes.index)
-        self.last_command_s = services.bus.get("speech.command").time_s if services.bus.get("speech.command") else -1
+        self.commands = Commands(services)
         self.elapsed_s = self.record_timer_s = 0.0
         self.message_s = 0.0
         self._build_tunnel()
@@ -167,17 +167,9 @@ class TempleOfMagupta(MiniGame):
             self._finish()
 
     def _lane_commands(self):
-        services = self.services
-        signal = services.bus.get("speech.command")
-        commands = []
-        if signal is not None and signal.time_s > self.last_command_s:
-            self.last_command_s = signal.time_s
-            commands.append(signal.value)
-        commands += [k for k in ("left", "right") if services.keys is not None and services.keys.pressed(k)]
-        for command in commands:
-            if command in ("left", "right"):
-                moved = self.run.lanes.move(command)
-                services.audio.play("move" if moved else "refuse")
+        for command in self.commands.poll():
+            moved = self.run.lanes.move(command)
+            self.services.audio.play("move" if moved else "refuse")
 
     def _on_event(self, event):
         services = self.services
