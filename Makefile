@@ -29,6 +29,7 @@ test: setup system-deps
 	$(PY) -m pytest -q $(ARGS)
 
 bench: setup
+	$(PY) -m pip install --quiet --disable-pip-version-check -e '.[test,bench]'
 	$(PY) -m bench $(ARGS)
 
 clean:

@@ -17,10 +17,69 @@ from __future__ import annotations
 
 import numpy as np
 from scipy import signal as sps
+from scipy.linalg import toeplitz
 
 from input_plugins.biosignals.filters import RMS_WINDOW, emg_sos
 from input_plugins.node import Filter, NodeError, Param
 from input_plugins.sample import Sample
+
+
+MAX_BLOCK = 64     # longer blocks are cut into pieces of this size (the block matrices stay small)
+
+
+def cascade_state_space(sos: np.ndarray) -> tuple[np.ndarray, ...]:
+    """(A, B, C, D) of biquads in series, built section by section (well conditioned, unlike one big
+    transfer function)."""
+    A = B = C = D = None
+    for section in sos:
+        a, b, c, d = sps.tf2ss(section[:3], section[3:])
+        if A is None:
+            A, B, C, D = a, b, c, d
+            continue
+        A = np.block([[A, np.zeros((A.shape[0], a.shape[1]))], [b @ C, a]])
+        B, C, D = np.vstack([B, b @ D]), np.hstack([d @ C, c]), d @ D
+    return A, B, C, D
+
+
+class BlockFilter:
+    """The IIR filter applied a block at a time by matrix products: a handful of BLAS calls per block
+    instead of a per-call Python overhead that would dominate blocks of 16 samples.
+
+    For a block u of n samples and state z: y = O z + T u and z' = A^n z + Bn u.
+    """
+
+    def __init__(self, sos: np.ndarray) -> None:
+        self.A, self.B, self.C, self.D = cascade_state_space(sos)
+        self._cache: dict[int, tuple[np.ndarray, ...]] = {}
+
+    def steady_state(self, level: np.ndarray) -> np.ndarray:
+        """The state after an input that was always ``level`` (one value per channel)."""
+        m = self.A.shape[0]
+        return np.linalg.solve(np.eye(m) - self.A, self.B) @ np.atleast_2d(level)
+
+    def _matrices(self, n: int) -> tuple[np.ndarray, ...]:
+        if n not in self._cache:
+            A, B, C, D = self.A, self.B, self.C, self.D
+            rows, power = [], np.eye(A.shape[0])
+            impulse = [D[0, 0]]
+            for _ in range(n):
+                rows.append(C @ power)
+                impulse.append((C @ power @ B)[0, 0])
+                power = power @ A
+            O = np.vstack(rows)
+            T = toeplitz(impulse[:n], np.zeros(n))
+            inputs = np.hstack([np.linalg.matrix_power(A, n - 1 - j) @ B for j in range(n)])
+            self._cache[n] = (O, T, power, inputs)
+        return self._cache[n]
+
+    def process(self, block: np.ndarray, state: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        out = []
+        for start in range(0, len(block), MAX_BLOCK):
+            u = block[start:start + MAX_BLOCK]
+            O, T, An, Bn = self._matrices(len(u))
+            out.append(O @ state + T @ u)
+            state = An @ state + Bn @ u
+        return (out[0] if len(out) == 1 else np.vstack(out)), state
 
 
 class EmgChain:
@@ -29,29 +88,36 @@ class EmgChain:
     def __init__(self, channels: int, rate_hz: float, highpass_hz: float = 20.0, notch_hz: float | None = None,
                  window: int = RMS_WINDOW) -> None:
         self.sos = emg_sos(rate_hz, highpass_hz, notch_hz)
+        self.filter = BlockFilter(self.sos)
         self.channels, self.window = channels, window
         self.zi = None
         self.history = np.zeros((0, channels))
+        self._zero_row = np.zeros((1, channels))
+        self._seen = 0
 
     def process(self, block: np.ndarray) -> np.ndarray:
-        block = np.atleast_2d(np.asarray(block, dtype=float))
-        if block.shape[1] != self.channels:
-            raise ValueError(f"a block has {block.shape[1]} channels; this chain expects {self.channels}")
+        block = np.asarray(block, dtype=float)
+        if block.ndim == 1:
+            block = block[None, :]
+        if block.ndim != 2 or block.shape[1] != self.channels:
+            raise ValueError(f"a block of shape {block.shape}; this chain expects (samples, {self.channels})")
         if self.zi is None:   # start as if the signal had always been at its first value (no step transient)
-            self.zi = np.stack([sps.sosfilt_zi(self.sos) * block[0, c] for c in range(self.channels)], axis=-1)
-        clean, self.zi = sps.sosfilt(self.sos, block, axis=0, zi=self.zi)
-        squares = np.vstack([self.history, clean ** 2])
-        cumulative = np.vstack([np.zeros((1, self.channels)), np.cumsum(squares, axis=0)])
-        n_hist = len(self.history)
-        end = np.arange(n_hist + 1, len(squares) + 1)
-        start = np.maximum(0, end - self.window)
-        # Counting from the very first sample, as the offline function does, until the window is full.
-        seen_before = getattr(self, "_seen", 0)
-        count = np.minimum(end - start, seen_before + np.arange(1, len(block) + 1))
-        start = end - count
-        rms = np.sqrt(np.maximum(0.0, cumulative[end] - cumulative[start]) / count[:, None])
-        self.history = squares[-(self.window - 1):] if self.window > 1 else squares[:0]
-        self._seen = seen_before + len(block)
+            self.zi = self.filter.steady_state(block[0])
+        clean, self.zi = self.filter.process(block, self.zi)
+        squares = np.concatenate((self.history, clean * clean))
+        w, n = self.window, len(block)
+        cumulative = np.concatenate((self._zero_row, np.cumsum(squares, axis=0)))
+        if self._seen >= w - 1:
+            # Steady state (the usual case): every window is full, one subtraction per sample.
+            rms = np.sqrt(np.maximum(0.0, cumulative[w:] - cumulative[:n]) / w)
+        else:
+            # Warm-up: count from the very first sample, as the offline function does.
+            h = len(self.history)
+            end = np.arange(h + 1, h + n + 1)
+            count = np.minimum(np.minimum(end, w), self._seen + np.arange(1, n + 1))
+            rms = np.sqrt(np.maximum(0.0, cumulative[end] - cumulative[end - count]) / count[:, None])
+        self.history = squares[-(w - 1):] if w > 1 else squares[:0]
+        self._seen += n
         return rms
 
 
