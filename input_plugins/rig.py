@@ -11,6 +11,7 @@
           inputs:
             - type: keyboard
 
+A node given ``id: name`` can be used again elsewhere as ``{ref: name}`` (one device, two readers).
 An unknown type is refused with the list of known types, the file and the line.
 
 >>> import tempfile, pathlib
@@ -35,7 +36,7 @@ from input_plugins.registry import Registry
 
 RIGS_DIR = Path(__file__).resolve().parent.parent / "rigs"
 DEFAULT_RIG = RIGS_DIR / "simulated.yaml"
-_STRUCTURE_KEYS = {"type", "inputs", "__line__"}
+_STRUCTURE_KEYS = {"type", "inputs", "__line__", "id"}
 
 
 class RigError(Exception):
@@ -73,7 +74,14 @@ def read_rig(path: Path) -> dict[str, Any]:
     return data
 
 
-def _build(spec: Any, path: Path, registry: Registry, context: Context, parent_kind: str | None) -> Node:
+def _build(spec: Any, path: Path, registry: Registry, context: Context, parent_kind: str | None,
+           named: dict[str, Node]) -> Node:
+    if isinstance(spec, dict) and "ref" in spec:
+        # `{ref: body}` reuses the node defined with `id: body` (OpenTracker's DEF/USE): one device, two readers.
+        if spec["ref"] not in named:
+            raise RigError(path, spec.get("__line__"), f"ref {spec['ref']!r} names no node defined above with `id:`; "
+                           f"defined: {sorted(named) or 'none'}")
+        return named[spec["ref"]]
     if not isinstance(spec, dict) or "type" not in spec:
         line = spec.get("__line__") if isinstance(spec, dict) else None
         raise RigError(path, line, "every node needs a `type:`")
@@ -101,7 +109,11 @@ def _build(spec: Any, path: Path, registry: Registry, context: Context, parent_k
     except NodeError as exc:
         raise RigError(path, line, str(exc)) from exc
     for child in inputs:
-        node.add_input(_build(child, path, registry, context, cls.kind))
+        node.add_input(_build(child, path, registry, context, cls.kind, named))
+    if "id" in spec:
+        if spec["id"] in named:
+            raise RigError(path, line, f"id {spec['id']!r} is used twice")
+        named[str(spec["id"])] = node
     return node
 
 
@@ -119,5 +131,6 @@ def load_rig(path: Path, registry: Registry, context: Context) -> Graph:
     path = Path(path)
     data = read_rig(path)
     trees = data["graph"] if isinstance(data["graph"], list) else [data["graph"]]
-    sinks = [_build(tree, path, registry, context, None) for tree in trees]
+    named: dict[str, Node] = {}
+    sinks = [_build(tree, path, registry, context, None, named) for tree in trees]
     return Graph(sinks, name=path.stem)

@@ -27,6 +27,9 @@ class _Emitter:
 
     def publish(self, name, value, unit=None, time_s=None) -> None:
         self._latest[name] = value
+        if name.startswith("emg.") and not self.node.config["publish_emg"]:
+            self.node.emit(Sample(self.clock() if time_s is None else time_s, f"sim.{name}", value, "uV"))
+            return
         self.node.emit(Sample(self.clock() if time_s is None else time_s, name, value,
                               unit_of(name) if unit is None else unit))
 
@@ -39,7 +42,9 @@ class SimulatedPatientNode(Filter):
     description = "a virtual person on a treadmill: walking, reaching, head movements, EMG, speech"
     params = {"rate_hz": Param(float, 60.0, "body samples per second"),
               "autopilot": Param(bool, False, "let the scripted patient move"),
-              "seed": Param(int, 7, "noise seed")}
+              "seed": Param(int, 7, "noise seed"),
+              "publish_emg": Param(bool, True, "publish the EMG envelopes itself (false: an emg_simulator "
+                                               "and the real emg_filter make them)")}
 
     def __init__(self, config=None, context=None) -> None:
         super().__init__(config, context)

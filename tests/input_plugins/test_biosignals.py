@@ -167,3 +167,28 @@ def test_cli_errors_are_clear(tmp_path, capsys, args, problem):
 def test_cli_missing_file(tmp_path, capsys):
     assert cli(["process", str(tmp_path / "none.csv"), "--rate", "1000", "--emg", "0", "--out", str(tmp_path / "o")]) == 2
     assert "cannot be read" in capsys.readouterr().err
+
+
+def test_the_simulated_amplifier_through_the_real_chain_tracks_the_body():
+    from pathlib import Path
+
+    from input_plugins.bus import SignalBus
+    from input_plugins.clock import SteppedClock
+    from input_plugins.plugins.keyboard import KeyState
+    from input_plugins.registry import Registry
+    from input_plugins.rig import load_rig
+    clock, keys = SteppedClock(), KeyState()
+    context = Context(clock=clock, bus=SignalBus(clock), keyboard=keys)
+    graph = load_rig(Path(__file__).resolve().parents[2] / "rigs" / "simulated-emg.yaml", Registry.discover(), context)
+    graph.open()
+    bus, pairs = context.bus, []
+    for frame in range(600):
+        clock.advance(1 / 60)
+        keys.update({"reach_left"} if 120 < frame < 300 else set(), set())
+        graph.poll()
+        if frame > 30:
+            pairs.append((bus.value("emg.trapezius_left.rms_uv"), bus.value("sim.emg.trapezius_left.rms_uv")))
+    filtered, activation = np.array(pairs).T
+    assert np.corrcoef(filtered, activation)[0, 1] > 0.98
+    assert np.median(filtered / activation) == pytest.approx(1.0, abs=0.15)
+    assert sum(1 for n in graph.nodes if n.type_name == "simulated_patient") == 1     # one body, two readers

@@ -206,3 +206,28 @@ def test_random_text_as_a_rig_is_refused_cleanly(tmp_path_factory, text):
         load_rig(path, Registry.discover(), Context(bus=SignalBus(), keyboard=KeyState()))
     except RigError as error:
         assert str(path) in str(error)
+
+
+def test_a_node_can_be_shared_by_id_and_ref(tmp_path, registry):
+    path = write(tmp_path, """\
+        graph:
+          - type: bus
+            inputs:
+              - type: simulated_patient
+                id: body
+          - type: recorder
+            path: %s
+            inputs:
+              - ref: body
+        """ % (tmp_path / "r.mgrec"))
+    graph = load_rig(path, registry, Context(bus=SignalBus()))
+    assert [n.type_name for n in graph.nodes].count("simulated_patient") == 1
+
+
+@pytest.mark.parametrize("body,problem", [
+    ("graph:\n  type: bus\n  inputs:\n    - ref: nobody\n", "names no node"),
+    ("graph:\n  type: bus\n  inputs:\n    - {type: keyboard, id: k}\n    - {type: mouse, id: k}\n", "used twice"),
+])
+def test_bad_references(tmp_path, registry, body, problem):
+    with pytest.raises(RigError, match=problem):
+        load_rig(write(tmp_path, body), registry, Context())

@@ -1,0 +1,18 @@
+# The simulated patient with a simulated EMG amplifier: raw trapezius EMG at 2048 Hz goes through the
+# real EMG chain (high-pass, 50 Hz notch, RMS over 128 samples) before the game sees it.
+schema: 1
+description: Simulated patient, EMG through the real filter chain
+graph:
+  type: bus
+  inputs:
+    - type: simulated_patient
+      id: body
+      publish_emg: false
+      inputs:
+        - type: keyboard
+    - type: emg_filter
+      notch_hz: 50
+      inputs:
+        - type: emg_simulator
+          inputs:
+            - ref: body
