@@ -19,7 +19,7 @@ import numpy as np
 from scipy import signal as sps
 from scipy.linalg import toeplitz
 
-from input_plugins.biosignals.filters import RMS_WINDOW, emg_sos
+from input_plugins.biosignals.filters import RMS_WINDOW, ecg_r_peaks, emg_sos, signal_quality
 from input_plugins.node import Filter, NodeError, Param
 from input_plugins.sample import Sample
 
@@ -131,11 +131,14 @@ class EmgFilterNode(Filter):
               "highpass_hz": Param(float, 20.0, "high-pass cut-off"),
               "notch_hz": Param(float, 0.0, "mains notch (50 or 60; 0 = none)"),
               "window": Param(int, RMS_WINDOW, "RMS window in samples"),
-              "scale_uv": Param(float, 1.0, "microvolts per raw unit")}
+              "scale_uv": Param(float, 1.0, "microvolts per raw unit"),
+              "quality_every_s": Param(float, 1.0, "how often each channel's signal quality is published")}
 
     def __init__(self, config=None, context=None) -> None:
         super().__init__(config, context)
         c = self.config
+        self._recent: list[np.ndarray] = []      # the last second of raw rows, for the quality check
+        self._since_quality_s = 0.0
         try:
             self.chain = EmgChain(len(c["channels"]), c["rate_hz"], c["highpass_hz"], c["notch_hz"] or None, c["window"])
         except ValueError as exc:
@@ -151,3 +154,63 @@ class EmgFilterNode(Filter):
             return
         for name, value in zip(self.config["channels"], rms[-1]):
             self.emit(Sample(sample.time_s, name, float(value), "uV"))
+        self._check_quality(sample)
+
+    def _check_quality(self, sample: Sample) -> None:
+        """Publish "<channel>.quality" ("ok", "electrode off", "saturated", "mains noise") once a second."""
+        block = np.atleast_2d(np.asarray(sample.value, dtype=float))
+        rate = self.config["rate_hz"]
+        self._recent.append(block)
+        self._since_quality_s += len(block) / rate
+        if self._since_quality_s < self.config["quality_every_s"]:
+            return
+        recent = np.vstack(self._recent)[-int(rate):]
+        self._recent, self._since_quality_s = [recent], 0.0
+        for column, name in enumerate(self.config["channels"]):
+            quality = signal_quality(recent[:, column], rate, mains_hz=self.config["notch_hz"] or 50.0)
+            label = "ok" if quality["ok"] else ", ".join(quality["problems"])
+            self.emit(Sample(sample.time_s, name.rsplit(".", 1)[0] + ".quality", label))
+
+
+class HeartRateNode(Filter):
+    """Heart rate from a raw ECG stream: R peaks over a sliding window, published every ``every_s``.
+
+    Rig snippet::
+
+        - type: heart_rate
+          ecg_stream: ecg.raw
+          rate_hz: 512
+          inputs: [...]
+    """
+
+    type_name = "heart_rate"
+    description = "heart rate (heart.rate_bpm) from a raw ECG stream, robust to drift and noise"
+    params = {"ecg_stream": Param(str, "ecg.raw", "stream of raw ECG values or blocks"),
+              "rate_hz": Param(float, 512.0, "ECG sampling rate"),
+              "window_s": Param(float, 10.0, "the beats of this many seconds make the rate"),
+              "every_s": Param(float, 1.0, "how often the rate is published"),
+              "stream": Param(str, "heart.rate_bpm", "output stream")}
+
+    def __init__(self, config=None, context=None) -> None:
+        super().__init__(config, context)
+        self._buffer = np.zeros(0)
+        self._since_s = 0.0
+
+    def on_sample(self, sample: Sample) -> None:
+        if sample.stream != self.config["ecg_stream"]:
+            return
+        try:
+            values = np.asarray(sample.value, dtype=float).ravel()
+        except (TypeError, ValueError):
+            self.dropped += 1
+            return
+        rate = self.config["rate_hz"]
+        self._buffer = np.concatenate([self._buffer, values])[-int(self.config["window_s"] * rate):]
+        self._since_s += len(values) / rate
+        if self._since_s < self.config["every_s"] or len(self._buffer) < 3 * rate:
+            return
+        self._since_s = 0.0
+        peaks, _ = ecg_r_peaks(self._buffer, rate)
+        if len(peaks) >= 3:    # fewer beats than that is no rate: nothing is published rather than a guess
+            bpm = 60.0 * rate / float(np.mean(np.diff(peaks)))
+            self.emit(Sample(sample.time_s, self.config["stream"], round(bpm, 1), "bpm"))

@@ -127,8 +127,9 @@ def test_the_node_emits_one_value_per_channel_per_block_and_counts_bad_blocks():
     node.on_sample(Sample(1.0, "emg.raw", [[1.0, 2.0, 3.0]]))          # three channels: refused
     node.on_sample(Sample(1.0, "emg.raw", "garbage"))
     assert node.dropped == 2
-    assert len(got) == 2 * (len(raw) // 16)
-    assert {s.stream for s in got} == {"emg.trapezius_left.rms_uv", "emg.trapezius_right.rms_uv"}
+    envelopes = [s for s in got if s.stream.endswith(".rms_uv")]
+    assert len(envelopes) == 2 * (len(raw) // 16)
+    assert {s.stream for s in envelopes} == {"emg.trapezius_left.rms_uv", "emg.trapezius_right.rms_uv"}
 
 
 @settings(max_examples=100, deadline=None)
@@ -192,3 +193,35 @@ def test_the_simulated_amplifier_through_the_real_chain_tracks_the_body():
     assert np.corrcoef(filtered, activation)[0, 1] > 0.98
     assert np.median(filtered / activation) == pytest.approx(1.0, abs=0.15)
     assert sum(1 for n in graph.nodes if n.type_name == "simulated_patient") == 1     # one body, two readers
+
+
+def test_the_node_publishes_each_electrodes_quality():
+    from input_plugins.biosignals.nodes import EmgFilterNode as Node
+    node = Node({"rate_hz": RATE, "notch_hz": 50.0}, Context())
+    got = []
+    node.connect(got.append)
+    raw = synthetic_emg(2.0)
+    raw[:, 0] = 2048.0                                    # the left electrode came off: a flat line
+    for start in range(0, len(raw), 64):
+        node.on_sample(Sample(start / RATE, "emg.raw", raw[start:start + 64].tolist()))
+    quality = {s.stream: s.value for s in got if s.stream.endswith(".quality")}
+    assert quality == {"emg.trapezius_left.quality": "electrode off", "emg.trapezius_right.quality": "ok"}
+
+
+def test_heart_rate_node_streams_the_rate_and_never_invents_one():
+    from input_plugins.biosignals.nodes import HeartRateNode
+    ecg, rate, _ = synthetic_ecg(bpm=66.0, seconds=20, rate=500.0)
+    node = HeartRateNode({"rate_hz": rate}, Context())
+    got = []
+    node.connect(got.append)
+    for start in range(0, len(ecg), 50):
+        node.on_sample(Sample(start / rate, "ecg.raw", ecg[start:start + 50].tolist()))
+    rates = [s.value for s in got]
+    assert len(rates) >= 15 and all(abs(r - 66.0) < 1.5 for r in rates)
+    quiet = HeartRateNode({"rate_hz": rate}, Context())
+    quiet.connect(got.append)
+    before = len(got)
+    for start in range(0, 5000, 50):
+        quiet.on_sample(Sample(0.0, "ecg.raw", [0.0] * 50))
+    quiet.on_sample(Sample(0.0, "ecg.raw", "garbage"))
+    assert len(got) == before and quiet.dropped == 1
