@@ -38,6 +38,7 @@ RATE_HZ = 256.0
 SELECT_ACK = 0x63
 ANSWER_TIMEOUT_S = 1.0
 EMG_SENSITIVITY_UV = 5000.0
+SILENCE_S = 1.0          # no byte for this long while streaming: the device is lost (and reopened)
 
 
 def channel_mask(channels: list[int]) -> int:
@@ -108,6 +109,7 @@ class GMobilabSource(Source):
             raise NodeError(f"gmobilab: cannot open {self.config['port']}: {exc}") from exc
         self.parser = FrameParser(len(self.config["channels"]))
         self.resyncs = 0
+        self._last_data_s = None
         self._select_and_start()
 
     def _select_and_start(self) -> None:
@@ -130,7 +132,14 @@ class GMobilabSource(Source):
     def poll(self, now_s: float) -> None:
         data = self.port.read(4096)
         if not data:
+            if self._last_data_s is None:
+                self._last_data_s = now_s
+            elif now_s - self._last_data_s > SILENCE_S:
+                # The gap is marked by the graph (lost, reopened with backoff) and by the game's log:
+                # nothing is invented to fill it.
+                raise ConnectionError(f"gmobilab: no data from {self.config['port']} for {SILENCE_S:g} s")
             return
+        self._last_data_s = now_s
         frames = self.parser.feed(data)
         if not len(frames):
             return

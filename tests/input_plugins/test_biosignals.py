@@ -225,3 +225,35 @@ def test_heart_rate_node_streams_the_rate_and_never_invents_one():
         quiet.on_sample(Sample(0.0, "ecg.raw", [0.0] * 50))
     quiet.on_sample(Sample(0.0, "ecg.raw", "garbage"))
     assert len(got) == before and quiet.dropped == 1
+
+
+def test_a_real_recording_replays_through_the_chain_as_offline(shared_data):
+    from input_plugins.biosignals.file_source import BiosignalFileSource
+    from input_plugins.clock import SteppedClock
+    from input_plugins.graph import Graph
+    clock = SteppedClock()
+    context = Context(clock=clock)
+    path = shared_data / "emg" / "biosppy_emg_1.txt"
+    source = BiosignalFileSource({"path": str(path), "rate_hz": 1000.0, "columns": ["0"]}, context)
+    node = EmgFilterNode({"rate_hz": 1000.0, "channels": ["emg.trapezius_left.rms_uv"]}, context)
+    node.add_input(source)
+    got = []
+    node.connect(lambda s: got.append(s.value) if s.stream.endswith("rms_uv") else None)
+    graph = Graph([node])
+    graph.open()
+    while not source.finished:
+        clock.advance(0.5)
+        graph.poll()
+    offline, _ = emg_envelope(np.loadtxt(path, comments="#"), 1000.0)
+    assert source.position == len(offline)
+    assert got[-1] == pytest.approx(offline[-1], rel=1e-9)
+    assert max(got) == pytest.approx(offline[15::16].max(), rel=0.05)
+
+
+def test_a_missing_recording_is_a_clear_lost_state(tmp_path):
+    from input_plugins.biosignals.file_source import BiosignalFileSource
+    from input_plugins.graph import Graph
+    source = BiosignalFileSource({"path": str(tmp_path / "none.csv"), "rate_hz": 100.0}, Context())
+    graph = Graph([source])
+    graph.open()
+    assert source.lost and "none.csv" in source.last_error

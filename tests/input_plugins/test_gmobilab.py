@@ -130,3 +130,20 @@ def test_bad_channels_and_a_missing_port(monkeypatch):
     graph = Graph([source])
     graph.open()
     assert source.lost and "cannot open /dev/does-not-exist" in source.last_error
+
+
+def test_a_device_that_stops_sending_is_lost_then_reopened(monkeypatch):
+    fake = FakeMobilab()
+    graph, source, context = graph_with(fake, monkeypatch)
+    graph.open()
+    context.clock.advance(0.1)
+    graph.poll()
+    fake.streaming = False                     # the amplifier goes quiet (battery, radio)
+    for _ in range(12):
+        context.clock.advance(0.1)
+        graph.poll()
+    assert source.lost and "no data" in source.last_error
+    for _ in range(10):                        # the graph reopens it: select and start again
+        context.clock.advance(0.1)
+        graph.poll()
+    assert not source.lost and fake.streaming
