@@ -88,4 +88,6 @@ def test_the_autopilot_exercises_every_body_signal(rig):
     assert {"left", "right"} <= words
     assert bus.value("gait.speed_kmh") > 4.0
     published = set(bus.names())
-    assert published >= {n for n in CATALOGUE if not n.startswith("pointer.")}
+    body = {n for n in CATALOGUE if n.startswith(("gait.", "reach.", "hand.", "head.", "speech."))
+            or n.endswith(".rms_uv") or n == "pose"}
+    assert len(body) == 15 and published >= body
