@@ -49,10 +49,12 @@ class MiniGameScene(Scene):
             previous=dict(app.results.get(game, {})))
         app.session.event("minigame_start", game=game, params=params)
         app.audio.ambience(None)
+        self._start_error = None
         try:
             self.game.start(self.services)
         except Exception as exc:
-            self._broken("start", exc)
+            # Not ended here: the flow is still entering this state and would refuse the move to Results.
+            self._start_error = exc
             return
         self.status = self.hud.text("", (0, 0.1), scale=0.12, fg=(1, 0.85, 0.2, 1))
         self.status_panel = self.hud.panel(-1.2, 1.2, -0.05, 0.28, colour=(0, 0, 0, 0.8))
@@ -78,6 +80,8 @@ class MiniGameScene(Scene):
 
     def update(self, dt_s):
         super().update(dt_s)
+        if self._start_error is not None and not self.ended:
+            self._broken("start", self._start_error)
         if self.ended:
             return
         app, controls = self.app, self.app.controls

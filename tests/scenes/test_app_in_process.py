@@ -32,6 +32,25 @@ class Crashy(MiniGame):
 minigame = Crashy
 """
 
+FAILS_TO_START = """
+from game.minigame_api import MiniGame
+
+class FailsToStart(MiniGame):
+    name = "Fails to start"
+    description = "raises in start()"
+    rationale = "tests that a game broken from the first frame still lets the player go on"
+    signals = ("gait.speed_kmh",)
+
+    def start(self, services):
+        super().start(services)
+        raise KeyError("no such asset")
+
+    def update(self, dt_s):
+        pass
+
+minigame = FailsToStart
+"""
+
 
 @pytest.fixture(scope="module")
 def app(tmp_path_factory):
@@ -39,6 +58,8 @@ def app(tmp_path_factory):
     extra = root / "extra_games"
     (extra / "crashy").mkdir(parents=True)
     (extra / "crashy" / "__init__.py").write_text(textwrap.dedent(CRASHY))
+    (extra / "fails_to_start").mkdir()
+    (extra / "fails_to_start" / "__init__.py").write_text(textwrap.dedent(FAILS_TO_START))
     (extra / "broken").mkdir()
     (extra / "broken" / "__init__.py").write_text("import not_a_module_anywhere\n")
     instance = MaguptaApp(AppOptions(headless=True, data_dir=root / "data", resolution=(640, 360),
@@ -390,3 +411,12 @@ def test_a_baseline_is_measured_on_the_ship_and_a_goal_captured(app):
     press(app, "back")
     press(app, "back")
     assert app.flow.state == "Ship"
+
+
+def test_a_game_that_fails_to_start_goes_to_the_results_with_a_notice(app):
+    start_game(app, "fails_to_start")
+    step(app, 3)
+    assert app.flow.state == "Results"
+    assert app.scene.result.aborted
+    assert any("Fails to start stopped: KeyError in start()" in n for n in app.notices.all)
+    to_ship(app)
