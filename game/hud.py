@@ -25,6 +25,16 @@ RED, AMBER, GREEN = (0.9, 0.2, 0.15, 1), (0.95, 0.75, 0.1, 1), (0.2, 0.8, 0.3, 1
 _ALIGN = {"left": TextNode.ALeft, "center": TextNode.ACenter, "right": TextNode.ARight}
 
 
+class Text(OnscreenText):
+    """OnscreenText that rebuilds its glyphs only when the text really changes: HUDs set their counters
+    every frame, and regenerating unchanged text is the costliest thing they would do."""
+
+    def setText(self, text: str) -> None:
+        if text != getattr(self, "_shown_text", None):
+            self._shown_text = text
+            super().setText(text)
+
+
 class Hud:
     """Widgets on one 2D layer; ``clear()`` removes them all (a scene's exit)."""
 
@@ -34,7 +44,7 @@ class Hud:
 
     def text(self, text: str, pos: tuple[float, float], scale: float = BODY_TEXT, fg=WHITE, align: str = "center",
              wordwrap: float | None = None, parent: NodePath | None = None) -> OnscreenText:
-        return OnscreenText(text=text, pos=pos, scale=max(scale, MIN_TEXT), fg=fg, shadow=(0, 0, 0, 1),
+        return Text(text=text, pos=pos, scale=max(scale, MIN_TEXT), fg=fg, shadow=(0, 0, 0, 1),
                             align=_ALIGN[align], wordwrap=wordwrap, parent=parent or self.root, mayChange=True)
 
     def title(self, text: str, y: float = 0.84) -> OnscreenText:
