@@ -1,0 +1,125 @@
+"""Command line of the motion-capture engine.
+
+    python -m mocap simulate --out PREFIX [--seed N --motion gym|free|walk|reach|head --seconds S --markers 36
+                                           --marker-set full|upper|arm --noise-mm 1 --occlusion 0.08 --ghosts 2]
+    python -m mocap calibrate TRIAL.c3d [MORE.c3d ...] --out SKELETON.yaml [--labelled OUT.c3d] [--up z|y|x]
+
+`simulate` writes PREFIX.c3d (anonymous, shuffled channels) and PREFIX.truth.npz / PREFIX.truth.yaml.
+`calibrate` calibrates every trial, keeps the one with the lowest error (formula 4.2), prints one JSON object on
+stdout and writes the skeleton only when the calibration is good enough; progress goes to stderr.
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+AXES = {"x": (1.0, 0.0, 0.0), "y": (0.0, 1.0, 0.0), "z": (0.0, 0.0, 1.0)}
+
+
+def _simulate(args: argparse.Namespace) -> int:
+    from mocap.io import write_c3d
+    from mocap.simulate.markers import Artefacts
+    from mocap.simulate.trial import save_truth, simulate_trial
+    artefacts = Artefacts(noise_sd_mm=args.noise_mm, occlusion_fraction=args.occlusion, ghosts_per_s=args.ghosts,
+                          soft_tissue_mm=args.soft_tissue_mm)
+    trial = simulate_trial(args.seed, args.motion, args.seconds, args.rate, args.markers, args.marker_set,
+                           artefacts, speed_kmh=args.speed_kmh)
+    prefix = Path(args.out)
+    prefix.parent.mkdir(parents=True, exist_ok=True)
+    c3d = prefix.with_name(prefix.name + ".c3d")
+    write_c3d(c3d, [f"M{c:03d}" for c in range(trial.points_mm.shape[1])], trial.points_mm, trial.rate_hz)
+    npz, yml = save_truth(trial, prefix)
+    print(json.dumps({"c3d": str(c3d), "truth": [str(npz), str(yml)], "frames": int(trial.points_mm.shape[0]),
+                      "channels": int(trial.points_mm.shape[1]), "markers": len(trial.layout.names),
+                      "height_m": round(trial.body.height_m, 3), "motion": trial.motion.label}))
+    return 0
+
+
+def _calibrate(args: argparse.Namespace) -> int:
+    from mocap.calibrate.pipeline import CalibrationOptions, calibrate
+    from mocap.io import MocapInputError, read_points, write_c3d
+    started = time.perf_counter()
+    terminal = sys.stderr.isatty()
+
+    def progress(stage: str, fraction: float) -> None:
+        if terminal:
+            sys.stderr.write(f"\r{current}: {stage:<24} {fraction:4.0%}")
+            sys.stderr.flush()
+    options = CalibrationOptions(rigid_mm=args.rigid_mm, up=AXES[args.up], facing=AXES[args.facing],
+                                 max_error_mm2=args.max_error_mm2, progress=progress)
+    results = []
+    for path in args.trials:
+        current = Path(path).name
+        try:
+            data = read_points(path)
+        except MocapInputError as error:
+            print(json.dumps({"ok": False, "error": str(error)}))
+            return 2
+        if args.use_labels:
+            sys.stderr.write("note: --use-labels is accepted, but calibration links markers itself; labels only "
+                             "name the markers in messages\n")
+        results.append(calibrate(data, options))
+        if terminal:
+            sys.stderr.write("\n")
+    usable = [r for r in results if r.ok]
+    best = min(usable or results, key=lambda r: r.error_mm2)
+    summary = best.summary()
+    summary["chosen_trial"] = best.source
+    summary["trials"] = [r.summary() for r in results]
+    summary["seconds"] = round(time.perf_counter() - started, 2)
+    summary["joints"] = best.joints
+    if best.ok:
+        best.skeleton.save(Path(args.out))
+        summary["skeleton"] = str(args.out)
+        if args.labelled:
+            names, points = best.labelled_points()
+            write_c3d(args.labelled, names, points, best.rate_hz)
+            summary["labelled"] = str(args.labelled)
+    print(json.dumps(summary, default=_json_default))
+    return 0 if best.ok else 1
+
+
+def _json_default(value):
+    if isinstance(value, (np.integer, np.floating)):
+        return value.item()
+    raise TypeError(type(value))
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(prog="python -m mocap", description=__doc__.split("\n")[0])
+    commands = parser.add_subparsers(dest="command", required=True)
+    sim = commands.add_parser("simulate", help="a random subject with ground truth, as C3D")
+    sim.add_argument("--out", required=True, help="prefix of the files to write")
+    sim.add_argument("--seed", type=int, default=0)
+    sim.add_argument("--motion", default="gym", choices=("gym", "free", "walk", "reach", "head"))
+    sim.add_argument("--seconds", type=float, default=20.0)
+    sim.add_argument("--rate", type=float, default=60.0, help="frames per second")
+    sim.add_argument("--markers", type=int, default=36)
+    sim.add_argument("--marker-set", default="full", choices=("full", "upper", "arm"))
+    sim.add_argument("--noise-mm", type=float, default=1.0)
+    sim.add_argument("--soft-tissue-mm", type=float, default=0.0)
+    sim.add_argument("--occlusion", type=float, default=0.08, help="fraction of marker-frames hidden")
+    sim.add_argument("--ghosts", type=float, default=2.0, help="ghost markers per second")
+    sim.add_argument("--speed-kmh", type=float, default=3.0, help="treadmill speed for --motion walk")
+    sim.set_defaults(run=_simulate)
+    cal = commands.add_parser("calibrate", help="a skeleton from unlabelled gym-motion trials")
+    cal.add_argument("trials", nargs="+", help="C3D or TRC files; the best is chosen")
+    cal.add_argument("--out", required=True, help="skeleton YAML to write")
+    cal.add_argument("--labelled", help="also write the chosen trial with the markers it found, as C3D")
+    cal.add_argument("--use-labels", action="store_true", help="accepted; labels never steer calibration")
+    cal.add_argument("--up", default="z", choices=tuple(AXES), help="the vertical axis of the recording")
+    cal.add_argument("--facing", default="x", choices=tuple(AXES), help="where the subject faces (sides hint)")
+    cal.add_argument("--rigid-mm", type=float, default=None, help="SD of distance still rigid (default: 3x noise)")
+    cal.add_argument("--max-error-mm2", type=float, default=250.0, help="refuse above this formula 4.2 error")
+    cal.set_defaults(run=_calibrate)
+    args = parser.parse_args(argv)
+    return args.run(args)
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,69 @@
+"""Formula 4.2: how well the rigid skeleton, posed segment by segment from the root, fits the captured markers.
+
+The root is aligned with Horn's method to its markers (and the joint centres seen on it); every child then turns
+about its proximal joint, placed by its parent, to fit its own markers. The error is the mean over frames of the
+mean squared marker distance (mm²); the thesis's calibrations were typically below 100.
+
+>>> import numpy as np
+>>> shape = [np.array([[0, 0, 0], [100, 0, 0], [0, 80, 0.0]]), np.array([[0, 0, -50.0], [30, 0, -150]])]
+>>> pivot_own, pivot_parent = [None, np.zeros(3)], [None, np.array([0, 0, 0.0])]
+>>> observed = [np.tile(shape[0], (5, 1, 1)), np.tile(shape[1], (5, 1, 1))]
+>>> round(fit_error([-1, 0], shape, pivot_own, pivot_parent, observed)[0], 6)
+0.0
+"""
+from __future__ import annotations
+
+import numpy as np
+
+from mocap.horn import align, align_about
+
+
+def fit_error(parent: list[int], shape: list[np.ndarray], pivot_own: list[np.ndarray | None],
+              pivot_parent: list[np.ndarray | None], observed: list[np.ndarray],
+              extra_shape: list[np.ndarray] | None = None, extra_observed: list[np.ndarray] | None = None
+              ) -> tuple[float, list[float], int]:
+    """(error mm², error per segment, frames used) for segments in parent-first order.
+
+    ``shape[s]`` are the markers of segment s in its reference-pose coordinates, ``pivot_own[s]`` its proximal
+    joint in the same coordinates and ``pivot_parent[s]`` that joint in the parent's coordinates;
+    ``observed[s]`` is (frames, markers, 3) with NaN where unseen. ``extra_*`` are further points (joint centres)
+    that steer the fit but do not count in the error.
+    """
+    frames = observed[0].shape[0]
+    segments = len(parent)
+    rotation = [np.tile(np.eye(3), (frames, 1, 1)) for _ in range(segments)]
+    translation = [np.zeros((frames, 3)) for _ in range(segments)]
+    fitted = np.zeros(frames, dtype=bool)
+    squared = [np.full(observed[s].shape[:2], np.nan) for s in range(segments)]
+    for s in range(segments):
+        model = shape[s]
+        seen = observed[s]
+        if extra_shape is not None and extra_observed is not None and len(extra_shape[s]):
+            model = np.vstack([model, extra_shape[s]])
+            seen = np.concatenate([seen, extra_observed[s]], axis=1)
+        present = np.isfinite(seen[:, :, 0])
+        weights = present.astype(float)
+        if parent[s] < 0:
+            fitted = present.sum(axis=1) >= 3
+            r, t = align(np.broadcast_to(model, (frames,) + model.shape), np.nan_to_num(seen), weights)
+            rotation[s], translation[s] = r, t
+        else:
+            p = parent[s]
+            pivot = np.einsum("fij,j->fi", rotation[p], pivot_parent[s]) + translation[p]
+            relative_model = np.broadcast_to(model - pivot_own[s], (frames,) + model.shape)
+            relative_seen = np.nan_to_num(seen - pivot[:, None])
+            r = align_about(relative_model, relative_seen, weights)
+            # No marker of this segment in a frame: it keeps its parent's orientation there.
+            none = present.sum(axis=1) == 0
+            r[none] = rotation[p][none]
+            rotation[s] = r
+            translation[s] = pivot - np.einsum("fij,j->fi", r, pivot_own[s])
+        placed = np.einsum("fij,mj->fmi", rotation[s], shape[s]) + translation[s][:, None]
+        squared[s] = ((placed - observed[s]) ** 2).sum(axis=2)
+    per_frame = np.concatenate(squared, axis=1)[fitted]
+    if len(per_frame) == 0:
+        return np.inf, [np.inf] * segments, 0
+    with np.errstate(invalid="ignore"):
+        error = float(np.nanmean(np.nanmean(per_frame, axis=1)))
+        per_segment = [float(np.nanmean(sq[fitted])) if np.isfinite(sq[fitted]).any() else np.nan for sq in squared]
+    return error, per_segment, int(fitted.sum())

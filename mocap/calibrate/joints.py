@@ -1,0 +1,216 @@
+"""Step 3 of calibration: the centre of the joint between two segments, per frame.
+
+* `joint_cost` is formula 3.4 (Kirk et al.): the mean variance of the distance from the joint to every marker of
+  both segments, plus α times the mean distance so the joint cannot run off to infinity. Its gradient is exact, and
+  it is minimised with nonlinear conjugate gradients (`scipy.optimize.minimize(method="CG")`), as in the thesis.
+* `local_initialise` is formula 4.1: for every frame alone, the point whose distances to the markers best match
+  the mean distances found while estimating the topology. 3 unknowns per frame, solved for all frames at once by
+  damped Gauss-Newton (a per-frame scipy call would cost 1000 times more for the same answer).
+* `score_initialise` is the closed-form alternative: SCoRE (Ehrig et al. 2006) when both segments have three
+  markers to give them a pose; a sphere fit in the frame of whichever segment has a pose otherwise.
+
+`estimate_joint` tries both initialisers, starts the global optimisation from the one with the lower cost and
+reports both.
+
+>>> import numpy as np
+>>> from scipy.spatial.transform import Rotation
+>>> rng = np.random.default_rng(0)
+>>> turns = Rotation.from_rotvec(rng.normal(scale=0.6, size=(200, 3)))
+>>> parent = np.tile([[0, 0, 100.0], [50, 0, 150], [0, 60, 120]], (200, 1, 1))
+>>> child = np.stack([turns.apply(p) for p in [[0, 0, -120.0], [40, 0, -200], [0, -30, -160]]], axis=1)
+>>> result = estimate_joint(parent, child)
+>>> bool(np.nanmax(np.linalg.norm(result.centres_mm, axis=1)) < 1.0)
+True
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from scipy.optimize import minimize
+
+from mocap.calibrate.rigid import poses, rigid_shape
+
+ALPHA = 0.01               # weight of the mean-distance penalty of formula 3.4, in mm² per mm
+MIN_MARKERS = 3            # a joint is placed in a frame only where both segments show this many markers together
+
+
+@dataclass
+class JointEstimate:
+    """Joint centres per frame (NaN where not estimable) with the cost of formula 3.4 and how they were found."""
+    centres_mm: np.ndarray
+    cost: float
+    initialiser: str
+    local_cost: float
+    closed_form_cost: float
+    closed_form: str
+    mean_distance_mm: np.ndarray     # formula 3.2 for every marker of both segments
+
+
+def usable_frames(a_mm: np.ndarray, b_mm: np.ndarray) -> np.ndarray:
+    """Frames with at least one marker on each side and three in all."""
+    na = np.isfinite(a_mm[:, :, 0]).sum(axis=1)
+    nb = np.isfinite(b_mm[:, :, 0]).sum(axis=1)
+    return np.flatnonzero((na >= 1) & (nb >= 1) & (na + nb >= MIN_MARKERS))
+
+
+def joint_cost(centres: np.ndarray, markers: np.ndarray, mask: np.ndarray,
+               alpha: float = ALPHA) -> tuple[float, np.ndarray, np.ndarray]:
+    """Formula 3.4 and its gradient: centres (S, 3), markers (S, n, 3), mask (S, n) → (cost, gradient, d̄)."""
+    diff = centres[:, None, :] - markers
+    d = np.sqrt((np.where(mask[:, :, None], diff, 0.0) ** 2).sum(axis=2)) + 1e-9
+    count = mask.sum(axis=0)
+    seen = count > 0
+    n = max(1, int(seen.sum()))
+    safe = np.maximum(count, 1)
+    mean = np.where(mask, d, 0.0).sum(axis=0) / safe
+    dev = np.where(mask, d - mean, 0.0)
+    variance = (dev ** 2).sum(axis=0) / safe
+    cost = float((variance[seen] + alpha * mean[seen]).sum() / n)
+    coefficient = np.where(mask, (2.0 * dev + alpha) / safe / d, 0.0) / n
+    gradient = (coefficient[:, :, None] * np.where(mask[:, :, None], diff, 0.0)).sum(axis=1)
+    return cost, gradient, mean
+
+
+def optimise(markers: np.ndarray, mask: np.ndarray, start: np.ndarray, max_iterations: int = 400,
+             alpha: float = ALPHA) -> tuple[np.ndarray, float]:
+    """Minimise formula 3.4 over every frame's joint position with nonlinear conjugate gradients."""
+    shape = start.shape
+
+    def fun(x: np.ndarray) -> tuple[float, np.ndarray]:
+        cost, gradient, _ = joint_cost(x.reshape(shape), markers, mask, alpha)
+        return cost, gradient.ravel()
+    result = minimize(fun, start.ravel(), jac=True, method="CG",
+                      options={"maxiter": max_iterations, "gtol": 1e-6})
+    return result.x.reshape(shape), float(result.fun)
+
+
+def local_initialise(markers: np.ndarray, mask: np.ndarray, mean_distance: np.ndarray,
+                     start: np.ndarray, iterations: int = 15) -> np.ndarray:
+    """Formula 4.1 for every frame: distances to the markers as close as possible to ``mean_distance``."""
+    c = start.copy()
+    damping = np.full(len(c), 1e-3)
+    w = mask.astype(float)
+
+    def residuals(points: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        diff = points[:, None, :] - np.nan_to_num(markers)
+        d = np.linalg.norm(diff, axis=2) + 1e-9
+        return (d - mean_distance) * w, diff / d[:, :, None] * w[:, :, None]
+
+    r, jac = residuals(c)
+    error = (r ** 2).sum(axis=1)
+    for _ in range(iterations):
+        jtj = np.einsum("sni,snj->sij", jac, jac) + damping[:, None, None] * np.eye(3)
+        jtr = np.einsum("sni,sn->si", jac, r)
+        step = -np.linalg.solve(jtj, jtr[:, :, None])[:, :, 0]
+        trial = c + step
+        r_new, jac_new = residuals(trial)
+        new_error = (r_new ** 2).sum(axis=1)
+        better = new_error < error
+        c[better], r[better], jac[better], error[better] = trial[better], r_new[better], jac_new[better], \
+            new_error[better]
+        damping = np.where(better, damping * 0.3, damping * 10.0)
+    return c
+
+
+def score_initialise(a_mm: np.ndarray, b_mm: np.ndarray, frames: np.ndarray) -> tuple[np.ndarray | None, str]:
+    """Closed-form joint centres for ``frames``: SCoRE, a sphere fit, or None when neither segment has a pose."""
+    shapes, pose = [], []
+    for points in (a_mm, b_mm):
+        if points.shape[1] >= 3:
+            shape = rigid_shape(points)
+            rotation, translation, valid = poses(points, shape)
+            shapes.append(shape)
+            pose.append((rotation, translation, valid))
+        else:
+            shapes.append(None)
+            pose.append(None)
+    if pose[0] is not None and pose[1] is not None:
+        (ra, ta, va), (rb, tb, vb) = pose
+        both = frames[va[frames] & vb[frames]]
+        if len(both) >= 10:
+            # R_a c_a + t_a = R_b c_b + t_b for every frame: one linear least-squares problem in (c_a, c_b).
+            lhs = np.concatenate([ra[both], -rb[both]], axis=2).reshape(-1, 6)
+            rhs = (tb[both] - ta[both]).reshape(-1)
+            solution = np.linalg.lstsq(lhs, rhs, rcond=None)[0]
+            centres = 0.5 * (np.einsum("fij,j->fi", ra[frames], solution[:3]) + ta[frames]
+                             + np.einsum("fij,j->fi", rb[frames], solution[3:]) + tb[frames])
+            return centres, "SCoRE"
+    for own, other in ((0, 1), (1, 0)):
+        if pose[own] is None:
+            continue
+        rotation, translation, valid = pose[own]
+        moving = (a_mm, b_mm)[other]
+        good = frames[valid[frames]]
+        if len(good) < 10:
+            continue
+        local = np.einsum("fji,fpj->fpi", rotation[good], moving[good] - translation[good][:, None])
+        centre = _sphere_centre(local)
+        if centre is None:
+            continue
+        return np.einsum("fij,j->fi", rotation[frames], centre) + translation[frames], "sphere fit"
+    return None, "none (no segment has three markers)"
+
+
+def _sphere_centre(local: np.ndarray) -> np.ndarray | None:
+    """Common centre of the spheres the markers (frames, markers, 3) trace: |p|² = 2 p·c + k_m, linear in c, k."""
+    rows, rhs = [], []
+    markers = local.shape[1]
+    for m in range(markers):
+        p = local[:, m]
+        ok = np.isfinite(p[:, 0])
+        if ok.sum() < 10:
+            continue
+        one_hot = np.zeros((ok.sum(), markers))
+        one_hot[:, m] = 1.0
+        rows.append(np.hstack([2 * p[ok], one_hot]))
+        rhs.append((p[ok] ** 2).sum(axis=1))
+    if not rows:
+        return None
+    solution, *_ = np.linalg.lstsq(np.vstack(rows), np.concatenate(rhs), rcond=None)
+    return solution[:3]
+
+
+def topology_cost(a_mm: np.ndarray, b_mm: np.ndarray, sample: int = 100, min_frames: int = 10) -> tuple[float, np.ndarray]:
+    """Joint cost from ~20 frames with centroid initialisation (reference 4.2.3), for the topology search.
+
+    Returns (cost, mean marker distances) or (inf, empty) when the segments are seldom seen together.
+    """
+    frames = usable_frames(a_mm, b_mm)
+    if len(frames) < min_frames:
+        return np.inf, np.zeros(0)
+    frames = frames[np.linspace(0, len(frames) - 1, min(sample, len(frames))).astype(int)]
+    markers = np.concatenate([a_mm[frames], b_mm[frames]], axis=1)
+    mask = np.isfinite(markers[:, :, 0])
+    start = np.nanmean(markers, axis=1)
+    centres, cost = optimise(np.nan_to_num(markers), mask, start, max_iterations=80)
+    _, _, mean = joint_cost(centres, np.nan_to_num(markers), mask)
+    return cost, mean
+
+
+def estimate_joint(a_mm: np.ndarray, b_mm: np.ndarray, max_frames: int = 1200) -> JointEstimate:
+    """The joint between two segments in every frame where it is estimable (NaN elsewhere)."""
+    frames_all = a_mm.shape[0]
+    frames = usable_frames(a_mm, b_mm)
+    centres = np.full((frames_all, 3), np.nan)
+    if len(frames) < 10:
+        return JointEstimate(centres, np.inf, "none", np.inf, np.inf, "none", np.zeros(0))
+    if len(frames) > max_frames:
+        frames = frames[np.linspace(0, len(frames) - 1, max_frames).astype(int)]
+    markers = np.concatenate([a_mm[frames], b_mm[frames]], axis=1)
+    mask = np.isfinite(markers[:, :, 0])
+    markers = np.nan_to_num(markers)
+    _, mean_old = topology_cost(a_mm, b_mm)
+    centroid = (markers * mask[:, :, None]).sum(axis=1) / mask.sum(axis=1)[:, None]
+    local = local_initialise(markers, mask, mean_old, centroid)
+    local_cost = joint_cost(local, markers, mask)[0]
+    closed, closed_name = score_initialise(a_mm, b_mm, frames)
+    closed_cost = joint_cost(closed, markers, mask)[0] if closed is not None else np.inf
+    if closed_cost < local_cost:
+        start, name = closed, closed_name
+    else:
+        start, name = local, "local (formula 4.1)"
+    solution, cost = optimise(markers, mask, start)
+    _, _, mean = joint_cost(solution, markers, mask)
+    centres[frames] = solution
+    return JointEstimate(centres, cost, name, local_cost, closed_cost, closed_name, mean)

@@ -1,0 +1,374 @@
+"""Step 2 of calibration: marker sets (fragments) merged into physical markers, and markers grouped into segments.
+
+This follows reference 4.2.1.1. Two fragments that never coexist may be one physical marker; their distance
+(formula 3.1) is measured after a *local* Horn alignment on the fragments most rigidly attached to the first one,
+so the subject only has to repeat a local pose (an arm), not the whole body's. Merged marker sets are clustered
+into segments by the standard deviation of their inter-marker distances; then the iterative improvement removes the
+fragment responsible for the largest within-segment distance variation to a pool of unused marker sets and tries to
+fit pooled fragments back where they keep distances unchanged.
+
+>>> import numpy as np
+>>> rng = np.random.default_rng(0)
+>>> base = rng.normal(size=(200, 1, 3)) * 100
+>>> rigid = base + np.array([[[0, 0, 0], [60, 0, 0], [0, 70, 0]]])      # three markers on one rigid body
+>>> stats = pair_stats(rigid)
+>>> bool(stats.sd_mm[0, 1] < 1e-9), int(stats.overlap[0, 2])
+(True, 200)
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import warnings
+
+import numpy as np
+
+from mocap.horn import align
+
+MIN_OVERLAP_FRAMES = 10     # frames two markers must share before their distance statistics mean anything
+MIN_FRAGMENT_S = 0.5        # shorter fragments are too short to place: usually ghosts or edges of occlusions
+STATIONARY_MM = 5.0         # a fragment that moves less than this over a second or more is a reflection in the room
+MERGE_MM = 30.0             # formula 3.1 distance under which two fragments may be one marker
+AGREE_MM = 4.0              # one marker is at the same distance (within this) from every rigid mate
+REFERENCE_MAX_SD_MM = 40.0  # references for the local alignment must move nearly rigidly with the marker
+SAMPLE_FRAMES = 10          # frames of each fragment tried in formula 3.1 (Kirk et al.'s sample frames)
+
+
+@dataclass
+class PairStats:
+    """Distance statistics over the frames two tracks share: counts, mean (mm), standard deviation (mm)."""
+    overlap: np.ndarray
+    mean_mm: np.ndarray
+    sd_mm: np.ndarray
+
+
+def pair_stats(positions_mm: np.ndarray) -> PairStats:
+    """Statistics for every pair of tracks in (frames, tracks, 3)."""
+    tracks = positions_mm.shape[1]
+    overlap = np.zeros((tracks, tracks), dtype=int)
+    mean = np.full((tracks, tracks), np.nan)
+    sd = np.full((tracks, tracks), np.nan)
+    for i in range(tracks):
+        d = np.linalg.norm(positions_mm[:, i:i + 1] - positions_mm, axis=2)
+        valid = np.isfinite(d)
+        n = valid.sum(axis=0)
+        overlap[i] = n
+        with np.errstate(invalid="ignore", divide="ignore"):
+            s = np.where(valid, d, 0.0).sum(axis=0)
+            m = s / n
+            v = np.where(valid, (d - m) ** 2, 0.0).sum(axis=0) / n
+        ok = n >= MIN_OVERLAP_FRAMES
+        mean[i, ok] = m[ok]
+        sd[i, ok] = np.sqrt(v[ok])
+    return PairStats(overlap, mean, sd)
+
+
+@dataclass
+class MarkerGroups:
+    """Fragments merged into physical markers (``groups``), their segments, and the pool of unused fragments."""
+    groups: list[list[int]]
+    segment_of_group: np.ndarray = field(default_factory=lambda: np.zeros(0, int))
+    pool: dict[int, str] = field(default_factory=dict)     # fragment -> why it was not used
+    improvement_steps: int = 0
+
+    def segments(self) -> list[list[int]]:
+        """Group indices per segment, segments numbered 0..n-1."""
+        return [list(np.flatnonzero(self.segment_of_group == s)) for s in range(int(self.segment_of_group.max()) + 1)]
+
+
+def combine(fragments_mm: np.ndarray, groups: list[list[int]]) -> np.ndarray:
+    """One track per group: fragments of one marker never overlap, so their positions simply add up."""
+    out = np.full((fragments_mm.shape[0], len(groups), 3), np.nan)
+    for g, members in enumerate(groups):
+        for f in members:
+            present = np.isfinite(fragments_mm[:, f, 0])
+            out[present, g] = fragments_mm[present, f]
+    return out
+
+
+def screen_fragments(fragments_mm: np.ndarray, rate_hz: float) -> tuple[list[int], dict[int, str]]:
+    """Fragments worth using, and the pool of the others with the reason for each."""
+    present = np.isfinite(fragments_mm[:, :, 0])
+    lengths = present.sum(axis=0)
+    keep, pool = [], {}
+    for f in range(fragments_mm.shape[1]):
+        if lengths[f] < MIN_FRAGMENT_S * rate_hz:
+            pool[f] = "too short"
+            continue
+        spread = np.nanstd(fragments_mm[present[:, f], f], axis=0).max()
+        if lengths[f] >= rate_hz and spread < STATIONARY_MM:
+            pool[f] = "stationary (a reflection in the room?)"
+            continue
+        keep.append(f)
+    return keep, pool
+
+
+def local_alignment_distance(positions_mm: np.ndarray, stats: PairStats, i: int, j: int,
+                             references: int = 4) -> float:
+    """Formula 3.1 with a local Horn alignment: inf when fewer than three references span both tracks."""
+    present = np.isfinite(positions_mm[:, :, 0])
+    candidates = [k for k in np.argsort(np.nan_to_num(stats.sd_mm[i], nan=np.inf))
+                  if k not in (i, j) and stats.sd_mm[i, k] < REFERENCE_MAX_SD_MM
+                  and stats.overlap[j, k] >= MIN_OVERLAP_FRAMES]
+    refs = candidates[:references]
+    if len(refs) < 3:
+        return np.inf
+    frames_a = np.flatnonzero(present[:, i] & present[:, refs].all(axis=1))
+    frames_b = np.flatnonzero(present[:, j] & present[:, refs].all(axis=1))
+    if len(frames_a) == 0 or len(frames_b) == 0:
+        return np.inf
+    frames_a = _sample(frames_a, SAMPLE_FRAMES, near_end=True)
+    frames_b = _sample(frames_b, SAMPLE_FRAMES, near_end=False)
+    a = np.repeat(frames_a, len(frames_b))
+    b = np.tile(frames_b, len(frames_a))
+    model = positions_mm[b][:, refs]
+    seen = positions_mm[a][:, refs]
+    # References rigid with the marker count most: with two markers on a segment, the neighbouring segments only
+    # fix the rotation about the line through them.
+    weight = 1.0 / (stats.sd_mm[i, refs] ** 2 + 1.0)
+    weights = np.broadcast_to(weight, model.shape[:2])
+    rotation, translation = align(model, seen, weights)
+    fitted = np.einsum("nij,npj->npi", rotation, model) + translation[:, None]
+    residual = np.sqrt((((fitted - seen) ** 2).sum(axis=2) * weights).sum(axis=1) / weights.sum(axis=1))
+    moved_j = np.einsum("nij,nj->ni", rotation, positions_mm[b, j]) + translation
+    distance = np.linalg.norm(positions_mm[a, i] - moved_j, axis=1)
+    best = np.argsort(residual)[:3]            # the pairs of frames where the local pose repeats best
+    return float(np.median(distance[best]))
+
+
+def _sample(frames: np.ndarray, count: int, near_end: bool) -> np.ndarray:
+    """Half the samples next to the gap between the two fragments, half spread over the fragment."""
+    if len(frames) <= count:
+        return frames
+    half = count // 2
+    edge = frames[-half:] if near_end else frames[:half]
+    spread = frames[np.linspace(0, len(frames) - 1, count - half).astype(int)]
+    return np.unique(np.concatenate([edge, spread]))
+
+
+def bridge_gaps(fragments_mm: np.ndarray, groups: list[list[int]], rate_hz: float, max_gap_s: float = 1.2,
+                bridge_mm: float = 40.0) -> list[list[int]]:
+    """Join a track that ends to the one that starts where it should be after a short occlusion.
+
+    Formula 3.1 on the two frames either side of the gap: the nearest tracks visible at both moments are aligned
+    (Horn) from after the gap to before it, which carries the new track back to where the old one ended. The pose
+    hardly changes in a second, so this links even a segment whose markers all vanished at once. A link is made
+    only when it is clearly the best (the next candidate is 1.5 times farther).
+    """
+    tracks = combine(fragments_mm, groups)
+    present = np.isfinite(tracks[:, :, 0])
+    frames = np.arange(len(tracks))
+    first = np.array([frames[p].min() for p in present.T])
+    last = np.array([frames[p].max() for p in present.T])
+    max_gap = int(max_gap_s * rate_hz)
+    candidates = []
+    for i in range(len(groups)):
+        t1 = last[i]
+        options = []
+        for j in np.flatnonzero((first > t1) & (first - t1 <= max_gap)):
+            t2 = first[j]
+            both = np.flatnonzero(present[t1] & present[t2])
+            both = both[(both != i) & (both != j)]
+            if len(both) < 3:
+                continue
+            near = both[np.argsort(np.linalg.norm(tracks[t1, both] - tracks[t1, i], axis=1))[:4]]
+            rotation, translation = align(tracks[t2, near][None], tracks[t1, near][None])
+            moved = rotation[0] @ tracks[t2, j] + translation[0]
+            options.append((float(np.linalg.norm(moved - tracks[t1, i])), int(j)))
+        options.sort()
+        if options and options[0][0] < bridge_mm and (len(options) == 1 or options[1][0] > 1.5 * options[0][0]):
+            candidates.append((options[0][0], i, options[0][1]))
+    parent = list(range(len(groups)))
+    taken_end, taken_start = set(), set()
+    for _, i, j in sorted(candidates):
+        if i in taken_end or j in taken_start:
+            continue
+        taken_end.add(i)
+        taken_start.add(j)
+        parent[j] = i
+    def root(x: int) -> int:
+        while parent[x] != x:
+            x = parent[x]
+        return x
+    collected: dict[int, list[int]] = {}
+    for g in range(len(groups)):
+        collected.setdefault(root(g), []).extend(groups[g])
+    return [sorted(m) for m in collected.values()]
+
+
+def merge_fragments(fragments_mm: np.ndarray, usable: list[int], rigid_mm: float, merge_mm: float = MERGE_MM,
+                    passes: int = 4, groups: list[list[int]] | None = None) -> list[list[int]]:
+    """Union fragments into physical markers, best pairs first, never two that coexist in a frame.
+
+    Two fragments are one marker when every marker rigid with both (SD under ``rigid_mm``) is at the same mean
+    distance from each (within `AGREE_MM`). With a single such mate the distance says nothing about where around
+    it the marker sits, so formula 3.1 with local alignment must agree too. Pairs with no common mate stay apart
+    here; the rigid segment model settles them after the joints are known (`calibrate.rigid.merge_duplicates`).
+    """
+    groups = [[f] for f in usable] if groups is None else groups
+    for _ in range(passes):
+        tracks = combine(fragments_mm, groups)
+        present = np.isfinite(tracks[:, :, 0])
+        stats = pair_stats(tracks)
+        rigid = np.isfinite(stats.sd_mm) & (stats.sd_mm < rigid_mm)
+        pairs = []
+        for i in range(len(groups)):
+            for j in range(i + 1, len(groups)):
+                if stats.overlap[i, j] > 0 or (present[:, i] & present[:, j]).any():
+                    continue
+                common = np.flatnonzero(rigid[i] & rigid[j])
+                if len(common) == 0:
+                    continue
+                disagreement = float(np.max(np.abs(stats.mean_mm[i, common] - stats.mean_mm[j, common])))
+                if disagreement > AGREE_MM:
+                    continue
+                if len(common) == 1 and local_alignment_distance(tracks, stats, i, j) > merge_mm:
+                    continue
+                pairs.append((disagreement / len(common), i, j))
+        if not pairs:
+            break
+        parent = list(range(len(groups)))
+        coverage = present.copy()
+
+        def root(x: int) -> int:
+            while parent[x] != x:
+                parent[x] = parent[parent[x]]
+                x = parent[x]
+            return x
+        merged = False
+        for _, i, j in sorted(pairs):
+            ri, rj = root(i), root(j)
+            if ri == rj or (coverage[:, ri] & coverage[:, rj]).any():
+                continue
+            parent[rj] = ri
+            coverage[:, ri] |= coverage[:, rj]
+            merged = True
+        if not merged:
+            break
+        collected: dict[int, list[int]] = {}
+        for g in range(len(groups)):
+            collected.setdefault(root(g), []).extend(groups[g])
+        groups = [sorted(members) for members in collected.values()]
+    return groups
+
+
+def cluster_segments(stats: PairStats, rigid_mm: float, min_overlap: int = 60) -> np.ndarray:
+    """Agglomerative clustering of tracks by the SD of their distance, averaged over the pairs seen together.
+
+    Two clusters join while the overlap-weighted mean SD between them is under ``rigid_mm`` and no pair exceeds
+    four times that; only pairs seen together for ``min_overlap`` frames (a second) count. Pairs never seen together (two fragments of one marker, typically) carry no evidence either
+    way, which is why this is not scipy's `linkage`: it has no notion of a missing distance.
+    Returns a segment number per track.
+    """
+    n = stats.sd_mm.shape[0]
+    known = np.isfinite(stats.sd_mm) & (stats.overlap >= min_overlap)
+    np.fill_diagonal(known, False)
+    weight = np.where(known, stats.overlap, 0).astype(float)
+    weighted = np.where(known, stats.sd_mm * weight, 0.0)
+    worst = np.where(known, stats.sd_mm, 0.0)
+    clusters = {c: [c] for c in range(n)}
+    w_sum, sd_sum, sd_max = weight.copy(), weighted.copy(), worst.copy()
+    while len(clusters) > 1:
+        ids = list(clusters)
+        sub_w = w_sum[np.ix_(ids, ids)]
+        with np.errstate(invalid="ignore", divide="ignore"):
+            mean = np.where(sub_w > 0, sd_sum[np.ix_(ids, ids)] / sub_w, np.inf)
+        mean[sd_max[np.ix_(ids, ids)] > 4 * rigid_mm] = np.inf
+        np.fill_diagonal(mean, np.inf)
+        a, b = np.unravel_index(np.argmin(mean), mean.shape)
+        if mean[a, b] >= rigid_mm:
+            break
+        keep, gone = ids[a], ids[b]
+        clusters[keep] += clusters.pop(gone)
+        for table, combine_rows in ((w_sum, np.add), (sd_sum, np.add), (sd_max, np.maximum)):
+            table[keep] = combine_rows(table[keep], table[gone])
+            table[:, keep] = table[keep]
+            table[keep, keep] = 0
+    labels = np.zeros(n, dtype=int)
+    for number, members in enumerate(clusters.values()):
+        labels[members] = number
+    return labels
+
+
+def noise_floor_mm(stats: PairStats) -> float:
+    """The typical SD of distance between the most rigidly connected tracks: the tracker's noise plus skin."""
+    with np.errstate(invalid="ignore"), warnings.catch_warnings():
+        warnings.simplefilter("ignore", RuntimeWarning)     # a track rigid with nothing has no minimum
+        best = np.nanmin(np.where(np.eye(len(stats.sd_mm), dtype=bool), np.nan, stats.sd_mm), axis=1)
+    best = best[np.isfinite(best)]
+    return float(np.median(best)) if len(best) else 1.0
+
+
+def improve(fragments_mm: np.ndarray, groups: MarkerGroups, rigid_mm: float, merge_mm: float = MERGE_MM,
+            max_steps: int = 30) -> MarkerGroups:
+    """The iterative swap/delete improvement of reference 4.2.1.1 (steps 3-5)."""
+    fragment_stats = pair_stats(fragments_mm)
+    for step in range(max_steps):
+        tracks = combine(fragments_mm, groups.groups)
+        stats = pair_stats(tracks)
+        worst, worst_pair = 0.0, None
+        for members in groups.segments():
+            for a in members:
+                for b in members:
+                    if a < b and np.isfinite(stats.sd_mm[a, b]) and stats.sd_mm[a, b] > worst:
+                        worst, worst_pair = stats.sd_mm[a, b], (a, b)
+        if worst_pair is None or worst <= rigid_mm:
+            groups.improvement_steps = step
+            break
+        # Step 3: the fragment that varies most against its segment mates goes to the pool.
+        segment = groups.segment_of_group[worst_pair[0]]
+        mates = [g for g in np.flatnonzero(groups.segment_of_group == segment)]
+        culprit, culprit_sd = None, -1.0
+        for g in worst_pair:
+            for f in groups.groups[g]:
+                others = [x for m in mates if m != g for x in groups.groups[m]]
+                sds = fragment_stats.sd_mm[f, others]
+                weights = fragment_stats.overlap[f, others]
+                ok = np.isfinite(sds)
+                if ok.any():
+                    score = float(np.average(sds[ok], weights=weights[ok]))
+                    if score > culprit_sd:
+                        culprit, culprit_sd = (g, f), score
+        if culprit is None:
+            groups.improvement_steps = step
+            break
+        g, f = culprit
+        groups.groups[g].remove(f)
+        groups.pool[f] = "broke its segment's rigidity"
+        # Step 4: fit pooled fragments back where they keep every distance to the segment mates.
+        _refit_pool(fragments_mm, fragment_stats, groups, rigid_mm, merge_mm)
+        _drop_empty(groups)
+    return groups
+
+
+def _refit_pool(fragments_mm: np.ndarray, fragment_stats: PairStats, groups: MarkerGroups, rigid_mm: float,
+                merge_mm: float) -> None:
+    present = np.isfinite(fragments_mm[:, :, 0])
+    for f in [f for f, why in groups.pool.items() if why != "too short"]:
+        best, best_score = None, np.inf
+        for g, members in enumerate(groups.groups):
+            if not members or (present[:, members].any(axis=1) & present[:, f]).any():
+                continue
+            mates = [x for m in np.flatnonzero(groups.segment_of_group == groups.segment_of_group[g]) if m != g
+                     for x in groups.groups[m]]
+            if not mates:
+                continue
+            sds = fragment_stats.sd_mm[f, mates]
+            if not np.isfinite(sds).any() or np.nanmax(sds) > rigid_mm:
+                continue
+            # Same marker means the same distance to every mate, not only a rigid one.
+            diffs = [abs(fragment_stats.mean_mm[f, k] - fragment_stats.mean_mm[m, k])
+                     for k in mates for m in members
+                     if np.isfinite(fragment_stats.mean_mm[f, k]) and np.isfinite(fragment_stats.mean_mm[m, k])]
+            if diffs and max(diffs) < merge_mm / 2 and max(diffs) < best_score:
+                best, best_score = g, max(diffs)
+        if best is not None:
+            groups.groups[best].append(f)
+            del groups.pool[f]
+
+
+def _drop_empty(groups: MarkerGroups) -> None:
+    keep = [g for g, members in enumerate(groups.groups) if members]
+    groups.groups = [groups.groups[g] for g in keep]
+    labels = groups.segment_of_group[keep]
+    _, groups.segment_of_group = np.unique(labels, return_inverse=True)

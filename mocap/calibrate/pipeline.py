@@ -1,0 +1,467 @@
+"""Skeleton calibration from unlabelled markers, end to end (reference 3.2.1 and 4.2), and the choice among trials.
+
+    from mocap.io import read_points
+    result = calibrate(read_points("gym.c3d"))
+    if result.ok:
+        result.skeleton.save("patient.skeleton.yaml")
+    else:
+        print(result.problems)          # why it refused, and what to record instead
+
+Steps: fragments (`correspondence`), marker sets and segments (`marker_sets`), topology from joint costs as a
+minimum spanning tree, joints (`joints`), bone names (`naming`), rigid segments (`rigid`) and the error of formula
+4.2 (`fit_error`). A calibration below the quality threshold is refused with its reasons, never written.
+"""
+from __future__ import annotations
+
+import time
+import warnings
+from collections import Counter
+from dataclasses import dataclass, field
+from datetime import datetime, timezone
+from typing import Callable
+
+import numpy as np
+from scipy.optimize import linear_sum_assignment
+from scipy.sparse.csgraph import connected_components, minimum_spanning_tree
+
+from mocap.calibrate import marker_sets as ms
+from mocap.calibrate.correspondence import Fragments, track_fragments
+from mocap.calibrate.fit_error import fit_error
+from mocap.calibrate.joints import JointEstimate, estimate_joint, topology_cost
+from mocap.calibrate.naming import name_segments
+from mocap.calibrate.rigid import rigid_shape
+from mocap.io import PointData
+from mocap.skeleton import Marker, PointOfInterest, Segment, Skeleton
+
+MAX_ERROR_MM2 = 250.0        # formula 4.2 above this: refuse (the thesis saw < 100 on real data)
+SIBLING_MM = 10.0            # two never-coexisting children placing their joint this close in the parent are one
+DUPLICATE_MM = 10.0          # two never-coexisting marker tracks this close on one rigid segment are one marker
+NEIGHBOUR_MM = 450.0         # marker centroids of two segments that share a joint are closer than this
+LARGE_SEGMENT_MM = 600.0     # no single body part carries markers farther apart than this
+MIN_SECONDS = 2.0
+MIN_MARKERS_PER_FRAME = 4
+POOL_WARNING_FRACTION = 0.15  # of all captured marker-frames left unused: reflections or ghosts, say so
+
+# Joint names for the points of interest of a named full-body skeleton: (POI, segment whose proximal joint it is).
+JOINT_POIS = {"neck": "head", "waist": "lower_torso", "shoulder_l": "upper_arm_l", "elbow_l": "forearm_l",
+              "wrist_l": "hand_l", "shoulder_r": "upper_arm_r", "elbow_r": "forearm_r", "wrist_r": "hand_r",
+              "hip_l": "thigh_l", "knee_l": "shank_l", "ankle_l": "foot_l", "hip_r": "thigh_r",
+              "knee_r": "shank_r", "ankle_r": "foot_r"}
+
+
+@dataclass
+class CalibrationOptions:
+    rigid_mm: float | None = None          # SD of distance that still counts as one rigid segment; None: from noise
+    up: tuple[float, float, float] = (0.0, 0.0, 1.0)
+    facing: tuple[float, float, float] = (1.0, 0.0, 0.0)
+    max_error_mm2: float = MAX_ERROR_MM2
+    progress: Callable[[str, float], None] | None = None
+
+
+@dataclass
+class Calibration:
+    """The outcome: a skeleton (when ``ok``), the numbers behind it, and what went wrong or looks doubtful."""
+    source: str
+    skeleton: Skeleton | None
+    error_mm2: float
+    problems: list[str] = field(default_factory=list)
+    warnings: list[str] = field(default_factory=list)
+    pool: Counter = field(default_factory=Counter)
+    joints: list[dict] = field(default_factory=list)
+    seconds: float = 0.0
+    rigid_mm: float = 0.0
+    # For labelled output and evaluation: the fragments and which skeleton marker each one became (-1: unused).
+    fragments: Fragments | None = None
+    fragment_marker: np.ndarray | None = None
+    marker_names: list[str] = field(default_factory=list)
+    joint_centres_mm: dict[str, np.ndarray] = field(default_factory=dict)
+    rate_hz: float = 0.0
+
+    @property
+    def ok(self) -> bool:
+        return self.skeleton is not None and not self.problems
+
+    def summary(self) -> dict:
+        return {"trial": self.source, "ok": self.ok, "error_mm2": _round(self.error_mm2),
+                "segments": len(self.skeleton.segments) if self.skeleton else 0,
+                "markers": len(self.marker_names), "unused_marker_sets": int(sum(self.pool.values())),
+                "unused_reasons": dict(self.pool), "template": self.skeleton.template if self.skeleton else None,
+                "problems": self.problems, "warnings": self.warnings, "seconds": round(self.seconds, 2)}
+
+    def labelled_points(self) -> tuple[list[str], np.ndarray]:
+        """Every skeleton marker under its name and ``JOINT:<segment>`` per frame (frames, points, 3)."""
+        assert self.fragments is not None and self.fragment_marker is not None
+        frames = self.fragments.positions_mm.shape[0]
+        markers = np.full((frames, len(self.marker_names), 3), np.nan)
+        for f, m in enumerate(self.fragment_marker):
+            if m >= 0:
+                here = np.isfinite(self.fragments.positions_mm[:, f, 0])
+                markers[here, m] = self.fragments.positions_mm[here, f]
+        names = list(self.marker_names) + [f"JOINT:{s}" for s in self.joint_centres_mm]
+        joints = [self.joint_centres_mm[s][:, None] for s in self.joint_centres_mm]
+        return names, np.concatenate([markers] + joints, axis=1) if joints else markers
+
+
+def _round(x: float) -> float | None:
+    return None if not np.isfinite(x) else round(float(x), 3)
+
+
+def _refuse(result: Calibration, problem: str, started: float) -> Calibration:
+    result.problems.append(problem)
+    result.seconds = time.perf_counter() - started
+    return result
+
+
+def calibrate(data: PointData, options: CalibrationOptions | None = None) -> Calibration:
+    """Calibrate a skeleton from one trial's unlabelled points."""
+    options = options or CalibrationOptions()
+    started = time.perf_counter()
+    say = options.progress or (lambda stage, fraction: None)
+    result = Calibration(str(data.path), None, np.inf, rate_hz=data.rate_hz)
+    points, rate = data.points_mm, data.rate_hz
+    visible = np.isfinite(points[:, :, 0]).sum(axis=1)
+    if data.frames < MIN_SECONDS * rate:
+        return _refuse(result, f"the trial is {data.frames / rate:.1f} s long; record at least {MIN_SECONDS:g} s "
+                               "of gym motion (10-20 s is best), starting in the T-pose", started)
+    if np.median(visible) < MIN_MARKERS_PER_FRAME:
+        return _refuse(result, f"only {np.median(visible):.0f} markers are visible in a typical frame; a skeleton "
+                               "needs at least two markers on every segment to calibrate", started)
+
+    say("linking frames", 0.05)
+    fragments = track_fragments(points, rate)
+    result.fragments = fragments
+    frag = fragments.positions_mm
+    usable, pool = ms.screen_fragments(frag, rate)
+    stats = ms.pair_stats(frag[:, usable])
+    floor = ms.noise_floor_mm(stats)
+    rigid_mm = options.rigid_mm or max(4.0, 3.0 * floor)
+    result.rigid_mm = rigid_mm
+
+    say("merging marker sets", 0.2)
+    groups = ms.bridge_gaps(frag, [[f] for f in usable], rate)
+    groups = ms.merge_fragments(frag, usable, rigid_mm, groups=groups)
+    tracks = ms.combine(frag, groups)
+    labels = ms.cluster_segments(ms.pair_stats(tracks), rigid_mm, min_overlap=int(rate))
+    marker_groups = ms.improve(frag, ms.MarkerGroups(groups, labels, pool), rigid_mm)
+
+    say("clustering segments", 0.35)
+    segments = [[marker_groups.groups[g] for g in seg] for seg in marker_groups.segments()]
+    segments, dropped = _drop_sparse(segments, frag)
+    for members in dropped:
+        for f in members:
+            marker_groups.pool[f] = "segment seen too seldom"
+    if len(segments) < 2:
+        return _refuse(result, _no_motion_message(data, fragments, segments), started)
+
+    say("finding the topology", 0.45)
+    segments, costs = _topology_with_sibling_merge(frag, segments)
+    tree = minimum_spanning_tree(np.where(np.isfinite(costs), costs + 1e-6, 0.0))
+    components, _ = connected_components(tree, directed=False)
+    if components > 1:
+        return _refuse(result, f"the markers fall into {components} groups never seen moving together; make sure "
+                               "the whole suit is in view and repeat the gym motion", started)
+    edges = [tuple(int(v) for v in e) for e in np.transpose(tree.nonzero())]
+
+    say("placing the joints", 0.55)
+    estimates: dict[tuple[int, int], JointEstimate] = {}
+    for a, b in edges:
+        estimates[(a, b)] = estimate_joint(_segment_track(frag, segments[a]), _segment_track(frag, segments[b]))
+
+    reference = _reference_frame(frag, rate)
+
+    def joint_at(a: int, b: int) -> np.ndarray:
+        centres = (estimates.get((a, b)) or estimates[(b, a)]).centres_mm
+        valid = np.flatnonzero(np.isfinite(centres[:, 0]))
+        return centres[valid[np.argmin(np.abs(valid - reference))]]
+
+    def distal_point(u: int) -> np.ndarray:
+        track = _segment_track(frag, segments[u])
+        valid = np.flatnonzero(np.isfinite(track[:, :, 0]).any(axis=1))
+        return np.nanmean(track[valid[np.argmin(np.abs(valid - reference))]], axis=0)
+
+    say("naming the bones", 0.8)
+    naming = name_segments(edges, len(segments), joint_at, distal_point, np.array(options.up, float),
+                           np.array(options.facing, float))
+    if naming.template is None:
+        result.warnings.append(f"the {len(segments)} segments match no template (full body 15, upper body 8 or 9, "
+                               "one arm 4); bones are numbered, not named")
+    order, parent = _rooted(edges, len(segments), naming.root)
+
+    say("fitting rigid segments", 0.85)
+    segments = [_merge_duplicates(frag, segments[u], [joint_at_frames(estimates, u, w, frag.shape[0])
+                                                      for w in _neighbours(edges, u)], reference)
+                for u in range(len(segments))]
+    skeleton, fit = _assemble(frag, segments, order, parent, estimates, naming.names, reference)
+    result.skeleton = skeleton
+    result.error_mm2 = fit["error"]
+    result.joints = [{"segment": naming.names[c], "parent": naming.names[parent[c]],
+                      "initialiser": est.initialiser, "local_cost": _round(est.local_cost),
+                      "closed_form": est.closed_form, "closed_form_cost": _round(est.closed_form_cost),
+                      "cost": _round(est.cost)}
+                     for c in order if parent[c] >= 0
+                     for est in [estimates.get((parent[c], c)) or estimates[(c, parent[c])]]]
+    result.marker_names = skeleton.marker_names
+    result.fragment_marker = np.full(frag.shape[1], -1)
+    index = 0
+    for u in order:
+        for members in sorted(segments[u], key=lambda m: fit["marker_order"][u].index(id(m))):
+            result.fragment_marker[members] = index
+            index += 1
+    for c in order:
+        if parent[c] >= 0:
+            result.joint_centres_mm[naming.names[c]] = joint_at_frames(estimates, parent[c], c, frag.shape[0])
+    skeleton.calibration.update({"error_mm2": _round(fit["error"]), "trial": str(data.path),
+                                 "date": datetime.now(timezone.utc).isoformat(timespec="seconds"),
+                                 "frames": int(data.frames), "rate_hz": float(rate),
+                                 "reference_frame": int(reference), "rigid_mm": round(rigid_mm, 2),
+                                 "segment_errors_mm2": {naming.names[u]: _round(e) for u, e in
+                                                        zip(order, fit["per_segment"])}})
+
+    result.pool = Counter(marker_groups.pool.values())
+    _add_warnings(result, data, frag, marker_groups, segments, naming.names, visible)
+    if not np.isfinite(fit["error"]) or fit["error"] > options.max_error_mm2:
+        result.problems.append(f"the skeleton fits the markers with an error of {fit['error']:.0f} mm² (formula "
+                               f"4.2), above the {options.max_error_mm2:g} mm² a usable skeleton needs; repeat the "
+                               "gym motion more slowly, every joint through its range")
+    result.seconds = time.perf_counter() - started
+    say("done", 1.0)
+    return result
+
+
+def _segment_track(frag: np.ndarray, members: list[list[int]]) -> np.ndarray:
+    return ms.combine(frag, members)
+
+
+def joint_at_frames(estimates: dict, a: int, b: int, frames: int) -> np.ndarray:
+    est = estimates.get((a, b)) or estimates.get((b, a))
+    return est.centres_mm if est is not None else np.full((frames, 3), np.nan)
+
+
+def _neighbours(edges: list[tuple[int, int]], u: int) -> list[int]:
+    return [b if a == u else a for a, b in edges if u in (a, b)]
+
+
+def _drop_sparse(segments: list[list[list[int]]], frag: np.ndarray) -> tuple[list, list]:
+    """Segments seen in fewer than a tenth of the frames cannot be placed; their fragments go to the pool."""
+    keep, dropped = [], []
+    for seg in segments:
+        track = ms.combine(frag, seg)
+        coverage = np.isfinite(track[:, :, 0]).any(axis=1).mean()
+        (keep if coverage >= 0.1 else dropped).append(seg)
+    return keep, [f for seg in dropped for f in seg]
+
+
+def _topology_with_sibling_merge(frag: np.ndarray, segments: list) -> tuple[list, np.ndarray]:
+    """Joint costs for pairs of segments (formula 3.4 on ~20 frames); segments that never coexist but meet their
+    common neighbour at the same joint are one segment split by an occlusion of all its markers: merge them."""
+    cache: dict[tuple, tuple[float, np.ndarray]] = {}
+    for _ in range(8):
+        n = len(segments)
+        tracks = [ms.combine(frag, seg) for seg in segments]
+        keys = [tuple(sorted(f for g in seg for f in g)) for seg in segments]
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore", RuntimeWarning)     # frames where a segment is unseen give NaN
+            centroids = [np.nanmean(t, axis=1) for t in tracks]
+        costs = np.full((n, n), np.inf)
+        means: dict[tuple[int, int], np.ndarray] = {}
+        for a in range(n):
+            for b in range(a + 1, n):
+                with warnings.catch_warnings():
+                    warnings.simplefilter("ignore", RuntimeWarning)
+                    gap = np.nanmedian(np.linalg.norm(centroids[a] - centroids[b], axis=1))
+                if not np.isfinite(gap) or gap > NEIGHBOUR_MM:
+                    continue          # farther apart than any two neighbouring body parts: no joint between them
+                key = (keys[a], keys[b])
+                if key not in cache:
+                    cache[key] = topology_cost(tracks[a], tracks[b])
+                costs[a, b] = costs[b, a] = cache[key][0]
+                means[(a, b)] = cache[key][1]
+        merged = _merge_siblings(segments, tracks, costs, means)
+        if merged is None:
+            return segments, costs
+        segments = merged
+    return segments, costs
+
+
+def _merge_siblings(segments: list, tracks: list, costs: np.ndarray, means: dict) -> list | None:
+    """All pairs of split segments found in one pass, merged; None when there are none."""
+    n = len(segments)
+    present = [np.isfinite(t[:, :, 0]).any(axis=1) for t in tracks]
+    finite = np.where(np.isfinite(costs), costs, np.inf)
+    best_neighbour = [int(np.argmin(finite[u])) if np.isfinite(finite[u]).any() else -1 for u in range(n)]
+
+    def sides(p: int, u: int) -> tuple[np.ndarray, np.ndarray]:
+        """Mean distances from the joint p-u to p's markers and to u's markers, from the full estimate (the
+        topology's 20 frames place a joint only to a few centimetres)."""
+        key = (p, u)
+        if key not in precise:
+            precise[key] = estimate_joint(tracks[p], tracks[u]).mean_distance_mm
+        mean = precise[key]
+        size_p = tracks[p].shape[1]
+        return mean[:size_p], mean[size_p:]
+    precise: dict[tuple[int, int], np.ndarray] = {}
+    used: set[int] = set()
+    new_segments: list = []
+    for x in range(n):
+        for y in range(x + 1, n):
+            if x in used or y in used or (present[x] & present[y]).sum() >= 10:
+                continue
+            for p in {best_neighbour[x], best_neighbour[y]} - {-1, x, y}:
+                if not (np.isfinite(costs[p, x]) and np.isfinite(costs[p, y])):
+                    continue
+                (dx, cx), (dy, cy) = sides(p, x), sides(p, y)
+                seen = (dx > 0) & (dy > 0)
+                if len(dx) == 0 or len(cx) == 0 or len(cy) == 0 or not seen.any() \
+                        or np.max(np.abs(dx - dy)[seen]) > SIBLING_MM:
+                    continue
+                # The same segment: pair up its markers by their distance to the shared joint.
+                table = np.abs(cx[:, None] - cy[None, :])
+                rows, cols = linear_sum_assignment(table)
+                joined = [list(g) for g in segments[x]]
+                extra = []
+                for r, c in zip(rows, cols):
+                    if table[r, c] < DUPLICATE_MM / 2:
+                        joined[r] = sorted(joined[r] + segments[y][c])
+                    else:
+                        extra.append(segments[y][c])
+                extra += [segments[y][c] for c in range(len(segments[y])) if c not in cols]
+                new_segments.append(joined + extra)
+                used.update((x, y))
+                break
+    if not used:
+        return None
+    return [seg for k, seg in enumerate(segments) if k not in used] + new_segments
+
+
+def _reference_frame(frag: np.ndarray, rate: float) -> int:
+    """The T-pose frame: the one with the most markers in the trial's first second."""
+    first = max(1, int(rate))
+    return int(np.argmax(np.isfinite(frag[:first, :, 0]).sum(axis=1)))
+
+
+def _rooted(edges: list[tuple[int, int]], count: int, root: int) -> tuple[list[int], list[int]]:
+    parent = [-1] * count
+    order = [root]
+    seen = {root}
+    for u in order:
+        for w in _neighbours(edges, u):
+            if w not in seen:
+                seen.add(w)
+                parent[w] = u
+                order.append(w)
+    return order, parent
+
+
+def _merge_duplicates(frag: np.ndarray, members: list[list[int]], joints: list[np.ndarray],
+                      reference: int) -> list[list[int]]:
+    """Marker tracks of one segment that never coexist and sit at the same place on the rigid segment (its joints
+    included) are one physical marker seen before and after an occlusion."""
+    members = [list(m) for m in members]
+    while True:
+        track = ms.combine(frag, members)
+        present = np.isfinite(track[:, :, 0])
+        points = np.concatenate([track] + [j[:, None] for j in joints], axis=1)
+        shape = rigid_shape(points, reference)
+        best = None
+        for a in range(len(members)):
+            for b in range(a + 1, len(members)):
+                if (present[:, a] & present[:, b]).any():
+                    continue
+                d = np.linalg.norm(shape[a] - shape[b])
+                if np.isfinite(d) and d < DUPLICATE_MM and (best is None or d < best[0]):
+                    best = (d, a, b)
+        if best is None:
+            return members
+        _, a, b = best
+        members[a] = sorted(members[a] + members[b])
+        del members[b]
+
+
+def _assemble(frag: np.ndarray, segments: list, order: list[int], parent: list[int], estimates: dict,
+              names: list[str], reference: int) -> tuple[Skeleton, dict]:
+    """Rigid segments (3.2.1.4) assembled into the skeleton, and the error of formula 4.2."""
+    frames = frag.shape[0]
+    shapes, pivots_own, pivots_parent, observed, extra_shape, extra_observed = [], [], [], [], [], []
+    joint_in: dict[tuple[int, int], np.ndarray] = {}
+    marker_order: dict[int, list[int]] = {}
+    built: dict[int, tuple] = {}
+    for u in order:
+        track = ms.combine(frag, segments[u])
+        joints = [(w, joint_at_frames(estimates, u, w, frames)) for w in _neighbours([(parent[x], x) for x in order
+                                                                                      if parent[x] >= 0], u)]
+        points = np.concatenate([track] + [j[:, None] for _, j in joints], axis=1)
+        shape = rigid_shape(points, reference)
+        m = track.shape[1]
+        marker_shape = shape[:m]
+        joint_shape = {w: shape[m + k] for k, (w, _) in enumerate(joints)}
+        for w, position in joint_shape.items():
+            joint_in[(u, w)] = position
+        origin = joint_shape[parent[u]] if parent[u] >= 0 else np.nanmean(marker_shape, axis=0)
+        # Name markers from the proximal joint outwards, so a layout reads the same from one patient to the next.
+        ranking = np.argsort(np.linalg.norm(marker_shape - origin, axis=1))
+        marker_order[u] = [id(segments[u][k]) for k in ranking]
+        built[u] = (track[:, ranking], marker_shape[ranking], origin, joints, joint_shape)
+    segs, pois = [], []
+    index = {u: i for i, u in enumerate(order)}
+    for u in order:
+        track, marker_shape, origin, joints, joint_shape = built[u]
+        children = [w for w, _ in joints if w != parent[u]]
+        if children:
+            distal = np.mean([joint_shape[w] for w in children], axis=0)
+        else:
+            distal = np.nanmean(marker_shape, axis=0)
+        markers = [Marker(f"{names[u]}_{k + 1}", marker_shape[k] - origin) for k in range(len(marker_shape))]
+        offset = None
+        if parent[u] >= 0:
+            p = parent[u]
+            offset = joint_in[(p, u)] - built[p][2]
+        segs.append(Segment(names[u], names[parent[u]] if parent[u] >= 0 else None, offset, markers,
+                            float(np.linalg.norm(distal - origin))))
+        shapes.append(marker_shape)
+        pivots_own.append(origin if parent[u] >= 0 else None)
+        pivots_parent.append(joint_in[(parent[u], u)] if parent[u] >= 0 else None)
+        observed.append(track)
+        extra_shape.append(np.array([joint_shape[w] for w, _ in joints]).reshape(-1, 3))
+        extra_observed.append(np.stack([j for _, j in joints], axis=1) if joints else np.zeros((frames, 0, 3)))
+    parent_index = [index[parent[u]] if parent[u] >= 0 else -1 for u in order]
+    error, per_segment, used = fit_error(parent_index, shapes, pivots_own, pivots_parent, observed,
+                                         extra_shape, extra_observed)
+    for poi, segment in JOINT_POIS.items():
+        if segment in names:
+            pois.append(PointOfInterest(poi, segment, np.zeros(3)))
+    root = order[0]
+    skeleton = Skeleton(segs, pois, {}, None, built[root][2])
+    return skeleton, {"error": error, "per_segment": per_segment, "frames": used, "marker_order": marker_order}
+
+
+def _no_motion_message(data: PointData, fragments: Fragments, segments: list) -> str:
+    labels = [label for label in data.labels if label and not label.startswith("*")]
+    named = f" (the file's labels: {', '.join(labels[:12])}{' …' if len(labels) > 12 else ''})" if labels else ""
+    return ("all markers moved as one rigid body: no joint moved in this trial, so no joint can be found"
+            f"{named}; record a gym motion instead: start in the T-pose, then move every joint (neck, shoulders, "
+            "elbows, wrists, spine, hips, knees, ankles) through its range for 10-20 s")
+
+
+def _add_warnings(result: Calibration, data: PointData, frag: np.ndarray, groups: ms.MarkerGroups,
+                  segments: list, names: list[str], visible: np.ndarray) -> None:
+    present = np.isfinite(frag[:, :, 0])
+    pooled = sum(int(present[:, f].sum()) for f in groups.pool)
+    if pooled > POOL_WARNING_FRACTION * present.sum():
+        result.warnings.append(f"{pooled / present.sum():.0%} of the captured marker positions were not used "
+                               f"({len(groups.pool)} marker sets: {dict(result.pool)}); reflections in the room or "
+                               "on clothing, or ghost markers, are likely: cover shiny surfaces and recalibrate the "
+                               "cameras")
+    if len(result.marker_names) > int(visible.max()):
+        result.warnings.append(f"no frame shows all {len(result.marker_names)} markers (at most {int(visible.max())}); "
+                               "some tracks may be one marker counted twice")
+    for u, seg in enumerate(segments):
+        track = ms.combine(frag, seg)
+        ref = np.nanmedian(track, axis=0)
+        ref = ref[np.isfinite(ref[:, 0])]
+        if len(ref) >= 2:
+            span = float(np.max(np.linalg.norm(ref[:, None] - ref[None], axis=2)))
+            if span > LARGE_SEGMENT_MM:
+                result.warnings.append(f"segment {names[u]} holds markers {span:.0f} mm apart that moved as one: "
+                                       "the joints between them lacked motion; move them in the gym motion")
+        if len(seg) == 1:
+            result.warnings.append(f"segment {names[u]} has a single marker: its rotation about the joint is unknown")
