@@ -256,7 +256,7 @@ def cluster_segments(stats: PairStats, rigid_mm: float, min_overlap: int = 60) -
     """Agglomerative clustering of tracks by the SD of their distance, averaged over the pairs seen together.
 
     Two clusters join while the overlap-weighted mean SD between them is under ``rigid_mm`` and no pair exceeds
-    four times that; only pairs seen together for ``min_overlap`` frames (a second) count. Pairs never seen together (two fragments of one marker, typically) carry no evidence either
+    twice that; only pairs seen together for ``min_overlap`` frames (a second) count. Pairs never seen together (two fragments of one marker, typically) carry no evidence either
     way, which is why this is not scipy's `linkage`: it has no notion of a missing distance.
     Returns a segment number per track.
     """
@@ -273,7 +273,7 @@ def cluster_segments(stats: PairStats, rigid_mm: float, min_overlap: int = 60) -
         sub_w = w_sum[np.ix_(ids, ids)]
         with np.errstate(invalid="ignore", divide="ignore"):
             mean = np.where(sub_w > 0, sd_sum[np.ix_(ids, ids)] / sub_w, np.inf)
-        mean[sd_max[np.ix_(ids, ids)] > 4 * rigid_mm] = np.inf
+        mean[sd_max[np.ix_(ids, ids)] > 2 * rigid_mm] = np.inf
         np.fill_diagonal(mean, np.inf)
         a, b = np.unravel_index(np.argmin(mean), mean.shape)
         if mean[a, b] >= rigid_mm:

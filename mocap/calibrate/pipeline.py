@@ -132,6 +132,12 @@ def calibrate(data: PointData, options: CalibrationOptions | None = None) -> Cal
     result.fragments = fragments
     frag = fragments.positions_mm
     usable, pool = ms.screen_fragments(frag, rate)
+    if len(usable) < MIN_MARKERS_PER_FRAME:
+        if sum(1 for why in pool.values() if why.startswith("stationary")) >= MIN_MARKERS_PER_FRAME:
+            return _refuse(result, _no_motion_message(data, fragments, []), started)
+        return _refuse(result, f"only {len(usable)} markers could be followed for more than "
+                               f"{ms.MIN_FRAGMENT_S:g} s; check that the cameras see the suit and record again",
+                       started)
     stats = ms.pair_stats(frag[:, usable])
     floor = ms.noise_floor_mm(stats)
     rigid_mm = options.rigid_mm or max(4.0, 3.0 * floor)

@@ -1,0 +1,109 @@
+"""Calibration end to end: a skeleton from a clean gym motion, and refusals that say what to record instead."""
+import json
+from collections import Counter
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from mocap.__main__ import main
+from mocap.calibrate.pipeline import calibrate
+from mocap.io import PointData, read_points, write_c3d
+from mocap.simulate.markers import Artefacts
+from mocap.simulate.trial import simulate_trial
+from mocap.skeleton import load_skeleton
+
+CLEAN = Artefacts(noise_sd_mm=1.0, occlusion_fraction=0.0, ghosts_per_s=0.0)
+
+
+@pytest.fixture(scope="module")
+def clean_trial():
+    return simulate_trial(seed=1, seconds=8.0, artefacts=CLEAN)
+
+
+@pytest.fixture(scope="module")
+def clean_result(clean_trial):
+    return calibrate(PointData(Path("clean.c3d"), clean_trial.rate_hz, [], clean_trial.points_mm))
+
+
+def test_clean_gym_motion_gives_fifteen_pure_segments(clean_trial, clean_result):
+    assert clean_result.ok, clean_result.problems
+    assert len(clean_result.skeleton.segments) == 15
+    assert len(clean_result.marker_names) == 36
+    fragments = clean_result.fragments
+    truth_segment = {}
+    for f, m in enumerate(clean_result.fragment_marker):
+        if m >= 0:
+            channel = fragments.source_channel[:, f]
+            frames = np.flatnonzero(channel >= 0)
+            ids = Counter(clean_trial.identity[frames, channel[frames]]).most_common(1)[0][0]
+            truth_segment.setdefault(m, set()).add(int(clean_trial.layout.segment_index[ids]))
+    index = 0
+    for segment in clean_result.skeleton.segments:
+        parts = set()
+        for _ in segment.markers:
+            parts |= truth_segment[index]
+            index += 1
+        assert len(parts) == 1, segment.name
+
+
+def test_error_of_formula_4_2_is_below_the_threshold(clean_result):
+    assert 0 < clean_result.error_mm2 < 250
+    assert clean_result.skeleton.calibration["error_mm2"] == pytest.approx(clean_result.error_mm2, abs=1e-3)
+
+
+def test_joint_report_names_both_initialisers(clean_result):
+    assert len(clean_result.joints) == 14
+    for joint in clean_result.joints:
+        assert joint["cost"] <= min(joint["local_cost"], joint["closed_form_cost"] or np.inf) + 1e-6
+
+
+def test_labelled_points_carry_every_marker_and_joint(clean_result):
+    names, points = clean_result.labelled_points()
+    assert len([n for n in names if n.startswith("JOINT:")]) == 14
+    assert points.shape[1] == len(names) and points.shape[0] == 480
+
+
+def test_a_still_subject_is_refused_with_what_to_record():
+    still = simulate_trial(seed=2, motion="head", seconds=3.0, artefacts=CLEAN)
+    still.points_mm[:] = still.points_mm[:1]          # nobody moves: every frame is the first
+    result = calibrate(PointData(Path("still.c3d"), 60.0, [], still.points_mm))
+    assert not result.ok and result.skeleton is None
+    assert "no joint moved" in result.problems[0] and "gym motion" in result.problems[0]
+
+
+def test_a_short_trial_and_too_few_markers_are_refused():
+    short = simulate_trial(seed=3, seconds=1.0, artefacts=CLEAN)
+    assert "at least 2 s" in calibrate(PointData(Path("s.c3d"), 60.0, [], short.points_mm)).problems[0]
+    sparse = simulate_trial(seed=3, seconds=3.0, artefacts=CLEAN).points_mm[:, :3]
+    assert "markers are visible" in calibrate(PointData(Path("t.c3d"), 60.0, [], sparse)).problems[0]
+
+
+def test_cli_writes_skeleton_and_labelled_c3d(tmp_path, capsys, clean_trial):
+    trial_path = tmp_path / "gym.c3d"
+    write_c3d(trial_path, [f"M{c}" for c in range(clean_trial.points_mm.shape[1])], clean_trial.points_mm, 60.0)
+    code = main(["calibrate", str(trial_path), "--out", str(tmp_path / "sk.yaml"),
+                 "--labelled", str(tmp_path / "lab.c3d")])
+    report = json.loads(capsys.readouterr().out)
+    assert code == 0 and report["ok"] and report["chosen_trial"] == str(trial_path)
+    assert {"error_mm2", "segments", "markers", "unused_marker_sets", "seconds"} <= set(report)
+    skeleton = load_skeleton(tmp_path / "sk.yaml")
+    labelled = read_points(tmp_path / "lab.c3d")
+    assert labelled.frames == 480
+    assert labelled.labels[:len(skeleton.marker_names)] == skeleton.marker_names
+
+
+def test_cli_refuses_a_file_that_is_not_a_trial(tmp_path, capsys):
+    bad = tmp_path / "notes.txt"
+    bad.write_text("hello")
+    assert main(["calibrate", str(bad), "--out", str(tmp_path / "sk.yaml")]) == 2
+    assert "C3D or TRC" in json.loads(capsys.readouterr().out)["error"]
+    assert not (tmp_path / "sk.yaml").exists()
+
+
+def test_real_static_trial_is_refused_naming_its_markers(shared_data, tmp_path, capsys):
+    path = shared_data / "mocap" / "pycgm_Test_Static_trial.c3d"
+    assert main(["calibrate", str(path), "--out", str(tmp_path / "sk.yaml")]) == 1
+    report = json.loads(capsys.readouterr().out)
+    assert "no joint moved" in report["problems"][0] and "LFHD" in report["problems"][0]
+    assert not (tmp_path / "sk.yaml").exists()

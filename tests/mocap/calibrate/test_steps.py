@@ -1,0 +1,148 @@
+"""Calibration steps, each against the simulator's ground truth."""
+from collections import Counter
+
+import numpy as np
+import pytest
+from scipy.optimize import approx_fprime
+from scipy.spatial.transform import Rotation
+
+from mocap.calibrate import marker_sets as ms
+from mocap.calibrate.correspondence import track_fragments
+from mocap.calibrate.fit_error import fit_error
+from mocap.calibrate.joints import estimate_joint, joint_cost
+from mocap.calibrate.naming import name_segments
+from mocap.simulate.markers import Artefacts
+from mocap.simulate.trial import simulate_trial
+
+
+@pytest.fixture(scope="module")
+def trial():
+    return simulate_trial(seed=1, seconds=20.0)
+
+
+@pytest.fixture(scope="module")
+def fragments(trial):
+    return track_fragments(trial.points_mm, trial.rate_hz)
+
+
+def _truth_of(trial, fragments):
+    """The true marker of each fragment (-1 ghost) and its purity."""
+    ids, pure = [], []
+    for k in range(fragments.count):
+        channel = fragments.source_channel[:, k]
+        frames = np.flatnonzero(channel >= 0)
+        seen = trial.identity[frames, channel[frames]]
+        ids.append(Counter(seen).most_common(1)[0][0])
+        pure.append(len(set(seen)) == 1)
+    return np.array(ids), np.array(pure)
+
+
+def test_fragments_never_mix_two_markers(trial, fragments):
+    _, pure = _truth_of(trial, fragments)
+    assert pure.all()
+
+
+def test_fragments_drop_the_jumping_ends_of_interrupted_trajectories(trial, fragments):
+    ids, _ = _truth_of(trial, fragments)
+    for k in np.flatnonzero(ids >= 0):
+        channel = fragments.source_channel[:, k]
+        frames = np.flatnonzero(channel >= 0)
+        error = np.linalg.norm(fragments.positions_mm[frames, k] - trial.markers_mm[frames, ids[k]], axis=1)
+        assert error.max() < 1e-9       # a fragment's positions are the tracker's own, never invented
+
+
+def test_segments_cluster_markers_of_one_body_part_only(trial, fragments):
+    _assert_pure_segments(trial, fragments)
+
+
+@pytest.mark.xfail(reason="known defect: a pelvis marker close to the hip joint clusters with the thigh "
+                          "(cross-joint SD under the rigidity threshold); see the issue note", strict=False)
+def test_segments_stay_apart_across_a_hip_with_markers_near_the_joint():
+    trial = simulate_trial(seed=21, seconds=12.0)
+    _assert_pure_segments(trial, track_fragments(trial.points_mm, trial.rate_hz))
+
+
+def _assert_pure_segments(trial, fragments):
+    ids, _ = _truth_of(trial, fragments)
+    frag = fragments.positions_mm
+    usable, pool = ms.screen_fragments(frag, trial.rate_hz)
+    assert all(ids[f] >= 0 for f in usable)                      # ghosts end in the pool
+    rigid = max(4.0, 3 * ms.noise_floor_mm(ms.pair_stats(frag[:, usable])))
+    groups = ms.merge_fragments(frag, usable, rigid, groups=ms.bridge_gaps(frag, [[f] for f in usable], 60.0))
+    assert all(len({ids[f] for f in g}) == 1 for g in groups)   # every merged marker set is one physical marker
+    assert len(groups) < len(usable)
+    labels = ms.cluster_segments(ms.pair_stats(ms.combine(frag, groups)), rigid, 60)
+    improved = ms.improve(frag, ms.MarkerGroups(groups, labels, pool), rigid)
+    segment_of = trial.layout.segment_index
+    mixed = [{segment_of[ids[improved.groups[g][0]]] for g in members} for members in improved.segments()]
+    assert all(len(parts) == 1 for parts in mixed), mixed
+
+
+def test_formula_3_4_gradient_is_exact():
+    rng = np.random.default_rng(1)
+    markers = rng.normal(size=(6, 4, 3)) * 100
+    mask = rng.random((6, 4)) > 0.2
+    centres = rng.normal(size=(6, 3)) * 50
+    _, gradient, _ = joint_cost(centres, markers, mask)
+    numeric = approx_fprime(centres.ravel(), lambda x: joint_cost(x.reshape(6, 3), markers, mask)[0], 1e-5)
+    assert np.allclose(gradient.ravel(), numeric, rtol=1e-3, atol=1e-5)
+
+
+def _ball_joint(markers_a: int, markers_b: int, noise_mm: float, seed: int = 0):
+    rng = np.random.default_rng(seed)
+    frames = 400
+    turns_a = Rotation.from_rotvec(rng.normal(scale=0.3, size=(frames, 3)))
+    turns_b = turns_a * Rotation.from_rotvec(rng.normal(scale=0.6, size=(frames, 3)))
+    centre = rng.normal(size=(frames, 3)) * 30 + [0, 0, 1000]
+    local_a = rng.normal(size=(markers_a, 3)) * 40 + [0, 0, 120]
+    local_b = rng.normal(size=(markers_b, 3)) * 40 + [0, 0, -150]
+    a = np.stack([turns_a.apply(p) for p in local_a], axis=1) + centre[:, None]
+    b = np.stack([turns_b.apply(p) for p in local_b], axis=1) + centre[:, None]
+    a += rng.normal(scale=noise_mm, size=a.shape)
+    b += rng.normal(scale=noise_mm, size=b.shape)
+    return a, b, centre
+
+
+@pytest.mark.parametrize("markers_a, markers_b, closed_form", [(3, 3, "SCoRE"), (3, 2, "sphere fit"),
+                                                               (2, 2, "none (no segment has three markers)")])
+def test_joint_centre_within_a_few_millimetres_at_1_mm_noise(markers_a, markers_b, closed_form):
+    a, b, centre = _ball_joint(markers_a, markers_b, noise_mm=1.0)
+    estimate = estimate_joint(a, b)
+    error = np.linalg.norm(estimate.centres_mm - centre, axis=1)
+    assert np.median(error) < 5.0
+    assert estimate.closed_form == closed_form
+    assert estimate.cost <= min(estimate.local_cost, estimate.closed_form_cost) + 1e-9
+
+
+def test_naming_finds_the_true_bones_from_the_true_skeleton(trial):
+    body = trial.body
+    parent = body.parent_index()
+    edges = [(p, c) for c, p in enumerate(parent) if p >= 0]
+    centres = trial.joint_centres_mm[0]
+    markers = trial.markers_mm[0]
+
+    def joint_at(a, b):
+        child = b if parent[b] == a else a
+        return centres[child]
+
+    def distal(u):
+        return np.nanmean(markers[trial.layout.segment_index == u], axis=0)
+    order = np.random.default_rng(0).permutation(len(body.segments))      # numbering must not matter
+    inverse = np.argsort(order)
+    shuffled = [(inverse[a], inverse[b]) for a, b in edges]
+    naming = name_segments(shuffled, len(order), lambda a, b: joint_at(order[a], order[b]),
+                           lambda u: distal(order[u]), np.array([0, 0, 1.0]), np.array([1.0, 0, 0]))
+    assert naming.template == "full_body"
+    assert [naming.names[inverse[k]] for k in range(len(order))] == body.names
+    assert naming.names[naming.root] == "upper_torso"
+
+
+def test_fit_error_of_a_perfect_rigid_chain_is_the_noise():
+    a, b, centre = _ball_joint(3, 3, noise_mm=0.0, seed=4)
+    shape_a, shape_b = a[0] - centre[0], b[0] - centre[0]
+    error, per_segment, frames = fit_error([-1, 0], [shape_a, shape_b], [None, np.zeros(3)], [None, np.zeros(3)],
+                                           [a - centre[0] + centre[0], b])
+    assert error < 1e-6 and frames == len(a)
+    noisy = b + np.random.default_rng(5).normal(scale=1.0, size=b.shape)
+    error, _, _ = fit_error([-1, 0], [shape_a, shape_b], [None, np.zeros(3)], [None, np.zeros(3)], [a, noisy])
+    assert 0.5 < error < 3.0            # about 3 σ² over half the markers, less what the fit absorbs
