@@ -11,7 +11,6 @@ from mocap.calibrate.correspondence import track_fragments
 from mocap.calibrate.fit_error import fit_error
 from mocap.calibrate.joints import estimate_joint, joint_cost
 from mocap.calibrate.naming import name_segments
-from mocap.simulate.markers import Artefacts
 from mocap.simulate.trial import simulate_trial
 
 

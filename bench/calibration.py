@@ -1,0 +1,143 @@
+"""Skeleton calibration against the simulator's ground truth, and on the real recordings with their labels removed.
+
+Random subjects (σ = 1 mm, 8 % occlusion, ghosts) doing a 20 s, 60 Hz, 36-marker gym motion; for each: did the
+calibration succeed, are its segments pure (every segment's markers from one body part), are names and parents
+right, how far are the joint centres from the truth (median / p95 over frames and joints), how long did it take.
+The baseline measured in the same run is the simulation itself (a fixed, comparable workload): the ratio holds on a
+noisy machine where seconds do not. ``MAGUPTA_CALIBRATION_SUBJECTS`` sets how many subjects (default 20).
+"""
+from __future__ import annotations
+
+import json
+import os
+import time
+from collections import Counter
+from pathlib import Path
+
+import numpy as np
+
+from mocap.calibrate.pipeline import CalibrationOptions, calibrate
+from mocap.io import PointData, read_points
+from mocap.simulate.trial import simulate_trial
+
+SHARED_MOCAP = Path(__file__).resolve().parents[1].parent / "shared" / "data" / "mocap"
+REAL_FILES = {"nimble_nick_freeform_001.c3d": "y", "pycgm_Test_Movement_trial.c3d": "z",
+              "nimble_JA1Gait35.c3d": "z", "pycgm_Test_Static_trial.c3d": "z"}
+ROOTED_PARENT = {"upper_torso": None, "lower_torso": "upper_torso", "head": "upper_torso"}
+
+
+def _truth_marker(trial, fragments, f: int) -> int:
+    channel = fragments.source_channel[:, f]
+    frames = np.flatnonzero(channel >= 0)
+    return Counter(trial.identity[frames, channel[frames]]).most_common(1)[0][0]
+
+
+def _subject(seed: int) -> dict:
+    started = time.perf_counter()
+    trial = simulate_trial(seed=seed, seconds=20.0)
+    simulate_s = time.perf_counter() - started
+    result = calibrate(PointData(Path(f"subject{seed}"), trial.rate_hz, [], trial.points_mm))
+    out = {"seed": seed, "ok": result.ok, "seconds": round(result.seconds, 2), "simulate_s": round(simulate_s, 3),
+           "error_mm2": result.summary()["error_mm2"], "problems": result.problems}
+    if result.skeleton is None:
+        return out
+    names = trial.body.names
+    truth_parent = {s.name: s.parent for s in trial.body.segments} | ROOTED_PARENT
+    parts_of_segment: dict[int, set] = {}
+    index_of_marker = []
+    for segment_number, segment in enumerate(result.skeleton.segments):
+        index_of_marker += [segment_number] * len(segment.markers)
+    for f, m in enumerate(result.fragment_marker):
+        if m >= 0:
+            identity = _truth_marker(trial, result.fragments, f)
+            part = names[trial.layout.segment_index[identity]] if identity >= 0 else "ghost"
+            parts_of_segment.setdefault(index_of_marker[m], set()).add(part)
+    pure = all(len(p) == 1 for p in parts_of_segment.values())
+    out["segments"] = len(result.skeleton.segments)
+    out["clusters_pure"] = pure
+    out["clustering_correct"] = pure and len(result.skeleton.segments) == 15
+    out["named"] = result.skeleton.template
+    out["topology_correct"] = (out["clustering_correct"] and result.skeleton.template == "full_body"
+                               and all(truth_parent[s.name] == s.parent for s in result.skeleton.segments))
+    errors, length_errors = [], []
+    if out["topology_correct"]:
+        for name, centres in result.joint_centres_mm.items():
+            truth = trial.joint_centres_mm[:, trial.body.index(name if name != "lower_torso" else "upper_torso")]
+            e = np.linalg.norm(centres - truth, axis=1)
+            errors.append(e[np.isfinite(e)])
+        for segment in result.skeleton.segments:
+            children = [s for s in trial.body.segments if s.parent == segment.name and s.name != "upper_torso"]
+            if segment.parent is not None and len(children) == 1:
+                true_length = np.linalg.norm(children[0].offset_m) * 1000
+                length_errors.append(abs(segment.length_mm - true_length) / true_length)
+        every = np.concatenate(errors)
+        out["joint_error_mm"] = {"median": round(float(np.median(every)), 2),
+                                 "p95": round(float(np.percentile(every, 95)), 2)}
+        out["segment_length_error_pct"] = round(100 * float(np.max(length_errors)), 2) if length_errors else None
+    out["initialisers"] = dict(Counter(j["initialiser"] for j in result.joints))
+    out["closed_form_better"] = int(sum(1 for j in result.joints if j["closed_form_cost"] is not None
+                                        and j["closed_form_cost"] < j["local_cost"]))
+    return out
+
+
+def _real(name: str, up: str) -> dict:
+    path = SHARED_MOCAP / name
+    data = read_points(path)
+    labels = data.labels
+    axes = {"x": (1.0, 0, 0), "y": (0, 1.0, 0), "z": (0, 0, 1.0)}
+    result = calibrate(data, CalibrationOptions(up=axes[up], rigid_mm=8.0))
+    out = {"ok": result.ok, "seconds": round(result.seconds, 2), "error_mm2": result.summary()["error_mm2"],
+           "segments": len(result.skeleton.segments) if result.skeleton else 0, "problems": result.problems,
+           "warnings": result.warnings[:3]}
+    if result.skeleton is None or result.fragment_marker is None:
+        return out
+    # Agreement: in each calibrated segment, the share of marker-frames whose real label is the segment's most
+    # common label's body part (labels were hidden from calibration; here they only judge it).
+    index_of_marker = []
+    for number, segment in enumerate(result.skeleton.segments):
+        index_of_marker += [number] * len(segment.markers)
+    per_segment: dict[int, Counter] = {}
+    for f, m in enumerate(result.fragment_marker):
+        if m < 0:
+            continue
+        channel = result.fragments.source_channel[:, f]
+        frames = np.flatnonzero(channel >= 0)
+        for c, n in Counter(channel[frames]).items():
+            per_segment.setdefault(index_of_marker[m], Counter())[labels[c] if c < len(labels) else "?"] += n
+    out["segment_labels"] = {result.skeleton.segments[s].name: [k for k, _ in c.most_common(6)]
+                             for s, c in sorted(per_segment.items())}
+    return out
+
+
+def run() -> dict:
+    subjects = int(os.environ.get("MAGUPTA_CALIBRATION_SUBJECTS", "20"))
+    rows = [_subject(seed) for seed in range(1, subjects + 1)]
+    seconds = [r["seconds"] for r in rows]
+    simulate = [r["simulate_s"] for r in rows]
+    joint = [r["joint_error_mm"] for r in rows if "joint_error_mm" in r]
+    lengths = [r["segment_length_error_pct"] for r in rows if r.get("segment_length_error_pct") is not None]
+    summary = {
+        "subjects": subjects,
+        "ok_fraction": round(np.mean([r["ok"] for r in rows]), 3),
+        "clusters_pure_fraction": round(np.mean([r.get("clusters_pure", False) for r in rows]), 3),
+        "clustering_correct_fraction": round(np.mean([r.get("clustering_correct", False) for r in rows]), 3),
+        "topology_correct_fraction": round(np.mean([r.get("topology_correct", False) for r in rows]), 3),
+        "joint_error_median_mm": round(float(np.median([j["median"] for j in joint])), 2) if joint else None,
+        "joint_error_p95_mm": round(float(np.median([j["p95"] for j in joint])), 2) if joint else None,
+        "segment_length_error_max_pct": round(float(np.max(lengths)), 2) if lengths else None,
+        "seconds_median": round(float(np.median(seconds)), 2),
+        "seconds_max": round(float(np.max(seconds)), 2),
+        "ratio_to_simulation": round(float(np.median(seconds) / np.median(simulate)), 1),
+        "closed_form_better_joints": int(sum(r.get("closed_form_better", 0) for r in rows)),
+        "initialisers": dict(sum((Counter(r.get("initialisers", {})) for r in rows), Counter())),
+        "per_subject": rows,
+    }
+    if SHARED_MOCAP.is_dir():
+        summary["real"] = {name: _real(name, up) for name, up in REAL_FILES.items() if (SHARED_MOCAP / name).exists()}
+    else:
+        summary["real"] = f"skipped: {SHARED_MOCAP} not present"
+    return summary
+
+
+if __name__ == "__main__":
+    print(json.dumps(run(), indent=2))
