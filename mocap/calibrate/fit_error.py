@@ -41,7 +41,9 @@ def fit_error(parent: list[int], shape: list[np.ndarray], pivot_own: list[np.nda
         if extra_shape is not None and extra_observed is not None and len(extra_shape[s]):
             model = np.vstack([model, extra_shape[s]])
             seen = np.concatenate([seen, extra_observed[s]], axis=1)
-        present = np.isfinite(seen[:, :, 0])
+        known = np.isfinite(model[:, 0])
+        model = np.nan_to_num(model)
+        present = np.isfinite(seen[:, :, 0]) & known
         weights = present.astype(float)
         if parent[s] < 0:
             fitted = present.sum(axis=1) >= 3
@@ -49,6 +51,8 @@ def fit_error(parent: list[int], shape: list[np.ndarray], pivot_own: list[np.nda
             rotation[s], translation[s] = r, t
         else:
             p = parent[s]
+            if not (np.isfinite(pivot_parent[s]).all() and np.isfinite(pivot_own[s]).all()):
+                return np.inf, [np.inf] * segments, 0        # a joint the rigid model could not place
             pivot = np.einsum("fij,j->fi", rotation[p], pivot_parent[s]) + translation[p]
             relative_model = np.broadcast_to(model - pivot_own[s], (frames,) + model.shape)
             relative_seen = np.nan_to_num(seen - pivot[:, None])

@@ -27,11 +27,12 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
-from scipy.optimize import minimize
+from scipy.optimize import least_squares, minimize
 
 from mocap.calibrate.rigid import poses, rigid_shape
 
 ALPHA = 0.01               # weight of the mean-distance penalty of formula 3.4, in mm² per mm
+CLOSED_FORM_TOLERANCE = np.inf  # a closed form is kept while its 3.4 cost is within this factor of the optimum
 MIN_MARKERS = 3            # a joint is placed in a frame only where both segments show this many markers together
 
 
@@ -72,15 +73,25 @@ def joint_cost(centres: np.ndarray, markers: np.ndarray, mask: np.ndarray,
     return cost, gradient, mean
 
 
-def optimise(markers: np.ndarray, mask: np.ndarray, start: np.ndarray, max_iterations: int = 400,
-             alpha: float = ALPHA) -> tuple[np.ndarray, float]:
-    """Minimise formula 3.4 over every frame's joint position with nonlinear conjugate gradients."""
+def optimise(markers: np.ndarray, mask: np.ndarray, start: np.ndarray, max_iterations: int = 60,
+             alpha: float = ALPHA, sweeps: int = 40) -> tuple[np.ndarray, float]:
+    """Minimise formula 3.4 over every frame's joint position.
+
+    The variance of formula 3.3 is the least mean squared deviation from *some* constant distance, so the cost is
+    minimised jointly over the per-frame joints and one distance per marker. Alternating the two (the distances in
+    closed form, the joints by formula 4.1's per-frame Gauss-Newton, all frames at once) takes the cost most of the
+    way in a few milliseconds; nonlinear conjugate gradients on the exact cost, as the thesis used, then finish.
+    """
     shape = start.shape
+    centres = start.copy()
+    for _ in range(sweeps):
+        _, _, mean = joint_cost(centres, markers, mask, alpha)
+        centres = local_initialise(markers, mask, mean, centres, iterations=2)
 
     def fun(x: np.ndarray) -> tuple[float, np.ndarray]:
         cost, gradient, _ = joint_cost(x.reshape(shape), markers, mask, alpha)
         return cost, gradient.ravel()
-    result = minimize(fun, start.ravel(), jac=True, method="CG",
+    result = minimize(fun, centres.ravel(), jac=True, method="CG",
                       options={"maxiter": max_iterations, "gtol": 1e-6})
     return result.x.reshape(shape), float(result.fun)
 
@@ -113,18 +124,16 @@ def local_initialise(markers: np.ndarray, mask: np.ndarray, mean_distance: np.nd
     return c
 
 
-def score_initialise(a_mm: np.ndarray, b_mm: np.ndarray, frames: np.ndarray) -> tuple[np.ndarray | None, str]:
-    """Closed-form joint centres for ``frames``: SCoRE, a sphere fit, or None when neither segment has a pose."""
-    shapes, pose = [], []
+def closed_forms(a_mm: np.ndarray, b_mm: np.ndarray, frames: np.ndarray) -> list[tuple[np.ndarray, str]]:
+    """Every closed-form estimate of the joint for ``frames`` the markers allow: SCoRE when both segments have a
+    pose (three points), a sphere fit in the frame of each segment that has one. NaN where a pose is missing."""
+    pose = []
     for points in (a_mm, b_mm):
         if points.shape[1] >= 3:
-            shape = rigid_shape(points)
-            rotation, translation, valid = poses(points, shape)
-            shapes.append(shape)
-            pose.append((rotation, translation, valid))
+            pose.append(poses(points, rigid_shape(points)))
         else:
-            shapes.append(None)
             pose.append(None)
+    out = []
     if pose[0] is not None and pose[1] is not None:
         (ra, ta, va), (rb, tb, vb) = pose
         both = frames[va[frames] & vb[frames]]
@@ -133,9 +142,11 @@ def score_initialise(a_mm: np.ndarray, b_mm: np.ndarray, frames: np.ndarray) -> 
             lhs = np.concatenate([ra[both], -rb[both]], axis=2).reshape(-1, 6)
             rhs = (tb[both] - ta[both]).reshape(-1)
             solution = np.linalg.lstsq(lhs, rhs, rcond=None)[0]
-            centres = 0.5 * (np.einsum("fij,j->fi", ra[frames], solution[:3]) + ta[frames]
-                             + np.einsum("fij,j->fi", rb[frames], solution[3:]) + tb[frames])
-            return centres, "SCoRE"
+            from_a = np.einsum("fij,j->fi", ra[frames], solution[:3]) + ta[frames]
+            from_b = np.einsum("fij,j->fi", rb[frames], solution[3:]) + tb[frames]
+            centres = np.where(va[frames, None] & vb[frames, None], 0.5 * (from_a + from_b),
+                               np.where(va[frames, None], from_a, np.where(vb[frames, None], from_b, np.nan)))
+            out.append((centres, "SCoRE"))
     for own, other in ((0, 1), (1, 0)):
         if pose[own] is None:
             continue
@@ -148,8 +159,16 @@ def score_initialise(a_mm: np.ndarray, b_mm: np.ndarray, frames: np.ndarray) -> 
         centre = _sphere_centre(local)
         if centre is None:
             continue
-        return np.einsum("fij,j->fi", rotation[frames], centre) + translation[frames], "sphere fit"
-    return None, "none (no segment has three markers)"
+        centres = np.einsum("fij,j->fi", rotation[frames], centre) + translation[frames]
+        centres[~valid[frames]] = np.nan          # no pose in that frame: no joint rather than a guess
+        out.append((centres, "sphere fit"))
+    return out
+
+
+def score_initialise(a_mm: np.ndarray, b_mm: np.ndarray, frames: np.ndarray) -> tuple[np.ndarray | None, str]:
+    """The first closed form `closed_forms` finds (SCoRE before a sphere fit), or None."""
+    found = closed_forms(a_mm, b_mm, frames)
+    return found[0] if found else (None, "none (no segment has three markers)")
 
 
 def _sphere_centre(local: np.ndarray) -> np.ndarray | None:
@@ -168,13 +187,29 @@ def _sphere_centre(local: np.ndarray) -> np.ndarray | None:
     if not rows:
         return None
     solution, *_ = np.linalg.lstsq(np.vstack(rows), np.concatenate(rhs), rcond=None)
-    return solution[:3]
+    centre = solution[:3]
+    # The algebraic fit above weighs far points more and is biased when the markers sweep a small cap of their
+    # sphere (an ankle); a geometric fit of the distances, started from it, is not.
+    seen = [local[np.isfinite(local[:, m, 0]), m] for m in range(markers)]
+    seen = [p for p in seen if len(p) >= 10]
+
+    def residuals(c: np.ndarray) -> np.ndarray:
+        out = []
+        for p in seen:
+            d = np.linalg.norm(p - c, axis=1)
+            out.append(d - d.mean())
+        return np.concatenate(out)
+    return least_squares(residuals, centre, method="lm").x
 
 
 def topology_cost(a_mm: np.ndarray, b_mm: np.ndarray, sample: int = 100, min_frames: int = 10) -> tuple[float, np.ndarray]:
-    """Joint cost from ~20 frames with centroid initialisation (reference 4.2.3), for the topology search.
+    """Joint cost for the topology search (reference 4.2.3), on ~100 frames spread over the trial.
 
-    Returns (cost, mean marker distances) or (inf, empty) when the segments are seldom seen together.
+    Where a segment has three markers, the joint is placed by the rigid closed form and formula 3.4 is evaluated
+    there: a joint that is not there cannot be rigid in that segment's frame, and its cost explodes (hundreds of
+    mm² against a few). Otherwise formula 3.4 is minimised from the centroids as the thesis does; with two markers
+    a side that is all there is. Returns (cost, mean marker distances), or (inf, empty) when the segments are
+    seldom seen together.
     """
     frames = usable_frames(a_mm, b_mm)
     if len(frames) < min_frames:
@@ -182,9 +217,17 @@ def topology_cost(a_mm: np.ndarray, b_mm: np.ndarray, sample: int = 100, min_fra
     frames = frames[np.linspace(0, len(frames) - 1, min(sample, len(frames))).astype(int)]
     markers = np.concatenate([a_mm[frames], b_mm[frames]], axis=1)
     mask = np.isfinite(markers[:, :, 0])
-    start = np.nanmean(markers, axis=1)
-    centres, cost = optimise(np.nan_to_num(markers), mask, start, max_iterations=80)
-    _, _, mean = joint_cost(centres, np.nan_to_num(markers), mask)
+    markers = np.nan_to_num(markers)
+    if max(a_mm.shape[1], b_mm.shape[1]) >= 3:
+        closed, _ = score_initialise(a_mm, b_mm, frames)
+        if closed is not None:
+            placed = np.isfinite(closed[:, 0])
+            if placed.sum() >= min_frames:
+                cost, _, mean = joint_cost(closed[placed], markers[placed], mask[placed])
+                return cost, mean
+    start = (markers * mask[:, :, None]).sum(axis=1) / mask.sum(axis=1)[:, None]
+    centres, cost = optimise(markers, mask, start, max_iterations=50, sweeps=100)
+    _, _, mean = joint_cost(centres, markers, mask)
     return cost, mean
 
 
@@ -204,13 +247,25 @@ def estimate_joint(a_mm: np.ndarray, b_mm: np.ndarray, max_frames: int = 1200) -
     centroid = (markers * mask[:, :, None]).sum(axis=1) / mask.sum(axis=1)[:, None]
     local = local_initialise(markers, mask, mean_old, centroid)
     local_cost = joint_cost(local, markers, mask)[0]
-    closed, closed_name = score_initialise(a_mm, b_mm, frames)
-    closed_cost = joint_cost(closed, markers, mask)[0] if closed is not None else np.inf
-    if closed_cost < local_cost:
-        start, name = closed, closed_name
-    else:
-        start, name = local, "local (formula 4.1)"
+    closed, closed_name, closed_cost = None, "none (no segment has three markers)", np.inf
+    for candidate, candidate_name in closed_forms(a_mm, b_mm, frames):
+        placed = np.isfinite(candidate[:, 0])
+        if placed.sum() < 10:
+            continue
+        cost = joint_cost(candidate[placed], markers[placed], mask[placed])[0]
+        if cost < closed_cost:
+            closed, closed_name, closed_cost = candidate, candidate_name, cost
+    start, name = (np.where(np.isfinite(closed), closed, local), closed_name) if closed_cost < local_cost \
+        else (local, "local (formula 4.1)")
     solution, cost = optimise(markers, mask, start)
+    name += " + conjugate gradients (3.4)"
+    # Formula 3.4 lets every frame's joint absorb noise, so with few markers its minimum lies off the true centre
+    # (below the cost at the truth); a rigid closed form does not drift. Keep the closed form unless formula 3.4
+    # finds a clearly better fit (the closed form then missed: a poorly posed segment, a joint that hardly moved).
+    if closed is not None and closed_cost <= CLOSED_FORM_TOLERANCE * cost:
+        centres[frames] = closed
+        mean = joint_cost(np.nan_to_num(closed), markers, mask & np.isfinite(closed[:, :1]))[2]
+        return JointEstimate(centres, closed_cost, closed_name, local_cost, closed_cost, closed_name, mean)
     _, _, mean = joint_cost(solution, markers, mask)
     centres[frames] = solution
     return JointEstimate(centres, cost, name, local_cost, closed_cost, closed_name, mean)

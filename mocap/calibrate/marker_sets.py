@@ -147,16 +147,18 @@ def _sample(frames: np.ndarray, count: int, near_end: bool) -> np.ndarray:
 
 
 def bridge_gaps(fragments_mm: np.ndarray, groups: list[list[int]], rate_hz: float, max_gap_s: float = 1.2,
-                bridge_mm: float = 40.0) -> list[list[int]]:
+                sure_mm: float = 25.0, plausible_mm: float = 60.0) -> list[list[int]]:
     """Join a track that ends to the one that starts where it should be after a short occlusion.
 
-    Formula 3.1 on the two frames either side of the gap: the nearest tracks visible at both moments are aligned
-    (Horn) from after the gap to before it, which carries the new track back to where the old one ended. The pose
-    hardly changes in a second, so this links even a segment whose markers all vanished at once. A link is made
-    only when it is clearly the best (the next candidate is 1.5 times farther).
+    Formula 3.1 on the two frames either side of the gap: reference tracks visible at both moments are aligned
+    (Horn) from after the gap to before it, which carries the new track back to where the old one ended. The
+    references are the ending track's rigid mates first (weighted by rigidity), then its nearest neighbours; the
+    pose hardly changes in a second, so this links even a segment whose markers all vanished at once. A link is
+    made when it is closer than ``sure_mm``, or closer than ``plausible_mm`` and twice as close as the next.
     """
     tracks = combine(fragments_mm, groups)
     present = np.isfinite(tracks[:, :, 0])
+    stats = pair_stats(tracks)
     frames = np.arange(len(tracks))
     first = np.array([frames[p].min() for p in present.T])
     last = np.array([frames[p].max() for p in present.T])
@@ -164,6 +166,7 @@ def bridge_gaps(fragments_mm: np.ndarray, groups: list[list[int]], rate_hz: floa
     candidates = []
     for i in range(len(groups)):
         t1 = last[i]
+        rigidity = np.nan_to_num(stats.sd_mm[i], nan=np.inf)
         options = []
         for j in np.flatnonzero((first > t1) & (first - t1 <= max_gap)):
             t2 = first[j]
@@ -171,13 +174,20 @@ def bridge_gaps(fragments_mm: np.ndarray, groups: list[list[int]], rate_hz: floa
             both = both[(both != i) & (both != j)]
             if len(both) < 3:
                 continue
-            near = both[np.argsort(np.linalg.norm(tracks[t1, both] - tracks[t1, i], axis=1))[:4]]
-            rotation, translation = align(tracks[t2, near][None], tracks[t1, near][None])
+            distance = np.linalg.norm(tracks[t1, both] - tracks[t1, i], axis=1)
+            order = np.lexsort((distance, rigidity[both] > REFERENCE_MAX_SD_MM / 4))
+            near = both[order[:4]]
+            weight = 1.0 / (np.minimum(rigidity[near], 100.0) ** 2 + 1.0)
+            rotation, translation = align(tracks[t2, near][None], tracks[t1, near][None], weight[None])
             moved = rotation[0] @ tracks[t2, j] + translation[0]
             options.append((float(np.linalg.norm(moved - tracks[t1, i])), int(j)))
         options.sort()
-        if options and options[0][0] < bridge_mm and (len(options) == 1 or options[1][0] > 1.5 * options[0][0]):
-            candidates.append((options[0][0], i, options[0][1]))
+        if not options:
+            continue
+        best = options[0][0]
+        runner_up = options[1][0] if len(options) > 1 else np.inf
+        if best < sure_mm and runner_up > 1.5 * best or best < plausible_mm and runner_up > 2.0 * best:
+            candidates.append((best, i, options[0][1]))
     parent = list(range(len(groups)))
     taken_end, taken_start = set(), set()
     for _, i, j in sorted(candidates):
@@ -186,6 +196,7 @@ def bridge_gaps(fragments_mm: np.ndarray, groups: list[list[int]], rate_hz: floa
         taken_end.add(i)
         taken_start.add(j)
         parent[j] = i
+
     def root(x: int) -> int:
         while parent[x] != x:
             x = parent[x]

@@ -34,10 +34,11 @@ from mocap.io import PointData
 from mocap.skeleton import Marker, PointOfInterest, Segment, Skeleton
 
 MAX_ERROR_MM2 = 250.0        # formula 4.2 above this: refuse (the thesis saw < 100 on real data)
-SIBLING_MM = 10.0            # two never-coexisting children placing their joint this close in the parent are one
+SIBLING_MM = 20.0            # two never-coexisting children placing their joint this close in the parent are one
 DUPLICATE_MM = 10.0          # two never-coexisting marker tracks this close on one rigid segment are one marker
 NEIGHBOUR_MM = 450.0         # marker centroids of two segments that share a joint are closer than this
 LARGE_SEGMENT_MM = 600.0     # no single body part carries markers farther apart than this
+TRUSTED_JOINT_MM2 = 15.0     # a joint fitted this well (formula 3.4 cost) may serve as a virtual marker
 MIN_SECONDS = 2.0
 MIN_MARKERS_PER_FRAME = 4
 POOL_WARNING_FRACTION = 0.15  # of all captured marker-frames left unused: reflections or ghosts, say so
@@ -169,9 +170,7 @@ def calibrate(data: PointData, options: CalibrationOptions | None = None) -> Cal
     edges = [tuple(int(v) for v in e) for e in np.transpose(tree.nonzero())]
 
     say("placing the joints", 0.55)
-    estimates: dict[tuple[int, int], JointEstimate] = {}
-    for a, b in edges:
-        estimates[(a, b)] = estimate_joint(_segment_track(frag, segments[a]), _segment_track(frag, segments[b]))
+    estimates = _estimate_joints(frag, segments, edges)
 
     reference = _reference_frame(frag, rate)
 
@@ -197,7 +196,7 @@ def calibrate(data: PointData, options: CalibrationOptions | None = None) -> Cal
     segments = [_merge_duplicates(frag, segments[u], [joint_at_frames(estimates, u, w, frag.shape[0])
                                                       for w in _neighbours(edges, u)], reference)
                 for u in range(len(segments))]
-    skeleton, fit = _assemble(frag, segments, order, parent, estimates, naming.names, reference)
+    skeleton, fit = _assemble(frag, segments, order, parent, estimates, naming.names, reference, naming.template)
     result.skeleton = skeleton
     result.error_mm2 = fit["error"]
     result.joints = [{"segment": naming.names[c], "parent": naming.names[parent[c]],
@@ -232,6 +231,41 @@ def calibrate(data: PointData, options: CalibrationOptions | None = None) -> Cal
     result.seconds = time.perf_counter() - started
     say("done", 1.0)
     return result
+
+
+def _estimate_joints(frag: np.ndarray, segments: list, edges: list[tuple[int, int]]) -> dict:
+    """Every joint of the tree, best-supported first; a joint found becomes a virtual marker of both its segments.
+
+    A segment with two markers gives formula 3.4 too little to hold on to (the joint can slide along a flat
+    valley of the cost, or flip to its mirror image); once a neighbouring joint is known, it is a third point
+    rigid with the segment, so the next joint gets a closed form (sphere fit or SCoRE). A joint whose fit is poor
+    (`TRUSTED_JOINT_MM2`) is not passed on, and is estimated again once its neighbours are known.
+    """
+    real = [ms.combine(frag, seg) for seg in segments]
+    virtual: dict[int, dict[tuple[int, int], np.ndarray]] = {u: {} for u in range(len(segments))}
+
+    def points(u: int, skip: tuple[int, int]) -> np.ndarray:
+        extra = [c[:, None] for e, c in virtual[u].items() if e != skip]
+        return np.concatenate([real[u]] + extra, axis=1) if extra else real[u]
+    estimates: dict[tuple[int, int], JointEstimate] = {}
+
+    def trusted(e: JointEstimate) -> bool:
+        # Formula 3.4 alone can settle on the mirror image of the joint at a low cost: only rigid closed forms
+        # vouch for a joint well enough to build on it.
+        return e.cost <= TRUSTED_JOINT_MM2 and "conjugate" not in e.initialiser
+    for _ in range(2):
+        remaining = [e for e in edges if e not in estimates or not trusted(estimates[e])]
+        while remaining:
+            a, b = max(remaining, key=lambda e: (min(points(e[0], e).shape[1], points(e[1], e).shape[1]),
+                                                  points(e[0], e).shape[1] + points(e[1], e).shape[1]))
+            remaining.remove((a, b))
+            estimate = estimate_joint(points(a, (a, b)), points(b, (a, b)))
+            if (a, b) not in estimates or estimate.cost < estimates[(a, b)].cost:
+                estimates[(a, b)] = estimate
+            if trusted(estimates[(a, b)]):
+                for u in (a, b):
+                    virtual[u][(a, b)] = estimates[(a, b)].centres_mm
+    return estimates
 
 
 def _segment_track(frag: np.ndarray, members: list[list[int]]) -> np.ndarray:
@@ -326,7 +360,7 @@ def _merge_siblings(segments: list, tracks: list, costs: np.ndarray, means: dict
                 joined = [list(g) for g in segments[x]]
                 extra = []
                 for r, c in zip(rows, cols):
-                    if table[r, c] < DUPLICATE_MM / 2:
+                    if table[r, c] < DUPLICATE_MM:
                         joined[r] = sorted(joined[r] + segments[y][c])
                     else:
                         extra.append(segments[y][c])
@@ -384,7 +418,7 @@ def _merge_duplicates(frag: np.ndarray, members: list[list[int]], joints: list[n
 
 
 def _assemble(frag: np.ndarray, segments: list, order: list[int], parent: list[int], estimates: dict,
-              names: list[str], reference: int) -> tuple[Skeleton, dict]:
+              names: list[str], reference: int, template: str | None) -> tuple[Skeleton, dict]:
     """Rigid segments (3.2.1.4) assembled into the skeleton, and the error of formula 4.2."""
     frames = frag.shape[0]
     shapes, pivots_own, pivots_parent, observed, extra_shape, extra_observed = [], [], [], [], [], []
@@ -436,7 +470,7 @@ def _assemble(frag: np.ndarray, segments: list, order: list[int], parent: list[i
         if segment in names:
             pois.append(PointOfInterest(poi, segment, np.zeros(3)))
     root = order[0]
-    skeleton = Skeleton(segs, pois, {}, None, built[root][2])
+    skeleton = Skeleton(segs, pois, {}, template, built[root][2])
     return skeleton, {"error": error, "per_segment": per_segment, "frames": used, "marker_order": marker_order}
 
 

@@ -32,7 +32,7 @@ RANGE_OF_MOTION_DEG = {
     "hand": ((0, 25), (0, 15), (0, 60)),
     "thigh": ((10, 20), (-25, 40), (0, 25)),
     "shank": ((0, 8), (50, 50), (0, 15)),
-    "foot": ((0, 15), (0, 25), (0, 12)),
+    "foot": ((0, 25), (10, 35), (0, 20)),
 }
 T_POSE_S = 1.0            # every calibration trial starts in the T-pose (reference 4.1)
 RAMP_S = 1.0              # from the T-pose into full motion

@@ -55,7 +55,11 @@ def test_error_of_formula_4_2_is_below_the_threshold(clean_result):
 def test_joint_report_names_both_initialisers(clean_result):
     assert len(clean_result.joints) == 14
     for joint in clean_result.joints:
-        assert joint["cost"] <= min(joint["local_cost"], joint["closed_form_cost"] or np.inf) + 1e-6
+        assert {"local_cost", "closed_form", "closed_form_cost", "initialiser"} <= set(joint)
+        if joint["initialiser"] in ("SCoRE", "sphere fit"):      # a rigid closed form is kept as it is
+            assert joint["cost"] == joint["closed_form_cost"]
+        else:                                                     # formula 3.4 refines the better start
+            assert joint["cost"] <= min(joint["local_cost"], joint["closed_form_cost"] or np.inf) + 1e-6
 
 
 def test_labelled_points_carry_every_marker_and_joint(clean_result):
