@@ -31,6 +31,7 @@ STATIONARY_MM = 5.0         # a fragment that moves less than this over a second
 MERGE_MM = 30.0             # formula 3.1 distance under which two fragments may be one marker
 AGREE_MM = 4.0              # one marker is at the same distance (within this) from every rigid mate
 REFERENCE_MAX_SD_MM = 40.0  # references for the local alignment must move nearly rigidly with the marker
+ANCHOR_SD_MM = 5.0          # a reference this rigid with a marker is on its own segment
 SAMPLE_FRAMES = 10          # frames of each fragment tried in formula 3.1 (Kirk et al.'s sample frames)
 
 
@@ -166,7 +167,8 @@ def bridge_gaps(fragments_mm: np.ndarray, groups: list[list[int]], rate_hz: floa
     candidates = []
     for i in range(len(groups)):
         t1 = last[i]
-        rigidity = np.nan_to_num(stats.sd_mm[i], nan=np.inf)
+        # Rigidity means something only over a second or more together: over a few frames anything looks rigid.
+        rigidity = np.where(stats.overlap[i] >= rate_hz, np.nan_to_num(stats.sd_mm[i], nan=np.inf), np.inf)
         options = []
         for j in np.flatnonzero((first > t1) & (first - t1 <= max_gap)):
             t2 = first[j]
@@ -180,13 +182,20 @@ def bridge_gaps(fragments_mm: np.ndarray, groups: list[list[int]], rate_hz: floa
             weight = 1.0 / (np.minimum(rigidity[near], 100.0) ** 2 + 1.0)
             rotation, translation = align(tracks[t2, near][None], tracks[t1, near][None], weight[None])
             moved = rotation[0] @ tracks[t2, j] + translation[0]
-            options.append((float(np.linalg.norm(moved - tracks[t1, i])), int(j)))
+            anchored = bool((rigidity[near] < ANCHOR_SD_MM).any())
+            options.append((float(np.linalg.norm(moved - tracks[t1, i])), int(j), anchored))
         options.sort()
         if not options:
             continue
-        best = options[0][0]
+        best, _, anchored = options[0]
         runner_up = options[1][0] if len(options) > 1 else np.inf
-        if best < sure_mm and runner_up > 1.5 * best or best < plausible_mm and runner_up > 2.0 * best:
+        # Without a rigid mate across the gap (all of a segment's markers vanished), the neighbours' pose only
+        # roughly carries the marker over, and the right track may not be back yet: demand a beaten rival.
+        if not anchored:
+            accept = best < sure_mm and 2.0 * best < runner_up < np.inf
+        else:
+            accept = best < sure_mm and runner_up > 1.5 * best or best < plausible_mm and 2.0 * best < runner_up
+        if accept:
             candidates.append((best, i, options[0][1]))
     parent = list(range(len(groups)))
     taken_end, taken_start = set(), set()

@@ -30,6 +30,7 @@ from mocap.calibrate.fit_error import fit_error
 from mocap.calibrate.joints import JointEstimate, estimate_joint, topology_cost
 from mocap.calibrate.naming import name_segments
 from mocap.calibrate.rigid import rigid_shape
+from mocap.calibrate.smoothing import smooth_tracks
 from mocap.io import PointData
 from mocap.skeleton import Marker, PointOfInterest, Segment, Skeleton
 
@@ -131,7 +132,9 @@ def calibrate(data: PointData, options: CalibrationOptions | None = None) -> Cal
     say("linking frames", 0.05)
     fragments = track_fragments(points, rate)
     result.fragments = fragments
-    frag = fragments.positions_mm
+    # Geometry from low-passed trajectories (the noise would bias every joint); the labelled output keeps the
+    # tracker's own positions.
+    frag = smooth_tracks(fragments.positions_mm, rate)
     usable, pool = ms.screen_fragments(frag, rate)
     if len(usable) < MIN_MARKERS_PER_FRAME:
         if sum(1 for why in pool.values() if why.startswith("stationary")) >= MIN_MARKERS_PER_FRAME:
@@ -225,9 +228,13 @@ def calibrate(data: PointData, options: CalibrationOptions | None = None) -> Cal
     result.pool = Counter(marker_groups.pool.values())
     _add_warnings(result, data, frag, marker_groups, segments, naming.names, visible)
     if not np.isfinite(fit["error"]) or fit["error"] > options.max_error_mm2:
+        worst = [f"{naming.names[u]} ({e:.0f} mm²)" if np.isfinite(e) else naming.names[u]
+                 for u, e in sorted(zip(order, fit["per_segment"]), key=lambda x: -np.nan_to_num(x[1], nan=1e9))
+                 if not np.isfinite(e) or e > options.max_error_mm2][:4]
         result.problems.append(f"the skeleton fits the markers with an error of {fit['error']:.0f} mm² (formula "
-                               f"4.2), above the {options.max_error_mm2:g} mm² a usable skeleton needs; repeat the "
-                               "gym motion more slowly, every joint through its range")
+                               f"4.2), above the {options.max_error_mm2:g} mm² a usable skeleton needs; worst: "
+                               f"{', '.join(worst) or 'all segments alike'}; repeat the gym motion moving those "
+                               "joints through their full range, and check their markers are firmly attached")
     result.seconds = time.perf_counter() - started
     say("done", 1.0)
     return result
@@ -253,14 +260,15 @@ def _estimate_joints(frag: np.ndarray, segments: list, edges: list[tuple[int, in
         # Formula 3.4 alone can settle on the mirror image of the joint at a low cost: only rigid closed forms
         # vouch for a joint well enough to build on it.
         return e.cost <= TRUSTED_JOINT_MM2 and "conjugate" not in e.initialiser
-    for _ in range(2):
+    for _ in range(3):
         remaining = [e for e in edges if e not in estimates or not trusted(estimates[e])]
         while remaining:
             a, b = max(remaining, key=lambda e: (min(points(e[0], e).shape[1], points(e[1], e).shape[1]),
                                                   points(e[0], e).shape[1] + points(e[1], e).shape[1]))
             remaining.remove((a, b))
             estimate = estimate_joint(points(a, (a, b)), points(b, (a, b)))
-            if (a, b) not in estimates or estimate.cost < estimates[(a, b)].cost:
+            old = estimates.get((a, b))
+            if old is None or (trusted(estimate), -estimate.cost) > (trusted(old), -old.cost):
                 estimates[(a, b)] = estimate
             if trusted(estimates[(a, b)]):
                 for u in (a, b):
@@ -352,7 +360,7 @@ def _merge_siblings(segments: list, tracks: list, costs: np.ndarray, means: dict
                 (dx, cx), (dy, cy) = sides(p, x), sides(p, y)
                 seen = (dx > 0) & (dy > 0)
                 if len(dx) == 0 or len(cx) == 0 or len(cy) == 0 or not seen.any() \
-                        or np.max(np.abs(dx - dy)[seen]) > SIBLING_MM:
+                        or np.median(np.abs(dx - dy)[seen]) > SIBLING_MM:
                     continue
                 # The same segment: pair up its markers by their distance to the shared joint.
                 table = np.abs(cx[:, None] - cy[None, :])
@@ -360,7 +368,7 @@ def _merge_siblings(segments: list, tracks: list, costs: np.ndarray, means: dict
                 joined = [list(g) for g in segments[x]]
                 extra = []
                 for r, c in zip(rows, cols):
-                    if table[r, c] < DUPLICATE_MM:
+                    if table[r, c] < SIBLING_MM:
                         joined[r] = sorted(joined[r] + segments[y][c])
                     else:
                         extra.append(segments[y][c])
