@@ -157,6 +157,8 @@ class Director:
     def _on_configure(self, scene) -> None:
         if self.frames < self.dwell:
             return
+        if self.visits.get("calibration") and self.step < 7:
+            self.step = 7                             # back from the calibration assistant: leave
         if self.step == 0:
             self.shot("menu")
             self.step = 1
@@ -192,7 +194,25 @@ class Director:
             self.app.controls.inject("back")
             self.step = 7
         elif self.step == 7:
-            self.choose(scene.menu, "back")
+            self.choose(scene.menu, "calibration" if not self.visits.get("calibration") else "back")
+
+    def _on_calibration(self, scene) -> None:
+        session = scene.session
+        if self.step == 0 and self.frames == self.dwell and not session.trials:
+            self.shot("intro")
+            self.app.controls.inject("select")            # the T-pose is held: start the first trial
+        elif session.recording is not None and session.recording.number == 1 and self.step == 0 \
+                and session.elapsed_s > session.capture.seconds / 2:
+            self.shot("recording")
+            self.step = 1
+        elif self.step == 1 and session.finished:
+            self.shot("results")
+            self.app.controls.inject("select" if session.best() is not None else "back")
+            self.step, self.frames = 2, 0
+        elif self.step == 2 and self.frames >= self.dwell:
+            self.shot("accepted")
+            self.app.controls.inject("back")
+            self.step = 3
 
     def step_to(self, step: int) -> None:
         self.step = step

@@ -1,6 +1,6 @@
 """The game flow (reference Fig. 7.3) as a ``direct.fsm.FSM`` with an explicit transition whitelist.
 
-Ship <-> Island <-> MiniGame, Ship <-> Configure, Ship <-> Inventory, Ship <-> Progress; a finished or aborted mini-game
+Ship <-> Island <-> MiniGame, Ship <-> Configure <-> Calibration, Ship <-> Inventory, Ship <-> Progress; a finished or aborted mini-game
 goes to Results, from where the player retries, returns to the island or sails back to the ship.
 An illegal request is refused with a logged reason, never a crash.
 
@@ -32,7 +32,8 @@ TRANSITIONS: dict[str, list[str]] = {
     "Island": ["Ship", "MiniGame"],
     "MiniGame": ["Results"],
     "Results": ["MiniGame", "Island", "Ship"],
-    "Configure": ["Ship"],
+    "Configure": ["Ship", "Calibration"],
+    "Calibration": ["Configure"],
     "Inventory": ["Ship"],
     "Progress": ["Ship"],
 }
@@ -100,6 +101,12 @@ class GameFlow(FSM):
         self._show("inventory", kwargs)
 
     def exitInventory(self):
+        self.stage.hide()
+
+    def enterCalibration(self, kwargs):
+        self._show("calibration", kwargs)
+
+    def exitCalibration(self):
         self.stage.hide()
 
     def enterProgress(self, kwargs):

@@ -36,8 +36,8 @@ class ConfigureScene(Scene):
     def setup(self, **_):
         app, hud = self.app, self.hud
         hud.title(f"Configure: {app.profile.alias} ({app.profile.patient})")
-        items = [("baselines", "Baselines and goals")] + [(g, e.cls.name) for g, e in app.minigames.items()] + \
-            [("back", "Back to the ship")]
+        items = [("baselines", "Baselines and goals"), ("calibration", "Skeleton calibration")] + \
+            [(g, e.cls.name) for g, e in app.minigames.items()] + [("back", "Back to the ship")]
         left = -app.aspect + 0.08
         self.left_panel = hud.panel(left, left + 1.2, -0.95, 0.66)
         self.left_title = hud.text("Configure", (left + 0.6, 0.55), fg=YELLOW)
@@ -248,6 +248,8 @@ class ConfigureScene(Scene):
             self.app.flow.go("Ship")
         elif choice == "baselines":
             self.open_baselines()
+        elif choice == "calibration":
+            self.app.flow.go("Calibration")
         elif choice:
             self.open_editor(choice)
 

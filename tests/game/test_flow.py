@@ -6,7 +6,7 @@ import pytest
 
 from game.flow import TRANSITIONS, GameFlow
 
-STATES = ["Ship", "Island", "MiniGame", "Results", "Configure", "Inventory", "Progress"]
+STATES = ["Ship", "Island", "MiniGame", "Results", "Configure", "Inventory", "Progress", "Calibration"]
 
 
 class Stage:
@@ -24,7 +24,7 @@ def flow_in(state):
     """A flow brought to ``state`` through legal moves only."""
     paths = {"Ship": [], "Island": ["Island"], "MiniGame": ["Island", "MiniGame"],
              "Results": ["Island", "MiniGame", "Results"], "Configure": ["Configure"], "Inventory": ["Inventory"],
-             "Progress": ["Progress"]}
+             "Progress": ["Progress"], "Calibration": ["Configure", "Calibration"]}
     flow = GameFlow(Stage())
     assert flow.go("Ship")
     for step in paths[state]:

@@ -420,3 +420,36 @@ def test_a_game_that_fails_to_start_goes_to_the_results_with_a_notice(app):
     assert app.scene.result.aborted
     assert any("Fails to start stopped: KeyError in start()" in n for n in app.notices.all)
     to_ship(app)
+
+
+def test_calibration_assistant_records_suggests_and_stores_a_skeleton(app, monkeypatch):
+    import time
+
+    import scenes.calibration as calibration
+    monkeypatch.setattr(calibration, "SCRIPTED_TRIALS", 1)
+    to_ship(app)
+    choose(app, app.scene.menu, "configure")
+    choose(app, app.scene.menu, "calibration")
+    assert app.flow.state == "Calibration"
+    scene = app.scene
+    assert "T-pose" in scene.status.getText()
+    press(app, "select")
+    step(app, 60)
+    assert scene.session.recording is not None and "Trial 1 of 1" in scene.status.getText()
+    assert sum(not p.isHidden() for p in scene.points) >= 30           # the tracker's points are drawn
+    deadline = time.monotonic() + 120
+    while not scene.session.finished and time.monotonic() < deadline:
+        step(app, 5)
+    assert scene.session.finished
+    result = scene.session.results[0]
+    assert result.ok, result.problems
+    assert "Suggested: trial 1" in scene.status.getText()
+    press(app, "select")
+    skeleton_file = app.store.folder("demo") / "skeleton.yaml"
+    assert skeleton_file.exists() and scene.saved_path == skeleton_file
+    stored = yaml.safe_load(app.store.path("demo").read_text())
+    assert any(h["what"] == "skeleton" for h in stored["history"])
+    press(app, "back")
+    assert app.flow.state == "Configure"
+    press(app, "back")
+    assert app.flow.state == "Ship"

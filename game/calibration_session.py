@@ -1,0 +1,154 @@
+"""The skeleton calibration assistant's logic (reference 4.1): record trials, calibrate each, suggest the best.
+
+The scene shows it; this holds the state, so it is tested without rendering. Trials come from a capture: on the
+simulated rig the simulated patient does the gym motion in front of a simulated passive tracker
+(`SimulatedCapture`); a live marker stream plugs in the same way once the marker source exists. Calibration runs
+in a worker thread so the screen stays alive (a 20 s trial takes seconds).
+
+>>> session = CalibrationSession(SimulatedCapture(seed=3, seconds=3.0), trials=1)
+>>> session.start_trial()
+>>> while session.recording:
+...     session.update(0.5)
+>>> session.wait()
+>>> len(session.results), session.results[0].source
+(1, 'trial 1')
+"""
+from __future__ import annotations
+
+from concurrent.futures import Future, ThreadPoolExecutor
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from mocap.calibrate.pipeline import Calibration, calibrate
+from mocap.io import PointData
+from mocap.simulate.markers import Artefacts
+from mocap.simulate.trial import simulate_trial
+
+TRIALS = 3                 # the assistant asks for three gym motions, and suggests the best
+TRIAL_S = 20.0             # "about 10-20 seconds" (reference 4.1)
+# The simulated lab: a well set-up tracker loses a few markers now and then and sees a stray reflection.
+LAB = Artefacts(noise_sd_mm=1.0, occlusion_fraction=0.02, ghosts_per_s=0.5, jump_probability=0.1)
+
+
+class SimulatedCapture:
+    """The simulated patient's gym motion, captured as unlabelled points (mm), one trial per ``seed`` offset."""
+
+    def __init__(self, seed: int, seconds: float = TRIAL_S, rate_hz: float = 60.0,
+                 artefacts: Artefacts = LAB) -> None:
+        self.seed, self.seconds, self.rate_hz, self.artefacts = seed, seconds, rate_hz, artefacts
+        self.points_mm = np.zeros((0, 0, 3))
+
+    def begin(self, trial: int) -> None:
+        """Start take ``trial`` (0, 1, ...): the same person every time (the seed is their body), moving anew."""
+        if trial == 0 or not hasattr(self, "_trial"):
+            self._trial = simulate_trial(seed=self.seed, seconds=self.seconds, rate_hz=self.rate_hz,
+                                         artefacts=self.artefacts)
+            self.points_mm = self._trial.points_mm
+        else:
+            self.points_mm = _another_take(self._trial, np.random.default_rng(self.seed * 100 + trial),
+                                           self.artefacts)
+
+    @property
+    def frames(self) -> int:
+        return self.points_mm.shape[0]
+
+
+def _another_take(trial, rng: np.random.Generator, artefacts: Artefacts) -> np.ndarray:
+    """Another take of the same subject: fresh noise and occlusions over the same body and layout."""
+    from mocap.simulate.markers import capture, marker_positions_mm
+    from mocap.simulate.motion import gym_motion, pose
+    from mocap.simulate.trial import shuffle_channels
+    motion = gym_motion(trial.body, rng, trial.motion.frames / trial.rate_hz, trial.rate_hz)
+    centres, rotations = pose(trial.body, motion)
+    exact = marker_positions_mm(trial.layout, centres, rotations)
+    captured = capture(exact, trial.rate_hz, artefacts, rng)
+    points, _ = shuffle_channels(captured.positions_mm, captured.ghosts_mm, rng)
+    return points
+
+
+@dataclass
+class TrialState:
+    number: int
+    frames: int = 0
+    future: Future | None = None
+    result: Calibration | None = None
+
+
+class CalibrationSession:
+    def __init__(self, capture: SimulatedCapture, trials: int = TRIALS) -> None:
+        self.capture = capture
+        self.wanted = trials
+        self.trials: list[TrialState] = []
+        self.recording: TrialState | None = None
+        self.elapsed_s = 0.0
+        self._pool = ThreadPoolExecutor(max_workers=1, thread_name_prefix="calibration")
+
+    # --- recording -------------------------------------------------------------------------------
+    def start_trial(self) -> None:
+        state = TrialState(len(self.trials) + 1)
+        self.capture.begin(state.number - 1)
+        self.trials.append(state)
+        self.recording, self.elapsed_s = state, 0.0
+
+    def update(self, dt_s: float) -> None:
+        """Advance the recording by ``dt_s``; a finished trial goes to the calibration thread."""
+        state = self.recording
+        if state is None:
+            return
+        self.elapsed_s += dt_s
+        state.frames = min(self.capture.frames, int(self.elapsed_s * self.capture.rate_hz))
+        if state.frames >= self.capture.frames:
+            data = PointData(Path(f"trial {state.number}"), self.capture.rate_hz, [], self.capture.points_mm.copy())
+            state.future = self._pool.submit(calibrate, data)
+            self.recording = None
+
+    def current_points_mm(self) -> np.ndarray:
+        """The points the tracker sees now (channels, 3), NaN in empty channels."""
+        if self.recording is None or self.capture.frames == 0:
+            return np.zeros((0, 3))
+        return self.capture.points_mm[min(self.recording.frames, self.capture.frames - 1)]
+
+    # --- results ---------------------------------------------------------------------------------
+    def poll(self) -> None:
+        for state in self.trials:
+            if state.future is not None and state.result is None and state.future.done():
+                state.result = state.future.result()
+
+    def wait(self) -> None:
+        for state in self.trials:
+            if state.future is not None:
+                state.future.result()
+        self.poll()
+
+    @property
+    def results(self) -> list[Calibration]:
+        self.poll()
+        return [s.result for s in self.trials if s.result is not None]
+
+    @property
+    def calibrating(self) -> bool:
+        self.poll()
+        return any(s.future is not None and s.result is None for s in self.trials)
+
+    @property
+    def finished(self) -> bool:
+        return len(self.trials) >= self.wanted and self.recording is None and not self.calibrating
+
+    def best(self) -> Calibration | None:
+        """The suggestion: the usable trial with the lowest error of formula 4.2."""
+        usable = [r for r in self.results if r.ok]
+        return min(usable, key=lambda r: r.error_mm2) if usable else None
+
+    def accept(self, folder: Path) -> Path:
+        """Store the suggested skeleton with the patient's profile (atomic write); returns its path."""
+        best = self.best()
+        if best is None:
+            raise ValueError("no usable calibration to accept; record another trial")
+        path = Path(folder) / "skeleton.yaml"
+        best.skeleton.save(path)
+        return path
+
+    def close(self) -> None:
+        self._pool.shutdown(wait=False, cancel_futures=True)

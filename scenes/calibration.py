@@ -1,0 +1,211 @@
+"""The skeleton calibration assistant (reference 4.1, Fig. 4.3), reached from Configure.
+
+The avatar on the left demonstrates the gym motion (T-pose first, then every joint through its range); the patient
+follows while the tracker's points appear on the right. Three trials are recorded and calibrated in the
+background; the table shows each one's error (formula 4.2) or why it was refused, and suggests the best. The
+therapist accepts it with Enter (the skeleton is stored with the patient's profile), records another with R, or
+leaves with Esc.
+"""
+from __future__ import annotations
+
+import numpy as np
+
+from game.avatar import Avatar
+from game.calibration_session import TRIAL_S, TRIALS, CalibrationSession, SimulatedCapture
+from assets.shapes import sphere
+from game.hud import GREEN, GREY, HIGHLIGHT, WHITE, YELLOW
+from scenes.base import Scene
+
+SCRIPTED_TRIAL_S = 8.0     # scripted runs (a stepped clock: autoplay, tests) record shorter trials
+SCRIPTED_TRIALS = 3
+MAX_POINTS = 64            # marker spheres kept ready (a 36-marker suit plus ghosts)
+PAUSE_S = 2.0              # between two trials, to get back into the T-pose
+PHASE_S = 2.5              # each part of the demonstrated gym motion
+
+
+def rms_mm(result) -> float:
+    """Formula 4.2 is a mean squared marker distance; its root reads as millimetres on a projector."""
+    return float(np.sqrt(result.error_mm2))
+
+
+def short_reason(result) -> str:
+    """One line for the table; the whole reason is in the session log and the command line's JSON."""
+    if result.skeleton is not None and np.isfinite(result.error_mm2):
+        worst = result.problems[0].split("worst: ")[-1].split(";")[0] if "worst: " in result.problems[0] else ""
+        names = ", ".join(part.split(" (")[0] for part in worst.split(", ") if part)
+        return f"markers fit within {rms_mm(result):.0f} mm only" + (f" (worst: {names})" if names else "")
+    first = result.problems[0].split(";")[0]
+    return first if len(first) <= 70 else first[:67] + "..."
+
+
+def gym_demo_pose(t_s: float) -> dict:
+    """The demonstrated gym motion at ``t_s``: a T-pose, then arms, elbows, neck, trunk, hips and knees, ankles."""
+    phase = int(t_s // PHASE_S) % 7
+    s = np.sin(2 * np.pi * (t_s % PHASE_S) / PHASE_S)
+    arms_out = {"upper_arm_l": (0, 0, 90), "upper_arm_r": (0, 0, -90)}
+    if phase == 0:
+        return arms_out
+    if phase == 1:
+        return {"upper_arm_l": (0, 50 * s, 90 - 40 * s), "upper_arm_r": (0, -50 * s, -90 + 40 * s)}
+    if phase == 2:
+        bend = 55 * (1 + s)
+        return {**arms_out, "forearm_l": (bend, 0, 0), "forearm_r": (-bend, 0, 0)}
+    if phase == 3:
+        return {**arms_out, "head": (50 * s, 20 * np.sin(4 * np.pi * (t_s % PHASE_S) / PHASE_S), 15 * s)}
+    if phase == 4:
+        return {**arms_out, "torso": (25 * s, 15 * max(0.0, s), 10 * s)}
+    if phase == 5:
+        lift = max(0.0, s)
+        other = max(0.0, -s)
+        return {**arms_out, "thigh_l": (0, 45 * lift, 0), "shin_l": (0, -70 * lift, 0),
+                "thigh_r": (0, 45 * other, 0), "shin_r": (0, -70 * other, 0)}
+    return {**arms_out, "foot_l": (20 * s, 25 * s, 0), "foot_r": (-20 * s, 25 * s, 0)}
+
+
+class CalibrationScene(Scene):
+    name = "calibration"
+    background = (0.06, 0.08, 0.12, 1)
+
+    def setup(self, **_):
+        app, hud = self.app, self.hud
+        scripted = app.fixed_dt_s is not None
+        seed = sum(ord(c) for c in app.profile.patient)
+        self.session = CalibrationSession(SimulatedCapture(seed=seed, seconds=SCRIPTED_TRIAL_S if scripted else TRIAL_S),
+                                          trials=SCRIPTED_TRIALS if scripted else TRIALS)
+        self.pause_s = 0.0
+        self.saved_path = None
+        self.logged: set[int] = set()
+        hud.title(f"Skeleton calibration: {app.profile.alias}")
+        self.add_lights()
+        self.avatar = Avatar(self.world, app.skeleton)
+        self.avatar.root.setPos(-1.1, 4.5, -0.55)
+        self.avatar.root.setH(180)      # facing the patient, as a demonstrator does
+        self.cloud_root = self.world.attachNewNode("markers")
+        self.cloud_root.setPos(1.1, 4.5, -0.6)
+        self.points = []
+        for _ in range(MAX_POINTS):
+            ball = sphere(0.03, (1.0, 0.85, 0.2, 1), rings=4, segments=6)
+            ball.reparentTo(self.cloud_root)
+            ball.hide()
+            self.points.append(ball)
+        app.camera.setPos(0, -1.8, 0.9)
+        app.camera.lookAt(0, 4.5, -0.05)
+        hud.text("follow me", (-0.62, 0.62), fg=GREY, scale=0.07)
+        hud.text("what the cameras see", (0.75, 0.62), fg=GREY, scale=0.07)
+        hud.panel(-app.aspect + 0.08, app.aspect - 0.08, -0.97, -0.36)
+        self.status = hud.text("", (-app.aspect + 0.16, -0.46), align="left", scale=0.08, fg=WHITE,
+                               wordwrap=2 * app.aspect / 0.085)
+        self.rows = [hud.text("", (-app.aspect + 0.16, -0.6 - 0.085 * i), align="left", scale=0.066)
+                     for i in range(4)]
+        self.hint = hud.text("", (0, -0.92), fg=GREY, scale=0.066)
+        self._paint()
+
+    # --- frame -----------------------------------------------------------------------------------
+    def update(self, dt_s):
+        super().update(dt_s)
+        controls, session = self.app.controls, self.session
+        session.update(dt_s)
+        self.avatar.apply_pose(gym_demo_pose(self.elapsed_s if session.recording else 0.0))
+        self._show_points(session.current_points_mm())
+        if session.recording is None and len(session.trials) < session.wanted and session.trials:
+            self.pause_s += dt_s
+            if self.pause_s >= PAUSE_S:
+                self.pause_s = 0.0
+                self._start()
+        for state in session.trials:
+            if state.result is not None and state.number not in self.logged:
+                self.logged.add(state.number)       # every trial's outcome, whole, for the therapist's record
+                self.app.session.event("calibration_trial", **state.result.summary())
+        if controls.consume("back"):
+            self.app.flow.go("Configure")
+            return
+        if controls.consume("repeat") and session.recording is None:
+            session.wanted = len(session.trials) + 1
+            self._start()
+        if controls.consume("select"):
+            if not session.trials:
+                self._start()
+            elif session.finished and session.best() is not None and self.saved_path is None:
+                self._accept()
+        self._paint()
+
+    def _start(self) -> None:
+        self.elapsed_s = 0.0
+        self.session.start_trial()
+        self.app.audio.play("move")
+
+    def _accept(self) -> None:
+        app = self.app
+        best = self.session.best()
+        self.saved_path = self.session.accept(app.store.folder(app.profile.patient))
+        app.profile.log("skeleton", None, {"trial": best.source, "error_mm2": round(best.error_mm2, 1),
+                                           "segments": len(best.skeleton.segments)},
+                        "accepted on the calibration assistant")
+        app.save_profile()
+        app.session.event("skeleton_calibrated", trial=best.source, error_mm2=round(best.error_mm2, 1))
+        app.notices.post(f"Skeleton saved ({best.source}, markers fit within {rms_mm(best):.1f} mm)")
+
+    def _show_points(self, points_mm: np.ndarray) -> None:
+        shown = 0
+        for p in points_mm:
+            if shown >= MAX_POINTS:
+                break
+            if np.isfinite(p).all():
+                # Tracker: x forward, y left, z up (mm); the patient faces us, so their left is our right.
+                self.points[shown].setPos(p[1] / 1000.0, -p[0] / 1000.0, p[2] / 1000.0)
+                self.points[shown].show()
+                shown += 1
+        for ball in self.points[shown:]:
+            ball.hide()
+
+    # --- text ------------------------------------------------------------------------------------
+    def _paint(self) -> None:
+        session = self.session
+        if session.recording is not None:
+            left = session.capture.seconds - session.elapsed_s
+            self.status.setText(f"Trial {session.recording.number} of {session.wanted}: follow the figure "
+                                f"({left:.0f} s left)")
+            hint = "Esc stop"
+        elif not session.trials:
+            self.status.setText("Stand in the T-pose, arms out. Enter starts the first gym motion.")
+            hint = "Enter start   Esc back"
+        elif len(session.trials) < session.wanted:
+            self.status.setText("Back to the T-pose: the next trial starts in a moment")
+            hint = "Esc back"
+        elif session.calibrating:
+            self.status.setText("Calibrating the skeleton from the trials...")
+            hint = "Esc back"
+        else:
+            best = session.best()
+            if self.saved_path is not None:
+                self.status.setText("Skeleton saved with the patient's profile.")
+                hint = "R record another   Esc back"
+            elif best is None:
+                self.status.setText("No trial gave a usable skeleton: see why below, then record again.")
+                hint = "R record another   Esc back"
+            else:
+                self.status.setText(f"Suggested: {best.source}, markers fit within {rms_mm(best):.1f} mm. "
+                                    "Enter accepts it.")
+                hint = "Enter accept   R record another   Esc back"
+        self.status["fg"] = WHITE
+        best = session.best() if session.finished else None
+        for row, state in zip(self.rows, session.trials[-4:]):
+            result = state.result
+            if result is None:
+                text, colour = (f"trial {state.number}: recording", WHITE) if state is session.recording else \
+                    (f"trial {state.number}: calibrating...", GREY)
+            elif result.ok:
+                named = result.skeleton.template or "bones numbered"
+                text = (f"trial {state.number}: markers fit within {rms_mm(result):.1f} mm, "
+                        f"{len(result.skeleton.segments)} segments, {len(result.marker_names)} markers, {named}")
+                colour = HIGHLIGHT if result is best else GREEN
+            else:
+                text, colour = f"trial {state.number}: refused: {short_reason(result)}", YELLOW
+            row.setText(("> " if result is not None and result is best else "   ") + text)
+            row["fg"] = colour
+        for row in self.rows[len(session.trials[-4:]):]:
+            row.setText("")
+        self.hint.setText(hint)
+
+    def teardown(self):
+        self.session.close()

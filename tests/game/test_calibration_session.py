@@ -1,0 +1,63 @@
+"""The calibration assistant's logic: trials recorded in time, calibrated in the background, the best suggested."""
+import numpy as np
+import pytest
+
+from game.calibration_session import CalibrationSession, SimulatedCapture
+from mocap.skeleton import load_skeleton
+
+
+@pytest.fixture(scope="module")
+def finished():
+    session = CalibrationSession(SimulatedCapture(seed=7, seconds=8.0), trials=2)
+    for _ in range(2):
+        session.start_trial()
+        while session.recording is not None:
+            session.update(0.25)
+    session.wait()
+    yield session
+    session.close()
+
+
+def test_recording_advances_with_time_and_shows_the_cloud():
+    session = CalibrationSession(SimulatedCapture(seed=7, seconds=3.0), trials=1)
+    session.start_trial()
+    session.update(1.0)
+    assert session.recording is not None and session.recording.frames == 60
+    points = session.current_points_mm()
+    assert points.shape[1] == 3 and np.isfinite(points).all(axis=1).sum() >= 30
+    session.update(2.5)
+    assert session.recording is None and session.trials[0].future is not None
+    session.close()
+
+
+def test_each_take_is_the_same_person_moving_anew():
+    capture = SimulatedCapture(seed=7, seconds=3.0)
+    capture.begin(0)
+    first = capture.points_mm.copy()
+    capture.begin(1)
+    assert capture.points_mm.shape[0] == first.shape[0]
+    spread_first = np.nanmax(first[0, :, 2]) - np.nanmin(first[0, :, 2])
+    spread_second = np.nanmax(capture.points_mm[0, :, 2]) - np.nanmin(capture.points_mm[0, :, 2])
+    assert spread_second == pytest.approx(spread_first, abs=30)        # the same height in the T-pose
+    assert not np.array_equal(np.nan_to_num(first[-1]), np.nan_to_num(capture.points_mm[-1]))
+
+
+def test_every_trial_is_calibrated_and_the_best_is_suggested(finished):
+    assert finished.finished and len(finished.results) == 2
+    best = finished.best()
+    assert best is not None and best.ok
+    assert best.error_mm2 == min(r.error_mm2 for r in finished.results if r.ok)
+
+
+def test_accepting_stores_the_skeleton_atomically(finished, tmp_path):
+    path = finished.accept(tmp_path)
+    skeleton = load_skeleton(path)
+    assert len(skeleton.segments) == len(finished.best().skeleton.segments)
+    assert not list(tmp_path.glob("*.tmp*"))
+
+
+def test_nothing_to_accept_without_a_usable_trial(tmp_path):
+    session = CalibrationSession(SimulatedCapture(seed=7, seconds=3.0), trials=1)
+    with pytest.raises(ValueError, match="record another"):
+        session.accept(tmp_path)
+    session.close()
