@@ -28,7 +28,7 @@ from mocap.calibrate import marker_sets as ms
 from mocap.calibrate.correspondence import Fragments, track_fragments
 from mocap.calibrate.fit_error import fit_error
 from mocap.calibrate.joints import JointEstimate, estimate_joint, topology_cost
-from mocap.calibrate.naming import name_segments
+from mocap.calibrate.naming import TEMPLATES, name_segments
 from mocap.calibrate.rigid import rigid_shape
 from mocap.calibrate.smoothing import smooth_tracks
 from mocap.io import PointData
@@ -165,11 +165,15 @@ def calibrate(data: PointData, options: CalibrationOptions | None = None) -> Cal
 
     say("finding the topology", 0.45)
     segments, costs = _topology_with_sibling_merge(frag, segments)
-    tree = minimum_spanning_tree(np.where(np.isfinite(costs), costs + 1e-6, 0.0))
-    components, _ = connected_components(tree, directed=False)
-    if components > 1:
-        return _refuse(result, f"the markers fall into {components} groups never seen moving together; make sure "
+    segments, costs, stray = _largest_connected(frag, segments, costs)
+    for members in stray:
+        for f in members:
+            marker_groups.pool[f] = "never seen moving with the body"
+    if segments is None:
+        return _refuse(result, f"the markers fall into {len(stray)} groups never seen moving together; make sure "
                                "the whole suit is in view and repeat the gym motion", started)
+    segments, costs = _merge_to_template(frag, segments, costs)
+    tree = minimum_spanning_tree(np.where(np.isfinite(costs), costs + 1e-6, 0.0))
     edges = [tuple(int(v) for v in e) for e in np.transpose(tree.nonzero())]
 
     say("placing the joints", 0.55)
@@ -328,6 +332,59 @@ def _topology_with_sibling_merge(frag: np.ndarray, segments: list) -> tuple[list
         if merged is None:
             return segments, costs
         segments = merged
+    return segments, costs
+
+
+def _largest_connected(frag: np.ndarray, segments: list, costs: np.ndarray) -> tuple:
+    """Keep the body: the connected part of the joint-cost graph holding most marker-frames. Parts with under a
+    fifth of the data (a piece of a segment seen briefly, a cluster of reflections) go to the pool; a larger
+    second part means the body itself fell apart, and (None, None, parts) is returned."""
+    graph = np.where(np.isfinite(costs), costs + 1e-6, 0.0)
+    count, labels = connected_components(graph, directed=False)
+    if count == 1:
+        return segments, costs, []
+    weight = np.array([np.isfinite(ms.combine(frag, seg)[:, :, 0]).sum() for seg in segments])
+    totals = np.array([weight[labels == c].sum() for c in range(count)])
+    body = int(np.argmax(totals))
+    if np.sort(totals)[-2] > 0.2 * totals.sum():
+        return None, None, [[] for _ in range(count)]
+    keep = np.flatnonzero(labels == body)
+    stray = [[f for g in segments[k] for f in g] for k in np.flatnonzero(labels != body)]
+    return [segments[k] for k in keep], costs[np.ix_(keep, keep)], stray
+
+
+def _merge_to_template(frag: np.ndarray, segments: list, costs: np.ndarray) -> tuple[list, np.ndarray]:
+    """More segments than the largest template: merge the never-coexisting siblings that agree best on their
+    shared joint, one pair at a time, with no threshold. Two parts of one segment split by an occlusion of all
+    its markers are exactly that; two real segments always coexist, so they are never candidates."""
+    largest = max(len(t) for t in TEMPLATES.values())
+    while len(segments) > largest:
+        tracks = [ms.combine(frag, seg) for seg in segments]
+        present = [np.isfinite(t[:, :, 0]).any(axis=1) for t in tracks]
+        tree = minimum_spanning_tree(np.where(np.isfinite(costs), costs + 1e-6, 0.0))
+        adjacency = (tree + tree.T).toarray() > 0
+        best = None
+        for x in range(len(segments)):
+            for y in range(x + 1, len(segments)):
+                if (present[x] & present[y]).sum() >= 10:
+                    continue
+                near = np.flatnonzero(adjacency[x] | adjacency[y])
+                shared = np.flatnonzero(np.isfinite(costs[x]) & np.isfinite(costs[y]))
+                for p in near if len(near) else shared:
+                    if p in (x, y) or not (np.isfinite(costs[p, x]) and np.isfinite(costs[p, y])):
+                        continue
+                    ex = estimate_joint(tracks[p], tracks[x]).mean_distance_mm[:tracks[p].shape[1]]
+                    ey = estimate_joint(tracks[p], tracks[y]).mean_distance_mm[:tracks[p].shape[1]]
+                    seen = (ex > 0) & (ey > 0)
+                    if len(ex) and len(ey) and seen.any():
+                        score = float(np.median(np.abs(ex - ey)[seen]))
+                        if best is None or score < best[0]:
+                            best = (score, x, y)
+        if best is None:
+            break
+        _, x, y = best
+        merged = [seg for k, seg in enumerate(segments) if k not in (x, y)] + [segments[x] + segments[y]]
+        segments, costs = _topology_with_sibling_merge(frag, merged)
     return segments, costs
 
 
