@@ -75,6 +75,15 @@ class FrameParser:
         self._buffer = b""
 
 
+def serial_probe() -> str:
+    """What ``python -m input_plugins list`` says of a serial amplifier (shared by the serial drivers)."""
+    try:
+        import serial  # noqa: F401
+    except ImportError:
+        return "library missing: pyserial"
+    return "usable when its serial port is given (no auto-detection)"
+
+
 def open_port(port: str):
     """The serial port (a function of its own so tests can put a fake device behind it)."""
     import serial
@@ -92,11 +101,7 @@ class GMobilabSource(Source):
 
     @classmethod
     def probe(cls) -> str:
-        try:
-            import serial  # noqa: F401
-        except ImportError:
-            return "library missing: pyserial"
-        return "usable when its serial port is given (no auto-detection)"
+        return serial_probe()
 
     def open(self) -> None:
         try:

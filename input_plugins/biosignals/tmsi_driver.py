@@ -32,6 +32,7 @@ import logging
 import time
 
 from input_plugins.biosignals import tmsi
+from input_plugins.biosignals.gmobilab import serial_probe
 from input_plugins.node import NodeError, Param, Source
 from input_plugins.sample import ChannelInfo, Sample
 
@@ -61,11 +62,7 @@ class TmsiSource(Source):
 
     @classmethod
     def probe(cls) -> str:
-        try:
-            import serial  # noqa: F401
-        except ImportError:
-            return "library missing: pyserial"
-        return "usable when its port is given (no auto-detection)"
+        return serial_probe()
 
     # --- start-up --------------------------------------------------------------------------------
     def open(self) -> None:
