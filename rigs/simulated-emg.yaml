@@ -1,5 +1,6 @@
 # The simulated patient with a simulated EMG amplifier: raw trapezius EMG at 2048 Hz goes through the
-# real EMG chain (high-pass, 50 Hz notch, RMS over 128 samples) before the game sees it.
+# real EMG chain (high-pass, 50 Hz notch, RMS over 128 samples) before the game sees it; a simulated ECG
+# goes through the real R-peak detector to become heart.rate_bpm.
 schema: 1
 description: Simulated patient, EMG through the real filter chain
 graph:
@@ -14,5 +15,11 @@ graph:
       notch_hz: 50
       inputs:
         - type: emg_simulator
+          inputs:
+            - ref: body
+    - type: heart_rate
+      rate_hz: 512
+      inputs:
+        - type: ecg_simulator
           inputs:
             - ref: body

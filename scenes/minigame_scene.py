@@ -11,6 +11,7 @@ from datetime import datetime, timezone
 
 from assets import shapes
 from game.avatar import Avatar
+from game.body_status import body_status
 from game.minigame_api import KeyReader, MiniGameResult, MiniGameServices, MovementLog, RewardCollector
 from game.parameters import resolve
 from scenes.base import Scene
@@ -56,6 +57,9 @@ class MiniGameScene(Scene):
             # Not ended here: the flow is still entering this state and would refuse the move to Results.
             self._start_error = exc
             return
+        # Under the title, right: clear of the games' side panels and their bottom lines.
+        self.body_line = self.hud.text("", (app.aspect - 0.08, 0.76), align="right", scale=0.066,
+                                       fg=(1, 0.6, 0.6, 1))
         self.status = self.hud.text("", (0, 0.1), scale=0.12, fg=(1, 0.85, 0.2, 1))
         self.status_panel = self.hud.panel(-1.2, 1.2, -0.05, 0.28, colour=(0, 0, 0, 0.8))
         self.status_panel.hide()
@@ -99,6 +103,8 @@ class MiniGameScene(Scene):
             self._show_status("Paused: press P to go on")
             return
         self._show_status("")
+        # Heart rate and electrode quality come once a second: older than three seconds is lost.
+        self.body_line.setText(body_status(app.bus.value, lambda name: app.bus.fresh(name, 3.0)))
         self.avatar.apply_pose(app.bus.value("pose"))
         if self.game.finished:
             self.finished_for_s += dt_s

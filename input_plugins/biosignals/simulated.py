@@ -81,3 +81,85 @@ class EmgSimulator(Filter):
             raw += self.rng.normal(0, 150.0, (1, 2)) * np.hanning(block)[:, None]
         self.sample_index += block
         self.emit(Sample(now_s, "emg.raw", raw.tolist(), "uV", self.channel_info))
+
+
+REST_BPM = 72.0
+BPM_PER_KMH = 6.0            # the simulated heart speeds up with the treadmill
+#: PQRST as Gaussians: (offset from the R peak in s, width in s, amplitude in µV) of a lead-I-like ECG
+PQRST = ((-0.20, 0.025, 120.0), (-0.035, 0.010, -150.0), (0.0, 0.011, 1100.0), (0.035, 0.012, -250.0),
+         (0.25, 0.050, 300.0))
+
+
+class EcgSimulator(Filter):
+    """A simulated ECG (``ecg.raw`` blocks in µV) whose rate follows the simulated patient's walking speed.
+
+    Each beat is a PQRST complex of Gaussians with a little beat-to-beat variability; breathing drift,
+    mains hum and noise are added, as the real recordings in ``../shared/data/ecg`` show. The rate it beats
+    at goes out too (``sim.heart.rate_bpm``), for whoever reads the simulator directly.
+
+    Rig snippet (see ``rigs/simulated-emg.yaml``)::
+
+        - type: heart_rate
+          rate_hz: 512
+          inputs:
+            - type: ecg_simulator
+              inputs: [{ref: body}]
+    """
+
+    type_name = "ecg_simulator"
+    description = "raw ECG whose heart rate follows the simulated patient's walking speed (ecg.raw blocks)"
+    params = {"rate_hz": Param(float, 512.0, "sampling rate"),
+              "block": Param(int, 16, "samples per block"),
+              "rest_bpm": Param(float, REST_BPM, "heart rate at rest"),
+              "mains_hz": Param(float, 50.0, "mains frequency of the hum"),
+              "hum_uv": Param(float, 20.0, "amplitude of the mains hum"),
+              "noise_uv": Param(float, 15.0, "white noise"),
+              "seed": Param(int, 7, "noise seed")}
+
+    def __init__(self, config=None, context=None) -> None:
+        super().__init__(config, context)
+        self.rng = np.random.default_rng(self.config["seed"])
+        self.speed_kmh = 0.0
+        self.sample_index = 0
+        self.next_beat_s = 0.3
+        self.beats: list[float] = []
+        self._last_s = None
+        self.channel_info = (ChannelInfo("lead_I", "uV", "ECG"),)
+
+    @classmethod
+    def probe(cls) -> str:
+        return "simulated"
+
+    @property
+    def bpm(self) -> float:
+        return self.config["rest_bpm"] + BPM_PER_KMH * max(0.0, self.speed_kmh)
+
+    def on_sample(self, sample: Sample) -> None:
+        if sample.stream == "gait.speed_kmh" and isinstance(sample.value, (int, float)):
+            self.speed_kmh = float(sample.value)
+
+    def poll(self, now_s: float) -> None:
+        rate, block = self.config["rate_hz"], self.config["block"]
+        if self._last_s is None:
+            self._last_s = now_s
+        due = int((now_s - self._last_s) * rate) // block
+        for _ in range(min(due, 64)):
+            self._emit_block(now_s, block, rate)
+            self._last_s += block / rate
+
+    def _emit_block(self, now_s: float, block: int, rate: float) -> None:
+        t = (self.sample_index + np.arange(block)) / rate
+        while self.next_beat_s < t[-1] + 0.5:        # schedule beats a little ahead of the samples
+            self.beats.append(self.next_beat_s)
+            self.next_beat_s += 60.0 / self.bpm * (1.0 + self.rng.normal(0, 0.02))
+        self.beats = [b for b in self.beats if b > t[0] - 0.5]
+        ecg = np.zeros(block)
+        for beat in self.beats:
+            for offset, width, amplitude in PQRST:
+                ecg += amplitude * np.exp(-0.5 * ((t - beat - offset) / width) ** 2)
+        ecg += 200.0 * np.sin(2 * np.pi * 0.25 * t)                       # breathing drift
+        ecg += self.config["hum_uv"] * np.sin(2 * np.pi * self.config["mains_hz"] * t)
+        ecg += self.rng.normal(0, self.config["noise_uv"], block)
+        self.sample_index += block
+        self.emit(Sample(now_s, "ecg.raw", ecg.tolist(), "uV", self.channel_info))
+        self.emit(Sample(now_s, "sim.heart.rate_bpm", round(self.bpm, 2), "bpm"))

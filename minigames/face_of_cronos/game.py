@@ -2,6 +2,7 @@
 from __future__ import annotations
 
 from game.minigame_api import Commands, MiniGame, Parameter
+from input_plugins.biosignals.filters import cocontraction, relative_rest_time
 
 from .rules import Climb, ReachTracker
 
@@ -45,6 +46,10 @@ class FaceOfCronos(MiniGame):
         self.pending = {}
         self.shown_m = 0.0
         self.t_s = 0.0
+        # Both trapezius envelopes while each arm reaches (co-contraction), and all game long (rest time).
+        self.during = {"left": [], "right": []}
+        self.cocontraction = {}
+        self.envelopes = {"left": [], "right": []}
         self.commands = Commands(services)
         self._build_world()
         self._build_hud()
@@ -103,11 +108,18 @@ class FaceOfCronos(MiniGame):
         bus, p = self.services.bus, self.services.params
         self.t_s += dt_s
         self._choose_arm()
+        levels = {arm: bus.value(f"emg.trapezius_{arm}.rms_uv") for arm in ("left", "right")}
+        if all(isinstance(v, (int, float)) for v in levels.values()):
+            for arm in levels:
+                self.envelopes[arm].append(levels[arm])
         for arm, tracker in self.trackers.items():
             height = bus.value(f"reach.{arm}.height_m")
             if height is None:
                 continue
-            emg = bus.value(f"emg.trapezius_{arm}.rms_uv")
+            emg = levels[arm]
+            other = levels["right" if arm == "left" else "left"]
+            if tracker.current is not None and isinstance(emg, (int, float)) and isinstance(other, (int, float)):
+                self.during[arm].append((emg, other))
             ended, relaxed = tracker.update(self.t_s, height, bus.value(f"hand.{arm}.pos_m"), emg,
                                             p["relax_threshold_uv"])
             if tracker.current is not None and arm in self.pending:      # reached again before relaxing
@@ -128,6 +140,11 @@ class FaceOfCronos(MiniGame):
 
     def _on_reach(self, reach):
         services, p = self.services, self.services.params
+        pairs = self.during[reach.arm]
+        if pairs:
+            active, other = zip(*pairs)
+            self.cocontraction[id(reach)] = round(cocontraction(active, other), 3)
+        self.during[reach.arm] = []
         if reach.arm != self.arm:
             self.status.setText("That was the other arm: say its side first")
             return
@@ -150,7 +167,8 @@ class FaceOfCronos(MiniGame):
     def _log(self, reach):
         self.services.log.record("reach", arm=reach.arm, movement_time_s=round(reach.movement_time_s, 3),
                                  peak_velocity_m_s=round(reach.peak_speed_m_s, 3), max_height_m=round(reach.peak_m, 3),
-                                 relaxation_s=reach.relax_s, wrist_path_m=reach.path)
+                                 relaxation_s=reach.relax_s, cocontraction=self.cocontraction.get(id(reach)),
+                                 wrist_path_m=reach.path)
 
     def _paint(self, dt_s):
         services, bus, climb = self.services, self.services.bus, self.climb
@@ -205,4 +223,9 @@ class FaceOfCronos(MiniGame):
         return {"mean_reach_m": round(self._mean("peak_m"), 3), "holds": self.climb.holds,
                 "best_left_m": round(best["left"], 3) or None, "best_right_m": round(best["right"], 3) or None,
                 "mean_relax_s": round(sum(relax) / len(relax), 2) if relax else None,
-                "climbed_m": round(self.climb.climbed_m, 2), "reaches": self.climb.reaches_used}
+                "climbed_m": round(self.climb.climbed_m, 2), "reaches": self.climb.reaches_used,
+                "mean_cocontraction": round(sum(self.cocontraction.values()) / len(self.cocontraction), 3)
+                if self.cocontraction else None,
+                **{f"rest_time_{arm}": round(relative_rest_time(self.envelopes[arm], threshold), 3)
+                   for arm in ("left", "right") if self.envelopes[arm]
+                   for threshold in [self.services.params["relax_threshold_uv"]]}}

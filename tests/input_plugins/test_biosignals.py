@@ -257,3 +257,30 @@ def test_a_missing_recording_is_a_clear_lost_state(tmp_path):
     graph = Graph([source])
     graph.open()
     assert source.lost and "none.csv" in source.last_error
+
+
+def test_the_simulated_ecg_through_the_real_detector_gives_its_heart_rate():
+    from pathlib import Path
+
+    from input_plugins.biosignals.simulated import REST_BPM
+    from input_plugins.bus import SignalBus
+    from input_plugins.clock import SteppedClock
+    from input_plugins.plugins.keyboard import KeyState
+    from input_plugins.registry import Registry
+    from input_plugins.rig import load_rig
+    clock, keys = SteppedClock(), KeyState()
+    context = Context(clock=clock, bus=SignalBus(clock), keyboard=keys)
+    graph = load_rig(Path(__file__).resolve().parents[2] / "rigs" / "simulated-emg.yaml", Registry.discover(), context)
+    graph.open()
+    rates = []
+    for frame in range(60 * 25):
+        clock.advance(1 / 60)
+        graph.poll()
+        if frame > 60 * 12 and context.bus.value("heart.rate_bpm") is not None:
+            from input_plugins.biosignals.simulated import BPM_PER_KMH, REST_BPM
+            rates.append((context.bus.value("heart.rate_bpm"),
+                          REST_BPM + BPM_PER_KMH * context.bus.value("gait.speed_kmh")))
+    measured, true = np.array(rates, dtype=float).T
+    assert len(rates) > 100
+    assert np.median(np.abs(measured - true)) < 2.0          # within 2 bpm of the simulated heart
+    assert true.min() > REST_BPM                              # walking: the heart beats faster than at rest
