@@ -29,7 +29,25 @@ CHANNELS = ("emg.trapezius_left.rms_uv", "emg.trapezius_right.rms_uv")
 DRIVES = {f"sim.{name}": name for name in CHANNELS}
 
 
-class EmgSimulator(Filter):
+class _BlockSimulator(Filter):
+    """Emits blocks of ``block`` samples at ``rate_hz`` on the process clock, however often it is polled."""
+
+    _last_s: float | None = None
+
+    def poll(self, now_s: float) -> None:
+        rate, block = self.config["rate_hz"], self.config["block"]
+        if self._last_s is None:
+            self._last_s = now_s
+        due = int((now_s - self._last_s) * rate) // block
+        for _ in range(min(due, 64)):          # never more than half a second of catching up at once
+            self._emit_block(now_s, block, rate)
+            self._last_s += block / rate
+
+    def _emit_block(self, now_s: float, block: int, rate: float) -> None:
+        raise NotImplementedError
+
+
+class EmgSimulator(_BlockSimulator):
     type_name = "emg_simulator"
     description = "raw two-channel trapezius EMG that follows the simulated patient (emg.raw blocks)"
     params = {"rate_hz": Param(float, 2048.0, "sampling rate"),
@@ -61,14 +79,6 @@ class EmgSimulator(Filter):
         if name in self.target and isinstance(sample.value, (int, float)):
             self.target[name] = float(sample.value)
 
-    def poll(self, now_s: float) -> None:
-        rate, block = self.config["rate_hz"], self.config["block"]
-        if self._last_s is None:
-            self._last_s = now_s
-        due = int((now_s - self._last_s) * rate) // block
-        for _ in range(min(due, 64)):          # never more than half a second of catching up at once
-            self._emit_block(now_s, block, rate)
-            self._last_s += block / rate
 
     def _emit_block(self, now_s: float, block: int, rate: float) -> None:
         t = (self.sample_index + np.arange(block)) / rate
@@ -90,7 +100,7 @@ PQRST = ((-0.20, 0.025, 120.0), (-0.035, 0.010, -150.0), (0.0, 0.011, 1100.0), (
          (0.25, 0.050, 300.0))
 
 
-class EcgSimulator(Filter):
+class EcgSimulator(_BlockSimulator):
     """A simulated ECG (``ecg.raw`` blocks in µV) whose rate follows the simulated patient's walking speed.
 
     Each beat is a PQRST complex of Gaussians with a little beat-to-beat variability; breathing drift,
@@ -138,14 +148,6 @@ class EcgSimulator(Filter):
         if sample.stream == "gait.speed_kmh" and isinstance(sample.value, (int, float)):
             self.speed_kmh = float(sample.value)
 
-    def poll(self, now_s: float) -> None:
-        rate, block = self.config["rate_hz"], self.config["block"]
-        if self._last_s is None:
-            self._last_s = now_s
-        due = int((now_s - self._last_s) * rate) // block
-        for _ in range(min(due, 64)):
-            self._emit_block(now_s, block, rate)
-            self._last_s += block / rate
 
     def _emit_block(self, now_s: float, block: int, rate: float) -> None:
         t = (self.sample_index + np.arange(block)) / rate
