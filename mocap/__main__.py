@@ -51,7 +51,7 @@ def _calibrate(args: argparse.Namespace) -> int:
             sys.stderr.write(f"\r{current}: {stage:<24} {fraction:4.0%}")
             sys.stderr.flush()
     options = CalibrationOptions(rigid_mm=args.rigid_mm, up=AXES[args.up], facing=AXES[args.facing],
-                                 max_error_mm2=args.max_error_mm2, progress=progress)
+                                 max_error_mm2=args.max_error_mm2, progress=progress, use_labels=args.use_labels)
     results = []
     for path in args.trials:
         current = Path(path).name
@@ -60,9 +60,6 @@ def _calibrate(args: argparse.Namespace) -> int:
         except MocapInputError as error:
             print(json.dumps({"ok": False, "error": str(error)}))
             return 2
-        if args.use_labels:
-            sys.stderr.write("note: --use-labels is accepted, but calibration links markers itself; labels only "
-                             "name the markers in messages\n")
         results.append(calibrate(data, options))
         if terminal:
             sys.stderr.write("\n")
@@ -111,7 +108,8 @@ def main(argv: list[str] | None = None) -> int:
     cal.add_argument("trials", nargs="+", help="C3D or TRC files; the best is chosen")
     cal.add_argument("--out", required=True, help="skeleton YAML to write")
     cal.add_argument("--labelled", help="also write the chosen trial with the markers it found, as C3D")
-    cal.add_argument("--use-labels", action="store_true", help="accepted; labels never steer calibration")
+    cal.add_argument("--use-labels", action="store_true",
+                     help="take the file's labels as marker identities (and names); otherwise they are ignored")
     cal.add_argument("--up", default="z", choices=tuple(AXES), help="the vertical axis of the recording")
     cal.add_argument("--facing", default="x", choices=tuple(AXES), help="where the subject faces (sides hint)")
     cal.add_argument("--rigid-mm", type=float, default=None, help="SD of distance still rigid (default: 3x noise)")

@@ -58,6 +58,7 @@ class CalibrationOptions:
     facing: tuple[float, float, float] = (1.0, 0.0, 0.0)
     max_error_mm2: float = MAX_ERROR_MM2
     progress: Callable[[str, float], None] | None = None
+    use_labels: bool = False               # trust the file's labels as marker identities (a labelled trial)
 
 
 @dataclass
@@ -130,7 +131,12 @@ def calibrate(data: PointData, options: CalibrationOptions | None = None) -> Cal
                                "needs at least two markers on every segment to calibrate", started)
 
     say("linking frames", 0.05)
-    fragments = track_fragments(points, rate)
+    if options.use_labels and data.labels:
+        # A labelled trial: each channel is one marker already; linking frames would only lose that.
+        present = np.isfinite(points[:, :, 0])
+        fragments = Fragments(points.copy(), np.where(present, np.arange(points.shape[1])[None, :], -1))
+    else:
+        fragments = track_fragments(points, rate)
     result.fragments = fragments
     # Geometry from low-passed trajectories (the noise would bias every joint); the labelled output keeps the
     # tracker's own positions.
@@ -148,8 +154,11 @@ def calibrate(data: PointData, options: CalibrationOptions | None = None) -> Cal
     result.rigid_mm = rigid_mm
 
     say("merging marker sets", 0.2)
-    groups = ms.bridge_gaps(frag, [[f] for f in usable], rate)
-    groups = ms.merge_fragments(frag, usable, rigid_mm, groups=groups)
+    if options.use_labels and data.labels:
+        groups = [[f] for f in usable]
+    else:
+        groups = ms.bridge_gaps(frag, [[f] for f in usable], rate)
+        groups = ms.merge_fragments(frag, usable, rigid_mm, groups=groups)
     tracks = ms.combine(frag, groups)
     labels = ms.cluster_segments(ms.pair_stats(tracks), rigid_mm, min_overlap=int(rate))
     marker_groups = ms.improve(frag, ms.MarkerGroups(groups, labels, pool), rigid_mm)
@@ -203,7 +212,10 @@ def calibrate(data: PointData, options: CalibrationOptions | None = None) -> Cal
     segments = [_merge_duplicates(frag, segments[u], [joint_at_frames(estimates, u, w, frag.shape[0])
                                                       for w in _neighbours(edges, u)], reference)
                 for u in range(len(segments))]
-    skeleton, fit = _assemble(frag, segments, order, parent, estimates, naming.names, reference, naming.template)
+    label_of = {f: data.labels[f] for f in range(frag.shape[1]) if f < len(data.labels)} \
+        if options.use_labels else {}
+    skeleton, fit = _assemble(frag, segments, order, parent, estimates, naming.names, reference, naming.template,
+                              label_of)
     result.skeleton = skeleton
     result.error_mm2 = fit["error"]
     result.joints = [{"segment": naming.names[c], "parent": naming.names[parent[c]],
@@ -483,7 +495,8 @@ def _merge_duplicates(frag: np.ndarray, members: list[list[int]], joints: list[n
 
 
 def _assemble(frag: np.ndarray, segments: list, order: list[int], parent: list[int], estimates: dict,
-              names: list[str], reference: int, template: str | None) -> tuple[Skeleton, dict]:
+              names: list[str], reference: int, template: str | None,
+              label_of: dict[int, str] | None = None) -> tuple[Skeleton, dict]:
     """Rigid segments (3.2.1.4) assembled into the skeleton, and the error of formula 4.2."""
     frames = frag.shape[0]
     shapes, pivots_own, pivots_parent, observed, extra_shape, extra_observed = [], [], [], [], [], []
@@ -505,17 +518,22 @@ def _assemble(frag: np.ndarray, segments: list, order: list[int], parent: list[i
         # Name markers from the proximal joint outwards, so a layout reads the same from one patient to the next.
         ranking = np.argsort(np.linalg.norm(marker_shape - origin, axis=1))
         marker_order[u] = [id(segments[u][k]) for k in ranking]
-        built[u] = (track[:, ranking], marker_shape[ranking], origin, joints, joint_shape)
+        labels = [{(label_of or {}).get(f) for f in segments[u][k]} for k in ranking]
+        built[u] = (track[:, ranking], marker_shape[ranking], origin, joints, joint_shape,
+                    [next(iter(ls)) if len(ls) == 1 and None not in ls else None for ls in labels])
     segs, pois = [], []
     index = {u: i for i, u in enumerate(order)}
     for u in order:
-        track, marker_shape, origin, joints, joint_shape = built[u]
+        track, marker_shape, origin, joints, joint_shape, labels = built[u]
         children = [w for w, _ in joints if w != parent[u]]
         if children:
             distal = np.mean([joint_shape[w] for w in children], axis=0)
         else:
-            distal = np.nanmean(marker_shape, axis=0)
-        markers = [Marker(f"{names[u]}_{k + 1}", marker_shape[k] - origin) for k in range(len(marker_shape))]
+            with warnings.catch_warnings():
+                warnings.simplefilter("ignore", RuntimeWarning)     # a segment whose markers never took shape
+                distal = np.nanmean(marker_shape, axis=0)
+        markers = [Marker(labels[k] or f"{names[u]}_{k + 1}", marker_shape[k] - origin)
+                   for k in range(len(marker_shape))]
         offset = None
         if parent[u] >= 0:
             p = parent[u]

@@ -111,3 +111,16 @@ def test_real_static_trial_is_refused_naming_its_markers(shared_data, tmp_path, 
     report = json.loads(capsys.readouterr().out)
     assert "no joint moved" in report["problems"][0] and "LFHD" in report["problems"][0]
     assert not (tmp_path / "sk.yaml").exists()
+
+
+def test_use_labels_takes_the_files_markers_and_names(tmp_path, capsys, clean_trial):
+    path = tmp_path / "labelled.c3d"
+    write_c3d(path, clean_trial.layout.names, clean_trial.markers_mm, 60.0)
+    assert main(["calibrate", str(path), "--out", str(tmp_path / "sk.yaml"), "--use-labels"]) == 0
+    report = json.loads(capsys.readouterr().out)
+    assert report["ok"] and report["markers"] == 36
+    skeleton = load_skeleton(tmp_path / "sk.yaml")
+    assert sorted(skeleton.marker_names) == sorted(clean_trial.layout.names)
+    # Every segment holds the markers of one body part, named as in the file.
+    for segment in skeleton.segments:
+        assert len({name.rsplit("_", 1)[0] for name in (m.name for m in segment.markers)}) == 1, segment.name
