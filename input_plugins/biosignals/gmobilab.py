@@ -84,6 +84,19 @@ def serial_probe() -> str:
     return "usable when its serial port is given (no auto-detection)"
 
 
+def read_or_lost(source, port, size: int, now_s: float, silence_s: float = SILENCE_S) -> bytes:
+    """Bytes from a serial amplifier; a device silent for ``silence_s`` raises ConnectionError, so the graph
+    marks it lost (and reopens it with backoff) and the game logs the gap: nothing is invented to fill it."""
+    data = port.read(size)
+    if data:
+        source._last_data_s = now_s
+    elif getattr(source, "_last_data_s", None) is None:
+        source._last_data_s = now_s
+    elif now_s - source._last_data_s > silence_s:
+        raise ConnectionError(f"{source.type_name}: no data from {source.config['port']} for {silence_s:g} s")
+    return data
+
+
 def open_port(port: str):
     """The serial port (a function of its own so tests can put a fake device behind it)."""
     import serial
@@ -135,16 +148,9 @@ class GMobilabSource(Source):
         self.parser.reset()
 
     def poll(self, now_s: float) -> None:
-        data = self.port.read(4096)
+        data = read_or_lost(self, self.port, 4096, now_s)
         if not data:
-            if self._last_data_s is None:
-                self._last_data_s = now_s
-            elif now_s - self._last_data_s > SILENCE_S:
-                # The gap is marked by the graph (lost, reopened with backoff) and by the game's log:
-                # nothing is invented to fill it.
-                raise ConnectionError(f"gmobilab: no data from {self.config['port']} for {SILENCE_S:g} s")
             return
-        self._last_data_s = now_s
         frames = self.parser.feed(data)
         if not len(frames):
             return

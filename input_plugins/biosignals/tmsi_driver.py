@@ -32,7 +32,7 @@ import logging
 import time
 
 from input_plugins.biosignals import tmsi
-from input_plugins.biosignals.gmobilab import serial_probe
+from input_plugins.biosignals.gmobilab import read_or_lost, serial_probe
 from input_plugins.node import NodeError, Param, Source
 from input_plugins.sample import ChannelInfo, Sample
 
@@ -150,14 +150,9 @@ class TmsiSource(Source):
         if time.monotonic() - self._last_keep_alive > KEEP_ALIVE_S:
             self.port.write(tmsi.keep_alive())
             self._last_keep_alive = time.monotonic()
-        data = self.port.read(65536)
+        data = read_or_lost(self, self.port, 65536, now_s, SILENCE_S)
         if not data:
-            if self._last_data_s is None:
-                self._last_data_s = now_s
-            elif now_s - self._last_data_s > SILENCE_S:
-                raise ConnectionError(f"tmsi: no data from {self.config['port']} for {SILENCE_S:g} s")
             return
-        self._last_data_s = now_s
         blocks, self._buffer, dropped = tmsi.parse_blocks(self._buffer + data)
         self.dropped += dropped
         for block in blocks:
