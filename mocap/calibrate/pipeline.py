@@ -181,7 +181,7 @@ def calibrate(data: PointData, options: CalibrationOptions | None = None) -> Cal
     if segments is None:
         return _refuse(result, f"the markers fall into {len(stray)} groups never seen moving together; make sure "
                                "the whole suit is in view and repeat the gym motion", started)
-    segments, costs = _merge_to_template(frag, segments, costs)
+    segments, costs = _merge_to_template(frag, segments, costs, rigid_mm)
     tree = minimum_spanning_tree(np.where(np.isfinite(costs), costs + 1e-6, 0.0))
     edges = [tuple(int(v) for v in e) for e in np.transpose(tree.nonzero())]
 
@@ -365,10 +365,12 @@ def _largest_connected(frag: np.ndarray, segments: list, costs: np.ndarray) -> t
     return [segments[k] for k in keep], costs[np.ix_(keep, keep)], stray
 
 
-def _merge_to_template(frag: np.ndarray, segments: list, costs: np.ndarray) -> tuple[list, np.ndarray]:
-    """More segments than the largest template: merge the never-coexisting siblings that agree best on their
-    shared joint, one pair at a time, with no threshold. Two parts of one segment split by an occlusion of all
-    its markers are exactly that; two real segments always coexist, so they are never candidates."""
+def _merge_to_template(frag: np.ndarray, segments: list, costs: np.ndarray,
+                       rigid_mm: float) -> tuple[list, np.ndarray]:
+    """More segments than the largest template: merge, one pair at a time, the never-coexisting siblings that
+    agree best on their shared joint (no threshold: two parts of one segment split by an occlusion of all its
+    markers are exactly that, and two real segments always coexist), or two coexisting segments that move
+    rigidly together."""
     largest = max(len(t) for t in TEMPLATES.values())
     while len(segments) > largest:
         tracks = [ms.combine(frag, seg) for seg in segments]
@@ -379,6 +381,16 @@ def _merge_to_template(frag: np.ndarray, segments: list, costs: np.ndarray) -> t
         for x in range(len(segments)):
             for y in range(x + 1, len(segments)):
                 if (present[x] & present[y]).sum() >= 10:
+                    # Seen together: one segment only if they move rigidly with each other (a marker set the
+                    # clustering left apart because of one bad fragment; the rigid model settles duplicates).
+                    cross = ms.pair_stats(np.concatenate([tracks[x], tracks[y]], axis=1))
+                    n = tracks[x].shape[1]
+                    sd, weight = cross.sd_mm[:n, n:], cross.overlap[:n, n:]
+                    ok = np.isfinite(sd) & (weight >= 60)
+                    if ok.any():
+                        score = float(np.median(sd[ok]))     # the median: one bad fragment must not decide
+                        if score < rigid_mm and (best is None or score < best[0]):
+                            best = (score, x, y)
                     continue
                 near = np.flatnonzero(adjacency[x] | adjacency[y])
                 shared = np.flatnonzero(np.isfinite(costs[x]) & np.isfinite(costs[y]))
