@@ -6,11 +6,12 @@
 * `local_initialise` is formula 4.1: for every frame alone, the point whose distances to the markers best match
   the mean distances found while estimating the topology. 3 unknowns per frame, solved for all frames at once by
   damped Gauss-Newton (a per-frame scipy call would cost 1000 times more for the same answer).
-* `score_initialise` is the closed-form alternative: SCoRE (Ehrig et al. 2006) when both segments have three
-  markers to give them a pose; a sphere fit in the frame of whichever segment has a pose otherwise.
+* `closed_forms` are the rigid alternatives: SCoRE (Ehrig et al. 2006) when both segments have three points to
+  give them a pose; a geometric sphere fit in the frame of whichever segment has a pose otherwise.
 
-`estimate_joint` tries both initialisers, starts the global optimisation from the one with the lower cost and
-reports both.
+`estimate_joint` computes both and reports both costs. It keeps the best closed form where one exists, because
+with few markers formula 3.4's minimum drifts off the true centre (measured: 7-25 mm at 1 mm noise, against
+1-3 mm for the closed form); elsewhere it minimises formula 3.4 from formula 4.1's start.
 
 >>> import numpy as np
 >>> from scipy.spatial.transform import Rotation
@@ -32,7 +33,6 @@ from scipy.optimize import least_squares, minimize
 from mocap.calibrate.rigid import poses, rigid_shape
 
 ALPHA = 0.01               # weight of the mean-distance penalty of formula 3.4, in mm² per mm
-CLOSED_FORM_TOLERANCE = np.inf  # a closed form is kept while its 3.4 cost is within this factor of the optimum
 MIN_MARKERS = 3            # a joint is placed in a frame only where both segments show this many markers together
 
 
@@ -255,17 +255,15 @@ def estimate_joint(a_mm: np.ndarray, b_mm: np.ndarray, max_frames: int = 1200) -
         cost = joint_cost(candidate[placed], markers[placed], mask[placed])[0]
         if cost < closed_cost:
             closed, closed_name, closed_cost = candidate, candidate_name, cost
-    start, name = (np.where(np.isfinite(closed), closed, local), closed_name) if closed_cost < local_cost \
-        else (local, "local (formula 4.1)")
-    solution, cost = optimise(markers, mask, start)
-    name += " + conjugate gradients (3.4)"
     # Formula 3.4 lets every frame's joint absorb noise, so with few markers its minimum lies off the true centre
-    # (below the cost at the truth); a rigid closed form does not drift. Keep the closed form unless formula 3.4
-    # finds a clearly better fit (the closed form then missed: a poorly posed segment, a joint that hardly moved).
-    if closed is not None and closed_cost <= CLOSED_FORM_TOLERANCE * cost:
+    # (below the cost at the truth), or on its mirror image; a rigid closed form does not drift. So a closed form,
+    # where the markers allow one, is the answer; formula 3.4 (from formula 4.1's start) is for the other joints.
+    if closed is not None:
         centres[frames] = closed
         mean = joint_cost(np.nan_to_num(closed), markers, mask & np.isfinite(closed[:, :1]))[2]
         return JointEstimate(centres, closed_cost, closed_name, local_cost, closed_cost, closed_name, mean)
+    solution, cost = optimise(markers, mask, local)
+    name = "local (formula 4.1) + conjugate gradients (3.4)"
     _, _, mean = joint_cost(solution, markers, mask)
     centres[frames] = solution
     return JointEstimate(centres, cost, name, local_cost, closed_cost, closed_name, mean)

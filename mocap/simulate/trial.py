@@ -41,9 +41,6 @@ class Trial:
     joint_centres_mm: np.ndarray  # (frames, segments, 3): each segment's proximal joint
     markers_mm: np.ndarray       # (frames, markers, 3): the captured (noisy) markers by identity
 
-    def joint_angles_rotvec(self) -> dict[str, np.ndarray]:
-        return self.motion.joint_rotvec
-
 
 def make_motion(kind: str, body: Body, rng: np.random.Generator, seconds: float, rate_hz: float,
                 speed_kmh: float = 3.0) -> Motion:
