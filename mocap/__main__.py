@@ -52,22 +52,27 @@ def _calibrate(args: argparse.Namespace) -> int:
             sys.stderr.flush()
     options = CalibrationOptions(rigid_mm=args.rigid_mm, up=AXES[args.up], facing=AXES[args.facing],
                                  max_error_mm2=args.max_error_mm2, progress=progress, use_labels=args.use_labels)
-    results = []
+    results, unreadable = [], []
     for path in args.trials:
         current = Path(path).name
         try:
             data = read_points(path)
         except MocapInputError as error:
-            print(json.dumps({"ok": False, "error": str(error)}))
-            return 2
+            unreadable.append(str(error))     # the other trials are still calibrated
+            sys.stderr.write(f"{error}\n")
+            continue
         results.append(calibrate(data, options))
         if terminal:
             sys.stderr.write("\n")
+    if not results:
+        print(json.dumps({"ok": False, "error": "; ".join(unreadable)}))
+        return 2
     usable = [r for r in results if r.ok]
     best = min(usable or results, key=lambda r: r.error_mm2)
     summary = best.summary()
     summary["chosen_trial"] = best.source
     summary["trials"] = [r.summary() for r in results]
+    summary["unreadable"] = unreadable
     summary["seconds"] = round(time.perf_counter() - started, 2)
     summary["joints"] = best.joints
     if best.ok:

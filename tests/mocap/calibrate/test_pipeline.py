@@ -124,3 +124,13 @@ def test_use_labels_takes_the_files_markers_and_names(tmp_path, capsys, clean_tr
     # Every segment holds the markers of one body part, named as in the file.
     for segment in skeleton.segments:
         assert len({name.rsplit("_", 1)[0] for name in (m.name for m in segment.markers)}) == 1, segment.name
+
+
+def test_one_unreadable_trial_does_not_stop_the_others(tmp_path, capsys, clean_trial):
+    good = tmp_path / "gym.c3d"
+    write_c3d(good, [f"M{c}" for c in range(clean_trial.points_mm.shape[1])], clean_trial.points_mm, 60.0)
+    bad = tmp_path / "broken.c3d"
+    bad.write_text("not a c3d")
+    assert main(["calibrate", str(bad), str(good), "--out", str(tmp_path / "sk.yaml")]) == 0
+    report = json.loads(capsys.readouterr().out)
+    assert report["chosen_trial"] == str(good) and "broken.c3d" in report["unreadable"][0]
