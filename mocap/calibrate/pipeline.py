@@ -182,6 +182,16 @@ def calibrate(data: PointData, options: CalibrationOptions | None = None) -> Cal
         return _refuse(result, f"the markers fall into {len(stray)} groups never seen moving together; make sure "
                                "the whole suit is in view and repeat the gym motion", started)
     segments, costs = _merge_to_template(frag, segments, costs, rigid_mm)
+    # Merging recomputes the joint costs: check again that one body remains, never dropping a part silently.
+    segments, costs, stray = _largest_connected(frag, segments, costs)
+    for members in stray:
+        for f in members:
+            marker_groups.pool[f] = "never seen moving with the body"
+    if segments is None:
+        return _refuse(result, f"the markers fall into {len(stray)} groups never seen moving together; make sure "
+                               "the whole suit is in view and repeat the gym motion", started)
+    if len(segments) < 2:
+        return _refuse(result, _no_motion_message(data, fragments, segments), started)
     tree = minimum_spanning_tree(np.where(np.isfinite(costs), costs + 1e-6, 0.0))
     edges = [tuple(int(v) for v in e) for e in np.transpose(tree.nonzero())]
 
@@ -207,6 +217,9 @@ def calibrate(data: PointData, options: CalibrationOptions | None = None) -> Cal
         result.warnings.append(f"the {len(segments)} segments match no template (full body 15, upper body 8 or 9, "
                                "one arm 4); bones are numbered, not named")
     order, parent = _rooted(edges, len(segments), naming.root)
+    if len(order) < len(segments):      # the tree must reach every segment, or a body part would vanish
+        return _refuse(result, f"{len(segments) - len(order)} segments could not be joined to the body; make "
+                               "sure the whole suit is in view and repeat the gym motion", started)
 
     say("fitting rigid segments", 0.85)
     segments = [_merge_duplicates(frag, segments[u], [joint_at_frames(estimates, u, w, frag.shape[0])

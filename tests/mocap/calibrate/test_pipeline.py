@@ -134,3 +134,18 @@ def test_one_unreadable_trial_does_not_stop_the_others(tmp_path, capsys, clean_t
     assert main(["calibrate", str(bad), str(good), "--out", str(tmp_path / "sk.yaml")]) == 0
     report = json.loads(capsys.readouterr().out)
     assert report["chosen_trial"] == str(good) and "broken.c3d" in report["unreadable"][0]
+
+
+def test_a_body_in_two_large_parts_is_refused_not_cut():
+    from mocap.calibrate.pipeline import _largest_connected
+    frag = np.full((100, 4, 3), 1.0)
+    segments = [[[0]], [[1]], [[2]], [[3]]]
+    costs = np.full((4, 4), np.inf)
+    costs[0, 1] = costs[1, 0] = costs[2, 3] = costs[3, 2] = 1.0       # two halves, never joined
+    kept, _, parts = _largest_connected(frag, segments, costs)
+    assert kept is None and len(parts) == 2
+    frag[50:, 3] = np.nan                                            # a small stray joins nothing: pooled
+    costs[2, 3] = costs[3, 2] = np.inf
+    costs[1, 2] = costs[2, 1] = 1.0
+    kept, kept_costs, stray = _largest_connected(frag, segments, costs)
+    assert len(kept) == 3 and stray == [[3]] and kept_costs.shape == (3, 3)
