@@ -1,0 +1,174 @@
+"""Small rigid fits the tracker makes many times per frame: a segment about its joint, the root by Horn, and the
+two-segment inverse kinematics that fills an occluded inner segment (reference 4.3, steps 4 and 5).
+
+>>> import numpy as np
+>>> from scipy.spatial.transform import Rotation
+>>> turn = Rotation.from_euler("xyz", [20, -30, 50], degrees=True).as_matrix()
+>>> local = np.array([[0, 100.0, 0], [30, 200, 10]])
+>>> pivot = np.array([5.0, 6, 7])
+>>> seen = pivot + local @ turn.T
+>>> bool(np.allclose(fit_about(pivot, local, seen, np.eye(3)), turn))
+True
+"""
+from __future__ import annotations
+
+import numpy as np
+
+DEGENERATE = 0.002     # second singular value (a squared extent) below this share of the first: (nearly) a line
+
+
+def minimal_rotation(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """The smallest rotation taking direction ``a`` to direction ``b`` (Rodrigues)."""
+    a = a / np.linalg.norm(a)
+    b = b / np.linalg.norm(b)
+    axis = np.cross(a, b)
+    s = float(np.linalg.norm(axis))
+    c = float(a @ b)
+    if s < 1e-9:
+        if c > 0:
+            return np.eye(3)
+        helper = np.array([1.0, 0, 0]) if abs(a[0]) < 0.9 else np.array([0, 1.0, 0])
+        axis = np.cross(a, helper)
+        axis /= np.linalg.norm(axis)
+        return 2 * np.outer(axis, axis) - np.eye(3)
+    k = np.array([[0, -axis[2], axis[1]], [axis[2], 0, -axis[0]], [-axis[1], axis[0], 0]]) / s
+    return np.eye(3) + s * k + (1 - c) * (k @ k)
+
+
+def _rotation_from_covariance(covariance: np.ndarray) -> tuple[np.ndarray, bool]:
+    u, singular, vt = np.linalg.svd(covariance)
+    d = 1.0 if np.linalg.det(u @ vt) >= 0 else -1.0
+    u[:, 2] *= d
+    return u @ vt, bool(singular[1] > DEGENERATE * singular[0])
+
+
+def fit_about(pivot: np.ndarray, local: np.ndarray, observed: np.ndarray, prior: np.ndarray) -> np.ndarray:
+    """World rotation of a segment turning about ``pivot`` so that ``pivot + R @ local`` meets ``observed``.
+
+    Two or more points not in line with the pivot fix the rotation; one point (or a line) fixes only the
+    direction, and the twist about it is kept from ``prior`` (the predicted rotation).
+    """
+    seen = observed - pivot
+    if len(local) >= 2:
+        rotation, unique = _rotation_from_covariance(seen.T @ local)
+        if unique:
+            return rotation
+    predicted = local @ prior.T
+    return minimal_rotation(predicted.sum(axis=0), seen.sum(axis=0)) @ prior
+
+
+def fit_free(local: np.ndarray, observed: np.ndarray, prior: np.ndarray, prior_origin: np.ndarray
+             ) -> tuple[np.ndarray, np.ndarray]:
+    """Rotation and origin of a free segment (the root) from its seen markers, with ``observed ≈ o + R @ local``."""
+    if len(local) == 0:
+        return prior, prior_origin
+    if len(local) == 1:
+        return prior, observed[0] - prior @ local[0]
+    lc, oc = local.mean(axis=0), observed.mean(axis=0)
+    rotation = None
+    if len(local) >= 3:
+        rotation, unique = _rotation_from_covariance((observed - oc).T @ (local - lc))
+        if not unique:
+            rotation = None
+    if rotation is None:
+        a, b = (local[-1] - local[0]) @ prior.T, observed[-1] - observed[0]
+        rotation = minimal_rotation(a, b) @ prior
+    return rotation, oc - rotation @ lc
+
+
+def _skew(v: np.ndarray) -> np.ndarray:
+    """(n, 3) vectors -> (n, 3, 3) cross-product matrices."""
+    out = np.zeros(v.shape[:-1] + (3, 3))
+    out[..., 0, 1], out[..., 0, 2] = -v[..., 2], v[..., 1]
+    out[..., 1, 0], out[..., 1, 2] = v[..., 2], -v[..., 0]
+    out[..., 2, 0], out[..., 2, 1] = -v[..., 1], v[..., 0]
+    return out
+
+
+def _exp(omega: np.ndarray) -> np.ndarray:
+    angle = float(np.linalg.norm(omega))
+    if angle < 1e-12:
+        return np.eye(3)
+    k = _skew(omega / angle)
+    return np.eye(3) + np.sin(angle) * k + (1 - np.cos(angle)) * (k @ k)
+
+
+def solve_two_segments(pivot: np.ndarray, inner_prior: np.ndarray, child_offset: np.ndarray,
+                       outer_prior: np.ndarray, outer_local: np.ndarray, observed: np.ndarray,
+                       prior_mm_per_rad: float = 5.0, iterations: int = 8) -> tuple[np.ndarray, np.ndarray, float]:
+    """Inverse kinematics for an occluded inner segment whose child (the end effector) is seen.
+
+    The inner segment turns about ``pivot`` (its proximal joint, known from its parent); the child's joint sits at
+    ``child_offset`` in the inner frame, and the child's seen markers at ``outer_local`` in its own frame. Gauss-
+    Newton on both world rotations, with a weak pull towards the prediction so the inner segment's twist (which
+    no marker sees) stays where it was. Returns both rotations and the RMS marker residual in mm.
+    """
+    inner, outer = inner_prior.copy(), outer_prior.copy()
+    weight = prior_mm_per_rad
+    drift_inner = np.zeros(3)
+    drift_outer = np.zeros(3)
+    for _ in range(iterations):
+        arm = inner @ child_offset
+        reach = outer_local @ outer.T
+        residual = (pivot + arm + reach - observed).ravel()
+        jacobian = np.concatenate([-np.broadcast_to(_skew(arm), (len(reach), 3, 3)), -_skew(reach)], axis=2)
+        jacobian = jacobian.reshape(-1, 6)
+        prior_residual = weight * np.concatenate([drift_inner, drift_outer])
+        lhs = jacobian.T @ jacobian + weight ** 2 * np.eye(6)
+        rhs = -(jacobian.T @ residual + weight * prior_residual)
+        step = np.linalg.solve(lhs, rhs)
+        inner = _exp(step[:3]) @ inner
+        outer = _exp(step[3:]) @ outer
+        drift_inner += step[:3]
+        drift_outer += step[3:]
+        if np.abs(step).max() < 1e-6:
+            break
+    final = pivot + inner @ child_offset + outer_local @ outer.T - observed
+    return inner, outer, float(np.sqrt((final ** 2).sum(axis=1).mean()))
+
+
+def rotate_all(delta: np.ndarray, world: np.ndarray) -> np.ndarray:
+    """Left-multiply each (S, 3, 3) rotation by exp of its (S, 3) rotation vector (Rodrigues, batched)."""
+    angle = np.linalg.norm(delta, axis=1)
+    safe = np.where(angle > 1e-12, angle, 1.0)
+    k = _skew(delta / safe[:, None])
+    s = np.sin(angle)[:, None, None]
+    c = (1 - np.cos(angle))[:, None, None]
+    step = np.eye(3) + s * k + c * (k @ k)
+    step[angle <= 1e-12] = np.eye(3)
+    return step @ world
+
+
+def refine_posture(model, world: np.ndarray, root_origin: np.ndarray, seen_mm: np.ndarray, seen: np.ndarray,
+                   iterations: int = 2, prior_mm_per_rad: float = 2.0) -> tuple[np.ndarray, np.ndarray]:
+    """Step 5's final fit: all segment rotations and the root position at once, by Gauss-Newton on the labelled
+    markers' distances from their model positions (the model alignment error of reference 4.2.4.1).
+
+    The hierarchical fit places each joint from the parent's markers only, so errors add up down a limb; here
+    every marker pulls on every joint above it. A weak pull to the start keeps unseen rotations where they were.
+    (A pull towards the DESP prediction instead, to damp noise, made the tracker drift: the prediction is made
+    from the tracker's own output.) Returns world rotations (S, 3, 3) and origins (S, 3).
+    """
+    seg = model.marker_segment
+    count = int(seen.sum())
+    if count == 0:
+        return world, model.origins_from_world(world, root_origin)
+    own_index, chain_index, chain_child, width = model.jacobian_layout
+    rows = np.repeat(seen, 3)
+    diagonal = np.diag_indices(width)
+    jacobian = np.zeros((3 * model.markers, width))
+    jacobian[np.arange(3 * model.markers), width - 3 + np.tile(np.arange(3), model.markers)] = 1.0
+    for _ in range(iterations):
+        origin = model.origins_from_world(world, root_origin)
+        own = np.einsum("mij,mj->mi", world[seg], model.marker_local_mm)
+        residual = (origin[seg] + own - seen_mm)[seen].ravel()
+        joint_vector = np.einsum("sij,sj->si", world[model._parent_or_self], model.offset_mm)
+        jacobian.flat[own_index] = -_skew(own).ravel()
+        jacobian.flat[chain_index] = -_skew(joint_vector[chain_child]).ravel()
+        used = jacobian[rows]
+        lhs = used.T @ used
+        lhs[diagonal] += prior_mm_per_rad ** 2
+        step = np.linalg.solve(lhs, -(used.T @ residual))
+        world = rotate_all(step[:-3].reshape(-1, 3), world)
+        root_origin = root_origin + step[-3:]
+    return world, model.origins_from_world(world, root_origin)

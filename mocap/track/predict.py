@@ -1,0 +1,59 @@
+"""Step 1 of tracking: predict the next posture by double exponential smoothing (reference 4.3.1 and 3.1.6).
+
+Every joint rotation (as a quaternion) and the root's position are smoothed twice (LaViola 2003); the
+prediction one frame ahead is ``(2 + g) s1 - (1 + g) s2`` with ``g = alpha / (1 - alpha)``. A segment that was not
+measured is fed its last estimate, so its predicted motion slows to a stop instead of spinning on.
+
+>>> import numpy as np
+>>> from scipy.spatial.transform import Rotation
+>>> p = PosturePredictor(segments=1)
+>>> for k in range(30):                        # turning 2 degrees per frame, moving 10 mm per frame
+...     p.update(Rotation.from_euler("z", [2 * k], degrees=True).as_quat(), np.array([10.0 * k, 0, 0]))
+>>> quats, position = p.predict()
+>>> round(float(Rotation.from_quat(quats[0]).as_euler("xyz", degrees=True)[2]), 1), round(float(position[0]), 1)
+(60.0, 300.0)
+"""
+from __future__ import annotations
+
+import numpy as np
+
+ALPHA = 0.5        # the same smoothing as frame-to-frame correspondence: follows limb accelerations at 60 Hz
+
+
+class PosturePredictor:
+    def __init__(self, segments: int, alpha: float = ALPHA) -> None:
+        self.gain = alpha / (1 - alpha)
+        self.alpha = alpha
+        self.segments = segments
+        self.reset()
+
+    def reset(self) -> None:
+        self._q1 = self._q2 = None
+        self._p1 = self._p2 = None
+
+    @property
+    def ready(self) -> bool:
+        return self._q1 is not None
+
+    def update(self, quats: np.ndarray, root_position_mm: np.ndarray) -> None:
+        """Feed this frame's estimate: (S, 4) quaternions (x, y, z, w) and the root position."""
+        quats = np.asarray(quats, float).reshape(self.segments, 4).copy()
+        if self._q1 is None:
+            self._q1, self._q2 = quats.copy(), quats.copy()
+            self._p1 = self._p2 = np.asarray(root_position_mm, float).copy()
+            return
+        # q and -q are the same rotation: keep the sign nearest the smoothed one, or the average flips.
+        flip = np.einsum("si,si->s", quats, self._q1) < 0
+        quats[flip] *= -1
+        a = self.alpha
+        self._q1 = a * quats + (1 - a) * self._q1
+        self._q2 = a * self._q1 + (1 - a) * self._q2
+        self._p1 = a * root_position_mm + (1 - a) * self._p1
+        self._p2 = a * self._p1 + (1 - a) * self._p2
+
+    def predict(self) -> tuple[np.ndarray, np.ndarray]:
+        """(S, 4) unit quaternions and the root position one frame ahead."""
+        g = self.gain
+        q = (2 + g) * self._q1 - (1 + g) * self._q2
+        q /= np.linalg.norm(q, axis=1, keepdims=True)
+        return q, (2 + g) * self._p1 - (1 + g) * self._p2
