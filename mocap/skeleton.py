@@ -19,8 +19,9 @@ centroid of its markers)::
         joint_offset_mm: [x, y, z] # this segment's proximal joint in the parent's frame
         length_mm: 212.0           # proximal joint to distal joint (or to the marker centroid of an end segment)
         markers: [...]
-    points_of_interest:
+    points_of_interest:            # position in the segment's frame; `set` groups a virtual marker set
       - {name: neck, segment: head, position: [0, 0, 0]}
+      - {name: LASI, segment: lower_torso, position: [x, y, z], set: helen_hayes}
     calibration: {error_mm2: 3.1, trial: gym.c3d, date: 2026-12-14T10:00:00, ...}
 
 >>> import tempfile, pathlib
@@ -70,6 +71,7 @@ class PointOfInterest:
     name: str
     segment: str
     position_mm: np.ndarray
+    marker_set: str | None = None       # a virtual marker set's name (``helen_hayes`` ...), None for a plain POI
 
 
 @dataclass
@@ -102,7 +104,8 @@ class Skeleton:
             segments.append(entry)
         return {"format": FORMAT, "version": VERSION, "units": "mm", "template": self.template,
                 "root_origin_mm": vec(self.root_origin_mm), "segments": segments,
-                "points_of_interest": [{"name": p.name, "segment": p.segment, "position": vec(p.position_mm)}
+                "points_of_interest": [{"name": p.name, "segment": p.segment, "position": vec(p.position_mm),
+                                        **({"set": p.marker_set} if p.marker_set else {})}
                                        for p in self.points_of_interest],
                 "calibration": self.calibration}
 
@@ -179,7 +182,8 @@ def load_skeleton(path: Path | str) -> Skeleton:
         if not isinstance(entry, dict) or entry.get("segment") not in seen_segments:
             raise SkeletonFileError(f"{path}: points_of_interest[{k}] needs a name and a 'segment' that exists")
         pois.append(PointOfInterest(str(entry.get("name")), entry["segment"],
-                                    _vector(path, f"points_of_interest[{k}].position", entry.get("position"))))
+                                    _vector(path, f"points_of_interest[{k}].position", entry.get("position")),
+                                    entry.get("set")))
     origin = doc.get("root_origin_mm")
     return Skeleton(segments, pois, doc.get("calibration") or {}, doc.get("template"),
                     None if origin is None else _vector(path, "root_origin_mm", origin))

@@ -32,7 +32,8 @@ from mocap.calibrate.naming import TEMPLATES, name_segments
 from mocap.calibrate.rigid import rigid_shape
 from mocap.calibrate.smoothing import smooth_tracks
 from mocap.io import PointData
-from mocap.skeleton import Marker, PointOfInterest, Segment, Skeleton
+from mocap.poi import standard_pois
+from mocap.skeleton import Marker, Segment, Skeleton
 
 MAX_ERROR_MM2 = 250.0        # formula 4.2 above this: refuse (the thesis saw < 100 on real data)
 SIBLING_MM = 20.0            # two never-coexisting children placing their joint this close in the parent are one
@@ -45,11 +46,6 @@ MIN_MARKERS_PER_FRAME = 4
 POOL_WARNING_FRACTION = 0.15  # of all captured marker-frames left unused: reflections or ghosts, say so
 
 # Joint names for the points of interest of a named full-body skeleton: (POI, segment whose proximal joint it is).
-JOINT_POIS = {"neck": "head", "waist": "lower_torso", "shoulder_l": "upper_arm_l", "elbow_l": "forearm_l",
-              "wrist_l": "hand_l", "shoulder_r": "upper_arm_r", "elbow_r": "forearm_r", "wrist_r": "hand_r",
-              "hip_l": "thigh_l", "knee_l": "shank_l", "ankle_l": "foot_l", "hip_r": "thigh_r",
-              "knee_r": "shank_r", "ankle_r": "foot_r"}
-
 
 @dataclass
 class CalibrationOptions:
@@ -546,7 +542,7 @@ def _assemble(frag: np.ndarray, segments: list, order: list[int], parent: list[i
         labels = [{(label_of or {}).get(f) for f in segments[u][k]} for k in ranking]
         built[u] = (track[:, ranking], marker_shape[ranking], origin, joints, joint_shape,
                     [next(iter(ls)) if len(ls) == 1 and None not in ls else None for ls in labels])
-    segs, pois = [], []
+    segs = []
     index = {u: i for i, u in enumerate(order)}
     for u in order:
         track, marker_shape, origin, joints, joint_shape, labels = built[u]
@@ -574,11 +570,9 @@ def _assemble(frag: np.ndarray, segments: list, order: list[int], parent: list[i
     parent_index = [index[parent[u]] if parent[u] >= 0 else -1 for u in order]
     error, per_segment, used = fit_error(parent_index, shapes, pivots_own, pivots_parent, observed,
                                          extra_shape, extra_observed)
-    for poi, segment in JOINT_POIS.items():
-        if segment in names:
-            pois.append(PointOfInterest(poi, segment, np.zeros(3)))
     root = order[0]
-    skeleton = Skeleton(segs, pois, {}, template, built[root][2])
+    skeleton = Skeleton(segs, [], {}, template, built[root][2])
+    skeleton.points_of_interest.extend(standard_pois(skeleton))
     return skeleton, {"error": error, "per_segment": per_segment, "frames": used, "marker_order": marker_order}
 
 

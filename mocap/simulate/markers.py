@@ -54,16 +54,24 @@ class Capture:
 
 
 def place_markers(body: Body, rng: np.random.Generator, total: int = 36,
-                  per_segment: tuple[int, int] = (2, 4), segments: list[str] | None = None) -> MarkerLayout:
-    """Sew ``total`` markers on the named segments (all by default), between ``per_segment`` on each."""
+                  per_segment: tuple[int, int] = (2, 4), segments: list[str] | None = None,
+                  fixed: dict[str, int] | None = None) -> MarkerLayout:
+    """Sew ``total`` markers on the named segments (all by default), between ``per_segment`` on each; ``fixed``
+    sets the count of some segments (e.g. a head band of 4: ``{"head": 4}``)."""
     chosen = [body.index(n) for n in (segments or body.names)]
     low, high = per_segment
     if not low * len(chosen) <= total <= high * len(chosen):
         raise ValueError(f"{total} markers cannot go {low}-{high} per segment on {len(chosen)} segments")
     counts = np.full(len(chosen), low)
+    pinned = np.zeros(len(chosen), dtype=bool)
+    for name, count in (fixed or {}).items():
+        k = chosen.index(body.index(name))
+        counts[k], pinned[k] = count, True
+    if counts.sum() > total:
+        raise ValueError(f"the fixed counts {fixed} leave too few of {total} markers for the other segments")
     while counts.sum() < total:
         k = rng.integers(len(chosen))
-        if counts[k] < high:
+        if counts[k] < high and not pinned[k]:
             counts[k] += 1
     names, seg_index, local = [], [], []
     for k, count in zip(chosen, counts):

@@ -19,6 +19,7 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.spatial.transform import Rotation
 
+from mocap.simulate.body import ANKLE_HEIGHT as ANKLE_HEIGHT_FRACTION
 from mocap.simulate.body import Body
 
 # Range of motion per joint for the left side, in degrees: (centre, amplitude) about the x (forward), y (left) and
@@ -115,32 +116,73 @@ def free_motion(body: Body, rng: np.random.Generator, seconds: float = 20.0, rat
     return motion
 
 
+STANCE_FRACTION = 0.6     # share of a stride a foot is on the belt (walking, Perry & Burnfield)
+STEP_CLEARANCE_M = 0.05   # how high the swinging foot lifts
+
+
 def stride_frequency_hz(speed_kmh: float) -> float:
-    """Strides per second at a walking speed; cadence rises with speed (about 50 strides/min at 4.7 km/h)."""
-    return 0.5 + 0.25 * speed_kmh / 3.6
+    """Strides per second at a walking speed; cadence rises with speed (about 54 strides/min at 4 km/h)."""
+    return 0.5 + 0.1 * speed_kmh
+
+
+def stance_travel_m(speed_kmh: float) -> float:
+    """How far a foot travels backwards with the belt while it stands on it: belt speed times stance time."""
+    return speed_kmh / 3.6 * STANCE_FRACTION / stride_frequency_hz(speed_kmh)
+
+
+def gait_angles(body: Body, speed_kmh: float, phase: np.ndarray, hip_height_m: float | None = None
+                ) -> tuple[dict[str, np.ndarray], float]:
+    """Hip, knee and ankle rotations (rad, about y) for each leg at gait ``phase`` (cycles; right leg half a
+    cycle later), and the pelvis height that keeps the leg feasible.
+
+    The ankle path relative to the hip: on the belt it moves backwards at the belt speed with the foot flat; in
+    swing it comes forward, lifted. Two-link inverse kinematics gives hip and knee.
+    """
+    thigh = body.segments[body.index("thigh_l")]
+    shank = body.segments[body.index("shank_l")]
+    l1, l2 = -thigh.bone_m[2], -shank.bone_m[2]
+    travel = stance_travel_m(speed_kmh)
+    ankle_height = ANKLE_HEIGHT_FRACTION * body.height_m
+    if hip_height_m is None:
+        vertical = np.sqrt((0.995 * (l1 + l2)) ** 2 - (travel / 2) ** 2)
+        hip_height_m = ankle_height + vertical
+    out: dict[str, np.ndarray] = {}
+    for side, offset in (("l", 0.0), ("r", 0.5)):
+        u = np.mod(phase + offset, 1.0)
+        stance = u < STANCE_FRACTION
+        s_stance = u / STANCE_FRACTION
+        s_swing = (u - STANCE_FRACTION) / (1 - STANCE_FRACTION)
+        smooth = 0.5 - 0.5 * np.cos(np.pi * s_swing)
+        x = np.where(stance, travel / 2 - travel * s_stance, -travel / 2 + travel * smooth)
+        lift = np.where(stance, 0.0, STEP_CLEARANCE_M * np.sin(np.pi * s_swing))
+        dx, dz = x, -(hip_height_m - ankle_height - lift)
+        reach = np.minimum(np.hypot(dx, dz), 0.999 * (l1 + l2))
+        knee = np.arccos(np.clip((reach ** 2 - l1 ** 2 - l2 ** 2) / (2 * l1 * l2), -1.0, 1.0))
+        # R_y(theta) turns the leg's (x, z) direction by theta, measured as atan2(x, z)
+        hip = np.arctan2(dx, dz) - np.arctan2(-l2 * np.sin(knee), -l1 - l2 * np.cos(knee))
+        hip = np.mod(hip + np.pi, 2 * np.pi) - np.pi
+        toe_up = np.where(stance, 0.0, np.radians(10) * np.sin(np.pi * s_swing))
+        out[f"thigh_{side}"], out[f"shank_{side}"], out[f"foot_{side}"] = hip, knee, -(hip + knee) - toe_up
+    return out, float(hip_height_m)
 
 
 def treadmill_walk(body: Body, speed_kmh: float, seconds: float = 20.0, rate_hz: float = 60.0) -> Motion:
-    """Walking on a treadmill at a belt speed: the pelvis stays, each foot travels one stride length per stride."""
+    """Walking on a treadmill at a belt speed: the pelvis stays; a standing foot moves back with the belt, flat,
+    so its heel moves at exactly the belt speed (the truth the walking-speed measure is judged by)."""
     t = np.arange(int(round(seconds * rate_hz))) / rate_hz
     motion = _still(body, len(t), rate_hz, f"walk {speed_kmh:g} km/h")
     motion.belt_speed_kmh = speed_kmh
     f = stride_frequency_hz(speed_kmh)
-    stride_m = speed_kmh / 3.6 / f
-    leg_m = -(body.segments[body.index("thigh_l")].bone_m[2] + body.segments[body.index("shank_l")].bone_m[2])
-    hip_amplitude = np.arcsin(min(0.95, stride_m / (2 * leg_m)))
-    for side, phase in (("l", 0.0), ("r", np.pi)):
-        cycle = 2 * np.pi * f * t + phase
-        hip = -hip_amplitude * np.sin(cycle)              # negative y rotation swings the leg forward
-        knee = np.radians(5) + np.radians(55) * np.clip(np.sin(cycle - 0.6), 0, None) ** 2
-        ankle = np.radians(10) * np.sin(cycle + 0.5)
-        motion.joint_rotvec[f"thigh_{side}"][:, 1] = hip
-        motion.joint_rotvec[f"shank_{side}"][:, 1] = knee
-        motion.joint_rotvec[f"foot_{side}"][:, 1] = ankle
-        arm = np.radians(20) * np.sin(cycle)              # arms swing against the leg of their side
+    phase = f * t
+    angles, hip_height = gait_angles(body, speed_kmh, phase)
+    for name, angle in angles.items():
+        motion.joint_rotvec[name][:, 1] = angle
+    hip_offset_z = body.segments[body.index("thigh_l")].offset_m[2]
+    motion.root_position_m[:, 2] = hip_height - hip_offset_z
+    for side, offset in (("l", 0.0), ("r", 0.5)):
+        arm = np.radians(20) * np.sin(2 * np.pi * (phase + offset))   # arms swing against the leg of their side
         motion.joint_rotvec[f"upper_arm_{side}"] = _mirror(np.stack(
             [np.full_like(t, np.radians(-80)), np.zeros_like(t), arm], axis=1), f"upper_arm_{side}")
-    motion.root_position_m[:, 2] += 0.02 * np.cos(4 * np.pi * f * t)
     return motion
 
 
@@ -149,8 +191,8 @@ def overhead_reaches(body: Body, rng: np.random.Generator, reaches: int = 6, rat
     """Alternating one-arm reaches from the side to overhead and back (Face of Cronos)."""
     t = np.arange(int(round(reaches * seconds_per_reach * rate_hz))) / rate_hz
     motion = _still(body, len(t), rate_hz, "reaches")
-    for segment in ("upper_arm_l", "upper_arm_r"):
-        motion.joint_rotvec[segment][:, 0] = np.radians(-80)
+    for segment in ("upper_arm_l", "upper_arm_r"):          # arms hang by the sides between reaches
+        motion.joint_rotvec[segment][:] = _mirror(np.array([np.radians(-80), 0.0, 0.0]), segment)
     for k in range(reaches):
         side = "l" if k % 2 == 0 else "r"
         height = rng.uniform(0.8, 1.0)

@@ -60,13 +60,15 @@ def make_motion(kind: str, body: Body, rng: np.random.Generator, seconds: float,
 
 def simulate_trial(seed: int = 0, motion: str = "gym", seconds: float = 20.0, rate_hz: float = 60.0,
                    markers: int = 36, marker_set: str = "full", artefacts: Artefacts | None = None,
-                   height_m: float | None = None, speed_kmh: float = 3.0) -> Trial:
-    """A random subject doing ``motion``; reproducible from ``seed``."""
+                   height_m: float | None = None, speed_kmh: float = 3.0,
+                   fixed_markers: dict[str, int] | None = None) -> Trial:
+    """A random subject doing ``motion``; reproducible from ``seed``. ``fixed_markers`` pins some segments'
+    marker counts (see `place_markers`)."""
     rng = np.random.default_rng(seed)
     body = random_body(rng, height_m)
     segments = MARKER_SETS[marker_set]
     total = markers if marker_set == "full" else min(markers, 4 * len(segments))
-    layout = place_markers(body, rng, total=total, segments=segments)
+    layout = place_markers(body, rng, total=total, segments=segments, fixed=fixed_markers)
     moving = make_motion(motion, body, rng, seconds, rate_hz, speed_kmh)
     centres_m, rotations = pose(body, moving)
     exact = marker_positions_mm(layout, centres_m, rotations)

@@ -20,16 +20,10 @@ import numpy as np
 from mocap.simulate.body import ANKLE_HEIGHT, Body
 from mocap.simulate.markers import MarkerLayout
 from mocap.simulate.motion import Motion, pose
-from mocap.skeleton import Marker, PointOfInterest, Segment, Skeleton
+from mocap.poi import ensure_standard_pois
+from mocap.skeleton import Marker, Segment, Skeleton
 
 ROOT = "upper_torso"
-# Joint-centre points of interest: (name, segment whose proximal joint it is); the same names calibration writes.
-JOINT_POIS = {"neck": "head", "waist": "lower_torso", "shoulder_l": "upper_arm_l", "elbow_l": "forearm_l",
-              "wrist_l": "hand_l", "shoulder_r": "upper_arm_r", "elbow_r": "forearm_r", "wrist_r": "hand_r",
-              "hip_l": "thigh_l", "knee_l": "shank_l", "ankle_l": "foot_l", "hip_r": "thigh_r",
-              "knee_r": "shank_r", "ankle_r": "foot_r"}
-
-
 def _tpose_joints(body: Body) -> np.ndarray:
     """Each segment's proximal joint (simulator's tree) in the T-pose, metres."""
     joints = np.zeros((len(body.segments), 3))
@@ -75,14 +69,14 @@ def truth_skeleton(body: Body, layout: MarkerLayout, root: str = ROOT) -> Skelet
         offset = None if parent[k] < 0 else origin[k] - origin[parent[k]]
         segments.append(Segment(s.name, None if parent[k] < 0 else body.segments[parent[k]].name, offset, markers,
                                 float(np.linalg.norm(s.bone_m) * 1000.0)))
-    names = body.names
-    pois = [PointOfInterest(poi, segment, np.zeros(3)) for poi, segment in JOINT_POIS.items() if segment in names]
-    for side in ("l", "r"):
-        # The heel: behind the ankle, on the floor (the ankle is ANKLE_HEIGHT of body height above it).
-        heel = np.array([-0.025, 0.0, -ANKLE_HEIGHT]) * body.height_m * 1000.0
-        pois.append(PointOfInterest(f"heel_{side}", f"foot_{side}", heel))
-    return Skeleton(segments, pois, {"source": "simulator ground truth", "height_m": round(body.height_m, 4)},
-                    "full_body", origin[body.index(root)])
+    skeleton = Skeleton(segments, [], {"source": "simulator ground truth", "height_m": round(body.height_m, 4)},
+                        "full_body", origin[body.index(root)])
+    ensure_standard_pois(skeleton)
+    for poi in skeleton.points_of_interest:
+        if poi.name.startswith("heel_"):
+            # The simulated heel is known: behind the ankle, on the floor (ANKLE_HEIGHT of body height below it).
+            poi.position_mm = np.array([-0.025, 0.0, -ANKLE_HEIGHT]) * body.height_m * 1000.0
+    return skeleton
 
 
 def _parents_first(parent: list[int]) -> list[int]:

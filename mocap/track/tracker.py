@@ -322,6 +322,12 @@ class Tracker:
             # Unambiguous: each marker has one point near its prediction and they keep the distance table. The
             # final fit (step 5) poses the segment; its prediction serves its children meanwhile.
             slots, chosen, _ = hypotheses[0]
+            if self.model.children[k]:
+                # Its children turn about its distal joints: place them from the markers, not the prediction.
+                rotation, origin = self._pose(pivot, local[slots], points[chosen], prior, state.origin[k])
+                state.world[k] = rotation
+                if pivot is None:
+                    state.origin[k] = origin
             state.status[k] = MEASURED
             state.assign(markers[slots], chosen)
             return True

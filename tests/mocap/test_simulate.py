@@ -7,7 +7,7 @@ import pytest
 from mocap.__main__ import main
 from mocap.io import read_points
 from mocap.simulate.markers import Artefacts
-from mocap.simulate.motion import T_POSE_S, stride_frequency_hz
+from mocap.simulate.motion import T_POSE_S, stance_travel_m
 from mocap.simulate.trial import EMPTY, GHOST, simulate_trial
 
 
@@ -57,12 +57,16 @@ def test_noise_level_matches_the_setting():
     assert np.std(noisy.markers_mm - clean.markers_mm) == pytest.approx(1.0, abs=0.05)
 
 
-def test_treadmill_walking_moves_the_feet_a_stride_per_cycle():
+def test_treadmill_walking_moves_a_standing_foot_back_at_the_belt_speed():
     walk = simulate_trial(seed=3, motion="walk", seconds=10.0, speed_kmh=4.0,
                           artefacts=Artefacts(noise_sd_mm=0, occlusion_fraction=0, ghosts_per_s=0))
-    ankle = walk.joint_centres_mm[:, walk.body.index("foot_l"), 0]
-    excursion_m = (ankle.max() - ankle.min()) / 1000
-    assert excursion_m == pytest.approx(4.0 / 3.6 / stride_frequency_hz(4.0), rel=0.25)
+    ankle = walk.joint_centres_mm[:, walk.body.index("foot_l")]
+    excursion_m = (ankle[:, 0].max() - ankle[:, 0].min()) / 1000
+    assert excursion_m == pytest.approx(stance_travel_m(4.0), rel=0.02)
+    # On the belt (the ankle at its lowest) the foot moves backwards at the belt speed.
+    on_belt = ankle[:, 2] < ankle[:, 2].min() + 0.5
+    velocity_m_s = np.gradient(ankle[:, 0], 1 / 60.0) / 1000
+    assert np.median(velocity_m_s[on_belt][5:-5]) == pytest.approx(-4.0 / 3.6, rel=0.02)
     assert walk.motion.belt_speed_kmh == 4.0
 
 
