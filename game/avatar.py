@@ -1,4 +1,5 @@
-"""An articulated avatar built from a skeleton description and posed from the ``pose`` signal.
+"""An articulated avatar built from a skeleton description and posed from the ``pose`` signal, or, once the
+motion-capture tracker runs, the patient's own calibrated skeleton posed live from ``mocap.pose`` (`follow`).
 
 >>> from panda3d.core import NodePath
 >>> avatar = Avatar(NodePath("world"), load_skeleton())
@@ -12,8 +13,9 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Mapping, Sequence
 
+import numpy as np
 import yaml
-from panda3d.core import NodePath, Point3, Vec3
+from panda3d.core import LQuaternionf, NodePath, Point3, Vec3
 
 from assets import DATA_DIR, shapes
 from game.errors import ConfigError
@@ -35,6 +37,59 @@ class Segment:
     length_m: float
     radius_m: float
     shape: str = "cylinder"
+    clothing: str = ""          # which COLOURS entry dresses it (default: by name prefix)
+    start_m: tuple[float, float, float] = (0.0, 0.0, 0.0)   # where the bone's drawing starts, from the joint
+
+
+# Calibrated bone names -> the clothing table's names.
+_CLOTHING_OF = {"upper_torso": "torso", "lower_torso": "pelvis", "shank": "shin"}
+_ROUND = {"head", "hand_l", "hand_r"}
+
+
+def _lab_to_game(v) -> Vec3:
+    """Lab axes (x forward, y left, z up; mm) to the game's (x right, y forward, z up; m)."""
+    return Vec3(-float(v[1]), float(v[0]), float(v[2])) / 1000.0
+
+
+def mocap_segments(doc: Mapping) -> list[Segment]:
+    """Avatar segments from a calibrated skeleton (`mocap.skeleton`'s dict): joints where the calibration put
+    them, every bone pointing to its child's joint (an end bone to its markers), thickness by body part."""
+    segments = doc["segments"]
+    children: dict[str, list] = {}
+    for s in segments:
+        children.setdefault(s["parent"], []).append(s)
+    out = []
+    for s in segments:
+        name = s["name"]
+        if s["parent"] is None:
+            # Only the height: the avatar stands where the scene puts it, wherever the lab's origin is.
+            offset = Vec3(0, 0, float((doc.get("root_origin_mm") or (0, 0, 1300))[2]) / 1000.0)
+        else:
+            offset = _lab_to_game(s["joint_offset_mm"])
+        kids = children.get(name, [])
+        start = Vec3(0)
+        by_name = {k["name"]: _lab_to_game(k["joint_offset_mm"]) for k in kids}
+        if s["parent"] is None and "head" in by_name and "lower_torso" in by_name:
+            # The root's origin is its markers' centre: draw the trunk from the waist up to the neck.
+            start, tip = by_name["lower_torso"], by_name["head"] - by_name["lower_torso"]
+        elif kids:
+            tip = sum(by_name.values(), Vec3(0)) / len(kids)
+        else:
+            positions = [m["position"] for m in s["markers"] if isinstance(m, dict) and m.get("position")]
+            tip = _lab_to_game(np.mean(positions, axis=0)) if positions else Vec3(0, 0, 0.1)
+        length = max(float(tip.length()), 0.05)
+        direction = tip / tip.length() if tip.length() > 1e-6 else Vec3(0, 0, 1)
+        base = name[:-2] if name.endswith(("_l", "_r")) else name
+        clothing = _CLOTHING_OF.get(base, base)
+        radius = {"torso": 0.16, "pelvis": 0.15, "thigh": 0.07, "shin": 0.05, "upper_arm": 0.05,
+                  "forearm": 0.04, "foot": 0.045}.get(clothing, 0.05)
+        shape = "sphere" if name in _ROUND else "cylinder"
+        if name == "head":
+            length = max(length * 1.6, 0.2)          # the head's markers sit on it; the sphere spans it
+        out.append(Segment(name, s["parent"], (offset.x, offset.y, offset.z), (direction.x, direction.y,
+                                                                              direction.z), length, radius, shape,
+                           clothing, (start.x, start.y, start.z)))
+    return out
 
 
 def load_skeleton(path: Path = SKELETON_PATH) -> list[Segment]:
@@ -64,6 +119,13 @@ def load_skeleton(path: Path = SKELETON_PATH) -> list[Segment]:
 class Avatar:
     def __init__(self, parent: NodePath, skeleton: Sequence[Segment], height_m: float | None = None) -> None:
         self.root = parent.attachNewNode("avatar")
+        self._mocap_doc = None
+        self._build(skeleton, height_m)
+
+    def _build(self, skeleton: Sequence[Segment], height_m: float | None = None) -> None:
+        for child in self.root.getChildren():
+            child.removeNode()
+        self.root.setScale(1.0)
         self._joints: dict[str, NodePath] = {}
         for segment in skeleton:
             holder = self._joints[segment.parent] if segment.parent else self.root
@@ -76,7 +138,8 @@ class Avatar:
             self.root.setScale(height_m / natural)
 
     def _add_geometry(self, joint: NodePath, segment: Segment) -> None:
-        colour = next((c for prefix, c in COLOURS.items() if segment.name.startswith(prefix)), (0.8, 0.8, 0.8))
+        dressed = segment.clothing or segment.name
+        colour = next((c for prefix, c in COLOURS.items() if dressed.startswith(prefix)), (0.8, 0.8, 0.8))
         direction = Vec3(*segment.direction)
         if segment.shape == "sphere":
             ball = shapes.sphere(segment.length_m / 2, colour)
@@ -94,11 +157,37 @@ class Avatar:
                 crown.setZ(segment.length_m * 0.2)
             return
         holder = joint.attachNewNode(f"bone-{segment.name}")
+        holder.setPos(*segment.start_m)
         up = Vec3(0, 1, 0) if abs(direction.z) > 0.9 else Vec3(0, 0, 1)
         holder.lookAt(Point3(direction), up)
         bone = shapes.cylinder(segment.radius_m, segment.length_m, colour, segments=10)
         bone.reparentTo(holder)
         bone.setP(-90)   # the cylinder is built along +z; the holder's +y points along the bone
+
+    def follow(self, bus) -> None:
+        """Pose from the bus: the tracked skeleton when the tracker publishes one (rebuilding the body from the
+        patient's calibrated skeleton the first time), else the ``pose`` signal."""
+        doc, pose = bus.value("mocap.skeleton"), bus.value("mocap.pose")
+        if isinstance(doc, dict) and isinstance(pose, dict):
+            if self._mocap_doc is not doc:
+                try:
+                    segments = mocap_segments(doc)
+                except (KeyError, TypeError, ValueError, IndexError):
+                    return                  # a skeleton we cannot draw: keep the body we have
+                self._build(segments)
+                self._mocap_doc = doc
+            self.apply_mocap_pose(pose)
+            return
+        self.apply_pose(bus.value("pose"))
+
+    def apply_mocap_pose(self, message: Mapping) -> None:
+        """Joint quaternions (x, y, z, w) in the lab's axes (x forward, y left, z up) from ``mocap.pose``."""
+        for name, quat in (message.get("joints") or {}).items():
+            joint = self._joints.get(name)
+            if joint is None or len(quat) != 4:
+                continue
+            x, y, z, w = (float(v) for v in quat)
+            joint.setQuat(LQuaternionf(w, -y, x, z))         # lab to the game's axes, as in LAB_TO_GAME
 
     def joint(self, name: str) -> NodePath:
         return self._joints[name]

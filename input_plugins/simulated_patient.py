@@ -168,3 +168,6 @@ class SimulatedPatient:
             bus.publish(f"head.{axis}_deg", angle)
             bus.publish(f"head.{axis}_dps", (angle - previous) / dt_s if dt_s > 0 else 0.0)
         bus.publish("pose", self.pose())
+        # The whole state, for a simulated optical tracker to pose its own subject from (simulated_markers).
+        bus.publish("body.state", {"speed_kmh": self.speed_kmh, "elevation_deg": dict(self.elevation_deg),
+                                   "head_deg": dict(self.head_deg)})

@@ -3,10 +3,14 @@
     python -m mocap simulate --out PREFIX [--seed N --motion gym|free|walk|reach|head --seconds S --markers 36
                                            --marker-set full|upper|arm --noise-mm 1 --occlusion 0.08 --ghosts 2]
     python -m mocap calibrate TRIAL.c3d [MORE.c3d ...] --out SKELETON.yaml [--labelled OUT.c3d] [--up z|y|x]
+    python -m mocap track SKELETON.yaml TRIAL.c3d --out LABELLED.c3d [--bvh OUT.bvh] [--csv OUT.csv]
+                          [--virtual-set helen_hayes|upper_body]
 
 `simulate` writes PREFIX.c3d (anonymous, shuffled channels) and PREFIX.truth.npz / PREFIX.truth.yaml.
 `calibrate` calibrates every trial, keeps the one with the lowest error (formula 4.2), prints one JSON object on
 stdout and writes the skeleton only when the calibration is good enough; progress goes to stderr.
+`track` plays the trial through the live tracking code frame by frame and prints one JSON object: frames, ms per
+frame (median, p99), the fraction of markers labelled, re-initialisations.
 """
 from __future__ import annotations
 
@@ -86,6 +90,44 @@ def _calibrate(args: argparse.Namespace) -> int:
     return 0 if best.ok else 1
 
 
+def _track(args: argparse.Namespace) -> int:
+    from mocap.io import MocapInputError, read_points, write_c3d
+    from mocap.poi import add_virtual_marker_set
+    from mocap.skeleton import SkeletonFileError, load_skeleton
+    from mocap.track.export import Recording, labelled_points, write_bvh, write_csv
+    from mocap.track.session import TrackingSession
+    try:
+        skeleton = load_skeleton(args.skeleton)
+        for marker_set in args.virtual_set or []:
+            add_virtual_marker_set(skeleton, marker_set)
+        data = read_points(args.trial)
+        session = TrackingSession(skeleton, data.rate_hz, source=str(args.skeleton))
+    except (SkeletonFileError, MocapInputError, ValueError) as error:
+        print(json.dumps({"ok": False, "error": str(error)}))
+        return 2
+    recording = Recording(session.model, skeleton, data.rate_hz)
+    terminal = sys.stderr.isatty()
+    for k, points in enumerate(data.points_mm):     # the file's labels are never used: points are anonymous
+        time_s = k / data.rate_hz
+        recording.add(time_s, *session.feed(time_s, points))
+        if terminal and k % 60 == 0:
+            sys.stderr.write(f"\r{Path(args.trial).name}: frame {k + 1}/{data.frames}")
+    if terminal:
+        sys.stderr.write("\n")
+    names, points = labelled_points(recording)
+    write_c3d(args.out, names, points, data.rate_hz)
+    summary = {"ok": True, "trial": str(args.trial), "skeleton": str(args.skeleton), **session.summary(),
+               "out": str(args.out)}
+    if args.bvh:
+        write_bvh(args.bvh, recording)
+        summary["bvh"] = str(args.bvh)
+    if args.csv:
+        write_csv(args.csv, recording)
+        summary["csv"] = str(args.csv)
+    print(json.dumps(summary, default=_json_default))
+    return 0
+
+
 def _json_default(value):
     if isinstance(value, (np.integer, np.floating)):
         return value.item()
@@ -120,6 +162,15 @@ def main(argv: list[str] | None = None) -> int:
     cal.add_argument("--rigid-mm", type=float, default=None, help="SD of distance still rigid (default: 3x noise)")
     cal.add_argument("--max-error-mm2", type=float, default=250.0, help="refuse above this formula 4.2 error")
     cal.set_defaults(run=_calibrate)
+    trk = commands.add_parser("track", help="label a trial with a calibrated skeleton, frame by frame")
+    trk.add_argument("skeleton", help="skeleton YAML from `calibrate`")
+    trk.add_argument("trial", help="C3D or TRC file of unlabelled (or ignored) points")
+    trk.add_argument("--out", required=True, help="labelled C3D to write")
+    trk.add_argument("--bvh", help="also write the motion as BVH")
+    trk.add_argument("--csv", help="also write joint angles and movement parameters as CSV")
+    trk.add_argument("--virtual-set", action="append", choices=("helen_hayes", "upper_body"),
+                     help="add a virtual marker set's markers under their clinical names (repeatable)")
+    trk.set_defaults(run=_track)
     args = parser.parse_args(argv)
     return args.run(args)
 

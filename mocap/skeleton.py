@@ -131,6 +131,11 @@ def load_skeleton(path: Path | str) -> Skeleton:
         raise SkeletonFileError(f"{path}: no such skeleton file; calibrate one with `python -m mocap calibrate`")
     except yaml.YAMLError as error:
         raise SkeletonFileError(f"{path}: not valid YAML ({error})") from error
+    return skeleton_from_dict(doc, path)
+
+
+def skeleton_from_dict(doc: Any, path: Path | str = "skeleton") -> Skeleton:
+    """Check and build a skeleton from its parsed form (a file's YAML, or one sent over the input graph)."""
     if not isinstance(doc, dict) or doc.get("format") != FORMAT:
         raise SkeletonFileError(f"{path}: 'format' must be {FORMAT!r}; this is not a skeleton file")
     if doc.get("version") != VERSION:

@@ -105,7 +105,7 @@ class MiniGameScene(Scene):
         self._show_status("")
         # Heart rate and electrode quality come once a second: older than three seconds is lost.
         self.body_line.setText(body_status(app.bus.value, lambda name: app.bus.fresh(name, 3.0)))
-        self.avatar.apply_pose(app.bus.value("pose"))
+        self.avatar.follow(app.bus)
         if self.game.finished:
             self.finished_for_s += dt_s
             if self.finished_for_s >= CELEBRATE_S:

@@ -177,7 +177,7 @@ class ShipScene(Scene):
 
     def update(self, dt_s):
         super().update(dt_s)
-        self.avatar.apply_pose(self.app.bus.value("pose"))
+        self.avatar.follow(self.app.bus)
         self.ship.setR(0.6 * math.sin(self.elapsed_s * 0.7))      # a gentle swell
         self.ship.setP(0.4 * math.sin(self.elapsed_s * 0.5 + 1.0))
         choice = self.menu.update(self.app.controls)

@@ -5,6 +5,7 @@ Rig snippet::
     - type: simulated_patient
       rate_hz: 60          # body samples per second
       autopilot: false     # true: the scripted patient of --autoplay moves the body
+      publish_body: true   # false: a simulated tracker (simulated_markers) sees the body instead
       inputs:
         - type: keyboard
 """
@@ -17,6 +18,9 @@ from input_plugins.sample import Sample
 from input_plugins.simulated_patient import SimulatedPatient
 
 
+BODY_SIGNALS = ("gait.", "reach.", "hand.", "head.", "pose")
+
+
 class _Emitter:
     """Looks like a bus to the simulated patient; turns each publish into a sample downstream."""
 
@@ -27,6 +31,13 @@ class _Emitter:
 
     def publish(self, name, value, unit=None, time_s=None) -> None:
         self._latest[name] = value
+        if name == "body.state" and self.node.config["publish_body"]:
+            return                       # only a simulated tracker wants it
+        if name.startswith(BODY_SIGNALS) and not self.node.config["publish_body"]:
+            # The body is seen through the simulated tracker instead: these are the truth, kept aside.
+            self.node.emit(Sample(self.clock() if time_s is None else time_s, f"sim.{name}", value,
+                                  unit_of(name) if unit is None else unit))
+            return
         if name.startswith("emg.") and not self.node.config["publish_emg"]:
             self.node.emit(Sample(self.clock() if time_s is None else time_s, f"sim.{name}", value, "uV"))
             return
@@ -44,7 +55,9 @@ class SimulatedPatientNode(Filter):
               "autopilot": Param(bool, False, "let the scripted patient move"),
               "seed": Param(int, 7, "noise seed"),
               "publish_emg": Param(bool, True, "publish the EMG envelopes itself (false: an emg_simulator "
-                                               "and the real emg_filter make them)")}
+                                               "and the real emg_filter make them)"),
+              "publish_body": Param(bool, True, "publish gait, reach, head and pose itself (false: emit "
+                                                "body.state for simulated_markers and the real tracker)")}
 
     def __init__(self, config=None, context=None) -> None:
         super().__init__(config, context)

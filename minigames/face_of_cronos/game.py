@@ -182,7 +182,7 @@ class FaceOfCronos(MiniGame):
         self.hand_bar.set(height / self.hand_scale_m, GREEN if height >= services.params["target_height_m"] else AMBER)
         self.shown_m += (climb.climbed_m - self.shown_m) * min(1.0, dt_s / CLIMB_GLIDE_S * 3)
         services.avatar.root.setPos(0, 0.45, self.shown_m)
-        services.avatar.apply_pose(bus.value("pose"))
+        services.avatar.follow(bus)
         services.camera.setPos(0, -9.0, self.shown_m + 1.0)
         services.camera.lookAt(0, 1.0, self.shown_m + 2.6)     # up the face: the holds still to come
         next_hold = min(len(self.holds) - 1, climb.reaches_used)

@@ -240,8 +240,7 @@ class ThreeWindGods(MiniGame):
         covered = (current.peak_deg if current is not None else 0.0) / self.ranges[axis]
         self.scale_label.setText(f"{GOD_WORDS[axis]} {covered * self.ranges[axis]:.0f} / {self.ranges[axis]:.0f} deg")
         self.scale_bar.set(covered, (0.2, 0.8, 0.3, 1) if covered >= 1 else (*GOD_COLOURS[axis], 1))
-        pose = self.services.bus.value("pose")
-        self.services.avatar.apply_pose(pose)
+        self.services.avatar.follow(self.services.bus)
 
     def autopilot_hint(self) -> str | None:
         """For the scripted patient of --autoplay: the head movement the melody wants next."""

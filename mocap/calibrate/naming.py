@@ -38,6 +38,10 @@ TEMPLATES: dict[str, dict[str, tuple[str | None, tuple[float, float, float]]]] =
 _MATCHABLE = dict(TEMPLATES, upper_body_pelvis={**TEMPLATES["upper_body"], "lower_torso": ("upper_torso", _DOWN)})
 
 
+SIDE_COST = 0.5      # a left bone whose joint lies on the body's right costs up to this much ...
+SIDE_MM = 40.0       # ... in full once it is this far over the midline
+
+
 @dataclass
 class Naming:
     template: str | None
@@ -69,6 +73,9 @@ def name_segments(edges: list[tuple[int, int]], count: int, joint_at, distal_poi
     facing = facing - up * (facing @ up)
     facing = facing / np.linalg.norm(facing) if np.linalg.norm(facing) > 1e-9 else _any_perpendicular(up)
     best = Naming(None, [f"segment_{u + 1}" for u in range(count)], _centre(neighbours), np.inf, "none")
+    # Left and right legs point the same way in the T-pose: only which side of the body their joints are on
+    # tells them apart, measured from the body's middle (the mean of all joints).
+    middle = np.mean([joint_at(a, b) for a, b in edges], axis=0) if edges else np.zeros(3)
     for template_name, template in _MATCHABLE.items():
         if len(template) != count:
             continue
@@ -95,6 +102,10 @@ def name_segments(edges: list[tuple[int, int]], count: int, joint_at, distal_poi
                     if norm > 1e-9:
                         cost += 1.0 - float(direction @ np.array(template[v][1]) / norm /
                                             np.linalg.norm(template[v][1]))
+                    side = 1.0 if v.endswith("_l") else -1.0 if v.endswith("_r") else 0.0
+                    if side:
+                        lateral = float(left @ (start - middle))
+                        cost += SIDE_COST * float(np.clip(-side * lateral / SIDE_MM, 0.0, 1.0))
                 if not kids_u:
                     return cost, ((u, v),)
                 table = np.array([[match(w, u, x)[0] for x in kids_v] for w in kids_u])

@@ -81,6 +81,8 @@ class WalkingSpeed:
         return self.speed_kmh
 
     def _sample(self, side: str, heel: _Heel, time_s: float, along_mm: float) -> None:
+        if heel.times and time_s <= heel.times[-1]:
+            return                   # a repeated or out-of-order time stamp says nothing about speed
         heel.times.append(time_s)
         heel.along.append(along_mm)
         if heel.rising:

@@ -57,7 +57,7 @@ class ReachDetector:
             self._times, self._wrist, self._shoulder = [start[0]], [start[1]], [start[2]]
 
     def update(self, time_s: float, wrist_mm: np.ndarray | None, shoulder_mm: np.ndarray | None) -> Reach | None:
-        if wrist_mm is None or not np.isfinite(wrist_mm).all():
+        if wrist_mm is None or not np.isfinite(wrist_mm).all() or (self._times and time_s <= self._times[-1]):
             return None
         shoulder_z = float(shoulder_mm[2]) if shoulder_mm is not None and np.isfinite(shoulder_mm).all() \
             else float("nan")
@@ -96,7 +96,8 @@ class ReachDetector:
         wrist = np.array(self._wrist[:top + 1])
         dt = np.diff(times[:top + 1])
         speed = np.linalg.norm(np.diff(wrist, axis=0), axis=1) / np.where(dt > 0, dt, np.inf)
-        rate = 1.0 / float(np.median(dt)) if len(dt) else self.rate_hz
+        step = float(np.median(dt)) if len(dt) else 0.0
+        rate = 1.0 / step if step > 0 else self.rate_hz
         return Reach(self.side, float(times[0]), peak_s, peak_height - self.floor_mm,
                      peak_height - self._shoulder[top], peak_s - float(times[0]),
                      float(speed.max()) if len(speed) else 0.0, sparc(speed, rate),

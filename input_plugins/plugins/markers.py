@@ -1,0 +1,356 @@
+"""Motion capture in the input graph: marker sources, the simulated tracker, and the skeleton tracker filter.
+
+Every source emits ``mocap.points`` samples: an (n, 3) array of anonymous points in millimetres, one per capture
+frame. `MocapTrackerNode` turns them into the movement signals the game reads (``gait.speed_kmh``, ``reach.*``,
+``head.*`` ...; see `mocap.parameters.movement`) and the live skeleton posture (``mocap.pose``).
+
+Rig snippets::
+
+    - type: mocap_tracker                 # skeleton: from the file, or from the simulated tracker's calibration
+      skeleton: patients/p01/skeleton.yaml
+      inputs:
+        - type: marker_source
+          source: udp                     # file | udp | tcp | qualisys
+          port: 5760
+
+    - type: mocap_tracker                 # the default rig: the simulated patient seen by a simulated tracker
+      inputs:
+        - type: simulated_markers
+          inputs:
+            - type: simulated_patient
+              publish_body: false
+
+Network sources bind or connect on 127.0.0.1 unless told otherwise; the formats are in `mocap.stream`. A source
+that stops sending for ``stall_s`` is marked lost and reopened by the graph with backoff; a frame that does not
+parse is dropped and counted.
+"""
+from __future__ import annotations
+
+import logging
+import socket
+import time
+from pathlib import Path
+
+import numpy as np
+
+from input_plugins.catalogue import unit_of
+from input_plugins.node import Filter, NodeError, Param, Source
+from input_plugins.sample import Sample
+
+log = logging.getLogger(__name__)
+
+DEFAULT_PORTS = {"udp": 5760, "tcp": 5761, "qualisys": 22223}
+POINTS = "mocap.points"
+SKELETON = "mocap.skeleton"
+
+
+class MarkerSource(Source):
+    type_name = "marker_source"
+    description = "3D marker frames (mocap.points, mm) from a C3D/TRC file, UDP/TCP (Magupta points) or Qualisys QTM"
+    params = {"source": Param(str, "file", "file, udp, tcp or qualisys"),
+              "path": Param(str, "", "C3D or TRC file (source: file)"),
+              "loop": Param(bool, True, "play the file again from the start when it ends"),
+              "host": Param(str, "127.0.0.1", "address to bind (udp) or connect to (tcp, qualisys)"),
+              "port": Param(int, 0, "0: 5760 udp, 5761 tcp, 22223 qualisys"),
+              "stall_s": Param(float, 1.0, "no frame for this long: the source is lost (and reopened)")}
+
+    def open(self) -> None:
+        kind = self.config["source"]
+        if kind not in ("file", "udp", "tcp", "qualisys"):
+            raise NodeError(f"marker_source: source {kind!r} is not one of file, udp, tcp, qualisys")
+        self.frames_in = 0
+        self._last_frame_s: float | None = None
+        self._sock: socket.socket | None = None
+        port = self.config["port"] or DEFAULT_PORTS.get(kind, 0)
+        address = (self.config["host"], port)
+        if kind == "file":
+            from mocap.io import MocapInputError, read_points
+            try:
+                self._data = read_points(self.config["path"])
+            except MocapInputError as error:
+                raise NodeError(f"marker_source: {error}") from error
+            self._started_s: float | None = None
+            self._next = 0
+        elif kind == "udp":
+            self._sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+            self._sock.bind(address)
+            self._sock.setblocking(False)
+        else:
+            from mocap.stream import TcpFrames
+            self._sock = socket.create_connection(address, timeout=2.0)
+            self._sock.setblocking(False)
+            self._tcp = TcpFrames()
+            self._qtm = bytearray()
+            if kind == "qualisys":
+                self._qtm_start()
+
+    @property
+    def address(self) -> tuple[str, int]:
+        return self._sock.getsockname() if self._sock else ("", 0)
+
+    def close(self) -> None:
+        if self._sock is not None:
+            if self.config["source"] == "qualisys":
+                try:
+                    from mocap.stream import qtm_command
+                    self._sock.sendall(qtm_command("StreamFrames Stop"))
+                except OSError:
+                    pass
+            self._sock.close()
+            self._sock = None
+
+    def _emit(self, now_s: float, points: np.ndarray) -> None:
+        self.frames_in += 1
+        self._last_frame_s = now_s
+        self.emit(Sample(now_s, POINTS, points, "mm"))
+
+    def poll(self, now_s: float) -> None:
+        kind = self.config["source"]
+        if kind == "file":
+            self._poll_file(now_s)
+            return
+        if self._last_frame_s is None:
+            self._last_frame_s = now_s
+        if kind == "udp":
+            self._poll_udp(now_s)
+        else:
+            self._poll_stream(now_s, kind)
+        if now_s - self._last_frame_s > self.config["stall_s"]:
+            raise ConnectionError(f"marker_source: no frame from {kind} {self.config['host']} for "
+                                  f"{self.config['stall_s']:g} s")
+
+    def _poll_file(self, now_s: float) -> None:
+        data = self._data
+        if self._started_s is None:
+            self._started_s = now_s
+        due = int((now_s - self._started_s) * data.rate_hz) + 1
+        for _ in range(min(due - self._next, 30)):       # never more than half a second of catching up
+            if self._next >= data.frames:
+                if not self.config["loop"]:
+                    return
+                self._started_s, self._next, due = now_s, 0, 1
+            self._emit(now_s, data.points_mm[self._next])
+            self._next += 1
+
+    def _poll_udp(self, now_s: float) -> None:
+        from mocap.stream import BadFrame, decode_frame
+        for _ in range(64):
+            try:
+                datagram = self._sock.recv(65535)
+            except BlockingIOError:
+                return
+            try:
+                self._emit(now_s, decode_frame(datagram).points_mm)
+            except BadFrame:
+                self.dropped += 1
+
+    def _read(self) -> bytes:
+        try:
+            data = self._sock.recv(1 << 16)
+        except BlockingIOError:
+            return b""
+        if not data:
+            raise ConnectionResetError("marker_source: the sender closed the connection")
+        return data
+
+    def _poll_stream(self, now_s: float, kind: str) -> None:
+        data = self._read()
+        if not data:
+            return
+        if kind == "tcp":
+            self._tcp.feed(data)
+            before = self._tcp.bad_frames
+            for frame in self._tcp.frames():
+                self._emit(now_s, frame.points_mm)
+            self.dropped += self._tcp.bad_frames - before
+            return
+        self._qtm += data
+        for kind_code, body in self._qtm_packets():
+            self._qtm_packet(now_s, kind_code, body)
+
+    # --- Qualisys QTM RT (DEVICES.md section 6) ---------------------------------------------------------
+    def _qtm_start(self) -> None:
+        """Greeting, protocol version, then ask for every frame's unlabelled 3D points."""
+        from mocap.stream import QTM_COMMAND, qtm_command
+        deadline = time.monotonic() + 2.0
+        self._sock.setblocking(True)
+        self._sock.settimeout(2.0)
+        try:
+            while time.monotonic() < deadline:
+                self._qtm += self._sock.recv(4096)
+                packets = list(self._qtm_packets())
+                if any(k == QTM_COMMAND and b"connected" in body for k, body in packets):
+                    break
+            else:
+                raise NodeError("marker_source: QTM did not greet (is this a QTM RT server?)")
+            self._sock.sendall(qtm_command("Version 1.25"))
+            self._sock.sendall(qtm_command("StreamFrames AllFrames 3DNoLabels"))
+        except socket.timeout as exc:
+            raise NodeError("marker_source: QTM did not answer within 2 s") from exc
+        finally:
+            self._sock.setblocking(False)
+
+    def _qtm_packets(self):
+        from mocap.stream import QTM_HEADER
+        while len(self._qtm) >= QTM_HEADER.size:
+            size, kind = QTM_HEADER.unpack_from(self._qtm)
+            if size < QTM_HEADER.size or size > 1 << 24:
+                # A corrupt size: nothing after it can be trusted; drop the buffer and count it.
+                self.dropped += 1
+                self._qtm.clear()
+                return
+            if len(self._qtm) < size:
+                return
+            body = bytes(self._qtm[QTM_HEADER.size:size])
+            del self._qtm[:size]
+            yield kind, body
+
+    def _qtm_packet(self, now_s: float, kind: int, body: bytes) -> None:
+        from mocap.stream import QTM_DATA, QTM_ERROR, BadFrame, parse_qtm_data
+        if kind == QTM_DATA:
+            try:
+                self._emit(now_s, parse_qtm_data(body).points_mm)
+            except BadFrame:
+                self.dropped += 1
+        elif kind == QTM_ERROR:
+            log.warning("marker_source: QTM says %s", body.rstrip(b"\0").decode("ascii", "replace"))
+
+
+class SimulatedMarkers(Filter):
+    """The simulated patient seen by a simulated passive tracker (LAB artefacts): it follows ``body.state`` from
+    the simulated_patient node and emits ``mocap.points`` at ``rate_hz``. When it opens it records the same
+    subject's gym motion and calibrates it with the real calibration, and emits the skeleton (``mocap.skeleton``)
+    for the tracker: the default rig's signals come out of the real calibration and tracking."""
+    type_name = "simulated_markers"
+    description = "a simulated optical tracker watching the simulated patient (mocap.points, calibrated once)"
+    params = {"seed": Param(int, 1, "the simulated subject (body and marker layout)"),
+              "rate_hz": Param(float, 60.0, "capture frames per second"),
+              "calibration_s": Param(float, 10.0, "length of the simulated gym motion calibrated at start")}
+
+    _skeletons: dict = {}            # per process: (seed, seconds) -> skeleton, calibrated once
+
+    def open(self) -> None:
+        from mocap.simulate.live import BodyState, LiveSubject
+        self.subject = LiveSubject.from_seed(self.config["seed"])
+        self.state = BodyState()
+        self.skeleton = self._calibrated()
+        self._last_s: float | None = None
+        self._announced = False
+
+    def _calibrated(self):
+        key = (self.config["seed"], self.config["calibration_s"])
+        if key not in self._skeletons:
+            from mocap.calibrate.pipeline import CalibrationOptions, calibrate
+            from mocap.io import PointData
+            from mocap.simulate.live import LAB
+            from mocap.simulate.trial import simulate_trial
+            from mocap.simulate.truth import truth_skeleton
+            trial = simulate_trial(seed=self.config["seed"], motion="gym", seconds=self.config["calibration_s"],
+                                   artefacts=LAB)
+            result = calibrate(PointData(Path("simulated gym motion"), trial.rate_hz, [], trial.points_mm),
+                               CalibrationOptions())
+            if result.ok and result.skeleton.template == "full_body":
+                skeleton = result.skeleton
+                log.info("simulated_markers: calibrated the simulated subject (%.1f mm² error)", result.error_mm2)
+            else:
+                # Should the calibration refuse this subject, the game still runs on its true skeleton.
+                log.warning("simulated_markers: calibration gave %s; tracking with the simulator's true skeleton",
+                            result.problems or result.warnings or result.skeleton.template)
+                skeleton = truth_skeleton(trial.body, trial.layout)
+            self._skeletons[key] = skeleton
+        return self._skeletons[key]
+
+    def on_sample(self, sample: Sample) -> None:
+        if sample.stream == "body.state" and isinstance(sample.value, dict):
+            from mocap.simulate.live import BodyState
+            self.state = BodyState.from_value(sample.value)
+        elif sample.stream.startswith("sim.") or sample.stream == "body.state":
+            return
+        else:
+            self.emit(sample)            # speech, EMG and the rest pass through
+
+    def poll(self, now_s: float) -> None:
+        if not self._announced:
+            self.emit(Sample(now_s, SKELETON, self.skeleton.to_dict()))
+            self._announced = True
+        period = 1.0 / self.config["rate_hz"]
+        if self._last_s is None:
+            self._last_s = now_s - period
+        steps = int((now_s - self._last_s) / period + 1e-9)
+        for _ in range(min(steps, 6)):
+            self._last_s += period
+            self.emit(Sample(self._last_s, POINTS, self.subject.capture(self.state, period), "mm"))
+        if steps > 6:
+            self._last_s = now_s
+
+
+class MocapTrackerNode(Filter):
+    """The skeleton tracker on a ``mocap.points`` stream; emits the movement signals and ``mocap.pose``."""
+    type_name = "mocap_tracker"
+    description = "tracks a calibrated skeleton in mocap.points; emits gait, reach, head and pose signals"
+    params = {"skeleton": Param(str, "", "skeleton YAML; empty: the one a simulated_markers input calibrates"),
+              "walking_direction": Param(list, [], "treadmill direction in lab axes (default: where the subject "
+                                                   "faced at calibration)"),
+              "floor_mm": Param(float, 0.0, "floor height in lab coordinates")}
+
+    def open(self) -> None:
+        self.session = None
+        if self.config["skeleton"]:
+            from mocap.skeleton import SkeletonFileError, load_skeleton
+            try:
+                self._start(load_skeleton(self.config["skeleton"]), self.config["skeleton"])
+            except SkeletonFileError as error:
+                raise NodeError(f"mocap_tracker: {error}") from error
+
+    def _start(self, skeleton, source: str) -> None:
+        from mocap.track.session import TrackingSession
+        direction = self.config["walking_direction"] or None
+        self.session = TrackingSession(skeleton, source=source, walking_direction=direction,
+                                       floor_mm=self.config["floor_mm"])
+        self._skeleton_doc = skeleton.to_dict()
+
+    def on_sample(self, sample: Sample) -> None:
+        if sample.stream == SKELETON:
+            if self.session is None and isinstance(sample.value, dict):
+                from mocap.skeleton import skeleton_from_dict
+                self._start(skeleton_from_dict(sample.value, "simulated_markers"), "simulated_markers")
+            return
+        if sample.stream != POINTS:
+            self.emit(sample)
+            return
+        if self.session is None:
+            self.dropped += 1          # points before any skeleton: nothing to track them with
+            return
+        try:
+            frame, values = self.session.feed(sample.time_s, sample.value)
+        except Exception:            # a tracking bug must not take the marker source down with it
+            if not self.dropped:
+                log.exception("mocap_tracker: a frame failed; it is dropped (and counted)")
+            self.dropped += 1
+            return
+        if frame is None:
+            self.dropped += 1
+            return
+        for name, value in values.items():
+            self.emit(Sample(sample.time_s, name, value, unit_of(name)))
+        if frame.tracking:
+            self.emit(Sample(sample.time_s, "mocap.pose", pose_message(self.session, frame)))
+        if self.session.frames == 1:
+            self.emit(Sample(sample.time_s, SKELETON, self._skeleton_doc))
+
+    def stats(self) -> dict:
+        out = super().stats()
+        if self.session is not None:
+            out.update(self.session.summary())
+        return out
+
+
+def pose_message(session, frame) -> dict:
+    """The posture for the avatar: root position (m, lab axes) and every segment's joint rotation as a
+    quaternion (x, y, z, w) in lab axes; plain lists, so it crosses the TCP wire."""
+    from scipy.spatial.transform import Rotation
+    quats = Rotation.from_matrix(frame.relative).as_quat()
+    names = session.model.segment_names
+    return {"root_m": [round(float(v) / 1000, 5) for v in frame.origin_mm[session.model.root]],
+            "joints": {name: [round(float(v), 6) for v in q] for name, q in zip(names, quats)}}
+
