@@ -41,6 +41,7 @@ log = logging.getLogger(__name__)
 
 DEFAULT_PORTS = {"udp": 5760, "tcp": 5761, "qualisys": 22223}
 POINTS = "mocap.points"
+SILENT_AFTER_S = 0.1        # the simulated tracker stops when the simulated patient stops publishing
 SKELETON = "mocap.skeleton"
 
 
@@ -223,7 +224,7 @@ class SimulatedMarkers(Filter):
     for the tracker: the default rig's signals come out of the real calibration and tracking."""
     type_name = "simulated_markers"
     description = "a simulated optical tracker watching the simulated patient (mocap.points, calibrated once)"
-    params = {"seed": Param(int, 1, "the simulated subject (body and marker layout)"),
+    params = {"seed": Param(int, 23, "the simulated subject (body and marker layout; 23: 1.81 m, 36 markers)"),
               "rate_hz": Param(float, 60.0, "capture frames per second"),
               "calibration_s": Param(float, 10.0, "length of the simulated gym motion calibrated at start")}
 
@@ -235,6 +236,7 @@ class SimulatedMarkers(Filter):
         self.state = BodyState()
         self.skeleton = self._calibrated()
         self._last_s: float | None = None
+        self._state_s: float | None = None
         self._announced = False
 
     def _calibrated(self):
@@ -264,6 +266,7 @@ class SimulatedMarkers(Filter):
         if sample.stream == "body.state" and isinstance(sample.value, dict):
             from mocap.simulate.live import BodyState
             self.state = BodyState.from_value(sample.value)
+            self._state_s = sample.time_s
         elif sample.stream.startswith("sim.") or sample.stream == "body.state":
             return
         else:
@@ -274,6 +277,9 @@ class SimulatedMarkers(Filter):
             self.emit(Sample(now_s, SKELETON, self.skeleton.to_dict()))
             self._announced = True
         period = 1.0 / self.config["rate_hz"]
+        if self._state_s is not None and now_s - self._state_s > SILENT_AFTER_S:
+            self._last_s = now_s      # the patient's sensors are unplugged (F8): the tracker sees nobody
+            return
         if self._last_s is None:
             self._last_s = now_s - period
         steps = int((now_s - self._last_s) / period + 1e-9)

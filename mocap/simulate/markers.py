@@ -164,7 +164,7 @@ def _ghosts(exact_mm: np.ndarray, rate_hz: float, artefacts: Artefacts, rng: np.
     ghosts = []
     count = rng.poisson(artefacts.ghosts_per_s * frames / rate_hz)
     for _ in range(count):
-        life = max(1, int(rng.uniform(*artefacts.ghost_life_s) * rate_hz))
+        life = min(frames, max(1, int(rng.uniform(*artefacts.ghost_life_s) * rate_hz)))
         start = rng.integers(0, max(1, frames - life))
         anchor = exact_mm[start, rng.integers(exact_mm.shape[1])]
         track = np.full((frames, 3), np.nan)

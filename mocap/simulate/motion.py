@@ -116,7 +116,11 @@ def free_motion(body: Body, rng: np.random.Generator, seconds: float = 20.0, rat
     return motion
 
 
-STANCE_FRACTION = 0.6     # share of a stride a foot is on the belt (walking, Perry & Burnfield)
+def stance_fraction(speed_kmh: float) -> float:
+    """Share of a stride a foot is on the belt: about 62 % when strolling, falling with speed (Perry & Burnfield)."""
+    return float(np.clip(0.62 - 0.02 * speed_kmh, 0.45, 0.62))
+
+
 STEP_CLEARANCE_M = 0.05   # how high the swinging foot lifts
 
 
@@ -127,7 +131,7 @@ def stride_frequency_hz(speed_kmh: float) -> float:
 
 def stance_travel_m(speed_kmh: float) -> float:
     """How far a foot travels backwards with the belt while it stands on it: belt speed times stance time."""
-    return speed_kmh / 3.6 * STANCE_FRACTION / stride_frequency_hz(speed_kmh)
+    return speed_kmh / 3.6 * stance_fraction(speed_kmh) / stride_frequency_hz(speed_kmh)
 
 
 def gait_angles(body: Body, speed_kmh: float, phase: np.ndarray, hip_height_m: float | None = None
@@ -147,11 +151,12 @@ def gait_angles(body: Body, speed_kmh: float, phase: np.ndarray, hip_height_m: f
         vertical = np.sqrt((0.995 * (l1 + l2)) ** 2 - (travel / 2) ** 2)
         hip_height_m = ankle_height + vertical
     out: dict[str, np.ndarray] = {}
+    on_belt = stance_fraction(speed_kmh)
     for side, offset in (("l", 0.0), ("r", 0.5)):
         u = np.mod(phase + offset, 1.0)
-        stance = u < STANCE_FRACTION
-        s_stance = u / STANCE_FRACTION
-        s_swing = (u - STANCE_FRACTION) / (1 - STANCE_FRACTION)
+        stance = u < on_belt
+        s_stance = u / on_belt
+        s_swing = (u - on_belt) / (1 - on_belt)
         smooth = 0.5 - 0.5 * np.cos(np.pi * s_swing)
         x = np.where(stance, travel / 2 - travel * s_stance, -travel / 2 + travel * smooth)
         lift = np.where(stance, 0.0, STEP_CLEARANCE_M * np.sin(np.pi * s_swing))
