@@ -4,11 +4,11 @@ from __future__ import annotations
 import json
 import sys
 
-from bench import biosignals, calibration, frame_time, input_layer, session_logging, speech
+from bench import biosignals, calibration, frame_time, input_layer, session_logging, speech, tracking
 
 BENCHMARKS = {"frame_time": frame_time.run, "input_layer": input_layer.run, "speech": speech.run,
               "session_logging": session_logging.run, "biosignals": biosignals.run,
-              "calibration": calibration.run}
+              "calibration": calibration.run, "tracking": tracking.run}
 
 
 def main(argv: list[str]) -> int:

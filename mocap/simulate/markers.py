@@ -77,10 +77,15 @@ def place_markers(body: Body, rng: np.random.Generator, total: int = 36,
     for k, count in zip(chosen, counts):
         segment = body.segments[k]
         placed: list[np.ndarray] = []
+        spacing, attempts = MIN_MARKER_SPACING_M, 0
         while len(placed) < count:
             candidate = _surface_point(segment.bone_m, segment.radius_m, rng)
-            if all(np.linalg.norm(candidate - p) >= MIN_MARKER_SPACING_M for p in placed):
+            if all(np.linalg.norm(candidate - p) >= spacing for p in placed):
                 placed.append(candidate)
+            attempts += 1
+            if attempts % 2000 == 0:
+                # Four markers may not fit 40 mm apart on a small hand: sew them a little closer.
+                spacing *= 0.9
         for j, p in enumerate(placed):
             names.append(f"{segment.name}_{j + 1}")
             seg_index.append(k)
@@ -177,3 +182,41 @@ def _ghosts(exact_mm: np.ndarray, rate_hz: float, artefacts: Artefacts, rng: np.
         where = rng.uniform([-2000, -2000, 0], [2000, 2000, 2500])
         ghosts.append(np.tile(where, (frames, 1)) + rng.normal(scale=0.5, size=(frames, 3)))
     return ghosts
+
+
+def soma_corruption(exact_mm: np.ndarray, rate_hz: float, rng: np.random.Generator, noise_sd_mm: float = 1.0,
+                    max_hidden: int = 5, max_ghosts: int = 3, hidden_fraction: float = 0.06
+                    ) -> tuple[np.ndarray, list[np.ndarray]]:
+    """The labelling benchmark's corruption, after SOMA (Ghorbani & Black 2021): Gaussian noise, occlusion bursts
+    with at most ``max_hidden`` markers hidden in any frame, and ghost points (at most ``max_ghosts`` per frame)
+    near the body; the tracker's channels are shuffled every frame anyway, so every trajectory is broken.
+
+    Returns the captured markers (frames, markers, 3; NaN when hidden) and the ghost tracks.
+    """
+    frames, markers, _ = exact_mm.shape
+    data = exact_mm + rng.normal(scale=noise_sd_mm, size=exact_mm.shape)
+    hidden = np.zeros((frames, markers), dtype=bool)
+    attempts = 0
+    while hidden.sum() < hidden_fraction * frames * markers and attempts < 100000:
+        attempts += 1
+        m = rng.integers(markers)
+        length = int(rng.integers(int(0.05 * rate_hz), int(1.0 * rate_hz) + 1))
+        start = int(rng.integers(1, max(2, frames - length)))
+        span = slice(start, start + length)
+        if (hidden[span].sum(axis=1) >= max_hidden).any():
+            continue
+        hidden[span, m] = True
+    data[hidden] = np.nan
+    ghosts: list[np.ndarray] = []
+    count = np.zeros(frames, dtype=int)
+    for _ in range(int(max_ghosts * frames / (0.3 * rate_hz))):
+        life = int(rng.integers(1, int(0.5 * rate_hz) + 1))
+        start = int(rng.integers(0, max(1, frames - life)))
+        if (count[start:start + life] >= max_ghosts).any():
+            continue
+        count[start:start + life] += 1
+        anchor = exact_mm[start, rng.integers(markers)]
+        track = np.full((frames, 3), np.nan)
+        track[start:start + life] = anchor + rng.normal(scale=60.0, size=3) + rng.normal(scale=1.0, size=(life, 3))
+        ghosts.append(track)
+    return data, ghosts

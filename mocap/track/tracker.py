@@ -35,7 +35,7 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.spatial.transform import Rotation
 
-from mocap.track.fit import fit_about, fit_free, refine_posture, solve_two_segments
+from mocap.track.fit import fit_about, fit_free, minimal_rotation, refine_posture, solve_two_segments
 from mocap.track.model import TrackingModel
 from mocap.track.predict import PosturePredictor
 
@@ -49,6 +49,7 @@ RESIDUAL_MM = 15.0          # after the fit, a marker farther than this from its
 SEARCH_TOL_MM = 8.0         # clique search without a prediction: a tighter distance-table tolerance
 LOST_FRACTION = 0.3         # below this share of markers labelled, the body counts as lost
 LOST_FRAMES = 3             # ... for this many frames in a row: search the whole cloud again
+SEARCH_EVERY_FRAMES = 6     # while nothing is found, search every 6th frame (10 Hz at 60 Hz): the frame budget holds
 MAX_CANDIDATES = 6          # per marker, nearest first; more only slows the combination search
 MAX_CLIQUES = 30            # anchor hypotheses tried per re-initialisation
 ANGLE_MM_PER_DEG = 0.2      # ranking hypotheses: a degree away from the prediction weighs like 0.2 mm of misfit
@@ -108,6 +109,8 @@ class Tracker:
         self._lost_for = LOST_FRAMES
         self._last: TrackedFrame | None = None
         self._marker_unseen = np.zeros(model.markers, dtype=int)
+        self._search_wait = 0
+        self._joint_seen: list[np.ndarray | None] = [None] * model.segments   # last joint rotation seen whole
         pairs = list(model.adjacent_mm.items())
         self._adjacent = (np.array([a for (a, _), _ in pairs], dtype=int), np.array([b for (_, b), _ in pairs], dtype=int),
                           np.array([r[0] for _, r in pairs]), np.array([r[1] for _, r in pairs]))
@@ -132,9 +135,12 @@ class Tracker:
             result = self._track(points, world, origin)
             if self._labelled(result) < LOST_FRACTION:
                 self._lost_for += 1
-        if self._lost_for >= LOST_FRAMES:
+        if self._lost_for >= LOST_FRAMES and self._search_wait > 0:
+            self._search_wait -= 1            # lost: the whole-cloud search runs a few times a second, not always
+        elif self._lost_for >= LOST_FRAMES:
             found = self._search(points)
             searched = True
+            self._search_wait = 0 if found is not None else SEARCH_EVERY_FRAMES - 1
             if found is not None and (result is None or self._labelled(found) > self._labelled(result)):
                 result = found
                 self._lost_for = 0
@@ -147,6 +153,10 @@ class Tracker:
         self._final_fit(result, points)
         frame = self._finish(result, points, keep, searched)
         self._marker_unseen = np.where(frame.observed, 0, self._marker_unseen + 1)
+        for k in range(self.model.segments):
+            p = self.model.parent[k]
+            if p >= 0 and frame.status[k] == MEASURED and frame.status[p] == MEASURED:
+                self._joint_seen[k] = frame.relative[k]
         if frame.tracking:
             quats = Rotation.from_matrix(frame.relative).as_quat()
             self.predictor.update(quats, frame.origin_mm[self._root])
@@ -392,6 +402,12 @@ class Tracker:
                                                        points[chosen])
             if rms > RESIDUAL_MM / 2:
                 continue
+            if self._joint_seen[child] is not None:
+                # No marker sees the inner segment's twist about its own axis. Take the twist that keeps the
+                # child's joint as it was last seen (the forearm turns with the hand), the axis from the solution.
+                keep_twist = outer_r @ self._joint_seen[child].T
+                axis_local = model.offset_mm[child] / np.linalg.norm(model.offset_mm[child])
+                inner_r = minimal_rotation(keep_twist @ axis_local, inner_r @ axis_local) @ keep_twist
             state.world[inner], state.world[child] = inner_r, outer_r
             state.origin[child] = pivot + inner_r @ model.offset_mm[child]
             state.status[inner] = INVERSE_KINEMATICS
@@ -516,7 +532,7 @@ class Tracker:
         markers[observed] = points[state.labels[observed]]
         residual = float(np.sqrt(((markers[observed] - virtual[observed]) ** 2).sum(axis=1).mean())) \
             if observed.any() else float("nan")
-        labels = np.where(observed, keep[np.maximum(state.labels, 0)], -1)
+        labels = np.where(observed, keep[np.maximum(state.labels, 0)], -1) if len(keep) else state.labels.copy()
         tracking = self._lost_for < LOST_FRAMES and observed.mean() >= LOST_FRACTION
         return TrackedFrame(state.world, state.origin, model.relative_from_world(state.world), state.status,
                             labels, markers, observed, residual, searched, bool(tracking))

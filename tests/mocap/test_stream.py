@@ -1,0 +1,83 @@
+"""Wire formats for live points: ours (UDP/TCP) and Qualisys QTM's 3DNoLabels; damaged bytes are refused by name."""
+import struct
+import zlib
+
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from mocap.stream import (QTM_3D_NO_LABELS, QTM_DATA, QTM_HEADER, BadFrame, TcpFrames, decode_frame, encode_frame,
+                          frame_for_tcp, parse_qtm_data, qtm_data_packet)
+
+
+def test_a_frame_round_trips_with_nan_points():
+    points = np.array([[1.5, -2.0, 3.25], [np.nan, np.nan, np.nan], [1000.0, 2000.0, 0.0]])
+    frame = decode_frame(encode_frame(42, 3.5, points))
+    assert frame.number == 42 and frame.time_s == 3.5
+    np.testing.assert_array_equal(frame.points_mm, points.astype(np.float32))
+
+
+def test_metres_are_converted_to_millimetres():
+    payload = bytearray(encode_frame(1, 0.0, np.array([[1.0, 2.0, 3.0]])))
+    payload[18:20] = struct.pack("<H", 1)                           # the flags: metres
+    payload[-4:] = struct.pack("<I", zlib.crc32(bytes(payload[:-4])))
+    assert decode_frame(bytes(payload)).points_mm.tolist() == [[1000.0, 2000.0, 3000.0]]
+
+
+@pytest.mark.parametrize("damage, message", [
+    (lambda b: b[:10], "shorter"), (lambda b: b"XXXX" + b[4:], "magic"),
+    (lambda b: b[:-5] + bytes([b[-5] ^ 1]) + b[-4:], "CRC"), (lambda b: b + b"\0", "need"),
+])
+def test_damaged_frames_are_refused_with_the_field(damage, message):
+    with pytest.raises(BadFrame, match=message):
+        decode_frame(damage(encode_frame(3, 1.0, np.zeros((4, 3)))))
+
+
+@settings(max_examples=300, deadline=None)
+@given(st.binary(max_size=400))
+def test_random_bytes_never_crash_the_decoders(data):
+    try:
+        decode_frame(data)
+    except BadFrame:
+        pass
+    try:
+        parse_qtm_data(data)
+    except BadFrame:
+        pass
+    stream = TcpFrames()
+    stream.feed(data)
+    list(stream.frames())
+
+
+def test_tcp_frames_resynchronise_after_junk_and_wait_for_the_rest():
+    one = frame_for_tcp(encode_frame(1, 0.1, np.ones((3, 3))))
+    two = frame_for_tcp(encode_frame(2, 0.2, np.ones((5, 3))))
+    stream = TcpFrames()
+    stream.feed(b"\x00\x01garbage" + one + two[:7])
+    assert [f.number for f in stream.frames()] == [1]
+    stream.feed(two[7:])
+    assert [f.number for f in stream.frames()] == [2]
+    assert stream.dropped_bytes == 9
+
+
+def test_qualisys_3d_no_labels_with_and_without_residuals():
+    points = np.array([[10.0, 20.0, 30.0], [-1.0, 0.5, 2.0]])
+    for residual in (False, True):
+        packet = qtm_data_packet(77, 1_500_000, points, residual=residual)
+        size, kind = QTM_HEADER.unpack_from(packet)
+        assert size == len(packet) and kind == QTM_DATA
+        frame = parse_qtm_data(packet[QTM_HEADER.size:])
+        assert frame.number == 77 and frame.time_s == 1.5
+        np.testing.assert_allclose(frame.points_mm, points)
+
+
+def test_a_qualisys_component_that_lies_about_its_count_is_refused():
+    body = bytearray(qtm_data_packet(1, 0, np.zeros((2, 3)))[QTM_HEADER.size:])
+    struct.pack_into("<I", body, 16 + 8, 50)                       # 50 markers claimed, room for 2
+    with pytest.raises(BadFrame, match="50 markers"):
+        parse_qtm_data(bytes(body))
+    no_points = struct.pack("<qII", 0, 1, 1) + struct.pack("<II", 8, 3)   # one analog component only
+    with pytest.raises(BadFrame, match="3DNoLabels"):
+        parse_qtm_data(no_points)
+    assert QTM_3D_NO_LABELS == 2
