@@ -42,7 +42,8 @@ from mocap.track.predict import PosturePredictor
 GATE_MM = 50.0              # a marker moves at most this far from its prediction (the thesis's jump threshold)
 IK_GATE_MM = 150.0          # the end effector of an occluded inner segment may drift this far from its prediction
 PAIR_TOL_MM = 12.0          # inter-marker distance table tolerance: noise, soft tissue, calibration error
-SHELL_TOL_MM = 20.0         # distance from the joint the segment turns about, with a prediction to go by
+SHELL_TOL_MM = 40.0         # distance from the joint the segment turns about, with a prediction to go by (the
+                            # joint comes from the parent's own fit, which a parent with two markers may twist)
 SEARCH_SHELL_TOL_MM = 12.0  # ... and without one
 PRUNE_DEG = 12.0            # a hypothesis turned farther than this from the prediction is pruned (reference 4.3)
 RESIDUAL_MM = 15.0          # after the fit, a marker farther than this from its model position is not its marker
@@ -53,7 +54,10 @@ SEARCH_EVERY_FRAMES = 6     # while nothing is found, search every 6th frame (10
 MAX_CANDIDATES = 6          # per marker, nearest first; more only slows the combination search
 MAX_CLIQUES = 30            # anchor hypotheses tried per re-initialisation
 ANGLE_MM_PER_DEG = 0.2      # ranking hypotheses: a degree away from the prediction weighs like 0.2 mm of misfit
+SINGLE_GATE_MM = 30.0       # a segment seen by one marker only: that point must be this near its prediction
 RIVAL_MM = 20.0             # a candidate this much farther from the prediction than the nearest is dropped
+REACQUIRE_MAX_TURN_DEG = 60.0   # ... and must lie within this of where the prediction put it
+IK_MAX_TURN_DEG = 30.0      # inverse kinematics may turn the hidden segment this far from its prediction per frame
 REACQUIRE_FRAMES = 3        # a segment unseen this long is looked for around its joint without the gate
 
 PREDICTED, MEASURED, INVERSE_KINEMATICS = 0, 1, 2
@@ -230,7 +234,8 @@ class Tracker:
             state.release(markers)
             self._follow_parent(state, k, state.world[p].T @ state.world[k])
             if not self._fit_segment(state, k, points, None, state.origin[k], gated=False,
-                                     prior=state.world[k].copy(), least=max(2, got + 1)):
+                                     prior=state.world[k].copy(), least=max(2, got + 1),
+                                     max_turn_deg=REACQUIRE_MAX_TURN_DEG):
                 state.world[k], state.status[k] = kept[0], kept[1]
                 state.assign(markers[kept[2] >= 0], list(kept[2][kept[2] >= 0]))
 
@@ -310,7 +315,7 @@ class Tracker:
 
     def _fit_segment(self, state: _Pass, k: int, points: np.ndarray, distance: np.ndarray | None,
                      pivot: np.ndarray | None, gated: bool, prior: np.ndarray,
-                     local: np.ndarray | None = None, least: int = 1) -> bool:
+                     local: np.ndarray | None = None, least: int = 1, max_turn_deg: float = np.inf) -> bool:
         """Steps 2, 3 and 5 for one segment: hypotheses, pruning, the fit. True when the segment was measured.
 
         ``local`` are the markers' vectors from the pivot in the segment's frame (its own marker positions when it
@@ -332,15 +337,24 @@ class Tracker:
             # Unambiguous: each marker has one point near its prediction and they keep the distance table. The
             # final fit (step 5) poses the segment; its prediction serves its children meanwhile.
             slots, chosen, _ = hypotheses[0]
-            if self.model.children[k]:
+            partial = len(slots) < len(markers)
+            if self.model.children[k] or partial:
                 # Its children turn about its distal joints: place them from the markers, not the prediction.
                 rotation, origin = self._pose(pivot, local[slots], points[chosen], prior, state.origin[k])
-                state.world[k] = rotation
-                if pivot is None:
-                    state.origin[k] = origin
-            state.status[k] = MEASURED
-            state.assign(markers[slots], chosen)
-            return True
+                lone = len(slots) == 1 and distance[markers[slots[0]], chosen[0]] > SINGLE_GATE_MM
+                if not (partial and (lone or _angle_deg(rotation, prior) > PRUNE_DEG)):
+                    if self.model.children[k]:
+                        state.world[k] = rotation
+                        if pivot is None:
+                            state.origin[k] = origin
+                    state.status[k] = MEASURED
+                    state.assign(markers[slots], chosen)
+                    return True
+                hypotheses = []     # pruned against the prediction (a lone marker has no distances to check)
+            else:
+                state.status[k] = MEASURED
+                state.assign(markers[slots], chosen)
+                return True
         best = None
         for slots, chosen, _ in hypotheses[:8]:
             if len(slots) < least or (best is not None and len(slots) < best[0]):
@@ -358,8 +372,13 @@ class Tracker:
             if len(slots) < least or len(slots) == 0:
                 continue
             turned = _angle_deg(rotation, prior)
+            if turned > max_turn_deg:
+                continue          # a re-acquired segment must not flip: a symmetric pair fits half a turn round
             if gated and turned > PRUNE_DEG and len(slots) < len(markers):
                 continue          # pruned against the prediction; a fully seen segment is believed instead
+            if gated and len(slots) == 1 and distance is not None and \
+                    distance[markers[slots[0]], chosen[0]] > SINGLE_GATE_MM:
+                continue          # a lone marker has no distance table to vouch for it: it must be near
             # A symmetric marker pair fits as well swapped (the segment turned half a turn): of equally complete
             # hypotheses, the one nearest the prediction wins.
             score = float(np.sqrt((miss ** 2).mean())) + ANGLE_MM_PER_DEG * turned
@@ -400,7 +419,7 @@ class Tracker:
             inner_r, outer_r, rms = solve_two_segments(pivot, state.world[inner], model.offset_mm[child],
                                                        state.world[child], model.marker_local_mm[markers[slots]],
                                                        points[chosen])
-            if rms > RESIDUAL_MM / 2:
+            if rms > RESIDUAL_MM / 2 or _angle_deg(inner_r, state.world[inner]) > IK_MAX_TURN_DEG:
                 continue
             if self._joint_seen[child] is not None:
                 # No marker sees the inner segment's twist about its own axis. Take the twist that keeps the
