@@ -139,15 +139,28 @@ def rotate_all(delta: np.ndarray, world: np.ndarray) -> np.ndarray:
     return step @ world
 
 
+def log_all(rotations: np.ndarray) -> np.ndarray:
+    """(S, 3, 3) rotations -> (S, 3) rotation vectors (batched matrix logarithm, for angles below 180 degrees)."""
+    cosine = np.clip((np.trace(rotations, axis1=1, axis2=2) - 1) / 2, -1.0, 1.0)
+    angle = np.arccos(cosine)
+    axis = np.stack([rotations[:, 2, 1] - rotations[:, 1, 2], rotations[:, 0, 2] - rotations[:, 2, 0],
+                     rotations[:, 1, 0] - rotations[:, 0, 1]], axis=1)
+    sine = np.sin(angle)
+    scale = np.where(sine > 1e-9, angle / (2 * np.where(sine > 1e-9, sine, 1.0)), 0.5)
+    return axis * scale[:, None]
+
+
 def refine_posture(model, world: np.ndarray, root_origin: np.ndarray, seen_mm: np.ndarray, seen: np.ndarray,
-                   iterations: int = 2, prior_mm_per_rad: float = 2.0) -> tuple[np.ndarray, np.ndarray]:
+                   iterations: int = 2, prior_mm_per_rad: float = 2.0, target: np.ndarray | None = None,
+                   target_mm_per_rad: float = 0.0) -> tuple[np.ndarray, np.ndarray]:
     """Step 5's final fit: all segment rotations and the root position at once, by Gauss-Newton on the labelled
     markers' distances from their model positions (the model alignment error of reference 4.2.4.1).
 
     The hierarchical fit places each joint from the parent's markers only, so errors add up down a limb; here
-    every marker pulls on every joint above it. A weak pull to the start keeps unseen rotations where they were.
-    (A pull towards the DESP prediction instead, to damp noise, made the tracker drift: the prediction is made
-    from the tracker's own output.) Returns world rotations (S, 3, 3) and origins (S, 3).
+    every marker pulls on every joint above it. A weak pull to the start keeps unseen rotations where they were;
+    ``target_mm_per_rad`` adds a pull towards ``target`` (the predicted rotations), which damps what few markers
+    see (the twist of a segment whose two markers lie almost in line with its joint) the way a Kalman filter's
+    prediction would, and barely moves what many markers see. Returns world rotations (S, 3, 3) and origins (S, 3).
     """
     seg = model.marker_segment
     count = int(seen.sum())
@@ -168,7 +181,13 @@ def refine_posture(model, world: np.ndarray, root_origin: np.ndarray, seen_mm: n
         used = jacobian[rows]
         lhs = used.T @ used
         lhs[diagonal] += prior_mm_per_rad ** 2
-        step = np.linalg.solve(lhs, -(used.T @ residual))
+        rhs = -(used.T @ residual)
+        if target is not None and target_mm_per_rad > 0:
+            # A pull towards the predicted rotations: world = exp(w) @ target, the prior residual is w + step.
+            pull = target_mm_per_rad ** 2
+            lhs[diagonal[0][:-3], diagonal[1][:-3]] += pull
+            rhs[:-3] -= pull * log_all(np.einsum("sij,skj->sik", world, target)).ravel()
+        step = np.linalg.solve(lhs, rhs)
         world = rotate_all(step[:-3].reshape(-1, 3), world)
         root_origin = root_origin + step[-3:]
     return world, model.origins_from_world(world, root_origin)

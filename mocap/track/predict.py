@@ -35,8 +35,9 @@ class PosturePredictor:
     def ready(self) -> bool:
         return self._q1 is not None
 
-    def update(self, quats: np.ndarray, root_position_mm: np.ndarray) -> None:
-        """Feed this frame's estimate: (S, 4) quaternions (x, y, z, w) and the root position."""
+    def update(self, quats: np.ndarray, root_position_mm: np.ndarray, hold: np.ndarray | None = None) -> None:
+        """Feed this frame's estimate: (S, 4) quaternions (x, y, z, w) and the root position. Segments in ``hold``
+        (poorly seen this frame) lose their trend: they are predicted to stay, not to keep turning."""
         quats = np.asarray(quats, float).reshape(self.segments, 4).copy()
         if self._q1 is None:
             self._q1, self._q2 = quats.copy(), quats.copy()
@@ -50,6 +51,8 @@ class PosturePredictor:
         self._q2 = a * self._q1 + (1 - a) * self._q2
         self._p1 = a * root_position_mm + (1 - a) * self._p1
         self._p2 = a * self._p1 + (1 - a) * self._p2
+        if hold is not None and hold.any():
+            self._q1[hold] = self._q2[hold] = quats[hold]
 
     def predict(self) -> tuple[np.ndarray, np.ndarray]:
         """(S, 4) unit quaternions and the root position one frame ahead."""

@@ -55,6 +55,7 @@ MAX_CANDIDATES = 6          # per marker, nearest first; more only slows the com
 MAX_CLIQUES = 30            # anchor hypotheses tried per re-initialisation
 ANGLE_MM_PER_DEG = 0.2      # ranking hypotheses: a degree away from the prediction weighs like 0.2 mm of misfit
 SINGLE_GATE_MM = 30.0       # a segment seen by one marker only: that point must be this near its prediction
+SMOOTHING_MM_PER_RAD = 20.0  # the final fit's pull towards the prediction: damps what few markers see (a twist)
 RIVAL_MM = 20.0             # a candidate this much farther from the prediction than the nearest is dropped
 REACQUIRE_MAX_TURN_DEG = 60.0   # ... and must lie within this of where the prediction put it
 IK_MAX_TURN_DEG = 30.0      # inverse kinematics may turn the hidden segment this far from its prediction per frame
@@ -105,8 +106,11 @@ class _Pass:
 class Tracker:
     """Feed ``step(points_mm)`` one frame of unlabelled points (n, 3) at a time; NaN rows are ignored."""
 
-    def __init__(self, model: TrackingModel, gate_mm: float = GATE_MM) -> None:
+    def __init__(self, model: TrackingModel, gate_mm: float = GATE_MM,
+                 smoothing_mm_per_rad: float = SMOOTHING_MM_PER_RAD) -> None:
         self.model = model
+        self.smoothing_mm_per_rad = smoothing_mm_per_rad
+        self._target: np.ndarray | None = None
         self.gate_mm = gate_mm
         self.predictor = PosturePredictor(model.segments)
         self.reinitialisations = 0
@@ -134,8 +138,10 @@ class Tracker:
         self._pair = np.sqrt(((points[:, None, :] - points[None, :, :]) ** 2).sum(axis=2))
         result: _Pass | None = None
         searched = False
+        self._target = None
         if self._lost_for < LOST_FRAMES and self.predictor.ready:
             world, origin = self._predicted_pose()
+            self._target = world
             result = self._track(points, world, origin)
             if self._labelled(result) < LOST_FRACTION:
                 self._lost_for += 1
@@ -147,6 +153,7 @@ class Tracker:
             self._search_wait = 0 if found is not None else SEARCH_EVERY_FRAMES - 1
             if found is not None and (result is None or self._labelled(found) > self._labelled(result)):
                 result = found
+                self._target = None
                 self._lost_for = 0
                 self.reinitialisations += 1
                 self.predictor.reset()          # the motion before the loss says nothing about now
@@ -163,7 +170,10 @@ class Tracker:
                 self._joint_seen[k] = frame.relative[k]
         if frame.tracking:
             quats = Rotation.from_matrix(frame.relative).as_quat()
-            self.predictor.update(quats, frame.origin_mm[self._root])
+            # A segment seen by fewer than two markers (or not at all) has a joint rotation partly guessed: it is
+            # predicted to hold still rather than to keep turning, or its unseen twist would drift away.
+            seen = np.bincount(self.model.marker_segment[frame.observed], minlength=self.model.segments)
+            self.predictor.update(quats, frame.origin_mm[self._root], hold=(seen < 2) | (frame.status != MEASURED))
         self._last = frame
         return frame
 
@@ -534,12 +544,14 @@ class Tracker:
         seen_mm = np.zeros((model.markers, 3))
         seen_mm[seen] = points[state.labels[seen]]
         start_world = state.world
-        world, origin = refine_posture(model, start_world, state.origin[model.root], seen_mm, seen)
+        world, origin = refine_posture(model, start_world, state.origin[model.root], seen_mm, seen,
+                                       target=self._target, target_mm_per_rad=self.smoothing_mm_per_rad)
         miss = np.linalg.norm(model.marker_positions(world, origin) - seen_mm, axis=1)
         bad = seen & (miss > RESIDUAL_MM)
         if bad.any():
             state.labels[bad] = -1
-            world, origin = refine_posture(model, start_world, state.origin[model.root], seen_mm, seen & ~bad)
+            world, origin = refine_posture(model, start_world, state.origin[model.root], seen_mm, seen & ~bad,
+                                           target=self._target, target_mm_per_rad=self.smoothing_mm_per_rad)
         state.world, state.origin = world, origin
 
     # --- output ---------------------------------------------------------------------------------------------
