@@ -54,6 +54,7 @@ SEARCH_EVERY_FRAMES = 6     # while nothing is found, search every 6th frame (10
 MAX_CANDIDATES = 6          # per marker, nearest first; more only slows the combination search
 MAX_CLIQUES = 30            # anchor hypotheses tried per re-initialisation
 ANGLE_MM_PER_DEG = 0.2      # ranking hypotheses: a degree away from the prediction weighs like 0.2 mm of misfit
+SKIP_FIT_MM = 3.0           # every marker this near its prediction: the prediction places the children well
 SINGLE_GATE_MM = 30.0       # a segment seen by one marker only: that point must be this near its prediction
 SMOOTHING_MM_PER_RAD = 20.0  # the final fit's pull towards the prediction: damps what few markers see (a twist)
 RIVAL_MM = 20.0             # a candidate this much farther from the prediction than the nearest is dropped
@@ -230,7 +231,10 @@ class Tracker:
         parent places, without the prediction's gate (a local re-initialisation), among the points no segment
         took in the gated pass. It must find more of the segment's markers than before, and at least two."""
         model = self.model
-        for k in self._order:
+        stale = (state.labels < 0) & (self._marker_unseen >= REACQUIRE_FRAMES)
+        if not stale.any():
+            return
+        for k in np.unique(model.marker_segment[stale]):
             p = model.parent[k]
             markers = model.segment_markers[k]
             if p < 0 or state.status[p] != MEASURED:
@@ -293,7 +297,7 @@ class Tracker:
             chosen = [j for j, c in enumerate(candidates) if c]
             taken = [candidates[j][0] for j in chosen]
             if len(set(taken)) == len(taken):
-                miss = np.abs(pair[np.ix_(taken, taken)] - table[np.ix_(chosen, chosen)])
+                miss = np.abs(pair[taken][:, taken] - table[chosen][:, chosen])
                 if not (miss > tol).any():
                     return [(chosen, taken, float(miss.max(initial=0.0)))] if chosen else []
 
@@ -348,12 +352,13 @@ class Tracker:
             # final fit (step 5) poses the segment; its prediction serves its children meanwhile.
             slots, chosen, _ = hypotheses[0]
             partial = len(slots) < len(markers)
-            if self.model.children[k] or partial:
+            near = distance[markers[slots], chosen].max() < SKIP_FIT_MM
+            if (self.model.children[k] and not near) or partial:
                 # Its children turn about its distal joints: place them from the markers, not the prediction.
                 rotation, origin = self._pose(pivot, local[slots], points[chosen], prior, state.origin[k])
                 lone = len(slots) == 1 and distance[markers[slots[0]], chosen[0]] > SINGLE_GATE_MM
                 if not (partial and (lone or _angle_deg(rotation, prior) > PRUNE_DEG)):
-                    if self.model.children[k]:
+                    if self.model.children[k] and not near:
                         state.world[k] = rotation
                         if pivot is None:
                             state.origin[k] = origin
