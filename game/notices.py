@@ -1,4 +1,4 @@
-"""Short visible notices at the bottom of the screen (a broken mini-game, a clamped parameter)."""
+"""Short visible notices under the title bar (a broken mini-game, a clamped parameter, a new baseline)."""
 from __future__ import annotations
 
 from direct.gui.OnscreenText import OnscreenText
@@ -18,16 +18,17 @@ class NoticeBoard:
 
     def post(self, text: str) -> None:
         self.all.append(text)
-        label = OnscreenText(text=text, parent=self.root, scale=0.066, fg=(1, 0.85, 0.3, 1), shadow=(0, 0, 0, 1),
-                             bg=(0.25, 0.05, 0.02, 0.9), align=TextNode.ACenter, wordwrap=28, mayChange=True)
+        label = OnscreenText(text=text, parent=self.root, scale=0.058, fg=(1, 0.85, 0.3, 1), shadow=(0, 0, 0, 1),
+                             bg=(0.25, 0.05, 0.02, 0.9), align=TextNode.ACenter, wordwrap=40, mayChange=True)
         self._shown.append((NOTICE_SECONDS, label))
         while len(self._shown) > MAX_SHOWN:
             self._shown.pop(0)[1].destroy()
         self._layout()
 
     def _layout(self) -> None:
+        # Just under the title bar, newest on top: over a scene's text rather than over its buttons.
         for i, (_, label) in enumerate(reversed(self._shown)):
-            label.setPos(0, -0.62 + i * 0.2)
+            label.setPos(0, 0.68 - i * 0.1)
 
     def update(self, dt_s: float) -> None:
         kept = []

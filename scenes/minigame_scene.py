@@ -127,7 +127,7 @@ class MiniGameScene(Scene):
             value = measures.get(measure)
             if isinstance(value, (int, float)) and app.profile.update_baseline(
                     parameter, value, why=f"{self.entry.cls.name}: {measure} {value:g}"):
-                app.notices.post(f"New baseline: {parameter.replace('_', ' ')} {value:g}")
+                app.notices.post(f"New baseline: {_readable(parameter, value)}")
                 app.session.event("baseline_update", parameter=parameter, value=value, game=self.game_id)
 
     def end(self, aborted: bool, error: str | None = None) -> None:
@@ -159,3 +159,14 @@ class MiniGameScene(Scene):
                           active_s=round(self.active_s, 2), sensor_lost_s=round(self.lost_s, 2),
                           measures=result.measures, award=award.as_dict())
         app.flow.go("Results", game=self.game_id, result=result, award=award, previous=self.previous_measures)
+
+
+_UNITS = {"_kmh": "km/h", "_m": "m", "_deg": "deg", "_s": "s", "_uv": "uV"}
+
+
+def _readable(parameter: str, value: float) -> str:
+    """'reach_height_left_m', 1.879 -> 'reach height left 1.88 m'."""
+    for suffix, unit in _UNITS.items():
+        if parameter.endswith(suffix):
+            return f"{parameter[:-len(suffix)].replace('_', ' ')} {value:.3g} {unit}"
+    return f"{parameter.replace('_', ' ')} {value:g}"
