@@ -145,15 +145,20 @@ def _poll_until(source, clock, predicate, seconds=3.0):
         time.sleep(0.005)
 
 
+def _client_of(server, kind):
+    source = MarkerSource({"source": kind, "port": server.port})
+    received = []
+    source.connect(received.append)
+    source.open()
+    return source, received
+
+
 def test_tcp_stream_with_junk_is_resynchronised(walk):
     _, trial = walk
     frames = [frame_for_tcp(encode_frame(k, k / 60, trial.points_mm[k])) for k in range(6)]
     server = _FakeServer(lambda s: [frames[0], b"junk!", *frames[1:]])
     clock = SteppedClock()
-    source = MarkerSource({"source": "tcp", "port": server.port})
-    received = []
-    source.connect(received.append)
-    source.open()
+    source, received = _client_of(server, "tcp")
     try:
         _poll_until(source, clock, lambda: len(received) == 6)
     finally:
@@ -173,10 +178,7 @@ def test_qualisys_session_greets_asks_for_unlabelled_points_and_reads_frames(wal
         yield QTM_HEADER.pack(3, 99)                               # a corrupt size: dropped, counted
     server = _FakeServer(script)
     clock = SteppedClock()
-    source = MarkerSource({"source": "qualisys", "port": server.port})
-    received = []
-    source.connect(received.append)
-    source.open()
+    source, received = _client_of(server, "qualisys")
     try:
         _poll_until(source, clock, lambda: len(received) == 4 and source.dropped == 1)
     finally:

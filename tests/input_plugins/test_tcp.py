@@ -1,4 +1,5 @@
 """The TCP bridge on loopback: samples arrive, garbage is dropped, clients reconnect, the game is driven."""
+import contextlib
 import json
 import re
 import socket
@@ -147,47 +148,43 @@ def test_bad_addresses(text):
         parse_address(text)
 
 
-def test_the_cli_serves_a_rig_to_a_client():
-    process = subprocess.Popen([sys.executable, "-m", "input_plugins", "run", "rigs/simulated-direct.yaml", "--serve",
-                                "127.0.0.1:0", "--autopilot", "--quiet", "--seconds", "20"], cwd=ROOT,
+@contextlib.contextmanager
+def served(rig: str, seconds: int):
+    """``python -m input_plugins run RIG --serve`` in a subprocess, and a client graph on its bus; yields (bus,
+    the process) and leaves the process's stdout in ``process.out`` once it has stopped."""
+    process = subprocess.Popen([sys.executable, "-m", "input_plugins", "run", rig, "--serve", "127.0.0.1:0",
+                                "--autopilot", "--quiet", "--seconds", str(seconds)], cwd=ROOT,
                                stderr=subprocess.PIPE, stdout=subprocess.PIPE, text=True)
     try:
         line = process.stderr.readline()
         port = int(re.search(r":(\d+)$", line.strip()).group(1))
         graph, client, bus = client_graph(port)
         try:
-            assert wait_for(lambda: bus.value("gait.speed_kmh") is not None and bus.value("pose") is not None)
-            assert wait_for(lambda: (bus.value("reach.left.height_m") or 0) > 1.5, timeout_s=8)
+            yield bus, process
         finally:
             graph.close()
     finally:
         process.terminate()
-        out, _ = process.communicate(timeout=10)
-    summary = json.loads(out.strip().splitlines()[-1])
+        process.out, _ = process.communicate(timeout=10)
+
+
+def test_the_cli_serves_a_rig_to_a_client():
+    with served("rigs/simulated-direct.yaml", 20) as (bus, process):
+        assert wait_for(lambda: bus.value("gait.speed_kmh") is not None and bus.value("pose") is not None)
+        assert wait_for(lambda: (bus.value("reach.left.height_m") or 0) > 1.5, timeout_s=8)
+    summary = json.loads(process.out.strip().splitlines()[-1])
     assert any(n["type"] == "tcp_server" for n in summary["nodes"])
 
 
 def test_the_default_rig_serves_tracked_signals_and_the_skeleton_over_tcp():
     """Through the wire: the simulated tracker's calibrated skeleton, its live posture and tracked signals."""
-    process = subprocess.Popen([sys.executable, "-m", "input_plugins", "run", "rigs/simulated.yaml", "--serve",
-                                "127.0.0.1:0", "--autopilot", "--quiet", "--seconds", "30"], cwd=ROOT,
-                               stderr=subprocess.PIPE, stdout=subprocess.PIPE, text=True)
-    try:
-        line = process.stderr.readline()
-        port = int(re.search(r":(\d+)$", line.strip()).group(1))
-        graph, client, bus = client_graph(port)
-        try:
-            assert wait_for(lambda: bus.value("mocap.pose") is not None, timeout_s=20)
-            assert wait_for(lambda: bus.value("gait.speed_kmh") is not None, timeout_s=10)
-            skeleton = bus.value("mocap.skeleton")
-            assert skeleton["format"] == "magupta-skeleton" and len(skeleton["segments"]) == 15
-            assert set(bus.value("mocap.pose")["joints"]) == {s["name"] for s in skeleton["segments"]}
-            assert bus.value("mocap.labelled") > 0.8
-        finally:
-            graph.close()
-    finally:
-        process.terminate()
-        process.communicate(timeout=10)
+    with served("rigs/simulated.yaml", 30) as (bus, _):
+        assert wait_for(lambda: bus.value("mocap.pose") is not None, timeout_s=20)
+        assert wait_for(lambda: bus.value("gait.speed_kmh") is not None, timeout_s=10)
+        skeleton = bus.value("mocap.skeleton")
+        assert skeleton["format"] == "magupta-skeleton" and len(skeleton["segments"]) == 15
+        assert set(bus.value("mocap.pose")["joints"]) == {s["name"] for s in skeleton["segments"]}
+        assert bus.value("mocap.labelled") > 0.8
 
 
 def test_hand_made_packets_drive_the_game(tmp_path):
