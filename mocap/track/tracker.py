@@ -54,6 +54,7 @@ SEARCH_EVERY_FRAMES = 6     # while nothing is found, search every 6th frame (10
 MAX_CANDIDATES = 6          # per marker, nearest first; more only slows the combination search
 MAX_CLIQUES = 30            # anchor hypotheses tried per re-initialisation
 ANGLE_MM_PER_DEG = 0.2      # ranking hypotheses: a degree away from the prediction weighs like 0.2 mm of misfit
+CLOSE_MM = 10.0             # a candidate this near its prediction passes without the joint-distance check
 SKIP_FIT_MM = 3.0           # every marker this near its prediction: the prediction places the children well
 SINGLE_GATE_MM = 30.0       # a segment seen by one marker only: that point must be this near its prediction
 SMOOTHING_MM_PER_RAD = 20.0  # the final fit's pull towards the prediction: damps what few markers see (a twist)
@@ -267,9 +268,13 @@ class Tracker:
         if pivot is not None:
             diff = points - pivot
             shell = np.abs(np.sqrt(np.einsum("ni,ni->n", diff, diff))[None, :] - radii[:, None])
-            ok &= shell < shell_tol
             if score is None:
+                ok &= shell < shell_tol
                 score = shell
+            else:
+                # A point this near its prediction needs no joint to vouch for it: the joint comes from the
+                # parent's own fit, which a parent with two markers in line with its joint can twist away.
+                ok &= (shell < shell_tol) | (score < CLOSE_MM)
         out = []
         for row, good in zip(score, ok):
             idx = np.flatnonzero(good)
@@ -533,7 +538,9 @@ class Tracker:
                     pivot = state.origin[k]
                     local = model.marker_local_mm[model.segment_markers[n]] - model.offset_mm[k]
                     state.world[n] = state.world[k]
-                self._fit_segment(state, n, points, None, pivot, gated=False, prior=state.world[n], local=local)
+                # Without a prediction one point at the right distance from the joint proves nothing: two at least.
+                self._fit_segment(state, n, points, None, pivot, gated=False, prior=state.world[n], local=local,
+                                  least=min(2, len(model.segment_markers[n])))
                 if model.parent[n] != k:
                     state.origin[n] = pivot - state.world[n] @ model.offset_mm[k]
                 # Unfitted segments keep their neighbour's rotation (the T-pose between them), so the tree stays
