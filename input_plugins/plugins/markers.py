@@ -318,8 +318,13 @@ class MocapTrackerNode(Filter):
     def on_sample(self, sample: Sample) -> None:
         if sample.stream == SKELETON:
             if self.session is None and isinstance(sample.value, dict):
-                from mocap.skeleton import skeleton_from_dict
-                self._start(skeleton_from_dict(sample.value, "simulated_markers"), "simulated_markers")
+                from mocap.skeleton import SkeletonFileError, skeleton_from_dict
+                try:
+                    self._start(skeleton_from_dict(sample.value, "the mocap.skeleton sample"), "simulated_markers")
+                except SkeletonFileError as error:        # a skeleton we cannot track: say so, keep waiting
+                    self.dropped += 1
+                    self.last_error = str(error)
+                    log.warning("mocap_tracker: %s", error)
             return
         if sample.stream != POINTS:
             self.emit(sample)

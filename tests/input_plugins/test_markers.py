@@ -216,3 +216,12 @@ def test_the_simulated_tracker_feeds_real_tracking_and_goes_silent_when_unplugge
         clock.advance(1 / 60)
         graph.poll()
     assert tracker.session.frames - before <= 7       # 0.1 s: the simulated tracker sees nobody
+
+
+def test_a_malformed_skeleton_sample_is_counted_and_the_tracker_waits_for_a_good_one():
+    from input_plugins.sample import Sample
+    tracker = MocapTrackerNode({})
+    tracker.open()
+    tracker.on_sample(Sample(0.0, "mocap.skeleton", {"format": "something else"}))
+    tracker.on_sample(Sample(0.0, "mocap.points", np.zeros((5, 3))))
+    assert tracker.session is None and tracker.dropped == 2 and "format" in tracker.last_error
