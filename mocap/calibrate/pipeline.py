@@ -170,22 +170,14 @@ def calibrate(data: PointData, options: CalibrationOptions | None = None) -> Cal
 
     say("finding the topology", 0.45)
     segments, costs = _topology_with_sibling_merge(frag, segments)
-    segments, costs, stray = _largest_connected(frag, segments, costs)
-    for members in stray:
-        for f in members:
-            marker_groups.pool[f] = "never seen moving with the body"
+    segments, costs, apart = _one_body(frag, segments, costs, marker_groups.pool)
     if segments is None:
-        return _refuse(result, f"the markers fall into {len(stray)} groups never seen moving together; make sure "
-                               "the whole suit is in view and repeat the gym motion", started)
+        return _refuse(result, apart, started)
     segments, costs = _merge_to_template(frag, segments, costs, rigid_mm)
     # Merging recomputes the joint costs: check again that one body remains, never dropping a part silently.
-    segments, costs, stray = _largest_connected(frag, segments, costs)
-    for members in stray:
-        for f in members:
-            marker_groups.pool[f] = "never seen moving with the body"
+    segments, costs, apart = _one_body(frag, segments, costs, marker_groups.pool)
     if segments is None:
-        return _refuse(result, f"the markers fall into {len(stray)} groups never seen moving together; make sure "
-                               "the whole suit is in view and repeat the gym motion", started)
+        return _refuse(result, apart, started)
     if len(segments) < 2:
         return _refuse(result, _no_motion_message(data, fragments, segments), started)
     tree = minimum_spanning_tree(np.where(np.isfinite(costs), costs + 1e-6, 0.0))
@@ -354,6 +346,18 @@ def _topology_with_sibling_merge(frag: np.ndarray, segments: list) -> tuple[list
             return segments, costs
         segments = merged
     return segments, costs
+
+
+def _one_body(frag, segments, costs, pool):
+    """The body's connected part; strays go to the pool. (None, None, why) when no one part is the body."""
+    segments, costs, stray = _largest_connected(frag, segments, costs)
+    for members in stray:
+        for f in members:
+            pool[f] = "never seen moving with the body"
+    if segments is None:
+        return None, None, (f"the markers fall into {len(stray)} groups never seen moving together; make sure the "
+                            "whole suit is in view and repeat the gym motion")
+    return segments, costs, ""
 
 
 def _largest_connected(frag: np.ndarray, segments: list, costs: np.ndarray) -> tuple:
