@@ -2,7 +2,8 @@
 
 The scene shows it; this holds the state, so it is tested without rendering. Trials come from a capture: on the
 simulated rig the simulated patient does the gym motion in front of a simulated passive tracker
-(`SimulatedCapture`); a live marker stream plugs in the same way once the marker source exists. Calibration runs
+(`SimulatedCapture`); a live `marker_source` stream could feed it through the same interface, which is not
+wired yet. Calibration runs
 in a worker thread so the screen stays alive (a 20 s trial takes seconds).
 
 >>> session = CalibrationSession(SimulatedCapture(seed=3, seconds=3.0), trials=1)

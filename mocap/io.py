@@ -87,7 +87,7 @@ def _read_c3d(path: Path) -> PointData:
 
 def _read_trc(path: Path) -> PointData:
     lines = path.read_text(errors="replace").splitlines()
-    if len(lines) < 6 or not lines[0].startswith("PathFileType"):
+    if len(lines) < 5 or not lines[0].startswith("PathFileType"):
         raise MocapInputError(f"{path}: not a TRC file (the first line must start with 'PathFileType'); export "
                               "the trial as TRC or C3D")
     keys, values = lines[1].split("\t"), lines[2].split("\t")

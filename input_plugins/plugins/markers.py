@@ -70,6 +70,8 @@ class MarkerSource(Source):
                 self._data = read_points(self.config["path"])
             except MocapInputError as error:
                 raise NodeError(f"marker_source: {error}") from error
+            if self._data.frames == 0:
+                raise NodeError(f"marker_source: {self.config['path']} has no frames; record a trial first")
             self._started_s: float | None = None
             self._next = 0
         elif kind == "udp":

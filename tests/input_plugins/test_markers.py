@@ -64,6 +64,10 @@ def test_an_unreadable_file_or_skeleton_is_a_clear_node_error(tmp_path):
         MarkerSource({"source": "file", "path": str(tmp_path / "bad.c3d")}).open()
     with pytest.raises(NodeError, match="no such skeleton"):
         MocapTrackerNode({"skeleton": str(tmp_path / "none.yaml")}).open()
+    from mocap.io import write_trc
+    write_trc(tmp_path / "empty.trc", ["A"], np.zeros((0, 1, 3)), 60.0)
+    with pytest.raises(NodeError, match="empty.trc: the TRC has a header but no frames"):
+        MarkerSource({"source": "file", "path": str(tmp_path / "empty.trc")}).open()
     with pytest.raises(NodeError, match="not one of"):
         MarkerSource({"source": "carrier pigeon"}).open()
 
