@@ -34,22 +34,33 @@ def reference_ms(repeats: int = 7) -> float:
     return sorted(times)[len(times) // 2]
 
 
-def run() -> dict:
+def _autoplay(rig: str) -> dict:
     with tempfile.TemporaryDirectory() as tmp:
         timing = Path(tmp) / "timing.json"
-        before = reference_ms()
         subprocess.run([sys.executable, str(ROOT / "main.py"), "--headless", "--autoplay", "--data-dir", tmp,
-                        "--timing-json", str(timing), "--seconds", "900", "--autoplay-dwell", str(DWELL_FRAMES)], cwd=ROOT, check=True,
-                       capture_output=True)
-        after = reference_ms()
-        scenes = json.loads(timing.read_text())
+                        "--rig", str(ROOT / rig), "--timing-json", str(timing), "--seconds", "900",
+                        "--autoplay-dwell", str(DWELL_FRAMES)], cwd=ROOT, check=True, capture_output=True)
+        return json.loads(timing.read_text())
+
+
+def run() -> dict:
+    """The goal is judged on the direct rig (game logic and a light input graph). The default rig is timed too:
+    there the simulated optical tracker and the skeleton tracker run inside the frame, because autoplay polls the
+    graph once per frame on a stepped clock; in live play they run in the graph's own thread instead."""
+    before = reference_ms()
+    scenes = _autoplay("rigs/simulated-direct.yaml")
+    tracked = _autoplay("rigs/simulated.yaml")
+    after = reference_ms()
     reference = (before + after) / 2
     for figures in scenes.values():
         figures["logic_per_reference"] = round(figures["logic_ms_median"] / reference, 4)
         figures["meets_goal"] = figures["logic_ms_p95"] <= GOAL_LOGIC_MS
     worst = max(f["logic_ms_p95"] for f in scenes.values())
     return {"goal_logic_ms": GOAL_LOGIC_MS, "reference_ms": round(reference, 3), "worst_logic_ms_p95": worst,
-            "all_scenes_meet_goal": worst <= GOAL_LOGIC_MS, "scenes": scenes}
+            "all_scenes_meet_goal": worst <= GOAL_LOGIC_MS, "scenes": scenes,
+            "default_rig_with_tracking_in_the_frame": {
+                name: {"logic_ms_median": f["logic_ms_median"], "logic_ms_p95": f["logic_ms_p95"]}
+                for name, f in tracked.items()}}
 
 
 if __name__ == "__main__":
