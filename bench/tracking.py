@@ -6,7 +6,8 @@ from calibration. Measured:
 - **labelling** under SOMA-style corruption (at most 5 markers hidden and 3 ghosts per frame, every trajectory
   broken by the shuffled channels): F1, precision, recall, identity swaps per 10 000 marker-frames;
 - **joint angles**: RMSE of every joint's rotation at 1 mm noise without soft tissue or occlusion; and over 0.5 s
-  dropouts of an inner segment (both forearms' markers hidden, four times a trial);
+  dropouts of an inner segment (both forearms' markers hidden, four times a trial), with the random layout and
+  with three markers on each hand;
 - **time per frame** on one thread (median, p99), against a straightforward baseline timed in the same run:
   per-frame least-squares inverse kinematics (`scipy.optimize.least_squares`) on markers whose labels are given;
 - **walking speed** from 1 to 6 km/h: bias and SD of the last 10 strides; **head angles** per frame and the
@@ -111,11 +112,13 @@ def joint_angles(subjects: int) -> tuple[dict, list[float]]:
             "median_deg": _round(np.median(e), 3), "p95_deg": _round(np.percentile(e, 95), 3)}, ms
 
 
-def dropout(subjects: int) -> dict:
-    """Both forearms (inner segments: upper arm above, hand below) hidden for 0.5 s, four times a trial."""
-    during, outside = [], []
+def dropout(subjects: int, fixed_markers: dict[str, int] | None = None) -> dict:
+    """Both forearms (inner segments: upper arm above, hand below) hidden for 0.5 s, four times a trial. Scored on
+    the four joints the dropout leaves to inverse kinematics (elbows and wrists), and on all joints."""
+    during, outside, every = [], [], []
     for seed in range(subjects):
-        trial = simulate_trial(seed=300 + seed, motion="free", seconds=20.0, artefacts=CLEAN)
+        trial = simulate_trial(seed=300 + seed, motion="free", seconds=20.0, artefacts=CLEAN,
+                               fixed_markers=fixed_markers)
         markers = trial.markers_mm.copy()
         hidden = np.zeros(trial.points_mm.shape[0], dtype=bool)
         for start_s in (4.0, 8.0, 12.0, 16.0):
@@ -128,9 +131,11 @@ def dropout(subjects: int) -> dict:
         columns = [model.index(n) - 1 for n in ("forearm_l", "forearm_r", "hand_l", "hand_r")]
         during.append(errors[hidden][:, columns])
         outside.append(errors[~hidden][:, columns])
-    d, o = np.concatenate(during), np.concatenate(outside)
+        every.append(errors[hidden])
+    d, o, a = np.concatenate(during), np.concatenate(outside), np.concatenate(every)
     return {"subjects": subjects, "forearm_and_hand_rmse_deg_during_dropout": _round(np.sqrt(np.mean(d ** 2)), 3),
             "forearm_and_hand_rmse_deg_otherwise": _round(np.sqrt(np.mean(o ** 2)), 3),
+            "all_joints_rmse_deg_during_dropout": _round(np.sqrt(np.mean(a ** 2)), 3),
             "worst_deg_during_dropout": _round(d.max(), 2)}
 
 
@@ -282,7 +287,10 @@ def run() -> dict:
     return {
         "labelling_soma": label_figures,
         "joint_angles_clean": angle_figures,
-        "inner_segment_dropout_0_5_s": dropout(max(2, subjects // 2)),
+        "inner_segment_dropout_0_5_s": {
+            "random_layout": dropout(max(2, subjects // 2)),
+            # The layout to sew when forearms get hidden: three markers fix the hand whatever the forearm does.
+            "three_marker_hands": dropout(max(2, subjects // 2), fixed_markers={"hand_l": 3, "hand_r": 3})},
         "time_per_frame": {"tracker": ours, "baseline_least_squares_ik": baseline,
                            "baseline_over_tracker_median": _round(baseline["ms_median"] / ours["ms_median"], 2)},
         "walking_speed": walking(),

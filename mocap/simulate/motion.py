@@ -24,13 +24,15 @@ from mocap.simulate.body import Body
 
 # Range of motion per joint for the left side, in degrees: (centre, amplitude) about the x (forward), y (left) and
 # z (up) axes of the T-pose. Right-side joints are mirrored. Every joint gets some motion on all three axes, as the
-# gym motion of a real patient does: a pure hinge would leave its centre undefined along the axis.
+# gym motion of a real patient does: a pure hinge would leave its centre undefined along the axis. The arm's long
+# axis is y: the forearm pronates and supinates about it, while the wrist (radiocarpal) joint itself turns only a
+# few degrees about it (flexion and deviation are its motions), hence the hand's 5 degrees there.
 RANGE_OF_MOTION_DEG = {
     "upper_torso": ((0, 15), (10, 20), (0, 25)),
     "head": ((0, 30), (0, 35), (0, 60)),
     "upper_arm": ((-35, 55), (0, 40), (-20, 45)),
     "forearm": ((0, 10), (0, 50), (-55, 55)),
-    "hand": ((0, 25), (0, 15), (0, 60)),
+    "hand": ((0, 25), (0, 5), (0, 60)),
     "thigh": ((10, 20), (-25, 40), (0, 25)),
     "shank": ((0, 8), (50, 50), (0, 15)),
     "foot": ((0, 25), (10, 35), (0, 20)),

@@ -12,6 +12,8 @@ True
 """
 from __future__ import annotations
 
+from dataclasses import dataclass
+
 import numpy as np
 
 DEGENERATE = 0.002     # second singular value (a squared extent) below this share of the first: (nearly) a line
@@ -93,34 +95,65 @@ def _exp(omega: np.ndarray) -> np.ndarray:
     return np.eye(3) + np.sin(angle) * k + (1 - np.cos(angle)) * (k @ k)
 
 
-def solve_two_segments(pivot: np.ndarray, inner_prior: np.ndarray, child_offset: np.ndarray,
+@dataclass
+class JointPrior:
+    """Where a joint is expected to be: its rotation relative to its parent, the joint's twist axis (in the
+    child's frame) and how firmly each kind of motion is held (mm of marker misfit per radian)."""
+    relative: np.ndarray
+    axis: np.ndarray
+    twist_mm_per_rad: float
+    swing_mm_per_rad: float
+
+    def weight(self, child_world: np.ndarray) -> np.ndarray:
+        """The 3x3 weight on a world-frame rotation error: the twist axis and the plane across it apart."""
+        u = child_world @ self.axis
+        along = np.outer(u, u)
+        return self.twist_mm_per_rad * along + self.swing_mm_per_rad * (np.eye(3) - along)
+
+
+def solve_two_segments(pivot: np.ndarray, parent: np.ndarray, inner_prior: np.ndarray, child_offset: np.ndarray,
                        outer_prior: np.ndarray, outer_local: np.ndarray, observed: np.ndarray,
-                       prior_mm_per_rad: float = 5.0, iterations: int = 8) -> tuple[np.ndarray, np.ndarray, float]:
+                       inner_joint: JointPrior, outer_joint: JointPrior,
+                       iterations: int = 8) -> tuple[np.ndarray, np.ndarray, float]:
     """Inverse kinematics for an occluded inner segment whose child (the end effector) is seen.
 
-    The inner segment turns about ``pivot`` (its proximal joint, known from its parent); the child's joint sits at
-    ``child_offset`` in the inner frame, and the child's seen markers at ``outer_local`` in its own frame. Gauss-
-    Newton on both world rotations, with a weak pull towards the prediction so the inner segment's twist (which
-    no marker sees) stays where it was. Returns both rotations and the RMS marker residual in mm.
+    The inner segment turns about ``pivot`` (its proximal joint, placed by ``parent``, the parent's world
+    rotation); the child's joint sits at ``child_offset`` in the inner frame, and the child's seen markers at
+    ``outer_local`` in its own frame. The child's markers leave the inner segment's twist about its own axis
+    unseen, and with two markers nearly so the child's roll about their line: Gauss-Newton on both world
+    rotations weighs the markers against each joint's prior (`JointPrior`, the Kalman filter's prediction), so
+    what no marker sees goes to the joint that usually moves that way. Returns both world rotations and the RMS
+    marker residual in mm.
     """
     inner, outer = inner_prior.copy(), outer_prior.copy()
-    weight = prior_mm_per_rad
-    drift_inner = np.zeros(3)
-    drift_outer = np.zeros(3)
+    count = len(outer_local)
     for _ in range(iterations):
         arm = inner @ child_offset
         reach = outer_local @ outer.T
         residual = (pivot + arm + reach - observed).ravel()
-        jacobian = np.concatenate([-np.broadcast_to(_skew(arm), (len(reach), 3, 3)), -_skew(reach)], axis=2)
+        jacobian = np.concatenate([-np.broadcast_to(_skew(arm), (count, 3, 3)), -_skew(reach)], axis=2)
         jacobian = jacobian.reshape(-1, 6)
-        prior_residual = weight * np.concatenate([drift_inner, drift_outer])
-        lhs = jacobian.T @ jacobian + weight ** 2 * np.eye(6)
-        rhs = -(jacobian.T @ residual + weight * prior_residual)
+        lhs = jacobian.T @ jacobian
+        rhs = -(jacobian.T @ residual)
+        # The inner joint: inner = exp(e) parent rel, so a step d moves its error to e + d.
+        e_inner = log_all((inner @ (parent @ inner_joint.relative).T)[None])[0]
+        w_inner = inner_joint.weight(inner)
+        w2 = w_inner.T @ w_inner
+        lhs[:3, :3] += w2
+        rhs[:3] -= w2 @ e_inner
+        # The outer joint: outer = exp(e) inner rel, so steps (d_inner, d_outer) move its error to e + d_outer - d_inner.
+        e_outer = log_all((outer @ (inner @ outer_joint.relative).T)[None])[0]
+        w_outer = outer_joint.weight(outer)
+        w2 = w_outer.T @ w_outer
+        lhs[:3, :3] += w2
+        lhs[3:, 3:] += w2
+        lhs[:3, 3:] -= w2
+        lhs[3:, :3] -= w2
+        rhs[:3] += w2 @ e_outer
+        rhs[3:] -= w2 @ e_outer
         step = np.linalg.solve(lhs, rhs)
         inner = _exp(step[:3]) @ inner
         outer = _exp(step[3:]) @ outer
-        drift_inner += step[:3]
-        drift_outer += step[3:]
         if np.abs(step).max() < 1e-6:
             break
     final = pivot + inner @ child_offset + outer_local @ outer.T - observed
@@ -183,11 +216,24 @@ def refine_posture(model, world: np.ndarray, root_origin: np.ndarray, seen_mm: n
         lhs[diagonal] += prior_mm_per_rad ** 2
         rhs = -(used.T @ residual)
         if target is not None and target_mm_per_rad > 0:
-            # A pull towards the predicted rotations: world = exp(w) @ target, the prior residual is w + step.
-            pull = target_mm_per_rad ** 2
-            lhs[diagonal[0][:-3], diagonal[1][:-3]] += pull
-            rhs[:-3] -= pull * log_all(np.einsum("sij,skj->sik", world, target)).ravel()
+            _pull_to_joints(model, world, target, target_mm_per_rad ** 2, lhs, rhs)
         step = np.linalg.solve(lhs, rhs)
         world = rotate_all(step[:-3].reshape(-1, 3), world)
         root_origin = root_origin + step[-3:]
     return world, model.origins_from_world(world, root_origin)
+
+
+def _pull_to_joints(model, world: np.ndarray, target: np.ndarray, pull: float, lhs: np.ndarray,
+                    rhs: np.ndarray) -> None:
+    """Add to the normal equations a pull of every joint rotation towards the one ``target`` gives it (and the
+    root towards its target rotation). The residual of joint k is e = log(W_k (W_p T_p^T T_k)^T), in the world
+    frame; steps d move it to e + d_k - d_p (`TrackingModel.joint_difference`). A joint prior, not a world one:
+    a hand whose forearm turned keeps its wrist angle, rather than being held where the prediction put it."""
+    parent = model._parent_or_self
+    expected = np.einsum("sij,sjk->sik", np.einsum("sij,skj->sik", world[parent], target[parent]), target)
+    expected[model.root] = target[model.root]
+    error = log_all(np.einsum("sij,skj->sik", world, expected)).ravel()
+    difference = model.joint_difference
+    rotations = len(error)
+    lhs[:rotations, :rotations] += pull * (difference.T @ difference)
+    rhs[:rotations] -= pull * (difference.T @ error)

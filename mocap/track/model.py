@@ -106,6 +106,7 @@ class TrackingModel:
     jacobian_layout: tuple = ()
     _parent_or_self: np.ndarray = field(default_factory=lambda: np.zeros(0, int), repr=False)
     _ancestry: np.ndarray = field(default_factory=lambda: np.zeros((0, 0)), repr=False)
+    joint_difference: np.ndarray = field(default_factory=lambda: np.zeros((0, 0)), repr=False)
 
     def _chains(self) -> None:
         """For every marker, each joint between it and the root: (marker, the joint's parent, its child)."""
@@ -131,6 +132,13 @@ class TrackingModel:
         self.jacobian_layout = (blocks(np.arange(self.markers), self.marker_segment),
                                 blocks(self.chain_markers, self.chain_parents), self.chain_children, width)
         self._parent_or_self = np.where(self.parent < 0, np.arange(self.segments), self.parent)
+        # (3S, 3S): a step in world rotations (3 per segment) changes joint k's rotation by d_k - d_parent; the
+        # root's own row is its world rotation. The final fit's joint prior is built from it.
+        self.joint_difference = np.eye(3 * self.segments)
+        for k in range(self.segments):
+            if self.parent[k] >= 0:
+                q = int(self.parent[k])
+                self.joint_difference[3 * k:3 * k + 3, 3 * q:3 * q + 3] = -np.eye(3)
         # _ancestry[c, j] = 1 when joint j (segment j's proximal joint) lies between the root and segment c
         self._ancestry = np.zeros((self.segments, self.segments))
         for c in range(self.segments):

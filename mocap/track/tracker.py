@@ -35,7 +35,8 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.spatial.transform import Rotation
 
-from mocap.track.fit import fit_about, fit_free, minimal_rotation, refine_posture, solve_two_segments
+from mocap.track.fit import JointPrior, fit_about, fit_free, refine_posture, solve_two_segments
+from mocap.track.joint_motion import JointMotion
 from mocap.track.model import TrackingModel
 from mocap.track.predict import PosturePredictor
 
@@ -57,10 +58,12 @@ ANGLE_MM_PER_DEG = 0.2      # ranking hypotheses: a degree away from the predict
 CLOSE_MM = 10.0             # a candidate this near its prediction passes without the joint-distance check
 SKIP_FIT_MM = 3.0           # every marker this near its prediction: the prediction places the children well
 SINGLE_GATE_MM = 30.0       # a segment seen by one marker only: that point must be this near its prediction
-SMOOTHING_MM_PER_RAD = 20.0  # the final fit's pull towards the prediction: damps what few markers see (a twist)
+SMOOTHING_MM_PER_RAD = 25  # the final fit's pull towards the prediction: damps what few markers see (a twist)
 RIVAL_MM = 20.0             # a candidate this much farther from the prediction than the nearest is dropped
 REACQUIRE_MAX_TURN_DEG = 60.0   # ... and must lie within this of where the prediction put it
 IK_MAX_TURN_DEG = 30.0      # inverse kinematics may turn the hidden segment this far from its prediction per frame
+IK_CHILD_MAX_TURN_DEG = 10.0  # ... and its child this far from the last frame: two markers leave the child's roll
+                              # about their line to the priors, and a jump is the other solution the wrist circles to
 REACQUIRE_FRAMES = 3        # a segment unseen this long is looked for around its joint without the gate
 
 PREDICTED, MEASURED, INVERSE_KINEMATICS = 0, 1, 2
@@ -121,11 +124,15 @@ class Tracker:
         self._marker_unseen = np.zeros(model.markers, dtype=int)
         self._search_wait = 0
         self._joint_seen: list[np.ndarray | None] = [None] * model.segments   # last joint rotation seen whole
+        self._joint_age = np.zeros(model.segments, dtype=int)                   # ... this many frames ago
+        self.joint_motion = JointMotion(_twist_axes(model))
         pairs = list(model.adjacent_mm.items())
         self._adjacent = (np.array([a for (a, _), _ in pairs], dtype=int), np.array([b for (_, b), _ in pairs], dtype=int),
                           np.array([r[0] for _, r in pairs]), np.array([r[1] for _, r in pairs]))
         self._pair = np.zeros((0, 0))
         self._root = int(np.flatnonzero(model.parent < 0)[0])
+        self._has_parent = model.parent >= 0
+        self._parent_or_self = np.where(self._has_parent, model.parent, np.arange(model.segments))
         self._anchors = sorted((k for k in range(model.segments) if len(model.segment_markers[k]) >= 3),
                                key=lambda k: (-len(model.segment_markers[k]), k != self._root))
         self._order = list(range(model.segments))           # the skeleton lists parents first
@@ -166,16 +173,20 @@ class Tracker:
         self._final_fit(result, points)
         frame = self._finish(result, points, keep, searched)
         self._marker_unseen = np.where(frame.observed, 0, self._marker_unseen + 1)
-        for k in range(self.model.segments):
-            p = self.model.parent[k]
-            if p >= 0 and frame.status[k] == MEASURED and frame.status[p] == MEASURED:
-                self._joint_seen[k] = frame.relative[k]
+        measured = frame.status == MEASURED
+        both = self._has_parent & measured & measured[self._parent_or_self]
+        for k in np.flatnonzero(both):
+            self._joint_seen[k] = frame.relative[k]
+        self._joint_age = np.where(both, 0, self._joint_age + 1)
+        self.joint_motion.update(frame.relative, both)
         if frame.tracking:
             quats = Rotation.from_matrix(frame.relative).as_quat()
             # A segment seen by fewer than two markers (or not at all) has a joint rotation partly guessed: it is
             # predicted to hold still rather than to keep turning, or its unseen twist would drift away.
             seen = np.bincount(self.model.marker_segment[frame.observed], minlength=self.model.segments)
-            self.predictor.update(quats, frame.origin_mm[self._root], hold=(seen < 2) | (frame.status != MEASURED))
+            # So is the joint of a segment whose parent is guessed (a hand below a hidden forearm).
+            guessed = ~measured | (self._has_parent & ~measured[self._parent_or_self])
+            self.predictor.update(quats, frame.origin_mm[self._root], hold=(seen < 2) | guessed)
         self._last = frame
         return frame
 
@@ -433,27 +444,36 @@ class Tracker:
             idx = np.flatnonzero(ok)
             idx = idx[~state.claimed[idx]]
             candidates.append([int(i) for i in idx[np.argsort(distance[m][idx])][:MAX_CANDIDATES]])
+        p = model.parent[inner]
+        inner_joint = self._joint_prior(inner, state.world[p].T @ state.world[inner])
+        outer_joint = self._joint_prior(child, state.world[inner].T @ state.world[child])
+        last_child = self._last.world[child] if self._last is not None else state.world[child]
         for slots, chosen, _ in self._hypotheses(child, candidates, points, PAIR_TOL_MM)[:4]:
             if len(slots) < 2:
                 return False
-            inner_r, outer_r, rms = solve_two_segments(pivot, state.world[inner], model.offset_mm[child],
-                                                       state.world[child], model.marker_local_mm[markers[slots]],
-                                                       points[chosen])
-            if rms > RESIDUAL_MM / 2 or _angle_deg(inner_r, state.world[inner]) > IK_MAX_TURN_DEG:
+            inner_r, outer_r, rms = solve_two_segments(pivot, state.world[p], state.world[inner],
+                                                       model.offset_mm[child], state.world[child],
+                                                       model.marker_local_mm[markers[slots]], points[chosen],
+                                                       inner_joint, outer_joint)
+            if rms > RESIDUAL_MM / 2 or _angle_deg(inner_r, state.world[inner]) > IK_MAX_TURN_DEG \
+                    or _angle_deg(outer_r, last_child) > IK_CHILD_MAX_TURN_DEG:
                 continue
-            if self._joint_seen[child] is not None:
-                # No marker sees the inner segment's twist about its own axis. Take the twist that keeps the
-                # child's joint as it was last seen (the forearm turns with the hand), the axis from the solution.
-                keep_twist = outer_r @ self._joint_seen[child].T
-                axis_local = model.offset_mm[child] / np.linalg.norm(model.offset_mm[child])
-                inner_r = minimal_rotation(keep_twist @ axis_local, inner_r @ axis_local) @ keep_twist
             state.world[inner], state.world[child] = inner_r, outer_r
+            if self._target is not None:
+                # The final fit's pull goes to this solution, not back to the prediction it improved on.
+                self._target[inner], self._target[child] = inner_r, outer_r
             state.origin[child] = pivot + inner_r @ model.offset_mm[child]
             state.status[inner] = INVERSE_KINEMATICS
             state.status[child] = MEASURED
             state.assign(markers[slots], chosen)
             return True
         return False
+
+    def _joint_prior(self, k: int, predicted: np.ndarray) -> JointPrior:
+        """Joint ``k`` as last seen whole (else as predicted), held as firmly as its learned motion allows."""
+        seen = self._joint_seen[k]
+        twist, swing = self.joint_motion.weights_mm_per_rad(k, int(self._joint_age[k]) + 1)
+        return JointPrior(seen if seen is not None else predicted, self.joint_motion.axes[k], twist, swing)
 
     def _check_adjacent(self, state: _Pass, points: np.ndarray) -> None:
         """Step 3's kinematic test: labelled marker pairs across a joint must keep their ``[dmin, dmax]``."""
@@ -579,6 +599,16 @@ class Tracker:
         tracking = self._lost_for < LOST_FRAMES and observed.mean() >= LOST_FRACTION
         return TrackedFrame(state.world, state.origin, model.relative_from_world(state.world), state.status,
                             labels, markers, observed, residual, searched, bool(tracking))
+
+
+def _twist_axes(model: TrackingModel) -> np.ndarray:
+    """Each joint's twist axis in its segment's frame: towards its children's joints (the bone), or for an end
+    segment along its own joint offset (a hand continues its forearm in the reference pose)."""
+    axes = model.offset_mm.copy()
+    for k in range(model.segments):
+        if model.children[k]:
+            axes[k] = model.offset_mm[model.children[k]].sum(axis=0)
+    return axes
 
 
 def _angle_deg(a: np.ndarray, b: np.ndarray) -> float:

@@ -79,10 +79,11 @@ def test_a_hidden_forearm_is_filled_in_by_inverse_kinematics():
     trial.points_mm, trial.identity = shuffle_channels(markers, [], np.random.default_rng(1))
     model, skeleton, _, frames = _track(trial)
     k = model.index("forearm_l")
-    assert all(f.status[k] == INVERSE_KINEMATICS for f in frames[hidden])
+    # A solution that would spin the hand more than 10 degrees in a frame is refused (the prediction holds then).
+    assert sum(f.status[k] == INVERSE_KINEMATICS for f in frames[hidden]) >= 27
     assert all(f.status[model.index("hand_l")] == MEASURED for f in frames[hidden])
     errors = _angles(model, skeleton, trial, frames)[hidden, k - 1]
-    assert np.sqrt(np.mean(errors ** 2)) < 6.0                 # the twist no marker sees is the error left
+    assert np.sqrt(np.mean(errors ** 2)) < 5.0                 # the twist no marker sees is the error left
 
 
 def test_the_body_is_found_again_after_it_leaves_the_volume():
