@@ -21,10 +21,10 @@ DEGENERATE = 0.002     # second singular value (a squared extent) below this sha
 
 def minimal_rotation(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     """The smallest rotation taking direction ``a`` to direction ``b`` (Rodrigues)."""
-    a = a / np.linalg.norm(a)
-    b = b / np.linalg.norm(b)
-    axis = np.cross(a, b)
-    s = float(np.linalg.norm(axis))
+    a = a / np.sqrt(a @ a)
+    b = b / np.sqrt(b @ b)
+    axis = np.array([a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0]])
+    s = float(np.sqrt(axis @ axis))
     c = float(a @ b)
     if s < 1e-9:
         if c > 0:
@@ -233,7 +233,6 @@ def _pull_to_joints(model, world: np.ndarray, target: np.ndarray, pull: float, l
     expected = np.einsum("sij,sjk->sik", np.einsum("sij,skj->sik", world[parent], target[parent]), target)
     expected[model.root] = target[model.root]
     error = log_all(np.einsum("sij,skj->sik", world, expected)).ravel()
-    difference = model.joint_difference
     rotations = len(error)
-    lhs[:rotations, :rotations] += pull * (difference.T @ difference)
-    rhs[:rotations] -= pull * (difference.T @ error)
+    lhs[:rotations, :rotations] += pull * model.joint_difference_gram
+    rhs[:rotations] -= pull * (error @ model.joint_difference)

@@ -107,6 +107,7 @@ class TrackingModel:
     _parent_or_self: np.ndarray = field(default_factory=lambda: np.zeros(0, int), repr=False)
     _ancestry: np.ndarray = field(default_factory=lambda: np.zeros((0, 0)), repr=False)
     joint_difference: np.ndarray = field(default_factory=lambda: np.zeros((0, 0)), repr=False)
+    joint_difference_gram: np.ndarray = field(default_factory=lambda: np.zeros((0, 0)), repr=False)
 
     def _chains(self) -> None:
         """For every marker, each joint between it and the root: (marker, the joint's parent, its child)."""
@@ -139,6 +140,7 @@ class TrackingModel:
             if self.parent[k] >= 0:
                 q = int(self.parent[k])
                 self.joint_difference[3 * k:3 * k + 3, 3 * q:3 * q + 3] = -np.eye(3)
+        self.joint_difference_gram = self.joint_difference.T @ self.joint_difference
         # _ancestry[c, j] = 1 when joint j (segment j's proximal joint) lies between the root and segment c
         self._ancestry = np.zeros((self.segments, self.segments))
         for c in range(self.segments):

@@ -116,6 +116,8 @@ class Tracker:
         self.model = model
         self.smoothing_mm_per_rad = smoothing_mm_per_rad
         self._target: np.ndarray | None = None
+        self._easy: np.ndarray | None = None
+        self._points = np.zeros((0, 3))
         self.gate_mm = gate_mm
         self.predictor = PosturePredictor(model.segments)
         self.reinitialisations = 0
@@ -213,6 +215,8 @@ class Tracker:
         predicted_markers = model.marker_positions(world, origin)
         distance = np.linalg.norm(predicted_markers[:, None, :] - points[None, :, :], axis=2) if len(points) \
             else np.zeros((model.markers, 0))
+        self._easy = _unambiguous(distance)
+        self._points = points
         done = np.zeros(model.segments, dtype=bool)
         for k in self._order:
             if done[k]:
@@ -357,6 +361,10 @@ class Tracker:
             return False
         local = model.marker_local_mm[markers] if local is None else local
         radii = np.linalg.norm(local, axis=1)
+        easy = self._easy[markers] if gated and distance is not None and self._easy is not None else None
+        if easy is not None and least <= len(markers) and (easy >= 0).all() and not state.claimed[easy].any() \
+                and self._fit_unambiguous(state, k, markers, easy, local, pivot, prior, distance):
+            return True
         candidates = self._candidates(markers, points, distance, pivot, radii, state.claimed,
                                       self.gate_mm if gated else np.inf,
                                       SHELL_TOL_MM if gated else SEARCH_SHELL_TOL_MM)
@@ -422,6 +430,22 @@ class Tracker:
         state.origin[k] = origin if pivot is None else state.origin[k]
         state.status[k] = MEASURED
         state.assign(markers[slots], chosen)
+        return True
+
+    def _fit_unambiguous(self, state: _Pass, k: int, markers: np.ndarray, taken: np.ndarray, local: np.ndarray,
+                         pivot: np.ndarray | None, prior: np.ndarray, distance: np.ndarray) -> bool:
+        """The usual case, quickly: every marker of the segment has one point beyond doubt (`_unambiguous`). Kept
+        when they keep the distance table; the segment is posed from them only when children hang on it and the
+        prediction is not already within SKIP_FIT_MM (the final fit poses it anyway)."""
+        if len(markers) > 1 and (np.abs(self._pair[taken[:, None], taken] - self.model.pair_mm[k]) > PAIR_TOL_MM).any():
+            return False
+        if self.model.children[k] and distance[markers, taken].max() >= SKIP_FIT_MM:
+            rotation, origin = self._pose(pivot, local, self._points[taken], prior, state.origin[k])
+            state.world[k] = rotation
+            if pivot is None:
+                state.origin[k] = origin
+        state.status[k] = MEASURED
+        state.assign(markers, taken.tolist())
         return True
 
     def _pose(self, pivot: np.ndarray | None, local: np.ndarray, seen: np.ndarray, prior: np.ndarray,
@@ -599,6 +623,23 @@ class Tracker:
         tracking = self._lost_for < LOST_FRAMES and observed.mean() >= LOST_FRACTION
         return TrackedFrame(state.world, state.origin, model.relative_from_world(state.world), state.status,
                             labels, markers, observed, residual, searched, bool(tracking))
+
+
+def _unambiguous(distance: np.ndarray) -> np.ndarray:
+    """Per marker, the point that is its only candidate beyond doubt, else -1: within CLOSE_MM of its prediction
+    (so no joint need vouch for it), every other point more than RIVAL_MM farther, and no other marker predicted
+    within RIVAL_MM of it. Most markers in most frames; their segments skip the candidate search."""
+    markers, points = distance.shape
+    if points < 2 or markers < 2:
+        return np.full(markers, -1)
+    nearest = np.argmin(distance, axis=1)
+    two = np.partition(distance, 1, axis=1)
+    first, second = two[:, 0], two[:, 1]
+    by_point = np.partition(distance, 1, axis=0)
+    mine = distance[np.arange(markers), nearest]
+    other_marker = np.where(by_point[0, nearest] < mine, by_point[0, nearest], by_point[1, nearest])
+    clear = (first < CLOSE_MM) & (second > first + RIVAL_MM) & (other_marker > first + RIVAL_MM)
+    return np.where(clear, nearest, -1)
 
 
 def _twist_axes(model: TrackingModel) -> np.ndarray:
