@@ -10,7 +10,7 @@ Rig snippets::
       skeleton: patients/p01/skeleton.yaml
       inputs:
         - type: marker_source
-          source: udp                     # file | udp | tcp | qualisys
+          source: udp                     # file | udp | tcp | qualisys | natnet
           port: 5760
 
     - type: mocap_tracker                 # the default rig: the simulated patient seen by a simulated tracker
@@ -20,7 +20,8 @@ Rig snippets::
             - type: simulated_patient
               publish_body: false
 
-Network sources bind or connect on 127.0.0.1 unless told otherwise; the formats are in `mocap.stream`. A source
+Network sources bind or connect on 127.0.0.1 unless told otherwise; the formats are in `mocap.stream`. NatNet is
+unicast only (``source: natnet``, ``host`` the Motive machine): its multicast group is never joined. A source
 that stops sending for ``stall_s`` is marked lost and reopened by the graph with backoff; a frame that does not
 parse is dropped and counted.
 """
@@ -39,7 +40,9 @@ from input_plugins.sample import Sample
 
 log = logging.getLogger(__name__)
 
-DEFAULT_PORTS = {"udp": 5760, "tcp": 5761, "qualisys": 22223}
+DEFAULT_PORTS = {"udp": 5760, "tcp": 5761, "qualisys": 22223, "natnet": 1510}
+KINDS = ("file", "udp", "tcp", "qualisys", "natnet")
+NATNET_KEEP_ALIVE_S = 1.0   # unicast NatNet: Motive keeps sending while the client says it is there
 POINTS = "mocap.points"
 SILENT_AFTER_S = 0.1        # the simulated tracker stops when the simulated patient stops publishing
 SKELETON = "mocap.skeleton"
@@ -47,18 +50,21 @@ SKELETON = "mocap.skeleton"
 
 class MarkerSource(Source):
     type_name = "marker_source"
-    description = "3D marker frames (mocap.points, mm) from a C3D/TRC file, UDP/TCP (Magupta points) or Qualisys QTM"
-    params = {"source": Param(str, "file", "file, udp, tcp or qualisys"),
+    description = ("3D marker frames (mocap.points, mm) from a C3D/TRC file, UDP/TCP (Magupta points), Qualisys QTM "
+                   "or OptiTrack NatNet (unicast)")
+    params = {"source": Param(str, "file", "file, udp, tcp, qualisys or natnet"),
               "path": Param(str, "", "C3D or TRC file (source: file)"),
               "loop": Param(bool, True, "play the file again from the start when it ends"),
-              "host": Param(str, "127.0.0.1", "address to bind (udp) or connect to (tcp, qualisys)"),
-              "port": Param(int, 0, "0: 5760 udp, 5761 tcp, 22223 qualisys"),
+              "host": Param(str, "127.0.0.1", "address to bind (udp) or connect to (tcp, qualisys, natnet)"),
+              "port": Param(int, 0, "0: 5760 udp, 5761 tcp, 22223 qualisys, 1510 natnet (its command port)"),
+              "natnet_version": Param(str, "", "NatNet bitstream, e.g. 4.1; empty: as the server's ServerInfo says"),
+              "scale_mm": Param(float, 1000.0, "NatNet: millimetres per streamed unit (Motive streams metres)"),
               "stall_s": Param(float, 1.0, "no frame for this long: the source is lost (and reopened)")}
 
     def open(self) -> None:
         kind = self.config["source"]
-        if kind not in ("file", "udp", "tcp", "qualisys"):
-            raise NodeError(f"marker_source: source {kind!r} is not one of file, udp, tcp, qualisys")
+        if kind not in KINDS:
+            raise NodeError(f"marker_source: source {kind!r} is not one of {', '.join(KINDS)}")
         self.frames_in = 0
         self._last_frame_s: float | None = None
         self._sock: socket.socket | None = None
@@ -78,6 +84,8 @@ class MarkerSource(Source):
             self._sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
             self._sock.bind(address)
             self._sock.setblocking(False)
+        elif kind == "natnet":
+            self._natnet_open(address)
         else:
             from mocap.stream import TcpFrames
             self._sock = socket.create_connection(address, timeout=2.0)
@@ -116,6 +124,8 @@ class MarkerSource(Source):
             self._last_frame_s = now_s
         if kind == "udp":
             self._poll_udp(now_s)
+        elif kind == "natnet":
+            self._poll_natnet(now_s)
         else:
             self._poll_stream(now_s, kind)
         if now_s - self._last_frame_s > self.config["stall_s"]:
@@ -170,6 +180,70 @@ class MarkerSource(Source):
         self._qtm += data
         for kind_code, body in self._qtm_packets():
             self._qtm_packet(now_s, kind_code, body)
+
+    # --- OptiTrack NatNet, unicast (DEVICES.md section 6) ---------------------------------------------
+    def _natnet_open(self, server: tuple[str, int]) -> None:
+        """A UDP socket on the interface that reaches the server; Connect goes to its command port, and the
+        ServerInfo and the frames come back to this socket."""
+        from mocap.stream import natnet_connect
+        probe = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+        try:
+            probe.connect(server)               # no packet is sent: this only picks the local interface
+            local = probe.getsockname()[0]
+        finally:
+            probe.close()
+        self._server = server
+        self._sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+        self._sock.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, 1 << 20)
+        self._sock.bind((local, 0))
+        self._sock.setblocking(False)
+        wanted = self.config["natnet_version"]
+        self._natnet_version = None
+        if wanted:
+            try:
+                major, minor = (int(x) for x in wanted.split(".")[:2])
+            except ValueError as error:
+                raise NodeError(f"marker_source: natnet_version {wanted!r} is not like 4.1") from error
+            self._natnet_version = (major, minor)
+        self._sock.sendto(natnet_connect(self._natnet_version or (4, 1)), server)
+        self._keep_alive_s: float | None = None
+        self.frames_before_server_info = 0
+
+    def _poll_natnet(self, now_s: float) -> None:
+        from mocap.stream import (NATNET_FRAME, NATNET_HEADER, NATNET_SERVER_INFO, BadFrame, natnet_connect,
+                                  natnet_keep_alive, parse_natnet_frame, parse_natnet_server_info)
+        for _ in range(64):
+            try:
+                datagram, sender = self._sock.recvfrom(1 << 16)
+            except BlockingIOError:
+                break
+            if len(datagram) < NATNET_HEADER.size:
+                self.dropped += 1
+                continue
+            message, _ = NATNET_HEADER.unpack_from(datagram)
+            payload = datagram[NATNET_HEADER.size:]
+            try:
+                if message == NATNET_SERVER_INFO:
+                    if not self.config["natnet_version"]:
+                        self._natnet_version = parse_natnet_server_info(payload)
+                        log.info("marker_source: NatNet server %s speaks %d.%d", sender[0], *self._natnet_version)
+                elif message == NATNET_FRAME:
+                    if self._natnet_version is None:
+                        self.frames_before_server_info += 1   # cannot be parsed without the version
+                        self.dropped += 1
+                        continue
+                    frame = parse_natnet_frame(payload, self._natnet_version, self.config["scale_mm"])
+                    self._emit(now_s, frame.points_mm)
+            except BadFrame as error:
+                self.dropped += 1
+                log.debug("marker_source: dropped a NatNet packet: %s", error)
+        if self._keep_alive_s is None or now_s - self._keep_alive_s >= NATNET_KEEP_ALIVE_S:
+            self._keep_alive_s = now_s
+            packet = natnet_keep_alive() if self._natnet_version else natnet_connect((4, 1))
+            try:
+                self._sock.sendto(packet, self._server)
+            except OSError as error:
+                raise ConnectionError(f"marker_source: cannot reach NatNet server {self._server}: {error}")
 
     # --- Qualisys QTM RT (DEVICES.md section 6) ---------------------------------------------------------
     def _qtm_start(self) -> None:

@@ -17,7 +17,8 @@ from mocap.io import write_c3d
 from mocap.simulate.markers import Artefacts
 from mocap.simulate.trial import simulate_trial
 from mocap.simulate.truth import truth_skeleton
-from mocap.stream import QTM_COMMAND, QTM_HEADER, encode_frame, frame_for_tcp, qtm_data_packet, qtm_packet
+from mocap.stream import (NATNET_CONNECT, NATNET_HEADER, NATNET_KEEP_ALIVE, QTM_COMMAND, QTM_HEADER, encode_frame,
+                          frame_for_tcp, natnet_frame, natnet_server_info, qtm_data_packet, qtm_packet)
 
 LAB = Artefacts(noise_sd_mm=1.0, occlusion_fraction=0.02, ghosts_per_s=0.5, jump_probability=0.0)
 
@@ -192,6 +193,50 @@ def test_qualisys_session_greets_asks_for_unlabelled_points_and_reads_frames(wal
     assert len(received) == 4 and source.dropped == 1
     assert b"Version 1.25" in server.received and b"StreamFrames AllFrames 3DNoLabels" in server.received
     assert b"StreamFrames Stop" in server.received
+
+
+def test_natnet_unicast_session_connects_learns_the_version_and_reads_frames(walk):
+    _, trial = walk
+    server = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)       # Motive's command port, on loopback
+    server.bind(("127.0.0.1", 0))
+    server.settimeout(3.0)
+    heard = []
+
+    def serve():
+        try:
+            packet, client = server.recvfrom(4096)
+            heard.append(NATNET_HEADER.unpack_from(packet)[0])
+            server.sendto(natnet_frame(0, np.zeros((2, 3)), (3, 1)), client)   # before ServerInfo: unparseable
+            server.sendto(natnet_server_info((3, 1)), client)
+            for k in range(5):
+                seen = trial.points_mm[k][np.isfinite(trial.points_mm[k, :, 0])]
+                server.sendto(natnet_frame(k + 1, seen / 1000, (3, 1)), client)
+            server.sendto(natnet_frame(9, np.zeros((3, 3)), (3, 1))[:-70], client)  # cut short: dropped
+            while True:
+                packet, _ = server.recvfrom(4096)
+                heard.append(NATNET_HEADER.unpack_from(packet)[0])
+        except OSError:
+            pass
+    thread = threading.Thread(target=serve, daemon=True)
+    thread.start()
+    clock = SteppedClock()
+    source = MarkerSource({"source": "natnet", "port": server.getsockname()[1], "stall_s": 5.0})
+    received = []
+    source.connect(received.append)
+    source.open()
+    try:
+        _poll_until(source, clock, lambda: len(received) == 5 and source.dropped == 2)
+        for _ in range(70):                                          # over a second: a keep-alive goes out
+            clock.advance(1 / 60)
+            source.poll(clock())
+        time.sleep(0.1)
+    finally:
+        source.close()
+        server.close()
+    assert len(received) == 5 and source.dropped == 2 and source.frames_before_server_info == 1
+    first = trial.points_mm[0][np.isfinite(trial.points_mm[0, :, 0])]
+    np.testing.assert_allclose(received[0].value, first, atol=0.01)
+    assert heard[0] == NATNET_CONNECT and NATNET_KEEP_ALIVE in heard[1:]
 
 
 def test_the_simulated_tracker_feeds_real_tracking_and_goes_silent_when_unplugged():

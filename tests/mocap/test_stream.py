@@ -1,4 +1,5 @@
-"""Wire formats for live points: ours (UDP/TCP) and Qualisys QTM's 3DNoLabels; damaged bytes are refused by name."""
+"""Wire formats for live points: ours (UDP/TCP), Qualisys QTM's 3DNoLabels and NatNet's frames; damaged bytes are
+refused by name."""
 import struct
 import zlib
 
@@ -7,8 +8,10 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from mocap.stream import (QTM_3D_NO_LABELS, QTM_DATA, QTM_HEADER, BadFrame, TcpFrames, decode_frame, encode_frame,
-                          frame_for_tcp, parse_qtm_data, qtm_data_packet)
+from mocap.stream import (NATNET_FRAME, NATNET_HEADER, QTM_3D_NO_LABELS, QTM_DATA, QTM_HEADER, BadFrame, TcpFrames,
+                          decode_frame, encode_frame, frame_for_tcp, natnet_connect, natnet_frame,
+                          natnet_server_info, parse_natnet_frame, parse_natnet_server_info, parse_qtm_data,
+                          qtm_data_packet)
 
 
 def test_a_frame_round_trips_with_nan_points():
@@ -45,6 +48,11 @@ def test_random_bytes_never_crash_the_decoders(data):
         parse_qtm_data(data)
     except BadFrame:
         pass
+    for version in ((3, 1), (4, 1)):
+        try:
+            parse_natnet_frame(data, version)
+        except BadFrame:
+            pass
     stream = TcpFrames()
     stream.feed(data)
     list(stream.frames())
@@ -81,3 +89,33 @@ def test_a_qualisys_component_that_lies_about_its_count_is_refused():
     with pytest.raises(BadFrame, match="3DNoLabels"):
         parse_qtm_data(no_points)
     assert QTM_3D_NO_LABELS == 2
+
+
+@pytest.mark.parametrize("version", [(3, 0), (3, 1), (4, 0), (4, 1), (4, 2)])
+def test_natnet_frames_skip_rigid_bodies_and_skeletons_and_drop_occluded_markers(version):
+    points_m = np.array([[0.1, 0.2, 1.5], [-0.4, 0.25, 0.9], [0.0, 0.0, 0.02]])
+    packet = natnet_frame(1234, points_m, version, rigid_bodies=3, skeletons=2, occluded=2)
+    message, _ = NATNET_HEADER.unpack_from(packet)
+    frame = parse_natnet_frame(packet[NATNET_HEADER.size:], version)
+    assert message == NATNET_FRAME and frame.number == 1234
+    np.testing.assert_allclose(frame.points_mm, points_m * 1000, atol=1e-3)     # metres -> mm
+
+
+def test_natnet_damage_is_refused_with_the_field():
+    packet = natnet_frame(1, np.zeros((4, 3)), (3, 1))[NATNET_HEADER.size:]
+    with pytest.raises(BadFrame, match="labelled markers"):
+        parse_natnet_frame(packet[:-60], (3, 1))
+    sized = bytearray(natnet_frame(1, np.zeros((4, 3)), (4, 1))[NATNET_HEADER.size:])
+    struct.pack_into("<i", sized, 4, -7)                                        # the marker set count
+    with pytest.raises(BadFrame, match="marker set count -7"):
+        parse_natnet_frame(bytes(sized), (4, 1))
+    with pytest.raises(BadFrame, match="3.1 or 4.1"):
+        parse_natnet_frame(packet, (2, 9))
+
+
+def test_natnet_server_info_and_connect():
+    info = natnet_server_info((4, 1))
+    assert parse_natnet_server_info(info[NATNET_HEADER.size:]) == (4, 1)
+    connect = natnet_connect((3, 1))
+    assert NATNET_HEADER.unpack_from(connect) == (0, 270) and connect[4:8] == b"Ping"
+    assert connect[4 + 265:4 + 267] == bytes([3, 1])
