@@ -55,7 +55,9 @@ def _subject(seed: int) -> dict:
     pure = all(len(p) == 1 for p in parts_of_segment.values())
     out["segments"] = len(result.skeleton.segments)
     out["clusters_pure"] = pure
-    out["clustering_correct"] = pure and len(result.skeleton.segments) == 15
+    # One cluster per body part: pure clusters can still split a part in two and lose another.
+    parts = [next(iter(p)) for p in parts_of_segment.values() if len(p) == 1]
+    out["clustering_correct"] = pure and len(result.skeleton.segments) == 15 and sorted(parts) == sorted(names)
     out["named"] = result.skeleton.template
     out["topology_correct"] = (out["clustering_correct"] and result.skeleton.template == "full_body"
                                and all(truth_parent[s.name] == s.parent for s in result.skeleton.segments))
@@ -119,6 +121,9 @@ def run() -> dict:
     summary = {
         "subjects": subjects,
         "ok_fraction": round(np.mean([r["ok"] for r in rows]), 3),
+        # What must not happen: a skeleton accepted whose segments, names or parents are wrong.
+        "accepted_but_wrong": [r["seed"] for r in rows if r["ok"] and not r.get("topology_correct", False)],
+        "refused_but_right": [r["seed"] for r in rows if not r["ok"] and r.get("topology_correct", False)],
         "clusters_pure_fraction": round(np.mean([r.get("clusters_pure", False) for r in rows]), 3),
         "clustering_correct_fraction": round(np.mean([r.get("clustering_correct", False) for r in rows]), 3),
         "topology_correct_fraction": round(np.mean([r.get("topology_correct", False) for r in rows]), 3),

@@ -250,7 +250,9 @@ def real_recordings() -> dict:
         first = PointData(path, data.rate_hz, data.labels, data.points_mm[:half])
         axes = {"x": (1.0, 0, 0), "y": (0, 1.0, 0), "z": (0, 0, 1.0)}
         result = calibrate(first, CalibrationOptions(use_labels=True, up=axes[up], max_error_mm2=1e9))
-        entry = {"frames": int(data.frames), "calibrated_on": half, "calibration_ok_at_250": result.error_mm2 <= 250,
+        # Tracking is judged here, so the skeleton is tracked even where calibration would refuse it (listed).
+        entry = {"frames": int(data.frames), "calibrated_on": half,
+                 "calibration_error_below_250_mm2": bool(result.error_mm2 <= 250),
                  "calibration_error_mm2": _round(result.error_mm2, 1), "problems": result.problems[:2]}
         if result.skeleton is None:
             out[name] = entry

@@ -55,7 +55,8 @@ def _calibrate(args: argparse.Namespace) -> int:
             sys.stderr.write(f"\r{current}: {stage:<24} {fraction:4.0%}")
             sys.stderr.flush()
     options = CalibrationOptions(rigid_mm=args.rigid_mm, up=AXES[args.up], facing=AXES[args.facing],
-                                 max_error_mm2=args.max_error_mm2, progress=progress, use_labels=args.use_labels)
+                                 max_error_mm2=args.max_error_mm2, progress=progress, use_labels=args.use_labels,
+                                 allow_unnamed=args.allow_unnamed)
     results, unreadable = [], []
     for path in args.trials:
         current = Path(path).name
@@ -161,6 +162,8 @@ def main(argv: list[str] | None = None) -> int:
     cal.add_argument("--facing", default="x", choices=tuple(AXES), help="where the subject faces (sides hint)")
     cal.add_argument("--rigid-mm", type=float, default=None, help="SD of distance still rigid (default: 3x noise)")
     cal.add_argument("--max-error-mm2", type=float, default=250.0, help="refuse above this formula 4.2 error")
+    cal.add_argument("--allow-unnamed", action="store_true",
+                     help="keep a skeleton that matches no template (bones numbered, unusable by the game)")
     cal.set_defaults(run=_calibrate)
     trk = commands.add_parser("track", help="label a trial with a calibrated skeleton, frame by frame")
     trk.add_argument("skeleton", help="skeleton YAML from `calibrate`")

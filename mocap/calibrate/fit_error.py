@@ -2,7 +2,10 @@
 
 The root is aligned with Horn's method to its markers (and the joint centres seen on it); every child then turns
 about its proximal joint, placed by its parent, to fit its own markers. The error is the mean over frames of the
-mean squared marker distance (mm²); the thesis's calibrations were typically below 100.
+mean squared marker distance (mm²); the thesis's calibrations were typically below 100. A segment is scored in a
+frame only where the chain above it was seen well enough to pose it (the root by three points, every segment
+between by two beside its joint): where a forearm was hidden, the hand's error would measure the guess, not the
+skeleton.
 
 >>> import numpy as np
 >>> shape = [np.array([[0, 0, 0], [100, 0, 0], [0, 80, 0.0]]), np.array([[0, 0, -50.0], [30, 0, -150]])]
@@ -13,16 +16,22 @@ mean squared marker distance (mm²); the thesis's calibrations were typically be
 """
 from __future__ import annotations
 
+import warnings
+from typing import NamedTuple
+
 import numpy as np
 
 from mocap.horn import align, align_about
+
+SPREAD_MM = 20.0     # the seen points must lie this far (RMS) off every line through the pivot to fix a rotation
 
 
 def fit_error(parent: list[int], shape: list[np.ndarray], pivot_own: list[np.ndarray | None],
               pivot_parent: list[np.ndarray | None], observed: list[np.ndarray],
               extra_shape: list[np.ndarray] | None = None, extra_observed: list[np.ndarray] | None = None
-              ) -> tuple[float, list[float], int]:
-    """(error mm², error per segment, frames used) for segments in parent-first order.
+              ) -> FitError:
+    """The error (mm²), the error per segment, the frames used and each marker's median distance from its model
+    position (mm), for segments in parent-first order.
 
     ``shape[s]`` are the markers of segment s in its reference-pose coordinates, ``pivot_own[s]`` its proximal
     joint in the same coordinates and ``pivot_parent[s]`` that joint in the parent's coordinates;
@@ -34,6 +43,10 @@ def fit_error(parent: list[int], shape: list[np.ndarray], pivot_own: list[np.nda
     rotation = [np.tile(np.eye(3), (frames, 1, 1)) for _ in range(segments)]
     translation = [np.zeros((frames, 3)) for _ in range(segments)]
     fitted = np.zeros(frames, dtype=bool)
+    # Per segment and frame: its rotation is fixed by what was seen (three points, or two beside its joint). A
+    # segment posed from a parent that was not is scored nowhere that frame: its error would be the guess's.
+    determined = [np.zeros(frames, dtype=bool) for _ in range(segments)]
+    scored = [np.zeros(frames, dtype=bool) for _ in range(segments)]
     squared = [np.full(observed[s].shape[:2], np.nan) for s in range(segments)]
     for s in range(segments):
         model = shape[s]
@@ -47,12 +60,13 @@ def fit_error(parent: list[int], shape: list[np.ndarray], pivot_own: list[np.nda
         weights = present.astype(float)
         if parent[s] < 0:
             fitted = present.sum(axis=1) >= 3
+            determined[s] = scored[s] = fitted & _spread(model[None] - _weighted_mean(model, weights)[:, None], weights)
             r, t = align(np.broadcast_to(model, (frames,) + model.shape), np.nan_to_num(seen), weights)
             rotation[s], translation[s] = r, t
         else:
             p = parent[s]
             if not (np.isfinite(pivot_parent[s]).all() and np.isfinite(pivot_own[s]).all()):
-                return np.inf, [np.inf] * segments, 0        # a joint the rigid model could not place
+                return _failed(observed)                     # a joint the rigid model could not place
             pivot = np.einsum("fij,j->fi", rotation[p], pivot_parent[s]) + translation[p]
             relative_model = np.broadcast_to(model - pivot_own[s], (frames,) + model.shape)
             relative_seen = np.nan_to_num(seen - pivot[:, None])
@@ -61,13 +75,46 @@ def fit_error(parent: list[int], shape: list[np.ndarray], pivot_own: list[np.nda
             none = present.sum(axis=1) == 0
             r[none] = rotation[p][none]
             rotation[s] = r
+            scored[s] = determined[p]
+            determined[s] = determined[p] & _spread(model - pivot_own[s], weights)
             translation[s] = pivot - np.einsum("fij,j->fi", r, pivot_own[s])
         placed = np.einsum("fij,mj->fmi", rotation[s], shape[s]) + translation[s][:, None]
         squared[s] = ((placed - observed[s]) ** 2).sum(axis=2)
+        squared[s][~scored[s]] = np.nan
     per_frame = np.concatenate(squared, axis=1)[fitted]
     if len(per_frame) == 0:
-        return np.inf, [np.inf] * segments, 0
-    with np.errstate(invalid="ignore"):
+        return _failed(observed)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", RuntimeWarning)      # a segment or marker never scored: NaN, as meant
         error = float(np.nanmean(np.nanmean(per_frame, axis=1)))
         per_segment = [float(np.nanmean(sq[fitted])) if np.isfinite(sq[fitted]).any() else np.nan for sq in squared]
-    return error, per_segment, int(fitted.sum())
+        marker_mm = [np.sqrt(np.nanmedian(sq[fitted], axis=0)) for sq in squared]
+    return FitError(error, per_segment, int(fitted.sum()), marker_mm)
+
+
+class FitError(NamedTuple):
+    error_mm2: float
+    per_segment_mm2: list[float]
+    frames: int
+    marker_mm: list[np.ndarray]     # per segment, each marker's median distance from the fitted model (mm)
+
+
+def _failed(observed: list[np.ndarray]) -> FitError:
+    return FitError(np.inf, [np.inf] * len(observed), 0, [np.full(o.shape[1], np.inf) for o in observed])
+
+
+def _weighted_mean(model: np.ndarray, weights: np.ndarray) -> np.ndarray:
+    """(frames, 3): the mean of each frame's seen model points."""
+    count = np.maximum(weights.sum(axis=1, keepdims=True), 1.0)
+    return (weights @ model) / count
+
+
+def _spread(relative: np.ndarray, weights: np.ndarray) -> np.ndarray:
+    """Per frame: do the seen points (model coordinates about the pivot; (m, 3), or (frames, m, 3)) fix a
+    rotation? Their second principal extent must reach SPREAD_MM: points in line with the pivot leave the turn
+    about that line to chance."""
+    relative = np.broadcast_to(relative, weights.shape + (3,)) if relative.ndim == 2 else relative
+    weighted = relative * weights[:, :, None]
+    scatter = np.einsum("fmi,fmj->fij", weighted, relative)
+    second = np.linalg.eigvalsh(scatter)[:, 1]
+    return np.sqrt(np.maximum(second, 0.0)) >= SPREAD_MM

@@ -35,7 +35,7 @@ TEMPLATES: dict[str, dict[str, tuple[str | None, tuple[float, float, float]]]] =
     "one_arm": {"upper_torso": (None, _UP), **_ARM_L},
 }
 # The upper body may be captured with the pelvis too (a seated patient): the same names plus one bone.
-_MATCHABLE = dict(TEMPLATES, upper_body_pelvis={**TEMPLATES["upper_body"], "lower_torso": ("upper_torso", _DOWN)})
+MATCHABLE = dict(TEMPLATES, upper_body_pelvis={**TEMPLATES["upper_body"], "lower_torso": ("upper_torso", _DOWN)})
 
 
 SIDE_COST = 0.5      # a left bone whose joint lies on the body's right costs up to this much ...
@@ -76,7 +76,7 @@ def name_segments(edges: list[tuple[int, int]], count: int, joint_at, distal_poi
     # Left and right legs point the same way in the T-pose: only which side of the body their joints are on
     # tells them apart, measured from the body's middle (the mean of all joints).
     middle = np.mean([joint_at(a, b) for a, b in edges], axis=0) if edges else np.zeros(3)
-    for template_name, template in _MATCHABLE.items():
+    for template_name, template in MATCHABLE.items():
         if len(template) != count:
             continue
         children = _children(template)

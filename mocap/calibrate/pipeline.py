@@ -27,8 +27,9 @@ from scipy.sparse.csgraph import connected_components, minimum_spanning_tree
 from mocap.calibrate import marker_sets as ms
 from mocap.calibrate.correspondence import Fragments, track_fragments
 from mocap.calibrate.fit_error import fit_error
+from mocap.calibrate.template_tree import cheapest_tree_shaped_like, template_shapes
 from mocap.calibrate.joints import JointEstimate, estimate_joint, topology_cost
-from mocap.calibrate.naming import TEMPLATES, name_segments
+from mocap.calibrate.naming import MATCHABLE, TEMPLATES, name_segments
 from mocap.calibrate.rigid import rigid_shape
 from mocap.calibrate.smoothing import smooth_tracks
 from mocap.io import PointData
@@ -36,6 +37,8 @@ from mocap.poi import standard_pois
 from mocap.skeleton import Marker, Segment, Skeleton
 
 MAX_ERROR_MM2 = 250.0        # formula 4.2 above this: refuse (the thesis saw < 100 on real data)
+MAX_MARKER_MM = 20.0         # a marker whose median distance from its fitted segment exceeds this is not on it
+BODY_SHAPES = template_shapes(MATCHABLE)   # the tree shapes a body can have: full body, upper body, one arm
 SIBLING_MM = 20.0            # two never-coexisting children placing their joint this close in the parent are one
 DUPLICATE_MM = 10.0          # two never-coexisting marker tracks this close on one rigid segment are one marker
 NEIGHBOUR_MM = 450.0         # marker centroids of two segments that share a joint are closer than this
@@ -55,6 +58,8 @@ class CalibrationOptions:
     max_error_mm2: float = MAX_ERROR_MM2
     progress: Callable[[str, float], None] | None = None
     use_labels: bool = False               # trust the file's labels as marker identities (a labelled trial)
+    allow_unnamed: bool = False            # keep a skeleton that matches no template (bones numbered), for research
+    max_marker_mm: float = MAX_MARKER_MM
 
 
 @dataclass
@@ -182,6 +187,12 @@ def calibrate(data: PointData, options: CalibrationOptions | None = None) -> Cal
         return _refuse(result, _no_motion_message(data, fragments, segments), started)
     tree = minimum_spanning_tree(np.where(np.isfinite(costs), costs + 1e-6, 0.0))
     edges = [tuple(int(v) for v in e) for e in np.transpose(tree.nonzero())]
+    shaped = cheapest_tree_shaped_like(costs, edges, BODY_SHAPES)
+    if shaped is not None and set(map(frozenset, shaped)) != set(map(frozenset, edges)):
+        swapped = len(set(map(frozenset, shaped)) - set(map(frozenset, edges)))
+        result.warnings.append(f"the cheapest joints did not form a body; {swapped} joint(s) were exchanged for "
+                               "the next cheapest that do")
+        edges = shaped
 
     say("placing the joints", 0.55)
     estimates = _estimate_joints(frag, segments, edges)
@@ -202,8 +213,14 @@ def calibrate(data: PointData, options: CalibrationOptions | None = None) -> Cal
     naming = name_segments(edges, len(segments), joint_at, distal_point, np.array(options.up, float),
                            np.array(options.facing, float))
     if naming.template is None:
-        result.warnings.append(f"the {len(segments)} segments match no template (full body 15, upper body 8 or 9, "
-                               "one arm 4); bones are numbered, not named")
+        unnamed = (f"the {len(segments)} segments found do not form a body the game knows (full body 15, upper "
+                   "body 8 or 9, one arm 4), so no bone can be named")
+        if options.allow_unnamed:
+            result.warnings.append(f"{unnamed}; bones are numbered")
+        else:
+            result.problems.append(f"{unnamed}: a part split in two by an occlusion, or two parts that moved as one, "
+                                   "is the usual cause; keep every marker in view and repeat the gym motion moving "
+                                   "each joint on its own")
     order, parent = _rooted(edges, len(segments), naming.root)
     if len(order) < len(segments):      # the tree must reach every segment, or a body part would vanish
         return _refuse(result, f"{len(segments) - len(order)} segments could not be joined to the body; make "
@@ -242,6 +259,15 @@ def calibrate(data: PointData, options: CalibrationOptions | None = None) -> Cal
                                  "segment_errors_mm2": {naming.names[u]: _round(e) for u, e in
                                                         zip(order, fit["per_segment"])}})
 
+    loose = [(skeleton.segments[i].markers[m].name, skeleton.segments[i].name, float(d))
+             for i, distances in enumerate(fit["marker_mm"]) for m, d in enumerate(distances)
+             if np.isfinite(d) and d > options.max_marker_mm]
+    if loose:
+        listed = ", ".join(f"{marker} on {segment} ({d:.0f} mm)" for marker, segment, d in
+                           sorted(loose, key=lambda x: -x[2])[:4])
+        result.problems.append(f"{len(loose)} marker(s) do not move rigidly with the segment they were put on: "
+                               f"{listed}; a marker of another body part was taken for one of this, or the marker "
+                               "is loose: check it is firmly attached and repeat the gym motion")
     result.pool = Counter(marker_groups.pool.values())
     _add_warnings(result, data, frag, marker_groups, segments, naming.names, visible)
     if not np.isfinite(fit["error"]) or fit["error"] > options.max_error_mm2:
@@ -572,12 +598,13 @@ def _assemble(frag: np.ndarray, segments: list, order: list[int], parent: list[i
         extra_shape.append(np.array([joint_shape[w] for w, _ in joints]).reshape(-1, 3))
         extra_observed.append(np.stack([j for _, j in joints], axis=1) if joints else np.zeros((frames, 0, 3)))
     parent_index = [index[parent[u]] if parent[u] >= 0 else -1 for u in order]
-    error, per_segment, used = fit_error(parent_index, shapes, pivots_own, pivots_parent, observed,
-                                         extra_shape, extra_observed)
+    error, per_segment, used, marker_mm = fit_error(parent_index, shapes, pivots_own, pivots_parent, observed,
+                                                    extra_shape, extra_observed)
     root = order[0]
     skeleton = Skeleton(segs, [], {}, template, built[root][2])
     skeleton.points_of_interest.extend(standard_pois(skeleton))
-    return skeleton, {"error": error, "per_segment": per_segment, "frames": used, "marker_order": marker_order}
+    return skeleton, {"error": error, "per_segment": per_segment, "frames": used, "marker_order": marker_order,
+                      "marker_mm": marker_mm}
 
 
 def _no_motion_message(data: PointData, fragments: Fragments, segments: list) -> str:

@@ -106,9 +106,11 @@ def _surface_point(bone: np.ndarray, radius: float, rng: np.random.Generator) ->
 
 def marker_positions_mm(layout: MarkerLayout, centres_m: np.ndarray, rotations: list[Rotation]) -> np.ndarray:
     """Exact marker positions (frames, markers, 3) in millimetres for a posed body."""
-    out = np.empty((centres_m.shape[0], len(layout.names), 3))
-    for m, (k, local) in enumerate(zip(layout.segment_index, layout.local_m)):
-        out[:, m] = centres_m[:, k] + rotations[k].apply(local)
+    matrices = np.stack([r.as_matrix().reshape(-1, 3, 3) for r in rotations], axis=1)   # (frames, S, 3, 3)
+    if len(matrices) != len(centres_m):
+        matrices = np.broadcast_to(matrices, (len(centres_m),) + matrices.shape[1:])
+    seg = layout.segment_index
+    out = centres_m[:, seg] + np.einsum("fmij,mj->fmi", matrices[:, seg], layout.local_m)
     return out * 1000.0
 
 

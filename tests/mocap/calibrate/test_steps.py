@@ -136,12 +136,63 @@ def test_naming_finds_the_true_bones_from_the_true_skeleton(trial):
     assert naming.names[naming.root] == "upper_torso"
 
 
+def _chain(middle_local: np.ndarray, frames: int = 200, seed: int = 6):
+    """Root (3 markers) - middle (joint at the origin) - leaf (joint 250 mm down the middle), all turning."""
+    rng = np.random.default_rng(seed)
+    root = Rotation.from_rotvec(rng.normal(scale=0.2, size=(frames, 3)))
+    middle = root * Rotation.from_rotvec(rng.normal(scale=0.5, size=(frames, 3)))
+    leaf = middle * Rotation.from_rotvec(rng.normal(scale=0.5, size=(frames, 3)))
+    root_local = np.array([[50.0, 0, 100], [-40, 30, 120], [0, -60, 90]])
+    elbow = np.array([0.0, 0, -250])
+    leaf_local = np.array([[30.0, 0, -60], [-20, 25, -110]])
+    to = lambda r, pts: np.stack([r.apply(p) for p in pts], axis=1)
+    observed = [to(root, root_local), to(middle, middle_local), to(middle, elbow[None])[:, 0][:, None] + to(leaf, leaf_local)]
+    shapes = [root_local, middle_local, elbow + leaf_local]
+    return observed, shapes, [None, np.zeros(3), elbow], [None, np.zeros(3), elbow]
+
+
+def test_fit_error_scores_no_segment_whose_chain_was_not_seen():
+    observed, shapes, own, parent_pivot = _chain(np.array([[30.0, 0, -100], [-25, 20, -180]]))
+    observed[1][50:80] = np.nan                        # the middle segment hidden: the leaf cannot be posed there
+    error, per_segment, frames, _ = fit_error([-1, 0, 1], shapes, own, parent_pivot, observed)
+    assert error < 1e-6 and frames == 200              # not the leaf's misfit where its parent was guessed
+    # In line with its joint, the middle's two markers leave its twist (and so the leaf's joint) to chance.
+    observed, shapes, own, parent_pivot = _chain(np.array([[0.0, 0, -100], [0, 0, -180]]))
+    error, per_segment, _, _ = fit_error([-1, 0, 1], shapes, own, parent_pivot, observed)
+    assert error < 1e-6 and np.isnan(per_segment[2])
+
+
 def test_fit_error_of_a_perfect_rigid_chain_is_the_noise():
     a, b, centre = _ball_joint(3, 3, noise_mm=0.0, seed=4)
     shape_a, shape_b = a[0] - centre[0], b[0] - centre[0]
-    error, per_segment, frames = fit_error([-1, 0], [shape_a, shape_b], [None, np.zeros(3)], [None, np.zeros(3)],
+    error, per_segment, frames, _ = fit_error([-1, 0], [shape_a, shape_b], [None, np.zeros(3)], [None, np.zeros(3)],
                                            [a - centre[0] + centre[0], b])
     assert error < 1e-6 and frames == len(a)
     noisy = b + np.random.default_rng(5).normal(scale=1.0, size=b.shape)
-    error, _, _ = fit_error([-1, 0], [shape_a, shape_b], [None, np.zeros(3)], [None, np.zeros(3)], [a, noisy])
+    error, _, _, _ = fit_error([-1, 0], [shape_a, shape_b], [None, np.zeros(3)], [None, np.zeros(3)], [a, noisy])
     assert 0.5 < error < 3.0            # about 3 σ² over half the markers, less what the fit absorbs
+
+
+def test_a_tree_not_shaped_like_a_body_is_exchanged_for_the_cheapest_that_is():
+    from scipy.sparse.csgraph import minimum_spanning_tree
+
+    from mocap.calibrate.naming import MATCHABLE
+    from mocap.calibrate.template_tree import canonical, cheapest_tree_shaped_like, template_shapes
+    bones = list(MATCHABLE["full_body"])
+    index = {n: k for k, n in enumerate(bones)}
+    costs = np.full((15, 15), np.inf)
+    for name, (parent, _) in MATCHABLE["full_body"].items():
+        if parent:
+            costs[index[name], index[parent]] = costs[index[parent], index[name]] = 1.0
+    # The left shoulder barely moved against the torso (a high cost), and the arm seems to hang on the head.
+    shoulder, false = (index["upper_arm_l"], index["upper_torso"]), (index["upper_arm_l"], index["head"])
+    costs[shoulder] = costs[shoulder[::-1]] = 3.0
+    costs[false] = costs[false[::-1]] = 2.0
+    mst = minimum_spanning_tree(np.where(np.isfinite(costs), costs, 0.0))
+    edges = [tuple(int(v) for v in e) for e in np.transpose(mst.nonzero())]
+    shapes = template_shapes(MATCHABLE)
+    assert canonical(edges, 15) not in shapes
+    fixed = cheapest_tree_shaped_like(costs, edges, shapes)
+    assert {frozenset(e) for e in fixed} == {frozenset((index[n], index[p])) for n, (p, _) in
+                                            MATCHABLE["full_body"].items() if p}
+    assert cheapest_tree_shaped_like(costs, edges, {canonical([(0, 1)], 2)}) is None   # no such tree: None
