@@ -59,7 +59,10 @@ def _subject(seed: int) -> dict:
     parts = [next(iter(p)) for p in parts_of_segment.values() if len(p) == 1]
     out["clustering_correct"] = pure and len(result.skeleton.segments) == 15 and sorted(parts) == sorted(names)
     out["named"] = result.skeleton.template
-    out["topology_correct"] = (out["clustering_correct"] and result.skeleton.template == "full_body"
+    # Right names too: each segment's markers come from the part it is named after (left and right included).
+    named_right = all(parts_of_segment.get(k) == {s.name}
+                      for k, s in enumerate(result.skeleton.segments))
+    out["topology_correct"] = (out["clustering_correct"] and result.skeleton.template == "full_body" and named_right
                                and all(truth_parent[s.name] == s.parent for s in result.skeleton.segments))
     errors, length_errors = [], []
     if out["topology_correct"]:

@@ -33,6 +33,7 @@ from scipy.optimize import least_squares, minimize
 from mocap.calibrate.rigid import poses, rigid_shape
 
 ALPHA = 0.01               # weight of the mean-distance penalty of formula 3.4, in mm² per mm
+MAX_REACH_MM = 400.0       # a joint is at most a long bone's length from the nearest marker of either segment
 MIN_MARKERS = 3            # a joint is placed in a frame only where both segments show this many markers together
 
 
@@ -165,6 +166,14 @@ def closed_forms(a_mm: np.ndarray, b_mm: np.ndarray, frames: np.ndarray) -> list
     return out
 
 
+def within_reach(mean_distance_mm: np.ndarray, own_markers: int, reach_mm: float = MAX_REACH_MM) -> bool:
+    """Does a joint lie within a bone's reach of both segments? ``mean_distance_mm`` holds each marker's mean
+    distance from it, the first segment's ``own_markers`` first; the nearest marker of each must be this near."""
+    first, second = mean_distance_mm[:own_markers], mean_distance_mm[own_markers:]
+    first, second = first[first > 0], second[second > 0]      # 0: a marker never seen with the other segment
+    return bool(len(first) and len(second) and first.min() <= reach_mm and second.min() <= reach_mm)
+
+
 def score_initialise(a_mm: np.ndarray, b_mm: np.ndarray, frames: np.ndarray) -> tuple[np.ndarray | None, str]:
     """The first closed form `closed_forms` finds (SCoRE before a sphere fit), or None."""
     found = closed_forms(a_mm, b_mm, frames)
@@ -248,11 +257,14 @@ def estimate_joint(a_mm: np.ndarray, b_mm: np.ndarray, max_frames: int = 1200) -
     local = local_initialise(markers, mask, mean_old, centroid)
     local_cost = joint_cost(local, markers, mask)[0]
     closed, closed_name, closed_cost = None, "none (no segment has three markers)", np.inf
+    own_markers = a_mm.shape[1]
     for candidate, candidate_name in closed_forms(a_mm, b_mm, frames):
         placed = np.isfinite(candidate[:, 0])
         if placed.sum() < 10:
             continue
-        cost = joint_cost(candidate[placed], markers[placed], mask[placed])[0]
+        cost, _, mean = joint_cost(candidate[placed], markers[placed], mask[placed])
+        if not within_reach(mean, own_markers):
+            continue        # a sphere fitted to a small arc can put its centre a metre away: no joint is there
         if cost < closed_cost:
             closed, closed_name, closed_cost = candidate, candidate_name, cost
     # Formula 3.4 lets every frame's joint absorb noise, so with few markers its minimum lies off the true centre
@@ -265,5 +277,13 @@ def estimate_joint(a_mm: np.ndarray, b_mm: np.ndarray, max_frames: int = 1200) -
     solution, cost = optimise(markers, mask, local)
     name = "local (formula 4.1) + conjugate gradients (3.4)"
     _, _, mean = joint_cost(solution, markers, mask)
+    if not within_reach(mean, own_markers):
+        # Little relative motion makes formula 3.4 nearly flat out to a far centre. Start again from the markers'
+        # centroid with a pull towards the markers a hundred times formula 3.4's, which a real joint survives.
+        held, _ = optimise(markers, mask, centroid, alpha=100 * ALPHA)
+        held_cost, _, held_mean = joint_cost(held, markers, mask)
+        if within_reach(held_mean, own_markers):
+            solution, cost, mean = held, held_cost, held_mean
+            name = "conjugate gradients (3.4) held near the markers"
     centres[frames] = solution
     return JointEstimate(centres, cost, name, local_cost, closed_cost, closed_name, mean)

@@ -425,7 +425,7 @@ def _merge_to_template(frag: np.ndarray, segments: list, costs: np.ndarray,
                     cross = ms.pair_stats(np.concatenate([tracks[x], tracks[y]], axis=1))
                     n = tracks[x].shape[1]
                     sd, weight = cross.sd_mm[:n, n:], cross.overlap[:n, n:]
-                    ok = np.isfinite(sd) & (weight >= 60)
+                    ok = np.isfinite(sd) & (weight >= 10)     # a head seen by halves meets itself briefly
                     if ok.any():
                         score = float(np.median(sd[ok]))     # the median: one bad fragment must not decide
                         if score < rigid_mm and (best is None or score < best[0]):

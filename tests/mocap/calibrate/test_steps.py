@@ -196,3 +196,13 @@ def test_a_tree_not_shaped_like_a_body_is_exchanged_for_the_cheapest_that_is():
     assert {frozenset(e) for e in fixed} == {frozenset((index[n], index[p])) for n, (p, _) in
                                             MATCHABLE["full_body"].items() if p}
     assert cheapest_tree_shaped_like(costs, edges, {canonical([(0, 1)], 2)}) is None   # no such tree: None
+
+
+def test_a_joint_must_lie_within_a_bone_of_both_segments():
+    from mocap.calibrate.joints import MAX_REACH_MM, within_reach
+    near = np.array([120.0, 300.0, 80.0, 500.0])          # two markers on each segment: the nearest counts
+    assert within_reach(near, own_markers=2)
+    far = np.array([1200.0, 1300.0, 80.0, 90.0])          # a sphere fitted to a small arc: a metre from one side
+    assert not within_reach(far, own_markers=2)
+    assert not within_reach(np.array([0.0, 0.0, 80.0]), own_markers=2)     # one side never seen with the other
+    assert within_reach(np.array([MAX_REACH_MM, 10.0]), own_markers=1)
