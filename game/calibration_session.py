@@ -2,9 +2,9 @@
 
 The scene shows it; this holds the state, so it is tested without rendering. Trials come from a capture: on the
 simulated rig the simulated patient does the gym motion in front of a simulated passive tracker
-(`SimulatedCapture`); a live `marker_source` stream could feed it through the same interface, which is not
-wired yet. Calibration runs
-in a worker thread so the screen stays alive (a 20 s trial takes seconds).
+(`SimulatedCapture`); with a rig that has a `marker_source` (a real tracker's stream, or a file), every frame it
+emits during a trial is recorded (`StreamCapture`). Calibration runs in a worker thread so the screen stays alive
+(a 20 s trial takes seconds).
 
 >>> session = CalibrationSession(SimulatedCapture(seed=3, seconds=3.0), trials=1)
 >>> session.start_trial()
@@ -55,6 +55,72 @@ class SimulatedCapture:
     def frames(self) -> int:
         return self.points_mm.shape[0]
 
+    def recorded(self, elapsed_s: float) -> int:
+        """Frames of the take so far: the simulated take plays at its rate."""
+        return min(self.frames, int(elapsed_s * self.rate_hz))
+
+    def take(self) -> np.ndarray:
+        return self.points_mm.copy()
+
+    def latest(self, frame: int) -> np.ndarray:
+        return self.points_mm[min(frame, self.frames - 1)] if self.frames else np.zeros((0, 3))
+
+
+class StreamCapture:
+    """Takes recorded from a live node of the input graph (a `marker_source`): every ``mocap.points`` frame it
+    emits while a take runs, until ``seconds`` of frames are in. The graph may run in its own thread; the frames
+    are handed over under a lock. The rate is measured from the samples' times (a stream does not say it)."""
+
+    def __init__(self, node, seconds: float = TRIAL_S, nominal_rate_hz: float = 60.0) -> None:
+        import threading
+        self.node, self.seconds = node, seconds
+        data = getattr(node, "_data", None)                    # a file source knows its rate
+        self._rate_known = hasattr(data, "rate_hz")
+        self.rate_hz = float(data.rate_hz) if self._rate_known else nominal_rate_hz
+        self._lock = threading.Lock()
+        self._frames: list[np.ndarray] = []
+        self._times: list[float] = []
+        self._recording = False
+        node.connect(self._on_sample)
+
+    @property
+    def frames(self) -> int:
+        return int(round(self.seconds * self.rate_hz))
+
+    def begin(self, trial: int) -> None:
+        with self._lock:
+            self._frames, self._times, self._recording = [], [], True
+
+    def _on_sample(self, sample) -> None:
+        if sample.stream != "mocap.points":
+            return
+        with self._lock:
+            if self._recording:
+                self._frames.append(np.asarray(sample.value, dtype=float).reshape(-1, 3))
+                self._times.append(sample.time_s)
+                span = self._times[-1] - self._times[0]
+                if not self._rate_known and len(self._times) > 10 and span > 0:
+                    self.rate_hz = round((len(self._times) - 1) / span, 1)   # so the take lasts its seconds
+                self._recording = len(self._frames) < self.frames
+
+    def recorded(self, elapsed_s: float) -> int:
+        with self._lock:
+            return len(self._frames)
+
+    def take(self) -> np.ndarray:
+        """The take as (frames, channels, 3), NaN where a frame had fewer points; the rate from the stream."""
+        with self._lock:
+            frames = list(self._frames)
+        channels = max((len(f) for f in frames), default=0)
+        out = np.full((len(frames), channels, 3), np.nan)
+        for k, f in enumerate(frames):
+            out[k, :len(f)] = f
+        return out
+
+    def latest(self, frame: int) -> np.ndarray:
+        with self._lock:
+            return self._frames[-1] if self._frames else np.zeros((0, 3))
+
 
 def _another_take(trial, rng: np.random.Generator, artefacts: Artefacts) -> np.ndarray:
     """Another take of the same subject: fresh noise and occlusions over the same body and layout."""
@@ -78,7 +144,7 @@ class TrialState:
 
 
 class CalibrationSession:
-    def __init__(self, capture: SimulatedCapture, trials: int = TRIALS) -> None:
+    def __init__(self, capture: "SimulatedCapture | StreamCapture", trials: int = TRIALS) -> None:
         self.capture = capture
         self.wanted = trials
         self.trials: list[TrialState] = []
@@ -99,9 +165,10 @@ class CalibrationSession:
         if state is None:
             return
         self.elapsed_s += dt_s
-        state.frames = min(self.capture.frames, int(self.elapsed_s * self.capture.rate_hz))
+        state.frames = self.capture.recorded(self.elapsed_s)
         if state.frames >= self.capture.frames:
-            data = PointData(Path(f"trial {state.number}"), self.capture.rate_hz, [], self.capture.points_mm.copy())
+            points = self.capture.take()
+            data = PointData(Path(f"trial {state.number}"), self.capture.rate_hz, [], points)
             state.future = self._pool.submit(calibrate, data)
             self.recording = None
 
@@ -109,7 +176,7 @@ class CalibrationSession:
         """The points the tracker sees now (channels, 3), NaN in empty channels."""
         if self.recording is None or self.capture.frames == 0:
             return np.zeros((0, 3))
-        return self.capture.points_mm[min(self.recording.frames, self.capture.frames - 1)]
+        return self.capture.latest(self.recording.frames)
 
     # --- results ---------------------------------------------------------------------------------
     def poll(self) -> None:

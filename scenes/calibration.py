@@ -11,13 +11,14 @@ from __future__ import annotations
 import numpy as np
 
 from game.avatar import Avatar
-from game.calibration_session import TRIAL_S, TRIALS, CalibrationSession, SimulatedCapture
+from game.calibration_session import TRIAL_S, TRIALS, CalibrationSession, SimulatedCapture, StreamCapture
 from assets.shapes import sphere
 from game.hud import GREEN, GREY, HIGHLIGHT, WHITE, YELLOW
 from scenes.base import Scene
 
 SCRIPTED_TRIAL_S = 8.0     # scripted runs (a stepped clock: autoplay, tests) record shorter trials
 SCRIPTED_TRIALS = 3
+TEMPLATE_NAMES = {"full_body": "full body", "upper_body": "upper body", "one_arm": "one arm"}
 MAX_POINTS = 64            # marker spheres kept ready (a 36-marker suit plus ghosts)
 PAUSE_S = 2.0              # between two trials, to get back into the T-pose
 PHASE_S = 2.5              # each part of the demonstrated gym motion
@@ -70,8 +71,13 @@ class CalibrationScene(Scene):
         app, hud = self.app, self.hud
         scripted = app.fixed_dt_s is not None
         seed = sum(ord(c) for c in app.profile.patient)
-        self.session = CalibrationSession(SimulatedCapture(seed=seed, seconds=SCRIPTED_TRIAL_S if scripted else TRIAL_S),
-                                          trials=SCRIPTED_TRIALS if scripted else TRIALS)
+        seconds = SCRIPTED_TRIAL_S if scripted else TRIAL_S
+        # A rig with a real tracker (marker_source) is recorded as it streams; otherwise the simulated patient's
+        # gym motion is captured by the simulated tracker.
+        markers = next((n for n in getattr(app.graph, "nodes", []) if n.type_name == "marker_source"), None)
+        capture = StreamCapture(markers, seconds) if markers is not None else SimulatedCapture(seed=seed,
+                                                                                               seconds=seconds)
+        self.session = CalibrationSession(capture, trials=SCRIPTED_TRIALS if scripted else TRIALS)
         self.pause_s = 0.0
         self.saved_path = None
         self.logged: set[int] = set()
@@ -162,7 +168,7 @@ class CalibrationScene(Scene):
     def _paint(self) -> None:
         session = self.session
         if session.recording is not None:
-            left = session.capture.seconds - session.elapsed_s
+            left = (session.capture.frames - session.recording.frames) / session.capture.rate_hz
             self.status.setText(f"Trial {session.recording.number} of {session.wanted}: follow the figure "
                                 f"({left:.0f} s left)")
             hint = "Esc stop"
@@ -195,7 +201,7 @@ class CalibrationScene(Scene):
                 text, colour = (f"trial {state.number}: recording", WHITE) if state is session.recording else \
                     (f"trial {state.number}: calibrating...", GREY)
             elif result.ok:
-                named = result.skeleton.template or "bones numbered"
+                named = TEMPLATE_NAMES.get(result.skeleton.template, "bones numbered")
                 text = (f"trial {state.number}: markers fit within {rms_mm(result):.1f} mm, "
                         f"{len(result.skeleton.segments)} segments, {len(result.marker_names)} markers, {named}")
                 colour = HIGHLIGHT if result is best else GREEN

@@ -61,3 +61,56 @@ def test_nothing_to_accept_without_a_usable_trial(tmp_path):
     with pytest.raises(ValueError, match="record another"):
         session.accept(tmp_path)
     session.close()
+
+
+def test_a_live_marker_stream_is_recorded_and_calibrated(tmp_path):
+    """A rig's marker_source (here a C3D played at its rate, as a live stream would arrive) feeds the assistant."""
+    from input_plugins.clock import SteppedClock
+    from input_plugins.node import Context
+    from input_plugins.plugins.markers import MarkerSource
+    from mocap.io import write_c3d
+    from mocap.simulate.markers import Artefacts
+    from mocap.simulate.trial import simulate_trial
+    trial = simulate_trial(seed=7, seconds=10.0, artefacts=Artefacts(noise_sd_mm=1.0, occlusion_fraction=0.02,
+                                                                      ghosts_per_s=0.5, jump_probability=0.0))
+    path = tmp_path / "gym.c3d"
+    write_c3d(path, [f"P{c}" for c in range(trial.points_mm.shape[1])], trial.points_mm, trial.rate_hz)
+    clock = SteppedClock()
+    source = MarkerSource({"source": "file", "path": str(path), "loop": False}, Context(clock=clock))
+    source.open()
+    from game.calibration_session import StreamCapture
+    capture = StreamCapture(source, seconds=8.0)
+    session = CalibrationSession(capture, trials=1)
+    for _ in range(30):                            # frames before the take starts are not recorded
+        clock.advance(1 / 60)
+        source.poll(clock())
+    session.start_trial()
+    while session.recording is not None:
+        clock.advance(1 / 60)
+        source.poll(clock())
+        session.update(1 / 60)
+        assert session.current_points_mm().shape[1] == 3
+    session.wait()
+    assert session.trials[0].frames == 480 and capture.rate_hz == pytest.approx(60.0)
+    result = session.results[0]
+    assert result.ok, result.problems
+    session.close()
+
+
+def test_a_stream_that_does_not_say_its_rate_is_timed():
+    from game.calibration_session import StreamCapture
+    from input_plugins.sample import Sample
+
+    class Stream:                                       # a network source: no file, no stated rate
+        def connect(self, listener):
+            self.listener = listener
+    stream = Stream()
+    capture = StreamCapture(stream, seconds=0.5, nominal_rate_hz=60.0)
+    assert capture.frames == 30
+    capture.begin(0)
+    for k in range(200):
+        stream.listener(Sample(k / 100, "mocap.points", np.full((3 if k % 2 else 5, 3), float(k)), "mm"))
+        stream.listener(Sample(k / 100, "gait.speed_kmh", 1.0, "km/h"))   # other streams are not points
+    take = capture.take()
+    assert capture.rate_hz == pytest.approx(100.0) and capture.frames == 50
+    assert take.shape == (50, 5, 3) and np.isnan(take[1, 3:]).all()     # 0.5 s at 100 Hz; short frames NaN
