@@ -16,6 +16,7 @@ emits during a trial is recorded (`StreamCapture`). Calibration runs in a worker
 """
 from __future__ import annotations
 
+import threading
 from concurrent.futures import Future, ThreadPoolExecutor
 from dataclasses import dataclass
 from pathlib import Path
@@ -69,10 +70,9 @@ class SimulatedCapture:
 class StreamCapture:
     """Takes recorded from a live node of the input graph (a `marker_source`): every ``mocap.points`` frame it
     emits while a take runs, until ``seconds`` of frames are in. The graph may run in its own thread; the frames
-    are handed over under a lock. The rate is measured from the samples' times (a stream does not say it)."""
+    are handed over under a lock. A file source states its rate; a stream's is measured from the samples' times."""
 
     def __init__(self, node, seconds: float = TRIAL_S, nominal_rate_hz: float = 60.0) -> None:
-        import threading
         self.node, self.seconds = node, seconds
         data = getattr(node, "_data", None)                    # a file source knows its rate
         self._rate_known = hasattr(data, "rate_hz")

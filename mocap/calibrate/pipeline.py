@@ -266,8 +266,8 @@ def calibrate(data: PointData, options: CalibrationOptions | None = None) -> Cal
         listed = ", ".join(f"{marker} on {segment} ({d:.0f} mm)" for marker, segment, d in
                            sorted(loose, key=lambda x: -x[2])[:4])
         result.problems.append(f"{len(loose)} marker(s) do not move rigidly with the segment they were put on: "
-                               f"{listed}; a marker of another body part was taken for one of this, or the marker "
-                               "is loose: check it is firmly attached and repeat the gym motion")
+                               f"{listed}; either a marker of another body part was taken for one of this segment's, "
+                               "or the marker is loose: check it is firmly attached and repeat the gym motion")
     result.pool = Counter(marker_groups.pool.values())
     _add_warnings(result, data, frag, marker_groups, segments, naming.names, visible)
     if not np.isfinite(fit["error"]) or fit["error"] > options.max_error_mm2:

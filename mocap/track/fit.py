@@ -191,9 +191,10 @@ def refine_posture(model, world: np.ndarray, root_origin: np.ndarray, seen_mm: n
 
     The hierarchical fit places each joint from the parent's markers only, so errors add up down a limb; here
     every marker pulls on every joint above it. A weak pull to the start keeps unseen rotations where they were;
-    ``target_mm_per_rad`` adds a pull towards ``target`` (the predicted rotations), which damps what few markers
-    see (the twist of a segment whose two markers lie almost in line with its joint) the way a Kalman filter's
-    prediction would, and barely moves what many markers see. Returns world rotations (S, 3, 3) and origins (S, 3).
+    ``target_mm_per_rad`` adds a pull of every joint angle towards the one ``target`` (the predicted world
+    rotations) gives it, which damps what few markers see (the twist of a segment whose two markers lie almost in
+    line with its joint) the way a Kalman filter's prediction would, and barely moves what many markers see.
+    Returns world rotations (S, 3, 3) and origins (S, 3).
     """
     seg = model.marker_segment
     count = int(seen.sum())

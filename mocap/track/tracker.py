@@ -12,7 +12,9 @@ Per frame:
 3. **Pruning** against the prediction (a segment turned more than 12 degrees from it is not taken) and against the
    kinematic constraints (a fitted marker farther than 15 mm from its model position is dropped; the joint keeps
    parent and child together by construction; marker pairs across a joint must keep their ``[dmin, dmax]``).
-4. **Inverse kinematics** for an inner segment whose markers are all hidden while its child's are seen.
+4. **Inverse kinematics** for an inner segment whose markers are all hidden while its child's are seen; what the
+   child's markers leave open (the inner segment's twist) goes to the joint that usually moves that way
+   (`JointMotion`, learned while both are seen).
 5. **Posture**: the best hypothesis per segment, fitted about its joint; hidden markers become virtual markers at
    their model positions.
 
@@ -58,7 +60,8 @@ ANGLE_MM_PER_DEG = 0.2      # ranking hypotheses: a degree away from the predict
 CLOSE_MM = 10.0             # a candidate this near its prediction passes without the joint-distance check
 SKIP_FIT_MM = 3.0           # every marker this near its prediction: the prediction places the children well
 SINGLE_GATE_MM = 30.0       # a segment seen by one marker only: that point must be this near its prediction
-SMOOTHING_MM_PER_RAD = 25  # the final fit's pull towards the prediction: damps what few markers see (a twist)
+SMOOTHING_MM_PER_RAD = 25.0  # the final fit's pull of every joint towards its prediction: damps what few markers
+                             # see (a twist)
 RIVAL_MM = 20.0             # a candidate this much farther from the prediction than the nearest is dropped
 REACQUIRE_MAX_TURN_DEG = 60.0   # ... and must lie within this of where the prediction put it
 IK_MAX_TURN_DEG = 30.0      # inverse kinematics may turn the hidden segment this far from its prediction per frame
@@ -152,7 +155,7 @@ class Tracker:
         self._target = None
         if self._lost_for < LOST_FRAMES and self.predictor.ready:
             world, origin = self._predicted_pose()
-            self._target = world
+            self._target = world.copy()        # inverse kinematics replaces its entries with what it solved
             result = self._track(points, world, origin)
             if self._labelled(result) < LOST_FRACTION:
                 self._lost_for += 1
