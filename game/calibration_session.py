@@ -121,6 +121,10 @@ class StreamCapture:
         with self._lock:
             return self._frames[-1] if self._frames else np.zeros((0, 3))
 
+    def close(self) -> None:
+        """Leave the node: a closed assistant must not keep receiving (and a new one would listen twice)."""
+        self.node.disconnect(self._on_sample)
+
 
 def _another_take(trial, rng: np.random.Generator, artefacts: Artefacts) -> np.ndarray:
     """Another take of the same subject: fresh noise and occlusions over the same body and layout."""
@@ -220,3 +224,5 @@ class CalibrationSession:
 
     def close(self) -> None:
         self._pool.shutdown(wait=False, cancel_futures=True)
+        if hasattr(self.capture, "close"):
+            self.capture.close()

@@ -99,6 +99,11 @@ class Node:
     def connect(self, listener: Callable[[Sample], None]) -> None:
         self._outputs.append(listener)
 
+    def disconnect(self, listener: Callable[[Sample], None]) -> None:
+        """Stop sending to ``listener``. A new list, not a removal: an emit running in the graph's thread
+        finishes over the old one."""
+        self._outputs = [out for out in self._outputs if out != listener]
+
     def add_input(self, node: "Node") -> None:
         self.inputs.append(node)
         node.connect(self.on_sample)

@@ -95,6 +95,7 @@ def test_a_live_marker_stream_is_recorded_and_calibrated(tmp_path):
     result = session.results[0]
     assert result.ok, result.problems
     session.close()
+    assert capture._on_sample not in source._outputs          # a closed assistant no longer listens
 
 
 def test_a_stream_that_does_not_say_its_rate_is_timed():
@@ -104,6 +105,9 @@ def test_a_stream_that_does_not_say_its_rate_is_timed():
     class Stream:                                       # a network source: no file, no stated rate
         def connect(self, listener):
             self.listener = listener
+
+        def disconnect(self, listener):
+            self.listener = None
     stream = Stream()
     capture = StreamCapture(stream, seconds=0.5, nominal_rate_hz=60.0)
     assert capture.frames == 30
