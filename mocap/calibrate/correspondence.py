@@ -29,6 +29,10 @@ DESP_ALPHA = 0.5        # smoothing weight; 0.5 follows limb accelerations at 60
 # a step much larger than the trajectory's own recent prediction error is refused as well.
 GATE_FLOOR_MM = 15.0
 GATE_ERROR_FACTOR = 6.0
+# A handover the gate let through moves the point by STEP_MM or more beyond what the velocities over the
+# STEP_CONTEXT frames either side explain.
+STEP_MM = 15.0
+STEP_CONTEXT = 3
 
 
 @dataclass
@@ -115,3 +119,59 @@ def track_fragments(points_mm: np.ndarray, rate_hz: float, jump_mm: float = JUMP
             source[max(start, end - hold):end, k] = -1
     keep = np.isfinite(positions[:, :, 0]).any(axis=0)
     return Fragments(positions[:, keep], source[:, keep])
+
+
+def split_handovers(fragments: Fragments, rate_hz: float) -> Fragments:
+    """Cut fragments where they took over a neighbouring marker's trajectory.
+
+    Two markers a few centimetres apart, one vanishing as the other reappears, can pass the gate: the fragment then
+    carries two markers in turn, and everything after (marker sets, segments) would mix them. A handover moves
+    the point by the distance between the two markers in one frame, on top of the motion the frames either side
+    show; a joint that stops or turns sharply changes the velocity instead, by at most the velocities themselves.
+    So a step counts when what the velocities before and after do not explain exceeds `STEP_MM`. Cuts drop the
+    frames next to them, where the exact frame of the step is uncertain.
+
+    >>> import numpy as np
+    >>> t = np.arange(240) / 60.0
+    >>> a = np.stack([100 * np.sin(t), 0 * t, 0 * t], axis=1) + np.random.default_rng(0).normal(size=(240, 3))
+    >>> cloud = np.stack([a, a + [40, 0, 0]], axis=1)
+    >>> cloud[120:, 0] = cloud[120:, 1]; cloud[120:, 1] = np.nan       # 0 takes over 1's trajectory
+    >>> split_handovers(Fragments(cloud, np.zeros(cloud.shape[:2], int)), 60.0).count
+    3
+    """
+    positions = fragments.positions_mm
+    present = np.isfinite(positions[:, :, 0])
+    k = STEP_CONTEXT
+    hold = max(1, int(np.ceil(JUMP_HOLD_S * rate_hz - 1e-9)))
+    cuts: dict[int, list[int]] = {}
+    for f in range(positions.shape[1]):
+        frames = np.flatnonzero(present[:, f])
+        if len(frames) < 2 * k + 2:
+            continue
+        step = np.diff(positions[frames, f], axis=0)                 # step[j]: from sample j to j + 1
+        j = np.arange(k, len(step) - k)
+        contiguous = (frames[j + k + 1] - frames[j - k]) == 2 * k + 1
+        before = np.mean([step[j - m] for m in range(1, k + 1)], axis=0)
+        after = np.mean([step[j + m] for m in range(1, k + 1)], axis=0)
+        unexplained = np.linalg.norm(step[j] - (before + after) / 2, axis=1)
+        turn = np.linalg.norm(before - after, axis=1) / 2
+        flagged = np.flatnonzero(contiguous & (unexplained - turn > STEP_MM))
+        # A step disturbs the velocities next to it too: of each run of flagged frames, cut at the largest.
+        for run in np.split(flagged, np.flatnonzero(np.diff(flagged) > k) + 1) if len(flagged) else []:
+            cuts.setdefault(f, []).append(int(frames[j[run[np.argmax(unexplained[run])]] + 1]))
+    if not cuts:
+        return fragments
+    pieces_pos, pieces_src = [], []
+    for f in range(positions.shape[1]):
+        bounds = [0] + cuts.get(f, []) + [len(positions)]
+        for start, end in zip(bounds[:-1], bounds[1:]):
+            lo, hi = (start + hold if start > 0 else 0), (end - hold if end < len(positions) else end)
+            if hi <= lo or not present[lo:hi, f].any():
+                continue
+            pos = np.full((len(positions), 3), np.nan)
+            src = np.full(len(positions), -1)
+            pos[lo:hi] = positions[lo:hi, f]
+            src[lo:hi] = fragments.source_channel[lo:hi, f]
+            pieces_pos.append(pos)
+            pieces_src.append(src)
+    return Fragments(np.stack(pieces_pos, axis=1), np.stack(pieces_src, axis=1))

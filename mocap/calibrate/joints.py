@@ -174,12 +174,6 @@ def within_reach(mean_distance_mm: np.ndarray, own_markers: int, reach_mm: float
     return bool(len(first) and len(second) and first.min() <= reach_mm and second.min() <= reach_mm)
 
 
-def score_initialise(a_mm: np.ndarray, b_mm: np.ndarray, frames: np.ndarray) -> tuple[np.ndarray | None, str]:
-    """The first closed form `closed_forms` finds (SCoRE before a sphere fit), or None."""
-    found = closed_forms(a_mm, b_mm, frames)
-    return found[0] if found else (None, "none (no segment has three markers)")
-
-
 def _sphere_centre(local: np.ndarray) -> np.ndarray | None:
     """Common centre of the spheres the markers (frames, markers, 3) trace: |p|² = 2 p·c + k_m, linear in c, k."""
     rows, rhs = [], []
@@ -214,8 +208,8 @@ def _sphere_centre(local: np.ndarray) -> np.ndarray | None:
 def topology_cost(a_mm: np.ndarray, b_mm: np.ndarray, sample: int = 100, min_frames: int = 10) -> tuple[float, np.ndarray]:
     """Joint cost for the topology search (reference 4.2.3), on ~100 frames spread over the trial.
 
-    Where a segment has three markers, the joint is placed by the rigid closed form and formula 3.4 is evaluated
-    there: a joint that is not there cannot be rigid in that segment's frame, and its cost explodes (hundreds of
+    Where a segment has three markers, the joint is placed by the rigid closed forms and formula 3.4 is evaluated
+    there (the cheapest of them): a joint that is not there cannot be rigid in that segment's frame, and its cost explodes (hundreds of
     mm² against a few). Otherwise formula 3.4 is minimised from the centroids as the thesis does; with two markers
     a side that is all there is. Returns (cost, mean marker distances), or (inf, empty) when the segments are
     seldom seen together.
@@ -228,12 +222,16 @@ def topology_cost(a_mm: np.ndarray, b_mm: np.ndarray, sample: int = 100, min_fra
     mask = np.isfinite(markers[:, :, 0])
     markers = np.nan_to_num(markers)
     if max(a_mm.shape[1], b_mm.shape[1]) >= 3:
-        closed, _ = score_initialise(a_mm, b_mm, frames)
-        if closed is not None:
+        # Every closed form, the cheapest kept: SCoRE alone goes astray where one pose is poorly fixed.
+        best = None
+        for closed, _ in closed_forms(a_mm, b_mm, frames):
             placed = np.isfinite(closed[:, 0])
             if placed.sum() >= min_frames:
                 cost, _, mean = joint_cost(closed[placed], markers[placed], mask[placed])
-                return cost, mean
+                if best is None or cost < best[0]:
+                    best = (cost, mean)
+        if best is not None:
+            return best
     start = (markers * mask[:, :, None]).sum(axis=1) / mask.sum(axis=1)[:, None]
     centres, cost = optimise(markers, mask, start, max_iterations=50, sweeps=100)
     _, _, mean = joint_cost(centres, markers, mask)

@@ -310,6 +310,61 @@ def cluster_segments(stats: PairStats, rigid_mm: float, min_overlap: int = 60) -
     return labels
 
 
+def cluster_with_evidence(stats: PairStats, frames_seen: np.ndarray, rigid_mm: float, min_overlap: int,
+                          long_frames: int, strict_mm: float | None = None) -> np.ndarray:
+    """Segments from the long tracks first; a short track joins one only when the motion it saw says which.
+
+    A track seen for a second or two may have lived while the joint next to it was still: it then looks rigid
+    with its own segment and with the neighbour alike, and the clustering would put it on whichever it shares the
+    lower SD with. So segments are built from tracks seen for ``long_frames`` (over which every joint of a gym
+    motion moves), and each shorter track, longest first, joins the segment that holds all of its rigid partners
+    among those seen with it for ``min_overlap`` frames (fewer prove nothing: joining on ten frames put a hand's
+    marker on the forearm). A short track rigid with two segments is ambiguous: -1 (its data go to the pool).
+    Joining takes more than the clustering's ``rigid_mm``: an SD under ``strict_mm`` (the noise, not a joint that
+    moved a little while the track lived). Short tracks that join no segment are clustered among themselves (a
+    part seen only briefly, merged with the rest of it once the joints are known); one left alone is -1 too (a
+    single brief track cannot be placed on any body part).
+
+    >>> stats = PairStats(np.full((3, 3), 100), np.zeros((3, 3)), np.array([[0, 9, 1], [9, 0, 1], [1, 1, 0.]]))
+    >>> cluster_with_evidence(stats, np.array([900, 900, 80]), 4.0, 60, 300).tolist()   # 2 rigid with 0 and 1
+    [0, 1, -1]
+    """
+    n = len(frames_seen)
+    strict_mm = rigid_mm if strict_mm is None else strict_mm
+    long = np.flatnonzero(frames_seen >= long_frames)
+    if len(long) < 2:
+        return cluster_segments(stats, rigid_mm, min_overlap)
+
+    def subset(ids: np.ndarray) -> PairStats:
+        return PairStats(stats.overlap[np.ix_(ids, ids)], stats.mean_mm[np.ix_(ids, ids)],
+                         stats.sd_mm[np.ix_(ids, ids)])
+    labels = np.full(n, -1)
+    labels[long] = cluster_segments(subset(long), rigid_mm, min_overlap)
+
+    unplaced = []
+    for g in sorted(set(range(n)) - set(long.tolist()), key=lambda g: -frames_seen[g]):
+        known = (stats.overlap[g] >= min_overlap) & np.isfinite(stats.sd_mm[g]) & (labels >= 0)
+        known[g] = False
+        homes = set(labels[known & (stats.sd_mm[g] < rigid_mm)].tolist())
+        if len(homes) > 1:
+            continue                        # rigid with two segments: the joint between never moved; stays -1
+        mates = known & (labels == next(iter(homes))) if homes else known
+        sd = stats.sd_mm[g, mates]
+        if homes and np.average(sd, weights=stats.overlap[g, mates]) < strict_mm and sd.max() <= 2 * strict_mm:
+            labels[g] = next(iter(homes))
+        else:
+            unplaced.append(g)              # nearly rigid with a segment is not rigid: a joint moved a little
+    if unplaced:
+        ids = np.array(unplaced)
+        among = cluster_segments(subset(ids), strict_mm, min_overlap)
+        sizes = np.bincount(among)
+        keep = sizes[among] > 1
+        labels[ids[keep]] = among[keep] + labels.max() + 1
+    _, renumbered = np.unique(labels[labels >= 0], return_inverse=True)
+    labels[labels >= 0] = renumbered
+    return labels
+
+
 def noise_floor_mm(stats: PairStats) -> float:
     """The typical SD of distance between the most rigidly connected tracks: the tracker's noise plus skin."""
     with np.errstate(invalid="ignore"), warnings.catch_warnings():

@@ -22,10 +22,10 @@ from typing import Callable
 
 import numpy as np
 from scipy.optimize import linear_sum_assignment
-from scipy.sparse.csgraph import connected_components, minimum_spanning_tree
+from scipy.sparse.csgraph import connected_components, minimum_spanning_tree, shortest_path
 
 from mocap.calibrate import marker_sets as ms
-from mocap.calibrate.correspondence import Fragments, track_fragments
+from mocap.calibrate.correspondence import Fragments, split_handovers, track_fragments
 from mocap.calibrate.fit_error import fit_error
 from mocap.calibrate.template_tree import cheapest_tree_shaped_like, template_shapes
 from mocap.calibrate.joints import JointEstimate, estimate_joint, topology_cost
@@ -45,6 +45,10 @@ NEIGHBOUR_MM = 450.0         # marker centroids of two segments that share a joi
 LARGE_SEGMENT_MM = 600.0     # no single body part carries markers farther apart than this
 TRUSTED_JOINT_MM2 = 15.0     # a joint fitted this well (formula 3.4 cost) may serve as a virtual marker
 MIN_SECONDS = 2.0
+RIGID_MIN_MM = 2.5           # the least SD of distance that still counts as one rigid segment
+LONG_TRACK_S = 5.0           # a marker seen this long (or this fraction of the trial) has seen its joints move
+LONG_TRACK_FRACTION = 0.4
+STRICT_NOISE_FACTOR = 2.5    # a brief track joins a segment only this rigidly (times the noise floor)
 MIN_MARKERS_PER_FRAME = 4
 POOL_WARNING_FRACTION = 0.15  # of all captured marker-frames left unused: reflections or ghosts, say so
 
@@ -137,7 +141,7 @@ def calibrate(data: PointData, options: CalibrationOptions | None = None) -> Cal
         present = np.isfinite(points[:, :, 0])
         fragments = Fragments(points.copy(), np.where(present, np.arange(points.shape[1])[None, :], -1))
     else:
-        fragments = track_fragments(points, rate)
+        fragments = split_handovers(track_fragments(points, rate), rate)
     result.fragments = fragments
     # Geometry from low-passed trajectories (the noise would bias every joint); the labelled output keeps the
     # tracker's own positions.
@@ -151,7 +155,7 @@ def calibrate(data: PointData, options: CalibrationOptions | None = None) -> Cal
                        started)
     stats = ms.pair_stats(frag[:, usable])
     floor = ms.noise_floor_mm(stats)
-    rigid_mm = options.rigid_mm or max(4.0, 3.0 * floor)
+    rigid_mm = options.rigid_mm or max(RIGID_MIN_MM, 3.0 * floor)
     result.rigid_mm = rigid_mm
 
     say("merging marker sets", 0.2)
@@ -161,8 +165,15 @@ def calibrate(data: PointData, options: CalibrationOptions | None = None) -> Cal
         groups = ms.bridge_gaps(frag, [[f] for f in usable], rate)
         groups = ms.merge_fragments(frag, usable, rigid_mm, groups=groups)
     tracks = ms.combine(frag, groups)
-    labels = ms.cluster_segments(ms.pair_stats(tracks), rigid_mm, min_overlap=int(rate))
-    marker_groups = ms.improve(frag, ms.MarkerGroups(groups, labels, pool), rigid_mm)
+    seen = np.isfinite(tracks[:, :, 0]).sum(axis=0)
+    labels = ms.cluster_with_evidence(ms.pair_stats(tracks), seen, rigid_mm, min_overlap=int(rate),
+                                      long_frames=int(min(LONG_TRACK_S * rate, LONG_TRACK_FRACTION * data.frames)),
+                                      strict_mm=min(rigid_mm, STRICT_NOISE_FACTOR * floor))
+    for g in np.flatnonzero(labels < 0):
+        for f in groups[g]:
+            pool[f] = "moved with two segments while the joint between them was still"
+    groups = [members for g, members in enumerate(groups) if labels[g] >= 0]
+    marker_groups = ms.improve(frag, ms.MarkerGroups(groups, labels[labels >= 0], pool), rigid_mm)
 
     say("clustering segments", 0.35)
     segments = [[marker_groups.groups[g] for g in seg] for seg in marker_groups.segments()]
@@ -196,6 +207,17 @@ def calibrate(data: PointData, options: CalibrationOptions | None = None) -> Cal
 
     say("placing the joints", 0.55)
     estimates = _estimate_joints(frag, segments, edges)
+    # Two-marker segments make formula 3.4 too free to rank joints: once the first joints are known they are
+    # points of their segments too, and the costs between segments near each other in the tree are measured again.
+    costs = _costs_with_joints(frag, segments, edges, estimates, costs)
+    tree = minimum_spanning_tree(np.where(np.isfinite(costs), costs + 1e-6, 0.0))
+    again = cheapest_tree_shaped_like(costs, [tuple(int(v) for v in e) for e in np.transpose(tree.nonzero())],
+                                      BODY_SHAPES)
+    if again is not None and set(map(frozenset, again)) != set(map(frozenset, edges)):
+        result.warnings.append("the joints found first ranked the segments' neighbours differently; the tree was "
+                               "rebuilt with them")
+        edges = again
+        estimates = _estimate_joints(frag, segments, edges)
 
     reference = _reference_frame(frag, rate)
 
@@ -317,6 +339,36 @@ def _estimate_joints(frag: np.ndarray, segments: list, edges: list[tuple[int, in
                 for u in (a, b):
                     virtual[u][(a, b)] = estimates[(a, b)].centres_mm
     return estimates
+
+
+def _costs_with_joints(frag: np.ndarray, segments: list, edges: list[tuple[int, int]], estimates: dict,
+                       costs: np.ndarray) -> np.ndarray:
+    """Joint costs again for every pair of segments at most two joints apart in the tree, each segment given the
+    trusted joints it has with third segments as further points (a joint of the pair itself would be rigid with
+    both by construction). With three points a side the cost comes from the rigid closed form, where a joint that
+    is not there costs hundreds of mm²."""
+    real = [ms.combine(frag, seg) for seg in segments]
+    trusted = {e: est for e, est in estimates.items() if est.cost <= TRUSTED_JOINT_MM2
+               and "conjugate" not in est.initialiser}
+
+    def points(u: int, other: int) -> np.ndarray:
+        extra = [est.centres_mm[:, None] for (a, b), est in trusted.items() if u in (a, b) and other not in (a, b)]
+        return np.concatenate([real[u]] + extra, axis=1) if extra else real[u]
+    n = len(segments)
+    adjacency = np.zeros((n, n))
+    for a, b in edges:
+        adjacency[a, b] = adjacency[b, a] = 1
+    hops = shortest_path(adjacency, unweighted=True, directed=False)
+    updated = costs.copy()
+    for a in range(n):
+        for b in range(a + 1, n):
+            if hops[a, b] > 2 or not np.isfinite(costs[a, b]):
+                continue
+            pa, pb = points(a, b), points(b, a)
+            if pa.shape[1] == real[a].shape[1] and pb.shape[1] == real[b].shape[1]:
+                continue                                  # nothing new to measure with
+            updated[a, b] = updated[b, a] = topology_cost(pa, pb)[0]
+    return updated
 
 
 def _segment_track(frag: np.ndarray, members: list[list[int]]) -> np.ndarray:

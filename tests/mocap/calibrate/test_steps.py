@@ -7,7 +7,7 @@ from scipy.optimize import approx_fprime
 from scipy.spatial.transform import Rotation
 
 from mocap.calibrate import marker_sets as ms
-from mocap.calibrate.correspondence import track_fragments
+from mocap.calibrate.correspondence import Fragments, split_handovers, track_fragments
 from mocap.calibrate.fit_error import fit_error
 from mocap.calibrate.joints import estimate_joint, joint_cost
 from mocap.calibrate.naming import name_segments
@@ -48,6 +48,40 @@ def test_fragments_drop_the_jumping_ends_of_interrupted_trajectories(trial, frag
         frames = np.flatnonzero(channel >= 0)
         error = np.linalg.norm(fragments.positions_mm[frames, k] - trial.markers_mm[frames, ids[k]], axis=1)
         assert error.max() < 1e-9       # a fragment's positions are the tracker's own, never invented
+
+
+def test_a_fragment_that_took_over_a_neighbouring_marker_is_cut_at_the_handover(trial):
+    # Seed 3's foot: marker 27 vanishes as marker 28, 4 cm away, is seen; the linker carried one into the other.
+    # Here the same handover is made by hand on seed 1, on two markers of one foot, while the foot moves.
+    foot = np.flatnonzero(trial.layout.segment_index == trial.body.index("foot_l"))[:2]
+    a, b = trial.markers_mm[:, foot[0]], trial.markers_mm[:, foot[1]]
+    seen = np.isfinite(a[:, 0]) & np.isfinite(b[:, 0])
+    handover = next(f for f in range(600, len(a)) if seen[f - 6:f + 6].all())
+    carried = np.where(np.arange(len(a))[:, None] < handover, a, b)
+    points = np.stack([carried, trial.markers_mm[:, 0], trial.markers_mm[:, 1]], axis=1)
+    cut = split_handovers(Fragments(points, np.zeros(points.shape[:2], int)), trial.rate_hz)
+    assert cut.count == 4
+    spans = [np.flatnonzero(np.isfinite(cut.positions_mm[:, k, 0]))[[0, -1]] for k in range(cut.count)]
+    assert any(end < handover for _, end in spans) and any(start >= handover for start, _ in spans)
+
+
+def test_cutting_handovers_leaves_a_clean_trial_almost_whole(trial, fragments):
+    ids, _ = _truth_of(trial, fragments)
+    cut = split_handovers(fragments, trial.rate_hz)
+    assert cut.count <= fragments.count * 1.02      # a fast turn of a foot may cost a cut, rarely
+    _, pure = _truth_of(trial, cut)
+    assert pure.all()
+
+
+def test_a_brief_track_rigid_with_two_segments_is_left_out():
+    # Two long tracks of two segments (their distance varies by 9 mm), a brief third rigid with both: the joint
+    # between them was still while it lived, so it says nothing of where it belongs.
+    overlap = np.full((4, 4), 100)
+    sd = np.array([[0, 9, 1, 1], [9, 0, 1, 9], [1, 1, 0, 9], [1, 9, 9, 0.0]])
+    stats = ms.PairStats(overlap, np.zeros((4, 4)), sd)
+    labels = ms.cluster_with_evidence(stats, np.array([900, 900, 80, 80]), 4.0, 60, 300)
+    assert labels[2] == -1                      # rigid with both: ambiguous
+    assert labels[3] == labels[0] != labels[1]  # rigid with the first only: it joins it
 
 
 def test_segments_cluster_markers_of_one_body_part_only(trial, fragments):
