@@ -34,6 +34,7 @@ from mocap.calibrate.rigid import poses, rigid_shape
 
 ALPHA = 0.01               # weight of the mean-distance penalty of formula 3.4, in mm² per mm
 MAX_REACH_MM = 400.0       # a joint is at most a long bone's length from the nearest marker of either segment
+POOR_CLOSED_FORM_MM2 = 15.0  # a closed form costing more than this (and twice formula 4.1's start) fits no joint
 MIN_MARKERS = 3            # a joint is placed in a frame only where both segments show this many markers together
 
 
@@ -268,6 +269,11 @@ def estimate_joint(a_mm: np.ndarray, b_mm: np.ndarray, max_frames: int = 1200) -
     # Formula 3.4 lets every frame's joint absorb noise, so with few markers its minimum lies off the true centre
     # (below the cost at the truth), or on its mirror image; a rigid closed form does not drift. So a closed form,
     # where the markers allow one, is the answer; formula 3.4 (from formula 4.1's start) is for the other joints.
+    # But a closed form is only as good as the pose it is taken in: a segment whose points lie nearly in line
+    # (two markers along a forearm, and the elbow) leaves its roll to noise, and the sphere it fits is no sphere.
+    # Its cost then shows it, and formula 3.4, which needs no pose, does better.
+    if closed is not None and closed_cost > POOR_CLOSED_FORM_MM2 and closed_cost > 2 * local_cost:
+        closed = None
     if closed is not None:
         centres[frames] = closed
         mean = joint_cost(np.nan_to_num(closed), markers, mask & np.isfinite(closed[:, :1]))[2]

@@ -272,6 +272,37 @@ def merge_fragments(fragments_mm: np.ndarray, usable: list[int], rigid_mm: float
     return groups
 
 
+def split_inconsistent(fragments_mm: np.ndarray, groups: list[list[int]], rigid_mm: float,
+                       disagree_mm: float = 2 * AGREE_MM) -> list[list[int]]:
+    """Undo links between fragments that cannot be one marker: a third fragment rigid with both keeps a different
+    distance from each (by more than ``disagree_mm``).
+
+    Linking across a gap trusts where the neighbours carry a marker; two markers a few centimetres apart on a foot
+    can be confused there. Each group is rebuilt in time order: a fragment joins the first part of its group that
+    it agrees with, or starts a new one.
+    """
+    stats = pair_stats(fragments_mm)
+    rigid = np.isfinite(stats.sd_mm) & (stats.sd_mm < rigid_mm)
+    present = np.isfinite(fragments_mm[:, :, 0])
+    first = np.argmax(present, axis=0)
+
+    def conflict(a: int, b: int) -> bool:
+        common = np.flatnonzero(rigid[a] & rigid[b])
+        return bool(len(common)) and float(np.max(np.abs(stats.mean_mm[a, common] - stats.mean_mm[b, common]))) \
+            > disagree_mm
+    out = []
+    for members in groups:
+        parts: list[list[int]] = []
+        for f in sorted(members, key=lambda f: first[f]):
+            home = next((part for part in parts if not any(conflict(f, g) for g in part)), None)
+            if home is None:
+                parts.append([f])
+            else:
+                home.append(f)
+        out.extend(sorted(part) for part in parts)
+    return out
+
+
 def cluster_segments(stats: PairStats, rigid_mm: float, min_overlap: int = 60) -> np.ndarray:
     """Agglomerative clustering of tracks by the SD of their distance, averaged over the pairs seen together.
 

@@ -48,6 +48,7 @@ MIN_SECONDS = 2.0
 RIGID_MIN_MM = 2.5           # the least SD of distance that still counts as one rigid segment
 LONG_TRACK_S = 5.0           # a marker seen this long (or this fraction of the trial) has seen its joints move
 LONG_TRACK_FRACTION = 0.4
+MERGE_FRAMES = 300           # frames a joint is estimated on to compare two pieces of a segment by it
 STRICT_NOISE_FACTOR = 2.5    # a brief track joins a segment only this rigidly (times the noise floor)
 MIN_MARKERS_PER_FRAME = 4
 POOL_WARNING_FRACTION = 0.15  # of all captured marker-frames left unused: reflections or ghosts, say so
@@ -164,6 +165,7 @@ def calibrate(data: PointData, options: CalibrationOptions | None = None) -> Cal
     else:
         groups = ms.bridge_gaps(frag, [[f] for f in usable], rate)
         groups = ms.merge_fragments(frag, usable, rigid_mm, groups=groups)
+        groups = ms.split_inconsistent(frag, groups, rigid_mm)
     tracks = ms.combine(frag, groups)
     seen = np.isfinite(tracks[:, :, 0]).sum(axis=0)
     labels = ms.cluster_with_evidence(ms.pair_stats(tracks), seen, rigid_mm, min_overlap=int(rate),
@@ -463,6 +465,15 @@ def _merge_to_template(frag: np.ndarray, segments: list, costs: np.ndarray,
     markers are exactly that, and two real segments always coexist), or two coexisting segments that move
     rigidly together."""
     largest = max(len(t) for t in TEMPLATES.values())
+    distances: dict[tuple, np.ndarray] = {}     # a segment's joint with another, by their fragments: merging
+                                                # two segments leaves every other pair's estimate as it was
+
+    def joint_distances(p: int, u: int) -> np.ndarray:
+        key = (tuple(sorted(f for g in segments[p] for f in g)), tuple(sorted(f for g in segments[u] for f in g)))
+        if key not in distances:
+            distances[key] = estimate_joint(tracks[p], tracks[u], MERGE_FRAMES).mean_distance_mm[
+                :tracks[p].shape[1]]
+        return distances[key]
     while len(segments) > largest:
         tracks = [ms.combine(frag, seg) for seg in segments]
         present = [np.isfinite(t[:, :, 0]).any(axis=1) for t in tracks]
@@ -488,8 +499,7 @@ def _merge_to_template(frag: np.ndarray, segments: list, costs: np.ndarray,
                 for p in near if len(near) else shared:
                     if p in (x, y) or not (np.isfinite(costs[p, x]) and np.isfinite(costs[p, y])):
                         continue
-                    ex = estimate_joint(tracks[p], tracks[x]).mean_distance_mm[:tracks[p].shape[1]]
-                    ey = estimate_joint(tracks[p], tracks[y]).mean_distance_mm[:tracks[p].shape[1]]
+                    ex, ey = joint_distances(p, x), joint_distances(p, y)
                     seen = (ex > 0) & (ey > 0)
                     if len(ex) and len(ey) and seen.any():
                         score = float(np.median(np.abs(ex - ey)[seen]))
@@ -515,7 +525,7 @@ def _merge_siblings(segments: list, tracks: list, costs: np.ndarray, means: dict
         topology's 20 frames place a joint only to a few centimetres)."""
         key = (p, u)
         if key not in precise:
-            precise[key] = estimate_joint(tracks[p], tracks[u]).mean_distance_mm
+            precise[key] = estimate_joint(tracks[p], tracks[u], MERGE_FRAMES).mean_distance_mm
         mean = precise[key]
         size_p = tracks[p].shape[1]
         return mean[:size_p], mean[size_p:]

@@ -17,13 +17,15 @@ import numpy as np
 
 from mocap.horn import align
 
+ALIAS_MM = 3.0     # two tracks this close in mean distance to two shared points are one marker
+
 
 def rigid_shape(points_mm: np.ndarray, reference_frame: int | None = None, iterations: int = 3) -> np.ndarray:
     """Average shape (points, 3) of a rigid set seen in (frames, points, 3), in the pose of ``reference_frame``.
 
     Every frame with three or more of the points is aligned to the current estimate with Horn's method on the
     points it has, and the aligned positions are averaged; a point missing at the reference frame is placed from
-    the first frame that has it. NaN for a point never seen.
+    the frame that shows it with the most points already placed. NaN for a point never seen.
     """
     present = np.isfinite(points_mm[:, :, 0])
     count = present.sum(axis=1)
@@ -34,10 +36,26 @@ def rigid_shape(points_mm: np.ndarray, reference_frame: int | None = None, itera
         reference_frame = int(usable[np.argmax(count[usable])]) if reference_frame is None else int(
             usable[np.argmin(np.abs(usable - reference_frame))])
     shape = points_mm[reference_frame].copy()
-    for p in np.flatnonzero(~np.isfinite(shape[:, 0])):
-        with_p = usable[present[usable, p]]
-        if len(with_p):
-            shape[p] = _place(points_mm[with_p[0]], shape, p)
+    # Points unseen at the reference are placed one at a time, each from the frame that shows it with the most
+    # points already placed: a track of the segment seen only later (a marker back from an occlusion, under a new
+    # track) must be carried over by three points, or its place is a guess that every later fit inherits.
+    table = None
+    while True:
+        known = np.isfinite(shape[:, 0])
+        missing = np.flatnonzero(~known & present.any(axis=0))
+        if len(missing) == 0:
+            break
+        # (frames, missing): 1 + the placed points seen with it, 0 where it is not seen
+        support = (1 + present[:, known].sum(axis=1))[:, None] * present[:, missing]
+        frame, column = np.unravel_index(np.argmax(support), support.shape)
+        p = missing[column]
+        alias = None
+        if support[frame, column] < 4:
+            table = table if table is not None else _mean_distances(points_mm, present)
+            alias = _same_marker(table, p, np.flatnonzero(known))
+        placed = shape[alias] if alias is not None else _place(points_mm[frame], shape, p)
+        # Degenerate points (two tracks of one marker, in one place) can leave Horn's fit undefined.
+        shape[p] = placed if np.isfinite(placed).all() else points_mm[frame, p]
     for _ in range(iterations):
         known = np.isfinite(shape[:, 0])
         frames = usable[(present[usable][:, known]).sum(axis=1) >= 3] if known.sum() >= 3 else usable
@@ -51,6 +69,38 @@ def rigid_shape(points_mm: np.ndarray, reference_frame: int | None = None, itera
         new = (moved * w[:, :, None]).sum(axis=0) / np.maximum(total, 1)[:, None]
         shape = np.where(total[:, None] > 0, new, np.nan)
     return shape
+
+
+def _same_marker(table: tuple[np.ndarray, np.ndarray], p: int, known: np.ndarray) -> int | None:
+    """A placed column that never shares a frame with ``p`` and keeps the same mean distance (within
+    `ALIAS_MM`) from at least two columns seen with both: one marker under two tracks, before and after an
+    occlusion. Two points fix a place only up to a turn about their line, so this beats placing ``p`` from them.
+    ``table`` is (frames shared, mean distance) for every pair of columns (`_mean_distances`)."""
+    shared, mean = table
+    best, best_gap = None, ALIAS_MM
+    for q in known:
+        if shared[p, q] > 0:
+            continue
+        common = known[(known != q) & (shared[p, known] >= 10) & (shared[q, known] >= 10)]
+        if len(common) >= 2:
+            gap = float(np.max(np.abs(mean[p, common] - mean[q, common])))
+            if gap < best_gap:
+                best, best_gap = int(q), gap
+    return best
+
+
+def _mean_distances(points_mm: np.ndarray, present: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Frames shared and mean distance over them, for every pair of columns."""
+    n = points_mm.shape[1]
+    shared = np.zeros((n, n), dtype=int)
+    mean = np.full((n, n), np.nan)
+    for i in range(n):
+        d = np.linalg.norm(points_mm[:, i:i + 1] - points_mm, axis=2)
+        both = present[:, i:i + 1] & present
+        shared[i] = both.sum(axis=0)
+        with np.errstate(invalid="ignore", divide="ignore"):
+            mean[i] = np.where(both, d, 0.0).sum(axis=0) / shared[i]
+    return shared, mean
 
 
 def _place(frame_points: np.ndarray, shape: np.ndarray, p: int) -> np.ndarray:
