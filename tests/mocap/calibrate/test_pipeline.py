@@ -149,3 +149,23 @@ def test_a_body_in_two_large_parts_is_refused_not_cut():
     costs[1, 2] = costs[2, 1] = 1.0
     kept, kept_costs, stray = _largest_connected(frag, segments, costs)
     assert len(kept) == 3 and stray == [[3]] and kept_costs.shape == (3, 3)
+
+
+def test_a_subject_with_occlusions_ghosts_and_brief_tracks_is_calibrated_right():
+    # Seed 12 at the benchmark's artefacts: one of the hand's markers is seen for 1.4 s while the wrist hardly
+    # moves, and looked rigid with the forearm; it must not end up there, and every joint must be in place.
+    trial = simulate_trial(seed=12, seconds=20.0)
+    result = calibrate(PointData(Path("subject12"), trial.rate_hz, [], trial.points_mm))
+    assert result.ok, result.problems
+    assert result.skeleton.template == "full_body"
+    names = trial.body.names
+    present = np.isfinite(result.fragments.positions_mm[:, :, 0])
+    for m, marker in enumerate(result.marker_names):
+        for f in np.flatnonzero(result.fragment_marker == m):
+            frames = np.flatnonzero(result.fragments.source_channel[:, f] >= 0)
+            identity = Counter(trial.identity[frames, result.fragments.source_channel[frames, f]]).most_common(1)[0][0]
+            segment = next(s.name for s in result.skeleton.segments if marker in [k.name for k in s.markers])
+            assert names[trial.layout.segment_index[identity]] == segment, (marker, present[:, f].sum())
+    for name, centres in result.joint_centres_mm.items():
+        truth = trial.joint_centres_mm[:, trial.body.index(name if name != "lower_torso" else "upper_torso")]
+        assert np.nanmedian(np.linalg.norm(centres - truth, axis=1)) < 10.0, name

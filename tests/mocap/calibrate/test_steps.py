@@ -240,3 +240,19 @@ def test_a_joint_must_lie_within_a_bone_of_both_segments():
     assert not within_reach(far, own_markers=2)
     assert not within_reach(np.array([0.0, 0.0, 80.0]), own_markers=2)     # one side never seen with the other
     assert within_reach(np.array([MAX_REACH_MM, 10.0]), own_markers=1)
+
+
+def test_a_marker_seen_again_under_a_new_track_is_placed_where_it_was():
+    # A forearm's two markers and the elbow, nearly in line; after 200 frames both markers come back from an
+    # occlusion as new tracks (columns 3 and 4), and for 40 frames the old track of one shares frames with them.
+    from mocap.calibrate.rigid import rigid_shape
+    rng = np.random.default_rng(3)
+    body = np.array([[0, 0, 0], [0, 184, 0], [40, 80, 0.0]])           # elbow, marker A, marker B
+    turns = Rotation.from_rotvec(rng.normal(scale=0.5, size=(400, 3)))
+    seen = np.stack([turns.apply(p) for p in body], axis=1) + rng.normal(scale=0.3, size=(400, 3, 3))
+    columns = np.full((400, 5, 3), np.nan)
+    columns[:, 0] = seen[:, 0]                       # the elbow (a joint estimate) throughout
+    columns[:200, 1], columns[:240, 2] = seen[:200, 1], seen[:240, 2]
+    columns[200:, 3], columns[240:, 4] = seen[200:, 1], seen[240:, 2]
+    shape = rigid_shape(columns)
+    assert np.linalg.norm(shape[1] - shape[3]) < 2.0 and np.linalg.norm(shape[2] - shape[4]) < 2.0
