@@ -187,11 +187,12 @@ def calibrate(data: PointData, options: CalibrationOptions | None = None) -> Cal
         return _refuse(result, _no_motion_message(data, fragments, segments), started)
 
     say("finding the topology", 0.45)
-    segments, costs = _topology_with_sibling_merge(frag, segments)
+    joint_cache: dict = {}       # joint costs and distances by segment contents, shared by every merge below
+    segments, costs = _topology_with_sibling_merge(frag, segments, joint_cache)
     segments, costs, apart = _one_body(frag, segments, costs, marker_groups.pool)
     if segments is None:
         return _refuse(result, apart, started)
-    segments, costs = _merge_to_template(frag, segments, costs, rigid_mm)
+    segments, costs = _merge_to_template(frag, segments, costs, rigid_mm, joint_cache)
     # Merging recomputes the joint costs: check again that one body remains, never dropping a part silently.
     segments, costs, apart = _one_body(frag, segments, costs, marker_groups.pool)
     if segments is None:
@@ -396,14 +397,18 @@ def _drop_sparse(segments: list[list[list[int]]], frag: np.ndarray) -> tuple[lis
     return keep, [f for seg in dropped for f in seg]
 
 
-def _topology_with_sibling_merge(frag: np.ndarray, segments: list) -> tuple[list, np.ndarray]:
-    """Joint costs for pairs of segments (formula 3.4 on ~20 frames); segments that never coexist but meet their
-    common neighbour at the same joint are one segment split by an occlusion of all its markers: merge them."""
-    cache: dict[tuple, tuple[float, np.ndarray]] = {}
+def _topology_with_sibling_merge(frag: np.ndarray, segments: list, cache: dict | None = None
+                                 ) -> tuple[list, np.ndarray]:
+    """Joint costs for pairs of segments (formula 3.4 on ~100 frames); segments that never coexist but meet their
+    common neighbour at the same joint are one segment split by an occlusion of all its markers: merge them.
+
+    ``cache`` keeps every pair's cost and joint distances by the pair's markers (their fragments, in order), so
+    a caller that merges segments one pair at a time measures only the pairs a merge made new."""
+    cache = {} if cache is None else cache
     for _ in range(8):
         n = len(segments)
         tracks = [ms.combine(frag, seg) for seg in segments]
-        keys = [tuple(sorted(f for g in seg for f in g)) for seg in segments]
+        keys = [tuple(tuple(g) for g in seg) for seg in segments]
         with warnings.catch_warnings():
             warnings.simplefilter("ignore", RuntimeWarning)     # frames where a segment is unseen give NaN
             centroids = [np.nanmean(t, axis=1) for t in tracks]
@@ -416,12 +421,12 @@ def _topology_with_sibling_merge(frag: np.ndarray, segments: list) -> tuple[list
                     gap = np.nanmedian(np.linalg.norm(centroids[a] - centroids[b], axis=1))
                 if not np.isfinite(gap) or gap > NEIGHBOUR_MM:
                     continue          # farther apart than any two neighbouring body parts: no joint between them
-                key = (keys[a], keys[b])
+                key = ("cost", keys[a], keys[b])
                 if key not in cache:
                     cache[key] = topology_cost(tracks[a], tracks[b])
                 costs[a, b] = costs[b, a] = cache[key][0]
                 means[(a, b)] = cache[key][1]
-        merged = _merge_siblings(segments, tracks, costs, means)
+        merged = _merge_siblings(segments, tracks, costs, means, keys, cache)
         if merged is None:
             return segments, costs
         segments = merged
@@ -458,22 +463,21 @@ def _largest_connected(frag: np.ndarray, segments: list, costs: np.ndarray) -> t
     return [segments[k] for k in keep], costs[np.ix_(keep, keep)], stray
 
 
-def _merge_to_template(frag: np.ndarray, segments: list, costs: np.ndarray,
-                       rigid_mm: float) -> tuple[list, np.ndarray]:
+def _merge_to_template(frag: np.ndarray, segments: list, costs: np.ndarray, rigid_mm: float,
+                       cache: dict | None = None) -> tuple[list, np.ndarray]:
     """More segments than the largest template: merge, one pair at a time, the never-coexisting siblings that
     agree best on their shared joint (no threshold: two parts of one segment split by an occlusion of all its
     markers are exactly that, and two real segments always coexist), or two coexisting segments that move
     rigidly together."""
     largest = max(len(t) for t in TEMPLATES.values())
-    distances: dict[tuple, np.ndarray] = {}     # a segment's joint with another, by their fragments: merging
-                                                # two segments leaves every other pair's estimate as it was
+    cache = {} if cache is None else cache      # merging two segments leaves every other pair's joint as it was
 
     def joint_distances(p: int, u: int) -> np.ndarray:
-        key = (tuple(sorted(f for g in segments[p] for f in g)), tuple(sorted(f for g in segments[u] for f in g)))
-        if key not in distances:
-            distances[key] = estimate_joint(tracks[p], tracks[u], MERGE_FRAMES).mean_distance_mm[
-                :tracks[p].shape[1]]
-        return distances[key]
+        """Mean distances from the joint p-u to p's markers (kept under the key `_merge_siblings` uses)."""
+        key = ("joint", tuple(tuple(g) for g in segments[p]), tuple(tuple(g) for g in segments[u]))
+        if key not in cache:
+            cache[key] = estimate_joint(tracks[p], tracks[u], MERGE_FRAMES).mean_distance_mm
+        return cache[key][:tracks[p].shape[1]]
     while len(segments) > largest:
         tracks = [ms.combine(frag, seg) for seg in segments]
         present = [np.isfinite(t[:, :, 0]).any(axis=1) for t in tracks]
@@ -509,11 +513,12 @@ def _merge_to_template(frag: np.ndarray, segments: list, costs: np.ndarray,
             break
         _, x, y = best
         merged = [seg for k, seg in enumerate(segments) if k not in (x, y)] + [segments[x] + segments[y]]
-        segments, costs = _topology_with_sibling_merge(frag, merged)
+        segments, costs = _topology_with_sibling_merge(frag, merged, cache)
     return segments, costs
 
 
-def _merge_siblings(segments: list, tracks: list, costs: np.ndarray, means: dict) -> list | None:
+def _merge_siblings(segments: list, tracks: list, costs: np.ndarray, means: dict, keys: list,
+                    cache: dict) -> list | None:
     """All pairs of split segments found in one pass, merged; None when there are none."""
     n = len(segments)
     present = [np.isfinite(t[:, :, 0]).any(axis=1) for t in tracks]
@@ -523,13 +528,12 @@ def _merge_siblings(segments: list, tracks: list, costs: np.ndarray, means: dict
     def sides(p: int, u: int) -> tuple[np.ndarray, np.ndarray]:
         """Mean distances from the joint p-u to p's markers and to u's markers, from the full estimate (the
         topology's 20 frames place a joint only to a few centimetres)."""
-        key = (p, u)
-        if key not in precise:
-            precise[key] = estimate_joint(tracks[p], tracks[u], MERGE_FRAMES).mean_distance_mm
-        mean = precise[key]
+        key = ("joint", keys[p], keys[u])
+        if key not in cache:
+            cache[key] = estimate_joint(tracks[p], tracks[u], MERGE_FRAMES).mean_distance_mm
+        mean = cache[key]
         size_p = tracks[p].shape[1]
         return mean[:size_p], mean[size_p:]
-    precise: dict[tuple[int, int], np.ndarray] = {}
     used: set[int] = set()
     new_segments: list = []
     for x in range(n):
