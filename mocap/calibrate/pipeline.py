@@ -7,9 +7,10 @@
     else:
         print(result.problems)          # why it refused, and what to record instead
 
-Steps: fragments (`correspondence`), marker sets and segments (`marker_sets`), topology from joint costs as a
-minimum spanning tree, joints (`joints`), bone names (`naming`), rigid segments (`rigid`) and the error of formula
-4.2 (`fit_error`). A calibration below the quality threshold is refused with its reasons, never written.
+Steps: fragments, cut where one took over a neighbouring marker (`correspondence`), marker sets and segments
+(`marker_sets`), topology from joint costs as a minimum spanning tree (measured again once the first joints are
+known), joints (`joints`), bone names (`naming`), rigid segments (`rigid`) and the error of formula 4.2
+(`fit_error`). A calibration below the quality threshold is refused with its reasons, never written.
 """
 from __future__ import annotations
 
@@ -324,24 +325,26 @@ def _estimate_joints(frag: np.ndarray, segments: list, edges: list[tuple[int, in
         return np.concatenate([real[u]] + extra, axis=1) if extra else real[u]
     estimates: dict[tuple[int, int], JointEstimate] = {}
 
-    def trusted(e: JointEstimate) -> bool:
-        # Formula 3.4 alone can settle on the mirror image of the joint at a low cost: only rigid closed forms
-        # vouch for a joint well enough to build on it.
-        return e.cost <= TRUSTED_JOINT_MM2 and "conjugate" not in e.initialiser
     for _ in range(3):
-        remaining = [e for e in edges if e not in estimates or not trusted(estimates[e])]
+        remaining = [e for e in edges if e not in estimates or not _trusted(estimates[e])]
         while remaining:
             a, b = max(remaining, key=lambda e: (min(points(e[0], e).shape[1], points(e[1], e).shape[1]),
                                                   points(e[0], e).shape[1] + points(e[1], e).shape[1]))
             remaining.remove((a, b))
             estimate = estimate_joint(points(a, (a, b)), points(b, (a, b)))
             old = estimates.get((a, b))
-            if old is None or (trusted(estimate), -estimate.cost) > (trusted(old), -old.cost):
+            if old is None or (_trusted(estimate), -estimate.cost) > (_trusted(old), -old.cost):
                 estimates[(a, b)] = estimate
-            if trusted(estimates[(a, b)]):
+            if _trusted(estimates[(a, b)]):
                 for u in (a, b):
                     virtual[u][(a, b)] = estimates[(a, b)].centres_mm
     return estimates
+
+
+def _trusted(estimate: JointEstimate) -> bool:
+    """May this joint serve as a point of its segments? Formula 3.4 alone can settle on the mirror image of the
+    joint at a low cost: only a rigid closed form that fits well vouches for a joint enough to build on it."""
+    return estimate.cost <= TRUSTED_JOINT_MM2 and "conjugate" not in estimate.initialiser
 
 
 def _costs_with_joints(frag: np.ndarray, segments: list, edges: list[tuple[int, int]], estimates: dict,
@@ -351,8 +354,7 @@ def _costs_with_joints(frag: np.ndarray, segments: list, edges: list[tuple[int, 
     both by construction). With three points a side the cost comes from the rigid closed form, where a joint that
     is not there costs hundreds of mm²."""
     real = [ms.combine(frag, seg) for seg in segments]
-    trusted = {e: est for e, est in estimates.items() if est.cost <= TRUSTED_JOINT_MM2
-               and "conjugate" not in est.initialiser}
+    trusted = {e: est for e, est in estimates.items() if _trusted(est)}
 
     def points(u: int, other: int) -> np.ndarray:
         extra = [est.centres_mm[:, None] for (a, b), est in trusted.items() if u in (a, b) and other not in (a, b)]
