@@ -96,8 +96,9 @@ class CalibrationScene(Scene):
             self.points.append(ball)
         app.camera.setPos(0, -1.8, 0.9)
         app.camera.lookAt(0, 4.5, -0.05)
-        hud.text("follow me", (-0.62, 0.62), fg=GREY, scale=0.07)
-        hud.text("what the cameras see", (0.75, 0.62), fg=GREY, scale=0.07)
+        # Below the notice line under the title bar ("Skeleton saved …"), above the avatar's head.
+        hud.text("follow me", (-0.62, 0.585), fg=GREY, scale=0.07)
+        hud.text("what the cameras see", (0.75, 0.585), fg=GREY, scale=0.07)
         hud.panel(-app.aspect + 0.08, app.aspect - 0.08, -0.97, -0.36)
         self.status = hud.text("", (-app.aspect + 0.16, -0.46), align="left", scale=0.08, fg=WHITE,
                                wordwrap=2 * app.aspect / 0.085)
