@@ -445,6 +445,7 @@ def test_calibration_assistant_records_suggests_and_stores_a_skeleton(app, monke
     while not scene.session.finished and time.monotonic() < deadline:
         step(app, 5)
     assert scene.session.finished
+    step(app, 1)        # the calibration thread may finish between two frames: the status is painted on the next
     result = scene.session.results[0]
     assert result.ok, result.problems
     assert "Suggested: trial 1" in scene.status.getText()
