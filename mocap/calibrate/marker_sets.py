@@ -22,6 +22,7 @@ from dataclasses import dataclass, field
 import warnings
 
 import numpy as np
+from scipy.special import ndtri
 
 from mocap.horn import align
 
@@ -62,6 +63,30 @@ def pair_stats(positions_mm: np.ndarray) -> PairStats:
         mean[i, ok] = m[ok]
         sd[i, ok] = np.sqrt(v[ok])
     return PairStats(overlap, mean, sd)
+
+
+def robust_sd_mm(a_mm: np.ndarray, b_mm: np.ndarray, outlying: float = 0.2) -> tuple[np.ndarray, np.ndarray]:
+    """Frames shared and a spread of distance for every track of ``a_mm`` against every track of ``b_mm`` (both
+    (frames, tracks, 3)) that ignores the worst ``outlying`` fraction of the shared frames: the deviation from
+    the median distance below which the rest lie, scaled to equal the SD for Gaussian noise. A track that ran
+    onto a reflection for its last frames leaves its pair rigid by this measure, where the SD would not.
+
+    >>> t = np.linspace(0, 6, 200)[:, None]
+    >>> a = np.stack([np.cos(t), np.sin(t), 0 * t], axis=2)[:, 0][:, None] * 100
+    >>> b = a * 1.5
+    >>> b[-20:] += 300                      # the last tenth of b is a reflection somewhere else
+    >>> shared, spread = robust_sd_mm(a, b)
+    >>> int(shared[0, 0]), bool(spread[0, 0] < 1.0)
+    (200, True)
+    """
+    d = np.linalg.norm(a_mm[:, :, None] - b_mm[:, None, :], axis=3)
+    shared = np.isfinite(d).sum(axis=0)
+    spread = np.full(shared.shape, np.nan)
+    scale = float(ndtri(1 - outlying / 2))       # where a Gaussian puts that quantile of |deviation|
+    for i, j in zip(*np.nonzero(shared >= MIN_OVERLAP_FRAMES)):
+        dij = d[:, i, j][np.isfinite(d[:, i, j])]
+        spread[i, j] = np.quantile(np.abs(dij - np.median(dij)), 1 - outlying) / scale
+    return shared, spread
 
 
 @dataclass

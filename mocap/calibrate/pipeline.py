@@ -17,12 +17,12 @@ from __future__ import annotations
 import time
 import warnings
 from collections import Counter
+from itertools import combinations, permutations
 from dataclasses import dataclass, field
 from datetime import datetime, timezone
 from typing import Callable
 
 import numpy as np
-from scipy.optimize import linear_sum_assignment
 from scipy.sparse.csgraph import connected_components, minimum_spanning_tree, shortest_path
 
 from mocap.calibrate import marker_sets as ms
@@ -41,6 +41,8 @@ MAX_ERROR_MM2 = 250.0        # formula 4.2 above this: refuse (the thesis saw < 
 MAX_MARKER_MM = 20.0         # a marker whose median distance from its fitted segment exceeds this is not on it
 BODY_SHAPES = template_shapes(MATCHABLE)   # the tree shapes a body can have: full body, upper body, one arm
 SIBLING_MM = 20.0            # two never-coexisting children placing their joint this close in the parent are one
+JOIN_MM = 5.0                # two pieces' tracks are one marker when their distances to the others agree so well
+JOIN_MAX_TRACKS = 7          # pieces with more tracks than this are not paired marker by marker (too many pairings)
 DUPLICATE_MM = 10.0          # two never-coexisting marker tracks this close on one rigid segment are one marker
 NEIGHBOUR_MM = 650.0         # marker centroids of two segments that share a joint are closer than this
 LARGE_SEGMENT_MM = 600.0     # no single body part carries markers farther apart than this
@@ -169,8 +171,9 @@ def calibrate(data: PointData, options: CalibrationOptions | None = None) -> Cal
         groups = ms.split_inconsistent(frag, groups, rigid_mm)
     tracks = ms.combine(frag, groups)
     seen = np.isfinite(tracks[:, :, 0]).sum(axis=0)
+    long_frames = int(min(LONG_TRACK_S * rate, LONG_TRACK_FRACTION * data.frames))
     labels = ms.cluster_with_evidence(ms.pair_stats(tracks), seen, rigid_mm, min_overlap=int(rate),
-                                      long_frames=int(min(LONG_TRACK_S * rate, LONG_TRACK_FRACTION * data.frames)),
+                                      long_frames=long_frames,
                                       strict_mm=min(rigid_mm, STRICT_NOISE_FACTOR * floor))
     for g in np.flatnonzero(labels < 0):
         for f in groups[g]:
@@ -208,6 +211,10 @@ def calibrate(data: PointData, options: CalibrationOptions | None = None) -> Cal
         result.warnings.append(f"the cheapest joints did not form a body; {swapped} joint(s) were exchanged for "
                                "the next cheapest that do")
         edges = shaped
+
+    segments, unconfirmed = _drop_unconfirmed(frag, segments, edges, long_frames, int(rate))
+    for f in unconfirmed:
+        marker_groups.pool[f] = "seen only while a neighbouring part was hidden, so it could be on either"
 
     say("placing the joints", 0.55)
     estimates = _estimate_joints(frag, segments, edges)
@@ -341,6 +348,31 @@ def _estimate_joints(frag: np.ndarray, segments: list, edges: list[tuple[int, in
     return estimates
 
 
+def _drop_unconfirmed(frag: np.ndarray, segments: list, edges: list[tuple[int, int]], long_frames: int,
+                      min_overlap: int) -> tuple[list, list[int]]:
+    """Brief marker tracks of a segment never seen with a neighbouring segment, taken off it.
+
+    A brief track joins the one segment it is rigid with (`marker_sets.cluster_with_evidence`), but rigidity
+    can only be measured against what was seen at the time: a hand marker seen for two seconds of T-pose while
+    the rest of the hand was hidden is rigid with the forearm and cannot be told from a forearm marker. On the
+    wrong segment it would pull the joint next to it off by centimetres. So a track seen for less than
+    ``long_frames`` stays only if it shares ``min_overlap`` frames with each neighbour in the tree, and only on
+    a segment that keeps two tracks. Returns the segments and the fragments taken off."""
+    dropped: list[int] = []
+    seen = [np.isfinite(ms.combine(frag, seg)[:, :, 0]) for seg in segments]
+    kept = []
+    for u, seg in enumerate(segments):
+        neighbours_seen = [seen[w].any(axis=1) for w in _neighbours(edges, u)]
+        keep = [g for k, g in enumerate(seg)
+                if seen[u][:, k].sum() >= long_frames
+                or all((seen[u][:, k] & other).sum() >= min_overlap for other in neighbours_seen)]
+        if len(keep) < 2:
+            keep = seg
+        dropped += [f for g in seg if g not in keep for f in g]
+        kept.append(keep)
+    return kept, dropped
+
+
 def _trusted(estimate: JointEstimate) -> bool:
     """May this joint serve as a point of its segments? Formula 3.4 alone can settle on the mirror image of the
     joint at a low cost: only a rigid closed form that fits well vouches for a joint enough to build on it."""
@@ -415,7 +447,6 @@ def _topology_with_sibling_merge(frag: np.ndarray, segments: list, cache: dict |
             warnings.simplefilter("ignore", RuntimeWarning)     # frames where a segment is unseen give NaN
             centroids = [np.nanmean(t, axis=1) for t in tracks]
         costs = np.full((n, n), np.inf)
-        means: dict[tuple[int, int], np.ndarray] = {}
         for a in range(n):
             for b in range(a + 1, n):
                 with warnings.catch_warnings():
@@ -427,8 +458,7 @@ def _topology_with_sibling_merge(frag: np.ndarray, segments: list, cache: dict |
                 if key not in cache:
                     cache[key] = topology_cost(tracks[a], tracks[b])
                 costs[a, b] = costs[b, a] = cache[key][0]
-                means[(a, b)] = cache[key][1]
-        merged = _merge_siblings(segments, tracks, costs, means, keys, cache)
+        merged = _merge_siblings(segments, tracks, costs, cache)
         if merged is None:
             return segments, costs
         segments = merged
@@ -473,13 +503,6 @@ def _merge_to_template(frag: np.ndarray, segments: list, costs: np.ndarray, rigi
     rigidly together."""
     largest = max(len(t) for t in TEMPLATES.values())
     cache = {} if cache is None else cache      # merging two segments leaves every other pair's joint as it was
-
-    def joint_distances(p: int, u: int) -> np.ndarray:
-        """Mean distances from the joint p-u to p's markers (kept under the key `_merge_siblings` uses)."""
-        key = ("joint", tuple(tuple(g) for g in segments[p]), tuple(tuple(g) for g in segments[u]))
-        if key not in cache:
-            cache[key] = estimate_joint(tracks[p], tracks[u], MERGE_FRAMES).mean_distance_mm
-        return cache[key][:tracks[p].shape[1]]
     while len(segments) > largest:
         tracks = [ms.combine(frag, seg) for seg in segments]
         present = [np.isfinite(t[:, :, 0]).any(axis=1) for t in tracks]
@@ -491,51 +514,100 @@ def _merge_to_template(frag: np.ndarray, segments: list, costs: np.ndarray, rigi
                 if (present[x] & present[y]).sum() >= 10:
                     # Seen together: one segment only if they move rigidly with each other (a marker set the
                     # clustering left apart because of one bad fragment; the rigid model settles duplicates).
-                    cross = ms.pair_stats(np.concatenate([tracks[x], tracks[y]], axis=1))
-                    n = tracks[x].shape[1]
-                    sd, weight = cross.sd_mm[:n, n:], cross.overlap[:n, n:]
+                    # The spread ignores a fifth of the shared frames: a track that ran onto a reflection at its
+                    # end must not keep two halves of a segment apart.
+                    weight, sd = ms.robust_sd_mm(tracks[x], tracks[y])
                     ok = np.isfinite(sd) & (weight >= 10)     # a head seen by halves meets itself briefly
                     if ok.any():
                         score = float(np.median(sd[ok]))     # the median: one bad fragment must not decide
                         if score < rigid_mm and (best is None or score < best[0]):
-                            best = (score, x, y)
+                            best = (score, x, y, -1)
                     continue
                 near = np.flatnonzero(adjacency[x] | adjacency[y])
                 shared = np.flatnonzero(np.isfinite(costs[x]) & np.isfinite(costs[y]))
                 for p in near if len(near) else shared:
                     if p in (x, y) or not (np.isfinite(costs[p, x]) and np.isfinite(costs[p, y])):
                         continue
-                    ex, ey = joint_distances(p, x), joint_distances(p, y)
+                    ex = _joint_sides(cache, segments, tracks, p, x)[0]
+                    ey = _joint_sides(cache, segments, tracks, p, y)[0]
                     seen = (ex > 0) & (ey > 0)
                     if len(ex) and len(ey) and seen.any():
                         score = float(np.median(np.abs(ex - ey)[seen]))
                         if best is None or score < best[0]:
-                            best = (score, x, y)
+                            best = (score, x, y, p)
         if best is None:
             break
-        _, x, y = best
-        merged = [seg for k, seg in enumerate(segments) if k not in (x, y)] + [segments[x] + segments[y]]
+        _, x, y, p = best
+        if p < 0:
+            joined = segments[x] + segments[y]
+        else:       # pieces seen at different times: the same markers under two tracks, joined where they agree
+            joined = _join_pieces(segments[x], segments[y], _joint_sides(cache, segments, tracks, p, x)[1],
+                                  _joint_sides(cache, segments, tracks, p, y)[1],
+                                  ms.pair_stats(tracks[x]).mean_mm, ms.pair_stats(tracks[y]).mean_mm)
+        merged = [seg for k, seg in enumerate(segments) if k not in (x, y)] + [joined]
         segments, costs = _topology_with_sibling_merge(frag, merged, cache)
     return segments, costs
 
 
-def _merge_siblings(segments: list, tracks: list, costs: np.ndarray, means: dict, keys: list,
-                    cache: dict) -> list | None:
+def _joint_sides(cache: dict, segments: list, tracks: list, p: int, u: int) -> tuple[np.ndarray, np.ndarray]:
+    """Mean distances from the joint p-u to p's markers and to u's markers, from the full estimate (the
+    topology's 20 frames place a joint only to a few centimetres); 0 for a marker not seen with the other side.
+    Kept in ``cache`` by the two segments' contents, so merging elsewhere never measures it again."""
+    key = ("joint", tuple(tuple(g) for g in segments[p]), tuple(tuple(g) for g in segments[u]))
+    if key not in cache:
+        cache[key] = estimate_joint(tracks[p], tracks[u], MERGE_FRAMES).mean_distance_mm
+    size_p = tracks[p].shape[1]
+    return cache[key][:size_p], cache[key][size_p:]
+
+
+def _join_pieces(x: list, y: list, x_to_joint_mm: np.ndarray, y_to_joint_mm: np.ndarray,
+                 x_apart_mm: np.ndarray, y_apart_mm: np.ndarray) -> list:
+    """One segment from two pieces seen at different times: the same markers under two sets of tracks.
+
+    A track of ``x`` joins the track of ``y`` it is the same marker as: the pairing that keeps every distance
+    between two markers (``*_apart_mm``, each piece's mean distances between its own tracks) within `JOIN_MM`
+    and the distances to the shared joint (``*_to_joint_mm``, 0 where unseen) within `SIBLING_MM` of one common
+    shift. The shift is allowed because a joint fitted on two markers a side slides along the limb by centimetres
+    from one piece's frames to the other's; the distances between markers do not. Tracks left unpaired stay
+    tracks of their own (a rigid model merges them later, `_merge_duplicates`)."""
+    small, large, flipped = (x, y, False) if len(x) <= len(y) else (y, x, True)
+    if len(large) > JOIN_MAX_TRACKS:
+        return [list(g) for g in x] + [list(g) for g in y]
+    to_joint = (y_to_joint_mm, x_to_joint_mm) if flipped else (x_to_joint_mm, y_to_joint_mm)
+    apart = (y_apart_mm, x_apart_mm) if flipped else (x_apart_mm, y_apart_mm)
+    best, best_key = None, (0, 0.0)
+    for chosen in permutations(range(len(large)), len(small)):
+        # Only tracks both seen with the joint can be paired: a distance of 0 says nothing.
+        pairs = [(r, c) for r, c in enumerate(chosen) if to_joint[0][r] > 0 and to_joint[1][c] > 0]
+        if not pairs:
+            continue
+        shifts = [to_joint[0][r] - to_joint[1][c] for r, c in pairs]
+        gaps = {(a, b): abs(apart[0][a[0], b[0]] - apart[1][a[1], b[1]]) for a, b in combinations(pairs, 2)
+                if np.isfinite(apart[0][a[0], b[0]]) and np.isfinite(apart[1][a[1], b[1]])}
+        if len(pairs) == 1:         # a single marker: nothing to check a shift by, so it must be small
+            ok = abs(shifts[0]) < SIBLING_MM
+        else:                       # every pair checked against another by the distance between them
+            checked = {pair for both in gaps for pair in both}
+            ok = max(shifts) - min(shifts) < SIBLING_MM and len(checked) == len(pairs) \
+                and max(gaps.values()) < JOIN_MM
+        key = (len(pairs), -(max(shifts) - min(shifts) + max(gaps.values(), default=0.0)))
+        if ok and (best is None or key > best_key):
+            best, best_key = pairs, key
+    joined = [list(g) for g in small]
+    taken = set()
+    for r, c in best or []:
+        joined[r] = sorted(joined[r] + large[c])
+        taken.add(c)
+    return joined + [list(large[c]) for c in range(len(large)) if c not in taken]
+
+
+def _merge_siblings(segments: list, tracks: list, costs: np.ndarray, cache: dict) -> list | None:
     """All pairs of split segments found in one pass, merged; None when there are none."""
     n = len(segments)
     present = [np.isfinite(t[:, :, 0]).any(axis=1) for t in tracks]
     finite = np.where(np.isfinite(costs), costs, np.inf)
     best_neighbour = [int(np.argmin(finite[u])) if np.isfinite(finite[u]).any() else -1 for u in range(n)]
 
-    def sides(p: int, u: int) -> tuple[np.ndarray, np.ndarray]:
-        """Mean distances from the joint p-u to p's markers and to u's markers, from the full estimate (the
-        topology's 20 frames place a joint only to a few centimetres)."""
-        key = ("joint", keys[p], keys[u])
-        if key not in cache:
-            cache[key] = estimate_joint(tracks[p], tracks[u], MERGE_FRAMES).mean_distance_mm
-        mean = cache[key]
-        size_p = tracks[p].shape[1]
-        return mean[:size_p], mean[size_p:]
     used: set[int] = set()
     new_segments: list = []
     for x in range(n):
@@ -545,23 +617,13 @@ def _merge_siblings(segments: list, tracks: list, costs: np.ndarray, means: dict
             for p in {best_neighbour[x], best_neighbour[y]} - {-1, x, y}:
                 if not (np.isfinite(costs[p, x]) and np.isfinite(costs[p, y])):
                     continue
-                (dx, cx), (dy, cy) = sides(p, x), sides(p, y)
+                (dx, cx), (dy, cy) = (_joint_sides(cache, segments, tracks, p, u) for u in (x, y))
                 seen = (dx > 0) & (dy > 0)
                 if len(dx) == 0 or len(cx) == 0 or len(cy) == 0 or not seen.any() \
                         or np.median(np.abs(dx - dy)[seen]) > SIBLING_MM:
                     continue
-                # The same segment: pair up its markers by their distance to the shared joint.
-                table = np.abs(cx[:, None] - cy[None, :])
-                rows, cols = linear_sum_assignment(table)
-                joined = [list(g) for g in segments[x]]
-                extra = []
-                for r, c in zip(rows, cols):
-                    if table[r, c] < SIBLING_MM:
-                        joined[r] = sorted(joined[r] + segments[y][c])
-                    else:
-                        extra.append(segments[y][c])
-                extra += [segments[y][c] for c in range(len(segments[y])) if c not in cols]
-                new_segments.append(joined + extra)
+                new_segments.append(_join_pieces(segments[x], segments[y], cx, cy,       # the same segment
+                                                 ms.pair_stats(tracks[x]).mean_mm, ms.pair_stats(tracks[y]).mean_mm))
                 used.update((x, y))
                 break
     if not used:

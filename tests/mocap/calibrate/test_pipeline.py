@@ -151,11 +151,16 @@ def test_a_body_in_two_large_parts_is_refused_not_cut():
     assert len(kept) == 3 and stray == [[3]] and kept_costs.shape == (3, 3)
 
 
-def test_a_subject_with_occlusions_ghosts_and_brief_tracks_is_calibrated_right():
-    # Seed 12 at the benchmark's artefacts: one of the hand's markers is seen for 1.4 s while the wrist hardly
-    # moves, and looked rigid with the forearm; it must not end up there, and every joint must be in place.
-    trial = simulate_trial(seed=12, seconds=20.0)
-    result = calibrate(PointData(Path("subject12"), trial.rate_hz, [], trial.points_mm))
+@pytest.mark.parametrize("seed", [
+    12,     # a hand marker seen for 1.4 s while the wrist hardly moves looked rigid with the forearm
+    5,      # a foot in three pieces, one of whose tracks ran onto a reflection for its last 16 frames
+    17,     # a foot and a hand in pieces whose neighbouring shank and forearm are in pieces too
+    18,     # a hand marker seen only in the T-pose, while the rest of the hand was hidden
+])
+def test_a_subject_with_occlusions_ghosts_and_brief_tracks_is_calibrated_right(seed):
+    # At the benchmark's artefacts: every marker must end up on its own body part, every joint in place.
+    trial = simulate_trial(seed=seed, seconds=20.0)
+    result = calibrate(PointData(Path(f"subject{seed}"), trial.rate_hz, [], trial.points_mm))
     assert result.ok, result.problems
     assert result.skeleton.template == "full_body"
     names = trial.body.names

@@ -256,3 +256,43 @@ def test_a_marker_seen_again_under_a_new_track_is_placed_where_it_was():
     columns[200:, 3], columns[240:, 4] = seen[200:, 1], seen[240:, 2]
     shape = rigid_shape(columns)
     assert np.linalg.norm(shape[1] - shape[3]) < 2.0 and np.linalg.norm(shape[2] - shape[4]) < 2.0
+
+
+def test_two_pieces_of_a_segment_are_joined_marker_by_marker():
+    from mocap.calibrate.pipeline import _join_pieces
+    apart = np.array([[0.0, 110.0], [110.0, 0.0]])
+    # The joint fitted with each piece slid 50 mm along the limb; the distance between the markers did not change.
+    joined = _join_pieces([[10], [11]], [[20], [21]], np.array([100.0, 200.0]), np.array([250.0, 150.0]),
+                          apart, apart + [[0, 1.0], [1.0, 0]])
+    assert sorted(joined) == [[10, 21], [11, 20]]
+    # Markers 80 mm apart in one piece and 110 mm in the other are not the same two markers.
+    kept_apart = _join_pieces([[10], [11]], [[20], [21]], np.array([100.0, 200.0]), np.array([150.0, 250.0]),
+                              apart, np.array([[0.0, 80.0], [80.0, 0.0]]))
+    assert sorted(kept_apart) == [[10], [11], [20], [21]]
+
+
+def test_a_track_never_seen_with_the_joint_is_not_paired_by_guess():
+    from mocap.calibrate.pipeline import _join_pieces
+    nan = np.nan
+    # Each piece holds one marker twice (before and after an occlusion: the two tracks never coexist). Track 2
+    # was never seen with the joint (distance 0), so nothing says which marker it is.
+    joined = _join_pieces([[1], [2], [3]], [[4], [5], [6]], np.array([163.0, 0.0, 325.0]),
+                          np.array([338.0, 179.0, 177.0]),
+                          np.array([[0, 178.0, 178.0], [178.0, 0, nan], [178.0, nan, 0]]),
+                          np.array([[0, 178.2, 177.8], [178.2, 0, nan], [177.8, nan, 0]]))
+    assert [2] in joined and [3, 4] in joined
+    assert [1, 5] in joined or [1, 6] in joined
+
+
+def test_a_brief_track_never_seen_with_the_neighbouring_segment_is_taken_off():
+    from mocap.calibrate.pipeline import _drop_unconfirmed
+    frames = 300
+    frag = np.full((frames, 6, 3), np.nan)
+    frag[:, 0:2] = [[0, 0, 0], [50, 0, 0]]           # forearm: two tracks seen throughout
+    frag[100:, 2:4] = [[300, 0, 0], [340, 0, 0]]      # hand: hidden for the first 100 frames
+    frag[:60, 4] = [310, 0, 0]                        # brief, while the hand was hidden: hand or forearm?
+    frag[150:230, 5] = [100, 0, 0]                    # brief, seen with the hand
+    segments = [[[0], [1], [4], [5]], [[2], [3]]]
+    kept, dropped = _drop_unconfirmed(frag, segments, [(0, 1)], long_frames=200, min_overlap=60)
+    assert dropped == [4]
+    assert kept == [[[0], [1], [5]], [[2], [3]]]
