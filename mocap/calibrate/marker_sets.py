@@ -33,6 +33,8 @@ MERGE_MM = 30.0             # formula 3.1 distance under which two fragments may
 AGREE_MM = 4.0              # one marker is at the same distance (within this) from every rigid mate
 REFERENCE_MAX_SD_MM = 40.0  # references for the local alignment must move nearly rigidly with the marker
 ANCHOR_SD_MM = 5.0          # a reference this rigid with a marker is on its own segment
+SURE_MATE_SD_MM = 2.5       # ... and this rigid for this long, surely: no joint stays that still
+SURE_MATE_S = 3.0
 SAMPLE_FRAMES = 10          # frames of each fragment tried in formula 3.1 (Kirk et al.'s sample frames)
 
 
@@ -194,6 +196,9 @@ def bridge_gaps(fragments_mm: np.ndarray, groups: list[list[int]], rate_hz: floa
         t1 = last[i]
         # Rigidity means something only over a second or more together: over a few frames anything looks rigid.
         rigidity = np.where(stats.overlap[i] >= rate_hz, np.nan_to_num(stats.sd_mm[i], nan=np.inf), np.inf)
+        # Surely on the same segment: rigid at the noise level for longer than a T-pose holds two parts still.
+        mates = (stats.overlap[i] >= SURE_MATE_S * rate_hz) & (np.nan_to_num(stats.sd_mm[i], nan=np.inf)
+                                                                 < SURE_MATE_SD_MM)
         options = []
         for j in np.flatnonzero((first > t1) & (first - t1 <= max_gap)):
             t2 = first[j]
@@ -208,12 +213,16 @@ def bridge_gaps(fragments_mm: np.ndarray, groups: list[list[int]], rate_hz: floa
             rotation, translation = align(tracks[t2, near][None], tracks[t1, near][None], weight[None])
             moved = rotation[0] @ tracks[t2, j] + translation[0]
             anchored = bool((rigidity[near] < ANCHOR_SD_MM).any())
-            options.append((float(np.linalg.norm(moved - tracks[t1, i])), int(j), anchored))
+            swapped = _turned_over(tracks, present, first, mates, i, j, t1, t2, rotation[0])
+            options.append((float(np.linalg.norm(moved - tracks[t1, i])), int(j), anchored, swapped))
         options.sort()
-        if not options:
+        # A track that would turn the segment over is never the link, but it still stands as a rival: the carry
+        # put it near, so the link must beat it as it would any other.
+        chosen = next((k for k, option in enumerate(options) if not option[3]), None)
+        if chosen is None:
             continue
-        best, _, anchored = options[0]
-        runner_up = options[1][0] if len(options) > 1 else np.inf
+        best, j, anchored, _ = options[chosen]
+        runner_up = min((option[0] for k, option in enumerate(options) if k != chosen), default=np.inf)
         # Without a rigid mate across the gap (all of a segment's markers vanished), the neighbours' pose only
         # roughly carries the marker over, and the right track may not be back yet: demand a beaten rival.
         if not anchored:
@@ -221,7 +230,7 @@ def bridge_gaps(fragments_mm: np.ndarray, groups: list[list[int]], rate_hz: floa
         else:
             accept = best < sure_mm and runner_up > 1.5 * best or best < plausible_mm and 2.0 * best < runner_up
         if accept:
-            candidates.append((best, i, options[0][1]))
+            candidates.append((best, i, j))
     parent = list(range(len(groups)))
     taken_end, taken_start = set(), set()
     for _, i, j in sorted(candidates):
@@ -239,6 +248,33 @@ def bridge_gaps(fragments_mm: np.ndarray, groups: list[list[int]], rate_hz: floa
     for g in range(len(groups)):
         collected.setdefault(root(g), []).extend(groups[g])
     return [sorted(m) for m in collected.values()]
+
+
+def _turned_over(tracks: np.ndarray, present: np.ndarray, first: np.ndarray, mates: np.ndarray, i: int, j: int,
+                 t1: int, t2: int, rotation: np.ndarray) -> bool:
+    """Would linking track ``i`` (ending at ``t1``) to ``j`` (starting at ``t2``) turn its segment over?
+
+    When two markers of a segment vanish together, the references carry a marker across the gap only roughly
+    (with one rigid mate left, or none, nothing fixes the turn about it), and the wrong one of the two can land
+    nearer. Their distance is the same either way, and so may be their distances to a third marker; their
+    direction is not. A mate of ``i`` (``mates``: surely on its segment) that vanished with it is at ``t2`` one
+    of the tracks that started in the gap, at its distance from ``j``; from ``j`` it must point the way it
+    pointed from ``i`` (within 90 degrees, after the references' own turn), or the link swaps the two."""
+    for k in np.flatnonzero(present[t1] & ~present[t2] & mates):
+        if k == i:
+            continue
+        before = tracks[t1, k] - tracks[t1, i]
+        after = np.linalg.norm(tracks[t2] - tracks[t2, j], axis=1)
+        partners = np.flatnonzero(present[t2] & (first > t1) & (first <= t2)
+                                  & (np.abs(after - np.linalg.norm(before)) < 2 * AGREE_MM))
+        partners = partners[partners != j]
+        if len(partners) == 0:
+            continue
+        turned = (tracks[t2, partners] - tracks[t2, j]) @ rotation.T
+        cosine = turned @ before / (np.linalg.norm(turned, axis=1) * np.linalg.norm(before) + 1e-9)
+        if cosine.max() < 0:
+            return True
+    return False
 
 
 def merge_fragments(fragments_mm: np.ndarray, usable: list[int], rigid_mm: float, merge_mm: float = MERGE_MM,
@@ -297,35 +333,104 @@ def merge_fragments(fragments_mm: np.ndarray, usable: list[int], rigid_mm: float
     return groups
 
 
+def join_two_marker_tracks(fragments_mm: np.ndarray, members: list[list[int]],
+                           agree_mm: float = AGREE_MM) -> list[list[int]]:
+    """The tracks of a segment that never shows more than two at once, joined into its two markers.
+
+    With a single mate, a marker's distance says nothing of where around it the marker sits, so `merge_fragments`
+    leaves such tracks apart, and a shank with two markers can reach the joints as four tracks: no pose can be
+    taken from it, and every rigid closed form is lost. But a segment never seen with three tracks at once carries
+    two markers, so tracks seen together are the two, and each track is the one its companions are not: a
+    two-colouring of the graph of tracks seen together. Only tracks linked through that graph are joined (two
+    pieces never seen with a common track say nothing of each other), and only when every pair seen together
+    keeps the same mean distance (within ``agree_mm``), as the two markers of one rigid segment do.
+
+    >>> frag = np.full((30, 4, 3), np.nan)
+    >>> frag[:20, 0], frag[:10, 1], frag[10:, 2], frag[20:, 3] = [0, 0, 0], [50, 0, 0], [0, 50, 0], [0, 0, 0]
+    >>> join_two_marker_tracks(frag, [[0], [1], [2], [3]])      # 0 and 3 are one marker, 1 and 2 the other
+    [[0, 3], [1, 2]]
+    >>> frag[20:, 3] = [0, 80, 0]                               # 80 mm from its companion, not 50: no join
+    >>> join_two_marker_tracks(frag, [[0], [1], [2], [3]])
+    [[0], [1], [2], [3]]
+    """
+    tracks = combine(fragments_mm, members)
+    present = np.isfinite(tracks[:, :, 0])
+    if len(members) < 3 or (present.sum(axis=1) > 2).any():
+        return members
+    stats = pair_stats(tracks)
+    together = (present[:, :, None] & present[:, None, :]).sum(axis=0) > 0
+    np.fill_diagonal(together, False)
+    distances = stats.mean_mm[np.triu(stats.overlap >= MIN_OVERLAP_FRAMES, 1)]
+    if len(distances) == 0 or np.ptp(distances) > agree_mm:
+        return members
+    colour = np.full(len(members), -1)
+    for start in range(len(members)):
+        if colour[start] >= 0:
+            continue
+        colour[start] = 2 * start            # each component's colours: 2 * its first track, and that + 1
+        queue = [start]
+        while queue:
+            u = queue.pop()
+            for w in np.flatnonzero(together[u]):
+                if colour[w] < 0:
+                    colour[w] = colour[u] ^ 1
+                    queue.append(w)
+                elif colour[w] == colour[u]:
+                    return members          # three tracks in a ring, pairwise seen together: not two markers
+    joined: dict[int, list[int]] = {}
+    for k, c in enumerate(colour):
+        joined.setdefault(int(c), []).extend(members[k])
+    return [sorted(m) for m in joined.values()]
+
+
 def split_inconsistent(fragments_mm: np.ndarray, groups: list[list[int]], rigid_mm: float,
                        disagree_mm: float = 2 * AGREE_MM) -> list[list[int]]:
-    """Undo links between fragments that cannot be one marker: a third fragment rigid with both keeps a different
-    distance from each (by more than ``disagree_mm``).
+    """Undo links between fragments that cannot be one marker: a third fragment, or another linked marker, rigid
+    with both keeps a different distance from each (by more than ``disagree_mm``).
 
     Linking across a gap trusts where the neighbours carry a marker; two markers a few centimetres apart on a foot
-    can be confused there. Each group is rebuilt in time order: a fragment joins the first part of its group that
-    it agrees with, or starts a new one.
+    can be confused there. The mates are broken by occlusions too, so two fragments far apart in time rarely share
+    one fragment rigid with both; they do share the linked marker it belongs to. But a wrong link shows in its
+    mate's link too (each part of the mate sees another part of it), so the links spanning the longest gaps, the
+    least sure, are judged first, and a link undone no longer judges the others. Each group is rebuilt in time
+    order: a fragment joins the first part of its group that it agrees with, or starts a new one.
     """
     stats = pair_stats(fragments_mm)
     rigid = np.isfinite(stats.sd_mm) & (stats.sd_mm < rigid_mm)
     present = np.isfinite(fragments_mm[:, :, 0])
     first = np.argmax(present, axis=0)
+    last = len(present) - 1 - np.argmax(present[::-1], axis=0)
+    groups = [sorted(members, key=lambda f: first[f]) for members in groups]
 
-    def conflict(a: int, b: int) -> bool:
-        common = np.flatnonzero(rigid[a] & rigid[b])
-        return bool(len(common)) and float(np.max(np.abs(stats.mean_mm[a, common] - stats.mean_mm[b, common]))) \
-            > disagree_mm
-    out = []
-    for members in groups:
+    def longest_gap(members: list[int]) -> int:
+        return max((int(first[b] - last[a]) for a, b in zip(members[:-1], members[1:])), default=-1)
+    for g in sorted(range(len(groups)), key=lambda g: -longest_gap(groups[g])):
+        members = groups[g]
+        if len(members) < 2:
+            continue
+        others = [h for h in range(len(groups)) if h != g]
+        cross = pair_stats(np.concatenate([fragments_mm[:, members], combine(fragments_mm, [groups[h]
+                                                                                           for h in others])], axis=1))
+        n = len(members)
+        to_mate_mean = cross.mean_mm[:n, n:]
+        to_mate_rigid = np.isfinite(cross.sd_mm[:n, n:]) & (cross.sd_mm[:n, n:] < rigid_mm)
+
+        def conflict(a: int, b: int) -> bool:
+            common = np.flatnonzero(rigid[members[a]] & rigid[members[b]])
+            gaps = list(np.abs(stats.mean_mm[members[a], common] - stats.mean_mm[members[b], common]))
+            shared = np.flatnonzero(to_mate_rigid[a] & to_mate_rigid[b])
+            gaps += list(np.abs(to_mate_mean[a, shared] - to_mate_mean[b, shared]))
+            return bool(gaps) and float(np.max(gaps)) > disagree_mm
         parts: list[list[int]] = []
-        for f in sorted(members, key=lambda f: first[f]):
-            home = next((part for part in parts if not any(conflict(f, g) for g in part)), None)
+        for a in range(n):
+            home = next((part for part in parts if not any(conflict(a, b) for b in part)), None)
             if home is None:
-                parts.append([f])
+                parts.append([a])
             else:
-                home.append(f)
-        out.extend(sorted(part) for part in parts)
-    return out
+                home.append(a)
+        groups[g] = [members[a] for a in parts[0]]
+        groups.extend([members[a] for a in part] for part in parts[1:])
+    return [sorted(members) for members in groups]
 
 
 def cluster_segments(stats: PairStats, rigid_mm: float, min_overlap: int = 60) -> np.ndarray:

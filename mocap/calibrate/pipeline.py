@@ -203,6 +203,7 @@ def calibrate(data: PointData, options: CalibrationOptions | None = None) -> Cal
         return _refuse(result, apart, started)
     if len(segments) < 2:
         return _refuse(result, _no_motion_message(data, fragments, segments), started)
+    segments = [ms.join_two_marker_tracks(frag, seg) for seg in segments]
     tree = minimum_spanning_tree(np.where(np.isfinite(costs), costs + 1e-6, 0.0))
     edges = [tuple(int(v) for v in e) for e in np.transpose(tree.nonzero())]
     shaped = cheapest_tree_shaped_like(costs, edges, BODY_SHAPES)
@@ -230,6 +231,12 @@ def calibrate(data: PointData, options: CalibrationOptions | None = None) -> Cal
         edges = again
         estimates = _estimate_joints(frag, segments, edges)
 
+    unplaced = [e for e in edges if not np.isfinite((estimates.get(e) or estimates[e[::-1]]).centres_mm[:, 0]).any()]
+    if unplaced:
+        return _refuse(result, f"{len(unplaced)} joint(s) could not be placed: the segments either side were never "
+                               "seen together with three of their markers in view (often one part seen in two "
+                               "pieces at different times); keep every marker in view and repeat the gym motion",
+                       started)
     reference = _reference_frame(frag, rate)
 
     def joint_at(a: int, b: int) -> np.ndarray:

@@ -296,3 +296,33 @@ def test_a_brief_track_never_seen_with_the_neighbouring_segment_is_taken_off():
     kept, dropped = _drop_unconfirmed(frag, segments, [(0, 1)], long_frames=200, min_overlap=60)
     assert dropped == [4]
     assert kept == [[[0], [1], [5]], [[2], [3]]]
+
+
+def test_a_link_is_undone_when_a_linked_mate_keeps_a_different_distance_from_each_part():
+    # Marker X (0-99) wrongly linked to marker Y (150-249); their mate M was itself broken in two, so no single
+    # fragment of it saw both parts, but its linked track did: 100 mm from X, 120 mm from Y.
+    rng = np.random.default_rng(3)
+    frames = 250
+    frag = np.full((frames, 4, 3), np.nan)
+    frag[:100, 0] = [100, 0, 0]
+    frag[150:, 1] = [0, 120, 0]
+    frag[:120, 2] = [0, 0, 0]
+    frag[130:, 3] = [0, 0, 0]
+    frag += rng.normal(scale=0.3, size=frag.shape)
+    groups = ms.split_inconsistent(frag, [[0, 1], [2, 3]], rigid_mm=3.0)
+    assert sorted(groups) == [[0], [1], [2, 3]]
+
+
+def test_a_link_that_would_swap_two_markers_of_a_segment_is_seen():
+    # Markers i and k of one segment vanish together at t1; j and another track start at t2, 50 mm apart.
+    tracks = np.full((20, 4, 3), np.nan)
+    tracks[:10, 0] = [0, 0, 0]          # i
+    tracks[:10, 1] = [50, 0, 0]         # k: i's mate, on +x from it
+    tracks[12:, 2] = [2, 0, 0]          # j
+    tracks[12:, 3] = [-48, 0, 0]        # the track at k's distance from j is on -x from it: j is k, not i
+    present = np.isfinite(tracks[:, :, 0])
+    first = np.argmax(present, axis=0)
+    mates = np.array([False, True, False, False])
+    assert ms._turned_over(tracks, present, first, mates, 0, 2, 9, 12, np.eye(3))
+    tracks[12:, 3] = [52, 0, 0]         # the same way round: a plain link
+    assert not ms._turned_over(tracks, np.isfinite(tracks[:, :, 0]), first, mates, 0, 2, 9, 12, np.eye(3))
