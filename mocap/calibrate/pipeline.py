@@ -39,6 +39,7 @@ from mocap.skeleton import Marker, Segment, Skeleton
 
 MAX_ERROR_MM2 = 250.0        # formula 4.2 above this: refuse (the thesis saw < 100 on real data)
 MAX_MARKER_MM = 20.0         # a marker whose median distance from its fitted segment exceeds this is not on it
+MAX_SEGMENT_ERROR_MM2 = 100.0  # one segment's own formula 4.2 error above this: a joint beside it is misplaced
 BODY_SHAPES = template_shapes(MATCHABLE)   # the tree shapes a body can have: full body, upper body, one arm
 SIBLING_MM = 20.0            # two never-coexisting children placing their joint this close in the parent are one
 JOIN_MM = 5.0                # two pieces' tracks are one marker when their distances to the others agree so well
@@ -68,6 +69,7 @@ class CalibrationOptions:
     use_labels: bool = False               # trust the file's labels as marker identities (a labelled trial)
     allow_unnamed: bool = False            # keep a skeleton that matches no template (bones numbered), for research
     max_marker_mm: float = MAX_MARKER_MM
+    max_segment_error_mm2: float = MAX_SEGMENT_ERROR_MM2
 
 
 @dataclass
@@ -308,6 +310,16 @@ def calibrate(data: PointData, options: CalibrationOptions | None = None) -> Cal
         result.problems.append(f"{len(loose)} marker(s) do not move rigidly with the segment they were put on: "
                                f"{listed}; either a marker of another body part was taken for one of this segment's, "
                                "or the marker is loose: check it is firmly attached and repeat the gym motion")
+    # The mean over the body hides one bad segment: a hand whose two markers swapped tracks across a gap fits
+    # with a joint 8 cm off at 130 mm², in a skeleton whose error is 18 mm². Good segments stay under 75 mm².
+    poor = [(naming.names[u], e) for u, e in zip(order, fit["per_segment"])
+            if np.isfinite(e) and e > options.max_segment_error_mm2]
+    if poor and np.isfinite(fit["error"]) and fit["error"] <= options.max_error_mm2:
+        listed = ", ".join(f"{name} ({e:.0f} mm²)" for name, e in sorted(poor, key=lambda x: -x[1])[:4])
+        result.problems.append(f"{len(poor)} segment(s) fit their markers worse than the "
+                               f"{options.max_segment_error_mm2:g} mm² a usable segment needs: {listed}; a joint next "
+                               "to them is misplaced, or two of their markers were confused while hidden: keep those "
+                               "markers in view and repeat the gym motion moving those joints through their range")
     result.pool = Counter(marker_groups.pool.values())
     _add_warnings(result, data, frag, marker_groups, segments, naming.names, visible)
     if not np.isfinite(fit["error"]) or fit["error"] > options.max_error_mm2:
@@ -371,8 +383,7 @@ def _drop_unconfirmed(frag: np.ndarray, segments: list, edges: list[tuple[int, i
     for u, seg in enumerate(segments):
         neighbours_seen = [seen[w].any(axis=1) for w in _neighbours(edges, u)]
         keep = [g for k, g in enumerate(seg)
-                if seen[u][:, k].sum() >= long_frames
-                or all((seen[u][:, k] & other).sum() >= min_overlap for other in neighbours_seen)]
+                if all((seen[u][:, k] & other).sum() >= min_overlap for other in neighbours_seen)]
         if len(keep) < 2:
             keep = seg
         dropped += [f for g in seg if g not in keep for f in g]
