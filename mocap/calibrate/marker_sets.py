@@ -48,12 +48,16 @@ class PairStats:
 
 def pair_stats(positions_mm: np.ndarray) -> PairStats:
     """Statistics for every pair of tracks in (frames, tracks, 3)."""
-    tracks = positions_mm.shape[1]
-    overlap = np.zeros((tracks, tracks), dtype=int)
-    mean = np.full((tracks, tracks), np.nan)
-    sd = np.full((tracks, tracks), np.nan)
-    for i in range(tracks):
-        d = np.linalg.norm(positions_mm[:, i:i + 1] - positions_mm, axis=2)
+    return cross_stats(positions_mm, positions_mm)
+
+
+def cross_stats(a_mm: np.ndarray, b_mm: np.ndarray) -> PairStats:
+    """Statistics for every track of ``a_mm`` against every track of ``b_mm`` (both (frames, tracks, 3))."""
+    overlap = np.zeros((a_mm.shape[1], b_mm.shape[1]), dtype=int)
+    mean = np.full(overlap.shape, np.nan)
+    sd = np.full(overlap.shape, np.nan)
+    for i in range(a_mm.shape[1]):
+        d = np.linalg.norm(a_mm[:, i:i + 1] - b_mm, axis=2)
         valid = np.isfinite(d)
         n = valid.sum(axis=0)
         overlap[i] = n
@@ -404,16 +408,16 @@ def split_inconsistent(fragments_mm: np.ndarray, groups: list[list[int]], rigid_
 
     def longest_gap(members: list[int]) -> int:
         return max((int(first[b] - last[a]) for a, b in zip(members[:-1], members[1:])), default=-1)
+    mates = combine(fragments_mm, groups)
     for g in sorted(range(len(groups)), key=lambda g: -longest_gap(groups[g])):
         members = groups[g]
         if len(members) < 2:
             continue
-        others = [h for h in range(len(groups)) if h != g]
-        cross = pair_stats(np.concatenate([fragments_mm[:, members], combine(fragments_mm, [groups[h]
-                                                                                           for h in others])], axis=1))
+        cross = cross_stats(fragments_mm[:, members], mates)
+        cross.sd_mm[:, g] = np.nan                 # the group itself is no mate
         n = len(members)
-        to_mate_mean = cross.mean_mm[:n, n:]
-        to_mate_rigid = np.isfinite(cross.sd_mm[:n, n:]) & (cross.sd_mm[:n, n:] < rigid_mm)
+        to_mate_mean = cross.mean_mm
+        to_mate_rigid = np.isfinite(cross.sd_mm) & (cross.sd_mm < rigid_mm)
 
         def conflict(a: int, b: int) -> bool:
             common = np.flatnonzero(rigid[members[a]] & rigid[members[b]])
@@ -428,8 +432,11 @@ def split_inconsistent(fragments_mm: np.ndarray, groups: list[list[int]], rigid_
                 parts.append([a])
             else:
                 home.append(a)
-        groups[g] = [members[a] for a in parts[0]]
-        groups.extend([members[a] for a in part] for part in parts[1:])
+        if len(parts) > 1:
+            groups[g] = [members[a] for a in parts[0]]
+            groups.extend([members[a] for a in part] for part in parts[1:])
+            mates = np.concatenate([mates, combine(fragments_mm, groups[-(len(parts) - 1):])], axis=1)
+            mates[:, g] = combine(fragments_mm, [groups[g]])[:, 0]
     return [sorted(members) for members in groups]
 
 
