@@ -78,6 +78,7 @@ def _subject(seed: int) -> dict:
         every = np.concatenate(errors)
         out["joint_error_mm"] = {"median": round(float(np.median(every)), 2),
                                  "p95": round(float(np.percentile(every, 95)), 2)}
+        out["_joint_errors"] = every           # for the figure over every subject's joints; not printed
         out["segment_length_error_pct"] = round(100 * float(np.max(length_errors)), 2) if length_errors else None
     out["initialisers"] = dict(Counter(j["initialiser"] for j in result.joints))
     out["closed_form_better"] = int(sum(1 for j in result.joints if j["closed_form_cost"] is not None
@@ -117,6 +118,7 @@ def _real(name: str, up: str) -> dict:
 def run() -> dict:
     subjects = int(os.environ.get("MAGUPTA_CALIBRATION_SUBJECTS", "20"))
     rows = [_subject(seed) for seed in range(1, subjects + 1)]
+    pooled = [r.pop("_joint_errors") for r in rows if "_joint_errors" in r]
     seconds = [r["seconds"] for r in rows]
     simulate = [r["simulate_s"] for r in rows]
     joint = [r["joint_error_mm"] for r in rows if "joint_error_mm" in r]
@@ -132,6 +134,9 @@ def run() -> dict:
         "topology_correct_fraction": round(np.mean([r.get("topology_correct", False) for r in rows]), 3),
         "joint_error_median_mm": round(float(np.median([j["median"] for j in joint])), 2) if joint else None,
         "joint_error_p95_mm": round(float(np.median([j["p95"] for j in joint])), 2) if joint else None,
+        # The stricter reading: the 95th percentile of every joint-frame of every right skeleton, pooled.
+        "joint_error_p95_pooled_mm": round(float(np.percentile(np.concatenate(pooled), 95)), 2) if pooled else None,
+        "joint_error_p95_worst_subject_mm": round(float(np.max([j["p95"] for j in joint])), 2) if joint else None,
         "segment_length_error_max_pct": round(float(np.max(lengths)), 2) if lengths else None,
         "seconds_median": round(float(np.median(seconds)), 2),
         "seconds_max": round(float(np.max(seconds)), 2),
