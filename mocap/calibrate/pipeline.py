@@ -17,9 +17,9 @@ from __future__ import annotations
 import time
 import warnings
 from collections import Counter
-from itertools import combinations, permutations
 from dataclasses import dataclass, field
 from datetime import datetime, timezone
+from itertools import combinations, permutations
 from typing import Callable
 
 import numpy as np
@@ -215,7 +215,7 @@ def calibrate(data: PointData, options: CalibrationOptions | None = None) -> Cal
                                "the next cheapest that do")
         edges = shaped
 
-    segments, unconfirmed = _drop_unconfirmed(frag, segments, edges, long_frames, int(rate))
+    segments, unconfirmed = _drop_unconfirmed(frag, segments, edges, int(rate))
     for f in unconfirmed:
         marker_groups.pool[f] = "seen only while a neighbouring part was hidden, so it could be on either"
 
@@ -367,16 +367,16 @@ def _estimate_joints(frag: np.ndarray, segments: list, edges: list[tuple[int, in
     return estimates
 
 
-def _drop_unconfirmed(frag: np.ndarray, segments: list, edges: list[tuple[int, int]], long_frames: int,
+def _drop_unconfirmed(frag: np.ndarray, segments: list, edges: list[tuple[int, int]],
                       min_overlap: int) -> tuple[list, list[int]]:
-    """Brief marker tracks of a segment never seen with a neighbouring segment, taken off it.
+    """Marker tracks of a segment never seen with a neighbouring segment, taken off it.
 
-    A brief track joins the one segment it is rigid with (`marker_sets.cluster_with_evidence`), but rigidity
-    can only be measured against what was seen at the time: a hand marker seen for two seconds of T-pose while
-    the rest of the hand was hidden is rigid with the forearm and cannot be told from a forearm marker. On the
-    wrong segment it would pull the joint next to it off by centimetres. So a track seen for less than
-    ``long_frames`` stays only if it shares ``min_overlap`` frames with each neighbour in the tree, and only on
-    a segment that keeps two tracks. Returns the segments and the fragments taken off."""
+    A track joins the segment it is rigid with (`marker_sets.cluster_with_evidence`), but rigidity can only be
+    measured against what was seen at the time: a hand marker seen in the T-pose while the rest of the hand was
+    hidden, or a single hand marker seen alone for seconds, is rigid with the forearm and cannot be told from a
+    forearm marker. On the wrong segment it pulls the joint next to it off by centimetres. So a track stays only
+    if it shares ``min_overlap`` frames with each neighbour in the tree, and only on a segment that keeps two
+    tracks (otherwise all stay). Returns the segments and the fragments taken off."""
     dropped: list[int] = []
     seen = [np.isfinite(ms.combine(frag, seg)[:, :, 0]) for seg in segments]
     kept = []

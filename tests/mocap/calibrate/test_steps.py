@@ -293,7 +293,7 @@ def test_a_brief_track_never_seen_with_the_neighbouring_segment_is_taken_off():
     frag[:60, 4] = [310, 0, 0]                        # brief, while the hand was hidden: hand or forearm?
     frag[150:230, 5] = [100, 0, 0]                    # brief, seen with the hand
     segments = [[[0], [1], [4], [5]], [[2], [3]]]
-    kept, dropped = _drop_unconfirmed(frag, segments, [(0, 1)], long_frames=200, min_overlap=60)
+    kept, dropped = _drop_unconfirmed(frag, segments, [(0, 1)], min_overlap=60)
     assert dropped == [4]
     assert kept == [[[0], [1], [5]], [[2], [3]]]
 
