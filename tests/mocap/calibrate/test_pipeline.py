@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 
 from mocap.__main__ import main
-from mocap.calibrate.pipeline import calibrate
+from mocap.calibrate.pipeline import CalibrationOptions, calibrate
 from mocap.io import PointData, read_points, write_c3d
 from mocap.simulate.markers import Artefacts
 from mocap.simulate.trial import simulate_trial
@@ -174,3 +174,15 @@ def test_a_subject_with_occlusions_ghosts_and_brief_tracks_is_calibrated_right(s
     for name, centres in result.joint_centres_mm.items():
         truth = trial.joint_centres_mm[:, trial.body.index(name if name != "lower_torso" else "upper_torso")]
         assert np.nanmedian(np.linalg.norm(centres - truth, axis=1)) < 10.0, name
+
+
+def test_one_segment_fitting_worse_than_its_limit_refuses_the_skeleton(clean_trial, clean_result):
+    # The whole skeleton's error passes; its worst segment does not: the refusal names that segment.
+    errors = clean_result.skeleton.calibration["segment_errors_mm2"]
+    worst = max(errors, key=lambda name: errors[name] or 0.0)
+    limit = 0.5 * (errors[worst] + sorted(v or 0.0 for v in errors.values())[-2])   # between the worst two
+    strict = calibrate(PointData(Path("clean.c3d"), clean_trial.rate_hz, [], clean_trial.points_mm),
+                       CalibrationOptions(max_segment_error_mm2=limit))
+    assert not strict.ok
+    assert any(f"1 segment(s) fit their markers worse than the {limit:g} mm²" in p and worst in p
+               for p in strict.problems), strict.problems
