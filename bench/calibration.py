@@ -16,6 +16,7 @@ from pathlib import Path
 
 import numpy as np
 
+from bench.real_labels import is_model_output, part_of
 from mocap.calibrate.pipeline import CalibrationOptions, calibrate
 from mocap.io import PointData, read_points
 from mocap.simulate.trial import simulate_trial
@@ -89,19 +90,25 @@ def _subject(seed: int) -> dict:
 def _real(name: str, up: str) -> dict:
     path = SHARED_MOCAP / name
     data = read_points(path)
-    labels = data.labels
+    # What a tracker would deliver: markers only. The reader already leaves out the channels the file declares
+    # to be angles, forces and the like; Plug-in-Gait's bone axes are only recognisable by name.
+    cameras_saw = [k for k, label in enumerate(data.labels) if not is_model_output(label)]
+    labels = [data.labels[k] for k in cameras_saw]
+    data = PointData(data.path, data.rate_hz, labels, data.points_mm[:, cameras_saw], data.units)
     axes = {"x": (1.0, 0, 0), "y": (0, 1.0, 0), "z": (0, 0, 1.0)}
     result = calibrate(data, CalibrationOptions(up=axes[up], rigid_mm=8.0))
     out = {"ok": result.ok, "seconds": round(result.seconds, 2), "error_mm2": result.summary()["error_mm2"],
+           "markers_in_file": len(labels), "frames": data.frames,
            "segments": len(result.skeleton.segments) if result.skeleton else 0, "problems": result.problems,
            "warnings": result.warnings[:3]}
     if result.skeleton is None or result.fragment_marker is None:
         return out
-    # Agreement: in each calibrated segment, the share of marker-frames whose real label is the segment's most
-    # common label's body part (labels were hidden from calibration; here they only judge it).
+    # Labels were hidden from the calibration; here they only judge it. Every marker-frame the calibration put
+    # on a segment is counted under the body part its real label names.
     index_of_marker = []
     for number, segment in enumerate(result.skeleton.segments):
         index_of_marker += [number] * len(segment.markers)
+    counts: dict[tuple[int, str], int] = Counter()
     per_segment: dict[int, Counter] = {}
     for f, m in enumerate(result.fragment_marker):
         if m < 0:
@@ -109,10 +116,46 @@ def _real(name: str, up: str) -> dict:
         channel = result.fragments.source_channel[:, f]
         frames = np.flatnonzero(channel >= 0)
         for c, n in Counter(channel[frames]).items():
-            per_segment.setdefault(index_of_marker[m], Counter())[labels[c] if c < len(labels) else "?"] += n
-    out["segment_labels"] = {result.skeleton.segments[s].name: [k for k, _ in c.most_common(6)]
+            label = labels[c] if c < len(labels) else "?"
+            per_segment.setdefault(index_of_marker[m], Counter())[label.split(":")[-1]] += n
+            counts[(index_of_marker[m], part_of(label) or "unlabelled")] += n
+    out["agreement"] = agreement(counts, [s.name for s in result.skeleton.segments])
+    out["segment_labels"] = {result.skeleton.segments[s].name: [k for k, _ in c.most_common(8)]
                              for s, c in sorted(per_segment.items())}
     return out
+
+
+def agreement(counts: dict[tuple[int, str], int], segment_names: list[str]) -> dict:
+    """How well calibrated segments match labelled body parts, from marker-frames per (segment, part).
+
+    ``purity``: the share of labelled marker-frames that sit in a segment whose majority part is their own (two
+    parts merged into one segment lose the smaller). ``completeness``: the share that sit in the segment holding
+    most of their part (a part split over two segments loses the smaller piece). ``parts_found``: parts that are
+    the majority of a segment of their own. Unlabelled channels (``*152``) count in neither.
+
+    >>> agreement({(0, "head"): 90, (0, "upper_torso"): 10, (1, "upper_torso"): 100}, ["a", "b"])["purity"]
+    0.95
+    """
+    labelled = {k: n for k, n in counts.items() if k[1] != "unlabelled"}
+    total = sum(labelled.values())
+    if total == 0:
+        return {"purity": None, "completeness": None, "parts_found": 0, "parts": {}}
+    by_segment: dict[int, Counter] = {}
+    by_part: dict[str, Counter] = {}
+    for (segment, part), n in labelled.items():
+        by_segment.setdefault(segment, Counter())[part] += n
+        by_part.setdefault(part, Counter())[segment] += n
+    majority = {segment: c.most_common(1)[0][0] for segment, c in by_segment.items()}
+    purity = sum(c[majority[s]] for s, c in by_segment.items()) / total
+    completeness = sum(c.most_common(1)[0][1] for c in by_part.values()) / total
+    parts = {}
+    for part, c in sorted(by_part.items()):
+        segment, n = c.most_common(1)[0]
+        parts[part] = {"segment": segment_names[segment], "share": round(n / sum(c.values()), 3),
+                       "shares_segment_with": sorted(p for p, k in by_segment[segment].items()
+                                                     if p != part and k > 0.1 * sum(by_segment[segment].values()))}
+    return {"purity": round(purity, 3), "completeness": round(completeness, 3),
+            "parts_found": len(set(majority.values())), "parts_labelled": len(by_part), "parts": parts}
 
 
 def run() -> dict:

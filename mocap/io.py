@@ -15,6 +15,10 @@ from typing import Sequence
 
 import numpy as np
 
+# POINT channels that C3D's own parameters declare to be model outputs (angles in degrees, forces, moments, powers,
+# modelled points such as a centre of mass), not markers. Vicon Nexus lists them in POINT:TYPE_GROUPS; older
+# files only carry the groups themselves.
+NOT_MARKER_GROUPS = ("ANGLES", "FORCES", "MOMENTS", "POWERS", "SCALARS", "REACTIONS", "MODELED_MARKERS")
 UNIT_SCALE_TO_MM = {"mm": 1.0, "millimeters": 1.0, "millimetres": 1.0, "cm": 10.0, "m": 1000.0,
                     "meters": 1000.0, "metres": 1000.0}
 
@@ -31,6 +35,7 @@ class PointData:
     labels: list[str]
     points_mm: np.ndarray
     units: str = "mm"
+    not_markers: tuple[str, ...] = ()     # channels the file declares to be model outputs; left out of points_mm
 
     @property
     def frames(self) -> int:
@@ -78,11 +83,29 @@ def _read_c3d(path: Path) -> PointData:
     points = np.transpose(raw[:3], (2, 1, 0)) * scale
     missing = (residuals.T < 0) | ~np.isfinite(points).all(axis=2) | (np.abs(points).sum(axis=2) == 0)
     points[missing] = np.nan
-    labels = [str(label) for label in params["LABELS"]["value"]]
+    labels = [str(label) for label in params["LABELS"]["value"]][:points.shape[1]]
+    labels += [""] * (points.shape[1] - len(labels))
     rate = float(params["RATE"]["value"][0])
     if rate <= 0:
         raise MocapInputError(f"{path}: POINT:RATE is {rate}; the file needs its frame rate in Hz")
-    return PointData(path, rate, labels[:points.shape[1]], points, units)
+    outputs = _model_outputs(params)
+    keep = [k for k, label in enumerate(labels) if label.strip() not in outputs]
+    dropped = tuple(label for label in labels if label.strip() in outputs)
+    return PointData(path, rate, [labels[k] for k in keep], points[:, keep], units, dropped)
+
+
+def _model_outputs(params: dict) -> set[str]:
+    """Labels of the POINT channels the file declares to be angles, forces, moments, powers or modelled points.
+
+    A tracker delivers markers only; a file exported after modelling also stores its results as "points", and an
+    angle in degrees read as a position in millimetres is a marker that jumps around the origin.
+    """
+    declared = params.get("TYPE_GROUPS", {}).get("value", [])
+    groups = set(NOT_MARKER_GROUPS) | {str(g).strip() for g in declared[::2]}
+    outputs: set[str] = set()
+    for group in groups:
+        outputs |= {str(label).strip() for label in params.get(group, {}).get("value", []) if str(label).strip()}
+    return outputs
 
 
 def _read_trc(path: Path) -> PointData:

@@ -31,6 +31,7 @@ from mocap.calibrate.fit_error import fit_error
 from mocap.calibrate.template_tree import cheapest_tree_shaped_like, template_shapes
 from mocap.calibrate.joints import JointEstimate, estimate_joint, topology_cost
 from mocap.calibrate.naming import MATCHABLE, TEMPLATES, name_segments
+from mocap.calibrate.reassign import reassign
 from mocap.calibrate.rigid import rigid_shape
 from mocap.calibrate.smoothing import smooth_tracks
 from mocap.io import PointData
@@ -231,6 +232,16 @@ def calibrate(data: PointData, options: CalibrationOptions | None = None) -> Cal
         result.warnings.append("the joints found first ranked the segments' neighbours differently; the tree was "
                                "rebuilt with them")
         edges = again
+        estimates = _estimate_joints(frag, segments, edges)
+
+    # The joints tell the markers of a segment apart where nothing else could: mend fragments linked to the
+    # wrong marker across a gap, and place the joints again without them.
+    moved = 0
+    for u in range(len(segments)):
+        joints_of_u = [joint_at_frames(estimates, u, w, frag.shape[0]) for w in _neighbours(edges, u)]
+        segments[u], count = reassign(frag, segments[u], joints_of_u)
+        moved += count
+    if moved:
         estimates = _estimate_joints(frag, segments, edges)
 
     unplaced = [e for e in edges if not np.isfinite((estimates.get(e) or estimates[e[::-1]]).centres_mm[:, 0]).any()]

@@ -63,3 +63,30 @@ def test_real_vicon_trial_reads_in_millimetres(shared_data):
     data = read_points(shared_data / "mocap" / "pycgm_Test_Static_trial.c3d")
     assert data.rate_hz == 120.0 and data.labels[:2] == ["LFHD", "RFHD"]
     assert 1000 < np.nanmax(data.points_mm[:, :39, 2]) < 2000    # a standing adult's head, in mm
+
+
+def test_model_outputs_declared_by_the_c3d_are_not_read_as_markers(tmp_path):
+    """An exported Vicon trial stores joint angles as "points"; degrees read as millimetres would be markers
+    jumping about the origin."""
+    import ezc3d
+    c3d = ezc3d.c3d()
+    c3d["parameters"]["POINT"]["RATE"]["value"] = [60.0]
+    c3d["parameters"]["POINT"]["LABELS"]["value"] = ("A", "LKneeAngles", "B", "CentreOfMass")
+    c3d["parameters"]["POINT"]["UNITS"]["value"] = ["mm"]
+    c3d.add_parameter("POINT", "ANGLES", ["LKneeAngles"])
+    c3d.add_parameter("POINT", "MODELED_MARKERS", ["CentreOfMass"])
+    c3d.add_parameter("POINT", "TYPE_GROUPS", ["ANGLES", "ANGLE", "MODELED_MARKERS", "MODELED_MARKER"])
+    points = np.ones((4, 4, 5))
+    points[:3, 2] = 7.0
+    c3d["data"]["points"] = points
+    c3d.write(str(tmp_path / "modelled.c3d"))
+    data = read_points(tmp_path / "modelled.c3d")
+    assert data.labels == ["A", "B"] and data.not_markers == ("LKneeAngles", "CentreOfMass")
+    assert data.points_mm.shape == (5, 2, 3) and np.all(data.points_mm[:, 1] == 7.0)
+
+
+def test_real_vicon_movement_trial_leaves_out_its_angles_forces_and_powers(shared_data):
+    data = read_points(shared_data / "mocap" / "pycgm_Test_Movement_trial.c3d")
+    assert "LKneeAngles" in data.not_markers and "CentreOfMass" in data.not_markers
+    assert not any(label.endswith(("Angles", "Moment", "Power", "Force")) for label in data.labels)
+    assert data.labels[:3] == ["LBHD", "T10", "CLAV"] and data.points_mm.shape[1] == len(data.labels)

@@ -1,0 +1,57 @@
+"""Fragments linked to the wrong marker of their segment are put right by their distances to the joints."""
+import numpy as np
+from scipy.spatial.transform import Rotation
+
+from mocap.calibrate.reassign import reassign
+
+FRAMES = 300
+
+
+def _limb(local_mm: list, seed: int = 0, noise_mm: float = 1.0):
+    """Markers on a limb turning about a fixed proximal joint, and its two joints, per frame."""
+    rng = np.random.default_rng(seed)
+    t = np.linspace(0, 4 * np.pi, FRAMES)[:, None]
+    turns = Rotation.from_rotvec(np.hstack([0.8 * np.sin(t), 0.6 * np.sin(0.7 * t + 1), 0.3 * np.cos(1.3 * t)]))
+    markers = np.stack([turns.apply(p) for p in local_mm], axis=1) + rng.normal(0, noise_mm, (FRAMES, len(local_mm), 3))
+    joints = [np.zeros((FRAMES, 3)), turns.apply([0.0, 0.0, -300.0])]
+    return markers, joints
+
+
+def _fragments(markers: np.ndarray, pieces: list) -> np.ndarray:
+    """Cut marker tracks into fragments: pieces are (marker, first frame, end frame)."""
+    out = np.full((FRAMES, len(pieces), 3), np.nan)
+    for k, (m, first, end) in enumerate(pieces):
+        out[first:end, k] = markers[first:end, m]
+    return out
+
+
+def test_a_fragment_seen_alone_and_linked_to_the_other_marker_goes_back():
+    markers, joints = _limb([[40, 0, -80], [-30, 20, -220]])
+    # Marker 0 alone in the first 60 frames, then both; the gap linker put the first piece on marker 1's track.
+    frag = _fragments(markers, [(0, 0, 60), (1, 80, FRAMES), (0, 90, FRAMES)])
+    tracks, moves = reassign(frag, [[0, 1], [2]], joints)
+    assert moves == 1 and sorted(tracks) == [[0, 2], [1]]
+
+
+def test_two_markers_swapped_across_one_gap_are_swapped_back():
+    markers, joints = _limb([[40, 0, -80], [-30, 20, -220]], seed=1)
+    frag = _fragments(markers, [(0, 0, 120), (1, 0, 120), (1, 140, FRAMES), (0, 140, FRAMES)])
+    tracks, moves = reassign(frag, [[0, 2], [1, 3]], joints)   # both continuations on the wrong track
+    assert moves == 1 and sorted(tracks) == [[0, 3], [1, 2]]
+
+
+def test_right_tracks_stay_and_a_third_marker_tells_apart_what_the_joints_cannot():
+    markers, joints = _limb([[40, 0, -80], [-30, 20, -220], [-40, 0, -80]], seed=2, noise_mm=2.0)
+    frag = _fragments(markers, [(0, 0, 100), (0, 130, FRAMES), (1, 0, FRAMES), (2, 20, 110), (2, 150, FRAMES)])
+    right = [[0, 1], [2], [3, 4]]
+    assert reassign(frag, right, joints) == (right, 0)
+    # Markers 0 and 2 lie at the same distances from both joints, but not from marker 1.
+    tracks, moves = reassign(frag, [[0, 4], [2], [1, 3]], joints)
+    assert moves == 1 and sorted(tracks) == [[0, 1], [2], [3, 4]]
+
+
+def test_markers_nothing_tells_apart_are_left_as_linked():
+    markers, joints = _limb([[40, 0, -80], [-40, 0, -80]], seed=3, noise_mm=2.0)
+    frag = _fragments(markers, [(0, 0, 100), (0, 130, FRAMES), (1, 20, 110), (1, 150, FRAMES)])
+    mixed = [[0, 3], [1, 2]]
+    assert reassign(frag, mixed, joints) == (mixed, 0)
