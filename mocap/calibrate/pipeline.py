@@ -134,6 +134,10 @@ def calibrate(data: PointData, options: CalibrationOptions | None = None) -> Cal
     say = options.progress or (lambda stage, fraction: None)
     result = Calibration(str(data.path), None, np.inf, rate_hz=data.rate_hz)
     points, rate = data.points_mm, data.rate_hz
+    if data.not_markers:
+        result.warnings.append(f"{len(data.not_markers)} channels the file declares to be model outputs (angles, "
+                               f"forces, moments, powers or modelled points, e.g. {data.not_markers[0]}) were not "
+                               "taken for markers")
     visible = np.isfinite(points[:, :, 0]).sum(axis=1)
     if data.frames < MIN_SECONDS * rate:
         return _refuse(result, f"the trial is {data.frames / rate:.1f} s long; record at least {MIN_SECONDS:g} s "

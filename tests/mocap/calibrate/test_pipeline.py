@@ -110,6 +110,7 @@ def test_real_static_trial_is_refused_naming_its_markers(shared_data, tmp_path, 
     assert main(["calibrate", str(path), "--out", str(tmp_path / "sk.yaml")]) == 1
     report = json.loads(capsys.readouterr().out)
     assert "no joint moved" in report["problems"][0] and "LFHD" in report["problems"][0]
+    assert any("26 channels the file declares to be model outputs" in w for w in report["warnings"])
     assert not (tmp_path / "sk.yaml").exists()
 
 
