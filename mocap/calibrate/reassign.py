@@ -23,6 +23,7 @@ of that track it does coexist with (two markers swapped across one gap) move the
 from __future__ import annotations
 
 import warnings
+from itertools import combinations
 
 import numpy as np
 
@@ -30,6 +31,8 @@ from mocap.calibrate.marker_sets import combine
 
 WRONG_MM = 15.0      # a fragment this far from its track's distances to the references is not that marker ...
 MATCH_MM = 6.0       # ... and it is another marker when it agrees with that one's this well
+HANDED_MM = 8.0      # a marker this far to one side of its mates' plane is on that side
+PLANE_MM = 10.0      # three points make a plane when one lies this far from the line through the others
 MIN_FRAMES = 10      # frames a distance to a reference needs before it counts
 
 
@@ -89,7 +92,104 @@ def reassign(frag_mm: np.ndarray, tracks: list[list[int]], joints_mm: list[np.nd
         tracks[g] = sorted([x for x in tracks[g] if x != f] + swapped)
         tracks[h] = sorted([x for x in tracks[h] if x not in swapped] + [f])
         moves += 1
+    for _ in range(len(fragments)):
+        untwisted = _untwist(frag_mm, tracks, joints_mm)
+        if untwisted is None:
+            break
+        tracks = untwisted
+        moves += 1
     return tracks, moves
+
+
+def _untwist(frag_mm: np.ndarray, tracks: list[list[int]], joints_mm: list[np.ndarray]) -> list[list[int]] | None:
+    """The tracks with the first turn-over undone, or None when no pair of tracks turned over.
+
+    Two markers mirror-symmetric about the rest of their segment are at the same distance from everything, so
+    a swap of the two across a gap leaves every distance as it was. Their side does not: the height of one above
+    the plane through the other and two more points of the segment (joints, other markers) keeps its sign while
+    both tracks follow the same markers. Where it changes sign between two stretches seen together, the tracks'
+    continuations were exchanged at a link between them; exchanging them back is done when exactly one link
+    there allows it without putting two fragments seen together on one track."""
+    present = np.isfinite(frag_mm[:, :, 0])
+    positions = combine(frag_mm, tracks)
+    for g, h in combinations(range(len(tracks)), 2):
+        if len(tracks[g]) + len(tracks[h]) < 3:
+            continue                        # two fragments cannot have been exchanged at a link
+        references = list(joints_mm) + [positions[:, k] for k in range(len(tracks)) if k not in (g, h)]
+        stretches = _stretches(present, tracks[g], tracks[h])
+        signs = _sides(positions[:, g], positions[:, h], references, stretches)
+        known = [(stretch, sign) for stretch, sign in zip(stretches, signs) if sign != 0]
+        for (before, sign_before), (after, sign_after) in zip(known, known[1:]):
+            if sign_before == sign_after:
+                continue
+            options = set()
+            for start in sorted({_first(present, f) for f in tracks[g] + tracks[h]}):
+                if not before[1] < start <= after[0]:
+                    continue
+                g_tail = [f for f in tracks[g] if _first(present, f) >= start]
+                h_tail = [f for f in tracks[h] if _first(present, f) >= start]
+                new_g = sorted([f for f in tracks[g] if f not in g_tail] + h_tail)
+                new_h = sorted([f for f in tracks[h] if f not in h_tail] + g_tail)
+                if not (_overlapping(present, new_g) or _overlapping(present, new_h)):
+                    options.add((tuple(new_g), tuple(new_h)))
+            if len(options) != 1:
+                break                       # no link, or several, could be the exchange: leave the pair
+            new_g, new_h = options.pop()
+            out = [list(t) for t in tracks]
+            out[g], out[h] = list(new_g), list(new_h)
+            return out
+    return None
+
+
+def _first(present: np.ndarray, f: int) -> int:
+    return int(np.argmax(present[:, f]))
+
+
+def _overlapping(present: np.ndarray, members: list[int]) -> bool:
+    return bool((present[:, members].sum(axis=1) > 1).any())
+
+
+def _stretches(present: np.ndarray, g: list[int], h: list[int]) -> list[tuple[int, int]]:
+    """(first, last) frames of each run where one fragment of g and one of h are seen together, in time order."""
+    which = np.where(present[:, g].any(axis=1), np.argmax(present[:, g], axis=1), -1) * 10000 + \
+        np.where(present[:, h].any(axis=1), np.argmax(present[:, h], axis=1), -1)
+    both = present[:, g].any(axis=1) & present[:, h].any(axis=1)
+    runs, start = [], None
+    for t in range(len(both) + 1):
+        if start is not None and (t == len(both) or not both[t] or which[t] != which[start]):
+            runs.append((start, t - 1))
+            start = None
+        if start is None and t < len(both) and both[t]:
+            start = t
+    return [run for run in runs if run[1] - run[0] + 1 >= MIN_FRAMES]
+
+
+def _sides(g_mm: np.ndarray, h_mm: np.ndarray, references: list[np.ndarray], stretches: list) -> list[int]:
+    """+1 or -1 per stretch: on which side of the plane through h and two references g lies (0: unknown). The
+    plane that decides the most stretches is used for all of them, so that their signs compare."""
+    best, best_known = [0] * len(stretches), 0
+    for a, b in combinations(references, 2):
+        height = _height(g_mm, h_mm, a, b)
+        signs = []
+        for first, last in stretches:
+            x = height[first:last + 1]
+            x = x[np.isfinite(x)]
+            median = float(np.median(x)) if len(x) >= MIN_FRAMES else 0.0
+            signs.append(int(np.sign(median)) if abs(median) > HANDED_MM else 0)
+        if sum(1 for s in signs if s) > best_known:
+            best, best_known = signs, sum(1 for s in signs if s)
+    return best
+
+
+def _height(p: np.ndarray, q: np.ndarray, a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """Signed distance (mm) of p from the plane through q, a and b per frame; NaN where the plane is ill-defined
+    (q within `PLANE_MM` of the line through a and b)."""
+    normal = np.cross(q - a, b - a)
+    length = np.linalg.norm(b - a, axis=1)
+    area = np.linalg.norm(normal, axis=1)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        height = np.einsum("ij,ij->i", p - a, normal) / area
+        return np.where(area > PLANE_MM * length, height, np.nan)
 
 
 def _profile(distance: np.ndarray, column: dict, members: list[int]) -> np.ndarray:

@@ -55,3 +55,23 @@ def test_markers_nothing_tells_apart_are_left_as_linked():
     frag = _fragments(markers, [(0, 0, 100), (0, 130, FRAMES), (1, 20, 110), (1, 150, FRAMES)])
     mixed = [[0, 3], [1, 2]]
     assert reassign(frag, mixed, joints) == (mixed, 0)
+
+
+def test_two_mirror_image_markers_swapped_across_a_gap_are_swapped_back_by_their_side():
+    # Markers 0 and 1 mirror each other about the plane of the joints and marker 2: every distance is the same
+    # after the swap, only the side each lies on changes.
+    markers, joints = _limb([[40, 0, -80], [-40, 0, -80], [0, 30, -150]], seed=4)
+    frag = _fragments(markers, [(0, 0, 120), (1, 0, 120), (1, 140, FRAMES), (0, 140, FRAMES), (2, 0, FRAMES)])
+    tracks, moves = reassign(frag, [[0, 2], [1, 3], [4]], joints)
+    assert moves == 1 and sorted(tracks) == [[0, 3], [1, 2], [4]]
+    right = [[0, 3], [1, 2], [4]]
+    assert reassign(frag, right, joints) == (right, 0)
+
+
+def test_a_turn_over_with_two_links_that_could_undo_it_is_left_alone():
+    markers, joints = _limb([[40, 0, -80], [-40, 0, -80], [0, 30, -150]], seed=5)
+    # Between the two stretches each marker is seen once more on its own: the exchange could be at either link.
+    frag = _fragments(markers, [(0, 0, 100), (1, 0, 100), (0, 110, 130), (1, 150, 170), (1, 190, FRAMES),
+                                (0, 190, FRAMES), (2, 0, FRAMES)])
+    mixed = [[0, 2, 4], [1, 3, 5], [6]]
+    assert reassign(frag, mixed, joints) == (mixed, 0)
