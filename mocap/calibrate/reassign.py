@@ -7,7 +7,8 @@ about the wrong point for those frames and pulls the joints beside it off by a c
 long). Once the joints are known they are points of the segment too: every marker keeps its own distance to each
 joint of its segment and to each of its segment's other markers, whoever else is hidden. A fragment whose distances
 disagree with its track's and agree with another track's that it never coexists with is moved there; the fragments
-of that track it does coexist with (two markers swapped across one gap) move the other way.
+of that track it does coexist with (two markers swapped across one gap) move the other way. Two markers
+mirror-symmetric about the others keep every distance when swapped, and are told apart by their side (`_untwist`).
 
 >>> frames = 40
 >>> joint = np.zeros((frames, 3))
