@@ -187,3 +187,19 @@ def test_one_segment_fitting_worse_than_its_limit_refuses_the_skeleton(clean_tri
     assert not strict.ok
     assert any(f"1 segment(s) fit their markers worse than the {limit:g} mm²" in p and worst in p
                for p in strict.problems), strict.problems
+
+
+def test_a_joint_never_estimable_refuses_the_skeleton_with_what_to_do(clean_trial, monkeypatch):
+    # No cheap trial leaves a joint without a single frame (seed 23 once did, and crashed); blank one out.
+    import mocap.calibrate.pipeline as pipeline
+    estimate_all = pipeline._estimate_joints
+
+    def one_joint_unplaced(frag, segments, edges):
+        estimates = estimate_all(frag, segments, edges)
+        first = next(iter(estimates))
+        estimates[first].centres_mm[:] = np.nan
+        return estimates
+    monkeypatch.setattr(pipeline, "_estimate_joints", one_joint_unplaced)
+    result = calibrate(PointData(Path("clean.c3d"), clean_trial.rate_hz, [], clean_trial.points_mm))
+    assert not result.ok and result.skeleton is None
+    assert "1 joint(s) could not be placed" in result.problems[0] and "keep every marker in view" in result.problems[0]
