@@ -152,12 +152,13 @@ def _overlapping(present: np.ndarray, members: list[int]) -> bool:
 
 def _stretches(present: np.ndarray, g: list[int], h: list[int]) -> list[tuple[int, int]]:
     """(first, last) frames of each run where one fragment of g and one of h are seen together, in time order."""
-    which = np.where(present[:, g].any(axis=1), np.argmax(present[:, g], axis=1), -1) * 10000 + \
-        np.where(present[:, h].any(axis=1), np.argmax(present[:, h], axis=1), -1)
-    both = present[:, g].any(axis=1) & present[:, h].any(axis=1)
+    seen_g, seen_h = present[:, g].any(axis=1), present[:, h].any(axis=1)
+    which_g, which_h = np.argmax(present[:, g], axis=1), np.argmax(present[:, h], axis=1)   # whose fragment
+    both = seen_g & seen_h
     runs, start = [], None
     for t in range(len(both) + 1):
-        if start is not None and (t == len(both) or not both[t] or which[t] != which[start]):
+        if start is not None and (t == len(both) or not both[t] or which_g[t] != which_g[start]
+                                  or which_h[t] != which_h[start]):
             runs.append((start, t - 1))
             start = None
         if start is None and t < len(both) and both[t]:
