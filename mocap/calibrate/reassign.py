@@ -33,7 +33,9 @@ from mocap.calibrate.marker_sets import combine
 WRONG_MM = 15.0      # a fragment this far from its track's distances to the references is not that marker ...
 MATCH_MM = 6.0       # ... and it is another marker when it agrees with that one's this well
 HANDED_MM = 8.0      # a marker this far to one side of its mates' plane is on that side
-PLANE_MM = 10.0      # three points make a plane when one lies this far from the line through the others
+PLANE_MM = 30.0      # three points make a plane when one lies this far from the line through the others (nearer,
+                     # a joint's noise turns the plane over)
+SAME_SIDE_FRACTION = 0.9   # a stretch is on one side when this share of its frames are
 MIN_FRAMES = 10      # frames a distance to a reference needs before it counts
 
 
@@ -177,7 +179,8 @@ def _sides(g_mm: np.ndarray, h_mm: np.ndarray, references: list[np.ndarray], str
             x = height[first:last + 1]
             x = x[np.isfinite(x)]
             median = float(np.median(x)) if len(x) >= MIN_FRAMES else 0.0
-            signs.append(int(np.sign(median)) if abs(median) > HANDED_MM else 0)
+            steady = len(x) > 0 and np.mean(np.sign(x) == np.sign(median)) >= SAME_SIDE_FRACTION
+            signs.append(int(np.sign(median)) if abs(median) > HANDED_MM and steady else 0)
         if sum(1 for s in signs if s) > best_known:
             best, best_known = signs, sum(1 for s in signs if s)
     return best

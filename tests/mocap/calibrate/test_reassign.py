@@ -2,7 +2,7 @@
 import numpy as np
 from scipy.spatial.transform import Rotation
 
-from mocap.calibrate.reassign import reassign
+from mocap.calibrate.reassign import _height, _sides, reassign
 
 FRAMES = 300
 
@@ -75,3 +75,17 @@ def test_a_turn_over_with_two_links_that_could_undo_it_is_left_alone():
                                 (0, 190, FRAMES), (2, 0, FRAMES)])
     mixed = [[0, 2, 4], [1, 3, 5], [6]]
     assert reassign(frag, mixed, joints) == (mixed, 0)
+
+
+
+def test_a_side_is_only_read_off_a_plane_well_clear_of_a_line_and_a_steady_height():
+    frames = 50
+    a, b = np.zeros((frames, 3)), np.tile([0.0, 0.0, -300.0], (frames, 1))
+    near, far = np.tile([20.0, 0, -100], (frames, 1)), np.tile([50.0, 0, -100], (frames, 1))
+    g = np.tile([10.0, 25.0, -150], (frames, 1))
+    assert np.isnan(_height(g, near, a, b)).all()              # 20 mm off the line: a noisy joint turns it over
+    assert np.allclose(_height(g, far, a, b), 25.0) or np.allclose(_height(g, far, a, b), -25.0)
+    wobbling = g.copy()
+    wobbling[::2, 1] = -25.0                                    # half the frames on each side: no side at all
+    assert _sides(g, far, [a, b], [(0, frames - 1)]) != [0]
+    assert _sides(wobbling, far, [a, b], [(0, frames - 1)]) == [0]
