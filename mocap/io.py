@@ -84,14 +84,14 @@ def _read_c3d(path: Path) -> PointData:
     missing = (residuals.T < 0) | ~np.isfinite(points).all(axis=2) | (np.abs(points).sum(axis=2) == 0)
     points[missing] = np.nan
     labels = [str(label) for label in params["LABELS"]["value"]][:points.shape[1]]
-    labels += [""] * (points.shape[1] - len(labels))
     rate = float(params["RATE"]["value"][0])
     if rate <= 0:
         raise MocapInputError(f"{path}: POINT:RATE is {rate}; the file needs its frame rate in Hz")
     outputs = _model_outputs(params)
-    keep = [k for k, label in enumerate(labels) if label.strip() not in outputs]
+    # Channels past the last label (a file may label fewer than it stores) are kept, and stay unlabelled.
+    keep = [k for k in range(points.shape[1]) if k >= len(labels) or labels[k].strip() not in outputs]
     dropped = tuple(label for label in labels if label.strip() in outputs)
-    return PointData(path, rate, [labels[k] for k in keep], points[:, keep], units, dropped)
+    return PointData(path, rate, [labels[k] for k in keep if k < len(labels)], points[:, keep], units, dropped)
 
 
 def _model_outputs(params: dict) -> set[str]:
