@@ -35,7 +35,7 @@ MATCH_MM = 6.0       # ... and it is another marker when it agrees with that one
 HANDED_MM = 8.0      # a marker this far to one side of its mates' plane is on that side
 PLANE_MM = 30.0      # three points make a plane when one lies this far from the line through the others (nearer,
                      # a joint's noise turns the plane over)
-SAME_SIDE_FRACTION = 0.9   # a stretch is on one side when this share of its frames are
+SAME_SIDE_FRACTION = 0.9   # a stretch is on one side when this share of its frames lie there
 MIN_FRAMES = 10      # frames a distance to a reference needs before it counts
 
 
