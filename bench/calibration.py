@@ -5,6 +5,7 @@ calibration succeed, are its segments pure (every segment's markers from one bod
 right, how far are the joint centres from the truth (median / p95 over frames and joints), how long did it take.
 The baseline measured in the same run is the simulation itself (a fixed, comparable workload): the ratio holds on a
 noisy machine where seconds do not. ``MAGUPTA_CALIBRATION_SUBJECTS`` sets how many subjects (default 20).
+Subjects who keep a joint still must be refused with that joint named (``still_joints``).
 """
 from __future__ import annotations
 
@@ -31,6 +32,20 @@ def _truth_marker(trial, fragments, f: int) -> int:
     channel = fragments.source_channel[:, f]
     frames = np.flatnonzero(channel >= 0)
     return Counter(trial.identity[frames, channel[frames]]).most_common(1)[0][0]
+
+
+# Patients who keep a joint still, on subjects that calibrate when they move every joint (seeds 11-20): the
+# calibration must refuse and name the joints.
+STILL_CASES = [(11, ("knee_l",)), (12, ("elbow_r",)), (13, ("wrist_l",)), (14, ("shoulder_r",)), (15, ("hip_l",)),
+               (16, ("neck",)), (17, ("knee_r", "elbow_l")), (18, ("ankle_l",)), (19, ("waist",)),
+               (20, ("wrist_r", "ankle_r"))]
+
+
+def _still(seed: int, joints: tuple[str, ...]) -> dict:
+    trial = simulate_trial(seed=seed, seconds=20.0, still_joints=joints)
+    result = calibrate(PointData(Path(f"still{seed}"), trial.rate_hz, [], trial.points_mm))
+    return {"seed": seed, "still": list(joints), "reported": result.lacked_motion, "ok": result.ok,
+            "named_right": sorted(result.lacked_motion) == sorted(joints), "seconds": round(result.seconds, 2)}
 
 
 def _subject(seed: int) -> dict:
@@ -100,6 +115,7 @@ def _real(name: str, up: str) -> dict:
     out = {"ok": result.ok, "seconds": round(result.seconds, 2), "error_mm2": result.summary()["error_mm2"],
            "markers_in_file": len(labels), "frames": data.frames,
            "segments": len(result.skeleton.segments) if result.skeleton else 0, "problems": result.problems,
+           "lacked_motion": result.lacked_motion,
            "warnings": result.warnings[:3]}
     if result.skeleton is None or result.fragment_marker is None:
         return out
@@ -188,6 +204,9 @@ def run() -> dict:
         "initialisers": dict(sum((Counter(r.get("initialisers", {})) for r in rows), Counter())),
         "per_subject": rows,
     }
+    still = [_still(seed, joints) for seed, joints in STILL_CASES]
+    summary["still_joints"] = {"named_right_fraction": round(np.mean([r["named_right"] for r in still]), 3),
+                               "accepted": [r["seed"] for r in still if r["ok"]], "cases": still}
     if SHARED_MOCAP.is_dir():
         summary["real"] = {name: _real(name, up) for name, up in REAL_FILES.items() if (SHARED_MOCAP / name).exists()}
     else:

@@ -38,19 +38,20 @@ class SimulatedCapture:
     """The simulated patient's gym motion, captured as unlabelled points (mm), one trial per ``seed`` offset."""
 
     def __init__(self, seed: int, seconds: float = TRIAL_S, rate_hz: float = 60.0,
-                 artefacts: Artefacts = LAB) -> None:
+                 artefacts: Artefacts = LAB, still_joints: tuple[str, ...] = ()) -> None:
         self.seed, self.seconds, self.rate_hz, self.artefacts = seed, seconds, rate_hz, artefacts
+        self.still_joints = still_joints      # a patient who keeps these joints still (``knee_l`` ...)
         self.points_mm = np.zeros((0, 0, 3))
 
     def begin(self, trial: int) -> None:
         """Start take ``trial`` (0, 1, ...): the same person every time (the seed is their body), moving anew."""
         if trial == 0 or not hasattr(self, "_trial"):
             self._trial = simulate_trial(seed=self.seed, seconds=self.seconds, rate_hz=self.rate_hz,
-                                         artefacts=self.artefacts)
+                                         artefacts=self.artefacts, still_joints=self.still_joints)
             self.points_mm = self._trial.points_mm
         else:
             self.points_mm = _another_take(self._trial, np.random.default_rng(self.seed * 100 + trial),
-                                           self.artefacts)
+                                           self.artefacts, self.still_joints)
 
     @property
     def frames(self) -> int:
@@ -126,12 +127,14 @@ class StreamCapture:
         self.node.disconnect(self._on_sample)
 
 
-def _another_take(trial, rng: np.random.Generator, artefacts: Artefacts) -> np.ndarray:
+def _another_take(trial, rng: np.random.Generator, artefacts: Artefacts,
+                  still_joints: tuple[str, ...] = ()) -> np.ndarray:
     """Another take of the same subject: fresh noise and occlusions over the same body and layout."""
     from mocap.simulate.markers import capture, marker_positions_mm
     from mocap.simulate.motion import gym_motion, pose
-    from mocap.simulate.trial import shuffle_channels
+    from mocap.simulate.trial import hold_still, shuffle_channels
     motion = gym_motion(trial.body, rng, trial.motion.frames / trial.rate_hz, trial.rate_hz)
+    hold_still(motion, still_joints)
     centres, rotations = pose(trial.body, motion)
     exact = marker_positions_mm(trial.layout, centres, rotations)
     captured = capture(exact, trial.rate_hz, artefacts, rng)

@@ -31,8 +31,13 @@ def _simulate(args: argparse.Namespace) -> int:
     from mocap.simulate.trial import save_truth, simulate_trial
     artefacts = Artefacts(noise_sd_mm=args.noise_mm, occlusion_fraction=args.occlusion, ghosts_per_s=args.ghosts,
                           soft_tissue_mm=args.soft_tissue_mm)
-    trial = simulate_trial(args.seed, args.motion, args.seconds, args.rate, args.markers, args.marker_set,
-                           artefacts, speed_kmh=args.speed_kmh)
+    try:
+        trial = simulate_trial(args.seed, args.motion, args.seconds, args.rate, args.markers, args.marker_set,
+                               artefacts, speed_kmh=args.speed_kmh,
+                               still_joints=tuple(j.strip() for j in args.still_joints.split(",") if j.strip()))
+    except ValueError as error:
+        print(f"simulate: {error}", file=sys.stderr)
+        return 2
     prefix = Path(args.out)
     prefix.parent.mkdir(parents=True, exist_ok=True)
     c3d = prefix.with_name(prefix.name + ".c3d")
@@ -151,6 +156,7 @@ def main(argv: list[str] | None = None) -> int:
     sim.add_argument("--occlusion", type=float, default=0.08, help="fraction of marker-frames hidden")
     sim.add_argument("--ghosts", type=float, default=2.0, help="ghost markers per second")
     sim.add_argument("--speed-kmh", type=float, default=3.0, help="treadmill speed for --motion walk")
+    sim.add_argument("--still-joints", default="", help="joints that never move, comma-separated (knee_l,wrist_r)")
     sim.set_defaults(run=_simulate)
     cal = commands.add_parser("calibrate", help="a skeleton from unlabelled gym-motion trials")
     cal.add_argument("trials", nargs="+", help="C3D or TRC files; the best is chosen")

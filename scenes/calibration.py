@@ -14,6 +14,8 @@ from game.avatar import Avatar
 from game.calibration_session import TRIAL_S, TRIALS, CalibrationSession, SimulatedCapture, StreamCapture
 from assets.shapes import sphere
 from game.hud import GREEN, GREY, HIGHLIGHT, WHITE, YELLOW
+from mocap.calibrate.naming import spoken
+from mocap.poi import JOINT_POIS
 from scenes.base import Scene
 
 SCRIPTED_TRIAL_S = 8.0     # scripted runs (a stepped clock: autoplay, tests) record shorter trials
@@ -31,11 +33,15 @@ def rms_mm(result) -> float:
 
 def short_reason(result) -> str:
     """One line for the table; the whole reason is in the session log and the command line's JSON."""
-    if result.skeleton is not None and np.isfinite(result.error_mm2):
-        worst = result.problems[0].split("worst: ")[-1].split(";")[0] if "worst: " in result.problems[0] else ""
+    problem = result.problems[0]
+    if result.lacked_motion and len(result.lacked_motion) < len(JOINT_POIS):
+        first = "did not move: " + ", ".join(spoken(joint) for joint in result.lacked_motion)
+    elif result.skeleton is not None and np.isfinite(result.error_mm2) and "worst: " in problem:
+        worst = problem.split("worst: ")[-1].split(";")[0]
         names = ", ".join(part.split(" (")[0] for part in worst.split(", ") if part)
         return f"markers fit within {rms_mm(result):.0f} mm only" + (f" (worst: {names})" if names else "")
-    first = result.problems[0].split(";")[0]
+    else:
+        first = problem.split(";")[0]
     return first if len(first) <= 70 else first[:67] + "..."
 
 

@@ -12,11 +12,13 @@ heading unique, and without them the ``facing`` hint (where the patient faces th
 """
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from functools import lru_cache
 
 import numpy as np
 from scipy.optimize import linear_sum_assignment
+
+from mocap.poi import JOINT_POIS
 
 _UP, _DOWN, _LEFT, _RIGHT, _FORWARD = (0.0, 0.0, 1.0), (0.0, 0.0, -1.0), (0.0, 1.0, 0.0), (0.0, -1.0, 0.0), \
     (1.0, 0.0, -0.13)
@@ -40,15 +42,111 @@ MATCHABLE = dict(TEMPLATES, upper_body_pelvis={**TEMPLATES["upper_body"], "lower
 
 SIDE_COST = 0.5      # a left bone whose joint lies on the body's right costs up to this much ...
 SIDE_MM = 40.0       # ... in full once it is this far over the midline
+# A tree no template matches exactly is read against the nearest one, at a price per departure (the scale of a
+# bone pointing 90 degrees off its T-pose direction):
+MERGE_COST = 1.0     # one segment holding two bones in a row: the joint between them never moved
+EXTRA_COST = 1.0     # a segment holding no bone: a shoulder blade moving on its own, a part seen in two pieces
+MISSING_COST = 1.0   # a bone no segment holds
+MAX_HELD = 4         # bones in a row one segment may hold (a whole arm that moved with the trunk)
+# Bones between two joints, as fractions of body height (Winter 2009): weighed once the height is known.
+BONE_LENGTH = {"lower_torso": 0.11, "upper_arm_l": 0.186, "forearm_l": 0.146, "upper_arm_r": 0.186,
+               "forearm_r": 0.146, "thigh_l": 0.245, "shank_l": 0.246, "thigh_r": 0.245, "shank_r": 0.246}
+LENGTH_COST = 0.5    # a bone this far off its length costs this much in full ...
+LENGTH_RATIO = 1.5   # ... once 1.5 times (or two thirds of) what the height says
+_NEVER = 1e5         # the price of a departure an exact reading may not make
+_IMPOSSIBLE = 1e12   # an assignment that cannot be
+JOINT_OF = {segment: joint for joint, segment in JOINT_POIS.items()}   # a bone -> the joint at its proximal end
 
 
 @dataclass
 class Naming:
+    """Bone names per segment, or, when the tree is no template's (``template`` None), its nearest reading:
+    ``nearest`` template (a key of `MATCHABLE`), the bones each segment holds (``held``), the segments holding none (``extra``) and the
+    bones no segment holds (``missing``)."""
     template: str | None
     names: list[str]               # per calibrated segment
     root: int
     cost: float
     sides_from: str
+    nearest: str | None = None
+    held: dict[int, tuple[str, ...]] = field(default_factory=dict)
+    extra: list[int] = field(default_factory=list)
+    missing: list[str] = field(default_factory=list)
+    parents: list[int] = field(default_factory=list)     # per segment in the reading's tree (-1: the root)
+
+    @property
+    def still_joints(self) -> list[str]:
+        """Joints inside a segment of the nearest reading: they never moved, so the bones either side are one.
+
+        >>> Naming(None, [], 0, 0.0, "none", "full_body", {3: ("thigh_l", "shank_l", "foot_l")}).still_joints
+        ['knee_l', 'ankle_l']
+        """
+        return [JOINT_OF[bone] for bones in self.held.values() for bone in bones[1:]]
+
+    @property
+    def departures(self) -> int:
+        """How far the nearest reading is from its template: bones held together, segments extra, bones missing."""
+        return len(self.still_joints) + len(self.extra) + len(self.missing)
+
+    @property
+    def credible(self) -> bool:
+        """A reading close enough to its template to say what went wrong (at most a third of it departs)."""
+        return (self.template is None and self.nearest is not None
+                and self.departures <= max(2, len(MATCHABLE[self.nearest]) // 3))
+
+    def lacking(self) -> list[str]:
+        """The joints the nearest reading says did not move: those inside a segment, and those at the top of a
+        missing bone hanging from a found one (it may instead have carried no markers)."""
+        if not self.credible:
+            return []
+        found = {bone for bones in self.held.values() for bone in bones}
+        template = MATCHABLE[self.nearest]
+        joints = self.still_joints + [JOINT_OF[bone] for bone in self.missing if template[bone][0] in found]
+        return sorted(joints, key=list(JOINT_POIS).index)          # head to foot, as a therapist reads a body
+
+    def describe(self) -> str:
+        """What the nearest reading says, for a refusal (empty when there is none worth telling).
+
+        >>> Naming(None, ["segment_1", "segment_2", "segment_3"], 0, 3.0, "none", "one_arm",
+        ...        {0: ("upper_torso",), 1: ("upper_arm_l", "forearm_l")}, [], ["hand_l"], [-1, 0, 1]).describe()
+        'read as one arm: the left elbow lacked motion (the left upper arm and forearm moved as one); no segment \
+holds the left hand (the left wrist lacked motion, or the hand carried no markers)'
+        """
+        if not self.credible:
+            return ""
+        parts = []
+        still = [(JOINT_OF[bone], bones) for bones in self.held.values() for bone in bones[1:]]
+        if len(still) == 1:
+            parts.append(f"the {spoken(still[0][0])} lacked motion (the {_spoken_bones(still[0][1])} moved as one)")
+        elif still:
+            parts.append("these joints lacked motion: " + ", ".join(
+                f"the {spoken(joint)} (the {_spoken_bones(bones)} moved as one)" for joint, bones in still))
+        for u in self.extra:
+            up = self.parents[u] if u < len(self.parents) else -1
+            where = f" beside the {spoken(self.held[up][-1])}" if up in self.held else ""
+            parts.append(f"{self.names[u]}{where} holds no bone of the body (a shoulder blade moving on its own, "
+                         "or a part seen in two pieces)")
+        found = {bone for bones in self.held.values() for bone in bones}
+        template = MATCHABLE[self.nearest]
+        for bone in self.missing:
+            if template[bone][0] in found:
+                parts.append(f"no segment holds the {spoken(bone)} (the {spoken(JOINT_OF[bone])} lacked motion, "
+                             f"or the {spoken(bone, sided=False)} carried no markers)")
+            else:
+                parts.append(f"no segment holds the {spoken(bone)}")
+        return f"read as {spoken(self.nearest.replace('_pelvis', ''))}: " + "; ".join(parts)
+
+
+def spoken(name: str, sided: bool = True) -> str:
+    """``upper_arm_l`` -> ``left upper arm``, for messages a therapist reads."""
+    base, side = (name[:-2], {"_l": "left ", "_r": "right "}[name[-2:]]) if name.endswith(("_l", "_r")) else (name, "")
+    return (side if sided else "") + base.replace("_", " ")
+
+
+def _spoken_bones(bones: tuple[str, ...]) -> str:
+    """``("thigh_l", "shank_l")`` -> ``left thigh and shank``."""
+    words = [spoken(bones[0])] + [spoken(b, sided=False) for b in bones[1:]]
+    return ", ".join(words[:-1]) + " and " + words[-1]
 
 
 def _children(template: dict) -> dict[str | None, list[str]]:
@@ -58,79 +156,205 @@ def _children(template: dict) -> dict[str | None, list[str]]:
     return out
 
 
+def _rows(children: dict, bone: str, longest: int) -> list[tuple[str, ...]]:
+    """Every run of bones from ``bone`` down the template, each the child of the one before, up to ``longest``."""
+    runs = [(bone,)]
+    if longest > 1:
+        for child in children.get(bone, []):
+            runs += [(bone,) + run for run in _rows(children, child, longest - 1)]
+    return runs
+
+
 def name_segments(edges: list[tuple[int, int]], count: int, joint_at, distal_point, up: np.ndarray,
                   facing: np.ndarray) -> Naming:
     """Name ``count`` segments connected by ``edges``.
 
     ``joint_at(a, b)`` gives the T-pose position of the joint between two segments, ``distal_point(u)`` the
-    centroid of an end segment's markers.
+    centroid of an end segment's markers. A tree that matches a template only with segments holding several bones,
+    segments holding none or bones missing gets no names, but its nearest reading (see `Naming`). A tree shaped
+    like a template is only ever read exactly: a bone's T-pose direction is measured too loosely to prefer
+    departures to it. The nearest reading is made twice: the first gives the subject's height, by which the second
+    also weighs bone lengths, since the directions alone cannot tell a still elbow from a still wrist.
     """
-    neighbours: dict[int, list[int]] = {u: [] for u in range(count)}
-    for a, b in edges:
-        neighbours[a].append(b)
-        neighbours[b].append(a)
-    up = up / np.linalg.norm(up)
-    facing = facing - up * (facing @ up)
-    facing = facing / np.linalg.norm(facing) if np.linalg.norm(facing) > 1e-9 else _any_perpendicular(up)
-    best = Naming(None, [f"segment_{u + 1}" for u in range(count)], _centre(neighbours), np.inf, "none")
-    # Left and right legs point the same way in the T-pose: only which side of the body their joints are on
-    # tells them apart, measured from the body's middle (the mean of all joints).
-    middle = np.mean([joint_at(a, b) for a, b in edges], axis=0) if edges else np.zeros(3)
-    for template_name, template in MATCHABLE.items():
-        if len(template) != count:
-            continue
+    tree = _Tree(edges, count, joint_at, distal_point, up, facing)
+    exact = tree.read(None, departures=False)
+    if exact.template is not None:
+        return exact
+    first = tree.read(None, departures=True)
+    height_mm = tree.height_mm(first)
+    return tree.read(height_mm, departures=True) if height_mm else first
+
+
+class _Tree:
+    """The calibrated tree, its joints in the T-pose, and its readings against the templates."""
+
+    def __init__(self, edges, count, joint_at, distal_point, up, facing):
+        self.count = count
+        self.neighbours: dict[int, list[int]] = {u: [] for u in range(count)}
+        for a, b in edges:
+            self.neighbours[a].append(b)
+            self.neighbours[b].append(a)
+        self.up = up / np.linalg.norm(up)
+        facing = facing - self.up * (facing @ self.up)
+        self.facing = facing / np.linalg.norm(facing) if np.linalg.norm(facing) > 1e-9 else _any_perpendicular(self.up)
+        self.joints = {(a, b): np.asarray(joint_at(a, b), float) for a, b in edges}
+        self.joints.update({(b, a): p for (a, b), p in list(self.joints.items())})
+        self.distal = {u: np.asarray(distal_point(u), float) for u in range(count) if len(self.neighbours[u]) <= 1}
+        # Left and right legs point the same way in the T-pose: only which side of the body their joints are on
+        # tells them apart, measured from the body's middle (the mean of all joints).
+        self.middle = np.mean([self.joints[e] for e in edges], axis=0) if edges else np.zeros(3)
+        self.sizes: dict[tuple[int, int], int] = {}
+
+    def size(self, u: int, parent: int) -> int:
+        """Segments in u's subtree, seen from ``parent``."""
+        if (u, parent) not in self.sizes:
+            self.sizes[(u, parent)] = 1 + sum(self.size(w, u) for w in self.neighbours[u] if w != parent)
+        return self.sizes[(u, parent)]
+
+    def length_mm(self, u: int, parent: int) -> float | None:
+        """From u's proximal joint to the middle of its distal ones (None for an end segment or the root)."""
+        kids = [w for w in self.neighbours[u] if w != parent]
+        if parent < 0 or not kids:
+            return None
+        return float(np.linalg.norm(np.mean([self.joints[(u, w)] for w in kids], axis=0) - self.joints[(parent, u)]))
+
+    def height_mm(self, naming: Naming) -> float | None:
+        """The subject's height from the segments that hold one bone of known length (median of two or more)."""
+        parent = _parents(self.neighbours, naming.root)
+        guesses = [length / BONE_LENGTH[bones[0]] for u, bones in naming.held.items()
+                   if len(bones) == 1 and bones[0] in BONE_LENGTH
+                   for length in [self.length_mm(u, parent[u])] if length]
+        return float(np.median(guesses)) if len(guesses) >= 2 else None
+
+    def read(self, height_mm: float | None, departures: bool) -> Naming:
+        """The cheapest reading against every template; with ``departures`` False, exact readings only."""
+        count, neighbours = self.count, self.neighbours
+        penalty = (MERGE_COST, EXTRA_COST, MISSING_COST) if departures else (_NEVER,) * 3
+        best = Naming(None, [f"segment_{u + 1}" for u in range(count)], _centre(neighbours), np.inf, "none")
+        # A template this many segments away costs at least that many departures: those past the best are skipped.
+        for template_name, template in sorted(MATCHABLE.items(), key=lambda t: abs(len(t[1]) - count)):
+            if abs(len(template) - count) * min(penalty) >= min(best.cost, _NEVER):
+                continue
+            for heading in range(8):
+                found = self._read_heading(template_name, template, heading, height_mm, penalty)
+                if found.cost < best.cost:
+                    best = found
+        return best
+
+    def _read_heading(self, template_name: str, template: dict, heading: int, height_mm: float | None,
+                      penalty: tuple[float, float, float]) -> Naming:
+        count, neighbours, joints = self.count, self.neighbours, self.joints
+        merge_cost, extra_cost, missing_cost = penalty
         children = _children(template)
         root_name = children[None][0]
-        for heading in range(8):
-            angle = heading * np.pi / 4
-            forward = np.cos(angle) * facing + np.sin(angle) * np.cross(up, facing)
-            left = np.cross(up, forward)
-            frame = np.stack([forward, left, up])
+        rows = {bone: _rows(children, bone, MAX_HELD) for bone in template}
+        bones_under = {bone: len(_subtree_bones(children, bone)) for bone in template}
+        angle = heading * np.pi / 4
+        forward = np.cos(angle) * self.facing + np.sin(angle) * np.cross(self.up, self.facing)
+        left = np.cross(self.up, forward)
+        frame = np.stack([forward, left, self.up])
 
-            @lru_cache(maxsize=None)
-            def match(u: int, parent: int, v: str) -> tuple[float, tuple]:
-                kids_u = [w for w in neighbours[u] if w != parent]
-                kids_v = children.get(v, [])
-                if len(kids_u) != len(kids_v):
-                    return np.inf, ()
-                cost = 0.0
-                if parent >= 0:
-                    start = joint_at(parent, u)
-                    end = (np.mean([joint_at(u, w) for w in kids_u], axis=0) if kids_u else distal_point(u))
-                    direction = frame @ (end - start)
-                    norm = np.linalg.norm(direction)
-                    if norm > 1e-9:
-                        cost += 1.0 - float(direction @ np.array(template[v][1]) / norm /
-                                            np.linalg.norm(template[v][1]))
-                    side = 1.0 if v.endswith("_l") else -1.0 if v.endswith("_r") else 0.0
-                    if side:
-                        lateral = float(left @ (start - middle))
-                        cost += SIDE_COST * float(np.clip(-side * lateral / SIDE_MM, 0.0, 1.0))
-                if not kids_u:
-                    return cost, ((u, v),)
-                table = np.array([[match(w, u, x)[0] for x in kids_v] for w in kids_u])
-                if not np.isfinite(table).all():
-                    table = np.where(np.isfinite(table), table, 1e6)
-                rows, cols = linear_sum_assignment(table)
-                total = cost + table[rows, cols].sum()
-                pairs: tuple = ((u, v),)
-                for r, c in zip(rows, cols):
-                    pairs += match(kids_u[r], u, kids_v[c])[1]
-                return float(total), pairs
+        def bone_cost(u: int, parent: int, held: tuple[str, ...], kids_u: list[int]) -> float:
+            if parent < 0:
+                return 0.0
+            v = held[0]
+            cost = 0.0
+            start = joints[(parent, u)]
+            end = np.mean([joints[(u, w)] for w in kids_u], axis=0) if kids_u else self.distal[u]
+            direction = frame @ (end - start)
+            norm = np.linalg.norm(direction)
+            if norm > 1e-9:
+                cost += 1.0 - float(direction @ np.array(template[v][1]) / norm / np.linalg.norm(template[v][1]))
+            side = 1.0 if v.endswith("_l") else -1.0 if v.endswith("_r") else 0.0
+            if side:
+                lateral = float(left @ (start - self.middle))
+                cost += SIDE_COST * float(np.clip(-side * lateral / SIDE_MM, 0.0, 1.0))
+            # Lengths are compared only along a row of bones, whose end is the last one's distal joint.
+            in_a_row = all(len(children.get(b, [])) == 1 for b in held[:-1])
+            if height_mm and kids_u and in_a_row and all(b in BONE_LENGTH for b in held):
+                expected = height_mm * sum(BONE_LENGTH[b] for b in held)
+                off = abs(np.log(norm / expected)) if norm > 1e-9 else np.inf
+                cost += LENGTH_COST * float(min(1.0, off / np.log(LENGTH_RATIO)))
+            return cost
 
-            # A small preference for the hinted heading breaks the mirror tie of a body without feet.
-            bias = 0.01 * min(angle, 2 * np.pi - angle)
-            for root in range(count):
-                cost, pairs = match(root, -1, root_name)
-                cost += bias
-                if cost < best.cost and cost < 1e5:
-                    names = [""] * count
-                    for u, v in pairs:
-                        names[u] = v
-                    public = "upper_body" if template_name == "upper_body_pelvis" else template_name
-                    best = Naming(public, names, root, cost,
-                                  "feet" if "foot_l" in template else "facing hint")
-    return best
+        @lru_cache(maxsize=None)
+        def match(u: int, parent: int, v: str) -> tuple[float, tuple, tuple, tuple]:
+            """The cheapest reading of u's subtree (seen from ``parent``) with u's proximal end at bone v:
+            (cost, ((segment, bones held), ...), extra segments, missing bones)."""
+            kids_u = [w for w in neighbours[u] if w != parent]
+            found: tuple[float, tuple, tuple, tuple] = (np.inf, (), (), ())
+            for held in rows[v]:
+                hanging = [c for bone in held for c in children.get(bone, []) if c not in held]
+                cost = (len(held) - 1) * merge_cost + bone_cost(u, parent, held, kids_u)
+                if cost >= found[0]:
+                    continue
+                n, m = len(kids_u), len(hanging)
+                # Square assignment: a kid may take a hanging bone, or be left over, extra with all below it; a
+                # hanging bone may be left missing with all below it.
+                table = np.full((n + m, n + m), _IMPOSSIBLE)
+                table[n:, m:] = 0.0
+                for i, w in enumerate(kids_u):
+                    for j, x in enumerate(hanging):
+                        table[i, j] = min(match(w, u, x)[0], _IMPOSSIBLE)
+                    table[i, m + i] = extra_cost * self.size(w, u)
+                for j, x in enumerate(hanging):
+                    table[n + j, j] = missing_cost * bones_under[x]
+                picked_rows, picked_cols = linear_sum_assignment(table)
+                total = cost + float(table[picked_rows, picked_cols].sum())
+                if total >= found[0]:
+                    continue
+                pairs, extra, missing = ((u, held),), (), ()
+                for r, c in zip(picked_rows, picked_cols):
+                    if r < n and c < m:
+                        _, p, e, miss = match(kids_u[r], u, hanging[c])
+                        pairs, extra, missing = pairs + p, extra + e, missing + miss
+                    elif r < n:
+                        extra += tuple(_subtree(neighbours, kids_u[r], u))
+                    elif c < m:
+                        missing += tuple(_subtree_bones(children, hanging[c]))
+                found = (total, pairs, extra, missing)
+            if parent >= 0 and len(kids_u) == 1:        # u holds no bone, between its parent and v
+                cost, pairs, extra, missing = match(kids_u[0], u, v)
+                if cost + extra_cost < found[0]:
+                    found = (cost + extra_cost, pairs, (u,) + extra, missing)
+            return found
+
+        # A small preference for the hinted heading breaks the mirror tie of a body without feet.
+        bias = 0.01 * min(angle, 2 * np.pi - angle)
+        best = Naming(None, [f"segment_{u + 1}" for u in range(count)], _centre(neighbours), np.inf, "none")
+        for root in range(count):
+            cost, pairs, extra, missing = match(root, -1, root_name)
+            cost += bias
+            if cost < best.cost and cost < _NEVER:
+                held = {u: bones for u, bones in pairs}
+                exact = not extra and not missing and all(len(b) == 1 for b in held.values())
+                names = [held[u][0] for u in range(count)] if exact else [f"segment_{u + 1}" for u in range(count)]
+                public = "upper_body" if template_name == "upper_body_pelvis" else template_name
+                feet = all(any(f in b for b in held.values()) for f in ("foot_l", "foot_r"))
+                parent = _parents(neighbours, root)
+                best = Naming(public if exact else None, names, root, cost, "feet" if feet else "facing hint",
+                              template_name, held, sorted(extra), sorted(missing, key=list(template).index),
+                              [parent[u] for u in range(count)])
+        return best
+
+
+def _parents(neighbours: dict[int, list[int]], root: int) -> dict[int, int]:
+    parent, stack = {root: -1}, [root]
+    while stack:
+        u = stack.pop()
+        for w in neighbours[u]:
+            if w not in parent:
+                parent[w] = u
+                stack.append(w)
+    return parent
+
+
+def _subtree(neighbours: dict[int, list[int]], u: int, parent: int) -> list[int]:
+    return [u] + [x for w in neighbours[u] if w != parent for x in _subtree(neighbours, w, u)]
+
+
+def _subtree_bones(children: dict, bone: str) -> list[str]:
+    return [bone] + [x for c in children.get(bone, []) for x in _subtree_bones(children, c)]
 
 
 def _centre(neighbours: dict[int, list[int]]) -> int:

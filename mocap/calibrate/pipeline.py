@@ -28,14 +28,15 @@ from scipy.sparse.csgraph import connected_components, minimum_spanning_tree, sh
 from mocap.calibrate import marker_sets as ms
 from mocap.calibrate.correspondence import Fragments, split_handovers, track_fragments
 from mocap.calibrate.fit_error import fit_error
-from mocap.calibrate.template_tree import cheapest_tree_shaped_like, template_shapes
+from mocap.calibrate.template_tree import canonical, cheapest_tree_shaped_like, template_shapes
 from mocap.calibrate.joints import JointEstimate, estimate_joint, topology_cost
 from mocap.calibrate.naming import MATCHABLE, TEMPLATES, name_segments
 from mocap.calibrate.reassign import reassign
 from mocap.calibrate.rigid import rigid_shape
 from mocap.calibrate.smoothing import smooth_tracks
+from mocap.horn import align
 from mocap.io import PointData
-from mocap.poi import standard_pois
+from mocap.poi import JOINT_POIS, standard_pois
 from mocap.skeleton import Marker, Segment, Skeleton
 
 MAX_ERROR_MM2 = 250.0        # formula 4.2 above this: refuse (the thesis saw < 100 on real data)
@@ -91,6 +92,7 @@ class Calibration:
     marker_names: list[str] = field(default_factory=list)
     joint_centres_mm: dict[str, np.ndarray] = field(default_factory=dict)
     rate_hz: float = 0.0
+    lacked_motion: list[str] = field(default_factory=list)   # joints (`mocap.poi.JOINT_POIS`) found never to move
 
     @property
     def ok(self) -> bool:
@@ -101,6 +103,7 @@ class Calibration:
                 "segments": len(self.skeleton.segments) if self.skeleton else 0,
                 "markers": len(self.marker_names), "unused_marker_sets": int(sum(self.pool.values())),
                 "unused_reasons": dict(self.pool), "template": self.skeleton.template if self.skeleton else None,
+                "lacked_motion": self.lacked_motion,
                 "problems": self.problems, "warnings": self.warnings, "seconds": round(self.seconds, 2)}
 
     def labelled_points(self) -> tuple[list[str], np.ndarray]:
@@ -160,7 +163,7 @@ def calibrate(data: PointData, options: CalibrationOptions | None = None) -> Cal
     usable, pool = ms.screen_fragments(frag, rate)
     if len(usable) < MIN_MARKERS_PER_FRAME:
         if sum(1 for why in pool.values() if why.startswith("stationary")) >= MIN_MARKERS_PER_FRAME:
-            return _refuse(result, _no_motion_message(data, fragments, []), started)
+            return _refuse_still(result, data, fragments, [], started)
         return _refuse(result, f"only {len(usable)} markers could be followed for more than "
                                f"{ms.MIN_FRAGMENT_S:g} s; check that the cameras see the suit and record again",
                        started)
@@ -195,7 +198,7 @@ def calibrate(data: PointData, options: CalibrationOptions | None = None) -> Cal
         for f in members:
             marker_groups.pool[f] = "segment seen too seldom"
     if len(segments) < 2:
-        return _refuse(result, _no_motion_message(data, fragments, segments), started)
+        return _refuse_still(result, data, fragments, segments, started)
 
     say("finding the topology", 0.45)
     joint_cache: dict = {}       # joint costs and distances by segment contents, shared by every merge below
@@ -209,7 +212,7 @@ def calibrate(data: PointData, options: CalibrationOptions | None = None) -> Cal
     if segments is None:
         return _refuse(result, apart, started)
     if len(segments) < 2:
-        return _refuse(result, _no_motion_message(data, fragments, segments), started)
+        return _refuse_still(result, data, fragments, segments, started)
     segments = [ms.join_two_marker_tracks(frag, seg) for seg in segments]
     tree = minimum_spanning_tree(np.where(np.isfinite(costs), costs + 1e-6, 0.0))
     edges = [tuple(int(v) for v in e) for e in np.transpose(tree.nonzero())]
@@ -230,8 +233,10 @@ def calibrate(data: PointData, options: CalibrationOptions | None = None) -> Cal
     # points of their segments too, and the costs between segments near each other in the tree are measured again.
     costs = _costs_with_joints(frag, segments, edges, estimates, costs)
     tree = minimum_spanning_tree(np.where(np.isfinite(costs), costs + 1e-6, 0.0))
-    again = cheapest_tree_shaped_like(costs, [tuple(int(v) for v in e) for e in np.transpose(tree.nonzero())],
-                                      BODY_SHAPES)
+    cheapest = [tuple(int(v) for v in e) for e in np.transpose(tree.nonzero())]
+    again = cheapest_tree_shaped_like(costs, cheapest, BODY_SHAPES)
+    if again is None and canonical(edges, len(segments)) not in BODY_SHAPES:
+        again = cheapest          # no body shape either way (a joint that never moved): the better-measured tree
     if again is not None and set(map(frozenset, again)) != set(map(frozenset, edges)):
         result.warnings.append("the joints found first ranked the segments' neighbours differently; the tree was "
                                "rebuilt with them")
@@ -259,7 +264,17 @@ def calibrate(data: PointData, options: CalibrationOptions | None = None) -> Cal
     def joint_at(a: int, b: int) -> np.ndarray:
         centres = (estimates.get((a, b)) or estimates[(b, a)]).centres_mm
         valid = np.flatnonzero(np.isfinite(centres[:, 0]))
-        return centres[valid[np.argmin(np.abs(valid - reference))]]
+        nearest = int(valid[np.argmin(np.abs(valid - reference))])
+        # A joint placed only after the T-pose is carried back to it on a segment seen in both frames, so that
+        # a bone's two ends are in one pose (an ankle taken mid-squat points the shank forwards). The segment's
+        # other joints are its points too: a two-marker shank is carried on its knee.
+        for u, other in ((a, b), (b, a)):
+            points = [_segment_track(frag, segments[u])] + [
+                joint_at_frames(estimates, u, w, frag.shape[0])[:, None] for w in _neighbours(edges, u) if w != other]
+            carried = _carried(np.concatenate(points, axis=1), nearest, reference, centres[nearest])
+            if carried is not None:
+                return carried
+        return centres[nearest]
 
     def distal_point(u: int) -> np.ndarray:
         track = _segment_track(frag, segments[u])
@@ -272,8 +287,13 @@ def calibrate(data: PointData, options: CalibrationOptions | None = None) -> Cal
     if naming.template is None:
         unnamed = (f"the {len(segments)} segments found do not form a body the game knows (full body 15, upper "
                    "body 8 or 9, one arm 4), so no bone can be named")
+        reading = naming.describe()
+        result.lacked_motion = naming.lacking()
         if options.allow_unnamed:
-            result.warnings.append(f"{unnamed}; bones are numbered")
+            result.warnings.append(f"{unnamed}; bones are numbered" + (f"; {reading}" if reading else ""))
+        elif reading:
+            result.problems.append(f"{unnamed}; {reading}; repeat the gym motion moving each of those joints "
+                                   "through its range on its own, with every marker in view")
         else:
             result.problems.append(f"{unnamed}: a part split in two by an occlusion, or two parts that moved as one, "
                                    "is the usual cause; keep every marker in view and repeat the gym motion moving "
@@ -664,6 +684,23 @@ def _merge_siblings(segments: list, tracks: list, costs: np.ndarray, cache: dict
     return [seg for k, seg in enumerate(segments) if k not in used] + new_segments
 
 
+def _carried(track: np.ndarray, frame: int, reference: int, point: np.ndarray) -> np.ndarray | None:
+    """``point`` (seen at ``frame``) where the rigid motion of the points in ``track`` (a segment's markers and
+    joints) takes it by ``reference``; None unless three of them are seen in both frames.
+
+    >>> track = np.array([[[0, 0, 0], [100, 0, 0], [0, 100, 0]], [[0, 0, 0], [0, 100, 0], [-100, 0, 0]]], float)
+    >>> _carried(track, 1, 0, np.array([0.0, 50.0, 0.0])).round(6).tolist()     # turned back by 90 degrees
+    [50.0, 0.0, 0.0]
+    """
+    if frame == reference:
+        return point
+    both = np.isfinite(track[frame, :, 0]) & np.isfinite(track[reference, :, 0])
+    if both.sum() < 3:
+        return None
+    rotation, translation = align(track[frame, both][None], track[reference, both][None])
+    return rotation[0] @ point + translation[0]
+
+
 def _reference_frame(frag: np.ndarray, rate: float) -> int:
     """The T-pose frame: the one with the most markers in the trial's first second."""
     first = max(1, int(rate))
@@ -768,6 +805,13 @@ def _assemble(frag: np.ndarray, segments: list, order: list[int], parent: list[i
     skeleton.points_of_interest.extend(standard_pois(skeleton))
     return skeleton, {"error": error, "per_segment": per_segment, "frames": used, "marker_order": marker_order,
                       "marker_mm": marker_mm}
+
+
+def _refuse_still(result: Calibration, data: PointData, fragments: Fragments, segments: list,
+                  started: float) -> Calibration:
+    """Refuse a trial in which no joint moved: every joint lacked motion."""
+    result.lacked_motion = list(JOINT_POIS)
+    return _refuse(result, _no_motion_message(data, fragments, segments), started)
 
 
 def _no_motion_message(data: PointData, fragments: Fragments, segments: list) -> str:

@@ -15,6 +15,7 @@ from pathlib import Path
 import numpy as np
 import yaml
 
+from mocap.poi import JOINT_POIS
 from mocap.simulate.body import Body, random_body
 from mocap.simulate.markers import Artefacts, MarkerLayout, capture, marker_positions_mm, place_markers
 from mocap.simulate.motion import (Motion, free_motion, gym_motion, head_movements, overhead_reaches, pose,
@@ -27,6 +28,9 @@ UPPER_BODY = ["lower_torso", "upper_torso", "head", "upper_arm_l", "forearm_l", 
 ONE_ARM = ["upper_torso", "upper_arm_l", "forearm_l", "hand_l"]
 MARKER_SETS = {"full": None, "upper": UPPER_BODY, "arm": ONE_ARM}
 MOTIONS = ("gym", "free", "walk", "reach", "head")
+# The segment whose rotation turns each joint: the simulated body is rooted at the pelvis, so the waist turns the
+# upper torso (the templates, rooted at the upper torso, put it at the lower torso's top).
+_TURNED_BY = {**JOINT_POIS, "waist": "upper_torso"}
 
 
 @dataclass
@@ -58,18 +62,45 @@ def make_motion(kind: str, body: Body, rng: np.random.Generator, seconds: float,
     raise ValueError(f"unknown motion {kind!r}; choose one of {', '.join(MOTIONS)}")
 
 
+def _check_joints(joints: tuple[str, ...]) -> None:
+    unknown = [j for j in joints if j not in JOINT_POIS]
+    if unknown:
+        raise ValueError(f"unknown joint {unknown[0]!r} in still_joints; choose from {', '.join(JOINT_POIS)}")
+
+
+def hold_still(motion: Motion, joints: tuple[str, ...]) -> None:
+    """Keep ``joints`` (names of `mocap.poi.JOINT_POIS`) at their T-pose angle throughout ``motion``."""
+    _check_joints(joints)
+    for joint in joints:
+        motion.joint_rotvec[_TURNED_BY[joint]][:] = 0.0
+    if joints:
+        motion.label += f", still: {', '.join(joints)}"
+
+
 def simulate_trial(seed: int = 0, motion: str = "gym", seconds: float = 20.0, rate_hz: float = 60.0,
                    markers: int = 36, marker_set: str = "full", artefacts: Artefacts | None = None,
                    height_m: float | None = None, speed_kmh: float = 3.0,
-                   fixed_markers: dict[str, int] | None = None) -> Trial:
+                   fixed_markers: dict[str, int] | None = None, still_joints: tuple[str, ...] = ()) -> Trial:
     """A random subject doing ``motion``; reproducible from ``seed``. ``fixed_markers`` pins some segments'
-    marker counts (see `place_markers`)."""
+    marker counts (see `place_markers`); ``still_joints`` (names of `mocap.poi.JOINT_POIS`: ``knee_l`` ...) never
+    move, as in a patient who keeps a painful joint still, so the calibration must say they lacked motion.
+
+    >>> trial = simulate_trial(seed=4, seconds=4.0, still_joints=("knee_l",))
+    >>> float(abs(trial.motion.joint_rotvec["shank_l"]).max())
+    0.0
+    >>> simulate_trial(seed=4, seconds=4.0, still_joints=("knee",))
+    Traceback (most recent call last):
+    ...
+    ValueError: unknown joint 'knee' in still_joints; choose from neck, waist, shoulder_l, elbow_l, wrist_l, \
+shoulder_r, elbow_r, wrist_r, hip_l, knee_l, ankle_l, hip_r, knee_r, ankle_r"""
+    _check_joints(still_joints)
     rng = np.random.default_rng(seed)
     body = random_body(rng, height_m)
     segments = MARKER_SETS[marker_set]
     total = markers if marker_set == "full" else min(markers, 4 * len(segments))
     layout = place_markers(body, rng, total=total, segments=segments, fixed=fixed_markers)
     moving = make_motion(motion, body, rng, seconds, rate_hz, speed_kmh)
+    hold_still(moving, still_joints)    # after the motion is drawn, so the other joints move as without it
     centres_m, rotations = pose(body, moving)
     exact = marker_positions_mm(layout, centres_m, rotations)
     captured = capture(exact, rate_hz, artefacts or Artefacts(), rng)

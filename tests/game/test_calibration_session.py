@@ -118,3 +118,14 @@ def test_a_stream_that_does_not_say_its_rate_is_timed():
     take = capture.take()
     assert capture.rate_hz == pytest.approx(100.0) and capture.frames == 50
     assert take.shape == (50, 5, 3) and np.isnan(take[1, 3:]).all()     # 0.5 s at 100 Hz; short frames NaN
+
+
+def test_a_patient_who_keeps_a_knee_still_is_told_which_joint_to_move():
+    session = CalibrationSession(SimulatedCapture(seed=7, seconds=8.0, still_joints=("knee_r",)), trials=1)
+    session.start_trial()
+    while session.recording is not None:
+        session.update(0.25)
+    session.wait()
+    result = session.results[0]
+    assert not result.ok and result.lacked_motion == ["knee_r"]
+    session.close()

@@ -84,3 +84,12 @@ def test_cli_writes_c3d_and_truth(tmp_path, capsys):
     truth = np.load(tmp_path / "s.truth.npz")
     assert truth["identity"].shape == (120, report["channels"])
     assert (tmp_path / "s.truth.yaml").read_text().startswith("format: magupta-simulated-truth")
+
+
+def test_cli_holds_the_joints_asked_still_and_refuses_unknown_ones(tmp_path, capsys):
+    assert main(["simulate", "--out", str(tmp_path / "s"), "--seconds", "2", "--still-joints", "knee_l,wrist_r"]) == 0
+    assert json.loads(capsys.readouterr().out)["motion"] == "gym, still: knee_l, wrist_r"
+    truth = np.load(tmp_path / "s.truth.npz")
+    assert not truth["angle_shank_l"].any() and not truth["angle_hand_r"].any() and truth["angle_shank_r"].any()
+    assert main(["simulate", "--out", str(tmp_path / "t"), "--still-joints", "knee"]) == 2
+    assert "unknown joint 'knee'" in capsys.readouterr().err and not (tmp_path / "t.c3d").exists()

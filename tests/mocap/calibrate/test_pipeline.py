@@ -9,6 +9,7 @@ import pytest
 from mocap.__main__ import main
 from mocap.calibrate.pipeline import CalibrationOptions, calibrate
 from mocap.io import PointData, read_points, write_c3d
+from mocap.poi import JOINT_POIS
 from mocap.simulate.markers import Artefacts
 from mocap.simulate.trial import simulate_trial
 from mocap.skeleton import load_skeleton
@@ -74,6 +75,17 @@ def test_a_still_subject_is_refused_with_what_to_record():
     result = calibrate(PointData(Path("still.c3d"), 60.0, [], still.points_mm))
     assert not result.ok and result.skeleton is None
     assert "no joint moved" in result.problems[0] and "gym motion" in result.problems[0]
+    assert result.lacked_motion == list(JOINT_POIS)
+
+
+def test_joints_the_patient_kept_still_are_named_in_the_refusal():
+    trial = simulate_trial(seed=1, seconds=8.0, artefacts=CLEAN, still_joints=("knee_l", "elbow_r"))
+    result = calibrate(PointData(Path("guarded.c3d"), trial.rate_hz, [], trial.points_mm))
+    assert not result.ok
+    assert sorted(result.summary()["lacked_motion"]) == ["elbow_r", "knee_l"]
+    told = " ".join(result.problems)
+    assert "the left knee (the left thigh and shank moved as one)" in told
+    assert "the right elbow (the right upper arm and forearm moved as one)" in told
 
 
 def test_a_short_trial_and_too_few_markers_are_refused():

@@ -1,0 +1,31 @@
+"""The calibration assistant's table: one readable line per refused trial."""
+from types import SimpleNamespace
+
+import numpy as np
+
+from mocap.poi import JOINT_POIS
+from scenes.calibration import short_reason
+
+
+def _refused(problem: str, lacked: list[str], skeleton=None, error_mm2=np.inf):
+    return SimpleNamespace(skeleton=skeleton, error_mm2=error_mm2, problems=[problem], lacked_motion=lacked)
+
+
+def test_a_refusal_for_joints_kept_still_names_them():
+    # The bones numbered fit their markers well: the fit is not the reason.
+    result = _refused("the 13 segments found do not form a body the game knows (...)", ["knee_l", "elbow_r"],
+                      skeleton=object(), error_mm2=1.2)
+    assert short_reason(result) == "did not move: left knee, right elbow"
+
+
+def test_a_poor_fit_names_the_worst_segments():
+    result = _refused("the skeleton fits the markers with an error of 305 mm² (formula 4.2), above the 250 mm² a "
+                      "usable skeleton needs; worst: thigh_l (1488 mm²), shank_l (848 mm²); repeat", [],
+                      skeleton=object(), error_mm2=305.0)
+    assert short_reason(result) == "markers fit within 17 mm only (worst: thigh_l, shank_l)"
+
+
+def test_a_trial_where_nothing_moved_says_so_in_its_own_words():
+    result = _refused("all markers moved as one rigid body: no joint moved in this trial; record a gym motion",
+                      list(JOINT_POIS))
+    assert short_reason(result) == "all markers moved as one rigid body: no joint moved in this trial"
