@@ -30,7 +30,7 @@ from mocap.calibrate.correspondence import Fragments, split_handovers, track_fra
 from mocap.calibrate.fit_error import fit_error
 from mocap.calibrate.template_tree import canonical, cheapest_tree_shaped_like, template_shapes
 from mocap.calibrate.joints import JointEstimate, estimate_joint, topology_cost
-from mocap.calibrate.naming import MATCHABLE, TEMPLATES, name_segments
+from mocap.calibrate.naming import MATCHABLE, TEMPLATES, Naming, name_segments
 from mocap.calibrate.reassign import reassign
 from mocap.calibrate.rigid import rigid_shape
 from mocap.calibrate.smoothing import smooth_tracks
@@ -235,9 +235,19 @@ def calibrate(data: PointData, options: CalibrationOptions | None = None) -> Cal
     tree = minimum_spanning_tree(np.where(np.isfinite(costs), costs + 1e-6, 0.0))
     cheapest = [tuple(int(v) for v in e) for e in np.transpose(tree.nonzero())]
     again = cheapest_tree_shaped_like(costs, cheapest, BODY_SHAPES)
-    if again is None and canonical(edges, len(segments)) not in BODY_SHAPES:
-        again = cheapest          # no body shape either way (a joint that never moved): the better-measured tree
-    if again is not None and set(map(frozenset, again)) != set(map(frozenset, edges)):
+    reference = _reference_frame(frag, rate)
+    if again is None and canonical(edges, len(segments)) not in BODY_SHAPES and \
+            set(map(frozenset, cheapest)) != set(map(frozenset, edges)):
+        # Neither tree has a body's shape (a joint that never moved): the one read nearer a body is kept. The
+        # costs measured again hung seed 1's right thigh (left knee still) on the pelvis, not the upper torso;
+        # on a real trial with shoulder blades of their own, they hung one arm on the other.
+        rebuilt = _estimate_joints(frag, segments, cheapest)
+        if _name_tree(frag, segments, cheapest, rebuilt, reference, options).cost < \
+                _name_tree(frag, segments, edges, estimates, reference, options).cost:
+            result.warnings.append("the joints found first ranked the segments' neighbours differently; the tree "
+                                   "was rebuilt with them")
+            edges, estimates = cheapest, rebuilt
+    elif again is not None and set(map(frozenset, again)) != set(map(frozenset, edges)):
         result.warnings.append("the joints found first ranked the segments' neighbours differently; the tree was "
                                "rebuilt with them")
         edges = again
@@ -259,31 +269,9 @@ def calibrate(data: PointData, options: CalibrationOptions | None = None) -> Cal
                                "seen together with three of their markers in view (often one part seen in two "
                                "pieces at different times); keep every marker in view and repeat the gym motion",
                        started)
-    reference = _reference_frame(frag, rate)
-
-    def joint_at(a: int, b: int) -> np.ndarray:
-        centres = (estimates.get((a, b)) or estimates[(b, a)]).centres_mm
-        valid = np.flatnonzero(np.isfinite(centres[:, 0]))
-        nearest = int(valid[np.argmin(np.abs(valid - reference))])
-        # A joint placed only after the T-pose is carried back to it on a segment seen in both frames, so that
-        # a bone's two ends are in one pose (an ankle taken mid-squat points the shank forwards). The segment's
-        # other joints are its points too: a two-marker shank is carried on its knee.
-        for u, other in ((a, b), (b, a)):
-            points = [_segment_track(frag, segments[u])] + [
-                joint_at_frames(estimates, u, w, frag.shape[0])[:, None] for w in _neighbours(edges, u) if w != other]
-            carried = _carried(np.concatenate(points, axis=1), nearest, reference, centres[nearest])
-            if carried is not None:
-                return carried
-        return centres[nearest]
-
-    def distal_point(u: int) -> np.ndarray:
-        track = _segment_track(frag, segments[u])
-        valid = np.flatnonzero(np.isfinite(track[:, :, 0]).any(axis=1))
-        return np.nanmean(track[valid[np.argmin(np.abs(valid - reference))]], axis=0)
 
     say("naming the bones", 0.8)
-    naming = name_segments(edges, len(segments), joint_at, distal_point, np.array(options.up, float),
-                           np.array(options.facing, float))
+    naming = _name_tree(frag, segments, edges, estimates, reference, options)
     if naming.template is None:
         unnamed = (f"the {len(segments)} segments found do not form a body the game knows (full body 15, upper "
                    "body 8 or 9, one arm 4), so no bone can be named")
@@ -682,6 +670,37 @@ def _merge_siblings(segments: list, tracks: list, costs: np.ndarray, cache: dict
     if not used:
         return None
     return [seg for k, seg in enumerate(segments) if k not in used] + new_segments
+
+
+def _name_tree(frag: np.ndarray, segments: list, edges: list[tuple[int, int]], estimates: dict, reference: int,
+               options: CalibrationOptions):
+    """Bone names (`name_segments`) from the joints and markers in the T-pose; a tree with a joint never placed
+    gets the infinite cost of no reading."""
+    if any(not np.isfinite(joint_at_frames(estimates, a, b, frag.shape[0])[:, 0]).any() for a, b in edges):
+        return Naming(None, [f"segment_{u + 1}" for u in range(len(segments))], 0, np.inf, "none")
+
+    def joint_at(a: int, b: int) -> np.ndarray:
+        centres = (estimates.get((a, b)) or estimates[(b, a)]).centres_mm
+        valid = np.flatnonzero(np.isfinite(centres[:, 0]))
+        nearest = int(valid[np.argmin(np.abs(valid - reference))])
+        # A joint placed only after the T-pose is carried back to it on a segment seen in both frames, so that
+        # a bone's two ends are in one pose (an ankle taken mid-squat points the shank forwards). The segment's
+        # other joints are its points too: a two-marker shank is carried on its knee.
+        for u, other in ((a, b), (b, a)):
+            points = [_segment_track(frag, segments[u])] + [
+                joint_at_frames(estimates, u, w, frag.shape[0])[:, None] for w in _neighbours(edges, u) if w != other]
+            carried = _carried(np.concatenate(points, axis=1), nearest, reference, centres[nearest])
+            if carried is not None:
+                return carried
+        return centres[nearest]
+
+    def distal_point(u: int) -> np.ndarray:
+        track = _segment_track(frag, segments[u])
+        valid = np.flatnonzero(np.isfinite(track[:, :, 0]).any(axis=1))
+        return np.nanmean(track[valid[np.argmin(np.abs(valid - reference))]], axis=0)
+
+    return name_segments(edges, len(segments), joint_at, distal_point, np.array(options.up, float),
+                         np.array(options.facing, float))
 
 
 def _carried(track: np.ndarray, frame: int, reference: int, point: np.ndarray) -> np.ndarray | None:
