@@ -4,7 +4,9 @@ Random subjects (σ = 1 mm, 8 % occlusion, ghosts) doing a 20 s, 60 Hz, 36-marke
 calibration succeed, are its segments pure (every segment's markers from one body part), are names and parents
 right, how far are the joint centres from the truth (median / p95 over frames and joints), how long did it take.
 The baseline measured in the same run is the simulation itself (a fixed, comparable workload): the ratio holds on a
-noisy machine where seconds do not. ``MAGUPTA_CALIBRATION_SUBJECTS`` sets how many subjects (default 20).
+noisy machine where seconds do not. ``MAGUPTA_CALIBRATION_SUBJECTS`` sets how many subjects (default 20, seeds
+1-20); ``MAGUPTA_CALIBRATION_HELD_OUT`` how many more from seed 41 on, never looked at while building the
+calibration (default 20), reported apart as ``held_out``.
 Subjects who keep a joint still must be refused with that joint named (``still_joints``).
 """
 from __future__ import annotations
@@ -174,16 +176,15 @@ def agreement(counts: dict[tuple[int, str], int], segment_names: list[str]) -> d
             "parts_found": len(set(majority.values())), "parts_labelled": len(by_part), "parts": parts}
 
 
-def run() -> dict:
-    subjects = int(os.environ.get("MAGUPTA_CALIBRATION_SUBJECTS", "20"))
-    rows = [_subject(seed) for seed in range(1, subjects + 1)]
+def _summarise(rows: list[dict]) -> dict:
+    """The benchmark's figures over some subjects (see the module docstring)."""
     pooled = [r.pop("_joint_errors") for r in rows if "_joint_errors" in r]
     seconds = [r["seconds"] for r in rows]
     simulate = [r["simulate_s"] for r in rows]
     joint = [r["joint_error_mm"] for r in rows if "joint_error_mm" in r]
     lengths = [r["segment_length_error_pct"] for r in rows if r.get("segment_length_error_pct") is not None]
-    summary = {
-        "subjects": subjects,
+    return {
+        "subjects": len(rows),
         "ok_fraction": round(np.mean([r["ok"] for r in rows]), 3),
         # What must not happen: a skeleton accepted whose segments, names or parents are wrong.
         "accepted_but_wrong": [r["seed"] for r in rows if r["ok"] and not r.get("topology_correct", False)],
@@ -202,8 +203,19 @@ def run() -> dict:
         "ratio_to_simulation": round(float(np.median(seconds) / np.median(simulate)), 1),
         "closed_form_better_joints": int(sum(r.get("closed_form_better", 0) for r in rows)),
         "initialisers": dict(sum((Counter(r.get("initialisers", {})) for r in rows), Counter())),
-        "per_subject": rows,
     }
+
+
+def run() -> dict:
+    subjects = int(os.environ.get("MAGUPTA_CALIBRATION_SUBJECTS", "20"))
+    rows = [_subject(seed) for seed in range(1, subjects + 1)]
+    summary = {**_summarise(rows), "per_subject": rows}
+    # Seeds 1-40 have been looked at while the calibration was built; these never were.
+    held_out = int(os.environ.get("MAGUPTA_CALIBRATION_HELD_OUT", "20"))
+    unseen = [_subject(seed) for seed in range(41, 41 + held_out)]
+    if unseen:
+        summary["held_out"] = {**_summarise(unseen), "seeds": f"41-{40 + held_out}",
+                               "refused": {r["seed"]: r["problems"][0][:120] for r in unseen if r["problems"]}}
     still = [_still(seed, joints) for seed, joints in STILL_CASES]
     summary["still_joints"] = {"named_right_fraction": round(np.mean([r["named_right"] for r in still]), 3),
                                "accepted": [r["seed"] for r in still if r["ok"]], "cases": still}
