@@ -259,6 +259,13 @@ def calibrate(data: PointData, options: CalibrationOptions | None = None) -> Cal
     for u in range(len(segments)):
         joints_of_u = [joint_at_frames(estimates, u, w, frag.shape[0]) for w in _neighbours(edges, u)]
         segments[u], count = reassign(frag, segments[u], joints_of_u)
+        if not count:
+            # Then by the joints that vouch for themselves alone: a pelvis whose two markers swapped across a
+            # gap put a hip 13 cm off, and against that hip no fragment agreed with any track (seed 47).
+            trusted = [joint_at_frames(estimates, u, w, frag.shape[0]) for w in _neighbours(edges, u)
+                       if _trusted(estimates.get((u, w)) or estimates[(w, u)])]
+            if 0 < len(trusted) < len(joints_of_u):
+                segments[u], count = reassign(frag, segments[u], trusted)
         moved += count
     if moved:
         estimates = _estimate_joints(frag, segments, edges)

@@ -169,6 +169,7 @@ def test_a_body_in_two_large_parts_is_refused_not_cut():
     5,      # a foot in three pieces, one of whose tracks ran onto a reflection for its last 16 frames
     17,     # a foot and a hand in pieces whose neighbouring shank and forearm are in pieces too
     18,     # a hand marker seen only in the T-pose, while the rest of the hand was hidden
+    47,     # a two-marker pelvis whose markers swapped across a gap: the hip they misplaced must not judge them
 ])
 def test_a_subject_with_occlusions_ghosts_and_brief_tracks_is_calibrated_right(seed):
     # At the benchmark's artefacts: every marker must end up on its own body part, every joint in place.
