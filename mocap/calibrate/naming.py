@@ -18,6 +18,7 @@ from functools import lru_cache
 import numpy as np
 from scipy.optimize import linear_sum_assignment
 
+from mocap.calibrate.template_tree import parents
 from mocap.poi import JOINT_POIS
 
 _UP, _DOWN, _LEFT, _RIGHT, _FORWARD = (0.0, 0.0, 1.0), (0.0, 0.0, -1.0), (0.0, 1.0, 0.0), (0.0, -1.0, 0.0), \
@@ -220,7 +221,7 @@ class _Tree:
 
     def height_mm(self, naming: Naming) -> float | None:
         """The subject's height from the segments that hold one bone of known length (median of two or more)."""
-        parent = _parents(self.neighbours, naming.root)
+        parent = parents(self.neighbours, naming.root)
         guesses = [length / BONE_LENGTH[bones[0]] for u, bones in naming.held.items()
                    if len(bones) == 1 and bones[0] in BONE_LENGTH
                    for length in [self.length_mm(u, parent[u])] if length]
@@ -331,22 +332,11 @@ class _Tree:
                 names = [held[u][0] for u in range(count)] if exact else [f"segment_{u + 1}" for u in range(count)]
                 public = "upper_body" if template_name == "upper_body_pelvis" else template_name
                 feet = all(any(f in b for b in held.values()) for f in ("foot_l", "foot_r"))
-                parent = _parents(neighbours, root)
+                parent = parents(neighbours, root)
                 best = Naming(public if exact else None, names, root, cost, "feet" if feet else "facing hint",
                               template_name, held, sorted(extra), sorted(missing, key=list(template).index),
                               [parent[u] for u in range(count)])
         return best
-
-
-def _parents(neighbours: dict[int, list[int]], root: int) -> dict[int, int]:
-    parent, stack = {root: -1}, [root]
-    while stack:
-        u = stack.pop()
-        for w in neighbours[u]:
-            if w not in parent:
-                parent[w] = u
-                stack.append(w)
-    return parent
 
 
 def _subtree(neighbours: dict[int, list[int]], u: int, parent: int) -> list[int]:

@@ -109,16 +109,25 @@ def _cycle(edges: frozenset, a: int, b: int, count: int) -> list[tuple[int, int]
     for x, y in edges:
         neighbours[x].append(y)
         neighbours[y].append(x)
-    parent = {a: -1}
-    stack = [a]
-    while stack:
-        node = stack.pop()
-        for n in neighbours[node]:
-            if n not in parent:
-                parent[n] = node
-                stack.append(n)
+    parent = parents(neighbours, a)
     path, node = [], b
     while node in parent and parent[node] >= 0:
         path.append(tuple(sorted((node, parent[node]))))
         node = parent[node]
     return path
+
+
+def parents(neighbours, root: int) -> dict[int, int]:
+    """Each node's parent in the tree hung from ``root`` (-1 for the root); ``neighbours[u]`` lists u's.
+
+    >>> parents({0: [1], 1: [0, 2], 2: [1]}, 1)
+    {1: -1, 0: 1, 2: 1}
+    """
+    parent, stack = {root: -1}, [root]
+    while stack:
+        u = stack.pop()
+        for w in neighbours[u]:
+            if w not in parent:
+                parent[w] = u
+                stack.append(w)
+    return parent
