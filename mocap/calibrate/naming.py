@@ -61,9 +61,9 @@ JOINT_OF = {segment: joint for joint, segment in JOINT_POIS.items()}   # a bone 
 
 @dataclass
 class Naming:
-    """Bone names per segment, or, when the tree is no template's (``template`` None), its nearest reading:
-    ``nearest`` template (a key of `MATCHABLE`), the bones each segment holds (``held``), the segments holding none (``extra``) and the
-    bones no segment holds (``missing``)."""
+    """Bone names per segment, or, when the tree is no template's (``template`` None), its nearest reading: the
+    ``nearest`` template (a key of `MATCHABLE`), the bones each segment holds (``held``), the segments holding
+    none (``extra``) and the bones no segment holds (``missing``)."""
     template: str | None
     names: list[str]               # per calibrated segment
     root: int

@@ -287,8 +287,9 @@ def calibrate(data: PointData, options: CalibrationOptions | None = None) -> Cal
         if options.allow_unnamed:
             result.warnings.append(f"{unnamed}; bones are numbered" + (f"; {reading}" if reading else ""))
         elif reading:
-            result.problems.append(f"{unnamed}; {reading}; repeat the gym motion moving each of those joints "
-                                   "through its range on its own, with every marker in view")
+            what = ("repeat the gym motion moving each of those joints through its range on its own, with every "
+                    "marker in view") if result.lacked_motion else "keep every marker in view and repeat the gym motion"
+            result.problems.append(f"{unnamed}; {reading}; {what}")
         else:
             result.problems.append(f"{unnamed}: a part split in two by an occlusion, or two parts that moved as one, "
                                    "is the usual cause; keep every marker in view and repeat the gym motion moving "
@@ -680,7 +681,7 @@ def _merge_siblings(segments: list, tracks: list, costs: np.ndarray, cache: dict
 
 
 def _name_tree(frag: np.ndarray, segments: list, edges: list[tuple[int, int]], estimates: dict, reference: int,
-               options: CalibrationOptions):
+               options: CalibrationOptions) -> Naming:
     """Bone names (`name_segments`) from the joints and markers in the T-pose; a tree with a joint never placed
     gets the infinite cost of no reading."""
     if any(not np.isfinite(joint_at_frames(estimates, a, b, frag.shape[0])[:, 0]).any() for a, b in edges):
