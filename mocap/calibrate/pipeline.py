@@ -223,7 +223,7 @@ def calibrate(data: PointData, options: CalibrationOptions | None = None) -> Cal
                                "the next cheapest that do")
         edges = shaped
 
-    segments, unconfirmed = _drop_unconfirmed(frag, segments, edges, int(rate))
+    segments, unconfirmed = _drop_unconfirmed(frag, segments, edges, int(rate), long_frames, rigid_mm)
     for f in unconfirmed:
         marker_groups.pool[f] = "seen only while a neighbouring part was hidden, so it could be on either"
 
@@ -399,7 +399,8 @@ def _estimate_joints(frag: np.ndarray, segments: list, edges: list[tuple[int, in
 
 
 def _drop_unconfirmed(frag: np.ndarray, segments: list, edges: list[tuple[int, int]],
-                      min_overlap: int) -> tuple[list, list[int]]:
+                      min_overlap: int, long_frames: int | None = None,
+                      rigid_mm: float | None = None) -> tuple[list, list[int]]:
     """Marker tracks of a segment never seen with a neighbouring segment, taken off it.
 
     A track joins the segment it is rigid with (`marker_sets.cluster_with_evidence`), but rigidity can only be
@@ -414,12 +415,37 @@ def _drop_unconfirmed(frag: np.ndarray, segments: list, edges: list[tuple[int, i
     for u, seg in enumerate(segments):
         neighbours_seen = [seen[w].any(axis=1) for w in _neighbours(edges, u)]
         keep = [g for k, g in enumerate(seg)
-                if all((seen[u][:, k] & other).sum() >= min_overlap for other in neighbours_seen)]
+                if all((seen[u][:, k] & other).sum() >= min_overlap for other in neighbours_seen)
+                and not _rigid_with_a_neighbour(frag, segments, edges, u, k, long_frames, rigid_mm)]
         if len(keep) < 2:
             keep = seg
         dropped += [f for g in seg if g not in keep for f in g]
         kept.append(keep)
     return kept, dropped
+
+
+def _rigid_with_a_neighbour(frag: np.ndarray, segments: list, edges: list[tuple[int, int]], u: int, k: int,
+                            long_frames: int | None, rigid_mm: float | None) -> bool:
+    """Is the brief track k of segment u as rigid with a neighbouring segment as with its own? Then the joint
+    between was still while it was seen, and it could be on either (seed 56: a head marker seen only in the
+    T-pose, put on the upper torso)."""
+    if long_frames is None or rigid_mm is None:
+        return False
+    track = ms.combine(frag, [segments[u][k]])[:, 0]
+    seen = np.isfinite(track[:, 0])
+    if seen.sum() >= long_frames:
+        return False
+    for w in _neighbours(edges, u):
+        others = ms.combine(frag, segments[w])
+        spreads = []
+        for m in range(others.shape[1]):
+            d = np.linalg.norm(others[:, m] - track, axis=1)
+            d = d[np.isfinite(d)]
+            if len(d) >= 10:
+                spreads.append(float(np.std(d)))
+        if len(spreads) >= 2 and np.median(spreads) <= rigid_mm:
+            return True
+    return False
 
 
 def _trusted(estimate: JointEstimate) -> bool:

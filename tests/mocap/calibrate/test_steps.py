@@ -298,6 +298,24 @@ def test_a_brief_track_never_seen_with_the_neighbouring_segment_is_taken_off():
     assert kept == [[[0], [1], [5]], [[2], [3]]]
 
 
+def test_a_brief_track_seen_only_while_the_joint_was_still_is_taken_off():
+    from mocap.calibrate.pipeline import _drop_unconfirmed
+    frames = 300
+    angle = np.radians(np.where(np.arange(frames) < 100, 0.0, 40.0 * np.sin(np.arange(frames) / 15.0)))
+    wrist = np.array([300.0, 0, 0])
+    hand = np.stack([wrist + 80 * np.stack([np.cos(angle + a), np.sin(angle + a), np.full(frames, 0.3 * k)], axis=1)
+                     for k, a in enumerate((0.0, 0.4, -0.4))], axis=1)
+    frag = np.full((frames, 8, 3), np.nan)
+    frag[:, 0:3] = [[0, 0, 0], [150, 20, 0], [250, -20, 10]]      # forearm, seen throughout
+    frag[:, 3:6] = hand                                            # the hand turns at the wrist from frame 100
+    frag[:90, 6] = [200, 30, 0]                # brief, while the wrist was still: rigid with the hand as well
+    frag[150:260, 7] = [120, -30, 0]           # brief, while the wrist turned: rigid with the forearm alone
+    segments = [[[0], [1], [2], [6], [7]], [[3], [4], [5]]]
+    kept, dropped = _drop_unconfirmed(frag, segments, [(0, 1)], min_overlap=60, long_frames=300, rigid_mm=3.0)
+    assert dropped == [6]
+    assert kept == [[[0], [1], [2], [7]], [[3], [4], [5]]]
+
+
 def test_a_link_is_undone_when_a_linked_mate_keeps_a_different_distance_from_each_part():
     # Marker X (0-99) wrongly linked to marker Y (150-249); their mate M was itself broken in two, so no single
     # fragment of it saw both parts, but its linked track did: 100 mm from X, 120 mm from Y.
