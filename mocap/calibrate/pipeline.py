@@ -407,16 +407,19 @@ def _drop_unconfirmed(frag: np.ndarray, segments: list, edges: list[tuple[int, i
     measured against what was seen at the time: a hand marker seen in the T-pose while the rest of the hand was
     hidden, or a single hand marker seen alone for seconds, is rigid with the forearm and cannot be told from a
     forearm marker. On the wrong segment it pulls the joint next to it off by centimetres. So a track stays only
-    if it shares ``min_overlap`` frames with each neighbour in the tree, and only on a segment that keeps two
-    tracks (otherwise all stay). Returns the segments and the fragments taken off."""
+    if it shares ``min_overlap`` frames with each neighbour in the tree and, when ``long_frames`` and ``rigid_mm``
+    are given, if a track seen for less than ``long_frames`` is not as rigid with a neighbour as with its own
+    segment (`_rigid_with_a_neighbour`); and only on a segment that keeps two tracks (otherwise all stay).
+    Returns the segments and the fragments taken off."""
     dropped: list[int] = []
-    seen = [np.isfinite(ms.combine(frag, seg)[:, :, 0]) for seg in segments]
+    tracks = [ms.combine(frag, seg) for seg in segments]
+    seen = [np.isfinite(t[:, :, 0]) for t in tracks]
     kept = []
     for u, seg in enumerate(segments):
         neighbours_seen = [seen[w].any(axis=1) for w in _neighbours(edges, u)]
         keep = [g for k, g in enumerate(seg)
                 if all((seen[u][:, k] & other).sum() >= min_overlap for other in neighbours_seen)
-                and not _rigid_with_a_neighbour(frag, segments, edges, u, k, long_frames, rigid_mm)]
+                and not _rigid_with_a_neighbour(tracks, edges, u, k, long_frames, rigid_mm)]
         if len(keep) < 2:
             keep = seg
         dropped += [f for g in seg if g not in keep for f in g]
@@ -424,19 +427,18 @@ def _drop_unconfirmed(frag: np.ndarray, segments: list, edges: list[tuple[int, i
     return kept, dropped
 
 
-def _rigid_with_a_neighbour(frag: np.ndarray, segments: list, edges: list[tuple[int, int]], u: int, k: int,
+def _rigid_with_a_neighbour(tracks: list[np.ndarray], edges: list[tuple[int, int]], u: int, k: int,
                             long_frames: int | None, rigid_mm: float | None) -> bool:
-    """Is the brief track k of segment u as rigid with a neighbouring segment as with its own? Then the joint
-    between was still while it was seen, and it could be on either (seed 56: a head marker seen only in the
-    T-pose, put on the upper torso)."""
+    """Is the brief track k of segment u (``tracks``: each segment's marker tracks) as rigid with a neighbouring
+    segment as with its own? Then the joint between was still while it was seen, and it could be on either
+    (seed 56: a head marker seen only in the T-pose, put on the upper torso)."""
     if long_frames is None or rigid_mm is None:
         return False
-    track = ms.combine(frag, [segments[u][k]])[:, 0]
-    seen = np.isfinite(track[:, 0])
-    if seen.sum() >= long_frames:
+    track = tracks[u][:, k]
+    if np.isfinite(track[:, 0]).sum() >= long_frames:
         return False
     for w in _neighbours(edges, u):
-        others = ms.combine(frag, segments[w])
+        others = tracks[w]
         spreads = []
         for m in range(others.shape[1]):
             d = np.linalg.norm(others[:, m] - track, axis=1)
