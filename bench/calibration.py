@@ -5,8 +5,9 @@ calibration succeed, are its segments pure (every segment's markers from one bod
 right, how far are the joint centres from the truth (median / p95 over frames and joints), how long did it take.
 The baseline measured in the same run is the simulation itself (a fixed, comparable workload): the ratio holds on a
 noisy machine where seconds do not. ``MAGUPTA_CALIBRATION_SUBJECTS`` sets how many subjects (default 20, seeds
-1-20); ``MAGUPTA_CALIBRATION_HELD_OUT`` how many more from seed 41 on, never looked at while building the
-calibration (default 20), reported apart as ``held_out``.
+1-20); ``MAGUPTA_CALIBRATION_HELD_OUT`` how many more from seed 61 on, never looked at while building the
+calibration (default 20), reported apart as ``held_out``. (Seeds 41-60 were held out until their failures were
+studied to make the joints robust to swapped links; from then on they count as looked at.)
 Subjects who keep a joint still must be refused with that joint named (``still_joints``).
 """
 from __future__ import annotations
@@ -206,15 +207,18 @@ def _summarise(rows: list[dict]) -> dict:
     }
 
 
+HELD_OUT_FROM = 61      # the first seed never looked at while building the calibration
+
+
 def run() -> dict:
     subjects = int(os.environ.get("MAGUPTA_CALIBRATION_SUBJECTS", "20"))
     rows = [_subject(seed) for seed in range(1, subjects + 1)]
     summary = {**_summarise(rows), "per_subject": rows}
-    # Seeds 1-40 have been looked at while the calibration was built; these never were.
+    # Seeds 1-60 have been looked at while the calibration was built; these never were.
     held_out = int(os.environ.get("MAGUPTA_CALIBRATION_HELD_OUT", "20"))
-    unseen = [_subject(seed) for seed in range(41, 41 + held_out)]
+    unseen = [_subject(seed) for seed in range(HELD_OUT_FROM, HELD_OUT_FROM + held_out)]
     if unseen:
-        summary["held_out"] = {**_summarise(unseen), "seeds": f"41-{40 + held_out}",
+        summary["held_out"] = {**_summarise(unseen), "seeds": f"{HELD_OUT_FROM}-{HELD_OUT_FROM + held_out - 1}",
                                "refused": {r["seed"]: r["problems"][0][:120] for r in unseen if r["problems"]}}
     still = [_still(seed, joints) for seed, joints in STILL_CASES]
     summary["still_joints"] = {"named_right_fraction": round(np.mean([r["named_right"] for r in still]), 3),

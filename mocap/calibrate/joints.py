@@ -9,6 +9,10 @@
 * `closed_forms` are the rigid alternatives: SCoRE (Ehrig et al. 2006) when both segments have three points to
   give them a pose; a geometric sphere fit in the frame of whichever segment has a pose otherwise.
 
+A track is the fragments one marker was seen in, linked across gaps, and a link can be wrong: two markers of a
+segment hidden together may come back swapped. Given the fragments (`Pieces`), a closed form is fitted and costed
+with a track whose pieces lie at another track's distance from it taken as those pieces (`split_disagreeing`).
+
 `estimate_joint` computes both and reports both costs. It keeps the best closed form where one exists, because
 with few markers formula 3.4's minimum drifts off the true centre (measured: 7-25 mm at 1 mm noise, against
 1-3 mm for the closed form); elsewhere it minimises formula 3.4 from formula 4.1's start.
@@ -26,6 +30,7 @@ True
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import NamedTuple
 
 import numpy as np
 from scipy.optimize import least_squares, minimize
@@ -34,8 +39,10 @@ from mocap.calibrate.rigid import poses, rigid_shape
 
 ALPHA = 0.01               # weight of the mean-distance penalty of formula 3.4, in mm² per mm
 MAX_REACH_MM = 400.0       # a joint is at most a long bone's length from the nearest marker of either segment
-POOR_CLOSED_FORM_MM2 = 15.0  # a closed form costing more than this (and twice formula 4.1's start) fits no joint
+POOR_CLOSED_FORM_MM2 = 10.0  # a closed form costing more than this (and twice formula 4.1's start) fits no joint
 MIN_MARKERS = 3            # a joint is placed in a frame only where both segments show this many markers together
+PIECE_SPREAD_MM = 5.0      # a track whose pieces keep distances from a joint this far apart is not one marker ...
+PIECE_GAIN = 0.5           # ... when taking it as pieces lowers the joint's cost below this fraction
 
 
 @dataclass
@@ -48,6 +55,57 @@ class JointEstimate:
     closed_form_cost: float
     closed_form: str
     mean_distance_mm: np.ndarray     # formula 3.2 for every marker of both segments
+
+
+class Pieces(NamedTuple):
+    """The stretches one side's tracks were linked from across gaps: their points (frames, pieces, 3) and, for
+    each piece, the column of the track it belongs to. A link across a gap can be wrong (two markers of a segment
+    hidden together and swapped); a joint placed as if it were right is pulled off by centimetres."""
+    mm: np.ndarray
+    owner: np.ndarray
+
+
+def split_disagreeing(centres: np.ndarray, tracks: np.ndarray, pieces: np.ndarray, owner: np.ndarray,
+                      spread_mm: float = PIECE_SPREAD_MM) -> np.ndarray:
+    """The tracks (frames, n, 3), with every one holding a piece of another marker replaced by its pieces
+    (frames, P, 3; ``owner``: each piece's track). One marker keeps one distance from a joint: a piece whose mean
+    distance from ``centres`` (frames, 3) is ``spread_mm`` off its track's and within ``spread_mm`` of a piece of
+    another track is that other marker, linked to the wrong track across a gap. (Pieces off their track and near no
+    other are more likely a poor pose over their stretch, which pieces would hide rather than mend.)
+
+    >>> centres = np.zeros((6, 3))
+    >>> pieces = np.full((6, 3, 3), np.nan)
+    >>> pieces[:4, 0] = [100.0, 0, 0]
+    >>> pieces[4:, 1] = [0, 130.0, 0]          # the track's second piece is 30 mm farther out ...
+    >>> pieces[:, 2] = [0, 0, 130.0]           # ... where the other track's marker is
+    >>> tracks = np.stack([np.nanmax(pieces[:, :2], axis=1), pieces[:, 2]], axis=1)
+    >>> split_disagreeing(centres, tracks, pieces, np.array([0, 0, 1])).shape
+    (6, 3, 3)
+    >>> split_disagreeing(centres, tracks, pieces, np.array([0, 0, 0])).shape   # near no other track
+    (6, 2, 3)
+    """
+    distance = np.linalg.norm(pieces - centres[:, None], axis=2)
+    seen = np.isfinite(distance)
+    frames = seen.sum(axis=0)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        mean = np.where(seen, distance, 0.0).sum(axis=0) / frames
+    typical = np.full(tracks.shape[1], np.nan)      # each track's distance, as most of its frames keep it
+    for c in range(tracks.shape[1]):
+        mine = np.flatnonzero((owner == c) & (frames > 0))
+        if len(mine):
+            order = mine[np.argsort(mean[mine])]
+            typical[c] = mean[order[np.searchsorted(np.cumsum(frames[order]), frames[order].sum() / 2)]]
+    columns = []
+    for c in range(tracks.shape[1]):
+        mine = np.flatnonzero(owner == c)
+        others = mean[(owner != c) & (frames > 0)]
+        foreign = [k for k in mine if frames[k] and abs(mean[k] - typical[c]) > spread_mm
+                   and np.min(np.abs(others - mean[k]), initial=np.inf) <= spread_mm]
+        if foreign:
+            columns.extend(pieces[:, k] for k in mine)
+        else:
+            columns.append(tracks[:, c])
+    return np.stack(columns, axis=1)
 
 
 def usable_frames(a_mm: np.ndarray, b_mm: np.ndarray) -> np.ndarray:
@@ -126,9 +184,12 @@ def local_initialise(markers: np.ndarray, mask: np.ndarray, mean_distance: np.nd
     return c
 
 
-def closed_forms(a_mm: np.ndarray, b_mm: np.ndarray, frames: np.ndarray) -> list[tuple[np.ndarray, str]]:
+def closed_forms(a_mm: np.ndarray, b_mm: np.ndarray, frames: np.ndarray,
+                 pieces: tuple[Pieces, Pieces] | None = None) -> list[tuple[np.ndarray, str]]:
     """Every closed-form estimate of the joint for ``frames`` the markers allow: SCoRE when both segments have a
-    pose (three points), a sphere fit in the frame of each segment that has one. NaN where a pose is missing."""
+    pose (three points), a sphere fit in the frame of each segment that has one. NaN where a pose is missing.
+    With the ``pieces`` the tracks were linked from, a moving track whose pieces lie at different distances from
+    the sphere's centre is fitted as those pieces (`split_disagreeing`)."""
     pose = []
     for points in (a_mm, b_mm):
         if points.shape[1] >= 3:
@@ -157,13 +218,24 @@ def closed_forms(a_mm: np.ndarray, b_mm: np.ndarray, frames: np.ndarray) -> list
         good = frames[valid[frames]]
         if len(good) < 10:
             continue
-        local = np.einsum("fji,fpj->fpi", rotation[good], moving[good] - translation[good][:, None])
+        def to_local(points: np.ndarray) -> np.ndarray:
+            return np.einsum("fji,fpj->fpi", rotation[good], points[good] - translation[good][:, None])
+        local = to_local(moving)
         centre = _sphere_centre(local)
         if centre is None:
             continue
-        centres = np.einsum("fij,j->fi", rotation[frames], centre) + translation[frames]
-        centres[~valid[frames]] = np.nan          # no pose in that frame: no joint rather than a guess
-        out.append((centres, "sphere fit"))
+        fits = [(centre, "sphere fit")]
+        if pieces is not None:
+            split = split_disagreeing(np.broadcast_to(centre, (len(good), 3)), local,
+                                      to_local(pieces[other].mm), pieces[other].owner)
+            if split.shape[1] > local.shape[1]:
+                fits.append((_sphere_centre(split), "sphere fit on pieces"))
+        for centre, name in fits:
+            if centre is None:
+                continue
+            centres = np.einsum("fij,j->fi", rotation[frames], centre) + translation[frames]
+            centres[~valid[frames]] = np.nan          # no pose in that frame: no joint rather than a guess
+            out.append((centres, name))
     return out
 
 
@@ -239,8 +311,12 @@ def topology_cost(a_mm: np.ndarray, b_mm: np.ndarray, sample: int = 100, min_fra
     return cost, mean
 
 
-def estimate_joint(a_mm: np.ndarray, b_mm: np.ndarray, max_frames: int = 1200) -> JointEstimate:
-    """The joint between two segments in every frame where it is estimable (NaN elsewhere)."""
+def estimate_joint(a_mm: np.ndarray, b_mm: np.ndarray, max_frames: int = 1200,
+                   pieces: tuple[Pieces, Pieces] | None = None) -> JointEstimate:
+    """The joint between two segments in every frame where it is estimable (NaN elsewhere).
+
+    ``pieces`` are what each side's tracks were linked from (`Pieces`): with them, a closed form is fitted and
+    costed as if a track whose pieces disagree about it were those pieces, so one wrong link cannot pull it off."""
     frames_all = a_mm.shape[0]
     frames = usable_frames(a_mm, b_mm)
     centres = np.full((frames_all, 3), np.nan)
@@ -257,11 +333,20 @@ def estimate_joint(a_mm: np.ndarray, b_mm: np.ndarray, max_frames: int = 1200) -
     local_cost = joint_cost(local, markers, mask)[0]
     closed, closed_name, closed_cost = None, "none (no segment has three markers)", np.inf
     own_markers = a_mm.shape[1]
-    for candidate, candidate_name in closed_forms(a_mm, b_mm, frames):
+    for candidate, candidate_name in closed_forms(a_mm, b_mm, frames, pieces):
         placed = np.isfinite(candidate[:, 0])
         if placed.sum() < 10:
             continue
         cost, _, mean = joint_cost(candidate[placed], markers[placed], mask[placed])
+        if pieces is not None:
+            at = frames[placed]
+            split = np.concatenate([split_disagreeing(candidate[placed], side[at], own.mm[at], own.owner)
+                                    for side, own in zip((a_mm, b_mm), pieces)], axis=1)
+            if split.shape[1] > markers.shape[1]:
+                # Pieces are freer than tracks, so they lower any cost a little; a wrong link's, by far.
+                split_cost = joint_cost(candidate[placed], np.nan_to_num(split), np.isfinite(split[:, :, 0]))[0]
+                if split_cost < PIECE_GAIN * cost:
+                    cost = split_cost
         if not within_reach(mean, own_markers):
             continue        # a sphere fitted to a small arc can put its centre a metre away: no joint is there
         if cost < closed_cost:

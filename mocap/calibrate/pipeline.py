@@ -29,7 +29,7 @@ from mocap.calibrate import marker_sets as ms
 from mocap.calibrate.correspondence import Fragments, split_handovers, track_fragments
 from mocap.calibrate.fit_error import fit_error
 from mocap.calibrate.template_tree import canonical, cheapest_tree_shaped_like, template_shapes
-from mocap.calibrate.joints import JointEstimate, estimate_joint, topology_cost
+from mocap.calibrate.joints import JointEstimate, Pieces, estimate_joint, topology_cost
 from mocap.calibrate.naming import MATCHABLE, TEMPLATES, Naming, name_segments
 from mocap.calibrate.reassign import reassign
 from mocap.calibrate.rigid import rigid_shape
@@ -50,6 +50,8 @@ DUPLICATE_MM = 10.0          # two never-coexisting marker tracks this close on 
 NEIGHBOUR_MM = 650.0         # marker centroids of two segments that share a joint are closer than this
 LARGE_SEGMENT_MM = 600.0     # no single body part carries markers farther apart than this
 TRUSTED_JOINT_MM2 = 15.0     # a joint fitted this well (formula 3.4 cost) may serve as a virtual marker
+DOUBTFUL_JOINT_MM2 = 6.0     # a trusted joint fitted worse than this is estimated again once its neighbours are known
+WELL_FITTED_WRONG_MM = 8.0   # against joints fitted better than that alone, a fragment this far out is misplaced
 MIN_SECONDS = 2.0
 RIGID_MIN_MM = 2.5           # the least SD of distance that still counts as one rigid segment
 LONG_TRACK_S = 5.0           # a marker seen this long (or this fraction of the trial) has seen its joints move
@@ -261,11 +263,14 @@ def calibrate(data: PointData, options: CalibrationOptions | None = None) -> Cal
         segments[u], count = reassign(frag, segments[u], joints_of_u)
         if not count:
             # Then by the joints that vouch for themselves alone: a pelvis whose two markers swapped across a
-            # gap put a hip 13 cm off, and against that hip no fragment agreed with any track (seed 47).
+            # gap put a hip 13 cm off, and against that hip no fragment agreed with any track (seed 47). Against
+            # well-fitted joints only, a smaller disagreement tells: a shank marker 12 mm nearer the knee than its
+            # track's other piece was a second marker linked on across a gap, and it put the ankle 3 cm off
+            # (held-out seed 50).
             trusted = [joint_at_frames(estimates, u, w, frag.shape[0]) for w in _neighbours(edges, u)
-                       if _trusted(estimates.get((u, w)) or estimates[(w, u)])]
+                       if (estimates.get((u, w)) or estimates[(w, u)]).cost <= DOUBTFUL_JOINT_MM2]
             if 0 < len(trusted) < len(joints_of_u):
-                segments[u], count = reassign(frag, segments[u], trusted)
+                segments[u], count = reassign(frag, segments[u], trusted, wrong_mm=WELL_FITTED_WRONG_MM)
         moved += count
     if moved:
         estimates = _estimate_joints(frag, segments, edges)
@@ -372,7 +377,11 @@ def _estimate_joints(frag: np.ndarray, segments: list, edges: list[tuple[int, in
     A segment with two markers gives formula 3.4 too little to hold on to (the joint can slide along a flat
     valley of the cost, or flip to its mirror image); once a neighbouring joint is known, it is a third point
     rigid with the segment, so the next joint gets a closed form (sphere fit or SCoRE). A joint whose fit is poor
-    (`TRUSTED_JOINT_MM2`) is not passed on, and is estimated again once its neighbours are known.
+    (`TRUSTED_JOINT_MM2`) is not passed on, and is estimated again once its neighbours are known; so is one that
+    is passed on but fits worse than `DOUBTFUL_JOINT_MM2` (a knee placed 25 mm off, along its axis, from a shank
+    before the hip was known, then misplaced the hip through its thigh: seed 11 once its ankle was right). Each
+    closed form also sees the fragments every track was linked from (`joints.Pieces`), so that two markers swapped
+    across a gap do not pull a joint off (seeds 45 and 46).
     """
     real = [ms.combine(frag, seg) for seg in segments]
     virtual: dict[int, dict[tuple[int, int], np.ndarray]] = {u: {} for u in range(len(segments))}
@@ -380,15 +389,25 @@ def _estimate_joints(frag: np.ndarray, segments: list, edges: list[tuple[int, in
     def points(u: int, skip: tuple[int, int]) -> np.ndarray:
         extra = [c[:, None] for e, c in virtual[u].items() if e != skip]
         return np.concatenate([real[u]] + extra, axis=1) if extra else real[u]
+
+    def pieces(u: int, skip: tuple[int, int]) -> Pieces:
+        """The fragments each track of ``u`` was linked from, then the joints found (one piece each)."""
+        owner = [k for k, members in enumerate(segments[u]) for _ in members]
+        extra = [c[:, None] for e, c in virtual[u].items() if e != skip]
+        owner += list(range(len(segments[u]), len(segments[u]) + len(extra)))
+        mm = frag[:, [f for members in segments[u] for f in members]]
+        return Pieces(np.concatenate([mm] + extra, axis=1) if extra else mm, np.array(owner))
     estimates: dict[tuple[int, int], JointEstimate] = {}
 
     for _ in range(3):
-        remaining = [e for e in edges if e not in estimates or not _trusted(estimates[e])]
+        remaining = [e for e in edges if e not in estimates or not _trusted(estimates[e])
+                     or estimates[e].cost > DOUBTFUL_JOINT_MM2]
         while remaining:
             a, b = max(remaining, key=lambda e: (min(points(e[0], e).shape[1], points(e[1], e).shape[1]),
                                                   points(e[0], e).shape[1] + points(e[1], e).shape[1]))
             remaining.remove((a, b))
-            estimate = estimate_joint(points(a, (a, b)), points(b, (a, b)))
+            estimate = estimate_joint(points(a, (a, b)), points(b, (a, b)),
+                                      pieces=(pieces(a, (a, b)), pieces(b, (a, b))))
             old = estimates.get((a, b))
             if old is None or (_trusted(estimate), -estimate.cost) > (_trusted(old), -old.cost):
                 estimates[(a, b)] = estimate

@@ -9,7 +9,7 @@ from scipy.spatial.transform import Rotation
 from mocap.calibrate import marker_sets as ms
 from mocap.calibrate.correspondence import Fragments, split_handovers, track_fragments
 from mocap.calibrate.fit_error import fit_error
-from mocap.calibrate.joints import estimate_joint, joint_cost
+from mocap.calibrate.joints import Pieces, estimate_joint, joint_cost
 from mocap.calibrate.naming import name_segments
 from mocap.simulate.trial import simulate_trial
 
@@ -145,6 +145,33 @@ def test_joint_centre_within_a_few_millimetres_at_1_mm_noise(markers_a, markers_
         assert estimate.cost <= estimate.local_cost + 1e-9       # formula 3.4 refined its start
     else:
         assert estimate.initialiser == closed_form               # the rigid closed form is kept
+
+
+def test_two_markers_swapped_across_a_gap_do_not_pull_the_joint_off():
+    # Both markers of a two-marker segment hidden for 20 frames, then linked back the wrong way round: each track
+    # holds one marker, then the other. Fitted as linked, the sphere fit is pulled off; given the fragments the
+    # tracks were linked from, the pieces at another track's distance are fitted on their own.
+    a, b, centre = _ball_joint(3, 2, noise_mm=1.0, seed=3)
+    radius = np.linalg.norm(b - centre[:, None], axis=2).mean(axis=0)
+    assert abs(radius[0] - radius[1]) > 10.0                 # the two markers keep different distances
+    gap, resume = 190, 210
+    pieces = np.full((len(b), 4, 3), np.nan)
+    pieces[:gap, 0], pieces[resume:, 1] = b[:gap, 0], b[resume:, 1]     # track 0: marker 0, then marker 1
+    pieces[:gap, 2], pieces[resume:, 3] = b[:gap, 1], b[resume:, 0]     # track 1: marker 1, then marker 0
+    owner = np.array([0, 0, 1, 1])
+    linked = np.stack([np.fmax(pieces[:, 0], pieces[:, 1]), np.fmax(pieces[:, 2], pieces[:, 3])], axis=1)
+    as_linked = estimate_joint(a, linked)
+    with_pieces = estimate_joint(a, linked, pieces=(Pieces(a, np.arange(3)), Pieces(pieces, owner)))
+    error = {name: np.nanmedian(np.linalg.norm(e.centres_mm - centre, axis=1))
+             for name, e in (("linked", as_linked), ("pieces", with_pieces))}
+    assert error["linked"] > 10.0, error
+    assert error["pieces"] < 3.0, error
+    assert with_pieces.closed_form == "sphere fit on pieces"
+    # Right links are left as they are: the same fit as without pieces.
+    right = np.stack([np.fmax(pieces[:, 0], pieces[:, 3]), np.fmax(pieces[:, 2], pieces[:, 1])], axis=1)
+    plain = estimate_joint(a, right)
+    same = estimate_joint(a, right, pieces=(Pieces(a, np.arange(3)), Pieces(pieces, np.array([0, 1, 1, 0]))))
+    assert same.closed_form == plain.closed_form and np.allclose(same.centres_mm, plain.centres_mm, equal_nan=True)
 
 
 def test_naming_finds_the_true_bones_from_the_true_skeleton(trial):
