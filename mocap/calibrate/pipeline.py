@@ -381,7 +381,7 @@ def _estimate_joints(frag: np.ndarray, segments: list, edges: list[tuple[int, in
     is passed on but fits worse than `DOUBTFUL_JOINT_MM2` (a knee placed 25 mm off, along its axis, from a shank
     before the hip was known, then misplaced the hip through its thigh: seed 11 once its ankle was right). Each
     closed form also sees the fragments every track was linked from (`joints.Pieces`), so that two markers swapped
-    across a gap do not pull a joint off (seeds 45 and 46).
+    across a gap do not pull a joint off (seed 46).
     """
     real = [ms.combine(frag, seg) for seg in segments]
     virtual: dict[int, dict[tuple[int, int], np.ndarray]] = {u: {} for u in range(len(segments))}
