@@ -170,7 +170,7 @@ def test_a_body_in_two_large_parts_is_refused_not_cut():
     17,     # a foot and a hand in pieces whose neighbouring shank and forearm are in pieces too
     18,     # a hand marker seen only in the T-pose, while the rest of the hand was hidden
     47,     # a two-marker pelvis whose markers swapped across a gap: the hip they misplaced must not judge them
-    45,     # a hip placed through a thigh from a knee fitted at 14 mm² was 7 cm off: doubtful joints go again
+    45,     # its left hip was 7 cm off until joints fitted over 6 mm² were placed again with their neighbours
     46,     # three pelvis markers in five tracks, one linked on to another marker: the hip was 12 cm off
 ])
 def test_a_subject_with_occlusions_ghosts_and_brief_tracks_is_calibrated_right(seed):
