@@ -41,8 +41,8 @@ ALPHA = 0.01               # weight of the mean-distance penalty of formula 3.4,
 MAX_REACH_MM = 400.0       # a joint is at most a long bone's length from the nearest marker of either segment
 POOR_CLOSED_FORM_MM2 = 10.0  # a closed form costing more than this (and twice formula 4.1's start) fits no joint
 MIN_MARKERS = 3            # a joint is placed in a frame only where both segments show this many markers together
-PIECE_SPREAD_MM = 5.0      # a track whose pieces keep distances from a joint this far apart is not one marker ...
-PIECE_GAIN = 0.5           # ... when taking it as pieces lowers the joint's cost below this fraction
+PIECE_SPREAD_MM = 5.0      # a piece this far off its track's distance from a joint, this near another's, is that
+PIECE_GAIN = 0.5           # other marker, when taking the track as pieces lowers the joint's cost below this part
 
 
 @dataclass
@@ -188,8 +188,8 @@ def closed_forms(a_mm: np.ndarray, b_mm: np.ndarray, frames: np.ndarray,
                  pieces: tuple[Pieces, Pieces] | None = None) -> list[tuple[np.ndarray, str]]:
     """Every closed-form estimate of the joint for ``frames`` the markers allow: SCoRE when both segments have a
     pose (three points), a sphere fit in the frame of each segment that has one. NaN where a pose is missing.
-    With the ``pieces`` the tracks were linked from, a moving track whose pieces lie at different distances from
-    the sphere's centre is fitted as those pieces (`split_disagreeing`)."""
+    With the ``pieces`` the tracks were linked from, a moving track holding a piece at another track's distance
+    from the sphere's centre is fitted again as its pieces, as a second candidate (`split_disagreeing`)."""
     pose = []
     for points in (a_mm, b_mm):
         if points.shape[1] >= 3:
