@@ -262,15 +262,15 @@ def calibrate(data: PointData, options: CalibrationOptions | None = None) -> Cal
         joints_of_u = [joint_at_frames(estimates, u, w, frag.shape[0]) for w in _neighbours(edges, u)]
         segments[u], count = reassign(frag, segments[u], joints_of_u)
         if not count:
-            # Then by the joints that vouch for themselves alone: a pelvis whose two markers swapped across a
-            # gap put a hip 13 cm off, and against that hip no fragment agreed with any track (seed 47). Against
-            # well-fitted joints only, a smaller disagreement tells: a shank marker 12 mm nearer the knee than its
+            # Then by the well-fitted joints alone (`DOUBTFUL_JOINT_MM2`): a pelvis whose two markers swapped
+            # across a gap put a hip 13 cm off, and against that hip no fragment agreed with any track (seed 47).
+            # Against those joints a smaller disagreement tells: a shank marker 12 mm nearer the knee than its
             # track's other piece was a second marker linked on across a gap, and it put the ankle 3 cm off
-            # (held-out seed 50).
-            trusted = [joint_at_frames(estimates, u, w, frag.shape[0]) for w in _neighbours(edges, u)
-                       if (estimates.get((u, w)) or estimates[(w, u)]).cost <= DOUBTFUL_JOINT_MM2]
-            if 0 < len(trusted) < len(joints_of_u):
-                segments[u], count = reassign(frag, segments[u], trusted, wrong_mm=WELL_FITTED_WRONG_MM)
+            # (seed 50).
+            well_fitted = [joint_at_frames(estimates, u, w, frag.shape[0]) for w in _neighbours(edges, u)
+                           if (estimates.get((u, w)) or estimates[(w, u)]).cost <= DOUBTFUL_JOINT_MM2]
+            if 0 < len(well_fitted) < len(joints_of_u):
+                segments[u], count = reassign(frag, segments[u], well_fitted, wrong_mm=WELL_FITTED_WRONG_MM)
         moved += count
     if moved:
         estimates = _estimate_joints(frag, segments, edges)
