@@ -84,6 +84,8 @@ def split_disagreeing(centres: np.ndarray, tracks: np.ndarray, pieces: np.ndarra
     >>> split_disagreeing(centres, tracks, pieces, np.array([0, 0, 0])).shape   # near no other track
     (6, 2, 3)
     """
+    if len(owner) == tracks.shape[1]:
+        return tracks                   # every track is one piece: no link to doubt
     distance = np.linalg.norm(pieces - centres[:, None], axis=2)
     seen = np.isfinite(distance)
     frames = seen.sum(axis=0)

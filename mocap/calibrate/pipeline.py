@@ -398,6 +398,12 @@ def _estimate_joints(frag: np.ndarray, segments: list, edges: list[tuple[int, in
         mm = frag[:, [f for members in segments[u] for f in members]]
         return Pieces(np.concatenate([mm] + extra, axis=1) if extra else mm, np.array(owner))
     estimates: dict[tuple[int, int], JointEstimate] = {}
+    version: Counter = Counter()        # how often each joint's estimate was replaced
+    estimated_with: dict[tuple[int, int], tuple] = {}
+
+    def inputs(e: tuple[int, int]) -> tuple:
+        """The virtual markers an estimate of ``e`` would see: the same ones give the same estimate."""
+        return tuple(sorted((k, version[k]) for u in e for k in virtual[u] if k != e))
 
     for _ in range(3):
         remaining = [e for e in edges if e not in estimates or not _trusted(estimates[e])
@@ -406,11 +412,15 @@ def _estimate_joints(frag: np.ndarray, segments: list, edges: list[tuple[int, in
             a, b = max(remaining, key=lambda e: (min(points(e[0], e).shape[1], points(e[1], e).shape[1]),
                                                   points(e[0], e).shape[1] + points(e[1], e).shape[1]))
             remaining.remove((a, b))
+            if estimated_with.get((a, b)) == inputs((a, b)):
+                continue            # nothing new to place it by since the last pass
+            estimated_with[(a, b)] = inputs((a, b))
             estimate = estimate_joint(points(a, (a, b)), points(b, (a, b)),
                                       pieces=(pieces(a, (a, b)), pieces(b, (a, b))))
             old = estimates.get((a, b))
             if old is None or (_trusted(estimate), -estimate.cost) > (_trusted(old), -old.cost):
                 estimates[(a, b)] = estimate
+                version[(a, b)] += 1
             if _trusted(estimates[(a, b)]):
                 for u in (a, b):
                     virtual[u][(a, b)] = estimates[(a, b)].centres_mm
