@@ -12,15 +12,17 @@ Subjects who keep a joint still must be refused with that joint named (``still_j
 """
 from __future__ import annotations
 
+import dataclasses
 import json
 import os
 import time
 from collections import Counter
 from pathlib import Path
+from typing import Callable
 
 import numpy as np
 
-from bench.real_labels import is_model_output, part_of
+from bench.real_labels import is_model_output, motion_of_parts, part_of
 from mocap.calibrate.pipeline import CalibrationOptions, calibrate
 from mocap.io import PointData, read_points
 from mocap.simulate.trial import simulate_trial
@@ -114,7 +116,8 @@ def _real(name: str, up: str) -> dict:
     labels = [data.labels[k] for k in cameras_saw]
     data = PointData(data.path, data.rate_hz, labels, data.points_mm[:, cameras_saw], data.units)
     axes = {"x": (1.0, 0, 0), "y": (0, 1.0, 0), "z": (0, 0, 1.0)}
-    result = calibrate(data, CalibrationOptions(up=axes[up], rigid_mm=8.0))
+    options = CalibrationOptions(up=axes[up], rigid_mm=REAL_RIGID_MM)
+    result = calibrate(data, options)
     out = {"ok": result.ok, "seconds": round(result.seconds, 2), "error_mm2": result.summary()["error_mm2"],
            "markers_in_file": len(labels), "frames": data.frames,
            "segments": len(result.skeleton.segments) if result.skeleton else 0, "problems": result.problems,
@@ -123,25 +126,55 @@ def _real(name: str, up: str) -> dict:
     if result.skeleton is None or result.fragment_marker is None:
         return out
     # Labels were hidden from the calibration; here they only judge it. Every marker-frame the calibration put
-    # on a segment is counted under the body part its real label names.
-    index_of_marker = []
+    # on a segment is counted under the body part its real label names, and under the part it moved with.
+    per_label = _marker_frames(result, labels)
+    names = [s.name for s in result.skeleton.segments]
+    out["agreement"] = agreement(_by_part(per_label, part_of), names)
+    motion = motion_of_parts(data.points_mm, labels, REAL_RIGID_MM)
+    as_moved = motion.pop("as_moved")
+    out["motion_of_parts"] = motion
+    out["agreement_as_moved"] = agreement(_by_part(per_label, lambda label: as_moved.get(_bare(label))), names)
+    # The same calibration told the real identities: what the clustering reaches when linking frames loses nothing.
+    told = calibrate(data, dataclasses.replace(options, use_labels=True))
+    if told.skeleton is not None and told.fragment_marker is not None:
+        out["agreement_with_true_identities"] = agreement(_by_part(_marker_frames(told, labels), part_of),
+                                                          [s.name for s in told.skeleton.segments])
+    out["segment_labels"] = {}
+    for (segment, label), _ in sorted(per_label.items(), key=lambda item: -item[1]):
+        listed = out["segment_labels"].setdefault(names[segment], [])
+        if len(listed) < 8 and _bare(label) not in listed:
+            listed.append(_bare(label))
+    return out
+
+
+REAL_RIGID_MM = 8.0     # real suits slide on skin more than the simulator's markers do
+
+
+def _bare(label: str) -> str:
+    return label.split(":")[-1].strip()
+
+
+def _marker_frames(result, labels: list[str]) -> Counter:
+    """Marker-frames per (calibrated segment, file label) of a calibration's skeleton markers."""
+    segment_of_marker = []
     for number, segment in enumerate(result.skeleton.segments):
-        index_of_marker += [number] * len(segment.markers)
-    counts: dict[tuple[int, str], int] = Counter()
-    per_segment: dict[int, Counter] = {}
+        segment_of_marker += [number] * len(segment.markers)
+    counts: Counter = Counter()
     for f, m in enumerate(result.fragment_marker):
         if m < 0:
             continue
         channel = result.fragments.source_channel[:, f]
         frames = np.flatnonzero(channel >= 0)
         for c, n in Counter(channel[frames]).items():
-            label = labels[c] if c < len(labels) else "?"
-            per_segment.setdefault(index_of_marker[m], Counter())[label.split(":")[-1]] += n
-            counts[(index_of_marker[m], part_of(label) or "unlabelled")] += n
-    out["agreement"] = agreement(counts, [s.name for s in result.skeleton.segments])
-    out["segment_labels"] = {result.skeleton.segments[s].name: [k for k, _ in c.most_common(8)]
-                             for s, c in sorted(per_segment.items())}
-    return out
+            counts[(segment_of_marker[m], labels[c] if c < len(labels) else "?")] += n
+    return counts
+
+
+def _by_part(per_label: Counter, part: Callable[[str], str | None]) -> Counter:
+    counts: Counter = Counter()
+    for (segment, label), n in per_label.items():
+        counts[(segment, part(label) or "unlabelled")] += n
+    return counts
 
 
 def agreement(counts: dict[tuple[int, str], int], segment_names: list[str]) -> dict:
