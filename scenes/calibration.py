@@ -3,8 +3,10 @@
 The avatar on the left demonstrates the gym motion (T-pose first, then every joint through its range); the patient
 follows while the tracker's points appear on the right. Three trials are recorded and calibrated in the
 background; the table shows each one's error (formula 4.2) or why it was refused, and suggests the best. The
-therapist accepts it with Enter (the skeleton is stored with the patient's profile), records another with R, or
-leaves with Esc.
+suggested skeleton is then played back on the right over the trial it came from (green bones among its markers),
+so the therapist sees the body it found before accepting it with Enter (the skeleton is stored with the patient's
+profile); when no trial was usable, the last refused skeleton is played in red, to show what went wrong. R
+records another trial, Esc leaves.
 """
 from __future__ import annotations
 
@@ -14,6 +16,7 @@ from game.avatar import Avatar
 from game.calibration_session import TRIAL_S, TRIALS, CalibrationSession, SimulatedCapture, StreamCapture
 from assets.shapes import sphere
 from game.hud import GREEN, GREY, HIGHLIGHT, WHITE, YELLOW
+from game.skeleton_replay import SkeletonReplay
 from mocap.calibrate.naming import spoken
 from mocap.poi import JOINT_POIS
 from scenes.base import Scene
@@ -24,6 +27,7 @@ TEMPLATE_NAMES = {"full_body": "full body", "upper_body": "upper body", "one_arm
 MAX_POINTS = 64            # marker spheres kept ready (a 36-marker suit plus ghosts)
 PAUSE_S = 2.0              # between two trials, to get back into the T-pose
 PHASE_S = 2.5              # each part of the demonstrated gym motion
+REFUSED_BONES = (0.95, 0.35, 0.2, 1)    # a refused skeleton: warm like the table's refusal, apart from the markers
 
 
 def rms_mm(result) -> float:
@@ -87,6 +91,11 @@ class CalibrationScene(Scene):
         self.pause_s = 0.0
         self.saved_path = None
         self.logged: set[int] = set()
+        self.replay: SkeletonReplay | None = None       # the skeleton played back, once a trial is calibrated
+        self.replayed = None                            # the calibration it shows
+        self.replay_markers_mm = np.zeros((0, 0, 3))
+        self.replay_s = 0.0
+        self.replay_frame = 0
         hud.title(f"Skeleton calibration: {app.profile.alias}")
         self.add_lights()
         self.avatar = Avatar(self.world, app.skeleton)
@@ -104,7 +113,7 @@ class CalibrationScene(Scene):
         app.camera.lookAt(0, 4.5, -0.05)
         # Below the notice line under the title bar ("Skeleton saved …"), above the avatar's head.
         hud.text("follow me", (-0.62, 0.585), fg=GREY, scale=0.07)
-        hud.text("what the cameras see", (0.75, 0.585), fg=GREY, scale=0.07)
+        self.pane_label = hud.text("what the cameras see", (0.75, 0.585), fg=GREY, scale=0.07)
         hud.panel(-app.aspect + 0.08, app.aspect - 0.08, -0.97, -0.36)
         self.status = hud.text("", (-app.aspect + 0.16, -0.46), align="left", scale=0.08, fg=WHITE,
                                wordwrap=2 * app.aspect / 0.085)
@@ -119,7 +128,7 @@ class CalibrationScene(Scene):
         controls, session = self.app.controls, self.session
         session.update(dt_s)
         self.avatar.apply_pose(gym_demo_pose(self.elapsed_s if session.recording else 0.0))
-        self._show_points(session.current_points_mm())
+        self._play_back(dt_s)
         if session.recording is None and len(session.trials) < session.wanted and session.trials:
             self.pause_s += dt_s
             if self.pause_s >= PAUSE_S:
@@ -141,6 +150,33 @@ class CalibrationScene(Scene):
             elif session.finished and session.best() is not None and self.saved_path is None:
                 self._accept()
         self._paint()
+
+    def _play_back(self, dt_s: float) -> None:
+        """The tracker's points while recording; afterwards the skeleton worth looking at, over its trial."""
+        session = self.session
+        shown = None
+        if session.recording is None and session.finished:
+            shown = session.best() or next((r for r in reversed(session.results) if r.skeleton is not None), None)
+        if shown is not self.replayed:
+            if self.replay is not None:
+                self.replay.remove()
+            self.replay, self.replayed, self.replay_s = None, shown, 0.0
+            if shown is not None:
+                self.replay = SkeletonReplay(self.cloud_root, shown, GREEN if shown.ok else REFUSED_BONES)
+                _, points = shown.labelled_points()
+                self.replay_markers_mm = points[:, :len(shown.marker_names)]
+                verdict = "calibrated skeleton" if shown.ok else "refused skeleton"
+                self.pane_label.setText(f"{verdict}, {shown.source}")
+            else:
+                self.pane_label.setText("what the cameras see")
+        if self.replay is None:
+            self._show_points(session.current_points_mm())
+            return
+        self.replay_s += dt_s
+        self.replay_frame = int(self.replay_s * self.replay.rate_hz) % max(1, self.replay.frames)
+        self.replay.show_frame(self.replay_frame)
+        self._show_points(self.replay_markers_mm[self.replay_frame] if len(self.replay_markers_mm)
+                          else np.zeros((0, 3)))
 
     def _start(self) -> None:
         self.elapsed_s = 0.0

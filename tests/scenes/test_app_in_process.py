@@ -5,6 +5,7 @@ the ship through legal moves.
 """
 import textwrap
 
+import numpy as np
 import pytest
 import yaml
 
@@ -449,6 +450,14 @@ def test_calibration_assistant_records_suggests_and_stores_a_skeleton(app, monke
     result = scene.session.results[0]
     assert result.ok, result.problems
     assert "Suggested: trial 1" in scene.status.getText()
+    # The suggested skeleton is played back over its trial, bone by bone, among its markers.
+    step(app, 2)
+    assert scene.replayed is result and scene.pane_label.getText() == "calibrated skeleton, trial 1"
+    drawn = sum(not bone.isHidden() for bone in scene.replay.bones)
+    assert drawn >= 15 and drawn == len(scene.replay.tracks) - sum(
+        not np.isfinite(start[scene.replay_frame]).all() or not np.isfinite(end[scene.replay_frame]).all()
+        for _, start, end in scene.replay.tracks)
+    assert sum(not p.isHidden() for p in scene.points) >= 30
     press(app, "select")
     skeleton_file = app.store.folder("demo") / "skeleton.yaml"
     assert skeleton_file.exists() and scene.saved_path == skeleton_file
