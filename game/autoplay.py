@@ -206,6 +206,8 @@ class Director:
             self.shot("recording")
             self.step = 1
         elif self.step == 1 and session.finished:
+            self.step, self.frames = 4, 0       # the last result is painted, and its skeleton set up, next frame
+        elif self.step == 4 and self.frames >= 2:
             self.shot("results")
             self.app.controls.inject("select" if session.best() is not None else "back")
             self.step, self.frames = 2, 0

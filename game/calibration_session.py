@@ -4,7 +4,8 @@ The scene shows it; this holds the state, so it is tested without rendering. Tri
 simulated rig the simulated patient does the gym motion in front of a simulated passive tracker
 (`SimulatedCapture`); with a rig that has a `marker_source` (a real tracker's stream, or a file), every frame it
 emits during a trial is recorded (`StreamCapture`). Calibration runs in a worker thread so the screen stays alive
-(a 20 s trial takes seconds).
+(a 20 s trial takes seconds); so does tracking the trial with each skeleton found, which the scene plays back
+(`replay`).
 
 >>> session = CalibrationSession(SimulatedCapture(seed=3, seconds=3.0), trials=1)
 >>> session.start_trial()
@@ -13,6 +14,8 @@ emits during a trial is recorded (`StreamCapture`). Calibration runs in a worker
 >>> session.wait()
 >>> len(session.results), session.results[0].source
 (1, 'trial 1')
+>>> session.replay(session.results[0]).labelled_fraction > 0.9
+True
 """
 from __future__ import annotations
 
@@ -23,6 +26,7 @@ from pathlib import Path
 
 import numpy as np
 
+from game.skeleton_replay import Replay, track_replay
 from mocap.calibrate.pipeline import Calibration, calibrate
 from mocap.io import PointData
 from mocap.simulate.markers import Artefacts
@@ -148,6 +152,7 @@ class TrialState:
     frames: int = 0
     future: Future | None = None
     result: Calibration | None = None
+    replay: Replay | None = None       # the trial tracked with its skeleton, when it has one
 
 
 class CalibrationSession:
@@ -176,7 +181,7 @@ class CalibrationSession:
         if state.frames >= self.capture.frames:
             points = self.capture.take()
             data = PointData(Path(f"trial {state.number}"), self.capture.rate_hz, [], points)
-            state.future = self._pool.submit(calibrate, data)
+            state.future = self._pool.submit(_calibrate_and_track, data)
             self.recording = None
 
     def current_points_mm(self) -> np.ndarray:
@@ -189,7 +194,7 @@ class CalibrationSession:
     def poll(self) -> None:
         for state in self.trials:
             if state.future is not None and state.result is None and state.future.done():
-                state.result = state.future.result()
+                state.result, state.replay = state.future.result()
 
     def wait(self) -> None:
         for state in self.trials:
@@ -211,6 +216,10 @@ class CalibrationSession:
     def finished(self) -> bool:
         return len(self.trials) >= self.wanted and self.recording is None and not self.calibrating
 
+    def replay(self, result: Calibration) -> Replay | None:
+        """The trial ``result`` came from, tracked with its skeleton (None when it found none)."""
+        return next((s.replay for s in self.trials if s.result is result), None)
+
     def best(self) -> Calibration | None:
         """The suggestion: the usable trial with the lowest error of formula 4.2."""
         usable = [r for r in self.results if r.ok]
@@ -229,3 +238,10 @@ class CalibrationSession:
         self._pool.shutdown(wait=False, cancel_futures=True)
         if hasattr(self.capture, "close"):
             self.capture.close()
+
+
+def _calibrate_and_track(data: PointData) -> tuple[Calibration, Replay | None]:
+    result = calibrate(data)
+    if result.skeleton is None:
+        return result, None
+    return result, track_replay(result.skeleton, data.points_mm, data.rate_hz)

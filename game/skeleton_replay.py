@@ -1,69 +1,87 @@
-"""A calibrated skeleton played back over the trial it came from, for the therapist to look at before accepting.
+"""A calibrated skeleton tracking the trial it came from, for the therapist to look at before accepting it.
 
 The calibration's numbers say how well the markers fit; the picture says whether the body is right: an arm that
-moved as one, a foot hung on the wrong shank, a joint off in some frames. `bone_tracks` turns a calibration into
-bones, each a start and an end per frame (mm, tracker axes): from a segment's proximal joint to each child's joint,
-or, for a segment with no child (head, hands, feet), to the middle of its markers; the root's bones start at the
-middle of its children's joints.
+moved as one, a foot hung on the wrong shank, a skeleton that loses its markers. `track_replay` runs the game's own
+tracker (`mocap.track.tracker`) with the calibrated skeleton over the trial's unlabelled points, so what is shown is
+what the game will get from this skeleton. Each bone runs from a segment's proximal joint to each child's joint; a
+segment with no child (head, hands, feet) ends towards its markers (`end_site_mm`); the root's bones start at the
+middle of the joints it carries.
 
->>> from types import SimpleNamespace
->>> from mocap.skeleton import Marker, Segment
->>> segments = [Segment("upper_torso", None, None, [Marker("a", None), Marker("b", None)]),
-...             Segment("upper_arm_l", "upper_torso", None, [Marker("c", None)]),
-...             Segment("forearm_l", "upper_arm_l", None, [Marker("d", None), Marker("e", None)])]
->>> frames = 2
->>> markers = np.array([[[0, 0, 0], [0, 0, 0], [0, 0, 0], [0, 600, 0], [0, 800, 0]]] * frames, float)
->>> result = SimpleNamespace(skeleton=SimpleNamespace(segments=segments), marker_names=list("abcde"),
-...                          joint_centres_mm={"upper_arm_l": np.tile([0, 200.0, 0], (frames, 1)),
-...                                            "forearm_l": np.tile([0, 500.0, 0], (frames, 1))},
-...                          labelled_points=lambda: (list("abcde"), markers))
->>> [(name, start[0].tolist(), end[0].tolist()) for name, start, end in bone_tracks(result)]
-[('upper_torso', [0.0, 200.0, 0.0], [0.0, 200.0, 0.0]), ('upper_arm_l', [0.0, 200.0, 0.0], [0.0, 500.0, 0.0]), \
-('forearm_l', [0.0, 500.0, 0.0], [0.0, 700.0, 0.0])]
+>>> from mocap.simulate.trial import simulate_trial
+>>> from mocap.simulate.truth import truth_skeleton
+>>> trial = simulate_trial(seed=3, motion="free", seconds=0.5)
+>>> replay = track_replay(truth_skeleton(trial.body, trial.layout), trial.points_mm, trial.rate_hz)
+>>> len(replay.bones), replay.markers_mm.shape[0] == len(trial.points_mm), replay.labelled_fraction > 0.8
+(19, True, True)
 """
 from __future__ import annotations
 
-import warnings
+from dataclasses import dataclass
 
 import numpy as np
 from panda3d.core import NodePath
 
 from assets.shapes import cylinder, sphere
+from mocap.skeleton import Skeleton
+from mocap.track.export import end_site_mm
+from mocap.track.model import TrackingModel
+from mocap.track.tracker import Tracker
 
 BONE_RADIUS_M = 0.022      # thick enough to read on a projector from across the room
 JOINT_RADIUS_M = 0.04
 
 
-def bone_tracks(result) -> list[tuple[str, np.ndarray, np.ndarray]]:
-    """(segment name, start (frames, 3), end (frames, 3)) for every bone of a calibration's skeleton; NaN where the
-    calibration could not place an end in a frame."""
-    names, points = result.labelled_points()
-    frames = points.shape[0]
-    segments = result.skeleton.segments
-    column = {name: k for k, name in enumerate(result.marker_names)}
-    children = {s.name: [c.name for c in segments if c.parent == s.name] for s in segments}
-    joint = result.joint_centres_mm
-    out = []
-    for segment in segments:
-        kid_joints = [joint[c] for c in children[segment.name] if c in joint]
-        if segment.parent is not None and segment.name in joint:
-            start = [joint[segment.name]]
-        elif kid_joints:
-            start = [np.mean(kid_joints, axis=0)]       # the root: the middle of the joints it carries
-        else:
-            continue
-        if kid_joints:
-            ends = kid_joints
-        else:
-            own = [column[m.name] for m in segment.markers if m.name in column]
-            if not own:
-                continue
-            with warnings.catch_warnings():        # a frame with all its markers hidden leaves that end NaN
-                warnings.simplefilter("ignore", RuntimeWarning)
-                ends = [np.nanmean(points[:, own], axis=1)]
-        for end in ends:
-            out.append((segment.name, start[0].reshape(frames, 3), end.reshape(frames, 3)))
-    return out
+@dataclass
+class Replay:
+    """A tracked trial: every bone's start and end per frame (mm, tracker axes; NaN while the body is lost) and the
+    markers the tracker identified (NaN where it found none)."""
+    rate_hz: float
+    bones: list[tuple[str, np.ndarray, np.ndarray]]     # (segment, start (frames, 3), end (frames, 3))
+    markers_mm: np.ndarray                              # (frames, markers, 3)
+    labelled_fraction: float                            # the share of marker-frames the tracker identified
+
+    @property
+    def frames(self) -> int:
+        return self.markers_mm.shape[0]
+
+
+def track_replay(skeleton: Skeleton, points_mm: np.ndarray, rate_hz: float) -> Replay:
+    """Track (frames, channels, 3) unlabelled points with ``skeleton`` and keep what a picture of it needs."""
+    model = TrackingModel.from_skeleton(skeleton, "the calibrated skeleton")
+    tracker = Tracker(model)
+    frames = len(points_mm)
+    ends = [end_site_mm(model, skeleton, k) for k in range(model.segments)]
+    pairs = []                      # (segment, start: (kind, index), end: (kind, index))
+    for k in range(model.segments):
+        if model.children[k]:
+            start = ("middle", k) if model.parent[k] < 0 else ("joint", k)
+            pairs += [(k, start, ("joint", c)) for c in model.children[k]]
+        elif model.parent[k] >= 0:
+            pairs.append((k, ("joint", k), ("end", k)))
+    starts = np.full((len(pairs), frames, 3), np.nan)
+    stops = np.full((len(pairs), frames, 3), np.nan)
+    markers = np.full((frames, model.markers, 3), np.nan)
+    labelled = 0.0
+    for f, points in enumerate(points_mm):
+        frame = tracker.step(points)
+        labelled += frame.labelled_fraction
+        if not frame.tracking:
+            continue                # the posture is a guess while the body is lost: draw nothing rather than it
+        markers[f, frame.observed] = frame.markers_mm[frame.observed]
+        origin = frame.origin_mm
+
+        def place(where: tuple[str, int]) -> np.ndarray:
+            kind, k = where
+            if kind == "joint":
+                return origin[k]
+            if kind == "middle":
+                return origin[model.children[k]].mean(axis=0)
+            return origin[k] + frame.world[k] @ ends[k]
+
+        for b, (_, start, stop) in enumerate(pairs):
+            starts[b, f], stops[b, f] = place(start), place(stop)
+    bones = [(model.segment_names[k], starts[b], stops[b]) for b, (k, _, _) in enumerate(pairs)]
+    return Replay(rate_hz, bones, markers, labelled / max(1, frames))
 
 
 def to_scene(p_mm: np.ndarray) -> tuple[float, float, float]:
@@ -72,15 +90,13 @@ def to_scene(p_mm: np.ndarray) -> tuple[float, float, float]:
 
 
 class SkeletonReplay:
-    """Bones and joints of one calibration under ``parent``, moved to frame ``k`` of its trial by `show_frame`."""
+    """The bones and joints of a `Replay` under ``parent``, placed as in frame ``k`` by `show_frame`."""
 
-    def __init__(self, parent: NodePath, result, colour: tuple[float, float, float, float]) -> None:
+    def __init__(self, parent: NodePath, replay: Replay, colour: tuple[float, float, float, float]) -> None:
+        self.replay = replay
         self.root = parent.attachNewNode("calibrated_skeleton")
-        self.rate_hz = float(result.rate_hz) or 60.0
-        self.tracks = bone_tracks(result)
-        self.frames = self.tracks[0][1].shape[0] if self.tracks else 0
         self.bones, self.joints = [], []
-        for _ in self.tracks:
+        for _ in replay.bones:
             holder = self.root.attachNewNode("bone")
             rod = cylinder(BONE_RADIUS_M, 1.0, colour, segments=8)
             rod.reparentTo(holder)
@@ -92,11 +108,11 @@ class SkeletonReplay:
 
     def show_frame(self, k: int) -> int:
         """Place every bone as in frame ``k`` (wrapped around the trial); returns how many bones are drawn."""
-        if not self.frames:
+        if not self.replay.frames:
             return 0
-        k %= self.frames
+        k %= self.replay.frames
         drawn = 0
-        for (_, start, end), holder, ball in zip(self.tracks, self.bones, self.joints):
+        for (_, start, end), holder, ball in zip(self.replay.bones, self.bones, self.joints):
             a, b = start[k], end[k]
             if not (np.isfinite(a).all() and np.isfinite(b).all()) or np.linalg.norm(b - a) < 1.0:
                 holder.hide()
@@ -110,9 +126,6 @@ class SkeletonReplay:
             ball.show()
             drawn += 1
         return drawn
-
-    def play(self, elapsed_s: float) -> int:
-        return self.show_frame(int(elapsed_s * self.rate_hz))
 
     def remove(self) -> None:
         self.root.removeNode()

@@ -3,10 +3,10 @@
 The avatar on the left demonstrates the gym motion (T-pose first, then every joint through its range); the patient
 follows while the tracker's points appear on the right. Three trials are recorded and calibrated in the
 background; the table shows each one's error (formula 4.2) or why it was refused, and suggests the best. The
-suggested skeleton is then played back on the right over the trial it came from (green bones among its markers),
-so the therapist sees the body it found before accepting it with Enter (the skeleton is stored with the patient's
-profile); when no trial was usable, the last refused skeleton is played in red, to show what went wrong. R
-records another trial, Esc leaves.
+suggested skeleton then tracks the trial it came from on the right (green bones among the markers it identified,
+and the share it followed), so the therapist sees the body it found before accepting it with Enter (the skeleton
+is stored with the patient's profile); when no trial was usable, the last refused skeleton is played in red, to
+show what went wrong. R records another trial, Esc leaves.
 """
 from __future__ import annotations
 
@@ -93,7 +93,6 @@ class CalibrationScene(Scene):
         self.logged: set[int] = set()
         self.replay: SkeletonReplay | None = None       # the skeleton played back, once a trial is calibrated
         self.replayed = None                            # the calibration it shows
-        self.replay_markers_mm = np.zeros((0, 0, 3))
         self.replay_s = 0.0
         self.replay_frame = 0
         hud.title(f"Skeleton calibration: {app.profile.alias}")
@@ -152,31 +151,33 @@ class CalibrationScene(Scene):
         self._paint()
 
     def _play_back(self, dt_s: float) -> None:
-        """The tracker's points while recording; afterwards the skeleton worth looking at, over its trial."""
+        """The tracker's points while recording; afterwards the skeleton worth looking at, tracking its trial."""
         session = self.session
         shown = None
-        if session.recording is None and session.finished:
-            shown = session.best() or next((r for r in reversed(session.results) if r.skeleton is not None), None)
+        if session.recording is None and session.results:
+            # The best so far, even while the last trial is still calibrating: something to look at meanwhile.
+            shown = session.best() or next((r for r in reversed(session.results) if session.replay(r) is not None),
+                                           None)
         if shown is not self.replayed:
             if self.replay is not None:
                 self.replay.remove()
             self.replay, self.replayed, self.replay_s = None, shown, 0.0
-            if shown is not None:
-                self.replay = SkeletonReplay(self.cloud_root, shown, GREEN if shown.ok else REFUSED_BONES)
-                _, points = shown.labelled_points()
-                self.replay_markers_mm = points[:, :len(shown.marker_names)]
+            if shown is not None and session.replay(shown) is not None:
+                tracked = session.replay(shown)
+                self.replay = SkeletonReplay(self.cloud_root, tracked, GREEN if shown.ok else REFUSED_BONES)
                 verdict = "calibrated skeleton" if shown.ok else "refused skeleton"
-                self.pane_label.setText(f"{verdict}, {shown.source}")
+                self.pane_label.setText(f"{verdict}, {shown.source}\nfollows {tracked.labelled_fraction:.0%} "
+                                        "of its markers")
             else:
                 self.pane_label.setText("what the cameras see")
         if self.replay is None:
             self._show_points(session.current_points_mm())
             return
+        tracked = self.replay.replay
         self.replay_s += dt_s
-        self.replay_frame = int(self.replay_s * self.replay.rate_hz) % max(1, self.replay.frames)
+        self.replay_frame = int(self.replay_s * tracked.rate_hz) % max(1, tracked.frames)
         self.replay.show_frame(self.replay_frame)
-        self._show_points(self.replay_markers_mm[self.replay_frame] if len(self.replay_markers_mm)
-                          else np.zeros((0, 3)))
+        self._show_points(tracked.markers_mm[self.replay_frame] if tracked.frames else np.zeros((0, 3)))
 
     def _start(self) -> None:
         self.elapsed_s = 0.0

@@ -85,7 +85,8 @@ def labelled_points(recording: Recording) -> tuple[list[str], np.ndarray]:
     return names, out
 
 
-def _end_site(model: TrackingModel, skeleton: Skeleton, k: int) -> np.ndarray:
+def end_site_mm(model: TrackingModel, skeleton: Skeleton, k: int) -> np.ndarray:
+    """Where an end segment's bone ends, in its own frame: towards the middle of its markers, its length away."""
     markers = model.marker_local_mm[model.segment_markers[k]]
     direction = markers.mean(axis=0) if len(markers) else np.array([0.0, 0.0, 1.0])
     length = skeleton.segments[k].length_mm or float(np.linalg.norm(direction))
@@ -111,7 +112,7 @@ def write_bvh(path: Path | str, recording: Recording) -> None:
             for child in model.children[k]:
                 emit(child, depth + 1)
         else:
-            end = TO_BVH @ _end_site(model, skeleton, k)
+            end = TO_BVH @ end_site_mm(model, skeleton, k)
             lines.extend([f"{pad}  End Site", f"{pad}  {{",
                           f"{pad}    OFFSET {end[0]:.3f} {end[1]:.3f} {end[2]:.3f}", f"{pad}  }}"])
         lines.append(f"{pad}}}")

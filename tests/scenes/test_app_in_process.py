@@ -450,13 +450,16 @@ def test_calibration_assistant_records_suggests_and_stores_a_skeleton(app, monke
     result = scene.session.results[0]
     assert result.ok, result.problems
     assert "Suggested: trial 1" in scene.status.getText()
-    # The suggested skeleton is played back over its trial, bone by bone, among its markers.
+    # The suggested skeleton tracks its trial on screen, bone by bone, among the markers it identified.
     step(app, 2)
-    assert scene.replayed is result and scene.pane_label.getText() == "calibrated skeleton, trial 1"
+    assert scene.replayed is result
+    assert scene.pane_label.getText().startswith("calibrated skeleton, trial 1\nfollows ")
+    tracked = scene.session.replay(result)
+    assert tracked.labelled_fraction > 0.9
+    k = scene.replay_frame
     drawn = sum(not bone.isHidden() for bone in scene.replay.bones)
-    assert drawn >= 15 and drawn == len(scene.replay.tracks) - sum(
-        not np.isfinite(start[scene.replay_frame]).all() or not np.isfinite(end[scene.replay_frame]).all()
-        for _, start, end in scene.replay.tracks)
+    assert drawn >= 15 and drawn == sum(np.isfinite(start[k]).all() and np.isfinite(end[k]).all()
+                                        for _, start, end in tracked.bones)
     assert sum(not p.isHidden() for p in scene.points) >= 30
     press(app, "select")
     skeleton_file = app.store.folder("demo") / "skeleton.yaml"
