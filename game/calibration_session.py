@@ -4,8 +4,8 @@ The scene shows it; this holds the state, so it is tested without rendering. Tri
 simulated rig the simulated patient does the gym motion in front of a simulated passive tracker
 (`SimulatedCapture`); with a rig that has a `marker_source` (a real tracker's stream, or a file), every frame it
 emits during a trial is recorded (`StreamCapture`). Calibration runs in a worker thread so the screen stays alive
-(a 20 s trial takes seconds); so does tracking the trial with each skeleton found, which the scene plays back
-(`replay`).
+(a 20 s trial takes seconds); so does tracking each trial with the skeleton it gave, which the scene plays back
+(`replay`), queued after the calibration so that a result is shown as soon as it is known.
 
 >>> session = CalibrationSession(SimulatedCapture(seed=3, seconds=3.0), trials=1)
 >>> session.start_trial()
@@ -14,6 +14,7 @@ emits during a trial is recorded (`StreamCapture`). Calibration runs in a worker
 >>> session.wait()
 >>> len(session.results), session.results[0].source
 (1, 'trial 1')
+>>> session.wait_for_replays()
 >>> session.replay(session.results[0]).labelled_fraction > 0.9
 True
 """
@@ -152,6 +153,8 @@ class TrialState:
     frames: int = 0
     future: Future | None = None
     result: Calibration | None = None
+    points_mm: np.ndarray | None = None    # the trial as recorded, for tracking it once calibrated
+    replay_future: Future | None = None
     replay: Replay | None = None       # the trial tracked with its skeleton, when it has one
 
 
@@ -181,7 +184,8 @@ class CalibrationSession:
         if state.frames >= self.capture.frames:
             points = self.capture.take()
             data = PointData(Path(f"trial {state.number}"), self.capture.rate_hz, [], points)
-            state.future = self._pool.submit(_calibrate_and_track, data)
+            state.future = self._pool.submit(calibrate, data)
+            state.points_mm = points
             self.recording = None
 
     def current_points_mm(self) -> np.ndarray:
@@ -194,7 +198,12 @@ class CalibrationSession:
     def poll(self) -> None:
         for state in self.trials:
             if state.future is not None and state.result is None and state.future.done():
-                state.result, state.replay = state.future.result()
+                state.result = state.future.result()
+                if state.result.skeleton is not None:
+                    state.replay_future = self._pool.submit(track_replay, state.result.skeleton, state.points_mm,
+                                                            self.capture.rate_hz)
+            if state.replay_future is not None and state.replay is None and state.replay_future.done():
+                state.replay = state.replay_future.result()
 
     def wait(self) -> None:
         for state in self.trials:
@@ -217,8 +226,16 @@ class CalibrationSession:
         return len(self.trials) >= self.wanted and self.recording is None and not self.calibrating
 
     def replay(self, result: Calibration) -> Replay | None:
-        """The trial ``result`` came from, tracked with its skeleton (None when it found none)."""
+        """The trial ``result`` came from, tracked with its skeleton (None when it gave none, or not yet)."""
+        self.poll()
         return next((s.replay for s in self.trials if s.result is result), None)
+
+    def wait_for_replays(self) -> None:
+        self.wait()
+        for state in self.trials:
+            if state.replay_future is not None:
+                state.replay_future.result()
+        self.poll()
 
     def best(self) -> Calibration | None:
         """The suggestion: the usable trial with the lowest error of formula 4.2."""
@@ -239,9 +256,3 @@ class CalibrationSession:
         if hasattr(self.capture, "close"):
             self.capture.close()
 
-
-def _calibrate_and_track(data: PointData) -> tuple[Calibration, Replay | None]:
-    result = calibrate(data)
-    if result.skeleton is None:
-        return result, None
-    return result, track_replay(result.skeleton, data.points_mm, data.rate_hz)

@@ -158,13 +158,14 @@ class CalibrationScene(Scene):
             # The best so far, even while the last trial is still calibrating: something to look at meanwhile.
             shown = session.best() or next((r for r in reversed(session.results) if session.replay(r) is not None),
                                            None)
-        if shown is not self.replayed:
+        tracked = session.replay(shown) if shown is not None else None     # None too while still tracking
+        if tracked is not (self.replay.replay if self.replay is not None else None):
             if self.replay is not None:
                 self.replay.remove()
-            self.replay, self.replayed, self.replay_s = None, shown, 0.0
-            if shown is not None and session.replay(shown) is not None:
-                tracked = session.replay(shown)
-                self.replay = SkeletonReplay(self.cloud_root, tracked, GREEN if shown.ok else REFUSED_BONES)
+            self.replay, self.replayed, self.replay_s = None, None, 0.0
+            if tracked is not None:
+                colour = GREEN if shown.ok else REFUSED_BONES
+                self.replay, self.replayed = SkeletonReplay(self.cloud_root, tracked, colour), shown
                 verdict = "calibrated skeleton" if shown.ok else "refused skeleton"
                 self.pane_label.setText(f"{verdict}, {shown.source}\nfollows {tracked.labelled_fraction:.0%} "
                                         "of its markers")

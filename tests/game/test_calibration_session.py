@@ -49,6 +49,15 @@ def test_every_trial_is_calibrated_and_the_best_is_suggested(finished):
     assert best.error_mm2 == min(r.error_mm2 for r in finished.results if r.ok)
 
 
+def test_each_trial_is_tracked_with_its_own_skeleton_for_the_replay(finished):
+    finished.wait_for_replays()
+    for state, result in zip(finished.trials, finished.results):
+        replay = finished.replay(result)
+        assert replay is state.replay and replay.frames == len(state.points_mm)
+        assert len(replay.bones) == 19 and replay.labelled_fraction > 0.9     # 15 segments: 14 joints, 5 ends
+        assert {name for name, _, _ in replay.bones} == {s.name for s in result.skeleton.segments}
+
+
 def test_accepting_stores_the_skeleton_atomically(finished, tmp_path):
     path = finished.accept(tmp_path)
     skeleton = load_skeleton(path)

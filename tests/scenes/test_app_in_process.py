@@ -450,7 +450,10 @@ def test_calibration_assistant_records_suggests_and_stores_a_skeleton(app, monke
     result = scene.session.results[0]
     assert result.ok, result.problems
     assert "Suggested: trial 1" in scene.status.getText()
-    # The suggested skeleton tracks its trial on screen, bone by bone, among the markers it identified.
+    # The suggested skeleton tracks its trial on screen (once tracked, in the background), bone by bone, among the
+    # markers it identified.
+    while scene.replay is None and time.monotonic() < deadline:
+        step(app, 5)
     step(app, 2)
     assert scene.replayed is result
     assert scene.pane_label.getText().startswith("calibrated skeleton, trial 1\nfollows ")
