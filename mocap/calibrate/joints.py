@@ -314,11 +314,14 @@ def topology_cost(a_mm: np.ndarray, b_mm: np.ndarray, sample: int = 100, min_fra
 
 
 def estimate_joint(a_mm: np.ndarray, b_mm: np.ndarray, max_frames: int = 1200,
-                   pieces: tuple[Pieces, Pieces] | None = None) -> JointEstimate:
+                   pieces: tuple[Pieces, Pieces] | None = None,
+                   topology: tuple[float, np.ndarray] | None = None) -> JointEstimate:
     """The joint between two segments in every frame where it is estimable (NaN elsewhere).
 
     ``pieces`` are what each side's tracks were linked from (`Pieces`): with them, a closed form is fitted and
-    costed as if a track whose pieces disagree about it were those pieces, so one wrong link cannot pull it off."""
+    costed as if a track whose pieces disagree about it were those pieces, so one wrong link cannot pull it off.
+    ``topology`` is ``topology_cost(a_mm, b_mm)`` where the caller has it already (formula 4.1 starts from its
+    distances): the same inputs give the same answer, so it is not computed again."""
     frames_all = a_mm.shape[0]
     frames = usable_frames(a_mm, b_mm)
     centres = np.full((frames_all, 3), np.nan)
@@ -329,7 +332,7 @@ def estimate_joint(a_mm: np.ndarray, b_mm: np.ndarray, max_frames: int = 1200,
     markers = np.concatenate([a_mm[frames], b_mm[frames]], axis=1)
     mask = np.isfinite(markers[:, :, 0])
     markers = np.nan_to_num(markers)
-    _, mean_old = topology_cost(a_mm, b_mm)
+    _, mean_old = topology if topology is not None else topology_cost(a_mm, b_mm)
     centroid = (markers * mask[:, :, None]).sum(axis=1) / mask.sum(axis=1)[:, None]
     local = local_initialise(markers, mask, mean_old, centroid)
     local_cost = joint_cost(local, markers, mask)[0]

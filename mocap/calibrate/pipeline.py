@@ -661,7 +661,9 @@ def _joint_sides(cache: dict, segments: list, tracks: list, p: int, u: int) -> t
     Kept in ``cache`` by the two segments' contents, so merging elsewhere never measures it again."""
     key = ("joint", tuple(tuple(g) for g in segments[p]), tuple(tuple(g) for g in segments[u]))
     if key not in cache:
-        cache[key] = estimate_joint(tracks[p], tracks[u], MERGE_FRAMES).mean_distance_mm
+        # The topology measured this pair already, in this order when p came first: its start is reused.
+        known = cache.get(("cost",) + key[1:])
+        cache[key] = estimate_joint(tracks[p], tracks[u], MERGE_FRAMES, topology=known).mean_distance_mm
     size_p = tracks[p].shape[1]
     return cache[key][:size_p], cache[key][size_p:]
 
