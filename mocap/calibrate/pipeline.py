@@ -775,7 +775,7 @@ def _carried(track: np.ndarray, frame: int, reference: int, point: np.ndarray) -
     joints) takes it by ``reference``; None unless three of them are seen in both frames.
 
     >>> track = np.array([[[0, 0, 0], [100, 0, 0], [0, 100, 0]], [[0, 0, 0], [0, 100, 0], [-100, 0, 0]]], float)
-    >>> _carried(track, 1, 0, np.array([0.0, 50.0, 0.0])).round(6).tolist()     # turned back by 90 degrees
+    >>> (_carried(track, 1, 0, np.array([0.0, 50.0, 0.0])).round(6) + 0.0).tolist()   # turned back 90°; no -0.0
     [50.0, 0.0, 0.0]
     """
     if frame == reference:
