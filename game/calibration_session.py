@@ -156,6 +156,7 @@ class TrialState:
     points_mm: np.ndarray | None = None    # the trial as recorded, for tracking it once calibrated
     replay_future: Future | None = None
     replay: Replay | None = None       # the trial tracked with its skeleton, when it has one
+    replay_error: str | None = None    # why it could not be tracked
 
 
 class CalibrationSession:
@@ -202,8 +203,14 @@ class CalibrationSession:
                 if state.result.skeleton is not None:
                     state.replay_future = self._pool.submit(track_replay, state.result.skeleton, state.points_mm,
                                                             self.capture.rate_hz)
-            if state.replay_future is not None and state.replay is None and state.replay_future.done():
-                state.replay = state.replay_future.result()
+            if state.replay_future is not None and state.replay is None and state.replay_error is None \
+                    and state.replay_future.done():
+                try:
+                    state.replay = state.replay_future.result()
+                except Exception as error:      # noqa: BLE001 - the picture is optional; the skeleton is not lost
+                    # A refused skeleton can be any tree: if the tracker cannot follow it, the table still says
+                    # why it was refused, and the pane says it cannot be shown, rather than the assistant stopping.
+                    state.replay_error = f"{type(error).__name__}: {error}"
 
     def wait(self) -> None:
         for state in self.trials:
@@ -230,11 +237,17 @@ class CalibrationSession:
         self.poll()
         return next((s.replay for s in self.trials if s.result is result), None)
 
+    def replay_problem(self, result: Calibration) -> str | None:
+        """Why the trial ``result`` came from could not be tracked with its skeleton (None when it could)."""
+        self.poll()
+        return next((s.replay_error for s in self.trials if s.result is result), None)
+
     def wait_for_replays(self) -> None:
+        """Block until every trial is calibrated and tracked (scripts and tests; the scene polls instead)."""
         self.wait()
         for state in self.trials:
             if state.replay_future is not None:
-                state.replay_future.result()
+                state.replay_future.exception()
         self.poll()
 
     def best(self) -> Calibration | None:
@@ -255,4 +268,3 @@ class CalibrationSession:
         self._pool.shutdown(wait=False, cancel_futures=True)
         if hasattr(self.capture, "close"):
             self.capture.close()
-

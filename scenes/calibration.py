@@ -95,6 +95,7 @@ class CalibrationScene(Scene):
         self.replayed = None                            # the calibration it shows
         self.replay_s = 0.0
         self.replay_frame = 0
+        self.showing = (None, None, None)               # the calibration, its replay and why none, on screen
         hud.title(f"Skeleton calibration: {app.profile.alias}")
         self.add_lights()
         self.avatar = Avatar(self.world, app.skeleton)
@@ -159,7 +160,9 @@ class CalibrationScene(Scene):
             shown = session.best() or next((r for r in reversed(session.results) if session.replay(r) is not None),
                                            None)
         tracked = session.replay(shown) if shown is not None else None     # None too while still tracking
-        if tracked is not (self.replay.replay if self.replay is not None else None):
+        problem = session.replay_problem(shown) if shown is not None else None
+        if any(new is not old for new, old in zip((shown, tracked, problem), self.showing)):
+            self.showing = (shown, tracked, problem)
             if self.replay is not None:
                 self.replay.remove()
             self.replay, self.replayed, self.replay_s = None, None, 0.0
@@ -169,6 +172,9 @@ class CalibrationScene(Scene):
                 verdict = "calibrated skeleton" if shown.ok else "refused skeleton"
                 self.pane_label.setText(f"{verdict}, {shown.source}\nfollows {tracked.labelled_fraction:.0%} "
                                         "of its markers")
+            elif problem is not None:
+                self.pane_label.setText(f"{shown.source}: the skeleton cannot be shown")
+                self.app.session.event("calibration_replay_failed", trial=shown.source, problem=problem)
             else:
                 self.pane_label.setText("what the cameras see")
         if self.replay is None:

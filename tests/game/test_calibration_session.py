@@ -138,3 +138,20 @@ def test_a_patient_who_keeps_a_knee_still_is_told_which_joint_to_move():
     result = session.results[0]
     assert not result.ok and result.lacked_motion == ["knee_r"]
     session.close()
+
+
+def test_a_skeleton_the_tracker_cannot_follow_is_said_and_stops_nothing(monkeypatch):
+    import game.calibration_session as module
+
+    def broken(*_):
+        raise ValueError("no chain to follow")
+    monkeypatch.setattr(module, "track_replay", broken)
+    session = CalibrationSession(SimulatedCapture(seed=7, seconds=3.0), trials=1)
+    session.start_trial()
+    while session.recording is not None:
+        session.update(0.5)
+    session.wait_for_replays()
+    result = session.results[0]
+    assert result.skeleton is not None and session.replay(result) is None
+    assert session.replay_problem(result) == "ValueError: no chain to follow"
+    session.close()
