@@ -14,7 +14,6 @@ SETTLE_FRAMES = 4          # frames a scene is shown before its screenshot (the 
 MINIGAME_MID_S = 8.0       # when the mid-play screenshot of a mini-game is taken
 MINIGAME_TIMEOUT_S = 400.0  # a game the autopilot cannot finish is ended with Esc after this long
 ISLAND_TIMEOUT_S = 30.0
-REPLAY_WAIT_FRAMES = 900    # the calibrated skeleton tracks its trial in the background: wait this long to show it
 
 
 class Director:
@@ -207,8 +206,8 @@ class Director:
             self.shot("recording")
             self.step = 1
         elif self.step == 1 and session.finished:
-            self.step, self.frames = 4, 0       # the last result is painted next frame; its skeleton once tracked
-        elif self.step == 4 and self.frames >= 2 and (scene.replay is not None or self.frames > REPLAY_WAIT_FRAMES):
+            self.step, self.frames = 4, 0       # the last result is painted on the next frame
+        elif self.step == 4 and self.frames >= 2:
             self.shot("results")
             self.app.controls.inject("select" if session.best() is not None else "back")
             self.step, self.frames = 2, 0

@@ -4,8 +4,8 @@ The scene shows it; this holds the state, so it is tested without rendering. Tri
 simulated rig the simulated patient does the gym motion in front of a simulated passive tracker
 (`SimulatedCapture`); with a rig that has a `marker_source` (a real tracker's stream, or a file), every frame it
 emits during a trial is recorded (`StreamCapture`). Calibration runs in a worker thread so the screen stays alive
-(a 20 s trial takes seconds); so does tracking each trial with the skeleton it gave, which the scene plays back
-(`replay`), queued after the calibration so that a result is shown as soon as it is known.
+(a 20 s trial takes seconds); so does tracking a trial with the skeleton it gave, which the scene plays back
+(`replay`), asked for when the scene shows it and queued after any calibration.
 
 >>> session = CalibrationSession(SimulatedCapture(seed=3, seconds=3.0), trials=1)
 >>> session.start_trial()
@@ -200,9 +200,6 @@ class CalibrationSession:
         for state in self.trials:
             if state.future is not None and state.result is None and state.future.done():
                 state.result = state.future.result()
-                if state.result.skeleton is not None:
-                    state.replay_future = self._pool.submit(track_replay, state.result.skeleton, state.points_mm,
-                                                            self.capture.rate_hz)
             if state.replay_future is not None and state.replay is None and state.replay_error is None \
                     and state.replay_future.done():
                 try:
@@ -233,9 +230,18 @@ class CalibrationSession:
         return len(self.trials) >= self.wanted and self.recording is None and not self.calibrating
 
     def replay(self, result: Calibration) -> Replay | None:
-        """The trial ``result`` came from, tracked with its skeleton (None when it gave none, or not yet)."""
+        """The trial ``result`` came from, tracked with its skeleton (None when it gave none, or not yet).
+
+        Tracking is asked for here, on the first call, and queued after any calibration: only the trials someone
+        looks at are tracked, and it never slows a calibration down."""
         self.poll()
-        return next((s.replay for s in self.trials if s.result is result), None)
+        state = next((s for s in self.trials if s.result is result), None)
+        if state is None:
+            return None
+        if state.replay_future is None and result.skeleton is not None:
+            state.replay_future = self._pool.submit(track_replay, result.skeleton, state.points_mm,
+                                                    self.capture.rate_hz)
+        return state.replay
 
     def replay_problem(self, result: Calibration) -> str | None:
         """Why the trial ``result`` came from could not be tracked with its skeleton (None when it could)."""
@@ -245,6 +251,8 @@ class CalibrationSession:
     def wait_for_replays(self) -> None:
         """Block until every trial is calibrated and tracked (scripts and tests; the scene polls instead)."""
         self.wait()
+        for result in self.results:
+            self.replay(result)
         for state in self.trials:
             if state.replay_future is not None:
                 state.replay_future.exception()

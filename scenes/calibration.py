@@ -155,8 +155,10 @@ class CalibrationScene(Scene):
         """The tracker's points while recording; afterwards the skeleton worth looking at, tracking its trial."""
         session = self.session
         shown = None
-        if session.recording is None and session.results:
-            # The best so far, even while the last trial is still calibrating: something to look at meanwhile.
+        if session.recording is None and len(session.trials) >= session.wanted and session.results:
+            # The best so far once every trial is recorded, even while the last is still calibrating: something to
+            # look at meanwhile. Asking for it queues its tracking (`CalibrationSession.replay`), never during a
+            # recording, which must keep its frame rate.
             shown = session.best() or next((r for r in reversed(session.results) if session.replay(r) is not None),
                                            None)
         tracked = session.replay(shown) if shown is not None else None     # None too while still tracking

@@ -25,8 +25,9 @@ def load_png(path: Path) -> np.ndarray:
 def autoplay(tmp_path_factory):
     root = tmp_path_factory.mktemp("autoplay")
     shots, data = root / "shots", root / "data"
+    # A stall detector, not a speed test: the whole scripted run took 314 s on a slow day of this 2-core machine.
     result = run_game("--headless", "--autoplay", "--screenshots", str(shots), "--data-dir", str(data),
-                      "--seconds", "300")
+                      "--seconds", "540")
     return result, shots, data
 
 
