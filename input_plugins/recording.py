@@ -1,7 +1,7 @@
 """Record every source sample to an append-only file, and replay it as a source.
 
 The file is the wire format (:mod:`input_plugins.wire`): a hello frame, then one frame per sample. Frames
-are handed to the OS every 0.2 s and synced to disk every second, so a killed process loses at most
+are handed to the OS every 0.2 s (:class:`durable.Appender`) and synced to disk every second, so a killed process loses at most
 0.2 s, a power cut at most the last second, and nothing before is corrupted; a torn last frame is
 ignored.
 
@@ -16,18 +16,15 @@ Rig snippet (replay instead of live devices)::
 """
 from __future__ import annotations
 
-import os
-import time
 from datetime import datetime, timezone
 from pathlib import Path
 from typing import Iterator
 
+from durable import Appender
 from input_plugins.node import NodeError, Param, Sink, Source
 from input_plugins.sample import Sample
 from input_plugins.wire import FrameDecoder, WireError, check_hello, encode, hello, message_sample, sample_message
 
-SYNC_EVERY_S = 1.0
-FLUSH_EVERY_S = 0.2      # hand frames to the OS this often: a killed process loses at most this much
 
 class Recorder:
     """Appends samples to ``path``; call ``close()`` at the end (a crash without it loses <= 1 s)."""
@@ -36,30 +33,18 @@ class Recorder:
         self.path = Path(path)
         self.path.parent.mkdir(parents=True, exist_ok=True)
         fresh = not self.path.exists() or self.path.stat().st_size == 0
-        fd = os.open(self.path, os.O_WRONLY | os.O_CREAT | os.O_APPEND, 0o600)
-        self._file = os.fdopen(fd, "ab")
+        self._file = Appender(self.path, binary=True)
         if fresh:
             self._file.write(encode(hello("recording", rig=rig,
                                           started=datetime.now(timezone.utc).isoformat(timespec="seconds"))))
-        self._last_sync = self._last_flush = time.monotonic()
         self.count = 0
 
     def write(self, sample: Sample) -> None:
         self._file.write(encode(sample_message(sample)))
         self.count += 1
-        now = time.monotonic()
-        if now - self._last_flush >= FLUSH_EVERY_S:
-            self._file.flush()
-            self._last_flush = now
-            if now - self._last_sync >= SYNC_EVERY_S:
-                os.fsync(self._file.fileno())
-                self._last_sync = now
 
     def close(self) -> None:
-        if not self._file.closed:
-            self._file.flush()
-            os.fsync(self._file.fileno())
-            self._file.close()
+        self._file.close()
 
 
 def read_recording(path: Path) -> tuple[list[Sample], int]:

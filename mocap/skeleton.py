@@ -41,7 +41,7 @@ from typing import Any
 import numpy as np
 import yaml
 
-from profiles.atomic import atomic_write_text
+from durable.atomic import atomic_write_text
 
 FORMAT = "magupta-skeleton"
 VERSION = 1

@@ -9,7 +9,7 @@ import os
 import re
 from pathlib import Path
 
-from profiles.atomic import ensure_private_dir
+from durable.atomic import ensure_private_dir
 
 #: The patient the game uses when none is chosen (a demo profile, never a real person).
 DEMO_PATIENT_ID = "demo"

@@ -19,16 +19,13 @@ still readable line by line (a torn last line is skipped by :func:`read_events`)
 from __future__ import annotations
 
 import json
-import os
 import time
 from datetime import datetime, timezone
 from pathlib import Path
 from typing import Any, Callable
 
-from profiles.atomic import FILE_MODE, atomic_write_text, ensure_private_dir
+from durable import Appender, atomic_write_text, ensure_private_dir
 from profiles.datadir import patient_dir
-
-FLUSH_EVERY_S = 1.0   # at most this much is lost when the process is killed
 
 
 class SessionLog:
@@ -37,10 +34,8 @@ class SessionLog:
         self.patient_id = patient_id
         self.clock = clock
         self._start_s = clock()
-        self._last_sync_s = self._start_s
-        events_path = self.folder / "events.jsonl"
-        fd = os.open(events_path, os.O_WRONLY | os.O_CREAT | os.O_APPEND, FILE_MODE)
-        self._events = os.fdopen(fd, "a", encoding="utf-8")
+        # Each event reaches the OS at once (a killed game loses none) and the disk at least every second.
+        self._events = Appender(self.folder / "events.jsonl", flush_every_s=0.0)
         self.closed = False
         self._meta = {"schema": 1, "patient": patient_id, "state": "open",
                       "started": datetime.now(timezone.utc).isoformat(timespec="seconds")}
@@ -58,17 +53,11 @@ class SessionLog:
             return
         record = {"t_s": round(self.clock() - self._start_s, 4), "kind": kind, "patient": self.patient_id, **fields}
         self._events.write(json.dumps(record, default=str) + "\n")
-        self._events.flush()
-        now = self.clock()
-        if now - self._last_sync_s >= FLUSH_EVERY_S:
-            os.fsync(self._events.fileno())
-            self._last_sync_s = now
 
     def close(self, summary: dict[str, Any] | None = None) -> None:
         if self.closed:
             return
         self.event("session_end")
-        os.fsync(self._events.fileno())
         self._events.close()
         self.closed = True
         duration_s = self.clock() - self._start_s

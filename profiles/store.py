@@ -20,7 +20,7 @@ from typing import Any
 
 import yaml
 
-from profiles.atomic import atomic_write_text, ensure_private_dir
+from durable.atomic import atomic_write_text, ensure_private_dir
 from profiles.datadir import patient_dir, validate_patient_id
 from profiles.errors import ProfileError
 from profiles.profile import Profile

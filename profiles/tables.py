@@ -15,39 +15,12 @@ from __future__ import annotations
 
 import csv
 import json
-import os
-import time
 from pathlib import Path
 from typing import Any, Iterable
 
-from profiles.atomic import FILE_MODE
+from durable import Appender
 
-SYNC_EVERY_S = 1.0
-FLUSH_EVERY_S = 0.2     # rows reach the OS this often: a killed process loses at most this much
 AXES = ("x", "y", "z")
-
-
-class _SyncedFile:
-    def __init__(self, path: Path) -> None:
-        fd = os.open(path, os.O_WRONLY | os.O_CREAT | os.O_APPEND, FILE_MODE)
-        self.handle = os.fdopen(fd, "a", encoding="utf-8", newline="")
-        self._last_sync = self._last_flush = time.monotonic()
-
-    def flushed(self) -> None:
-        now = time.monotonic()
-        if now - self._last_flush < FLUSH_EVERY_S:
-            return
-        self.handle.flush()
-        self._last_flush = now
-        if now - self._last_sync >= SYNC_EVERY_S:
-            os.fsync(self.handle.fileno())
-            self._last_sync = now
-
-    def close(self) -> None:
-        if not self.handle.closed:
-            self.handle.flush()
-            os.fsync(self.handle.fileno())
-            self.handle.close()
 
 
 class SeriesWriter:
@@ -56,7 +29,7 @@ class SeriesWriter:
     def __init__(self, path: Path, signals: Iterable[tuple[str, str]], widths: dict[str, int] | None = None) -> None:
         self.signals = list(signals)
         self.widths = widths or {}
-        self.file = _SyncedFile(Path(path))
+        self.file = Appender(Path(path))
         self.writer = csv.writer(self.file.handle)
         header = ["time_s"]
         for name, unit in self.signals:
@@ -77,7 +50,7 @@ class SeriesWriter:
             else:
                 row += [""] * width
         self.writer.writerow(row)
-        self.file.flushed()
+        self.file.written()
         self.rows += 1
 
     def close(self) -> None:
@@ -89,12 +62,12 @@ class MovementTables:
 
     def __init__(self, folder: Path) -> None:
         self.folder = Path(folder)
-        self._tables: dict[str, tuple[_SyncedFile, csv.writer, list[str]]] = {}
+        self._tables: dict[str, tuple[Appender, csv.writer, list[str]]] = {}
 
     def record(self, kind: str, fields: dict[str, Any]) -> None:
         if kind not in self._tables:
             columns = list(fields)
-            file = _SyncedFile(self.folder / f"movements_{kind}.csv")
+            file = Appender(self.folder / f"movements_{kind}.csv")
             writer = csv.writer(file.handle)
             writer.writerow(columns + ["extra"])
             self._tables[kind] = (file, writer, columns)
@@ -103,7 +76,7 @@ class MovementTables:
                 for c in columns]
         extra = {k: v for k, v in fields.items() if k not in columns}
         writer.writerow(cell + [json.dumps(extra) if extra else ""])
-        file.flushed()
+        file.written()
 
     def close(self) -> None:
         for file, _, _ in self._tables.values():

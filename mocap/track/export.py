@@ -39,7 +39,7 @@ from mocap.poi import body_frame
 from mocap.skeleton import Skeleton
 from mocap.track.model import TrackingModel
 from mocap.track.tracker import TrackedFrame
-from profiles.atomic import atomic_write_text
+from durable.atomic import atomic_write_text
 
 # Lab (x forward, y left, z up) to BVH (X left, Y up, Z forward): a proper rotation, so handedness is kept.
 TO_BVH = np.array([[0.0, 1.0, 0.0], [0.0, 0.0, 1.0], [1.0, 0.0, 0.0]])

@@ -3,8 +3,8 @@ import stat
 
 import pytest
 
-from profiles import atomic
-from profiles.atomic import atomic_write_text
+from durable import atomic
+from durable.atomic import atomic_write_text
 from profiles.datadir import ensure_patient_dir, validate_patient_id
 from profiles.errors import ProfileError
 from profiles.store import load_mapping, save_mapping
