@@ -22,12 +22,12 @@ from typing import Callable
 
 import numpy as np
 
+from bench import RECORDINGS_SKIPPED, recordings_mocap
 from bench.real_labels import is_model_output, motion_of_parts, part_of
 from mocap.calibrate.pipeline import CalibrationOptions, calibrate
 from mocap.io import PointData, read_points
 from mocap.simulate.trial import simulate_trial
 
-SHARED_MOCAP = Path(__file__).resolve().parents[1].parent / "shared" / "data" / "mocap"
 REAL_FILES = {"nimble_nick_freeform_001.c3d": "y", "pycgm_Test_Movement_trial.c3d": "z",
               "nimble_JA1Gait35.c3d": "z", "pycgm_Test_Static_trial.c3d": "z"}
 ROOTED_PARENT = {"upper_torso": None, "lower_torso": "upper_torso", "head": "upper_torso"}
@@ -108,7 +108,7 @@ def _subject(seed: int) -> dict:
 
 
 def _real(name: str, up: str) -> dict:
-    path = SHARED_MOCAP / name
+    path = recordings_mocap() / name
     data = read_points(path)
     # What a tracker would deliver: markers only. The reader already leaves out the channels the file declares
     # to be angles, forces and the like; Plug-in-Gait's bone axes are only recognisable by name.
@@ -256,10 +256,11 @@ def run() -> dict:
     still = [_still(seed, joints) for seed, joints in STILL_CASES]
     summary["still_joints"] = {"named_right_fraction": round(np.mean([r["named_right"] for r in still]), 3),
                                "accepted": [r["seed"] for r in still if r["ok"]], "cases": still}
-    if SHARED_MOCAP.is_dir():
-        summary["real"] = {name: _real(name, up) for name, up in REAL_FILES.items() if (SHARED_MOCAP / name).exists()}
+    mocap = recordings_mocap()
+    if mocap is not None:
+        summary["real"] = {name: _real(name, up) for name, up in REAL_FILES.items() if (mocap / name).exists()}
     else:
-        summary["real"] = f"skipped: {SHARED_MOCAP} not present"
+        summary["real"] = dict(RECORDINGS_SKIPPED)
     return summary
 
 

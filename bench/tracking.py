@@ -22,12 +22,12 @@ from __future__ import annotations
 
 import os
 import time
-from pathlib import Path
 
 import numpy as np
 from scipy.optimize import least_squares
 from scipy.spatial.transform import Rotation
 
+from bench import RECORDINGS_SKIPPED, recordings_mocap
 from mocap.io import PointData, read_points
 from mocap.parameters.head import head_angles_deg
 from mocap.simulate.markers import Artefacts, soma_corruption
@@ -38,7 +38,6 @@ from mocap.track.model import TrackingModel
 from mocap.track.session import TrackingSession
 from mocap.track.tracker import Tracker
 
-SHARED_MOCAP = Path(__file__).resolve().parents[1].parent / "shared" / "data" / "mocap"
 CLEAN = Artefacts(noise_sd_mm=1.0, occlusion_fraction=0.0, ghosts_per_s=0.0, jump_probability=0.0)
 LAB = Artefacts(noise_sd_mm=1.0, occlusion_fraction=0.02, ghosts_per_s=0.5, jump_probability=0.0)
 HEAD_BAND = {"head": 4, "upper_torso": 4}
@@ -236,13 +235,14 @@ def reach(seeds=(700, 701, 702)) -> dict:
 
 
 def real_recordings() -> dict:
-    if not SHARED_MOCAP.is_dir():
-        return {"skipped": f"{SHARED_MOCAP} is not here"}
+    mocap = recordings_mocap()           # $MAGUPTA_RECORDINGS/mocap
+    if mocap is None:
+        return dict(RECORDINGS_SKIPPED)
     from mocap.calibrate.pipeline import CalibrationOptions, calibrate
     out = {}
     for name, up in (("nimble_nick_freeform_001.c3d", "y"), ("nimble_JA1Gait35.c3d", "z"),
                      ("pycgm_Test_Movement_trial.c3d", "z")):
-        path = SHARED_MOCAP / name
+        path = mocap / name
         if not path.exists():
             continue
         data = read_points(path)
