@@ -85,7 +85,7 @@ def _calibrate(args: argparse.Namespace) -> int:
     summary["unreadable"] = unreadable
     summary["seconds"] = round(time.perf_counter() - started, 2)
     summary["joints"] = best.joints
-    if best.ok:
+    if best.ok and best.skeleton is not None:
         best.skeleton.save(Path(args.out))
         summary["skeleton"] = str(args.out)
         if args.labelled:
@@ -134,7 +134,7 @@ def _track(args: argparse.Namespace) -> int:
     return 0
 
 
-def _json_default(value):
+def _json_default(value: object) -> int | float:
     if isinstance(value, (np.integer, np.floating)):
         return value.item()
     raise TypeError(type(value))

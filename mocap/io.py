@@ -9,9 +9,9 @@
 """
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Sequence
 
 import numpy as np
 
@@ -114,7 +114,8 @@ def _read_trc(path: Path) -> PointData:
         raise MocapInputError(f"{path}: not a TRC file (the first line must start with 'PathFileType'); export "
                               "the trial as TRC or C3D")
     keys, values = lines[1].split("\t"), lines[2].split("\t")
-    header = dict(zip((k.strip() for k in keys), (v.strip() for v in values)))
+    # A short value line leaves the last keys out; the check below names what is missing.
+    header = dict(zip((k.strip() for k in keys), (v.strip() for v in values), strict=False))
     try:
         rate = float(header.get("DataRate") or header["CameraRate"])
         markers = int(header["NumMarkers"])

@@ -75,7 +75,7 @@ def reference_position(skeleton: Skeleton, name: str) -> np.ndarray:
     position = np.zeros(3)
     segment = by_name[name]
     while segment.parent is not None:
-        position = position + segment.joint_offset_mm
+        position = position + segment.offset_mm()
         segment = by_name[segment.parent]
     return position + (np.zeros(3) if skeleton.root_origin_mm is None else skeleton.root_origin_mm)
 
@@ -105,7 +105,7 @@ def _length(skeleton: Skeleton, name: str) -> float:
     """A segment's length: the distance to its child's joint, else its recorded length."""
     children = [s for s in skeleton.segments if s.parent == name]
     if children:
-        return float(np.linalg.norm(children[0].joint_offset_mm))
+        return float(np.linalg.norm(children[0].offset_mm()))
     length = skeleton.segment(name).length_mm
     return float(length) if length else 100.0
 

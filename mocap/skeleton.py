@@ -65,6 +65,12 @@ class Segment:
     markers: list[Marker]
     length_mm: float | None = None
 
+    def offset_mm(self) -> np.ndarray:
+        """The joint offset of a segment that must have one (every segment but the root, once calibrated)."""
+        if self.joint_offset_mm is None:
+            raise SkeletonFileError(f"segment {self.name!r} has no joint_offset_mm")
+        return self.joint_offset_mm
+
 
 @dataclass
 class PointOfInterest:
@@ -115,7 +121,7 @@ class Skeleton:
                                                      default_flow_style=None))
 
 
-def _vector(path: Path, where: str, value: Any) -> np.ndarray:
+def _vector(path: Path | str, where: str, value: Any) -> np.ndarray:
     if not (isinstance(value, (list, tuple)) and len(value) == 3
             and all(isinstance(v, (int, float)) and not isinstance(v, bool) for v in value)):
         raise SkeletonFileError(f"{path}: {where} must be three numbers [x, y, z] in mm, not {value!r}")
@@ -128,7 +134,8 @@ def load_skeleton(path: Path | str) -> Skeleton:
     try:
         doc = yaml.safe_load(path.read_text())
     except FileNotFoundError:
-        raise SkeletonFileError(f"{path}: no such skeleton file; calibrate one with `python -m mocap calibrate`")
+        raise SkeletonFileError(f"{path}: no such skeleton file; calibrate one with `python -m mocap calibrate`") \
+            from None
     except yaml.YAMLError as error:
         raise SkeletonFileError(f"{path}: not valid YAML ({error})") from error
     return skeleton_from_dict(doc, path)

@@ -27,6 +27,7 @@ from collections import deque
 from dataclasses import dataclass, field
 
 import numpy as np
+from numpy.typing import ArrayLike
 
 HYSTERESIS_MM = 30.0        # an extreme counts once the heel has moved back this far from it
 TRIM = 0.15                 # the first and last 15 % of a stance are left out of the slope (contact, push-off)
@@ -59,9 +60,9 @@ class _Heel:
 class WalkingSpeed:
     """Feed heel positions (mm, lab frame) every frame; get the averaged walking speed in km/h (None until known)."""
 
-    def __init__(self, direction=(1.0, 0.0, 0.0), steps_averaged: int = STEPS_AVERAGED) -> None:
-        direction = np.asarray(direction, dtype=float)
-        self.direction = direction / np.linalg.norm(direction)
+    def __init__(self, direction: ArrayLike = (1.0, 0.0, 0.0), steps_averaged: int = STEPS_AVERAGED) -> None:
+        unit = np.asarray(direction, dtype=float)
+        self.direction = unit / np.linalg.norm(unit)
         self._heels: dict[str, _Heel] = {}
         self.steps: deque[Step] = deque(maxlen=64)
         self._recent: deque[Step] = deque(maxlen=steps_averaged)

@@ -25,6 +25,7 @@ from __future__ import annotations
 from typing import Any
 
 import numpy as np
+from numpy.typing import ArrayLike
 
 from mocap.parameters.gait import WalkingSpeed
 from mocap.parameters.head import AXES, HeadMovements, head_angles_deg
@@ -38,7 +39,8 @@ SIDES = {"left": "l", "right": "r"}
 
 
 class MovementParameters:
-    def __init__(self, model: TrackingModel, skeleton: Skeleton, walking_direction=None, floor_mm: float = 0.0,
+    def __init__(self, model: TrackingModel, skeleton: Skeleton, walking_direction: ArrayLike | None = None,
+                 floor_mm: float = 0.0,
                  rate_hz: float = 60.0) -> None:
         self.model = model
         forward, left, up = body_frame(skeleton)

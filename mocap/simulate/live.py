@@ -39,7 +39,7 @@ class BodyState:
     head_deg: dict = field(default_factory=lambda: {"flexion": 0.0, "lateral": 0.0, "rotation": 0.0})
 
     @classmethod
-    def from_value(cls, value: dict) -> "BodyState":
+    def from_value(cls, value: dict) -> BodyState:
         return cls(float(value.get("speed_kmh", 0.0)), dict(value.get("elevation_deg", {})),
                    dict(value.get("head_deg", {})))
 
@@ -53,7 +53,7 @@ class LiveSubject:
         self._ghosts: list[list] = []       # [position, frames left]
 
     @classmethod
-    def from_seed(cls, seed: int, artefacts: Artefacts = LAB) -> "LiveSubject":
+    def from_seed(cls, seed: int, artefacts: Artefacts = LAB) -> LiveSubject:
         trial = simulate_trial(seed=seed, motion="gym", seconds=0.1, artefacts=artefacts)
         return cls(trial.body, trial.layout, artefacts, seed)
 

@@ -70,11 +70,11 @@ def place_markers(body: Body, rng: np.random.Generator, total: int = 36,
     if counts.sum() > total:
         raise ValueError(f"the fixed counts {fixed} leave too few of {total} markers for the other segments")
     while counts.sum() < total:
-        k = rng.integers(len(chosen))
-        if counts[k] < high and not pinned[k]:
-            counts[k] += 1
+        pick = rng.integers(len(chosen))
+        if counts[pick] < high and not pinned[pick]:
+            counts[pick] += 1
     names, seg_index, local = [], [], []
-    for k, count in zip(chosen, counts):
+    for k, count in zip(chosen, counts, strict=True):
         segment = body.segments[k]
         placed: list[np.ndarray] = []
         spacing, attempts = MIN_MARKER_SPACING_M, 0
@@ -144,7 +144,7 @@ def _occlusion_mask(frames: int, markers: int, rate_hz: float, artefacts: Artefa
     low, high = (int(max(1, s * rate_hz)) for s in artefacts.occlusion_burst_s)
     while hidden.sum() < target:
         m = rng.integers(markers)
-        length = rng.integers(low, high + 1)
+        length = int(rng.integers(low, high + 1))
         start = rng.integers(1, max(2, frames - length))
         hidden[start:start + length, m] = True
     return hidden

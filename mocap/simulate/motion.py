@@ -55,7 +55,7 @@ class Motion:
     def frames(self) -> int:
         return len(self.root_position_m)
 
-    def concatenate(self, other: "Motion") -> "Motion":
+    def concatenate(self, other: Motion) -> Motion:
         return Motion(self.rate_hz, np.vstack([self.root_position_m, other.root_position_m]),
                       np.vstack([self.root_rotvec, other.root_rotvec]),
                       {k: np.vstack([v, other.joint_rotvec[k]]) for k, v in self.joint_rotvec.items()},

@@ -11,6 +11,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import yaml
@@ -18,8 +19,15 @@ import yaml
 from mocap.poi import JOINT_POIS
 from mocap.simulate.body import Body, random_body
 from mocap.simulate.markers import Artefacts, MarkerLayout, capture, marker_positions_mm, place_markers
-from mocap.simulate.motion import (Motion, free_motion, gym_motion, head_movements, overhead_reaches, pose,
-                                   treadmill_walk)
+from mocap.simulate.motion import (
+    Motion,
+    free_motion,
+    gym_motion,
+    head_movements,
+    overhead_reaches,
+    pose,
+    treadmill_walk,
+)
 
 EMPTY, GHOST = -2, -1      # identity codes of a channel that holds nothing, or a ghost
 
@@ -97,7 +105,7 @@ shoulder_r, elbow_r, wrist_r, hip_l, knee_l, ankle_l, hip_r, knee_r, ankle_r"""
     rng = np.random.default_rng(seed)
     body = random_body(rng, height_m)
     segments = MARKER_SETS[marker_set]
-    total = markers if marker_set == "full" else min(markers, 4 * len(segments))
+    total = markers if segments is None else min(markers, 4 * len(segments))     # None: the full set
     layout = place_markers(body, rng, total=total, segments=segments, fixed=fixed_markers)
     moving = make_motion(motion, body, rng, seconds, rate_hz, speed_kmh)
     hold_still(moving, still_joints)    # after the motion is drawn, so the other joints move as without it
@@ -131,11 +139,12 @@ def save_truth(trial: Trial, prefix: Path) -> tuple[Path, Path]:
     prefix = Path(prefix)
     npz = prefix.with_name(prefix.name + ".truth.npz")
     names = trial.body.names
-    np.savez_compressed(
-        npz, identity=trial.identity, markers_mm=trial.markers_mm, joint_centres_mm=trial.joint_centres_mm,
+    arrays: dict[str, Any] = dict(
+        identity=trial.identity, markers_mm=trial.markers_mm, joint_centres_mm=trial.joint_centres_mm,
         marker_names=np.array(trial.layout.names), marker_segment=trial.layout.segment_index,
         segment_names=np.array(names), segment_parent=np.array(trial.body.parent_index()),
         **{f"angle_{name}": rot for name, rot in trial.motion.joint_rotvec.items()})
+    np.savez_compressed(npz, **arrays)
     doc = {
         "format": "magupta-simulated-truth", "version": 1,
         "motion": trial.motion.label, "rate_hz": trial.rate_hz, "frames": int(trial.points_mm.shape[0]),
@@ -147,7 +156,8 @@ def save_truth(trial: Trial, prefix: Path) -> tuple[Path, Path]:
                       "markers": [trial.layout.names[m] for m in np.flatnonzero(trial.layout.segment_index == i)]}
                      for i, s in enumerate(trial.body.segments)],
         "markers": {name: {"segment": names[int(k)], "local_mm": [round(float(v) * 1000, 2) for v in loc]}
-                    for name, k, loc in zip(trial.layout.names, trial.layout.segment_index, trial.layout.local_m)},
+                    for name, k, loc in zip(trial.layout.names, trial.layout.segment_index, trial.layout.local_m,
+                                            strict=True)},
     }
     yml = prefix.with_name(prefix.name + ".truth.yaml")
     yml.write_text(yaml.safe_dump(doc, sort_keys=False))

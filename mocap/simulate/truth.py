@@ -17,10 +17,11 @@ from __future__ import annotations
 
 import numpy as np
 
+from mocap.poi import ensure_standard_pois
 from mocap.simulate.body import ANKLE_HEIGHT, Body
 from mocap.simulate.markers import MarkerLayout
 from mocap.simulate.motion import Motion, pose
-from mocap.poi import ensure_standard_pois
+from mocap.simulate.trial import Trial
 from mocap.skeleton import Marker, Segment, Skeleton
 
 ROOT = "upper_torso"
@@ -28,8 +29,9 @@ def _tpose_joints(body: Body) -> np.ndarray:
     """Each segment's proximal joint (simulator's tree) in the T-pose, metres."""
     joints = np.zeros((len(body.segments), 3))
     joints[0] = (0.0, 0.0, body.root_height_m)
+    parents = body.parent_index()
     for k, s in enumerate(body.segments[1:], start=1):
-        joints[k] = joints[body.index(s.parent)] + s.offset_m
+        joints[k] = joints[parents[k]] + s.offset_m
     return joints
 
 
@@ -41,7 +43,7 @@ def new_parents(body: Body, root: str = ROOT) -> list[int]:
     while old[path[-1]] >= 0:
         path.append(old[path[-1]])
     parent[path[0]] = -1
-    for child, up in zip(path, path[1:]):
+    for child, up in zip(path, path[1:], strict=False):      # consecutive pairs
         parent[up] = child
     return parent
 
@@ -90,7 +92,7 @@ def _parents_first(parent: list[int]) -> list[int]:
     return order
 
 
-def truth_posture(trial, skeleton: Skeleton) -> tuple[np.ndarray, np.ndarray]:
+def truth_posture(trial: Trial, skeleton: Skeleton) -> tuple[np.ndarray, np.ndarray]:
     """Per frame, every skeleton segment's world rotation (F, S, 3, 3) and origin (F, S, 3) in mm."""
     return posture_of(trial.body, trial.motion, skeleton, trial.layout)
 
@@ -118,6 +120,6 @@ def skeleton_origin_tpose(skeleton: Skeleton, j: int) -> np.ndarray:
     while True:
         segment = skeleton.segments[j]
         if segment.parent is None:
-            return position + skeleton.root_origin_mm
-        position = position + segment.joint_offset_mm
+            return position + (np.zeros(3) if skeleton.root_origin_mm is None else skeleton.root_origin_mm)
+        position = position + segment.offset_mm()
         j = names.index(segment.parent)

@@ -35,11 +35,11 @@ from pathlib import Path
 import numpy as np
 from scipy.spatial.transform import Rotation
 
+from durable.atomic import atomic_write_text
 from mocap.poi import body_frame
 from mocap.skeleton import Skeleton
 from mocap.track.model import TrackingModel
 from mocap.track.tracker import TrackedFrame
-from durable.atomic import atomic_write_text
 
 # Lab (x forward, y left, z up) to BVH (X left, Y up, Z forward): a proper rotation, so handedness is kept.
 TO_BVH = np.array([[0.0, 1.0, 0.0], [0.0, 0.0, 1.0], [1.0, 0.0, 0.0]])
@@ -155,7 +155,7 @@ def write_csv(path: Path | str, recording: Recording) -> None:
     writer = csv.writer(text)
     writer.writerow(header)
     held: dict = {}
-    for time_s, frame, values in zip(recording.times, recording.frames, recording.values):
+    for time_s, frame, values in zip(recording.times, recording.frames, recording.values, strict=True):
         held.update({k: v for k, v in values.items() if k in ("gait.speed_kmh",)})
         row: list = [f"{time_s:.4f}"]
         if frame is None:

@@ -16,6 +16,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from mocap.track.model import TrackingModel
+
 DEGENERATE = 0.002     # second singular value (a squared extent) below this share of the first: (nearly) a line
 
 
@@ -141,7 +143,8 @@ def solve_two_segments(pivot: np.ndarray, parent: np.ndarray, inner_prior: np.nd
         w2 = w_inner.T @ w_inner
         lhs[:3, :3] += w2
         rhs[:3] -= w2 @ e_inner
-        # The outer joint: outer = exp(e) inner rel, so steps (d_inner, d_outer) move its error to e + d_outer - d_inner.
+        # The outer joint: outer = exp(e) inner rel, so steps (d_inner, d_outer) move its error to
+        # e + d_outer - d_inner.
         e_outer = log_all((outer @ (inner @ outer_joint.relative).T)[None])[0]
         w_outer = outer_joint.weight(outer)
         w2 = w_outer.T @ w_outer
@@ -183,9 +186,9 @@ def log_all(rotations: np.ndarray) -> np.ndarray:
     return axis * scale[:, None]
 
 
-def refine_posture(model, world: np.ndarray, root_origin: np.ndarray, seen_mm: np.ndarray, seen: np.ndarray,
-                   iterations: int = 2, prior_mm_per_rad: float = 2.0, target: np.ndarray | None = None,
-                   target_mm_per_rad: float = 0.0) -> tuple[np.ndarray, np.ndarray]:
+def refine_posture(model: TrackingModel, world: np.ndarray, root_origin: np.ndarray, seen_mm: np.ndarray,
+                   seen: np.ndarray, iterations: int = 2, prior_mm_per_rad: float = 2.0,
+                   target: np.ndarray | None = None, target_mm_per_rad: float = 0.0) -> tuple[np.ndarray, np.ndarray]:
     """Step 5's final fit: all segment rotations and the root position at once, by Gauss-Newton on the labelled
     markers' distances from their model positions (the model alignment error of reference 4.2.4.1).
 
@@ -224,7 +227,7 @@ def refine_posture(model, world: np.ndarray, root_origin: np.ndarray, seen_mm: n
     return world, model.origins_from_world(world, root_origin)
 
 
-def _pull_to_joints(model, world: np.ndarray, target: np.ndarray, pull: float, lhs: np.ndarray,
+def _pull_to_joints(model: TrackingModel, world: np.ndarray, target: np.ndarray, pull: float, lhs: np.ndarray,
                     rhs: np.ndarray) -> None:
     """Add to the normal equations a pull of every joint rotation towards the one ``target`` gives it (and the
     root towards its target rotation). The residual of joint k is e = log(W_k (W_p T_p^T T_k)^T), in the world

@@ -61,7 +61,7 @@ class TrackingModel:
         return self.segment_names.index(name)
 
     @classmethod
-    def from_skeleton(cls, skeleton: Skeleton, source: str = "skeleton") -> "TrackingModel":
+    def from_skeleton(cls, skeleton: Skeleton, source: str = "skeleton") -> TrackingModel:
         """Check the skeleton can be tracked (every marker has a position) and build the tables."""
         names = [s.name for s in skeleton.segments]
         parent = np.array([-1 if s.parent is None else names.index(s.parent) for s in skeleton.segments])
@@ -144,10 +144,10 @@ class TrackingModel:
         # _ancestry[c, j] = 1 when joint j (segment j's proximal joint) lies between the root and segment c
         self._ancestry = np.zeros((self.segments, self.segments))
         for c in range(self.segments):
-            j = c
-            while self.parent[j] >= 0:
-                self._ancestry[c, j] = 1.0
-                j = int(self.parent[j])
+            joint = c
+            while self.parent[joint] >= 0:
+                self._ancestry[c, joint] = 1.0
+                joint = int(self.parent[joint])
 
     # --- forward kinematics -------------------------------------------------------------------------
     def forward(self, relative: np.ndarray, root_rotation: np.ndarray, root_position_mm: np.ndarray

@@ -28,8 +28,10 @@ class PosturePredictor:
         self.reset()
 
     def reset(self) -> None:
-        self._q1 = self._q2 = None
-        self._p1 = self._p2 = None
+        self._q1: np.ndarray | None = None      # (S, 4) smoothed once and twice
+        self._q2: np.ndarray | None = None
+        self._p1: np.ndarray | None = None      # (3,) the root position, likewise
+        self._p2: np.ndarray | None = None
 
     @property
     def ready(self) -> bool:
@@ -39,7 +41,7 @@ class PosturePredictor:
         """Feed this frame's estimate: (S, 4) quaternions (x, y, z, w) and the root position. Segments in ``hold``
         (poorly seen this frame) lose their trend: they are predicted to stay, not to keep turning."""
         quats = np.asarray(quats, float).reshape(self.segments, 4).copy()
-        if self._q1 is None:
+        if self._q1 is None or self._q2 is None or self._p1 is None or self._p2 is None:
             self._q1, self._q2 = quats.copy(), quats.copy()
             self._p1 = self._p2 = np.asarray(root_position_mm, float).copy()
             return
@@ -56,6 +58,8 @@ class PosturePredictor:
 
     def predict(self) -> tuple[np.ndarray, np.ndarray]:
         """(S, 4) unit quaternions and the root position one frame ahead."""
+        if self._q1 is None or self._q2 is None or self._p1 is None or self._p2 is None:
+            raise RuntimeError("nothing to predict from: update() first (see ready)")
         g = self.gain
         q = (2 + g) * self._q1 - (1 + g) * self._q2
         q /= np.linalg.norm(q, axis=1, keepdims=True)

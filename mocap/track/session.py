@@ -21,6 +21,7 @@ import time
 from typing import Any
 
 import numpy as np
+from numpy.typing import ArrayLike
 
 from mocap.parameters.movement import MovementParameters
 from mocap.poi import ensure_standard_pois
@@ -33,7 +34,7 @@ MISMATCH_FRACTION = 0.3     # below this share of markers labelled over a whole 
 
 class TrackingSession:
     def __init__(self, skeleton: Skeleton, rate_hz: float = 60.0, source: str = "skeleton",
-                 walking_direction=None, floor_mm: float = 0.0) -> None:
+                 walking_direction: ArrayLike | None = None, floor_mm: float = 0.0) -> None:
         ensure_standard_pois(skeleton)
         self.skeleton = skeleton
         self.model = TrackingModel.from_skeleton(skeleton, source)

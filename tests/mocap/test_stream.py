@@ -8,10 +8,25 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from mocap.stream import (NATNET_FRAME, NATNET_HEADER, QTM_3D_NO_LABELS, QTM_DATA, QTM_HEADER, BadFrame, TcpFrames,
-                          decode_frame, encode_frame, frame_for_tcp, natnet_connect, natnet_frame,
-                          natnet_server_info, parse_natnet_frame, parse_natnet_server_info, parse_qtm_data,
-                          qtm_data_packet)
+from mocap.stream import (
+    NATNET_FRAME,
+    NATNET_HEADER,
+    QTM_3D_NO_LABELS,
+    QTM_DATA,
+    QTM_HEADER,
+    BadFrame,
+    TcpFrames,
+    decode_frame,
+    encode_frame,
+    frame_for_tcp,
+    natnet_connect,
+    natnet_frame,
+    natnet_server_info,
+    parse_natnet_frame,
+    parse_natnet_server_info,
+    parse_qtm_data,
+    qtm_data_packet,
+)
 
 
 def test_a_frame_round_trips_with_nan_points():

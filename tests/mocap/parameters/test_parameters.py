@@ -35,7 +35,7 @@ def test_a_step_with_an_occlusion_gap_is_not_used():
     t = np.arange(0, 10, 1 / 60)
     u = np.mod(t, 1.0)
     heel = np.where(u < 0.6, 300 - 1000 * u, -300 + 600 * (0.5 - 0.5 * np.cos(np.pi * (u - 0.6) / 0.4)))
-    for k, (time_s, x) in enumerate(zip(t, heel)):
+    for time_s, x in zip(t, heel, strict=True):
         gap = 4.2 < time_s < 4.4                          # the heel hidden in the middle of a stance
         speed.update(time_s, {"left": None if gap else np.array([x, 0, 0])})
     assert speed.rejected.get("gap in the stance (occlusion)") == 1
@@ -74,7 +74,7 @@ def test_reaches_below_the_minimum_rise_are_not_reaches():
     detector = ReachDetector("left")
     t = np.arange(0, 4, 1 / 60)
     z = 800 + 100 * np.sin(np.pi * t) ** 2                 # lifting 100 mm only
-    assert not [r for ti, h in zip(t, z) if (r := detector.update(ti, np.array([0, 0, h]), None))]
+    assert not [r for ti, h in zip(t, z, strict=True) if (r := detector.update(ti, np.array([0, 0, h]), None))]
 
 
 def test_head_angles_follow_the_simulated_head_in_each_axis():

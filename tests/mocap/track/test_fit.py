@@ -85,4 +85,5 @@ def test_an_unseen_child_keeps_its_joint_angle_when_its_parent_turns():
     for name in ("forearm_l", "hand_l"):
         k = model.index(name)
         assert np.degrees(np.linalg.norm(Rotation.from_matrix(joints[k]).as_rotvec())) < 0.5
-    assert abs(np.degrees(np.linalg.norm(Rotation.from_matrix(joints[upper]).as_rotvec())) - 30) < 3.0  # damped a little
+    # damped a little
+    assert abs(np.degrees(np.linalg.norm(Rotation.from_matrix(joints[upper]).as_rotvec())) - 30) < 3.0

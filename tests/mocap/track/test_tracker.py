@@ -30,7 +30,7 @@ def _score(model, trial, frames) -> LabelScore:
 def _angles(model, skeleton, trial, frames) -> np.ndarray:
     world, _ = truth_posture(trial, skeleton)
     return np.array([angle_between_deg(f.relative[1:], model.relative_from_world(w)[1:])
-                     for f, w in zip(frames, world)])
+                     for f, w in zip(frames, world, strict=True)])
 
 
 def test_a_clean_gym_motion_is_labelled_completely_and_its_angles_follow_the_truth():
