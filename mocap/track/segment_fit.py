@@ -148,6 +148,7 @@ class SegmentFitter:
         local = model.marker_local_mm[markers] if local is None else local
         radii = np.linalg.norm(local, axis=1)
         if gated and distance is not None and self.easy is not None:
+            # In a search this is the last gated pass's table, which may be an earlier frame's (as it always was).
             easy = self.easy[markers]
             if least <= len(markers) and (easy >= 0).all() and not state.claimed[easy].any() \
                     and self._fit_unambiguous(state, k, markers, easy, local, pivot, prior, distance):
