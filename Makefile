@@ -5,7 +5,7 @@ STAMP  := $(VENV)/.installed-stamp
 PYTHON ?= python3
 ARGS   ?=
 
-.PHONY: play test bench setup system-deps clean
+.PHONY: play test check lint bench setup system-deps clean
 
 $(STAMP): pyproject.toml
 	$(PYTHON) -m venv $(VENV)
@@ -25,8 +25,21 @@ system-deps:
 	  { $$SUDO apt-get update -qq && $$SUDO apt-get install -y -qq espeak-ng >/dev/null; } \
 	    || echo "could not install espeak-ng: the speech tests will be skipped"; }
 
-test: setup system-deps
-	$(PY) -m pytest -q $(ARGS)
+# The walls and the style first (a wrong import arrow fails here), then every test on both cores. The autoplay
+# tour's tests share one run (xdist keeps its group on one worker). Timings belong to `make bench`, not here.
+PYTEST := $(PY) -m pytest -q -n 2 --dist loadgroup --durations=15
+
+lint: setup
+	$(VENV)/bin/lint-imports
+	$(VENV)/bin/ruff check .
+	$(VENV)/bin/mypy
+
+test: lint system-deps
+	$(PYTEST) $(ARGS)
+
+# The fast tier for a developer's loop: no `slow` cases, no subprocess autoplay.
+check: lint
+	$(PYTEST) -m "not slow and not autoplay" $(ARGS)
 
 bench: setup
 	$(PY) -m pip install --quiet --disable-pip-version-check -e '.[test,bench]'

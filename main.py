@@ -31,7 +31,8 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("--autoplay", action="store_true", help="a scripted patient plays through every scene")
     parser.add_argument("--screenshots", type=Path, help="save a PNG of every scene visited here")
     parser.add_argument("--data-dir", type=Path, default=None, help=f"patient data (default {default_data_dir()})")
-    parser.add_argument("--seconds", type=float, help="stop after this many seconds of wall-clock time")
+    parser.add_argument("--seconds", type=float,
+                        help="stop after this long: game seconds with --autoplay (its stepped clock), else wall-clock")
     parser.add_argument("--patient", default=DEMO_PATIENT_ID, help="pseudonymous patient ID (never a real name)")
     parser.add_argument("--alias", default="", help="display name for a new profile (a nickname, not a real name)")
     parser.add_argument("--resolution", type=parse_resolution, default=None, help="WIDTHxHEIGHT, e.g. 1920x1080")
@@ -45,6 +46,8 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("--record", type=Path, help="record every input sample the game receives to this file")
     parser.add_argument("--timing-json", type=Path, help="write per-scene frame timing (JSON) here on exit")
     parser.add_argument("--autoplay-dwell", type=int, default=4, help="frames autoplay stays in each scene")
+    parser.add_argument("--render-every-frame", action="store_true",
+                        help="with --autoplay: draw every frame, not only the screenshots (frame-time benchmark)")
     parser.add_argument("--verbose", action="store_true")
     return parser
 
@@ -83,7 +86,7 @@ def main(argv: list[str] | None = None) -> int:
         data_dir=args.data_dir or default_data_dir(), seconds=args.seconds, patient=args.patient, alias=args.alias,
         resolution=args.resolution or ((1024, 576) if args.headless else (1280, 720)), fullscreen=args.fullscreen,
         minigame_dirs=list(args.minigames_dir), timing_json=args.timing_json,
-        autoplay_dwell_frames=args.autoplay_dwell, rig=args.rig, connect=args.connect, record=args.record, play=[p for p in (args.play or "").split(",") if p] or None)
+        autoplay_dwell_frames=args.autoplay_dwell, render_every_frame=args.render_every_frame or None, rig=args.rig, connect=args.connect, record=args.record, play=[p for p in (args.play or "").split(",") if p] or None)
     try:
         app = MaguptaApp(options)
     except (ConfigError, ProfileError, RigError) as exc:

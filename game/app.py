@@ -40,7 +40,7 @@ class AppOptions:
     autoplay: bool = False
     screenshots: Path | None = None
     data_dir: Path = Path(".magupta-data")
-    seconds: float | None = None
+    seconds: float | None = None           # stop after this long: game time on a stepped clock, else wall time
     resolution: tuple[int, int] = (1280, 720)
     fullscreen: bool = False
     patient: str = DEMO_PATIENT_ID
@@ -55,6 +55,7 @@ class AppOptions:
     connect: str | None = None             # HOST:PORT of a separate input process instead of a rig
     record: Path | None = None             # record every sample the game receives to this file
     graph_rate_hz: float = 250.0           # how often the input thread polls the graph (live runs)
+    render_every_frame: bool | None = None  # None: every frame unless autoplaying, which renders only its shots
 
 
 def configure_panda(options: AppOptions) -> None:
@@ -147,6 +148,13 @@ class MaguptaApp:
         if options.autoplay:
             from game.autoplay import Director
             self.director = Director(self, options.play, dwell_frames=options.autoplay_dwell_frames)
+        # A scripted run draws only the frames it shoots: the logic still runs every stepped frame, so what it
+        # plays is the same, and the tour runs many times faster than real time on the software renderer.
+        render_every = options.render_every_frame
+        self._draw_only_shots = (not render_every) if render_every is not None else bool(options.autoplay)
+        if self._draw_only_shots:
+            self.base.win.setActive(False)
+        self._started_game_s = self.clock()
         self.base.taskMgr.add(self._frame, "magupta-frame", sort=0)
         self.base.taskMgr.add(self._before_render, "magupta-before-render", sort=49)
         self.base.taskMgr.add(self._after_render, "magupta-after-render", sort=51)
@@ -191,6 +199,8 @@ class MaguptaApp:
             self.clock.advance(dt)
         else:
             dt = min(MAX_DT_S, ClockObject.getGlobalClock().getDt())
+        if self.fixed_dt_s and self.options.connect:
+            self._keep_pace_with_the_feed()
         if self.director:
             self.director.update(dt)
         if self._stopped:          # the director (or a menu) just quit: nothing more this frame
@@ -218,13 +228,26 @@ class MaguptaApp:
         self.timer.add_logic(self._scene_label, (time.perf_counter() - started) * 1000, one_off=self._one_off)
         self._one_off = False
         self._frames += 1
-        if self.options.seconds is not None and time.monotonic() - self._started_wall > self.options.seconds:
+        if self.options.seconds is not None and self.run_seconds() > self.options.seconds:
             log.warning("stopping: the run reached --seconds %s", self.options.seconds)
-            self.session.event("stopped", reason="--seconds reached")
+            self.session.event("stopped", reason="--seconds reached", game_s=round(self.clock(), 3))
             self.quit()
         elif self.options.max_frames is not None and self._frames >= self.options.max_frames:
             self.quit()
         return task.cont
+
+    def _keep_pace_with_the_feed(self) -> None:
+        """A stepped run fed over ``--connect`` never runs ahead of real time: the process feeding it does not
+        know our clock, and its samples would age faster than they arrive. Slower than real time is fine."""
+        ahead_s = (self.clock() - self._started_game_s) - (time.monotonic() - self._started_wall)
+        if ahead_s > 0:
+            time.sleep(ahead_s)
+
+    def run_seconds(self) -> float:
+        """How long this run has gone: game seconds on a stepped clock (a slow machine plays the same), else wall."""
+        if self.fixed_dt_s:
+            return self.clock() - self._started_game_s
+        return time.monotonic() - self._started_wall
 
     def _report_devices(self, dt_s: float) -> None:
         """Tell the player and the log when a device is lost or back (checked twice a second)."""
@@ -257,8 +280,15 @@ class MaguptaApp:
         folder.mkdir(parents=True, exist_ok=True)
         self._shots += 1
         path = folder / f"{self._scene_label}-{tag}-{self._shots:02d}.png"
+        window = self.base.win
+        if self._draw_only_shots:
+            window.setActive(True)
+            # Two frames: the first after frames that were never drawn builds what the scene added (text, cards).
+            self.base.graphicsEngine.renderFrame()
         self.base.graphicsEngine.renderFrame()   # make sure the picture shows this frame's state
-        self.base.win.saveScreenshot(Filename.fromOsSpecific(str(path)))
+        window.saveScreenshot(Filename.fromOsSpecific(str(path)))
+        if self._draw_only_shots:
+            window.setActive(False)
         self._one_off = True
         self.session.event("screenshot", path=str(path))
         return path

@@ -3,6 +3,11 @@
 It plays the way a person does, by pressing the same actions (menu arrows, Enter, the map key, walking
 forward), while the simulated patient's autopilot moves the body. It saves a screenshot of every scene
 it visits, then configures, and quits.
+
+Everything it waits for is counted in game time on the stepped clock, so a slow machine plays the same run,
+only slower. A run that makes no progress (the same scene and step) for :data:`STALL_S` game seconds is
+stalled: it is logged as a ``stalled`` event and the game quits. Work the game hands to a thread (the
+calibration of a trial) is waited for without advancing the clock, so its wall time costs no game time.
 """
 from __future__ import annotations
 
@@ -14,6 +19,7 @@ SETTLE_FRAMES = 4          # frames a scene is shown before its screenshot (the 
 MINIGAME_MID_S = 8.0       # when the mid-play screenshot of a mini-game is taken
 MINIGAME_TIMEOUT_S = 400.0  # a game the autopilot cannot finish is ended with Esc after this long
 ISLAND_TIMEOUT_S = 30.0
+STALL_S = 180.0             # game seconds in one scene and step, outside a mini-game, that count as a stall
 
 
 class Director:
@@ -32,6 +38,8 @@ class Director:
         self.time_s = 0.0
         self.step = 0
         self.log: list[str] = []
+        self._progress: tuple = ()
+        self._unchanged_s = 0.0
 
     # --- helpers ---------------------------------------------------------------------------------
     def shot(self, tag: str) -> None:
@@ -54,6 +62,21 @@ class Director:
         self.frames += 1
         self.time_s += dt_s
         getattr(self, f"_on_{scene.name}")(scene)
+        self._watch_progress(scene, dt_s)
+
+    def _watch_progress(self, scene, dt_s: float) -> None:
+        """Quit with a ``stalled`` event when the same scene and step last too long in game time."""
+        progress = (id(scene), self.step, len(self.log))
+        if progress != self._progress:
+            self._progress, self._unchanged_s = progress, 0.0
+            return
+        self._unchanged_s += dt_s
+        limit_s = MINIGAME_TIMEOUT_S + STALL_S if scene.name == "minigame" else STALL_S
+        if self._unchanged_s > limit_s:
+            log.error("autoplay stalled in %s at step %s for %.0f game seconds", scene.name, self.step,
+                      self._unchanged_s)
+            self.app.session.event("stalled", scene=scene.name, step=self.step, game_s=round(self._unchanged_s, 1))
+            self.app.quit()
 
     # --- per scene -------------------------------------------------------------------------------
     def _on_ship(self, scene) -> None:
@@ -198,6 +221,8 @@ class Director:
 
     def _on_calibration(self, scene) -> None:
         session = scene.session
+        if session.calibrating:
+            session.wait()          # a trial's calibration runs in a thread: wait for it outside game time
         if self.step == 0 and self.frames == self.dwell and not session.trials:
             self.shot("intro")
             self.app.controls.inject("select")            # the T-pose is held: start the first trial

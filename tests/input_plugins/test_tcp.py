@@ -7,6 +7,7 @@ import subprocess
 import sys
 import threading
 import time
+from pathlib import Path
 
 import pytest
 
@@ -17,6 +18,9 @@ from input_plugins.sample import Sample
 from input_plugins.tcp import MAX_BACKLOG_BYTES, TcpClientSource, TcpServerSink, parse_address
 from input_plugins.wire import encode, hello, sample_message
 from tests.conftest import ROOT, run_game
+
+LOWER_FOR_S = 0.3     # wall seconds the fed hand stays down after a lift: many game frames on any machine
+LIFT_RETRY_S = 3.0    # a lift the game has not counted by then is lowered and tried again
 
 
 def wait_for(predicate, timeout_s=5.0):
@@ -187,23 +191,39 @@ def test_the_default_rig_serves_tracked_signals_and_the_skeleton_over_tcp():
         assert bus.value("mocap.labelled") > 0.8
 
 
+def _lanterns_lit(data_dir: Path) -> int:
+    """Lifts the game has counted so far, read from its session log (each event is flushed as it happens)."""
+    sessions = data_dir / "patients" / "demo" / "sessions"
+    events = next(sessions.glob("*/events.jsonl"), None) if sessions.is_dir() else None
+    if events is None:
+        return 0
+    return sum('"kind": "movement"' in line for line in events.read_text().splitlines())
+
+
+@pytest.mark.autoplay
 def test_hand_made_packets_drive_the_game(tmp_path):
-    """As the original was tested: a fake input process lifts the hands; the game plays Lantern Lift."""
+    """As the original was tested: a fake input process lifts the hands; the game plays Lantern Lift.
+
+    The feeder follows the game, not a clock: it holds the left hand up until the game logs the lift, then
+    lowers it for a moment so the next lift counts (a lowering the game missed is simply tried again). So the
+    test passes on a machine of any speed; the game's own budget is ``--seconds`` of game time."""
     listener = socket.create_server(("127.0.0.1", 0))
     port = listener.getsockname()[1]
     stop = threading.Event()
 
     def feed():
-        listener.settimeout(20)
+        listener.settimeout(60)
         sock, _ = listener.accept()
         sock.sendall(encode(hello("signals")))
-        started = time.monotonic()
+        lit, lowered_until, raised_at = 0, 0.0, time.monotonic()
         while not stop.is_set():
-            t = time.monotonic()
-            phase = (t - started) % 1.0
-            height = 2.1 if phase < 0.5 else 0.8
-            frames = [encode(sample_message(Sample(t, "reach.left.height_m", height, "m"))),
-                      encode(sample_message(Sample(t, "reach.right.height_m", 0.8, "m"))),
+            now = time.monotonic()
+            counted = _lanterns_lit(tmp_path)
+            if counted > lit or now - raised_at > LIFT_RETRY_S:
+                lit, lowered_until, raised_at = counted, now + LOWER_FOR_S, now + LOWER_FOR_S
+            height = 0.8 if now < lowered_until else 2.1
+            frames = [encode(sample_message(Sample(now, "reach.left.height_m", height, "m"))),
+                      encode(sample_message(Sample(now, "reach.right.height_m", 0.8, "m"))),
                       b"\x00\x00\x00\x01\xc1"]                      # and some garbage now and then
             try:
                 sock.sendall(b"".join(frames))
@@ -216,14 +236,14 @@ def test_hand_made_packets_drive_the_game(tmp_path):
     feeder.start()
     try:
         result = run_game("--headless", "--autoplay", "--connect", f"127.0.0.1:{port}", "--play", "lantern_lift",
-                          "--data-dir", str(tmp_path), "--seconds", "120")
+                          "--data-dir", str(tmp_path), "--seconds", "900")
     finally:
         stop.set()
         listener.close()
     assert result.returncode == 0, result.stderr[-2000:]
     session = next((tmp_path / "patients" / "demo" / "sessions").iterdir())
     events = [json.loads(line) for line in (session / "events.jsonl").read_text().splitlines()]
-    assert not [e for e in events if e["kind"] == "stopped"], "the scripted run stalled"
+    assert not [e for e in events if e["kind"] in ("stopped", "stalled")], "the scripted run stalled"
     end = next(e for e in events if e["kind"] == "minigame_end")
     assert end["success"] is True
     reaches = [e for e in events if e["kind"] == "movement"]

@@ -1,0 +1,81 @@
+"""The whole game, headless, in the tour every test here shares: a scripted patient plays every scene on the
+default rig; screenshots are real and distinct; the session's data is written."""
+import json
+from pathlib import Path
+
+import numpy as np
+import pytest
+import yaml
+from panda3d.core import PNMImage
+
+pytestmark = [pytest.mark.autoplay, pytest.mark.xdist_group("full_autoplay")]
+
+SCENES = ["ship", "island", "minigame_lantern_lift", "minigame_temple_of_magupta", "minigame_face_of_cronos",
+          "minigame_three_wind_gods", "results", "inventory", "configure", "progress"]
+
+
+def load_png(path: Path) -> np.ndarray:
+    image = PNMImage()
+    assert image.read(str(path)), path
+    w, h = image.getXSize(), image.getYSize()
+    step = 8   # a sampled grid is plenty to tell pictures apart
+    return np.array([[image.getXel(x, y) for x in range(0, w, step)] for y in range(0, h, step)])
+
+
+@pytest.fixture
+def autoplay(full_autoplay):
+    return full_autoplay.result, full_autoplay.shots, full_autoplay.data
+
+
+def test_autoplay_exits_cleanly(autoplay):
+    result, _, _ = autoplay
+    assert result.returncode == 0, result.stderr[-3000:]
+
+
+def test_every_scene_has_a_screenshot(autoplay):
+    _, shots, _ = autoplay
+    names = [p.name for p in shots.glob("*.png")]
+    for scene in SCENES:
+        assert any(n.startswith(scene + "-") for n in names), (scene, names)
+    for tag in ("start", "mid", "end"):
+        assert any(n.startswith(f"minigame_lantern_lift-{tag}-") for n in names), tag
+
+
+def test_screenshots_are_not_blank_and_differ_from_each_other(autoplay):
+    _, shots, _ = autoplay
+    images = {p.name: load_png(p) for p in sorted(shots.glob("*.png"))}
+    for name, pixels in images.items():
+        assert pixels.std() > 0.05, f"{name} is (nearly) one colour"
+    per_scene = {}
+    for name, pixels in images.items():
+        per_scene.setdefault(name.split("-")[0], pixels)
+    scenes = list(per_scene)
+    for i, a in enumerate(scenes):
+        for b in scenes[i + 1:]:
+            difference = np.abs(per_scene[a] - per_scene[b]).mean()
+            assert difference > 0.03, f"{a} and {b} look the same ({difference:.3f})"
+
+
+def test_session_data_is_written(autoplay):
+    _, _, data = autoplay
+    patient = data / "patients" / "demo"
+    profile = yaml.safe_load((patient / "profile.yaml").read_text())
+    assert profile["schema"] == 1 and profile["inventory"]["counts"]
+    assert profile["last_results"].keys() >= {"lantern_lift", "temple_of_magupta"}
+    assert any(h["what"].startswith("baseline.") for h in profile["history"])   # the autopilot beat a baseline
+    sessions = list((patient / "sessions").iterdir())
+    assert len(sessions) == 1
+    summary = json.loads((sessions[0] / "summary.json").read_text())
+    assert summary["points"] > 0
+    events = [json.loads(line) for line in (sessions[0] / "events.jsonl").read_text().splitlines()]
+    kinds = [e["kind"] for e in events]
+    for kind in ("scene", "minigame_start", "artifact", "movement", "minigame_end", "screenshot"):
+        assert kind in kinds, kind
+    assert "stopped" not in kinds, "the scripted run was stopped by --seconds (game time)"
+    assert "stalled" not in kinds, [e for e in events if e["kind"] == "stalled"]
+    for name in ("signals.csv", "input.mgrec", "pois.c3d", "movements_reach.csv", "movements_walking.csv",
+                 "movements_head_movement.csv"):
+        assert (sessions[0] / name).stat().st_size > 0, name
+    scenes = [e["scene"] for e in events if e["kind"] == "scene"]
+    assert scenes[:4] == ["Ship", "Island", "MiniGame", "Results"]
+    assert "Inventory" in scenes and "Configure" in scenes
