@@ -1,6 +1,5 @@
-"""Marker sources and the tracker node in the input graph, over loopback only."""
+"""Marker sources and the tracker node in the input graph, against the senders' twins, over loopback only."""
 import socket
-import threading
 import time
 
 import numpy as np
@@ -10,15 +9,24 @@ from input_plugins.bus import SignalBus
 from input_plugins.clock import SteppedClock
 from input_plugins.graph import Graph
 from input_plugins.node import Context, NodeError
+from input_plugins.devices.markers.file import FileMarkers
+from input_plugins.devices.markers.points import encode_frame, frame_for_tcp
+from input_plugins.devices.markers.source import MarkerSource
+from input_plugins.devices.markers.stream import TcpMarkers, UdpMarkers
+from input_plugins.devices.markers.twin import PointsTcpTwin, PointsUdpTwin
+from input_plugins.devices.natnet.codec import NATNET_CONNECT, NATNET_KEEP_ALIVE, natnet_frame, natnet_server_info
+from input_plugins.devices.natnet.source import NatNetMarkers
+from input_plugins.devices.natnet.twin import NatNetTwin
+from input_plugins.devices.qtm.codec import QTM_HEADER, qtm_data_packet
+from input_plugins.devices.qtm.source import QtmMarkers
+from input_plugins.devices.qtm.twin import QtmTwin
 from input_plugins.plugins.bus_sink import BusSink
-from input_plugins.plugins.markers import MarkerSource, MocapTrackerNode, SimulatedMarkers
 from input_plugins.plugins.simulated import SimulatedPatientNode
+from input_plugins.plugins.tracking import MocapTrackerNode, SimulatedMarkers
 from mocap.io import write_c3d
 from mocap.simulate.markers import Artefacts
 from mocap.simulate.trial import simulate_trial
 from mocap.simulate.truth import truth_skeleton
-from mocap.stream import (NATNET_CONNECT, NATNET_HEADER, NATNET_KEEP_ALIVE, QTM_COMMAND, QTM_HEADER, encode_frame,
-                          frame_for_tcp, natnet_frame, natnet_server_info, qtm_data_packet, qtm_packet)
 
 LAB = Artefacts(noise_sd_mm=1.0, occlusion_fraction=0.02, ghosts_per_s=0.5, jump_probability=0.0)
 
@@ -111,132 +119,143 @@ def test_a_silent_udp_stream_is_lost_and_reopened_by_the_graph():
     graph.close()
 
 
-class _FakeServer:
-    """A loopback TCP server that sends ``payload`` to the first client, then keeps the line open."""
-
-    def __init__(self, payload_for) -> None:
-        self.listener = socket.create_server(("127.0.0.1", 0))
-        self.port = self.listener.getsockname()[1]
-        self.received = b""
-        self.payload_for = payload_for
-        self.thread = threading.Thread(target=self._run, daemon=True)
-        self.thread.start()
-
-    def _run(self) -> None:
-        client, _ = self.listener.accept()
-        client.settimeout(2.0)
-        with client:
-            for chunk in self.payload_for(self):
-                client.sendall(chunk)
-                time.sleep(0.01)
-            try:
-                while True:
-                    data = client.recv(4096)
-                    if not data:
-                        break
-                    self.received += data
-            except OSError:
-                pass
-
-    def close(self) -> None:
-        self.listener.close()
-
-
-def _poll_until(source, clock, predicate, seconds=3.0):
-    deadline = time.monotonic() + seconds
+def _poll_until(source, clock, predicate, stall_guard_s=20.0):
+    """Poll on the wall clock until ``predicate`` holds; the limit only guards against a stall."""
+    deadline = time.monotonic() + stall_guard_s
     while time.monotonic() < deadline and not predicate():
         clock.advance(1 / 60)
         source.poll(clock())
         time.sleep(0.005)
 
 
-def _client_of(server, kind):
-    source = MarkerSource({"source": kind, "port": server.port})
+def _client_of(twin, kind, **config):
+    source = MarkerSource({"source": kind, "port": twin.port, **config})
     received = []
     source.connect(received.append)
     source.open()
     return source, received
 
 
+def _seen(trial, k):
+    return trial.points_mm[k][np.isfinite(trial.points_mm[k, :, 0])]
+
+
+def test_marker_source_is_built_as_the_class_of_its_transport():
+    kinds = {kind: type(MarkerSource({"source": kind})) for kind in ("file", "udp", "tcp", "qualisys", "natnet")}
+    assert kinds == {"file": FileMarkers, "udp": UdpMarkers, "tcp": TcpMarkers, "qualisys": QtmMarkers,
+                     "natnet": NatNetMarkers}
+    assert all(cls.type_name == "marker_source" for cls in kinds.values())
+    assert QtmMarkers({"port": 1}).config["source"] == "qualisys"
+
+
 def test_tcp_stream_with_junk_is_resynchronised(walk):
     _, trial = walk
     frames = [frame_for_tcp(encode_frame(k, k / 60, trial.points_mm[k])) for k in range(6)]
-    server = _FakeServer(lambda s: [frames[0], b"junk!", *frames[1:]])
+    twin = PointsTcpTwin(script=[frames[0], b"junk!", *frames[1:]])
     clock = SteppedClock()
-    source, received = _client_of(server, "tcp")
+    source, received = _client_of(twin, "tcp")
     try:
         _poll_until(source, clock, lambda: len(received) == 6)
     finally:
         source.close()
-        server.close()
+        twin.close()
     assert len(received) == 6
 
 
 def test_qualisys_session_greets_asks_for_unlabelled_points_and_reads_frames(walk):
     _, trial = walk
-
-    def script(server):
-        yield qtm_packet(QTM_COMMAND, b"QTM RT Interface connected\0")
-        time.sleep(0.1)
-        for k in range(4):
-            yield qtm_data_packet(k, k * 16667, trial.points_mm[k][np.isfinite(trial.points_mm[k, :, 0])])
-        yield QTM_HEADER.pack(3, 99)                               # a corrupt size: dropped, counted
-    server = _FakeServer(script)
+    script = [qtm_data_packet(k, k * 16667, _seen(trial, k)) for k in range(4)]
+    twin = QtmTwin(script=script + [QTM_HEADER.pack(3, 99)])         # then a corrupt size: dropped, counted
     clock = SteppedClock()
-    source, received = _client_of(server, "qualisys")
+    source, received = _client_of(twin, "qualisys")
     try:
         _poll_until(source, clock, lambda: len(received) == 4 and source.dropped == 1)
     finally:
         source.close()
-        time.sleep(0.1)
-        server.close()
+        deadline = time.monotonic() + 5.0
+        while "StreamFrames Stop" not in twin.commands and time.monotonic() < deadline:
+            time.sleep(0.01)
+        twin.close()
     assert len(received) == 4 and source.dropped == 1
-    assert b"Version 1.25" in server.received and b"StreamFrames AllFrames 3DNoLabels" in server.received
-    assert b"StreamFrames Stop" in server.received
+    assert twin.commands[:2] == ["Version 1.25", "StreamFrames AllFrames 3DNoLabels"]
+    assert "StreamFrames Stop" in twin.commands
 
 
 def test_natnet_unicast_session_connects_learns_the_version_and_reads_frames(walk):
     _, trial = walk
-    server = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)       # Motive's command port, on loopback
-    server.bind(("127.0.0.1", 0))
-    server.settimeout(3.0)
-    heard = []
-
-    def serve():
-        try:
-            packet, client = server.recvfrom(4096)
-            heard.append(NATNET_HEADER.unpack_from(packet)[0])
-            server.sendto(natnet_frame(0, np.zeros((2, 3)), (3, 1)), client)   # before ServerInfo: unparseable
-            server.sendto(natnet_server_info((3, 1)), client)
-            for k in range(5):
-                seen = trial.points_mm[k][np.isfinite(trial.points_mm[k, :, 0])]
-                server.sendto(natnet_frame(k + 1, seen / 1000, (3, 1)), client)
-            server.sendto(natnet_frame(9, np.zeros((3, 3)), (3, 1))[:-70], client)  # cut short: dropped
-            while True:
-                packet, _ = server.recvfrom(4096)
-                heard.append(NATNET_HEADER.unpack_from(packet)[0])
-        except OSError:
-            pass
-    thread = threading.Thread(target=serve, daemon=True)
-    thread.start()
+    script = [natnet_frame(0, np.zeros((2, 3)), (3, 1)),               # before ServerInfo: unparseable
+              natnet_server_info((3, 1))]
+    script += [natnet_frame(k + 1, _seen(trial, k) / 1000, (3, 1)) for k in range(5)]
+    script += [natnet_frame(9, np.zeros((3, 3)), (3, 1))[:-70]]      # cut short: dropped
+    twin = NatNetTwin(script=script)
     clock = SteppedClock()
-    source = MarkerSource({"source": "natnet", "port": server.getsockname()[1], "stall_s": 5.0})
-    received = []
-    source.connect(received.append)
-    source.open()
+    source, received = _client_of(twin, "natnet", stall_s=5.0)
     try:
         _poll_until(source, clock, lambda: len(received) == 5 and source.dropped == 2)
         for _ in range(70):                                          # over a second: a keep-alive goes out
             clock.advance(1 / 60)
             source.poll(clock())
-        time.sleep(0.1)
+        deadline = time.monotonic() + 5.0
+        while NATNET_KEEP_ALIVE not in twin.heard and time.monotonic() < deadline:
+            time.sleep(0.01)
     finally:
         source.close()
-        server.close()
+        twin.close()
     assert len(received) == 5 and source.dropped == 2 and source.frames_before_server_info == 1
-    first = trial.points_mm[0][np.isfinite(trial.points_mm[0, :, 0])]
-    np.testing.assert_allclose(received[0].value, first, atol=0.01)
-    assert heard[0] == NATNET_CONNECT and NATNET_KEEP_ALIVE in heard[1:]
+    np.testing.assert_allclose(received[0].value, _seen(trial, 0), atol=0.01)
+    assert twin.heard[0] == NATNET_CONNECT and NATNET_KEEP_ALIVE in twin.heard[1:]
+
+
+def test_the_udp_twin_sends_magupta_points_to_the_bound_source():
+    clock = SteppedClock()
+    source = MarkerSource({"source": "udp", "twin": True})
+    received = []
+    source.connect(received.append)
+    source.open()
+    try:
+        assert source.address[0] == "127.0.0.1" and source.address[1] != 5760
+        _poll_until(source, clock, lambda: len(received) >= 5)
+    finally:
+        source.close()
+    assert len(received) >= 5 and source.dropped == 0 and received[0].value.shape[1] == 3
+
+
+@pytest.mark.parametrize("kind", ["tcp", "qualisys", "natnet"])
+def test_every_network_transport_reads_its_twin(kind):
+    clock = SteppedClock()
+    source = MarkerSource({"source": kind, "twin": True})
+    received = []
+    source.connect(received.append)
+    source.open()
+    try:
+        _poll_until(source, clock, lambda: len(received) >= 5)
+    finally:
+        source.close()
+    assert len(received) >= 5 and source.dropped == 0
+    assert 20 <= len(received[0].value) <= 40 and received[0].unit == "mm"
+
+
+def test_the_twin_rig_tracks_the_simulated_walk_through_qtm():
+    from input_plugins.registry import Registry
+    from input_plugins.rig import RIGS_DIR, load_rig
+    bus = SignalBus()
+    graph = load_rig(RIGS_DIR / "qtm_twin.yaml", Registry.discover(), Context(bus=bus))
+    graph.open()
+    source = next(node for node in graph.nodes if node.type_name == "marker_source")
+    deadline = time.monotonic() + 20.0                               # a stall guard, not a speed test
+    try:
+        assert not source.lost, source.last_error
+        while source.frames_in < 30 and time.monotonic() < deadline:
+            graph.poll()
+            time.sleep(0.005)
+    finally:
+        graph.close()
+    assert source.frames_in >= 30 and bus.value("mocap.points") is not None
+
+
+def test_a_file_has_no_twin(tmp_path):
+    with pytest.raises(NodeError, match="needs no twin"):
+        MarkerSource({"source": "file", "twin": True}).open()
 
 
 def test_the_simulated_tracker_feeds_real_tracking_and_goes_silent_when_unplugged():

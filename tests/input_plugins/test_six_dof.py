@@ -1,8 +1,6 @@
-"""SpaceNavigator (spacenavd socket and raw HID) and Razer Hydra: byte fixtures, fakes, faults, fuzz."""
+"""SpaceNavigator (spacenavd socket and raw HID) and Razer Hydra: byte fixtures, their twins, faults, fuzz."""
 import os
-import socket
 import struct
-import threading
 import time
 
 import numpy as np
@@ -14,14 +12,22 @@ from input_plugins.bus import SignalBus
 from input_plugins.clock import SteppedClock
 from input_plugins.graph import Graph
 from input_plugins.node import Context
-from input_plugins.plugins import hidio, hydra, spacenav
+from input_plugins.devices import hid as hidio
+from input_plugins.devices.hid_twin import TwinHidBus
+from input_plugins.devices.hydra import codec as hydra
+from input_plugins.devices.hydra.codec import feature_report, hydra_block, hydra_report, parse_hydra_report
+from input_plugins.devices.hydra.driver import HydraSource
+from input_plugins.devices.hydra.twin import HydraTwin
+from input_plugins.devices.spacenav import codec as spacenav
+from input_plugins.devices.spacenav.codec import (SPNAV_EVENT, SpaceNavState, parse_spacenav_hid, parse_spnav,
+                                                  spnav_button)
+from input_plugins.devices.spacenav.driver import SpaceNavHidSource, SpaceNavSocketSource
+from input_plugins.devices.spacenav.twin import HID_RECORD, SpaceNavHidTwin, SpacenavdTwin
 from input_plugins.plugins.bus_sink import bus_graph
-from input_plugins.plugins.hydra import HydraSource, feature_report, parse_hydra_report
-from input_plugins.plugins.spacenav import (SPNAV_EVENT, SpaceNavHidSource, SpaceNavSocketSource, SpaceNavState,
-                                            parse_spacenav_hid, parse_spnav)
 
 
 def spnav_motion(x, y, z, rx, ry, rz, period=16):
+    """An event as spacenavd packs it (its own axes), built by hand to check the codec's."""
     return SPNAV_EVENT.pack(0, x, y, z, rx, ry, rz, period)
 
 
@@ -57,42 +63,16 @@ def test_random_bytes_never_crash_the_spnav_parser(data):
     assert len(events) + dropped == len(data) // 32 and len(rest) == len(data) % 32
 
 
-class FakeSpacenavd:
-    """A unix socket server speaking spacenavd's v0 events."""
-
-    def __init__(self, path):
-        self.path = str(path)
-        self.server = socket.socket(socket.AF_UNIX, socket.SOCK_STREAM)
-        self.server.bind(self.path)
-        self.server.listen(1)
-        self.conn = None
-        threading.Thread(target=self._accept, daemon=True).start()
-
-    def _accept(self):
-        self.conn, _ = self.server.accept()
-
-    def send(self, data):
-        deadline = time.monotonic() + 3
-        while self.conn is None and time.monotonic() < deadline:
-            time.sleep(0.01)
-        self.conn.sendall(data)
-
-    def close(self):
-        if self.conn:
-            self.conn.close()
-        self.server.close()
-
-
-def test_the_socket_source_against_a_fake_spacenavd(tmp_path):
+def test_the_socket_source_against_the_spacenavd_twin(tmp_path):
     path = tmp_path / "spnav.sock"
-    daemon = FakeSpacenavd(path)
+    daemon = SpacenavdTwin(path)
     clock = SteppedClock()
     context = Context(clock=clock, bus=SignalBus(clock))
     source = SpaceNavSocketSource({"socket": str(path), "speed_m_s": 1.0}, context)
     graph = bus_graph([source], context)
     graph.open()
     assert not source.lost
-    daemon.send(spnav_motion(0, 0, -350, 0, 0, 0) + SPNAV_EVENT.pack(1, 0, 0, 0, 0, 0, 0, 0) + b"\x07" * 32)
+    daemon.send(spnav_motion(0, 0, -350, 0, 0, 0) + spnav_button(0, True) + b"\x07" * 32)
     time.sleep(0.05)
     for _ in range(11):
         graph.poll()
@@ -148,55 +128,12 @@ def test_random_bytes_never_crash_the_hid_parser(data):
     assert all(abs(v) <= 32768 for v in state.axes)
 
 
-# --- fake hidapi ------------------------------------------------------------------------------------
-class FakeDevice:
-    def __init__(self, reports, fail_after=None):
-        self.reports = list(reports)
-        self.fail_after = fail_after
-        self.reads = 0
-        self.features = []
-
-    def open_path(self, path):
-        self.path = path
-
-    def set_nonblocking(self, flag):
-        pass
-
-    def read(self, size):
-        self.reads += 1
-        if self.fail_after is not None and self.reads > self.fail_after:
-            raise OSError("read error (device unplugged)")
-        return list(self.reports.pop(0)) if self.reports else []
-
-    def send_feature_report(self, data):
-        self.features.append(bytes(data))
-        return len(data)
-
-    def get_feature_report(self, report_id, size):
-        return [0] * size
-
-    def close(self):
-        pass
-
-
-class FakeHid:
-    def __init__(self, devices, factory):
-        self.devices, self.factory, self.opened = devices, factory, []
-
-    def enumerate(self):
-        return self.devices
-
-    def device(self):
-        device = self.factory(len(self.opened))
-        self.opened.append(device)
-        return device
-
-
+# --- the twin HID bus ------------------------------------------------------------------------------
 def test_spacenav_hid_unplugged_is_lost_and_reopened_with_backoff(monkeypatch):
     report = bytes([1, *struct.pack("<3h", 0, -350, 0)])
-    fake = FakeHid([{"vendor_id": 0x046D, "product_id": 0xC626, "path": b"p0"}],
-                   lambda n: FakeDevice([report] * 3, fail_after=3 if n == 0 else None))
-    monkeypatch.setattr(hidio, "hid_module", lambda: fake)
+    plugged = [(dict(HID_RECORD), SpaceNavHidTwin())]
+    bus = TwinHidBus(list(plugged), lambda n: SpaceNavHidTwin([report] * 3, fail_after=3 if n == 0 else None))
+    monkeypatch.setattr(hidio, "hid_module", lambda: bus)
     clock = SteppedClock()
     context = Context(clock=clock, bus=SignalBus(clock))
     source = SpaceNavHidSource({}, context)
@@ -207,31 +144,19 @@ def test_spacenav_hid_unplugged_is_lost_and_reopened_with_backoff(monkeypatch):
     clock.advance(0.02)
     graph.poll()
     assert source.lost and "unplugged" in source.last_error
-    fake.devices = []                           # gone from the bus too
+    bus.entries = []                            # gone from the bus too
     for _ in range(20):
         clock.advance(0.1)
         graph.poll()
     assert source.lost and "no SpaceNavigator" in source.last_error
-    fake.devices = [{"vendor_id": 0x046D, "product_id": 0xC626, "path": b"p0"}]
+    bus.entries = list(plugged)
     for _ in range(80):
         clock.advance(0.1)
         graph.poll()
-    assert not source.lost and len(fake.opened) >= 2
+    assert not source.lost and len(bus.opened) >= 2
 
 
 # --- Razer Hydra ---------------------------------------------------------------------------------------
-def hydra_block(pos_mm=(0, 0, 0), quat=(32767, 0, 0, 0), buttons=0, stick=(0, 0), trigger=0):
-    return struct.pack("<3h x 4h B 2h x B", *pos_mm, *quat, buttons, *stick, trigger)
-
-
-def hydra_report(left=None, right=None, sequence=5):
-    data = bytearray(52)
-    data[7] = sequence
-    data[8:8 + 22] = left or hydra_block()
-    data[30:30 + 22] = right or hydra_block()
-    return bytes(data)
-
-
 def test_a_hydra_report_parses_both_controllers():
     turned = (int(32767 * np.cos(np.pi / 4)), 0, 0, int(32767 * np.sin(np.pi / 4)))   # 90 deg about z
     report = hydra_report(left=hydra_block((-200, 300, 100), buttons=0x21, trigger=255),
@@ -268,22 +193,14 @@ def test_motion_mode_report_bytes():
 
 
 def test_the_hydra_source_asks_for_motion_mode_then_streams(monkeypatch):
-    devices = [{"vendor_id": 0x1532, "product_id": 0x0300, "path": b"d", "interface_number": 0},
-               {"vendor_id": 0x1532, "product_id": 0x0300, "path": b"c", "interface_number": 1}]
-    made = []
-
-    def factory(n):
-        device = FakeDevice([])
-        made.append(device)
-        return device
-
-    monkeypatch.setattr(hidio, "hid_module", lambda: FakeHid(devices, factory))
+    twin = HydraTwin()
+    monkeypatch.setattr(hidio, "hid_module", twin.bus)
     clock = SteppedClock()
     context = Context(clock=clock, bus=SignalBus(clock))
     source = HydraSource({}, context)
     graph = bus_graph([source], context)
     graph.open()
-    data, control = made
+    data, control = twin.data, twin.control
     for _ in range(12):
         graph.poll()
         clock.advance(0.1)
@@ -299,7 +216,7 @@ def test_the_hydra_source_asks_for_motion_mode_then_streams(monkeypatch):
 
 
 def test_probe_without_devices(monkeypatch):
-    monkeypatch.setattr(hidio, "hid_module", lambda: FakeHid([], FakeDevice))
+    monkeypatch.setattr(hidio, "hid_module", lambda: TwinHidBus([]))
     assert HydraSource.probe() == "device not found"
 
     def missing():
@@ -308,3 +225,43 @@ def test_probe_without_devices(monkeypatch):
     monkeypatch.setattr(hidio, "hid_module", missing)
     assert HydraSource.probe().startswith("library missing")
     assert hydra.VENDOR_ID == 0x1532 and spacenav.FULL_SCALE == 350.0 and os.sep
+
+
+# --- the twins in rigs ----------------------------------------------------------------------------------
+def _run_rig(name, until, stall_guard_s=20.0):
+    """Load a shipped rig and poll it on the wall clock until ``until(bus)``; the limit only guards a stall."""
+    from input_plugins.registry import Registry
+    from input_plugins.rig import RIGS_DIR, load_rig
+    bus = SignalBus()
+    graph = load_rig(RIGS_DIR / name, Registry.discover(), Context(bus=bus))
+    graph.open()
+    try:
+        assert not any(node.lost for node in graph.nodes), [node.last_error for node in graph.nodes]
+        deadline = time.monotonic() + stall_guard_s
+        while not until(bus) and time.monotonic() < deadline:
+            graph.poll()
+            time.sleep(0.01)
+        return bus, graph
+    finally:
+        graph.close()
+
+
+def test_the_spacenav_twin_rig_moves_the_pointer_through_both_transports():
+    bus, graph = _run_rig("spacenav_twin.yaml", lambda bus: (bus.value("pointer.pose") or (0, 0))[1] > 0.05
+                          and (bus.value("hid.pointer.pose") or (0, 0))[1] > 0.05)
+    assert bus.value("pointer.pose")[1] > 0.05 and bus.value("hid.pointer.pose")[1] > 0.05   # pushed forward
+    assert {node.type_name for node in graph.nodes} >= {"spacenav", "spacenav_hid"}
+
+
+def test_the_hydra_twin_rig_streams_once_motion_mode_is_asked_for():
+    bus, graph = _run_rig("hydra_twin.yaml", lambda bus: bus.value("hydra.right.pose") is not None)
+    assert bus.value("hydra.left.pose")[:3] == (-0.2, 0.3, 0.0)
+    assert bus.value("pointer.velocity")[1] == pytest.approx(0.5)
+
+
+def test_the_spacenavd_twin_lives_in_a_directory_of_its_own():
+    twin = SpacenavdTwin()
+    path = twin.path
+    assert os.path.exists(path) and "spnav-twin-" in path
+    twin.close()
+    assert not os.path.exists(path)

@@ -1,12 +1,12 @@
-"""The TMSi block codec on the derived fixtures of DEVICES.md, garbage, split reads and random bytes."""
+"""The TMSi block codec on fixtures derived from the documented layouts, garbage, split reads and random bytes."""
 import struct
 
 import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from input_plugins.biosignals.tmsi import (Block, ack_error, build_block, decode_absolute, frontend_info_request,
-                                           id_read_request, keep_alive, parse_blocks, parse_frontend_info)
+from input_plugins.devices.tmsi.codec import (Block, ack_error, build_block, decode_absolute, frontend_info_request,
+                                              id_read_request, keep_alive, parse_blocks, parse_frontend_info)
 
 
 @pytest.mark.parametrize("made,expected", [

@@ -1,4 +1,8 @@
-"""HID access through ``hidapi``, kept in one place so tests can put a fake device behind it."""
+"""HID access through ``hidapi``, kept in one place so a twin's HID bus can stand in for it.
+
+Every function takes the ``hid`` module to use: hidapi's by default, or a twin bus
+(`input_plugins.devices.hid_twin.TwinHidBus`), which offers the same ``enumerate()`` and ``device()``.
+"""
 from __future__ import annotations
 
 from typing import Any, Sequence
@@ -13,8 +17,9 @@ def hid_module() -> Any:
     return hid
 
 
-def find_devices(vendor_ids: Sequence[int], product_ids: Sequence[int] | None = None) -> list[dict]:
-    hid = hid_module()
+def find_devices(vendor_ids: Sequence[int], product_ids: Sequence[int] | None = None,
+                 hid: Any = None) -> list[dict[str, Any]]:
+    hid = hid if hid is not None else hid_module()
     found = []
     for info in hid.enumerate():
         if info.get("vendor_id") in vendor_ids and (product_ids is None or info.get("product_id") in product_ids):
@@ -22,14 +27,14 @@ def find_devices(vendor_ids: Sequence[int], product_ids: Sequence[int] | None = 
     return found
 
 
-def open_path(path: bytes) -> Any:
-    device = hid_module().device()
+def open_path(path: bytes, hid: Any = None) -> Any:
+    device = (hid if hid is not None else hid_module()).device()
     device.open_path(path)
     device.set_nonblocking(1)
     return device
 
 
-def probe(vendor_ids, product_ids=None) -> str:
+def probe(vendor_ids: Sequence[int], product_ids: Sequence[int] | None = None) -> str:
     try:
         devices = find_devices(vendor_ids, product_ids)
     except ImportError as exc:
@@ -37,4 +42,3 @@ def probe(vendor_ids, product_ids=None) -> str:
     except Exception as exc:   # hidapi without permission to enumerate, for one
         return f"device not found ({exc})"
     return f"usable ({len(devices)} found)" if devices else "device not found"
-

@@ -1,17 +1,17 @@
 """TMSi Mobi / Porti / Mobita (Fronted "Nexus" protocol): the block codec, tested on byte fixtures.
 
-Facts from ``../shared/reference/DEVICES.md`` section 2 (one reference decoder, block types confirmed
-by the Mobi code): a block is the sync word ``AA AA``, a length in 16-bit words (0xFF: a u32 length
-follows), a type byte, the payload, and a checksum word such that the sum of **all** words, checksum
-included, is 0 mod 2^16. Words are little-endian.
+A block is the sync word ``AA AA``, a length in 16-bit words (0xFF: a u32 length follows), a type byte, the
+payload, and a checksum word such that the sum of **all** words, checksum included, is 0 mod 2^16. Words are
+little-endian. The block types come from one reference decoder and were confirmed against the Mobi's code.
 
-This module frames, checks and builds blocks and decodes FrontendInfo, the IDData device record with
-its channel descriptors, VLDeltaInfo, and ChannelData / VLDeltaData (the absolute samples and the
-VLDelta bit stream). The driver that talks to an amplifier is ``tmsi_driver``.
+This module frames, checks and builds blocks and decodes FrontendInfo, the IDData device record with its channel
+descriptors, VLDeltaInfo, and ChannelData / VLDeltaData (the absolute samples and the VLDelta bit stream). The
+driver that talks to an amplifier is `input_plugins.devices.tmsi.driver`; the amplifier's twin is
+`input_plugins.devices.tmsi.twin`; docs/devices.md has the start-up sequence.
 
-Layouts beyond DEVICES.md (IDData record and descriptor offsets, strings, VLDeltaInfo) follow the
-same reference decoder (buffer_bci's tmsi.c); they are not confirmed on hardware here. What stays
-unconfirmed is marked **UNCONFIRMED** at the one function it lives in.
+The IDData record and descriptor offsets, strings and VLDeltaInfo follow the same reference decoder (buffer_bci's
+tmsi.c); they are not confirmed on hardware here. What stays unconfirmed is marked **UNCONFIRMED** at the one
+function it lives in.
 
 >>> frontend_info_request().hex(" ")
 'aa aa 00 03 56 52'
@@ -190,7 +190,7 @@ class InputDevice:
 
 
 def id_data_complete(payload: bytes) -> bool:
-    """The IDData read is complete when a block's payload ends with FF FF (DEVICES.md, start-up step 3)."""
+    """The IDData read is complete when a block's payload ends with FF FF (start-up step 3)."""
     return payload.endswith(b"\xff\xff")
 
 
@@ -276,7 +276,7 @@ class _Bits:
 
 
 def _delta_value(raw: int, length: int) -> int:
-    """UNCONFIRMED sign rule of the one reference decoder (DEVICES.md): an L-bit delta whose top bit is 0
+    """UNCONFIRMED sign rule of the one reference decoder: an L-bit delta whose top bit is 0
     is negative (ones are prepended); one whose top bit is 1 is used as it is. Kept here, alone, so a
     recording from a real amplifier can settle it."""
     if raw & (1 << (length - 1)):

@@ -1,0 +1,1 @@
+"""g.tec g.MOBIlab: ``codec`` (headerless int16 frames), ``driver`` (the ``gmobilab`` node), ``twin``."""

@@ -1,0 +1,1 @@
+"""Razer Hydra (Sixense): ``codec`` (52-byte reports, the mode feature report), ``driver`` (``hydra``), ``twin``."""

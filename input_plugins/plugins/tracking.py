@@ -1,0 +1,188 @@
+"""Motion capture in the input graph, past the marker sources: the simulated tracker and the skeleton tracker.
+
+Marker sources (``marker_source``, in `input_plugins.devices.markers`) emit ``mocap.points`` samples: an (n, 3)
+array of anonymous points in millimetres, one per capture frame. `MocapTrackerNode` turns them into the movement
+signals the game reads (``gait.speed_kmh``, ``reach.*``, ``head.*`` ...; see `mocap.parameters.movement`) and the
+live skeleton posture (``mocap.pose``).
+
+Rig snippets::
+
+    - type: mocap_tracker                 # skeleton: from the file, or from the simulated tracker's calibration
+      skeleton: patients/p01/skeleton.yaml
+      inputs:
+        - type: marker_source
+          source: udp                     # file | udp | tcp | qualisys | natnet
+          port: 5760
+
+    - type: mocap_tracker                 # the default rig: the simulated patient seen by a simulated tracker
+      inputs:
+        - type: simulated_markers
+          inputs:
+            - type: simulated_patient
+              publish_body: false
+"""
+from __future__ import annotations
+
+import logging
+from pathlib import Path
+from typing import Any
+
+from input_plugins.catalogue import unit_of
+from input_plugins.devices.markers.source import POINTS
+from input_plugins.node import Filter, NodeError, Param
+from input_plugins.sample import Sample
+
+log = logging.getLogger(__name__)
+
+SILENT_AFTER_S = 0.1        # the simulated tracker stops when the simulated patient stops publishing
+SKELETON = "mocap.skeleton"
+
+
+class SimulatedMarkers(Filter):
+    """The simulated patient seen by a simulated passive tracker (LAB artefacts): it follows ``body.state`` from
+    the simulated_patient node and emits ``mocap.points`` at ``rate_hz``. When it opens it records the same
+    subject's gym motion and calibrates it with the real calibration, and emits the skeleton (``mocap.skeleton``)
+    for the tracker: the default rig's signals come out of the real calibration and tracking."""
+    type_name = "simulated_markers"
+    description = "a simulated optical tracker watching the simulated patient (mocap.points, calibrated once)"
+    params = {"seed": Param(int, 23, "the simulated subject (body and marker layout; 23: 1.81 m, 36 markers)"),
+              "rate_hz": Param(float, 60.0, "capture frames per second"),
+              "calibration_s": Param(float, 10.0, "length of the simulated gym motion calibrated at start")}
+
+    _skeletons: dict = {}            # per process: (seed, seconds) -> skeleton, calibrated once
+
+    def open(self) -> None:
+        from mocap.simulate.live import BodyState, LiveSubject
+        self.subject = LiveSubject.from_seed(self.config["seed"])
+        self.state = BodyState()
+        self.skeleton = self._calibrated()
+        self._last_s: float | None = None
+        self._state_s: float | None = None
+        self._announced = False
+
+    def _calibrated(self):
+        key = (self.config["seed"], self.config["calibration_s"])
+        if key not in self._skeletons:
+            from mocap.calibrate.pipeline import CalibrationOptions, calibrate
+            from mocap.io import PointData
+            from mocap.simulate.live import LAB
+            from mocap.simulate.trial import simulate_trial
+            from mocap.simulate.truth import truth_skeleton
+            trial = simulate_trial(seed=self.config["seed"], motion="gym", seconds=self.config["calibration_s"],
+                                   artefacts=LAB)
+            result = calibrate(PointData(Path("simulated gym motion"), trial.rate_hz, [], trial.points_mm),
+                               CalibrationOptions())
+            if result.ok and result.skeleton.template == "full_body":
+                skeleton = result.skeleton
+                log.info("simulated_markers: calibrated the simulated subject (%.1f mm² error)", result.error_mm2)
+            else:
+                # Should the calibration refuse this subject, the game still runs on its true skeleton.
+                log.warning("simulated_markers: calibration gave %s; tracking with the simulator's true skeleton",
+                            result.problems or result.warnings or result.skeleton.template)
+                skeleton = truth_skeleton(trial.body, trial.layout)
+            self._skeletons[key] = skeleton
+        return self._skeletons[key]
+
+    def on_sample(self, sample: Sample) -> None:
+        if sample.stream == "body.state" and isinstance(sample.value, dict):
+            from mocap.simulate.live import BodyState
+            self.state = BodyState.from_value(sample.value)
+            self._state_s = sample.time_s
+        elif sample.stream.startswith("sim.") or sample.stream == "body.state":
+            return
+        else:
+            self.emit(sample)            # speech, EMG and the rest pass through
+
+    def poll(self, now_s: float) -> None:
+        if not self._announced:
+            self.emit(Sample(now_s, SKELETON, self.skeleton.to_dict()))
+            self._announced = True
+        period = 1.0 / self.config["rate_hz"]
+        if self._state_s is not None and now_s - self._state_s > SILENT_AFTER_S:
+            self._last_s = now_s      # the patient's sensors are unplugged (F8): the tracker sees nobody
+            return
+        if self._last_s is None:
+            self._last_s = now_s - period
+        steps = int((now_s - self._last_s) / period + 1e-9)
+        for _ in range(min(steps, 6)):
+            self._last_s += period
+            self.emit(Sample(self._last_s, POINTS, self.subject.capture(self.state, period), "mm"))
+        if steps > 6:
+            self._last_s = now_s
+
+
+class MocapTrackerNode(Filter):
+    """The skeleton tracker on a ``mocap.points`` stream; emits the movement signals and ``mocap.pose``."""
+    type_name = "mocap_tracker"
+    description = "tracks a calibrated skeleton in mocap.points; emits gait, reach, head and pose signals"
+    params = {"skeleton": Param(str, "", "skeleton YAML; empty: the one a simulated_markers input calibrates"),
+              "walking_direction": Param(list, [], "treadmill direction in lab axes (default: where the subject "
+                                                   "faced at calibration)"),
+              "floor_mm": Param(float, 0.0, "floor height in lab coordinates")}
+
+    def open(self) -> None:
+        self.session = None
+        if self.config["skeleton"]:
+            from mocap.skeleton import SkeletonFileError, load_skeleton
+            try:
+                self._start(load_skeleton(self.config["skeleton"]), self.config["skeleton"])
+            except SkeletonFileError as error:
+                raise NodeError(f"mocap_tracker: {error}") from error
+
+    def _start(self, skeleton, source: str) -> None:
+        from mocap.track.session import TrackingSession
+        direction = self.config["walking_direction"] or None
+        self.session = TrackingSession(skeleton, source=source, walking_direction=direction,
+                                       floor_mm=self.config["floor_mm"])
+        self._skeleton_doc = skeleton.to_dict()
+
+    def on_sample(self, sample: Sample) -> None:
+        if sample.stream == SKELETON:
+            if self.session is None and isinstance(sample.value, dict):
+                from mocap.skeleton import SkeletonFileError, skeleton_from_dict
+                try:
+                    self._start(skeleton_from_dict(sample.value, "the mocap.skeleton sample"), "simulated_markers")
+                except SkeletonFileError as error:        # a skeleton we cannot track: say so, keep waiting
+                    self.dropped += 1
+                    self.last_error = str(error)
+                    log.warning("mocap_tracker: %s", error)
+            return
+        if sample.stream != POINTS:
+            self.emit(sample)
+            return
+        if self.session is None:
+            self.dropped += 1          # points before any skeleton: nothing to track them with
+            return
+        try:
+            frame, values = self.session.feed(sample.time_s, sample.value)
+        except Exception:            # a tracking bug must not take the marker source down with it
+            if not self.dropped:
+                log.exception("mocap_tracker: a frame failed; it is dropped (and counted)")
+            self.dropped += 1
+            return
+        if frame is None:
+            self.dropped += 1
+            return
+        for name, value in values.items():
+            self.emit(Sample(sample.time_s, name, value, unit_of(name)))
+        if frame.tracking:
+            self.emit(Sample(sample.time_s, "mocap.pose", pose_message(self.session, frame)))
+        if self.session.frames == 1:
+            self.emit(Sample(sample.time_s, SKELETON, self._skeleton_doc))
+
+    def stats(self) -> dict:
+        out = super().stats()
+        if self.session is not None:
+            out.update(self.session.summary())
+        return out
+
+
+def pose_message(session, frame) -> dict:
+    """The posture for the avatar: root position (m, lab axes) and every segment's joint rotation as a
+    quaternion (x, y, z, w) in lab axes; plain lists, so it crosses the TCP wire."""
+    from scipy.spatial.transform import Rotation
+    quats = Rotation.from_matrix(frame.relative).as_quat()
+    names = session.model.segment_names
+    return {"root_m": [round(float(v) / 1000, 5) for v in frame.origin_mm[session.model.root]],
+            "joints": {name: [round(float(v), 6) for v in q] for name, q in zip(names, quats)}}
+
