@@ -7,7 +7,8 @@ in :mod:`input_plugins.biosignals.nodes` produces exactly the same numbers block
   RMS over the last 128 samples (configurable), optional normalisation to a rest or reference level.
 - ``ecg_r_peaks`` / ``heart_rate``: band-pass, slope energy, adaptive threshold, refractory period; robust
   to baseline drift and mains noise.
-- ``relaxation_time_s``, ``relative_rest_time``, ``cocontraction``: the trapezius measures of 7.2.3.
+- ``relaxation_time_s``, ``relative_rest_time``, ``cocontraction``: the trapezius measures of 7.2.3
+  (from :mod:`mocap.parameters.emg`, where the mini-game API finds them too).
 - ``signal_quality``: electrode off, clipping, mains noise.
 """
 from __future__ import annotations
@@ -16,6 +17,8 @@ from typing import Any
 
 import numpy as np
 from scipy import signal as sps
+
+from mocap.parameters.emg import cocontraction, relative_rest_time, relaxation_time_s  # noqa: F401
 
 RMS_WINDOW = 128          # samples (reference 6.6.4)
 HIGHPASS_HZ = 20.0        # surface EMG: movement artefact and ECG bleed lie below this
@@ -97,24 +100,6 @@ def heart_rate(peaks: np.ndarray, rate_hz: float, n_samples: int, window_beats: 
         end = peaks[i + 1] if i + 1 < len(peaks) else n_samples
         hr[peaks[i]:end] = 60.0 / float(np.mean(recent))
     return hr
-
-
-def relaxation_time_s(rms: np.ndarray, rate_hz: float, end_index: int, threshold: float) -> float | None:
-    """Seconds from ``end_index`` (the end of a movement) until the RMS first falls below ``threshold``."""
-    after = np.flatnonzero(np.asarray(rms)[end_index:] < threshold)
-    return None if len(after) == 0 else float(after[0] / rate_hz)
-
-
-def relative_rest_time(rms: np.ndarray, threshold: float) -> float:
-    """Fraction of the time the RMS is below ``threshold`` (e.g. 0.5 % of the maximal EMG)."""
-    rms = np.asarray(rms)
-    return float(np.mean(rms < threshold)) if len(rms) else 0.0
-
-
-def cocontraction(active_rms: np.ndarray, other_rms: np.ndarray) -> float:
-    """Co-contraction during a one-arm elevation: the other side's mean activity over the active side's."""
-    active = float(np.mean(active_rms))
-    return 0.0 if active == 0 else float(np.mean(other_rms)) / active
 
 
 def signal_quality(raw: np.ndarray, rate_hz: float, full_scale: tuple[float, float] | None = None,
