@@ -1,4 +1,4 @@
-"""Things the game shows and plays, all made by us: procedural geometry, synthesized sound, story text and data tables."""
+"""Things the game shows and plays, all made by us: procedural geometry, synthesized sound, story text, data tables."""
 from pathlib import Path
 
 #: Folder of the YAML data tables (rewards, story, avatar skeleton).

@@ -12,11 +12,19 @@ Everything in the game is built from these; we ship no third-party art. Each bui
 from __future__ import annotations
 
 import math
-from typing import Sequence
+from collections.abc import Sequence
 
 import numpy as np
-from panda3d.core import (Geom, GeomNode, GeomTriangles, GeomVertexArrayFormat, GeomVertexData, GeomVertexFormat,
-                          InternalName, NodePath)
+from panda3d.core import (
+    Geom,
+    GeomNode,
+    GeomTriangles,
+    GeomVertexArrayFormat,
+    GeomVertexData,
+    GeomVertexFormat,
+    InternalName,
+    NodePath,
+)
 
 Colour = Sequence[float]
 
@@ -41,7 +49,8 @@ def _mesh(name: str, vertices: np.ndarray, triangles: np.ndarray, colours: np.nd
     normals = normals / np.where(lengths == 0, 1, lengths)
     flat_v = tri.reshape(-1, 3).astype(np.float32)
     flat_n = np.repeat(normals, 3, axis=0).astype(np.float32)
-    flat_c = colours[triangles].reshape(-1, 4).astype(np.float32) if colours.ndim == 2 and len(colours) == len(vertices) \
+    per_vertex = colours.ndim == 2 and len(colours) == len(vertices)
+    flat_c = colours[triangles].reshape(-1, 4).astype(np.float32) if per_vertex \
         else np.repeat(colours.reshape(-1, 4), 3, axis=0).astype(np.float32)
     data = GeomVertexData(name, _FORMAT, Geom.UHStatic)
     data.uncleanSetNumRows(len(flat_v))

@@ -44,7 +44,7 @@ class Island:
     seed: int
 
     @classmethod
-    def generate(cls, seed: int = 1, grid: int = GRID, extent_m: float = EXTENT_M) -> "Island":
+    def generate(cls, seed: int = 1, grid: int = GRID, extent_m: float = EXTENT_M) -> Island:
         rng = np.random.default_rng(seed)
         coords = np.linspace(-extent_m / 2, extent_m / 2, grid)
         xs, ys = np.meshgrid(coords, coords)
@@ -61,7 +61,8 @@ class Island:
         ridge = np.exp(-(((xs - cx) / 45.0) ** 2) - (((ys - (cy + 22)) / 14.0) ** 2))
         heights += 38 * ridge
         island = cls(heights, extent_m, seed)
-        for name, (x, y) in list(SITES.items()) + [("spawn", SPAWN)] + [(f"free{i}", p) for i, p in enumerate(FREE_SITES)]:
+        free = [(f"free{i}", p) for i, p in enumerate(FREE_SITES)]
+        for name, (x, y) in list(SITES.items()) + [("spawn", SPAWN)] + free:
             level = {"beach": 1.2, "lagoon": 1.0, "spawn": 1.0, "cliff": None}.get(name)
             island._flatten(xs, ys, x, y, level)
         return island

@@ -44,7 +44,7 @@ class Profile:
     history: list[dict] = field(default_factory=list)
 
     @classmethod
-    def new(cls, patient: str, alias: str = "") -> "Profile":
+    def new(cls, patient: str, alias: str = "") -> Profile:
         return cls(validate_patient_id(patient), alias or patient, _now())
 
     # --- changes, each one logged -------------------------------------------------------------------
@@ -58,7 +58,8 @@ class Profile:
         self.baselines[name] = round(float(value), 3)
         self.log(f"baseline.{name}", old, self.baselines[name], why)
         if set_goal and name not in self.goals:
-            self.set_goal(name, goal_from_baseline(name, value, self.goal_percent.get(name)), "computed from the baseline")
+            goal = goal_from_baseline(name, value, self.goal_percent.get(name))
+            self.set_goal(name, goal, "computed from the baseline")
         return True
 
     def set_goal(self, name: str, value: float, why: str) -> None:
@@ -121,7 +122,7 @@ class Profile:
                 "inventory": dict(self.inventory), "history": list(self.history)}
 
     @classmethod
-    def from_dict(cls, data: Any, path: str = "<profile>") -> "Profile":
+    def from_dict(cls, data: Any, path: str = "<profile>") -> Profile:
         if not isinstance(data, dict):
             raise ProfileError(path, "is not a mapping", "restore it from profile.yaml.previous beside it")
         schema = data.get("schema")

@@ -44,8 +44,9 @@ PANELS = [
         Line("flexion-extension", "three_wind_gods", "best_flexion_deg", "cervical_flexion_deg"),
         Line("rotation", "three_wind_gods", "best_rotation_deg", "cervical_rotation_deg"),
         Line("lateral flexion", "three_wind_gods", "best_lateral_deg", "cervical_lateral_deg")]),
-    ("Smoothness and relaxation", "", [Line("smooth head movements (count)", "three_wind_gods", "smooth_movements", None),
-                                       Line("relaxation after a reach (s)", "face_of_cronos", "mean_relax_s", None)]),
+    ("Smoothness and relaxation", "", [
+        Line("smooth head movements (count)", "three_wind_gods", "smooth_movements", None),
+        Line("relaxation after a reach (s)", "face_of_cronos", "mean_relax_s", None)]),
 ]
 COLOURS = ["#1f5fbf", "#d9480f", "#2b8a3e", "#7048e8"]
 
@@ -79,12 +80,12 @@ def weekly(rows: list[SessionRow], points: list[tuple[int, float]]) -> list[tupl
 def figure(rows: list[SessionRow], profile: Profile, title: str, unit: str, lines: list[Line]):
     fig, ax = plt.subplots(figsize=(9, 3.6), dpi=110)
     drawn = False
-    for colour, line in zip(COLOURS, lines):
+    for colour, line in zip(COLOURS[:len(lines)], lines, strict=True):
         points = series(rows, line)
         if not points:
             continue
         drawn = True
-        xs, ys = zip(*points)
+        xs, ys = zip(*points, strict=True)
         ax.plot(xs, ys, "o-", color=colour, label=f"{line.label} (session)", linewidth=2)
         week = weekly(rows, points)
         if len(week) > 1:
@@ -174,6 +175,8 @@ def _html(profile: Profile, rows: list[SessionRow], figures) -> str:
                       f"{html.escape(str(h.get('old')))} &rarr; {html.escape(str(h.get('new')))} "
                       f"({html.escape(str(h.get('why', '')))})</li>"
                       for h in profile.history if str(h.get("what", "")).startswith(("baseline.", "goal.")))
+    charts = "".join(f'<img alt="{html.escape(t)}" src="data:image/png;base64,{i}">'
+                     for (t, _, _), i in zip(PANELS, images, strict=True))
     return f"""<!doctype html>
 <html lang="en"><head><meta charset="utf-8"><title>Magupta progress: {html.escape(profile.alias)}</title>
 <style>body{{font-family:sans-serif;max-width:1000px;margin:2em auto;color:#111}}
@@ -182,7 +185,7 @@ th{{background:#eee}}img{{max-width:100%}}</style></head><body>
 <h1>Progress of {html.escape(profile.alias)} <small>({html.escape(profile.patient)})</small></h1>
 <p>{len(rows)} sessions; report made {generated}. A progression of 15 % over the first session counts as
 clinically relevant and is marked on each chart.</p>
-{''.join(f'<img alt="{html.escape(t)}" src="data:image/png;base64,{i}">' for (t, _, _), i in zip(PANELS, images))}
+{charts}
 <h2>Baselines and goals</h2><table><tr><th>parameter</th><th>baseline</th><th>goal</th></tr>{baselines}</table>
 <h2>Sessions</h2><table><tr>{head}</tr>{table}</table>
 <h2>Changes of baselines and goals</h2><ul>{changes or '<li>none yet</li>'}</ul>

@@ -20,9 +20,10 @@ from __future__ import annotations
 
 import json
 import time
+from collections.abc import Callable
 from datetime import datetime, timezone
 from pathlib import Path
-from typing import Any, Callable
+from typing import Any
 
 from durable import Appender, atomic_write_text, ensure_private_dir
 from profiles.datadir import patient_dir
@@ -43,7 +44,7 @@ class SessionLog:
         self.event("session_start")
 
     @classmethod
-    def open(cls, data_dir: Path, patient_id: str, clock: Callable[[], float] = time.monotonic) -> "SessionLog":
+    def open(cls, data_dir: Path, patient_id: str, clock: Callable[[], float] = time.monotonic) -> SessionLog:
         stamp = datetime.now(timezone.utc).strftime("%Y%m%dT%H%M%S%fZ")
         return cls(patient_dir(data_dir, patient_id) / "sessions" / stamp, patient_id, clock)
 

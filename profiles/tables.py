@@ -5,18 +5,22 @@ last second; every header carries the units.
 
 >>> import tempfile, pathlib
 >>> folder = pathlib.Path(tempfile.mkdtemp())
->>> series = SeriesWriter(folder / "signals.csv", [("gait.speed_kmh", "km/h"), ("hand.left.pos_m", "m")], widths={"hand.left.pos_m": 3})
+>>> signals = [("gait.speed_kmh", "km/h"), ("hand.left.pos_m", "m")]
+>>> series = SeriesWriter(folder / "signals.csv", signals, widths={"hand.left.pos_m": 3})
 >>> series.write(0.5, {"gait.speed_kmh": 3.2, "hand.left.pos_m": (0.1, 0.2, 1.5)})
 >>> series.close()
->>> (folder / "signals.csv").read_text().splitlines()
-['time_s,gait.speed_kmh [km/h],hand.left.pos_m.x [m],hand.left.pos_m.y [m],hand.left.pos_m.z [m]', '0.5,3.2,0.1,0.2,1.5']
+>>> for line in (folder / "signals.csv").read_text().splitlines():
+...     print(line)
+time_s,gait.speed_kmh [km/h],hand.left.pos_m.x [m],hand.left.pos_m.y [m],hand.left.pos_m.z [m]
+0.5,3.2,0.1,0.2,1.5
 """
 from __future__ import annotations
 
 import csv
 import json
+from collections.abc import Iterable
 from pathlib import Path
-from typing import Any, Iterable
+from typing import Any
 
 from durable import Appender
 
