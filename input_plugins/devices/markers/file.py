@@ -32,6 +32,12 @@ class FileMarkers(MarkerSource):
         self._started_s: float | None = None
         self._next = 0
 
+    @property
+    def stated_rate_hz(self) -> float | None:
+        """The file's frame rate, once opened (None before, or when it could not be read)."""
+        data = getattr(self, "_data", None)
+        return float(data.rate_hz) if data is not None else None
+
     def poll(self, now_s: float) -> None:
         data = self._data
         if self._started_s is None:

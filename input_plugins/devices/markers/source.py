@@ -84,6 +84,11 @@ class MarkerSource(Source):
     def open(self) -> None:
         raise NodeError(f"marker_source: source {self.config['source']!r} is not one of {', '.join(KINDS)}")
 
+    @property
+    def stated_rate_hz(self) -> float | None:
+        """The frame rate the source states (a file's own), or None when only its samples' times tell it."""
+        return None
+
     def _emit_points(self, now_s: float, points_mm: np.ndarray) -> None:
         self.frames_in += 1
         self.emit(Sample(now_s, POINTS, points_mm, "mm"))
