@@ -21,17 +21,27 @@ A mini-game is a folder under ``minigames/`` whose ``__init__.py`` sets ``miniga
 
     minigame = Lanterns
 
+Measures a game computes from what it read off the bus are services too, never an import of the input
+layer. ``services.emg`` holds the upper-trapezius EMG measures (reference 7.2.3) over RMS envelopes in uV,
+e.g. the ``emg.trapezius_<side>.rms_uv`` values a game collected frame by frame::
+
+    emg = self.services.emg
+    emg.relative_rest_time([4.0, 20.0, 9.0, 30.0], threshold=10.0)   # 0.5: the time below 10 uV
+    emg.cocontraction(active=[40.0, 60.0], other=[10.0, 15.0])         # 0.25: the idle side over the reaching one
+
 See the README section "Add a mini-game".
 """
 from __future__ import annotations
 
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
-from typing import Any, Callable
+from typing import Any
 
 from game.parameters import Parameter
+from mocap.parameters import emg as _emg
 
-__all__ = ["Commands", "KeyReader", "MiniGame", "MiniGameResult", "MiniGameServices", "Parameter", "RewardCollector",
-           "MovementLog"]
+__all__ = ["Commands", "EmgMeasures", "KeyReader", "MiniGame", "MiniGameResult", "MiniGameServices", "Parameter",
+           "RewardCollector", "MovementLog"]
 
 
 @dataclass
@@ -92,6 +102,21 @@ class MovementLog:
             self._sink("movement", **entry)
 
 
+class EmgMeasures:
+    """The upper-trapezius EMG measures (reference 7.2.3) over RMS envelopes (``services.emg``).
+
+    Envelopes are sequences of RMS values, e.g. the ``emg.trapezius_<side>.rms_uv`` values read each frame.
+    """
+
+    def relative_rest_time(self, envelope: Sequence[float], threshold: float) -> float:
+        """Fraction of the samples below ``threshold`` (the relaxed level, same unit); 0.0 for none."""
+        return _emg.relative_rest_time(envelope, threshold)
+
+    def cocontraction(self, active: Sequence[float], other: Sequence[float]) -> float:
+        """During a one-arm movement: the other side's mean activity over the active side's (0.0 if it is idle)."""
+        return _emg.cocontraction(active, other)
+
+
 @dataclass
 class MiniGameServices:
     """What the host hands a mini-game at ``start``."""
@@ -109,6 +134,7 @@ class MiniGameServices:
     notify: Callable[[str], None] = print   # a short visible notice
     keys: Any = None    # KeyReader: pressed(action) / held(action) for key fallbacks ("left", "right", ...)
     previous: dict[str, Any] = field(default_factory=dict)   # this game's measures from last time
+    emg: EmgMeasures = field(default_factory=EmgMeasures)   # EMG measures over collected envelopes
 
 
 class KeyReader:
@@ -130,7 +156,7 @@ class Commands:
     ``Commands(services).poll()`` returns e.g. ``["left"]`` once per "left" said (or Left pressed).
     """
 
-    def __init__(self, services: "MiniGameServices", words: tuple[str, ...] = ("left", "right")) -> None:
+    def __init__(self, services: MiniGameServices, words: tuple[str, ...] = ("left", "right")) -> None:
         self.services, self.words = services, words
         signal = services.bus.get("speech.command")
         self._last_s = signal.time_s if signal is not None else float("-inf")   # what was said before is old

@@ -2,7 +2,6 @@
 from __future__ import annotations
 
 from game.minigame_api import Commands, MiniGame, Parameter
-from input_plugins.biosignals.filters import cocontraction, relative_rest_time
 
 from .rules import Climb, ReachTracker
 
@@ -142,8 +141,8 @@ class FaceOfCronos(MiniGame):
         services, p = self.services, self.services.params
         pairs = self.during[reach.arm]
         if pairs:
-            active, other = zip(*pairs)
-            self.cocontraction[id(reach)] = round(cocontraction(active, other), 3)
+            active, other = zip(*pairs, strict=True)
+            self.cocontraction[id(reach)] = round(services.emg.cocontraction(active, other), 3)
         self.during[reach.arm] = []
         if reach.arm != self.arm:
             self.status.setText("That was the other arm: say its side first")
@@ -226,6 +225,6 @@ class FaceOfCronos(MiniGame):
                 "climbed_m": round(self.climb.climbed_m, 2), "reaches": self.climb.reaches_used,
                 "mean_cocontraction": round(sum(self.cocontraction.values()) / len(self.cocontraction), 3)
                 if self.cocontraction else None,
-                **{f"rest_time_{arm}": round(relative_rest_time(self.envelopes[arm], threshold), 3)
+                **{f"rest_time_{arm}": round(self.services.emg.relative_rest_time(self.envelopes[arm], threshold), 3)
                    for arm in ("left", "right") if self.envelopes[arm]
                    for threshold in [self.services.params["relax_threshold_uv"]]}}

@@ -231,7 +231,8 @@ class TempleOfMagupta(MiniGame):
             services.rewards.collect("mask", reason="reached the room")
             services.audio.play("bonus")
             self.finish(True, [f"You reached the room with {run.time_left_s:.0f} s to spare.",
-                               f"Mean walking speed {run.mean_speed_kmh():.1f} km/h (baseline {run.baseline_kmh:.1f})."])
+                               f"Mean walking speed {run.mean_speed_kmh():.1f} km/h "
+                               f"(baseline {run.baseline_kmh:.1f})."])
         else:
             self.finish(False, [f"The tunnel closed {run.length_m - run.distance_m:.0f} m before the room.",
                                 "You keep everything you found."])

@@ -151,7 +151,7 @@ class ThreeWindGods(MiniGame):
 
     def _update_demo(self):
         note = int(self.phase_s // NOTE_S)
-        for axis, neck in self.gods.items():
+        for neck in self.gods.values():
             neck.setHpr(0, 0, 0)
         if note < len(self.level.notes):
             axis = self.level.notes[note]

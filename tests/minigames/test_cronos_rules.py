@@ -35,7 +35,7 @@ def test_not_reaching_the_top_ends_after_the_allowed_reaches():
 
 def feed(tracker, heights, emg, dt=0.05, threshold=15.0):
     ended, relaxed = [], []
-    for i, (h, e) in enumerate(zip(heights, emg)):
+    for i, (h, e) in enumerate(zip(heights, emg, strict=True)):
         a, b = tracker.update(i * dt, h, (0.2, 0.3, h), e, threshold)
         ended += [a] if a else []
         relaxed += [b] if b else []

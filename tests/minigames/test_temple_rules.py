@@ -1,8 +1,16 @@
 """Temple of Magupta's rules with scripted walking speeds and commands."""
 import pytest
 
-from minigames.temple_of_magupta.rules import (COLLISION_PENALTY_S, LANES, START_SPEED_M_S, Item, Lanes, TempleRun,
-                                                make_course, speed_zone)
+from minigames.temple_of_magupta.rules import (
+    COLLISION_PENALTY_S,
+    LANES,
+    START_SPEED_M_S,
+    Item,
+    Lanes,
+    TempleRun,
+    make_course,
+    speed_zone,
+)
 
 TYPES = ["shell", "coin", "jade"]
 

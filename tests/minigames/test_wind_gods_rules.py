@@ -2,8 +2,14 @@
 import numpy as np
 import pytest
 
-from minigames.three_wind_gods.rules import (AXES, MISTAKES_PER_LEVEL, Level, MovementDetector,
-                                             log_dimensionless_jerk, melody)
+from minigames.three_wind_gods.rules import (
+    AXES,
+    MISTAKES_PER_LEVEL,
+    Level,
+    MovementDetector,
+    log_dimensionless_jerk,
+    melody,
+)
 
 RANGES = {"flexion": 35.0, "rotation": 50.0, "lateral": 25.0}
 
