@@ -1,4 +1,4 @@
-"""Step 1 of calibration: link anonymous points from frame to frame into fragments (the thesis's marker sets).
+"""The `linking` stage's tracker: anonymous points linked frame to frame into fragments (the thesis's marker sets).
 
 Each open fragment predicts its next position with double exponential smoothing (LaViola 2003; reference 3.1.6);
 the frame's points are assigned to predictions by minimum total distance (`scipy.optimize.linear_sum_assignment`).
@@ -75,7 +75,7 @@ def track_fragments(points_mm: np.ndarray, rate_hz: float, jump_mm: float = JUMP
             allowed = cost < gate[:, None]
             rows, cols = linear_sum_assignment(np.where(allowed, cost, 1e9))
             keep = allowed[rows, cols]
-            assigned = dict(zip(rows[keep], cols[keep]))
+            assigned = dict(zip(rows[keep], cols[keep], strict=True))
         else:
             assigned = {}
         next_s1, next_s2, next_errors = [], [], []
@@ -107,7 +107,7 @@ def track_fragments(points_mm: np.ndarray, rate_hz: float, jump_mm: float = JUMP
         open_ids, s1, s2, errors = still_open, next_s1, next_s2, next_errors
     positions = np.full((frames, len(tracks), 3), np.nan)
     source = np.full((frames, len(tracks)), -1, dtype=int)
-    for k, (start, end, track) in enumerate(zip(starts, ends, tracks)):
+    for k, (start, end, track) in enumerate(zip(starts, ends, tracks, strict=True)):
         positions[start:end, k] = np.array(track)
         source[start:end, k] = channels[k]
         # Positions near an interruption are unreliable: drop them rather than corrupt later steps.
@@ -164,7 +164,7 @@ def split_handovers(fragments: Fragments, rate_hz: float) -> Fragments:
     pieces_pos, pieces_src = [], []
     for f in range(positions.shape[1]):
         bounds = [0] + cuts.get(f, []) + [len(positions)]
-        for start, end in zip(bounds[:-1], bounds[1:]):
+        for start, end in zip(bounds[:-1], bounds[1:], strict=True):
             lo, hi = (start + hold if start > 0 else 0), (end - hold if end < len(positions) else end)
             if hi <= lo or not present[lo:hi, f].any():
                 continue

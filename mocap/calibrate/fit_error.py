@@ -65,10 +65,11 @@ def fit_error(parent: list[int], shape: list[np.ndarray], pivot_own: list[np.nda
             rotation[s], translation[s] = r, t
         else:
             p = parent[s]
-            if not (np.isfinite(pivot_parent[s]).all() and np.isfinite(pivot_own[s]).all()):
+            own, in_parent = pivot_own[s], pivot_parent[s]
+            if own is None or in_parent is None or not (np.isfinite(in_parent).all() and np.isfinite(own).all()):
                 return _failed(observed)                     # a joint the rigid model could not place
-            pivot = np.einsum("fij,j->fi", rotation[p], pivot_parent[s]) + translation[p]
-            relative_model = np.broadcast_to(model - pivot_own[s], (frames,) + model.shape)
+            pivot = np.einsum("fij,j->fi", rotation[p], in_parent) + translation[p]
+            relative_model = np.broadcast_to(model - own, (frames,) + model.shape)
             relative_seen = np.nan_to_num(seen - pivot[:, None])
             r = align_about(relative_model, relative_seen, weights)
             # No marker of this segment in a frame: it keeps its parent's orientation there.
@@ -76,8 +77,8 @@ def fit_error(parent: list[int], shape: list[np.ndarray], pivot_own: list[np.nda
             r[none] = rotation[p][none]
             rotation[s] = r
             scored[s] = determined[p]
-            determined[s] = determined[p] & _spread(model - pivot_own[s], weights)
-            translation[s] = pivot - np.einsum("fij,j->fi", r, pivot_own[s])
+            determined[s] = determined[p] & _spread(model - own, weights)
+            translation[s] = pivot - np.einsum("fij,j->fi", r, own)
         placed = np.einsum("fij,mj->fmi", rotation[s], shape[s]) + translation[s][:, None]
         squared[s] = ((placed - observed[s]) ** 2).sum(axis=2)
         squared[s][~scored[s]] = np.nan

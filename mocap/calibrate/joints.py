@@ -1,4 +1,4 @@
-"""Step 3 of calibration: the centre of the joint between two segments, per frame.
+"""Joint centres (`joint_placement`): the centre of the joint between two segments, per frame.
 
 * `joint_cost` is formula 3.4 (Kirk et al.): the mean variance of the distance from the joint to every marker of
   both segments, plus α times the mean distance so the joint cannot run off to infinity. Its gradient is exact, and
@@ -97,7 +97,7 @@ def split_disagreeing(centres: np.ndarray, tracks: np.ndarray, pieces: np.ndarra
         if len(mine):
             order = mine[np.argsort(mean[mine])]
             typical[c] = mean[order[np.searchsorted(np.cumsum(frames[order]), frames[order].sum() / 2)]]
-    columns = []
+    columns: list[np.ndarray] = []
     for c in range(tracks.shape[1]):
         mine = np.flatnonzero(owner == c)
         others = mean[(owner != c) & (frames > 0)]
@@ -192,15 +192,16 @@ def closed_forms(a_mm: np.ndarray, b_mm: np.ndarray, frames: np.ndarray,
     pose (three points), a sphere fit in the frame of each segment that has one. NaN where a pose is missing.
     With the ``pieces`` the tracks were linked from, a moving track holding a piece at another track's distance
     from the sphere's centre is fitted again as its pieces, as a second candidate (`split_disagreeing`)."""
-    pose = []
+    pose: list[tuple[np.ndarray, np.ndarray, np.ndarray] | None] = []
     for points in (a_mm, b_mm):
         if points.shape[1] >= 3:
             pose.append(poses(points, rigid_shape(points)))
         else:
             pose.append(None)
     out = []
-    if pose[0] is not None and pose[1] is not None:
-        (ra, ta, va), (rb, tb, vb) = pose
+    pose_a, pose_b = pose
+    if pose_a is not None and pose_b is not None:
+        (ra, ta, va), (rb, tb, vb) = pose_a, pose_b
         both = frames[va[frames] & vb[frames]]
         if len(both) >= 10:
             # R_a c_a + t_a = R_b c_b + t_b for every frame: one linear least-squares problem in (c_a, c_b).
@@ -213,23 +214,22 @@ def closed_forms(a_mm: np.ndarray, b_mm: np.ndarray, frames: np.ndarray,
                                np.where(va[frames, None], from_a, np.where(vb[frames, None], from_b, np.nan)))
             out.append((centres, "SCoRE"))
     for own, other in ((0, 1), (1, 0)):
-        if pose[own] is None:
+        own_pose = pose[own]
+        if own_pose is None:
             continue
-        rotation, translation, valid = pose[own]
+        rotation, translation, valid = own_pose
         moving = (a_mm, b_mm)[other]
         good = frames[valid[frames]]
         if len(good) < 10:
             continue
-        def to_local(points: np.ndarray) -> np.ndarray:
-            return np.einsum("fji,fpj->fpi", rotation[good], points[good] - translation[good][:, None])
-        local = to_local(moving)
+        local = _to_local(rotation, translation, good, moving)
         centre = _sphere_centre(local)
         if centre is None:
             continue
-        fits = [(centre, "sphere fit")]
+        fits: list[tuple[np.ndarray | None, str]] = [(centre, "sphere fit")]
         if pieces is not None:
             split = split_disagreeing(np.broadcast_to(centre, (len(good), 3)), local,
-                                      to_local(pieces[other].mm), pieces[other].owner)
+                                      _to_local(rotation, translation, good, pieces[other].mm), pieces[other].owner)
             if split.shape[1] > local.shape[1]:
                 fits.append((_sphere_centre(split), "sphere fit on pieces"))
         for centre, name in fits:
@@ -247,6 +247,12 @@ def within_reach(mean_distance_mm: np.ndarray, own_markers: int, reach_mm: float
     first, second = mean_distance_mm[:own_markers], mean_distance_mm[own_markers:]
     first, second = first[first > 0], second[second > 0]      # 0: a marker never seen with the other segment
     return bool(len(first) and len(second) and first.min() <= reach_mm and second.min() <= reach_mm)
+
+
+def _to_local(rotation: np.ndarray, translation: np.ndarray, good: np.ndarray, points: np.ndarray) -> np.ndarray:
+    """``points`` (frames, points, 3) in the frame of a segment whose pose is (``rotation``, ``translation``),
+    for the ``good`` frames only."""
+    return np.einsum("fji,fpj->fpi", rotation[good], points[good] - translation[good][:, None])
 
 
 def _sphere_centre(local: np.ndarray) -> np.ndarray | None:
@@ -280,14 +286,15 @@ def _sphere_centre(local: np.ndarray) -> np.ndarray | None:
     return least_squares(residuals, centre, method="lm").x
 
 
-def topology_cost(a_mm: np.ndarray, b_mm: np.ndarray, sample: int = 100, min_frames: int = 10) -> tuple[float, np.ndarray]:
+def topology_cost(a_mm: np.ndarray, b_mm: np.ndarray, sample: int = 100,
+                  min_frames: int = 10) -> tuple[float, np.ndarray]:
     """Joint cost for the topology search (reference 4.2.3), on ~100 frames spread over the trial.
 
     Where a segment has three markers, the joint is placed by the rigid closed forms and formula 3.4 is evaluated
-    there (the cheapest of them): a joint that is not there cannot be rigid in that segment's frame, and its cost explodes (hundreds of
-    mm² against a few). Otherwise formula 3.4 is minimised from the centroids as the thesis does; with two markers
-    a side that is all there is. Returns (cost, mean marker distances), or (inf, empty) when the segments are
-    seldom seen together.
+    there (the cheapest of them): a joint that is not there cannot be rigid in that segment's frame, and its cost
+    explodes (hundreds of mm² against a few). Otherwise formula 3.4 is minimised from the centroids as the thesis
+    does; with two markers a side that is all there is. Returns (cost, mean marker distances), or (inf, empty)
+    when the segments are seldom seen together.
     """
     frames = usable_frames(a_mm, b_mm)
     if len(frames) < min_frames:
@@ -346,7 +353,7 @@ def estimate_joint(a_mm: np.ndarray, b_mm: np.ndarray, max_frames: int = 1200,
         if pieces is not None:
             at = frames[placed]
             split = np.concatenate([split_disagreeing(candidate[placed], side[at], own.mm[at], own.owner)
-                                    for side, own in zip((a_mm, b_mm), pieces)], axis=1)
+                                    for side, own in zip((a_mm, b_mm), pieces, strict=True)], axis=1)
             if split.shape[1] > markers.shape[1]:
                 # Pieces are freer than tracks, so they lower any cost a little; a wrong link's, by far.
                 split_cost = joint_cost(candidate[placed], np.nan_to_num(split), np.isfinite(split[:, :, 0]))[0]

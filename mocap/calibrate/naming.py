@@ -1,4 +1,4 @@
-"""Step 6 of calibration: bone names, by matching the calibrated tree against a template (reference 4.1).
+"""Bone names, by matching the calibrated tree against a template (reference 4.1); the `bone_naming` stage.
 
 Templates give every bone its parent and the direction it points in the T-pose, in the subject's body frame
 (x forward, y left, z up). The calibrated tree is matched to each template of the same size by recursive
@@ -12,8 +12,8 @@ heading unique, and without them the ``facing`` hint (where the patient faces th
 """
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass, field
-from functools import lru_cache
 
 import numpy as np
 from scipy.optimize import linear_sum_assignment
@@ -98,7 +98,7 @@ class Naming:
     def lacking(self) -> list[str]:
         """The joints the nearest reading says did not move: those inside a segment, and those at the top of a
         missing bone hanging from a found one (it may instead have carried no markers)."""
-        if not self.credible:
+        if not self.credible or self.nearest is None:
             return []
         found = {bone for bones in self.held.values() for bone in bones}
         template = MATCHABLE[self.nearest]
@@ -113,7 +113,7 @@ class Naming:
         'read as one arm: the left elbow lacked motion (the left upper arm and forearm moved as one); no segment \
 holds the left hand (the left wrist lacked motion, or the hand carried no markers)'
         """
-        if not self.credible:
+        if not self.credible or self.nearest is None:
             return ""
         parts = []
         still = [(JOINT_OF[bone], bones) for bones in self.held.values() for bone in bones[1:]]
@@ -159,15 +159,15 @@ def _children(template: dict) -> dict[str | None, list[str]]:
 
 def _rows(children: dict, bone: str, longest: int) -> list[tuple[str, ...]]:
     """Every run of bones from ``bone`` down the template, each the child of the one before, up to ``longest``."""
-    runs = [(bone,)]
+    runs: list[tuple[str, ...]] = [(bone,)]
     if longest > 1:
         for child in children.get(bone, []):
             runs += [(bone,) + run for run in _rows(children, child, longest - 1)]
     return runs
 
 
-def name_segments(edges: list[tuple[int, int]], count: int, joint_at, distal_point, up: np.ndarray,
-                  facing: np.ndarray) -> Naming:
+def name_segments(edges: list[tuple[int, int]], count: int, joint_at: Callable[[int, int], np.ndarray],
+                  distal_point: Callable[[int], np.ndarray], up: np.ndarray, facing: np.ndarray) -> Naming:
     """Name ``count`` segments connected by ``edges``.
 
     ``joint_at(a, b)`` gives the T-pose position of the joint between two segments, ``distal_point(u)`` the
@@ -189,7 +189,8 @@ def name_segments(edges: list[tuple[int, int]], count: int, joint_at, distal_poi
 class _Tree:
     """The calibrated tree, its joints in the T-pose, and its readings against the templates."""
 
-    def __init__(self, edges, count, joint_at, distal_point, up, facing):
+    def __init__(self, edges: list[tuple[int, int]], count: int, joint_at: Callable[[int, int], np.ndarray],
+                 distal_point: Callable[[int], np.ndarray], up: np.ndarray, facing: np.ndarray) -> None:
         self.count = count
         self.neighbours: dict[int, list[int]] = {u: [] for u in range(count)}
         for a, b in edges:
@@ -242,89 +243,17 @@ class _Tree:
                     best = found
         return best
 
-    def _read_heading(self, template_name: str, template: dict, heading: int, height_mm: float | None,
-                      penalty: tuple[float, float, float]) -> Naming:
-        count, neighbours, joints = self.count, self.neighbours, self.joints
-        merge_cost, extra_cost, missing_cost = penalty
-        children = _children(template)
-        root_name = children[None][0]
-        rows = {bone: _rows(children, bone, MAX_HELD) for bone in template}
-        bones_under = {bone: len(_subtree_bones(children, bone)) for bone in template}
-        angle = heading * np.pi / 4
-        forward = np.cos(angle) * self.facing + np.sin(angle) * np.cross(self.up, self.facing)
-        left = np.cross(self.up, forward)
-        frame = np.stack([forward, left, self.up])
-
-        def bone_cost(u: int, parent: int, held: tuple[str, ...], kids_u: list[int]) -> float:
-            if parent < 0:
-                return 0.0
-            v = held[0]
-            cost = 0.0
-            start = joints[(parent, u)]
-            end = np.mean([joints[(u, w)] for w in kids_u], axis=0) if kids_u else self.distal[u]
-            direction = frame @ (end - start)
-            norm = np.linalg.norm(direction)
-            if norm > 1e-9:
-                cost += 1.0 - float(direction @ np.array(template[v][1]) / norm / np.linalg.norm(template[v][1]))
-            side = 1.0 if v.endswith("_l") else -1.0 if v.endswith("_r") else 0.0
-            if side:
-                lateral = float(left @ (start - self.middle))
-                cost += SIDE_COST * float(np.clip(-side * lateral / SIDE_MM, 0.0, 1.0))
-            # Lengths are compared only along a row of bones, whose end is the last one's distal joint.
-            in_a_row = all(len(children.get(b, [])) == 1 for b in held[:-1])
-            if height_mm and kids_u and in_a_row and all(b in BONE_LENGTH for b in held):
-                expected = height_mm * sum(BONE_LENGTH[b] for b in held)
-                off = abs(np.log(norm / expected)) if norm > 1e-9 else np.inf
-                cost += LENGTH_COST * float(min(1.0, off / np.log(LENGTH_RATIO)))
-            return cost
-
-        @lru_cache(maxsize=None)
-        def match(u: int, parent: int, v: str) -> tuple[float, tuple, tuple, tuple]:
-            """The cheapest reading of u's subtree (seen from ``parent``) with u's proximal end at bone v:
-            (cost, ((segment, bones held), ...), extra segments, missing bones)."""
-            kids_u = [w for w in neighbours[u] if w != parent]
-            found: tuple[float, tuple, tuple, tuple] = (np.inf, (), (), ())
-            for held in rows[v]:
-                hanging = [c for bone in held for c in children.get(bone, []) if c not in held]
-                cost = (len(held) - 1) * merge_cost + bone_cost(u, parent, held, kids_u)
-                if cost >= found[0]:
-                    continue
-                n, m = len(kids_u), len(hanging)
-                # Square assignment: a kid may take a hanging bone, or be left over, extra with all below it; a
-                # hanging bone may be left missing with all below it.
-                table = np.full((n + m, n + m), _IMPOSSIBLE)
-                table[n:, m:] = 0.0
-                for i, w in enumerate(kids_u):
-                    for j, x in enumerate(hanging):
-                        table[i, j] = min(match(w, u, x)[0], _IMPOSSIBLE)
-                    table[i, m + i] = extra_cost * self.size(w, u)
-                for j, x in enumerate(hanging):
-                    table[n + j, j] = missing_cost * bones_under[x]
-                picked_rows, picked_cols = linear_sum_assignment(table)
-                total = cost + float(table[picked_rows, picked_cols].sum())
-                if total >= found[0]:
-                    continue
-                pairs, extra, missing = ((u, held),), (), ()
-                for r, c in zip(picked_rows, picked_cols):
-                    if r < n and c < m:
-                        _, p, e, miss = match(kids_u[r], u, hanging[c])
-                        pairs, extra, missing = pairs + p, extra + e, missing + miss
-                    elif r < n:
-                        extra += tuple(_subtree(neighbours, kids_u[r], u))
-                    elif c < m:
-                        missing += tuple(_subtree_bones(children, hanging[c]))
-                found = (total, pairs, extra, missing)
-            if parent >= 0 and len(kids_u) == 1:        # u holds no bone, between its parent and v
-                cost, pairs, extra, missing = match(kids_u[0], u, v)
-                if cost + extra_cost < found[0]:
-                    found = (cost + extra_cost, pairs, (u,) + extra, missing)
-            return found
-
+    def _read_heading(self, template_name: str, template: dict[str, tuple[str | None, tuple[float, float, float]]],
+                      heading: int, height_mm: float | None, penalty: tuple[float, float, float]) -> Naming:
+        count, neighbours = self.count, self.neighbours
+        reading = _Heading(self, template, heading, height_mm, penalty)
+        root_name = reading.children[None][0]
+        angle = reading.angle
         # A small preference for the hinted heading breaks the mirror tie of a body without feet.
         bias = 0.01 * min(angle, 2 * np.pi - angle)
         best = Naming(None, [f"segment_{u + 1}" for u in range(count)], _centre(neighbours), np.inf, "none")
         for root in range(count):
-            cost, pairs, extra, missing = match(root, -1, root_name)
+            cost, pairs, extra, missing = reading.match(root, -1, root_name)
             cost += bias
             if cost < best.cost and cost < _NEVER:
                 held = {u: bones for u, bones in pairs}
@@ -337,6 +266,101 @@ class _Tree:
                               template_name, held, sorted(extra), sorted(missing, key=list(template).index),
                               [parent[u] for u in range(count)])
         return best
+
+
+# The cheapest reading of a subtree: (cost, ((segment, bones held), ...), extra segments, missing bones).
+_Reading = tuple[float, tuple[tuple[int, tuple[str, ...]], ...], tuple[int, ...], tuple[str, ...]]
+
+
+class _Heading:
+    """The tree read against one template with "forward" turned ``heading`` eighths of a turn from the hint."""
+
+    def __init__(self, tree: _Tree, template: dict[str, tuple[str | None, tuple[float, float, float]]],
+                 heading: int, height_mm: float | None, penalty: tuple[float, float, float]) -> None:
+        self.tree, self.template, self.height_mm = tree, template, height_mm
+        self.merge_cost, self.extra_cost, self.missing_cost = penalty
+        self.children = _children(template)
+        self.rows = {bone: _rows(self.children, bone, MAX_HELD) for bone in template}
+        self.bones_under = {bone: len(_subtree_bones(self.children, bone)) for bone in template}
+        self.angle = heading * np.pi / 4
+        forward = np.cos(self.angle) * tree.facing + np.sin(self.angle) * np.cross(tree.up, tree.facing)
+        self.left = np.cross(tree.up, forward)
+        self.frame = np.stack([forward, self.left, tree.up])
+        self.readings: dict[tuple[int, int, str], _Reading] = {}
+
+    def bone_cost(self, u: int, parent: int, held: tuple[str, ...], kids_u: list[int]) -> float:
+        """How far segment u, holding the bones ``held``, departs from them: direction, side and length."""
+        if parent < 0:
+            return 0.0
+        joints, template, children, height_mm = self.tree.joints, self.template, self.children, self.height_mm
+        v = held[0]
+        cost = 0.0
+        start = joints[(parent, u)]
+        end = np.mean([joints[(u, w)] for w in kids_u], axis=0) if kids_u else self.tree.distal[u]
+        direction = self.frame @ (end - start)
+        norm = np.linalg.norm(direction)
+        if norm > 1e-9:
+            cost += 1.0 - float(direction @ np.array(template[v][1]) / norm / np.linalg.norm(template[v][1]))
+        side = 1.0 if v.endswith("_l") else -1.0 if v.endswith("_r") else 0.0
+        if side:
+            lateral = float(self.left @ (start - self.tree.middle))
+            cost += SIDE_COST * float(np.clip(-side * lateral / SIDE_MM, 0.0, 1.0))
+        # Lengths are compared only along a row of bones, whose end is the last one's distal joint.
+        in_a_row = all(len(children.get(b, [])) == 1 for b in held[:-1])
+        if height_mm and kids_u and in_a_row and all(b in BONE_LENGTH for b in held):
+            expected = height_mm * sum(BONE_LENGTH[b] for b in held)
+            off = abs(np.log(norm / expected)) if norm > 1e-9 else np.inf
+            cost += LENGTH_COST * float(min(1.0, off / np.log(LENGTH_RATIO)))
+        return cost
+
+    def match(self, u: int, parent: int, v: str) -> _Reading:
+        """The cheapest reading of u's subtree (seen from ``parent``) with u's proximal end at bone v."""
+        key = (u, parent, v)
+        if key not in self.readings:
+            self.readings[key] = self._match(u, parent, v)
+        return self.readings[key]
+
+    def _match(self, u: int, parent: int, v: str) -> _Reading:
+        neighbours, children = self.tree.neighbours, self.children
+        kids_u = [w for w in neighbours[u] if w != parent]
+        found: _Reading = (np.inf, (), (), ())
+        for held in self.rows[v]:
+            hanging = [c for bone in held for c in children.get(bone, []) if c not in held]
+            cost = (len(held) - 1) * self.merge_cost + self.bone_cost(u, parent, held, kids_u)
+            if cost >= found[0]:
+                continue
+            n, m = len(kids_u), len(hanging)
+            # Square assignment: a kid may take a hanging bone, or be left over, extra with all below it; a
+            # hanging bone may be left missing with all below it.
+            table = np.full((n + m, n + m), _IMPOSSIBLE)
+            table[n:, m:] = 0.0
+            for i, w in enumerate(kids_u):
+                for j, x in enumerate(hanging):
+                    table[i, j] = min(self.match(w, u, x)[0], _IMPOSSIBLE)
+                table[i, m + i] = self.extra_cost * self.tree.size(w, u)
+            for j, x in enumerate(hanging):
+                table[n + j, j] = self.missing_cost * self.bones_under[x]
+            picked_rows, picked_cols = linear_sum_assignment(table)
+            total = cost + float(table[picked_rows, picked_cols].sum())
+            if total >= found[0]:
+                continue
+            pairs: tuple[tuple[int, tuple[str, ...]], ...] = ((u, held),)
+            extra: tuple[int, ...] = ()
+            missing: tuple[str, ...] = ()
+            for r, c in zip(picked_rows, picked_cols, strict=True):
+                if r < n and c < m:
+                    _, p, e, miss = self.match(kids_u[r], u, hanging[c])
+                    pairs, extra, missing = pairs + p, extra + e, missing + miss
+                elif r < n:
+                    extra += tuple(_subtree(neighbours, kids_u[r], u))
+                elif c < m:
+                    missing += tuple(_subtree_bones(children, hanging[c]))
+            found = (total, pairs, extra, missing)
+        if parent >= 0 and len(kids_u) == 1:        # u holds no bone, between its parent and v
+            cost, pairs, extra, missing = self.match(kids_u[0], u, v)
+            if cost + self.extra_cost < found[0]:
+                found = (cost + self.extra_cost, pairs, (u,) + extra, missing)
+        return found
 
 
 def _subtree(neighbours: dict[int, list[int]], u: int, parent: int) -> list[int]:

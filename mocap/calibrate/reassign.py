@@ -121,11 +121,12 @@ def _untwist(frag_mm: np.ndarray, tracks: list[list[int]], joints_mm: list[np.nd
         references = list(joints_mm) + [positions[:, k] for k in range(len(tracks)) if k not in (g, h)]
         stretches = _stretches(present, tracks[g], tracks[h])
         signs = _sides(positions[:, g], positions[:, h], references, stretches)
-        known = [(stretch, sign) for stretch, sign in zip(stretches, signs) if sign != 0]
-        for (before, sign_before), (after, sign_after) in zip(known, known[1:]):
+        known = [(stretch, sign) for stretch, sign in zip(stretches, signs, strict=True) if sign != 0]
+        # Each stretch with the next (one fewer pair than stretches).
+        for (before, sign_before), (after, sign_after) in zip(known, known[1:], strict=False):
             if sign_before == sign_after:
                 continue
-            options = set()
+            options: set[tuple[tuple[int, ...], tuple[int, ...]]] = set()
             for start in sorted({_first(present, f) for f in tracks[g] + tracks[h]}):
                 if not before[1] < start <= after[0]:
                     continue
@@ -137,9 +138,9 @@ def _untwist(frag_mm: np.ndarray, tracks: list[list[int]], joints_mm: list[np.nd
                     options.add((tuple(new_g), tuple(new_h)))
             if len(options) != 1:
                 break                       # no link, or several, could be the exchange: leave the pair
-            new_g, new_h = options.pop()
+            exchanged_g, exchanged_h = options.pop()
             out = [list(t) for t in tracks]
-            out[g], out[h] = list(new_g), list(new_h)
+            out[g], out[h] = list(exchanged_g), list(exchanged_h)
             return out
     return None
 
@@ -156,7 +157,7 @@ def _stretches(present: np.ndarray, g: list[int], h: list[int]) -> list[tuple[in
     """(first, last) frames of each run where one fragment of g and one of h are seen together, in time order."""
     seen_g, seen_h = present[:, g].any(axis=1), present[:, h].any(axis=1)
     which_g, which_h = np.argmax(present[:, g], axis=1), np.argmax(present[:, h], axis=1)   # whose fragment
-    both = seen_g & seen_h
+    both = np.asarray(seen_g & seen_h)        # an array (the stubs type any(axis=1) as maybe a scalar)
     runs, start = [], None
     for t in range(len(both) + 1):
         if start is not None and (t == len(both) or not both[t] or which_g[t] != which_g[start]

@@ -32,7 +32,7 @@ def smooth_tracks(tracks_mm: np.ndarray, rate_hz: float, cutoff_hz: float = CUTO
     for k in range(tracks_mm.shape[1]):
         present = np.isfinite(tracks_mm[:, k, 0])
         edges = np.flatnonzero(np.diff(np.concatenate([[0], present.astype(int), [0]])))
-        for start, stop in zip(edges[::2], edges[1::2]):
+        for start, stop in zip(edges[::2], edges[1::2], strict=True):
             if stop - start > pad:
                 out[start:stop, k] = sosfiltfilt(sos, tracks_mm[start:stop, k], axis=0)
     return out

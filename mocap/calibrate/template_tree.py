@@ -1,5 +1,5 @@
-"""Step 4's safeguard: when the minimum spanning tree of joint costs is not shaped like any body, the cheapest
-spanning tree that is.
+"""The topology's safeguard: when the minimum spanning tree of joint costs is not shaped like any body, the
+cheapest spanning tree that is.
 
 The minimum spanning tree (reference 3.2.1.3) takes every joint on its cost alone; one joint whose cost came out
 high (a shoulder whose markers barely moved against the torso) loses to a false one (the upper arm hung on the
@@ -21,6 +21,7 @@ shape (its unrooted tree, compared by canonical form) is a template's is returne
 from __future__ import annotations
 
 import heapq
+from collections.abc import Mapping, Sequence
 
 import numpy as np
 
@@ -76,18 +77,20 @@ def cheapest_tree_shaped_like(costs: np.ndarray, tree: list[tuple[int, int]], sh
     """The spanning tree of least total cost within ``max_swaps`` edge swaps of ``tree`` whose shape is in
     ``shapes`` (None if there is none). ``costs`` is the symmetric joint-cost matrix, inf where no joint can be."""
     count = len(costs)
-    start = frozenset(tuple(sorted(e)) for e in tree)
+    start = frozenset(_edge(*e) for e in tree)
     if canonical(list(start), count) in shapes:
         return list(start)
     candidates = [(a, b) for a in range(count) for b in range(a + 1, count) if np.isfinite(costs[a, b])]
-    total = lambda edges: float(sum(costs[a, b] for a, b in edges))      # noqa: E731
+
+    def total(edges: frozenset[tuple[int, int]]) -> float:
+        return float(sum(costs[a, b] for a, b in edges))
     queue = [(total(start), 0, sorted(start))]
     seen = {start}
     tries = 0
     while queue and tries < max_tries:
         cost, swaps, edges = heapq.heappop(queue)
         tries += 1
-        current = frozenset(map(tuple, edges))
+        current = frozenset(edges)
         if swaps and canonical(edges, count) in shapes:
             return edges
         if swaps >= max_swaps:
@@ -103,21 +106,22 @@ def cheapest_tree_shaped_like(costs: np.ndarray, tree: list[tuple[int, int]], sh
     return None
 
 
-def _cycle(edges: frozenset, a: int, b: int, count: int) -> list[tuple[int, int]]:
+def _cycle(edges: frozenset[tuple[int, int]], a: int, b: int, count: int) -> list[tuple[int, int]]:
     """The tree edges on the path from a to b (the cycle adding edge a-b would close)."""
     neighbours: list[list[int]] = [[] for _ in range(count)]
     for x, y in edges:
         neighbours[x].append(y)
         neighbours[y].append(x)
     parent = parents(neighbours, a)
-    path, node = [], b
+    path: list[tuple[int, int]] = []
+    node = b
     while node in parent and parent[node] >= 0:
-        path.append(tuple(sorted((node, parent[node]))))
+        path.append(_edge(node, parent[node]))
         node = parent[node]
     return path
 
 
-def parents(neighbours, root: int) -> dict[int, int]:
+def parents(neighbours: Mapping[int, list[int]] | Sequence[list[int]], root: int) -> dict[int, int]:
     """Each node's parent in the tree hung from ``root`` (-1 for the root); ``neighbours[u]`` lists u's.
 
     >>> parents({0: [1], 1: [0, 2], 2: [1]}, 1)
@@ -131,3 +135,8 @@ def parents(neighbours, root: int) -> dict[int, int]:
                 parent[w] = u
                 stack.append(w)
     return parent
+
+
+def _edge(x: int, y: int) -> tuple[int, int]:
+    """An edge with its smaller end first, as ``tuple(sorted((x, y)))`` has it."""
+    return (x, y) if x <= y else (y, x)

@@ -150,28 +150,34 @@ def test_one_unreadable_trial_does_not_stop_the_others(tmp_path, capsys, clean_t
 
 
 def test_a_body_in_two_large_parts_is_refused_not_cut():
-    from mocap.calibrate.pipeline import _largest_connected
+    from mocap.calibrate.topology import largest_connected
     frag = np.full((100, 4, 3), 1.0)
     segments = [[[0]], [[1]], [[2]], [[3]]]
     costs = np.full((4, 4), np.inf)
     costs[0, 1] = costs[1, 0] = costs[2, 3] = costs[3, 2] = 1.0       # two halves, never joined
-    kept, _, parts = _largest_connected(frag, segments, costs)
+    kept, _, parts = largest_connected(frag, segments, costs)
     assert kept is None and len(parts) == 2
     frag[50:, 3] = np.nan                                            # a small stray joins nothing: pooled
     costs[2, 3] = costs[3, 2] = np.inf
     costs[1, 2] = costs[2, 1] = 1.0
-    kept, kept_costs, stray = _largest_connected(frag, segments, costs)
+    kept, kept_costs, stray = largest_connected(frag, segments, costs)
     assert len(kept) == 3 and stray == [[3]] and kept_costs.shape == (3, 3)
 
 
+# Each seed exercises one kind of trouble (docs/mocap/decisions.md tells what each once showed); two run by
+# default, the others with the slow cases.
+SLOW = pytest.mark.slow
+
+
 @pytest.mark.parametrize("seed", [
-    12,     # a hand marker seen for 1.4 s while the wrist hardly moves looked rigid with the forearm
-    5,      # a foot in three pieces, one of whose tracks ran onto a reflection for its last 16 frames
-    17,     # a foot and a hand in pieces whose neighbouring shank and forearm are in pieces too
-    18,     # a hand marker seen only in the T-pose, while the rest of the hand was hidden
-    47,     # a two-marker pelvis whose markers swapped across a gap: the hip they misplaced must not judge them
-    45,     # its left hip was 7 cm off until joints fitted over 6 mm² were placed again with their neighbours
-    46,     # three pelvis markers in five tracks, one linked on to another marker: the hip was 12 cm off
+    pytest.param(12, marks=SLOW),   # a hand marker seen briefly while the wrist hardly moves: rigid with the forearm
+    pytest.param(5, marks=SLOW),    # a foot in three pieces, one of whose tracks runs onto a reflection at its end
+    17,                             # a foot and a hand in pieces beside a shank and a forearm in pieces too
+    pytest.param(18, marks=SLOW),   # a hand marker seen only in the T-pose, while the rest of the hand is hidden
+    47,                             # a two-marker pelvis whose markers swap across a gap: the hip they misplace
+                                    # must not judge them
+    pytest.param(45, marks=SLOW),   # a hip placed right only once doubtful joints are placed again
+    pytest.param(46, marks=SLOW),   # three pelvis markers in five tracks, one linked on to another marker
 ])
 def test_a_subject_with_occlusions_ghosts_and_brief_tracks_is_calibrated_right(seed):
     # At the benchmark's artefacts: every marker must end up on its own body part, every joint in place.
@@ -205,16 +211,16 @@ def test_one_segment_fitting_worse_than_its_limit_refuses_the_skeleton(clean_tri
 
 
 def test_a_joint_never_estimable_refuses_the_skeleton_with_what_to_do(clean_trial, monkeypatch):
-    # No cheap trial leaves a joint without a single frame (seed 23 once did, and crashed); blank one out.
-    import mocap.calibrate.pipeline as pipeline
-    estimate_all = pipeline._estimate_joints
+    # A joint placed in no frame at all refuses the trial rather than crash it; no cheap trial has one: blank one.
+    from mocap.calibrate import joint_placement
+    estimate_all = joint_placement.estimate_all_joints
 
     def one_joint_unplaced(frag, segments, edges):
         estimates = estimate_all(frag, segments, edges)
         first = next(iter(estimates))
         estimates[first].centres_mm[:] = np.nan
         return estimates
-    monkeypatch.setattr(pipeline, "_estimate_joints", one_joint_unplaced)
+    monkeypatch.setattr(joint_placement, "estimate_all_joints", one_joint_unplaced)
     result = calibrate(PointData(Path("clean.c3d"), clean_trial.rate_hz, [], clean_trial.points_mm))
     assert not result.ok and result.skeleton is None
     assert "1 joint(s) could not be placed" in result.problems[0] and "keep every marker in view" in result.problems[0]

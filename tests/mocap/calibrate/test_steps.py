@@ -6,6 +6,7 @@ import pytest
 from scipy.optimize import approx_fprime
 from scipy.spatial.transform import Rotation
 
+from mocap.calibrate import marker_links
 from mocap.calibrate import marker_sets as ms
 from mocap.calibrate.correspondence import Fragments, split_handovers, track_fragments
 from mocap.calibrate.fit_error import fit_error
@@ -51,8 +52,8 @@ def test_fragments_drop_the_jumping_ends_of_interrupted_trajectories(trial, frag
 
 
 def test_a_fragment_that_took_over_a_neighbouring_marker_is_cut_at_the_handover(trial):
-    # Seed 3's foot: marker 27 vanishes as marker 28, 4 cm away, is seen; the linker carried one into the other.
-    # Here the same handover is made by hand on seed 1, on two markers of one foot, while the foot moves.
+    # One marker vanishes as another a few centimetres away is seen, and the linker carries one into the other:
+    # made here by hand, on two markers of one foot while the foot moves.
     foot = np.flatnonzero(trial.layout.segment_index == trial.body.index("foot_l"))[:2]
     a, b = trial.markers_mm[:, foot[0]], trial.markers_mm[:, foot[1]]
     seen = np.isfinite(a[:, 0]) & np.isfinite(b[:, 0])
@@ -94,7 +95,8 @@ def _assert_pure_segments(trial, fragments):
     usable, pool = ms.screen_fragments(frag, trial.rate_hz)
     assert all(ids[f] >= 0 for f in usable)                      # ghosts end in the pool
     rigid = max(4.0, 3 * ms.noise_floor_mm(ms.pair_stats(frag[:, usable])))
-    groups = ms.merge_fragments(frag, usable, rigid, groups=ms.bridge_gaps(frag, [[f] for f in usable], 60.0))
+    bridged = marker_links.bridge_gaps(frag, [[f] for f in usable], 60.0)
+    groups = marker_links.merge_fragments(frag, usable, rigid, groups=bridged)
     # Merged marker sets are one physical marker each, to within an occasional wrong link across a gap (measured
     # in the calibration benchmark); 98 % of marker-frames must sit with their own marker.
     present = np.isfinite(frag[:, :, 0]).sum(axis=0)
@@ -206,8 +208,11 @@ def _chain(middle_local: np.ndarray, frames: int = 200, seed: int = 6):
     root_local = np.array([[50.0, 0, 100], [-40, 30, 120], [0, -60, 90]])
     elbow = np.array([0.0, 0, -250])
     leaf_local = np.array([[30.0, 0, -60], [-20, 25, -110]])
-    to = lambda r, pts: np.stack([r.apply(p) for p in pts], axis=1)
-    observed = [to(root, root_local), to(middle, middle_local), to(middle, elbow[None])[:, 0][:, None] + to(leaf, leaf_local)]
+
+    def to(r, pts):
+        return np.stack([r.apply(p) for p in pts], axis=1)
+    observed = [to(root, root_local), to(middle, middle_local),
+                to(middle, elbow[None])[:, 0][:, None] + to(leaf, leaf_local)]
     shapes = [root_local, middle_local, elbow + leaf_local]
     return observed, shapes, [None, np.zeros(3), elbow], [None, np.zeros(3), elbow]
 
@@ -286,24 +291,24 @@ def test_a_marker_seen_again_under_a_new_track_is_placed_where_it_was():
 
 
 def test_two_pieces_of_a_segment_are_joined_marker_by_marker():
-    from mocap.calibrate.pipeline import _join_pieces
+    from mocap.calibrate.segment_merging import join_pieces
     apart = np.array([[0.0, 110.0], [110.0, 0.0]])
     # The joint fitted with each piece slid 50 mm along the limb; the distance between the markers did not change.
-    joined = _join_pieces([[10], [11]], [[20], [21]], np.array([100.0, 200.0]), np.array([250.0, 150.0]),
+    joined = join_pieces([[10], [11]], [[20], [21]], np.array([100.0, 200.0]), np.array([250.0, 150.0]),
                           apart, apart + [[0, 1.0], [1.0, 0]])
     assert sorted(joined) == [[10, 21], [11, 20]]
     # Markers 80 mm apart in one piece and 110 mm in the other are not the same two markers.
-    kept_apart = _join_pieces([[10], [11]], [[20], [21]], np.array([100.0, 200.0]), np.array([150.0, 250.0]),
+    kept_apart = join_pieces([[10], [11]], [[20], [21]], np.array([100.0, 200.0]), np.array([150.0, 250.0]),
                               apart, np.array([[0.0, 80.0], [80.0, 0.0]]))
     assert sorted(kept_apart) == [[10], [11], [20], [21]]
 
 
 def test_a_track_never_seen_with_the_joint_is_not_paired_by_guess():
-    from mocap.calibrate.pipeline import _join_pieces
+    from mocap.calibrate.segment_merging import join_pieces
     nan = np.nan
     # Each piece holds one marker twice (before and after an occlusion: the two tracks never coexist). Track 2
     # was never seen with the joint (distance 0), so nothing says which marker it is.
-    joined = _join_pieces([[1], [2], [3]], [[4], [5], [6]], np.array([163.0, 0.0, 325.0]),
+    joined = join_pieces([[1], [2], [3]], [[4], [5], [6]], np.array([163.0, 0.0, 325.0]),
                           np.array([338.0, 179.0, 177.0]),
                           np.array([[0, 178.0, 178.0], [178.0, 0, nan], [178.0, nan, 0]]),
                           np.array([[0, 178.2, 177.8], [178.2, 0, nan], [177.8, nan, 0]]))
@@ -312,7 +317,7 @@ def test_a_track_never_seen_with_the_joint_is_not_paired_by_guess():
 
 
 def test_a_brief_track_never_seen_with_the_neighbouring_segment_is_taken_off():
-    from mocap.calibrate.pipeline import _drop_unconfirmed
+    from mocap.calibrate.topology import drop_unconfirmed
     frames = 300
     frag = np.full((frames, 6, 3), np.nan)
     frag[:, 0:2] = [[0, 0, 0], [50, 0, 0]]           # forearm: two tracks seen throughout
@@ -320,13 +325,13 @@ def test_a_brief_track_never_seen_with_the_neighbouring_segment_is_taken_off():
     frag[:60, 4] = [310, 0, 0]                        # brief, while the hand was hidden: hand or forearm?
     frag[150:230, 5] = [100, 0, 0]                    # brief, seen with the hand
     segments = [[[0], [1], [4], [5]], [[2], [3]]]
-    kept, dropped = _drop_unconfirmed(frag, segments, [(0, 1)], min_overlap=60)
+    kept, dropped = drop_unconfirmed(frag, segments, [(0, 1)], min_overlap=60)
     assert dropped == [4]
     assert kept == [[[0], [1], [5]], [[2], [3]]]
 
 
 def test_a_brief_track_seen_only_while_the_joint_was_still_is_taken_off():
-    from mocap.calibrate.pipeline import _drop_unconfirmed
+    from mocap.calibrate.topology import drop_unconfirmed
     frames = 300
     angle = np.radians(np.where(np.arange(frames) < 100, 0.0, 40.0 * np.sin(np.arange(frames) / 15.0)))
     wrist = np.array([300.0, 0, 0])
@@ -338,7 +343,7 @@ def test_a_brief_track_seen_only_while_the_joint_was_still_is_taken_off():
     frag[:90, 6] = [200, 30, 0]                # brief, while the wrist was still: rigid with the hand as well
     frag[150:260, 7] = [120, -30, 0]           # brief, while the wrist turned: rigid with the forearm alone
     segments = [[[0], [1], [2], [6], [7]], [[3], [4], [5]]]
-    kept, dropped = _drop_unconfirmed(frag, segments, [(0, 1)], min_overlap=60, long_frames=300, rigid_mm=3.0)
+    kept, dropped = drop_unconfirmed(frag, segments, [(0, 1)], min_overlap=60, long_frames=300, rigid_mm=3.0)
     assert dropped == [6]
     assert kept == [[[0], [1], [2], [7]], [[3], [4], [5]]]
 
@@ -354,7 +359,7 @@ def test_a_link_is_undone_when_a_linked_mate_keeps_a_different_distance_from_eac
     frag[:120, 2] = [0, 0, 0]
     frag[130:, 3] = [0, 0, 0]
     frag += rng.normal(scale=0.3, size=frag.shape)
-    groups = ms.split_inconsistent(frag, [[0, 1], [2, 3]], rigid_mm=3.0)
+    groups = marker_links.split_inconsistent(frag, [[0, 1], [2, 3]], rigid_mm=3.0)
     assert sorted(groups) == [[0], [1], [2, 3]]
 
 
@@ -368,6 +373,6 @@ def test_a_link_that_would_swap_two_markers_of_a_segment_is_seen():
     present = np.isfinite(tracks[:, :, 0])
     first = np.argmax(present, axis=0)
     mates = np.array([False, True, False, False])
-    assert ms._turned_over(tracks, present, first, mates, 0, 2, 9, 12, np.eye(3))
+    assert marker_links._turned_over(tracks, present, first, mates, 0, 2, 9, 12, np.eye(3))
     tracks[12:, 3] = [52, 0, 0]         # the same way round: a plain link
-    assert not ms._turned_over(tracks, np.isfinite(tracks[:, :, 0]), first, mates, 0, 2, 9, 12, np.eye(3))
+    assert not marker_links._turned_over(tracks, np.isfinite(tracks[:, :, 0]), first, mates, 0, 2, 9, 12, np.eye(3))

@@ -1,0 +1,103 @@
+"""Stage 9 of calibration: the bones named, by reading the tree against the templates (`naming`).
+
+    naming, info = name_bones(trial, segments, placed, options)
+    naming.names                 # per segment: "thigh_l", ... or "segment_3" when no template fits
+    info.problems                # why no bone could be named, and what to record instead
+
+The tree is read in the T-pose: each joint, and each end segment's markers, where they were in that frame.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import TYPE_CHECKING
+
+import numpy as np
+
+from mocap.calibrate.joint_tree import Edge, Estimates, Segment, joint_at_frames, neighbours, segment_track
+from mocap.calibrate.naming import Naming, name_segments
+from mocap.calibrate.noise import Trial
+from mocap.calibrate.outcome import CalibrationOptions
+from mocap.horn import align
+
+if TYPE_CHECKING:
+    from mocap.calibrate.joint_placement import Placed
+
+
+@dataclass
+class NamingInfo:
+    template: str | None
+    lacked_motion: list[str] = field(default_factory=list)   # joints the nearest reading says never moved
+    warnings: list[str] = field(default_factory=list)
+    problems: list[str] = field(default_factory=list)
+
+
+def name_bones(trial: Trial, segments: list[Segment], placed: Placed,
+               options: CalibrationOptions) -> tuple[Naming, NamingInfo]:
+    """Bone names for ``segments``; when no template fits, numbered bones and, unless ``options.allow_unnamed``,
+    a problem saying what the nearest reading found."""
+    naming = name_tree(trial.frag_mm, segments, placed.edges, placed.estimates, trial.reference_frame, options)
+    info = NamingInfo(naming.template)
+    if naming.template is None:
+        unnamed = (f"the {len(segments)} segments found do not form a body the game knows (full body 15, upper "
+                   "body 8 or 9, one arm 4), so no bone can be named")
+        reading = naming.describe()
+        info.lacked_motion = naming.lacking()
+        if options.allow_unnamed:
+            info.warnings.append(f"{unnamed}; bones are numbered" + (f"; {reading}" if reading else ""))
+        elif reading:
+            what = ("repeat the gym motion moving each of those joints through its range on its own, with every "
+                    "marker in view") if info.lacked_motion else "keep every marker in view and repeat the gym motion"
+            info.problems.append(f"{unnamed}; {reading}; {what}")
+        else:
+            info.problems.append(f"{unnamed}: a part split in two by an occlusion, or two parts that moved as one, "
+                                 "is the usual cause; keep every marker in view and repeat the gym motion moving "
+                                 "each joint on its own")
+    return naming, info
+
+
+def name_tree(frag: np.ndarray, segments: list[Segment], edges: list[Edge], estimates: Estimates, reference: int,
+              options: CalibrationOptions) -> Naming:
+    """Bone names (`name_segments`) from the joints and markers in the T-pose; a tree with a joint never placed
+    gets the infinite cost of no reading."""
+    if any(not np.isfinite(joint_at_frames(estimates, a, b, frag.shape[0])[:, 0]).any() for a, b in edges):
+        return Naming(None, [f"segment_{u + 1}" for u in range(len(segments))], 0, np.inf, "none")
+
+    def joint_at(a: int, b: int) -> np.ndarray:
+        centres = (estimates.get((a, b)) or estimates[(b, a)]).centres_mm
+        valid = np.flatnonzero(np.isfinite(centres[:, 0]))
+        nearest = int(valid[np.argmin(np.abs(valid - reference))])
+        # A joint placed only after the T-pose is carried back to it on a segment seen in both frames, so that
+        # a bone's two ends are in one pose (an ankle taken mid-squat points the shank forwards). The segment's
+        # other joints are its points too: a two-marker shank is carried on its knee.
+        for u, other in ((a, b), (b, a)):
+            points = [segment_track(frag, segments[u])] + [
+                joint_at_frames(estimates, u, w, frag.shape[0])[:, None] for w in neighbours(edges, u) if w != other]
+            carried = _carried(np.concatenate(points, axis=1), nearest, reference, centres[nearest])
+            if carried is not None:
+                return carried
+        return centres[nearest]
+
+    def distal_point(u: int) -> np.ndarray:
+        track = segment_track(frag, segments[u])
+        valid = np.flatnonzero(np.isfinite(track[:, :, 0]).any(axis=1))
+        return np.nanmean(track[valid[np.argmin(np.abs(valid - reference))]], axis=0)
+
+    return name_segments(edges, len(segments), joint_at, distal_point, np.array(options.up, float),
+                         np.array(options.facing, float))
+
+
+def _carried(track: np.ndarray, frame: int, reference: int, point: np.ndarray) -> np.ndarray | None:
+    """``point`` (seen at ``frame``) where the rigid motion of the points in ``track`` (a segment's markers and
+    joints) takes it by ``reference``; None unless three of them are seen in both frames.
+
+    >>> track = np.array([[[0, 0, 0], [100, 0, 0], [0, 100, 0]], [[0, 0, 0], [0, 100, 0], [-100, 0, 0]]], float)
+    >>> (_carried(track, 1, 0, np.array([0.0, 50.0, 0.0])).round(6) + 0.0).tolist()   # turned back 90°; no -0.0
+    [50.0, 0.0, 0.0]
+    """
+    if frame == reference:
+        return point
+    both = np.isfinite(track[frame, :, 0]) & np.isfinite(track[reference, :, 0])
+    if both.sum() < 3:
+        return None
+    rotation, translation = align(track[frame, both][None], track[reference, both][None])
+    return rotation[0] @ point + translation[0]

@@ -1,0 +1,102 @@
+"""Stage 11 of calibration: the skeleton judged, marker by marker, segment by segment and as a whole.
+
+    info = score(trial, assembled, naming.names, markers, screening.visible_per_frame, options)
+    info.problems                # a marker not rigid on its segment, a segment or skeleton fitting too poorly
+    info.warnings                # what looks doubtful but does not refuse
+
+A calibration below the quality threshold is refused with its reasons, never written.
+"""
+from __future__ import annotations
+
+from collections import Counter
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from mocap.calibrate import marker_sets as ms
+from mocap.calibrate.assembly import Assembled
+from mocap.calibrate.joint_tree import Segment
+from mocap.calibrate.noise import Trial
+from mocap.calibrate.outcome import CalibrationOptions
+
+LARGE_SEGMENT_MM = 600.0     # no single body part carries markers farther apart than this
+POOL_WARNING_FRACTION = 0.15  # of all captured marker-frames left unused: reflections or ghosts, say so
+
+
+@dataclass
+class ScoringInfo:
+    pool: Counter[str]         # unused fragments, by why
+    loose: int                 # markers that do not move rigidly with their segment
+    poor: int                  # segments fitting their markers worse than a usable segment does
+    problems: list[str] = field(default_factory=list)
+    warnings: list[str] = field(default_factory=list)
+
+
+def score(trial: Trial, assembled: Assembled, names: list[str], markers: ms.MarkerGroups,
+          visible_per_frame: np.ndarray, options: CalibrationOptions) -> ScoringInfo:
+    """Problems against ``options``' limits and warnings, for the skeleton with bones ``names``; ``markers``'
+    pool and the markers seen per frame say how much of the capture went unused."""
+    skeleton, fit, order = assembled.skeleton, assembled.fit, assembled.order
+    info = ScoringInfo(Counter(), 0, 0)
+    loose = [(skeleton.segments[i].markers[m].name, skeleton.segments[i].name, float(d))
+             for i, distances in enumerate(fit["marker_mm"]) for m, d in enumerate(distances)
+             if np.isfinite(d) and d > options.max_marker_mm]
+    info.loose = len(loose)
+    if loose:
+        listed = ", ".join(f"{marker} on {segment} ({d:.0f} mm)" for marker, segment, d in
+                           sorted(loose, key=lambda x: -x[2])[:4])
+        info.problems.append(f"{len(loose)} marker(s) do not move rigidly with the segment they were put on: "
+                             f"{listed}; either a marker of another body part was taken for one of this segment's, "
+                             "or the marker is loose: check it is firmly attached and repeat the gym motion")
+    # The mean over the body hides one bad segment: a joint misplaced beside one segment (two of its markers
+    # swapped across a gap) leaves the skeleton's error low, but not that segment's own.
+    poor = [(names[u], e) for u, e in zip(order, fit["per_segment"], strict=True)
+            if np.isfinite(e) and e > options.max_segment_error_mm2]
+    info.poor = len(poor)
+    if poor and np.isfinite(fit["error"]) and fit["error"] <= options.max_error_mm2:
+        listed = ", ".join(f"{name} ({e:.0f} mm²)" for name, e in sorted(poor, key=lambda x: -x[1])[:4])
+        info.problems.append(f"{len(poor)} segment(s) fit their markers worse than the "
+                             f"{options.max_segment_error_mm2:g} mm² a usable segment needs: {listed}; a joint next "
+                             "to them is misplaced, or two of their markers were confused while hidden: keep those "
+                             "markers in view and repeat the gym motion moving those joints through their range")
+    info.pool = Counter(markers.pool.values())
+    info.warnings = _warnings(trial.frag_mm, markers.pool, info.pool, len(skeleton.marker_names),
+                              assembled.segments, names, visible_per_frame)
+    if not np.isfinite(fit["error"]) or fit["error"] > options.max_error_mm2:
+        worst = [f"{names[u]} ({e:.0f} mm²)" if np.isfinite(e) else names[u]
+                 for u, e in sorted(zip(order, fit["per_segment"], strict=True),
+                                    key=lambda x: -np.nan_to_num(x[1], nan=1e9))
+                 if not np.isfinite(e) or e > options.max_error_mm2][:4]
+        info.problems.append(f"the skeleton fits the markers with an error of {fit['error']:.0f} mm² (formula "
+                             f"4.2), above the {options.max_error_mm2:g} mm² a usable skeleton needs; worst: "
+                             f"{', '.join(worst) or 'all segments alike'}; repeat the gym motion moving those "
+                             "joints through their full range, and check their markers are firmly attached")
+    return info
+
+
+def _warnings(frag: np.ndarray, pool: dict[int, str], pool_counts: Counter[str], marker_count: int,
+              segments: list[Segment], names: list[str], visible: np.ndarray) -> list[str]:
+    """Unused data, markers that may be counted twice, segments that hold two body parts or a single marker."""
+    found: list[str] = []
+    present = np.isfinite(frag[:, :, 0])
+    pooled = sum(int(present[:, f].sum()) for f in pool)
+    if pooled > POOL_WARNING_FRACTION * present.sum():
+        found.append(f"{pooled / present.sum():.0%} of the captured marker positions were not used "
+                     f"({len(pool)} marker sets: {dict(pool_counts)}); reflections in the room or "
+                     "on clothing, or ghost markers, are likely: cover shiny surfaces and recalibrate the "
+                     "cameras")
+    if marker_count > int(visible.max()):
+        found.append(f"no frame shows all {marker_count} markers (at most {int(visible.max())}); "
+                     "some tracks may be one marker counted twice")
+    for u, seg in enumerate(segments):
+        track = ms.combine(frag, seg)
+        ref = np.nanmedian(track, axis=0)
+        ref = ref[np.isfinite(ref[:, 0])]
+        if len(ref) >= 2:
+            span = float(np.max(np.linalg.norm(ref[:, None] - ref[None], axis=2)))
+            if span > LARGE_SEGMENT_MM:
+                found.append(f"segment {names[u]} holds markers {span:.0f} mm apart that moved as one: "
+                             "the joints between them lacked motion; move them in the gym motion")
+        if len(seg) == 1:
+            found.append(f"segment {names[u]} has a single marker: its rotation about the joint is unknown")
+    return found

@@ -1,0 +1,169 @@
+"""Stage 6 of calibration: the topology, which segment is joined to which (reference 4.2.3).
+
+    body, info = find_topology(trial, segments, markers)
+    body.edges                   # [(a, b), ...]: a joint between segments a and b
+
+Joint costs (formula 3.4) between every two segments near each other, their minimum spanning tree, and the
+cheapest tree with the shape of a body where the spanning tree has none. Segments split by an occlusion are
+merged first (`segment_merging`); parts never seen moving with the body go to the pool, and a body that falls
+into two large parts is refused. A brief track that cannot be told to be on its segment rather than on a
+neighbour is taken off it.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+from scipy.sparse.csgraph import connected_components, minimum_spanning_tree
+
+from mocap.calibrate import marker_links
+from mocap.calibrate import marker_sets as ms
+from mocap.calibrate.joint_tree import Edge, Segment, neighbours
+from mocap.calibrate.naming import MATCHABLE
+from mocap.calibrate.noise import Trial
+from mocap.calibrate.refusal import Refused, no_motion
+from mocap.calibrate.segment_merging import JointCache, merge_to_template, topology_with_sibling_merge
+from mocap.calibrate.template_tree import cheapest_tree_shaped_like, template_shapes
+
+BODY_SHAPES = template_shapes(MATCHABLE)   # the tree shapes a body can have: full body, upper body, one arm
+
+
+@dataclass
+class Topology:
+    segments: list[Segment]
+    costs: np.ndarray          # joint cost between every two segments (inf: no joint can be between them)
+    edges: list[Edge]
+
+
+@dataclass
+class TopologyInfo:
+    segments: int
+    exchanged: int             # joints of the spanning tree exchanged for the cheapest that form a body
+    unconfirmed: int           # fragments taken off a segment they could not be told to be on
+    warnings: list[str] = field(default_factory=list)
+
+
+def find_topology(trial: Trial, segments: list[Segment], markers: ms.MarkerGroups,
+                  labels: list[str]) -> tuple[Topology, TopologyInfo]:
+    """The segments (merged where split) and the joints between them; refused when no one part is the body, or
+    (``labels``: the file's, for the message) when fewer than two segments remain."""
+    frag, pool = trial.frag_mm, markers.pool
+    joint_cache: JointCache = {}       # joint costs and distances by segment contents, shared by every merge below
+    segments, costs = topology_with_sibling_merge(frag, segments, joint_cache)
+    segments, costs = one_body(frag, segments, costs, pool)
+    segments, costs = merge_to_template(frag, segments, costs, trial.rigid_mm, joint_cache)
+    # Merging recomputes the joint costs: check again that one body remains, never dropping a part silently.
+    segments, costs = one_body(frag, segments, costs, pool)
+    if len(segments) < 2:
+        raise no_motion(labels)
+    segments = [marker_links.join_two_marker_tracks(frag, seg) for seg in segments]
+    edges = spanning_tree(costs)
+    info = TopologyInfo(len(segments), 0, 0)
+    shaped = cheapest_tree_shaped_like(costs, edges, BODY_SHAPES)
+    if shaped is not None and set(map(frozenset, shaped)) != set(map(frozenset, edges)):
+        swapped = len(set(map(frozenset, shaped)) - set(map(frozenset, edges)))
+        info.exchanged = swapped
+        info.warnings.append(f"the cheapest joints did not form a body; {swapped} joint(s) were exchanged for the "
+                             "next cheapest that do")
+        edges = shaped
+
+    segments, unconfirmed = drop_unconfirmed(frag, segments, edges, int(trial.rate_hz), trial.long_frames,
+                                             trial.rigid_mm)
+    for f in unconfirmed:
+        pool[f] = "seen only while a neighbouring part was hidden, so it could be on either"
+    info.unconfirmed = len(unconfirmed)
+    return Topology(segments, costs, edges), info
+
+
+def spanning_tree(costs: np.ndarray) -> list[Edge]:
+    """The joints of the minimum spanning tree of the joint costs (inf: no joint).
+
+    >>> spanning_tree(np.array([[np.inf, 1.0, 5.0], [1.0, np.inf, 2.0], [5.0, 2.0, np.inf]]))
+    [(0, 1), (1, 2)]
+    """
+    tree = minimum_spanning_tree(np.where(np.isfinite(costs), costs + 1e-6, 0.0))
+    return [(int(a), int(b)) for a, b in np.transpose(tree.nonzero())]
+
+
+def one_body(frag: np.ndarray, segments: list[Segment], costs: np.ndarray,
+             pool: dict[int, str]) -> tuple[list[Segment], np.ndarray]:
+    """The body's connected part; strays go to the pool. Refused when no one part is the body."""
+    kept, kept_costs, stray = largest_connected(frag, segments, costs)
+    for members in stray:
+        for f in members:
+            pool[f] = "never seen moving with the body"
+    if kept is None or kept_costs is None:
+        raise Refused(f"the markers fall into {len(stray)} groups never seen moving together; make sure the whole "
+                      "suit is in view and repeat the gym motion")
+    return kept, kept_costs
+
+
+def largest_connected(frag: np.ndarray, segments: list[Segment], costs: np.ndarray
+                      ) -> tuple[list[Segment] | None, np.ndarray | None, list[list[int]]]:
+    """Keep the body: the connected part of the joint-cost graph holding most marker-frames. Parts with under a
+    fifth of the data (a piece of a segment seen briefly, a cluster of reflections) go to the pool; a larger
+    second part means the body itself fell apart, and (None, None, parts) is returned."""
+    graph = np.where(np.isfinite(costs), costs + 1e-6, 0.0)
+    count, labels = connected_components(graph, directed=False)
+    if count == 1:
+        return segments, costs, []
+    weight = np.array([np.isfinite(ms.combine(frag, seg)[:, :, 0]).sum() for seg in segments])
+    totals = np.array([weight[labels == c].sum() for c in range(count)])
+    body = int(np.argmax(totals))
+    if np.sort(totals)[-2] > 0.2 * totals.sum():
+        return None, None, [[] for _ in range(count)]
+    keep = np.flatnonzero(labels == body)
+    stray = [[f for g in segments[k] for f in g] for k in np.flatnonzero(labels != body)]
+    return [segments[k] for k in keep], costs[np.ix_(keep, keep)], stray
+
+
+def drop_unconfirmed(frag: np.ndarray, segments: list[Segment], edges: list[Edge],
+                     min_overlap: int, long_frames: int | None = None,
+                     rigid_mm: float | None = None) -> tuple[list[Segment], list[int]]:
+    """Marker tracks of a segment never seen with a neighbouring segment, taken off it.
+
+    A track joins the segment it is rigid with (`marker_sets.cluster_with_evidence`), but rigidity can only be
+    measured against what was seen at the time: a hand marker seen in the T-pose while the rest of the hand was
+    hidden, or a single hand marker seen alone for seconds, is rigid with the forearm and cannot be told from a
+    forearm marker. On the wrong segment it pulls the joint next to it off by centimetres. So a track stays only
+    if it shares ``min_overlap`` frames with each neighbour in the tree and, when ``long_frames`` and ``rigid_mm``
+    are given, if a track seen for less than ``long_frames`` is not as rigid with a neighbour as with its own
+    segment (`_rigid_with_a_neighbour`); and only on a segment that keeps two tracks (otherwise all stay).
+    Returns the segments and the fragments taken off."""
+    dropped: list[int] = []
+    tracks = [ms.combine(frag, seg) for seg in segments]
+    seen = [np.isfinite(t[:, :, 0]) for t in tracks]
+    kept: list[Segment] = []
+    for u, seg in enumerate(segments):
+        neighbours_seen = [seen[w].any(axis=1) for w in neighbours(edges, u)]
+        keep = [g for k, g in enumerate(seg)
+                if all((seen[u][:, k] & other).sum() >= min_overlap for other in neighbours_seen)
+                and not _rigid_with_a_neighbour(tracks, edges, u, k, long_frames, rigid_mm)]
+        if len(keep) < 2:
+            keep = seg
+        dropped += [f for g in seg if g not in keep for f in g]
+        kept.append(keep)
+    return kept, dropped
+
+
+def _rigid_with_a_neighbour(tracks: list[np.ndarray], edges: list[Edge], u: int, k: int,
+                            long_frames: int | None, rigid_mm: float | None) -> bool:
+    """Is the brief track k of segment u (``tracks``: each segment's marker tracks) as rigid with a neighbouring
+    segment as with its own? Then the joint between was still while it was seen, and it could be on either (a
+    marker seen only in the T-pose is as rigid with the segment beside its own as with its own)."""
+    if long_frames is None or rigid_mm is None:
+        return False
+    track = tracks[u][:, k]
+    if np.isfinite(track[:, 0]).sum() >= long_frames:
+        return False
+    for w in neighbours(edges, u):
+        others = tracks[w]
+        spreads = []
+        for m in range(others.shape[1]):
+            d = np.linalg.norm(others[:, m] - track, axis=1)
+            d = d[np.isfinite(d)]
+            if len(d) >= 10:
+                spreads.append(float(np.std(d)))
+        if len(spreads) >= 2 and np.median(spreads) <= rigid_mm:
+            return True
+    return False
