@@ -12,7 +12,9 @@ import json
 import signal
 import sys
 import time
+from collections.abc import Callable
 from pathlib import Path
+from typing import Any
 
 from input_plugins.bus import SignalBus
 from input_plugins.graph import Graph
@@ -24,7 +26,7 @@ from input_plugins.rig import RigError, load_rig
 from input_plugins.tcp import TcpServerSink, parse_address
 
 
-def cmd_list(_args) -> int:
+def cmd_list(_args: argparse.Namespace) -> int:
     registry = Registry.discover()
     rows = []
     for name, info in sorted(registry.plugins.items()):
@@ -32,9 +34,10 @@ def cmd_list(_args) -> int:
         description = info.cls.description if info.cls is not None and not info.problem else ""
         rows.append((name, kind, info.origin, info.status(), description))
     widths = [max(len(r[i]) for r in rows + [("plugin", "kind", "from", "status", "")]) for i in range(4)]
-    print("  ".join(h.ljust(w) for h, w in zip(("plugin", "kind", "from", "status"), widths)) + "  what it does")
+    headers = ("plugin", "kind", "from", "status")
+    print("  ".join(h.ljust(w) for h, w in zip(headers, widths, strict=True)) + "  what it does")
     for row in rows:
-        print("  ".join(c.ljust(w) for c, w in zip(row[:4], widths)) + "  " + row[4])
+        print("  ".join(c.ljust(w) for c, w in zip(row[:4], widths, strict=True)) + "  " + row[4])
     return 0
 
 
@@ -51,7 +54,7 @@ def _serve(graph: Graph, address: str | None) -> TcpServerSink | None:
     return server
 
 
-def _loop(graph: Graph, seconds: float | None, quiet: bool, done=lambda: False) -> None:
+def _loop(graph: Graph, seconds: float | None, quiet: bool, done: Callable[[], bool] = lambda: False) -> None:
     stop = {"now": False}
     signal.signal(signal.SIGTERM, lambda *_: stop.update(now=True))
     started = last_report = time.monotonic()
@@ -72,7 +75,7 @@ def _loop(graph: Graph, seconds: float | None, quiet: bool, done=lambda: False) 
         pass
 
 
-def cmd_run(args, record_to: Path | None = None) -> int:
+def cmd_run(args: argparse.Namespace, record_to: Path | None = None) -> int:
     context = Context(bus=SignalBus(), autopilot=args.autopilot)
     try:
         graph = load_rig(Path(args.rig), Registry.discover(), context)
@@ -92,7 +95,7 @@ def cmd_run(args, record_to: Path | None = None) -> int:
         print(f"serving on {server.address[0]}:{server.address[1]}", file=sys.stderr, flush=True)
     _loop(graph, args.seconds, args.quiet)
     graph.close()
-    summary = {"rig": str(args.rig), "nodes": graph.stats()}
+    summary: dict[str, Any] = {"rig": str(args.rig), "nodes": graph.stats()}
     if recorder:
         recorder.close()
         summary["recorded_samples"] = recorder.count
@@ -101,7 +104,7 @@ def cmd_run(args, record_to: Path | None = None) -> int:
     return 0
 
 
-def cmd_replay(args) -> int:
+def cmd_replay(args: argparse.Namespace) -> int:
     context = Context(bus=SignalBus())
     source = ReplaySource({"path": str(args.file), "speed": args.speed}, context)
     graph = bus_graph([source], context, name="replay")

@@ -15,8 +15,9 @@ True
 from __future__ import annotations
 
 import math
+from collections.abc import Iterable
 from dataclasses import dataclass
-from typing import Any, Iterable
+from typing import Any
 
 from input_plugins.catalogue import unit_of
 from input_plugins.clock import Clock, monotonic

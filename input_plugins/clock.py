@@ -12,7 +12,7 @@ a fixed step per frame: the scripted run is then deterministic whatever the mach
 from __future__ import annotations
 
 import time
-from typing import Callable
+from collections.abc import Callable
 
 Clock = Callable[[], float]
 

@@ -19,7 +19,7 @@ from __future__ import annotations
 import logging
 import threading
 import time
-from typing import Callable, Iterable
+from collections.abc import Callable, Iterable
 
 from input_plugins.node import BACKOFF_MAX_S, Node
 from input_plugins.sample import Sample

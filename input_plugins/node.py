@@ -16,8 +16,9 @@ A plugin is a subclass with a ``type_name`` (the rig file's ``type:``), a ``kind
 from __future__ import annotations
 
 import logging
+from collections.abc import Callable
 from dataclasses import dataclass
-from typing import Any, Callable, ClassVar
+from typing import Any, ClassVar
 
 from input_plugins.clock import Clock, monotonic
 from input_plugins.sample import Sample
@@ -104,7 +105,7 @@ class Node:
         finishes over the old one."""
         self._outputs = [out for out in self._outputs if out != listener]
 
-    def add_input(self, node: "Node") -> None:
+    def add_input(self, node: Node) -> None:
         self.inputs.append(node)
         node.connect(self.on_sample)
 

@@ -1,8 +1,8 @@
 """Record every source sample to an append-only file, and replay it as a source.
 
 The file is the wire format (:mod:`input_plugins.wire`): a hello frame, then one frame per sample. Frames
-are handed to the OS every 0.2 s (:class:`durable.Appender`) and synced to disk every second, so a killed process loses at most
-0.2 s, a power cut at most the last second, and nothing before is corrupted; a torn last frame is
+are handed to the OS every 0.2 s (:class:`durable.Appender`) and synced to disk every second, so a killed process
+loses at most 0.2 s, a power cut at most the last second, and nothing before is corrupted; a torn last frame is
 ignored.
 
 Rig snippet (replay instead of live devices)::
@@ -16,9 +16,9 @@ Rig snippet (replay instead of live devices)::
 """
 from __future__ import annotations
 
+from collections.abc import Iterator
 from datetime import datetime, timezone
 from pathlib import Path
-from typing import Iterator
 
 from durable import Appender
 from input_plugins.node import NodeError, Param, Sink, Source
@@ -99,7 +99,7 @@ class ReplaySource(Source):
     def open(self) -> None:
         self.samples, self.dropped = read_recording(Path(self.config["path"]))
         self._iterator: Iterator[Sample] | None = None
-        self._start_wall = None
+        self._start_wall: float | None = None
         self.finished = False
 
     def poll(self, now_s: float) -> None:

@@ -24,12 +24,12 @@ BUILTIN_DISTRIBUTION = "magupta"
 class PluginInfo:
     name: str
     origin: str                 # "built-in" or "entry point from <distribution>"
-    cls: type | None
+    cls: type[Node] | None
     problem: str = ""           # why it cannot be used at all (failed to load, not a Node …)
 
     def status(self) -> str:
-        if self.problem:
-            return f"broken: {self.problem}"
+        if self.problem or self.cls is None:
+            return f"broken: {self.problem or 'not loaded'}"
         try:
             return self.cls.probe()
         except Exception as exc:
@@ -51,12 +51,12 @@ class Registry:
         self.plugins = plugins
 
     @property
-    def types(self) -> dict[str, type]:
+    def types(self) -> dict[str, type[Node]]:
         """The usable node types by name."""
-        return {name: info.cls for name, info in self.plugins.items() if not info.problem}
+        return {name: info.cls for name, info in self.plugins.items() if not info.problem and info.cls is not None}
 
     @classmethod
-    def discover(cls) -> "Registry":
+    def discover(cls) -> Registry:
         plugins: dict[str, PluginInfo] = {}
         for point in importlib.metadata.entry_points(group=ENTRY_POINT_GROUP):
             dist = getattr(point, "dist", None)

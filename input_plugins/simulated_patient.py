@@ -16,12 +16,19 @@ True
 from __future__ import annotations
 
 import math
+from collections.abc import Iterable, Set
 from dataclasses import dataclass
-from typing import AbstractSet, Iterable
+from typing import Any, Protocol
 
 import numpy as np
 
-from input_plugins.bus import SignalBus
+
+class Publisher(Protocol):
+    """Where the simulated patient publishes: the game's SignalBus, or the node that turns publishes into samples."""
+
+    def publish(self, name: str, value: Any, unit: str | None = None, time_s: float | None = None) -> None: ...
+
+    def value(self, name: str, default: Any = None) -> Any: ...
 
 # Tunable constants -------------------------------------------------------------------------------
 ARM_RAISE_DPS = 120.0        # how fast a held key lifts the simulated arm (deg/s)
@@ -55,7 +62,7 @@ class Body:
 class SimulatedPatient:
     """Turns held actions (or the autopilot) into body motion and publishes it on the bus."""
 
-    def __init__(self, bus: SignalBus, body: Body | None = None, seed: int = 7) -> None:
+    def __init__(self, bus: Publisher, body: Body | None = None, seed: int = 7) -> None:
         self.bus = bus
         self.body = body or Body()
         self.rng = np.random.default_rng(seed)
@@ -68,7 +75,7 @@ class SimulatedPatient:
         self.connected = True
 
     # --- stepping --------------------------------------------------------------------------------
-    def update(self, dt_s: float, held: AbstractSet[str] = frozenset(), pressed: Iterable[str] = ()) -> None:
+    def update(self, dt_s: float, held: Set[str] = frozenset(), pressed: Iterable[str] = ()) -> None:
         """Advance the body by ``dt_s`` with the actions in ``held`` and one-shot ``pressed``."""
         if "speed_up" in held:
             self.speed_kmh = min(MAX_SPEED_KMH, self.speed_kmh + SPEED_STEP_KMH_PER_S * dt_s)
@@ -106,7 +113,7 @@ class SimulatedPatient:
         if self.connected:
             self.bus.publish("speech.command", word)
 
-    def _move_head(self, dt_s: float, held: AbstractSet[str]) -> None:
+    def _move_head(self, dt_s: float, held: Set[str]) -> None:
         keys = {"flexion": ("head_flex", "head_ext"), "rotation": ("head_rot_left", "head_rot_right"),
                 "lateral": ("head_lat_left", "head_lat_right")}
         for axis, (plus, minus) in keys.items():

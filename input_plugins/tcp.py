@@ -29,8 +29,7 @@ import threading
 
 from input_plugins.node import BACKOFF_MAX_S, BACKOFF_START_S, Param, Sink, Source
 from input_plugins.sample import Sample
-from input_plugins.wire import (FrameDecoder, WireError, check_hello, encode, hello, message_sample,
-                                sample_message)
+from input_plugins.wire import FrameDecoder, WireError, check_hello, encode, hello, message_sample, sample_message
 
 log = logging.getLogger(__name__)
 MAX_BACKLOG_BYTES = 4 << 20
@@ -50,7 +49,7 @@ def parse_address(text: str, default_host: str = "127.0.0.1") -> tuple[str, int]
 
 
 class _Client:
-    def __init__(self, sock: socket.socket, address) -> None:
+    def __init__(self, sock: socket.socket, address: tuple[str, int]) -> None:
         self.sock, self.address = sock, address
         self.backlog = bytearray()
 
@@ -76,7 +75,7 @@ class TcpServerSink(Sink):
         while not self._stop.is_set():
             try:
                 sock, address = self._listener.accept()
-            except socket.timeout:
+            except TimeoutError:
                 continue
             except OSError:
                 return
@@ -129,15 +128,16 @@ class TcpServerSink(Sink):
             return len(self._clients)
 
     def close(self) -> None:
-        if getattr(self, "_listener", None) is None:
+        listener = getattr(self, "_listener", None)
+        if listener is None:
             return
         self._stop.set()
-        self._listener.close()
+        listener.close()
         self._thread.join(timeout=1.0)
         with self._lock:
             for client in list(self._clients):
                 self._drop(client)
-        self._listener = None
+        del self._listener
 
 
 class TcpClientSource(Source):
@@ -178,7 +178,7 @@ class TcpClientSource(Source):
             while not self._stop.is_set():
                 try:
                     data = sock.recv(1 << 16)
-                except socket.timeout:
+                except TimeoutError:
                     continue
                 if not data:
                     raise ConnectionResetError("server closed the connection")
@@ -208,7 +208,8 @@ class TcpClientSource(Source):
         return self.connected.wait(timeout_s)
 
     def close(self) -> None:
-        if getattr(self, "_thread", None) is not None:
+        thread = getattr(self, "_thread", None)
+        if thread is not None:
             self._stop.set()
-            self._thread.join(timeout=1.0)
-            self._thread = None
+            thread.join(timeout=1.0)
+            del self._thread

@@ -88,7 +88,7 @@ def message_sample(message: Any) -> Sample:
     unit = message.get("u", "")
     if not isinstance(unit, str):
         raise WireError("field u must be a string")
-    channels = ()
+    channels: tuple[ChannelInfo, ...] = ()
     if "c" in message:
         try:
             channels = tuple(ChannelInfo(str(a), str(b), str(c)) for a, b, c in message["c"])

@@ -14,6 +14,7 @@ import csv
 import json
 import sys
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -73,20 +74,22 @@ def process(path: Path, rate_hz: float | None, emg: list[str], ecg: str | None, 
         raise InputError(f"{path}: give the sampling rate with --rate")
     n = len(data)
     columns = {"time_s": np.arange(n) / rate}
-    summary = {"file": str(path), "samples": n, "rate_hz": rate, "emg": {}}
+    emg_summary: dict[str, dict[str, float]] = {}
+    summary: dict[str, Any] = {"file": str(path), "samples": n, "rate_hz": rate, "emg": emg_summary}
     for name in emg:
         rms, _ = emg_envelope(column(names, data, name, path), rate, notch_hz=notch_hz)
         columns[f"{name}_rms"] = rms
-        summary["emg"][name] = {"rms_mean": round(float(rms.mean()), 4), "rms_max": round(float(rms.max()), 4)}
+        emg_summary[name] = {"rms_mean": round(float(rms.mean()), 4), "rms_max": round(float(rms.max()), 4)}
     if ecg is not None:
         peaks, _ = ecg_r_peaks(column(names, data, ecg, path), rate)
         columns["heart_rate_bpm"] = heart_rate(peaks, rate, n)
         summary["beats"] = int(len(peaks))
-        summary["mean_heart_rate_bpm"] = round(60.0 * rate / float(np.mean(np.diff(peaks))), 2) if len(peaks) > 1 else None
+        summary["mean_heart_rate_bpm"] = (round(60.0 * rate / float(np.mean(np.diff(peaks))), 2) if len(peaks) > 1
+                                          else None)
     with open(out, "w", newline="") as handle:
         writer = csv.writer(handle)
         writer.writerow(list(columns))
-        for row in zip(*columns.values()):
+        for row in zip(*columns.values(), strict=True):
             writer.writerow(["" if np.isnan(v) else round(float(v), 5) for v in row])
     summary["out"] = str(out)
     return summary

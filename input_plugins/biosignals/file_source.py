@@ -40,10 +40,12 @@ class BiosignalFileSource(Source):
             self.data = np.stack([column(names, data, str(c), path) for c in self.config["columns"]], axis=1)
         except InputError as exc:
             raise NodeError(f"biosignal_file: {exc}") from exc
-        self.rate = self.config["rate_hz"] or file_rate
-        if not self.rate:
+        rate = self.config["rate_hz"] or file_rate
+        if not rate:
             raise NodeError(f"biosignal_file: {path}: give rate_hz (the file does not say)")
-        self.position, self._start_s = 0, None
+        self.rate: float = rate
+        self.position = 0
+        self._start_s: float | None = None
         self.finished = False
 
     def poll(self, now_s: float) -> None:

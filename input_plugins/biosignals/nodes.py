@@ -15,14 +15,15 @@ one sample per output channel with the block's last RMS value (the added latency
 """
 from __future__ import annotations
 
+from typing import Any
+
 import numpy as np
 from scipy import signal as sps
 from scipy.linalg import toeplitz
 
 from input_plugins.biosignals.filters import RMS_WINDOW, ecg_r_peaks, emg_sos, signal_quality
-from input_plugins.node import Filter, NodeError, Param
+from input_plugins.node import Context, Filter, NodeError, Param
 from input_plugins.sample import Sample
-
 
 MAX_BLOCK = 64     # longer blocks are cut into pieces of this size (the block matrices stay small)
 
@@ -30,12 +31,9 @@ MAX_BLOCK = 64     # longer blocks are cut into pieces of this size (the block m
 def cascade_state_space(sos: np.ndarray) -> tuple[np.ndarray, ...]:
     """(A, B, C, D) of biquads in series, built section by section (well conditioned, unlike one big
     transfer function)."""
-    A = B = C = D = None
-    for section in sos:
+    A, B, C, D = sps.tf2ss(sos[0][:3], sos[0][3:])
+    for section in sos[1:]:
         a, b, c, d = sps.tf2ss(section[:3], section[3:])
-        if A is None:
-            A, B, C, D = a, b, c, d
-            continue
         A = np.block([[A, np.zeros((A.shape[0], a.shape[1]))], [b @ C, a]])
         B, C, D = np.vstack([B, b @ D]), np.hstack([d @ C, c]), d @ D
     return A, B, C, D
@@ -66,18 +64,18 @@ class BlockFilter:
                 rows.append(C @ power)
                 impulse.append((C @ power @ B)[0, 0])
                 power = power @ A
-            O = np.vstack(rows)
+            observe = np.vstack(rows)
             T = toeplitz(impulse[:n], np.zeros(n))
             inputs = np.hstack([np.linalg.matrix_power(A, n - 1 - j) @ B for j in range(n)])
-            self._cache[n] = (O, T, power, inputs)
+            self._cache[n] = (observe, T, power, inputs)
         return self._cache[n]
 
     def process(self, block: np.ndarray, state: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         out = []
         for start in range(0, len(block), MAX_BLOCK):
             u = block[start:start + MAX_BLOCK]
-            O, T, An, Bn = self._matrices(len(u))
-            out.append(O @ state + T @ u)
+            observe, T, An, Bn = self._matrices(len(u))
+            out.append(observe @ state + T @ u)
             state = An @ state + Bn @ u
         return (out[0] if len(out) == 1 else np.vstack(out)), state
 
@@ -90,7 +88,7 @@ class EmgChain:
         self.sos = emg_sos(rate_hz, highpass_hz, notch_hz)
         self.filter = BlockFilter(self.sos)
         self.channels, self.window = channels, window
-        self.zi = None
+        self.zi: np.ndarray | None = None
         self.history = np.zeros((0, channels))
         self._zero_row = np.zeros((1, channels))
         self._seen = 0
@@ -101,9 +99,9 @@ class EmgChain:
             block = block[None, :]
         if block.ndim != 2 or block.shape[1] != self.channels:
             raise ValueError(f"a block of shape {block.shape}; this chain expects (samples, {self.channels})")
-        if self.zi is None:   # start as if the signal had always been at its first value (no step transient)
-            self.zi = self.filter.steady_state(block[0])
-        clean, self.zi = self.filter.process(block, self.zi)
+        # Start as if the signal had always been at its first value (no step transient).
+        zi = self.zi if self.zi is not None else self.filter.steady_state(block[0])
+        clean, self.zi = self.filter.process(block, zi)
         squares = np.concatenate((self.history, clean * clean))
         w, n = self.window, len(block)
         cumulative = np.concatenate((self._zero_row, np.cumsum(squares, axis=0)))
@@ -134,13 +132,14 @@ class EmgFilterNode(Filter):
               "scale_uv": Param(float, 1.0, "microvolts per raw unit"),
               "quality_every_s": Param(float, 1.0, "how often each channel's signal quality is published")}
 
-    def __init__(self, config=None, context=None) -> None:
+    def __init__(self, config: dict[str, Any] | None = None, context: Context | None = None) -> None:
         super().__init__(config, context)
         c = self.config
         self._recent: list[np.ndarray] = []      # the last second of raw rows, for the quality check
         self._since_quality_s = 0.0
         try:
-            self.chain = EmgChain(len(c["channels"]), c["rate_hz"], c["highpass_hz"], c["notch_hz"] or None, c["window"])
+            self.chain = EmgChain(len(c["channels"]), c["rate_hz"], c["highpass_hz"], c["notch_hz"] or None,
+                                  c["window"])
         except ValueError as exc:
             raise NodeError(f"emg_filter: {exc}") from exc
 
@@ -152,7 +151,7 @@ class EmgFilterNode(Filter):
         except (ValueError, TypeError):
             self.dropped += 1          # a malformed block is counted, never invented
             return
-        for name, value in zip(self.config["channels"], rms[-1]):
+        for name, value in zip(self.config["channels"], rms[-1], strict=False):
             self.emit(Sample(sample.time_s, name, float(value), "uV"))
         self._check_quality(sample)
 
@@ -191,7 +190,7 @@ class HeartRateNode(Filter):
               "every_s": Param(float, 1.0, "how often the rate is published"),
               "stream": Param(str, "heart.rate_bpm", "output stream")}
 
-    def __init__(self, config=None, context=None) -> None:
+    def __init__(self, config: dict[str, Any] | None = None, context: Context | None = None) -> None:
         super().__init__(config, context)
         self._buffer = np.zeros(0)
         self._since_s = 0.0

@@ -18,10 +18,12 @@ Rig snippet (see ``rigs/simulated-emg.yaml``)::
 """
 from __future__ import annotations
 
+from typing import Any
+
 import numpy as np
 from scipy import signal as sps
 
-from input_plugins.node import Filter, Param
+from input_plugins.node import Context, Filter, Param
 from input_plugins.sample import ChannelInfo, Sample
 
 CHANNELS = ("emg.trapezius_left.rms_uv", "emg.trapezius_right.rms_uv")
@@ -57,7 +59,7 @@ class EmgSimulator(_BlockSimulator):
               "artefact_per_min": Param(float, 2.0, "movement artefacts per minute"),
               "seed": Param(int, 5, "noise seed")}
 
-    def __init__(self, config=None, context=None) -> None:
+    def __init__(self, config: dict[str, Any] | None = None, context: Context | None = None) -> None:
         super().__init__(config, context)
         self.rng = np.random.default_rng(self.config["seed"])
         self.target = {name: 6.0 for name in CHANNELS}
@@ -126,7 +128,7 @@ class EcgSimulator(_BlockSimulator):
               "noise_uv": Param(float, 15.0, "white noise"),
               "seed": Param(int, 7, "noise seed")}
 
-    def __init__(self, config=None, context=None) -> None:
+    def __init__(self, config: dict[str, Any] | None = None, context: Context | None = None) -> None:
         super().__init__(config, context)
         self.rng = np.random.default_rng(self.config["seed"])
         self.speed_kmh = 0.0

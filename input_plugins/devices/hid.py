@@ -5,7 +5,8 @@ Every function takes the ``hid`` module to use: hidapi's by default, or a twin b
 """
 from __future__ import annotations
 
-from typing import Any, Sequence
+from collections.abc import Sequence
+from typing import Any
 
 
 def hid_module() -> Any:

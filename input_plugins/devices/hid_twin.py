@@ -12,7 +12,8 @@ subclasses make reports of their own (`pending`). ``fail_after`` reads, it raise
 """
 from __future__ import annotations
 
-from typing import Any, Callable
+from collections.abc import Callable
+from typing import Any
 
 
 class TwinHidDevice:

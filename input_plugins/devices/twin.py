@@ -180,7 +180,7 @@ class LoopbackTwin:
         while not self.stopped():
             try:
                 conn, _ = self.sock.accept()
-            except socket.timeout:
+            except TimeoutError:
                 continue
             conn.settimeout(0.1)
             return conn

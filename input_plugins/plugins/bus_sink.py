@@ -9,8 +9,13 @@ Rig snippet::
 """
 from __future__ import annotations
 
-from input_plugins.node import NodeError, Param, Sink
+from typing import TYPE_CHECKING
+
+from input_plugins.node import Context, Node, NodeError, Param, Sink
 from input_plugins.sample import Sample
+
+if TYPE_CHECKING:
+    from input_plugins.graph import Graph
 
 
 class BusSink(Sink):
@@ -31,7 +36,7 @@ class BusSink(Sink):
         bus.publish(name, sample.scalar(), sample.unit or None, sample.time_s)
 
 
-def bus_graph(sources: list, context, name: str = "bus"):
+def bus_graph(sources: list[Node], context: Context, name: str = "bus") -> Graph:
     """The smallest useful graph: ``sources`` straight into the bus (``--connect``, replay, tests)."""
     from input_plugins.graph import Graph
     sink = BusSink({}, context)

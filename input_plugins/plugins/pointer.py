@@ -10,7 +10,7 @@ integrates them into (x, y, z, h, p, r), clamped to a working volume so it never
 """
 from __future__ import annotations
 
-from typing import Sequence
+from collections.abc import Sequence
 
 import numpy as np
 

@@ -11,12 +11,13 @@ Rig snippet::
 """
 from __future__ import annotations
 
+from typing import Any
+
 from input_plugins.autopilot import Autopilot
 from input_plugins.catalogue import unit_of
-from input_plugins.node import Filter, Param
+from input_plugins.node import Context, Filter, Param
 from input_plugins.sample import Sample
 from input_plugins.simulated_patient import SimulatedPatient
-
 
 BODY_SIGNALS = ("gait.", "reach.", "hand.", "head.", "pose")
 
@@ -24,12 +25,12 @@ BODY_SIGNALS = ("gait.", "reach.", "hand.", "head.", "pose")
 class _Emitter:
     """Looks like a bus to the simulated patient; turns each publish into a sample downstream."""
 
-    def __init__(self, node: "SimulatedPatientNode") -> None:
+    def __init__(self, node: SimulatedPatientNode) -> None:
         self.node = node
         self.clock = node.context.clock
-        self._latest: dict = {}
+        self._latest: dict[str, Any] = {}
 
-    def publish(self, name, value, unit=None, time_s=None) -> None:
+    def publish(self, name: str, value: Any, unit: str | None = None, time_s: float | None = None) -> None:
         self._latest[name] = value
         if name == "body.state" and self.node.config["publish_body"]:
             return                       # only a simulated tracker wants it
@@ -44,7 +45,7 @@ class _Emitter:
         self.node.emit(Sample(self.clock() if time_s is None else time_s, name, value,
                               unit_of(name) if unit is None else unit))
 
-    def value(self, name, default=None):
+    def value(self, name: str, default: Any = None) -> Any:
         return self._latest.get(name, default)
 
 
@@ -59,7 +60,7 @@ class SimulatedPatientNode(Filter):
               "publish_body": Param(bool, True, "publish gait, reach, head and pose itself (false: emit "
                                                 "body.state for simulated_markers and the real tracker)")}
 
-    def __init__(self, config=None, context=None) -> None:
+    def __init__(self, config: dict[str, Any] | None = None, context: Context | None = None) -> None:
         super().__init__(config, context)
         self.patient = SimulatedPatient(_Emitter(self), seed=self.config["seed"])
         self.autopilot = Autopilot(self.patient) if (self.config["autopilot"] or self.context.autopilot) else None

@@ -22,6 +22,7 @@ import queue
 import tempfile
 import wave
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 from scipy.signal import resample_poly
@@ -81,23 +82,23 @@ class KeywordSpotter:
         self.decoder = Decoder(kws=self._kws_path, loglevel="FATAL")
         self.decoder.start_utt()
         self.samples_seen = 0
-        self._noise_rms = None
+        self._noise_rms: float | None = None
         self._speech_chunks = 0      # length of the current utterance, in chunks
         self._quiet_chunks = 0       # silence since it last had speech
-        self._heard: list[str] = []  # keywords spotted inside the current utterance
+        self._heard: list[tuple[str, float]] = []  # (keyword, its span in s) spotted inside the utterance
         self._pending = np.zeros(0, dtype=np.int16)
 
     def _is_speech(self, chunk: np.ndarray) -> bool:
         rms = float(np.sqrt(np.mean(chunk.astype(np.float64) ** 2))) if len(chunk) else 0.0
-        if self._noise_rms is None:
-            self._noise_rms = max(rms, 1.0)
-        speech = rms > max(SPEECH_RMS_MIN, NOISE_FACTOR * self._noise_rms)
+        noise_rms = self._noise_rms if self._noise_rms is not None else max(rms, 1.0)
+        speech = rms > max(SPEECH_RMS_MIN, NOISE_FACTOR * noise_rms)
         if not speech:   # the noise floor follows the quiet parts slowly
-            self._noise_rms = 0.95 * self._noise_rms + 0.05 * max(rms, 1.0)
+            noise_rms = 0.95 * noise_rms + 0.05 * max(rms, 1.0)
+        self._noise_rms = noise_rms
         return speech
 
     def process(self, audio: np.ndarray) -> list[str]:
-        found = []
+        found: list[str] = []
         data = np.concatenate([self._pending, np.asarray(audio, dtype=np.int16)])
         whole = len(data) - len(data) % CHUNK_SAMPLES
         self._pending = data[whole:]
@@ -164,6 +165,7 @@ def microphone_status() -> str:
 class SpeechSource(Source):
     type_name = "speech"
     description = "spoken commands left/right/stop/go (pocketsphinx), from the microphone or a WAV"
+    spotter: KeywordSpotter | None = None
     params = {"wav": Param(str, "", "read this WAV instead of the microphone"),
               "realtime": Param(bool, True, "play a WAV at its own pace (False: as fast as possible)"),
               "thresholds": Param(dict, {}, "per-word detection thresholds, e.g. {go: 1.0e-14}"),
@@ -183,10 +185,10 @@ class SpeechSource(Source):
             self.spotter = KeywordSpotter(self.config["thresholds"])
         except ImportError as exc:
             raise NodeError("speech: pocketsphinx is not installed") from exc
-        self._queue: queue.Queue = queue.Queue(maxsize=500)   # 10 s of audio at most, then drop
-        self._stream = None
-        self._audio = None
-        self._started_s = None
+        self._queue: queue.Queue[np.ndarray] = queue.Queue(maxsize=500)   # 10 s of audio at most, then drop
+        self._stream: Any = None
+        self._audio: np.ndarray | None = None
+        self._started_s: float | None = None
         if self.config["wav"]:
             self._audio = load_wav_16k(Path(self.config["wav"]))
             self._position = 0
@@ -199,27 +201,29 @@ class SpeechSource(Source):
                                                blocksize=CHUNK_SAMPLES, callback=self._on_audio)
         self._stream.start()
 
-    def _on_audio(self, indata, frames, time_info, status) -> None:
+    def _on_audio(self, indata: np.ndarray, frames: int, time_info: Any, status: Any) -> None:
         try:
             self._queue.put_nowait(indata[:, 0].copy())
         except queue.Full:
             self.dropped += 1
 
     def poll(self, now_s: float) -> None:
+        spotter = self.spotter
+        if spotter is None:
+            raise ConnectionError("speech: the keyword spotter is closed")
         if self._audio is not None:
-            if self._started_s is None:
-                self._started_s = now_s
+            started_s = self._started_s = now_s if self._started_s is None else self._started_s
             end = len(self._audio) if not self.config["realtime"] else \
-                min(len(self._audio), int((now_s - self._started_s) * RATE_HZ))
+                min(len(self._audio), int((now_s - started_s) * RATE_HZ))
             chunk, self._position = self._audio[self._position:end], max(self._position, end)
-            self._emit(self.spotter.process(chunk), now_s)
+            self._emit(spotter.process(chunk), now_s)
             return
         while True:
             try:
                 chunk = self._queue.get_nowait()
             except queue.Empty:
                 break
-            self._emit(self.spotter.process(chunk), now_s)
+            self._emit(spotter.process(chunk), now_s)
 
     def _emit(self, words: list[str], now_s: float) -> None:
         for word in words:
@@ -230,10 +234,10 @@ class SpeechSource(Source):
         return self._audio is not None and self._position >= len(self._audio)
 
     def close(self) -> None:
-        if getattr(self, "_stream", None) is not None:
-            self._stream.stop()
-            self._stream.close()
-            self._stream = None
-        if getattr(self, "spotter", None) is not None:
-            self.spotter.close()
-            self.spotter = None
+        stream, self._stream = getattr(self, "_stream", None), None
+        if stream is not None:
+            stream.stop()
+            stream.close()
+        spotter, self.spotter = self.spotter, None
+        if spotter is not None:
+            spotter.close()

@@ -25,12 +25,17 @@ from __future__ import annotations
 
 import logging
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 from input_plugins.catalogue import unit_of
 from input_plugins.devices.markers.source import POINTS
 from input_plugins.node import Filter, NodeError, Param
 from input_plugins.sample import Sample
+
+if TYPE_CHECKING:
+    from mocap.skeleton import Skeleton
+    from mocap.track.session import TrackingSession
+    from mocap.track.tracker import TrackedFrame
 
 log = logging.getLogger(__name__)
 
@@ -49,7 +54,7 @@ class SimulatedMarkers(Filter):
               "rate_hz": Param(float, 60.0, "capture frames per second"),
               "calibration_s": Param(float, 10.0, "length of the simulated gym motion calibrated at start")}
 
-    _skeletons: dict = {}            # per process: (seed, seconds) -> skeleton, calibrated once
+    _skeletons: dict[tuple[int, float], Skeleton] = {}    # per process: (seed, seconds) -> skeleton, calibrated once
 
     def open(self) -> None:
         from mocap.simulate.live import BodyState, LiveSubject
@@ -60,7 +65,7 @@ class SimulatedMarkers(Filter):
         self._state_s: float | None = None
         self._announced = False
 
-    def _calibrated(self):
+    def _calibrated(self) -> Skeleton:
         key = (self.config["seed"], self.config["calibration_s"])
         if key not in self._skeletons:
             from mocap.calibrate.pipeline import CalibrationOptions, calibrate
@@ -72,13 +77,14 @@ class SimulatedMarkers(Filter):
                                    artefacts=LAB)
             result = calibrate(PointData(Path("simulated gym motion"), trial.rate_hz, [], trial.points_mm),
                                CalibrationOptions())
-            if result.ok and result.skeleton.template == "full_body":
-                skeleton = result.skeleton
+            calibrated = result.skeleton
+            if result.ok and calibrated is not None and calibrated.template == "full_body":
+                skeleton = calibrated
                 log.info("simulated_markers: calibrated the simulated subject (%.1f mm² error)", result.error_mm2)
             else:
                 # Should the calibration refuse this subject, the game still runs on its true skeleton.
                 log.warning("simulated_markers: calibration gave %s; tracking with the simulator's true skeleton",
-                            result.problems or result.warnings or result.skeleton.template)
+                            result.problems or result.warnings or (calibrated.template if calibrated else "nothing"))
                 skeleton = truth_skeleton(trial.body, trial.layout)
             self._skeletons[key] = skeleton
         return self._skeletons[key]
@@ -121,7 +127,7 @@ class MocapTrackerNode(Filter):
               "floor_mm": Param(float, 0.0, "floor height in lab coordinates")}
 
     def open(self) -> None:
-        self.session = None
+        self.session: TrackingSession | None = None
         if self.config["skeleton"]:
             from mocap.skeleton import SkeletonFileError, load_skeleton
             try:
@@ -129,7 +135,7 @@ class MocapTrackerNode(Filter):
             except SkeletonFileError as error:
                 raise NodeError(f"mocap_tracker: {error}") from error
 
-    def _start(self, skeleton, source: str) -> None:
+    def _start(self, skeleton: Skeleton, source: str) -> None:
         from mocap.track.session import TrackingSession
         direction = self.config["walking_direction"] or None
         self.session = TrackingSession(skeleton, source=source, walking_direction=direction,
@@ -177,12 +183,12 @@ class MocapTrackerNode(Filter):
         return out
 
 
-def pose_message(session, frame) -> dict:
+def pose_message(session: TrackingSession, frame: TrackedFrame) -> dict[str, Any]:
     """The posture for the avatar: root position (m, lab axes) and every segment's joint rotation as a
     quaternion (x, y, z, w) in lab axes; plain lists, so it crosses the TCP wire."""
     from scipy.spatial.transform import Rotation
     quats = Rotation.from_matrix(frame.relative).as_quat()
     names = session.model.segment_names
     return {"root_m": [round(float(v) / 1000, 5) for v in frame.origin_mm[session.model.root]],
-            "joints": {name: [round(float(v), 6) for v in q] for name, q in zip(names, quats)}}
+            "joints": {name: [round(float(v), 6) for v in q] for name, q in zip(names, quats, strict=False)}}
 

@@ -8,8 +8,15 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from input_plugins.biosignals.__main__ import main as cli
-from input_plugins.biosignals.filters import (cocontraction, ecg_r_peaks, emg_envelope, heart_rate,
-                                              relative_rest_time, relaxation_time_s, signal_quality)
+from input_plugins.biosignals.filters import (
+    cocontraction,
+    ecg_r_peaks,
+    emg_envelope,
+    heart_rate,
+    relative_rest_time,
+    relaxation_time_s,
+    signal_quality,
+)
 from input_plugins.biosignals.nodes import EmgChain, EmgFilterNode
 from input_plugins.node import Context
 from input_plugins.sample import Sample
@@ -104,8 +111,8 @@ def test_a_few_clipped_samples_are_not_saturation_but_many_are(shared_data):
 def test_quality_names_the_problem():
     t = np.arange(4096) / RATE
     assert signal_quality(np.full(4096, 2048.0), RATE)["problems"] == ["electrode off"]
-    assert "mains noise" in signal_quality(100 * np.sin(2 * np.pi * 50 * t) + np.random.default_rng(0).normal(0, 1, 4096),
-                                           RATE)["problems"]
+    hum = 100 * np.sin(2 * np.pi * 50 * t) + np.random.default_rng(0).normal(0, 1, 4096)
+    assert "mains noise" in signal_quality(hum, RATE)["problems"]
     assert signal_quality(np.random.default_rng(1).normal(0, 10, 4096), RATE)["ok"]
 
 
@@ -146,7 +153,7 @@ def test_cli_writes_rms_and_heart_rate_and_prints_beats(tmp_path, capsys):
     path = tmp_path / "rec.csv"
     with open(path, "w") as handle:
         handle.write("# a recording\nemg_l,ecg\n")
-        for a, b in zip(emg, ecg):
+        for a, b in zip(emg, ecg, strict=True):
             handle.write(f"{a:.4f},{b:.5f}\n")
     out = tmp_path / "out.csv"
     assert cli(["process", str(path), "--rate", "1000", "--emg", "emg_l", "--ecg", "ecg", "--out", str(out)]) == 0
@@ -156,8 +163,8 @@ def test_cli_writes_rms_and_heart_rate_and_prints_beats(tmp_path, capsys):
     assert rows[0] == ["time_s", "emg_l_rms", "heart_rate_bpm"] and len(rows) == len(ecg) + 1
 
 
-@pytest.mark.parametrize("args,problem", [(["--emg", "nope", "--rate", "100"], "no column 'nope'"), ([], "at least one"),
-                                          (["--emg", "0", "--rate", "0"], "--rate")])
+@pytest.mark.parametrize("args,problem", [(["--emg", "nope", "--rate", "100"], "no column 'nope'"),
+                                          ([], "at least one"), (["--emg", "0", "--rate", "0"], "--rate")])
 def test_cli_errors_are_clear(tmp_path, capsys, args, problem):
     path = tmp_path / "r.txt"
     path.write_text("1 2\n3 4\n5 6\n")
@@ -166,7 +173,8 @@ def test_cli_errors_are_clear(tmp_path, capsys, args, problem):
 
 
 def test_cli_missing_file(tmp_path, capsys):
-    assert cli(["process", str(tmp_path / "none.csv"), "--rate", "1000", "--emg", "0", "--out", str(tmp_path / "o")]) == 2
+    args = ["process", str(tmp_path / "none.csv"), "--rate", "1000", "--emg", "0", "--out", str(tmp_path / "o")]
+    assert cli(args) == 2
     assert "cannot be read" in capsys.readouterr().err
 
 
@@ -221,7 +229,7 @@ def test_heart_rate_node_streams_the_rate_and_never_invents_one():
     quiet = HeartRateNode({"rate_hz": rate}, Context())
     quiet.connect(got.append)
     before = len(got)
-    for start in range(0, 5000, 50):
+    for _ in range(0, 5000, 50):
         quiet.on_sample(Sample(0.0, "ecg.raw", [0.0] * 50))
     quiet.on_sample(Sample(0.0, "ecg.raw", "garbage"))
     assert len(got) == before and quiet.dropped == 1

@@ -5,12 +5,12 @@ import numpy as np
 import pytest
 
 from input_plugins.biosignals.nodes import EmgFilterNode
+from input_plugins.bus import SignalBus
+from input_plugins.clock import SteppedClock
 from input_plugins.devices.gmobilab import driver as gmobilab
 from input_plugins.devices.gmobilab.codec import FrameParser, channel_mask, counts_to_uv
 from input_plugins.devices.gmobilab.driver import GMobilabSource
 from input_plugins.devices.gmobilab.twin import GMobilabTwin
-from input_plugins.bus import SignalBus
-from input_plugins.clock import SteppedClock
 from input_plugins.graph import Graph
 from input_plugins.node import Context
 from input_plugins.plugins.bus_sink import BusSink

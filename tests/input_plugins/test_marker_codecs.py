@@ -9,10 +9,24 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from input_plugins.devices.markers.points import BadFrame, TcpFrames, decode_frame, encode_frame, frame_for_tcp
-from input_plugins.devices.natnet.codec import (NATNET_FRAME, NATNET_HEADER, natnet_connect, natnet_frame,
-                                                natnet_server_info, parse_natnet_frame, parse_natnet_server_info)
-from input_plugins.devices.qtm.codec import (QTM_3D_NO_LABELS, QTM_DATA, QTM_HEADER, QtmPackets, parse_qtm_data,
-                                             qtm_command, qtm_data_packet)
+from input_plugins.devices.natnet.codec import (
+    NATNET_FRAME,
+    NATNET_HEADER,
+    natnet_connect,
+    natnet_frame,
+    natnet_server_info,
+    parse_natnet_frame,
+    parse_natnet_server_info,
+)
+from input_plugins.devices.qtm.codec import (
+    QTM_3D_NO_LABELS,
+    QTM_DATA,
+    QTM_HEADER,
+    QtmPackets,
+    parse_qtm_data,
+    qtm_command,
+    qtm_data_packet,
+)
 
 
 def test_a_frame_round_trips_with_nan_points():

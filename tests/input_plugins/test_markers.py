@@ -7,19 +7,19 @@ import pytest
 
 from input_plugins.bus import SignalBus
 from input_plugins.clock import SteppedClock
-from input_plugins.graph import Graph
-from input_plugins.node import Context, NodeError
 from input_plugins.devices.markers.file import FileMarkers
 from input_plugins.devices.markers.points import encode_frame, frame_for_tcp
 from input_plugins.devices.markers.source import MarkerSource
 from input_plugins.devices.markers.stream import TcpMarkers, UdpMarkers
-from input_plugins.devices.markers.twin import PointsTcpTwin, PointsUdpTwin
+from input_plugins.devices.markers.twin import PointsTcpTwin
 from input_plugins.devices.natnet.codec import NATNET_CONNECT, NATNET_KEEP_ALIVE, natnet_frame, natnet_server_info
 from input_plugins.devices.natnet.source import NatNetMarkers
 from input_plugins.devices.natnet.twin import NatNetTwin
 from input_plugins.devices.qtm.codec import QTM_HEADER, qtm_data_packet
 from input_plugins.devices.qtm.source import QtmMarkers
 from input_plugins.devices.qtm.twin import QtmTwin
+from input_plugins.graph import Graph
+from input_plugins.node import Context, NodeError
 from input_plugins.plugins.bus_sink import BusSink
 from input_plugins.plugins.simulated import SimulatedPatientNode
 from input_plugins.plugins.tracking import MocapTrackerNode, SimulatedMarkers

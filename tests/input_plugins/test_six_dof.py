@@ -10,8 +10,6 @@ from hypothesis import strategies as st
 
 from input_plugins.bus import SignalBus
 from input_plugins.clock import SteppedClock
-from input_plugins.graph import Graph
-from input_plugins.node import Context
 from input_plugins.devices import hid as hidio
 from input_plugins.devices.hid_twin import TwinHidBus
 from input_plugins.devices.hydra import codec as hydra
@@ -19,10 +17,17 @@ from input_plugins.devices.hydra.codec import feature_report, hydra_block, hydra
 from input_plugins.devices.hydra.driver import HydraSource
 from input_plugins.devices.hydra.twin import HydraTwin
 from input_plugins.devices.spacenav import codec as spacenav
-from input_plugins.devices.spacenav.codec import (SPNAV_EVENT, SpaceNavState, parse_spacenav_hid, parse_spnav,
-                                                  spnav_button)
+from input_plugins.devices.spacenav.codec import (
+    SPNAV_EVENT,
+    SpaceNavState,
+    parse_spacenav_hid,
+    parse_spnav,
+    spnav_button,
+)
 from input_plugins.devices.spacenav.driver import SpaceNavHidSource, SpaceNavSocketSource
-from input_plugins.devices.spacenav.twin import HID_RECORD, SpaceNavHidTwin, SpacenavdTwin
+from input_plugins.devices.spacenav.twin import HID_RECORD, SpacenavdTwin, SpaceNavHidTwin
+from input_plugins.graph import Graph
+from input_plugins.node import Context
 from input_plugins.plugins.bus_sink import bus_graph
 
 

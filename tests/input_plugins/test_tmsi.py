@@ -5,8 +5,17 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from input_plugins.devices.tmsi.codec import (Block, ack_error, build_block, decode_absolute, frontend_info_request,
-                                              id_read_request, keep_alive, parse_blocks, parse_frontend_info)
+from input_plugins.devices.tmsi.codec import (
+    Block,
+    ack_error,
+    build_block,
+    decode_absolute,
+    frontend_info_request,
+    id_read_request,
+    keep_alive,
+    parse_blocks,
+    parse_frontend_info,
+)
 
 
 @pytest.mark.parametrize("made,expected", [

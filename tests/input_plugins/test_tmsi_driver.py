@@ -8,15 +8,16 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from input_plugins.biosignals.nodes import EmgFilterNode
+from input_plugins.bus import SignalBus
+from input_plugins.clock import SteppedClock
 from input_plugins.devices.tmsi import codec as tmsi
 from input_plugins.devices.tmsi import driver as tmsi_driver
 from input_plugins.devices.tmsi.codec import Block, decode_channel_data
 from input_plugins.devices.tmsi.twin import BASE_HZ, CHANNELS, INFO, SAMPLES, TmsiTwin, id_data, vldelta_block, words
-from input_plugins.bus import SignalBus
-from input_plugins.clock import SteppedClock
 from input_plugins.graph import Graph
 from input_plugins.node import Context
 from input_plugins.plugins.bus_sink import BusSink
+
 
 def graph_with(twin, monkeypatch, **config):
     monkeypatch.setattr(tmsi_driver, "open_port", lambda port: twin)

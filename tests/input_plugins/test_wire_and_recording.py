@@ -17,8 +17,16 @@ from input_plugins.node import Context, NodeError
 from input_plugins.plugins.bus_sink import bus_graph
 from input_plugins.recording import Recorder, ReplaySource, read_recording
 from input_plugins.sample import ChannelInfo, Sample
-from input_plugins.wire import (MAX_FRAME_BYTES, Desynchronised, FrameDecoder, WireError, encode, hello,
-                                message_sample, sample_message)
+from input_plugins.wire import (
+    MAX_FRAME_BYTES,
+    Desynchronised,
+    FrameDecoder,
+    WireError,
+    encode,
+    hello,
+    message_sample,
+    sample_message,
+)
 from tests.conftest import ROOT
 
 SAMPLES = [Sample(1.0, "gait.speed_kmh", 3.5, "km/h"),
@@ -142,7 +150,8 @@ def test_a_torn_last_frame_is_ignored(tmp_path):
     assert samples == SAMPLES[:3] and dropped == 1
 
 
-@pytest.mark.parametrize("content,problem", [(b"", "empty"), (encode({"magupta": "signals", "version": 1}), "recording"),
+@pytest.mark.parametrize("content,problem", [(b"", "empty"),
+                                             (encode({"magupta": "signals", "version": 1}), "recording"),
                                              (encode(hello("recording", version=9)), "version")])
 def test_bad_recordings_are_refused_clearly(tmp_path, content, problem):
     path = tmp_path / "bad.mgrec"

@@ -22,8 +22,17 @@ from __future__ import annotations
 import time
 from typing import Any
 
-from input_plugins.devices.gmobilab.codec import (BAUD, EMG_SENSITIVITY_UV, SELECT_ACK, START, STOP, FrameParser,
-                                                  channel_mask, counts_to_uv, on_the_rail)
+from input_plugins.devices.gmobilab.codec import (
+    BAUD,
+    EMG_SENSITIVITY_UV,
+    SELECT_ACK,
+    START,
+    STOP,
+    FrameParser,
+    channel_mask,
+    counts_to_uv,
+    on_the_rail,
+)
 from input_plugins.devices.gmobilab.twin import GMobilabTwin
 from input_plugins.devices.serial_port import PtyTwinPort, SerialPort, Silence, open_serial, serial_probe
 from input_plugins.node import NodeError, Param, Source

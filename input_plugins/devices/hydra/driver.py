@@ -17,8 +17,15 @@ from __future__ import annotations
 from typing import Any
 
 from input_plugins.devices import hid as hidio
-from input_plugins.devices.hydra.codec import (FEATURE_BYTES, PRODUCT_ID, REPORT_BYTES, VENDOR_ID, Controller,
-                                               feature_report, parse_hydra_report)
+from input_plugins.devices.hydra.codec import (
+    FEATURE_BYTES,
+    PRODUCT_ID,
+    REPORT_BYTES,
+    VENDOR_ID,
+    Controller,
+    feature_report,
+    parse_hydra_report,
+)
 from input_plugins.devices.hydra.twin import HydraTwin
 from input_plugins.node import NodeError, Param, Source
 from input_plugins.sample import Sample

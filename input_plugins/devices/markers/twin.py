@@ -15,7 +15,7 @@ from __future__ import annotations
 import functools
 import itertools
 import socket
-from typing import Iterable, Iterator
+from collections.abc import Iterable, Iterator
 
 import numpy as np
 

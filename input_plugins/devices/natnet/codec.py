@@ -96,9 +96,10 @@ def parse_natnet_frame(payload: bytes, version: tuple[int, int], scale_mm: float
     r = _Reader(payload)
     number = r.i32("the frame number")
 
-    def section(field: str) -> tuple[int, int | None]:
+    def section(field: str) -> tuple[int, int]:
+        """(count, byte size); the size is 0 before 4.1, which does not send it."""
         n = r.count(f"{field} count")
-        return n, (r.i32(f"{field} byte size") if sized else None)
+        return n, (r.i32(f"{field} byte size") if sized else 0)
 
     n, _ = section("marker set")                        # named sets: their points are repeated below
     for _ in range(n):

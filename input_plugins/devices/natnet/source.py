@@ -18,8 +18,15 @@ import socket
 
 from input_plugins.devices.markers.points import BadFrame
 from input_plugins.devices.markers.source import NetworkMarkers
-from input_plugins.devices.natnet.codec import (NATNET_FRAME, NATNET_HEADER, NATNET_SERVER_INFO, natnet_connect,
-                                                natnet_keep_alive, parse_natnet_frame, parse_natnet_server_info)
+from input_plugins.devices.natnet.codec import (
+    NATNET_FRAME,
+    NATNET_HEADER,
+    NATNET_SERVER_INFO,
+    natnet_connect,
+    natnet_keep_alive,
+    parse_natnet_frame,
+    parse_natnet_server_info,
+)
 from input_plugins.devices.natnet.twin import NatNetTwin
 from input_plugins.node import NodeError
 

@@ -13,13 +13,12 @@ from __future__ import annotations
 
 import select
 import socket
-from typing import Iterator
+from collections.abc import Iterator
 
 import numpy as np
 
 from input_plugins.devices.markers.twin import PacedTwin
-from input_plugins.devices.natnet.codec import (NATNET_CONNECT, NATNET_HEADER, natnet_frame,
-                                                natnet_server_info)
+from input_plugins.devices.natnet.codec import NATNET_CONNECT, NATNET_HEADER, natnet_frame, natnet_server_info
 
 STREAMED_VERSION = (4, 1)
 LISTEN_WAIT_S = 0.05

@@ -14,7 +14,7 @@ of drop/sync counts, then per marker f32 x y z (mm) and a u32 id (the residual v
 from __future__ import annotations
 
 import struct
-from typing import Iterator
+from collections.abc import Iterator
 
 import numpy as np
 

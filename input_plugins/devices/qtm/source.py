@@ -17,8 +17,15 @@ import time
 
 from input_plugins.devices.markers.points import BadFrame
 from input_plugins.devices.markers.source import NetworkMarkers
-from input_plugins.devices.qtm.codec import (QTM_COMMAND, QTM_DATA, QTM_ERROR, QtmPackets, parse_qtm_data,
-                                             qtm_command, qtm_text)
+from input_plugins.devices.qtm.codec import (
+    QTM_COMMAND,
+    QTM_DATA,
+    QTM_ERROR,
+    QtmPackets,
+    parse_qtm_data,
+    qtm_command,
+    qtm_text,
+)
 from input_plugins.devices.qtm.twin import QtmTwin
 from input_plugins.node import NodeError
 
@@ -61,7 +68,7 @@ class QtmMarkers(NetworkMarkers):
                 raise NodeError("marker_source: QTM did not greet (is this a QTM RT server?)")
             sock.sendall(qtm_command(VERSION))
             sock.sendall(qtm_command(STREAM))
-        except socket.timeout as exc:
+        except TimeoutError as exc:
             raise NodeError(f"marker_source: QTM did not answer within {GREETING_TIMEOUT_S:g} s") from exc
 
     def poll(self, now_s: float) -> None:

@@ -15,8 +15,7 @@ import socket
 import numpy as np
 
 from input_plugins.devices.markers.twin import PacedTwin
-from input_plugins.devices.qtm.codec import (QTM_COMMAND, QTM_ERROR, QtmPackets, qtm_data_packet, qtm_packet,
-                                             qtm_text)
+from input_plugins.devices.qtm.codec import QTM_COMMAND, QTM_ERROR, QtmPackets, qtm_data_packet, qtm_packet, qtm_text
 
 GREETING = b"QTM RT Interface connected\0"
 COMMAND_WAIT_S = 0.05

@@ -18,7 +18,7 @@ Ours: (x right, y forward, z up, heading about up, pitch about right, roll about
 from __future__ import annotations
 
 import struct
-from typing import Sequence, Union
+from collections.abc import Sequence
 
 SPNAV_EVENT = struct.Struct("=8i")
 SPNAV_MOTION, SPNAV_PRESS, SPNAV_RELEASE = 0, 1, 2
@@ -29,7 +29,7 @@ HID_PRODUCTS_046D = (0xC626, 0xC627, 0xC628, 0xC62B)
 
 Motion = tuple[str, tuple[int, int, int, int, int, int], int]
 Button = tuple[str, int]
-Event = Union[Motion, Button]
+Event = Motion | Button
 
 
 def parse_spnav(buffer: bytes) -> tuple[list[Event], bytes, int]:

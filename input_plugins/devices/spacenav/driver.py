@@ -18,8 +18,13 @@ import socket
 from typing import Any
 
 from input_plugins.devices import hid as hidio
-from input_plugins.devices.spacenav.codec import (HID_PRODUCTS_046D, HID_VENDORS, SpaceNavState,
-                                                  parse_spacenav_hid, parse_spnav)
+from input_plugins.devices.spacenav.codec import (
+    HID_PRODUCTS_046D,
+    HID_VENDORS,
+    SpaceNavState,
+    parse_spacenav_hid,
+    parse_spnav,
+)
 from input_plugins.devices.spacenav.twin import SpacenavdTwin, hid_bus
 from input_plugins.node import NodeError, Param, Source
 from input_plugins.plugins.pointer import PoseIntegrator, pointer_samples

@@ -55,7 +55,7 @@ class SpacenavdTwin:
         while self.conn is None and not self._stop.is_set():
             try:
                 self.conn, _ = self.server.accept()
-            except socket.timeout:
+            except TimeoutError:
                 continue
             except OSError:
                 return

@@ -74,7 +74,8 @@ def id_read_request(start: int, words: int = 0x80) -> bytes:
 def parse_blocks(data: bytes) -> tuple[list[Block], bytes, int]:
     """Blocks found in ``data``, the unparsed tail (kept for the next read), and blocks dropped for a bad
     checksum or garbage before a sync word (counted, never guessed at)."""
-    blocks, dropped, i = [], 0, 0
+    blocks: list[Block] = []
+    dropped, i = 0, 0
     resyncing = False                         # the bytes after a rejected block are already counted
     while True:
         start = data.find(SYNC, i)
@@ -299,7 +300,7 @@ def decode_channel_data(block: Block, channels: tuple[ChannelDescriptor, ...],
     most = max(wanted)
     period = [most // w for w in wanted]
     deltas: list[list[int | None]] = [[] for _ in channels]
-    total = sum(w - 1 for w, a in zip(wanted, absolute) if a is not None)
+    total = sum(w - 1 for w, a in zip(wanted, absolute, strict=True) if a is not None)
     bits = _Bits(block.payload, used)
     j, cycle = 0, 1
     try:
@@ -322,13 +323,13 @@ def decode_channel_data(block: Block, channels: tuple[ChannelDescriptor, ...],
                 j, cycle = 0, cycle + 1
     except EOFError:
         raise ValueError(f"VLDelta stream ends early ({total} deltas expected)") from None
-    out = []
-    for start, ds in zip(absolute, deltas):
+    out: list[list[int | None]] = []
+    for start, ds in zip(absolute, deltas, strict=True):
         if start is None:
             out.append([None] * (info.samples_per_block(len(out))))    # the whole block is overflow
             continue
         series: list[int | None] = [start]
-        level = start
+        level: int | None = start
         for d in ds:
             if d is None or level is None:
                 level = None

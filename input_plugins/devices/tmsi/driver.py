@@ -194,7 +194,7 @@ class TmsiSource(Source):
         for c in self.selected:
             descriptor = self.device.channels[c]
             columns.append([None if v is None else descriptor.to_microvolts(v) for v in raw[c]])
-        frames = [list(row) for row in zip(*columns)]
+        frames = [list(row) for row in zip(*columns, strict=True)]
         info = tuple(ChannelInfo(self.device.channels[c].name or f"ch{c}", "uV", self.device.channels[c].kind)
                      for c in self.selected)
         # Overflow (an electrode off, saturation) stays None: the filter's quality check reports it.
@@ -202,9 +202,9 @@ class TmsiSource(Source):
 
     def _check_sawtooth(self, raw: list[list[int | None]], now_s: float) -> None:
         saw = [k for k, c in enumerate(self.device.channels) if c.type == 10]
-        if not saw or raw[saw[-1]][0] is None:
+        value = raw[saw[-1]][0] if saw else None
+        if value is None:
             return
-        value = raw[saw[-1]][0]
         step = 2 * 2 ** self.setting
         if self._last_saw is not None:
             bits = self.device.channels[saw[-1]].bits

@@ -106,7 +106,7 @@ def vldelta_block(samples: list[list[int]], channels: tuple[ChannelDescriptor, .
                   info: VLDeltaInfo = INFO) -> bytes:
     """A VLDeltaData block for per-channel raw samples (the sawtooth has one per block)."""
     payload = b""
-    for descriptor, series in zip(channels, samples):
+    for descriptor, series in zip(channels, samples, strict=True):
         payload += int(series[0]).to_bytes(descriptor.bits // 8, "little", signed=True)
     bits, count = 0, 0
     for channel, k in _delta_order(info, len(channels)):
