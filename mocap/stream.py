@@ -1,6 +1,12 @@
 """Wire formats for unlabelled 3D points arriving live: our own small framed format, Qualisys QTM's real-time
 protocol (3DNoLabels) and OptiTrack NatNet's frames (3.x, 4.x), parsed without a vendor SDK.
 
+**Superseded.** The live codecs are in the input layer's device folders: `input_plugins.devices.markers.points`
+(this format), `input_plugins.devices.qtm.codec` and `input_plugins.devices.natnet.codec`, tested in
+tests/input_plugins/test_marker_codecs.py. Nothing in the game or the input layer reads this module any more; it
+stays only while tests/mocap/test_stream.py imports it (mocap may not import the input layer, so it cannot
+re-export them). Delete both together.
+
 **Magupta points, version 1** (little-endian; one UDP datagram per frame, or over TCP each frame preceded by its
 u32 byte length)::
 
@@ -30,6 +36,7 @@ from __future__ import annotations
 
 import struct
 import zlib
+from collections.abc import Iterator
 from dataclasses import dataclass
 
 import numpy as np
@@ -94,7 +101,7 @@ class TcpFrames:
     def feed(self, chunk: bytes) -> None:
         self._buffer += chunk
 
-    def frames(self):
+    def frames(self) -> Iterator[PointFrame]:
         while True:
             if len(self._buffer) < 8:
                 return
@@ -256,9 +263,9 @@ def parse_natnet_frame(payload: bytes, version: tuple[int, int], scale_mm: float
     r = _Reader(payload)
     number = r.i32("the frame number")
 
-    def section(field: str) -> tuple[int, int | None]:
+    def section(field: str) -> tuple[int, int]:
         n = r.count(f"{field} count")
-        return n, (r.i32(f"{field} byte size") if sized else None)
+        return n, (r.i32(f"{field} byte size") if sized else 0)
 
     n, _ = section("marker set")                        # named sets: their points are repeated below
     for _ in range(n):
