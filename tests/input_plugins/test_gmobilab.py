@@ -123,3 +123,12 @@ def test_the_twin_rig_runs_the_real_driver_over_a_pseudo_terminal():
         assert bus.value("emg.trapezius_right.rms_uv") > bus.value("emg.trapezius_left.rms_uv") > 0
     finally:
         graph.close()
+
+
+def test_the_twin_reads_commands_however_the_tty_cuts_them():
+    twin = GMobilabTwin(frames_per_read=4)
+    twin.receive(b"c")                          # the selection split across two reads
+    twin.receive(bytes([0x0C]) + b" a")         # ... and the start arriving with its end
+    assert twin.channels == 2 and twin.read(1) == b"c" and twin.is_streaming
+    twin.receive(b"b?")
+    assert not twin.is_streaming and twin.bad_bytes == 1

@@ -185,3 +185,12 @@ def test_a_port_or_the_twin_is_required():
     with pytest.raises(NodeError, match="parameter 'port' is required"):
         tmsi_driver.TmsiSource({})
     assert tmsi_driver.TmsiSource({"twin": True}).config["port"] == ""
+
+
+def test_the_twin_answers_a_request_split_across_reads():
+    twin = TmsiTwin()
+    request = tmsi.frontend_info_request()
+    twin.write(request[:3])
+    assert twin.read(4096) == b""
+    twin.write(request[3:])
+    assert tmsi.parse_blocks(twin.read(4096))[0][0].type == 0x02 and twin.bad_requests == 0

@@ -32,20 +32,33 @@ class GMobilabTwin(SerialTwin):
         self.answer, self.units_per_read = answer, frames_per_read
         self.rail_after, self.split_read = rail_after, split_read
         self.is_streaming, self.reads, self.frames_sent, self.channels = False, 0, 0, 0
+        self.bad_bytes = 0            # host bytes that were no command (dropped, as the device does)
         self._held = b""
+        self._commands = b""          # the host's bytes not yet understood (a selection split across reads)
 
     @property
     def streaming(self) -> bool:
         return self.is_streaming
 
     def receive(self, data: bytes) -> None:
-        if data[:1] == b"c" and len(data) >= 2:
-            self.channels = bin(data[1]).count("1")
-            self.queue += self.answer
-        elif data == START:
-            self.is_streaming = True
-        elif data == STOP:
-            self.is_streaming = False
+        """Commands in the byte stream, however the tty cut it: ``c`` mask space, ``a``, ``b``."""
+        self._commands += data
+        while self._commands:
+            head = self._commands[:1]
+            if head == b"c":
+                if len(self._commands) < 3:
+                    return
+                self.channels = bin(self._commands[1]).count("1")
+                self.queue += self.answer
+                self._commands = self._commands[3:]
+                continue
+            if head == START:
+                self.is_streaming = True
+            elif head == STOP:
+                self.is_streaming = False
+            else:
+                self.bad_bytes += 1
+            self._commands = self._commands[1:]
 
     def frames(self, count: int) -> np.ndarray:
         """The next ``count`` frames of the known signal, (count, channels) int16."""

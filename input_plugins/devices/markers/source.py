@@ -26,6 +26,7 @@ transport's twin on 127.0.0.1 (a simulated walk) and reads it as the real sender
 """
 from __future__ import annotations
 
+import socket
 from typing import Any, ClassVar
 
 import numpy as np
@@ -95,7 +96,19 @@ class MarkerSource(Source):
 
 
 class NetworkMarkers(MarkerSource):
-    """What the network transports share: the address, the twin's life, and the stall that makes them lost."""
+    """What the network transports share: the socket, the twin's life, and the stall that makes them lost."""
+
+    _sock: socket.socket | None = None
+
+    @property
+    def address(self) -> tuple[str, int]:
+        """Where the socket is bound (a UDP source's address to send to)."""
+        return self._sock.getsockname()[:2] if self._sock is not None else ("", 0)
+
+    def _socket(self) -> socket.socket:
+        if self._sock is None:
+            raise ConnectionError(f"marker_source: the {self.transport} socket is closed")
+        return self._sock
 
     def _network_open(self) -> tuple[str, int]:
         """The address to bind or connect to; with ``twin: true`` the transport's twin is started first."""
@@ -121,7 +134,10 @@ class NetworkMarkers(MarkerSource):
             raise ConnectionError(f"marker_source: no frame from {self.transport} {self.config['host']} for "
                                   f"{self.config['stall_s']:g} s")
 
-    def _close_twin(self) -> None:
+    def close(self) -> None:
+        sock, self._sock = self._sock, None
+        if sock is not None:
+            sock.close()
         twin, self._twin = getattr(self, "_twin", None), None
         if twin is not None:
             twin.close()

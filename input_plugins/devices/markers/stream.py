@@ -21,26 +21,7 @@ DATAGRAMS_PER_POLL = 64
 CONNECT_TIMEOUT_S = 2.0
 
 
-class _SocketMarkers(NetworkMarkers):
-    _sock: socket.socket | None = None
-
-    @property
-    def address(self) -> tuple[str, int]:
-        return self._sock.getsockname() if self._sock is not None else ("", 0)
-
-    def _socket(self) -> socket.socket:
-        if self._sock is None:
-            raise ConnectionError(f"marker_source: the {self.transport} socket is closed")
-        return self._sock
-
-    def close(self) -> None:
-        sock, self._sock = self._sock, None
-        if sock is not None:
-            sock.close()
-        self._close_twin()
-
-
-class UdpMarkers(_SocketMarkers):
+class UdpMarkers(NetworkMarkers):
     """Binds ``host:port`` (5760) and decodes every datagram; with ``twin: true`` it binds a free loopback port
     and the twin sends there."""
 
@@ -72,7 +53,7 @@ class UdpMarkers(_SocketMarkers):
         self._check_stall(now_s)
 
 
-class TcpMarkers(_SocketMarkers):
+class TcpMarkers(NetworkMarkers):
     """Connects to ``host:port`` (5761) and reassembles the length-prefixed frames; junk is skipped to the next
     magic and counted."""
 

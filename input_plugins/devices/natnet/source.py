@@ -48,14 +48,9 @@ def parse_version(text: str) -> tuple[int, int]:
 
 class NatNetMarkers(NetworkMarkers):
     transport = "natnet"
-    _sock: socket.socket | None = None
 
     def start_twin(self) -> NatNetTwin:
         return NatNetTwin()
-
-    @property
-    def address(self) -> tuple[str, int]:
-        return self._sock.getsockname() if self._sock is not None else ("", 0)
 
     def open(self) -> None:
         server = self._network_open()
@@ -77,11 +72,10 @@ class NatNetMarkers(NetworkMarkers):
         self.frames_before_server_info = 0
 
     def poll(self, now_s: float) -> None:
-        if self._sock is None:
-            raise ConnectionError("marker_source: the NatNet socket is closed")
+        sock = self._socket()
         for _ in range(DATAGRAMS_PER_POLL):
             try:
-                datagram, sender = self._sock.recvfrom(1 << 16)
+                datagram, sender = sock.recvfrom(1 << 16)
             except BlockingIOError:
                 break
             self._datagram(now_s, datagram, sender[0])
@@ -89,7 +83,7 @@ class NatNetMarkers(NetworkMarkers):
             self._keep_alive_s = now_s
             packet = natnet_keep_alive() if self._version else natnet_connect(ASKED_VERSION)
             try:
-                self._sock.sendto(packet, self._server)
+                sock.sendto(packet, self._server)
             except OSError as error:
                 raise ConnectionError(f"marker_source: cannot reach NatNet server {self._server}: {error}") \
                     from error
@@ -116,9 +110,3 @@ class NatNetMarkers(NetworkMarkers):
         except BadFrame as error:
             self.dropped += 1
             log.debug("marker_source: dropped a NatNet packet: %s", error)
-
-    def close(self) -> None:
-        sock, self._sock = self._sock, None
-        if sock is not None:
-            sock.close()
-        self._close_twin()

@@ -29,6 +29,7 @@ class NatNetTwin(PacedTwin):
                  version: tuple[int, int] = STREAMED_VERSION) -> None:
         self.version = version
         self.heard: list[int] = []
+        self.bad_datagrams = 0          # shorter than a message header: dropped and counted
         super().__init__(script, rate_hz, socket.SOCK_DGRAM)
 
     def encode(self, number: int, time_s: float, points_mm: np.ndarray) -> bytes:
@@ -46,7 +47,9 @@ class NatNetTwin(PacedTwin):
             ready, _, _ = select.select([self.sock], [], [], 0.0 if client else LISTEN_WAIT_S)
             if ready:
                 datagram, sender = self.sock.recvfrom(1 << 16)
-                if len(datagram) >= NATNET_HEADER.size:
+                if len(datagram) < NATNET_HEADER.size:
+                    self.bad_datagrams += 1
+                else:
                     message, _ = NATNET_HEADER.unpack_from(datagram)
                     self.heard.append(message)
                     if message == NATNET_CONNECT and sender != client:

@@ -39,14 +39,9 @@ STOP = "StreamFrames Stop"
 
 class QtmMarkers(NetworkMarkers):
     transport = "qualisys"
-    _sock: socket.socket | None = None
 
     def start_twin(self) -> QtmTwin:
         return QtmTwin()
-
-    @property
-    def address(self) -> tuple[str, int]:
-        return self._sock.getsockname() if self._sock is not None else ("", 0)
 
     def open(self) -> None:
         address = self._network_open()
@@ -72,10 +67,8 @@ class QtmMarkers(NetworkMarkers):
             raise NodeError(f"marker_source: QTM did not answer within {GREETING_TIMEOUT_S:g} s") from exc
 
     def poll(self, now_s: float) -> None:
-        if self._sock is None:
-            raise ConnectionError("marker_source: the QTM connection is closed")
         try:
-            data = self._sock.recv(1 << 16)
+            data = self._socket().recv(1 << 16)
         except BlockingIOError:
             data = None
         if data == b"":
@@ -98,11 +91,9 @@ class QtmMarkers(NetworkMarkers):
             log.warning("marker_source: QTM says %s", qtm_text(body))
 
     def close(self) -> None:
-        sock, self._sock = self._sock, None
-        if sock is not None:
+        if self._sock is not None:
             try:
-                sock.sendall(qtm_command(STOP))
-            except OSError:
+                self._sock.sendall(qtm_command(STOP))
+            except OSError:          # the server is gone already: there is nothing left to stop
                 pass
-            sock.close()
-        self._close_twin()
+        super().close()

@@ -133,7 +133,8 @@ class TmsiTwin(SerialTwin):
         self.mode, self.setting = 0x03, 0
         self.refuse, self.silent, self.lose, self.corrupt = refuse, silent, lose_block, corrupt_block
         self.units_per_read, self.block, self.id = blocks_per_read, 0, id_data()
-        self.bad_requests = 0          # host bytes that were not one whole block (dropped, as the device does)
+        self.bad_requests = 0          # host bytes that were no block (dropped and counted, as the device does)
+        self._tail = b""               # a request split across reads, waiting for its end
 
     @property
     def streaming(self) -> bool:
@@ -142,7 +143,7 @@ class TmsiTwin(SerialTwin):
     def receive(self, data: bytes) -> None:
         if self.silent:
             return
-        blocks, _, dropped = codec.parse_blocks(data)
+        blocks, self._tail, dropped = codec.parse_blocks(self._tail + data)
         self.bad_requests += dropped
         for block in blocks:
             self._answer(block)
