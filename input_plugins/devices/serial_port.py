@@ -42,7 +42,7 @@ def serial_probe() -> str:
         import serial  # noqa: F401
     except ImportError:
         return "library missing: pyserial"
-    return "usable when its serial port is given (no auto-detection), or with twin: true"
+    return "usable when its serial port is given (no auto-detection)"
 
 
 class Silence:
