@@ -7,7 +7,7 @@ Rig snippet::
       channels: [emg.trapezius_left.rms_uv]
       inputs:
         - type: biosignal_file
-          path: ../shared/data/emg/biosppy_emg_1.txt
+          path: recordings/emg/biosppy_emg_1.txt     # e.g. under $MAGUPTA_RECORDINGS
           rate_hz: 1000
           columns: ["0"]
           stream: emg.raw

@@ -106,7 +106,7 @@ class EcgSimulator(_BlockSimulator):
     """A simulated ECG (``ecg.raw`` blocks in µV) whose rate follows the simulated patient's walking speed.
 
     Each beat is a PQRST complex of Gaussians with a little beat-to-beat variability; breathing drift,
-    mains hum and noise are added, as the real recordings in ``../shared/data/ecg`` show. The rate it beats
+    mains hum and noise are added, as real ECG recordings show. The rate it beats
     at goes out too (``sim.heart.rate_bpm``), for whoever reads the simulator directly.
 
     Rig snippet (see ``rigs/simulated-emg.yaml``)::
