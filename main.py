@@ -77,8 +77,9 @@ def main(argv: list[str] | None = None) -> int:
         except ValueError as exc:
             print(f"magupta: --connect: {exc}", file=sys.stderr)
             return 2
-    from game.app import AppOptions, MaguptaApp
+    from game.app import AppOptions
     from game.errors import ConfigError
+    from host import build_app
     from input_plugins.rig import RigError
     from profiles.errors import ProfileError
     options = AppOptions(
@@ -88,7 +89,7 @@ def main(argv: list[str] | None = None) -> int:
         minigame_dirs=list(args.minigames_dir), timing_json=args.timing_json,
         autoplay_dwell_frames=args.autoplay_dwell, render_every_frame=args.render_every_frame or None, rig=args.rig, connect=args.connect, record=args.record, play=[p for p in (args.play or "").split(",") if p] or None)
     try:
-        app = MaguptaApp(options)
+        app = build_app(options)
     except (ConfigError, ProfileError, RigError) as exc:
         print(f"magupta: {exc}", file=sys.stderr)
         return 2

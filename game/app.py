@@ -1,5 +1,8 @@
 """The Panda3D application: builds the services, runs the flow, ticks the frame.
 
+The host (``host.build.build_app``) hands it the input layer (`game.inputs.GameInputs`) and the scenes; the app
+hands each scene a `game.scene_services.SceneServices`, never itself.
+
 Per frame, in order: the autoplay director (if any) queues its key presses, the controls turn presses
 into actions, the simulated patient moves and publishes on the bus, the current scene updates, notices
 fade. The time of all that is the "logic + input" figure of the frame-time benchmark; rendering is timed
@@ -9,21 +12,16 @@ from __future__ import annotations
 
 import logging
 import time
+from collections.abc import Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import Any
 
 from panda3d.core import ClockObject, Filename, loadPrcFileData
 
-from input_plugins.bus import BusReader, SignalBus
-from input_plugins.clock import SteppedClock, monotonic
-from input_plugins.graph import Graph
-from input_plugins.node import Context
-from input_plugins.plugins.bus_sink import bus_graph
-from input_plugins.plugins.keyboard import KeyState
-from input_plugins.recording import Recorder
-from input_plugins.registry import Registry
-from input_plugins.rig import DEFAULT_RIG, load_rig
-from input_plugins.tcp import TcpClientSource, parse_address
+from game.inputs import GameInputs
+from game.scene_services import SceneServices
+from input_plugins.bus import BusReader
 from profiles.datadir import DEMO_PATIENT_ID
 from profiles.session_log import SessionLog
 from profiles.store import ProfileStore
@@ -57,6 +55,11 @@ class AppOptions:
     graph_rate_hz: float = 250.0           # how often the input thread polls the graph (live runs)
     render_every_frame: bool | None = None  # None: every frame unless autoplaying, which renders only its shots
 
+    @property
+    def stepped_dt_s(self) -> float | None:
+        """Game seconds per frame on a stepped clock (autoplay, tests); None: the game runs on the wall clock."""
+        return self.fixed_dt_s or (AUTOPLAY_DT_S if self.autoplay else None)
+
 
 def configure_panda(options: AppOptions) -> None:
     width, height = options.resolution
@@ -71,21 +74,14 @@ def configure_panda(options: AppOptions) -> None:
 
 
 class MaguptaApp:
-    """Owns the ShowBase and the services every scene uses."""
+    """Owns the ShowBase and the services every scene uses. Built by the host, which hands it the input layer
+    and the scenes (``host.build.build_app(options)``); Panda3D must be configured first (`configure_panda`)."""
 
-    def __init__(self, options: AppOptions) -> None:
-        configure_panda(options)
+    def __init__(self, options: AppOptions, inputs: GameInputs, scenes: Mapping[str, Any]) -> None:
         from direct.showbase.ShowBase import ShowBase   # after the PRC is set
-        from game.avatar import load_skeleton
-        from game.controls import Controls
-        from game.discovery import BUILTIN_DIR, discover
-        from game.flow import GameFlow
-        from game.frame_timer import FrameTimer
-        from game.rewards import Inventory, RewardRules
-        from game.audio import Audio
-        from game.notices import NoticeBoard
 
         self.options = options
+        self.scenes = scenes
         self.base = ShowBase(windowType="offscreen" if options.headless else None)
         self.render, self.aspect2d, self.camera = self.base.render, self.base.aspect2d, self.base.camera
         self.aspect = self.base.getAspectRatio()
@@ -93,49 +89,23 @@ class MaguptaApp:
         self.base.camLens.setFov(70)
         self.base.camLens.setNearFar(0.1, 2000)
 
-        self.fixed_dt_s = options.fixed_dt_s or (AUTOPLAY_DT_S if options.autoplay else None)
-        self.clock = SteppedClock() if self.fixed_dt_s else monotonic
-        self.bus = SignalBus(self.clock)
+        self.fixed_dt_s = options.stepped_dt_s
+        self.clock, self.bus, self.keys, self.graph = inputs.clock, inputs.bus, inputs.keys, inputs.graph
         self.bus_reader = BusReader(self.bus)
-        self.keys = KeyState()
-        self.graph = self._build_graph(options)
-        self.recorder = None
-        if options.record:
-            self.recorder = Recorder(options.record, rig=str(options.connect or options.rig or DEFAULT_RIG))
-            self.graph.tap(self.recorder.write)
+        self.recorder = inputs.recorder
+        self.simulator = inputs.simulator     # the simulated patient's switches (F8), None on other rigs
+        self.calibration = inputs.calibration
         self.graph.open()
         # With a stepped clock the game polls the graph once per frame (deterministic); live, a thread does.
         if not self.fixed_dt_s:
             self.graph.start(options.graph_rate_hz)
-        self.controls = Controls()
-        self.controls.bind(self.base)
-        self.timer = FrameTimer()
-        self.notices = NoticeBoard(self.aspect2d, self.aspect)
-        from game.overlays import Overlays, register_text_properties
-        register_text_properties()
-        self.overlays = Overlays(self.aspect2d, self.aspect, self.bus)
-        self.skeleton = load_skeleton()
+        self._build_shell(options)
+        self._load_patient(options, inputs)
+        self._find_minigames(options)
 
-        self.data_dir = Path(options.data_dir)
-        self.rules = RewardRules.load()
-        self.store = ProfileStore(self.data_dir)
-        self.profile = self.store.load_or_create(options.patient, options.alias)
-        self.inventory = Inventory.from_dict(self.profile.inventory, str(self.store.path(options.patient)))
-        self.settings = self.profile.minigame_settings      # the therapist's values per mini-game
-        self.results = self.profile.last_results            # each mini-game's measures from last time
-        self.session = SessionLog.open(self.data_dir, options.patient, clock=self.clock)
-        from game.session_data import SessionData
-        self.session_data = SessionData(self.session.folder, self.bus, self.graph, self.clock())
-        self.audio = Audio(self.base, self.data_dir / "cache" / "sounds")
-
-        report = discover([BUILTIN_DIR, *options.minigame_dirs])
-        self.minigames = report.games
-        for notice in report.notices:
-            self.notices.post(notice)
-            self.session.event("notice", text=notice)
-            log.warning(notice)
-
+        from game.flow import GameFlow
         self.flow = GameFlow(self, on_change=self._on_scene_change)
+        self.services = self._scene_services()
         self.scene = None
         self._scene_label = "boot"
         self._shots = 0
@@ -160,25 +130,62 @@ class MaguptaApp:
         self.base.taskMgr.add(self._after_render, "magupta-after-render", sort=51)
         self.flow.go("Ship")
 
-    def _build_graph(self, options: AppOptions) -> Graph:
-        context = Context(clock=self.clock, bus=self.bus, keyboard=self.keys, autopilot=options.autoplay)
-        if options.connect:
-            host, port = parse_address(options.connect)
-            return bus_graph([TcpClientSource({"host": host, "port": port}, context)], context,
-                             name=f"connect-{host}:{port}")
-        return load_rig(Path(options.rig or DEFAULT_RIG), Registry.discover(), context)
+    def _build_shell(self, options: AppOptions) -> None:
+        """Controls, the frame timer, notices, the overlays and the avatar's skeleton."""
+        from game.avatar import load_skeleton
+        from game.controls import Controls
+        from game.frame_timer import FrameTimer
+        from game.notices import NoticeBoard
+        from game.overlays import Overlays, register_text_properties
+        self.controls = Controls()
+        self.controls.bind(self.base)
+        self.timer = FrameTimer()
+        self.notices = NoticeBoard(self.aspect2d, self.aspect)
+        register_text_properties()
+        self.overlays = Overlays(self.aspect2d, self.aspect, self.bus)
+        self.skeleton = load_skeleton()
 
-    @property
-    def patient(self):
-        """The simulated patient node of the rig, if it has one (F8 unplugs its sensors)."""
-        return next((n for n in self.graph.nodes if n.type_name == "simulated_patient"), None)
+    def _load_patient(self, options: AppOptions, inputs: GameInputs) -> None:
+        """The profile, its inventory and settings, this session's log and data files, and the sounds."""
+        from game.audio import Audio
+        from game.rewards import Inventory, RewardRules
+        from game.session_data import SessionData
+        self.data_dir = Path(options.data_dir)
+        self.rules = RewardRules.load()
+        self.store = ProfileStore(self.data_dir)
+        self.profile = self.store.load_or_create(options.patient, options.alias)
+        self.inventory = Inventory.from_dict(self.profile.inventory, str(self.store.path(options.patient)))
+        self.settings = self.profile.minigame_settings      # the therapist's values per mini-game
+        self.results = self.profile.last_results            # each mini-game's measures from last time
+        self.session = SessionLog.open(self.data_dir, options.patient, clock=self.clock)
+        self.session_data = SessionData(self.session.folder, self.bus, self.clock(), inputs.record_input)
+        self.audio = Audio(self.base, self.data_dir / "cache" / "sounds")
+
+    def _find_minigames(self, options: AppOptions) -> None:
+        from game.discovery import BUILTIN_DIR, discover
+        report = discover([BUILTIN_DIR, *options.minigame_dirs])
+        self.minigames = report.games
+        for notice in report.notices:
+            self.notices.post(notice)
+            self.session.event("notice", text=notice)
+            log.warning(notice)
+
+    def _scene_services(self) -> SceneServices:
+        """The part of the app a scene may use."""
+        return SceneServices(
+            render=self.render, aspect2d=self.aspect2d, camera=self.camera, aspect=self.aspect,
+            set_background=self.setBackgroundColor, skeleton=self.skeleton, controls=self.controls, flow=self.flow,
+            bus=self.bus, bus_reader=self.bus_reader, quit=self.quit, profile=self.profile, store=self.store,
+            save_profile=self.save_profile, inventory=self.inventory, rules=self.rules, settings=self.settings,
+            results=self.results, session=self.session, record_movement=self.record_movement, audio=self.audio,
+            notices=self.notices, minigames=self.minigames, calibration=self.calibration,
+            scripted=self.fixed_dt_s is not None)
 
     # --- the stage the flow drives ---------------------------------------------------------------
     def show(self, scene: str, **kwargs) -> None:
-        from scenes import SCENES
         self.controls.release_all()
         self._one_off = True
-        self.scene = SCENES[scene](self)
+        self.scene = self.scenes[scene](self.services)
         self.scene.enter(**kwargs)
         self._scene_label = getattr(self.scene, "label", scene)
 
@@ -216,9 +223,12 @@ class MaguptaApp:
             self.overlays.toggle_help()
         if self.controls.consume("panel"):
             self.overlays.toggle_panel()
-        if self.controls.consume("sim_unplug") and self.patient is not None:
-            self.patient.connected = not self.patient.connected
-            self.notices.post("Simulated sensors " + ("plugged in" if self.patient.connected else "unplugged"))
+        if self.controls.consume("sim_unplug") and self.simulator is not None:
+            if self.simulator.connected:
+                self.simulator.unplug()
+            else:
+                self.simulator.plug()
+            self.notices.post("Simulated sensors " + ("plugged in" if self.simulator.connected else "unplugged"))
         if self.scene is not None:
             self.scene.update(dt)
         self.session_data.frame(self.clock())
@@ -292,11 +302,6 @@ class MaguptaApp:
         self._one_off = True
         self.session.event("screenshot", path=str(path))
         return path
-
-    @property
-    def patient_values(self) -> dict:
-        """Baselines and goals as mini-game defaults read them (``baseline.walking_speed_kmh`` ...)."""
-        return self.profile.values()
 
     def record_movement(self, game: str, kind: str, fields: dict) -> None:
         """One movement of a mini-game: into the event log and the session's movement tables."""

@@ -132,9 +132,9 @@ class Director:
 
     def _on_minigame(self, scene) -> None:
         hint = getattr(scene.game, "autopilot_hint", None)
-        node = self.app.patient
-        if callable(hint) and node is not None and getattr(node, "autopilot", None) is not None:
-            node.autopilot.head_request = hint()      # the scripted patient watches the screen
+        simulator = self.app.simulator
+        if callable(hint) and simulator is not None:
+            simulator.request_head(hint())            # the scripted patient watches the screen
         if self.frames == self.dwell:
             self.shot("start")
         elif abs(self.time_s - MINIGAME_MID_S) < 1e-6 or (self.step == 0 and self.time_s > MINIGAME_MID_S):
@@ -227,7 +227,7 @@ class Director:
             self.shot("intro")
             self.app.controls.inject("select")            # the T-pose is held: start the first trial
         elif session.recording is not None and session.recording.number == 1 and self.step == 0 \
-                and session.elapsed_s > session.capture.seconds / 2:
+                and session.elapsed_s > session.trial_s / 2:
             self.shot("recording")
             self.step = 1
         elif self.step == 1 and session.finished:

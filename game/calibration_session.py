@@ -1,12 +1,14 @@
 """The skeleton calibration assistant's logic (reference 4.1): record trials, calibrate each, suggest the best.
 
-The scene shows it; this holds the state, so it is tested without rendering. Trials come from a capture: on the
-simulated rig the simulated patient does the gym motion in front of a simulated passive tracker
-(`SimulatedCapture`); with a rig that has a `marker_source` (a real tracker's stream, or a file), every frame it
-emits during a trial is recorded (`StreamCapture`). Calibration runs in a worker thread so the screen stays alive
+The scene shows it (through `game.calibration_service`); this holds the state, so it is tested without rendering.
+Trials come from a capture the host picks (`input_plugins.capture`): on the simulated rig the simulated patient
+does the gym motion in front of a simulated passive tracker (`SimulatedCapture`); with a rig that has a
+`marker_source` (a real tracker's stream, or a file), every frame it emits during a trial is recorded
+(`StreamCapture`). Calibration runs in a worker thread so the screen stays alive
 (a 20 s trial takes seconds); so does tracking a trial with the skeleton it gave, which the scene plays back
 (`replay`), asked for when the scene shows it and queued after any calibration.
 
+>>> from input_plugins.capture import SimulatedCapture
 >>> session = CalibrationSession(SimulatedCapture(seed=3, seconds=3.0), trials=1)
 >>> session.start_trial()
 >>> while session.recording:
@@ -20,131 +22,37 @@ True
 """
 from __future__ import annotations
 
-import threading
 from concurrent.futures import Future, ThreadPoolExecutor
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Protocol
 
 import numpy as np
 
 from game.skeleton_replay import Replay, track_replay
 from mocap.calibrate.pipeline import Calibration, calibrate
 from mocap.io import PointData
-from mocap.simulate.markers import Artefacts
-from mocap.simulate.trial import simulate_trial
 
 TRIALS = 3                 # the assistant asks for three gym motions, and suggests the best
 TRIAL_S = 20.0             # "about 10-20 seconds" (reference 4.1)
-# The simulated lab: a well set-up tracker loses a few markers now and then and sees a stray reflection.
-LAB = Artefacts(noise_sd_mm=1.0, occlusion_fraction=0.02, ghosts_per_s=0.5, jump_probability=0.1)
 
 
-class SimulatedCapture:
-    """The simulated patient's gym motion, captured as unlabelled points (mm), one trial per ``seed`` offset."""
+class Capture(Protocol):
+    """Where takes come from (`input_plugins.capture`: the simulated tracker, or a rig's marker stream)."""
 
-    def __init__(self, seed: int, seconds: float = TRIAL_S, rate_hz: float = 60.0,
-                 artefacts: Artefacts = LAB, still_joints: tuple[str, ...] = ()) -> None:
-        self.seed, self.seconds, self.rate_hz, self.artefacts = seed, seconds, rate_hz, artefacts
-        self.still_joints = still_joints      # a patient who keeps these joints still (``knee_l`` ...)
-        self.points_mm = np.zeros((0, 0, 3))
-
-    def begin(self, trial: int) -> None:
-        """Start take ``trial`` (0, 1, ...): the same person every time (the seed is their body), moving anew."""
-        if trial == 0 or not hasattr(self, "_trial"):
-            self._trial = simulate_trial(seed=self.seed, seconds=self.seconds, rate_hz=self.rate_hz,
-                                         artefacts=self.artefacts, still_joints=self.still_joints)
-            self.points_mm = self._trial.points_mm
-        else:
-            self.points_mm = _another_take(self._trial, np.random.default_rng(self.seed * 100 + trial),
-                                           self.artefacts, self.still_joints)
+    seconds: float             # how long a take lasts
+    rate_hz: float             # its frame rate (a stream's may be measured as it arrives)
 
     @property
-    def frames(self) -> int:
-        return self.points_mm.shape[0]
+    def frames(self) -> int: ...                            # frames in a whole take
 
-    def recorded(self, elapsed_s: float) -> int:
-        """Frames of the take so far: the simulated take plays at its rate."""
-        return min(self.frames, int(elapsed_s * self.rate_hz))
+    def begin(self, trial: int) -> None: ...                # start take ``trial`` (0, 1, ...)
 
-    def take(self) -> np.ndarray:
-        return self.points_mm.copy()
+    def recorded(self, elapsed_s: float) -> int: ...        # frames in so far
 
-    def latest(self, frame: int) -> np.ndarray:
-        return self.points_mm[min(frame, self.frames - 1)] if self.frames else np.zeros((0, 3))
+    def take(self) -> np.ndarray: ...                       # the take, (frames, channels, 3) mm, NaN where none
 
-
-class StreamCapture:
-    """Takes recorded from a live node of the input graph (a `marker_source`): every ``mocap.points`` frame it
-    emits while a take runs, until ``seconds`` of frames are in. The graph may run in its own thread; the frames
-    are handed over under a lock. A file source states its rate; a stream's is measured from the samples' times."""
-
-    def __init__(self, node, seconds: float = TRIAL_S, nominal_rate_hz: float = 60.0) -> None:
-        self.node, self.seconds = node, seconds
-        data = getattr(node, "_data", None)                    # a file source knows its rate
-        self._rate_known = hasattr(data, "rate_hz")
-        self.rate_hz = float(data.rate_hz) if self._rate_known else nominal_rate_hz
-        self._lock = threading.Lock()
-        self._frames: list[np.ndarray] = []
-        self._times: list[float] = []
-        self._recording = False
-        node.connect(self._on_sample)
-
-    @property
-    def frames(self) -> int:
-        return int(round(self.seconds * self.rate_hz))
-
-    def begin(self, trial: int) -> None:
-        with self._lock:
-            self._frames, self._times, self._recording = [], [], True
-
-    def _on_sample(self, sample) -> None:
-        if sample.stream != "mocap.points":
-            return
-        with self._lock:
-            if self._recording:
-                self._frames.append(np.asarray(sample.value, dtype=float).reshape(-1, 3))
-                self._times.append(sample.time_s)
-                span = self._times[-1] - self._times[0]
-                if not self._rate_known and len(self._times) > 10 and span > 0:
-                    self.rate_hz = round((len(self._times) - 1) / span, 1)   # so the take lasts its seconds
-                self._recording = len(self._frames) < self.frames
-
-    def recorded(self, elapsed_s: float) -> int:
-        with self._lock:
-            return len(self._frames)
-
-    def take(self) -> np.ndarray:
-        """The take as (frames, channels, 3), NaN where a frame had fewer points; the rate from the stream."""
-        with self._lock:
-            frames = list(self._frames)
-        channels = max((len(f) for f in frames), default=0)
-        out = np.full((len(frames), channels, 3), np.nan)
-        for k, f in enumerate(frames):
-            out[k, :len(f)] = f
-        return out
-
-    def latest(self, frame: int) -> np.ndarray:
-        with self._lock:
-            return self._frames[-1] if self._frames else np.zeros((0, 3))
-
-    def close(self) -> None:
-        """Leave the node: a closed assistant must not keep receiving (and a new one would listen twice)."""
-        self.node.disconnect(self._on_sample)
-
-
-def _another_take(trial, rng: np.random.Generator, artefacts: Artefacts,
-                  still_joints: tuple[str, ...] = ()) -> np.ndarray:
-    """Another take of the same subject: fresh noise and occlusions over the same body and layout."""
-    from mocap.simulate.markers import capture, marker_positions_mm
-    from mocap.simulate.motion import gym_motion, pose
-    from mocap.simulate.trial import hold_still, shuffle_channels
-    motion = gym_motion(trial.body, rng, trial.motion.frames / trial.rate_hz, trial.rate_hz)
-    hold_still(motion, still_joints)
-    centres, rotations = pose(trial.body, motion)
-    exact = marker_positions_mm(trial.layout, centres, rotations)
-    captured = capture(exact, trial.rate_hz, artefacts, rng)
-    points, _ = shuffle_channels(captured.positions_mm, captured.ghosts_mm, rng)
-    return points
+    def latest(self, frame: int) -> np.ndarray: ...         # the points of ``frame`` (channels, 3) mm
 
 
 @dataclass
@@ -160,7 +68,7 @@ class TrialState:
 
 
 class CalibrationSession:
-    def __init__(self, capture: "SimulatedCapture | StreamCapture", trials: int = TRIALS) -> None:
+    def __init__(self, capture: Capture, trials: int = TRIALS) -> None:
         self.capture = capture
         self.wanted = trials
         self.trials: list[TrialState] = []
@@ -188,6 +96,18 @@ class CalibrationSession:
             state.future = self._pool.submit(calibrate, data)
             state.points_mm = points
             self.recording = None
+
+    @property
+    def trial_s(self) -> float:
+        """How long a trial records."""
+        return self.capture.seconds
+
+    @property
+    def seconds_left(self) -> float:
+        """Of the trial being recorded (0 when none is)."""
+        if self.recording is None:
+            return 0.0
+        return (self.capture.frames - self.recording.frames) / self.capture.rate_hz
 
     def current_points_mm(self) -> np.ndarray:
         """The points the tracker sees now (channels, 3), NaN in empty channels."""

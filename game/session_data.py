@@ -2,18 +2,25 @@
 recording (replayable with ``python -m input_plugins replay``) and the wrists as C3D.
 
 Files in the session folder: ``signals.csv``, ``movements_<kind>.csv``, ``input.mgrec`` and, when the
-session closes normally, ``pois.c3d``.
+session closes normally, ``pois.c3d``. The raw input recording is started by ``record_input(path)``, which the host
+hands in (it taps the input graph; the game never sees the recorder's format)::
+
+    data = SessionData(session.folder, bus, clock(), record_input)
+    data.frame(clock())                                   # every frame
+    data.movement("reach", {"game": "lantern_lift", "arm": "left", "max_height_m": 1.9})
+    data.close()
 """
 from __future__ import annotations
 
 import logging
 import math
+from collections.abc import Callable
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
 from input_plugins.catalogue import CATALOGUE
-from input_plugins.recording import Recorder
 from profiles.c3d_export import write_points_c3d
 from profiles.tables import MovementTables, SeriesWriter
 
@@ -28,13 +35,12 @@ POIS = [("LWRI", "hand.left.pos_m"), ("RWRI", "hand.right.pos_m")]
 
 
 class SessionData:
-    def __init__(self, folder: Path, bus, graph, start_s: float) -> None:
+    def __init__(self, folder: Path, bus, start_s: float, record_input: Callable[[Path], Any]) -> None:
         self.folder, self.bus, self.start_s = Path(folder), bus, start_s
         self.series = SeriesWriter(self.folder / "signals.csv", [(n, CATALOGUE[n].unit) for n, _ in LOGGED],
                                    widths={n: w for n, w in LOGGED})
         self.tables = MovementTables(self.folder)
-        self.recorder = Recorder(self.folder / "input.mgrec", rig=graph.name)
-        graph.tap(self.recorder.write)
+        self.recorder = record_input(self.folder / "input.mgrec")     # closed with the session data
         self._times: list[float] = []
         self._pois: list[list] = []
 

@@ -6,24 +6,26 @@ from typing import Any
 from panda3d.core import AmbientLight, DirectionalLight, NodePath, Vec4
 
 from game.hud import Hud
+from game.scene_services import SceneServices
 
 
 class Scene:
-    """Subclasses set ``name`` and override ``setup``, ``update`` and, when needed, ``teardown``."""
+    """Subclasses set ``name`` and override ``setup``, ``update`` and, when needed, ``teardown``; they use
+    ``self.services`` (a `game.scene_services.SceneServices`), never the app."""
 
     name = "scene"
     background = (0.55, 0.78, 0.95, 1.0)
 
-    def __init__(self, app: Any) -> None:
-        self.app = app
+    def __init__(self, services: SceneServices) -> None:
+        self.services = services
         self.world: NodePath | None = None
         self.hud: Hud | None = None
         self.elapsed_s = 0.0
 
     def enter(self, **kwargs: Any) -> None:
-        self.world = self.app.render.attachNewNode(f"scene-{self.name}")
-        self.hud = Hud(self.app.aspect2d, self.app.aspect)
-        self.app.setBackgroundColor(*self.background)
+        self.world = self.services.render.attachNewNode(f"scene-{self.name}")
+        self.hud = Hud(self.services.aspect2d, self.services.aspect)
+        self.services.set_background(*self.background)
         self.setup(**kwargs)
 
     def setup(self, **kwargs: Any) -> None:
@@ -37,7 +39,7 @@ class Scene:
 
     def exit(self) -> None:
         self.teardown()
-        self.app.render.clearLight()
+        self.services.render.clearLight()
         self.world.removeNode()
         self.hud.clear()
 
@@ -49,8 +51,8 @@ class Scene:
         sun_np.setHpr(*sun_hpr)
         ambient_light = AmbientLight("ambient")
         ambient_light.setColor(Vec4(*ambient, 1))
-        self.app.render.setLight(sun_np)
-        self.app.render.setLight(self.world.attachNewNode(ambient_light))
+        self.services.render.setLight(sun_np)
+        self.services.render.setLight(self.world.attachNewNode(ambient_light))
 
     def autoplay_menu_choice(self) -> Any:
         """The Menu a scripted patient should use on this scene (or None)."""

@@ -13,8 +13,8 @@ from __future__ import annotations
 import numpy as np
 
 from game.avatar import Avatar
-from game.calibration_session import TRIAL_S, TRIALS, CalibrationSession, SimulatedCapture, StreamCapture
 from assets.shapes import sphere
+from game.calibration_session import TRIAL_S, TRIALS
 from game.hud import GREEN, GREY, HIGHLIGHT, WHITE, YELLOW
 from game.skeleton_replay import SkeletonReplay
 from mocap.calibrate.naming import spoken
@@ -78,16 +78,12 @@ class CalibrationScene(Scene):
     background = (0.06, 0.08, 0.12, 1)
 
     def setup(self, **_):
-        app, hud = self.app, self.hud
-        scripted = app.fixed_dt_s is not None
-        seed = sum(ord(c) for c in app.profile.patient)
-        seconds = SCRIPTED_TRIAL_S if scripted else TRIAL_S
-        # A rig with a real tracker (marker_source) is recorded as it streams; otherwise the simulated patient's
-        # gym motion is captured by the simulated tracker.
-        markers = next((n for n in getattr(app.graph, "nodes", []) if n.type_name == "marker_source"), None)
-        capture = StreamCapture(markers, seconds) if markers is not None else SimulatedCapture(seed=seed,
-                                                                                               seconds=seconds)
-        self.session = CalibrationSession(capture, trials=SCRIPTED_TRIALS if scripted else TRIALS)
+        services, hud = self.services, self.hud
+        scripted = services.scripted
+        # The capture is the rig's (a real tracker's stream, or the simulated patient in front of a simulated one).
+        self.session = services.calibration.open(services.profile.patient,
+                                                 seconds=SCRIPTED_TRIAL_S if scripted else TRIAL_S,
+                                                 trials=SCRIPTED_TRIALS if scripted else TRIALS)
         self.pause_s = 0.0
         self.saved_path = None
         self.logged: set[int] = set()
@@ -96,9 +92,9 @@ class CalibrationScene(Scene):
         self.replay_s = 0.0
         self.replay_frame = 0
         self.showing = (None, None, None)               # the calibration, its replay and why none, on screen
-        hud.title(f"Skeleton calibration: {app.profile.alias}")
+        hud.title(f"Skeleton calibration: {services.profile.alias}")
         self.add_lights()
-        self.avatar = Avatar(self.world, app.skeleton)
+        self.avatar = Avatar(self.world, services.skeleton)
         self.avatar.root.setPos(-1.1, 4.5, -0.55)
         self.avatar.root.setH(180)      # facing the patient, as a demonstrator does
         self.cloud_root = self.world.attachNewNode("markers")
@@ -109,15 +105,15 @@ class CalibrationScene(Scene):
             ball.reparentTo(self.cloud_root)
             ball.hide()
             self.points.append(ball)
-        app.camera.setPos(0, -1.8, 0.9)
-        app.camera.lookAt(0, 4.5, -0.05)
+        services.camera.setPos(0, -1.8, 0.9)
+        services.camera.lookAt(0, 4.5, -0.05)
         # Below the notice line under the title bar ("Skeleton saved …"), above the avatar's head.
         hud.text("follow me", (-0.62, 0.585), fg=GREY, scale=0.07)
         self.pane_label = hud.text("what the cameras see", (0.75, 0.585), fg=GREY, scale=0.07)
-        hud.panel(-app.aspect + 0.08, app.aspect - 0.08, -0.97, -0.36)
-        self.status = hud.text("", (-app.aspect + 0.16, -0.46), align="left", scale=0.08, fg=WHITE,
-                               wordwrap=2 * app.aspect / 0.085)
-        self.rows = [hud.text("", (-app.aspect + 0.16, -0.6 - 0.085 * i), align="left", scale=0.066)
+        hud.panel(-services.aspect + 0.08, services.aspect - 0.08, -0.97, -0.36)
+        self.status = hud.text("", (-services.aspect + 0.16, -0.46), align="left", scale=0.08, fg=WHITE,
+                               wordwrap=2 * services.aspect / 0.085)
+        self.rows = [hud.text("", (-services.aspect + 0.16, -0.6 - 0.085 * i), align="left", scale=0.066)
                      for i in range(4)]
         self.hint = hud.text("", (0, -0.92), fg=GREY, scale=0.066)
         self._paint()
@@ -125,7 +121,7 @@ class CalibrationScene(Scene):
     # --- frame -----------------------------------------------------------------------------------
     def update(self, dt_s):
         super().update(dt_s)
-        controls, session = self.app.controls, self.session
+        controls, session = self.services.controls, self.session
         session.update(dt_s)
         self.avatar.apply_pose(gym_demo_pose(self.elapsed_s if session.recording else 0.0))
         self._play_back(dt_s)
@@ -137,9 +133,9 @@ class CalibrationScene(Scene):
         for state in session.trials:
             if state.result is not None and state.number not in self.logged:
                 self.logged.add(state.number)       # every trial's outcome, whole, for the therapist's record
-                self.app.session.event("calibration_trial", **state.result.summary())
+                self.services.session.event("calibration_trial", **state.result.summary())
         if controls.consume("back"):
-            self.app.flow.go("Configure")
+            self.services.flow.go("Configure")
             return
         if controls.consume("repeat") and session.recording is None:
             session.wanted = len(session.trials) + 1
@@ -176,7 +172,7 @@ class CalibrationScene(Scene):
                                         "of its markers")
             elif problem is not None:
                 self.pane_label.setText(f"{shown.source}: the skeleton cannot be shown")
-                self.app.session.event("calibration_replay_failed", trial=shown.source, problem=problem)
+                self.services.session.event("calibration_replay_failed", trial=shown.source, problem=problem)
             else:
                 self.pane_label.setText("what the cameras see")
         if self.replay is None:
@@ -191,18 +187,18 @@ class CalibrationScene(Scene):
     def _start(self) -> None:
         self.elapsed_s = 0.0
         self.session.start_trial()
-        self.app.audio.play("move")
+        self.services.audio.play("move")
 
     def _accept(self) -> None:
-        app = self.app
+        services = self.services
         best = self.session.best()
-        self.saved_path = self.session.accept(app.store.folder(app.profile.patient))
-        app.profile.log("skeleton", None, {"trial": best.source, "error_mm2": round(best.error_mm2, 1),
+        self.saved_path = self.session.accept(services.store.folder(services.profile.patient))
+        services.profile.log("skeleton", None, {"trial": best.source, "error_mm2": round(best.error_mm2, 1),
                                            "segments": len(best.skeleton.segments)},
                         "accepted on the calibration assistant")
-        app.save_profile()
-        app.session.event("skeleton_calibrated", trial=best.source, error_mm2=round(best.error_mm2, 1))
-        app.notices.post(f"Skeleton saved ({best.source}, markers fit within {rms_mm(best):.1f} mm)")
+        services.save_profile()
+        services.session.event("skeleton_calibrated", trial=best.source, error_mm2=round(best.error_mm2, 1))
+        services.notices.post(f"Skeleton saved ({best.source}, markers fit within {rms_mm(best):.1f} mm)")
 
     def _show_points(self, points_mm: np.ndarray) -> None:
         shown = 0
@@ -221,9 +217,8 @@ class CalibrationScene(Scene):
     def _paint(self) -> None:
         session = self.session
         if session.recording is not None:
-            left = (session.capture.frames - session.recording.frames) / session.capture.rate_hz
             self.status.setText(f"Trial {session.recording.number} of {session.wanted}: follow the figure "
-                                f"({left:.0f} s left)")
+                                f"({session.seconds_left:.0f} s left)")
             hint = "Esc stop"
         elif not session.trials:
             self.status.setText("Stand in the T-pose, arms out. Enter starts the first gym motion.")

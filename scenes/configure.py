@@ -34,11 +34,11 @@ class ConfigureScene(Scene):
     background = (0.08, 0.12, 0.18, 1)
 
     def setup(self, **_):
-        app, hud = self.app, self.hud
-        hud.title(f"Configure: {app.profile.alias} ({app.profile.patient})")
+        services, hud = self.services, self.hud
+        hud.title(f"Configure: {services.profile.alias} ({services.profile.patient})")
         items = [("baselines", "Baselines and goals"), ("calibration", "Skeleton calibration")] + \
-            [(g, e.cls.name) for g, e in app.minigames.items()] + [("back", "Back to the ship")]
-        left = -app.aspect + 0.08
+            [(g, e.cls.name) for g, e in services.minigames.items()] + [("back", "Back to the ship")]
+        left = -services.aspect + 0.08
         self.left_panel = hud.panel(left, left + 1.2, -0.95, 0.66)
         self.left_title = hud.text("Configure", (left + 0.6, 0.55), fg=YELLOW)
         self.menu = hud.menu(items, pos=(left + 0.6, 0.4), width=1.1, scale=0.07)
@@ -47,33 +47,33 @@ class ConfigureScene(Scene):
         self.baselines = None          # the baselines panel, while it is open
         self.measuring = None
         self.add_lights()
-        self.avatar = Avatar(self.world, app.skeleton)
+        self.avatar = Avatar(self.world, services.skeleton)
         self.avatar.root.setPos(0.0, 4.5, -0.9)
         self.avatar.root.setH(180)     # facing the patient, as a demonstrator does
         self.avatar.root.hide()
-        app.camera.setPos(0, -1.0, 0.9)
-        app.camera.lookAt(0, 4.5, 0.2)
+        services.camera.setPos(0, -1.0, 0.9)
+        services.camera.lookAt(0, 4.5, 0.2)
         # While a movement is measured the lists step aside: the avatar and one line of text remain.
         self.measure_layer = hud.root.attachNewNode("measure")
-        hud.panel(-app.aspect + 0.08, app.aspect - 0.08, -0.95, -0.55, parent=self.measure_layer)
+        hud.panel(-services.aspect + 0.08, services.aspect - 0.08, -0.95, -0.55, parent=self.measure_layer)
         self.measure_big = hud.text("", (0, -0.67), scale=0.085, fg=WHITE, parent=self.measure_layer)
         self.measure_layer.hide()
 
     def open_editor(self, game_id: str) -> None:
-        app = self.app
-        cls = app.minigames[game_id].cls
+        services = self.services
+        cls = services.minigames[game_id].cls
         self.editing = game_id
-        self.values, notices = resolve(cls.parameters, app.settings.get(game_id), app.patient_values)
+        self.values, notices = resolve(cls.parameters, services.settings.get(game_id), services.profile.values())
         for notice in notices:
-            app.notices.post(notice)
+            services.notices.post(notice)
         self.keys = list(cls.parameters)
         self.row = 0
         self.editor = self.hud.root.attachNewNode("editor")
-        x0 = -app.aspect + 1.4
-        self.hud.panel(x0, app.aspect - 0.08, -0.95, 0.66, parent=self.editor)
+        x0 = -services.aspect + 1.4
+        self.hud.panel(x0, services.aspect - 0.08, -0.95, 0.66, parent=self.editor)
         self.hud.text(cls.name, (x0 + 0.05, 0.55), fg=YELLOW, align="left", parent=self.editor)
         self.hud.text(cls.rationale, (x0 + 0.05, 0.45), fg=GREY, align="left", scale=0.066,
-                      wordwrap=(app.aspect - x0) / 0.068, parent=self.editor)
+                      wordwrap=(services.aspect - x0) / 0.068, parent=self.editor)
         self.rows = []
         y = 0.2
         for key in self.keys:
@@ -85,7 +85,7 @@ class ConfigureScene(Scene):
         self._paint()
 
     def _paint(self) -> None:
-        cls = self.app.minigames[self.editing].cls
+        cls = self.services.minigames[self.editing].cls
         for i, key in enumerate(self.keys):
             parameter = cls.parameters[key]
             low_high = f"  ({parameter.range[0]:g}..{parameter.range[1]:g})" if parameter.range else ""
@@ -94,36 +94,36 @@ class ConfigureScene(Scene):
             self.rows[i]["fg"] = HIGHLIGHT if i == self.row else WHITE
 
     def close_editor(self, save: bool) -> None:
-        app = self.app
+        services = self.services
         if save:
-            old = app.settings.get(self.editing, {})
-            app.settings[self.editing] = dict(self.values)
-            app.profile.log(f"settings.{self.editing}", old, dict(self.values), "set on the configuration screen")
-            app.save_settings()
-            app.session.event("configuration", game=self.editing, old=old, new=self.values)
-            app.notices.post(f"Saved the settings of {app.minigames[self.editing].cls.name}")
+            old = services.settings.get(self.editing, {})
+            services.settings[self.editing] = dict(self.values)
+            services.profile.log(f"settings.{self.editing}", old, dict(self.values), "set on the configuration screen")
+            services.save_profile()
+            services.session.event("configuration", game=self.editing, old=old, new=self.values)
+            services.notices.post(f"Saved the settings of {services.minigames[self.editing].cls.name}")
         self.editor.removeNode()
         self.editor = self.editing = None
 
     # --- baselines and goals ---------------------------------------------------------------------
     def open_baselines(self) -> None:
-        app, hud = self.app, self.hud
+        services, hud = self.services, self.hud
         self.baselines = hud.root.attachNewNode("baselines")
-        x0 = -app.aspect + 1.4
-        hud.panel(x0, app.aspect - 0.08, -0.95, 0.66, parent=self.baselines)
+        x0 = -services.aspect + 1.4
+        hud.panel(x0, services.aspect - 0.08, -0.95, 0.66, parent=self.baselines)
         hud.text("Baselines and goals", (x0 + 0.05, 0.55), fg=YELLOW, align="left", parent=self.baselines)
         self.keys = list(PARAMETERS)
         self.row = 0
         self.rows = [hud.text("", (x0 + 0.05, 0.42 - 0.09 * i), align="left", scale=0.066, parent=self.baselines)
                      for i in range(len(self.keys))]
         self.measure_text = hud.text("", (x0 + 0.05, -0.42), align="left", scale=0.07, fg=WHITE,
-                                     wordwrap=(app.aspect - x0) / 0.075, parent=self.baselines)
+                                     wordwrap=(services.aspect - x0) / 0.075, parent=self.baselines)
         hud.text("Enter measure   Left/Right goal   Esc back", (x0 + 0.05, -0.86), align="left", fg=GREY,
                  scale=0.066, parent=self.baselines)
         self._paint_baselines()
 
     def _paint_baselines(self) -> None:
-        profile = self.app.profile
+        profile = self.services.profile
         for i, key in enumerate(self.keys):
             p = PARAMETERS[key]
             measured = "" if key in profile.baselines else "  (not measured)"
@@ -150,8 +150,8 @@ class ConfigureScene(Scene):
         self.avatar.root.show() if on else self.avatar.root.hide()
 
     def _update_measuring(self, dt_s: float) -> None:
-        app, m = self.app, self.measuring
-        controls = app.controls
+        services, m = self.services, self.measuring
+        controls = services.controls
         self.measure_s += dt_s
         label = PARAMETERS[m.parameter].label
         if self.measure_s < DEMO_S:
@@ -160,7 +160,7 @@ class ConfigureScene(Scene):
             return
         if self.measure_s < DEMO_S + MEASURE_S:
             self.avatar.apply_pose(demo_pose(m.demo, self.measure_s))
-            m.add(*(app.bus.value(s) for s in m.signals))
+            m.add(*(services.bus.value(s) for s in m.signals))
             value = m.result()
             left = DEMO_S + MEASURE_S - self.measure_s
             self.measure_big.setText(f"Now you: {m.instruction.lower()}.\nMeasuring {left:.0f} s ... "
@@ -185,18 +185,18 @@ class ConfigureScene(Scene):
             self.measure_text.setText("")
 
     def _keep(self, parameter: str, value: float, as_goal: bool) -> None:
-        app = self.app
+        services = self.services
         if as_goal:
-            app.profile.set_goal(parameter, value, why="captured on the ship, the therapist assisting")
+            services.profile.set_goal(parameter, value, why="captured on the ship, the therapist assisting")
         else:
-            app.profile.set_baseline(parameter, value, why="measured on the ship")
-            if parameter in app.profile.goals:   # a new baseline moves the goal by its percentage too
-                app.profile.set_goal(parameter, goal_from_baseline(parameter, value,
-                                                                   app.profile.goal_percent.get(parameter)),
+            services.profile.set_baseline(parameter, value, why="measured on the ship")
+            if parameter in services.profile.goals:   # a new baseline moves the goal by its percentage too
+                services.profile.set_goal(parameter, goal_from_baseline(parameter, value,
+                                                                   services.profile.goal_percent.get(parameter)),
                                      why="computed from the new baseline")
-        app.save_profile()
-        app.session.event("configuration", parameter=parameter, value=value, as_goal=as_goal)
-        app.audio.play("collect")
+        services.save_profile()
+        services.session.event("configuration", parameter=parameter, value=value, as_goal=as_goal)
+        services.audio.play("collect")
         self.measuring = None
         self._show_measuring(False)
         self.measure_text.setText(f"Saved: {PARAMETERS[parameter].label} {'goal' if as_goal else 'baseline'} "
@@ -204,7 +204,7 @@ class ConfigureScene(Scene):
         self._paint_baselines()
 
     def _update_baselines(self, dt_s: float) -> None:
-        controls, profile = self.app.controls, self.app.profile
+        controls, profile = self.services.controls, self.services.profile
         if self.measuring is not None:
             self._update_measuring(dt_s)
             return
@@ -214,7 +214,7 @@ class ConfigureScene(Scene):
                 key = self.keys[self.row]
                 step = profile.baseline(key) * GOAL_STEP_PERCENT / 100.0
                 profile.set_goal(key, max(0.0, profile.goal(key) + direction * step), why="corrected by the therapist")
-                self.app.save_profile()
+                self.services.save_profile()
         if controls.consume("select"):
             self._start_measuring()
         elif controls.consume("back"):
@@ -224,19 +224,19 @@ class ConfigureScene(Scene):
 
     def update(self, dt_s):
         super().update(dt_s)
-        controls = self.app.controls
+        controls = self.services.controls
         if self.baselines is not None:
             self._update_baselines(dt_s)
             return
         if self.editor is not None:
-            cls = self.app.minigames[self.editing].cls
+            cls = self.services.minigames[self.editing].cls
             if self.keys:
                 self.row = move_row(controls, self.row, len(self.keys))
                 for action, direction in (("left", -1), ("right", 1)):
                     if controls.consume(action):
                         key = self.keys[self.row]
                         self.values[key] = cls.parameters[key].step_value(self.values[key], direction)
-                        self.app.audio.play("move")
+                        self.services.audio.play("move")
                 self._paint()
             if controls.consume("select"):
                 self.close_editor(save=True)
@@ -245,11 +245,11 @@ class ConfigureScene(Scene):
             return
         choice = self.menu.update(controls)
         if choice == "back" or controls.consume("back"):
-            self.app.flow.go("Ship")
+            self.services.flow.go("Ship")
         elif choice == "baselines":
             self.open_baselines()
         elif choice == "calibration":
-            self.app.flow.go("Calibration")
+            self.services.flow.go("Calibration")
         elif choice:
             self.open_editor(choice)
 

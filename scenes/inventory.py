@@ -20,12 +20,12 @@ class InventoryScene(Scene):
     background = (0.16, 0.1, 0.06, 1)
 
     def setup(self, **_):
-        app, hud = self.app, self.hud
-        rules, inventory = app.rules, app.inventory
+        services, hud = self.services, self.hud
+        rules, inventory = services.rules, services.inventory
         self.tablets = load_tablets()
         self.add_lights()
-        app.camera.setPos(0.3, -6, 3.4)
-        app.camera.lookAt(0.3, 4, 2.6)      # the table sits low on the screen, under the tablets
+        services.camera.setPos(0.3, -6, 3.4)
+        services.camera.lookAt(0.3, 4, 2.6)      # the table sits low on the screen, under the tablets
         table = shapes.box(7, 3, 0.3, (0.4, 0.24, 0.12))
         table.reparentTo(self.world)
         table.setPos(0, 4, 0)
@@ -39,7 +39,7 @@ class InventoryScene(Scene):
             self.gems.append(gem)
 
         hud.title("Inventory and the story of Magupta")
-        left = -app.aspect + 0.06
+        left = -services.aspect + 0.06
         hud.panel(left, left + 1.3, -0.95, 0.66)
         hud.text("Artifacts", (left + 0.65, 0.55), fg=YELLOW, scale=0.09)
         y = 0.42
@@ -68,16 +68,16 @@ class InventoryScene(Scene):
         self.selected = 0
         reader_left = x0 + 3 * (size + 0.05) - 0.1
         self.reader_left = reader_left
-        hud.panel(reader_left, app.aspect - 0.06, -0.95, 0.66)
-        self.reader_title = hud.text("", ((reader_left + app.aspect) / 2, 0.55), fg=YELLOW, scale=0.075,
-                                     wordwrap=(app.aspect - reader_left - 0.1) / 0.075)
+        hud.panel(reader_left, services.aspect - 0.06, -0.95, 0.66)
+        self.reader_title = hud.text("", ((reader_left + services.aspect) / 2, 0.55), fg=YELLOW, scale=0.075,
+                                     wordwrap=(services.aspect - reader_left - 0.1) / 0.075)
         self.reader_text = hud.text("", (reader_left + 0.05, 0.33), align="left",
-                                    wordwrap=(app.aspect - reader_left - 0.15) / 0.07, scale=0.07)
+                                    wordwrap=(services.aspect - reader_left - 0.15) / 0.07, scale=0.07)
         hud.text("Arrows choose a tablet   Enter reads   Esc ship", (0, -0.75), fg=GREY, scale=0.066)
         self._paint()
 
     def _paint(self) -> None:
-        rules, inventory = self.app.rules, self.app.inventory
+        rules, inventory = self.services.rules, self.services.inventory
         for i, tile in enumerate(self.tiles):
             tile.setScale(1.1 if i == self.selected else 1.0)
             unlocked = self.tablets[i].number in inventory.tablets
@@ -97,14 +97,14 @@ class InventoryScene(Scene):
         super().update(dt_s)
         for gem in self.gems:
             gem.setH(self.elapsed_s * 45)
-        controls = self.app.controls
+        controls = self.services.controls
         moves = {"left": -1, "right": 1, "up": -3, "down": 3}
         for action, delta in moves.items():
             if controls.consume(action):
                 self.selected = (self.selected + delta) % len(self.tiles)
-                self.app.audio.play("move")
+                self.services.audio.play("move")
                 self._paint()
         if controls.consume("select"):
-            self.app.audio.play("tablet" if self.tablets[self.selected].number in self.app.inventory.tablets else "refuse")
+            self.services.audio.play("tablet" if self.tablets[self.selected].number in self.services.inventory.tablets else "refuse")
         if controls.consume("back"):
-            self.app.flow.go("Ship")
+            self.services.flow.go("Ship")

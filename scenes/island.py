@@ -55,7 +55,7 @@ class IslandScene(Scene):
     name = "island"
 
     def setup(self, travel_to: str | None = None, **_):
-        app = self.app
+        services = self.services
         self.island = island_for(seed=1)
         self.add_lights(sun_hpr=(-40, -40, 0), sun=(0.85, 0.8, 0.7), ambient=(0.35, 0.38, 0.45))
         terrain = shapes.height_field(self.island.heights, self.island.extent_m, self.island.colours())
@@ -65,13 +65,13 @@ class IslandScene(Scene):
         water.setTransparency(TransparencyAttrib.MAlpha)
         water.setZ(0.05)
         self._build_landmarks()
-        self.sites = symbol_sites(self.island, [(g, e.cls.site) for g, e in app.minigames.items()])
+        self.sites = symbol_sites(self.island, [(g, e.cls.site) for g, e in services.minigames.items()])
         self.symbols = {}
         for i, (game_id, (x, y)) in enumerate(self.sites.items()):
-            node = props.symbol(self.world, x, y, self.island.height_at(x, y), app.minigames[game_id].cls.name,
+            node = props.symbol(self.world, x, y, self.island.height_at(x, y), services.minigames[game_id].cls.name,
                                 SYMBOL_COLOURS[i % len(SYMBOL_COLOURS)])
             self.symbols[game_id] = node
-        self.avatar = Avatar(self.world, app.skeleton)
+        self.avatar = Avatar(self.world, services.skeleton)
         self.player_xy = np.array(SPAWN, dtype=float)
         self.heading_deg = SPAWN_HEADING_DEG
         self.walk_phase = 0.0
@@ -81,13 +81,13 @@ class IslandScene(Scene):
 
         hud = self.hud
         hud.title("The island of Magupta")
-        hud.panel(-app.aspect, app.aspect, -1.0, -0.8, colour=(0, 0, 0, 0.6))
+        hud.panel(-services.aspect, services.aspect, -1.0, -0.8, colour=(0, 0, 0, 0.6))
         hud.text("W/S walk   A/D turn   drag mouse to look   M map   Esc ship", (0, -0.92), scale=BODY_TEXT * 0.95)
         self.prompt = hud.text("", (0, 0.62), fg=YELLOW)
         if travel_to in self.sites:
             self.travel(travel_to)
         self._place_player()
-        app.audio.ambience("surf")
+        services.audio.ambience("surf")
 
     def _build_landmarks(self):
         island, world = self.island, self.world
@@ -115,7 +115,7 @@ class IslandScene(Scene):
         away = away / (np.linalg.norm(away) or 1.0)
         self.player_xy = np.array([x, y]) + away * 11.0
         self.heading_deg = math.degrees(math.atan2(-(x - self.player_xy[0]), y - self.player_xy[1]))
-        self.app.session.event("travel", game=game_id)
+        self.services.session.event("travel", game=game_id)
 
     def _place_player(self) -> None:
         x, y = self.player_xy
@@ -126,15 +126,15 @@ class IslandScene(Scene):
         back = np.array([math.sin(rad), -math.cos(rad)]) * CAMERA_BACK_M
         cam_x, cam_y = x + back[0], y + back[1]
         cam_z = max(z + CAMERA_UP_M, self.island.height_at(cam_x, cam_y) + 1.5)
-        self.app.camera.setPos(cam_x, cam_y, cam_z)
+        self.services.camera.setPos(cam_x, cam_y, cam_z)
         ahead_x, ahead_y = x - back[0] / CAMERA_BACK_M * LOOK_AHEAD_M, y - back[1] / CAMERA_BACK_M * LOOK_AHEAD_M
-        self.app.camera.lookAt(ahead_x, ahead_y, max(z, self.island.height_at(ahead_x, ahead_y)) + 2.0)
+        self.services.camera.lookAt(ahead_x, ahead_y, max(z, self.island.height_at(ahead_x, ahead_y)) + 2.0)
 
     def _walk(self, dt_s: float) -> None:
-        controls = self.app.controls
+        controls = self.services.controls
         turn = controls.held("left") - controls.held("right")
         forward = controls.held("up") - 0.6 * controls.held("down")
-        bus = self.app.bus
+        bus = self.services.bus
         if bus.fresh("pointer.velocity"):      # a SpaceNavigator or the Hydra's stick steers too
             velocity = bus.value("pointer.velocity")
             forward = max(-0.6, min(1.0, forward + velocity[1]))
@@ -163,7 +163,7 @@ class IslandScene(Scene):
 
     # --- the map ---------------------------------------------------------------------------------
     def open_map(self) -> None:
-        app, hud = self.app, self.hud
+        services, hud = self.services, self.hud
         self.map_open = True
         self.map_layer = hud.root.attachNewNode("map")
         # Panda's texture rows start at the bottom, and the software renderer wants power-of-two sizes.
@@ -172,9 +172,9 @@ class IslandScene(Scene):
         texture = Texture("island-map")
         texture.setup2dTexture(image.shape[1], image.shape[0], Texture.T_unsigned_byte, Texture.F_rgb)
         texture.setRamImageAs(np.ascontiguousarray(image).tobytes(), "RGB")
-        size, cx, cy = 0.82, -app.aspect + 0.95, -0.02
+        size, cx, cy = 0.82, -services.aspect + 0.95, -0.02
         DirectFrame(parent=self.map_layer, frameColor=(0, 0, 0, 0.85),
-                    frameSize=(-app.aspect, app.aspect, -0.78, 0.72))
+                    frameSize=(-services.aspect, services.aspect, -0.78, 0.72))
         DirectFrame(parent=self.map_layer, image=texture, image_scale=(size, 1, size), pos=(cx, 0, cy),
                     frameColor=(0, 0, 0, 0))
         half = self.island.extent_m / 2
@@ -186,12 +186,12 @@ class IslandScene(Scene):
             mx, my = to_map(x, y)
             DirectFrame(parent=self.map_layer, frameColor=(1, 0.85, 0.1, 1), frameSize=(-0.03, 0.03, -0.03, 0.03),
                         pos=(mx, 0, my))
-            hud.text(app.minigames[game_id].cls.name, (mx, my + 0.05), scale=0.066, parent=self.map_layer)
+            hud.text(services.minigames[game_id].cls.name, (mx, my + 0.05), scale=0.066, parent=self.map_layer)
         px, py = to_map(*self.player_xy)
         DirectFrame(parent=self.map_layer, frameColor=(1, 0.2, 0.2, 1), frameSize=(-0.025, 0.025, -0.025, 0.025),
                     pos=(px, 0, py))
         hud.text("you", (px, py - 0.09), scale=0.066, fg=(1, 0.5, 0.5, 1), parent=self.map_layer)
-        items = [(g, f"Travel to {app.minigames[g].cls.name}") for g in self.sites] + [("close", "Close the map")]
+        items = [(g, f"Travel to {services.minigames[g].cls.name}") for g in self.sites] + [("close", "Close the map")]
         hud.text("Map of the island", (0.55, 0.6), fg=YELLOW, scale=0.1, parent=self.map_layer)
         self.travel_menu = hud.menu(items, pos=(0.6, 0.42), width=1.3, scale=0.075)
         self.travel_menu.root.reparentTo(self.map_layer)
@@ -205,7 +205,7 @@ class IslandScene(Scene):
     # --- frame -----------------------------------------------------------------------------------
     def update(self, dt_s):
         super().update(dt_s)
-        app, controls = self.app, self.app.controls
+        services, controls = self.services, self.services.controls
         for node in self.symbols.values():
             node.getPythonTag("gem").setH(self.elapsed_s * 60)
         if self.map_open:
@@ -213,13 +213,13 @@ class IslandScene(Scene):
             if controls.consume("back") or controls.consume("map") or choice == "close":
                 self.close_map()
             elif choice:
-                app.audio.play("select")
+                services.audio.play("select")
                 self.close_map()
                 self.travel(choice)
                 self._place_player()
             return
         if controls.consume("back"):
-            app.flow.go("Ship")
+            services.flow.go("Ship")
             return
         if controls.consume("map"):
             self.open_map()
@@ -227,10 +227,10 @@ class IslandScene(Scene):
         self._walk(dt_s)
         nearest = self.nearest_symbol()
         if nearest and nearest[1] < TOUCH_RADIUS_M:
-            app.audio.play("start")
-            app.flow.go("MiniGame", game=nearest[0])
+            services.audio.play("start")
+            services.flow.go("MiniGame", game=nearest[0])
         elif nearest and nearest[1] < 25:
-            self.prompt.setText(f"{app.minigames[nearest[0]].cls.name}: walk into the symbol to start")
+            self.prompt.setText(f"{services.minigames[nearest[0]].cls.name}: walk into the symbol to start")
         else:
             self.prompt.setText("")
 

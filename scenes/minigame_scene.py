@@ -24,41 +24,41 @@ class MiniGameScene(Scene):
     name = "minigame"
 
     def setup(self, game: str, **_):
-        app = self.app
+        services = self.services
         self.game_id = game
         self.label = f"minigame_{game}"
-        self.entry = app.minigames[game]
+        self.entry = services.minigames[game]
         self.game = self.entry.cls()
         self.paused = False
         self.finished_for_s = 0.0
         self.ended = False
         self.active_s = 0.0
         self.lost_s = 0.0
-        params, notices = resolve(self.entry.cls.parameters, app.settings.get(game), app.patient_values)
+        params, notices = resolve(self.entry.cls.parameters, services.settings.get(game), services.profile.values())
         for notice in notices:
-            app.notices.post(notice)
-            app.session.event("notice", text=notice, game=game)
+            services.notices.post(notice)
+            services.session.event("notice", text=notice, game=game)
         self.add_lights()
-        self.avatar = Avatar(self.world, app.skeleton)
-        collector = RewardCollector(app.rules.artifacts, app.inventory.counts, app.rules.set_size,
+        self.avatar = Avatar(self.world, services.skeleton)
+        collector = RewardCollector(services.rules.artifacts, services.inventory.counts, services.rules.set_size,
                                     on_collect=self._collected)
-        movements = MovementLog(sink=lambda kind, **fields: app.record_movement(game, kind, fields))
-        self.services = MiniGameServices(
-            bus=app.bus_reader, hud=self.hud, audio=app.audio, avatar=self.avatar, rewards=collector,
-            log=movements, params=params, world=self.world, camera=app.camera, shapes=shapes,
-            notify=app.notices.post, keys=KeyReader(app.controls),
-            previous=dict(app.results.get(game, {})))
-        app.session.event("minigame_start", game=game, params=params)
-        app.audio.ambience(None)
+        movements = MovementLog(sink=lambda kind, **fields: services.record_movement(game, kind, fields))
+        self.game_services = MiniGameServices(
+            bus=services.bus_reader, hud=self.hud, audio=services.audio, avatar=self.avatar, rewards=collector,
+            log=movements, params=params, world=self.world, camera=services.camera, shapes=shapes,
+            notify=services.notices.post, keys=KeyReader(services.controls),
+            previous=dict(services.results.get(game, {})))
+        services.session.event("minigame_start", game=game, params=params)
+        services.audio.ambience(None)
         self._start_error = None
         try:
-            self.game.start(self.services)
+            self.game.start(self.game_services)
         except Exception as exc:
             # Not ended here: the flow is still entering this state and would refuse the move to Results.
             self._start_error = exc
             return
         # Under the title, right: clear of the games' side panels and their bottom lines.
-        self.body_line = self.hud.text("", (app.aspect - 0.08, 0.76), align="right", scale=0.066,
+        self.body_line = self.hud.text("", (services.aspect - 0.08, 0.76), align="right", scale=0.066,
                                        fg=(1, 0.6, 0.6, 1))
         self.status = self.hud.text("", (0, 0.1), scale=0.12, fg=(1, 0.85, 0.2, 1))
         self.status_panel = self.hud.panel(-1.2, 1.2, -0.05, 0.28, colour=(0, 0, 0, 0.8))
@@ -66,16 +66,16 @@ class MiniGameScene(Scene):
         self.status.reparentTo(self.status_panel)
 
     def _collected(self, kind: str, count: int, reason: str) -> None:
-        self.app.audio.play("collect")
-        self.app.session.event("artifact", game=self.game_id, type=kind, count=count, reason=reason)
+        self.services.audio.play("collect")
+        self.services.session.event("artifact", game=self.game_id, type=kind, count=count, reason=reason)
 
     def _broken(self, hook: str, exc: Exception) -> None:
         where = traceback.extract_tb(exc.__traceback__)[-1]
         text = (f"Mini-game {self.entry.cls.name} stopped: {exc.__class__.__name__} in {hook}() at "
                 f"{where.filename}:{where.lineno}")
         log.error(text)
-        self.app.notices.post(text)
-        self.app.session.event("minigame_error", game=self.game_id, error=text)
+        self.services.notices.post(text)
+        self.services.session.event("minigame_error", game=self.game_id, error=text)
         self.end(aborted=True, error=text)
 
     def _show_status(self, text: str) -> None:
@@ -88,13 +88,13 @@ class MiniGameScene(Scene):
             self._broken("start", self._start_error)
         if self.ended:
             return
-        app, controls = self.app, self.app.controls
+        services, controls = self.services, self.services.controls
         if controls.consume("back"):
             self.end(aborted=True)
             return
         if controls.consume("pause"):
             self.paused = not self.paused
-        lost = app.bus.lost(self.game.signals)
+        lost = services.bus.lost(self.game.signals)
         if lost:
             self.lost_s += dt_s
             self._show_status("Sensor lost: " + ", ".join(lost) + "\nwaiting for it to return")
@@ -104,8 +104,8 @@ class MiniGameScene(Scene):
             return
         self._show_status("")
         # Heart rate and electrode quality come once a second: older than three seconds is lost.
-        self.body_line.setText(body_status(app.bus.value, lambda name: app.bus.fresh(name, 3.0)))
-        self.avatar.follow(app.bus)
+        self.body_line.setText(body_status(services.bus.value, lambda name: services.bus.fresh(name, 3.0)))
+        self.avatar.follow(services.bus)
         if self.game.finished:
             self.finished_for_s += dt_s
             if self.finished_for_s >= CELEBRATE_S:
@@ -118,47 +118,47 @@ class MiniGameScene(Scene):
             self._broken("update", exc)
             return
         if self.game.finished:
-            app.audio.play("end")
+            services.audio.play("end")
 
     def _update_baselines(self, measures: dict) -> None:
         """A performance beyond the baseline (by more than its threshold) becomes the new baseline."""
-        app = self.app
+        services = self.services
         for measure, parameter in self.entry.cls.baseline_measures.items():
             value = measures.get(measure)
-            if isinstance(value, (int, float)) and app.profile.update_baseline(
+            if isinstance(value, (int, float)) and services.profile.update_baseline(
                     parameter, value, why=f"{self.entry.cls.name}: {measure} {value:g}"):
-                app.notices.post(f"New baseline: {_readable(parameter, value)}")
-                app.session.event("baseline_update", parameter=parameter, value=value, game=self.game_id)
+                services.notices.post(f"New baseline: {_readable(parameter, value)}")
+                services.session.event("baseline_update", parameter=parameter, value=value, game=self.game_id)
 
     def end(self, aborted: bool, error: str | None = None) -> None:
         if self.ended:
             return
         self.ended = True
-        app = self.app
+        services = self.services
         try:
             result = self.game.stop(aborted=aborted)
         except Exception as exc:   # a game whose stop() fails still keeps what was collected
             log.error("stop() of %s failed: %s", self.game_id, exc)
-            result = MiniGameResult(success=False, aborted=True, artifacts=dict(self.services.rewards.counts))
+            result = MiniGameResult(success=False, aborted=True, artifacts=dict(self.game_services.rewards.counts))
         if error:
             result.summary = [error] + list(result.summary)
-        award = app.rules.grant(app.inventory, result.artifacts, source=self.game_id,
+        award = services.rules.grant(services.inventory, result.artifacts, source=self.game_id,
                                 effort_fraction=result.effort_fraction,
                                 when=datetime.now(timezone.utc).isoformat(timespec="seconds"))
-        app.save_inventory()
-        self.previous_measures = dict(app.results.get(self.game_id, {}))
+        services.save_profile()
+        self.previous_measures = dict(services.results.get(self.game_id, {}))
         if result.measures and not result.aborted:
-            app.results[self.game_id] = dict(result.measures)
+            services.results[self.game_id] = dict(result.measures)
             self._update_baselines(result.measures)
-            app.save_results()
+            services.save_profile()
         if award.bonus_points:
-            app.audio.play("bonus")
+            services.audio.play("bonus")
         if award.new_tablets:
-            app.audio.play("tablet")
-        app.session.event("minigame_end", game=self.game_id, success=result.success, aborted=result.aborted,
+            services.audio.play("tablet")
+        services.session.event("minigame_end", game=self.game_id, success=result.success, aborted=result.aborted,
                           active_s=round(self.active_s, 2), sensor_lost_s=round(self.lost_s, 2),
                           measures=result.measures, award=award.as_dict())
-        app.flow.go("Results", game=self.game_id, result=result, award=award, previous=self.previous_measures)
+        services.flow.go("Results", game=self.game_id, result=result, award=award, previous=self.previous_measures)
 
 
 _UNITS = {"_kmh": "km/h", "_m": "m", "_deg": "deg", "_s": "s", "_uv": "uV"}

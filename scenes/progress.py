@@ -33,8 +33,8 @@ class ProgressScene(Scene):
     background = (0.08, 0.14, 0.22, 1)
 
     def setup(self, **_):
-        app, hud = self.app, self.hud
-        profile = app.profile
+        services, hud = self.services, self.hud
+        profile = services.profile
         hud.title(f"Your progress, {profile.alias}")
         first = profile.first_baselines()
         rows = [n for n in SHOWN if n in profile.baselines]
@@ -64,5 +64,5 @@ class ProgressScene(Scene):
 
     def update(self, dt_s):
         super().update(dt_s)
-        if self.app.controls.consume("back") or self.app.controls.consume("select"):
-            self.app.flow.go("Ship")
+        if self.services.controls.consume("back") or self.services.controls.consume("select"):
+            self.services.flow.go("Ship")

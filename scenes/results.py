@@ -20,20 +20,20 @@ class ResultsScene(Scene):
     background = (0.1, 0.16, 0.28, 1)
 
     def setup(self, game: str, result, award, previous=None, **_):
-        app, hud = self.app, self.hud
+        services, hud = self.services, self.hud
         self.game_id, self.result, self.award = game, result, award
         self.label = "results"
-        cls = app.minigames[game].cls
+        cls = services.minigames[game].cls
         self.add_lights()
         self.gems = []
         for i, (kind, count) in enumerate(award.artifacts.items()):
-            gem = shapes.octahedron(0.4, app.rules.artifacts[kind].colour)
+            gem = shapes.octahedron(0.4, services.rules.artifacts[kind].colour)
             gem.reparentTo(self.world)
             side = -1 if i % 2 == 0 else 1
             gem.setPos(side * 4.3, 8, 2.6 - (i // 2) * 1.3)
             self.gems.append(gem)
-        app.camera.setPos(0, 0, 1.6)
-        app.camera.lookAt(0, 8, 1.6)
+        services.camera.setPos(0, 0, 1.6)
+        services.camera.lookAt(0, 8, 1.6)
         if result.aborted:
             headline, colour = "Game ended", WHITE
         elif result.success:
@@ -48,7 +48,7 @@ class ResultsScene(Scene):
             hud.text(line, (0, y), wordwrap=30)
             y -= 0.09 * (1 + len(line) // 60)
         y -= 0.03
-        found = ", ".join(f"{n} {app.rules.artifacts[k].label}" for k, n in award.artifacts.items()) or "no artifacts"
+        found = ", ".join(f"{n} {services.rules.artifacts[k].label}" for k, n in award.artifacts.items()) or "no artifacts"
         hud.text(f"Collected: {found}", (0, y), fg=YELLOW, wordwrap=30)
         y -= 0.1
         if award.effort_topped_up:
@@ -85,15 +85,15 @@ class ResultsScene(Scene):
         super().update(dt_s)
         for gem in self.gems:
             gem.setH(self.elapsed_s * 90)
-        choice = self.menu.update(self.app.controls)
+        choice = self.menu.update(self.services.controls)
         if choice:
-            self.app.audio.play("select")
+            self.services.audio.play("select")
         if choice == "retry":
-            self.app.flow.go("MiniGame", game=self.game_id)
+            self.services.flow.go("MiniGame", game=self.game_id)
         elif choice == "island":
-            self.app.flow.go("Island", travel_to=self.game_id)
-        elif choice == "ship" or self.app.controls.consume("back"):
-            self.app.flow.go("Ship", award=self.award)
+            self.services.flow.go("Island", travel_to=self.game_id)
+        elif choice == "ship" or self.services.controls.consume("back"):
+            self.services.flow.go("Ship", award=self.award)
 
     def teardown(self):
         self.menu.destroy()

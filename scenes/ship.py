@@ -101,7 +101,7 @@ class ShipScene(Scene):
     name = "ship"
 
     def setup(self, award=None, **_):
-        app = self.app
+        services = self.services
         self.add_lights()
         sea = shapes.disc(900, SEA)
         sea.reparentTo(self.world)
@@ -109,33 +109,33 @@ class ShipScene(Scene):
         self.ship = build_ship(self.world)
         island = build_distant_island(self.world)
         island.setPos(-8, 250, -1)
-        self.avatar = Avatar(self.world, app.skeleton)
+        self.avatar = Avatar(self.world, services.skeleton)
         self.avatar.root.setPos(-1.2, -1.0, 0.06)
         self.avatar.root.setH(200)
-        app.camera.setPos(2.5, -14.5, 4.6)
-        app.camera.lookAt(-1.0, 10, 3.2)
+        services.camera.setPos(2.5, -14.5, 4.6)
+        services.camera.lookAt(-1.0, 10, 3.2)
 
         hud = self.hud
         hud.title("Your ship, anchored off Magupta")
-        self.suggestion = suggest_next(list(app.minigames), app.inventory.history)
+        self.suggestion = suggest_next(list(services.minigames), services.inventory.history)
         items = [("island", "Go to the island"), ("inventory", "Inventory and story"),
                  ("progress", "Your progress"), ("configure", "Configure (therapist)")]
         if self.suggestion:
-            items.insert(0, ("suggested", f"Next: {app.minigames[self.suggestion[0]].cls.name}"))
+            items.insert(0, ("suggested", f"Next: {services.minigames[self.suggestion[0]].cls.name}"))
         items.append(("quit", "Quit"))
-        left = -app.aspect + 0.06
+        left = -services.aspect + 0.06
         menu_panel = hud.panel(left, left + PANEL_WIDTH, 0.0, 0.62)
         self.menu = hud.menu(items, pos=(left + PANEL_WIDTH / 2, 0.5), width=PANEL_WIDTH - 0.1, scale=0.075)
         menu_panel["frameSize"] = (left, left + PANEL_WIDTH, 0.5 - self.menu.height - 0.04, 0.62)
         self._status_panel(award)
-        app.audio.ambience("surf")
+        services.audio.ambience("surf")
 
     def _status_panel(self, award):
-        app, hud = self.app, self.hud
-        right = app.aspect - 0.06
+        services, hud = self.services, self.hud
+        right = services.aspect - 0.06
         x0 = right - PANEL_WIDTH
         self.status_panel = hud.panel(x0, right, -0.3, 0.62)
-        rules, inventory = app.rules, app.inventory
+        rules, inventory = services.rules, services.inventory
         y = 0.5
         if award is not None:
             hud.text("You brought back", (x0 + 0.06, y), fg=YELLOW, align="left")
@@ -158,7 +158,7 @@ class ShipScene(Scene):
         hud.text(f"Tablets: {len(inventory.tablets)} of 9", (x0 + 0.06, y), align="left")
         y -= 0.09
         from profiles.parameters import PARAMETERS
-        for name, start, now in app.profile.progress()[:2]:     # the patient's own progress, in plain words
+        for name, start, now in services.profile.progress()[:2]:     # the patient's own progress, in plain words
             p = PARAMETERS[name]
             hud.text(f"{p.label}: {start:g} -> {now:g} {p.unit}", (x0 + 0.06, y), fg=GREEN, align="left",
                      scale=BODY_TEXT * 0.9, wordwrap=17)
@@ -171,31 +171,31 @@ class ShipScene(Scene):
             y -= 0.085 + 0.075 * needs.textNode.getNumRows()
         self.status_panel["frameSize"] = (x0, right, y - 0.04, 0.62)
         if self.suggestion:
-            game = app.minigames[self.suggestion[0]].cls
+            game = services.minigames[self.suggestion[0]].cls
             hud.panel(-1.2, 1.2, -0.97, -0.8, colour=(0, 0, 0, 0.6))
             hud.text(f"Suggested: {game.name} ({self.suggestion[1]})", (0, -0.91), fg=YELLOW)
 
     def update(self, dt_s):
         super().update(dt_s)
-        self.avatar.follow(self.app.bus)
+        self.avatar.follow(self.services.bus)
         self.ship.setR(0.6 * math.sin(self.elapsed_s * 0.7))      # a gentle swell
         self.ship.setP(0.4 * math.sin(self.elapsed_s * 0.5 + 1.0))
-        choice = self.menu.update(self.app.controls)
+        choice = self.menu.update(self.services.controls)
         if choice:
-            self.app.audio.play("select")
+            self.services.audio.play("select")
         if choice == "island":
-            self.app.flow.go("Island")
+            self.services.flow.go("Island")
         elif choice == "suggested":
-            self.app.flow.go("Island", travel_to=self.suggestion[0])
+            self.services.flow.go("Island", travel_to=self.suggestion[0])
         elif choice == "inventory":
-            self.app.flow.go("Inventory")
+            self.services.flow.go("Inventory")
         elif choice == "progress":
-            self.app.flow.go("Progress")
+            self.services.flow.go("Progress")
         elif choice == "configure":
-            self.app.flow.go("Configure")
+            self.services.flow.go("Configure")
         elif choice == "quit":
-            self.app.quit()
-        elif self.app.controls.consume("back"):
+            self.services.quit()
+        elif self.services.controls.consume("back"):
             pass   # Esc on the ship does nothing: quitting is an explicit menu choice
 
     def teardown(self):

@@ -2,7 +2,8 @@
 import numpy as np
 import pytest
 
-from game.calibration_session import CalibrationSession, SimulatedCapture
+from game.calibration_session import CalibrationSession
+from input_plugins.capture import SimulatedCapture
 from mocap.skeleton import load_skeleton
 
 
@@ -87,7 +88,7 @@ def test_a_live_marker_stream_is_recorded_and_calibrated(tmp_path):
     clock = SteppedClock()
     source = MarkerSource({"source": "file", "path": str(path), "loop": False}, Context(clock=clock))
     source.open()
-    from game.calibration_session import StreamCapture
+    from input_plugins.capture import StreamCapture
     capture = StreamCapture(source, seconds=8.0)
     session = CalibrationSession(capture, trials=1)
     for _ in range(30):                            # frames before the take starts are not recorded
@@ -108,10 +109,12 @@ def test_a_live_marker_stream_is_recorded_and_calibrated(tmp_path):
 
 
 def test_a_stream_that_does_not_say_its_rate_is_timed():
-    from game.calibration_session import StreamCapture
+    from input_plugins.capture import StreamCapture
     from input_plugins.sample import Sample
 
     class Stream:                                       # a network source: no file, no stated rate
+        stated_rate_hz = None
+
         def connect(self, listener):
             self.listener = listener
 

@@ -12,6 +12,7 @@ import ezc3d
 import numpy as np
 
 from game.session_data import LOGGED, SessionData
+from host.build import recording_into
 from input_plugins.bus import SignalBus
 from input_plugins.clock import SteppedClock
 from input_plugins.node import Context
@@ -26,7 +27,7 @@ def run_session(folder, seconds=3.0):
     context = Context(clock=clock, bus=SignalBus(clock), autopilot=True)
     graph = bus_graph([SimulatedPatientNode({}, context)], context)
     graph.open()
-    data = SessionData(folder, context.bus, graph, clock())
+    data = SessionData(folder, context.bus, clock(), recording_into(graph))
     for _ in range(int(seconds * 60)):
         clock.advance(1 / 60)
         graph.poll()

@@ -9,7 +9,8 @@ import numpy as np
 import pytest
 import yaml
 
-from game.app import AppOptions, MaguptaApp
+from game.app import AppOptions
+from host import build_app
 
 CRASHY = """
 from game.minigame_api import MiniGame
@@ -63,8 +64,8 @@ def app(tmp_path_factory):
     (extra / "fails_to_start" / "__init__.py").write_text(textwrap.dedent(FAILS_TO_START))
     (extra / "broken").mkdir()
     (extra / "broken" / "__init__.py").write_text("import not_a_module_anywhere\n")
-    instance = MaguptaApp(AppOptions(headless=True, data_dir=root / "data", resolution=(640, 360),
-                                     minigame_dirs=[extra], fixed_dt_s=1 / 30))
+    instance = build_app(AppOptions(headless=True, data_dir=root / "data", resolution=(640, 360),
+                                    minigame_dirs=[extra], fixed_dt_s=1 / 30))
     yield instance
     instance.quit()
     instance.base.destroy()
@@ -90,7 +91,7 @@ def choose(app, menu, key):
 
 def to_ship(app):
     app.controls.release_all()
-    app.patient.connected = True
+    app.simulator.plug()
     for _ in range(10):
         if app.flow.state == "Ship":
             return
@@ -160,13 +161,13 @@ def test_a_lost_sensor_pauses_the_game_clock_and_it_resumes(app):
     start_game(app, "lantern_lift")
     step(app, 5)
     game = app.scene.game
-    app.patient.connected = False
+    app.simulator.unplug()
     step(app, 20)                     # 0.67 s: past the 0.5 s limit
     paused_at = game.time_left_s
     step(app, 30)
     assert game.time_left_s == paused_at
     assert "Sensor lost" in app.scene.status.getText() and "reach.left.height_m" in app.scene.status.getText()
-    app.patient.connected = True
+    app.simulator.plug()
     step(app, 10)
     assert game.time_left_s < paused_at
     assert app.scene.status.getText() == ""
@@ -216,7 +217,7 @@ def test_finishing_the_game_shows_the_reward_on_the_ship(app):
 def test_out_of_range_settings_are_clamped_with_a_notice(app):
     app.settings["lantern_lift"] = {"lanterns": 500}
     start_game(app, "lantern_lift")
-    assert app.scene.services.params["lanterns"] == 20
+    assert app.scene.game_services.params["lanterns"] == 20
     assert any("500" in n for n in app.notices.all)
     del app.settings["lantern_lift"]
     to_ship(app)
@@ -324,7 +325,7 @@ def test_temple_brisk_walking_reaches_the_room(app):
 
 
 def test_cronos_low_reaches_do_not_reach_the_top_but_keep_their_artifacts(app):
-    app.patient.patient.speed_kmh = 0.0         # standing still: an earlier test left the treadmill running
+    app.simulator.walking_speed_kmh = 0.0       # standing still: an earlier test left the treadmill running
     app.settings["face_of_cronos"] = {"reaches": 3}
     start_game(app, "face_of_cronos")
     game = app.scene.game

@@ -1,0 +1,79 @@
+"""Build the game: the input graph and its taps, the calibration capture, the simulator's controls, the scenes.
+
+``build_app(options)`` is what ``main.py`` and the in-process tests call; ``build_inputs(options)`` is the input
+side alone (a `game.inputs.GameInputs`), for a test that wants the graph without a window.
+"""
+from __future__ import annotations
+
+from collections.abc import Callable
+from pathlib import Path
+from typing import Any
+
+from game.app import AppOptions, MaguptaApp, configure_panda
+from game.calibration_service import CalibrationService
+from game.inputs import GameInputs
+from input_plugins.bus import SignalBus
+from input_plugins.capture import SimulatedCapture, SimulatorControls, StreamCapture
+from input_plugins.clock import SteppedClock, monotonic
+from input_plugins.node import Context
+from input_plugins.plugins.bus_sink import bus_graph
+from input_plugins.plugins.keyboard import KeyState
+from input_plugins.recording import Recorder
+from input_plugins.registry import Registry
+from input_plugins.rig import DEFAULT_RIG, load_rig
+from input_plugins.tcp import TcpClientSource, parse_address
+
+MARKER_SOURCE = "marker_source"        # the rig type of a real tracker's stream (or a file): calibrated from
+
+
+def build_app(options: AppOptions) -> MaguptaApp:
+    """The game for ``options``: Panda3D configured, the inputs built, the scenes registered.
+
+    Raises ``input_plugins.rig.RigError`` for a rig that does not load, and what `MaguptaApp` raises (a profile
+    that does not load, a window that does not open)."""
+    configure_panda(options)
+    inputs = build_inputs(options)
+    from scenes import SCENES        # after the PRC is set: the scenes' GUI reads it when first imported
+    return MaguptaApp(options, inputs, SCENES)
+
+
+def build_inputs(options: AppOptions) -> GameInputs:
+    """The input graph of ``--rig`` (or the ``--connect`` client) on a fresh bus, not yet opened, with the
+    ``--record`` tap, the session's recording tap, the calibration capture and the simulator's controls."""
+    clock = SteppedClock() if options.stepped_dt_s else monotonic
+    bus = SignalBus(clock)
+    keys = KeyState()
+    graph = _graph(options, Context(clock=clock, bus=bus, keyboard=keys, autopilot=options.autoplay))
+    recorder = None
+    if options.record:
+        recorder = Recorder(options.record, rig=str(options.connect or options.rig or DEFAULT_RIG))
+        graph.tap(recorder.write)
+    return GameInputs(clock=clock, bus=bus, keys=keys, graph=graph, record_input=recording_into(graph),
+                      calibration=_calibration(graph.nodes), simulator=SimulatorControls.find(graph.nodes),
+                      recorder=recorder)
+
+
+def _graph(options: AppOptions, context: Context) -> Any:
+    if options.connect:
+        host, port = parse_address(options.connect)
+        return bus_graph([TcpClientSource({"host": host, "port": port}, context)], context,
+                         name=f"connect-{host}:{port}")
+    return load_rig(Path(options.rig or DEFAULT_RIG), Registry.discover(), context)
+
+
+def recording_into(graph: Any) -> Callable[[Path], Recorder]:
+    """``record_input(path)``: a recording of every sample the graph emits from now on, into ``path``."""
+    def record_input(path: Path) -> Recorder:
+        recorder = Recorder(path, rig=graph.name)
+        graph.tap(recorder.write)
+        return recorder
+    return record_input
+
+
+def _calibration(nodes: list) -> CalibrationService:
+    """A rig with a real tracker (``marker_source``) is recorded as it streams; otherwise the simulated patient's
+    gym motion is captured by the simulated tracker."""
+    markers = next((n for n in nodes if n.type_name == MARKER_SOURCE), None)
+    if markers is not None:
+        return CalibrationService(lambda seconds, _seed: StreamCapture(markers, seconds), source=MARKER_SOURCE)
+    return CalibrationService(lambda seconds, seed: SimulatedCapture(seed=seed, seconds=seconds))
