@@ -1,6 +1,6 @@
 """Stage 5 of calibration: the segments, each a list of marker tracks, from the markers' clustering.
 
-    segments, info = segments_of(trial, markers)
+    segments, info = segments_of(trial, markers, data.labels)   # the file's labels, for a refusal
     segments[0]                  # [[fragment, ...], ...]: the tracks of the first segment
 
 A segment seen in too few frames cannot be placed: its fragments go to the pool. Fewer than two segments left

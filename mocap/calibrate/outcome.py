@@ -52,6 +52,7 @@ class Calibration:
     joint_centres_mm: dict[str, np.ndarray] = field(default_factory=dict)
     rate_hz: float = 0.0
     lacked_motion: list[str] = field(default_factory=list)   # joints (`mocap.poi.JOINT_POIS`) found never to move
+    stages: dict[str, Any] = field(default_factory=dict)     # each stage's info record (`pipeline.StageReport`)
 
     @property
     def ok(self) -> bool:

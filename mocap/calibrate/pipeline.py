@@ -7,10 +7,10 @@
     else:
         print(result.problems)          # why it refused, and what to record instead
 
-Each stage is a function in a module named for it, returning its result and a small info record; the
-`Calibration` (its problems, warnings and numbers) is built from the info records of the stages that ran. A
-stage that finds the trial unusable raises `refusal.Refused`, and the calibration is refused with its reasons,
-never written.
+Each stage is a function in a module named for it, returning its result and a small info record (the two that
+only judge, screening and scoring, return the record alone); the `Calibration` (its problems, warnings and
+numbers) is built from the info records of the stages that ran, and keeps them in ``stages``. A stage that finds
+the trial unusable raises `refusal.Refused`, and the calibration is refused with its reasons, never written.
 
 1. `screening`: long enough, enough markers in view
 2. `linking`: frames linked into fragments, cut where one took over a neighbouring marker
@@ -60,6 +60,10 @@ __all__ = ["MAX_ERROR_MM2", "MAX_MARKER_MM", "MAX_SEGMENT_ERROR_MM2", "MIN_SECON
            "CalibrationOptions", "StageReport", "calibrate", "joint_at_frames"]
 
 
+STAGES = ("screening", "linking", "noise", "merging", "clustering", "topology", "joints", "mending", "naming",
+          "assembly", "scoring")
+
+
 @dataclass
 class StageReport:
     """The info records of the stages that ran, in order, and what the calibration gives back from them."""
@@ -104,6 +108,7 @@ class StageReport:
             result.fragment_marker = self.assembled.fragment_marker
             result.joint_centres_mm = self.assembled.joint_centres_mm
         result.pool = self.scoring.pool if self.scoring is not None else Counter()
+        result.stages = {name: info for name in STAGES if (info := getattr(self, name)) is not None}
         return result
 
 

@@ -1,6 +1,6 @@
 """Stage 6 of calibration: the topology, which segment is joined to which (reference 4.2.3).
 
-    body, info = find_topology(trial, segments, markers)
+    body, info = find_topology(trial, segments, markers, data.labels)
     body.edges                   # [(a, b), ...]: a joint between segments a and b
 
 Joint costs (formula 3.4) between every two segments near each other, their minimum spanning tree, and the
