@@ -35,7 +35,8 @@ def run() -> dict:
     result = {"seconds_of_data": SECONDS, "channels": 2, "rate_hz": RATE_HZ, "block_samples": BLOCK,
               "added_latency_ms": round(1000 * BLOCK / RATE_HZ, 2),
               "x_real_time": round(SECONDS / ours_s, 1),
-              "offline_equals_streaming": bool(np.allclose(ours[:, 0], emg_envelope(raw[:, 0], RATE_HZ, notch_hz=50)[0]))}
+              "offline_equals_streaming": bool(np.allclose(ours[:, 0],
+                                                           emg_envelope(raw[:, 0], RATE_HZ, notch_hz=50)[0]))}
     try:
         import neurokit2 as nk
     except ImportError:

@@ -38,7 +38,8 @@ def _autoplay(rig: str) -> dict:
     with tempfile.TemporaryDirectory() as tmp:
         timing = Path(tmp) / "timing.json"
         subprocess.run([sys.executable, str(ROOT / "main.py"), "--headless", "--autoplay", "--data-dir", tmp,
-                        "--rig", str(ROOT / rig), "--timing-json", str(timing), "--seconds", "900", "--render-every-frame",
+                        "--rig", str(ROOT / rig), "--timing-json", str(timing), "--seconds", "900",
+                        "--render-every-frame",
                         "--autoplay-dwell", str(DWELL_FRAMES)], cwd=ROOT, check=True, capture_output=True)
         return json.loads(timing.read_text())
 

@@ -120,7 +120,7 @@ def motion_of_parts(points_mm: np.ndarray, labels: list[str], rigid_mm: float) -
             for part in joined:
                 group[part] = joined
     as_moved = {}
-    for name, part in zip(names, parts):
+    for name, part in zip(names, parts, strict=True):
         moved = elsewhere[name]["moved_with"] if name in elsewhere else part
         as_moved[name] = "+".join(sorted(group[moved]))
     return {"rigid_mm": rigid_mm, "parts_not_rigid": not_rigid, "parts_moved_as_one": as_one,

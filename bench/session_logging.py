@@ -40,7 +40,7 @@ def run() -> dict:
     with tempfile.TemporaryDirectory() as tmp:
         data = SessionData(Path(tmp), context.bus, graph, clock())
         plain, logged = [], []
-        for frame in range(FRAMES):
+        for _ in range(FRAMES):
             clock.advance(1 / 60)
             started = time.perf_counter()
             graph.poll()

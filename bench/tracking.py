@@ -65,7 +65,8 @@ def _marker_index(model, trial) -> list[int]:
 
 def _angle_errors(model, skeleton, trial, frames) -> np.ndarray:
     world, _ = truth_posture(trial, skeleton)
-    errors = [angle_between_deg(f.relative[1:], model.relative_from_world(w)[1:]) for f, w in zip(frames, world)]
+    errors = [angle_between_deg(f.relative[1:], model.relative_from_world(w)[1:])
+              for f, w in zip(frames, world, strict=True)]
     return np.array(errors)
 
 
