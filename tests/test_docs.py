@@ -97,7 +97,8 @@ def test_every_relative_link_leads_to_a_file(document):
         path, _, anchor = target.partition("#")
         destination = (document.parent / path).resolve() if path else document
         if not destination.exists():
-            broken.append(f"{target} (no {destination.relative_to(ROOT) if ROOT in destination.parents else destination})")
+            shown = destination.relative_to(ROOT) if ROOT in destination.parents else destination
+            broken.append(f"{target} (no {shown})")
         elif anchor and destination.suffix == ".md" and anchor not in heading_anchors(destination):
             broken.append(f"{target} (no heading #{anchor} in {destination.name})")
     assert not broken, f"{document.relative_to(ROOT)}: broken links: {broken}"
@@ -124,6 +125,7 @@ def test_no_file_of_the_project_reaches_outside_the_checkout():
 
 
 def test_the_table_parser_reads_several_names_to_a_row():
-    text = "## The signal catalogue\n\n| signal | unit | meaning |\n|---|---|---|\n| `a.x`, `a.y` | m | both |\n| `b` | | c |\n"
+    text = ("## The signal catalogue\n\n| signal | unit | meaning |\n|---|---|---|\n"
+            "| `a.x`, `a.y` | m | both |\n| `b` | | c |\n")
     rows = table_after(text, SIGNAL_TABLE_HEADING)
     assert rows == [["`a.x`, `a.y`", "m", "both"], ["`b`", "", "c"]]
