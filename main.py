@@ -19,7 +19,7 @@ def parse_resolution(text: str) -> tuple[int, int]:
     try:
         width, height = (int(v) for v in text.lower().split("x"))
     except ValueError:
-        raise argparse.ArgumentTypeError(f"{text!r} is not WIDTHxHEIGHT, e.g. 1280x720")
+        raise argparse.ArgumentTypeError(f"{text!r} is not WIDTHxHEIGHT, e.g. 1280x720") from None
     if not (320 <= width <= 7680 and 240 <= height <= 4320):
         raise argparse.ArgumentTypeError(f"{text!r}: width 320..7680 and height 240..4320")
     return width, height
@@ -87,7 +87,8 @@ def main(argv: list[str] | None = None) -> int:
         data_dir=args.data_dir or default_data_dir(), seconds=args.seconds, patient=args.patient, alias=args.alias,
         resolution=args.resolution or ((1024, 576) if args.headless else (1280, 720)), fullscreen=args.fullscreen,
         minigame_dirs=list(args.minigames_dir), timing_json=args.timing_json,
-        autoplay_dwell_frames=args.autoplay_dwell, render_every_frame=args.render_every_frame or None, rig=args.rig, connect=args.connect, record=args.record, play=[p for p in (args.play or "").split(",") if p] or None)
+        autoplay_dwell_frames=args.autoplay_dwell, render_every_frame=args.render_every_frame or None, rig=args.rig,
+        connect=args.connect, record=args.record, play=[p for p in (args.play or "").split(",") if p] or None)
     try:
         app = build_app(options)
     except (ConfigError, ProfileError, RigError) as exc:

@@ -78,7 +78,7 @@ class MaguptaApp:
     and the scenes (``host.build.build_app(options)``); Panda3D must be configured first (`configure_panda`)."""
 
     def __init__(self, options: AppOptions, inputs: GameInputs, scenes: Mapping[str, Any]) -> None:
-        from direct.showbase.ShowBase import ShowBase   # after the PRC is set
+        from direct.showbase.ShowBase import ShowBase  # after the PRC is set
 
         self.options = options
         self.scenes = scenes

@@ -9,9 +9,9 @@ True
 """
 from __future__ import annotations
 
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Mapping, Sequence
 
 import numpy as np
 import yaml
@@ -110,7 +110,8 @@ def load_skeleton(path: Path = SKELETON_PATH) -> list[Segment]:
             raise ConfigError(path, f"segments[{i}]", f"bad or missing field ({exc})",
                               "each needs name, parent, offset_m, direction, length_m") from exc
         if segment.parent is not None and segment.parent not in seen:
-            raise ConfigError(path, f"segments[{i}].parent", f"{segment.parent!r} is not defined above {segment.name!r}")
+            raise ConfigError(path, f"segments[{i}].parent",
+                              f"{segment.parent!r} is not defined above {segment.name!r}")
         seen.add(segment.name)
         segments.append(segment)
     return segments
@@ -152,7 +153,8 @@ class Avatar:
                 brim = shapes.cylinder(segment.length_m * 0.75, 0.03, (0.85, 0.75, 0.45))
                 brim.reparentTo(ball)
                 brim.setZ(segment.length_m * 0.2)
-                crown = shapes.cylinder(segment.length_m * 0.42, 0.12, (0.85, 0.75, 0.45), radius_top=segment.length_m * 0.36)
+                crown = shapes.cylinder(segment.length_m * 0.42, 0.12, (0.85, 0.75, 0.45),
+                                        radius_top=segment.length_m * 0.36)
                 crown.reparentTo(ball)
                 crown.setZ(segment.length_m * 0.2)
             return

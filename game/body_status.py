@@ -9,7 +9,8 @@ have, and a heart rate older than the sensor-lost limit is not shown as if it we
 """
 from __future__ import annotations
 
-from typing import Any, Callable
+from collections.abc import Callable
+from typing import Any
 
 QUALITY = {"emg.trapezius_left.quality": "left", "emg.trapezius_right.quality": "right"}
 

@@ -15,7 +15,7 @@ from __future__ import annotations
 
 from collections.abc import Callable
 
-from game.calibration_session import TRIAL_S, TRIALS, Capture, CalibrationSession
+from game.calibration_session import TRIAL_S, TRIALS, CalibrationSession, Capture
 
 #: (seconds of a take, the simulated body's seed) -> a fresh capture
 CaptureFactory = Callable[[float, int], Capture]

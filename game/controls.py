@@ -13,7 +13,7 @@ False
 """
 from __future__ import annotations
 
-from typing import Iterable
+from collections.abc import Iterable
 
 #: action -> Panda3D key names. Menus: arrows + Enter; roaming: WASD or arrows + mouse; Esc goes back.
 KEYMAP: dict[str, tuple[str, ...]] = {

@@ -1,7 +1,7 @@
 """The game flow (reference Fig. 7.3) as a ``direct.fsm.FSM`` with an explicit transition whitelist.
 
-Ship <-> Island <-> MiniGame, Ship <-> Configure <-> Calibration, Ship <-> Inventory, Ship <-> Progress; a finished or aborted mini-game
-goes to Results, from where the player retries, returns to the island or sails back to the ship.
+Ship <-> Island <-> MiniGame, Ship <-> Configure <-> Calibration, Ship <-> Inventory, Ship <-> Progress; a finished
+or aborted mini-game goes to Results, from where the player retries, returns to the island or sails back to the ship.
 An illegal request is refused with a logged reason, never a crash.
 
 The flow knows nothing about rendering: it calls ``stage.show(scene, **kwargs)`` and ``stage.hide()``,
@@ -20,7 +20,8 @@ False
 from __future__ import annotations
 
 import logging
-from typing import Any, Callable
+from collections.abc import Callable
+from typing import Any
 
 from direct.fsm.FSM import FSM, FSMException
 

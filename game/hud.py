@@ -6,7 +6,7 @@ must read is smaller than :data:`MIN_TEXT`.
 """
 from __future__ import annotations
 
-from typing import Callable, Sequence
+from collections.abc import Callable, Sequence
 
 from direct.gui.DirectGui import DGG, DirectButton, DirectFrame
 from direct.gui.OnscreenText import OnscreenText
@@ -58,10 +58,10 @@ class Hud:
         return frame
 
     def menu(self, items: Sequence[tuple[str, str]], on_select: Callable[[str], None] | None = None,
-             pos: tuple[float, float] = (0.0, 0.3), width: float = 1.3, scale: float = 0.085) -> "Menu":
+             pos: tuple[float, float] = (0.0, 0.3), width: float = 1.3, scale: float = 0.085) -> Menu:
         return Menu(self.root, items, on_select, pos, width, scale)
 
-    def bar(self, pos: tuple[float, float], size: tuple[float, float], colour=GREEN, vertical: bool = True) -> "Bar":
+    def bar(self, pos: tuple[float, float], size: tuple[float, float], colour=GREEN, vertical: bool = True) -> Bar:
         return Bar(self.root, pos, size, colour, vertical)
 
     def clear(self) -> None:
@@ -143,7 +143,8 @@ class Bar:
         DirectFrame(parent=self.root, frameColor=(0, 0, 0, 0.7), frameSize=(-0.012, w + 0.012, -0.012, h + 0.012))
         self.fill = DirectFrame(parent=self.root, frameColor=colour, frameSize=(0, w, 0, h))
         self.marker = DirectFrame(parent=self.root, frameColor=WHITE,
-                                  frameSize=(-0.03, w + 0.03, -0.008, 0.008) if vertical else (-0.008, 0.008, -0.03, h + 0.03))
+                                  frameSize=(-0.03, w + 0.03, -0.008, 0.008) if vertical
+                                  else (-0.008, 0.008, -0.03, h + 0.03))
         self.marker.hide()
         self.set(0.0)
 

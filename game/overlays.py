@@ -66,7 +66,8 @@ class Overlays:
         for name, signal in sorted(self.bus.snapshot().items()):
             age = self.bus.age_s(name)
             colour = "\1lost\1" if age > SENSOR_LOST_AFTER_S else ""
-            rows.append(f"{colour}{name}: {_format(signal.value)} {signal.unit}  ({age:.1f} s){chr(2) if colour else ''}")
+            end = chr(2) if colour else ""
+            rows.append(f"{colour}{name}: {_format(signal.value)} {signal.unit}  ({age:.1f} s){end}")
         self.lines.setText("Live signals\n" + "\n".join(rows[:22]))
 
 

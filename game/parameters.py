@@ -61,9 +61,11 @@ class Parameter:
             low, high = self.range
             unit = f" {self.unit}" if self.unit else ""
             if converted < low:
-                return self.type(low), f"{self.label}: {value!r} is below the allowed {low:g}..{high:g}{unit}; using {self.type(low)!r}"
+                return self.type(low), (f"{self.label}: {value!r} is below the allowed {low:g}..{high:g}{unit}; "
+                                        f"using {self.type(low)!r}")
             if converted > high:
-                return self.type(high), f"{self.label}: {value!r} is above the allowed {low:g}..{high:g}{unit}; using {self.type(high)!r}"
+                return self.type(high), (f"{self.label}: {value!r} is above the allowed {low:g}..{high:g}{unit}; "
+                                         f"using {self.type(high)!r}")
         if self.type is str and self.choices and converted not in self.choices:
             return self.default, f"{self.label}: {value!r} is not one of {list(self.choices)}; using {self.default!r}"
         return converted, None

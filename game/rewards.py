@@ -14,9 +14,10 @@ pieces of given types. Collected artifacts are never taken away.
 """
 from __future__ import annotations
 
+from collections.abc import Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, Mapping
+from typing import Any
 
 import yaml
 
@@ -41,7 +42,7 @@ class TabletRule:
     points: float
     types: dict[str, int]
 
-    def describe_needs(self, inventory: "Inventory", rules: "RewardRules") -> str:
+    def describe_needs(self, inventory: Inventory, rules: RewardRules) -> str:
         """What is still missing, in plain words ('8 more points, 2 more Jade figurine')."""
         parts = []
         missing_points = self.points - inventory.points(rules)
@@ -76,15 +77,16 @@ class Inventory:
     tablets: list[int] = field(default_factory=list)
     history: list[dict[str, Any]] = field(default_factory=list)
 
-    def points(self, rules: "RewardRules") -> float:
-        return sum(rules.artifacts[k].value * n for k, n in self.counts.items() if k in rules.artifacts) + self.bonus_points
+    def points(self, rules: RewardRules) -> float:
+        owned = sum(rules.artifacts[k].value * n for k, n in self.counts.items() if k in rules.artifacts)
+        return owned + self.bonus_points
 
     def to_dict(self) -> dict[str, Any]:
         return {"schema": 1, "counts": dict(self.counts), "bonus_points": self.bonus_points,
                 "tablets": list(self.tablets), "history": list(self.history)}
 
     @classmethod
-    def from_dict(cls, data: Mapping[str, Any], path: Path | str = "<inventory>") -> "Inventory":
+    def from_dict(cls, data: Mapping[str, Any], path: Path | str = "<inventory>") -> Inventory:
         if not isinstance(data, Mapping):
             raise ConfigError(path, "", "is not a mapping", "restore it from the .previous copy beside it")
         if data.get("schema", 1) != 1:
@@ -109,7 +111,7 @@ class RewardRules:
 
     # --- loading ---------------------------------------------------------------------------------
     @classmethod
-    def load(cls, path: Path = RULES_PATH) -> "RewardRules":
+    def load(cls, path: Path = RULES_PATH) -> RewardRules:
         try:
             data = yaml.safe_load(Path(path).read_text(encoding="utf-8"))
         except (OSError, yaml.YAMLError) as exc:
@@ -117,7 +119,7 @@ class RewardRules:
         return cls.from_dict(data, path)
 
     @classmethod
-    def from_dict(cls, data: Any, path: Path | str = "<rules>") -> "RewardRules":
+    def from_dict(cls, data: Any, path: Path | str = "<rules>") -> RewardRules:
         if not isinstance(data, dict):
             raise ConfigError(path, "", "must be a mapping with artifacts, bonus, effort and tablets")
         artifacts = {}

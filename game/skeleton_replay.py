@@ -70,7 +70,7 @@ def track_replay(skeleton: Skeleton, points_mm: np.ndarray, rate_hz: float) -> R
         markers[f, frame.observed] = frame.markers_mm[frame.observed]
         origin = frame.origin_mm
 
-        def place(where: tuple[str, int]) -> np.ndarray:
+        def place(where: tuple[str, int], origin: np.ndarray = origin, frame=frame) -> np.ndarray:
             kind, k = where
             if kind == "joint":
                 return origin[k]
@@ -112,7 +112,7 @@ class SkeletonReplay:
             return 0
         k %= self.replay.frames
         drawn = 0
-        for (_, start, end), holder, ball in zip(self.replay.bones, self.bones, self.joints):
+        for (_, start, end), holder, ball in zip(self.replay.bones, self.bones, self.joints, strict=False):
             a, b = start[k], end[k]
             if not (np.isfinite(a).all() and np.isfinite(b).all()) or np.linalg.norm(b - a) < 1.0:
                 holder.hide()

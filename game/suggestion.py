@@ -11,7 +11,7 @@ first, then the one with the fewest plays, ties broken by which was played longe
 """
 from __future__ import annotations
 
-from typing import Iterable, Mapping, Sequence
+from collections.abc import Iterable, Mapping, Sequence
 
 
 def suggest_next(game_ids: Sequence[str], history: Iterable[Mapping]) -> tuple[str, str] | None:

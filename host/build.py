@@ -33,7 +33,7 @@ def build_app(options: AppOptions) -> MaguptaApp:
     that does not load, a window that does not open)."""
     configure_panda(options)
     inputs = build_inputs(options)
-    from scenes import SCENES        # after the PRC is set: the scenes' GUI reads it when first imported
+    from scenes import SCENES  # after the PRC is set: the scenes' GUI reads it when first imported
     return MaguptaApp(options, inputs, SCENES)
 
 

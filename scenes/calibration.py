@@ -12,8 +12,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from game.avatar import Avatar
 from assets.shapes import sphere
+from game.avatar import Avatar
 from game.calibration_session import TRIAL_S, TRIALS
 from game.hud import GREEN, GREY, HIGHLIGHT, WHITE, YELLOW
 from game.skeleton_replay import SkeletonReplay
@@ -159,7 +159,7 @@ class CalibrationScene(Scene):
                                            None)
         tracked = session.replay(shown) if shown is not None else None     # None too while still tracking
         problem = session.replay_problem(shown) if shown is not None else None
-        if any(new is not old for new, old in zip((shown, tracked, problem), self.showing)):
+        if any(new is not old for new, old in zip((shown, tracked, problem), self.showing, strict=True)):
             self.showing = (shown, tracked, problem)
             if self.replay is not None:
                 self.replay.remove()
@@ -243,7 +243,7 @@ class CalibrationScene(Scene):
                 hint = "Enter accept   R record another   Esc back"
         self.status["fg"] = WHITE
         best = session.best() if session.finished else None
-        for row, state in zip(self.rows, session.trials[-4:]):
+        for row, state in zip(self.rows, session.trials[-4:], strict=False):
             result = state.result
             if result is None:
                 text, colour = (f"trial {state.number}: recording", WHITE) if state is session.recording else \

@@ -76,7 +76,7 @@ class ConfigureScene(Scene):
                       wordwrap=(services.aspect - x0) / 0.068, parent=self.editor)
         self.rows = []
         y = 0.2
-        for key in self.keys:
+        for _ in self.keys:
             label = self.hud.text("", (x0 + 0.05, y), align="left", parent=self.editor)
             self.rows.append(label)
             y -= 0.11

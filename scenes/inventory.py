@@ -63,7 +63,8 @@ class InventoryScene(Scene):
                                frameSize=(-size / 2, size / 2, -size / 2, size / 2),
                                pos=(x0 + col * (size + 0.05), 0, y0 - row * (size + 0.05)))
             hud.text(str(tablet.number), (0, 0.02), scale=0.1, fg=WHITE if unlocked else GREY, parent=tile)
-            hud.text("open" if unlocked else "locked", (0, -0.1), scale=0.066, fg=GREEN if unlocked else GREY, parent=tile)
+            hud.text("open" if unlocked else "locked", (0, -0.1), scale=0.066, fg=GREEN if unlocked else GREY,
+                     parent=tile)
             self.tiles.append(tile)
         self.selected = 0
         reader_left = x0 + 3 * (size + 0.05) - 0.1
@@ -89,9 +90,9 @@ class InventoryScene(Scene):
         else:
             rule = rules.tablets[self.selected]
             self.reader_title.setText(f"Tablet {tablet.number}\nlocked")
+            in_order = self.selected == 0 or self.tablets[self.selected - 1].number in inventory.tablets
             self.reader_text.setText("To unlock it you need: " + rule.describe_needs(inventory, rules)
-                                     + ("" if self.selected == 0 or self.tablets[self.selected - 1].number in inventory.tablets
-                                        else ". The tablets open in order."))
+                                     + ("" if in_order else ". The tablets open in order."))
 
     def update(self, dt_s):
         super().update(dt_s)
@@ -105,6 +106,7 @@ class InventoryScene(Scene):
                 self.services.audio.play("move")
                 self._paint()
         if controls.consume("select"):
-            self.services.audio.play("tablet" if self.tablets[self.selected].number in self.services.inventory.tablets else "refuse")
+            unlocked = self.tablets[self.selected].number in self.services.inventory.tablets
+            self.services.audio.play("tablet" if unlocked else "refuse")
         if controls.consume("back"):
             self.services.flow.go("Ship")

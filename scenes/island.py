@@ -8,9 +8,9 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from scipy.ndimage import zoom
 from direct.gui.DirectGui import DirectFrame
 from panda3d.core import Texture, TransparencyAttrib
+from scipy.ndimage import zoom
 
 from assets import shapes
 from assets.terrain import SITES, SPAWN, Island, scatter
@@ -102,7 +102,8 @@ class IslandScene(Scene):
         vegetation = world.attachNewNode("vegetation")
         clear = list(SITES.values()) + [SPAWN]
         for k, (x, y, z) in enumerate(scatter(island, 70, seed=5, min_h=1.0, max_h=14.0, keep_clear=clear)):
-            props.palm(vegetation, x, y, z - 0.2, height_m=7 + (k % 4), lean_deg=8 + (k % 5) * 4, heading_deg=k * 47 % 360)
+            props.palm(vegetation, x, y, z - 0.2, height_m=7 + (k % 4), lean_deg=8 + (k % 5) * 4,
+                       heading_deg=k * 47 % 360)
         for k, (x, y, z) in enumerate(scatter(island, 60, seed=9, min_h=2.5, max_h=20.0, keep_clear=clear)):
             props.bush(vegetation, x, y, z, 1.2 + (k % 3) * 0.5)
         vegetation.flattenStrong()   # one batch instead of hundreds: the software renderer thanks us

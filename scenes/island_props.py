@@ -13,7 +13,8 @@ ROCK = (0.52, 0.49, 0.46)
 DARK = (0.05, 0.04, 0.04)
 
 
-def palm(parent: NodePath, x: float, y: float, z: float, height_m: float, lean_deg: float, heading_deg: float) -> NodePath:
+def palm(parent: NodePath, x: float, y: float, z: float, height_m: float, lean_deg: float,
+         heading_deg: float) -> NodePath:
     tree = parent.attachNewNode("palm")
     tree.setPos(x, y, z)
     tree.setH(heading_deg)

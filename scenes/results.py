@@ -26,7 +26,7 @@ class ResultsScene(Scene):
         cls = services.minigames[game].cls
         self.add_lights()
         self.gems = []
-        for i, (kind, count) in enumerate(award.artifacts.items()):
+        for i, kind in enumerate(award.artifacts):
             gem = shapes.octahedron(0.4, services.rules.artifacts[kind].colour)
             gem.reparentTo(self.world)
             side = -1 if i % 2 == 0 else 1
@@ -48,7 +48,8 @@ class ResultsScene(Scene):
             hud.text(line, (0, y), wordwrap=30)
             y -= 0.09 * (1 + len(line) // 60)
         y -= 0.03
-        found = ", ".join(f"{n} {services.rules.artifacts[k].label}" for k, n in award.artifacts.items()) or "no artifacts"
+        artifacts = services.rules.artifacts
+        found = ", ".join(f"{n} {artifacts[k].label}" for k, n in award.artifacts.items()) or "no artifacts"
         hud.text(f"Collected: {found}", (0, y), fg=YELLOW, wordwrap=30)
         y -= 0.1
         if award.effort_topped_up:

@@ -44,7 +44,7 @@ def test_a_scene_that_never_changes_is_a_stall_after_stall_s_of_game_time():
 def test_a_scene_that_moves_on_is_no_stall():
     app = FakeApp()
     director = Director(app)
-    for scene_number in range(4):
+    for _ in range(4):
         app.scene = SimpleNamespace(name="progress")         # a new scene object: progress
         run_for(director, app, game_s=STALL_S * 0.9)
     assert not app.quit_called and not [e for e in app.events if e[0] == "stalled"]

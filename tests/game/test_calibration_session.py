@@ -52,7 +52,7 @@ def test_every_trial_is_calibrated_and_the_best_is_suggested(finished):
 
 def test_each_trial_is_tracked_with_its_own_skeleton_for_the_replay(finished):
     finished.wait_for_replays()
-    for state, result in zip(finished.trials, finished.results):
+    for state, result in zip(finished.trials, finished.results, strict=False):
         replay = finished.replay(result)
         assert replay is state.replay and replay.frames == len(state.points_mm)
         assert len(replay.bones) == 19 and replay.labelled_fraction > 0.9     # 15 segments: 14 joints, 5 ends

@@ -75,7 +75,8 @@ def test_a_killed_session_keeps_its_signals_up_to_the_last_second(tmp_path):
         import sys, time
         sys.path.insert(0, {str(ROOT)!r})
         from profiles.tables import SeriesWriter
-        writer = SeriesWriter(__import__("pathlib").Path({str(tmp_path / "signals.csv")!r}), [("gait.speed_kmh", "km/h")])
+        writer = SeriesWriter(__import__("pathlib").Path({str(tmp_path / "signals.csv")!r}),
+                              [("gait.speed_kmh", "km/h")])
         print("ready", flush=True)
         i = 0
         while True:

@@ -344,7 +344,8 @@ def test_cronos_low_reaches_do_not_reach_the_top_but_keep_their_artifacts(app):
     assert result.measures["holds"] == 0 and result.measures["climbed_m"] < 6.0
     reaches = [e for e in _events(app) if e.get("movement") == "reach" and e.get("game") == "face_of_cronos"]
     assert len(reaches) >= 3 and all(r["arm"] == "left" and r["max_height_m"] < 1.5 for r in reaches[-3:])
-    assert all(len(r["wrist_path_m"]) > 5 for r in reaches[-3:]), [(len(r["wrist_path_m"]), r["max_height_m"]) for r in reaches]
+    assert all(len(r["wrist_path_m"]) > 5 for r in reaches[-3:]), \
+        [(len(r["wrist_path_m"]), r["max_height_m"]) for r in reaches]
     # The simulated patient co-contracts the other trapezius during a one-arm reach, as patients do.
     assert all(0.05 < r["cocontraction"] < 1.0 for r in reaches[-3:])
     assert 0.0 <= result.measures["rest_time_left"] <= 1.0 and result.measures["mean_cocontraction"] > 0.05
