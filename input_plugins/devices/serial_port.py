@@ -13,6 +13,7 @@ from __future__ import annotations
 from typing import Any, Protocol
 
 from input_plugins.devices.twin import PtyTwin, SerialTwin
+from input_plugins.node import NodeError, Source
 
 
 class SerialPort(Protocol):
@@ -43,6 +44,22 @@ def serial_probe() -> str:
     except ImportError:
         return "library missing: pyserial"
     return "usable when its serial port is given (no auto-detection)"
+
+
+class SerialAmplifier(Source):
+    """What a serial amplifier's node shares: its ``port`` is required unless it talks to its ``twin``, and the
+    probe that ``python -m input_plugins list`` shows. Subclasses declare both in ``params``."""
+
+    @classmethod
+    def validate_config(cls, config: dict[str, Any]) -> dict[str, Any]:
+        values = super().validate_config(config)
+        if not values["port"] and not values["twin"]:
+            raise NodeError(f"{cls.type_name}: parameter 'port' is required ({cls.params['port'].description})")
+        return values
+
+    @classmethod
+    def probe(cls) -> str:
+        return serial_probe()
 
 
 class Silence:

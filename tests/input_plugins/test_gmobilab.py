@@ -1,5 +1,4 @@
 """The g.MOBIlab driver against the amplifier's twin: in memory as its port, and behind a pseudo-terminal."""
-import time
 
 import numpy as np
 import pytest
@@ -14,6 +13,7 @@ from input_plugins.devices.gmobilab.twin import GMobilabTwin
 from input_plugins.graph import Graph
 from input_plugins.node import Context
 from input_plugins.plugins.bus_sink import BusSink
+from tests.input_plugins.twin_rigs import poll_twin_rig
 
 
 def graph_with(twin, monkeypatch, channels=(5, 6)):
@@ -107,22 +107,11 @@ def test_a_device_that_stops_sending_is_lost_then_reopened(monkeypatch):
 
 
 def test_the_twin_rig_runs_the_real_driver_over_a_pseudo_terminal():
-    from input_plugins.registry import Registry
-    from input_plugins.rig import RIGS_DIR, load_rig
-    bus = SignalBus()
-    graph = load_rig(RIGS_DIR / "gmobilab_twin.yaml", Registry.discover(), Context(bus=bus))
-    graph.open()
-    source = next(node for node in graph.nodes if node.type_name == "gmobilab")
-    deadline = time.monotonic() + 20.0                 # a stall guard, not a speed test
-    try:
-        assert not source.lost, source.last_error
-        while source.emitted < 10 and time.monotonic() < deadline:
-            graph.poll()
-            time.sleep(0.005)
+    def check(source, bus):
         assert source.emitted >= 10 and source.resyncs == 0
         assert bus.value("emg.trapezius_right.rms_uv") > bus.value("emg.trapezius_left.rms_uv") > 0
-    finally:
-        graph.close()
+
+    poll_twin_rig("gmobilab_twin.yaml", "gmobilab", lambda source: source.emitted, 10, check)
 
 
 def test_the_twin_reads_commands_however_the_tty_cuts_them():

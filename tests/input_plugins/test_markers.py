@@ -27,6 +27,7 @@ from mocap.io import write_c3d
 from mocap.simulate.markers import Artefacts
 from mocap.simulate.trial import simulate_trial
 from mocap.simulate.truth import truth_skeleton
+from tests.input_plugins.twin_rigs import poll_twin_rig
 
 LAB = Artefacts(noise_sd_mm=1.0, occlusion_fraction=0.02, ghosts_per_s=0.5, jump_probability=0.0)
 
@@ -236,21 +237,10 @@ def test_every_network_transport_reads_its_twin(kind):
 
 
 def test_the_twin_rig_tracks_the_simulated_walk_through_qtm():
-    from input_plugins.registry import Registry
-    from input_plugins.rig import RIGS_DIR, load_rig
-    bus = SignalBus()
-    graph = load_rig(RIGS_DIR / "qtm_twin.yaml", Registry.discover(), Context(bus=bus))
-    graph.open()
-    source = next(node for node in graph.nodes if node.type_name == "marker_source")
-    deadline = time.monotonic() + 20.0                               # a stall guard, not a speed test
-    try:
-        assert not source.lost, source.last_error
-        while source.frames_in < 30 and time.monotonic() < deadline:
-            graph.poll()
-            time.sleep(0.005)
-    finally:
-        graph.close()
-    assert source.frames_in >= 30 and bus.value("mocap.points") is not None
+    def check(source, bus):
+        assert source.frames_in >= 30 and bus.value("mocap.points") is not None
+
+    poll_twin_rig("qtm_twin.yaml", "marker_source", lambda source: source.frames_in, 30, check)
 
 
 def test_a_file_has_no_twin(tmp_path):

@@ -34,8 +34,8 @@ from input_plugins.devices.gmobilab.codec import (
     on_the_rail,
 )
 from input_plugins.devices.gmobilab.twin import GMobilabTwin
-from input_plugins.devices.serial_port import PtyTwinPort, SerialPort, Silence, open_serial, serial_probe
-from input_plugins.node import NodeError, Param, Source
+from input_plugins.devices.serial_port import PtyTwinPort, SerialAmplifier, SerialPort, Silence, open_serial
+from input_plugins.node import NodeError, Param
 from input_plugins.sample import ChannelInfo, Sample
 
 ANSWER_TIMEOUT_S = 1.0
@@ -54,7 +54,7 @@ def open_twin() -> SerialPort:
     return PtyTwinPort(GMobilabTwin(), **SETTINGS)
 
 
-class GMobilabSource(Source):
+class GMobilabSource(SerialAmplifier):
     type_name = "gmobilab"
     description = "g.tec g.MOBIlab amplifier over serial: raw EMG blocks at 256 Hz (emg.raw)"
     params = {"port": Param(str, "", "serial port, e.g. /dev/ttyUSB0 or /dev/rfcomm0 (required unless twin)"),
@@ -63,17 +63,6 @@ class GMobilabSource(Source):
               "sensitivity_uv": Param(float, EMG_SENSITIVITY_UV, "input range used by counts_to_uv"),
               "stream": Param(str, "emg.raw", "output stream name")}
     port: SerialPort | None = None
-
-    @classmethod
-    def validate_config(cls, config: dict[str, Any]) -> dict[str, Any]:
-        values = super().validate_config(config)
-        if not values["port"] and not values["twin"]:
-            raise NodeError(f"{cls.type_name}: parameter 'port' is required ({cls.params['port'].description})")
-        return values
-
-    @classmethod
-    def probe(cls) -> str:
-        return serial_probe()
 
     def open(self) -> None:
         try:

@@ -110,6 +110,16 @@ class NetworkMarkers(MarkerSource):
             raise ConnectionError(f"marker_source: the {self.transport} socket is closed")
         return self._sock
 
+    def _received(self) -> bytes:
+        """What the connected socket holds now (``b""`` when nothing came); a closed connection raises."""
+        try:
+            data = self._socket().recv(1 << 16)
+        except BlockingIOError:
+            return b""
+        if data == b"":
+            raise ConnectionResetError("marker_source: the sender closed the connection")
+        return data
+
     def _network_open(self) -> tuple[str, int]:
         """The address to bind or connect to; with ``twin: true`` the transport's twin is started first."""
         self.frames_in = 0

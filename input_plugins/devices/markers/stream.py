@@ -69,12 +69,7 @@ class TcpMarkers(NetworkMarkers):
         self._frames = TcpFrames()
 
     def poll(self, now_s: float) -> None:
-        try:
-            data = self._socket().recv(1 << 16)
-        except BlockingIOError:
-            data = None
-        if data == b"":
-            raise ConnectionResetError("marker_source: the sender closed the connection")
+        data = self._received()
         if data:
             self._frames.feed(data)
             before = self._frames.bad_frames

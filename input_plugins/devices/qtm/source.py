@@ -67,12 +67,7 @@ class QtmMarkers(NetworkMarkers):
             raise NodeError(f"marker_source: QTM did not answer within {GREETING_TIMEOUT_S:g} s") from exc
 
     def poll(self, now_s: float) -> None:
-        try:
-            data = self._socket().recv(1 << 16)
-        except BlockingIOError:
-            data = None
-        if data == b"":
-            raise ConnectionResetError("marker_source: the sender closed the connection")
+        data = self._received()
         if data:
             self._packets.feed(data)
             corrupt = self._packets.corrupt

@@ -33,12 +33,11 @@ from __future__ import annotations
 
 import logging
 import time
-from typing import Any
 
-from input_plugins.devices.serial_port import PtyTwinPort, SerialPort, Silence, open_serial, serial_probe
+from input_plugins.devices.serial_port import PtyTwinPort, SerialAmplifier, SerialPort, Silence, open_serial
 from input_plugins.devices.tmsi import codec as tmsi
 from input_plugins.devices.tmsi.twin import TmsiTwin
-from input_plugins.node import NodeError, Param, Source
+from input_plugins.node import NodeError, Param
 from input_plugins.sample import ChannelInfo, Sample
 
 log = logging.getLogger(__name__)
@@ -60,7 +59,7 @@ def open_twin() -> SerialPort:
     return PtyTwinPort(TmsiTwin(), baudrate=BAUD)
 
 
-class TmsiSource(Source):
+class TmsiSource(SerialAmplifier):
     type_name = "tmsi"
     port: SerialPort | None = None
     _port_name = ""
@@ -71,17 +70,6 @@ class TmsiSource(Source):
               "rate_setting": Param(int, -1, "sample rate = base / 2^setting; -1 keeps the device's"),
               "latency_s": Param(float, 0.0, "transmission delay subtracted from arrival times"),
               "stream": Param(str, "emg.raw", "output stream name")}
-
-    @classmethod
-    def validate_config(cls, config: dict[str, Any]) -> dict[str, Any]:
-        values = super().validate_config(config)
-        if not values["port"] and not values["twin"]:
-            raise NodeError(f"{cls.type_name}: parameter 'port' is required ({cls.params['port'].description})")
-        return values
-
-    @classmethod
-    def probe(cls) -> str:
-        return serial_probe()
 
     # --- start-up --------------------------------------------------------------------------------
     def open(self) -> None:
