@@ -25,9 +25,10 @@ system-deps:
 	  { $$SUDO apt-get update -qq && $$SUDO apt-get install -y -qq espeak-ng >/dev/null; } \
 	    || echo "could not install espeak-ng: the speech tests will be skipped"; }
 
-# The walls and the style first (a wrong import arrow fails here), then every test on both cores. The autoplay
-# tour's tests share one run (xdist keeps its group on one worker). Timings belong to `make bench`, not here.
-PYTEST := $(PY) -m pytest -q -n 2 --dist loadgroup --durations=15
+# The walls and the style first (a wrong import arrow fails here), then every test on both cores. xdist keeps
+# each file on one worker, so a module's shared fixture (the in-process app, the autoplay tour's one run, a
+# calibrated session) is built once. Timings belong to `make bench`, not here.
+PYTEST := $(PY) -m pytest -q -n 2 --dist loadfile --durations=15
 
 lint: setup
 	$(VENV)/bin/lint-imports

@@ -53,7 +53,7 @@ class AutoplayRun:
 @pytest.fixture(scope="session")
 def full_autoplay(tmp_path_factory) -> AutoplayRun:
     """The whole tour on the default rig, run once for every test that checks it (mark them ``autoplay``: xdist
-    keeps one group on one worker, so the run is not repeated)."""
+    keeps a file on one worker, so the run is not repeated)."""
     root = tmp_path_factory.mktemp("autoplay")
     shots, data = root / "shots", root / "data"
     result = run_game("--headless", "--autoplay", "--screenshots", str(shots), "--data-dir", str(data),

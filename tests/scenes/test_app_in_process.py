@@ -1,7 +1,8 @@
 """The app in this process, headless, driven frame by frame through the same controls a person uses.
 
 Panda3D allows one ShowBase per process, so one app serves the whole module; every test starts on
-the ship through legal moves.
+the ship through legal moves. The tests play one session in order (a later one reads the tablets an earlier
+one unlocked), so under xdist they stay together on one worker.
 """
 import textwrap
 
@@ -52,6 +53,8 @@ class FailsToStart(MiniGame):
 
 minigame = FailsToStart
 """
+
+pytestmark = pytest.mark.xdist_group("app_in_process")
 
 
 @pytest.fixture(scope="module")
