@@ -1,6 +1,6 @@
 """Stage 9 of calibration: the bones named, by reading the tree against the templates (`naming`).
 
-    naming, info = name_bones(trial, segments, placed, options)
+    naming, info = name_bones(trial, mended, placed.edges, options)
     naming.names                 # per segment: "thigh_l", ... or "segment_3" when no template fits
     info.problems                # why no bone could be named, and what to record instead
 
@@ -20,7 +20,7 @@ from mocap.calibrate.outcome import CalibrationOptions
 from mocap.horn import align
 
 if TYPE_CHECKING:
-    from mocap.calibrate.joint_placement import Placed
+    from mocap.calibrate.mending import Mended
 
 
 @dataclass
@@ -31,11 +31,12 @@ class NamingInfo:
     problems: list[str] = field(default_factory=list)
 
 
-def name_bones(trial: Trial, segments: list[Segment], placed: Placed,
+def name_bones(trial: Trial, mended: Mended, edges: list[Edge],
                options: CalibrationOptions) -> tuple[Naming, NamingInfo]:
-    """Bone names for ``segments``; when no template fits, numbered bones and, unless ``options.allow_unnamed``,
-    a problem saying what the nearest reading found."""
-    naming = name_tree(trial.frag_mm, segments, placed.edges, placed.estimates, trial.reference_frame, options)
+    """Bone names for the ``mended`` segments, read by the joints placed again after mending; when no template
+    fits, numbered bones and, unless ``options.allow_unnamed``, a problem saying what the nearest reading found."""
+    segments = mended.segments
+    naming = name_tree(trial.frag_mm, segments, edges, mended.estimates, trial.reference_frame, options)
     info = NamingInfo(naming.template)
     if naming.template is None:
         unnamed = (f"the {len(segments)} segments found do not form a body the game knows (full body 15, upper "

@@ -133,7 +133,7 @@ def calibrate(data: PointData, options: CalibrationOptions | None = None) -> Cal
         placed, report.joints = place_joints(trial, body, options)
         mended, report.mending = mend_fragments(trial, body.segments, placed)
         say("naming the bones", 0.8)
-        naming, report.naming = name_bones(trial, mended.segments, placed, options)
+        naming, report.naming = name_bones(trial, mended, placed.edges, options)
         say("fitting rigid segments", 0.85)
         report.assembled, report.assembly = assemble(trial, mended, placed.edges, naming, data, options)
         report.scoring = score(trial, report.assembled, naming.names, markers, report.screening.visible_per_frame,
