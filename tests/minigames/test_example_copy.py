@@ -2,10 +2,13 @@
 import json
 import shutil
 
+import pytest
+
 from game.discovery import BUILTIN_DIR
-from tests.conftest import run_game
+from tests.conftest import AUTOPLAY_BUDGET_GAME_S, run_game
 
 
+@pytest.mark.autoplay
 def test_a_copied_example_plays_headless(tmp_path):
     games = tmp_path / "my_games"
     shutil.copytree(BUILTIN_DIR / "lantern_lift", games / "torch_raise")
@@ -13,7 +16,7 @@ def test_a_copied_example_plays_headless(tmp_path):
     (games / "torch_raise" / "game.py").write_text(source.replace('name = "Lantern Lift"', 'name = "Torch Raise"'))
     shots, data = tmp_path / "shots", tmp_path / "data"
     result = run_game("--headless", "--autoplay", "--minigames-dir", str(games), "--play", "torch_raise",
-                      "--screenshots", str(shots), "--data-dir", str(data), "--seconds", "200")
+                      "--screenshots", str(shots), "--data-dir", str(data), "--seconds", AUTOPLAY_BUDGET_GAME_S)
     assert result.returncode == 0, result.stderr[-3000:]
     assert any(p.name.startswith("minigame_torch_raise-end") for p in shots.glob("*.png"))
     session = next((data / "patients" / "demo" / "sessions").iterdir())

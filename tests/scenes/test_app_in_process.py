@@ -54,7 +54,8 @@ class FailsToStart(MiniGame):
 minigame = FailsToStart
 """
 
-pytestmark = pytest.mark.xdist_group("app_in_process")
+# Whole mini-games played frame by frame on the default rig: minutes of game time, so with the slow tier.
+pytestmark = [pytest.mark.slow, pytest.mark.xdist_group("app_in_process")]
 
 
 @pytest.fixture(scope="module")
