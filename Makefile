@@ -27,8 +27,9 @@ system-deps:
 
 # The walls and the style first (a wrong import arrow fails here), then every test on both cores. xdist keeps
 # each file on one worker, so a module's shared fixture (the in-process app, the autoplay tour's one run, a
-# calibrated session) is built once. Timings belong to `make bench`, not here.
-PYTEST := $(PY) -m pytest -q -n 2 --dist loadfile --durations=15
+# calibrated session) is built once; each worker keeps BLAS to one thread, so two workers share two cores without
+# oversubscribing them. Timings belong to `make bench`, not here.
+PYTEST := OPENBLAS_NUM_THREADS=1 OMP_NUM_THREADS=1 $(PY) -m pytest -q -n 2 --dist loadfile --durations=15
 
 lint: setup
 	$(VENV)/bin/lint-imports
