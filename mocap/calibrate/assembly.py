@@ -19,8 +19,7 @@ import numpy as np
 
 from mocap.calibrate import marker_sets as ms
 from mocap.calibrate.fit_error import fit_error
-from mocap.calibrate.joint_tree import Edge, Estimates, Segment, joint_at_frames, neighbours, rooted
-from mocap.calibrate.mending import Mended
+from mocap.calibrate.joint_tree import Edge, Estimates, Mended, Segment, joint_at_frames, neighbours, rooted
 from mocap.calibrate.naming import Naming
 from mocap.calibrate.noise import Trial
 from mocap.calibrate.outcome import CalibrationOptions, round_or_none

@@ -9,18 +9,22 @@ The tree is read in the T-pose: each joint, and each end segment's markers, wher
 from __future__ import annotations
 
 from dataclasses import dataclass, field
-from typing import TYPE_CHECKING
 
 import numpy as np
 
-from mocap.calibrate.joint_tree import Edge, Estimates, Segment, joint_at_frames, neighbours, segment_track
+from mocap.calibrate.joint_tree import (
+    Edge,
+    Estimates,
+    Mended,
+    Segment,
+    joint_at_frames,
+    neighbours,
+    segment_track,
+)
 from mocap.calibrate.naming import Naming, name_segments
 from mocap.calibrate.noise import Trial
 from mocap.calibrate.outcome import CalibrationOptions
 from mocap.horn import align
-
-if TYPE_CHECKING:
-    from mocap.calibrate.mending import Mended
 
 
 @dataclass

@@ -7,6 +7,8 @@
 """
 from __future__ import annotations
 
+from dataclasses import dataclass
+
 import numpy as np
 
 from mocap.calibrate import marker_sets as ms
@@ -16,6 +18,14 @@ Track = list[int]                   # the fragments one physical marker was seen
 Segment = list[Track]               # the marker tracks of one rigid body part
 Edge = tuple[int, int]              # a joint between two segments, by their indices
 Estimates = dict[Edge, JointEstimate]
+
+
+@dataclass
+class Mended:
+    """Segments whose tracks were moved where their joints say (the mending stage), with the joints placed again
+    without the moved fragments: what naming and assembly read."""
+    segments: list[Segment]
+    estimates: Estimates
 
 
 def joint_at_frames(estimates: Estimates, a: int, b: int, frames: int) -> np.ndarray:

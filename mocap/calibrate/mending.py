@@ -15,18 +15,12 @@ import numpy as np
 
 from mocap.calibrate import joint_placement
 from mocap.calibrate.joint_placement import DOUBTFUL_JOINT_MM2, Placed
-from mocap.calibrate.joint_tree import Estimates, Segment, estimate_of, joint_at_frames, neighbours
+from mocap.calibrate.joint_tree import Mended, Segment, estimate_of, joint_at_frames, neighbours
 from mocap.calibrate.noise import Trial
 from mocap.calibrate.reassign import reassign
 from mocap.calibrate.refusal import Refused
 
 WELL_FITTED_WRONG_MM = 8.0   # against joints fitted better than that alone, a fragment this far out is misplaced
-
-
-@dataclass
-class Mended:
-    segments: list[Segment]
-    estimates: Estimates
 
 
 @dataclass

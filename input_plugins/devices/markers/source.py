@@ -39,16 +39,6 @@ KINDS = ("file", "udp", "tcp", "qualisys", "natnet")
 DEFAULT_PORTS = {"udp": 5760, "tcp": 5761, "qualisys": 22223, "natnet": 1510}
 
 
-def transports() -> dict[str, type[MarkerSource]]:
-    """The class of every ``source:`` (imported here, when first asked: they build on this module)."""
-    from input_plugins.devices.markers.file import FileMarkers
-    from input_plugins.devices.markers.stream import TcpMarkers, UdpMarkers
-    from input_plugins.devices.natnet.source import NatNetMarkers
-    from input_plugins.devices.qtm.source import QtmMarkers
-    return {"file": FileMarkers, "udp": UdpMarkers, "tcp": TcpMarkers, "qualisys": QtmMarkers,
-            "natnet": NatNetMarkers}
-
-
 class MarkerSource(Source):
     """The rig's ``marker_source``: built as the class of its ``source``. Every transport shares these
     parameters (and reads the ones it needs), so a rig file written for one class reads the same for all."""
@@ -66,13 +56,21 @@ class MarkerSource(Source):
               "stall_s": Param(float, 1.0, "no frame for this long: the source is lost (and reopened)"),
               "twin": Param(bool, False, "read the transport's twin on 127.0.0.1 (a simulated walk) instead")}
     transport: ClassVar[str] = ""       # the ``source`` this class reads; "" for the dispatcher itself
+    # Each transport's class registers itself here when it is defined (the package imports them all), so this
+    # module needs none of them: they build on it.
+    by_source: ClassVar[dict[str, type[MarkerSource]]] = {}
+
+    def __init_subclass__(cls, **kwargs: Any) -> None:
+        super().__init_subclass__(**kwargs)
+        if cls.transport:
+            MarkerSource.by_source[cls.transport] = cls
 
     def __new__(cls, config: dict[str, Any] | None = None, context: Context | None = None) -> MarkerSource:
         if cls is MarkerSource:
             kind = (config or {}).get("source", "file")
             # An unknown source is built as the dispatcher itself, whose open() names the known ones: the rig
             # still loads, and the node is lost with the reason (as before the transports were split).
-            chosen = transports().get(kind, MarkerSource) if isinstance(kind, str) else MarkerSource
+            chosen = MarkerSource.by_source.get(kind, MarkerSource) if isinstance(kind, str) else MarkerSource
             return super().__new__(chosen)
         return super().__new__(cls)
 
