@@ -3,7 +3,7 @@ import numpy as np
 from panda3d.core import NodePath
 
 from game.avatar import Avatar, load_skeleton, mocap_segments
-from input_plugins.plugins.markers import pose_message
+from input_plugins.plugins.tracking import pose_message
 from mocap.simulate.live import BodyState, LiveSubject
 from mocap.simulate.truth import truth_skeleton
 from mocap.track.session import TrackingSession

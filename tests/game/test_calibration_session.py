@@ -76,8 +76,8 @@ def test_nothing_to_accept_without_a_usable_trial(tmp_path):
 def test_a_live_marker_stream_is_recorded_and_calibrated(tmp_path):
     """A rig's marker_source (here a C3D played at its rate, as a live stream would arrive) feeds the assistant."""
     from input_plugins.clock import SteppedClock
+    from input_plugins.devices.markers.source import MarkerSource
     from input_plugins.node import Context
-    from input_plugins.plugins.markers import MarkerSource
     from mocap.io import write_c3d
     from mocap.simulate.markers import Artefacts
     from mocap.simulate.trial import simulate_trial
