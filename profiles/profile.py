@@ -19,9 +19,13 @@ from typing import Any
 
 from profiles.datadir import validate_patient_id
 from profiles.errors import ProfileError
+from profiles.outcomes import OutcomeError, check_entries, outcome_entry
 from profiles.parameters import PARAMETERS, goal_from_baseline
 
-SCHEMA = 1
+SCHEMA = 2
+#: Schema 1 kept the neck's range as the largest one-sided angle from neutral; schema 2 keeps the study's
+#: measure, the arc from one side to the other (7.5.1.4). A schema-1 value is doubled on reading, and logged.
+ARC_PARAMETERS = ("cervical_flexion_deg", "cervical_rotation_deg", "cervical_lateral_deg")
 
 
 def _now() -> str:
@@ -42,6 +46,7 @@ class Profile:
     last_results: dict[str, dict] = field(default_factory=dict)
     inventory: dict[str, Any] = field(default_factory=dict)
     history: list[dict] = field(default_factory=list)
+    outcomes: list[dict] = field(default_factory=list)  # clinical instruments (profiles.outcomes), in entry order
 
     @classmethod
     def new(cls, patient: str, alias: str = "") -> Profile:
@@ -99,6 +104,14 @@ class Profile:
                                                    + out[f"{kind}.reach_height_right_m"]) / 2, 3)
         return out
 
+    def add_outcome(self, instrument: str, *, value: float | None = None, items: list[float] | None = None,
+                    date: str | None = None, phase: str = "", who: str = "therapist") -> dict:
+        """Validate and keep one outcome (see :func:`profiles.outcomes.outcome_entry`); logged in the history."""
+        entry = outcome_entry(instrument, value=value, items=items, date=date, phase=phase)
+        self.outcomes.append(entry)
+        self.log(f"outcome.{instrument}", None, entry["value"], f"{phase or 'entered'} {entry['date']} by {who}")
+        return entry
+
     def first_baselines(self) -> dict[str, float]:
         """Each parameter's first recorded baseline (from the history): where the patient started."""
         first: dict[str, float] = {}
@@ -119,7 +132,8 @@ class Profile:
                 "skeleton": self.skeleton, "baselines": dict(self.baselines), "goals": dict(self.goals),
                 "goal_percent": dict(self.goal_percent), "min_difference": dict(self.min_difference),
                 "minigame_settings": dict(self.minigame_settings), "last_results": dict(self.last_results),
-                "inventory": dict(self.inventory), "history": list(self.history)}
+                "inventory": dict(self.inventory), "history": list(self.history),
+                "outcomes": [dict(e) for e in self.outcomes]}
 
     @classmethod
     def from_dict(cls, data: Any, path: str = "<profile>") -> Profile:
@@ -153,4 +167,20 @@ class Profile:
         if not isinstance(history, list):
             raise ProfileError(path, "history: must be a list of changes")
         profile.history = history
+        try:
+            profile.outcomes = check_entries(data.get("outcomes"), "outcomes")
+        except OutcomeError as exc:
+            raise ProfileError(path, str(exc), "correct that entry or restore profile.yaml.previous") from exc
+        if schema < 2:
+            profile._arcs_from_one_sided()
         return profile
+
+    def _arcs_from_one_sided(self) -> None:
+        for name in ARC_PARAMETERS:
+            for values in (self.baselines, self.goals):
+                if name in values:
+                    old = values[name]
+                    values[name] = round(old * 2, 3)
+                    kind = "baseline" if values is self.baselines else "goal"
+                    self.log(f"{kind}.{name}", old, values[name],
+                             "schema 2: a one-sided angle became the arc from side to side (x2)")

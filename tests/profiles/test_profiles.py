@@ -42,7 +42,7 @@ def test_goals_from_baseline_percent_typed_or_captured():
     ("schema: 1\npatient: P-3\nbaselines: [1]\n", "baselines"),
     ("schema: 1\npatient: P-3\nbaselines: {jump_m: 1}\n", "unknown parameters"),
     ("schema: 1\npatient: ../evil\n", "patient"),
-    ("schema: 2\npatient: P-3\n", "newer Magupta"),
+    ("schema: 3\npatient: P-3\n", "newer Magupta"),
     ("patient: P-3\n", "no schema"),
     ("schema: 1\npatient: P-3\nhistory: {}\n", "history"),
     ("schema: 1\npatient: [unclosed\n", "unreadable"),
