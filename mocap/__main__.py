@@ -50,15 +50,17 @@ def _simulate(args: argparse.Namespace) -> int:
 
 
 def _calibrate(args: argparse.Namespace) -> int:
+    from tqdm import tqdm
+
     from mocap.calibrate.pipeline import CalibrationOptions, calibrate
     from mocap.io import MocapInputError, read_points, write_c3d
     started = time.perf_counter()
-    terminal = sys.stderr.isatty()
+    bar = tqdm(total=100, unit="%", file=sys.stderr, leave=False, bar_format="{desc} {percentage:3.0f}%|{bar}|")
 
     def progress(stage: str, fraction: float) -> None:
-        if terminal:
-            sys.stderr.write(f"\r{current}: {stage:<24} {fraction:4.0%}")
-            sys.stderr.flush()
+        bar.set_description_str(f"{current}: {stage:<24}", refresh=False)
+        bar.n = round(100 * fraction)
+        bar.refresh()
     options = CalibrationOptions(rigid_mm=args.rigid_mm, up=AXES[args.up], facing=AXES[args.facing],
                                  max_error_mm2=args.max_error_mm2, progress=progress, use_labels=args.use_labels,
                                  allow_unnamed=args.allow_unnamed)
@@ -69,11 +71,11 @@ def _calibrate(args: argparse.Namespace) -> int:
             data = read_points(path)
         except MocapInputError as error:
             unreadable.append(str(error))     # the other trials are still calibrated
-            sys.stderr.write(f"{error}\n")
+            tqdm.write(f"{error}", file=sys.stderr)
             continue
+        bar.reset()
         results.append(calibrate(data, options))
-        if terminal:
-            sys.stderr.write("\n")
+    bar.close()
     if not results:
         print(json.dumps({"ok": False, "error": "; ".join(unreadable)}))
         return 2
@@ -112,14 +114,12 @@ def _track(args: argparse.Namespace) -> int:
         print(json.dumps({"ok": False, "error": str(error)}))
         return 2
     recording = Recording(session.model, skeleton, data.rate_hz)
-    terminal = sys.stderr.isatty()
-    for k, points in enumerate(data.points_mm):     # the file's labels are never used: points are anonymous
+    from tqdm import tqdm
+    frames = tqdm(data.points_mm, desc=Path(args.trial).name, unit="frame", file=sys.stderr, leave=False,
+                  mininterval=0.5)
+    for k, points in enumerate(frames):     # the file's labels are never used: points are anonymous
         time_s = k / data.rate_hz
         recording.add(time_s, *session.feed(time_s, points))
-        if terminal and k % 60 == 0:
-            sys.stderr.write(f"\r{Path(args.trial).name}: frame {k + 1}/{data.frames}")
-    if terminal:
-        sys.stderr.write("\n")
     names, points = labelled_points(recording)
     write_c3d(args.out, names, points, data.rate_hz)
     summary = {"ok": True, "trial": str(args.trial), "skeleton": str(args.skeleton), **session.summary(),
