@@ -29,6 +29,13 @@ e.g. the ``emg.trapezius_<side>.rms_uv`` values a game collected frame by frame:
     emg.relative_rest_time([4.0, 20.0, 9.0, 30.0], threshold=10.0)   # 0.5: the time below 10 uV
     emg.cocontraction(active=[40.0, 60.0], other=[10.0, 15.0])         # 0.25: the idle side over the reaching one
 
+The study's measures (reference 7.5.1.4) are re-exported from `mocap.parameters.study`, so each game's figures
+are the study's: ``mean_over_time`` (walking speed over the game), ``reach_peaks`` (each reach's top where the
+wrist's velocity crosses zero), ``SwingTracker`` and ``swing_arcs`` (head movements carried through neutral)::
+
+    from game.minigame_api import mean_over_time
+    mean_over_time([0.0, 2.0, 3.0], [3.0, 3.0, 6.0])     # 3.5 km/h: weighted by time, not by frame
+
 See the README section "Add a mini-game".
 """
 from __future__ import annotations
@@ -39,9 +46,23 @@ from typing import Any
 
 from game.parameters import Parameter
 from mocap.parameters import emg as _emg
+from mocap.parameters.study import (
+    REACH_START_ABOVE_REST_M,
+    Arc,
+    ReachPeak,
+    SwingTracker,
+    crosses_neutral,
+    mean_over_time,
+    reach_peaks,
+    swing_arcs,
+    through_neutral,
+)
 
 __all__ = ["Commands", "EmgMeasures", "KeyReader", "MiniGame", "MiniGameResult", "MiniGameServices", "Parameter",
-           "RewardCollector", "MovementLog"]
+           "RewardCollector", "MovementLog",
+           # the study's measures (mocap.parameters.study), so every game reports them the same way
+           "Arc", "REACH_START_ABOVE_REST_M", "ReachPeak", "SwingTracker", "crosses_neutral", "mean_over_time",
+           "reach_peaks", "swing_arcs", "through_neutral"]
 
 
 @dataclass

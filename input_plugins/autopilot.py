@@ -2,13 +2,21 @@
 
 It exercises every signal a mini-game may need without knowing any mini-game: brisk walking above a
 typical baseline, alternating full overhead reaches with rests between (so relaxation can be seen),
-and one head movement per axis in turn. Spoken commands follow the reaches ("left" before a left reach).
+and one head movement per axis in turn, each carried from one side through neutral to the other (as
+the Three Wind Gods ask: left, all the way right, back to the middle, then a short rest). Spoken
+commands follow the reaches ("left" before a left reach).
 
 >>> from input_plugins.bus import SignalBus
 >>> from input_plugins.clock import SteppedClock
 >>> from input_plugins.simulated_patient import SimulatedPatient
->>> pilot = Autopilot(SimulatedPatient(SignalBus(SteppedClock())))
->>> for _ in range(30): pilot.update(0.1)
+>>> bus = SignalBus(SteppedClock())
+>>> pilot = Autopilot(SimulatedPatient(bus))
+>>> nod = []
+>>> for _ in range(200):
+...     pilot.update(0.05)
+...     nod.append(bus.value("head.flexion_deg"))
+>>> round(max(nod)), round(min(nod))                    # the first movement: a nod from one side to the other
+(55, -55)
 """
 from __future__ import annotations
 
@@ -16,8 +24,10 @@ from input_plugins.simulated_patient import SimulatedPatient
 
 REACH_PERIOD_S = 5.0       # one reach, then rest (long enough to relax), per period; the arm alternates
 REACH_UP_S = 1.8           # time spent raising and holding the arm up within a period
-HEAD_PERIOD_S = 3.0        # one head movement axis per period
-HEAD_AMPLITUDE_DEG = {"flexion": 45.0, "rotation": 60.0, "lateral": 35.0}
+#: each side's angle: the arcs (110, 150, 70 deg) are above the default goals' share the Wind Gods ask for
+HEAD_AMPLITUDE_DEG = {"flexion": 55.0, "rotation": 75.0, "lateral": 35.0}
+HEAD_REST_S = 0.6          # at neutral between two head movements (the game sees the movement end)
+REACHED_DEG = 0.5          # a waypoint is reached this close
 WALK_SPEED_KMH = 4.2
 
 
@@ -26,10 +36,30 @@ class Autopilot:
         self.patient = patient
         self.time_s = 0.0
         self._last_period = -1
-        #: a head movement asked for by whoever watches the screen (autoplay): used for the next period
+        #: a head movement asked for by whoever watches the screen (autoplay): used for the next movement
         self.head_request: str | None = None
-        self._head_period = -1
+        self._movements = 0
         self._head_axis = "flexion"
+        self._waypoints: list[float] = []      # the head's targets still to come on that axis
+        self._rest_s = 0.0
+
+    def _next_head_target(self, dt_s: float) -> dict[str, float]:
+        """One movement: to one side, through neutral to the other, back to neutral; then a rest; then the next."""
+        axes = list(HEAD_AMPLITUDE_DEG)
+        if not self._waypoints:
+            self._rest_s += dt_s
+            if self._rest_s >= HEAD_REST_S:      # choose the axis once per movement, never mid-way
+                self._rest_s = 0.0
+                self._head_axis = self.head_request or axes[self._movements % len(axes)]
+                self._movements += 1
+                amplitude = HEAD_AMPLITUDE_DEG[self._head_axis]
+                self._waypoints = [amplitude, -amplitude, 0.0]
+        axis = self._head_axis
+        if self._waypoints and abs(self.patient.head_deg[axis] - self._waypoints[0]) <= REACHED_DEG:
+            self._waypoints.pop(0)
+        head = {a: 0.0 for a in axes}
+        head[axis] = self._waypoints[0] if self._waypoints else 0.0
+        return head
 
     def update(self, dt_s: float) -> None:
         self.time_s += dt_s
@@ -40,14 +70,5 @@ class Autopilot:
             self._last_period = period
         up = (self.time_s % REACH_PERIOD_S) < REACH_UP_S
         elevation = {side: 170.0 if up else 0.0, ("right" if side == "left" else "left"): 0.0}
-        axes = list(HEAD_AMPLITUDE_DEG)
-        head_period = int(self.time_s // HEAD_PERIOD_S)
-        if head_period != self._head_period:      # choose the axis once per movement, never mid-way
-            self._head_period = head_period
-            self._head_axis = self.head_request or axes[head_period % len(axes)]
-        axis = self._head_axis
-        head_phase = (self.time_s % HEAD_PERIOD_S) / HEAD_PERIOD_S
-        head = {a: 0.0 for a in axes}
-        if head_phase < 0.6:
-            head[axis] = HEAD_AMPLITUDE_DEG[axis]
-        self.patient.set_targets(dt_s, speed_kmh=WALK_SPEED_KMH, elevation_deg=elevation, head_deg=head)
+        self.patient.set_targets(dt_s, speed_kmh=WALK_SPEED_KMH, elevation_deg=elevation,
+                                 head_deg=self._next_head_target(dt_s))

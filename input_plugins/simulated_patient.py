@@ -2,8 +2,10 @@
 
 It publishes the same signals a real rig does (walking speed, wrist positions and reach heights, head
 angles and their velocities, trapezius EMG envelopes, spoken commands and the whole pose), so the game
-runs on a machine with no hardware. The input-layer issue grows this into a rig plugin that feeds
-simulated marker clouds through the real tracker.
+runs on a machine with no hardware. As the skeleton tracker does (`mocap.parameters.movement`), it
+publishes each reach's top, ``reach.<side>.peak_m`` and ``reach.<side>.above_shoulder_m``, on the frame
+the top is confirmed: the shoulder's height is what Face of Cronos measures reaches against. The
+default rig feeds it, as simulated marker clouds, through the real tracker instead.
 
 >>> from input_plugins.bus import SignalBus
 >>> from input_plugins.clock import SteppedClock
@@ -21,6 +23,8 @@ from dataclasses import dataclass
 from typing import Any, Protocol
 
 import numpy as np
+
+from mocap.parameters.reach import ReachDetector
 
 
 class Publisher(Protocol):
@@ -73,6 +77,8 @@ class SimulatedPatient:
         self.walk_phase = 0.0
         #: False simulates unplugged sensors: the body still moves, nothing reaches the bus
         self.connected = True
+        self.time_s = 0.0
+        self._reaches = {side: ReachDetector(side) for side in ("left", "right")}
 
     # --- stepping --------------------------------------------------------------------------------
     def update(self, dt_s: float, held: Set[str] = frozenset(), pressed: Iterable[str] = ()) -> None:
@@ -164,11 +170,17 @@ class SimulatedPatient:
             return
         bus = self.bus
         noise = self.rng.normal
+        self.time_s += dt_s
         bus.publish("gait.speed_kmh", max(0.0, self.speed_kmh + noise(0, 0.02)))
         for side in ("left", "right"):
             pos = self.wrist_position_m(side)
             bus.publish(f"hand.{side}.pos_m", pos)
             bus.publish(f"reach.{side}.height_m", pos[2])
+            shoulder_mm = np.array([pos[0], 0.0, self.body.shoulder_height_m]) * 1000
+            reach = self._reaches[side].update(self.time_s, np.asarray(pos) * 1000, shoulder_mm)
+            if reach is not None:
+                bus.publish(f"reach.{side}.peak_m", reach.height_mm / 1000)
+                bus.publish(f"reach.{side}.above_shoulder_m", reach.above_shoulder_mm / 1000)
             bus.publish(f"emg.trapezius_{side}.rms_uv", max(0.0, self.emg_uv[side] + noise(0, 0.4)))
         for axis, angle in self.head_deg.items():
             previous = bus.value(f"head.{axis}_deg", angle)

@@ -98,7 +98,8 @@ class Profile:
         for name in PARAMETERS:
             out[f"baseline.{name}"] = self.baseline(name)
             out[f"goal.{name}"] = self.goal(name)
-        # Games that do not pick an arm use the mean of both arms.
+        # Face of Cronos reads each arm's own (the study's baselines are per arm); a game that does not pick an
+        # arm (Lantern Lift) reads the mean of both.
         for kind in ("baseline", "goal"):
             out[f"{kind}.reach_height_m"] = round((out[f"{kind}.reach_height_left_m"]
                                                    + out[f"{kind}.reach_height_right_m"]) / 2, 3)

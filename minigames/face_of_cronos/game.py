@@ -3,7 +3,7 @@ from __future__ import annotations
 
 from game.minigame_api import Commands, MiniGame, Parameter
 
-from .rules import Climb, ReachTracker
+from .rules import ARMS, ArmChoice, Climb, ReachTracker, Shoulder
 
 ARTIFACT_BY_ARM = {"left": "shell", "right": "coin"}    # the arm chosen decides what is found
 WALL_WIDTH_M = 14.0
@@ -22,14 +22,20 @@ class FaceOfCronos(MiniGame):
     signals = ("reach.left.height_m", "reach.right.height_m", "emg.trapezius_left.rms_uv",
                "emg.trapezius_right.rms_uv")
     site = "cliff"
-    baseline_measures = {"best_left_m": "reach_height_left_m", "best_right_m": "reach_height_right_m"}
+    # The study's reach (7.5.1.4): the mean of each reach's top, per arm, as the profile's baselines are.
+    baseline_measures = {"mean_reach_left_m": "reach_height_left_m", "mean_reach_right_m": "reach_height_right_m"}
     parameters = {
         "reaches": Parameter(int, 10, "Number of reaches", unit="reaches", range=(3, 40)),
         "face_height_m": Parameter(float, 6.0, "Height of the rock face", unit="m", range=(2.0, 30.0), step=0.5),
-        "goal_height_m": Parameter(float, 1.9, "Goal reach height (wrist)", unit="m", range=(1.2, 2.6), step=0.05,
-                                   default_from="goal.reach_height_m"),
-        "target_height_m": Parameter(float, 1.85, "Height that reaches a hold", unit="m", range=(1.1, 2.6),
-                                     step=0.05, default_from="baseline.reach_height_m"),
+        "goal_height_left_m": Parameter(float, 1.9, "Goal reach height, left wrist", unit="m", range=(1.2, 2.6),
+                                        step=0.05, default_from="goal.reach_height_left_m"),
+        "goal_height_right_m": Parameter(float, 1.9, "Goal reach height, right wrist", unit="m", range=(1.2, 2.6),
+                                         step=0.05, default_from="goal.reach_height_right_m"),
+        "target_height_left_m": Parameter(float, 1.85, "Height that reaches a hold, left", unit="m",
+                                          range=(1.1, 2.6), step=0.05, default_from="baseline.reach_height_left_m"),
+        "target_height_right_m": Parameter(float, 1.85, "Height that reaches a hold, right", unit="m",
+                                           range=(1.1, 2.6), step=0.05,
+                                           default_from="baseline.reach_height_right_m"),
         "relax_threshold_uv": Parameter(float, 15.0, "Relaxed below", unit="uV", range=(2.0, 80.0), step=1.0,
                                         default_from="baseline.emg_relax_threshold_uv"),
         "quick_relax_s": Parameter(float, 3.0, "Quick relaxation within", unit="s", range=(0.5, 10.0), step=0.5),
@@ -38,9 +44,13 @@ class FaceOfCronos(MiniGame):
     def start(self, services):
         super().start(services)
         p = services.params
-        self.climb = Climb(p["face_height_m"], p["reaches"], p["goal_height_m"], REST_WRIST_M)
-        self.trackers = {arm: ReachTracker(arm, REST_WRIST_M) for arm in ("left", "right")}
-        self.arm = None
+        self.goals_m = {arm: p[f"goal_height_{arm}_m"] for arm in ARMS}
+        self.targets_m = {arm: p[f"target_height_{arm}_m"] for arm in ARMS}
+        self.climb = Climb(p["face_height_m"], p["reaches"], self.goals_m, REST_WRIST_M)
+        self.trackers = {arm: ReachTracker(arm, REST_WRIST_M) for arm in ARMS}
+        self.choice = ArmChoice()
+        self.shoulder = Shoulder()
+        self._tops_seen: dict[str, float] = {}     # time of the last reach top the rig published, per arm
         self.records = []
         self.pending = {}
         self.shown_m = 0.0
@@ -97,7 +107,7 @@ class FaceOfCronos(MiniGame):
         hud.text("Hand", (1.525, 0.5), scale=0.066)
         self.hand_bar = hud.bar((1.465, -0.75), (0.12, 1.1))
         self.hand_scale_m = 2.6
-        self.hand_bar.set_marker(self.services.params["target_height_m"] / self.hand_scale_m)
+        self.hand_bar.set_marker(self.targets_m["left"] / self.hand_scale_m)
         self.status = hud.text("", (0, 0.6), scale=0.085)
         self.prompt = hud.text("Say \"left\" or \"right\" to choose an arm", (0, -0.8), scale=0.085,
                                fg=(1, 0.9, 0.3, 1))
@@ -120,7 +130,8 @@ class FaceOfCronos(MiniGame):
             if tracker.current is not None and isinstance(emg, (int, float)) and isinstance(other, (int, float)):
                 self.during[arm].append((emg, other))
             ended, relaxed = tracker.update(self.t_s, height, bus.value(f"hand.{arm}.pos_m"), emg,
-                                            p["relax_threshold_uv"])
+                                            p["relax_threshold_uv"], chosen_arm=self.arm)
+            self._watch_shoulder(arm, tracker.current or ended)
             if tracker.current is not None and arm in self.pending:      # reached again before relaxing
                 self._log(self.pending.pop(arm))
             if ended is not None:
@@ -131,23 +142,41 @@ class FaceOfCronos(MiniGame):
         if self.climb.over and not self.trackers["left"].current and not self.trackers["right"].current:
             self._finish()
 
+    @property
+    def arm(self):
+        return self.choice.arm
+
     def _choose_arm(self):
-        for command in self.commands.poll():
-            if command != self.arm:
-                self.arm = command
-                self.services.audio.play("select")
+        # Honoured on this frame, also mid-reach: the reach under way keeps the arm chosen when it began.
+        if self.choice.update(self.t_s, self.commands.poll()):
+            self.services.audio.play("select")
+            self.hand_bar.set_marker(self.targets_m[self.arm] / self.hand_scale_m)
+
+    def _watch_shoulder(self, arm, reach):
+        """The rig's reach top (peak and height above the shoulder) gives the shoulder's height at that top."""
+        bus = self.services.bus
+        top, above = bus.get(f"reach.{arm}.peak_m"), bus.get(f"reach.{arm}.above_shoulder_m")
+        if top is None or above is None or top.time_s <= self._tops_seen.get(arm, float("-inf")):
+            return
+        self._tops_seen[arm] = top.time_s
+        if isinstance(top.value, (int, float)) and isinstance(above.value, (int, float)):
+            height = self.shoulder.seen(arm, top.value, above.value)
+            if reach is not None:
+                reach.shoulder_m = height
 
     def _on_reach(self, reach):
-        services, p = self.services, self.services.params
+        services = self.services
         pairs = self.during[reach.arm]
         if pairs:
             active, other = zip(*pairs, strict=True)
             self.cocontraction[id(reach)] = round(services.emg.cocontraction(active, other), 3)
         self.during[reach.arm] = []
-        if reach.arm != self.arm:
+        if reach.arm != reach.chosen_arm:
             self.status.setText("That was the other arm: say its side first")
             return
-        climbed, reached = self.climb.add(reach.peak_m, p["target_height_m"])
+        if reach.shoulder_m is None:          # no top of its own from the rig: the shoulder as seen so far
+            reach.shoulder_m = self.shoulder.height_m(reach.arm)
+        climbed, reached = self.climb.add(reach.arm, reach.peak_m, self.targets_m[reach.arm])
         if reached:
             services.rewards.collect(ARTIFACT_BY_ARM[reach.arm], reason=f"{reach.arm} reach to a hold")
         services.audio.play("collect" if reached else "move")
@@ -164,8 +193,11 @@ class FaceOfCronos(MiniGame):
             self._log(self.pending.pop(reach.arm))
 
     def _log(self, reach):
-        self.services.log.record("reach", arm=reach.arm, movement_time_s=round(reach.movement_time_s, 3),
+        above = reach.above_shoulder_m
+        self.services.log.record("reach", arm=reach.arm, start_s=round(reach.start_s, 3),
+                                 peak_s=round(reach.peak_s, 3), movement_time_s=round(reach.movement_time_s, 3),
                                  peak_velocity_m_s=round(reach.peak_speed_m_s, 3), max_height_m=round(reach.peak_m, 3),
+                                 above_shoulder_m=None if above is None else round(above, 3),
                                  relaxation_s=reach.relax_s, cocontraction=self.cocontraction.get(id(reach)),
                                  wrist_path_m=reach.path)
 
@@ -178,7 +210,7 @@ class FaceOfCronos(MiniGame):
                 "relax_threshold_uv"] else RED))
         arm = self.arm or "left"
         height = bus.value(f"reach.{arm}.height_m", REST_WRIST_M)
-        self.hand_bar.set(height / self.hand_scale_m, GREEN if height >= services.params["target_height_m"] else AMBER)
+        self.hand_bar.set(height / self.hand_scale_m, GREEN if height >= self.targets_m[arm] else AMBER)
         self.shown_m += (climb.climbed_m - self.shown_m) * min(1.0, dt_s / CLIMB_GLIDE_S * 3)
         services.avatar.root.setPos(0, 0.45, self.shown_m)
         services.avatar.follow(bus)
@@ -209,22 +241,37 @@ class FaceOfCronos(MiniGame):
             self.finish(False, [f"{climb.remaining_m:.1f} m short of the top after {climb.reaches_used} reaches.",
                                 "You keep every artifact from the climb."])
 
-    def _mean(self, attribute):
-        values = [getattr(r, attribute) for r in self.records if getattr(r, attribute) is not None]
+    def _mean(self, attribute, arm=None):
+        values = [getattr(r, attribute) for r in self.records
+                  if getattr(r, attribute) is not None and arm in (None, r.arm)]
         return sum(values) / len(values) if values else 0.0
 
     def effort_fraction(self):
         return self.climb.reaches_used / self.climb.reaches_allowed
 
     def measures(self):
+        """The study's reach per arm (7.5.1.4): the mean of each counted reach's top (where the wrist's vertical
+        velocity crosses zero), above the floor and above the shoulder; None for an arm that did not reach."""
         relax = [r.relax_s for r in self.records if r.relax_s is not None]
-        best = {arm: max([r.peak_m for r in self.records if r.arm == arm] or [0.0]) for arm in ("left", "right")}
-        return {"mean_reach_m": round(self._mean("peak_m"), 3), "holds": self.climb.holds,
-                "best_left_m": round(best["left"], 3) or None, "best_right_m": round(best["right"], 3) or None,
+        per_arm = {}
+        for arm in ARMS:
+            reaches = [r for r in self.records if r.arm == arm]
+            above = [r.above_shoulder_m for r in reaches if r.above_shoulder_m is not None]
+            per_arm[arm] = {
+                f"mean_reach_{arm}_m": round(self._mean("peak_m", arm), 3) if reaches else None,
+                f"mean_reach_{arm}_above_shoulder_m": round(sum(above) / len(above), 3) if above else None,
+                f"reaches_{arm}": len(reaches),
+                f"best_{arm}_m": round(max(r.peak_m for r in reaches), 3) if reaches else None,
+            }
+        # The study's measures first: the end screen shows the first numbers of this dict.
+        return {"mean_reach_left_m": per_arm["left"]["mean_reach_left_m"],
+                "mean_reach_right_m": per_arm["right"]["mean_reach_right_m"],
+                "holds": self.climb.holds, **per_arm["left"], **per_arm["right"],
+                "mean_reach_m": round(self._mean("peak_m"), 3) if self.records else None,
                 "mean_relax_s": round(sum(relax) / len(relax), 2) if relax else None,
                 "climbed_m": round(self.climb.climbed_m, 2), "reaches": self.climb.reaches_used,
                 "mean_cocontraction": round(sum(self.cocontraction.values()) / len(self.cocontraction), 3)
                 if self.cocontraction else None,
                 **{f"rest_time_{arm}": round(self.services.emg.relative_rest_time(self.envelopes[arm], threshold), 3)
-                   for arm in ("left", "right") if self.envelopes[arm]
+                   for arm in ARMS if self.envelopes[arm]
                    for threshold in [self.services.params["relax_threshold_uv"]]}}

@@ -5,6 +5,9 @@ Walking speed relative to the baseline picks a zone: below -10 % red (the explor
 "left" and "right" move one lane and never past the outer ones. Artifacts lie in the lanes; holes and
 falling debris cost time, never a life. Reach the room at the end before the time runs out.
 
+The game's walking speed is the study's (reference 7.5.1.4): the mean over the whole game, weighted by
+time (`game.minigame_api.mean_over_time`), so a slow frame counts for as long as it lasted.
+
 >>> speed_zone(3.0, baseline_kmh=3.5)
 'red'
 >>> lanes = Lanes(); lanes.move("left"), lanes.move("left"), lanes.move("left"), lanes.index
@@ -15,6 +18,8 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 
 import numpy as np
+
+from game.minigame_api import mean_over_time
 
 LANES = 5
 ZONE_BAND = 0.10              # +-10 % around the baseline (reference 7.3.4.1)
@@ -102,7 +107,9 @@ class TempleRun:
     lanes: Lanes = field(default_factory=Lanes)
     collisions: int = 0
     zone_time_s: dict = field(default_factory=lambda: {"red": 0.0, "yellow": 0.0, "green": 0.0})
-    speeds_kmh: list = field(default_factory=list)      # the patient's walking speed, every step
+    speeds_kmh: list = field(default_factory=list)      # the patient's walking speed, every step ...
+    times_s: list = field(default_factory=list)         # ... at the end of that step (game time)
+    elapsed_s: float = 0.0
     done: bool = False
     success: bool = False
 
@@ -116,7 +123,9 @@ class TempleRun:
             return []
         zone = speed_zone(patient_kmh, self.baseline_kmh)
         self.zone_time_s[zone] += dt_s
+        self.elapsed_s += dt_s
         self.speeds_kmh.append(patient_kmh)
+        self.times_s.append(self.elapsed_s)
         if zone == "green":
             self.speed_m_s = min(self.max_speed_m_s, self.speed_m_s + ACCELERATION_M_S2 * dt_s)
         elif zone == "red":
@@ -151,4 +160,6 @@ class TempleRun:
         return [i for i in self.course[self._next:] if i.distance_m <= self.distance_m + ahead_m]
 
     def mean_speed_kmh(self) -> float:
-        return float(np.mean(self.speeds_kmh)) if self.speeds_kmh else 0.0
+        """The patient's mean walking speed over the game so far, weighted by time (0.0 before the first step)."""
+        mean = mean_over_time(self.times_s, self.speeds_kmh)
+        return 0.0 if mean is None else mean

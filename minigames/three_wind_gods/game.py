@@ -20,23 +20,25 @@ PIPE_HEIGHTS = {"flexion": 2.6, "rotation": 3.4, "lateral": 4.2}
 class ThreeWindGods(MiniGame):
     name = "Three Wind Gods"
     description = ("Listen to the melody of the wind pipes, then play it back with your head: nod, turn or "
-                   "tilt like the god of each pipe, all the way through the range.")
+                   "tilt like the god of each pipe, from one side all the way to the other.")
     rationale = ("Cervical range of motion in flexion-extension, axial rotation and lateral flexion, with a "
                  "memory task that turns repetition into play; smooth movements earn a bonus.")
     signals = ("head.flexion_deg", "head.rotation_deg", "head.lateral_deg")
     site = "beach"
-    baseline_measures = {"best_flexion_deg": "cervical_flexion_deg", "best_rotation_deg": "cervical_rotation_deg",
-                         "best_lateral_deg": "cervical_lateral_deg"}
+    # The study's CROM (7.5.1.4): the mean arc from one side to the other, as the profile keeps it (schema 2).
+    baseline_measures = {"mean_flexion_arc_deg": "cervical_flexion_deg",
+                         "mean_rotation_arc_deg": "cervical_rotation_deg",
+                         "mean_lateral_arc_deg": "cervical_lateral_deg"}
     parameters = {
         "levels": Parameter(int, 3, "Levels", range=(1, 10)),
         "start_length": Parameter(int, 2, "Notes in the first melody", range=(1, 6)),
-        "flexion_range_deg": Parameter(float, 35.0, "Nod range", unit="deg", range=(10.0, 90.0), step=5.0,
-                                       default_from="goal.cervical_flexion_deg"),
-        "rotation_range_deg": Parameter(float, 50.0, "Turn range", unit="deg", range=(10.0, 90.0), step=5.0,
-                                        default_from="goal.cervical_rotation_deg"),
-        "lateral_range_deg": Parameter(float, 25.0, "Tilt range", unit="deg", range=(10.0, 60.0), step=5.0,
-                                       default_from="goal.cervical_lateral_deg"),
-        "range_percent": Parameter(int, 95, "Share of the range required", unit="%", range=(50, 110), step=5,
+        "flexion_arc_deg": Parameter(float, 95.0, "Nod arc, chin down to looking up", unit="deg",
+                                     range=(20.0, 180.0), step=5.0, default_from="goal.cervical_flexion_deg"),
+        "rotation_arc_deg": Parameter(float, 130.0, "Turn arc, left to right", unit="deg", range=(20.0, 200.0),
+                                      step=5.0, default_from="goal.cervical_rotation_deg"),
+        "lateral_arc_deg": Parameter(float, 60.0, "Tilt arc, shoulder to shoulder", unit="deg",
+                                     range=(20.0, 140.0), step=5.0, default_from="goal.cervical_lateral_deg"),
+        "range_percent": Parameter(int, 95, "Share of the arc required", unit="%", range=(50, 110), step=5,
                                    description="The first study made the game easier by asking a few percent "
                                                "less than the goal range (reference 7.4.2)."),
         "smooth_threshold": Parameter(float, -9.0, "Smoothness for a bonus (log jerk)", range=(-20.0, 0.0),
@@ -48,12 +50,13 @@ class ThreeWindGods(MiniGame):
     def start(self, services):
         super().start(services)
         p = services.params
-        self.ranges = {a: p[f"{a}_range_deg"] * p["range_percent"] / 100.0 for a in AXES}
+        self.ranges = {a: p[f"{a}_arc_deg"] * p["range_percent"] / 100.0 for a in AXES}   # arcs, side to side
         self.detector = MovementDetector(self.ranges)
         self.level_number = 0
         self.t_s = 0.0
         self.notes_played = self.smooth = self.mistakes = self.passed_over = 0
-        self.best_deg = {a: 0.0 for a in AXES}
+        self.arcs_deg: dict[str, list[float]] = {a: [] for a in AXES}   # every crossing of neutral, per axis
+        self.angles = {a: 0.0 for a in AXES}
         self._build_world()
         self._build_hud()
         self._next_level()
@@ -173,7 +176,7 @@ class ThreeWindGods(MiniGame):
 
     def _update_play(self):
         bus, services = self.services.bus, self.services
-        angles = {a: float(bus.value(f"head.{a}_deg", 0.0)) for a in AXES}
+        angles = self.angles = {a: float(bus.value(f"head.{a}_deg", 0.0)) for a in AXES}
         reached, ended = self.detector.update(self.t_s, angles)
         if reached is not None:
             services.audio.play_at(PIPES[reached.axis], self.pipes[reached.axis])
@@ -202,16 +205,19 @@ class ThreeWindGods(MiniGame):
 
     def _on_movement_end(self, movement):
         services, p = self.services, self.services.params
-        self.best_deg[movement.axis] = max(self.best_deg[movement.axis], movement.peak_deg)
-        smoothness = movement.smoothness()
-        smooth = movement.sounded and smoothness >= p["smooth_threshold"]
-        if smooth:
-            self.smooth += 1
-            services.rewards.collect("coin", reason="smooth movement")
-        services.log.record("head_movement", axis=movement.axis, level=self.level_number,
-                            range_deg=round(movement.peak_deg, 1), peak_velocity_dps=round(movement.peak_dps, 1),
-                            log_dimensionless_jerk=round(smoothness, 3) if math.isfinite(smoothness) else None,
-                            reached_range=movement.sounded)
+        self.arcs_deg[movement.axis] += [s.arc_deg for s in movement.crossings]
+        for swing in movement.records():
+            reached = movement.reached(swing)
+            if reached and math.isfinite(swing.smoothness) and swing.smoothness >= p["smooth_threshold"]:
+                self.smooth += 1
+                services.rewards.collect("coin", reason="smooth movement")
+            services.log.record(
+                "head_movement", axis=movement.axis, level=self.level_number, start_s=round(swing.start_s, 3),
+                end_s=round(swing.end_s, 3), arc_deg=round(swing.arc_deg, 1), from_deg=round(swing.from_deg, 1),
+                to_deg=round(swing.to_deg, 1), required_arc_deg=round(movement.arc_deg, 1),
+                through_neutral=swing in movement.crossings, reached_range=reached,
+                peak_velocity_dps=round(swing.peak_dps, 1),
+                log_dimensionless_jerk=round(swing.smoothness, 3) if math.isfinite(swing.smoothness) else None)
         if self.level.complete:
             self._level_done()
         elif self.level.position == 0 and self.level.replays and self.level.mistakes == 0 and movement.sounded:
@@ -237,9 +243,11 @@ class ThreeWindGods(MiniGame):
         self.level_text.setText(f"Level {self.level_number} of {levels}")
         current = self.detector.current
         axis = current.axis if current is not None else (self.level.expected or AXES[0])
-        covered = (current.peak_deg if current is not None else 0.0) / self.ranges[axis]
-        self.scale_label.setText(f"{GOD_WORDS[axis]} {covered * self.ranges[axis]:.0f} / {self.ranges[axis]:.0f} deg")
-        self.scale_bar.set(covered, (0.2, 0.8, 0.3, 1) if covered >= 1 else (*GOD_COLOURS[axis], 1))
+        # The swing under way, from its last extreme: it fills the bar only when carried to the other side.
+        covered_deg = current.covered_deg(self.angles[axis]) if current is not None else 0.0
+        covered = covered_deg / self.ranges[axis]
+        self.scale_label.setText(f"{GOD_WORDS[axis]} {covered_deg:.0f} / {self.ranges[axis]:.0f} deg")
+        self.scale_bar.set(min(covered, 1.0), (0.2, 0.8, 0.3, 1) if covered >= 1 else (*GOD_COLOURS[axis], 1))
         self.services.avatar.follow(self.services.bus)
 
     def autopilot_hint(self) -> str | None:
@@ -252,5 +260,13 @@ class ThreeWindGods(MiniGame):
         return min(1.0, self.notes_played / max(1, total))
 
     def measures(self):
-        return {"notes_played": self.notes_played, "smooth_movements": self.smooth, "wrong_pipes": self.mistakes,
-                **{f"best_{a}_deg": round(v, 1) for a, v in self.best_deg.items()}}
+        """The study's CROM per axis: the mean arc of the movements carried from one side through neutral to the
+        other (None for an axis with none), and how many there were."""
+        arcs = dict(self.arcs_deg)
+        current = self.detector.current
+        if current is not None:           # a movement under way when the game is ended: its swings so far count
+            arcs[current.axis] = arcs[current.axis] + [s.arc_deg for s in current.crossings]
+        # The study's measures first: the end screen shows the first numbers of this dict.
+        return {**{f"mean_{a}_arc_deg": round(sum(v) / len(v), 1) if v else None for a, v in arcs.items()},
+                "notes_played": self.notes_played, "smooth_movements": self.smooth, "wrong_pipes": self.mistakes,
+                **{f"movements_{a}": len(v) for a, v in arcs.items()}}

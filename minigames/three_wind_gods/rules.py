@@ -2,17 +2,36 @@
 
 Each god owns one head movement and one pipe: flexion-extension (the low pipe), axial rotation (the
 middle one), lateral flexion (the high one). A level plays a melody of pipes; the player reproduces it
-with head movements, each carried through its configured range. A movement begins when one axis leaves
-neutral by more than :data:`START_FRACTION` of its range and ends when every axis is back within
-:data:`END_FRACTION`; it "sounds" the moment it reaches its range. A wrong god's pipe is a mistake;
-after :data:`MISTAKES_PER_LEVEL` the level is shown again from its start, and after as many
-replays it is passed over, so no one is stuck (losing should be rare).
+with head movements, each carried through its configured arc (reference 7.3.3.3: the "Yes"-movement over
+95 degrees; 7.5.1.4: the rotation "from left to right").
 
-Smoothness is the log dimensionless jerk of the movement's angle (Hogan and Sternad; closer to zero
-is smoother); a movement smoother than the threshold earns a bonus.
+**A pipe sounds only for a movement carried from one side through neutral to the other.** The swing from
+one extreme of the angle to the next must span the configured arc, and its two extremes must lie on
+opposite sides of neutral, each at least a quarter of the arc from it (`game.minigame_api.through_neutral`,
+the study's module `mocap.parameters.study`): for a 95 deg pipe, 50 deg left then 45 deg right sounds it,
+a 50 deg turn to one side does not, nor does 100 deg to one side, nor 10 deg left then 90 deg right. An
+extreme is confirmed once the head has come back from it by a tenth of the arc, so noise makes none.
+
+A movement begins when one axis leaves neutral by more than :data:`START_FRACTION` of its half arc and
+ends when every axis is back within :data:`END_FRACTION` of its half arc and the head has been still
+(below :data:`STILL_DPS`) for :data:`SETTLE_S`; passing neutral on the way to the other side does not end
+it. Within a movement every swing that qualifies sounds the pipe once, on the frame it reaches the arc, so
+"left, right, left" plays two notes. The measure of a game (the study's CROM) is the mean arc of every swing
+from one side through neutral to the other, also those short of the pipe's arc: a patient's honest 110 deg
+under a 130 deg pipe is 110 deg, not nothing. A wrong god's pipe is a mistake; after :data:`MISTAKES_PER_LEVEL` the
+level is shown again from its start, and after as many replays it is passed over, so no one is stuck.
+
+Smoothness is the log dimensionless jerk of each arc's angular speed (closer to zero is smoother); an arc
+smoother than the threshold earns a bonus.
 
 >>> melody(level=3, start_length=2, seed=1)
 ['flexion', 'flexion', 'rotation', 'flexion']
+>>> detector = MovementDetector({"flexion": 95.0, "rotation": 120.0, "lateral": 60.0})
+>>> import math
+>>> sounded = [m.axis for k in range(450) for m in [detector.update(k / 60, {"rotation": 70 * math.sin(k / 60)})[0]]
+...            if m is not None]
+>>> sounded                                   # 70 left to 70 right, and back: two arcs of 140 deg
+['rotation', 'rotation']
 """
 from __future__ import annotations
 
@@ -20,10 +39,14 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from game.minigame_api import Arc, SwingTracker, crosses_neutral, through_neutral
+
 AXES = ("flexion", "rotation", "lateral")
 PIPES = {"flexion": "pipe_low", "rotation": "pipe_mid", "lateral": "pipe_high"}
-START_FRACTION = 0.3
-END_FRACTION = 0.15
+START_FRACTION = 0.3       # of the half arc: leaving neutral this far starts a movement ...
+END_FRACTION = 0.15        # ... and it ends back within this share of the half arc ...
+STILL_DPS = 15.0           # ... with the head this still ...
+SETTLE_S = 0.25            # ... for this long (passing neutral at speed does not end it)
 MISTAKES_PER_LEVEL = 3
 
 
@@ -33,66 +56,90 @@ def melody(level: int, start_length: int, seed: int) -> list[str]:
     return [AXES[i] for i in rng.integers(0, len(AXES), start_length + level - 1)]
 
 
-def log_dimensionless_jerk(t_s: np.ndarray, angle_deg: np.ndarray) -> float:
-    """Log dimensionless jerk of a movement: -ln(T^3 / v_peak^2 * integral of jerk^2 dt)."""
-    t, x = np.asarray(t_s, dtype=float), np.asarray(angle_deg, dtype=float)
-    if len(t) < 5 or t[-1] <= t[0]:
-        return float("-inf")
-    velocity = np.gradient(x, t)
-    jerk = np.gradient(np.gradient(velocity, t), t)
-    duration = t[-1] - t[0]
-    peak = np.max(np.abs(velocity))
-    if peak == 0:
-        return float("-inf")
-    integral = float(np.sum(0.5 * (jerk[1:] ** 2 + jerk[:-1] ** 2) * np.diff(t)))
-    return float(-np.log(duration ** 3 / peak ** 2 * integral)) if integral > 0 else 0.0
-
-
 @dataclass
 class Movement:
+    """One head movement on one axis, from leaving neutral to resting there again."""
+
     axis: str
     start_s: float
-    times: list = field(default_factory=list)
-    angles: list = field(default_factory=list)
-    peak_deg: float = 0.0
-    peak_dps: float = 0.0
-    sounded: bool = False
+    arc_deg: float                                   # the arc a swing must span to sound the pipe
+    tracker: SwingTracker
+    end_s: float | None = None
+    low_deg: float = 0.0                             # both extremes of the whole movement
+    high_deg: float = 0.0
+    swings: list[Arc] = field(default_factory=list)  # every swing from one extreme to the next
+    sounded_count: int = 0                           # swings that qualified (the pipe sounded)
 
-    def smoothness(self) -> float:
-        return log_dimensionless_jerk(np.array(self.times), np.array(self.angles))
+    @property
+    def sounded(self) -> bool:
+        return self.sounded_count > 0
+
+    @property
+    def crossings(self) -> list[Arc]:
+        """The swings from one side through neutral to the other (each side a quarter of the arc), whether or not
+        they spanned the whole arc: the movements the study's mean arc is made of."""
+        return [s for s in self.swings if crosses_neutral(s.from_deg, s.to_deg, self.arc_deg)]
+
+    def reached(self, swing: Arc) -> bool:
+        """Whether ``swing`` was carried through neutral by the whole arc (it sounded the pipe)."""
+        return through_neutral(swing.from_deg, swing.to_deg, self.arc_deg)
+
+    def records(self) -> list[Arc]:
+        """What the session log keeps of this movement: every crossing, or else its largest swing."""
+        return self.crossings or sorted(self.swings, key=lambda s: -s.arc_deg)[:1]
+
+    def covered_deg(self, angle_deg: float) -> float:
+        """How far the swing under way has carried the head: from its last extreme (or the start) to now."""
+        swing = self.tracker.swing
+        return abs(angle_deg - swing[0]) if swing is not None else abs(angle_deg)
 
 
 class MovementDetector:
-    """Turns head angles into discrete movements on one axis each."""
+    """Turns head angles into movements, one axis each, and says when a swing sounds its pipe."""
 
-    def __init__(self, ranges_deg: dict[str, float]) -> None:
-        self.ranges = ranges_deg
+    def __init__(self, arcs_deg: dict[str, float]) -> None:
+        for axis in AXES:
+            if not arcs_deg.get(axis, 0) > 0:
+                raise ValueError(f"the {axis} arc must be above 0 deg, not {arcs_deg.get(axis)!r}")
+        self.arcs = dict(arcs_deg)
         self.current: Movement | None = None
-        self._last: tuple[float, dict] | None = None
+        self._last: tuple[float, float] | None = None    # (time, angle) on the current axis
+        self._still_since: float | None = None
 
     def update(self, t_s: float, angles_deg: dict[str, float]) -> tuple[Movement | None, Movement | None]:
-        """Returns (a movement that just reached its range, a movement that just ended)."""
-        fractions = {a: abs(angles_deg.get(a, 0.0)) / self.ranges[a] for a in AXES}
+        """Returns (the movement whose swing just sounded its pipe, a movement that just ended)."""
+        fractions = {a: abs(angles_deg.get(a, 0.0)) / (self.arcs[a] / 2) for a in AXES}
         reached = ended = None
         if self.current is None:
-            axis = max(fractions, key=fractions.get)
+            axis = max(fractions, key=lambda a: fractions[a])
             if fractions[axis] > START_FRACTION:
-                self.current = Movement(axis, t_s)
-        if self.current is not None:
-            movement = self.current
-            angle = angles_deg.get(movement.axis, 0.0)
-            if self._last is not None and t_s > self._last[0]:
-                movement.peak_dps = max(movement.peak_dps,
-                                        abs(angle - self._last[1].get(movement.axis, 0.0)) / (t_s - self._last[0]))
-            movement.times.append(t_s)
-            movement.angles.append(angle)
-            movement.peak_deg = max(movement.peak_deg, abs(angle))
-            if not movement.sounded and movement.peak_deg >= self.ranges[movement.axis]:
-                movement.sounded = True
-                reached = movement
-            if all(f < END_FRACTION for f in fractions.values()):
+                self.current = Movement(axis, t_s, self.arcs[axis], SwingTracker(self.arcs[axis]))
+                self._last, self._still_since = None, None
+        movement = self.current
+        if movement is None:
+            return None, None
+        angle = float(angles_deg.get(movement.axis, 0.0))
+        movement.low_deg, movement.high_deg = min(movement.low_deg, angle), max(movement.high_deg, angle)
+        qualified, done = movement.tracker.update(t_s, angle)
+        if done is not None:
+            movement.swings.append(done)
+        if qualified:
+            movement.sounded_count += 1
+            reached = movement
+        speed = 0.0
+        if self._last is not None and t_s > self._last[0]:
+            speed = abs(angle - self._last[1]) / (t_s - self._last[0])
+        self._last = (t_s, angle)
+        if all(f < END_FRACTION for f in fractions.values()) and speed < STILL_DPS:
+            self._still_since = t_s if self._still_since is None else self._still_since
+            if t_s - self._still_since >= SETTLE_S:
+                last = movement.tracker.finish()
+                if last is not None:
+                    movement.swings.append(last)
+                movement.end_s = t_s
                 ended, self.current = movement, None
-        self._last = (t_s, dict(angles_deg))
+        else:
+            self._still_since = None
         return reached, ended
 
 

@@ -160,15 +160,24 @@ def hysteresis_for(min_arc_deg: float) -> float:
     return max(MIN_HYSTERESIS_DEG, HYSTERESIS_SHARE * float(min_arc_deg))
 
 
+def crosses_neutral(from_deg: float, to_deg: float, arc_deg: float) -> bool:
+    """Whether a swing goes from one side to the other, each extreme at least :data:`NEUTRAL_SHARE` of ``arc_deg``
+    from neutral, however large the swing itself (a patient's honest 110 deg under a 130 deg pipe).
+
+    >>> crosses_neutral(-40, 70, 130), crosses_neutral(-20, 70, 130)
+    (True, False)
+    """
+    side = NEUTRAL_SHARE * float(arc_deg)
+    return from_deg * to_deg < 0 and min(abs(from_deg), abs(to_deg)) >= side
+
+
 def through_neutral(from_deg: float, to_deg: float, min_arc_deg: float) -> bool:
     """Whether a swing between these extremes is carried from one side through neutral to the other by the arc.
 
     >>> through_neutral(-40, 70, 95), through_neutral(-10, 90, 95), through_neutral(0, 100, 95)
     (True, False, False)
     """
-    side = NEUTRAL_SHARE * float(min_arc_deg)
-    return (from_deg * to_deg < 0 and min(abs(from_deg), abs(to_deg)) >= side
-            and abs(to_deg - from_deg) >= float(min_arc_deg))
+    return crosses_neutral(from_deg, to_deg, min_arc_deg) and abs(to_deg - from_deg) >= float(min_arc_deg)
 
 
 def _arc(times: list[float], angles: list[float]) -> Arc:

@@ -1,4 +1,5 @@
 """Temple of Magupta's rules with scripted walking speeds and commands."""
+import numpy as np
 import pytest
 
 from minigames.temple_of_magupta.rules import (
@@ -105,3 +106,14 @@ def test_courses_are_fair_and_reproducible():
     assert min(i.distance_m for i in course) >= 20                             # a calm start
     kinds = [i.kind for i in course]
     assert kinds.count("shell") > kinds.count("jade")                          # valuable ones are rarer
+
+
+def test_the_mean_walking_speed_is_weighted_by_time_not_by_frame():
+    run = TempleRun([], 10_000.0, 600.0, 3.5)
+    for _ in range(120):               # a minute at 3 km/h in slow frames (2 per second) ...
+        run.step(0.5, 3.0)
+    for _ in range(60 * 60):           # ... then a minute at 5 km/h in fast ones (60 per second)
+        run.step(1 / 60, 5.0)
+    assert run.mean_speed_kmh() == pytest.approx(4.0, abs=0.02)     # the study's mean over the whole game
+    assert np.mean(run.speeds_kmh) > 4.9                            # not the mean per frame
+    assert TempleRun([], 100.0, 60.0, 3.5).mean_speed_kmh() == 0.0
