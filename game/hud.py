@@ -3,18 +3,38 @@
 Coordinates are Panda3D's ``aspect2d``: y runs from -1 (bottom) to +1 (top), x from -aspect to +aspect.
 The screen is 2 units high, so a text scale of 0.065 is about 3 % of the screen height: nothing a patient
 must read is smaller than :data:`MIN_TEXT`.
+
+The top of every screen is the title bar (:meth:`Hud.title`, from :data:`TITLE_BAR_BOTTOM` up): the title,
+and under it the band where notices appear (:data:`NOTICE_BAND`, drawn by `game.notices.NoticeBoard`).
+A scene's own content stays below :data:`CONTENT_TOP`, so a notice never covers it.
+
+Every text goes through `game.units.on_screen`: ``"59 deg"`` is drawn ``59°``, ``"12 uV"`` ``12 µV``. The font
+is the bundled DejaVu Sans Condensed (`use_game_font`): lining figures a patient reads at a glance, and the
+glyphs ° µ × → that Panda3D's built-in font lacks in part.
 """
 from __future__ import annotations
 
 from collections.abc import Callable, Sequence
+from functools import cache
+from pathlib import Path
 
 from direct.gui.DirectGui import DGG, DirectButton, DirectFrame
 from direct.gui.OnscreenText import OnscreenText
-from panda3d.core import NodePath, TextNode
+from panda3d.core import DynamicTextFont, Filename, NodePath, SamplerState, TextNode, TextProperties
+
+import assets
+from game.units import on_screen
 
 MIN_TEXT = 0.065      # ~3.3 % of the screen height
 BODY_TEXT = 0.075
 TITLE_TEXT = 0.13
+NOTICE_TEXT = 0.066
+TITLE_BAR_BOTTOM = 0.71          # the title bar spans from here to the top of the screen
+TITLE_Y = 0.87                   # the title's baseline
+NOTICE_Y = 0.745                 # a notice's baseline, under the title
+NOTICE_BAND = (0.72, 0.81)       # (bottom, top) of the notices' line: inside the title bar, under the title
+CONTENT_TOP = 0.70               # a scene's own texts and panels stay below this
+FONT_PATH = Path(assets.__file__).parent / "fonts" / "DejaVuSansCondensed.ttf"
 WHITE = (1, 1, 1, 1)
 YELLOW = (1, 0.9, 0.25, 1)
 GREY = (0.72, 0.72, 0.72, 1)
@@ -25,31 +45,59 @@ RED, AMBER, GREEN = (0.9, 0.2, 0.15, 1), (0.95, 0.75, 0.1, 1), (0.2, 0.8, 0.3, 1
 _ALIGN = {"left": TextNode.ALeft, "center": TextNode.ACenter, "right": TextNode.ARight}
 
 
+@cache
+def game_font() -> DynamicTextFont:
+    """The game's font, loaded once (no window needed). Rendered as Panda3D renders its own font: 40 texels per
+    unit, doubled and filtered down, plain linear filtering (the software renderer's mipmaps leave stray pixels)."""
+    if not FONT_PATH.is_file():
+        raise FileNotFoundError(f"the game's font is missing: {FONT_PATH} (restore assets/fonts/ from the checkout)")
+    font = DynamicTextFont(Filename.fromOsSpecific(str(FONT_PATH)))
+    font.setPixelsPerUnit(40)
+    font.setScaleFactor(2)
+    font.setMinfilter(SamplerState.FT_linear)
+    font.setMagfilter(SamplerState.FT_linear)
+    font.setLineHeight(1.05)    # DejaVu's own 1.16 spreads wrapped lines more than the layouts were made for
+    return font
+
+
+def use_game_font() -> DynamicTextFont:
+    """Make the game's font the default of every text (HUD, buttons, 3D labels); idempotent."""
+    font = game_font()
+    TextProperties.setDefaultFont(font)
+    DGG.setDefaultFont(font)
+    return font
+
+
 class Text(OnscreenText):
     """OnscreenText that rebuilds its glyphs only when the text really changes: HUDs set their counters
-    every frame, and regenerating unchanged text is the costliest thing they would do."""
+    every frame, and regenerating unchanged text is the costliest thing they would do. Units are drawn with
+    their glyphs (`game.units.on_screen`)."""
 
     def setText(self, text: str) -> None:
         if text != getattr(self, "_shown_text", None):
             self._shown_text = text
-            super().setText(text)
+            super().setText(on_screen(text))
 
 
 class Hud:
     """Widgets on one 2D layer; ``clear()`` removes them all (a scene's exit)."""
 
     def __init__(self, parent: NodePath, aspect: float) -> None:
+        use_game_font()
         self.root = parent.attachNewNode("hud")
         self.aspect = aspect
 
     def text(self, text: str, pos: tuple[float, float], scale: float = BODY_TEXT, fg=WHITE, align: str = "center",
-             wordwrap: float | None = None, parent: NodePath | None = None) -> OnscreenText:
-        return Text(text=text, pos=pos, scale=max(scale, MIN_TEXT), fg=fg, shadow=(0, 0, 0, 1),
-                            align=_ALIGN[align], wordwrap=wordwrap, parent=parent or self.root, mayChange=True)
+             wordwrap: float | None = None, parent: NodePath | None = None) -> Text:
+        label = Text(text="", pos=pos, scale=max(scale, MIN_TEXT), fg=fg, shadow=(0, 0, 0, 1),
+                     align=_ALIGN[align], wordwrap=wordwrap, parent=parent or self.root, mayChange=True)
+        label.setText(text)
+        return label
 
-    def title(self, text: str, y: float = 0.84) -> OnscreenText:
-        self.panel(-self.aspect, self.aspect, y - 0.08, y + 0.14, colour=(0, 0, 0, 0.55))
-        return self.text(text, (0, y), scale=TITLE_TEXT, fg=YELLOW)
+    def title(self, text: str) -> Text:
+        """The title bar: the title, and room under it for the notices (:data:`NOTICE_BAND`)."""
+        self.panel(-self.aspect, self.aspect, TITLE_BAR_BOTTOM, 1.0, colour=(0, 0, 0, 0.55))
+        return self.text(text, (0, TITLE_Y), scale=TITLE_TEXT, fg=YELLOW)
 
     def panel(self, left: float, right: float, bottom: float, top: float, colour=PANEL,
               parent: NodePath | None = None) -> DirectFrame:
@@ -58,8 +106,11 @@ class Hud:
         return frame
 
     def menu(self, items: Sequence[tuple[str, str]], on_select: Callable[[str], None] | None = None,
-             pos: tuple[float, float] = (0.0, 0.3), width: float = 1.3, scale: float = 0.085) -> Menu:
-        return Menu(self.root, items, on_select, pos, width, scale)
+             pos: tuple[float, float] = (0.0, 0.3), width: float = 1.3, scale: float = 0.085,
+             horizontal: bool = False) -> Menu:
+        """Big buttons, one under the other, or side by side (``horizontal``; ``pos`` is then the row's centre and
+        ``width`` each button's)."""
+        return Menu(self.root, items, on_select, pos, width, scale, horizontal)
 
     def bar(self, pos: tuple[float, float], size: tuple[float, float], colour=GREEN, vertical: bool = True) -> Bar:
         return Bar(self.root, pos, size, colour, vertical)
@@ -69,27 +120,34 @@ class Hud:
 
 
 class Menu:
-    """A vertical list of big buttons. Arrows move the highlight, Enter chooses; the mouse clicks.
+    """A list of big buttons, vertical or in a row. Arrows move the highlight (Up/Down always, Left/Right too in a
+    row), Enter chooses; the mouse clicks.
 
     ``update(controls)`` returns the chosen key on the frame it is chosen (or None).
     """
 
-    def __init__(self, parent: NodePath, items: Sequence[tuple[str, str]], on_select, pos, width, scale) -> None:
+    GAP = 0.06       # between the buttons of a row
+
+    def __init__(self, parent: NodePath, items: Sequence[tuple[str, str]], on_select, pos, width, scale,
+                 horizontal: bool = False) -> None:
         self.keys = [k for k, _ in items]
         self.index = 0
         self.on_select = on_select
+        self.horizontal = horizontal
         self._clicked: str | None = None
         self.root = parent.attachNewNode("menu")
         self.root.setPos(pos[0], 0, pos[1])
         self.buttons = []
         row_height = scale * 1.75
         #: distance from the first row's centre to below the last row (to size a panel around the menu)
-        self.height = row_height * 1.12 * (len(items) - 1) + row_height * 0.6
+        self.height = row_height * 0.6 if horizontal else row_height * 1.12 * (len(items) - 1) + row_height * 0.6
+        first_x = -(len(items) - 1) * (width + self.GAP) / 2
         for i, (key, label) in enumerate(items):
+            where = (first_x + i * (width + self.GAP), 0, 0) if horizontal else (0, 0, -i * row_height * 1.12)
             button = DirectButton(
-                parent=self.root, text=label, text_scale=scale, text_fg=WHITE, text_shadow=(0, 0, 0, 1),
+                parent=self.root, text=on_screen(label), text_scale=scale, text_fg=WHITE, text_shadow=(0, 0, 0, 1),
                 text_align=TextNode.ACenter, frameSize=(-width / 2, width / 2, -0.45 * row_height, 0.55 * row_height),
-                frameColor=BUTTON, relief=DGG.FLAT, pos=(0, 0, -i * row_height * 1.12), pressEffect=True,
+                frameColor=BUTTON, relief=DGG.FLAT, pos=where, pressEffect=True,
                 command=self._click, extraArgs=[key])
             self.buttons.append(button)
         self._paint()
@@ -112,10 +170,13 @@ class Menu:
         if not self.keys:
             return None
         moved = False
-        if controls.consume("up"):
-            self.index, moved = (self.index - 1) % len(self.keys), True
-        if controls.consume("down"):
-            self.index, moved = (self.index + 1) % len(self.keys), True
+        back, forward = ("up", "left"), ("down", "right")
+        for action in back if self.horizontal else back[:1]:
+            if controls.consume(action):
+                self.index, moved = (self.index - 1) % len(self.keys), True
+        for action in forward if self.horizontal else forward[:1]:
+            if controls.consume(action):
+                self.index, moved = (self.index + 1) % len(self.keys), True
         if moved:
             self._paint()
         chosen = None

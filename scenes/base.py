@@ -23,6 +23,8 @@ class Scene:
         self.elapsed_s = 0.0
 
     def enter(self, **kwargs: Any) -> None:
+        # Notices belong to the scene that posted them: what the last scene said does not follow the player.
+        self.services.notices.scene_changed()
         self.world = self.services.render.attachNewNode(f"scene-{self.name}")
         self.hud = Hud(self.services.aspect2d, self.services.aspect)
         self.services.set_background(*self.background)

@@ -83,7 +83,10 @@ class IslandScene(Scene):
         hud.title("The island of Magupta")
         hud.panel(-services.aspect, services.aspect, -1.0, -0.8, colour=(0, 0, 0, 0.6))
         hud.text("W/S walk   A/D turn   drag mouse to look   M map   Esc ship", (0, -0.92), scale=BODY_TEXT * 0.95)
-        self.prompt = hud.text("", (0, 0.62), fg=YELLOW)
+        # The prompt has its own dark backing: it may stand over sky, sand or sea.
+        self.prompt_panel = hud.panel(-0.1, 0.1, 0.585, 0.68, colour=(0, 0, 0, 0.65))
+        self.prompt = hud.text("", (0, 0.61), fg=YELLOW, parent=self.prompt_panel)
+        self.prompt_panel.hide()
         if travel_to in self.sites:
             self.travel(travel_to)
         self._place_player()
@@ -166,6 +169,7 @@ class IslandScene(Scene):
     def open_map(self) -> None:
         services, hud = self.services, self.hud
         self.map_open = True
+        self._prompt("")            # the map covers the view the prompt was about
         self.map_layer = hud.root.attachNewNode("map")
         # Panda's texture rows start at the bottom, and the software renderer wants power-of-two sizes.
         image = np.flipud(self.island.map_image())
@@ -231,9 +235,21 @@ class IslandScene(Scene):
             services.audio.play("start")
             services.flow.go("MiniGame", game=nearest[0])
         elif nearest and nearest[1] < 25:
-            self.prompt.setText(f"{services.minigames[nearest[0]].cls.name}: walk into the symbol to start")
+            self._prompt(f"{services.minigames[nearest[0]].cls.name}: walk into the symbol to start")
         else:
-            self.prompt.setText("")
+            self._prompt("")
+
+    def _prompt(self, text: str) -> None:
+        if text == getattr(self, "_prompt_text", None):
+            return
+        self._prompt_text = text
+        self.prompt.setText(text)
+        if not text:
+            self.prompt_panel.hide()
+            return
+        half = self.prompt.textNode.getWidth() * BODY_TEXT / 2 + 0.05
+        self.prompt_panel["frameSize"] = (-half, half, 0.585, 0.68)
+        self.prompt_panel.show()
 
     def teardown(self):
         self.close_map()

@@ -7,6 +7,7 @@ from assets import shapes
 from game.avatar import Avatar
 from game.hud import BODY_TEXT, GREEN, GREY, WHITE, YELLOW
 from game.suggestion import suggest_next
+from game.units import number, quantity
 from scenes.base import Scene
 
 WOOD = (0.55, 0.36, 0.2)
@@ -141,7 +142,7 @@ class ShipScene(Scene):
             hud.text("You brought back", (x0 + 0.06, y), fg=YELLOW, align="left")
             y -= 0.1
             for kind, count in award.artifacts.items():
-                hud.text(f"{count} x {rules.artifacts[kind].label}", (x0 + 0.1, y), fg=WHITE, align="left")
+                hud.text(f"{count} × {rules.artifacts[kind].label}", (x0 + 0.1, y), fg=WHITE, align="left")
                 y -= 0.085
             if not award.artifacts:
                 hud.text("nothing this time", (x0 + 0.1, y), fg=GREY, align="left")
@@ -149,8 +150,8 @@ class ShipScene(Scene):
             if award.bonus_points:
                 hud.text(f"Set bonus: +{award.bonus_points:g} points", (x0 + 0.1, y), fg=GREEN, align="left")
                 y -= 0.085
-            for number in award.new_tablets:
-                hud.text(f"Tablet {number} unlocked!", (x0 + 0.1, y), fg=GREEN, align="left")
+            for tablet in award.new_tablets:
+                hud.text(f"Tablet {tablet} unlocked!", (x0 + 0.1, y), fg=GREEN, align="left")
                 y -= 0.085
             y -= 0.05
         hud.text(f"Points: {inventory.points(rules):g}", (x0 + 0.06, y), align="left")
@@ -160,7 +161,7 @@ class ShipScene(Scene):
         from profiles.parameters import PARAMETERS
         for name, start, now in services.profile.progress()[:2]:     # the patient's own progress, in plain words
             p = PARAMETERS[name]
-            hud.text(f"{p.label}: {start:g} -> {now:g} {p.unit}", (x0 + 0.06, y), fg=GREEN, align="left",
+            hud.text(f"{p.label}: {number(start)} → {quantity(now, p.unit)}", (x0 + 0.06, y), fg=GREEN, align="left",
                      scale=BODY_TEXT * 0.9, wordwrap=17)
             y -= 0.085
         upcoming = rules.next_tablet(inventory)
