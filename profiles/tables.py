@@ -1,7 +1,8 @@
 """Session tables written as they happen: signal time series and per-movement records, as CSV.
 
-Both hand rows to the OS every 0.2 s and sync to disk every second, so a crash loses at most the
-last second; every header carries the units.
+Both write through `durable.Appender`: rows reach the OS within 0.2 s and the disk within a second, also when no
+row follows (the appender's background syncer sees to that), so a killed game loses at most the last 0.2 s and a
+power cut the last second. Every header carries the units.
 
 >>> import tempfile, pathlib
 >>> folder = pathlib.Path(tempfile.mkdtemp())
@@ -34,7 +35,7 @@ class SeriesWriter:
         self.signals = list(signals)
         self.widths = widths or {}
         self.file = Appender(Path(path))
-        self.writer = csv.writer(self.file.handle)
+        self.writer = csv.writer(self.file)        # one Appender.write per row, under the appender's lock
         header = ["time_s"]
         for name, unit in self.signals:
             suffix = f" [{unit}]" if unit else ""
@@ -54,7 +55,6 @@ class SeriesWriter:
             else:
                 row += [""] * width
         self.writer.writerow(row)
-        self.file.written()
         self.rows += 1
 
     def close(self) -> None:
@@ -66,13 +66,13 @@ class MovementTables:
 
     def __init__(self, folder: Path) -> None:
         self.folder = Path(folder)
-        self._tables: dict[str, tuple[Appender, csv.writer, list[str]]] = {}
+        self._tables: dict[str, tuple[Appender, Any, list[str]]] = {}
 
     def record(self, kind: str, fields: dict[str, Any]) -> None:
         if kind not in self._tables:
             columns = list(fields)
             file = Appender(self.folder / f"movements_{kind}.csv")
-            writer = csv.writer(file.handle)
+            writer = csv.writer(file)
             writer.writerow(columns + ["extra"])
             self._tables[kind] = (file, writer, columns)
         file, writer, columns = self._tables[kind]
@@ -80,7 +80,6 @@ class MovementTables:
                 for c in columns]
         extra = {k: v for k, v in fields.items() if k not in columns}
         writer.writerow(cell + [json.dumps(extra) if extra else ""])
-        file.written()
 
     def close(self) -> None:
         for file, _, _ in self._tables.values():
