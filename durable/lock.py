@@ -3,7 +3,8 @@
 The kernel drops the lock when the process ends however it ends (a kill, a crash, a power-off), so a file that is
 not `in_use` was left by a process that is gone. That is how a cut-off session is told from one still running in
 another process (the game while ``python -m profiles report`` reads the same patient). POSIX ``flock``; where it
-does not exist (Windows) nothing is locked and nothing counts as in use.
+does not exist (Windows) or the file system refuses it (some network shares) nothing is locked and nothing counts
+as in use: the files are written as ever, only that one question cannot be answered.
 
 >>> import os, tempfile, pathlib
 >>> path = pathlib.Path(tempfile.mkdtemp()) / "events.jsonl"
@@ -16,6 +17,7 @@ False
 """
 from __future__ import annotations
 
+import logging
 import os
 from pathlib import Path
 
@@ -23,6 +25,9 @@ try:
     import fcntl
 except ImportError:          # Windows: no flock
     fcntl = None  # type: ignore[assignment]
+
+
+log = logging.getLogger(__name__)
 
 
 class InUseError(OSError):
@@ -37,6 +42,8 @@ def lock_exclusive(fd: int, path: Path | str) -> None:
         fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
     except BlockingIOError:
         raise InUseError(f"{path} is being written by another running Magupta process") from None
+    except OSError as exc:       # a file system without flock: write unlocked rather than not at all
+        log.warning("cannot lock %s (%s): another process will not see that it is in use", path, exc.strerror)
 
 
 def in_use(path: Path | str) -> bool:
@@ -51,6 +58,8 @@ def in_use(path: Path | str) -> bool:
         fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
     except BlockingIOError:
         return True
+    except OSError:              # no flock on this file system: the question has no answer
+        return False
     finally:
         os.close(fd)         # closing releases the lock we may just have taken
     return False

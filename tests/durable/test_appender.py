@@ -200,3 +200,18 @@ def test_an_exclusive_file_is_in_use_while_open_and_free_once_its_process_is_kil
         os.kill(holder.pid, signal.SIGKILL)
         holder.wait()
     assert not in_use(path)                  # the kernel let go of the dead process's lock
+
+
+def test_a_file_system_without_locks_still_gets_its_file_written(tmp_path, monkeypatch, caplog):
+    import durable.lock as lock
+
+    def refuse(fd, operation):
+        raise OSError(37, "No locks available")
+
+    monkeypatch.setattr(lock.fcntl, "flock", refuse)
+    path = tmp_path / "events.jsonl"
+    out = Appender(path, exclusive=True, flush_every_s=0.0)
+    out.write("one\n")
+    assert path.read_text() == "one\n" and not in_use(path)
+    assert "cannot lock" in caplog.text and "events.jsonl" in caplog.text
+    out.close()
