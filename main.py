@@ -3,6 +3,7 @@
     python main.py                                  # the game on the simulated rig, in a window
     python main.py --headless --autoplay --screenshots shots --data-dir /tmp/magupta
     python main.py --patient P-0042 --resolution 1920x1080 --fullscreen
+    python main.py --headless --autoplay --autoplay-loop --seconds 3600 --soak-stats stats.jsonl   # the soak
 """
 from __future__ import annotations
 
@@ -48,6 +49,11 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("--autoplay-dwell", type=int, default=4, help="frames autoplay stays in each scene")
     parser.add_argument("--render-every-frame", action="store_true",
                         help="with --autoplay: draw every frame, not only the screenshots (frame-time benchmark)")
+    parser.add_argument("--autoplay-loop", action="store_true",
+                        help="with --autoplay: start the tour again when it is done, until --seconds (soak benchmark)")
+    parser.add_argument("--soak-stats", type=Path, metavar="FILE",
+                        help="write memory and queue sizes every --soak-every game seconds here (JSON lines)")
+    parser.add_argument("--soak-every", type=float, default=10.0, help="seconds between --soak-stats samples")
     parser.add_argument("--verbose", action="store_true")
     return parser
 
@@ -64,6 +70,9 @@ def main(argv: list[str] | None = None) -> int:
     if not args.headless and not has_display():
         print("magupta: no display found; run with --headless (e.g. python main.py --headless --autoplay "
               "--screenshots shots)", file=sys.stderr)
+        return 2
+    if args.autoplay_loop and not args.autoplay:
+        print("magupta: --autoplay-loop repeats the scripted tour; add --autoplay", file=sys.stderr)
         return 2
     try:
         validate_patient_id(args.patient)
@@ -99,6 +108,11 @@ def main(argv: list[str] | None = None) -> int:
             print(f"magupta: could not open a window ({exc}); run with --headless", file=sys.stderr)
             return 2
         raise
+    if args.autoplay_loop and app.director is not None:
+        app.director.loop = True
+    if args.soak_stats:
+        from game.soak_probe import SoakProbe
+        SoakProbe(app, args.soak_stats, every_s=args.soak_every).attach()
     app.run()
     return 0
 

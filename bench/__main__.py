@@ -1,23 +1,28 @@
-"""Run every benchmark and print one JSON document: ``python -m bench [name ...]``."""
+"""Run every benchmark and print one JSON document: ``python -m bench [name ...]``.
+
+Without names it runs :data:`BENCHMARKS`; :data:`OPT_IN` ones (the hour-long soak) run only when named.
+"""
 from __future__ import annotations
 
 import json
 import sys
 
-from bench import biosignals, calibration, frame_time, input_layer, session_logging, speech, tracking
+from bench import biosignals, calibration, frame_time, input_layer, session_logging, soak, speech, tracking
 
 BENCHMARKS = {"frame_time": frame_time.run, "input_layer": input_layer.run, "speech": speech.run,
               "session_logging": session_logging.run, "biosignals": biosignals.run,
               "calibration": calibration.run, "tracking": tracking.run}
+OPT_IN = {"soak": soak.run}      # an hour of game time: `python -m bench soak`
 
 
 def main(argv: list[str]) -> int:
     names = argv or list(BENCHMARKS)
-    unknown = [n for n in names if n not in BENCHMARKS]
+    known = {**BENCHMARKS, **OPT_IN}
+    unknown = [n for n in names if n not in known]
     if unknown:
-        print(f"unknown benchmarks {unknown}; known: {sorted(BENCHMARKS)}", file=sys.stderr)
+        print(f"unknown benchmarks {unknown}; known: {sorted(known)}", file=sys.stderr)
         return 2
-    results = {name: BENCHMARKS[name]() for name in names}
+    results = {name: known[name]() for name in names}
     print(json.dumps(results, indent=2))
     return 0
 

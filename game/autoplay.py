@@ -8,6 +8,11 @@ Everything it waits for is counted in game time on the stepped clock, so a slow 
 only slower. A run that makes no progress (the same scene and step) for :data:`STALL_S` game seconds is
 stalled: it is logged as a ``stalled`` event and the game quits. Work the game hands to a thread (the
 calibration of a trial) is waited for without advancing the clock, so its wall time costs no game time.
+
+With ``loop=True`` (``main.py --autoplay-loop``, the soak benchmark) the tour does not end: back on the ship with
+everything visited, the director starts the same tour again, round after round, until ``--seconds`` stops the run::
+
+    python main.py --headless --autoplay --autoplay-loop --seconds 3600
 """
 from __future__ import annotations
 
@@ -23,8 +28,11 @@ STALL_S = 180.0             # game seconds in one scene and step, outside a mini
 
 
 class Director:
-    def __init__(self, app, play: list[str] | None = None, dwell_frames: int = SETTLE_FRAMES) -> None:
+    def __init__(self, app, play: list[str] | None = None, dwell_frames: int = SETTLE_FRAMES,
+                 loop: bool = False) -> None:
         self.app = app
+        self.loop = loop            # start the tour again when it is done, until --seconds stops the run
+        self.round = 1
         self.dwell = max(SETTLE_FRAMES, dwell_frames)
         ids = list(app.minigames)
         unknown = [g for g in (play or []) if g not in ids]
@@ -94,9 +102,19 @@ class Director:
             self.choose(scene.menu, "progress")
         elif self.visits.get("configure", 0) == 0:
             self.choose(scene.menu, "configure")
+        elif self.loop:
+            self._next_round()
         else:
             log.info("autoplay done: %s", ", ".join(self.plan))
             self.app.quit()
+
+    def _next_round(self) -> None:
+        """The tour again from the ship, as if the ship had just been reached for the first time."""
+        log.info("autoplay round %d done: %s", self.round, ", ".join(self.plan))
+        self.app.session.event("autoplay_round", round=self.round, game_s=round(self.app.run_seconds(), 3))
+        self.round += 1
+        self.todo = list(self.plan)
+        self.visits = {"ship": 1}
 
     def _on_island(self, scene) -> None:
         controls = self.app.controls

@@ -1,0 +1,136 @@
+"""A periodic look inside a long run: resident memory and the length of every queue and buffer, as JSON lines.
+
+The soak benchmark (``python -m bench soak``) runs the game with ``main.py --soak-stats FILE``; every
+``every_s`` game seconds this writes one line to FILE::
+
+    {"game_s": 10.0, "rss_mb": 412.3, "python_objects": 812345,
+     "queues": {"graph.0:simulated_markers._latest": 12, ...}, "buffers": {"session_data._pois": 300, ...}}
+
+``queues`` are the containers of the input side (every node of the input graph, the bus, the input recorders),
+``buffers`` those of the game's long-lived services (session data and log, notices, frame timer, flow). Both are
+found by walking the objects' attributes (a few levels deep) rather than named one by one, so a queue a plugin
+adds later (a speech or TCP node's) is measured without changing this file. A size is ``len()`` of a list, dict,
+set, deque or bytearray, ``qsize()`` of a ``queue.Queue``, ``size`` of a numpy array.
+
+>>> class Node:
+...     def __init__(self): self.backlog, self.name = [1, 2, 3], "n"
+>>> container_sizes({"node": Node()})
+{'node.backlog': 3}
+>>> container_sizes({"per_scene": {"ship": [1.0, 2.0]}})
+{'per_scene': 1, 'per_scene.ship': 2}
+"""
+from __future__ import annotations
+
+import collections
+import gc
+import json
+import queue
+import time
+from pathlib import Path
+from typing import Any
+
+MAX_DEPTH = 4           # attribute levels below a root: enough for graph -> node -> session -> tracker -> state
+MAX_ITEMS = 32          # a container with more items is measured but not walked into (its items are data)
+_NOT_WALKED = ("direct.", "panda3d.", "threading", "logging", "socket", "ssl", "io", "_io", "numpy")
+
+
+def rss_mb() -> float:
+    """This process's resident memory in MB (psutil when installed, else ``/proc/self/status``)."""
+    try:
+        import psutil
+        return psutil.Process().memory_info().rss / 1e6
+    except ImportError:
+        for line in Path("/proc/self/status").read_text().splitlines():
+            if line.startswith("VmRSS:"):
+                return int(line.split()[1]) * 1024 / 1e6
+        raise RuntimeError("no psutil and no VmRSS in /proc/self/status: cannot measure memory") from None
+
+
+def _size(value: Any) -> int | None:
+    if isinstance(value, (list, dict, set, frozenset, collections.deque, bytearray)):
+        return len(value)
+    if isinstance(value, queue.Queue):
+        return value.qsize()
+    size = getattr(value, "size", None)
+    if type(value).__module__ == "numpy" and isinstance(size, int):
+        return size
+    return None
+
+
+def _walkable(value: Any) -> bool:
+    module = type(value).__module__ or ""
+    return hasattr(value, "__dict__") and not isinstance(value, type) and not callable(value) \
+        and not module.startswith(_NOT_WALKED)
+
+
+def container_sizes(roots: dict[str, Any], max_depth: int = MAX_DEPTH, skip: tuple = ()) -> dict[str, int]:
+    """``{"root.attr.attr": size}`` for every container reachable from ``roots`` through attributes (and the items
+    of small lists and dicts), each object once, named by its shortest path (the walk is breadth-first, so a
+    node reached early through a long path is still walked from its short one). Objects in ``skip`` are not
+    entered (e.g. the app, which every service points back to)."""
+    sizes: dict[str, int] = {}
+    seen: set[int] = {id(value) for value in skip}
+    todo: collections.deque[tuple[str, Any, int]] = collections.deque(
+        (name, root, 0) for name, root in roots.items() if root is not None)
+    while todo:
+        path, value, depth = todo.popleft()
+        if id(value) in seen:
+            continue
+        seen.add(id(value))
+        size = _size(value)
+        if size is not None:
+            sizes[path] = size
+            if depth < max_depth and size <= MAX_ITEMS and isinstance(value, (list, dict)):
+                items = value.items() if isinstance(value, dict) else enumerate(value)
+                for key, item in items:
+                    if _walkable(item) or _size(item) is not None:     # a node, or a list in a dict of lists
+                        label = f"{key}:{item.type_name}" if getattr(item, "type_name", "") else str(key)
+                        todo.append((f"{path}.{label}", item, depth + 1))
+        elif depth < max_depth and _walkable(value):
+            todo.extend((f"{path}.{name}", attribute, depth + 1) for name, attribute in list(vars(value).items()))
+    return sizes
+
+
+class SoakProbe:
+    """Samples ``app`` every ``every_s`` game seconds into ``path`` (JSON lines, flushed at once so the benchmark
+    can follow the run). Attach it after the app is built: ``SoakProbe(app, path).attach()``."""
+
+    def __init__(self, app, path: Path, every_s: float = 10.0) -> None:
+        self.app, self.path, self.every_s = app, Path(path), every_s
+        self.path.parent.mkdir(parents=True, exist_ok=True)
+        self._file = open(self.path, "w", encoding="utf-8")
+        self._next_s = 0.0
+        self._started_wall = time.monotonic()
+
+    def attach(self) -> None:
+        self.app.base.taskMgr.add(self._task, "magupta-soak-probe", sort=1)   # after the frame's logic (sort 0)
+
+    def _task(self, task):
+        if getattr(self.app, "_stopped", False):     # the run just ended: one last look, after the app closed
+            self.write(self.app.run_seconds())
+            self._file.close()
+            return task.done
+        game_s = self.app.run_seconds()
+        if game_s >= self._next_s:
+            self._next_s += self.every_s
+            self.write(game_s)
+        return task.cont
+
+    def sample(self, game_s: float) -> dict[str, Any]:
+        app = self.app
+        started = time.perf_counter()
+        session_data = getattr(app, "session_data", None)
+        inputs = {"graph": app.graph, "bus": app.bus, "recorder": app.recorder,
+                  "session_recorder": getattr(session_data, "recorder", None)}
+        game = {"session_data": session_data, "session": app.session, "notices": app.notices, "timer": app.timer,
+                "flow": app.flow, "controls": app.controls}
+        sizes = container_sizes({**inputs, **game}, skip=(app,))   # one walk: what both share counts once
+        queues = {k: v for k, v in sizes.items() if k.split(".", 1)[0] in inputs}
+        return {"game_s": round(game_s, 3), "wall_s": round(time.monotonic() - self._started_wall, 3),
+                "rss_mb": round(rss_mb(), 2), "python_objects": len(gc.get_objects()),
+                "probe_ms": round((time.perf_counter() - started) * 1000, 2), "queues": queues,
+                "buffers": {k: v for k, v in sizes.items() if k not in queues}}
+
+    def write(self, game_s: float) -> None:
+        self._file.write(json.dumps(self.sample(game_s)) + "\n")
+        self._file.flush()
