@@ -15,7 +15,7 @@ from scipy.ndimage import zoom
 from assets import shapes
 from assets.terrain import SITES, SPAWN, Island, scatter
 from game.avatar import Avatar
-from game.hud import BODY_TEXT, YELLOW
+from game.hud import BODY_TEXT, TITLE_BAR_BOTTOM, YELLOW
 from scenes import island_props as props
 from scenes.base import Scene
 
@@ -177,9 +177,10 @@ class IslandScene(Scene):
         texture = Texture("island-map")
         texture.setup2dTexture(image.shape[1], image.shape[0], Texture.T_unsigned_byte, Texture.F_rgb)
         texture.setRamImageAs(np.ascontiguousarray(image).tobytes(), "RGB")
-        size, cx, cy = 0.82, -services.aspect + 0.95, -0.02
+        # Between the title bar and the key line at the bottom.
+        size, cx, cy = 0.72, -services.aspect + 0.85, -0.05
         DirectFrame(parent=self.map_layer, frameColor=(0, 0, 0, 0.85),
-                    frameSize=(-services.aspect, services.aspect, -0.78, 0.72))
+                    frameSize=(-services.aspect, services.aspect, -0.8, TITLE_BAR_BOTTOM))
         DirectFrame(parent=self.map_layer, image=texture, image_scale=(size, 1, size), pos=(cx, 0, cy),
                     frameColor=(0, 0, 0, 0))
         half = self.island.extent_m / 2

@@ -83,8 +83,16 @@ def screen_boxes(root: NodePath) -> list[Box]:
         left, right, bottom, top = item.getFrame()
         if style.getType() != style.T_none and style.getColor()[3] > 0.01 and right > left and top > bottom:
             boxes.append(Box("frame", node.getName(), *_transformed(node, root, left, right, bottom, top), notice))
-        # A button's label lives in its state's own scene graph, beside the item: measure it there.
+        # A button's label and a frame's image live in its state's own scene graph, beside the item: measure there.
         state = item.getStateDef(item.getState())
+        for image in state.findAllMatches("**/+GeomNode"):
+            if image.isHidden():
+                continue
+            bounds = image.getTightBounds(state)
+            if bounds is not None:
+                low, high = bounds
+                boxes.append(Box("frame", f"image of {node.getName()}",
+                                 *_transformed(node, root, low.x, high.x, low.z, high.z), notice))
         for label in state.findAllMatches("**/+TextNode"):
             text: TextNode = label.node()
             if not text.getText().strip():
@@ -95,7 +103,7 @@ def screen_boxes(root: NodePath) -> list[Box]:
             low, high = bounds
             boxes.append(Box("text", text.getText(), *_transformed(node, root, low.x, high.x, low.z, high.z),
                              notice))
-    return boxes
+    return list(dict.fromkeys(boxes))      # an image may be found twice (its node and its geometry's)
 
 
 def layout_problems(boxes: list[Box], aspect: float) -> list[str]:

@@ -119,10 +119,12 @@ def _inventory(aspect):
 
 SCREENS: dict[str, Callable] = {
     "ship_fresh": _ship_fresh, "ship_back": _ship_back, "island": _island, "island_prompt": _island_prompt,
+    "island_map": _island,
     "results": _results, "results_aborted": lambda a: _results(a, aborted=True), "results_short": _results_short,
     "progress_empty": _progress_empty, "progress_full": _progress_full, "inventory": _inventory,
 }
 FRAMES = {"island_prompt": 2}     # frames to run before looking (the island's prompt is set by its update)
+THEN = {"island_map": lambda scene: scene.open_map()}
 
 
 def build(name: str, aspect: float):
@@ -132,6 +134,7 @@ def build(name: str, aspect: float):
     for _ in range(FRAMES.get(name, 0)):
         scene.update(1 / 30)
         services.notices.update(1 / 30)
+    THEN.get(name, lambda scene: None)(scene)
     return services, scene
 
 
