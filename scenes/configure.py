@@ -9,29 +9,27 @@ minimum difference. Every change lands in the profile's history.
 *Clinical outcomes* (`scenes.configure_outcomes`): the study's instruments, typed with their date and pre- or
 post-test, item by item or as the total.
 
-*Mini-games*: each game's controls, generated from its typed parameters: Up/Down picks a parameter,
-Left/Right changes it within its range, Enter saves, Esc goes back without saving.
+*Mini-games* (`scenes.configure_settings`): each game's controls, generated from its typed parameters: Up/Down
+picks a parameter, Left/Right changes it within its range, Enter saves, Esc goes back without saving.
 """
 from __future__ import annotations
 
 from game.avatar import Avatar
-from game.hud import BODY_TEXT, GREY, HIGHLIGHT, WHITE, YELLOW
-from game.parameters import resolve
+from game.hud import WHITE, YELLOW
 from scenes.base import Scene
-from scenes.configure_goals import GOAL_STEP_PERCENT, GoalsPanel, move_row
+from scenes.configure_goals import GoalsPanel
 from scenes.configure_keys import TypedKeys
 from scenes.configure_outcomes import OutcomesPanel
+from scenes.configure_settings import SettingsPanel
 
-__all__ = ["ConfigureScene", "GOAL_STEP_PERCENT", "move_row"]
-
-
-def fit_width(text, scale: float, left: float, right: float, relative_to) -> None:
-    """Set left-aligned ``text`` (placed at x = ``left``) at ``scale``, or smaller if it would reach past ``right``
-    (a long setting on a narrow screen)."""
-    text.setTextScale(scale)
-    bounds = text.getTightBounds(relative_to)
-    if bounds and bounds[1].x > right:
-        text.setTextScale(scale * (right - left) / (bounds[1].x - left))
+BASELINES_ABOUT = ("Each movement's baseline, goal, goal percentage and minimum difference. Measure a baseline "
+                   "with the patient imitating the avatar, or type a goal (G), a goal percentage (P) or a minimum "
+                   "difference (M).")
+OUTCOMES_ABOUT = ("The study's instruments: SUS, PDI, pain (VAS), the 6-minute walk, the CEGEQ subscales, "
+                  "satisfaction and motivation. Typed with their date, as the pre- or the post-test, item by item "
+                  "or as the total.")
+CALIBRATION_ABOUT = ("Record the patient in a T-pose and moving each joint; the calibrated skeleton is kept with "
+                     "the profile and drives the avatar.")
 
 
 class ConfigureScene(Scene):
@@ -48,10 +46,20 @@ class ConfigureScene(Scene):
         self.left_panel = hud.panel(left, left + 1.2, -0.95, 0.66)
         self.left_title = hud.text("Configure", (left + 0.6, 0.55), fg=YELLOW)
         self.menu = hud.menu(items, pos=(left + 0.6, 0.4), width=1.1, scale=0.07)
+        # Beside the menu, what the highlighted entry is for.
+        x0, x1 = left + 1.32, services.aspect - 0.08
+        self.about_panel = hud.panel(x0, x1, -0.95, 0.66)
+        self.about_title = hud.text("", (x0 + 0.05, 0.55), fg=YELLOW, align="left")
+        self.about_text = hud.text("", (x0 + 0.05, 0.42), align="left", scale=0.07,
+                                   wordwrap=(x1 - x0 - 0.1) / 0.07)
+        self.about = {"baselines": ("Baselines and goals", BASELINES_ABOUT), "outcomes": ("Clinical outcomes",
+                      OUTCOMES_ABOUT), "calibration": ("Skeleton calibration", CALIBRATION_ABOUT),
+                      "back": ("Back to the ship", "")}
+        for game_id, entry in services.minigames.items():
+            self.about[game_id] = (entry.cls.name, f"{entry.cls.description}\n\n{entry.cls.rationale}")
         self.typed = TypedKeys()       # digits and the field letters; Enter and Esc come through the controls
-        self.editor = None
-        self.editing = None
-        self.editor_keys: list[str] = []
+        self.editor: SettingsPanel | None = None       # a mini-game's settings, while they are open
+        self.editing: str | None = None                # ... and which game's
         self.baselines: GoalsPanel | None = None       # the baselines and goals table, while it is open
         self.outcomes: OutcomesPanel | None = None     # the clinical outcomes, while they are open
         self.add_lights()
@@ -84,13 +92,19 @@ class ConfigureScene(Scene):
             return self.baselines.keys
         if self.outcomes is not None:
             return self.outcomes.keys
-        return self.editor_keys
+        return self.editor.keys if self.editor is not None else []
 
     # --- the full-width panels -------------------------------------------------------------------------------------
     def _show_menu(self, on: bool) -> None:
-        """The baselines and outcomes tables use the whole width: the menu steps aside while they are open."""
-        for node in (self.left_panel, self.left_title, self.menu.root):
+        """The tables use the whole width: the menu steps aside while one is open."""
+        for node in (self.left_panel, self.left_title, self.menu.root, self.about_panel, self.about_title,
+                     self.about_text):
             node.show() if on else node.hide()
+
+    def _paint_about(self) -> None:
+        title, text = self.about[self.menu.keys[self.menu.index]]
+        self.about_title.setText(title)
+        self.about_text.setText(text)
 
     def show_measuring(self, on: bool) -> None:
         """While the patient is measured only the avatar and one line of text remain on screen."""
@@ -107,75 +121,10 @@ class ConfigureScene(Scene):
         self._show_menu(False)
         self.outcomes = OutcomesPanel(self)
 
-    # --- a mini-game's settings ------------------------------------------------------------------------------------
     def open_editor(self, game_id: str) -> None:
-        services, hud = self.services, self.hud
-        cls = services.minigames[game_id].cls
+        self._show_menu(False)
+        self.editor = SettingsPanel(self, game_id)
         self.editing = game_id
-        self.values, notices = resolve(cls.parameters, services.settings.get(game_id), services.profile.values())
-        for notice in notices:
-            services.notices.post(notice)
-        self.editor_keys = list(cls.parameters)
-        self.row = 0
-        self.editor = hud.root.attachNewNode("editor")
-        x0 = -services.aspect + 1.4
-        hud.panel(x0, services.aspect - 0.08, -0.95, 0.66, parent=self.editor)
-        hud.text(cls.name, (x0 + 0.05, 0.55), fg=YELLOW, align="left", parent=self.editor)
-        rationale = hud.text(cls.rationale, (x0 + 0.05, 0.45), fg=GREY, align="left", scale=0.066,
-                             wordwrap=(services.aspect - 0.13 - x0) / 0.066, parent=self.editor)
-        # The settings start below the rationale, however many lines it wraps to.
-        bounds = rationale.getTightBounds()
-        y = min(0.2, bounds[0].z - 0.1) if bounds else 0.2
-        step = min(0.11, (y + 0.74) / max(1, len(self.editor_keys)))
-        self.rows = []
-        for _ in self.editor_keys:
-            self.rows.append(hud.text("", (x0 + 0.05, y), align="left", scale=min(0.075, step * 0.7),
-                                      parent=self.editor))
-            y -= step
-        for line, hint_y in (("Up/Down choose   Left/Right change", -0.8), ("Enter save   Esc cancel", -0.89)):
-            hud.text(line, (x0 + 0.05, hint_y), align="left", fg=GREY, scale=0.066, parent=self.editor)
-        self.row_span = (x0 + 0.05, services.aspect - 0.13)
-        self.row_scale = self.rows[0].getTextScale()[0] if self.rows else BODY_TEXT
-        self._paint()
-
-    def _paint(self) -> None:
-        cls = self.services.minigames[self.editing].cls
-        for i, key in enumerate(self.editor_keys):
-            parameter = cls.parameters[key]
-            low_high = f"  ({parameter.range[0]:g}..{parameter.range[1]:g})" if parameter.range else ""
-            marker = "> " if i == self.row else "   "
-            self.rows[i].setText(f"{marker}{parameter.label}: {parameter.format(self.values[key])}{low_high}")
-            self.rows[i]["fg"] = HIGHLIGHT if i == self.row else WHITE
-            fit_width(self.rows[i], self.row_scale, *self.row_span, self.hud.root)
-
-    def close_editor(self, save: bool) -> None:
-        services = self.services
-        if save:
-            old = services.settings.get(self.editing, {})
-            services.settings[self.editing] = dict(self.values)
-            services.profile.log(f"settings.{self.editing}", old, dict(self.values), "set on the configuration screen")
-            services.save_profile()
-            services.session.event("configuration", game=self.editing, old=old, new=self.values)
-            services.notices.post(f"Saved the settings of {services.minigames[self.editing].cls.name}")
-        self.editor.removeNode()
-        self.editor = self.editing = None
-        self.editor_keys = []
-
-    def _update_editor(self) -> None:
-        controls = self.services.controls
-        cls = self.services.minigames[self.editing].cls
-        if self.editor_keys:
-            self.row = move_row(controls, self.row, len(self.editor_keys))
-            for action, direction in (("left", -1), ("right", 1)):
-                if controls.consume(action):
-                    key = self.editor_keys[self.row]
-                    self.values[key] = cls.parameters[key].step_value(self.values[key], direction)
-                    self.services.audio.play("move")
-            self._paint()
-        if controls.consume("select"):
-            self.close_editor(save=True)
-        elif controls.consume("back"):
-            self.close_editor(save=False)
 
     # --- the frame -------------------------------------------------------------------------------------------------
     def update(self, dt_s):
@@ -193,9 +142,12 @@ class ConfigureScene(Scene):
                 self._show_menu(True)
             return
         if self.editor is not None:
-            self._update_editor()
+            if not self.editor.update():
+                self.editor = self.editing = None
+                self._show_menu(True)
             return
         choice = self.menu.update(controls)
+        self._paint_about()
         if choice == "back" or controls.consume("back"):
             self.services.flow.go("Ship")
         elif choice == "baselines":

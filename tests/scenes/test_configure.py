@@ -408,6 +408,26 @@ def test_an_outcome_the_instrument_does_not_allow_is_refused(screen, instrument,
     assert screen.says("nothing was stored") and screen.profile.outcomes == []
 
 
+# --- a mini-game's settings --------------------------------------------------------------------------------------
+def test_a_mini_games_settings_are_changed_and_saved(tmp_path):
+    screen = Screen(tmp_path, minigames=discover([BUILTIN_DIR], use_entry_points=False).games)
+    try:
+        screen.choose("lantern_lift")
+        assert screen.scene.editor is not None and screen.scene.menu.root.isHidden()
+        lanterns = screen.scene.editor.values["lanterns"]
+        screen.press("arrow_right", "arrow_right")
+        assert screen.says(str(lanterns + 2))
+        screen.press("enter")
+        assert screen.scene.editor is None and not screen.scene.menu.root.isHidden()
+        assert screen.profile.minigame_settings["lantern_lift"]["lanterns"] == lanterns + 2
+        assert screen.saved()["minigame_settings"]["lantern_lift"]["lanterns"] == lanterns + 2
+        screen.choose("lantern_lift")
+        screen.press("arrow_left", "escape")                     # Esc: not saved
+        assert screen.profile.minigame_settings["lantern_lift"]["lanterns"] == lanterns + 2
+    finally:
+        screen.close()
+
+
 # --- readable on a projector -------------------------------------------------------------------------------------
 def _boxes(screen: Screen):
     out = []
@@ -427,7 +447,9 @@ def _overlaps(boxes, margin=0.004):
 
 def _screens(screen: Screen):
     """Every state of the Configure screen a therapist sees, one at a time."""
-    yield "menu"
+    for key in screen.scene.menu.keys:              # each entry highlighted, with what it is for beside the menu
+        yield f"menu: {key}"
+        screen.press("arrow_down")
     screen.choose("baselines")
     yield "baselines"
     screen.to_row("cervical_flexion_deg")
