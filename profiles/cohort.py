@@ -265,7 +265,14 @@ class _SteppedClock:
         return self.now_s
 
 
+def _dated(profile: Profile, since: int, when: datetime) -> None:
+    """The profile's history from entry ``since`` on, dated when it happened in the plan (not when written)."""
+    for change in profile.history[since:]:
+        change["when"] = when.isoformat(timespec="seconds")
+
+
 def _write_session(folder: Path, plan: PatientPlan, session: SessionPlan, profile: Profile) -> None:
+    since = len(profile.history)
     clock = _SteppedClock()
     log = SessionLog(folder, plan.patient, clock=clock)
     log.event("scene", previous="", scene="Ship")
@@ -289,6 +296,7 @@ def _write_session(folder: Path, plan: PatientPlan, session: SessionPlan, profil
             log.event("scene", previous="MiniGame", scene="Results", game=game)
     clock.now_s += 30.0
     log.close({"frames": int(clock.now_s * 60), "points": 0, "tablets": [], "notices": [], "refused_transitions": []})
+    _dated(profile, since, session.started + timedelta(seconds=clock.now_s))
     meta_path = folder / "session.json"
     meta = json.loads(meta_path.read_text())
     meta["started"] = session.started.isoformat(timespec="seconds")       # the planned day, not today
@@ -321,13 +329,17 @@ def write_cohort(data_dir: Path, spec: CohortSpec | None = None) -> Cohort:
                               "--data-dir (a generated cohort never overwrites a patient)")
     for plan in plans:
         profile = Profile.new(plan.patient, alias=plan.alias)
+        profile.created = plan.sessions[0].started.isoformat(timespec="seconds")
         for parameter, value in plan.baselines.items():
             profile.set_baseline(parameter, value, why="baseline and goal-setting module, first session",
                                  set_goal=False)
             profile.set_goal(parameter, round(value * GOAL_FACTORS[parameter], 3), why="the therapist's goal")
+        _dated(profile, 0, plan.sessions[0].started)
         for entry in plan.outcomes:
+            since = len(profile.history)
             profile.add_outcome(entry["instrument"], value=entry.get("value"), items=entry.get("items"),
                                 date=entry["date"], phase=entry["phase"], who="generated cohort")
+            _dated(profile, since, datetime.combine(date.fromisoformat(entry["date"]), time(9), timezone.utc))
         for session in plan.sessions:
             stamp = session.started.strftime("%Y%m%dT%H%M%S000000Z")
             _write_session(store.folder(plan.patient) / "sessions" / stamp, plan, session, profile)

@@ -40,6 +40,7 @@ class Measure:
     older: str | None           # the measure logged before the study's measures, read as a fallback
     older_means: str            # what the older measure was, for the report's footnote
     parameter: str | None       # the profile parameter whose baseline and goal go with it
+    better: str = "higher"      # which way is progress ("lower": a shorter relaxation time)
 
 
 MEASURES: dict[str, Measure] = {
@@ -58,7 +59,8 @@ MEASURES: dict[str, Measure] = {
     "crom_lateral_deg": Measure("Neck lateral flexion arc", "deg", "three_wind_gods", "mean_lateral_arc_deg",
                                 "movements_lateral", "best_lateral_deg", "the largest one-sided angle from neutral",
                                 "cervical_lateral_deg"),
-    "relax_s": Measure("Relaxation after a reach", "s", "face_of_cronos", "mean_relax_s", "reaches", None, "", None),
+    "relax_s": Measure("Relaxation after a reach", "s", "face_of_cronos", "mean_relax_s", "reaches", None, "", None,
+                       better="lower"),
     "smooth_movements": Measure("Smooth head movements", "count", "three_wind_gods", "smooth_movements", None,
                                 None, "", None),
 }

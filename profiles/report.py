@@ -353,7 +353,7 @@ def _comparable(points: list[tuple[int, float, bool]]) -> tuple[list[tuple[int, 
 
 
 UNIT_GLYPHS = {"deg": "°", "uV": "µV", "count": ""}
-DIGITS = {"m": 2, "km/h": 2, "deg": 1, "s": 1, "cm": 1, "count": 1}
+DIGITS = {"m": 2, "km/h": 2, "deg": 1, "s": 1, "cm": 1, "count": 1, "uV": 1}
 
 
 def unit_text(unit: str) -> str:
@@ -421,7 +421,8 @@ def _draw_panel(ax: Axes, rows: list[SessionRow], profile: Profile, panel: Panel
                        label=f"{name} baseline {fmt(baseline, measure.unit)}")
             ax.axhline(goal, color=colour, linestyle="-.", linewidth=1.5,
                        label=f"{name} goal {fmt(goal, measure.unit)}")
-        mark = first_clinical_progress(comparable)
+        # +15 % is progress only where more is better (a relaxation time that grows 15 % is not).
+        mark = first_clinical_progress(comparable) if measure.better == "higher" else None
         if mark is not None:
             ax.axvline(mark, color=colour, linestyle="--", alpha=0.7, linewidth=1.2)
             ax.annotate("+15 %", (mark, 0.04 + 0.09 * number), xycoords=("data", "axes fraction"), xytext=(4, 0),
@@ -491,7 +492,7 @@ def summary_table(rows: list[SessionRow], profile: Profile) -> tuple[Table, bool
                      fmt(last_w, unit) + mark, change, fmt(last_w - start, unit, sign=True), to_goal,
                      f"session {session_mark}" if session_mark else "not yet"])
     head = ["parameter", "baseline: first \u2192 now", "goal", "first week", "last week", "change, first to last week",
-            "last week vs first baseline", "last week vs goal", "+15 % over session 1"]
+            "last week vs first baseline", "last week vs goal", "+15 % over the first session"]
     return Table(head, body, [1.95, 1.75, 0.9, 0.95, 0.95, 1.4, 1.1, 1.2, 1.0], size=8.5), any_older
 
 
@@ -532,7 +533,8 @@ def outcome_tables(profile: Profile) -> tuple[Table | None, Table | None]:
                 verdict = "no change" if change == 0 else ("better" if better else "worse")
                 change_text = f"{change:+g}{' ' + spec.unit if spec.unit else ''}, {verdict}"
             else:
-                change_text = "needs the " + ("post-test" if pre is not None else "pre-test")
+                change_text = ("needs the post-test" if pre is not None else "needs the pre-test" if post is not None
+                               else "no pre- or post-test")
             changes.append([spec.label, pre_text, post_text, change_text, other_text or "-"])
         else:
             when = _latest(entries, name, "post") or (others[-1] if others else None)
@@ -575,12 +577,14 @@ def sessions_table(rows: list[SessionRow]) -> Table:
     body = []
     for number, row in enumerate(rows, start=1):
         date = row.started.strftime("%Y-%m-%d %H:%M") if row.started else "?"
-        games = ", ".join(f"{GAME_NAMES.get(g, g)} \u00d7{n}" for g, n in sorted(row.plays.items())) or "-"
+        games = ", ".join(f"{GAME_NAMES.get(g, g)} \u00d7{len(row.runs.get(g, []))}"
+                          + (f" (+{n - len(row.runs.get(g, []))} aborted)" if n > len(row.runs.get(g, [])) else "")
+                          for g, n in sorted(row.plays.items())) or "-"
         body.append([str(number), date, row.week, "yes" if row.closed else "cut off", games,
                      _value_cell(row, ["walking_speed_kmh"]), _value_cell(row, ["reach_left_m", "reach_right_m"]),
                      _value_cell(row, ["crom_rotation_deg"]),
                      _value_cell(row, ["crom_flexion_deg", "crom_lateral_deg"])])
-    head = ["#", "date (UTC)", "ISO week", "closed", "games played (runs)", "walking km/h", "reach L / R m",
+    head = ["#", "date (UTC)", "ISO week", "closed", "games finished (runs)", "walking km/h", "reach L / R m",
             "rotation arc", "flexion / lateral arc"]
     return Table(head, body, [0.4, 1.45, 1.2, 0.8, 1.95, 0.95, 1.15, 0.95, 1.2], size=8.5)
 
@@ -607,8 +611,9 @@ def changes_table(profile: Profile) -> Table | None:
     return Table(["when (UTC)", "what", "old", "new", "why"], body, [1.45, 2.3, 0.9, 0.9, 3.2], size=8.5)
 
 
-def _older_note() -> str:
-    kinds = sorted({f"{m.label.lower()}: {m.older_means}" for m in MEASURES.values() if m.older})
+def _older_note(rows: list[SessionRow]) -> str:
+    kinds = sorted({f"{m.label[0].lower()}{m.label[1:]}: {m.older_means}" for m in MEASURES.values()
+                    if m.older and any((found := session_value(r, m)) and found.older for r in rows)})
     return (f"{OLDER_MARK} older measure, from sessions recorded before the study's measures: " + "; ".join(kinds)
             + ". It is shown apart and never averaged with the study's measure.")
 
@@ -634,7 +639,7 @@ def progress_document(profile: Profile, rows: list[SessionRow], made: datetime |
              "over its sessions. A progression of 15 % over the first session counts as clinically relevant.",
              size=8.5, colour="#333333"))
     if older:
-        add(Text(_older_note() + (" Where a parameter has sessions of both kinds, this summary uses the study's "
+        add(Text(_older_note(rows) + (" Where a parameter has sessions of both kinds, this summary uses the study's "
                                   "measure alone: its first week is the first with the study's measure."
                                   if not summary_older else ""), size=8.5, colour="#333333"))
     add(Heading("Clinical outcomes", 2))
@@ -655,7 +660,7 @@ def progress_document(profile: Profile, rows: list[SessionRow], made: datetime |
     add(Heading("Sessions", 2))
     add(sessions_table(rows))
     if older:
-        add(Text(_older_note(), size=8.5, colour="#333333"))
+        add(Text(_older_note(rows), size=8.5, colour="#333333"))
     add(Heading("Changes of baselines and goals", 2))
     changes_ = changes_table(profile)
     add(changes_ if changes_ else Text("none yet"))

@@ -242,3 +242,20 @@ def test_a_table_too_wide_for_its_columns_wraps_its_words_inside_them(tmp_path, 
 def test_a_report_needs_pdf_or_html(tmp_path):
     with pytest.raises(ValueError, match=r"\.pdf or \.html"):
         render(Document("x"), tmp_path / "report.docx")
+
+
+def test_the_15_percent_mark_is_drawn_only_where_more_is_progress(tmp_path):
+    import matplotlib.pyplot as plt
+
+    store = ProfileStore(tmp_path)
+    profile = make_history(store)
+    rows = session_rows(store.folder("P-7") / "sessions")
+    for row, seconds in zip(rows, [2.0, 2.2, 2.5, 2.9, 3.0, 3.1, 3.2, 3.3], strict=True):
+        row.runs["face_of_cronos"][0]["mean_relax_s"] = seconds      # relaxing ever slower: not progress
+    marks = {}
+    for panel in report.PANELS:
+        fig, ax = plt.subplots()
+        report._draw_panel(ax, rows, profile, panel)
+        marks[panel.measures[0]] = [t.get_text() for t in ax.texts].count("+15 %")
+        plt.close(fig)
+    assert marks["relax_s"] == 0 and marks["walking_speed_kmh"] == 1
