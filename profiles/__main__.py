@@ -26,6 +26,7 @@ import yaml
 from profiles.datadir import default_data_dir
 from profiles.errors import ProfileError
 from profiles.outcomes import INSTRUMENTS
+from profiles.session_log import recover_sessions
 from profiles.store import ProfileStore
 
 
@@ -66,6 +67,13 @@ def _parser() -> argparse.ArgumentParser:
     return parser
 
 
+def _sessions(store: ProfileStore, patient: str) -> Path:
+    """The patient's sessions folder, a session a crash cut off completed first (its pois.c3d rebuilt)."""
+    folder = store.folder(patient) / "sessions"
+    recover_sessions(folder)
+    return folder
+
+
 def _outcome(store: ProfileStore, args: argparse.Namespace) -> int:
     profile = store.load(args.patient)
     if args.list:
@@ -99,6 +107,10 @@ def _study(store: ProfileStore, args: argparse.Namespace) -> int:
     if len(set(args.patients)) != len(args.patients):
         print("profiles: a patient is named twice in the study", file=sys.stderr)
         return 2
+    for patient in args.patients:                         # every profile readable before any session is touched
+        store.load(patient)
+    for patient in args.patients:
+        _sessions(store, patient)
     patients = load_patients(store, args.patients)
     out, result = build_study(patients, args.out, print_progress())
     print(json.dumps({"report": str(out), **key_figures(result)}, indent=2, default=str))
@@ -119,6 +131,7 @@ def main(argv: list[str] | None = None) -> int:
             print(yaml.safe_dump(store.load(args.patient).to_dict(), sort_keys=False, allow_unicode=True))
         elif args.command == "export":
             store.load(args.patient)
+            _sessions(store, args.patient)
             print(store.export(args.patient, args.out))
         elif args.command == "delete":
             if not args.yes:
@@ -129,7 +142,7 @@ def main(argv: list[str] | None = None) -> int:
         elif args.command == "report":
             from profiles.report import build_report
             profile = store.load(args.patient)
-            print(build_report(profile, store.folder(args.patient) / "sessions", args.out))
+            print(build_report(profile, _sessions(store, args.patient), args.out))
         elif args.command == "outcome":
             return _outcome(store, args)
         elif args.command == "study":

@@ -116,3 +116,17 @@ def test_a_study_of_an_unknown_or_repeated_patient_is_refused(tmp_path, capsys):
     assert "P-2" in capsys.readouterr().err
     assert cli(["--data-dir", str(tmp_path), "study", "P-1", "P-1", "--out", str(tmp_path / "s.html")]) == 2
     assert "named twice" in capsys.readouterr().err
+
+
+def test_report_export_and_study_complete_a_cut_off_session_before_reading(tmp_path, monkeypatch, capsys):
+    import profiles.__main__ as main_module
+
+    store = ProfileStore(tmp_path)
+    make_history(store)
+    completed = []
+    monkeypatch.setattr(main_module, "recover_sessions", lambda folder: completed.append(folder) or [])
+    data = ["--data-dir", str(tmp_path)]
+    assert cli([*data, "report", "P-7", "--out", str(tmp_path / "r.html")]) == 0
+    assert cli([*data, "export", "P-7", str(tmp_path / "P-7.zip")]) == 0
+    assert cli([*data, "study", "P-7", "--out", str(tmp_path / "s.html")]) == 0
+    assert completed == [store.folder("P-7") / "sessions"] * 3
