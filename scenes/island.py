@@ -178,7 +178,11 @@ class IslandScene(Scene):
         texture.setup2dTexture(image.shape[1], image.shape[0], Texture.T_unsigned_byte, Texture.F_rgb)
         texture.setRamImageAs(np.ascontiguousarray(image).tobytes(), "RGB")
         # Between the title bar and the key line at the bottom.
-        size, cx, cy = 0.72, -services.aspect + 0.85, -0.05
+        # The menu keeps its width at the right; the map takes what is left of the height and the width.
+        menu_width = 1.3
+        menu_x = services.aspect - 0.08 - menu_width / 2
+        size = min(0.72, (2 * services.aspect - menu_width - 0.3) / 2)
+        cx, cy = -services.aspect + 0.08 + size, -0.05
         DirectFrame(parent=self.map_layer, frameColor=(0, 0, 0, 0.85),
                     frameSize=(-services.aspect, services.aspect, -0.8, TITLE_BAR_BOTTOM))
         DirectFrame(parent=self.map_layer, image=texture, image_scale=(size, 1, size), pos=(cx, 0, cy),
@@ -198,8 +202,8 @@ class IslandScene(Scene):
                     pos=(px, 0, py))
         hud.text("you", (px, py - 0.09), scale=0.066, fg=(1, 0.5, 0.5, 1), parent=self.map_layer)
         items = [(g, f"Travel to {services.minigames[g].cls.name}") for g in self.sites] + [("close", "Close the map")]
-        hud.text("Map of the island", (0.55, 0.6), fg=YELLOW, scale=0.1, parent=self.map_layer)
-        self.travel_menu = hud.menu(items, pos=(0.6, 0.42), width=1.3, scale=0.075)
+        hud.text("Map of the island", (menu_x, 0.58), fg=YELLOW, scale=0.1, parent=self.map_layer)
+        self.travel_menu = hud.menu(items, pos=(menu_x, 0.42), width=menu_width, scale=0.075)
         self.travel_menu.root.reparentTo(self.map_layer)
 
     def close_map(self) -> None:

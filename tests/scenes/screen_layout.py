@@ -81,8 +81,10 @@ def screen_boxes(root: NodePath) -> list[Box]:
         notice = _under_notices(node)
         style = item.getFrameStyle(item.getState())
         left, right, bottom, top = item.getFrame()
+        frame = None
         if style.getType() != style.T_none and style.getColor()[3] > 0.01 and right > left and top > bottom:
-            boxes.append(Box("frame", node.getName(), *_transformed(node, root, left, right, bottom, top), notice))
+            frame = Box("frame", node.getName(), *_transformed(node, root, left, right, bottom, top), notice)
+            boxes.append(frame)
         # A button's label and a frame's image live in its state's own scene graph, beside the item: measure there.
         state = item.getStateDef(item.getState())
         for image in state.findAllMatches("**/+GeomNode"):
@@ -91,8 +93,10 @@ def screen_boxes(root: NodePath) -> list[Box]:
             bounds = image.getTightBounds(state)
             if bounds is not None:
                 low, high = bounds
-                boxes.append(Box("frame", f"image of {node.getName()}",
-                                 *_transformed(node, root, low.x, high.x, low.z, high.z), notice))
+                image_box = Box("frame", f"image of {node.getName()}",
+                                *_transformed(node, root, low.x, high.x, low.z, high.z), notice)
+                if frame is None or not (image_box.inside(frame) and frame.inside(image_box)):
+                    boxes.append(image_box)      # not just the frame's own card again
         for label in state.findAllMatches("**/+TextNode"):
             text: TextNode = label.node()
             if not text.getText().strip():

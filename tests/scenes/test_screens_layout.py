@@ -22,7 +22,7 @@ from scenes.results import ResultsScene
 from scenes.ship import ShipScene
 from tests.scenes.screen_layout import Box, assert_readable, layout_problems, scene_services, screen_boxes
 
-ASPECTS = {"16:9": 16 / 9}      # 1024x576 and 1920x1080 alike
+ASPECTS = {"16:9": 16 / 9, "16:10": 16 / 10}      # 1024x576 and 1920x1080 alike; 1280x800, a common projector
 
 
 def full_profile() -> Profile:
