@@ -399,12 +399,16 @@ def test_a_baseline_is_measured_on_the_ship_and_a_goal_captured(app):
     press(app, "select")
     assert scene.measuring is not None and scene.measuring.parameter == "cervical_rotation_deg"
     step(app, 95)                                 # the avatar demonstrates for 3 s
-    app.controls.hold("head_rot_left")            # then the patient turns the head for a second: 60 deg
+    app.controls.hold("head_rot_left")            # then the patient turns the head left (about 60 deg)
     step(app, 30)
     app.controls.hold("head_rot_left", False)
-    step(app, 160)
+    step(app, 10)
+    app.controls.hold("head_rot_right")           # and through neutral to the right: the arc is measured
+    step(app, 60)
+    app.controls.hold("head_rot_right", False)
+    step(app, 90)
     measured = scene.measuring.result()
-    assert 50 < measured < 70
+    assert 100 < measured < 140
     press(app, "select")                          # keep it as the baseline
     profile = app.profile
     assert profile.baselines["cervical_rotation_deg"] == measured
@@ -412,8 +416,13 @@ def test_a_baseline_is_measured_on_the_ship_and_a_goal_captured(app):
     goal = profile.goal("cervical_rotation_deg")
     press(app, "right")                           # the therapist corrects the goal for next time
     assert profile.goal("cervical_rotation_deg") > goal
-    press(app, "select")                          # measure again, and capture it as the goal this time
-    step(app, 95 + 180 + 10)
+    press(app, "select")                          # measure again, with the therapist's help: a goal
+    step(app, 95)
+    for side, frames in (("head_rot_left", 35), ("head_rot_right", 70)):
+        app.controls.hold(side)
+        step(app, frames)
+        app.controls.hold(side, False)
+    step(app, 180 + 10 - 105)
     press(app, "goal")
     assert profile.history[-1]["what"] == "goal.cervical_rotation_deg"
     assert "captured" in profile.history[-1]["why"]
