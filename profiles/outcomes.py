@@ -62,9 +62,12 @@ def _check_date(date: str | None) -> str:
     if date is None or date == "":
         return _dt.date.today().isoformat()
     try:
-        return _dt.date.fromisoformat(str(date)).isoformat()
+        day = _dt.date.fromisoformat(str(date))
     except ValueError as exc:
         raise OutcomeError(f"date {date!r} is not a date; write it as YYYY-MM-DD, e.g. 2026-11-02") from exc
+    if day > _dt.date.today():
+        raise OutcomeError(f"date {day.isoformat()} is in the future; give the day the test was taken")
+    return day.isoformat()
 
 
 def outcome_entry(instrument: str, *, value: float | None = None, items: Sequence[float] | None = None,
