@@ -26,7 +26,7 @@ REACH_PERIOD_S = 5.0       # one reach, then rest (long enough to relax), per pe
 REACH_UP_S = 1.8           # time spent raising and holding the arm up within a period
 #: each side's angle: the arcs (110, 150, 70 deg) are above the default goals' share the Wind Gods ask for
 HEAD_AMPLITUDE_DEG = {"flexion": 55.0, "rotation": 75.0, "lateral": 35.0}
-HEAD_REST_S = 0.6          # at neutral between two head movements (the game sees the movement end)
+HEAD_REST_S = 1.0          # at neutral between two head movements (the game sees the movement end)
 REACHED_DEG = 0.5          # a waypoint is reached this close
 WALK_SPEED_KMH = 4.2
 

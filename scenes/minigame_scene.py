@@ -14,6 +14,7 @@ from game.avatar import Avatar
 from game.body_status import body_status
 from game.minigame_api import KeyReader, MiniGameResult, MiniGameServices, MovementLog, RewardCollector
 from game.parameters import resolve
+from profiles.parameters import PARAMETERS
 from scenes.base import Scene
 
 log = logging.getLogger(__name__)
@@ -161,12 +162,8 @@ class MiniGameScene(Scene):
         services.flow.go("Results", game=self.game_id, result=result, award=award, previous=self.previous_measures)
 
 
-_UNITS = {"_kmh": "km/h", "_m": "m", "_deg": "deg", "_s": "s", "_uv": "uV"}
-
-
 def _readable(parameter: str, value: float) -> str:
-    """'reach_height_left_m', 1.879 -> 'reach height left 1.88 m'."""
-    for suffix, unit in _UNITS.items():
-        if parameter.endswith(suffix):
-            return f"{parameter[:-len(suffix)].replace('_', ' ')} {value:.3g} {unit}"
-    return f"{parameter.replace('_', ' ')} {value:g}"
+    """'cervical_rotation_deg', 150.4 -> 'Neck rotation arc 150 deg': the therapist's label, three figures."""
+    known = PARAMETERS.get(parameter)
+    label, unit = (known.label, known.unit) if known else (parameter.replace("_", " "), "")
+    return f"{label} {value:.3g} {unit}".rstrip()

@@ -1,5 +1,6 @@
 """The whole game, headless, in the tour every test here shares: a scripted patient plays every scene on the
 default rig; screenshots are real and distinct; the session's data is written."""
+import csv
 import json
 from pathlib import Path
 
@@ -60,7 +61,7 @@ def test_session_data_is_written(autoplay):
     _, _, data = autoplay
     patient = data / "patients" / "demo"
     profile = yaml.safe_load((patient / "profile.yaml").read_text())
-    assert profile["schema"] == 1 and profile["inventory"]["counts"]
+    assert profile["schema"] == 2 and profile["inventory"]["counts"]
     assert profile["last_results"].keys() >= {"lantern_lift", "temple_of_magupta"}
     assert any(h["what"].startswith("baseline.") for h in profile["history"])   # the autopilot beat a baseline
     sessions = list((patient / "sessions").iterdir())
@@ -79,3 +80,31 @@ def test_session_data_is_written(autoplay):
     scenes = [e["scene"] for e in events if e["kind"] == "scene"]
     assert scenes[:4] == ["Ship", "Island", "MiniGame", "Results"]
     assert "Inventory" in scenes and "Configure" in scenes
+
+
+def test_the_games_report_the_studys_measures(autoplay):
+    """The autopilot walks at 4.2 km/h, reaches to about 2 m and swings the head through arcs of 110 (nod),
+    150 (turn) and 70 deg (tilt), as the simulated tracker sees it; each game reports the study's measures."""
+    _, _, data = autoplay
+    [session] = list((data / "patients" / "demo" / "sessions").iterdir())
+    events = [json.loads(line) for line in (session / "events.jsonl").read_text().splitlines()]
+    ends = {e["game"]: e["measures"] for e in events if e["kind"] == "minigame_end" and not e["aborted"]}
+    assert ends["temple_of_magupta"]["mean_speed_kmh"] == pytest.approx(4.2, abs=0.4)
+    cronos = ends["face_of_cronos"]
+    assert cronos["reaches_left"] + cronos["reaches_right"] == cronos["reaches"] and cronos["reaches_left"] >= 2
+    for arm in ("left", "right"):
+        mean, best = cronos[f"mean_reach_{arm}_m"], cronos[f"best_{arm}_m"]
+        assert 1.7 < mean <= best + 1e-9, (arm, mean, best)
+        assert 0.3 < cronos[f"mean_reach_{arm}_above_shoulder_m"] < 0.9      # the shoulder known from the tracker
+    winds = ends["three_wind_gods"]
+    assert not [k for k in winds if k.startswith("best_")]                      # no one-sided figures any more
+    arcs = {"flexion": 110.0, "rotation": 150.0, "lateral": 70.0}
+    played = [axis for axis in arcs if winds[f"movements_{axis}"]]
+    assert played and winds["notes_played"] >= 3
+    for axis in played:
+        assert winds[f"mean_{axis}_arc_deg"] == pytest.approx(arcs[axis], abs=8), axis
+    with (session / "movements_head_movement.csv").open() as f:
+        rows = list(csv.DictReader(f))
+    assert rows and all(r["through_neutral"] == "True" and float(r["arc_deg"]) >= float(r["required_arc_deg"])
+                        for r in rows if r["reached_range"] == "True")
+    assert all(float(r["from_deg"]) * float(r["to_deg"]) < 0 for r in rows if r["through_neutral"] == "True")

@@ -217,7 +217,8 @@ class ThreeWindGods(MiniGame):
                 to_deg=round(swing.to_deg, 1), required_arc_deg=round(movement.arc_deg, 1),
                 through_neutral=swing in movement.crossings, reached_range=reached,
                 peak_velocity_dps=round(swing.peak_dps, 1),
-                log_dimensionless_jerk=round(swing.smoothness, 3) if math.isfinite(swing.smoothness) else None)
+                log_dimensionless_jerk=round(swing.smoothness, 3) if math.isfinite(swing.smoothness) else None,
+                sparc=round(swing.sparc, 3) if math.isfinite(swing.sparc) else None)
         if self.level.complete:
             self._level_done()
         elif self.level.position == 0 and self.level.replays and self.level.mistakes == 0 and movement.sounded:

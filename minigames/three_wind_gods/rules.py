@@ -13,12 +13,14 @@ a 50 deg turn to one side does not, nor does 100 deg to one side, nor 10 deg lef
 extreme is confirmed once the head has come back from it by a tenth of the arc, so noise makes none.
 
 A movement begins when one axis leaves neutral by more than :data:`START_FRACTION` of its half arc and
-ends when every axis is back within :data:`END_FRACTION` of its half arc and the head has been still
-(below :data:`STILL_DPS`) for :data:`SETTLE_S`; passing neutral on the way to the other side does not end
-it. Within a movement every swing that qualifies sounds the pipe once, on the frame it reaches the arc, so
-"left, right, left" plays two notes. The measure of a game (the study's CROM) is the mean arc of every swing
-from one side through neutral to the other, also those short of the pipe's arc: a patient's honest 110 deg
-under a 130 deg pipe is 110 deg, not nothing. A wrong god's pipe is a mistake; after :data:`MISTAKES_PER_LEVEL` the
+ends when every axis has stayed within :data:`END_FRACTION` of its half arc for :data:`SETTLE_S`, the
+moving axis drifting less than half that band meanwhile (still, tracker noise aside); passing neutral on
+the way to the other side, even slowly, does not end it. Within a movement every swing that qualifies
+sounds the pipe once, on the frame it reaches the arc, so "left, right, left" plays two notes.
+
+The measure of a game (the study's CROM) is the mean arc of every swing from one side through neutral to
+the other, also those short of the pipe's arc: a patient's honest 110 deg under a 130 deg pipe is 110 deg,
+not nothing. A wrong god's pipe is a mistake; after :data:`MISTAKES_PER_LEVEL` the
 level is shown again from its start, and after as many replays it is passed over, so no one is stuck.
 
 Smoothness is the log dimensionless jerk of each arc's angular speed (closer to zero is smoother); an arc
@@ -45,8 +47,8 @@ AXES = ("flexion", "rotation", "lateral")
 PIPES = {"flexion": "pipe_low", "rotation": "pipe_mid", "lateral": "pipe_high"}
 START_FRACTION = 0.3       # of the half arc: leaving neutral this far starts a movement ...
 END_FRACTION = 0.15        # ... and it ends back within this share of the half arc ...
-STILL_DPS = 15.0           # ... with the head this still ...
-SETTLE_S = 0.25            # ... for this long (passing neutral at speed does not end it)
+SETTLE_S = 0.4             # ... for this long, moving less than half that band meanwhile ...
+STILL_DRIFT_DEG = 3.0      # ... or than this, whichever is more (a degree of noise is not a movement)
 MISTAKES_PER_LEVEL = 3
 
 
@@ -103,8 +105,7 @@ class MovementDetector:
                 raise ValueError(f"the {axis} arc must be above 0 deg, not {arcs_deg.get(axis)!r}")
         self.arcs = dict(arcs_deg)
         self.current: Movement | None = None
-        self._last: tuple[float, float] | None = None    # (time, angle) on the current axis
-        self._still_since: float | None = None
+        self._settling: tuple[float, float] | None = None   # (since when, angle then) back near neutral
 
     def update(self, t_s: float, angles_deg: dict[str, float]) -> tuple[Movement | None, Movement | None]:
         """Returns (the movement whose swing just sounded its pipe, a movement that just ended)."""
@@ -114,7 +115,7 @@ class MovementDetector:
             axis = max(fractions, key=lambda a: fractions[a])
             if fractions[axis] > START_FRACTION:
                 self.current = Movement(axis, t_s, self.arcs[axis], SwingTracker(self.arcs[axis]))
-                self._last, self._still_since = None, None
+                self._settling = None
         movement = self.current
         if movement is None:
             return None, None
@@ -126,20 +127,21 @@ class MovementDetector:
         if qualified:
             movement.sounded_count += 1
             reached = movement
-        speed = 0.0
-        if self._last is not None and t_s > self._last[0]:
-            speed = abs(angle - self._last[1]) / (t_s - self._last[0])
-        self._last = (t_s, angle)
-        if all(f < END_FRACTION for f in fractions.values()) and speed < STILL_DPS:
-            self._still_since = t_s if self._still_since is None else self._still_since
-            if t_s - self._still_since >= SETTLE_S:
+        if not all(f < END_FRACTION for f in fractions.values()):
+            self._settling = None
+        elif self._settling is None:
+            self._settling = (t_s, angle)
+        elif t_s - self._settling[0] >= SETTLE_S:
+            # Judged by the drift over the whole wait, not frame to frame: tracker noise is fast, a head crossing
+            # neutral on its way to the other side drifts.
+            if abs(angle - self._settling[1]) < max(STILL_DRIFT_DEG, END_FRACTION * self.arcs[movement.axis] / 4):
                 last = movement.tracker.finish()
                 if last is not None:
                     movement.swings.append(last)
                 movement.end_s = t_s
                 ended, self.current = movement, None
-        else:
-            self._still_since = None
+            else:
+                self._settling = (t_s, angle)       # still on its way: wait again from here
         return reached, ended
 
 

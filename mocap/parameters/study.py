@@ -39,15 +39,17 @@ from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
-from scipy.signal import find_peaks
+from scipy.signal import butter, filtfilt, find_peaks
 
-from mocap.parameters.smoothness import log_dimensionless_jerk
+from mocap.parameters.smoothness import log_dimensionless_jerk, sparc
 
 CLINICAL_PROGRESS = 0.15      # 15 % over the first session counts as clinically relevant (reference 7.5.2)
 NEUTRAL_SHARE = 0.25          # each extreme of an arc at least this share of the required arc beyond neutral
 HYSTERESIS_SHARE = 0.10       # an extreme is confirmed when the angle comes back this share of the required arc ...
 MIN_HYSTERESIS_DEG = 3.0      # ... but never less than this (measurement noise is about a degree)
 REACH_START_ABOVE_REST_M = 0.25   # a reach starts when the wrist rises this far above its resting height
+VELOCITY_CUTOFF_HZ = 4.0      # a swing's angle is low-passed here before its velocity is taken (head movements
+                              # of the game last 0.5-3 s; their peak speed moves less than 2 % at this cut-off)
 
 
 def _arrays(times_s: Sequence[float], values: Sequence[Any], what: str) -> tuple[np.ndarray, np.ndarray]:
@@ -153,6 +155,7 @@ class Arc:
     arc_deg: float
     peak_dps: float
     smoothness: float       # log dimensionless jerk of the angular speed (closer to 0 is smoother; NaN if too short)
+    sparc: float = float("nan")   # spectral arc length of the same speed: less sensitive to noise (closer to 0 ...)
 
 
 def hysteresis_for(min_arc_deg: float) -> float:
@@ -181,16 +184,23 @@ def through_neutral(from_deg: float, to_deg: float, min_arc_deg: float) -> bool:
 
 
 def _arc(times: list[float], angles: list[float]) -> Arc:
+    """One swing's record. The angle is resampled evenly (the game's frames are not) and low-passed (zero-phase
+    Butterworth, :data:`VELOCITY_CUTOFF_HZ`, as biomechanics filters kinematics before differentiating): a plain
+    difference of two frames turns a degree of tracker noise at 60 Hz into 60 deg/s."""
     t, a = np.asarray(times), np.asarray(angles)
-    peak_dps, smoothness = 0.0, float("nan")
+    peak_dps, smoothness, spectral = 0.0, float("nan"), float("nan")
     if len(t) > 1 and t[-1] > t[0]:
-        velocity = np.gradient(a, t) if len(t) > 2 else np.full(2, (a[1] - a[0]) / (t[1] - t[0]))
-        peak_dps = float(np.max(np.abs(velocity)))
-        # The log dimensionless jerk wants evenly spaced speeds: the game's frames are not, so resample.
         rate_hz = (len(t) - 1) / (t[-1] - t[0])
-        even = np.linspace(t[0], t[-1], len(t))
-        smoothness = log_dimensionless_jerk(np.abs(np.interp(even, t, velocity)), rate_hz)
-    return Arc(float(t[0]), float(t[-1]), float(a[0]), float(a[-1]), float(abs(a[-1] - a[0])), peak_dps, smoothness)
+        even = np.interp(np.linspace(t[0], t[-1], len(t)), t, a)
+        if len(t) > 9 and rate_hz > 2 * VELOCITY_CUTOFF_HZ:
+            b, a_ = butter(2, VELOCITY_CUTOFF_HZ / (rate_hz / 2))
+            even = filtfilt(b, a_, even, padtype="odd")
+        velocity = np.gradient(even, 1.0 / rate_hz) if len(t) > 2 else np.full(2, (a[1] - a[0]) * rate_hz)
+        peak_dps = float(np.max(np.abs(velocity)))
+        smoothness = log_dimensionless_jerk(np.abs(velocity), rate_hz)
+        spectral = sparc(np.abs(velocity), rate_hz)
+    return Arc(float(t[0]), float(t[-1]), float(a[0]), float(a[-1]), float(abs(a[-1] - a[0])), peak_dps, smoothness,
+               spectral)
 
 
 class SwingTracker:

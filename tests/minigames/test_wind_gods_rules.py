@@ -109,7 +109,17 @@ def test_passing_neutral_does_not_end_a_movement_but_resting_there_does():
     assert movement.sounded_count == 3 and len(movement.crossings) == 3
     assert movement.end_s - movement.start_s > 4.0
     rest_start = (0.6 + 5 * 1.0)
-    assert movement.end_s == pytest.approx(rest_start + SETTLE_S, abs=0.15)
+    assert movement.end_s == pytest.approx(rest_start + SETTLE_S, abs=0.2)
+
+
+def test_a_slow_crossing_is_one_movement_and_tracker_noise_at_rest_still_ends_it():
+    detector = MovementDetector(ARCS)
+    angles = legs(0, 70, -70, 0, seconds=6.0)            # 140 deg in 6 s: about 40 deg/s through neutral
+    noisy = angles + np.random.default_rng(5).normal(0, 1.0, len(angles))   # frame to frame, 60 deg/s of noise
+    noisy = np.concatenate([noisy, np.random.default_rng(6).normal(0, 1.0, 120)])
+    reached, ended = run(detector, "rotation", noisy)
+    assert len(reached) == 1 and len(ended) == 1
+    assert ended[0].crossings[0].arc_deg == pytest.approx(140, abs=5)
 
 
 def test_noise_at_neutral_makes_no_movement():

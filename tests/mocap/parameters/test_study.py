@@ -158,6 +158,14 @@ def test_a_full_left_to_right_swing_is_one_arc_with_both_extremes():
     assert swing_arcs(t, no, min_arc_deg=105) == []           # short of a larger arc
 
 
+def test_tracker_noise_does_not_inflate_the_peak_velocity():
+    t, no = path((0, 0.5), (0, 70, 1.2), (70, -70, 2.4), (-70, 0, 1.2), (0, 0.5))
+    [arc] = swing_arcs(t, no + RNG.normal(0, 0.5, len(no)), min_arc_deg=95)     # the tracker's half a degree
+    assert arc.peak_dps == pytest.approx(1.875 * 140 / 2.4, rel=0.05)           # a frame difference: +50 %
+    [clean] = swing_arcs(t, no, min_arc_deg=95)
+    assert clean.sparc == pytest.approx(arc.sparc, abs=0.05) and clean.sparc < 0
+
+
 def test_asymmetric_swings_count_when_each_side_is_a_quarter_of_the_arc():
     t, lopsided = path((0, 0.3), (0, 40, 1.0), (40, -70, 2.0), (-70, 40, 2.0), (40, 0, 1.0), (0, 0.3))
     arcs = swing_arcs(t, lopsided, min_arc_deg=95)
