@@ -454,7 +454,8 @@ def _period(rows: list[SessionRow]) -> str:
         return "no sessions yet"
     weeks = len({r.week for r in rows if r.started})
     days = (max(dates) - min(dates)).days + 1
-    return f"{min(dates).isoformat()} to {max(dates).isoformat()} ({days} days, {weeks} ISO week{'s' * (weeks != 1)})"
+    span = f"{days} day{'s' * (days != 1)}, {weeks} ISO week{'s' * (weeks != 1)}"
+    return f"{min(dates).isoformat()} to {max(dates).isoformat()} ({span})"
 
 
 SHORT_LABELS = {"walking_speed_kmh": "Walking speed", "reach_left_m": "Reach height, left",

@@ -259,3 +259,49 @@ def test_the_15_percent_mark_is_drawn_only_where_more_is_progress(tmp_path):
         marks[panel.measures[0]] = [t.get_text() for t in ax.texts].count("+15 %")
         plt.close(fig)
     assert marks["relax_s"] == 0 and marks["walking_speed_kmh"] == 1
+
+
+#: The measures of one autoplay session of the game (main.py --autoplay, the three study games), as logged.
+GAME_SESSION = [{'game': 'temple_of_magupta',
+                  'measures': {'mean_speed_kmh': 4.19,
+                               'green_time_pct': 100.0,
+                               'collisions': 6,
+                               'distance_m': 300,
+                               'time_used_s': 86.4}},
+                 {'game': 'face_of_cronos',
+                  'measures': {'mean_reach_left_m': 1.984,
+                               'mean_reach_right_m': 1.978,
+                               'holds': 10,
+                               'mean_reach_left_above_shoulder_m': 0.62,
+                               'reaches_left': 5,
+                               'best_left_m': 1.984,
+                               'mean_reach_right_above_shoulder_m': 0.613,
+                               'reaches_right': 5,
+                               'best_right_m': 1.978,
+                               'mean_reach_m': 1.981,
+                               'mean_relax_s': 2.41,
+                               'climbed_m': 6.0,
+                               'reaches': 10,
+                               'mean_cocontraction': 0.319,
+                               'rest_time_left': 0.282,
+                               'rest_time_right': 0.277}},
+                 {'game': 'three_wind_gods',
+                  'measures': {'mean_flexion_arc_deg': 109.9,
+                               'mean_rotation_arc_deg': 150.3,
+                               'mean_lateral_arc_deg': 70.1,
+                               'notes_played': 9,
+                               'smooth_movements': 2,
+                               'wrong_pipes': 1,
+                               'movements_flexion': 3,
+                               'movements_rotation': 5,
+                               'movements_lateral': 2}}]
+
+
+def test_the_measures_the_game_logs_are_read_as_the_studys():
+    row = SessionRow(Path("game"), START, True, {}, {}, {})
+    for run in GAME_SESSION:
+        row.runs.setdefault(run["game"], []).append(run["measures"])
+    values = {key: session_value(row, MEASURES[key]) for key in MEASURES}
+    assert all(v is not None and not v.older for v in values.values()), values
+    assert values["reach_left_m"].value == GAME_SESSION[1]["measures"]["mean_reach_left_m"]
+    assert values["crom_rotation_deg"].value == GAME_SESSION[2]["measures"]["mean_rotation_arc_deg"]
