@@ -11,13 +11,13 @@ from profiles.store import ProfileStore
 def test_baselines_move_only_beyond_the_minimum_difference_and_every_change_is_logged():
     profile = Profile.new("P-1")
     assert profile.update_baseline("cervical_rotation_deg", 60.0, why="first")          # none yet: set
-    assert not profile.update_baseline("cervical_rotation_deg", 74.0, why="a good day")  # 14 deg < 15
-    assert profile.update_baseline("cervical_rotation_deg", 76.0, why="real progress")
+    assert not profile.update_baseline("cervical_rotation_deg", 80.0, why="a good day")  # 20 deg < 21
+    assert profile.update_baseline("cervical_rotation_deg", 82.0, why="real progress")
     profile.min_difference["cervical_rotation_deg"] = 5.0                                # therapist's choice
-    assert profile.update_baseline("cervical_rotation_deg", 82.0, why="with a finer threshold")
+    assert profile.update_baseline("cervical_rotation_deg", 88.0, why="with a finer threshold")
     whats = [h["what"] for h in profile.history]
     assert whats.count("baseline.cervical_rotation_deg") == 3
-    assert profile.history[-1]["old"] == 76.0 and profile.history[-1]["new"] == 82.0
+    assert profile.history[-1]["old"] == 82.0 and profile.history[-1]["new"] == 88.0
 
 
 def test_goals_from_baseline_percent_typed_or_captured():
