@@ -169,6 +169,7 @@ class ThreeWindGods(MiniGame):
                 pipe.setColorScale((1.6, 1.6, 1.6, 1) if other == axis else (0.75, 0.75, 0.75, 1))
         elif self.phase_s >= len(self.level.notes) * NOTE_S + PAUSE_AFTER_DEMO_S:
             self.phase, self.phase_s = "play", 0.0
+            self.detector.disarm()           # a movement under way while the gods played is not seen whole
             self.phase_text.setText("Your turn")
             for pipe in self.pipes.values():
                 pipe.setColorScale(1, 1, 1, 1)

@@ -12,8 +12,9 @@ the study's module `mocap.parameters.study`): for a 95 deg pipe, 50 deg left the
 a 50 deg turn to one side does not, nor does 100 deg to one side, nor 10 deg left then 90 deg right. An
 extreme is confirmed once the head has come back from it by a tenth of the arc, so noise makes none.
 
-A movement begins when one axis leaves neutral by more than :data:`START_FRACTION` of its half arc and
-ends when every axis has stayed within :data:`END_FRACTION` of its half arc for :data:`SETTLE_S`, the
+A movement begins when one axis leaves neutral by more than :data:`START_FRACTION` of its half arc (the
+head must have been near neutral first: a movement already under way when the player's turn begins is
+not seen whole, so it is not measured) and ends when every axis has stayed within :data:`END_FRACTION` of its half arc for :data:`SETTLE_S`, the
 moving axis drifting less than half that band meanwhile (still, tracker noise aside); passing neutral on
 the way to the other side, even slowly, does not end it. Within a movement every swing that qualifies
 sounds the pipe once, on the frame it reaches the arc, so "left, right, left" plays two notes.
@@ -106,6 +107,11 @@ class MovementDetector:
         self.arcs = dict(arcs_deg)
         self.current: Movement | None = None
         self._settling: tuple[float, float] | None = None   # (since when, angle then) back near neutral
+        self._armed = False                                 # the head has been near neutral since the last one
+
+    def disarm(self) -> None:
+        """Not looking for a while (the gods play the melody): the next movement starts from neutral again."""
+        self._armed = False
 
     def update(self, t_s: float, angles_deg: dict[str, float]) -> tuple[Movement | None, Movement | None]:
         """Returns (the movement whose swing just sounded its pipe, a movement that just ended)."""
@@ -113,7 +119,10 @@ class MovementDetector:
         reached = ended = None
         if self.current is None:
             axis = max(fractions, key=lambda a: fractions[a])
-            if fractions[axis] > START_FRACTION:
+            if fractions[axis] <= START_FRACTION:
+                self._armed = True
+            elif self._armed:
+                self._armed = False
                 self.current = Movement(axis, t_s, self.arcs[axis], SwingTracker(self.arcs[axis]))
                 self._settling = None
         movement = self.current

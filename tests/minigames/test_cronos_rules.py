@@ -253,3 +253,26 @@ def test_per_arm_goals_and_targets_decide_the_climb_and_the_holds():
     names = {p.default_from for p in FaceOfCronos.parameters.values()}
     assert {"goal.reach_height_left_m", "goal.reach_height_right_m", "baseline.reach_height_left_m",
             "baseline.reach_height_right_m"} <= names
+
+
+def test_the_game_switches_arm_on_the_frame_the_word_arrives_mid_reach_and_keeps_the_reach():
+    game, _ = play([("left", 1.95)])
+    bus = game.services.bus
+    dt = 0.05
+    t = 100.0
+    profile = reach_profile(peak=1.95)
+    switched_after_s = None
+    for k, h in enumerate(profile):
+        t += dt
+        bus.set("reach.left.height_m", h, t)
+        if k == len(profile) // 2:                       # at the top of a left reach, the patient says "right"
+            bus.set("speech.command", "right", t)
+            said = t
+        game.update(dt)
+        if switched_after_s is None and game.arm == "right":
+            switched_after_s = t - said
+    for _ in range(10):
+        bus.set("reach.left.height_m", REST, t := t + dt)
+        game.update(dt)
+    assert switched_after_s is not None and switched_after_s <= 0.3
+    assert game.measures()["reaches_left"] == 2          # the reach under way still counted for the left arm

@@ -122,6 +122,19 @@ def test_a_slow_crossing_is_one_movement_and_tracker_noise_at_rest_still_ends_it
     assert ended[0].crossings[0].arc_deg == pytest.approx(140, abs=5)
 
 
+def test_a_movement_already_under_way_is_not_measured_but_the_next_one_is():
+    detector = MovementDetector(ARCS)
+    late = min_jerk(70, -70, 1.0)[10:]                    # the turn began before the player's turn was seen
+    reached, ended = run(detector, "rotation", np.concatenate([late, min_jerk(-70, 0, 1.0), np.zeros(40),
+                                                               legs(0, 70, -70, 0, seconds=1.2)]))
+    assert len(reached) == 1 and len(ended) == 2
+    assert ended[0].crossings == [] and ended[0].start_s > 0.1      # seen only from neutral on: one-sided
+    assert [round(s.arc_deg) for s in ended[1].crossings] == [140]
+    detector.disarm()                                     # the gods play: look again from neutral
+    reached, _ = run(detector, "rotation", np.full(30, 60.0), start=20.0)
+    assert reached == [] and detector.current is None     # held far to one side: nothing starts
+
+
 def test_noise_at_neutral_makes_no_movement():
     detector = MovementDetector(ARCS)
     noise = np.random.default_rng(4).normal(0, 1.0, 1200)
