@@ -14,10 +14,11 @@ extreme is confirmed once the head has come back from it by a tenth of the arc, 
 
 A movement begins when one axis leaves neutral by more than :data:`START_FRACTION` of its half arc (the
 head must have been near neutral first: a movement already under way when the player's turn begins is
-not seen whole, so it is not measured) and ends when every axis has stayed within :data:`END_FRACTION` of its half arc for :data:`SETTLE_S`, the
-moving axis drifting less than half that band meanwhile (still, tracker noise aside); passing neutral on
-the way to the other side, even slowly, does not end it. Within a movement every swing that qualifies
-sounds the pipe once, on the frame it reaches the arc, so "left, right, left" plays two notes.
+not seen whole, so it is not measured) and ends when every axis has stayed within :data:`END_FRACTION`
+of its half arc for :data:`SETTLE_S`, the moving axis drifting less than half that band meanwhile (still,
+tracker noise aside); passing neutral on the way to the other side, even slowly, does not end it. Within
+a movement every swing that qualifies sounds the pipe once, on the frame it reaches the arc, so "left,
+right, left" plays two notes.
 
 The measure of a game (the study's CROM) is the mean arc of every swing from one side through neutral to
 the other, also those short of the pipe's arc: a patient's honest 110 deg under a 130 deg pipe is 110 deg,
