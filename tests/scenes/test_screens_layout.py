@@ -31,7 +31,7 @@ def full_profile() -> Profile:
     start = {"walking_speed_kmh": 3.1, "reach_height_left_m": 1.71, "reach_height_right_m": 1.84,
              "cervical_flexion_deg": 82.0, "cervical_rotation_deg": 118.0, "cervical_lateral_deg": 61.0}
     now = {"walking_speed_kmh": 4.35, "reach_height_left_m": 1.93, "reach_height_right_m": 1.84,
-           "cervical_flexion_deg": 97.5, "cervical_rotation_deg": 151.0, "cervical_lateral_deg": 58.0}
+           "cervical_flexion_deg": 90.0, "cervical_rotation_deg": 140.0, "cervical_lateral_deg": 58.0}
     for name, value in start.items():
         profile.set_baseline(name, value, "measured in Configure")
     for name, value in now.items():
