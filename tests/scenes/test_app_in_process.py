@@ -361,7 +361,8 @@ def test_wind_gods_wrong_movements_pass_the_melody_over_and_the_game_is_not_won(
     app.settings["three_wind_gods"] = {"levels": 1, "start_length": 1}
     start_game(app, "three_wind_gods")
     game = app.scene.game
-    keys = {"flexion": "head_flex", "rotation": "head_rot_left", "lateral": "head_lat_left"}
+    keys = {"flexion": ("head_flex", "head_ext"), "rotation": ("head_rot_left", "head_rot_right"),
+            "lateral": ("head_lat_left", "head_lat_right")}
     for _ in range(3000):
         if app.flow.state != "MiniGame":
             break
@@ -369,16 +370,18 @@ def test_wind_gods_wrong_movements_pass_the_melody_over_and_the_game_is_not_won(
         if game.finished or game.phase != "play":
             continue
         wrong = next(a for a in keys if a != game.level.expected)
-        app.controls.hold(keys[wrong])
-        step(app, 36)                           # 1.2 s at 60 deg/s: past every range
-        app.controls.hold(keys[wrong], False)
+        one_side, other_side = keys[wrong]
+        for key, frames in ((one_side, 36), (other_side, 72)):   # through neutral, past every arc
+            app.controls.hold(key)
+            step(app, frames)
+            app.controls.hold(key, False)
         step(app, 60)
     step(app, 60)
     assert app.flow.state == "Results"
     assert not app.scene.result.success
     assert app.scene.result.measures["wrong_pipes"] >= 9
     movements = [e for e in _events(app) if e.get("movement") == "head_movement"]
-    assert movements and all({"axis", "range_deg", "peak_velocity_dps", "log_dimensionless_jerk"} <= set(m)
+    assert movements and all({"axis", "arc_deg", "from_deg", "to_deg", "peak_velocity_dps", "log_dimensionless_jerk"} <= set(m)
                              for m in movements)
     del app.settings["three_wind_gods"]
     to_ship(app)
