@@ -381,8 +381,8 @@ def test_wind_gods_wrong_movements_pass_the_melody_over_and_the_game_is_not_won(
     assert not app.scene.result.success
     assert app.scene.result.measures["wrong_pipes"] >= 9
     movements = [e for e in _events(app) if e.get("movement") == "head_movement"]
-    assert movements and all({"axis", "arc_deg", "from_deg", "to_deg", "peak_velocity_dps", "log_dimensionless_jerk"} <= set(m)
-                             for m in movements)
+    fields = {"axis", "arc_deg", "from_deg", "to_deg", "peak_velocity_dps", "log_dimensionless_jerk"}
+    assert movements and all(fields <= set(m) for m in movements)
     del app.settings["three_wind_gods"]
     to_ship(app)
 
