@@ -9,6 +9,7 @@ from direct.gui.DirectGui import DirectFrame
 from direct.gui.OnscreenText import OnscreenText
 from panda3d.core import TextNode
 
+from game.units import on_screen
 from input_plugins.bus import SENSOR_LOST_AFTER_S
 
 HELP_TEXT = """Menus: arrows or W/S choose, Enter select, Esc back
@@ -67,7 +68,7 @@ class Overlays:
             age = self.bus.age_s(name)
             colour = "\1lost\1" if age > SENSOR_LOST_AFTER_S else ""
             end = chr(2) if colour else ""
-            rows.append(f"{colour}{name}: {_format(signal.value)} {signal.unit}  ({age:.1f} s){end}")
+            rows.append(f"{colour}{name}: {_format(signal.value)} {on_screen(signal.unit)}  ({age:.1f} s){end}")
         self.lines.setText("Live signals\n" + "\n".join(rows[:22]))
 
 

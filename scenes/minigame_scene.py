@@ -59,7 +59,7 @@ class MiniGameScene(Scene):
             self._start_error = exc
             return
         # Under the title, right: clear of the games' side panels and their bottom lines.
-        self.body_line = self.hud.text("", (services.aspect - 0.08, 0.76), align="right", scale=0.066,
+        self.body_line = self.hud.text("", (services.aspect - 0.08, 0.9), align="right", scale=0.066,
                                        fg=(1, 0.6, 0.6, 1))
         self.status = self.hud.text("", (0, 0.1), scale=0.12, fg=(1, 0.85, 0.2, 1))
         self.status_panel = self.hud.panel(-1.2, 1.2, -0.05, 0.28, colour=(0, 0, 0, 0.8))
@@ -121,15 +121,23 @@ class MiniGameScene(Scene):
         if self.game.finished:
             services.audio.play("end")
 
-    def _update_baselines(self, measures: dict) -> None:
-        """A performance beyond the baseline (by more than its threshold) becomes the new baseline."""
+    def _update_baselines(self, measures: dict) -> dict:
+        """A performance beyond the baseline (by more than its threshold) becomes the new baseline.
+
+        Returns ``{measure: the old baseline}`` for each one raised: the results screen marks them itself
+        (a notice would be cleared by the scene change before anyone read it).
+        """
         services = self.services
+        raised = {}
         for measure, parameter in self.entry.cls.baseline_measures.items():
             value = measures.get(measure)
+            old = services.profile.baselines.get(parameter)
             if isinstance(value, (int, float)) and services.profile.update_baseline(
                     parameter, value, why=f"{self.entry.cls.name}: {measure} {value:g}"):
-                services.notices.post(f"New baseline: {_readable(parameter, value)}")
-                services.session.event("baseline_update", parameter=parameter, value=value, game=self.game_id)
+                raised[measure] = old
+                services.session.event("baseline_update", parameter=parameter, value=value, game=self.game_id,
+                                       label=_readable(parameter, value))
+        return raised
 
     def end(self, aborted: bool, error: str | None = None) -> None:
         if self.ended:
@@ -148,9 +156,10 @@ class MiniGameScene(Scene):
                                 when=datetime.now(timezone.utc).isoformat(timespec="seconds"))
         services.save_profile()
         self.previous_measures = dict(services.results.get(self.game_id, {}))
+        raised: dict = {}
         if result.measures and not result.aborted:
             services.results[self.game_id] = dict(result.measures)
-            self._update_baselines(result.measures)
+            raised = self._update_baselines(result.measures)
             services.save_profile()
         if award.bonus_points:
             services.audio.play("bonus")
@@ -159,7 +168,8 @@ class MiniGameScene(Scene):
         services.session.event("minigame_end", game=self.game_id, success=result.success, aborted=result.aborted,
                           active_s=round(self.active_s, 2), sensor_lost_s=round(self.lost_s, 2),
                           measures=result.measures, award=award.as_dict())
-        services.flow.go("Results", game=self.game_id, result=result, award=award, previous=self.previous_measures)
+        services.flow.go("Results", game=self.game_id, result=result, award=award, previous=self.previous_measures,
+                         new_baselines=raised)
 
 
 def _readable(parameter: str, value: float) -> str:

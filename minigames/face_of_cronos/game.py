@@ -226,7 +226,7 @@ class FaceOfCronos(MiniGame):
             tense = bus.value(f"emg.trapezius_{self.arm}.rms_uv", 0.0) >= services.params["relax_threshold_uv"]
             hint = "Let your shoulders drop and relax" if tense and not self.trackers[self.arm].current \
                 else f"Reach up with your {self.arm} arm"
-            self.prompt.setText(f"{hint}   |   {climb.remaining_m:.1f} m to the top, {left} reaches left")
+            self.prompt.setText(f"{hint}\n{climb.remaining_m:.1f} m to the top, {left} reaches left")
 
     def _finish(self):
         climb, services = self.climb, self.services
