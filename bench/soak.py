@@ -7,7 +7,8 @@
 The game runs in a subprocess (``main.py --headless --autoplay --autoplay-loop``), its tour repeated round after
 round until ``--seconds`` of game time on the stepped clock. Inside it `game.soak_probe.SoakProbe` writes a sample
 every :data:`SAMPLE_EVERY_S` game seconds: resident memory and the size of every container of the input side
-(graph nodes, bus, recorders: ``queues``) and of the game's long-lived services (``buffers``); outside, this
+(graph nodes, bus, recorders: ``queues``) and of the game's long-lived services (``buffers``), the live
+instances of the project's classes and what Panda3D holds (nodes, textures, tasks); outside, this
 process polls the child's resident memory for its peak. After a warm-up of :data:`WARM_UP_S` game seconds the
 median memory of the last 10 % of samples is compared with the first 10 % (goal: under
 :data:`GROWTH_LIMIT_PCT` %); a container grows when its median over the last 10 % exceeds its maximum over the
@@ -112,8 +113,9 @@ def read_samples(path: Path) -> list[dict]:
 
 # --- the analysis --------------------------------------------------------------------------------------------
 def windows(samples: list[dict], warm_up_s: float) -> tuple[list[dict], list[dict]]:
-    """The first and the last :data:`WINDOW` of the samples taken after ``warm_up_s`` (at least one each)."""
-    after = [s for s in samples if s["game_s"] >= warm_up_s]
+    """The first and the last :data:`WINDOW` of the samples taken after ``warm_up_s`` (at least one each); the
+    sample taken as the game exits is left out (the session's closing work is not the run's memory)."""
+    after = [s for s in samples if s["game_s"] >= warm_up_s and not s.get("at_exit")]
     if not after:
         return [], []
     n = max(1, round(len(after) * WINDOW))
@@ -128,11 +130,14 @@ def memory_summary(samples: list[dict], warm_up_s: float) -> dict[str, Any]:
     2.0
     """
     first, last = windows(samples, warm_up_s)
+    at_exit = [s["rss_mb"] for s in samples if s.get("at_exit")]
+    samples = [s for s in samples if not s.get("at_exit")]
     step = max(1, -(-len(samples) // CURVE_POINTS))
     curve = [[s["game_s"], s["rss_mb"]] for s in samples[::step]]
     if samples and curve[-1][0] != samples[-1]["game_s"]:
         curve.append([samples[-1]["game_s"], samples[-1]["rss_mb"]])
-    summary: dict[str, Any] = {"samples": curve, "samples_taken": len(samples)}
+    summary: dict[str, Any] = {"samples": curve, "samples_taken": len(samples),
+                               "at_exit_mb": at_exit[-1] if at_exit else None}
     if first:
         start = statistics.median(s["rss_mb"] for s in first)
         end = statistics.median(s["rss_mb"] for s in last)
@@ -156,11 +161,11 @@ def container_summary(samples: list[dict], key: str, warm_up_s: float) -> dict[s
     {'log': 3600.0}
     """
     first, last = windows(samples, warm_up_s)
-    names = sorted({name for s in first + last for name in s[key]})
+    names = sorted({name for s in first + last for name in s.get(key, {})})
     maxima, growing = {}, {}
     for name in names:
-        early = [s[key].get(name, 0) for s in first]
-        late = [s[key].get(name, 0) for s in last]
+        early = [s.get(key, {}).get(name, 0) for s in first]
+        late = [s.get(key, {}).get(name, 0) for s in last]
         maxima[name] = [max(early), max(late)]
         if statistics.median(late) > max(early):
             span_s = statistics.median(s["game_s"] for s in last) - statistics.median(s["game_s"] for s in first)
@@ -281,6 +286,8 @@ def run(game_seconds: float | None = None, rig: Path | None = None, keep: Path |
     memory = memory_summary(samples, warm_up_s)
     queues = container_summary(samples, "queues", warm_up_s)
     buffers = container_summary(samples, "buffers", warm_up_s)
+    live = container_summary(samples, "live", warm_up_s)["growing"]       # instances, not items, but the same test
+    panda = container_summary(samples, "panda", warm_up_s)
     unreadable = sorted(name for name, figures in files.items() if "error" in figures)
     required = {"events.jsonl", "signals.csv", "input.mgrec", "pois.c3d", "profile.yaml"}
     missing = sorted(required - set(files))
@@ -292,7 +299,7 @@ def run(game_seconds: float | None = None, rig: Path | None = None, keep: Path |
         "warm_up_game_s": round(warm_up_s, 1), "sample_every_game_s": SAMPLE_EVERY_S,
         "rounds": files.get("events.jsonl", {}).get("rounds"),
         "memory": {**memory, "peak_mb_outside": round(peak_mb, 1), "goal_growth_pct": GROWTH_LIMIT_PCT},
-        "queues": queues, "buffers": buffers,
+        "queues": queues, "buffers": buffers, "live_instances_growing": live, "panda": panda,
         "files": files, "files_unreadable": unreadable, "files_missing": missing,
         "meets_goal": {"memory": growth is not None and growth < GROWTH_LIMIT_PCT,
                        "queues": not queues["growing"], "files": not unreadable and not missing},

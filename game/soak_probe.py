@@ -3,9 +3,13 @@
 The soak benchmark (``python -m bench soak``) runs the game with ``main.py --soak-stats FILE``; every
 ``every_s`` game seconds this writes one line to FILE::
 
-    {"game_s": 10.0, "rss_mb": 412.3, "python_objects": 812345,
-     "queues": {"graph.0:simulated_markers._latest": 12, ...}, "buffers": {"session_data._pois": 300, ...}}
+    {"game_s": 10.0, "rss_mb": 412.3, "python_objects": 812345, "live": {"scenes.ship.ShipScene": 1, ...},
+     "panda": {"render_nodes": 120, "textures": 14, ...},
+     "queues": {"graph.nodes.3:mocap_tracker.session.milliseconds": 600, ...},
+     "buffers": {"timer.logic_ms.ship": 300, ...}}
 
+``live`` counts the live instances of each of the project's classes and ``panda`` what Panda3D holds (scene-graph
+nodes, textures, tasks, events), so memory that grows with every visit of a scene points at what is not freed.
 ``queues`` are the containers of the input side (every node of the input graph, the bus, the input recorders),
 ``buffers`` those of the game's long-lived services (session data and log, notices, frame timer, flow). Both are
 found by walking the objects' attributes (a few levels deep) rather than named one by one, so a queue a plugin
@@ -29,8 +33,10 @@ import time
 from pathlib import Path
 from typing import Any
 
-MAX_DEPTH = 4           # attribute levels below a root: enough for graph -> node -> session -> tracker -> state
+MAX_DEPTH = 6           # attribute levels below a root: graph -> nodes -> node -> session -> parameters -> log
 MAX_ITEMS = 32          # a container with more items is measured but not walked into (its items are data)
+PROJECT_PACKAGES = ("host.", "scenes.", "minigames.", "game.", "profiles.", "assets.", "input_plugins.", "mocap.",
+                    "durable.")
 _NOT_WALKED = ("direct.", "panda3d.", "threading", "logging", "socket", "ssl", "io", "_io", "numpy")
 
 
@@ -46,19 +52,25 @@ def rss_mb() -> float:
         raise RuntimeError("no psutil and no VmRSS in /proc/self/status: cannot measure memory") from None
 
 
+def _module_of(value: Any) -> str:
+    """The module of ``value``'s class ('' for the few types whose ``__module__`` is not a string)."""
+    module = getattr(type(value), "__module__", "")
+    return module if isinstance(module, str) else ""
+
+
 def _size(value: Any) -> int | None:
     if isinstance(value, (list, dict, set, frozenset, collections.deque, bytearray)):
         return len(value)
     if isinstance(value, queue.Queue):
         return value.qsize()
     size = getattr(value, "size", None)
-    if type(value).__module__ == "numpy" and isinstance(size, int):
+    if _module_of(value) == "numpy" and isinstance(size, int):
         return size
     return None
 
 
 def _walkable(value: Any) -> bool:
-    module = type(value).__module__ or ""
+    module = _module_of(value)
     return hasattr(value, "__dict__") and not isinstance(value, type) and not callable(value) \
         and not module.startswith(_NOT_WALKED)
 
@@ -91,6 +103,25 @@ def container_sizes(roots: dict[str, Any], max_depth: int = MAX_DEPTH, skip: tup
     return sizes
 
 
+def live_instances(objects: list) -> dict[str, int]:
+    """How many instances of each of the project's own classes are alive (a scene that is never freed shows as a
+    count that climbs with every visit).
+
+    >>> class Scene: pass
+    >>> Scene.__module__ = "scenes.demo"
+    >>> kept = [Scene(), Scene()]
+    >>> live_instances(gc.get_objects() + kept)["scenes.demo.Scene"] >= 2
+    True
+    """
+    counts: dict[str, int] = {}
+    for value in objects:
+        module = _module_of(value)
+        if module.startswith(PROJECT_PACKAGES):
+            name = f"{module}.{type(value).__qualname__}"
+            counts[name] = counts.get(name, 0) + 1
+    return counts
+
+
 class SoakProbe:
     """Samples ``app`` every ``every_s`` game seconds into ``path`` (JSON lines, flushed at once so the benchmark
     can follow the run). Attach it after the app is built: ``SoakProbe(app, path).attach()``."""
@@ -107,7 +138,7 @@ class SoakProbe:
 
     def _task(self, task):
         if getattr(self.app, "_stopped", False):     # the run just ended: one last look, after the app closed
-            self.write(self.app.run_seconds())
+            self.write(self.app.run_seconds(), at_exit=True)
             self._file.close()
             return task.done
         game_s = self.app.run_seconds()
@@ -126,11 +157,27 @@ class SoakProbe:
                 "flow": app.flow, "controls": app.controls}
         sizes = container_sizes({**inputs, **game}, skip=(app,))   # one walk: what both share counts once
         queues = {k: v for k, v in sizes.items() if k.split(".", 1)[0] in inputs}
+        objects = gc.get_objects()
         return {"game_s": round(game_s, 3), "wall_s": round(time.monotonic() - self._started_wall, 3),
-                "rss_mb": round(rss_mb(), 2), "python_objects": len(gc.get_objects()),
-                "probe_ms": round((time.perf_counter() - started) * 1000, 2), "queues": queues,
-                "buffers": {k: v for k, v in sizes.items() if k not in queues}}
+                "rss_mb": round(rss_mb(), 2), "python_objects": len(objects), "live": live_instances(objects),
+                "panda": self.panda_counts(), "probe_ms": round((time.perf_counter() - started) * 1000, 2),
+                "queues": queues, "buffers": {k: v for k, v in sizes.items() if k not in queues}}
 
-    def write(self, game_s: float) -> None:
-        self._file.write(json.dumps(self.sample(game_s)) + "\n")
+    def panda_counts(self) -> dict[str, int]:
+        """What Panda3D holds: nodes in the 3-D and 2-D scene graphs, DirectGUI widgets not yet destroyed (removing
+        a widget's node does not unregister it), textures, tasks, events listened to."""
+        from direct.gui.DirectGuiBase import DirectGuiWidget
+        from panda3d.core import TexturePool
+        base = self.app.base
+        return {"render_nodes": base.render.findAllMatches("**").getNumPaths(),
+                "aspect2d_nodes": base.aspect2d.findAllMatches("**").getNumPaths(),
+                "gui_widgets": len(DirectGuiWidget.guiDict),
+                "textures": TexturePool.findAllTextures().getNumTextures(),
+                "tasks": len(base.taskMgr.getAllTasks()), "events": len(base.messenger.getEvents())}
+
+    def write(self, game_s: float, at_exit: bool = False) -> None:
+        sample = self.sample(game_s)
+        if at_exit:
+            sample["at_exit"] = True        # after the session closed (its C3D built): not a point of the curve
+        self._file.write(json.dumps(sample) + "\n")
         self._file.flush()

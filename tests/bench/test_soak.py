@@ -23,11 +23,12 @@ def test_the_result_is_one_json_object_with_every_figure(soak):
     assert result["game_seconds"] == GAME_S and result["rounds"] == 1
     assert result["wall_seconds"] > 0 and result["game_s_per_wall_s"] > 0 and result["game_cpu_seconds"] > 0
     memory = result["memory"]
-    for key in ("samples", "growth_pct", "first_median_mb", "last_median_mb", "peak_mb_outside"):
+    for key in ("samples", "growth_pct", "first_median_mb", "last_median_mb", "peak_mb_outside", "at_exit_mb"):
         assert key in memory, key
     times = [t for t, _ in memory["samples"]]
     assert times == sorted(times) and len(times) <= CURVE_POINTS + 1
-    assert times[-1] >= GAME_S and len(times) >= GAME_S / SAMPLE_EVERY_S
+    assert times[-1] >= GAME_S - SAMPLE_EVERY_S and len(times) >= GAME_S / SAMPLE_EVERY_S
+    assert memory["at_exit_mb"] is not None      # the look after the session closed, kept out of the curve
     assert all(50 < mb < 20_000 for _, mb in memory["samples"])
     assert set(result["meets_goal"]) == {"memory", "queues", "files"}
 
@@ -38,6 +39,8 @@ def test_the_queues_of_the_default_rig_are_measured(soak):
     assert any(name.startswith("graph.nodes.") and "mocap_tracker" in name for name in queues), sorted(queues)
     assert "bus._signals" in queues and all(len(pair) == 2 for pair in queues.values())
     assert "session_data.series.signals" in result["buffers"]["maxima_first_last"]
+    assert {"gui_widgets", "render_nodes", "textures"} <= set(result["panda"]["maxima_first_last"])
+    assert isinstance(result["live_instances_growing"], dict)
 
 
 def test_every_file_of_the_session_reads_back(soak):
