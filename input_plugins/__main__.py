@@ -4,6 +4,7 @@
     python -m input_plugins run rigs/simulated.yaml --serve 127.0.0.1:5757 [--autopilot] [--seconds N]
     python -m input_plugins record rigs/simulated.yaml OUT.mgrec [--seconds N]
     python -m input_plugins replay OUT.mgrec [--speed 0] [--serve 127.0.0.1:5757]
+    python -m input_plugins speech FILE.wav          # the spoken commands in a recording, as JSON
 """
 from __future__ import annotations
 
@@ -124,6 +125,24 @@ def cmd_replay(args: argparse.Namespace) -> int:
     return 0
 
 
+def cmd_speech(args: argparse.Namespace) -> int:
+    """Print one JSON object, ``{"commands": [{"word": "left", "end_s": 1.234}, ...]}``, for a recording
+    of any rate, mono or stereo (16-bit PCM), so a clinic can check its microphone and room."""
+    from input_plugins.plugins.speech import CommandSpotter, WavError, load_wav_16k
+    try:
+        audio = load_wav_16k(args.file)
+    except WavError as exc:
+        print(f"input_plugins: {exc}", file=sys.stderr)
+        return 2
+    spotter = CommandSpotter()
+    try:
+        commands = spotter.process(audio) + spotter.flush()
+    finally:
+        spotter.close()
+    print(json.dumps({"commands": [{"word": c.word, "end_s": round(c.end_s, 3)} for c in commands]}))
+    return 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="python -m input_plugins", description=__doc__.split("\n")[0])
     commands = parser.add_subparsers(dest="command", required=True)
@@ -143,6 +162,8 @@ def build_parser() -> argparse.ArgumentParser:
     replay.add_argument("--serve", metavar="HOST:PORT")
     replay.add_argument("--seconds", type=float)
     replay.add_argument("--quiet", action="store_true")
+    speech = commands.add_parser("speech", help="the spoken commands in a WAV recording, as JSON")
+    speech.add_argument("file", type=Path, help="16-bit PCM WAV, any rate, mono or stereo")
     return parser
 
 
@@ -154,6 +175,8 @@ def main(argv: list[str] | None = None) -> int:
         return cmd_run(args)
     if args.command == "record":
         return cmd_run(args, record_to=args.out)
+    if args.command == "speech":
+        return cmd_speech(args)
     return cmd_replay(args)
 
 

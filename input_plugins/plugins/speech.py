@@ -1,26 +1,36 @@
-"""Spoken commands: offline keyword spotting of "left", "right", "stop", "go" with pocketsphinx.
+"""Spoken commands "left", "right", "stop", "go", offline with pocketsphinx's bundled en-us model.
 
-Audio comes from the microphone (``sounddevice``) when one exists, or from a WAV file. Each keyword has
-its own detection threshold (pocketsphinx's ``kws`` list): short words such as "go" need a stricter one,
-or noise and other words trigger them. The defaults were tuned so that every keyword spoken by
-espeak-ng is found and silence, "hello", "banana", "lift" and a whole sentence produce nothing.
+Audio comes from the microphone (``sounddevice``) when one exists, or from a WAV file. The chain:
+
+1. ``speech_segmenter``: energy finds each utterance (what was said between silences);
+2. ``speech_recogniser``: the utterance is decoded against the command grammar, the dictionary's near
+   words and a free phone loop; a command is accepted only when its log-likelihood ratios against both
+   pass that word's thresholds. Anything longer than :data:`MAX_COMMAND_S` is a sentence, not a command,
+   and is not decoded at all ("please turn left" is no command; "left" alone is).
+
+A command is known :data:`~input_plugins.plugins.speech_segmenter.HANGOVER_S` after the word ends, plus
+the decoding time. Recognition runs in a worker thread of its own, fed through a bounded queue, so
+neither the input graph's thread (which polls the motion capture) waits for it nor it for the graph;
+what does not fit in the queue is dropped and counted.
 
 Rig snippet::
 
     - type: speech
       wav: tests/fixtures/left.wav   # omit to listen to the default microphone
-      thresholds: {go: 1.0e-14}      # optional, per word
 
->>> spotter = KeywordSpotter()
+>>> spotter = CommandSpotter()
 >>> spotter.words
 ['left', 'right', 'stop', 'go']
+>>> spotter.process(np.zeros(16000, dtype=np.int16))
+[]
+>>> spotter.close()
 """
 from __future__ import annotations
 
-import os
 import queue
-import tempfile
+import threading
 import wave
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
@@ -28,124 +38,191 @@ import numpy as np
 from scipy.signal import resample_poly
 
 from input_plugins.node import NodeError, Param, Source
+from input_plugins.plugins.speech_recogniser import COMMANDS, CommandRecogniser, Verdict
+from input_plugins.plugins.speech_segmenter import (
+    RATE_HZ,
+    Continued,
+    Ended,
+    Paused,
+    Resumed,
+    Started,
+    UtteranceSegmenter,
+)
+from input_plugins.plugins.speech_thresholds import Threshold
 from input_plugins.sample import Sample
 
-RATE_HZ = 16000                 # what the bundled en-us acoustic model expects
-CHUNK_SAMPLES = 320             # 20 ms: the granularity of detection, and of latency
-CHUNK_S = CHUNK_SAMPLES / RATE_HZ
-HANGOVER_S = 0.3                # silence that ends an utterance
-MAX_COMMAND_S = 1.2             # a longer utterance is a sentence, not a command
-SPEECH_RMS_MIN = 300.0          # int16 RMS below this is never speech
-NOISE_FACTOR = 4.0              # speech is this much louder than the running noise floor
-FRAME_S = 0.01                  # pocketsphinx's frame step
-MIN_COVERAGE = 0.3              # the keyword's own span over the utterance's speech, at least
-DEFAULT_THRESHOLDS = {"left": 1e-15, "right": 1e-15, "stop": 1e-15, "go": 1e-14}
+CHUNK_SAMPLES = 320             # 20 ms: what a sound card delivers at a time
+MIN_COMMAND_S = 0.1             # shorter is a click or a breath
+MAX_COMMAND_S = 1.0             # longer is a sentence
+QUEUE_BLOCKS = 250              # 5 s of 20 ms blocks waiting for the recogniser, at most
+
+
+class WavError(ValueError):
+    """A file that cannot be read as 16-bit PCM audio; the message names the file and the fix."""
 
 
 def load_wav_16k(path: Path) -> np.ndarray:
-    """A WAV file as 16 kHz mono int16 (resampled and down-mixed as needed)."""
+    """A 16-bit PCM WAV file of any rate, mono or multi-channel, as 16 kHz mono int16."""
     path = Path(path)
     try:
         with wave.open(str(path)) as handle:
             rate, channels, width = handle.getframerate(), handle.getnchannels(), handle.getsampwidth()
             frames = handle.readframes(handle.getnframes())
     except (OSError, wave.Error, EOFError) as exc:
-        raise NodeError(f"speech: {path} is not a readable WAV file ({exc})") from exc
+        raise WavError(f"speech: {path} is not a readable 16-bit PCM WAV file ({exc}); "
+                       f"convert it, e.g. `sox {path} -b 16 out.wav`") from exc
     if width != 2:
-        raise NodeError(f"speech: {path} has {8 * width}-bit samples; use 16-bit PCM")
+        raise WavError(f"speech: {path} has {8 * width}-bit samples; convert it to 16-bit PCM, "
+                       f"e.g. `sox {path} -b 16 out.wav`")
     audio = np.frombuffer(frames, dtype="<i2").astype(np.float64)
     if channels > 1:
-        audio = audio.reshape(-1, channels).mean(axis=1)
+        audio = audio[: len(audio) - len(audio) % channels].reshape(-1, channels).mean(axis=1)
     if rate != RATE_HZ:
         divisor = np.gcd(rate, RATE_HZ)
         audio = resample_poly(audio, RATE_HZ // divisor, rate // divisor)
-    return np.clip(audio, -32768, 32767).astype(np.int16)
+    return np.clip(np.round(audio), -32768, 32767).astype(np.int16)
 
 
-class KeywordSpotter:
-    """Feed 16 kHz int16 audio; get the commands found.
+@dataclass(frozen=True)
+class Command:
+    word: str
+    end_s: float                # stream time the word ended
+    known_s: float              # stream time the end of the utterance was known (end_s + hangover)
+    verdict: Verdict
 
-    Keyword spotting alone fires on parts of longer words and sentences, so detections are gated by
-    utterance: an energy detector finds stretches of speech, and a command is reported when an
-    utterance ends that was short (at most :data:`MAX_COMMAND_S`) and held exactly one keyword. That
-    costs the hangover (:data:`HANGOVER_S`) in latency and rejects "please go left now" as a whole.
+
+class CommandSpotter:
+    """Feed 16 kHz int16 audio in blocks of any size; get the :class:`Command` s heard, in order.
+
+    Times are seconds of audio since the first sample fed.
     """
 
-    def __init__(self, thresholds: dict[str, float] | None = None) -> None:
-        from pocketsphinx import Decoder
-        self.thresholds = {**DEFAULT_THRESHOLDS, **(thresholds or {})}
-        self.words = list(self.thresholds)
-        fd, self._kws_path = tempfile.mkstemp(prefix="magupta-kws-", suffix=".txt")
-        with os.fdopen(fd, "w") as handle:
-            for word, threshold in self.thresholds.items():
-                handle.write(f"{word} /{threshold:.0e}/\n")
-        self.decoder = Decoder(kws=self._kws_path, loglevel="FATAL")
-        self.decoder.start_utt()
-        self.samples_seen = 0
-        self._noise_rms: float | None = None
-        self._speech_chunks = 0      # length of the current utterance, in chunks
-        self._quiet_chunks = 0       # silence since it last had speech
-        self._heard: list[tuple[str, float]] = []  # (keyword, its span in s) spotted inside the utterance
-        self._pending = np.zeros(0, dtype=np.int16)
+    def __init__(self, thresholds: dict[str, Threshold] | None = None,
+                 recogniser: CommandRecogniser | None = None) -> None:
+        """``recogniser``: share one (and its decoder) between spotters; it is then not closed with them."""
+        self._owns_recogniser = recogniser is None
+        self.recogniser = recogniser if recogniser is not None else CommandRecogniser(thresholds)
+        self.words = list(COMMANDS)
+        self.segmenter = UtteranceSegmenter()
+        self._utterance: list[np.ndarray] = []
+        self._kept_samples = 0
+        self._early: Verdict | None = None          # decoded at the pause, valid unless speech resumes
+        self._speech_start_s = 0.0
+        self._decoded = False
+        self.verdicts: list[Verdict] = []          # every decoded utterance's, for the benchmark
 
-    def _is_speech(self, chunk: np.ndarray) -> bool:
-        rms = float(np.sqrt(np.mean(chunk.astype(np.float64) ** 2))) if len(chunk) else 0.0
-        noise_rms = self._noise_rms if self._noise_rms is not None else max(rms, 1.0)
-        speech = rms > max(SPEECH_RMS_MIN, NOISE_FACTOR * noise_rms)
-        if not speech:   # the noise floor follows the quiet parts slowly
-            noise_rms = 0.95 * noise_rms + 0.05 * max(rms, 1.0)
-        self._noise_rms = noise_rms
-        return speech
+    @property
+    def samples_seen(self) -> int:
+        return self.segmenter.frames_seen * 160
 
-    def process(self, audio: np.ndarray) -> list[str]:
-        found: list[str] = []
-        data = np.concatenate([self._pending, np.asarray(audio, dtype=np.int16)])
-        whole = len(data) - len(data) % CHUNK_SAMPLES
-        self._pending = data[whole:]
-        for start in range(0, whole, CHUNK_SAMPLES):
-            chunk = data[start:start + CHUNK_SAMPLES]
-            self.samples_seen += len(chunk)
-            self.decoder.process_raw(chunk.tobytes(), False, False)
-            hypothesis = self.decoder.hyp()
-            if hypothesis is not None:
-                word = hypothesis.hypstr.strip().split()[0]
-                segments = [seg for seg in (self.decoder.seg() or []) if seg.word.strip() == word]
-                span_s = ((segments[-1].end_frame - segments[-1].start_frame + 1) * FRAME_S) if segments else 0.0
-                self._heard.append((word, span_s))
-                # Restart the search so one spoken word is reported once, not on every chunk after it.
-                self.decoder.end_utt()
-                self.decoder.start_utt()
-            if self._is_speech(chunk):
-                self._speech_chunks += 1 + self._quiet_chunks
-                self._quiet_chunks = 0
-            elif self._speech_chunks:
-                self._quiet_chunks += 1
-                if self._quiet_chunks * CHUNK_S >= HANGOVER_S:
-                    found.extend(self._end_utterance())
-            else:
-                self._heard.clear()   # keywords "heard" in silence are noise
+    def process(self, audio: np.ndarray) -> list[Command]:
+        found: list[Command] = []
+        for event in self.segmenter.feed(audio):
+            if isinstance(event, Started):
+                self._utterance, self._kept_samples = [event.audio], len(event.audio)
+            elif isinstance(event, Continued):
+                # Past the longest command nothing more is kept: the utterance will be refused anyway.
+                if self._kept_samples <= (MAX_COMMAND_S + 1.0) * RATE_HZ:
+                    self._utterance.append(event.audio)
+                    self._kept_samples += len(event.audio)
+            elif isinstance(event, Paused):
+                # Decode now, during the rest of the hangover: the command is ready when the utterance ends.
+                speech_s = event.speech_end_s - self._speech_start_s
+                self._decoded = True
+                self._early = self.recogniser.recognise(np.concatenate(self._utterance)) \
+                    if MIN_COMMAND_S <= speech_s <= MAX_COMMAND_S else None
+            elif isinstance(event, Resumed):
+                self._early, self._decoded = None, False
+            elif isinstance(event, Ended):
+                command = self._end(event)
+                if command is not None:
+                    found.append(command)
+            if isinstance(event, Started):
+                self._speech_start_s = event.speech_start_s
+                self._early, self._decoded = None, False
         return found
 
-    def _end_utterance(self) -> list[str]:
-        duration_s = self._speech_chunks * CHUNK_S
-        heard, self._heard = self._heard, []
-        self._speech_chunks = self._quiet_chunks = 0
-        words = {word for word, _ in heard}
-        if duration_s > MAX_COMMAND_S or len(words) != 1:
-            return []
-        # The keyword must fill most of what was said: "go" spotted at the end of "banana" is not a command.
-        span_s = max(span for _, span in heard)
-        if span_s < MIN_COVERAGE * duration_s:
-            return []
-        return [heard[0][0]]
+    def _end(self, event: Ended) -> Command | None:
+        self._utterance = []
+        verdict, self._early = self._early, None
+        if not self._decoded or not MIN_COMMAND_S <= event.speech_s <= MAX_COMMAND_S or verdict is None:
+            return None
+        self.verdicts.append(verdict)
+        if verdict.word is None:
+            return None
+        return Command(verdict.word, event.speech_end_s, event.ended_s, verdict)
+
+    def flush(self) -> list[Command]:
+        """End the stream: silence long enough to close an utterance still open."""
+        return self.process(np.zeros(int(RATE_HZ * 0.5), dtype=np.int16))
 
     def close(self) -> None:
+        if self._owns_recogniser:
+            self.recogniser.close()
+
+
+class RecognitionWorker:
+    """A thread that runs a :class:`CommandSpotter` on audio blocks from a bounded queue.
+
+    ``put`` never blocks: a block that does not fit is dropped and counted in ``dropped``.
+    """
+
+    def __init__(self, spotter: CommandSpotter, max_blocks: int = QUEUE_BLOCKS) -> None:
+        self.spotter = spotter
+        self.audio: queue.Queue[np.ndarray | None] = queue.Queue(maxsize=max_blocks)
+        self.commands: queue.Queue[Command] = queue.Queue()
+        self.dropped = 0
+        self.failure: BaseException | None = None
+        self._thread = threading.Thread(target=self._run, name="speech-recogniser", daemon=True)
+        self._thread.start()
+
+    def put(self, block: np.ndarray) -> bool:
         try:
-            self.decoder.end_utt()
-        except Exception:
-            pass
-        if os.path.exists(self._kws_path):
-            os.unlink(self._kws_path)
+            self.audio.put_nowait(block)
+            return True
+        except queue.Full:
+            self.dropped += 1
+            return False
+
+    def _run(self) -> None:
+        while True:
+            block = self.audio.get()
+            try:
+                if block is None:
+                    return
+                for command in self.spotter.process(block):
+                    self.commands.put(command)
+            except BaseException as exc:   # reported to the graph by the next poll
+                self.failure = exc
+                return
+            finally:
+                self.audio.task_done()
+
+    def idle(self) -> bool:
+        return self.audio.unfinished_tasks == 0
+
+    def take(self) -> list[Command]:
+        if self.failure is not None:
+            raise ConnectionError(f"speech: the recogniser failed: {self.failure}")
+        taken = []
+        while True:
+            try:
+                taken.append(self.commands.get_nowait())
+            except queue.Empty:
+                return taken
+
+    def stop(self) -> None:
+        while True:
+            try:
+                self.audio.put(None, timeout=0.5)
+                break
+            except queue.Full:
+                try:
+                    self.audio.get_nowait()
+                    self.audio.task_done()
+                except queue.Empty:
+                    pass
+        self._thread.join(timeout=5.0)
 
 
 def microphone_status() -> str:
@@ -162,13 +239,21 @@ def microphone_status() -> str:
     return f"usable (microphone {device['name']})"
 
 
+def _thresholds(config: dict) -> dict[str, Threshold]:
+    try:
+        return {word: Threshold(**values) for word, values in config.items()}
+    except TypeError as exc:
+        raise NodeError(f"speech: thresholds must map a word to {{phone: …, near: …}}, not {config!r}") from exc
+
+
 class SpeechSource(Source):
     type_name = "speech"
     description = "spoken commands left/right/stop/go (pocketsphinx), from the microphone or a WAV"
-    spotter: KeywordSpotter | None = None
+    spotter: CommandSpotter | None = None
     params = {"wav": Param(str, "", "read this WAV instead of the microphone"),
-              "realtime": Param(bool, True, "play a WAV at its own pace (False: as fast as possible)"),
-              "thresholds": Param(dict, {}, "per-word detection thresholds, e.g. {go: 1.0e-14}"),
+              "realtime": Param(bool, True, "play a WAV at its own pace, recognised in a worker thread "
+                                            "(False: the whole file at once, in the poll)"),
+              "thresholds": Param(dict, {}, "per-word thresholds, e.g. {go: {phone: -20, near: -5}}"),
               "stream": Param(str, "speech.command", "the stream name of the commands")}
 
     @classmethod
@@ -182,62 +267,85 @@ class SpeechSource(Source):
 
     def open(self) -> None:
         try:
-            self.spotter = KeywordSpotter(self.config["thresholds"])
+            self.spotter = CommandSpotter(_thresholds(self.config["thresholds"]))
         except ImportError as exc:
             raise NodeError("speech: pocketsphinx is not installed") from exc
-        self._queue: queue.Queue[np.ndarray] = queue.Queue(maxsize=500)   # 10 s of audio at most, then drop
+        except ValueError as exc:
+            raise NodeError(str(exc)) from exc
         self._stream: Any = None
         self._audio: np.ndarray | None = None
         self._started_s: float | None = None
+        self.worker: RecognitionWorker | None = None
         if self.config["wav"]:
-            self._audio = load_wav_16k(Path(self.config["wav"]))
-            self._position = 0
+            try:
+                self._audio = load_wav_16k(Path(self.config["wav"]))
+            except WavError as exc:
+                raise NodeError(str(exc)) from exc
+            self._position, self._flushed = 0, False
+            if self.config["realtime"]:
+                self.worker = RecognitionWorker(self.spotter)
             return
         status = microphone_status()
         if not status.startswith("usable"):
             raise NodeError(f"speech: {status}")
         import sounddevice
+        self.worker = RecognitionWorker(self.spotter)
         self._stream = sounddevice.InputStream(samplerate=RATE_HZ, channels=1, dtype="int16",
                                                blocksize=CHUNK_SAMPLES, callback=self._on_audio)
         self._stream.start()
 
     def _on_audio(self, indata: np.ndarray, frames: int, time_info: Any, status: Any) -> None:
-        try:
-            self._queue.put_nowait(indata[:, 0].copy())
-        except queue.Full:
+        worker = self.worker
+        if worker is not None and not worker.put(indata[:, 0].copy()):
             self.dropped += 1
 
     def poll(self, now_s: float) -> None:
         spotter = self.spotter
         if spotter is None:
-            raise ConnectionError("speech: the keyword spotter is closed")
+            raise ConnectionError("speech: the spotter is closed")
         if self._audio is not None:
             started_s = self._started_s = now_s if self._started_s is None else self._started_s
             end = len(self._audio) if not self.config["realtime"] else \
                 min(len(self._audio), int((now_s - started_s) * RATE_HZ))
             chunk, self._position = self._audio[self._position:end], max(self._position, end)
-            self._emit(spotter.process(chunk), now_s)
-            return
-        while True:
-            try:
-                chunk = self._queue.get_nowait()
-            except queue.Empty:
-                break
-            self._emit(spotter.process(chunk), now_s)
+            if self.worker is None:
+                words = spotter.process(chunk)
+                if self._position >= len(self._audio):
+                    words += spotter.flush()
+                self._emit(words, now_s)
+                return
+            if len(chunk) and not self.worker.put(chunk):
+                self.dropped += 1
+            if self._position >= len(self._audio) and not self._flushed:
+                self._flushed = self.worker.put(np.zeros(RATE_HZ // 2, dtype=np.int16))   # closes the last word
+        if self.worker is not None:
+            self._emit(self.worker.take(), now_s)
 
-    def _emit(self, words: list[str], now_s: float) -> None:
-        for word in words:
-            self.emit(Sample(now_s, self.config["stream"], word))
+    def _emit(self, commands: list[Command], now_s: float) -> None:
+        for command in commands:
+            self.emit(Sample(now_s, self.config["stream"], command.word))
 
     @property
     def finished(self) -> bool:
-        return self._audio is not None and self._position >= len(self._audio)
+        if self._audio is None or self._position < len(self._audio):
+            return False
+        return self.worker is None or self.worker.idle()
+
+    def stats(self) -> dict[str, Any]:
+        stats = super().stats()
+        worker = getattr(self, "worker", None)
+        if worker is not None:
+            stats["queued_blocks"] = worker.audio.qsize()
+        return stats
 
     def close(self) -> None:
         stream, self._stream = getattr(self, "_stream", None), None
         if stream is not None:
             stream.stop()
             stream.close()
+        worker, self.worker = getattr(self, "worker", None), None
+        if worker is not None:
+            worker.stop()
         spotter, self.spotter = self.spotter, None
         if spotter is not None:
             spotter.close()
