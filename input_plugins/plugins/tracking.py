@@ -43,6 +43,9 @@ SILENT_AFTER_S = 0.1        # the simulated tracker stops when the simulated pat
 SKELETON = "mocap.skeleton"
 
 
+LIVE_HISTORY_FRAMES = 60 * 120    # one minute at 120 Hz
+
+
 class SimulatedMarkers(Filter):
     """The simulated patient seen by a simulated passive tracker (LAB artefacts): it follows ``body.state`` from
     the simulated_patient node and emits ``mocap.points`` at ``rate_hz``. When it opens it records the same
@@ -138,8 +141,9 @@ class MocapTrackerNode(Filter):
     def _start(self, skeleton: Skeleton, source: str) -> None:
         from mocap.track.session import TrackingSession
         direction = self.config["walking_direction"] or None
+        # Live tracking runs for hours: keep the summary's last minute of frames, not every frame.
         self.session = TrackingSession(skeleton, source=source, walking_direction=direction,
-                                       floor_mm=self.config["floor_mm"])
+                                       floor_mm=self.config["floor_mm"], history_frames=LIVE_HISTORY_FRAMES)
         self._skeleton_doc = skeleton.to_dict()
 
     def on_sample(self, sample: Sample) -> None:

@@ -22,6 +22,7 @@ True
 """
 from __future__ import annotations
 
+from collections import deque
 from typing import Any
 
 import numpy as np
@@ -41,7 +42,7 @@ SIDES = {"left": "l", "right": "r"}
 class MovementParameters:
     def __init__(self, model: TrackingModel, skeleton: Skeleton, walking_direction: ArrayLike | None = None,
                  floor_mm: float = 0.0,
-                 rate_hz: float = 60.0) -> None:
+                 rate_hz: float = 60.0, log_length: int | None = None) -> None:
         self.model = model
         forward, left, up = body_frame(skeleton)
         self.axes = np.stack([forward, left, up], axis=1)
@@ -49,8 +50,9 @@ class MovementParameters:
         self.gait = WalkingSpeed(forward if walking_direction is None else walking_direction)
         self.reaches = {side: ReachDetector(side, floor_mm, rate_hz) for side in SIDES}
         self.head = HeadMovements(rate_hz)
-        self.reach_log: list = []
-        self.head_log: list = []
+        # The last ``log_length`` movements (all of them when None: a file tracked whole).
+        self.reach_log: deque = deque(maxlen=log_length)
+        self.head_log: deque = deque(maxlen=log_length)
         self._poi = {name: k for k, name in enumerate(model.poi_names)}
         self._segment = {name: k for k, name in enumerate(model.segment_names)}
         self._last_wrist: dict[str, tuple[float, np.ndarray]] = {}

@@ -18,6 +18,7 @@ counted, never raised.
 from __future__ import annotations
 
 import time
+from collections import deque
 from typing import Any
 
 import numpy as np
@@ -34,19 +35,23 @@ MISMATCH_FRACTION = 0.3     # below this share of markers labelled over a whole 
 
 class TrackingSession:
     def __init__(self, skeleton: Skeleton, rate_hz: float = 60.0, source: str = "skeleton",
-                 walking_direction: ArrayLike | None = None, floor_mm: float = 0.0) -> None:
+                 walking_direction: ArrayLike | None = None, floor_mm: float = 0.0,
+                 history_frames: int | None = None) -> None:
+        """``history_frames`` bounds the per-frame timings and residuals kept for :meth:`summary` (and the
+        movement logs to as many movements): a live tracker runs for hours, a file is tracked whole (None)."""
         ensure_standard_pois(skeleton)
         self.skeleton = skeleton
         self.model = TrackingModel.from_skeleton(skeleton, source)
         self.tracker = Tracker(self.model)
-        self.parameters = MovementParameters(self.model, skeleton, walking_direction, floor_mm, rate_hz)
+        self.parameters = MovementParameters(self.model, skeleton, walking_direction, floor_mm, rate_hz,
+                                             log_length=history_frames)
         self.rate_hz = rate_hz
         self.frames = 0
         self.dropped = 0            # frames that were not points at all
         self.empty = 0              # frames with no finite point (NaN-filled, the body out of view)
-        self.milliseconds: list[float] = []
+        self.milliseconds: deque[float] = deque(maxlen=history_frames)
         self._labelled = 0.0
-        self._residuals: list[float] = []
+        self._residuals: deque[float] = deque(maxlen=history_frames)
 
     def feed(self, time_s: float, points: Any) -> tuple[TrackedFrame | None, dict[str, Any]]:
         """Track one frame of unlabelled points (mm); returns the posture and this frame's signal values."""
