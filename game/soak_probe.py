@@ -4,7 +4,7 @@ The soak benchmark (``python -m bench soak``) runs the game with ``main.py --soa
 ``every_s`` game seconds this writes one line to FILE::
 
     {"game_s": 10.0, "rss_mb": 412.3, "python_objects": 812345, "live": {"scenes.ship.ShipScene": 1, ...},
-     "panda": {"render_nodes": 120, "textures": 14, ...},
+     "panda": {"render_nodes": 120, "gui_widgets": 40, "vertex_data_kb": 6470, ...},
      "queues": {"graph.nodes.3:mocap_tracker.session.milliseconds": 600, ...},
      "buffers": {"timer.logic_ms.ship": 300, ...}}
 
@@ -165,13 +165,17 @@ class SoakProbe:
 
     def panda_counts(self) -> dict[str, int]:
         """What Panda3D holds: nodes in the 3-D and 2-D scene graphs, DirectGUI widgets not yet destroyed (removing
-        a widget's node does not unregister it), textures, tasks, events listened to."""
+        a widget's node does not unregister it), the vertex data alive (geometry of a removed scene that something
+        still holds, e.g. a Python tag pointing into its own subtree, a cycle Python's collector cannot see),
+        textures, tasks, events listened to."""
         from direct.gui.DirectGuiBase import DirectGuiWidget
-        from panda3d.core import TexturePool
+        from panda3d.core import GeomVertexArrayData, TexturePool
         base = self.app.base
+        vertex_bytes = (GeomVertexArrayData.getIndependentLru().getTotalSize()
+                        + GeomVertexArrayData.getSmallLru().getTotalSize())
         return {"render_nodes": base.render.findAllMatches("**").getNumPaths(),
                 "aspect2d_nodes": base.aspect2d.findAllMatches("**").getNumPaths(),
-                "gui_widgets": len(DirectGuiWidget.guiDict),
+                "gui_widgets": len(DirectGuiWidget.guiDict), "vertex_data_kb": round(vertex_bytes / 1000),
                 "textures": TexturePool.findAllTextures().getNumTextures(),
                 "tasks": len(base.taskMgr.getAllTasks()), "events": len(base.messenger.getEvents())}
 

@@ -39,7 +39,7 @@ def test_the_queues_of_the_default_rig_are_measured(soak):
     assert any(name.startswith("graph.nodes.") and "mocap_tracker" in name for name in queues), sorted(queues)
     assert "bus._signals" in queues and all(len(pair) == 2 for pair in queues.values())
     assert "session_data.series.signals" in result["buffers"]["maxima_first_last"]
-    assert {"gui_widgets", "render_nodes", "textures"} <= set(result["panda"]["maxima_first_last"])
+    assert {"gui_widgets", "render_nodes", "vertex_data_kb", "textures"} <= set(result["panda"]["maxima_first_last"])
     assert isinstance(result["live_instances_growing"], dict)
 
 
