@@ -1,17 +1,21 @@
 """Per-scene frame timing: game logic + input versus rendering (the frame-time benchmark reads this)."""
 from __future__ import annotations
 
-from collections import defaultdict
+from collections import defaultdict, deque
+from functools import partial
 
 import numpy as np
+
+KEPT_FRAMES = 36_000     # per scene: 20 minutes at the autoplay's 30 Hz, so an hour's soak does not grow it
 
 
 class FrameTimer:
     def __init__(self) -> None:
-        self.logic_ms: dict[str, list[float]] = defaultdict(list)
-        self.render_ms: dict[str, list[float]] = defaultdict(list)
+        recent = partial(deque, maxlen=KEPT_FRAMES)
+        self.logic_ms: dict[str, deque[float]] = defaultdict(recent)
+        self.render_ms: dict[str, deque[float]] = defaultdict(recent)
         #: frames that built a scene or saved a screenshot: one-off costs, kept out of the per-frame figures
-        self.one_off_ms: dict[str, list[float]] = defaultdict(list)
+        self.one_off_ms: dict[str, deque[float]] = defaultdict(recent)
 
     def add_logic(self, scene: str, ms: float, one_off: bool = False) -> None:
         (self.one_off_ms if one_off else self.logic_ms)[scene].append(ms)

@@ -258,3 +258,7 @@ class IslandScene(Scene):
 
     def teardown(self):
         self.close_map()
+        # The tag's NodePath keeps the whole island world alive after removal (a loop through C++ that
+        # Python's collector cannot see: about 6 MB per visit in the soak), so it goes with the scene.
+        for node in self.symbols.values():
+            node.clearPythonTag("gem")
