@@ -149,7 +149,7 @@ class GoalsPanel:
             measured = name in profile.baselines
             texts = {"label": p.label,
                      "baseline": with_unit(profile.baseline(name), p.unit) + ("" if measured else " (default)"),
-                     "goal": with_unit(profile.goal(name), p.unit),
+                     "goal": with_unit(float(f"{profile.goal(name):.4g}"), p.unit),   # 121.4°, not 121.44°
                      "percent": f"{current(profile, name, 'percent'):g} %",
                      "min_difference": with_unit(profile.threshold(name), p.unit)}
             chosen = i == self.row
