@@ -19,6 +19,7 @@ from functools import cache
 from pathlib import Path
 
 from direct.gui.DirectGui import DGG, DirectButton, DirectFrame
+from direct.gui.DirectGuiBase import DirectGuiWidget
 from direct.gui.OnscreenText import OnscreenText
 from panda3d.core import DynamicTextFont, Filename, NodePath, SamplerState, TextNode, TextProperties
 
@@ -116,7 +117,20 @@ class Hud:
         return Bar(self.root, pos, size, colour, vertical)
 
     def clear(self) -> None:
+        destroy_widgets(self.root)
         self.root.removeNode()
+
+
+def destroy_widgets(root: NodePath) -> None:
+    """Destroy every DirectGUI widget under ``root``. Removing the node alone is not enough: DirectGUI keeps each
+    widget in its registry and each button's command bound to its owner, so a scene's menus (and through them the
+    scene) would live on after the scene is gone (the soak measured it, visit after visit)."""
+    if root.isEmpty():
+        return
+    for widget in list(DirectGuiWidget.guiDict.values()):
+        # A widget destroyed as a child of one destroyed earlier in this loop has no frameStyle left.
+        if hasattr(widget, "frameStyle") and not widget.isEmpty() and (widget == root or root.isAncestorOf(widget)):
+            widget.destroy()
 
 
 class Menu:
@@ -190,6 +204,7 @@ class Menu:
         return chosen
 
     def destroy(self) -> None:
+        destroy_widgets(self.root)
         self.root.removeNode()
 
 
