@@ -23,6 +23,23 @@ from profiles.outcomes import OutcomeError, check_entries, outcome_entry
 from profiles.parameters import PARAMETERS, goal_from_baseline
 
 SCHEMA = 2
+#: The haptic feedback settings (issue 22), kept in the profile's ``haptics:`` block. A profile written before it
+#: existed reads with these defaults (no schema change: the block is optional). ``strength`` scales each mode's
+#: intensity 0..1; ``games`` switches feedback per mini-game (a game not listed is on); ``layout`` is a
+#: ``haptics.layout.TactorLayout.to_dict()`` (None: the default layout for the rig's devices); ``guidance`` lists the
+#: degrees of freedom guided per limb segment (``"position"``, ``"rotation"``); ``calibration_factor`` is eq. 6.2's
+#: factor fitted from ``calibration_trials`` (pairs of indicated and perceived speed, m/s, reference 6.9.3.4).
+HAPTICS_MODES = ("augmentation", "guidance", "saltation", "cue")
+HAPTICS_DEFAULTS: dict[str, Any] = {
+    "enabled": True,
+    "strength": {"augmentation": 0.8, "guidance": 0.6, "saltation": 0.7, "cue": 0.7},
+    "calibration_factor": 1.0,
+    "calibration_trials": [],
+    "arm_length_m": None,          # None: from the calibrated skeleton, else 0.6 m
+    "games": {},
+    "guidance": {"forearm_l": ["position"], "forearm_r": ["position"]},
+    "layout": None,
+}
 #: Schema 1 kept the neck's range as the largest one-sided angle from neutral; schema 2 keeps the study's
 #: measure, the arc from one side to the other (7.5.1.4). A schema-1 value is doubled on reading, and logged.
 ARC_PARAMETERS = ("cervical_flexion_deg", "cervical_rotation_deg", "cervical_lateral_deg")
@@ -47,6 +64,7 @@ class Profile:
     inventory: dict[str, Any] = field(default_factory=dict)
     history: list[dict] = field(default_factory=list)
     outcomes: list[dict] = field(default_factory=list)  # clinical instruments (profiles.outcomes), in entry order
+    haptics: dict[str, Any] = field(default_factory=lambda: haptics_settings(None))   # see HAPTICS_DEFAULTS
 
     @classmethod
     def new(cls, patient: str, alias: str = "") -> Profile:
@@ -133,8 +151,12 @@ class Profile:
                 "skeleton": self.skeleton, "baselines": dict(self.baselines), "goals": dict(self.goals),
                 "goal_percent": dict(self.goal_percent), "min_difference": dict(self.min_difference),
                 "minigame_settings": dict(self.minigame_settings), "last_results": dict(self.last_results),
-                "inventory": dict(self.inventory), "history": list(self.history),
+                "inventory": dict(self.inventory), "haptics": _copy(self.haptics), "history": list(self.history),
                 "outcomes": [dict(e) for e in self.outcomes]}
+
+    def haptics_on(self, game: str) -> bool:
+        """Whether haptic feedback is on for ``game`` (on unless the therapist switched it off for this patient)."""
+        return bool(self.haptics.get("enabled", True)) and bool(self.haptics.get("games", {}).get(game, True))
 
     @classmethod
     def from_dict(cls, data: Any, path: str = "<profile>") -> Profile:
@@ -165,13 +187,15 @@ class Profile:
                 raise ProfileError(path, f"{key}: must be a mapping")
             setattr(profile, key, values)
         history = [] if data.get("history") is None else data["history"]
-        if not isinstance(history, list):
-            raise ProfileError(path, "history: must be a list of changes")
+        if not isinstance(history, list) or not all(isinstance(change, dict) for change in history):
+            # (a file cut off inside its history still parses, as a last entry that is a bare word)
+            raise ProfileError(path, "history: must be a list of changes", "restore it from profile.yaml.previous")
         profile.history = history
         try:
             profile.outcomes = check_entries(data.get("outcomes"), "outcomes")
         except OutcomeError as exc:
             raise ProfileError(path, str(exc), "correct that entry or restore profile.yaml.previous") from exc
+        profile.haptics = haptics_settings(data.get("haptics"), path)
         if schema < 2:
             profile._arcs_from_one_sided()
         return profile
@@ -185,3 +209,75 @@ class Profile:
                     kind = "baseline" if values is self.baselines else "goal"
                     self.log(f"{kind}.{name}", old, values[name],
                              "schema 2: a one-sided angle became the arc from side to side (x2)")
+
+
+def _copy(value: Any) -> Any:
+    if isinstance(value, dict):
+        return {k: _copy(v) for k, v in value.items()}
+    if isinstance(value, list):
+        return [_copy(v) for v in value]
+    return value
+
+
+def haptics_settings(data: Any, path: str = "<profile>") -> dict[str, Any]:
+    """The ``haptics:`` block with every missing key at its default, checked; a bad value names its field.
+
+    >>> haptics_settings(None)["strength"]["guidance"]
+    0.6
+    >>> haptics_settings({"strength": {"cue": 0.3}, "games": {"temple_of_magupta": False}})["strength"]["cue"]
+    0.3
+    >>> try:
+    ...     haptics_settings({"calibration_factor": -1})
+    ... except ProfileError as error:
+    ...     print(error.problem)
+    haptics.calibration_factor: must be a number above 0, not -1
+    """
+    settings = _copy(HAPTICS_DEFAULTS)
+    if data is None:
+        return settings
+    if not isinstance(data, dict):
+        raise ProfileError(path, "haptics: must be a mapping", "delete the block for the defaults")
+    fix = "set it again in Configure > Haptic feedback, or delete the line for the default"
+    if "enabled" in data:
+        if not isinstance(data["enabled"], bool):
+            raise ProfileError(path, f"haptics.enabled: must be true or false, not {data['enabled']!r}", fix)
+        settings["enabled"] = data["enabled"]
+    strength = data.get("strength") or {}
+    if not isinstance(strength, dict):
+        raise ProfileError(path, "haptics.strength: must map modes to 0..1", fix)
+    for mode, value in strength.items():
+        if mode not in HAPTICS_MODES:
+            raise ProfileError(path, f"haptics.strength: unknown mode {mode!r}", f"use {list(HAPTICS_MODES)}")
+        if isinstance(value, bool) or not isinstance(value, (int, float)) or not 0.0 <= value <= 1.0:
+            raise ProfileError(path, f"haptics.strength.{mode}: must be a number 0..1, not {value!r}", fix)
+        settings["strength"][mode] = float(value)
+    if "calibration_factor" in data:
+        factor = data["calibration_factor"]
+        if isinstance(factor, bool) or not isinstance(factor, (int, float)) or factor <= 0:
+            raise ProfileError(path, f"haptics.calibration_factor: must be a number above 0, not {factor!r}",
+                               f"{fix} 1.0")
+        settings["calibration_factor"] = float(factor)
+    trials = data.get("calibration_trials") or []
+    if not isinstance(trials, list) or not all(
+            isinstance(t, (list, tuple)) and len(t) == 2 and all(isinstance(v, (int, float)) for v in t)
+            for t in trials):
+        raise ProfileError(path, "haptics.calibration_trials: must be a list of [indicated, perceived] speeds", fix)
+    settings["calibration_trials"] = [[float(a), float(b)] for a, b in trials]
+    arm = data.get("arm_length_m")
+    if arm is not None and (isinstance(arm, bool) or not isinstance(arm, (int, float)) or not 0.2 <= arm <= 1.2):
+        raise ProfileError(path, f"haptics.arm_length_m: must be 0.2..1.2 m, not {arm!r}", fix)
+    settings["arm_length_m"] = None if arm is None else float(arm)
+    games = data.get("games") or {}
+    if not isinstance(games, dict) or not all(isinstance(v, bool) for v in games.values()):
+        raise ProfileError(path, "haptics.games: must map mini-game ids to true or false", fix)
+    settings["games"] = dict(games)
+    guidance = data.get("guidance", settings["guidance"]) or {}
+    if not isinstance(guidance, dict) or not all(
+            isinstance(v, list) and all(k in ("position", "rotation") for k in v) for v in guidance.values()):
+        raise ProfileError(path, "haptics.guidance: must map segments to lists of 'position' / 'rotation'", fix)
+    settings["guidance"] = {str(k): list(v) for k, v in guidance.items()}
+    layout = data.get("layout")
+    if layout is not None and not isinstance(layout, dict):
+        raise ProfileError(path, "haptics.layout: must be a tactor layout (a mapping)", fix)
+    settings["layout"] = _copy(layout)
+    return settings
