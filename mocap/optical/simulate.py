@@ -1,0 +1,271 @@
+"""The simulated IR camera rig: cameras around a capture volume, what they see of the simulated subject's markers.
+
+`ring_of_cameras` sets up a calibrated rig around a 3 × 3 × 2 m volume. `simulate_blobs` gives each camera's 2D
+marker centres with a chosen centroid noise and no images (fast, for 3D tests and benchmarks); `render` draws the
+IR image itself: each marker a blob with a luminance profile at its distorted projection, sensor noise, static
+reflections, and markers hidden by the body (`body_capsules`). Both use the same visibility.
+
+>>> import numpy as np
+>>> cameras = ring_of_cameras(4)
+>>> [c.name for c in cameras], round(float(cameras[0].K[0, 0]), -1)
+(['cam1', 'cam2', 'cam3', 'cam4'], 990.0)
+>>> points = np.array([[0.0, 0, 1000], [200, -100, 1500]])
+>>> centres = simulate_blobs(cameras[0], points, noise_px=0.0)
+>>> bool(np.allclose(centres, cameras[0].project(points)))
+True
+
+A capsule between the camera and a marker hides it:
+
+>>> wall = Capsules(np.array([[0.0, 0, 0]]), np.array([[0.0, 0, 2000]]), np.array([300.0]))
+>>> behind = np.array([[-1000.0, -1000, 1000]])         # cam1 stands at the (+x, +y) corner
+>>> bool(np.isfinite(simulate_blobs(cameras[0], behind)).all()), bool(np.isnan(simulate_blobs(
+...     cameras[0], behind, occluders=wall)).all())
+(True, True)
+"""
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+import numpy as np
+from scipy.spatial.transform import Rotation
+
+from mocap.optical.cameras import Camera, look_at
+from mocap.simulate.body import Body
+
+VOLUME_MM = (3000.0, 3000.0, 2000.0)     # the issue's capture volume: x, y, z extents
+VOLUME_CENTRE_MM = (0.0, 0.0, 1000.0)    # standing on the floor, centred on the origin
+MARKER_RADIUS_MM = 7.0                   # a 14 mm passive marker
+OCCLUDER_SHRINK = 0.85                   # capsules a little inside the skin, so markers sewn on it still show
+
+
+# --- the rig -------------------------------------------------------------------------------------------------------
+
+def ring_of_cameras(count: int = 4, width: int = 1280, height: int = 1024,
+                    volume_mm: Sequence[float] = VOLUME_MM, seed: int = 0) -> list[Camera]:
+    """``count`` cameras evenly around the volume (the first at a corner), 600 mm above its top, each looking at
+    its centre and far enough back to see all of it; focal length 1000 px per 1280 px of width (a 65° lens),
+    with small per-camera differences in focus, principal point and lens distortion, reproducible from ``seed``.
+    """
+    if count < 1:
+        raise ValueError(f"ring_of_cameras: count {count}; give at least 1 camera")
+    rng = np.random.default_rng(seed)
+    vx, vy, vz = (float(v) for v in volume_mm)
+    centre = np.array([0.0, 0.0, vz / 2])
+    corners = np.array([[sx * vx / 2, sy * vy / 2, z] for sx in (-1, 1) for sy in (-1, 1) for z in (0.0, vz)])
+    cameras = []
+    for k in range(count):
+        azimuth = np.pi / 4 + 2 * np.pi * k / count + rng.uniform(-0.05, 0.05)
+        f = 1000.0 * width / 1280 * (1 + rng.uniform(-0.03, 0.03))
+        K = np.array([[f, 0.0, (width - 1) / 2 + rng.uniform(-10, 10)],
+                      [0.0, f * (1 + rng.uniform(-0.002, 0.002)), (height - 1) / 2 + rng.uniform(-10, 10)],
+                      [0.0, 0.0, 1.0]])
+        dist = np.array([rng.uniform(-0.1, 0.05), rng.uniform(-0.02, 0.05), rng.normal(scale=3e-4),
+                         rng.normal(scale=3e-4), 0.0])
+        height_mm = vz + 600.0 + rng.uniform(-100, 100)
+        direction = np.array([np.cos(azimuth), np.sin(azimuth), 0.0])
+        # Back off until every corner of the volume falls inside the image with a 4 % margin.
+        for radius in np.arange(2000.0, 20000.0, 50.0):
+            eye = direction * radius + [0.0, 0.0, height_mm]
+            R, t = look_at(eye, centre)
+            cam = Camera(f"cam{k + 1}", width, height, K, dist, R, t)
+            if cam.in_view(cam.project(corners), margin_px=0.04 * width).all():
+                break
+        cameras.append(cam)
+    return cameras
+
+
+# --- occlusion by the body -----------------------------------------------------------------------------------------
+
+@dataclass
+class Capsules:
+    """Occluders: capsules (segments with a radius) that block the line of sight; mm."""
+    p0_mm: np.ndarray       # (c, 3)
+    p1_mm: np.ndarray       # (c, 3)
+    radius_mm: np.ndarray   # (c,)
+
+    def __post_init__(self) -> None:
+        self.p0_mm = np.asarray(self.p0_mm, dtype=float).reshape(-1, 3)
+        self.p1_mm = np.asarray(self.p1_mm, dtype=float).reshape(-1, 3)
+        self.radius_mm = np.broadcast_to(np.asarray(self.radius_mm, dtype=float), (len(self.p0_mm),)).copy()
+
+    def __len__(self) -> int:
+        return len(self.p0_mm)
+
+    def blocks(self, eye_mm: np.ndarray, points_mm: np.ndarray) -> np.ndarray:
+        """Bool (n,): the segment eye -> point passes through a capsule (NaN points: False)."""
+        points = np.asarray(points_mm, dtype=float).reshape(-1, 3)
+        if not len(self) or not len(points):
+            return np.zeros(len(points), dtype=bool)
+        distance = _segment_distances(np.asarray(eye_mm, dtype=float), points, self.p0_mm, self.p1_mm)
+        with np.errstate(invalid="ignore"):
+            return np.asarray((distance < self.radius_mm[None, :]).any(axis=1))
+
+
+def _segment_distances(eye: np.ndarray, points: np.ndarray, a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """Closest distance (n, m) between the segments eye -> points[i] and a[j] -> b[j] (Ericson, "Real-Time
+    Collision Detection" 5.1.9), vectorised over both."""
+    d1 = points - eye                                  # (n, 3)
+    d2 = b - a                                         # (m, 3)
+    r = eye[None, :] - a                               # (m, 3)
+    aa = np.einsum("ij,ij->i", d1, d1)[:, None]        # (n, 1)
+    ee = np.einsum("ij,ij->i", d2, d2)[None, :]        # (1, m)
+    ff = np.einsum("ij,ij->i", d2, r)[None, :]         # (1, m)
+    cc = d1 @ r.T                                      # (n, m)
+    bb = d1 @ d2.T                                     # (n, m)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        denom = aa * ee - bb * bb
+        s = np.where(denom > 1e-12 * aa * ee, np.clip((bb * ff - cc * ee) / denom, 0.0, 1.0), 0.0)
+        safe_e = np.where(ee > 1e-12, ee, 1.0)
+        u = np.where(ee > 1e-12, (bb * s + ff) / safe_e, 0.0)
+        # Clamped at a capsule's end (or a capsule that is a sphere): the nearest ray point to that end.
+        low, high = (u < 0.0) | (ee <= 1e-12), u > 1.0
+        s = np.where(low, np.clip(-cc / aa, 0.0, 1.0), np.where(high, np.clip((bb - cc) / aa, 0.0, 1.0), s))
+        u = np.clip(u, 0.0, 1.0)
+    gap = (eye[None, None, :] + s[:, :, None] * d1[:, None, :]) - (a[None, :, :] + u[:, :, None] * d2[None, :, :])
+    return np.asarray(np.sqrt(np.einsum("nmk,nmk->nm", gap, gap)))
+
+
+def body_capsules(joint_centres_mm: np.ndarray, parents: Sequence[int], radius_mm: float | np.ndarray,
+                  tips_mm: np.ndarray | None = None, shrink: float = OCCLUDER_SHRINK) -> Capsules:
+    """The body as capsules, from one frame's proximal joint centres (segments, 3) and ``parents`` (index, -1 for
+    the root), as `mocap.simulate.trial.Trial` holds them: each segment from its joint to its tip (``tips_mm``,
+    the distal ends, e.g. from `segment_tips_mm`; without them, to the mean of its children's joints, and a leaf
+    segment is left out), plus a link from a parent's joint to each child joint that sits off the parent's axis
+    (the shoulder girdle, the hips), as thick as the two segments' mean. The torso is wider because its segments'
+    radii are. Radii are shrunk by ``shrink`` so that a marker on the skin is hidden only by what lies in front.
+
+    >>> joints = np.array([[0.0, 0, 900], [0, 0, 1000], [0, 200, 1350]])      # pelvis, chest, upper arm
+    >>> tips = np.array([[0.0, 0, 1000], [0, 0, 1400], [0, 480, 1350]])
+    >>> caps = body_capsules(joints, [-1, 0, 1], np.array([90.0, 80, 30]), tips_mm=tips)
+    >>> len(caps), caps.radius_mm.round(1).tolist()     # the three and the shoulder girdle
+    (4, [76.5, 68.0, 25.5, 46.8])
+    """
+    joints = np.asarray(joint_centres_mm, dtype=float).reshape(-1, 3)
+    count = len(joints)
+    radii = np.broadcast_to(np.asarray(radius_mm, dtype=float), (count,))
+    children: list[list[int]] = [[] for _ in range(count)]
+    for i, p in enumerate(parents):
+        if p >= 0:
+            children[p].append(i)
+    p0, p1, rad = [], [], []
+    tips = np.full((count, 3), np.nan)
+    for i in range(count):
+        if tips_mm is not None:
+            tips[i] = np.asarray(tips_mm, dtype=float)[i]
+        elif children[i]:
+            tips[i] = joints[children[i]].mean(axis=0)
+        if np.isfinite(tips[i]).all():
+            p0.append(joints[i])
+            p1.append(tips[i])
+            rad.append(radii[i])
+    for c, p in enumerate(parents):
+        if p < 0 or not np.isfinite(tips[p]).all():
+            continue
+        axis = tips[p] - joints[p]
+        along = np.clip((joints[c] - joints[p]) @ axis / max(float(axis @ axis), 1e-9), 0.0, 1.0)
+        if np.linalg.norm(joints[p] + along * axis - joints[c]) > radii[p] * shrink:
+            p0.append(joints[p])
+            p1.append(joints[c])
+            rad.append((radii[p] + radii[c]) / 2)
+    return Capsules(np.array(p0).reshape(-1, 3), np.array(p1).reshape(-1, 3), np.array(rad) * shrink)
+
+
+def segment_tips_mm(body: Body, centres_m: np.ndarray, rotations: Sequence[Rotation]) -> np.ndarray:
+    """Distal ends (frames, segments, 3) mm of a posed `mocap.simulate.body.Body` (``centres_m`` and
+    ``rotations`` from `mocap.simulate.motion.pose`)."""
+    tips = np.empty(centres_m.shape)
+    for i, segment in enumerate(body.segments):
+        tips[:, i] = centres_m[:, i] + rotations[i].apply(segment.bone_m)
+    return tips * 1000.0
+
+
+def segment_radii_mm(body: Body) -> np.ndarray:
+    """Each segment's limb radius (segments,) mm."""
+    return np.array([s.radius_m * 1000.0 for s in body.segments])
+
+
+# --- what a camera sees --------------------------------------------------------------------------------------------
+
+def visible_centres(camera: Camera, points_mm: np.ndarray, occluders: Capsules | None = None,
+                    margin_px: float = 2.0) -> tuple[np.ndarray, np.ndarray]:
+    """The true distorted projections (n, 2) px and a mask (n,) of the markers ``camera`` sees: in front of it,
+    ``margin_px`` inside the image, not hidden by ``occluders``; NaN points are never seen."""
+    points = np.asarray(points_mm, dtype=float).reshape(-1, 3)
+    px = camera.project(points)
+    seen = camera.in_view(px, margin_px) & np.isfinite(points).all(axis=1)
+    if occluders is not None and seen.any():
+        seen[seen] &= ~occluders.blocks(camera.centre_mm, points[seen])
+    return px, seen
+
+
+def simulate_blobs(camera: Camera, points_mm: np.ndarray, noise_px: float = 0.2, occluders: Capsules | None = None,
+                   rng: np.random.Generator | int | None = None, margin_px: float = 2.0,
+                   merge_px: float = 0.0) -> np.ndarray:
+    """2D blob centres (n, 2) px, row i for marker i, NaN where the camera does not see it, without rendering:
+    the true distorted projection plus Gaussian noise of ``noise_px`` per axis (the issue's "0.2 px centroid
+    noise"). Markers closer than ``merge_px`` in the image merge into one blob at their mean (the other row NaN),
+    as an unsplit merged blob would. Shuffle and drop the NaN rows to get what a detector hands on."""
+    rng = rng if isinstance(rng, np.random.Generator) else np.random.default_rng(rng)
+    px, seen = visible_centres(camera, points_mm, occluders, margin_px)
+    out = np.full(px.shape, np.nan)
+    out[seen] = px[seen] + rng.normal(scale=noise_px, size=(int(seen.sum()), 2)) if noise_px > 0 else px[seen]
+    if merge_px > 0:
+        idx = np.flatnonzero(seen)
+        for a_pos, i in enumerate(idx):
+            if np.isnan(out[i, 0]):
+                continue
+            for j in idx[a_pos + 1:]:
+                if np.isfinite(out[j, 0]) and np.hypot(*(px[i] - px[j])) < merge_px:
+                    out[i] = (out[i] + out[j]) / 2
+                    out[j] = np.nan
+    return out
+
+
+# --- calibration objects -------------------------------------------------------------------------------------------
+
+def wand_motion(seconds: float = 10.0, rate_hz: float = 60.0, wand_mm: float = 500.0,
+                volume_mm: Sequence[float] = VOLUME_MM, seed: int = 0) -> np.ndarray:
+    """A two-marker wand waved through the volume: its end markers (frames, 2, 3) mm, ``wand_mm`` apart. The
+    middle sweeps the volume on a slow random Lissajous path (so the whole volume gets covered, as an operator
+    walks it), the wand turning all the while, both ends kept inside the volume.
+
+    >>> ends = wand_motion(2.0, 60.0, wand_mm=500.0)
+    >>> ends.shape, bool(np.allclose(np.linalg.norm(ends[:, 0] - ends[:, 1], axis=1), 500.0))
+    ((120, 2, 3), True)
+    """
+    rng = np.random.default_rng(seed)
+    frames = max(1, int(round(seconds * rate_hz)))
+    t = np.arange(frames) / rate_hz
+    extent = np.asarray(volume_mm, dtype=float)
+    half = extent / 2 - wand_mm / 2          # the middle stays far enough in that both ends do too
+    half = np.maximum(half, 0.0)
+    low = np.array([-half[0], -half[1], wand_mm / 2])
+    high = np.array([half[0], half[1], max(extent[2] - wand_mm / 2, wand_mm / 2)])
+    mid = np.empty((frames, 3))
+    for axis in range(3):
+        # Two incommensurate slow sines per axis: a path that does not repeat within a calibration.
+        f1, f2 = rng.uniform(0.03, 0.09), rng.uniform(0.11, 0.23)
+        wave = 0.6 * np.sin(2 * np.pi * f1 * t + rng.uniform(0, 2 * np.pi)) \
+            + 0.4 * np.sin(2 * np.pi * f2 * t + rng.uniform(0, 2 * np.pi))
+        mid[:, axis] = low[axis] + (high[axis] - low[axis]) * (wave + 1) / 2
+    # The direction: a slowly turning unit vector (smoothed random angular velocity).
+    spin = np.stack([np.sin(2 * np.pi * rng.uniform(0.1, 0.4) * t + rng.uniform(0, 2 * np.pi)) for _ in range(3)], 1)
+    direction = spin + rng.normal(scale=0.05, size=3)
+    direction /= np.linalg.norm(direction, axis=1, keepdims=True)
+    half_wand = direction * (wand_mm / 2)
+    return np.stack([mid - half_wand, mid + half_wand], axis=1)
+
+
+L_FRAME_MM = np.array([[0.0, 0.0, 0.0], [300.0, 0.0, 0.0], [750.0, 0.0, 0.0], [0.0, 500.0, 0.0]])
+
+
+def l_frame_points_mm() -> np.ndarray:
+    """An L-frame lying on the floor (4, 3) mm: the corner at the world origin, three markers along +x (unequal
+    spacing tells the arm's direction: 0, 300, 750 mm) and one 500 mm along +y. The marker centres define the
+    floor (z = 0) and the axes.
+
+    >>> l_frame_points_mm()[:, :2].tolist()
+    [[0.0, 0.0], [300.0, 0.0], [750.0, 0.0], [0.0, 500.0]]
+    """
+    return L_FRAME_MM.copy()

@@ -1,0 +1,90 @@
+"""The simulated rig: blob centres with the asked noise, the body hiding what lies behind it."""
+import numpy as np
+import pytest
+
+from mocap.optical.simulate import Capsules, body_capsules, ring_of_cameras, simulate_blobs, visible_centres
+
+
+@pytest.fixture(scope="module")
+def cameras():
+    return ring_of_cameras(4, seed=0)
+
+
+def test_simulate_blobs_noise_is_the_asked_sd(cameras):
+    rng = np.random.default_rng(0)
+    points = rng.uniform([-1000, -1000, 200], [1000, 1000, 1800], size=(2000, 3))
+    exact = cameras[0].project(points)
+    noisy = simulate_blobs(cameras[0], points, noise_px=0.2, rng=1)
+    err = (noisy - exact)[np.isfinite(noisy[:, 0])]
+    assert len(err) > 1900
+    assert np.std(err) == pytest.approx(0.2, rel=0.05)
+    assert np.array_equal(noisy, simulate_blobs(cameras[0], points, noise_px=0.2, rng=1), equal_nan=True)
+
+
+def test_out_of_view_and_nan_points_are_not_seen(cameras):
+    points = np.array([[0.0, 0, 1000], [0, 0, 50000], [np.nan, 0, 0]])
+    out = simulate_blobs(cameras[0], points)
+    assert np.isfinite(out[0]).all() and np.isnan(out[1:]).all()
+
+
+def test_a_capsule_hides_only_what_it_stands_in_front_of(cameras):
+    cam = cameras[0]
+    eye = cam.centre_mm
+    target = np.array([0.0, 0, 1000])
+    mid = (eye + target) / 2
+    caps = Capsules(mid[None] - [0, 0, 100], mid[None] + [0, 0, 100], np.array([50.0]))
+    beside = target + np.cross(cam.R[2], [0, 0, 1]) * 400    # a marker 400 mm to the side of the line of sight
+    _, seen = visible_centres(cam, np.array([target, beside]), caps)
+    assert seen.tolist() == [False, True]
+    # the other cameras look from elsewhere: the capsule does not hide the target from them
+    assert all(visible_centres(c, target[None], caps)[1][0] for c in cameras[1:])
+
+
+def test_segment_distance_against_brute_force():
+    from mocap.optical.simulate import _segment_distances
+    rng = np.random.default_rng(3)
+    eye = rng.normal(size=3) * 1000
+    points = rng.normal(size=(7, 3)) * 1000
+    a, b = rng.normal(size=(5, 3)) * 1000, rng.normal(size=(5, 3)) * 1000
+    b[0] = a[0]                                                 # a degenerate capsule: a sphere
+    got = _segment_distances(eye, points, a, b)
+    s = np.linspace(0, 1, 801)
+    for i in range(7):
+        ray = eye + s[:, None] * (points[i] - eye)
+        for j in range(5):
+            seg = a[j] + s[:, None] * (b[j] - a[j])
+            brute = np.sqrt(((ray[:, None] - seg[None]) ** 2).sum(-1)).min()
+            assert got[i, j] == pytest.approx(brute, abs=5.0)
+            assert got[i, j] <= brute + 1e-6
+
+
+def test_markers_on_the_far_side_of_a_limb_are_hidden():
+    from mocap.optical.simulate import segment_radii_mm, segment_tips_mm
+    from mocap.simulate.motion import pose
+    from mocap.simulate.trial import simulate_trial
+    trial = simulate_trial(seed=2, seconds=1.0, markers=40)
+    centres, rotations = pose(trial.body, trial.motion)
+    tips = segment_tips_mm(trial.body, centres, rotations)
+    caps = body_capsules(trial.joint_centres_mm[0], trial.body.parent_index(), segment_radii_mm(trial.body),
+                         tips_mm=tips[0])
+    assert len(caps) >= 15
+    cams = ring_of_cameras(4)
+    exact = trial.markers_mm[0]
+    seen = np.array([visible_centres(c, exact, caps)[1] for c in cams])
+    # each camera loses some markers behind the body, but most markers are seen by two or more cameras
+    assert (seen.mean(axis=1) < 0.95).all() and (seen.mean(axis=1) > 0.4).all()
+    assert (seen.sum(axis=0) >= 2).mean() > 0.8
+    # a marker is hidden from a camera exactly when it faces away from it on its own limb, roughly: the markers a
+    # camera sees lie on the side of the body towards it
+    toward = np.array([(exact - trial.joint_centres_mm[0, trial.layout.segment_index]) @ (c.centre_mm - exact.mean(0))
+                       for c in cams])
+    assert np.mean(toward[seen] > 0) > np.mean(toward[~seen] > 0)
+
+
+def test_merge_px_merges_close_blobs(cameras):
+    cam = cameras[0]
+    a = np.array([0.0, 0, 1000])
+    b = a + cam.R[0] * 3.0                                      # 3 mm apart across the image: well under a pixel
+    out = simulate_blobs(cam, np.array([a, b]), noise_px=0.0, merge_px=4.0)
+    assert np.isfinite(out[0]).all() and np.isnan(out[1]).all()
+    assert np.allclose(out[0], cam.project(np.array([a, b])).mean(axis=0))
