@@ -222,6 +222,138 @@ def simulate_blobs(camera: Camera, points_mm: np.ndarray, noise_px: float = 0.2,
     return out
 
 
+# --- the IR image --------------------------------------------------------------------------------------------------
+
+DARK_LEVEL = 4.0             # the sensor's black level (DN): an IR-filtered camera sees a nearly black room
+PEAK_AT_5M = 230.0           # a marker's peak luminance at 5 m (DN); returned light falls with distance squared
+PSF_PX = 0.5                 # the lens' blur (Gaussian sigma, px)
+BLOOM_PX = 1.5               # defocus and blooming: a far marker still images as a disc of about this radius
+SHOT_NOISE_GAIN = 0.1        # photon noise: variance (DN^2) per DN of signal
+NOISE_BANK_PAD = 64          # each frame's read noise is a random window of a larger fixed field (no full-image RNG)
+
+
+@dataclass
+class Rendering:
+    """An IR image and what is really in it."""
+    image: np.ndarray        # (h, w) uint8
+    centres_px: np.ndarray   # (n, 2) each marker's true distorted projection, NaN where the camera does not see it
+    visible: np.ndarray      # (n,) bool
+    radius_px: np.ndarray    # (n,) the blob's radius, NaN where not visible
+
+
+_NOISE_BANKS: dict[tuple[int, int, float], np.ndarray] = {}
+
+
+def _noise_bank(height: int, width: int, noise_sd: float) -> np.ndarray:
+    """A fixed field of black level plus read noise, a little larger than the image, built once per size."""
+    key = (height, width, float(noise_sd))
+    bank = _NOISE_BANKS.get(key)
+    if bank is None:
+        if len(_NOISE_BANKS) > 8:
+            _NOISE_BANKS.clear()
+        rng = np.random.default_rng(12345)
+        field = DARK_LEVEL + rng.normal(scale=noise_sd, size=(height + NOISE_BANK_PAD, width + NOISE_BANK_PAD))
+        bank = np.clip(np.rint(field), 0, 255).astype(np.uint8)
+        _NOISE_BANKS[key] = bank
+    return bank
+
+
+def static_reflections(camera: Camera, count: int = 3, rng: np.random.Generator | int | None = None
+                       ) -> np.ndarray:
+    """``count`` static bright spots (k, 4) for one camera: u, v, radius (px), peak (DN): light bouncing off
+    something shiny in the room, the same in every frame (a real system masks them; a detector must cope).
+
+    >>> spots = static_reflections(ring_of_cameras(1)[0], 3, rng=0)
+    >>> spots.shape, bool((spots[:, 2] >= 1).all())
+    ((3, 4), True)
+    """
+    rng = rng if isinstance(rng, np.random.Generator) else np.random.default_rng(rng)
+    u = rng.uniform(20, camera.width - 20, size=count)
+    v = rng.uniform(20, camera.height - 20, size=count)
+    return np.stack([u, v, rng.uniform(1.0, 5.0, size=count), rng.uniform(120.0, 255.0, size=count)], axis=1)
+
+
+def render_view(camera: Camera, points_mm: np.ndarray, radius_mm: float = MARKER_RADIUS_MM,
+                occluders: Capsules | None = None, reflections: np.ndarray | None = None, noise_sd: float = 2.0,
+                rng: np.random.Generator | int | None = None, psf_px: float = PSF_PX) -> Rendering:
+    """Render what ``camera`` sees of markers ``points_mm`` (n, 3) and return the image with the truth.
+
+    Each visible marker is a disc of radius ``f * radius_mm / depth`` (widened by `BLOOM_PX` in quadrature, as
+    defocus and blooming do) at its distorted projection, its edge
+    blurred by the lens (``psf_px``), as bright as the strobe's light returning from that distance (saturating
+    when close); ``reflections`` (from `static_reflections`) are drawn the same way. Blobs that overlap add up,
+    as light does. Sensor noise: read noise of ``noise_sd`` DN on a black level everywhere, photon noise on the
+    blobs. Only patches around the blobs are computed, so a 1280×1024 frame takes a few milliseconds.
+
+    >>> cam = ring_of_cameras(1, width=640, height=512)[0]
+    >>> view = render_view(cam, np.array([[0.0, 0, 1000], [0, 0, -9000]]), rng=0)
+    >>> view.image.shape, view.image.dtype, view.visible.tolist()
+    ((512, 640), dtype('uint8'), [True, False])
+    >>> u, v = np.rint(view.centres_px[0]).astype(int)
+    >>> int(view.image[v, u]) > 150, int(np.median(view.image)) < 10
+    (True, True)
+    """
+    rng = rng if isinstance(rng, np.random.Generator) else np.random.default_rng(rng)
+    height, width = camera.height, camera.width
+    points = np.asarray(points_mm, dtype=float).reshape(-1, 3)
+    px, seen = visible_centres(camera, points, occluders, margin_px=0.0)
+    depth = camera.to_camera_mm(points)[:, 2] if len(points) else np.zeros(0)
+    focal = float(np.sqrt(camera.K[0, 0] * camera.K[1, 1]))
+    with np.errstate(invalid="ignore", divide="ignore"):
+        radius_px = np.where(seen, np.hypot(focal * radius_mm / depth, BLOOM_PX), np.nan)
+        peak = np.where(seen, PEAK_AT_5M * (5000.0 / depth) ** 2, np.nan)
+    blobs = np.column_stack([px[seen], radius_px[seen], peak[seen]]) if seen.any() else np.zeros((0, 4))
+    if reflections is not None and len(reflections):
+        blobs = np.vstack([blobs, np.asarray(reflections, dtype=float).reshape(-1, 4)])
+    bank = _noise_bank(height, width, noise_sd)
+    oy, ox = (int(o) for o in rng.integers(0, NOISE_BANK_PAD, size=2))
+    image = np.ascontiguousarray(bank[oy:oy + height, ox:ox + width])
+    if len(blobs):
+        _draw_blobs(image, blobs, psf_px, rng)
+    centres = np.where(seen[:, None], px, np.nan)
+    return Rendering(image, centres, seen, radius_px)
+
+
+def render(camera: Camera, points_mm: np.ndarray, radius_mm: float = MARKER_RADIUS_MM,
+           occluders: Capsules | None = None, reflections: np.ndarray | None = None, noise_sd: float = 2.0,
+           rng: np.random.Generator | int | None = None, psf_px: float = PSF_PX) -> np.ndarray:
+    """The IR image (h, w) uint8 of `render_view`, without the truth."""
+    return render_view(camera, points_mm, radius_mm, occluders, reflections, noise_sd, rng, psf_px).image
+
+
+def _draw_blobs(image: np.ndarray, blobs: np.ndarray, psf_px: float, rng: np.random.Generator) -> None:
+    """Add blobs (k, 4: u, v, radius px, peak DN) into ``image`` in place, each in a patch around it."""
+    from scipy.special import erfc
+
+    height, width = image.shape
+    u, v, radius, peak = blobs.T
+    radius = np.clip(radius, 0.3, 60.0)
+    half = int(np.ceil(radius.max() + 3.5 * psf_px + 1))
+    offsets = np.arange(-half, half + 1)
+    cu, cv = np.rint(u).astype(int), np.rint(v).astype(int)
+    xs = cu[:, None] + offsets[None, :]                          # (k, P)
+    ys = cv[:, None] + offsets[None, :]
+    # Two by two samples per pixel: the sensor integrates light over the pixel's area, and point samples of a
+    # small sharp disc would pull its centroid towards the pixel grid.
+    value = np.zeros((len(blobs), len(offsets), len(offsets)))
+    edge = np.sqrt(2.0) * max(psf_px, 1e-3)
+    for sy in (-0.25, 0.25):
+        dy2 = (ys - v[:, None] + sy) ** 2
+        for sx in (-0.25, 0.25):
+            dx2 = (xs - u[:, None] + sx) ** 2
+            d = np.sqrt(dy2[:, :, None] + dx2[:, None, :])
+            value += erfc((d - radius[:, None, None]) / edge)
+    value *= peak[:, None, None] * 0.125                          # 0.5 (erfc's range) × 1/4 (the samples)
+    inside = ((ys >= 0) & (ys < height))[:, :, None] & ((xs >= 0) & (xs < width))[:, None, :]
+    keep = inside & (value > 0.05)
+    flat = (ys[:, :, None] * width + xs[:, None, :])[keep]
+    where, which = np.unique(flat, return_inverse=True)
+    light = np.bincount(which, weights=value[keep])
+    shot = rng.normal(size=len(where)) * np.sqrt(light * SHOT_NOISE_GAIN)
+    pixels = image.reshape(-1)
+    pixels[where] = np.clip(np.rint(pixels[where] + light + shot), 0, 255).astype(np.uint8)
+
+
 # --- calibration objects -------------------------------------------------------------------------------------------
 
 def wand_motion(seconds: float = 10.0, rate_hz: float = 60.0, wand_mm: float = 500.0,

@@ -1,4 +1,5 @@
 """The simulated rig: blob centres with the asked noise, the body hiding what lies behind it."""
+import cv2
 import numpy as np
 import pytest
 
@@ -88,3 +89,85 @@ def test_merge_px_merges_close_blobs(cameras):
     out = simulate_blobs(cam, np.array([a, b]), noise_px=0.0, merge_px=4.0)
     assert np.isfinite(out[0]).all() and np.isnan(out[1]).all()
     assert np.allclose(out[0], cam.project(np.array([a, b])).mean(axis=0))
+
+
+# --- rendering -----------------------------------------------------------------------------------------------------
+
+def _centroid(image, u, v, half=6, floor=30.0):
+    """A plain background-subtracted luminance-weighted centroid in a window around (u, v)."""
+    cu, cv = int(round(u)), int(round(v))
+    patch = image[cv - half:cv + half + 1, cu - half:cu + half + 1].astype(float) - floor
+    patch[patch < 0] = 0
+    ys, xs = np.mgrid[cv - half:cv + half + 1, cu - half:cu + half + 1]
+    return np.array([(patch * xs).sum(), (patch * ys).sum()]) / patch.sum()
+
+
+def test_rendered_blobs_centroid_on_the_true_projection(cameras):
+    from mocap.optical.simulate import render_view
+    rng = np.random.default_rng(7)
+    errors = []
+    for _ in range(15):
+        points = rng.uniform([-1400, -1400, 0], [1400, 1400, 2000], size=(40, 3))
+        for cam in cameras:
+            view = render_view(cam, points, rng=rng, noise_sd=2.0)
+            centres = view.centres_px
+            for i in np.flatnonzero(view.visible):
+                gap = np.hypot(*(centres - centres[i]).T)
+                gap[i] = np.inf
+                u, v = centres[i]
+                if np.nanmin(gap) < 14 or not (8 < u < cam.width - 9 and 8 < v < cam.height - 9):
+                    continue              # overlapping blobs and the image's edge are the detector's business
+                errors.append(_centroid(view.image, u, v) - centres[i])
+    errors = np.array(errors)
+    assert len(errors) > 1500
+    assert np.abs(errors).max() < 0.2
+    assert np.sqrt((errors ** 2).mean()) < 0.05
+    assert np.abs(errors.mean(axis=0)).max() < 0.01
+
+
+def test_render_draws_visible_markers_only_and_knows_their_size(cameras):
+    from mocap.optical.simulate import render_view
+    cam = cameras[0]
+    near = cam.centre_mm + 2500 * cam.R[2]           # on the optical axis, 2.5 m and 6 m away
+    far = cam.centre_mm + 6000 * cam.R[2] + cam.R[0] * 1000
+    view = render_view(cam, np.array([near, far]), rng=0)
+    assert view.visible.all()
+    assert view.radius_px[0] > view.radius_px[1] > 1.5
+    peaks = [int(view.image[int(round(v)), int(round(u))]) for u, v in view.centres_px]
+    assert peaks[0] == 255 and 60 < peaks[1] < peaks[0]         # close markers saturate, far ones are dimmer
+    bright = view.image > 60
+    count, _ = cv2.connectedComponents(bright.astype(np.uint8))
+    assert count - 1 == 2                                     # and there is nothing else in the image
+
+
+def test_body_occlusion_removes_the_blob(cameras):
+    from mocap.optical.simulate import render_view
+    cam = cameras[0]
+    target = np.array([0.0, 0, 1000])
+    mid = (cam.centre_mm + target) / 2
+    wall = Capsules(mid[None] - [0, 0, 100], mid[None] + [0, 0, 100], np.array([50.0]))
+    view = render_view(cam, target[None], occluders=wall, rng=0)
+    assert not view.visible[0] and np.isnan(view.centres_px[0]).all()
+    assert view.image.max() < 60
+
+
+def test_static_reflections_stay_put_and_blobs_overlap_into_one(cameras):
+    from mocap.optical.simulate import render, static_reflections
+    cam = cameras[1]
+    spots = static_reflections(cam, 4, rng=3)
+    first = render(cam, np.zeros((0, 3)), reflections=spots, rng=1)
+    second = render(cam, np.zeros((0, 3)), reflections=spots, rng=2)
+    for u, v, _, _ in spots:
+        assert first[int(round(v)), int(round(u))] > 100 and second[int(round(v)), int(round(u))] > 100
+    assert not np.array_equal(first, second)                  # the sensor noise differs frame to frame
+    a = np.array([0.0, 0, 1000])
+    b = a + cam.R[0] * 12.0                                   # 12 mm apart: about two pixels in the image
+    image = render(cam, np.array([a, b]), rng=0)
+    count, _ = cv2.connectedComponents((image > 60).astype(np.uint8))
+    assert count - 1 == 1
+
+
+def test_render_is_reproducible_from_the_seed(cameras):
+    from mocap.optical.simulate import render
+    points = np.array([[0.0, 0, 1000], [300, 200, 1200]])
+    assert np.array_equal(render(cameras[2], points, rng=5), render(cameras[2], points, rng=5))
