@@ -1,0 +1,187 @@
+"""The output thread's rules, one turn at a time on a stepped clock (`HapticOutput.step`)."""
+import time
+
+import pytest
+
+from haptics import HapticOutput, OutputConfigError, TactorCommand
+from haptics.devices.simulated import SimulatedHaptics
+from haptics.modes.saltation import saltation_commands
+from haptics.safety import release_stop, request_stop
+
+
+class Clock:
+    def __init__(self, t=100.0):
+        self.t = t
+
+    def __call__(self):
+        return self.t
+
+
+@pytest.fixture
+def rig(tmp_path):
+    clock = Clock()
+    out = HapticOutput.from_config([{"type": "simulated_haptics", "name": "sleeve", "tactors": 12},
+                                    {"type": "simulated_haptics", "name": "vest", "tactors": 8, "max_duty": 0.5}],
+                                   "test.yaml", clock=clock, run_folder=tmp_path)
+    sent = []
+    out.on_command = lambda *row: sent.append(row)
+    out.start(thread=False)
+    yield out, clock, sent
+    out.close()
+
+
+def at(out, clock, t):
+    clock.t = t
+    out.step()
+    return out.state()
+
+
+def test_a_saltation_stroke_turns_each_tactor_on_at_its_time(rig):
+    out, clock, sent = rig
+    out.submit(saltation_commands("sleeve", "distal", 0.6, 0.5, start_s=101.0, t_pulse_ms=100))
+    assert at(out, clock, 100.5)["sleeve"] == [0.0] * 12
+    assert at(out, clock, 101.0)["sleeve"][0] == 1.0
+    assert at(out, clock, 101.1)["sleeve"][0] == 0.0
+    assert at(out, clock, 101.55)["sleeve"][4] == 1.0
+    assert at(out, clock, 102.1)["sleeve"][8] == 1.0
+    assert [(row[1], row[2], row[5]) for row in sent] == [("sleeve", 0, "saltation"), ("sleeve", 4, "saltation"),
+                                                           ("sleeve", 8, "saltation")]
+    assert out.step(101.0) >= 101.0            # the thread is told when the next change is due
+
+
+def test_the_next_wake_is_the_next_pulse_edge(rig):
+    out, clock, _ = rig
+    out.submit([TactorCommand("sleeve", 3, 0.5, 40.0, "cue", start_s=100.2)])
+    clock.t = 100.0
+    assert out.step() == pytest.approx(100.05)        # the stop-flag poll comes first
+    clock.t = 100.19
+    assert out.step() == pytest.approx(100.2)
+
+
+def test_all_off_is_immediate_and_forgets_pending_pulses(rig):
+    out, clock, _ = rig
+    out.submit([TactorCommand("sleeve", t, 1.0, 5000.0, "test") for t in range(12)])
+    assert at(out, clock, 100.0)["sleeve"] == [1.0] * 12
+    out.submit([TactorCommand("sleeve", 0, 1.0, 100.0, "test", start_s=101.0)])
+    out.all_off("sensor lost")
+    assert out.state()["sleeve"] == [0.0] * 12
+    assert out.device("sleeve").levels == [0.0] * 12
+    assert at(out, clock, 101.01)["sleeve"] == [0.0] * 12
+    assert out.stats()["last_all_off"] == "sensor lost"
+
+
+def test_a_stuck_frame_loop_turns_everything_off_until_the_next_submit(rig):
+    out, clock, _ = rig
+    out.heartbeat(0.0)
+    out.submit([TactorCommand("sleeve", 1, 0.7, 10_000.0, "guidance")])
+    assert at(out, clock, 100.2)["sleeve"][1] == 0.7
+    assert at(out, clock, 100.26)["sleeve"][1] == 0.0          # 0.26 s without a heartbeat
+    assert out.stats()["stalls"] == 1 and out.stats()["stalled"]
+    assert at(out, clock, 100.5)["sleeve"][1] == 0.0
+    out.submit([TactorCommand("sleeve", 1, 0.7, 100.0, "guidance")])
+    assert at(out, clock, 100.51)["sleeve"][1] == 0.7
+    assert not out.stats()["stalled"]
+
+
+def test_heartbeats_keep_it_going(rig):
+    out, clock, _ = rig
+    out.submit([TactorCommand("sleeve", 1, 0.7, 10_000.0, "guidance")])
+    for k in range(50):
+        clock.t = 100.0 + k / 60
+        out.heartbeat(clock.t)
+        out.step()
+    assert out.state()["sleeve"][1] == 0.7 and out.stats()["stalls"] == 0
+
+
+def test_intensity_and_duty_limits(tmp_path):
+    clock = Clock()
+    out = HapticOutput.from_config([{"type": "simulated_haptics", "name": "s", "tactors": 2, "max_intensity": 0.8,
+                                     "max_intensity_per_tactor": {1: 0.3}, "max_duty": 0.5}], "t.yaml",
+                                   clock=clock, run_folder=tmp_path)
+    out.start(thread=False)
+    out.submit([TactorCommand("s", 0, 1.0, 3000.0, "test"), TactorCommand("s", 1, 1.0, 3000.0, "test")])
+    assert at(out, clock, 100.0)["s"] == [0.8, 0.3]
+    assert at(out, clock, 100.49)["s"] == [0.8, 0.3]
+    assert at(out, clock, 100.5)["s"] == [0.0, 0.0]            # half of the last second used
+    assert at(out, clock, 101.2)["s"] == [0.0, 0.0]
+    assert at(out, clock, 101.26)["s"] == [0.8, 0.3]           # a quarter left the window
+    assert out.stats()["duty_limited"] == 2
+    out.close()
+
+
+def test_a_newer_guidance_command_replaces_the_older(rig):
+    out, clock, sent = rig
+    out.submit([TactorCommand("sleeve", 2, 0.9, 150.0, "guidance")])
+    at(out, clock, 100.0)
+    clock.t = 100.016
+    out.submit([TactorCommand("sleeve", 2, 0.4, 150.0, "guidance")])
+    assert at(out, clock, 100.016)["sleeve"][2] == 0.4
+    clock.t = 100.032
+    out.submit([TactorCommand("sleeve", 2, 0.0, 150.0, "guidance")])      # arrived: stop
+    assert at(out, clock, 100.032)["sleeve"][2] == 0.0
+    assert [row[3] for row in sent] == [0.9, 0.4]
+
+
+def test_a_lost_device_is_reopened_with_backoff_and_the_others_go_on(rig):
+    out, clock, _ = rig
+    sleeve = out.device("sleeve")
+    assert isinstance(sleeve, SimulatedHaptics)
+    sleeve.fail_next_send = True
+    out.submit([TactorCommand("sleeve", 0, 0.5, 100.0, "cue"), TactorCommand("vest", 0, 0.5, 100.0, "cue")])
+    state = at(out, clock, 100.0)
+    assert out.stats()["lost"] == ["sleeve"] and state["vest"][0] == 0.5
+    at(out, clock, 100.4)
+    assert out.stats()["reopen_attempts"]["sleeve"] == 0
+    at(out, clock, 100.51)                                   # BACKOFF_START_S later
+    assert out.stats()["lost"] == [] and out.stats()["reopen_attempts"]["sleeve"] == 1
+
+
+def test_bad_commands_are_counted_not_raised(rig):
+    out, clock, _ = rig
+    out.submit([TactorCommand("arm", 0, 0.5, 10.0, "cue"), TactorCommand("vest", 8, 0.5, 10.0, "cue")])
+    at(out, clock, 100.0)
+    assert out.stats()["rejected"] == 2
+
+
+def test_a_full_inbox_drops_and_counts(tmp_path):
+    out = HapticOutput.from_config([{"type": "simulated_haptics"}], "t.yaml", queue_size=5, clock=Clock(),
+                                   run_folder=tmp_path)
+    out.submit([TactorCommand("simulated_haptics", 0, 0.5, 10.0, "cue")] * 8)
+    assert out.stats()["dropped"] == 3 and out.stats()["pending"] == 5
+
+
+def test_the_emergency_stop_flag_stops_and_refuses_until_released(rig, tmp_path):
+    out, clock, _ = rig
+    out.submit([TactorCommand("sleeve", 0, 0.5, 10_000.0, "cue")])
+    assert at(out, clock, 100.0)["sleeve"][0] == 0.5
+    request_stop("therapist at the desk", tmp_path)
+    assert at(out, clock, 100.06)["sleeve"][0] == 0.0
+    out.submit([TactorCommand("sleeve", 0, 0.5, 100.0, "cue")])
+    assert at(out, clock, 100.07)["sleeve"][0] == 0.0
+    assert out.stats()["stopped"] == "therapist at the desk" and out.stats()["refused_stopped"] == 1
+    release_stop(tmp_path)
+    at(out, clock, 100.2)
+    out.submit([TactorCommand("sleeve", 0, 0.5, 100.0, "cue")])
+    assert at(out, clock, 100.21)["sleeve"][0] == 0.5
+
+
+def test_config_errors_name_the_file_and_the_fix():
+    with pytest.raises(OutputConfigError, match=r"rigs/x.yaml: outputs\[0\].type 'buzzer' is not a haptic device"):
+        HapticOutput.from_config([{"type": "buzzer"}], "rigs/x.yaml")
+    with pytest.raises(OutputConfigError, match="max_duty 1.5 must be a fraction"):
+        HapticOutput.from_config([{"type": "simulated_haptics", "max_duty": 1.5}], "rigs/x.yaml")
+    with pytest.raises(OutputConfigError, match="named twice"):
+        HapticOutput.from_config([{"type": "simulated_haptics"}, {"type": "simulated_haptics"}], "rigs/x.yaml")
+
+
+def test_the_thread_runs_and_close_turns_everything_off(tmp_path):
+    out = HapticOutput.from_config([{"type": "simulated_haptics", "name": "sleeve"}], "t.yaml", run_folder=tmp_path)
+    with out:
+        out.submit([TactorCommand("sleeve", 5, 0.6, 60_000.0, "test")])
+        sim = out.device("sleeve")
+        for _ in range(2000):
+            if sim.levels[5] == 0.6:
+                break
+            time.sleep(0.005)
+        assert sim.levels[5] == 0.6
+    assert sim.levels == [0.0] * 12 and not any(tmp_path.glob("output-*.json"))
