@@ -1,0 +1,159 @@
+"""Bundle adjustment of camera poses (and optionally intrinsics) with points and known point-to-point lengths.
+
+The wand calibration's solver, kept apart from the wand so its arithmetic can be tested on its own. Cameras are
+parameter arrays here, not :class:`~mocap.optical.cameras.Camera` objects: ``K`` (c, 3, 3), ``dist`` (c, 5) in
+OpenCV's order (k1 k2 p1 p2 k3), ``rotvec`` (c, 3) and ``t_mm`` (c, 3) taking world points into each camera.
+
+The gauge: the reference camera's pose stays where it is (the frame of the solution), and the lengths fix the
+scale, so nothing else needs pinning. Observations are DISTORTED pixels, as the blobs are seen.
+
+>>> import numpy as np
+>>> K = np.array([[[1000.0, 0, 640], [0, 1000, 512], [0, 0, 1]]] * 2)
+>>> dist = np.zeros((2, 5))
+>>> rotvec = np.array([[0.0, 0, 0], [0, -0.3, 0]])
+>>> t_mm = np.array([[0.0, 0, 0], [1000, 0, 100]])
+>>> points = np.random.default_rng(0).uniform([-300, -300, 2500], [300, 300, 3500], (40, 3))
+>>> cam = np.repeat([0, 1], 40); pt = np.tile(np.arange(40), 2)
+>>> px = project(K[cam], dist[cam], rotvec[cam], t_mm[cam], points[pt])
+>>> length = np.array([np.linalg.norm(points[0] - points[1])])     # points 0 and 1: a known distance apart
+>>> start = BundleProblem(K, dist, rotvec + [[0, 0, 0], [0.01, 0, 0]], t_mm + [[0, 0, 0], [20, 0, 0]],
+...                       points + 5.0, cam, pt, px, np.array([[0, 1]]), length)
+>>> solved = bundle_adjust(start)
+>>> bool(np.abs(solved.t_mm - t_mm).max() < 1e-3), bool(solved.rms_px < 1e-6)
+(True, True)
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass, replace
+
+import numpy as np
+from scipy.optimize import least_squares
+from scipy.sparse import lil_matrix
+from scipy.spatial.transform import Rotation
+
+# Intrinsic parameters solved per camera when asked: f (fx, with fy keeping the starting aspect), cx, cy, k1, k2.
+INTRINSICS = 5
+TR_OPTIONS: dict[str, float] = {"atol": 1e-12, "btol": 1e-12}
+
+
+@dataclass
+class BundleProblem:
+    """Everything the solver moves (cameras, points) and everything it fits (observations, lengths).
+
+    ``cam`` and ``pt`` (m,) index the camera and the point of each observation ``px`` (m, 2); ``pairs`` (w, 2)
+    index points whose distance should be ``lengths_mm`` (w,) (the wand's two ends in one frame).
+    """
+
+    K: np.ndarray
+    dist: np.ndarray
+    rotvec: np.ndarray
+    t_mm: np.ndarray
+    points_mm: np.ndarray
+    cam: np.ndarray
+    pt: np.ndarray
+    px: np.ndarray
+    pairs: np.ndarray
+    lengths_mm: np.ndarray
+    reference: int = 0
+    rms_px: float = float("nan")
+    iterations: int = 0
+
+    def residuals_px(self) -> np.ndarray:
+        """(m, 2) projected minus observed, px."""
+        c = self.cam
+        return project(self.K[c], self.dist[c], self.rotvec[c], self.t_mm[c], self.points_mm[self.pt]) - self.px
+
+
+def project(K: np.ndarray, dist: np.ndarray, rotvec: np.ndarray, t_mm: np.ndarray, points_mm: np.ndarray
+            ) -> np.ndarray:
+    """Pixels (m, 2) of points (m, 3) through per-row cameras, with OpenCV's distortion (cv2.projectPoints)."""
+    x = Rotation.from_rotvec(rotvec).apply(points_mm) + t_mm
+    z = x[:, 2]
+    xn = x[:, 0] / z
+    yn = x[:, 1] / z
+    k1, k2, p1, p2, k3 = dist.T
+    r2 = xn * xn + yn * yn
+    radial = 1 + r2 * (k1 + r2 * (k2 + r2 * k3))
+    xd = xn * radial + 2 * p1 * xn * yn + p2 * (r2 + 2 * xn * xn)
+    yd = yn * radial + p1 * (r2 + 2 * yn * yn) + 2 * p2 * xn * yn
+    u = K[:, 0, 0] * xd + K[:, 0, 1] * yd + K[:, 0, 2]
+    v = K[:, 1, 1] * yd + K[:, 1, 2]
+    return np.stack([u, v], axis=1)
+
+
+def bundle_adjust(problem: BundleProblem, solve_intrinsics: bool = False, length_sd_mm: float = 0.05,
+                  loss: str = "soft_l1", f_scale_px: float = 1.0, max_nfev: int | None = None,
+                  tolerance: float = 1e-10) -> BundleProblem:
+    """The problem with cameras and points moved to minimise reprojection error under the length constraints.
+
+    ``length_sd_mm``: how tightly the lengths hold (a wand is rigid: tight, but not so tight that the solver
+    stalls). ``loss``/``f_scale_px``: the robust loss of scipy's least_squares, so a swapped or stray observation
+    pulls little. Sparse Jacobian structure (each observation touches one camera and one point) keeps a thousand
+    frames cheap; ``x_scale='jac'`` balances radians, millimetres and pixels.
+    """
+    n_cam = len(problem.K)
+    moving = [c for c in range(n_cam) if c != problem.reference]
+    slot = -np.ones(n_cam, dtype=int)
+    slot[moving] = np.arange(len(moving))
+    n_pose = 6 * len(moving)
+    n_intr = INTRINSICS * n_cam if solve_intrinsics else 0
+    aspect = problem.K[:, 1, 1] / problem.K[:, 0, 0]
+
+    def unpack(x: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        rotvec = problem.rotvec.copy()
+        t_mm = problem.t_mm.copy()
+        pose = x[:n_pose].reshape(-1, 6)
+        rotvec[moving] = pose[:, :3]
+        t_mm[moving] = pose[:, 3:]
+        K = problem.K.copy()
+        dist = problem.dist.copy()
+        if solve_intrinsics:
+            intr = x[n_pose:n_pose + n_intr].reshape(-1, INTRINSICS)
+            K[:, 0, 0] = intr[:, 0]
+            K[:, 1, 1] = intr[:, 0] * aspect
+            K[:, 0, 2] = intr[:, 1]
+            K[:, 1, 2] = intr[:, 2]
+            dist[:, 0] = intr[:, 3]
+            dist[:, 1] = intr[:, 4]
+        points = x[n_pose + n_intr:].reshape(-1, 3)
+        return K, dist, rotvec, t_mm, points
+
+    cam, pt, pairs = problem.cam, problem.pt, problem.pairs
+
+    def fun(x: np.ndarray) -> np.ndarray:
+        K, dist, rotvec, t_mm, points = unpack(x)
+        reproj = project(K[cam], dist[cam], rotvec[cam], t_mm[cam], points[pt]) - problem.px
+        lengths = np.linalg.norm(points[pairs[:, 0]] - points[pairs[:, 1]], axis=1)
+        return np.concatenate([reproj.ravel(), (lengths - problem.lengths_mm) / length_sd_mm])
+
+    x0 = [np.concatenate([problem.rotvec[moving], problem.t_mm[moving]], axis=1).ravel()]
+    if solve_intrinsics:
+        x0.append(np.stack([problem.K[:, 0, 0], problem.K[:, 0, 2], problem.K[:, 1, 2],
+                            problem.dist[:, 0], problem.dist[:, 1]], axis=1).ravel())
+    x0.append(problem.points_mm.ravel())
+    start = np.concatenate(x0)
+
+    m = len(cam)
+    sparsity = lil_matrix((2 * m + len(pairs), len(start)), dtype=np.int8)
+    rows = np.arange(m)
+    for k in range(3):
+        sparsity[2 * rows, n_pose + n_intr + 3 * pt + k] = 1
+        sparsity[2 * rows + 1, n_pose + n_intr + 3 * pt + k] = 1
+        sparsity[2 * m + np.arange(len(pairs)), n_pose + n_intr + 3 * pairs[:, 0] + k] = 1
+        sparsity[2 * m + np.arange(len(pairs)), n_pose + n_intr + 3 * pairs[:, 1] + k] = 1
+    seen = slot[cam] >= 0
+    for k in range(6):
+        sparsity[2 * rows[seen], 6 * slot[cam[seen]] + k] = 1
+        sparsity[2 * rows[seen] + 1, 6 * slot[cam[seen]] + k] = 1
+    if solve_intrinsics:
+        for k in range(INTRINSICS):
+            sparsity[2 * rows, n_pose + INTRINSICS * cam + k] = 1
+            sparsity[2 * rows + 1, n_pose + INTRINSICS * cam + k] = 1
+
+    result = least_squares(fun, start, jac_sparsity=sparsity.tocsr(), method="trf", loss=loss, f_scale=f_scale_px,
+                           x_scale="jac", xtol=tolerance, ftol=tolerance, gtol=tolerance, max_nfev=max_nfev,
+                           tr_solver="lsmr", tr_options=dict(TR_OPTIONS))
+    K, dist, rotvec, t_mm, points = unpack(result.x)
+    solved = replace(problem, K=K, dist=dist, rotvec=rotvec, t_mm=t_mm, points_mm=points, iterations=result.nfev)
+    solved.rms_px = float(np.sqrt(np.mean(np.sum(solved.residuals_px() ** 2, axis=1)))) if m else float("nan")
+    return solved

@@ -1,0 +1,717 @@
+"""Wand calibration: camera poses (and intrinsics when not given) from a two-marker wand waved through the volume.
+
+The steps, as the low-cost open-source mocap rigs and the commercial ones do it:
+
+1. **Observations.** Per frame and camera the two wand ends as blobs (`wand_observations` on a frame folder);
+   a view with any other number of blobs is left out (a reflection or an end hidden: unsafe to guess).
+2. **Start.** For every camera pair sharing frames, the essential matrix from normalised coordinates
+   (``cv2.findEssentialMat``, RANSAC) and ``cv2.recoverPose``; which end is which is unknown, so both pairings of
+   each frame go into RANSAC and the epipolar geometry picks. Scale per pair from the wand's length; the pairs
+   are chained from a reference camera along the maximum spanning tree of shared frames.
+3. **Bundle adjustment** (`mocap.optical.bundle`): poses (+ f, cx, cy, k1, k2 with ``solve_intrinsics``) and the
+   wand's end points, the wand's length as a residual, a robust loss; the ends' pairing is re-decided from the
+   first solution and the adjustment run again without the observations that still do not fit.
+4. **World frame.** From an `LFrame` (markers on the floor at known positions) or a `StandingSubject` (vertical
+   from the subject's markers, the floor at the lowest ones); without either, z is the cameras' mean "up".
+5. **Report.** Mean reprojection error per camera, and the wand length from free triangulation (no length
+   constraint): its SD is the calibration's honest accuracy figure.
+
+>>> import numpy as np
+>>> from mocap.optical.cameras import Camera, look_at
+>>> def ring(count=4):
+...     cams = []
+...     for i in range(count):
+...         a = 2 * np.pi * i / count
+...         R, t = look_at(np.array([3000 * np.cos(a), 3000 * np.sin(a), 2200]), np.array([0.0, 0, 1000]))
+...         K = np.array([[1000.0, 0, 640], [0, 1000, 512], [0, 0, 1]])
+...         cams.append(Camera(f"cam{i}", 1280, 1024, K, np.array([-0.05, 0.01, 0, 0, 0]), R, t))
+...     return cams
+>>> truth = ring()
+>>> rng = np.random.default_rng(0)
+>>> centre = rng.uniform([-800, -800, 500], [800, 800, 1500], (150, 3))
+>>> axis = rng.normal(size=(150, 3)); axis /= np.linalg.norm(axis, axis=1, keepdims=True)
+>>> ends = np.stack([centre - 250 * axis, centre + 250 * axis], axis=1)      # a 500 mm wand
+>>> px = np.stack([[c.project(e) for c in truth] for e in ends])             # (frames, cameras, 2, 2)
+>>> px = px + rng.normal(0, 0.2, px.shape)
+>>> observations = WandObservation([c.name for c in truth], px)
+>>> intrinsics = [Camera(c.name, c.width, c.height, c.K, c.dist, np.eye(3), np.zeros(3)) for c in truth]
+>>> calibration = calibrate_wand(observations, intrinsics, wand_mm=500.0)
+>>> max(calibration.reprojection_px.values()) < 0.3, abs(calibration.wand_length_mean_mm - 500) < 0.5
+(True, True)
+>>> error = centre_error_mm(calibration.cameras, truth)      # after a similarity alignment of the frames
+>>> bool(error.max() < 5)
+True
+
+A camera knocked after calibration is named (its reprojection error against the others rises):
+
+>>> from scipy.spatial.transform import Rotation
+>>> knocked = list(truth)
+>>> knocked[2] = Camera("cam2", 1280, 1024, truth[2].K, truth[2].dist,
+...                     Rotation.from_euler("y", 0.5, degrees=True).as_matrix() @ truth[2].R, truth[2].t)
+>>> knocked[2].t = -knocked[2].R @ truth[2].centre_mm          # turned 0.5° about its own centre
+>>> later = WandObservation(observations.camera_names,
+...                         np.stack([[c.project(e) for c in knocked] for e in ends]) + rng.normal(0, 0.2, px.shape))
+>>> bumped_cameras(truth, later)
+['cam2']
+"""
+from __future__ import annotations
+
+import itertools
+import time
+from collections.abc import Sequence
+from dataclasses import dataclass, field, replace
+from pathlib import Path
+from typing import Any
+
+import cv2
+import networkx as nx
+import numpy as np
+from scipy.spatial.transform import Rotation
+
+from mocap.horn import align
+from mocap.optical.bundle import BundleProblem, bundle_adjust
+from mocap.optical.cameras import Camera
+
+MIN_FRAMES = 20          # frames a camera must see both ends in (and share with another camera) to be solved
+MAX_FRAMES = 400         # frames kept for the adjustment: 20 s at 60 Hz holds far more than the poses need
+RANSAC_PX = 1.5          # epipolar threshold of the start, px (centroids are good to ~0.2 px; the start is rough)
+GATE_PX = 3.0            # an observation further than this from the first solution is left out of the second
+FAR_MM = 1e7
+
+
+class WandCalibrationError(ValueError):
+    """Wand data that cannot give a calibration; the message names the camera or field and the fix."""
+
+
+@dataclass
+class WandObservation:
+    """The wand's two ends as seen: ``centres_px`` (frames, cameras, 2, 2) DISTORTED px, in no particular end
+    order per view, NaN where a camera did not see exactly the two ends."""
+    camera_names: list[str]
+    centres_px: np.ndarray
+    frame_index: np.ndarray | None = None      # (frames,) the source frame numbers (default 0, 1, ...)
+
+    def __post_init__(self) -> None:
+        self.centres_px = np.asarray(self.centres_px, dtype=float)
+        if self.centres_px.ndim != 4 or self.centres_px.shape[1:] != (len(self.camera_names), 2, 2):
+            raise WandCalibrationError(
+                f"centres_px: shape {self.centres_px.shape}, expected (frames, {len(self.camera_names)}, 2, 2); "
+                "fix: give per frame and camera the two ends' pixel coordinates (NaN when not seen)")
+        if self.frame_index is None:
+            self.frame_index = np.arange(len(self.centres_px))
+
+    @property
+    def seen(self) -> np.ndarray:
+        """(frames, cameras) bool: the camera saw both ends."""
+        return np.asarray(np.isfinite(self.centres_px).all(axis=(2, 3)))
+
+    def counts(self) -> dict[str, int]:
+        """Frames in which each camera saw both ends."""
+        return {name: int(n) for name, n in zip(self.camera_names, self.seen.sum(axis=0), strict=True)}
+
+
+@dataclass
+class LFrame:
+    """An L-frame on the floor: ``model_mm`` (k, 3) its markers where the world should have them (z = 0 on the
+    floor), and ``centres_px`` per camera the blobs (n_i, 2) of one still frame, unlabelled."""
+    model_mm: np.ndarray
+    centres_px: list[np.ndarray]
+
+
+@dataclass
+class StandingSubject:
+    """A subject standing upright: per frame, per camera the blobs (n_i, 2), unlabelled. The vertical is the
+    long axis of the subject's markers (pointing to the cameras' side), the floor ``lowest_marker_mm`` below the
+    lowest markers (feet markers sit some way above the floor)."""
+    centres_px: list[list[np.ndarray]]
+    lowest_marker_mm: float = 0.0
+
+
+@dataclass
+class WandCalibration:
+    """A solved calibration and how good it is."""
+    cameras: list[Camera]
+    reprojection_px: dict[str, float]        # mean per camera over the adjustment's observations
+    wand_length_sd_mm: float                 # from free triangulation with the solved cameras
+    wand_length_mean_mm: float
+    frames_used: int
+    observations_used: dict[str, int] = field(default_factory=dict)
+    rms_px: float = float("nan")
+    seconds: float = float("nan")
+    world: str = "cameras_up"
+    floor_fit_mm: float | None = None
+    solve_intrinsics: bool = False
+
+    def report(self) -> dict[str, Any]:
+        """Plain values for the camera file's ``calibration:`` key and the command line's JSON."""
+        out: dict[str, Any] = {
+            "method": "wand",
+            "reprojection_px": {k: round(v, 4) for k, v in self.reprojection_px.items()},
+            "rms_px": round(self.rms_px, 4),
+            "wand_length_mean_mm": round(self.wand_length_mean_mm, 3),
+            "wand_length_sd_mm": round(self.wand_length_sd_mm, 3),
+            "frames_used": self.frames_used,
+            "observations_used": dict(self.observations_used),
+            "solve_intrinsics": self.solve_intrinsics,
+            "world": self.world,
+            "seconds": round(self.seconds, 2),
+        }
+        if self.floor_fit_mm is not None:
+            out["floor_fit_mm"] = round(self.floor_fit_mm, 3)
+        return out
+
+
+# --- observations ---------------------------------------------------------------------------------------------------
+
+def wand_observations(frame_folder: Any, cameras: Sequence[Camera], options: Any = None,
+                      progress: bool = True) -> WandObservation:
+    """The wand's ends in every frame of a `mocap.optical.frames.FrameFolder` (B's `detect_blobs`, ``options``
+    its `BlobOptions`); a view keeps its two blobs only when it holds exactly two."""
+    from tqdm import tqdm
+
+    from mocap.optical.blobs import BlobOptions, detect_blobs
+
+    blob_options = options if options is not None else BlobOptions()
+    indices = list(getattr(frame_folder, "indices", range(frame_folder.frames)))
+    out = np.full((len(indices), len(cameras), 2, 2), np.nan)
+    for k, index in enumerate(tqdm(indices, desc="wand frames", unit="frame", disable=not progress, leave=False)):
+        for c, image in enumerate(frame_folder.read(index)):
+            centres = detect_blobs(image, blob_options).centres_px
+            if len(centres) == 2:
+                out[k, c] = centres
+    return WandObservation([c.name for c in cameras], out, np.asarray(indices))
+
+
+# --- geometry helpers -----------------------------------------------------------------------------------------------
+
+def _normalised(cameras: Sequence[Camera], px: np.ndarray) -> np.ndarray:
+    """(frames, cameras, 2, 2) distorted px -> ideal normalised coordinates (NaN kept)."""
+    out = np.full(px.shape, np.nan)
+    for c, cam in enumerate(cameras):
+        flat = px[:, c].reshape(-1, 2)
+        ok = np.isfinite(flat).all(axis=1)
+        n = np.full(flat.shape, np.nan)
+        if ok.any():
+            n[ok] = cam.normalised(flat[ok])
+        out[:, c] = n.reshape(-1, 2, 2)
+    return out
+
+
+def _triangulate(poses: np.ndarray, nrm: np.ndarray) -> np.ndarray:
+    """DLT per point on normalised coordinates: ``poses`` (c, 3, 4) [R|t], ``nrm`` (n, c, 2) NaN where unseen.
+    Rows are weighted by 1/depth-ish normalisation only through the SVD; NaN for fewer than two views."""
+    n, c = nrm.shape[:2]
+    seen = np.isfinite(nrm).all(axis=2)
+    x = np.where(seen[..., None], nrm, 0.0)
+    rows = np.concatenate([x[..., 0:1, None] * poses[None, :, 2:3, :] - poses[None, :, 0:1, :],
+                           x[..., 1:2, None] * poses[None, :, 2:3, :] - poses[None, :, 1:2, :]], axis=2)
+    rows = rows * seen[:, :, None, None]
+    a = rows.reshape(n, 2 * c, 4)
+    _, _, vt = np.linalg.svd(a)
+    h = vt[:, -1]
+    with np.errstate(invalid="ignore", divide="ignore"):
+        points = h[:, :3] / h[:, 3:4]
+    points[seen.sum(axis=1) < 2] = np.nan
+    return np.asarray(points)
+
+
+def _poses(cameras: Sequence[Camera]) -> np.ndarray:
+    return np.stack([np.hstack([c.R, c.t[:, None]]) for c in cameras])
+
+
+def _sampson(E: np.ndarray, a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """First-order epipolar distance (normalised units) of correspondences a (n, 2) -> b (n, 2) under E."""
+    ha = np.column_stack([a, np.ones(len(a))])
+    hb = np.column_stack([b, np.ones(len(b))])
+    ea = ha @ E.T
+    eb = hb @ E
+    num = np.einsum("ni,ni->n", hb, ea)
+    den = ea[:, 0] ** 2 + ea[:, 1] ** 2 + eb[:, 0] ** 2 + eb[:, 1] ** 2
+    return np.asarray(np.abs(num) / np.sqrt(np.maximum(den, 1e-300)))
+
+
+def _essential(Ri: np.ndarray, ti: np.ndarray, Rj: np.ndarray, tj: np.ndarray) -> np.ndarray:
+    R = Rj @ Ri.T
+    t = tj - R @ ti
+    tx = np.array([[0, -t[2], t[1]], [t[2], 0, -t[0]], [-t[1], t[0], 0]])
+    return np.asarray(tx @ R)
+
+
+def _relative_pose(a: np.ndarray, b: np.ndarray, wand_mm: float, threshold: float
+                   ) -> tuple[np.ndarray, np.ndarray, int] | None:
+    """Camera j's pose relative to camera i (x_j = R x_i + t, t in mm) from the wand's ends in shared frames
+    (a, b: (frames, 2, 2) normalised), and the number of frames that agree; None if no geometry is found."""
+    p1 = np.concatenate([a[:, 0], a[:, 1], a[:, 0], a[:, 1]])
+    p2 = np.concatenate([b[:, 0], b[:, 1], b[:, 1], b[:, 0]])     # both pairings: RANSAC sorts them out
+    E, _ = cv2.findEssentialMat(p1, p2, np.eye(3), method=cv2.RANSAC, prob=0.9999, threshold=threshold,
+                                maxIters=5000)
+    if E is None or E.shape[0] < 3:
+        return None
+    E = E[:3]
+    straight = _sampson(E, a[:, 0], b[:, 0]) + _sampson(E, a[:, 1], b[:, 1])
+    crossed = _sampson(E, a[:, 0], b[:, 1]) + _sampson(E, a[:, 1], b[:, 0])
+    b_ordered = np.where((crossed < straight)[:, None, None], b[:, ::-1], b)
+    good = np.minimum(straight, crossed) < 4 * threshold
+    if good.sum() < 8:
+        return None
+    q1 = a[good].reshape(-1, 2)
+    q2 = b_ordered[good].reshape(-1, 2)
+    _, R, t, _ = cv2.recoverPose(E, q1, q2, np.eye(3))
+    h = cv2.triangulatePoints(np.hstack([np.eye(3), np.zeros((3, 1))]), np.hstack([R, t]), q1.T, q2.T)
+    points = (h[:3] / h[3]).T.reshape(-1, 2, 3)
+    depth_ok = (points[..., 2] > 0).all(axis=1)
+    lengths = np.linalg.norm(points[:, 0] - points[:, 1], axis=1)[depth_ok]
+    if len(lengths) < 8:
+        return None
+    scale = wand_mm / float(np.median(lengths))
+    return np.asarray(R), np.asarray(t).ravel() * scale, int(depth_ok.sum())
+
+
+def _order_ends(poses: np.ndarray, nrm: np.ndarray, points: np.ndarray | None = None) -> np.ndarray:
+    """(frames, cameras, 2, 2) with each view's ends in one consistent order per frame.
+
+    With ``points`` (frames, 2, 3) the order is the one nearer their reprojections; without, each view follows
+    the frame's first camera by epipolar distance."""
+    out = nrm.copy()
+    seen = np.isfinite(nrm).all(axis=(2, 3))
+    frames, n_cam = seen.shape
+    if points is not None:
+        for c in range(n_cam):
+            cam = poses[c]
+            x = points @ cam[:, :3].T + cam[:, 3]
+            with np.errstate(invalid="ignore", divide="ignore"):
+                proj = x[..., :2] / x[..., 2:3]
+            straight = np.linalg.norm(nrm[:, c] - proj, axis=2).sum(axis=1)
+            crossed = np.linalg.norm(nrm[:, c, ::-1] - proj, axis=2).sum(axis=1)
+            swap = seen[:, c] & (crossed < straight)
+            out[swap, c] = nrm[swap, c, ::-1]
+        return out
+    base = np.argmax(seen, axis=1)
+    for b in range(n_cam):
+        rows = base == b
+        for c in range(n_cam):
+            if c == b:
+                continue
+            sel = rows & seen[:, c]
+            if not sel.any():
+                continue
+            E = _essential(poses[b, :, :3], poses[b, :, 3], poses[c, :, :3], poses[c, :, 3])
+            a, o = nrm[sel, b], nrm[sel, c]
+            straight = _sampson(E, a[:, 0], o[:, 0]) + _sampson(E, a[:, 1], o[:, 1])
+            crossed = _sampson(E, a[:, 0], o[:, 1]) + _sampson(E, a[:, 1], o[:, 0])
+            idx = np.flatnonzero(sel)[crossed < straight]
+            out[idx, c] = nrm[idx, c, ::-1]
+    return out
+
+
+def _start_poses(nrm: np.ndarray, seen: np.ndarray, names: Sequence[str], wand_mm: float, threshold: float,
+                 min_shared: int) -> tuple[np.ndarray, int]:
+    """(cameras, 3, 4) poses in the reference camera's frame, chained along the best pairs; the reference."""
+    n_cam = seen.shape[1]
+    graph = nx.Graph()
+    graph.add_nodes_from(range(n_cam))
+    relative: dict[tuple[int, int], tuple[np.ndarray, np.ndarray]] = {}
+    rng = np.random.default_rng(0)
+    for i, j in itertools.combinations(range(n_cam), 2):
+        shared = np.flatnonzero(seen[:, i] & seen[:, j])
+        if len(shared) < min_shared:
+            continue
+        if len(shared) > 600:      # RANSAC needs no more, and the cost grows with them
+            shared = np.sort(rng.choice(shared, 600, replace=False))
+        found = _relative_pose(nrm[shared, i], nrm[shared, j], wand_mm, threshold)
+        if found is None or found[2] < min_shared:
+            continue
+        R, t, agree = found
+        relative[(i, j)] = (R, t)
+        relative[(j, i)] = (R.T, -R.T @ t)
+        graph.add_edge(i, j, weight=agree)
+    reference = max(range(n_cam), key=lambda c: (sum(d["weight"] for *_, d in graph.edges(c, data=True)), -c))
+    reachable = nx.node_connected_component(graph, reference)
+    alone = [names[c] for c in range(n_cam) if c not in reachable]
+    if alone:
+        raise WandCalibrationError(
+            f"{', '.join(alone)}: shares too few wand frames with the other cameras (needs {min_shared} frames in "
+            f"which it and another camera both see both ends, with consistent geometry); fix: wave the wand "
+            f"through the part of the volume {'these cameras see' if len(alone) > 1 else 'this camera sees'} "
+            "together with their neighbours, or check the camera's aim and threshold")
+    tree = nx.maximum_spanning_tree(graph)
+    poses = np.zeros((n_cam, 3, 4))
+    poses[reference, :, :3] = np.eye(3)
+    for parent, child in nx.bfs_edges(tree, reference):
+        R, t = relative[(parent, child)]
+        Rp, tp = poses[parent, :, :3], poses[parent, :, 3]
+        poses[child, :, :3] = R @ Rp
+        poses[child, :, 3] = R @ tp + t
+    return poses, reference
+
+
+# --- the calibration ------------------------------------------------------------------------------------------------
+
+def calibrate_wand(observations: WandObservation, intrinsics: Sequence[Camera], wand_mm: float,
+                   solve_intrinsics: bool = False, floor: LFrame | StandingSubject | None = None,
+                   max_frames: int = MAX_FRAMES, min_frames: int = MIN_FRAMES) -> WandCalibration:
+    """Cameras (poses, and intrinsics if ``solve_intrinsics``) from wand observations; ``intrinsics`` give K and
+    dist (the starting values when solving them) and are matched to the observations by name."""
+    started = time.perf_counter()
+    if not np.isfinite(wand_mm) or wand_mm <= 0:
+        raise WandCalibrationError(f"wand_mm: {wand_mm!r} is not a positive length; fix: give the distance between "
+                                   "the centres of the wand's two markers in mm (e.g. --wand-mm 500)")
+    by_name = {c.name: c for c in intrinsics}
+    missing = [n for n in observations.camera_names if n not in by_name]
+    if missing:
+        raise WandCalibrationError(f"{', '.join(missing)}: not in the intrinsics; fix: give every camera of the "
+                                   "wand frames an entry (K, dist) in the camera file")
+    cams = [by_name[n] for n in observations.camera_names]
+    names = observations.camera_names
+    seen = observations.seen
+    counts = seen.sum(axis=0)
+    few = [f"{n} ({k})" for n, k in zip(names, counts, strict=True) if k < min_frames]
+    if few:
+        raise WandCalibrationError(
+            f"{', '.join(few)}: sees both wand ends in too few frames (needs {min_frames}); fix: wave the wand "
+            "through that camera's view, both markers visible, and check that its images show exactly two blobs "
+            "(no reflections: mask or remove them; threshold low enough for both markers)")
+    usable = np.flatnonzero(seen.sum(axis=1) >= 2)
+    if len(usable) > max_frames:
+        usable = usable[np.linspace(0, len(usable) - 1, max_frames).round().astype(int)]
+    px = observations.centres_px[usable]
+    seen = seen[usable]
+    nrm = _normalised(cams, px)
+    focal = float(np.mean([c.K[0, 0] for c in cams]))
+    poses, reference = _start_poses(nrm, seen, names, wand_mm, RANSAC_PX / focal, min_frames)
+
+    ordered = _order_ends(poses, nrm)
+    points = _triangulate(poses, ordered.transpose(0, 2, 1, 3).reshape(-1, len(cams), 2)).reshape(-1, 2, 3)
+    problem = _problem(cams, poses, reference, px, _swaps(nrm, ordered), seen, points, wand_mm)
+    problem = bundle_adjust(problem, solve_intrinsics=False, max_nfev=50)
+    if solve_intrinsics:
+        problem = bundle_adjust(problem, solve_intrinsics=True, max_nfev=50)
+    # The pairing of ends again, from the solution; then without what still does not fit.
+    solved_cams = _cameras_from(cams, problem)
+    nrm = _normalised(solved_cams, px)
+    ordered = _order_ends(_poses(solved_cams), nrm, problem.points_mm.reshape(-1, 2, 3))
+    problem = _problem(solved_cams, _poses(solved_cams), reference, px, _swaps(nrm, ordered), seen,
+                       problem.points_mm.reshape(-1, 2, 3), wand_mm)
+    residual = np.linalg.norm(problem.residuals_px(), axis=1)
+    keep = residual < GATE_PX
+    problem = replace(problem, cam=problem.cam[keep], pt=problem.pt[keep], px=problem.px[keep])
+    problem = bundle_adjust(problem, solve_intrinsics=solve_intrinsics)
+    solved_cams = _cameras_from(cams, problem)
+
+    residual = np.linalg.norm(problem.residuals_px(), axis=1)
+    reprojection = {n: float(residual[problem.cam == c].mean()) if (problem.cam == c).any() else float("nan")
+                    for c, n in enumerate(names)}
+    used = {n: int((problem.cam == c).sum()) for c, n in enumerate(names)}
+    lengths = wand_lengths_mm(solved_cams, WandObservation(list(names), px))
+    lengths = lengths[np.isfinite(lengths)]
+
+    world, floor_fit = _world_frame(solved_cams, floor)
+    world_cams = [_moved(c, world) for c in solved_cams]
+    return WandCalibration(
+        cameras=world_cams, reprojection_px=reprojection,
+        wand_length_sd_mm=float(np.std(lengths)), wand_length_mean_mm=float(np.mean(lengths)),
+        frames_used=int(len(np.unique(problem.pt // 2))), observations_used=used, rms_px=problem.rms_px,
+        seconds=time.perf_counter() - started,
+        world="l_frame" if isinstance(floor, LFrame) else "standing_subject" if floor is not None else "cameras_up",
+        floor_fit_mm=floor_fit, solve_intrinsics=solve_intrinsics)
+
+
+def _swaps(nrm: np.ndarray, ordered: np.ndarray) -> np.ndarray:
+    """(frames, cameras) bool: the view's ends were swapped to put them in the frame's order."""
+    with np.errstate(invalid="ignore"):
+        return np.asarray((np.abs(nrm - ordered) > 0).any(axis=(2, 3)))
+
+
+def _problem(cams: Sequence[Camera], poses: np.ndarray, reference: int, px: np.ndarray, swap: np.ndarray,
+             seen: np.ndarray, points: np.ndarray, wand_mm: float) -> BundleProblem:
+    frames, n_cam = seen.shape
+    obs_px = np.where(swap[..., None, None], px[:, :, ::-1], px)
+    f_idx, c_idx = np.nonzero(seen)
+    cam = np.repeat(c_idx, 2)
+    pt = (2 * f_idx[:, None] + np.arange(2)).ravel()
+    good = np.isfinite(points).all(axis=(1, 2))
+    start = np.where(np.isfinite(points), points, 0.0).reshape(-1, 3)
+    # Points that could not be triangulated start in front of the reference camera, a wand's length apart.
+    start[np.repeat(~good, 2)] = np.tile([[0.0, 0.0, 3000.0], [wand_mm, 0.0, 3000.0]], (int((~good).sum()), 1))
+    pairs = np.stack([np.arange(frames) * 2, np.arange(frames) * 2 + 1], axis=1)
+    return BundleProblem(
+        K=np.stack([c.K for c in cams]), dist=np.stack([c.dist[:5] for c in cams]),
+        rotvec=Rotation.from_matrix(poses[:, :, :3]).as_rotvec(), t_mm=poses[:, :, 3].copy(),
+        points_mm=start, cam=cam, pt=pt, px=obs_px[f_idx, c_idx].reshape(-1, 2), pairs=pairs,
+        lengths_mm=np.full(frames, wand_mm), reference=reference)
+
+
+def _cameras_from(cams: Sequence[Camera], problem: BundleProblem) -> list[Camera]:
+    out = []
+    for c, cam in enumerate(cams):
+        dist = cam.dist.copy()
+        dist[:5] = problem.dist[c]
+        out.append(replace(cam, K=problem.K[c].copy(), dist=dist,
+                           R=Rotation.from_rotvec(problem.rotvec[c]).as_matrix(), t=problem.t_mm[c].copy()))
+    return out
+
+
+def _moved(cam: Camera, world: tuple[np.ndarray, np.ndarray]) -> Camera:
+    """The camera with the world moved: X_new = Rw X_old + tw."""
+    Rw, tw = world
+    R = cam.R @ Rw.T
+    return replace(cam, R=R, t=cam.t - R @ tw)
+
+
+def wand_lengths_mm(cameras: Sequence[Camera], observations: WandObservation) -> np.ndarray:
+    """(frames,) the wand's length triangulated freely (DLT over every camera that saw both ends), NaN when
+    fewer than two did."""
+    nrm = _normalised(cameras, observations.centres_px)
+    poses = _poses(cameras)
+    ordered = _order_ends(poses, nrm)
+    points = _triangulate(poses, ordered.transpose(0, 2, 1, 3).reshape(-1, len(cameras), 2)).reshape(-1, 2, 3)
+    ordered = _order_ends(poses, nrm, points)          # the epipolar start can mispair a wand along an epipolar line
+    points = _triangulate(poses, ordered.transpose(0, 2, 1, 3).reshape(-1, len(cameras), 2)).reshape(-1, 2, 3)
+    return np.asarray(np.linalg.norm(points[:, 0] - points[:, 1], axis=1))
+
+
+# --- the world frame ------------------------------------------------------------------------------------------------
+
+def _world_frame(cams: Sequence[Camera], floor: LFrame | StandingSubject | None
+                 ) -> tuple[tuple[np.ndarray, np.ndarray], float | None]:
+    if isinstance(floor, LFrame):
+        return _world_from_l_frame(cams, floor)
+    up = _cameras_up(cams)
+    if isinstance(floor, StandingSubject):
+        clouds = [triangulate_unlabelled(cams, frame) for frame in floor.centres_px]
+        cloud = np.concatenate([c for c in clouds if len(c)]) if any(len(c) for c in clouds) else np.zeros((0, 3))
+        if len(cloud) < 10:
+            raise WandCalibrationError(f"floor: the standing subject gave {len(cloud)} markers seen by two cameras "
+                                       "(needs 10); fix: give frames of the subject standing in the volume")
+        centred = cloud - cloud.mean(axis=0)
+        _, vectors = np.linalg.eigh(centred.T @ centred)
+        axis = vectors[:, -1]
+        vertical = axis if axis @ up > 0 else -axis
+        heights = cloud @ vertical
+        floor_height = float(np.percentile(heights, 2)) - floor.lowest_marker_mm
+        centre = cloud.mean(axis=0)
+        origin = centre - (centre @ vertical - floor_height) * vertical
+        return _frame(vertical, cams[0].R[2], origin), None
+    return _frame(up, cams[0].R[2], _axes_meet(cams)), None
+
+
+def _cameras_up(cams: Sequence[Camera]) -> np.ndarray:
+    """The mean of the cameras' image-up directions (−v) in the solution's frame: cameras are mounted upright."""
+    up = -np.mean([c.R[1] for c in cams], axis=0)
+    return np.asarray(up / np.linalg.norm(up))
+
+
+def _axes_meet(cams: Sequence[Camera]) -> np.ndarray:
+    """The point nearest every optical axis (least squares): the middle of the volume the cameras watch."""
+    a = np.zeros((3, 3))
+    b = np.zeros(3)
+    for c in cams:
+        d = c.R[2]
+        p = np.eye(3) - np.outer(d, d)
+        a += p
+        b += p @ c.centre_mm
+    return np.asarray(np.linalg.lstsq(a, b, rcond=None)[0])
+
+
+def _frame(up: np.ndarray, forward: np.ndarray, origin: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """(Rw, tw) of a world with z along ``up``, x along ``forward`` laid flat, its origin at ``origin``."""
+    z = up / np.linalg.norm(up)
+    x = forward - (forward @ z) * z
+    x /= np.linalg.norm(x)
+    y = np.cross(z, x)
+    Rw = np.stack([x, y, z])
+    return Rw, -Rw @ origin
+
+
+def _world_from_l_frame(cams: Sequence[Camera], floor: LFrame) -> tuple[tuple[np.ndarray, np.ndarray], float]:
+    model = np.asarray(floor.model_mm, dtype=float)
+    found = triangulate_unlabelled(cams, floor.centres_px)
+    if len(found) < len(model):
+        raise WandCalibrationError(
+            f"floor: the L-frame's {len(model)} markers gave {len(found)} points seen by two cameras; fix: give a "
+            "frame in which at least two cameras see every L-frame marker (and nothing else bright)")
+    best: tuple[float, tuple[int, ...]] = (np.inf, ())
+    model_d = np.linalg.norm(model[:, None] - model[None], axis=2)
+    for choice in itertools.permutations(range(len(found)), len(model)):
+        p = found[list(choice)]
+        err = float(np.abs(np.linalg.norm(p[:, None] - p[None], axis=2) - model_d).sum())
+        if err < best[0]:
+            best = (err, choice)
+    seen = found[list(best[1])]
+    R, t = align(model[None], seen[None])            # seen = R model + t
+    fit = float(np.sqrt(np.mean(np.sum((seen - (model @ R[0].T + t[0])) ** 2, axis=1))))
+    return (R[0].T, -R[0].T @ t[0]), fit
+
+
+def triangulate_unlabelled(cams: Sequence[Camera], centres_px: Sequence[np.ndarray], gate_px: float = 2.0
+                           ) -> np.ndarray:
+    """Points (n, 3) mm from unlabelled blobs per camera: pairs matched by epipolar distance, each candidate
+    confirmed in the other views, the best used first, each blob at most once. For still scenes with few markers
+    (an L-frame, a standing subject); `mocap.optical.reconstruct` is the fast one for tracking."""
+    poses = _poses(cams)
+    nrm = [c.normalised(np.asarray(b, dtype=float).reshape(-1, 2)) if len(b) else np.zeros((0, 2))
+           for c, b in zip(cams, centres_px, strict=True)]
+    focal = np.array([c.K[0, 0] for c in cams])
+    candidates: list[tuple[int, float, np.ndarray, list[tuple[int, int]]]] = []
+    for i, j in itertools.combinations(range(len(cams)), 2):
+        if not len(nrm[i]) or not len(nrm[j]):
+            continue
+        E = _essential(poses[i, :, :3], poses[i, :, 3], poses[j, :, :3], poses[j, :, 3])
+        a = np.repeat(nrm[i], len(nrm[j]), axis=0)
+        b = np.tile(nrm[j], (len(nrm[i]), 1))
+        close = _sampson(E, a, b) * focal[[i, j]].mean() < gate_px
+        for k in np.flatnonzero(close):
+            ia, jb = divmod(int(k), len(nrm[j]))
+            views = {i: ia, j: jb}
+            point = _triangulate_views(poses, nrm, views)
+            for c in range(len(cams)):
+                if c in views or not len(nrm[c]):
+                    continue
+                x = poses[c, :, :3] @ point + poses[c, :, 3]
+                if x[2] <= 0:
+                    continue
+                d = np.linalg.norm(nrm[c] - x[:2] / x[2], axis=1) * focal[c]
+                if d.min() < gate_px:
+                    views[c] = int(d.argmin())
+            point = _triangulate_views(poses, nrm, views)
+            error = np.mean([np.linalg.norm(nrm[c][b] - _pinhole(poses[c], point)) * focal[c]
+                             for c, b in views.items()])
+            if error < gate_px:
+                candidates.append((len(views), float(error), point, sorted(views.items())))
+    candidates.sort(key=lambda item: (-item[0], item[1]))
+    used: set[tuple[int, int]] = set()
+    points = []
+    for _, _, point, views_list in candidates:
+        if any(v in used for v in views_list):
+            continue
+        used.update(views_list)
+        points.append(point)
+    return np.asarray(points).reshape(-1, 3)
+
+
+def _pinhole(pose: np.ndarray, point: np.ndarray) -> np.ndarray:
+    x = pose[:, :3] @ point + pose[:, 3]
+    return np.asarray(x[:2] / x[2])
+
+
+def _triangulate_views(poses: np.ndarray, nrm: Sequence[np.ndarray], views: dict[int, int]) -> np.ndarray:
+    obs = np.full((1, len(poses), 2), np.nan)
+    for c, b in views.items():
+        obs[0, c] = nrm[c][b]
+    return _triangulate(poses, obs)[0]
+
+
+# --- after calibration ----------------------------------------------------------------------------------------------
+
+def camera_errors_px(cameras: Sequence[Camera], observations: WandObservation,
+                     exclude: Sequence[str] = ()) -> dict[str, float]:
+    """Per camera the median distance (px) between its wand ends and their triangulation from the OTHER cameras
+    (leaving ``exclude`` out as well): a camera that moved disagrees with the rest however its pose pulls. The
+    median: a wand lying along the epipolar line of the only two other cameras cannot be paired end to end, and
+    those few frames say nothing about the camera."""
+    names = observations.camera_names
+    by_name = {c.name: c for c in cameras}
+    cams = [by_name[n] for n in names]
+    nrm = _normalised(cams, observations.centres_px)
+    poses = _poses(cams)
+    out: dict[str, float] = {}
+    for c, name in enumerate(names):
+        if name in exclude:
+            continue
+        others = [k for k, n in enumerate(names) if k != c and n not in exclude]
+        sub = nrm.copy()
+        sub[:, [k for k in range(len(names)) if k not in others]] = np.nan
+        ordered = _order_ends(poses, sub)
+        points = _triangulate(poses, ordered.transpose(0, 2, 1, 3).reshape(-1, len(cams), 2)).reshape(-1, 2, 3)
+        ordered = _order_ends(poses, sub, points)
+        points = _triangulate(poses, ordered.transpose(0, 2, 1, 3).reshape(-1, len(cams), 2)).reshape(-1, 2, 3)
+        ok = np.isfinite(points).all(axis=(1, 2)) & observations.seen[:, c]
+        if not ok.any():
+            out[name] = float("nan")
+            continue
+        proj = np.stack([cams[c].project(points[ok, e]) for e in range(2)], axis=1)
+        seen_px = observations.centres_px[ok, c]
+        straight = np.linalg.norm(seen_px - proj, axis=2).mean(axis=1)
+        crossed = np.linalg.norm(seen_px[:, ::-1] - proj, axis=2).mean(axis=1)
+        out[name] = float(np.nanmedian(np.minimum(straight, crossed)))
+    return out
+
+
+def bumped_cameras(cameras: Sequence[Camera], observations: WandObservation,
+                   baseline_px: dict[str, float] | float | None = None, factor: float = 3.0,
+                   min_px: float = 0.5) -> list[str]:
+    """Names of cameras whose reprojection error against the others rose above ``factor`` × their calibration's
+    (``baseline_px``: the report's ``reprojection_px``, or one figure; default 0.3 px), and above ``min_px``.
+
+    One at a time: a moved camera drags the others' triangulations, so the suspect is the camera without which
+    the rest agree best; it is named if its own error (against that agreeing rest) is too high, then left out,
+    and the rest are judged again."""
+    names = observations.camera_names
+    if baseline_px is None:
+        baseline_px = 0.3
+    base = baseline_px if isinstance(baseline_px, dict) else dict.fromkeys(names, float(baseline_px))
+
+    def limit(name: str) -> float:
+        return max(factor * base.get(name, 0.3), min_px)
+
+    bumped: list[str] = []
+    while len(names) - len(bumped) >= 3:
+        errors = camera_errors_px(cameras, observations, exclude=bumped)
+        active = [n for n in errors if np.isfinite(errors[n])]
+        if not active:
+            break
+        if len(active) >= 4:
+            def rest(k: str) -> float:
+                others = camera_errors_px(cameras, observations, exclude=[*bumped, k])
+                return float(np.nanmean([others[n] / limit(n) for n in others]))
+            suspect = min(active, key=rest)
+        else:
+            suspect = max(active, key=lambda n: errors[n] / limit(n))
+        if errors[suspect] <= limit(suspect):
+            break
+        bumped.append(suspect)
+    return bumped
+
+
+def centre_error_mm(solved: Sequence[Camera], truth: Sequence[Camera]) -> np.ndarray:
+    """Per camera the distance (mm) between solved and true optical centres after the best similarity transform
+    of one frame onto the other (a calibration without a floor is free in position, rotation; scale from the wand
+    is checked by this too, as the similarity's scale is not applied)."""
+    a = np.stack([c.centre_mm for c in solved])
+    b = np.stack([c.centre_mm for c in truth])
+    R, t = align(a[None], b[None])
+    return np.asarray(np.linalg.norm(a @ R[0].T + t[0] - b, axis=1))
+
+
+# --- the command line's work ----------------------------------------------------------------------------------------
+
+def calibrate_folder(wand_dir: Path | str, wand_mm: float, intrinsics_path: Path | str, out_path: Path | str,
+                     solve_intrinsics: bool = False, floor_dir: Path | str | None = None,
+                     progress: bool = True) -> dict[str, Any]:
+    """Calibrate from a folder of wand frames (``WAND_DIR/<camera>/<frame:06d>.png``) and write the camera file
+    atomically, the report under its ``calibration:`` key; returns the report with ``out`` and ``cameras``.
+
+    ``floor_dir``: a folder of L-frame frames (same layout; the first frame is used, the L-frame of
+    `mocap.optical.simulate.l_frame_points_mm`) to put the floor at z = 0."""
+    from mocap.optical.cameras import load_camera_file, save_cameras
+    from mocap.optical.frames import FrameFolder
+
+    cams, extra = load_camera_file(intrinsics_path)
+    folder = FrameFolder(wand_dir, [c.name for c in cams])
+    observations = wand_observations(folder, cams, progress=progress)
+    floor: LFrame | None = None
+    if floor_dir is not None:
+        from mocap.optical.blobs import detect_blobs
+        from mocap.optical.simulate import l_frame_points_mm
+
+        l_folder = FrameFolder(floor_dir, [c.name for c in cams])
+        first = list(getattr(l_folder, "indices", range(l_folder.frames)))[0]
+        floor = LFrame(l_frame_points_mm(), [detect_blobs(image).centres_px for image in l_folder.read(first)])
+    try:
+        calibration = calibrate_wand(observations, cams, wand_mm, solve_intrinsics=solve_intrinsics, floor=floor)
+    except WandCalibrationError as exc:
+        raise WandCalibrationError(f"{wand_dir}: {exc}") from None
+    report = calibration.report()
+    kept = {k: v for k, v in extra.items() if k not in ("calibration", "extrinsics", "cameras")}
+    save_cameras(out_path, calibration.cameras, extra={**kept, "calibration": report})
+    return {**report, "cameras": len(calibration.cameras), "out": str(out_path)}
