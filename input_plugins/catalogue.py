@@ -36,6 +36,11 @@ CATALOGUE: dict[str, SignalInfo] = {
     "pointer.pose": SignalInfo("m, deg", "6-DOF device: (x, y, z, h, p, r)"),
     "pointer.velocity": SignalInfo("", "6-DOF push/twist, each axis -1..1: (x, y, z, h, p, r)"),
     "pointer.buttons": SignalInfo("", "6-DOF device buttons as a bit mask"),
+    "target.head_band.pose": SignalInfo("m, deg", "head band, an optical rigid target: (x, y, z, h, p, r), lab axes"),
+    "target.pointer.pose": SignalInfo("m, deg", "hand-held pointer, an optical rigid target: its tip (x, y, z), "
+                                                "(h, p, r)"),
+    "target.treadmill_frame.pose": SignalInfo("m, deg", "treadmill frame, an optical rigid target: the belt's "
+                                                        "centre (x, y, z), (h, p, r)"),
 }
 
 
