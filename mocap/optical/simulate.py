@@ -24,14 +24,20 @@ A capsule between the camera and a marker hides it:
 """
 from __future__ import annotations
 
+import os
+import time
+from collections import deque
 from collections.abc import Sequence
 from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
 
 import numpy as np
 from scipy.spatial.transform import Rotation
 
 from mocap.optical.cameras import Camera, look_at
 from mocap.simulate.body import Body
+from mocap.simulate.markers import Artefacts
 
 VOLUME_MM = (3000.0, 3000.0, 2000.0)     # the issue's capture volume: x, y, z extents
 VOLUME_CENTRE_MM = (0.0, 0.0, 1000.0)    # standing on the floor, centred on the origin
@@ -224,7 +230,7 @@ def simulate_blobs(camera: Camera, points_mm: np.ndarray, noise_px: float = 0.2,
 
 # --- the IR image --------------------------------------------------------------------------------------------------
 
-DARK_LEVEL = 4.0             # the sensor's black level (DN): an IR-filtered camera sees a nearly black room
+DARK_LEVEL = 0.0             # the black level (DN), clamped as IR tracking cameras set it: half the dark pixels read 0
 PEAK_AT_5M = 230.0           # a marker's peak luminance at 5 m (DN); returned light falls with distance squared
 PSF_PX = 0.5                 # the lens' blur (Gaussian sigma, px)
 BLOOM_PX = 1.5               # defocus and blooming: a far marker still images as a disc of about this radius
@@ -359,8 +365,8 @@ def _draw_blobs(image: np.ndarray, blobs: np.ndarray, psf_px: float, rng: np.ran
 def wand_motion(seconds: float = 10.0, rate_hz: float = 60.0, wand_mm: float = 500.0,
                 volume_mm: Sequence[float] = VOLUME_MM, seed: int = 0) -> np.ndarray:
     """A two-marker wand waved through the volume: its end markers (frames, 2, 3) mm, ``wand_mm`` apart. The
-    middle sweeps the volume on a slow random Lissajous path (so the whole volume gets covered, as an operator
-    walks it), the wand turning all the while, both ends kept inside the volume.
+    middle sweeps the volume on a random Lissajous path (the whole volume covered within ``seconds``, as an
+    operator walks it), the wand turning all the while, both ends kept inside the volume.
 
     >>> ends = wand_motion(2.0, 60.0, wand_mm=500.0)
     >>> ends.shape, bool(np.allclose(np.linalg.norm(ends[:, 0] - ends[:, 1], axis=1), 500.0))
@@ -375,9 +381,11 @@ def wand_motion(seconds: float = 10.0, rate_hz: float = 60.0, wand_mm: float = 5
     low = np.array([-half[0], -half[1], wand_mm / 2])
     high = np.array([half[0], half[1], max(extent[2] - wand_mm / 2, wand_mm / 2)])
     mid = np.empty((frames, 3))
+    duration_s = max(frames / rate_hz, 1.0)
     for axis in range(3):
-        # Two incommensurate slow sines per axis: a path that does not repeat within a calibration.
-        f1, f2 = rng.uniform(0.03, 0.09), rng.uniform(0.11, 0.23)
+        # Two sines per axis, about one and two and a half sweeps per recording, as an operator walks the whole
+        # volume once in whatever time the calibration takes; the ratio varies, so the path does not repeat.
+        f1, f2 = rng.uniform(0.7, 1.3) / duration_s, rng.uniform(1.8, 3.2) / duration_s
         wave = 0.6 * np.sin(2 * np.pi * f1 * t + rng.uniform(0, 2 * np.pi)) \
             + 0.4 * np.sin(2 * np.pi * f2 * t + rng.uniform(0, 2 * np.pi))
         mid[:, axis] = low[axis] + (high[axis] - low[axis]) * (wave + 1) / 2
@@ -401,3 +409,138 @@ def l_frame_points_mm() -> np.ndarray:
     [[0.0, 0.0], [300.0, 0.0], [750.0, 0.0], [0.0, 500.0]]
     """
     return L_FRAME_MM.copy()
+
+
+# --- a whole simulated session on disk -----------------------------------------------------------------------------
+
+CLEAN = Artefacts(noise_sd_mm=0.0, occlusion_fraction=0.0, ghosts_per_s=0.0, jump_probability=0.0)
+
+
+def write_simulation(out_dir: Path | str, cameras: int = 4, seconds: float = 5.0, rate_hz: float = 60.0,
+                     seed: int = 0, width: int = 1280, height: int = 1024, motion: str = "gym", markers: int = 40,
+                     reflections: int = 3, noise_sd: float = 2.0, wand_mm: float = 500.0,
+                     wand_seconds: float | None = None, progress: bool = True) -> dict[str, Any]:
+    """Write a simulated capture session into ``out_dir``, so every step can be tried without hardware:
+
+    - ``cameras.yaml``: the true cameras (`ring_of_cameras`); ``intrinsics.yaml``: the same K and dist with
+      placeholder extrinsics (R = I, t = 0) and ``extrinsics: unknown``, the input of a wand calibration;
+    - ``frames/<cam>/<frame:06d>.png``: a `mocap.simulate.trial.simulate_trial` subject (``motion``, ``markers``
+      markers, seeded) in the middle of the volume, with body occlusion, ``reflections`` static reflections per
+      camera and sensor noise; ``truth.npz``: ``points_mm`` (frames, markers, 3), ``rate_hz``, ``centres_px``
+      (frames, cameras, markers, 2; NaN where unseen), ``visible``, ``reflections_px`` (cameras, k, 4: u, v,
+      radius, peak), ``marker_names``, ``camera_names``, ``joint_centres_mm``;
+    - ``wand/<cam>/...``: a ``wand_mm`` wand waved through the volume for ``wand_seconds`` (default ``seconds``),
+      the room's reflections masked as before a real calibration; ``lframe/<cam>/000000.png``: the L-frame on the
+      floor (`l_frame_points_mm`); ``wand_truth.npz``: ``points_mm`` (frames, 2, 3), ``wand_mm``, ``rate_hz``,
+      ``centres_px``, ``l_frame_points_mm``.
+
+    Returns a summary (paths, frames, markers, how often a marker is seen by two or more cameras, render time).
+    Progress goes to stderr (tqdm). Frames are PNG-encoded on a few threads: noisy IR images barely compress
+    (about 0.3 MB and 0.05-0.1 s each at 1280×1024): the default 5 s at 60 Hz with 4 cameras is ~2400 images,
+    0.7 GB.
+
+    >>> import tempfile
+    >>> summary = write_simulation(tempfile.mkdtemp(), cameras=2, seconds=0.05, rate_hz=60.0, width=320,
+    ...                            height=256, progress=False)
+    >>> summary["frames"], summary["markers"], summary["wand_frames"]
+    (3, 40, 3)
+    >>> sorted(p.name for p in Path(summary["out_dir"]).iterdir())
+    ['cameras.yaml', 'frames', 'intrinsics.yaml', 'lframe', 'truth.npz', 'wand', 'wand_truth.npz']
+    """
+    from tqdm import tqdm
+
+    from mocap.optical.cameras import save_cameras
+    from mocap.simulate.motion import pose
+    from mocap.simulate.trial import simulate_trial
+
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    rig = ring_of_cameras(cameras, width, height, seed=seed)
+    names = [c.name for c in rig]
+    described = {"seed": seed, "motion": motion, "markers": markers, "rate_hz": rate_hz, "seconds": seconds}
+    save_cameras(out / "cameras.yaml", rig, extra={"simulation": described})
+    placeholders = [Camera(c.name, c.width, c.height, c.K, c.dist, np.eye(3), np.zeros(3)) for c in rig]
+    save_cameras(out / "intrinsics.yaml", placeholders, extra={"extrinsics": "unknown"})
+
+    trial = simulate_trial(seed=seed, motion=motion, seconds=seconds, rate_hz=rate_hz, markers=markers,
+                           artefacts=CLEAN)
+    exact = trial.markers_mm
+    centres_m, rotations = pose(trial.body, trial.motion)
+    tips = segment_tips_mm(trial.body, centres_m, rotations)
+    radii = segment_radii_mm(trial.body)
+    parents = trial.body.parent_index()
+    rng = np.random.default_rng(seed + 7919)
+    spots = [static_reflections(c, reflections, rng=rng) for c in rig]
+    wand = wand_motion(wand_seconds if wand_seconds is not None else seconds, rate_hz, wand_mm, seed=seed)
+    frames, wand_frames = len(exact), len(wand)
+    total = (frames + wand_frames + 1) * len(rig)
+    centres = np.full((frames, len(rig), exact.shape[1], 2), np.nan)
+    wand_centres = np.full((wand_frames, len(rig), 2, 2), np.nan)
+    render_s: list[float] = []
+    bar = tqdm(total=total, desc="simulate", unit="image", disable=not progress, leave=False)
+    with _FrameWriter(bar) as writer:
+        for f in range(frames):
+            capsules = body_capsules(trial.joint_centres_mm[f], parents, radii, tips_mm=tips[f])
+            for c, cam in enumerate(rig):
+                started = time.perf_counter()
+                view = render_view(cam, exact[f], occluders=capsules, reflections=spots[c], noise_sd=noise_sd,
+                                   rng=rng)
+                render_s.append(time.perf_counter() - started)
+                centres[f, c] = view.centres_px
+                writer.write(out / "frames", cam.name, f, view.image)
+        for f in range(wand_frames):
+            for c, cam in enumerate(rig):
+                view = render_view(cam, wand[f], noise_sd=noise_sd, rng=rng)
+                wand_centres[f, c] = view.centres_px
+                writer.write(out / "wand", cam.name, f, view.image)
+        l_frame = l_frame_points_mm()
+        for cam in rig:
+            writer.write(out / "lframe", cam.name, 0, render(cam, l_frame, noise_sd=noise_sd, rng=rng))
+    bar.close()
+    visible = np.isfinite(centres[..., 0])
+    np.savez_compressed(out / "truth.npz", points_mm=exact, rate_hz=rate_hz, centres_px=centres, visible=visible,
+                        reflections_px=np.array(spots), marker_names=np.array(trial.layout.names),
+                        camera_names=np.array(names), joint_centres_mm=trial.joint_centres_mm)
+    np.savez_compressed(out / "wand_truth.npz", points_mm=wand, wand_mm=wand_mm, rate_hz=rate_hz,
+                        centres_px=wand_centres, l_frame_points_mm=l_frame, camera_names=np.array(names))
+    seen_by = visible.sum(axis=1)
+    return {
+        "out_dir": str(out), "cameras": str(out / "cameras.yaml"), "intrinsics": str(out / "intrinsics.yaml"),
+        "frames_dir": str(out / "frames"), "truth": str(out / "truth.npz"), "wand_dir": str(out / "wand"),
+        "wand_truth": str(out / "wand_truth.npz"), "lframe_dir": str(out / "lframe"),
+        "camera_count": len(rig), "width": width, "height": height, "rate_hz": rate_hz, "seed": seed,
+        "motion": motion, "frames": frames, "markers": int(exact.shape[1]), "wand_frames": wand_frames,
+        "wand_mm": wand_mm,
+        "seen_by_2_or_more": round(float((seen_by >= 2).mean()), 4),
+        "markers_per_image": round(float(visible.sum() / max(1, frames * len(rig))), 2),
+        "render_ms_per_image": round(1e3 * float(np.median(render_s)), 3) if render_s else 0.0,
+    }
+
+
+class _FrameWriter:
+    """PNG-encodes and writes frames on a few threads (OpenCV releases the GIL), a bounded number in flight."""
+
+    def __init__(self, bar: Any) -> None:
+        from concurrent.futures import Future, ThreadPoolExecutor
+        self.bar = bar
+        self.workers = max(1, min(4, os.cpu_count() or 1))
+        self.pool = ThreadPoolExecutor(max_workers=self.workers)
+        self.pending: deque[Future[Path]] = deque()
+
+    def write(self, root: Path, camera: str, index: int, image: np.ndarray) -> None:
+        from mocap.optical.frames import write_frame
+        while len(self.pending) >= 2 * self.workers:
+            self.pending.popleft().result()
+            self.bar.update(1)
+        self.pending.append(self.pool.submit(write_frame, root, camera, index, image))
+
+    def __enter__(self) -> _FrameWriter:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        try:
+            while self.pending:
+                self.pending.popleft().result()
+                self.bar.update(1)
+        finally:
+            self.pool.shutdown(wait=True, cancel_futures=True)

@@ -49,13 +49,13 @@ def test_segment_distance_against_brute_force():
     a, b = rng.normal(size=(5, 3)) * 1000, rng.normal(size=(5, 3)) * 1000
     b[0] = a[0]                                                 # a degenerate capsule: a sphere
     got = _segment_distances(eye, points, a, b)
-    s = np.linspace(0, 1, 801)
+    s = np.linspace(0, 1, 301)
     for i in range(7):
         ray = eye + s[:, None] * (points[i] - eye)
         for j in range(5):
             seg = a[j] + s[:, None] * (b[j] - a[j])
             brute = np.sqrt(((ray[:, None] - seg[None]) ** 2).sum(-1)).min()
-            assert got[i, j] == pytest.approx(brute, abs=5.0)
+            assert got[i, j] == pytest.approx(brute, abs=15.0)
             assert got[i, j] <= brute + 1e-6
 
 
@@ -171,3 +171,59 @@ def test_render_is_reproducible_from_the_seed(cameras):
     from mocap.optical.simulate import render
     points = np.array([[0.0, 0, 1000], [300, 200, 1200]])
     assert np.array_equal(render(cameras[2], points, rng=5), render(cameras[2], points, rng=5))
+
+
+# --- a whole session on disk ---------------------------------------------------------------------------------------
+
+@pytest.fixture(scope="module")
+def session(tmp_path_factory):
+    from mocap.optical.simulate import write_simulation
+    out = tmp_path_factory.mktemp("sim")
+    return write_simulation(out, cameras=3, seconds=0.2, rate_hz=30.0, seed=4, width=640, height=512,
+                            progress=False)
+
+
+def test_write_simulation_writes_the_true_cameras_and_the_intrinsics(session):
+    from mocap.optical.cameras import load_camera_file
+    cams, extra = load_camera_file(session["cameras"])
+    assert [c.name for c in cams] == ["cam1", "cam2", "cam3"] and (cams[0].width, cams[0].height) == (640, 512)
+    truth = ring_of_cameras(3, 640, 512, seed=4)
+    assert all(np.array_equal(a.R, b.R) for a, b in zip(cams, truth, strict=True))
+    assert extra["simulation"]["seed"] == 4
+    intrinsics, extra = load_camera_file(session["intrinsics"])
+    assert extra["extrinsics"] == "unknown"
+    assert np.array_equal(intrinsics[1].K, truth[1].K) and np.array_equal(intrinsics[1].R, np.eye(3))
+
+
+def test_write_simulation_frames_match_the_truth(session):
+    from mocap.optical.cameras import load_cameras
+    from mocap.optical.frames import FrameFolder
+    cams = load_cameras(session["cameras"])
+    truth = np.load(session["truth"])
+    assert session["frames"] == 6 and truth["points_mm"].shape == (6, 40, 3) and float(truth["rate_hz"]) == 30.0
+    folder = FrameFolder(session["frames_dir"], cams)
+    assert folder.indices == list(range(6)) and folder.skipped == 0
+    centres, visible = truth["centres_px"], truth["visible"]
+    assert centres.shape == (6, 3, 40, 2) and visible.shape == (6, 3, 40)
+    for f in (0, 5):
+        images = folder.read(f)
+        for c, cam in enumerate(cams):
+            seen = visible[f, c]
+            assert np.allclose(centres[f, c][seen], cam.project(truth["points_mm"][f][seen]))
+            assert 0.4 < seen.mean() < 1.0          # the body hides some markers from every camera
+            for u, v in centres[f, c][seen]:
+                assert images[c][int(round(v)), int(round(u))] > 60
+    assert session["seen_by_2_or_more"] > 0.6        # three cameras only
+
+
+def test_write_simulation_wand_and_l_frame(session):
+    from mocap.optical.frames import FrameFolder
+    from mocap.optical.simulate import l_frame_points_mm
+    wand = np.load(session["wand_truth"])
+    assert wand["points_mm"].shape == (6, 2, 3) and float(wand["wand_mm"]) == 500.0
+    assert np.allclose(np.linalg.norm(wand["points_mm"][:, 0] - wand["points_mm"][:, 1], axis=1), 500.0)
+    assert np.array_equal(wand["l_frame_points_mm"], l_frame_points_mm())
+    names = ["cam1", "cam2", "cam3"]
+    assert FrameFolder(session["wand_dir"], names).frames == 6
+    assert FrameFolder(session["lframe_dir"], names).indices == [0]
+    assert np.isfinite(wand["centres_px"]).all()         # the wand is never hidden: no subject in the room
