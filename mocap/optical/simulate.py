@@ -281,7 +281,8 @@ def static_reflections(camera: Camera, count: int = 3, rng: np.random.Generator 
 
 def render_view(camera: Camera, points_mm: np.ndarray, radius_mm: float = MARKER_RADIUS_MM,
                 occluders: Capsules | None = None, reflections: np.ndarray | None = None, noise_sd: float = 2.0,
-                rng: np.random.Generator | int | None = None, psf_px: float = PSF_PX) -> Rendering:
+                rng: np.random.Generator | int | None = None, psf_px: float = PSF_PX,
+                centroid_noise_px: float = 0.0) -> Rendering:
     """Render what ``camera`` sees of markers ``points_mm`` (n, 3) and return the image with the truth.
 
     Each visible marker is a disc of radius ``f * radius_mm / depth`` (widened by `BLOOM_PX` in quadrature, as
@@ -290,6 +291,10 @@ def render_view(camera: Camera, points_mm: np.ndarray, radius_mm: float = MARKER
     when close); ``reflections`` (from `static_reflections`) are drawn the same way. Blobs that overlap add up,
     as light does. Sensor noise: read noise of ``noise_sd`` DN on a black level everywhere, photon noise on the
     blobs. Only patches around the blobs are computed, so a 1280×1024 frame takes a few milliseconds.
+
+    The sensor noise alone moves a blob's luminance-weighted centroid by about 0.015 px; ``centroid_noise_px``
+    draws each blob that much (Gaussian, per axis) off its true projection, for the issue's "0.2 px centroid
+    noise" (what marker wear, vibration and imperfect spheres do to a real rig). ``centres_px`` stays the truth.
 
     >>> cam = ring_of_cameras(1, width=640, height=512)[0]
     >>> view = render_view(cam, np.array([[0.0, 0, 1000], [0, 0, -9000]]), rng=0)
@@ -308,7 +313,10 @@ def render_view(camera: Camera, points_mm: np.ndarray, radius_mm: float = MARKER
     with np.errstate(invalid="ignore", divide="ignore"):
         radius_px = np.where(seen, np.hypot(focal * radius_mm / depth, BLOOM_PX), np.nan)
         peak = np.where(seen, PEAK_AT_5M * (5000.0 / depth) ** 2, np.nan)
-    blobs = np.column_stack([px[seen], radius_px[seen], peak[seen]]) if seen.any() else np.zeros((0, 4))
+    drawn = px[seen]
+    if centroid_noise_px > 0:
+        drawn = drawn + rng.normal(scale=centroid_noise_px, size=drawn.shape)
+    blobs = np.column_stack([drawn, radius_px[seen], peak[seen]]) if seen.any() else np.zeros((0, 4))
     if reflections is not None and len(reflections):
         blobs = np.vstack([blobs, np.asarray(reflections, dtype=float).reshape(-1, 4)])
     bank = _noise_bank(height, width, noise_sd)
@@ -322,9 +330,11 @@ def render_view(camera: Camera, points_mm: np.ndarray, radius_mm: float = MARKER
 
 def render(camera: Camera, points_mm: np.ndarray, radius_mm: float = MARKER_RADIUS_MM,
            occluders: Capsules | None = None, reflections: np.ndarray | None = None, noise_sd: float = 2.0,
-           rng: np.random.Generator | int | None = None, psf_px: float = PSF_PX) -> np.ndarray:
+           rng: np.random.Generator | int | None = None, psf_px: float = PSF_PX,
+           centroid_noise_px: float = 0.0) -> np.ndarray:
     """The IR image (h, w) uint8 of `render_view`, without the truth."""
-    return render_view(camera, points_mm, radius_mm, occluders, reflections, noise_sd, rng, psf_px).image
+    return render_view(camera, points_mm, radius_mm, occluders, reflections, noise_sd, rng, psf_px,
+                       centroid_noise_px).image
 
 
 def _draw_blobs(image: np.ndarray, blobs: np.ndarray, psf_px: float, rng: np.random.Generator) -> None:
@@ -418,7 +428,8 @@ CLEAN = Artefacts(noise_sd_mm=0.0, occlusion_fraction=0.0, ghosts_per_s=0.0, jum
 
 def write_simulation(out_dir: Path | str, cameras: int = 4, seconds: float = 5.0, rate_hz: float = 60.0,
                      seed: int = 0, width: int = 1280, height: int = 1024, motion: str = "gym", markers: int = 40,
-                     reflections: int = 3, noise_sd: float = 2.0, wand_mm: float = 500.0,
+                     reflections: int = 3, noise_sd: float = 2.0, centroid_noise_px: float = 0.2,
+                     wand_mm: float = 500.0,
                      wand_seconds: float | None = None, progress: bool = True) -> dict[str, Any]:
     """Write a simulated capture session into ``out_dir``, so every step can be tried without hardware:
 
@@ -426,9 +437,10 @@ def write_simulation(out_dir: Path | str, cameras: int = 4, seconds: float = 5.0
       placeholder extrinsics (R = I, t = 0) and ``extrinsics: unknown``, the input of a wand calibration;
     - ``frames/<cam>/<frame:06d>.png``: a `mocap.simulate.trial.simulate_trial` subject (``motion``, ``markers``
       markers, seeded) in the middle of the volume, with body occlusion, ``reflections`` static reflections per
-      camera and sensor noise; ``truth.npz``: ``points_mm`` (frames, markers, 3), ``rate_hz``, ``centres_px``
-      (frames, cameras, markers, 2; NaN where unseen), ``visible``, ``reflections_px`` (cameras, k, 4: u, v,
-      radius, peak), ``marker_names``, ``camera_names``, ``joint_centres_mm``;
+      camera, sensor noise (``noise_sd``) and ``centroid_noise_px`` (see `render_view`); ``truth.npz``:
+      ``points_mm`` (frames, markers, 3), ``rate_hz``, ``centres_px`` (frames, cameras, markers, 2; the true
+      projections, NaN where unseen), ``visible``, ``reflections_px`` (cameras, k, 4: u, v, radius, peak),
+      ``marker_names``, ``camera_names``, ``joint_centres_mm``;
     - ``wand/<cam>/...``: a ``wand_mm`` wand waved through the volume for ``wand_seconds`` (default ``seconds``),
       the room's reflections masked as before a real calibration; ``lframe/<cam>/000000.png``: the L-frame on the
       floor (`l_frame_points_mm`); ``wand_truth.npz``: ``points_mm`` (frames, 2, 3), ``wand_mm``, ``rate_hz``,
@@ -484,18 +496,19 @@ def write_simulation(out_dir: Path | str, cameras: int = 4, seconds: float = 5.0
             for c, cam in enumerate(rig):
                 started = time.perf_counter()
                 view = render_view(cam, exact[f], occluders=capsules, reflections=spots[c], noise_sd=noise_sd,
-                                   rng=rng)
+                                   rng=rng, centroid_noise_px=centroid_noise_px)
                 render_s.append(time.perf_counter() - started)
                 centres[f, c] = view.centres_px
                 writer.write(out / "frames", cam.name, f, view.image)
         for f in range(wand_frames):
             for c, cam in enumerate(rig):
-                view = render_view(cam, wand[f], noise_sd=noise_sd, rng=rng)
+                view = render_view(cam, wand[f], noise_sd=noise_sd, rng=rng, centroid_noise_px=centroid_noise_px)
                 wand_centres[f, c] = view.centres_px
                 writer.write(out / "wand", cam.name, f, view.image)
         l_frame = l_frame_points_mm()
         for cam in rig:
-            writer.write(out / "lframe", cam.name, 0, render(cam, l_frame, noise_sd=noise_sd, rng=rng))
+            writer.write(out / "lframe", cam.name, 0, render(cam, l_frame, noise_sd=noise_sd, rng=rng,
+                                                             centroid_noise_px=centroid_noise_px))
     bar.close()
     visible = np.isfinite(centres[..., 0])
     np.savez_compressed(out / "truth.npz", points_mm=exact, rate_hz=rate_hz, centres_px=centres, visible=visible,

@@ -227,3 +227,16 @@ def test_write_simulation_wand_and_l_frame(session):
     assert FrameFolder(session["wand_dir"], names).frames == 6
     assert FrameFolder(session["lframe_dir"], names).indices == [0]
     assert np.isfinite(wand["centres_px"]).all()         # the wand is never hidden: no subject in the room
+
+
+def test_centroid_noise_knob_moves_the_blobs_not_the_truth(cameras):
+    from mocap.optical.simulate import render_view
+    rng = np.random.default_rng(2)
+    cam = cameras[0]
+    points = np.array([[x, y, 1000.0] for x in (-900, -300, 300, 900) for y in (-900, -300, 300, 900)])
+    errors = []
+    for _ in range(20):
+        view = render_view(cam, points, rng=rng, centroid_noise_px=0.2)
+        assert np.allclose(view.centres_px, cam.project(points))
+        errors += [_centroid(view.image, u, v) - (u, v) for u, v in view.centres_px]
+    assert np.std(errors) == pytest.approx(0.2, rel=0.15)
