@@ -339,35 +339,39 @@ def render(camera: Camera, points_mm: np.ndarray, radius_mm: float = MARKER_RADI
 
 def _draw_blobs(image: np.ndarray, blobs: np.ndarray, psf_px: float, rng: np.random.Generator) -> None:
     """Add blobs (k, 4: u, v, radius px, peak DN) into ``image`` in place, each in a patch around it."""
-    from scipy.special import erfc
-
     height, width = image.shape
-    u, v, radius, peak = blobs.T
-    radius = np.clip(radius, 0.3, 60.0)
-    half = int(np.ceil(radius.max() + 3.5 * psf_px + 1))
-    offsets = np.arange(-half, half + 1)
-    cu, cv = np.rint(u).astype(int), np.rint(v).astype(int)
-    xs = cu[:, None] + offsets[None, :]                          # (k, P)
-    ys = cv[:, None] + offsets[None, :]
-    # Two by two samples per pixel: the sensor integrates light over the pixel's area, and point samples of a
-    # small sharp disc would pull its centroid towards the pixel grid.
-    value = np.zeros((len(blobs), len(offsets), len(offsets)))
-    edge = np.sqrt(2.0) * max(psf_px, 1e-3)
-    for sy in (-0.25, 0.25):
-        dy2 = (ys - v[:, None] + sy) ** 2
-        for sx in (-0.25, 0.25):
-            dx2 = (xs - u[:, None] + sx) ** 2
-            d = np.sqrt(dy2[:, :, None] + dx2[:, None, :])
-            value += erfc((d - radius[:, None, None]) / edge)
-    value *= peak[:, None, None] * 0.125                          # 0.5 (erfc's range) × 1/4 (the samples)
-    inside = ((ys >= 0) & (ys < height))[:, :, None] & ((xs >= 0) & (xs < width))[:, None, :]
-    keep = inside & (value > 0.05)
-    flat = (ys[:, :, None] * width + xs[:, None, :])[keep]
-    where, which = np.unique(flat, return_inverse=True)
-    light = np.bincount(which, weights=value[keep])
+    radius = np.clip(blobs[:, 2], 0.3, 60.0)
+    # The pixel integrates light over its area: a box of 1 px, i.e. a further 0.29 px of blur (1/sqrt(12)); one
+    # sample per pixel of the so-widened profile centroids as well as 2×2 samples of the sharp one (~0.015 px).
+    sigma = float(np.hypot(max(psf_px, 1e-3), 1 / np.sqrt(12)))
+    halves = np.ceil(radius + 3.5 * sigma + 1).astype(int)
+    flats, values = [], []
+    for half in np.unique(halves):             # a patch size per group: a big reflection does not widen them all
+        group = halves == half
+        flat, value = _blob_light(blobs[group, 0], blobs[group, 1], radius[group], blobs[group, 3], int(half),
+                                  sigma, height, width)
+        flats.append(flat)
+        values.append(value)
+    where, which = np.unique(np.concatenate(flats), return_inverse=True)
+    light = np.bincount(which, weights=np.concatenate(values))
     shot = rng.normal(size=len(where)) * np.sqrt(light * SHOT_NOISE_GAIN)
     pixels = image.reshape(-1)
     pixels[where] = np.clip(np.rint(pixels[where] + light + shot), 0, 255).astype(np.uint8)
+
+
+def _blob_light(u: np.ndarray, v: np.ndarray, radius: np.ndarray, peak: np.ndarray, half: int, sigma: float,
+                height: int, width: int) -> tuple[np.ndarray, np.ndarray]:
+    """Flat pixel indices and light (DN) of blurred discs, in (2 half + 1)² patches clipped to the image."""
+    from scipy.special import erfc
+
+    offsets = np.arange(-half, half + 1)
+    xs = np.rint(u).astype(int)[:, None] + offsets[None, :]          # (k, P)
+    ys = np.rint(v).astype(int)[:, None] + offsets[None, :]
+    d = np.sqrt(((ys - v[:, None]) ** 2)[:, :, None] + ((xs - u[:, None]) ** 2)[:, None, :])
+    value = 0.5 * peak[:, None, None] * erfc((d - radius[:, None, None]) / (np.sqrt(2.0) * sigma))
+    inside = ((ys >= 0) & (ys < height))[:, :, None] & ((xs >= 0) & (xs < width))[:, None, :]
+    keep = inside & (value > 0.05)
+    return (ys[:, :, None] * width + xs[:, None, :])[keep], value[keep]
 
 
 # --- calibration objects -------------------------------------------------------------------------------------------
