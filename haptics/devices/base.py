@@ -131,6 +131,10 @@ def _coerce(value: Any, param: Param, where: str, key: str) -> Any:
         if isinstance(value, bool):
             return value
         raise OutputConfigError(f"{where}: {key} must be true or false, not {value!r}")
+    if param.type is list:
+        if isinstance(value, (list, tuple)):
+            return list(value)
+        raise OutputConfigError(f"{where}: {key} must be a list, not {value!r}")
     if param.type is dict:
         if isinstance(value, Mapping):
             return dict(value)

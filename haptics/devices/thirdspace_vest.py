@@ -1,0 +1,257 @@
+"""The TN Games 3RD Space vest (eight pneumatic cells, four on the chest and four on the back) over USB HID.
+
+Facts (DEVICES.md 5, from libthirdspacevest, BSD): VID 0x1BD7, PID 0x5000; 10-byte reports; byte 0 = 0x02, byte 1 =
+a key index, bytes 2-9 a TEA-encrypted block (32 rounds, delta 0x9E3779B9) under a 16-byte key taken from a
+364-byte table at that index; a checksum from a 16-entry table; cells 0-7, speeds 1-10; the vest answers every
+command with a 10-byte status; there is no counter, so a fixed packet can be replayed.
+
+What is not confirmed lives in ONE function, `unconfirmed_vest_report` (marked): the plaintext order (the library's
+``00 00 00 00 00 chk cell speed`` or the SDK notes' ``… speed cell chk 00``), the checksum formula, how the key is
+read from the table and the report-id byte hidapi needs. The two tables are not ours to ship: give the path of
+libthirdspacevest's ``thirdspacevest.h`` as ``key_tables``; without it the driver says so (``probe``, ``open``)
+instead of sending guesses. The twin (``twin: true``) uses tables of its own, made up and marked as such, so the
+encryption round trip is tested, never the vendor's secret.
+
+A cell is puffed when its intensity rises from 0 (speed = intensity x 10, at least 1) and, with ``refire_ms``, again
+while it stays on.
+
+>>> from haptics.devices.thirdspace_twin import VestTwinBus, twin_tables
+>>> bus = VestTwinBus(twin_tables())
+>>> vest = ThirdSpaceVest("vest", 8, config={}, twin=True, hid=bus)
+>>> vest.open(); vest.send({c: (0.35 if c == 2 else 0.0) for c in range(8)})
+>>> bus.vest.commands
+[(2, 4)]
+>>> vest.close()
+"""
+from __future__ import annotations
+
+import re
+import struct
+import time
+from collections.abc import Callable, Mapping
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+from haptics.devices.base import DeviceError, HapticDevice, Param
+from haptics.safety import SafetyLimits
+from input_plugins.devices import hid as hid_access
+
+VENDOR_ID, PRODUCT_ID = 0x1BD7, 0x5000
+REPORT_BYTES = 10
+KEY_TABLE_BYTES = 364
+CELLS = 8
+SPEEDS = (1, 10)
+TEA_DELTA = 0x9E3779B9
+PLAINTEXT_LAYOUTS = ("libthirdspacevest", "sdk_notes")
+
+
+@dataclass(frozen=True)
+class VestTables:
+    key_table: bytes           # 364 bytes
+    nibble_table: bytes        # 16 entries
+    source: str                # where they came from ("twin: made up, not the vest's" for the twin)
+
+
+def load_tables(path: str | Path) -> VestTables:
+    """The two tables from libthirdspacevest's ``thirdspacevest.h`` (C arrays named *CACHE_KEY_TABLE and
+    *CRC8_TABLE); ValueError naming the file and what is missing."""
+    try:
+        text = Path(path).read_text(errors="replace")
+    except OSError as exc:
+        raise ValueError(f"key_tables {path}: cannot read it ({exc}); give the path of libthirdspacevest's "
+                         f"include/thirdspacevest/thirdspacevest.h") from exc
+
+    def array(name: str, size: int) -> bytes:
+        match = re.search(name + r"\s*\[[^\]]*\]\s*=\s*\{([^}]*)\}", text)
+        if not match:
+            raise ValueError(f"key_tables {path}: no array {name} in it; is it libthirdspacevest's "
+                             f"thirdspacevest.h?")
+        values = [int(v, 0) for v in re.findall(r"0[xX][0-9a-fA-F]+|\d+", match.group(1))]
+        if len(values) < size or any(not 0 <= v <= 255 for v in values):
+            raise ValueError(f"key_tables {path}: {name} has {len(values)} byte values, {size} expected")
+        return bytes(values[:size])
+
+    return VestTables(array("CACHE_KEY_TABLE", KEY_TABLE_BYTES), array("CRC8_TABLE", 16), str(path))
+
+
+def tea_encrypt(block: bytes, key: tuple[int, int, int, int]) -> bytes:
+    """TEA (Wheeler & Needham), 32 rounds, on 8 bytes as two little-endian words."""
+    v0, v1 = struct.unpack("<II", block)
+    k0, k1, k2, k3 = key
+    total = 0
+    for _ in range(32):
+        total = (total + TEA_DELTA) & 0xFFFFFFFF
+        v0 = (v0 + ((((v1 << 4) + k0) & 0xFFFFFFFF) ^ ((v1 + total) & 0xFFFFFFFF) ^ (((v1 >> 5) + k1) & 0xFFFFFFFF))) \
+            & 0xFFFFFFFF
+        v1 = (v1 + ((((v0 << 4) + k2) & 0xFFFFFFFF) ^ ((v0 + total) & 0xFFFFFFFF) ^ (((v0 >> 5) + k3) & 0xFFFFFFFF))) \
+            & 0xFFFFFFFF
+    return struct.pack("<II", v0, v1)
+
+
+def tea_decrypt(block: bytes, key: tuple[int, int, int, int]) -> bytes:
+    """The inverse of `tea_encrypt`.
+
+    >>> key = (1, 2, 3, 4)
+    >>> tea_decrypt(tea_encrypt(b"12345678", key), key)
+    b'12345678'
+    """
+    v0, v1 = struct.unpack("<II", block)
+    k0, k1, k2, k3 = key
+    total = (TEA_DELTA * 32) & 0xFFFFFFFF
+    for _ in range(32):
+        v1 = (v1 - ((((v0 << 4) + k2) & 0xFFFFFFFF) ^ ((v0 + total) & 0xFFFFFFFF) ^ (((v0 >> 5) + k3) & 0xFFFFFFFF))) \
+            & 0xFFFFFFFF
+        v0 = (v0 - ((((v1 << 4) + k0) & 0xFFFFFFFF) ^ ((v1 + total) & 0xFFFFFFFF) ^ (((v1 >> 5) + k1) & 0xFFFFFFFF))) \
+            & 0xFFFFFFFF
+        total = (total - TEA_DELTA) & 0xFFFFFFFF
+    return struct.pack("<II", v0, v1)
+
+
+# ======================================= UNCONFIRMED ============================================================
+# Everything about the vest that the sources do not settle is in this one function. Change it here, nowhere else,
+# once a capture with known tables decides (the published capture 02 1D 52 29 1E 9E DC 05 D5 E4 fires cell 1 at
+# speed 10: with the real tables, `unconfirmed_vest_report(1, 10, tables)[1:]` must equal it).
+def unconfirmed_vest_report(cell: int, speed: int, tables: VestTables, key_index: int = 0x1D,
+                            layout: str = "libthirdspacevest") -> bytes:
+    """UNCONFIRMED: the bytes handed to hidapi's ``write`` to puff ``cell`` at ``speed``.
+
+    - key: four little-endian words from ``key_table[key_index + 4i .. +3]`` (libthirdspacevest's reading);
+    - checksum: libthirdspacevest's nibble-table formula over (cell, speed);
+    - plaintext: ``00 00 00 00 00 chk cell speed`` (``libthirdspacevest``) or ``00 00 00 00 speed cell chk 00``
+      (``sdk_notes``, the reverse-engineering notes' order);
+    - framing: a leading 0x00 report id for hidapi (the vest's reports are unnumbered), then 0x02, the key index,
+      the encrypted block.
+    """
+    if layout not in PLAINTEXT_LAYOUTS:
+        raise ValueError(f"plaintext {layout!r} must be one of {', '.join(PLAINTEXT_LAYOUTS)}")
+    if not 0 <= key_index <= KEY_TABLE_BYTES - 16:
+        raise ValueError(f"key_index {key_index} must be within 0..{KEY_TABLE_BYTES - 16}")
+    t = tables.key_table
+    key = tuple(int.from_bytes(t[key_index + 4 * i:key_index + 4 * i + 4], "little") for i in range(4))
+    n = tables.nibble_table
+    a = (n[cell & 0x0F] << 4) & 0xFF
+    b = ((n[cell & 0x0F] >> 4) ^ (speed >> 4)) & 0x0F
+    c = (a ^ n[b]) & 0xFF
+    chk = (n[((c >> 4) ^ speed) & 0x0F] ^ ((c << 4) & 0xFF)) & 0xFF
+    plain = (bytes([0, 0, 0, 0, 0, chk, cell, speed]) if layout == "libthirdspacevest"
+             else bytes([0, 0, 0, 0, speed, cell, chk, 0]))
+    block = tea_encrypt(plain, (key[0], key[1], key[2], key[3]))
+    return bytes([0x00, 0x02, key_index]) + block
+# ===================================== END UNCONFIRMED ==========================================================
+
+
+class ThirdSpaceVest(HapticDevice):
+    type_name = "thirdspace_vest"
+    description = "TN Games 3RD Space pneumatic vest (USB HID; needs libthirdspacevest's key tables)"
+    default_tactors = CELLS
+    max_tactors = CELLS
+    params = {
+        "key_tables": Param(str, "", "path of libthirdspacevest's thirdspacevest.h (its two tables)"),
+        "plaintext": Param(str, "libthirdspacevest", "libthirdspacevest | sdk_notes (unconfirmed order)"),
+        "key_index": Param(int, 0x1D, "the key table index sent in byte 1"),
+        "refire_ms": Param(float, 0.0, "puff a cell again this often while it stays on (0: once per pulse)"),
+    }
+
+    def __init__(self, name: str = "", tactor_count: int = 0, limits: SafetyLimits | None = None,
+                 config: Mapping[str, Any] | None = None, twin: bool = False, hid: Any = None,
+                 clock: Callable[[], float] = time.monotonic) -> None:
+        super().__init__(name, tactor_count, limits, config, twin)
+        if self.config["plaintext"] not in PLAINTEXT_LAYOUTS:
+            raise ValueError(f"plaintext {self.config['plaintext']!r} must be one of {', '.join(PLAINTEXT_LAYOUTS)}")
+        self.hid, self.clock = hid, clock
+        self.handle: Any = None
+        self.tables: VestTables | None = None
+        self._on = [False] * self.tactor_count
+        self._fired_s = [0.0] * self.tactor_count
+        self._levels: dict[int, float] = {}
+        self.puffs = 0
+
+    def _tables(self) -> VestTables:
+        if self.config["key_tables"]:
+            return load_tables(self.config["key_tables"])
+        if self.twin:
+            from haptics.devices.thirdspace_twin import twin_tables
+            return twin_tables()
+        raise DeviceError(f"{self.name}: key tables absent: set key_tables to libthirdspacevest's "
+                          f"include/thirdspacevest/thirdspacevest.h (BSD; not shipped here)")
+
+    def open(self) -> None:
+        try:
+            self.tables = self._tables()
+        except ValueError as exc:
+            raise DeviceError(f"{self.name}: {exc}") from exc
+        if self.twin and self.hid is None:
+            from haptics.devices.thirdspace_twin import VestTwinBus
+            self.hid = VestTwinBus(self.tables)
+        try:
+            found = hid_access.find_devices([VENDOR_ID], [PRODUCT_ID], hid=self.hid)
+        except ImportError as exc:
+            raise DeviceError(f"{self.name}: {exc}") from exc
+        if not found:
+            raise DeviceError(f"{self.name}: no 3RD Space vest (USB {VENDOR_ID:04x}:{PRODUCT_ID:04x}) found")
+        try:
+            self.handle = hid_access.open_path(found[0]["path"], hid=self.hid)
+        except OSError as exc:
+            raise DeviceError(f"{self.name}: cannot open the vest ({exc}); on Linux a udev rule for "
+                              f"{VENDOR_ID:04x}:{PRODUCT_ID:04x} gives access") from exc
+        self._on = [False] * self.tactor_count
+        self.is_open = True
+
+    def close(self) -> None:
+        if self.handle is not None:
+            try:
+                self.handle.close()
+            except Exception:
+                pass
+            self.handle = None
+        self.is_open = False
+
+    def _puff(self, cell: int, level: float, now: float) -> None:
+        assert self.tables is not None
+        speed = max(SPEEDS[0], min(SPEEDS[1], round(level * SPEEDS[1])))
+        report = unconfirmed_vest_report(cell, speed, self.tables, int(self.config["key_index"]),
+                                         str(self.config["plaintext"]))
+        if self.handle is None:
+            raise DeviceError(f"{self.name}: not open")
+        try:
+            self.handle.write(report)
+            self.handle.read(REPORT_BYTES)        # the status answer; not interpreted
+        except OSError as exc:
+            raise DeviceError(f"{self.name}: write failed ({exc})") from exc
+        self._fired_s[cell] = now
+        self.puffs += 1
+
+    def send(self, intensities: dict[int, float]) -> None:
+        now = self.clock()
+        for cell in range(self.tactor_count):
+            level = float(intensities.get(cell, 0.0))
+            if level > 0 and not self._on[cell]:
+                self._puff(cell, level, now)
+            self._on[cell] = level > 0
+        self._levels = intensities
+        self.frames += 1
+
+    def all_off(self) -> None:
+        """A puff ends by itself; nothing more is sent."""
+        self._on = [False] * self.tactor_count
+
+    def tick(self, now_s: float) -> None:
+        refire = float(self.config["refire_ms"]) / 1000.0
+        if refire <= 0:
+            return
+        now = self.clock()
+        levels = self._levels
+        for cell in range(self.tactor_count):
+            if self._on[cell] and now - self._fired_s[cell] >= refire:
+                self._puff(cell, float(levels.get(cell, 0.0)), now)
+
+    @classmethod
+    def probe(cls) -> str:
+        found = hid_access.probe([VENDOR_ID], [PRODUCT_ID])
+        return f"{found}; needs key_tables (libthirdspacevest's thirdspacevest.h, not shipped)"
+
+    def stats(self) -> dict[str, Any]:
+        out = super().stats()
+        out.update({"puffs": self.puffs, "tables": self.tables.source if self.tables else None})
+        return out

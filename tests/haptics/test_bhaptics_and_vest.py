@@ -1,0 +1,96 @@
+"""bHaptics through a twin of its Player (a websocket server on 127.0.0.1) and the 3RD Space vest through a twin
+HID bus."""
+import time
+
+import pytest
+
+from haptics import HapticOutput, OutputConfigError, TactorCommand
+from haptics.devices.bhaptics import HOLD_MS, BHapticsPlayer
+from haptics.devices.bhaptics_twin import PlayerTwin
+from haptics.devices.thirdspace_twin import VestTwinBus, twin_tables
+from haptics.devices.thirdspace_vest import ThirdSpaceVest, load_tables, unconfirmed_vest_report
+
+
+def wait_for(condition, timeout_s=20.0):
+    deadline = time.monotonic() + timeout_s
+    while not condition():
+        if time.monotonic() > deadline:
+            return False
+        time.sleep(0.002)
+    return True
+
+
+def test_pulses_reach_the_player_twin_within_its_rate(tmp_path):
+    out = HapticOutput.from_config([{"type": "bhaptics", "name": "vest", "twin": True}], "t.yaml",
+                                   run_folder=tmp_path)
+    with out:
+        player = out.device("vest").player_twin
+        for k in range(10):                                   # ten changes in quick succession on VestFront
+            out.submit([TactorCommand("vest", k, 0.5, 1000.0, "test")])
+            time.sleep(0.01)
+        assert wait_for(lambda: player.levels("VestFront")[:10] == [0.5] * 10)
+        out.submit([TactorCommand("vest", 25, 1.0, 1000.0, "test")])
+        assert wait_for(lambda: player.levels("VestBack")[5] == 1.0)
+        assert player.too_fast == 0                           # never two submissions within 100 ms per position
+        assert wait_for(lambda: out.device("vest").active_keys != [])   # the Player's replies are read
+        out.all_off("test over")
+        assert wait_for(lambda: player.levels("VestFront") == [0.0] * 20 and player.levels("VestBack") == [0.0] * 20)
+    frames = [item["Frame"] for _, doc in player.received for item in doc.get("Submit", [])]
+    assert frames and max(f["durationMillis"] for f in frames) <= HOLD_MS    # a dead host's dots stop by themselves
+
+
+def test_only_loopback_unless_allowed():
+    with pytest.raises(OutputConfigError, match="not on this machine"):
+        HapticOutput.from_config([{"type": "bhaptics", "url": "ws://10.1.2.3:15881/v2/feedbacks"}], "rigs/r.yaml")
+    with pytest.raises(OutputConfigError, match="positions"):
+        HapticOutput.from_config([{"type": "bhaptics", "positions": ["Tail"]}], "rigs/r.yaml")
+    arm = BHapticsPlayer("arm", 0, config={"positions": ["ForearmR"]})
+    assert arm.tactor_count == 6
+
+
+def test_a_player_that_goes_away_is_lost_and_found_again(tmp_path):
+    with PlayerTwin() as player:
+        out = HapticOutput.from_config([{"type": "bhaptics", "name": "vest", "url": player.url}], "t.yaml",
+                                       run_folder=tmp_path)
+        out.start()
+        assert out.stats()["lost"] == []
+    # the Player closed: the next send fails, the device is lost and retried
+    out.submit([TactorCommand("vest", 1, 0.5, 1000.0, "test")])
+    assert wait_for(lambda: out.stats()["lost"] == ["vest"])
+    assert "no bHaptics Player" in out.stats()["devices"]["vest"]["error"] or out.stats()["devices"]["vest"]["error"]
+    out.close()
+
+
+def test_the_vest_puffs_cells_through_the_unconfirmed_layout(tmp_path):
+    out = HapticOutput.from_config([{"type": "thirdspace_vest", "name": "vest", "twin": True}], "t.yaml",
+                                   run_folder=tmp_path)
+    with out:
+        vest = out.device("vest")
+        out.submit([TactorCommand("vest", 5, 1.0, 200.0, "cue"), TactorCommand("vest", 0, 0.2, 200.0, "cue")])
+        assert wait_for(lambda: len(vest.hid.vest.commands) == 2)
+        assert sorted(vest.hid.vest.commands) == [(0, 2), (5, 10)]
+
+
+def test_the_two_plaintext_orders_differ_and_the_tables_come_from_the_header(tmp_path):
+    tables = twin_tables()
+    a = unconfirmed_vest_report(1, 10, tables)
+    b = unconfirmed_vest_report(1, 10, tables, layout="sdk_notes")
+    assert len(a) == 11 and a[:3] == b"\x00\x02\x1d" and a != b
+    header = tmp_path / "thirdspacevest.h"
+    header.write_text("static const uint8_t THIRDSPACEVEST_CACHE_KEY_TABLE[364] = {"
+                      + ", ".join(f"0x{v:02x}" for v in tables.key_table) + "};\n"
+                      "static const uint8_t THIRDSPACEVEST_CRC8_TABLE[16] = {"
+                      + ", ".join(str(v) for v in tables.nibble_table) + "};\n")
+    assert load_tables(header).key_table == tables.key_table
+    (tmp_path / "bad.h").write_text("nothing here")
+    with pytest.raises(ValueError, match="bad.h: no array CACHE_KEY_TABLE"):
+        load_tables(tmp_path / "bad.h")
+
+
+def test_without_tables_the_vest_says_so(tmp_path):
+    vest = ThirdSpaceVest("vest", 8, config={}, hid=VestTwinBus())
+    out = HapticOutput([vest], run_folder=tmp_path)
+    out.start(thread=False)
+    assert out.stats()["lost"] == ["vest"] and "key tables absent" in vest.last_error
+    out.close()
+    assert "needs key_tables" in ThirdSpaceVest.probe()
