@@ -450,7 +450,8 @@ def write_simulation(out_dir: Path | str, cameras: int = 4, seconds: float = 5.0
       camera, sensor noise (``noise_sd``) and ``centroid_noise_px`` (see `render_view`); ``truth.npz``:
       ``points_mm`` (frames, markers, 3), ``rate_hz``, ``centres_px`` (frames, cameras, markers, 2; the true
       projections, NaN where unseen), ``visible``, ``reflections_px`` (cameras, k, 4: u, v, radius, peak),
-      ``marker_names``, ``camera_names``, ``joint_centres_mm``;
+      ``marker_names``, ``camera_names``, ``joint_centres_mm``; ``background/<cam>/000000.png``: the empty
+      room, its reflections alone, as a system records it to mask them (the reference's 3.1.2);
     - ``wand/<cam>/...``: a ``wand_mm`` wand waved through the volume for ``wand_seconds`` (default ``seconds``),
       the room's reflections masked as before a real calibration; ``lframe/<cam>/000000.png``: the L-frame on the
       floor (`l_frame_points_mm`); ``wand_truth.npz``: ``points_mm`` (frames, 2, 3), ``wand_mm``, ``rate_hz``,
@@ -467,7 +468,7 @@ def write_simulation(out_dir: Path | str, cameras: int = 4, seconds: float = 5.0
     >>> summary["frames"], summary["markers"], summary["wand_frames"]
     (3, 40, 3)
     >>> sorted(p.name for p in Path(summary["out_dir"]).iterdir())
-    ['cameras.yaml', 'frames', 'intrinsics.yaml', 'lframe', 'truth.npz', 'wand', 'wand_truth.npz']
+    ['background', 'cameras.yaml', 'frames', 'intrinsics.yaml', 'lframe', 'truth.npz', 'wand', 'wand_truth.npz']
     """
     from tqdm import tqdm
 
@@ -495,7 +496,7 @@ def write_simulation(out_dir: Path | str, cameras: int = 4, seconds: float = 5.0
     spots = [static_reflections(c, reflections, rng=rng) for c in rig]
     wand = wand_motion(wand_seconds if wand_seconds is not None else seconds, rate_hz, wand_mm, seed=seed)
     frames, wand_frames = len(exact), len(wand)
-    total = (frames + wand_frames + 1) * len(rig)
+    total = (frames + wand_frames + 2) * len(rig)
     centres = np.full((frames, len(rig), exact.shape[1], 2), np.nan)
     wand_centres = np.full((wand_frames, len(rig), 2, 2), np.nan)
     render_s: list[float] = []
@@ -515,6 +516,9 @@ def write_simulation(out_dir: Path | str, cameras: int = 4, seconds: float = 5.0
                 view = render_view(cam, wand[f], noise_sd=noise_sd, rng=rng, centroid_noise_px=centroid_noise_px)
                 wand_centres[f, c] = view.centres_px
                 writer.write(out / "wand", cam.name, f, view.image)
+        for c, cam in enumerate(rig):
+            writer.write(out / "background", cam.name, 0, render(cam, np.zeros((0, 3)), reflections=spots[c],
+                                                                 noise_sd=noise_sd, rng=rng))
         l_frame = l_frame_points_mm()
         for cam in rig:
             writer.write(out / "lframe", cam.name, 0, render(cam, l_frame, noise_sd=noise_sd, rng=rng,
@@ -531,6 +535,7 @@ def write_simulation(out_dir: Path | str, cameras: int = 4, seconds: float = 5.0
         "out_dir": str(out), "cameras": str(out / "cameras.yaml"), "intrinsics": str(out / "intrinsics.yaml"),
         "frames_dir": str(out / "frames"), "truth": str(out / "truth.npz"), "wand_dir": str(out / "wand"),
         "wand_truth": str(out / "wand_truth.npz"), "lframe_dir": str(out / "lframe"),
+        "background_dir": str(out / "background"),
         "camera_count": len(rig), "width": width, "height": height, "rate_hz": rate_hz, "seed": seed,
         "motion": motion, "frames": frames, "markers": int(exact.shape[1]), "wand_frames": wand_frames,
         "wand_mm": wand_mm,

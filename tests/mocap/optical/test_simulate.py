@@ -229,6 +229,18 @@ def test_write_simulation_wand_and_l_frame(session):
     assert np.isfinite(wand["centres_px"]).all()         # the wand is never hidden: no subject in the room
 
 
+def test_write_simulation_background_holds_the_reflections_alone(session):
+    from mocap.optical.frames import FrameFolder
+    truth = np.load(session["truth"])
+    images = FrameFolder(session["background_dir"], ["cam1", "cam2", "cam3"]).read(0)
+    for c, image in enumerate(images):
+        count, _ = cv2.connectedComponents((image > 60).astype(np.uint8))
+        spots = truth["reflections_px"][c]
+        assert count - 1 <= len(spots) == 3
+        for u, v, _, _ in spots:
+            assert image[int(round(v)), int(round(u))] > 60
+
+
 def test_centroid_noise_knob_moves_the_blobs_not_the_truth(cameras):
     from mocap.optical.simulate import render_view
     rng = np.random.default_rng(2)
