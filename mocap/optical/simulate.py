@@ -565,9 +565,10 @@ class _FrameWriter:
     def __enter__(self) -> _FrameWriter:
         return self
 
-    def __exit__(self, *exc: object) -> None:
+    def __exit__(self, kind: type[BaseException] | None, *rest: object) -> None:
         try:
-            while self.pending:
+            # After a failure, drop what is queued rather than raise a second error over the first.
+            while self.pending and kind is None:
                 self.pending.popleft().result()
                 self.bar.update(1)
         finally:
