@@ -53,6 +53,8 @@ TARGETS_DIR = Path(__file__).resolve().with_name("targets")
 TOLERANCE_MM = 2.0           # two distances are the same within this: ~3 SD of a distance between 0.5 mm points
 GATE_MM = 20.0               # how far a marker may be from its prediction: a hand accelerating at 4 g for a frame
 MIN_TRIANGLE_HEIGHT_MM = 10.0  # flatter triangles pose badly when the fourth marker is hidden
+REACQUIRE_MM = 100.0         # a tracked target found again with fewer markers than it is acquired with must be
+REACQUIRE_DEG = 30.0         # this near its predicted pose (four frames of a fast hand, a fast turn)
 MAX_CLIQUES = 400            # maximal cliques scored per search; a real cloud yields a handful
 
 
@@ -240,6 +242,11 @@ def _shared_triangle(t: Target, u: Target, margin: float) -> tuple[tuple[int, in
     return None
 
 
+def _length(vectors: np.ndarray) -> np.ndarray:
+    """Euclidean lengths over the last axis (np.linalg.norm's checks cost more than this on small arrays)."""
+    return np.sqrt(np.einsum("...i,...i->...", vectors, vectors))
+
+
 @functools.lru_cache(maxsize=64)
 def _pair_indices(count: int) -> tuple[np.ndarray, np.ndarray]:
     """Every two of ``count`` points (i < j); clouds come in a few sizes, so the indices are kept."""
@@ -325,7 +332,7 @@ class TargetTracker:
             else:
                 if pairs is None:
                     first, second = _pair_indices(len(cloud))
-                    pairs = (first, second, np.linalg.norm(cloud[first] - cloud[second], axis=1))
+                    pairs = (first, second, _length(cloud[first] - cloud[second]))
                 found = self._search(track, cloud, pairs, available)
                 if found is not None:
                     track.counts["searched"] += 1
@@ -376,7 +383,7 @@ class TargetTracker:
         model = track.markers_mm[used]
         seen = cloud[assigned[used]]
         rotation, translation = align(model[None], seen[None])
-        residual = np.linalg.norm(model @ rotation[0].T + translation[0] - seen, axis=1)
+        residual = _length(model @ rotation[0].T + translation[0] - seen)
         return rotation[0], translation[0], float(np.sqrt(np.mean(residual ** 2))), residual
 
     def _inconsistent(self, target: Target, cloud: np.ndarray, assigned: np.ndarray) -> np.ndarray:
@@ -385,7 +392,7 @@ class TargetTracker:
         Horn's fit alone would spread one wrong point over all markers and pass."""
         used = np.flatnonzero(assigned >= 0)
         seen = cloud[assigned[used]]
-        error = np.abs(np.linalg.norm(seen[:, None] - seen[None], axis=2) - target.distances_mm[np.ix_(used, used)])
+        error = np.abs(_length(seen[:, None] - seen[None]) - target.distances_mm[np.ix_(used, used)])
         bad = error >= self.tolerance_mm
         score = np.zeros(len(assigned))
         score[used] = bad.sum(axis=1) + np.tanh((error * bad).sum(axis=1) / 100.0)
@@ -413,7 +420,7 @@ class TargetTracker:
         free[assigned[assigned >= 0]] = False
         if len(missing) and free.any():
             expected = target.markers_mm[missing] @ rotation.T + translation
-            gap = np.linalg.norm(expected[:, None] - cloud[None], axis=2)
+            gap = _length(expected[:, None] - cloud[None])
             gap[:, ~free] = np.inf
             nearest = np.argmin(gap, axis=1)
             reach = gap[np.arange(len(missing)), nearest]
@@ -436,7 +443,7 @@ class TargetTracker:
             return None
         rotation, translation = track.predictor.predict()
         expected = track.target.markers_mm @ rotation.T + translation
-        gap = np.linalg.norm(expected[:, None] - cloud[None], axis=2)
+        gap = _length(expected[:, None] - cloud[None])
         gap[:, ~available] = np.inf
         nearest = np.argmin(gap, axis=1)
         distance = gap[np.arange(len(nearest)), nearest]
@@ -506,17 +513,26 @@ class TargetTracker:
                                   axis=2)
         size = weights.sum(axis=1)
         rms = np.sqrt((weights * residual ** 2).sum(axis=1) / size)
+        plausible = rms <= self.max_rms_mm
+        if track.predictor.ready:
+            # A target being tracked may be taken up again with fewer markers than it is acquired with, but only
+            # near where it was going: three markers matching by chance elsewhere in the cloud are not it.
+            predicted_rotation, predicted_mm = track.predictor.predict()
+            cos_turn = (np.einsum("cij,ij->c", rotation, predicted_rotation) - 1.0) / 2.0
+            near = (_length(translation - predicted_mm) < REACQUIRE_MM) & \
+                (cos_turn > np.cos(np.radians(REACQUIRE_DEG)))
+            plausible &= near | (size >= track.acquire_markers)
         for row in np.lexsort((rms, -size)):           # the largest clique first, the best fit among equals
-            if rms[row] <= self.max_rms_mm:
+            if plausible[row]:
                 return self._refine(track, cloud, available, assigned[row], minimum)
         return None
 
     def _not_near(self, cloud: np.ndarray, available: np.ndarray, poses: Any) -> np.ndarray:
         """Indices into ``cloud`` of the available points away from every posed target's markers."""
         keep = available.copy()
-        for pose in poses:
-            target = next(t.target for t in self.tracks if t.target.name == pose.name)
-            expected = target.markers_mm @ pose.rotation.T + pose.translation_mm
-            near = (np.linalg.norm(cloud[:, None] - expected[None], axis=2) < self.exclude_mm).any(axis=1)
-            keep &= ~near
+        models = {track.target.name: track.target.markers_mm for track in self.tracks}
+        expected = [models[pose.name] @ pose.rotation.T + pose.translation_mm for pose in poses]
+        if expected and len(cloud):
+            gap = _length(cloud[:, None] - np.concatenate(expected)[None])
+            keep &= ~(gap < self.exclude_mm).any(axis=1)
         return np.flatnonzero(keep)

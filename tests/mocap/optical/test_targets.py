@@ -1,6 +1,8 @@
 """Rigid targets: the definitions, finding and posing them in a body's cloud, DESP through a missing frame."""
 from __future__ import annotations
 
+import itertools
+
 import numpy as np
 import pytest
 from scipy.spatial.transform import Rotation
@@ -82,8 +84,11 @@ def test_the_built_in_targets_are_unambiguous_and_in_mm():
     check_targets(targets)                        # no shared triangle, no repeated distance, nothing in line
     for t in targets:
         d = np.sort(t.distances_mm[np.triu_indices(len(t.markers_mm), 1)])
-        assert np.diff(d).min() > 15.0, t.name    # far more than the 2 mm tolerance
-        assert 40.0 < d.min() and d.max() < 1500.0
+        assert np.diff(d).min() > 10.0, t.name    # far more than the 2 mm tolerance
+        assert 80.0 < d.min() and d.max() < 1500.0
+        for tri in itertools.combinations(range(len(t.markers_mm)), 3):     # any three span a wide triangle
+            spread = t.markers_mm[list(tri)] - t.markers_mm[list(tri)].mean(axis=0)
+            assert np.linalg.svd(spread, compute_uv=False)[1] > 50.0, (t.name, tri)
 
 
 def write(tmp_path, text: str, name: str = "target.yaml"):
@@ -281,6 +286,20 @@ def test_a_wrong_point_near_the_prediction_is_dropped():
     [pose] = tracker.step(np.vstack([seen[[0, 2, 3]], decoy]), 5 / RATE_HZ)
     assert pose.marker_index.tolist() == [0, -1, 1, 2] and pose.rms_mm < 1e-9
     assert np.allclose(pose.translation_mm, 0.0, atol=1e-9)
+
+
+def test_three_markers_far_from_the_prediction_are_not_the_tracked_target():
+    pointer = builtin_targets(["pointer"])[0]
+    tracker = TargetTracker([pointer])
+    for f in range(5):
+        tracker.step(pointer.markers_mm + [2.0 * f, 0, 0], f / RATE_HZ)
+    # Two markers where the pointer is; three of its markers' distances 400 mm away (another cloud's chance match).
+    decoy = pointer.markers_mm[[0, 1, 2]] + [400.0, 0, 0]
+    [pose] = tracker.step(np.vstack([pointer.markers_mm[[0, 3]] + [10.0, 0, 0], decoy]), 5 / RATE_HZ)
+    assert pose.coasted and abs(pose.translation_mm[0] - 10.0) < 1.0
+    # All four of its markers there, though, and it is the pointer, wherever it is.
+    [pose] = tracker.step(pointer.markers_mm + [400.0, 0, 0], 6 / RATE_HZ)
+    assert not pose.coasted and np.allclose(pose.translation_mm, [400.0, 0, 0])
 
 
 def test_the_predictor_alone():
