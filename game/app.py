@@ -4,8 +4,9 @@ The host (``host.build.build_app``) hands it the input layer (`game.inputs.GameI
 hands each scene a `game.scene_services.SceneServices`, never itself.
 
 Per frame, in order: the autoplay director (if any) queues its key presses, the controls turn presses
-into actions, the simulated patient moves and publishes on the bus, the current scene updates, notices
-fade. The time of all that is the "logic + input" figure of the frame-time benchmark; rendering is timed
+into actions, the simulated patient moves and publishes on the bus, the current scene updates, the haptic
+feedback beats its heartbeat and follows the scene (`game.haptics_service`), notices fade. The time of all
+that is the "logic + input" figure of the frame-time benchmark; rendering is timed
 separately around Panda3D's own render task.
 """
 from __future__ import annotations
@@ -75,9 +76,11 @@ def configure_panda(options: AppOptions) -> None:
 
 class MaguptaApp:
     """Owns the ShowBase and the services every scene uses. Built by the host, which hands it the input layer
-    and the scenes (``host.build.build_app(options)``); Panda3D must be configured first (`configure_panda`)."""
+    and the scenes (``host.build.build_app(options)``), and the rig's haptic output if it has one (``haptics``, a
+    `haptics.output.HapticOutput`); Panda3D must be configured first (`configure_panda`)."""
 
-    def __init__(self, options: AppOptions, inputs: GameInputs, scenes: Mapping[str, Any]) -> None:
+    def __init__(self, options: AppOptions, inputs: GameInputs, scenes: Mapping[str, Any],
+                 haptics: Any = None) -> None:
         from direct.showbase.ShowBase import ShowBase  # after the PRC is set
 
         self.options = options
@@ -100,7 +103,7 @@ class MaguptaApp:
         if not self.fixed_dt_s:
             self.graph.start(options.graph_rate_hz)
         self._build_shell(options)
-        self._load_patient(options, inputs)
+        self._load_patient(options, inputs, haptics)
         self._find_minigames(options)
 
         from game.flow import GameFlow
@@ -145,9 +148,11 @@ class MaguptaApp:
         self.overlays = Overlays(self.aspect2d, self.aspect, self.bus)
         self.skeleton = load_skeleton()
 
-    def _load_patient(self, options: AppOptions, inputs: GameInputs) -> None:
-        """The profile, its inventory and settings, this session's log and data files, and the sounds."""
+    def _load_patient(self, options: AppOptions, inputs: GameInputs, haptic_output: Any = None) -> None:
+        """The profile, its inventory and settings, this session's log and data files, the haptic feedback and the
+        sounds."""
         from game.audio import Audio
+        from game.haptics_service import HapticsService
         from game.rewards import Inventory, RewardRules
         from game.session_data import SessionData
         self.data_dir = Path(options.data_dir)
@@ -159,6 +164,10 @@ class MaguptaApp:
         self.results = self.profile.last_results            # each mini-game's measures from last time
         self.session = SessionLog.open(self.data_dir, options.patient, clock=self.clock)
         self.session_data = SessionData(self.session.folder, self.bus, self.clock(), inputs.record_input)
+        self.haptics = HapticsService(haptic_output, self.profile, record=self.session_data.haptic,
+                                      event=self.session.event, notify=self.notices.post,
+                                      session_start_s=self.session_data.start_s, clock=self.clock)
+        self.haptics.start()
         self.audio = Audio(self.base, self.data_dir / "cache" / "sounds")
 
     def _find_minigames(self, options: AppOptions) -> None:
@@ -179,7 +188,7 @@ class MaguptaApp:
             save_profile=self.save_profile, inventory=self.inventory, rules=self.rules, settings=self.settings,
             results=self.results, session=self.session, record_movement=self.record_movement, audio=self.audio,
             notices=self.notices, minigames=self.minigames, calibration=self.calibration,
-            scripted=self.fixed_dt_s is not None)
+            scripted=self.fixed_dt_s is not None, haptics=self.haptics)
 
     # --- the stage the flow drives ---------------------------------------------------------------
     def show(self, scene: str, **kwargs) -> None:
@@ -188,9 +197,11 @@ class MaguptaApp:
         self.scene = self.scenes[scene](self.services)
         self.scene.enter(**kwargs)
         self._scene_label = getattr(self.scene, "label", scene)
+        self.haptics.scene_entered(self.scene)
 
     def hide(self) -> None:
         if self.scene is not None:
+            self.haptics.scene_left()
             self.scene.exit()
             self.scene = None
 
@@ -223,6 +234,8 @@ class MaguptaApp:
             self.overlays.toggle_help()
         if self.controls.consume("panel"):
             self.overlays.toggle_panel()
+        if self.controls.consume("haptics_off"):
+            self.haptics.toggle_therapist_off()
         if self.controls.consume("sim_unplug") and self.simulator is not None:
             if self.simulator.connected:
                 self.simulator.unplug()
@@ -231,6 +244,7 @@ class MaguptaApp:
             self.notices.post("Simulated sensors " + ("plugged in" if self.simulator.connected else "unplugged"))
         if self.scene is not None:
             self.scene.update(dt)
+        self.haptics.frame(dt, self.scene)
         self.session_data.frame(self.clock())
         self.notices.update(dt)
         self.overlays.update(dt)
@@ -327,6 +341,7 @@ class MaguptaApp:
             Path(self.options.timing_json).write_text(json.dumps(self.timer.summary(), indent=2))
         self.hide()
         self.graph.close()
+        self.haptics.close()        # every motor off; its last commands into haptics.csv before that closes
         self.session_data.close()
         if self.recorder is not None:
             self.recorder.close()

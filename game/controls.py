@@ -30,6 +30,8 @@ KEYMAP: dict[str, tuple[str, ...]] = {
     "head_lat_left": ("u",), "head_lat_right": ("o",),
     "say_left": ("z",), "say_right": ("x",), "say_go": ("c",), "say_stop": ("v",),
     "sim_unplug": ("f8",),   # unplug / replug the simulated sensors, to see "sensor lost"
+    # The therapist's: every haptic motor off at once, anywhere (pressed again: feedback on again).
+    "haptics_off": ("f9",),
 }
 
 #: The simulated patient's actions, which the app forwards to it each frame.

@@ -36,6 +36,20 @@ wrist's velocity crosses zero), ``SwingTracker`` and ``swing_arcs`` (head moveme
     from game.minigame_api import mean_over_time
     mean_over_time([0.0, 2.0, 3.0], [3.0, 3.0, 6.0])     # 3.5 km/h: weighted by time, not by frame
 
+Haptic feedback goes through ``services.haptics`` (a `HapticsApi`), never a device. It is safe to call always:
+with no haptic device in the rig, or feedback switched off for this patient or this game, every call does
+nothing. Calls made before the first ``update`` do nothing either (the host connects it once the game started)::
+
+    haptics = self.services.haptics
+    haptics.cue("success")                                        # a short pattern on the sleeve
+    haptics.contact("forearm_r", point_m=(0.3, 1.0, 1.4), normal=(0, 0, -1), intensity=0.8)   # a touch
+    haptics.guide("forearm_r", target_position_m=(0.2, 0.9, 2.0))  # every frame while guiding the limb there
+    haptics.stop_guiding("forearm_r")
+    haptics.saltation("up", speed_m_s=0.4)                        # a stroke along the arm, 0.4 m/s upwards
+
+Positions are in the game's world (the ``world`` node's frame, metres), as the avatar stands in it; segments are
+the avatar's (``upper_arm_l``, ``forearm_r``, ``hand_l``, ``torso``, ``head`` ...).
+
 See the README section "Add a mini-game".
 """
 from __future__ import annotations
@@ -58,8 +72,8 @@ from mocap.parameters.study import (
     through_neutral,
 )
 
-__all__ = ["Commands", "EmgMeasures", "KeyReader", "MiniGame", "MiniGameResult", "MiniGameServices", "Parameter",
-           "RewardCollector", "MovementLog",
+__all__ = ["Commands", "EmgMeasures", "HapticsApi", "KeyReader", "MiniGame", "MiniGameResult", "MiniGameServices",
+           "Parameter", "RewardCollector", "MovementLog",
            # the study's measures (mocap.parameters.study), so every game reports them the same way
            "Arc", "REACH_START_ABOVE_REST_M", "ReachPeak", "SwingTracker", "crosses_neutral", "mean_over_time",
            "reach_peaks", "swing_arcs", "through_neutral"]
@@ -138,6 +152,68 @@ class EmgMeasures:
         return _emg.cocontraction(active, other)
 
 
+class HapticsApi:
+    """Haptic feedback for a mini-game (``services.haptics``), no-op safe: without a device, with feedback off for
+    this patient or this game, or before the host connected it, every call does nothing and ``enabled`` is False.
+
+    >>> haptics = HapticsApi()                 # what a game gets on a rig with no haptic device
+    >>> haptics.enabled
+    False
+    >>> haptics.cue("range_reached"); haptics.saltation("up", speed_m_s=0.3)   # nothing happens, nothing fails
+
+    The host's `game.haptics_service` is behind it (``bind``); it turns the requests and the tracked body into
+    the feedback modes' tactor commands, scaled by the therapist's strengths.
+    """
+
+    #: the cues a game may ask for (`cue`); an unknown name is refused, so a typo shows at once
+    CUES = ("range_reached", "relax", "success", "miss", "warning")
+
+    def __init__(self, backend: Any = None) -> None:
+        self._backend = backend
+
+    def bind(self, backend: Any) -> None:
+        """The host connects the real feedback (a `game.haptics_service.GameHaptics`)."""
+        self._backend = backend
+
+    @property
+    def enabled(self) -> bool:
+        return self._backend is not None and bool(self._backend.enabled)
+
+    @property
+    def directions(self) -> tuple[str, ...]:
+        """The saltation directions on the arm (reference Fig. 6.11), e.g. ``"up"``; () without a device."""
+        return tuple(self._backend.directions) if self._backend is not None else ()
+
+    def contact(self, segment: str, point_m: Sequence[float], normal: Sequence[float], intensity: float) -> None:
+        """A touch between the avatar's ``segment`` and an object at ``point_m``, pressing along ``normal``
+        (towards the body); ``intensity`` 0..1. The tactors nearest it buzz once."""
+        if self.enabled:
+            self._backend.contact(segment, point_m, normal, intensity)
+
+    def guide(self, segment: str, target_position_m: Sequence[float] | None = None,
+              target_rotation: Any = None) -> None:
+        """Guide ``segment`` towards a position (world, m) and/or a rotation (3x3, world); call every frame."""
+        if self.enabled:
+            self._backend.guide(segment, target_position_m, target_rotation)
+
+    def stop_guiding(self, segment: str | None = None) -> None:
+        """Stop guiding ``segment`` (None: every segment)."""
+        if self._backend is not None:
+            self._backend.stop_guiding(segment)
+
+    def saltation(self, direction: str, speed_m_s: float) -> None:
+        """A stroke along the arm in ``direction`` (one of `directions`) at ``speed_m_s``, by sensory saltation."""
+        if self.enabled:
+            self._backend.saltation(direction, speed_m_s)
+
+    def cue(self, name: str) -> None:
+        """A short pattern that means ``name`` (one of `CUES`)."""
+        if name not in self.CUES:
+            raise ValueError(f"unknown haptic cue {name!r}; known cues: {', '.join(self.CUES)}")
+        if self.enabled:
+            self._backend.cue(name)
+
+
 @dataclass
 class MiniGameServices:
     """What the host hands a mini-game at ``start``."""
@@ -156,6 +232,7 @@ class MiniGameServices:
     keys: Any = None    # KeyReader: pressed(action) / held(action) for key fallbacks ("left", "right", ...)
     previous: dict[str, Any] = field(default_factory=dict)   # this game's measures from last time
     emg: EmgMeasures = field(default_factory=EmgMeasures)   # EMG measures over collected envelopes
+    haptics: HapticsApi = field(default_factory=HapticsApi)   # haptic feedback; no-op without a device
 
 
 class KeyReader:
@@ -207,6 +284,9 @@ class MiniGame:
     #: which of its measures may raise which baseline of the patient's profile, e.g.
     #: ``{"mean_speed_kmh": "walking_speed_kmh"}`` (only by more than the parameter's minimum difference)
     baseline_measures: dict[str, str] = {}
+    #: where the haptic tactors' figure is drawn when a haptic device is in the rig (its centre, in the HUD's
+    #: coordinates: x from -aspect to +aspect, y from -1 to +1); None: the right edge, halfway up
+    haptics_hud_pos: tuple[float, float] | None = None
 
     def __init__(self) -> None:
         self.finished = False

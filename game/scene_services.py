@@ -57,3 +57,4 @@ class SceneServices:
     minigames: dict[str, Any]   # id -> discovered entry (``.cls`` the MiniGame class)
     calibration: CalibrationService       # skeleton capture, calibration and replay
     scripted: bool              # a stepped clock (autoplay, tests): shorter calibration trials
+    haptics: Any = None         # game.haptics_service.HapticsService (the Configure editor's); None: no feedback

@@ -1,7 +1,8 @@
 """Build the game: the input graph and its taps, the calibration capture, the simulator's controls, the scenes.
 
 ``build_app(options)`` is what ``main.py`` and the in-process tests call; ``build_inputs(options)`` is the input
-side alone (a `game.inputs.GameInputs`), for a test that wants the graph without a window.
+side alone (a `game.inputs.GameInputs`), for a test that wants the graph without a window; ``build_haptics(options)``
+the rig's haptic output (its ``outputs:``, beside ``graph:``), or None when the rig has none.
 """
 from __future__ import annotations
 
@@ -20,7 +21,7 @@ from input_plugins.plugins.bus_sink import bus_graph
 from input_plugins.plugins.keyboard import KeyState
 from input_plugins.recording import Recorder
 from input_plugins.registry import Registry
-from input_plugins.rig import DEFAULT_RIG, load_rig
+from input_plugins.rig import DEFAULT_RIG, RigError, load_rig, read_rig
 from input_plugins.tcp import TcpClientSource, parse_address
 
 MARKER_SOURCE = "marker_source"        # the rig type of a real tracker's stream (or a file): calibrated from
@@ -33,8 +34,45 @@ def build_app(options: AppOptions) -> MaguptaApp:
     that does not load, a window that does not open)."""
     configure_panda(options)
     inputs = build_inputs(options)
+    haptics = build_haptics(options)
     from scenes import SCENES  # after the PRC is set: the scenes' GUI reads it when first imported
-    return MaguptaApp(options, inputs, SCENES)
+    try:
+        return MaguptaApp(options, inputs, SCENES, haptics=haptics)
+    except BaseException:
+        if haptics is not None:
+            haptics.close()        # every motor off, the output thread stopped
+        raise
+
+
+def build_haptics(options: AppOptions) -> Any:
+    """The haptic output of the rig's ``outputs:`` list (a `haptics.output.HapticOutput`, not started), or None: no
+    list, or ``--connect`` (the input process owns no haptic device of ours). A bad entry is a `RigError` naming
+    the rig file and the line."""
+    if options.connect:
+        return None
+    path = Path(options.rig or DEFAULT_RIG)
+    data = read_rig(path)
+    outputs = data.get("outputs")
+    if not outputs:
+        return None
+    if not isinstance(outputs, list):
+        raise RigError(path, data.get("__line__"), "`outputs:` must be a list of haptic devices, e.g. "
+                       "[{type: simulated_haptics, name: sleeve, tactors: 12}]")
+    from haptics.output import HapticOutput
+    try:
+        return HapticOutput.from_config([_plain(entry) for entry in outputs], source=str(path))
+    except (ValueError, TypeError, KeyError) as exc:
+        line = next((e.get("__line__") for e in outputs if isinstance(e, dict)), None)
+        raise RigError(path, line, f"outputs: {exc}") from exc
+
+
+def _plain(value: Any) -> Any:
+    """A rig file's value without the loader's line numbers."""
+    if isinstance(value, dict):
+        return {k: _plain(v) for k, v in value.items() if k != "__line__"}
+    if isinstance(value, list):
+        return [_plain(v) for v in value]
+    return value
 
 
 def build_inputs(options: AppOptions) -> GameInputs:

@@ -3,6 +3,7 @@
 # is calibrated once at start from a simulated gym motion with the real calibration, and every body signal the
 # game reads (walking speed, reaches, head angles, the avatar's pose) comes out of the real skeleton tracker.
 # rigs/simulated-direct.yaml skips the tracker: the simulated patient publishes its signals itself.
+# The haptic output: a simulated twelve-tactor arm sleeve, drawn on screen as the tactors light up (outputs:).
 schema: 1
 description: Simulated patient seen by a simulated optical tracker, through the real calibration and tracking
 graph:
@@ -17,3 +18,7 @@ graph:
               publish_body: false
               inputs:
                 - type: keyboard
+outputs:
+  - type: simulated_haptics
+    name: sleeve
+    tactors: 12

@@ -1,4 +1,9 @@
-"""Face of Cronos: the rock face, the holds, the muscle bars. Built only on the mini-game API."""
+"""Face of Cronos: the rock face, the holds, the muscle bars. Built only on the mini-game API.
+
+Haptic feedback (``services.haptics``): while the chosen arm is ready to reach, guidance pulls its forearm towards
+the height of the next hold (the tactors on the side it should move to); after a reach, while that side's upper
+trapezius stays above the relaxation threshold, the "relax" cue every few seconds; a hold reached, "success".
+"""
 from __future__ import annotations
 
 from game.minigame_api import Commands, MiniGame, Parameter
@@ -10,6 +15,9 @@ WALL_WIDTH_M = 14.0
 REST_WRIST_M = 0.80            # wrist height with the arm hanging (the simulated and typical adult)
 CLIMB_GLIDE_S = 0.8            # the climber moves up smoothly after a reach
 GREEN, AMBER, RED = (0.2, 0.8, 0.3, 1), (0.95, 0.75, 0.1, 1), (0.9, 0.25, 0.2, 1)
+FOREARM_M = 0.27               # the elbow is this far below the wrist at the top of a reach
+RELAX_CUE_EVERY_S = 3.0        # the "relax" cue repeats this often while the shoulder stays tense after a reach
+FOREARM = {"left": "forearm_l", "right": "forearm_r"}     # the avatar's segment guided for each arm
 
 
 class FaceOfCronos(MiniGame):
@@ -22,6 +30,7 @@ class FaceOfCronos(MiniGame):
     signals = ("reach.left.height_m", "reach.right.height_m", "emg.trapezius_left.rms_uv",
                "emg.trapezius_right.rms_uv")
     site = "cliff"
+    haptics_hud_pos = (-0.92, 0.15)    # the tactors' figure, right of the shoulders' panel
     # The study's reach (7.5.1.4): the mean of each reach's top, per arm, as the profile's baselines are.
     baseline_measures = {"mean_reach_left_m": "reach_height_left_m", "mean_reach_right_m": "reach_height_right_m"}
     parameters = {
@@ -60,6 +69,7 @@ class FaceOfCronos(MiniGame):
         self.cocontraction = {}
         self.envelopes = {"left": [], "right": []}
         self.commands = Commands(services)
+        self._relax_cue_s = float("-inf")
         self._build_world()
         self._build_hud()
         services.audio.play("start")
@@ -138,6 +148,7 @@ class FaceOfCronos(MiniGame):
                 self._on_reach(ended)
             if relaxed is not None:
                 self._on_relaxed(relaxed)
+        self._haptics(levels)
         self._paint(dt_s)
         if self.climb.over and not self.trackers["left"].current and not self.trackers["right"].current:
             self._finish()
@@ -145,6 +156,30 @@ class FaceOfCronos(MiniGame):
     @property
     def arm(self):
         return self.choice.arm
+
+    def _haptics(self, levels):
+        """Guidance to the next hold while the chosen arm is ready or reaching; "relax" while it should let go."""
+        services, haptics = self.services, self.services.haptics
+        for arm in ARMS:
+            if arm != self.arm or arm in self.pending or self.climb.over:
+                haptics.stop_guiding(FOREARM[arm])
+        arm = self.arm
+        if arm is None:
+            return
+        emg = levels.get(arm)
+        if arm in self.pending:       # the reach is over: let the shoulder drop
+            tense = isinstance(emg, (int, float)) and emg >= services.params["relax_threshold_uv"]
+            if tense and self.t_s - self._relax_cue_s >= RELAX_CUE_EVERY_S:
+                self._relax_cue_s = self.t_s
+                haptics.cue("relax")
+            return
+        if self.climb.over:
+            return
+        # The elbow where it is when the wrist is at the hold's height (the avatar climbs with the game).
+        avatar, world = services.avatar, services.world
+        elbow = avatar.joint(FOREARM[arm]).getPos(world)
+        top_z = avatar.root.getZ(world) + self.targets_m[arm] - FOREARM_M
+        haptics.guide(FOREARM[arm], target_position_m=(elbow.x, elbow.y, top_z))
 
     def _choose_arm(self):
         # Honoured on this frame, also mid-reach: the reach under way keeps the arm chosen when it began.
@@ -179,6 +214,7 @@ class FaceOfCronos(MiniGame):
         climbed, reached = self.climb.add(reach.arm, reach.peak_m, self.targets_m[reach.arm])
         if reached:
             services.rewards.collect(ARTIFACT_BY_ARM[reach.arm], reason=f"{reach.arm} reach to a hold")
+            services.haptics.cue("success")
         services.audio.play("collect" if reached else "move")
         self.status.setText(f"{'A hold!' if reached else 'Not quite the hold'}  +{climbed:.2f} m")
         self.pending[reach.arm] = reach

@@ -1,4 +1,9 @@
-"""Lantern Lift, the scene and its feedback. Everything it uses comes from ``services``."""
+"""Lantern Lift, the scene and its feedback. Everything it uses comes from ``services``.
+
+Haptic feedback, the example to copy: ``services.haptics`` is always there and does nothing without a device (or
+with feedback switched off for the patient or this game), so a game just calls it. Here a hand crossing the golden
+line gets the "range_reached" cue on the sleeve, each lantern lit the "success" cue.
+"""
 from __future__ import annotations
 
 import math
@@ -20,6 +25,7 @@ class LanternLift(MiniGame):
                  "confidence in lifting the arms; either arm may be used.")
     signals = ("reach.left.height_m", "reach.right.height_m")
     site = "lagoon"
+    haptics_hud_pos = (-1.2, 0.1)     # the tactors' figure, beside the left bar (clear of the hint and the lanterns)
     parameters = {
         "lanterns": Parameter(int, 6, "Lanterns to light", unit="lifts", range=(2, 20),
                               description="How many lifts make the game."),
@@ -37,6 +43,7 @@ class LanternLift(MiniGame):
         self.lit = 0
         self.time_left_s = float(p["time_limit_s"])
         self.best_m = {"left": 0.0, "right": 0.0}
+        self.above = {"left": False, "right": False}       # which hand is above the line (for the haptic cue)
         self._build_world()
         hud = services.hud
         hud.title(self.name)
@@ -90,6 +97,11 @@ class LanternLift(MiniGame):
                 self.best_m[side] = max(self.best_m[side], height)
                 self.bars[side].set(self.counter.progress(height) * 0.99,
                                     (0.2, 0.8, 0.3, 1) if height >= self.counter.target_m else (0.9, 0.7, 0.2, 1))
+        for side, height in heights.items():
+            above = height is not None and height >= self.counter.target_m
+            if above and not self.above[side]:
+                self.services.haptics.cue("range_reached")     # felt on the arm the moment the line is crossed
+            self.above[side] = above
         lift = self.counter.update(dt_s, heights)
         if lift:
             side, peak_m = lift
@@ -97,6 +109,7 @@ class LanternLift(MiniGame):
             lamp.setColorScale(*LIT)
             self.services.audio.play_at("lantern", lamp)
             self.services.rewards.collect(ARTIFACT_BY_SIDE[side], reason=f"{side} lift")
+            self.services.haptics.cue("success")
             self.services.log.record("reach", arm=side, peak_height_m=peak_m, lantern=self.lit + 1)
             self.lit += 1
         for i, lamp in enumerate(self.lanterns[: self.lit]):

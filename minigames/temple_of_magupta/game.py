@@ -1,4 +1,9 @@
-"""Temple of Magupta: the tunnel, the explorer, the speed indicators. Built only on the mini-game API."""
+"""Temple of Magupta: the tunnel, the explorer, the speed indicators. Built only on the mini-game API.
+
+Haptic feedback (``services.haptics``), augmentation of the tunnel's objects: falling stones strike the shoulder
+from above, a lane change refused at the edge bumps the arm against the wall on that side; a hole in the floor
+gets the "miss" cue.
+"""
 from __future__ import annotations
 
 import math
@@ -19,6 +24,7 @@ LANE_SHIFT_S = 0.5           # a lane change glides over half a second: nothing 
 WALKING_RECORD_S = 1.0       # walking speed goes to the movement log every second
 ZONE_COLOURS = {"red": (0.85, 0.2, 0.15, 1), "yellow": (0.95, 0.8, 0.15, 1), "green": (0.2, 0.8, 0.3, 1)}
 STONE = [(0.45, 0.38, 0.3), (0.5, 0.42, 0.33)]
+STONE_PUSH = (-0.45, 0.0, -0.9)    # falling stones press down and inwards on the outside of the shoulder
 
 
 def lane_x(index: int) -> float:
@@ -33,6 +39,7 @@ class TempleOfMagupta(MiniGame):
                  "enough to train. Lanes change by voice so the gait and the trapezius stay undisturbed.")
     signals = ("gait.speed_kmh",)
     site = "temple"
+    haptics_hud_pos = (1.47, 0.05)    # the tactors' figure, at the right edge between the timer and the panels
     baseline_measures = {"mean_speed_kmh": "walking_speed_kmh"}
     parameters = {
         "baseline_kmh": Parameter(float, 3.5, "Baseline walking speed", unit="km/h", range=(0.5, 8.0), step=0.1,
@@ -170,6 +177,26 @@ class TempleOfMagupta(MiniGame):
         for command in self.commands.poll():
             moved = self.run.lanes.move(command)
             self.services.audio.play("move" if moved else "refuse")
+            if not moved and command in ("left", "right"):
+                self._touch_wall(command)
+
+    def _touch_wall(self, side):
+        """The arm on that side meets the tunnel's wall: a push from the wall towards the body."""
+        suffix = "l" if side == "left" else "r"
+        avatar, world = self.services.avatar, self.services.world
+        elbow = avatar.joint(f"forearm_{suffix}").getPos(world)
+        outwards = -1.0 if side == "left" else 1.0
+        self.services.haptics.contact(f"forearm_{suffix}", (elbow.x + outwards * 0.05, elbow.y, elbow.z - 0.1),
+                                      (-outwards, 0.0, 0.0), intensity=0.8)
+
+    def _stones(self):
+        """Falling stones on the shoulders."""
+        avatar, world = self.services.avatar, self.services.world
+        for suffix, sign in (("r", 1.0), ("l", -1.0)):
+            shoulder = avatar.joint(f"upper_arm_{suffix}").getPos(world)
+            self.services.haptics.contact(f"upper_arm_{suffix}", (shoulder.x + sign * 0.05, shoulder.y,
+                                                                 shoulder.z - 0.05),
+                                          (STONE_PUSH[0] * sign, STONE_PUSH[1], STONE_PUSH[2]), intensity=1.0)
 
     def _on_event(self, event):
         services = self.services
@@ -179,6 +206,10 @@ class TempleOfMagupta(MiniGame):
         elif event.kind == "collision":
             what = "A hole in the floor" if event.item.kind == "hole" else "Falling stones"
             self._say(f"{what}: 5 seconds lost")
+            if event.item.kind == "hole":
+                services.haptics.cue("miss")
+            else:
+                self._stones()
             services.audio.play("warning")
             services.log.record("collision", obstacle=event.item.kind, distance_m=round(event.item.distance_m, 1))
 

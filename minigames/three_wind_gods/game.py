@@ -1,4 +1,10 @@
-"""Three Wind Gods: the pipes on the beach, the three gods, the melody. Built only on the mini-game API."""
+"""Three Wind Gods: the pipes on the beach, the three gods, the melody. Built only on the mini-game API.
+
+Haptic feedback (``services.haptics``): the "range_reached" cue the moment a movement reaches its range (as the
+pipe sounds), and, when the patient's turn starts and after each note, a stroke along the arm by saltation that
+points from the pipe just played to the next one (towards the body for a pipe to the left, away for one to the
+right, up the wrist for the same pipe again).
+"""
 from __future__ import annotations
 
 import math
@@ -15,6 +21,7 @@ GOD_COLOURS = {"flexion": (0.95, 0.45, 0.2), "rotation": (0.25, 0.6, 1.0), "late
 GOD_WORDS = {"flexion": "Nod", "rotation": "Turn", "lateral": "Tilt"}
 PIPE_X = {"flexion": -3.0, "rotation": 0.0, "lateral": 3.0}
 PIPE_HEIGHTS = {"flexion": 2.6, "rotation": 3.4, "lateral": 4.2}
+STROKE_SPEED_M_S = 0.3        # the saltation stroke towards the next pipe: slow enough to feel its direction
 
 
 class ThreeWindGods(MiniGame):
@@ -25,6 +32,7 @@ class ThreeWindGods(MiniGame):
                  "memory task that turns repetition into play; smooth movements earn a bonus.")
     signals = ("head.flexion_deg", "head.rotation_deg", "head.lateral_deg")
     site = "beach"
+    haptics_hud_pos = (-1.47, 0.05)   # the tactors' figure, left of the nodding god's pipe
     # The study's CROM (7.5.1.4): the mean arc from one side to the other, as the profile keeps it (schema 2).
     baseline_measures = {"mean_flexion_arc_deg": "cervical_flexion_deg",
                          "mean_rotation_arc_deg": "cervical_rotation_deg",
@@ -57,6 +65,7 @@ class ThreeWindGods(MiniGame):
         self.notes_played = self.smooth = self.mistakes = self.passed_over = 0
         self.arcs_deg: dict[str, list[float]] = {a: [] for a in AXES}   # every crossing of neutral, per axis
         self.angles = {a: 0.0 for a in AXES}
+        self.last_pipe: str | None = None      # the pipe the next one's direction is shown from
         self._build_world()
         self._build_hud()
         self._next_level()
@@ -124,6 +133,7 @@ class ThreeWindGods(MiniGame):
 
     def _demonstrate(self):
         self.phase, self.phase_s, self.demo_note = "listen", 0.0, -1
+        self.last_pipe = None
         self.phase_text.setText("Listen and watch the gods")
         self._draw_dots()
 
@@ -174,12 +184,14 @@ class ThreeWindGods(MiniGame):
             for pipe in self.pipes.values():
                 pipe.setColorScale(1, 1, 1, 1)
             self._draw_dots()
+            self._point_to_next_pipe()
 
     def _update_play(self):
         bus, services = self.services.bus, self.services
         angles = self.angles = {a: float(bus.value(f"head.{a}_deg", 0.0)) for a in AXES}
         reached, ended = self.detector.update(self.t_s, angles)
         if reached is not None:
+            services.haptics.cue("range_reached")
             services.audio.play_at(PIPES[reached.axis], self.pipes[reached.axis])
             self.pipes[reached.axis].setColorScale(1.6, 1.6, 1.6, 1)
             outcome = self.level.play(reached.axis)
@@ -192,6 +204,8 @@ class ThreeWindGods(MiniGame):
         services = self.services
         if outcome == "correct":
             self.notes_played += 1
+            self.last_pipe = axis
+            self._point_to_next_pipe()
             services.rewards.collect("shell", reason=f"{axis} note")
             self.phase_text.setText(f"{GOD_WORDS[axis]}: well played")
         elif outcome == "mistake":
@@ -203,6 +217,16 @@ class ThreeWindGods(MiniGame):
             if outcome == "passed over":
                 self.passed_over += 1
         self._draw_dots()
+
+    def _point_to_next_pipe(self):
+        """A saltation stroke from the last pipe played (the middle one at first) towards the next one."""
+        nxt = self.level.expected if self.phase == "play" else None
+        if nxt is None:
+            return
+        here = PIPE_X[self.last_pipe] if self.last_pipe else PIPE_X["rotation"]
+        there = PIPE_X[nxt]
+        direction = "up" if there == here else ("lateral" if there > here else "medial")
+        self.services.haptics.saltation(direction, STROKE_SPEED_M_S)
 
     def _on_movement_end(self, movement):
         services, p = self.services, self.services.params
