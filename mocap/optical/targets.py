@@ -6,18 +6,23 @@ frame, `TargetTracker.step` finds every target among the points and poses it:
 
 1. **Near the prediction first** (the cheap path): a target tracked in the last frame has a DESP prediction
    (`mocap.optical.desp`); each of its markers takes the nearest point within ``gate_mm`` of where the prediction
-   puts it, and Horn's alignment must fit them within ``max_rms_mm`` (a wrong point is dropped and the rest refit).
+   puts it; a point whose distances to the others are not the table's is dropped, and Horn's alignment must fit
+   the rest within ``max_rms_mm`` (else the worst fitted is dropped and the rest refit).
 2. **Otherwise, the search**: the distances between all points are compared with the target's distance table
    (two distances are equal when they differ by less than ``tolerance_mm``). Every (marker, point) pair that
    could be part of the target is a node of the compatibility graph, and two nodes are joined when the distance
    of their points equals the distance of their markers. A consistent labelling is a clique, so the best
    labelling is the largest clique (networkx's ``find_cliques``) that Horn can fit within ``max_rms_mm``. As in
    the reference's complexity reduction, a pair is a node only when its point has matching distances to enough
-   other points, which leaves a small graph even in a cloud of 40 body markers and ghosts.
+   other points, which leaves a small graph even in a cloud of 40 body markers and ghosts. A tracked target that
+   the search finds with fewer markers than it is acquired with must be within 100 mm and 30° of its prediction.
 3. **Coasting**: a target not found in a frame keeps its predicted pose for up to two frames
    (``TargetPose.coasted``), then counts as lost.
 
-A target is acquired with all its markers (or ``acquire_markers``), tracked on with three or more.
+A target is first acquired with four of its markers (all of them if it has fewer, or ``acquire_markers``): in
+21 600 frames of simulated bodies (40 markers, walking, gym and free motion, five times the usual ghosts) no
+target was ever found where there was none, while acquiring with three gave a false target every 50 frames
+(220 in 10 800). Once tracked, three markers near the prediction carry it on.
 
 >>> import numpy as np
 >>> from scipy.spatial.transform import Rotation
@@ -53,6 +58,7 @@ TARGETS_DIR = Path(__file__).resolve().with_name("targets")
 TOLERANCE_MM = 2.0           # two distances are the same within this: ~3 SD of a distance between 0.5 mm points
 GATE_MM = 20.0               # how far a marker may be from its prediction: a hand accelerating at 4 g for a frame
 MIN_TRIANGLE_HEIGHT_MM = 10.0  # flatter triangles pose badly when the fourth marker is hidden
+ACQUIRE_MARKERS = 4          # markers a target needs to be found the first time (see the module's notes)
 REACQUIRE_MM = 100.0         # a tracked target found again with fewer markers than it is acquired with must be
 REACQUIRE_DEG = 30.0         # this near its predicted pose (four frames of a fast hand, a fast turn)
 MAX_CLIQUES = 400            # maximal cliques scored per search; a real cloud yields a handful
@@ -287,7 +293,7 @@ class TargetTracker:
             k = len(t.markers_mm)
             a, b = np.triu_indices(k, 1)
             self.tracks.append(_Track(t, PosePredictor(alpha, max_coast_frames),
-                                      k if acquire_markers is None else max(3, min(acquire_markers, k)),
+                                      min(k, ACQUIRE_MARKERS if acquire_markers is None else max(3, acquire_markers)),
                                       (a, b), t.distances_mm[a, b]))
         self._period_s = None if not rate_hz else 1.0 / rate_hz
         self._fixed_period = bool(rate_hz)

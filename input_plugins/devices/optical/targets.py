@@ -69,7 +69,7 @@ class RigidTargetsNode(Filter):
                                                   "points' distance noise)"),
         "remove_target_points": Param(bool, False, "pass mocap.points on without the targets' markers"),
         "pointer_target": Param(str, "", "a target whose pose also drives pointer.pose (e.g. pointer)"),
-        "acquire_markers": Param(int, 0, "markers a target needs to be found first (0: all of its markers)"),
+        "acquire_markers": Param(int, 0, "markers a target needs to be found first (0: four, or all if it has fewer)"),
         "rate_hz": Param(float, 0.0, "the points' frame rate, to coast through dropped frames (0: learnt)"),
     }
     tracker: TargetTracker | None = None

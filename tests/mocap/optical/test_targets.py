@@ -219,6 +219,10 @@ def test_a_target_seen_with_three_markers_only_is_not_acquired_unless_asked(body
     assert sum(len(p) for p in frames) == 0
     _, frames = track(targets, clouds[:30], acquire_markers=3)
     assert all(len(p) == 1 and p[0].markers_found == 3 for p in frames)
+    # Four of five are enough for the treadmill's frame.
+    targets, clouds, _ = scene(body, ["treadmill_frame"], hide=lambda name, frame, marker: marker == 4)
+    _, frames = track(targets, clouds[:30])
+    assert all(len(p) == 1 and p[0].markers_found == 4 for p in frames)
 
 
 def test_desp_coasts_through_a_missing_frame_and_the_target_is_picked_up_near_the_prediction(body):
