@@ -8,8 +8,9 @@ it is not published and its signal goes stale on the bus (lost after 0.5 s). The
 `mocap.optical.targets` (distance tables, maximum clique, Horn, DESP).
 
 ``mocap.points`` is passed on, and so is every other sample (the skeleton, speech, EMG...). With
-``remove_target_points: true`` the targets' markers are taken out of the points first, so the skeleton tracker
-downstream does not mistake a head band for the head.
+``remove_target_points: true`` the targets' markers (and any point within 10 mm of where a target has one, and
+the frame's empty NaN rows) are taken out of the points first, so the skeleton tracker downstream does not mistake
+a head band for the head.
 
 Rig snippet::
 
