@@ -33,7 +33,10 @@ from scipy.spatial.transform import Rotation
 
 # Intrinsic parameters solved per camera when asked: f (fx, with fy keeping the starting aspect), cx, cy, k1, k2.
 INTRINSICS = 5
-TR_OPTIONS: dict[str, float] = {"atol": 1e-12, "btol": 1e-12}
+# How tightly the lengths hold, as a residual (length error / this). A wand is rigid to far better, but on 20 s
+# of simulated wand a tighter figure moved the cameras by under 0.01 mm and cost five times the solver's time (the
+# stiff residuals make the trust region crawl); 1 mm is about the free triangulation's own spread.
+LENGTH_SD_MM = 1.0
 
 
 @dataclass
@@ -81,16 +84,19 @@ def project(K: np.ndarray, dist: np.ndarray, rotvec: np.ndarray, t_mm: np.ndarra
     return np.stack([u, v], axis=1)
 
 
-def bundle_adjust(problem: BundleProblem, solve_intrinsics: bool = False, length_sd_mm: float = 0.05,
+def bundle_adjust(problem: BundleProblem, solve_intrinsics: bool = False, length_sd_mm: float | None = None,
                   loss: str = "soft_l1", f_scale_px: float = 1.0, max_nfev: int | None = None,
-                  tolerance: float = 1e-10) -> BundleProblem:
+                  tolerance: float = 1e-10, step_tolerance: float = 1e-12) -> BundleProblem:
     """The problem with cameras and points moved to minimise reprojection error under the length constraints.
 
-    ``length_sd_mm``: how tightly the lengths hold (a wand is rigid: tight, but not so tight that the solver
-    stalls). ``loss``/``f_scale_px``: the robust loss of scipy's least_squares, so a swapped or stray observation
-    pulls little. Sparse Jacobian structure (each observation touches one camera and one point) keeps a thousand
-    frames cheap; ``x_scale='jac'`` balances radians, millimetres and pixels.
+    ``length_sd_mm``: how tightly the lengths hold (default `LENGTH_SD_MM`). ``loss``/``f_scale_px``: the robust
+    loss of scipy's least_squares, so a swapped or stray observation pulls little. The sparse Jacobian structure
+    (each observation touches one camera and one point) keeps a thousand frames cheap; ``x_scale='jac'``
+    balances radians, millimetres and pixels. ``step_tolerance``: LSMR's, for each step; its default (1e-6)
+    leaves steps so rough on this ill-conditioned problem that the solver takes thousands of them, 1e-12 tens.
     """
+    if length_sd_mm is None:
+        length_sd_mm = LENGTH_SD_MM
     n_cam = len(problem.K)
     moving = [c for c in range(n_cam) if c != problem.reference]
     slot = -np.ones(n_cam, dtype=int)
@@ -152,7 +158,7 @@ def bundle_adjust(problem: BundleProblem, solve_intrinsics: bool = False, length
 
     result = least_squares(fun, start, jac_sparsity=sparsity.tocsr(), method="trf", loss=loss, f_scale=f_scale_px,
                            x_scale="jac", xtol=tolerance, ftol=tolerance, gtol=tolerance, max_nfev=max_nfev,
-                           tr_solver="lsmr", tr_options=dict(TR_OPTIONS))
+                           tr_solver="lsmr", tr_options={"atol": step_tolerance, "btol": step_tolerance})
     K, dist, rotvec, t_mm, points = unpack(result.x)
     solved = replace(problem, K=K, dist=dist, rotvec=rotvec, t_mm=t_mm, points_mm=points, iterations=result.nfev)
     solved.rms_px = float(np.sqrt(np.mean(np.sum(solved.residuals_px() ** 2, axis=1)))) if m else float("nan")

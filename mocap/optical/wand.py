@@ -17,42 +17,35 @@ The steps, as the low-cost open-source mocap rigs and the commercial ones do it:
    constraint): its SD is the calibration's honest accuracy figure.
 
 >>> import numpy as np
->>> from mocap.optical.cameras import Camera, look_at
->>> def ring(count=4):
-...     cams = []
-...     for i in range(count):
-...         a = 2 * np.pi * i / count
-...         R, t = look_at(np.array([3000 * np.cos(a), 3000 * np.sin(a), 2200]), np.array([0.0, 0, 1000]))
-...         K = np.array([[1000.0, 0, 640], [0, 1000, 512], [0, 0, 1]])
-...         cams.append(Camera(f"cam{i}", 1280, 1024, K, np.array([-0.05, 0.01, 0, 0, 0]), R, t))
-...     return cams
->>> truth = ring()
+>>> from mocap.optical.cameras import Camera
+>>> from mocap.optical.simulate import ring_of_cameras, wand_motion
+>>> truth = ring_of_cameras(4)                                # the true rig, to simulate what it sees
+>>> ends = wand_motion(seconds=4.0, rate_hz=30.0, wand_mm=500.0)           # (frames, 2, 3) mm
 >>> rng = np.random.default_rng(0)
->>> centre = rng.uniform([-800, -800, 500], [800, 800, 1500], (150, 3))
->>> axis = rng.normal(size=(150, 3)); axis /= np.linalg.norm(axis, axis=1, keepdims=True)
->>> ends = np.stack([centre - 250 * axis, centre + 250 * axis], axis=1)      # a 500 mm wand
->>> px = np.stack([[c.project(e) for c in truth] for e in ends])             # (frames, cameras, 2, 2)
->>> px = px + rng.normal(0, 0.2, px.shape)
+>>> px = np.stack([[c.project(e) for c in truth] for e in ends])           # (frames, cameras, 2, 2)
+>>> px = px + rng.normal(0, 0.2, px.shape)                   # 0.2 px centroid noise
 >>> observations = WandObservation([c.name for c in truth], px)
 >>> intrinsics = [Camera(c.name, c.width, c.height, c.K, c.dist, np.eye(3), np.zeros(3)) for c in truth]
 >>> calibration = calibrate_wand(observations, intrinsics, wand_mm=500.0)
->>> max(calibration.reprojection_px.values()) < 0.3, abs(calibration.wand_length_mean_mm - 500) < 0.5
+>>> max(calibration.reprojection_px.values()) < 0.3, abs(calibration.wand_length_mean_mm - 500) < 1
 (True, True)
->>> error = centre_error_mm(calibration.cameras, truth)      # after a similarity alignment of the frames
+>>> error = centre_error_mm(calibration.cameras, truth)      # after aligning the solved frame with the true one
 >>> bool(error.max() < 5)
 True
+>>> sorted(calibration.report())[:4]
+['frames_used', 'method', 'observations_used', 'reprojection_px']
 
 A camera knocked after calibration is named (its reprojection error against the others rises):
 
 >>> from scipy.spatial.transform import Rotation
 >>> knocked = list(truth)
->>> knocked[2] = Camera("cam2", 1280, 1024, truth[2].K, truth[2].dist,
+>>> knocked[2] = Camera("cam3", 1280, 1024, truth[2].K, truth[2].dist,
 ...                     Rotation.from_euler("y", 0.5, degrees=True).as_matrix() @ truth[2].R, truth[2].t)
 >>> knocked[2].t = -knocked[2].R @ truth[2].centre_mm          # turned 0.5° about its own centre
 >>> later = WandObservation(observations.camera_names,
 ...                         np.stack([[c.project(e) for c in knocked] for e in ends]) + rng.normal(0, 0.2, px.shape))
->>> bumped_cameras(truth, later)
-['cam2']
+>>> bumped_cameras(calibration.cameras, later, baseline_px=calibration.reprojection_px)
+['cam3']
 """
 from __future__ import annotations
 
@@ -76,7 +69,9 @@ MIN_FRAMES = 20          # frames a camera must see both ends in (and share with
 MAX_FRAMES = 400         # frames kept for the adjustment: 20 s at 60 Hz holds far more than the poses need
 RANSAC_PX = 1.5          # epipolar threshold of the start, px (centroids are good to ~0.2 px; the start is rough)
 GATE_PX = 3.0            # an observation further than this from the first solution is left out of the second
-FAR_MM = 1e7
+FINAL_TOLERANCE = 1e-8   # the adjustment's ftol/xtol/gtol: tighter moves the cameras by hundredths of a mm
+START_ROUNDS = 3         # resection-intersection rounds before the adjustment
+START_SCALE_PX = 10.0     # the robust loss of the first adjustment: the chained start is some pixels off everywhere
 
 
 class WandCalibrationError(ValueError):
@@ -121,8 +116,9 @@ class LFrame:
 @dataclass
 class StandingSubject:
     """A subject standing upright: per frame, per camera the blobs (n_i, 2), unlabelled. The vertical is the
-    long axis of the subject's markers (pointing to the cameras' side), the floor ``lowest_marker_mm`` below the
-    lowest markers (feet markers sit some way above the floor)."""
+    long axis of the subject's markers (pointing to the cameras' side: cameras are mounted upright, above), the
+    floor ``lowest_marker_mm`` below the lowest markers (feet markers sit some way above the floor); x is the
+    first camera's view laid flat, the origin under the markers' middle."""
     centres_px: list[list[np.ndarray]]
     lowest_marker_mm: float = 0.0
 
@@ -304,6 +300,32 @@ def _order_ends(poses: np.ndarray, nrm: np.ndarray, points: np.ndarray | None = 
     return out
 
 
+def _resect(poses: np.ndarray, reference: int, ordered: np.ndarray, points: np.ndarray, wand_mm: float
+            ) -> tuple[np.ndarray, np.ndarray]:
+    """Every camera but the reference re-posed by PnP against the points; all rescaled to the wand's length."""
+    lengths = np.linalg.norm(points[:, 0] - points[:, 1], axis=1)
+    scale = wand_mm / float(np.nanmedian(lengths))
+    poses = poses.copy()
+    poses[:, :, 3] *= scale
+    points = points * scale
+    for c in range(len(poses)):
+        if c == reference:
+            continue
+        obs = ordered[:, c].reshape(-1, 2)
+        world = points.reshape(-1, 3)
+        ok = np.isfinite(obs).all(axis=1) & np.isfinite(world).all(axis=1)
+        if ok.sum() < 6:
+            continue
+        rvec, _ = cv2.Rodrigues(poses[c, :, :3])
+        found, rvec, tvec = cv2.solvePnP(world[ok], obs[ok], np.eye(3), None, rvec.copy(),
+                                         poses[c, :, 3].reshape(3, 1).copy(), useExtrinsicGuess=True,
+                                         flags=cv2.SOLVEPNP_ITERATIVE)
+        if found:
+            poses[c, :, :3] = cv2.Rodrigues(rvec)[0]
+            poses[c, :, 3] = tvec.ravel()
+    return poses, points
+
+
 def _start_poses(nrm: np.ndarray, seen: np.ndarray, names: Sequence[str], wand_mm: float, threshold: float,
                  min_shared: int) -> tuple[np.ndarray, int]:
     """(cameras, 3, 4) poses in the reference camera's frame, chained along the best pairs; the reference."""
@@ -382,8 +404,18 @@ def calibrate_wand(observations: WandObservation, intrinsics: Sequence[Camera], 
 
     ordered = _order_ends(poses, nrm)
     points = _triangulate(poses, ordered.transpose(0, 2, 1, 3).reshape(-1, len(cams), 2)).reshape(-1, 2, 3)
+    # Resection and intersection by turns: each camera's pose from the points (PnP), the points from the poses,
+    # the ends' pairing from the points (a wand along an epipolar line of the frame's first camera was paired by
+    # luck), the scale from the wand. Cheap, and it leaves the adjustment a fraction of a pixel to do.
+    for _ in range(START_ROUNDS):
+        ordered = _order_ends(poses, nrm, points)
+        points = _triangulate(poses, ordered.transpose(0, 2, 1, 3).reshape(-1, len(cams), 2)).reshape(-1, 2, 3)
+        poses, points = _resect(poses, reference, ordered, points, wand_mm)
+    ordered = _order_ends(poses, nrm, points)
+    points = _triangulate(poses, ordered.transpose(0, 2, 1, 3).reshape(-1, len(cams), 2)).reshape(-1, 2, 3)
     problem = _problem(cams, poses, reference, px, _swaps(nrm, ordered), seen, points, wand_mm)
-    problem = bundle_adjust(problem, solve_intrinsics=False, max_nfev=50)
+    problem = bundle_adjust(problem, solve_intrinsics=False, max_nfev=50, f_scale_px=START_SCALE_PX,
+                            tolerance=1e-6, step_tolerance=1e-8)
     if solve_intrinsics:
         problem = bundle_adjust(problem, solve_intrinsics=True, max_nfev=50)
     # The pairing of ends again, from the solution; then without what still does not fit.
@@ -395,7 +427,7 @@ def calibrate_wand(observations: WandObservation, intrinsics: Sequence[Camera], 
     residual = np.linalg.norm(problem.residuals_px(), axis=1)
     keep = residual < GATE_PX
     problem = replace(problem, cam=problem.cam[keep], pt=problem.pt[keep], px=problem.px[keep])
-    problem = bundle_adjust(problem, solve_intrinsics=solve_intrinsics)
+    problem = bundle_adjust(problem, solve_intrinsics=solve_intrinsics, tolerance=FINAL_TOLERANCE)
     solved_cams = _cameras_from(cams, problem)
 
     residual = np.linalg.norm(problem.residuals_px(), axis=1)
@@ -405,8 +437,7 @@ def calibrate_wand(observations: WandObservation, intrinsics: Sequence[Camera], 
     lengths = wand_lengths_mm(solved_cams, WandObservation(list(names), px))
     lengths = lengths[np.isfinite(lengths)]
 
-    world, floor_fit = _world_frame(solved_cams, floor)
-    world_cams = [_moved(c, world) for c in solved_cams]
+    world_cams, floor_fit = set_world(solved_cams, floor)
     return WandCalibration(
         cameras=world_cams, reprojection_px=reprojection,
         wand_length_sd_mm=float(np.std(lengths)), wand_length_mean_mm=float(np.mean(lengths)),
@@ -472,6 +503,15 @@ def wand_lengths_mm(cameras: Sequence[Camera], observations: WandObservation) ->
 
 # --- the world frame ------------------------------------------------------------------------------------------------
 
+def set_world(cameras: Sequence[Camera], floor: LFrame | StandingSubject | None = None
+              ) -> tuple[list[Camera], float | None]:
+    """The cameras moved into the world that ``floor`` defines (z up, the floor at z = 0; see `LFrame`,
+    `StandingSubject`; None: z the cameras' mean up, the origin where their optical axes meet), and for an
+    L-frame the RMS (mm) of its markers' fit. Use it to re-level a calibrated rig without waving the wand again."""
+    world, fit = _world_frame(cameras, floor)
+    return [_moved(c, world) for c in cameras], fit
+
+
 def _world_frame(cams: Sequence[Camera], floor: LFrame | StandingSubject | None
                  ) -> tuple[tuple[np.ndarray, np.ndarray], float | None]:
     if isinstance(floor, LFrame):
@@ -485,7 +525,9 @@ def _world_frame(cams: Sequence[Camera], floor: LFrame | StandingSubject | None
                                        "(needs 10); fix: give frames of the subject standing in the volume")
         centred = cloud - cloud.mean(axis=0)
         _, vectors = np.linalg.eigh(centred.T @ centred)
-        axis = vectors[:, -1]
+        # The subject's long axis is the vertical; of the cloud's principal axes, the one nearest the cameras'
+        # up (arms out in a T-pose make the span as long as the height).
+        axis = vectors[:, int(np.argmax(np.abs(vectors.T @ up)))]
         vertical = axis if axis @ up > 0 else -axis
         heights = cloud @ vertical
         floor_height = float(np.percentile(heights, 2)) - floor.lowest_marker_mm
