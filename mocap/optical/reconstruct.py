@@ -1,0 +1,698 @@
+"""3D points from the blobs of several calibrated cameras (reference 3.1.3, projective reconstruction).
+
+A frame's blobs (distorted pixel centroids, one array per camera) become unlabelled 3D points in millimetres:
+
+1. the centroids are undistorted once (ideal pinhole pixels), so epipolar geometry and the pinhole projection
+   hold exactly;
+2. for every camera pair, the symmetric epipolar distance between all blobs of one and all blobs of the other is
+   one matrix; pairs within ``max_epipolar_px`` are *seeds*, triangulated together by a batched DLT;
+3. each seed is projected into the other cameras and takes the nearest blob within ``max_reprojection_px`` there
+   (the third view that tells a marker from a ghost: two markers on one epipolar line of a pair look alike to
+   that pair, but not to a third camera);
+4. every distinct blob tuple is refined by a batched Gauss-Newton least-squares fit over all its views; a view
+   whose residual exceeds the gate is dropped and the point refitted;
+5. candidates seen by three or more cameras are taken in order of their score (a log-likelihood ratio against
+   "these blobs are clutter": views, less the squared residuals, less a point's cost; see `ReconstructOptions`),
+   each blob used at most once; a candidate that shares a blob with a better one loses that view and competes
+   again with what it keeps (three views or more);
+6. a three-view point is traded for two two-view points when they explain its blobs and one blob more and
+   score higher (a marker hidden in one camera by a limb, and a marker on that limb in front of it, make a
+   three-view ghost from one marker's pair and the other's blob);
+7. blobs still unused are paired only between two cameras: per camera pair a global assignment
+   (``scipy.optimize.linear_sum_assignment``: the most pairs, then the lowest epipolar distances), so that two
+   markers on one epipolar line are matched to their own partners rather than one ghost taking both; a pairing
+   whose alternative, as many pairs, costs less than ``ambiguity_px`` more is left out (no geometry decides it);
+   then the pairs of all camera pairs are taken by increasing epipolar distance, each blob once.
+
+Measured (4 cameras of `mocap.optical.simulate.ring_of_cameras`, 1280×1024, 0.2 px noise, seeds 0-9): 40
+markers anywhere in the volume, all reconstructed, no ghosts, RMSE 1.10 mm, which is the Cramér-Rao bound of
+that rig (cameras 5-6 m away at f = 1000 px: 0.2 px is about 1 mm across each ray); a simulated subject (40
+markers, body occlusion, half the markers seen by two cameras only) is harder: see the report in the issue.
+
+>>> import numpy as np
+>>> from mocap.optical.simulate import ring_of_cameras
+>>> cameras = ring_of_cameras(4, seed=0)
+>>> truth = np.array([[0.0, 0.0, 1000.0], [400.0, -300.0, 1500.0], [-800.0, 600.0, 200.0]])
+>>> reconstructor = Reconstructor(cameras)
+>>> frame = reconstructor.reconstruct([camera.project(truth) for camera in cameras])
+>>> len(frame.points_mm), frame.views.tolist()
+(3, [4, 4, 4])
+>>> order = np.argsort(frame.points_mm[:, 0])
+>>> bool(np.abs(frame.points_mm[order] - truth[[2, 0, 1]]).max() < 1e-6)
+True
+>>> frame.blob_index[order].tolist()     # row per point, column per camera: which blob it came from
+[[2, 2, 2, 2], [0, 0, 0, 0], [1, 1, 1, 1]]
+
+`triangulate` is the same least-squares fit for points whose correspondences are known (NaN where a camera does
+not see a point):
+
+>>> px = np.stack([camera.project(truth) for camera in cameras], axis=1)     # (points, cameras, 2)
+>>> px[0, 3] = np.nan
+>>> points_mm, rms_px = triangulate(cameras, px)
+>>> bool(np.abs(points_mm - truth).max() < 1e-6), bool(rms_px.max() < 1e-6)
+(True, True)
+"""
+from __future__ import annotations
+
+import os
+import tempfile
+import time
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import cv2
+import numpy as np
+from scipy.optimize import linear_sum_assignment
+
+from mocap.optical.cameras import Camera
+
+# A cost for an infeasible pair in the assignment: larger than any sum of feasible costs, so the assignment
+# first maximises the number of feasible pairs and only then minimises their epipolar distances.
+_INFEASIBLE = 1e9
+_UNDISTORT_CRITERIA = (cv2.TERM_CRITERIA_COUNT | cv2.TERM_CRITERIA_EPS, 20, 1e-12)
+
+
+@dataclass
+class Reconstruction:
+    """One frame's unlabelled 3D points and where each came from."""
+    points_mm: np.ndarray        # (m, 3)
+    reprojection_px: np.ndarray  # (m,) RMS over the views used (undistorted pixels)
+    views: np.ndarray            # (m,) int, number of cameras used
+    blob_index: np.ndarray       # (m, cameras) int, the blob of each camera, -1 where a camera did not contribute
+
+    def __len__(self) -> int:
+        return int(self.points_mm.shape[0])
+
+
+@dataclass
+class ReconstructOptions:
+    """Gates of the reconstruction (pixels are undistorted pixels of the camera concerned)."""
+    max_epipolar_px: float = 2.0        # a blob pair is a candidate when each lies this close to the other's line
+    max_reprojection_px: float = 1.5    # every view of a point reprojects within this (and the RMS too)
+    min_views: int = 2
+    refine_iterations: int = 3          # Gauss-Newton steps after the DLT (converges in two from a DLT start)
+    min_ray_angle_deg: float = 2.0      # a two-view point needs rays this far from parallel (else depth is noise)
+    # Choosing among candidates that compete for blobs: a candidate's score is its log-likelihood ratio against
+    # "these blobs are clutter": each view gains log(image area / (2 pi noise^2)) (a blob where the point
+    # projects, rather than anywhere in the image), minus its squared residuals / (2 noise^2), minus a point's
+    # cost of `point_penalty` such views (three coordinates of the point are bought with them), and each view
+    # gains log(1 / clutter_per_image) more (how rare a blob that is no marker is). A reflection on an epipolar
+    # line then does not win a view from a four-view point, and a three-view candidate with residuals well
+    # above the noise loses to the two two-view points that explain its blobs and one more.
+    centroid_noise_px: float = 0.25
+    clutter_per_image: float = 0.05     # expected blobs per image that are no marker (reflections the mask missed)
+    point_penalty: float = 1.5
+    ambiguity_px: float = 0.5           # two-view pairings whose alternative costs less extra than this are dropped
+    bounds_mm: tuple[tuple[float, float, float], tuple[float, float, float]] | None = None   # (low, high) corner
+
+
+@dataclass
+class _Candidates:
+    blobs: np.ndarray      # (m, C) int, -1 missing
+    points_mm: np.ndarray  # (m, 3)
+    rms_px: np.ndarray     # (m,)
+    views: np.ndarray      # (m,)
+    sq_px2: np.ndarray     # (m,) sum of squared residuals over the views used
+
+
+def _homogeneous(u: np.ndarray) -> np.ndarray:
+    return np.hstack([u, np.ones((len(u), 1))])
+
+
+def _skew(v: np.ndarray) -> np.ndarray:
+    return np.array([[0.0, -v[2], v[1]], [v[2], 0.0, -v[0]], [-v[1], v[0], 0.0]])
+
+
+class Reconstructor:
+    """Reconstructs frames for a fixed set of cameras (projection and fundamental matrices computed once)."""
+
+    def __init__(self, cameras: Sequence[Camera], options: ReconstructOptions | None = None) -> None:
+        if len(cameras) < 2:
+            raise ValueError(f"reconstruction needs at least two cameras, got {len(cameras)}")
+        self.cameras = list(cameras)
+        self.options = options if options is not None else ReconstructOptions()
+        count = len(self.cameras)
+        self._P_px = np.stack([np.asarray(c.projection(), dtype=float) for c in self.cameras])   # (C, 3, 4)
+        self._centres_mm = np.stack([np.asarray(c.centre_mm, dtype=float) for c in self.cameras])
+        # The DLT works on normalised image coordinates and a world scaled to about unit size, which keeps its
+        # 4x4 systems well conditioned; the refinement then works in pixels, the unit of the measurement noise.
+        spread = float(np.linalg.norm(self._centres_mm - self._centres_mm.mean(axis=0), axis=1).mean())
+        self._scale_mm = spread if spread > 0 else 1000.0
+        self._P_norm = np.stack([np.hstack([np.asarray(c.R, dtype=float),
+                                            np.asarray(c.t, dtype=float).reshape(3, 1) / self._scale_mm])
+                                 for c in self.cameras])
+        self._K_inv = np.stack([np.linalg.inv(np.asarray(c.K, dtype=float)) for c in self.cameras])
+        area_px2 = float(np.mean([c.width * c.height for c in self.cameras]))
+        w0 = float(np.log(area_px2 / (2 * np.pi * self.options.centroid_noise_px ** 2)))
+        self._view_gain = w0 + float(np.log(1.0 / self.options.clutter_per_image))
+        self._point_cost = self.options.point_penalty * w0
+        self.pairs: list[tuple[int, int]] = [(i, j) for i in range(count) for j in range(i + 1, count)]
+        self._F: dict[tuple[int, int], np.ndarray] = {}
+        for i, j in self.pairs:
+            Ri, Rj = np.asarray(self.cameras[i].R, dtype=float), np.asarray(self.cameras[j].R, dtype=float)
+            ti, tj = np.asarray(self.cameras[i].t, dtype=float), np.asarray(self.cameras[j].t, dtype=float)
+            R_ij = Rj @ Ri.T
+            t_ij = tj - R_ij @ ti
+            # u_j^T F u_i = 0 for undistorted pixels u_i in camera i and u_j in camera j
+            self._F[(i, j)] = self._K_inv[j].T @ _skew(t_ij) @ R_ij @ self._K_inv[i]
+
+    # -- public ---------------------------------------------------------------------------------------------------
+
+    def undistort(self, centres_px: Sequence[np.ndarray]) -> list[np.ndarray]:
+        """Distorted centroids per camera -> ideal pinhole pixels per camera."""
+        if len(centres_px) != len(self.cameras):
+            raise ValueError(f"got blobs for {len(centres_px)} cameras, the reconstructor has {len(self.cameras)}")
+        out = []
+        for camera, px in zip(self.cameras, centres_px, strict=True):
+            px = np.asarray(px, dtype=float).reshape(-1, 2)
+            if len(px):
+                # cv2 iterated to convergence: the same ideal pixels as Camera.undistort_px (to ~1e-12 px) at a
+                # few microseconds a camera, which the 2 ms budget of a frame needs.
+                px = cv2.undistortPoints(px.reshape(-1, 1, 2), camera.K, camera.dist, P=camera.K,
+                                         criteria=_UNDISTORT_CRITERIA).reshape(-1, 2)
+            out.append(px)
+        return out
+
+    def epipolar_px(self, i: int, j: int, ui: np.ndarray, uj: np.ndarray) -> np.ndarray:
+        """(n_i, n_j) symmetric epipolar distance (the larger of the two point-to-line distances, px).
+
+        ``ui`` and ``uj`` are undistorted pixels of cameras ``i < j``.
+        """
+        return self._epipolar(i, j, _homogeneous(ui), _homogeneous(uj))
+
+    def _epipolar(self, i: int, j: int, hi: np.ndarray, hj: np.ndarray) -> np.ndarray:
+        F = self._F[(i, j)]
+        lines_j = hi @ F.T                       # epipolar lines in j of the blobs of i
+        lines_i = hj @ F                         # epipolar lines in i of the blobs of j
+        algebraic = np.abs(lines_j @ hj.T)       # u_j^T F u_i
+        dj = algebraic / np.maximum(np.hypot(lines_j[:, 0], lines_j[:, 1]), 1e-12)[:, None]
+        di = algebraic / np.maximum(np.hypot(lines_i[:, 0], lines_i[:, 1]), 1e-12)[None, :]
+        return np.maximum(di, dj)
+
+    def reconstruct(self, centres_px: Sequence[np.ndarray]) -> Reconstruction:
+        """Blobs per camera ((n_i, 2) distorted pixels, in camera order) -> this frame's 3D points."""
+        options = self.options
+        count = len(self.cameras)
+        undistorted = self.undistort(centres_px)
+        sizes = [len(u) for u in undistorted]
+        empty = Reconstruction(np.zeros((0, 3)), np.zeros(0), np.zeros(0, dtype=int),
+                               np.zeros((0, count), dtype=int))
+        if sum(1 for n in sizes if n) < max(2, options.min_views):
+            return empty
+        # Padded (cameras, max blobs, 2) table so a blob index gathers its pixel without Python loops.
+        width = max(sizes)
+        table = np.full((count, width + 1, 2), np.nan)
+        for c, u in enumerate(undistorted):
+            table[c, :len(u)] = u
+
+        seeds, seed_cost = self._seeds(undistorted)
+        if not len(seeds):
+            return empty
+        seed_px = self._gather(table, seeds)
+        seed_mm = self._dlt(seed_px, seeds >= 0)
+        seed_ok = self._valid(seed_mm, seeds >= 0)
+        seeds, seed_cost, seed_mm = seeds[seed_ok], seed_cost[seed_ok], seed_mm[seed_ok]
+
+        least = max(3, options.min_views)
+        pools: list[_Candidates] = []
+        if count > 2:
+            multi = self._extend(seeds, seed_mm, undistorted)
+            keep = np.nonzero((multi >= 0).sum(axis=1) >= least)[0]
+            first = keep[self._unique(multi[keep])]
+            pool = self._fit(table, multi[first], min_views=least, start_mm=seed_mm[first])
+            pool = self._select(pool, self._unique(pool.blobs))      # dropping views can make two tuples equal
+            pools.append(pool)
+        used = [np.zeros(n, dtype=bool) for n in sizes]
+        chosen = self._choose(pools[0], used, table) if pools else _Candidates(
+            np.zeros((0, count), dtype=np.int64), np.zeros((0, 3)), np.zeros(0), np.zeros(0), np.zeros(0))
+        if options.min_views <= 2:
+            free = np.ones(len(seeds), dtype=bool)
+            for c in range(count):
+                column = seeds[:, c]
+                free &= (column < 0) | ~used[c][np.maximum(column, 0)]
+            if free.any():
+                pairs = self._assign_pairs(seeds[free], seed_cost[free])
+                if len(pairs):
+                    two = self._fit(table, pairs, min_views=2)
+                    two = self._select(two, self._ray_angle_ok(two.points_mm, two.blobs >= 0))
+                    # by increasing epipolar distance (the order of `pairs`), each blob once
+                    pair_rows: list[int] = []
+                    for k, row in enumerate(two.blobs.tolist()):
+                        if not any(b >= 0 and used[c][b] for c, b in enumerate(row)):
+                            pair_rows.append(k)
+                            for c, b in enumerate(row):
+                                if b >= 0:
+                                    used[c][b] = True
+                    two = self._select(two, np.asarray(pair_rows, dtype=int))
+                    chosen = _Candidates(*(np.concatenate([getattr(chosen, f), getattr(two, f)]) for f in
+                                           ("blobs", "points_mm", "rms_px", "views", "sq_px2")))
+        return Reconstruction(points_mm=chosen.points_mm, reprojection_px=chosen.rms_px,
+                              views=chosen.views.astype(int), blob_index=chosen.blobs.astype(int))
+
+    # -- steps ----------------------------------------------------------------------------------------------------
+
+    def _seeds(self, undistorted: list[np.ndarray]) -> tuple[np.ndarray, np.ndarray]:
+        """All blob pairs of all camera pairs within the epipolar gate: (s, C) blob table and their distances."""
+        count = len(self.cameras)
+        rows, costs = [], []
+        homogeneous = [_homogeneous(u) for u in undistorted]
+        for i, j in self.pairs:
+            if not len(undistorted[i]) or not len(undistorted[j]):
+                continue
+            distance = self._epipolar(i, j, homogeneous[i], homogeneous[j])
+            a, b = np.nonzero(distance <= self.options.max_epipolar_px)
+            if not len(a):
+                continue
+            block = np.full((len(a), count), -1, dtype=np.int64)
+            block[:, i], block[:, j] = a, b
+            rows.append(block)
+            costs.append(distance[a, b])
+        if not rows:
+            return np.zeros((0, count), dtype=np.int64), np.zeros(0)
+        return np.concatenate(rows), np.concatenate(costs)
+
+    def _gather(self, table: np.ndarray, blobs: np.ndarray) -> np.ndarray:
+        """(m, C) blob indices -> (m, C, 2) undistorted pixels, NaN where -1."""
+        index = np.where(blobs >= 0, blobs, table.shape[1] - 1)       # the padding row is NaN
+        return table[np.arange(table.shape[0])[None, :], index]
+
+    def _dlt(self, px: np.ndarray, mask: np.ndarray) -> np.ndarray:
+        """Batched linear triangulation: (m, C, 2) undistorted px with a (m, C) mask -> (m, 3) mm.
+
+        The DLT's equations ``(x P3 - P1) X = 0``, ``(y P3 - P2) X = 0`` with the point's last coordinate fixed at
+        1 (our points are never at infinity), solved by their 3x3 normal equations: a batched solve is several
+        times faster than a batched SVD or eigendecomposition of the 4x4 systems, and the Gauss-Newton
+        refinement that follows removes the algebraic bias anyway.
+        """
+        m, count = mask.shape
+        K_inv = self._K_inv
+        u = np.where(mask[..., None], px, 0.0)
+        # K is upper triangular: K^-1 applied to (u, v, 1) by hand, no einsum over a 3-vector.
+        y = K_inv[None, :, 1, 1] * u[..., 1] + K_inv[None, :, 1, 2]
+        x = K_inv[None, :, 0, 0] * u[..., 0] + K_inv[None, :, 0, 1] * u[..., 1] + K_inv[None, :, 0, 2]
+        P = self._P_norm
+        rows = np.empty((m, count, 2, 4))
+        rows[:, :, 0] = x[..., None] * P[None, :, 2] - P[None, :, 0]
+        rows[:, :, 1] = y[..., None] * P[None, :, 2] - P[None, :, 1]
+        rows *= mask[..., None, None]
+        A = rows.reshape(m, 2 * count, 4)
+        At = np.swapaxes(A[:, :, :3], 1, 2)
+        X = np.linalg.solve(At @ A[:, :, :3] + 1e-12 * np.eye(3), -(At @ A[:, :, 3:]))[..., 0]
+        return np.asarray(X * self._scale_mm)
+
+    def _refine(self, px: np.ndarray, mask: np.ndarray, X: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Batched Gauss-Newton on the reprojection error in pixels -> points (m, 3) and residuals (m, C)."""
+        P = self._P_px
+        weights = mask.astype(float)
+        target = np.where(mask[..., None], px, 0.0)
+        X = X.copy()
+        for _ in range(self.options.refine_iterations):
+            h = np.einsum("cij,mj->mci", P[:, :, :3], X) + P[None, :, :, 3]
+            z = np.where(np.abs(h[..., 2]) < 1e-9, 1e-9, h[..., 2])
+            projected = h[..., :2] / z[..., None]
+            residual = (projected - target) * weights[..., None]                            # (m, C, 2)
+            J = (P[None, :, :2, :3] - projected[..., :, None] * P[None, :, None, 2, :3]) / z[..., None, None]
+            J = J * weights[..., None, None]                                                # (m, C, 2, 3)
+            J = J.reshape(len(X), -1, 3)
+            JTJ = np.swapaxes(J, 1, 2) @ J + 1e-9 * np.eye(3)
+            JTr = np.swapaxes(J, 1, 2) @ residual.reshape(len(X), -1, 1)
+            X -= np.linalg.solve(JTJ, JTr)[..., 0]
+        h = np.einsum("cij,mj->mci", P[:, :, :3], X) + P[None, :, :, 3]
+        z = np.where(np.abs(h[..., 2]) < 1e-9, 1e-9, h[..., 2])
+        error = np.linalg.norm(h[..., :2] / z[..., None] - target, axis=2)
+        error = np.where(mask & (h[..., 2] > 0), error, np.where(mask, np.inf, 0.0))
+        return X, error
+
+    def _valid(self, X: np.ndarray, mask: np.ndarray) -> np.ndarray:
+        """In front of every camera used (and inside the bounds when given)."""
+        depth = np.einsum("cij,mj->mci", self._P_norm[:, :, :3], X / self._scale_mm)[..., 2] + self._P_norm[:, 2, 3]
+        ok = np.all((depth > 0) | ~mask, axis=1) & np.all(np.isfinite(X), axis=1)
+        if self.options.bounds_mm is not None:
+            low, high = (np.asarray(b, dtype=float) for b in self.options.bounds_mm)
+            ok &= np.all((X >= low) & (X <= high), axis=1)
+        return np.asarray(ok)
+
+    def _ray_angle_ok(self, X: np.ndarray, mask: np.ndarray) -> np.ndarray:
+        """Two-view points whose rays meet at a useful angle (more views are checked by their third camera)."""
+        ok = np.ones(len(X), dtype=bool)
+        two = np.nonzero(mask.sum(axis=1) == 2)[0]
+        if not len(two):
+            return ok
+        cams = np.nonzero(mask[two])[1].reshape(-1, 2)
+        a = X[two] - self._centres_mm[cams[:, 0]]
+        b = X[two] - self._centres_mm[cams[:, 1]]
+        sine = np.linalg.norm(np.cross(a, b), axis=1) / np.maximum(
+            np.linalg.norm(a, axis=1) * np.linalg.norm(b, axis=1), 1e-12)
+        ok[two] = sine >= np.sin(np.radians(self.options.min_ray_angle_deg))
+        return ok
+
+    def _extend(self, seeds: np.ndarray, seed_mm: np.ndarray, undistorted: list[np.ndarray]) -> np.ndarray:
+        """Each seed takes, in every other camera, the nearest blob within the reprojection gate."""
+        blobs = seeds.copy()
+        P = self._P_px
+        h = np.einsum("cij,mj->mci", P[:, :, :3], seed_mm) + P[None, :, :, 3]
+        in_front = h[..., 2] > 0
+        projected = h[..., :2] / np.where(in_front, h[..., 2], 1.0)[..., None]
+        gate2 = self.options.max_reprojection_px ** 2
+        for c, u in enumerate(undistorted):
+            if not len(u):
+                continue
+            other = np.nonzero((seeds[:, c] < 0) & in_front[:, c])[0]
+            if not len(other):
+                continue
+            p = projected[other, c]
+            # |p - u|^2 as |p|^2 + |u|^2 - 2 p.u: one matrix product instead of an (m, n, 2) temporary
+            d2 = (p * p).sum(axis=1)[:, None] + (u * u).sum(axis=1)[None, :] - 2.0 * (p @ u.T)
+            nearest = np.argmin(d2, axis=1)
+            close = d2[np.arange(len(nearest)), nearest] <= gate2
+            blobs[other[close], c] = nearest[close]
+        return blobs
+
+    @staticmethod
+    def _unique(blobs: np.ndarray) -> np.ndarray:
+        """Indices of the first row of each distinct blob tuple, in order."""
+        if len(blobs) < 2:
+            return np.arange(len(blobs))
+        base = int(blobs.max()) + 2
+        if base ** blobs.shape[1] < 2 ** 62:
+            # one integer per tuple: np.unique on a 1D array is much faster than on rows
+            keys = ((blobs + 1) * base ** np.arange(blobs.shape[1], dtype=np.int64)).sum(axis=1)
+            _, first = np.unique(keys, return_index=True)
+        else:
+            _, first = np.unique(blobs, axis=0, return_index=True)
+        return np.sort(first)
+
+    def _fit(self, table: np.ndarray, blobs: np.ndarray, min_views: int,
+             start_mm: np.ndarray | None = None) -> _Candidates:
+        """DLT (or the seeds' points as the start) + refinement of blob tuples; views outside the gate are dropped
+        one at a time and the rest refitted."""
+        count = len(self.cameras)
+        gate = self.options.max_reprojection_px
+        if not len(blobs):
+            return _Candidates(np.zeros((0, count), dtype=np.int64), np.zeros((0, 3)), np.zeros(0), np.zeros(0),
+                               np.zeros(0))
+        blobs = blobs.copy()
+        px = self._gather(table, blobs)
+        mask = blobs >= 0
+        X, error = self._refine(px, mask, self._dlt(px, mask) if start_mm is None else start_mm)
+        for _ in range(count):
+            worst = np.argmax(np.where(mask, error, -1.0), axis=1)
+            rows = np.arange(len(blobs))
+            bad = (error[rows, worst] > gate) & (mask.sum(axis=1) > min_views)
+            if not bad.any():
+                break
+            blobs[rows[bad], worst[bad]] = -1
+            mask = blobs >= 0
+            Xb, eb = self._refine(px[bad], mask[bad], self._dlt(px[bad], mask[bad]))
+            X[bad], error[bad] = Xb, eb
+        views = mask.sum(axis=1)
+        sq = (np.where(mask, error, 0.0) ** 2).sum(axis=1)
+        rms = np.sqrt(sq / np.maximum(views, 1))
+        ok = (views >= min_views) & np.all(~mask | (error <= gate), axis=1) & (rms <= gate) & self._valid(X, mask)
+        return self._select(_Candidates(blobs, X, rms, views, sq), ok)
+
+    @staticmethod
+    def _select(candidates: _Candidates, keep: np.ndarray) -> _Candidates:
+        return _Candidates(candidates.blobs[keep], candidates.points_mm[keep], candidates.rms_px[keep],
+                           candidates.views[keep], candidates.sq_px2[keep])
+
+    def _scores(self, pool: _Candidates) -> np.ndarray:
+        """Log-likelihood ratio of each candidate against "its blobs are clutter" (see `ReconstructOptions`)."""
+        sigma2 = self.options.centroid_noise_px ** 2
+        return np.asarray(pool.views * self._view_gain - self._point_cost - 0.5 * pool.sq_px2 / sigma2)
+
+    def _choose(self, pool: _Candidates, used: list[np.ndarray], table: np.ndarray) -> _Candidates:
+        """Candidates, each blob at most once, by decreasing score; then trades that raise the total.
+
+        A candidate that lost blobs to better ones competes again with what it has left (refitted, if it keeps
+        two views or more). Then each three-view point is weighed against the pair of points that would explain
+        its blobs and one blob more: its two-view remainder and a two-view point from its third blob and a blob
+        nobody used (the ghost that a marker hidden in one camera makes with a marker in front of it).
+        """
+        taken: list[_Candidates] = []
+        for _round in range(len(self.cameras)):
+            if not len(pool.views):
+                break
+            score = self._scores(pool)
+            positive = score > 0
+            pool, score = self._select(pool, positive), score[positive]
+            order = np.argsort(-score, kind="stable")
+            keep: list[int] = []
+            stripped: list[list[int]] = []
+            for k, row in zip(order.tolist(), pool.blobs[order].tolist(), strict=True):
+                clash = [c for c, b in enumerate(row) if b >= 0 and used[c][b]]
+                if not clash:
+                    keep.append(k)
+                    for c, b in enumerate(row):
+                        if b >= 0:
+                            used[c][b] = True
+                elif sum(1 for b in row if b >= 0) - len(clash) >= max(3, self.options.min_views):
+                    # (a two-view remainder is a seed already in the pool, if its blobs belong together)
+                    stripped.append([-1 if c in clash else b for c, b in enumerate(row)])
+            taken.append(self._select(pool, np.asarray(sorted(keep), dtype=int)))
+            if not stripped:
+                break
+            rest = np.asarray(stripped, dtype=np.int64)
+            pool = self._fit(table, rest[self._unique(rest)], min_views=max(3, self.options.min_views))
+        chosen = _Candidates(*(np.concatenate([getattr(t, f) for t in taken]) for f in
+                               ("blobs", "points_mm", "rms_px", "views", "sq_px2")))
+        if self.options.min_views <= 2 and len(chosen.views):
+            chosen = self._trade_three_for_two(chosen, used, table)
+        return chosen
+
+    def _trade_three_for_two(self, chosen: _Candidates, used: list[np.ndarray], table: np.ndarray) -> _Candidates:
+        """Replace a three-view point by two two-view points when they explain one more blob and score more."""
+        three = np.nonzero(chosen.views == 3)[0]
+        if not len(three):
+            return chosen
+        free_px = [table[c, :len(u)][~u] for c, u in enumerate(used)]
+        free_index = [np.nonzero(~u)[0] for u in used]
+        if not any(len(f) for f in free_index):
+            return chosen
+        proposals: list[tuple[int, int, int, int]] = []      # (chosen row, camera of the view, other camera, blob)
+        count = len(self.cameras)
+        for c in range(count):
+            rows_c = three[chosen.blobs[three, c] >= 0]
+            if not len(rows_c):
+                continue
+            hc = _homogeneous(table[c, chosen.blobs[rows_c, c]])
+            for other in range(count):
+                if other == c or not len(free_index[other]):
+                    continue
+                ho = _homogeneous(free_px[other])
+                # (three-view rows seen by c) x (free blobs of the other camera)
+                distance = self._epipolar(c, other, hc, ho) if c < other else self._epipolar(other, c, ho, hc).T
+                for r, b in np.argwhere(distance <= self.options.max_epipolar_px).tolist():
+                    proposals.append((int(rows_c[r]), c, other, int(free_index[other][b])))
+        if not proposals:
+            return chosen
+        rows = np.full((2 * len(proposals), count), -1, dtype=np.int64)
+        for p, (k, c, other, b) in enumerate(proposals):
+            rows[2 * p] = chosen.blobs[k]
+            rows[2 * p, c] = -1                                  # the remainder of the three-view point
+            rows[2 * p + 1, c] = chosen.blobs[k, c]
+            rows[2 * p + 1, other] = b                           # its third blob with a free blob
+        fitted = self._fit_keep(table, rows)
+        score = self._scores(fitted)
+        old = self._scores(chosen)
+        replaced: set[int] = set()
+        extra: list[int] = []
+        for p, (k, _c, other, b) in enumerate(proposals):
+            a, e = 2 * p, 2 * p + 1
+            if k in replaced or used[other][b] or not (np.isfinite(score[a]) and np.isfinite(score[e])):
+                continue
+            if score[a] > 0 and score[e] > 0 and score[a] + score[e] > old[k]:
+                replaced.add(k)
+                used[other][b] = True
+                extra.extend([a, e])
+        if not replaced:
+            return chosen
+        keep = np.asarray([k for k in range(len(chosen.views)) if k not in replaced], dtype=int)
+        new = self._select(fitted, np.asarray(extra, dtype=int))
+        old_kept = self._select(chosen, keep)
+        return _Candidates(*(np.concatenate([getattr(old_kept, f), getattr(new, f)]) for f in
+                             ("blobs", "points_mm", "rms_px", "views", "sq_px2")))
+
+    def _fit_keep(self, table: np.ndarray, blobs: np.ndarray) -> _Candidates:
+        """Like `_fit` for two-view rows, row for row: a row that fails the gates scores -inf instead of going."""
+        px = self._gather(table, blobs)
+        mask = blobs >= 0
+        X, error = self._refine(px, mask, self._dlt(px, mask))
+        views = mask.sum(axis=1)
+        sq = (np.where(mask, error, 0.0) ** 2).sum(axis=1)
+        rms = np.sqrt(sq / np.maximum(views, 1))
+        ok = np.all(~mask | (error <= self.options.max_reprojection_px), axis=1) & self._valid(X, mask)
+        ok &= self._ray_angle_ok(X, mask)
+        return _Candidates(blobs, X, rms, views, np.where(ok, sq, np.inf))
+
+
+    def _assign_pairs(self, seeds: np.ndarray, cost: np.ndarray) -> np.ndarray:
+        """Two-view pairs of free blobs: a global assignment per camera pair, then each blob once over all pairs."""
+        count = len(self.cameras)
+        picked, picked_cost = [], []
+        cams = np.sort(np.argsort(seeds < 0, axis=1, kind="stable")[:, :2], axis=1)   # the two cameras of a seed
+        for i, j in self.pairs:
+            in_pair = (cams[:, 0] == i) & (cams[:, 1] == j)
+            if not in_pair.any():
+                continue
+            a, b, d = seeds[in_pair, i], seeds[in_pair, j], cost[in_pair]
+            ra, ia = np.unique(a, return_inverse=True)
+            rb, ib = np.unique(b, return_inverse=True)
+            matrix = np.full((len(ra), len(rb)), _INFEASIBLE)
+            matrix[ia, ib] = d
+            rows, cols = linear_sum_assignment(matrix)
+            feasible = matrix[rows, cols] < _INFEASIBLE
+            feasible &= ~self._ambiguous(matrix, rows, cols)
+            block = np.full((int(feasible.sum()), count), -1, dtype=np.int64)
+            block[:, i], block[:, j] = ra[rows[feasible]], rb[cols[feasible]]
+            picked.append(block)
+            picked_cost.append(matrix[rows, cols][feasible])
+        if not picked:
+            return np.zeros((0, count), dtype=np.int64)
+        blobs, costs = np.concatenate(picked), np.concatenate(picked_cost)
+        return blobs[np.argsort(costs, kind="stable")]
+
+    def _ambiguous(self, matrix: np.ndarray, rows: np.ndarray, cols: np.ndarray) -> np.ndarray:
+        """Matched pairs for which another assignment, as many pairs, costs hardly more: left out.
+
+        Two markers seen by the same two cameras only, on one epipolar line, pair up both ways equally well; no
+        geometry decides, and a missing point costs the tracker less than a ghost (its prediction bridges a frame).
+        """
+        out = np.zeros(len(rows), dtype=bool)
+        feasible = matrix < _INFEASIBLE
+        contested = (feasible.sum(axis=1)[rows] > 1) | (feasible.sum(axis=0)[cols] > 1)
+        if not contested.any():
+            return out
+        chosen = matrix[rows, cols] < _INFEASIBLE
+        best_count, best_cost = int(chosen.sum()), float(matrix[rows, cols][chosen].sum())
+        for k in np.nonzero(contested & chosen)[0]:
+            trial = matrix.copy()
+            trial[rows[k], cols[k]] = _INFEASIBLE
+            r, c = linear_sum_assignment(trial)
+            ok = trial[r, c] < _INFEASIBLE
+            if int(ok.sum()) == best_count and float(trial[r, c][ok].sum()) <= best_cost + self.options.ambiguity_px:
+                out[k] = True
+        return out
+
+
+def triangulate(cameras: Sequence[Camera], centres_px: np.ndarray,
+                iterations: int = 3) -> tuple[np.ndarray, np.ndarray]:
+    """Points whose correspondences are known: (m, C, 2) distorted px, NaN where unseen -> (m, 3) mm, (m,) RMS px.
+
+    DLT then Gauss-Newton over every view that sees the point; a point seen by fewer than two cameras is NaN.
+    """
+    reconstructor = Reconstructor(cameras, ReconstructOptions(refine_iterations=iterations))
+    px = np.asarray(centres_px, dtype=float)
+    if px.ndim != 3 or px.shape[1:] != (len(cameras), 2):
+        raise ValueError(f"centres_px must be (points, {len(cameras)}, 2), got {px.shape}")
+    mask = np.all(np.isfinite(px), axis=2)
+    undistorted = np.full_like(px, np.nan)
+    for c, camera in enumerate(cameras):
+        if mask[:, c].any():
+            undistorted[mask[:, c], c] = camera.undistort_px(px[mask[:, c], c])
+    enough = mask.sum(axis=1) >= 2
+    points = np.full((len(px), 3), np.nan)
+    rms = np.full(len(px), np.nan)
+    if enough.any():
+        X, error = reconstructor._refine(undistorted[enough], mask[enough],
+                                         reconstructor._dlt(undistorted[enough], mask[enough]))
+        views = mask[enough].sum(axis=1)
+        points[enough] = X
+        rms[enough] = np.sqrt((np.where(mask[enough], error, 0.0) ** 2).sum(axis=1) / views)
+    return points, rms
+
+
+# -- folders of frames -> C3D -------------------------------------------------------------------------------------
+
+@dataclass
+class FolderResult:
+    """What `reconstruct_folder` measured (its dict is the CLI's JSON)."""
+    frames: int
+    points_per_frame: float
+    mean_reprojection_px: float
+    ms_per_frame: float
+    skipped_frames: int
+    out: str
+    extra: dict[str, Any] = field(default_factory=dict)
+
+    def as_dict(self) -> dict[str, Any]:
+        return {"frames": self.frames, "points_per_frame": round(self.points_per_frame, 3),
+                "mean_reprojection_px": round(self.mean_reprojection_px, 4),
+                "ms_per_frame": round(self.ms_per_frame, 3), "skipped_frames": self.skipped_frames,
+                "out": self.out, **self.extra}
+
+
+def write_points_c3d(path: Path | str, frames: Sequence[np.ndarray], rate_hz: float) -> int:
+    """Unlabelled points per frame -> a C3D with channels "P001"… (NaN-padded), written atomically.
+
+    Returns the number of channels (the most points of any frame, at least one).
+    """
+    from mocap.io import write_c3d
+    path = Path(path)
+    channels = max([len(f) for f in frames] + [1])
+    points = np.full((len(frames), channels, 3), np.nan)
+    for k, frame in enumerate(frames):
+        points[k, :len(frame)] = frame
+    path.parent.mkdir(parents=True, exist_ok=True)
+    handle, temporary = tempfile.mkstemp(prefix=f".{path.stem}.", suffix=".c3d", dir=path.parent)
+    os.close(handle)
+    try:
+        write_c3d(temporary, [f"P{k + 1:03d}" for k in range(channels)], points, rate_hz)
+        os.replace(temporary, path)
+    except BaseException:
+        Path(temporary).unlink(missing_ok=True)
+        raise
+    return channels
+
+
+def reconstruct_folder(cameras_path: Path | str, frames_dir: Path | str, rate_hz: float, out_c3d: Path | str,
+                       options: ReconstructOptions | None = None,
+                       progress: Callable[[int, int], None] | None = None) -> dict[str, Any]:
+    """Camera file + folder of frames -> unlabelled points in a C3D; returns the CLI's summary dict.
+
+    Raises `CameraFileError` / `FrameFolderError` (their messages name the file, the field and the fix).
+    ``ms_per_frame`` is the median of 2D (blob detection) + 3D per frame, image decoding left out.
+    """
+    from mocap.optical.blobs import detect_blobs
+    from mocap.optical.cameras import load_cameras
+    from mocap.optical.frames import FrameFolder
+
+    if not rate_hz > 0:
+        raise ValueError(f"--rate: {rate_hz} Hz; fix: give the frame rate of the recording, e.g. --rate 60")
+    cameras = load_cameras(cameras_path)
+    folder = FrameFolder(frames_dir, cameras)
+    reconstructor = Reconstructor(cameras, options)
+    indices = list(folder.indices)
+    frames: list[np.ndarray] = []
+    errors: list[np.ndarray] = []
+    ms_2d: list[float] = []
+    ms_3d: list[float] = []
+    for k, index in enumerate(indices):
+        images = folder.read(index)
+        started = time.perf_counter()
+        centres = [detect_blobs(image).centres_px for image in images]
+        middle = time.perf_counter()
+        frame = reconstructor.reconstruct(centres)
+        ended = time.perf_counter()
+        ms_2d.append(1e3 * (middle - started))
+        ms_3d.append(1e3 * (ended - middle))
+        frames.append(frame.points_mm)
+        errors.append(frame.reprojection_px)
+        if progress is not None:
+            progress(k + 1, len(indices))
+    channels = write_points_c3d(out_c3d, frames, rate_hz)
+    all_errors = np.concatenate(errors) if errors else np.zeros(0)
+    total = np.asarray(ms_2d) + np.asarray(ms_3d)
+    result = FolderResult(
+        frames=len(frames),
+        points_per_frame=float(np.mean([len(f) for f in frames])) if frames else 0.0,
+        mean_reprojection_px=float(all_errors.mean()) if len(all_errors) else float("nan"),
+        ms_per_frame=float(np.median(total)) if len(total) else 0.0,
+        skipped_frames=int(folder.skipped),
+        out=str(out_c3d),
+        extra={"ms_per_frame_2d": round(float(np.median(ms_2d)), 3) if ms_2d else 0.0,
+               "ms_per_frame_3d": round(float(np.median(ms_3d)), 3) if ms_3d else 0.0,
+               "channels": channels, "cameras": [c.name for c in cameras]})
+    return result.as_dict()
