@@ -61,6 +61,7 @@ MIN_TRIANGLE_HEIGHT_MM = 10.0  # flatter triangles pose badly when the fourth ma
 ACQUIRE_MARKERS = 4          # markers a target needs to be found the first time (see the module's notes)
 REACQUIRE_MM = 100.0         # a tracked target found again with fewer markers than it is acquired with must be
 REACQUIRE_DEG = 30.0         # this near its predicted pose (four frames of a fast hand, a fast turn)
+MAX_TRIES = 8                # cliques refined per search before giving up (the best fitting come first)
 MAX_CLIQUES = 400            # maximal cliques scored per search; a real cloud yields a handful
 
 
@@ -248,6 +249,13 @@ def _shared_triangle(t: Target, u: Target, margin: float) -> tuple[tuple[int, in
     return None
 
 
+def _near(found: tuple[np.ndarray, np.ndarray, float, np.ndarray], predicted: tuple[np.ndarray, np.ndarray]) -> bool:
+    """Whether a pose is near enough its prediction to be the tracked target found again with few markers: three
+    markers matching by chance elsewhere in the cloud are not it."""
+    cos_turn = (float(np.trace(found[0] @ predicted[0].T)) - 1.0) / 2.0
+    return bool(_length(found[1] - predicted[1]) < REACQUIRE_MM and cos_turn > np.cos(np.radians(REACQUIRE_DEG)))
+
+
 def _length(vectors: np.ndarray) -> np.ndarray:
     """Euclidean lengths over the last axis (np.linalg.norm's checks cost more than this on small arrays)."""
     return np.sqrt(np.einsum("...i,...i->...", vectors, vectors))
@@ -284,6 +292,9 @@ class TargetTracker:
                  alpha: float = ALPHA, rate_hz: float | None = None) -> None:
         check_targets(targets, tolerance_mm)
         self.tolerance_mm = tolerance_mm
+        # The search matches distances within the tolerance; points already placed by a pose (the prediction's or a
+        # clique's) may be off by twice that before they are refused, so the noise's tail does not cost a marker.
+        self.agree_mm = 2 * tolerance_mm
         self.max_rms_mm = tolerance_mm if max_rms_mm is None else max_rms_mm
         self.gate_mm = gate_mm
         self.track_markers = max(3, track_markers)
@@ -399,7 +410,7 @@ class TargetTracker:
         used = np.flatnonzero(assigned >= 0)
         seen = cloud[assigned[used]]
         error = np.abs(_length(seen[:, None] - seen[None]) - target.distances_mm[np.ix_(used, used)])
-        bad = error >= self.tolerance_mm
+        bad = error >= self.agree_mm
         score = np.zeros(len(assigned))
         score[used] = bad.sum(axis=1) + np.tanh((error * bad).sum(axis=1) / 100.0)
         return score
@@ -470,8 +481,11 @@ class TargetTracker:
         every two points of the cloud (i < j) and their distance."""
         target = track.target
         k, m = len(target.markers_mm), len(cloud)
-        minimum = track.acquire_markers if not track.predictor.ready else self.track_markers
-        if available.sum() < minimum:
+        # A clique may lack one of the markers needed: one of its distances may be off by more than the
+        # tolerance (1 pair in 200 at 0.5 mm noise), and the pose of the rest picks that marker up (_refine).
+        needed = self.track_markers if track.predictor.ready else track.acquire_markers
+        minimum = max(3, needed - 1)
+        if available.sum() < needed:
             return None
         first, second, distance = pairs
         free = available[first] & available[second]
@@ -519,18 +533,20 @@ class TargetTracker:
                                   axis=2)
         size = weights.sum(axis=1)
         rms = np.sqrt((weights * residual ** 2).sum(axis=1) / size)
-        plausible = rms <= self.max_rms_mm
-        if track.predictor.ready:
-            # A target being tracked may be taken up again with fewer markers than it is acquired with, but only
-            # near where it was going: three markers matching by chance elsewhere in the cloud are not it.
-            predicted_rotation, predicted_mm = track.predictor.predict()
-            cos_turn = (np.einsum("cij,ij->c", rotation, predicted_rotation) - 1.0) / 2.0
-            near = (_length(translation - predicted_mm) < REACQUIRE_MM) & \
-                (cos_turn > np.cos(np.radians(REACQUIRE_DEG)))
-            plausible &= near | (size >= track.acquire_markers)
+        predicted = track.predictor.predict() if track.predictor.ready else None
+        tries = 0
         for row in np.lexsort((rms, -size)):           # the largest clique first, the best fit among equals
-            if plausible[row]:
-                return self._refine(track, cloud, available, assigned[row], minimum)
+            if rms[row] > self.max_rms_mm:
+                continue
+            found = self._refine(track, cloud, available, assigned[row], 3)
+            if found is not None:
+                count = int((found[3] >= 0).sum())
+                if count >= track.acquire_markers or (
+                        predicted is not None and count >= self.track_markers and _near(found, predicted)):
+                    return found
+            tries += 1
+            if tries >= MAX_TRIES:
+                break
         return None
 
     def _not_near(self, cloud: np.ndarray, available: np.ndarray, poses: Any) -> np.ndarray:
