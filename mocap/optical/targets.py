@@ -326,6 +326,7 @@ class TargetTracker:
         return self._remaining.copy()
 
     def reset(self) -> None:
+        """Forget every track (the next frame searches for every target afresh)."""
         for track in self.tracks:
             track.predictor.reset()
         self._last_time_s = None
@@ -393,11 +394,11 @@ class TargetTracker:
                     break
                 track.predictor.coast()
 
-    def _fit(self, track: Target, cloud: np.ndarray, assigned: np.ndarray
+    def _fit(self, target: Target, cloud: np.ndarray, assigned: np.ndarray
              ) -> tuple[np.ndarray, np.ndarray, float, np.ndarray]:
         """Horn on the assigned markers: rotation, translation, RMS and each assigned marker's residual."""
         used = assigned >= 0
-        model = track.markers_mm[used]
+        model = target.markers_mm[used]
         seen = cloud[assigned[used]]
         rotation, translation = align(model[None], seen[None])
         residual = _length(model @ rotation[0].T + translation[0] - seen)
