@@ -32,3 +32,7 @@ graph:
                   publish_body: false
                   inputs:
                     - type: keyboard
+outputs:
+  - type: simulated_haptics
+    name: sleeve
+    tactors: 12

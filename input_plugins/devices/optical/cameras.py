@@ -67,6 +67,7 @@ class CameraLink:
         self.triggers = 0            # frame messages sent
         self.skipped = 0             # triggers the camera could not take (not connected, or too far behind)
         self.last_message_s = time.monotonic()
+        self.owing_since_s = self.last_message_s
         self.last_frame = -1
         self.ms_2d: list[float] = []
 
@@ -108,6 +109,8 @@ class OpticalCameras(Filter):
         "reflections": Param(int, 2, "simulated images: static bright spots per camera"),
         "calibration_s": Param(float, 10.0, "simulated: the gym motion the skeleton is calibrated from at open"),
         "wand_s": Param(float, 10.0, "simulated: seconds of wand waving calibrated at open (no `cameras:`)"),
+        "skeleton": Param(bool, True, "simulated: calibrate the subject's skeleton at open and announce it "
+                                      "(mocap.skeleton) for mocap_tracker"),
         "skeleton_through_cameras": Param(bool, False, "simulated: calibrate the skeleton from the gym motion as "
                                                        "the cameras see it (slow), not as the default rig does"),
         # folder
@@ -233,7 +236,7 @@ class OpticalCameras(Filter):
                 continue
             while True:
                 self._receive(link, 0.0)
-                if not lockstep or link.lost or link.last_frame >= self._frame - 1:
+                if not lockstep or link.lost or link.last_frame >= self._frame - 1 or not link.handle.alive:
                     break
                 if time.monotonic() > deadline:
                     break
@@ -256,6 +259,8 @@ class OpticalCameras(Filter):
             for link in self.links:
                 if link.lost:
                     continue
+                if link.triggers == link.frames:
+                    link.owing_since_s = time.monotonic()     # silence counts from the first frame it owes
                 if link.handle.send(wire):
                     link.triggers += 1
                 else:
@@ -301,10 +306,11 @@ class OpticalCameras(Filter):
             if link.lost:
                 continue
             owes = link.triggers > link.frames if self.triggered else True
+            quiet_s = wall - max(link.last_message_s, link.owing_since_s if self.triggered else 0.0)
             if not link.handle.alive:
                 link.lost, link.error = True, "its process exited"
-            elif owes and (wall - link.last_message_s > self.config["silent_s"] or lockstep_timed_out):
-                link.lost, link.error = True, f"silent for {wall - link.last_message_s:.1f} s"
+            elif owes and (quiet_s > self.config["silent_s"] or lockstep_timed_out):
+                link.lost, link.error = True, f"silent for {quiet_s:.1f} s"
             if link.lost:
                 log.warning("optical_cameras: camera %s lost: %s", link.name, link.error)
         lost = [link.index for link in self.links if link.lost]

@@ -91,6 +91,7 @@ class SimulatedGrabber:
     free_running = False
 
     def __init__(self, camera: Any, spec: dict[str, Any]) -> None:
+        from mocap.optical import simulate  # noqa: F401  (imported now: the first frame is not late for it)
         self.camera = camera
         self.images = bool(spec.get("images", True))
         self.noise_px = float(spec.get("noise_px", CALIBRATION_NOISE_PX))
@@ -148,7 +149,7 @@ class SimulatedCameras(OpticalCameras):
         self.scene = SimulatedScene(c["seed"])
         self.state = BodyState()
         self._state_s: float | None = None
-        self.skeleton = self._calibrated_skeleton()
+        self.skeleton = self._calibrated_skeleton() if c["skeleton"] else None
         return [{"source": "simulated", "index": i, "camera": true.to_dict(), "images": c["images"],
                  "noise_px": c["noise_px"], "sensor_noise": c["sensor_noise"], "reflections": c["reflections"],
                  "seed": 1000 * c["rig_seed"] + i} for i, true in enumerate(self.truth)]
@@ -192,7 +193,7 @@ class SimulatedCameras(OpticalCameras):
         return self._skeletons[key]
 
     def announcements(self, now_s: float) -> list[Sample]:
-        return [Sample(now_s, SKELETON, self.skeleton.to_dict())]
+        return [Sample(now_s, SKELETON, self.skeleton.to_dict())] if self.skeleton is not None else []
 
     def on_sample(self, sample: Sample) -> None:
         if sample.stream == "body.state" and isinstance(sample.value, dict):
