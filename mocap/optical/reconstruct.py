@@ -117,6 +117,13 @@ class _Candidates:
     sq_px2: np.ndarray     # (m,) sum of squared residuals over the views used
 
 
+def _concatenate(parts: Sequence[_Candidates], cameras: int) -> _Candidates:
+    empty = _Candidates(np.zeros((0, cameras), dtype=np.int64), np.zeros((0, 3)), np.zeros(0), np.zeros(0, dtype=int),
+                        np.zeros(0))
+    return _Candidates(*(np.concatenate([getattr(p, f) for p in [empty, *parts]]) for f in
+                         ("blobs", "points_mm", "rms_px", "views", "sq_px2")))
+
+
 def _homogeneous(u: np.ndarray) -> np.ndarray:
     return np.hstack([u, np.ones((len(u), 1))])
 
@@ -225,13 +232,13 @@ class Reconstructor:
             pool = self._select(pool, self._unique(pool.blobs))      # dropping views can make two tuples equal
             pools.append(pool)
         used = [np.zeros(n, dtype=bool) for n in sizes]
-        chosen = self._choose(pools[0], used, table) if pools else _Candidates(
-            np.zeros((0, count), dtype=np.int64), np.zeros((0, 3)), np.zeros(0), np.zeros(0), np.zeros(0))
+        chosen = self._choose(pools[0], used, table) if pools else _concatenate([], count)
         if options.min_views <= 2:
             free = np.ones(len(seeds), dtype=bool)
             for c in range(count):
-                column = seeds[:, c]
-                free &= (column < 0) | ~used[c][np.maximum(column, 0)]
+                if sizes[c]:
+                    column = seeds[:, c]
+                    free &= (column < 0) | ~used[c][np.maximum(column, 0)]
             if free.any():
                 pairs = self._assign_pairs(seeds[free], seed_cost[free])
                 if len(pairs):
@@ -246,8 +253,7 @@ class Reconstructor:
                                 if b >= 0:
                                     used[c][b] = True
                     two = self._select(two, np.asarray(pair_rows, dtype=int))
-                    chosen = _Candidates(*(np.concatenate([getattr(chosen, f), getattr(two, f)]) for f in
-                                           ("blobs", "points_mm", "rms_px", "views", "sq_px2")))
+                    chosen = _concatenate([chosen, two], count)
         return Reconstruction(points_mm=chosen.points_mm, reprojection_px=chosen.rms_px,
                               views=chosen.views.astype(int), blob_index=chosen.blobs.astype(int))
 
@@ -391,8 +397,7 @@ class Reconstructor:
         count = len(self.cameras)
         gate = self.options.max_reprojection_px
         if not len(blobs):
-            return _Candidates(np.zeros((0, count), dtype=np.int64), np.zeros((0, 3)), np.zeros(0), np.zeros(0),
-                               np.zeros(0))
+            return _concatenate([], count)
         blobs = blobs.copy()
         px = self._gather(table, blobs)
         mask = blobs >= 0
@@ -456,15 +461,18 @@ class Reconstructor:
                 break
             rest = np.asarray(stripped, dtype=np.int64)
             pool = self._fit(table, rest[self._unique(rest)], min_views=max(3, self.options.min_views))
-        chosen = _Candidates(*(np.concatenate([getattr(t, f) for t in taken]) for f in
-                               ("blobs", "points_mm", "rms_px", "views", "sq_px2")))
+        chosen = _concatenate(taken, len(self.cameras))
         if self.options.min_views <= 2 and len(chosen.views):
             chosen = self._trade_three_for_two(chosen, used, table)
         return chosen
 
     def _trade_three_for_two(self, chosen: _Candidates, used: list[np.ndarray], table: np.ndarray) -> _Candidates:
         """Replace a three-view point by two two-view points when they explain one more blob and score more."""
-        three = np.nonzero(chosen.views == 3)[0]
+        # Only a three-view point whose residuals cost more than a point less a view can lose the trade (two
+        # two-view points score two views more and one point cost more, less their own residuals).
+        sigma2 = self.options.centroid_noise_px ** 2
+        three = np.nonzero((chosen.views == 3)
+                           & (0.5 * chosen.sq_px2 / sigma2 > self._point_cost - self._view_gain))[0]
         if not len(three):
             return chosen
         free_px = [table[c, :len(u)][~u] for c, u in enumerate(used)]
@@ -512,8 +520,7 @@ class Reconstructor:
         keep = np.asarray([k for k in range(len(chosen.views)) if k not in replaced], dtype=int)
         new = self._select(fitted, np.asarray(extra, dtype=int))
         old_kept = self._select(chosen, keep)
-        return _Candidates(*(np.concatenate([getattr(old_kept, f), getattr(new, f)]) for f in
-                             ("blobs", "points_mm", "rms_px", "views", "sq_px2")))
+        return _concatenate([old_kept, new], len(self.cameras))
 
     def _fit_keep(self, table: np.ndarray, blobs: np.ndarray) -> _Candidates:
         """Like `_fit` for two-view rows, row for row: a row that fails the gates scores -inf instead of going."""
@@ -619,7 +626,8 @@ class FolderResult:
 
     def as_dict(self) -> dict[str, Any]:
         return {"frames": self.frames, "points_per_frame": round(self.points_per_frame, 3),
-                "mean_reprojection_px": round(self.mean_reprojection_px, 4),
+                "mean_reprojection_px": (round(self.mean_reprojection_px, 4)
+                                         if np.isfinite(self.mean_reprojection_px) else None),
                 "ms_per_frame": round(self.ms_per_frame, 3), "skipped_frames": self.skipped_frames,
                 "out": self.out, **self.extra}
 
@@ -648,14 +656,17 @@ def write_points_c3d(path: Path | str, frames: Sequence[np.ndarray], rate_hz: fl
 
 
 def reconstruct_folder(cameras_path: Path | str, frames_dir: Path | str, rate_hz: float, out_c3d: Path | str,
-                       options: ReconstructOptions | None = None,
+                       options: ReconstructOptions | None = None, background_dir: Path | str | None = None,
                        progress: Callable[[int, int], None] | None = None) -> dict[str, Any]:
     """Camera file + folder of frames -> unlabelled points in a C3D; returns the CLI's summary dict.
 
-    Raises `CameraFileError` / `FrameFolderError` (their messages name the file, the field and the fix).
-    ``ms_per_frame`` is the median of 2D (blob detection) + 3D per frame, image decoding left out.
+    ``background_dir``: frames of the empty room in the same layout (``<camera>/<frame:06d>.png``, as
+    `mocap.optical.simulate.write_simulation` writes them); static reflections there are masked before the blobs
+    are found (`mocap.optical.blobs.reflection_mask`). Raises `CameraFileError` / `FrameFolderError` (their
+    messages name the file, the field and the fix). ``ms_per_frame`` is the median of 2D (blobs) + 3D per frame,
+    image decoding left out.
     """
-    from mocap.optical.blobs import detect_blobs
+    from mocap.optical.blobs import BlobOptions, detect_blobs, reflection_mask
     from mocap.optical.cameras import load_cameras
     from mocap.optical.frames import FrameFolder
 
@@ -663,6 +674,11 @@ def reconstruct_folder(cameras_path: Path | str, frames_dir: Path | str, rate_hz
         raise ValueError(f"--rate: {rate_hz} Hz; fix: give the frame rate of the recording, e.g. --rate 60")
     cameras = load_cameras(cameras_path)
     folder = FrameFolder(frames_dir, cameras)
+    blob_options = [BlobOptions() for _ in cameras]
+    if background_dir is not None:
+        empty = FrameFolder(background_dir, cameras)
+        shots = [empty.read(index) for index in empty.indices]
+        blob_options = [BlobOptions(mask=reflection_mask([shot[c] for shot in shots])) for c in range(len(cameras))]
     reconstructor = Reconstructor(cameras, options)
     indices = list(folder.indices)
     frames: list[np.ndarray] = []
@@ -672,7 +688,7 @@ def reconstruct_folder(cameras_path: Path | str, frames_dir: Path | str, rate_hz
     for k, index in enumerate(indices):
         images = folder.read(index)
         started = time.perf_counter()
-        centres = [detect_blobs(image).centres_px for image in images]
+        centres = [detect_blobs(image, blob_options[c]).centres_px for c, image in enumerate(images)]
         middle = time.perf_counter()
         frame = reconstructor.reconstruct(centres)
         ended = time.perf_counter()
@@ -694,5 +710,6 @@ def reconstruct_folder(cameras_path: Path | str, frames_dir: Path | str, rate_hz
         out=str(out_c3d),
         extra={"ms_per_frame_2d": round(float(np.median(ms_2d)), 3) if ms_2d else 0.0,
                "ms_per_frame_3d": round(float(np.median(ms_3d)), 3) if ms_3d else 0.0,
-               "channels": channels, "cameras": [c.name for c in cameras]})
+               "channels": channels, "cameras": [c.name for c in cameras],
+               "reflections_masked": background_dir is not None})
     return result.as_dict()

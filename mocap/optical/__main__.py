@@ -1,0 +1,132 @@
+"""Command line of the optical front end: camera frames to 3D points, wand calibration, a simulated session.
+
+    python -m mocap.optical simulate --cameras N --out DIR [--seconds S --rate HZ --seed K --width W --height H
+                                     --markers M --motion gym|walk|...]
+    python -m mocap.optical calibrate WAND_DIR --wand-mm L --intrinsics CAMERAS.yaml --out CAMERAS.yaml
+                                      [--floor LFRAME_DIR --solve-intrinsics]
+    python -m mocap.optical reconstruct CAMERAS.yaml FRAMES_DIR --rate HZ --out POINTS.c3d [--background DIR]
+
+Try every step without hardware::
+
+    python -m mocap.optical simulate --cameras 4 --out /tmp/lab
+    python -m mocap.optical calibrate /tmp/lab/wand --wand-mm 500 --intrinsics /tmp/lab/intrinsics.yaml \\
+        --out /tmp/lab/calibrated.yaml --floor /tmp/lab/lframe
+    python -m mocap.optical reconstruct /tmp/lab/calibrated.yaml /tmp/lab/frames --rate 60 \\
+        --out /tmp/lab/points.c3d --background /tmp/lab/background
+
+Each prints one JSON object on stdout; progress goes to stderr (tqdm). Bad input (a camera file with a
+non-rotation R, a camera missing from the frames folder, frames of another size, wand frames that do not
+calibrate) exits with status 2 and one line on stderr naming the file, the field and the fix, never a traceback.
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from collections.abc import Callable, Sequence
+from typing import Any
+
+
+def _simulate(args: argparse.Namespace) -> dict[str, Any]:
+    from mocap.optical.simulate import write_simulation
+    return write_simulation(args.out, cameras=args.cameras, seconds=args.seconds, rate_hz=args.rate, seed=args.seed,
+                            width=args.width, height=args.height, motion=args.motion, markers=args.markers,
+                            progress=True)
+
+
+def _calibrate(args: argparse.Namespace) -> dict[str, Any]:
+    from mocap.optical.wand import calibrate_folder
+    return calibrate_folder(args.wand_dir, args.wand_mm, args.intrinsics, args.out,
+                            solve_intrinsics=args.solve_intrinsics, floor_dir=args.floor, progress=True)
+
+
+def _reconstruct(args: argparse.Namespace) -> dict[str, Any]:
+    from tqdm import tqdm
+
+    from mocap.optical.reconstruct import ReconstructOptions, reconstruct_folder
+    bar = tqdm(desc="reconstruct", unit="frame", file=sys.stderr, leave=False)
+
+    def progress(done: int, total: int) -> None:
+        if bar.total != total:
+            bar.reset(total=total)
+        bar.update(done - bar.n)
+    options = ReconstructOptions(max_epipolar_px=args.max_epipolar_px, max_reprojection_px=args.max_reprojection_px,
+                                 min_views=args.min_views)
+    try:
+        return reconstruct_folder(args.cameras, args.frames_dir, args.rate, args.out, options=options,
+                                  background_dir=args.background, progress=progress)
+    finally:
+        bar.close()
+
+
+def _positive(kind: Callable[[str], Any]) -> Callable[[str], Any]:
+    def parse(text: str) -> Any:
+        value = kind(text)
+        if not value > 0:
+            raise argparse.ArgumentTypeError(f"{text}: must be positive")
+        return value
+    return parse
+
+
+def _parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(prog="python -m mocap.optical", description=__doc__.split("\n\n")[0])
+    commands = parser.add_subparsers(dest="command", required=True)
+
+    sim = commands.add_parser("simulate", help="write a simulated session: camera files, frames, wand, truth")
+    sim.add_argument("--cameras", type=_positive(int), default=4, help="how many cameras (default 4)")
+    sim.add_argument("--out", required=True, help="the folder to write")
+    sim.add_argument("--seconds", type=_positive(float), default=5.0)
+    sim.add_argument("--rate", type=_positive(float), default=60.0, help="frames per second (Hz)")
+    sim.add_argument("--seed", type=int, default=0)
+    sim.add_argument("--width", type=_positive(int), default=1280, help="image width (px)")
+    sim.add_argument("--height", type=_positive(int), default=1024, help="image height (px)")
+    sim.add_argument("--markers", type=_positive(int), default=40)
+    sim.add_argument("--motion", default="gym", help="gym, free, walk, reach or head (mocap.simulate)")
+    sim.set_defaults(run=_simulate)
+
+    cal = commands.add_parser("calibrate", help="wand calibration: extrinsics (and intrinsics) from wand frames")
+    cal.add_argument("wand_dir", help="wand frames: WAND_DIR/<camera>/<frame:06d>.png")
+    cal.add_argument("--wand-mm", type=float, required=True, help="the distance between the wand's markers (mm)")
+    cal.add_argument("--intrinsics", required=True, help="camera file with each camera's K and dist")
+    cal.add_argument("--out", required=True, help="the calibrated camera file to write")
+    cal.add_argument("--floor", default=None, help="L-frame frames (same layout) that put the floor at z = 0")
+    cal.add_argument("--solve-intrinsics", action="store_true", help="refine f, cx, cy, k1, k2 as well")
+    cal.set_defaults(run=_calibrate)
+
+    rec = commands.add_parser("reconstruct", help="frames of calibrated cameras -> unlabelled 3D points (C3D)")
+    rec.add_argument("cameras", help="the camera file (YAML)")
+    rec.add_argument("frames_dir", help="frames: FRAMES_DIR/<camera>/<frame:06d>.png")
+    rec.add_argument("--rate", type=_positive(float), required=True, help="frames per second (Hz)")
+    rec.add_argument("--out", required=True, help="the C3D to write (channels P001 ...)")
+    rec.add_argument("--background", default=None, help="frames of the empty room, to mask static reflections")
+    rec.add_argument("--max-epipolar-px", type=_positive(float), default=2.0)
+    rec.add_argument("--max-reprojection-px", type=_positive(float), default=1.5)
+    rec.add_argument("--min-views", type=int, choices=(2, 3, 4), default=2)
+    rec.set_defaults(run=_reconstruct)
+    return parser
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    from mocap.optical.cameras import CameraFileError
+    from mocap.optical.frames import FrameFolderError
+    from mocap.optical.wand import WandCalibrationError
+
+    args = _parser().parse_args(argv)
+    try:
+        result = args.run(args)
+    except (CameraFileError, FrameFolderError, WandCalibrationError) as error:
+        print(f"{args.command}: {error}", file=sys.stderr)
+        return 2
+    except ValueError as error:          # a value the command refused (a rate, a count), said with its fix
+        print(f"{args.command}: {error}", file=sys.stderr)
+        return 2
+    except OSError as error:             # a folder that cannot be written, a disk full
+        print(f"{args.command}: {error.filename or ''}: {error.strerror or error}; fix: check the path and that "
+              "it can be written", file=sys.stderr)
+        return 2
+    print(json.dumps(result))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
