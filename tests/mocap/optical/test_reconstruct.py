@@ -5,7 +5,7 @@ import numpy as np
 import pytest
 
 from mocap.io import read_points
-from mocap.optical.reconstruct import (ReconstructOptions, Reconstructor, triangulate, write_points_c3d)
+from mocap.optical.reconstruct import ReconstructOptions, Reconstructor, triangulate, write_points_c3d
 from mocap.optical.simulate import ring_of_cameras, simulate_blobs
 
 CAMERAS = ring_of_cameras(4, 1280, 1024, seed=0)
