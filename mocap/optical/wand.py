@@ -11,8 +11,8 @@ The steps, as the low-cost open-source mocap rigs and the commercial ones do it:
 3. **Bundle adjustment** (`mocap.optical.bundle`): poses (+ f, cx, cy, k1, k2 with ``solve_intrinsics``) and the
    wand's end points, the wand's length as a residual, a robust loss; the ends' pairing is re-decided from the
    first solution and the adjustment run again without the observations that still do not fit.
-4. **World frame.** From an `LFrame` (markers on the floor at known positions) or a `StandingSubject` (vertical
-   from the subject's markers, the floor at the lowest ones); without either, z is the cameras' mean "up".
+4. **World frame.** From an `LFrame` (markers on the floor at known positions) or a `StandingSubject` (the floor
+   at its lowest markers); without an L-frame the vertical is the cameras' (mounted level: no roll).
 5. **Report.** Mean reprojection error per camera, and the wand length from free triangulation (no length
    constraint): its SD is the calibration's honest accuracy figure.
 
@@ -115,10 +115,12 @@ class LFrame:
 
 @dataclass
 class StandingSubject:
-    """A subject standing upright: per frame, per camera the blobs (n_i, 2), unlabelled. The vertical is the
-    long axis of the subject's markers (pointing to the cameras' side: cameras are mounted upright, above), the
-    floor ``lowest_marker_mm`` below the lowest markers (feet markers sit some way above the floor); x is the
-    first camera's view laid flat, the origin under the markers' middle."""
+    """A subject standing upright: per frame, per camera the blobs (n_i, 2), unlabelled. The floor lies
+    ``lowest_marker_mm`` below the lowest markers (feet markers sit some way above the floor), the origin under the
+    markers' middle, x the first camera's view laid flat. The vertical comes from the cameras (mounted level, see
+    `set_world`), not from the subject: on the simulator's randomly placed markers the "average up" of a standing
+    subject (feet to the markers' middle, or the cloud's long axis) was 7–36° off, the layout not being
+    symmetric and the arms of a T-pose spanning as much as the height."""
     centres_px: list[list[np.ndarray]]
     lowest_marker_mm: float = 0.0
 
@@ -375,9 +377,7 @@ def calibrate_wand(observations: WandObservation, intrinsics: Sequence[Camera], 
     """Cameras (poses, and intrinsics if ``solve_intrinsics``) from wand observations; ``intrinsics`` give K and
     dist (the starting values when solving them) and are matched to the observations by name."""
     started = time.perf_counter()
-    if not np.isfinite(wand_mm) or wand_mm <= 0:
-        raise WandCalibrationError(f"wand_mm: {wand_mm!r} is not a positive length; fix: give the distance between "
-                                   "the centres of the wand's two markers in mm (e.g. --wand-mm 500)")
+    _check_wand_mm(wand_mm)
     by_name = {c.name: c for c in intrinsics}
     missing = [n for n in observations.camera_names if n not in by_name]
     if missing:
@@ -447,6 +447,12 @@ def calibrate_wand(observations: WandObservation, intrinsics: Sequence[Camera], 
         floor_fit_mm=floor_fit, solve_intrinsics=solve_intrinsics)
 
 
+def _check_wand_mm(wand_mm: float) -> None:
+    if not np.isfinite(wand_mm) or wand_mm <= 0:
+        raise WandCalibrationError(f"wand_mm: {wand_mm!r} is not a positive length; fix: give the distance between "
+                                   "the centres of the wand's two markers in mm (e.g. --wand-mm 500)")
+
+
 def _swaps(nrm: np.ndarray, ordered: np.ndarray) -> np.ndarray:
     """(frames, cameras) bool: the view's ends were swapped to put them in the frame's order."""
     with np.errstate(invalid="ignore"):
@@ -506,7 +512,8 @@ def wand_lengths_mm(cameras: Sequence[Camera], observations: WandObservation) ->
 def set_world(cameras: Sequence[Camera], floor: LFrame | StandingSubject | None = None
               ) -> tuple[list[Camera], float | None]:
     """The cameras moved into the world that ``floor`` defines (z up, the floor at z = 0; see `LFrame`,
-    `StandingSubject`; None: z the cameras' mean up, the origin where their optical axes meet), and for an
+    `StandingSubject`; None: z square to the image rows of cameras mounted level, the origin where their optical
+    axes meet), and for an
     L-frame the RMS (mm) of its markers' fit. Use it to re-level a calibrated rig without waving the wand again."""
     world, fit = _world_frame(cameras, floor)
     return [_moved(c, world) for c in cameras], fit
@@ -523,12 +530,7 @@ def _world_frame(cams: Sequence[Camera], floor: LFrame | StandingSubject | None
         if len(cloud) < 10:
             raise WandCalibrationError(f"floor: the standing subject gave {len(cloud)} markers seen by two cameras "
                                        "(needs 10); fix: give frames of the subject standing in the volume")
-        centred = cloud - cloud.mean(axis=0)
-        _, vectors = np.linalg.eigh(centred.T @ centred)
-        # The subject's long axis is the vertical; of the cloud's principal axes, the one nearest the cameras'
-        # up (arms out in a T-pose make the span as long as the height).
-        axis = vectors[:, int(np.argmax(np.abs(vectors.T @ up)))]
-        vertical = axis if axis @ up > 0 else -axis
+        vertical = up
         heights = cloud @ vertical
         floor_height = float(np.percentile(heights, 2)) - floor.lowest_marker_mm
         centre = cloud.mean(axis=0)
@@ -538,9 +540,18 @@ def _world_frame(cams: Sequence[Camera], floor: LFrame | StandingSubject | None
 
 
 def _cameras_up(cams: Sequence[Camera]) -> np.ndarray:
-    """The mean of the cameras' image-up directions (−v) in the solution's frame: cameras are mounted upright."""
-    up = -np.mean([c.R[1] for c in cams], axis=0)
-    return np.asarray(up / np.linalg.norm(up))
+    """The vertical in the solution's frame, from how cameras are mounted: level (no roll), so every camera's
+    image rows (its x axis) are horizontal and the vertical is the direction square to them all, whatever each
+    camera's tilt; the sign from the cameras' image-up (−v), and that mean alone when the rows are all parallel
+    (cameras side by side on one wall)."""
+    mean_up = -np.mean([c.R[1] for c in cams], axis=0)
+    mean_up /= np.linalg.norm(mean_up)
+    rows = np.stack([c.R[0] for c in cams])
+    _, sv, vt = np.linalg.svd(rows)
+    if len(cams) < 2 or sv[1] < 0.2 * sv[0]:
+        return np.asarray(mean_up)
+    up = vt[-1]
+    return np.asarray(up if up @ mean_up > 0 else -up)
 
 
 def _axes_meet(cams: Sequence[Camera]) -> np.ndarray:
@@ -738,6 +749,10 @@ def calibrate_folder(wand_dir: Path | str, wand_mm: float, intrinsics_path: Path
     from mocap.optical.cameras import load_camera_file, save_cameras
     from mocap.optical.frames import FrameFolder
 
+    try:
+        _check_wand_mm(wand_mm)
+    except WandCalibrationError as exc:
+        raise WandCalibrationError(f"{wand_dir}: {exc}") from None
     cams, extra = load_camera_file(intrinsics_path)
     folder = FrameFolder(wand_dir, [c.name for c in cams])
     observations = wand_observations(folder, cams, progress=progress)
