@@ -65,11 +65,13 @@ from mocap.horn import align
 from mocap.optical.bundle import BundleProblem, bundle_adjust
 from mocap.optical.cameras import Camera
 
+L_FRAME_FRAMES = 60      # frames of a still L-frame averaged (one second at 60 Hz)
 MIN_FRAMES = 20          # frames a camera must see both ends in (and share with another camera) to be solved
 MAX_FRAMES = 400         # frames kept for the adjustment: 20 s at 60 Hz holds far more than the poses need
 RANSAC_PX = 1.5          # epipolar threshold of the start, px (centroids are good to ~0.2 px; the start is rough)
 GATE_PX = 3.0            # an observation further than this from the first solution is left out of the second
 FINAL_TOLERANCE = 1e-8   # the adjustment's ftol/xtol/gtol: tighter moves the cameras by hundredths of a mm
+L_FRAME_TOLERANCE_MM = 10.0  # the L-frame's distances as triangulated may differ from its model's by this much
 START_ROUNDS = 3         # resection-intersection rounds before the adjustment
 START_SCALE_PX = 10.0     # the robust loss of the first adjustment: the chained start is some pixels off everywhere
 
@@ -108,9 +110,19 @@ class WandObservation:
 @dataclass
 class LFrame:
     """An L-frame on the floor: ``model_mm`` (k, 3) its markers where the world should have them (z = 0 on the
-    floor), and ``centres_px`` per camera the blobs (n_i, 2) of one still frame, unlabelled."""
+    floor), and ``centres_px`` the blobs of the still L-frame, unlabelled: per camera (n_i, 2) for one frame, or
+    a list of such frames. Give a second's worth: the L-frame is small beside the volume, so its markers' noise
+    tilts the whole world — one frame at 0.2 px put points across a 3 × 3 × 2 m volume 1–4 mm off (RMS), the
+    frames' mean of the markers brings that down by the square root of their number."""
     model_mm: np.ndarray
-    centres_px: list[np.ndarray]
+    centres_px: Sequence[np.ndarray] | Sequence[Sequence[np.ndarray]]
+
+    def frames(self) -> list[list[np.ndarray]]:
+        """The blobs as a list of frames, each per camera (n_i, 2)."""
+        items = list(self.centres_px)
+        if items and all(isinstance(i, np.ndarray) and i.ndim == 2 for i in items):
+            return [[np.asarray(i, dtype=float) for i in items]]
+        return [[np.asarray(b, dtype=float).reshape(-1, 2) for b in frame] for frame in items]
 
 
 @dataclass
@@ -578,19 +590,29 @@ def _frame(up: np.ndarray, forward: np.ndarray, origin: np.ndarray) -> tuple[np.
 
 def _world_from_l_frame(cams: Sequence[Camera], floor: LFrame) -> tuple[tuple[np.ndarray, np.ndarray], float]:
     model = np.asarray(floor.model_mm, dtype=float)
-    found = triangulate_unlabelled(cams, floor.centres_px)
-    if len(found) < len(model):
-        raise WandCalibrationError(
-            f"floor: the L-frame's {len(model)} markers gave {len(found)} points seen by two cameras; fix: give a "
-            "frame in which at least two cameras see every L-frame marker (and nothing else bright)")
-    best: tuple[float, tuple[int, ...]] = (np.inf, ())
     model_d = np.linalg.norm(model[:, None] - model[None], axis=2)
-    for choice in itertools.permutations(range(len(found)), len(model)):
-        p = found[list(choice)]
-        err = float(np.abs(np.linalg.norm(p[:, None] - p[None], axis=2) - model_d).sum())
-        if err < best[0]:
-            best = (err, choice)
-    seen = found[list(best[1])]
+    matched = []
+    found_counts = []
+    for frame in floor.frames():
+        found = triangulate_unlabelled(cams, frame)
+        found_counts.append(len(found))
+        if len(found) < len(model):
+            continue
+        best: tuple[float, tuple[int, ...]] = (np.inf, ())
+        for choice in itertools.permutations(range(len(found)), len(model)):
+            p = found[list(choice)]
+            err = float(np.abs(np.linalg.norm(p[:, None] - p[None], axis=2) - model_d).max())
+            if err < best[0]:
+                best = (err, choice)
+        if best[0] < L_FRAME_TOLERANCE_MM:
+            matched.append(found[list(best[1])])
+    if not matched:
+        raise WandCalibrationError(
+            f"floor: the L-frame's {len(model)} markers were not found (points seen by two cameras per frame: "
+            f"{', '.join(map(str, found_counts[:5]))}{' ...' if len(found_counts) > 5 else ''}, none matching its "
+            f"distances within {L_FRAME_TOLERANCE_MM:g} mm); fix: give frames in which at least two cameras see every "
+            "L-frame marker and nothing else bright, and the L-frame's true marker positions")
+    seen = np.mean(matched, axis=0)             # a still L-frame: the frames' noise averages out
     R, t = align(model[None], seen[None])            # seen = R model + t
     fit = float(np.sqrt(np.mean(np.sum((seen - (model @ R[0].T + t[0])) ** 2, axis=1))))
     return (R[0].T, -R[0].T @ t[0]), fit
@@ -744,8 +766,8 @@ def calibrate_folder(wand_dir: Path | str, wand_mm: float, intrinsics_path: Path
     """Calibrate from a folder of wand frames (``WAND_DIR/<camera>/<frame:06d>.png``) and write the camera file
     atomically, the report under its ``calibration:`` key; returns the report with ``out`` and ``cameras``.
 
-    ``floor_dir``: a folder of L-frame frames (same layout; the first frame is used, the L-frame of
-    `mocap.optical.simulate.l_frame_points_mm`) to put the floor at z = 0."""
+    ``floor_dir``: a folder of frames of the still L-frame (same layout; up to `L_FRAME_FRAMES` of them, their
+    mean; the L-frame of `mocap.optical.simulate.l_frame_points_mm`) to put the floor at z = 0 and the axes."""
     from mocap.optical.cameras import load_camera_file, save_cameras
     from mocap.optical.frames import FrameFolder
 
@@ -762,8 +784,9 @@ def calibrate_folder(wand_dir: Path | str, wand_mm: float, intrinsics_path: Path
         from mocap.optical.simulate import l_frame_points_mm
 
         l_folder = FrameFolder(floor_dir, [c.name for c in cams])
-        first = list(getattr(l_folder, "indices", range(l_folder.frames)))[0]
-        floor = LFrame(l_frame_points_mm(), [detect_blobs(image).centres_px for image in l_folder.read(first)])
+        indices = list(l_folder.indices)[:L_FRAME_FRAMES]
+        floor = LFrame(l_frame_points_mm(), [[detect_blobs(image).centres_px for image in l_folder.read(index)]
+                                             for index in indices])
     try:
         calibration = calibrate_wand(observations, cams, wand_mm, solve_intrinsics=solve_intrinsics, floor=floor)
     except WandCalibrationError as exc:

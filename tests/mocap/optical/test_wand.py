@@ -89,15 +89,33 @@ def test_default_world_is_upright(rig):
 def test_l_frame_puts_the_floor_and_axes(rig):
     truth, _, _, calibration = rig
     model = l_frame_points_mm()
-    cameras, fit_mm = set_world(calibration.cameras, LFrame(model, blobs(truth, model, seed=5)))
-    assert fit_mm is not None and fit_mm < 1.5
-    # In the L-frame's world the solved cameras are where the true ones are, give or take the lever of a
-    # 750 mm frame seen from 5 m; points in the volume come out where they are.
-    assert max(np.linalg.norm(s.centre_mm - t.centre_mm) for s, t in zip(cameras, truth, strict=True)) < 25
+    frames = [blobs(truth, model, seed=5 + k) for k in range(30)]       # half a second of the still L-frame
+    cameras, fit_mm = set_world(calibration.cameras, LFrame(model, frames))
+    assert fit_mm is not None and fit_mm < 0.5
+    # In the L-frame's world the solved cameras are where the true ones are, and points in the volume come out
+    # where they are.
+    assert max(np.linalg.norm(s.centre_mm - t.centre_mm) for s, t in zip(cameras, truth, strict=True)) < 5
     probe = np.array([[0.0, 0, 0], [1000, -500, 1500], [-1200, 800, 300]])
     found = triangulate_unlabelled(cameras, blobs(truth, probe, seed=6))
     nearest = np.linalg.norm(found[:, None] - probe[None], axis=2).min(axis=0)
-    assert len(found) == 3 and nearest.max() < 8
+    assert len(found) == 3 and nearest.max() < 3
+
+
+def test_one_l_frame_frame_will_do_roughly(rig):
+    truth, _, _, calibration = rig
+    model = l_frame_points_mm()
+    cameras, fit_mm = set_world(calibration.cameras, LFrame(model, blobs(truth, model, seed=5)))
+    # One frame's noise on a 750 mm frame tilts a 5 m rig: centres some 5-20 mm off.
+    assert fit_mm is not None and fit_mm < 2
+    assert max(np.linalg.norm(s.centre_mm - t.centre_mm) for s, t in zip(cameras, truth, strict=True)) < 40
+
+
+def test_an_l_frame_not_seen_is_refused(rig):
+    truth, _, _, calibration = rig
+    model = l_frame_points_mm()
+    seen = blobs(truth, model[:3], seed=5)             # a marker missing in every camera
+    with pytest.raises(WandCalibrationError, match=r"floor: the L-frame's 4 markers were not found.*fix: "):
+        set_world(calibration.cameras, LFrame(model, seen))
 
 
 def test_standing_subject_gives_the_vertical_and_the_floor(rig):
