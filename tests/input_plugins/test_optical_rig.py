@@ -1,4 +1,4 @@
-"""optical_reconstruction's frame matching, and rigs/optical-simulated.yaml run headless into the tracker and the bus."""
+"""optical_reconstruction frame matching; rigs/optical-simulated.yaml run headless into the tracker and the bus."""
 import json
 import os
 import subprocess
