@@ -63,6 +63,12 @@ LATE_WINDOW = 4096         # onset delays kept for stats
 CommandListener = Callable[[float, str, int, float, float, str], None]
 
 _LIVE: weakref.WeakSet[HapticOutput] = weakref.WeakSet()
+
+
+def register_live(output: HapticOutput) -> None:
+    """``output`` is running: exit and crashes turn it off (installs the hooks once per process)."""
+    _install_hooks()
+    _LIVE.add(output)
 _HOOKS_INSTALLED = False
 
 
@@ -96,6 +102,21 @@ def _install_hooks() -> None:
     atexit.register(_close_everywhere)
 
 
+def _raise_priority() -> str:
+    """Real-time (SCHED_FIFO) priority for the calling thread where the OS grants it, else a better nice; what was
+    granted ("" when nothing). The output thread sleeps between pulses and never spins, so this is safe."""
+    try:
+        os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(10))     # 0: the calling thread on Linux
+        return "SCHED_FIFO 10"
+    except (AttributeError, OSError):
+        pass
+    try:
+        os.setpriority(os.PRIO_PROCESS, threading.get_native_id(), -10)
+        return "nice -10"
+    except (AttributeError, OSError):
+        return ""
+
+
 def _close_everywhere() -> None:
     for output in list(_LIVE):
         try:
@@ -122,7 +143,7 @@ class HapticOutput:
 
     def __init__(self, devices: Sequence[HapticDevice], stall_s: float = STALL_S, queue_size: int = QUEUE_SIZE,
                  clock: Callable[[], float] = time.monotonic,
-                 run_folder: str | os.PathLike[str] | None = None) -> None:
+                 run_folder: str | os.PathLike[str] | None = None, realtime: bool = False) -> None:
         names = [d.name for d in devices]
         twice = sorted({n for n in names if names.count(n) > 1})
         if twice:
@@ -130,6 +151,8 @@ class HapticOutput:
         self.devices: list[HapticDevice] = list(devices)
         self.stall_s, self.queue_size, self.clock = stall_s, queue_size, clock
         self.run_folder = run_folder
+        self.realtime = realtime             # ask the OS for real-time priority for the output thread
+        self.realtime_granted = ""
         self.on_command: CommandListener | None = None
         self._states = {d.name: _DeviceState(d) for d in self.devices}
         self._scheduler = PulseScheduler()
@@ -154,13 +177,26 @@ class HapticOutput:
 
     # --- building -------------------------------------------------------------------------------------------
     @classmethod
-    def from_config(cls, outputs: Sequence[Mapping[str, Any]] | None, source: str, **options: Any) -> HapticOutput:
-        """The output of a rig file's ``outputs:`` list (``source``: the file, for error messages)."""
+    def from_config(cls, outputs: Sequence[Mapping[str, Any]] | None, source: str, process: bool | str = "auto",
+                    **options: Any) -> HapticOutput:
+        """The output of a rig file's ``outputs:`` list (``source``: the file, for error messages).
+
+        ``process=True``: the output thread and the devices run in a child process (`haptics.process`), out of
+        reach of the game's GIL and at real-time priority where the OS grants it, and everything stops the moment
+        the game process dies. ``"auto"`` (the default): so when any device is real hardware (neither
+        ``simulated_haptics`` nor a twin); simulated devices and twins stay in this process, where tests step them
+        and read the twins. ``False``: always in this process."""
         if outputs is None:
             outputs = []
         if not isinstance(outputs, (list, tuple)):
             raise OutputConfigError(f"{source}: outputs must be a list of devices, e.g. "
                                     f"[{{type: simulated_haptics, name: sleeve, tactors: 12}}], not {outputs!r}")
+        if process == "auto":
+            process = any(isinstance(o, Mapping) and o.get("type") != "simulated_haptics" and not o.get("twin")
+                          for o in outputs)
+        if process:
+            from haptics.process import ProcessOutput
+            return ProcessOutput(outputs, source, **options)
         return cls([build_device(entry, i, source) for i, entry in enumerate(outputs)], **options)
 
     def device(self, name: str) -> HapticDevice:
@@ -179,8 +215,7 @@ class HapticOutput:
         now = self.clock()
         for state in self._states.values():
             self._open(state, now, first=True)
-        _install_hooks()
-        _LIVE.add(self)
+        register_live(self)
         entry = register_output(os.getpid(), [d.describe() for d in self.devices], self.run_folder)
         self._registered = str(entry) if entry else None
         if thread:
@@ -222,7 +257,9 @@ class HapticOutput:
 
     # --- the game's calls -------------------------------------------------------------------------------------
     def submit(self, commands: Sequence[TactorCommand]) -> None:
-        """Queue ``commands`` (thread-safe, never blocks). A command with ``start_s`` 0 starts now."""
+        """Queue ``commands`` (thread-safe, never blocks). A command with ``start_s`` 0 starts as soon as the output
+        thread takes it, for its whole duration; one with a start time that has entirely passed is skipped and
+        counted (``late_skipped``)."""
         now = self.clock()
         with self._lock:
             if self._stalled:
@@ -280,7 +317,8 @@ class HapticOutput:
                 "pending": len(self._scheduler) + len(self._inbox),
                 "merged": self._scheduler.merged,
                 "duty_limited": sum(s.duty.limited for s in self._states.values()),
-                "stalled": self._stalled, "stopped": self._estop, "last_all_off": self.last_all_off,
+                "stalled": self._stalled, "stopped": self._estop, "realtime": self.realtime_granted,
+                "last_all_off": self.last_all_off,
                 "lost": [n for n, s in self._states.items() if s.device.lost],
                 "reopen_attempts": {n: s.reopen_attempts for n, s in self._states.items()},
                 "onset_delay_p99_ms": round(1000 * delays[int(0.99 * (len(delays) - 1))], 3) if delays else None,
@@ -290,6 +328,9 @@ class HapticOutput:
 
     # --- the output thread ------------------------------------------------------------------------------------
     def _run(self) -> None:
+        if self.realtime:
+            self.realtime_granted = _raise_priority()
+        busy_turns = 0
         while not self._closing.is_set():
             self._wake.clear()
             try:
@@ -300,7 +341,12 @@ class HapticOutput:
                 due = self.clock() + MAX_SLEEP_S
             wait = min(MAX_SLEEP_S, due - self.clock())
             if wait > 0:
+                busy_turns = 0
                 self._wake.wait(wait)
+            else:
+                busy_turns += 1
+                if busy_turns > 100:     # something keeps being due: never spin (least of all at real-time priority)
+                    time.sleep(0.001)
 
     def step(self, now_s: float | None = None) -> float:
         """One turn of the output thread at ``now_s`` (the output's clock by default); when the next is due."""
@@ -364,7 +410,7 @@ class HapticOutput:
 
     def _take_inbox(self, now: float) -> None:
         inbox, self._inbox = self._inbox, []
-        for received_s, c in inbox:
+        for _, c in inbox:
             state = self._states.get(c.device)
             if state is None or c.tactor >= state.device.tactor_count:
                 self._counts["rejected"] += 1
@@ -374,7 +420,7 @@ class HapticOutput:
                     self._warned.add(why)
                     log.warning("haptics: command dropped: %s", why)
                 continue
-            start = c.start_s or received_s
+            start = c.start_s or now       # "now": when the thread takes it, so a busy moment never shortens it
             end = start + c.duration_ms / 1000.0
             if end <= now:
                 self._counts["late_skipped"] += 1

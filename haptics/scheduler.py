@@ -43,6 +43,7 @@ class Pulse:
 class PulseScheduler:
     def __init__(self) -> None:
         self._pending: list[tuple[float, int, Pulse]] = []
+        self._waiting: dict[tuple[str, int], list[Pulse]] = {}      # the pending pulses by tactor
         self._active: dict[tuple[str, int], list[Pulse]] = {}
         self._seq = itertools.count()
         self.merged = 0            # pulses that continued a running one
@@ -63,14 +64,15 @@ class PulseScheduler:
                 return False
             if other.start_s < pulse.start_s < other.end_s or (pulse.cut and other.start_s >= pulse.start_s):
                 other.end_s = max(other.start_s, pulse.start_s)
-        for _, _, other in self._pending:
-            if other.device == pulse.device and other.tactor == pulse.tactor and other.mode == pulse.mode:
+        for other in self._waiting.get(key, []):
+            if other.mode == pulse.mode:
                 if other.start_s < pulse.start_s < other.end_s:
                     other.end_s = pulse.start_s
                 elif pulse.cut and pulse.start_s <= other.start_s < pulse.end_s:
                     other.end_s = other.start_s      # a stop cuts what was due within it
         if not pulse.cut and pulse.end_s > pulse.start_s:
             heapq.heappush(self._pending, (pulse.start_s, next(self._seq), pulse))
+            self._waiting.setdefault(key, []).append(pulse)
         return not pulse.cut
 
     def advance(self, now_s: float) -> list[Pulse]:
@@ -78,6 +80,14 @@ class PulseScheduler:
         started = []
         while self._pending and self._pending[0][0] <= now_s + EPS_S:
             _, _, pulse = heapq.heappop(self._pending)
+            key = (pulse.device, pulse.tactor)
+            waiting = self._waiting.get(key, [])
+            for i, other in enumerate(waiting):
+                if other is pulse:
+                    del waiting[i]
+                    break
+            if not waiting:
+                self._waiting.pop(key, None)
             if pulse.end_s > now_s + EPS_S:
                 self._active.setdefault((pulse.device, pulse.tactor), []).append(pulse)
                 started.append(pulse)
@@ -109,10 +119,12 @@ class PulseScheduler:
         if device is None:
             count = len(self)
             self._pending.clear()
+            self._waiting.clear()
             self._active.clear()
             return count
         before = len(self)
         self._pending = [e for e in self._pending if e[2].device != device]
         heapq.heapify(self._pending)
+        self._waiting = {k: v for k, v in self._waiting.items() if k[0] != device}
         self._active = {k: v for k, v in self._active.items() if k[0] != device}
         return before - len(self)

@@ -51,7 +51,7 @@ def test_only_loopback_unless_allowed():
 def test_a_player_that_goes_away_is_lost_and_found_again(tmp_path):
     with PlayerTwin() as player:
         out = HapticOutput.from_config([{"type": "bhaptics", "name": "vest", "url": player.url}], "t.yaml",
-                                       run_folder=tmp_path)
+                                       run_folder=tmp_path, process=False)
         out.start()
         assert out.stats()["lost"] == []
     # the Player closed: the next send fails, the device is lost and retried

@@ -117,7 +117,7 @@ def test_a_board_that_does_not_answer_is_reported(tmp_path):
     master, slave = os.openpty()
     try:
         out = HapticOutput.from_config([{"type": "vibrotactor_board", "name": "sleeve", "port": os.ttyname(slave)}],
-                                       "test.yaml", run_folder=tmp_path)
+                                       "test.yaml", run_folder=tmp_path, process=False)
         out.start(thread=False)
         assert out.stats()["lost"] == ["sleeve"]
         assert "no VERSION answer" in out.stats()["devices"]["sleeve"]["error"]
@@ -131,9 +131,10 @@ HOST = textwrap.dedent("""
     import sys, time
     from haptics import HapticOutput, TactorCommand
     out = HapticOutput.from_config([{"type": "vibrotactor_board", "name": "sleeve", "port": sys.argv[1]}],
-                                   "kill-test", run_folder=sys.argv[2])
+                                   "kill-test", run_folder=sys.argv[2], process=sys.argv[3] == "process")
     out.start()
     out.submit([TactorCommand("sleeve", t, 0.6, 600_000.0, "test") for t in range(12)])
+    print(out.stats().get("process", {}).get("pid", 0), flush=True)
     while True:                      # a frame loop: heartbeats keep the output from stopping by itself
         out.heartbeat()
         time.sleep(0.01)
@@ -143,7 +144,7 @@ HOST = textwrap.dedent("""
 def test_the_watchdog_stops_the_motors_when_the_game_process_is_killed(tmp_path):
     board = BoardTwin(tactors=12)
     with BoardPty(board) as pty:
-        host = subprocess.Popen([sys.executable, "-c", HOST, pty.port, str(tmp_path)], cwd=ROOT,
+        host = subprocess.Popen([sys.executable, "-c", HOST, pty.port, str(tmp_path), "thread"], cwd=ROOT,
                                 stdout=subprocess.PIPE, stderr=subprocess.PIPE)
         try:
             assert wait_for(lambda: board.raw == [153] * 12 or host.poll() is not None), "the host never came up"
@@ -164,3 +165,27 @@ def test_the_watchdog_stops_the_motors_when_the_game_process_is_killed(tmp_path)
     # judged on the twin's own timestamps: off no later than 100 ms after the last frame, plus one poll period
     assert trip.off_s - trip.last_rx_s <= 0.1 + PTY_POLL_S
     assert trip.off_s - trip.last_rx_s >= 0.1
+
+
+def test_with_the_output_in_its_own_process_a_killed_game_stops_the_motors_at_once(tmp_path):
+    board = BoardTwin(tactors=12)
+    with BoardPty(board) as pty:
+        host = subprocess.Popen([sys.executable, "-c", HOST, pty.port, str(tmp_path), "process"], cwd=ROOT,
+                                stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+        try:
+            child = int(host.stdout.readline() or 0)
+            assert child, host.stderr.read()
+            assert wait_for(lambda: board.raw == [153] * 12 or host.poll() is not None), "the host never came up"
+            host.send_signal(signal.SIGKILL)
+            host.wait(timeout=10)
+            assert wait_for(lambda: board.raw == [0] * 12, timeout_s=10)
+            assert wait_for(lambda: not os.path.exists(f"/proc/{child}") or
+                            open(f"/proc/{child}/stat").read().split()[2] == "Z", timeout_s=10)
+        finally:
+            if host.poll() is None:
+                host.kill()
+                host.wait()
+            host.stdout.close()
+            host.stderr.close()
+    # the output process saw its pipe close and said STOP_ALL itself: the watchdog had nothing to do
+    assert not board.trips
