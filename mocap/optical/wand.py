@@ -678,18 +678,79 @@ def _triangulate_views(poses: np.ndarray, nrm: Sequence[np.ndarray], views: dict
 
 # --- after calibration ----------------------------------------------------------------------------------------------
 
-def camera_errors_px(cameras: Sequence[Camera], observations: WandObservation,
+@dataclass
+class MarkerObservation:
+    """Markers matched across cameras: ``centres_px`` (points, cameras, 2) DISTORTED px, NaN where a camera did
+    not see the point — e.g. from tracking (`marker_observations`), to check the cameras during a session."""
+    camera_names: list[str]
+    centres_px: np.ndarray
+
+    def __post_init__(self) -> None:
+        self.centres_px = np.asarray(self.centres_px, dtype=float)
+        if self.centres_px.ndim != 3 or self.centres_px.shape[1:] != (len(self.camera_names), 2):
+            raise WandCalibrationError(
+                f"centres_px: shape {self.centres_px.shape}, expected (points, {len(self.camera_names)}, 2); "
+                "fix: give per point and camera the blob's pixel coordinates (NaN when not seen)")
+
+
+def marker_observations(cameras: Sequence[Camera], frames: Sequence[Sequence[np.ndarray]],
+                        reconstructions: Sequence[Any], search_px: float = 25.0) -> MarkerObservation:
+    """Blobs matched across cameras from tracking: per frame the cameras' blobs (n_i, 2) and the frame's
+    `mocap.optical.reconstruct.Reconstruction`. A camera the reconstruction left out of a point (a bumped camera's
+    blobs fail its reprojection gate) gets the blob nearest the point's projection, if within ``search_px`` and
+    twice as near as the next: the error it shows is what names a bumped camera."""
+    rows = []
+    for blobs_per_camera, rec in zip(frames, reconstructions, strict=True):
+        index = np.asarray(rec.blob_index)
+        points = np.asarray(rec.points_mm, dtype=float).reshape(-1, 3)
+        out = np.full((len(points), len(cameras), 2), np.nan)
+        for c, cam in enumerate(cameras):
+            blobs_c = np.asarray(blobs_per_camera[c], dtype=float).reshape(-1, 2)
+            used = index[:, c] >= 0
+            out[used, c] = blobs_c[index[used, c]]
+            missing = np.flatnonzero(~used)
+            if len(missing) and len(blobs_c):
+                d = np.linalg.norm(cam.project(points[missing])[:, None] - blobs_c[None], axis=2)
+                d = np.where(np.isfinite(d), d, np.inf)
+                order = np.sort(d, axis=1)
+                nearest = d.argmin(axis=1)
+                second = order[:, 1] if len(blobs_c) > 1 else np.full(len(missing), np.inf)
+                take = (order[:, 0] < search_px) & (second > 2 * order[:, 0])
+                out[missing[take], c] = blobs_c[nearest[take]]
+        rows.append(out)
+    data = np.concatenate(rows) if rows else np.zeros((0, len(cameras), 2))
+    return MarkerObservation([c.name for c in cameras], data)
+
+
+def camera_errors_px(cameras: Sequence[Camera], observations: WandObservation | MarkerObservation,
                      exclude: Sequence[str] = ()) -> dict[str, float]:
-    """Per camera the median distance (px) between its wand ends and their triangulation from the OTHER cameras
-    (leaving ``exclude`` out as well): a camera that moved disagrees with the rest however its pose pulls. The
-    median: a wand lying along the epipolar line of the only two other cameras cannot be paired end to end, and
-    those few frames say nothing about the camera."""
+    """Per camera the median distance (px) between what it saw (wand ends, or markers) and their triangulation
+    from the OTHER cameras (leaving ``exclude`` out as well): a camera that moved disagrees with the rest however
+    its pose pulls. The median: a wand lying along the epipolar line of the only two other cameras cannot be
+    paired end to end, and those few frames say nothing about the camera."""
     names = observations.camera_names
     by_name = {c.name: c for c in cameras}
     cams = [by_name[n] for n in names]
-    nrm = _normalised(cams, observations.centres_px)
     poses = _poses(cams)
     out: dict[str, float] = {}
+    if isinstance(observations, MarkerObservation):
+        seen = observations.centres_px
+        nrm_points = np.full(seen.shape, np.nan)
+        for c, cam in enumerate(cams):
+            ok = np.isfinite(seen[:, c]).all(axis=1)
+            if ok.any():
+                nrm_points[ok, c] = cam.normalised(seen[ok, c])
+        for c, name in enumerate(names):
+            if name in exclude:
+                continue
+            sub = nrm_points.copy()
+            sub[:, [k for k, n in enumerate(names) if k == c or n in exclude]] = np.nan
+            points = _triangulate(poses, sub)
+            ok = np.isfinite(points).all(axis=1) & np.isfinite(seen[:, c]).all(axis=1)
+            out[name] = float(np.median(np.linalg.norm(cams[c].project(points[ok]) - seen[ok, c], axis=1))) \
+                if ok.any() else float("nan")
+        return out
+    nrm = _normalised(cams, observations.centres_px)
     for c, name in enumerate(names):
         if name in exclude:
             continue
@@ -712,11 +773,12 @@ def camera_errors_px(cameras: Sequence[Camera], observations: WandObservation,
     return out
 
 
-def bumped_cameras(cameras: Sequence[Camera], observations: WandObservation,
+def bumped_cameras(cameras: Sequence[Camera], observations: WandObservation | MarkerObservation,
                    baseline_px: dict[str, float] | float | None = None, factor: float = 3.0,
                    min_px: float = 0.5) -> list[str]:
     """Names of cameras whose reprojection error against the others rose above ``factor`` × their calibration's
     (``baseline_px``: the report's ``reprojection_px``, or one figure; default 0.3 px), and above ``min_px``.
+    ``observations``: a wand waved again, or markers from tracking (`marker_observations`).
 
     One at a time: a moved camera drags the others' triangulations, so the suspect is the camera without which
     the rest agree best; it is named if its own error (against that agreeing rest) is too high, then left out,

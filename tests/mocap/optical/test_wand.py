@@ -18,6 +18,7 @@ from mocap.optical.wand import (
     calibrate_folder,
     calibrate_wand,
     centre_error_mm,
+    marker_observations,
     set_world,
     triangulate_unlabelled,
 )
@@ -152,6 +153,28 @@ def test_a_knocked_camera_is_named_and_no_other(rig, index, degrees, shift_mm):
     assert bumped_cameras(calibration.cameras, later, baseline_px=calibration.reprojection_px) == [truth[index].name]
 
 
+@pytest.mark.parametrize("index", [None, 2])
+def test_a_knocked_camera_is_named_from_tracking(rig, index):
+    """During a session: the markers as reconstructed (C's Reconstructor), matched across cameras."""
+    from mocap.optical.reconstruct import Reconstructor
+    from mocap.simulate.trial import simulate_trial
+
+    truth, _, _, calibration = rig
+    moved = list(truth)
+    if index is not None:
+        moved[index] = knocked(truth[index], 0.5)
+    trial = simulate_trial(seed=1, motion="gym", seconds=1.0, markers=36)
+    reconstructor = Reconstructor(calibration.cameras)
+    frames, reconstructions = [], []
+    for f in range(0, 60, 6):
+        seen = blobs(moved, trial.markers_mm[f], seed=f)
+        frames.append(seen)
+        reconstructions.append(reconstructor.reconstruct(seen))
+    observations = marker_observations(calibration.cameras, frames, reconstructions)
+    named = bumped_cameras(calibration.cameras, observations, baseline_px=calibration.reprojection_px)
+    assert named == ([] if index is None else [truth[index].name])
+
+
 def test_an_untouched_rig_names_no_camera(rig):
     truth, ends, _, calibration = rig
     later = observe(truth, ends[::3], seed=12)
@@ -225,7 +248,7 @@ def test_observations_of_the_wrong_shape_are_refused():
 
 def test_calibrate_folder_writes_the_camera_file(tmp_path):
     summary = write_simulation(tmp_path / "sim", cameras=4, seconds=0.05, rate_hz=30.0, width=640, height=512,
-                               wand_seconds=2.0, seed=4, progress=False)
+                               wand_seconds=1.4, seed=4, progress=False)
     out = tmp_path / "calibrated.yaml"
     result = calibrate_folder(summary["wand_dir"], WAND_MM, summary["intrinsics"], out,
                               floor_dir=summary["lframe_dir"], progress=False)
