@@ -120,7 +120,7 @@ class BoardTwin(SerialTwin):
         """The firmware loop's watchdog test; True when it just turned the motors off."""
         deadline = self.deadline_s()
         now = self.clock()
-        if deadline is None or now < deadline or self.last_rx_s is None:
+        if deadline is None or now < deadline - 1e-9 or self.last_rx_s is None:
             return False
         self._set([0] * self.tactors, now)
         self.trips.append(Trip(self.last_rx_s, now))
