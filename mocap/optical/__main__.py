@@ -44,19 +44,20 @@ def _reconstruct(args: argparse.Namespace) -> dict[str, Any]:
     from tqdm import tqdm
 
     from mocap.optical.reconstruct import ReconstructOptions, reconstruct_folder
-    bar = tqdm(desc="reconstruct", unit="frame", file=sys.stderr, leave=False)
+    bars: list[Any] = []       # made at the first frame, so bad input leaves stderr with its one line
 
     def progress(done: int, total: int) -> None:
-        if bar.total != total:
-            bar.reset(total=total)
-        bar.update(done - bar.n)
+        if not bars:
+            bars.append(tqdm(total=total, desc="reconstruct", unit="frame", file=sys.stderr, leave=False))
+        bars[0].update(done - bars[0].n)
     options = ReconstructOptions(max_epipolar_px=args.max_epipolar_px, max_reprojection_px=args.max_reprojection_px,
                                  min_views=args.min_views)
     try:
         return reconstruct_folder(args.cameras, args.frames_dir, args.rate, args.out, options=options,
                                   background_dir=args.background, progress=progress)
     finally:
-        bar.close()
+        for bar in bars:
+            bar.close()
 
 
 def _positive(kind: Callable[[str], Any]) -> Callable[[str], Any]:

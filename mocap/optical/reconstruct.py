@@ -18,11 +18,11 @@ A frame's blobs (distorted pixel centroids, one array per camera) become unlabel
 6. a three-view point is traded for two two-view points when they explain its blobs and one blob more and
    score higher (a marker hidden in one camera by a limb, and a marker on that limb in front of it, make a
    three-view ghost from one marker's pair and the other's blob);
-7. blobs still unused are paired only between two cameras: per camera pair a global assignment
-   (``scipy.optimize.linear_sum_assignment``: the most pairs, then the lowest epipolar distances), so that two
-   markers on one epipolar line are matched to their own partners rather than one ghost taking both; a pairing
-   whose alternative, as many pairs, costs less than ``ambiguity_px`` more is left out (no geometry decides it);
-   then the pairs of all camera pairs are taken by increasing epipolar distance, each blob once.
+7. blobs still unused are paired only between two cameras, all camera pairs at once: a maximum-cardinality
+   matching of least epipolar distance on the graph of free blobs and their seeds (networkx's blossom algorithm,
+   per connected group), so that two markers seen by different camera pairs, or on one epipolar line, are matched
+   to their own partners rather than one ghost taking a blob of each; a pairing whose alternative, as many
+   pairs, costs less than ``ambiguity_px`` more is left out (no geometry decides it).
 
 Measured (4 cameras of `mocap.optical.simulate.ring_of_cameras`, 1280×1024, 0.2 px noise, seeds 0-9): 40
 markers anywhere in the volume, all reconstructed, no ghosts, RMSE 1.10 mm, which is the Cramér-Rao bound of
@@ -64,13 +64,9 @@ from typing import Any
 
 import cv2
 import numpy as np
-from scipy.optimize import linear_sum_assignment
 
 from mocap.optical.cameras import Camera
 
-# A cost for an infeasible pair in the assignment: larger than any sum of feasible costs, so the assignment
-# first maximises the number of feasible pairs and only then minimises their epipolar distances.
-_INFEASIBLE = 1e9
 _UNDISTORT_CRITERIA = (cv2.TERM_CRITERIA_COUNT | cv2.TERM_CRITERIA_EPS, 20, 1e-12)
 
 
@@ -115,6 +111,33 @@ class _Candidates:
     rms_px: np.ndarray     # (m,)
     views: np.ndarray      # (m,)
     sq_px2: np.ndarray     # (m,) sum of squared residuals over the views used
+
+
+_SMALL_MATCHING = 12     # edges: up to this, an exhaustive search is faster than networkx's blossom algorithm
+
+
+def _small_matching(graph: Any) -> tuple[int, float, set[tuple[int, int]]]:
+    """Maximum-cardinality, least-cost matching of a small graph by depth-first search (same result as
+    ``nx.max_weight_matching(maxcardinality=True)`` with weights decreasing in cost)."""
+    edges = sorted(((float(d), tuple(sorted((u, v)))) for u, v, d in graph.edges(data="cost")))
+    best: list[Any] = [0, 0.0, []]
+
+    def search(i: int, used: set[int], picked: list[tuple[int, int]], total: float) -> None:
+        if len(picked) > best[0] or (len(picked) == best[0] and total < best[1]):
+            best[:] = [len(picked), total, picked.copy()]
+        if i == len(edges) or len(picked) + len(edges) - i < best[0]:
+            return
+        cost, (u, v) = edges[i]
+        if u not in used and v not in used:
+            used.update((u, v))
+            picked.append((u, v))
+            search(i + 1, used, picked, total + cost)
+            picked.pop()
+            used.difference_update((u, v))
+        search(i + 1, used, picked, total)
+
+    search(0, set(), [], 0.0)
+    return int(best[0]), float(best[1]), set(best[2])
 
 
 def _concatenate(parts: Sequence[_Candidates], cameras: int) -> _Candidates:
@@ -239,20 +262,11 @@ class Reconstructor:
                 if sizes[c]:
                     column = seeds[:, c]
                     free &= (column < 0) | ~used[c][np.maximum(column, 0)]
+            free &= self._ray_angle_ok(seed_mm, seeds >= 0)
             if free.any():
-                pairs = self._assign_pairs(seeds[free], seed_cost[free])
+                pairs = self._match_pairs(seeds[free], seed_cost[free], sizes)
                 if len(pairs):
                     two = self._fit(table, pairs, min_views=2)
-                    two = self._select(two, self._ray_angle_ok(two.points_mm, two.blobs >= 0))
-                    # by increasing epipolar distance (the order of `pairs`), each blob once
-                    pair_rows: list[int] = []
-                    for k, row in enumerate(two.blobs.tolist()):
-                        if not any(b >= 0 and used[c][b] for c, b in enumerate(row)):
-                            pair_rows.append(k)
-                            for c, b in enumerate(row):
-                                if b >= 0:
-                                    used[c][b] = True
-                    two = self._select(two, np.asarray(pair_rows, dtype=int))
                     chosen = _concatenate([chosen, two], count)
         return Reconstruction(points_mm=chosen.points_mm, reprojection_px=chosen.rms_px,
                               views=chosen.views.astype(int), blob_index=chosen.blobs.astype(int))
@@ -535,54 +549,74 @@ class Reconstructor:
         return _Candidates(blobs, X, rms, views, np.where(ok, sq, np.inf))
 
 
-    def _assign_pairs(self, seeds: np.ndarray, cost: np.ndarray) -> np.ndarray:
-        """Two-view pairs of free blobs: a global assignment per camera pair, then each blob once over all pairs."""
-        count = len(self.cameras)
-        picked, picked_cost = [], []
-        cams = np.sort(np.argsort(seeds < 0, axis=1, kind="stable")[:, :2], axis=1)   # the two cameras of a seed
-        for i, j in self.pairs:
-            in_pair = (cams[:, 0] == i) & (cams[:, 1] == j)
-            if not in_pair.any():
-                continue
-            a, b, d = seeds[in_pair, i], seeds[in_pair, j], cost[in_pair]
-            ra, ia = np.unique(a, return_inverse=True)
-            rb, ib = np.unique(b, return_inverse=True)
-            matrix = np.full((len(ra), len(rb)), _INFEASIBLE)
-            matrix[ia, ib] = d
-            rows, cols = linear_sum_assignment(matrix)
-            feasible = matrix[rows, cols] < _INFEASIBLE
-            feasible &= ~self._ambiguous(matrix, rows, cols)
-            block = np.full((int(feasible.sum()), count), -1, dtype=np.int64)
-            block[:, i], block[:, j] = ra[rows[feasible]], rb[cols[feasible]]
-            picked.append(block)
-            picked_cost.append(matrix[rows, cols][feasible])
-        if not picked:
-            return np.zeros((0, count), dtype=np.int64)
-        blobs, costs = np.concatenate(picked), np.concatenate(picked_cost)
-        return blobs[np.argsort(costs, kind="stable")]
+    def _match_pairs(self, seeds: np.ndarray, cost: np.ndarray, sizes: list[int]) -> np.ndarray:
+        """Two-view points from the free blobs: the most pairs, each blob once, then the lowest epipolar distances.
 
-    def _ambiguous(self, matrix: np.ndarray, rows: np.ndarray, cols: np.ndarray) -> np.ndarray:
-        """Matched pairs for which another assignment, as many pairs, costs hardly more: left out.
-
-        Two markers seen by the same two cameras only, on one epipolar line, pair up both ways equally well; no
-        geometry decides, and a missing point costs the tracker less than a ghost (its prediction bridges a frame).
+        Blobs are the nodes of a graph and seeds its edges, over all camera pairs at once, and the choice is a
+        maximum-cardinality matching of least total distance (networkx's blossom algorithm, per connected group
+        of blobs). Marker A seen by cameras 1 and 2 and marker B seen by 3 and 4 next to it give crossed seeds
+        (A's blob in 1 with B's in 3) that may fit their lines better than A's own pair; the matching keeps the
+        two true pairs, which explain four blobs, over one crossed pair, which explains two. An edge that another
+        matching of as many pairs can do without at less than ``ambiguity_px`` extra distance is left out: when
+        two markers seen by the same two cameras lie on one epipolar line, no geometry decides the pairing.
         """
-        out = np.zeros(len(rows), dtype=bool)
-        feasible = matrix < _INFEASIBLE
-        contested = (feasible.sum(axis=1)[rows] > 1) | (feasible.sum(axis=0)[cols] > 1)
-        if not contested.any():
-            return out
-        chosen = matrix[rows, cols] < _INFEASIBLE
-        best_count, best_cost = int(chosen.sum()), float(matrix[rows, cols][chosen].sum())
-        for k in np.nonzero(contested & chosen)[0]:
-            trial = matrix.copy()
-            trial[rows[k], cols[k]] = _INFEASIBLE
-            r, c = linear_sum_assignment(trial)
-            ok = trial[r, c] < _INFEASIBLE
-            if int(ok.sum()) == best_count and float(trial[r, c][ok].sum()) <= best_cost + self.options.ambiguity_px:
-                out[k] = True
-        return out
+        import networkx as nx
 
+        offsets = np.concatenate([[0], np.cumsum(sizes)])
+        cams = np.sort(np.argsort(seeds < 0, axis=1, kind="stable")[:, :2], axis=1)     # the two cameras of a seed
+        rows = np.arange(len(seeds))
+        a = seeds[rows, cams[:, 0]] + offsets[cams[:, 0]]
+        b = seeds[rows, cams[:, 1]] + offsets[cams[:, 1]]
+        graph = nx.Graph()
+        gate = self.options.max_epipolar_px
+        for u, v, d, k in zip(a.tolist(), b.tolist(), cost.tolist(), rows.tolist(), strict=True):
+            graph.add_edge(u, v, cost=d, seed=k)
+        picked: list[int] = []
+        for group in nx.connected_components(graph):
+            sub = graph.subgraph(group)
+            if sub.number_of_edges() == 1:
+                picked.append(next(iter(sub.edges(data="seed")))[2])
+                continue
+            picked.extend(self._matching(nx.Graph(sub), gate))
+        return seeds[np.sort(np.asarray(picked, dtype=int))]
+
+    def _matching(self, graph: Any, gate: float) -> list[int]:
+        """Seeds of a maximum-cardinality, least-distance matching of one group, ambiguous edges left out."""
+        import networkx as nx
+
+        def solve(g: Any) -> tuple[int, float, set[tuple[int, int]]]:
+            if g.number_of_edges() <= _SMALL_MATCHING:
+                return _small_matching(g)
+            for _, _, data in g.edges(data=True):
+                data["weight"] = 2 * gate - data["cost"]          # positive: the most pairs, then least distance
+            matching = nx.max_weight_matching(g, maxcardinality=True)
+            return len(matching), sum(g.edges[e]["cost"] for e in matching), {tuple(sorted(e)) for e in matching}
+
+        _, _, best = solve(graph)
+        mate: dict[int, int] = {}
+        for u, v in best:
+            mate[u], mate[v] = v, u
+        margin = self.options.ambiguity_px
+        out = []
+        for u, v in best:
+            cost = graph.edges[u, v]["cost"]
+            ambiguous = False
+            # The alternatives one step away, as many pairs: u (or v) with a blob left unmatched, or the two
+            # crossed pairs of u-v and another matched pair x-y (u-y and x-v): two markers on one epipolar line.
+            for here, there in ((u, v), (v, u)):
+                for other in graph.neighbors(here):
+                    if other == there:
+                        continue
+                    if other not in mate:
+                        ambiguous |= graph.edges[here, other]["cost"] <= cost + margin
+                    else:
+                        partner = mate[other]
+                        if graph.has_edge(there, partner):
+                            swapped = graph.edges[here, other]["cost"] + graph.edges[there, partner]["cost"]
+                            ambiguous |= swapped <= cost + graph.edges[other, partner]["cost"] + margin
+            if not ambiguous:
+                out.append(int(graph.edges[u, v]["seed"]))
+        return out
 
 def triangulate(cameras: Sequence[Camera], centres_px: np.ndarray,
                 iterations: int = 3) -> tuple[np.ndarray, np.ndarray]:
