@@ -32,6 +32,8 @@ KEYMAP: dict[str, tuple[str, ...]] = {
     "sim_unplug": ("f8",),   # unplug / replug the simulated sensors, to see "sensor lost"
     # The therapist's: every haptic motor off at once, anywhere (pressed again: feedback on again).
     "haptics_off": ("f9",),
+    # Configure > Haptic feedback: buzz the chosen tactor, turn it to the next direction.
+    "test_tactor": ("t",), "next_axis": ("n",),
 }
 
 #: The simulated patient's actions, which the app forwards to it each frame.

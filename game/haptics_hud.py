@@ -144,7 +144,7 @@ class HapticsHud:
             lit = max(0.35 + 0.65 * shown if shown > 0 else 0.0, TRACE * trace)
             colour = tuple(o + (c - o) * lit for o, c in zip(OFF, LIT, strict=True))
             dot.setColorScale(*colour)
-            dot.setScale(1.0 + 0.25 * shown)
+            dot.setScale(1.0 + 0.1 * shown)
             self.shown[key], self.trace[key] = shown, trace
 
     def destroy(self) -> None:

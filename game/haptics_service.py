@@ -96,8 +96,7 @@ class HapticsService:
         self._notify = notify or (lambda text: None)
         # Pulses start on the output's clock (its thread's monotonic clock, or a test's stepped one).
         self._clock, self._wall = clock, getattr(output, "clock", None) or wall
-        # haptics.csv's time: the output's monotonic clock, counted from the session's start on the game clock
-        self._time_offset_s = (clock() - session_start_s) - wall()
+        self._session_start_s = session_start_s
         self.layout = self._layout()
         self.therapist_off = False       # F9: every motor off until F9 again
         self.blocked: str | None = "no game"   # why feedback is held off now (None: it may play)
@@ -443,9 +442,11 @@ class HapticsService:
 
     def _sent(self, time_s: float, device: str, tactor: int, intensity: float, duration_ms: float,
               mode: str) -> None:
-        """From the output's thread, for every command sent: into haptics.csv."""
+        """From the output's thread, for every command sent: into haptics.csv, at the game's time when it was sent
+        (seconds since the session started, as the events and signals.csv count it; on a live run that is the
+        monotonic clock the output sends on, on a stepped run the frame the game had reached)."""
         if self._record is not None:
-            self._record(time_s + self._time_offset_s, device, tactor, intensity, duration_ms, mode)
+            self._record(self._clock() - self._session_start_s, device, tactor, intensity, duration_ms, mode)
 
 
 class GameHaptics:

@@ -9,6 +9,9 @@ minimum difference. Every change lands in the profile's history.
 *Clinical outcomes* (`scenes.configure_outcomes`): the study's instruments, typed with their date and pre- or
 post-test, item by item or as the total.
 
+*Haptic feedback* (`scenes.configure_haptics`): the strengths, the switches per game, the tactors' places on the
+body, the speed calibration and a live plot.
+
 *Mini-games* (`scenes.configure_settings`): each game's controls, generated from its typed parameters: Up/Down
 picks a parameter, Left/Right changes it within its range, Enter saves, Esc goes back without saving.
 """
@@ -18,6 +21,7 @@ from game.avatar import Avatar
 from game.hud import WHITE, YELLOW
 from scenes.base import Scene
 from scenes.configure_goals import GoalsPanel
+from scenes.configure_haptics import HapticsPanel
 from scenes.configure_keys import TypedKeys
 from scenes.configure_outcomes import OutcomesPanel
 from scenes.configure_settings import SettingsPanel
@@ -28,6 +32,8 @@ BASELINES_ABOUT = ("Each movement's baseline, goal, goal percentage and minimum 
 OUTCOMES_ABOUT = ("The study's instruments: SUS, PDI, pain (VAS), the 6-minute walk, the CEGEQ subscales, "
                   "satisfaction and motivation. Typed with their date, as the pre- or the post-test, item by item "
                   "or as the total.")
+HAPTICS_ABOUT = ("Vibration on the arm (and the vest): how strong each kind of feedback is, which games use it, "
+                 "where each tactor sits on the body, the patient's speed calibration, and a live plot per limb.")
 CALIBRATION_ABOUT = ("Record the patient in a T-pose and moving each joint; the calibrated skeleton is kept with "
                      "the profile and drives the avatar.")
 
@@ -40,7 +46,7 @@ class ConfigureScene(Scene):
         services, hud = self.services, self.hud
         hud.title(f"Configure: {services.profile.alias} ({services.profile.patient})")
         items = [("baselines", "Baselines and goals"), ("outcomes", "Clinical outcomes"),
-                 ("calibration", "Skeleton calibration")] + \
+                 ("calibration", "Skeleton calibration"), ("haptics", "Haptic feedback")] + \
             [(g, e.cls.name) for g, e in services.minigames.items()] + [("back", "Back to the ship")]
         left = -services.aspect + 0.08
         self.left_panel = hud.panel(left, left + 1.2, -0.95, 0.66)
@@ -54,6 +60,7 @@ class ConfigureScene(Scene):
                                    wordwrap=(x1 - x0 - 0.1) / 0.07)
         self.about = {"baselines": ("Baselines and goals", BASELINES_ABOUT), "outcomes": ("Clinical outcomes",
                       OUTCOMES_ABOUT), "calibration": ("Skeleton calibration", CALIBRATION_ABOUT),
+                      "haptics": ("Haptic feedback", HAPTICS_ABOUT),
                       "back": ("Back to the ship", "")}
         for game_id, entry in services.minigames.items():
             self.about[game_id] = (entry.cls.name, f"{entry.cls.description}\n\n{entry.cls.rationale}")
@@ -62,6 +69,7 @@ class ConfigureScene(Scene):
         self.editing: str | None = None                # ... and which game's
         self.baselines: GoalsPanel | None = None       # the baselines and goals table, while it is open
         self.outcomes: OutcomesPanel | None = None     # the clinical outcomes, while they are open
+        self.haptics: HapticsPanel | None = None       # the haptic feedback, while it is open
         self.add_lights()
         self.avatar = Avatar(self.world, services.skeleton)
         self.avatar.root.setPos(0.0, 4.5, -0.9)
@@ -141,6 +149,11 @@ class ConfigureScene(Scene):
                 self.outcomes = None
                 self._show_menu(True)
             return
+        if self.haptics is not None:
+            if not self.haptics.update(dt_s):
+                self.haptics = None
+                self._show_menu(True)
+            return
         if self.editor is not None:
             if not self.editor.update():
                 self.editor = self.editing = None
@@ -156,6 +169,9 @@ class ConfigureScene(Scene):
             self.open_outcomes()
         elif choice == "calibration":
             self.services.flow.go("Calibration")
+        elif choice == "haptics":
+            self._show_menu(False)
+            self.haptics = HapticsPanel(self)
         elif choice:
             self.open_editor(choice)
 

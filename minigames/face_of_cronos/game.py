@@ -164,7 +164,7 @@ class FaceOfCronos(MiniGame):
             if arm != self.arm or arm in self.pending or self.climb.over:
                 haptics.stop_guiding(FOREARM[arm])
         arm = self.arm
-        if arm is None:
+        if arm is None or not haptics.enabled:
             return
         emg = levels.get(arm)
         if arm in self.pending:       # the reach is over: let the shoulder drop

@@ -36,7 +36,7 @@ class Rig:
         self.profile = profile or Profile.new("P-0042")
         self.service = HapticsService(self.output, self.profile, record=record or (lambda *row: self.rows.append(row)),
                                       event=lambda kind, **f: self.events.append((kind, f)),
-                                      notify=self.notices.append)
+                                      notify=self.notices.append, clock=lambda: self.now_s)
         self.output.start(thread=False)
         self.world = NodePath("world")
         self.avatar = Avatar(self.world, load_skeleton())
