@@ -8,8 +8,8 @@ chosen on the top row with Left/Right.
   signals. Left/Right move it to another segment, N the next direction, T buzzes it (a test pulse), Enter save.
 - *Speed calibration* (6.9.3.4): Enter plays a stroke along the arm at a known speed; the patient follows it with
   the arm (the wrist's speed is measured from the tracker) or says "faster" / "slower" (Left/Right set the speed
-  felt); Enter keeps the trial, R plays it again, Esc drops it. From two trials on, the factor of eq. 6.2 is fitted (the slope of
-  felt against true speed) and stored in the profile with its trials.
+  felt); Enter keeps the trial, R plays it again, Esc drops it. From two trials on, the factor of eq. 6.2 is
+  fitted (the slope of felt against true speed) and stored in the profile with its trials.
 - *Live plot*: the feedback on each limb (the strongest of its tactors) over the last seconds; Enter plays a test
   pattern to watch it.
 """
