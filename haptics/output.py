@@ -14,6 +14,9 @@ for `stall_s` the output thread turns everything off by itself (the loop is stuc
 A killed process is covered by the devices themselves: the board's watchdog stops its motors 100 ms after the
 host falls silent, bHaptics frames and vest puffs end on their own.
 
+For real hardware `from_config` puts all of this in a child process (`haptics.process`, same calls), where the
+game's GIL cannot delay it.
+
 A device that fails is reported lost (a log line, `stats`) and reopened with the input layer's backoff while the
 others go on. In tests, `step` runs one turn of the thread on a stepped clock:
 
@@ -47,7 +50,7 @@ from typing import Any
 
 from haptics.commands import TactorCommand
 from haptics.devices.base import HapticDevice, OutputConfigError, build_device
-from haptics.safety import STOP_POLL_S, DutyGuard, register_output, run_dir, stop_requested
+from haptics.safety import STOP_POLL_S, DutyGuard, register_output, stop_requested
 from haptics.scheduler import Pulse, PulseScheduler
 from input_plugins.node import BACKOFF_MAX_S, BACKOFF_START_S
 
@@ -490,6 +493,3 @@ class HapticOutput:
             state.sent = [0.0] * device.tactor_count
             state.dirty = True
 
-
-def default_run_dir() -> str:
-    return str(run_dir())

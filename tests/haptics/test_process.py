@@ -1,0 +1,51 @@
+"""The output in a process of its own: the same calls, the heartbeat across the pipe, the choice of "auto"."""
+import time
+
+from haptics import HapticOutput, TactorCommand
+from haptics.process import ProcessOutput
+
+
+def wait_for(condition, timeout_s=30.0):
+    deadline = time.monotonic() + timeout_s
+    while not condition():
+        if time.monotonic() > deadline:
+            return False
+        time.sleep(0.005)
+    return True
+
+
+def test_auto_puts_real_hardware_in_a_process_and_keeps_simulations_here():
+    assert isinstance(HapticOutput.from_config([{"type": "vibrotactor_board", "port": "/dev/ttyACM0"}], "r.yaml"),
+                      ProcessOutput)
+    assert not isinstance(HapticOutput.from_config([{"type": "vibrotactor_board", "twin": True}], "r.yaml"),
+                          ProcessOutput)
+    assert not isinstance(HapticOutput.from_config([{"type": "simulated_haptics"}], "r.yaml"), ProcessOutput)
+    assert isinstance(HapticOutput.from_config([{"type": "simulated_haptics"}], "r.yaml", process=True),
+                      ProcessOutput)
+
+
+def test_commands_records_heartbeat_and_stop_across_the_pipe(tmp_path):
+    out = HapticOutput.from_config([{"type": "vibrotactor_board", "name": "sleeve", "twin": True},
+                                    {"type": "simulated_haptics", "name": "vest", "tactors": 8}], "r.yaml",
+                                   process=True, run_folder=tmp_path)
+    sent = []
+    out.on_command = lambda *row: sent.append(row)
+    out.start()
+    try:
+        out.heartbeat()
+        out.submit([TactorCommand("vest", 3, 0.5, 60_000.0, "cue")])
+        assert wait_for(lambda: out.state()["vest"][3] == 0.5)
+        assert wait_for(lambda: len(sent) == 1)
+        assert sent[0][1:] == ("vest", 3, 0.5, 60_000.0, "cue")
+        # no more heartbeats: the child's thread stops everything by itself
+        assert wait_for(lambda: out.state()["vest"][3] == 0.0)
+        assert wait_for(lambda: out.stats().get("stalls") == 1)
+        out.submit([TactorCommand("sleeve", 1, 0.4, 60_000.0, "cue")])
+        assert wait_for(lambda: out.state()["sleeve"][1] == 0.4)
+        out.all_off("therapist's key")
+        assert wait_for(lambda: out.state()["sleeve"][1] == 0.0)
+        assert wait_for(lambda: out.stats().get("last_all_off") == "therapist's key")
+        assert out.stats()["process"]["alive"]
+    finally:
+        out.close()
+    assert not out.stats()["process"]["alive"]
