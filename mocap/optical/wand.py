@@ -72,6 +72,7 @@ RANSAC_PX = 1.5          # epipolar threshold of the start, px (centroids are go
 GATE_PX = 3.0            # an observation further than this from the first solution is left out of the second
 FINAL_TOLERANCE = 1e-8   # the adjustment's ftol/xtol/gtol: tighter moves the cameras by hundredths of a mm
 L_FRAME_TOLERANCE_MM = 10.0  # the L-frame's distances as triangulated may differ from its model's by this much
+LENGTH_SPREAD_OK = 0.05  # a pair's start is trusted when its wand lengths agree this well (median deviation)
 START_ROUNDS = 3         # resection-intersection rounds before the adjustment
 START_SCALE_PX = 10.0     # the robust loss of the first adjustment: the chained start is some pixels off everywhere
 
@@ -250,14 +251,34 @@ def _essential(Ri: np.ndarray, ti: np.ndarray, Rj: np.ndarray, tj: np.ndarray) -
 def _relative_pose(a: np.ndarray, b: np.ndarray, wand_mm: float, threshold: float
                    ) -> tuple[np.ndarray, np.ndarray, int] | None:
     """Camera j's pose relative to camera i (x_j = R x_i + t, t in mm) from the wand's ends in shared frames
-    (a, b: (frames, 2, 2) normalised), and the number of frames that agree; None if no geometry is found."""
+    (a, b: (frames, 2, 2) normalised), and the number of frames that agree; None if no geometry is found.
+
+    Both pairings of each frame's ends go to RANSAC, so half the correspondences are wrong by design. The wand
+    tells a wrong essential matrix from the right one: with the right one every frame's triangulated wand has the
+    same length. Each candidate RANSAC returns is judged by the spread of the lengths, the best kept if they agree
+    within a few percent. (A wand that kept one direction while a camera saw it is ambiguous even so: its ends
+    swapped in one view look like another rigid geometry. The spanning tree prefers the pairs that saw more, and
+    the resection after it repairs a poor start; `wand_motion` turns the wand, as an operator should.)"""
     p1 = np.concatenate([a[:, 0], a[:, 1], a[:, 0], a[:, 1]])
     p2 = np.concatenate([b[:, 0], b[:, 1], b[:, 1], b[:, 0]])     # both pairings: RANSAC sorts them out
-    E, _ = cv2.findEssentialMat(p1, p2, np.eye(3), method=cv2.RANSAC, prob=0.9999, threshold=threshold,
-                                maxIters=5000)
-    if E is None or E.shape[0] < 3:
+    best: tuple[float, np.ndarray, np.ndarray, int] | None = None
+    E_all, _ = cv2.findEssentialMat(p1, p2, np.eye(3), method=cv2.RANSAC, prob=0.9999, threshold=threshold,
+                                    maxIters=5000)
+    if E_all is None or E_all.shape[0] < 3:
         return None
-    E = E[:3]
+    for k in range(E_all.shape[0] // 3):
+        found = _pose_from_essential(E_all[3 * k:3 * k + 3], a, b, threshold)
+        if found is not None and (best is None or found[0] < best[0]):
+            best = found
+    if best is None or best[0] > LENGTH_SPREAD_OK:
+        return None
+    spread, R, t_unit, agree = best
+    return R, t_unit * wand_mm, agree
+
+
+def _pose_from_essential(E: np.ndarray, a: np.ndarray, b: np.ndarray, threshold: float
+                         ) -> tuple[float, np.ndarray, np.ndarray, int] | None:
+    """(the lengths' relative spread, R, t scaled to a unit wand, frames agreeing) for one essential matrix."""
     straight = _sampson(E, a[:, 0], b[:, 0]) + _sampson(E, a[:, 1], b[:, 1])
     crossed = _sampson(E, a[:, 0], b[:, 1]) + _sampson(E, a[:, 1], b[:, 0])
     b_ordered = np.where((crossed < straight)[:, None, None], b[:, ::-1], b)
@@ -269,12 +290,15 @@ def _relative_pose(a: np.ndarray, b: np.ndarray, wand_mm: float, threshold: floa
     _, R, t, _ = cv2.recoverPose(E, q1, q2, np.eye(3))
     h = cv2.triangulatePoints(np.hstack([np.eye(3), np.zeros((3, 1))]), np.hstack([R, t]), q1.T, q2.T)
     points = (h[:3] / h[3]).T.reshape(-1, 2, 3)
-    depth_ok = (points[..., 2] > 0).all(axis=1)
+    in_j = points @ R.T + t.ravel()
+    depth_ok = (points[..., 2] > 0).all(axis=1) & (in_j[..., 2] > 0).all(axis=1)
     lengths = np.linalg.norm(points[:, 0] - points[:, 1], axis=1)[depth_ok]
     if len(lengths) < 8:
         return None
-    scale = wand_mm / float(np.median(lengths))
-    return np.asarray(R), np.asarray(t).ravel() * scale, int(depth_ok.sum())
+    median = float(np.median(lengths))
+    spread = float(np.median(np.abs(lengths - median))) / median
+    agree = int((np.abs(lengths - median) < 3 * max(spread, 1e-3) * median).sum())
+    return spread, np.asarray(R), np.asarray(t).ravel() / median, agree
 
 
 def _order_ends(poses: np.ndarray, nrm: np.ndarray, points: np.ndarray | None = None) -> np.ndarray:
@@ -405,9 +429,7 @@ def calibrate_wand(observations: WandObservation, intrinsics: Sequence[Camera], 
             f"{', '.join(few)}: sees both wand ends in too few frames (needs {min_frames}); fix: wave the wand "
             "through that camera's view, both markers visible, and check that its images show exactly two blobs "
             "(no reflections: mask or remove them; threshold low enough for both markers)")
-    usable = np.flatnonzero(seen.sum(axis=1) >= 2)
-    if len(usable) > max_frames:
-        usable = usable[np.linspace(0, len(usable) - 1, max_frames).round().astype(int)]
+    usable = _decimate(seen, max_frames, 3 * min_frames)
     px = observations.centres_px[usable]
     seen = seen[usable]
     nrm = _normalised(cams, px)
@@ -438,7 +460,13 @@ def calibrate_wand(observations: WandObservation, intrinsics: Sequence[Camera], 
                        problem.points_mm.reshape(-1, 2, 3), wand_mm)
     residual = np.linalg.norm(problem.residuals_px(), axis=1)
     keep = residual < GATE_PX
-    problem = replace(problem, cam=problem.cam[keep], pt=problem.pt[keep], px=problem.px[keep])
+    # A frame left with one camera (the rest gated out) says nothing: out, with its length.
+    frame = problem.pt // 2
+    views = np.zeros(len(seen), dtype=int)
+    np.add.at(views, frame[keep & (problem.pt % 2 == 0)], 1)
+    keep &= views[frame] >= 2
+    problem = replace(problem, cam=problem.cam[keep], pt=problem.pt[keep], px=problem.px[keep],
+                      pairs=problem.pairs[views >= 2], lengths_mm=problem.lengths_mm[views >= 2])
     problem = bundle_adjust(problem, solve_intrinsics=solve_intrinsics, tolerance=FINAL_TOLERANCE)
     solved_cams = _cameras_from(cams, problem)
 
@@ -457,6 +485,22 @@ def calibrate_wand(observations: WandObservation, intrinsics: Sequence[Camera], 
         seconds=time.perf_counter() - started,
         world="l_frame" if isinstance(floor, LFrame) else "standing_subject" if floor is not None else "cameras_up",
         floor_fit_mm=floor_fit, solve_intrinsics=solve_intrinsics)
+
+
+def _decimate(seen: np.ndarray, max_frames: int, per_camera: int) -> np.ndarray:
+    """Indices of at most about ``max_frames`` frames seen by two or more cameras, evenly spread, plus frames of any
+    camera that would be left with fewer than ``per_camera`` (a camera at the edge of the rig sees the wand
+    rarely, and an even spread would thin it out below what its pose needs)."""
+    usable = np.flatnonzero(seen.sum(axis=1) >= 2)
+    if len(usable) <= max_frames:
+        return usable
+    chosen = set(usable[np.linspace(0, len(usable) - 1, max_frames).round().astype(int)].tolist())
+    for c in range(seen.shape[1]):
+        own = usable[seen[usable, c]]
+        want = min(len(own), per_camera)
+        if sum(1 for f in own if f in chosen) < want:
+            chosen.update(own[np.linspace(0, len(own) - 1, want).round().astype(int)].tolist())
+    return np.array(sorted(chosen), dtype=int)
 
 
 def _check_wand_mm(wand_mm: float) -> None:

@@ -201,6 +201,16 @@ def test_intrinsics_are_solved_when_asked():
     assert centre_error_mm(calibration.cameras, truth).max() < 50
 
 
+def test_a_camera_that_rarely_sees_the_wand_keeps_its_frames(rig):
+    truth, _, observations, _ = rig
+    px = observations.centres_px.copy()
+    px[60:, 3] = np.nan                     # cam4 sees the wand in the first 60 of 480 frames only
+    calibration = calibrate_wand(WandObservation(observations.camera_names, px), placeholders(truth), WAND_MM,
+                                 max_frames=100)
+    assert calibration.observations_used["cam4"] >= 2 * 55      # not thinned to an eighth with the rest
+    assert centre_error_mm(calibration.cameras, truth).max() < 3
+
+
 # --- bad input ------------------------------------------------------------------------------------------------------
 
 @pytest.fixture(scope="module")
