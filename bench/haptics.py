@@ -52,7 +52,7 @@ def serve_twin(kind: str, port_file: str, out_file: str) -> None:
     if kind == "board":
         from haptics.devices.board_twin import BoardPty, BoardTwin
         board = BoardTwin(TACTORS)
-        pty = BoardPty(board)
+        pty = BoardPty(board, realtime=True)
         Path(port_file).write_text(pty.port)
         sys.stdin.read()
         pty.stop()

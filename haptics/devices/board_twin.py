@@ -138,14 +138,23 @@ class BoardTwin(SerialTwin):
 
 
 class BoardPty(PtyTwin):
-    """A `BoardTwin` behind a pseudo-terminal; the server wakes at the watchdog deadline."""
+    """A `BoardTwin` behind a pseudo-terminal; the server wakes at the watchdog deadline. ``realtime``: its thread
+    asks for real-time priority (where the OS grants it), as the board is a microcontroller no other program
+    preempts; ``realtime_granted`` says whether it got it."""
 
     twin: BoardTwin
 
-    def __init__(self, twin: BoardTwin) -> None:
+    def __init__(self, twin: BoardTwin, realtime: bool = False) -> None:
+        self.realtime, self.realtime_granted = realtime, False
         super().__init__(twin)
 
     def _serve(self) -> None:
+        if self.realtime:
+            try:
+                os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(20))    # 0: this thread, on Linux
+                self.realtime_granted = True
+            except (AttributeError, OSError):
+                pass
         while not self._stop.is_set():
             timeout = PTY_POLL_S
             deadline = self.twin.deadline_s()

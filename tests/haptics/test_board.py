@@ -143,7 +143,7 @@ HOST = textwrap.dedent("""
 
 def test_the_watchdog_stops_the_motors_when_the_game_process_is_killed(tmp_path):
     board = BoardTwin(tactors=12)
-    with BoardPty(board) as pty:
+    with BoardPty(board, realtime=True) as pty:       # the board is a microcontroller: nothing preempts it
         host = subprocess.Popen([sys.executable, "-c", HOST, pty.port, str(tmp_path), "thread"], cwd=ROOT,
                                 stdout=subprocess.PIPE, stderr=subprocess.PIPE)
         try:
