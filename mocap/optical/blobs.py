@@ -196,19 +196,20 @@ def _slow_groups(image: np.ndarray, binary: np.ndarray, slow: np.ndarray, starts
     """The markers in the groups that are not one round blob: each group's exact 8-connected components (labelled
     in the binary image's crop around the group), judged alone, the oblong ones split or kept or rejected."""
     ends = np.append(starts[1:], len(xs))
+    x0s = np.minimum.reduceat(xs, starts)[slow]
+    x1s = np.maximum.reduceat(xs, starts)[slow] + 1
+    y0s = ys[starts[slow]]                              # pixels are in raster order within a group
+    y1s = ys[ends[slow] - 1] + 1
     pieces = []
     labels = []
     total = 0
-    for g in slow:
-        gx = xs[starts[g]:ends[g]]
-        gy = ys[starts[g]:ends[g]]
-        x0, y0 = int(gx.min()), int(gy.min())
+    for g, x0, x1, y0, y1 in zip(slow.tolist(), x0s.tolist(), x1s.tolist(), y0s.tolist(), y1s.tolist(),
+                                    strict=True):
+        run = slice(starts[g], ends[g])
         # A crop may hold pixels of another group too; they are not looked up, and cannot touch this group's.
-        found, crop_labels = cv2.connectedComponents(binary[y0:int(gy.max()) + 1, x0:int(gx.max()) + 1],
-                                                     connectivity=8, ltype=cv2.CV_16U)
-        local = crop_labels[gy - y0, gx - x0].astype(np.intp)
+        found, crop_labels = cv2.connectedComponents(binary[y0:y1, x0:x1], connectivity=8, ltype=cv2.CV_16U)
+        labels.append(crop_labels[ys[run] - y0, xs[run] - x0].astype(np.intp) + total)
         pieces.append(np.arange(starts[g], ends[g]))
-        labels.append(local + total)
         total += found
     index = np.concatenate(pieces)
     component = np.concatenate(labels)
@@ -228,22 +229,36 @@ def _slow_groups(image: np.ndarray, binary: np.ndarray, slow: np.ndarray, starts
     oblong = np.flatnonzero(sized & ~round_)
     if not len(oblong):
         return kept
-    # The dark level, for the light a merged blob has below the threshold: a sparse sample is enough.
-    background = float(np.median(image[::32, ::32]))
     last = np.append(first[1:], len(pxs))
-    for k in oblong:
-        run = slice(first[k], last[k])
-        two = None
-        if (options.split and parts.elongation[k] > options.split_elongation
-                and parts.area[k] >= 2 * options.min_area_px):
-            two = _split_two(image, binary, pxs[run], pys[run], plum[run], options, background)
-        if two is not None:
-            stats["split"] += 1
-            kept.append(two)
-        elif parts.elongation[k] <= options.max_elongation and parts.fill[k] >= options.min_fill:
-            kept.append(parts.take(np.array([k])))     # one marker seen obliquely or smeared
-        else:
-            stats["odd_shape"] += 1
+    tried = np.zeros(len(first), bool)
+    if options.split:
+        tried[oblong] = (parts.elongation[oblong] > options.split_elongation) & (
+            parts.area[oblong] >= 2 * options.min_area_px)
+    if tried.any():
+        # The dark level, for the light a blob has above it: a sparse sample of the image is enough.
+        background = float(np.median(image[::32, ::32]))
+        chosen = np.flatnonzero(tried)
+        pairs, split, lit = _split_pairs(image, binary, first[chosen], last[chosen], pxs, pys, plum, background,
+                                         options)
+        for j in np.flatnonzero(split) if options.refine_splits else []:
+            rows, columns = np.divmod(lit[j], image.shape[1])
+            refined = _refine_two(columns, rows, image.reshape(-1)[lit[j]], background,
+                                  pairs.centres_px[2 * j:2 * j + 2], options)
+            if refined is None:
+                split[j] = False                           # one oblong marker explains the light as well
+            else:
+                pairs.centres_px[2 * j:2 * j + 2] = refined
+        kept.append(pairs.take(np.repeat(split, 2)))
+        stats["split"] += int(np.count_nonzero(split))
+        tried[chosen[split]] = True
+        tried[chosen[~split]] = False
+    # The rest: one marker seen obliquely or smeared, or no marker at all.
+    single = np.zeros(len(first), bool)
+    single[oblong] = True
+    single &= ~tried
+    one = single & (parts.elongation <= options.max_elongation) & (parts.fill >= options.min_fill)
+    stats["odd_shape"] += int(np.count_nonzero(single & ~one))
+    kept.append(parts.take(one))
     return kept
 
 
@@ -306,78 +321,127 @@ def _empty(stats: dict[str, int]) -> Blobs:
     return Blobs(np.zeros((0, 2)), np.zeros(0), np.zeros(0), np.zeros(0, bool), stats)
 
 
-def _split_two(image: np.ndarray, binary: np.ndarray, xs: np.ndarray, ys: np.ndarray, luminance: np.ndarray,
-               options: BlobOptions, background: float) -> _Measured | None:
-    """Two markers' centres from an elongated blob by the moments of a two-marker mixture, or None when the
-    moments do not describe two markers of a size ``min_split_ratio`` apart.
+def _split_pairs(image: np.ndarray, binary: np.ndarray, first: np.ndarray, last: np.ndarray, xs: np.ndarray,
+                 ys: np.ndarray, luminance: np.ndarray, background: float,
+                 options: BlobOptions) -> tuple[_Measured, np.ndarray, list[np.ndarray]]:
+    """Two markers from each of k elongated pixel runs ``first[j]:last[j]`` by the moments of a two-marker
+    mixture, all at once: the markers (2k, rows 2j and 2j + 1 from run j), which runs split (k,), the others
+    because their moments do not describe two markers at least ``min_split_ratio`` radii apart, and (for
+    ``refine_splits``) each run's pixels with their rim, as flat indices into the image.
 
-    When two markers' light adds up, the blob's light is a mixture: along the major axis its variance is the
-    markers' own s² plus q d² (d their distance, q = p (1 - p), p one marker's share of the light), across
-    the axis just s², and its third moment along the axis is q (1 - 2p) d³ (both markers' own profiles are
-    symmetric). Three moments, three unknowns: no iterations, no model of the profile. The light is that of the
-    blob's own pixels and a rim of `SPLIT_RIM_PX` below the threshold, less the dark level, so the faint skirt
-    the threshold cut off counts too; other blobs' pixels in the rim are left out.
+    When two markers' light adds up, the blob's light is a mixture: along its major axis the variance is the
+    markers' own s² plus q d² (d their distance, q = p (1 - p), p the share of the light of the marker on the
+    axis' negative side), across the axis just s², and the third moment along the axis is q (2p - 1) d³ (each
+    marker's own profile is symmetric). Three moments, three unknowns: no iterations and no model of the light
+    profile. The light is the pixels' grey level less the dark level ``background``.
     """
-    height, width = image.shape
-    x0 = max(int(xs.min()) - SPLIT_RIM_PX, 0)
-    x1 = min(int(xs.max()) + SPLIT_RIM_PX + 1, width)
-    y0 = max(int(ys.min()) - SPLIT_RIM_PX, 0)
-    y1 = min(int(ys.max()) + SPLIT_RIM_PX + 1, height)
-    own = np.zeros((y1 - y0, x1 - x0), np.uint8)
-    own[ys - y0, xs - x0] = 1
-    rim = cv2.dilate(own, _RIM_KERNEL)
-    # In the rim but another blob's: not this blob's light.
-    rim[(binary[y0:y1, x0:x1] > 0) & (own == 0)] = 0
-    rows, columns = np.nonzero(rim)
-    raw = image[y0:y1, x0:x1][rows, columns]
-    light = raw.astype(np.float64) - background
-    x = columns.astype(np.float64) + x0
-    y = rows.astype(np.float64) + y0
-    total = float(light.sum())
-    if not total > 0:
-        return None
-    mean = np.array([light @ x, light @ y]) / total
-    dx = x - mean[0]
-    dy = y - mean[1]
-    covariance = np.array([[light @ (dx * dx), light @ (dx * dy)], [light @ (dx * dy), light @ (dy * dy)]]) / total
-    eigenvalues, eigenvectors = np.linalg.eigh(covariance)
-    axis = eigenvectors[:, 1]
-    spread = float(eigenvalues[1] - eigenvalues[0])           # q d²
-    across = float(eigenvalues[0])                             # s²
-    if not (spread > 0 and across > 0):
-        return None
-    along = dx * axis[0] + dy * axis[1]
-    skew = float(light @ along ** 3) / total                   # q (1 - 2p) d³
-    # skew² / spread³ = (1 - 4q) / q, so q = 1 / (4 + skew² / spread³).
-    q = 1.0 / (4.0 + skew * skew / spread ** 3)
-    distance = float(np.sqrt(spread / q))
-    lean = float(np.sqrt(max(1.0 - 4.0 * q, 0.0)))             # |1 - 2p|
-    share = 0.5 * (1.0 - lean) if skew > 0 else 0.5 * (1.0 + lean)   # p: the share of the marker on the - side
-    if min(share, 1.0 - share) < MIN_SHARE:
-        return None                                          # a lopsided blob, not two markers
-    # A filled disc of radius r has variance r²/4 across: the markers' radius from s².
-    radius = 2.0 * np.sqrt(across)
-    if distance < options.min_split_ratio * radius:
-        return None
-    centres = np.stack([mean - (1.0 - share) * distance * axis, mean + share * distance * axis])
-    if options.refine_splits:
-        refined = _refine_two(x, y, light, raw < 255, centres, covariance, options)
-        if refined is None:
-            return None
-        centres = refined
-    # Each blob pixel to the nearer centre: the two markers' areas and peaks.
-    pixel = np.stack([xs, ys], axis=1).astype(np.float64)
-    owner = (((pixel - centres[0]) ** 2).sum(axis=1) > ((pixel - centres[1]) ** 2).sum(axis=1)).astype(np.intp)
-    areas = np.bincount(owner, minlength=2).astype(np.float64)
-    if areas.min() < options.min_area_px:
-        return None
-    peaks = np.array([luminance[owner == k].max() for k in (0, 1)], dtype=np.float64)
-    return _Measured(centres, areas, peaks, np.ones(2), np.ones(2), np.ones(2, bool))
+    count = len(first)
+    height, width_px = image.shape
+    lengths = last - first
+    run = np.repeat(np.arange(count), lengths)
+    index = np.arange(len(run)) + np.repeat(first - np.cumsum(lengths) + lengths, lengths)
+    # The light: each run's own pixels and a one-pixel rim below the threshold, where the skirt the threshold
+    # cut off fades into the dark (other blobs' pixels left out); runs sorted one after another.
+    own = ys[index].astype(np.int64) * width_px + xs[index]
+    step = np.array([-width_px - 1, -width_px, -width_px + 1, -1, 1, width_px - 1, width_px, width_px + 1])
+    near = (own[:, None] + step[None, :]).ravel()
+    near_run = np.repeat(run, len(step))
+    inside = (near >= 0) & (near < height * width_px)
+    near, near_run = near[inside], near_run[inside]
+    dark = binary.reshape(-1)[near] == 0       # the image's edge wraps to the next row: a dark pixel there is
+    near, near_run = near[dark], near_run[dark]    # still dark and adds nothing but a little noise
+    key = np.unique(near_run * (height * width_px) + near)
+    rim_run = key // (height * width_px)
+    rim = key - rim_run * (height * width_px)
+    pixel = np.concatenate([own, rim])
+    pixel_run = np.concatenate([run, rim_run])
+    order = np.argsort(pixel_run, kind="stable")
+    pixel, pixel_run = pixel[order], pixel_run[order]
+    sizes = np.bincount(pixel_run, minlength=count)
+    starts = np.cumsum(sizes) - sizes
+    py_, px_ = np.divmod(pixel, width_px)
+    # About each run's first pixel, so the third moments' sums stay small.
+    x = (px_ - xs[first][pixel_run]).astype(np.float64)
+    y = (py_ - ys[first][pixel_run]).astype(np.float64)
+    light = image.reshape(-1)[pixel] - background
+    terms = np.empty((10, len(x)))
+    terms[0] = light
+    np.multiply(light, x, out=terms[1])
+    np.multiply(light, y, out=terms[2])
+    np.multiply(terms[1], x, out=terms[3])
+    np.multiply(terms[1], y, out=terms[4])
+    np.multiply(terms[2], y, out=terms[5])
+    np.multiply(terms[3], x, out=terms[6])
+    np.multiply(terms[3], y, out=terms[7])
+    np.multiply(terms[4], y, out=terms[8])
+    np.multiply(terms[5], y, out=terms[9])
+    sums = np.add.reduceat(terms, starts, axis=1)
+    total = sums[0]
+    m = sums[1:] / total                               # raw moments: x y xx xy yy xxx xxy xyy yyy
+    mx, my = m[0], m[1]
+    cxx = m[2] - mx * mx
+    cxy = m[3] - mx * my
+    cyy = m[4] - my * my
+    half = 0.5 * (cxx + cyy)
+    root = np.sqrt(np.maximum(0.25 * (cxx - cyy) ** 2 + cxy * cxy, 0.0))
+    spread = 2.0 * root                                # major - minor variance: q d²
+    across = half - root                               # s²
+    angle = 0.5 * np.arctan2(2.0 * cxy, cxx - cyy)
+    ax, ay = np.cos(angle), np.sin(angle)
+    # Central third moments, then the one along the major axis.
+    m30 = m[5] - 3 * mx * m[2] + 2 * mx ** 3
+    m21 = m[6] - 2 * mx * m[3] - my * m[2] + 2 * mx * mx * my
+    m12 = m[7] - 2 * my * m[3] - mx * m[4] + 2 * mx * my * my
+    m03 = m[8] - 3 * my * m[4] + 2 * my ** 3
+    skew = ax ** 3 * m30 + 3 * ax * ax * ay * m21 + 3 * ax * ay * ay * m12 + ay ** 3 * m03   # q (2p - 1) d³
+    with np.errstate(invalid="ignore", divide="ignore"):
+        q = 1.0 / (4.0 + skew * skew / spread ** 3)    # skew² / spread³ = (1 - 4q) / q
+        distance = np.sqrt(spread / q)
+        lean = np.sqrt(np.maximum(1.0 - 4.0 * q, 0.0))       # |2p - 1|; the fainter marker is the long tail
+        share = np.where(skew > 0, 0.5 * (1.0 + lean), 0.5 * (1.0 - lean))
+        # A filled disc of radius r has variance r²/4 across: the markers' radius from s².
+        ok = ((total > 0) & (spread > 0) & (across > 0) & (np.minimum(share, 1.0 - share) >= MIN_SHARE)
+              & (distance >= options.min_split_ratio * 2.0 * np.sqrt(across)))
+    ok &= np.isfinite(distance)
+    distance = np.where(ok, distance, 0.0)
+    share = np.where(ok, share, 0.5)
+    axis = np.stack([ax, ay], axis=1)
+    origin = np.stack([xs[first], ys[first]], axis=1) + np.stack([mx, my], axis=1)
+    centres = np.empty((count, 2, 2))
+    centres[:, 0] = origin - ((1.0 - share) * distance)[:, None] * axis
+    centres[:, 1] = origin + (share * distance)[:, None] * axis
+    # Each pixel to the nearer of its run's two centres: the markers' areas and peaks.
+    px = xs[index] - centres[run, 0, 0]
+    py = ys[index] - centres[run, 0, 1]
+    qx = xs[index] - centres[run, 1, 0]
+    qy = ys[index] - centres[run, 1, 1]
+    owner = 2 * run + (qx * qx + qy * qy < px * px + py * py)
+    areas = np.bincount(owner, minlength=2 * count)
+    peaks = np.zeros(2 * count, luminance.dtype)
+    np.maximum.at(peaks, owner, luminance[index])
+    ok &= areas.reshape(count, 2).min(axis=1) >= options.min_area_px
+    # Two round markers span their distance plus a marker's width along the axis, and a marker's width across
+    # it: a streak or a bar, whose moments a pair can mimic, does not.
+    bx = xs[index] - origin[run, 0]
+    by = ys[index] - origin[run, 1]
+    along = bx * ax[run] + by * ay[run]
+    side = by * ax[run] - bx * ay[run]
+    own_starts = np.cumsum(lengths) - lengths
+    length = np.maximum.reduceat(along, own_starts) - np.minimum.reduceat(along, own_starts)
+    width = np.maximum.reduceat(side, own_starts) - np.minimum.reduceat(side, own_starts)
+    ok &= np.abs(length - (distance + width)) <= np.maximum(EXTENT_SLACK_PX, EXTENT_SLACK * length)
+    # Touching the image's edge, a marker is cut and its moments are not a pair's.
+    ok &= (np.minimum.reduceat(xs[index], own_starts) > 0) & (np.minimum.reduceat(ys[index], own_starts) > 0)
+    ok &= (np.maximum.reduceat(xs[index], own_starts) < width_px - 1)
+    ok &= (np.maximum.reduceat(ys[index], own_starts) < height - 1)
+    lit = np.split(pixel, starts[1:]) if options.refine_splits else []
+    return _Measured(centres.reshape(-1, 2), areas, peaks, np.ones(2 * count), np.ones(2 * count),
+                     np.ones(2 * count, bool)), ok, lit
 
 
-SPLIT_RIM_PX = 2           # pixels around a merged blob whose light counts too: where it fades into the background
-_RIM_KERNEL = np.ones((2 * SPLIT_RIM_PX + 1, 2 * SPLIT_RIM_PX + 1), np.uint8)
 MIN_SHARE = 0.1            # each of two split markers carries at least this share of the light
+EXTENT_SLACK_PX = 1.5      # how far a pair's length may differ from their distance plus a marker's width (px)
+EXTENT_SLACK = 0.2         # ... or this fraction of the length, when more
 
 
 @dataclass
@@ -502,14 +566,15 @@ def _fit_oblong(pixels: np.ndarray, value: np.ndarray, centre: np.ndarray, covar
     return cost
 
 
-def _refine_two(x: np.ndarray, y: np.ndarray, light: np.ndarray, unsaturated: np.ndarray, centres: np.ndarray,
-                covariance: np.ndarray, options: BlobOptions) -> np.ndarray | None:
-    """Split centres polished by fitting two markers' light to the pixels (`_fit_two`: added, or one in front),
-    or None when one oblong marker (`_fit_oblong`) explains the pixels about as well (then it is not split).
-    Saturated pixels are left out: their true value is unknown. Unchanged ``centres`` when the fits fail or
-    move a centre more than ``max_refine_px``."""
-    pixels = np.column_stack([x[unsaturated], y[unsaturated]])
-    value = light[unsaturated]
+def _refine_two(xs: np.ndarray, ys: np.ndarray, luminance: np.ndarray, background: float, centres: np.ndarray,
+                options: BlobOptions) -> np.ndarray | None:
+    """Split centres polished by fitting two markers' light to the blob's pixels (`_fit_two`: added, or one in
+    front), or None when one oblong marker (`_fit_oblong`) explains the pixels about as well (then it is not
+    split). Saturated pixels are left out: their true value is unknown. Unchanged ``centres`` when the fits
+    fail or move a centre more than ``max_refine_px``."""
+    unsaturated = luminance < 255
+    pixels = np.column_stack([xs[unsaturated], ys[unsaturated]]).astype(np.float64)
+    value = luminance[unsaturated] - background
     if len(value) < 12:
         return centres
     fits = [f for f in (_fit_two(pixels, value, centres, True), _fit_two(pixels, value, centres, False))
@@ -517,7 +582,7 @@ def _refine_two(x: np.ndarray, y: np.ndarray, light: np.ndarray, unsaturated: np
     if not fits:
         return centres
     best = min(fits, key=lambda f: f.cost)
-    oblong = _fit_oblong(pixels, value, centres.mean(axis=0), covariance)
+    oblong = _fit_oblong(pixels, value, centres.mean(axis=0), np.cov(pixels.T, bias=True))
     if oblong is not None and best.cost > SPLIT_GAIN * oblong:
         return None
     if not np.isfinite(best.centres_px).all() or np.abs(best.centres_px - centres).max() > options.max_refine_px:
