@@ -18,7 +18,7 @@ from __future__ import annotations
 import math
 from typing import Any
 
-from panda3d.core import LineSegs, NodePath
+from panda3d.core import Geom, GeomNode, GeomTristrips, GeomVertexData, GeomVertexFormat, GeomVertexWriter, NodePath
 
 from game.hud import GREEN, GREY, HIGHLIGHT, WHITE, YELLOW
 from haptics.layout import AXES, TactorLayout, TactorPlacement, bone_axis
@@ -99,11 +99,11 @@ class HapticsPanel:
         self.devices_text = hud.text(self._devices_line(), (self.right, 0.555), fg=GREY, align="right", scale=0.066,
                                      parent=self.root)
         width = self.right - self.left
+        self.tab_band = hud.panel(0, 0, *BAND, colour=ROW_BAND, parent=self.root)     # under the tabs' names
         self.tabs = []
         for i, name in enumerate(PAGES):
             x = self.left + width * (i + 0.5) / len(PAGES)
             self.tabs.append(hud.text(name, (x, 0.44), align="center", scale=0.072, parent=self.root))
-        self.tab_band = hud.panel(0, 0, *BAND, colour=ROW_BAND, parent=self.root)
         self.page_root = self.root.attachNewNode("page")
         self.hints = [hud.text("", (self.left, y), align="left", fg=GREY, scale=0.066, parent=self.root)
                       for y in (-0.8, -0.89)]
@@ -196,7 +196,7 @@ class HapticsPanel:
             self.cal_lines = [hud.text("", (self.left + 0.04, y), align="left", scale=s, fg=c,
                                        wordwrap=(self.right - self.left - 0.1) / s, parent=self.page_root)
                               for y, s, c in ((0.3, 0.075, WHITE), (0.17, 0.09, YELLOW), (0.03, 0.075, WHITE),
-                                              (-0.1, 0.075, GREEN), (-0.25, 0.066, GREY))]
+                                              (-0.1, 0.075, GREEN), (-0.25, 0.066, GREY), (-0.4, 0.066, GREY))]
         else:
             self._build_plot()
         self.paint()
@@ -275,6 +275,8 @@ class HapticsPanel:
         lines[3].setText(f"Calibration factor {factor:.2f} from {len(self.trials)} trials (stored)" if factor
                          else f"{len(self.trials)} trials kept; two are needed for a factor")
         lines[4].setText(f"Stored factor now: {self.profile.haptics.get('calibration_factor', 1.0):.2f}")
+        kept = "   ".join(f"{t:.2f} → {p:.2f}" for t, p in self.trials[-6:])
+        lines[5].setText(f"Trials (true → felt, m/s): {kept}" if kept else "")
 
     # --- the pages' work -----------------------------------------------------------------------------------------
     def trial_speed(self) -> float:
@@ -384,15 +386,10 @@ class HapticsPanel:
             series = self.plot[name]
             if len(series) < 2:
                 continue
-            segs = LineSegs(f"plot-{name}")
-            segs.setThickness(3.0)
-            segs.setColor(*YELLOW)
             count = int(PLOT_S * 30)
-            for i, level in enumerate(series):
-                x = x1 - (len(series) - 1 - i) * (x1 - x0) / count
-                y = y0 + 0.01 + level * (y1 - y0 - 0.02)
-                segs.moveTo(x, 0, y) if i == 0 else segs.drawTo(x, 0, y)
-            self.plot_lines[name] = self.page_root.attachNewNode(segs.create())
+            points = [(x1 - (len(series) - 1 - i) * (x1 - x0) / count, y0 + 0.01 + level * (y1 - y0 - 0.02))
+                      for i, level in enumerate(series)]
+            self.plot_lines[name] = self.page_root.attachNewNode(_area(f"plot-{name}", points, y0 + 0.01))
 
     # --- the frame -----------------------------------------------------------------------------------------------
     def update(self, dt_s: float) -> bool:
@@ -462,3 +459,21 @@ def _copy(value: Any) -> Any:
     if isinstance(value, list):
         return [_copy(v) for v in value]
     return value
+
+
+def _area(name: str, points: list[tuple[float, float]], floor: float, colour=YELLOW) -> GeomNode:
+    """The area under a curve as filled triangles (a line's width is not kept by every renderer; a fill is)."""
+    data = GeomVertexData(name, GeomVertexFormat.getV3c4(), Geom.UHStream)
+    vertex, col = GeomVertexWriter(data, "vertex"), GeomVertexWriter(data, "color")
+    strip = GeomTristrips(Geom.UHStream)
+    for k, (x, y) in enumerate(points):
+        for z in (floor, max(y, floor + 0.006)):        # a hairline at rest, so the axis shows
+            vertex.addData3(x, 0, z)
+            col.addData4(*colour)
+        strip.addVertices(2 * k, 2 * k + 1)
+    strip.closePrimitive()
+    geom = Geom(data)
+    geom.addPrimitive(strip)
+    node = GeomNode(name)
+    node.addGeom(geom)
+    return node
