@@ -3,6 +3,7 @@ import json
 import os
 import subprocess
 import sys
+import time
 from pathlib import Path
 
 import numpy as np
@@ -79,21 +80,30 @@ def test_frames_matched_by_index_become_points_in_mm(scene):
 
 def test_a_late_or_missing_camera_is_waited_for_then_left_out(scene):
     cameras, points = scene
-    node, sink = _reconstruction(cameras, wait_frames=2)
+    node, sink = _reconstruction(cameras, wait_s=0.05)
     rng = np.random.default_rng(1)
-    for frame in range(4):
+
+    def emitted():
+        return [s for s in sink.samples if s.stream == "mocap.points"]
+
+    for frame in range(2):
         views = _views(cameras, points, rng)
-        for c in (0, 1, 2):                              # camera 3 never sends
+        for c in (0, 1, 2):                              # camera 3 does not send
             _blobs(node, c, frame, views[c])
-    emitted = [s for s in sink.samples if s.stream == "mocap.points"]
-    assert len(emitted) == 2 and node.partial == 2       # frames 0 and 1, once frames 2 and 3 arrived
+    assert not emitted()                                 # waiting for camera 3
+    time.sleep(0.08)
+    node.poll(0.0)
+    assert len(emitted()) == 2 and node.partial == 2 and all(len(s.value) == len(points) for s in emitted())
     _blobs(node, 3, 0, views[3])                         # frame 0 has gone: late, counted
     assert node.late == 1
     node.on_sample(Sample(0.0, LOST, [3]))               # told the camera is lost: no more waiting
-    assert len([s for s in sink.samples if s.stream == "mocap.points"]) == 4
+    for c in (0, 1, 2):
+        _blobs(node, c, 2, views[c])
+    assert len(emitted()) == 3
     _blobs(node, 0, 9, views[0])
-    _blobs(node, 0, 12, views[0])                        # one camera alone cannot make a point
-    assert node.incomplete == 1
+    time.sleep(0.08)
+    node.poll(0.0)                                       # one camera alone cannot make a point
+    assert node.incomplete == 1 and len(emitted()) == 3
     _blobs(node, 1, 99, "not an array")
     _blobs(node, 7, 99, views[0])                        # a camera the calibration lacks
     assert node.dropped == 2

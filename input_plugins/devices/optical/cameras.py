@@ -53,6 +53,7 @@ BLOBS = "optical.blobs"
 LOST = "optical.lost"
 SOURCES = ("simulated", "folder", "uvc")
 MAX_FRAMES_PER_POLL = 6       # after a stall, trigger at most this many frames at once, then skip ahead
+MAX_IN_FLIGHT = 3             # a camera this many frames behind: the next frame is not triggered at all
 
 
 class CameraLink:
@@ -144,6 +145,7 @@ class OpticalCameras(Filter):
         if self.source_kind:
             self.config["source"] = self.source_kind
         self.links: list[CameraLink] = []
+        self._outbox: list[Sample] = []
         self.cameras: list[Any] = []
         self.calibration: dict[str, Any] = {}
 
@@ -195,6 +197,7 @@ class OpticalCameras(Filter):
         self._frame = 0
         self._lost_reported: list[int] = []
         self.decode_errors = 0
+        self.skipped_frames = 0
 
     def _wait_ready(self) -> None:
         deadline = time.monotonic() + self.config["startup_s"]
@@ -213,6 +216,8 @@ class OpticalCameras(Filter):
 
     def close(self) -> None:
         links, self.links = self.links, []
+        if links:
+            self._closed_links = links            # their figures stay for stats() after the graph closes
         for link in links:
             try:
                 link.handle.close()
@@ -243,6 +248,11 @@ class OpticalCameras(Filter):
                 self._receive(link, min(0.05, max(0.0, deadline - time.monotonic())))
                 if link.last_frame >= self._frame - 1:
                     break
+        # Every camera read before any blobs go on, so that the reconstruction sees each frame whole, not the first
+        # camera's newer frames before the others' older ones.
+        outbox, self._outbox = self._outbox, []
+        for sample in sorted(outbox, key=lambda s: (s.value["frame"], s.value["camera"])):
+            self.emit(sample)
         self._check_silent(lockstep and time.monotonic() > deadline)
 
     def _trigger_due(self, now_s: float) -> int:
@@ -255,6 +265,11 @@ class OpticalCameras(Filter):
             self._last_s += period
             wire = self.trigger(self._frame, self._last_s)
             if wire is None:
+                continue
+            if any(not link.lost and link.triggers - link.frames >= MAX_IN_FLIGHT for link in self.links):
+                # A camera cannot keep up (a slow machine): the whole frame is skipped, as a sync generator holds
+                # off, rather than letting latency grow or leaving that camera out of every frame.
+                self.skipped_frames += 1
                 continue
             for link in self.links:
                 if link.lost:
@@ -295,10 +310,10 @@ class OpticalCameras(Filter):
                 if len(link.ms_2d) > 1200:
                     del link.ms_2d[:600]
                 if emit:
-                    self.emit(Sample(float(message["time_s"]), BLOBS,
-                                     {"camera": link.index, "name": link.name, "frame": message["frame"],
-                                      "time_s": float(message["time_s"]), "centres_px": message["centres_px"]},
-                                     "px"))
+                    self._outbox.append(Sample(float(message["time_s"]), BLOBS,
+                                               {"camera": link.index, "name": link.name, "frame": message["frame"],
+                                                "time_s": float(message["time_s"]),
+                                                "centres_px": message["centres_px"]}, "px"))
 
     def _check_silent(self, lockstep_timed_out: bool) -> None:
         wall = time.monotonic()
@@ -324,8 +339,9 @@ class OpticalCameras(Filter):
     def stats(self) -> dict[str, Any]:
         out = super().stats()
         out["source"] = self.config["source"]
-        out["cameras"] = [link.stats() for link in self.links]
+        out["cameras"] = [link.stats() for link in self.links or getattr(self, "_closed_links", [])]
         out["decode_errors"] = getattr(self, "decode_errors", 0)
+        out["skipped_frames"] = getattr(self, "skipped_frames", 0)
         return out
 
 

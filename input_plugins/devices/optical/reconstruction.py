@@ -14,10 +14,11 @@ given here wins), ``optical.lost`` (cameras to stop waiting for) and ``optical.b
 sample on (the simulated skeleton, speech, EMG ...). Frames are put together
 
 - by index (triggered cameras: simulated, folder): a frame is reconstructed when every live camera has sent it,
-  or, missing a camera, once a frame ``wait_frames`` newer has arrived (then from the cameras it has, if two or
-  more: ``partial``; else dropped and counted as ``incomplete``). Blobs of a frame already gone are ``late``.
+  or, missing a camera, ``wait_s`` after its first blobs came (then from the cameras it has, if two or more:
+  ``partial``; else dropped and counted as ``incomplete``). Blobs of a frame already gone are ``late``.
 - by time (free-running cameras: uvc): the oldest waiting blobs of each camera within half a period of each other
-  make a frame, stamped with their mean time.
+  make a frame, stamped with their mean time (a camera that has sent nothing is waited for while the others'
+  blobs span less than ``wait_s``).
 
 Each frame goes through `mocap.optical.reconstruct.Reconstructor` (epipolar correspondence, triangulation, the
 reprojection gate, ghost rejection) and leaves as one ``mocap.points`` sample stamped with the frame's time.
@@ -51,7 +52,7 @@ class OpticalReconstruction(Filter):
         "max_epipolar_px": Param(float, 2.0, "blob pairs this close to each other's epipolar line correspond"),
         "max_reprojection_px": Param(float, 1.5, "every view of a point reprojects within this"),
         "min_views": Param(int, 2, "cameras a point needs"),
-        "wait_frames": Param(int, 3, "frames an incomplete frame waits for a late camera"),
+        "wait_s": Param(float, 0.25, "how long an incomplete frame waits for a late camera (wall clock)"),
         "rate_hz": Param(float, 0.0, "time matching: the cameras' frame rate (0: as the cameras say)"),
     }
 
@@ -142,7 +143,7 @@ class OpticalReconstruction(Filter):
             if frame <= self._last_frame:
                 self.late += 1
                 return
-            entry = self._pending.setdefault(frame, {"time_s": time_s, "views": {}})
+            entry = self._pending.setdefault(frame, {"time_s": time_s, "views": {}, "since_s": time.monotonic()})
             entry["views"][camera] = centres
         self._flush()
 
@@ -153,11 +154,12 @@ class OpticalReconstruction(Filter):
         if self.match == "time":
             self._flush_by_time()
             return
+        wall = time.monotonic()
         while self._pending:
             oldest = min(self._pending)
             entry = self._pending[oldest]
             complete = self.live <= set(entry["views"])
-            if not (complete or max(self._pending) - oldest >= self.config["wait_frames"]
+            if not (complete or wall - entry["since_s"] > self.config["wait_s"]
                     or len(self._pending) > MAX_PENDING_FRAMES):
                 return
             del self._pending[oldest]
@@ -173,13 +175,16 @@ class OpticalReconstruction(Filter):
             oldest_s = min(t for t, _ in heads.values())
             newest_s = max(q[-1][0] for q in self._queues.values() if q)
             waiting = [c for c in self.live if c not in heads]
-            if waiting and newest_s - oldest_s < self.config["wait_frames"] / self.rate_hz:
+            if waiting and newest_s - oldest_s < self.config["wait_s"]:
                 return                   # a live camera has not sent this instant yet
             group = {c: head for c, head in heads.items() if head[0] - oldest_s <= half_s}
             for c in group:
                 self._queues[c].popleft()
             self._reconstruct(float(np.mean([t for t, _ in group.values()])),
                               {c: centres for c, (_, centres) in group.items()})
+
+    def poll(self, now_s: float) -> None:
+        self._flush()                    # a frame still waiting for a silent camera goes when its time is up
 
     def _reconstruct(self, time_s: float, views: dict[int, np.ndarray]) -> None:
         if len(views) < 2:
