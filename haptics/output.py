@@ -138,6 +138,7 @@ class _DeviceState:
         self.backoff_s = BACKOFF_START_S
         self.reopen_attempts = 0
         self.losses = 0
+        self.reopening: threading.Thread | None = None
 
 
 class HapticOutput:
@@ -397,8 +398,14 @@ class HapticOutput:
                 except Exception as exc:
                     self._lose(state, now, exc)
         for state in self._states.values():
-            if state.device.lost and now >= state.retry_at_s:
-                self._open(state, now)
+            if state.device.lost and now >= state.retry_at_s and state.reopening is None:
+                if self._thread is None:         # stepped by a test: in line
+                    self._open(state, now)
+                else:                            # a slow open (a silent port, a Player not answering) must not
+                    state.retry_at_s = float("inf")    # hold the other devices' pulses up
+                    state.reopening = threading.Thread(target=self._reopen, args=(state,), daemon=True,
+                                                       name=f"haptics-reopen-{state.device.name}")
+                    state.reopening.start()
         self._report(started, sent_devices, now)
         with self._lock:
             due = min(self._scheduler.next_change_s(), self._next_stop_poll_s, now + MAX_SLEEP_S)
@@ -464,10 +471,13 @@ class HapticOutput:
     # --- lost and found ------------------------------------------------------------------------------------
     def _lose(self, state: _DeviceState, now: float, exc: BaseException) -> None:
         device = state.device
-        device.lost, device.last_error = True, f"{type(exc).__name__}: {exc}"
+        error = f"{type(exc).__name__}: {exc}"
+        again = device.lost and error == device.last_error       # a reopen failing as before: not news
+        device.lost, device.last_error = True, error
         state.losses += 1
         state.retry_at_s = now + state.backoff_s
-        log.warning("haptics: %s lost (%s); reopening in %.1f s", device.name, device.last_error, state.backoff_s)
+        (log.debug if again else log.warning)("haptics: %s lost (%s); reopening in %.1f s", device.name, error,
+                                               state.backoff_s)
         state.backoff_s = min(BACKOFF_MAX_S, state.backoff_s * 2)
         with self._lock:
             self._scheduler.clear(device.name)
@@ -475,6 +485,13 @@ class HapticOutput:
             device.close()
         except Exception:
             pass
+
+    def _reopen(self, state: _DeviceState) -> None:
+        try:
+            self._open(state, self.clock())
+        finally:
+            state.reopening = None
+            self._wake.set()
 
     def _open(self, state: _DeviceState, now: float, first: bool = False) -> None:
         device = state.device

@@ -189,3 +189,20 @@ def test_with_the_output_in_its_own_process_a_killed_game_stops_the_motors_at_on
             host.stderr.close()
     # the output process saw its pipe close and said STOP_ALL itself: the watchdog had nothing to do
     assert not board.trips
+
+
+def test_reopening_a_silent_board_does_not_hold_up_the_other_devices(tmp_path):
+    master, slave = os.openpty()                      # a port that exists but never answers
+    try:
+        out = HapticOutput.from_config([{"type": "vibrotactor_board", "name": "sleeve", "port": os.ttyname(slave)},
+                                        {"type": "simulated_haptics", "name": "vest", "tactors": 8}], "test.yaml",
+                                       run_folder=tmp_path, process=False)
+        with out:
+            state = out._states["sleeve"]
+            assert wait_for(lambda: state.reopening is not None)        # a 1 s handshake under way in its thread
+            out.submit([TactorCommand("vest", 2, 0.5, 60_000.0, "test")])
+            assert wait_for(lambda: out.device("vest").levels[2] == 0.5)
+            assert state.reopening is not None and out.stats()["lost"] == ["sleeve"]
+    finally:
+        os.close(master)
+        os.close(slave)
