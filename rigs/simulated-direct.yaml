@@ -10,3 +10,8 @@ graph:
       rate_hz: 60
       inputs:
         - type: keyboard
+# The haptic output: the simulated twelve-tactor sleeve, drawn on screen as its tactors light up.
+outputs:
+  - type: simulated_haptics
+    name: sleeve
+    tactors: 12

@@ -23,3 +23,8 @@ graph:
         - type: ecg_simulator
           inputs:
             - ref: body
+# The haptic output: the simulated twelve-tactor sleeve, drawn on screen as its tactors light up.
+outputs:
+  - type: simulated_haptics
+    name: sleeve
+    tactors: 12
