@@ -19,10 +19,11 @@ A frame's blobs (distorted pixel centroids, one array per camera) become unlabel
    score higher (a marker hidden in one camera by a limb, and a marker on that limb in front of it, make a
    three-view ghost from one marker's pair and the other's blob);
 7. blobs still unused are paired only between two cameras, all camera pairs at once: a maximum-cardinality
-   matching of least epipolar distance on the graph of free blobs and their seeds (networkx's blossom algorithm,
-   per connected group), so that two markers seen by different camera pairs, or on one epipolar line, are matched
-   to their own partners rather than one ghost taking a blob of each; a pairing whose alternative, as many
-   pairs, costs less than ``ambiguity_px`` more is left out (no geometry decides it).
+   matching of least epipolar distance on the graph of free blobs and their seeds (per connected group: exact
+   when small, else greedy grown by augmenting paths), so that two markers seen by different camera pairs, or
+   on one epipolar line, are matched to their own partners rather than one ghost taking a blob of each; a
+   pairing that a matching one step away replaces at less than ``ambiguity_px`` more is left out (no geometry
+   decides it).
 
 Measured (4 cameras of `mocap.optical.simulate.ring_of_cameras`, 1280×1024, 0.2 px noise, seeds 0-9): 40
 markers anywhere in the volume, all reconstructed, no ghosts, RMSE 1.10 mm, which is the Cramér-Rao bound of
@@ -113,13 +114,12 @@ class _Candidates:
     sq_px2: np.ndarray     # (m,) sum of squared residuals over the views used
 
 
-_SMALL_MATCHING = 12     # edges: up to this, an exhaustive search is faster than networkx's blossom algorithm
+_SMALL_MATCHING = 12     # edges of a group up to which the matching is searched exhaustively
 
 
-def _small_matching(graph: Any) -> tuple[int, float, set[tuple[int, int]]]:
-    """Maximum-cardinality, least-cost matching of a small graph by depth-first search (same result as
-    ``nx.max_weight_matching(maxcardinality=True)`` with weights decreasing in cost)."""
-    edges = sorted(((float(d), tuple(sorted((u, v)))) for u, v, d in graph.edges(data="cost")))
+def _small_matching(edges: list[tuple[float, int, int]]) -> list[tuple[int, int]]:
+    """Maximum-cardinality, least-cost matching of a few (cost, u, v) edges, sorted by cost, by exhaustive
+    depth-first search."""
     best: list[Any] = [0, 0.0, []]
 
     def search(i: int, used: set[int], picked: list[tuple[int, int]], total: float) -> None:
@@ -127,7 +127,7 @@ def _small_matching(graph: Any) -> tuple[int, float, set[tuple[int, int]]]:
             best[:] = [len(picked), total, picked.copy()]
         if i == len(edges) or len(picked) + len(edges) - i < best[0]:
             return
-        cost, (u, v) = edges[i]
+        cost, u, v = edges[i]
         if u not in used and v not in used:
             used.update((u, v))
             picked.append((u, v))
@@ -137,7 +137,36 @@ def _small_matching(graph: Any) -> tuple[int, float, set[tuple[int, int]]]:
         search(i + 1, used, picked, total)
 
     search(0, set(), [], 0.0)
-    return int(best[0]), float(best[1]), set(best[2])
+    return list(best[2])
+
+
+def _grow_matching(edges: list[tuple[float, int, int]], graph: dict[int, dict[int, tuple[float, int]]],
+                   group: list[int]) -> list[tuple[int, int]]:
+    """A large group: the greedy least-cost matching, then augmenting paths free-u, v=w, x-free (v-w matched)
+    replaced by u-v, w-x while any is left: each adds a pair (the crossed-seed ghost and its two markers)."""
+    mate: dict[int, int] = {}
+    for _, u, v in edges:
+        if u not in mate and v not in mate:
+            mate[u], mate[v] = v, u
+    grown = True
+    while grown:
+        grown = False
+        for u in group:
+            if u in mate:
+                continue
+            for v in sorted(graph[u], key=lambda n: graph[u][n][0]):
+                w = mate.get(v)
+                if w is None:
+                    mate[u], mate[v] = v, u
+                    grown = True
+                    break
+                free = [x for x in graph[w] if x not in mate and x != u]
+                if free:
+                    x = min(free, key=lambda n: graph[w][n][0])
+                    mate[u], mate[v], mate[w], mate[x] = v, u, x, w
+                    grown = True
+                    break
+    return [(u, v) for u, v in mate.items() if u < v]
 
 
 def _concatenate(parts: Sequence[_Candidates], cameras: int) -> _Candidates:
@@ -552,71 +581,74 @@ class Reconstructor:
     def _match_pairs(self, seeds: np.ndarray, cost: np.ndarray, sizes: list[int]) -> np.ndarray:
         """Two-view points from the free blobs: the most pairs, each blob once, then the lowest epipolar distances.
 
-        Blobs are the nodes of a graph and seeds its edges, over all camera pairs at once, and the choice is a
-        maximum-cardinality matching of least total distance (networkx's blossom algorithm, per connected group
-        of blobs). Marker A seen by cameras 1 and 2 and marker B seen by 3 and 4 next to it give crossed seeds
-        (A's blob in 1 with B's in 3) that may fit their lines better than A's own pair; the matching keeps the
-        two true pairs, which explain four blobs, over one crossed pair, which explains two. An edge that another
-        matching of as many pairs can do without at less than ``ambiguity_px`` extra distance is left out: when
-        two markers seen by the same two cameras lie on one epipolar line, no geometry decides the pairing.
+        Blobs are the nodes of a graph and seeds its edges, over all camera pairs at once; per connected group
+        of blobs the choice is a maximum-cardinality matching of least total distance: exact for small groups
+        (a depth-first search), for large ones the least-distance greedy matching grown by augmenting paths of
+        three edges until none is left (`_grow_matching`). Marker A seen by cameras 1 and 2 and marker B seen by
+        3 and 4 next to it give crossed seeds (A's blob in 1 with B's in 3) that may fit their lines better than
+        A's own pair; the matching keeps the two true pairs, which explain four blobs, over one crossed pair,
+        which explains two. A pair that a matching one step away (a blob re-paired with a free blob, or two
+        pairs crossed) replaces at less than ``ambiguity_px`` extra distance is left out: when two markers seen
+        by the same two cameras lie on one epipolar line, no geometry decides the pairing.
         """
-        import networkx as nx
-
         offsets = np.concatenate([[0], np.cumsum(sizes)])
         cams = np.sort(np.argsort(seeds < 0, axis=1, kind="stable")[:, :2], axis=1)     # the two cameras of a seed
         rows = np.arange(len(seeds))
-        a = seeds[rows, cams[:, 0]] + offsets[cams[:, 0]]
-        b = seeds[rows, cams[:, 1]] + offsets[cams[:, 1]]
-        graph = nx.Graph()
-        gate = self.options.max_epipolar_px
-        for u, v, d, k in zip(a.tolist(), b.tolist(), cost.tolist(), rows.tolist(), strict=True):
-            graph.add_edge(u, v, cost=d, seed=k)
+        a = (seeds[rows, cams[:, 0]] + offsets[cams[:, 0]]).tolist()
+        b = (seeds[rows, cams[:, 1]] + offsets[cams[:, 1]]).tolist()
+        graph: dict[int, dict[int, tuple[float, int]]] = {}
+        for u, v, d, k in zip(a, b, cost.tolist(), rows.tolist(), strict=True):
+            graph.setdefault(u, {})[v] = (d, k)
+            graph.setdefault(v, {})[u] = (d, k)
         picked: list[int] = []
-        for group in nx.connected_components(graph):
-            sub = graph.subgraph(group)
-            if sub.number_of_edges() == 1:
-                picked.append(next(iter(sub.edges(data="seed")))[2])
+        seen: set[int] = set()
+        for start in graph:
+            if start in seen:
                 continue
-            picked.extend(self._matching(nx.Graph(sub), gate))
+            group, stack = [], [start]
+            seen.add(start)
+            while stack:
+                node = stack.pop()
+                group.append(node)
+                for other in graph[node]:
+                    if other not in seen:
+                        seen.add(other)
+                        stack.append(other)
+            edges = sorted({(graph[u][v][0], min(u, v), max(u, v)) for u in group for v in graph[u]})
+            if len(edges) == 1:
+                picked.append(graph[edges[0][1]][edges[0][2]][1])
+                continue
+            matching = (_small_matching(edges) if len(edges) <= _SMALL_MATCHING
+                        else _grow_matching(edges, graph, group))
+            picked.extend(self._unambiguous(matching, graph))
         return seeds[np.sort(np.asarray(picked, dtype=int))]
 
-    def _matching(self, graph: Any, gate: float) -> list[int]:
-        """Seeds of a maximum-cardinality, least-distance matching of one group, ambiguous edges left out."""
-        import networkx as nx
-
-        def solve(g: Any) -> tuple[int, float, set[tuple[int, int]]]:
-            if g.number_of_edges() <= _SMALL_MATCHING:
-                return _small_matching(g)
-            for _, _, data in g.edges(data=True):
-                data["weight"] = 2 * gate - data["cost"]          # positive: the most pairs, then least distance
-            matching = nx.max_weight_matching(g, maxcardinality=True)
-            return len(matching), sum(g.edges[e]["cost"] for e in matching), {tuple(sorted(e)) for e in matching}
-
-        _, _, best = solve(graph)
+    def _unambiguous(self, matching: list[tuple[int, int]], graph: dict[int, dict[int, tuple[float, int]]]
+                     ) -> list[int]:
+        """The seeds of ``matching`` that no matching one step away, as many pairs, replaces at about the cost."""
         mate: dict[int, int] = {}
-        for u, v in best:
+        for u, v in matching:
             mate[u], mate[v] = v, u
         margin = self.options.ambiguity_px
         out = []
-        for u, v in best:
-            cost = graph.edges[u, v]["cost"]
+        for u, v in matching:
+            cost, seed = graph[u][v]
             ambiguous = False
-            # The alternatives one step away, as many pairs: u (or v) with a blob left unmatched, or the two
-            # crossed pairs of u-v and another matched pair x-y (u-y and x-v): two markers on one epipolar line.
+            # u (or v) with a blob left unmatched, or u-v and another pair x-y crossed (u-y and x-v)
             for here, there in ((u, v), (v, u)):
-                for other in graph.neighbors(here):
+                for other, (d, _) in graph[here].items():
                     if other == there:
                         continue
                     if other not in mate:
-                        ambiguous |= graph.edges[here, other]["cost"] <= cost + margin
+                        ambiguous |= d <= cost + margin
                     else:
                         partner = mate[other]
-                        if graph.has_edge(there, partner):
-                            swapped = graph.edges[here, other]["cost"] + graph.edges[there, partner]["cost"]
-                            ambiguous |= swapped <= cost + graph.edges[other, partner]["cost"] + margin
+                        if partner in graph[there]:
+                            ambiguous |= d + graph[there][partner][0] <= cost + graph[other][partner][0] + margin
             if not ambiguous:
-                out.append(int(graph.edges[u, v]["seed"]))
+                out.append(seed)
         return out
+
 
 def triangulate(cameras: Sequence[Camera], centres_px: np.ndarray,
                 iterations: int = 3) -> tuple[np.ndarray, np.ndarray]:

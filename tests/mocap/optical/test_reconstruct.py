@@ -179,10 +179,18 @@ def test_two_markers_merged_into_one_blob_in_one_camera_are_both_found() -> None
     assert frame.views[owners.index({1})] == 3
 
 
-def test_every_blob_is_used_at_most_once_in_a_crowded_frame() -> None:
+@pytest.mark.parametrize("hidden", [0, 2])
+def test_every_blob_is_used_at_most_once_in_a_crowded_frame(hidden: int) -> None:
+    """120 markers seen by every camera, or 80 each hidden from two cameras at random (all two-view: a large
+    group of competing pairs, as around a body)."""
     rng = np.random.default_rng(8)
-    truth = volume_points(rng, 120)
-    blobs, _ = shuffled_blobs(truth, rng, noise_px=0.3)
+    truth = volume_points(rng, 120 if not hidden else 80)
+    blobs, ids = shuffled_blobs(truth, rng, noise_px=0.3)
+    if hidden:
+        unseen = {int(m): set(rng.choice(4, size=hidden, replace=False).tolist()) for m in range(len(truth))}
+        for c in range(4):
+            keep = np.array([c not in unseen[int(m)] for m in ids[c]], dtype=bool)
+            blobs[c], ids[c] = blobs[c][keep], ids[c][keep]
     frame = RECONSTRUCTOR.reconstruct(blobs)
     for c in range(len(CAMERAS)):
         column = frame.blob_index[:, c]
@@ -190,7 +198,13 @@ def test_every_blob_is_used_at_most_once_in_a_crowded_frame() -> None:
         assert len(np.unique(column)) == len(column)
         assert column.max() < len(blobs[c])
     assert (frame.views == (frame.blob_index >= 0).sum(axis=1)).all()
-    assert len(frame) >= 115
+    # a ghost is a point far from every marker (two markers whose blobs coincide in one camera may swap that
+    # blob: both points are still on their markers)
+    ghosts = int((np.linalg.norm(frame.points_mm[:, None] - truth[None], axis=2).min(axis=1) > 5.0).sum())
+    if hidden:
+        assert ghosts <= 4 and len(frame) - ghosts >= 60, (ghosts, len(frame))
+    else:
+        assert ghosts == 0 and len(frame) >= 115
 
 
 def test_min_views_three_leaves_two_view_markers_out() -> None:
