@@ -65,6 +65,7 @@ from mocap.horn import align
 from mocap.optical.bundle import BundleProblem, bundle_adjust
 from mocap.optical.cameras import Camera
 
+BACKGROUND_FRAMES = 30   # empty-room frames a reflection mask is built from
 L_FRAME_FRAMES = 60      # frames of a still L-frame averaged (one second at 60 Hz)
 MIN_FRAMES = 20          # frames a camera must see both ends in (and share with another camera) to be solved
 MAX_FRAMES = 400         # frames kept for the adjustment: 20 s at 60 Hz holds far more than the poses need
@@ -176,18 +177,20 @@ class WandCalibration:
 
 def wand_observations(frame_folder: Any, cameras: Sequence[Camera], options: Any = None,
                       progress: bool = True) -> WandObservation:
-    """The wand's ends in every frame of a `mocap.optical.frames.FrameFolder` (B's `detect_blobs`, ``options``
-    its `BlobOptions`); a view keeps its two blobs only when it holds exactly two."""
+    """The wand's ends in every frame of a `mocap.optical.frames.FrameFolder` (B's `detect_blobs`; ``options``
+    its `BlobOptions`, one for all cameras or a list, one per camera — each with its reflection mask); a view
+    keeps its two blobs only when it holds exactly two."""
     from tqdm import tqdm
 
     from mocap.optical.blobs import BlobOptions, detect_blobs
 
-    blob_options = options if options is not None else BlobOptions()
-    indices = list(getattr(frame_folder, "indices", range(frame_folder.frames)))
+    per_camera = list(options) if isinstance(options, list | tuple) else [options] * len(cameras)
+    per_camera = [o if o is not None else BlobOptions() for o in per_camera]
+    indices = list(frame_folder.indices)
     out = np.full((len(indices), len(cameras), 2, 2), np.nan)
     for k, index in enumerate(tqdm(indices, desc="wand frames", unit="frame", disable=not progress, leave=False)):
         for c, image in enumerate(frame_folder.read(index)):
-            centres = detect_blobs(image, blob_options).centres_px
+            centres = detect_blobs(image, per_camera[c]).centres_px
             if len(centres) == 2:
                 out[k, c] = centres
     return WandObservation([c.name for c in cameras], out, np.asarray(indices))
@@ -868,31 +871,37 @@ def centre_error_mm(solved: Sequence[Camera], truth: Sequence[Camera]) -> np.nda
 
 def calibrate_folder(wand_dir: Path | str, wand_mm: float, intrinsics_path: Path | str, out_path: Path | str,
                      solve_intrinsics: bool = False, floor_dir: Path | str | None = None,
-                     progress: bool = True) -> dict[str, Any]:
+                     background_dir: Path | str | None = None, progress: bool = True) -> dict[str, Any]:
     """Calibrate from a folder of wand frames (``WAND_DIR/<camera>/<frame:06d>.png``) and write the camera file
     atomically, the report under its ``calibration:`` key; returns the report with ``out`` and ``cameras``.
 
     ``floor_dir``: a folder of frames of the still L-frame (same layout; up to `L_FRAME_FRAMES` of them, their
-    mean; the L-frame of `mocap.optical.simulate.l_frame_points_mm`) to put the floor at z = 0 and the axes."""
+    mean; the L-frame of `mocap.optical.simulate.l_frame_points_mm`) to put the floor at z = 0 and the axes.
+    ``background_dir``: frames of the empty room (same layout), whose bright spots (reflections) are masked in
+    the wand's and the L-frame's frames (`mocap.optical.blobs.reflection_mask`)."""
+    from mocap.optical.blobs import BlobOptions, detect_blobs, reflection_mask
     from mocap.optical.cameras import load_camera_file, save_cameras
     from mocap.optical.frames import FrameFolder
+    from mocap.optical.simulate import l_frame_points_mm
 
     try:
         _check_wand_mm(wand_mm)
     except WandCalibrationError as exc:
         raise WandCalibrationError(f"{wand_dir}: {exc}") from None
     cams, extra = load_camera_file(intrinsics_path)
-    folder = FrameFolder(wand_dir, [c.name for c in cams])
-    observations = wand_observations(folder, cams, progress=progress)
+    folder = FrameFolder(wand_dir, cams)
+    options = [BlobOptions()] * len(cams)
+    if background_dir is not None:
+        empty = FrameFolder(background_dir, cams)
+        images = [empty.read(index) for index in list(empty.indices)[:BACKGROUND_FRAMES]]
+        options = [BlobOptions(mask=reflection_mask([frame[c] for frame in images])) for c in range(len(cams))]
+    observations = wand_observations(folder, cams, options, progress=progress)
     floor: LFrame | None = None
     if floor_dir is not None:
-        from mocap.optical.blobs import detect_blobs
-        from mocap.optical.simulate import l_frame_points_mm
-
-        l_folder = FrameFolder(floor_dir, [c.name for c in cams])
-        indices = list(l_folder.indices)[:L_FRAME_FRAMES]
-        floor = LFrame(l_frame_points_mm(), [[detect_blobs(image).centres_px for image in l_folder.read(index)]
-                                             for index in indices])
+        l_folder = FrameFolder(floor_dir, cams)
+        floor = LFrame(l_frame_points_mm(), [
+            [detect_blobs(image, o).centres_px for image, o in zip(l_folder.read(index), options, strict=True)]
+            for index in list(l_folder.indices)[:L_FRAME_FRAMES]])
     try:
         calibration = calibrate_wand(observations, cams, wand_mm, solve_intrinsics=solve_intrinsics, floor=floor)
     except WandCalibrationError as exc:

@@ -261,7 +261,8 @@ def test_calibrate_folder_writes_the_camera_file(tmp_path):
                                wand_seconds=1.4, seed=4, progress=False)
     out = tmp_path / "calibrated.yaml"
     result = calibrate_folder(summary["wand_dir"], WAND_MM, summary["intrinsics"], out,
-                              floor_dir=summary["lframe_dir"], progress=False)
+                              floor_dir=summary["lframe_dir"], background_dir=summary["background_dir"],
+                              progress=False)
     assert result["out"] == str(out) and result["cameras"] == 4 and result["world"] == "l_frame"
     cameras, extra = load_camera_file(out)
     assert "extrinsics" not in extra                      # no longer unknown
