@@ -8,8 +8,9 @@ once: the child sees its pipe close.
 caller's thread (a write of less than PIPE_BUF bytes is atomic: whole, or refused and counted as dropped), so no
 thread of ours waits for the game's GIL on the way; ``state`` and ``stats`` are the child's, at most `REPORT_S`
 old; ``on_command`` is called from a receiver thread with the child's times (this machine's monotonic clock).
-Devices with ``twin: true`` run their twins in the child. ``step`` is not offered: tests that step a clock use the
-in-process output.
+Devices with ``twin: true`` run their twins in the child. An output process that ends without being closed
+(a bug, an OOM kill) has its devices reported lost and another started with the input layer's backoff.
+``step`` is not offered: tests that step a clock use the in-process output.
 
 >>> from haptics.commands import TactorCommand
 >>> out = ProcessOutput([{"type": "simulated_haptics", "name": "sleeve", "tactors": 4}], "rig.yaml")
@@ -41,6 +42,7 @@ from typing import Any
 from haptics.commands import TactorCommand
 from haptics.devices.base import build_device
 from haptics.output import HapticOutput, register_live
+from input_plugins.node import BACKOFF_MAX_S, BACKOFF_START_S
 
 log = logging.getLogger(__name__)
 
@@ -155,25 +157,57 @@ class ProcessOutput(HapticOutput):
         self._reader: Connection | None = None
         self._process: Any = None
         self._receiver: threading.Thread | None = None
+        self._shutting = False
+        self._backoff_s = BACKOFF_START_S
+        self.restarts = 0                      # output processes started again after one ended
 
     def start(self, thread: bool = True) -> None:
         if self._process is not None:
             return
-        context = multiprocessing.get_context("spawn")      # the child holds no copy of our ends of the pipes
-        child_in, self._writer = context.Pipe(duplex=False)
-        self._reader, child_out = context.Pipe(duplex=False)
-        self._process = context.Process(target=_child, args=(self.outputs, self.source, self.options, child_in,
-                                                             child_out), name="haptics-output", daemon=True)
-        self._process.start()
-        child_in.close()
-        child_out.close()
-        self._write_fd = self._writer.fileno()
-        os.set_blocking(self._write_fd, False)
-        self._receiver = threading.Thread(target=self._receive_loop, name="haptics-receive", daemon=True)
-        self._receiver.start()
+        self._spawn()
         register_live(self)
         if not self._ready.wait(START_TIMEOUT_S):
             log.warning("haptics: the output process did not start within %.0f s", START_TIMEOUT_S)
+
+    def _spawn(self) -> None:
+        context = multiprocessing.get_context("spawn")      # the child holds no copy of our ends of the pipes
+        child_in, writer = context.Pipe(duplex=False)
+        reader, child_out = context.Pipe(duplex=False)
+        process = context.Process(target=_child, args=(self.outputs, self.source, self.options, child_in,
+                                                       child_out), name="haptics-output", daemon=True)
+        process.start()
+        child_in.close()
+        child_out.close()
+        with self._lock:
+            self._process, self._writer, self._reader = process, writer, reader
+            self._write_fd = writer.fileno()
+            os.set_blocking(self._write_fd, False)
+        self._receiver = threading.Thread(target=self._receive_loop, args=(reader,), name="haptics-receive",
+                                          daemon=True)
+        self._receiver.start()
+
+    def _child_died(self) -> None:
+        """The output process ended without being closed: report its devices lost, start another with backoff."""
+        if self._shutting:
+            return
+        code = self._process.exitcode if self._process is not None else None
+        with self._lock:
+            self._state = {name: [0.0] * len(levels) for name, levels in self._state.items()}
+            self._stats = {**self._stats, "lost": [d.name for d in self.devices]}
+            if self._writer is not None:
+                self._writer.close()
+            self._write_fd = None
+        self.restarts += 1
+        log.warning("haptics: the output process ended (exit code %s); starting another in %.1f s", code,
+                    self._backoff_s)
+        timer = threading.Timer(self._backoff_s, self._restart)
+        timer.daemon = True
+        timer.start()
+        self._backoff_s = min(BACKOFF_MAX_S, self._backoff_s * 2)
+
+    def _restart(self) -> None:
+        if not self._shutting:
+            self._spawn()
 
     def _post(self, kind: str, payload: Any, must: bool = False) -> bool:
         """One message into the pipe, whole or not at all (never blocks unless ``must``)."""
@@ -202,14 +236,13 @@ class ProcessOutput(HapticOutput):
                     return False
                 select.select([], [fd], [], 0.01)
 
-    def _receive_loop(self) -> None:
-        assert self._reader is not None
+    def _receive_loop(self, reader: Connection) -> None:
         while True:
             try:
-                message = self._reader.recv()
+                message = reader.recv()
             except (EOFError, OSError):
                 self._ready.set()
-                self._finished.set()
+                self._child_died()
                 return
             with self._lock:
                 if "state" in message:
@@ -218,6 +251,7 @@ class ProcessOutput(HapticOutput):
                     self._stats = message["stats"]
             if "ready" in message:
                 self._ready.set()
+                self._backoff_s = BACKOFF_START_S
             listener = self.on_command
             if listener is not None:
                 for row in message.get("sent", []):
@@ -254,12 +288,13 @@ class ProcessOutput(HapticOutput):
             out = dict(self._stats)
         out["dropped"] = out.get("dropped", 0) + self._dropped
         out["process"] = {"pid": self._process.pid if self._process else None,
-                          "alive": bool(self._process and self._process.is_alive())}
+                          "alive": bool(self._process and self._process.is_alive()), "restarts": self.restarts}
         return out
 
     def close(self) -> None:
-        if self._process is None or self._write_fd is None:
+        if self._process is None or self._shutting:
             return
+        self._shutting = True
         self._post("close", None, must=True)
         self._finished.wait(10.0)
         self._process.join(timeout=10.0)

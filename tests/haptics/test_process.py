@@ -49,3 +49,19 @@ def test_commands_records_heartbeat_and_stop_across_the_pipe(tmp_path):
     finally:
         out.close()
     assert not out.stats()["process"]["alive"]
+
+
+def test_an_output_process_that_dies_is_started_again(tmp_path):
+    out = HapticOutput.from_config([{"type": "simulated_haptics", "name": "vest", "tactors": 8}], "r.yaml",
+                                   process=True, run_folder=tmp_path)
+    out.start()
+    try:
+        first = out.stats()["process"]["pid"]
+        out._process.kill()                              # an OOM kill, say
+        assert wait_for(lambda: out.stats()["process"]["restarts"] == 1)   # noticed, devices reported lost
+        assert wait_for(lambda: out.stats()["process"]["alive"] and out.stats()["process"]["pid"] != first)
+        assert wait_for(lambda: out.stats().get("lost") == [])
+        out.submit([TactorCommand("vest", 4, 0.7, 60_000.0, "cue")])
+        assert wait_for(lambda: out.state()["vest"][4] == 0.7)
+    finally:
+        out.close()
