@@ -32,8 +32,8 @@ The steps, as the low-cost open-source mocap rigs and the commercial ones do it:
 >>> error = centre_error_mm(calibration.cameras, truth)      # after aligning the solved frame with the true one
 >>> bool(error.max() < 5)
 True
->>> sorted(calibration.report())[:4]
-['frames_used', 'method', 'observations_used', 'reprojection_px']
+>>> calibration.report()["world"], calibration.frames_used     # no floor given: z from the level cameras
+('cameras_up', 120)
 
 A camera knocked after calibration is named (its reprojection error against the others rises):
 
@@ -147,7 +147,8 @@ class WandCalibration:
     wand_length_sd_mm: float                 # from free triangulation with the solved cameras
     wand_length_mean_mm: float
     frames_used: int
-    observations_used: dict[str, int] = field(default_factory=dict)
+    observations_used: dict[str, int] = field(default_factory=dict)   # wand ends per camera in the adjustment
+    frames_seen: dict[str, int] = field(default_factory=dict)         # frames each camera saw both ends in
     rms_px: float = float("nan")
     seconds: float = float("nan")
     world: str = "cameras_up"
@@ -164,6 +165,7 @@ class WandCalibration:
             "wand_length_sd_mm": round(self.wand_length_sd_mm, 3),
             "frames_used": self.frames_used,
             "observations_used": dict(self.observations_used),
+            "frames_seen": dict(self.frames_seen),
             "solve_intrinsics": self.solve_intrinsics,
             "world": self.world,
             "seconds": round(self.seconds, 2),
@@ -484,7 +486,8 @@ def calibrate_wand(observations: WandObservation, intrinsics: Sequence[Camera], 
     return WandCalibration(
         cameras=world_cams, reprojection_px=reprojection,
         wand_length_sd_mm=float(np.std(lengths)), wand_length_mean_mm=float(np.mean(lengths)),
-        frames_used=int(len(np.unique(problem.pt // 2))), observations_used=used, rms_px=problem.rms_px,
+        frames_used=int(len(np.unique(problem.pt // 2))), observations_used=used,
+        frames_seen=observations.counts(), rms_px=problem.rms_px,
         seconds=time.perf_counter() - started,
         world="l_frame" if isinstance(floor, LFrame) else "standing_subject" if floor is not None else "cameras_up",
         floor_fit_mm=floor_fit, solve_intrinsics=solve_intrinsics)
