@@ -824,10 +824,11 @@ def camera_errors_px(cameras: Sequence[Camera], observations: WandObservation | 
 
 
 def bumped_cameras(cameras: Sequence[Camera], observations: WandObservation | MarkerObservation,
-                   baseline_px: dict[str, float] | float | None = None, factor: float = 3.0,
+                   factor: float = 3.0, baseline_px: dict[str, float] | float | None = None,
                    min_px: float = 0.5) -> list[str]:
     """Names of cameras whose reprojection error against the others rose above ``factor`` × their calibration's
-    (``baseline_px``: the report's ``reprojection_px``, or one figure; default 0.3 px), and above ``min_px``.
+    (``baseline_px``: the report's ``reprojection_px`` — a camera file's ``calibration:`` key keeps it — or one
+    figure; default 0.3 px), and above ``min_px``.
     ``observations``: a wand waved again, or markers from tracking (`marker_observations`).
 
     One at a time: a moved camera drags the others' triangulations, so the suspect is the camera without which
