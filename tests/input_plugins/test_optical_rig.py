@@ -202,3 +202,17 @@ def test_the_optical_rig_runs_from_the_command_line():
     assert result.returncode == 0, result.stderr[-2000:]
     nodes = {n["type"]: n for n in json.loads(result.stdout.strip().splitlines()[-1])["nodes"]}
     assert nodes["optical_reconstruction"]["frames"] > 0 and not nodes["optical_cameras"]["lost"]
+
+
+@pytest.mark.slow
+def test_the_game_plays_headless_on_the_optical_rig(tmp_path):
+    """main.py --autoplay on the optical rig: the scripted patient's reaches reach the mini-game through the
+    cameras (the stepped clock keeps the cameras in lockstep, so the run is the same on any machine)."""
+    import csv
+
+    from tests.conftest import run_game
+    result = run_game("--headless", "--autoplay", "--rig", str(RIG), "--data-dir", str(tmp_path), "--seconds", "12")
+    assert result.returncode == 0, result.stderr[-2000:]
+    session = next((tmp_path / "patients" / "demo" / "sessions").iterdir())
+    reaches = list(csv.DictReader((session / "movements_reach.csv").open()))
+    assert reaches and max(float(r["max_height_m"]) for r in reaches) > 1.7
