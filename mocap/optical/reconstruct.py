@@ -89,7 +89,7 @@ class ReconstructOptions:
     max_epipolar_px: float = 2.0        # a blob pair is a candidate when each lies this close to the other's line
     max_reprojection_px: float = 1.5    # every view of a point reprojects within this (and the RMS too)
     min_views: int = 2
-    refine_iterations: int = 3          # Gauss-Newton steps after the DLT (converges in two from a DLT start)
+    refine_iterations: int = 2          # Gauss-Newton steps after the DLT (one already gives the same RMSE)
     min_ray_angle_deg: float = 2.0      # a two-view point needs rays this far from parallel (else depth is noise)
     # Choosing among candidates that compete for blobs: a candidate's score is its log-likelihood ratio against
     # "these blobs are clutter": each view gains log(image area / (2 pi noise^2)) (a blob where the point
@@ -291,7 +291,8 @@ class Reconstructor:
                 if sizes[c]:
                     column = seeds[:, c]
                     free &= (column < 0) | ~used[c][np.maximum(column, 0)]
-            free &= self._ray_angle_ok(seed_mm, seeds >= 0)
+            if free.any():
+                free[free] = self._ray_angle_ok(seed_mm[free], seeds[free] >= 0)
             if free.any():
                 pairs = self._match_pairs(seeds[free], seed_cost[free], sizes)
                 if len(pairs):
