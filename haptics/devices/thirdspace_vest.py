@@ -25,6 +25,7 @@ while it stays on.
 """
 from __future__ import annotations
 
+import os
 import re
 import struct
 import time
@@ -44,6 +45,15 @@ CELLS = 8
 SPEEDS = (1, 10)
 TEA_DELTA = 0x9E3779B9
 PLAINTEXT_LAYOUTS = ("libthirdspacevest", "sdk_notes")
+TABLES_ENV = "MAGUPTA_THIRDSPACEVEST_H"
+# where an installed libthirdspacevest puts its header; the first that exists serves when key_tables is not set
+TABLE_PATHS = ("/usr/local/include/thirdspacevest/thirdspacevest.h", "/usr/include/thirdspacevest/thirdspacevest.h")
+
+
+def find_tables() -> str | None:
+    """The thirdspacevest.h to read the tables from: $MAGUPTA_THIRDSPACEVEST_H, else an installed library's."""
+    candidates = [os.environ.get(TABLES_ENV, ""), *TABLE_PATHS]
+    return next((p for p in candidates if p and Path(p).is_file()), None)
 
 
 @dataclass(frozen=True)
@@ -173,7 +183,10 @@ class ThirdSpaceVest(HapticDevice):
         if self.twin:
             from haptics.devices.thirdspace_twin import twin_tables
             return twin_tables()
-        raise DeviceError(f"{self.name}: key tables absent: set key_tables to libthirdspacevest's "
+        found = find_tables()
+        if found:
+            return load_tables(found)
+        raise DeviceError(f"{self.name}: key tables absent: set key_tables (or ${TABLES_ENV}) to libthirdspacevest's "
                           f"include/thirdspacevest/thirdspacevest.h (BSD; not shipped here)")
 
     def open(self) -> None:
@@ -249,7 +262,11 @@ class ThirdSpaceVest(HapticDevice):
     @classmethod
     def probe(cls) -> str:
         found = hid_access.probe([VENDOR_ID], [PRODUCT_ID])
-        return f"{found}; needs key_tables (libthirdspacevest's thirdspacevest.h, not shipped)"
+        tables = find_tables()
+        if tables:
+            return f"{found}; key tables from {tables} (the plaintext layout is unconfirmed)"
+        return (f"{found}; key tables absent: set key_tables (or ${TABLES_ENV}) to libthirdspacevest's "
+                f"thirdspacevest.h, which is not shipped")
 
     def stats(self) -> dict[str, Any]:
         out = super().stats()

@@ -93,4 +93,18 @@ def test_without_tables_the_vest_says_so(tmp_path):
     out.start(thread=False)
     assert out.stats()["lost"] == ["vest"] and "key tables absent" in vest.last_error
     out.close()
-    assert "needs key_tables" in ThirdSpaceVest.probe()
+    assert "key tables absent" in ThirdSpaceVest.probe()
+
+
+def test_the_tables_from_the_environment(tmp_path, monkeypatch):
+    tables = twin_tables()
+    header = tmp_path / "thirdspacevest.h"
+    header.write_text("uint8_t THIRDSPACEVEST_CACHE_KEY_TABLE[] = {" + ",".join(map(str, tables.key_table))
+                      + "};\nuint8_t THIRDSPACEVEST_CRC8_TABLE[] = {" + ",".join(map(str, tables.nibble_table)) + "};")
+    monkeypatch.setenv("MAGUPTA_THIRDSPACEVEST_H", str(header))
+    assert f"key tables from {header}" in ThirdSpaceVest.probe()
+    bus = VestTwinBus(tables)
+    vest = ThirdSpaceVest("vest", 8, config={}, hid=bus)      # not a twin: the tables come from the header
+    vest.open()
+    vest.send({3: 0.9})
+    assert bus.vest.commands == [(3, 9)] and vest.tables.source == str(header)
