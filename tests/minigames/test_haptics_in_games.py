@@ -160,11 +160,11 @@ def test_three_wind_gods_cues_the_range_and_strokes_towards_the_next_pipe():
         play.signals[f"head.{axis}_deg"] = (arc * 0.6) * math.sin(2 * math.pi * k / 90 - math.pi / 2)
         play.frames(1)
     assert ("cue", "range_reached") in play.recorder.calls
-    if play.game.level.position == 1:                          # played right: the next pipe is shown
-        here, there = axis, notes[1]
-        order = {"flexion": 0, "rotation": 1, "lateral": 2}
-        want = "up" if here == there else ("lateral" if order[there] > order[here] else "medial")
-        assert play.recorder.of("saltation")[-1][1] == want
+    assert play.game.level.position == 1                       # played right: the next pipe is shown
+    here, there = axis, notes[1]
+    order = {"flexion": 0, "rotation": 1, "lateral": 2}
+    want = "up" if here == there else ("lateral" if order[there] > order[here] else "medial")
+    assert play.recorder.of("saltation")[-1][1] == want
 
 
 def test_temple_stones_strike_the_shoulders_and_the_wall_bumps_the_arm():
