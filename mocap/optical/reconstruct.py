@@ -25,10 +25,13 @@ A frame's blobs (distorted pixel centroids, one array per camera) become unlabel
    pairing that a matching one step away replaces at less than ``ambiguity_px`` more is left out (no geometry
    decides it).
 
-Measured (4 cameras of `mocap.optical.simulate.ring_of_cameras`, 1280×1024, 0.2 px noise, seeds 0-9): 40
-markers anywhere in the volume, all reconstructed, no ghosts, RMSE 1.10 mm, which is the Cramér-Rao bound of
-that rig (cameras 5-6 m away at f = 1000 px: 0.2 px is about 1 mm across each ray); a simulated subject (40
-markers, body occlusion, half the markers seen by two cameras only) is harder: see the report in the issue.
+Measured (4 cameras of `mocap.optical.simulate.ring_of_cameras`, 1280×1024, `simulate_blobs` with 0.2 px noise,
+seeds 0-9, 120 frames each): 40 markers anywhere in the volume: all found, no ghosts, RMSE 1.10 mm, which is the
+Cramér-Rao bound of that rig (cameras 5-6 m away at f = 1000 px: 0.2 px is about 1 mm across each ray), about
+2.3 ms a frame. A simulated subject (40 markers, body occlusion, 46 % of them seen by two cameras only): RMSE
+1.50 mm, 1.1 % ghosts, 91 % of the markers seen by two or more cameras found, about 5.6 ms a frame; what is
+missed are mostly two-view markers whose pairing another blob could have made as well (``ambiguity_px``: 0
+gives 95 % found and 4.7 % ghosts).
 
 >>> import numpy as np
 >>> from mocap.optical.simulate import ring_of_cameras
