@@ -7,11 +7,23 @@ from __future__ import annotations
 import json
 import sys
 
-from bench import biosignals, calibration, frame_time, input_layer, optical, session_logging, soak, speech, tracking
+from bench import (
+    biosignals,
+    calibration,
+    frame_time,
+    haptics,
+    input_layer,
+    optical,
+    session_logging,
+    soak,
+    speech,
+    tracking,
+)
 
 BENCHMARKS = {"frame_time": frame_time.run, "input_layer": input_layer.run, "speech": speech.run,
               "session_logging": session_logging.run, "biosignals": biosignals.run,
-              "calibration": calibration.run, "tracking": tracking.run, "optical": optical.run}
+              "calibration": calibration.run, "tracking": tracking.run, "optical": optical.run,
+              "haptics": haptics.run}
 OPT_IN = {"soak": soak.run}      # an hour of game time: `python -m bench soak`
 
 

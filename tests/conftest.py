@@ -5,6 +5,7 @@ import json
 import os
 import subprocess
 import sys
+import tempfile
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -12,6 +13,10 @@ import pytest
 
 ROOT = Path(__file__).resolve().parent.parent
 SHARED_DATA = ROOT.parent / "shared" / "data"
+
+# The haptic outputs of every test (and of the games they start) look for `python -m haptics stop` in a folder of
+# their own: a stop flag left on this machine must not silence the tests, and a test's flag must not reach a user.
+os.environ.setdefault("MAGUPTA_HAPTICS_RUN_DIR", tempfile.mkdtemp(prefix="magupta-haptics-tests-"))
 
 
 def run_game(*args: str, timeout_s: float = 1800, env_extra: dict | None = None) -> subprocess.CompletedProcess:
