@@ -177,7 +177,7 @@ def detect_blobs(image: np.ndarray, options: BlobOptions = DEFAULT_OPTIONS) -> B
     small = measured.area < options.min_area_px
     sized = ~small & (measured.area <= options.max_area_px)
     done = sized & (measured.elongation <= options.round_elongation) & (measured.fill >= options.min_fill)
-    kept = [measured.take(done)]
+    kept = [measured.keep(done)]
     slow = np.flatnonzero(~done & ~small)
     stats["too_small"] += int(np.count_nonzero(small))
     stats["slow_path"] = len(slow)
@@ -192,7 +192,7 @@ def detect_blobs(image: np.ndarray, options: BlobOptions = DEFAULT_OPTIONS) -> B
 
 def _slow_groups(image: np.ndarray, binary: np.ndarray, slow: np.ndarray, starts: np.ndarray, xs: np.ndarray,
                  ys: np.ndarray, luminance: np.ndarray, options: BlobOptions,
-                 stats: dict[str, int]) -> list[_Measured]:
+                 stats: dict[str, int]) -> list[_Found]:
     """The markers in the groups that are not one round blob: each group's exact 8-connected components (labelled
     in the binary image's crop around the group), judged alone, the oblong ones split or kept or rejected."""
     ends = np.append(starts[1:], len(xs))
@@ -200,19 +200,20 @@ def _slow_groups(image: np.ndarray, binary: np.ndarray, slow: np.ndarray, starts
     x1s = np.maximum.reduceat(xs, starts)[slow] + 1
     y0s = ys[starts[slow]]                              # pixels are in raster order within a group
     y1s = ys[ends[slow] - 1] + 1
-    pieces = []
-    labels = []
-    total = 0
-    for g, x0, x1, y0, y1 in zip(slow.tolist(), x0s.tolist(), x1s.tolist(), y0s.tolist(), y1s.tolist(),
-                                    strict=True):
-        run = slice(starts[g], ends[g])
-        # A crop may hold pixels of another group too; they are not looked up, and cannot touch this group's.
-        found, crop_labels = cv2.connectedComponents(binary[y0:y1, x0:x1], connectivity=8, ltype=cv2.CV_16U)
-        labels.append(crop_labels[ys[run] - y0, xs[run] - x0].astype(np.intp) + total)
-        pieces.append(np.arange(starts[g], ends[g]))
-        total += found
-    index = np.concatenate(pieces)
-    component = np.concatenate(labels)
+    # All the groups' crops of the binary image side by side in one small mosaic, a dark column between
+    # neighbours, labelled at once. A crop may hold pixels of another group too; they are not looked up, and
+    # cannot touch this group's (they would be in the same group).
+    widths = x1s - x0s
+    offsets = np.cumsum(widths + 1) - (widths + 1)
+    mosaic = np.zeros((int((y1s - y0s).max()), int(offsets[-1] + widths[-1])), np.uint8)
+    for x0, x1, y0, y1, offset in zip(x0s.tolist(), x1s.tolist(), y0s.tolist(), y1s.tolist(), offsets.tolist(),
+                                      strict=True):
+        mosaic[:y1 - y0, offset:offset + x1 - x0] = binary[y0:y1, x0:x1]
+    _, mosaic_labels = cv2.connectedComponents(mosaic, connectivity=8, ltype=cv2.CV_16U)
+    lengths = ends[slow] - starts[slow]
+    group = np.repeat(np.arange(len(slow)), lengths)
+    index = np.arange(len(group)) + np.repeat(starts[slow] - np.cumsum(lengths) + lengths, lengths)
+    component = mosaic_labels[ys[index] - y0s[group], xs[index] - x0s[group] + offsets[group]]
     order = np.argsort(component, kind="stable")
     index = index.take(order)
     component = component.take(order)
@@ -225,7 +226,7 @@ def _slow_groups(image: np.ndarray, binary: np.ndarray, slow: np.ndarray, starts
     stats["too_large"] += int(np.count_nonzero(large))
     sized = ~small & ~large
     round_ = sized & (parts.elongation <= options.round_elongation) & (parts.fill >= options.min_fill)
-    kept = [parts.take(round_)]
+    kept = [parts.keep(round_)]
     oblong = np.flatnonzero(sized & ~round_)
     if not len(oblong):
         return kept
@@ -248,7 +249,7 @@ def _slow_groups(image: np.ndarray, binary: np.ndarray, slow: np.ndarray, starts
                 split[j] = False                           # one oblong marker explains the light as well
             else:
                 pairs.centres_px[2 * j:2 * j + 2] = refined
-        kept.append(pairs.take(np.repeat(split, 2)))
+        kept.append(pairs.keep(np.repeat(split, 2)))
         stats["split"] += int(np.count_nonzero(split))
         tried[chosen[split]] = True
         tried[chosen[~split]] = False
@@ -258,23 +259,27 @@ def _slow_groups(image: np.ndarray, binary: np.ndarray, slow: np.ndarray, starts
     single &= ~tried
     one = single & (parts.elongation <= options.max_elongation) & (parts.fill >= options.min_fill)
     stats["odd_shape"] += int(np.count_nonzero(single & ~one))
-    kept.append(parts.take(one))
+    kept.append(parts.keep(one))
     return kept
 
 
 @dataclass
-class _Measured:
-    """Per pixel set (group or component): what `detect_blobs` judges it by."""
-    centres_px: np.ndarray     # (n, 2) luminance-weighted
+class _Found:
+    """Markers kept: what `Blobs` reports of them."""
+    centres_px: np.ndarray     # (n, 2)
     area: np.ndarray           # (n,) pixels
     peak: np.ndarray           # (n,)
-    elongation: np.ndarray     # (n,) of the light
-    fill: np.ndarray           # (n,) of the pixel set
     split: np.ndarray          # (n,) bool
 
-    def take(self, which: np.ndarray) -> _Measured:
-        return _Measured(self.centres_px[which], self.area[which], self.peak[which], self.elongation[which],
-                         self.fill[which], self.split[which])
+    def keep(self, which: np.ndarray) -> _Found:
+        return _Found(self.centres_px[which], self.area[which], self.peak[which], self.split[which])
+
+
+@dataclass
+class _Measured(_Found):
+    """Per pixel set (group or component): what `detect_blobs` judges it by."""
+    elongation: np.ndarray     # (n,) of the light
+    fill: np.ndarray           # (n,) of the pixel set
 
 
 def _measure(starts: np.ndarray, xs: np.ndarray, ys: np.ndarray, luminance: np.ndarray, threshold: int) -> _Measured:
@@ -313,8 +318,8 @@ def _measure(starts: np.ndarray, xs: np.ndarray, ys: np.ndarray, luminance: np.n
     elongation = np.sqrt((half[1] + root[1]) / np.maximum(half[1] - root[1], 1e-12))
     area = sums[0]
     fill = area / (4.0 * np.pi * np.sqrt(det[0]))   # a filled ellipse of semi-axes a, b: variances a²/4, b²/4
-    return _Measured(moments[1, :2].T, area.astype(np.intp), np.maximum.reduceat(luminance, starts), elongation,
-                     fill, np.zeros(count, bool))
+    return _Measured(moments[1, :2].T, area.astype(np.intp), np.maximum.reduceat(luminance, starts),
+                     np.zeros(count, bool), elongation, fill)
 
 
 def _empty(stats: dict[str, int]) -> Blobs:
@@ -323,7 +328,7 @@ def _empty(stats: dict[str, int]) -> Blobs:
 
 def _split_pairs(image: np.ndarray, binary: np.ndarray, first: np.ndarray, last: np.ndarray, xs: np.ndarray,
                  ys: np.ndarray, luminance: np.ndarray, background: float,
-                 options: BlobOptions) -> tuple[_Measured, np.ndarray, list[np.ndarray]]:
+                 options: BlobOptions) -> tuple[_Found, np.ndarray, list[np.ndarray]]:
     """Two markers from each of k elongated pixel runs ``first[j]:last[j]`` by the moments of a two-marker
     mixture, all at once: the markers (2k, rows 2j and 2j + 1 from run j), which runs split (k,), the others
     because their moments do not describe two markers at least ``min_split_ratio`` radii apart, and (for
@@ -435,8 +440,7 @@ def _split_pairs(image: np.ndarray, binary: np.ndarray, first: np.ndarray, last:
     ok &= (np.maximum.reduceat(xs[index], own_starts) < width_px - 1)
     ok &= (np.maximum.reduceat(ys[index], own_starts) < height - 1)
     lit = np.split(pixel, starts[1:]) if options.refine_splits else []
-    return _Measured(centres.reshape(-1, 2), areas, peaks, np.ones(2 * count), np.ones(2 * count),
-                     np.ones(2 * count, bool)), ok, lit
+    return _Found(centres.reshape(-1, 2), areas, peaks, np.ones(2 * count, bool)), ok, lit
 
 
 MIN_SHARE = 0.1            # each of two split markers carries at least this share of the light
