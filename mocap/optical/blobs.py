@@ -161,7 +161,7 @@ def detect_blobs(image: np.ndarray, options: BlobOptions = DEFAULT_OPTIONS) -> B
     cell = (ys >> _CELL_SHIFT) * grid_width + (xs >> _CELL_SHIFT)
     grid = np.zeros(((height >> _CELL_SHIFT) + 1, grid_width), np.uint8)
     grid.reshape(-1)[cell] = 1
-    count, cell_labels = cv2.connectedComponents(grid, connectivity=8, ltype=cv2.CV_16U)
+    count, cell_labels = cv2.connectedComponents(grid, connectivity=8, ltype=_label_type(grid))
     labels = cell_labels.reshape(-1).take(cell)
     # From here on the pixels are in group order, each group a contiguous run from starts[g].
     order = np.argsort(labels, kind="stable")
@@ -209,7 +209,7 @@ def _slow_groups(image: np.ndarray, binary: np.ndarray, slow: np.ndarray, starts
     for x0, x1, y0, y1, offset in zip(x0s.tolist(), x1s.tolist(), y0s.tolist(), y1s.tolist(), offsets.tolist(),
                                       strict=True):
         mosaic[:y1 - y0, offset:offset + x1 - x0] = binary[y0:y1, x0:x1]
-    _, mosaic_labels = cv2.connectedComponents(mosaic, connectivity=8, ltype=cv2.CV_16U)
+    _, mosaic_labels = cv2.connectedComponents(mosaic, connectivity=8, ltype=_label_type(mosaic))
     lengths = ends[slow] - starts[slow]
     group = np.repeat(np.arange(len(slow)), lengths)
     index = np.arange(len(group)) + np.repeat(starts[slow] - np.cumsum(lengths) + lengths, lengths)
@@ -322,6 +322,11 @@ def _measure(starts: np.ndarray, xs: np.ndarray, ys: np.ndarray, luminance: np.n
                      np.zeros(count, bool), elongation, fill)
 
 
+def _label_type(image: np.ndarray) -> int:
+    """16-bit labels (half the memory traffic) when they cannot run out: fewer pixels than labels."""
+    return int(cv2.CV_16U) if image.size < 65535 else int(cv2.CV_32S)
+
+
 def _empty(stats: dict[str, int]) -> Blobs:
     return Blobs(np.zeros((0, 2)), np.zeros(0), np.zeros(0), np.zeros(0, bool), stats)
 
@@ -381,25 +386,26 @@ def _split_pairs(image: np.ndarray, binary: np.ndarray, first: np.ndarray, last:
     np.multiply(terms[4], y, out=terms[8])
     np.multiply(terms[5], y, out=terms[9])
     sums = np.add.reduceat(terms, starts, axis=1)
-    total = sums[0]
-    m = sums[1:] / total                               # raw moments: x y xx xy yy xxx xxy xyy yyy
-    mx, my = m[0], m[1]
-    cxx = m[2] - mx * mx
-    cxy = m[3] - mx * my
-    cyy = m[4] - my * my
-    half = 0.5 * (cxx + cyy)
-    root = np.sqrt(np.maximum(0.25 * (cxx - cyy) ** 2 + cxy * cxy, 0.0))
-    spread = 2.0 * root                                # major - minor variance: q d²
-    across = half - root                               # s²
-    angle = 0.5 * np.arctan2(2.0 * cxy, cxx - cyy)
-    ax, ay = np.cos(angle), np.sin(angle)
-    # Central third moments, then the one along the major axis.
-    m30 = m[5] - 3 * mx * m[2] + 2 * mx ** 3
-    m21 = m[6] - 2 * mx * m[3] - my * m[2] + 2 * mx * mx * my
-    m12 = m[7] - 2 * my * m[3] - mx * m[4] + 2 * mx * my * my
-    m03 = m[8] - 3 * my * m[4] + 2 * my ** 3
-    skew = ax ** 3 * m30 + 3 * ax * ax * ay * m21 + 3 * ax * ay * ay * m12 + ay ** 3 * m03   # q (2p - 1) d³
+    # A blob whose light does not rise above the dark level (a bright background) has no moments: NaN, not split.
     with np.errstate(invalid="ignore", divide="ignore"):
+        total = sums[0]
+        m = sums[1:] / total                               # raw moments: x y xx xy yy xxx xxy xyy yyy
+        mx, my = m[0], m[1]
+        cxx = m[2] - mx * mx
+        cxy = m[3] - mx * my
+        cyy = m[4] - my * my
+        half = 0.5 * (cxx + cyy)
+        root = np.sqrt(np.maximum(0.25 * (cxx - cyy) ** 2 + cxy * cxy, 0.0))
+        spread = 2.0 * root                                # major - minor variance: q d²
+        across = half - root                               # s²
+        angle = 0.5 * np.arctan2(2.0 * cxy, cxx - cyy)
+        ax, ay = np.cos(angle), np.sin(angle)
+        # Central third moments, then the one along the major axis.
+        m30 = m[5] - 3 * mx * m[2] + 2 * mx ** 3
+        m21 = m[6] - 2 * mx * m[3] - my * m[2] + 2 * mx * mx * my
+        m12 = m[7] - 2 * my * m[3] - mx * m[4] + 2 * mx * my * my
+        m03 = m[8] - 3 * my * m[4] + 2 * my ** 3
+        skew = ax ** 3 * m30 + 3 * ax * ax * ay * m21 + 3 * ax * ay * ay * m12 + ay ** 3 * m03   # q (2p - 1) d³
         q = 1.0 / (4.0 + skew * skew / spread ** 3)    # skew² / spread³ = (1 - 4q) / q
         distance = np.sqrt(spread / q)
         lean = np.sqrt(np.maximum(1.0 - 4.0 * q, 0.0))       # |2p - 1|; the fainter marker is the long tail
@@ -407,9 +413,14 @@ def _split_pairs(image: np.ndarray, binary: np.ndarray, first: np.ndarray, last:
         # A filled disc of radius r has variance r²/4 across: the markers' radius from s².
         ok = ((total > 0) & (spread > 0) & (across > 0) & (np.minimum(share, 1.0 - share) >= MIN_SHARE)
               & (distance >= options.min_split_ratio * 2.0 * np.sqrt(across)))
-    ok &= np.isfinite(distance)
+    ok &= np.isfinite(distance) & np.isfinite(mx) & np.isfinite(my)
+    # The runs that do not split carry on with harmless numbers, and are dropped at the end.
     distance = np.where(ok, distance, 0.0)
     share = np.where(ok, share, 0.5)
+    mx = np.where(ok, mx, 0.0)
+    my = np.where(ok, my, 0.0)
+    ax = np.where(ok, ax, 1.0)
+    ay = np.where(ok, ay, 0.0)
     axis = np.stack([ax, ay], axis=1)
     origin = np.stack([xs[first], ys[first]], axis=1) + np.stack([mx, my], axis=1)
     centres = np.empty((count, 2, 2))
