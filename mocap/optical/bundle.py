@@ -31,8 +31,10 @@ from scipy.optimize import least_squares
 from scipy.sparse import lil_matrix
 from scipy.spatial.transform import Rotation
 
-# Intrinsic parameters solved per camera when asked: f (fx, with fy keeping the starting aspect), cx, cy, k1, k2.
-INTRINSICS = 5
+# Intrinsic parameters that can be solved per camera: f (fx, fy keeping the starting aspect), the principal point,
+# the radial and tangential distortion.
+INTRINSIC_NAMES = ("f", "cx", "cy", "k1", "k2", "p1", "p2")
+DEFAULT_INTRINSICS = ("f", "cx", "cy", "k1", "k2")
 # How tightly the lengths hold, as a residual (length error / this). A wand is rigid to far better, but on 20 s
 # of simulated wand a tighter figure moved the cameras by under 0.01 mm and cost five times the solver's time (the
 # stiff residuals make the trust region crawl); 1 mm is about the free triangulation's own spread.
@@ -84,12 +86,29 @@ def project(K: np.ndarray, dist: np.ndarray, rotvec: np.ndarray, t_mm: np.ndarra
     return np.stack([u, v], axis=1)
 
 
+def _get_intrinsic(name: str, K: np.ndarray, dist: np.ndarray) -> np.ndarray:
+    return {"f": K[:, 0, 0], "cx": K[:, 0, 2], "cy": K[:, 1, 2], "k1": dist[:, 0], "k2": dist[:, 1],
+            "p1": dist[:, 2], "p2": dist[:, 3]}[name]
+
+
+def _set_intrinsic(name: str, K: np.ndarray, dist: np.ndarray, value: np.ndarray, aspect: np.ndarray) -> None:
+    if name == "f":
+        K[:, 0, 0] = value
+        K[:, 1, 1] = value * aspect
+    elif name in ("cx", "cy"):
+        K[:, 1 if name == "cy" else 0, 2] = value
+    else:
+        dist[:, {"k1": 0, "k2": 1, "p1": 2, "p2": 3}[name]] = value
+
+
 def bundle_adjust(problem: BundleProblem, solve_intrinsics: bool = False, length_sd_mm: float | None = None,
                   loss: str = "soft_l1", f_scale_px: float = 1.0, max_nfev: int | None = None,
-                  tolerance: float = 1e-10, step_tolerance: float = 1e-12) -> BundleProblem:
+                  tolerance: float = 1e-10, step_tolerance: float = 1e-12,
+                  intrinsics: tuple[str, ...] = DEFAULT_INTRINSICS) -> BundleProblem:
     """The problem with cameras and points moved to minimise reprojection error under the length constraints.
 
-    ``length_sd_mm``: how tightly the lengths hold (default `LENGTH_SD_MM`). ``loss``/``f_scale_px``: the robust
+    ``intrinsics``: which of `INTRINSIC_NAMES` move with ``solve_intrinsics``. ``length_sd_mm``: how tightly the
+    lengths hold (default `LENGTH_SD_MM`). ``loss``/``f_scale_px``: the robust
     loss of scipy's least_squares, so a swapped or stray observation pulls little. The sparse Jacobian structure
     (each observation touches one camera and one point) keeps a thousand frames cheap; ``x_scale='jac'``
     balances radians, millimetres and pixels. ``step_tolerance``: LSMR's, for each step; its default (1e-6)
@@ -102,7 +121,12 @@ def bundle_adjust(problem: BundleProblem, solve_intrinsics: bool = False, length
     slot = -np.ones(n_cam, dtype=int)
     slot[moving] = np.arange(len(moving))
     n_pose = 6 * len(moving)
-    n_intr = INTRINSICS * n_cam if solve_intrinsics else 0
+    unknown = [n for n in intrinsics if n not in INTRINSIC_NAMES]
+    if unknown:
+        raise ValueError(f"bundle_adjust: intrinsics: {unknown[0]!r} unknown; fix: choose from {INTRINSIC_NAMES}")
+    free = tuple(intrinsics) if solve_intrinsics else ()
+    n_free = len(free)
+    n_intr = n_free * n_cam
     aspect = problem.K[:, 1, 1] / problem.K[:, 0, 0]
 
     def unpack(x: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
@@ -113,14 +137,10 @@ def bundle_adjust(problem: BundleProblem, solve_intrinsics: bool = False, length
         t_mm[moving] = pose[:, 3:]
         K = problem.K.copy()
         dist = problem.dist.copy()
-        if solve_intrinsics:
-            intr = x[n_pose:n_pose + n_intr].reshape(-1, INTRINSICS)
-            K[:, 0, 0] = intr[:, 0]
-            K[:, 1, 1] = intr[:, 0] * aspect
-            K[:, 0, 2] = intr[:, 1]
-            K[:, 1, 2] = intr[:, 2]
-            dist[:, 0] = intr[:, 3]
-            dist[:, 1] = intr[:, 4]
+        if free:
+            intr = x[n_pose:n_pose + n_intr].reshape(-1, n_free)
+            for k, name in enumerate(free):
+                _set_intrinsic(name, K, dist, intr[:, k], aspect)
         points = x[n_pose + n_intr:].reshape(-1, 3)
         return K, dist, rotvec, t_mm, points
 
@@ -133,9 +153,8 @@ def bundle_adjust(problem: BundleProblem, solve_intrinsics: bool = False, length
         return np.concatenate([reproj.ravel(), (lengths - problem.lengths_mm) / length_sd_mm])
 
     x0 = [np.concatenate([problem.rotvec[moving], problem.t_mm[moving]], axis=1).ravel()]
-    if solve_intrinsics:
-        x0.append(np.stack([problem.K[:, 0, 0], problem.K[:, 0, 2], problem.K[:, 1, 2],
-                            problem.dist[:, 0], problem.dist[:, 1]], axis=1).ravel())
+    if free:
+        x0.append(np.stack([_get_intrinsic(n, problem.K, problem.dist) for n in free], axis=1).ravel())
     x0.append(problem.points_mm.ravel())
     start = np.concatenate(x0)
 
@@ -151,10 +170,9 @@ def bundle_adjust(problem: BundleProblem, solve_intrinsics: bool = False, length
     for k in range(6):
         sparsity[2 * rows[seen], 6 * slot[cam[seen]] + k] = 1
         sparsity[2 * rows[seen] + 1, 6 * slot[cam[seen]] + k] = 1
-    if solve_intrinsics:
-        for k in range(INTRINSICS):
-            sparsity[2 * rows, n_pose + INTRINSICS * cam + k] = 1
-            sparsity[2 * rows + 1, n_pose + INTRINSICS * cam + k] = 1
+    for k in range(n_free):
+        sparsity[2 * rows, n_pose + n_free * cam + k] = 1
+        sparsity[2 * rows + 1, n_pose + n_free * cam + k] = 1
 
     result = least_squares(fun, start, jac_sparsity=sparsity.tocsr(), method="trf", loss=loss, f_scale=f_scale_px,
                            x_scale="jac", xtol=tolerance, ftol=tolerance, gtol=tolerance, max_nfev=max_nfev,

@@ -72,6 +72,7 @@ MAX_FRAMES = 400         # frames kept for the adjustment: 20 s at 60 Hz holds f
 RANSAC_PX = 1.5          # epipolar threshold of the start, px (centroids are good to ~0.2 px; the start is rough)
 GATE_PX = 3.0            # an observation further than this from the first solution is left out of the second
 FINAL_TOLERANCE = 1e-8   # the adjustment's ftol/xtol/gtol: tighter moves the cameras by hundredths of a mm
+WAND_INTRINSICS = ("f", "cx", "cy", "k1", "k2")   # what ``solve_intrinsics`` moves
 L_FRAME_TOLERANCE_MM = 10.0  # the L-frame's distances as triangulated may differ from its model's by this much
 LENGTH_SPREAD_OK = 0.05  # a pair's start is trusted when its wand lengths agree this well (median deviation)
 START_ROUNDS = 3         # resection-intersection rounds before the adjustment
@@ -414,7 +415,8 @@ def _start_poses(nrm: np.ndarray, seen: np.ndarray, names: Sequence[str], wand_m
 
 def calibrate_wand(observations: WandObservation, intrinsics: Sequence[Camera], wand_mm: float,
                    solve_intrinsics: bool = False, floor: LFrame | StandingSubject | None = None,
-                   max_frames: int = MAX_FRAMES, min_frames: int = MIN_FRAMES) -> WandCalibration:
+                   max_frames: int = MAX_FRAMES, min_frames: int = MIN_FRAMES,
+                   intrinsics_solved: tuple[str, ...] = WAND_INTRINSICS) -> WandCalibration:
     """Cameras (poses, and intrinsics if ``solve_intrinsics``) from wand observations; ``intrinsics`` give K and
     dist (the starting values when solving them) and are matched to the observations by name."""
     started = time.perf_counter()
@@ -456,7 +458,7 @@ def calibrate_wand(observations: WandObservation, intrinsics: Sequence[Camera], 
     problem = bundle_adjust(problem, solve_intrinsics=False, max_nfev=50, f_scale_px=START_SCALE_PX,
                             tolerance=1e-6, step_tolerance=1e-8)
     if solve_intrinsics:
-        problem = bundle_adjust(problem, solve_intrinsics=True, max_nfev=50)
+        problem = bundle_adjust(problem, solve_intrinsics=True, max_nfev=50, intrinsics=intrinsics_solved)
     # The pairing of ends again, from the solution; then without what still does not fit.
     solved_cams = _cameras_from(cams, problem)
     nrm = _normalised(solved_cams, px)
@@ -472,7 +474,8 @@ def calibrate_wand(observations: WandObservation, intrinsics: Sequence[Camera], 
     keep &= views[frame] >= 2
     problem = replace(problem, cam=problem.cam[keep], pt=problem.pt[keep], px=problem.px[keep],
                       pairs=problem.pairs[views >= 2], lengths_mm=problem.lengths_mm[views >= 2])
-    problem = bundle_adjust(problem, solve_intrinsics=solve_intrinsics, tolerance=FINAL_TOLERANCE)
+    problem = bundle_adjust(problem, solve_intrinsics=solve_intrinsics, tolerance=FINAL_TOLERANCE,
+                            intrinsics=intrinsics_solved)
     solved_cams = _cameras_from(cams, problem)
 
     residual = np.linalg.norm(problem.residuals_px(), axis=1)
