@@ -1,17 +1,20 @@
 """Blobs: an IR camera image (8-bit grey) to the luminance-weighted centres of its markers (chapter 3.1.2).
 
 The image is thresholded, and only the pixels above the threshold are touched after that (`cv2.findNonZero`):
-40 markers cover a few thousand of a 1280×1024 image's 1.3 million pixels, so a full-image labelling pass
-(`cv2.connectedComponentsWithStats`) costs several times what the rest of the work does. The bright pixels are
-grouped by labelling a coarse grid of 8×8-pixel cells, every group's moments come from a handful of
-`np.bincount` calls, and a group that is round and of a marker's size is a marker: its centre the centroid of the
-pixels weighted by how far they rise above the threshold (a pixel just over it weighs almost nothing, so noise
-that tips an edge pixel in or out moves the centre little). Only groups that are not round take the slow path,
-one at a time: the exact components of the group, and for an elongated component the two-marker model — the
-thesis used a circular Hough transform for overlapping blobs; here two circles are fitted to the blob's
-sub-pixel outline (the threshold crossings between pixels), leaving out the outline where the two markers'
-light adds up (the neck), which is the Hough idea solved as least squares. A component that neither one round
-marker nor two explain (a long streak, a ring, a large spot) is rejected and counted.
+40 markers cover a few thousand of a 1280×1024 image's 1.3 million pixels, and a full-image labelling pass
+(`cv2.connectedComponentsWithStats`) costs ten to twenty times what all the rest does. The bright pixels' exact
+8-connected components come from labelling a compacted image (`_label`), every component's moments from one
+`np.add.reduceat`, and a component that is round and of a marker's size is a marker: its centre the centroid of
+its pixels weighted by how far they rise above the threshold (a pixel just over it weighs almost nothing, so
+noise that tips an edge pixel in or out moves the centre little).
+
+Overlapping markers make one oblong blob. The thesis split them with a circular Hough transform; here the blob's
+light (its pixels and a one-pixel rim, less the dark level) is taken as a mixture of two markers' light, whose
+second and third moments give the two centres and their shares in closed form, for all oblong blobs at once
+(`_split_pairs`): within about 0.2 px of the truth at 1.2 marker radii apart, better further apart.
+``BlobOptions(refine_splits=True)`` then fits two markers' light profiles to the pixels (about 0.02 px, and an
+oblique marker is told from two, at about a millisecond per blob). A blob that neither one marker nor two explain
+(a streak, a ring, a window) is rejected and counted in ``Blobs.stats``.
 
 Static reflections look like markers; as in the thesis they are masked in a calibration step:
 `reflection_mask` of a few frames with no markers in view, passed as `BlobOptions(mask=...)`.
@@ -40,8 +43,6 @@ from dataclasses import dataclass, field
 
 import cv2
 import numpy as np
-
-_CELL_SHIFT = 3            # 8×8-pixel cells for grouping: a 160×128 grid for 1280×1024, labelled in ~0.04 ms
 
 
 @dataclass
@@ -114,8 +115,8 @@ def _new_stats() -> dict[str, int]:
     return {
         "bright_px": 0,         # pixels above the threshold (after the mask)
         "masked_px": 0,         # bright pixels the mask removed
-        "groups": 0,            # groups of nearby bright pixels (the coarse grid's components)
-        "slow_path": 0,         # groups that were not simply one round marker
+        "components": 0,        # 8-connected components of the bright pixels
+        "oblong": 0,            # components of a marker's size that were not round
         "too_small": 0,         # components under min_area_px (noise, a marker's sliver)
         "too_large": 0,         # components over max_area_px (a lamp, a window, a shiny surface)
         "odd_shape": 0,         # neither one marker (elongation, fill) nor two
@@ -156,33 +157,28 @@ def detect_blobs(image: np.ndarray, options: BlobOptions = DEFAULT_OPTIONS) -> B
             return _empty(stats)
     stats["bright_px"] = len(xs)
 
-    # Group: pixels in the same or touching 8×8 cells. A group holds one or more whole 8-connected components.
-    grid_width = (width >> _CELL_SHIFT) + 1
-    cell = (ys >> _CELL_SHIFT) * grid_width + (xs >> _CELL_SHIFT)
-    grid = np.zeros(((height >> _CELL_SHIFT) + 1, grid_width), np.uint8)
-    grid.reshape(-1)[cell] = 1
-    count, cell_labels = cv2.connectedComponents(grid, connectivity=8, ltype=_label_type(grid))
-    labels = cell_labels.reshape(-1).take(cell)
-    # From here on the pixels are in group order, each group a contiguous run from starts[g].
+    labels, count = _label(xs, ys)
+    # From here on the pixels are in component order, each component a contiguous run from starts[k].
     order = np.argsort(labels, kind="stable")
     labels = labels.take(order)
     xs = xs.take(order)
     ys = ys.take(order)
     luminance = image.reshape(-1).take(ys * width + xs)
-    groups = count - 1
     starts = np.searchsorted(labels, np.arange(1, count))
-    stats["groups"] = groups
+    stats["components"] = count - 1
     measured = _measure(starts, xs, ys, luminance, options.threshold)
-    # A round group of a marker's size is one marker (two markers side by side would make it oblong).
     small = measured.area < options.min_area_px
-    sized = ~small & (measured.area <= options.max_area_px)
-    done = sized & (measured.elongation <= options.round_elongation) & (measured.fill >= options.min_fill)
-    kept = [measured.keep(done)]
-    slow = np.flatnonzero(~done & ~small)
-    stats["too_small"] += int(np.count_nonzero(small))
-    stats["slow_path"] = len(slow)
-    if len(slow):
-        kept.extend(_slow_groups(image, binary, slow, starts, xs, ys, luminance, options, stats))
+    large = measured.area > options.max_area_px
+    stats["too_small"] = int(np.count_nonzero(small))
+    stats["too_large"] = int(np.count_nonzero(large))
+    sized = ~small & ~large
+    round_ = sized & (measured.elongation <= options.round_elongation) & (measured.fill >= options.min_fill)
+    kept = [measured.keep(round_)]
+    oblong = sized & ~round_
+    stats["oblong"] = int(np.count_nonzero(oblong))
+    if stats["oblong"]:
+        ends = np.append(starts[1:], len(xs))
+        kept.extend(_oblong(image, binary, oblong, measured, starts, ends, xs, ys, luminance, options, stats))
     centres = np.concatenate([k.centres_px for k in kept])
     rows = np.argsort(centres[:, 1], kind="stable")
     return Blobs(centres[rows], np.concatenate([k.area for k in kept]).astype(np.float64)[rows],
@@ -190,56 +186,42 @@ def detect_blobs(image: np.ndarray, options: BlobOptions = DEFAULT_OPTIONS) -> B
                  np.concatenate([k.split for k in kept])[rows], stats)
 
 
-def _slow_groups(image: np.ndarray, binary: np.ndarray, slow: np.ndarray, starts: np.ndarray, xs: np.ndarray,
-                 ys: np.ndarray, luminance: np.ndarray, options: BlobOptions,
-                 stats: dict[str, int]) -> list[_Found]:
-    """The markers in the groups that are not one round blob: each group's exact 8-connected components (labelled
-    in the binary image's crop around the group), judged alone, the oblong ones split or kept or rejected."""
-    ends = np.append(starts[1:], len(xs))
-    x0s = np.minimum.reduceat(xs, starts)[slow]
-    x1s = np.maximum.reduceat(xs, starts)[slow] + 1
-    y0s = ys[starts[slow]]                              # pixels are in raster order within a group
-    y1s = ys[ends[slow] - 1] + 1
-    # All the groups' crops of the binary image side by side in one small mosaic, a dark column between
-    # neighbours, labelled at once. A crop may hold pixels of another group too; they are not looked up, and
-    # cannot touch this group's (they would be in the same group).
-    widths = x1s - x0s
-    offsets = np.cumsum(widths + 1) - (widths + 1)
-    mosaic = np.zeros((int((y1s - y0s).max()), int(offsets[-1] + widths[-1])), np.uint8)
-    for x0, x1, y0, y1, offset in zip(x0s.tolist(), x1s.tolist(), y0s.tolist(), y1s.tolist(), offsets.tolist(),
-                                      strict=True):
-        mosaic[:y1 - y0, offset:offset + x1 - x0] = binary[y0:y1, x0:x1]
-    _, mosaic_labels = cv2.connectedComponents(mosaic, connectivity=8, ltype=_label_type(mosaic))
-    lengths = ends[slow] - starts[slow]
-    group = np.repeat(np.arange(len(slow)), lengths)
-    index = np.arange(len(group)) + np.repeat(starts[slow] - np.cumsum(lengths) + lengths, lengths)
-    component = mosaic_labels[ys[index] - y0s[group], xs[index] - x0s[group] + offsets[group]]
-    order = np.argsort(component, kind="stable")
-    index = index.take(order)
-    component = component.take(order)
-    _, first = np.unique(component, return_index=True)
-    pxs, pys, plum = xs.take(index), ys.take(index), luminance.take(index)
-    parts = _measure(first, pxs, pys, plum, options.threshold)
-    small = parts.area < options.min_area_px
-    large = parts.area > options.max_area_px
-    stats["too_small"] += int(np.count_nonzero(small))
-    stats["too_large"] += int(np.count_nonzero(large))
-    sized = ~small & ~large
-    round_ = sized & (parts.elongation <= options.round_elongation) & (parts.fill >= options.min_fill)
-    kept = [parts.keep(round_)]
-    oblong = np.flatnonzero(sized & ~round_)
-    if not len(oblong):
-        return kept
-    last = np.append(first[1:], len(pxs))
+def _label(xs: np.ndarray, ys: np.ndarray) -> tuple[np.ndarray, int]:
+    """Exact 8-connected component labels (1..count-1) of pixels in raster order, by labelling a compacted image.
+
+    The rows that hold bright pixels are stacked with one dark row where the image had a gap of one or more,
+    and likewise the columns: pixels adjacent in the image are adjacent there and pixels apart stay apart, but
+    40 markers fill some 30 000 pixels instead of 1.3 million, so `cv2.connectedComponents` is cheap.
+    """
+    row = np.empty(len(ys), np.int32)
+    row[0] = 0
+    np.cumsum(np.minimum(np.diff(ys), 2), out=row[1:])            # raster order: ys never decrease
+    by_column = np.argsort(xs, kind="stable")
+    column_sorted = np.empty(len(xs), np.int32)
+    column_sorted[0] = 0
+    np.cumsum(np.minimum(np.diff(xs[by_column]), 2), out=column_sorted[1:])
+    column = np.empty(len(xs), np.int32)
+    column[by_column] = column_sorted
+    compact = np.zeros((int(row[-1]) + 1, int(column_sorted[-1]) + 1), np.uint8)
+    compact[row, column] = 1
+    count, labels = cv2.connectedComponents(compact, connectivity=8, ltype=_label_type(compact))
+    return labels[row, column], int(count)
+
+
+def _oblong(image: np.ndarray, binary: np.ndarray, oblong: np.ndarray, measured: _Measured, first: np.ndarray,
+            last: np.ndarray, xs: np.ndarray, ys: np.ndarray, luminance: np.ndarray, options: BlobOptions,
+            stats: dict[str, int]) -> list[_Found]:
+    """The components that are not one round marker: split into two, kept as one marker seen obliquely or
+    smeared, or rejected as an odd shape."""
+    kept: list[_Found] = []
     tried = np.zeros(len(first), bool)
     if options.split:
-        tried[oblong] = (parts.elongation[oblong] > options.split_elongation) & (
-            parts.area[oblong] >= 2 * options.min_area_px)
+        tried = oblong & (measured.elongation > options.split_elongation) & (measured.area >= 2 * options.min_area_px)
     if tried.any():
         # The dark level, for the light a blob has above it: a sparse sample of the image is enough.
         background = float(np.median(image[::32, ::32]))
         chosen = np.flatnonzero(tried)
-        pairs, split, lit = _split_pairs(image, binary, first[chosen], last[chosen], pxs, pys, plum, background,
+        pairs, split, lit = _split_pairs(image, binary, first[chosen], last[chosen], xs, ys, luminance, background,
                                          options)
         for j in np.flatnonzero(split) if options.refine_splits else []:
             rows, columns = np.divmod(lit[j], image.shape[1])
@@ -251,15 +233,12 @@ def _slow_groups(image: np.ndarray, binary: np.ndarray, slow: np.ndarray, starts
                 pairs.centres_px[2 * j:2 * j + 2] = refined
         kept.append(pairs.keep(np.repeat(split, 2)))
         stats["split"] += int(np.count_nonzero(split))
-        tried[chosen[split]] = True
         tried[chosen[~split]] = False
     # The rest: one marker seen obliquely or smeared, or no marker at all.
-    single = np.zeros(len(first), bool)
-    single[oblong] = True
-    single &= ~tried
-    one = single & (parts.elongation <= options.max_elongation) & (parts.fill >= options.min_fill)
+    single = oblong & ~tried
+    one = single & (measured.elongation <= options.max_elongation) & (measured.fill >= options.min_fill)
     stats["odd_shape"] += int(np.count_nonzero(single & ~one))
-    kept.append(parts.keep(one))
+    kept.append(measured.keep(one))
     return kept
 
 

@@ -81,7 +81,7 @@ def test_the_sparse_grouping_gives_the_full_image_labelling_answer():
     reference = np.array(ndimage.center_of_mass(weight, labels, range(1, count + 1)))[:, ::-1]
     assert len(blobs) == count == len(truth)
     assert match(blobs.centres_px, reference).max() < 1e-9
-    assert blobs.stats["slow_path"] > 0 and blobs.stats["split"] == 0
+    assert blobs.stats["components"] == count and blobs.stats["split"] == 0
 
 
 def test_blobs_come_top_of_the_image_first_with_their_areas_and_peaks():
