@@ -329,10 +329,10 @@ def _split_pairs(image: np.ndarray, binary: np.ndarray, first: np.ndarray, last:
     lengths = last - first
     run = np.repeat(np.arange(count), lengths)
     index = np.arange(len(run)) + np.repeat(first - np.cumsum(lengths) + lengths, lengths)
-    # The light: each run's own pixels and a one-pixel rim below the threshold, where the skirt the threshold
+    # The light: each run's own pixels and their 4-neighbours below the threshold, where the skirt the threshold
     # cut off fades into the dark (other blobs' pixels left out); runs sorted one after another.
     own = ys[index].astype(np.int64) * width_px + xs[index]
-    step = np.array([-width_px - 1, -width_px, -width_px + 1, -1, 1, width_px - 1, width_px, width_px + 1])
+    step = np.array([-width_px, -1, 1, width_px])
     near = (own[:, None] + step[None, :]).ravel()
     near_run = np.repeat(run, len(step))
     inside = (near >= 0) & (near < height * width_px)
