@@ -258,7 +258,7 @@ def test_observations_of_the_wrong_shape_are_refused():
 
 def test_calibrate_folder_writes_the_camera_file(tmp_path):
     summary = write_simulation(tmp_path / "sim", cameras=4, seconds=0.05, rate_hz=30.0, width=640, height=512,
-                               wand_seconds=1.4, seed=4, progress=False)
+                               wand_seconds=1.0, seed=4, progress=False)
     out = tmp_path / "calibrated.yaml"
     result = calibrate_folder(summary["wand_dir"], WAND_MM, summary["intrinsics"], out,
                               floor_dir=summary["lframe_dir"], background_dir=summary["background_dir"],
