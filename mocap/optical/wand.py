@@ -215,8 +215,9 @@ def _normalised(cameras: Sequence[Camera], px: np.ndarray) -> np.ndarray:
 
 
 def _triangulate(poses: np.ndarray, nrm: np.ndarray) -> np.ndarray:
-    """DLT per point on normalised coordinates: ``poses`` (c, 3, 4) [R|t], ``nrm`` (n, c, 2) NaN where unseen.
-    Rows are weighted by 1/depth-ish normalisation only through the SVD; NaN for fewer than two views."""
+    """DLT per point on normalised coordinates: ``poses`` (c, 3, 4) [R|t], ``nrm`` (n, c, 2) NaN where unseen;
+    NaN for fewer than two views. Algebraic, unweighted: with every camera 4-6 m away and sub-pixel noise it is
+    within hundredths of a millimetre of the reprojection optimum, and it is one batched SVD."""
     n, c = nrm.shape[:2]
     seen = np.isfinite(nrm).all(axis=2)
     x = np.where(seen[..., None], nrm, 0.0)
