@@ -23,7 +23,8 @@ same run:
    motion alternating), walking speed bias and SD of the last 10 strides on its walking trials (1-6 km/h, 30 s);
    the baseline the same trials as the tracking benchmark feeds them (SOMA corruption; LAB artefacts).
 
-``MAGUPTA_OPTICAL_SEEDS`` sets how many report seeds (default 5).
+``MAGUPTA_OPTICAL_SEEDS`` sets how many report seeds (default 5); ``MAGUPTA_OPTICAL_WORKERS`` how many processes
+run the end-to-end trials (default 2; the timing of goal 3 is always on one core, in this process).
 """
 from __future__ import annotations
 
@@ -58,6 +59,7 @@ NOISE_PX = 0.2
 MATCH_MM = 10.0            # a reconstructed point this close to a true marker is that marker
 WAND_S = 10.0
 WIDTH, HEIGHT = 1280, 1024
+WORKERS = 2                # the end-to-end trials run two at a time (``MAGUPTA_OPTICAL_WORKERS``)
 
 
 def _bar(iterable: Any, desc: str, total: int | None = None) -> Any:
@@ -147,15 +149,15 @@ def calibrations(seeds: tuple[int, ...], wand_s: float = WAND_S, width: int = WI
 
 
 # --- 1. 3D points -------------------------------------------------------------------------------------------------
-def _views(truth: list[Camera], markers: np.ndarray, capsules: Any, rng: np.random.Generator
-           ) -> tuple[list[np.ndarray], np.ndarray]:
+def _views(truth: list[Camera], markers: np.ndarray, capsules: Any, rng: np.random.Generator,
+           noise_px: float = NOISE_PX) -> tuple[list[np.ndarray], np.ndarray]:
     """Per camera the shuffled noisy blobs, and per marker how many cameras see it."""
     views, seen_by = [], np.zeros(len(markers), dtype=int)
     for camera in truth:
         # As `simulate_blobs` does (its visibility, its noise), keeping the visibility for the recall.
         px, seen = visible_centres(camera, markers, capsules)
         seen_by += seen
-        blobs = px[seen] + rng.normal(scale=NOISE_PX, size=(int(seen.sum()), 2))
+        blobs = px[seen] + rng.normal(scale=noise_px, size=(int(seen.sum()), 2))
         views.append(blobs[rng.permutation(len(blobs))])
     return views, seen_by
 
@@ -183,7 +185,10 @@ def _score(points_mm: np.ndarray, markers: np.ndarray, wanted: np.ndarray, acc: 
 
 def _figures(acc: dict[str, Any]) -> dict[str, Any]:
     squared = np.concatenate(acc["squared"]) if acc["squared"] else np.zeros(0)
+    error = np.sqrt(squared)
     return {"rmse_mm": _round(np.sqrt(squared.mean()) if len(squared) else np.nan, 4),
+            "median_mm": _round(np.median(error) if len(error) else np.nan, 4),
+            "p95_mm": _round(np.percentile(error, 95) if len(error) else np.nan, 4),
             "ghost_percent": _round(100 * acc["ghosts"] / max(1, acc["points"]), 3),
             "recall_seen_by_2": _round(acc["recovered"] / max(1, acc["wanted"]), 5),
             "points": acc["points"], "ms_per_frame_median": _round(np.median(acc["ms"]), 3) if acc["ms"] else None}
@@ -229,6 +234,28 @@ def _rigid_to_truth(cameras: list[Camera], truth: list[Camera]) -> tuple[np.ndar
     b = np.stack([c.centre_mm for c in truth])
     R, t = align(a[None], b[None])
     return R[0], t[0]
+
+
+def noise_floor(seed: int = 100, noises_px: tuple[float, ...] = (0.05, 0.1, 0.2), seconds: float = 2.0
+                ) -> dict[str, Any]:
+    """The 3D error against centroid noise with the TRUE cameras: how much of goal 1's RMSE the geometry alone
+    sets (cameras about 5 m from the markers, f ≈ 1000 px: 0.2 px is about 1 mm across the ray in one view)."""
+    from input_plugins.devices.optical.simulated import trial_markers_and_capsules
+    truth = ring_of_cameras(4, WIDTH, HEIGHT, seed=seed)
+    trial = simulate_trial(seed=seed, motion="free", seconds=seconds, markers=40)
+    exact, capsules = trial_markers_and_capsules(trial)
+    reconstructor = Reconstructor(truth)
+    out = {}
+    for noise in noises_px:
+        acc, rng = _new(), np.random.default_rng(seed)
+        for f in range(0, len(exact), 4):
+            views, seen_by = _views(truth, exact[f], capsules[f], rng, noise)
+            _score(reconstructor.reconstruct(views).points_mm, exact[f], seen_by >= 2, acc)
+        figures = _figures(acc)
+        out[f"{noise:g}_px"] = {k: figures[k] for k in ("rmse_mm", "median_mm", "ghost_percent")}
+    distance = np.median([np.linalg.norm(c.centre_mm - exact[0], axis=1).mean() for c in truth])
+    out["camera_distance_mm_median"] = _round(distance, 0)
+    return out
 
 
 def reconstruction_accuracy(sets: list[tuple[list[Camera], list[Camera]]], seeds: tuple[int, ...],
@@ -354,45 +381,65 @@ def _padded(points: list[np.ndarray]) -> np.ndarray:
     return out
 
 
+def _pool(fn: Any, jobs: list[Any], desc: str) -> list[Any]:
+    """``fn`` over ``jobs`` in `WORKERS` processes (the trials are independent; timing is not measured here)."""
+    workers = min(len(jobs), max(1, int(os.environ.get("MAGUPTA_OPTICAL_WORKERS", str(WORKERS)))))
+    if workers <= 1:
+        return [fn(job) for job in _bar(jobs, desc)]
+    import multiprocessing
+    from concurrent.futures import ProcessPoolExecutor
+    with ProcessPoolExecutor(workers, mp_context=multiprocessing.get_context("spawn")) as pool:
+        return list(_bar(pool.map(fn, jobs), desc, len(jobs)))
+
+
+_COUNTS = ("true_positive", "false_positive", "false_negative", "swaps", "marker_frames")
+
+
+def _labelling_trial(job: tuple[list[Camera], list[Camera], int, float]) -> dict[str, Any]:
+    truth, cameras, seed, seconds = job
+    subject = seed - 100                       # the tracking benchmark's subject k is seed 100 + k
+    trial = simulate_trial(seed=100 + subject, motion="free" if subject % 2 else "gym", seconds=seconds,
+                           artefacts=CLEAN)
+    model = TrackingModel.from_skeleton(truth_skeleton(trial.body, trial.layout))
+    index = _marker_index(model, trial)
+    points, identity = _optical_points(trial, truth, cameras, np.random.default_rng(seed))
+    optical, direct, ms_optical, ms_direct = LabelScore(), LabelScore(), [], []
+    tracker, padded = Tracker(model), _padded(points)
+    for f in range(len(padded)):
+        started = time.perf_counter()
+        frame = tracker.step(padded[f])
+        ms_optical.append((time.perf_counter() - started) * 1000)
+        who = np.full(padded.shape[1], -2)
+        who[:len(identity[f])] = identity[f]
+        optical.add(frame.labels, who, index)
+    # The tracking benchmark's own input for the same subject.
+    markers, ghosts = soma_corruption(_exact(trial), trial.rate_hz, np.random.default_rng(subject))
+    trial = _recaptured(trial, markers, ghosts, subject)
+    tracker = Tracker(model)
+    for f, cloud in enumerate(trial.points_mm):
+        started = time.perf_counter()
+        frame = tracker.step(cloud)
+        ms_direct.append((time.perf_counter() - started) * 1000)
+        direct.add(frame.labels, trial.identity[f], index)
+    return {"optical": {k: getattr(optical, k) for k in _COUNTS}, "direct": {k: getattr(direct, k) for k in _COUNTS},
+            "ms_optical": ms_optical, "ms_direct": ms_direct}
+
+
+def _label_figures(rows: list[dict[str, Any]], which: str, ms_key: str) -> dict[str, Any]:
+    score = LabelScore(**{k: sum(r[which][k] for r in rows) for k in _COUNTS})
+    return {"f1": _round(score.f1), "precision": _round(score.precision), "recall": _round(score.recall),
+            "marker_frames": score.marker_frames,
+            "tracker_ms_median": _round(np.median(np.concatenate([r[ms_key] for r in rows])), 3)}
+
+
 def end_to_end_labelling(sets: list[tuple[list[Camera], list[Camera]]], seeds: tuple[int, ...],
                          seconds: float = 20.0) -> dict[str, Any]:
     """Labelling F1 through the cameras on the tracking benchmark's labelling trials; its own corruption beside."""
-    optical, direct = LabelScore(), LabelScore()
-    ms_optical, ms_direct = [], []
-    for (truth, cameras), seed in _bar(list(zip(sets, seeds, strict=True)), "labelling"):
-        subject = seed - 100                       # the tracking benchmark's subject k: seed 100 + k
-        trial = simulate_trial(seed=100 + subject, motion="free" if subject % 2 else "gym", seconds=seconds,
-                               artefacts=CLEAN)
-        skeleton = truth_skeleton(trial.body, trial.layout)
-        model = TrackingModel.from_skeleton(skeleton)
-        index = _marker_index(model, trial)
-        points, identity = _optical_points(trial, truth, cameras, np.random.default_rng(seed))
-        tracker = Tracker(model)
-        padded = _padded(points)
-        for f in range(len(padded)):
-            started = time.perf_counter()
-            frame = tracker.step(padded[f])
-            ms_optical.append((time.perf_counter() - started) * 1000)
-            who = np.full(padded.shape[1], -2)
-            who[:len(identity[f])] = identity[f]
-            optical.add(frame.labels, who, index)
-        # The tracking benchmark's own input for the same subject.
-        markers, ghosts = soma_corruption(_exact(trial), trial.rate_hz, np.random.default_rng(subject))
-        trial = _recaptured(trial, markers, ghosts, subject)
-        tracker = Tracker(model)
-        for f, cloud in enumerate(trial.points_mm):
-            started = time.perf_counter()
-            frame = tracker.step(cloud)
-            ms_direct.append((time.perf_counter() - started) * 1000)
-            direct.add(frame.labels, trial.identity[f], index)
+    jobs = [(truth, cameras, seed, seconds) for (truth, cameras), seed in zip(sets, seeds, strict=True)]
+    rows = _pool(_labelling_trial, jobs, "labelling")
     return {"trials": len(seeds), "seconds": seconds,
-            "through_cameras": {"f1": _round(optical.f1), "precision": _round(optical.precision),
-                                "recall": _round(optical.recall), "marker_frames": optical.marker_frames,
-                                "tracker_ms_median": _round(np.median(ms_optical), 3)},
-            "baseline_tracking_benchmark_input": {"f1": _round(direct.f1), "precision": _round(direct.precision),
-                                                  "recall": _round(direct.recall),
-                                                  "tracker_ms_median": _round(np.median(ms_direct), 3)},
-            "goal_f1": 0.99}
+            "through_cameras": _label_figures(rows, "optical", "ms_optical"),
+            "baseline_tracking_benchmark_input": _label_figures(rows, "direct", "ms_direct"), "goal_f1": 0.99}
 
 
 def _strides(session: TrackingSession) -> np.ndarray:
@@ -401,33 +448,35 @@ def _strides(session: TrackingSession) -> np.ndarray:
     return np.array(steps[: len(steps) // 2 * 2]).reshape(-1, 2).mean(axis=1) if len(steps) >= 2 else np.zeros(0)
 
 
+def _walking_trial(job: tuple[list[Camera], list[Camera], float, float]) -> dict[str, Any]:
+    truth, cameras, speed, seconds = job
+    trial = simulate_trial(seed=500 + int(speed), motion="walk", seconds=seconds, speed_kmh=speed, artefacts=LAB)
+    skeleton = truth_skeleton(trial.body, trial.layout)
+    points, _ = _optical_points(trial, truth, cameras, np.random.default_rng(int(speed)))
+    session = TrackingSession(skeleton)
+    for k, cloud in enumerate(points):
+        session.feed(k / trial.rate_hz, cloud)
+    strides = _strides(session)
+    direct = TrackingSession(skeleton)
+    for k, cloud in enumerate(trial.points_mm):
+        direct.feed(k / trial.rate_hz, cloud)
+    base = _strides(direct)
+    return {"strides": len(strides), "bias_kmh": _round(np.mean(strides) - speed if len(strides) else np.nan),
+            "sd_kmh": _round(np.std(strides) if len(strides) else np.nan),
+            "baseline_bias_kmh": _round(np.mean(base) - speed if len(base) else np.nan),
+            "baseline_sd_kmh": _round(np.std(base) if len(base) else np.nan)}
+
+
 def end_to_end_walking(sets: list[tuple[list[Camera], list[Camera]]], speeds: tuple[float, ...] = (1, 2, 3, 4, 5, 6),
                        seconds: float = 30.0) -> dict[str, Any]:
     """Walking speed through the cameras on the tracking benchmark's walking trials; its own input beside."""
-    out: dict[str, Any] = {}
-    optical_bias, direct_bias = [], []
-    for speed in _bar(speeds, "walking"):
-        truth, cameras = sets[int(speed) % len(sets)]
-        trial = simulate_trial(seed=500 + int(speed), motion="walk", seconds=seconds, speed_kmh=speed, artefacts=LAB)
-        skeleton = truth_skeleton(trial.body, trial.layout)
-        points, _ = _optical_points(trial, truth, cameras, np.random.default_rng(int(speed)))
-        session = TrackingSession(skeleton)
-        for k, cloud in enumerate(points):
-            session.feed(k / trial.rate_hz, cloud)
-        strides = _strides(session)
-        direct = TrackingSession(skeleton)
-        for k, cloud in enumerate(trial.points_mm):
-            direct.feed(k / trial.rate_hz, cloud)
-        base = _strides(direct)
-        entry = {"strides": len(strides), "bias_kmh": _round(np.mean(strides) - speed if len(strides) else np.nan),
-                 "sd_kmh": _round(np.std(strides) if len(strides) else np.nan),
-                 "baseline_bias_kmh": _round(np.mean(base) - speed if len(base) else np.nan)}
-        out[f"{speed:g}_kmh"] = entry
-        if entry["bias_kmh"] is not None:
-            optical_bias.append(abs(entry["bias_kmh"]))
-        if entry["baseline_bias_kmh"] is not None:
-            direct_bias.append(abs(entry["baseline_bias_kmh"]))
+    jobs = [(*sets[int(speed) % len(sets)], float(speed), seconds) for speed in speeds]
+    rows = _pool(_walking_trial, jobs, "walking")
+    out: dict[str, Any] = {f"{speed:g}_kmh": row for speed, row in zip(speeds, rows, strict=True)}
+    optical_bias = [abs(r["bias_kmh"]) for r in rows if r["bias_kmh"] is not None]
+    direct_bias = [abs(r["baseline_bias_kmh"]) for r in rows if r["baseline_bias_kmh"] is not None]
     out["worst_abs_bias_kmh"] = _round(max(optical_bias) if optical_bias else np.nan)
+    out["worst_sd_kmh"] = _round(max((r["sd_kmh"] for r in rows if r["sd_kmh"] is not None), default=np.nan))
     out["baseline_worst_abs_bias_kmh"] = _round(max(direct_bias) if direct_bias else np.nan)
     out["goal_bias_kmh"] = 0.05
     return out
@@ -440,6 +489,7 @@ def run() -> dict[str, Any]:
     result = {
         "report_seeds": list(seeds), "tuning_seeds": "0-9 (the helpers'; not reported here)",
         "points_3d": reconstruction_accuracy(sets, seeds),
+        "points_3d_noise_floor_true_cameras": noise_floor(),
         "wand_calibration": wand,
         "time_per_frame": time_per_frame(cameras=sets[0][1]),
         "end_to_end": {"labelling": end_to_end_labelling(sets, seeds), "walking_speed": end_to_end_walking(sets)},

@@ -44,3 +44,8 @@ def test_end_to_end_labelling_and_walking_come_out_beside_their_baselines(sets):
     walking = optical.end_to_end_walking(calibrated, speeds=(3.0,), seconds=4.0)
     assert walking["3_kmh"]["strides"] >= 1 and walking["worst_abs_bias_kmh"] is not None
     json.dumps({"labelling": labelling, "walking": walking})
+
+
+def test_the_noise_floor_grows_with_the_centroid_noise():
+    floor = optical.noise_floor(noises_px=(0.05, 0.2), seconds=0.3)
+    assert floor["0.05_px"]["median_mm"] < floor["0.2_px"]["median_mm"]
