@@ -216,8 +216,8 @@ def _normalised(cameras: Sequence[Camera], px: np.ndarray) -> np.ndarray:
 
 def _triangulate(poses: np.ndarray, nrm: np.ndarray) -> np.ndarray:
     """DLT per point on normalised coordinates: ``poses`` (c, 3, 4) [R|t], ``nrm`` (n, c, 2) NaN where unseen;
-    NaN for fewer than two views. Algebraic, unweighted: with every camera 4-6 m away and sub-pixel noise it is
-    within hundredths of a millimetre of the reprojection optimum, and it is one batched SVD."""
+    NaN for fewer than two views. Algebraic: a start (on the ring at 0.2 px, 0.2 mm from the reprojection
+    optimum, against 1 mm of error from the noise); `_refine` finishes it."""
     n, c = nrm.shape[:2]
     seen = np.isfinite(nrm).all(axis=2)
     x = np.where(seen[..., None], nrm, 0.0)
@@ -231,6 +231,29 @@ def _triangulate(poses: np.ndarray, nrm: np.ndarray) -> np.ndarray:
         points = h[:, :3] / h[:, 3:4]
     points[seen.sum(axis=1) < 2] = np.nan
     return np.asarray(points)
+
+
+def _refine(poses: np.ndarray, nrm: np.ndarray, points: np.ndarray, iterations: int = 3) -> np.ndarray:
+    """Gauss-Newton on the DLT's points (n, 3): the least-squares reprojection error in normalised coordinates
+    over the views that see each point: three steps from the DLT land within ~0.02 mm of the pixel-space optimum
+    (they weigh normalised rather than distorted-pixel error), where the DLT alone was 0.2 mm off."""
+    seen = np.isfinite(nrm).all(axis=2)
+    x_obs = np.where(seen[..., None], nrm, 0.0)
+    w = seen.astype(float)[..., None]
+    R, t = poses[:, :, :3], poses[:, :, 3]
+    X = np.where(np.isfinite(points), points, 0.0)
+    for _ in range(iterations):
+        cam = np.einsum("cij,nj->nci", R, X) + t[None]
+        z = np.where(np.abs(cam[..., 2]) > 1e-9, cam[..., 2], 1e-9)
+        uv = cam[..., :2] / z[..., None]
+        r = (uv - x_obs) * w                                              # (n, c, 2)
+        J = (R[None, :, :2, :] - uv[..., None] * R[None, :, 2:3, :]) / z[..., None, None] * w[..., None]
+        A = np.einsum("ncki,nckj->nij", J, J)
+        g = np.einsum("ncki,nck->ni", J, r)
+        ok = np.linalg.cond(A) < 1e12
+        X[ok] -= np.linalg.solve(A[ok], g[ok][..., None])[..., 0]
+    X[~np.isfinite(points).all(axis=1)] = np.nan
+    return np.asarray(X)
 
 
 def _poses(cameras: Sequence[Camera]) -> np.ndarray:
@@ -569,7 +592,8 @@ def wand_lengths_mm(cameras: Sequence[Camera], observations: WandObservation) ->
     ordered = _order_ends(poses, nrm)
     points = _triangulate(poses, ordered.transpose(0, 2, 1, 3).reshape(-1, len(cameras), 2)).reshape(-1, 2, 3)
     ordered = _order_ends(poses, nrm, points)          # the epipolar start can mispair a wand along an epipolar line
-    points = _triangulate(poses, ordered.transpose(0, 2, 1, 3).reshape(-1, len(cameras), 2)).reshape(-1, 2, 3)
+    flat = ordered.transpose(0, 2, 1, 3).reshape(-1, len(cameras), 2)
+    points = _refine(poses, flat, _triangulate(poses, flat)).reshape(-1, 2, 3)
     return np.asarray(np.linalg.norm(points[:, 0] - points[:, 1], axis=1))
 
 
@@ -727,7 +751,7 @@ def _triangulate_views(poses: np.ndarray, nrm: Sequence[np.ndarray], views: dict
     obs = np.full((1, len(poses), 2), np.nan)
     for c, b in views.items():
         obs[0, c] = nrm[c][b]
-    return _triangulate(poses, obs)[0]
+    return _refine(poses, obs, _triangulate(poses, obs))[0]
 
 
 # --- after calibration ----------------------------------------------------------------------------------------------
@@ -799,7 +823,7 @@ def camera_errors_px(cameras: Sequence[Camera], observations: WandObservation | 
                 continue
             sub = nrm_points.copy()
             sub[:, [k for k, n in enumerate(names) if k == c or n in exclude]] = np.nan
-            points = _triangulate(poses, sub)
+            points = _refine(poses, sub, _triangulate(poses, sub))
             ok = np.isfinite(points).all(axis=1) & np.isfinite(seen[:, c]).all(axis=1)
             out[name] = float(np.median(np.linalg.norm(cams[c].project(points[ok]) - seen[ok, c], axis=1))) \
                 if ok.any() else float("nan")
@@ -814,7 +838,8 @@ def camera_errors_px(cameras: Sequence[Camera], observations: WandObservation | 
         ordered = _order_ends(poses, sub)
         points = _triangulate(poses, ordered.transpose(0, 2, 1, 3).reshape(-1, len(cams), 2)).reshape(-1, 2, 3)
         ordered = _order_ends(poses, sub, points)
-        points = _triangulate(poses, ordered.transpose(0, 2, 1, 3).reshape(-1, len(cams), 2)).reshape(-1, 2, 3)
+        flat = ordered.transpose(0, 2, 1, 3).reshape(-1, len(cams), 2)
+        points = _refine(poses, flat, _triangulate(poses, flat)).reshape(-1, 2, 3)
         ok = np.isfinite(points).all(axis=(1, 2)) & observations.seen[:, c]
         if not ok.any():
             out[name] = float("nan")
