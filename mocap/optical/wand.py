@@ -459,7 +459,8 @@ def calibrate_wand(observations: WandObservation, intrinsics: Sequence[Camera], 
         raise WandCalibrationError(
             f"{', '.join(few)}: sees both wand ends in too few frames (needs {min_frames}); fix: wave the wand "
             "through that camera's view, both markers visible, and check that its images show exactly two blobs "
-            "(no reflections: mask or remove them; threshold low enough for both markers)")
+            "(reflections: remove them or give frames of the empty room to mask them; the threshold low enough "
+            "for both markers)")
     usable = _decimate(seen, max_frames, 3 * min_frames)
     px = observations.centres_px[usable]
     seen = seen[usable]
