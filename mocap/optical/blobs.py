@@ -13,7 +13,7 @@ light (its pixels and a one-pixel rim, less the dark level) is taken as a mixtur
 second and third moments give the two centres and their shares in closed form, for all oblong blobs at once
 (`_split_pairs`): within about 0.2 px of the truth at 1.2 marker radii apart, better further apart.
 ``BlobOptions(refine_splits=True)`` then fits two markers' light profiles to the pixels (about 0.02 px, and an
-oblique marker is told from two, at about a millisecond per blob). A blob that neither one marker nor two explain
+oblique marker is told from two, at a few milliseconds per blob). A blob that neither one marker nor two explain
 (a streak, a ring, a window) is rejected and counted in ``Blobs.stats``.
 
 Static reflections look like markers; as in the thesis they are masked in a calibration step:
@@ -71,7 +71,7 @@ class BlobOptions:
     be (smeared by motion) when it is not split. ``min_fill``: the pixel count over the area of the ellipse with
     the pixels' moments, about 1 for a disc; a ring, an L or a ragged reflection falls below. ``refine_splits``:
     polish split centres by fitting two markers' light to the pixels (about 0.02 px instead of about 0.2 px, at
-    about a millisecond per split); ``max_refine_px``: the most the polish may move a centre. ``mask``: bool (h, w),
+    a few milliseconds per split); ``max_refine_px``: the most the polish may move a centre. ``mask``: bool (h, w),
     True where pixels are ignored (`reflection_mask`).
     """
 
