@@ -68,9 +68,9 @@ def test_saturated_markers_are_centred_too():
     assert match(blobs.centres_px, truth).max() < 0.1
 
 
-def test_the_sparse_grouping_gives_the_full_image_labelling_answer():
-    """Markers a few pixels apart share an 8x8 cell group; each must still come out as its own blob, with the
-    centroid a full-image labelling gives (weights: grey level above the threshold)."""
+def test_the_sparse_labelling_gives_the_full_image_labelling_answer():
+    """Markers a few pixels apart, rows and columns of them: the compacted image's components and centroids are
+    the ones a full-image labelling gives (weights: grey level above the threshold)."""
     rng = np.random.default_rng(5)
     truth = np.array([[x + rng.uniform(0, 1), y + rng.uniform(0, 1)] for x in range(12, 300, 9)
                       for y in range(12, 100, 11)])
