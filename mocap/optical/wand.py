@@ -50,8 +50,10 @@ A camera knocked after calibration is named (its reprojection error against the 
 from __future__ import annotations
 
 import itertools
+import os
 import time
 from collections.abc import Sequence
+from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any
@@ -190,12 +192,23 @@ def wand_observations(frame_folder: Any, cameras: Sequence[Camera], options: Any
     per_camera = list(options) if isinstance(options, list | tuple) else [options] * len(cameras)
     per_camera = [o if o is not None else BlobOptions() for o in per_camera]
     indices = list(frame_folder.indices)
-    out = np.full((len(indices), len(cameras), 2, 2), np.nan)
-    for k, index in enumerate(tqdm(indices, desc="wand frames", unit="frame", disable=not progress, leave=False)):
+
+    def ends(index: int) -> np.ndarray:
+        found = np.full((len(cameras), 2, 2), np.nan)
         for c, image in enumerate(frame_folder.read(index)):
             centres = detect_blobs(image, per_camera[c]).centres_px
             if len(centres) == 2:
-                out[k, c] = centres
+                found[c] = centres
+        return found
+
+    out = np.full((len(indices), len(cameras), 2, 2), np.nan)
+    # Decoding the PNGs is most of the work, and OpenCV lets go of the GIL for it: a few threads.
+    with ThreadPoolExecutor(max_workers=max(1, min(4, os.cpu_count() or 1))) as pool:
+        bar = tqdm(total=len(indices), desc="wand frames", unit="frame", disable=not progress, leave=False)
+        for k, found in enumerate(pool.map(ends, indices)):
+            out[k] = found
+            bar.update()
+        bar.close()
     return WandObservation([c.name for c in cameras], out, np.asarray(indices))
 
 
