@@ -108,3 +108,74 @@ def test_the_games_report_the_studys_measures(autoplay):
     assert rows and all(r["through_neutral"] == "True" and float(r["arc_deg"]) >= float(r["required_arc_deg"])
                         for r in rows if r["reached_range"] == "True")
     assert all(float(r["from_deg"]) * float(r["to_deg"]) < 0 for r in rows if r["through_neutral"] == "True")
+
+
+# --- haptic feedback: the default rig wears the simulated sleeve ----------------------------------------------------
+GAMES = [scene.removeprefix("minigame_") for scene in SCENES if scene.startswith("minigame_")]
+
+
+def game_windows(events: list[dict]) -> dict[str, tuple[float, float]]:
+    """Each game's first run, from its start to its end, on the session's clock."""
+    windows: dict[str, tuple[float, float]] = {}
+    started: dict[str, float] = {}
+    for e in events:
+        if e["kind"] == "minigame_start":
+            started.setdefault(e["game"], e["t_s"])
+        elif e["kind"] == "minigame_end" and e["game"] in started and e["game"] not in windows:
+            windows[e["game"]] = (started[e["game"]], e["t_s"])
+    return windows
+
+
+def test_every_game_plays_with_the_simulated_sleeve_and_haptics_csv_holds_its_commands(autoplay):
+    _, _, data = autoplay
+    [session] = list((data / "patients" / "demo" / "sessions").iterdir())
+    events = [json.loads(line) for line in (session / "events.jsonl").read_text().splitlines()]
+    with (session / "haptics.csv").open() as f:
+        rows = list(csv.DictReader(f))
+    assert rows and list(rows[0]) == ["time_s", "device", "tactor", "intensity", "duration_ms", "mode"]
+    assert {r["device"] for r in rows} == {"sleeve"}
+    assert all(0 <= int(r["tactor"]) < 12 and 0 < float(r["intensity"]) <= 1 and float(r["duration_ms"]) > 0
+               for r in rows)
+    times = [float(r["time_s"]) for r in rows]
+    assert times == sorted(times)
+    modes = {r["mode"] for r in rows}
+    assert modes >= {"cue", "guidance", "saltation", "augmentation"}, modes
+    windows = game_windows(events)
+    for game in GAMES:
+        start, end = windows[game]
+        during = [r for r in rows if start <= float(r["time_s"]) <= end + 0.5]
+        assert during, f"{game}: no haptic command between {start} and {end} s"
+    def modes_in(game: str) -> set[str]:
+        start, end = windows[game]
+        return {r["mode"] for r in rows if start <= float(r["time_s"]) <= end}
+
+    assert "guidance" in modes_in("face_of_cronos") and "saltation" in modes_in("three_wind_gods")
+    offs = {e.get("reason") for e in events if e["kind"] == "haptics_off"}
+    assert offs & {"game finished", "scene end"} and "exit" in offs
+
+
+def test_the_games_screenshots_show_the_tactors(autoplay):
+    """In each game's screenshots the tactors' figure sits where the game put it: its dark panel, the body's white
+    outline and the twelve squares (grey at rest, amber while or just after they vibrate)."""
+    from game.discovery import BUILTIN_DIR, discover
+    from game.haptics_hud import HALF_H, HALF_W, HapticsHud
+    _, shots, _ = autoplay
+    classes = discover([BUILTIN_DIR]).games
+    for game in GAMES:
+        x, y = classes[game].cls.haptics_hud_pos or HapticsHud.DEFAULT_POS
+        for path in sorted(shots.glob(f"minigame_{game}-*.png"))[:2]:      # the start and the middle
+            image = PNMImage()
+            assert image.read(str(path)), path
+            w, h = image.getXSize(), image.getYSize()
+            columns = [int(((x + k * HALF_W * 0.9) / (w / h) + 1) / 2 * w) for k in (-1, 1)]
+            rows = [int((1 - (y + k * HALF_H * 0.85)) / 2 * h) for k in (1, -1)]
+            outline = squares = 0
+            for j in range(*rows):
+                for i in range(*columns):
+                    r, g, b = image.getXel(i, j)
+                    outline += r > 0.75 and g > 0.75 and b > 0.75
+                    rest = abs(r - 0.32) < 0.06 and abs(g - 0.34) < 0.06 and abs(b - 0.4) < 0.06
+                    lit = r > 0.6 and g > 0.4 and b < 0.35
+                    squares += rest or lit
+            assert outline > 100, f"{path.name}: no body outline at {x, y} ({outline} white pixels)"
+            assert squares > 12 * 20, f"{path.name}: the tactors are not drawn ({squares} pixels)"

@@ -1,7 +1,8 @@
 """Lantern Lift, the scene and its feedback. Everything it uses comes from ``services``.
 
 Haptic feedback, the example to copy: ``services.haptics`` is always there and does nothing without a device (or
-with feedback switched off for the patient or this game), so a game just calls it. Here a hand crossing the golden
+with feedback switched off for the patient or this game), so a game just calls it. Here a hand on its way up is
+guided towards the golden line (``guide`` every frame, ``stop_guiding`` once it is there or back down), crossing the
 line gets the "range_reached" cue on the sleeve, each lantern lit the "success" cue.
 """
 from __future__ import annotations
@@ -14,6 +15,9 @@ from .rules import LiftCounter
 
 ARTIFACT_BY_SIDE = {"left": "shell", "right": "coin"}   # the arm chosen decides what is found
 LANTERN_SPACING_M = 3.0
+FOREARM = {"left": "forearm_l", "right": "forearm_r"}   # the avatar's segments guided up
+FOREARM_M = 0.27              # the elbow is this far below the wrist with the arm overhead
+RISING_M = 1.2                # a wrist above this (and below the line) is on its way up: guide it
 LIT = (1.0, 0.85, 0.3, 1)
 UNLIT = (0.25, 0.25, 0.3, 1)
 
@@ -97,11 +101,20 @@ class LanternLift(MiniGame):
                 self.best_m[side] = max(self.best_m[side], height)
                 self.bars[side].set(self.counter.progress(height) * 0.99,
                                     (0.2, 0.8, 0.3, 1) if height >= self.counter.target_m else (0.9, 0.7, 0.2, 1))
+        haptics = self.services.haptics
         for side, height in heights.items():
             above = height is not None and height >= self.counter.target_m
             if above and not self.above[side]:
-                self.services.haptics.cue("range_reached")     # felt on the arm the moment the line is crossed
+                haptics.cue("range_reached")        # felt on the arm the moment the line is crossed
             self.above[side] = above
+            if haptics.enabled and height is not None and RISING_M < height < self.counter.target_m:
+                # Where the elbow is when the wrist is on the line: the avatar stands on the pier.
+                avatar, world = self.services.avatar, self.services.world
+                elbow = avatar.joint(FOREARM[side]).getPos(world)
+                line_z = avatar.root.getZ(world) + self.counter.target_m - FOREARM_M
+                haptics.guide(FOREARM[side], target_position_m=(elbow.x, elbow.y, line_z))
+            else:
+                haptics.stop_guiding(FOREARM[side])
         lift = self.counter.update(dt_s, heights)
         if lift:
             side, peak_m = lift

@@ -4,6 +4,7 @@ sent lands in haptics.csv. The output runs on a stepped clock (``step``), no thr
 from __future__ import annotations
 
 import csv
+import tempfile
 
 import pytest
 from panda3d.core import NodePath
@@ -29,7 +30,9 @@ class Scene:
 class Rig:
     def __init__(self, profile: Profile | None = None, record=None) -> None:
         self.now_s = 100.0
-        self.output = HapticOutput.from_config(SLEEVE, "rigs/test.yaml", clock=lambda: self.now_s)
+        # its own run folder: the emergency-stop flag and the registry of running outputs are not the machine's
+        self.output = HapticOutput.from_config(SLEEVE, "rigs/test.yaml", clock=lambda: self.now_s,
+                                               run_folder=tempfile.mkdtemp())
         self.events: list[tuple[str, dict]] = []
         self.notices: list[str] = []
         self.rows: list[tuple] = []

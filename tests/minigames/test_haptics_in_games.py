@@ -99,9 +99,16 @@ def test_lantern_lift_cues_the_line_crossed_and_each_lantern_lit():
     line = play.game.counter.target_m
     play.signals = {"reach.left.height_m": 1.0, "reach.right.height_m": 1.0}
     play.frames(10)
-    assert not play.recorder.calls
+    assert not play.recorder.of("cue") and not play.recorder.of("guide")      # at rest: nothing to feel
+    play.signals["reach.left.height_m"] = line - 0.3                  # on its way up: guided to the line
+    play.frames(3)
+    guides = play.recorder.of("guide")
+    assert guides and {g[1] for g in guides} == {"forearm_l"}
+    assert guides[-1][2][2] == pytest.approx(play.avatar.root.getZ(play.world) + line - 0.27)
+    play.recorder.calls.clear()
     play.signals["reach.left.height_m"] = line + 0.1
     play.frames(3)
+    assert ("stop_guiding", "forearm_l") in play.recorder.calls and not play.recorder.of("guide")
     assert play.recorder.of("cue") == [("cue", "range_reached")]       # the moment the line is crossed
     play.frames(20)
     assert play.recorder.of("cue") == [("cue", "range_reached"), ("cue", "success")]   # held: a lantern lit

@@ -24,7 +24,8 @@ class HapticsScreen(Screen):
         self.output = None
         if device:
             self.output = HapticOutput.from_config([{"type": "simulated_haptics", "name": "sleeve", "tactors": 12}],
-                                                   "rigs/test.yaml", clock=lambda: self.now_s)
+                                                   "rigs/test.yaml", clock=lambda: self.now_s,
+                                                   run_folder=tmp_path / "haptics-run")
             self.output.start(thread=False)
         self.sent: list[tuple] = []
         self.services.haptics = HapticsService(self.output, self.profile, record=lambda *row: self.sent.append(row))
