@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import re
 import sys
 from typing import Any, NoReturn
 
@@ -48,6 +49,23 @@ def _parser() -> argparse.ArgumentParser:
     return parser
 
 
+# the library's parameter names in its messages, as the flags a therapist typed
+FLAGS = {"arm_length_m": "--arm-length-m", "speed_m_s": "--speed-m-s", "t_pulse_ms": "--pulse-ms",
+         "pulses_per_tactor": "--pulses-per-tactor", "calibration_factor": "--calibration-factor", "gap_ms": "--gap-ms"}
+
+
+def as_flags(message: str) -> str:
+    """A library message with the parameter names the command line knows as flags.
+
+    >>> as_flags("t_pulse_ms 10 must be within 20..200; tactors 1 ...")
+    '--pulse-ms 10 must be within 20..200; tactors 1 ...'
+    >>> as_flags("tactors 1 must be a whole number")
+    '--tactors 1 must be a whole number'
+    """
+    message = re.sub(r"\b(" + "|".join(FLAGS) + r")\b", lambda m: FLAGS[m.group(1)], message)
+    return re.sub(r"^tactors\b", "--tactors", message)
+
+
 def _saltation(args: argparse.Namespace) -> dict[str, Any]:
     sequence = DIRECTIONS[args.direction] if args.direction else None
     tactors = args.tactors if args.tactors is not None else (len(sequence) if sequence else None)
@@ -55,10 +73,13 @@ def _saltation(args: argparse.Namespace) -> dict[str, Any]:
         raise ValueError("give --tactors N (or --direction, whose tactors are the sleeve's)")
     if sequence is not None and tactors != len(sequence):
         raise ValueError(f"--direction {args.direction} crosses {len(sequence)} tactors, not --tactors {tactors}")
-    interval = saltation_interval_ms(args.arm_length_m, args.speed_m_s, args.pulse_ms, args.pulses_per_tactor,
-                                     tactors, args.calibration_factor, args.gap_ms)
-    schedule = saltation_schedule(args.arm_length_m, args.speed_m_s, args.pulse_ms, args.pulses_per_tactor,
-                                  tactors, args.calibration_factor, args.gap_ms, sequence)
+    try:
+        interval = saltation_interval_ms(args.arm_length_m, args.speed_m_s, args.pulse_ms, args.pulses_per_tactor,
+                                         tactors, args.calibration_factor, args.gap_ms)
+        schedule = saltation_schedule(args.arm_length_m, args.speed_m_s, args.pulse_ms, args.pulses_per_tactor,
+                                      tactors, args.calibration_factor, args.gap_ms, sequence)
+    except ValueError as exc:
+        raise ValueError(as_flags(str(exc))) from exc
     return {"t_interval_ms": round(interval, 6), "schedule": list(schedule)}
 
 

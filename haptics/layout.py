@@ -42,6 +42,7 @@ BONE_AXES: dict[str, tuple[float, float, float]] = {
     "thigh_r": (0.0, 0.0, -1.0), "shank_r": (0.0, 0.0, -1.0), "foot_r": (1.0, 0.0, 0.0),
 }
 DEFAULT_BONE_AXIS = (0.0, 0.0, 1.0)       # torso, head: upwards
+SEGMENTS = ("lower_torso", "upper_torso", "head", *BONE_AXES)      # the avatar's (mocap.simulate.body's) segments
 
 # The sleeve: ring (segment, distance along the bone in m, limb radius in m); in each ring dorsal, radial, volar,
 # ulnar (right arm held out in the T-pose, palm down: up, forward, down, backward).
@@ -114,8 +115,9 @@ class TactorLayout:
                 raise LayoutError(f"{where}.device {device!r} must be a device name of the rig's outputs")
             if isinstance(tactor, bool) or not isinstance(tactor, int) or tactor < 0:
                 raise LayoutError(f"{where}.tactor {tactor!r} must be an index >= 0")
-            if not isinstance(segment, str) or not segment:
-                raise LayoutError(f"{where}.segment {segment!r} must be a segment name such as 'forearm_r'")
+            if segment not in SEGMENTS:
+                raise LayoutError(f"{where}.segment {segment!r} is not a segment of the avatar; use one of "
+                                  f"{', '.join(SEGMENTS)}")
             if axis not in AXES:
                 raise LayoutError(f"{where}.axis {axis!r} is not an axis; use one of {', '.join(AXES)}")
             position = item["position"]

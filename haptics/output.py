@@ -141,6 +141,17 @@ class _DeviceState:
         self.reopening: threading.Thread | None = None
 
 
+def build_devices(outputs: Sequence[Mapping[str, Any]], source: str) -> list[HapticDevice]:
+    """The devices of a rig's ``outputs:`` list, every entry validated; OutputConfigError naming ``source``."""
+    devices = [build_device(entry, i, source) for i, entry in enumerate(outputs)]
+    names = [d.name for d in devices]
+    twice = sorted({n for n in names if names.count(n) > 1})
+    if twice:
+        raise OutputConfigError(f"{source}: outputs: haptic devices named twice: {twice}; give each output its own "
+                                f"'name'")
+    return devices
+
+
 class HapticOutput:
     """The rig's haptic devices and the thread that drives them. Build with `from_config`; `start`, then `submit`
     from the game; `close` at the end (every motor off)."""
@@ -201,7 +212,7 @@ class HapticOutput:
         if process:
             from haptics.process import ProcessOutput
             return ProcessOutput(outputs, source, **options)
-        return cls([build_device(entry, i, source) for i, entry in enumerate(outputs)], **options)
+        return cls(build_devices(outputs, source), **options)
 
     def device(self, name: str) -> HapticDevice:
         for d in self.devices:

@@ -40,8 +40,7 @@ from multiprocessing.connection import Connection
 from typing import Any
 
 from haptics.commands import TactorCommand
-from haptics.devices.base import build_device
-from haptics.output import HapticOutput, register_live
+from haptics.output import HapticOutput, build_devices, register_live
 from input_plugins.node import BACKOFF_MAX_S, BACKOFF_START_S
 
 log = logging.getLogger(__name__)
@@ -137,13 +136,10 @@ class ProcessOutput(HapticOutput):
     in-process machinery is built here (HapticOutput.__init__ is not called)."""
 
     def __init__(self, outputs: Sequence[Any], source: str, **options: Any) -> None:
+        # the devices as configured (validated here, so a bad rig fails in the game, not in the child)
+        self.devices = build_devices(outputs, source)
         self.outputs = [dict(o) for o in outputs]
         self.source, self.options = source, options
-        # the devices as configured (validated here, so a bad rig fails in the game, not in the child)
-        self.devices = [build_device(entry, i, source) for i, entry in enumerate(self.outputs)]
-        names = [d.name for d in self.devices]
-        if len(set(names)) != len(names):
-            HapticOutput(self.devices)                         # raises the usual "named twice" error
         self.on_command: Callable[[float, str, int, float, float, str], None] | None = None
         self.clock: Callable[[], float] = time.monotonic
         self._state: dict[str, list[float]] = {d.name: [0.0] * d.tactor_count for d in self.devices}

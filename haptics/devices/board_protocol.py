@@ -116,9 +116,19 @@ def decode_version_reply(payload: bytes) -> VersionInfo:
 
 
 class FrameParser:
-    """Frames out of a byte stream: resynchronises on the next 0xA5 after noise or a bad CRC (counted)."""
+    """Frames out of a byte stream: resynchronises on the next 0xA5 after noise or a bad CRC (counted).
 
-    def __init__(self) -> None:
+    After a bad CRC the host's parser looks again from the byte after the bad frame's 0xA5; the board's
+    (``skip_bad_frames``, as the firmware's byte-at-a-time parser does, and so the twin) skips the bad frame whole
+    and waits for a 0xA5 after it:
+
+    >>> bad = bytearray(encode(SET, encode(STOP_ALL))); bad[-1] ^= 0xFF      # a bad frame with a good one inside
+    >>> FrameParser().feed(bytes(bad)), FrameParser(skip_bad_frames=True).feed(bytes(bad))
+    ([(2, b'')], [])
+    """
+
+    def __init__(self, skip_bad_frames: bool = False) -> None:
+        self.skip_bad_frames = skip_bad_frames
         self._buffer = bytearray()
         self.skipped = 0          # bytes thrown away looking for a frame
         self.bad_crc = 0
@@ -146,8 +156,9 @@ class FrameParser:
             body, crc = bytes(buf[1:length + 3]), buf[length + 3]
             if crc8(body) != crc:
                 self.bad_crc += 1
-                del buf[:1]
-                self.skipped += 1
+                drop = length + 4 if self.skip_bad_frames else 1
+                del buf[:drop]
+                self.skipped += drop
                 continue
             out.append((body[1], body[2:]))
             del buf[:length + 4]

@@ -65,7 +65,7 @@ class BoardTwin(SerialTwin):
         super().__init__()
         self.tactors, self.watchdog_s, self.clock = tactors, watchdog_ms / 1000.0, clock
         self.raw = [0] * tactors                      # the intensity bytes the motors run at
-        self.parser = FrameParser()
+        self.parser = FrameParser(skip_bad_frames=True)      # as the firmware parses, byte by byte
         self.last_rx_s: float | None = None
         self.trips: list[Trip] = []
         self.received: deque[tuple[float, int, bytes]] = deque(maxlen=200_000)   # (time, cmd, payload)
@@ -85,29 +85,35 @@ class BoardTwin(SerialTwin):
             self.changes.append((now, tuple(raw)))
 
     def receive(self, data: bytes) -> None:
+        """The host's bytes, one at a time as the firmware's loop reads them (so answers and errors come in the
+        firmware's order)."""
         now = self.clock()
-        before = self.parser.bad_crc
-        for cmd, payload in self.parser.feed(data):
-            self.last_rx_s = now
-            self.received.append((now, cmd, payload))
-            if cmd == SET:
-                if not 1 <= len(payload) <= self.tactors:
-                    self.queue += encode(ERROR, bytes([ERR_LENGTH]))
-                    self.errors += 1
-                    continue
-                self._set(list(payload) + [0] * (self.tactors - len(payload)), now)
-            elif cmd == STOP_ALL:
-                self._set([0] * self.tactors, now)
-            elif cmd == PING:
-                self.queue += encode(PONG, payload[:1])
-            elif cmd == VERSION:
-                self.queue += encode_version_reply(VersionInfo(PROTOCOL_VERSION, self.tactors, CARRIER_HZ,
-                                                               round(self.watchdog_s * 1000), FIRMWARE_NAME))
-            else:
-                self.queue += encode(ERROR, bytes([ERR_COMMAND]))
+        for byte in data:
+            before = self.parser.bad_crc
+            for cmd, payload in self.parser.feed(bytes([byte])):
+                self._handle(cmd, payload, now)
+            if self.parser.bad_crc != before:
+                self.queue += encode(ERROR, bytes([ERR_CRC]))
                 self.errors += 1
-        for _ in range(self.parser.bad_crc - before):
-            self.queue += encode(ERROR, bytes([ERR_CRC]))
+
+    def _handle(self, cmd: int, payload: bytes, now: float) -> None:
+        self.last_rx_s = now
+        self.received.append((now, cmd, payload))
+        if cmd == SET:
+            if not 1 <= len(payload) <= self.tactors:
+                self.queue += encode(ERROR, bytes([ERR_LENGTH]))
+                self.errors += 1
+                return
+            self._set(list(payload) + [0] * (self.tactors - len(payload)), now)
+        elif cmd == STOP_ALL:
+            self._set([0] * self.tactors, now)
+        elif cmd == PING:
+            self.queue += encode(PONG, payload[:1])
+        elif cmd == VERSION:
+            self.queue += encode_version_reply(VersionInfo(PROTOCOL_VERSION, self.tactors, CARRIER_HZ,
+                                                           round(self.watchdog_s * 1000), FIRMWARE_NAME))
+        else:
+            self.queue += encode(ERROR, bytes([ERR_COMMAND]))
             self.errors += 1
 
     def deadline_s(self) -> float | None:

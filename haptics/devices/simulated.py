@@ -31,6 +31,8 @@ class SimulatedHaptics(HapticDevice):
                  config: Mapping[str, Any] | None = None, twin: bool = False,
                  clock: Callable[[], float] = time.monotonic) -> None:
         super().__init__(name, tactor_count, limits, config, twin)
+        if not 1 <= int(self.config["history"]) <= 10_000_000:
+            raise ValueError(f"history {self.config['history']!r} must be within 1..10000000 (sends remembered)")
         self.clock = clock
         self.carrier_hz = CARRIER_HZ
         self.levels = [0.0] * self.tactor_count

@@ -169,6 +169,11 @@ class ThirdSpaceVest(HapticDevice):
         super().__init__(name, tactor_count, limits, config, twin)
         if self.config["plaintext"] not in PLAINTEXT_LAYOUTS:
             raise ValueError(f"plaintext {self.config['plaintext']!r} must be one of {', '.join(PLAINTEXT_LAYOUTS)}")
+        if not 0 <= int(self.config["key_index"]) <= KEY_TABLE_BYTES - 16:
+            raise ValueError(f"key_index {self.config['key_index']!r} must be within 0..{KEY_TABLE_BYTES - 16} "
+                             f"(an index into the {KEY_TABLE_BYTES}-byte key table; 29 = 0x1D by default)")
+        if not 0 <= float(self.config["refire_ms"]) <= 60_000:
+            raise ValueError(f"refire_ms {self.config['refire_ms']!r} must be within 0..60000 (0: once per pulse)")
         self.hid, self.clock = hid, clock
         self.handle: Any = None
         self.tables: VestTables | None = None

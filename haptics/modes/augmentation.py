@@ -44,8 +44,11 @@ def contact_commands(layout: TactorLayout, contact_point_m: Sequence[float], con
     placements = layout.on_segment(segment)
     if level <= 0 or not placements:
         return []
-    point = np.asarray(contact_point_m, dtype=float).reshape(3)
-    normal = np.asarray(contact_normal, dtype=float).reshape(3)
+    point, normal = np.asarray(contact_point_m, dtype=float), np.asarray(contact_normal, dtype=float)
+    if point.size != 3 or normal.size != 3:
+        raise ValueError(f"contact_commands: contact_point_m {contact_point_m!r} and contact_normal "
+                         f"{contact_normal!r} must be three numbers each (x, y, z)")
+    point, normal = point.reshape(3), normal.reshape(3)
     if pose is not None:
         origin, rotation = np.asarray(pose[0], dtype=float).reshape(3), np.asarray(pose[1], dtype=float).reshape(3, 3)
         point, normal = rotation.T @ (point - origin), rotation.T @ normal

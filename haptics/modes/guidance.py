@@ -68,16 +68,44 @@ Pose = tuple[Sequence[float] | np.ndarray, np.ndarray]
 Target = tuple[Sequence[float] | np.ndarray | None, np.ndarray | None]
 
 
+def _position(value: Sequence[float] | np.ndarray | None) -> np.ndarray | None:
+    """``value`` as a finite 3-vector, or None (a lost marker's NaN, a wrong shape)."""
+    if value is None:
+        return None
+    array = np.asarray(value, dtype=float)
+    return array if array.shape == (3,) and bool(np.all(np.isfinite(array))) else None
+
+
+def _rotation(value: np.ndarray | None) -> np.ndarray | None:
+    """``value`` as a finite, proper 3x3 rotation (det near 1), or None."""
+    if value is None:
+        return None
+    array = np.asarray(value, dtype=float)
+    if array.shape != (3, 3) or not bool(np.all(np.isfinite(array))) or abs(float(np.linalg.det(array)) - 1) > 0.1:
+        return None
+    return array
+
+
 def dof_error(dof: GuidanceDof, current: Pose, target: Target | None) -> float | None:
-    """Target minus current along or about the DOF's axis (m or rad); None when there is no target."""
+    """Target minus current along or about the DOF's axis (m or rad); None when there is no target, or when the
+    tracked pose or the target is unusable (NaN from a lost marker, not a rotation): nothing pulls then.
+
+    >>> dof_error(GuidanceDof("forearm_r", "position", "z"), ([0, 0, float("nan")], np.eye(3)), ([0, 0, 1], None))
+    """
     axis = LAB_AXES[dof.axis]
-    position, rotation = np.asarray(current[0], dtype=float), np.asarray(current[1], dtype=float)
+    position, rotation = _position(current[0]), _rotation(current[1])
+    if position is None or rotation is None:
+        return None
     if dof.kind == "position":
         if target is not None and target[0] is not None:
-            return float(np.dot(np.asarray(target[0], dtype=float) - position, axis))
+            goal = _position(target[0])
+            return None if goal is None else float(np.dot(goal - position, axis))
         return None if dof.target is None else float(dof.target - np.dot(position, axis))
     if target is not None and target[1] is not None:
-        delta = np.asarray(target[1], dtype=float) @ rotation.T
+        goal_rotation = _rotation(target[1])
+        if goal_rotation is None:
+            return None
+        delta = goal_rotation @ rotation.T
         return float(np.dot(Rotation.from_matrix(delta).as_rotvec(), axis))
     if dof.target is None:
         return None

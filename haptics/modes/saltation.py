@@ -19,7 +19,7 @@ length at the target speed, so the interval between one tactor's last pulse and 
 >>> saltation_interval_ms(0.3, 2.0, 100, 1, 3)  # doctest: +ELLIPSIS
 Traceback (most recent call last):
 ...
-ValueError: a 0.3 m stroke at 2 m/s lasts 150 ms, but 3 tactors x 1 pulses x 100 ms take 300 ms: lower the speed ...
+ValueError: a 0.3 m stroke at 2 m/s lasts 150 ms, but 3 tactors x 1 pulse x 100 ms take 300 ms: lower the speed ...
 
 The seven directions on the sleeve (`DIRECTIONS`, tactor numbers of `haptics.layout.sleeve_placements`) and the
 per-user factor fitted from the 6.9.3.4 comparison (perceived against true speed):
@@ -40,6 +40,7 @@ from haptics.commands import TactorCommand, clamp01
 T_PULSE_MIN_MS = 20.0      # the shortest pulse still felt as a moving stroke (the thesis' pilot study)
 T_PULSE_MAX_MS = 200.0     # a loop of about two seconds at most
 CALIBRATION_RANGE = (0.2, 5.0)
+SPEED_MIN_M_S, SPEED_MAX_M_S = 1e-3, 10.0
 
 # Fig. 6.11's drawing is lost with the thesis' figures; these seven strokes are ours, on the sleeve's three rings
 # (0-3 upper arm, 4-7 below the elbow, 8-11 above the wrist; dorsal, radial, volar, ulnar in each ring).
@@ -69,13 +70,18 @@ def _check(name: str, value: float, low: float | None = None, high: float | None
         raise ValueError(f"{name} {value:g} must be {bounds}{fix}")
 
 
+def _ms(value: float) -> str:
+    """Milliseconds for a message: 12000, 428.6 (never 1.2e+04)."""
+    return f"{value:.1f}".rstrip("0").rstrip(".")
+
+
 def saltation_interval_ms(arm_length_m: float, speed_m_s: float, t_pulse_ms: float, pulses_per_tactor: int,
                           tactors: int, calibration_factor: float = 1.0, gap_ms: float = 0.0) -> float:
     """The calibrated interval (eq. 6.1, 6.2) between the activations of consecutive tactors, in ms.
 
     ValueError, saying which value to change, when the stroke cannot be made (the pulses alone outlast it)."""
     _check("arm_length_m", arm_length_m, 0.05, 3.0, " (the length of the movement, in metres)")
-    _check("speed_m_s", speed_m_s, 1e-3, 10.0, " (metres per second)")
+    _check("speed_m_s", speed_m_s, SPEED_MIN_M_S, SPEED_MAX_M_S, " (metres per second)")
     _check("t_pulse_ms", t_pulse_ms, T_PULSE_MIN_MS, T_PULSE_MAX_MS, " (6.5.2.7: pulses of 20-200 ms)")
     _check("gap_ms", gap_ms, 0.0, 1000.0)
     _check("calibration_factor", calibration_factor, *CALIBRATION_RANGE,
@@ -92,11 +98,18 @@ def saltation_interval_ms(arm_length_m: float, speed_m_s: float, t_pulse_ms: flo
         pulses_ms = tactors * activation_ms
         max_speed = arm_length_m / (pulses_ms / 1000.0)
         max_pulse = (stroke_ms / tactors - (pulses_per_tactor - 1) * gap_ms) / pulses_per_tactor
-        fix = (f"lower the speed to at most {max_speed:.3g} m/s, or use shorter pulses (t_pulse_ms <= {max_pulse:.3g})"
-               if max_pulse >= T_PULSE_MIN_MS else f"lower the speed to at most {max_speed:.3g} m/s")
-        raise ValueError(f"a {arm_length_m:g} m stroke at {speed_m_s:g} m/s lasts {stroke_ms:.4g} ms, but {tactors} "
-                         f"tactors x {pulses_per_tactor} pulses x {t_pulse_ms:g} ms take {pulses_ms:.4g} ms: "
-                         f"{fix}, or fewer pulses per tactor")
+        fixes = [f"lower the speed to at most {max_speed:.3g} m/s"] if max_speed >= SPEED_MIN_M_S else []
+        if max_pulse >= T_PULSE_MIN_MS:
+            fixes.append(f"use shorter pulses (t_pulse_ms <= {max_pulse:.3g})")
+        if pulses_per_tactor > 1:
+            fixes.append("fewer pulses per tactor")
+        if tactors > 2:
+            fixes.append("fewer tactors")
+        pulses = f"{pulses_per_tactor} pulse{'s' if pulses_per_tactor > 1 else ''}"
+        gaps = f" + {gap_ms:g} ms gaps" if gap_ms and pulses_per_tactor > 1 else ""
+        raise ValueError(f"a {arm_length_m:g} m stroke at {speed_m_s:g} m/s lasts {_ms(stroke_ms)} ms, but {tactors} "
+                         f"tactors x {pulses} x {t_pulse_ms:g} ms{gaps} take {_ms(pulses_ms)} ms: "
+                         f"{', or '.join(fixes)}")
     return interval_ms * calibration_factor
 
 

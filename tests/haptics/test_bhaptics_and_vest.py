@@ -31,12 +31,44 @@ def test_pulses_reach_the_player_twin_within_its_rate(tmp_path):
         assert wait_for(lambda: player.levels("VestFront")[:10] == [0.5] * 10)
         out.submit([TactorCommand("vest", 25, 1.0, 1000.0, "test")])
         assert wait_for(lambda: player.levels("VestBack")[5] == 1.0)
-        assert player.too_fast == 0                           # never two submissions within 100 ms per position
+        # (the 100 ms per position is checked on a stepped clock below: arrival times on a busy machine are not)
         assert wait_for(lambda: out.device("vest").active_keys != [])   # the Player's replies are read
         out.all_off("test over")
         assert wait_for(lambda: player.levels("VestFront") == [0.0] * 20 and player.levels("VestBack") == [0.0] * 20)
     frames = [item["Frame"] for _, doc in player.received for item in doc.get("Submit", [])]
     assert frames and max(f["durationMillis"] for f in frames) <= HOLD_MS    # a dead host's dots stop by themselves
+
+
+def test_one_submission_per_position_every_100_ms_on_a_stepped_clock():
+    clock = [100.0]
+    with PlayerTwin(clock=lambda: clock[0]) as player:        # the twin judges the rate on the same clock
+        vest = BHapticsPlayer("vest", 40, config={"url": player.url}, clock=lambda: clock[0])
+        vest.open()
+
+        def at(ms, levels=None):
+            clock[0] = 100.0 + ms / 1000.0
+            if levels is not None:
+                vest.send(levels)
+            vest.tick(clock[0])
+            assert wait_for(lambda: len(player.received) == vest.submissions)   # recorded before the clock moves
+
+        for ms in range(10, 110, 10):                         # a change every 10 ms on VestFront
+            at(ms, {k: 0.5 for k in range(ms // 10)})
+        times = [t for t, doc in player.received]
+        assert times == [100.01]                              # the first at once, the other nine wait their turn
+        at(110)
+        assert player.levels("VestFront")[:10] == [0.5] * 10  # the latest state, 100 ms after the first
+        at(115, {k: 0.5 for k in range(10)} | {25: 1.0})     # VestBack's first: at once; VestFront unchanged
+        assert player.levels("VestBack")[5] == 1.0
+        for ms in range(120, 600, 5):                         # dots on: each position refreshed every 100 ms
+            at(ms)
+        assert player.too_fast == 0 and player.levels("VestFront")[:10] == [0.5] * 10
+        front = [t for t, doc in player.received if doc["Submit"][0]["Frame"]["position"] == "VestFront"]
+        assert all(b - a >= 0.1 - 1e-6 for a, b in zip(front, front[1:], strict=False)) and len(front) >= 5
+        vest.all_off()                                        # stopping does not wait its turn
+        at(600)
+        assert player.levels("VestFront") == [0.0] * 20 and player.levels("VestBack") == [0.0] * 20
+        vest.close()
 
 
 def test_only_loopback_unless_allowed():
@@ -57,8 +89,15 @@ def test_a_player_that_goes_away_is_lost_and_found_again(tmp_path):
     # the Player closed: the next send fails, the device is lost and retried
     out.submit([TactorCommand("vest", 1, 0.5, 1000.0, "test")])
     assert wait_for(lambda: out.stats()["lost"] == ["vest"])
-    assert "no bHaptics Player" in out.stats()["devices"]["vest"]["error"] or out.stats()["devices"]["vest"]["error"]
-    out.close()
+    assert "the Player went away" in out.stats()["devices"]["vest"]["error"]
+    assert wait_for(lambda: "no bHaptics Player" in out.stats()["devices"]["vest"]["error"])   # retried, refused
+    assert out.stats()["lost"] == ["vest"] and out.stats()["reopen_attempts"]["vest"] >= 1
+    with PlayerTwin() as again:                          # the Player is back (on another port: point the device there)
+        out.device("vest").config["url"] = again.url
+        assert wait_for(lambda: out.stats()["lost"] == [])
+        out.submit([TactorCommand("vest", 2, 0.5, 1000.0, "test")])
+        assert wait_for(lambda: again.levels("VestFront")[2] == 0.5)
+        out.close()
 
 
 def test_the_vest_puffs_cells_through_the_unconfirmed_layout(tmp_path):

@@ -202,7 +202,7 @@ def test_reopening_a_silent_board_does_not_hold_up_the_other_devices(tmp_path):
             assert wait_for(lambda: state.reopening is not None)        # a 1 s handshake under way in its thread
             out.submit([TactorCommand("vest", 2, 0.5, 60_000.0, "test")])
             assert wait_for(lambda: out.device("vest").levels[2] == 0.5)
-            assert state.reopening is not None and out.stats()["lost"] == ["sleeve"]
+            assert out.stats()["lost"] == ["sleeve"]       # (that it was still under way: test_output.py, by an event)
     finally:
         os.close(master)
         os.close(slave)

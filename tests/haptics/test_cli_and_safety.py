@@ -45,6 +45,16 @@ def test_impossible_values_exit_2_with_one_line(capsys):
     code, out, err = run(["saltation", "--arm-length-m", "0.3", "--speed-m-s", "3", "--pulse-ms", "50",
                           "--pulses-per-tactor", "2", "--tactors", "3"], capsys)
     assert code == 2 and out == "" and err.count("\n") == 1 and "lower the speed to at most 1 m/s" in err
+    assert "shorter pulses" not in err                  # 16.7 ms each would be needed: below the 20 ms felt
+    code, out, err = run(["saltation", "--arm-length-m", "0.3", "--speed-m-s", "2", "--pulse-ms", "100",
+                          "--pulses-per-tactor", "1", "--tactors", "3"], capsys)
+    assert code == 2 and "(--pulse-ms <= 50)" in err and "t_pulse_ms" not in err   # the flags the therapist typed
+    code, out, err = run(["saltation", "--arm-length-m", "0.6", "--speed-m-s", "0.3", "--pulse-ms", "200",
+                          "--pulses-per-tactor", "20", "--tactors", "3"], capsys)
+    assert code == 2 and "take 12000 ms" in err and "e+" not in err
+    code, out, err = run(["saltation", "--arm-length-m", "0.6", "--speed-m-s", "0.3", "--pulse-ms", "10",
+                          "--pulses-per-tactor", "1", "--tactors", "3"], capsys)
+    assert code == 2 and out == "" and err.startswith("python -m haptics saltation: --pulse-ms 10 must be within")
     try:
         main(["saltation", "--arm-length-m", "long", "--speed-m-s", "3", "--pulse-ms", "50",
               "--pulses-per-tactor", "2", "--tactors", "3"])

@@ -80,8 +80,11 @@ def twin_answers(stream: list[tuple[int, bytes]]) -> bytes:
 def test_version_ping_and_errors_as_the_twin_says(fw):
     bad_crc = bytearray(encode(SET, bytes(12)))
     bad_crc[-1] ^= 0x5A
+    hides_a_frame = bytearray(encode(SET, encode(STOP_ALL) + bytes(8)))     # a bad frame with STOP_ALL inside
+    hides_a_frame[-1] ^= 0xFF
     stream = [(0, encode(VERSION)), (1, encode(PING, b"\x07")), (2, bytes(bad_crc)), (3, encode(0x55)),
-              (4, encode(SET, bytes(13))), (5, b"\x00\x13noise" + encode(PING, b"\x08"))]
+              (4, encode(SET, bytes(13))), (5, b"\x00\x13noise" + encode(PING, b"\x08")),
+              (6, bytes(hides_a_frame) + encode(PING, b"\x09"))]
     firmware = b"".join(fw.bytes_in(data, at) for at, data in stream)
     frames, expected = FrameParser().feed(firmware), FrameParser().feed(twin_answers(stream))
     assert [cmd for cmd, _ in frames] == [cmd for cmd, _ in expected]

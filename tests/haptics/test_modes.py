@@ -103,3 +103,29 @@ def test_vest_cells_and_layout_errors():
                                                 "axis": "+x"}]}, "x.yaml")
     with pytest.raises(LayoutError, match="placed twice"):
         TactorLayout.from_dict({"placements": [LAYOUT.to_dict()["placements"][0]] * 2}, "x.yaml")
+
+
+def test_a_lost_marker_pulls_nowhere_instead_of_crashing():
+    dof = GuidanceDof("forearm_r", "rotation", "z", dead_zone=0.02)
+    target = {"forearm_r": (None, Rotation.from_euler("z", 40, degrees=True).as_matrix())}
+    for rotation in (np.full((3, 3), np.nan), np.zeros((3, 3)), -np.eye(3)):
+        commands = guidance_commands(LAYOUT, [dof], {"forearm_r": (np.zeros(3), rotation)}, target)
+        assert commands and all(c.intensity == 0.0 for c in commands)     # the segment's tactors told to stop
+    lift = GuidanceDof("forearm_r", "position", "z")
+    lost = {"forearm_r": (np.array([0.0, 0.0, np.nan]), np.eye(3))}
+    assert all(c.intensity == 0.0 for c in guidance_commands(LAYOUT, [lift], lost, {"forearm_r": ([0, 0, 1], None)}))
+    good = {"forearm_r": (np.zeros(3), np.eye(3))}
+    assert any(c.intensity > 0 for c in guidance_commands(LAYOUT, [dof], good, target))
+    assert all(c.intensity == 0.0 for c in guidance_commands(LAYOUT, [dof], good,
+                                                             {"forearm_r": (None, np.full((3, 3), np.inf))}))
+
+
+def test_a_layout_names_only_the_avatars_segments():
+    from haptics.layout import SEGMENTS
+    from mocap.simulate.body import _SEGMENTS_BY_HEIGHT
+    assert sorted(SEGMENTS) == sorted(row[0] for row in _SEGMENTS_BY_HEIGHT)
+    typo = {"placements": [{"device": "sleeve", "tactor": 0, "segment": "forarm_r", "position": [0, 0, 0],
+                            "axis": "+z"}]}
+    with pytest.raises(LayoutError, match=r"p.yaml: haptics layout placements\[0\].segment 'forarm_r' is not a "
+                                          r"segment of the avatar; use one of lower_torso, upper_torso"):
+        TactorLayout.from_dict(typo, "p.yaml")

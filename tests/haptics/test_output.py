@@ -1,9 +1,11 @@
 """The output thread's rules, one turn at a time on a stepped clock (`HapticOutput.step`)."""
+import threading
 import time
 
 import pytest
 
 from haptics import HapticOutput, OutputConfigError, TactorCommand
+from haptics.devices.base import DeviceError
 from haptics.devices.simulated import SimulatedHaptics
 from haptics.modes.saltation import saltation_commands
 from haptics.safety import release_stop, request_stop
@@ -28,6 +30,15 @@ def rig(tmp_path):
     out.start(thread=False)
     yield out, clock, sent
     out.close()
+
+
+def wait_for(condition, timeout_s=20.0):
+    deadline = time.monotonic() + timeout_s
+    while not condition():
+        if time.monotonic() > deadline:
+            return False
+        time.sleep(0.002)
+    return True
 
 
 def at(out, clock, t):
@@ -136,6 +147,62 @@ def test_a_lost_device_is_reopened_with_backoff_and_the_others_go_on(rig):
     assert out.stats()["lost"] == [] and out.stats()["reopen_attempts"]["sleeve"] == 1
 
 
+class Unplugged(SimulatedHaptics):
+    """A device that is not there for its first ``absent`` opens."""
+
+    def __init__(self, absent):
+        super().__init__("sleeve", 4)
+        self.absent, self.opens = absent, []
+
+    def open(self):
+        self.opens.append(self.clock())
+        if len(self.opens) <= self.absent:
+            raise DeviceError("sleeve: not plugged in")
+        super().open()
+
+
+def test_the_reopen_backoff_doubles_to_its_ceiling_and_resets(tmp_path, monkeypatch):
+    clock = Clock()
+    sleeve = Unplugged(absent=7)
+    monkeypatch.setattr(sleeve, "clock", clock)
+    out = HapticOutput([sleeve, SimulatedHaptics("vest", 2)], clock=clock, run_folder=tmp_path)
+    out.start(thread=False)
+    for k in range(4000):                                  # 40 s in 10 ms turns
+        clock.t = 100.0 + k / 100
+        out.step()
+    # the first open at 100, then 0.5, 1, 2, 4, 8, 8, 8 s apart (input_plugins/node.py's backoff)
+    gaps = [round(b - a, 2) for a, b in zip(sleeve.opens, sleeve.opens[1:], strict=False)]
+    assert gaps == [0.5, 1.0, 2.0, 4.0, 8.0, 8.0, 8.0]
+    assert out.stats()["lost"] == [] and out.stats()["reopen_attempts"]["sleeve"] == 7
+    assert out._states["sleeve"].backoff_s == 0.5          # found: the next loss starts over
+    out.close()
+
+
+def test_a_reopen_that_hangs_does_not_hold_up_the_other_devices(tmp_path):
+    release = threading.Event()
+
+    class Hanging(SimulatedHaptics):
+        def open(self):
+            if self.name == "sleeve" and self.is_open is False and getattr(self, "tried", False):
+                release.wait(30)                           # a port that never answers its handshake
+                raise DeviceError("sleeve: no answer")
+            self.tried = True
+            if self.name == "sleeve":
+                raise DeviceError("sleeve: not plugged in")
+            super().open()
+
+    out = HapticOutput([Hanging("sleeve", 4), Hanging("vest", 4)], run_folder=tmp_path)
+    with out:
+        state = out._states["sleeve"]
+        assert wait_for(lambda: state.reopening is not None)          # the reopen is under way, in its thread
+        out.submit([TactorCommand("vest", 2, 0.5, 60_000.0, "test")])
+        assert wait_for(lambda: out.device("vest").levels[2] == 0.5)  # while it hangs, the vest buzzes
+        assert state.reopening is not None and out.stats()["lost"] == ["sleeve"]
+        release.set()
+        assert wait_for(lambda: state.reopening is None)
+    assert out.device("vest").levels == [0.0] * 4
+
+
 def test_bad_commands_are_counted_not_raised(rig):
     out, clock, _ = rig
     out.submit([TactorCommand("arm", 0, 0.5, 10.0, "cue"), TactorCommand("vest", 8, 0.5, 10.0, "cue")])
@@ -170,8 +237,18 @@ def test_config_errors_name_the_file_and_the_fix():
         HapticOutput.from_config([{"type": "buzzer"}], "rigs/x.yaml")
     with pytest.raises(OutputConfigError, match="max_duty 1.5 must be a fraction"):
         HapticOutput.from_config([{"type": "simulated_haptics", "max_duty": 1.5}], "rigs/x.yaml")
-    with pytest.raises(OutputConfigError, match="named twice"):
-        HapticOutput.from_config([{"type": "simulated_haptics"}, {"type": "simulated_haptics"}], "rigs/x.yaml")
+    for process in (False, True):
+        with pytest.raises(OutputConfigError, match=r"rigs/x.yaml: outputs: haptic devices named twice"):
+            HapticOutput.from_config([{"type": "simulated_haptics"}, {"type": "simulated_haptics"}], "rigs/x.yaml",
+                                     process=process)
+        with pytest.raises(OutputConfigError, match=r"rigs/x.yaml: outputs\[1\] must be a mapping"):
+            HapticOutput.from_config([{"type": "simulated_haptics"}, None], "rigs/x.yaml", process=process)
+    with pytest.raises(OutputConfigError, match=r"outputs\[0\] \(simulated_haptics\): history -1 must be within"):
+        HapticOutput.from_config([{"type": "simulated_haptics", "history": -1}], "rigs/x.yaml")
+    with pytest.raises(OutputConfigError, match=r"outputs\[0\] \(thirdspace_vest\): key_index 999 must be within"):
+        HapticOutput.from_config([{"type": "thirdspace_vest", "key_index": 999}], "rigs/x.yaml")
+    with pytest.raises(OutputConfigError, match=r"refire_ms -5.0 must be within"):
+        HapticOutput.from_config([{"type": "thirdspace_vest", "refire_ms": -5}], "rigs/x.yaml")
 
 
 def test_the_thread_runs_and_close_turns_everything_off(tmp_path):
