@@ -18,7 +18,7 @@ from typing import Any, NoReturn
 
 from haptics.devices.base import DEVICE_TYPES, device_class
 from haptics.modes.saltation import DIRECTIONS, saltation_interval_ms, saltation_schedule
-from haptics.safety import release_stop, request_stop, run_dir, running_outputs, stop_requested
+from haptics.safety import RUN_DIR_ENV, release_stop, request_stop, run_dir, running_outputs, stop_requested
 
 
 class _Parser(argparse.ArgumentParser):
@@ -106,8 +106,12 @@ def main(argv: list[str] | None = None) -> int:
                 result = {"released": release_stop(args.run_dir), "run_dir": str(run_dir(args.run_dir))}
             else:
                 flag = request_stop(args.reason, args.run_dir)
-                result = {"stopped": True, "flag": str(flag),
-                          "running": [o.get("pid") for o in running_outputs(args.run_dir)],
+                running = [o.get("pid") for o in running_outputs(args.run_dir)]
+                if not running:      # the game may watch another folder (another user, $XDG_RUNTIME_DIR unset)
+                    print(f"python -m haptics stop: no running output is registered in {run_dir(args.run_dir)}; "
+                          f"if a game buzzes, stop it with --run-dir (or ${RUN_DIR_ENV}) set to the folder its "
+                          f"`python -m haptics list` shows, or with its own key", file=sys.stderr)
+                result = {"stopped": True, "flag": str(flag), "running": running,
                           "note": "every running output turns its motors off within 0.05 s and refuses commands "
                                   "until `python -m haptics stop --release`"}
         else:

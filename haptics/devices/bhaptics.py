@@ -158,7 +158,7 @@ class BHapticsPlayer(HapticDevice):
             points = [{"index": i, "intensity": 0} for i in sorted(self._sent[position])]
         message = {"Submit": [{"Type": "frame", "Key": f"magupta-{self.name}-{position}",
                                "Frame": {"position": position, "dotPoints": points,
-                                         "durationMillis": HOLD_MS if dots else MIN_SUBMIT_S * 1000}}]}
+                                         "durationMillis": HOLD_MS if dots else round(MIN_SUBMIT_S * 1000)}}]}
         if self.ws is None:
             raise DeviceError(f"{self.name}: not connected")
         try:

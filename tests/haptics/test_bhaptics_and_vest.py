@@ -68,6 +68,9 @@ def test_one_submission_per_position_every_100_ms_on_a_stepped_clock():
         vest.all_off()                                        # stopping does not wait its turn
         at(600)
         assert player.levels("VestFront") == [0.0] * 20 and player.levels("VestBack") == [0.0] * 20
+        frames = [item["Frame"] for _, doc in player.received for item in doc["Submit"]]
+        assert all(type(f["durationMillis"]) is int for f in frames)          # the Player's field is an integer
+        assert all(type(d["intensity"]) is int and 0 <= d["intensity"] <= 100 for f in frames for d in f["dotPoints"])
         vest.close()
 
 

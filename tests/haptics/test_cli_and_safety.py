@@ -77,14 +77,21 @@ def test_stop_from_another_terminal_reaches_a_running_output(capsys, tmp_path):
         sleeve = out.device("sleeve")
         out.submit([TactorCommand("sleeve", 0, 0.9, 60_000.0, "test")])
         assert wait_for(lambda: sleeve.levels[0] == 0.9)
-        code, text, _ = run(["stop", "--run-dir", str(tmp_path), "--reason", "therapist"], capsys)
-        assert code == 0 and json.loads(text)["running"] == [os.getpid()]
+        code, text, err = run(["stop", "--run-dir", str(tmp_path), "--reason", "therapist"], capsys)
+        assert code == 0 and json.loads(text)["running"] == [os.getpid()] and err == ""
         assert wait_for(lambda: sleeve.levels[0] == 0.0)
         assert out.stats()["stopped"] == "therapist"
         run(["stop", "--release", "--run-dir", str(tmp_path)], capsys)
         assert wait_for(lambda: out.stats()["stopped"] is None)
         out.submit([TactorCommand("sleeve", 0, 0.9, 60_000.0, "test")])
         assert wait_for(lambda: sleeve.levels[0] == 0.9)
+
+
+def test_a_stop_that_reaches_no_running_output_says_so(capsys, tmp_path):
+    code, text, err = run(["stop", "--run-dir", str(tmp_path / "elsewhere")], capsys)
+    assert code == 0 and json.loads(text)["running"] == []
+    assert "no running output is registered in" in err and "--run-dir" in err and err.count("\n") == 1
+    run(["stop", "--release", "--run-dir", str(tmp_path / "elsewhere")], capsys)
 
 
 def test_a_stuck_frame_loop_is_caught_by_the_output_thread(tmp_path):
