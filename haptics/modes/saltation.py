@@ -94,7 +94,7 @@ def saltation_interval_ms(arm_length_m: float, speed_m_s: float, t_pulse_ms: flo
     stroke_ms = arm_length_m / speed_m_s * 1000.0
     activation_ms = pulses_per_tactor * t_pulse_ms + (pulses_per_tactor - 1) * gap_ms
     interval_ms = (stroke_ms - tactors * activation_ms) / (tactors - 1)
-    if interval_ms < 0:
+    if interval_ms < -1e-9:            # (a stroke exactly at the limit may come out at -1e-13 in floating point)
         pulses_ms = tactors * activation_ms
         max_speed = arm_length_m / (pulses_ms / 1000.0)
         max_pulse = (stroke_ms / tactors - (pulses_per_tactor - 1) * gap_ms) / pulses_per_tactor
@@ -110,7 +110,7 @@ def saltation_interval_ms(arm_length_m: float, speed_m_s: float, t_pulse_ms: flo
         raise ValueError(f"a {arm_length_m:g} m stroke at {speed_m_s:g} m/s lasts {_ms(stroke_ms)} ms, but {tactors} "
                          f"tactors x {pulses} x {t_pulse_ms:g} ms{gaps} take {_ms(pulses_ms)} ms: "
                          f"{', or '.join(fixes)}")
-    return interval_ms * calibration_factor
+    return max(0.0, interval_ms) * calibration_factor
 
 
 def saltation_schedule(arm_length_m: float, speed_m_s: float, t_pulse_ms: float, pulses_per_tactor: int,
