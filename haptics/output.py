@@ -471,8 +471,10 @@ class HapticOutput:
             self.onset_delays_s.append(max(0.0, now - pulse.start_s))
             if listener is None:
                 continue
+            wire = self._states[pulse.device].sent
+            level = min(pulse.intensity, wire[pulse.tactor]) if pulse.tactor < len(wire) else 0.0   # 0: duty-held
             try:
-                listener(now, pulse.device, pulse.tactor, pulse.intensity, pulse.duration_ms, pulse.mode)
+                listener(now, pulse.device, pulse.tactor, level, pulse.duration_ms, pulse.mode)
             except Exception as exc:
                 self._counts["listener_errors"] += 1
                 if "listener" not in self._warned:

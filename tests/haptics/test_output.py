@@ -117,6 +117,12 @@ def test_intensity_and_duty_limits(tmp_path):
     assert at(out, clock, 101.2)["s"] == [0.0, 0.0]
     assert at(out, clock, 101.26)["s"] == [0.8, 0.3]           # a quarter left the window
     assert out.stats()["duty_limited"] == 2
+    sent = []
+    out.on_command = lambda *row: sent.append(row)
+    at(out, clock, 101.8)                                     # used its share again: held off
+    out.submit([TactorCommand("s", 0, 0.6, 100.0, "cue")])    # a pulse while held: recorded as what the skin got
+    at(out, clock, 101.81)
+    assert out.state()["s"][0] == 0.0 and [(row[2], row[3], row[5]) for row in sent] == [(0, 0.0, "cue")]
     out.close()
 
 
