@@ -55,6 +55,8 @@ FIRMWARE_NAME = "magupta-vibrotactor-twin 1.0"
 class Trip:
     last_rx_s: float     # the twin's clock when the last valid frame arrived
     off_s: float         # the twin's clock when its watchdog turned the motors off
+    late_s: float = 0.0  # how late the host OS woke the twin's loop for that check: the PC's delay, which the
+    #                      board's own timer does not have, so a test can tell the firmware's logic from the load
 
 
 class BoardTwin(SerialTwin):
@@ -68,6 +70,7 @@ class BoardTwin(SerialTwin):
         self.parser = FrameParser(skip_bad_frames=True)      # as the firmware parses, byte by byte
         self.last_rx_s: float | None = None
         self.trips: list[Trip] = []
+        self.wake_late_s = 0.0      # set by the pty server each time it wakes (0 in memory: the test is the clock)
         self.received: deque[tuple[float, int, bytes]] = deque(maxlen=200_000)   # (time, cmd, payload)
         self.changes: deque[tuple[float, tuple[int, ...]]] = deque(maxlen=200_000)  # motor states as they change
         self.errors = 0
@@ -129,7 +132,7 @@ class BoardTwin(SerialTwin):
         if deadline is None or now < deadline - 1e-9 or self.last_rx_s is None:
             return False
         self._set([0] * self.tactors, now)
-        self.trips.append(Trip(self.last_rx_s, now))
+        self.trips.append(Trip(self.last_rx_s, now, self.wake_late_s))
         self.queue += encode(WATCHDOG)
         return True
 
@@ -166,7 +169,9 @@ class BoardPty(PtyTwin):
             deadline = self.twin.deadline_s()
             if deadline is not None:
                 timeout = max(0.0, min(timeout, deadline - self.twin.clock()))
+            wake_at_s = self.twin.clock() + timeout
             ready, _, _ = select.select([self._master], [], [], timeout)
+            self.twin.wake_late_s = 0.0 if ready else max(0.0, self.twin.clock() - wake_at_s)
             if ready:
                 try:
                     data = os.read(self._master, 4096)

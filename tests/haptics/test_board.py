@@ -162,8 +162,9 @@ def test_the_watchdog_stops_the_motors_when_the_game_process_is_killed(tmp_path)
             host.stderr.close()
     trip = board.trips[0]
     assert board.raw == [0] * 12
-    # judged on the twin's own timestamps: off no later than 100 ms after the last frame, plus one poll period
-    assert trip.off_s - trip.last_rx_s <= 0.1 + PTY_POLL_S
+    # Judged on the twin's own timestamps: off no later than 100 ms after the last frame, plus one poll period,
+    # plus however late this machine woke the twin's loop (measured by the twin; a microcontroller has no such delay).
+    assert trip.off_s - trip.last_rx_s <= 0.1 + PTY_POLL_S + trip.late_s
     assert trip.off_s - trip.last_rx_s >= 0.1
 
 
