@@ -98,9 +98,9 @@ def test_a_stuck_frame_loop_is_caught_by_the_output_thread(tmp_path):
     out = HapticOutput.from_config([{"type": "simulated_haptics", "name": "sleeve"}], "t.yaml", run_folder=tmp_path)
     with out:
         sleeve = out.device("sleeve")
-        out.heartbeat()
         out.submit([TactorCommand("sleeve", 2, 0.5, 60_000.0, "test")])
-        assert wait_for(lambda: sleeve.levels[2] == 0.5)
+        # the frame loop beats while it waits, so a slow machine cannot stall it before the pulse starts
+        assert wait_for(lambda: (out.heartbeat(), sleeve.levels[2] == 0.5)[1])
         # the "frame loop" (this test) stops calling heartbeat: the output thread turns everything off itself
         assert wait_for(lambda: sleeve.levels[2] == 0.0)
         assert out.stats()["stalls"] == 1 and "stalled" in out.stats()["last_all_off"]

@@ -32,10 +32,10 @@ def test_commands_records_heartbeat_and_stop_across_the_pipe(tmp_path):
     out.on_command = lambda *row: sent.append(row)
     out.start()
     try:
-        out.heartbeat()
         out.submit([TactorCommand("vest", 3, 0.5, 60_000.0, "cue")])
-        assert wait_for(lambda: out.state()["vest"][3] == 0.5)
-        assert wait_for(lambda: len(sent) == 1)
+        # the frame loop beats while it waits, so a slow machine cannot stall it before the pulse starts
+        assert wait_for(lambda: (out.heartbeat(), out.state()["vest"][3] == 0.5)[1])
+        assert wait_for(lambda: (out.heartbeat(), len(sent) == 1)[1])
         assert sent[0][1:] == ("vest", 3, 0.5, 60_000.0, "cue")
         # no more heartbeats: the child's thread stops everything by itself
         assert wait_for(lambda: out.state()["vest"][3] == 0.0)
