@@ -21,7 +21,9 @@ same run:
 4. **End to end**, the simulated cameras -> points -> skeleton tracker (true skeleton, as the tracking benchmark
    tracks): labelling F1 on the tracking benchmark's labelling trials (its seeds 100-104, 20 s, gym and free
    motion alternating), walking speed bias and SD of the last 10 strides on its walking trials (1-6 km/h, 30 s);
-   the baseline the same trials as the tracking benchmark feeds them (SOMA corruption; LAB artefacts).
+   the baseline the same trials as the tracking benchmark feeds them (SOMA corruption; LAB artefacts). One walk
+   (2 km/h) also through six cameras: with four, the body hides a foot marker at the same phase of every slow
+   stride, and the speed is biased by that, not by noise or calibration.
 
 ``MAGUPTA_OPTICAL_SEEDS`` sets how many report seeds (default 5); ``MAGUPTA_OPTICAL_WORKERS`` how many processes
 run the end-to-end trials (default 2; the timing of goal 3 is always on one core, in this process).
@@ -482,6 +484,15 @@ def end_to_end_walking(sets: list[tuple[list[Camera], list[Camera]]], speeds: tu
     return out
 
 
+def walking_six_cameras(speed: float = 2.0, seconds: float = 30.0, seed: int = 100) -> dict[str, Any]:
+    """One walking trial through six wand-calibrated cameras: what two more cameras do where four leave a foot
+    hidden at the same phase of every stride."""
+    from input_plugins.devices.optical.simulated import simulated_wand_calibration
+    truth = ring_of_cameras(6, WIDTH, HEIGHT, seed=seed)
+    cameras, _ = simulated_wand_calibration(truth, WAND_S, seed=seed)
+    return {"cameras": 6, "speed_kmh": speed, **_walking_trial((truth, cameras, speed, seconds))}
+
+
 def run() -> dict[str, Any]:
     seeds = REPORT_SEEDS[: int(os.environ.get("MAGUPTA_OPTICAL_SEEDS", str(len(REPORT_SEEDS))))]
     started = time.perf_counter()
@@ -492,7 +503,8 @@ def run() -> dict[str, Any]:
         "points_3d_noise_floor_true_cameras": noise_floor(),
         "wand_calibration": wand,
         "time_per_frame": time_per_frame(cameras=sets[0][1]),
-        "end_to_end": {"labelling": end_to_end_labelling(sets, seeds), "walking_speed": end_to_end_walking(sets)},
+        "end_to_end": {"labelling": end_to_end_labelling(sets, seeds), "walking_speed": end_to_end_walking(sets),
+                       "walking_six_cameras": walking_six_cameras()},
     }
     result["seconds"] = _round(time.perf_counter() - started, 1)
     return result

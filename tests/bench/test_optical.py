@@ -49,3 +49,11 @@ def test_end_to_end_labelling_and_walking_come_out_beside_their_baselines(sets):
 def test_the_noise_floor_grows_with_the_centroid_noise():
     floor = optical.noise_floor(noises_px=(0.05, 0.2), seconds=0.3)
     assert floor["0.05_px"]["median_mm"] < floor["0.2_px"]["median_mm"]
+
+
+def test_six_cameras_walk(monkeypatch):
+    monkeypatch.setattr(optical, "WIDTH", 640)
+    monkeypatch.setattr(optical, "HEIGHT", 512)
+    monkeypatch.setattr(optical, "WAND_S", 6.0)
+    figures = optical.walking_six_cameras(speed=3.0, seconds=3.0)
+    assert figures["cameras"] == 6 and figures["strides"] >= 1
