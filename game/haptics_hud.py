@@ -84,9 +84,13 @@ class HapticsHud:
 
     DEFAULT_POS = (1.47, 0.05)
 
-    def __init__(self, parent: NodePath, layout, pos: tuple[float, float] = DEFAULT_POS, on: bool = True) -> None:
+    def __init__(self, parent: NodePath, layout, pos: tuple[float, float] = DEFAULT_POS, on: bool = True,
+                 aspect: float | None = None) -> None:
         self.root = parent.attachNewNode("haptics-hud")
-        self.root.setPos(pos[0], 0, pos[1])
+        x = pos[0]
+        if aspect is not None:          # a narrower screen than the game was laid out for: keep it on the screen
+            x = max(-aspect + HALF_W + 0.01, min(aspect - HALF_W - 0.01, x))
+        self.root.setPos(x, 0, pos[1])
         self.layout = layout
         frame = DirectFrame(parent=self.root, frameColor=PANEL, frameSize=(-HALF_W, HALF_W, -HALF_H, HALF_H))
         frame.setTransparency(True)

@@ -237,8 +237,8 @@ class HapticsService:
             from game.haptics_hud import HapticsHud
             game = getattr(scene, "game", None)
             where = getattr(game, "haptics_hud_pos", None) or HapticsHud.DEFAULT_POS
-            self.hud = HapticsHud(scene.hud.root, self.layout, where,
-                                  on=self.profile.haptics_on(game_id))
+            self.hud = HapticsHud(scene.hud.root, self.layout, where, on=self.profile.haptics_on(game_id),
+                                  aspect=getattr(scene.hud, "aspect", None))
 
     def scene_left(self) -> None:
         """The app's hook before a scene exits."""
