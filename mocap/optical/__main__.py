@@ -1,16 +1,16 @@
 """Command line of the optical front end: camera frames to 3D points, wand calibration, a simulated session.
 
     python -m mocap.optical simulate --cameras N --out DIR [--seconds S --rate HZ --seed K --width W --height H
-                                     --markers M --motion gym|walk|...]
+                                     --markers M --motion gym|walk|... --lframe-frames N]
     python -m mocap.optical calibrate WAND_DIR --wand-mm L --intrinsics CAMERAS.yaml --out CAMERAS.yaml
-                                      [--floor LFRAME_DIR --solve-intrinsics]
+                                      [--floor LFRAME_DIR --solve-intrinsics --background DIR]
     python -m mocap.optical reconstruct CAMERAS.yaml FRAMES_DIR --rate HZ --out POINTS.c3d [--background DIR]
 
 Try every step without hardware::
 
     python -m mocap.optical simulate --cameras 4 --out /tmp/lab
     python -m mocap.optical calibrate /tmp/lab/wand --wand-mm 500 --intrinsics /tmp/lab/intrinsics.yaml \\
-        --out /tmp/lab/calibrated.yaml --floor /tmp/lab/lframe
+        --out /tmp/lab/calibrated.yaml --floor /tmp/lab/lframe --background /tmp/lab/background
     python -m mocap.optical reconstruct /tmp/lab/calibrated.yaml /tmp/lab/frames --rate 60 \\
         --out /tmp/lab/points.c3d --background /tmp/lab/background
 
@@ -31,13 +31,14 @@ def _simulate(args: argparse.Namespace) -> dict[str, Any]:
     from mocap.optical.simulate import write_simulation
     return write_simulation(args.out, cameras=args.cameras, seconds=args.seconds, rate_hz=args.rate, seed=args.seed,
                             width=args.width, height=args.height, motion=args.motion, markers=args.markers,
-                            progress=True)
+                            l_frame_shots=args.lframe_frames, progress=True)
 
 
 def _calibrate(args: argparse.Namespace) -> dict[str, Any]:
     from mocap.optical.wand import calibrate_folder
     return calibrate_folder(args.wand_dir, args.wand_mm, args.intrinsics, args.out,
-                            solve_intrinsics=args.solve_intrinsics, floor_dir=args.floor, progress=True)
+                            solve_intrinsics=args.solve_intrinsics, floor_dir=args.floor,
+                            background_dir=args.background, progress=True)
 
 
 def _reconstruct(args: argparse.Namespace) -> dict[str, Any]:
@@ -73,16 +74,25 @@ def _parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="python -m mocap.optical", description=__doc__.split("\n\n")[0])
     commands = parser.add_subparsers(dest="command", required=True)
 
-    sim = commands.add_parser("simulate", help="write a simulated session: camera files, frames, wand, truth")
+    sim = commands.add_parser(
+        "simulate", help="write a simulated session: camera files, frames, wand, truth",
+        description="Write a simulated session. Noisy IR images barely compress: about 0.3 MB and 0.05-0.1 s an "
+        "image at 1280x1024, so a run is (seconds x rate x 2 + 61) x cameras images: the default 2 s at 60 Hz, "
+        "4 cameras, is ~1200 images, ~0.35 GB, about a minute; 5 s ~0.8 GB. Smaller --width/--height or "
+        "fewer --seconds make it smaller.")
     sim.add_argument("--cameras", type=_positive(int), default=4, help="how many cameras (default 4)")
     sim.add_argument("--out", required=True, help="the folder to write")
-    sim.add_argument("--seconds", type=_positive(float), default=5.0)
+    sim.add_argument("--seconds", type=_positive(float), default=2.0,
+                     help="seconds of subject, and as many of wand (default 2; 4 cameras at 60 Hz, 1280x1024: "
+                     "~0.17 GB a second on top of ~0.07 GB of L-frame)")
     sim.add_argument("--rate", type=_positive(float), default=60.0, help="frames per second (Hz)")
     sim.add_argument("--seed", type=int, default=0)
     sim.add_argument("--width", type=_positive(int), default=1280, help="image width (px)")
     sim.add_argument("--height", type=_positive(int), default=1024, help="image height (px)")
     sim.add_argument("--markers", type=_positive(int), default=40)
     sim.add_argument("--motion", default="gym", help="gym, free, walk, reach or head (mocap.simulate)")
+    sim.add_argument("--lframe-frames", type=_positive(int), default=60,
+                     help="still L-frame frames, each with fresh noise (default 60: the calibration averages them)")
     sim.set_defaults(run=_simulate)
 
     cal = commands.add_parser("calibrate", help="wand calibration: extrinsics (and intrinsics) from wand frames")
@@ -92,6 +102,8 @@ def _parser() -> argparse.ArgumentParser:
     cal.add_argument("--out", required=True, help="the calibrated camera file to write")
     cal.add_argument("--floor", default=None, help="L-frame frames (same layout) that put the floor at z = 0")
     cal.add_argument("--solve-intrinsics", action="store_true", help="refine f, cx, cy, k1, k2 as well")
+    cal.add_argument("--background", default=None,
+                     help="frames of the empty room (same layout): its static reflections are masked")
     cal.set_defaults(run=_calibrate)
 
     rec = commands.add_parser("reconstruct", help="frames of calibrated cameras -> unlabelled 3D points (C3D)")

@@ -436,11 +436,15 @@ def l_frame_points_mm() -> np.ndarray:
 CLEAN = Artefacts(noise_sd_mm=0.0, occlusion_fraction=0.0, ghosts_per_s=0.0, jump_probability=0.0)
 
 
-def write_simulation(out_dir: Path | str, cameras: int = 4, seconds: float = 5.0, rate_hz: float = 60.0,
+L_FRAME_SHOTS = 60       # still L-frame frames written (one gives the world frame to 5-20 mm, 60 to about 2 mm)
+
+
+def write_simulation(out_dir: Path | str, cameras: int = 4, seconds: float = 2.0, rate_hz: float = 60.0,
                      seed: int = 0, width: int = 1280, height: int = 1024, motion: str = "gym", markers: int = 40,
                      reflections: int = 3, noise_sd: float = 2.0, centroid_noise_px: float = 0.2,
                      wand_mm: float = 500.0,
-                     wand_seconds: float | None = None, progress: bool = True) -> dict[str, Any]:
+                     wand_seconds: float | None = None, progress: bool = True,
+                     l_frame_shots: int = L_FRAME_SHOTS) -> dict[str, Any]:
     """Write a simulated capture session into ``out_dir``, so every step can be tried without hardware:
 
     - ``cameras.yaml``: the true cameras (`ring_of_cameras`); ``intrinsics.yaml``: the same K and dist with
@@ -453,14 +457,16 @@ def write_simulation(out_dir: Path | str, cameras: int = 4, seconds: float = 5.0
       ``marker_names``, ``camera_names``, ``joint_centres_mm``; ``background/<cam>/000000.png``: the empty
       room, its reflections alone, as a system records it to mask them (the reference's 3.1.2);
     - ``wand/<cam>/...``: a ``wand_mm`` wand waved through the volume for ``wand_seconds`` (default ``seconds``),
-      the room's reflections masked as before a real calibration; ``lframe/<cam>/000000.png``: the L-frame on the
-      floor (`l_frame_points_mm`); ``wand_truth.npz``: ``points_mm`` (frames, 2, 3), ``wand_mm``, ``rate_hz``,
+      the room's reflections masked as before a real calibration; ``lframe/<cam>/<frame:06d>.png``: the still
+      L-frame on the floor (`l_frame_points_mm`), ``l_frame_shots`` frames of fresh sensor and centroid noise
+      (`mocap.optical.wand.calibrate_folder` averages up to 60: one frame puts the world 5-20 mm off, 60 about
+      2 mm); ``wand_truth.npz``: ``points_mm`` (frames, 2, 3), ``wand_mm``, ``rate_hz``,
       ``centres_px``, ``l_frame_points_mm``.
 
     Returns a summary (paths, frames, markers, how often a marker is seen by two or more cameras, render time).
     Progress goes to stderr (tqdm). Frames are PNG-encoded on a few threads: noisy IR images barely compress
-    (about 0.3 MB and 0.05-0.1 s each at 1280×1024): the default 5 s at 60 Hz with 4 cameras is ~2400 images,
-    0.7 GB.
+    (about 0.3 MB and 0.05-0.1 s each at 1280×1024): the default 2 s at 60 Hz with 4 cameras is 120 frames and
+    120 wand frames, with the 60 L-frame frames ~1200 images, about 0.35 GB and a minute; 5 s is ~0.8 GB.
 
     >>> import tempfile
     >>> summary = write_simulation(tempfile.mkdtemp(), cameras=2, seconds=0.05, rate_hz=60.0, width=320,
@@ -496,7 +502,8 @@ def write_simulation(out_dir: Path | str, cameras: int = 4, seconds: float = 5.0
     spots = [static_reflections(c, reflections, rng=rng) for c in rig]
     wand = wand_motion(wand_seconds if wand_seconds is not None else seconds, rate_hz, wand_mm, seed=seed)
     frames, wand_frames = len(exact), len(wand)
-    total = (frames + wand_frames + 2) * len(rig)
+    shots = max(1, int(l_frame_shots))
+    total = (frames + wand_frames + 1 + shots) * len(rig)
     centres = np.full((frames, len(rig), exact.shape[1], 2), np.nan)
     wand_centres = np.full((wand_frames, len(rig), 2, 2), np.nan)
     render_s: list[float] = []
@@ -520,9 +527,10 @@ def write_simulation(out_dir: Path | str, cameras: int = 4, seconds: float = 5.0
             writer.write(out / "background", cam.name, 0, render(cam, np.zeros((0, 3)), reflections=spots[c],
                                                                  noise_sd=noise_sd, rng=rng))
         l_frame = l_frame_points_mm()
-        for cam in rig:
-            writer.write(out / "lframe", cam.name, 0, render(cam, l_frame, noise_sd=noise_sd, rng=rng,
-                                                             centroid_noise_px=centroid_noise_px))
+        for shot in range(shots):
+            for cam in rig:
+                writer.write(out / "lframe", cam.name, shot, render(cam, l_frame, noise_sd=noise_sd, rng=rng,
+                                                                    centroid_noise_px=centroid_noise_px))
     bar.close()
     visible = np.isfinite(centres[..., 0])
     np.savez_compressed(out / "truth.npz", points_mm=exact, rate_hz=rate_hz, centres_px=centres, visible=visible,
@@ -538,7 +546,7 @@ def write_simulation(out_dir: Path | str, cameras: int = 4, seconds: float = 5.0
         "background_dir": str(out / "background"),
         "camera_count": len(rig), "width": width, "height": height, "rate_hz": rate_hz, "seed": seed,
         "motion": motion, "frames": frames, "markers": int(exact.shape[1]), "wand_frames": wand_frames,
-        "wand_mm": wand_mm,
+        "wand_mm": wand_mm, "l_frame_frames": shots,
         "seen_by_2_or_more": round(float((seen_by >= 2).mean()), 4),
         "markers_per_image": round(float(visible.sum() / max(1, frames * len(rig))), 2),
         "render_ms_per_image": round(1e3 * float(np.median(render_s)), 3) if render_s else 0.0,

@@ -26,7 +26,7 @@ def run_cli(*args: str) -> subprocess.CompletedProcess[str]:
 def session(tmp_path_factory: pytest.TempPathFactory) -> tuple[Path, dict]:
     out = tmp_path_factory.mktemp("lab")
     done = run_cli("simulate", "--cameras", "4", "--out", str(out), "--seconds", "1", "--rate", "30",
-                   "--width", str(WIDTH), "--height", str(HEIGHT))
+                   "--width", str(WIDTH), "--height", str(HEIGHT), "--lframe-frames", "10")
     assert done.returncode == 0, done.stderr
     return out, json.loads(done.stdout)
 
@@ -42,6 +42,7 @@ def one_line_error(stderr: str, *words: str) -> None:
 def test_simulate_writes_a_session_and_says_so(session) -> None:
     out, summary = session
     assert summary["frames"] == 30 and summary["camera_count"] == 4 and summary["width"] == WIDTH
+    assert summary["l_frame_frames"] == 10 and len(list((out / "lframe" / "cam1").iterdir())) == 10
     for name in ("cameras.yaml", "intrinsics.yaml", "truth.npz", "frames", "wand", "background", "lframe"):
         assert (out / name).exists(), name
 
@@ -50,7 +51,7 @@ def test_calibrate_then_reconstruct_from_the_command_line(session, tmp_path) -> 
     out, _ = session
     calibrated = tmp_path / "calibrated.yaml"
     done = run_cli("calibrate", str(out / "wand"), "--wand-mm", "500", "--intrinsics", str(out / "intrinsics.yaml"),
-                   "--out", str(calibrated), "--floor", str(out / "lframe"))
+                   "--out", str(calibrated), "--floor", str(out / "lframe"), "--background", str(out / "background"))
     assert done.returncode == 0, done.stderr
     report = json.loads(done.stdout)
     assert set(report["reprojection_px"]) == {"cam1", "cam2", "cam3", "cam4"}
@@ -138,3 +139,10 @@ def test_other_bad_input_exits_2_with_one_line(session, tmp_path, capsys) -> Non
         main(["reconstruct", str(out / "cameras.yaml"), str(out / "frames"), "--rate", "0", "--out", "p.c3d"])
     assert exit_.value.code == 2
     assert "--rate" in capsys.readouterr().err
+
+
+def test_simulate_help_says_how_big_a_run_gets(capsys) -> None:
+    with pytest.raises(SystemExit):
+        main(["simulate", "--help"])
+    text = " ".join(capsys.readouterr().out.split())
+    assert "GB" in text and "default 2" in text

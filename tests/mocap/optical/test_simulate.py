@@ -180,7 +180,7 @@ def session(tmp_path_factory):
     from mocap.optical.simulate import write_simulation
     out = tmp_path_factory.mktemp("sim")
     return write_simulation(out, cameras=3, seconds=0.2, rate_hz=30.0, seed=4, width=640, height=512,
-                            progress=False)
+                            progress=False, l_frame_shots=4)
 
 
 def test_write_simulation_writes_the_true_cameras_and_the_intrinsics(session):
@@ -225,7 +225,12 @@ def test_write_simulation_wand_and_l_frame(session):
     assert np.array_equal(wand["l_frame_points_mm"], l_frame_points_mm())
     names = ["cam1", "cam2", "cam3"]
     assert FrameFolder(session["wand_dir"], names).frames == 6
-    assert FrameFolder(session["lframe_dir"], names).indices == [0]
+    l_frame = FrameFolder(session["lframe_dir"], names)
+    assert l_frame.indices == [0, 1, 2, 3] and session["l_frame_frames"] == 4
+    first, second = l_frame.read(0), l_frame.read(1)
+    # the same still L-frame, fresh noise in each frame (what averaging them needs)
+    assert not np.array_equal(first[0], second[0])
+    assert np.abs(first[0].astype(int) - second[0].astype(int)).mean() < 5.0
     assert np.isfinite(wand["centres_px"]).all()         # the wand is never hidden: no subject in the room
 
 
