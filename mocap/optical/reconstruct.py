@@ -81,6 +81,8 @@ class Reconstruction:
     reprojection_px: np.ndarray  # (m,) RMS over the views used (undistorted pixels)
     views: np.ndarray            # (m,) int, number of cameras used
     blob_index: np.ndarray       # (m, cameras) int, the blob of each camera, -1 where a camera did not contribute
+    # (m,) int: the predicted point (row of ``predicted_mm``) each point was found as, -1 for none
+    prediction: np.ndarray = field(default_factory=lambda: np.zeros(0, dtype=np.int64))
 
     def __len__(self) -> int:
         return int(self.points_mm.shape[0])
@@ -106,6 +108,17 @@ class ReconstructOptions:
     point_penalty: float = 1.5
     ambiguity_px: float = 0.5           # two-view pairings whose alternative costs less extra than this are dropped
     bounds_mm: tuple[tuple[float, float, float], tuple[float, float, float]] | None = None   # (low, high) corner
+    # Predictions (`Reconstructor.reconstruct`'s ``predicted_mm``, `SequentialReconstructor`): a predicted point
+    # whose gate is at most ``prediction_gate_mm`` takes, in every camera, the blob nearest its projection within
+    # that gate (one blob per prediction, by assignment); those with two views or more are triangulated in one
+    # batch and kept when the fit passes the gates and lies within the gate of the prediction: the cheap first
+    # pass. The full search then runs on the blobs left over, and a two-view pairing within the gate of a
+    # prediction left over wins an ambiguous choice (``ambiguity_px``) against pairings no prediction supports.
+    prediction_gate_mm: float = 15.0
+    prediction_growth_mm: float = 10.0      # a track's gate grows by this per frame it went unseen
+    max_prediction_gate_mm: float = 100.0
+    new_track_gate_mm: float = 50.0         # the gate of a track seen once (no velocity yet): a frame's motion
+    track_memory_frames: int = 30           # a track unseen this many frames is forgotten
 
 
 @dataclass
@@ -206,6 +219,7 @@ class Reconstructor:
                                             np.asarray(c.t, dtype=float).reshape(3, 1) / self._scale_mm])
                                  for c in self.cameras])
         self._K_inv = np.stack([np.linalg.inv(np.asarray(c.K, dtype=float)) for c in self.cameras])
+        self._focal_px = np.array([0.5 * (float(c.K[0][0]) + float(c.K[1][1])) for c in self.cameras])
         area_px2 = float(np.mean([c.width * c.height for c in self.cameras]))
         w0 = float(np.log(area_px2 / (2 * np.pi * self.options.centroid_noise_px ** 2)))
         self._view_gain = w0 + float(np.log(1.0 / self.options.clutter_per_image))
@@ -253,21 +267,140 @@ class Reconstructor:
         di = algebraic / np.maximum(np.hypot(lines_i[:, 0], lines_i[:, 1]), 1e-12)[None, :]
         return np.maximum(di, dj)
 
-    def reconstruct(self, centres_px: Sequence[np.ndarray]) -> Reconstruction:
-        """Blobs per camera ((n_i, 2) distorted pixels, in camera order) -> this frame's 3D points."""
-        options = self.options
+    def reconstruct(self, centres_px: Sequence[np.ndarray], predicted_mm: np.ndarray | None = None,
+                    predicted_gate_mm: float | np.ndarray | None = None) -> Reconstruction:
+        """Blobs per camera ((n_i, 2) distorted pixels, in camera order) -> this frame's 3D points.
+
+        ``predicted_mm``: (k, 3) points expected in this frame (e.g. from the frames before at constant velocity,
+        as `SequentialReconstructor` predicts them), each within ``predicted_gate_mm`` (one value or (k,); default
+        ``options.prediction_gate_mm``). They only choose among pairings the blobs support: a prediction with no
+        blobs to match makes no point. ``prediction`` of the result says which prediction each point matched.
+        """
         count = len(self.cameras)
         undistorted = self.undistort(centres_px)
-        sizes = [len(u) for u in undistorted]
-        empty = Reconstruction(np.zeros((0, 3)), np.zeros(0), np.zeros(0, dtype=int),
-                               np.zeros((0, count), dtype=int))
-        if sum(1 for n in sizes if n) < max(2, options.min_views):
-            return empty
-        # Padded (cameras, max blobs, 2) table so a blob index gathers its pixel without Python loops.
-        width = max(sizes)
-        table = np.full((count, width + 1, 2), np.nan)
+        predicted = (np.zeros((0, 3)) if predicted_mm is None
+                     else np.asarray(predicted_mm, dtype=float).reshape(-1, 3))
+        gate = np.broadcast_to(np.asarray(self.options.prediction_gate_mm if predicted_gate_mm is None
+                                          else predicted_gate_mm, dtype=float), (len(predicted),)).copy()
+        finite = np.all(np.isfinite(predicted), axis=1) & np.isfinite(gate) & (gate > 0)
+        rows = np.flatnonzero(finite)
+        if not len(rows):
+            chosen = self._search(undistorted)
+            return self._result(chosen, np.full(len(chosen.views), -1, dtype=np.int64))
+        table = self._table(undistorted)
+        first, first_rows = self._first_pass(table, undistorted, predicted[rows], gate[rows])
+        first_match = rows[first_rows]
+        used = [np.zeros(len(u), dtype=bool) for u in undistorted]
+        for c in range(count):
+            column = first.blobs[:, c]
+            used[c][column[column >= 0]] = True
+        free = [np.flatnonzero(~u) for u in used]
+        left = np.setdiff1d(rows, first_match)
+        rest = self._search([u[f] for u, f in zip(undistorted, free, strict=True)],
+                            support=(predicted[left], gate[left]))
+        blobs = rest.blobs.copy()
+        for c in range(count):
+            column = blobs[:, c]
+            blobs[column >= 0, c] = free[c][column[column >= 0]]
+        rest.blobs = blobs
+        linked = self._link(rest.points_mm, predicted[left], gate[left])
+        rest_match = np.where(linked >= 0, left[np.maximum(linked, 0)], -1) if len(left) else linked
+        return self._result(_concatenate([first, rest], count), np.concatenate([first_match, rest_match]))
+
+    def _result(self, chosen: _Candidates, prediction: np.ndarray) -> Reconstruction:
+        return Reconstruction(points_mm=chosen.points_mm, reprojection_px=chosen.rms_px,
+                              views=chosen.views.astype(int), blob_index=chosen.blobs.astype(int),
+                              prediction=np.asarray(prediction, dtype=np.int64))
+
+    def _table(self, undistorted: list[np.ndarray]) -> np.ndarray:
+        """Padded (cameras, max blobs + 1, 2) table so a blob index gathers its pixel without Python loops."""
+        table = np.full((len(self.cameras), max([len(u) for u in undistorted] + [0]) + 1, 2), np.nan)
         for c, u in enumerate(undistorted):
             table[c, :len(u)] = u
+        return table
+
+    def _first_pass(self, table: np.ndarray, undistorted: list[np.ndarray], predicted: np.ndarray,
+                    gate_mm: np.ndarray) -> tuple[_Candidates, np.ndarray]:
+        """Predicted points with a tight gate take the blobs nearest their projections (an assignment per camera,
+        so two predictions never share a blob), triangulated in one batch: the points that pass the gates and
+        lie within the prediction's gate, and the row of the prediction of each."""
+        from scipy.optimize import linear_sum_assignment
+        count = len(self.cameras)
+        least = max(2, self.options.min_views)
+        nothing = (_concatenate([], count), np.zeros(0, dtype=np.int64))
+        rows = np.flatnonzero(gate_mm <= self.options.prediction_gate_mm)
+        if not len(rows):
+            return nothing
+        X = predicted[rows]
+        P = self._P_px
+        h = np.einsum("cij,mj->mci", P[:, :, :3], X) + P[None, :, :, 3]
+        in_front = h[..., 2] > 0
+        depth = np.where(in_front, h[..., 2], 1.0)
+        projected = h[..., :2] / depth[..., None]
+        # the 3D gate as pixels at the prediction's depth in each camera
+        gate2 = (self._focal_px[None, :] * gate_mm[rows][:, None] / depth) ** 2 * in_front
+        blobs = np.full((len(rows), count), -1, dtype=np.int64)
+        for c, u in enumerate(undistorted):
+            if not len(u):
+                continue
+            p = projected[:, c]
+            d2 = (p * p).sum(axis=1)[:, None] + (u * u).sum(axis=1)[None, :] - 2.0 * (p @ u.T)
+            near = d2 <= gate2[:, c, None]
+            r = np.flatnonzero(near.any(axis=1))
+            if not len(r):
+                continue
+            k = np.flatnonzero(near[r].any(axis=0))
+            sub = near[np.ix_(r, k)]
+            if (sub.sum(axis=1) == 1).all() and (sub.sum(axis=0) == 1).all():
+                a, b = np.nonzero(sub)                 # no two predictions near one blob: nothing to assign
+            else:
+                a, b = linear_sum_assignment(np.where(sub, d2[np.ix_(r, k)], 1e12))
+                keep = sub[a, b]
+                a, b = a[keep], b[keep]
+            blobs[r[a], c] = k[b]
+        enough = np.flatnonzero((blobs >= 0).sum(axis=1) >= least)
+        if not len(enough):
+            return nothing
+        fitted, ok = self._fit_all(table, blobs[enough], least, start_mm=X[enough])
+        ok &= np.linalg.norm(fitted.points_mm - X[enough], axis=1) <= gate_mm[rows][enough]
+        ok &= self._ray_angle_ok(fitted.points_mm, fitted.blobs >= 0)
+        return self._select(fitted, ok), rows[enough][ok]
+
+    @staticmethod
+    def _link(points_mm: np.ndarray, predicted: np.ndarray, gate_mm: np.ndarray) -> np.ndarray:
+        """Each point the prediction nearest it within its gate, each prediction at most once (nearest pairs
+        first); -1 for none."""
+        out = np.full(len(points_mm), -1, dtype=np.int64)
+        if not len(points_mm) or not len(predicted):
+            return out
+        distance = np.linalg.norm(points_mm[:, None] - predicted[None], axis=2)
+        a, b = np.nonzero(distance <= gate_mm[None, :])
+        taken: set[int] = set()
+        for k in np.argsort(distance[a, b], kind="stable").tolist():
+            if out[a[k]] < 0 and int(b[k]) not in taken:
+                out[a[k]] = b[k]
+                taken.add(int(b[k]))
+        return out
+
+    def _supported(self, points_mm: np.ndarray, support: tuple[np.ndarray, np.ndarray] | None) -> np.ndarray:
+        """Points within the gate of some prediction."""
+        if support is None or not len(support[0]) or not len(points_mm):
+            return np.zeros(len(points_mm), dtype=bool)
+        predicted, gate = support
+        distance = np.linalg.norm(points_mm[:, None] - predicted[None], axis=2)
+        return np.asarray((distance <= gate[None, :]).any(axis=1))
+
+    def _search(self, undistorted: list[np.ndarray], support: tuple[np.ndarray, np.ndarray] | None = None
+                ) -> _Candidates:
+        """The full correspondence search on undistorted blobs (the module's steps 2-7); ``support``: (k, 3)
+        predictions and their (k,) gates that win ambiguous two-view choices."""
+        options = self.options
+        count = len(self.cameras)
+        sizes = [len(u) for u in undistorted]
+        empty = _concatenate([], count)
+        if sum(1 for n in sizes if n) < max(2, options.min_views):
+            return empty
+        table = self._table(undistorted)
 
         seeds, seed_cost = self._seeds(undistorted)
         if not len(seeds):
@@ -297,12 +430,16 @@ class Reconstructor:
             if free.any():
                 free[free] = self._ray_angle_ok(seed_mm[free], seeds[free] >= 0)
             if free.any():
-                pairs = self._match_pairs(seeds[free], seed_cost[free], sizes)
+                cost = seed_cost[free]
+                # A pairing a prediction supports costs less than any it does not, by more than a gate and the
+                # ambiguity margin: it wins the choice; two supported alternatives stay ambiguous.
+                bonus = 2.0 * options.max_epipolar_px + options.ambiguity_px
+                cost = cost - bonus * self._supported(seed_mm[free], support)
+                pairs = self._match_pairs(seeds[free], cost, sizes)
                 if len(pairs):
                     two = self._fit(table, pairs, min_views=2)
                     chosen = _concatenate([chosen, two], count)
-        return Reconstruction(points_mm=chosen.points_mm, reprojection_px=chosen.rms_px,
-                              views=chosen.views.astype(int), blob_index=chosen.blobs.astype(int))
+        return chosen
 
     # -- steps ----------------------------------------------------------------------------------------------------
 
@@ -441,10 +578,16 @@ class Reconstructor:
              start_mm: np.ndarray | None = None) -> _Candidates:
         """DLT (or the seeds' points as the start) + refinement of blob tuples; views outside the gate are dropped
         one at a time and the rest refitted."""
+        fitted, ok = self._fit_all(table, blobs, min_views, start_mm)
+        return self._select(fitted, ok)
+
+    def _fit_all(self, table: np.ndarray, blobs: np.ndarray, min_views: int,
+                 start_mm: np.ndarray | None = None) -> tuple[_Candidates, np.ndarray]:
+        """`_fit` row for row: every row fitted, and which pass the gates."""
         count = len(self.cameras)
         gate = self.options.max_reprojection_px
         if not len(blobs):
-            return _concatenate([], count)
+            return _concatenate([], count), np.zeros(0, dtype=bool)
         blobs = blobs.copy()
         px = self._gather(table, blobs)
         mask = blobs >= 0
@@ -463,7 +606,7 @@ class Reconstructor:
         sq = (np.where(mask, error, 0.0) ** 2).sum(axis=1)
         rms = np.sqrt(sq / np.maximum(views, 1))
         ok = (views >= min_views) & np.all(~mask | (error <= gate), axis=1) & (rms <= gate) & self._valid(X, mask)
-        return self._select(_Candidates(blobs, X, rms, views, sq), ok)
+        return _Candidates(blobs, X, rms, views, sq), np.asarray(ok)
 
     @staticmethod
     def _select(candidates: _Candidates, keep: np.ndarray) -> _Candidates:
@@ -652,6 +795,89 @@ class Reconstructor:
             if not ambiguous:
                 out.append(seed)
         return out
+
+
+class SequentialReconstructor:
+    """Frames in order -> 3D points, each frame's correspondences helped by the points of the frames before.
+
+    It keeps a track per point: its last position and its velocity from the last two frames it was seen in, and
+    hands `Reconstructor.reconstruct` each track's constant-velocity prediction, with a gate of
+    ``prediction_gate_mm`` that grows by ``prediction_growth_mm`` a frame while the track goes unseen (a track
+    seen once, with no velocity yet, has ``new_track_gate_mm``; one unseen ``track_memory_frames`` is
+    forgotten). A marker seen by two cameras only, whose pairing another blob could make as well, is then paired
+    as it was paired before. A track only chooses among pairings the blobs support: a marker no blobs show makes
+    no point (the skeleton tracker, not this, carries markers through gaps).
+
+    >>> import numpy as np
+    >>> from mocap.optical.simulate import ring_of_cameras
+    >>> cameras = ring_of_cameras(4, seed=0)
+    >>> sequence = SequentialReconstructor(cameras)
+    >>> for f in range(3):
+    ...     truth = np.array([[0.0, 10.0 * f, 1000.0], [400.0, -300.0, 1500.0 + 5.0 * f]])
+    ...     frame = sequence.reconstruct([camera.project(truth) for camera in cameras])
+    >>> frame.prediction.tolist()                 # both points found as the tracks predicted them
+    [0, 1]
+    >>> bool(np.abs(sequence.predict()[0] - [[0.0, 30.0, 1000.0], [400.0, -300.0, 1515.0]]).max() < 1e-6)
+    True
+    """
+
+    def __init__(self, cameras: Sequence[Camera] | Reconstructor, options: ReconstructOptions | None = None) -> None:
+        self.reconstructor = (cameras if isinstance(cameras, Reconstructor)
+                              else Reconstructor(cameras, options))
+        self.options = self.reconstructor.options
+        self.reset()
+
+    def reset(self) -> None:
+        """Forget every track (a cut in the recording)."""
+        self._position_mm = np.zeros((0, 3))
+        self._velocity_mm = np.zeros((0, 3))      # per frame
+        self._unseen = np.zeros(0, dtype=np.int64)  # frames since the track was last seen
+        self._seen = np.zeros(0, dtype=np.int64)    # frames it was seen in
+
+    @property
+    def tracks(self) -> int:
+        return len(self._seen)
+
+    def predict(self, step: int = 1) -> tuple[np.ndarray, np.ndarray]:
+        """Each track's position ``step`` frames after the last frame, and its gate (mm)."""
+        o = self.options
+        age = self._unseen + step
+        predicted = self._position_mm + self._velocity_mm * age[:, None]
+        gate = np.minimum(o.prediction_gate_mm + o.prediction_growth_mm * (age - 1), o.max_prediction_gate_mm)
+        gate = np.where(self._seen >= 2, gate, np.maximum(gate, o.new_track_gate_mm))
+        return predicted, gate.astype(float)
+
+    def reconstruct(self, centres_px: Sequence[np.ndarray], step: int = 1) -> Reconstruction:
+        """One frame's blobs (as `Reconstructor.reconstruct`), ``step`` frames after the previous call."""
+        if step < 1:
+            raise ValueError(f"step must be at least one frame, got {step}")
+        predicted, gate = self.predict(step)
+        frame = self.reconstructor.reconstruct(centres_px, predicted, gate)
+        self._update(frame, predicted, gate, step)
+        return frame
+
+    def _update(self, frame: Reconstruction, predicted: np.ndarray, gate: np.ndarray, step: int) -> None:
+        match = frame.prediction
+        found = match >= 0
+        k = match[found]
+        age = (self._unseen[k] + step)[:, None]
+        self._velocity_mm[k] = (frame.points_mm[found] - self._position_mm[k]) / age
+        self._position_mm[k] = frame.points_mm[found]
+        self._unseen += step
+        self._unseen[k] = 0
+        self._seen[k] += 1
+        # Forget tracks unseen too long, and unseen ones a point of this frame explains (a duplicate of a track
+        # that was found again as a new one).
+        keep = self._unseen <= self.options.track_memory_frames
+        lost = np.flatnonzero(keep & (self._unseen > 0))
+        if len(lost) and len(frame.points_mm):
+            distance = np.linalg.norm(predicted[lost, None] - frame.points_mm[None], axis=2).min(axis=1)
+            keep[lost[distance <= self.options.prediction_gate_mm]] = False
+        new = frame.points_mm[~found]
+        self._position_mm = np.concatenate([self._position_mm[keep], new])
+        self._velocity_mm = np.concatenate([self._velocity_mm[keep], np.zeros_like(new)])
+        self._unseen = np.concatenate([self._unseen[keep], np.zeros(len(new), dtype=np.int64)])
+        self._seen = np.concatenate([self._seen[keep], np.ones(len(new), dtype=np.int64)])
 
 
 def triangulate(cameras: Sequence[Camera], centres_px: np.ndarray,
