@@ -8,7 +8,8 @@ same run:
    of the reconstructed points against the true markers (after the rigid transform that best maps the calibrated
    cameras' centres onto the true ones — a calibration's world is only as good as its floor — and as calibrated),
    ghosts (points more than `MATCH_MM` from every marker) as a share of the points, and the recall of markers seen
-   by two or more cameras. Also with the true cameras (the reconstruction alone), and the baseline: two-view
+   by two or more cameras; frame by frame, and every frame in order with the predictions of the frames before
+   (``SequentialReconstructor``, as the rig runs). Also with the true cameras, and the baseline: two-view
    nearest-epipolar matching and triangulation of every camera pair, duplicates merged (no third view, no global
    assignment).
 2. **Wand calibration** — 10 s of a 500 mm wand at 30 Hz with 0.2 px noise, the floor from an L-frame: camera
@@ -264,7 +265,8 @@ def reconstruction_accuracy(sets: list[tuple[list[Camera], list[Camera]]], seeds
                             seconds: float = 10.0, every: int = 2) -> dict[str, Any]:
     """Goal 1 on each seed's subject (a free motion), every ``every``-th frame."""
     from input_plugins.devices.optical.simulated import trial_markers_and_capsules
-    calibrated, raw, true_cams, baseline = _new(), _new(), _new(), _new()
+    from mocap.optical.reconstruct import SequentialReconstructor
+    calibrated, raw, true_cams, baseline, sequential = _new(), _new(), _new(), _new(), _new()
     for (truth, cameras), seed in _bar(list(zip(sets, seeds, strict=True)), "3D points"):
         trial = simulate_trial(seed=seed, motion="free", seconds=seconds, markers=40)
         exact, capsules = trial_markers_and_capsules(trial)
@@ -284,9 +286,18 @@ def reconstruction_accuracy(sets: list[tuple[list[Camera], list[Camera]]], seeds
             plain = pairwise_baseline(cameras, views)
             baseline["ms"].append((time.perf_counter() - started) * 1000)
             _score(plain @ R.T + t, exact[f], wanted, baseline)
+        # Every frame in order through the predicting reconstruction, as the rig's node runs it.
+        rng, sequence = np.random.default_rng(seed + 50), SequentialReconstructor(cameras)
+        for f in range(len(exact)):
+            views, seen_by = _views(truth, exact[f], capsules[f], rng)
+            started = time.perf_counter()
+            points = sequence.reconstruct(views).points_mm
+            sequential["ms"].append((time.perf_counter() - started) * 1000)
+            _score(points @ R.T + t, exact[f], seen_by >= 2, sequential)
     size = f"{sets[0][0][0].width}×{sets[0][0][0].height}"
     return {"seeds": list(seeds), "markers": 40, "noise_px": NOISE_PX, "cameras": f"4 × {size}, wand-calibrated",
-            "calibrated_aligned": _figures(calibrated), "calibrated_as_is": _figures(raw),
+            "calibrated_aligned": _figures(calibrated), "calibrated_aligned_sequential": _figures(sequential),
+            "calibrated_as_is": _figures(raw),
             "true_cameras": _figures(true_cams), "baseline_pairwise_nearest_epipolar": _figures(baseline),
             "goals": {"rmse_mm": 0.5, "ghost_percent": 1.0, "recall_seen_by_2": 0.99}}
 
@@ -359,8 +370,9 @@ def _optical_points(trial: Any, truth: list[Camera], cameras: list[Camera], rng:
                     ) -> tuple[list[np.ndarray], list[np.ndarray]]:
     """The trial through the cameras: per frame the points (n, 3) and each point's true marker (or GHOST)."""
     from input_plugins.devices.optical.simulated import trial_markers_and_capsules
+    from mocap.optical.reconstruct import SequentialReconstructor
     exact, capsules = trial_markers_and_capsules(trial)
-    reconstructor = Reconstructor(cameras)
+    reconstructor = SequentialReconstructor(cameras)       # as optical_reconstruction runs in the rig
     R, t = _rigid_to_truth(cameras, truth)
     points, identity = [], []
     for f in range(len(exact)):

@@ -20,8 +20,10 @@ sample on (the simulated skeleton, speech, EMG ...). Frames are put together
   make a frame, stamped with their mean time (a camera that has sent nothing is waited for while the others'
   blobs span less than ``wait_s``).
 
-Each frame goes through `mocap.optical.reconstruct.Reconstructor` (epipolar correspondence, triangulation, the
-reprojection gate, ghost rejection) and leaves as one ``mocap.points`` sample stamped with the frame's time.
+Each frame goes through `mocap.optical.reconstruct.SequentialReconstructor` (epipolar correspondence helped by
+the previous frames' points, triangulation, the reprojection gate, ghost rejection; ``predict: false`` for the
+frame-by-frame `Reconstructor`; predictions are forgotten across skipped frames) and leaves as one
+``mocap.points`` sample stamped with the frame's time.
 """
 from __future__ import annotations
 
@@ -54,6 +56,8 @@ class OpticalReconstruction(Filter):
         "min_views": Param(int, 2, "cameras a point needs"),
         "wait_s": Param(float, 0.25, "how long an incomplete frame waits for a late camera (wall clock)"),
         "rate_hz": Param(float, 0.0, "time matching: the cameras' frame rate (0: as the cameras say)"),
+        "predict": Param(bool, True, "help each frame's correspondences with the points of the frames before "
+                                     "(mocap.optical.reconstruct.SequentialReconstructor)"),
     }
 
     def open(self) -> None:
@@ -80,12 +84,13 @@ class OpticalReconstruction(Filter):
                 raise NodeError(f"optical_reconstruction: {error}") from error
 
     def _use_cameras(self, cameras: list[Any]) -> None:
-        from mocap.optical.reconstruct import ReconstructOptions, Reconstructor
+        from mocap.optical.reconstruct import ReconstructOptions, Reconstructor, SequentialReconstructor
         c = self.config
         options = ReconstructOptions(max_epipolar_px=c["max_epipolar_px"],
                                      max_reprojection_px=c["max_reprojection_px"], min_views=c["min_views"])
         try:
-            self.reconstructor = Reconstructor(cameras, options)
+            self.reconstructor = (SequentialReconstructor(cameras, options) if c["predict"]
+                                  else Reconstructor(cameras, options))
         except ValueError as error:
             raise NodeError(f"optical_reconstruction: {error}") from error
         self.camera_count = len(cameras)
@@ -93,6 +98,7 @@ class OpticalReconstruction(Filter):
         self._pending.clear()
         self._queues = {i: deque() for i in range(self.camera_count)}
         self._last_frame = -1
+        self._last_time_s: float | None = None
 
     # --- samples ----------------------------------------------------------------------------------------------
     def on_sample(self, sample: Sample) -> None:
@@ -166,6 +172,14 @@ class OpticalReconstruction(Filter):
             self._last_frame = oldest
             self._reconstruct(entry["time_s"], entry["views"])
 
+    def _forget_if_gap(self, time_s: float) -> None:
+        """Frames skipped (a slow machine): the predictions' constant velocity per frame no longer holds."""
+        if self._last_time_s is not None and time_s - self._last_time_s > 1.5 / self.rate_hz:
+            reset = getattr(self.reconstructor, "reset", None)
+            if callable(reset):
+                reset()
+        self._last_time_s = time_s
+
     def _flush_by_time(self) -> None:
         half_s = 0.5 / self.rate_hz
         while True:
@@ -192,6 +206,7 @@ class OpticalReconstruction(Filter):
             return
         if not self.live <= set(views):
             self.partial += 1
+        self._forget_if_gap(time_s)
         empty = np.zeros((0, 2))
         centres = [views.get(c, empty) for c in range(self.camera_count)]
         started = time.perf_counter()
