@@ -114,11 +114,14 @@ class ReconstructOptions:
     # batch and kept when the fit passes the gates and lies within the gate of the prediction: the cheap first
     # pass. The full search then runs on the blobs left over, and a two-view pairing within the gate of a
     # prediction left over wins an ambiguous choice (``ambiguity_px``) against pairings no prediction supports.
-    prediction_gate_mm: float = 15.0
+    prediction_gate_mm: float = 12.0
     prediction_growth_mm: float = 10.0      # a track's gate grows by this per frame it went unseen
     max_prediction_gate_mm: float = 100.0
     new_track_gate_mm: float = 50.0         # the gate of a track seen once (no velocity yet): a frame's motion
     track_memory_frames: int = 30           # a track unseen this many frames is forgotten
+    first_pass_min_views: int = 2
+    first_pass_reprojection_px: float = 0.75
+    two_view_support_px: float = 0.7        # a prediction supports two-view pairings this close to their lines
 
 
 @dataclass
@@ -219,6 +222,17 @@ class Reconstructor:
                                             np.asarray(c.t, dtype=float).reshape(3, 1) / self._scale_mm])
                                  for c in self.cameras])
         self._K_inv = np.stack([np.linalg.inv(np.asarray(c.K, dtype=float)) for c in self.cameras])
+        # `_refine`'s matrices: X @ rows + offsets gives every camera's P0.X, P1.X, P2.X (columns by row, then
+        # camera); the per-camera outer products of the normal equations, and the rows for the gradient.
+        P0, P1, P2 = self._P_px[:, 0, :3], self._P_px[:, 1, :3], self._P_px[:, 2, :3]
+        self._rows_px = np.concatenate([P0, P1, P2]).T                                  # (3, 3C)
+        self._offsets_px = np.concatenate([self._P_px[:, 0, 3], self._P_px[:, 1, 3], self._P_px[:, 2, 3]])
+
+        def outer(p: np.ndarray, q: np.ndarray) -> np.ndarray:
+            return np.einsum("ci,cj->cij", p, q).reshape(-1, 9)
+        self._normal_px = np.concatenate([outer(P0, P0) + outer(P1, P1), outer(P0, P2) + outer(P2, P0),
+                                          outer(P1, P2) + outer(P2, P1), outer(P2, P2)])   # (4C, 9)
+        self._gradient_px = np.concatenate([P0, P1, P2])                                 # (3C, 3)
         self._focal_px = np.array([0.5 * (float(c.K[0][0]) + float(c.K[1][1])) for c in self.cameras])
         area_px2 = float(np.mean([c.width * c.height for c in self.cameras]))
         w0 = float(np.log(area_px2 / (2 * np.pi * self.options.centroid_noise_px ** 2)))
@@ -321,15 +335,14 @@ class Reconstructor:
 
     def _first_pass(self, table: np.ndarray, undistorted: list[np.ndarray], predicted: np.ndarray,
                     gate_mm: np.ndarray) -> tuple[_Candidates, np.ndarray]:
-        """Predicted points with a tight gate take the blobs nearest their projections (an assignment per camera,
-        so two predictions never share a blob), triangulated in one batch: the points that pass the gates and
-        lie within the prediction's gate, and the row of the prediction of each."""
-        from scipy.optimize import linear_sum_assignment
+        """Predicted points with a tight gate take the blob nearest their projection in every camera (a blob two
+        predictions take goes to the nearer), triangulated in one batch: the points that pass the gates and lie
+        within the prediction's gate, and the row of the prediction of each."""
         count = len(self.cameras)
         least = max(2, self.options.min_views)
         nothing = (_concatenate([], count), np.zeros(0, dtype=np.int64))
         rows = np.flatnonzero(gate_mm <= self.options.prediction_gate_mm)
-        if not len(rows):
+        if not len(rows) or table.shape[1] < 2:
             return nothing
         X = predicted[rows]
         P = self._P_px
@@ -339,31 +352,33 @@ class Reconstructor:
         projected = h[..., :2] / depth[..., None]
         # the 3D gate as pixels at the prediction's depth in each camera
         gate2 = (self._focal_px[None, :] * gate_mm[rows][:, None] / depth) ** 2 * in_front
+        # (k, C, blobs) squared distances on the padded table (its NaN padding far away): one array operation
+        # for all cameras instead of a loop over them
+        blobs_px = np.nan_to_num(table, nan=1e9)
+        du = projected[:, :, 0, None] - blobs_px[None, :, :, 0]
+        dv = projected[:, :, 1, None] - blobs_px[None, :, :, 1]
+        d2 = du * du + dv * dv
+        nearest = np.argmin(d2, axis=2)                                          # (k, C)
+        best = np.take_along_axis(d2, nearest[..., None], axis=2)[..., 0]
+        r, c = np.nonzero(best <= gate2)
+        # one blob, one prediction: of the predictions that take the same blob, the nearest keeps it
+        key = c * table.shape[1] + nearest[r, c]
+        order = np.lexsort((best[r, c], key))
+        first = np.ones(len(order), dtype=bool)
+        first[1:] = key[order][1:] != key[order][:-1]
+        r, c = r[order][first], c[order][first]
         blobs = np.full((len(rows), count), -1, dtype=np.int64)
-        for c, u in enumerate(undistorted):
-            if not len(u):
-                continue
-            p = projected[:, c]
-            d2 = (p * p).sum(axis=1)[:, None] + (u * u).sum(axis=1)[None, :] - 2.0 * (p @ u.T)
-            near = d2 <= gate2[:, c, None]
-            r = np.flatnonzero(near.any(axis=1))
-            if not len(r):
-                continue
-            k = np.flatnonzero(near[r].any(axis=0))
-            sub = near[np.ix_(r, k)]
-            if (sub.sum(axis=1) == 1).all() and (sub.sum(axis=0) == 1).all():
-                a, b = np.nonzero(sub)                 # no two predictions near one blob: nothing to assign
-            else:
-                a, b = linear_sum_assignment(np.where(sub, d2[np.ix_(r, k)], 1e12))
-                keep = sub[a, b]
-                a, b = a[keep], b[keep]
-            blobs[r[a], c] = k[b]
+        blobs[r, c] = nearest[r, c]
+        least = max(least, self.options.first_pass_min_views)
         enough = np.flatnonzero((blobs >= 0).sum(axis=1) >= least)
         if not len(enough):
             return nothing
-        fitted, ok = self._fit_all(table, blobs[enough], least, start_mm=X[enough])
+        fitted, ok = self._fit_all(table, blobs[enough], least, start_mm=X[enough],
+                                   gate_px=self.options.first_pass_reprojection_px, iterations=1)
         ok &= np.linalg.norm(fitted.points_mm - X[enough], axis=1) <= gate_mm[rows][enough]
         ok &= self._ray_angle_ok(fitted.points_mm, fitted.blobs >= 0)
+        # two views: each residual is about half the pair's epipolar distance
+        ok &= (fitted.views > 2) | (fitted.rms_px <= 0.5 * self.options.two_view_support_px)
         return self._select(fitted, ok), rows[enough][ok]
 
     @staticmethod
@@ -434,7 +449,8 @@ class Reconstructor:
                 # A pairing a prediction supports costs less than any it does not, by more than a gate and the
                 # ambiguity margin: it wins the choice; two supported alternatives stay ambiguous.
                 bonus = 2.0 * options.max_epipolar_px + options.ambiguity_px
-                cost = cost - bonus * self._supported(seed_mm[free], support)
+                supported = self._supported(seed_mm[free], support) & (cost <= options.two_view_support_px)
+                cost = cost - bonus * supported
                 pairs = self._match_pairs(seeds[free], cost, sizes)
                 if len(pairs):
                     two = self._fit(table, pairs, min_views=2)
@@ -492,27 +508,36 @@ class Reconstructor:
         X = np.linalg.solve(At @ A[:, :, :3] + 1e-12 * np.eye(3), -(At @ A[:, :, 3:]))[..., 0]
         return np.asarray(X * self._scale_mm)
 
-    def _refine(self, px: np.ndarray, mask: np.ndarray, X: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """Batched Gauss-Newton on the reprojection error in pixels -> points (m, 3) and residuals (m, C)."""
-        P = self._P_px
-        weights = mask.astype(float)
-        target = np.where(mask[..., None], px, 0.0)
-        X = X.copy()
-        for _ in range(self.options.refine_iterations):
-            h = np.einsum("cij,mj->mci", P[:, :, :3], X) + P[None, :, :, 3]
-            z = np.where(np.abs(h[..., 2]) < 1e-9, 1e-9, h[..., 2])
-            projected = h[..., :2] / z[..., None]
-            residual = (projected - target) * weights[..., None]                            # (m, C, 2)
-            J = (P[None, :, :2, :3] - projected[..., :, None] * P[None, :, None, 2, :3]) / z[..., None, None]
-            J = J * weights[..., None, None]                                                # (m, C, 2, 3)
-            J = J.reshape(len(X), -1, 3)
-            JTJ = np.swapaxes(J, 1, 2) @ J + 1e-9 * np.eye(3)
-            JTr = np.swapaxes(J, 1, 2) @ residual.reshape(len(X), -1, 1)
-            X -= np.linalg.solve(JTJ, JTr)[..., 0]
-        h = np.einsum("cij,mj->mci", P[:, :, :3], X) + P[None, :, :, 3]
-        z = np.where(np.abs(h[..., 2]) < 1e-9, 1e-9, h[..., 2])
-        error = np.linalg.norm(h[..., :2] / z[..., None] - target, axis=2)
-        error = np.where(mask & (h[..., 2] > 0), error, np.where(mask, np.inf, 0.0))
+    def _refine(self, px: np.ndarray, mask: np.ndarray, X: np.ndarray,
+                iterations: int | None = None) -> tuple[np.ndarray, np.ndarray]:
+        """Batched Gauss-Newton on the reprojection error in pixels -> points (m, 3) and residuals (m, C).
+
+        The normal equations of all points come from two matrix products: with rows P0, P1, P2 of a camera's
+        projection, u = P0.X / P2.X, the Jacobian's rows are (P0 - u P2) / z and (P1 - v P2) / z, so J^T J sums
+        (P0 P0^T + P1 P1^T), (P0 P2^T + P2 P0^T), (P1 P2^T + P2 P1^T), P2 P2^T (precomputed per camera) with
+        weights 1/z^2, -u/z^2, -v/z^2, (u^2 + v^2)/z^2 (numpy's broadcasting over small trailing axes costs
+        more than the arithmetic at these sizes).
+        """
+        C = len(self.cameras)
+        w = mask.astype(float)
+        tu = np.where(mask, px[..., 0], 0.0)
+        tv = np.where(mask, px[..., 1], 0.0)
+        X = np.array(X, dtype=float, copy=True)
+        for _ in range(self.options.refine_iterations if iterations is None else iterations):
+            h = X @ self._rows_px + self._offsets_px
+            z = h[:, 2 * C:]
+            iz = 1.0 / np.where(np.abs(z) < 1e-9, 1e-9, z)
+            u, v = h[:, :C] * iz, h[:, C:2 * C] * iz
+            ru, rv = (u - tu) * w, (v - tv) * w
+            a = w * iz * iz
+            JTJ = (np.concatenate([a, -a * u, -a * v, a * (u * u + v * v)], axis=1) @ self._normal_px)
+            JTr = np.concatenate([ru * iz, rv * iz, -(ru * u + rv * v) * iz], axis=1) @ self._gradient_px
+            X -= np.linalg.solve(JTJ.reshape(-1, 3, 3) + 1e-9 * np.eye(3), JTr[..., None])[..., 0]
+        h = X @ self._rows_px + self._offsets_px
+        z = h[:, 2 * C:]
+        zs = np.where(np.abs(z) < 1e-9, 1e-9, z)
+        error = np.hypot(h[:, :C] / zs - tu, h[:, C:2 * C] / zs - tv)
+        error = np.where(mask & (z > 0), error, np.where(mask, np.inf, 0.0))
         return X, error
 
     def _valid(self, X: np.ndarray, mask: np.ndarray) -> np.ndarray:
@@ -581,17 +606,20 @@ class Reconstructor:
         fitted, ok = self._fit_all(table, blobs, min_views, start_mm)
         return self._select(fitted, ok)
 
-    def _fit_all(self, table: np.ndarray, blobs: np.ndarray, min_views: int,
-                 start_mm: np.ndarray | None = None) -> tuple[_Candidates, np.ndarray]:
-        """`_fit` row for row: every row fitted, and which pass the gates."""
+    def _fit_all(self, table: np.ndarray, blobs: np.ndarray, min_views: int, start_mm: np.ndarray | None = None,
+                 gate_px: float | None = None, iterations: int | None = None) -> tuple[_Candidates, np.ndarray]:
+        """`_fit` row for row: every row fitted, and which pass the gates (``gate_px``: the reprojection gate,
+        ``max_reprojection_px`` unless given). ``iterations`` given: that many Gauss-Newton steps from
+        ``start_mm``, and a row refitted without its worst view starts from its fit (a prediction a few mm off
+        is well inside the region where one step converges), not from a DLT."""
         count = len(self.cameras)
-        gate = self.options.max_reprojection_px
+        gate = self.options.max_reprojection_px if gate_px is None else gate_px
         if not len(blobs):
             return _concatenate([], count), np.zeros(0, dtype=bool)
         blobs = blobs.copy()
         px = self._gather(table, blobs)
         mask = blobs >= 0
-        X, error = self._refine(px, mask, self._dlt(px, mask) if start_mm is None else start_mm)
+        X, error = self._refine(px, mask, self._dlt(px, mask) if start_mm is None else start_mm, iterations)
         for _ in range(count):
             worst = np.argmax(np.where(mask, error, -1.0), axis=1)
             rows = np.arange(len(blobs))
@@ -600,7 +628,8 @@ class Reconstructor:
                 break
             blobs[rows[bad], worst[bad]] = -1
             mask = blobs >= 0
-            Xb, eb = self._refine(px[bad], mask[bad], self._dlt(px[bad], mask[bad]))
+            start = self._dlt(px[bad], mask[bad]) if iterations is None else X[bad]
+            Xb, eb = self._refine(px[bad], mask[bad], start, iterations)
             X[bad], error[bad] = Xb, eb
         views = mask.sum(axis=1)
         sq = (np.where(mask, error, 0.0) ** 2).sum(axis=1)
