@@ -4,7 +4,8 @@
                                      --markers M --motion gym|walk|... --lframe-frames N]
     python -m mocap.optical calibrate WAND_DIR --wand-mm L --intrinsics CAMERAS.yaml --out CAMERAS.yaml
                                       [--floor LFRAME_DIR --solve-intrinsics --background DIR]
-    python -m mocap.optical reconstruct CAMERAS.yaml FRAMES_DIR --rate HZ --out POINTS.c3d [--background DIR]
+    python -m mocap.optical reconstruct CAMERAS.yaml FRAMES_DIR --rate HZ --out POINTS.c3d [--background DIR
+                                        --no-tracking]
 
 Try every step without hardware::
 
@@ -55,7 +56,7 @@ def _reconstruct(args: argparse.Namespace) -> dict[str, Any]:
                                  min_views=args.min_views)
     try:
         return reconstruct_folder(args.cameras, args.frames_dir, args.rate, args.out, options=options,
-                                  background_dir=args.background, progress=progress)
+                                  background_dir=args.background, progress=progress, track=not args.no_tracking)
     finally:
         for bar in bars:
             bar.close()
@@ -115,6 +116,8 @@ def _parser() -> argparse.ArgumentParser:
     rec.add_argument("--max-epipolar-px", type=_positive(float), default=2.0)
     rec.add_argument("--max-reprojection-px", type=_positive(float), default=1.5)
     rec.add_argument("--min-views", type=int, choices=(2, 3, 4), default=2)
+    rec.add_argument("--no-tracking", action="store_true",
+                     help="every frame alone (by default each frame is helped by the points of the frames before)")
     rec.set_defaults(run=_reconstruct)
     return parser
 

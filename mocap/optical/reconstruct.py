@@ -982,12 +982,14 @@ def write_points_c3d(path: Path | str, frames: Sequence[np.ndarray], rate_hz: fl
 
 def reconstruct_folder(cameras_path: Path | str, frames_dir: Path | str, rate_hz: float, out_c3d: Path | str,
                        options: ReconstructOptions | None = None, background_dir: Path | str | None = None,
-                       progress: Callable[[int, int], None] | None = None) -> dict[str, Any]:
+                       progress: Callable[[int, int], None] | None = None, track: bool = True) -> dict[str, Any]:
     """Camera file + folder of frames -> unlabelled points in a C3D; returns the CLI's summary dict.
 
     ``background_dir``: frames of the empty room in the same layout (``<camera>/<frame:06d>.png``, as
     `mocap.optical.simulate.write_simulation` writes them); static reflections there are masked before the blobs
-    are found (`mocap.optical.blobs.reflection_mask`). Raises `CameraFileError` / `FrameFolderError` (their
+    are found (`mocap.optical.blobs.reflection_mask`). ``track``: frames in order through a
+    `SequentialReconstructor` (each frame helped by the points of the frames before; a frame missing from the
+    folder counts as a frame gone by); otherwise every frame alone. Raises `CameraFileError` / `FrameFolderError` (their
     messages name the file, the field and the fix). ``ms_per_frame`` is the median of 2D (blobs) + 3D per frame,
     image decoding left out.
     """
@@ -1005,6 +1007,7 @@ def reconstruct_folder(cameras_path: Path | str, frames_dir: Path | str, rate_hz
         shots = [empty.read(index) for index in empty.indices]
         blob_options = [BlobOptions(mask=reflection_mask([shot[c] for shot in shots])) for c in range(len(cameras))]
     reconstructor = Reconstructor(cameras, options)
+    sequence = SequentialReconstructor(reconstructor) if track else None
     indices = list(folder.indices)
     frames: list[np.ndarray] = []
     errors: list[np.ndarray] = []
@@ -1015,7 +1018,10 @@ def reconstruct_folder(cameras_path: Path | str, frames_dir: Path | str, rate_hz
         started = time.perf_counter()
         centres = [detect_blobs(image, blob_options[c]).centres_px for c, image in enumerate(images)]
         middle = time.perf_counter()
-        frame = reconstructor.reconstruct(centres)
+        if sequence is None:
+            frame = reconstructor.reconstruct(centres)
+        else:
+            frame = sequence.reconstruct(centres, step=index - indices[k - 1] if k else 1)
         ended = time.perf_counter()
         ms_2d.append(1e3 * (middle - started))
         ms_3d.append(1e3 * (ended - middle))
@@ -1035,6 +1041,6 @@ def reconstruct_folder(cameras_path: Path | str, frames_dir: Path | str, rate_hz
         out=str(out_c3d),
         extra={"ms_per_frame_2d": round(float(np.median(ms_2d)), 3) if ms_2d else 0.0,
                "ms_per_frame_3d": round(float(np.median(ms_3d)), 3) if ms_3d else 0.0,
-               "channels": channels, "cameras": [c.name for c in cameras],
+               "channels": channels, "cameras": [c.name for c in cameras], "tracked": track,
                "reflections_masked": background_dir is not None})
     return result.as_dict()

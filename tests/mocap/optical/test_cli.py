@@ -75,18 +75,23 @@ def test_calibrate_then_reconstruct_from_the_command_line(session, tmp_path) -> 
 def test_reconstructed_points_lie_on_the_simulated_markers(session, tmp_path, capsys) -> None:
     out, _ = session
     points = tmp_path / "points.c3d"
-    assert main(["reconstruct", str(out / "cameras.yaml"), str(out / "frames"), "--rate", "30", "--out", str(points),
-                 "--background", str(out / "background")]) == 0
-    json.loads(capsys.readouterr().out)
     truth = np.load(out / "truth.npz")["points_mm"]
-    found = read_points(points).points_mm
-    distances = []
-    for f in range(len(truth)):
-        got = found[f][np.isfinite(found[f]).all(axis=1)]
-        distances.append(np.linalg.norm(got[:, None] - truth[f][None], axis=2).min(axis=1))
-    near = np.concatenate(distances)
-    # 640x512 images: 0.2 px is ~2 mm across a ray; rendered blobs, merged and hidden ones included
-    assert np.median(near) < 4.0 and np.mean(near < 10.0) > 0.8
+    near = {}
+    for flags in ([], ["--no-tracking"]):
+        assert main(["reconstruct", str(out / "cameras.yaml"), str(out / "frames"), "--rate", "30", "--out",
+                     str(points), "--background", str(out / "background"), *flags]) == 0
+        assert json.loads(capsys.readouterr().out)["tracked"] == (not flags)
+        found = read_points(points).points_mm
+        distances = []
+        for f in range(len(truth)):
+            got = found[f][np.isfinite(found[f]).all(axis=1)]
+            distances.append(np.linalg.norm(got[:, None] - truth[f][None], axis=2).min(axis=1))
+        near[bool(flags)] = np.concatenate(distances)
+    for distance in near.values():
+        # 640x512 images: 0.2 px is ~2 mm across a ray; rendered blobs, merged and hidden ones included
+        assert np.median(distance) < 4.0 and np.mean(distance < 10.0) > 0.8
+    # frames in order (the default) find at least about as many markers as frames alone
+    assert (near[False] < 10.0).sum() >= 0.98 * (near[True] < 10.0).sum()
 
 
 def test_a_camera_file_with_a_non_rotation_is_refused_with_file_field_and_fix(session, tmp_path) -> None:

@@ -5,7 +5,13 @@ import numpy as np
 import pytest
 
 from mocap.io import read_points
-from mocap.optical.reconstruct import ReconstructOptions, Reconstructor, triangulate, write_points_c3d
+from mocap.optical.reconstruct import (
+    ReconstructOptions,
+    Reconstructor,
+    SequentialReconstructor,
+    triangulate,
+    write_points_c3d,
+)
 from mocap.optical.simulate import ring_of_cameras, simulate_blobs
 
 CAMERAS = ring_of_cameras(4, 1280, 1024, seed=0)
@@ -261,3 +267,99 @@ def test_points_c3d_is_nan_padded_and_written_atomically(tmp_path) -> None:
     assert np.allclose(data.points_mm[0], frames[0])
     assert np.isnan(data.points_mm[1]).all() and np.isnan(data.points_mm[2, 1]).all()
     assert sorted(p.name for p in tmp_path.iterdir()) == ["points.c3d"]        # no temporary file left
+
+
+# --- predictions and tracks ------------------------------------------------------------------------------------
+
+def two_markers_on_one_epipolar_plane() -> np.ndarray:
+    first = np.array([300.0, 200.0, 1200.0])
+    return np.array([first, epipolar_plane_point(0, 1, first, 0.06, -0.04)])
+
+
+def test_a_prediction_decides_a_pairing_no_geometry_decides() -> None:
+    rng = np.random.default_rng(10)
+    truth = two_markers_on_one_epipolar_plane()
+    blobs, ids = shuffled_blobs(truth, rng, noise_px=0.1, cameras=[0, 1])
+    assert len(RECONSTRUCTOR.reconstruct(blobs)) == 0              # alone, the frame is ambiguous
+    predicted = truth + rng.normal(scale=3.0, size=truth.shape)      # a prediction a few mm off
+    frame = RECONSTRUCTOR.reconstruct(blobs, predicted_mm=predicted)
+    assert sorted(map(sorted, markers_of(frame, ids))) == [[0], [1]]
+    assert np.linalg.norm(frame.points_mm - truth[frame.prediction], axis=1).max() < 3.0
+    # a prediction supports only pairings within its gate: far off, the frame stays as ambiguous as it was
+    assert len(RECONSTRUCTOR.reconstruct(blobs, predicted_mm=truth + [60.0, 0.0, 0.0])) == 0
+
+
+def test_a_prediction_makes_no_point_the_blobs_do_not_show() -> None:
+    rng = np.random.default_rng(11)
+    truth = volume_points(rng, 5)
+    blobs, ids = shuffled_blobs(truth, rng, noise_px=0.1)
+    predicted = np.vstack([truth, [[0.0, 0.0, 1000.0], [500.0, 500.0, 500.0]]])     # two markers that are gone
+    frame = RECONSTRUCTOR.reconstruct(blobs, predicted_mm=predicted)
+    assert len(frame) == 5 and sorted(frame.prediction.tolist()) == [0, 1, 2, 3, 4]
+    assert all(len(o) == 1 for o in markers_of(frame, ids))
+    assert (frame.views == 4).all()
+    # the first pass (blobs near the predictions' projections) and the full search agree
+    alone = RECONSTRUCTOR.reconstruct(blobs)
+    assert np.abs(np.sort(frame.points_mm, axis=0) - np.sort(alone.points_mm, axis=0)).max() < 1e-3
+    assert (alone.prediction == -1).all() and len(alone.prediction) == 5
+
+
+def test_tracks_carry_two_view_markers_through_an_ambiguous_frame() -> None:
+    """Two markers moving on a line: seen by every camera for three frames, then only by cameras 0 and 1, on
+    one epipolar plane of theirs. Each frame alone loses both; the tracks keep them, and when the markers are
+    gone no point is made for them."""
+    rng = np.random.default_rng(12)
+    end = two_markers_on_one_epipolar_plane()
+    velocity = np.array([[4.0, -2.0, 1.0], [-3.0, 0.0, 2.0]])          # mm a frame
+    sequence = SequentialReconstructor(CAMERAS)
+    for f in range(-3, 1):
+        truth = end + f * velocity
+        blobs, ids = shuffled_blobs(truth, rng, noise_px=0.1, cameras=None if f < 0 else [0, 1])
+        frame = sequence.reconstruct(blobs)
+        assert sorted(map(sorted, markers_of(frame, ids))) == [[0], [1]], f
+    assert (frame.views == 2).all() and (frame.prediction >= 0).all()
+    assert len(RECONSTRUCTOR.reconstruct(blobs)) == 0
+    assert sequence.tracks == 2
+    empty = [np.zeros((0, 2)) for _ in CAMERAS]
+    assert len(sequence.reconstruct(empty)) == 0 and sequence.tracks == 2     # remembered, not shown
+    for _ in range(sequence.options.track_memory_frames):
+        sequence.reconstruct(empty)
+    assert sequence.tracks == 0
+
+
+def test_a_sequence_finds_what_single_frames_find_on_a_moving_subject() -> None:
+    """A simulated subject (gym motion, body occlusion): frames in order with tracks find the markers seen by
+    two cameras or more at least as often as frames alone, with no more ghosts."""
+    from mocap.optical.simulate import body_capsules, segment_radii_mm, segment_tips_mm
+    from mocap.simulate.markers import Artefacts
+    from mocap.simulate.motion import pose
+    from mocap.simulate.trial import simulate_trial
+    trial = simulate_trial(3, "gym", seconds=1.0, markers=40,
+                           artefacts=Artefacts(noise_sd_mm=0, occlusion_fraction=0, ghosts_per_s=0))
+    centres_m, rotations = pose(trial.body, trial.motion)
+    tips = segment_tips_mm(trial.body, centres_m, rotations)
+    radii, parents = segment_radii_mm(trial.body), trial.body.parent_index()
+    rng = np.random.default_rng(13)
+    sequence = SequentialReconstructor(RECONSTRUCTOR)
+    found = {"alone": 0, "tracked": 0}
+    ghosts = {"alone": 0, "tracked": 0}
+    wanted = 0
+    for f in range(len(trial.markers_mm)):
+        truth = trial.markers_mm[f]
+        capsules = body_capsules(trial.joint_centres_mm[f], parents, radii, tips_mm=tips[f])
+        px = [simulate_blobs(c, truth, 0.2, occluders=capsules, rng=rng) for c in CAMERAS]
+        seen = np.array([np.isfinite(p[:, 0]) for p in px])
+        wanted += int((seen.sum(axis=0) >= 2).sum())
+        blobs = [p[rng.permutation(np.flatnonzero(s))] for p, s in zip(px, seen, strict=True)]
+        for name, frame in (("alone", RECONSTRUCTOR.reconstruct(blobs)), ("tracked", sequence.reconstruct(blobs))):
+            distance = np.linalg.norm(frame.points_mm[:, None] - truth[None], axis=2)
+            near = distance.min(axis=1) <= 5.0 if len(frame) else np.zeros(0, dtype=bool)
+            ghosts[name] += int((~near).sum())
+            found[name] += len(set(distance.argmin(axis=1)[near].tolist())) if len(frame) else 0
+    assert found["tracked"] >= found["alone"] and found["tracked"] / wanted > 0.95, (found, wanted)
+    assert ghosts["tracked"] <= max(ghosts["alone"], 0.02 * found["tracked"]), ghosts
+
+
+def test_a_sequence_refuses_a_step_back() -> None:
+    with pytest.raises(ValueError, match="step"):
+        SequentialReconstructor(CAMERAS).reconstruct([np.zeros((0, 2))] * 4, step=0)
