@@ -282,13 +282,17 @@ class Reconstructor:
         return np.maximum(di, dj)
 
     def reconstruct(self, centres_px: Sequence[np.ndarray], predicted_mm: np.ndarray | None = None,
-                    predicted_gate_mm: float | np.ndarray | None = None) -> Reconstruction:
+                    predicted_gate_mm: float | np.ndarray | None = None,
+                    predicted_views: np.ndarray | None = None) -> Reconstruction:
         """Blobs per camera ((n_i, 2) distorted pixels, in camera order) -> this frame's 3D points.
 
         ``predicted_mm``: (k, 3) points expected in this frame (e.g. from the frames before at constant velocity,
         as `SequentialReconstructor` predicts them), each within ``predicted_gate_mm`` (one value or (k,); default
         ``options.prediction_gate_mm``). They only choose among pairings the blobs support: a prediction with no
         blobs to match makes no point. ``prediction`` of the result says which prediction each point matched.
+        ``predicted_views``: (k, C) bool, the cameras that saw each predicted point last: the first pass takes
+        blobs in those only; a blob in another camera joins a point only if the full search left it unused (a
+        marker the body hides from one camera must not take there the blob of a marker seen by two cameras only).
         """
         count = len(self.cameras)
         undistorted = self.undistort(centres_px)
@@ -302,7 +306,8 @@ class Reconstructor:
             chosen = self._search(undistorted)
             return self._result(chosen, np.full(len(chosen.views), -1, dtype=np.int64))
         table = self._table(undistorted)
-        first, first_rows = self._first_pass(table, undistorted, predicted[rows], gate[rows])
+        views = None if predicted_views is None else np.asarray(predicted_views, dtype=bool)[rows]
+        first, first_rows = self._first_pass(table, undistorted, predicted[rows], gate[rows], views)
         first_match = rows[first_rows]
         used = [np.zeros(len(u), dtype=bool) for u in undistorted]
         for c in range(count):
@@ -319,7 +324,53 @@ class Reconstructor:
         rest.blobs = blobs
         linked = self._link(rest.points_mm, predicted[left], gate[left])
         rest_match = np.where(linked >= 0, left[np.maximum(linked, 0)], -1) if len(left) else linked
+        if views is not None and len(first.views):
+            for c in range(count):
+                column = rest.blobs[:, c]
+                used[c][column[column >= 0]] = True
+            first = self._late_views(table, first, used)
         return self._result(_concatenate([first, rest], count), np.concatenate([first_match, rest_match]))
+
+    def _late_views(self, table: np.ndarray, points: _Candidates, used: list[np.ndarray]) -> _Candidates:
+        """Blobs nobody used that lie within the first pass's reprojection gate of a point in a camera it has no
+        view in: the point takes the nearest (refitted; kept when every view stays within the gate)."""
+        count = len(self.cameras)
+        gate = self.options.first_pass_reprojection_px
+        h = points.points_mm @ self._rows_px + self._offsets_px
+        z = h[:, 2 * count:]
+        iz = 1.0 / np.where(z > 1e-9, z, 1e-9)
+        pu, pv = h[:, :count] * iz, h[:, count:2 * count] * iz
+        blobs = points.blobs.copy()
+        grown = np.zeros(len(blobs), dtype=bool)
+        for c, u in enumerate(used):
+            if u.all():
+                continue
+            missing = np.flatnonzero((blobs[:, c] < 0) & (z[:, c] > 0))
+            if not len(missing):
+                continue
+            free = np.flatnonzero(~u)
+            du = pu[missing, c, None] - table[c, free, 0][None]
+            dv = pv[missing, c, None] - table[c, free, 1][None]
+            d2 = du * du + dv * dv
+            nearest = np.argmin(d2, axis=1)
+            close = d2[np.arange(len(missing)), nearest] <= gate * gate
+            rows, picks = missing[close], free[nearest[close]]
+            # a blob two points want stays free (neither is sure to own it)
+            unique, counts = np.unique(picks, return_counts=True)
+            once = np.isin(picks, unique[counts == 1])
+            blobs[rows[once], c] = picks[once]
+            grown[rows[once]] = True
+        if not grown.any():
+            return points
+        fitted, ok = self._fit_all(table, blobs[grown], 2, start_mm=points.points_mm[grown], gate_px=gate,
+                                   iterations=1)
+        ok &= fitted.views == (blobs[grown] >= 0).sum(axis=1)      # every view kept, the new ones included
+        rows = np.flatnonzero(grown)[ok]
+        out = _Candidates(points.blobs.copy(), points.points_mm.copy(), points.rms_px.copy(), points.views.copy(),
+                          points.sq_px2.copy())
+        for name in ("blobs", "points_mm", "rms_px", "views", "sq_px2"):
+            getattr(out, name)[rows] = getattr(fitted, name)[ok]
+        return out
 
     def _result(self, chosen: _Candidates, prediction: np.ndarray) -> Reconstruction:
         return Reconstruction(points_mm=chosen.points_mm, reprojection_px=chosen.rms_px,
@@ -334,7 +385,7 @@ class Reconstructor:
         return table
 
     def _first_pass(self, table: np.ndarray, undistorted: list[np.ndarray], predicted: np.ndarray,
-                    gate_mm: np.ndarray) -> tuple[_Candidates, np.ndarray]:
+                    gate_mm: np.ndarray, views: np.ndarray | None = None) -> tuple[_Candidates, np.ndarray]:
         """Predicted points with a tight gate take the blob nearest their projection in every camera (a blob two
         predictions take goes to the nearer), triangulated in one batch: the points that pass the gates and lie
         within the prediction's gate, and the row of the prediction of each."""
@@ -352,6 +403,8 @@ class Reconstructor:
         projected = h[..., :2] / depth[..., None]
         # the 3D gate as pixels at the prediction's depth in each camera
         gate2 = (self._focal_px[None, :] * gate_mm[rows][:, None] / depth) ** 2 * in_front
+        if views is not None:
+            gate2 = np.where(views[rows], gate2, -1.0)
         # (k, C, blobs) squared distances on the padded table (its NaN padding far away): one array operation
         # for all cameras instead of a loop over them
         blobs_px = np.nan_to_num(table, nan=1e9)
@@ -862,6 +915,7 @@ class SequentialReconstructor:
         self._velocity_mm = np.zeros((0, 3))      # per frame
         self._unseen = np.zeros(0, dtype=np.int64)  # frames since the track was last seen
         self._seen = np.zeros(0, dtype=np.int64)    # frames it was seen in
+        self._views = np.zeros((0, len(self.reconstructor.cameras)), dtype=bool)   # the cameras that saw it last
 
     @property
     def tracks(self) -> int:
@@ -881,7 +935,7 @@ class SequentialReconstructor:
         if step < 1:
             raise ValueError(f"step must be at least one frame, got {step}")
         predicted, gate = self.predict(step)
-        frame = self.reconstructor.reconstruct(centres_px, predicted, gate)
+        frame = self.reconstructor.reconstruct(centres_px, predicted, gate, self._views)
         self._update(frame, predicted, gate, step)
         return frame
 
@@ -895,6 +949,7 @@ class SequentialReconstructor:
         self._unseen += step
         self._unseen[k] = 0
         self._seen[k] += 1
+        self._views[k] = frame.blob_index[found] >= 0
         # Forget tracks unseen too long, and unseen ones a point of this frame explains (a duplicate of a track
         # that was found again as a new one).
         keep = self._unseen <= self.options.track_memory_frames
@@ -907,6 +962,7 @@ class SequentialReconstructor:
         self._velocity_mm = np.concatenate([self._velocity_mm[keep], np.zeros_like(new)])
         self._unseen = np.concatenate([self._unseen[keep], np.zeros(len(new), dtype=np.int64)])
         self._seen = np.concatenate([self._seen[keep], np.ones(len(new), dtype=np.int64)])
+        self._views = np.concatenate([self._views[keep], frame.blob_index[~found] >= 0])
 
 
 def triangulate(cameras: Sequence[Camera], centres_px: np.ndarray,
