@@ -119,6 +119,7 @@ class ReconstructOptions:
     max_prediction_gate_mm: float = 100.0
     new_track_gate_mm: float = 50.0         # the gate of a track seen once (no velocity yet): a frame's motion
     track_memory_frames: int = 30           # a track unseen this many frames is forgotten
+    new_track_memory_frames: int = 10       # ... a track seen in one frame only, this many
     first_pass_min_views: int = 2
     first_pass_reprojection_px: float = 0.75
     two_view_support_px: float = 0.7        # a prediction supports two-view pairings this close to their lines
@@ -189,9 +190,14 @@ def _grow_matching(edges: list[tuple[float, int, int]], graph: dict[int, dict[in
 
 
 def _concatenate(parts: Sequence[_Candidates], cameras: int) -> _Candidates:
+    full = [p for p in parts if len(p.views)]
+    if len(full) == 1:
+        return _Candidates(*(getattr(full[0], f).copy() for f in ("blobs", "points_mm", "rms_px", "views", "sq_px2")))
     empty = _Candidates(np.zeros((0, cameras), dtype=np.int64), np.zeros((0, 3)), np.zeros(0), np.zeros(0, dtype=int),
                         np.zeros(0))
-    return _Candidates(*(np.concatenate([getattr(p, f) for p in [empty, *parts]]) for f in
+    if not full:
+        return empty
+    return _Candidates(*(np.concatenate([getattr(p, f) for p in full]) for f in
                          ("blobs", "points_mm", "rms_px", "views", "sq_px2")))
 
 
@@ -605,9 +611,17 @@ class Reconstructor:
     def _ray_angle_ok(self, X: np.ndarray, mask: np.ndarray) -> np.ndarray:
         """Two-view points whose rays meet at a useful angle (more views are checked by their third camera)."""
         ok = np.ones(len(X), dtype=bool)
-        two = np.nonzero(mask.sum(axis=1) == 2)[0]
+        two = np.flatnonzero(mask.sum(axis=1) == 2)
         if not len(two):
             return ok
+        cams = np.nonzero(mask[two])[1].reshape(-1, 2)
+        a = X[two] - self._centres_mm[cams[:, 0]]
+        b = X[two] - self._centres_mm[cams[:, 1]]
+        # sin >= sin(min) <=> (a.b)^2 <= cos(min)^2 |a|^2 |b|^2 (and no cross product: np.cross is slow here)
+        ab = (a * b).sum(axis=1)
+        cos2 = np.cos(np.radians(self.options.min_ray_angle_deg)) ** 2
+        ok[two] = ab * ab <= cos2 * (a * a).sum(axis=1) * (b * b).sum(axis=1)
+        return ok
         cams = np.nonzero(mask[two])[1].reshape(-1, 2)
         a = X[two] - self._centres_mm[cams[:, 0]]
         b = X[two] - self._centres_mm[cams[:, 1]]
@@ -886,9 +900,10 @@ class SequentialReconstructor:
     hands `Reconstructor.reconstruct` each track's constant-velocity prediction, with a gate of
     ``prediction_gate_mm`` that grows by ``prediction_growth_mm`` a frame while the track goes unseen (a track
     seen once, with no velocity yet, has ``new_track_gate_mm``; one unseen ``track_memory_frames`` is
-    forgotten). A marker seen by two cameras only, whose pairing another blob could make as well, is then paired
-    as it was paired before. A track only chooses among pairings the blobs support: a marker no blobs show makes
-    no point (the skeleton tracker, not this, carries markers through gaps).
+    forgotten, one seen in a single frame after ``new_track_memory_frames``). A marker seen by two cameras only,
+    whose pairing another blob could make as well, is then paired as it was paired before. A track only chooses
+    among pairings the blobs support: a marker no blobs show makes no point (the skeleton tracker, not this,
+    carries markers through gaps).
 
     >>> import numpy as np
     >>> from mocap.optical.simulate import ring_of_cameras
@@ -952,7 +967,8 @@ class SequentialReconstructor:
         self._views[k] = frame.blob_index[found] >= 0
         # Forget tracks unseen too long, and unseen ones a point of this frame explains (a duplicate of a track
         # that was found again as a new one).
-        keep = self._unseen <= self.options.track_memory_frames
+        keep = self._unseen <= np.where(self._seen >= 2, self.options.track_memory_frames,
+                                        self.options.new_track_memory_frames)
         lost = np.flatnonzero(keep & (self._unseen > 0))
         if len(lost) and len(frame.points_mm):
             distance = np.linalg.norm(predicted[lost, None] - frame.points_mm[None], axis=2).min(axis=1)
