@@ -201,6 +201,11 @@ def _concatenate(parts: Sequence[_Candidates], cameras: int) -> _Candidates:
                          ("blobs", "points_mm", "rms_px", "views", "sq_px2")))
 
 
+def _squared_distances(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """(n, 3), (k, 3) -> (n, k) squared distances, by one matrix product (no (n, k, 3) temporary)."""
+    return np.maximum((a * a).sum(axis=1)[:, None] + (b * b).sum(axis=1)[None, :] - 2.0 * (a @ b.T), 0.0)
+
+
 def _homogeneous(u: np.ndarray) -> np.ndarray:
     return np.hstack([u, np.ones((len(u), 1))])
 
@@ -447,8 +452,8 @@ class Reconstructor:
         out = np.full(len(points_mm), -1, dtype=np.int64)
         if not len(points_mm) or not len(predicted):
             return out
-        distance = np.linalg.norm(points_mm[:, None] - predicted[None], axis=2)
-        a, b = np.nonzero(distance <= gate_mm[None, :])
+        distance = _squared_distances(points_mm, predicted)
+        a, b = np.nonzero(distance <= gate_mm[None, :] ** 2)
         taken: set[int] = set()
         for k in np.argsort(distance[a, b], kind="stable").tolist():
             if out[a[k]] < 0 and int(b[k]) not in taken:
@@ -461,8 +466,7 @@ class Reconstructor:
         if support is None or not len(support[0]) or not len(points_mm):
             return np.zeros(len(points_mm), dtype=bool)
         predicted, gate = support
-        distance = np.linalg.norm(points_mm[:, None] - predicted[None], axis=2)
-        return np.asarray((distance <= gate[None, :]).any(axis=1))
+        return np.asarray((_squared_distances(points_mm, predicted) <= gate[None, :] ** 2).any(axis=1))
 
     def _search(self, undistorted: list[np.ndarray], support: tuple[np.ndarray, np.ndarray] | None = None
                 ) -> _Candidates:
@@ -621,13 +625,6 @@ class Reconstructor:
         ab = (a * b).sum(axis=1)
         cos2 = np.cos(np.radians(self.options.min_ray_angle_deg)) ** 2
         ok[two] = ab * ab <= cos2 * (a * a).sum(axis=1) * (b * b).sum(axis=1)
-        return ok
-        cams = np.nonzero(mask[two])[1].reshape(-1, 2)
-        a = X[two] - self._centres_mm[cams[:, 0]]
-        b = X[two] - self._centres_mm[cams[:, 1]]
-        sine = np.linalg.norm(np.cross(a, b), axis=1) / np.maximum(
-            np.linalg.norm(a, axis=1) * np.linalg.norm(b, axis=1), 1e-12)
-        ok[two] = sine >= np.sin(np.radians(self.options.min_ray_angle_deg))
         return ok
 
     def _extend(self, seeds: np.ndarray, seed_mm: np.ndarray, undistorted: list[np.ndarray]) -> np.ndarray:
@@ -971,8 +968,8 @@ class SequentialReconstructor:
                                         self.options.new_track_memory_frames)
         lost = np.flatnonzero(keep & (self._unseen > 0))
         if len(lost) and len(frame.points_mm):
-            distance = np.linalg.norm(predicted[lost, None] - frame.points_mm[None], axis=2).min(axis=1)
-            keep[lost[distance <= self.options.prediction_gate_mm]] = False
+            distance2 = _squared_distances(predicted[lost], frame.points_mm).min(axis=1)
+            keep[lost[distance2 <= self.options.prediction_gate_mm ** 2]] = False
         new = frame.points_mm[~found]
         self._position_mm = np.concatenate([self._position_mm[keep], new])
         self._velocity_mm = np.concatenate([self._velocity_mm[keep], np.zeros_like(new)])
