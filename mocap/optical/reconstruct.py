@@ -122,6 +122,7 @@ class ReconstructOptions:
     new_track_memory_frames: int = 10       # ... a track seen in one frame only, this many
     first_pass_min_views: int = 2
     first_pass_reprojection_px: float = 0.75
+    first_pass_drop_views: bool = False     # a predicted point with a view off the gate: searched (True: drop it)
     two_view_support_px: float = 0.7        # a prediction supports two-view pairings this close to their lines
 
 
@@ -438,7 +439,8 @@ class Reconstructor:
         if not len(enough):
             return nothing
         fitted, ok = self._fit_all(table, blobs[enough], least, start_mm=X[enough],
-                                   gate_px=self.options.first_pass_reprojection_px, iterations=1)
+                                   gate_px=self.options.first_pass_reprojection_px, iterations=1,
+                                   drop_views=self.options.first_pass_drop_views)
         ok &= np.linalg.norm(fitted.points_mm - X[enough], axis=1) <= gate_mm[rows][enough]
         ok &= self._ray_angle_ok(fitted.points_mm, fitted.blobs >= 0)
         # two views: each residual is about half the pair's epipolar distance
@@ -671,11 +673,13 @@ class Reconstructor:
         return self._select(fitted, ok)
 
     def _fit_all(self, table: np.ndarray, blobs: np.ndarray, min_views: int, start_mm: np.ndarray | None = None,
-                 gate_px: float | None = None, iterations: int | None = None) -> tuple[_Candidates, np.ndarray]:
+                 gate_px: float | None = None, iterations: int | None = None,
+                 drop_views: bool = True) -> tuple[_Candidates, np.ndarray]:
         """`_fit` row for row: every row fitted, and which pass the gates (``gate_px``: the reprojection gate,
         ``max_reprojection_px`` unless given). ``iterations`` given: that many Gauss-Newton steps from
         ``start_mm``, and a row refitted without its worst view starts from its fit (a prediction a few mm off
-        is well inside the region where one step converges), not from a DLT."""
+        is well inside the region where one step converges), not from a DLT. ``drop_views`` false: a row with a
+        view outside the gate fails whole."""
         count = len(self.cameras)
         gate = self.options.max_reprojection_px if gate_px is None else gate_px
         if not len(blobs):
@@ -684,7 +688,7 @@ class Reconstructor:
         px = self._gather(table, blobs)
         mask = blobs >= 0
         X, error = self._refine(px, mask, self._dlt(px, mask) if start_mm is None else start_mm, iterations)
-        for _ in range(count):
+        for _ in range(count if drop_views else 0):
             worst = np.argmax(np.where(mask, error, -1.0), axis=1)
             rows = np.arange(len(blobs))
             bad = (error[rows, worst] > gate) & (mask.sum(axis=1) > min_views)
