@@ -134,8 +134,10 @@ def test_every_game_plays_with_the_simulated_sleeve_and_haptics_csv_holds_its_co
         rows = list(csv.DictReader(f))
     assert rows and list(rows[0]) == ["time_s", "device", "tactor", "intensity", "duration_ms", "mode"]
     assert {r["device"] for r in rows} == {"sleeve"}
-    assert all(0 <= int(r["tactor"]) < 12 and 0 < float(r["intensity"]) <= 1 and float(r["duration_ms"]) > 0
+    # (0: a pulse the device's duty-cycle limit held off; the skin got nothing, and the row says so)
+    assert all(0 <= int(r["tactor"]) < 12 and 0 <= float(r["intensity"]) <= 1 and float(r["duration_ms"]) > 0
                for r in rows)
+    assert sum(float(r["intensity"]) > 0 for r in rows) > len(rows) / 2
     times = [float(r["time_s"]) for r in rows]
     assert times == sorted(times)
     modes = {r["mode"] for r in rows}
