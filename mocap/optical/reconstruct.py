@@ -25,6 +25,19 @@ A frame's blobs (distorted pixel centroids, one array per camera) become unlabel
    pairing that a matching one step away replaces at less than ``ambiguity_px`` more is left out (no geometry
    decides it).
 
+Frames in order (`SequentialReconstructor`, as a tracker does; `reconstruct_folder` by default): each point
+found becomes a track, whose constant-velocity prediction for the next frame (``predicted_mm`` of
+`Reconstructor.reconstruct`) does two things. A cheap first pass: every prediction takes, in the cameras that saw
+its track last, the blob nearest its projection within the gate (a blob two predictions take goes to the
+nearer), and all of them are triangulated in one batch; a point whose every view is within
+``first_pass_reprojection_px``, within ``prediction_gate_mm`` of its prediction and, seen twice only, within
+``two_view_support_px`` of its epipolar line, is kept. Steps 2-7 then run on the blobs left over only, where a
+prediction left over wins an ambiguous two-view pairing (one it supports against one it does not; two supported
+alternatives stay ambiguous). Last, a blob nobody used that lies within the gate of a first-pass point in a
+camera it has no view in joins it: a marker the body hides from one camera cannot take there the blob of a
+marker seen by two cameras only. A prediction makes no point the blobs do not support: the skeleton tracker,
+not this, carries markers through gaps.
+
 Measured (4 cameras of `mocap.optical.simulate.ring_of_cameras`, 1280×1024, `simulate_blobs` with 0.2 px noise,
 seeds 0-9, 120 frames each): 40 markers anywhere in the volume: all found, no ghosts, RMSE 1.10 mm, which is the
 Cramér-Rao bound of that rig (cameras 5-6 m away at f = 1000 px: 0.2 px is about 1 mm across each ray), about
