@@ -121,6 +121,9 @@ class Avatar:
     def __init__(self, parent: NodePath, skeleton: Sequence[Segment], height_m: float | None = None) -> None:
         self.root = parent.attachNewNode("avatar")
         self._mocap_doc = None
+        #: True when the last `follow` posed the body from the patient (a tracked skeleton or a ``pose`` signal):
+        #: a game animating the avatar itself (the Temple's walk) leaves a tracked body as the patient moves it.
+        self.tracked = False
         self._build(skeleton, height_m)
 
     def _build(self, skeleton: Sequence[Segment], height_m: float | None = None) -> None:
@@ -179,8 +182,11 @@ class Avatar:
                 self._build(segments)
                 self._mocap_doc = doc
             self.apply_mocap_pose(pose)
+            self.tracked = True
             return
-        self.apply_pose(bus.value("pose"))
+        pose = bus.value("pose")
+        self.tracked = bool(pose)
+        self.apply_pose(pose)
 
     def apply_mocap_pose(self, message: Mapping) -> None:
         """Joint quaternions (x, y, z, w) in the lab's axes (x forward, y left, z up) from ``mocap.pose``."""

@@ -225,8 +225,11 @@ class TempleOfMagupta(MiniGame):
         avatar.root.setPos(self.lane_x_m, run.distance_m, 0.0)
         phase = run.distance_m / 1.4 * 2 * math.pi
         swing = 28 * math.sin(phase) * min(1.0, run.speed_m_s / 2.0)
-        avatar.apply_pose({"thigh_l": (0, swing, 0), "thigh_r": (0, -swing, 0),
-                           "upper_arm_l": (0, -swing * 0.8, 0), "upper_arm_r": (0, swing * 0.8, 0)})
+        if not avatar.tracked:
+            # No body pose on this rig: a walking figure. A tracked body is left as the patient moves it (its
+            # calibrated rest pose is a T-pose, so these local swings would hold its arms out sideways).
+            avatar.apply_pose({"thigh_l": (0, swing, 0), "thigh_r": (0, -swing, 0),
+                               "upper_arm_l": (0, -swing * 0.8, 0), "upper_arm_r": (0, swing * 0.8, 0)})
         services.camera.setPos(self.lane_x_m * 0.5, run.distance_m - 5.5, 2.6)
         services.camera.lookAt(self.lane_x_m * 0.5, run.distance_m + 6.0, 1.2)
         for item in run.upcoming(SHOW_AHEAD_M):

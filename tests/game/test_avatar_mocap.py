@@ -34,12 +34,17 @@ def test_the_avatar_rebuilds_from_the_skeleton_and_raises_the_tracked_arm():
     assert left.z > avatar.joint("head").getPos(world).z > right.z      # the left arm overhead
     assert left.x < 0 < right.x                                          # the game's x is the patient's right
     assert abs(left.z - 2.0) < 0.2
+    assert avatar.tracked          # a game animating the avatar itself leaves it alone
 
 
 def test_without_a_tracker_the_avatar_follows_the_pose_signal():
     avatar = Avatar(NodePath("world"), load_skeleton())
+    assert not avatar.tracked
     avatar.follow(_Bus({"pose": {"upper_arm_l": (0, 170, 0)}}))
     assert avatar.joint("hand_l").getZ(avatar.root) > 2.0
+    assert avatar.tracked
+    avatar.follow(_Bus({}))        # no body on this rig (the keyboard alone): the game may animate a figure
+    assert not avatar.tracked
 
 
 def test_segments_from_a_skeleton_point_their_bones_at_the_next_joint():
