@@ -135,6 +135,8 @@ class ReconstructOptions:
     new_track_memory_frames: int = 10       # ... a track seen in one frame only, this many
     first_pass_min_views: int = 2
     first_pass_reprojection_px: float = 0.75
+    first_pass_pair_check: bool = False     # see `Reconstructor._pairs_elsewhere`
+    veto_px: float | None = 0.25            # see `Reconstructor._better_partner` (None: no veto)
     first_pass_drop_views: bool = False     # a predicted point with a view off the gate: searched (True: drop it)
     two_view_support_px: float = 0.7        # a prediction supports two-view pairings this close to their lines
 
@@ -458,7 +460,69 @@ class Reconstructor:
         ok &= self._ray_angle_ok(fitted.points_mm, fitted.blobs >= 0)
         # two views: each residual is about half the pair's epipolar distance
         ok &= (fitted.views > 2) | (fitted.rms_px <= 0.5 * self.options.two_view_support_px)
-        return self._select(fitted, ok), rows[enough][ok]
+        chosen, match = self._select(fitted, ok), rows[enough][ok]
+        if self.options.first_pass_pair_check:
+            keep = ~self._pairs_elsewhere(table, chosen)
+            chosen, match = self._select(chosen, keep), match[keep]
+        if self.options.veto_px is not None:
+            keep = ~self._better_partner(table, chosen, self.options.veto_px)
+            chosen, match = self._select(chosen, keep), match[keep]
+        return chosen, match
+
+    def _better_partner(self, table: np.ndarray, points: _Candidates, veto_px: float) -> np.ndarray:
+        """Two-view points one of whose blobs lies nearer the epipolar line of another blob of the other camera
+        than of its partner by more than ``veto_px``: a prediction breaks near ties, it does not overrule the
+        geometry (two markers crossed by their tracks stay crossed only while the crossing fits as well)."""
+        out = np.zeros(len(points.views), dtype=bool)
+        two = np.flatnonzero(points.views == 2)
+        if not len(two):
+            return out
+        homogeneous = [_homogeneous(table[c]) for c in range(len(self.cameras))]     # NaN padding: NaN distances
+        for i, j in self.pairs:
+            rows = two[(points.blobs[two, i] >= 0) & (points.blobs[two, j] >= 0)]
+            if not len(rows):
+                continue
+            hi, hj = homogeneous[i], homogeneous[j]
+            bi, bj = points.blobs[rows, i], points.blobs[rows, j]
+            across_j = self._epipolar(i, j, hi[bi], hj)              # blob of i against every blob of j
+            across_i = self._epipolar(i, j, hi, hj[bj])              # every blob of i against blob of j
+            own = across_j[np.arange(len(rows)), bj]
+            best = np.minimum(np.nanmin(across_j, axis=1), np.nanmin(across_i, axis=0))
+            out[rows] = best < own - veto_px
+        return out
+
+    def _pairs_elsewhere(self, table: np.ndarray, points: _Candidates) -> np.ndarray:
+        """Two-view points both of whose blobs pair, within ``two_view_support_px``, with blobs no point uses in
+        a third camera: two pairs would explain two blobs more than this one (a ghost a track carries on while
+        its two markers are seen by other cameras); the full search decides those."""
+        count = len(self.cameras)
+        out = np.zeros(len(points.views), dtype=bool)
+        two = np.flatnonzero(points.views == 2)
+        if not len(two):
+            return out
+        used = np.zeros(table.shape[:2], dtype=bool)
+        rows, cams = np.nonzero(points.blobs >= 0)
+        used[cams, points.blobs[rows, cams]] = True
+        used[:, -1] = True                                        # the padding
+        gate = self.options.two_view_support_px
+        blobs = points.blobs[two]
+        paired = np.zeros((len(two), count), dtype=bool)           # per point and its camera: a partner elsewhere
+        for c in range(count):
+            here = np.flatnonzero(blobs[:, c] >= 0)
+            if not len(here):
+                continue
+            hc = _homogeneous(table[c, blobs[here, c]])
+            for k in range(count):
+                free = np.flatnonzero(~used[k])
+                sub = here[blobs[here, k] < 0]
+                if k == c or not len(free) or not len(sub):
+                    continue
+                hs = hc[np.searchsorted(here, sub)]
+                hk = _homogeneous(table[k, free])
+                distance = self._epipolar(c, k, hs, hk) if c < k else self._epipolar(k, c, hk, hs).T
+                paired[sub, c] |= (distance <= gate).any(axis=1)
+        out[two] = paired.sum(axis=1) >= 2
+        return out
 
     @staticmethod
     def _link(points_mm: np.ndarray, predicted: np.ndarray, gate_mm: np.ndarray) -> np.ndarray:
