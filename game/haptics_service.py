@@ -232,7 +232,9 @@ class HapticsService:
         game_id = getattr(scene, "game_id", None)
         if services is None or game_id is None or not hasattr(services, "haptics"):
             return
-        services.haptics.bind(self.enter_game(game_id, getattr(scene, "avatar", None), getattr(scene, "world", None)))
+        if not services.haptics.bound:       # the mini-game scene binds it before the game's start()
+            services.haptics.bind(self.enter_game(game_id, getattr(scene, "avatar", None),
+                                                  getattr(scene, "world", None)))
         if self.output is not None and getattr(scene, "hud", None) is not None:
             from game.haptics_hud import HapticsHud
             game = getattr(scene, "game", None)

@@ -176,6 +176,11 @@ class HapticsApi:
         self._backend = backend
 
     @property
+    def bound(self) -> bool:
+        """Whether the host has connected it (it does so before the game's ``start``)."""
+        return self._backend is not None
+
+    @property
     def enabled(self) -> bool:
         return self._backend is not None and bool(self._backend.enabled)
 

@@ -14,7 +14,8 @@ from input_plugins.bus import SENSOR_LOST_AFTER_S
 
 HELP_TEXT = """Menus: arrows or W/S choose, Enter select, Esc back
 Island: W/S walk, A/D turn, drag the mouse to look, M map
-Mini-game: Esc end, P pause        F1 this help, Tab live signals
+Mini-game: Esc end, P pause, F9 every haptic motor off
+F1 this help, Tab live signals
 Simulated patient: Q/E raise left/right arm, [ ] walking speed
 I/K head extension/flexion, J/L rotation, U/O lateral flexion
 Z/X/C/V say left/right/go/stop, F8 unplug the sensors"""

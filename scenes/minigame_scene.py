@@ -49,6 +49,9 @@ class MiniGameScene(Scene):
             log=movements, params=params, world=self.world, camera=services.camera, shapes=shapes,
             notify=services.notices.post, keys=KeyReader(services.controls),
             previous=dict(services.results.get(game, {})))
+        if services.haptics is not None:
+            # Connected before start(), so a game may ask for feedback from its first line.
+            self.game_services.haptics.bind(services.haptics.enter_game(game, self.avatar, self.world))
         services.session.event("minigame_start", game=game, params=params)
         services.audio.ambience(None)
         self._start_error = None
