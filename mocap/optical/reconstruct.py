@@ -44,7 +44,11 @@ Cramér-Rao bound of that rig (cameras 5-6 m away at f = 1000 px: 0.2 px is abou
 2.3 ms a frame. A simulated subject (40 markers, body occlusion, 46 % of them seen by two cameras only): RMSE
 1.50 mm, 1.1 % ghosts, 91 % of the markers seen by two or more cameras found, about 5.6 ms a frame; what is
 missed are mostly two-view markers whose pairing another blob could have made as well (``ambiguity_px``: 0
-gives 95 % found and 4.7 % ghosts).
+gives 95 % found and 4.7 % ghosts). The same subject's frames in order through `SequentialReconstructor`:
+99.1 % found, 0.72 % ghosts, RMSE 1.49 mm, at 0.87 of the time per frame of frames alone in the same run
+(gym motion, seeds 0-9; free motion: 99.4 %, 0.44 %). On seeds 10-19, harder scenes (frames alone: 89.6 %
+found, 2.3 % ghosts), 96.6 % and 2.7 %: a pairing of two markers seen by the same two cameras that a track
+carries on while it fits, crossed, is the ghost that is left.
 
 >>> import numpy as np
 >>> from mocap.optical.simulate import ring_of_cameras
