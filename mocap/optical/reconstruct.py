@@ -478,20 +478,25 @@ class Reconstructor:
         than of its partner by more than ``veto_px``: a prediction breaks near ties, it does not overrule the
         geometry (two markers crossed by their tracks stay crossed only while the crossing fits as well)."""
         out = np.zeros(len(points.views), dtype=bool)
-        two = np.flatnonzero(points.views == 2)
+        # no partner can beat a pair by veto_px when the pair is nearer its lines than that (for two views the
+        # RMS residual is about half the epipolar distance, a little less: 1.8 keeps a margin)
+        two = np.flatnonzero((points.views == 2) & (1.8 * points.rms_px > veto_px))
         if not len(two):
             return out
         homogeneous = [_homogeneous(table[c]) for c in range(len(self.cameras))]     # NaN padding: NaN distances
+        # blobs of points seen three times or more are theirs: no partner for anybody else
+        taken = np.zeros(table.shape[:2], dtype=bool)
+        rows3, cams3 = np.nonzero(points.blobs[points.views >= 3] >= 0)
+        taken[cams3, points.blobs[points.views >= 3][rows3, cams3]] = True
         for i, j in self.pairs:
             rows = two[(points.blobs[two, i] >= 0) & (points.blobs[two, j] >= 0)]
             if not len(rows):
                 continue
-            hi, hj = homogeneous[i], homogeneous[j]
             bi, bj = points.blobs[rows, i], points.blobs[rows, j]
-            across_j = self._epipolar(i, j, hi[bi], hj)              # blob of i against every blob of j
-            across_i = self._epipolar(i, j, hi, hj[bj])              # every blob of i against blob of j
-            own = across_j[np.arange(len(rows)), bj]
-            best = np.minimum(np.nanmin(across_j, axis=1), np.nanmin(across_i, axis=0))
+            distance = self._epipolar(i, j, homogeneous[i], homogeneous[j])     # every blob against every blob
+            distance = np.where(np.isnan(distance) | taken[i][:, None] | taken[j][None, :], np.inf, distance)
+            own = distance[bi, bj]
+            best = np.minimum(distance[bi].min(axis=1), distance[:, bj].min(axis=0))
             out[rows] = best < own - veto_px
         return out
 
