@@ -9,15 +9,7 @@ from haptics.devices.bhaptics import HOLD_MS, BHapticsPlayer
 from haptics.devices.bhaptics_twin import PlayerTwin
 from haptics.devices.thirdspace_twin import VestTwinBus, twin_tables
 from haptics.devices.thirdspace_vest import ThirdSpaceVest, load_tables, unconfirmed_vest_report
-
-
-def wait_for(condition, timeout_s=20.0):
-    deadline = time.monotonic() + timeout_s
-    while not condition():
-        if time.monotonic() > deadline:
-            return False
-        time.sleep(0.002)
-    return True
+from tests.haptics.helpers import wait_for
 
 
 def test_pulses_reach_the_player_twin_within_its_rate(tmp_path):

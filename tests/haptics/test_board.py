@@ -5,7 +5,6 @@ import signal
 import subprocess
 import sys
 import textwrap
-import time
 
 import pytest
 
@@ -23,18 +22,9 @@ from haptics.devices.board_protocol import (
 )
 from haptics.devices.board_twin import BoardPty, BoardTwin
 from input_plugins.devices.twin import PTY_POLL_S
+from tests.haptics.helpers import wait_for
 
 ROOT = os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
-
-
-def wait_for(condition, timeout_s=20.0):
-    """Wait (not a timing assertion: the bound only keeps a broken run from hanging)."""
-    deadline = time.monotonic() + timeout_s
-    while not condition():
-        if time.monotonic() > deadline:
-            return False
-        time.sleep(0.002)
-    return True
 
 
 class Clock:
@@ -141,6 +131,15 @@ HOST = textwrap.dedent("""
 """)
 
 
+def reap(host):
+    """Kill the host process if a failed test left it running, and close its pipes."""
+    if host.poll() is None:
+        host.kill()
+        host.wait()
+    host.stdout.close()
+    host.stderr.close()
+
+
 def test_the_watchdog_stops_the_motors_when_the_game_process_is_killed(tmp_path):
     board = BoardTwin(tactors=12)
     with BoardPty(board, realtime=True) as pty:       # the board is a microcontroller: nothing preempts it
@@ -155,11 +154,7 @@ def test_the_watchdog_stops_the_motors_when_the_game_process_is_killed(tmp_path)
             host.wait(timeout=10)
             assert wait_for(lambda: board.trips, timeout_s=10)
         finally:
-            if host.poll() is None:
-                host.kill()
-                host.wait()
-            host.stdout.close()
-            host.stderr.close()
+            reap(host)
     trip = board.trips[0]
     assert board.raw == [0] * 12
     # Judged on the twin's own timestamps: off no later than 100 ms after the last frame, plus one poll period,
@@ -183,11 +178,7 @@ def test_with_the_output_in_its_own_process_a_killed_game_stops_the_motors_at_on
             assert wait_for(lambda: not os.path.exists(f"/proc/{child}") or
                             open(f"/proc/{child}/stat").read().split()[2] == "Z", timeout_s=10)
         finally:
-            if host.poll() is None:
-                host.kill()
-                host.wait()
-            host.stdout.close()
-            host.stderr.close()
+            reap(host)
     # the output process saw its pipe close and said STOP_ALL itself: the watchdog had nothing to do
     assert not board.trips
 

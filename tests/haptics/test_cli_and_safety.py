@@ -5,23 +5,14 @@ import os
 import subprocess
 import sys
 import textwrap
-import time
 
 from haptics import HapticOutput, TactorCommand
 from haptics.__main__ import main
 from haptics.devices.board_protocol import SET, STOP_ALL
 from haptics.devices.board_twin import BoardPty, BoardTwin
+from tests.haptics.helpers import wait_for
 
 ROOT = os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
-
-
-def wait_for(condition, timeout_s=20.0):
-    deadline = time.monotonic() + timeout_s
-    while not condition():
-        if time.monotonic() > deadline:
-            return False
-        time.sleep(0.002)
-    return True
 
 
 def run(argv, capsys):

@@ -9,6 +9,7 @@ from haptics.devices.base import DeviceError
 from haptics.devices.simulated import SimulatedHaptics
 from haptics.modes.saltation import saltation_commands
 from haptics.safety import release_stop, request_stop
+from tests.haptics.helpers import wait_for
 
 
 class Clock:
@@ -30,15 +31,6 @@ def rig(tmp_path):
     out.start(thread=False)
     yield out, clock, sent
     out.close()
-
-
-def wait_for(condition, timeout_s=20.0):
-    deadline = time.monotonic() + timeout_s
-    while not condition():
-        if time.monotonic() > deadline:
-            return False
-        time.sleep(0.002)
-    return True
 
 
 def at(out, clock, t):

@@ -1,17 +1,7 @@
 """The output in a process of its own: the same calls, the heartbeat across the pipe, the choice of "auto"."""
-import time
-
 from haptics import HapticOutput, TactorCommand
 from haptics.process import ProcessOutput
-
-
-def wait_for(condition, timeout_s=30.0):
-    deadline = time.monotonic() + timeout_s
-    while not condition():
-        if time.monotonic() > deadline:
-            return False
-        time.sleep(0.005)
-    return True
+from tests.haptics.helpers import wait_for
 
 
 def test_auto_puts_real_hardware_in_a_process_and_keeps_simulations_here():
