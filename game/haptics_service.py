@@ -51,6 +51,8 @@ GUIDANCE_PULSE_MS = 150.0
 GUIDANCE_DEAD_ZONE = {"position": 0.04, "rotation": math.radians(6.0)}   # m, rad: "there" within this
 CONTACT_PULSE_MS = 120.0
 CONTACT_REPEAT_S = 0.25       # the same segment touched again within this is one contact, not a buzz per frame
+CONTACT_RENEW_S = 0.1         # a resting collision contact is renewed this often (per object and segment) ...
+CONTACT_HELD_MS = 130.0       # ... with pulses this long, so it is felt as long as it lasts, with no gap
 SALTATION_PULSE_MS = 40.0     # t_pulse of a game's strokes (20-200 ms, 6.5.2.7)
 DEFAULT_ARM_LENGTH_M = 0.6
 DEVICE_CHECK_S = 0.5
@@ -106,6 +108,7 @@ class HapticsService:
         self._guided: dict[str, Guided] = {}
         self._last_guidance_s = -math.inf
         self._last_contact_s: dict[str, float] = {}
+        self.contacts: Any = None        # the body against the game's touchable objects (`game.haptics_contacts`)
         self._device_check_s = 0.0
         self._lost: set[str] = set()
         self.errors = 0
@@ -172,6 +175,9 @@ class HapticsService:
     def set_layout(self, layout: TactorLayout) -> None:
         """The therapist's new map (the editor saves it in the profile)."""
         self.layout = layout
+        if self.contacts is not None:            # the bones that wear tactors may be others now
+            self.contacts.segments = self._body_segments()
+            self.contacts._build()
 
     def sleeve(self) -> str | None:
         """The device that wears the sleeve's numbering (the first with tactors on an arm), for strokes and cues."""
@@ -213,12 +219,14 @@ class HapticsService:
         """A mini-game starts: its feedback (on if the patient's settings allow it for ``game``)."""
         self.game, self.avatar, self.world = game, avatar, world
         self._guided.clear()
+        self._close_contacts()
         self.blocked = None
         return GameHaptics(self, game)
 
     def leave_scene(self) -> None:
         """Any scene ends: every motor off (only if something could be on)."""
         was_game = self.game is not None
+        self._close_contacts()
         self.game = self.avatar = self.world = None
         self.blocked = "no game"
         if was_game:
@@ -264,6 +272,8 @@ class HapticsService:
             if now - self._last_guidance_s >= GUIDANCE_EVERY_S:
                 self._last_guidance_s = now
                 self._guidance()
+        if self.contacts is not None and self.enabled and self.profile.haptics_on(self.game or ""):
+            self._feel_contacts()
         if self.hud is not None:
             self.hud.update(dt_s, self.state(), active=self.enabled and self.profile.haptics_on(self.game or ""))
         self._device_check_s += dt_s
@@ -310,6 +320,45 @@ class HapticsService:
         self.submit(contact_commands(self.layout, point_m, normal, intensity=float(intensity), segment=segment,
                                      strength=self.strength("augmentation"), pose=frame,
                                      duration_ms=CONTACT_PULSE_MS))
+
+    # --- contacts by collision (`game.haptics_contacts`) ----------------------------------------------------------
+    def touchable(self, node: Any, intensity: float = 1.0, name: str = "") -> None:
+        """A game's object the body feels when it touches it (Panda3D collision with the avatar's bones that wear
+        tactors). Nothing is added on a rig without a haptic device."""
+        if self.output is None or self.avatar is None or self.world is None:
+            return
+        if self.contacts is None:
+            from game.haptics_contacts import BodyContacts
+            self.contacts = BodyContacts(self.world, self.avatar, self._body_segments(), renew_s=CONTACT_RENEW_S)
+        self.contacts.touchable(node, intensity, name)
+
+    def _body_segments(self) -> list[str]:
+        """The avatar's names of the segments that wear tactors in the layout."""
+        names = set(self.avatar.names()) if self.avatar is not None else set()
+        out = []
+        for segment in self.layout.segments():
+            game = _game_name(segment)
+            out.append(game if game in names else segment)
+        return out
+
+    def _feel_contacts(self) -> None:
+        from haptics.modes.augmentation import contact_commands
+        commands: list[TactorCommand] = []
+        for contact in self.contacts.step(self._wall()):
+            segment = self._layout_segment(contact.segment)
+            frame = self.segment_frame(segment)
+            if frame is None:
+                continue
+            # World point and normal, brought into the segment's frame (lab axes, T-pose) by its pose.
+            commands += contact_commands(self.layout, contact.point_m, contact.normal, intensity=contact.intensity,
+                                         segment=segment, strength=self.strength("augmentation"), pose=frame,
+                                         duration_ms=CONTACT_HELD_MS)
+        self.submit(commands)
+
+    def _close_contacts(self) -> None:
+        if self.contacts is not None:
+            self.contacts.close()
+            self.contacts = None
 
     def guide(self, segment: str, target_position_m: Sequence[float] | None, target_rotation: Any) -> None:
         position = None if target_position_m is None else tuple(float(v) for v in target_position_m)
@@ -471,6 +520,11 @@ class GameHaptics:
             call()
         except Exception as exc:          # a mode's or a device's failure never stops the game
             self.service._warn(f"{what} failed: {exc.__class__.__name__}: {exc}")
+
+    def touchable(self, node: Any, intensity: float = 1.0, name: str = "") -> None:
+        # registered even while feedback is held off (paused, F9): it is felt once feedback is on again
+        if self.service.game == self.game:
+            self._safely("touchable", lambda: self.service.touchable(node, intensity, name))
 
     def contact(self, segment: str, point_m: Sequence[float], normal: Sequence[float], intensity: float) -> None:
         if self.enabled:

@@ -195,6 +195,14 @@ class HapticsApi:
         if self.enabled:
             self._backend.contact(segment, point_m, normal, intensity)
 
+    def touchable(self, node: Any, intensity: float = 1.0, name: str = "") -> None:
+        """Mark a game object (a NodePath in the game's world) as something the body feels: when the avatar's
+        body touches it (Panda3D collision; its own collision solids, else a box around its bounds, moving with
+        it), the tactors nearest the contact buzz from the object's side, ``intensity`` 0..1, renewed while the
+        touch lasts. Call once, at ``start``; removing the node removes the touch."""
+        if self._backend is not None and hasattr(self._backend, "touchable"):
+            self._backend.touchable(node, intensity, name)
+
     def guide(self, segment: str, target_position_m: Sequence[float] | None = None,
               target_rotation: Any = None) -> None:
         """Guide ``segment`` towards a position (world, m) and/or a rotation (3x3, world); call every frame."""

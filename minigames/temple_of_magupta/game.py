@@ -1,8 +1,9 @@
 """Temple of Magupta: the tunnel, the explorer, the speed indicators. Built only on the mini-game API.
 
-Haptic feedback (``services.haptics``), augmentation of the tunnel's objects: falling stones strike the shoulder
-from above, a lane change refused at the edge bumps the arm against the wall on that side; a hole in the floor
-gets the "miss" cue.
+Haptic feedback (``services.haptics``), augmentation of the tunnel's objects by collision: the falling stones and
+the two walls are ``touchable``, so the body feels them where they meet it. A stone in the explorer's lane falls
+on the head and shoulders as the explorer passes under it (and lands behind); a lane change refused at the edge
+sways the explorer against the wall on that side. A hole in the floor gets the "miss" cue.
 """
 from __future__ import annotations
 
@@ -19,16 +20,32 @@ SEGMENT_M = 6.0
 HALF_WIDTH_M = 3.6
 HEIGHT_M = 4.2
 SHOW_AHEAD_M = 60.0          # items further than this are hidden (the torchlight does not reach)
-DEBRIS_FALL_FROM_M = 14.0    # debris starts to fall when the explorer is this close
+DEBRIS_FALL_FROM_M = 10.0    # debris starts to fall when the explorer is this close
 LANE_SHIFT_S = 0.5           # a lane change glides over half a second: nothing sudden on a treadmill
 WALKING_RECORD_S = 1.0       # walking speed goes to the movement log every second
 ZONE_COLOURS = {"red": (0.85, 0.2, 0.15, 1), "yellow": (0.95, 0.8, 0.15, 1), "green": (0.2, 0.8, 0.3, 1)}
 STONE = [(0.45, 0.38, 0.3), (0.5, 0.42, 0.33)]
-STONE_PUSH = (-0.45, 0.0, -0.9)    # falling stones press down and inwards on the outside of the shoulder
+DEBRIS_TOP_M = HEIGHT_M - 0.9      # where a stone hangs before it falls
+DEBRIS_HIT_M = 1.35                # its underside when it is over the explorer: on the head and shoulders ...
+DEBRIS_GONE_M = -3.0               # ... and it lands behind, falling until the explorer is this far past it
+WALL_SWAY_S = 0.6                  # a refused lane change sways the explorer against the wall and back ...
+WALL_PRESS_M = 0.03                # ... pressing this far into it
 
 
 def lane_x(index: int) -> float:
     return (index - LANES // 2) * LANE_WIDTH_M
+
+
+def debris_z(ahead_m: float) -> float:
+    """A stone's underside when the explorer is ``ahead_m`` before it: falling as under gravity (in distance),
+    over the explorer's head and shoulders as the explorer passes under it, on the floor behind.
+
+    >>> debris_z(DEBRIS_FALL_FROM_M) == DEBRIS_TOP_M, round(debris_z(0.0), 2), round(debris_z(DEBRIS_GONE_M), 2)
+    (True, 1.35, 0.0)
+    """
+    fallen = max(0.0, DEBRIS_FALL_FROM_M - ahead_m)
+    k = (DEBRIS_TOP_M - DEBRIS_HIT_M) / DEBRIS_FALL_FROM_M ** 2
+    return max(0.0, DEBRIS_TOP_M - k * fallen ** 2)
 
 
 class TempleOfMagupta(MiniGame):
@@ -64,6 +81,7 @@ class TempleOfMagupta(MiniGame):
         self.commands = Commands(services)
         self.elapsed_s = self.record_timer_s = 0.0
         self.message_s = 0.0
+        self.sway_m, self.sway_s = 0.0, WALL_SWAY_S
         self._build_tunnel()
         self._build_items()
         self._build_hud()
@@ -72,6 +90,7 @@ class TempleOfMagupta(MiniGame):
     def _build_tunnel(self):
         s, world, length = self.services.shapes, self.services.world, self.services.params["length_m"]
         tunnel = world.attachNewNode("tunnel")
+        walls = {side: world.attachNewNode(f"wall-{'left' if side < 0 else 'right'}") for side in (-1, 1)}
         for i in range(int(length // SEGMENT_M) + 4):
             y = i * SEGMENT_M
             colour = STONE[i % 2]
@@ -80,7 +99,7 @@ class TempleOfMagupta(MiniGame):
             floor.setPos(0, y + SEGMENT_M / 2, -0.2)
             for side in (-1, 1):
                 wall = s.box(0.4, SEGMENT_M, HEIGHT_M, STONE[(i + 1) % 2])
-                wall.reparentTo(tunnel)
+                wall.reparentTo(walls[side])
                 wall.setPos(side * HALF_WIDTH_M, y + SEGMENT_M / 2, 0)
                 if i % 2 == 0:
                     torch = s.sphere(0.18, (1.0, 0.6, 0.15), rings=4, segments=6)
@@ -94,6 +113,9 @@ class TempleOfMagupta(MiniGame):
             ceiling.reparentTo(tunnel)
             ceiling.setPos(0, y + SEGMENT_M / 2, HEIGHT_M)
         tunnel.flattenStrong()
+        for wall in walls.values():
+            wall.flattenStrong()
+            self.services.haptics.touchable(wall, intensity=0.8, name=wall.getName())
         room = world.attachNewNode("room")       # the bright room at the end: the goal in sight
         room.setPos(0, length + 2, 0)
         back = s.box(2 * HALF_WIDTH_M + 2, 0.5, HEIGHT_M + 2, (1.0, 0.85, 0.35))
@@ -109,6 +131,7 @@ class TempleOfMagupta(MiniGame):
     def _build_items(self):
         s, rewards = self.services.shapes, self.services.rewards
         self.item_nodes = {}
+        self.debris = [item for item in self.run.course if item.kind == "debris"]
         for item in self.run.course:
             x, y = lane_x(item.lane), item.distance_m
             if item.kind == "hole":
@@ -116,8 +139,9 @@ class TempleOfMagupta(MiniGame):
                 node.setPos(x, y, 0.0)
             elif item.kind == "debris":
                 node = s.box(0.9, 0.9, 0.8, (0.4, 0.36, 0.32))
-                node.setPos(x, y, HEIGHT_M - 0.9)
+                node.setPos(x, y, DEBRIS_TOP_M)
                 node.setHpr(20, 10, 5)
+                self.services.haptics.touchable(node, intensity=1.0, name="stone")
             else:
                 node = s.octahedron(0.3, rewards.colour(item.kind))
                 node.setPos(x, y, 0.9)
@@ -178,25 +202,21 @@ class TempleOfMagupta(MiniGame):
             moved = self.run.lanes.move(command)
             self.services.audio.play("move" if moved else "refuse")
             if not moved and command in ("left", "right"):
-                self._touch_wall(command)
+                self._sway_to_wall(command)
 
-    def _touch_wall(self, side):
-        """The arm on that side meets the tunnel's wall: a push from the wall towards the body."""
-        suffix = "l" if side == "left" else "r"
+    def _sway_to_wall(self, side):
+        """The explorer sways against the wall on that side and back: the body meets the wall (a collision the
+        haptics feel), however the patient holds the arms."""
         avatar, world = self.services.avatar, self.services.world
-        elbow = avatar.joint(f"forearm_{suffix}").getPos(world)
-        outwards = -1.0 if side == "left" else 1.0
-        self.services.haptics.contact(f"forearm_{suffix}", (elbow.x + outwards * 0.05, elbow.y, elbow.z - 0.1),
-                                      (-outwards, 0.0, 0.0), intensity=0.8)
-
-    def _stones(self):
-        """Falling stones on the shoulders."""
-        avatar, world = self.services.avatar, self.services.world
-        for suffix, sign in (("r", 1.0), ("l", -1.0)):
-            shoulder = avatar.joint(f"upper_arm_{suffix}").getPos(world)
-            self.services.haptics.contact(f"upper_arm_{suffix}", (shoulder.x + sign * 0.05, shoulder.y,
-                                                                 shoulder.z - 0.05),
-                                          (STONE_PUSH[0] * sign, STONE_PUSH[1], STONE_PUSH[2]), intensity=1.0)
+        bounds = avatar.root.getTightBounds(world)
+        if bounds is None:
+            return
+        inner = HALF_WIDTH_M - 0.2                    # the wall's face
+        if side == "left":
+            self.sway_m = -(bounds[0].x + inner + WALL_PRESS_M)
+        else:
+            self.sway_m = inner - bounds[1].x + WALL_PRESS_M
+        self.sway_s = 0.0
 
     def _on_event(self, event):
         services = self.services
@@ -207,9 +227,7 @@ class TempleOfMagupta(MiniGame):
             what = "A hole in the floor" if event.item.kind == "hole" else "Falling stones"
             self._say(f"{what}: 5 seconds lost")
             if event.item.kind == "hole":
-                services.haptics.cue("miss")
-            else:
-                self._stones()
+                services.haptics.cue("miss")       # a stone is felt where it meets the body (collision)
             services.audio.play("warning")
             services.log.record("collision", obstacle=event.item.kind, distance_m=round(event.item.distance_m, 1))
 
@@ -222,7 +240,9 @@ class TempleOfMagupta(MiniGame):
         target = lane_x(run.lanes.index)
         self.lane_x_m += (target - self.lane_x_m) * min(1.0, dt_s / LANE_SHIFT_S * 3)
         avatar = services.avatar
-        avatar.root.setPos(self.lane_x_m, run.distance_m, 0.0)
+        self.sway_s = min(WALL_SWAY_S, self.sway_s + dt_s)
+        sway = self.sway_m * math.sin(math.pi * self.sway_s / WALL_SWAY_S)
+        avatar.root.setPos(self.lane_x_m + sway, run.distance_m, 0.0)
         phase = run.distance_m / 1.4 * 2 * math.pi
         swing = 28 * math.sin(phase) * min(1.0, run.speed_m_s / 2.0)
         if not avatar.tracked:
@@ -235,12 +255,12 @@ class TempleOfMagupta(MiniGame):
         for item in run.upcoming(SHOW_AHEAD_M):
             node = self.item_nodes[item]
             node.show()
-            if item.kind == "debris":
-                ahead = item.distance_m - run.distance_m
-                fall = min(1.0, max(0.0, (DEBRIS_FALL_FROM_M - ahead) / DEBRIS_FALL_FROM_M))
-                node.setZ((HEIGHT_M - 0.9) * (1.0 - fall))
-            elif item.kind not in ("hole",):
+            if item.kind not in ("hole", "debris"):
                 node.setH(self.elapsed_s * 120)
+        for item in self.debris:
+            ahead = item.distance_m - run.distance_m
+            if DEBRIS_GONE_M - 1.0 < ahead < DEBRIS_FALL_FROM_M:
+                self.item_nodes[item].setZ(debris_z(ahead))
 
     def _paint_hud(self, patient_kmh, dt_s):
         run, rewards = self.run, self.services.rewards

@@ -34,6 +34,9 @@ class Recorder:
     def contact(self, segment, point_m, normal, intensity):
         self.calls.append(("contact", segment, tuple(point_m), tuple(normal), intensity))
 
+    def touchable(self, node, intensity=1.0, name=""):
+        self.calls.append(("touchable", node, name, intensity))
+
     def guide(self, segment, target_position_m=None, target_rotation=None):
         self.calls.append(("guide", segment, target_position_m))
 
@@ -174,23 +177,23 @@ def test_three_wind_gods_cues_the_range_and_strokes_towards_the_next_pipe():
     assert play.recorder.of("saltation")[-1][1] == want
 
 
-def test_temple_stones_strike_the_shoulders_and_the_wall_bumps_the_arm():
+def test_temple_marks_its_stones_and_walls_touchable_and_fakes_no_contact():
+    """The Temple's contacts come from collision (tests/game/test_haptics_contacts.py plays them on the body)."""
     play = Play(TempleOfMagupta, {"artifacts_per_100m": 0.0, "obstacles_per_100m": 30.0, "length_m": 300,
                                   "baseline_kmh": 3.5})
+    touchable = play.recorder.of("touchable")
+    stones = [item for item in play.game.run.course if item.kind == "debris"]
+    assert sorted(c[2] for c in touchable) == sorted(["stone"] * len(stones) + ["wall-left", "wall-right"])
     play.signals = {"gait.speed_kmh": 3.5}
-    for _ in range(60 * 30):
+    for _ in range(40 * 30):
         play.frames(1)
-        if any(c[0] == "contact" and c[1].startswith("upper_arm") for c in play.recorder.calls):
+        if play.game.run.collisions >= 2:
             break
-    stones = [c for c in play.recorder.of("contact") if c[1].startswith("upper_arm")]
-    assert {c[1] for c in stones} == {"upper_arm_l", "upper_arm_r"}
-    assert all(c[3][2] < 0 and c[4] == 1.0 for c in stones)            # pressing down
-    play.recorder.calls.clear()
+    assert play.game.run.collisions >= 2 and not play.recorder.of("contact")
     for _ in range(play.game.run.lanes.index + 1):                      # to the left edge, and once more
         play.say("left")
         play.frames(2)
-    [wall] = play.recorder.of("contact")
-    assert wall[1] == "forearm_l" and wall[3][0] > 0                     # the wall on the left pushes right
+    assert not play.recorder.of("contact")
 
 
 def test_a_game_with_feedback_off_runs_the_same():
