@@ -20,7 +20,6 @@ deadline (not just every poll), as the firmware's loop checks it every milliseco
 from __future__ import annotations
 
 import os
-import select
 import time
 from collections import deque
 from collections.abc import Callable
@@ -170,13 +169,6 @@ class BoardPty(PtyTwin):
             if deadline is not None:
                 timeout = max(0.0, min(timeout, deadline - self.twin.clock()))
             wake_at_s = self.twin.clock() + timeout
-            ready, _, _ = select.select([self._master], [], [], timeout)
+            ready = self._receive(timeout)
             self.twin.wake_late_s = 0.0 if ready else max(0.0, self.twin.clock() - wake_at_s)
-            if ready:
-                try:
-                    data = os.read(self._master, 4096)
-                except (BlockingIOError, OSError):
-                    data = b""
-                if data:
-                    self.twin.write(data)
             self._send(self.twin.answers())

@@ -102,14 +102,7 @@ class PtyTwin:
     def _serve(self) -> None:
         last_s = time.monotonic()
         while not self._stop.is_set():
-            ready, _, _ = select.select([self._master], [], [], PTY_POLL_S)
-            if ready:
-                try:
-                    data = os.read(self._master, 4096)
-                except (BlockingIOError, OSError):
-                    data = b""
-                if data:
-                    self.twin.write(data)
+            self._receive(PTY_POLL_S)
             now_s = time.monotonic()
             out = self.twin.answers()
             if self.twin.streaming and self.twin.rate_hz > 0:
@@ -120,6 +113,18 @@ class PtyTwin:
             else:
                 last_s = now_s
             self._send(out)
+
+    def _receive(self, timeout_s: float) -> bool:
+        """Wait up to ``timeout_s`` for the host's bytes and hand what came to the twin; whether any was ready."""
+        ready, _, _ = select.select([self._master], [], [], timeout_s)
+        if ready:
+            try:
+                data = os.read(self._master, 4096)
+            except (BlockingIOError, OSError):
+                data = b""
+            if data:
+                self.twin.write(data)
+        return bool(ready)
 
     def _send(self, data: bytes) -> None:
         """Write what the tty takes; keep the rest for the next turn, as the device's send buffer does."""
