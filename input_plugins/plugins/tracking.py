@@ -29,10 +29,11 @@ from typing import TYPE_CHECKING, Any
 
 from input_plugins.catalogue import unit_of
 from input_plugins.devices.markers.source import POINTS
-from input_plugins.node import Filter, NodeError, Param
+from input_plugins.node import Filter, Node, NodeError, Param
 from input_plugins.sample import Sample
 
 if TYPE_CHECKING:
+    from mocap.simulate.live import BodyState
     from mocap.skeleton import Skeleton
     from mocap.track.session import TrackingSession
     from mocap.track.tracker import TrackedFrame
@@ -46,7 +47,25 @@ SKELETON = "mocap.skeleton"
 LIVE_HISTORY_FRAMES = 60 * 120    # one minute at 120 Hz
 
 
-class SimulatedMarkers(Filter):
+class FollowsPatient(Node):
+    """A simulated capture system watching the simulated patient (mixed in before its node class): it keeps the
+    patient's latest ``body.state`` in ``state`` (and when it came in ``_state_s``, which the node starts at None),
+    drops the simulator's other streams (``sim.*``) and passes every other sample on."""
+    state: BodyState
+    _state_s: float | None
+
+    def on_sample(self, sample: Sample) -> None:
+        if sample.stream == "body.state" and isinstance(sample.value, dict):
+            from mocap.simulate.live import BodyState
+            self.state = BodyState.from_value(sample.value)
+            self._state_s = sample.time_s
+        elif sample.stream.startswith("sim.") or sample.stream == "body.state":
+            return
+        else:
+            self.emit(sample)            # speech, EMG and the rest pass through
+
+
+class SimulatedMarkers(FollowsPatient, Filter):
     """The simulated patient seen by a simulated passive tracker (LAB artefacts): it follows ``body.state`` from
     the simulated_patient node and emits ``mocap.points`` at ``rate_hz``. When it opens it records the same
     subject's gym motion and calibrates it with the real calibration, and emits the skeleton (``mocap.skeleton``)
@@ -91,16 +110,6 @@ class SimulatedMarkers(Filter):
                 skeleton = truth_skeleton(trial.body, trial.layout)
             self._skeletons[key] = skeleton
         return self._skeletons[key]
-
-    def on_sample(self, sample: Sample) -> None:
-        if sample.stream == "body.state" and isinstance(sample.value, dict):
-            from mocap.simulate.live import BodyState
-            self.state = BodyState.from_value(sample.value)
-            self._state_s = sample.time_s
-        elif sample.stream.startswith("sim.") or sample.stream == "body.state":
-            return
-        else:
-            self.emit(sample)            # speech, EMG and the rest pass through
 
     def poll(self, now_s: float) -> None:
         if not self._announced:

@@ -35,11 +35,11 @@ from input_plugins.devices.optical import messages
 from input_plugins.devices.optical.cameras import OpticalCameras
 from input_plugins.devices.optical.process import Shot
 from input_plugins.node import NodeError
+from input_plugins.plugins.tracking import SILENT_AFTER_S, FollowsPatient, SimulatedMarkers
 from input_plugins.sample import Sample
 
 log = logging.getLogger(__name__)
 
-SILENT_AFTER_S = 0.1           # as simulated_markers: the patient's sensors unplugged, the cameras see nobody
 WAND_MM = 500.0
 WAND_RATE_HZ = 30.0
 CALIBRATION_NOISE_PX = 0.2
@@ -130,7 +130,7 @@ class SimulatedGrabber:
 
 
 # --- the node -------------------------------------------------------------------------------------------------------
-class SimulatedCameras(OpticalCameras):
+class SimulatedCameras(FollowsPatient, OpticalCameras):
     source_kind = "simulated"
     _calibrations: ClassVar[dict[tuple[Any, ...], tuple[list[Any], dict[str, Any]]]] = {}   # per process, once
     _skeletons: ClassVar[dict[tuple[Any, ...], Any]] = {}
@@ -182,7 +182,6 @@ class SimulatedCameras(OpticalCameras):
         if not c["skeleton_through_cameras"]:
             # As the default rig: the same subject's gym motion seen by the simulated tracker, calibrated once per
             # process (shared with simulated_markers' cache).
-            from input_plugins.plugins.tracking import SimulatedMarkers
             return SimulatedMarkers({"seed": c["seed"], "calibration_s": c["calibration_s"]},
                                     self.context)._calibrated()
         key = (c["seed"], c["calibration_s"], c["count"], c["width"], c["height"], c["rig_seed"], c["cameras"],
@@ -194,16 +193,6 @@ class SimulatedCameras(OpticalCameras):
 
     def announcements(self, now_s: float) -> list[Sample]:
         return [Sample(now_s, SKELETON, self.skeleton.to_dict())] if self.skeleton is not None else []
-
-    def on_sample(self, sample: Sample) -> None:
-        if sample.stream == "body.state" and isinstance(sample.value, dict):
-            from mocap.simulate.live import BodyState
-            self.state = BodyState.from_value(sample.value)
-            self._state_s = sample.time_s
-        elif sample.stream.startswith("sim.") or sample.stream == "body.state":
-            return
-        else:
-            self.emit(sample)            # speech, EMG and the rest pass through
 
     def trigger(self, frame: int, time_s: float) -> bytes | None:
         if self._state_s is not None and time_s - self._state_s > SILENT_AFTER_S + 1.0 / self.config["rate_hz"]:
