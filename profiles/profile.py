@@ -151,7 +151,7 @@ class Profile:
                 "skeleton": self.skeleton, "baselines": dict(self.baselines), "goals": dict(self.goals),
                 "goal_percent": dict(self.goal_percent), "min_difference": dict(self.min_difference),
                 "minigame_settings": dict(self.minigame_settings), "last_results": dict(self.last_results),
-                "inventory": dict(self.inventory), "haptics": _copy(self.haptics), "history": list(self.history),
+                "inventory": dict(self.inventory), "haptics": copy_plain(self.haptics), "history": list(self.history),
                 "outcomes": [dict(e) for e in self.outcomes]}
 
     def haptics_on(self, game: str) -> bool:
@@ -211,11 +211,13 @@ class Profile:
                              "schema 2: a one-sided angle became the arc from side to side (x2)")
 
 
-def _copy(value: Any) -> Any:
+def copy_plain(value: Any) -> Any:
+    """A copy of plain data (dicts and lists, down to the leaves) that shares no dict or list with ``value``:
+    what a profile hands out or takes in, so that editing one leaves the other as it was."""
     if isinstance(value, dict):
-        return {k: _copy(v) for k, v in value.items()}
+        return {k: copy_plain(v) for k, v in value.items()}
     if isinstance(value, list):
-        return [_copy(v) for v in value]
+        return [copy_plain(v) for v in value]
     return value
 
 
@@ -232,7 +234,7 @@ def haptics_settings(data: Any, path: str = "<profile>") -> dict[str, Any]:
     ...     print(error.problem)
     haptics.calibration_factor: must be a number above 0, not -1
     """
-    settings = _copy(HAPTICS_DEFAULTS)
+    settings = copy_plain(HAPTICS_DEFAULTS)
     if data is None:
         return settings
     if not isinstance(data, dict):
@@ -279,5 +281,5 @@ def haptics_settings(data: Any, path: str = "<profile>") -> dict[str, Any]:
     layout = data.get("layout")
     if layout is not None and not isinstance(layout, dict):
         raise ProfileError(path, "haptics.layout: must be a tactor layout (a mapping)", fix)
-    settings["layout"] = _copy(layout)
+    settings["layout"] = copy_plain(layout)
     return settings

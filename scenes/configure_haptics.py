@@ -23,7 +23,7 @@ from panda3d.core import Geom, GeomNode, GeomTristrips, GeomVertexData, GeomVert
 from game.hud import GREEN, GREY, HIGHLIGHT, WHITE, YELLOW
 from haptics.layout import AXES, TactorLayout, TactorPlacement, bone_axis
 from haptics.modes.saltation import fit_calibration_factor
-from profiles.profile import HAPTICS_MODES
+from profiles.profile import HAPTICS_MODES, copy_plain
 from scenes.configure_goals import BAND, PANEL_TOP, ROW_BAND, fit_to_screen, move_row
 
 PAGES = ("Settings", "Tactors", "Speed calibration", "Live plot")
@@ -77,7 +77,7 @@ class HapticsPanel:
         self.services, self.hud = services, hud
         self.haptics = services.haptics
         self.profile = services.profile
-        self.values: dict[str, Any] = _copy(self.profile.haptics)
+        self.values: dict[str, Any] = copy_plain(self.profile.haptics)
         self.layout = TactorLayout([TactorPlacement(p.device, p.tactor, p.segment, p.position, p.axis)
                                     for p in self._current_layout().placements])
         self.page = 0
@@ -331,9 +331,9 @@ class HapticsPanel:
 
     def save(self) -> None:
         services, profile = self.services, self.profile
-        old = _copy(profile.haptics)
+        old = copy_plain(profile.haptics)
         self.values["layout"] = self.layout.to_dict()
-        profile.haptics = _copy(self.values)
+        profile.haptics = copy_plain(self.values)
         profile.log("haptics", {k: old[k] for k in old if k != "layout"},
                     {k: self.values[k] for k in self.values if k != "layout"}, "set on the configuration screen")
         if old.get("layout") != self.values["layout"]:
@@ -451,14 +451,6 @@ class HapticsPanel:
         if name == "Live plot":
             self._draw_plot()
         return True
-
-
-def _copy(value: Any) -> Any:
-    if isinstance(value, dict):
-        return {k: _copy(v) for k, v in value.items()}
-    if isinstance(value, list):
-        return [_copy(v) for v in value]
-    return value
 
 
 def _area(name: str, points: list[tuple[float, float]], floor: float, colour=YELLOW) -> GeomNode:
