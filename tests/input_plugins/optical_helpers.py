@@ -1,15 +1,35 @@
-"""What the optical input-layer tests share: a registry that knows the optical nodes, a small camera ring on disk."""
+"""What the optical input-layer tests share: a registry that knows the optical nodes, a small camera ring on disk,
+a sink that keeps what it gets."""
 from __future__ import annotations
 
 import os
 import time
 from pathlib import Path
+from typing import Any
 
 from input_plugins.devices.optical.cameras import OpticalCameras
 from input_plugins.devices.optical.reconstruction import OpticalReconstruction
+from input_plugins.node import Sink
 from input_plugins.registry import PluginInfo, Registry
+from input_plugins.sample import Sample
 
 SMALL = {"count": 4, "width": 640, "height": 512, "rig_seed": 0}
+
+
+class Collect(Sink):
+    """Keeps every sample it gets, in order."""
+    type_name = "collect"
+
+    def __init__(self, *args: Any, **kwargs: Any) -> None:
+        super().__init__(*args, **kwargs)
+        self.samples: list[Sample] = []
+
+    def on_sample(self, sample: Sample) -> None:
+        self.samples.append(sample)
+
+    def of(self, stream: str) -> list[Sample]:
+        """The samples of ``stream``."""
+        return [s for s in self.samples if s.stream == stream]
 
 
 def optical_registry() -> Registry:

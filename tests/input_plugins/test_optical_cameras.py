@@ -15,22 +15,8 @@ from input_plugins.devices.optical.folder import FolderCameras
 from input_plugins.devices.optical.simulated import SimulatedCameras
 from input_plugins.devices.optical.uvc import UvcCameras
 from input_plugins.graph import Graph
-from input_plugins.node import Context, NodeError, Sink
-from tests.input_plugins.optical_helpers import SMALL, alive, true_ring_file, wait_gone
-
-
-class Collect(Sink):
-    type_name = "collect"
-
-    def __init__(self, *args, **kwargs):
-        super().__init__(*args, **kwargs)
-        self.samples = []
-
-    def on_sample(self, sample):
-        self.samples.append(sample)
-
-    def of(self, stream):
-        return [s for s in self.samples if s.stream == stream]
+from input_plugins.node import Context, NodeError
+from tests.input_plugins.optical_helpers import SMALL, Collect, alive, true_ring_file, wait_gone
 
 
 def _cameras(tmp_path, **config):

@@ -14,25 +14,14 @@ from input_plugins.bus import SignalBus
 from input_plugins.clock import SteppedClock
 from input_plugins.devices.optical.cameras import BLOBS, CAMERAS, LOST
 from input_plugins.devices.optical.reconstruction import OpticalReconstruction
-from input_plugins.node import Context, NodeError, Sink
+from input_plugins.node import Context, NodeError
 from input_plugins.registry import Registry
 from input_plugins.rig import load_rig
 from input_plugins.sample import Sample
-from tests.input_plugins.optical_helpers import optical_registry, true_ring_file, wait_gone
+from tests.input_plugins.optical_helpers import Collect, optical_registry, true_ring_file, wait_gone
 
 ROOT = Path(__file__).resolve().parents[2]
 RIG = ROOT / "rigs" / "optical-simulated.yaml"
-
-
-class Collect(Sink):
-    type_name = "collect"
-
-    def __init__(self, *args, **kwargs):
-        super().__init__(*args, **kwargs)
-        self.samples = []
-
-    def on_sample(self, sample):
-        self.samples.append(sample)
 
 
 @pytest.fixture(scope="module")
