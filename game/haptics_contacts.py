@@ -151,6 +151,12 @@ class BodyContacts:
             self.traverser.addCollider(body, self.queue)
             self._bodies[segment] = (self.avatar.joint(segment), body)
 
+    def rebuild(self, segments: Iterable[str] | None = None) -> None:
+        """New solids (for other ``segments``: the therapist mapped the tactors elsewhere)."""
+        if segments is not None:
+            self.segments = list(dict.fromkeys(segments))
+        self._build()
+
     def _rebuilt(self) -> bool:
         """The avatar drew a new body since the solids were made (its joints are other nodes now)."""
         for segment, (joint, _) in self._bodies.items():

@@ -176,8 +176,7 @@ class HapticsService:
         """The therapist's new map (the editor saves it in the profile)."""
         self.layout = layout
         if self.contacts is not None:            # the bones that wear tactors may be others now
-            self.contacts.segments = self._body_segments()
-            self.contacts._build()
+            self.contacts.rebuild(self._body_segments())
 
     def sleeve(self) -> str | None:
         """The device that wears the sleeve's numbering (the first with tactors on an arm), for strokes and cues."""

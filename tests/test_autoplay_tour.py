@@ -152,6 +152,7 @@ def test_every_game_plays_with_the_simulated_sleeve_and_haptics_csv_holds_its_co
         return {r["mode"] for r in rows if start <= float(r["time_s"]) <= end}
 
     assert "guidance" in modes_in("face_of_cronos") and "saltation" in modes_in("three_wind_gods")
+    assert "augmentation" in modes_in("temple_of_magupta")       # a falling stone met the body (collision)
     offs = {e.get("reason") for e in events if e["kind"] == "haptics_off"}
     assert offs & {"game finished", "scene end"} and "exit" in offs
 

@@ -211,9 +211,21 @@ def test_temple_a_stone_falling_on_the_explorer_is_felt_by_collision():
     hit = [i for i in stones if i.lane == game.run.lanes.index and i.distance_m <= game.run.distance_m + 0.5]
     assert hit and game.run.collisions
     touched = rig.augmentation()
-    assert touched and {row[2] for row in touched} <= {0, 1, 2, 3, 4, 5, 6, 7, 8, 9, 10, 11}
-    # From above: the top of the arm (dorsal tactors 0, 4, 8 on the hanging arm face outwards/up) feels it.
-    assert all(row[3] > 0 for row in touched)
+    assert touched and all(0 <= row[2] < 12 and row[3] > 0 for row in touched)
+    # Felt on the upper arm first: the stone comes down on the shoulder (the forearm, lower, a moment later).
+    assert touched[0][2] in {0, 1, 2, 3}
+
+
+def test_tactors_mapped_elsewhere_move_the_body_solids():
+    from haptics.layout import TactorLayout, TactorPlacement
+    rig = Rig()
+    rig.api.touchable(_box_beside_the_forearm(rig))
+    assert set(rig.service.contacts._bodies) == {"upper_arm_r", "forearm_r"}
+    rig.service.set_layout(TactorLayout([TactorPlacement("sleeve", 0, "upper_torso", (0.11, 0.0, 0.1), "+x")]))
+    assert set(rig.service.contacts._bodies) == {"torso"}      # the default skeleton's name for upper_torso
+    for _ in range(5):
+        rig.frame()
+    assert rig.augmentation() == []                            # the box is beside the arm, not the chest
 
 
 def test_temple_a_refused_lane_change_sways_the_explorer_against_the_wall():
