@@ -18,10 +18,11 @@ def test_pulses_reach_the_player_twin_within_its_rate(tmp_path):
     with out:
         player = out.device("vest").player_twin
         for k in range(10):                                   # ten changes in quick succession on VestFront
-            out.submit([TactorCommand("vest", k, 0.5, 1000.0, "test")])
+            # a minute each: on a slow machine the first must still be on when the tenth arrives
+            out.submit([TactorCommand("vest", k, 0.5, 60_000.0, "test")])
             time.sleep(0.01)
         assert wait_for(lambda: player.levels("VestFront")[:10] == [0.5] * 10)
-        out.submit([TactorCommand("vest", 25, 1.0, 1000.0, "test")])
+        out.submit([TactorCommand("vest", 25, 1.0, 60_000.0, "test")])
         assert wait_for(lambda: player.levels("VestBack")[5] == 1.0)
         # (the 100 ms per position is checked on a stepped clock below: arrival times on a busy machine are not)
         assert wait_for(lambda: out.device("vest").active_keys != [])   # the Player's replies are read

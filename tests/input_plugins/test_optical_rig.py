@@ -69,7 +69,8 @@ def test_frames_matched_by_index_become_points_in_mm(scene):
 
 def test_a_late_or_missing_camera_is_waited_for_then_left_out(scene):
     cameras, points = scene
-    node, sink = _reconstruction(cameras, wait_s=0.05)
+    # wait_s is wall clock (real cameras): long enough that a busy machine cannot pass it while the test sends
+    node, sink = _reconstruction(cameras, wait_s=0.5)
     rng = np.random.default_rng(1)
 
     def emitted():
@@ -80,7 +81,7 @@ def test_a_late_or_missing_camera_is_waited_for_then_left_out(scene):
         for c in (0, 1, 2):                              # camera 3 does not send
             _blobs(node, c, frame, views[c])
     assert not emitted()                                 # waiting for camera 3
-    time.sleep(0.08)
+    time.sleep(0.6)
     node.poll(0.0)
     assert len(emitted()) == 2 and node.partial == 2 and all(len(s.value) == len(points) for s in emitted())
     _blobs(node, 3, 0, views[3])                         # frame 0 has gone: late, counted
@@ -90,7 +91,7 @@ def test_a_late_or_missing_camera_is_waited_for_then_left_out(scene):
         _blobs(node, c, 2, views[c])
     assert len(emitted()) == 3
     _blobs(node, 0, 9, views[0])
-    time.sleep(0.08)
+    time.sleep(0.6)
     node.poll(0.0)                                       # one camera alone cannot make a point
     assert node.incomplete == 1 and len(emitted()) == 3
     _blobs(node, 1, 99, "not an array")
