@@ -55,6 +55,22 @@ def test_messages_round_trip_and_every_kind_of_junk_is_refused():
             messages.decode(wire)
 
 
+def test_non_finite_numbers_bad_images_and_bool_counts_are_refused():
+    import msgpack
+    centres = np.array([[1.5, 2.5]])
+    good = msgpack.unpackb(messages.encode_blobs("c", 0, 1, 0.0, centres, np.zeros(1), 0.0))
+    frame = msgpack.unpackb(messages.encode_frame(3, 0.05, np.ones((1, 3)), np.zeros((1, 7)), image=2))
+    junk = [{**good, "time_s": float("nan")}, {**good, "ms_2d": float("inf")},
+            {**good, "areas_px": np.full(1, np.nan, "<f4").tobytes()}, {**good, "n": True},
+            {**frame, "image": "two"}, {**frame, "image": -1}, {**frame, "image": 2.5},
+            {**frame, "capsules": np.full(7, np.inf).tobytes()}, {**good, "n": 10**12}]
+    for doc in junk:
+        with pytest.raises(messages.MessageError):
+            messages.decode(msgpack.packb(doc))
+    hidden = messages.decode(msgpack.packb({**frame, "points_mm": np.full(3, np.nan).tobytes()}))
+    assert np.isnan(hidden["points_mm"]).all()      # a hidden marker still travels
+
+
 # --- simulated cameras, a process each -------------------------------------------------------------------------------
 def test_simulated_cameras_in_processes_send_blobs_and_close_leaves_no_process(tmp_path):
     node, sink, clock = _cameras(tmp_path, images=True)

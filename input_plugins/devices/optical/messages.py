@@ -26,8 +26,9 @@ parent → camera process (the parent's PUSH, connected to the camera's PULL)
 ``stop``     the process closes its sockets and exits
 ===========  ====================================================================================================
 
-A message that is not msgpack, lacks a field, has a field of the wrong type or an array whose byte length does
-not match its count raises `MessageError`; the receiver drops it and counts it.
+A message that is not msgpack, lacks a field, has a field of the wrong type, a non-finite number (NaN markers in
+``points_mm`` excepted: hidden markers) or an array whose byte length does not match its count raises
+`MessageError`; the receiver drops it and counts it.
 
 >>> import numpy as np
 >>> wire = encode_blobs("cam0", 0, 7, 0.125, np.array([[10.5, 20.25]]), np.array([12.0]), 0.3)
@@ -58,6 +59,8 @@ _REQUIRED: dict[str, dict[str, tuple[type, ...]]] = {
     "frame": {"frame": (int,), "time_s": (float, int)},
     "stop": {},
 }
+# field -> type a message may carry (the folder camera's frame number)
+_OPTIONAL = {"image": (int,)}
 # array field -> (count field, columns, dtype)
 _ARRAYS = {"centres_px": ("n", 2, "<f8"), "areas_px": ("n", 1, "<f4"), "points_mm": ("n", 3, "<f8"),
            "capsules": ("c", 7, "<f8")}
@@ -126,17 +129,22 @@ def decode(wire: bytes) -> dict[str, Any]:
         value = doc.get(key)
         if not isinstance(value, types) or isinstance(value, bool):
             raise MessageError(f"{kind}: field {key!r} is {value!r}, wanted {types[0].__name__}")
+        if isinstance(value, float) and not np.isfinite(value):
+            raise MessageError(f"{kind}: field {key!r} is {value!r}, wanted a finite number")
+    for key, types in _OPTIONAL.items():
+        if key in doc and (not isinstance(doc[key], types) or isinstance(doc[key], bool) or doc[key] < 0):
+            raise MessageError(f"{kind}: field {key!r} is {doc[key]!r}, wanted a {types[0].__name__} >= 0")
     for key, (count_key, columns, dtype) in _ARRAYS.items():
         if key not in doc:
             continue
         count, raw = doc.get(count_key), doc[key]
-        if not isinstance(count, int) or not isinstance(raw, bytes) or count < 0:
+        if not isinstance(count, int) or isinstance(count, bool) or not isinstance(raw, bytes) or count < 0:
             raise MessageError(f"{kind}: {key} without a valid count {count_key!r}")
         width = np.dtype(dtype).itemsize * columns
         if len(raw) != count * width:
             raise MessageError(f"{kind}: {key} holds {len(raw)} bytes, {count} rows need {count * width}")
         array = np.frombuffer(raw, dtype=dtype).astype(float)
+        if key != "points_mm" and not np.isfinite(array).all():     # a NaN marker is one the camera cannot see
+            raise MessageError(f"{kind}: {key} holds NaN or infinity")
         doc[key] = array.reshape(count, columns) if columns > 1 else array
-    if "centres_px" in doc and not np.isfinite(doc["centres_px"]).all():
-        raise MessageError(f"{kind}: centres_px holds NaN or infinity")
     return doc
