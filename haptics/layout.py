@@ -115,10 +115,10 @@ class TactorLayout:
                 raise LayoutError(f"{where}.device {device!r} must be a device name of the rig's outputs")
             if isinstance(tactor, bool) or not isinstance(tactor, int) or tactor < 0:
                 raise LayoutError(f"{where}.tactor {tactor!r} must be an index >= 0")
-            if segment not in SEGMENTS:
+            if not isinstance(segment, str) or segment not in SEGMENTS:
                 raise LayoutError(f"{where}.segment {segment!r} is not a segment of the avatar; use one of "
                                   f"{', '.join(SEGMENTS)}")
-            if axis not in AXES:
+            if not isinstance(axis, str) or axis not in AXES:
                 raise LayoutError(f"{where}.axis {axis!r} is not an axis; use one of {', '.join(AXES)}")
             position = item["position"]
             try:

@@ -13,6 +13,7 @@ False
 """
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field
 from datetime import datetime, timezone
 from typing import Any
@@ -221,6 +222,11 @@ def copy_plain(value: Any) -> Any:
     return value
 
 
+def _finite_number(value: Any) -> bool:
+    """A number a setting can hold: an int or float (not a bool), not NaN or infinite."""
+    return not isinstance(value, bool) and isinstance(value, (int, float)) and math.isfinite(value)
+
+
 def haptics_settings(data: Any, path: str = "<profile>") -> dict[str, Any]:
     """The ``haptics:`` block with every missing key at its default, checked; a bad value names its field.
 
@@ -255,13 +261,13 @@ def haptics_settings(data: Any, path: str = "<profile>") -> dict[str, Any]:
         settings["strength"][mode] = float(value)
     if "calibration_factor" in data:
         factor = data["calibration_factor"]
-        if isinstance(factor, bool) or not isinstance(factor, (int, float)) or factor <= 0:
+        if not _finite_number(factor) or factor <= 0:
             raise ProfileError(path, f"haptics.calibration_factor: must be a number above 0, not {factor!r}",
                                f"{fix} 1.0")
         settings["calibration_factor"] = float(factor)
     trials = data.get("calibration_trials") or []
     if not isinstance(trials, list) or not all(
-            isinstance(t, (list, tuple)) and len(t) == 2 and all(isinstance(v, (int, float)) for v in t)
+            isinstance(t, (list, tuple)) and len(t) == 2 and all(_finite_number(v) for v in t)
             for t in trials):
         raise ProfileError(path, "haptics.calibration_trials: must be a list of [indicated, perceived] speeds", fix)
     settings["calibration_trials"] = [[float(a), float(b)] for a, b in trials]

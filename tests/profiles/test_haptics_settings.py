@@ -52,3 +52,35 @@ def test_bad_values_are_refused_naming_the_field(block, field):
     with pytest.raises(ProfileError) as caught:
         Profile.from_dict(data, "profile.yaml")
     assert field in str(caught.value) and "profile.yaml" in str(caught.value)
+
+
+@pytest.mark.parametrize("block, field", [
+    ({"calibration_factor": float("nan")}, "haptics.calibration_factor"),
+    ({"calibration_factor": float("inf")}, "haptics.calibration_factor"),
+    ({"calibration_trials": [[True, 0.3]]}, "haptics.calibration_trials"),
+    ({"calibration_trials": [[0.2, float("nan")]]}, "haptics.calibration_trials"),
+])
+def test_a_number_that_is_not_finite_or_a_bool_is_refused_naming_the_field(block, field):
+    data = Profile.new("P-9").to_dict()
+    data["haptics"] = block
+    with pytest.raises(ProfileError) as caught:
+        Profile.from_dict(data, "profile.yaml")
+    assert field in str(caught.value) and "profile.yaml" in str(caught.value)
+
+
+def test_a_malformed_stored_layout_from_the_file_falls_back_to_the_default_with_a_notice(tmp_path):
+    """A layout whose axis is a list in the YAML (unhashable): the service keeps the profile, uses the default map."""
+    from game.haptics_service import HapticsService
+
+    store = ProfileStore(tmp_path)
+    profile = store.load_or_create("P-10")
+    store.save(profile)
+    data = yaml.safe_load(store.path("P-10").read_text())
+    data["haptics"]["layout"] = {"placements": [{"device": "sleeve", "tactor": 0, "segment": "forearm_r",
+                                                 "position": [0.1, 0.0, 0.04], "axis": ["+x"]}]}
+    store.path("P-10").write_text(yaml.safe_dump(data))
+    loaded = store.load("P-10")
+    notices: list[str] = []
+    service = HapticsService(None, loaded, notify=notices.append)
+    assert service.layout.placements is not None
+    assert notices and "haptics layout placements[0]" in notices[0] and "P-10" in notices[0]
