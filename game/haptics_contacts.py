@@ -126,6 +126,7 @@ class BodyContacts:
         self.traverser = CollisionTraverser("haptics-body")
         self.queue = CollisionHandlerQueue()
         self._bodies: dict[str, tuple[NodePath, NodePath]] = {}    # segment -> (its joint, its collision node)
+        self._joints: dict[str, NodePath] = {}       # the avatar's joints of ``segments`` when the solids were made
         self._last: dict[tuple[int, str], float] = {}               # (object, segment) -> when last felt
         self.objects = 0
         self._build()
@@ -136,9 +137,8 @@ class BodyContacts:
             body.removeNode()
         self._bodies.clear()
         names = set(self.avatar.names()) if self.avatar is not None else set()
-        for segment in self.segments:
-            if segment not in names:
-                continue
+        self._joints = {s: self.avatar.joint(s) for s in self.segments if s in names}
+        for segment in self._joints:
             found = _bone_solid(self.avatar, segment)
             if found is None:
                 continue
@@ -158,14 +158,18 @@ class BodyContacts:
         self._build()
 
     def _rebuilt(self) -> bool:
-        """The avatar drew a new body since the solids were made (its joints are other nodes now)."""
-        for segment, (joint, _) in self._bodies.items():
+        """The avatar drew a new body since the solids were made (its joints are other nodes now, or some are new
+        or gone). A bone with no geometry to fill stays without a solid: it is not retried every frame."""
+        for segment, joint in self._joints.items():
             try:
                 if self.avatar.joint(segment) != joint:
                     return True
             except KeyError:
                 return True
-        return not self._bodies and bool(set(self.segments) & set(self.avatar.names()))
+        if len(self._joints) == len(self.segments):
+            return False
+        names = self.avatar.names()
+        return any(s in names for s in self.segments if s not in self._joints)
 
     def touchable(self, node: NodePath, intensity: float = 1.0, name: str = "") -> list[NodePath]:
         self.objects += 1

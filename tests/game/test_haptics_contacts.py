@@ -255,3 +255,31 @@ def test_temple_a_refused_lane_change_sways_the_explorer_against_the_wall():
     # The wall on the right pushes inwards (-x): the outer side of the hanging right arm (dorsal 0, 4, 8).
     assert {row[2] for row in touched} <= {0, 4, 8}
     assert abs(rig.avatar.root.getX(rig.world) - 2.4) < 0.05                   # and back in the lane
+
+
+def test_a_bone_with_nothing_to_fill_is_not_rebuilt_every_frame():
+    """A segment the avatar has but draws nothing for gets no solid, once: step does not redo the build per frame;
+    a new body (other joints) is still picked up."""
+
+    class Bare:                                 # an avatar whose forearm joint has no geometry under it
+        def __init__(self) -> None:
+            self.root = NodePath("bare")
+            self.joints = {"forearm_r": self.root.attachNewNode("joint-forearm_r")}
+
+        def names(self) -> list[str]:
+            return list(self.joints)
+
+        def joint(self, name: str) -> NodePath:
+            return self.joints[name]
+
+    world, avatar = NodePath("world"), Bare()
+    avatar.root.reparentTo(world)
+    contacts = BodyContacts(world, avatar, ["forearm_r"])
+    builds = []
+    contacts._build = lambda original=contacts._build: (builds.append(1), original())[1]
+    for k in range(10):
+        assert contacts.step(k * DT_S) == []
+    assert builds == []
+    avatar.joints["forearm_r"] = avatar.root.attachNewNode("joint-forearm_r")      # the avatar rebuilt its body
+    contacts.step(1.0)
+    assert builds == [1]
