@@ -49,6 +49,7 @@ from durable.atomic import atomic_write_text
 
 ROTATION_TOLERANCE = 1e-6      # |R R^T - I| and |det R - 1|: a YAML round trip keeps 1e-16, hand-typed R 1e-4
 CAMERA_KEYS = ("name", "width", "height", "K", "dist", "R", "t")
+MAX_IMAGE_PX = 65536          # width or height: larger is a typing error (and no image buffer would hold it)
 UNDISTORT_ITERATIONS = 8       # Newton steps: ~1e-12 px for |k1| <= 0.3 over the whole image
 
 
@@ -224,6 +225,10 @@ def load_camera_file(path: Path | str) -> tuple[list[Camera], dict[str, Any]]:
     entries = doc["cameras"]
     if not isinstance(entries, list) or not entries:
         raise CameraFileError(path, "cameras", "not a non-empty list", "list one mapping per camera")
+    calibration = doc.get("calibration")
+    if calibration is not None and not isinstance(calibration, dict):
+        raise CameraFileError(path, "calibration", f"a {type(calibration).__name__}, not a mapping",
+                              "give the calibration's report as a mapping (key: value), or leave it out")
     cameras = [_camera_from(path, f"cameras[{i}]", entry) for i, entry in enumerate(entries)]
     seen: dict[str, int] = {}
     for i, cam in enumerate(cameras):
@@ -238,7 +243,7 @@ def load_camera_file(path: Path | str) -> tuple[list[Camera], dict[str, Any]]:
 def _camera_from(path: Path, where: str, entry: Any) -> Camera:
     if not isinstance(entry, dict):
         raise CameraFileError(path, where, "not a mapping", f"give {{{', '.join(CAMERA_KEYS)}}}")
-    unknown = sorted(set(entry) - set(CAMERA_KEYS))
+    unknown = sorted(set(map(str, entry)) - set(CAMERA_KEYS))     # str: YAML keys may be numbers
     if unknown:
         raise CameraFileError(path, f"{where}.{unknown[0]}", "unknown key",
                               f"a camera has only {', '.join(CAMERA_KEYS)} (a misspelling?)")
@@ -246,13 +251,15 @@ def _camera_from(path: Path, where: str, entry: Any) -> Camera:
         if key not in entry:
             raise CameraFileError(path, f"{where}.{key}", "missing", _FIX[key])
     name = entry["name"]
-    if not isinstance(name, str | int) or not str(name).strip() or "/" in str(name):
+    if (isinstance(name, bool) or not isinstance(name, str | int) or not str(name).strip() or "/" in str(name)
+            or str(name) in (".", "..")):
         raise CameraFileError(path, f"{where}.name", f"{name!r} is not a usable name", _FIX["name"])
     size = {}
     for key in ("width", "height"):
         value = entry[key]
-        if isinstance(value, bool) or not isinstance(value, int) or value <= 0:
-            raise CameraFileError(path, f"{where}.{key}", f"{value!r} is not a positive whole number", _FIX[key])
+        if isinstance(value, bool) or not isinstance(value, int) or not 0 < value <= MAX_IMAGE_PX:
+            raise CameraFileError(path, f"{where}.{key}", f"{value!r} is not a positive whole number up to "
+                                  f"{MAX_IMAGE_PX}", _FIX[key])
         size[key] = value
     K = _matrix(path, f"{where}.K", entry["K"], (3, 3))
     if abs(K[1, 0]) > 1e-9 or abs(K[2, 0]) > 1e-9 or abs(K[2, 1]) > 1e-9 or abs(K[2, 2] - 1) > 1e-9:
@@ -275,6 +282,8 @@ def _camera_from(path: Path, where: str, entry: Any) -> Camera:
 
 def _matrix(path: Path, where: str, value: Any, shape: tuple[int, ...] | None) -> np.ndarray:
     try:
+        if not _numbers_only(value):
+            raise TypeError(value)           # "1.5" or true: numpy would take them as numbers
         array = np.array(value, dtype=float)
     except (TypeError, ValueError):
         raise CameraFileError(path, where, "not a list of numbers", _FIX[where.rsplit(".", 1)[1]]) from None
@@ -285,8 +294,15 @@ def _matrix(path: Path, where: str, value: Any, shape: tuple[int, ...] | None) -
     return array
 
 
+def _numbers_only(value: Any) -> bool:
+    """Numbers, or lists of them (however nested): no strings, booleans or mappings."""
+    if isinstance(value, list | tuple):
+        return all(_numbers_only(v) for v in value)
+    return isinstance(value, int | float) and not isinstance(value, bool)
+
+
 _FIX = {
-    "name": "give a non-empty name without '/' (it names the camera's frame folder)",
+    "name": "give a non-empty name without '/', not '.' or '..' (it names the camera's frame folder)",
     "width": "give the image width in pixels",
     "height": "give the image height in pixels",
     "K": "give K as 3 rows [[fx, s, cx], [0, fy, cy], [0, 0, 1]] in pixels, fx and fy positive",

@@ -148,6 +148,15 @@ BAD = [
     (dict(name="a"), "cameras[1].name", "repeats cameras[0]"),
     (dict(name="a/b"), "cameras[1].name", "not a usable name"),
     (dict(dsit=[0, 0, 0, 0, 0]), "cameras[1].dsit", "unknown key"),
+    ({7: "x"}, "cameras[1].7", "unknown key"),                       # a number key next to the names
+    (dict(t=[True, False, 1]), "cameras[1].t", "not a list of numbers"),
+    (dict(t="3000"), "cameras[1].t", "not a list of numbers"),
+    (dict(K=[[500, 0, 320], [0, 500, 240], [0, 0, "1"]]), "cameras[1].K", "not a list of numbers"),
+    (dict(t=[[0], [0, 1], 3000]), "cameras[1].t", "not a list of numbers"),
+    (dict(width=10**30), "cameras[1].width", "up to 65536"),
+    (dict(height=True), "cameras[1].height", "positive whole number"),
+    (dict(name=".."), "cameras[1].name", "not a usable name"),
+    (dict(name=True), "cameras[1].name", "not a usable name"),
 ]
 
 
@@ -180,6 +189,9 @@ def test_missing_keys_and_bad_files(tmp_path):
     path.write_text("cameras: []\n")
     with pytest.raises(CameraFileError, match="cameras: not a non-empty list"):
         load_cameras(path)
+    path.write_text(yaml.safe_dump({"cameras": [_entry()], "calibration": "wand"}))
+    with pytest.raises(CameraFileError, match="calibration: a str, not a mapping; fix: "):
+        load_camera_file(path)
     path.write_text("something: 1\n")
     with pytest.raises(CameraFileError, match="cameras: missing"):
         load_cameras(path)
