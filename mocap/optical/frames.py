@@ -74,7 +74,14 @@ class FrameFolder:
                 raise FrameFolderError(folder, f"camera {name!r}: no such folder (found: {', '.join(found) or 'none'})",
                                        f"record camera {name}'s frames into that folder as <frame:06d>.png, or "
                                        "correct the camera's name in the camera file")
-            numbers = {int(m.group(1)) for m in map(FRAME_NAME.match, os.listdir(folder)) if m}
+            try:
+                names = os.listdir(folder)
+            except OSError as exc:
+                raise FrameFolderError(folder, f"camera {name!r}: the folder cannot be listed ({exc.strerror})",
+                                       "give this user read and execute permission on the folder") from None
+            # Only the names frame_path() gives: 0000001.png would be listed as frame 1 but read as 000001.png.
+            numbers = {int(m.group(1)) for m in map(FRAME_NAME.match, names)
+                       if m and m.group(0) == f"{int(m.group(1)):06d}.png"}
             if not numbers:
                 raise FrameFolderError(folder, f"camera {name!r}: no frames (<frame:06d>.png)",
                                        "record the camera's frames there as 000000.png, 000001.png, ...")
@@ -108,7 +115,10 @@ class FrameFolder:
         images = []
         for c, name in enumerate(self.camera_names):
             path = frame_path(self.path, name, index)
-            image = cv2.imread(str(path), cv2.IMREAD_UNCHANGED)
+            try:
+                image = cv2.imread(str(path), cv2.IMREAD_UNCHANGED)
+            except cv2.error:
+                image = None
             if image is None:
                 if not path.exists():
                     raise FrameFolderError(path, f"frame {index} of camera {name!r} is missing",
@@ -131,7 +141,11 @@ class FrameFolder:
 def _grey8(path: Path, image: np.ndarray) -> np.ndarray:
     if image.dtype != np.uint8:
         raise FrameFolderError(path, f"{image.dtype} pixels", "save the frames as 8-bit grey PNGs")
-    if image.ndim == 3:
+    if image.ndim not in (2, 3) or (image.ndim == 3 and image.shape[2] not in (1, 3, 4)):
+        raise FrameFolderError(path, f"an image of shape {image.shape}", "save the frames as 8-bit grey PNGs")
+    if image.ndim == 3 and image.shape[2] == 1:
+        image = image[:, :, 0]
+    elif image.ndim == 3:
         # An IR camera recorded through a colour pipeline: the channels carry the same light.
         code = cv2.COLOR_BGRA2GRAY if image.shape[2] == 4 else cv2.COLOR_BGR2GRAY
         image = cv2.cvtColor(image, code)

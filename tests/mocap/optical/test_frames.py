@@ -1,5 +1,7 @@
 """The frames folder: complete frames in camera order, a dropped frame skipped and counted, and every bad folder
 refused with the file, the problem and the fix."""
+import os
+
 import cv2
 import numpy as np
 import pytest
@@ -44,6 +46,38 @@ def test_other_files_are_ignored(tmp_path):
     (tmp_path / "a" / ".000001.png.abc.tmp").write_bytes(b"half")
     (tmp_path / "README").write_text("x")
     assert FrameFolder(tmp_path, ["a", "b"]).indices == [0, 1, 2]
+
+
+def test_a_frame_name_that_frame_path_would_not_give_is_ignored(tmp_path):
+    _fill(tmp_path)
+    (tmp_path / "a" / "0000007.png").write_bytes(encode_png(np.zeros((6, 8), dtype=np.uint8)))
+    (tmp_path / "b" / "0000007.png").write_bytes(encode_png(np.zeros((6, 8), dtype=np.uint8)))
+    folder = FrameFolder(tmp_path, ["a", "b"])
+    assert folder.indices == [0, 1, 2] and folder.skipped == 0
+    assert [image.shape for _, images in folder for image in images] == [(6, 8)] * 6   # every listed frame reads
+
+
+def test_a_folder_that_cannot_be_listed_is_a_frame_folder_error(tmp_path, monkeypatch):
+    _fill(tmp_path)
+    real = os.listdir
+
+    def listdir(path):
+        if str(path).endswith("b"):
+            raise PermissionError(13, "Permission denied")
+        return real(path)
+
+    monkeypatch.setattr(os, "listdir", listdir)
+    with pytest.raises(FrameFolderError, match=r"camera 'b': the folder cannot be listed \(Permission denied\)"):
+        FrameFolder(tmp_path, ["a", "b"])
+
+
+def test_images_of_an_odd_shape_are_refused_and_single_channel_is_grey(tmp_path):
+    from mocap.optical.frames import _grey8
+    with pytest.raises(FrameFolderError, match=r"an image of shape \(6, 8, 2\)"):
+        _grey8(tmp_path / "x.png", np.zeros((6, 8, 2), dtype=np.uint8))
+    with pytest.raises(FrameFolderError, match="an image of shape"):
+        _grey8(tmp_path / "x.png", np.zeros(6, dtype=np.uint8))
+    assert _grey8(tmp_path / "x.png", np.zeros((6, 8, 1), dtype=np.uint8)).shape == (6, 8)
 
 
 def test_missing_camera_folder_names_the_camera_and_the_folder(tmp_path):
