@@ -101,6 +101,7 @@ class HapticsHud:
         self.dots: dict[tuple[str, int], NodePath] = {}
         self.shown: dict[tuple[str, int], float] = {}
         self.trace: dict[tuple[str, int], float] = {}
+        self._painted: dict[tuple[str, int], tuple[float, float]] = {}     # (lit, shown) each square shows now
         for placement in layout.placements:
             x, y = dot_position(placement.segment, placement.position, placement.axis)
             dot = DirectFrame(parent=self.root, frameColor=(1, 1, 1, 1), frameSize=(-DOT, DOT, -DOT, DOT),
@@ -109,6 +110,7 @@ class HapticsHud:
             key = (placement.device, placement.tactor)
             self.dots[key] = dot
             self.shown[key] = self.trace[key] = 0.0
+            self._painted[key] = (0.0, 0.0)
         self.set_on(on)
 
     def _draw_figure(self) -> None:
@@ -146,10 +148,14 @@ class HapticsHud:
             shown = max(0.0, min(1.0, max(now, self.shown[key] - fade)))
             trace = max(0.0, 1.0 if now > 0 else self.trace[key] - trace_fade)
             lit = max(0.35 + 0.65 * shown if shown > 0 else 0.0, TRACE * trace)
-            colour = tuple(o + (c - o) * lit for o, c in zip(OFF, LIT, strict=True))
-            dot.setColorScale(*colour)
-            dot.setScale(1.0 + 0.1 * shown)
             self.shown[key], self.trace[key] = shown, trace
+            if self._painted[key] == (lit, shown):      # a square at rest (most of them) is not repainted
+                continue
+            self._painted[key] = (lit, shown)
+            o_r, o_g, o_b, o_a = OFF
+            dot.setColorScale(o_r + (LIT[0] - o_r) * lit, o_g + (LIT[1] - o_g) * lit, o_b + (LIT[2] - o_b) * lit,
+                              o_a + (LIT[3] - o_a) * lit)
+            dot.setScale(1.0 + 0.1 * shown)
 
     def destroy(self) -> None:
         self.root.removeNode()

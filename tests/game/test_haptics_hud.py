@@ -50,3 +50,15 @@ def test_a_pulse_lights_its_tactor_and_fades_out():
     assert hud.trace[("sleeve", 4)] == 0.0 and hud.dots[("sleeve", 4)].getColorScale()[0] < 0.4
     hud.set_on(False)
     assert hud.label.node().getText() == "Haptics off"
+
+
+def test_squares_at_rest_are_not_repainted_every_frame():
+    hud = HapticsHud(NodePath("hud"), SLEEVE)
+    painted = []
+    for key, dot in hud.dots.items():
+        dot.setColorScale = lambda *colour, key=key: painted.append(key)
+    hud.update(0.03, {"sleeve": [0.0] * 12})
+    assert painted == []                               # nothing vibrates, nothing has: no square repainted
+    hud.update(0.03, {"sleeve": [0.0, 0.9] + [0.0] * 10})
+    assert painted == [("sleeve", 1)]                  # only the one lit
+    assert round(hud.shown[("sleeve", 1)], 2) == 0.9
