@@ -42,6 +42,7 @@ import numpy as np
 
 from haptics.commands import TactorCommand
 from haptics.layout import LayoutError, TactorLayout, bone_axis, default_layout
+from haptics.modes.augmentation import contact_commands
 from haptics.modes.saltation import DIRECTIONS, saltation_commands
 
 log = logging.getLogger(__name__)
@@ -111,6 +112,7 @@ class HapticsService:
         self.contacts: Any = None        # the body against the game's touchable objects (`game.haptics_contacts`)
         self._device_check_s = 0.0
         self._lost: set[str] = set()
+        self._rest: dict[tuple[str, str], tuple[Any, np.ndarray]] = {}    # (joint, segment) -> (joint node, rest)
         self.errors = 0
         self.hud: Any = None             # the tactors' HUD of the mini-game playing
         if output is not None:
@@ -271,10 +273,11 @@ class HapticsService:
             if now - self._last_guidance_s >= GUIDANCE_EVERY_S:
                 self._last_guidance_s = now
                 self._guidance()
-        if self.contacts is not None and self.enabled and self.profile.haptics_on(self.game or ""):
+        active = self.enabled and self.profile.haptics_on(self.game or "")
+        if self.contacts is not None and active:
             self._feel_contacts()
         if self.hud is not None:
-            self.hud.update(dt_s, self.state(), active=self.enabled and self.profile.haptics_on(self.game or ""))
+            self.hud.update(dt_s, self.state(), active=active)
         self._device_check_s += dt_s
         if self._device_check_s >= DEVICE_CHECK_S:
             self._device_check_s = 0.0
@@ -310,7 +313,6 @@ class HapticsService:
         if now - self._last_contact_s.get(segment, -math.inf) < CONTACT_REPEAT_S:
             return
         self._last_contact_s[segment] = now
-        from haptics.modes.augmentation import contact_commands
         segment = self._layout_segment(segment)
         frame = self.segment_frame(segment)
         if frame is None:
@@ -341,7 +343,6 @@ class HapticsService:
         return out
 
     def _feel_contacts(self) -> None:
-        from haptics.modes.augmentation import contact_commands
         commands: list[TactorCommand] = []
         for contact in self.contacts.step(self._wall()):
             segment = self._layout_segment(contact.segment)
@@ -461,15 +462,21 @@ class HapticsService:
         avatar, world = self.avatar, self.world
         if avatar is None or world is None:
             return None
-        name = _game_name(segment) if _game_name(segment) in avatar.names() else segment
-        if name not in avatar.names():
+        names = avatar.names()
+        game_name = _game_name(segment)
+        name = game_name if game_name in names else segment
+        if name not in names:
             return None
         joint = avatar.joint(name)
         mat = joint.getMat(world)
         m = np.array([[mat.getCell(r, c) for c in range(4)] for r in range(4)])
         joint_to_world = m[:3, :3].T                          # Panda3D's rows are the axes: transpose for columns
-        rest = _rest_rotation(joint, name, segment)
-        return m[3, :3].copy(), joint_to_world @ rest @ LAB_TO_GAME
+        # The bone's rest rotation is fixed while the joint is: found once per joint, not searched for per frame
+        # (a rebuilt body has other joint nodes, which are looked at afresh).
+        cached = self._rest.get((name, segment))
+        if cached is None or cached[0] != joint:
+            cached = self._rest[(name, segment)] = (joint, _rest_rotation(joint, name, segment))
+        return m[3, :3].copy(), joint_to_world @ cached[1] @ LAB_TO_GAME
 
     def tactor_world_position(self, device: str, tactor: int) -> np.ndarray | None:
         placement = self.layout.find(device, tactor)

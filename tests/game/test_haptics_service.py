@@ -230,3 +230,24 @@ class _Bus:
 class _Closed:
     def close(self) -> None:
         pass
+
+
+def test_a_segments_rest_rotation_is_found_once_per_joint_not_every_frame(monkeypatch):
+    import numpy as np
+
+    import game.haptics_service as service_module
+
+    rig = Rig()
+    rig.play()
+    calls = []
+    original = service_module._rest_rotation
+    monkeypatch.setattr(service_module, "_rest_rotation", lambda *a: (calls.append(a[1]), original(*a))[1])
+    first = rig.service.segment_frame("forearm_r")
+    for _ in range(5):
+        again = rig.service.segment_frame("forearm_r")
+    assert calls == ["forearm_r"]
+    assert np.allclose(first[0], again[0]) and np.allclose(first[1], again[1])
+    rig.avatar._build(load_skeleton())              # a new body: new joints, their rest looked at afresh
+    rebuilt = rig.service.segment_frame("forearm_r")
+    assert calls == ["forearm_r", "forearm_r"]
+    assert np.allclose(rebuilt[1], first[1])
