@@ -71,6 +71,38 @@ def test_non_finite_numbers_bad_images_and_bool_counts_are_refused():
     assert np.isnan(hidden["points_mm"]).all()      # a hidden marker still travels
 
 
+def test_the_reconstruction_drops_and_counts_junk_announcements_lost_lists_and_blobs(tmp_path):
+    from input_plugins.devices.optical.reconstruction import OpticalReconstruction
+    from input_plugins.sample import Sample
+    from mocap.optical.cameras import load_cameras
+    entries = [cam.to_dict() for cam in load_cameras(true_ring_file(tmp_path))]
+    node = OpticalReconstruction({})
+    node.open()
+    for value in ({"cameras": entries, "match": "index", "rate_hz": 0},
+                  {"cameras": entries, "match": "index", "rate_hz": "fast"},
+                  {"cameras": entries, "match": ["time"], "rate_hz": 60}):
+        node.on_sample(Sample(0.0, CAMERAS, value))
+    assert node.dropped == 3 and node.reconstructor is None
+    node.on_sample(Sample(0.0, CAMERAS, {"cameras": entries, "match": "time", "rate_hz": 60}))
+    assert node.reconstructor is not None and node.rate_hz == 60
+    for value in (5, ["one"], [float("inf")]):
+        node.on_sample(Sample(0.0, LOST, value))
+    for value in ({"camera": 0, "frame": float("inf"), "time_s": 0.0, "centres_px": np.zeros((0, 2))},
+                  {"camera": 0, "frame": 1, "time_s": float("nan"), "centres_px": np.zeros((0, 2))},
+                  {"camera": 0, "frame": 1, "time_s": 0.0, "centres_px": np.full((1, 2), np.nan)}):
+        node.on_sample(Sample(0.0, BLOBS, value))
+    assert node.dropped == 9 and node.live == {0, 1, 2, 3} and not any(node._queues.values())
+    with pytest.raises(NodeError, match="rate_hz -1"):
+        OpticalReconstruction({"rate_hz": -1.0}).open()
+
+
+def test_a_rate_of_zero_is_refused_at_open_not_a_division_by_zero(tmp_path):
+    node, _, _ = _cameras(tmp_path, rate_hz=0.0, processes=False)
+    with pytest.raises(NodeError, match="rate_hz 0; fix: give the frames per second"):
+        node.open()
+    assert node.links == []
+
+
 # --- simulated cameras, a process each -------------------------------------------------------------------------------
 def test_simulated_cameras_in_processes_send_blobs_and_close_leaves_no_process(tmp_path):
     node, sink, clock = _cameras(tmp_path, images=True)

@@ -178,6 +178,9 @@ class OpticalCameras(Filter):
     # --- life cycle -------------------------------------------------------------------------------------------
     def open(self) -> None:
         self.close()
+        rate_hz = self.config["rate_hz"]
+        if not np.isfinite(rate_hz) or rate_hz <= 0:
+            raise NodeError(f"optical_cameras: rate_hz {rate_hz:g}; fix: give the frames per second, e.g. 60")
         specs = self.prepare()
         options = {"threshold": self.config["threshold"], "min_area_px": self.config["min_area_px"],
                    "max_area_px": self.config["max_area_px"]}

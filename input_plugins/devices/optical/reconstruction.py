@@ -61,6 +61,9 @@ class OpticalReconstruction(Filter):
     }
 
     def open(self) -> None:
+        if self.config["rate_hz"] < 0:
+            raise NodeError(f"optical_reconstruction: rate_hz {self.config['rate_hz']:g}; fix: the cameras' frame "
+                            "rate, or 0 for the rate they announce")
         if self.config["match"] not in MATCHES:
             raise NodeError(f"optical_reconstruction: match {self.config['match']!r}; fix: one of "
                             f"{', '.join(MATCHES)}")
@@ -107,7 +110,12 @@ class OpticalReconstruction(Filter):
         elif sample.stream == CAMERAS:
             self._announced(sample.value)
         elif sample.stream == LOST:
-            self.live = set(range(self.camera_count)) - {int(i) for i in sample.value}
+            try:
+                lost = {int(i) for i in sample.value}
+            except (TypeError, ValueError, OverflowError):
+                self.dropped += 1        # not a list of camera indices: counted, never fatal
+                return
+            self.live = set(range(self.camera_count)) - lost
             self._flush()
         else:
             self.emit(sample)
@@ -116,8 +124,17 @@ class OpticalReconstruction(Filter):
         if not isinstance(value, dict):
             self.dropped += 1
             return
-        self.match = self.config["match"] if self.config["match"] != "auto" else str(value.get("match", "index"))
-        self.rate_hz = self.config["rate_hz"] or float(value.get("rate_hz", 60.0))
+        match = self.config["match"] if self.config["match"] != "auto" else value.get("match", "index")
+        try:
+            rate_hz = float(self.config["rate_hz"] or value.get("rate_hz", 60.0))
+        except (TypeError, ValueError):
+            rate_hz = float("nan")
+        if match not in MATCHES[1:] or not np.isfinite(rate_hz) or rate_hz <= 0:
+            self.dropped += 1            # a rate of 0 would divide by zero at every frame
+            self.last_error = f"optical.cameras unreadable: match {match!r}, rate_hz {value.get('rate_hz')!r}"
+            log.warning("optical_reconstruction: %s", self.last_error)
+            return
+        self.match, self.rate_hz = str(match), rate_hz
         if self.config["cameras"] and self.reconstructor is not None:
             self._pending.clear()        # the cameras (re)opened: their frame count starts again
             self._queues = {i: deque() for i in range(self.camera_count)}
@@ -137,7 +154,10 @@ class OpticalReconstruction(Filter):
         try:
             camera, frame, time_s = int(value["camera"]), int(value["frame"]), float(value["time_s"])
             centres = np.asarray(value["centres_px"], dtype=float).reshape(-1, 2)
-        except (KeyError, TypeError, ValueError):
+        except (KeyError, TypeError, ValueError, OverflowError):     # OverflowError: int(inf)
+            self.dropped += 1
+            return
+        if not np.isfinite(time_s) or not np.isfinite(centres).all():
             self.dropped += 1
             return
         if self.reconstructor is None or not 0 <= camera < self.camera_count:
