@@ -13,12 +13,13 @@ from assets import shapes
 from game.avatar import Avatar, load_skeleton
 from game.haptics_contacts import BodyContacts, touchable
 from game.haptics_service import CONTACT_RENEW_S, HapticsService
-from game.minigame_api import HapticsApi, MiniGameServices, MovementLog, RewardCollector
+from game.minigame_api import HapticsApi, MiniGameServices, MovementLog
 from haptics.output import HapticOutput
 from input_plugins.bus import BusReader, SignalBus
 from input_plugins.clock import SteppedClock
 from minigames.temple_of_magupta.game import TempleOfMagupta
 from profiles.profile import Profile
+from tests.minigames import game_stubs
 
 SLEEVE = [{"type": "simulated_haptics", "name": "sleeve", "tactors": 12}]
 DT_S = 1 / 30
@@ -166,26 +167,15 @@ def test_a_rebuilt_body_gets_new_solids():
     assert len(rig.augmentation()) > before
 
 
-class _Kind:
-    label, colour = "piece", (1.0, 1.0, 1.0)
-
-
-class _Quiet:
-    def play(self, *args, **kwargs):
-        pass
-
-    play_at = tone = ambience = play
-
-
 def _temple(rig: Rig, params: dict) -> tuple[TempleOfMagupta, SignalBus, SteppedClock]:
     clock = SteppedClock()
     bus = SignalBus(clock)
-    rewards = RewardCollector({k: _Kind() for k in ("shell", "coin", "jade", "mask")}, {}, set_size=5)
+    rewards = game_stubs.rewards()
     game = TempleOfMagupta()
     values = {name: p.default for name, p in TempleOfMagupta.parameters.items()} | params
     services = MiniGameServices(
-        bus=BusReader(bus), hud=_hud(), audio=_Quiet(), avatar=rig.avatar, rewards=rewards, log=MovementLog(),
-        params=values, world=rig.world, camera=NodePath("camera"), shapes=shapes, haptics=rig.api)
+        bus=BusReader(bus), hud=_hud(), audio=game_stubs.Quiet(), avatar=rig.avatar, rewards=rewards,
+        log=MovementLog(), params=values, world=rig.world, camera=NodePath("camera"), shapes=shapes, haptics=rig.api)
     game.start(services)
     rig.scene.game = game
     return game, bus, clock

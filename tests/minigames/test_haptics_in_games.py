@@ -18,6 +18,7 @@ from minigames.lantern_lift.game import LanternLift
 from minigames.temple_of_magupta.game import TempleOfMagupta
 from minigames.three_wind_gods.game import ThreeWindGods
 from minigames.three_wind_gods.rules import AXES
+from tests.minigames import game_stubs
 
 DT_S = 1 / 30
 
@@ -64,14 +65,14 @@ class Play:
         api = HapticsApi()
         if haptics_on:
             api.bind(self.recorder)
-        rewards = RewardCollector({k: _Kind() for k in ("shell", "coin", "jade", "mask")}, {}, set_size=5)
+        rewards = game_stubs.rewards()
         self.game = cls()
         values = {name: p.default for name, p in cls.parameters.items()} | (params or {})
         self.avatar = Avatar(self.world, load_skeleton())
         self.services = MiniGameServices(
-            bus=BusReader(self.bus), hud=Hud(NodePath("aspect2d"), 16 / 9), audio=_Quiet(), avatar=self.avatar,
-            rewards=rewards, log=MovementLog(), params=values, world=self.world, camera=NodePath("camera"),
-            shapes=shapes, haptics=api)
+            bus=BusReader(self.bus), hud=Hud(NodePath("aspect2d"), 16 / 9), audio=game_stubs.Quiet(),
+            avatar=self.avatar, rewards=rewards, log=MovementLog(), params=values, world=self.world,
+            camera=NodePath("camera"), shapes=shapes, haptics=api)
         self.signals: dict[str, object] = {}
         self.game.start(self.services)
 
@@ -84,17 +85,6 @@ class Play:
             for name, value in self.signals.items():
                 self.bus.publish(name, value)
             self.game.update(DT_S)
-
-
-class _Kind:
-    label, colour = "piece", (1.0, 1.0, 1.0)
-
-
-class _Quiet:
-    def play(self, *args, **kwargs):
-        pass
-
-    play_at = tone = ambience = play
 
 
 def test_lantern_lift_cues_the_line_crossed_and_each_lantern_lit():
@@ -203,3 +193,12 @@ def test_a_game_with_feedback_off_runs_the_same():
     play.signals["reach.left.height_m"] = 1.0
     play.frames(10)
     assert play.game.lit == 1 and not play.recorder.calls and not play.services.haptics.enabled
+
+
+def test_the_shared_stubs_give_silent_audio_and_the_temples_reward_kinds():
+    quiet = game_stubs.Quiet()
+    assert quiet.play("x") is None and quiet.play_at("x", (0, 0, 0)) is None and quiet.tone(440) is None
+    assert quiet.ambience("sea", volume=0.2) is None
+    collector = game_stubs.rewards()
+    assert isinstance(collector, RewardCollector)
+    assert set(game_stubs.REWARD_KINDS) == {"shell", "coin", "jade", "mask"}
