@@ -221,6 +221,26 @@ def test_a_frames_folder_plays_as_live_cameras(tmp_path):
     graph.close()
 
 
+def test_an_unreadable_frame_loses_its_camera_with_the_file_named_and_the_rest_go_on(tmp_path):
+    from mocap.optical.frames import frame_path, write_frame
+    from mocap.optical.simulate import ring_of_cameras
+    for k in range(3):
+        for camera in ring_of_cameras(3, 320, 256):
+            write_frame(tmp_path / "frames", camera.name, k, np.zeros((256, 320), np.uint8))
+    frame_path(tmp_path / "frames", "cam2", 1).write_bytes(b"not a png")
+    node = OpticalCameras({"source": "folder", "path": str(tmp_path / "frames"), "loop": False, "processes": False,
+                           "cameras": str(true_ring_file(tmp_path, 3, 320, 256))}, Context(clock=SteppedClock()))
+    sink = Collect({}, node.context)
+    sink.add_input(node)
+    graph = Graph([sink])
+    graph.open()
+    _step(graph, node.context.clock, 4)
+    assert node.links[1].lost and "000001.png: cannot be read as an image" in node.links[1].error
+    assert not node.lost and sink.of(LOST)[-1].value == [1]
+    assert sorted(b.value["camera"] for b in sink.of(BLOBS)) == [0, 0, 0, 1, 2, 2, 2]
+    graph.close()
+
+
 def test_a_frames_folder_missing_a_camera_names_it(tmp_path):
     cameras_file = true_ring_file(tmp_path, 2, 320, 256)
     from mocap.optical.frames import write_frame
@@ -236,6 +256,8 @@ def test_uvc_probe_is_honest_and_a_missing_device_is_named(tmp_path):
     assert status.startswith(("usable", "device not found", "library missing"))
     if not status.startswith("usable"):
         assert "optical_cameras" in OpticalCameras.probe() or "uvc: " in OpticalCameras.probe()
+    every = OpticalCameras.probe()
+    assert f"uvc: {status}" in every or every.startswith("library missing"), every    # the dispatcher tells uvc's
     cameras_file = true_ring_file(tmp_path, 2, 320, 256)
     node = OpticalCameras({"source": "uvc", "cameras": str(cameras_file), "devices": ["/dev/no-such-camera", 7],
                            "processes": False})
