@@ -21,7 +21,7 @@ from typing import Any
 from panda3d.core import Geom, GeomNode, GeomTristrips, GeomVertexData, GeomVertexFormat, GeomVertexWriter, NodePath
 
 from game.hud import GREEN, GREY, HIGHLIGHT, WHITE, YELLOW
-from haptics.layout import AXES, TactorLayout, TactorPlacement, bone_axis
+from haptics.layout import AXES, LayoutError, TactorLayout, TactorPlacement, bone_axis
 from haptics.modes.saltation import fit_calibration_factor
 from profiles.profile import HAPTICS_MODES, copy_plain
 from scenes.configure_goals import BAND, PANEL_TOP, ROW_BAND, fit_to_screen, move_row
@@ -113,8 +113,14 @@ class HapticsPanel:
     def _current_layout(self) -> TactorLayout:
         if self.haptics is not None:
             return self.haptics.layout
-        return TactorLayout.from_dict(self.profile.haptics["layout"], "profile") if self.profile.haptics.get(
-            "layout") else TactorLayout([])
+        stored = self.profile.haptics.get("layout")
+        if not stored:
+            return TactorLayout([])
+        try:
+            return TactorLayout.from_dict(stored, f"profile of {self.profile.patient}")
+        except LayoutError as exc:           # a hand-edited map: say what is wrong, edit from an empty one
+            self.services.notices.post(f"Haptics: the stored tactor layout is not usable ({exc})")
+            return TactorLayout([])
 
     def _devices_line(self) -> str:
         output = getattr(self.haptics, "output", None)

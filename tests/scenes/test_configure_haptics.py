@@ -161,3 +161,14 @@ def test_without_a_device_the_editor_says_so(tmp_path):
     s.press("enter")
     assert any("No haptic device" in n for n in s.services.notices.all)
     s.close()
+
+
+def test_a_malformed_stored_layout_without_a_service_opens_the_panel_with_a_notice(tmp_path):
+    s = HapticsScreen(tmp_path, device=False)
+    s.services.haptics = None
+    s.profile.haptics["layout"] = {"placements": [{"device": "sleeve", "tactor": 0, "segment": "forearm_r",
+                                                   "position": [0.1, 0.0], "axis": "+x"}]}
+    s.choose("haptics")
+    assert s.panel is not None and s.panel.layout.placements == []
+    assert any("placements[0].position" in n and PATIENT in n for n in s.services.notices.all)
+    s.close()
