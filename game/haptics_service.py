@@ -277,7 +277,7 @@ class HapticsService:
         if self.contacts is not None and active:
             self._feel_contacts()
         if self.hud is not None:
-            self.hud.update(dt_s, self.state(), active=active)
+            self.hud.update(dt_s, self._levels(), active=active)
         self._device_check_s += dt_s
         if self._device_check_s >= DEVICE_CHECK_S:
             self._device_check_s = 0.0
@@ -494,6 +494,14 @@ class HapticsService:
             return {}
         try:
             return {str(k): [float(v) for v in values] for k, values in self.output.state().items()}
+        except Exception:
+            return {}
+
+    def _levels(self) -> Mapping[str, Sequence[float]]:
+        """The output's levels as it hands them out (already a copy), for the HUD every frame: not converted again
+        into new lists as `state` does for the editor."""
+        try:
+            return self.output.state()
         except Exception:
             return {}
 

@@ -251,3 +251,23 @@ def test_a_segments_rest_rotation_is_found_once_per_joint_not_every_frame(monkey
     rebuilt = rig.service.segment_frame("forearm_r")
     assert calls == ["forearm_r", "forearm_r"]
     assert np.allclose(rebuilt[1], first[1])
+
+
+def test_the_hud_is_painted_from_the_outputs_levels_without_another_copy_per_frame():
+    rig = Rig()
+    rig.play()
+    levels = {"sleeve": [0.0] * 12}
+    rig.output.state = lambda: levels
+    seen = []
+
+    class Hud:
+        def update(self, dt_s, state, active=True):
+            seen.append(state)
+
+    rig.service.hud = Hud()
+    rig.service.frame(0.03, rig.scene)
+    assert seen == [levels] and seen[0] is levels
+    assert rig.service.state() == levels and rig.service.state() is not levels      # the editor's copy
+    rig.output.state = lambda: 1 / 0                     # a device's error never reaches the frame
+    rig.service.frame(0.03, rig.scene)
+    assert seen[-1] == {}
