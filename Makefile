@@ -17,13 +17,18 @@ setup: $(STAMP)
 play: setup
 	$(PY) main.py $(ARGS)
 
-# Debian packages the tests need: espeak-ng synthesizes the spoken commands the speech tests recognise.
+# Debian packages the tests need: espeak-ng synthesizes the spoken commands the speech tests recognise; chromium
+# and its driver open the therapist's station in a real headless browser.
 system-deps:
-	@command -v espeak-ng >/dev/null 2>&1 || { \
-	  echo "installing espeak-ng (for the speech tests)"; \
+	@missing=""; \
+	command -v espeak-ng >/dev/null 2>&1 || missing="$$missing espeak-ng"; \
+	command -v chromium >/dev/null 2>&1 || missing="$$missing chromium"; \
+	command -v chromedriver >/dev/null 2>&1 || missing="$$missing chromium-driver"; \
+	[ -z "$$missing" ] || { \
+	  echo "installing$$missing (speech and browser tests)"; \
 	  SUDO=$$( [ "$$(id -u)" = 0 ] || echo sudo ); \
-	  { $$SUDO apt-get update -qq && $$SUDO apt-get install -y -qq espeak-ng >/dev/null; } \
-	    || echo "could not install espeak-ng: the speech tests will be skipped"; }
+	  { $$SUDO apt-get update -qq && $$SUDO apt-get install -y -qq $$missing >/dev/null; } \
+	    || echo "could not install$$missing: the tests that need them will be skipped"; }
 
 # The walls and the style first (a wrong import arrow fails here), then every test on both cores. xdist keeps
 # each file on one worker, so a module's shared fixture (the in-process app, the autoplay tour's one run, a
