@@ -50,6 +50,12 @@ def _usable(targets: Sequence[Target]) -> list[Target]:
     return [t for t in targets if np.isfinite(t.centre_m).all() and math.isfinite(t.radius_m) and t.radius_m >= 0]
 
 
+def _parameter_names(cls: type) -> list[str]:
+    names = [p for c in cls.__mro__ if c is not object
+             for p in inspect.signature(c.__init__).parameters if p not in ("self", "common")]
+    return list(dict.fromkeys(names))
+
+
 def _positive(owner: str, name: str, value: float) -> float:
     if not (isinstance(value, (int, float)) and math.isfinite(value) and value > 0):
         raise ValueError(f"{owner} {name} must be a positive number, got {value!r}")
@@ -80,8 +86,7 @@ class Technique:
     # --- the public API ------------------------------------------------------------------------------------------
     def parameters(self) -> dict[str, Any]:
         """The constructor's arguments as set (a per-patient setting stores these with :attr:`name`)."""
-        names = [p for c in type(self).__mro__ if c is not object
-                 for p in inspect.signature(c.__init__).parameters if p != "self"]
+        names = _parameter_names(type(self))
         values = {"tolerance_m": self.tolerance_m, "smoothing": self.smoothing,
                   "min_cutoff_hz": self.filter.min_cutoff_hz, "beta_s_per_m": self.filter.beta_s_per_m}
         return {n: values.get(n, getattr(self, n, None)) for n in dict.fromkeys(names)}
@@ -102,7 +107,14 @@ class Technique:
         body = self.filtered(body)
         if body is None:
             return _NAN3.copy()
-        return self._cursor(body)
+        return self._cursor(body, self._reference_m)
+
+    def pointer(self, body: BodyFrame, distance_m: float | None = None) -> np.ndarray:
+        """The technique's mapping alone, for this frame as given (no smoothing, no state): the virtual hand, or the
+        ray/cone's point ``distance_m`` from its start (the technique's reference distance when None)."""
+        if not body.valid:
+            return _NAN3.copy()
+        return self._cursor(body, self._reference_m if distance_m is None else distance_m)
 
     def grab(self, body: BodyFrame, target: Target) -> None:
         """Start moving ``target``: it keeps its offset from the cursor."""
@@ -157,7 +169,7 @@ class Technique:
     def _hovered(self, body: BodyFrame, targets: list[Target]) -> str | None:
         raise NotImplementedError
 
-    def _cursor(self, body: BodyFrame) -> np.ndarray:
+    def _cursor(self, body: BodyFrame, distance_m: float | None) -> np.ndarray:
         raise NotImplementedError
 
 
@@ -165,7 +177,7 @@ class _HandTechnique(Technique):
     """A virtual hand point somewhere; a target is hovered when the point is inside its sphere (+ tolerance)."""
 
     def _hovered(self, body: BodyFrame, targets: list[Target]) -> str | None:
-        point = self._cursor(body)
+        point = self._cursor(body, None)
         if not np.isfinite(point).all():
             return None
         best, best_depth = None, math.inf
@@ -189,7 +201,7 @@ class VirtualHand(_HandTechnique):
         super().__init__(**common)
         self.scale = _positive(self.name, "scale", scale)
 
-    def _cursor(self, body: BodyFrame) -> np.ndarray:
+    def _cursor(self, body: BodyFrame, distance_m: float | None) -> np.ndarray:
         return body.shoulder_m + self.scale * (body.hand_m - body.shoulder_m)
 
     def hand_for(self, body: BodyFrame, point_m: np.ndarray, reach_m: float | None = None) -> np.ndarray:
@@ -245,7 +257,7 @@ class GoGo(_HandTechnique):
     def _origin(self, body: BodyFrame) -> np.ndarray:
         return body.shoulder_m if self.origin == "shoulder" else torso_m(body)
 
-    def _cursor(self, body: BodyFrame) -> np.ndarray:
+    def _cursor(self, body: BodyFrame, distance_m: float | None) -> np.ndarray:
         origin = self._origin(body)
         arm = body.hand_m - origin
         real_m = float(np.linalg.norm(arm))
@@ -323,11 +335,11 @@ class Aperture(Technique):
         self._remember_distance(body.head_m, chosen, targets)
         return chosen.key if chosen else None
 
-    def _cursor(self, body: BodyFrame) -> np.ndarray:
+    def _cursor(self, body: BodyFrame, distance_m: float | None) -> np.ndarray:
         axis = _unit(body.hand_m - body.head_m)
         if axis is None:
             return _NAN3.copy()
-        return body.head_m + axis * (self._reference_m or self.default_distance_m)
+        return body.head_m + axis * (distance_m or self.default_distance_m)
 
     def grab(self, body: BodyFrame, target: Target) -> None:
         self._reference_m = float(np.linalg.norm(target.centre_m - body.head_m))
@@ -388,12 +400,12 @@ class Homer(Technique):
         self._remember_distance(start, chosen, targets)
         return chosen.key if chosen else None
 
-    def _cursor(self, body: BodyFrame) -> np.ndarray:
+    def _cursor(self, body: BodyFrame, distance_m: float | None) -> np.ndarray:
         ray = self._ray(body)
         if ray is None:
             return _NAN3.copy()
         start, u = ray
-        return start + u * (self._reference_m or self.default_distance_m)
+        return start + u * (distance_m or self.default_distance_m)
 
     def grab(self, body: BodyFrame, target: Target) -> None:
         self._held_m = target.centre_m.copy()
@@ -448,6 +460,4 @@ def make_technique(name: str, **params: Any) -> Technique:
     try:
         return cls(**params)
     except TypeError as error:
-        known = [p for c in cls.__mro__ if c is not object
-                 for p in inspect.signature(c.__init__).parameters if p not in ("self", "common")]
-        raise ValueError(f"{name}: {error}; its parameters are {', '.join(dict.fromkeys(known))}") from error
+        raise ValueError(f"{name}: {error}; its parameters are {', '.join(_parameter_names(cls))}") from error
