@@ -1,0 +1,390 @@
+"""Desktop AR: the webcam's image behind the game's 3D scene, registered to the ArUco marker on the table.
+
+The ArUco source publishes ``aruco.frame`` (``{"image": (H, W, 3) uint8 BGR, "K": 3×3, "dist": [...], "frame": n}``)
+and, while it sees the table marker, ``aruco.camera_from_table`` (4×4, table mm → camera mm, OpenCV camera axes: x
+right, y down, z forward). Each frame `ARView.update` draws the (undistorted) image on a card in a display region
+drawn before the 3D scene, gives the game's camera a pinhole lens made from K and places the camera so the world
+origin is the table marker: the marker's plane is z = 0, +z out of the marker, metres (the marker's x and y axes)::
+
+    ar = ARView.from_base(base, bus, notify=notices.post)   # or ARView(bus, camera=, cam=, window=, render=)
+    ...
+    ar.update()          # every frame, after the scene placed the camera (AR overrides it while active)
+    ar.state             # "inactive" | "tracking" | "marker_lost"
+    ar.close()           # the camera's lens and transform back, the card gone
+
+States: no fresh ``aruco.frame`` → ``inactive``: nothing of the AR view is drawn and the camera is the scene's own.
+A frame but no table pose for longer than ``hold_pose_s`` → ``marker_lost``: the image is shown without the 3D
+overlay (a 3D scene drawn at a stale pose would float beside the table) and ``notice`` says so. A malformed frame
+or pose (wrong dtype or shape, a NaN) is ignored and counted in ``stats``; it never raises.
+
+The image keeps its aspect: when the window's differs, the card is letterboxed (black bars) and the lens's film is
+the whole window in image pixels, so the 3D scene lines up with the image inside the bars.
+"""
+from __future__ import annotations
+
+import logging
+from collections.abc import Callable
+from typing import Any
+
+import cv2
+import numpy as np
+from panda3d.core import (
+    Camera,
+    CardMaker,
+    LMatrix4f,
+    NodePath,
+    OrthographicLens,
+    PerspectiveLens,
+    SamplerState,
+    Texture,
+)
+
+log = logging.getLogger(__name__)
+
+FRAME_SIGNAL = "aruco.frame"
+POSE_SIGNAL = "aruco.camera_from_table"
+FRAME_TIMEOUT_S = 1.0      # no new image for this long: the webcam is gone, the scene draws as without AR
+HOLD_POSE_S = 0.5          # the table marker unseen for this long: the 3D overlay is hidden
+NEAR_M, FAR_M = 0.01, 100.0   # a table-top scene: the hand may come within centimetres of the webcam
+BACKGROUND_SORT = -100     # before the game's 3D display region (sort 0) and its 2D one (sort 10)
+DIST_LENGTHS = (0, 4, 5, 8, 12, 14)   # the distortion vector lengths OpenCV accepts
+MARKER_LOST_NOTICE = "AR: table marker not seen; the 3D scene returns when the webcam sees it again"
+
+#: OpenCV camera axes (x right, y down, z forward) → Panda3D camera axes (x right, y forward, z up).
+_CV_TO_PANDA = np.array([[1.0, 0.0, 0.0], [0.0, 0.0, 1.0], [0.0, -1.0, 0.0]])
+
+
+def camera_pose_in_table(camera_from_table_mm: np.ndarray) -> np.ndarray:
+    """The Panda3D camera's 4×4 local→world matrix (column vectors, metres) from the table→camera transform (mm).
+
+    A table point p (m) is seen by the camera at R p + t; the Panda3D camera's own axes are the OpenCV ones turned
+    (y forward, z up), so its rotation in the world is Rᵀ Cᵀ and its position −Rᵀ t.
+
+    >>> pose = camera_pose_in_table(np.array([[1, 0, 0, 0], [0, -1, 0, 0], [0, 0, -1, 500], [0, 0, 0, 1.0]]))
+    >>> pose[:3, 3].round(3).tolist()          # 0.5 m above the marker, looking straight down at it
+    [0.0, 0.0, 0.5]
+    """
+    rotation, translation_m = camera_from_table_mm[:3, :3], camera_from_table_mm[:3, 3] / 1000.0
+    pose = np.eye(4)
+    pose[:3, :3] = rotation.T @ _CV_TO_PANDA.T
+    pose[:3, 3] = -rotation.T @ translation_m
+    return pose
+
+
+def to_panda_matrix(pose: np.ndarray) -> LMatrix4f:
+    """A column-vector 4×4 as Panda3D's row-vector LMatrix4f (its transpose)."""
+    return LMatrix4f(*(float(v) for v in pose.T.reshape(-1)))
+
+
+def letterbox(image_size: tuple[int, int], window_size: tuple[int, int]) -> tuple[float, float, float]:
+    """(scale, x0, y0): the image drawn ``scale`` window pixels per image pixel, its top-left corner at (x0, y0)
+    window pixels from the window's top-left, centred, whole image visible.
+
+    >>> letterbox((640, 480), (800, 450))      # a 4:3 image in a 16:9 window: bars left and right
+    (0.9375, 100.0, 0.0)
+    """
+    (width, height), (win_w, win_h) = image_size, window_size
+    scale = min(win_w / width, win_h / height)
+    return scale, (win_w - width * scale) / 2, (win_h - height * scale) / 2
+
+
+def pinhole_lens(K: np.ndarray, image_size: tuple[int, int], window_size: tuple[int, int],
+                 near_m: float = NEAR_M, far_m: float = FAR_M) -> PerspectiveLens:
+    """A Panda3D lens that maps the camera's view onto the window as the letterboxed image does.
+
+    Film units are image pixels along x: the film is the whole window measured in image pixels, the focal length
+    fx, the film height scaled by fx/fy for non-square pixels, and the film offset puts the optical axis at the
+    principal point (OpenCV's pixel centres are at integers, so the image spans -0.5 .. W-0.5).
+    """
+    fx, fy, cx, cy = float(K[0, 0]), float(K[1, 1]), float(K[0, 2]), float(K[1, 2])
+    (width, height), (win_w, win_h) = image_size, window_size
+    scale, _, _ = letterbox(image_size, window_size)
+    lens = PerspectiveLens()
+    lens.setFilmSize(win_w / scale, win_h / scale * fx / fy)
+    lens.setFocalLength(fx)
+    lens.setFilmOffset(width / 2 - cx - 0.5, (cy + 0.5 - height / 2) * fx / fy)
+    lens.setNearFar(near_m, far_m)
+    return lens
+
+
+class _Camera:
+    """The validated camera of one frame: K, distortion, image size, and the undistortion maps (cached)."""
+
+    def __init__(self, K: np.ndarray, dist: np.ndarray, size: tuple[int, int]) -> None:
+        self.K, self.dist, self.size = K, dist, size
+        self.maps = None
+        if dist.size and np.any(dist != 0):
+            # Undistorting onto the same K keeps the pinhole lens built from K exact for the image drawn.
+            self.maps = cv2.initUndistortRectifyMap(K, dist, None, K, size, cv2.CV_16SC2)
+
+    def same(self, K: np.ndarray, dist: np.ndarray, size: tuple[int, int]) -> bool:
+        return size == self.size and np.array_equal(K, self.K) and np.array_equal(dist, self.dist)
+
+
+def _parse_frame(value: Any) -> tuple[int, np.ndarray, np.ndarray, np.ndarray] | str:
+    """(frame number, image, K, dist) of a well-formed ``aruco.frame``, else a sentence saying what is wrong."""
+    if not isinstance(value, dict):
+        return f"not a dict but {type(value).__name__}"
+    image, number = value.get("image"), value.get("frame")
+    if not isinstance(image, np.ndarray) or image.dtype != np.uint8 or image.ndim != 3 or image.shape[2] != 3:
+        return "image is not an (H, W, 3) uint8 array"
+    if image.shape[0] < 2 or image.shape[1] < 2:
+        return f"image of {image.shape[1]}×{image.shape[0]} px"
+    if isinstance(number, bool) or not isinstance(number, (int, np.integer)):
+        return "frame is not an integer"
+    try:
+        K = np.asarray(value.get("K"), dtype=np.float64)
+        dist = np.asarray(value.get("dist", []), dtype=np.float64).reshape(-1)
+    except (TypeError, ValueError):
+        return "K or dist is not numeric"
+    if K.shape != (3, 3) or not np.all(np.isfinite(K)) or K[0, 0] <= 0 or K[1, 1] <= 0:
+        return "K is not a finite 3×3 with positive focal lengths"
+    if dist.size not in DIST_LENGTHS or not np.all(np.isfinite(dist)):
+        return f"dist has {dist.size} coefficients or a non-finite one"
+    return int(number), image, K, dist
+
+
+def _parse_pose(value: Any) -> np.ndarray | None:
+    """The 4×4 table→camera transform (mm) if it is a finite rigid transform, else None."""
+    try:
+        matrix = np.asarray(value, dtype=np.float64)
+    except (TypeError, ValueError):
+        return None
+    if matrix.shape != (4, 4) or not np.all(np.isfinite(matrix)):
+        return None
+    rotation = matrix[:3, :3]
+    if not np.allclose(rotation @ rotation.T, np.eye(3), atol=1e-3) or np.linalg.det(rotation) < 0:
+        return None
+    return matrix
+
+
+class ARView:
+    """The webcam's image behind the 3D scene, the game's camera registered to the table marker.
+
+    ``camera`` is the NodePath the scenes place (ShowBase's ``base.camera``), ``cam`` the NodePath of the Camera
+    node under it whose lens is swapped (``base.cam``), ``window`` the graphics output both draw into (``base.win``;
+    the background gets a display region of its own, drawn first), ``render`` the 3D root (the world frame),
+    ``bus`` the signal bus (``age_s``, ``value``). ``notify(text)`` is told once each time the table marker is lost.
+    """
+
+    def __init__(self, bus: Any, *, camera: NodePath, cam: NodePath, window: Any, render: NodePath,
+                 notify: Callable[[str], None] | None = None, frame_timeout_s: float = FRAME_TIMEOUT_S,
+                 hold_pose_s: float = HOLD_POSE_S) -> None:
+        self.bus, self.camera, self.cam, self.window, self.render = bus, camera, cam, window, render
+        self.notify = notify
+        self.frame_timeout_s, self.hold_pose_s = frame_timeout_s, hold_pose_s
+        self.state = "inactive"
+        self.stats = {"frames": 0, "texture_updates": 0, "malformed_frames": 0, "malformed_poses": 0,
+                      "size_changes": 0}
+        self.last_error = ""                  # what was wrong with the last malformed frame or pose
+        self._cam_node: Camera = cam.node()
+        self._scene_lens = self._cam_node.getLens()
+        self._scene_active = self._cam_node.isActive()
+        self._saved_transform = None          # the scene's camera transform while AR holds the camera
+        self._frame_number: int | None = None
+        self._bad_frame: Any = None           # the last malformed frame (counted once)
+        self._pose_value: Any = None
+        self._pose: np.ndarray | None = None  # the last good table→camera transform
+        self._camera: _Camera | None = None
+        self._image_size: tuple[int, int] | None = None
+        self._texture_size: tuple[int, int] = (0, 0)
+        self._window_size: tuple[int, int] = (0, 0)
+        self._lens: PerspectiveLens | None = None
+        self._build_background()
+
+    @classmethod
+    def from_base(cls, base: Any, bus: Any, **kwargs: Any) -> ARView:
+        """An ARView on a ShowBase's camera, window and render root."""
+        return cls(bus, camera=base.camera, cam=base.cam, window=base.win, render=base.render, **kwargs)
+
+    # --- the background ------------------------------------------------------------------------------------------
+    def _build_background(self) -> None:
+        self.background = NodePath("ar-background")
+        self.background.setDepthTest(False)
+        self.background.setDepthWrite(False)
+        self.background.setLightOff(1)
+        self._background_lens = OrthographicLens()
+        self._background_lens.setNearFar(-10, 10)
+        background_cam = Camera("ar-background-camera", self._background_lens)
+        self._background_cam = self.background.attachNewNode(background_cam)
+        self.region = self.window.makeDisplayRegion()
+        self.region.setSort(BACKGROUND_SORT)
+        self.region.setCamera(self._background_cam)
+        self.region.setClearColorActive(True)       # the bars of a letterboxed image are black
+        self.region.setClearColor((0, 0, 0, 1))
+        self.region.setActive(False)
+        self.texture = Texture("ar-webcam")
+        self.texture.setMinfilter(SamplerState.FT_linear)   # no mipmaps: they would be rebuilt every frame
+        self.texture.setMagfilter(SamplerState.FT_linear)
+        self.texture.setWrapU(SamplerState.WM_clamp)
+        self.texture.setWrapV(SamplerState.WM_clamp)
+        self.card: NodePath | None = None
+
+    def _texture_shape(self, width: int, height: int) -> tuple[int, int]:
+        """The texture's size: the image's, or the next powers of two where the renderer needs them (the software
+        renderer does; the image then fills the texture's top-left corner and the card's UVs crop it)."""
+        gsg = self.window.getGsg()
+        if gsg is None or gsg.getSupportsTexNonPow2():
+            return width, height
+        return 1 << (width - 1).bit_length(), 1 << (height - 1).bit_length()
+
+    def _resize(self, width: int, height: int) -> None:
+        """A new image size: a texture of that size, black, and the card's UVs on the image's part of it."""
+        tex_w, tex_h = self._texture_shape(width, height)
+        self.texture.setup2dTexture(tex_w, tex_h, Texture.T_unsigned_byte, Texture.F_rgb8)
+        self.texture.setRamImage(bytes(tex_w * tex_h * 3))
+        self._texture_size = (tex_w, tex_h)
+        self._image_size = (width, height)
+        if self.card is not None:
+            self.card.removeNode()
+        maker = CardMaker("ar-webcam-card")
+        maker.setFrame(-0.5, 0.5, -0.5, 0.5)
+        # Panda3D's rows run bottom-up and OpenCV's top-down: the image's first row is the texture's v = 0.
+        maker.setUvRange((0, height / tex_h), (width / tex_w, 0))
+        self.card = self.background.attachNewNode(maker.generate())
+        self.card.setY(1)
+        self.card.setTexture(self.texture)
+        self._window_size = (0, 0)           # lay out again
+
+    def _layout(self, window_size: tuple[int, int]) -> None:
+        """The card letterboxed in the window; the lens for this window and K."""
+        assert self._image_size is not None and self._camera is not None and self.card is not None
+        win_w, win_h = window_size
+        scale, _, _ = letterbox(self._image_size, window_size)
+        self._background_lens.setFilmSize(win_w, win_h)
+        self.card.setScale(self._image_size[0] * scale, 1, self._image_size[1] * scale)
+        self._lens = pinhole_lens(self._camera.K, self._image_size, window_size,
+                                  near_m=min(NEAR_M, self._scene_lens.getNear()), far_m=self._scene_lens.getFar())
+        self._window_size = window_size
+        if self.state != "inactive":        # a new K or window while AR holds the camera
+            self._cam_node.setLens(self._lens)
+
+    def _upload(self, image: np.ndarray) -> None:
+        """The image, undistorted, written straight into the texture's RAM image (one pass, no extra copy)."""
+        tex_w, tex_h = self._texture_size
+        height, width = image.shape[:2]
+        target = np.frombuffer(memoryview(self.texture.modifyRamImage()), dtype=np.uint8).reshape(tex_h, tex_w, 3)
+        view = target[:height, :width]
+        assert self._camera is not None
+        if self._camera.maps is None:
+            np.copyto(view, image)
+        elif (tex_w, tex_h) == (width, height):
+            cv2.remap(image, *self._camera.maps, cv2.INTER_LINEAR, dst=target)
+        else:
+            view[...] = cv2.remap(image, *self._camera.maps, cv2.INTER_LINEAR)
+        self.stats["texture_updates"] += 1
+
+    # --- per frame ----------------------------------------------------------------------------------------------
+    def update(self) -> str:
+        """Read the bus, refresh the image if there is a new one, place the camera; returns the state."""
+        if self.bus.age_s(FRAME_SIGNAL) > self.frame_timeout_s or not self._take_frame():
+            self._set_state("inactive")
+            return self.state
+        self._take_pose()
+        tracking = self._pose is not None and self.bus.age_s(POSE_SIGNAL) <= self.hold_pose_s
+        window_size = (self.window.getXSize(), self.window.getYSize())
+        if window_size != self._window_size and min(window_size) > 0:
+            self._layout(window_size)
+        if self._lens is None:              # a window of no size yet
+            self._set_state("inactive")
+            return self.state
+        self._set_state("tracking" if tracking else "marker_lost")
+        if tracking:
+            assert self._pose is not None
+            self._place_camera(self._pose)
+        return self.state
+
+    def _take_frame(self) -> bool:
+        """True if there is a good frame to show (the new one, or the last good one when the new one is bad)."""
+        value = self.bus.value(FRAME_SIGNAL)
+        if value is self._bad_frame:            # counted once, not once per game frame
+            return self._lens is not None
+        parsed = _parse_frame(value)
+        if isinstance(parsed, str):
+            self._bad_frame = value
+            self._malformed("malformed_frames", f"{FRAME_SIGNAL}: {parsed}")
+            return self._lens is not None
+        number, image, K, dist = parsed
+        if number == self._frame_number:
+            return True
+        size = (image.shape[1], image.shape[0])
+        if self._camera is None or not self._camera.same(K, dist, size):
+            self._camera = _Camera(K, dist, size)
+            self._window_size = (0, 0)
+        if size != self._image_size:
+            if self._image_size is not None:
+                self.stats["size_changes"] += 1
+            self._resize(*size)
+        self._upload(image)
+        self._frame_number = number
+        self.stats["frames"] += 1
+        return True
+
+    def _take_pose(self) -> None:
+        value = self.bus.value(POSE_SIGNAL)
+        if value is None or value is self._pose_value:
+            return
+        self._pose_value = value
+        pose = _parse_pose(value)
+        if pose is None:
+            self._malformed("malformed_poses", f"{POSE_SIGNAL}: not a finite 4×4 rigid transform")
+            return
+        self._pose = pose
+
+    def _malformed(self, counter: str, text: str) -> None:
+        self.stats[counter] += 1
+        if text != self.last_error:
+            log.warning("ignored %s", text)
+        self.last_error = text
+
+    def _place_camera(self, camera_from_table_mm: np.ndarray) -> None:
+        world_from_cam = to_panda_matrix(camera_pose_in_table(camera_from_table_mm))
+        # The lens sits on ``cam``; ``camera`` is what is placed: undo cam's own offset under it (usually none).
+        cam_in_camera = self.cam.getMat(self.camera)
+        cam_in_camera.invertInPlace()
+        self.camera.setMat(self.render, cam_in_camera * world_from_cam)
+
+    def _set_state(self, state: str) -> None:
+        if state == self.state:
+            return
+        previous, self.state = self.state, state
+        if previous == "inactive":          # AR takes the camera: the scene's lens and transform kept aside
+            self._saved_transform = self.camera.getTransform()
+            self.region.setActive(True)
+            self._cam_node.setLens(self._lens)
+        if state == "inactive":
+            self._give_back_camera()
+        else:
+            self._cam_node.setActive(state == "tracking" and self._scene_active)
+        if state == "marker_lost" and self.notify is not None:
+            self.notify(MARKER_LOST_NOTICE)
+
+    def _give_back_camera(self) -> None:
+        self.region.setActive(False)
+        self._cam_node.setLens(self._scene_lens)
+        self._cam_node.setActive(self._scene_active)
+        if self._saved_transform is not None:
+            self.camera.setTransform(self._saved_transform)
+            self._saved_transform = None
+
+    @property
+    def active(self) -> bool:
+        """True while the webcam image is drawn (tracking or not)."""
+        return self.state != "inactive"
+
+    @property
+    def notice(self) -> str | None:
+        """The sentence for the player while the table marker is not seen, else None."""
+        return MARKER_LOST_NOTICE if self.state == "marker_lost" else None
+
+    def close(self) -> None:
+        """The camera's lens, transform and activity as the scene had them; the background region and card gone."""
+        if self.state != "inactive":
+            self._give_back_camera()
+        self.state = "inactive"
+        self.window.removeDisplayRegion(self.region)
+        self.background.removeNode()
+        self.card = None
+
+
+__all__ = ["ARView", "camera_pose_in_table", "letterbox", "pinhole_lens", "to_panda_matrix", "MARKER_LOST_NOTICE"]
