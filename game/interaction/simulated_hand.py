@@ -221,7 +221,10 @@ class PointingTrial:
 
     def _aim(self, hand_m: np.ndarray) -> np.ndarray:
         rest = self.arm.rest_body().with_hand(hand_m)
-        reach = self.arm.reach_fraction * self.arm.subject.arm_length_m
+        # a ray starts at the hand: for a near target the subject bends the arm to keep the hand short of it
+        to_target_m = float(np.linalg.norm(self.target.centre_m - self.arm.subject.shoulder_m))
+        reach = min(self.arm.reach_fraction * self.arm.subject.arm_length_m,
+                    max(0.25 * self.arm.subject.arm_length_m, 0.7 * to_target_m))
         return self.arm.clamp(self.technique.hand_for(rest, self.target.centre_m, reach_m=reach))
 
     def _plan(self, hand_m: np.ndarray, t_s: float) -> None:
