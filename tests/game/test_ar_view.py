@@ -226,6 +226,8 @@ CASES = {
     "off_centre_non_square": ((640, 480), (640, 400), 600.0, 630.0, (37.0, -22.0), np.zeros(5), 450, TABLE_POINTS_M),
     "distorted_wide_angle": ((640, 480), (800, 450), 480.0, None, (12.0, 9.0),
                              np.array([-0.35, 0.12, 0.001, -0.0015, 0.0]), 300, WIDE_POINTS_M),
+    "pincushion": ((640, 480), (640, 480), 520.0, None, (-8.0, 5.0), np.array([0.3, 0.05, 0.0, 0.0, 0.0]), 300,
+                   WIDE_POINTS_M),
 }
 
 
@@ -252,7 +254,33 @@ def test_3d_markers_land_on_the_image_dots(case, stage_factory, tmp_path):
         assert picture[window_size[1] // 2, int(x0) // 2].max() < 10
     if y0 >= 2:
         assert picture[int(y0) // 2, window_size[0] // 2].max() < 10
+    if dist[0] > 0:     # undistorting a pincushion pulls the corners from outside the image: black, as cv2's
+        corner = picture[int(y0) + 3, int(x0) + 3]
+        assert corner.max() < 10, corner
+        reference = cv2.undistort(image, K, dist)
+        assert reference[3, 3].max() == 0
     ar.close()
+
+
+def test_undistortion_mesh_matches_opencv():
+    """The mesh's grid points undistort back onto the grid, and between them the triangles' interpolation stays
+    within 0.1 px of OpenCV's exact mapping (a strong wide-angle distortion)."""
+    from game.ar_view import undistortion_mesh
+    size, K = (640, 480), camera_matrix((640, 480), 480.0, None, 12.0, 9.0)
+    dist = np.array([-0.35, 0.12, 0.001, -0.0015, 0.0])
+    corners, sources, triangles = undistortion_mesh(K, dist, size)
+    exact_enough = (cv2.TERM_CRITERIA_COUNT | cv2.TERM_CRITERIA_EPS, 100, 1e-9)
+    back = cv2.undistortPoints(sources.reshape(-1, 1, 2), K, dist, R=None, P=K, criteria=exact_enough).reshape(-1, 2)
+    assert np.abs(back - corners).max() < 0.01
+    rng = np.random.default_rng(3)
+    for a, b, c in triangles[rng.choice(len(triangles), 200, replace=False)]:
+        weights = rng.dirichlet(np.ones(3), 5)
+        inside = weights @ corners[[a, b, c]]
+        interpolated = weights @ sources[[a, b, c]]
+        rays = np.column_stack([(inside - K[:2, 2]) / np.diag(K)[:2], np.ones(len(inside))])
+        exact, _ = cv2.projectPoints(rays.reshape(-1, 1, 3), np.zeros(3), np.zeros(3), K, dist)
+        assert np.abs(exact.reshape(-1, 2) - interpolated).max() < 0.1
+    assert len(undistortion_mesh(K, np.zeros(5), size)[2]) == 2
 
 
 def test_the_camera_sits_where_the_pose_says():
@@ -337,11 +365,17 @@ def test_marker_lost_then_webcam_gone(stage_factory, tmp_path):
     clock.now_s += 0.1
     publish(bus, image, K, dist, 7, pose)
     assert ar.update() == "tracking" and stage.cam.node().isActive()
-    # The webcam gone: no image for longer than frame_timeout_s, the scene's camera exactly as it was.
+    # A new scene places its camera while AR holds it: AR still wins while it tracks...
+    stage.camera.setPos(1, -2, 0.5)
+    clock.now_s += 0.1
+    publish(bus, image, K, dist, 8, pose)
+    assert ar.update() == "tracking" and stage.camera.getMat(stage.render) == placed
+    # ...and when the webcam is gone (no image for longer than frame_timeout_s) the scene gets its camera back
+    # where it last put it, with its own lens.
     clock.now_s += 1.5
     assert ar.update() == "inactive"
     assert not ar.region.isActive() and stage.cam.node().getLens() == stage.lens and stage.cam.node().isActive()
-    assert stage.camera.getPos() == (0, -3, 1)
+    assert stage.camera.getPos() == (1, -2, 0.5)
     ar.close()
 
 
