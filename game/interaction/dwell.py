@@ -21,7 +21,7 @@ from __future__ import annotations
 
 import math
 
-#: float sums of frame times (ten 0.1 s frames make 0.9999999999999999 s) still count as the full dwell
+#: float sums of frame times (ten 0.1 s frames make 0.9999999999999999 s) still count as the full time
 _EPS_S = 1e-9
 
 
@@ -66,7 +66,7 @@ class DwellSelector:
         if hovered is None:
             if self.hovering is not None:
                 self.gap_s += dt
-                if self.gap_s >= self.grace_s:       # left for good: the key may be selected again on re-entry
+                if self.gap_s + _EPS_S >= self.grace_s:       # left for good: the key may be selected again on re-entry
                     self.hovering, self.held_s, self.gap_s, self.armed = None, 0.0, 0.0, False
             return None
         self.hovering, self.held_s, self.gap_s, self.armed = hovered, 0.0, 0.0, True   # a new key: start its clock
