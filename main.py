@@ -4,6 +4,8 @@
     python main.py --headless --autoplay --screenshots shots --data-dir /tmp/magupta
     python main.py --patient P-0042 --resolution 1920x1080 --fullscreen
     python main.py --headless --autoplay --autoplay-loop --seconds 3600 --soak-stats stats.jsonl   # the soak
+    python main.py --station                        # the therapist's station on http://127.0.0.1:8770
+    python main.py --station 0.0.0.0:8770           # on the clinic's network: https, a self-signed certificate
 """
 from __future__ import annotations
 
@@ -15,6 +17,8 @@ from pathlib import Path
 
 from profiles.datadir import DEMO_PATIENT_ID, default_data_dir, validate_patient_id
 
+DEFAULT_STATION = "127.0.0.1:8770"       # loopback: this machine only, no TLS needed
+
 
 def parse_resolution(text: str) -> tuple[int, int]:
     try:
@@ -24,6 +28,20 @@ def parse_resolution(text: str) -> tuple[int, int]:
     if not (320 <= width <= 7680 and 240 <= height <= 4320):
         raise argparse.ArgumentTypeError(f"{text!r}: width 320..7680 and height 240..4320")
     return width, height
+
+
+def parse_station(text: str) -> str:
+    """``--station``'s HOST:PORT, checked (PORT alone or :PORT means loopback), as the host reads it."""
+    from input_plugins.tcp import parse_address
+    try:
+        host, port = parse_address(text)
+    except ValueError as exc:
+        raise argparse.ArgumentTypeError(f"{exc}; the station's address is HOST:PORT, e.g. {DEFAULT_STATION} (this "
+                                         "machine only) or 0.0.0.0:8770 (the clinic's network, over TLS)") from None
+    host = host.strip("[]")
+    if not host or any(c.isspace() for c in host):
+        raise argparse.ArgumentTypeError(f"{text!r} has no host; e.g. {DEFAULT_STATION}")
+    return f"[{host}]:{port}" if ":" in host else f"{host}:{port}"
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -54,6 +72,12 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("--soak-stats", type=Path, metavar="FILE",
                         help="write memory and queue sizes every --soak-every game seconds here (JSON lines)")
     parser.add_argument("--soak-every", type=float, default=10.0, help="seconds between --soak-stats samples")
+    parser.add_argument("--station", nargs="?", const=DEFAULT_STATION, type=parse_station, metavar="HOST:PORT",
+                        help=f"serve the therapist's station (a web page) here; alone: {DEFAULT_STATION}, this "
+                             "machine only; any other address is served over TLS")
+    parser.add_argument("--station-cert", type=Path, metavar="CERT.pem",
+                        help="with --station: the TLS certificate to serve (default: a self-signed one off loopback)")
+    parser.add_argument("--station-key", type=Path, metavar="KEY.pem", help="with --station-cert: its private key")
     parser.add_argument("--verbose", action="store_true")
     return parser
 
@@ -74,6 +98,13 @@ def main(argv: list[str] | None = None) -> int:
     if args.autoplay_loop and not args.autoplay:
         print("magupta: --autoplay-loop repeats the scripted tour; add --autoplay", file=sys.stderr)
         return 2
+    if (args.station_cert or args.station_key) and not args.station:
+        print("magupta: --station-cert and --station-key go with --station HOST:PORT", file=sys.stderr)
+        return 2
+    if bool(args.station_cert) != bool(args.station_key):
+        print("magupta: --station-cert and --station-key go together: give both, or neither for a self-signed "
+              "certificate", file=sys.stderr)
+        return 2
     try:
         validate_patient_id(args.patient)
     except ValueError as exc:
@@ -89,6 +120,7 @@ def main(argv: list[str] | None = None) -> int:
     from game.app import AppOptions
     from game.errors import ConfigError
     from host import build_app
+    from host.build import StationError
     from input_plugins.rig import RigError
     from profiles.errors import ProfileError
     options = AppOptions(
@@ -97,10 +129,11 @@ def main(argv: list[str] | None = None) -> int:
         resolution=args.resolution or ((1024, 576) if args.headless else (1280, 720)), fullscreen=args.fullscreen,
         minigame_dirs=list(args.minigames_dir), timing_json=args.timing_json,
         autoplay_dwell_frames=args.autoplay_dwell, render_every_frame=args.render_every_frame or None, rig=args.rig,
-        connect=args.connect, record=args.record, play=[p for p in (args.play or "").split(",") if p] or None)
+        connect=args.connect, record=args.record, play=[p for p in (args.play or "").split(",") if p] or None,
+        station=args.station, station_cert=args.station_cert, station_key=args.station_key)
     try:
         app = build_app(options)
-    except (ConfigError, ProfileError, RigError) as exc:
+    except (ConfigError, ProfileError, RigError, StationError) as exc:
         print(f"magupta: {exc}", file=sys.stderr)
         return 2
     except Exception as exc:

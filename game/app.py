@@ -55,6 +55,9 @@ class AppOptions:
     record: Path | None = None             # record every sample the game receives to this file
     graph_rate_hz: float = 250.0           # how often the input thread polls the graph (live runs)
     render_every_frame: bool | None = None  # None: every frame unless autoplaying, which renders only its shots
+    station: str | None = None             # HOST:PORT of the therapist's station (`station.server`), None: none
+    station_cert: Path | None = None       # its TLS certificate (PEM); off loopback a self-signed one if None
+    station_key: Path | None = None        # the certificate's private key (PEM)
 
     @property
     def stepped_dt_s(self) -> float | None:
@@ -77,10 +80,12 @@ def configure_panda(options: AppOptions) -> None:
 class MaguptaApp:
     """Owns the ShowBase and the services every scene uses. Built by the host, which hands it the input layer
     and the scenes (``host.build.build_app(options)``), and the rig's haptic output if it has one (``haptics``, a
-    `haptics.output.HapticOutput`); Panda3D must be configured first (`configure_panda`)."""
+    `haptics.output.HapticOutput`), and the therapist's station if one is served (``station_hub``, a
+    `station.hub.StationHub`, and its ``station_server``, stopped on quit); Panda3D must be configured first
+    (`configure_panda`)."""
 
     def __init__(self, options: AppOptions, inputs: GameInputs, scenes: Mapping[str, Any],
-                 haptics: Any = None) -> None:
+                 haptics: Any = None, station_hub: Any = None, station_server: Any = None) -> None:
         from direct.showbase.ShowBase import ShowBase  # after the PRC is set
 
         self.options = options
@@ -132,6 +137,10 @@ class MaguptaApp:
         self.base.taskMgr.add(self._before_render, "magupta-before-render", sort=49)
         self.base.taskMgr.add(self._after_render, "magupta-after-render", sort=51)
         self.flow.go("Ship")
+        self.station = None
+        if station_hub is not None:
+            from game.station_link import StationLink
+            self.station = StationLink(self, station_hub, server=station_server)
 
     def _build_shell(self, options: AppOptions) -> None:
         """Controls, the frame timer, notices, the overlays and the avatar's skeleton."""
@@ -245,6 +254,8 @@ class MaguptaApp:
         if self.scene is not None:
             self.scene.update(dt)
         self.haptics.frame(dt, self.scene)
+        if self.station is not None:
+            self.station.frame(dt)          # the station's commands, and its snapshot at 30 Hz
         self.session_data.frame(self.clock())
         self.notices.update(dt)
         self.overlays.update(dt)
@@ -336,6 +347,8 @@ class MaguptaApp:
         if self._stopped:
             return
         self._stopped = True
+        if self.station is not None:
+            self.station.close()            # no more commands from the station while the session closes
         if self.options.timing_json:
             import json
             Path(self.options.timing_json).write_text(json.dumps(self.timer.summary(), indent=2))

@@ -2,10 +2,13 @@
 
 ``build_app(options)`` is what ``main.py`` and the in-process tests call; ``build_inputs(options)`` is the input
 side alone (a `game.inputs.GameInputs`), for a test that wants the graph without a window; ``build_haptics(options)``
-the rig's haptic output (its ``outputs:``, beside ``graph:``), or None when the rig has none.
+the rig's haptic output (its ``outputs:``, beside ``graph:``), or None when the rig has none;
+``build_station(options, hub)`` the therapist's station (``--station``), started, its address, secret and TLS
+fingerprint said on stderr.
 """
 from __future__ import annotations
 
+import sys
 from collections.abc import Callable
 from pathlib import Path
 from typing import Any
@@ -23,25 +26,92 @@ from input_plugins.recording import Recorder
 from input_plugins.registry import Registry
 from input_plugins.rig import DEFAULT_RIG, RigError, load_rig, read_rig
 from input_plugins.tcp import TcpClientSource, parse_address
+from profiles.store import ProfileStore
 
 MARKER_SOURCE = "marker_source"        # the rig type of a real tracker's stream (or a file): calibrated from
 
 
-def build_app(options: AppOptions) -> MaguptaApp:
-    """The game for ``options``: Panda3D configured, the inputs built, the scenes registered.
+class StationError(Exception):
+    """The therapist's station cannot be served as asked (a bad address, TLS files that do not load, a port in
+    use); the message says which option to change."""
 
-    Raises ``input_plugins.rig.RigError`` for a rig that does not load, and what `MaguptaApp` raises (a profile
-    that does not load, a window that does not open)."""
+
+def build_app(options: AppOptions) -> MaguptaApp:
+    """The game for ``options``: Panda3D configured, the inputs built, the scenes registered, and with
+    ``options.station`` the therapist's station serving (started before the game, stopped when it quits).
+
+    Raises ``input_plugins.rig.RigError`` for a rig that does not load, `StationError` for a station that cannot
+    be served, and what `MaguptaApp` raises (a profile that does not load, a window that does not open)."""
     configure_panda(options)
     inputs = build_inputs(options)
     haptics = build_haptics(options)
+    hub = server = None
     from scenes import SCENES  # after the PRC is set: the scenes' GUI reads it when first imported
     try:
-        return MaguptaApp(options, inputs, SCENES, haptics=haptics)
+        if options.station:
+            from station.hub import StationHub
+            hub = StationHub()
+            server = build_station(options, hub)
+        return MaguptaApp(options, inputs, SCENES, haptics=haptics, station_hub=hub, station_server=server)
     except BaseException:
         if haptics is not None:
             haptics.close()        # every motor off, the output thread stopped
+        if server is not None:
+            server.stop()
         raise
+
+
+def station_address(text: str) -> tuple[str, int]:
+    """``--station``'s HOST:PORT (or :PORT, or PORT: loopback) as (host, port); `ValueError` with an example.
+
+    >>> station_address("127.0.0.1:8770"), station_address(":0"), station_address("[::1]:8770")
+    (('127.0.0.1', 8770), ('127.0.0.1', 0), ('::1', 8770))
+    """
+    try:
+        host, port = parse_address(text)
+    except ValueError as exc:
+        raise ValueError(f"{exc}; the station's address is HOST:PORT, e.g. 127.0.0.1:8770 (this machine only) "
+                         "or 0.0.0.0:8770 (the clinic's network, with TLS)") from None
+    host = host.strip("[]")
+    if not host or any(c.isspace() for c in host):
+        raise ValueError(f"{text!r}: no host; e.g. 127.0.0.1:8770")
+    return host, port
+
+
+def build_station(options: AppOptions, hub: Any) -> Any:
+    """The station's web server for ``options.station`` on ``hub``, started; its address said on stderr, with the
+    login secret when this start created it (shown this once, stored hashed) and the TLS certificate's fingerprint
+    (to compare with what the tablet's browser shows)."""
+    from station.auth import SecretError
+    from station.server import StationServer
+    from station.tls import ensure_certificate, fingerprint_sha256, require_tls, tls_for
+    try:
+        host, port = station_address(str(options.station))
+        tls = tls_for(host, options.station_cert, options.station_key)
+        require_tls(host, tls)
+        fingerprint = None
+        if tls is not None and tls.cert_path is None:
+            cert, key, fingerprint = ensure_certificate(Path(options.data_dir), host)
+            tls = type(tls)(cert, key)
+        elif tls is not None:
+            try:
+                fingerprint = fingerprint_sha256(Path(tls.cert_path).read_bytes())
+            except (OSError, ValueError) as exc:
+                raise ValueError(f"--station-cert {tls.cert_path}: not a readable PEM certificate ({exc})") from exc
+        server = StationServer(hub, host=host, port=port, data_dir=Path(options.data_dir),
+                               store=ProfileStore(Path(options.data_dir)), patient=options.patient, tls=tls)
+        server.start()
+    except (ValueError, OSError, SecretError) as exc:
+        raise StationError(f"--station {options.station}: {exc}") from exc
+    say = sys.stderr
+    print(f"magupta: the therapist's station: {server.url}", file=say)
+    if fingerprint:
+        print(f"magupta: its TLS certificate's SHA-256 fingerprint: {fingerprint}", file=say)
+    if server.secret_created:
+        print(f"magupta: the station's login secret (shown this once, stored hashed): {server.secret_created}",
+              file=say)
+    say.flush()
+    return server
 
 
 def build_haptics(options: AppOptions) -> Any:
