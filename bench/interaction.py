@@ -22,8 +22,8 @@ points with the right arm from a rest pose (elbow bent, hand before the hip). Se
    first).
 2. **Pass-over** — the hand sweeps, without stopping, across a target on its way to another one: the number of
    selections of the passed-over target made by the dwell selector (must be 0) and by the naive selector.
-3. **Per-frame cost** — ``hovered`` + ``cursor`` + the dwell update with 12 targets, µs per frame (median of
-   repeats), against the bare numpy sphere test of the raw hand in the same run.
+3. **Per-frame cost** — ``hovered`` + ``cursor`` + the dwell update with 12 targets, µs per frame (median and best
+   of repeats), against the bare numpy sphere test of the raw hand in the same run.
 
 Seeds: ``TUNING_SEEDS`` (0-4) were used to choose the simulator's and techniques' defaults; the figures reported
 (JSON, docs/interaction.md) are ``REPORT_SEEDS`` (1000-1009) only. ``python -m bench.interaction`` (the lead
@@ -248,7 +248,7 @@ def pass_over(names: Sequence[str] = TECHNIQUE_NAMES, seeds: Sequence[int] = REP
     return results
 
 
-def frame_cost(names: Sequence[str] = TECHNIQUE_NAMES, frames: int = 600, repeats: int = 5) -> dict[str, Any]:
+def frame_cost(names: Sequence[str] = TECHNIQUE_NAMES, frames: int = 600, repeats: int = 9) -> dict[str, Any]:
     """µs per frame of hovered + cursor + dwell with 12 targets, beside the bare sphere test of the raw hand."""
     rng = np.random.default_rng(12345)
     targets = [t for d in (0.45, 1.6, 2.5) for t in layout(rng, d, 0.06, key=f"b{d}")[:4]]
@@ -275,19 +275,22 @@ def frame_cost(names: Sequence[str] = TECHNIQUE_NAMES, frames: int = 600, repeat
                 tech.cursor(body)
 
         us = _median_us(loop, repeats, frames)
-        results[name] = {"us_per_frame_median": _round(us, 1), "over_baseline": _round(us / baseline, 1)}
-    results["baseline_bare_sphere_test_us_per_frame_median"] = _round(baseline, 2)
+        results[name] = {"us_per_frame_median": _round(us[0], 1), "us_per_frame_best": _round(us[1], 1),
+                         "over_baseline": _round(us[0] / baseline[0], 1)}
+    results["baseline_bare_sphere_test_us_per_frame_median"] = _round(baseline[0], 2)
+    results["baseline_bare_sphere_test_us_per_frame_best"] = _round(baseline[1], 2)
     results["targets"] = len(targets)
     return results
 
 
-def _median_us(work: Any, repeats: int, frames: int) -> float:
+def _median_us(work: Any, repeats: int, frames: int) -> tuple[float, float]:
+    """(median, best) µs per frame over ``repeats``: the best is the least disturbed by the machine's other work."""
     times = []
     for _ in range(repeats):
         started = time.perf_counter()
         work()
         times.append((time.perf_counter() - started) / frames * 1e6)
-    return float(np.median(times))
+    return float(np.median(times)), float(min(times))
 
 
 def _round(value: float | None, digits: int) -> float | None:

@@ -11,6 +11,7 @@ is NaN (a lost marker) is allowed and simply makes every technique hover nothing
 """
 from __future__ import annotations
 
+import math
 from collections.abc import Mapping
 from dataclasses import dataclass
 from typing import Any
@@ -23,7 +24,7 @@ TORSO_BELOW_HEAD_M = 0.25
 
 def _point(value: Any, field: str, owner: str) -> np.ndarray:
     try:
-        point = np.asarray(value, dtype=float).reshape(-1)
+        point = np.array(value, dtype=float).reshape(-1)      # a copy: the caller may reuse theirs
     except (TypeError, ValueError) as error:
         raise ValueError(f"{owner}.{field} must be three numbers (x, y, z in metres), got {value!r}") from error
     if point.shape != (3,):
@@ -44,16 +45,25 @@ class BodyFrame:
         for field in ("head_m", "shoulder_m", "hand_m"):
             object.__setattr__(self, field, _point(getattr(self, field), field, "BodyFrame"))
         object.__setattr__(self, "time_s", float(self.time_s))
+        object.__setattr__(self, "_valid", self._finite())
+
+    def _finite(self) -> bool:
+        return bool(math.isfinite(self.time_s) and np.isfinite(self.head_m).all()
+                    and np.isfinite(self.shoulder_m).all() and np.isfinite(self.hand_m).all())
 
     @property
     def valid(self) -> bool:
         """Every position finite (a lost joint arrives as NaN)."""
-        return bool(np.isfinite(self.head_m).all() and np.isfinite(self.shoulder_m).all()
-                    and np.isfinite(self.hand_m).all() and np.isfinite(self.time_s))
+        return self._valid           # type: ignore[attr-defined]
 
     def with_hand(self, hand_m: np.ndarray) -> BodyFrame:
-        """The same frame with another hand position (the filtered one)."""
-        return BodyFrame(self.head_m, self.shoulder_m, hand_m, self.time_s)
+        """The same frame with another hand position (the filtered one); head and shoulder are shared, not copied."""
+        frame = object.__new__(BodyFrame)
+        for name, value in (("head_m", self.head_m), ("shoulder_m", self.shoulder_m), ("time_s", self.time_s),
+                            ("hand_m", _point(hand_m, "hand_m", "BodyFrame"))):
+            object.__setattr__(frame, name, value)
+        object.__setattr__(frame, "_valid", frame._finite())
+        return frame
 
 
 @dataclass(frozen=True)

@@ -46,8 +46,20 @@ def _unit(v: np.ndarray) -> np.ndarray | None:
     return v / norm
 
 
-def _usable(targets: Sequence[Target]) -> list[Target]:
-    return [t for t in targets if np.isfinite(t.centre_m).all() and math.isfinite(t.radius_m) and t.radius_m >= 0]
+class _Targets:
+    """The usable targets (finite centre, finite radius >= 0) as arrays: one vectorised test per frame."""
+    __slots__ = ("keys", "centres", "radii")
+
+    def __init__(self, targets: Sequence[Target]) -> None:
+        keep = [t for t in targets if math.isfinite(t.radius_m) and t.radius_m >= 0]
+        centres = np.array([t.centre_m for t in keep], dtype=float).reshape(-1, 3)
+        finite = np.isfinite(centres).all(axis=1)
+        self.keys = [t.key for t, ok in zip(keep, finite, strict=True) if ok]
+        self.centres = centres[finite]
+        self.radii = np.array([t.radius_m for t, ok in zip(keep, finite, strict=True) if ok], dtype=float)
+
+    def __len__(self) -> int:
+        return len(self.keys)
 
 
 def _parameter_names(cls: type) -> list[str]:
@@ -96,8 +108,8 @@ class Technique:
         body = self.filtered(body)
         if body is None:
             return None
-        usable = _usable(targets)
-        if not usable:
+        usable = _Targets(targets)
+        if not len(usable):
             return None
         return self._hovered(body, usable)
 
@@ -162,11 +174,10 @@ class Technique:
         self._filtered = (body.time_s, raw, hand)
         return body.with_hand(hand)
 
-    def _remember_distance(self, origin: np.ndarray, chosen: Target | None, targets: Sequence[Target]) -> None:
-        pick = chosen or min(targets, key=lambda t: float(np.linalg.norm(t.centre_m - origin)))
-        self._reference_m = float(np.linalg.norm(pick.centre_m - origin))
+    def _remember_distance(self, distances_m: np.ndarray, chosen: int | None) -> None:
+        self._reference_m = float(distances_m[chosen] if chosen is not None else distances_m.min())
 
-    def _hovered(self, body: BodyFrame, targets: list[Target]) -> str | None:
+    def _hovered(self, body: BodyFrame, targets: _Targets) -> str | None:
         raise NotImplementedError
 
     def _cursor(self, body: BodyFrame, distance_m: float | None) -> np.ndarray:
@@ -176,16 +187,13 @@ class Technique:
 class _HandTechnique(Technique):
     """A virtual hand point somewhere; a target is hovered when the point is inside its sphere (+ tolerance)."""
 
-    def _hovered(self, body: BodyFrame, targets: list[Target]) -> str | None:
+    def _hovered(self, body: BodyFrame, targets: _Targets) -> str | None:
         point = self._cursor(body, None)
         if not np.isfinite(point).all():
             return None
-        best, best_depth = None, math.inf
-        for target in targets:
-            outside_m = float(np.linalg.norm(target.centre_m - point)) - target.radius_m   # < 0 inside
-            if outside_m <= self.tolerance_m and outside_m < best_depth:
-                best, best_depth = target.key, outside_m
-        return best
+        outside_m = np.sqrt(((targets.centres - point) ** 2).sum(axis=1)) - targets.radii    # < 0 inside
+        best = int(np.argmin(outside_m))                  # the deepest; the first of equals
+        return targets.keys[best] if outside_m[best] <= self.tolerance_m else None
 
 
 class VirtualHand(_HandTechnique):
@@ -311,29 +319,26 @@ class Aperture(Technique):
         angle = math.degrees(math.atan2(self.aperture_radius_m, distance_m))
         return math.radians(min(self.max_half_angle_deg, max(self.min_half_angle_deg, angle)))
 
-    def _hovered(self, body: BodyFrame, targets: list[Target]) -> str | None:
+    def _hovered(self, body: BodyFrame, targets: _Targets) -> str | None:
         axis = _unit(body.hand_m - body.head_m)
         if axis is None:
             return None
         half = self.half_angle_rad(body)
-        best: tuple[float, float, Target] | None = None
-        for target in targets:
-            to_centre = target.centre_m - body.head_m
-            d = float(np.linalg.norm(to_centre))
-            radius = target.radius_m + self.tolerance_m
-            if d <= radius:                                   # the eye is inside it: it fills the view
-                angle, angular_radius = 0.0, math.pi / 2
-            else:
-                angle = math.acos(max(-1.0, min(1.0, float(to_centre @ axis) / d)))
-                angular_radius = math.asin(radius / d)
-            if angle - angular_radius > half:
-                continue
-            score = angle / max(angular_radius, 1e-9)
-            if best is None or score < best[0] - 1e-9 or (abs(score - best[0]) <= 1e-9 and d < best[1]):
-                best = (score, d, target)
-        chosen = best[2] if best else None
-        self._remember_distance(body.head_m, chosen, targets)
-        return chosen.key if chosen else None
+        to_centre = targets.centres - body.head_m
+        d = np.sqrt((to_centre ** 2).sum(axis=1))
+        radius = targets.radii + self.tolerance_m
+        inside = d <= radius                              # the eye is inside it: it fills the view
+        safe_d = np.where(inside, 1.0, d)
+        angle = np.where(inside, 0.0, np.arccos(np.clip(to_centre @ axis / safe_d, -1.0, 1.0)))
+        angular_radius = np.where(inside, math.pi / 2, np.arcsin(np.clip(radius / safe_d, 0.0, 1.0)))
+        score = np.where(angle - angular_radius <= half, angle / np.maximum(angular_radius, 1e-9), np.inf)
+        self._remember_distance(d, None)
+        if not np.isfinite(score).any():
+            return None
+        ties = np.flatnonzero(score <= score.min() + 1e-9)
+        chosen = int(ties[np.argmin(d[ties])])            # equal scores: the nearest
+        self._remember_distance(d, chosen)
+        return targets.keys[chosen]
 
     def _cursor(self, body: BodyFrame, distance_m: float | None) -> np.ndarray:
         axis = _unit(body.hand_m - body.head_m)
@@ -378,27 +383,25 @@ class Homer(Technique):
         u = _unit(body.hand_m - origin)
         return None if u is None else (body.hand_m, u)
 
-    def _hovered(self, body: BodyFrame, targets: list[Target]) -> str | None:
+    def _hovered(self, body: BodyFrame, targets: _Targets) -> str | None:
         ray = self._ray(body)
         if ray is None:
             return None
         start, u = ray
-        first: tuple[float, Target] | None = None
-        for target in targets:
-            to_centre = target.centre_m - start
-            along_m = float(to_centre @ u)
-            miss_sq = float(to_centre @ to_centre) - along_m ** 2
-            radius = target.radius_m + self.tolerance_m
-            if miss_sq > radius ** 2:
-                continue
-            entry_m = along_m - math.sqrt(max(0.0, radius ** 2 - miss_sq))
-            if along_m + radius < 0:                     # wholly behind the hand
-                continue
-            if first is None or entry_m < first[0]:
-                first = (entry_m, target)
-        chosen = first[1] if first else None
-        self._remember_distance(start, chosen, targets)
-        return chosen.key if chosen else None
+        to_centre = targets.centres - start
+        along_m = to_centre @ u
+        distance_sq = (to_centre ** 2).sum(axis=1)
+        miss_sq = distance_sq - along_m ** 2
+        radius = targets.radii + self.tolerance_m
+        hit = (miss_sq <= radius ** 2) & (along_m + radius >= 0)      # on the ray, not wholly behind the hand
+        entry_m = np.where(hit, along_m - np.sqrt(np.maximum(0.0, radius ** 2 - miss_sq)), np.inf)
+        distances = np.sqrt(distance_sq)
+        if not hit.any():
+            self._remember_distance(distances, None)
+            return None
+        chosen = int(np.argmin(entry_m))                  # the first the ray enters
+        self._remember_distance(distances, chosen)
+        return targets.keys[chosen]
 
     def _cursor(self, body: BodyFrame, distance_m: float | None) -> np.ndarray:
         ray = self._ray(body)
