@@ -155,9 +155,16 @@ class SecretChecker:
         self._stamp: tuple[int, int] | None = None
         self._record: SecretRecord | None = None
 
+    def stamp(self) -> tuple[int, int] | None:
+        """The file's (mtime, size), None when it is missing: it changes when the secret is reset."""
+        try:
+            stat = secret_path(self.data_dir).stat()
+        except OSError:
+            return None
+        return stat.st_mtime_ns, stat.st_size
+
     def check(self, candidate: str) -> bool:
-        stat = secret_path(self.data_dir).stat()
-        stamp = (stat.st_mtime_ns, stat.st_size)
+        stamp = self.stamp()
         if self._record is None or stamp != self._stamp:
             self._record, self._stamp = load_secret(self.data_dir), stamp
         return self._record.check(candidate)
@@ -223,6 +230,10 @@ class SessionManager:
         """Log out: the token stops working at once."""
         if token:
             self._sessions.pop(self._key(token), None)
+
+    def clear(self) -> None:
+        """End every session (the secret was reset)."""
+        self._sessions.clear()
 
     def __len__(self) -> int:
         return len(self._sessions)
