@@ -19,7 +19,7 @@ import pytest
 from profiles.store import ProfileStore
 from station.hub import StationHub
 from station.server import CLOSE_EXPIRED, StationServer
-from tests.station.conftest import Station, make_station, wait_for
+from tests.station.conftest import Station, wait_for
 
 
 def run(coroutine: Any) -> Any:
