@@ -84,20 +84,11 @@ def build_station(options: AppOptions, hub: Any) -> Any:
     (to compare with what the tablet's browser shows)."""
     from station.auth import SecretError
     from station.server import StationServer
-    from station.tls import ensure_certificate, fingerprint_sha256, require_tls, tls_for
+    from station.tls import tls_for
     try:
         host, port = station_address(str(options.station))
+        # Off loopback TLS is required: the given pair, else the installation's self-signed certificate.
         tls = tls_for(host, options.station_cert, options.station_key)
-        require_tls(host, tls)
-        fingerprint = None
-        if tls is not None and tls.cert_path is None:
-            cert, key, fingerprint = ensure_certificate(Path(options.data_dir), host)
-            tls = type(tls)(cert, key)
-        elif tls is not None:
-            try:
-                fingerprint = fingerprint_sha256(Path(tls.cert_path).read_bytes())
-            except (OSError, ValueError) as exc:
-                raise ValueError(f"--station-cert {tls.cert_path}: not a readable PEM certificate ({exc})") from exc
         server = StationServer(hub, host=host, port=port, data_dir=Path(options.data_dir),
                                store=ProfileStore(Path(options.data_dir)), patient=options.patient, tls=tls)
         server.start()
@@ -105,8 +96,8 @@ def build_station(options: AppOptions, hub: Any) -> Any:
         raise StationError(f"--station {options.station}: {exc}") from exc
     say = sys.stderr
     print(f"magupta: the therapist's station: {server.url}", file=say)
-    if fingerprint:
-        print(f"magupta: its TLS certificate's SHA-256 fingerprint: {fingerprint}", file=say)
+    if server.fingerprint:
+        print(f"magupta: its TLS certificate's SHA-256 fingerprint: {server.fingerprint}", file=say)
     if server.secret_created:
         print(f"magupta: the station's login secret (shown this once, stored hashed): {server.secret_created}",
               file=say)
