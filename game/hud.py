@@ -14,6 +14,7 @@ glyphs ° µ × → that Panda3D's built-in font lacks in part.
 """
 from __future__ import annotations
 
+import math
 from collections.abc import Callable, Sequence
 from functools import cache
 from pathlib import Path
@@ -21,9 +22,26 @@ from pathlib import Path
 from direct.gui.DirectGui import DGG, DirectButton, DirectFrame
 from direct.gui.DirectGuiBase import DirectGuiWidget
 from direct.gui.OnscreenText import OnscreenText
-from panda3d.core import DynamicTextFont, Filename, NodePath, SamplerState, TextNode, TextProperties
+from panda3d.core import (
+    CullBinManager,
+    DynamicTextFont,
+    Filename,
+    Geom,
+    GeomNode,
+    GeomTriangles,
+    GeomVertexData,
+    GeomVertexFormat,
+    GeomVertexWriter,
+    NodePath,
+    Point3,
+    SamplerState,
+    TextNode,
+    TextProperties,
+    TransparencyAttrib,
+)
 
 import assets
+from game.body_pointer import BodyPointer, ButtonRect, PointerState
 from game.units import on_screen
 
 MIN_TEXT = 0.065      # ~3.3 % of the screen height
@@ -137,7 +155,10 @@ class Menu:
     """A list of big buttons, vertical or in a row. Arrows move the highlight (Up/Down always, Left/Right too in a
     row), Enter chooses; the mouse clicks.
 
-    ``update(controls)`` returns the chosen key on the frame it is chosen (or None).
+    ``update(controls)`` returns the chosen key on the frame it is chosen (or None). ``update(controls, pointer,
+    dt_s)`` also lets the body choose (`game.body_pointer.BodyPointer`): the button the raised arm points at is
+    highlighted, a cursor dot shows where it points and a ring around it fills over the dwell time; a full ring
+    returns the key as Enter would. Keys and the mouse work as before, pointer or not.
     """
 
     GAP = 0.06       # between the buttons of a row
@@ -152,6 +173,11 @@ class Menu:
         self.root = parent.attachNewNode("menu")
         self.root.setPos(pos[0], 0, pos[1])
         self.buttons = []
+        self.space = parent            # the layer the pointer's coordinates are in (the Hud's root: aspect2d's)
+        self.marks: PointerMarks | None = None      # the cursor and the dwell ring, made on the first pointer frame
+        self._pointer: BodyPointer | None = None
+        #: what the body pointer did on the last frame (None: no pointer)
+        self.pointer_state: PointerState | None = None
         row_height = scale * 1.75
         #: distance from the first row's centre to below the last row (to size a panel around the menu)
         self.height = row_height * 0.6 if horizontal else row_height * 1.12 * (len(items) - 1) + row_height * 0.6
@@ -180,9 +206,41 @@ class Menu:
     def index_of(self, key: str) -> int:
         return self.keys.index(key)
 
-    def update(self, controls) -> str | None:
+    def button_rects(self) -> list[ButtonRect]:
+        """Each button's box in the Hud's coordinates (``aspect2d``), for the body pointer."""
+        rects = []
+        for key, button in zip(self.keys, self.buttons, strict=True):
+            left, right, bottom, top = button["frameSize"]
+            centre = self.space.getRelativePoint(button, Point3((left + right) / 2, 0, (bottom + top) / 2))
+            scale = button.getScale(self.space)
+            rects.append(ButtonRect(key, centre.x, centre.z, (right - left) / 2 * scale.x,
+                                    (top - bottom) / 2 * scale.z))
+        return rects
+
+    def _point(self, pointer: BodyPointer, dt_s: float) -> str | None:
+        """Run the body pointer over this menu's buttons; the key its dwell chose on this frame, if any."""
+        if pointer is not self._pointer:
+            pointer.reset()                 # a menu of its own: nothing hovered from the one before
+            self._pointer = pointer
+        state = pointer.update(self.button_rects(), dt_s)
+        self.pointer_state = state
+        if self.marks is None:
+            self.marks = PointerMarks(self.root)
+        where = None
+        if state.active and state.cursor is not None:
+            where = self.root.getRelativePoint(self.space, Point3(state.cursor[0], 0, state.cursor[1]))
+        self.marks.show(state, where)
+        if state.hovered is not None and state.hovered in self.keys:
+            index = self.keys.index(state.hovered)
+            if index != self.index:
+                self.index = index
+                self._paint()
+        return state.selected if state.selected in self.keys else None
+
+    def update(self, controls, pointer: BodyPointer | None = None, dt_s: float = 0.0) -> str | None:
         if not self.keys:
             return None
+        pointed = self._point(pointer, dt_s) if pointer is not None else None
         moved = False
         back, forward = ("up", "left"), ("down", "right")
         for action in back if self.horizontal else back[:1]:
@@ -199,6 +257,8 @@ class Menu:
         elif self._clicked:
             chosen, self._clicked = self._clicked, None
             self._paint()
+        elif pointed:
+            chosen = pointed
         if chosen and self.on_select:
             self.on_select(chosen)
         return chosen
@@ -206,6 +266,80 @@ class Menu:
     def destroy(self) -> None:
         destroy_widgets(self.root)
         self.root.removeNode()
+
+
+RING_OUTER, RING_INNER = 0.115, 0.078     # the dwell ring around the cursor (aspect2d units): big, and hollow
+RING_TRACK = (0, 0, 0, 0.8)               # the unfilled part: dark on any background
+RING_FILL = (1, 1, 1, 1)                  # the filled part: white on the dark track
+DOT_RADIUS, DOT_RIM = 0.024, 0.036        # the cursor: a white dot in a black rim
+RING_STEPS = 72                           # the fill is redrawn when it grows by 1/72 (5 degrees)
+
+
+def annulus(name: str, inner: float, outer: float, fraction: float, colour, segments: int = 72) -> NodePath:
+    """A flat ring (or a part of it, clockwise from 12 o'clock, ``fraction`` of the full turn) in the x-z plane,
+    as triangles: drawn the same by every renderer, the software one included (a thick line is not)."""
+    data = GeomVertexData(name, GeomVertexFormat.getV3c4(), Geom.UHStatic)
+    vertex, rgba = GeomVertexWriter(data, "vertex"), GeomVertexWriter(data, "color")
+    steps = max(1, round(segments * min(1.0, max(0.0, fraction))))
+    for i in range(steps + 1):
+        angle = 2 * math.pi * fraction * i / steps
+        for radius in (inner, outer):
+            vertex.addData3(radius * math.sin(angle), 0, radius * math.cos(angle))
+            rgba.addData4(*colour)
+    triangles = GeomTriangles(Geom.UHStatic)
+    for i in range(steps):
+        a = 2 * i
+        triangles.addVertices(a, a + 1, a + 3)
+        triangles.addVertices(a, a + 3, a + 2)
+    geom = Geom(data)
+    geom.addPrimitive(triangles)
+    node = GeomNode(name)
+    node.addGeom(geom)
+    path = NodePath(node)
+    path.setTwoSided(True)
+    return path
+
+
+class PointerMarks:
+    """Where the body points (a dot) and the dwell's progress (a ring around it that fills clockwise), drawn on top
+    of the menu. ``show(state, where)``: ``where`` is the cursor in the menu's own coordinates, None to hide."""
+
+    def __init__(self, parent: NodePath) -> None:
+        self.root = parent.attachNewNode("pointer")
+        if CullBinManager.getGlobalPtr().findBin("gui-popup") >= 0:
+            self.root.setBin("gui-popup", 100)        # over every button and panel
+        self.root.setTransparency(TransparencyAttrib.MAlpha)
+        self.root.setDepthTest(False)
+        self.root.setDepthWrite(False)
+        self.track = annulus("ring-track", RING_INNER - 0.008, RING_OUTER + 0.008, 1.0, RING_TRACK)
+        self.track.reparentTo(self.root)
+        annulus("dot-rim", 0.0, DOT_RIM, 1.0, (0, 0, 0, 1), segments=24).reparentTo(self.root)
+        annulus("dot", 0.0, DOT_RADIUS, 1.0, (1, 1, 1, 1), segments=24).reparentTo(self.root)
+        self.fill: NodePath | None = None
+        self.filled_steps = -1
+        self.root.hide()
+
+    @property
+    def progress_shown(self) -> float:
+        """The fraction of the ring drawn filled (0..1)."""
+        return max(0, self.filled_steps) / RING_STEPS
+
+    def show(self, state: PointerState, where: Point3 | None) -> None:
+        if where is None:
+            self.root.hide()
+            return
+        self.root.show()
+        self.root.setPos(where.x, 0, where.z)
+        steps = int(state.progress * RING_STEPS) if state.hovered is not None else 0
+        self.track.show() if state.hovered is not None else self.track.hide()     # a ring only over a button
+        if steps != self.filled_steps:
+            if self.fill is not None:
+                self.fill.removeNode()
+            self.fill = annulus("ring-fill", RING_INNER, RING_OUTER, steps / RING_STEPS, RING_FILL,
+                                segments=RING_STEPS) if steps else None
+            if self.fill is not None:
+                self.fill.reparentTo(self.root)
+            self.filled_steps = steps
 
 
 class Bar:

@@ -17,6 +17,16 @@ commands follow the reaches ("left" before a left reach).
 ...     nod.append(bus.value("head.flexion_deg"))
 >>> round(max(nod)), round(min(nod))                    # the first movement: a nod from one side to the other
 (55, -55)
+
+Asked to point (`point_at`: a menu's button, in metres from the shoulder), it stops reaching and holds that arm
+there, the other one down, walking on, until `stop_pointing`:
+
+>>> pilot.point_at("right", (0.2, 0.45, -0.1))
+>>> for _ in range(100):
+...     pilot.update(0.05)
+>>> hand, shoulder = bus.value("hand.right.pos_m"), bus.value("shoulder.right.pos_m")
+>>> [round(h - s, 2) for h, s in zip(hand, shoulder)]
+[0.2, 0.61, -0.1]
 """
 from __future__ import annotations
 
@@ -42,6 +52,19 @@ class Autopilot:
         self._head_axis = "flexion"
         self._waypoints: list[float] = []      # the head's targets still to come on that axis
         self._rest_s = 0.0
+        #: the arm that points and where its wrist goes, from its shoulder (x right, y forward, z up, metres)
+        self.pointing: tuple[str, tuple[float, float, float]] | None = None
+
+    def point_at(self, side: str, offset_m: tuple[float, float, float]) -> None:
+        """Hold ``side``'s wrist at ``offset_m`` from its shoulder, across and up (the depth is what the straight arm
+        leaves: see `SimulatedPatient.arm_angles_for`), until `stop_pointing`; asked again, it moves there."""
+        if side not in ("left", "right"):
+            raise ValueError(f"point_at: side must be 'left' or 'right', not {side!r}")
+        self.pointing = (side, (float(offset_m[0]), float(offset_m[1]), float(offset_m[2])))
+
+    def stop_pointing(self) -> None:
+        """Lower the arm and go back to the schedule."""
+        self.pointing = None
 
     def _next_head_target(self, dt_s: float) -> dict[str, float]:
         """One movement: to one side, through neutral to the other, back to neutral; then a rest; then the next."""
@@ -63,6 +86,13 @@ class Autopilot:
 
     def update(self, dt_s: float) -> None:
         self.time_s += dt_s
+        if self.pointing is not None:
+            side, offset = self.pointing
+            raise_deg, swing_deg = self.patient.arm_angles_for(side, offset)
+            other = "right" if side == "left" else "left"
+            self.patient.set_targets(dt_s, speed_kmh=WALK_SPEED_KMH, elevation_deg={side: raise_deg, other: 0.0},
+                                     azimuth_deg={side: swing_deg}, head_deg=self._next_head_target(dt_s))
+            return
         period = int(self.time_s // REACH_PERIOD_S)
         side = "left" if period % 2 == 0 else "right"
         if period != self._last_period:

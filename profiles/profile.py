@@ -41,6 +41,17 @@ HAPTICS_DEFAULTS: dict[str, Any] = {
     "guidance": {"forearm_l": ["position"], "forearm_r": ["position"]},
     "layout": None,
 }
+#: Body-driven menus (issue 25), kept in the profile's optional ``interaction:`` block: the technique that turns the
+#: tracked arm into a pointer (`game.interaction`; ``"off"``: keys and mouse only), the arm that points
+#: (``"either"``: whichever is raised) and how long a button must be pointed at to be chosen. A profile written before
+#: the block reads with these defaults, technique ``"off"``: nothing changes for a patient used to the keys. A new
+#: profile starts with :data:`INTERACTION_NEW`: a menu only listens to an arm raised in front of the body, so arms
+#: resting or swinging at the sides never choose anything (docs/therapist.md).
+INTERACTION_TECHNIQUES = ("off", "virtual_hand", "gogo", "aperture", "homer")
+INTERACTION_HANDS = ("right", "left", "either")
+INTERACTION_DWELL_RANGE_S = (0.5, 5.0)
+INTERACTION_DEFAULTS: dict[str, Any] = {"technique": "off", "hand": "either", "dwell_s": 1.2}
+INTERACTION_NEW: dict[str, Any] = {**INTERACTION_DEFAULTS, "technique": "virtual_hand"}
 #: Schema 1 kept the neck's range as the largest one-sided angle from neutral; schema 2 keeps the study's
 #: measure, the arc from one side to the other (7.5.1.4). A schema-1 value is doubled on reading, and logged.
 ARC_PARAMETERS = ("cervical_flexion_deg", "cervical_rotation_deg", "cervical_lateral_deg")
@@ -66,10 +77,13 @@ class Profile:
     history: list[dict] = field(default_factory=list)
     outcomes: list[dict] = field(default_factory=list)  # clinical instruments (profiles.outcomes), in entry order
     haptics: dict[str, Any] = field(default_factory=lambda: haptics_settings(None))   # see HAPTICS_DEFAULTS
+    interaction: dict[str, Any] = field(default_factory=lambda: interaction_settings(None))  # INTERACTION_DEFAULTS
 
     @classmethod
     def new(cls, patient: str, alias: str = "") -> Profile:
-        return cls(validate_patient_id(patient), alias or patient, _now())
+        profile = cls(validate_patient_id(patient), alias or patient, _now())
+        profile.interaction = dict(INTERACTION_NEW)
+        return profile
 
     # --- changes, each one logged -------------------------------------------------------------------
     def log(self, what: str, old: Any, new: Any, why: str) -> None:
@@ -153,7 +167,7 @@ class Profile:
                 "goal_percent": dict(self.goal_percent), "min_difference": dict(self.min_difference),
                 "minigame_settings": dict(self.minigame_settings), "last_results": dict(self.last_results),
                 "inventory": dict(self.inventory), "haptics": copy_plain(self.haptics), "history": list(self.history),
-                "outcomes": [dict(e) for e in self.outcomes]}
+                "outcomes": [dict(e) for e in self.outcomes], "interaction": dict(self.interaction)}
 
     def haptics_on(self, game: str) -> bool:
         """Whether haptic feedback is on for ``game`` (on unless the therapist switched it off for this patient)."""
@@ -197,6 +211,7 @@ class Profile:
         except OutcomeError as exc:
             raise ProfileError(path, str(exc), "correct that entry or restore profile.yaml.previous") from exc
         profile.haptics = haptics_settings(data.get("haptics"), path)
+        profile.interaction = interaction_settings(data.get("interaction"), path)
         if schema < 2:
             profile._arcs_from_one_sided()
         return profile
@@ -250,7 +265,7 @@ def haptics_settings(data: Any, path: str = "<profile>") -> dict[str, Any]:
         if not isinstance(data["enabled"], bool):
             raise ProfileError(path, f"haptics.enabled: must be true or false, not {data['enabled']!r}", fix)
         settings["enabled"] = data["enabled"]
-    strength = data.get("strength") or {}
+    strength = data.get("strength", {})      # a null here is a file cut off under "strength:", not "no change"
     if not isinstance(strength, dict):
         raise ProfileError(path, "haptics.strength: must map modes to 0..1", fix)
     for mode, value in strength.items():
@@ -288,4 +303,40 @@ def haptics_settings(data: Any, path: str = "<profile>") -> dict[str, Any]:
     if layout is not None and not isinstance(layout, dict):
         raise ProfileError(path, "haptics.layout: must be a tactor layout (a mapping)", fix)
     settings["layout"] = copy_plain(layout)
+    return settings
+
+
+def interaction_settings(data: Any, path: str = "<profile>") -> dict[str, Any]:
+    """The ``interaction:`` block with every missing key at its default, checked; a bad value names its field.
+
+    >>> interaction_settings(None)
+    {'technique': 'off', 'hand': 'either', 'dwell_s': 1.2}
+    >>> interaction_settings({"technique": "gogo", "dwell_s": 2})["dwell_s"]
+    2.0
+    >>> try:
+    ...     interaction_settings({"hand": "both"})
+    ... except ProfileError as error:
+    ...     print(error.problem)
+    interaction.hand: must be one of right, left, either, not 'both'
+    """
+    settings = dict(INTERACTION_DEFAULTS)
+    if data is None:
+        return settings
+    if not isinstance(data, dict):
+        raise ProfileError(path, "interaction: must be a mapping", "delete the block for the defaults")
+    fix = "set it again in Configure > Body pointer, or delete the line for the default"
+    unknown = sorted(set(data) - set(INTERACTION_DEFAULTS))
+    if unknown:
+        raise ProfileError(path, f"interaction: unknown fields {unknown}", f"use {list(INTERACTION_DEFAULTS)}")
+    for key, allowed in (("technique", INTERACTION_TECHNIQUES), ("hand", INTERACTION_HANDS)):
+        if key in data:
+            if data[key] not in allowed:
+                raise ProfileError(path, f"interaction.{key}: must be one of {', '.join(allowed)}, not {data[key]!r}",
+                                   fix)
+            settings[key] = data[key]
+    if "dwell_s" in data:
+        dwell, (low, high) = data["dwell_s"], INTERACTION_DWELL_RANGE_S
+        if not _finite_number(dwell) or not low <= dwell <= high:
+            raise ProfileError(path, f"interaction.dwell_s: must be {low:g}..{high:g} s, not {dwell!r}", fix)
+        settings["dwell_s"] = float(dwell)
     return settings

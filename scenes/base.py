@@ -5,6 +5,7 @@ from typing import Any
 
 from panda3d.core import AmbientLight, DirectionalLight, NodePath, Vec4
 
+from game.body_pointer import BodyPointer
 from game.hud import Hud
 from game.scene_services import SceneServices
 
@@ -15,12 +16,15 @@ class Scene:
 
     name = "scene"
     background = (0.55, 0.78, 0.95, 1.0)
+    #: the scene's menus can be driven by the body (the patient's technique, `game.body_pointer`): ``self.pointer``
+    body_menus = False
 
     def __init__(self, services: SceneServices) -> None:
         self.services = services
         self.world: NodePath | None = None
         self.hud: Hud | None = None
         self.elapsed_s = 0.0
+        self.pointer: BodyPointer | None = None
 
     def enter(self, **kwargs: Any) -> None:
         # Notices belong to the scene that posted them: what the last scene said does not follow the player.
@@ -28,6 +32,10 @@ class Scene:
         self.world = self.services.render.attachNewNode(f"scene-{self.name}")
         self.hud = Hud(self.services.aspect2d, self.services.aspect)
         self.services.set_background(*self.background)
+        # The patient's own technique, read at every entry (a change on the Configure screen applies at once);
+        # None when it is off: the menus take keys and the mouse only.
+        self.pointer = BodyPointer.for_profile(self.services.bus, self.services.profile, self.services.aspect) \
+            if self.body_menus else None
         self.setup(**kwargs)
 
     def setup(self, **kwargs: Any) -> None:

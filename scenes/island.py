@@ -53,6 +53,7 @@ def symbol_sites(island: Island, game_ids_and_sites: list[tuple[str, str]]) -> d
 
 class IslandScene(Scene):
     name = "island"
+    body_menus = True           # the map's travel menu
 
     def setup(self, travel_to: str | None = None, **_):
         services = self.services
@@ -219,7 +220,7 @@ class IslandScene(Scene):
         for node in self.symbols.values():
             node.getPythonTag("gem").setH(self.elapsed_s * 60)
         if self.map_open:
-            choice = self.travel_menu.update(controls)
+            choice = self.travel_menu.update(controls, self.pointer, dt_s)
             if controls.consume("back") or controls.consume("map") or choice == "close":
                 self.close_map()
             elif choice:

@@ -57,6 +57,7 @@ def table_rows(measures: Mapping[str, object], baseline_measures: Mapping[str, s
 
 class ResultsScene(Scene):
     name = "results"
+    body_menus = True
     background = (0.1, 0.16, 0.28, 1)
 
     def setup(self, game: str, result, award, previous=None, new_baselines=None, **_):
@@ -153,7 +154,7 @@ class ResultsScene(Scene):
         super().update(dt_s)
         for gem in self.gems:
             gem.setH(self.elapsed_s * 90)
-        choice = self.menu.update(self.services.controls)
+        choice = self.menu.update(self.services.controls, self.pointer, dt_s)
         if choice:
             self.services.audio.play("select")
         if choice == "retry":

@@ -100,6 +100,7 @@ def build_distant_island(parent):
 
 class ShipScene(Scene):
     name = "ship"
+    body_menus = True
 
     def setup(self, award=None, **_):
         services = self.services
@@ -181,7 +182,7 @@ class ShipScene(Scene):
         self.avatar.follow(self.services.bus)
         self.ship.setR(0.6 * math.sin(self.elapsed_s * 0.7))      # a gentle swell
         self.ship.setP(0.4 * math.sin(self.elapsed_s * 0.5 + 1.0))
-        choice = self.menu.update(self.services.controls)
+        choice = self.menu.update(self.services.controls, self.pointer, dt_s)
         if choice:
             self.services.audio.play("select")
         if choice == "island":

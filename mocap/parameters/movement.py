@@ -3,7 +3,8 @@ that turns every `TrackedFrame` into named bus values, and keeps the per-movemen
 
 Signals (units in the names; positions in the game's convention, x right, y forward, z up, metres above the floor):
 ``gait.speed_kmh``, ``gait.heel_strike`` (the side, on the frame it is known), ``hand.<side>.pos_m``,
-``hand.<side>.speed_m_s``, ``reach.<side>.height_m`` (the wrist now), ``reach.<side>.peak_m`` and
+``shoulder.<side>.pos_m`` and ``head.pos_m`` (the head's centre: where the menus' body pointer starts a ray and
+the arm's extension), ``hand.<side>.speed_m_s``, ``reach.<side>.height_m`` (the wrist now), ``reach.<side>.peak_m`` and
 ``reach.<side>.above_shoulder_m`` (on the frame a reach's top is confirmed), ``head.<axis>_deg`` and
 ``head.<axis>_dps`` for flexion, lateral and rotation, ``head.movement`` (axis and peak, when one ends), and
 ``mocap.labelled`` / ``mocap.residual_mm`` / ``mocap.tracking`` about the tracker itself.
@@ -18,6 +19,9 @@ Signals (units in the names; positions in the game's convention, x right, y forw
 >>> tracker, parameters = Tracker(model), MovementParameters(model, skeleton)
 >>> values = [parameters.update(k / 60.0, tracker.step(p)) for k, p in enumerate(trial.points_mm)]
 >>> max(v["head.lateral_deg"] for v in values) > 25
+True
+>>> head, shoulder = values[-1]["head.pos_m"], values[-1]["shoulder.left.pos_m"]
+>>> 0.1 < head[2] - shoulder[2] < 0.4                      # the head's centre above the shoulder, in metres
 True
 """
 from __future__ import annotations
@@ -37,6 +41,7 @@ from mocap.track.model import TrackingModel
 from mocap.track.tracker import TrackedFrame
 
 SIDES = {"left": "l", "right": "r"}
+HEAD_CENTRE_ABOVE_NECK_MM = 110.0      # the head's centre (between the eyes) along the head segment from its joint
 
 
 class MovementParameters:
@@ -56,6 +61,7 @@ class MovementParameters:
         self._poi = {name: k for k, name in enumerate(model.poi_names)}
         self._segment = {name: k for k, name in enumerate(model.segment_names)}
         self._last_wrist: dict[str, tuple[float, np.ndarray]] = {}
+        self._head_centre_mm = up * HEAD_CENTRE_ABOVE_NECK_MM      # in the head segment's frame (= reference pose)
 
     def _game_position_m(self, point_mm: np.ndarray) -> tuple[float, float, float]:
         """Lab millimetres to the game's metres: x to the patient's right, y forward, z up from the floor."""
@@ -77,7 +83,13 @@ class MovementParameters:
                 values["gait.speed_kmh"] = speed
             for side, _ in self.gait.heel_strikes:
                 values["gait.heel_strike"] = side
+        if "head" in self._segment:
+            k = self._segment["head"]
+            values["head.pos_m"] = self._game_position_m(frame.origin_mm[k] + frame.world[k] @ self._head_centre_mm)
         for side, s in SIDES.items():
+            shoulder = poi.get(f"shoulder_{s}")
+            if shoulder is not None:
+                values[f"shoulder.{side}.pos_m"] = self._game_position_m(shoulder)
             wrist = poi.get(f"wrist_{s}")
             if wrist is None:
                 continue

@@ -88,6 +88,6 @@ def test_the_autopilot_exercises_every_body_signal(rig):
     assert {"left", "right"} <= words
     assert bus.value("gait.speed_kmh") > 4.0
     published = set(bus.names())
-    body = {n for n in CATALOGUE if n.startswith(("gait.", "reach.", "hand.", "head.", "speech."))
+    body = {n for n in CATALOGUE if n.startswith(("gait.", "reach.", "hand.", "head.", "shoulder.", "speech."))
             or n.endswith(".rms_uv") or n == "pose"}
-    assert len(body) == 15 and published >= body
+    assert len(body) == 18 and published >= body        # with head.pos_m and the shoulders, for the body pointer
