@@ -170,12 +170,8 @@ class _Canvas:
     def finish(self, colour: bool) -> np.ndarray:
         cv2, look, camera, s = self.cv2, self.look, self.camera, self.s
         if self.distorted:
-            map_x, map_y = _distortion_map(_camera_key(camera), s)
-            # The map gives camera-pixel positions in the ideal image; into this canvas's high-res pixels.
-            mx = (map_x - self.origin[0] + 0.5) * s - 0.5
-            my = (map_y - self.origin[1] + 0.5) * s - 0.5
-            image = cv2.remap(self.image, mx.astype(np.float32), my.astype(np.float32), cv2.INTER_LINEAR,
-                              borderMode=cv2.BORDER_REPLICATE)
+            map_x, map_y = _canvas_map(_camera_key(camera), s)
+            image = cv2.remap(self.image, map_x, map_y, cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE)
         else:
             image = self.image[: camera.height * s, : camera.width * s]
         if s > 1:
@@ -189,9 +185,9 @@ class _Canvas:
             ramp = (ramp - ramp.min()) / max(float(np.ptp(ramp)), 1e-9)
             image = image * (1.0 - float(look.gradient) * (1.0 - ramp))
         if colour:
-            image = np.stack([image * g for g in look.tint], axis=-1)
+            image = image[:, :, None] * np.asarray(look.tint, dtype=np.float32)
         if look.noise_sd > 0:
-            image = image + self.rng.normal(0.0, float(look.noise_sd), image.shape).astype(np.float32)
+            image = image + float(look.noise_sd) * self.rng.standard_normal(image.shape, dtype=np.float32)
         return np.asarray(np.clip(np.rint(image), 0, 255).astype(np.uint8))
 
 
@@ -242,3 +238,14 @@ def _distortion_map(key: _CameraKey, s: int) -> tuple[np.ndarray, np.ndarray]:
     size = (key[0] * s, key[1] * s)
     return (cv2.resize(ideal_u, size, interpolation=cv2.INTER_LINEAR),
             cv2.resize(ideal_v, size, interpolation=cv2.INTER_LINEAR))
+
+
+@lru_cache(maxsize=8)
+def _canvas_map(key: _CameraKey, s: int) -> tuple[np.ndarray, np.ndarray]:
+    """`_distortion_map` in the high-res pixels of the ideal canvas (`_Canvas`: its origin from `_ideal_bounds`),
+    as float32 for ``cv2.remap``."""
+    map_x, map_y = _distortion_map(key, s)
+    u0, v0, _, _ = _ideal_bounds(key)
+    origin_u, origin_v = u0 + 0.5, v0 + 0.5
+    return (((map_x - origin_u + 0.5) * s - 0.5).astype(np.float32),
+            ((map_y - origin_v + 0.5) * s - 0.5).astype(np.float32))
