@@ -86,6 +86,7 @@ class DemoGame:
         self.elapsed_s = 0.0
         self.strength = {"augmentation": 0.8, "guidance": 0.6, "saltation": 0.7, "cue": 0.7}
         self.history: list[dict[str, Any]] = []     # what the profile's history would get: what, old, new, why
+        self.force_lost = False                     # a test (or a try-out) loses the left hand's marker now
         self._log = log
         self._last_s: float | None = None
         self._thread: threading.Thread | None = None
@@ -198,7 +199,7 @@ class DemoGame:
 
     # -- the snapshot --------------------------------------------------------------------------------------------
     def snapshot(self, t: float) -> dict[str, Any]:
-        lost_now = LOST_WINDOW_S[0] <= t % 60.0 < LOST_WINDOW_S[1]
+        lost_now = self.force_lost or LOST_WINDOW_S[0] <= t % 60.0 < LOST_WINDOW_S[1]
         reach = max(0.0, math.sin(2 * math.pi * t / 6.0)) ** 2
         skeleton = _skeleton(t, reach)
         wrist_l, wrist_r = skeleton["joints"]["wrist_l"], skeleton["joints"]["wrist_r"]

@@ -250,7 +250,8 @@ class StationServer:
             response.headers.setdefault("Content-Security-Policy", CSP)
             response.headers["X-Content-Type-Options"] = "nosniff"
             response.headers["X-Frame-Options"] = "DENY"
-            response.headers["Referrer-Policy"] = "no-referrer"
+            # "same-origin", not "no-referrer": with no-referrer a browser sends "Origin: null" on its own form posts.
+            response.headers["Referrer-Policy"] = "same-origin"
             response.headers["Cache-Control"] = "no-store"
         if isinstance(response, web.HTTPException):
             raise response
@@ -268,9 +269,11 @@ class StationServer:
 
     # -- login -----------------------------------------------------------------------------------------------
     def _login_html(self, message: str = "", status: int = 200) -> web.Response:
+        # Nothing about the patient here: the login page is what anyone on the network can see.
         text = (STATIC / "login.html").read_text(encoding="utf-8")
-        note = f'<p class="message" role="alert">{html.escape(message)}</p>' if message else ""
-        text = text.replace("<!--MESSAGE-->", note).replace("<!--PATIENT-->", html.escape(self.patient or "-"))
+        kind = "message" if status >= 400 else "message note"
+        note = f'<p class="{kind}" role="alert">{html.escape(message)}</p>' if message else ""
+        text = text.replace("<!--MESSAGE-->", note)
         return web.Response(text=text, content_type="text/html", status=status)
 
     async def _login_page(self, request: web.Request) -> web.StreamResponse:

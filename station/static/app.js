@@ -420,7 +420,8 @@
   function parameterField(p) {
     var id = "param-" + p.key;
     var wrap = el("div", { "class": "field" });
-    var unit = p.unit && p.type !== "bool" ? " (" + unitText(p.unit) + ")" : "";
+    var shown = p.unit && p.type !== "bool" && p.label.toLowerCase().indexOf(p.unit.toLowerCase()) < 0;
+    var unit = shown ? " (" + unitText(p.unit) + ")" : "";
     var label = el("label", { "for": id }, p.label + unit);
     var input;
     if (p.type === "bool") {

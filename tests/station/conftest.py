@@ -61,9 +61,9 @@ def station(tmp_path: Path) -> Iterator[Station]:
     yield from make_station(tmp_path)
 
 
-def make_station(tmp_path: Path, **options: Any) -> Iterator[Station]:
+def make_station(tmp_path: Path, patient: str = "P-0042", **options: Any) -> Iterator[Station]:
     store = ProfileStore(tmp_path)
-    profile = store.load_or_create("P-0042", alias="Sailor")
+    profile = store.load_or_create(patient, alias="Sailor")
     logged: list[dict[str, Any]] = []
 
     def log(what: str, old: Any, new: Any, why: str) -> None:
@@ -73,15 +73,15 @@ def make_station(tmp_path: Path, **options: Any) -> Iterator[Station]:
         logged.append({"what": what, "old": old, "new": new, "why": why})
 
     hub = StationHub()
-    game = DemoGame(hub, patient="P-0042", alias="Sailor", log=log)
+    game = DemoGame(hub, patient=patient, alias=profile.alias, log=log)
     clock = ShiftedClock()
     settings: dict[str, Any] = {"login_delay_s": 0.0, "clock": clock, **options}
-    server = StationServer(hub, data_dir=tmp_path, store=store, patient="P-0042", **settings)
+    server = StationServer(hub, data_dir=tmp_path, store=store, patient=patient, **settings)
     game.start()
     server.start()
     assert server.secret_created is not None
     try:
-        yield Station(server, hub, game, clock, server.secret_created, tmp_path, store, "P-0042", logged)
+        yield Station(server, hub, game, clock, server.secret_created, tmp_path, store, patient, logged)
     finally:
         server.stop()
         game.stop()
