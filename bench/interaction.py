@@ -202,6 +202,31 @@ def fitts_task(names: Sequence[str] = TECHNIQUE_NAMES, seeds: Sequence[int] = RE
     return results
 
 
+def _apart(a: Target, b: Target) -> bool:
+    """At least 2 radii of empty space between them, and neither hides the other from the eye or the shoulder (a
+    ray or a cone aimed at the goal must not pass through the other: that would be pointing at it, not passing)."""
+    if np.linalg.norm(a.centre_m - b.centre_m) < 4 * a.radius_m:
+        return False
+    for origin in (SUBJECT.head_m, SUBJECT.shoulder_m):
+        va, vb = a.centre_m - origin, b.centre_m - origin
+        da, db = float(np.linalg.norm(va)), float(np.linalg.norm(vb))
+        angle = math.acos(max(-1.0, min(1.0, float(va @ vb) / (da * db))))
+        if angle < math.asin(min(1.0, a.radius_m / da)) + math.asin(min(1.0, b.radius_m / db)) + math.radians(10):
+            return False
+    return True
+
+
+def _two_apart(rng: np.random.Generator, distances_m: Sequence[float]) -> tuple[Target, Target]:
+    """Two targets of one size that are :func:`_apart` (the size drawn again if 20 tries fail)."""
+    while True:
+        radius = float(rng.choice(RADII_M))
+        passed = layout(rng, float(rng.choice(distances_m)), radius, key="passed")[0]
+        for _ in range(20):
+            goal = layout(rng, float(rng.choice(distances_m)), radius, key="goal")[0]
+            if _apart(passed, goal):
+                return passed, goal
+
+
 def pass_over(names: Sequence[str] = TECHNIQUE_NAMES, seeds: Sequence[int] = REPORT_SEEDS,
               passes_per_seed: int = PASSES_PER_SEED) -> dict[str, Any]:
     """The hand sweeps over target "passed" on its way to target "goal"; who selects "passed"?"""
@@ -214,16 +239,11 @@ def pass_over(names: Sequence[str] = TECHNIQUE_NAMES, seeds: Sequence[int] = REP
             rng = np.random.default_rng([seed, 7, TECHNIQUE_NAMES.index(name) if name in TECHNIQUE_NAMES else 99])
             for _ in range(passes_per_seed):
                 reachable = [d for d in DISTANCES_M if d <= NEAR_M] if name == "virtual_hand" else list(DISTANCES_M)
-                radius = float(rng.choice(RADII_M))
-                passed = layout(rng, float(rng.choice(reachable)), radius, key="passed")[0]
-                goal = passed
-                while np.linalg.norm(goal.centre_m - passed.centre_m) < 4 * radius:    # two distinct targets
-                    goal = layout(rng, float(rng.choice(reachable)), radius, key="goal")[0]
+                passed, goal = _two_apart(rng, reachable)
                 tech, arm = technique(name), SimulatedArm(rng, SUBJECT)
                 rest = arm.rest_body()
-                reach = arm.reach_fraction * SUBJECT.arm_length_m
-                via = tech.hand_for(rest, passed.centre_m, reach_m=reach)
-                end = tech.hand_for(rest, goal.centre_m, reach_m=reach)
+                via = tech.hand_for(rest, passed.centre_m, reach_m=arm.reach_for(passed.centre_m))
+                end = tech.hand_for(rest, goal.centre_m, reach_m=arm.reach_for(goal.centre_m))
                 dwell, naive = DwellSelector(DWELL_S, GRACE_S), FirstTouch()
                 hover_s = 0.0
                 was_over = False

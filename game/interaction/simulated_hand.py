@@ -149,6 +149,13 @@ class SimulatedArm:
         limit = self.subject.arm_length_m
         return hand_m if length <= limit else self.subject.shoulder_m + arm * (limit / length)
 
+    def reach_for(self, point_m: np.ndarray) -> float:
+        """How far the subject stretches the arm to point at ``point_m`` with a ray: ``reach_fraction`` of the arm,
+        but short of a near target (a ray starts at the hand, so the hand must stay in front of the target)."""
+        to_point_m = float(np.linalg.norm(np.asarray(point_m, float) - self.subject.shoulder_m))
+        arm = self.subject.arm_length_m
+        return min(self.reach_fraction * arm, max(0.25 * arm, 0.7 * to_point_m))
+
     def noisy_end(self, start_m: np.ndarray, aim_m: np.ndarray) -> np.ndarray:
         """Where a movement aimed at ``aim_m`` ends: overshoot along the path plus isotropic noise ~ distance."""
         path = aim_m - start_m
@@ -221,10 +228,7 @@ class PointingTrial:
 
     def _aim(self, hand_m: np.ndarray) -> np.ndarray:
         rest = self.arm.rest_body().with_hand(hand_m)
-        # a ray starts at the hand: for a near target the subject bends the arm to keep the hand short of it
-        to_target_m = float(np.linalg.norm(self.target.centre_m - self.arm.subject.shoulder_m))
-        reach = min(self.arm.reach_fraction * self.arm.subject.arm_length_m,
-                    max(0.25 * self.arm.subject.arm_length_m, 0.7 * to_target_m))
+        reach = self.arm.reach_for(self.target.centre_m)
         return self.arm.clamp(self.technique.hand_for(rest, self.target.centre_m, reach_m=reach))
 
     def _plan(self, hand_m: np.ndarray, t_s: float) -> None:
