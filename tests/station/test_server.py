@@ -14,6 +14,7 @@ from pathlib import Path
 from typing import Any
 
 import aiohttp
+import numpy
 import pytest
 
 from profiles.store import ProfileStore
@@ -298,3 +299,38 @@ def test_a_client_that_stops_reading_is_bounded_then_dropped(big_station: tuple[
             assert reading["sent"] > 30
             await reader.close()
     run(check())
+
+
+def test_resetting_the_secret_logs_everyone_out(station: Station) -> None:
+    from station.auth import reset
+
+    async def check() -> None:
+        async with session() as http:
+            await login(http, station)
+            assert (await http.get(station.url + "/api/sessions")).status == 200
+            new = reset(station.data_dir)
+            await asyncio.get_running_loop().run_in_executor(None, lambda: wait_for(
+                lambda: len(station.server.sessions) == 0, what="the sessions to end"))
+            assert (await http.get(station.url + "/api/sessions")).status == 401
+            assert (await login(http, station)).status == 401          # the old secret
+            assert (await login(http, station, secret=new)).status == 303
+    run(check())
+
+
+def test_a_snapshot_with_nan_is_sent_with_nulls(tmp_path: Path) -> None:
+    hub = StationHub()
+    server = StationServer(hub, data_dir=tmp_path, login_delay_s=0)
+    server.start()
+    try:
+        async def check() -> None:
+            async with session() as http:
+                await http.post(server.url + "/login", data={"name": "Lee", "secret": server.secret_created})
+                ws = await http.ws_connect(server.url + "/ws")
+                hub.publish({"time_s": 1.0, "signals": {"a": {"value": float("nan")}}, "n": numpy.int64(3)})
+                snapshot = (await receive_until(ws, "snapshot"))["snapshot"]
+                assert snapshot == {"time_s": 1.0, "signals": {"a": {"value": None}}, "n": 3}
+                await ws.close()
+        run(check())
+        assert server.counts["repaired"] == 1
+    finally:
+        server.stop()
