@@ -208,30 +208,31 @@ class ArucoMarkerSource(Source):
 
     # --- the capture thread -----------------------------------------------------------------------------------
     def _run(self, reader: Reader, stop: threading.Event, triggers: queue.Queue[tuple[int, float]]) -> None:
-        frame = 0
+        frame = 0                # the images this reader delivered since the node opened (``aruco.frame``'s number)
         while not stop.is_set():
             try:
                 if reader.free_running:
                     image = reader.read(frame, 0.0)
                     time_s = self.context.clock()
-                    frame += 1
                 else:
                     try:
-                        frame, time_s = triggers.get(timeout=0.05)
+                        _, time_s = triggers.get(timeout=0.05)
                     except queue.Empty:
                         continue
                     image = reader.read(frame, time_s)
                 if image is None:
                     if not getattr(reader, "finished", False):
                         self._corrupt(f"frame {frame} could not be decoded")
+                        frame += 1
                     continue
+                frame += 1
                 try:
                     poses = self.detector.detect(image)
                 except ArucoError as error:
-                    self._corrupt(f"frame {frame}: {error}")
+                    self._corrupt(f"frame {frame - 1}: {error}")
                     continue
                 with self._lock:
-                    self._results.append((frame, time_s, image, poses))
+                    self._results.append((frame - 1, time_s, image, poses))
                     while len(self._results) > MAX_RESULTS:
                         self._results.popleft()
                         self.stale_results += 1
@@ -249,15 +250,15 @@ class ArucoMarkerSource(Source):
 
     # --- the graph's poll -------------------------------------------------------------------------------------
     def poll(self, now_s: float) -> None:
-        if self._error:
-            raise ConnectionError(self._error)
         reader = self.reader
-        if reader is not None and not reader.free_running:
+        if reader is not None and not reader.free_running and not self._error:
             self._trigger_due(now_s)
         with self._lock:
             results, self._results = list(self._results), deque()
-        for frame, time_s, image, poses in results:
+        for frame, time_s, image, poses in results:       # what the camera gave before it went
             self._publish(frame, time_s, image, poses)
+        if self._error:
+            raise ConnectionError(self._error)
         if results:
             self._last_frame_wall = time.monotonic()
         elif reader is not None and reader.free_running and \
