@@ -9,6 +9,11 @@ only slower. A run that makes no progress (the same scene and step) for :data:`S
 stalled: it is logged as a ``stalled`` event and the game quits. Work the game hands to a thread (the
 calibration of a trial) is waited for without advancing the clock, so its wall time costs no game time.
 
+On the last results screen the scripted patient chooses with the body, as a patient on the treadmill does: it raises
+the arm on the button's side and holds it where the body pointer (`game.body_pointer`) shows "Sail to the ship",
+correcting by what it sees on the screen, until the dwell ring is full (a screenshot is taken half-way). A profile
+with the pointer off, or a rig without a simulated patient that can point, chooses with the keys as before.
+
 With ``loop=True`` (``main.py --autoplay-loop``, the soak benchmark) the tour does not end: back on the ship with
 everything visited, the director starts the same tour again, round after round, until ``--seconds`` stops the run::
 
@@ -25,6 +30,9 @@ MINIGAME_MID_S = 8.0       # when the mid-play screenshot of a mini-game is take
 MINIGAME_TIMEOUT_S = 400.0  # a game the autopilot cannot finish is ended with Esc after this long
 ISLAND_TIMEOUT_S = 30.0
 STALL_S = 180.0             # game seconds in one scene and step, outside a mini-game, that count as a stall
+POINT_TIMEOUT_S = 20.0      # choosing with the body that takes longer falls back to the keys (logged)
+POINT_GAIN = 0.25           # of the aiming error corrected per frame (the scripted patient watches the cursor)
+POINT_CORRECTION_M = 0.15   # the largest correction of the aim it makes (a different arm length, a tracker's offset)
 
 
 class Director:
@@ -48,6 +56,8 @@ class Director:
         self.log: list[str] = []
         self._progress: tuple = ()
         self._unchanged_s = 0.0
+        self._aim_correction = None             # metres added to the aim while pointing (numpy array)
+        self._pointing = False
 
     # --- helpers ---------------------------------------------------------------------------------
     def shot(self, tag: str) -> None:
@@ -64,6 +74,7 @@ class Director:
         if scene is None:
             return
         if scene is not self._scene:
+            self._stop_pointing()
             self._scene = scene
             self.visits[scene.name] = self.visits.get(scene.name, 0) + 1
             self.frames, self.time_s, self.step = 0, 0.0, 0
@@ -173,7 +184,55 @@ class Director:
             if self.todo and self.todo[0] == scene.game_id:
                 self.todo.pop(0)
             self.step = 1
-        self.choose(scene.menu, "island" if self.todo else "ship")
+        target = "island" if self.todo else "ship"
+        if target == "ship" and self.step in (1, 2) and self.point(scene, scene.menu, "ship"):
+            return
+        self.choose(scene.menu, target)
+
+    # --- choosing with the body ------------------------------------------------------------------------------------
+    def point(self, scene, menu, key: str) -> bool:
+        """Aim the scripted patient's arm at ``key`` on ``menu`` for this frame; False when the body cannot choose
+        here (the pointer is off, the rig's patient cannot point, or it took too long) and the keys must."""
+        pointer, simulator = getattr(scene, "pointer", None), self.app.simulator
+        request = getattr(simulator, "request_point", None)
+        if pointer is None or request is None or self.step == 3:
+            return False
+        if self.time_s > POINT_TIMEOUT_S + self.dwell * 0.1:
+            log.warning("autoplay: the body did not choose %r in %.0f s; using the keys", key, POINT_TIMEOUT_S)
+            self._stop_pointing()
+            self.step = 3
+            return False
+        import numpy as np
+        rect = next(r for r in menu.button_rects() if r.key == key)
+        side = "left" if rect.x < 0 else "right"
+        bus = self.app.bus
+        hand, shoulder = (bus.value(f"hand.{side}.pos_m"), bus.value(f"shoulder.{side}.pos_m"))
+        aim = pointer.hand_for((rect.x, rect.y), side)
+        if aim is None or hand is None or shoulder is None:
+            return True                        # nothing tracked yet: wait (the timeout still runs)
+        if self._aim_correction is None:
+            self._aim_correction = np.zeros(3)
+        state = menu.pointer_state
+        if state is not None and state.active:
+            # Watch the cursor: move the aim by a share of the miss, as a person corrects a reach.
+            error = aim - np.asarray(hand, dtype=float)
+            error[1] = 0.0
+            self._aim_correction = np.clip(self._aim_correction + POINT_GAIN * error, -POINT_CORRECTION_M,
+                                           POINT_CORRECTION_M)
+            if state.hovered == key and 0.45 <= state.progress <= 0.6 and self.step == 1:
+                self.shot("dwell")              # the ring half full
+                self.step = 2
+        request(side, tuple(float(v) for v in aim + self._aim_correction - np.asarray(shoulder, dtype=float)))
+        self._pointing = True
+        return True
+
+    def _stop_pointing(self) -> None:
+        if self._pointing:
+            stop = getattr(self.app.simulator, "stop_pointing", None)
+            if stop is not None:
+                stop()
+            self._pointing = False
+            self._aim_correction = None
 
     def _on_inventory(self, scene) -> None:
         if self.frames < self.dwell:

@@ -175,9 +175,12 @@ class Menu:
         self.buttons = []
         self.space = parent            # the layer the pointer's coordinates are in (the Hud's root: aspect2d's)
         self.marks: PointerMarks | None = None      # the cursor and the dwell ring, made on the first pointer frame
+        self._rings: dict[int, tuple[float, float, float]] = {}
         self._pointer: BodyPointer | None = None
         #: what the body pointer did on the last frame (None: no pointer)
         self.pointer_state: PointerState | None = None
+        #: how the last choice was made: "keys", "mouse" or "body" (None: nothing chosen yet)
+        self.chosen_by: str | None = None
         row_height = scale * 1.75
         #: distance from the first row's centre to below the last row (to size a panel around the menu)
         self.height = row_height * 0.6 if horizontal else row_height * 1.12 * (len(items) - 1) + row_height * 0.6
@@ -217,6 +220,30 @@ class Menu:
                                     (top - bottom) / 2 * scale.z))
         return rects
 
+    def ring_place(self, index: int) -> tuple[float, float, float]:
+        """(x, z, radius) of button ``index``'s dwell ring in the menu's coordinates: in the wider of the two spaces
+        beside its label, as large as the button's height allows, so the ring never covers the words; outside the
+        button's left end when the label leaves no room."""
+        if index not in self._rings:
+            button = self.buttons[index]
+            left, right, bottom, top = button["frameSize"]
+            x, _, z = button.getPos(self.root)
+            # The label lives in the button's state graph, beside the button's node: measure it there.
+            state = button.stateNodePath[0]
+            bounds = button.component("text0").getTightBounds(state)
+            text_left, text_right = (bounds[0].x, bounds[1].x) if bounds else (0.0, 0.0)
+            half_height = (top - bottom) / 2
+            centre_z = z + (top + bottom) / 2
+            room, side = max((text_left - left, -1), (right - text_right, 1))
+            radius = min(1.12 * half_height, room / 2 - 0.012)
+            if radius >= RING_MIN_RADIUS:
+                centre_x = x + (left + room / 2 if side < 0 else right - room / 2)
+            else:
+                radius = 1.12 * half_height
+                centre_x = x + left - 0.015 - radius
+            self._rings[index] = (centre_x, centre_z, radius)
+        return self._rings[index]
+
     def _point(self, pointer: BodyPointer, dt_s: float) -> str | None:
         """Run the body pointer over this menu's buttons; the key its dwell chose on this frame, if any."""
         if pointer is not self._pointer:
@@ -226,10 +253,12 @@ class Menu:
         self.pointer_state = state
         if self.marks is None:
             self.marks = PointerMarks(self.root)
-        where = None
+        where = ring = None
         if state.active and state.cursor is not None:
             where = self.root.getRelativePoint(self.space, Point3(state.cursor[0], 0, state.cursor[1]))
-        self.marks.show(state, where)
+            if state.hovered in self.keys:
+                ring = self.ring_place(self.keys.index(state.hovered))
+        self.marks.show(state, where, ring)
         if state.hovered is not None and state.hovered in self.keys:
             index = self.keys.index(state.hovered)
             if index != self.index:
@@ -253,12 +282,12 @@ class Menu:
             self._paint()
         chosen = None
         if controls.consume("select"):
-            chosen = self.keys[self.index]
+            chosen, self.chosen_by = self.keys[self.index], "keys"
         elif self._clicked:
-            chosen, self._clicked = self._clicked, None
+            chosen, self._clicked, self.chosen_by = self._clicked, None, "mouse"
             self._paint()
         elif pointed:
-            chosen = pointed
+            chosen, self.chosen_by = pointed, "body"
         if chosen and self.on_select:
             self.on_select(chosen)
         return chosen
@@ -268,7 +297,8 @@ class Menu:
         self.root.removeNode()
 
 
-RING_OUTER, RING_INNER = 0.115, 0.078     # the dwell ring around the cursor (aspect2d units): big, and hollow
+RING_INNER_FRACTION = 0.55               # the dwell ring's hole, of its radius: a thick, bold ring
+RING_MIN_RADIUS = 0.035                   # a ring smaller than this beside a label goes outside the button
 RING_TRACK = (0, 0, 0, 0.8)               # the unfilled part: dark on any background
 RING_FILL = (1, 1, 1, 1)                  # the filled part: white on the dark track
 DOT_RADIUS, DOT_RIM = 0.024, 0.036        # the cursor: a white dot in a black rim
@@ -301,8 +331,9 @@ def annulus(name: str, inner: float, outer: float, fraction: float, colour, segm
 
 
 class PointerMarks:
-    """Where the body points (a dot) and the dwell's progress (a ring around it that fills clockwise), drawn on top
-    of the menu. ``show(state, where)``: ``where`` is the cursor in the menu's own coordinates, None to hide."""
+    """Where the body points (a white dot in a black rim) and the dwell's progress: a ring on the hovered button,
+    in the room beside its label, that fills clockwise from 12 o'clock (white on a dark track: it reads on the
+    highlighted button and on the dark panel alike). Drawn over the menu; nothing when the pointer is inactive."""
 
     def __init__(self, parent: NodePath) -> None:
         self.root = parent.attachNewNode("pointer")
@@ -311,10 +342,11 @@ class PointerMarks:
         self.root.setTransparency(TransparencyAttrib.MAlpha)
         self.root.setDepthTest(False)
         self.root.setDepthWrite(False)
-        self.track = annulus("ring-track", RING_INNER - 0.008, RING_OUTER + 0.008, 1.0, RING_TRACK)
-        self.track.reparentTo(self.root)
-        annulus("dot-rim", 0.0, DOT_RIM, 1.0, (0, 0, 0, 1), segments=24).reparentTo(self.root)
-        annulus("dot", 0.0, DOT_RADIUS, 1.0, (1, 1, 1, 1), segments=24).reparentTo(self.root)
+        self.ring = self.root.attachNewNode("ring")     # unit radius, scaled to the button
+        annulus("ring-track", RING_INNER_FRACTION - 0.1, 1.1, 1.0, RING_TRACK).reparentTo(self.ring)
+        self.dot = self.root.attachNewNode("dot")
+        annulus("dot-rim", 0.0, DOT_RIM, 1.0, (0, 0, 0, 1), segments=24).reparentTo(self.dot)
+        annulus("dot-centre", 0.0, DOT_RADIUS, 1.0, (1, 1, 1, 1), segments=24).reparentTo(self.dot)
         self.fill: NodePath | None = None
         self.filled_steps = -1
         self.root.hide()
@@ -324,22 +356,31 @@ class PointerMarks:
         """The fraction of the ring drawn filled (0..1)."""
         return max(0, self.filled_steps) / RING_STEPS
 
-    def show(self, state: PointerState, where: Point3 | None) -> None:
-        if where is None:
+    def show(self, state: PointerState, cursor: Point3 | None, ring: tuple[float, float, float] | None) -> None:
+        """``cursor``: the dot, in the menu's coordinates (None: the pointer is not pointing, hide everything);
+        ``ring``: (x, z, radius) of the hovered button's ring, None when nothing is hovered."""
+        if cursor is None:
             self.root.hide()
             return
         self.root.show()
-        self.root.setPos(where.x, 0, where.z)
-        steps = int(state.progress * RING_STEPS) if state.hovered is not None else 0
-        self.track.show() if state.hovered is not None else self.track.hide()     # a ring only over a button
+        self.dot.setPos(cursor.x, 0, cursor.z)
+        if ring is None:
+            self.ring.hide()
+            steps = 0
+        else:
+            self.ring.show()
+            self.ring.setPos(ring[0], 0, ring[1])
+            self.ring.setScale(ring[2])
+            steps = int(state.progress * RING_STEPS)
         if steps != self.filled_steps:
             if self.fill is not None:
                 self.fill.removeNode()
-            self.fill = annulus("ring-fill", RING_INNER, RING_OUTER, steps / RING_STEPS, RING_FILL,
+            self.fill = annulus("ring-fill", RING_INNER_FRACTION, 1.0, steps / RING_STEPS, RING_FILL,
                                 segments=RING_STEPS) if steps else None
             if self.fill is not None:
-                self.fill.reparentTo(self.root)
+                self.fill.reparentTo(self.ring)
             self.filled_steps = steps
+        self.dot.reparentTo(self.root)          # the dot over the ring
 
 
 class Bar:

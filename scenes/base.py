@@ -64,6 +64,13 @@ class Scene:
         self.services.render.setLight(sun_np)
         self.services.render.setLight(self.world.attachNewNode(ambient_light))
 
+    def chose(self, menu: Any, choice: str | None) -> None:
+        """Note a menu choice the body made (hover and dwell) in the session's events: how often a patient chooses
+        without the keys is something the therapist asks about."""
+        if choice and getattr(menu, "chosen_by", None) == "body" and self.pointer is not None:
+            self.services.session.event("body_choice", scene=self.name, choice=choice,
+                                        technique=self.pointer.technique_name, arm=self.pointer.side)
+
     def autoplay_menu_choice(self) -> Any:
         """The Menu a scripted patient should use on this scene (or None)."""
         return getattr(self, "menu", None)

@@ -12,6 +12,9 @@ post-test, item by item or as the total.
 *Haptic feedback* (`scenes.configure_haptics`): the strengths, the switches per game, the tactors' places on the
 body, the speed calibration and a live plot.
 
+*Body pointer* (`scenes.configure_interaction`): how the patient chooses in the menus with a raised arm: the
+technique, the arm and the dwell time.
+
 *Mini-games* (`scenes.configure_settings`): each game's controls, generated from its typed parameters: Up/Down
 picks a parameter, Left/Right changes it within its range, Enter saves, Esc goes back without saving.
 """
@@ -22,6 +25,7 @@ from game.hud import WHITE, YELLOW
 from scenes.base import Scene
 from scenes.configure_goals import GoalsPanel
 from scenes.configure_haptics import HapticsPanel
+from scenes.configure_interaction import InteractionPanel
 from scenes.configure_keys import TypedKeys
 from scenes.configure_outcomes import OutcomesPanel
 from scenes.configure_settings import SettingsPanel
@@ -34,6 +38,9 @@ OUTCOMES_ABOUT = ("The study's instruments: SUS, PDI, pain (VAS), the 6-minute w
                   "or as the total.")
 HAPTICS_ABOUT = ("Vibration on the arm (and the vest): how strong each kind of feedback is, which games use it, "
                  "where each tactor sits on the body, the patient's speed calibration, and a live plot per limb.")
+INTERACTION_ABOUT = ("Choosing in the menus without a mouse: the patient raises an arm in front of the body and "
+                     "holds it on a button until the ring fills. The technique (virtual hand, Go-Go, Aperture, "
+                     "HOMER or off), the pointing arm and the dwell time.")
 CALIBRATION_ABOUT = ("Record the patient in a T-pose and moving each joint; the calibrated skeleton is kept with "
                      "the profile and drives the avatar.")
 
@@ -48,7 +55,7 @@ class ConfigureScene(Scene):
         items = [("baselines", "Baselines and goals"), ("outcomes", "Clinical outcomes"),
                  ("calibration", "Skeleton calibration")] + \
             [(g, e.cls.name) for g, e in services.minigames.items()] + \
-            [("haptics", "Haptic feedback"), ("back", "Back to the ship")]
+            [("haptics", "Haptic feedback"), ("interaction", "Body pointer"), ("back", "Back to the ship")]
         left = -services.aspect + 0.08
         self.left_panel = hud.panel(left, left + 1.2, -0.95, 0.66)
         self.left_title = hud.text("Configure", (left + 0.6, 0.55), fg=YELLOW)
@@ -62,6 +69,7 @@ class ConfigureScene(Scene):
         self.about = {"baselines": ("Baselines and goals", BASELINES_ABOUT), "outcomes": ("Clinical outcomes",
                       OUTCOMES_ABOUT), "calibration": ("Skeleton calibration", CALIBRATION_ABOUT),
                       "haptics": ("Haptic feedback", HAPTICS_ABOUT),
+                      "interaction": ("Body pointer", INTERACTION_ABOUT),
                       "back": ("Back to the ship", "")}
         for game_id, entry in services.minigames.items():
             self.about[game_id] = (entry.cls.name, f"{entry.cls.description}\n\n{entry.cls.rationale}")
@@ -71,6 +79,7 @@ class ConfigureScene(Scene):
         self.baselines: GoalsPanel | None = None       # the baselines and goals table, while it is open
         self.outcomes: OutcomesPanel | None = None     # the clinical outcomes, while they are open
         self.haptics: HapticsPanel | None = None       # the haptic feedback, while it is open
+        self.interaction: InteractionPanel | None = None   # the body pointer's settings, while they are open
         self.add_lights()
         self.avatar = Avatar(self.world, services.skeleton)
         self.avatar.root.setPos(0.0, 4.5, -0.9)
@@ -155,6 +164,11 @@ class ConfigureScene(Scene):
                 self.haptics = None
                 self._show_menu(True)
             return
+        if self.interaction is not None:
+            if not self.interaction.update():
+                self.interaction = None
+                self._show_menu(True)
+            return
         if self.editor is not None:
             if not self.editor.update():
                 self.editor = self.editing = None
@@ -173,6 +187,9 @@ class ConfigureScene(Scene):
         elif choice == "haptics":
             self._show_menu(False)
             self.haptics = HapticsPanel(self)
+        elif choice == "interaction":
+            self._show_menu(False)
+            self.interaction = InteractionPanel(self)
         elif choice:
             self.open_editor(choice)
 

@@ -221,6 +221,7 @@ class IslandScene(Scene):
             node.getPythonTag("gem").setH(self.elapsed_s * 60)
         if self.map_open:
             choice = self.travel_menu.update(controls, self.pointer, dt_s)
+            self.chose(self.travel_menu, choice)
             if controls.consume("back") or controls.consume("map") or choice == "close":
                 self.close_map()
             elif choice:

@@ -155,6 +155,7 @@ class ResultsScene(Scene):
         for gem in self.gems:
             gem.setH(self.elapsed_s * 90)
         choice = self.menu.update(self.services.controls, self.pointer, dt_s)
+        self.chose(self.menu, choice)
         if choice:
             self.services.audio.play("select")
         if choice == "retry":

@@ -183,6 +183,7 @@ class ShipScene(Scene):
         self.ship.setR(0.6 * math.sin(self.elapsed_s * 0.7))      # a gentle swell
         self.ship.setP(0.4 * math.sin(self.elapsed_s * 0.5 + 1.0))
         choice = self.menu.update(self.services.controls, self.pointer, dt_s)
+        self.chose(self.menu, choice)
         if choice:
             self.services.audio.play("select")
         if choice == "island":
