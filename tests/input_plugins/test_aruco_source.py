@@ -62,20 +62,21 @@ def test_a_folder_of_images_publishes_every_signal_with_the_true_poses(scene_fol
     context = Context(clock=clock, bus=bus)
     node = ArucoMarkerSource({"capture": str(folder / "frames"), "camera": str(folder / "camera.yaml"),
                               "marker_mm": 50, "marker_sizes_mm": {0: 80}, "loop": False, "rate_hz": 30}, context)
-    frames = []
-    node.connect(lambda s: frames.append(s.value["frame"]) if s.stream == "aruco.frame" else None)
-    poses = []
-    node.connect(lambda s: poses.append(s.value) if s.stream == "aruco.pointer.pose" else None)
+    emitted = []
     graph = bus_graph([node], context)
+    graph.tap(emitted.append)                 # what a recording or a TCP client sees
     graph.open()
     try:
-        step_until(graph, clock, lambda: len(frames) == len(times), "five frames")
+        step_until(graph, clock, lambda: node.frames_done == len(times), "five frames")
     finally:
         graph.close()
     assert set(bus.names()) == SIGNALS
     assert node.stats()["frames"] == 5 and node.stats()["corrupt_frames"] == 0
-    # The pointer's tip in the table frame, image by image, against the scene's truth (within 3 mm).
-    for frame, value in zip(frames, poses, strict=True):
+    assert bus.counts["aruco.frame"] == 5 and not [s for s in emitted if s.stream == "aruco.frame"]
+    # The pointer's tip in the table frame, image by image (in order), against the scene's truth (within 3 mm).
+    poses = [s.value for s in emitted if s.stream == "aruco.pointer.pose"][: len(times)]
+    assert len(poses) == len(times)
+    for frame, value in enumerate(poses):
         truth = scene.pointer_in_table(times[frame])
         tip_m = (truth[:3, :3] @ TIP_MM + truth[:3, 3]) / 1000.0
         assert np.linalg.norm(np.array(value[:3]) - tip_m) < 0.003, (frame, value, tip_m)

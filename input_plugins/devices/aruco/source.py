@@ -22,7 +22,9 @@ What it emits (the bus publishes each under its name):
 - ``aruco.pointer.pose``: the pointer's tip (x, y, z m) and its marker's (h, p, r deg) in the table frame, when
   both markers are seen in the same image;
 - ``aruco.frame``: ``{"image": (H, W, 3) uint8 BGR, "K": 3×3 list, "dist": list, "frame": int}``, every image (for
-  the AR view; in-process only, never recorded or sent over TCP as a number).
+  the AR view). In-process only: it is published straight onto the context's bus rather than emitted, so the session
+  recording and a TCP client (which tap what nodes emit) never carry images; the bus sink's ``rename`` and
+  ``prefix`` do not apply to it. A fresh array each frame, never written to afterwards.
 
 Capture and detection run in the node's own thread, so a slow camera never holds up the graph's poll; the poll
 only hands on what the thread has finished. A device is free running; a video, a folder and the simulation are
@@ -66,6 +68,7 @@ MAX_IN_FLIGHT = 2            # triggered frames waiting for the capture thread
 MAX_RESULTS = 4              # finished frames waiting for the poll; older ones are dropped (counted)
 MAX_FRAMES_PER_POLL = 6      # after a stall, trigger at most this many frames, then skip ahead
 POSE_UNIT = "m, deg"
+FRAME = "aruco.frame"
 
 
 class ArucoMarkerSource(Source):
@@ -101,6 +104,7 @@ class ArucoMarkerSource(Source):
         self._error = ""
         self.reader: Reader | None = None
         self.frames_done = 0
+        self.frames_published = 0
         self.corrupt_frames = 0
         self.skipped_frames = 0
         self.stale_results = 0
@@ -300,14 +304,18 @@ class ArucoMarkerSource(Source):
                 tip = table_from_pointer[:3, :3] @ self.tip_mm + table_from_pointer[:3, 3]
                 self.emit(Sample(time_s, "aruco.pointer.pose", pose_signal(table_from_pointer[:3, :3], tip),
                                  POSE_UNIT))
-        if self.config["frames"]:
+        bus = self.context.bus
+        if self.config["frames"] and bus is not None:
+            # Straight onto this process's bus, not emitted: a recording or a TCP client taps what nodes emit, and
+            # an image 20 times a second is not a signal to record or send.
             colour = image if image.ndim == 3 and image.shape[2] == 3 else _bgr(image)
-            self.emit(Sample(time_s, "aruco.frame", {"image": colour, "K": self._K, "dist": self._dist,
-                                                     "frame": int(frame)}))
+            bus.publish(FRAME, {"image": colour, "K": self._K, "dist": self._dist, "frame": int(frame)}, "", time_s)
+            self.frames_published += 1
 
     def stats(self) -> dict[str, Any]:
         out = super().stats()
-        out.update({"frames": self.frames_done, "corrupt_frames": self.corrupt_frames,
+        out.update({"frames": self.frames_done, "frames_published": self.frames_published,
+                    "corrupt_frames": self.corrupt_frames,
                     "skipped_frames": self.skipped_frames, "stale_results": self.stale_results,
                     "last_problem": self.last_problem,
                     "capture": self.reader.description if self.reader is not None else ""})
