@@ -241,7 +241,7 @@ class ARView:
         self.last_error = ""                  # what was wrong with the last malformed frame or pose
         self._cam_node: Camera = cam.node()
         self._scene_lens = self._cam_node.getLens()
-        self._scene_active = self._cam_node.isActive()
+        self._scene_regions: list[tuple[Any, bool]] = []   # the camera's display regions and whether they drew
         self._saved_transform = None          # the scene's camera transform while AR holds the camera
         self._placed = None                   # the transform AR last gave the camera
         self._frame_number: int | None = None
@@ -416,21 +416,26 @@ class ARView:
         if state == self.state:
             return
         previous, self.state = self.state, state
-        if previous == "inactive":          # AR takes the camera: the scene's lens and transform kept aside
+        if previous == "inactive":          # AR takes the camera: the scene's lens, transform and regions kept aside
             self._saved_transform = self.camera.getTransform()
+            self._scene_regions = [(region, region.isActive()) for region in self._cam_node.getDisplayRegions()]
             self.region.setActive(True)
             self._cam_node.setLens(self._lens)
         if state == "inactive":
             self._give_back_camera()
         else:
-            self._cam_node.setActive(state == "tracking" and self._scene_active)
+            # The 3D overlay hidden by its display regions: ShowBase's camera keeps drawing when set inactive.
+            for region, was_active in self._scene_regions:
+                region.setActive(was_active and state == "tracking")
         if state == "marker_lost" and self.notify is not None:
             self.notify(MARKER_LOST_NOTICE)
 
     def _give_back_camera(self) -> None:
         self.region.setActive(False)
         self._cam_node.setLens(self._scene_lens)
-        self._cam_node.setActive(self._scene_active)
+        for region, was_active in self._scene_regions:
+            region.setActive(was_active)
+        self._scene_regions = []
         if self._placed is not None and self.camera.getTransform() != self._placed:
             self._saved_transform = self.camera.getTransform()     # the scene moved it last: keep that
         if self._saved_transform is not None:

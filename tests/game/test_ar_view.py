@@ -344,7 +344,7 @@ def test_marker_lost_then_webcam_gone(stage_factory, tmp_path):
     K, dist, pose = camera_matrix((640, 480), 600.0), np.zeros(5), look_at_table()
     image, pinhole_px = webcam_image((640, 480), K, dist, pose)
     publish(bus, image, K, dist, 1, pose)
-    assert ar.update() == "tracking" and stage.cam.node().isActive()
+    assert ar.update() == "tracking" and stage.region.isActive()
     assert stage.cam.node().getLens() != stage.lens
     placed = stage.camera.getMat(stage.render)
     # The marker covered: new images, no pose. Within hold_pose_s the last pose holds.
@@ -357,14 +357,14 @@ def test_marker_lost_then_webcam_gone(stage_factory, tmp_path):
     publish(bus, image, K, dist, 6, None)
     assert ar.update() == "marker_lost"
     assert ar.notice == MARKER_LOST_NOTICE and notices == [MARKER_LOST_NOTICE]
-    assert not stage.cam.node().isActive()             # the 3D overlay hidden, the image still shown
+    assert not stage.region.isActive()                 # the 3D overlay hidden, the image still shown
     picture = stage.shot(tmp_path / "ar-marker-lost.png")
     expected = window_pixel(pinhole_px[0], (640, 480), (640, 360))
     assert centroid(picture, expected, "green") is not None and centroid(picture, expected, "red", 24) is None
     # Seen again: tracking, the scene back.
     clock.now_s += 0.1
     publish(bus, image, K, dist, 7, pose)
-    assert ar.update() == "tracking" and stage.cam.node().isActive()
+    assert ar.update() == "tracking" and stage.region.isActive()
     # A new scene places its camera while AR holds it: AR still wins while it tracks...
     stage.camera.setPos(1, -2, 0.5)
     clock.now_s += 0.1
@@ -374,7 +374,7 @@ def test_marker_lost_then_webcam_gone(stage_factory, tmp_path):
     # where it last put it, with its own lens.
     clock.now_s += 1.5
     assert ar.update() == "inactive"
-    assert not ar.region.isActive() and stage.cam.node().getLens() == stage.lens and stage.cam.node().isActive()
+    assert not ar.region.isActive() and stage.cam.node().getLens() == stage.lens and stage.region.isActive()
     assert stage.camera.getPos() == (1, -2, 0.5)
     ar.close()
 
@@ -473,6 +473,12 @@ SHOWBASE_SCRIPT = textwrap.dedent("""
     print(ar.update())
     base.graphicsEngine.renderFrame(); base.graphicsEngine.renderFrame()
     base.win.saveScreenshot(Filename.fromOsSpecific(sys.argv[1]))
+    ar.hold_pose_s = 0.0                        # the marker lost: the image stays, the 3D card goes
+    bus.publish("aruco.frame", {"image": image, "K": K, "dist": [], "frame": 2}, time_s=bus.clock() + 1e-3)
+    bus.publish("aruco.camera_from_table", np.eye(4).tolist(), time_s=bus.clock() - 1.0)
+    print(ar.update())
+    base.graphicsEngine.renderFrame(); base.graphicsEngine.renderFrame()
+    base.win.saveScreenshot(Filename.fromOsSpecific(sys.argv[2]))
     ar.close()
     print(base.cam.node().getLens() == base.camLens)
     base.destroy()
@@ -481,14 +487,17 @@ SHOWBASE_SCRIPT = textwrap.dedent("""
 
 def test_from_showbase_draws_behind_the_scene(tmp_path):
     """ShowBase clears its window to the scene's colour; the AR background is drawn after that and before 3D."""
-    shot = tmp_path / "ar-showbase.png"
-    result = subprocess.run([sys.executable, "-c", SHOWBASE_SCRIPT, str(shot)], cwd=ROOT, capture_output=True,
-                            text=True, timeout=300)
+    shot, lost = tmp_path / "ar-showbase.png", tmp_path / "ar-showbase-marker-lost.png"
+    result = subprocess.run([sys.executable, "-c", SHOWBASE_SCRIPT, str(shot), str(lost)], cwd=ROOT,
+                            capture_output=True, text=True, timeout=300)
     assert result.returncode == 0, result.stderr
-    assert result.stdout.split() == ["tracking", "True"]
+    assert result.stdout.split() == ["tracking", "marker_lost", "True"]
     picture = cv2.imread(str(shot))
     assert picture is not None
     image_part = picture[60, 100].astype(int)
     assert abs(image_part[0] - 0) < 20 and abs(image_part[1] - 200) < 20 and abs(image_part[2] - 255) < 20
     assert picture[135, 240].tolist() == [0, 0, 255]     # the 3D card on top of the image, in the middle
     assert picture[135, 5].max() < 10          # pillarbox bars black, not the scene's blue
+    # Marker lost: ShowBase's 3D region stops drawing (its camera set inactive would not), the image stays.
+    picture = cv2.imread(str(lost))
+    assert np.abs(picture[135, 240].astype(int) - [0, 200, 255]).max() < 20, picture[135, 240]
