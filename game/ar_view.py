@@ -18,7 +18,10 @@ overlay (a 3D scene drawn at a stale pose would float beside the table) and ``no
 or pose (wrong dtype or shape, a NaN) is ignored and counted in ``stats``; it never raises.
 
 The image keeps its aspect: when the window's differs, the card is letterboxed (black bars) and the lens's film is
-the whole window in image pixels, so the 3D scene lines up with the image inside the bars.
+the whole window in image pixels, so the 3D scene lines up with the image inside the bars (and goes on into them).
+The lens distortion is undone by the card itself, a mesh whose texture coordinates follow OpenCV's distortion model
+(`undistortion_mesh`), so a new frame costs one copy into the texture; an unchanged frame costs nothing. The source
+publishes a fresh dict and image per frame and never writes into one it has published (the game thread reads it).
 """
 from __future__ import annotations
 

@@ -283,6 +283,14 @@ def test_undistortion_mesh_matches_opencv():
     assert len(undistortion_mesh(K, np.zeros(5), size)[2]) == 2
 
 
+def test_the_examples_in_the_docstrings():
+    import doctest
+
+    import game.ar_view
+    failures, tried = doctest.testmod(game.ar_view)
+    assert failures == 0 and tried >= 3
+
+
 def test_the_camera_sits_where_the_pose_says():
     """Straight above the marker, 0.5 m up, looking down: Panda3D's camera at (0, 0, 0.5) looking along -z."""
     top_down = np.array([[1, 0, 0, 0], [0, -1, 0, 0], [0, 0, -1, 500], [0, 0, 0, 1.0]])
