@@ -23,6 +23,7 @@ import html
 import importlib
 import json
 import math
+import socket
 import ssl
 import tempfile
 import threading
@@ -170,7 +171,9 @@ class StationServer:
     @property
     def url(self) -> str:
         scheme = "https" if self.tls is not None else "http"
-        host = f"[{self.host}]" if ":" in self.host else self.host
+        # Listening on every address: the machine's name is what a tablet would type (and what the certificate has).
+        host = socket.gethostname() if self.host in ("0.0.0.0", "::", "") else self.host
+        host = f"[{host}]" if ":" in host else host
         return f"{scheme}://{host}:{self.port}"
 
     def start(self) -> None:
