@@ -13,8 +13,6 @@ import numpy as np
 import pytest
 
 from game.app import AppOptions
-from game.minigame_api import MiniGameResult
-from game.rewards import Award
 from host import build_app
 from input_plugins.autopilot import Autopilot
 
