@@ -23,13 +23,13 @@ from pathlib import Path
 import pytest
 
 from profiles.store import ProfileStore
+from tests.conftest import run_game
 
 ROOT = Path(__file__).resolve().parent.parent
 CHROMIUM, CHROMEDRIVER = Path("/usr/bin/chromium"), Path("/usr/bin/chromedriver")
 PATIENT = "P-0042"
 WAIT_S = 120.0            # a stall guard: the game and the browser share a busy machine
 
-pytestmark = pytest.mark.slow
 
 
 def wait_for(condition, what: str, timeout_s: float = WAIT_S, show=None):
@@ -172,6 +172,7 @@ def game(tmp_path):
     running.stop()
 
 
+@pytest.mark.slow
 def test_a_therapist_watches_and_steers_a_running_game_and_a_second_one_only_watches(game, tmp_path):
     from selenium.webdriver.common.by import By
     from selenium.webdriver.support.ui import Select
@@ -282,3 +283,35 @@ def test_a_therapist_watches_and_steers_a_running_game_and_a_second_one_only_wat
     assert actions == [("start_minigame", "Dr Berg"), ("pause", "Dr Berg"), ("resume", "Dr Berg"),
                        ("end", "Dr Berg")]
     assert any(e.get("kind") == "configuration" and e.get("by") == "Dr Berg" for e in events)
+
+
+@pytest.mark.parametrize("args, said", [
+    (["--station", "localhost"], "argument --station: 'localhost' is not HOST:PORT"),
+    (["--station", "127.0.0.1:70000"], "argument --station: port 70000 is out of range 0..65535"),
+    (["--station-cert", "c.pem", "--station-key", "k.pem"], "--station-cert and --station-key go with --station"),
+    (["--station", "0.0.0.0:0", "--station-cert", "c.pem"], "--station-cert and --station-key go together"),
+])
+def test_a_bad_station_option_is_a_clear_error_before_the_game_starts(args, said, tmp_path):
+    result = run_game("--headless", "--data-dir", str(tmp_path), *args, timeout_s=120)
+    assert result.returncode == 2 and said in result.stderr, result.stderr
+
+
+def test_off_loopback_the_station_is_served_over_tls_with_its_fingerprint_said(tmp_path, capsys):
+    from game.app import AppOptions
+    from host.build import StationError, build_station
+    from station.hub import StationHub
+    server = build_station(AppOptions(station="0.0.0.0:0", data_dir=tmp_path, patient=PATIENT), StationHub())
+    try:
+        said = capsys.readouterr().err
+        assert server.url.startswith("https://")
+        assert re.search(r"SHA-256 fingerprint: ([0-9A-F]{2}:){31}[0-9A-F]{2}", said), said
+        assert "login secret (shown this once" in said
+    finally:
+        server.stop()
+    # The secret is printed once: the next start finds it and says nothing of it.
+    again = build_station(AppOptions(station="127.0.0.1:0", data_dir=tmp_path, patient=PATIENT), StationHub())
+    again.stop()
+    assert "login secret" not in capsys.readouterr().err
+    with pytest.raises(StationError, match="--station 127.0.0.1:0: .*not a readable PEM certificate"):
+        build_station(AppOptions(station="127.0.0.1:0", data_dir=tmp_path, station_cert=tmp_path / "none.pem",
+                                 station_key=tmp_path / "none.key"), StationHub())
