@@ -166,7 +166,7 @@ class SimulatedReader(Reader):
     def __init__(self, camera: Camera, scene: SimulatedTable, dictionary: str, seed: int) -> None:
         self.camera, self.scene, self.dictionary = camera, scene, dictionary
         self.rng = np.random.default_rng(seed)
-        self.look = Look(background=150.0, noise_sd=2.0, blur_px=0.6, supersample=1)     # cheap: a frame in a few ms
+        self.look = Look(background=150.0, noise_sd=2.0, blur_px=0.4, supersample=2)     # 1: jagged edges, poses off
         self.description = "simulated table"
 
     def read(self, frame: int, time_s: float) -> np.ndarray | None:
