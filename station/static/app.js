@@ -11,7 +11,7 @@
     ws: null, client: null, heartbeatS: 3, heartbeatTimer: null, reconnectS: 1,
     snapshot: null, receivedAt: 0, dirty: false, mine: false, holder: null,
     plots: {}, emgMax: 100, paramGame: null, paramKeys: "", paramEdited: {}, gamesKey: "", hapticKeys: "",
-    refs: 0, endArmedUntil: 0
+    refs: 0, endArmedUntil: 0, runningGame: null, pickedGame: false
   };
 
   function $(id) { return document.getElementById(id); }
@@ -188,6 +188,7 @@
     drawSkeleton(snap.skeleton);
     drawEmg(snap.signals || {});
     syncGames(snap);
+    followRunningGame(snap);
     syncParameters(snap);
     syncHaptics(snap.haptics);
     updateControls();
@@ -391,9 +392,20 @@
       games.forEach(function (g) { select.appendChild(el("option", { value: g.id }, g.name)); });
       if (keep && games.some(function (g) { return g.id === keep; })) { select.value = keep; }
     });
-    if (!state.paramGame) {
-      state.paramGame = snap.minigame ? snap.minigame.id : games.length ? games[0].id : null;
-      if (state.paramGame) { $("param-game").value = state.paramGame; }
+    if (!state.paramGame && games.length) { state.paramGame = games[0].id; $("param-game").value = state.paramGame; }
+  }
+
+  // The parameters shown follow the running mini-game until the person picks another one themselves.
+  function followRunningGame(snap) {
+    var running = snap.minigame ? snap.minigame.id : null;
+    if (!running || running === state.runningGame) { return; }
+    state.runningGame = running;
+    if (!gameById(running)) { return; }
+    $("start-game").value = running;
+    if (!state.pickedGame && !Object.keys(state.paramEdited).length) {
+      state.paramGame = running;
+      $("param-game").value = running;
+      state.paramKeys = "";
     }
   }
 
@@ -564,6 +576,7 @@
     });
     $("param-game").addEventListener("change", function () {
       state.paramGame = $("param-game").value;
+      state.pickedGame = true;
       state.paramEdited = {};
       state.paramKeys = "";
       if (state.snapshot) { syncParameters(state.snapshot); }
