@@ -1,0 +1,35 @@
+"""The station benchmark, briefly: one round of each kind, a few seconds each. No timing is judged here (the figures
+depend on the machine); what is checked is the JSON's shape, that every reading client got updates, and that the
+server's queues for its clients, the one that stopped reading included, stayed bounded."""
+import json
+
+import pytest
+
+from bench.station import KINDS, READERS, run
+
+pytestmark = pytest.mark.slow
+
+
+@pytest.fixture(scope="module")
+def result():
+    return run(measure_s=4.0, rounds=1)
+
+
+def test_the_result_is_one_json_object_with_every_figure(result):
+    json.dumps(result, allow_nan=False)
+    for kind in ("baseline", "station", "station_no_clients"):
+        figures = result[kind]
+        assert figures["frames"] > 0 and 0 < figures["median_ms"] <= figures["p99_ms"], (kind, figures)
+    assert set(result["per_round_median_ms"]) == set(KINDS) == set(result["frames_per_s"])
+    assert isinstance(result["median_difference_ms"], float) and isinstance(result["meets_goal"], bool)
+    assert result["goal_median_difference_ms"] == 0.2
+
+
+def test_every_reader_got_updates_and_the_queues_stayed_bounded(result):
+    updates = result["updates_per_s_per_reader"]
+    assert len(updates["all"]) == READERS and updates["min"] > 0
+    queues = result["server_queues"]
+    assert queues["bounded"] and queues["max_snapshots_waiting_per_client"] <= 1
+    assert queues["max_queued_control_messages"] <= queues["control_queue_bound"]
+    assert queues["max_clients_connected"] == READERS + 1        # the stalled one is there too, costing nothing
+    assert result["server"][0]["logins"] == READERS + 1
