@@ -197,7 +197,7 @@ class Director:
         request = getattr(simulator, "request_point", None)
         if pointer is None or request is None or self.step == 3:
             return False
-        if self.time_s > POINT_TIMEOUT_S + self.dwell * 0.1:
+        if self.time_s > POINT_TIMEOUT_S:
             log.warning("autoplay: the body did not choose %r in %.0f s; using the keys", key, POINT_TIMEOUT_S)
             self._stop_pointing()
             self.step = 3
@@ -213,7 +213,7 @@ class Director:
         if self._aim_correction is None:
             self._aim_correction = np.zeros(3)
         state = menu.pointer_state
-        if state is not None and state.active:
+        if state is not None and state.active and state.side == side:
             # Watch the cursor: move the aim by a share of the miss, as a person corrects a reach.
             error = aim - np.asarray(hand, dtype=float)
             error[1] = 0.0
