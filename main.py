@@ -78,6 +78,9 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("--station-cert", type=Path, metavar="CERT.pem",
                         help="with --station: the TLS certificate to serve (default: a self-signed one off loopback)")
     parser.add_argument("--station-key", type=Path, metavar="KEY.pem", help="with --station-cert: its private key")
+    parser.add_argument("--ar", action="store_true",
+                        help="desktop AR: the webcam of the rig's aruco_markers node behind the 3D scene, the world "
+                             "origin on the table marker")
     parser.add_argument("--verbose", action="store_true")
     return parser
 
@@ -130,7 +133,7 @@ def main(argv: list[str] | None = None) -> int:
         minigame_dirs=list(args.minigames_dir), timing_json=args.timing_json,
         autoplay_dwell_frames=args.autoplay_dwell, render_every_frame=args.render_every_frame or None, rig=args.rig,
         connect=args.connect, record=args.record, play=[p for p in (args.play or "").split(",") if p] or None,
-        station=args.station, station_cert=args.station_cert, station_key=args.station_key)
+        station=args.station, station_cert=args.station_cert, station_key=args.station_key, ar=args.ar)
     try:
         app = build_app(options)
     except (ConfigError, ProfileError, RigError, StationError) as exc:

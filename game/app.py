@@ -58,6 +58,7 @@ class AppOptions:
     station: str | None = None             # HOST:PORT of the therapist's station (`station.server`), None: none
     station_cert: Path | None = None       # its TLS certificate (PEM); off loopback a self-signed one if None
     station_key: Path | None = None        # the certificate's private key (PEM)
+    ar: bool = False                       # the webcam's image behind the 3D scene, registered to the table marker
 
     @property
     def stepped_dt_s(self) -> float | None:
@@ -108,6 +109,10 @@ class MaguptaApp:
         if not self.fixed_dt_s:
             self.graph.start(options.graph_rate_hz)
         self._build_shell(options)
+        self.ar = None
+        if options.ar:
+            from game.ar_view import ARView
+            self.ar = ARView.from_base(self.base, self.bus, notify=self.notices.post)
         self._load_patient(options, inputs, haptics)
         self._find_minigames(options)
 
@@ -253,6 +258,8 @@ class MaguptaApp:
             self.notices.post("Simulated sensors " + ("plugged in" if self.simulator.connected else "unplugged"))
         if self.scene is not None:
             self.scene.update(dt)
+        if self.ar is not None:
+            self.ar.update()                # after the scene placed its camera: while AR tracks, AR places it
         self.haptics.frame(dt, self.scene)
         if self.station is not None:
             self.station.frame(dt)          # the station's commands, and its snapshot at 30 Hz
@@ -353,6 +360,8 @@ class MaguptaApp:
             import json
             Path(self.options.timing_json).write_text(json.dumps(self.timer.summary(), indent=2))
         self.hide()
+        if self.ar is not None:
+            self.ar.close()                 # the scene's camera and lens back, the webcam's card gone
         self.graph.close()
         self.haptics.close()        # every motor off; its last commands into haptics.csv before that closes
         self.session_data.close()

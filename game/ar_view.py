@@ -13,8 +13,9 @@ origin is the table marker: the marker's plane is z = 0, +z out of the marker, m
     ar.close()           # the camera's lens and transform back, the card gone
 
 States: no fresh ``aruco.frame`` → ``inactive``: nothing of the AR view is drawn and the camera is the scene's own.
-A frame but no table pose for longer than ``hold_pose_s`` → ``marker_lost``: the image is shown without the 3D
-overlay (a 3D scene drawn at a stale pose would float beside the table) and ``notice`` says so. A malformed frame
+Frames going on without the table pose for longer than ``hold_pose_s`` (frame time minus pose time) →
+``marker_lost``: the image is shown without the 3D overlay (a 3D scene drawn at a stale pose would float beside the
+table) and ``notice`` says so. A slow webcam still tracks if each frame sees the marker. A malformed frame
 or pose (wrong dtype or shape, a NaN) is ignored and counted in ``stats``; it never raises.
 
 The image keeps its aspect: when the window's differs, the card is letterboxed (black bars) and the lens's film is
@@ -345,7 +346,9 @@ class ARView:
             self._set_state("inactive")
             return self.state
         self._take_pose()
-        tracking = self._pose is not None and self.bus.age_s(POSE_SIGNAL) <= self.hold_pose_s
+        # The table is lost when the webcam's own frames go on without it, not when the frames come slowly: a
+        # webcam (or its detector) at a few frames per second still tracks, as long as each frame saw the marker.
+        tracking = self._pose is not None and self._pose_lag_s() <= self.hold_pose_s
         window_size = (self.window.getXSize(), self.window.getYSize())
         if window_size != self._window_size and min(window_size) > 0:
             self._layout(window_size)
@@ -357,6 +360,13 @@ class ARView:
             assert self._pose is not None
             self._place_camera(self._pose)
         return self.state
+
+    def _pose_lag_s(self) -> float:
+        """How much older the latest table pose is than the latest frame (inf: no pose)."""
+        frame, pose = self.bus.get(FRAME_SIGNAL), self.bus.get(POSE_SIGNAL)
+        if frame is None or pose is None:
+            return math.inf
+        return max(0.0, frame.time_s - pose.time_s)
 
     def _take_frame(self) -> bool:
         """True if there is a good frame to show (the new one, or the last good one when the new one is bad)."""
