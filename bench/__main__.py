@@ -8,22 +8,26 @@ import json
 import sys
 
 from bench import (
+    aruco,
     biosignals,
     calibration,
     frame_time,
     haptics,
     input_layer,
+    interaction,
     optical,
     session_logging,
     soak,
     speech,
+    station,
     tracking,
 )
 
 BENCHMARKS = {"frame_time": frame_time.run, "input_layer": input_layer.run, "speech": speech.run,
               "session_logging": session_logging.run, "biosignals": biosignals.run,
               "calibration": calibration.run, "tracking": tracking.run, "optical": optical.run,
-              "haptics": haptics.run}
+              "haptics": haptics.run, "station": station.run, "interaction": interaction.run,
+              "aruco": aruco.run}
 OPT_IN = {"soak": soak.run}      # an hour of game time: `python -m bench soak`
 
 
