@@ -55,6 +55,13 @@ HEARTBEAT_S = 3.0               # how often the page says it is still there
 MAX_CONTROL_MESSAGES = 64       # replies/errors/lock news waiting for one browser; the oldest goes first
 MAX_PENDING_COMMANDS = 1024     # command ids waiting for the game's reply (for routing it back)
 REPORT_CACHE_S = 30.0
+#: The kernel's send buffer for a websocket (Linux doubles it; an unset one autotunes up to megabytes). Updates are
+#: small and only the latest matters: a big buffer would hold tens of seconds of stale snapshots for a tablet whose
+#: Wi-Fi faded (shown late when it returns) and hide the stall from the send timeout until it filled. 64 KiB carries
+#: 30 updates/s of a few kB each on any LAN (it limits a connection to 64 KiB per round trip: megabytes/s at Wi-Fi's
+#: milliseconds), so a stall shows within a second or two: the slot of one then skips frames and the send timeout
+#: drops the browser.
+SEND_BUFFER_BYTES = 64 * 1024
 
 Handler = Callable[[web.Request], Awaitable[web.StreamResponse]]
 
@@ -128,6 +135,47 @@ def encode_snapshot(sequence: int, snapshot: dict[str, Any]) -> tuple[str, bool]
     return f'{{"type":"snapshot","seq":{sequence},"snapshot":{body}}}', repaired
 
 
+class Deadlines:
+    """Ticks on fixed deadlines of the monotonic clock: tick k is due at ``start + k * period``, whatever each tick's
+    work took (sleeping a full period after the work would run slow: 30 Hz became ~25). A tick that comes late runs
+    at once; the deadlines it overran entirely are skipped and counted, never made up in a burst (a browser wants the
+    latest snapshot, not several at once).
+
+    >>> now = [0.0]
+    >>> ticks = Deadlines(0.1, clock=lambda: now[0])
+    >>> ticks.wait_s()                    # the first tick is due one period after the start
+    0.1
+    >>> now[0] = 0.13; round(ticks.wait_s(), 3)     # that tick's work took 30 ms: the next is due at 0.2
+    0.07
+    >>> now[0] = 0.45; ticks.wait_s(), ticks.skipped    # stalled past 0.3 and 0.4: run now (as 0.4's), skip 0.3
+    (0.0, 1)
+    >>> now[0] = 0.46; round(ticks.wait_s(), 3)     # back on the grid: due at 0.5
+    0.04
+    """
+
+    def __init__(self, period_s: float, clock: Callable[[], float] = time.monotonic) -> None:
+        if not period_s > 0:
+            raise ValueError(f"Deadlines: period_s {period_s} must be > 0")
+        self.period_s, self.clock = period_s, clock
+        self.due_s = clock()          # the deadline of the last tick handed out
+        self.ticks = 0                # ticks handed out
+        self.skipped = 0              # deadlines passed entirely while a tick was late
+
+    def wait_s(self, period_s: float | None = None) -> float:
+        """Seconds from now to the next tick's deadline (0.0: it is due already), one ``period_s`` (default: the
+        constructor's) after the last one's; call it after each tick's work and sleep that long."""
+        period = self.period_s if period_s is None else period_s
+        now = self.clock()
+        due = self.due_s + period
+        if due < now:
+            missed = math.floor((now - due) / period)     # later deadlines already past as well: skip to the latest
+            self.skipped += missed
+            due += missed * period
+        self.due_s = due
+        self.ticks += 1
+        return max(0.0, due - now)
+
+
 class StationServer:
     """The station, served from its own thread. See the module's docstring for the use."""
 
@@ -152,7 +200,8 @@ class StationServer:
         self.cert_path: Path | None = None
         self.clients: dict[str, Client] = {}
         self.counts = {"encoded": 0, "repaired": 0, "stalled": 0, "invalid": 0, "forwarded": 0, "refused": 0,
-                       "busy": 0, "logins": 0, "failed_logins": 0, "locked_out": 0, "expired": 0}
+                       "busy": 0, "logins": 0, "failed_logins": 0, "locked_out": 0, "expired": 0,
+                       "ticks": 0, "late_ticks_skipped": 0}
         self._pending: OrderedDict[str, tuple[str, str, str | None]] = OrderedDict()   # id -> client, type, ref
         self._thread: threading.Thread | None = None
         self._loop: asyncio.AbstractEventLoop | None = None
@@ -393,6 +442,7 @@ class StationServer:
             raise web.HTTPForbidden(text="a websocket from another site is refused")
         ws = web.WebSocketResponse(heartbeat=20.0, max_msg_size=64 * 1024)
         await ws.prepare(request)
+        _limit_send_buffer(request.transport)
         client = Client(uuid.uuid4().hex, ws, session, request.cookies.get(COOKIE, ""), request.transport)
         self.clients[client.id] = client
         writer = asyncio.create_task(self._write(client))
@@ -504,17 +554,24 @@ class StationServer:
                 client.tell(self._lock_message(client))
 
     # -- the tick ------------------------------------------------------------------------------------------------
-    async def _tick_forever(self) -> None:
+    async def _tick_forever(self, clock: Callable[[], float] = time.monotonic,
+                            sleep: Callable[[float], Awaitable[Any]] = asyncio.sleep) -> None:
+        """Forward replies, expire the lock and sessions, and offer each new snapshot to every browser, on the fixed
+        deadlines of `Deadlines` (``update_hz`` with browsers, 4 Hz without). ``clock`` and ``sleep`` are the
+        monotonic clock and asyncio's sleep; a test hands in its own pair to count ticks against its own clock."""
         period_s = 1.0 / self.update_hz
+        ticks = Deadlines(period_s, clock)
         last_sequence = -1
         last_check = 0.0
         while True:
-            await asyncio.sleep(period_s if self.clients else max(period_s, 0.25))
+            await sleep(ticks.wait_s(period_s if self.clients else max(period_s, 0.25)))
+            self.counts["ticks"] = ticks.ticks
+            self.counts["late_ticks_skipped"] = ticks.skipped
             for reply in self.hub.replies():
                 self._route(reply)
             self.lock.expire()
             self._tell_lock()
-            now = time.monotonic()
+            now = clock()
             if now - last_check >= 1.0:
                 last_check = now
                 await self._expire_sessions()
@@ -555,6 +612,17 @@ class StationServer:
             if self.sessions.get(client.token, touch=False) is None:
                 self.counts["expired"] += 1
                 await self._close(client, "session expired")
+
+
+def _limit_send_buffer(transport: asyncio.BaseTransport | None) -> None:
+    """Set `SEND_BUFFER_BYTES` on a websocket's socket (under TLS too: the transport hands out the TCP socket)."""
+    sock = transport.get_extra_info("socket") if transport is not None else None
+    if sock is None:
+        return
+    try:
+        sock.setsockopt(socket.SOL_SOCKET, socket.SO_SNDBUF, SEND_BUFFER_BYTES)
+    except OSError:
+        pass                # a platform that refuses keeps its default: only the stall shows later
 
 
 def _session_rows(folder: Path) -> list[dict[str, Any]]:

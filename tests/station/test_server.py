@@ -1,5 +1,6 @@
 """StationServer on loopback with an aiohttp client: no data without a session, login, the websocket's updates and
-commands, the lock, expiry, and a browser that stops reading costs a bounded slot, not a growing queue."""
+commands, the lock, expiry, and a browser that stops reading costs a bounded slot, not a growing queue; the tick's
+rate on the server's own (injected) clock."""
 from __future__ import annotations
 
 import asyncio
@@ -16,10 +17,11 @@ from typing import Any
 import aiohttp
 import numpy
 import pytest
+from aiohttp import web
 
 from profiles.store import ProfileStore
 from station.hub import StationHub
-from station.server import CLOSE_EXPIRED, StationServer
+from station.server import CLOSE_EXPIRED, Client, Deadlines, StationServer
 from tests.station.conftest import Station, wait_for
 
 
@@ -334,3 +336,78 @@ def test_a_snapshot_with_nan_is_sent_with_nulls(tmp_path: Path) -> None:
         assert server.counts["repaired"] == 1
     finally:
         server.stop()
+
+
+# --- the tick's rate, on a clock of the test's own (nothing here depends on the machine's speed) --------------------
+class SteppedTime:
+    """The server's clock and the tick's sleep: sleeping moves the clock to the deadline, and each tick's work then
+    costs ``work_s`` of it. A fake game publishes at ``feed_hz`` meanwhile, half a period out of phase with the tick;
+    the fake writer takes the browser's slot before each sleep (as the real one does between ticks)."""
+
+    class Finished(Exception):
+        pass
+
+    def __init__(self, hub: StationHub, feed_hz: float, work_s: float, run_s: float) -> None:
+        self.hub, self.feed_period_s, self.work_s = hub, 1.0 / feed_hz, work_s
+        self.now_s = 1000.0
+        self.end_s = self.now_s + run_s
+        self.next_feed_s = self.now_s + self.feed_period_s / 2
+        self.published = 0
+        self.client: Client | None = None
+        self.delivered = 0
+        self.wake_times_s: list[float] = []
+
+    def clock(self) -> float:
+        return self.now_s
+
+    async def sleep(self, delay_s: float) -> None:
+        if self.client is not None and self.client.slot is not None:
+            self.client.slot = None
+            self.delivered += 1
+        assert delay_s >= 0
+        wake_s = self.now_s + delay_s
+        if wake_s > self.end_s:
+            raise self.Finished
+        while self.next_feed_s <= wake_s:
+            self.published += 1
+            self.hub.publish({"time_s": self.next_feed_s, "n": self.published})
+            self.next_feed_s += self.feed_period_s
+        self.wake_times_s.append(wake_s)
+        self.now_s = wake_s + self.work_s
+
+
+def test_deadlines_keep_the_rate_whatever_the_work_and_skip_missed_ticks_without_a_burst() -> None:
+    now = [0.0]
+    ticks = Deadlines(1 / 30, clock=lambda: now[0])
+    wakes = []
+    for i in range(300):                            # ten seconds of ticks, each tick's work 0 to 9 ms
+        now[0] += ticks.wait_s()
+        wakes.append(now[0])
+        now[0] += (i % 10) / 1000
+    assert wakes[-1] == pytest.approx(10.0, abs=1e-9) and ticks.skipped == 0
+    # A stall of 100 ms: the late tick runs at once, the two deadlines inside the stall are skipped (not made up
+    # as a burst of ticks), and the next tick is back on the grid.
+    now[0] += 0.1
+    assert ticks.wait_s() == 0.0 and ticks.skipped == 2
+    grid = round(now[0] * 30 + 0.5) / 30               # the first deadline after the stall
+    assert now[0] + ticks.wait_s() == pytest.approx(grid, abs=1e-9)
+
+
+def test_a_30_hz_feed_reaches_a_reading_browser_30_times_per_second_of_the_servers_clock(tmp_path: Path) -> None:
+    hub = StationHub()
+    # The tick's work costs 4 ms of the server's clock: sleeping a period after it ran at 26.8 Hz.
+    time_ = SteppedTime(hub, feed_hz=30.0, work_s=0.004, run_s=10.0)
+    server = StationServer(hub, data_dir=tmp_path, update_hz=30.0, clock=time_.clock)
+    session = server.sessions.create("Lee", "127.0.0.1")
+    client = Client("reader", web.WebSocketResponse(), session, session.token)
+    server.clients[client.id] = client
+    time_.client = client
+    with pytest.raises(SteppedTime.Finished):
+        asyncio.run(server._tick_forever(clock=time_.clock, sleep=time_.sleep))
+    per_s = time_.delivered / 10.0
+    assert 29.5 <= per_s <= 30.0, (per_s, time_.published, server.counts)
+    assert client.skipped == 0 and server.counts["late_ticks_skipped"] == 0
+    assert server.counts["encoded"] == time_.delivered + (client.slot is not None)
+    # Each tick woke on its deadline: a whole number of periods after the first.
+    steps = numpy.diff(time_.wake_times_s) * 30.0
+    assert numpy.allclose(steps, 1.0, atol=1e-6), steps
