@@ -310,6 +310,18 @@ class MiniGame:
     def start(self, services: MiniGameServices) -> None:
         self.services = services
 
+    @property
+    def time_left_s(self) -> float | None:
+        """Seconds of play left before the game's time limit ends it; None: the game has no time limit (or has not
+        started). The therapist's station shows it as the remaining time. A game with a time limit either assigns
+        it and counts it down (``self.time_left_s = p["time_limit_s"]`` in ``start``, ``-= dt_s`` in ``update``, as
+        Lantern Lift does) or overrides this property (the Temple reads its run's clock)."""
+        return getattr(self, "_time_left_s", None)
+
+    @time_left_s.setter
+    def time_left_s(self, seconds: float | None) -> None:
+        self._time_left_s = seconds
+
     def update(self, dt_s: float) -> None:
         raise NotImplementedError
 

@@ -98,6 +98,17 @@ def parameter_description(key: str, parameter: Parameter, value: Any) -> dict[st
             "choices": list(parameter.choices), "value": value, "description": parameter.description}
 
 
+def _seconds_left(value: Any) -> float | None:
+    """A game's ``time_left_s`` for the snapshot: rounded, never below 0; None without a time limit (or garbage).
+
+    >>> _seconds_left(12.3456), _seconds_left(-0.5), _seconds_left(None), _seconds_left(float("nan"))
+    (12.35, 0.0, None, None)
+    """
+    if isinstance(value, bool) or not isinstance(value, (int, float, np.number)) or not math.isfinite(value):
+        return None
+    return round(max(0.0, float(value)), 2)
+
+
 def is_minigame_scene(scene: Any) -> bool:
     """The scene hosts a mini-game that has not ended (the game cannot import `scenes`: recognised by its shape)."""
     return getattr(scene, "name", None) == "minigame" and hasattr(scene, "game_id") and \
@@ -139,9 +150,9 @@ class SnapshotBuilder:
         if not is_minigame_scene(scene):
             return None
         game = scene.game
-        remaining = getattr(game, "time_left_s", None)
+        remaining = game.time_left_s        # the MiniGame API's property: None when the game has no time limit
         return {"id": scene.game_id, "name": scene.entry.cls.name, "elapsed_s": round(float(scene.active_s), 2),
-                "remaining_s": round(max(0.0, float(remaining)), 2) if isinstance(remaining, (int, float)) else None,
+                "remaining_s": _seconds_left(remaining),
                 "paused": bool(scene.paused), "sensor_lost": list(self.app.bus.lost(game.signals))}
 
     def signals(self) -> dict[str, dict[str, Any]]:

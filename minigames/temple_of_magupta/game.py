@@ -70,6 +70,12 @@ class TempleOfMagupta(MiniGame):
         "seed": Parameter(int, 1, "Tunnel layout", range=(1, 999)),
     }
 
+    @property
+    def time_left_s(self):
+        """The run's time left (the API's property: the station shows it); None before the run is built."""
+        run = getattr(self, "run", None)
+        return run.time_left_s if run is not None else None
+
     # --- start -----------------------------------------------------------------------------------
     def start(self, services):
         super().start(services)

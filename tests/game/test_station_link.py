@@ -211,6 +211,25 @@ def test_pause_and_resume_a_running_game_from_the_station(setup):
     assert any(e.get("kind") == "station" and e.get("action") == "pause" and e.get("by") == "Dr Berg" for e in events)
 
 
+def test_the_remaining_time_is_the_games_time_left_s_the_temples_included(setup):
+    """`MiniGame.time_left_s` is the one source: Lantern Lift counts its own down, the Temple's comes from its run,
+    and a game without a time limit has None."""
+    app, hub, _ = setup
+    scene = running(app, hub, game="temple_of_magupta")
+    game = scene.game
+    assert game.time_left_s == game.run.time_left_s
+    shown = latest(hub)["minigame"]
+    assert shown["id"] == "temple_of_magupta"
+    assert shown["remaining_s"] == pytest.approx(game.time_left_s, abs=0.2)
+    assert 0 < shown["remaining_s"] < game.run.time_limit_s           # counting down from the limit
+    step(app, 30)                                                      # one game second (fixed 1/30 s frames)
+    later = latest(hub)["minigame"]["remaining_s"]
+    assert later == pytest.approx(shown["remaining_s"] - 1.0, abs=0.2)
+    to_ship(app, hub)
+    scene = running(app, hub, game="face_of_cronos")
+    assert scene.game.time_left_s is None and latest(hub)["minigame"]["remaining_s"] is None
+
+
 def test_end_a_game_from_the_station_and_start_another_from_the_results(setup):
     app, hub, _ = setup
     running(app, hub)
