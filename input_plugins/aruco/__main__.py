@@ -49,10 +49,13 @@ def _render(args: argparse.Namespace) -> dict[str, Any]:
 
     from input_plugins.aruco.detect import load_camera
     from input_plugins.aruco.markers import rotation_from_rotvec_deg
-    from input_plugins.aruco.render import Look, PlacedMarker, render_markers
+    from input_plugins.aruco.render import Look, PlacedMarker, faces_camera, render_markers
     camera = load_camera(args.camera)
     values = _numbers(args.pose, 6, "--pose", "x,y,z,rx,ry,rz (mm, then a rotation vector in degrees)")
     rotation = rotation_from_rotvec_deg(*values[3:])
+    if not faces_camera(rotation, np.array(values[:3])):
+        raise ArucoError(f"--pose {args.pose}: the marker turns its back to the camera (its +z points away), so "
+                         "nothing would be seen; fix: turn it towards the camera, e.g. a rotation of 180,0,0")
     marker = PlacedMarker(args.id, args.marker_mm, rotation, np.array(values[:3]))
     look = Look(noise_sd=args.noise, blur_px=args.blur)
     image = render_markers(camera, [marker], args.dictionary, look, rng=np.random.default_rng(args.seed))

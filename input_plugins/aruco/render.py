@@ -106,6 +106,17 @@ def _marker_to_object(dictionary: cv2.aruco.Dictionary, marker_mm: float) -> np.
     return np.array([[mm_per_px, 0.0, -offset], [0.0, -mm_per_px, offset], [0.0, 0.0, 1.0]])
 
 
+def faces_camera(rotation: np.ndarray, translation_mm: np.ndarray) -> bool:
+    """True if the printed side (+z out of the marker, OpenCV's convention) faces the camera at the origin.
+
+    >>> faces_camera(np.diag([1.0, -1.0, -1.0]), np.array([0.0, 0.0, 600.0]))    # turned towards the camera
+    True
+    >>> faces_camera(np.eye(3), np.array([0.0, 0.0, 600.0]))                      # its back to the camera
+    False
+    """
+    return float(np.asarray(rotation, dtype=float)[:, 2] @ np.asarray(translation_mm, dtype=float).reshape(3)) < 0.0
+
+
 class _Canvas:
     """The ideal (undistorted, supersampled) image being painted, and how it becomes the camera's image."""
 
@@ -150,6 +161,8 @@ class _Canvas:
             raise ArucoError(f"render: a texture reaches behind the camera (depth {depth.min():.1f} mm); "
                              "fix: place it in front of the camera (z > 0)")
         homography = self.to_canvas @ self.camera.K @ plane
+        if np.linalg.det(homography) <= 0.0:
+            return      # its back to the camera (the texture would come out mirrored): a sheet's back shows nothing
         quad = corners @ homography.T
         quad = quad[:, :2] / quad[:, 2:]
         x0, y0 = np.floor(quad.min(axis=0)).astype(int) - 2

@@ -202,6 +202,17 @@ def test_too_few_views_are_refused_with_the_reason(tmp_path):
         make_board(7, 5, square_mm=20.0, marker_mm=25.0)
 
 
+def test_a_marker_seen_from_behind_is_not_drawn_mirrored(camera_file):
+    """A printed sheet turned away shows its blank back: rendering it mirrored would be a marker no detector knows."""
+    camera = load_camera(camera_file)
+    away = PlacedMarker(3, 60.0, np.eye(3), np.array([0.0, 0.0, 600.0]))
+    towards = PlacedMarker(3, 60.0, np.diag([1.0, -1.0, -1.0]), np.array([0.0, 0.0, 600.0]))
+    blank = render_markers(camera, [away], look=Look(noise_sd=0.0, blur_px=0.0))
+    seen = render_markers(camera, [towards], look=Look(noise_sd=0.0, blur_px=0.0))
+    assert np.ptp(blank) < np.ptp(seen) / 4
+    assert [m.id for m in detect_markers(seen, camera, 60.0)] == [3]
+
+
 # --- the command line ------------------------------------------------------------------------------------------------
 def run_cli(*args):
     return subprocess.run([sys.executable, "-m", "input_plugins.aruco", *map(str, args)], capture_output=True,
@@ -234,6 +245,10 @@ def test_cli_errors_name_the_file_and_exit_2(tmp_path, camera_file):
     bad_pose = run_cli("render", "--camera", camera_file, "--id", 1, "--marker-mm", 50, "--pose", "1,2",
                        "--out", tmp_path / "x.png")
     assert bad_pose.returncode == 2 and "--pose: '1,2' is not 6 numbers" in bad_pose.stderr
+    backwards = run_cli("render", "--camera", camera_file, "--id", 7, "--marker-mm", 50, "--pose", "0,0,600,0,0,0",
+                        "--out", tmp_path / "b.png")
+    assert backwards.returncode == 2 and "turns its back to the camera" in backwards.stderr
+    assert not (tmp_path / "b.png").exists()
     empty = tmp_path / "empty"
     empty.mkdir()
     refused = run_cli("calibrate", empty, "--board", "7x5", "--square-mm", 30, "--marker-mm", 22,
