@@ -7,6 +7,7 @@ drawn before the 3D scene, gives the game's camera a pinhole lens made from K an
 origin is the table marker: the marker's plane is z = 0, +z out of the marker, metres (the marker's x and y axes)::
 
     ar = ARView.from_base(base, bus, notify=notices.post)   # or ARView(bus, camera=, cam=, window=, render=)
+    ar = ARView.from_base(base, bus, miniature_scale=1.0, pivot=None, diorama_size_m=None)   # life-size
     ...
     ar.update()          # every frame, after the scene placed the camera (AR overrides it while active)
     ar.state             # "inactive" | "tracking" | "marker_lost"
@@ -17,6 +18,21 @@ Frames going on without the table pose for longer than ``hold_pose_s`` (frame ti
 ``marker_lost``: the image is shown without the 3D overlay (a 3D scene drawn at a stale pose would float beside the
 table) and ``notice`` says so. A slow webcam still tracks if each frame sees the marker. A malformed frame
 or pose (wrong dtype or shape, a NaN) is ignored and counted in ``stats``; it never raises.
+
+**The miniature.** The game's scenes are life-sized (an island hundreds of metres across, a cliff, a 1.8 m avatar);
+drawn life-size about an 8 cm marker they would fill the view. So while AR tracks, the world is shown as a diorama
+standing on the table: ``miniature_scale`` table metres per world metre (default 1:40, `MINIATURE_SCALE`), the
+``pivot`` on the marker, the world's axes along the marker's. The default pivot follows the play: the ground
+(the world's z = 0, `GROUND_Z_M`) `LEAD_M` ahead of the avatar along the scene camera's heading (the scene's
+camera frames the way ahead, so does the diorama), or without an avatar `FOCUS_DISTANCE_M` ahead of the scene's
+camera. Nothing in the scene graph is scaled: the camera is put where it would
+be in the world scaled down about the pivot (the table pose with its position divided by s, from the pivot, the same
+orientation, the lens from K), which is the same picture; the lens's near and far planes (`NEAR_M`,
+`FAR_M`, table metres) are divided by s. The diorama is cut to
+a box on the table (``diorama_size_m`` square, ``diorama_height_m`` high), so the sea and the terrain beyond it do
+not cover the webcam's image: a depth-only pass (`MASK_SORT`, before the scene) writes the nearest depth outside
+the box's outline and the depth of its far side inside it, and the scene's own depth test then keeps only what lies
+in front of the box's far side (works on any renderer, the software one included, unlike clip planes).
 
 The image keeps its aspect: when the window's differs, the card is letterboxed (black bars) and the lens's film is
 the whole window in image pixels, so the 3D scene lines up with the image inside the bars (and goes on into them).
@@ -35,6 +51,9 @@ import cv2
 import numpy as np
 from panda3d.core import (
     Camera,
+    CardMaker,
+    ColorWriteAttrib,
+    CullFaceAttrib,
     Geom,
     GeomNode,
     GeomTriangles,
@@ -54,10 +73,22 @@ FRAME_SIGNAL = "aruco.frame"
 POSE_SIGNAL = "aruco.camera_from_table"
 FRAME_TIMEOUT_S = 1.0      # no new image for this long: the webcam is gone, the scene draws as without AR
 HOLD_POSE_S = 0.5          # the table marker unseen for this long: the 3D overlay is hidden
-NEAR_M, FAR_M = 0.01, 100.0   # a table-top scene: the hand may come within centimetres of the webcam
+NEAR_M, FAR_M = 0.01, 100.0   # table metres: the hand may come within centimetres of the webcam
 BACKGROUND_SORT = -100     # before the game's 3D display region (sort 0) and its 2D one (sort 10)
 DIST_LENGTHS = (0, 4, 5, 8, 12, 14)   # the distortion vector lengths OpenCV accepts
 MESH_STEP_PX = 16.0        # the undistortion mesh's grid: < 0.1 px from the exact remap for a wide-angle webcam
+MASK_SORT = -50           # the diorama's depth-only pass: after the webcam image, before the 3D scene
+#: Table metres per world metre: 1:50 puts the 15 m about the avatar (a mini-game's whole stage, seen by its camera
+#: from 5-9 m behind the avatar; the island's next symbol) on the 30 cm square of table a desk webcam 60 cm away
+#: sees in front of and beside the marker; the avatar stands 3.6 cm tall, a 20 m cliff 40 cm.
+MINIATURE_SCALE = 1 / 50
+DIORAMA_SIZE_M = 0.3      # the square of table the diorama stands on (table metres; None: not cut)
+DIORAMA_HEIGHT_M = 0.6    # how high above the table the diorama is kept (table metres)
+DIORAMA_BELOW_M = 0.025   # and below it: the ship's sea, 0.9 m under its deck, stays
+GROUND_Z_M = 0.0          # the world's ground and sea level (the game's scenes stand on z = 0): on the table
+LEAD_M = 4.0              # the diorama's centre this far ahead of the avatar, along the scene camera's heading
+FOCUS_DISTANCE_M = 6.0    # without an avatar: the ground this far ahead of the scene's camera is the pivot
+AVATAR_NODE = "avatar"    # game.avatar.Avatar's root: the default pivot stands there
 MARKER_LOST_NOTICE = "AR: table marker not seen; the 3D scene returns when the webcam sees it again"
 
 #: OpenCV camera axes (x right, y down, z forward) → Panda3D camera axes (x right, y forward, z up).
@@ -78,6 +109,26 @@ def camera_pose_in_table(camera_from_table_mm: np.ndarray) -> np.ndarray:
     pose = np.eye(4)
     pose[:3, :3] = rotation.T @ _CV_TO_PANDA.T
     pose[:3, 3] = -rotation.T @ translation_m
+    return pose
+
+
+def diorama_camera_pose(camera_from_table_mm: np.ndarray, scale: float = 1.0,
+                        pivot_m: np.ndarray | tuple[float, float, float] = (0.0, 0.0, 0.0)) -> np.ndarray:
+    """The camera's 4×4 local→world matrix when the world is shown at ``scale`` with ``pivot_m`` on the marker.
+
+    A world point w is drawn at the table point s (w − pivot); the camera seeing that is the table pose's, its
+    position divided by s and shifted to the pivot, its orientation unchanged (the view of a world scaled about the
+    pivot, without scaling anything: a pinhole's picture does not change when everything, camera included, is
+    scaled about a point).
+
+    >>> top_down = np.array([[1, 0, 0, 0], [0, -1, 0, 0], [0, 0, -1, 500], [0, 0, 0, 1.0]])
+    >>> diorama_camera_pose(top_down, 1 / 40, (3.0, 4.0, 1.0))[:3, 3].round(3).tolist()   # 0.5 m × 40 above it
+    [3.0, 4.0, 21.0]
+    """
+    if not scale > 0:
+        raise ValueError(f"miniature scale {scale!r}: must be > 0 (table metres per world metre)")
+    pose = camera_pose_in_table(camera_from_table_mm)
+    pose[:3, 3] = np.asarray(pivot_m, dtype=np.float64) + pose[:3, 3] / scale
     return pose
 
 
@@ -176,6 +227,24 @@ def _mesh_node(corners: np.ndarray, sources: np.ndarray, triangles: np.ndarray, 
     return node
 
 
+def _box_node() -> GeomNode:
+    """A unit box (x, y −0.5..0.5, z 0..1) wound outwards, for the diorama's depth pass."""
+    data = GeomVertexData("ar-diorama-box", GeomVertexFormat.getV3(), Geom.UHStatic)
+    corners = np.array([[x, y, z] for z in (0.0, 1.0) for y in (-0.5, 0.5) for x in (-0.5, 0.5)], np.float32)
+    data.uncleanSetNumRows(len(corners))
+    memoryview(data.modifyArray(0)).cast("B")[:] = corners.tobytes()
+    primitive = GeomTriangles(Geom.UHStatic)
+    # Counter-clockwise seen from outside (Panda3D's front faces): bottom, top, front, back, left, right.
+    for a, b, c, d in ((0, 2, 3, 1), (4, 5, 7, 6), (0, 1, 5, 4), (3, 2, 6, 7), (2, 0, 4, 6), (1, 3, 7, 5)):
+        primitive.addVertices(a, b, c)
+        primitive.addVertices(a, c, d)
+    geom = Geom(data)
+    geom.addPrimitive(primitive)
+    node = GeomNode("ar-diorama-box")
+    node.addGeom(geom)
+    return node
+
+
 class _Camera:
     """The validated camera of one frame: K, distortion, image size, and its undistortion mesh (cached)."""
 
@@ -231,14 +300,39 @@ class ARView:
     node under it whose lens is swapped (``base.cam``), ``window`` the graphics output both draw into (``base.win``;
     the background gets a display region of its own, drawn first), ``render`` the 3D root (the world frame),
     ``bus`` the signal bus (``age_s``, ``value``). ``notify(text)`` is told once each time the table marker is lost.
+
+    The miniature: ``miniature_scale`` table metres per world metre (1.0: life-size); ``pivot`` the world point put
+    on the marker: ``"avatar"`` (the ground at ``ground_z_m`` under a point ``lead_m`` ahead of the scene's avatar,
+    along the scene camera's heading; else as ``"camera"``), ``"camera"`` (the ground ``focus_distance_m`` ahead of
+    the scene's own camera), ``None`` (the world's origin), an (x, y, z) in metres, or a callable returning one (or
+    None: as ``"camera"``); read every frame, so the diorama follows a walking avatar. ``diorama_size_m`` (table
+    metres, None: no cut) and ``diorama_height_m`` the box the diorama is cut to.
     """
 
     def __init__(self, bus: Any, *, camera: NodePath, cam: NodePath, window: Any, render: NodePath,
                  notify: Callable[[str], None] | None = None, frame_timeout_s: float = FRAME_TIMEOUT_S,
-                 hold_pose_s: float = HOLD_POSE_S) -> None:
+                 hold_pose_s: float = HOLD_POSE_S, miniature_scale: float = MINIATURE_SCALE,
+                 pivot: Any = "avatar", diorama_size_m: float | None = DIORAMA_SIZE_M,
+                 diorama_height_m: float = DIORAMA_HEIGHT_M, ground_z_m: float = GROUND_Z_M, lead_m: float = LEAD_M,
+                 focus_distance_m: float = FOCUS_DISTANCE_M) -> None:
+        if not (isinstance(miniature_scale, (int, float)) and math.isfinite(miniature_scale) and miniature_scale > 0):
+            raise ValueError(f"ARView: miniature_scale {miniature_scale!r} must be a number > 0 (table metres per "
+                             "world metre, e.g. 0.025 for 1:40, 1.0 for life-size)")
+        if not (pivot is None or callable(pivot) or pivot in ("avatar", "camera")
+                or (isinstance(pivot, (tuple, list, np.ndarray)) and len(pivot) == 3)):
+            raise ValueError(f"ARView: pivot {pivot!r}: use 'avatar', 'camera', None (the world origin), an (x, y, z) "
+                             "in metres or a callable returning one")
+        if diorama_size_m is not None and not diorama_size_m > 0:
+            raise ValueError(f"ARView: diorama_size_m {diorama_size_m!r} must be > 0 (table metres) or None")
         self.bus, self.camera, self.cam, self.window, self.render = bus, camera, cam, window, render
         self.notify = notify
         self.frame_timeout_s, self.hold_pose_s = frame_timeout_s, hold_pose_s
+        self.miniature_scale, self.pivot = float(miniature_scale), pivot
+        self.diorama_size_m, self.diorama_height_m = diorama_size_m, diorama_height_m
+        self.ground_z_m, self.lead_m, self.focus_distance_m = ground_z_m, lead_m, focus_distance_m
+        self.pivot_m = np.zeros(3)            # the world point on the marker (last placement)
+        self._avatar: NodePath | None = None
+        self._avatar_search_frames = 0        # frames until the next search for an avatar (none in the scene)
         self.state = "inactive"
         self.stats = {"frames": 0, "texture_updates": 0, "malformed_frames": 0, "malformed_poses": 0,
                       "size_changes": 0}
@@ -259,6 +353,7 @@ class ARView:
         self._window_size: tuple[int, int] = (0, 0)
         self._lens: PerspectiveLens | None = None
         self._build_background()
+        self._build_mask()
 
     @classmethod
     def from_base(cls, base: Any, bus: Any, **kwargs: Any) -> ARView:
@@ -289,6 +384,29 @@ class ARView:
         self.texture.setWrapV(SamplerState.WM_border_color)
         self.texture.setBorderColor((0, 0, 0, 1))
         self.card: NodePath | None = None
+
+    def _build_mask(self) -> None:
+        """The diorama's depth-only pass: the nearest depth over the whole view (a card just beyond the near
+        plane), then the depth of the box's far side where the box is; the scene drawn after keeps only what is in
+        front of that. Its own graph and camera (the AR lens, the AR camera's pose), so the scene graph is untouched."""
+        self.mask = NodePath("ar-diorama-mask")
+        self.mask.setAttrib(ColorWriteAttrib.make(ColorWriteAttrib.COff))
+        self.mask.setDepthTest(False)
+        self.mask.setDepthWrite(True)
+        self.mask.setLightOff(1)
+        self._mask_cam = self.mask.attachNewNode(Camera("ar-diorama-camera"))
+        maker = CardMaker("ar-diorama-cover")
+        maker.setFrame(-1, 1, -1, 1)
+        self._cover = self._mask_cam.attachNewNode(maker.generate())
+        self._cover.setBin("fixed", 0)
+        self._cover.setTwoSided(True)
+        self._box = self.mask.attachNewNode(_box_node())
+        self._box.setAttrib(CullFaceAttrib.makeReverse())     # its far side only: the faces turned away
+        self._box.setBin("fixed", 1)
+        self.mask_region = self.window.makeDisplayRegion()
+        self.mask_region.setSort(MASK_SORT)
+        self.mask_region.setCamera(self._mask_cam)
+        self.mask_region.setActive(False)
 
     def _texture_shape(self, width: int, height: int) -> tuple[int, int]:
         """The texture's size: the image's, or the next powers of two where the renderer needs them (the software
@@ -325,8 +443,19 @@ class ARView:
         scale, _, _ = letterbox(self._image_size, window_size)
         self._background_lens.setFilmSize(win_w, win_h)
         self.card.setScale(scale, 1, scale)
-        self._lens = pinhole_lens(self._camera.K, self._image_size, window_size,
-                                  near_m=min(NEAR_M, self._scene_lens.getNear()), far_m=self._scene_lens.getFar())
+        # Lens units are world metres: the table's near and far planes (1 cm and 100 m from the webcam) divided by
+        # the scale; the far one never nearer than the scene's own, so AR shows at least as much of the world.
+        scale = self.miniature_scale
+        self._lens = pinhole_lens(self._camera.K, self._image_size, window_size, near_m=NEAR_M / scale,
+                                  far_m=max(FAR_M / scale, self._scene_lens.getFar()))
+        self._mask_cam.node().setLens(self._lens)
+        # The cover card just beyond the near plane, over the whole film (offset included), with a margin.
+        near = self._lens.getNear() * 1.01
+        film_w, film_h = self._lens.getFilmSize()
+        offset, focal = self._lens.getFilmOffset(), self._lens.getFocalLength()
+        self._cover.setPos(0, near, 0)
+        self._cover.setScale(near * 1.2 * (film_w / 2 + abs(offset[0])) / focal, 1,
+                             near * 1.2 * (film_h / 2 + abs(offset[1])) / focal)
         self._window_size = window_size
         if self.state != "inactive":        # a new K or window while AR holds the camera
             self._cam_node.setLens(self._lens)
@@ -418,12 +547,84 @@ class ARView:
         if self._placed is not None and self.camera.getTransform() != self._placed:
             # The scene placed its camera since (a new scene's setup, a follow camera): that is what to give back.
             self._saved_transform = self.camera.getTransform()
-        world_from_cam = to_panda_matrix(camera_pose_in_table(camera_from_table_mm))
+        self.pivot_m = self._pivot_point()
+        world_from_cam = to_panda_matrix(diorama_camera_pose(camera_from_table_mm, self.miniature_scale, self.pivot_m))
         # The lens sits on ``cam``; ``camera`` is what is placed: undo cam's own offset under it (usually none).
         cam_in_camera = self.cam.getMat(self.camera)
         cam_in_camera.invertInPlace()
         self.camera.setMat(self.render, cam_in_camera * world_from_cam)
         self._placed = self.camera.getTransform()
+        if self.diorama_size_m is not None:
+            self._mask_cam.setMat(world_from_cam)
+            side_m = self.diorama_size_m / self.miniature_scale
+            below_m, height_m = DIORAMA_BELOW_M / self.miniature_scale, self.diorama_height_m / self.miniature_scale
+            x, y, z = self.pivot_m
+            self._box.setPos(x, y, z - below_m)
+            self._box.setScale(side_m, side_m, below_m + height_m)
+
+    # --- the pivot ----------------------------------------------------------------------------------------------
+    def _pivot_point(self) -> np.ndarray:
+        """The world point (m) the diorama stands on the marker with, by ``pivot``."""
+        pivot = self.pivot
+        if pivot is None:
+            return np.zeros(3)
+        if isinstance(pivot, str):
+            point = self._ahead_of_avatar() if pivot == "avatar" else None
+        elif callable(pivot):
+            point = pivot()
+        else:
+            point = pivot
+        if point is not None:
+            point = np.asarray(point, dtype=np.float64).reshape(-1)
+            if point.shape == (3,) and np.all(np.isfinite(point)):
+                return point
+        return self._camera_focus()
+
+    def _avatar_root(self) -> NodePath | None:
+        """The scene's avatar's root (game.avatar's node, its feet), found by name once per scene."""
+        avatar = self._avatar
+        if avatar is not None and not avatar.isEmpty() and avatar.getTop() == self.render:
+            return avatar
+        self._avatar = None
+        if self._avatar_search_frames > 0:        # a scene without one: look again now and then, not every frame
+            self._avatar_search_frames -= 1
+            return None
+        found = self.render.find(f"**/{AVATAR_NODE}")
+        if found.isEmpty():
+            self._avatar_search_frames = 30
+            return None
+        self._avatar = found
+        return found
+
+    def _scene_view(self) -> tuple[np.ndarray, np.ndarray]:
+        """Where the scene put its camera (world m) and its horizontal heading (unit), though AR holds it now."""
+        if self._saved_transform is None:
+            matrix = self.camera.getMat(self.render)
+        else:
+            matrix = LMatrix4f(self._saved_transform.getMat())
+            parent = self.camera.getParent()
+            if not parent.isEmpty():
+                matrix = matrix * parent.getMat(self.render)
+        position, forward = matrix.getRow3(3), matrix.getRow3(1)
+        heading = np.array([forward[0], forward[1]])
+        length = float(np.linalg.norm(heading))
+        heading = heading / length if length > 1e-6 else np.array([0.0, 1.0])    # looking straight down
+        return np.array([position[0], position[1], position[2]]), heading
+
+    def _ahead_of_avatar(self) -> np.ndarray | None:
+        avatar = self._avatar_root()
+        if avatar is None:
+            return None
+        feet = avatar.getPos(self.render)
+        _, heading = self._scene_view()
+        x, y = np.array([feet[0], feet[1]]) + heading * self.lead_m
+        return np.array([x, y, self.ground_z_m])
+
+    def _camera_focus(self) -> np.ndarray:
+        """The ground ``focus_distance_m`` ahead of the scene's camera, along its heading."""
+        position, heading = self._scene_view()
+        x, y = position[:2] + heading * self.focus_distance_m
+        return np.array([x, y, self.ground_z_m])
 
     def _set_state(self, state: str) -> None:
         if state == self.state:
@@ -434,6 +635,7 @@ class ARView:
             self._scene_regions = [(region, region.isActive()) for region in self._cam_node.getDisplayRegions()]
             self.region.setActive(True)
             self._cam_node.setLens(self._lens)
+        self.mask_region.setActive(state == "tracking" and self.diorama_size_m is not None)
         if state == "inactive":
             self._give_back_camera()
         else:
@@ -445,6 +647,7 @@ class ARView:
 
     def _give_back_camera(self) -> None:
         self.region.setActive(False)
+        self.mask_region.setActive(False)
         self._cam_node.setLens(self._scene_lens)
         for region, was_active in self._scene_regions:
             region.setActive(was_active)
@@ -470,10 +673,14 @@ class ARView:
         if self.state != "inactive":
             self._give_back_camera()
         self.state = "inactive"
-        self.window.removeDisplayRegion(self.region)
+        if not self.background.isEmpty():
+            self.window.removeDisplayRegion(self.region)
+            self.window.removeDisplayRegion(self.mask_region)
         self.background.removeNode()
+        self.mask.removeNode()
         self.card = None
+        self._avatar = None
 
 
-__all__ = ["ARView", "camera_pose_in_table", "letterbox", "pinhole_lens", "to_panda_matrix", "undistortion_mesh",
-           "MARKER_LOST_NOTICE"]
+__all__ = ["ARView", "camera_pose_in_table", "diorama_camera_pose", "letterbox", "pinhole_lens", "to_panda_matrix",
+           "undistortion_mesh", "MARKER_LOST_NOTICE", "MINIATURE_SCALE"]

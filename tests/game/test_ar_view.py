@@ -49,6 +49,8 @@ TABLE_POINTS_M = np.array([[0.0, 0.0, 0.0], [0.1, 0.0, 0.0], [0.0, 0.1, 0.0], [0
 WIDE_POINTS_M = np.array([[0.0, 0.0, 0.0], [0.15, 0.0, 0.0], [0.0, 0.15, 0.0], [0.15, 0.15, 0.0], [-0.1, 0.1, 0.0],
                           [0.0, 0.0, 0.06]])
 RED, GREEN = (0, 0, 255), (0, 255, 0)           # BGR, as the webcam's image
+#: the registration tests' mode: the world life-size, its origin on the marker, not cut to a diorama
+LIFE_SIZE = {"miniature_scale": 1.0, "pivot": None, "diorama_size_m": None}
 
 
 class Clock:
@@ -243,7 +245,7 @@ def test_3d_markers_land_on_the_image_dots(case, stage_factory, tmp_path):
     stage = stage_factory(window_size)
     stage.rings(points_m)
     bus = SignalBus(clock=Clock())
-    ar = ARView(bus, camera=stage.camera, cam=stage.cam, window=stage.window, render=stage.render)
+    ar = ARView(bus, camera=stage.camera, cam=stage.cam, window=stage.window, render=stage.render, **LIFE_SIZE)
     publish(bus, image, K, dist, 1, pose)
     assert ar.update() == "tracking"
     picture = stage.shot(tmp_path / f"ar-{case}.png")
@@ -303,7 +305,7 @@ def test_the_camera_sits_where_the_pose_says():
 def test_new_texture_only_on_a_new_frame_number_and_size_changes(stage_factory, tmp_path):
     stage = stage_factory((640, 360))
     bus = SignalBus(clock=Clock())
-    ar = ARView(bus, camera=stage.camera, cam=stage.cam, window=stage.window, render=stage.render)
+    ar = ARView(bus, camera=stage.camera, cam=stage.cam, window=stage.window, render=stage.render, **LIFE_SIZE)
     K, dist, pose = camera_matrix((640, 480), 600.0), np.zeros(5), look_at_table()
     image, _ = webcam_image((640, 480), K, dist, pose)
     publish(bus, image, K, dist, 7, pose)
@@ -331,7 +333,7 @@ def test_new_texture_only_on_a_new_frame_number_and_size_changes(stage_factory, 
 def test_missing_signals_leave_the_scene_alone(stage_factory):
     stage = stage_factory((320, 240))
     bus = SignalBus(clock=Clock())
-    ar = ARView(bus, camera=stage.camera, cam=stage.cam, window=stage.window, render=stage.render)
+    ar = ARView(bus, camera=stage.camera, cam=stage.cam, window=stage.window, render=stage.render, **LIFE_SIZE)
     for _ in range(3):
         assert ar.update() == "inactive"
     assert not ar.active and ar.notice is None and not ar.region.isActive()
@@ -347,7 +349,7 @@ def test_marker_lost_then_webcam_gone(stage_factory, tmp_path):
     stage = stage_factory((640, 360))
     stage.rings(TABLE_POINTS_M)
     notices: list[str] = []
-    ar = ARView(bus, camera=stage.camera, cam=stage.cam, window=stage.window, render=stage.render,
+    ar = ARView(bus, camera=stage.camera, cam=stage.cam, window=stage.window, render=stage.render, **LIFE_SIZE,
                 notify=notices.append, hold_pose_s=0.5, frame_timeout_s=1.0)
     K, dist, pose = camera_matrix((640, 480), 600.0), np.zeros(5), look_at_table()
     image, pinhole_px = webcam_image((640, 480), K, dist, pose)
@@ -402,7 +404,7 @@ def test_marker_lost_then_webcam_gone(stage_factory, tmp_path):
 def test_a_malformed_frame_is_ignored_and_counted(frame, stage_factory):
     stage = stage_factory((320, 240))
     bus = SignalBus(clock=Clock())
-    ar = ARView(bus, camera=stage.camera, cam=stage.cam, window=stage.window, render=stage.render)
+    ar = ARView(bus, camera=stage.camera, cam=stage.cam, window=stage.window, render=stage.render, **LIFE_SIZE)
     bus.publish("aruco.frame", frame)
     assert ar.update() == "inactive" and ar.update() == "inactive"
     assert ar.stats["malformed_frames"] == 1 and ar.last_error.startswith("aruco.frame: ")
@@ -422,7 +424,7 @@ def test_a_malformed_frame_is_ignored_and_counted(frame, stage_factory):
 def test_a_malformed_pose_is_ignored_and_counted(pose, stage_factory):
     stage = stage_factory((320, 240))
     bus = SignalBus(clock=Clock())
-    ar = ARView(bus, camera=stage.camera, cam=stage.cam, window=stage.window, render=stage.render)
+    ar = ARView(bus, camera=stage.camera, cam=stage.cam, window=stage.window, render=stage.render, **LIFE_SIZE)
     K, good = camera_matrix((640, 480), 600.0), look_at_table()
     image, _ = webcam_image((640, 480), K, np.zeros(5), good)
     publish(bus, image, K, np.zeros(5), 1, None)
@@ -441,7 +443,7 @@ def test_close_gives_back_the_camera_and_removes_the_card(stage_factory):
     stage = stage_factory((320, 240))
     bus = SignalBus(clock=Clock())
     regions = stage.window.getNumDisplayRegions()
-    ar = ARView(bus, camera=stage.camera, cam=stage.cam, window=stage.window, render=stage.render)
+    ar = ARView(bus, camera=stage.camera, cam=stage.cam, window=stage.window, render=stage.render, **LIFE_SIZE)
     K, pose = camera_matrix((640, 480), 600.0), look_at_table()
     image, _ = webcam_image((640, 480), K, np.zeros(5), pose)
     publish(bus, image, K, np.zeros(5), 1, pose)
@@ -465,7 +467,7 @@ SHOWBASE_SCRIPT = textwrap.dedent("""
     base = ShowBase(windowType="offscreen")
     base.setBackgroundColor(0.1, 0.2, 0.9, 1)
     bus = SignalBus()
-    ar = ARView.from_base(base, bus)
+    ar = ARView.from_base(base, bus, miniature_scale=1.0, pivot=None, diorama_size_m=None)
     image = np.zeros((480, 640, 3), np.uint8)
     image[:, :] = (0, 200, 255)                 # orange in BGR
     K = [[600, 0, 319.5], [0, 600, 239.5], [0, 0, 1]]
@@ -509,3 +511,148 @@ def test_from_showbase_draws_behind_the_scene(tmp_path):
     # Marker lost: ShowBase's 3D region stops drawing (its camera set inactive would not), the image stays.
     picture = cv2.imread(str(lost))
     assert np.abs(picture[135, 240].astype(int) - [0, 200, 255]).max() < 20, picture[135, 240]
+
+
+# --- the miniature: the world as a diorama on the table -------------------------------------------------------------
+
+#: table points for the miniature, well apart at 70 cm: the marker, 10 cm along x, y, the diagonal, one 8 cm up
+MINI_POINTS_M = np.array([[0.0, 0.0, 0.0], [0.1, 0.0, 0.0], [0.0, 0.1, 0.0], [0.1, 0.1, 0.0], [-0.1, 0.05, 0.08]])
+
+
+def _sea(stage: Stage, z_m: float, half_m: float = 1000.0) -> NodePath:
+    """A huge flat blue sea at height ``z_m``: life-size it would cover the whole webcam image."""
+    from panda3d.core import CardMaker
+    maker = CardMaker("sea")
+    maker.setFrame(-half_m, half_m, -half_m, half_m)
+    sea = stage.render.attachNewNode(maker.generate())
+    sea.setP(-90)                     # the card faces -y; pitched down it lies flat, facing up
+    sea.setZ(z_m)
+    sea.setColor(0.0, 0.0, 1.0, 1)
+    sea.setLightOff()
+    sea.setTwoSided(True)
+    return sea
+
+
+def _is_webcam_background(pixel: np.ndarray) -> bool:
+    return bool(np.abs(pixel.astype(int) - [70, 55, 40]).max() < 25)
+
+
+@pytest.mark.parametrize("scale, pivot", [(1 / 40, (3.0, -7.0, 1.5)), (1 / 10, (0.0, 0.0, 0.0)),
+                                          (1 / 40, lambda: (-12.0, 4.0, 2.0))], ids=["1to40", "1to10_origin",
+                                                                                     "1to40_callable"])
+def test_miniature_world_points_land_where_the_scaled_table_points_project(scale, pivot, stage_factory, tmp_path):
+    """A 3D marker at world point pivot + p is drawn where the table point s·p is in the webcam image (2 px), with the
+    diorama cut on; a sea that life-size would fill the view covers only the diorama's square of table."""
+    image_size, window_size = (640, 480), (800, 450)
+    K, dist, pose = camera_matrix(image_size, 620.0), np.zeros(5), look_at_table(700)
+    image, pinhole_px = webcam_image(image_size, K, dist, pose, MINI_POINTS_M)
+    pivot_m = np.asarray(pivot() if callable(pivot) else pivot)
+    stage = stage_factory(window_size)
+    rings = stage.rings(MINI_POINTS_M / scale, inner_m=0.006 / scale, outer_m=0.01 / scale)
+    rings.setPos(*pivot_m)
+    bus = SignalBus(clock=Clock())
+    ar = ARView(bus, camera=stage.camera, cam=stage.cam, window=stage.window, render=stage.render,
+                miniature_scale=scale, pivot=pivot)
+    publish(bus, image, K, dist, 1, pose)
+    assert ar.update() == "tracking"
+    assert np.allclose(ar.pivot_m, pivot_m)
+    picture = stage.shot(tmp_path / f"ar-miniature-{scale:.3f}.png")
+    check_registration(picture, pinhole_px, image_size, window_size, points_m=MINI_POINTS_M)
+    _sea(stage, pivot_m[2] - 0.003 / scale)             # 3 mm of table below the ground: under the rings
+    picture = stage.shot(tmp_path / f"ar-miniature-{scale:.3f}-sea.png")
+    # The sea inside the diorama's square (0.4 m) is drawn, beyond it the webcam's table shows.
+    rvec = cv2.Rodrigues(pose[:3, :3])[0]
+    inside, outside = np.array([[-0.12, 0.12, 0.0]]), np.array([[0.28, -0.05, 0.0]])
+    for table_m, sea_expected in ((inside, True), (outside, False)):
+        pixel, _ = cv2.projectPoints(table_m * 1000, rvec, pose[:3, 3], K, dist)
+        x, y = np.round(window_pixel(pixel.reshape(2), image_size, window_size)).astype(int)
+        assert 0 <= x < window_size[0] and 0 <= y < window_size[1], (table_m, x, y)
+        colour = picture[y, x]
+        if sea_expected:
+            assert colour.tolist() == [255, 0, 0], (table_m, colour)
+        else:
+            assert _is_webcam_background(colour), (table_m, colour)
+    ar.close()
+
+
+def test_without_the_cut_the_life_sized_sea_hides_the_webcam(stage_factory, tmp_path):
+    """Why the diorama is cut: the same sea, not cut, covers all of the table in the picture."""
+    image_size, window_size = (640, 480), (640, 480)
+    K, pose = camera_matrix(image_size, 620.0), look_at_table(700)
+    image, _ = webcam_image(image_size, K, np.zeros(5), pose)
+    stage = stage_factory(window_size)
+    _sea(stage, -0.1)
+    bus = SignalBus(clock=Clock())
+    ar = ARView(bus, camera=stage.camera, cam=stage.cam, window=stage.window, render=stage.render,
+                miniature_scale=1 / 40, pivot=None, diorama_size_m=None)
+    publish(bus, image, K, np.zeros(5), 1, pose)
+    assert ar.update() == "tracking"
+    picture = stage.shot(tmp_path / "ar-uncut.png")
+    below_horizon = picture[window_size[1] // 2:]
+    assert (below_horizon == [255, 0, 0]).all(axis=2).mean() > 0.95
+    ar.close()
+
+
+def test_near_far_scaled_while_tracking_and_the_scene_lens_back_after(stage_factory):
+    stage = stage_factory((320, 240))
+    scale = 1 / 40
+    bus = SignalBus(clock=Clock())
+    ar = ARView(bus, camera=stage.camera, cam=stage.cam, window=stage.window, render=stage.render,
+                miniature_scale=scale)
+    K, pose = camera_matrix((640, 480), 600.0), look_at_table()
+    image, _ = webcam_image((640, 480), K, np.zeros(5), pose)
+    publish(bus, image, K, np.zeros(5), 1, pose)
+    assert ar.update() == "tracking"
+    lens = stage.cam.node().getLens()
+    assert lens != stage.lens
+    assert lens.getNear() == pytest.approx(0.01 / scale) and lens.getFar() == pytest.approx(100 / scale)
+    assert ar.mask_region.isActive()
+    ar.bus.clock.now_s += 5.0                     # the webcam gone: inactive, the scene's lens and near/far back
+    assert ar.update() == "inactive"
+    assert stage.cam.node().getLens() == stage.lens and not ar.mask_region.isActive()
+    assert (stage.lens.getNear(), stage.lens.getFar()) == pytest.approx((0.1, 2000))
+    assert stage.camera.getPos() == (0, -3, 1)
+    publish(bus, image, K, np.zeros(5), 2, pose)
+    assert ar.update() == "tracking" and stage.cam.node().getLens().getNear() == pytest.approx(0.4)
+    ar.close()
+    assert stage.cam.node().getLens() == stage.lens
+    assert (stage.cam.node().getLens().getNear(), stage.cam.node().getLens().getFar()) == pytest.approx((0.1, 2000))
+    assert stage.camera.getPos() == (0, -3, 1)
+
+
+def test_the_pivot_is_ahead_of_the_avatar_else_ahead_of_the_scene_camera(stage_factory):
+    """Default pivot: the ground (z = 0) 4 m ahead of the avatar along the scene camera's heading; without an
+    avatar, 6 m ahead of where the scene's camera stands, even while AR holds the camera; it follows every frame."""
+    stage = stage_factory((320, 240))
+    stage.camera.setPos(2, -3, 4)
+    stage.camera.lookAt(2 + 3, -3 + 4, 3)             # heading along (0.6, 0.8), looking a little down
+    world = stage.render.attachNewNode("world")
+    avatar = world.attachNewNode("avatar")
+    avatar.setPos(5, 8, 0.7)
+    bus = SignalBus(clock=Clock())
+    ar = ARView(bus, camera=stage.camera, cam=stage.cam, window=stage.window, render=stage.render)
+    K, pose = camera_matrix((640, 480), 600.0), look_at_table()
+    image, _ = webcam_image((640, 480), K, np.zeros(5), pose)
+    publish(bus, image, K, np.zeros(5), 1, pose)
+    assert ar.update() == "tracking" and np.allclose(ar.pivot_m, [5 + 2.4, 8 + 3.2, 0], atol=1e-5)
+    avatar.setPos(6, 9, 0.7)                          # walking: the diorama follows
+    ar.update()
+    assert np.allclose(ar.pivot_m, [6 + 2.4, 9 + 3.2, 0], atol=1e-5)
+    avatar.removeNode()                               # a scene without an avatar
+    ar.update()
+    assert np.allclose(ar.pivot_m, [2 + 6 * 0.6, -3 + 6 * 0.8, 0], atol=1e-4)
+    # The camera AR placed is where the pivot's diorama needs it: the table pose / s from the pivot.
+    expected = camera_pose_in_table(pose)[:3, 3] / ar.miniature_scale + ar.pivot_m
+    assert np.allclose(list(stage.cam.getPos(stage.render)), expected, atol=1e-3)
+    ar.close()
+    assert stage.camera.getPos() == (2, -3, 4)
+
+
+@pytest.mark.parametrize("kwargs", [{"miniature_scale": 0}, {"miniature_scale": float("nan")},
+                                    {"pivot": "elsewhere"}, {"pivot": (1, 2)}, {"diorama_size_m": -0.4}],
+                         ids=["zero_scale", "nan_scale", "unknown_pivot", "2d_pivot", "negative_size"])
+def test_bad_miniature_settings_are_refused_with_the_fix(kwargs, stage_factory):
+    stage = stage_factory((160, 120))
+    with pytest.raises(ValueError, match="ARView: "):
+        ARView(SignalBus(clock=Clock()), camera=stage.camera, cam=stage.cam, window=stage.window,
+               render=stage.render, **kwargs)
