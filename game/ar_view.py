@@ -22,10 +22,11 @@ or pose (wrong dtype or shape, a NaN) is ignored and counted in ``stats``; it ne
 **The miniature.** The game's scenes are life-sized (an island hundreds of metres across, a cliff, a 1.8 m avatar);
 drawn life-size about an 8 cm marker they would fill the view. So while AR tracks, the world is shown as a diorama
 standing on the table: ``miniature_scale`` table metres per world metre (default 1:40, `MINIATURE_SCALE`), the
-``pivot`` on the marker, the world's axes along the marker's. The default pivot follows the play: the ground
-(the world's z = 0, `GROUND_Z_M`) `LEAD_M` ahead of the avatar along the scene camera's heading (the scene's
-camera frames the way ahead, so does the diorama), or without an avatar `FOCUS_DISTANCE_M` ahead of the scene's
-camera. Nothing in the scene graph is scaled: the camera is put where it would
+``pivot`` on the marker, the world's axes along the marker's. The default pivot follows the play as the scene's camera
+does: `LEAD_M` ahead of the avatar along the scene camera's heading (the scene's camera frames the way ahead, so
+does the diorama), at the height of the avatar's feet (the ground it stands on is the table's plane; lower ground,
+down to `DIORAMA_BELOW_M`, shows below the table), or without an avatar the world's z = 0 `FOCUS_DISTANCE_M` ahead
+of the scene's camera. Nothing in the scene graph is scaled: the camera is put where it would
 be in the world scaled down about the pivot (the table pose with its position divided by s, from the pivot, the same
 orientation, the lens from K), which is the same picture; the lens's near and far planes (`NEAR_M`,
 `FAR_M`, table metres) are divided by s. The diorama is cut to
@@ -84,8 +85,7 @@ MASK_SORT = -50           # the diorama's depth-only pass: after the webcam imag
 MINIATURE_SCALE = 1 / 50
 DIORAMA_SIZE_M = 0.3      # the square of table the diorama stands on (table metres; None: not cut)
 DIORAMA_HEIGHT_M = 0.6    # how high above the table the diorama is kept (table metres)
-DIORAMA_BELOW_M = 0.025   # and below it: the ship's sea, 0.9 m under its deck, stays
-GROUND_Z_M = 0.0          # the world's ground and sea level (the game's scenes stand on z = 0): on the table
+DIORAMA_BELOW_M = 0.15    # and below it (7.5 m of world): the island's slopes below the avatar, the ship's sea
 LEAD_M = 4.0              # the diorama's centre this far ahead of the avatar, along the scene camera's heading
 FOCUS_DISTANCE_M = 6.0    # without an avatar: the ground this far ahead of the scene's camera is the pivot
 AVATAR_NODE = "avatar"    # game.avatar.Avatar's root: the default pivot stands there
@@ -302,18 +302,18 @@ class ARView:
     ``bus`` the signal bus (``age_s``, ``value``). ``notify(text)`` is told once each time the table marker is lost.
 
     The miniature: ``miniature_scale`` table metres per world metre (1.0: life-size); ``pivot`` the world point put
-    on the marker: ``"avatar"`` (the ground at ``ground_z_m`` under a point ``lead_m`` ahead of the scene's avatar,
-    along the scene camera's heading; else as ``"camera"``), ``"camera"`` (the ground ``focus_distance_m`` ahead of
-    the scene's own camera), ``None`` (the world's origin), an (x, y, z) in metres, or a callable returning one (or
-    None: as ``"camera"``); read every frame, so the diorama follows a walking avatar. ``diorama_size_m`` (table
-    metres, None: no cut) and ``diorama_height_m`` the box the diorama is cut to.
+    on the marker: ``"avatar"`` (``lead_m`` ahead of the scene's avatar along the scene camera's heading, at the
+    height of its feet or ``ground_z_m``; else as ``"camera"``), ``"camera"`` (``focus_distance_m`` ahead of the
+    scene's own camera, at ``ground_z_m`` or 0), ``None`` (the world's origin), an (x, y, z) in metres, or a
+    callable returning one (or None: as ``"camera"``); read every frame, so the diorama follows a walking avatar.
+    ``diorama_size_m`` (table metres, None: no cut) and ``diorama_height_m`` the box the diorama is cut to.
     """
 
     def __init__(self, bus: Any, *, camera: NodePath, cam: NodePath, window: Any, render: NodePath,
                  notify: Callable[[str], None] | None = None, frame_timeout_s: float = FRAME_TIMEOUT_S,
                  hold_pose_s: float = HOLD_POSE_S, miniature_scale: float = MINIATURE_SCALE,
                  pivot: Any = "avatar", diorama_size_m: float | None = DIORAMA_SIZE_M,
-                 diorama_height_m: float = DIORAMA_HEIGHT_M, ground_z_m: float = GROUND_Z_M, lead_m: float = LEAD_M,
+                 diorama_height_m: float = DIORAMA_HEIGHT_M, ground_z_m: float | None = None, lead_m: float = LEAD_M,
                  focus_distance_m: float = FOCUS_DISTANCE_M) -> None:
         if not (isinstance(miniature_scale, (int, float)) and math.isfinite(miniature_scale) and miniature_scale > 0):
             raise ValueError(f"ARView: miniature_scale {miniature_scale!r} must be a number > 0 (table metres per "
@@ -618,13 +618,13 @@ class ARView:
         feet = avatar.getPos(self.render)
         _, heading = self._scene_view()
         x, y = np.array([feet[0], feet[1]]) + heading * self.lead_m
-        return np.array([x, y, self.ground_z_m])
+        return np.array([x, y, feet[2] if self.ground_z_m is None else self.ground_z_m])
 
     def _camera_focus(self) -> np.ndarray:
         """The ground ``focus_distance_m`` ahead of the scene's camera, along its heading."""
         position, heading = self._scene_view()
         x, y = position[:2] + heading * self.focus_distance_m
-        return np.array([x, y, self.ground_z_m])
+        return np.array([x, y, 0.0 if self.ground_z_m is None else self.ground_z_m])
 
     def _set_state(self, state: str) -> None:
         if state == self.state:

@@ -621,8 +621,9 @@ def test_near_far_scaled_while_tracking_and_the_scene_lens_back_after(stage_fact
 
 
 def test_the_pivot_is_ahead_of_the_avatar_else_ahead_of_the_scene_camera(stage_factory):
-    """Default pivot: the ground (z = 0) 4 m ahead of the avatar along the scene camera's heading; without an
-    avatar, 6 m ahead of where the scene's camera stands, even while AR holds the camera; it follows every frame."""
+    """Default pivot: 4 m ahead of the avatar along the scene camera's heading, at its feet's height; without an
+    avatar, 6 m ahead of where the scene's camera stands at z = 0, even while AR holds the camera; it follows every
+    frame."""
     stage = stage_factory((320, 240))
     stage.camera.setPos(2, -3, 4)
     stage.camera.lookAt(2 + 3, -3 + 4, 3)             # heading along (0.6, 0.8), looking a little down
@@ -634,10 +635,13 @@ def test_the_pivot_is_ahead_of_the_avatar_else_ahead_of_the_scene_camera(stage_f
     K, pose = camera_matrix((640, 480), 600.0), look_at_table()
     image, _ = webcam_image((640, 480), K, np.zeros(5), pose)
     publish(bus, image, K, np.zeros(5), 1, pose)
-    assert ar.update() == "tracking" and np.allclose(ar.pivot_m, [5 + 2.4, 8 + 3.2, 0], atol=1e-5)
+    assert ar.update() == "tracking" and np.allclose(ar.pivot_m, [5 + 2.4, 8 + 3.2, 0.7], atol=1e-5)
     avatar.setPos(6, 9, 0.7)                          # walking: the diorama follows
     ar.update()
-    assert np.allclose(ar.pivot_m, [6 + 2.4, 9 + 3.2, 0], atol=1e-5)
+    assert np.allclose(ar.pivot_m, [6 + 2.4, 9 + 3.2, 0.7], atol=1e-5)
+    ar.ground_z_m = 0.0                               # the ground given: the avatar's feet height is not used
+    ar.update()
+    assert np.allclose(ar.pivot_m, [6 + 2.4, 9 + 3.2, 0.0], atol=1e-5)
     avatar.removeNode()                               # a scene without an avatar
     ar.update()
     assert np.allclose(ar.pivot_m, [2 + 6 * 0.6, -3 + 6 * 0.8, 0], atol=1e-4)
