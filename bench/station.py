@@ -11,7 +11,9 @@ process with aiohttp, as browsers would in theirs: they log in, open ``/ws`` and
 Reported: median and p99 for both and the difference (goal: the station costs <= 0.2 ms of the median); the
 updates per second each reading client got; the server's per-client queues sampled every half second (each client
 has a slot of one snapshot and a bounded control queue: their maxima must stay bounded, the stalled client's too);
-what became of the stalled client. JSON on stdout, a tqdm bar on stderr.
+what became of the stalled client (its slot held at most one snapshot, the rest skipped and counted, and it was
+dropped once a send blocked for the send timeout: its small receive buffer and the server's bounded send buffer make
+the stall reach the server within seconds, not after megabytes). JSON on stdout, a tqdm bar on stderr.
 
     python -m bench.station                    # the lead registers it in `python -m bench` as ``station``
     python -m bench.station child OUT.json [--station] --warm-s 3 --measure-s 15   # one round's game (internal)
@@ -20,6 +22,7 @@ from __future__ import annotations
 
 import argparse
 import asyncio
+import base64
 import json
 import os
 import re
@@ -30,6 +33,7 @@ import threading
 import time
 from pathlib import Path
 from typing import Any
+from urllib.parse import urlsplit
 
 import numpy as np
 from tqdm import tqdm
@@ -42,6 +46,8 @@ ROUNDS = 2
 GAME = "lantern_lift"
 #: per round, in this order: no station; the station serving nobody (the link's cost alone); 10 readers + 1 stalled
 KINDS = ("baseline", "station_no_clients", "station")
+#: the stalled client's kernel receive buffer, set before it connects (so the kernel does not grow it)
+STALLED_RCVBUF_BYTES = 4096
 STARTUP_TIMEOUT_S = 300.0       # a stall guard for a game's start on a busy machine, not a speed budget
 
 
@@ -132,25 +138,57 @@ async def _reader(url: str, secret: str, name: str, counts: dict[str, Any], stop
 
 async def _stalled(url: str, secret: str, stop: asyncio.Event, connected: asyncio.Event,
                    state: dict[str, Any]) -> None:
-    """Connects, then never reads again: its socket fills, and the server must neither queue for it nor wait."""
+    """Logs in, opens the websocket by hand on a socket with a tiny receive buffer, then never reads again (a frozen
+    tab): the kernel's buffers fill within a second or two, and the server must neither queue for it nor wait.
+    (aiohttp's client would read on into its own 64 KiB queue first; a raw socket keeps the stall where it is.)"""
     import aiohttp
+    from yarl import URL
 
-    def small_window(addr_info: Any) -> socket.socket:
-        # A small fixed receive buffer (set before connecting, so the kernel does not grow it): the stall reaches
-        # the server within seconds instead of after megabytes.
-        family, kind, proto = addr_info[0], addr_info[1], addr_info[2]
-        sock = socket.socket(family=family, type=kind, proto=proto)
-        sock.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, 4096)
-        return sock
-    connector = aiohttp.TCPConnector(socket_factory=small_window)
-    async with aiohttp.ClientSession(cookie_jar=aiohttp.CookieJar(unsafe=True), connector=connector) as session:
+    from station.auth import COOKIE
+
+    async with aiohttp.ClientSession(cookie_jar=aiohttp.CookieJar(unsafe=True)) as session:
         await _login(session, url, secret, "Stalled")
-        # Never calling receive(): aiohttp stops reading the socket once 64 KiB wait unread, so the kernel's
-        # buffers fill and then the server's sends to it stall, as for a browser tab that froze.
-        async with session.ws_connect(url.replace("http", "ws", 1) + "/ws", heartbeat=None, autoping=False) as ws:
-            connected.set()
-            await stop.wait()
-            state["closed_by_server"] = ws.closed or ws.close_code is not None
+        cookie = session.cookie_jar.filter_cookies(URL(url))[COOKIE].value
+    where = urlsplit(url)
+    loop = asyncio.get_running_loop()
+    sock = socket.socket(socket.AF_INET, socket.SOCK_STREAM)
+    # Set before connecting, so the kernel neither grows it nor offers a bigger window.
+    sock.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, STALLED_RCVBUF_BYTES)
+    sock.setblocking(False)
+    try:
+        await loop.sock_connect(sock, (where.hostname, where.port))
+        key = base64.b64encode(os.urandom(16)).decode()
+        await loop.sock_sendall(sock, (f"GET /ws HTTP/1.1\r\nHost: {where.netloc}\r\nUpgrade: websocket\r\n"
+                                       f"Connection: Upgrade\r\nSec-WebSocket-Key: {key}\r\n"
+                                       f"Sec-WebSocket-Version: 13\r\nCookie: {COOKIE}={cookie}\r\n\r\n").encode())
+        head = b""
+        while b"\r\n\r\n" not in head:
+            byte = await loop.sock_recv(sock, 1)
+            if not byte:
+                raise RuntimeError("the station closed the stalled client's handshake")
+            head += byte
+        if not head.startswith(b"HTTP/1.1 101"):
+            raise RuntimeError(f"the station refused the stalled client's websocket: {head[:80]!r}")
+        connected.set()
+        await stop.wait()
+        state["closed_by_server"] = await _was_dropped(loop, sock)
+    finally:
+        sock.close()
+
+
+async def _was_dropped(loop: asyncio.AbstractEventLoop, sock: socket.socket) -> bool:
+    """Whether the server ended the connection (reset or closed): read what is buffered until it says so."""
+    deadline = time.monotonic() + 10.0
+    while time.monotonic() < deadline:
+        try:
+            data = await asyncio.wait_for(loop.sock_recv(sock, 65536), 1.0)
+        except (asyncio.TimeoutError, TimeoutError):
+            return False                     # still open, nothing more coming: not dropped
+        except OSError:                      # ConnectionResetError: the server aborted it
+            return True
+        if not data:
+            return True
+    return False
 
 
 async def _round_with_clients(process: Any, url: str, secret: str, measure_s: float, bar: Any) -> dict[str, Any]:
@@ -272,14 +310,27 @@ def _queues(rounds: list[dict[str, Any]]) -> dict[str, Any]:
 
 def _stalled_seen(result: dict[str, Any]) -> dict[str, Any]:
     """What the server did with the client that stopped reading: snapshots it sent before the socket filled, those
-    it replaced unsent (latest only: nothing piles up), and whether it dropped the client as stalled."""
+    it replaced unsent (latest only: nothing piles up), the most it ever held for it (its slot: at most 1), and
+    whether, and how long after connecting, it dropped the client as stalled (a send blocked for the send timeout).
+    The server's record of the drop gives the final counts even when the drop came before the first sample."""
     samples = result.get("server_samples", [])
     mine = [next((c for c in s["clients"] if c["name"] == "Stalled"), None) for s in samples]
     seen = [c for c in mine if c is not None]
     readers = [c["sent"] for c in (samples[-1]["clients"] if samples else []) if c["name"] != "Stalled"]
-    return {"sent": seen[-1]["sent"] if seen else None, "skipped": seen[-1]["skipped"] if seen else None,
+    server = result.get("server") or {}
+    drop = next((d for d in server.get("dropped", []) if d.get("name") == "Stalled"), None)
+    last = drop or (seen[-1] if seen else None)
+    first_gone = next((s["t_s"] for s, c in zip(samples, mine, strict=True) if c is None and s["stalled"] > 0), None)
+    return {"sent": last["sent"] if last else None, "skipped": last["skipped"] if last else None,
             "readers_sent_median": float(np.median(readers)) if readers else None,
-            "dropped_as_stalled": bool(samples) and samples[-1]["stalled"] > 0 and mine[-1] is None,
+            "max_snapshots_waiting": max((int(c["slot_full"]) for c in seen), default=0),
+            "dropped_as_stalled": drop is not None or (bool(samples) and samples[-1]["stalled"] > 0
+                                                       and mine[-1] is None),
+            "connected_s_before_drop": drop["connected_s"] if drop else None,
+            "gone_by_sample_t_s": first_gone,
+            "send_timeout_s": server.get("send_timeout_s"),
+            "server_send_buffer_bytes": server.get("send_buffer_bytes"),
+            "client_receive_buffer_bytes": STALLED_RCVBUF_BYTES,
             "client_saw_close": result.get("stalled_client", {}).get("closed_by_server")}
 
 
@@ -303,6 +354,7 @@ def run(measure_s: float = MEASURE_S, rounds: int = ROUNDS) -> dict[str, Any]:
     updates = [u for r in results["station"] for u in r["updates_per_s"]]
     queues = _queues(results["station"])
     link = [r.get("link", {}) for r in results["station"]]
+    stalled = [_stalled_seen(r) for r in results["station"]]
     return {
         "goal_median_difference_ms": GOAL_MEDIAN_MS,
         "measure_s_per_round": measure_s, "rounds_each": rounds, "readers": READERS, "stalled_readers": 1,
@@ -322,7 +374,8 @@ def run(measure_s: float = MEASURE_S, rounds: int = ROUNDS) -> dict[str, Any]:
         "server_queues": {**queues, "control_queue_bound": MAX_CONTROL_MESSAGES, "snapshot_slot_bound": 1,
                           "bounded": queues["max_queued_control_messages"] <= MAX_CONTROL_MESSAGES
                           and queues["max_snapshots_waiting_per_client"] <= 1},
-        "stalled_client": [_stalled_seen(r) for r in results["station"]],
+        "stalled_client": stalled,
+        "stalled_client_dropped_every_round": bool(stalled) and all(x["dropped_as_stalled"] for x in stalled),
         "snapshot_build_ms": {"mean": [x.get("build_ms_mean") for x in link],
                               "max": [x.get("build_ms_max") for x in link]},
         "server": [r.get("server") for r in results["station"]],

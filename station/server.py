@@ -54,14 +54,18 @@ CLOSE_EXPIRED = 4401            # the websocket's close code for "your session e
 HEARTBEAT_S = 3.0               # how often the page says it is still there
 MAX_CONTROL_MESSAGES = 64       # replies/errors/lock news waiting for one browser; the oldest goes first
 MAX_PENDING_COMMANDS = 1024     # command ids waiting for the game's reply (for routing it back)
+MAX_DROPPED_KEPT = 16           # the counters of the last browsers dropped as stalled, for `stats`
 REPORT_CACHE_S = 30.0
-#: The kernel's send buffer for a websocket (Linux doubles it; an unset one autotunes up to megabytes). Updates are
-#: small and only the latest matters: a big buffer would hold tens of seconds of stale snapshots for a tablet whose
-#: Wi-Fi faded (shown late when it returns) and hide the stall from the send timeout until it filled. 64 KiB carries
-#: 30 updates/s of a few kB each on any LAN (it limits a connection to 64 KiB per round trip: megabytes/s at Wi-Fi's
-#: milliseconds), so a stall shows within a second or two: the slot of one then skips frames and the send timeout
+#: What may be in flight to one browser, at three layers: the kernel's send buffer (Linux doubles the figure; left
+#: alone it autotunes up to megabytes), asyncio's write buffer (where sending waits) and aiohttp's websocket writer
+#: (which only waits every `WRITER_LIMIT_BYTES`; its own default is 256 KiB). Updates are small (a few kB) and only
+#: the latest matters: big buffers would hold tens of seconds of stale snapshots for a tablet whose Wi-Fi faded
+#: (shown late when it comes back) and hide the stall from the send timeout until they filled. These carry 30 updates
+#: a second on any LAN (the kernel's 64 KiB per round trip is megabytes a second at Wi-Fi's milliseconds), and a
+#: stall reaches the sender within a second or two: the slot of one then skips frames (counted) and the send timeout
 #: drops the browser.
-SEND_BUFFER_BYTES = 64 * 1024
+SEND_BUFFER_BYTES = 32 * 1024
+WRITER_LIMIT_BYTES = 16 * 1024
 
 Handler = Callable[[web.Request], Awaitable[web.StreamResponse]]
 
@@ -83,6 +87,7 @@ class Client:
     errors: int = 0                          # invalid messages from this browser
     commands: int = 0                        # commands forwarded to the game
     closed_reason: str = ""
+    opened_s: float = 0.0                    # on the server's clock
     sequence: int = -1                       # of the newest snapshot offered (never the same one twice)
 
     def offer(self, sequence: int, message: str) -> None:
@@ -199,6 +204,7 @@ class StationServer:
         self.fingerprint: str | None = None     # of the certificate served, when TLS
         self.cert_path: Path | None = None
         self.clients: dict[str, Client] = {}
+        self.dropped: deque[dict[str, Any]] = deque(maxlen=MAX_DROPPED_KEPT)   # browsers dropped as stalled
         self.counts = {"encoded": 0, "repaired": 0, "stalled": 0, "invalid": 0, "forwarded": 0, "refused": 0,
                        "busy": 0, "logins": 0, "failed_logins": 0, "locked_out": 0, "expired": 0,
                        "ticks": 0, "late_ticks_skipped": 0}
@@ -211,6 +217,7 @@ class StationServer:
         self._ssl: ssl.SSLContext | None = None
         self._checker = SecretChecker(self.data_dir)
         self._lock_seen = -1
+        self._last_encoded: tuple[int, str] | None = None       # (sequence, message) of the newest encoded snapshot
         self._report: tuple[float, str] | None = None
         self._report_lock = threading.Lock()
         self._closing: set[asyncio.Task[Any]] = set()
@@ -247,7 +254,9 @@ class StationServer:
         clients = [c.counters() for c in list(self.clients.values())]
         holder = self.lock.holder
         return {**self.counts, "clients": clients, "sessions": len(self.sessions),
-                "holder": holder.name if holder else None, "hub": self.hub.stats}
+                "holder": holder.name if holder else None, "hub": self.hub.stats, "dropped": list(self.dropped),
+                "send_timeout_s": self.send_timeout_s, "send_buffer_bytes": SEND_BUFFER_BYTES,
+                "writer_limit_bytes": WRITER_LIMIT_BYTES}
 
     def _run(self) -> None:
         loop = asyncio.new_event_loop()
@@ -440,18 +449,20 @@ class StationServer:
             raise web.HTTPUnauthorized(text="log in first")
         if not self._same_origin(request):
             raise web.HTTPForbidden(text="a websocket from another site is refused")
-        ws = web.WebSocketResponse(heartbeat=20.0, max_msg_size=64 * 1024)
+        ws = web.WebSocketResponse(heartbeat=20.0, max_msg_size=64 * 1024, writer_limit=WRITER_LIMIT_BYTES)
         await ws.prepare(request)
         _limit_send_buffer(request.transport)
-        client = Client(uuid.uuid4().hex, ws, session, request.cookies.get(COOKIE, ""), request.transport)
+        client = Client(uuid.uuid4().hex, ws, session, request.cookies.get(COOKIE, ""), request.transport,
+                        opened_s=self.clock())
         self.clients[client.id] = client
         writer = asyncio.create_task(self._write(client))
         client.tell({"type": "hello", "client": client.id, "name": session.name, "patient": self.patient,
                      "heartbeat_s": HEARTBEAT_S, "update_hz": self.update_hz})
         client.tell(self._lock_message(client))
         sequence, snapshot = self.hub.latest()
-        if snapshot is not None:
-            client.offer(sequence, encode_snapshot(sequence, snapshot)[0])
+        encoded = self._encoded(sequence, snapshot)
+        if encoded is not None:
+            client.offer(sequence, encoded)
         try:
             async for message in ws:
                 if message.type == WSMsgType.TEXT:
@@ -482,6 +493,8 @@ class StationServer:
             self.counts["stalled"] += 1
             client.closed_reason = "stalled"
             self.clients.pop(client.id, None)
+            self.dropped.append({**client.counters(), "reason": "stalled",
+                                 "connected_s": round(self.clock() - client.opened_s, 2)})
             if self.lock.disconnected(client.id):
                 self._tell_lock()
             # It would not read a closing handshake either: abort the connection.
@@ -581,15 +594,28 @@ class StationServer:
             if snapshot is None or sequence == last_sequence:
                 continue
             last_sequence = sequence
-            try:
-                message, repaired = encode_snapshot(sequence, snapshot)
-            except (TypeError, ValueError):
-                self.counts["repaired"] += 1
+            message = self._encoded(sequence, snapshot)
+            if message is None:
                 continue
-            self.counts["encoded"] += 1
-            self.counts["repaired"] += repaired
             for client in list(self.clients.values()):
                 client.offer(sequence, message)
+
+    def _encoded(self, sequence: int, snapshot: dict[str, Any] | None) -> str | None:
+        """The message for the hub's snapshot ``sequence``, encoded once (the tick and a browser that just connected
+        share it); None without a snapshot or when it cannot be encoded (counted with the repaired ones)."""
+        if snapshot is None:
+            return None
+        if self._last_encoded is not None and self._last_encoded[0] == sequence:
+            return self._last_encoded[1]
+        try:
+            message, repaired = encode_snapshot(sequence, snapshot)
+        except (TypeError, ValueError):
+            self.counts["repaired"] += 1
+            return None
+        self.counts["encoded"] += 1
+        self.counts["repaired"] += repaired
+        self._last_encoded = (sequence, message)
+        return message
 
     def _route(self, reply: dict[str, Any]) -> None:
         pending = self._pending.pop(reply.get("id", ""), None)
@@ -615,14 +641,18 @@ class StationServer:
 
 
 def _limit_send_buffer(transport: asyncio.BaseTransport | None) -> None:
-    """Set `SEND_BUFFER_BYTES` on a websocket's socket (under TLS too: the transport hands out the TCP socket)."""
-    sock = transport.get_extra_info("socket") if transport is not None else None
-    if sock is None:
+    """Bound what a websocket's connection holds unsent (see `SEND_BUFFER_BYTES`): the kernel's send buffer of its
+    socket (under TLS too: the transport hands out the TCP socket) and asyncio's write buffer."""
+    if transport is None:
         return
+    sock = transport.get_extra_info("socket")
     try:
-        sock.setsockopt(socket.SOL_SOCKET, socket.SO_SNDBUF, SEND_BUFFER_BYTES)
-    except OSError:
-        pass                # a platform that refuses keeps its default: only the stall shows later
+        if sock is not None:
+            sock.setsockopt(socket.SOL_SOCKET, socket.SO_SNDBUF, SEND_BUFFER_BYTES)
+        if isinstance(transport, asyncio.WriteTransport):
+            transport.set_write_buffer_limits(high=WRITER_LIMIT_BYTES)
+    except (OSError, NotImplementedError):
+        pass                # a platform that refuses keeps its default: only a stall shows later
 
 
 def _session_rows(folder: Path) -> list[dict[str, Any]]:

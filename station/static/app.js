@@ -448,16 +448,43 @@
         p.choices.forEach(function (c) { input.appendChild(el("option", { value: String(c) }, String(c))); });
         input.value = String(p.value);
       } else if (p.type === "int" || p.type === "float") {
-        input = el("input", { id: id, type: "number", "class": "needs-lock", inputmode: "decimal" });
+        // step="any": HTML's step check would mark a valid value off the step's grid as invalid (a goal's 1.943 m
+        // with step 0.05); the game checks the range and the type itself. The parameter's step still moves the
+        // value: the arrow keys, the wheel and the - / + buttons (the browser's own spinner would step by 1).
+        input = el("input", { id: id, type: "number", "class": "needs-lock", inputmode: "decimal", step: "any" });
         if (p.range) { input.min = p.range[0]; input.max = p.range[1]; }
-        input.step = p.step || (p.type === "int" ? 1 : "any");
         input.value = p.value;
+        input.addEventListener("keydown", function (event) {
+          if (event.key === "ArrowUp" || event.key === "ArrowDown") {
+            event.preventDefault();
+            nudge(input, p, event.key === "ArrowUp" ? 1 : -1);
+          }
+        });
+        input.addEventListener("wheel", function (event) {
+          if (document.activeElement !== input || !event.deltaY) { return; }
+          event.preventDefault();
+          nudge(input, p, event.deltaY < 0 ? 1 : -1);
+        }, { passive: false });
       } else {
         input = el("input", { id: id, type: "text", "class": "needs-lock", maxlength: "200" });
         input.value = p.value === null ? "" : String(p.value);
       }
       wrap.appendChild(label);
-      wrap.appendChild(input);
+      if (input.type === "number") {
+        var row = el("div", { "class": "stepper" });
+        var less = el("button", { type: "button", "class": "needs-lock step-less", "aria-label": "less",
+                                  "data-step-for": p.key }, "\u2212");
+        var more = el("button", { type: "button", "class": "needs-lock step-more", "aria-label": "more",
+                                  "data-step-for": p.key }, "+");
+        less.addEventListener("click", function () { nudge(input, p, -1); });
+        more.addEventListener("click", function () { nudge(input, p, 1); });
+        row.appendChild(less);
+        row.appendChild(input);
+        row.appendChild(more);
+        wrap.appendChild(row);
+      } else {
+        wrap.appendChild(input);
+      }
       if (p.range) { wrap.appendChild(el("span", { "class": "range" }, p.range[0] + " to " + p.range[1])); }
     }
     input.setAttribute("data-key", p.key);
@@ -465,6 +492,26 @@
     input.addEventListener("input", function () { state.paramEdited[p.key] = true; });
     input.addEventListener("change", function () { state.paramEdited[p.key] = true; });
     return wrap;
+  }
+
+  function decimalsOf(x) {
+    var text = String(x), dot = text.indexOf(".");
+    return dot < 0 ? 0 : text.length - dot - 1;
+  }
+
+  // The next value on the parameter's step grid (counted from the range's low end) above or below the current one:
+  // 1.943 m with step 0.05 goes up to 1.95 and down to 1.9; never past the range.
+  function nudge(input, p, direction) {
+    var step = Number(p.step) || 1;
+    var low = p.range ? Number(p.range[0]) : 0;
+    var value = Number(input.value);
+    if (input.value.trim() === "" || !isFinite(value)) { value = Number(p.value) || low; }
+    var k = (value - low) / step;
+    var n = direction > 0 ? Math.floor(k + 1e-6) + 1 : Math.ceil(k - 1e-6) - 1;
+    var next = low + n * step;
+    if (p.range) { next = Math.min(Number(p.range[1]), Math.max(low, next)); }
+    input.value = String(Number(next.toFixed(Math.max(decimalsOf(step), decimalsOf(low)))));
+    state.paramEdited[p.key] = true;
   }
 
   function parameterValues() {

@@ -1,6 +1,6 @@
 """The station benchmark, briefly: one round of each kind, a few seconds each. No timing is judged here (the figures
 depend on the machine); what is checked is the JSON's shape, that every reading client got updates, and that the
-server's queues for its clients, the one that stopped reading included, stayed bounded."""
+server's queues for its clients, the one that stopped reading included, stayed bounded, and that one was dropped."""
 import json
 
 import pytest
@@ -33,3 +33,13 @@ def test_every_reader_got_updates_and_the_queues_stayed_bounded(result):
     assert queues["max_queued_control_messages"] <= queues["control_queue_bound"]
     assert queues["max_clients_connected"] == READERS + 1        # the stalled one is there too, costing nothing
     assert result["server"][0]["logins"] == READERS + 1
+
+
+def test_the_client_that_stops_reading_is_held_to_one_snapshot_skipped_and_dropped(result):
+    # Its tiny receive buffer and the server's bounded send buffer make the stall reach the server within the round.
+    stalled = result["stalled_client"]
+    assert len(stalled) == 1 and result["stalled_client_dropped_every_round"]
+    seen = stalled[0]
+    assert seen["dropped_as_stalled"] and seen["max_snapshots_waiting"] <= 1 and seen["skipped"] > 0, seen
+    assert seen["connected_s_before_drop"] >= seen["send_timeout_s"]         # dropped only after the send timeout
+    assert result["server"][0]["stalled"] == 1

@@ -1,6 +1,7 @@
 """The station in a real headless chromium over the demo feed: log in, plots update, take the lock, pause and resume,
-change a parameter and see the fake game's reply, a second browser watches and is refused control, a wrong secret
-and an expired session are refused. Screenshots go to $STATION_SHOTS (or the test's tmp folder) to be looked at."""
+change a parameter and see the fake game's reply (a value off the step's grid is valid), a second browser watches
+and is refused control, a wrong secret and an expired session are refused. Screenshots go to $STATION_SHOTS (or the
+test's tmp folder) to be looked at."""
 from __future__ import annotations
 
 import os
@@ -22,6 +23,7 @@ webdriver = pytest.importorskip("selenium.webdriver", reason="selenium is not in
 from selenium.common.exceptions import WebDriverException  # noqa: E402
 from selenium.webdriver.chrome.service import Service  # noqa: E402
 from selenium.webdriver.common.by import By  # noqa: E402
+from selenium.webdriver.common.keys import Keys  # noqa: E402
 from selenium.webdriver.support.ui import Select  # noqa: E402
 
 TIMEOUT_S = 60.0        # a stall guard on a busy machine, never a speed budget
@@ -139,6 +141,26 @@ def test_the_station_in_a_browser(station: Station, tmp_path: Path, shots: Path)
         assert station.logged[-1] == {"what": "lantern_lift.reaches", "old": 10, "new": 12,
                                       "why": "from the station by Dr Lee"}
         assert station.store.load("P-0042").history[-1]["why"] == "from the station by Dr Lee"
+
+        # A value off the step's grid (a goal's 1.943 m, step 0.05) is valid: no red outline. The arrow keys and the
+        # - / + buttons still move by the step, onto its grid; the game takes the value as typed.
+        height = lee.find_element(By.ID, "param-height_m")
+        height.clear()
+        height.send_keys("1.943")
+        is_valid = "return [arguments[0].validity.valid, arguments[0].matches(':invalid')]"
+        assert lee.execute_script(is_valid, height) == [True, False]
+        assert height.get_attribute("step") == "any"
+        full_page(lee, shots / "live-parameter-off-grid.png")
+        height.send_keys(Keys.ARROW_UP)
+        assert height.get_attribute("value") == "1.95"
+        lee.find_element(By.CSS_SELECTOR, '[data-step-for="height_m"].step-less').click()
+        lee.find_element(By.CSS_SELECTOR, '[data-step-for="height_m"].step-less').click()
+        assert height.get_attribute("value") == "1.85"
+        height.clear()
+        height.send_keys("1.943")
+        lee.find_element(By.ID, "param-apply").click()
+        wait_text(lee, "#param-message", "target height 1.943")
+        assert station.logged[-1]["what"] == "lantern_lift.height_m" and station.logged[-1]["new"] == 1.943
 
         # A second browser watches: its controls are disabled, and asking for control is refused.
         sam = browser(tmp_path / "chromium-sam")
