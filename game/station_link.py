@@ -51,7 +51,10 @@ class StationLink:
         # A hair under the period: a stepped clock's 1/30 s frames must not miss ticks to rounding.
         if self._since_s < self.period_s * 0.999 and not commands:
             return
-        since, self._since_s = self._since_s, 0.0
+        since = self._since_s
+        # Keep the remainder, so ticks average 30 a second at any frame rate (resetting to 0 gave ~25 at 83 fps);
+        # after a stall (two periods or more) start afresh rather than publish a burst.
+        self._since_s = since - self.period_s if self.period_s <= since < 2 * self.period_s else 0.0
         started = time.perf_counter()
         try:
             snapshot = self.builder.build(since)
