@@ -31,7 +31,8 @@ MINIGAME_TIMEOUT_S = 400.0  # a game the autopilot cannot finish is ended with E
 ISLAND_TIMEOUT_S = 30.0
 STALL_S = 180.0             # game seconds in one scene and step, outside a mini-game, that count as a stall
 POINT_TIMEOUT_S = 20.0      # choosing with the body that takes longer falls back to the keys (logged)
-POINT_GAIN = 0.25           # of the aiming error corrected per frame (the scripted patient watches the cursor)
+POINT_GAIN = 0.1            # of the aiming error corrected per frame (the scripted patient watches the cursor)
+POINT_NEAR_M = 0.08         # corrections only once the wrist is this close to its aim (the arm has arrived)
 POINT_CORRECTION_M = 0.15   # the largest correction of the aim it makes (a different arm length, a tracker's offset)
 
 
@@ -213,15 +214,18 @@ class Director:
         if self._aim_correction is None:
             self._aim_correction = np.zeros(3)
         state = menu.pointer_state
-        if state is not None and state.active and state.side == side:
-            # Watch the cursor: move the aim by a share of the miss, as a person corrects a reach.
-            error = aim - np.asarray(hand, dtype=float)
-            error[1] = 0.0
+        error = aim - np.asarray(hand, dtype=float)
+        error[1] = 0.0
+        if state is not None and state.active and state.side == side and np.linalg.norm(error) < POINT_NEAR_M:
+            # Watch the cursor: once the arm has arrived, move the aim by a share of the miss (a person's small
+            # correction of a reach), never while the arm is still on its way (that would wind the aim away).
             self._aim_correction = np.clip(self._aim_correction + POINT_GAIN * error, -POINT_CORRECTION_M,
                                            POINT_CORRECTION_M)
-            if state.hovered == key and 0.45 <= state.progress <= 0.6 and self.step == 1:
-                self.shot("dwell")              # the ring half full
-                self.step = 2
+        elif state is None or not state.active:
+            self._aim_correction *= 0.9         # lost the cursor: back towards the plain aim
+        if state is not None and state.hovered == key and 0.45 <= state.progress <= 0.6 and self.step == 1:
+            self.shot("dwell")                  # the ring half full
+            self.step = 2
         request(side, tuple(float(v) for v in aim + self._aim_correction - np.asarray(shoulder, dtype=float)))
         self._pointing = True
         return True
