@@ -54,6 +54,18 @@ class SimulatorControls:
         if autopilot is not None:
             autopilot.head_request = axis
 
+    def request_point(self, side: str, offset_m: tuple[float, float, float]) -> None:
+        """Hold ``side``'s wrist at ``offset_m`` from its shoulder (x right, y forward, z up, metres) until
+        `stop_pointing`: the scripted patient choosing in a menu with the body. Without an autopilot, nothing."""
+        autopilot = self._node.autopilot
+        if autopilot is not None:
+            autopilot.point_at(side, offset_m)
+
+    def stop_pointing(self) -> None:
+        autopilot = self._node.autopilot
+        if autopilot is not None:
+            autopilot.stop_pointing()
+
     @property
     def walking_speed_kmh(self) -> float:
         """The treadmill's speed under the simulated patient."""

@@ -19,7 +19,7 @@ from input_plugins.node import Context, Filter, Param
 from input_plugins.sample import Sample
 from input_plugins.simulated_patient import SimulatedPatient
 
-BODY_SIGNALS = ("gait.", "reach.", "hand.", "head.", "pose")
+BODY_SIGNALS = ("gait.", "reach.", "hand.", "head.", "shoulder.", "pose")
 
 
 class _Emitter:

@@ -37,11 +37,12 @@ class BodyState:
     speed_kmh: float = 0.0
     elevation_deg: dict = field(default_factory=lambda: {"left": 0.0, "right": 0.0})   # 0 hanging, 180 overhead
     head_deg: dict = field(default_factory=lambda: {"flexion": 0.0, "lateral": 0.0, "rotation": 0.0})
+    azimuth_deg: dict = field(default_factory=lambda: {"left": 0.0, "right": 0.0})     # 0 ahead, +90 to the right
 
     @classmethod
     def from_value(cls, value: dict) -> BodyState:
         return cls(float(value.get("speed_kmh", 0.0)), dict(value.get("elevation_deg", {})),
-                   dict(value.get("head_deg", {})))
+                   dict(value.get("head_deg", {})), dict(value.get("azimuth_deg", {})))
 
 
 class LiveSubject:
@@ -69,8 +70,11 @@ class LiveSubject:
             motion.root_position_m[0, 2] = hip_height - body.segments[body.index("thigh_l")].offset_m[2]
         for side, s, sign in (("left", "l", -1.0), ("right", "r", 1.0)):
             # Hanging (the T-pose arm turned down), then raised forward through the sagittal plane.
+            # Then swung about the vertical by the azimuth (+ to the patient's right, lab -y): a pointing arm.
             elevation = np.radians(float(state.elevation_deg.get(side, 0.0)))
-            arm = Rotation.from_euler("y", -elevation) * Rotation.from_euler("x", sign * np.pi / 2)
+            azimuth = np.radians(float(state.azimuth_deg.get(side, 0.0)))
+            arm = (Rotation.from_euler("z", -azimuth) * Rotation.from_euler("y", -elevation)
+                   * Rotation.from_euler("x", sign * np.pi / 2))
             motion.joint_rotvec[f"upper_arm_{s}"][0] = arm.as_rotvec()
             motion.joint_rotvec[f"forearm_{s}"][0] = Rotation.from_euler("y", -np.radians(10)).as_rotvec()
         head = state.head_deg
