@@ -20,7 +20,11 @@ pytestmark = pytest.mark.skipif(not (os.path.exists(CHROMIUM) and os.path.exists
                                 reason="needs Debian's chromium and chromedriver (apt-get install chromium "
                                        "chromium-driver; `make test` installs them)")
 webdriver = pytest.importorskip("selenium.webdriver", reason="selenium is not installed")
-from selenium.common.exceptions import WebDriverException  # noqa: E402
+from selenium.common.exceptions import (  # noqa: E402
+    NoSuchElementException,
+    StaleElementReferenceException,
+    WebDriverException,
+)
 from selenium.webdriver.chrome.service import Service  # noqa: E402
 from selenium.webdriver.common.by import By  # noqa: E402
 from selenium.webdriver.common.keys import Keys  # noqa: E402
@@ -58,7 +62,31 @@ def cohort_station(tmp_path: Path) -> Iterator[Station]:
 
 
 def text(driver: Any, css: str) -> str:
-    return str(driver.find_element(By.CSS_SELECTOR, css).text)
+    """The element's text, or "" while it is not there (a page mid-navigation, a card being rebuilt): the waits
+    poll this, so a slow page load is waited for instead of failing on the first look."""
+    try:
+        return str(driver.find_element(By.CSS_SELECTOR, css).text)
+    except (NoSuchElementException, StaleElementReferenceException):
+        return ""
+
+
+def value(driver: Any, element_id: str) -> str | None:
+    """An input's current value, or None while it is being rebuilt from a snapshot."""
+    try:
+        return driver.find_element(By.ID, element_id).get_attribute("value")
+    except (NoSuchElementException, StaleElementReferenceException):
+        return None
+
+
+def click(driver: Any, element_id: str) -> None:
+    """Click a button once it is enabled (a control enables when the lock message has been handled)."""
+    def enabled() -> Any:
+        try:
+            button = driver.find_element(By.ID, element_id)
+            return button.is_enabled() and button
+        except (NoSuchElementException, StaleElementReferenceException):
+            return None
+    wait_for(enabled, TIMEOUT_S, f"#{element_id} to be enabled").click()
 
 
 def wait_text(driver: Any, css: str, part: str, timeout_s: float = TIMEOUT_S) -> str:
@@ -93,7 +121,9 @@ def test_the_station_in_a_browser(station: Station, tmp_path: Path, shots: Path)
 
         log_in(lee, station, "Dr Lee")
         wait_text(lee, "#banner", "Running")
+        wait_text(lee, "#patient-id", "P-0042")
         assert text(lee, "#patient-id") == "P-0042" and "Sailor" in text(lee, "#patient-alias")
+        wait_text(lee, "#my-name", "Dr Lee")
         assert text(lee, "#my-name") == "Dr Lee"
         # The plots move: a value's text and the plot's pixels change as snapshots arrive.
         speed = '[data-signal="gait.speed_kmh"] .signal-value'
@@ -115,29 +145,28 @@ def test_the_station_in_a_browser(station: Station, tmp_path: Path, shots: Path)
         station.game.force_lost = False
         wait_text(lee, "#banner", "Running")
 
-        lee.find_element(By.ID, "take").click()
+        click(lee, "take")
         wait_text(lee, "#lock-state", "You have control")
-        lee.find_element(By.ID, "pause").click()
+        click(lee, "pause")
         wait_text(lee, "#banner", "PAUSED")
         wait_text(lee, "#control-message", "Paused.")
         full_page(lee, shots / "live-paused.png")
-        lee.find_element(By.ID, "resume").click()
+        click(lee, "resume")
         wait_text(lee, "#banner", "Running")
 
         # A value outside the range reaches the game and comes back refused, with its sentence.
         reaches = lee.find_element(By.ID, "param-reaches")
         reaches.clear()
         reaches.send_keys("99")
-        lee.find_element(By.ID, "param-apply").click()
+        click(lee, "param-apply")
         wait_text(lee, "#param-message", "outside 3 to 40")
         full_page(lee, shots / "live-parameter-refused.png")
         reaches = lee.find_element(By.ID, "param-reaches")
         reaches.clear()
         reaches.send_keys("12")
-        lee.find_element(By.ID, "param-apply").click()
+        click(lee, "param-apply")
         wait_text(lee, "#param-message", "number of reaches 12")
-        wait_for(lambda: lee.find_element(By.ID, "param-reaches").get_attribute("value") == "12", TIMEOUT_S,
-                 "the form to show the game's new value")
+        wait_for(lambda: value(lee, "param-reaches") == "12", TIMEOUT_S, "the form to show the game's new value")
         assert station.logged[-1] == {"what": "lantern_lift.reaches", "old": 10, "new": 12,
                                       "why": "from the station by Dr Lee"}
         assert station.store.load("P-0042").history[-1]["why"] == "from the station by Dr Lee"
@@ -158,7 +187,7 @@ def test_the_station_in_a_browser(station: Station, tmp_path: Path, shots: Path)
         assert height.get_attribute("value") == "1.85"
         height.clear()
         height.send_keys("1.943")
-        lee.find_element(By.ID, "param-apply").click()
+        click(lee, "param-apply")
         wait_text(lee, "#param-message", "target height 1.943")
         assert station.logged[-1]["what"] == "lantern_lift.height_m" and station.logged[-1]["new"] == 1.943
 
@@ -178,7 +207,7 @@ def test_the_station_in_a_browser(station: Station, tmp_path: Path, shots: Path)
 
         # Haptic strength from the holder's slider (the game's reply is shown).
         Select(lee.find_element(By.ID, "start-game")).select_by_value("temple_of_magupta")
-        lee.find_element(By.ID, "start").click()
+        click(lee, "start")
         wait_text(lee, "#minigame-name", "Temple of Magupta")
         wait_text(sam, "#minigame-name", "Temple of Magupta")
 

@@ -111,10 +111,12 @@ def test_expired_session_is_refused_and_its_websocket_closed(station: Station) -
             ws = await http.ws_connect(station.url + "/ws")
             await receive_until(ws, "snapshot")
             station.clock.advance(8 * 3600 + 1)           # past the absolute lifetime
-            while True:                                   # the server closes it within a second or so
-                message = await ws.receive(timeout=30)
+            deadline = time.monotonic() + 60              # a stall guard: snapshots arrive until the close
+            while True:                                   # the server closes it on its next tick or so
+                message = await ws.receive(timeout=60)
                 if message.type in (aiohttp.WSMsgType.CLOSE, aiohttp.WSMsgType.CLOSED):
                     break
+                assert time.monotonic() < deadline, "the expired session's websocket was never closed"
             assert ws.close_code == CLOSE_EXPIRED
             assert (await http.get(station.url + "/api/sessions")).status == 401
             with pytest.raises(aiohttp.WSServerHandshakeError):
@@ -194,6 +196,10 @@ def test_lock_expires_without_heartbeats(station: Station) -> None:
             ws_sam = await sam.ws_connect(station.url + "/ws")
             await ws_lee.send_json({"type": "take_control", "ref": "l1"})
             assert (await receive_until(ws_lee, "control", ref="l1"))["ok"]
+            # Sam hears of the holder first (this also reads past the "nobody" lock message sent on connecting,
+            # which would otherwise satisfy the wait below before anything expired).
+            assert (await receive_until(ws_sam, "lock", holder="Dr Lee"))["mine"] is False
+            assert station.server.lock.holder is not None
             station.clock.advance(11)                     # Dr Lee's page went silent (no heartbeat)
             assert (await receive_until(ws_sam, "lock", holder=None))["holder"] is None
             await ws_lee.close()
@@ -242,7 +248,9 @@ class BigFeed:
 def big_station(tmp_path: Path) -> Iterator[tuple[StationServer, str]]:
     hub = StationHub()
     feed = BigFeed(hub)
-    server = StationServer(hub, data_dir=tmp_path, update_hz=60, send_timeout_s=1.0, login_delay_s=0)
+    # The send timeout is what tells a frozen tab from a slow reader: generous, so the reading client (this test's
+    # own event loop, sharing a busy machine) is never taken for a stalled one.
+    server = StationServer(hub, data_dir=tmp_path, update_hz=60, send_timeout_s=5.0, login_delay_s=0)
     server.start()
     feed.thread.start()
     try:
@@ -293,7 +301,11 @@ def test_a_client_that_stops_reading_is_bounded_then_dropped(big_station: tuple[
                 if server.counts["stalled"] >= 1 and received > 30:
                     break
             frozen.close()
-            assert skipped > 0
+            # Its final counters (kept by the server when it dropped it, however early that came).
+            gone = [d for d in server.stats()["dropped"] if d["id"] == frozen_id]
+            assert len(gone) == 1 and gone[0]["reason"] == "stalled", server.stats()
+            skipped = max(skipped, gone[0]["skipped"])
+            assert skipped > 0 and gone[0]["queued_control"] <= 64
             assert server.counts["stalled"] == 1, server.stats()
             assert frozen_id is not None and frozen_id not in server.clients
             assert len(server.clients) == 1
