@@ -12,7 +12,9 @@ pytestmark = pytest.mark.slow
 
 @pytest.fixture(scope="module")
 def result():
-    return run(measure_s=4.0, rounds=1)
+    # 8 s, not less: the stalled client must be dropped within the round (its buffers fill, then the 2 s send
+    # timeout), and a busy machine's slow game fills them more slowly.
+    return run(measure_s=8.0, rounds=1)
 
 
 def test_the_result_is_one_json_object_with_every_figure(result):
@@ -31,7 +33,10 @@ def test_every_reader_got_updates_and_the_queues_stayed_bounded(result):
     queues = result["server_queues"]
     assert queues["bounded"] and queues["max_snapshots_waiting_per_client"] <= 1
     assert queues["max_queued_control_messages"] <= queues["control_queue_bound"]
-    assert queues["max_clients_connected"] == READERS + 1        # the stalled one is there too, costing nothing
+    # Never more than the readers and the stalled one. The stalled one is usually still there at the first sample;
+    # on a busy machine whose readers connect slowly it may already be gone (dropped after the send timeout), so
+    # its presence is checked by its login below and its drop in the next test.
+    assert READERS <= queues["max_clients_connected"] <= READERS + 1
     assert result["server"][0]["logins"] == READERS + 1
 
 

@@ -466,7 +466,7 @@ SHOWBASE_SCRIPT = textwrap.dedent("""
     from input_plugins.bus import SignalBus
     base = ShowBase(windowType="offscreen")
     base.setBackgroundColor(0.1, 0.2, 0.9, 1)
-    bus = SignalBus()
+    bus = SignalBus(clock=lambda: 100.0)        # a still clock: a busy machine's pause cannot age the frame
     ar = ARView.from_base(base, bus, miniature_scale=1.0, pivot=None, diorama_size_m=None)
     image = np.zeros((480, 640, 3), np.uint8)
     image[:, :] = (0, 200, 255)                 # orange in BGR

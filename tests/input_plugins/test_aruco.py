@@ -216,7 +216,7 @@ def test_a_marker_seen_from_behind_is_not_drawn_mirrored(camera_file):
 # --- the command line ------------------------------------------------------------------------------------------------
 def run_cli(*args):
     return subprocess.run([sys.executable, "-m", "input_plugins.aruco", *map(str, args)], capture_output=True,
-                          text=True, cwd=ROOT, timeout=120)
+                          text=True, cwd=ROOT, timeout=600)     # a hang guard, not a speed budget
 
 
 def test_cli_render_then_detect_prints_one_json_object(tmp_path, camera_file):
@@ -235,7 +235,24 @@ def test_cli_render_then_detect_prints_one_json_object(tmp_path, camera_file):
     assert rotation_error_deg(np.array(marker["rotation"]), truth) < 1.0
 
 
-def test_cli_errors_name_the_file_and_exit_2(tmp_path, camera_file):
+class Ran:
+    def __init__(self, returncode, stderr):
+        self.returncode, self.stderr = returncode, stderr
+
+
+def run_main(capsys, *args):
+    """The command line's ``main`` in this process (its errors need no interpreter start each: 6 of them here)."""
+    from input_plugins.aruco.__main__ import main
+    capsys.readouterr()
+    try:
+        code = main([str(a) for a in args])
+    except SystemExit as exit_:                     # argparse's usage errors
+        code = exit_.code
+    return Ran(code, capsys.readouterr().err)
+
+
+def test_cli_errors_name_the_file_and_exit_2(tmp_path, camera_file, capsys):
+    run_cli = lambda *args: run_main(capsys, *args)  # noqa: E731  (the real entry point is run above and below)
     missing = run_cli("detect", tmp_path / "none.png", "--camera", camera_file, "--marker-mm", 50)
     assert missing.returncode == 2 and "none.png: (file): no such image" in missing.stderr
     no_camera = run_cli("detect", tmp_path / "none.png", "--camera", tmp_path / "c.yaml", "--marker-mm", 50)

@@ -184,7 +184,8 @@ def test_a_camera_that_goes_away_is_lost_then_reopened(scene_folder, monkeypatch
     monkeypatch.setattr(ArucoMarkerSource, "_reader", lambda self, camera, sizes: FlakyCamera(image))
     bus = SignalBus()
     context = Context(bus=bus)
-    node = ArucoMarkerSource({"capture": "0", "camera": str(folder / "camera.yaml"),
+    # silent_s far off: only the unplugging may make it lost, not a busy machine's slow first frame.
+    node = ArucoMarkerSource({"capture": "0", "camera": str(folder / "camera.yaml"), "silent_s": 1000.0,
                               "marker_sizes_mm": {0: 80}}, context)
     graph = Graph([bus_graph([node], context).sinks[0]])
     graph.open()

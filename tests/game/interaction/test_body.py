@@ -48,4 +48,4 @@ def test_the_library_needs_no_panda3d():
     import sys
     code = ("import sys, game.interaction, game.interaction.simulated_hand; "
             "sys.exit(int(any(m.split('.')[0] in ('panda3d', 'direct') for m in sys.modules)))")
-    assert subprocess.run([sys.executable, "-c", code]).returncode == 0
+    assert subprocess.run([sys.executable, "-c", code], timeout=600).returncode == 0      # a hang guard only
