@@ -94,7 +94,7 @@ def chromium(profile_dir: Path):
     options.binary_location = str(CHROMIUM)
     for flag in ("--headless=new", "--no-sandbox", "--disable-gpu", "--disable-quic", "--no-first-run",
                  "--disable-background-networking", "--disable-component-update", "--disable-sync",
-                 f"--user-data-dir={profile_dir}", "--window-size=1400,1800"):
+                 "--disable-dev-shm-usage", f"--user-data-dir={profile_dir}", "--window-size=1400,1800"):
         options.add_argument(flag)
     return webdriver.Chrome(service=Service(str(CHROMEDRIVER)), options=options)
 
@@ -148,6 +148,25 @@ def click(driver, element_id: str) -> None:
     button.click()
 
 
+def end_the_game(driver) -> None:
+    """Press "End the game" twice: the page sends the end only on a second press within 4 s (a slip of the finger
+    must not end a game). A press so late (a busy machine) that the page armed the button again instead is followed
+    by one more; the page never sends two ends for one pair."""
+    from selenium.webdriver.common.by import By
+    click(driver, "end")
+    wait_for(lambda: text(driver, "end") == "Press again to end", "the end button to ask for a second press")
+    click(driver, "end")
+
+    def ended() -> bool:
+        if text(driver, "scene") == "results":
+            return True
+        if text(driver, "end") == "Press again to end":
+            driver.find_element(By.ID, "end").click()
+        return False
+    wait_for(ended, "the results screen", show=lambda: " | ".join(
+        f"{name}: {text(driver, name)!r}" for name in ("scene", "banner", "lock-state", "control-message", "end")))
+
+
 def send_over_own_socket(driver, message: dict) -> dict:
     """Send ``message`` on a websocket of this browser's own (its session cookie, the page's origin) and return the
     answer to it: what the server does whatever the page's buttons allow."""
@@ -165,8 +184,17 @@ def send_over_own_socket(driver, message: dict) -> dict:
     return driver.execute_async_script(script, {**message, "ref": "test"})
 
 
+#: Lantern Lift's longest time limit (s). At its default 120 s of the wall clock a busy machine's slow browser steps
+#: outlast the game, which then ends on its own before the station's "end" (the "end" button is never enabled).
+LONGEST_LIMIT_S = 900
+
+
 @pytest.fixture
 def game(tmp_path):
+    store = ProfileStore(tmp_path / "data")
+    profile = store.load_or_create(PATIENT, alias="Sailor")
+    profile.minigame_settings["lantern_lift"] = {"time_limit_s": LONGEST_LIMIT_S}
+    store.save(profile)
     running = Game(tmp_path / "data")
     yield running
     running.stop()
@@ -220,7 +248,10 @@ def test_a_therapist_watches_and_steers_a_running_game_and_a_second_one_only_wat
         wait_for(lambda: paused(first), "the paused banner")
         frozen = text(first, "remaining")
         time.sleep(2.5)               # not a speed assumption: a paused clock must not move in any length of time
-        assert text(first, "remaining") == frozen and paused(first)
+        # Still paused (waited for: on a busy machine the banner may say "No data from the game" for a moment),
+        # and the clock did not move meanwhile.
+        wait_for(lambda: paused(first), "the game to stay paused", show=lambda: text(first, "banner"))
+        assert text(first, "remaining") == frozen
         shot(first, shots, "04-paused")
         click(first, "resume")
         wait_for(lambda: running(first), "the game to run again")
@@ -243,7 +274,7 @@ def test_a_therapist_watches_and_steers_a_running_game_and_a_second_one_only_wat
         wait_for(lambda: text(first, "param-message").startswith("Saved for Lantern Lift"), "the setting saved")
         assert "take effect when it starts again" in text(first, "param-message")
         store = ProfileStore(tmp_path / "data")
-        profile = wait_for(lambda: (p := store.load(PATIENT)).minigame_settings.get("lantern_lift") and p,
+        profile = wait_for(lambda: (p := store.load(PATIENT)).minigame_settings["lantern_lift"].get("lanterns") and p,
                            "the profile on disk")
         assert profile.minigame_settings["lantern_lift"]["lanterns"] == 12
         entry = profile.history[-1]
@@ -261,14 +292,14 @@ def test_a_therapist_watches_and_steers_a_running_game_and_a_second_one_only_wat
         assert refused["type"] == "control" and not refused["ok"] and "Dr Berg" in refused["message"]
         refused = send_over_own_socket(second, {"type": "pause"})
         assert refused["type"] == "reply" and not refused["ok"], refused
-        time.sleep(1.0)
-        assert running(first)                                      # the game was not paused by the watcher
+        # The game was not paused by the watcher: it runs on (a pause would never lift: only Dr Berg could resume
+        # it). Waited for, not looked at once: a busy machine's late sensors pause it for a moment on their own.
+        # The session's events below show no action by the watcher at all.
+        wait_for(lambda: running(first), "the game to run on", show=lambda: text(first, "banner"))
         shot(second, shots, "07-second-station-watching")
 
         # End the game from the station (two presses, so a slip of the finger does not end it).
-        click(first, "end")
-        click(first, "end")
-        wait_for(lambda: text(first, "scene") == "results", "the results screen")
+        end_the_game(first)
         assert text(first, "minigame-name") == "none"
         shot(first, shots, "08-ended")
     finally:
