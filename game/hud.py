@@ -393,6 +393,11 @@ def annulus(name: str, inner: float, outer: float, fraction: float, colour, segm
         a = 2 * i
         triangles.addVertices(a, a + 1, a + 3)
         triangles.addVertices(a, a + 3, a + 2)
+    return _two_sided(name, data, triangles)
+
+
+def _two_sided(name: str, data: GeomVertexData, triangles: GeomTriangles) -> NodePath:
+    """The triangles over ``data`` as a node drawn from both sides (2D marks face either way under aspect2d)."""
     geom = Geom(data)
     geom.addPrimitive(triangles)
     node = GeomNode(name)
@@ -412,13 +417,7 @@ def rectangle(name: str, left: float, right: float, bottom: float, top: float, c
     triangles = GeomTriangles(Geom.UHStatic)
     triangles.addVertices(0, 1, 2)
     triangles.addVertices(0, 2, 3)
-    geom = Geom(data)
-    geom.addPrimitive(triangles)
-    node = GeomNode(name)
-    node.addGeom(geom)
-    path = NodePath(node)
-    path.setTwoSided(True)
-    return path
+    return _two_sided(name, data, triangles)
 
 
 class BandPlace(NamedTuple):
