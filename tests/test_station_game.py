@@ -327,11 +327,14 @@ def test_a_bad_station_option_is_a_clear_error_before_the_game_starts(args, said
     assert result.returncode == 2 and said in result.stderr, result.stderr
 
 
-def test_off_loopback_the_station_is_served_over_tls_with_its_fingerprint_said(tmp_path, capsys):
+def test_off_loopback_the_station_is_served_over_tls_with_its_fingerprint_said(tmp_path, capsys, monkeypatch):
     from game.app import AppOptions
     from host.build import StationError, build_station
     from station.hub import StationHub
-    server = build_station(AppOptions(station="0.0.0.0:0", data_dir=tmp_path, patient=PATIENT), StationHub())
+    # Tests talk only to loopback: the station is told its address is reachable from the network (what decides
+    # TLS) while it still binds 127.0.0.1.
+    monkeypatch.setattr("station.tls.is_loopback", lambda host: False)
+    server = build_station(AppOptions(station="127.0.0.1:0", data_dir=tmp_path, patient=PATIENT), StationHub())
     try:
         said = capsys.readouterr().err
         assert server.url.startswith("https://")
@@ -339,6 +342,7 @@ def test_off_loopback_the_station_is_served_over_tls_with_its_fingerprint_said(t
         assert "login secret (shown this once" in said
     finally:
         server.stop()
+    monkeypatch.undo()
     # The secret is printed once: the next start finds it and says nothing of it.
     again = build_station(AppOptions(station="127.0.0.1:0", data_dir=tmp_path, patient=PATIENT), StationHub())
     again.stop()
