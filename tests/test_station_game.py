@@ -142,6 +142,13 @@ def signal_reading(driver, name: str) -> str:
     return card.text
 
 
+def signal_plot(driver, name: str) -> str:
+    """The signal's plot as the browser drew it (a PNG data URL): it changes as new samples are drawn."""
+    return driver.execute_script(
+        "var c = document.querySelector(arguments[0]); return c ? c.toDataURL() : '';",
+        f'.signal[data-signal="{name}"] canvas')
+
+
 def click(driver, element_id: str) -> None:
     from selenium.webdriver.common.by import By
     button = wait_for(lambda: (b := driver.find_element(By.ID, element_id)).is_enabled() and b, f"#{element_id}")
@@ -226,9 +233,11 @@ def test_a_therapist_watches_and_steers_a_running_game_and_a_second_one_only_wat
         log_in(first, url, "Dr Berg", secret)
         assert text(first, "my-name") == "Dr Berg"
         wait_for(lambda: text(first, "scene") == "ship", "the ship scene")
-        # The plots move: the wrist height reads differently from one moment to the next.
-        before = wait_for(lambda: signal_reading(first, "reach.left.height_m"), "the wrist height's plot")
-        wait_for(lambda: signal_reading(first, "reach.left.height_m") not in ("", before), "the plot to update")
+        # The plots move: the wrist height's plot is drawn anew as samples arrive. (Its reading, to the centimetre,
+        # may stay the same for minutes while the arm rests: the tracker's noise is a millimetre.)
+        wait_for(lambda: signal_reading(first, "reach.left.height_m") not in ("", "-"), "the wrist height's reading")
+        before = wait_for(lambda: signal_plot(first, "reach.left.height_m"), "the wrist height's plot")
+        wait_for(lambda: signal_plot(first, "reach.left.height_m") not in ("", before), "the plot to update")
         assert first.find_element(By.CSS_SELECTOR, '.signal[data-signal="reach.left.height_m"] canvas')
         shot(first, shots, "02-watching-the-ship")
 
