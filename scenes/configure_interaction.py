@@ -32,7 +32,7 @@ ABOUT = {
                 "cone. Forgiving for unsteady hands.",
     "homer": "A ray along the straight arm picks the button, as a laser pointer would. Small arm movements go far.",
 }
-INTRO = ("Raise an arm in front of the body and hold it on a button: the ring fills and the button is chosen. Arms "
+INTRO = ("Raise an arm in front of the body and hold it on a button: a band fills it and the button is chosen. Arms "
          "resting at the sides, or raised overhead or sideways in an exercise, never choose anything.")
 
 
