@@ -15,7 +15,7 @@ from scipy.ndimage import zoom
 from assets import shapes
 from assets.terrain import SITES, SPAWN, Island, scatter
 from game.avatar import Avatar
-from game.hud import BODY_TEXT, TITLE_BAR_BOTTOM, YELLOW
+from game.hud import BODY_TEXT, TITLE_BAR_BOTTOM, YELLOW, destroy_widgets
 from scenes import island_props as props
 from scenes.base import Scene
 
@@ -209,7 +209,12 @@ class IslandScene(Scene):
 
     def close_map(self) -> None:
         self.map_open = False
+        if self.travel_menu is not None:
+            # Its buttons stay in DirectGUI's registry, and through their commands the menu and its body pointer,
+            # unless destroyed: removing the layer is not enough (the hour-long soak counted one menu per map).
+            self.travel_menu.destroy()
         if self.map_layer is not None:
+            destroy_widgets(self.map_layer)     # the map's panels and texts are DirectGUI widgets too
             self.map_layer.removeNode()
         self.map_layer = self.travel_menu = None
 

@@ -158,3 +158,27 @@ def test_the_ships_menu_is_chosen_by_the_body(app):
     assert run_until(app, chosen, 12.0)
     assert app.flow.state == "Progress" and shots
     app.test_autopilot.stop_pointing()
+
+
+def test_the_island_map_leaves_no_menu_behind(app):
+    """Opening and closing the island's map destroys its menu's buttons: DirectGUI's registry would otherwise keep
+    them, and through their commands the menu and its body pointer (the hour-long soak counted one per map)."""
+    import gc
+    import weakref
+
+    from direct.gui.DirectGuiBase import DirectGuiWidget
+    scene = to_ship(app)
+    assert app.flow.go("Island")
+    step(app, 3)
+    scene = app.scene
+    widgets_before = len(DirectGuiWidget.guiDict)
+    menus = []
+    for _ in range(3):
+        scene.open_map()
+        step(app, 2)
+        menus.append(weakref.ref(scene.travel_menu))
+        scene.close_map()
+        step(app, 1)
+    gc.collect()
+    assert len(DirectGuiWidget.guiDict) == widgets_before
+    assert all(menu() is None for menu in menus)
