@@ -28,8 +28,11 @@ def _format(value) -> str:
     if isinstance(value, (tuple, list)) and all(isinstance(v, (int, float)) for v in value):
         return "(" + ", ".join(f"{v:.2f}" for v in value) + ")"
     if isinstance(value, dict):
-        return f"{len(value)} segments"
-    return str(value)
+        return f"{len(value)} entries"              # a pose's segments, a webcam frame's image and matrices
+    if isinstance(value, (tuple, list)) and value and all(isinstance(row, (tuple, list)) for row in value):
+        return f"{len(value)}×{len(value[0])} matrix"   # aruco.camera_from_table: one line, not sixteen numbers
+    text = str(value)
+    return text if len(text) <= 40 else text[:37] + "..."
 
 
 class Overlays:
