@@ -5,11 +5,17 @@ STAMP  := $(VENV)/.installed-stamp
 PYTHON ?= python3
 ARGS   ?=
 
+# MediaPipe 0.10.14 (the webcam cell's pose model) declares opencv-contrib-python, which would replace the
+# opencv-python-headless the project uses (both own the `cv2` package). It is installed without its declared
+# dependencies; the ones it needs (absl-py, attrs, flatbuffers, protobuf < 5) are in pyproject.toml.
+MEDIAPIPE := $(PY) -m pip install --quiet --disable-pip-version-check --no-deps 'mediapipe==0.10.14'
+
 .PHONY: play test check lint bench setup system-deps clean
 
 $(STAMP): pyproject.toml
 	$(PYTHON) -m venv $(VENV)
 	$(PY) -m pip install --quiet --disable-pip-version-check -e '.[test]'
+	$(MEDIAPIPE)
 	touch $(STAMP)
 
 setup: $(STAMP)
