@@ -1,0 +1,258 @@
+"""The better merge: per-joint Kalman filters fed by every cell, weighted by confidence, bones held to length.
+
+`ThesisFuser` forgets everything between frames and uses only the most confident cells, so each joint jumps by
+the difference between two sensors whenever the set of best cells changes (at every hand-over), and all of one
+sensor's noise goes straight through. `FilteredFuser` instead keeps, per global person and joint, a
+constant-velocity Kalman filter (position and velocity, the same 2 × 2 covariance for the three axes) and, every
+frame:
+
+1. predicts each joint to the frame's time (process noise per joint: a hand accelerates more than the pelvis);
+2. takes every cell's position of the joint as a measurement with the standard deviation
+   ``sigma_m × cell_scale / confidence ** confidence_power`` (an "inferred" joint at 0.5 counts 1/16 of a tracked
+   one: it still helps when nothing better sees the joint, and barely moves it otherwise), where ``cell_scale``
+   is that cell's running noise level relative to the others (its residuals against the fused estimate, with
+   ``adapt_cells``; off by default: on the walk-through its residuals mostly measure the filter's own lag), and
+   the confidence is relative to the joint's most confident view;
+3. weighs down a measurement whose innovation is beyond ``gate_sigma`` standard deviations (a Huber-like
+   weight ``gate² / d²`` rather than a hard cut, so a joint whose cells all agree on a new place still gets
+   there, smoothly: no re-initialisation jump);
+4. combines the cells by inverse variance and updates the filter once;
+5. holds the bones to the person's own lengths: each bone's length is the running median of its lengths while
+   both ends are seen confidently; the fused joints are moved along their bones towards those lengths (the less
+   certain end moves more), which takes out the noise along the bone that no single view can;
+6. coasts a joint nobody sees on its prediction (velocity damped, confidence decaying) for ``max_coast_s``,
+   then gives it up (NaN, confidence 0).
+
+Hand-over is smooth because the filter's state carries over when the set of cells changes. A person's global id
+comes from the `Associator`.
+
+>>> import numpy as np
+>>> from mocap.markerless.joints import INDEX
+>>> from mocap.markerless.pose import PersonPose, PoseMessage
+>>> def cell(name, t, x, conf=1.0):
+...     p = PersonPose.empty(1)
+...     p.positions_m[INDEX["pelvis"]], p.confidence[INDEX["pelvis"]] = (x, 0.0, 1.0), conf
+...     return PoseMessage(name, t, 0, [p])
+>>> fuser = FilteredFuser(rate_hz=30.0)
+>>> for k in range(60):                         # walking at 1 m/s along x, one tracked cell and one inferred one
+...     t = k / 30
+...     [person] = fuser.update(t, [cell("a", t, t), cell("b", t, t + 0.2, conf=0.5)])
+>>> round(float(person.positions_m[INDEX["pelvis"], 0]) - 59 / 30, 3), person.person_id   # the inferred one: +1 cm
+(0.012, 1)
+>>> fuser.update(2.0, [])
+[]
+"""
+from __future__ import annotations
+
+from collections.abc import Sequence
+
+import numpy as np
+
+from mocap.markerless.fusion.association import Associator
+from mocap.markerless.fusion.thesis import _merge_rotations
+from mocap.markerless.fusion.views import N_JOINTS, View
+from mocap.markerless.joints import BONES, INDEX, JOINTS
+from mocap.markerless.pose import PersonPose, PoseMessage
+
+# Process noise (white acceleration, m²/s³) per joint: the torso and head move slowly and smoothly, the arms'
+# and legs' ends swing with accelerations of several g during gait and reaching.
+_ENDS = ("wrist", "hand", "ankle", "heel", "foot")
+_MIDDLE = ("elbow", "knee")
+PROCESS_NOISE = np.array([12.0 if n.split("_")[0] in _ENDS else 4.5 if n.split("_")[0] in _MIDDLE else 1.2
+                          for n in JOINTS])
+
+_PARENT = np.array([INDEX[p] for p, _ in BONES])
+_CHILD = np.array([INDEX[c] for _, c in BONES])
+N_BONES = len(BONES)
+BONE_BUFFER = 240           # samples per bone for the running median (8 s at 30 Hz)
+BONE_REFRESH = 10           # frames between median refreshes once the estimate has settled
+STRONG = 0.8                # a confidence at least this says "tracked" (NiTE's 1, MediaPipe's visible)
+CELL_SCALE_RATE = 0.05      # weight of the newest frame in a cell's running noise level
+CELL_SCALE_RANGE = (0.5, 5.0)
+
+
+class FilteredFuser:
+    """``people = fuser.update(time_s, messages)``: one filtered `PersonPose` per global person seen now."""
+
+    def __init__(self, rate_hz: float = 30.0, sigma_m: float = 0.04, confidence_power: float = 2.0,
+                 gate_sigma: float = 3.0, max_coast_s: float = 0.5, bone_stiffness: float = 0.8,
+                 bone_min_samples: int = 15, process_noise: np.ndarray | None = None,
+                 adapt_cells: bool = False, associator: Associator | None = None) -> None:
+        self.rate_hz = rate_hz
+        self.sigma_m = sigma_m
+        self.confidence_power = confidence_power
+        self.gate_sigma = gate_sigma
+        self.max_coast_s = max_coast_s
+        self.bone_stiffness = bone_stiffness
+        self.bone_min_samples = bone_min_samples
+        self.process_noise = PROCESS_NOISE.copy() if process_noise is None else np.asarray(process_noise, float)
+        self.adapt_cells = adapt_cells
+        self.associator = associator or Associator()
+        self.reset()
+
+    def reset(self) -> None:
+        self.associator.reset()
+        self._people: dict[int, _PersonFilter] = {}
+        self.cell_scale: dict[str, float] = {}
+
+    def bone_lengths_m(self, person_id: int) -> dict[str, float]:
+        """The person's bone lengths as the fuser holds them ("parent-child": metres); empty while unknown."""
+        state = self._people.get(person_id)
+        if state is None:
+            return {}
+        return {f"{p}-{c}": float(v) for (p, c), v in zip(BONES, state.bone_m, strict=True) if np.isfinite(v)}
+
+    def update(self, time_s: float, messages: Sequence[PoseMessage]) -> list[PersonPose]:
+        out: list[PersonPose] = []
+        for gid, views in self.associator.update(time_s, messages):
+            state = self._people.get(gid)
+            if state is None:
+                state = self._people[gid] = _PersonFilter()
+            out.append(self._step(gid, state, time_s, views))
+        for gid in [g for g in self._people if g not in self.associator.tracks]:
+            del self._people[gid]
+        return out
+
+    # --- one person's frame -----------------------------------------------------------------------------------------
+
+    def _step(self, gid: int, s: _PersonFilter, time_s: float, views: Sequence[View]) -> PersonPose:
+        dt = 0.0 if s.time_s is None else max(0.0, time_s - s.time_s)
+        s.time_s = time_s if s.time_s is None else max(s.time_s, time_s)
+        live = np.isfinite(s.x[:, 0])
+        if dt > 0:
+            q = self.process_noise
+            s.x += s.v * dt
+            s.p00 += dt * (2 * s.p01 + dt * s.p11) + q * dt ** 3 / 3
+            s.p01 += dt * s.p11 + q * dt ** 2 / 2
+            s.p11 += q * dt
+
+        z = np.stack([v.positions_m for v in views])                        # (V, J, 3)
+        c = np.stack([v.confidence for v in views])                        # (V, J)
+        seen = c > 0
+        scale = np.array([self.cell_scale.get(v.cell, 1.0) for v in views])
+        scale = scale / np.median(scale)                # relative: sigma_m stays the tuning of the absolute level
+        # Confidence relative to the best view of the joint: an inferred joint counts little beside a tracked one,
+        # but alone it is followed as closely as a tracked one would be (a lone low weight would only add lag).
+        relative = c / np.maximum(c.max(axis=0), 1e-6)[None]
+        with np.errstate(divide="ignore"):
+            r = np.where(seen, (self.sigma_m * scale[:, None]) ** 2
+                         / np.maximum(relative, 1e-6) ** (2 * self.confidence_power), np.inf)
+        z0 = np.nan_to_num(z)
+        e = z0 - np.nan_to_num(s.x)[None]
+        d2 = np.einsum("vjk,vjk->vj", e, e) / (3 * (s.p00[None] + r))
+        weight = np.where(live[None] & seen, np.minimum(1.0, self.gate_sigma ** 2 / np.maximum(d2, 1e-12)), seen)
+        info_v = np.where(seen, weight / r, 0.0)
+        info = info_v.sum(axis=0)
+        measured = info > 0
+        with np.errstate(invalid="ignore", divide="ignore"):
+            zbar = np.einsum("vj,vjk->jk", info_v, z0) / info[:, None]
+            rbar = 1.0 / info
+
+        start = measured & ~live                                            # first sight: start there, at rest
+        s.x[start] = zbar[start]
+        s.v[start] = 0.0
+        s.p00[start], s.p01[start], s.p11[start] = rbar[start], 0.0, 1.0
+        upd = measured & live
+        if upd.any():
+            p00, p01 = s.p00[upd], s.p01[upd]
+            gain = p00 + rbar[upd]
+            k0, k1 = p00 / gain, p01 / gain
+            innovation = zbar[upd] - s.x[upd]
+            s.x[upd] += k0[:, None] * innovation
+            s.v[upd] += k1[:, None] * innovation
+            s.p11[upd] -= k1 * p01
+            s.p01[upd] = (1 - k0) * p01
+            s.p00[upd] = (1 - k0) * p00
+        best = (c * np.minimum(weight, 1.0)).max(axis=0)
+        s.conf[measured] = np.maximum(best[measured], 0.05)
+        s.last_seen_s[measured] = time_s
+
+        coasting = live & ~measured
+        if coasting.any() and dt > 0:
+            s.v[coasting] *= np.exp(-dt / 0.2)                           # no data: assume the joint comes to rest
+            s.conf[coasting] *= np.exp(-dt / 0.25)
+        lost = coasting & (time_s - s.last_seen_s > self.max_coast_s)
+        if lost.any():
+            s.x[lost], s.v[lost], s.conf[lost] = np.nan, 0.0, 0.0
+
+        strong = measured & (c.max(axis=0) >= STRONG)
+        s.learn_bones(strong, self.bone_min_samples)
+        if self.bone_stiffness > 0:
+            s.hold_bones(self.bone_stiffness)
+        if self.adapt_cells:
+            self._adapt(views, c, z0, s)
+
+        positions = s.x.copy()
+        confidence = np.where(np.isfinite(positions[:, 0]), s.conf, 0.0)
+        person = PersonPose(gid, positions, confidence)
+        if any(v.orientations_xyzw is not None for v in views):
+            person.orientations_xyzw = _merge_rotations(views, np.where(seen, weight * c, 0.0))
+        return person
+
+    def _adapt(self, views: Sequence[View], c: np.ndarray, z0: np.ndarray, s: _PersonFilter) -> None:
+        """Each cell's noise level from its tracked joints' residuals against the fused estimate (robust: median)."""
+        if len(views) < 2:
+            return                        # one view: its residual is only the filter's lag, not its noise
+        strong = c >= STRONG
+        residual = np.linalg.norm(z0 - np.nan_to_num(s.x)[None], axis=2)      # (V, J)
+        for k, view in enumerate(views):
+            use = strong[k] & np.isfinite(s.x[:, 0])
+            if use.sum() < 5:
+                continue
+            level = float(np.median(residual[k, use])) / (self.sigma_m * 1.0)     # ~1 for a nominal cell
+            old = self.cell_scale.get(view.cell, 1.0)
+            new = (1 - CELL_SCALE_RATE) * old + CELL_SCALE_RATE * level
+            self.cell_scale[view.cell] = float(np.clip(new, *CELL_SCALE_RANGE))
+
+
+class _PersonFilter:
+    """The filter state of one global person."""
+
+    def __init__(self) -> None:
+        self.time_s: float | None = None
+        self.x = np.full((N_JOINTS, 3), np.nan)
+        self.v = np.zeros((N_JOINTS, 3))
+        self.p00 = np.ones(N_JOINTS)
+        self.p01 = np.zeros(N_JOINTS)
+        self.p11 = np.ones(N_JOINTS)
+        self.conf = np.zeros(N_JOINTS)
+        self.last_seen_s = np.full(N_JOINTS, -np.inf)
+        self.samples = np.full((BONE_BUFFER, N_BONES), np.nan)
+        self.count = np.zeros(N_BONES, dtype=int)
+        self.bone_m = np.full(N_BONES, np.nan)
+        self._frames = 0
+
+    def learn_bones(self, strong: np.ndarray, min_samples: int) -> None:
+        both = strong[_PARENT] & strong[_CHILD]
+        if both.any():
+            length = np.linalg.norm(self.x[_CHILD] - self.x[_PARENT], axis=1)
+            slot = self.count % BONE_BUFFER
+            cols = np.nonzero(both)[0]
+            self.samples[slot[cols], cols] = length[cols]
+            self.count[cols] += 1
+        self._frames += 1
+        settling = (self.count < 4 * min_samples) & (self.count >= min_samples)
+        if settling.any() or self._frames % BONE_REFRESH == 0:
+            ready = self.count >= min_samples
+            if ready.any():
+                self.bone_m[ready] = np.nanmedian(self.samples[:, ready], axis=0)
+
+    def hold_bones(self, stiffness: float) -> None:
+        """Move both ends of every bone of known length along it towards that length (Jacobi steps)."""
+        for _ in range(2):
+            d = self.x[_CHILD] - self.x[_PARENT]
+            length = np.linalg.norm(d, axis=1)
+            ok = np.isfinite(length) & np.isfinite(self.bone_m) & (length > 1e-6)
+            if not ok.any():
+                return
+            excess = np.where(ok, (length - np.where(ok, self.bone_m, 0.0)) / np.where(ok, length, 1.0), 0.0)
+            step = np.nan_to_num(d) * (stiffness * excess)[:, None]        # (B, 3): shorten by this much
+            pp, pc = self.p00[_PARENT], self.p00[_CHILD]
+            share_parent = pp / (pp + pc)
+            correction = np.zeros((N_JOINTS, 3))
+            np.add.at(correction, _PARENT, step * share_parent[:, None])
+            np.add.at(correction, _CHILD, -step * (1 - share_parent)[:, None])
+            degree = np.zeros(N_JOINTS)
+            np.add.at(degree, _PARENT, ok)
+            np.add.at(degree, _CHILD, ok)
+            self.x += correction / np.maximum(degree, 1.0)[:, None]
