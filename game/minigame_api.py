@@ -50,6 +50,17 @@ nothing. Calls made before the first ``update`` do nothing either (the host conn
 Positions are in the game's world (the ``world`` node's frame, metres), as the avatar stands in it; segments are
 the avatar's (``upper_arm_l``, ``forearm_r``, ``hand_l``, ``torso``, ``head`` ...).
 
+A rig may not deliver every measure: a markerless camera that sees no ears, eyes or nose cannot measure the neck's
+rotation. ``services.unmeasured`` says which of the game's ``signals`` the running rig cannot measure now, and why
+(``{"head.rotation_deg": "no ear, eye or nose seen by any cell"}``; empty on a marker rig); the host keeps it
+current frame by frame. A game that can do without some of its signals lists them in ``optional_signals`` and
+says so on its own screen instead of giving numbers (Three Wind Gods greys the pipe it cannot hear); for any other
+signal the host stops the game's clock and shows the rig's reason, as it does for a lost sensor::
+
+    missing = self.services.unmeasured.get("head.rotation_deg")
+    if missing:
+        self.turn_label.setText(f"Turn: not measured ({missing})")
+
 See the README section "Add a mini-game".
 """
 from __future__ import annotations
@@ -246,6 +257,8 @@ class MiniGameServices:
     previous: dict[str, Any] = field(default_factory=dict)   # this game's measures from last time
     emg: EmgMeasures = field(default_factory=EmgMeasures)   # EMG measures over collected envelopes
     haptics: HapticsApi = field(default_factory=HapticsApi)   # haptic feedback; no-op without a device
+    #: which of the game's ``signals`` the rig cannot measure now -> why (kept current by the host; empty: all)
+    unmeasured: dict[str, str] = field(default_factory=dict)
 
 
 class KeyReader:
@@ -291,6 +304,9 @@ class MiniGame:
     description: str = ""
     rationale: str = ""
     signals: tuple[str, ...] = ()
+    #: the signals among ``signals`` the game can play without when the rig cannot measure them (it reads
+    #: ``services.unmeasured`` and says so itself); without any of the others the host pauses it with the reason
+    optional_signals: tuple[str, ...] = ()
     parameters: dict[str, Parameter] = {}
     #: where on the island its symbol stands: "temple", "cliff", "beach", "lagoon" or "" for any free spot
     site: str = ""

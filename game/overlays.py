@@ -1,7 +1,9 @@
 """Overlays any scene can show: the key help (F1) and the live signal panel (Tab).
 
 The signal panel is the single-display form of the therapist's panel: every bus signal with its value,
-unit and age, red when older than the sensor-lost limit.
+unit and age, red when older than the sensor-lost limit. While a markerless rig publishes on the bus, the panel
+also shows its cells' and fused stick figures beside the signals (`game.markerless_view`; over the whole width
+on a screen too narrow for both).
 """
 from __future__ import annotations
 
@@ -20,6 +22,8 @@ Simulated patient: Q/E raise left/right arm, [ ] walking speed
 I/K head extension/flexion, J/L rotation, U/O lateral flexion
 Z/X/C/V say left/right/go/stop, F8 unplug the sensors"""
 PANEL_REFRESH_S = 0.2
+SIGNALS_RIGHT = 1.8             # the signal list's right edge, from the screen's left edge (aspect2d units)
+VIEW_MIN_WIDTH = 1.4            # the markerless view beside the list needs this much room, else it covers the list
 
 
 def _format(value) -> str:
@@ -38,6 +42,8 @@ def _format(value) -> str:
 class Overlays:
     def __init__(self, parent, aspect: float, bus) -> None:
         self.bus = bus
+        self.aspect = aspect
+        self.markerless = None          # the markerless rig's figures (game.markerless_view), made when one publishes
         self.root = parent.attachNewNode("overlays")
         self.root.setBin("gui-popup", 60)
         self.help = self.root.attachNewNode("help")
@@ -58,7 +64,29 @@ class Overlays:
 
     def toggle_panel(self) -> None:
         self.panel.show() if self.panel.isHidden() else self.panel.hide()
+        if self.panel.isHidden() and self.markerless is not None:
+            self.markerless.hide()
         self._since_refresh_s = PANEL_REFRESH_S
+
+    def _paint_markerless(self) -> None:
+        """The markerless rig's figures while its root publishes; nothing (and nothing made) on a marker rig."""
+        from game.markerless_measures import MARKERLESS_SIGNALS
+        values = {name: self.bus.value(name) for name in (*MARKERLESS_SIGNALS, "markerless.people")}
+        if not any(values[name] is not None for name in MARKERLESS_SIGNALS):
+            if self.markerless is not None:
+                self.markerless.hide()
+                self.lines.show()
+            return
+        if self.markerless is None:
+            from game.markerless_view import MarkerlessView
+            left = -self.aspect + SIGNALS_RIGHT + 0.02
+            if self.aspect - 0.04 - left < VIEW_MIN_WIDTH:
+                left = -self.aspect + 0.05          # too narrow for both: the figures take the whole width
+            self.markerless = MarkerlessView(self.panel, left, self.aspect - 0.04, -0.92, 0.78)
+        covers_list = self.markerless.left < -self.aspect + SIGNALS_RIGHT
+        self.lines.hide() if covers_list else self.lines.show()
+        self.markerless.show()
+        self.markerless.paint(values)
 
     def update(self, dt_s: float) -> None:
         if self.panel.isHidden():
@@ -74,6 +102,7 @@ class Overlays:
             end = chr(2) if colour else ""
             rows.append(f"{colour}{name}: {_format(signal.value)} {on_screen(signal.unit)}  ({age:.1f} s){end}")
         self.lines.setText("Live signals\n" + "\n".join(rows[:22]))
+        self._paint_markerless()
 
 
 def register_text_properties() -> None:

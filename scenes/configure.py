@@ -12,6 +12,9 @@ post-test, item by item or as the total.
 *Haptic feedback* (`scenes.configure_haptics`): the strengths, the switches per game, the tactors' places on the
 body, the speed calibration and a live plot.
 
+*Tracking and measures* (`scenes.configure_tracking`): which movements the running rig measures now, and why not
+where it cannot (a markerless rig's own reasons).
+
 *Body pointer* (`scenes.configure_interaction`): how the patient chooses in the menus with a raised arm: the
 technique, the arm and the dwell time.
 
@@ -29,6 +32,7 @@ from scenes.configure_interaction import InteractionPanel
 from scenes.configure_keys import TypedKeys
 from scenes.configure_outcomes import OutcomesPanel
 from scenes.configure_settings import SettingsPanel
+from scenes.configure_tracking import TrackingPanel
 
 BASELINES_ABOUT = ("Each movement's baseline, goal, goal percentage and minimum difference. Measure a baseline "
                    "with the patient imitating the avatar, or type a goal (G), a goal percentage (P) or a minimum "
@@ -41,6 +45,9 @@ HAPTICS_ABOUT = ("Vibration on the arm (and the vest): how strong each kind of f
 INTERACTION_ABOUT = ("Choosing in the menus without a mouse: the patient raises an arm in front of the body and "
                      "holds it on a button until the ring fills. The technique (virtual hand, Go-Go, Aperture, "
                      "HOMER or off), the pointing arm and the dwell time.")
+TRACKING_ABOUT = ("Which movements this rig can measure now, and why not where it cannot: a camera that sees no "
+                  "ankles cannot give the walking speed, one that sees no ears, eyes or nose no neck rotation. A "
+                  "game that needs a measure the rig cannot deliver says so instead of giving numbers.")
 CALIBRATION_ABOUT = ("Record the patient in a T-pose and moving each joint; the calibrated skeleton is kept with "
                      "the profile and drives the avatar.")
 
@@ -53,7 +60,7 @@ class ConfigureScene(Scene):
         services, hud = self.services, self.hud
         hud.title(f"Configure: {services.profile.alias} ({services.profile.patient})")
         items = [("baselines", "Baselines and goals"), ("outcomes", "Clinical outcomes"),
-                 ("calibration", "Skeleton calibration")] + \
+                 ("calibration", "Skeleton calibration"), ("tracking", "Tracking and measures")] + \
             [(g, e.cls.name) for g, e in services.minigames.items()] + \
             [("haptics", "Haptic feedback"), ("interaction", "Body pointer"), ("back", "Back to the ship")]
         left = -services.aspect + 0.08
@@ -70,6 +77,7 @@ class ConfigureScene(Scene):
                       OUTCOMES_ABOUT), "calibration": ("Skeleton calibration", CALIBRATION_ABOUT),
                       "haptics": ("Haptic feedback", HAPTICS_ABOUT),
                       "interaction": ("Body pointer", INTERACTION_ABOUT),
+                      "tracking": ("Tracking and measures", TRACKING_ABOUT),
                       "back": ("Back to the ship", "")}
         for game_id, entry in services.minigames.items():
             self.about[game_id] = (entry.cls.name, f"{entry.cls.description}\n\n{entry.cls.rationale}")
@@ -80,6 +88,7 @@ class ConfigureScene(Scene):
         self.outcomes: OutcomesPanel | None = None     # the clinical outcomes, while they are open
         self.haptics: HapticsPanel | None = None       # the haptic feedback, while it is open
         self.interaction: InteractionPanel | None = None   # the body pointer's settings, while they are open
+        self.tracking: TrackingPanel | None = None         # the rig's measures, while they are open
         self.add_lights()
         self.avatar = Avatar(self.world, services.skeleton)
         self.avatar.root.setPos(0.0, 4.5, -0.9)
@@ -169,6 +178,11 @@ class ConfigureScene(Scene):
                 self.interaction = None
                 self._show_menu(True)
             return
+        if self.tracking is not None:
+            if not self.tracking.update():
+                self.tracking = None
+                self._show_menu(True)
+            return
         if self.editor is not None:
             if not self.editor.update():
                 self.editor = self.editing = None
@@ -190,6 +204,9 @@ class ConfigureScene(Scene):
         elif choice == "interaction":
             self._show_menu(False)
             self.interaction = InteractionPanel(self)
+        elif choice == "tracking":
+            self._show_menu(False)
+            self.tracking = TrackingPanel(self)
         elif choice:
             self.open_editor(choice)
 

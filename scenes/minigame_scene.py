@@ -2,6 +2,10 @@
 
 Esc ends the game at any moment (player or therapist); P pauses. When a game ends, finished or not,
 what it collected is granted (collected artifacts are never lost) and the flow moves to Results.
+
+A signal the rig cannot measure (a markerless rig's ``markerless.measures``, `game.markerless_measures`) is not a
+lost sensor: the game is told (``services.unmeasured``); one it cannot do without (not in its ``optional_signals``)
+stops its clock with the rig's reason on screen, and the end screen says which measures were not measured.
 """
 from __future__ import annotations
 
@@ -12,6 +16,7 @@ from datetime import datetime, timezone
 from assets import shapes
 from game.avatar import Avatar
 from game.body_status import body_status
+from game.markerless_measures import notice_line, unmeasured
 from game.minigame_api import KeyReader, MiniGameResult, MiniGameServices, MovementLog, RewardCollector
 from game.parameters import resolve
 from profiles.parameters import PARAMETERS
@@ -48,7 +53,9 @@ class MiniGameScene(Scene):
             bus=services.bus_reader, hud=self.hud, audio=services.audio, avatar=self.avatar, rewards=collector,
             log=movements, params=params, world=self.world, camera=services.camera, shapes=shapes,
             notify=services.notices.post, keys=KeyReader(services.controls),
-            previous=dict(services.results.get(game, {})))
+            previous=dict(services.results.get(game, {})), unmeasured={})
+        self.unmeasured_ever: dict[str, str] = {}      # every signal the rig could not measure during this game
+        self._refresh_unmeasured()
         if services.haptics is not None:
             # Connected before start(), so a game may ask for feedback from its first line.
             self.game_services.haptics.bind(services.haptics.enter_game(game, self.avatar, self.world))
@@ -68,6 +75,10 @@ class MiniGameScene(Scene):
         self.status_panel = self.hud.panel(-1.2, 1.2, -0.05, 0.28, colour=(0, 0, 0, 0.8))
         self.status_panel.hide()
         self.status.reparentTo(self.status_panel)
+        self.unmeasured_panel = self.hud.panel(-1.35, 1.35, -0.34, 0.32, colour=(0, 0, 0, 0.85))
+        self.unmeasured_text = self.hud.text("", (0, 0.2), scale=0.075, fg=(1, 0.85, 0.2, 1), wordwrap=2.5 / 0.075,
+                                             parent=self.unmeasured_panel)
+        self.unmeasured_panel.hide()
 
     def _collected(self, kind: str, count: int, reason: str) -> None:
         self.services.audio.play("collect")
@@ -81,6 +92,32 @@ class MiniGameScene(Scene):
         self.services.notices.post(text)
         self.services.session.event("minigame_error", game=self.game_id, error=text)
         self.end(aborted=True, error=text)
+
+    def _refresh_unmeasured(self) -> dict[str, str]:
+        """Bring ``services.unmeasured`` up to date; the unmeasured signals the game cannot play without (all of
+        them when it reads nothing the rig measures)."""
+        now = unmeasured(self.services.bus.value, self.game.signals)
+        held = self.game_services.unmeasured
+        if now != held:
+            held.clear()
+            held.update(now)
+            self.services.session.event("unmeasured", game=self.game_id, signals=dict(now))
+        self.unmeasured_ever.update(now)
+        if not now:
+            return {}
+        if all(signal in now for signal in self.game.signals):
+            return dict(now)
+        optional = set(getattr(self.game, "optional_signals", ()))
+        return {signal: reason for signal, reason in now.items() if signal not in optional}
+
+    def _show_unmeasured(self, missing: dict[str, str]) -> None:
+        if not missing:
+            self.unmeasured_panel.hide()
+            return
+        self.unmeasured_text.setText(f"This rig cannot measure what {self.entry.cls.name} needs.\n"
+                                     f"{notice_line(missing).removeprefix('Not measured by this rig: ')}\n"
+                                     "The game waits; Esc ends it.")
+        self.unmeasured_panel.show()
 
     def _show_status(self, text: str) -> None:
         self.status.setText(text)
@@ -98,7 +135,13 @@ class MiniGameScene(Scene):
             return
         if controls.consume("pause"):
             self.paused = not self.paused
-        lost = services.bus.lost(self.game.signals)
+        missing = self._refresh_unmeasured()
+        self._show_unmeasured(missing)
+        if missing:
+            self.lost_s += dt_s
+            self._show_status("")
+            return                                # nothing to play with: the game's clock stops, no numbers made
+        lost = services.bus.lost([s for s in self.game.signals if s not in self.game_services.unmeasured])
         if lost:
             self.lost_s += dt_s
             self._show_status("Sensor lost: " + ", ".join(lost) + "\nwaiting for it to return")
@@ -154,6 +197,8 @@ class MiniGameScene(Scene):
             result = MiniGameResult(success=False, aborted=True, artifacts=dict(self.game_services.rewards.counts))
         if error:
             result.summary = [error] + list(result.summary)
+        if self.unmeasured_ever:
+            result.summary = [notice_line(self.unmeasured_ever)] + list(result.summary)
         award = services.rules.grant(services.inventory, result.artifacts, source=self.game_id,
                                 effort_fraction=result.effort_fraction,
                                 when=datetime.now(timezone.utc).isoformat(timespec="seconds"))
@@ -170,7 +215,8 @@ class MiniGameScene(Scene):
             services.audio.play("tablet")
         services.session.event("minigame_end", game=self.game_id, success=result.success, aborted=result.aborted,
                           active_s=round(self.active_s, 2), sensor_lost_s=round(self.lost_s, 2),
-                          measures=result.measures, award=award.as_dict())
+                          measures=result.measures, award=award.as_dict(),
+                          **({"unmeasured": dict(self.unmeasured_ever)} if self.unmeasured_ever else {}))
         services.flow.go("Results", game=self.game_id, result=result, award=award, previous=self.previous_measures,
                          new_baselines=raised)
 

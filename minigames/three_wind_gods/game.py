@@ -4,6 +4,10 @@ Haptic feedback (``services.haptics``): the "range_reached" cue the moment a mov
 pipe sounds), and, when the patient's turn starts and after each note, a stroke along the arm by saltation that
 points from the pipe just played to the next one (towards the body for a pipe to the left, away for one to the
 right, up the wrist for the same pipe again).
+
+On a rig that cannot measure one of the head's axes (``services.unmeasured``: a markerless camera that sees no ears,
+eyes or nose has no neck rotation), that god's pipe stands grey with "not measured" under it, the melodies use the
+other pipes, and the end screen gives no arc for it (the host says why).
 """
 from __future__ import annotations
 
@@ -31,6 +35,7 @@ class ThreeWindGods(MiniGame):
     rationale = ("Cervical range of motion in flexion-extension, axial rotation and lateral flexion, with a "
                  "memory task that turns repetition into play; smooth movements earn a bonus.")
     signals = ("head.flexion_deg", "head.rotation_deg", "head.lateral_deg")
+    optional_signals = signals        # any one or two of the axes can be played without; not all three
     site = "beach"
     haptics_hud_pos = (-1.47, 0.05)   # the tactors' figure, left of the nodding god's pipe
     # The study's CROM (7.5.1.4): the mean arc from one side to the other, as the profile keeps it (schema 2).
@@ -117,8 +122,11 @@ class ThreeWindGods(MiniGame):
         hud.title(self.name)
         self.level_text = hud.text("", (-1.35, 0.62), scale=0.08)
         self.phase_text = hud.text("", (0.35, 0.62), scale=0.085, fg=(1, 0.9, 0.3, 1))
+        self.words = {}
         for axis in AXES:   # big word under each pipe: which movement each god wants
-            hud.text(GOD_WORDS[axis], (PIPE_X[axis] * 0.33, -0.35), scale=0.1, fg=(*GOD_COLOURS[axis], 1))
+            self.words[axis] = hud.text(GOD_WORDS[axis], (PIPE_X[axis] * 0.33, -0.35), scale=0.1,
+                                        fg=(*GOD_COLOURS[axis], 1))
+        self.unheard: tuple[str, ...] = ()      # the axes the rig cannot measure, as last painted
         hud.panel(-1.2, 1.2, -0.98, -0.5)
         self.dots_root = hud.root.attachNewNode("dots")
         self.scale_label = hud.text("", (-1.1, -0.9), align="left", scale=0.066)
@@ -128,8 +136,35 @@ class ThreeWindGods(MiniGame):
     def _next_level(self):
         p = self.services.params
         self.level_number += 1
-        self.level = Level(self.level_number, melody(self.level_number, p["start_length"], p["seed"]))
+        self.level = Level(self.level_number, self._playable(melody(self.level_number, p["start_length"],
+                                                                      p["seed"])))
         self._demonstrate()
+
+    def _unmeasured_axes(self) -> tuple[str, ...]:
+        unmeasured = getattr(self.services, "unmeasured", None) or {}
+        return tuple(a for a in AXES if f"head.{a}_deg" in unmeasured)
+
+    def _playable(self, notes: list[str]) -> list[str]:
+        """The melody with each note the rig cannot hear moved to the pipes it can (in turn, same length)."""
+        heard = [a for a in AXES if a not in self._unmeasured_axes()]
+        if not heard or len(heard) == len(AXES):
+            return notes
+        return [n if n in heard else heard[i % len(heard)] for i, n in enumerate(notes)]
+
+    def _paint_unheard(self):
+        """Grey the pipes the rig cannot measure, with "not measured" under them; the rest of the melody moves."""
+        unheard = self._unmeasured_axes()
+        if unheard == self.unheard:
+            return
+        self.unheard = unheard
+        for axis in AXES:
+            off = axis in unheard
+            self.words[axis].setText(f"{GOD_WORDS[axis]}\nnot measured" if off else GOD_WORDS[axis])
+            self.words[axis]["fg"] = (0.6, 0.6, 0.6, 1) if off else (*GOD_COLOURS[axis], 1)
+            self.pipes[axis].setColorScale((0.45, 0.45, 0.45, 1) if off else (1, 1, 1, 1))
+        rest = self.level.notes[self.level.position:]
+        self.level.notes[self.level.position:] = self._playable(rest)
+        self._draw_dots()
 
     def _demonstrate(self):
         self.phase, self.phase_s, self.demo_note = "listen", 0.0, -1
@@ -156,6 +191,7 @@ class ThreeWindGods(MiniGame):
     def update(self, dt_s):
         self.t_s += dt_s
         self.phase_s += dt_s
+        self._paint_unheard()
         if self.phase == "listen":
             self._update_demo()
         else:
@@ -176,13 +212,14 @@ class ThreeWindGods(MiniGame):
             hpr = {"flexion": (0, -swing, 0), "rotation": (swing, 0, 0), "lateral": (0, 0, swing)}[axis]
             self.gods[axis].setHpr(*hpr)
             for other, pipe in self.pipes.items():
-                pipe.setColorScale((1.6, 1.6, 1.6, 1) if other == axis else (0.75, 0.75, 0.75, 1))
+                pipe.setColorScale((1.6, 1.6, 1.6, 1) if other == axis else
+                                   (0.45, 0.45, 0.45, 1) if other in self.unheard else (0.75, 0.75, 0.75, 1))
         elif self.phase_s >= len(self.level.notes) * NOTE_S + PAUSE_AFTER_DEMO_S:
             self.phase, self.phase_s = "play", 0.0
             self.detector.disarm()           # a movement under way while the gods played is not seen whole
             self.phase_text.setText("Your turn")
-            for pipe in self.pipes.values():
-                pipe.setColorScale(1, 1, 1, 1)
+            for other, pipe in self.pipes.items():
+                pipe.setColorScale((0.45, 0.45, 0.45, 1) if other in self.unheard else (1, 1, 1, 1))
             self._draw_dots()
             self._point_to_next_pipe()
 
