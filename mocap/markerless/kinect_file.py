@@ -176,7 +176,7 @@ def _number(text: str) -> float:
         return math.nan
 
 
-def camera_to_lab(position_m: Sequence[float] = (3.0, 0.0, 1.0), yaw_deg: float = 180.0,
+def camera_to_lab(position_m: Sequence[float] | np.ndarray = (3.0, 0.0, 1.0), yaw_deg: float = 180.0,
                   pitch_deg: float = 0.0) -> np.ndarray:
     """The 4×4 transform Kinect camera space -> lab (m) of a sensor at ``position_m`` (lab), optical axis at
     ``yaw_deg`` about the lab's z (0: along +x) and ``pitch_deg`` up, not rolled.
