@@ -1,0 +1,126 @@
+"""The rigid transform between two cells from a person both saw: reference 5.4.1 without a calibration board.
+
+Cell B's joints, interpolated to the times of cell A's frames (linearly, between B frames at most ``max_gap_s``
+apart, both confidently seen), pair up with A's joints seen at those times. The transform taking B's frame to A's
+(``p_A ≈ R p_B + t``) is then fitted robustly, because a depth sensor's "inferred" joints and its left/right
+confusions are outliers, not noise:
+
+1. RANSAC: rotations from many random triples of pairs at once (`mocap.horn.align` in one batch); the hypothesis
+   with the most pairs within ``inlier_m`` wins;
+2. IRLS: Kabsch refits with Cauchy weights on the residuals (scale from their median), from that consensus.
+
+The result reports ``rms_m`` over the inliers and the rotation's angle in degrees; `Extrinsics.to_json` is what
+``python -m mocap.markerless align`` prints.
+
+>>> import numpy as np
+>>> from scipy.spatial.transform import Rotation
+>>> rng = np.random.default_rng(0)
+>>> times = np.arange(100) / 30
+>>> walk_a = rng.normal(size=(100, 5, 3)) + np.linspace(0, 3, 100)[:, None, None] * [1, 0, 0]
+>>> turn, shift = Rotation.from_euler("z", 20, degrees=True), np.array([1.0, -2.0, 0.1])
+>>> walk_b = turn.inv().apply((walk_a - shift).reshape(-1, 3)).reshape(100, 5, 3)   # A's joints in B's frame
+>>> walk_b[::7, 2] += 0.5                                                           # outliers
+>>> fit = estimate_extrinsics(times, walk_a, np.ones((100, 5)), times, walk_b, np.ones((100, 5)))
+>>> round(fit.angle_deg, 3), fit.translation_m.round(3).tolist(), fit.rms_m < 1e-9, fit.inliers < fit.pairs
+(20.0, [1.0, -2.0, 0.1], True, True)
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+from numpy.typing import ArrayLike
+
+from mocap.horn import align
+
+MIN_PAIRS = 3
+
+
+class ExtrinsicsError(ValueError):
+    """Not enough common data for a fit; the text says what to record instead."""
+
+
+@dataclass
+class Extrinsics:
+    rotation: np.ndarray          # (3, 3): B's axes to A's
+    translation_m: np.ndarray     # (3,)
+    rms_m: float                  # over the inliers
+    angle_deg: float              # of the rotation
+    pairs: int                    # joint positions both saw at one time
+    inliers: int
+
+    def apply(self, points_b_m: ArrayLike) -> np.ndarray:
+        """Points (..., 3) in B's frame -> A's frame."""
+        return np.asarray(np.asarray(points_b_m, dtype=float) @ self.rotation.T + self.translation_m)
+
+    def to_json(self) -> dict[str, Any]:
+        return {"rotation": self.rotation.round(9).tolist(), "translation_m": self.translation_m.round(6).tolist(),
+                "rms_m": round(self.rms_m, 6), "rms_mm": round(self.rms_m * 1000, 2),
+                "angle_deg": round(self.angle_deg, 4), "pairs": self.pairs, "inliers": self.inliers}
+
+
+def paired_points(times_a: ArrayLike, positions_a: ArrayLike, confidence_a: ArrayLike,
+                  times_b: ArrayLike, positions_b: ArrayLike, confidence_b: ArrayLike,
+                  min_confidence: float = 0.8, max_gap_s: float = 0.1) -> tuple[np.ndarray, np.ndarray]:
+    """(points_b (N, 3), points_a (N, 3)): every joint A saw confidently at one of its frame times, with B's
+    position of that joint interpolated to that time. Frames (T, J, 3) and confidences (T, J); times sorted."""
+    ta, tb = np.asarray(times_a, dtype=float), np.asarray(times_b, dtype=float)
+    pa, pb = np.asarray(positions_a, dtype=float), np.asarray(positions_b, dtype=float)
+    ca, cb = np.nan_to_num(np.asarray(confidence_a, dtype=float)), np.nan_to_num(np.asarray(confidence_b, float))
+    if len(ta) == 0 or len(tb) < 2:
+        return np.zeros((0, 3)), np.zeros((0, 3))
+    i = np.clip(np.searchsorted(tb, ta, side="right") - 1, 0, len(tb) - 2)
+    lo, hi = tb[i], tb[i + 1]
+    inside = (ta >= tb[0]) & (ta <= tb[-1]) & (hi - lo <= max_gap_s + 1e-9) & (hi > lo)
+    frac = np.where(inside, (ta - lo) / np.where(hi > lo, hi - lo, 1.0), 0.0)[:, None, None]
+    b_at = pb[i] * (1 - frac) + pb[i + 1] * frac                          # (Ta, J, 3)
+    good = (inside[:, None] & (ca >= min_confidence) & (cb[i] >= min_confidence) & (cb[i + 1] >= min_confidence)
+            & np.isfinite(pa).all(axis=2) & np.isfinite(b_at).all(axis=2))
+    return b_at[good], pa[good]
+
+
+def estimate_extrinsics(times_a: ArrayLike, positions_a: ArrayLike, confidence_a: ArrayLike,
+                        times_b: ArrayLike, positions_b: ArrayLike, confidence_b: ArrayLike,
+                        min_confidence: float = 0.8, max_gap_s: float = 0.1, **fit: Any) -> Extrinsics:
+    """B's frame -> A's from the two cells' recordings of one person (see the module docstring)."""
+    points_b, points_a = paired_points(times_a, positions_a, confidence_a, times_b, positions_b, confidence_b,
+                                       min_confidence, max_gap_s)
+    return fit_rigid(points_b, points_a, **fit)
+
+
+def fit_rigid(points_b: ArrayLike, points_a: ArrayLike, inlier_m: float = 0.1, hypotheses: int = 256,
+              irls_steps: int = 10, seed: int = 0) -> Extrinsics:
+    """Robust ``points_a ≈ R points_b + t`` (RANSAC over triples, then Cauchy-weighted IRLS Kabsch)."""
+    b, a = np.asarray(points_b, dtype=float), np.asarray(points_a, dtype=float)
+    n = len(b)
+    if n < MIN_PAIRS:
+        raise ExtrinsicsError(f"only {n} joint positions were seen confidently by both cells at the same time "
+                              f"(need {MIN_PAIRS}); fix: record a person walking through the overlap of both views, "
+                              f"facing each sensor in turn, for some seconds")
+    spread = np.linalg.svd(b - b.mean(axis=0), compute_uv=False)
+    if spread[1] < 1e-3 * max(spread[0], 1e-12):
+        raise ExtrinsicsError("the common joint positions lie on a line: the rotation about it is unknown; fix: "
+                              "record the whole body (head, shoulders, hips, feet), not one joint")
+    rng = np.random.default_rng(seed)
+    picks = np.stack([rng.choice(n, size=3, replace=False) for _ in range(hypotheses)]) if n > 3 \
+        else np.arange(3)[None]
+    rot, trans = align(b[picks], a[picks])                               # (H, 3, 3), (H, 3)
+    residual = np.linalg.norm(np.einsum("hij,nj->hni", rot, b) + trans[:, None] - a[None], axis=2)   # (H, N)
+    best = int((residual < inlier_m).sum(axis=1).argmax())
+    weights = (residual[best] < inlier_m).astype(float)
+    if weights.sum() < MIN_PAIRS:
+        weights = np.ones(n)
+    r, t = rot[best], trans[best]
+    for _ in range(irls_steps):
+        r, t = (m[0] for m in align(b[None], a[None], weights[None]))
+        res = np.linalg.norm(b @ r.T + t - a, axis=1)
+        scale = max(float(np.median(res[weights > 0])) * 2.0, 1e-6)
+        weights = np.where(res < 3 * max(inlier_m, scale), 1.0 / (1.0 + (res / scale) ** 2), 0.0)
+        if weights.sum() <= 0:
+            break
+    res = np.linalg.norm(b @ r.T + t - a, axis=1)
+    inliers = res < max(inlier_m, 0.0)
+    rms = float(np.sqrt(np.mean(res[inliers] ** 2))) if inliers.any() else float(np.sqrt(np.mean(res ** 2)))
+    angle = float(np.degrees(np.arccos(np.clip((np.trace(r) - 1) / 2, -1.0, 1.0))))
+    return Extrinsics(r, t, rms, angle, n, int(inliers.sum()))
