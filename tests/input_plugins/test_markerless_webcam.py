@@ -171,3 +171,109 @@ def test_extrinsics_from_a_pose_and_from_a_camera_file_agree():
     from_file = camera_to_lab_from_file(R, t)
     assert np.allclose(from_file, cam_to_lab, atol=1e-9)
     assert np.allclose(pinhole_K(640, 480, 90.0)[0, 0], 320.0)
+
+
+# --- the camera's pose from a ChArUco board (charuco_extrinsics), on rendered boards -----------------------------
+
+def _placed_camera(position_m, yaw_deg, pitch_deg, dist=(-0.05, 0.01, 0.0, 0.0, 0.0)):
+    from mocap.optical.cameras import Camera
+    cam_to_lab = camera_to_lab_from_pose(position_m, yaw_deg, pitch_deg)
+    R = cam_to_lab[:3, :3].T
+    t = -R @ cam_to_lab[:3, 3] * 1000.0
+    K = np.array([[900.0, 0.0, 639.5], [0.0, 900.0, 359.5], [0.0, 0.0, 1.0]])
+    return Camera("front", 1280, 720, K, np.array(dist), R, t)
+
+
+def _render_board(camera, board, board_to_lab, seed=0, noise_sd=2.0):
+    from input_plugins.aruco.charuco import board_image
+    from input_plugins.aruco.render import Look, render_planar
+    texture, to_board = board_image(board, margin_px=40)
+    rotation = camera.R @ board_to_lab[:3, :3]
+    translation = camera.R @ board_to_lab[:3, 3] + camera.t
+    return render_planar(camera, texture, to_board, rotation, translation, Look(noise_sd=noise_sd, blur_px=0.5),
+                         rng=np.random.default_rng(seed))
+
+
+def _intrinsics_only(camera):
+    from mocap.optical.cameras import Camera
+    return Camera(camera.name, camera.width, camera.height, camera.K, camera.dist, np.eye(3), np.zeros(3))
+
+
+@pytest.mark.parametrize("position_m, yaw_deg, pitch_deg, placement", [
+    ([2.2, 0.3, 1.6], 185.0, -25.0, ("floor", [-350.0, 250.0, 0.0], 0.0)),      # looking down at a board on the floor
+    ([2.8, -0.4, 1.3], 170.0, -5.0, ("upright", [-350.0, 250.0, 1500.0], 0.0)),  # a board standing, facing +x
+])
+def test_charuco_board_gives_the_cameras_pose_in_mm_and_degrees(position_m, yaw_deg, pitch_deg, placement):
+    from input_plugins.devices.markerless.charuco_extrinsics import (
+        board_on_floor,
+        board_upright,
+        camera_extrinsics,
+        make_board,
+    )
+    board = make_board(7, 5, square_mm=100.0, marker_mm=75.0)
+    kind, origin, angle = placement
+    board_to_lab = board_on_floor(origin, angle) if kind == "floor" else board_upright(origin, angle)
+    truth = _placed_camera(position_m, yaw_deg, pitch_deg)
+    images = [_render_board(truth, board, board_to_lab, seed=k) for k in range(3)]
+    found = camera_extrinsics(images, _intrinsics_only(truth), board, board_to_lab)
+    report = found.report(origin)
+    assert report["corners"] >= 60 and report["views"] == ["image 0", "image 1", "image 2"]    # 24 a board
+    assert report["rms_px"] < 0.5
+    assert np.linalg.norm(np.array(report["position_mm"]) - np.array(position_m) * 1000.0) < 10.0     # mm
+    assert report["yaw_deg"] == pytest.approx(yaw_deg if yaw_deg <= 180 else yaw_deg - 360, abs=0.3)
+    assert report["pitch_deg"] == pytest.approx(pitch_deg, abs=0.3)
+    assert abs(report["roll_deg"]) < 0.3
+    # The fitted camera file places the webcam exactly as the pose it came from.
+    assert np.allclose(camera_to_lab_from_file(found.R, found.t_mm)[:3, :3],
+                       camera_to_lab_from_pose(position_m, yaw_deg, pitch_deg)[:3, :3], atol=0.01)
+
+
+def test_charuco_extrinsics_file_and_command_line(tmp_path, capsys):
+    import json
+
+    import cv2
+
+    from input_plugins.devices.markerless.charuco_extrinsics import main
+    from mocap.optical.cameras import load_cameras, save_cameras
+    board_args = ["--board", "7x5", "--square-mm", "100", "--marker-mm", "75"]
+    from input_plugins.devices.markerless.charuco_extrinsics import board_on_floor, make_board
+    board = make_board(7, 5, square_mm=100.0, marker_mm=75.0)
+    truth = _placed_camera([2.0, 0.0, 1.5], 180.0, -30.0)
+    image = tmp_path / "board.png"
+    cv2.imwrite(str(image), _render_board(truth, board, board_on_floor([-350.0, 250.0, 0.0], 0.0)))
+    intrinsics = tmp_path / "webcam.yaml"
+    save_cameras(intrinsics, [_intrinsics_only(truth)])
+    placed = tmp_path / "placed.yaml"
+    assert main([str(image), "--camera", str(intrinsics), *board_args, "--floor=-350,250,0,0",
+                 "--out", str(placed)]) == 0
+    report = json.loads(capsys.readouterr().out)
+    assert np.allclose(report["position_m"], [2.0, 0.0, 1.5], atol=0.01)
+    assert report["pitch_deg"] == pytest.approx(-30.0, abs=0.3)
+    camera = load_cameras(placed)[0]
+    assert np.allclose(camera.centre_mm, [2000.0, 0.0, 1500.0], atol=10.0)
+    # An image without the board: the error says why and what to do.
+    blank = tmp_path / "blank.png"
+    cv2.imwrite(str(blank), np.full((720, 1280, 3), 140, np.uint8))
+    assert main([str(blank), "--camera", str(intrinsics), *board_args, "--floor", "0,0,0,0"]) == 2
+    error = capsys.readouterr().err
+    assert "0 board corners in 0 images" in error and "blank.png" in error and "fix:" in error
+
+
+def test_charuco_bad_inputs_are_named():
+    from input_plugins.devices.markerless.charuco_extrinsics import (
+        ExtrinsicsError,
+        camera_extrinsics,
+        make_board,
+        sensor_angles_deg,
+    )
+    board = make_board(7, 5, square_mm=100.0, marker_mm=75.0)
+    camera = _intrinsics_only(_placed_camera([2.0, 0.0, 1.5], 180.0, -30.0))
+    with pytest.raises(ExtrinsicsError, match="not a 4×4 rigid transform"):
+        camera_extrinsics([], camera, board, np.eye(3))
+    with pytest.raises(ExtrinsicsError, match="image 0: 640×480 px, the camera file says 1280×720"):
+        camera_extrinsics([np.zeros((480, 640, 3), np.uint8)], camera, board, np.eye(4))
+    rolled = camera_to_lab_from_pose([0, 0, 1], 30.0, 10.0)[:3, :3]
+    from scipy.spatial.transform import Rotation
+    with_roll = rolled @ Rotation.from_euler("z", 7.0, degrees=True).as_matrix()   # about the OpenCV view axis
+    yaw, pitch, roll = sensor_angles_deg(with_roll)
+    assert (round(yaw, 6), round(pitch, 6), round(roll, 6)) == (30.0, 10.0, 7.0)
