@@ -75,7 +75,22 @@ LOST_AGE_S = 0.5                 # a cell whose last pose is older than this sho
 _LIMB_OF = {joint: limb for limb, joints in LIMBS.items() for joint in joints}
 #: the face's joints: the head's ring stands for them (from behind, their little bones would only clutter it)
 FACE = {"nose", "eye_l", "eye_r", "ear_l", "ear_r"}
-CAPTION = ("Bright: tracked, dim: inferred", "White: several cells, red: none")
+#: the key to the colours, in phrases joined into as few lines as the column beside the fused figure allows
+CAPTION = ("Seen from behind", "bright: tracked", "dim: inferred", "white: several cells", "red: no cell")
+ROW_H = 0.085                    # a limb's row beside the fused figure
+LINE_H = MIN_TEXT * 1.1          # a caption line
+
+
+def caption_lines(width: float) -> list[str]:
+    """:data:`CAPTION` in lines no wider than ``width`` at the smallest print."""
+    lines: list[str] = []
+    for phrase in CAPTION:
+        joined = f"{lines[-1]}, {phrase}" if lines else phrase
+        if lines and text_width(joined, MIN_TEXT) <= width:
+            lines[-1] = joined
+        else:
+            lines.append(phrase)
+    return [fit(line, width, MIN_TEXT) for line in lines]
 
 
 def _joint(joints: Mapping[str, Any], name: str) -> tuple[float, float, float, float] | None:
@@ -216,6 +231,8 @@ class MarkerlessView:
     GAP = 0.03
 
     def __init__(self, parent: NodePath, left: float, right: float, bottom: float, top: float) -> None:
+        from game.hud import use_game_font
+        use_game_font()                 # the font `fit` measures with
         _register_colours()
         self.left, self.right, self.bottom, self.top = left, right, bottom, top
         self.root = parent.attachNewNode("markerless-view")
@@ -274,11 +291,15 @@ class MarkerlessView:
         people_text = f", {people} {'person' if people == 1 else 'people'}" if isinstance(people, int) else ""
         width, height = self.right - self.left, self.top - self.bottom
         self.title.setText(fit(f"Markerless rig: {len(names)} {'cell' if len(names) == 1 else 'cells'}"
-                               f"{people_text}, seen from behind", width - 0.08, 0.07))
+                               f"{people_text}", width - 0.08, 0.07))
         body_top = self.top - self.TITLE_H
         per_row = max(1, min(4, len(names)))
         rows = max(1, math.ceil(len(names) / per_row))
-        cells_h = min(0.72, (height - self.TITLE_H) * 0.45) / rows if names else 0.0
+        fused_w = min(0.62, width * 0.34)
+        caption = caption_lines(width - fused_w - 3 * self.GAP)
+        # the fused figure's part: the limbs' rows and the caption beside it, each row at least ROW_H
+        fused_h = 0.07 + (len(LIMB_LABELS) + 0.6) * ROW_H + len(caption) * LINE_H + 2 * self.GAP
+        cells_h = max(0.2, min(0.72, height - self.TITLE_H - fused_h - self.GAP)) / rows if names else 0.0
         box_w = min(0.8, (width - self.GAP * (per_row + 1)) / per_row)     # one or two cells: not stretched wide
         for i, name in enumerate(names):
             row, column = divmod(i, per_row)
@@ -289,17 +310,17 @@ class MarkerlessView:
             joints = cell.get("joints") if isinstance(cell.get("joints"), Mapping) else {}
             age = cell.get("age_s")
             age_text = f"  {float(age):.1f} s" if isinstance(age, (int, float)) and age > LOST_AGE_S else ""
-            self._box(name, box, self._colour(name), fit(f"{name}{age_text}", box_w - 0.03, MIN_TEXT),
+            label = fit(name, box_w - 0.03 - text_width(age_text, MIN_TEXT), MIN_TEXT) + age_text
+            self._box(name, box, self._colour(name), label,
                       joints, frame or body_frame(joints), coverage=None,
                       label_fg=RED if age_text else self._colour(name))
         fused_top = body_top - rows * cells_h - self.GAP
-        fused_w = min(0.62, width * 0.4)
         fused_box = (self.left + self.GAP, self.left + self.GAP + fused_w, self.bottom + self.GAP, fused_top)
         person = fused.get("person")
         self._box("fused", fused_box, WHITE, fit("Fused" + (f", person {person}" if person is not None else ""),
                                                  fused_w - 0.03, MIN_TEXT),
                   fused_joints, frame, coverage=coverage, label_fg=WHITE)
-        self._limb_rows(coverage, fused_box[1] + self.GAP, fused_top)
+        self._limb_rows(coverage, fused_box[1] + self.GAP, fused_top, caption)
 
     def _colour(self, cell: str) -> tuple:
         index = self.cell_names.index(cell) if cell in self.cell_names else 0
@@ -366,10 +387,10 @@ class MarkerlessView:
             return SEVERAL
         return self._colour(seen[0])
 
-    def _limb_rows(self, coverage: Mapping[str, Any], left: float, top: float) -> None:
+    def _limb_rows(self, coverage: Mapping[str, Any], left: float, top: float, caption: list[str]) -> None:
         """One row per limb beside the fused figure: which cells see it, each name in its colour."""
         width = self.right - self.GAP - left
-        caption_h = len(CAPTION) * MIN_TEXT * 1.1 + 0.03
+        caption_h = len(caption) * LINE_H + 0.03
         row_h = min(0.095, (top - self.bottom - 0.06 - caption_h) / (len(LIMB_LABELS) + 1.2))
         scale = max(MIN_TEXT, row_h * 0.78)
         y = top - 0.07
@@ -394,11 +415,11 @@ class MarkerlessView:
             self.limb_text[limb] = self._row(label, seen, shown)
             Text(text="", pos=(left, y), scale=scale, fg=WHITE, align=TextNode.ALeft, parent=self.content,
                  mayChange=True).setText(f"{label}: {coded}")
-        y = self.bottom + self.GAP + (len(CAPTION) - 1) * MIN_TEXT * 1.1 + 0.02
-        for line in CAPTION:
+        y = self.bottom + self.GAP + (len(caption) - 1) * LINE_H + 0.02
+        for line in caption:
             Text(text="", pos=(left, y), scale=MIN_TEXT, fg=(0.75, 0.75, 0.75, 1), align=TextNode.ALeft,
-                 parent=self.content, mayChange=True).setText(fit(line, width, MIN_TEXT))
-            y -= MIN_TEXT * 1.1
+                 parent=self.content, mayChange=True).setText(line)
+            y -= LINE_H
 
     @staticmethod
     def _row(label: str, seen: list[str], shown: list[str]) -> str:

@@ -11,6 +11,7 @@ from direct.gui.DirectGui import DirectFrame
 from direct.gui.OnscreenText import OnscreenText
 from panda3d.core import TextNode
 
+from game.hud import CONTENT_TOP
 from game.units import on_screen
 from input_plugins.bus import SENSOR_LOST_AFTER_S
 
@@ -23,7 +24,7 @@ I/K head extension/flexion, J/L rotation, U/O lateral flexion
 Z/X/C/V say left/right/go/stop, F8 unplug the sensors"""
 PANEL_REFRESH_S = 0.2
 SIGNALS_RIGHT = 1.8             # the signal list's right edge, from the screen's left edge (aspect2d units)
-VIEW_MIN_WIDTH = 1.4            # the markerless view beside the list needs this much room, else it covers the list
+VIEW_MIN_WIDTH = 1.3            # the markerless view beside the list needs this much room, else it covers the list
 
 
 def _format(value) -> str:
@@ -52,8 +53,8 @@ class Overlays:
                      align=TextNode.ALeft)
         self.help.hide()
         self.panel = self.root.attachNewNode("signals")
-        DirectFrame(parent=self.panel, frameColor=(0, 0, 0, 0.85), frameSize=(-0.05, 1.75, -1.6, 0.08),
-                    pos=(-aspect + 0.05, 0, 0.72))
+        self.panel_frame = DirectFrame(parent=self.panel, frameColor=(0, 0, 0, 0.85),
+                                       frameSize=(-0.05, 1.75, -1.6, 0.08), pos=(-aspect + 0.05, 0, 0.72))
         self.lines = OnscreenText(parent=self.panel, text="", scale=0.066, fg=(1, 1, 1, 1), align=TextNode.ALeft,
                                   pos=(-aspect + 0.08, 0.72), mayChange=True)
         self.panel.hide()
@@ -76,15 +77,17 @@ class Overlays:
             if self.markerless is not None:
                 self.markerless.hide()
                 self.lines.show()
+                self.panel_frame.show()
             return
         if self.markerless is None:
             from game.markerless_view import MarkerlessView
             left = -self.aspect + SIGNALS_RIGHT + 0.02
             if self.aspect - 0.04 - left < VIEW_MIN_WIDTH:
                 left = -self.aspect + 0.05          # too narrow for both: the figures take the whole width
-            self.markerless = MarkerlessView(self.panel, left, self.aspect - 0.04, -0.92, 0.78)
+            self.markerless = MarkerlessView(self.panel, left, self.aspect - 0.04, -0.92, CONTENT_TOP)
         covers_list = self.markerless.left < -self.aspect + SIGNALS_RIGHT
-        self.lines.hide() if covers_list else self.lines.show()
+        for node in (self.lines, self.panel_frame):
+            node.hide() if covers_list else node.show()
         self.markerless.show()
         self.markerless.paint(values)
 
