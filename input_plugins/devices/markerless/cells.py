@@ -29,7 +29,7 @@ Every cell's pose in the lab: ``position_m: [x, y, z]``, ``yaw_deg`` (about z, 0
 ...                   "yaw_deg": 180.0, "frame_rate": 30})
 Traceback (most recent call last):
 ...
-ValueError: cell k1: unknown option 'frame_rate' for simulated_depth_sensor; known: fov_h_deg, fov_v_deg, ...
+ValueError: cell k1: unknown option 'frame_rate' for simulated_depth_sensor; known: extrinsics, face_tracking, ...
 >>> sorted(CELL_TYPES)
 ['kinect_live', 'kinect_recording', 'simulated_depth_sensor', 'webcam']
 """
@@ -42,6 +42,8 @@ from dataclasses import replace
 from typing import TYPE_CHECKING, Any, ClassVar, Protocol
 
 import numpy as np
+
+from input_plugins.devices.markerless import webcam
 
 if TYPE_CHECKING:
     from mocap.markerless.pose import PoseMessage
@@ -123,20 +125,38 @@ class CellBase:
 
 class SimulatedDepthSensorCell(CellBase):
     """The simulated Kinect (`mocap.markerless.simulate.depth_sensor.SimulatedDepthSensor`) at the cell's pose; the
-    people it looks at come in each trigger (the world lives in the root, so every cell sees the same instant)."""
+    people it looks at come in each trigger (the world lives in the root, so every cell sees the same instant).
+
+    ``extrinsics`` (``{position_m, yaw_deg, pitch_deg}``) is the pose the cell *believes* (its calibration), used
+    to put the joints into the lab; without it the true pose (a perfect calibration). ``joint_set`` is
+    ``kinect_v2`` (what the Kinect v2 SDK gives) or ``all`` (ears and heels too, as Azure Kinect's tracker)."""
 
     kind = "simulated_depth_sensor"
-    options = {"fov_h_deg": 70.6, "fov_v_deg": 60.0, "range_m": [0.5, 4.5], "seed": 0}
+    options = {"fov_h_deg": 70.6, "fov_v_deg": 60.0, "range_m": [0.5, 4.5], "seed": 0, "joint_set": "kinect_v2",
+               "face_tracking": True, "noise": {}, "extrinsics": {}, "max_people": 6}
 
     def __init__(self, spec: dict[str, Any]) -> None:
         super().__init__(spec)
         from mocap.markerless.simulate.depth_sensor import SimulatedDepthSensor
         c = self.config
-        self.sensor = SimulatedDepthSensor(self.name, position_m=self.position_m, yaw_deg=self.yaw_deg,
-                                           pitch_deg=self.pitch_deg, fov_h_deg=float(c["fov_h_deg"]),
-                                           fov_v_deg=float(c["fov_v_deg"]),
-                                           range_m=(float(c["range_m"][0]), float(c["range_m"][1])),
-                                           seed=int(c["seed"]))
+        believed = c["extrinsics"] or None
+        if believed is not None:
+            believed = self._sensor_pose(believed, "extrinsics")
+        self.sensor = SimulatedDepthSensor(
+            self.name, self._sensor_pose({"position_m": self.position_m.tolist(), "yaw_deg": self.yaw_deg,
+                                          "pitch_deg": self.pitch_deg}, "position_m"),
+            fov_h_deg=float(c["fov_h_deg"]), fov_v_deg=float(c["fov_v_deg"]),
+            range_m=(float(c["range_m"][0]), float(c["range_m"][1])), seed=int(c["seed"]),
+            noise=dict(c["noise"]) or None, joint_set=str(c["joint_set"]), face_tracking=bool(c["face_tracking"]),
+            max_people=int(c["max_people"]), believed_pose=believed)
+
+    def _sensor_pose(self, value: Any, where: str) -> dict[str, Any]:
+        """A rig pose as the simulator takes it: its pitch is positive *down*, the rig's (as every cell's) up."""
+        if not isinstance(value, dict) or "position_m" not in value:
+            raise ValueError(f"cell {self.name}: {where} must be {{position_m: [x, y, z], yaw_deg, pitch_deg}}, "
+                             f"got {value!r}")
+        return {"position_m": value["position_m"], "yaw_deg": float(value.get("yaw_deg", 0.0)),
+                "pitch_deg": -float(value.get("pitch_deg", 0.0))}
 
     @classmethod
     def probe(cls) -> str:
@@ -271,29 +291,24 @@ class KinectLiveCell(CellBase):
 
 
 class WebcamCell(CellBase):
-    """A webcam and MediaPipe Pose, as helper module `input_plugins.devices.markerless.webcam` runs them."""
+    """A webcam and MediaPipe Pose: `input_plugins.devices.markerless.webcam.WebcamWorker` (capture and detection
+    in a thread; its options are this cell's: ``device``, ``camera``, ``anchor``, ``fov_h_deg``, ...)."""
 
     kind = "webcam"
     triggered = False
-    options = {"device": "0", "width": 640, "height": 480, "model_complexity": 1, "mirror": False}
+    options = {k: v for k, v in webcam.OPTIONS.items() if k not in ("cell", *_POSE_KEYS)}
 
     @classmethod
     def probe(cls) -> str:
-        try:
-            webcam = importlib.import_module("input_plugins.devices.markerless.webcam")
-        except ImportError as error:
-            return f"unavailable: {error}"
-        probe = getattr(webcam, "probe", None)
-        return str(probe()) if callable(probe) else "usable"
+        return webcam.probe()
 
     def __init__(self, spec: dict[str, Any]) -> None:
         super().__init__(spec)
-        webcam = importlib.import_module("input_plugins.devices.markerless.webcam")
         self.worker = webcam.WebcamWorker({**self.config, "cell": self.name, "position_m": self.position_m.tolist(),
                                            "yaw_deg": self.yaw_deg, "pitch_deg": self.pitch_deg})
 
     def read(self) -> list[PoseMessage]:
-        out = self.worker.read()
+        out = self.worker.read()           # OSError once the device is gone: the parent restarts the cell
         self.frames += len(out)
         return list(out)
 

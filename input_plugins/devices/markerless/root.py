@@ -133,7 +133,8 @@ class MarkerlessRoot(FollowsPatient, Filter):
         "patient_position_m": Param(list, [0.0, 0.0], "simulated world: where the treadmill puts the patient (x, y)"),
         "patient_heading_deg": Param(float, 0.0, "simulated world: the way the patient faces (0: +x)"),
         "seed": Param(int, 23, "simulated world: the subject (as simulated_markers)"),
-        "bystander": Param(bool, False, "simulated world: a therapist walks through the view now and then"),
+        "bystander_path_m": Param(list, [], "simulated world: a therapist walking these floor points [[x, y], ...] "
+                                            "there and back, again and again (empty: nobody else)"),
         "patient": Param(int, -1, "the patient's fused person id (-1: whoever is on the treadmill)"),
         "treadmill_m": Param(list, [0.0, 0.0, 1.0, 0.5], "the treadmill on the floor: centre x, y and half "
                                                          "length, half width (m); its person is the patient"),
@@ -161,6 +162,9 @@ class MarkerlessRoot(FollowsPatient, Filter):
         for key, size in (("patient_position_m", 2), ("treadmill_m", 4)):
             if len(c[key]) != size or not all(isinstance(v, int | float) for v in c[key]):
                 raise NodeError(f"markerless_root: {key} {c[key]!r}; fix: {size} numbers (metres)")
+        for k, point in enumerate(c["bystander_path_m"]):
+            if not isinstance(point, list) or len(point) != 2 or not all(isinstance(v, int | float) for v in point):
+                raise NodeError(f"markerless_root: bystander_path_m[{k}] is {point!r}; fix: [x, y] in metres")
         self.node: TreeNode | None = None
         self._latency_ms: deque[float] = deque(maxlen=36000)
 
@@ -200,19 +204,19 @@ class MarkerlessRoot(FollowsPatient, Filter):
         self._measures: dict[str, Any] | None = None
         self._measures_s = -1e9
         self.frames_triggered = self.frames_merged = 0
+        self.body_errors = 0
 
     def _build_world(self) -> Any:
-        """The simulated lab: the patient on the treadmill (driven by body.state) and, with ``bystander``, a
-        therapist crossing between the patient and the sensors every ~15 s."""
+        """The simulated lab: the patient on the treadmill (driven by body.state) and, with ``bystander_path_m``, a
+        therapist walking that path there and back, from 5 s on, again and again."""
         from mocap.markerless.simulate.world import LabPatient, Walker, World, random_body
         c = self.config
         x, y = (float(v) for v in c["patient_position_m"])
         people: list[Any] = [LabPatient(PATIENT_ID, seed=c["seed"], position_m=(x, y),
                                         heading_deg=c["patient_heading_deg"])]
-        if c["bystander"]:
-            # Out of every sensor's view at both ends (4.5 m to the side), crossing 1.2 m in front of the patient.
-            ends = [(x + 1.2, y - 4.5), (x + 1.2, y + 4.5)]
-            walker = Walker(BYSTANDER_ID, random_body(np.random.default_rng(c["seed"] + 1)), [*ends, ends[0]],
+        path = [tuple(float(v) for v in point) for point in c["bystander_path_m"]]
+        if path:
+            walker = Walker(BYSTANDER_ID, random_body(np.random.default_rng(c["seed"] + 1)), path + path[-2::-1],
                             speed_kmh=4.0, start_s=BYSTANDER_START_S, role="therapist")
             people.append(Looping(walker, BYSTANDER_START_S, walker.end_s - BYSTANDER_START_S + BYSTANDER_PAUSE_S))
         return World(people)
@@ -220,10 +224,9 @@ class MarkerlessRoot(FollowsPatient, Filter):
     def _build_selector(self) -> Any:
         from mocap.markerless.fusion.patient import PatientSelector
         x, y, half_length, half_width = (float(v) for v in self.config["treadmill_m"])
-        selector = PatientSelector(treadmill_m=(x - half_length, y - half_width, x + half_length, y + half_width))
-        if self.config["patient"] >= 0:
-            selector.select(self.config["patient"])
-        return selector
+        chosen = self.config["patient"]
+        return PatientSelector(region_m=((x - half_length, x + half_length), (y - half_width, y + half_width)),
+                               selected_id=chosen if chosen >= 0 else None)
 
     def close(self) -> None:
         node, self.node = self.node, None
@@ -271,8 +274,15 @@ class MarkerlessRoot(FollowsPatient, Filter):
         message = merged.message
         time_s = message.time_s
         self.frames_merged += 1
-        patient = self.selector.update(time_s, message.people)
-        values = self.body.update(time_s, patient)
+        patient = self.selector.select(time_s, message.people)
+        try:
+            values = self.body.update(time_s, patient)
+        except Exception:            # a body-model bug must not take the sensors down with it: counted, logged once
+            if not self.body_errors:
+                log.exception("markerless_root: the body model failed on a frame; such frames are dropped")
+            self.body_errors += 1
+            self.dropped += 1
+            values = {"mocap.tracking": False}
         for name, value in values.items():
             self.emit(Sample(time_s, name, value, unit_of(name)))
         cells = leaf_messages(message.sources)
@@ -287,9 +297,11 @@ class MarkerlessRoot(FollowsPatient, Filter):
         self.emit(Sample(time_s, COVERAGE, self._coverage(views, patient)))
         self.emit(Sample(time_s, PEOPLE, len(message.people)))
         from mocap.markerless.joints import JOINTS
-        confidence = ({name: float(patient.confidence[k]) for k, name in enumerate(JOINTS)} if patient is not None
-                      else {name: 0.0 for name in JOINTS})
-        measures = self.body.supported_measures(confidence)
+        oriented = ([name for name, row in zip(JOINTS, patient.orientations_xyzw, strict=True)
+                     if np.isfinite(row).all()] if patient is not None and patient.orientations_xyzw is not None
+                    else [])
+        # Over the last second or so (the body's running average), so one dropped frame does not flip the table.
+        measures = self.body.supported_measures(self.body.recent_confidence(), oriented)
         if measures != self._measures or time_s - self._measures_s >= MEASURES_EVERY_S:
             self._measures, self._measures_s = measures, time_s
             self.emit(Sample(time_s, MEASURES, measures))
@@ -328,7 +340,8 @@ class MarkerlessRoot(FollowsPatient, Filter):
         tree = self.node.stats() if self.node is not None else getattr(self, "_closed_stats", {})
         latency = np.array(self._latency_ms) if self._latency_ms else np.zeros(0)
         out.update({"frames_triggered": getattr(self, "frames_triggered", 0),
-                    "frames_merged": getattr(self, "frames_merged", 0), "tree": tree,
+                    "frames_merged": getattr(self, "frames_merged", 0), "body_errors": getattr(self, "body_errors", 0),
+                    "tree": tree,
                     "latency_ms_median": round(float(np.median(latency)), 3) if len(latency) else None,
                     "latency_ms_p95": round(float(np.percentile(latency, 95)), 3) if len(latency) else None})
         return out

@@ -205,6 +205,7 @@ class TreeNode:
         self.merged_last = -1
         self.decode_errors = 0
         self.incomplete = 0              # frames merged without every live child's answer (one was late)
+        self.fuser_errors = 0
 
     @classmethod
     def from_spec(cls, spec: dict[str, Any]) -> TreeNode:
@@ -395,7 +396,13 @@ class TreeNode:
         from mocap.markerless.pose import PoseMessage
         valid = self.valid_sources(frame)
         seeing = [message for _, message in valid if message.people]     # an empty pose is not merged: it clears
-        people = self.fuser.update(time_s, seeing)
+        try:
+            people = self.fuser.update(time_s, seeing)
+        except Exception:            # a fusion bug must not stop the tree: the frame says nobody, counted
+            if not self.fuser_errors:
+                log.exception("markerless %s: the fuser failed on a frame; such frames merge to nobody", self.name)
+            self.fuser_errors += 1
+            people = []
         fresh = [child.latest_origin_s for child, _ in valid if child.arrived_frame >= frame]
         origin_s = min(fresh) if fresh else time.monotonic()
         self.merged += 1
@@ -441,4 +448,5 @@ class TreeNode:
     def stats(self) -> dict[str, Any]:
         children = self.children or getattr(self, "_closed", [])
         return {"node": self.name, "merged": self.merged, "incomplete": self.incomplete,
-                "decode_errors": self.decode_errors, "children": [c.stats() for c in children]}
+                "decode_errors": self.decode_errors, "fuser_errors": self.fuser_errors,
+                "children": [c.stats() for c in children]}
