@@ -77,7 +77,10 @@ class FilteredFuser:
     def __init__(self, rate_hz: float = 30.0, sigma_m: float = 0.04, confidence_power: float = 2.0,
                  gate_sigma: float = 3.0, max_coast_s: float = 0.5, bone_stiffness: float = 0.8,
                  bone_min_samples: int = 15, process_noise: np.ndarray | None = None,
-                 adapt_cells: bool = False, associator: Associator | None = None) -> None:
+                 adapt_cells: bool = False, absolute_power: float = 1.0, max_correction_m_s: float = 2.0,
+                 associator: Associator | None = None) -> None:
+        self.absolute_power = absolute_power
+        self.max_correction_m_s = max_correction_m_s
         self.rate_hz = rate_hz
         self.sigma_m = sigma_m
         self.confidence_power = confidence_power
@@ -136,7 +139,8 @@ class FilteredFuser:
         relative = c / np.maximum(c.max(axis=0), 1e-6)[None]
         with np.errstate(divide="ignore"):
             r = np.where(seen, (self.sigma_m * scale[:, None]) ** 2
-                         / np.maximum(relative, 1e-6) ** (2 * self.confidence_power), np.inf)
+                         / np.maximum(relative, 1e-6) ** (2 * self.confidence_power)
+                         / np.maximum(c, 1e-6) ** (2 * self.absolute_power), np.inf)
         z0 = np.nan_to_num(z)
         e = z0 - np.nan_to_num(s.x)[None]
         d2 = np.einsum("vjk,vjk->vj", e, e) / (3 * (s.p00[None] + r))
@@ -158,8 +162,14 @@ class FilteredFuser:
             gain = p00 + rbar[upd]
             k0, k1 = p00 / gain, p01 / gain
             innovation = zbar[upd] - s.x[upd]
-            s.x[upd] += k0[:, None] * innovation
-            s.v[upd] += k1[:, None] * innovation
+            # A step in the measurements (a view joining with its own small calibration error, an inferred joint
+            # turning tracked) is spread over frames: the correction per frame is capped, motion itself is not
+            # (it comes through the prediction).
+            step = np.linalg.norm(k0[:, None] * innovation, axis=1)
+            cap = self.max_correction_m_s * max(dt, 1.0 / self.rate_hz)
+            shrink = np.minimum(1.0, cap / np.maximum(step, 1e-12))[:, None]
+            s.x[upd] += k0[:, None] * innovation * shrink
+            s.v[upd] += k1[:, None] * innovation * shrink
             s.p11[upd] -= k1 * p01
             s.p01[upd] = (1 - k0) * p01
             s.p00[upd] = (1 - k0) * p00
