@@ -10,7 +10,7 @@ instead of numbers (`scenes.minigame_scene`).
 """
 from __future__ import annotations
 
-from game.hud import AMBER, GREEN, GREY, RED, WHITE, YELLOW
+from game.hud import AMBER, GREEN, GREY, WHITE, YELLOW
 from game.markerless_measures import LABELS, SIGNALS, is_markerless, measure_of, rig_measures
 from scenes.configure_goals import PANEL_TOP, fit_to_screen
 
@@ -19,6 +19,7 @@ ROW_STEP = 0.165            # room for a reason wrapped on two lines
 FIRST_ROW_Y = 0.18
 HINT = "Enter or Esc back"
 MARKER_RIG = "A marker tracker: it measures every movement the games use."
+NOT_AVAILABLE = (1.0, 0.45, 0.4, 1)     # the HUD's red, lightened: readable small on the dark panel
 MEASURE_WORDS = {"gait.speed_kmh": "Walking speed", "reach": "Reach height", "head.flexion": "Neck flexion",
                  "head.lateral": "Neck lateral flexion", "head.rotation": "Neck rotation", "trunk": "Trunk lean"}
 
@@ -44,7 +45,7 @@ def table_rows(bus, minigames) -> list[tuple[str, str, str, tuple]]:
         games = games_using(minigames, measure)
         label = MEASURE_WORDS.get(measure, LABELS.get(measure, measure))
         if reason:
-            status, colour = f"Not available: {reason}", RED
+            status, colour = f"Not available: {reason}", NOT_AVAILABLE
         elif SIGNALS.get(measure) and not any(bus.fresh(s) for s in SIGNALS[measure]):
             status, colour = "Measured by this rig, but no signal now", AMBER
         elif not SIGNALS.get(measure):
@@ -63,8 +64,8 @@ def rig_line(bus) -> str:
     names = sorted(cells) if isinstance(cells, dict) else []
     people = bus.value("markerless.people")
     seen = f", {people} {'person' if people == 1 else 'people'} seen" if isinstance(people, int) else ""
-    return (f"A markerless rig: {len(names)} {'cell' if len(names) == 1 else 'cells'}"
-            f"{' (' + ', '.join(names) + ')' if names else ''}{seen}. What it can measure now:")
+    return (f"A markerless rig: {len(names)} {'cell' if len(names) == 1 else 'cells'}{seen}. "
+            "What it can measure now (Tab shows what each cell sees):")
 
 
 class TrackingPanel:
