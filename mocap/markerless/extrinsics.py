@@ -9,7 +9,7 @@ confusions are outliers, not noise:
    with the most pairs within ``inlier_m`` wins;
 2. IRLS: Kabsch refits with Cauchy weights on the residuals (scale from their median), from that consensus.
 
-The result reports ``rms_m`` over the inliers and the rotation's angle in degrees; `Extrinsics.to_json` is what
+The result reports ``rms_m`` over the inliers (within ``inlier_m`` or 2.5 median residuals) and the rotation's angle in degrees; `Extrinsics.to_json` is what
 ``python -m mocap.markerless align`` prints.
 
 >>> import numpy as np
@@ -120,7 +120,8 @@ def fit_rigid(points_b: ArrayLike, points_a: ArrayLike, inlier_m: float = 0.1, h
         if weights.sum() <= 0:
             break
     res = np.linalg.norm(b @ r.T + t - a, axis=1)
-    inliers = res < max(inlier_m, 0.0)
+    # inliers: within the fixed gate or 2.5 median residuals (two sensors' noise at 4 m exceeds 10 cm per joint)
+    inliers = res < max(inlier_m, 2.5 * float(np.median(res)))
     rms = float(np.sqrt(np.mean(res[inliers] ** 2))) if inliers.any() else float(np.sqrt(np.mean(res ** 2)))
     angle = float(np.degrees(np.arccos(np.clip((np.trace(r) - 1) / 2, -1.0, 1.0))))
     return Extrinsics(r, t, rms, angle, n, int(inliers.sum()))

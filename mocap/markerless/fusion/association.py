@@ -11,7 +11,7 @@ track per person (where they stand on the floor, and how fast they move there) a
    ``gate_m`` (farther away it is somebody new); the tracks' reference positions are where the cells already
    placed them this frame, else their constant-velocity prediction, so a person entering the next sensor's view
    joins the track the previous sensor is still following (hand-over without an id change);
-3. starts a new track for whoever is left, and forgets tracks nobody has seen for ``keep_s``.
+3. starts a new track for whoever is left; tracks nobody has seen for ``keep_s`` are forgotten first.
 
 >>> import numpy as np
 >>> from mocap.markerless.joints import INDEX
@@ -83,6 +83,8 @@ class Associator:
                ) -> list[tuple[int, list[View]]]:
         """As `update`, from views already extracted; ``cells_reporting``: cells whose message arrived (a person
         such a cell no longer reports has left it, and their cell id is released)."""
+        for tid in [t for t, tr in self.tracks.items() if time_s - tr.last_seen_s > self.keep_s]:
+            self._drop(tid)
         present = {v.key for v in views}
         reporting = cells_reporting if cells_reporting is not None else {v.cell for v in views}
         for key in [k for k in self._owner if k[0] in reporting and k not in present]:
@@ -102,8 +104,6 @@ class Associator:
             self._place(time_s, cell, pending[cell], assigned)
         for tid, group in assigned.items():
             self._advance(self.tracks[tid], time_s, group)
-        for tid in [t for t, tr in self.tracks.items() if time_s - tr.last_seen_s > self.keep_s]:
-            self._drop(tid)
         return sorted(assigned.items())
 
     # --- internals --------------------------------------------------------------------------------------------------

@@ -37,8 +37,8 @@ comes from the `Associator`.
 >>> for k in range(60):                         # walking at 1 m/s along x, one tracked cell and one inferred one
 ...     t = k / 30
 ...     [person] = fuser.update(t, [cell("a", t, t), cell("b", t, t + 0.2, conf=0.5)])
->>> round(float(person.positions_m[INDEX["pelvis"], 0]) - 59 / 30, 3), person.person_id   # the inferred one: +1 cm
-(0.012, 1)
+>>> round(float(person.positions_m[INDEX["pelvis"], 0]) - 59 / 30, 3), person.person_id   # the inferred one: +3 mm
+(0.003, 1)
 >>> fuser.update(2.0, [])
 []
 """
