@@ -129,7 +129,7 @@ class DepthNoise:
     fit_sd_m: float = 0.010         # skeleton-fit error at 2.5 m (grows linearly with distance), correlated over:
     fit_tau_s: float = 0.4
     bias_sd_m: float = 0.010        # per track and joint, each axis, at 2.5 m
-    inferred_pull: float = 0.7      # an occluded joint moves this share of the way to the occluder's surface
+    inferred_pull: float = 0.4      # an occluded joint moves this share of the way to the occluder's surface
     inferred_sd_m: float = 0.05     # plus a wandering error (each axis), correlated over:
     inferred_tau_s: float = 0.5
     outlier_rate: float = 0.0005    # per joint and frame
