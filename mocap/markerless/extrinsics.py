@@ -9,8 +9,8 @@ confusions are outliers, not noise:
    with the most pairs within ``inlier_m`` wins;
 2. IRLS: Kabsch refits with Cauchy weights on the residuals (scale from their median), from that consensus.
 
-The result reports ``rms_m`` over the inliers (within ``inlier_m`` or 2.5 median residuals) and the rotation's angle in degrees; `Extrinsics.to_json` is what
-``python -m mocap.markerless align`` prints.
+The result reports ``rms_m`` over the inliers (within ``inlier_m`` or 2.5 median residuals) and the rotation's
+angle in degrees; `Extrinsics.to_json` is what ``python -m mocap.markerless align`` prints.
 
 >>> import numpy as np
 >>> from scipy.spatial.transform import Rotation

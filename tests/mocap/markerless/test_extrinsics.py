@@ -47,7 +47,8 @@ def test_from_a_walk_within_4_cm_and_2_degrees(seed):
     assert np.linalg.norm(fit.translation_m - shift) < 0.04 and angle_error < 2.0
     assert fit.pairs > 200 and fit.inliers < fit.pairs and 0 < fit.rms_m < 0.2
     assert np.allclose(fit.to_json()["rotation"], fit.rotation, atol=1e-8)
-    print(seed, "extrinsics error %.4f m %.3f deg, rms %.4f m, %d/%d inliers" % (np.linalg.norm(fit.translation_m - shift), angle_error, fit.rms_m, fit.inliers, fit.pairs))
+    print(seed, f"extrinsics error {np.linalg.norm(fit.translation_m - shift):.4f} m {angle_error:.3f} deg, "
+          f"rms {fit.rms_m:.4f} m, {fit.inliers}/{fit.pairs} inliers")
 
 
 def test_pairs_need_both_cells_at_the_time_and_no_long_gap():
