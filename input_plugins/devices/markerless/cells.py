@@ -207,6 +207,7 @@ class KinectRecordingCell(CellBase):
         self.camera_to_lab = (kinect_file.auto_placement(self.recording) if self.config["auto_placement"]
                               else kinect_file.camera_to_lab(self.position_m, self.yaw_deg, self.pitch_deg))
         self._start_s: float | None = None
+        self._frames: dict[int, PoseMessage] = {}
 
     def observe(self, trigger: dict[str, Any]) -> PoseMessage | None:
         from mocap.markerless.pose import PoseMessage
@@ -217,8 +218,10 @@ class KinectRecordingCell(CellBase):
         self.frames += 1
         if k is None:
             return PoseMessage(self.name, time_s, frame, [])      # the recording is over: nobody in view
-        message = self.recording.message(k, cell=self.name, camera_to_lab=self.camera_to_lab, time_s=time_s)
-        return replace(message, frame=frame)
+        if k not in self._frames:
+            # Each frame into canonical joints and the lab once (1.5 ms each): a looped replay costs nothing after.
+            self._frames[k] = self.recording.message(k, cell=self.name, camera_to_lab=self.camera_to_lab)
+        return replace(self._frames[k], frame=frame, time_s=time_s)
 
 
 # Python SDKs of the live depth sensors, and what each one needs besides the wheel.

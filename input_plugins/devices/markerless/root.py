@@ -167,6 +167,8 @@ class MarkerlessRoot(FollowsPatient, Filter):
                 raise NodeError(f"markerless_root: bystander_path_m[{k}] is {point!r}; fix: [x, y] in metres")
         self.node: TreeNode | None = None
         self._latency_ms: deque[float] = deque(maxlen=36000)
+        self._parts_ms: deque[tuple[float, float, float]] = deque(maxlen=36000)
+        self._message_latency_ms: deque[float] = deque(maxlen=288000)
 
     @classmethod
     def probe(cls) -> str:
@@ -271,6 +273,7 @@ class MarkerlessRoot(FollowsPatient, Filter):
         return min(steps, MAX_FRAMES_PER_POLL)
 
     def _publish(self, merged: Merged) -> None:
+        started_s = time.monotonic()
         message = merged.message
         time_s = message.time_s
         self.frames_merged += 1
@@ -305,7 +308,12 @@ class MarkerlessRoot(FollowsPatient, Filter):
         if measures != self._measures or time_s - self._measures_s >= MEASURES_EVERY_S:
             self._measures, self._measures_s = measures, time_s
             self.emit(Sample(time_s, MEASURES, measures))
-        self._latency_ms.append((time.monotonic() - merged.origin_s) * 1000.0)
+        done_s = time.monotonic()
+        self._latency_ms.append((done_s - merged.origin_s) * 1000.0)
+        self._message_latency_ms.extend((done_s - origin) * 1000.0 for origin in merged.origins_s)
+        # Where the latency goes: the cells' spread (first to last answer), waiting to be read, the root's work.
+        self._parts_ms.append(((merged.newest_s - merged.origin_s) * 1000.0, (started_s - merged.newest_s) * 1000.0,
+                               (done_s - started_s) * 1000.0))
 
     @staticmethod
     def _patient_views(cells: list[Any], patient: Any) -> dict[str, tuple[Any, Any]]:
@@ -344,4 +352,11 @@ class MarkerlessRoot(FollowsPatient, Filter):
                     "tree": tree,
                     "latency_ms_median": round(float(np.median(latency)), 3) if len(latency) else None,
                     "latency_ms_p95": round(float(np.percentile(latency, 95)), 3) if len(latency) else None})
+        if self._message_latency_ms:
+            out["message_latency_ms_median"] = round(float(np.median(np.array(self._message_latency_ms))), 3)
+        if self._parts_ms:
+            parts = np.median(np.array(self._parts_ms), axis=0)
+            out.update({"latency_parts_ms_median": {"cells_spread": round(float(parts[0]), 3),
+                                                    "to_root": round(float(parts[1]), 3),
+                                                    "root": round(float(parts[2]), 3)}})
         return out

@@ -149,10 +149,12 @@ def cells_of(specs: Sequence[dict[str, Any]]) -> list[dict[str, Any]]:
 
 @dataclass
 class Merged:
-    """One merged frame: the message upward and when its oldest fresh cell message left its cell."""
+    """One merged frame: the message upward and when its oldest (and newest) fresh cell message left its cell."""
     frame: int
     message: PoseMessage
     origin_s: float
+    newest_s: float = 0.0
+    origins_s: list[float] = field(default_factory=list)     # every fresh cell message's send time
 
 
 @dataclass
@@ -405,9 +407,11 @@ class TreeNode:
             people = []
         fresh = [child.latest_origin_s for child, _ in valid if child.arrived_frame >= frame]
         origin_s = min(fresh) if fresh else time.monotonic()
+        newest_s = max(fresh) if fresh else origin_s
         self.merged += 1
         self.merged_last = frame
-        return Merged(frame, PoseMessage(self.name, time_s, frame, list(people), [m for _, m in valid]), origin_s)
+        return Merged(frame, PoseMessage(self.name, time_s, frame, list(people), [m for _, m in valid]), origin_s,
+                      newest_s, fresh)
 
     # --- supervision ----------------------------------------------------------------------------------------------
     def _mark_dead(self, child: Child, why: str) -> None:

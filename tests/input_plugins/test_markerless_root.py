@@ -1,0 +1,159 @@
+"""``markerless_root`` in the input graph: the rigs, the signals, the patient kept, the tree in lockstep."""
+from __future__ import annotations
+
+import pytest
+import yaml
+
+from input_plugins.bus import SignalBus
+from input_plugins.clock import SteppedClock
+from input_plugins.devices.markerless.root import MarkerlessRoot
+from input_plugins.node import Context, NodeError
+from input_plugins.registry import PluginInfo, Registry
+from input_plugins.rig import RIGS_DIR, RigError, load_rig, read_rig
+
+MEASURES = {"gait.speed_kmh", "reach", "head.flexion", "head.lateral", "head.rotation", "trunk"}
+
+
+def registry() -> Registry:
+    """The installed plugins, with markerless_root whether or not its entry point is registered yet."""
+    found = Registry.discover()
+    if "markerless_root" not in found.types:
+        found.plugins["markerless_root"] = PluginInfo("markerless_root", "test", MarkerlessRoot)
+    return found
+
+
+def in_process(rig: str, tmp_path, **root_options):
+    """The rig with the whole tree in this process (and any root options changed), on a stepped clock."""
+    doc = yaml.safe_load((RIGS_DIR / rig).read_text())
+    root = doc["graph"]["inputs"][0]
+    root.update(processes=False, **root_options)
+
+    def local(entries):
+        for entry in entries:
+            entry["process"] = False
+            local(entry.get("children", []))
+    local(root["tree"])
+    path = tmp_path / rig
+    path.write_text(yaml.safe_dump(doc))
+    clock = SteppedClock()
+    graph = load_rig(path, registry(), Context(clock=clock, bus=SignalBus(clock), autopilot=True))
+    return graph, clock
+
+
+def run(graph, clock, seconds: float, record: dict | None = None, every=None) -> MarkerlessRoot:
+    root = next(n for n in graph.nodes if n.type_name == "markerless_root")
+    graph.tap(lambda s: record.setdefault(s.stream, []).append(s.value) if record is not None else None)
+    for k in range(int(seconds * 60)):
+        clock.advance(1 / 60)
+        graph.poll()
+        assert not root.lost, root.last_error
+        if every is not None:
+            every(k)
+    return root
+
+
+def test_the_rigs_load_and_their_trees_are_the_thesis_setups():
+    for name in ("webcam.yaml", "wide-area-simulated.yaml", "room-to-room-simulated.yaml"):
+        graph = load_rig(RIGS_DIR / name, registry(), Context(bus=SignalBus()))
+        assert any(n.type_name == "markerless_root" for n in graph.nodes), name
+    tree = read_rig(RIGS_DIR / "wide-area-simulated.yaml")["graph"]["inputs"][0]["tree"]
+    assert [entry["type"] for entry in tree] == ["simulated_depth_sensor"] * 3
+    assert all(entry["process"] for entry in tree)                  # each cell its own process
+    ys = [entry["position_m"][1] for entry in tree]
+    assert [round(b - a, 3) for a, b in zip(ys, ys[1:], strict=False)] == [2.5, 2.5]      # 2.5 m apart ...
+    assert {entry["position_m"][2] for entry in tree} == {1.3}                           # ... at 1.3 m
+    rooms = read_rig(RIGS_DIR / "room-to-room-simulated.yaml")["graph"]["inputs"][0]["tree"]
+    assert [entry["node"] for entry in rooms] == ["room_a", "room_b"]
+
+
+def test_a_bad_tree_in_a_rig_names_the_file_line_and_field(tmp_path):
+    path = tmp_path / "bad.yaml"
+    path.write_text("schema: 1\ngraph:\n  type: bus\n  inputs:\n    - type: markerless_root\n      tree:\n"
+                    "        - cell: k1\n          type: simulated_depth_sensor\n          position_m: [1, 2]\n")
+    with pytest.raises(RigError, match=r"bad.yaml:5: markerless_root: tree\[0\] \(cell k1\): position_m must be"):
+        load_rig(path, registry(), Context(bus=SignalBus()))
+    with pytest.raises(NodeError, match="fuser 'mean'"):
+        MarkerlessRoot({"tree": [{"cell": "k", "type": "webcam"}], "fuser": "mean"})
+
+
+def test_the_probe_says_which_cells_can_work_here_and_why_not():
+    status = MarkerlessRoot.probe()
+    assert "simulated_depth_sensor: simulated" in status and "kinect_recording: usable" in status
+    assert "kinect_live: " in status
+    if "kinect_live: unavailable" in status:
+        assert "pyk4a" in status and "pyorbbecsdk" in status        # what is missing, and how to get it
+
+
+def test_the_wide_area_rig_in_lockstep_gives_every_frame_and_the_markerless_signals(tmp_path):
+    graph, clock = in_process("wide-area-simulated.yaml", tmp_path)
+    graph.open()
+    seen: dict = {}
+    try:
+        root = run(graph, clock, 3.0, seen)
+        stats = root.stats()
+    finally:
+        graph.close()
+    assert stats["frames_triggered"] == stats["frames_merged"] == 90       # 3 s at 30 Hz, none lost
+    assert stats["tree"]["incomplete"] == 0
+    assert seen["markerless.people"][-1] == 1
+    fused = seen["markerless.fused"][-1]
+    assert fused["person"] is not None and {"pelvis", "wrist_l", "ankle_r"} <= set(fused["joints"])
+    cells = seen["markerless.cells"][-1]
+    assert set(cells) == {"kinect_b", "kinect_c"}          # the treadmill is where these two overlap
+    assert all(entry["age_s"] < 0.1 and len(entry["joints"]) > 10 for entry in cells.values())
+    coverage = seen["markerless.coverage"][-1]
+    assert set(coverage) == {"head", "torso", "arm_l", "arm_r", "leg_l", "leg_r"}
+    assert "kinect_a" not in sum(coverage.values(), [])
+    assert set(seen["markerless.measures"][-1]) == MEASURES
+    assert True in seen["mocap.tracking"]
+    assert "mocap.pose" in seen and "mocap.skeleton" in seen          # the avatar's posture and skeleton
+
+
+def test_a_therapist_walking_through_never_takes_the_avatar(tmp_path):
+    # Crossing 1.5 m in front of the patient, between the patient and the sensors, from 5 s on.
+    graph, clock = in_process("wide-area-simulated.yaml", tmp_path, bystander_path_m=[[1.5, 3.5], [1.5, -6.0]])
+    graph.open()
+    seen: dict = {}
+    try:
+        run(graph, clock, 13.0, seen)
+    finally:
+        graph.close()
+    assert max(seen["markerless.people"]) == 2                         # the therapist was seen ...
+    patients = [f["person"] for f in seen["markerless.fused"] if f["person"] is not None]
+    assert len(patients) > 300 and len(set(patients)) == 1             # ... and the avatar stayed the patient's
+    for fused in seen["markerless.fused"][-30:]:
+        assert abs(fused["joints"]["pelvis"][1]) < 0.3                 # on the treadmill, not 1.5 m ahead
+
+
+def test_an_unplugged_patient_leaves_the_cells_seeing_nobody(tmp_path):
+    graph, clock = in_process("wide-area-simulated.yaml", tmp_path)
+    patient = next(n for n in graph.nodes if n.type_name == "simulated_patient")
+    graph.open()
+    seen: dict = {}
+
+    def unplug(k: int) -> None:
+        if k == 90:
+            patient.patient.connected = False              # F8: the patient's sensors are unplugged
+    try:
+        run(graph, clock, 3.0, seen, every=unplug)
+    finally:
+        graph.close()
+    assert seen["markerless.people"][40] == 1
+    assert seen["markerless.people"][-1] == 0 and seen["markerless.fused"][-1]["person"] is None
+
+
+def test_the_room_to_room_tree_in_processes_runs_in_lockstep(tmp_path):
+    clock = SteppedClock()
+    graph = load_rig(RIGS_DIR / "room-to-room-simulated.yaml", registry(),
+                     Context(clock=clock, bus=SignalBus(clock), autopilot=True))
+    graph.open()
+    seen: dict = {}
+    try:
+        root = run(graph, clock, 2.0, seen)
+        stats = root.stats()
+    finally:
+        graph.close()
+    assert stats["frames_triggered"] == stats["frames_merged"] == 60
+    assert [c["role"] for c in stats["tree"]["children"]] == ["node", "node"]
+    assert all(c["unanswered"] == 0 and c["frames"] == 60 for c in stats["tree"]["children"])
+    assert set(seen["markerless.cells"][-1]) == {"room_a_left", "room_a_right"}
