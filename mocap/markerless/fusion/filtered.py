@@ -64,6 +64,11 @@ PROCESS_NOISE = np.array([12.0 if n.split("_")[0] in _ENDS else 4.5 if n.split("
 _PARENT = np.array([INDEX[p] for p, _ in BONES])
 _CHILD = np.array([INDEX[c] for _, c in BONES])
 N_BONES = len(BONES)
+_TO_PARENT = np.zeros((N_JOINTS, N_BONES))          # incidence: a bone's correction to its ends, as matrix products
+_TO_PARENT[_PARENT, np.arange(N_BONES)] = 1.0
+_TO_CHILD = np.zeros((N_JOINTS, N_BONES))
+_TO_CHILD[_CHILD, np.arange(N_BONES)] = 1.0
+_INCIDENCE = _TO_PARENT + _TO_CHILD
 BONE_BUFFER = 240           # samples per bone for the running median (8 s at 30 Hz)
 BONE_REFRESH = 10           # frames between median refreshes once the estimate has settled
 STRONG = 0.8                # a confidence at least this says "tracked" (NiTE's 1, MediaPipe's visible)
@@ -119,71 +124,73 @@ class FilteredFuser:
     # --- one person's frame -----------------------------------------------------------------------------------------
 
     def _step(self, gid: int, s: _PersonFilter, time_s: float, views: Sequence[View]) -> PersonPose:
+        # Whole-array operations only (masks through np.where, no boolean-index writes): at 3 cells x 27 joints
+        # numpy's per-call overhead, not arithmetic, is the cost.
         dt = 0.0 if s.time_s is None else max(0.0, time_s - s.time_s)
         s.time_s = time_s if s.time_s is None else max(s.time_s, time_s)
-        live = np.isfinite(s.x[:, 0])
+        live = ~np.isnan(s.x[:, 0])
         if dt > 0:
             q = self.process_noise
             s.x += s.v * dt
-            s.p00 += dt * (2 * s.p01 + dt * s.p11) + q * dt ** 3 / 3
-            s.p01 += dt * s.p11 + q * dt ** 2 / 2
+            s.p00 += dt * (2 * s.p01 + dt * s.p11) + q * (dt ** 3 / 3)
+            s.p01 += dt * s.p11 + q * (dt ** 2 / 2)
             s.p11 += q * dt
 
-        z = np.stack([v.positions_m for v in views])                        # (V, J, 3)
-        c = np.stack([v.confidence for v in views])                        # (V, J)
+        z = np.stack([v.positions_m for v in views])                        # (V, J, 3), NaN where not seen
+        c = np.stack([v.confidence for v in views])                        # (V, J), 0 where not seen
         seen = c > 0
-        scale = np.array([self.cell_scale.get(v.cell, 1.0) for v in views])
-        scale = scale / np.median(scale)                # relative: sigma_m stays the tuning of the absolute level
         # Confidence relative to the best view of the joint: an inferred joint counts little beside a tracked one,
-        # but alone it is followed as closely as a tracked one would be (a lone low weight would only add lag).
-        relative = c / np.maximum(c.max(axis=0), 1e-6)[None]
-        with np.errstate(divide="ignore"):
-            r = np.where(seen, (self.sigma_m * scale[:, None]) ** 2
-                         / np.maximum(relative, 1e-6) ** (2 * self.confidence_power)
-                         / np.maximum(c, 1e-6) ** (2 * self.absolute_power), np.inf)
-        z0 = np.nan_to_num(z)
-        e = z0 - np.nan_to_num(s.x)[None]
-        d2 = np.einsum("vjk,vjk->vj", e, e) / (3 * (s.p00[None] + r))
-        weight = np.where(live[None] & seen, np.minimum(1.0, self.gate_sigma ** 2 / np.maximum(d2, 1e-12)), seen)
-        info_v = np.where(seen, weight / r, 0.0)
+        # but alone it is followed nearly as closely as a tracked one would be (a lone low weight only adds lag).
+        relative = c / np.maximum(c.max(axis=0), 1e-6)
+        base = self.sigma_m ** 2
+        if self.adapt_cells:
+            scale = np.array([self.cell_scale.get(v.cell, 1.0) for v in views])
+            base = base * (scale / np.median(scale))[:, None] ** 2          # relative: sigma_m sets the level
+        r_inv = relative ** (2 * self.confidence_power) * c ** (2 * self.absolute_power) / base   # 1/variance
+        z0 = np.where(seen[..., None], z, 0.0)
+        x0 = np.where(live[:, None], s.x, 0.0)
+        e = z0 - x0
+        # squared innovation per degree of freedom over its variance (p00 + r), written with 1/r (no infinities)
+        d2 = np.einsum("vjk,vjk->vj", e, e) * r_inv / (3 * (s.p00 * r_inv + 1.0))
+        weight = np.where(live, np.minimum(1.0, self.gate_sigma ** 2 / np.maximum(d2, 1e-12)), 1.0)
+        info_v = weight * r_inv
         info = info_v.sum(axis=0)
         measured = info > 0
-        with np.errstate(invalid="ignore", divide="ignore"):
-            zbar = np.einsum("vj,vjk->jk", info_v, z0) / info[:, None]
-            rbar = 1.0 / info
+        safe = np.where(measured, info, 1.0)
+        zbar = np.einsum("vj,vjk->jk", info_v, z0) / safe[:, None]
+        rbar = 1.0 / safe
 
         start = measured & ~live                                            # first sight: start there, at rest
-        s.x[start] = zbar[start]
-        s.v[start] = 0.0
-        s.p00[start], s.p01[start], s.p11[start] = rbar[start], 0.0, 1.0
         upd = measured & live
-        if upd.any():
-            p00, p01 = s.p00[upd], s.p01[upd]
-            gain = p00 + rbar[upd]
-            k0, k1 = p00 / gain, p01 / gain
-            innovation = zbar[upd] - s.x[upd]
-            # A step in the measurements (a view joining with its own small calibration error, an inferred joint
-            # turning tracked) is spread over frames: the correction per frame is capped, motion itself is not
-            # (it comes through the prediction).
-            step = np.linalg.norm(k0[:, None] * innovation, axis=1)
-            cap = self.max_correction_m_s * max(dt, 1.0 / self.rate_hz)
-            shrink = np.minimum(1.0, cap / np.maximum(step, 1e-12))[:, None]
-            s.x[upd] += k0[:, None] * innovation * shrink
-            s.v[upd] += k1[:, None] * innovation * shrink
-            s.p11[upd] -= k1 * p01
-            s.p01[upd] = (1 - k0) * p01
-            s.p00[upd] = (1 - k0) * p00
-        best = (c * np.minimum(weight, 1.0)).max(axis=0)
-        s.conf[measured] = np.maximum(best[measured], 0.05)
-        s.last_seen_s[measured] = time_s
+        gain = s.p00 + rbar
+        k0 = np.where(upd, s.p00 / gain, 0.0)
+        k1 = np.where(upd, s.p01 / gain, 0.0)
+        innovation = np.where(upd[:, None], zbar - x0, 0.0)
+        # A step in the measurements (a view joining with its own small calibration error, an inferred joint
+        # turning tracked) is spread over frames: the correction per frame is capped; motion itself is not (it
+        # comes through the prediction).
+        correction = k0[:, None] * innovation
+        size = np.sqrt(np.einsum("jk,jk->j", correction, correction))
+        shrink = np.minimum(1.0, self.max_correction_m_s * max(dt, 1.0 / self.rate_hz) / np.maximum(size, 1e-12))
+        s.x = np.where(start[:, None], zbar, s.x + correction * shrink[:, None])
+        s.v = np.where(start[:, None], 0.0, s.v + (k1 * shrink)[:, None] * innovation)
+        p01 = s.p01
+        s.p11 = np.where(start, 1.0, s.p11 - k1 * p01)
+        s.p01 = np.where(start, 0.0, (1 - k0) * p01)
+        s.p00 = np.where(start, rbar, (1 - k0) * s.p00)
+        best = (c * weight).max(axis=0)
+        s.conf = np.where(measured, np.maximum(best, 0.05), s.conf)
+        s.last_seen_s = np.where(measured, time_s, s.last_seen_s)
 
         coasting = live & ~measured
-        if coasting.any() and dt > 0:
-            s.v[coasting] *= np.exp(-dt / 0.2)                           # no data: assume the joint comes to rest
-            s.conf[coasting] *= np.exp(-dt / 0.25)
-        lost = coasting & (time_s - s.last_seen_s > self.max_coast_s)
-        if lost.any():
-            s.x[lost], s.v[lost], s.conf[lost] = np.nan, 0.0, 0.0
+        if dt > 0 and coasting.any():
+            s.v = np.where(coasting[:, None], s.v * np.exp(-dt / 0.2), s.v)   # no data: the joint comes to rest
+            s.conf = np.where(coasting, s.conf * np.exp(-dt / 0.25), s.conf)
+            lost = coasting & (time_s - s.last_seen_s > self.max_coast_s)
+            if lost.any():
+                s.x = np.where(lost[:, None], np.nan, s.x)
+                s.v = np.where(lost[:, None], 0.0, s.v)
+                s.conf = np.where(lost, 0.0, s.conf)
 
         strong = measured & (c.max(axis=0) >= STRONG)
         s.learn_bones(strong, self.bone_min_samples)
@@ -235,34 +242,38 @@ class _PersonFilter:
     def learn_bones(self, strong: np.ndarray, min_samples: int) -> None:
         both = strong[_PARENT] & strong[_CHILD]
         if both.any():
-            length = np.linalg.norm(self.x[_CHILD] - self.x[_PARENT], axis=1)
-            slot = self.count % BONE_BUFFER
+            d = self.x[_CHILD] - self.x[_PARENT]
+            length = np.sqrt(np.einsum("bk,bk->b", d, d))
             cols = np.nonzero(both)[0]
-            self.samples[slot[cols], cols] = length[cols]
+            self.samples[self.count[cols] % BONE_BUFFER, cols] = length[cols]
             self.count[cols] += 1
         self._frames += 1
-        settling = (self.count < 4 * min_samples) & (self.count >= min_samples)
-        if settling.any() or self._frames % BONE_REFRESH == 0:
-            ready = self.count >= min_samples
+        settling = bool(((self.count < 4 * min_samples) & (self.count >= min_samples)).any())
+        if self._frames % (3 if settling else BONE_REFRESH) == 0:
+            n = np.minimum(self.count, BONE_BUFFER)
+            ready = n >= min_samples
             if ready.any():
-                self.bone_m[ready] = np.nanmedian(self.samples[:, ready], axis=0)
+                ordered = np.sort(self.samples, axis=0)                  # NaN (empty slots) sort last
+                cols = np.arange(N_BONES)
+                lo, hi = ordered[(n - 1) // 2 % BONE_BUFFER, cols], ordered[n // 2 % BONE_BUFFER, cols]
+                self.bone_m = np.where(ready, (lo + hi) / 2, self.bone_m)
 
     def hold_bones(self, stiffness: float) -> None:
         """Move both ends of every bone of known length along it towards that length (Jacobi steps)."""
+        known = np.isfinite(self.bone_m)
+        if not known.any():
+            return
+        target = np.where(known, self.bone_m, 0.0)
+        pp, pc = self.p00[_PARENT], self.p00[_CHILD]
+        share_parent = pp / (pp + pc)
         for _ in range(2):
             d = self.x[_CHILD] - self.x[_PARENT]
-            length = np.linalg.norm(d, axis=1)
-            ok = np.isfinite(length) & np.isfinite(self.bone_m) & (length > 1e-6)
-            if not ok.any():
-                return
-            excess = np.where(ok, (length - np.where(ok, self.bone_m, 0.0)) / np.where(ok, length, 1.0), 0.0)
-            step = np.nan_to_num(d) * (stiffness * excess)[:, None]        # (B, 3): shorten by this much
-            pp, pc = self.p00[_PARENT], self.p00[_CHILD]
-            share_parent = pp / (pp + pc)
-            correction = np.zeros((N_JOINTS, 3))
-            np.add.at(correction, _PARENT, step * share_parent[:, None])
-            np.add.at(correction, _CHILD, -step * (1 - share_parent)[:, None])
-            degree = np.zeros(N_JOINTS)
-            np.add.at(degree, _PARENT, ok)
-            np.add.at(degree, _CHILD, ok)
-            self.x += correction / np.maximum(degree, 1.0)[:, None]
+            length = np.sqrt(np.einsum("bk,bk->b", d, d))
+            ok = known & (length > 1e-6)                                  # NaN lengths compare False
+            excess = np.where(ok, (length - target) / np.where(ok, length, 1.0), 0.0)
+            step = np.where(ok[:, None], d, 0.0) * (stiffness * excess)[:, None]     # (B, 3): shorten by this
+            # (ndarray.dot: for these small shapes several times faster than the matmul operator)
+            correction = (_TO_PARENT.dot(step * share_parent[:, None])
+                          - _TO_CHILD.dot(step * (1 - share_parent)[:, None]))
+            degree = _INCIDENCE.dot(ok.astype(float))
+            self.x = self.x + correction / np.maximum(degree, 1.0)[:, None]

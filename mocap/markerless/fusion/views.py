@@ -48,21 +48,22 @@ class View:
 def centre_xy(positions_m: np.ndarray, confidence: np.ndarray) -> np.ndarray | None:
     """The confidence-weighted floor position of the torso joints (of all seen joints without a torso); None: no
     joint seen."""
-    for idx in (TORSO, slice(None)):
-        w = confidence[idx]
-        total = float(w.sum())
-        if total > 0:
-            p = np.nan_to_num(positions_m[idx, :2])
-            return np.asarray(w @ p / total)
+    w = confidence[TORSO]
+    total = float(w.sum())
+    if total > 0:
+        return np.asarray(w @ np.where(w[:, None] > 0, positions_m[TORSO, :2], 0.0) / total)
+    total = float(confidence.sum())
+    if total > 0:
+        return np.asarray(confidence @ np.where(confidence[:, None] > 0, positions_m[:, :2], 0.0) / total)
     return None
 
 
 def clean(positions_m: np.ndarray, confidence: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """(J, 3), (J,) float copies with confidence in 0..1, 0 where the position is not finite, NaN where it is 0."""
     p = np.array(positions_m, dtype=float).reshape(N_JOINTS, 3)
-    c = np.nan_to_num(np.asarray(confidence, dtype=float).reshape(N_JOINTS), nan=0.0)
-    c = np.clip(c, 0.0, 1.0)
-    c[~np.isfinite(p).all(axis=1)] = 0.0
+    c = np.asarray(confidence, dtype=float).reshape(N_JOINTS)
+    finite = np.isfinite(p.sum(axis=1))
+    c = np.where(finite & (c > 0), np.minimum(c, 1.0), 0.0)        # NaN confidences compare False: 0
     p[c <= 0] = np.nan
     return p, c
 
