@@ -82,11 +82,9 @@ BYSTANDER_PAUSE_S = 5.0          # out of view between the there-and-back walks
 def joints_dict(positions_m: np.ndarray, confidence: np.ndarray) -> dict[str, list[float]]:
     """{joint: [x_m, y_m, z_m, confidence]} of the joints seen (the panel's and the station's format)."""
     from mocap.markerless.joints import JOINTS
-    out = {}
-    for k, name in enumerate(JOINTS):
-        if confidence[k] > 0 and np.isfinite(positions_m[k]).all():
-            out[name] = [round(float(v), 4) for v in positions_m[k]] + [round(float(confidence[k]), 3)]
-    return out
+    seen = (confidence > 0) & np.isfinite(positions_m).all(axis=1)
+    rows = np.column_stack([np.round(positions_m, 4), np.round(confidence, 3)])[seen].tolist()
+    return dict(zip([JOINTS[k] for k in np.flatnonzero(seen)], rows, strict=True))
 
 
 def floor_centre(person: Any) -> np.ndarray | None:
@@ -142,6 +140,8 @@ class MarkerlessRoot(FollowsPatient, Filter):
         "floor_m": Param(float, 0.0, "floor height in lab coordinates"),
         "wait_s": Param(float, 0.0, "how long a frame waits for a late child (0: two frame periods)"),
         "lockstep_s": Param(float, 10.0, "stepped clock: how long a poll waits for the tree's answers"),
+        "live_wait_s": Param(float, 0.003, "live: how long a poll may wait for a frame's last answers (less than "
+                                           "the graph's poll period: the frame goes out now, not a poll later)"),
         "silent_s": Param(float, 2.0, "a child owing frames and silent this long is restarted (with backoff)"),
         "startup_s": Param(float, 60.0, "how long the tree's processes may take to start"),
     }
@@ -243,7 +243,7 @@ class MarkerlessRoot(FollowsPatient, Filter):
             return
         triggered = self._trigger_due(now_s, node)
         lockstep = isinstance(self.context.clock, SteppedClock) and triggered > 0
-        merged = node.pump(self.config["lockstep_s"] if lockstep else 0.0)
+        merged = node.pump(self.config["lockstep_s"] if lockstep else self.config["live_wait_s"])
         for frame in merged:
             self._publish(frame)
 
