@@ -83,8 +83,8 @@ class Associator:
                ) -> list[tuple[int, list[View]]]:
         """As `update`, from views already extracted; ``cells_reporting``: cells whose message arrived (a person
         such a cell no longer reports has left it, and their cell id is released)."""
-        for tid in [t for t, tr in self.tracks.items() if time_s - tr.last_seen_s > self.keep_s]:
-            self._drop(tid)
+        for stale in [t for t, tr in self.tracks.items() if time_s - tr.last_seen_s > self.keep_s]:
+            self._drop(stale)
         present = {v.key for v in views}
         reporting = cells_reporting if cells_reporting is not None else {v.cell for v in views}
         for key in [k for k in self._owner if k[0] in reporting and k not in present]:
