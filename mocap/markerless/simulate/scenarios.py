@@ -14,8 +14,8 @@
 - `wide_area_lab` — the three sensors of `walk_through` watching the game's patient (`LabPatient`, driven by a
   `BodyState`) on a treadmill 2.6 m from the sensors, facing them, in the overlap of ``kinect_2`` and
   ``kinect_3`` (y = 1.25: 5.4.4.1's Fig. 5.6, where each arm reaching sideways is seen by one sensor only and the
-  merge completes the pose); optionally the therapist walking past. ``patient_script`` moves the patient (arms, head, walking) for the frames' truth; a rig drives it from the
-  game's ``body.state`` instead.
+  merge completes the pose); optionally the therapist walking past. ``patient_script`` moves the patient (arms,
+  head, walking) for the frames' truth; a rig drives it from the game's ``body.state`` instead.
 
 Each returns a `Scenario`: ``sensors`` (`SimulatedDepthSensor`, with ``to_spec`` for a cell process), ``cameras``
 (`SimulatedRgbCamera`: each sensor's colour camera, 1280×720 at 84° like the Kinect v2's), ``world``,
