@@ -7,8 +7,7 @@ import numpy as np
 import pytest
 
 from input_plugins.devices.markerless import wire
-from input_plugins.devices.markerless.cells import (CELL_TYPES, KinectLiveCell, lab_from_sensor, make_cell,
-                                                    truth_rows)
+from input_plugins.devices.markerless.cells import CELL_TYPES, KinectLiveCell, lab_from_sensor, make_cell, truth_rows
 from input_plugins.devices.markerless.measure import measure
 from input_plugins.devices.markerless.process import InProcessChild
 from tests.input_plugins.markerless_helpers import kinect_file

@@ -176,3 +176,33 @@ def test_a_node_whose_parent_died_exits_and_takes_its_cells_with_it(tmp_path):
     cell_pids = [int(p) for p in subprocess.run(["pgrep", "-P", str(node_pid)], capture_output=True,
                                                 text=True).stdout.split()]
     assert wait_gone([node_pid, *cell_pids]), "an orphaned node (or its cell) kept running"
+
+
+def test_a_killed_node_takes_its_cells_with_it_and_comes_back_with_new_ones(tmp_path):
+    import subprocess as sp
+    path = str(kinect_file(tmp_path / "k.txt"))
+    node = TreeNode("root", parse_tree([{"node": "room", "children": [
+        {"cell": "k1", "type": "kinect_recording", "path": path},
+        {"cell": "k2", "type": "kinect_recording", "path": path, "process": False}]}], processes=True),
+        fuser="thesis", silent_s=5.0)
+    node.open()
+    try:
+        run_frames(node, 3)
+        room = node.children[0]
+        old_node = room.handle.pid
+        old_cells = [int(p) for p in sp.run(["pgrep", "-P", str(old_node)], capture_output=True,
+                                            text=True).stdout.split()]
+        assert len(old_cells) == 1                       # k1 its own process, k2 inside the node's
+        os.kill(old_node, signal.SIGKILL)
+        frame, progress_s = 3, time.monotonic()
+        while not (room.restarts >= 1 and room.ready and room.answered > 3):
+            if run_frames(node, 1, frame):
+                progress_s = time.monotonic()
+            frame += 1
+            assert time.monotonic() - progress_s < STALL_S, "the tree stalled after its node was killed"
+            time.sleep(0.01)
+        assert wait_gone(old_cells), "the killed node's cell outlived it"
+        last = run_frames(node, 2, frame)[-1].message
+        assert [s.cell for s in last.sources] == ["room"] and [s.cell for s in last.sources[0].sources] == ["k1", "k2"]
+    finally:
+        node.close()
