@@ -122,11 +122,11 @@ KINECT_FACE = np.array([INDEX["nose"], INDEX["eye_l"], INDEX["eye_r"]])
 @dataclass
 class DepthNoise:
     """The error model's figures (metres, seconds); see the module docstring for where they come from."""
-    lateral_a: float = 0.006        # jitter across the line of sight: a + b·d
-    lateral_b: float = 0.002
-    depth_a: float = 0.008          # jitter along it: a + b·d²
-    depth_b: float = 0.0015
-    fit_sd_m: float = 0.010         # skeleton-fit error at 2.5 m (grows linearly with distance), correlated over:
+    lateral_a: float = 0.0015       # frame-to-frame jitter across the line of sight: a + b·d
+    lateral_b: float = 0.001
+    depth_a: float = 0.002          # and along it: a + b·d²
+    depth_b: float = 0.0006
+    fit_sd_m: float = 0.012         # skeleton-fit error at 2.5 m (grows linearly with distance), correlated over:
     fit_tau_s: float = 0.4
     bias_sd_m: float = 0.010        # per track and joint, each axis, at 2.5 m
     inferred_pull: float = 0.4      # an occluded joint moves this share of the way to the occluder's surface
@@ -315,8 +315,13 @@ class SimulatedDepthSensor:
                                out2[capsules.owner, _CAPSULE_TO[capsules.kind]])
             keep = (reach <= capsules.radius_m + 0.05) & finite.reshape(count, J)[capsules.owner, 0]
             if keep.any():
-                h, gp, bo = capsules.subset(keep).hidden_by(local[near], owner[near], joint[near])
-                hidden[near], gap[near], by_others[near] = h, gp, bo
+                if not keep.all():
+                    capsules = capsules.subset(keep)
+                if near.all():
+                    hidden, gap, by_others = capsules.hidden_by(local, owner, joint)
+                else:
+                    h, gp, bo = capsules.hidden_by(local[near], owner[near], joint[near])
+                    hidden[near], gap[near], by_others[near] = h, gp, bo
             face = near & _IS_FACE[joint]
             if face.any():      # face points sit on the head's surface: hidden when they face away
                 hidden[face] |= facing_away(self._eye, flat0[face], truth[:, HEAD][owner[face]])
@@ -373,7 +378,7 @@ class SimulatedDepthSensor:
         distance = np.maximum(local[..., 0], self.range_m[0])                          # (T, J)
         inferred = (inside & hidden) | near_edge
         tracked = inside & ~hidden
-        confidence = np.where(tracked, TRACKED, np.where(inferred, INFERRED, NOT_TRACKED))
+        confidence = TRACKED * tracked + INFERRED * (inferred & ~tracked)
         confidence[:, ~self._given] = NOT_TRACKED
         confidence[~finite] = NOT_TRACKED
         if self.joint_set == "kinect_v2" and self.face_tracking:

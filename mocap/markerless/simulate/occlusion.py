@@ -171,9 +171,9 @@ def facing_away(eye_m: np.ndarray, face_m: np.ndarray, head_m: np.ndarray) -> np
     """(N,) bool: face points (N, 3) on a head centred at ``head_m`` (N, 3) whose surface turns from the eye."""
     normal = face_m - head_m
     view = eye_m - face_m
-    with np.errstate(invalid="ignore", divide="ignore"):
-        cos = np.einsum("ij,ij->i", normal, view) / (np.linalg.norm(normal, axis=1) * np.linalg.norm(view, axis=1))
-    return np.asarray(~(cos > FACING_LIMIT_COS))
+    dot = (normal * view).sum(axis=1)
+    norms = np.sqrt((normal * normal).sum(axis=1) * (view * view).sum(axis=1))
+    return np.asarray(~(dot > FACING_LIMIT_COS * norms))
 
 
 def wall_hidden(eye_m: np.ndarray, points_m: np.ndarray, walls: Sequence[Wall]) -> np.ndarray:
