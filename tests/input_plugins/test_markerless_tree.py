@@ -206,3 +206,40 @@ def test_a_killed_node_takes_its_cells_with_it_and_comes_back_with_new_ones(tmp_
         assert [s.cell for s in last.sources] == ["room"] and [s.cell for s in last.sources[0].sources] == ["k1", "k2"]
     finally:
         node.close()
+
+
+def test_a_remote_node_started_by_hand_connects_to_its_explicit_endpoints(tmp_path):
+    # As a node on another room's PC: the root only listens on the configured port; the node is started there.
+    path = str(kinect_file(tmp_path / "k.txt"))
+    import socket
+    with socket.socket() as probe:
+        probe.bind(("127.0.0.1", 0))
+        port = probe.getsockname()[1]
+    if port >= 65534:
+        port = 50000
+    node = TreeNode("root", parse_tree([{"node": "room_b", "remote": True, "port": port},
+                                        {"cell": "local", "type": "kinect_recording", "path": path}],
+                                       processes=False), fuser="thesis", silent_s=5.0)
+    node.open()                                       # not waited for: it may start later
+    remote = subprocess.Popen([sys.executable, "-m", "input_plugins.devices.markerless.process", json.dumps(
+        {"role": "node", "node": "room_b", "fuser": "thesis", "trigger": f"tcp://127.0.0.1:{port}",
+         "data": f"tcp://127.0.0.1:{port + 1}", "parent_pid": 0,
+         "children": [{"role": "cell", "cell": "k_b", "type": "kinect_recording", "path": path, "process": False}]})])
+    try:
+        frame, progress_s = 0, time.monotonic()
+        child = node.children[0]
+        while not (child.ready and child.answered >= 0 and child.answered == frame - 1):
+            run_frames(node, 1, frame, lockstep=False)
+            frame += 1
+            node.pump(0.05)
+            assert time.monotonic() - progress_s < STALL_S, "the remote node never answered"
+        sources = run_frames(node, 3, frame)[-1].message.sources
+        assert [s.cell for s in sources] == ["room_b", "local"] and sources[0].sources[0].cell == "k_b"
+    finally:
+        node.close()
+        remote.send_signal(signal.SIGTERM)
+        remote.wait(timeout=30)
+    with pytest.raises(ValueError, match="a remote node needs `port:`"):
+        parse_tree([{"node": "room_b", "remote": True}])
+    with pytest.raises(ValueError, match="'children' goes in the spec it is started with there"):
+        parse_tree([{"node": "room_b", "remote": True, "port": 5800, "children": []}])

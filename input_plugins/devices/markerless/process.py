@@ -129,7 +129,7 @@ class NodeWorker:
         self.node.close()
 
 
-_LINK_KEYS = {"role", "process", "port", "trigger", "data", "parent_pid"}
+_LINK_KEYS = {"role", "process", "port", "trigger", "data", "parent_pid", "remote", "bind"}
 
 
 def make_worker(spec: dict[str, Any]) -> CellWorker | NodeWorker:
@@ -137,8 +137,9 @@ def make_worker(spec: dict[str, Any]) -> CellWorker | NodeWorker:
 
 
 def _parent_alive(parent_pid: int) -> bool:
-    # Orphans are adopted by init (or a subreaper): the parent id changes the moment the parent dies.
-    return os.getppid() == parent_pid
+    # Orphans are adopted by init (or a subreaper): the parent id changes the moment the parent dies. A child
+    # started by hand on another machine (``parent_pid`` 0) has no parent to watch: it runs until told to stop.
+    return parent_pid == 0 or os.getppid() == parent_pid
 
 
 def serve(spec: dict[str, Any]) -> int:
@@ -152,7 +153,7 @@ def serve(spec: dict[str, Any]) -> int:
     data.setsockopt(zmq.SNDHWM, DATA_HWM)
     trigger.connect(spec["trigger"])
     data.connect(spec["data"])
-    parent_pid = int(spec["parent_pid"])
+    parent_pid = int(spec.get("parent_pid", 0))
     worker: CellWorker | NodeWorker | None = None
     name = child_name(spec)
 
@@ -254,25 +255,29 @@ class ChildProcess:
             sock.setsockopt(zmq.LINGER, 0)
         self.trigger.setsockopt(zmq.SNDHWM, TRIGGER_HWM)
         self.name = child_name(spec)
+        address = self._address()
         try:
             if port:
-                self.trigger.bind(f"tcp://127.0.0.1:{port}")
-                self.data.bind(f"tcp://127.0.0.1:{port + 1}")
+                self.trigger.bind(f"{address}:{port}")
+                self.data.bind(f"{address}:{port + 1}")
                 trigger_port, data_port = port, port + 1
             else:
-                trigger_port = self.trigger.bind_to_random_port("tcp://127.0.0.1")
-                data_port = self.data.bind_to_random_port("tcp://127.0.0.1")
+                trigger_port = self.trigger.bind_to_random_port(address)
+                data_port = self.data.bind_to_random_port(address)
         except zmq.ZMQError as exc:
             self.trigger.close()
             self.data.close()
-            raise OSError(f"markerless {self.name}: cannot bind tcp://127.0.0.1:{port or 'free port'}: {exc}; "
+            raise OSError(f"markerless {self.name}: cannot bind {address}:{port or 'free port'}: {exc}; "
                           f"fix: choose another `port:` or 0 for free ports") from exc
-        self.endpoints = (f"tcp://127.0.0.1:{trigger_port}", f"tcp://127.0.0.1:{data_port}")
+        self.endpoints = (f"{address}:{trigger_port}", f"{address}:{data_port}")
         self.spec = {**spec, "trigger": self.endpoints[0], "data": self.endpoints[1], "parent_pid": os.getpid()}
         self.process: subprocess.Popen[bytes] | None = None
         self.pid = 0
         self.start()
         _LIVE.add(self)
+
+    def _address(self) -> str:
+        return "tcp://127.0.0.1"
 
     def start(self) -> None:
         """(Re)start the process; it connects to the same endpoints."""
@@ -332,6 +337,33 @@ class ChildProcess:
             if not sock.closed:
                 sock.close()
         _LIVE.discard(self)
+
+
+class RemoteChild(ChildProcess):
+    """A child on another machine (a node in another room's PC, 5.4.3.2 a): the parent binds its two sockets on
+    ``bind`` (``port``, ``port + 1``) and starts nothing; the child is started there by hand, with those endpoints
+    and ``parent_pid`` 0, and ZeroMQ reconnects it whenever either side restarts::
+
+        python -m input_plugins.devices.markerless.process '{"role": "node", "node": "room_b", "children": [...],
+            "trigger": "tcp://ROOT_HOST:5800", "data": "tcp://ROOT_HOST:5801", "parent_pid": 0}'
+    """
+
+    def __init__(self, spec: dict[str, Any], port: int, bind: str = "127.0.0.1") -> None:
+        self._bind = bind
+        super().__init__(spec, port)
+
+    def _address(self) -> str:
+        return f"tcp://{self._bind}"
+
+    def start(self) -> None:
+        self.pid = 0                  # nothing to start here; the child connects when it runs
+
+    @property
+    def alive(self) -> bool:
+        return True                   # unknowable from here: its silence tells
+
+    def stop_process(self) -> None:
+        pass                          # it is run (and stopped) on its own machine
 
 
 class InProcessChild:

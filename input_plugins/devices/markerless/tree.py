@@ -15,6 +15,10 @@ The rig file gives the tree as nested lists; an entry with ``cell:`` is a sensor
             yaw_deg: 180
       - cell: webcam_1          # a cell straight under the root (Fig. 5.2 a)
         type: webcam
+      - node: room_b            # a node on another machine (5.4.3.2 a), started there by hand with these
+        remote: true            # endpoints (`input_plugins.devices.markerless.process.RemoteChild`)
+        bind: 0.0.0.0           # where to listen for it (default 127.0.0.1)
+        port: 5800              # its trigger port; its data comes on 5801
 
 What a `TreeNode` does with them, as the thesis's node does:
 
@@ -45,7 +49,7 @@ from dataclasses import dataclass, field
 from typing import TYPE_CHECKING, Any
 
 from input_plugins.devices.markerless import wire
-from input_plugins.devices.markerless.process import ChildProcess, InProcessChild
+from input_plugins.devices.markerless.process import ChildProcess, InProcessChild, RemoteChild
 
 if TYPE_CHECKING:
     from mocap.markerless.pose import PoseMessage
@@ -57,8 +61,8 @@ BACKOFF_MAX_S = 8.0
 VALID_FRAMES = 2          # 5.4.3.2: "if no update arrives for two frames, the old data is considered invalid"
 MAX_PENDING = 64          # frames waiting for a merge, at most (a stalled child cannot grow the node without end)
 FUSERS = ("thesis", "filtered", "best")
-NODE_KEYS = {"node", "process", "port", "fuser", "children", "wait_s"}
-LINK_KEYS = {"cell", "type", "process", "port"}
+NODE_KEYS = {"node", "process", "port", "fuser", "children", "wait_s", "remote", "bind"}
+LINK_KEYS = {"cell", "type", "process", "port", "remote", "bind"}
 
 
 def make_fuser(name: str, rate_hz: float) -> Any:
@@ -103,6 +107,21 @@ def parse_tree(entries: Any, processes: bool = True, where: str = "tree") -> lis
         if isinstance(port, bool) or not isinstance(port, int) or not (port == 0 or 1024 <= port < 65535):
             raise ValueError(f"{here}: port must be 0 (free ports) or 1024..65534, got {port!r}")
         spec: dict[str, Any] = {"role": role, role: name, "process": process, "port": port}
+        remote = entry.get("remote", False)
+        if remote:
+            # Run by hand on another machine: only where to listen for it is configured here.
+            if not port:
+                raise ValueError(f"{here}: a remote {role} needs `port:` (its trigger port; data on port + 1), the "
+                                 "endpoints it is started with")
+            extra = sorted(set(entry) - {role, "remote", "bind", "port", "process"})
+            if extra:
+                raise ValueError(f"{here}: a remote {role} is configured on its own machine; {extra[0]!r} goes "
+                                 "in the spec it is started with there")
+            spec.update(remote=True, bind=str(entry.get("bind", "127.0.0.1")), process=True)
+            if role == "node":
+                spec["children"] = []
+            out.append(spec)
+            continue
         if role == "cell":
             kind = entry.get("type")
             if kind not in CELL_TYPES:
@@ -180,6 +199,7 @@ class Child:
     retry_at_s: float = 0.0
     backoff_s: float = BACKOFF_START_S
     sent: int = 0
+    remote: bool = False              # run by hand on another machine: not waited for at open, never started here
 
     def stats(self) -> dict[str, Any]:
         return {"name": self.name, "role": self.role, "pid": self.handle.pid, "frames": self.frames,
@@ -232,9 +252,15 @@ class TreeNode:
         try:
             for spec in self.specs:
                 full = self.child_spec(spec)
-                handle: ChildProcess | InProcessChild = (ChildProcess(full, int(spec.get("port", 0)))
-                                                         if spec.get("process", True) else InProcessChild(full))
-                self.children.append(Child(full, handle, str(full.get(full["role"])), role=str(full["role"])))
+                handle: ChildProcess | InProcessChild
+                if spec.get("remote"):
+                    handle = RemoteChild(full, int(spec["port"]), str(spec.get("bind", "127.0.0.1")))
+                elif spec.get("process", True):
+                    handle = ChildProcess(full, int(spec.get("port", 0)))
+                else:
+                    handle = InProcessChild(full)
+                self.children.append(Child(full, handle, str(full.get(full["role"])), role=str(full["role"]),
+                                           remote=bool(spec.get("remote"))))
             self._wait_ready()
         except BaseException:
             self.close()
@@ -242,9 +268,9 @@ class TreeNode:
 
     def _wait_ready(self) -> None:
         deadline = time.monotonic() + self.startup_s
-        while not all(child.ready for child in self.children):
+        while not all(child.ready or child.remote for child in self.children):
             for child in self.children:
-                if not child.ready:
+                if not child.ready and not child.remote:
                     self._receive(child, 0.05)
                     if child.error:
                         raise ConnectionError(f"markerless {self.name}: {child.role} {child.name}: {child.error}")
@@ -252,7 +278,7 @@ class TreeNode:
                         raise ConnectionError(f"markerless {self.name}: {child.role} {child.name}: its process "
                                               "exited")
             if time.monotonic() > deadline:
-                waiting = [c.name for c in self.children if not c.ready]
+                waiting = [c.name for c in self.children if not c.ready and not c.remote]
                 raise ConnectionError(f"markerless {self.name}: {waiting} did not start within {self.startup_s:g} s;"
                                       " fix: raise startup_s, or check the sensors")
 
@@ -287,9 +313,9 @@ class TreeNode:
         while len(self._pending) > MAX_PENDING:
             del self._pending[min(self._pending)]
         for child in self.children:
-            if child.dead or not child.ready:
-                continue
-            if child.triggered and child.owing_since_s is None:
+            if child.dead or (not child.ready and not child.remote):
+                continue                             # a remote child is triggered until it answers: then it counts
+            if child.ready and child.triggered and child.owing_since_s is None:
                 child.owing_since_s = now            # silence counts from the first frame it owes
             if child.handle.send(raw):
                 child.sent += 1
@@ -359,6 +385,9 @@ class TreeNode:
                     if self.decode_errors == 1:
                         log.warning("markerless %s: a pose from %s dropped (%s)", self.name, child.name, error)
                     continue
+                if not child.ready:
+                    # A remote child that was running before this parent (re)started says no hello: its poses do.
+                    child.ready, child.triggered, child.error = True, int(message["trigger"]) >= 0, ""
                 child.frames += 1
                 answered = int(message["trigger"])
                 if answered >= 0:
@@ -439,7 +468,7 @@ class TreeNode:
                 continue
             if not child.handle.alive:
                 self._mark_dead(child, "its process exited")
-            elif not child.ready and now - child.last_message_s > self.startup_s:
+            elif not child.ready and not child.remote and now - child.last_message_s > self.startup_s:
                 self._mark_dead(child, f"no hello within {self.startup_s:g} s")
             elif child.ready and child.owing_since_s is not None and now - child.owing_since_s > self.silent_s:
                 self._mark_dead(child, f"silent for {now - child.owing_since_s:.1f} s")
