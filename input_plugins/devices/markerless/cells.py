@@ -242,22 +242,30 @@ class KinectLiveCell(CellBase):
 
     @classmethod
     def probe(cls) -> str:
-        missing = []
-        for module, how in LIVE_SDKS:
-            if importlib.util.find_spec(module) is None:
-                missing.append(f"{module} not installed ({how})")
+        """One line for ``python -m input_plugins list``; `missing` has the whole story."""
+        missing = [module for module, _ in LIVE_SDKS if importlib.util.find_spec(module) is None]
         if len(missing) == len(LIVE_SDKS):
-            return "unavailable: " + "; ".join(missing)
+            return ("unavailable: neither pyk4a (Azure Kinect SDK + body tracking) nor pyorbbecsdk (Orbbec SDK) is "
+                    "installed")
         if importlib.util.find_spec("pykinect_azure") is None:
-            return ("unavailable: an SDK is installed but no body tracker: pip install pykinect_azure with the "
-                    "Azure Kinect Body Tracking SDK (k4abt) installed")
+            return "unavailable: no body tracker (pykinect_azure with the Azure Kinect Body Tracking SDK)"
         return "usable (a sensor must be plugged in)"
+
+    @classmethod
+    def missing(cls) -> str:
+        """What is missing here, and how to get it."""
+        out = [f"{module} not installed ({how})" for module, how in LIVE_SDKS
+               if importlib.util.find_spec(module) is None]
+        if importlib.util.find_spec("pykinect_azure") is None:
+            out.append("pykinect_azure not installed (the Python route to the Azure Kinect Body Tracking SDK's "
+                       "skeletons: pip install pykinect_azure)")
+        return "; ".join(out)
 
     def __init__(self, spec: dict[str, Any]) -> None:
         super().__init__(spec)
         status = self.probe()
         if not status.startswith("usable"):
-            raise ValueError(f"cell {self.name}: kinect_live {status}")
+            raise ValueError(f"cell {self.name}: kinect_live {status}: {self.missing()}")
         import pykinect_azure as pykinect  # the k4abt bindings: skeletons, not only depth
         pykinect.initialize_libraries(track_body=True)
         self._device = pykinect.start_device(device_index=int(self.config["device"]))
