@@ -17,10 +17,15 @@ frame:
    weight ``gate² / d²`` rather than a hard cut, so a joint whose cells all agree on a new place still gets
    there, smoothly: no re-initialisation jump);
 4. combines the cells by inverse variance and updates the filter once;
-5. holds the bones to the person's own lengths: each bone's length is the running median of its lengths while
-   both ends are seen confidently; the fused joints are moved along their bones towards those lengths (the less
-   certain end moves more), which takes out the noise along the bone that no single view can;
-6. coasts a joint nobody sees on its prediction (velocity damped, confidence decaying) for ``max_coast_s``,
+5. holds the bones (and the hip and shoulder widths) to the person's own lengths: each length is the running
+   median of its lengths while both ends are seen confidently, pooled with its left/right counterpart (the side
+   every sensor walking past sees well gives the far side's length); the fused joints are moved along their
+   bones towards those lengths (the less certain end moves more: variance over confidence²), which takes out the
+   error along the bone that no single view can;
+6. (before 2) takes, in a view that infers the pelvis but sees the hips better, the middle of its hips as well
+   (the canonical pelvis: MediaPipe's is exactly that, Kinect's SpineBase a centimetre or two above), plus the
+   person's own offset from it learnt while all three are tracked, blended by the confidences;
+7. coasts a joint nobody sees on its prediction (velocity damped, confidence decaying) for ``max_coast_s``,
    then gives it up (NaN, confidence 0).
 
 Hand-over is smooth because the filter's state carries over when the set of cells changes. A person's global id
@@ -37,8 +42,8 @@ comes from the `Associator`.
 >>> for k in range(60):                         # walking at 1 m/s along x, one tracked cell and one inferred one
 ...     t = k / 30
 ...     [person] = fuser.update(t, [cell("a", t, t), cell("b", t, t + 0.2, conf=0.5)])
->>> round(float(person.positions_m[INDEX["pelvis"], 0]) - 59 / 30, 3), person.person_id   # the inferred one: +3 mm
-(0.003, 1)
+>>> round(float(person.positions_m[INDEX["pelvis"], 0]) - 59 / 30, 3), person.person_id   # the inferred one: +1 mm
+(0.001, 1)
 >>> fuser.update(2.0, [])
 []
 """
@@ -61,13 +66,28 @@ _MIDDLE = ("elbow", "knee")
 PROCESS_NOISE = np.array([12.0 if n.split("_")[0] in _ENDS else 4.5 if n.split("_")[0] in _MIDDLE else 1.2
                           for n in JOINTS])
 
-_PARENT = np.array([INDEX[p] for p, _ in BONES])
-_CHILD = np.array([INDEX[c] for _, c in BONES])
+# The links held to length: the stick figure's bones, and the body's widths at the hips and shoulders (rigid enough
+# to hold, and what keeps a far-side hip or shoulder that every side-on sensor only infers at the body's width).
+LINKS: tuple[tuple[str, str], ...] = BONES + (("hip_l", "hip_r"), ("shoulder_l", "shoulder_r"))
+_PARENT = np.array([INDEX[p] for p, _ in LINKS])
+_CHILD = np.array([INDEX[c] for _, c in LINKS])
 N_BONES = len(BONES)
-_TO_PARENT = np.zeros((N_JOINTS, N_BONES))          # incidence: a bone's correction to its ends, as matrix products
-_TO_PARENT[_PARENT, np.arange(N_BONES)] = 1.0
-_TO_CHILD = np.zeros((N_JOINTS, N_BONES))
-_TO_CHILD[_CHILD, np.arange(N_BONES)] = 1.0
+_PELVIS, _HIP_L, _HIP_R = INDEX["pelvis"], INDEX["hip_l"], INDEX["hip_r"]
+N_LINKS = len(LINKS)
+
+
+def _mirror(name: str) -> str:
+    return name[:-2] + {"_l": "_r", "_r": "_l"}[name[-2:]] if name.endswith(("_l", "_r")) else name
+
+
+# A link's left/right counterpart (itself for the spine and the widths): a person's limbs are the same length on
+# both sides, so the side a sensor sees well gives the length the far, inferred side is held to.
+_MIRROR = np.array([LINKS.index((_mirror(p), _mirror(c))) if (_mirror(p), _mirror(c)) in LINKS else k
+                    for k, (p, c) in enumerate(LINKS)])
+_TO_PARENT = np.zeros((N_JOINTS, N_LINKS))          # incidence: a link's correction to its ends, as matrix products
+_TO_PARENT[_PARENT, np.arange(N_LINKS)] = 1.0
+_TO_CHILD = np.zeros((N_JOINTS, N_LINKS))
+_TO_CHILD[_CHILD, np.arange(N_LINKS)] = 1.0
 _INCIDENCE = _TO_PARENT + _TO_CHILD
 BONE_BUFFER = 240           # samples per bone for the running median (8 s at 30 Hz)
 BONE_REFRESH = 10           # frames between median refreshes once the estimate has settled
@@ -82,8 +102,9 @@ class FilteredFuser:
     def __init__(self, rate_hz: float = 30.0, sigma_m: float = 0.04, confidence_power: float = 2.0,
                  gate_sigma: float = 3.0, max_coast_s: float = 0.5, bone_stiffness: float = 0.8,
                  bone_min_samples: int = 15, process_noise: np.ndarray | None = None,
-                 adapt_cells: bool = False, absolute_power: float = 1.0, max_correction_m_s: float = 2.0,
-                 associator: Associator | None = None) -> None:
+                 adapt_cells: bool = False, absolute_power: float = 2.0, max_correction_m_s: float = 2.0,
+                 derive_pelvis: bool = True, associator: Associator | None = None) -> None:
+        self.derive_pelvis = derive_pelvis
         self.absolute_power = absolute_power
         self.max_correction_m_s = max_correction_m_s
         self.rate_hz = rate_hz
@@ -108,7 +129,7 @@ class FilteredFuser:
         state = self._people.get(person_id)
         if state is None:
             return {}
-        return {f"{p}-{c}": float(v) for (p, c), v in zip(BONES, state.bone_m, strict=True) if np.isfinite(v)}
+        return {f"{p}-{c}": float(v) for (p, c), v in zip(LINKS, state.bone_m, strict=True) if np.isfinite(v)}
 
     def update(self, time_s: float, messages: Sequence[PoseMessage]) -> list[PersonPose]:
         out: list[PersonPose] = []
@@ -138,6 +159,8 @@ class FilteredFuser:
 
         z = np.stack([v.positions_m for v in views])                        # (V, J, 3), NaN where not seen
         c = np.stack([v.confidence for v in views])                        # (V, J), 0 where not seen
+        if self.derive_pelvis:
+            z, c = _pelvis_from_hips(z, c, s.pelvis_offset_m)
         seen = c > 0
         # Confidence relative to the best view of the joint: an inferred joint counts little beside a tracked one,
         # but alone it is followed nearly as closely as a tracked one would be (a lone low weight only adds lag).
@@ -196,6 +219,8 @@ class FilteredFuser:
         s.learn_bones(strong, self.bone_min_samples)
         if self.bone_stiffness > 0:
             s.hold_bones(self.bone_stiffness)
+        if self.derive_pelvis:
+            s.learn_pelvis_offset(strong)
         if self.adapt_cells:
             self._adapt(views, c, z0, s)
 
@@ -222,6 +247,25 @@ class FilteredFuser:
             self.cell_scale[view.cell] = float(np.clip(new, *CELL_SCALE_RANGE))
 
 
+def _pelvis_from_hips(z: np.ndarray, c: np.ndarray, offset_m: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Each view's pelvis blended with the middle of its hips (plus the person's offset) where it sees the hips
+    better than the pelvis (by their mean confidence): the pelvis lies inside the body, so a sensor from the side
+    infers it, pulled towards itself, while it still tracks the near hip."""
+    c_left, c_right, c_own = c[:, _HIP_L], c[:, _HIP_R], c[:, _PELVIS]
+    c_mid = np.where((c_left > 0) & (c_right > 0), (c_left + c_right) / 2, 0.0)
+    better = c_mid > c_own
+    if not better.any():
+        return z, c
+    middle = (z[:, _HIP_L] + z[:, _HIP_R]) / 2 + offset_m
+    share = np.where(better, c_mid ** 2 / np.maximum(c_mid ** 2 + c_own ** 2, 1e-12), 0.0)
+    own = np.where((c_own > 0)[:, None], z[:, _PELVIS], middle)
+    z = z.copy()
+    c = c.copy()
+    z[:, _PELVIS] = np.where(better[:, None], share[:, None] * middle + (1 - share[:, None]) * own, z[:, _PELVIS])
+    c[:, _PELVIS] = np.where(better, np.maximum(c_own, np.minimum(c_left, c_right)), c_own)
+    return z, c
+
+
 class _PersonFilter:
     """The filter state of one global person."""
 
@@ -234,9 +278,10 @@ class _PersonFilter:
         self.p11 = np.ones(N_JOINTS)
         self.conf = np.zeros(N_JOINTS)
         self.last_seen_s = np.full(N_JOINTS, -np.inf)
-        self.samples = np.full((BONE_BUFFER, N_BONES), np.nan)
-        self.count = np.zeros(N_BONES, dtype=int)
-        self.bone_m = np.full(N_BONES, np.nan)
+        self.samples = np.full((BONE_BUFFER, N_LINKS), np.nan)
+        self.count = np.zeros(N_LINKS, dtype=int)
+        self.bone_m = np.full(N_LINKS, np.nan)
+        self.pelvis_offset_m = np.zeros(3)
         self._frames = 0
 
     def learn_bones(self, strong: np.ndarray, min_samples: int) -> None:
@@ -254,9 +299,22 @@ class _PersonFilter:
             ready = n >= min_samples
             if ready.any():
                 ordered = np.sort(self.samples, axis=0)                  # NaN (empty slots) sort last
-                cols = np.arange(N_BONES)
+                cols = np.arange(N_LINKS)
                 lo, hi = ordered[(n - 1) // 2 % BONE_BUFFER, cols], ordered[n // 2 % BONE_BUFFER, cols]
-                self.bone_m = np.where(ready, (lo + hi) / 2, self.bone_m)
+                median = np.where(ready, (lo + hi) / 2, np.nan)
+                mirrored = median[_MIRROR]
+                both = np.isfinite(median) & np.isfinite(mirrored)
+                # the two sides' mean, or the one side known (weighted by samples, as the better-seen side is surer)
+                w, wm = n.astype(float), n[_MIRROR].astype(float)
+                self.bone_m = np.where(both, (median * w + mirrored * wm) / np.maximum(w + wm, 1.0),
+                                       np.where(np.isfinite(median), median,
+                                                np.where(np.isfinite(mirrored), mirrored, self.bone_m)))
+
+    def learn_pelvis_offset(self, strong: np.ndarray) -> None:
+        """The person's pelvis relative to the middle of the hips, while all three are tracked."""
+        if strong[_PELVIS] and strong[_HIP_L] and strong[_HIP_R]:
+            middle = (self.x[_HIP_L] + self.x[_HIP_R]) / 2
+            self.pelvis_offset_m = 0.95 * self.pelvis_offset_m + 0.05 * (self.x[_PELVIS] - middle)
 
     def hold_bones(self, stiffness: float) -> None:
         """Move both ends of every bone of known length along it towards that length (Jacobi steps)."""
@@ -264,7 +322,10 @@ class _PersonFilter:
         if not known.any():
             return
         target = np.where(known, self.bone_m, 0.0)
-        pp, pc = self.p00[_PARENT], self.p00[_CHILD]
+        # the end less certain moves more: the filter's variance over the confidence (an inferred joint, 0.5,
+        # moves four times as far as a tracked one with the same variance)
+        uncertain = self.p00 / np.maximum(self.conf, 0.05) ** 2
+        pp, pc = uncertain[_PARENT], uncertain[_CHILD]
         share_parent = pp / (pp + pc)
         for _ in range(2):
             d = self.x[_CHILD] - self.x[_PARENT]
