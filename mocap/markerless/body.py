@@ -18,8 +18,9 @@ How:
   end (hand, head centre, toe) so the avatar draws hands, head and feet. A different person (a new id whose bones
   differ by more than 8 %) gets a new skeleton; the same person back (a new track id) keeps theirs.
 - **The posture.** Each segment's world rotation comes from the joints: the trunk (both halves) from its up line
-  and the shoulder (hip) line, the head from the face points fitted to the person's face template (Kabsch) or,
-  without a face, the swing of the neck-to-head line, the foot from ankle, heel and toe, every other bone by the
+  and the shoulder (hip) line, the head from the face points fitted to the person's face template (Kabsch), else
+  from the sensor's head orientation (its frame matched to ours during calibration), else the swing of the
+  neck-to-head line, the foot from ankle, heel and toe, every other bone by the
   shortest swing of its parent-carried reference direction onto the observed bone. A joint not seen, or one whose
   bone is more than 30 % (8 cm) off its calibrated length (a detector's jump), is not used; its segment keeps its
   last rotation relative to its parent, or, for a foot without foot points, stands flat.
@@ -105,6 +106,9 @@ BONE_TOLERANCE = 0.3       # a joint this far (fraction of the bone) off its cal
 BONE_TOLERANCE_MM = 80.0   # ... and at least this far
 LOST_RESET_S = 1.0         # back after a longer loss: the movement detectors start afresh
 JUMP_MM = 500.0            # the waist moving this far in one frame is a new body (an identity swap), not motion
+MAX_JOINT_SPEED_MM_S = 4000.0   # a joint faster than this (plus JOINT_JUMP_MM) since it was last used jumped ...
+JOINT_JUMP_MM = 60.0
+JUMP_FRAMES = 3                 # ... unless it stays there this many frames (then it was real: take it)
 NEW_PERSON_DIFFERENCE = 0.08   # a new id whose bones differ by more than this (median relative) is a new skeleton
 MEASURES: tuple[str, ...] = ("gait.speed_kmh", "reach", "head.flexion", "head.lateral", "head.rotation", "trunk")
 
@@ -172,6 +176,20 @@ def _quaternions(m: np.ndarray) -> np.ndarray:
     return np.asarray(q / np.linalg.norm(q, axis=1, keepdims=True))
 
 
+def _matrix(quaternion_xyzw: np.ndarray) -> np.ndarray:
+    """The rotation matrix of a quaternion (x, y, z, w), normalised first."""
+    x, y, z, w = quaternion_xyzw / np.linalg.norm(quaternion_xyzw)
+    return np.array([[1 - 2 * (y * y + z * z), 2 * (x * y - z * w), 2 * (x * z + y * w)],
+                     [2 * (x * y + z * w), 1 - 2 * (x * x + z * z), 2 * (y * z - x * w)],
+                     [2 * (x * z - y * w), 2 * (y * z + x * w), 1 - 2 * (x * x + y * y)]])
+
+
+def _mean_rotation(rotations: np.ndarray) -> np.ndarray:
+    """The chordal mean of (n, 3, 3) rotations: their sum projected back onto the rotations."""
+    u, _, vt = np.linalg.svd(rotations.sum(axis=0))
+    return np.asarray(u @ np.diag([1.0, 1.0, np.sign(np.linalg.det(u @ vt))]) @ vt)
+
+
 def _kabsch(template: np.ndarray, observed: np.ndarray, weight: np.ndarray) -> tuple[np.ndarray, float]:
     """The rotation taking ``template`` points onto ``observed`` (weighted, centroids removed) and the scale."""
     w = weight / weight.sum()
@@ -221,6 +239,11 @@ class _Joints:
         ok[:_J] = np.isfinite(positions).all(axis=1) & (confidence >= min_confidence)
         self.e, self.ok, self.p = e, ok, e[:_J]
         self.confidence = np.where(ok[:_J], confidence, 0.0)
+        self.head_orientation: np.ndarray | None = None     # the head joint's rotation, where the sensor gives one
+        if person.orientations_xyzw is not None:
+            q = np.asarray(person.orientations_xyzw, dtype=float).reshape(_J, 4)[INDEX["head"]]
+            if np.isfinite(q).all() and float(q @ q) > 0.5 and ok[INDEX["head"]]:
+                self.head_orientation = _matrix(q)
         for name, pair in (("pelvis", "hip"), ("neck", "shoulder")):
             k, left, right = INDEX[name], INDEX[f"{pair}_l"], INDEX[f"{pair}_r"]
             if ok[k]:
@@ -335,6 +358,7 @@ class _Calibration:
                 self.add("toe_yaw", _yaw_only(lower).T @ (toe - ankle))
         seen = np.array([joints.ok[INDEX[name]] for name in FACE])
         points = joints.p[[INDEX[name] for name in FACE]]
+        face_rotation = None
         if _face_spread_ok(points[seen]):
             rotation, scale = _kabsch(FACE_TEMPLATE_M[seen] * 1000.0, points[seen], np.ones(int(seen.sum())))
             local = (points - points[seen].mean(axis=0)) @ rotation + scale * FACE_TEMPLATE_M[seen].mean(axis=0) \
@@ -342,8 +366,14 @@ class _Calibration:
             local[~seen] = np.nan
             self.face.append(local)
             self.face_scale.append(scale)
+            face_rotation = rotation
             if neck is not None and head is not None:
                 self.add("neck_to_head_in_head", rotation.T @ _unit(head - neck))
+        if joints.head_orientation is not None:
+            # The sensor's head frame to ours: against the face where one is seen, else the trunk (the
+            # calibration seconds' head posture is neutral).
+            self.add("head_orientation", joints.head_orientation.T @ (face_rotation if face_rotation is not None
+                                                                      else upper))
 
     def skeleton(self, rate_hz: float) -> tuple[Skeleton, dict[str, Any]]:
         """The held skeleton (mm) and what the per-frame posture needs from calibration."""
@@ -406,6 +436,8 @@ class _Calibration:
         if neck_to_head is None:
             neck_to_head = head_centre          # the calibration seconds' neck-to-head line is neutral
         spine_fraction = self.median("spine_fraction")
+        corrections = self.samples.get("head_orientation", [])
+        orientation = _mean_rotation(np.array(corrections)) if len(corrections) >= MIN_SAMPLES else None
 
         segments = []
         offsets = {"upper_torso": None, "lower_torso": np.zeros(3),
@@ -437,7 +469,7 @@ class _Calibration:
         ensure_standard_pois(skeleton)
         extra = {"face": face, "neck_to_head": _unit(np.asarray(neck_to_head, dtype=float)),
                  "spine_fraction": float(spine_fraction) if spine_fraction is not None else None,
-                 "lengths": lengths}
+                 "lengths": lengths, "head_orientation": orientation}
         return skeleton, extra
 
 
@@ -473,6 +505,10 @@ class MarkerlessBody:
     def recent_confidence(self) -> dict[str, float]:
         """Each joint's confidence averaged over the last second or so (for `supported_measures`)."""
         return {name: round(float(c), 3) for name, c in zip(JOINTS, self._confidence, strict=True)}
+
+    def measures(self) -> dict[str, str | None]:
+        """`supported_measures` for what this body has seen over the last second or so."""
+        return self.supported_measures(self.recent_confidence(), self._oriented)
 
     def supported_measures(self, confidence_by_joint: Mapping[str, float], oriented: Collection[str] = (),
                            threshold: float = 0.5) -> dict[str, str | None]:
@@ -514,6 +550,7 @@ class MarkerlessBody:
                 self._calibration = _Calibration(person.person_id)
             self._person_id = person.person_id
         if self.skeleton is not None:
+            self._jumps(time_s, joints)
             self._gate(joints)
         upper, lower = trunk_frames(joints)
         if upper is None:
@@ -574,11 +611,33 @@ class MarkerlessBody:
         self._distal = np.array([EXTENDED[DISTAL[n]] for n in SEGMENTS])
         self._distal_label = np.array([INDEX[DISTAL[n]] for n in SEGMENTS])
         self._face = np.array([INDEX[n] for n in FACE])
+        self._joint_mm = np.zeros((_J, 3))            # where each joint was last used, and when
+        self._joint_s = np.full(_J, np.nan)
+        self._jump_run = np.zeros(_J, dtype=int)
 
     def _reset_parameters(self) -> None:
         assert self.model is not None and self.skeleton is not None
         self.parameters = MovementParameters(self.model, self.skeleton, self.walking_direction, self.floor_mm,
                                              self.rate_hz, log_length=1000)
+
+    def _jumps(self, time_s: float, joints: _Joints) -> None:
+        """Drop joints that moved faster than a body can since they were last used (a detector's wrong pick);
+        most of the body moving so is a new body (an identity swap) and is taken whole."""
+        ok, p = joints.ok[:_J], joints.p
+        dt = time_s - self._joint_s
+        moved = np.full(_J, np.inf)
+        known = ok & np.isfinite(self._joint_s) & (dt > 0)
+        step = p[known] - self._joint_mm[known]
+        moved[known] = np.sqrt(np.einsum("ij,ij->i", step, step)) - MAX_JOINT_SPEED_MM_S * dt[known]
+        jumped = known & (moved > JOINT_JUMP_MM) & (self._jump_run < JUMP_FRAMES)
+        if jumped.sum() > 0.5 * max(1, int(known.sum())):
+            jumped[:] = False
+        self._jump_run = np.where(jumped, self._jump_run + 1, 0)
+        if jumped.any():
+            joints.drop(np.flatnonzero(jumped))
+        used = ok & ~jumped
+        self._joint_mm[used] = p[used]
+        self._joint_s[used] = time_s
 
     def _gate(self, joints: _Joints) -> None:
         """Drop joints whose bone is far off its calibrated length (a detector's jump or a swapped side): a joint
@@ -695,6 +754,11 @@ class MarkerlessBody:
                 world[k], _ = _kabsch(face[seen], joints.p[idx], joints.confidence[idx])
                 measured[k] = True
                 return True
+        correction = self._extra.get("head_orientation")
+        if joints.head_orientation is not None and correction is not None:
+            world[k] = joints.head_orientation @ correction
+            measured[k] = True
+            return True
         neck, head = joints.get("neck"), joints.get("head")
         if neck is not None and head is not None and float((head - neck) @ (head - neck)) > 400.0:
             # Swing the held head (its last twist from the face) or, never having seen a face, the trunk (no

@@ -5,7 +5,9 @@ speed, arm elevations, head angles) and reads off the canonical `JOINTS` in metr
 proximal joint (pelvis = the lower torso's, spine_mid = the waist, neck = the head's joint, shoulders, elbows,
 wrists, hips, knees, ankles), the distal ends (hands, toes), the heel the simulator stands on and the face points
 (`mocap.markerless.body.FACE_TEMPLATE_M` scaled to the subject, around the head's centre). Optional Gaussian noise
-per joint, joints dropped at random (confidence 0), and the subject placed anywhere in the lab with a heading.
+per joint (``face_noise_m`` for the face points, which detectors find more precisely than joint centres), joints
+dropped at random (confidence 0), the subject placed anywhere in the lab with a heading, and optionally the head's
+orientation as a depth sensor's SDK gives one (in the sensor's own bone convention, `SENSOR_HEAD_FRAME`).
 
 >>> person = SimulatedJoints.from_seed(3)
 >>> pose = person.pose(person.state(speed_kmh=3.0))
@@ -17,7 +19,7 @@ from __future__ import annotations
 import numpy as np
 from scipy.spatial.transform import Rotation
 
-from mocap.markerless.body import FACE_TEMPLATE_M
+from mocap.markerless.body import FACE, FACE_TEMPLATE_M
 from mocap.markerless.joints import INDEX, JOINTS
 from mocap.markerless.pose import PersonPose
 from mocap.simulate.body import ANKLE_HEIGHT
@@ -26,20 +28,27 @@ from mocap.simulate.motion import pose, stride_frequency_hz
 
 HEAD_CENTRE = 0.065        # the head's centre (between the ears) above the neck joint, fraction of height
 HAND_END = 0.5             # the hand point (the knuckles) halfway along the simulator's hand
+# A sensor's head frame is not ours (Kinect's bones run along their y axis): the orientation it reports is the
+# head's rotation times this constant, which calibration has to find.
+SENSOR_HEAD_FRAME = Rotation.from_euler("xyz", [90.0, 0.0, 90.0], degrees=True)
 
 
 class SimulatedJoints:
     def __init__(self, subject: LiveSubject, position_m: tuple[float, float] = (0.0, 0.0), heading_deg: float = 0.0,
-                 noise_m: float = 0.0, dropout: float = 0.0, seed: int = 0) -> None:
+                 noise_m: float = 0.0, dropout: float = 0.0, seed: int = 0, face_noise_m: float | None = None,
+                 head_orientation: bool = False) -> None:
         self.subject = subject
         self.offset_m = np.array([position_m[0], position_m[1], 0.0])
         self.turn = Rotation.from_euler("z", heading_deg, degrees=True)
         self.noise_m, self.dropout = noise_m, dropout
+        self.face_noise_m = noise_m if face_noise_m is None else face_noise_m
+        self.head_orientation = head_orientation
+        self.head_rotation = Rotation.identity()        # the last `truth` frame's head rotation (lab axes)
         self.rng = np.random.default_rng(seed)
         self.person_id = 1
 
     @classmethod
-    def from_seed(cls, seed: int, **options: float | tuple[float, float]) -> SimulatedJoints:
+    def from_seed(cls, seed: int, **options: float | bool | tuple[float, float] | None) -> SimulatedJoints:
         return cls(LiveSubject.from_seed(seed), seed=seed, **options)  # type: ignore[arg-type]
 
     @staticmethod
@@ -69,9 +78,10 @@ class SimulatedJoints:
         put("spine_mid", at("upper_torso"))
         put("neck", at("head"))
         head = body.index("head")
+        self.head_rotation = self.turn * rotations[head][0]
         centre = c[head] + r[head] @ np.array([0.0, 0.0, HEAD_CENTRE * h])
         put("head", centre)
-        for name, local in zip(("nose", "eye_l", "eye_r", "ear_l", "ear_r"), FACE_TEMPLATE_M * h / 1.75, strict=True):
+        for name, local in zip(FACE, FACE_TEMPLATE_M * h / 1.75, strict=True):
             put(name, centre + r[head] @ local)
         for s in ("l", "r"):
             put(f"shoulder_{s}", at(f"upper_arm_{s}"))
@@ -91,11 +101,18 @@ class SimulatedJoints:
         """A `PersonPose` of the joints with this object's noise and dropout; ``missing`` joints are never seen."""
         positions = self.truth(state, dt_s)
         confidence = np.ones(len(JOINTS))
-        if self.noise_m > 0:
-            positions = positions + self.rng.normal(scale=self.noise_m, size=positions.shape)
+        if self.noise_m > 0 or self.face_noise_m > 0:
+            scale = np.full((len(JOINTS), 1), self.noise_m)
+            scale[[INDEX[name] for name in FACE]] = self.face_noise_m
+            positions = positions + self.rng.normal(size=positions.shape) * scale
         lost = self.rng.random(len(JOINTS)) < self.dropout
         for name in missing:
             lost[INDEX[name]] = True
         positions[lost] = np.nan
         confidence[lost] = 0.0
-        return PersonPose(self.person_id, positions, confidence)
+        orientations = None
+        if self.head_orientation:
+            orientations = np.full((len(JOINTS), 4), np.nan)
+            if not lost[INDEX["head"]]:
+                orientations[INDEX["head"]] = (self.head_rotation * SENSOR_HEAD_FRAME).as_quat()
+        return PersonPose(self.person_id, positions, confidence, orientations)
