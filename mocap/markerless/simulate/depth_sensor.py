@@ -46,6 +46,8 @@ What it models, and the figures it uses:
   eyes) while the face turns towards the sensor by less than ``FACE_TRACKING_DEG``; ``"all"`` gives every joint
   (a tracker like Azure Kinect's body tracking, ears and heels included).
 - **Several people** (up to ``max_people``, 6 as the Kinect v2), each with its own track.
+- **Latency** (``latency_s``, 0 by default): the message reports the world as it was that long ago (5.3 estimated
+  the Kinect's at about 100 ms against the optical tracker's 20-40 ms).
 
 Deterministic: the same seed, world and call times give the same messages. `truth_id` tells which person of the
 world a track id follows (for scoring; a real sensor cannot know it).
@@ -70,6 +72,7 @@ True
 from __future__ import annotations
 
 import math
+from collections import deque
 from collections.abc import Mapping, Sequence
 from dataclasses import asdict, dataclass, field, fields
 from typing import Any
@@ -216,7 +219,7 @@ class SimulatedDepthSensor:
                  seed: int = 0, noise: DepthNoise | Mapping[str, Any] | None = None, joint_set: str = "kinect_v2",
                  face_tracking: bool = True, frame: str = "lab", walls: Sequence[Wall] = (),
                  acquire_s: float = 0.3, lose_s: float = 0.1, edge_margin_m: float = 0.15, max_people: int = 6,
-                 believed_pose: SensorPose | Mapping[str, Any] | None = None) -> None:
+                 believed_pose: SensorPose | Mapping[str, Any] | None = None, latency_s: float = 0.0) -> None:
         if joint_set not in ("kinect_v2", "all"):
             raise ValueError(f"sensor {name}: joint_set must be 'kinect_v2' or 'all', got {joint_set!r}")
         if frame not in ("lab", "sensor"):
@@ -237,6 +240,9 @@ class SimulatedDepthSensor:
         self.walls = tuple(walls)
         self.acquire_s, self.lose_s, self.edge_margin_m = float(acquire_s), float(lose_s), float(edge_margin_m)
         self.max_people = int(max_people)
+        if not 0.0 <= float(latency_s) <= 1.0:
+            raise ValueError(f"sensor {name}: latency_s must lie between 0 and 1 s, got {latency_s!r}")
+        self.latency_s = float(latency_s)
         self._eye = np.asarray(self.pose.position_m, dtype=float)
         self._rotation = self.pose.rotation()                 # sensor -> lab (true)
         believed = self.believed_pose.rotation()
@@ -254,6 +260,7 @@ class SimulatedDepthSensor:
         self._frame = 0
         self._last_s: float | None = None
         self._truth_of: dict[int, int] = {}
+        self._history: deque[tuple[float, dict[int, np.ndarray]]] = deque()
 
     # --- geometry ----------------------------------------------------------------------------------------------
     def to_sensor(self, points_m: np.ndarray) -> np.ndarray:
@@ -288,6 +295,8 @@ class SimulatedDepthSensor:
         dt = 1 / 30 if self._last_s is None else min(max(float(time_s) - self._last_s, 0.0), 1.0)
         self._last_s = float(time_s)
         self._frame += 1
+        if self.latency_s > 0:
+            people_truth = self._delayed(float(time_s), people_truth)
         ids = sorted(people_truth)
         for gone in set(self._candidates) - set(ids):
             del self._candidates[gone]
@@ -370,6 +379,13 @@ class SimulatedDepthSensor:
         people = [PersonPose(track.track_id, positions[k], confidence[k]) for k, track in enumerate(tracks)]
         return PoseMessage(self.name, float(time_s), self._frame, people)
 
+    def _delayed(self, time_s: float, people_truth: Mapping[int, np.ndarray]) -> Mapping[int, np.ndarray]:
+        """The world as it was ``latency_s`` ago (the newest frame at least that old; the oldest one at first)."""
+        self._history.append((time_s, {k: np.array(v, dtype=float) for k, v in people_truth.items()}))
+        while len(self._history) > 1 and self._history[1][0] <= time_s - self.latency_s + 1e-9:
+            self._history.popleft()
+        return self._history[0][1]
+
     def _measure(self, truth: np.ndarray, local: np.ndarray, inside: np.ndarray, near_edge: np.ndarray,
                  hidden: np.ndarray, gap: np.ndarray, finite: np.ndarray, tracks: Sequence[_Track], dt: float,
                  g: np.ndarray, u: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -443,7 +459,8 @@ class SimulatedDepthSensor:
                 "noise": asdict(self.noise), "joint_set": self.joint_set, "face_tracking": self.face_tracking,
                 "frame": self.frame, "walls": [[list(w.start_m), list(w.end_m), w.height_m] for w in self.walls],
                 "acquire_s": self.acquire_s, "lose_s": self.lose_s, "edge_margin_m": self.edge_margin_m,
-                "max_people": self.max_people, "believed_pose": self.believed_pose.to_dict()}
+                "max_people": self.max_people, "believed_pose": self.believed_pose.to_dict(),
+                "latency_s": self.latency_s}
 
     @classmethod
     def from_spec(cls, spec: Mapping[str, Any]) -> SimulatedDepthSensor:

@@ -60,6 +60,14 @@ ATTACHED = np.zeros((J, len(_SPEC)), dtype=bool)    # joint j is part of capsule
 for _c, _spec in enumerate(_SPEC):
     for _name in _spec[4]:
         ATTACHED[INDEX[_name], _c] = True
+# The torso's core joints are placed from the whole silhouette: the person's own limbs never hide them (an arm
+# hanging in front of the trunk, seen from the side, does not make a tracker lose the spine), nor their arms the
+# hips. Someone else in front still does.
+for _name in ("pelvis", "spine_mid", "neck"):
+    ATTACHED[INDEX[_name], :] = True
+for _c, _spec in enumerate(_SPEC):
+    if _spec[0].startswith(("upper_arm", "forearm", "hand")):
+        ATTACHED[INDEX["hip_l"], _c] = ATTACHED[INDEX["hip_r"], _c] = True
 FACE = np.array([INDEX[n] for n in ("nose", "eye_l", "eye_r", "ear_l", "ear_r")])
 FACING_LIMIT_COS = float(np.cos(np.radians(95.0)))   # a face point is seen while its surface faces the sensor
 

@@ -192,3 +192,19 @@ def test_nobody_missing_joints_and_the_wire(subject):
     assert person.joint("wrist_l") is None and person.joint("elbow_l") is not None
     back = PoseMessage.from_wire(message.to_wire())
     assert back.people[0].joint("elbow_l")[0] == pytest.approx(person.joint("elbow_l")[0], abs=1e-4)
+
+
+def test_latency_reports_the_world_as_it_was():
+    walker = Walker(3, random_body(np.random.default_rng(4)), [(2.5, -1.0), (2.5, 1.0)], speed_kmh=4.0)
+    world = World([walker])
+    sensor = SimulatedDepthSensor("k", FRONT, seed=16, latency_s=0.1, noise={"fit_sd_m": 0, "bias_sd_m": 0})
+    now, then = [], []
+    for k in range(45):
+        message = sensor.observe(k / 30, world.truth(k / 30))
+        if k > 20:
+            pelvis = message.people[0].positions_m[INDEX["pelvis"]]
+            now.append(np.linalg.norm(pelvis - world.truth(k / 30)[3][INDEX["pelvis"]]))
+            then.append(np.linalg.norm(pelvis - world.truth((k - 3) / 30)[3][INDEX["pelvis"]]))
+    assert np.mean(then) < 0.5 * np.mean(now)            # 0.1 s at 1.1 m/s: 11 cm behind
+    with pytest.raises(ValueError, match="latency_s"):
+        SimulatedDepthSensor("k", FRONT, latency_s=-1.0)
