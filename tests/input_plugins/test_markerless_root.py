@@ -157,3 +157,50 @@ def test_the_room_to_room_tree_in_processes_runs_in_lockstep(tmp_path):
     assert [c["role"] for c in stats["tree"]["children"]] == ["node", "node"]
     assert all(c["unanswered"] == 0 and c["frames"] == 60 for c in stats["tree"]["children"])
     assert set(seen["markerless.cells"][-1]) == {"room_a_left", "room_a_right"}
+
+
+SAMPLE = RIGS_DIR.parent.parent / "shared" / "data" / "images" / "mediapipe_samples_pose_test_image.jpg"
+
+
+@pytest.mark.slow
+def test_the_webcam_rig_on_a_video_of_a_person_gives_the_fused_patient(tmp_path):
+    from input_plugins.devices.markerless.webcam import probe
+    from mocap.markerless.mediapipe_pose import mediapipe_missing
+    if mediapipe_missing() is not None or not SAMPLE.is_file():
+        pytest.skip(f"needs mediapipe ({mediapipe_missing() or 'installed'}) and {SAMPLE} ({probe()})")
+    import cv2
+    image = cv2.imread(str(SAMPLE))
+    video = tmp_path / "person.avi"
+    writer = cv2.VideoWriter(str(video), cv2.VideoWriter_fourcc(*"MJPG"), 30.0, (image.shape[1], image.shape[0]))
+    for _ in range(10):
+        writer.write(image)
+    writer.release()
+    doc = yaml.safe_load((RIGS_DIR / "webcam.yaml").read_text())
+    root = doc["graph"]["inputs"][0]
+    root["tree"][0].update(device=str(video), loop=True, position_m=[3.0, 0.0, 1.0], pitch_deg=0)
+    root["treadmill_m"] = [0.5, 0.0, 2.0, 1.0]          # wherever the sample person sits in front of the camera
+    path = tmp_path / "webcam.yaml"
+    path.write_text(yaml.safe_dump(doc))
+    clock = SteppedClock()
+    graph = load_rig(path, registry(), Context(clock=clock, bus=SignalBus(clock)))
+    graph.open()
+    seen: dict = {}
+    graph.tap(lambda s: seen.setdefault(s.stream, []).append(s.value))
+    root_node = next(n for n in graph.nodes if n.type_name == "markerless_root")
+    import time
+    progress_s, frames = time.monotonic(), 0
+    try:
+        while not any(f["person"] is not None for f in seen.get("markerless.fused", [])):
+            clock.advance(1 / 30)
+            graph.poll()
+            assert not root_node.lost, root_node.last_error
+            cells = root_node.node.children[0].frames if root_node.node else 0
+            if cells > frames:
+                frames, progress_s = cells, time.monotonic()
+            assert time.monotonic() - progress_s < 120.0, "the webcam cell stalled"
+            time.sleep(0.005)
+    finally:
+        graph.close()
+    assert set(seen["markerless.cells"][-1]) == {"webcam"}
+    fused = seen["markerless.fused"][-1]["joints"]
+    assert {"nose", "eye_l", "ear_r", "shoulder_l", "wrist_r"} <= set(fused)        # MediaPipe's face points too

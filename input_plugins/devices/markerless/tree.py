@@ -472,7 +472,10 @@ class TreeNode:
                 self._mark_dead(child, f"no hello within {self.startup_s:g} s")
             elif child.ready and child.owing_since_s is not None and now - child.owing_since_s > self.silent_s:
                 self._mark_dead(child, f"silent for {now - child.owing_since_s:.1f} s")
-            elif child.ready and not child.triggered and now - child.last_message_s > self.silent_s:
+            elif child.ready and not child.triggered and now - child.last_message_s > (
+                    self.silent_s if child.frames else self.startup_s):
+                # A free-running sensor's first frame may take long (a detector's model loading): it has
+                # startup_s for that one, silent_s for every one after.
                 self._mark_dead(child, f"silent for {now - child.last_message_s:.1f} s")
             elif child.ready and child.restarts and child.frames and child.backoff_s > BACKOFF_START_S \
                     and now - child.retry_at_s > BACKOFF_MAX_S:
