@@ -22,7 +22,8 @@ Alignment (`compare_trial`): the **time** offset and rate of each system against
 frame-independent, z-scored signals (the distances hand-hand, hand-head and hand-pelvis: no axes or units needed),
 over a grid of rates and offsets; then the **space**: each system's points onto the optical system's by a
 weighted, outlier-down-weighting (IRLS) rigid fit (Kinect) or similarity fit (BlazePose: its units are not
-metres), over all aligned frames. The comparison is therefore in the optical lab, on the Kinect's 30 Hz time base.
+metres, and its relative depth needs a scale of its own), over all aligned frames. The comparison is therefore
+in the optical lab, on the Kinect's 30 Hz time base.
 The rigid fit removes any constant offset between where a Kinect joint sits and where the ART target is stuck on
 the body (the targets sit on the skin, the joints inside), so the positions compared are "after the best rigid
 fit": what is left is the disagreement that changes over the trial.
@@ -388,14 +389,29 @@ class Fit:
     translation_m: np.ndarray       # (3,)
     scale: float                    # 1 for a rigid fit
     rms_m: float                    # of the points after the fit (inliers and outliers)
+    depth_scale: float = 1.0        # the own z axis's extra scale (BlazePose's relative depth is not x's scale)
 
     def apply(self, points: np.ndarray) -> np.ndarray:
-        return np.asarray(self.scale * points @ self.rotation.T + self.translation_m)
+        own = points * [1.0, 1.0, self.depth_scale]
+        return np.asarray(self.scale * own @ self.rotation.T + self.translation_m)
 
 
-def fit_points(own: np.ndarray, lab: np.ndarray, scale: bool = False, iterations: int = 10) -> Fit:
+DEPTH_SCALES = np.round(np.arange(0.0, 1.51, 0.05), 2)      # 0: the depth is worth nothing
+
+
+def fit_points(own: np.ndarray, lab: np.ndarray, scale: bool = False, iterations: int = 10,
+               depth_scale: bool = False) -> Fit:
     """lab ≈ s R own + t over (n, 3) pairs (NaN rows ignored), outliers down-weighted (Huber-like IRLS with a
-    scale from the median residual)."""
+    scale from the median residual). ``depth_scale``: also a scale k of own's z axis (lab ≈ s R diag(1, 1, k)
+    own + t), the best of `DEPTH_SCALES` by the median residual -- for an image-based pose whose depth is
+    relative (on KERAAL's video the best is 0: BlazePose's stored z only adds error, so it is compared in the image
+    plane, scaled to metres)."""
+    if depth_scale:
+        fits = [fit_points(own * [1.0, 1.0, k], lab, scale, iterations) for k in DEPTH_SCALES]
+        medians = [_median_residual(f, own * [1.0, 1.0, k], lab) for f, k in zip(fits, DEPTH_SCALES, strict=True)]
+        best = int(np.argmin(medians))
+        found = fits[best]
+        return Fit(found.rotation, found.translation_m, found.scale, found.rms_m, float(DEPTH_SCALES[best]))
     ok = np.isfinite(own).all(axis=1) & np.isfinite(lab).all(axis=1)
     a, b = own[ok], lab[ok]
     if len(a) < 3:
@@ -420,6 +436,11 @@ def fit_points(own: np.ndarray, lab: np.ndarray, scale: bool = False, iterations
         weights = np.where(residual <= limit, 1.0, limit / np.maximum(residual, 1e-12))
     residual = np.linalg.norm(s * a @ rotation.T + translation - b, axis=1)
     return Fit(rotation, translation, s, float(np.sqrt(np.mean(residual ** 2))))
+
+
+def _median_residual(fit: Fit, own: np.ndarray, lab: np.ndarray) -> float:
+    residual = np.linalg.norm(fit.apply(own) - lab, axis=1)
+    return float(np.nanmedian(residual))
 
 
 # --- the measures -----------------------------------------------------------------------------------------------
@@ -543,7 +564,8 @@ class TrialComparison:
         row: dict[str, Any] = {"measure": f"position.{point}_m", "unit": "m", "system": system,
                                "reference": self.reference, "frames": int(ok.sum()),
                                "note": "after the best rigid fit" if system == "kinect" else
-                               "after the best similarity fit (BlazePose has no metric scale)"}
+                               "after the best similarity fit, its depth scaled apart (BlazePose has no metric "
+                               "scale)"}
         if ok.sum() < 3:
             row.update({"rms": None, "median": None, "p95": None, "rms_about_mean": None})
             return row
@@ -560,7 +582,8 @@ class TrialComparison:
                 "duration_s": round(float(np.ptp(self.time_s)), 3),
                 "sync": {s: {"rate_hz": round(v.rate_hz, 2), "offset_s": round(v.offset_s, 3),
                              "correlation": round(v.correlation, 3)} for s, v in self.sync.items()},
-                "fits": {s: {"scale": round(f.scale, 4), "rms_m": round(f.rms_m, 4)} for s, f in self.fits.items()},
+                "fits": {s: {"scale": round(f.scale, 4), "depth_scale": f.depth_scale, "rms_m": round(f.rms_m, 4)}
+                         for s, f in self.fits.items()},
                 "kinect_placement": self.kinect_placement(), "notes": self.notes}
 
 
@@ -626,7 +649,7 @@ def compare_trial(kinect_path: Path | str, vicon_path: Path | str, blazepose_pat
     fits = {"vicon": Fit(np.eye(3), np.zeros(3), 1.0, 0.0)}
     for system in (s for s in resampled if s != "vicon"):
         own = np.concatenate([resampled[system].points[p] for p in POINTS])
-        fits[system] = fit_points(own, stacked_lab, scale=system == "blazepose")
+        fits[system] = fit_points(own, stacked_lab, scale=system == "blazepose", depth_scale=system == "blazepose")
     in_lab = {s: _transformed(t, fits[s]) for s, t in resampled.items()}
     neutral = time_s <= time_s[0] + NEUTRAL_S
     body_axes = _body_axes(in_lab["vicon"], neutral)
@@ -634,7 +657,8 @@ def compare_trial(kinect_path: Path | str, vicon_path: Path | str, blazepose_pat
     notes = {"time_base": "the Kinect's 30 Hz frames that every system covers",
              "neutral": f"the first {NEUTRAL_S:g} s of that span (angles are changes from it)",
              "vicon_targets": "KeraalDataset doc/readme_files_format.txt 1.1 (order of the 17 ART targets)",
-             "blazepose": "mirror and sides undone; 16:9 video assumed; a similarity fit gives it metres"}
+             "blazepose": "mirror and sides undone; 16:9 video assumed; a similarity fit with its own depth scale "
+                          "gives it metres"}
     swaps = arm_targets(vicon)[1]
     if swaps:
         notes["vicon_target_check"] = "; ".join(swaps)
