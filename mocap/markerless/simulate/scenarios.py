@@ -18,7 +18,8 @@
   head, walking) for the frames' truth; a rig drives it from the game's ``body.state`` instead.
 
 Each returns a `Scenario`: ``sensors`` (`SimulatedDepthSensor`, with ``to_spec`` for a cell process), ``cameras``
-(`SimulatedRgbCamera`: each sensor's colour camera, 1280×720 at 84° like the Kinect v2's), ``world``,
+(`SimulatedRgbCamera`: each sensor's colour camera, 1280×720 at 84° like the Kinect v2's; with ``rgb_ring=n`` a
+ring of n cameras around the subject for triangulation), ``world``,
 ``duration_s``, ``rate_hz``, ``nodes`` ({node: [sensor names]}), who the subject is, and the truth: `truth_at`
 (time) and `truth_m` (frames, people, J, 3) over `times_s`. `Scenario.run` steps every sensor through every frame.
 
@@ -146,9 +147,24 @@ def colour_cameras(sensors: list[SimulatedDepthSensor], seed: int) -> list[Simul
     return cameras
 
 
-def walk_through(seed: int, bystander: bool = False, **sensor_options: Any) -> Scenario:
+def ring_of_cameras(seed: int, centre_m: tuple[float, float], count: int = 4, radius_m: float = 3.0,
+                    height_m: float = 1.8, width: int = 1280, height: int = 720, hfov_deg: float = 70.0
+                    ) -> list[SimulatedRgbCamera]:
+    """``count`` RGB cameras on a circle around ``centre_m`` (x, y), looking at it from ``height_m`` towards 1 m
+    above the floor, the first on the sensors' side (-x): a Pose2Sim-style rig for triangulation."""
+    cameras = []
+    for k in range(count):
+        angle = np.pi + 2 * np.pi * k / count
+        eye = (centre_m[0] + radius_m * np.cos(angle), centre_m[1] + radius_m * np.sin(angle), height_m)
+        camera = camera_looking_at(f"rgb_{k + 1}", eye, (centre_m[0], centre_m[1], 1.0), width, height, hfov_deg)
+        cameras.append(SimulatedRgbCamera(camera, seed=1000 * seed + 200 + k))
+    return cameras
+
+
+def walk_through(seed: int, bystander: bool = False, rgb_ring: int = 0, **sensor_options: Any) -> Scenario:
     """The 5.4.4.2 walk-through past three sensors (see the module docstring); ``sensor_options`` go to every
-    `SimulatedDepthSensor` (``joint_set``, ``noise``, ``frame`` ...)."""
+    `SimulatedDepthSensor` (``joint_set``, ``noise``, ``frame`` ...). ``rgb_ring`` > 0: that many RGB cameras
+    around the middle of the walk (`ring_of_cameras`, 4.5 m out) instead of the sensors' colour cameras."""
     rng = np.random.default_rng([seed, 5442])
     distance = float(rng.uniform(2.2, 2.6))
     speed = float(rng.uniform(3.5, 4.8))
@@ -166,9 +182,11 @@ def walk_through(seed: int, bystander: bool = False, **sensor_options: Any) -> S
         notes += f"; a therapist walking the other way at {near:.2f} m"
     sensors = three_sensors(seed, **sensor_options)
     duration = max(p.end_s for p in people) + 0.5
+    cameras = ring_of_cameras(seed, (distance, 0.0), rgb_ring, radius_m=4.5) if rgb_ring else \
+        colour_cameras(sensors, seed)
     return Scenario("walk_through", seed, sensors, World(people), duration,
                     {f"node_{k + 1}": [s.name] for k, s in enumerate(sensors)}, SUBJECT,
-                    colour_cameras(sensors, seed), [BYSTANDER] if bystander else [], notes=notes)
+                    cameras, [BYSTANDER] if bystander else [], notes=notes)
 
 
 ROOM_A_WALLS = (Wall((0.0, 2.5), (2.5, 2.5)), Wall((3.5, 2.5), (4.5, 2.5)))    # the door: x 2.5 .. 3.5
@@ -216,10 +234,11 @@ def patient_script(time_s: float) -> BodyState:
 
 
 def wide_area_lab(seed: int, bystander: bool = False, patient_seed: int = 23,
-                  patient_position_m: tuple[float, float] = (2.6, 0.5 * SENSOR_SPACING_M),
+                  patient_position_m: tuple[float, float] = (2.6, 0.5 * SENSOR_SPACING_M), rgb_ring: int = 0,
                   **sensor_options: Any) -> Scenario:
     """The game's patient on a treadmill before 5.4.4.2's three sensors (module docstring); ``patient_seed`` is
-    the `LiveSubject`'s (23: the default rig's simulated patient)."""
+    the `LiveSubject`'s (23: the default rig's simulated patient); ``rgb_ring`` > 0: that many RGB cameras around
+    the patient (`ring_of_cameras`) instead of the sensors' colour cameras."""
     rng = np.random.default_rng([seed, 5444])
     patient = LabPatient(PATIENT, seed=patient_seed, position_m=patient_position_m, heading_deg=180.0)
     people: list[Any] = [patient]
@@ -228,9 +247,10 @@ def wide_area_lab(seed: int, bystander: bool = False, patient_seed: int = 23,
         people.append(Walker(BYSTANDER, random_body(rng), [(near, 4.6), (near, -4.6)], float(rng.uniform(3.8, 5.0)),
                              start_s=float(rng.uniform(1.0, 4.0)), role="bystander"))
     sensors = three_sensors(seed, **sensor_options)
+    cameras = ring_of_cameras(seed, patient_position_m, rgb_ring) if rgb_ring else colour_cameras(sensors, seed)
     return Scenario("wide_area_lab", seed, sensors, World(people), 20.0,
                     {f"node_{k + 1}": [s.name] for k, s in enumerate(sensors)}, PATIENT,
-                    colour_cameras(sensors, seed), [BYSTANDER] if bystander else [], patient_script=patient_script,
+                    cameras, [BYSTANDER] if bystander else [], patient_script=patient_script,
                     notes=f"the patient at {patient_position_m} m, facing the sensors")
 
 

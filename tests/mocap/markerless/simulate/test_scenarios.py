@@ -82,3 +82,12 @@ def test_seeds_split_and_fix_the_scenario():
     assert np.array_equal(next(iter(a.run())).truth[1], next(iter(b.run())).truth[1])
     with pytest.raises(ValueError, match="unknown simulated scenario 'corridor'; choose from"):
         build("corridor", 0)
+
+
+def test_a_ring_of_rgb_cameras_sees_the_patient_from_all_sides():
+    scenario = build("wide_area_lab", TUNING_SEEDS[3], rgb_ring=4)
+    assert [c.name for c in scenario.cameras] == ["rgb_1", "rgb_2", "rgb_3", "rgb_4"]
+    frame = next(iter(scenario.run(with_cameras=True)))
+    assert all(len(frame.images[c.name].people) == 1 for c in scenario.cameras)
+    walk = build("walk_through", TUNING_SEEDS[3], rgb_ring=3)
+    assert len(walk.cameras) == 3
