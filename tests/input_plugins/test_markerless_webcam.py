@@ -277,3 +277,48 @@ def test_charuco_bad_inputs_are_named():
     with_roll = rolled @ Rotation.from_euler("z", 7.0, degrees=True).as_matrix()   # about the OpenCV view axis
     yaw, pitch, roll = sensor_angles_deg(with_roll)
     assert (round(yaw, 6), round(pitch, 6), round(roll, 6)) == (30.0, 10.0, 7.0)
+
+
+@needs_mediapipe
+def test_an_unplugged_camera_is_reported_after_its_last_poses(monkeypatch):
+    import cv2
+
+    class FakeCamera:
+        """A camera that delivers three grey frames, then nothing (unplugged)."""
+        def __init__(self, device):
+            self.left, self.asked = 3, {}
+
+        def isOpened(self):
+            return True
+
+        def set(self, prop, value):
+            self.asked[prop] = value
+            return True
+
+        def read(self):
+            if self.left == 0:
+                return False, None
+            self.left -= 1
+            return True, np.full((120, 160, 3), 100, np.uint8)
+
+        def release(self):
+            pass
+
+    monkeypatch.setattr(cv2, "VideoCapture", FakeCamera)
+    worker = WebcamWorker({"device": "0", "cell": "live"})
+    try:
+        got, deadline = [], time.monotonic() + STALL_S
+        while time.monotonic() < deadline:
+            try:
+                got += worker.read()
+            except OSError as error:
+                assert "camera '0' gave no frame (unplugged?)" in str(error)
+                break
+            time.sleep(0.01)
+        else:
+            pytest.fail("the unplugged camera was never reported")
+    finally:
+        worker.close()
+    assert len(got) == 3 and all(m.people == [] for m in got)      # what it gave before it went is delivered
+    assert worker.source.capture.asked == {cv2.CAP_PROP_FRAME_WIDTH: 640, cv2.CAP_PROP_FRAME_HEIGHT: 480}
+    assert got[0].time_s > 0 and got[0].time_s < got[-1].time_s                      # a live camera's clock
