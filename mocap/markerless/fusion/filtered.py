@@ -102,7 +102,7 @@ class FilteredFuser:
     def __init__(self, rate_hz: float = 30.0, sigma_m: float = 0.04, confidence_power: float = 2.0,
                  gate_sigma: float = 3.0, max_coast_s: float = 0.5, bone_stiffness: float = 0.8,
                  bone_min_samples: int = 15, process_noise: np.ndarray | None = None,
-                 adapt_cells: bool = False, absolute_power: float = 2.0, max_correction_m_s: float = 2.0,
+                 adapt_cells: bool = False, absolute_power: float = 2.0, max_correction_m_s: float = 1.5,
                  derive_pelvis: bool = True, associator: Associator | None = None) -> None:
         self.derive_pelvis = derive_pelvis
         self.absolute_power = absolute_power

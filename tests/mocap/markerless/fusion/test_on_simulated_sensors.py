@@ -1,0 +1,107 @@
+"""The fusers, the patient choice and the extrinsics on helper C's simulated depth sensors (the 5.4.4.2
+walk-through), tuning seeds only (`mocap.markerless.simulate.scenarios.TUNING_SEEDS`: report seeds are for G's
+benchmark and must not be tuned on)."""
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+scenarios = pytest.importorskip("mocap.markerless.simulate.scenarios",
+                                reason="the simulated sensors (mocap.markerless.simulate) are not here yet")
+
+from mocap.markerless.extrinsics import estimate_extrinsics  # noqa: E402
+from mocap.markerless.fusion import FilteredFuser, ThesisFuser  # noqa: E402
+from mocap.markerless.fusion.patient import PatientSelector  # noqa: E402
+from mocap.markerless.joints import INDEX  # noqa: E402
+
+SEED = scenarios.TUNING_SEEDS[0]
+
+
+def _score(scenario):
+    frames = list(scenario.run())
+    names = [s.name for s in scenario.sensors]
+    fusers = {"thesis": ThesisFuser(), "best": FilteredFuser()}
+    error = {n: np.full((len(frames), 27), np.nan) for n in fusers}
+    single = np.full((len(names), len(frames), 27), np.nan)
+    ids = {n: set() for n in fusers}
+    jump = {n: 0.0 for n in fusers}
+    last = {n: None for n in fusers}
+    for k, frame in enumerate(frames):
+        truth = frame.truth[scenario.subject_id]
+        messages = [frame.messages[n] for n in names]
+        for name, fuser in fusers.items():
+            near = [p for p in fuser.update(frame.time_s, messages)
+                    if np.nanmean(np.linalg.norm(p.positions_m - truth, axis=1)) < 0.5]
+            if near:
+                error[name][k] = np.linalg.norm(near[0].positions_m - truth, axis=1)
+                ids[name].add(near[0].person_id)
+                if last[name] is not None:
+                    beyond = (near[0].positions_m - last[name][0]) - (truth - last[name][1])
+                    jump[name] = max(jump[name], float(np.nanmax(np.linalg.norm(beyond, axis=1))))
+                last[name] = (near[0].positions_m.copy(), truth)
+            else:
+                last[name] = None
+        for s, message in enumerate(messages):
+            for person in message.people:
+                e = np.linalg.norm(person.positions_m - truth, axis=1)
+                if np.nanmean(e) < 0.5:
+                    single[s, k] = e
+    return error, single, ids, jump
+
+
+@pytest.fixture(scope="module")
+def walk():
+    return _score(scenarios.walk_through(SEED))
+
+
+def test_filtered_beats_each_sensor_and_the_thesis_on_the_simulated_walk_through(walk):
+    error, single, _, _ = walk
+    for s in range(single.shape[0]):
+        rows = np.isfinite(single[s]).any(axis=1)
+        e_single, e_thesis, e_best = (float(np.nanmean(e[rows])) for e in (single[s], error["thesis"], error["best"]))
+        # measured (seed 0): single 0.053/0.055/0.057 m, thesis 0.048/0.041/0.051, filtered 0.044/0.036/0.045
+        assert e_best < 0.88 * e_single and e_best < 0.95 * e_thesis, (s, e_single, e_thesis, e_best)
+
+
+def test_one_id_and_no_jump_over_10_cm_through_both_hand_overs(walk):
+    _, _, ids, jump = walk
+    assert len(ids["best"]) == 1
+    # measured (seed 0): 8.7 cm at worst for any joint in any frame (the thesis's merge: 25 cm); other tuning seeds
+    # reach 10-20 cm in a frame or two right after acquisition, at the frustum's edge, where the sensor clamps an
+    # inferred foot or elbow while it swings (a joint held still while the truth moves counts as a jump here)
+    assert jump["best"] < 0.10 < jump["thesis"]
+
+
+def test_the_therapist_walking_past_never_takes_the_avatar():
+    scenario = scenarios.walk_through(SEED, bystander=True)
+    names = [s.name for s in scenario.sensors]
+    fuser, chooser = FilteredFuser(), PatientSelector(anyone=True, dwell_s=0.3)
+    chosen, wrong = set(), 0
+    for frame in scenario.run():
+        patient = chooser.select(frame.time_s, fuser.update(frame.time_s, [frame.messages[n] for n in names]))
+        if patient is None:
+            continue
+        chosen.add(patient.person_id)
+        pelvis = patient.positions_m[INDEX["pelvis"]]
+        wrong += int(np.linalg.norm(pelvis - frame.truth[scenario.subject_id][INDEX["pelvis"]]) > 0.5)
+    assert len(chosen) == 1 and wrong == 0
+
+
+def test_extrinsics_of_neighbouring_sensors_from_the_walk_through():
+    scenario = scenarios.walk_through(SEED, frame="sensor")
+    a, b = scenario.sensors[0], scenario.sensors[1]
+    tracks = {a.name: ([], [], []), b.name: ([], [], [])}
+    for frame in scenario.run():
+        for name in tracks:
+            people = frame.messages[name].people
+            if people:
+                tracks[name][0].append(frame.time_s)
+                tracks[name][1].append(people[0].positions_m)
+                tracks[name][2].append(people[0].confidence)
+    fit = estimate_extrinsics(*(np.array(v) for v in tracks[a.name]), *(np.array(v) for v in tracks[b.name]))
+    truth = np.linalg.inv(a.sensor_to_lab) @ b.sensor_to_lab
+    angle = np.degrees(np.arccos(np.clip((np.trace(truth[:3, :3].T @ fit.rotation) - 1) / 2, -1, 1)))
+    shift = np.linalg.norm(fit.translation_m - truth[:3, 3])
+    # measured (seed 0): 4.4 cm, 0.75° from 328 pairs: two sensors 2.5 m apart see the subject at 2.4 m together
+    # for about half a second, and 0.75° is already 3 cm at the 2.4 m from B's origin to the data
+    assert angle < 2.0 and shift < 0.06, (angle, shift, fit.pairs)
