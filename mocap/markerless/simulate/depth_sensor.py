@@ -303,7 +303,7 @@ class SimulatedDepthSensor:
         self._truth_of = {}
         if not ids:
             return PoseMessage(self.name, float(time_s), self._frame, [])
-        truth = np.stack([np.asarray(people_truth[i], dtype=float).reshape(J, 3) for i in ids])   # (P, J, 3)
+        truth = np.stack([self._truth_array(i, people_truth[i]) for i in ids])                  # (P, J, 3)
         count = len(ids)
         flat = truth.reshape(-1, 3)
         finite = np.isfinite(flat).all(axis=1)
@@ -378,6 +378,13 @@ class SimulatedDepthSensor:
             gap.reshape(count, J)[r], finite2[r], tracks, dt, g[:, r], u[:, r])
         people = [PersonPose(track.track_id, positions[k], confidence[k]) for k, track in enumerate(tracks)]
         return PoseMessage(self.name, float(time_s), self._frame, people)
+
+    def _truth_array(self, person_id: int, value: Any) -> np.ndarray:
+        array = np.asarray(value, dtype=float)
+        if array.shape != (J, 3):
+            raise ValueError(f"sensor {self.name}: person {person_id}'s truth must be ({J}, 3) joint positions in "
+                             f"metres (mocap.markerless.joints.JOINTS order, NaN where unknown), got {array.shape}")
+        return array
 
     def _delayed(self, time_s: float, people_truth: Mapping[int, np.ndarray]) -> Mapping[int, np.ndarray]:
         """The world as it was ``latency_s`` ago (the newest frame at least that old; the oldest one at first)."""

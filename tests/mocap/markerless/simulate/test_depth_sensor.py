@@ -208,3 +208,11 @@ def test_latency_reports_the_world_as_it_was():
     assert np.mean(then) < 0.5 * np.mean(now)            # 0.1 s at 1.1 m/s: 11 cm behind
     with pytest.raises(ValueError, match="latency_s"):
         SimulatedDepthSensor("k", FRONT, latency_s=-1.0)
+
+
+def test_a_person_the_world_knows_nothing_about_and_a_malformed_truth():
+    sensor = SimulatedDepthSensor("k", FRONT, seed=17)
+    unknown = np.full((len(INDEX), 3), np.nan)
+    assert all(not sensor.observe(k / 30, {4: unknown}).people for k in range(15))
+    with pytest.raises(ValueError, match=r"person 4's truth must be \(27, 3\)"):
+        sensor.observe(1.0, {4: np.zeros((25, 3))})
