@@ -299,12 +299,9 @@ class MarkerlessRoot(FollowsPatient, Filter):
         self.emit(Sample(time_s, FUSED, fused))
         self.emit(Sample(time_s, COVERAGE, self._coverage(views, patient)))
         self.emit(Sample(time_s, PEOPLE, len(message.people)))
-        from mocap.markerless.joints import JOINTS
-        oriented = ([name for name, row in zip(JOINTS, patient.orientations_xyzw, strict=True)
-                     if np.isfinite(row).all()] if patient is not None and patient.orientations_xyzw is not None
-                    else [])
-        # Over the last second or so (the body's running average), so one dropped frame does not flip the table.
-        measures = self.body.supported_measures(self.body.recent_confidence(), oriented)
+        # Over the last second or so (the body's running view of the joints), so one dropped frame does not flip
+        # the table.
+        measures = self.body.measures()
         if measures != self._measures or time_s - self._measures_s >= MEASURES_EVERY_S:
             self._measures, self._measures_s = measures, time_s
             self.emit(Sample(time_s, MEASURES, measures))
