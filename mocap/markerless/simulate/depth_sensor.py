@@ -49,6 +49,11 @@ What it models, and the figures it uses:
 - **Latency** (``latency_s``, 0 by default): the message reports the world as it was that long ago (5.3 estimated
   the Kinect's at about 100 ms against the optical tracker's 20-40 ms).
 
+What the defaults give for a person standing and facing the sensor (tracked joints, 5 seeds × 10 s): rms error
+torso 1.1 / 1.8 / 2.6 / 3.2 cm, hands 2.1 / 3.4 / 4.8 / 5.9 cm, feet – / 4.4 / 6.4 / 7.9 cm at 1.5 / 2.5 / 3.5 /
+4.3 m (the feet are below the view at 1.5 m); frame-to-frame jitter of the hands 1.0 / 1.6 / 2.3 / 2.9 cm (so a
+still hand "moves" at 0.3–0.9 m/s, the disturbed velocities of 5.3). Inferred joints err by about 14 cm.
+
 Deterministic: the same seed, world and call times give the same messages. `truth_id` tells which person of the
 world a track id follows (for scoring; a real sensor cannot know it).
 
