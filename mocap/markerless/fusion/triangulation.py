@@ -122,20 +122,25 @@ def _project(proj: np.ndarray, point: np.ndarray) -> tuple[np.ndarray, np.ndarra
 
 
 def _reprojection(proj: np.ndarray, ideal: np.ndarray, point: np.ndarray) -> np.ndarray:
-    _, uv = _project(proj, np.nan_to_num(point))
-    return np.asarray(np.linalg.norm(uv - ideal, axis=2))
+    with np.errstate(invalid="ignore", divide="ignore"):
+        _, uv = _project(proj, np.nan_to_num(point))
+        return np.asarray(np.linalg.norm(uv - ideal, axis=2))
 
 
 def _refine(proj: np.ndarray, ideal: np.ndarray, weight: np.ndarray, point: np.ndarray) -> np.ndarray:
     """Gauss-Newton on the weighted reprojection error, all joints at once (3 × 3 normal equations each)."""
     ok = np.isfinite(point).all(axis=1) & ((weight > 0).sum(axis=0) >= 2)
     x = np.where(ok[:, None], point, 0.0)
+    used = weight > 0
     for _ in range(GAUSS_NEWTON_STEPS):
-        h, uv = _project(proj, x)
-        z = h[..., 2:]                                                   # (C, J, 1)
-        # d(uv)/dX = (P[:2, :3] z - h[:2] P[2, :3]) / z²
-        jac = (proj[:, None, :2, :3] * z[..., None] - h[..., :2, None] * proj[:, None, None, 2, :3]) / z[..., None] ** 2
-        residual = ideal - uv                                           # (C, J, 2)
+        with np.errstate(invalid="ignore", divide="ignore"):     # a camera not used may have the point in its plane
+            h, uv = _project(proj, x)
+            z = h[..., 2:]                                               # (C, J, 1)
+            # d(uv)/dX = (P[:2, :3] z - h[:2] P[2, :3]) / z²
+            jac = (proj[:, None, :2, :3] * z[..., None] - h[..., :2, None] * proj[:, None, None, 2, :3]) \
+                / z[..., None] ** 2
+        jac = np.where(used[..., None, None], jac, 0.0)
+        residual = np.where(used[..., None], ideal - uv, 0.0)           # (C, J, 2)
         w = weight[..., None, None]
         jtj = np.einsum("cjai,cjak->jik", jac * w, jac)
         jtr = np.einsum("cjai,cja->ji", jac * weight[..., None, None], residual)

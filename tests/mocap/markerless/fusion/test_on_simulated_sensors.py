@@ -105,3 +105,23 @@ def test_extrinsics_of_neighbouring_sensors_from_the_walk_through():
     # measured (seed 0): 4.4 cm, 0.75° from 328 pairs: two sensors 2.5 m apart see the subject at 2.4 m together
     # for about half a second, and 0.75° is already 3 cm at the 2.4 m from B's origin to the data
     assert angle < 2.0 and shift < 0.06, (angle, shift, fit.pairs)
+
+
+def test_triangulating_the_simulated_colour_cameras_keypoints():
+    from mocap.markerless.fusion.triangulation import triangulate
+    scenario = scenarios.build("wide_area_lab", SEED)
+    cameras = [c.camera for c in scenario.cameras]
+    errors = []
+    for k, frame in enumerate(scenario.run(with_cameras=True)):
+        if k % 5:
+            continue
+        px = np.full((len(cameras), 27, 2), np.nan)
+        confidence = np.zeros((len(cameras), 27))
+        for c, camera in enumerate(scenario.cameras):
+            for person in frame.images[camera.name].people:
+                if camera.truth_id(person.person_id) == scenario.subject_id:
+                    px[c], confidence[c] = person.keypoints_px, person.confidence
+        result = triangulate(cameras, px, confidence)
+        errors.append(np.linalg.norm(result.positions_m - frame.truth[scenario.subject_id], axis=1))
+    # measured (seed 0, every frame): median 2.6 cm, mean 3.1 cm, two views (the cameras sit side by side)
+    assert np.nanmedian(errors) < 0.04
