@@ -37,8 +37,9 @@ The measures (`MEASURES`, each system its own way, as the game would get them fr
   optical system from its head and chest targets' orientations; BlazePose from its ears and nose against its
   shoulders and hips; the Kinect from the Neck→Head direction against its shoulders and spine -- the Kinect gives
   the head no orientation and no face points, so it has no head **rotation** (reported as unavailable, not made up);
-- ``trunk.flexion_deg``, ``trunk.lateral_deg``, ``trunk.rotation_deg``: the upper trunk (pelvis→chest, and the
-  shoulder line's heading) against the neutral posture.
+- ``trunk.flexion_deg``, ``trunk.lateral_deg``, ``trunk.rotation_deg``: the upper trunk against the neutral
+  posture, decomposed like the head: the optical system's chest target's orientation; the others' frame of
+  pelvis→chest (up) and the shoulder line (left).
 
 `compare_trial(...).table()` returns one dict per measure and system against the optical reference: bias (mean
 difference), RMS difference, correlation, both systems' range (5th-95th percentile) and peak (the game's reach height
@@ -91,6 +92,13 @@ MEASURES: tuple[tuple[str, str], ...] = (
     ("trunk.rotation_deg", "deg"))
 KINECT_NO_HEAD_ROTATION = ("the Kinect v2 gives the head no orientation and no face points: axial head rotation "
                            "cannot be measured from it")
+ROW_NOTES = {
+    ("kinect", "head.flexion_deg"): "from the Neck→Head direction against the shoulders (no head orientation)",
+    ("kinect", "head.lateral_deg"): "from the Neck→Head direction: a turned trunk or head reads as a sideways tilt",
+    ("kinect", "trunk.rotation_deg"): "the shoulder line: the far shoulder is inferred when the trunk turns away",
+    ("blazepose", "head.rotation_deg"): "ears and nose in the image plane",
+    ("blazepose", "trunk.rotation_deg"): "the shoulder line in the image plane (its stored depth carries nothing)",
+}
 
 
 class KeraalError(ValueError):
@@ -471,25 +479,18 @@ def measures(track_lab: Track, neutral: np.ndarray, body_axes: np.ndarray) -> di
     p = track_lab.points
     frames = len(track_lab.time_s)
     out: dict[str, np.ndarray] = {"hand_l.height_m": p["hand_l"][:, 2], "hand_r.height_m": p["hand_r"][:, 2]}
-    up_lab = np.tile([0.0, 0.0, 1.0], (frames, 1))
-    # The upper trunk: pelvis -> chest up, the shoulder line left (every system has these points).
+    # The upper trunk: pelvis -> chest up, the shoulder line left (every system has these points); the optical
+    # system's chest target has its own orientation, which is better than a line between two skin targets (the
+    # chest's on the sternum, the hips' on the sacrum: that line leans forward, and turning it reads as tilting).
     trunk_up = p["chest"] - p["hips"]
     trunk_left = p["shoulder_l"] - p["shoulder_r"]
     torso = _frames(trunk_left, trunk_up)
-    forward, left = body_axes[:, 0], body_axes[:, 1]
-    trunk_dir = _unit(trunk_up)
-    out["trunk.flexion_deg"] = _since_neutral(np.degrees(np.arctan2(trunk_dir @ forward, trunk_dir @ up_lab[0])),
-                                              neutral)
-    out["trunk.lateral_deg"] = _since_neutral(np.degrees(np.arctan2(trunk_dir @ left, trunk_dir @ up_lab[0])),
-                                              neutral)
-    heading = np.degrees(np.arctan2(trunk_left @ (-forward), trunk_left @ left))   # shoulder line turned to the left
-    out["trunk.rotation_deg"] = _since_neutral(np.degrees(np.unwrap(np.radians(heading))), neutral)
-    # The head against the trunk, each system its own way.
     if track_lab.rotations:
         torso_r: np.ndarray | Rotation = track_lab.rotations["chest"]
         head_r: np.ndarray | Rotation = track_lab.rotations["head"]
         rotation_ok = True
     elif track_lab.face:
+        # The head against the trunk, each system its own way: BlazePose from its ears and nose ...
         face = track_lab.face
         ears = (face["ear_l"] + face["ear_r"]) / 2.0
         head_left = face["ear_l"] - face["ear_r"]
@@ -498,22 +499,26 @@ def measures(track_lab: Track, neutral: np.ndarray, body_axes: np.ndarray) -> di
         torso_r, head_r = torso, _frames(head_left, head_up)
         rotation_ok = True
     else:
+        # ... the Kinect from its Neck -> Head direction alone (no twist about it: no head rotation).
         neck = track_lab.neck if track_lab.neck is not None else p["chest"]
         head_up = p["head"] - neck
         torso_r, head_r = torso, _frames(trunk_left, head_up)
         rotation_ok = False
     torso_t, head_t = _relative_to_neutral(torso_r, neutral), _relative_to_neutral(head_r, neutral)
+    trunk = np.full((frames, 3), np.nan)
     angles = np.full((frames, 3), np.nan)
     for k in range(frames):
-        if np.isfinite(torso_t[k]).all() and np.isfinite(head_t[k]).all():
-            angles[k] = head_angles_deg(torso_t[k], head_t[k], body_axes)
+        if np.isfinite(torso_t[k]).all():
+            # The trunk against the lab since the neutral posture, decomposed as the head is (flexion, lateral,
+            # rotation about the body's left, forward and up axes).
+            trunk[k] = head_angles_deg(np.eye(3), torso_t[k], body_axes)
+            if np.isfinite(head_t[k]).all():
+                angles[k] = head_angles_deg(torso_t[k], head_t[k], body_axes)
+    out["trunk.flexion_deg"], out["trunk.lateral_deg"] = trunk[:, 0], trunk[:, 1]
+    out["trunk.rotation_deg"] = np.degrees(np.unwrap(np.radians(trunk[:, 2])))
     out["head.flexion_deg"], out["head.lateral_deg"] = angles[:, 0], angles[:, 1]
     out["head.rotation_deg"] = angles[:, 2] if rotation_ok else np.full(frames, np.nan)
     return out
-
-
-def _since_neutral(values: np.ndarray, neutral: np.ndarray) -> np.ndarray:
-    return np.asarray(values - np.nanmean(values[neutral]))
 
 
 # --- the comparison ---------------------------------------------------------------------------------------------
@@ -548,9 +553,11 @@ class TrialComparison:
         for system in (s for s in self.series if s != self.reference):
             for measure, unit in MEASURES:
                 a, b = reference[measure], self.series[system][measure]
-                rows.append(_row(measure, unit, system, self.reference, a, b,
-                                 KINECT_NO_HEAD_ROTATION if system == "kinect" and measure == "head.rotation_deg"
-                                 else ""))
+                row = _row(measure, unit, system, self.reference, a, b,
+                           KINECT_NO_HEAD_ROTATION if system == "kinect" and measure == "head.rotation_deg" else "")
+                if not row["note"]:
+                    row["note"] = ROW_NOTES.get((system, measure), "")
+                rows.append(row)
             for point in POINTS:
                 rows.append(self._position_row(system, point))
         return rows
