@@ -21,7 +21,8 @@ How:
   and the shoulder (hip) line, the head from the face points fitted to the person's face template (Kabsch), else
   from the sensor's head orientation (its frame matched to ours during calibration), else the swing of the
   neck-to-head line, the foot from ankle, heel and toe, every other bone by the
-  shortest swing of its parent-carried reference direction onto the observed bone. A joint not seen, or one whose
+  shortest swing of its reference direction, carried by the trunk, onto the observed bone (joints give a limb no
+  twist of its own). A joint not seen, or one whose
   bone is more than 30 % (8 cm) off its calibrated length (a detector's jump), is not used; its segment keeps its
   last rotation relative to its parent, or, for a foot without foot points, stands flat.
 - **Honest measures.** The movement parameters see only what was measured this frame: a wrist not seen gives no
@@ -49,7 +50,6 @@ True
 from __future__ import annotations
 
 import dataclasses
-import math
 from collections.abc import Collection, Mapping
 from typing import Any
 
@@ -190,16 +190,28 @@ def _mean_rotation(rotations: np.ndarray) -> np.ndarray:
     return np.asarray(u @ np.diag([1.0, 1.0, np.sign(np.linalg.det(u @ vt))]) @ vt)
 
 
-def _kabsch(template: np.ndarray, observed: np.ndarray, weight: np.ndarray) -> tuple[np.ndarray, float]:
-    """The rotation taking ``template`` points onto ``observed`` (weighted, centroids removed) and the scale."""
+def _det3(m: np.ndarray) -> float:
+    (a, b, c), (d, e, f), (g, h, i) = m.tolist()
+    return float(a * (e * i - f * h) - b * (d * i - f * g) + c * (d * h - e * g))
+
+
+def _kabsch(template: np.ndarray, observed: np.ndarray, weight: np.ndarray,
+            scale: bool = False) -> tuple[np.ndarray, float]:
+    """The rotation taking ``template`` points onto ``observed`` (weighted, centroids removed) and, when asked,
+    the scale."""
     w = weight / weight.sum()
     a = template - w @ template
     b = observed - w @ observed
     u, s, vt = np.linalg.svd(a.T @ (b * w[:, None]))
-    d = np.sign(np.linalg.det(vt.T @ u.T))
-    rotation = vt.T @ np.diag([1.0, 1.0, d]) @ u.T
+    v = vt.T
+    if _det3(u) * _det3(vt) < 0:
+        v[:, 2] = -v[:, 2]
+        s[2] = -s[2]
+    rotation = v @ u.T
+    if not scale:
+        return rotation, 1.0
     spread = float((w * (a * a).sum(axis=1)).sum())
-    return rotation, float((s[0] + s[1] + d * s[2]) / spread) if spread > 0 else 1.0
+    return rotation, float(s.sum() / spread) if spread > 0 else 1.0
 
 
 def _face_spread_ok(points: np.ndarray) -> bool:
@@ -232,7 +244,8 @@ class _Joints:
 
     def __init__(self, person: PersonPose, min_confidence: float, spine_fraction: float) -> None:
         positions = np.asarray(person.positions_m, dtype=float).reshape(_J, 3) * 1000.0
-        confidence = np.nan_to_num(np.asarray(person.confidence, dtype=float).reshape(_J))
+        confidence = np.asarray(person.confidence, dtype=float).reshape(_J)
+        confidence = np.where(np.isfinite(confidence), confidence, 0.0)
         e = np.full((_J + 3, 3), np.nan)
         e[:_J] = positions
         ok = np.zeros(_J + 3, dtype=bool)
@@ -360,7 +373,7 @@ class _Calibration:
         points = joints.p[[INDEX[name] for name in FACE]]
         face_rotation = None
         if _face_spread_ok(points[seen]):
-            rotation, scale = _kabsch(FACE_TEMPLATE_M[seen] * 1000.0, points[seen], np.ones(int(seen.sum())))
+            rotation, scale = _kabsch(FACE_TEMPLATE_M[seen] * 1000.0, points[seen], np.ones(int(seen.sum())), True)
             local = (points - points[seen].mean(axis=0)) @ rotation + scale * FACE_TEMPLATE_M[seen].mean(axis=0) \
                 * 1000.0
             local[~seen] = np.nan
@@ -598,12 +611,13 @@ class MarkerlessBody:
         leaves = set(self._check_b.tolist()) - set(self._check_a.tolist())
         self._leaf = np.zeros(_J, dtype=bool)
         self._leaf[list(leaves)] = True
-        self._levels = []
-        for level in LEVELS:
-            self._levels.append((np.array([SEG[n] for n in level]), np.array([SEG[PARENT[n] or ""] for n in level]),
-                                 np.array([INDEX[LIMB_BONES[n][0]] for n in level]),
-                                 np.array([INDEX[LIMB_BONES[n][1]] for n in level]),
-                                 np.array([LIMB_BONES[n][2] for n in level], dtype=float)))
+        limbs = [n for level in LEVELS for n in level]      # parents before children
+        trunk = {"upper_arm": "upper_torso", "forearm": "upper_torso", "hand": "upper_torso",
+                 "thigh": "lower_torso", "shank": "lower_torso"}
+        self._limbs = (np.array([SEG[n] for n in limbs]), np.array([SEG[trunk[n[:-2]]] for n in limbs]),
+                       np.array([INDEX[LIMB_BONES[n][0]] for n in limbs]),
+                       np.array([INDEX[LIMB_BONES[n][1]] for n in limbs]),
+                       np.array([LIMB_BONES[n][2] for n in limbs], dtype=float)[:, :, None])
         self._feet = np.array([SEG["foot_l"], SEG["foot_r"]])
         self._foot_joints = [np.array([INDEX[f"{j}_{s}"] for s in ("l", "r")]) for j in ("ankle", "heel", "foot")]
         self._toe_direction = _unit(self.model.marker_local_mm[self._feet])
@@ -671,16 +685,21 @@ class MarkerlessBody:
         else:
             world[lt] = upper @ relative[lt]
         head_rotation = self._head(joints, world, measured)
-        # Bones: the shortest swing of the parent-carried T-pose direction onto the observed one, level by level.
-        for seg, par, proximal, distal, reference in self._levels:
-            d = e[distal] - e[proximal]
-            length = np.sqrt(np.einsum("ij,ij->i", d, d))
-            valid = ok[proximal] & ok[distal] & (length > 1.0)
-            base = world[par]
-            carried = np.einsum("kij,kj->ki", base, reference)
-            target = np.where(valid[:, None], d / np.where(valid, length, 1.0)[:, None], carried)
-            world[seg] = np.where(valid[:, None, None], _swing(carried, target) @ base, base @ relative[seg])
-            measured[seg] = valid
+        # Bones: the shortest swing of the trunk-carried T-pose direction onto the observed one (the joints give
+        # a limb no twist of its own); a bone not seen keeps its last rotation relative to its parent.
+        seg, trunk, proximal, distal, reference = self._limbs
+        d = e[distal] - e[proximal]
+        length = np.sqrt(np.einsum("ij,ij->i", d, d))
+        valid = ok[proximal] & ok[distal] & (length > 1.0)
+        base = world[trunk]
+        carried = (base @ reference)[:, :, 0]
+        target = np.where(valid[:, None], d / np.where(valid, length, 1.0)[:, None], carried)
+        world[seg] = _swing(carried, target) @ base
+        measured[seg] = valid
+        if not valid.all():
+            parent = self.model.parent
+            for k in seg[~valid]:
+                world[k] = world[parent[k]] @ relative[k]
         # Feet: ankle, heel and toe give the whole rotation; ankle and toe a swing of the flat foot; else flat.
         ankle, heel, toe = (e[k] for k in self._foot_joints)
         a_ok, h_ok, t_ok = (ok[k] for k in self._foot_joints)
@@ -773,10 +792,11 @@ class MarkerlessBody:
 
 
 def _finite(value: Any) -> bool:
+    """False for a number or a position with a NaN in it (a point that was not seen this frame)."""
     if isinstance(value, float):
-        return math.isfinite(value)
-    if isinstance(value, tuple) and value and isinstance(value[0], float):
-        return all(math.isfinite(v) for v in value if isinstance(v, float))
+        return value == value
+    if isinstance(value, tuple) and len(value) == 3 and isinstance(value[0], float):
+        return value[0] == value[0] and value[1] == value[1] and value[2] == value[2]
     return True
 
 
