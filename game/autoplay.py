@@ -14,6 +14,10 @@ the arm on the button's side and holds it where the body pointer (`game.body_poi
 correcting by what it sees on the screen, until the dwell ring is full (a screenshot is taken half-way). A profile
 with the pointer off, or a rig without a simulated patient that can point, chooses with the keys as before.
 
+On a markerless rig (a ``markerless_root`` publishing its cells on the bus) it also opens the Tab panel once in each
+mini-game, after the mid-play screenshot, for a picture of each cell's and the fused stick figure, and Configure >
+Tracking and measures for a picture of the measures table; on a marker rig the tour is unchanged.
+
 With ``loop=True`` (``main.py --autoplay-loop``, the soak benchmark) the tour does not end: back on the ship with
 everything visited, the director starts the same tour again, round after round, until ``--seconds`` stops the run::
 
@@ -59,6 +63,11 @@ class Director:
         self._unchanged_s = 0.0
         self._aim_correction = None             # metres added to the aim while pointing (numpy array)
         self._pointing = False
+        self._panel_shot = 0                    # the Tab panel's picture in a game: 1 opened, 2 taken
+        self._tracking_seen = False             # Configure > Tracking and measures pictured (markerless rigs)
+
+    def _markerless(self) -> bool:
+        return self.app.bus.value("markerless.cells") is not None
 
     # --- helpers ---------------------------------------------------------------------------------
     def shot(self, tag: str) -> None:
@@ -79,6 +88,7 @@ class Director:
             self._scene = scene
             self.visits[scene.name] = self.visits.get(scene.name, 0) + 1
             self.frames, self.time_s, self.step = 0, 0.0, 0
+            self._panel_shot = 0
         self.frames += 1
         self.time_s += dt_s
         getattr(self, f"_on_{scene.name}")(scene)
@@ -170,6 +180,13 @@ class Director:
         elif abs(self.time_s - MINIGAME_MID_S) < 1e-6 or (self.step == 0 and self.time_s > MINIGAME_MID_S):
             self.shot("mid")
             self.step = 1
+            if self._markerless():
+                self.app.overlays.toggle_panel()       # painted by this frame's overlays, pictured on the next
+                self._panel_shot = 1
+        elif self._panel_shot == 1:
+            self.shot("rig")
+            self.app.overlays.toggle_panel()
+            self._panel_shot = 2
         if scene.game.finished and self.step < 2:
             self.shot("end")
             self.step = 2
@@ -298,6 +315,15 @@ class Director:
             self.app.controls.inject("back")
             self.step = 7
         elif self.step == 7:
+            if self._markerless() and not self._tracking_seen and not self.visits.get("calibration"):
+                if scene.tracking is None:
+                    self.choose(scene.menu, "tracking")
+                    self.frames = 0
+                elif self.frames >= self.dwell:
+                    self.shot("tracking")
+                    self.app.controls.inject("back")
+                    self._tracking_seen = True
+                return
             self.choose(scene.menu, "calibration" if not self.visits.get("calibration") else "back")
 
     def _on_calibration(self, scene) -> None:
