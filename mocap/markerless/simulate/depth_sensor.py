@@ -76,10 +76,11 @@ True
 """
 from __future__ import annotations
 
+import inspect
 import math
 from collections import deque
 from collections.abc import Mapping, Sequence
-from dataclasses import asdict, dataclass, field, fields
+from dataclasses import asdict, dataclass, fields
 from typing import Any
 
 import numpy as np
@@ -194,9 +195,7 @@ class SensorPose:
 @dataclass
 class _Track:
     track_id: int
-    bias_unit: np.ndarray                     # (J, 3) standard normal, drawn at acquisition
-    fit_unit: np.ndarray = field(default_factory=lambda: np.zeros((J, 3)))
-    wander_unit: np.ndarray = field(default_factory=lambda: np.zeros((J, 3)))
+    state: np.ndarray       # (3, J, 3) in units of their sd: the bias (drawn at acquisition), fit and wander (AR(1))
 
 
 @dataclass
@@ -361,7 +360,9 @@ class SimulatedDepthSensor:
             if cand.track is None:
                 cand.in_view_s = cand.in_view_s + dt if core_in and seen_share >= ACQUIRE_FRACTION else 0.0
                 if cand.in_view_s >= self.acquire_s - 1e-9 and tracked_now < self.max_people:
-                    cand.track = _Track(self._next_id, self._rng.standard_normal((J, 3)))
+                    state = np.zeros((3, J, 3))
+                    state[0] = self._rng.standard_normal((J, 3))
+                    cand.track = _Track(self._next_id, state)
                     self._next_id += 1
                     tracked_now += 1
                     cand.out_s = 0.0
@@ -377,9 +378,9 @@ class SimulatedDepthSensor:
                 self._truth_of[cand.track.track_id] = person_id
         if not rows:
             return PoseMessage(self.name, float(time_s), self._frame, [])
-        r = np.asarray(rows)
+        r: slice | np.ndarray = slice(None) if len(rows) == count else np.asarray(rows)
         positions, confidence = self._measure(
-            truth[r], local.reshape(count, J, 3)[r], inside2[r], near2[r] & ~inside2[r], hidden.reshape(count, J)[r],
+            truth[r], local.reshape(count, J, 3)[r], inside2[r], near2[r], hidden.reshape(count, J)[r],
             gap.reshape(count, J)[r], finite2[r], tracks, dt, g[:, r], u[:, r])
         people = [PersonPose(track.track_id, positions[k], confidence[k]) for k, track in enumerate(tracks)]
         return PoseMessage(self.name, float(time_s), self._frame, people)
@@ -398,49 +399,53 @@ class SimulatedDepthSensor:
             self._history.popleft()
         return self._history[0][1]
 
-    def _measure(self, truth: np.ndarray, local: np.ndarray, inside: np.ndarray, near_edge: np.ndarray,
+    def _measure(self, truth: np.ndarray, local: np.ndarray, inside: np.ndarray, near: np.ndarray,
                  hidden: np.ndarray, gap: np.ndarray, finite: np.ndarray, tracks: Sequence[_Track], dt: float,
                  g: np.ndarray, u: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """The tracked people's reported joints (T, J, 3) and confidences (T, J), all at once."""
+        """The tracked people's reported joints (T, J, 3) and confidences (T, J), all at once (few, whole-array
+        operations: this runs for every sensor and frame)."""
         n = self.noise
         distance = np.maximum(local[..., 0], self.range_m[0])                          # (T, J)
-        inferred = (inside & hidden) | near_edge
+        near_edge = near & ~inside
+        occluded = inside & hidden
         tracked = inside & ~hidden
-        confidence = TRACKED * tracked + INFERRED * (inferred & ~tracked)
-        confidence[:, ~self._given] = NOT_TRACKED
-        confidence[~finite] = NOT_TRACKED
+        inferred = occluded | near_edge
+        confidence = (TRACKED * tracked + INFERRED * inferred) * (self._given & finite)
         if self.joint_set == "kinect_v2" and self.face_tracking:
             face_ok = tracked[:, KINECT_FACE].all(axis=1) & self._faces_towards(truth)
             confidence[:, KINECT_FACE] = np.where(face_ok, TRACKED, NOT_TRACKED)[:, None]
-        measured = local.copy()
+        measured = local
         if near_edge.any():      # a limb beyond the frustum's edge is fitted onto the edge of the depth image
+            measured = local.copy()
             m = measured[near_edge]
             limit_y, limit_z = m[:, 0] * self._tan[0], m[:, 0] * self._tan[1]
-            m[:, 1] = np.clip(m[:, 1], -limit_y, limit_y)
-            m[:, 2] = np.clip(m[:, 2], -limit_z, limit_z)
+            m[:, 1] = np.minimum(np.maximum(m[:, 1], -limit_y), limit_y)
+            m[:, 2] = np.minimum(np.maximum(m[:, 2], -limit_z), limit_z)
             measured[near_edge] = m
         # The sensor's frame: the line of sight's unit vector (T, J, 3), jitter across and along it.
         ray = local / np.maximum(np.sqrt((local * local).sum(axis=-1, keepdims=True)), 1e-9)
         along = (g[0] * ray).sum(axis=-1, keepdims=True) * ray
         jitter = ((n.lateral_a + n.lateral_b * distance)[..., None] * (g[0] - along)
                   + (n.depth_a + n.depth_b * distance * distance)[..., None] * along)
+        # The correlated parts: each track's (bias, fit, wander) in units of their sd; fit and wander AR(1).
         rho_fit = math.exp(-dt / n.fit_tau_s) if n.fit_tau_s > 0 else 0.0
         rho_w = math.exp(-dt / n.inferred_tau_s) if n.inferred_tau_s > 0 else 0.0
-        fit = rho_fit * np.stack([t.fit_unit for t in tracks]) + math.sqrt(1 - rho_fit ** 2) * g[1]
-        wander = rho_w * np.stack([t.wander_unit for t in tracks]) + math.sqrt(1 - rho_w ** 2) * g[2]
-        bias = np.stack([t.bias_unit for t in tracks])
+        state = np.stack([t.state for t in tracks])                                   # (T, 3, J, 3)
+        state[:, 1:] = (np.array([rho_fit, rho_w])[None, :, None, None] * state[:, 1:]
+                        + np.array([math.sqrt(1 - rho_fit ** 2), math.sqrt(1 - rho_w ** 2)])[None, :, None, None]
+                        * np.moveaxis(g[1:3], 0, 1))
         for k, track in enumerate(tracks):
-            track.fit_unit, track.wander_unit = fit[k], wander[k]
-        at_range = (distance / 2.5)[..., None]
-        error = JOINT_FACTOR[None, :, None] * (jitter + (n.fit_sd_m * fit + n.bias_sd_m * bias) * at_range)
+            track.state = state[k]
+        error = JOINT_FACTOR[None, :, None] * (
+            jitter + (n.bias_sd_m * state[:, 0] + n.fit_sd_m * state[:, 1]) * (distance * (1 / 2.5))[..., None])
         # An inferred joint: pulled towards the sensor (onto the occluder's surface) and wandering.
-        pull = np.where(inside & hidden, n.inferred_pull * np.minimum(gap, 0.4), 0.0)[..., None] * -ray
-        error += np.where(inferred[..., None], pull + n.inferred_sd_m * wander, 0.0)
+        pull = (n.inferred_pull * np.minimum(gap, 0.4) * occluded)[..., None] * ray
+        error += inferred[..., None] * (n.inferred_sd_m * state[:, 2] - pull)
         outlier = u[0] < n.outlier_rate
         if outlier.any():
             direction = g[3][outlier] / np.maximum(np.linalg.norm(g[3][outlier], axis=-1, keepdims=True), 1e-9)
             error[outlier] += direction * (n.outlier_m * np.cbrt(u[1][outlier]))[:, None]
-        measured += error
+        measured = measured + error
         if n.hand_offset_m:
             for s in ("l", "r"):
                 axis = local[:, INDEX[f"hand_{s}"]] - local[:, INDEX[f"wrist_{s}"]]
@@ -489,7 +494,7 @@ class SimulatedDepthSensor:
         except (TypeError, ValueError, IndexError) as error:
             raise ValueError(f"simulated depth sensor {values['name']}: walls must be [[x0, y0], [x1, y1], "
                              f"height_m] entries, got {walls!r}") from error
-        known = set(cls.__init__.__code__.co_varnames[1:cls.__init__.__code__.co_argcount])
+        known = set(inspect.signature(cls.__init__).parameters) - {"self"}
         unknown = sorted(set(values) - known)
         if unknown:
             raise ValueError(f"simulated depth sensor {values['name']}: unknown field(s) {unknown}; "

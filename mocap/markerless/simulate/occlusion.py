@@ -88,6 +88,9 @@ class Capsules:
     radius_m: np.ndarray
     owner: np.ndarray            # index into the people list the capsules were built from
     kind: np.ndarray             # index into CAPSULES
+    # (rows, capsules) -> the same-owner and may-hide masks, when every joint of every person is tested against
+    # every capsule (the usual case): they depend on the head count only.
+    _pairs: tuple[tuple[int, int], np.ndarray, np.ndarray, np.ndarray, np.ndarray] | None = None
 
     def hidden(self, eye_m: np.ndarray, points_m: np.ndarray, owner: np.ndarray, joint: np.ndarray
                ) -> tuple[np.ndarray, np.ndarray]:
@@ -135,8 +138,13 @@ class Capsules:
         depth = a[:, 0] + t * (b[:, 0] - a[:, 0])
         lateral2 = (ex * ex + ey * ey) * (depth * depth)
         r2 = radius * radius
-        same = cap_owner[None, :] == owner[:, None]
-        blocks = (lateral2 < r2) & (depth < xp - radius) & ~(same & ATTACHED[joint][:, kind])
+        if (self._pairs is not None and self._pairs[0] == (len(points), len(a))
+                and np.array_equal(owner, self._pairs[3]) and np.array_equal(joint, self._pairs[4])):
+            same, free = self._pairs[1], self._pairs[2]
+        else:
+            same = cap_owner[None, :] == owner[:, None]
+            free = ~(same & ATTACHED[joint][:, kind])          # pairs where the capsule may hide the point
+        blocks = (lateral2 < r2) & (depth < xp - radius) & free
         hidden = blocks.any(axis=1)
         by_others = (blocks & ~same).any(axis=1)
         gap = np.zeros(n)
@@ -156,6 +164,19 @@ def look_frame(forward: np.ndarray) -> np.ndarray:
 
 
 _LAYOUT: dict[int, tuple[np.ndarray, np.ndarray, np.ndarray]] = {}
+_PAIRS: dict[int, tuple[tuple[int, int], np.ndarray, np.ndarray, np.ndarray, np.ndarray]] = {}
+
+
+def _pairs_for(count: int) -> tuple[tuple[int, int], np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """The masks `Capsules.hidden_by` needs for all ``count`` people's joints against all their capsules."""
+    if count not in _PAIRS:
+        owner = np.repeat(np.arange(count), J)
+        joint = np.tile(np.arange(J), count)
+        cap_owner = np.repeat(np.arange(count), len(_SPEC))
+        kind = np.tile(np.arange(len(_SPEC)), count)
+        same = cap_owner[None, :] == owner[:, None]
+        _PAIRS[count] = ((count * J, count * len(_SPEC)), same, ~(same & ATTACHED[joint][:, kind]), owner, joint)
+    return _PAIRS[count]
 
 
 def body_capsules(people_joints: Sequence[np.ndarray] | np.ndarray) -> Capsules:
@@ -171,7 +192,7 @@ def body_capsules(people_joints: Sequence[np.ndarray] | np.ndarray) -> Capsules:
     b = joints[:, _TO].reshape(-1, 3)
     ok = np.isfinite(a).all(axis=1) & np.isfinite(b).all(axis=1)
     if ok.all():
-        return Capsules(a, b, radius, owner, kind)
+        return Capsules(a, b, radius, owner, kind, _pairs_for(count))
     return Capsules(a[ok], b[ok], radius[ok], owner[ok], kind[ok])
 
 
