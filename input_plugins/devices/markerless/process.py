@@ -26,6 +26,7 @@ import atexit
 import json
 import logging
 import os
+import signal
 import subprocess
 import sys
 import time
@@ -424,7 +425,20 @@ def main(argv: list[str]) -> int:
               file=sys.stderr)
         return 2
     logging.basicConfig(level=logging.WARNING)
-    return serve(json.loads(argv[0]))
+    # Ctrl-C in a terminal reaches the whole process group: the parent decides (it stops its children, or dies and
+    # they follow within half a second), so a child does not print a traceback of its own.
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    try:
+        spec = json.loads(argv[0])
+    except json.JSONDecodeError as error:
+        print(f"markerless process: the spec is not JSON ({error}); fix: pass one JSON object", file=sys.stderr)
+        return 2
+    missing = [key for key in ("role", "trigger", "data") if not isinstance(spec, dict) or key not in spec]
+    if missing:
+        print(f"markerless process: the spec lacks {', '.join(missing)}; fix: give role (cell | node), trigger and "
+              "data (tcp://HOST:PORT, the parent's endpoints) and parent_pid (0: none)", file=sys.stderr)
+        return 2
+    return serve(spec)
 
 
 if __name__ == "__main__":
