@@ -7,7 +7,8 @@ constant-velocity Kalman filter (position and velocity, the same 2 × 2 covarian
 frame:
 
 1. predicts each joint to the frame's time (process noise per joint: a hand accelerates more than the pelvis);
-2. takes every cell's position of the joint as a measurement with the standard deviation
+2. takes every cell's position (carried forward to the frame's time with the person's walking velocity when the
+   cell's latest message is older: cells are not synchronised) of the joint as a measurement with the standard deviation
    ``sigma_m × cell_scale / confidence ** confidence_power`` (an "inferred" joint at 0.5 counts 1/16 of a tracked
    one: it still helps when nothing better sees the joint, and barely moves it otherwise), where ``cell_scale``
    is that cell's running noise level relative to the others (its residuals against the fused estimate, with
@@ -94,6 +95,7 @@ BONE_REFRESH = 10           # frames between median refreshes once the estimate 
 STRONG = 0.8                # a confidence at least this says "tracked" (NiTE's 1, MediaPipe's visible)
 CELL_SCALE_RATE = 0.05      # weight of the newest frame in a cell's running noise level
 CELL_SCALE_RANGE = (0.5, 5.0)
+MAX_AGE_S = 0.2             # a message older than this is carried forward no further (a stalled cell's guess)
 
 
 class FilteredFuser:
@@ -161,6 +163,14 @@ class FilteredFuser:
         c = np.stack([v.confidence for v in views])                        # (V, J), 0 where not seen
         if self.derive_pelvis:
             z, c = _pelvis_from_hips(z, c, s.pelvis_offset_m)
+        # A cell's latest message may be a frame or two old (cells are not synchronised): carry it forward to now
+        # with the person's floor velocity (the association's, smooth: a joint's own filtered velocity is too
+        # noisy to extrapolate with).
+        age = np.clip(time_s - np.array([v.time_s for v in views]), 0.0, MAX_AGE_S)
+        track = self.associator.tracks.get(gid)
+        if age.any() and track is not None:
+            drift = np.array([track.velocity_xy_m_s[0], track.velocity_xy_m_s[1], 0.0])
+            z = z + age[:, None, None] * drift
         seen = c > 0
         # Confidence relative to the best view of the joint: an inferred joint counts little beside a tracked one,
         # but alone it is followed nearly as closely as a tracked one would be (a lone low weight only adds lag).

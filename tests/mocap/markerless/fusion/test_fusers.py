@@ -185,3 +185,25 @@ def test_a_lone_sensor_is_followed_without_lag_beyond_a_few_centimetres():
     frames = run([sensor], {1: Walker((-1.5, 0.0), 0.0, 1.0, 0.0, 3.0)}, 3.0)
     error, _, _ = _errors(frames, FilteredFuser())
     assert np.nanmean(error[15:]) < 0.03
+
+
+def test_messages_of_unsynchronised_cells_are_carried_forward_to_the_frame():
+    """Cells at their own 30 Hz phases; the node fuses each cell's latest message at its own 30 Hz clock."""
+    sensors, people, duration = walk_through(seed=5)
+    for s in sensors:
+        s.extrinsic_error = (0.0, 0.0)
+    walker = people[1]
+    latest = {}
+    results = {"best": [], "thesis": []}
+    fusers = {"best": FilteredFuser(), "thesis": ThesisFuser()}
+    for k in range(int(duration * 90)):
+        t = k / 90                                       # 90 Hz ticks: cell k reports on ticks k, k + 3, ...
+        sensor = sensors[k % 3]
+        latest[sensor.name] = sensor.observe(t, {1: walker.joints(t)})
+        if k % 3 == 2:                                   # the node's frame
+            for name, fuser in fusers.items():
+                out = fuser.update(t, list(latest.values()))
+                if out:
+                    results[name].append(np.nanmean(np.linalg.norm(out[0].positions_m - walker.joints(t), axis=1)))
+    # measured: filtered 0.085 m (0.0854 without carrying messages forward), thesis 0.091 m
+    assert np.mean(results["best"]) < 0.97 * np.mean(results["thesis"])
