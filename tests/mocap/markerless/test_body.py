@@ -98,6 +98,25 @@ def test_the_avatar_draws_hands_head_and_feet_from_the_skeleton():
     assert drawn["upper_torso"].direction[2] > 0.99
 
 
+def test_the_avatar_posed_from_the_pose_message_puts_its_joints_where_the_persons_are():
+    pytest.importorskip("panda3d")
+    from panda3d.core import NodePath
+
+    from game.avatar import Avatar, mocap_segments
+    person = SimulatedJoints.from_seed(3)
+    moving = S(speed_kmh=3.0, elevation_left_deg=120.0, elevation_right_deg=40.0, flexion_deg=20.0,
+               rotation_deg=30.0)
+    out, truth = play(person, [S()] * 61 + [moving] * 5)
+    avatar = Avatar(NodePath("world"), mocap_segments(next(v["mocap.skeleton"] for v in out if "mocap.skeleton" in v)))
+    avatar.apply_mocap_pose(out[-1]["mocap.pose"])
+    root = np.array(avatar.joint("upper_torso").getPos(avatar.root))
+    for joint, segment in (("wrist_l", "hand_l"), ("wrist_r", "hand_r"), ("elbow_l", "forearm_l"),
+                           ("ankle_l", "foot_l"), ("knee_r", "shank_r"), ("neck", "head")):
+        drawn = np.array(avatar.joint(segment).getPos(avatar.root)) - root
+        lab = truth[-1, INDEX[joint]] - truth[-1, INDEX["spine_mid"]]
+        assert np.allclose(drawn, game_m(lab), atol=0.005), joint
+
+
 # --- the signals against the truth ----------------------------------------------------------------------------
 @pytest.mark.parametrize(("seed", "speed_kmh", "missing"), [(1, 2.0, ()), (2, 4.0, ()), (1, 3.0, KINECT_MISSING),
                                                            (2, 3.0, COCO_MISSING)])
