@@ -114,9 +114,11 @@ class MiniGameScene(Scene):
         if not missing:
             self.unmeasured_panel.hide()
             return
-        self.unmeasured_text.setText(f"This rig cannot measure what {self.entry.cls.name} needs.\n"
-                                     f"{notice_line(missing).removeprefix('Not measured by this rig: ')}\n"
-                                     "The game waits; Esc ends it.")
+        what = notice_line(missing).removeprefix("Not measured by this rig: ")
+        self.unmeasured_text.setText(f"This rig cannot measure what {self.entry.cls.name} needs:\n"
+                                     f"{what[:1].upper()}{what[1:]}.\nThe game waits; Esc ends it.")
+        rows = max(1, self.unmeasured_text.textNode.getNumRows())
+        self.unmeasured_panel["frameSize"] = (-1.35, 1.35, 0.2 - rows * 0.079 - 0.01, 0.32)   # fits the lines
         self.unmeasured_panel.show()
 
     def _show_status(self, text: str) -> None:

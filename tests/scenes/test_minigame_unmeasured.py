@@ -98,7 +98,7 @@ def test_the_temple_without_walking_speed_stops_and_says_why():
         frames(30)
         assert scene.active_s == 0.0                                               # its clock stopped
         shown = texts(services)
-        assert any("This rig cannot measure what Temple of Magupta needs." in t and reason in t for t in shown)
+        assert any("This rig cannot measure what Temple of Magupta needs:" in t and reason in t for t in shown)
         assert not any(t.startswith("Sensor lost") for t in shown)
         assert not layout_problems(screen_boxes(services.aspect2d), ASPECT)
         publish(services.bus, three_cells(measures={}))                            # the feet come into view
