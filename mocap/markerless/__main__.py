@@ -45,7 +45,10 @@ def _detect(args: argparse.Namespace) -> int:
     image = Path(args.image)
     if not image.is_file():
         raise UsageError(f"{image}: no such image; fix: give the path of a JPEG or PNG file")
-    result = detect_image(image)
+    try:
+        result = detect_image(image)
+    except ValueError as error:                  # mediapipe_pose.DetectError: names the file or setting and the fix
+        raise UsageError(str(error)) from None
     text = json.dumps(result)
     if args.out:
         Path(args.out).write_text(text + "\n")

@@ -138,3 +138,12 @@ def test_fuse_from_the_command_line_json_on_stdout_progress_on_stderr(tmp_path):
                            "--out", str(tmp_path / "f.csv")], cwd=ROOT, capture_output=True, text=True, timeout=300)
     assert done.returncode == 0, done.stderr
     assert json.loads(done.stdout)["frames"] == 20
+
+
+def test_detect_a_file_that_is_no_image_exits_2(tmp_path, capsys):
+    pytest.importorskip("cv2", reason="OpenCV is not installed")
+    fake = tmp_path / "fake.jpg"
+    fake.write_text("not an image")
+    assert main(["detect", str(fake)]) == 2
+    error = capsys.readouterr().err
+    assert str(fake) in error and "fix:" in error
