@@ -5,7 +5,8 @@
   own node as in Fig. 5.2 c); the subject walks along them at 2.2–2.6 m, from outside the first sensor's view to
   beyond the last, so they are handed over twice (the overlap at their range is about 0.5–1 m, 5.4.4.2: "about
   half-a-meter"). Walking past, each sensor sees them from the side: the far arm and leg are inferred, as
-  5.4.4.2 reports. ``bystander=True`` adds a therapist walking the other way nearer the sensors (at 1.5–1.8 m),
+  5.4.4.2 reports; ``facing_sensors=True`` has them face the sensors and step sideways instead, the case
+  5.4.4.2 found to work "very well". ``bystander=True`` adds a therapist walking the other way nearer the sensors (at 1.5–1.8 m),
   who passes between the sensors and the subject and is lost and re-acquired at the gaps between the views
   (at that range the views barely meet, and the feet are below them).
 - `room_to_room` — 5.4.4.2 ("Extending from room to room", Fig. 5.8): room A (two sensors side by side, node
@@ -167,19 +168,24 @@ def ring_of_cameras(seed: int, centre_m: tuple[float, float], count: int = 4, ra
     return cameras
 
 
-def walk_through(seed: int, bystander: bool = False, rgb_ring: int = 0, **sensor_options: Any) -> Scenario:
+def walk_through(seed: int, bystander: bool = False, rgb_ring: int = 0, facing_sensors: bool = False,
+                 **sensor_options: Any) -> Scenario:
     """The 5.4.4.2 walk-through past three sensors (see the module docstring); ``sensor_options`` go to every
     `SimulatedDepthSensor` (``joint_set``, ``noise``, ``frame`` ...). ``rgb_ring`` > 0: that many RGB cameras
-    around the middle of the walk (`ring_of_cameras`, 4.5 m out) instead of the sensors' colour cameras."""
+    around the middle of the walk (`ring_of_cameras`, 4.5 m out) instead of the sensors' colour cameras.
+    ``facing_sensors``: the subject faces the sensors and steps sideways (2–3 km/h), 5.4.4.2's good case."""
     rng = np.random.default_rng([seed, 5442])
     distance = float(rng.uniform(2.2, 2.6))
     speed = float(rng.uniform(3.5, 4.8))
     direction = 1.0 if rng.random() < 0.5 else -1.0
     end = 4.6                        # beyond the outer sensors' views at the subject's distance
+    if facing_sensors:
+        speed = float(rng.uniform(2.0, 3.0))
     subject = Walker(SUBJECT, random_body(rng), [(distance, -direction * end), (distance, direction * end)],
-                     speed, start_s=0.5)
+                     speed, start_s=0.5, facing_deg=180.0 if facing_sensors else None)
     people: list[Any] = [subject]
-    notes = f"subject at {distance:.2f} m, {speed:.1f} km/h, walking {'+y' if direction > 0 else '-y'}"
+    notes = (f"subject at {distance:.2f} m, {speed:.1f} km/h, {'side-stepping' if facing_sensors else 'walking'} "
+             f"{'+y' if direction > 0 else '-y'}")
     if bystander:
         near = float(rng.uniform(1.5, 1.8))
         other = Walker(BYSTANDER, random_body(rng), [(near, direction * end), (near, -direction * end)],

@@ -20,7 +20,8 @@ People:
 - `Walker`: a person walking a path of waypoints at a walking speed with the treadmill gait of
   `mocap.simulate.motion.gait_angles` carried over the floor (the standing foot stays put: no sliding statue),
   speeding up from standing and slowing down at the end and at sharp corners, where they turn on the spot;
-  arms swinging against the legs.
+  arms swinging against the legs. With ``facing_deg`` they face one way and step sideways along the path
+  (leading leg out, trailing leg closing; 5.4.4.2's "facing the sensors and stepping sideways").
 
 `World` holds them and gives everyone's truth at a time (``{person_id: (J, 3)}``), the input of
 `mocap.markerless.simulate.depth_sensor.SimulatedDepthSensor.observe`.
@@ -79,6 +80,9 @@ SHARP_TURN_DEG = 45.0       # a corner sharper than this is walked by stopping a
 HEADING_TAU_S = 0.25        # a gentle corner: the heading follows the path with this time constant
 ARM_HANG_DEG = -80.0        # the T-pose arm turned down beside the body (as mocap.simulate.motion.treadmill_walk)
 ARM_SWING_DEG = 20.0
+SIDE_STEP_MAX_M = 0.45      # the longest sideways step per cycle: faster side-stepping steps more often
+SIDE_STEP_WIDTH_M = 0.06    # each foot this much outside its hip while side-stepping (the feet never cross)
+SIDE_STEP_TOLERANCE_DEG = 30.0
 CRAWL = 0.05               # the last centimetres before a stop are walked at this fraction of the speed
 FEET = [INDEX[f"{part}_{s}"] for part in ("ankle", "heel", "foot") for s in ("l", "r")]
 SAMPLE_HZ = 120.0           # a walker's motion is computed at this rate and interpolated
@@ -258,7 +262,7 @@ class Walker:
     standing foot stays on the floor; its amplitude follows the pace through the ramps."""
 
     def __init__(self, person_id: int, body: Body, waypoints_m: Sequence[Sequence[float]], speed_kmh: float = 4.0,
-                 start_s: float = 0.0, role: str = "subject") -> None:
+                 start_s: float = 0.0, role: str = "subject", facing_deg: float | None = None) -> None:
         self.person_id, self.body, self.role = int(person_id), body, role
         points = np.asarray(waypoints_m, dtype=float).reshape(-1, 2)
         if len(points) < 1:
@@ -266,10 +270,26 @@ class Walker:
         if not speed_kmh > 0:
             raise ValueError(f"Walker: speed_kmh must be above 0, got {speed_kmh}")
         self.waypoints_m, self.speed_kmh, self.start_s = points, float(speed_kmh), float(start_s)
-        timeline = _timeline(points, speed_kmh / 3.6, stride_frequency_hz(speed_kmh), start_s)
+        self.facing_deg = None if facing_deg is None else float(facing_deg)
+        if self.facing_deg is not None:
+            legs = np.diff(points, axis=0)
+            for k, leg in enumerate(legs):
+                if np.linalg.norm(leg) < 1e-6:
+                    continue
+                off = abs(np.degrees(np.angle(np.exp(1j * (np.arctan2(leg[1], leg[0]) - np.radians(facing_deg))))))
+                if abs(off - 90.0) > SIDE_STEP_TOLERANCE_DEG:
+                    raise ValueError(f"Walker: facing_deg {facing_deg:g} side-steps, so every leg of the path must "
+                                     f"run sideways to it (90 ± {SIDE_STEP_TOLERANCE_DEG:g}°); leg {k + 1} runs "
+                                     f"{off:.0f}° from it")
+            stride_hz = max(0.8, speed_kmh / 3.6 / SIDE_STEP_MAX_M)
+        else:
+            stride_hz = stride_frequency_hz(speed_kmh)
+        timeline = _timeline(points, speed_kmh / 3.6, stride_hz, start_s)
+        if self.facing_deg is not None:
+            timeline.heading_rad = np.full(len(timeline.times_s), np.radians(self.facing_deg))
         self.times_s = timeline.times_s
         self.pace = timeline.pace
-        self.joints_m = self._pose(timeline)
+        self.joints_m = self._pose(timeline) if self.facing_deg is None else self._side_steps(timeline, stride_hz)
 
     @property
     def end_s(self) -> float:
@@ -297,6 +317,60 @@ class Walker:
         local = body_joints_m(body, centres, rotations)
         # Scaling the gait's angles by the pace (the ramps) gives a leg a little too long for the pelvis height:
         # lift the body so that the lowest foot point is on the floor, as the standing leg would push it.
+        local[:, :, 2] -= np.minimum(local[:, FEET, 2].min(axis=1), 0.0)[:, None]
+        return _place(local, timeline.position_m, timeline.heading_rad)
+
+    def _side_steps(self, timeline: _Timeline, stride_hz: float) -> np.ndarray:
+        """Stepping sideways while facing one way (5.4.4.2: facing the sensors and stepping sideways from one view
+        to the next): per cycle the leading leg steps out, then the trailing leg closes; each ankle, relative to
+        its hip, follows the gait's profile (half the cycle on the floor, moving back at the walking speed; half
+        swinging, lifted) across the body instead of along it, a little wider than the hips so the feet never
+        cross. Hip abduction, knee and hip flexion from two-link inverse kinematics; the feet kept flat."""
+        body, n = self.body, len(timeline.times_s)
+        pace = timeline.pace
+        h = body.height_m
+        thigh, shank = body.segments[body.index("thigh_l")], body.segments[body.index("shank_l")]
+        l1, l2 = -thigh.bone_m[2], -shank.bone_m[2]
+        step = self.speed_kmh / 3.6 / stride_hz                     # sideways per cycle
+        ankle_height = ANKLE_HEIGHT * h
+        widest = SIDE_STEP_WIDTH_M + step / 4
+        hip_height = ankle_height + float(np.sqrt((0.99 * (l1 + l2)) ** 2 - widest ** 2))
+        # Which way the body moves, in its own frame: +1 to its left, -1 to its right (kept while standing).
+        velocity = np.gradient(timeline.position_m, axis=0)
+        heading = timeline.heading_rad
+        lateral = -np.sin(heading) * velocity[:, 0] + np.cos(heading) * velocity[:, 1]
+        direction = np.sign(lateral)
+        for k in range(1, n):
+            if direction[k] == 0:
+                direction[k] = direction[k - 1]
+        direction[direction == 0] = 1.0
+        motion = Motion(SAMPLE_HZ, np.tile([0.0, 0.0, body.root_height_m], (n, 1)), np.zeros((n, 3)),
+                        {s.name: np.zeros((n, 3)) for s in body.segments[1:]}, "side steps")
+        for side, sigma in (("l", 1.0), ("r", -1.0)):
+            lead = direction == sigma                               # this leg is on the side the body moves to
+            u = np.mod(timeline.phase + np.where(lead, 0.5, 0.0), 1.0)
+            stance = u < 0.5
+            s_stance, s_swing = u / 0.5, (u - 0.5) / 0.5
+            smooth = 0.5 - 0.5 * np.cos(np.pi * s_swing)
+            across = np.where(stance, step / 4 - step / 2 * s_stance, -step / 4 + step / 2 * smooth)
+            lift = np.where(stance, 0.0, 0.04 * np.sin(np.pi * s_swing))
+            dy = sigma * SIDE_STEP_WIDTH_M * pace + direction * across * pace
+            down = hip_height - ankle_height - lift * pace
+            reach = np.minimum(np.hypot(dy, down), 0.999 * (l1 + l2))
+            knee = np.arccos(np.clip((reach ** 2 - l1 ** 2 - l2 ** 2) / (2 * l1 * l2), -1.0, 1.0))
+            flexion = np.pi - np.arctan2(-l2 * np.sin(knee), -l1 - l2 * np.cos(knee))
+            flexion = np.mod(flexion + np.pi, 2 * np.pi) - np.pi
+            abduction = np.arctan2(dy, down)
+            motion.joint_rotvec[f"thigh_{side}"] = Rotation.from_euler(
+                "XY", np.stack([abduction, flexion], axis=1)).as_rotvec()
+            motion.joint_rotvec[f"shank_{side}"][:, 1] = knee
+            motion.joint_rotvec[f"foot_{side}"] = Rotation.from_euler(
+                "YX", np.stack([-(flexion + knee), -abduction], axis=1)).as_rotvec()
+            motion.joint_rotvec[f"upper_arm_{side}"][:, 0] = sigma * np.radians(ARM_HANG_DEG)
+        hip_offset_z = thigh.offset_m[2]
+        motion.root_position_m[:, 2] = body.root_height_m + (hip_height - hip_offset_z - body.root_height_m) * pace
+        centres, rotations = pose(body, motion)
+        local = body_joints_m(body, centres, rotations)
         local[:, :, 2] -= np.minimum(local[:, FEET, 2].min(axis=1), 0.0)[:, None]
         return _place(local, timeline.position_m, timeline.heading_rad)
 

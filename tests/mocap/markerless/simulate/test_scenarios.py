@@ -91,3 +91,17 @@ def test_a_ring_of_rgb_cameras_sees_the_patient_from_all_sides():
     assert all(len(frame.images[c.name].people) == 1 for c in scenario.cameras)
     walk = build("walk_through", TUNING_SEEDS[3], rgb_ring=3)
     assert len(walk.cameras) == 3
+
+
+def test_facing_the_sensors_while_stepping_sideways_infers_less_than_walking_past():
+    def inferred_share(scenario):
+        counts = []
+        for frame in scenario.run():
+            for s in scenario.sensors:
+                for p in frame.messages[s.name].people:
+                    if s.truth_id(p.person_id) == scenario.subject_id:
+                        counts.append(float((p.confidence == 0.5).mean()))
+        return np.mean(counts)
+    side_on, facing = build("walk_through", 5), build("walk_through", 5, facing_sensors=True)
+    assert "side-stepping" in facing.notes
+    assert inferred_share(facing) < 0.5 * inferred_share(side_on)

@@ -79,3 +79,20 @@ def test_the_world_gives_everyone_and_refuses_twins():
         World([a, LabPatient(0, subject=a.subject)])
     with pytest.raises(ValueError, match="speed_kmh must be above 0"):
         Walker(2, b.body, [(0.0, 0.0), (1.0, 0.0)], speed_kmh=0.0)
+
+
+def test_side_stepping_faces_one_way_with_planted_feet_that_never_cross():
+    walker = Walker(2, random_body(np.random.default_rng(6)), [(2.4, -2.0), (2.4, 2.0)], speed_kmh=2.5,
+                    facing_deg=180.0)
+    joints = walker.joints_m
+    face = joints[:, INDEX["nose"]] - joints[:, INDEX["head"]]
+    assert (face[:, 0] < 0).all() and np.abs(face[:, 1]).max() < 1e-9        # facing -x throughout
+    # Facing -x the person's left is -y: the left foot stays on the -y side of the right one.
+    assert (joints[:, INDEX["ankle_l"], 1] < joints[:, INDEX["ankle_r"], 1] - 0.02).all()
+    heel = joints[:, INDEX["heel_r"]]
+    on_floor = (heel[:-1, 2] < 0.003) & (walker.pace[1:] == 1.0)
+    assert on_floor.sum() > 100
+    assert np.median(np.linalg.norm(np.diff(heel[:, :2], axis=0), axis=1)[on_floor]) * SAMPLE_HZ < 0.05
+    assert walker.truth_joints(walker.end_s + 1)[INDEX["pelvis"], 1] == pytest.approx(2.0, abs=1e-6)
+    with pytest.raises(ValueError, match="must run sideways"):
+        Walker(3, walker.body, [(0.0, 0.0), (3.0, 0.0)], facing_deg=180.0)
