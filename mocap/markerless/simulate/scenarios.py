@@ -6,9 +6,9 @@
   beyond the last, so they are handed over twice (the overlap at their range is about 0.5–1 m, 5.4.4.2: "about
   half-a-meter"). Walking past, each sensor sees them from the side: the far arm and leg are inferred, as
   5.4.4.2 reports; ``facing_sensors=True`` has them face the sensors and step sideways instead, the case
-  5.4.4.2 found to work "very well". ``bystander=True`` adds a therapist walking the other way nearer the sensors (at 1.5–1.8 m),
-  who passes between the sensors and the subject and is lost and re-acquired at the gaps between the views
-  (at that range the views barely meet, and the feet are below them).
+  5.4.4.2 found to work "very well". ``bystander=True`` adds a therapist walking the other way nearer the
+  sensors (at 1.5–1.8 m), who passes between the sensors and the subject and is lost and re-acquired at the gaps
+  between the views (at that range the views barely meet, and the feet are below them).
 - `room_to_room` — 5.4.4.2 ("Extending from room to room", Fig. 5.8): room A (two sensors side by side, node
   ``room_a``) and, through a 1 m door in the wall at y = 2.5, room B with one sensor orthogonal to them (node
   ``room_b``); the subject walks from room A through the door into room B. Walls hide what is behind them.
