@@ -380,6 +380,7 @@ class _Calibration:
             self.face.append(local)
             self.face_scale.append(scale)
             face_rotation = rotation
+            self.add("head_in_trunk", upper.T @ rotation)
             if neck is not None and head is not None:
                 self.add("neck_to_head_in_head", rotation.T @ _unit(head - neck))
         if joints.head_orientation is not None:
@@ -388,7 +389,7 @@ class _Calibration:
             self.add("head_orientation", joints.head_orientation.T @ (face_rotation if face_rotation is not None
                                                                       else upper))
 
-    def skeleton(self, rate_hz: float) -> tuple[Skeleton, dict[str, Any]]:
+    def skeleton(self, rate_hz: float, head_neutral: str = "anatomical") -> tuple[Skeleton, dict[str, Any]]:
         """The held skeleton (mm) and what the per-frame posture needs from calibration."""
         lengths: dict[str, float] = {}
         defaulted: list[str] = []
@@ -445,12 +446,21 @@ class _Calibration:
         if face is None:
             defaulted.append("face")
         neck_to_head = self.median("neck_to_head_in_head")
-        head_neutral = "face" if neck_to_head is not None else "calibration"
-        if neck_to_head is None:
-            neck_to_head = head_centre          # the calibration seconds' neck-to-head line is neutral
+        # The head's neutral: the face template's (anatomical), or the calibration seconds' mean head posture
+        # relative to the trunk (asked for, or without a face: the neck-to-head line then).
+        in_trunk = self.samples.get("head_in_trunk", [])
+        neutral = np.eye(3)
+        if neck_to_head is None or face is None:
+            head_neutral = "calibration"
+            neck_to_head = head_centre
+        elif head_neutral == "calibration" and len(in_trunk) >= MIN_SAMPLES:
+            neutral = _mean_rotation(np.array(in_trunk))
+            neck_to_head = neutral @ neck_to_head
+        else:
+            head_neutral = "anatomical"
         spine_fraction = self.median("spine_fraction")
         corrections = self.samples.get("head_orientation", [])
-        orientation = _mean_rotation(np.array(corrections)) if len(corrections) >= MIN_SAMPLES else None
+        orientation = _mean_rotation(np.array(corrections)) @ neutral.T if len(corrections) >= MIN_SAMPLES else None
 
         segments = []
         offsets = {"upper_torso": None, "lower_torso": np.zeros(3),
@@ -482,7 +492,7 @@ class _Calibration:
         ensure_standard_pois(skeleton)
         extra = {"face": face, "neck_to_head": _unit(np.asarray(neck_to_head, dtype=float)),
                  "spine_fraction": float(spine_fraction) if spine_fraction is not None else None,
-                 "lengths": lengths, "head_orientation": orientation}
+                 "lengths": lengths, "head_orientation": orientation, "face_to_head": neutral.T}
         return skeleton, extra
 
 
@@ -491,7 +501,14 @@ class MarkerlessBody:
     """One person's markerless body: calibrates their skeleton, then gives the movement signals every frame."""
 
     def __init__(self, rate_hz: float = 30.0, walking_direction: Any = None, floor_m: float = 0.0,
-                 calibration_s: float = 2.0, min_confidence: float = MIN_CONFIDENCE) -> None:
+                 calibration_s: float = 2.0, min_confidence: float = MIN_CONFIDENCE,
+                 head_neutral: str = "anatomical") -> None:
+        """``head_neutral``: "anatomical" (the face template's: the Frankfurt plane level, facing the trunk's
+        forward) or "calibration" (the mean head posture of the calibration seconds, for a detector whose face
+        points sit differently); without face points the calibration seconds' neck-to-head line is neutral."""
+        if head_neutral not in ("anatomical", "calibration"):
+            raise ValueError(f"head_neutral must be 'anatomical' or 'calibration', not {head_neutral!r}")
+        self.head_neutral = head_neutral
         self.rate_hz = rate_hz
         self.walking_direction = walking_direction
         self.floor_mm = floor_m * 1000.0
@@ -582,7 +599,7 @@ class MarkerlessBody:
 
     def _adopt(self, calibration: _Calibration) -> dict[str, Any] | None:
         """Build the calibrated skeleton; keep the one we have when it is the same person's (same bones)."""
-        skeleton, extra = calibration.skeleton(self.rate_hz)
+        skeleton, extra = calibration.skeleton(self.rate_hz, self.head_neutral)
         if self.skeleton is not None:
             old = self._extra["lengths"]
             difference = np.median([abs(extra["lengths"][k] - old[k]) / old[k] for k in old])
@@ -770,7 +787,8 @@ class MarkerlessBody:
             seen = joints.ok[self._face]
             if seen.sum() >= 3:           # any three of the five face points are not in a line
                 idx = self._face[seen]
-                world[k], _ = _kabsch(face[seen], joints.p[idx], joints.confidence[idx])
+                rotation, _ = _kabsch(face[seen], joints.p[idx], joints.confidence[idx])
+                world[k] = rotation @ self._extra["face_to_head"]
                 measured[k] = True
                 return True
         correction = self._extra.get("head_orientation")

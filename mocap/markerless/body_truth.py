@@ -36,19 +36,22 @@ SENSOR_HEAD_FRAME = Rotation.from_euler("xyz", [90.0, 0.0, 90.0], degrees=True)
 class SimulatedJoints:
     def __init__(self, subject: LiveSubject, position_m: tuple[float, float] = (0.0, 0.0), heading_deg: float = 0.0,
                  noise_m: float = 0.0, dropout: float = 0.0, seed: int = 0, face_noise_m: float | None = None,
-                 head_orientation: bool = False) -> None:
+                 head_orientation: bool = False, face_shift_m: np.ndarray | None = None) -> None:
         self.subject = subject
         self.offset_m = np.array([position_m[0], position_m[1], 0.0])
         self.turn = Rotation.from_euler("z", heading_deg, degrees=True)
         self.noise_m, self.dropout = noise_m, dropout
         self.face_noise_m = noise_m if face_noise_m is None else face_noise_m
         self.head_orientation = head_orientation
+        # A face unlike the template (a detector whose ear or nose points sit elsewhere): (5, 3) shifts, m.
+        self.face_shift_m = np.zeros((len(FACE), 3)) if face_shift_m is None else np.asarray(face_shift_m, float)
         self.head_rotation = Rotation.identity()        # the last `truth` frame's head rotation (lab axes)
         self.rng = np.random.default_rng(seed)
         self.person_id = 1
 
     @classmethod
-    def from_seed(cls, seed: int, **options: float | bool | tuple[float, float] | None) -> SimulatedJoints:
+    def from_seed(cls, seed: int, **options: float | bool | tuple[float, float] | np.ndarray | None
+                  ) -> SimulatedJoints:
         return cls(LiveSubject.from_seed(seed), seed=seed, **options)  # type: ignore[arg-type]
 
     @staticmethod
@@ -81,7 +84,7 @@ class SimulatedJoints:
         self.head_rotation = self.turn * rotations[head][0]
         centre = c[head] + r[head] @ np.array([0.0, 0.0, HEAD_CENTRE * h])
         put("head", centre)
-        for name, local in zip(FACE, FACE_TEMPLATE_M * h / 1.75, strict=True):
+        for name, local in zip(FACE, FACE_TEMPLATE_M * h / 1.75 + self.face_shift_m, strict=True):
             put(name, centre + r[head] @ local)
         for s in ("l", "r"):
             put(f"shoulder_{s}", at(f"upper_arm_{s}"))

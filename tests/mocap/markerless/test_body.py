@@ -165,6 +165,21 @@ def test_head_angles_from_the_face_match_the_truth():
     assert [axis for axis, _ in big] == ["flexion"] * 4 + ["lateral"] * 4 + ["rotation"] * 4
 
 
+def test_a_face_unlike_the_template_is_neutral_where_calibration_saw_it():
+    shift = np.zeros((len(FACE), 3))
+    shift[FACE.index("nose"), 2] = -0.025                  # this detector puts the nose 2.5 cm lower
+    shift[[FACE.index("ear_l"), FACE.index("ear_r")], 2] = 0.01
+    states = head_states((("flexion", 30.0),))
+    biased = []
+    for neutral in ("anatomical", "calibration"):
+        person = SimulatedJoints.from_seed(4, noise_m=0.005, face_noise_m=0.002, face_shift_m=shift)
+        out, _ = play(person, states, MarkerlessBody(rate_hz=RATE_HZ, head_neutral=neutral))
+        biased.append(abs(float(np.mean(angle_errors(out, states, "flexion")))))
+    assert biased[0] > 5.0 and biased[1] < 1.5
+    with pytest.raises(ValueError, match="head_neutral"):
+        MarkerlessBody(head_neutral="upright")
+
+
 def test_a_head_without_face_points_gives_no_axial_rotation():
     person = SimulatedJoints.from_seed(2, noise_m=0.005)
     states = head_states()
