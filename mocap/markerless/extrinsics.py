@@ -7,7 +7,8 @@ confusions are outliers, not noise:
 
 1. RANSAC: rotations from many random triples of pairs at once (`mocap.horn.align` in one batch); the hypothesis
    with the most pairs within ``inlier_m`` wins;
-2. IRLS: Kabsch refits with Cauchy weights on the residuals (scale from their median), from that consensus.
+2. IRLS: Kabsch refits with Cauchy weights on the residuals (scale from their median), from that consensus,
+   times each joint's steadiness (`JOINT_WEIGHT`: a tracker's torso joints jitter least, its hands and feet most).
 
 The result reports ``rms_m`` over the inliers (within ``inlier_m`` or 2.5 median residuals) and the rotation's
 angle in degrees; `Extrinsics.to_json` is what ``python -m mocap.markerless align`` prints.
@@ -33,8 +34,17 @@ import numpy as np
 from numpy.typing import ArrayLike
 
 from mocap.horn import align
+from mocap.markerless.joints import JOINTS
 
 MIN_PAIRS = 3
+# How steady a skeleton tracker's joints are (the inverse square of their typical jitter relative to the torso's:
+# 5.3 and the Kinect literature: the torso steadiest, hands and feet the noisiest), for the canonical JOINTS.
+_STEADY = {"pelvis": 1.0, "spine_mid": 1.0, "neck": 0.8, "head": 0.8, "nose": 0.6, "eye_l": 0.6, "eye_r": 0.6,
+           "ear_l": 0.5, "ear_r": 0.5}
+for _s in ("l", "r"):
+    _STEADY.update({f"shoulder_{_s}": 0.6, f"elbow_{_s}": 0.4, f"wrist_{_s}": 0.25, f"hand_{_s}": 0.2,
+                    f"hip_{_s}": 0.5, f"knee_{_s}": 0.3, f"ankle_{_s}": 0.15, f"heel_{_s}": 0.15, f"foot_{_s}": 0.12})
+JOINT_WEIGHT = np.array([_STEADY[name] for name in JOINTS])
 
 
 class ExtrinsicsError(ValueError):
@@ -62,14 +72,15 @@ class Extrinsics:
 
 def paired_points(times_a: ArrayLike, positions_a: ArrayLike, confidence_a: ArrayLike,
                   times_b: ArrayLike, positions_b: ArrayLike, confidence_b: ArrayLike,
-                  min_confidence: float = 0.8, max_gap_s: float = 0.1) -> tuple[np.ndarray, np.ndarray]:
-    """(points_b (N, 3), points_a (N, 3)): every joint A saw confidently at one of its frame times, with B's
-    position of that joint interpolated to that time. Frames (T, J, 3) and confidences (T, J); times sorted."""
+                  min_confidence: float = 0.8, max_gap_s: float = 0.1) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(points_b (N, 3), points_a (N, 3), joint (N,) index): every joint A saw confidently at one of its frame
+    times, with B's position of that joint interpolated to that time. Frames (T, J, 3), confidences (T, J);
+    times sorted."""
     ta, tb = np.asarray(times_a, dtype=float), np.asarray(times_b, dtype=float)
     pa, pb = np.asarray(positions_a, dtype=float), np.asarray(positions_b, dtype=float)
     ca, cb = np.nan_to_num(np.asarray(confidence_a, dtype=float)), np.nan_to_num(np.asarray(confidence_b, float))
     if len(ta) == 0 or len(tb) < 2:
-        return np.zeros((0, 3)), np.zeros((0, 3))
+        return np.zeros((0, 3)), np.zeros((0, 3)), np.zeros(0, dtype=int)
     i = np.clip(np.searchsorted(tb, ta, side="right") - 1, 0, len(tb) - 2)
     lo, hi = tb[i], tb[i + 1]
     inside = (ta >= tb[0]) & (ta <= tb[-1]) & (hi - lo <= max_gap_s + 1e-9) & (hi > lo)
@@ -77,23 +88,29 @@ def paired_points(times_a: ArrayLike, positions_a: ArrayLike, confidence_a: Arra
     b_at = pb[i] * (1 - frac) + pb[i + 1] * frac                          # (Ta, J, 3)
     good = (inside[:, None] & (ca >= min_confidence) & (cb[i] >= min_confidence) & (cb[i + 1] >= min_confidence)
             & np.isfinite(pa).all(axis=2) & np.isfinite(b_at).all(axis=2))
-    return b_at[good], pa[good]
+    return b_at[good], pa[good], np.nonzero(good)[1]
 
 
 def estimate_extrinsics(times_a: ArrayLike, positions_a: ArrayLike, confidence_a: ArrayLike,
                         times_b: ArrayLike, positions_b: ArrayLike, confidence_b: ArrayLike,
-                        min_confidence: float = 0.8, max_gap_s: float = 0.1, **fit: Any) -> Extrinsics:
-    """B's frame -> A's from the two cells' recordings of one person (see the module docstring)."""
-    points_b, points_a = paired_points(times_a, positions_a, confidence_a, times_b, positions_b, confidence_b,
-                                       min_confidence, max_gap_s)
-    return fit_rigid(points_b, points_a, **fit)
+                        min_confidence: float = 0.8, max_gap_s: float = 0.1, joint_weights: ArrayLike | None = None,
+                        **fit: Any) -> Extrinsics:
+    """B's frame -> A's from the two cells' recordings of one person (see the module docstring);
+    ``joint_weights`` (J,) replaces `JOINT_WEIGHT` (e.g. all ones for a source whose joints are equally good)."""
+    points_b, points_a, joint = paired_points(times_a, positions_a, confidence_a, times_b, positions_b,
+                                              confidence_b, min_confidence, max_gap_s)
+    table = JOINT_WEIGHT if joint_weights is None else np.asarray(joint_weights, dtype=float)
+    prior = table[joint] if np.asarray(positions_a).shape[1:2] == (len(table),) else None
+    return fit_rigid(points_b, points_a, prior_weights=prior, **fit)
 
 
 def fit_rigid(points_b: ArrayLike, points_a: ArrayLike, inlier_m: float = 0.1, hypotheses: int = 256,
-              irls_steps: int = 10, seed: int = 0) -> Extrinsics:
-    """Robust ``points_a ≈ R points_b + t`` (RANSAC over triples, then Cauchy-weighted IRLS Kabsch)."""
+              irls_steps: int = 10, seed: int = 0, prior_weights: ArrayLike | None = None) -> Extrinsics:
+    """Robust ``points_a ≈ R points_b + t`` (RANSAC over triples, then Cauchy-weighted IRLS Kabsch);
+    ``prior_weights`` (N,): how much each pair counts before the residuals say anything (default all 1)."""
     b, a = np.asarray(points_b, dtype=float), np.asarray(points_a, dtype=float)
     n = len(b)
+    prior = np.ones(n) if prior_weights is None else np.asarray(prior_weights, dtype=float).reshape(n)
     if n < MIN_PAIRS:
         raise ExtrinsicsError(f"only {n} joint positions were seen confidently by both cells at the same time "
                               f"(need {MIN_PAIRS}); fix: record a person walking through the overlap of both views, "
@@ -113,7 +130,7 @@ def fit_rigid(points_b: ArrayLike, points_a: ArrayLike, inlier_m: float = 0.1, h
         weights = np.ones(n)
     r, t = rot[best], trans[best]
     for _ in range(irls_steps):
-        r, t = (m[0] for m in align(b[None], a[None], weights[None]))
+        r, t = (m[0] for m in align(b[None], a[None], (weights * prior)[None]))
         res = np.linalg.norm(b @ r.T + t - a, axis=1)
         scale = max(float(np.median(res[weights > 0])) * 2.0, 1e-6)
         weights = np.where(res < 3 * max(inlier_m, scale), 1.0 / (1.0 + (res / scale) ** 2), 0.0)

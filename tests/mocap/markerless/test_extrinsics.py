@@ -40,7 +40,8 @@ def test_from_a_walk_within_4_cm_and_2_degrees(seed):
     for a, b in (("wrist_l", "wrist_r"), ("knee_l", "knee_r")):
         pb_own[swap, INDEX[a]], pb_own[swap, INDEX[b]] = pb_own[swap, INDEX[b]], pb_own[swap, INDEX[a]].copy()
         cb[swap, INDEX[a]] = cb[swap, INDEX[b]] = 1.0
-    fit = estimate_extrinsics(ta, pa, ca, tb, pb_own, cb)
+    # the synthetic sensor's joints are all equally noisy: no steadiness prior (the simulated Kinect's test uses it)
+    fit = estimate_extrinsics(ta, pa, ca, tb, pb_own, cb, joint_weights=np.ones(len(JOINTS)))
     angle_error = np.degrees((Rotation.from_matrix(fit.rotation) * true.inv()).magnitude())
     # measured (seeds 1-6): 1.6-3.6 cm and 0.3-0.8°: the sensors' noise at 3-4 m is 4-6 cm per joint, and B's
     # origin lies 3 m from the data, so 0.7° of rotation error is already 3.6 cm of translation error there
@@ -57,7 +58,7 @@ def test_pairs_need_both_cells_at_the_time_and_no_long_gap():
     pa = np.zeros((4, len(JOINTS), 3))
     pb = np.ones((4, len(JOINTS), 3))
     c = np.ones((4, len(JOINTS)))
-    b, a = paired_points(ta, pa, c, tb, pb, c, max_gap_s=0.15)
+    b, a, joint = paired_points(ta, pa, c, tb, pb, c, max_gap_s=0.15)
     assert len(b) == len(JOINTS)                                     # only t = 0.1 lies between close B frames
 
 

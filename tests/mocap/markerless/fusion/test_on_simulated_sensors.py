@@ -102,8 +102,9 @@ def test_extrinsics_of_neighbouring_sensors_from_the_walk_through():
     truth = np.linalg.inv(a.sensor_to_lab) @ b.sensor_to_lab
     angle = np.degrees(np.arccos(np.clip((np.trace(truth[:3, :3].T @ fit.rotation) - 1) / 2, -1, 1)))
     shift = np.linalg.norm(fit.translation_m - truth[:3, 3])
-    # measured (seed 0): 4.4 cm, 0.75° from 328 pairs: two sensors 2.5 m apart see the subject at 2.4 m together
-    # for about half a second, and 0.75° is already 3 cm at the 2.4 m from B's origin to the data
+    # measured (seed 0): 4.8 cm, 1.0° from 328 pairs (tuning seeds 0-7, both pairs: 0.3-12 cm, mean 4.5 cm; 0.4-2.7°,
+    # mean 1.1°): two sensors 2.5 m apart see the subject at 2.4 m together for about half a second, and 1° is
+    # already 4 cm at the 2.4 m from B's origin to the data
     assert angle < 2.0 and shift < 0.06, (angle, shift, fit.pairs)
 
 
