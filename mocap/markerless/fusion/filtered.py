@@ -180,6 +180,8 @@ class FilteredFuser:
             scale = np.array([self.cell_scale.get(v.cell, 1.0) for v in views])
             base = base * (scale / np.median(scale))[:, None] ** 2          # relative: sigma_m sets the level
         r_inv = relative ** (2 * self.confidence_power) * c ** (2 * self.absolute_power) / base   # 1/variance
+        if any(v.weight != 1.0 for v in views):          # a node's merge of n sensors: n measurements' worth
+            r_inv = r_inv * np.array([v.weight for v in views])[:, None]
         z0 = np.where(seen[..., None], z, 0.0)
         x0 = np.where(live[:, None], s.x, 0.0)
         e = z0 - x0

@@ -48,10 +48,11 @@ class ThesisFuser:
 
 
 def merge(person_id: int, views: Sequence[View], weights: Sequence[float] | None = None) -> PersonPose:
-    """The thesis's per-joint merge of one person's views (``weights``: sensors behind each view, default 1)."""
+    """The thesis's per-joint merge of one person's views (``weights``: sensors behind each view, default the
+    views' own: 1 for a cell, its sources seeing someone for a node)."""
     positions = np.stack([v.positions_m for v in views])            # (V, J, 3)
     confidence = np.stack([v.confidence for v in views])           # (V, J)
-    w_view = np.ones(len(views)) if weights is None else np.asarray(weights, dtype=float)
+    w_view = np.array([v.weight for v in views]) if weights is None else np.asarray(weights, dtype=float)
     best = confidence.max(axis=0)
     top = (confidence >= best - TIE) & (confidence > 0)
     w = top * w_view[:, None]

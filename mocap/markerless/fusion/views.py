@@ -39,6 +39,7 @@ class View:
     confidence: np.ndarray            # (J,)
     orientations_xyzw: np.ndarray | None
     centre_xy_m: np.ndarray           # (2,) where the person stands (floor plane)
+    weight: float = 1.0               # sensors behind it (5.4.3.1's weight: a node's merge of two counts twice)
 
     @property
     def key(self) -> tuple[str, int]:
@@ -70,11 +71,13 @@ def clean(positions_m: np.ndarray, confidence: np.ndarray) -> tuple[np.ndarray, 
 
 def views_of(messages: Sequence[PoseMessage], now_s: float | None = None, max_age_s: float | None = None
              ) -> list[View]:
-    """Every person of every message; with ``max_age_s``, messages older than that at ``now_s`` are left out."""
+    """Every person of every message; with ``max_age_s``, messages older than that at ``now_s`` are left out.
+    A node's message (with ``sources``) weighs as many sensors as its sources that see someone."""
     out: list[View] = []
     for message in messages:
         if max_age_s is not None and now_s is not None and now_s - message.time_s > max_age_s:
             continue
+        weight = float(max(1, sum(1 for source in message.sources if source.people)))
         for person in message.people:
             p, c = clean(person.positions_m, person.confidence)
             centre = centre_xy(p, c)
@@ -83,5 +86,5 @@ def views_of(messages: Sequence[PoseMessage], now_s: float | None = None, max_ag
             q = None
             if person.orientations_xyzw is not None:
                 q = np.array(person.orientations_xyzw, dtype=float).reshape(N_JOINTS, 4)
-            out.append(View(message.cell, int(person.person_id), float(message.time_s), p, c, q, centre))
+            out.append(View(message.cell, int(person.person_id), float(message.time_s), p, c, q, centre, weight))
     return out

@@ -207,3 +207,14 @@ def test_messages_of_unsynchronised_cells_are_carried_forward_to_the_frame():
                     results[name].append(np.nanmean(np.linalg.norm(out[0].positions_m - walker.joints(t), axis=1)))
     # measured: filtered 0.085 m (0.0854 without carrying messages forward), thesis 0.091 m
     assert np.mean(results["best"]) < 0.97 * np.mean(results["thesis"])
+
+
+def test_a_nodes_merge_counts_as_many_sensors_as_it_merged():
+    def node(name, x, sources):
+        p = PersonPose.empty(1)
+        p.positions_m[INDEX["pelvis"]], p.confidence[INDEX["pelvis"]] = (x, 0.0, 1.0), 1.0
+        return PoseMessage(name, 0.0, 0, [p], [PoseMessage(f"{name}_{k}", 0.0, 0, [p]) for k in range(sources)])
+    [merged] = ThesisFuser().update(0.0, [node("room_a", 0.0, 2), node("room_b", 0.3, 1)])
+    assert merged.positions_m[INDEX["pelvis"], 0] == pytest.approx(0.1)          # (2 × 0 + 1 × 0.3) / 3
+    [filtered] = FilteredFuser().update(0.0, [node("room_a", 0.0, 2), node("room_b", 0.3, 1)])
+    assert filtered.positions_m[INDEX["pelvis"], 0] == pytest.approx(0.1)
