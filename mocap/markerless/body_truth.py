@@ -102,7 +102,11 @@ class SimulatedJoints:
 
     def pose(self, state: BodyState, dt_s: float = 1 / 30, missing: tuple[str, ...] = ()) -> PersonPose:
         """A `PersonPose` of the joints with this object's noise and dropout; ``missing`` joints are never seen."""
-        positions = self.truth(state, dt_s)
+        return self.observe(self.truth(state, dt_s), missing)
+
+    def observe(self, exact_m: np.ndarray, missing: tuple[str, ...] = ()) -> PersonPose:
+        """`pose` for joints already made by `truth` (its head rotation too)."""
+        positions = np.array(exact_m, dtype=float)
         confidence = np.ones(len(JOINTS))
         if self.noise_m > 0 or self.face_noise_m > 0:
             scale = np.full((len(JOINTS), 1), self.noise_m)

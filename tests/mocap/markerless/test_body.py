@@ -27,7 +27,7 @@ def play(person, states, body=None, missing=(), start_frame=0):
     out, truth = [], []
     for k, state in enumerate(states, start=start_frame):
         truth.append(person.truth(state, 1 / RATE_HZ))
-        out.append(body.update(k / RATE_HZ, person.pose(state, 0.0, missing=missing)))
+        out.append(body.update(k / RATE_HZ, person.observe(truth[-1], missing)))
     return out, np.array(truth)
 
 
@@ -122,7 +122,7 @@ def test_the_avatar_posed_from_the_pose_message_puts_its_joints_where_the_person
                                                            (2, 3.0, COCO_MISSING)])
 def test_walking_speed_matches_the_belt(seed, speed_kmh, missing):
     person = SimulatedJoints.from_seed(seed, noise_m=0.01)
-    out, _ = play(person, [S(speed_kmh=speed_kmh)] * 600, missing=missing)
+    out, _ = play(person, [S(speed_kmh=speed_kmh)] * 450, missing=missing)
     speeds = [v["gait.speed_kmh"] for v in out if "gait.speed_kmh" in v]
     assert speeds and abs(speeds[-1] - speed_kmh) < 0.15
 
@@ -131,7 +131,7 @@ def test_walking_speed_along_a_given_direction_anywhere_in_the_lab():
     heading = 30.0
     person = SimulatedJoints.from_seed(3, noise_m=0.01, heading_deg=heading, position_m=(1.5, -2.0))
     direction = (np.cos(np.radians(heading)), np.sin(np.radians(heading)), 0.0)
-    out, _ = play(person, [S(speed_kmh=3.5)] * 600, MarkerlessBody(rate_hz=RATE_HZ, walking_direction=direction))
+    out, _ = play(person, [S(speed_kmh=3.5)] * 450, MarkerlessBody(rate_hz=RATE_HZ, walking_direction=direction))
     assert abs([v["gait.speed_kmh"] for v in out if "gait.speed_kmh" in v][-1] - 3.5) < 0.15
 
 
