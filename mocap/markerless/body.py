@@ -286,23 +286,50 @@ class _Joints:
 _UP_FIRST = np.array([True, True])
 
 
-def trunk_frames(joints: _Joints) -> tuple[np.ndarray | None, np.ndarray | None]:
-    """The upper and lower torso's rotations: up along neck over waist (waist over pelvis), left along the
-    shoulders (hips; either line standing in for the other when one is not seen)."""
+_FRAME_ORDER = np.array([True, True, False, False])
+_ANKLES, _HEELS, _TOES = (np.array([INDEX[f"{j}_l"], INDEX[f"{j}_r"]]) for j in ("ankle", "heel", "foot"))
+_DUMMY = np.array([[1.0, 0.0, 0.0], [0.0, 1.0, 0.0]])
+
+
+def body_frames(joints: _Joints) -> tuple[np.ndarray | None, np.ndarray | None, np.ndarray, np.ndarray]:
+    """The upper and lower torso's rotations (None without a trunk), both feet's rotations and which feet had
+    them, in one go. Trunk: up along neck over waist (waist over pelvis), left along the shoulders (hips; either
+    line standing in for the other). Foot: forward heel to toe, left across the plane of ankle, heel and toe."""
+    e, ok = joints.e, joints.ok
+    ankle, heel, toe = e[_ANKLES], e[_HEELS], e[_TOES]
+    along, across = toe - heel, _cross(ankle - heel, toe - heel)
+    full = ok[_ANKLES] & ok[_HEELS] & ok[_TOES]
+    if full.any():
+        full &= np.where(full, np.einsum("ij,ij->i", along, along) > 400.0, False)
+        full &= np.where(full, np.einsum("ij,ij->i", across, across) > 1e-6, False)
     pelvis, spine, neck = joints.get("pelvis"), joints.get("spine"), joints.get("neck")
-    if spine is None or neck is None:
-        return None, None
     shoulders, hips = joints.line("shoulder"), joints.line("hip")
     upper_side = shoulders if shoulders is not None else hips
-    if upper_side is None:
-        return None, None
-    upper_up = neck - spine
-    lower_up = spine - pelvis if pelvis is not None else upper_up
-    if float(lower_up @ lower_up) < 400.0:
-        lower_up = upper_up          # a pelvis and a waist on top of each other give no direction
-    lower_side = hips if hips is not None else shoulders
-    frames = _frames(np.array([upper_up, lower_up]), np.array([upper_side, lower_side]), _UP_FIRST)
-    return frames[0], frames[1]
+    trunk = spine is not None and neck is not None and upper_side is not None
+    primary, secondary = np.empty((4, 3)), np.empty((4, 3))
+    if trunk:
+        assert spine is not None and neck is not None and upper_side is not None
+        upper_up = neck - spine
+        lower_up = spine - pelvis if pelvis is not None else upper_up
+        if float(lower_up @ lower_up) < 400.0:
+            lower_up = upper_up          # a pelvis and a waist on top of each other give no direction
+        primary[0], primary[1] = upper_up, lower_up
+        secondary[0] = upper_side
+        secondary[1] = hips if hips is not None else shoulders
+    else:
+        primary[:2], secondary[:2] = _DUMMY[1], _DUMMY[0]
+    primary[2:] = np.where(full[:, None], along, _DUMMY[0])
+    secondary[2:] = np.where(full[:, None], across, _DUMMY[1])
+    frames = _frames(primary, secondary, _FRAME_ORDER)
+    if not trunk:
+        return None, None, frames[2:], full
+    return frames[0], frames[1], frames[2:], full
+
+
+def trunk_frames(joints: _Joints) -> tuple[np.ndarray | None, np.ndarray | None]:
+    """The upper and lower torso's rotations (see `body_frames`)."""
+    upper, lower, _, _ = body_frames(joints)
+    return upper, lower
 
 
 def foot_frame(joints: _Joints, side: str) -> np.ndarray | None:
@@ -582,7 +609,7 @@ class MarkerlessBody:
         if self.skeleton is not None:
             self._jumps(time_s, joints)
             self._gate(joints)
-        upper, lower = trunk_frames(joints)
+        upper, lower, feet, full = body_frames(joints)
         if upper is None:
             return values            # no trunk: no frame to hang the body on
         if self._calibration is not None:
@@ -594,7 +621,7 @@ class MarkerlessBody:
                     values["mocap.skeleton"] = built
         if self.skeleton is None:
             return values
-        values.update(self._posture(time_s, joints, upper, lower, person))
+        values.update(self._posture(time_s, joints, upper, lower, feet, full))
         return values
 
     def _adopt(self, calibration: _Calibration) -> dict[str, Any] | None:
@@ -636,13 +663,12 @@ class MarkerlessBody:
                        np.array([INDEX[LIMB_BONES[n][1]] for n in limbs]),
                        np.array([LIMB_BONES[n][2] for n in limbs], dtype=float)[:, :, None])
         self._feet = np.array([SEG["foot_l"], SEG["foot_r"]])
-        self._foot_joints = [np.array([INDEX[f"{j}_{s}"] for s in ("l", "r")]) for j in ("ankle", "heel", "foot")]
         self._toe_direction = _unit(self.model.marker_local_mm[self._feet])
         self._proximal = np.array([EXTENDED[PROXIMAL[n]] for n in SEGMENTS])
         self._distal = np.array([EXTENDED[DISTAL[n]] for n in SEGMENTS])
         self._distal_label = np.array([INDEX[DISTAL[n]] for n in SEGMENTS])
         self._face = np.array([INDEX[n] for n in FACE])
-        self._joint_mm = np.zeros((_J, 3))            # where each joint was last used, and when
+        self._joint_mm = np.full((_J, 3), np.nan)     # where each joint was last used, and when
         self._joint_s = np.full(_J, np.nan)
         self._jump_run = np.zeros(_J, dtype=int)
 
@@ -655,17 +681,15 @@ class MarkerlessBody:
         """Drop joints that moved faster than a body can since they were last used (a detector's wrong pick);
         most of the body moving so is a new body (an identity swap) and is taken whole."""
         ok, p = joints.ok[:_J], joints.p
-        dt = time_s - self._joint_s
-        moved = np.full(_J, np.inf)
-        known = ok & np.isfinite(self._joint_s) & (dt > 0)
-        step = p[known] - self._joint_mm[known]
-        moved[known] = np.sqrt(np.einsum("ij,ij->i", step, step)) - MAX_JOINT_SPEED_MM_S * dt[known]
-        jumped = known & (moved > JOINT_JUMP_MM) & (self._jump_run < JUMP_FRAMES)
-        if jumped.sum() > 0.5 * max(1, int(known.sum())):
-            jumped[:] = False
-        self._jump_run = np.where(jumped, self._jump_run + 1, 0)
+        step = p - self._joint_mm                    # NaN where a joint is not seen or was never used
+        moved = np.sqrt(np.einsum("ij,ij->i", step, step)) - MAX_JOINT_SPEED_MM_S * (time_s - self._joint_s)
+        jumped = (moved > JOINT_JUMP_MM) & (self._jump_run < JUMP_FRAMES)
         if jumped.any():
+            known = int(np.count_nonzero(moved == moved))
+            if jumped.sum() > 0.5 * max(1, known):
+                jumped[:] = False
             joints.drop(np.flatnonzero(jumped))
+        self._jump_run = np.where(jumped, self._jump_run + 1, 0)
         used = ok & ~jumped
         self._joint_mm[used] = p[used]
         self._joint_s[used] = time_s
@@ -689,7 +713,7 @@ class MarkerlessBody:
         joints.drop(np.flatnonzero(dropped))
 
     def _posture(self, time_s: float, joints: _Joints, upper: np.ndarray, lower: np.ndarray | None,
-                 person: PersonPose) -> dict[str, Any]:
+                 feet_measured: np.ndarray, full: np.ndarray) -> dict[str, Any]:
         assert self.model is not None and self.parameters is not None
         world, relative, e, ok = self._world, self._relative, joints.e, joints.ok
         ut, lt = SEG["upper_torso"], SEG["lower_torso"]
@@ -718,20 +742,13 @@ class MarkerlessBody:
             for k in seg[~valid]:
                 world[k] = world[parent[k]] @ relative[k]
         # Feet: ankle, heel and toe give the whole rotation; ankle and toe a swing of the flat foot; else flat.
-        ankle, heel, toe = (e[k] for k in self._foot_joints)
-        a_ok, h_ok, t_ok = (ok[k] for k in self._foot_joints)
+        a_ok, t_ok = ok[_ANKLES], ok[_TOES]
         flat = _yaw_only(world[lt])
-        along, across = toe - heel, _cross(ankle - heel, toe - heel)
-        full = a_ok & h_ok & t_ok
-        full &= np.where(full, np.einsum("ij,ij->i", along, along) > 400.0, False)
-        full &= np.where(full, np.einsum("ij,ij->i", across, across) > 1e-6, False)
         swung = ~full & a_ok & t_ok
-        feet = np.repeat(flat[None], 2, axis=0)
-        if full.any():
-            feet[full] = _frames(along[full], across[full], np.zeros(int(full.sum()), dtype=bool))
+        feet = np.where(full[:, None, None], feet_measured, flat)
         if swung.any():
-            carried = np.einsum("ij,kj->ki", flat, self._toe_direction[swung])
-            feet[swung] = _swing(carried, _unit(toe[swung] - ankle[swung])) @ flat
+            carried = (flat @ self._toe_direction[swung].T).T
+            feet[swung] = _swing(carried, _unit(e[_TOES[swung]] - e[_ANKLES[swung]])) @ flat
         world[self._feet] = feet
         measured[self._feet] = full | swung
         self._relative = relative = self.model.relative_from_world(world)
