@@ -26,7 +26,12 @@ frame:
 6. (before 2) takes, in a view that infers the pelvis but sees the hips better, the middle of its hips as well
    (the canonical pelvis: MediaPipe's is exactly that, Kinect's SpineBase a centimetre or two above), plus the
    person's own offset from it learnt while all three are tracked, blended by the confidences;
-7. coasts a joint nobody sees on its prediction (velocity damped, confidence decaying) for ``max_coast_s``,
+7. (before 2 as well) takes, in a view that sees one shoulder (hip) and the neck (pelvis) better than the other
+   shoulder (hip), the mirror image of the near one about the upright line through the centre, blended by the
+   confidences (``mirror_sides``): walking past a sensor, the far shoulder and hip are only inferred, pulled
+   towards it, while the near ones are tracked; the result keeps the inferred confidence (so a measure of trunk
+   tilt still knows the far side was not seen);
+8. coasts a joint nobody sees on its prediction (velocity damped, confidence decaying) for ``max_coast_s``,
    then gives it up (NaN, confidence 0).
 
 Hand-over is smooth because the filter's state carries over when the set of cells changes. A person's global id
@@ -105,7 +110,9 @@ class FilteredFuser:
                  gate_sigma: float = 3.0, max_coast_s: float = 0.5, bone_stiffness: float = 0.8,
                  bone_min_samples: int = 15, process_noise: np.ndarray | None = None,
                  adapt_cells: bool = False, absolute_power: float = 2.0, max_correction_m_s: float = 1.5,
-                 derive_pelvis: bool = True, associator: Associator | None = None) -> None:
+                 derive_pelvis: bool = True, mirror_sides: bool = True,
+                 associator: Associator | None = None) -> None:
+        self.mirror_sides = mirror_sides
         self.derive_pelvis = derive_pelvis
         self.absolute_power = absolute_power
         self.max_correction_m_s = max_correction_m_s
@@ -163,6 +170,8 @@ class FilteredFuser:
         c = np.stack([v.confidence for v in views])                        # (V, J), 0 where not seen
         if self.derive_pelvis:
             z, c = _pelvis_from_hips(z, c, s.pelvis_offset_m)
+        if self.mirror_sides:
+            z, c = _mirror_far_side(z, c)
         # A cell's latest message may be a frame or two old (cells are not synchronised): carry it forward to now
         # with the person's floor velocity (the association's, smooth: a joint's own filtered velocity is too
         # noisy to extrapolate with).
@@ -275,6 +284,33 @@ def _pelvis_from_hips(z: np.ndarray, c: np.ndarray, offset_m: np.ndarray) -> tup
     c = c.copy()
     z[:, _PELVIS] = np.where(better[:, None], share[:, None] * middle + (1 - share[:, None]) * own, z[:, _PELVIS])
     c[:, _PELVIS] = np.where(better, np.maximum(c_own, np.minimum(c_left, c_right)), c_own)
+    return z, c
+
+
+# (far joint, its mirror, the centre it is mirrored about): a torso is left/right symmetric about its upright axis
+_MIRRORED = np.array([[INDEX[a], INDEX[b], INDEX[m]] for a, b, m in (
+    ("shoulder_r", "shoulder_l", "neck"), ("shoulder_l", "shoulder_r", "neck"),
+    ("hip_r", "hip_l", "pelvis"), ("hip_l", "hip_r", "pelvis"))])
+
+
+def _mirror_far_side(z: np.ndarray, c: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """In a view that sees one shoulder (hip) better than the other, blend the other with the mirror image of the
+    first about the upright line through the neck (pelvis), by the confidences: a sensor from the side infers the
+    far shoulder and hip pulled towards itself, but tracks the near ones and the centre."""
+    far, near, centre = _MIRRORED[:, 0], _MIRRORED[:, 1], _MIRRORED[:, 2]
+    c_far, c_src = c[:, far], np.minimum(c[:, near], c[:, centre])          # (V, 4)
+    better = c_src > c_far
+    if not better.any():
+        return z, c
+    mirrored = z[:, near].copy()                                            # (V, 4, 3)
+    mirrored[..., :2] = 2 * z[:, centre, :2] - z[:, near, :2]               # horizontal reflection, height kept
+    share = np.where(better, c_src ** 2 / np.maximum(c_src ** 2 + c_far ** 2, 1e-12), 0.0)
+    own = np.where((c_far > 0)[..., None], z[:, far], mirrored)
+    blended = share[..., None] * mirrored + (1 - share[..., None]) * own
+    z = z.copy()
+    c = c.copy()
+    z[:, far] = np.where(better[..., None], blended, z[:, far])
+    c[:, far] = np.where(better, np.maximum(c_far, 0.5 * c_src), c_far)
     return z, c
 
 
