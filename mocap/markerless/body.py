@@ -25,6 +25,9 @@ How:
   twist of its own). A joint not seen, or one whose
   bone is more than 30 % (8 cm) off its calibrated length (a detector's jump), is not used; its segment keeps its
   last rotation relative to its parent, or, for a foot without foot points, stands flat.
+- **Axes.** Positions come out in the game's convention from the lab's axes (x forward, y left: the treadmill
+  faces lab +x); walking speed is measured along ``walking_direction``, else the way the person faced while
+  calibrating (the marker tracker's calibration forward, likewise).
 - **Honest measures.** The movement parameters see only what was measured this frame: a wrist not seen gives no
   ``hand.*``/``reach.*``; a head without face points (or an orientation) gives flexion and lateral flexion but no
   ``head.rotation_*``; without ankles or heels there is no walking speed. `supported_measures` says which measures
@@ -371,6 +374,7 @@ class _Calibration:
         if spine is not None and neck is not None:
             self.add("upper_torso", float(np.linalg.norm(neck - spine)))
             self.add("waist_height", float(spine[2] - floor_mm))
+            self.add("facing", (lower if lower is not None else upper)[:2, 0])
             if pelvis is not None and joints.ok[INDEX["spine_mid"]]:
                 total = float(np.linalg.norm(neck - pelvis))
                 if total > 1.0:
@@ -415,6 +419,13 @@ class _Calibration:
             # calibration seconds' head posture is neutral).
             self.add("head_orientation", joints.head_orientation.T @ (face_rotation if face_rotation is not None
                                                                       else upper))
+
+    def _facing(self) -> np.ndarray:
+        """The way the person faced over the calibration seconds (on the floor; lab +x when unknown)."""
+        values = self.samples.get("facing", [])
+        mean = np.mean(values, axis=0) if values else np.zeros(2)
+        n = float(np.linalg.norm(mean))
+        return np.array([mean[0] / n, mean[1] / n, 0.0]) if n > 0.5 else np.array([1.0, 0.0, 0.0])
 
     def skeleton(self, rate_hz: float, head_neutral: str = "anatomical") -> tuple[Skeleton, dict[str, Any]]:
         """The held skeleton (mm) and what the per-frame posture needs from calibration."""
@@ -519,7 +530,8 @@ class _Calibration:
         ensure_standard_pois(skeleton)
         extra = {"face": face, "neck_to_head": _unit(np.asarray(neck_to_head, dtype=float)),
                  "spine_fraction": float(spine_fraction) if spine_fraction is not None else None,
-                 "lengths": lengths, "head_orientation": orientation, "face_to_head": neutral.T}
+                 "lengths": lengths, "head_orientation": orientation, "face_to_head": neutral.T,
+                 "facing": self._facing()}
         return skeleton, extra
 
 
@@ -674,7 +686,10 @@ class MarkerlessBody:
 
     def _reset_parameters(self) -> None:
         assert self.model is not None and self.skeleton is not None
-        self.parameters = MovementParameters(self.model, self.skeleton, self.walking_direction, self.floor_mm,
+        # Walking is measured along the given direction, else the way the person faced while calibrating (as the
+        # marker tracker's is its calibration's forward).
+        direction = self.walking_direction if self.walking_direction is not None else self._extra["facing"]
+        self.parameters = MovementParameters(self.model, self.skeleton, direction, self.floor_mm,
                                              self.rate_hz, log_length=1000)
 
     def _jumps(self, time_s: float, joints: _Joints) -> None:

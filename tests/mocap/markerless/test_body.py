@@ -127,10 +127,11 @@ def test_walking_speed_matches_the_belt(seed, speed_kmh, missing):
     assert speeds and abs(speeds[-1] - speed_kmh) < 0.15
 
 
-def test_walking_speed_along_a_given_direction_anywhere_in_the_lab():
-    heading = 30.0
+@pytest.mark.parametrize("given", [True, False])
+def test_walking_speed_along_a_given_direction_or_the_way_the_person_faces_anywhere_in_the_lab(given):
+    heading = 40.0
     person = SimulatedJoints.from_seed(3, noise_m=0.01, heading_deg=heading, position_m=(1.5, -2.0))
-    direction = (np.cos(np.radians(heading)), np.sin(np.radians(heading)), 0.0)
+    direction = (np.cos(np.radians(heading)), np.sin(np.radians(heading)), 0.0) if given else None
     out, _ = play(person, [S(speed_kmh=3.5)] * 450, MarkerlessBody(rate_hz=RATE_HZ, walking_direction=direction))
     assert abs([v["gait.speed_kmh"] for v in out if "gait.speed_kmh" in v][-1] - 3.5) < 0.15
 
