@@ -59,14 +59,15 @@ def test_filtered_beats_each_sensor_and_the_thesis_on_the_simulated_walk_through
     for s in range(single.shape[0]):
         rows = np.isfinite(single[s]).any(axis=1)
         e_single, e_thesis, e_best = (float(np.nanmean(e[rows])) for e in (single[s], error["thesis"], error["best"]))
-        # measured (seed 0): single 0.053/0.055/0.057 m, thesis 0.048/0.041/0.051, filtered 0.044/0.036/0.045
-        assert e_best < 0.88 * e_single and e_best < 0.95 * e_thesis, (s, e_single, e_thesis, e_best)
+        # measured (seed 0): single 0.053/0.055/0.057 m, thesis 0.048/0.041/0.051, filtered 0.041/0.032/0.037
+        # (tuning seeds 0-7: filtered/single 0.66-0.78 for the worst sensor, the thesis's 0.87-0.95)
+        assert e_best < 0.82 * e_single and e_best < 0.9 * e_thesis, (s, e_single, e_thesis, e_best)
 
 
 def test_one_id_and_no_jump_over_10_cm_through_both_hand_overs(walk):
     _, _, ids, jump = walk
     assert len(ids["best"]) == 1
-    # measured (seed 0): 8.7 cm at worst for any joint in any frame (the thesis's merge: 25 cm); other tuning seeds
+    # measured (seed 0): 8.8 cm at worst for any joint in any frame (the thesis's merge: 25 cm); other tuning seeds
     # reach 10-20 cm in a frame or two right after acquisition, at the frustum's edge, where the sensor clamps an
     # inferred foot or elbow while it swings (a joint held still while the truth moves counts as a jump here)
     assert jump["best"] < 0.10 < jump["thesis"]
