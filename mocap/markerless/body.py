@@ -52,7 +52,6 @@ True
 """
 from __future__ import annotations
 
-import dataclasses
 from collections.abc import Collection, Mapping
 from typing import Any
 
@@ -130,8 +129,7 @@ def _cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
 
 
 def _unit(v: np.ndarray) -> np.ndarray:
-    n = np.sqrt(np.einsum("...i,...i->...", v, v))[..., None]
-    return np.asarray(v / np.where(n > 1e-9, n, 1.0))
+    return np.asarray(v / np.maximum(np.sqrt(np.einsum("...i,...i->...", v, v)), 1e-9)[..., None])
 
 
 def _swing(a: np.ndarray, b: np.ndarray) -> np.ndarray:
@@ -796,7 +794,8 @@ class MarkerlessBody:
         frame = TrackedFrame(world.copy(), origin, relative, status, labels, markers, observed, residual,
                              reinitialised, True)
         self.last_frame = frame
-        for_parameters = dataclasses.replace(frame, origin_mm=np.where(seen_origin[:, None], origin, np.nan))
+        for_parameters = TrackedFrame(frame.world, np.where(seen_origin[:, None], origin, np.nan), relative, status,
+                                      labels, markers, observed, residual, reinitialised, True)
         values = self.parameters.update(time_s, for_parameters)
         out = {name: value for name, value in values.items() if _finite(value)}
         if not measured[SEG["head"]]:
