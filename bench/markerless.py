@@ -403,6 +403,9 @@ def loopback(cells: int = 8, seconds: float = 20.0, rate_hz: float = 30.0, poll_
             "latency_ms": {"median": _round(np.median(latency), 3) if len(latency) else None,
                            "p95": _round(np.percentile(latency, 95), 3) if len(latency) else None,
                            "p99": _round(np.percentile(latency, 99), 3) if len(latency) else None},
+            # every cell message's own latency (not only the frame's oldest), and where the frame's time goes: the
+            # cells' spread (first to last answer), waiting to be read at the root, the root's merge and body
+            "message_latency_ms_median": stats.get("message_latency_ms_median"),
             "latency_parts_ms_median": stats.get("latency_parts_ms_median"), "body_errors": stats["body_errors"]}
 
 
