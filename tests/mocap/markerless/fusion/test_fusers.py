@@ -54,7 +54,7 @@ def test_filtered_beats_every_single_sensor_and_the_thesis_over_the_same_frames(
         single = _single(walk, sensor)
         frames = np.isfinite(single).any(axis=1)
         e_single, e_thesis, e_best = (np.nanmean(e[frames]) for e in (single, thesis, best))
-        # measured (seed 1): single 0.100/0.101/0.105 m, thesis 0.089/0.077/0.091, filtered 0.084/0.072/0.084
+        # measured (seed 1): single 0.100/0.101/0.105 m, thesis 0.089/0.077/0.091, filtered 0.088/0.074/0.084
         assert e_best < 0.9 * e_single, (sensor, e_single, e_best)
         assert e_best < e_thesis, (sensor, e_thesis, e_best)
 
@@ -89,8 +89,8 @@ def test_hand_over_keeps_one_id_and_makes_no_jump(walk):
             if cells != cells_before:
                 at_hand_over.append(np.nanmax(beyond))
         cells_before = cells
-    # measured (seed 1): 8.4 cm at worst for any joint in a frame where the cells change (12.4 cm uncapped; the
-    # thesis's merge: the difference between two sensors' views), 6.8 cm for the pelvis (its noise at 4 m)
+    # measured (seed 1): 7.5 cm at worst for any joint in a frame where the cells change (10.6 cm with the
+    # correction uncapped), 5.8 cm for the pelvis (its noise at 4 m)
     assert len(at_hand_over) >= 4 and max(at_hand_over) < 0.10
     assert max(pelvis_steps) < 0.08
 
