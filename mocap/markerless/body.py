@@ -13,7 +13,8 @@ How:
   so a few wrong detections do not matter), the shoulders' and hips' places in the trunk's frame, the head's
   centre, the heel and toe in the foot's frame and the face's shape are collected; then a `mocap.skeleton.Skeleton`
   with the calibrated bone names (template ``full_body``, rooted at ``upper_torso`` as `mocap.simulate.truth`)
-  is built and held. What was never seen takes Winter's anthropometric fraction of the height the rest gives.
+  is built and held; the head's neutral is its mean posture over those seconds (``head_neutral``). What was
+  never seen takes Winter's anthropometric fraction of the height the rest gives.
   Its reference pose is the anatomical T-pose facing lab +x; every end segment gets a virtual marker at its distal
   end (hand, head centre, toe) so the avatar draws hands, head and feet. A different person (a new id whose bones
   differ by more than 8 %) gets a new skeleton; the same person back (a new track id) keeps theirs.
@@ -95,7 +96,7 @@ DISTAL = {"upper_torso": "neck", "lower_torso": "pelvis", "head": "head", "foot_
 FACE: tuple[str, ...] = ("nose", "eye_l", "eye_r", "ear_l", "ear_r")
 # The face in the head's frame (metres; origin between the ears, x forward, y left, z up, the Frankfurt plane
 # level): tragion, pupils about 1.5 cm above it and 8.5 cm forward, the nose tip 10.5 cm forward and 1 cm below.
-# It defines the head's neutral; each person's own face is fitted to it during calibration.
+# It defines the anatomical neutral (head_neutral="anatomical"); each person's own face is fitted to it.
 FACE_TEMPLATE_M = np.array([[0.105, 0.0, -0.01], [0.085, 0.032, 0.015], [0.085, -0.032, 0.015],
                             [0.0, 0.075, 0.0], [0.0, -0.075, 0.0]])
 # Winter's fractions of body height for what calibration never saw (as mocap.simulate.body).
@@ -425,7 +426,7 @@ class _Calibration:
         n = float(np.linalg.norm(mean))
         return np.array([mean[0] / n, mean[1] / n, 0.0]) if n > 0.5 else np.array([1.0, 0.0, 0.0])
 
-    def skeleton(self, rate_hz: float, head_neutral: str = "anatomical") -> tuple[Skeleton, dict[str, Any]]:
+    def skeleton(self, rate_hz: float, head_neutral: str = "calibration") -> tuple[Skeleton, dict[str, Any]]:
         """The held skeleton (mm) and what the per-frame posture needs from calibration."""
         lengths: dict[str, float] = {}
         defaulted: list[str] = []
@@ -539,10 +540,13 @@ class MarkerlessBody:
 
     def __init__(self, rate_hz: float = 30.0, walking_direction: Any = None, floor_m: float = 0.0,
                  calibration_s: float = 2.0, min_confidence: float = MIN_CONFIDENCE,
-                 head_neutral: str = "anatomical") -> None:
-        """``head_neutral``: "anatomical" (the face template's: the Frankfurt plane level, facing the trunk's
-        forward) or "calibration" (the mean head posture of the calibration seconds, for a detector whose face
-        points sit differently); without face points the calibration seconds' neck-to-head line is neutral."""
+                 head_neutral: str = "calibration") -> None:
+        """``head_neutral``: "calibration" (the mean head posture relative to the trunk over the calibration
+        seconds, as the marker tracker's neutral is its calibration pose: the patient looks ahead while the body
+        is calibrated) or "anatomical" (the face template's: the Frankfurt plane level; detectors place face
+        points differently, so this is off by the difference: 2.5 degrees of flexion for the simulated sensors'
+        face, 8 with nose and eyes only); without face points the calibration seconds' neck-to-head line is
+        neutral either way."""
         if head_neutral not in ("anatomical", "calibration"):
             raise ValueError(f"head_neutral must be 'anatomical' or 'calibration', not {head_neutral!r}")
         self.head_neutral = head_neutral

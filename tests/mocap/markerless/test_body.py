@@ -167,6 +167,7 @@ def test_head_angles_from_the_face_match_the_truth():
 
 
 def test_a_face_unlike_the_template_is_neutral_where_calibration_saw_it():
+    """The anatomical neutral is off by the face's difference from the template; the calibration's is not."""
     shift = np.zeros((len(FACE), 3))
     shift[FACE.index("nose"), 2] = -0.025                  # this detector puts the nose 2.5 cm lower
     shift[[FACE.index("ear_l"), FACE.index("ear_r")], 2] = 0.01
