@@ -100,6 +100,7 @@ BONE_REFRESH = 10           # frames between median refreshes once the estimate 
 STRONG = 0.8                # a confidence at least this says "tracked" (NiTE's 1, MediaPipe's visible)
 CELL_SCALE_RATE = 0.05      # weight of the newest frame in a cell's running noise level
 CELL_SCALE_RANGE = (0.5, 5.0)
+MIRROR_POWER = 4.0          # the mirror image against the far side by confidence⁴ (0.94 : 0.06 for 1 : 0.5)
 MAX_AGE_S = 0.2             # a message older than this is carried forward no further (a stalled cell's guess)
 
 
@@ -304,7 +305,8 @@ def _mirror_far_side(z: np.ndarray, c: np.ndarray) -> tuple[np.ndarray, np.ndarr
         return z, c
     mirrored = z[:, near].copy()                                            # (V, 4, 3)
     mirrored[..., :2] = 2 * z[:, centre, :2] - z[:, near, :2]               # horizontal reflection, height kept
-    share = np.where(better, c_src ** 2 / np.maximum(c_src ** 2 + c_far ** 2, 1e-12), 0.0)
+    src, own_w = c_src ** MIRROR_POWER, c_far ** MIRROR_POWER
+    share = np.where(better, src / np.maximum(src + own_w, 1e-12), 0.0)
     own = np.where((c_far > 0)[..., None], z[:, far], mirrored)
     blended = share[..., None] * mirrored + (1 - share[..., None]) * own
     z = z.copy()
