@@ -128,7 +128,8 @@ def record_scenario(scenario: Any, selector_factory: Any = None) -> dict[str, An
         "fused_error": {f: np.full((frames, J), np.nan) for f in fusers},
         "fused_m": {f: np.full((frames, J, 3), np.nan) for f in fusers},
         "truth_m": np.full((frames, J, 3), np.nan), "seen_by": [], "matches": {f: [] for f in fusers},
-        "avatar": {f: [] for f in fusers}, "subject": subject, "rate_hz": scenario.rate_hz, "sensors": sensors}
+        "avatar": {f: [] for f in fusers}, "subject": subject, "rate_hz": scenario.rate_hz, "sensors": sensors,
+        "seed": scenario.seed}
     for k, frame in enumerate(_bar(scenario.run(), f"{scenario.name} seed {scenario.seed}", total=frames)):
         truth = frame.truth[subject]
         out["truth_m"][k] = truth
@@ -226,6 +227,7 @@ def handover(records: list[dict[str, Any]]) -> dict[str, Any]:
     for f in FUSERS:
         at_handover, anywhere, raw = [], [], []
         handovers = changes = swaps = 0
+        worst: dict[str, Any] | None = None
         for rec in records:
             fused, truth, rate = rec["fused_m"][f], rec["truth_m"], rec["rate_hz"]
             seen_by = rec["seen_by"]
@@ -243,6 +245,13 @@ def handover(records: list[dict[str, Any]]) -> dict[str, Any]:
             raw.append(np.nanmax(raw_step) if np.isfinite(raw_step).any() else np.nan)
             anywhere.append(per_frame)
             at_handover.append(per_frame[near[1:]])
+            if (near[1:] & np.isfinite(per_frame)).any():
+                k = int(np.nanargmax(np.where(near[1:], per_frame, np.nan)))
+                if worst is None or per_frame[k] > worst["jump_m"]:
+                    joint = int(np.argmax(np.where(np.isfinite(jump[k]), jump[k], -1.0)))
+                    worst = {"jump_m": _round(per_frame[k]), "seed": rec["seed"], "time_s": _round((k + 1) / rate, 3),
+                             "joint": JOINTS[joint], "sensors_before": sorted(seen_by[k]),
+                             "sensors_after": sorted(seen_by[k + 1])}
             subject_ids = [next((g for g, t in m.items() if t == rec["subject"]), None) for m in rec["matches"][f]]
             seen_ids = [g for g in subject_ids if g is not None]
             changes += sum(1 for a, b in zip(seen_ids, seen_ids[1:], strict=False) if a != b)
@@ -255,6 +264,7 @@ def handover(records: list[dict[str, Any]]) -> dict[str, Any]:
         out[f] = {"handovers": handovers,
                   "jump_beyond_true_motion_m": {"at_handover": _stats(np.concatenate(at_handover)),
                                                 "anywhere": _stats(np.concatenate(anywhere))},
+                  "worst_at_handover": worst,
                   "largest_raw_step_m": _round(np.nanmax(raw)), "subject_id_changes": changes,
                   "identity_swaps": swaps}
     return out
