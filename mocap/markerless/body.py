@@ -94,6 +94,9 @@ PROXIMAL = {"upper_torso": "spine", "lower_torso": "spine", "head": "neck", "foo
 DISTAL = {"upper_torso": "neck", "lower_torso": "pelvis", "head": "head", "foot_l": "foot_l", "foot_r": "foot_r",
           **{name: bone[1] for name, bone in LIMB_BONES.items()}}
 FACE: tuple[str, ...] = ("nose", "eye_l", "eye_r", "ear_l", "ear_r")
+# The head is fitted to its face points, with its centre and the neck it turns about when the face is small: a
+# depth sensor's face tracker gives three points a few centimetres apart, too close alone to hold flexion steady.
+HEAD_POINTS: tuple[str, ...] = (*FACE, "head", "neck")
 # The face in the head's frame (metres; origin between the ears, x forward, y left, z up, the Frankfurt plane
 # level): tragion, pupils about 1.5 cm above it and 8.5 cm forward, the nose tip 10.5 cm forward and 1 cm below.
 # It defines the anatomical neutral (head_neutral="anatomical"); each person's own face is fitted to it.
@@ -353,7 +356,7 @@ class _Calibration:
         self.person_id = person_id
         self.frames = 0
         self.samples: dict[str, list[Any]] = {}
-        self.face: list[np.ndarray] = []        # (5, 3) face points in the head frame, NaN where not seen
+        self.face: list[np.ndarray] = []        # (7, 3) HEAD_POINTS in the head frame, NaN where not seen
         self.face_scale: list[float] = []
 
     def add(self, name: str, value: Any) -> None:
@@ -404,9 +407,11 @@ class _Calibration:
         face_rotation = None
         if _face_spread_ok(points[seen]):
             rotation, scale = _kabsch(FACE_TEMPLATE_M[seen] * 1000.0, points[seen], np.ones(int(seen.sum())), True)
-            local = (points - points[seen].mean(axis=0)) @ rotation + scale * FACE_TEMPLATE_M[seen].mean(axis=0) \
+            around = np.array([joints.get(name) if joints.get(name) is not None else np.full(3, np.nan)
+                               for name in HEAD_POINTS])
+            local = (around - points[seen].mean(axis=0)) @ rotation + scale * FACE_TEMPLATE_M[seen].mean(axis=0) \
                 * 1000.0
-            local[~seen] = np.nan
+            local[:len(FACE)][~seen] = np.nan
             self.face.append(local)
             self.face_scale.append(scale)
             face_rotation = rotation
@@ -474,9 +479,10 @@ class _Calibration:
         if len(self.face) >= MIN_SAMPLES:
             stack = np.array(self.face)
             counts = np.isfinite(stack[:, :, 0]).sum(axis=0)
-            if (counts >= MIN_SAMPLES).sum() >= 3:
+            if (counts[:len(FACE)] >= MIN_SAMPLES).sum() >= 1:
                 # Each point's median where it was seen often enough, else the template at the person's scale.
-                face = FACE_TEMPLATE_M * 1000.0 * float(np.median(self.face_scale))
+                face = np.full((len(HEAD_POINTS), 3), np.nan)        # the head and neck: only where seen
+                face[:len(FACE)] = FACE_TEMPLATE_M * 1000.0 * float(np.median(self.face_scale))
                 for j in np.flatnonzero(counts >= MIN_SAMPLES):
                     column = stack[:, j]
                     face[j] = np.median(column[np.isfinite(column[:, 0])], axis=0)
@@ -599,7 +605,7 @@ class MarkerlessBody:
         bent = None if trunk and (face >= 3 or swing) else \
             "the head (face points or a head joint above the neck) and the trunk are needed"
         out["head.flexion"] = out["head.lateral"] = bent
-        out["head.rotation"] = None if trunk and (face >= 3 or "head" in oriented) else \
+        out["head.rotation"] = None if trunk and (face >= 3 or (face and swing) or "head" in oriented) else \
             "no face points (nose, eyes, ears) or head orientation: axial rotation cannot be measured"
         return out
 
@@ -681,7 +687,9 @@ class MarkerlessBody:
         self._proximal = np.array([EXTENDED[PROXIMAL[n]] for n in SEGMENTS])
         self._distal = np.array([EXTENDED[DISTAL[n]] for n in SEGMENTS])
         self._distal_label = np.array([INDEX[DISTAL[n]] for n in SEGMENTS])
-        self._face = np.array([INDEX[n] for n in FACE])
+        self._head_points = np.array([EXTENDED[n] for n in HEAD_POINTS])
+        face = self._extra.get("face")
+        self._head_known = np.zeros(len(HEAD_POINTS), dtype=bool) if face is None else np.isfinite(face[:, 0])
         self._joint_mm = np.full((_J, 3), np.nan)     # where each joint was last used, and when
         self._joint_s = np.full(_J, np.nan)
         self._jump_run = np.zeros(_J, dtype=int)
@@ -819,10 +827,16 @@ class MarkerlessBody:
         upper = world[SEG["upper_torso"]]
         face = self._extra.get("face")
         if face is not None:
-            seen = joints.ok[self._face]
-            if seen.sum() >= 3:           # any three of the five face points are not in a line
-                idx = self._face[seen]
-                rotation, _ = _kabsch(face[seen], joints.p[idx], joints.confidence[idx])
+            seen = joints.ok[self._head_points] & self._head_known
+            faces = int(seen[:len(FACE)].sum())
+            # Four face points span the head; fewer (a face tracker's nose and eyes, or a profile) are fitted
+            # with the head-neck line (three of the five are never in a line; one needs that line).
+            if faces >= 4:
+                seen[len(FACE):] = False
+            if faces >= 3 or (faces and seen[len(FACE):].all()):
+                idx = self._head_points[seen]
+                weight = np.append(joints.confidence, (1.0, 1.0, 1.0))[idx]
+                rotation, _ = _kabsch(face[seen], joints.e[idx], np.maximum(weight, 0.1))
                 world[k] = rotation @ self._extra["face_to_head"]
                 measured[k] = True
                 return True
