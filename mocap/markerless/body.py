@@ -19,13 +19,13 @@ How:
   end (hand, head centre, toe) so the avatar draws hands, head and feet. A different person (a new id whose bones
   differ by more than 8 %) gets a new skeleton; the same person back (a new track id) keeps theirs.
 - **The posture.** Each segment's world rotation comes from the joints: the trunk (both halves) from its up line
-  and the shoulder (hip) line, the head from the face points fitted to the person's face template (Kabsch), else
-  from the sensor's head orientation (its frame matched to ours during calibration), else the swing of the
-  neck-to-head line, the foot from ankle, heel and toe, every other bone by the
-  shortest swing of its reference direction, carried by the trunk, onto the observed bone (joints give a limb no
-  twist of its own). A joint not seen, or one whose
-  bone is more than 30 % (8 cm) off its calibrated length (a detector's jump), is not used; its segment keeps its
-  last rotation relative to its parent, or, for a foot without foot points, stands flat.
+  and the shoulder (hip) line; the head from the face points (with the head-neck line when only a few are seen)
+  fitted to the person's face template (Kabsch), else from the sensor's head orientation (its frame matched to
+  ours during calibration), else the swing of the neck-to-head line; the foot from ankle, heel and toe; every other
+  bone by the shortest swing of its reference direction, carried by the trunk, onto the observed bone (joints give
+  a limb no twist of its own). A joint not seen, one that moved faster than a body can since it was last used, or
+  one whose bone is more than 30 % (8 cm) off its calibrated length (a detector's jump) is not used; its segment
+  keeps its last rotation relative to its parent, or, for a foot without foot points, stands flat.
 - **Axes.** Positions come out in the game's convention from the lab's axes (x forward, y left: the treadmill
   faces lab +x); walking speed is measured along ``walking_direction``, else the way the person faced while
   calibrating (the marker tracker's calibration forward, likewise).
