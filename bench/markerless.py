@@ -70,7 +70,7 @@ MIN_SENSOR_FRAMES = 15         # a sensor seeing the subject for less (half a se
 GOALS = {"fused_below_best_sensor_percent": 30.0, "handover_jump_m": 0.10, "identity_swaps": 0,
          "avatar_not_patient_frames": 0, "merge_ms": 1.0, "loopback_lost": 0, "loopback_latency_ms_median": 5.0,
          "extrinsics_cm": 3.0, "extrinsics_deg": 2.0, "mediapipe_median_normalised": 0.005}
-PARTS = ("walk", "merge", "loopback", "extrinsics", "mediapipe", "keraal", "measures")
+PARTS = ("walk", "merge", "loopback", "cli", "extrinsics", "mediapipe", "keraal", "measures")
 
 
 def _bar(iterable: Iterable[Any], desc: str, total: int | None = None) -> Any:
@@ -362,6 +362,60 @@ def merge_time(frames: int = 900, cells: int = 3) -> dict[str, Any]:
     base = out["numpy_weighted_mean"]["ms_median"]
     for f in fusers:
         out[f]["over_numpy_mean"] = _round(out[f]["ms_median"] / base, 1) if base else None
+    return out
+
+
+# --- 2b. the command line a user fuses recordings with ----------------------------------------------------------------
+def cli_fuse(seeds: Sequence[int]) -> dict[str, Any]:
+    """``python -m mocap.markerless fuse`` (a process, as a user runs it) on the walk-through's three cells written
+    as long CSV, ``--method best`` against ``--method thesis``: wall time, frames, merge ms, the fused error."""
+    import subprocess
+
+    from mocap.markerless.csv_io import read_long_csv, write_long_csv
+    rows: dict[str, list[dict[str, Any]]] = {"best": [], "thesis": []}
+    for seed in _bar(seeds, "python -m mocap.markerless fuse"):
+        scenario = walk_through(seed)
+        recorded: dict[str, list[tuple[float, np.ndarray, np.ndarray]]] = {s.name: [] for s in scenario.sensors}
+        for frame in scenario.run():
+            for name, message in frame.messages.items():
+                if message.people:
+                    person = message.people[0]
+                    recorded[name].append((frame.time_s, person.positions_m, person.confidence))
+        truth = scenario.truth_m[:, scenario.person_ids.index(scenario.subject_id)]
+        with tempfile.TemporaryDirectory() as folder:
+            paths = []
+            for name, frames in recorded.items():
+                path = Path(folder) / f"{name}.csv"
+                write_long_csv(path, [f[0] for f in frames], np.array([f[1] for f in frames]).reshape(-1, J, 3),
+                               np.array([f[2] for f in frames]).reshape(-1, J))
+                paths.append(str(path))
+            for method in rows:
+                out = Path(folder) / f"fused_{method}.csv"
+                started = time.perf_counter()
+                done = subprocess.run([sys.executable, "-m", "mocap.markerless", "fuse", *paths, "--out", str(out),
+                                       "--method", method], capture_output=True, text=True, timeout=600,
+                                      cwd=Path(__file__).resolve().parents[1])
+                seconds = time.perf_counter() - started
+                if done.returncode != 0:
+                    rows[method].append({"failed": done.stderr.strip().splitlines()[-1:]})
+                    continue
+                summary = json.loads(done.stdout.strip().splitlines()[-1])
+                fused = read_long_csv(out)
+                frames = np.clip(np.round(fused.times_s * scenario.rate_hz).astype(int), 0, len(truth) - 1)
+                positions, confidence = fused.people[min(fused.people)]
+                error = np.linalg.norm(positions - truth[frames], axis=2)[confidence > 0]
+                rows[method].append({"seconds": seconds, "frames": summary["frames"],
+                                     "merge_ms_per_frame": summary["merge_ms_per_frame"],
+                                     "error_m": float(np.nanmean(error))})
+    out: dict[str, Any] = {"seeds": list(seeds), "cells": 3}
+    for method, results in rows.items():
+        ok = [r for r in results if "failed" not in r]
+        out[method] = {"failed": [r["failed"] for r in results if "failed" in r],
+                       "wall_s_mean": _round(np.mean([r["seconds"] for r in ok]), 2) if ok else None,
+                       "frames_per_run": int(np.mean([r["frames"] for r in ok])) if ok else 0,
+                       "merge_ms_per_frame_median": _round(np.median([r["merge_ms_per_frame"] for r in ok]), 3)
+                       if ok else None,
+                       "fused_error_m_mean": _round(np.mean([r["error_m"] for r in ok])) if ok else None}
     return out
 
 
@@ -664,6 +718,8 @@ def run(quick: bool = False, seeds: Sequence[int] = REPORT_SEEDS, parts: Sequenc
         result["merge_time"] = merge_time(frames=150 if quick else 900)
     if "loopback" in parts:
         result["tree_over_loopback"] = tree_over_loopback(8, seconds=3.0 if quick else 20.0)
+    if "cli" in parts:
+        result["command_line_fuse"] = cli_fuse(seeds[:1] if quick else seeds[:3])
     if "walk" in parts:
         result["walk_through"] = walk(seeds, seeds[:1] if quick else seeds[:5], lab_seconds=8.0 if quick else None)
     if "extrinsics" in parts:

@@ -80,3 +80,10 @@ def test_mediapipe_and_keraal_run_or_say_why_not(monkeypatch, tmp_path):
         assert figures["median_normalised_error"] <= markerless.GOALS["mediapipe_median_normalised"]
     monkeypatch.setattr(markerless, "KINECT", tmp_path / "no_such_folder")
     assert "absent" in markerless.keraal()["skipped"]
+
+
+def test_the_command_line_fuse_is_timed_as_a_user_runs_it():
+    result = markerless.cli_fuse((100,))
+    for method in ("best", "thesis"):
+        assert result[method]["failed"] == [] and result[method]["frames_per_run"] > 100
+        assert result[method]["wall_s_mean"] > 0 and 0.005 < result[method]["fused_error_m_mean"] < 0.2
