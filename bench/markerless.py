@@ -17,6 +17,8 @@ thresholds were tuned on ``TUNING_SEEDS`` (0-7); only ``REPORT_SEEDS`` (100-119)
    (`PatientSelector` on the treadmill region).
 2. **merge time**: one core, 3 cells × 27 joints, one person, per frame, both fusers, against a plain numpy
    confidence-weighted mean of the same messages (the floor of any merge) timed in the same loop.
+   ``python -m mocap.markerless fuse`` as a user runs it (a process, the walk-through's three cells as long CSV):
+   wall time and the fused error, ``--method best`` against ``--method thesis``.
 3. **tree over loopback processes**: 8 Kinect-recording cells at 30 Hz, each its own process under one
    `markerless_root` (`input_plugins.devices.markerless`, pyzmq over 127.0.0.1) polled as the game polls it:
    triggers unanswered, frames merged without every cell, cell messages lost, and the latency from the frame's
@@ -35,7 +37,7 @@ thresholds were tuned on ``TUNING_SEEDS`` (0-7); only ``REPORT_SEEDS`` (100-119)
    marker rig (simulated optical markers, `TrackingSession`), against the simulator's truth.
 
 ``python -m bench markerless``; ``python -m bench.markerless --quick`` (one seed, short runs: the smoke test's
-setting); ``--tuning`` scores the tuning seeds instead; ``--parts walk,merge`` runs some parts.
+setting); ``--tuning`` scores the tuning seeds instead; ``--parts walk,merge`` runs some parts (of `PARTS`).
 """
 from __future__ import annotations
 
