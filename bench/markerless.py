@@ -58,7 +58,13 @@ from mocap.markerless.fusion.patient import PatientSelector
 from mocap.markerless.fusion.views import centre_xy
 from mocap.markerless.joints import INDEX, JOINTS
 from mocap.markerless.pose import PersonPose, PoseMessage
-from mocap.markerless.simulate.scenarios import REPORT_SEEDS, TUNING_SEEDS, walk_through, wide_area_lab
+from mocap.markerless.simulate.scenarios import (
+    REPORT_SEEDS,
+    TUNING_SEEDS,
+    room_to_room,
+    walk_through,
+    wide_area_lab,
+)
 
 SHARED = Path(__file__).resolve().parents[1].parent / "shared" / "data"
 IMAGES = SHARED / "images"
@@ -116,13 +122,29 @@ def _joint_errors(positions: np.ndarray, confidence: np.ndarray, truth: np.ndarr
     return np.where((confidence > 0) & np.isfinite(error), error, np.nan)
 
 
-def record_scenario(scenario: Any, selector_factory: Any = None) -> dict[str, Any]:
-    """Step a scenario through both fusers; per frame: the subject's error per sensor and per fuser (J,), the fused
-    subject's joints, which sensors see the subject, the id matching, and who the avatar follows."""
+class _Tree:
+    """A node per entry of ``nodes`` merging its sensors, the root merging the nodes (as the rig's tree does)."""
+
+    def __init__(self, make: Any, rate_hz: float, nodes: dict[str, list[str]]) -> None:
+        self.nodes = {node: (sensors, make(rate_hz)) for node, sensors in nodes.items()}
+        self.root = make(rate_hz)
+
+    def update(self, time_s: float, messages: Sequence[PoseMessage]) -> list[PersonPose]:
+        by_cell = {m.cell: m for m in messages}
+        upward = [PoseMessage(node, time_s, 0, fuser.update(time_s, [by_cell[s] for s in sensors if s in by_cell]))
+                  for node, (sensors, fuser) in self.nodes.items()]
+        return list(self.root.update(time_s, upward))
+
+
+def record_scenario(scenario: Any, selector_factory: Any = None, tree: bool = False) -> dict[str, Any]:
+    """Step a scenario through both fusers (``tree``: the scenario's nodes, each merging its sensors, and a root
+    merging the nodes); per frame: the subject's error per sensor and per fuser (J,), the fused subject's joints,
+    which sensors see the subject, the id matching, and who the avatar follows."""
     subject = scenario.subject_id
     frames = len(scenario.times_s)
     sensors = [s.name for s in scenario.sensors]
-    fusers = {name: make(scenario.rate_hz) for name, make in FUSERS.items()}
+    fusers = {name: (_Tree(make, scenario.rate_hz, scenario.nodes) if tree else make(scenario.rate_hz))
+              for name, make in FUSERS.items()}
     selectors = {name: selector_factory() for name in fusers} if selector_factory else {}
     out: dict[str, Any] = {
         "sensor_error": {s: np.full((frames, J), np.nan) for s in sensors},
@@ -303,6 +325,7 @@ def walk(seeds: Sequence[int], lab_seeds: Sequence[int], lab_seconds: float | No
         region = ((x - 1.0, x + 1.0), (y - 0.5, y + 0.5))        # the rig's treadmill_m: 1 m by 0.5 m half sizes
         return record_scenario(scenario, lambda: PatientSelector(region_m=region))
     treadmill = [lab(s) for s in _bar(lab_seeds, "wide-area lab with a therapist")]
+    rooms = [record_scenario(room_to_room(s), tree=True) for s in _bar(lab_seeds, "room to room")]
     return {"seeds": list(seeds), "scenario": "walk_through (5.4.4.2), report seeds",
             "accuracy_same_frames": accuracy_against_best_sensor(plain),
             "fused_over_all_frames": fused_over_all_frames(plain),
@@ -312,7 +335,10 @@ def walk(seeds: Sequence[int], lab_seeds: Sequence[int], lab_seconds: float | No
                                             k: v for k, v in accuracy_against_best_sensor(crossed).items()
                                             if k != "per_joint_mean_m"}},
             "wide_area_lab_therapist_crossing": {"seeds": list(lab_seeds), "avatar": avatar(treadmill),
-                                                 "handover": handover(treadmill)}}
+                                                 "handover": handover(treadmill)},
+            "room_to_room_two_nodes": {"seeds": list(lab_seeds), "handover": handover(rooms),
+                                       "accuracy_same_frames": {k: v for k, v in accuracy_against_best_sensor(
+                                           rooms).items() if k != "per_joint_mean_m"}}}
 
 
 # --- 2. merge time ---------------------------------------------------------------------------------------------------
