@@ -60,7 +60,7 @@ import numpy as np
 
 from mocap.markerless.joints import INDEX, JOINTS
 from mocap.markerless.pose import PersonPose
-from mocap.parameters.movement import MovementParameters
+from mocap.parameters.movement import HEAD_CENTRE_ABOVE_NECK_MM, MovementParameters
 from mocap.poi import ensure_standard_pois
 from mocap.skeleton import Marker, PointOfInterest, Segment, Skeleton
 from mocap.track.model import TrackingModel
@@ -119,6 +119,7 @@ NEW_PERSON_DIFFERENCE = 0.08   # a new id whose bones differ by more than this (
 MEASURES: tuple[str, ...] = ("gait.speed_kmh", "reach", "head.flexion", "head.lateral", "head.rotation", "trunk")
 
 _I3 = np.eye(3)
+_HEAD_CENTRE_MM = np.array([0.0, 0.0, HEAD_CENTRE_ABOVE_NECK_MM])   # where the movement parameters put it
 
 
 # --- small vectorised geometry ----------------------------------------------------------------------------------
@@ -806,8 +807,14 @@ class MarkerlessBody:
         frame = TrackedFrame(world.copy(), origin, relative, status, labels, markers, observed, residual,
                              reinitialised, True)
         self.last_frame = frame
-        for_parameters = TrackedFrame(frame.world, np.where(seen_origin[:, None], origin, np.nan), relative, status,
-                                      labels, markers, observed, residual, reinitialised, True)
+        measured_origin = np.where(seen_origin[:, None], origin, np.nan)
+        head = joints.get("head")
+        if head is not None:
+            # head.pos_m is the head's centre: the head joint itself (a Kinect's Head, MediaPipe's mid-ears),
+            # wherever the detector puts the neck below it (MediaPipe's is between the shoulders).
+            measured_origin[SEG["head"]] = head - world[SEG["head"]] @ _HEAD_CENTRE_MM
+        for_parameters = TrackedFrame(frame.world, measured_origin, relative, status, labels, markers, observed,
+                                      residual, reinitialised, True)
         values = self.parameters.update(time_s, for_parameters)
         out = {name: value for name, value in values.items() if _finite(value)}
         if not measured[SEG["head"]]:

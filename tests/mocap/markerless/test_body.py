@@ -152,6 +152,8 @@ def test_reach_heights_and_hand_positions_match_the_truth(seed):
         assert len(peaks) == len(true_peaks)
         assert np.abs(np.array(peaks) - true_peaks).max() < 0.04
         assert any(f"reach.{side}.above_shoulder_m" in v for v in out)
+    head = np.array([v["head.pos_m"] for v in out[60:]])
+    assert np.median(np.linalg.norm(head - game_m(truth[60:, INDEX["head"]]), axis=1)) < 0.02   # the head's centre
 
 
 def test_head_angles_from_the_face_match_the_truth():
