@@ -14,7 +14,9 @@ thresholds were tuned on ``TUNING_SEEDS`` (0-7); only ``REPORT_SEEDS`` (100-119)
    global id passing from one real person to another); and, with a therapist walking the other way between the
    sensors and the subject, the frames where the avatar's person (`PatientSelector(anyone=True)`) is not the
    subject. The same with the game's patient on the treadmill of the wide-area lab and the therapist crossing
-   (`PatientSelector` on the treadmill region).
+   (`PatientSelector` on the treadmill region); room to room (5.4.4.2, Fig. 5.8: two rooms, a node each, merged at
+   the root) for hand-over across nodes; and, where two colour cameras see the subject, their 2D keypoints
+   triangulated against the depth fusion on the same joint-frames.
 2. **merge time**: one core, 3 cells × 27 joints, one person, per frame, both fusers, against a plain numpy
    confidence-weighted mean of the same messages (the floor of any merge) timed in the same loop.
    ``python -m mocap.markerless fuse`` as a user runs it (a process, the walk-through's three cells as long CSV):
@@ -78,7 +80,7 @@ MIN_SENSOR_FRAMES = 15         # a sensor seeing the subject for less (half a se
 GOALS = {"fused_below_best_sensor_percent": 30.0, "handover_jump_m": 0.10, "identity_swaps": 0,
          "avatar_not_patient_frames": 0, "merge_ms": 1.0, "loopback_lost": 0, "loopback_latency_ms_median": 5.0,
          "extrinsics_cm": 3.0, "extrinsics_deg": 2.0, "mediapipe_median_normalised": 0.005}
-PARTS = ("walk", "merge", "loopback", "cli", "extrinsics", "mediapipe", "keraal", "measures")
+PARTS = ("walk", "merge", "loopback", "cli", "triangulation", "extrinsics", "mediapipe", "keraal", "measures")
 
 
 def _bar(iterable: Iterable[Any], desc: str, total: int | None = None) -> Any:
@@ -339,6 +341,47 @@ def walk(seeds: Sequence[int], lab_seeds: Sequence[int], lab_seconds: float | No
             "room_to_room_two_nodes": {"seeds": list(lab_seeds), "handover": handover(rooms),
                                        "accuracy_same_frames": {k: v for k, v in accuracy_against_best_sensor(
                                            rooms).items() if k != "per_joint_mean_m"}}}
+
+
+def triangulation_in_overlap(seeds: Sequence[int]) -> dict[str, Any]:
+    """The walk-through's colour cameras (one beside each depth sensor, 1280×720, 84°, a 2D detector's noise):
+    where two or more see the subject, their keypoints triangulated (`fusion.triangulation`, the Pose2Sim approach)
+    against the filtered fuser of the depth sensors on the same joint-frames."""
+    from mocap.markerless.fusion.triangulation import triangulate
+    tri, fused, views = [], [], []
+    for seed in _bar(seeds, "triangulation in the overlaps"):
+        scenario = walk_through(seed)
+        subject = scenario.subject_id
+        fuser = FilteredFuser(rate_hz=scenario.rate_hz)
+        cameras = {c.name: c for c in scenario.cameras}
+        for frame in scenario.run(with_cameras=True):
+            truth = frame.truth[subject]
+            people = fuser.update(frame.time_s, list(frame.messages.values()))
+            seen = []
+            for name, image in frame.images.items():
+                for person in image.people:
+                    if cameras[name].truth_id(person.person_id) == subject:
+                        seen.append((cameras[name].camera, person))
+            if len(seen) < 2:
+                continue
+            result = triangulate([c for c, _ in seen], np.stack([p.keypoints_px for _, p in seen]),
+                                 np.stack([p.confidence for _, p in seen]))
+            matches = match_people(people, frame.truth)
+            mine = next((p for p in people if matches.get(int(p.person_id)) == subject), None)
+            if mine is None:
+                continue
+            e_tri = _joint_errors(result.positions_m, result.confidence, truth)
+            e_fused = _joint_errors(mine.positions_m, mine.confidence, truth)
+            both = np.isfinite(e_tri) & np.isfinite(e_fused) & (result.views >= 2)
+            tri.append(e_tri[both])
+            fused.append(e_fused[both])
+            views.append(result.views[both])
+    if not tri or not np.concatenate(tri).size:
+        return {"seeds": list(seeds), "joint_frames": 0}
+    return {"seeds": list(seeds), "joint_frames": int(np.concatenate(tri).size),
+            "cameras_per_joint_mean": _round(np.concatenate(views).mean(), 2),
+            "triangulated_colour_cameras_error_m": _stats(np.concatenate(tri)),
+            "filtered_depth_fusion_error_m": _stats(np.concatenate(fused))}
 
 
 # --- 2. merge time ---------------------------------------------------------------------------------------------------
@@ -750,6 +793,8 @@ def run(quick: bool = False, seeds: Sequence[int] = REPORT_SEEDS, parts: Sequenc
         result["command_line_fuse"] = cli_fuse(seeds[:1] if quick else seeds[:3])
     if "walk" in parts:
         result["walk_through"] = walk(seeds, seeds[:1] if quick else seeds[:5], lab_seconds=8.0 if quick else None)
+    if "triangulation" in parts:
+        result["triangulation_in_overlaps"] = triangulation_in_overlap(seeds[:1] if quick else seeds[:10])
     if "extrinsics" in parts:
         result["extrinsics"] = {"from_a_walk": extrinsics_from_walks(seeds[:1] if quick else seeds[:10],
                                                                      seconds=12.0 if quick else 24.0),

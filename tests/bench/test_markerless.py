@@ -87,3 +87,10 @@ def test_the_command_line_fuse_is_timed_as_a_user_runs_it():
     for method in ("best", "thesis"):
         assert result[method]["failed"] == [] and result[method]["frames_per_run"] > 100
         assert result[method]["wall_s_mean"] > 0 and 0.005 < result[method]["fused_error_m_mean"] < 0.2
+
+
+def test_triangulation_is_scored_on_the_same_joint_frames_as_the_depth_fusion():
+    result = markerless.triangulation_in_overlap((100,))
+    assert result["joint_frames"] > 100 and result["cameras_per_joint_mean"] >= 2
+    tri, fused = result["triangulated_colour_cameras_error_m"], result["filtered_depth_fusion_error_m"]
+    assert tri["n"] == fused["n"] and 0.005 < tri["mean"] < 0.2
