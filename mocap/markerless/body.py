@@ -106,7 +106,9 @@ FACE_TEMPLATE_M = np.array([[0.105, 0.0, -0.01], [0.085, 0.032, 0.015], [0.085, 
 DEFAULT_FRACTIONS = {"upper_arm": 0.186, "forearm": 0.146, "hand": 0.09, "thigh": 0.245, "shank": 0.246,
                      "upper_torso": 0.20, "lower_torso": 0.10}
 DEFAULT_HEIGHT_M = 1.70
-MIN_CONFIDENCE = 0.25      # joints below this are not used (NiTE "inferred" is 0.5; MediaPipe visibility varies)
+MIN_CONFIDENCE = 0.25      # joints below this are not used (NiTE "inferred" is 0.5; MediaPipe visibility varies) ...
+MEASURE_CONFIDENCE = 0.6   # ... and below this they pose the avatar but give no measure (an inferred joint is a
+#                            guess: a depth sensor's feet at the edge of its view would bias the walking speed)
 MIN_SAMPLES = 8            # a calibrated quantity needs at least this many frames, else the anthropometric default
 BONE_TOLERANCE = 0.3       # a joint this far (fraction of the bone) off its calibrated bone length is a jump ...
 BONE_TOLERANCE_MM = 80.0   # ... and at least this far
@@ -547,7 +549,7 @@ class MarkerlessBody:
 
     def __init__(self, rate_hz: float = 30.0, walking_direction: Any = None, floor_m: float = 0.0,
                  calibration_s: float = 2.0, min_confidence: float = MIN_CONFIDENCE,
-                 head_neutral: str = "calibration") -> None:
+                 head_neutral: str = "calibration", measure_confidence: float = MEASURE_CONFIDENCE) -> None:
         """``head_neutral``: "calibration" (the mean head posture relative to the trunk over the calibration
         seconds, as the marker tracker's neutral is its calibration pose: the patient looks ahead while the body
         is calibrated) or "anatomical" (the face template's: the Frankfurt plane level; detectors place face
@@ -557,6 +559,7 @@ class MarkerlessBody:
         if head_neutral not in ("anatomical", "calibration"):
             raise ValueError(f"head_neutral must be 'anatomical' or 'calibration', not {head_neutral!r}")
         self.head_neutral = head_neutral
+        self.measure_confidence = measure_confidence
         self.rate_hz = rate_hz
         self.walking_direction = walking_direction
         self.floor_mm = floor_m * 1000.0
@@ -574,6 +577,7 @@ class MarkerlessBody:
         self._last_spine: np.ndarray | None = None
         self._spine_fraction = 1 / 3
         self._confidence = np.zeros(len(JOINTS))
+        self._sure = np.zeros(len(JOINTS))            # the share of recent frames a joint was good for measures
         self._oriented: set[str] = set()
         self.frames = 0
         self.skeletons_built = 0
@@ -585,8 +589,10 @@ class MarkerlessBody:
         return {name: round(float(c), 3) for name, c in zip(JOINTS, self._confidence, strict=True)}
 
     def measures(self) -> dict[str, str | None]:
-        """`supported_measures` for what this body has seen over the last second or so."""
-        return self.supported_measures(self.recent_confidence(), self._oriented)
+        """`supported_measures` for what this body has seen over the last second or so: a joint counts when it
+        was good enough for measures (``measure_confidence``) in at least half the recent frames."""
+        sure = {name: float(v) for name, v in zip(JOINTS, self._sure, strict=True)}
+        return self.supported_measures(sure, self._oriented)
 
     def supported_measures(self, confidence_by_joint: Mapping[str, float], oriented: Collection[str] = (),
                            threshold: float = 0.5) -> dict[str, str | None]:
@@ -616,10 +622,12 @@ class MarkerlessBody:
         self.frames += 1
         values: dict[str, Any] = {"mocap.tracking": False}
         self._confidence *= 0.97
+        self._sure *= 0.97
         if person is None:
             return values
         joints = _Joints(person, self.min_confidence, self._spine_fraction)
         self._confidence += 0.03 * joints.confidence
+        self._sure += 0.03 * (joints.confidence >= self.measure_confidence)
         if person.orientations_xyzw is not None:
             finite = np.isfinite(np.asarray(person.orientations_xyzw, dtype=float)).all(axis=1)
             self._oriented = {name for name, f in zip(JOINTS, finite, strict=True) if f}
@@ -807,9 +815,10 @@ class MarkerlessBody:
         frame = TrackedFrame(world.copy(), origin, relative, status, labels, markers, observed, residual,
                              reinitialised, True)
         self.last_frame = frame
-        measured_origin = np.where(seen_origin[:, None], origin, np.nan)
+        sure = np.append(joints.confidence, (1.0, 1.0, 1.0)) >= self.measure_confidence
+        measured_origin = np.where((seen_origin & sure[self._proximal])[:, None], origin, np.nan)
         head = joints.get("head")
-        if head is not None:
+        if head is not None and sure[INDEX["head"]]:
             # head.pos_m is the head's centre: the head joint itself (a Kinect's Head, MediaPipe's mid-ears),
             # wherever the detector puts the neck below it (MediaPipe's is between the shoulders).
             measured_origin[SEG["head"]] = head - world[SEG["head"]] @ _HEAD_CENTRE_MM

@@ -13,12 +13,13 @@ world_module = pytest.importorskip("mocap.markerless.simulate.world")
 RATE_HZ = 30.0
 
 
-def through_a_kinect(states: list[BodyState], seed: int = 23, face_tracking: bool = True) -> list[dict]:
+def through_a_kinect(states: list[BodyState], seed: int = 23, face_tracking: bool = True,
+                     pitch_deg: float = 10.0) -> list[dict]:
     """The patient facing a sensor 2.5 m in front of them at 1 m, as a single-Kinect rig stands."""
     patient = world_module.LabPatient(person_id=0, seed=seed, position_m=(0.0, 0.0), heading_deg=0.0)
     world = world_module.World([patient])
     sensor = simulate.SimulatedDepthSensor("kinect", {"position_m": [2.5, 0.0, 1.0], "yaw_deg": 180.0,
-                                                      "pitch_deg": 10.0}, seed=seed, face_tracking=face_tracking)
+                                                      "pitch_deg": pitch_deg}, seed=seed, face_tracking=face_tracking)
     body = MarkerlessBody(rate_hz=RATE_HZ)
     out = []
     for k, state in enumerate(states):
@@ -34,6 +35,15 @@ def test_walking_speed_through_a_simulated_kinect(speed_kmh):
     out = through_a_kinect([BodyState(speed_kmh=speed_kmh)] * 600, seed=5)
     speeds = [v["gait.speed_kmh"] for v in out if "gait.speed_kmh" in v]
     assert speeds and abs(speeds[-1] - speed_kmh) < 0.25
+
+
+def test_feet_the_kinect_only_guesses_give_no_walking_speed():
+    """Tilted up, the sensor has the feet at the bottom of its view: half the time only inferred (biased by 12 %
+    when used); the body poses the avatar with them but makes no walking speed of guesses."""
+    out = through_a_kinect([BodyState(speed_kmh=4.0)] * 450, seed=5, pitch_deg=-10.0)
+    assert sum(v["mocap.tracking"] for v in out) > 350
+    speeds = [v["gait.speed_kmh"] for v in out if "gait.speed_kmh" in v]
+    assert not speeds or abs(speeds[-1] - 4.0) < 0.25
 
 
 def test_head_angles_through_a_simulated_kinect_with_and_without_its_face_tracker():
