@@ -24,6 +24,9 @@ I/K head extension/flexion, J/L rotation, U/O lateral flexion
 Z/X/C/V say left/right/go/stop, F8 unplug the sensors"""
 PANEL_REFRESH_S = 0.2
 SIGNALS_RIGHT = 1.8             # the signal list's right edge, from the screen's left edge (aspect2d units)
+#: signals published about once a second, red only when older than this (the markerless root's measures are sent
+#: when they change and once a second)
+SLOW_LOST_AFTER_S = {"markerless.measures": 3.0}
 VIEW_MIN_WIDTH = 1.3            # the markerless view beside the list needs this much room, else it covers the list
 
 
@@ -101,7 +104,7 @@ class Overlays:
         rows = []
         for name, signal in sorted(self.bus.snapshot().items()):
             age = self.bus.age_s(name)
-            colour = "\1lost\1" if age > SENSOR_LOST_AFTER_S else ""
+            colour = "\1lost\1" if age > SLOW_LOST_AFTER_S.get(name, SENSOR_LOST_AFTER_S) else ""
             end = chr(2) if colour else ""
             rows.append(f"{colour}{name}: {_format(signal.value)} {on_screen(signal.unit)}  ({age:.1f} s){end}")
         self.lines.setText("Live signals\n" + "\n".join(rows[:22]))

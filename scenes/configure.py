@@ -60,9 +60,10 @@ class ConfigureScene(Scene):
         services, hud = self.services, self.hud
         hud.title(f"Configure: {services.profile.alias} ({services.profile.patient})")
         items = [("baselines", "Baselines and goals"), ("outcomes", "Clinical outcomes"),
-                 ("calibration", "Skeleton calibration"), ("tracking", "Tracking and measures")] + \
+                 ("calibration", "Skeleton calibration")] + \
             [(g, e.cls.name) for g, e in services.minigames.items()] + \
-            [("haptics", "Haptic feedback"), ("interaction", "Body pointer"), ("back", "Back to the ship")]
+            [("haptics", "Haptic feedback"), ("interaction", "Body pointer"), ("tracking", "Tracking and measures"),
+             ("back", "Back to the ship")]
         left = -services.aspect + 0.08
         self.left_panel = hud.panel(left, left + 1.2, -0.95, 0.66)
         self.left_title = hud.text("Configure", (left + 0.6, 0.55), fg=YELLOW)

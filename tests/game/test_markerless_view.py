@@ -202,3 +202,17 @@ print(view.boxes["fused"])
     right_arm = columns_of(CELL_COLOURS[names.index("kinect_right")])
     assert left_arm and right_arm, "the cells' colours are not in the fused box"
     assert sum(left_arm) / len(left_arm) < sum(right_arm) / len(right_arm)     # seen from behind
+
+
+def test_the_roots_measures_sent_once_a_second_are_not_shown_as_lost():
+    now = {"t": 0.0}
+    bus = SignalBus(clock=lambda: now["t"])
+    publish(bus, three_cells())
+    now["t"] = 1.2                                   # the measures come when they change and once a second
+    publish(bus, {k: v for k, v in three_cells().items() if k != "markerless.measures"})
+    overlays = Overlays(NodePath(PGTop("aspect2d")), 16 / 9, bus)
+    overlays.toggle_panel()
+    overlays.update(1.0)
+    lines = overlays.lines.node().getText().splitlines()
+    assert not any("markerless.measures" in line and "\1lost\1" in line for line in lines)
+    assert any("markerless.measures" in line for line in lines)
