@@ -201,6 +201,8 @@ class MiniGameScene(Scene):
             result.summary = [error] + list(result.summary)
         if self.unmeasured_ever:
             result.summary = [notice_line(self.unmeasured_ever)] + list(result.summary)
+            if self.active_s == 0.0:
+                result.measures = {}          # never played: its zeros would be numbers the rig never measured
         award = services.rules.grant(services.inventory, result.artifacts, source=self.game_id,
                                 effort_fraction=result.effort_fraction,
                                 when=datetime.now(timezone.utc).isoformat(timespec="seconds"))

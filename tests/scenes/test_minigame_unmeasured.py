@@ -110,6 +110,20 @@ def test_the_temple_without_walking_speed_stops_and_says_why():
         scene.exit()
 
 
+def test_a_game_never_played_for_want_of_its_measure_gives_no_numbers():
+    reason = "no wrist seen by any cell"
+    services, scene, frames = start("lantern_lift", {"reach": reason}, signals=())
+    try:
+        frames(20)
+        services.controls.inject("back")
+        frames(1)
+        result = services.flow.requests[-1][1]["result"]
+        assert result.measures == {}
+        assert result.summary[0] == f"Not measured by this rig: reach height ({reason})"
+    finally:
+        scene.exit()
+
+
 def test_a_marker_rig_changes_nothing():
     services, scene, frames = start("three_wind_gods", None)
     try:
