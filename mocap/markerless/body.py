@@ -31,7 +31,9 @@ How:
   calibrating (the marker tracker's calibration forward, likewise).
 - **Honest measures.** The movement parameters see only what was measured this frame: a wrist not seen gives no
   ``hand.*``/``reach.*``; a head without face points (or an orientation) gives flexion and lateral flexion but no
-  ``head.rotation_*``; without ankles or heels there is no walking speed. `supported_measures` says which measures
+  ``head.rotation_*``; without ankles or heels there is no walking speed; a joint below ``measure_confidence``
+  (a depth sensor's inferred guess) poses the avatar but measures nothing; a reach whose wrist went unseen on
+  the way up (above the sensor's view) reports no top. `supported_measures` says which measures
   a set of joints supports, and why not.
 - **Lost and found.** ``update(time_s, None)`` (nobody) gives ``mocap.tracking`` False; when the person comes back
   after more than ``LOST_RESET_S``, or the whole body jumps more than ``JUMP_MM`` in a frame (an id swap), the
@@ -581,6 +583,8 @@ class MarkerlessBody:
         self._oriented: set[str] = set()
         self.frames = 0
         self.skeletons_built = 0
+        self.unseen_reaches = 0         # reaches not reported: the wrist was not seen all the way up
+        self._wrist_unseen_s = {"left": -np.inf, "right": -np.inf}
         self.last_frame: TrackedFrame | None = None
 
     # --- what the joints support ------------------------------------------------------------------------------
@@ -826,6 +830,14 @@ class MarkerlessBody:
                                       residual, reinitialised, True)
         values = self.parameters.update(time_s, for_parameters)
         out = {name: value for name, value in values.items() if _finite(value)}
+        for side, k in (("left", SEG["hand_l"]), ("right", SEG["hand_r"])):
+            if not np.isfinite(measured_origin[k, 0]):
+                self._wrist_unseen_s[side] = time_s
+            elif f"reach.{side}.peak_m" in out and self._wrist_unseen_s[side] >= self.parameters.reach_log[-1].start_s:
+                # The wrist went unseen on the way up (above the sensor's view, say): its top is not known.
+                self.unseen_reaches += 1
+                out.pop(f"reach.{side}.peak_m")
+                out.pop(f"reach.{side}.above_shoulder_m", None)
         if not measured[SEG["head"]]:
             for key in [k for k in out if k.startswith("head.") and k != "head.pos_m"]:
                 del out[key]

@@ -4,9 +4,10 @@ import numpy as np
 import pytest
 
 from mocap.markerless.body import MarkerlessBody
+from mocap.markerless.joints import INDEX
 from mocap.simulate.live import BodyState
 
-from .test_body import angle_errors, head_states
+from .test_body import angle_errors, head_states, reach_states
 
 simulate = pytest.importorskip("mocap.markerless.simulate.depth_sensor")
 world_module = pytest.importorskip("mocap.markerless.simulate.world")
@@ -44,6 +45,23 @@ def test_feet_the_kinect_only_guesses_give_no_walking_speed():
     assert sum(v["mocap.tracking"] for v in out) > 350
     speeds = [v["gait.speed_kmh"] for v in out if "gait.speed_kmh" in v]
     assert not speeds or abs(speeds[-1] - 4.0) < 0.25
+
+
+def test_a_reach_above_the_kinects_view_reports_no_made_up_top():
+    """Looking down 10 degrees from 1 m, the sensor loses a wrist above about 1.9 m: those reaches are not
+    reported (the marker tracker's top is the wrist's), the ones it sees whole are right."""
+    plan = (("l", 90), ("r", 170))
+    states = reach_states(plan)
+    patient = world_module.LabPatient(person_id=0, seed=23)
+    truth = []
+    for k, state in enumerate(states):
+        patient.set_state(state, k / RATE_HZ)
+        truth.append(patient.truth_joints(k / RATE_HZ))
+    truth = np.array(truth)
+    out = through_a_kinect(states)
+    left = [v["reach.left.peak_m"] for v in out if "reach.left.peak_m" in v]
+    assert len(left) == 1 and abs(left[0] - truth[60:150, INDEX["wrist_l"], 2].max()) < 0.04
+    assert not any("reach.right.peak_m" in v for v in out)
 
 
 def test_head_angles_through_a_simulated_kinect_with_and_without_its_face_tracker():
