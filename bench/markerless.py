@@ -257,8 +257,11 @@ def handover(records: list[dict[str, Any]]) -> dict[str, Any]:
         for rec in records:
             fused, truth, rate = rec["fused_m"][f], rec["truth_m"], rec["rate_hz"]
             seen_by = rec["seen_by"]
-            change = [k for k in range(1, len(seen_by)) if seen_by[k] != seen_by[k - 1] and seen_by[k] | seen_by[k - 1]]
-            handovers += sum(1 for k in change if seen_by[k] and seen_by[k - 1])
+            # a hand-over: the set of sensors seeing the subject changes while some sensor sees them before and after
+            # (a sensor joining or leaving; the first acquisition and the last loss are not hand-overs)
+            change = [k for k in range(1, len(seen_by))
+                      if seen_by[k] != seen_by[k - 1] and seen_by[k] and seen_by[k - 1]]
+            handovers += len(change)
             near = np.zeros(len(seen_by), dtype=bool)
             window = int(round(HANDOVER_WINDOW_S * rate))
             for k in change:
