@@ -24,7 +24,7 @@ picks a parameter, Left/Right changes it within its range, Enter saves, Esc goes
 from __future__ import annotations
 
 from game.avatar import Avatar
-from game.hud import WHITE, YELLOW
+from game.hud import MIN_TEXT, WHITE, YELLOW
 from scenes.base import Scene
 from scenes.configure_goals import GoalsPanel
 from scenes.configure_haptics import HapticsPanel
@@ -67,7 +67,9 @@ class ConfigureScene(Scene):
         left = -services.aspect + 0.08
         self.left_panel = hud.panel(left, left + 1.2, -0.95, 0.66)
         self.left_title = hud.text("Configure", (left + 0.6, 0.55), fg=YELLOW)
-        self.menu = hud.menu(items, pos=(left + 0.6, 0.4), width=1.1, scale=0.07)
+        # Rows as large as fit down to the panel's foot (-0.95), never below the smallest print.
+        scale = max(MIN_TEXT, min(0.07, 1.33 / (1.96 * (len(items) - 1) + 0.79)))
+        self.menu = hud.menu(items, pos=(left + 0.6, 0.4), width=1.1, scale=scale)
         # Beside the menu, what the highlighted entry is for.
         x0, x1 = left + 1.32, services.aspect - 0.08
         self.about_panel = hud.panel(x0, x1, -0.95, 0.66)

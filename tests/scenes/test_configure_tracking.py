@@ -86,3 +86,14 @@ def test_rows_name_the_games_that_read_each_measure():
     rows = {key: label for key, label, _, _ in table_rows(SignalBus(clock=lambda: 0.0), GAMES)}
     assert "Temple of Magupta" in rows["gait.speed_kmh"]
     assert "Lantern Lift" in rows["reach"] and "Three Wind Gods" in rows["head.rotation"]
+
+
+@pytest.mark.parametrize("aspect", [16 / 9, 16 / 10], ids=["16:9", "16:10"])
+def test_the_menu_with_its_new_entry_stays_on_the_panel(tmp_path, aspect):
+    screen = Screen(tmp_path, aspect=aspect, minigames=GAMES)
+    try:
+        assert "tracking" in screen.scene.menu.keys
+        problems = layout_problems(screen_boxes(screen.scene.hud.root), aspect)
+        assert not problems, "\n".join(problems)
+    finally:
+        screen.close()
