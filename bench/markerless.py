@@ -20,7 +20,8 @@ thresholds were tuned on ``TUNING_SEEDS`` (0-7); only ``REPORT_SEEDS`` (100-119)
 2. **merge time**: one core, 3 cells × 27 joints, one person, per frame, both fusers, against a plain numpy
    confidence-weighted mean of the same messages (the floor of any merge) timed in the same loop.
    ``python -m mocap.markerless fuse`` as a user runs it (a process, the walk-through's three cells as long CSV):
-   wall time and the fused error, ``--method best`` against ``--method thesis``.
+   wall time and the fused error, ``--method best`` against ``--method thesis``; ``align`` on a calibration walk's
+   two cells and ``detect`` on the sample image, timed the same way.
 3. **tree over loopback processes**: 8 Kinect-recording cells at 30 Hz, each its own process under one
    `markerless_root` (`input_plugins.devices.markerless`, pyzmq over 127.0.0.1) polled as the game polls it:
    triggers unanswered, frames merged without every cell, cell messages lost, and the latency from the frame's
@@ -493,6 +494,71 @@ def cli_fuse(seeds: Sequence[int]) -> dict[str, Any]:
     return out
 
 
+def _run_cli(*args: str) -> tuple[dict[str, Any] | None, float, str]:
+    import subprocess
+    started = time.perf_counter()
+    done = subprocess.run([sys.executable, "-m", "mocap.markerless", *args], capture_output=True, text=True,
+                          timeout=600, cwd=Path(__file__).resolve().parents[1])
+    seconds = time.perf_counter() - started
+    if done.returncode != 0:
+        return None, seconds, (done.stderr.strip().splitlines() or ["no message"])[-1]
+    return json.loads(done.stdout.strip().splitlines()[-1]), seconds, ""
+
+
+def cli_align(seeds: Sequence[int], seconds: float = 24.0) -> dict[str, Any]:
+    """``python -m mocap.markerless align`` (a process) on a calibration walk's two cells written as long CSV, each
+    in its sensor's own frame: wall time and the error against the true transform."""
+    from scipy.spatial.transform import Rotation
+
+    from mocap.markerless.csv_io import write_long_csv
+    rows = []
+    for seed in _bar(seeds, "python -m mocap.markerless align"):
+        sensors, world, duration = calibration_walk(seed, seconds)
+        recorded: dict[str, list[PoseMessage]] = {s.name: [] for s in sensors}
+        for k in range(int(duration * 30.0)):
+            truth = world.truth(k / 30.0)
+            for s in sensors:
+                recorded[s.name].append(s.observe(k / 30.0, truth))
+        with tempfile.TemporaryDirectory() as folder:
+            paths = []
+            for s in sensors:
+                times, positions, confidence = _recording(recorded[s.name])
+                path = Path(folder) / f"{s.name}.csv"
+                write_long_csv(path, times, positions, confidence)
+                paths.append(str(path))
+            fit, wall_s, error = _run_cli("align", *paths)
+        if fit is None:
+            rows.append({"failed": error})
+            continue
+        rotation, translation = _relative_truth(*sensors)
+        offset_m = float(np.linalg.norm(np.array(fit["translation_m"]) - translation))
+        rows.append({"wall_s": wall_s, "translation_error_cm": 100.0 * offset_m,
+                     "rotation_error_deg": float(np.degrees((Rotation.from_matrix(np.array(fit["rotation"]))
+                                                             * Rotation.from_matrix(rotation).inv()).magnitude()))})
+    ok = [r for r in rows if "failed" not in r]
+    return {"seeds": list(seeds), "failed": [r["failed"] for r in rows if "failed" in r],
+            "wall_s_mean": _round(np.mean([r["wall_s"] for r in ok]), 2) if ok else None,
+            "translation_error_cm": _stats([r["translation_error_cm"] for r in ok], 3),
+            "rotation_error_deg": _stats([r["rotation_error_deg"] for r in ok], 3)}
+
+
+def cli_detect() -> dict[str, Any]:
+    """``python -m mocap.markerless detect`` (a process) on the shared sample image: wall time, people, keypoints."""
+    from mocap.markerless.mediapipe_pose import mediapipe_missing
+    sample = IMAGES / "mediapipe_samples_pose_test_image.jpg"
+    if not sample.is_file():
+        return {"skipped": f"the shared test images are absent ({IMAGES})"}
+    missing = mediapipe_missing()
+    if missing:
+        return {"skipped": f"mediapipe unavailable: {missing}"}
+    result, wall_s, error = _run_cli("detect", str(sample))
+    if result is None:
+        return {"failed": error}
+    people = result.get("people", [])
+    return {"image": sample.name, "wall_s": _round(wall_s, 2), "people": len(people),
+            "coco_keypoints": len(people[0]["keypoints"]) if people else 0}
+
+
 # --- 3. the tree over loopback processes ----------------------------------------------------------------------------
 def loopback(cells: int = 8, seconds: float = 20.0, rate_hz: float = 30.0, poll_hz: float = 250.0) -> dict[str, Any]:
     """A `markerless_root` with ``cells`` Kinect-recording cells, a process each, polled in the graph's thread as
@@ -794,6 +860,8 @@ def run(quick: bool = False, seeds: Sequence[int] = REPORT_SEEDS, parts: Sequenc
         result["tree_over_loopback"] = tree_over_loopback(8, seconds=3.0 if quick else 20.0)
     if "cli" in parts:
         result["command_line_fuse"] = cli_fuse(seeds[:1] if quick else seeds[:3])
+        result["command_line_align"] = cli_align(seeds[:1] if quick else seeds[:3], seconds=12.0 if quick else 24.0)
+        result["command_line_detect"] = cli_detect()
     if "walk" in parts:
         result["walk_through"] = walk(seeds, seeds[:1] if quick else seeds[:5], lab_seconds=8.0 if quick else None)
     if "triangulation" in parts:

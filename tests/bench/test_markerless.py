@@ -94,3 +94,11 @@ def test_triangulation_is_scored_on_the_same_joint_frames_as_the_depth_fusion():
     assert result["joint_frames"] > 100 and result["cameras_per_joint_mean"] >= 2
     tri, fused = result["triangulated_colour_cameras_error_m"], result["filtered_depth_fusion_error_m"]
     assert tri["n"] == fused["n"] and 0.005 < tri["mean"] < 0.2
+
+
+def test_the_command_line_align_and_detect_are_timed_as_a_user_runs_them():
+    align = markerless.cli_align((100,), seconds=12.0)
+    assert align["failed"] == [] and align["wall_s_mean"] > 0
+    assert align["translation_error_cm"]["max"] < 3.0 and align["rotation_error_deg"]["max"] < 2.0
+    detect = markerless.cli_detect()
+    assert "skipped" in detect or (detect["people"] == 1 and detect["coco_keypoints"] == 17)
