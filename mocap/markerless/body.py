@@ -174,16 +174,18 @@ def _frame(primary: np.ndarray, secondary: np.ndarray, order: str) -> np.ndarray
     return _frames(primary[None], secondary[None], np.array([order == "zy"]))[0]
 
 
+_DIAGONAL_TO_SQUARES = np.array([[1.0, 1, -1, -1], [1, -1, 1, -1], [1, -1, -1, 1], [1, 1, 1, 1]]) / 4
+
+
 def _quaternions(m: np.ndarray) -> np.ndarray:
     """(k, 4) quaternions (x, y, z, w) of (k, 3, 3) rotation matrices (the magnitudes from the diagonal, the
     signs from the off-diagonal: exact for rotations, and cheaper than scipy's per-call checks)."""
-    d0, d1, d2 = m[:, 0, 0], m[:, 1, 1], m[:, 2, 2]
-    q = 0.5 * np.sqrt(np.maximum(0.0, np.stack([1 + d0 - d1 - d2, 1 - d0 + d1 - d2, 1 - d0 - d1 + d2,
-                                                1 + d0 + d1 + d2], axis=1)))
-    q[:, 0] = np.copysign(q[:, 0], m[:, 2, 1] - m[:, 1, 2])
-    q[:, 1] = np.copysign(q[:, 1], m[:, 0, 2] - m[:, 2, 0])
-    q[:, 2] = np.copysign(q[:, 2], m[:, 1, 0] - m[:, 0, 1])
-    return np.asarray(q / np.linalg.norm(q, axis=1, keepdims=True))
+    trace = np.ones((len(m), 4))
+    trace[:, 1:] = m.reshape(-1, 9)[:, ::4]
+    q = np.sqrt(np.maximum(0.0, trace @ _DIAGONAL_TO_SQUARES.T))
+    flat = m.reshape(-1, 9)
+    q[:, :3] = np.copysign(q[:, :3], flat[:, [7, 2, 3]] - flat[:, [5, 6, 1]])
+    return q
 
 
 def _matrix(quaternion_xyzw: np.ndarray) -> np.ndarray:
@@ -281,12 +283,12 @@ class _Joints:
 
     def get(self, name: str) -> np.ndarray | None:
         k = EXTENDED[name]
-        return np.asarray(self.e[k]) if self.ok[k] else None
+        return self.e[k] if self.ok[k] else None
 
     def line(self, base: str) -> np.ndarray | None:
         """Right to left across a pair (shoulders, hips, ears, eyes)."""
         left, right = EXTENDED[f"{base}_l"], EXTENDED[f"{base}_r"]
-        return np.asarray(self.e[left] - self.e[right]) if self.ok[left] and self.ok[right] else None
+        return self.e[left] - self.e[right] if self.ok[left] and self.ok[right] else None
 
     def drop(self, indices: np.ndarray) -> None:
         self.ok[indices] = False
