@@ -34,7 +34,7 @@ import numpy as np
 from numpy.typing import ArrayLike
 
 from mocap.horn import align
-from mocap.markerless.joints import JOINTS
+from mocap.markerless.joints import INDEX, JOINTS
 
 MIN_PAIRS = 3
 # How steady a skeleton tracker's joints are (the inverse square of their typical jitter relative to the torso's:
@@ -45,6 +45,72 @@ for _s in ("l", "r"):
     _STEADY.update({f"shoulder_{_s}": 0.6, f"elbow_{_s}": 0.4, f"wrist_{_s}": 0.25, f"hand_{_s}": 0.2,
                     f"hip_{_s}": 0.5, f"knee_{_s}": 0.3, f"ankle_{_s}": 0.15, f"heel_{_s}": 0.15, f"foot_{_s}": 0.12})
 JOINT_WEIGHT = np.array([_STEADY[name] for name in JOINTS])
+
+
+# The joints a standing foot puts at a fixed height above the floor (each its own height), and the upright's ends.
+_FEET = tuple((INDEX[f"{name}_l"], INDEX[f"{name}_r"]) for name in ("ankle", "heel", "foot"))
+_UPRIGHT = (INDEX["pelvis"], INDEX["neck"])
+FLOOR_MIN_POINTS = 60            # stance-foot positions (two seconds of walking)
+FLOOR_MIN_SPREAD_M = 0.25        # their standard deviation across the floor, both ways: a walk over an area
+
+
+def floor_up(positions_m: ArrayLike, confidence: ArrayLike, min_confidence: float = 0.8) -> np.ndarray | None:
+    """The floor's upward normal in a cell's own frame, from where a person walking put their feet; None when the
+    recording does not tell (no feet, too few steps, or steps along a line only).
+
+    Each frame's lower foot (ankle, heel and toe each on its own: they stand at different heights) is the standing
+    one, at the same height above the floor at every step; a plane through those points over a walk covering an area
+    is parallel to the floor. A sensor's error in where it puts a joint on *this* person (the fit's bias, constant
+    in the sensor's frame) shifts the plane but does not tilt it, unlike the body's own upright, which such biases
+    tilt by a degree or so (a depth sensor's SDK reports this plane as well: the Kinect v2's ``FloorClipPlane``)."""
+    p = np.asarray(positions_m, dtype=float)
+    c = np.nan_to_num(np.asarray(confidence, dtype=float))
+    if p.ndim != 3 or p.shape[1] != len(JOINTS):
+        return None
+    good = (c >= min_confidence) & np.isfinite(p).all(axis=2)
+    body = p[:, _UPRIGHT[1]] - p[:, _UPRIGHT[0]]
+    upright = good[:, _UPRIGHT[0]] & good[:, _UPRIGHT[1]]
+    if upright.sum() < 10:
+        return None
+    up = (body[upright] / np.linalg.norm(body[upright], axis=1, keepdims=True)).mean(axis=0)
+    up /= np.linalg.norm(up)
+    for _ in range(3):                                   # refine: the lower foot along the current normal
+        groups = []
+        for left, right in _FEET:
+            both = good[:, left] & good[:, right]
+            if both.sum() < 2:
+                continue
+            pl, pr = p[both, left], p[both, right]
+            lower = np.where(((pl - pr) @ up < 0)[:, None], pl, pr)
+            groups.append(lower - np.median(lower, axis=0))
+        if not groups:
+            return None
+        points = np.vstack(groups)
+        height = points @ up
+        spread = np.median(np.abs(height - np.median(height)))
+        keep = np.abs(height - np.median(height)) < 3.0 * max(1.4826 * spread, 0.005)   # a foot still in swing
+        points = points[keep]
+        if len(points) < FLOOR_MIN_POINTS:
+            return None
+        centred = points - points.mean(axis=0)
+        _, sv, vt = np.linalg.svd(centred, full_matrices=False)
+        if sv[1] / np.sqrt(len(points)) < FLOOR_MIN_SPREAD_M:
+            return None
+        normal = vt[2] if vt[2] @ up > 0 else -vt[2]
+        up = normal / np.linalg.norm(normal)
+    return np.asarray(up)
+
+
+def _levelling(up: np.ndarray) -> np.ndarray:
+    """The smallest rotation taking ``up`` onto +z."""
+    z = np.array([0.0, 0.0, 1.0])
+    axis = np.cross(up, z)
+    sin, cos = float(np.linalg.norm(axis)), float(up @ z)
+    if sin < 1e-12:
+        return np.eye(3) if cos > 0 else np.diag([1.0, -1.0, -1.0])
+    k = axis / sin
+    skew = np.array([[0, -k[2], k[1]], [k[2], 0, -k[0]], [-k[1], k[0], 0]])
+    return np.asarray(np.eye(3) + sin * skew + (1 - cos) * skew @ skew)
 
 
 class ExtrinsicsError(ValueError):
@@ -59,6 +125,7 @@ class Extrinsics:
     angle_deg: float              # of the rotation
     pairs: int                    # joint positions both saw at one time
     inliers: int
+    levelled: bool = False        # both floors found: the tilt from them, only the turn about the vertical fitted
 
     def apply(self, points_b_m: ArrayLike) -> np.ndarray:
         """Points (..., 3) in B's frame -> A's frame."""
@@ -67,7 +134,8 @@ class Extrinsics:
     def to_json(self) -> dict[str, Any]:
         return {"rotation": self.rotation.round(9).tolist(), "translation_m": self.translation_m.round(6).tolist(),
                 "rms_m": round(self.rms_m, 6), "rms_mm": round(self.rms_m * 1000, 2),
-                "angle_deg": round(self.angle_deg, 4), "pairs": self.pairs, "inliers": self.inliers}
+                "angle_deg": round(self.angle_deg, 4), "pairs": self.pairs, "inliers": self.inliers,
+                "levelled": self.levelled}
 
 
 def paired_points(times_a: ArrayLike, positions_a: ArrayLike, confidence_a: ArrayLike,
@@ -94,20 +162,56 @@ def paired_points(times_a: ArrayLike, positions_a: ArrayLike, confidence_a: Arra
 def estimate_extrinsics(times_a: ArrayLike, positions_a: ArrayLike, confidence_a: ArrayLike,
                         times_b: ArrayLike, positions_b: ArrayLike, confidence_b: ArrayLike,
                         min_confidence: float = 0.8, max_gap_s: float = 0.1, joint_weights: ArrayLike | None = None,
-                        **fit: Any) -> Extrinsics:
+                        level: bool | None = False, distance_weight: bool = True, **fit: Any) -> Extrinsics:
     """B's frame -> A's from the two cells' recordings of one person (see the module docstring);
-    ``joint_weights`` (J,) replaces `JOINT_WEIGHT` (e.g. all ones for a source whose joints are equally good)."""
+    ``joint_weights`` (J,) replaces `JOINT_WEIGHT` (e.g. all ones for a source whose joints are equally good).
+    ``level``: take each cell's tilt from the floor its recording shows (`floor_up`) and fit only the turn about
+    the vertical and the shift; None: when both floors are found, False (default): never, True: or fail.
+    ``distance_weight``: each pair counts by the inverse of its squared distances from the two sensors (a depth
+    sensor's error grows with distance; the recordings must be in the cells' own frames, as calibration needs)."""
     points_b, points_a, joint = paired_points(times_a, positions_a, confidence_a, times_b, positions_b,
                                               confidence_b, min_confidence, max_gap_s)
     table = JOINT_WEIGHT if joint_weights is None else np.asarray(joint_weights, dtype=float)
     prior = table[joint] if np.asarray(positions_a).shape[1:2] == (len(table),) else None
-    return fit_rigid(points_b, points_a, prior_weights=prior, **fit)
+    if distance_weight and len(joint):
+        d2 = np.einsum("nk,nk->n", points_a, points_a) + np.einsum("nk,nk->n", points_b, points_b)
+        far = d2 / np.median(d2)
+        prior = (np.ones(len(joint)) if prior is None else prior) / np.maximum(far, 1e-6)
+    if level is False:
+        return fit_rigid(points_b, points_a, prior_weights=prior, **fit)
+    up_a = floor_up(positions_a, confidence_a, min_confidence)
+    up_b = floor_up(positions_b, confidence_b, min_confidence)
+    if up_a is None or up_b is None:
+        if level:
+            raise ExtrinsicsError(f"the floor could not be found in cell {'A' if up_a is None else 'B'}'s recording; "
+                                  f"fix: record the person walking over an area (loops, figure-eights) with the "
+                                  f"feet in view, or align with level=False")
+        return fit_rigid(points_b, points_a, prior_weights=prior, **fit)
+    # Both levelled: A's points and B's differ by a turn about the vertical and a shift (4 degrees of freedom).
+    la, lb = _levelling(up_a), _levelling(up_b)
+    inner = fit_rigid(points_b @ lb.T, points_a @ la.T, prior_weights=prior, yaw_only=True, **fit)
+    rotation = la.T @ inner.rotation @ lb
+    angle = float(np.degrees(np.arccos(np.clip((np.trace(rotation) - 1) / 2, -1.0, 1.0))))
+    return Extrinsics(rotation, la.T @ inner.translation_m, inner.rms_m, angle, inner.pairs, inner.inliers, True)
+
+
+def _yaw_align(b: np.ndarray, a: np.ndarray, weights: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Weighted ``a ≈ Rz(θ) b + t`` (closed form: the turn about z that best matches the horizontal parts)."""
+    w = weights / max(float(weights.sum()), 1e-12)
+    cb, ca = w @ b, w @ a
+    db, da = b - cb, a - ca
+    theta = np.arctan2(w @ (db[:, 0] * da[:, 1] - db[:, 1] * da[:, 0]), w @ (db[:, 0] * da[:, 0] + db[:, 1] * da[:, 1]))
+    cos, sin = float(np.cos(theta)), float(np.sin(theta))
+    r = np.array([[cos, -sin, 0.0], [sin, cos, 0.0], [0.0, 0.0, 1.0]])
+    return r, ca - r @ cb
 
 
 def fit_rigid(points_b: ArrayLike, points_a: ArrayLike, inlier_m: float = 0.1, hypotheses: int = 256,
-              irls_steps: int = 10, seed: int = 0, prior_weights: ArrayLike | None = None) -> Extrinsics:
+              irls_steps: int = 10, seed: int = 0, prior_weights: ArrayLike | None = None,
+              yaw_only: bool = False) -> Extrinsics:
     """Robust ``points_a ≈ R points_b + t`` (RANSAC over triples, then Cauchy-weighted IRLS Kabsch);
-    ``prior_weights`` (N,): how much each pair counts before the residuals say anything (default all 1)."""
+    ``prior_weights`` (N,): how much each pair counts before the residuals say anything (default all 1);
+    ``yaw_only``: R turns about z only (both point sets levelled)."""
     b, a = np.asarray(points_b, dtype=float), np.asarray(points_a, dtype=float)
     n = len(b)
     prior = np.ones(n) if prior_weights is None else np.asarray(prior_weights, dtype=float).reshape(n)
@@ -130,7 +234,10 @@ def fit_rigid(points_b: ArrayLike, points_a: ArrayLike, inlier_m: float = 0.1, h
         weights = np.ones(n)
     r, t = rot[best], trans[best]
     for _ in range(irls_steps):
-        r, t = (m[0] for m in align(b[None], a[None], (weights * prior)[None]))
+        if yaw_only:
+            r, t = _yaw_align(b, a, weights * prior)
+        else:
+            r, t = (m[0] for m in align(b[None], a[None], (weights * prior)[None]))
         res = np.linalg.norm(b @ r.T + t - a, axis=1)
         scale = max(float(np.median(res[weights > 0])) * 2.0, 1e-6)
         weights = np.where(res < 3 * max(inlier_m, scale), 1.0 / (1.0 + (res / scale) ** 2), 0.0)

@@ -55,7 +55,7 @@ comes from the `Associator`.
 """
 from __future__ import annotations
 
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
 
 import numpy as np
 
@@ -111,9 +111,14 @@ class FilteredFuser:
                  gate_sigma: float = 3.0, max_coast_s: float = 0.5, bone_stiffness: float = 0.8,
                  bone_min_samples: int = 15, process_noise: np.ndarray | None = None,
                  adapt_cells: bool = False, absolute_power: float = 2.0, max_correction_m_s: float = 1.5,
-                 derive_pelvis: bool = True, mirror_sides: bool = True,
+                 derive_pelvis: bool = True, mirror_sides: bool = True, anchor_limbs: bool = True,
+                 sensor_positions_m: Mapping[str, Sequence[float]] | None = None,
                  associator: Associator | None = None) -> None:
         self.mirror_sides = mirror_sides
+        self.anchor_limbs = anchor_limbs
+        self.sensor_positions_m: dict[str, np.ndarray] = {}
+        for cell, position in (sensor_positions_m or {}).items():
+            self.set_sensor_position(cell, position)
         self.derive_pelvis = derive_pelvis
         self.absolute_power = absolute_power
         self.max_correction_m_s = max_correction_m_s
@@ -133,6 +138,24 @@ class FilteredFuser:
         self.associator.reset()
         self._people: dict[int, _PersonFilter] = {}
         self.cell_scale: dict[str, float] = {}
+
+    def set_sensor_position(self, cell: str, position_m: Sequence[float] | None) -> None:
+        """Where a cell's sensor is (lab axes, m; None: unknown): the line of sight along which an occluded joint's
+        depth is unreliable (`_anchor_hidden_limbs`). A rig knows it from the cell's extrinsics."""
+        if position_m is None:
+            self.sensor_positions_m.pop(cell, None)
+            return
+        value = np.asarray(position_m, dtype=float)
+        if value.shape != (3,) or not np.isfinite(value).all():
+            raise ValueError(f"sensor position of cell {cell!r}: expected [x, y, z] in metres, got {position_m!r}")
+        self.sensor_positions_m[cell] = value
+
+    def _sensor_array(self, views: Sequence[View]) -> np.ndarray | None:
+        """(V, 3) each view's sensor position, NaN rows where unknown; None when none is known."""
+        if not self.sensor_positions_m:
+            return None
+        nan = np.full(3, np.nan)
+        return np.stack([self.sensor_positions_m.get(v.cell, nan) for v in views])
 
     def bone_lengths_m(self, person_id: int) -> dict[str, float]:
         """The person's bone lengths as the fuser holds them ("parent-child": metres); empty while unknown."""
@@ -172,7 +195,10 @@ class FilteredFuser:
         if self.derive_pelvis:
             z, c = _pelvis_from_hips(z, c, s.pelvis_offset_m)
         if self.mirror_sides:
-            z, c = _mirror_far_side(z, c)
+            mirrored, c = _mirror_far_side(z, c)
+            if self.anchor_limbs:
+                mirrored = _anchor_hidden_limbs(z, mirrored, c, self._sensor_array(views))
+            z = mirrored
         # A cell's latest message may be a frame or two old (cells are not synchronised): carry it forward to now
         # with the person's floor velocity (the association's, smooth: a joint's own filtered velocity is too
         # noisy to extrapolate with).
@@ -240,7 +266,7 @@ class FilteredFuser:
         strong = measured & (c.max(axis=0) >= STRONG)
         s.learn_bones(strong, self.bone_min_samples)
         if self.bone_stiffness > 0:
-            s.hold_bones(self.bone_stiffness)
+            s.hold_bones(self.bone_stiffness, self.max_correction_m_s * max(dt, 1.0 / self.rate_hz))
         if self.derive_pelvis:
             s.learn_pelvis_offset(strong)
         if self.adapt_cells:
@@ -316,6 +342,49 @@ def _mirror_far_side(z: np.ndarray, c: np.ndarray) -> tuple[np.ndarray, np.ndarr
     return z, c
 
 
+# The limbs' bones from the shoulders and hips outwards, by depth from the root (parents before children: a shift
+# flows down the chain, one whole level at a time).
+def _limb_levels() -> tuple[tuple[np.ndarray, np.ndarray], ...]:
+    roots = {"shoulder_l", "shoulder_r", "hip_l", "hip_r"}
+    levels: list[tuple[np.ndarray, np.ndarray]] = []
+    done = set(roots)
+    while True:
+        level = [(p, c) for p, c in BONES if p in done and c not in done]
+        if not level:
+            return tuple(levels)
+        levels.append((np.array([INDEX[p] for p, _ in level]), np.array([INDEX[c] for _, c in level])))
+        done |= {c for _, c in level}
+
+
+_LIMB_LEVELS = _limb_levels()
+
+
+def _anchor_hidden_limbs(raw: np.ndarray, moved: np.ndarray, c: np.ndarray, sensors_m: np.ndarray | None = None
+                         ) -> np.ndarray:
+    """Move each view's hidden (inferred) arm or leg with its root where `_mirror_far_side` moved the root: the
+    tracker placed the whole hidden limb from the same occluded depth (onto the occluder's surface, too near the
+    sensor), so the limb's shape relative to its root is better than its place (relative to the far shoulder, an
+    inferred elbow, wrist or hand errs along the line of sight by ~2 cm, against ~13 cm on its own). A joint the
+    view tracks keeps its place and stops the shift. Where the view's sensor position is known (``sensors_m``,
+    (V, 3), NaN rows unknown) only the shift's part along the line of sight is carried: across it the root's
+    correction also holds the root's own random error, which the limb's joints do not share."""
+    shift = np.where(np.isfinite(moved), moved - raw, 0.0)                     # (V, J, 3): the roots' corrections
+    if not shift.any():
+        return moved
+    if sensors_m is not None:
+        ray = np.where(np.isfinite(raw), raw, moved) - sensors_m[:, None, :]
+        ray = ray / np.maximum(np.sqrt(np.einsum("vjk,vjk->vj", ray, ray)), 1e-9)[..., None]
+        along = np.einsum("vjk,vjk->vj", shift, ray)[..., None] * ray
+        shift = np.where(np.isfinite(along), along, shift)
+    hidden = (c > 0) & (c < STRONG)
+    out = moved.copy()
+    for parent, child in _LIMB_LEVELS:
+        carried = np.where(hidden[:, child, None], shift[:, parent], 0.0)
+        shift[:, child] = carried
+        out[:, child] = raw[:, child] + carried
+    return out
+
+
 class _PersonFilter:
     """The filter state of one global person."""
 
@@ -366,11 +435,14 @@ class _PersonFilter:
             middle = (self.x[_HIP_L] + self.x[_HIP_R]) / 2
             self.pelvis_offset_m = 0.95 * self.pelvis_offset_m + 0.05 * (self.x[_PELVIS] - middle)
 
-    def hold_bones(self, stiffness: float) -> None:
-        """Move both ends of every bone of known length along it towards that length (Jacobi steps)."""
+    def hold_bones(self, stiffness: float, max_step_m: float = np.inf) -> None:
+        """Move both ends of every bone of known length along it towards that length (Jacobi steps), each joint by
+        at most ``max_step_m`` this frame (a length just learnt, or a joint far off it, is reached over frames,
+        not in one jump)."""
         known = np.isfinite(self.bone_m)
         if not known.any():
             return
+        before = self.x
         target = np.where(known, self.bone_m, 0.0)
         # the end less certain moves more: the filter's variance over the confidence (an inferred joint, 0.5,
         # moves four times as far as a tracked one with the same variance)
@@ -388,3 +460,7 @@ class _PersonFilter:
                           - _TO_CHILD.dot(step * (1 - share_parent)[:, None]))
             degree = _INCIDENCE.dot(ok.astype(float))
             self.x = self.x + correction / np.maximum(degree, 1.0)[:, None]
+        if np.isfinite(max_step_m):
+            moved = self.x - before
+            size = np.sqrt(np.einsum("jk,jk->j", moved, moved))
+            self.x = before + moved * np.minimum(1.0, max_step_m / np.maximum(size, 1e-12))[:, None]

@@ -228,6 +228,9 @@ def room_to_room(seed: int, **sensor_options: Any) -> Scenario:
                     colour_cameras(sensors, seed), notes=f"door at x = {door_x:.2f} m, {speed:.1f} km/h")
 
 
+PATIENT_RAMP_S = 1.5
+
+
 def patient_script(time_s: float) -> BodyState:
     """A short session for `wide_area_lab`'s truth: standing, reaching left, right and both up, head turns, then
     walking on the treadmill (a rig moves the patient from the game's ``body.state`` instead)."""
@@ -241,7 +244,9 @@ def patient_script(time_s: float) -> BodyState:
     elif t < 12.0:
         state.head_deg = {"flexion": 0.0, "lateral": 0.0, "rotation": 60.0 * float(np.sin(2 * np.pi * (t - 6) / 3))}
     else:
-        state.speed_kmh = 3.0
+        # the belt speeds up over 1.5 s and slows down over the last second (a step to 3 km/h would put the legs
+        # from standing to mid-stride in one frame: the truth's ankle jumped 29 cm)
+        state.speed_kmh = 3.0 * min(1.0, (t - 12.0) / PATIENT_RAMP_S, (20.0 - t) / 1.0)
     return state
 
 
@@ -266,8 +271,101 @@ def wide_area_lab(seed: int, bystander: bool = False, patient_seed: int = 23,
                     notes=f"the patient at {patient_position_m} m, facing the sensors")
 
 
+CALIBRATION_BODY_M = (0.05, 1.0, 1.8)     # heights (feet, hips, head) that must all be in a view
+CALIBRATION_MARGIN_M = 0.35               # and this far inside its side edges (a swinging arm, the shoulders)
+
+
+def overlap_m(a: SimulatedDepthSensor, b: SimulatedDepthSensor, step_m: float = 0.1,
+              margin_m: float = CALIBRATION_MARGIN_M) -> np.ndarray:
+    """(N, 2) floor points (x, y) where a person standing is whole in both sensors' views (feet to head, arms'
+    width inside the side edges, within range less half a metre): where a calibration walk must stay."""
+    eyes = np.array([a.pose.position_m, b.pose.position_m])
+    lo, hi = eyes[:, :2].min(axis=0) - 5.0, eyes[:, :2].max(axis=0) + 5.0
+    gx, gy = np.meshgrid(np.arange(lo[0], hi[0], step_m), np.arange(lo[1], hi[1], step_m), indexing="ij")
+    floor = np.stack([gx.ravel(), gy.ravel()], axis=1)
+    ok = np.ones(len(floor), dtype=bool)
+    for sensor in (a, b):
+        rotation, eye = sensor.pose.rotation(), np.asarray(sensor.pose.position_m, dtype=float)
+        tan_h, tan_v = (np.tan(np.radians(f / 2)) for f in sensor.fov_deg)
+        for height in CALIBRATION_BODY_M:
+            local = (np.column_stack([floor, np.full(len(floor), height)]) - eye) @ rotation
+            depth = local[:, 0]
+            ok &= ((depth > sensor.range_m[0]) & (np.linalg.norm(local, axis=1) < sensor.range_m[1] - 0.5)
+                   & (np.abs(local[:, 1]) + margin_m < depth * tan_h) & (np.abs(local[:, 2]) < depth * tan_v))
+    return floor[ok]
+
+
+def figure_eight_m(region_m: np.ndarray, loops: int, points_per_loop: int = 96) -> np.ndarray:
+    """Waypoints of ``loops`` figure-eights (a lemniscate, both turning directions) filling the middle of a floor
+    region ((N, 2) points): its long axis along the region's, each lobe as wide as the region allows."""
+    centre = region_m.mean(axis=0)
+    spread = region_m - centre
+    _, _, axes = np.linalg.svd(spread, full_matrices=False)
+    along, across = spread @ axes[0], spread @ axes[1]
+    # the largest lemniscate of Gerono inside the region (scaled to 80 % of its half extents: the turns cut in)
+    half_long = 0.8 * min(-along.min(), along.max())
+    half_wide = 0.8 * min(-across.min(), across.max())
+    phase = np.linspace(0.0, 2 * np.pi * loops, loops * points_per_loop + 1)
+    u, v = half_long * np.sin(phase), half_wide * np.sin(phase) * np.cos(phase) * 2
+    return np.asarray(centre + np.outer(u, axes[0]) + np.outer(v, axes[1]))
+
+
+def calibration_walk(seed: int, sensors: list[SimulatedDepthSensor] | None = None, seconds_per_pair: float = 24.0,
+                     speed_kmh: float | None = None, **sensor_options: Any) -> Scenario:
+    """The extrinsic calibration procedure from a person walking (5.4.1 without a board), for each neighbouring
+    pair of ``sensors`` in turn (default: `walk_through`'s three, in their own frames, ``frame="sensor"``):
+
+    1. Mark the floor area where a person is whole in both views of the pair (`overlap_m`: the feet and head in
+       view, half a metre inside the far range; with sensors 2.5 m apart at 1.3 m, about 2.6-4 m out, a metre or
+       two wide): tape its corners.
+    2. One person (nobody else in the views) walks slow figure-eights (2-3 km/h) over that area for
+       ``seconds_per_pair`` (20-30 s), arms swinging freely, so the joints both sensors see fill a volume, turning
+       both ways: the turns show each sensor the body from every side, which averages out where each sensor's
+       fit places a joint on that body.
+    3. Then the next pair (the person walks over to its area).
+
+    Every sensor records throughout; `mocap.markerless.extrinsics.estimate_extrinsics` on the two recordings of a
+    pair (``python -m mocap.markerless align A.csv B.csv``) gives B's frame in A's; chaining the pairs places every
+    sensor in the first one's frame. ``segments`` (in ``notes``) tells when the walker was in which pair's area.
+    The person's body and speed (2-3 km/h unless ``speed_kmh``) and every sensor's noise follow ``seed``.
+
+    >>> scenario = calibration_walk(0, seconds_per_pair=8.0)
+    >>> scenario.name, [s.frame for s in scenario.sensors], round(scenario.duration_s) >= 16
+    ('calibration_walk', ['sensor', 'sensor', 'sensor'], True)
+    >>> region = overlap_m(*scenario.sensors[:2])
+    >>> bool(2.2 < region[:, 0].min() < region[:, 0].max() < 4.2), bool(-2.5 < region[:, 1].mean() < 0)
+    (True, True)
+    """
+    rng = np.random.default_rng([seed, 541])
+    if sensors is None:
+        sensors = three_sensors(seed, **({"frame": "sensor"} | sensor_options))
+    if len(sensors) < 2:
+        raise ValueError("calibration_walk: give at least two sensors (a neighbouring pair per calibration)")
+    speed = float(rng.uniform(2.0, 3.0)) if speed_kmh is None else float(speed_kmh)
+    # The walk's length per pair at that pace (less the turns' slowing): figure-eights of about 4 m each.
+    waypoints: list[np.ndarray] = []
+    for a, b in zip(sensors, sensors[1:], strict=False):
+        region = overlap_m(a, b)
+        if len(region) < 10:
+            raise ValueError(f"calibration_walk: sensors {a.name} and {b.name} have no floor area both see a whole "
+                             f"person in; move them closer or turn them towards each other")
+        probe = figure_eight_m(region, 1)
+        loop_m = float(np.linalg.norm(np.diff(probe, axis=0), axis=1).sum())
+        loops = max(1, int(round(seconds_per_pair * speed / 3.6 / loop_m)))
+        path = figure_eight_m(region, loops)
+        # nobody walks an exact curve: each run a little off the middle and out of scale
+        waypoints.append(region.mean(axis=0) + (path - region.mean(axis=0)) * float(rng.uniform(0.85, 1.0))
+                         + rng.normal(0.0, 0.05, 2))
+    walker = Walker(SUBJECT, random_body(rng), np.vstack(waypoints).tolist(), speed, start_s=0.5)
+    return Scenario("calibration_walk", seed, sensors, World([walker]), walker.end_s + 0.5,
+                    {f"node_{k + 1}": [s.name] for k, s in enumerate(sensors)}, SUBJECT,
+                    colour_cameras(sensors, seed), notes=f"figure-eights at {speed:.1f} km/h over "
+                    f"{len(sensors) - 1} overlap(s), about {seconds_per_pair:g} s each")
+
+
 SCENARIOS: dict[str, Callable[..., Scenario]] = {"walk_through": walk_through, "room_to_room": room_to_room,
-                                                 "wide_area_lab": wide_area_lab}
+                                                 "wide_area_lab": wide_area_lab,
+                                                 "calibration_walk": calibration_walk}
 
 
 def build(name: str, seed: int, **options: Any) -> Scenario:

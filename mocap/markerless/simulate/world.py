@@ -276,7 +276,7 @@ class Walker:
             for k, leg in enumerate(legs):
                 if np.linalg.norm(leg) < 1e-6:
                     continue
-                off = abs(np.degrees(np.angle(np.exp(1j * (np.arctan2(leg[1], leg[0]) - np.radians(facing_deg))))))
+                off = abs(np.degrees(np.angle(np.exp(1j * (np.arctan2(leg[1], leg[0]) - np.radians(self.facing_deg))))))
                 if abs(off - 90.0) > SIDE_STEP_TOLERANCE_DEG:
                     raise ValueError(f"Walker: facing_deg {facing_deg:g} side-steps, so every leg of the path must "
                                      f"run sideways to it (90 ± {SIDE_STEP_TOLERANCE_DEG:g}°); leg {k + 1} runs "
