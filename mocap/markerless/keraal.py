@@ -233,7 +233,7 @@ def arm_targets(recording: ViconRecording) -> tuple[dict[str, int], list[str]]:
     """Target name -> column, with each side's upper-arm and forearm targets told apart by geometry: the upper-arm
     target is the one nearer the shoulder target, the forearm's the one nearer the hand's (median distances over
     the trial). Returns the mapping and a sentence per side where the file's order disagrees with the
-    documentation's (in ../shared/data/kinect's RTK trial the left side's are swapped: "left forearm" is 27 cm from
+    documentation's (in the published RTK trial G3-…-P1T1 the left side's are swapped: "left forearm" is 27 cm from
     the left shoulder and 43 cm from the hand)."""
     index = {name: i for i, name in enumerate(VICON_TARGETS)}
     notes = []
@@ -710,8 +710,8 @@ def _body_axes(lab: Track, neutral: np.ndarray) -> np.ndarray:
 
 
 def keraal_files(folder: Path | str, exercise: str = "RTK", trial: str = "P1T1") -> dict[str, Path]:
-    """The three files of one trial in a folder of KERAAL files (the names ../shared/data/kinect uses, with or
-    without the ``keraal_`` prefix); missing ones are left out."""
+    """The three files of one trial in a folder of KERAAL files (the dataset's own names, with or
+    without a ``keraal_`` prefix); missing ones are left out."""
     folder = Path(folder)
     out = {}
     for system, pattern in (("kinect", "G3-Kinect-{e}-{t}-*.txt"), ("vicon", "G3-Vicon-{e}-{t}-*.txt"),
