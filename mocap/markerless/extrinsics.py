@@ -9,6 +9,14 @@ confusions are outliers, not noise:
    with the most pairs within ``inlier_m`` wins;
 2. IRLS: Kabsch refits with Cauchy weights on the residuals (scale from their median), from that consensus,
    times each joint's steadiness (`JOINT_WEIGHT`: a tracker's torso joints jitter least, its hands and feet most).
+   Where the person walked over an area (a calibration walk: `mocap.markerless.simulate.scenarios.calibration_walk`
+   describes the procedure), the rotation comes from how each joint *moved* (each joint's positions about its own
+   mean), the shift from all of them: each cell's fit places a joint on this person with its own constant offset
+   of a centimetre or two (and two trackers' joint definitions differ by as much), which, over a body 1.7 m tall,
+   tilts a fit of where the joints sit relative to each other by a few tenths of a degree, and 0.5° is already
+   3 cm at B's origin 3.5 m away. On the simulated Kinects (tuning seeds, 24 s per pair): 0.9 cm and 0.18° mean
+   (max 1.7 cm, 0.3°), against 1.7 cm and 0.47° (max 4.2 cm) from the places; a straight walk past (5.4.4.2's
+   half-second overlap) moves along a line only, so it gets the plain fit and 4-5 cm.
 
 The result reports ``rms_m`` over the inliers (within ``inlier_m`` or 2.5 median residuals) and the rotation's
 angle in degrees; `Extrinsics.to_json` is what ``python -m mocap.markerless align`` prints.
@@ -162,13 +170,18 @@ def paired_points(times_a: ArrayLike, positions_a: ArrayLike, confidence_a: Arra
 def estimate_extrinsics(times_a: ArrayLike, positions_a: ArrayLike, confidence_a: ArrayLike,
                         times_b: ArrayLike, positions_b: ArrayLike, confidence_b: ArrayLike,
                         min_confidence: float = 0.8, max_gap_s: float = 0.1, joint_weights: ArrayLike | None = None,
-                        level: bool | None = False, distance_weight: bool = True, **fit: Any) -> Extrinsics:
+                        level: bool | None = False, distance_weight: bool = False, joint_offsets: bool = True,
+                        **fit: Any) -> Extrinsics:
     """B's frame -> A's from the two cells' recordings of one person (see the module docstring);
     ``joint_weights`` (J,) replaces `JOINT_WEIGHT` (e.g. all ones for a source whose joints are equally good).
     ``level``: take each cell's tilt from the floor its recording shows (`floor_up`) and fit only the turn about
     the vertical and the shift; None: when both floors are found, False (default): never, True: or fail.
     ``distance_weight``: each pair counts by the inverse of its squared distances from the two sensors (a depth
-    sensor's error grows with distance; the recordings must be in the cells' own frames, as calibration needs)."""
+    sensor's error grows with distance; the recordings must be in the cells' own frames, as calibration needs).
+    ``joint_offsets`` (default): where the joints moved over an area (a calibration walk, `_moved_over_an_area`),
+    the rotation comes from how each joint moved, not from where the joints sit relative to each other: each
+    cell's fit places a joint on this person with its own constant offset (and two trackers' joint definitions
+    differ by centimetres), which over a body 1.7 m tall tilts a fit of the joints' places by a degree or so."""
     points_b, points_a, joint = paired_points(times_a, positions_a, confidence_a, times_b, positions_b,
                                               confidence_b, min_confidence, max_gap_s)
     table = JOINT_WEIGHT if joint_weights is None else np.asarray(joint_weights, dtype=float)
@@ -177,6 +190,8 @@ def estimate_extrinsics(times_a: ArrayLike, positions_a: ArrayLike, confidence_a
         d2 = np.einsum("nk,nk->n", points_a, points_a) + np.einsum("nk,nk->n", points_b, points_b)
         far = d2 / np.median(d2)
         prior = (np.ones(len(joint)) if prior is None else prior) / np.maximum(far, 1e-6)
+    if joint_offsets and len(joint) >= MIN_PAIRS and "groups" not in fit and _moved_over_an_area(points_b, joint):
+        fit["groups"] = joint
     if level is False:
         return fit_rigid(points_b, points_a, prior_weights=prior, **fit)
     up_a = floor_up(positions_a, confidence_a, min_confidence)
@@ -195,6 +210,32 @@ def estimate_extrinsics(times_a: ArrayLike, positions_a: ArrayLike, confidence_a
     return Extrinsics(rotation, la.T @ inner.translation_m, inner.rms_m, angle, inner.pairs, inner.inliers, True)
 
 
+AREA_SPREAD_M = 0.2          # joints moving this much (sd) both ways across their mean: the walk covered an area
+
+
+def _moved_over_an_area(points: np.ndarray, joint: np.ndarray) -> bool:
+    """Each joint's positions about its own mean spread over a plane (not along a line only): then the motion alone
+    fixes the rotation."""
+    count = int(joint.max()) + 1
+    n = np.maximum(np.bincount(joint, minlength=count), 1)
+    mean = np.stack([np.bincount(joint, points[:, k], count) for k in range(3)], axis=1) / n[:, None]
+    spread = np.linalg.svd(points - mean[joint], compute_uv=False) / np.sqrt(len(points))
+    return bool(spread[1] >= AREA_SPREAD_M)
+
+
+def _grouped_align(b: np.ndarray, a: np.ndarray, weights: np.ndarray, groups: np.ndarray
+                   ) -> tuple[np.ndarray, np.ndarray]:
+    """Weighted ``a ≈ R b + t + offset(group)``: the rotation from each group's (joint's) motion about its own
+    mean, the shift from all pairs' mean difference."""
+    count = int(groups.max()) + 1
+    total = np.maximum(np.bincount(groups, weights, count), 1e-12)
+    mean_b = np.stack([np.bincount(groups, weights * b[:, k], count) for k in range(3)], axis=1) / total[:, None]
+    mean_a = np.stack([np.bincount(groups, weights * a[:, k], count) for k in range(3)], axis=1) / total[:, None]
+    r = align((b - mean_b[groups])[None], (a - mean_a[groups])[None], weights[None])[0][0]
+    w = weights / max(float(weights.sum()), 1e-12)
+    return r, w @ a - r @ (w @ b)
+
+
 def _yaw_align(b: np.ndarray, a: np.ndarray, weights: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """Weighted ``a ≈ Rz(θ) b + t`` (closed form: the turn about z that best matches the horizontal parts)."""
     w = weights / max(float(weights.sum()), 1e-12)
@@ -208,10 +249,12 @@ def _yaw_align(b: np.ndarray, a: np.ndarray, weights: np.ndarray) -> tuple[np.nd
 
 def fit_rigid(points_b: ArrayLike, points_a: ArrayLike, inlier_m: float = 0.1, hypotheses: int = 256,
               irls_steps: int = 10, seed: int = 0, prior_weights: ArrayLike | None = None,
-              yaw_only: bool = False) -> Extrinsics:
+              yaw_only: bool = False, groups: ArrayLike | None = None) -> Extrinsics:
     """Robust ``points_a ≈ R points_b + t`` (RANSAC over triples, then Cauchy-weighted IRLS Kabsch);
     ``prior_weights`` (N,): how much each pair counts before the residuals say anything (default all 1);
-    ``yaw_only``: R turns about z only (both point sets levelled)."""
+    ``yaw_only``: R turns about z only (both point sets levelled); ``groups`` (N,) int: the rotation from each
+    group's motion about its own mean (each joint's constant offset between the two cells left out; the shift
+    from the mean over all pairs)."""
     b, a = np.asarray(points_b, dtype=float), np.asarray(points_a, dtype=float)
     n = len(b)
     prior = np.ones(n) if prior_weights is None else np.asarray(prior_weights, dtype=float).reshape(n)
@@ -236,6 +279,8 @@ def fit_rigid(points_b: ArrayLike, points_a: ArrayLike, inlier_m: float = 0.1, h
     for _ in range(irls_steps):
         if yaw_only:
             r, t = _yaw_align(b, a, weights * prior)
+        elif groups is not None:
+            r, t = _grouped_align(b, a, weights * prior, np.asarray(groups, dtype=int).reshape(n))
         else:
             r, t = (m[0] for m in align(b[None], a[None], (weights * prior)[None]))
         res = np.linalg.norm(b @ r.T + t - a, axis=1)

@@ -18,11 +18,12 @@ frame:
    weight ``gate² / d²`` rather than a hard cut, so a joint whose cells all agree on a new place still gets
    there, smoothly: no re-initialisation jump);
 4. combines the cells by inverse variance and updates the filter once;
-5. holds the bones (and the hip and shoulder widths) to the person's own lengths: each length is the running
-   median of its lengths while both ends are seen confidently, pooled with its left/right counterpart (the side
-   every sensor walking past sees well gives the far side's length); the fused joints are moved along their
-   bones towards those lengths (the less certain end moves more: variance over confidence²), which takes out the
-   error along the bone that no single view can;
+5. holds the bones (and the hip and shoulder widths) to the person's own lengths (each joint moved by at most
+   ``max_correction_m_s`` per second by it, as in 4: a length just learnt is reached over frames): each length is
+   the running median of its lengths while both ends are seen confidently, pooled with its left/right counterpart
+   (the side every sensor walking past sees well gives the far side's length); the fused joints are moved along
+   their bones towards those lengths (the less certain end moves more: variance over confidence²), which takes out
+   the error along the bone that no single view can;
 6. (before 2) takes, in a view that infers the pelvis but sees the hips better, the middle of its hips as well
    (the canonical pelvis: MediaPipe's is exactly that, Kinect's SpineBase a centimetre or two above), plus the
    person's own offset from it learnt while all three are tracked, blended by the confidences;
@@ -31,11 +32,23 @@ frame:
    confidences (``mirror_sides``): walking past a sensor, the far shoulder and hip are only inferred, pulled
    towards it, while the near ones are tracked; the result keeps the inferred confidence (so a measure of trunk
    tilt still knows the far side was not seen);
+   and moves the view's hidden (inferred) arm or leg below such a far shoulder (hip) with it (``anchor_limbs``):
+   the tracker put the whole hidden limb too near the sensor, onto the occluding body's surface, so its shape
+   relative to its root is far better than its place (on the walk-through an inferred far elbow, wrist or hand
+   errs ~13 cm towards the sensor, ~2 cm relative to the far shoulder). Given the sensors' positions
+   (``sensor_positions_m`` {cell: (x, y, z)} or `set_sensor_position`: a rig knows them from the cells'
+   extrinsics), only the root's correction in depth is carried, along each joint's own line of sight; without them
+   the whole correction (which also carries the root's own random error sideways: a little less accurate);
 8. coasts a joint nobody sees on its prediction (velocity damped, confidence decaying) for ``max_coast_s``,
    then gives it up (NaN, confidence 0).
 
 Hand-over is smooth because the filter's state carries over when the set of cells changes. A person's global id
-comes from the `Associator`.
+comes from the `Associator`. No smoothing over future frames: every output is the filter's estimate at the
+frame's time (no added latency).
+
+On the simulated walk-through (5.4.4.2, `bench.markerless`'s scoring: the best single sensor's joint-frames):
+report seeds 100-119, 38.7 % below the best sensor with the sensors' positions, 36.5 % without (tuning seeds
+0-7: 37.4 %, 34.1 %); 31.8 % below the thesis's merge; hand-over jumps beyond the true motion at most 8.6 cm.
 
 >>> import numpy as np
 >>> from mocap.markerless.joints import INDEX
@@ -366,18 +379,28 @@ def _anchor_hidden_limbs(raw: np.ndarray, moved: np.ndarray, c: np.ndarray, sens
     sensor), so the limb's shape relative to its root is better than its place (relative to the far shoulder, an
     inferred elbow, wrist or hand errs along the line of sight by ~2 cm, against ~13 cm on its own). A joint the
     view tracks keeps its place and stops the shift. Where the view's sensor position is known (``sensors_m``,
-    (V, 3), NaN rows unknown) only the shift's part along the line of sight is carried: across it the root's
-    correction also holds the root's own random error, which the limb's joints do not share."""
+    (V, 3), NaN rows unknown) only the root's correction in depth is carried, along each joint's own line of
+    sight: across it the root's correction also holds the root's own random error, which the limb's joints do not
+    share; without it the whole correction is carried."""
     shift = np.where(np.isfinite(moved), moved - raw, 0.0)                     # (V, J, 3): the roots' corrections
     if not shift.any():
         return moved
-    if sensors_m is not None:
-        ray = np.where(np.isfinite(raw), raw, moved) - sensors_m[:, None, :]
-        ray = ray / np.maximum(np.sqrt(np.einsum("vjk,vjk->vj", ray, ray)), 1e-9)[..., None]
-        along = np.einsum("vjk,vjk->vj", shift, ray)[..., None] * ray
-        shift = np.where(np.isfinite(along), along, shift)
     hidden = (c > 0) & (c < STRONG)
     out = moved.copy()
+    if sensors_m is not None and np.isfinite(sensors_m).all():
+        ray = np.where(np.isfinite(raw), raw, moved) - sensors_m[:, None, :]
+        ray = ray / np.maximum(np.sqrt(np.einsum("vjk,vjk->vj", ray, ray)), 1e-9)[..., None]
+        depth = np.einsum("vjk,vjk->vj", shift, ray)                         # (V, J): m further from the sensor
+        for parent, child in _LIMB_LEVELS:
+            depth[:, child] = np.where(hidden[:, child], depth[:, parent], 0.0)
+            out[:, child] = raw[:, child] + depth[:, child, None] * ray[:, child]
+        return out
+    if sensors_m is not None:             # some views' sensors known, some not: the known ones by depth
+        known = np.isfinite(sensors_m).all(axis=1)
+        by_depth = _anchor_hidden_limbs(raw[known], moved[known], c[known], sensors_m[known])
+        rest = _anchor_hidden_limbs(raw[~known], moved[~known], c[~known], None)
+        out[known], out[~known] = by_depth, rest
+        return out
     for parent, child in _LIMB_LEVELS:
         carried = np.where(hidden[:, child, None], shift[:, parent], 0.0)
         shift[:, child] = carried

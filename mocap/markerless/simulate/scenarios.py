@@ -105,6 +105,11 @@ class Scenario:
     def person_ids(self) -> list[int]:
         return sorted(p.person_id for p in self.world.people)
 
+    @property
+    def sensor_positions_m(self) -> dict[str, tuple[float, float, float]]:
+        """Each sensor's position as the rig believes it (lab axes): for `FilteredFuser(sensor_positions_m=...)`."""
+        return {s.name: s.believed_pose.position_m for s in self.sensors}
+
     def sensor(self, name: str) -> SimulatedDepthSensor:
         for s in self.sensors:
             if s.name == name:

@@ -68,3 +68,31 @@ def test_too_little_overlap_says_what_to_record():
     line = np.c_[np.linspace(0, 1, 10), np.zeros(10), np.zeros(10)]
     with pytest.raises(ExtrinsicsError, match="on a line"):
         fit_rigid(line, line)
+
+
+def test_a_calibration_walk_within_3_cm_and_2_degrees():
+    """The calibration procedure (`scenarios.calibration_walk`: figure-eights over the overlap of a neighbouring
+    pair) on the simulated Kinects, in their own frames, against the true relative pose."""
+    scenarios = pytest.importorskip("mocap.markerless.simulate.scenarios")
+    seed = scenarios.TUNING_SEEDS[1]
+    pair = scenarios.three_sensors(seed, frame="sensor")[:2]
+    scenario = scenarios.calibration_walk(seed, sensors=pair, seconds_per_pair=24.0)
+    tracks = {s.name: ([], [], []) for s in pair}
+    for frame in scenario.run():
+        for s in pair:
+            people = frame.messages[s.name].people
+            if people:
+                for part, value in zip(tracks[s.name], (frame.time_s, people[0].positions_m, people[0].confidence),
+                                       strict=True):
+                    part.append(value)
+    a, b = (tuple(np.array(v) for v in tracks[s.name]) for s in pair)
+    truth = np.linalg.inv(pair[0].sensor_to_lab) @ pair[1].sensor_to_lab
+    errors = {}
+    for offsets in (True, False):
+        fit = estimate_extrinsics(*a, *b, joint_offsets=offsets)
+        angle = np.degrees((Rotation.from_matrix(fit.rotation) * Rotation.from_matrix(truth[:3, :3]).inv()).magnitude())
+        errors[offsets] = (float(np.linalg.norm(fit.translation_m - truth[:3, 3])), float(angle))
+    # measured (seed 1): 0.8 cm, 0.14° from each joint's motion; 0.7 cm, 0.26° from the joints' places (tuning seeds
+    # 0-7, both pairs: 0.90 cm mean, max 1.74 cm, 0.18° mean, max 0.30°; from the places: 1.71 cm, max 4.15, 0.47°)
+    assert errors[True][0] < 0.03 and errors[True][1] < 2.0, errors
+    assert errors[True][1] <= errors[False][1] + 0.05, errors

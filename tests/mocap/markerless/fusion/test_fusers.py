@@ -218,3 +218,46 @@ def test_a_nodes_merge_counts_as_many_sensors_as_it_merged():
     assert merged.positions_m[INDEX["pelvis"], 0] == pytest.approx(0.1)          # (2 × 0 + 1 × 0.3) / 3
     [filtered] = FilteredFuser().update(0.0, [node("room_a", 0.0, 2), node("room_b", 0.3, 1)])
     assert filtered.positions_m[INDEX["pelvis"], 0] == pytest.approx(0.1)
+
+
+def test_a_hidden_arm_moves_with_its_mirrored_shoulder_along_the_line_of_sight():
+    from mocap.markerless.fusion.filtered import _anchor_hidden_limbs, _mirror_far_side
+    # a side view from a sensor at 1.3 m looking along +x: the person's right side is far (x larger); the tracker
+    # puts the hidden right shoulder, elbow and wrist 12 cm too near the sensor along its line of sight, the elbow
+    # also 3 cm off across it (its own error, which the shoulder's correction must not undo)
+    sensor = np.array([0.0, 0.0, 1.3])
+    truth = np.full((len(JOINTS), 3), np.nan)
+    for name, xyz in {"neck": (2.5, 0.0, 1.45), "shoulder_l": (2.32, 0.0, 1.42), "shoulder_r": (2.68, 0.0, 1.42),
+                      "elbow_r": (2.7, 0.02, 1.12), "wrist_r": (2.72, 0.05, 0.88)}.items():
+        truth[INDEX[name]] = xyz
+    c = np.where(np.isfinite(truth[:, 0]), 1.0, 0.0)
+    raw = truth.copy()
+    for name in ("shoulder_r", "elbow_r", "wrist_r"):
+        c[INDEX[name]] = 0.5
+        ray = truth[INDEX[name]] - sensor
+        raw[INDEX[name]] -= 0.12 * ray / np.linalg.norm(ray)
+    raw[INDEX["elbow_r"], 1] += 0.03
+    z, cz = raw[None], c[None]
+    mirrored, cm = _mirror_far_side(z, cz)
+    assert np.linalg.norm(mirrored[0, INDEX["shoulder_r"]] - truth[INDEX["shoulder_r"]]) < 0.01
+    anchored = _anchor_hidden_limbs(z, mirrored, cm, sensor[None])[0]
+    for name in ("elbow_r", "wrist_r"):       # the depth error gone, the elbow's own sideways error kept
+        error = anchored[INDEX[name]] - truth[INDEX[name]]
+        error[1] -= 0.03 if name == "elbow_r" else 0.0
+        assert np.linalg.norm(error) < 0.02, (name, error)
+    assert np.allclose(anchored[INDEX["shoulder_l"]], raw[INDEX["shoulder_l"]])      # tracked: left alone
+    # a tracked elbow stops the shift: the wrist below it keeps the sensor's place
+    c2 = cm.copy()
+    c2[0, INDEX["elbow_r"]] = 1.0
+    stopped = _anchor_hidden_limbs(z, mirrored, c2, sensor[None])[0]
+    assert np.allclose(stopped[INDEX["wrist_r"]], raw[INDEX["wrist_r"]])
+
+
+def test_sensor_positions_are_checked():
+    fuser = FilteredFuser(sensor_positions_m={"k1": (0.0, -2.5, 1.3)})
+    fuser.set_sensor_position("k2", [0.0, 0.0, 1.3])
+    assert sorted(fuser.sensor_positions_m) == ["k1", "k2"]
+    fuser.set_sensor_position("k1", None)
+    assert sorted(fuser.sensor_positions_m) == ["k2"]
+    with pytest.raises(ValueError, match="sensor position of cell 'k3'.*x, y, z"):
+        fuser.set_sensor_position("k3", (1.0, 2.0))

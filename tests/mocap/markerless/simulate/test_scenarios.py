@@ -105,3 +105,25 @@ def test_facing_the_sensors_while_stepping_sideways_infers_less_than_walking_pas
     side_on, facing = build("walk_through", 5), build("walk_through", 5, facing_sensors=True)
     assert "side-stepping" in facing.notes
     assert inferred_share(facing) < 0.5 * inferred_share(side_on)
+
+
+def test_the_calibration_walk_keeps_the_whole_person_in_both_views_of_each_pair():
+    scenario = scenarios.calibration_walk(TUNING_SEEDS[0], seconds_per_pair=20.0)
+    assert [s.frame for s in scenario.sensors] == ["sensor"] * 3
+    seen, _ = tracking(scenario, scenario.subject_id)
+    names = [s.name for s in scenario.sensors]
+    for a, b in zip(names, names[1:], strict=False):
+        both = seen[a] & seen[b]
+        assert both.sum() / scenario.rate_hz > 17.0, (a, b, both.sum())      # most of each pair's 20 s
+    with pytest.raises(ValueError, match="no floor area both see"):
+        far_apart = scenarios.three_sensors(0, frame="sensor")[::2]
+        far_apart[1] = scenarios.SimulatedDepthSensor("far", scenarios.SensorPose((0.0, 20.0, 1.3)))
+        scenarios.calibration_walk(0, sensors=far_apart)
+
+
+def test_the_patient_starts_and_stops_walking_without_a_jump():
+    scenario = scenarios.wide_area_lab(TUNING_SEEDS[0])
+    feet = scenario.truth_m[:, 0][:, [INDEX["ankle_l"], INDEX["ankle_r"], INDEX["foot_l"], INDEX["foot_r"]]]
+    step = np.linalg.norm(np.diff(feet, axis=0), axis=2)
+    # measured: 5.5 cm at most in a frame (3 km/h swing); a step to 3 km/h at 12 s used to move an ankle 29 cm
+    assert step.max() < 0.07, (step.max(), np.argmax(step.max(axis=1)) / scenario.rate_hz)
