@@ -27,10 +27,11 @@ thresholds were tuned on ``TUNING_SEEDS`` (0-7); only ``REPORT_SEEDS`` (100-119)
    triggers unanswered, frames merged without every cell, cell messages lost, and the latency from the frame's
    first cell message leaving its cell to the root's signals (median, p95, p99); 1 cell timed the same way as the
    baseline (the tree's own floor).
-4. **extrinsics**: from a person walking through the overlap of two adjacent sensors of the walk-through (a slow
-   walk over the overlap, each sensor in its own frame; `mocap.markerless.extrinsics`) and from the plain 5.4.4.2
-   walk-through's short overlap, error in cm and degrees against the simulator's true sensor poses; and from a
-   ChArUco board (`input_plugins.devices.markerless.charuco_extrinsics`) rendered for the wide-area rig's cameras.
+4. **extrinsics**: from a person walking (`mocap.markerless.extrinsics`, each sensor in its own frame): the
+   documented calibration walk (`scenarios.calibration_walk`: slow figure-eights over each neighbouring pair's
+   overlap of the walk-through's sensors; both pairs scored) and the plain 5.4.4.2 walk-through's short overlap,
+   error in cm and degrees against the simulator's true sensor poses; and from a ChArUco board
+   (`input_plugins.devices.markerless.charuco_extrinsics`) rendered for the wide-area rig's cameras.
 5. **MediaPipe** on ``../shared/data/images``: MediaPipe's own expected landmarks of its sample image (median
    normalised error; skipped with the reason when the images or mediapipe are absent).
 6. **KERAAL** (``../shared/data/kinect``): the Kinect against the optical system (and BlazePose) on the same trial,
@@ -73,7 +74,14 @@ SHARED = Path(__file__).resolve().parents[1].parent / "shared" / "data"
 IMAGES = SHARED / "images"
 KINECT = SHARED / "kinect"
 J = len(JOINTS)
-FUSERS = {"filtered": lambda rate_hz: FilteredFuser(rate_hz=rate_hz), "thesis": lambda rate_hz: ThesisFuser()}
+# Each fuser from the frame rate and the sensors' positions (lab axes, as the rig believes them). ``filtered`` is what
+# the rigs' tree builds today (`input_plugins.devices.markerless.tree.make_fuser`: no positions); the same fuser told
+# where the sensors stand carries a hidden limb's correction along each joint's line of sight.
+FUSERS: dict[str, Any] = {
+    "filtered": lambda rate_hz, positions: FilteredFuser(rate_hz=rate_hz),
+    "thesis": lambda rate_hz, positions: ThesisFuser(),
+    "filtered_with_sensor_positions": lambda rate_hz, positions: FilteredFuser(rate_hz=rate_hz,
+                                                                               sensor_positions_m=positions)}
 BEST, BASELINE = "filtered", "thesis"
 SAME_PERSON_M = 0.6            # a fused person within this of a real person's pelvis (floor) is that person
 HANDOVER_WINDOW_S = 0.5        # frames this close to a change in which sensors see the subject are "at hand-over"
@@ -128,9 +136,11 @@ def _joint_errors(positions: np.ndarray, confidence: np.ndarray, truth: np.ndarr
 class _Tree:
     """A node per entry of ``nodes`` merging its sensors, the root merging the nodes (as the rig's tree does)."""
 
-    def __init__(self, make: Any, rate_hz: float, nodes: dict[str, list[str]]) -> None:
-        self.nodes = {node: (sensors, make(rate_hz)) for node, sensors in nodes.items()}
-        self.root = make(rate_hz)
+    def __init__(self, make: Any, rate_hz: float, nodes: dict[str, list[str]],
+                 positions: dict[str, Any]) -> None:
+        self.nodes = {node: (sensors, make(rate_hz, {s: positions[s] for s in sensors})) for node, sensors in
+                      nodes.items()}
+        self.root = make(rate_hz, {})
 
     def update(self, time_s: float, messages: Sequence[PoseMessage]) -> list[PersonPose]:
         by_cell = {m.cell: m for m in messages}
@@ -146,8 +156,9 @@ def record_scenario(scenario: Any, selector_factory: Any = None, tree: bool = Fa
     subject = scenario.subject_id
     frames = len(scenario.times_s)
     sensors = [s.name for s in scenario.sensors]
-    fusers = {name: (_Tree(make, scenario.rate_hz, scenario.nodes) if tree else make(scenario.rate_hz))
-              for name, make in FUSERS.items()}
+    positions = dict(scenario.sensor_positions_m)
+    fusers = {name: (_Tree(make, scenario.rate_hz, scenario.nodes, positions) if tree
+                     else make(scenario.rate_hz, positions)) for name, make in FUSERS.items()}
     selectors = {name: selector_factory() for name in fusers} if selector_factory else {}
     out: dict[str, Any] = {
         "sensor_error": {s: np.full((frames, J), np.nan) for s in sensors},
@@ -417,7 +428,8 @@ def merge_time(frames: int = 900, cells: int = 3) -> dict[str, Any]:
     """ms per frame on one core, both fusers and the numpy floor, interleaved frame by frame."""
     from bench.optical import one_core
     data = merge_messages(frames, cells)
-    fusers = {name: make(30.0) for name, make in FUSERS.items()}
+    positions = {f"cell_{c}": (0.0, 2.5 * (c - 1), 1.3) for c in range(cells)}
+    fusers = {name: make(30.0, positions) for name, make in FUSERS.items()}
     times: dict[str, list[float]] = {**{f: [] for f in fusers}, "numpy_weighted_mean": []}
     with one_core():
         for messages in _bar(data, f"merge time, {cells} cells"):
@@ -506,19 +518,15 @@ def _run_cli(*args: str) -> tuple[dict[str, Any] | None, float, str]:
 
 
 def cli_align(seeds: Sequence[int], seconds: float = 24.0) -> dict[str, Any]:
-    """``python -m mocap.markerless align`` (a process) on a calibration walk's two cells written as long CSV, each
-    in its sensor's own frame: wall time and the error against the true transform."""
+    """``python -m mocap.markerless align`` (a process) on the calibration walk's first two cells written as long
+    CSV, each in its sensor's own frame: wall time and the error against the true transform."""
     from scipy.spatial.transform import Rotation
 
     from mocap.markerless.csv_io import write_long_csv
     rows = []
     for seed in _bar(seeds, "python -m mocap.markerless align"):
-        sensors, world, duration = calibration_walk(seed, seconds)
-        recorded: dict[str, list[PoseMessage]] = {s.name: [] for s in sensors}
-        for k in range(int(duration * 30.0)):
-            truth = world.truth(k / 30.0)
-            for s in sensors:
-                recorded[s.name].append(s.observe(k / 30.0, truth))
+        sensors, recorded = calibration_walk(seed, seconds)
+        sensors = sensors[:2]
         with tempfile.TemporaryDirectory() as folder:
             paths = []
             for s in sensors:
@@ -639,23 +647,17 @@ def _recording(messages: list[PoseMessage]) -> tuple[np.ndarray, np.ndarray, np.
     return np.array(times), np.array(positions), np.array(confidence)
 
 
-def calibration_walk(seed: int, seconds: float = 24.0) -> Any:
-    """Two adjacent sensors of the walk-through (in their own frames) and a person walking slowly to and fro over
-    their overlap, as a calibration walk would (a zig-zag, so the points span a volume, not a line)."""
-    from mocap.markerless.simulate.depth_sensor import SensorPose, SimulatedDepthSensor
-    from mocap.markerless.simulate.scenarios import SENSOR_HEIGHT_M, SENSOR_SPACING_M
-    from mocap.markerless.simulate.world import Walker, World, random_body
-    rng = np.random.default_rng([seed, 541])
-    sensors = [SimulatedDepthSensor(f"kinect_{k + 1}", SensorPose((0.0, (k - 1) * SENSOR_SPACING_M, SENSOR_HEIGHT_M)),
-                                    seed=1000 * seed + k + 1, frame="sensor") for k in range(2)]
-    middle = -SENSOR_SPACING_M / 2
-    waypoints = [(float(rng.uniform(2.9, 3.2)), middle + float(rng.uniform(-0.4, 0.4)))]
-    for k in range(8):
-        far = k % 2 == 0
-        waypoints.append((float(rng.uniform(3.6, 4.0)) if far else float(rng.uniform(2.9, 3.2)),
-                          middle + float(rng.uniform(-0.45, 0.45))))
-    walker = Walker(1, random_body(rng), waypoints, speed_kmh=float(rng.uniform(2.0, 3.0)), start_s=0.0)
-    return sensors, World([walker]), min(seconds, walker.end_s)
+def calibration_walk(seed: int, seconds_per_pair: float = 24.0) -> tuple[list[Any], dict[str, list[PoseMessage]]]:
+    """`mocap.markerless.simulate.scenarios.calibration_walk`: the walk-through's three sensors in their own frames
+    and one person walking slow figure-eights over each neighbouring pair's overlap in turn (the documented
+    procedure); every sensor's messages over the whole walk."""
+    from mocap.markerless.simulate.scenarios import calibration_walk as scenario_of
+    scenario = scenario_of(seed, seconds_per_pair=seconds_per_pair)
+    messages: dict[str, list[PoseMessage]] = {s.name: [] for s in scenario.sensors}
+    for frame in _bar(scenario.run(), f"calibration walk seed {seed}", total=len(scenario.times_s)):
+        for name, message in frame.messages.items():
+            messages[name].append(message)
+    return scenario.sensors, messages
 
 
 def _extrinsics_error(sensors: list[Any], messages: dict[str, list[PoseMessage]]) -> dict[str, Any]:
@@ -676,15 +678,13 @@ def _extrinsics_error(sensors: list[Any], messages: dict[str, list[PoseMessage]]
 
 
 def extrinsics_from_walks(seeds: Sequence[int], seconds: float = 24.0) -> dict[str, Any]:
+    """Each neighbouring pair's transform from the calibration walk (``seconds`` per pair), and the first pair's
+    from the plain 5.4.4.2 walk-through, against the true sensor poses."""
     walks, straight = [], []
     for seed in _bar(seeds, "extrinsics from a walk"):
-        sensors, world, duration = calibration_walk(seed, seconds)
-        messages: dict[str, list[PoseMessage]] = {s.name: [] for s in sensors}
-        for k in range(int(duration * 30.0)):
-            truth = world.truth(k / 30.0)
-            for s in sensors:
-                messages[s.name].append(s.observe(k / 30.0, truth))
-        walks.append(_extrinsics_error(sensors, messages))
+        sensors, messages = calibration_walk(seed, seconds)
+        for a, b in zip(sensors, sensors[1:], strict=False):           # each neighbouring pair
+            walks.append(_extrinsics_error([a, b], messages))
         # The plain walk-through: the same two sensors' share of a straight walk past them (a short overlap).
         scenario = walk_through(seed, frame="sensor")
         pair = scenario.sensors[:2]
