@@ -151,6 +151,7 @@ class FilteredFuser:
         self.associator.reset()
         self._people: dict[int, _PersonFilter] = {}
         self.cell_scale: dict[str, float] = {}
+        self._last_update_s: float | None = None
 
     def set_sensor_position(self, cell: str, position_m: Sequence[float] | None) -> None:
         """Where a cell's sensor is (lab axes, m; None: unknown): the line of sight along which an occluded joint's
@@ -179,18 +180,22 @@ class FilteredFuser:
 
     def update(self, time_s: float, messages: Sequence[PoseMessage]) -> list[PersonPose]:
         out: list[PersonPose] = []
+        previous_s, self._last_update_s = self._last_update_s, time_s
         for gid, views in self.associator.update(time_s, messages):
             state = self._people.get(gid)
             if state is None:
                 state = self._people[gid] = _PersonFilter()
-            out.append(self._step(gid, state, time_s, views))
+            # back after every cell lost them (absent from the last update: nothing was shown in between)
+            back = state.time_s is not None and previous_s is not None and state.time_s < previous_s - 1e-9
+            out.append(self._step(gid, state, time_s, views, back))
         for gid in [g for g in self._people if g not in self.associator.tracks]:
             del self._people[gid]
         return out
 
     # --- one person's frame -----------------------------------------------------------------------------------------
 
-    def _step(self, gid: int, s: _PersonFilter, time_s: float, views: Sequence[View]) -> PersonPose:
+    def _step(self, gid: int, s: _PersonFilter, time_s: float, views: Sequence[View], back: bool = False
+              ) -> PersonPose:
         # Whole-array operations only (masks through np.where, no boolean-index writes): at 3 cells x 27 joints
         # numpy's per-call overhead, not arithmetic, is the cost.
         dt = 0.0 if s.time_s is None else max(0.0, time_s - s.time_s)
@@ -244,7 +249,10 @@ class FilteredFuser:
         zbar = np.einsum("vj,vjk->jk", info_v, z0) / safe[:, None]
         rbar = 1.0 / safe
 
-        start = measured & ~live                                            # first sight: start there, at rest
+        # First sight: start there, at rest. Back after all cells lost the person: the coasted state is stale (a
+        # foot predicted on for a quarter second is 30 cm off), and nothing was shown meanwhile, so restart each
+        # seen joint where the cells see it now, at rest (no catching up over frames, no overshoot).
+        start = measured & (~live | back)
         upd = measured & live
         gain = s.p00 + rbar
         k0 = np.where(upd, s.p00 / gain, 0.0)

@@ -261,3 +261,31 @@ def test_sensor_positions_are_checked():
     assert sorted(fuser.sensor_positions_m) == ["k2"]
     with pytest.raises(ValueError, match="sensor position of cell 'k3'.*x, y, z"):
         fuser.set_sensor_position("k3", (1.0, 2.0))
+
+
+def test_a_person_back_after_every_cell_lost_them_restarts_where_they_are_seen():
+    """All cells lose the person for a quarter second (a therapist passing in front): the coasted state is stale,
+    nothing was shown meanwhile, so the joints restart where the cells see them (moving with the person) instead of
+    catching up over frames and overshooting (15 cm 'jumps' on the walk-through with a therapist crossing)."""
+    def where(t):
+        return min(t, 32 / 30)                                  # walking at 1 m/s along x, stopping unseen
+
+    def cell(t, seen=True):
+        person = PersonPose.empty(1)
+        for name, height in (("pelvis", 1.0), ("neck", 1.5), ("hip_l", 0.95), ("hip_r", 0.95)):
+            person.positions_m[INDEX[name]] = (where(t), 0.1 if name == "hip_l" else -0.1 if name == "hip_r" else 0.0,
+                                               height)
+            person.confidence[INDEX[name]] = 1.0
+        return PoseMessage("k1", t, 0, [person] if seen else [])
+    fuser = FilteredFuser(rate_hz=30.0)
+    ids, errors = set(), []
+    for k in range(80):
+        t = k / 30
+        people = fuser.update(t, [cell(t, seen=not 30 <= k < 38)])
+        for person in people:
+            ids.add(person.person_id)
+            errors.append((k, abs(float(person.positions_m[INDEX["pelvis"], 0]) - where(t))))
+    assert len(ids) == 1 and not any(30 <= k < 38 for k, _ in errors)
+    back = [e for k, e in errors if k >= 38]
+    # measured: 0 from the first frame back (without the restart: 12 mm, then 9, 9, 8 ...)
+    assert back[0] < 0.002 and max(back) < 0.005, back[:6]
