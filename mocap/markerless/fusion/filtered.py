@@ -17,13 +17,15 @@ frame:
 3. weighs down a measurement whose innovation is beyond ``gate_sigma`` standard deviations (a Huber-like
    weight ``gate² / d²`` rather than a hard cut, so a joint whose cells all agree on a new place still gets
    there, smoothly: no re-initialisation jump);
-4. combines the cells by inverse variance and updates the filter once;
-5. holds the bones (and the hip and shoulder widths) to the person's own lengths (each joint moved by at most
-   ``max_correction_m_s`` per second by it, as in 4: a length just learnt is reached over frames): each length is
-   the running median of its lengths while both ends are seen confidently, pooled with its left/right counterpart
-   (the side every sensor walking past sees well gives the far side's length); the fused joints are moved along
-   their bones towards those lengths (the less certain end moves more: variance over confidence²), which takes out
-   the error along the bone that no single view can;
+4. combines the cells by inverse variance and updates the filter once, its correction per joint and frame at most
+   ``max_correction_m_s`` × the frame time (a step in the measurements, a view joining or an inferred joint turning
+   tracked, is spread over frames; motion comes through the prediction);
+5. holds the bones (and the hip and shoulder widths) to the person's own lengths (with what is left of 4's per-frame
+   budget, at least a fifth: a length just learnt is reached over frames): each length is the running median of its
+   lengths while both ends are seen confidently, pooled with its left/right counterpart (the side every sensor
+   walking past sees well gives the far side's length); the fused joints are moved along their bones towards those
+   lengths (the less certain end moves more: variance over confidence²), which takes out the error along the bone
+   that no single view can;
 6. (before 2) takes, in a view that infers the pelvis but sees the hips better, the middle of its hips as well
    (the canonical pelvis: MediaPipe's is exactly that, Kinect's SpineBase a centimetre or two above), plus the
    person's own offset from it learnt while all three are tracked, blended by the confidences;
@@ -287,7 +289,10 @@ class FilteredFuser:
         strong = measured & (c.max(axis=0) >= STRONG)
         s.learn_bones(strong, self.bone_min_samples)
         if self.bone_stiffness > 0:
-            s.hold_bones(self.bone_stiffness, self.max_correction_m_s * max(dt, 1.0 / self.rate_hz))
+            # one budget per joint and frame for all corrections (the filter's, then the bones' with what is left,
+            # at least a fifth): what the output moves beyond its prediction, whatever moved it
+            budget = self.max_correction_m_s * max(dt, 1.0 / self.rate_hz)
+            s.hold_bones(self.bone_stiffness, np.maximum(budget - size * shrink, 0.2 * budget))
         if self.derive_pelvis:
             s.learn_pelvis_offset(strong)
         if self.adapt_cells:
@@ -466,7 +471,7 @@ class _PersonFilter:
             middle = (self.x[_HIP_L] + self.x[_HIP_R]) / 2
             self.pelvis_offset_m = 0.95 * self.pelvis_offset_m + 0.05 * (self.x[_PELVIS] - middle)
 
-    def hold_bones(self, stiffness: float, max_step_m: float = np.inf) -> None:
+    def hold_bones(self, stiffness: float, max_step_m: float | np.ndarray = np.inf) -> None:
         """Move both ends of every bone of known length along it towards that length (Jacobi steps), each joint by
         at most ``max_step_m`` this frame (a length just learnt, or a joint far off it, is reached over frames,
         not in one jump)."""
@@ -491,7 +496,7 @@ class _PersonFilter:
                           - _TO_CHILD.dot(step * (1 - share_parent)[:, None]))
             degree = _INCIDENCE.dot(ok.astype(float))
             self.x = self.x + correction / np.maximum(degree, 1.0)[:, None]
-        if np.isfinite(max_step_m):
+        if np.isfinite(max_step_m).any():
             moved = self.x - before
             size = np.sqrt(np.einsum("jk,jk->j", moved, moved))
             self.x = before + moved * np.minimum(1.0, max_step_m / np.maximum(size, 1e-12))[:, None]
