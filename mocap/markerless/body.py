@@ -13,7 +13,10 @@ How:
   so a few wrong detections do not matter), the shoulders' and hips' places in the trunk's frame, the head's
   centre, the heel and toe in the foot's frame and the face's shape are collected; then a `mocap.skeleton.Skeleton`
   with the calibrated bone names (template ``full_body``, rooted at ``upper_torso`` as `mocap.simulate.truth`)
-  is built and held; the head's neutral is its mean posture over those seconds (``head_neutral``). What was
+  is built and held. The head's neutral (``head_neutral="calibration"``) is its mean posture relative to the trunk
+  over frames where the head rests near upright (half a second at least, refined over five), not the calibration
+  seconds' mean: a patient nodding through them would shift every head angle; until it is known no head angle is
+  given and `measures` says why. What was
   never seen takes Winter's anthropometric fraction of the height the rest gives.
   Its reference pose is the anatomical T-pose facing lab +x; every end segment gets a virtual marker at its distal
   end (hand, head centre, toe) so the avatar draws hands, head and feet. A different person (a new id whose bones
@@ -21,11 +24,14 @@ How:
 - **The posture.** Each segment's world rotation comes from the joints: the trunk (both halves) from its up line
   and the shoulder (hip) line; the head from the face points (with the head-neck line when only a few are seen)
   fitted to the person's face template (Kabsch), else from the sensor's head orientation (its frame matched to
-  ours during calibration), else the swing of the neck-to-head line; the foot from ankle, heel and toe; every other
-  bone by the shortest swing of its reference direction, carried by the trunk, onto the observed bone (joints give
-  a limb no twist of its own). A joint not seen, one that moved faster than a body can since it was last used, or
-  one whose bone is more than 30 % (8 cm) off its calibrated length (a detector's jump) is not used; its segment
-  keeps its last rotation relative to its parent, or, for a foot without foot points, stands flat.
+  ours during calibration), else the swing of the neck-to-head line; the head's rotation relative to the trunk is
+  then smoothed per clinical axis (a cut-off rising with that axis's speed: a still head is steady within 2-3
+  degrees though its face points each wander by a centimetre or two, a moving one lags ~0.15 s); the foot from
+  ankle, heel and toe; every other bone by the shortest swing of its reference direction, carried by the trunk, onto
+  the observed bone (joints give a limb no twist of its own). A joint not seen, one that moved faster than a body
+  can since it was last used, or one whose bone is more than 30 % (8 cm) off its calibrated length (a detector's
+  jump) is not used; its segment keeps its last rotation relative to its parent, or, for a foot without foot points,
+  stands flat.
 - **Axes.** Positions come out in the game's convention from the lab's axes (x forward, y left: the treadmill
   faces lab +x); walking speed is measured along ``walking_direction``, else the way the person faced while
   calibrating (the marker tracker's calibration forward, likewise).
@@ -55,6 +61,7 @@ True
 """
 from __future__ import annotations
 
+from collections import deque
 from collections.abc import Collection, Mapping
 from typing import Any
 
@@ -62,6 +69,7 @@ import numpy as np
 
 from mocap.markerless.joints import INDEX, JOINTS
 from mocap.markerless.pose import PersonPose
+from mocap.parameters.head import HeadMovements
 from mocap.parameters.movement import HEAD_CENTRE_ABOVE_NECK_MM, MovementParameters
 from mocap.poi import ensure_standard_pois
 from mocap.skeleton import Marker, PointOfInterest, Segment, Skeleton
@@ -120,6 +128,30 @@ MAX_JOINT_SPEED_MM_S = 4000.0   # a joint faster than this (plus JOINT_JUMP_MM) 
 JOINT_JUMP_MM = 60.0
 JUMP_FRAMES = 3                 # ... unless it stays there this many frames (then it was real: take it)
 NEW_PERSON_DIFFERENCE = 0.08   # a new id whose bones differ by more than this (median relative) is a new skeleton
+# The head's rotation relative to the trunk is smoothed, each clinical axis with its own cut-off rising with how
+# fast that axis turns (above what the noise alone turns it: HEAD_NOISE_DPS): a depth sensor's three face points a
+# few centimetres apart, each one or two centimetres off with an error that wanders over ~0.4 s, turn the fitted
+# head by several degrees. Tuned on the wide-area rig (rigs/wide-area-simulated.yaml): at rest 2-3 degrees rms
+# (from 4-5 unsmoothed), a nod through +-40 degrees at 60 degrees a second lagging by ~0.15 s.
+HEAD_MIN_CUTOFF_HZ = 0.2
+HEAD_CUTOFF_PER_DPS = 0.15     # Hz of cut-off per degree a second of the axis's speed ...
+HEAD_NOISE_DPS = 15.0          # ... above what the face points' noise alone gives
+HEAD_CUTOFF_PER_GAP_DEG = 0.3  # Hz per degree the output trails the steadier smoothing ...
+HEAD_NOISE_GAP_DEG = 5.0       # ... beyond what noise alone makes it
+HEAD_STILL_CUTOFF_HZ = 0.7     # the speed test's own, steadier smoothing
+# The neutral ("calibration"): the mean head posture relative to the trunk over frames where the head stayed
+# within HEAD_STILL_DEG on every axis over HEAD_STILL_S (`MarkerlessBody._head_still`) and within NEUTRAL_NEAR_DEG
+# of the face template's upright posture: a patient nodding, turning or tilting through the first seconds gives no
+# neutral until they rest (the calibration seconds' mean was the neutral before: the game's autopilot nods from the
+# start, -23 degrees).
+HEAD_SPEED_S = 0.5             # the speed that opens the cut-off: over this long
+HEAD_STILL_S = 0.6
+HEAD_STILL_DEG = 12.0
+NEUTRAL_NEAR_DEG = 25.0
+NEUTRAL_REFINE_DEG = 8.0       # later rests refine it only as near as this to the neutral found
+NEUTRAL_MIN_FRAMES = 30        # still frames before the head angles are given (a second at 30 Hz) ...
+NEUTRAL_MAX_FRAMES = 150       # ... refined over this many (five seconds), then held
+NEUTRAL_PENDING = "the head's neutral is not known yet: it is taken while the head rests, looking ahead"
 MEASURES: tuple[str, ...] = ("gait.speed_kmh", "reach", "head.flexion", "head.lateral", "head.rotation", "trunk")
 
 _I3 = np.eye(3)
@@ -200,6 +232,56 @@ def _mean_rotation(rotations: np.ndarray) -> np.ndarray:
     """The chordal mean of (n, 3, 3) rotations: their sum projected back onto the rotations."""
     u, _, vt = np.linalg.svd(rotations.sum(axis=0))
     return np.asarray(u @ np.diag([1.0, 1.0, np.sign(np.linalg.det(u @ vt))]) @ vt)
+
+
+def _rotvec(m: np.ndarray) -> np.ndarray:
+    """The rotation vector (axis times angle, radians) of a rotation matrix."""
+    c = max(-1.0, min(1.0, (float(m[0, 0] + m[1, 1] + m[2, 2]) - 1.0) / 2))
+    v = np.array([m[2, 1] - m[1, 2], m[0, 2] - m[2, 0], m[1, 0] - m[0, 1]]) / 2
+    s = float(np.sqrt(v @ v))
+    angle = float(np.arctan2(s, c))
+    if s < 1e-9:
+        return v if c > 0 else _rotvec_half_turn(m)
+    return v * (angle / s)
+
+
+def _rotvec_half_turn(m: np.ndarray) -> np.ndarray:
+    w, vectors = np.linalg.eigh((m + m.T) / 2)
+    return np.asarray(vectors[:, int(np.argmax(w))] * np.pi)
+
+
+def _exp(v: np.ndarray) -> np.ndarray:
+    """The rotation matrix of a rotation vector (Rodrigues)."""
+    angle = float(np.sqrt(v @ v))
+    if angle < 1e-12:
+        return _I3.copy()
+    x, y, z = v / angle
+    k = np.array([[0.0, -z, y], [z, 0.0, -x], [-y, x, 0.0]])
+    return np.asarray(_I3 + np.sin(angle) * k + (1 - np.cos(angle)) * (k @ k))
+
+
+def _angle_deg(m: np.ndarray) -> float:
+    """How far a rotation turns, in degrees."""
+    return float(np.degrees(np.arccos(max(-1.0, min(1.0, (float(m[0, 0] + m[1, 1] + m[2, 2]) - 1.0) / 2)))))
+
+
+def _yxz(m: np.ndarray) -> np.ndarray:
+    """Intrinsic y-x-z angles (degrees) of a rotation: m = Ry(a) Rx(b) Rz(c) (the head's clinical order)."""
+    b = np.arcsin(max(-1.0, min(1.0, -float(m[1, 2]))))
+    return np.degrees(np.array([np.arctan2(m[0, 2], m[2, 2]), b, np.arctan2(m[1, 0], m[1, 1])]))
+
+
+def _from_yxz(angles_deg: np.ndarray) -> np.ndarray:
+    a, b, c = np.radians(angles_deg)
+    ca, sa, cb, sb, cc, sc = np.cos(a), np.sin(a), np.cos(b), np.sin(b), np.cos(c), np.sin(c)
+    ry = np.array([[ca, 0.0, sa], [0.0, 1.0, 0.0], [-sa, 0.0, ca]])
+    rx = np.array([[1.0, 0.0, 0.0], [0.0, cb, -sb], [0.0, sb, cb]])
+    rz = np.array([[cc, -sc, 0.0], [sc, cc, 0.0], [0.0, 0.0, 1.0]])
+    return np.asarray(ry @ rx @ rz)
+
+
+def _wrapped(deg: np.ndarray) -> np.ndarray:
+    return np.asarray((deg + 180.0) % 360.0 - 180.0)
 
 
 def _det3(m: np.ndarray) -> float:
@@ -365,6 +447,8 @@ class _Calibration:
         self.samples: dict[str, list[Any]] = {}
         self.face: list[np.ndarray] = []        # (7, 3) HEAD_POINTS in the head frame, NaN where not seen
         self.face_scale: list[float] = []
+        self.face_rotation: np.ndarray | None = None    # this frame's head rotation from the face template
+        self.heads: list[tuple[float, np.ndarray, np.ndarray, np.ndarray, np.ndarray]] = []   # for the neutral
 
     def add(self, name: str, value: Any) -> None:
         self.samples.setdefault(name, []).append(value)
@@ -412,6 +496,7 @@ class _Calibration:
         seen = np.array([joints.ok[INDEX[name]] for name in FACE])
         points = joints.p[[INDEX[name] for name in FACE]]
         face_rotation = None
+        self.face_rotation = None
         if _face_spread_ok(points[seen]):
             rotation, scale = _kabsch(FACE_TEMPLATE_M[seen] * 1000.0, points[seen], np.ones(int(seen.sum())), True)
             around = np.array([joints.get(name) if joints.get(name) is not None else np.full(3, np.nan)
@@ -421,7 +506,7 @@ class _Calibration:
             local[:len(FACE)][~seen] = np.nan
             self.face.append(local)
             self.face_scale.append(scale)
-            face_rotation = rotation
+            face_rotation = self.face_rotation = rotation
             self.add("head_in_trunk", upper.T @ rotation)
             if neck is not None and head is not None:
                 self.add("neck_to_head_in_head", rotation.T @ _unit(head - neck))
@@ -498,19 +583,21 @@ class _Calibration:
         neck_to_head = self.median("neck_to_head_in_head")
         # The head's neutral: the face template's (anatomical), or the calibration seconds' mean head posture
         # relative to the trunk (asked for, or without a face: the neck-to-head line then).
-        in_trunk = self.samples.get("head_in_trunk", [])
+        # With a face, the head frame is the template's (anatomical); the calibration neutral is then taken by
+        # MarkerlessBody from the frames the head is held still (``neutral``), not from these seconds' mean (the
+        # patient may be nodding through them: the game's autopilot is, and a -23 degree neutral followed).
         neutral = np.eye(3)
+        in_head = None
         if neck_to_head is None or face is None:
             head_neutral = "calibration"
             neck_to_head = head_centre
-        elif head_neutral == "calibration" and len(in_trunk) >= MIN_SAMPLES:
-            neutral = _mean_rotation(np.array(in_trunk))
-            neck_to_head = neutral @ neck_to_head
         else:
-            head_neutral = "anatomical"
+            in_head = _unit(np.asarray(neck_to_head, dtype=float))
+            if head_neutral == "calibration":
+                head_neutral = "still"
         spine_fraction = self.median("spine_fraction")
         corrections = self.samples.get("head_orientation", [])
-        orientation = _mean_rotation(np.array(corrections)) @ neutral.T if len(corrections) >= MIN_SAMPLES else None
+        orientation = _mean_rotation(np.array(corrections)) if len(corrections) >= MIN_SAMPLES else None
 
         segments = []
         offsets = {"upper_torso": None, "lower_torso": np.zeros(3),
@@ -541,9 +628,10 @@ class _Calibration:
             "full_body", np.array([0.0, 0.0, float(waist)]))
         ensure_standard_pois(skeleton)
         extra = {"face": face, "neck_to_head": _unit(np.asarray(neck_to_head, dtype=float)),
+                 "neck_to_head_in_head": in_head,
                  "spine_fraction": float(spine_fraction) if spine_fraction is not None else None,
                  "lengths": lengths, "head_orientation": orientation, "face_to_head": neutral.T,
-                 "facing": self._facing()}
+                 "facing": self._facing(), "head_neutral": head_neutral}
         return skeleton, extra
 
 
@@ -554,12 +642,11 @@ class MarkerlessBody:
     def __init__(self, rate_hz: float = 30.0, walking_direction: Any = None, floor_m: float = 0.0,
                  calibration_s: float = 2.0, min_confidence: float = MIN_CONFIDENCE,
                  head_neutral: str = "calibration", measure_confidence: float = MEASURE_CONFIDENCE) -> None:
-        """``head_neutral``: "calibration" (the mean head posture relative to the trunk over the calibration
-        seconds, as the marker tracker's neutral is its calibration pose: the patient looks ahead while the body
-        is calibrated) or "anatomical" (the face template's: the Frankfurt plane level; detectors place face
-        points differently, so this is off by the difference: 2.5 degrees of flexion for the simulated sensors'
-        face, 8 with nose and eyes only); without face points the calibration seconds' neck-to-head line is
-        neutral either way."""
+        """``head_neutral``: "calibration" (the mean head posture relative to the trunk while the head rests near
+        upright, as the marker tracker's neutral is its calibration pose: the patient looking ahead) or
+        "anatomical" (the face template's: the Frankfurt plane level; detectors place face points differently, so
+        this is off by the difference: 2.5 degrees of flexion for the simulated sensors' face, 8 with nose and eyes
+        only); without face points the calibration seconds' neck-to-head line is neutral either way."""
         if head_neutral not in ("anatomical", "calibration"):
             raise ValueError(f"head_neutral must be 'anatomical' or 'calibration', not {head_neutral!r}")
         self.head_neutral = head_neutral
@@ -588,6 +675,20 @@ class MarkerlessBody:
         self.unseen_reaches = 0         # reaches not reported: the wrist was not seen all the way up
         self._wrist_unseen_s = {"left": -np.inf, "right": -np.inf}
         self.last_frame: TrackedFrame | None = None
+        self._head_source = ""
+        self._head_filter: np.ndarray | None = None      # the smoothed head-in-trunk rotation (template frame)
+        self._head_filter_s = -np.inf
+        self._head_slow = np.zeros(3)             # degrees (flexion-like y, lateral-like x, rotation z)
+        self._head_angles = np.zeros(3)
+        self._head_history: deque[np.ndarray] = deque(maxlen=max(2, int(round(HEAD_SPEED_S * rate_hz)) + 1))
+        self._head_window: deque[np.ndarray] = deque(maxlen=max(4, int(round(HEAD_STILL_S * rate_hz))))
+        self._head_raw_window: deque[np.ndarray] = deque(maxlen=self._head_window.maxlen)
+        self._reset_neutral()
+
+    def _reset_neutral(self) -> None:
+        self._neutral_sum = np.zeros((3, 3))
+        self.neutral_frames = 0
+        self.neutral: np.ndarray | None = None          # head-in-trunk at rest (template frame), once known
 
     # --- what the joints support ------------------------------------------------------------------------------
     def recent_confidence(self) -> dict[str, float]:
@@ -598,7 +699,17 @@ class MarkerlessBody:
         """`supported_measures` for what this body has seen over the last second or so: a joint counts when it
         was good enough for measures (``measure_confidence``) in at least half the recent frames."""
         sure = {name: float(v) for name, v in zip(JOINTS, self._sure, strict=True)}
-        return self.supported_measures(sure, self._oriented)
+        out = self.supported_measures(sure, self._oriented)
+        if self.neutral_pending:
+            for axis in ("head.flexion", "head.lateral", "head.rotation"):
+                out[axis] = out[axis] or NEUTRAL_PENDING
+        return out
+
+    @property
+    def neutral_pending(self) -> bool:
+        """True while the head's neutral is still to be taken (a face seen, the head not yet at rest)."""
+        return self.head_neutral == "calibration" and self.neutral is None and (
+            self.skeleton is None or self._extra.get("head_neutral") == "still")
 
     def supported_measures(self, confidence_by_joint: Mapping[str, float], oriented: Collection[str] = (),
                            threshold: float = 0.5) -> dict[str, str | None]:
@@ -649,11 +760,18 @@ class MarkerlessBody:
             return values            # no trunk: no frame to hang the body on
         if self._calibration is not None:
             self._calibration.collect(joints, upper, lower, self.floor_mm)
+            self._calibration.heads.append((time_s, upper, joints.e.copy(), joints.ok.copy(), joints.confidence))
             if self._calibration.frames >= self.calibration_frames:
                 built = self._adopt(self._calibration)
-                self._calibration = None
                 if built is not None:
                     values["mocap.skeleton"] = built
+                    # The calibration seconds through the person's own face (the template's fit of a depth
+                    # sensor's three face points alone turns ~10 degrees from it): their rests give the neutral.
+                    for head_s, head_upper, e, ok, confidence in self._calibration.heads:
+                        rotation = self._face_rotation(e, ok, confidence)
+                        if rotation is not None:
+                            self._track_head(head_s, head_upper.T @ rotation)
+                self._calibration = None
         if self.skeleton is None:
             return values
         values.update(self._posture(time_s, joints, upper, lower, feet, full))
@@ -667,7 +785,11 @@ class MarkerlessBody:
             difference = np.median([abs(extra["lengths"][k] - old[k]) / old[k] for k in old])
             if difference <= NEW_PERSON_DIFFERENCE:
                 return None
+        if self.skeleton is not None:
+            self._reset_neutral()         # a different person: their own neutral
         self.skeleton, self._extra = skeleton, extra
+        if self.neutral is not None:
+            self._set_neutral(self.neutral)
         self.model = TrackingModel.from_skeleton(skeleton, "the markerless skeleton")
         if extra["spine_fraction"] is not None:
             self._spine_fraction = extra["spine_fraction"]
@@ -766,6 +888,18 @@ class MarkerlessBody:
         else:
             world[lt] = upper @ relative[lt]
         head_rotation = self._head(joints, world, measured)
+        head_pending = False
+        if head_rotation:
+            # The face's (or the sensor's) head, relative to the trunk in the template's frame: smoothed, then
+            # turned by the neutral; without one yet the avatar's head is the template's upright one and no head
+            # angle is given.
+            raw = upper.T @ world[SEG["head"]]
+            smoothed = self._track_head(time_s, raw)
+            if self._head_source == "orientation":
+                smoothed = raw          # a sensor's head orientation is its own (smoothed) rigid estimate
+            neutral = self.neutral if self._extra.get("head_neutral") == "still" else _I3
+            head_pending = neutral is None
+            world[SEG["head"]] = upper @ smoothed if neutral is None else upper @ smoothed @ neutral.T
         # Bones: the shortest swing of the trunk-carried T-pose direction onto the observed one (the joints give
         # a limb no twist of its own); a bone not seen keeps its last rotation relative to its parent.
         seg, trunk, proximal, distal, reference = self._limbs
@@ -840,7 +974,7 @@ class MarkerlessBody:
                 self.unseen_reaches += 1
                 out.pop(f"reach.{side}.peak_m")
                 out.pop(f"reach.{side}.above_shoulder_m", None)
-        if not measured[SEG["head"]]:
+        if not measured[SEG["head"]] or head_pending:
             for key in [k for k in out if k.startswith("head.") and k != "head.pos_m"]:
                 del out[key]
         elif not head_rotation:
@@ -851,29 +985,100 @@ class MarkerlessBody:
         out["mocap.pose"] = pose_message(frame)
         return out
 
+    def _track_head(self, time_s: float, raw: np.ndarray) -> np.ndarray:
+        """Smooth the head-in-trunk rotation, each clinical axis on its own, and, while the head is still near
+        upright, add it to the neutral; returns the smoothed rotation."""
+        if self._head_filter is not None and time_s == self._head_filter_s:
+            return self._head_filter
+        dt = time_s - self._head_filter_s
+        history = self._head_history
+        angles = _yxz(raw)
+        if self._head_filter is None or not 0 < dt <= LOST_RESET_S:
+            self._head_angles, self._head_slow = angles.copy(), angles.copy()
+            history.clear()
+            self._head_window.clear()
+            self._head_raw_window.clear()
+        else:
+            # How fast each axis turns, from the steadily smoothed angles over the last HEAD_SPEED_S (a frame's
+            # step is mostly the face points' noise), opens that axis's cut-off: a nod lets no tilt noise through.
+            self._head_slow += _alpha(HEAD_STILL_CUTOFF_HZ, dt) * _wrapped(angles - self._head_slow)
+            drift_dps = np.abs(self._head_slow - history[0]) / (len(history) * dt) if history else np.zeros(3)
+            # And how far the output trails the steadily smoothed angles (a step, or the end of a turn).
+            gap_deg = np.abs(_wrapped(self._head_slow - self._head_angles))
+            cutoff = (HEAD_MIN_CUTOFF_HZ + HEAD_CUTOFF_PER_DPS * np.maximum(0.0, drift_dps - HEAD_NOISE_DPS)
+                      + HEAD_CUTOFF_PER_GAP_DEG * np.maximum(0.0, gap_deg - HEAD_NOISE_GAP_DEG))
+            self._head_angles += 1.0 / (1.0 + 1.0 / (2 * np.pi * cutoff * dt)) * _wrapped(angles - self._head_angles)
+        self._head_filter = _from_yxz(self._head_angles)
+        self._head_filter_s = time_s
+        history.append(self._head_slow.copy())
+        window = self._head_window
+        window.append(angles)
+        self._head_raw_window.append(raw)
+        if (self.head_neutral == "calibration" and self.neutral_frames < NEUTRAL_MAX_FRAMES
+                and len(window) == window.maxlen and self._head_still()):
+            # The window's oldest frame: the one the whole window after it shows at rest.
+            self._neutral_sum += self._head_raw_window[0]
+            self.neutral_frames += 1
+            if self.neutral_frames >= NEUTRAL_MIN_FRAMES:
+                self._set_neutral(_mean_rotation(self._neutral_sum[None]))
+        return self._head_filter
+
+    def _head_still(self) -> bool:
+        """The head at rest near upright over the last HEAD_STILL_S: the mean angles of the window's two halves
+        differ by less than HEAD_STILL_DEG on every axis (a turn at 60 deg/s moves them 15 degrees apart; a single
+        sensor's face noise, several degrees a frame, averages out) and lie within NEUTRAL_NEAR_DEG of upright."""
+        window = np.array(self._head_window)
+        half = len(window) // 2
+        first, second = window[:half].mean(axis=0), window[half:].mean(axis=0)
+        if np.abs(second - first).max() >= HEAD_STILL_DEG:
+            return False
+        if self.neutral is None:
+            return bool(np.abs(second).max() < NEUTRAL_NEAR_DEG)
+        # Refined only by rests at the neutral found (a head held bent is not neutral).
+        return bool(np.abs(_wrapped(second - _yxz(self.neutral))).max() < NEUTRAL_REFINE_DEG)
+
+    def _set_neutral(self, neutral: np.ndarray) -> None:
+        first = self.neutral is None
+        self.neutral = neutral
+        in_head = self._extra.get("neck_to_head_in_head")
+        if in_head is not None and self._extra.get("head_neutral") == "still":
+            self._extra["neck_to_head"] = _unit(neutral @ in_head)
+        if first and self.parameters is not None:
+            self.parameters.head = HeadMovements(self.rate_hz)    # no movement measured from a made-up neutral
+
+    def _face_rotation(self, e: np.ndarray, ok: np.ndarray, confidence: np.ndarray) -> np.ndarray | None:
+        """The head's rotation fitted to the person's face (None: too few face points)."""
+        face = self._extra.get("face")
+        if face is None:
+            return None
+        seen = ok[self._head_points] & self._head_known
+        faces = int(seen[:len(FACE)].sum())
+        # Four face points span the head; fewer (a face tracker's nose and eyes, or a profile) are fitted
+        # with the head-neck line (three of the five are never in a line; one needs that line).
+        if faces >= 4:
+            seen[len(FACE):] = False
+        if not (faces >= 3 or (faces and seen[len(FACE):].all())):
+            return None
+        idx = self._head_points[seen]
+        weight = np.append(confidence, (1.0, 1.0, 1.0))[idx]
+        return _kabsch(face[seen], e[idx], np.maximum(weight, 0.1))[0]
+
     def _head(self, joints: _Joints, world: np.ndarray, measured: np.ndarray) -> bool:
         """The head's rotation: from the face (True: axial rotation measured), else the neck-to-head swing."""
         k = SEG["head"]
         upper = world[SEG["upper_torso"]]
         face = self._extra.get("face")
-        if face is not None:
-            seen = joints.ok[self._head_points] & self._head_known
-            faces = int(seen[:len(FACE)].sum())
-            # Four face points span the head; fewer (a face tracker's nose and eyes, or a profile) are fitted
-            # with the head-neck line (three of the five are never in a line; one needs that line).
-            if faces >= 4:
-                seen[len(FACE):] = False
-            if faces >= 3 or (faces and seen[len(FACE):].all()):
-                idx = self._head_points[seen]
-                weight = np.append(joints.confidence, (1.0, 1.0, 1.0))[idx]
-                rotation, _ = _kabsch(face[seen], joints.e[idx], np.maximum(weight, 0.1))
-                world[k] = rotation @ self._extra["face_to_head"]
-                measured[k] = True
-                return True
+        rotation = self._face_rotation(joints.e, joints.ok, joints.confidence)
+        if rotation is not None:
+            world[k] = rotation @ self._extra["face_to_head"]
+            measured[k] = True
+            self._head_source = "face"
+            return True
         correction = self._extra.get("head_orientation")
         if joints.head_orientation is not None and correction is not None:
             world[k] = joints.head_orientation @ correction
             measured[k] = True
+            self._head_source = "orientation"
             return True
         neck, head = joints.get("neck"), joints.get("head")
         if neck is not None and head is not None and float((head - neck) @ (head - neck)) > 400.0:
@@ -886,6 +1091,11 @@ class MarkerlessBody:
             return False
         world[k] = upper @ self._relative[k]
         return False
+
+
+def _alpha(cutoff_hz: float, dt_s: float) -> float:
+    """The smoothing factor of a first-order low-pass at ``cutoff_hz`` for a step of ``dt_s``."""
+    return 1.0 / (1.0 + 1.0 / (2 * np.pi * cutoff_hz * dt_s))
 
 
 def _finite(value: Any) -> bool:

@@ -163,9 +163,12 @@ def test_head_angles_from_the_face_match_the_truth():
     for axis in ("flexion", "lateral", "rotation"):
         errors = angle_errors(out, states, axis)
         assert np.isfinite(errors).all()
-        assert np.sqrt(np.mean(errors ** 2)) < 4.0, axis
+        # The head's smoothing lags ~0.15 s: up to 150 deg/s here (70 deg at 3 s a cycle), 4-4.5 deg rms.
+        assert np.sqrt(np.mean(errors ** 2)) < 5.0, axis
     big = [m for m in (v.get("head.movement") for v in out) if m and abs(m[1]) > 25]
     assert [axis for axis, _ in big] == ["flexion"] * 4 + ["lateral"] * 4 + ["rotation"] * 4
+    truth = {"flexion": 35.0, "lateral": 40.0, "rotation": 70.0}
+    assert all(abs(abs(peak) - truth[axis]) < 7.0 for axis, peak in big)      # the extremes: no lag there
 
 
 def test_a_face_unlike_the_template_is_neutral_where_calibration_saw_it():
@@ -179,7 +182,7 @@ def test_a_face_unlike_the_template_is_neutral_where_calibration_saw_it():
         person = SimulatedJoints.from_seed(4, noise_m=0.005, face_noise_m=0.002, face_shift_m=shift)
         out, _ = play(person, states, MarkerlessBody(rate_hz=RATE_HZ, head_neutral=neutral))
         biased.append(abs(float(np.mean(angle_errors(out, states, "flexion")))))
-    assert biased[0] > 5.0 and biased[1] < 1.5
+    assert biased[0] > 5.0 and biased[1] < 2.0      # (the head's smoothing lags: a mean error of its own)
     with pytest.raises(ValueError, match="head_neutral"):
         MarkerlessBody(head_neutral="upright")
 
@@ -282,7 +285,9 @@ def test_a_joint_that_jumps_is_not_used_and_a_body_that_jumps_starts_afresh():
 
 def test_the_pose_message_is_the_trackers_format():
     person = SimulatedJoints.from_seed(3)
-    out, truth = play(person, [S()] * 60 + [S(elevation_left_deg=90.0, flexion_deg=20.0)] * 5)
+    # (held for three seconds: the head's smoothing takes a step of 20 degrees in one frame, which no head makes,
+    # over a second or two)
+    out, truth = play(person, [S()] * 60 + [S(elevation_left_deg=90.0, flexion_deg=20.0)] * 90)
     message = out[-1]["mocap.pose"]
     assert set(message) == {"root_m", "joints"} and list(message["joints"]) == list(SEGMENTS)
     json.dumps(message)
@@ -292,4 +297,4 @@ def test_the_pose_message_is_the_trackers_format():
     # The left arm raised forward: its joint rotation turns the T-pose arm (+y) to point forward (+x).
     assert np.allclose(quat["upper_arm_l"].apply([0, 1.0, 0]), [1.0, 0, 0], atol=0.02)
     flexion, _, _ = quat["head"].as_euler("YXZ", degrees=True)
-    assert flexion == pytest.approx(20.0, abs=0.5)
+    assert flexion == pytest.approx(20.0, abs=1.0)
