@@ -99,8 +99,11 @@ def test_the_wide_area_rig_in_lockstep_gives_every_frame_and_the_markerless_sign
     fused = seen["markerless.fused"][-1]
     assert fused["person"] is not None and {"pelvis", "wrist_l", "ankle_r"} <= set(fused["joints"])
     cells = seen["markerless.cells"][-1]
-    assert set(cells) == {"kinect_b", "kinect_c"}          # the treadmill is where these two overlap
-    assert all(entry["age_s"] < 0.1 and len(entry["joints"]) > 10 for entry in cells.values())
+    assert set(cells) == {"kinect_a", "kinect_b", "kinect_c"}         # every cell of the rig, for the panel ...
+    assert cells["kinect_a"]["joints"] == {} and cells["kinect_a"]["age_s"] < 0.1       # ... one not seeing her
+    seeing = {name for name, entry in cells.items() if entry["joints"]}
+    assert seeing == {"kinect_b", "kinect_c"}              # the treadmill is where these two overlap
+    assert all(cells[name]["age_s"] < 0.1 and len(cells[name]["joints"]) > 10 for name in seeing)
     coverage = seen["markerless.coverage"][-1]
     assert set(coverage) == {"head", "torso", "arm_l", "arm_r", "leg_l", "leg_r"}
     assert "kinect_a" not in sum(coverage.values(), [])
@@ -156,7 +159,9 @@ def test_the_room_to_room_tree_in_processes_runs_in_lockstep(tmp_path):
     assert stats["frames_triggered"] == stats["frames_merged"] == 60
     assert [c["role"] for c in stats["tree"]["children"]] == ["node", "node"]
     assert all(c["unanswered"] == 0 and c["frames"] == 60 for c in stats["tree"]["children"])
-    assert set(seen["markerless.cells"][-1]) == {"room_a_left", "room_a_right"}
+    cells = seen["markerless.cells"][-1]
+    assert set(cells) == {"room_a_left", "room_a_right", "room_b"}
+    assert {name for name, entry in cells.items() if entry["joints"]} == {"room_a_left", "room_a_right"}
 
 
 SAMPLE = RIGS_DIR.parent.parent / "shared" / "data" / "images" / "mediapipe_samples_pose_test_image.jpg"
@@ -204,3 +209,81 @@ def test_the_webcam_rig_on_a_video_of_a_person_gives_the_fused_patient(tmp_path)
     assert set(seen["markerless.cells"][-1]) == {"webcam"}
     fused = seen["markerless.fused"][-1]["joints"]
     assert {"nose", "eye_l", "ear_r", "shoulder_l", "wrist_r"} <= set(fused)        # MediaPipe's face points too
+
+
+class HeadScript:
+    """The simulated patient at rest on the treadmill, then moving the head on one axis after the other from
+    neutral to +40 degrees, through neutral to -40 and back, at 60 degrees a second, resting 1.5 s between (as the
+    game's autopilot moves it); ``truth`` keeps (time, angles) of every step."""
+
+    REST_S, SPEED_DPS, AMPLITUDE_DEG, PAUSE_S = 6.0, 60.0, 40.0, 1.5
+    AXES = ("flexion", "lateral", "rotation")
+
+    def __init__(self, patient, clock):
+        self.patient, self.clock, self.truth = patient, clock, []
+        self.cycle_s = 4 * self.AMPLITUDE_DEG / self.SPEED_DPS + self.PAUSE_S
+
+    def angles(self, t_s: float) -> dict[str, float]:
+        out = dict.fromkeys(self.AXES, 0.0)
+        if t_s > self.REST_S:
+            n, u = divmod(t_s - self.REST_S, self.cycle_s)
+            if n < len(self.AXES):
+                a, d = self.AMPLITUDE_DEG, u * self.SPEED_DPS
+                out[self.AXES[int(n)]] = d if d <= a else 2 * a - d if d <= 3 * a else d - 4 * a if d <= 4 * a else 0.0
+        return out
+
+    @property
+    def end_s(self) -> float:
+        return self.REST_S + len(self.AXES) * self.cycle_s + 1.0
+
+    def update(self, dt_s: float) -> None:
+        now = self.clock()
+        self.patient.speed_kmh = 0.0
+        self.patient.head_deg.update(self.angles(now))
+        self.truth.append((now, dict(self.patient.head_deg)))
+        self.patient.publish(dt_s)
+
+
+def test_head_movements_on_the_wide_area_rig_are_measured_and_detected_per_axis(tmp_path):
+    """Three Wind Gods' measure through the whole chain (the simulated patient's head, three simulated Kinects'
+    face points, the fusion, the body): nose and eyes a few centimetres apart, each 1-2 cm off with an error that
+    wanders over ~0.4 s, a second sensor's view lost when the face turns 27 degrees past it."""
+    import numpy as np
+    graph, clock = in_process("wide-area-simulated.yaml", tmp_path)
+    patient = next(n for n in graph.nodes if n.type_name == "simulated_patient")
+    script = HeadScript(patient.patient, clock)
+    patient.autopilot = script
+    graph.open()
+    seen: dict = {}
+    times: dict = {}
+
+    def tap(sample):
+        seen.setdefault(sample.stream, []).append(sample.value)
+        times.setdefault(sample.stream, []).append(sample.time_s)
+    graph.tap(tap)
+    try:
+        run(graph, clock, script.end_s)
+    finally:
+        graph.close()
+    truth_t = np.array([t for t, _ in script.truth])
+
+    def resting(u: float) -> bool:          # every axis at neutral for the last half second
+        return all(max(abs(v) for v in script.angles(u - back).values()) == 0.0 for back in (0.0, 0.25, 0.5))
+    for axis in HeadScript.AXES:
+        measured = np.array(seen[f"head.{axis}_deg"])
+        t = np.array(times[f"head.{axis}_deg"])
+        error = measured - np.interp(t, truth_t, [angles[axis] for _, angles in script.truth])
+        still = np.array([resting(u) for u in t])
+        # Measured (2.2-3.4 rms, max 9 at rest; 4-7 rms moving, lagging ~0.15 s and, with one sensor left seeing
+        # the face, that sensor's error: up to 26).
+        assert t[0] < HeadScript.REST_S, axis                       # a neutral found while she rested
+        assert np.sqrt(np.mean(error[still] ** 2)) < 4.0 and np.abs(error[still]).max() < 10.0, axis
+        assert np.sqrt(np.mean(error[~still] ** 2)) < 9.0, axis
+    # Every movement seen on its own axis, once each way, and nothing at rest (the neutral band is 5 degrees).
+    movements = list(zip(times.get("head.movement", []), seen.get("head.movement", []), strict=True))
+    for k, axis in enumerate(HeadScript.AXES):
+        start = HeadScript.REST_S + k * script.cycle_s
+        mine = [peak for u, (a, peak) in movements if start < u <= start + script.cycle_s + 0.5 and a == axis]
+        assert len(mine) == 2 and mine[0] > 15.0 and mine[1] < -15.0, (axis, movements)
+    assert len(movements) == 2 * len(HeadScript.AXES), movements
+    assert all(seen["markerless.measures"][-1][f"head.{axis}"] is None for axis in HeadScript.AXES)

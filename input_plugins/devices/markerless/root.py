@@ -33,7 +33,8 @@ Besides the body signals (``gait.speed_kmh``, ``hand.*.pos_m``, ``head.*``, ``re
 ``mocap.skeleton``, ``mocap.tracking``) it emits, per merged frame:
 
 - ``markerless.cells``: ``{cell: {"joints": {joint: [x_m, y_m, z_m, confidence]}, "age_s"}}``, the patient as each
-  cell last saw them;
+  cell last saw them; every configured cell is there (``joints`` empty while it does not see the patient,
+  ``age_s`` the age of its latest message, None before its first);
 - ``markerless.fused``: ``{"joints": {...}, "person": id}`` (no ``joints`` when nobody is tracked);
 - ``markerless.coverage``: ``{limb: [cell, ...]}``, the cells that see each limb with confidence ≥ 0.5;
 - ``markerless.people``: how many people the fused view holds;
@@ -205,6 +206,8 @@ class MarkerlessRoot(FollowsPatient, Filter):
         self._frame = 0
         self._measures: dict[str, Any] | None = None
         self._measures_s = -1e9
+        self._cell_names = [spec["cell"] for spec in cells_of(self.tree_specs)]
+        self._cell_s: dict[str, float] = {}          # each cell's latest message time (the graph's clock)
         self.frames_triggered = self.frames_merged = 0
         self.body_errors = 0
 
@@ -289,10 +292,10 @@ class MarkerlessRoot(FollowsPatient, Filter):
         for name, value in values.items():
             self.emit(Sample(time_s, name, value, unit_of(name)))
         cells = leaf_messages(message.sources)
+        for cell in cells:
+            self._cell_s[cell.cell] = max(cell.time_s, self._cell_s.get(cell.cell, -np.inf))
         views = self._patient_views(cells, patient)
-        self.emit(Sample(time_s, CELLS, {name: {"joints": joints_dict(p.positions_m, p.confidence),
-                                                "age_s": round(max(0.0, time_s - m.time_s), 4)}
-                                         for name, (m, p) in views.items()}))
+        self.emit(Sample(time_s, CELLS, self._cells_value(time_s, views)))
         fused: dict[str, Any] = {"person": None if patient is None else int(patient.person_id)}
         if patient is not None:
             fused["joints"] = joints_dict(patient.positions_m, patient.confidence)
@@ -311,6 +314,18 @@ class MarkerlessRoot(FollowsPatient, Filter):
         # Where the latency goes: the cells' spread (first to last answer), waiting to be read, the root's work.
         self._parts_ms.append(((merged.newest_s - merged.origin_s) * 1000.0, (started_s - merged.newest_s) * 1000.0,
                                (done_s - started_s) * 1000.0))
+
+    def _cells_value(self, time_s: float, views: dict[str, tuple[Any, Any]]) -> dict[str, Any]:
+        """Every configured cell: the patient's joints as it saw them (none when it does not see the patient) and
+        the age of its latest message (None: nothing from it yet), so a panel shows all the rig's cells."""
+        out: dict[str, Any] = {}
+        for name in self._cell_names:
+            last_s = self._cell_s.get(name)
+            age = None if last_s is None else round(max(0.0, time_s - last_s), 4)
+            view = views.get(name)
+            out[name] = {"joints": {} if view is None else joints_dict(view[1].positions_m, view[1].confidence),
+                         "age_s": age}
+        return out
 
     @staticmethod
     def _patient_views(cells: list[Any], patient: Any) -> dict[str, tuple[Any, Any]]:
