@@ -40,7 +40,7 @@ frame:
    errs ~13 cm towards the sensor, ~2 cm relative to the far shoulder). Given the sensors' positions
    (``sensor_positions_m`` {cell: (x, y, z)} or `set_sensor_position`: a rig knows them from the cells'
    extrinsics), only the root's correction in depth is carried, along each joint's own line of sight; without them
-   the whole correction (which also carries the root's own random error sideways: a little less accurate);
+   its part along the body's horizontal left-right axis (roughly that line of sight: a little less accurate);
 8. coasts a joint nobody sees on its prediction (velocity damped, confidence decaying) for ``max_coast_s``,
    then gives it up (NaN, confidence 0).
 
@@ -48,9 +48,10 @@ Hand-over is smooth because the filter's state carries over when the set of cell
 comes from the `Associator`. No smoothing over future frames: every output is the filter's estimate at the
 frame's time (no added latency).
 
-On the simulated walk-through (5.4.4.2, `bench.markerless`'s scoring: the best single sensor's joint-frames):
-report seeds 100-119, 38.7 % below the best sensor with the sensors' positions, 36.5 % without (tuning seeds
-0-7: 37.4 %, 34.1 %); 31.8 % below the thesis's merge; hand-over jumps beyond the true motion at most 8.6 cm.
+On the simulated walk-through (5.4.4.2, `bench.markerless`'s scoring: the best single sensor's joint-frames),
+report seeds 100-119: 37.7 % below the best sensor without the sensors' positions, 38.3 % with them (tuning seeds
+0-7: 36.2 %, 36.6 %); 30.7 % (31.3 %) below the thesis's merge; hand-over jumps beyond the true motion at most
+8.8 cm (8.7 cm).
 
 >>> import numpy as np
 >>> from mocap.markerless.joints import INDEX
@@ -383,6 +384,7 @@ def _limb_levels() -> tuple[tuple[np.ndarray, np.ndarray], ...]:
 
 
 _LIMB_LEVELS = _limb_levels()
+_SHOULDER_L, _SHOULDER_R = INDEX["shoulder_l"], INDEX["shoulder_r"]
 
 
 def _anchor_hidden_limbs(raw: np.ndarray, moved: np.ndarray, c: np.ndarray, sensors_m: np.ndarray | None = None
@@ -394,7 +396,8 @@ def _anchor_hidden_limbs(raw: np.ndarray, moved: np.ndarray, c: np.ndarray, sens
     view tracks keeps its place and stops the shift. Where the view's sensor position is known (``sensors_m``,
     (V, 3), NaN rows unknown) only the root's correction in depth is carried, along each joint's own line of
     sight: across it the root's correction also holds the root's own random error, which the limb's joints do not
-    share; without it the whole correction is carried."""
+    share; without it, the correction's part along the body's horizontal left-right axis (the sensor's line of
+    sight, roughly, when it sees one side and not the other)."""
     shift = np.where(np.isfinite(moved), moved - raw, 0.0)                     # (V, J, 3): the roots' corrections
     if not shift.any():
         return moved
@@ -414,6 +417,14 @@ def _anchor_hidden_limbs(raw: np.ndarray, moved: np.ndarray, c: np.ndarray, sens
         rest = _anchor_hidden_limbs(raw[~known], moved[~known], c[~known], None)
         out[known], out[~known] = by_depth, rest
         return out
+    # Without the sensor's position: the part of each root's correction along the body's left-right axis (near root
+    # to far root, horizontal), which is roughly the line of sight of a sensor that sees one side and not the other.
+    for far, near in ((_SHOULDER_R, _SHOULDER_L), (_SHOULDER_L, _SHOULDER_R), (_HIP_R, _HIP_L), (_HIP_L, _HIP_R)):
+        axis = moved[:, far] - moved[:, near]
+        axis[:, 2] = 0.0
+        axis = axis / np.maximum(np.linalg.norm(axis, axis=1, keepdims=True), 1e-9)
+        along = np.einsum("vk,vk->v", shift[:, far], axis)[:, None] * axis
+        shift[:, far] = np.where(np.isfinite(along), along, shift[:, far])
     for parent, child in _LIMB_LEVELS:
         carried = np.where(hidden[:, child, None], shift[:, parent], 0.0)
         shift[:, child] = carried

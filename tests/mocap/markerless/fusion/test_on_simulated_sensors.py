@@ -96,10 +96,9 @@ def test_30_percent_below_the_best_sensor_on_its_own_joint_frames(known_sensors)
     best = min(means, key=means.__getitem__)
     mask = np.isfinite(sensor_error[best]) & np.isfinite(fused)
     ratio = float(fused[mask].mean()) / means[best]
-    # measured (seed 0, the tuning seeds' hardest): 0.68 with the sensors' positions, 0.70 without (tuning seeds
-    # 0-7 pooled, as the bench: 37.4 % and 34.1 % below the best sensor, 29.7-42.4 % per seed without positions;
-    # report seeds 100-119: 38.7 % and 36.5 %)
-    assert ratio < (0.70 if known_sensors else 0.73), (best, means, ratio)
+    # measured (seed 0, the tuning seeds' hardest): 0.69 with the sensors' positions and without (tuning seeds 0-7
+    # pooled, as the bench: 36.6 % and 36.2 % below the best sensor; report seeds 100-119: 38.3 % and 37.7 %)
+    assert ratio < 0.71, (best, means, ratio)
 
 
 def test_the_therapist_walking_past_never_takes_the_avatar():
