@@ -298,3 +298,22 @@ def test_the_pose_message_is_the_trackers_format():
     assert np.allclose(quat["upper_arm_l"].apply([0, 1.0, 0]), [1.0, 0, 0], atol=0.02)
     flexion, _, _ = quat["head"].as_euler("YXZ", degrees=True)
     assert flexion == pytest.approx(20.0, abs=1.0)
+
+
+def test_a_patient_nodding_through_calibration_gets_the_neutral_of_their_next_rest():
+    """The game's autopilot nods from its first frame: the calibration seconds' mean posture was the neutral
+    (-23 degrees of flexion on the wide-area rig). The neutral comes from a rest instead; until then no head angle
+    is given and the measures say why."""
+    person = SimulatedJoints.from_seed(2, noise_m=0.01, face_noise_m=0.004)
+    t = np.arange(120) / RATE_HZ
+    states = [S(flexion_deg=float(v)) for v in 50 * np.sin(2 * np.pi * t / 2.0)]      # 4 s of nodding ...
+    states += [S()] * 45 + [S(flexion_deg=20.0)] * 60                                    # ... a rest, a held bend
+    body = MarkerlessBody(rate_hz=RATE_HZ)
+    out, _ = play(person, states, body)
+    assert not any("head.flexion_deg" in v for v in out[:120])                # no neutral while nodding ...
+    assert body.neutral is not None and "head.flexion_deg" in out[-1]         # ... one from the rest
+    assert out[-1]["head.flexion_deg"] == pytest.approx(20.0, abs=2.5)
+    pending = MarkerlessBody(rate_hz=RATE_HZ)
+    play(person, states[:120], pending)
+    assert pending.measures()["head.flexion"] == "the head's neutral is not known yet: it is taken while the head " \
+                                                 "rests, looking ahead"
