@@ -384,7 +384,6 @@ def _limb_levels() -> tuple[tuple[np.ndarray, np.ndarray], ...]:
 
 
 _LIMB_LEVELS = _limb_levels()
-_SHOULDER_L, _SHOULDER_R = INDEX["shoulder_l"], INDEX["shoulder_r"]
 
 
 def _anchor_hidden_limbs(raw: np.ndarray, moved: np.ndarray, c: np.ndarray, sensors_m: np.ndarray | None = None
@@ -419,12 +418,12 @@ def _anchor_hidden_limbs(raw: np.ndarray, moved: np.ndarray, c: np.ndarray, sens
         return out
     # Without the sensor's position: the part of each root's correction along the body's left-right axis (near root
     # to far root, horizontal), which is roughly the line of sight of a sensor that sees one side and not the other.
-    for far, near in ((_SHOULDER_R, _SHOULDER_L), (_SHOULDER_L, _SHOULDER_R), (_HIP_R, _HIP_L), (_HIP_L, _HIP_R)):
-        axis = moved[:, far] - moved[:, near]
-        axis[:, 2] = 0.0
-        axis = axis / np.maximum(np.linalg.norm(axis, axis=1, keepdims=True), 1e-9)
-        along = np.einsum("vk,vk->v", shift[:, far], axis)[:, None] * axis
-        shift[:, far] = np.where(np.isfinite(along), along, shift[:, far])
+    far, near = _MIRRORED[:, 0], _MIRRORED[:, 1]
+    axis = moved[:, far] - moved[:, near]                                      # (V, 4, 3)
+    axis[..., 2] = 0.0
+    axis = axis / np.maximum(np.sqrt(np.einsum("vrk,vrk->vr", axis, axis)), 1e-9)[..., None]
+    along = np.einsum("vrk,vrk->vr", shift[:, far], axis)[..., None] * axis
+    shift[:, far] = np.where(np.isfinite(along), along, shift[:, far])
     for parent, child in _LIMB_LEVELS:
         carried = np.where(hidden[:, child, None], shift[:, parent], 0.0)
         shift[:, child] = carried
