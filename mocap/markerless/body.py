@@ -147,10 +147,11 @@ HEAD_STILL_CUTOFF_HZ = 0.7     # the speed test's own, steadier smoothing
 HEAD_SPEED_S = 0.5             # the speed that opens the cut-off: over this long
 HEAD_STILL_S = 0.6
 HEAD_STILL_DEG = 12.0
+HEAD_STILL_SIGMAS = 3.0
 NEUTRAL_NEAR_DEG = 25.0
-NEUTRAL_REFINE_DEG = 8.0       # later rests refine it only as near as this to the neutral found
+NEUTRAL_REFINE_DEG = 12.0      # later rests refine it only as near as this to the neutral found
 NEUTRAL_MIN_FRAMES = 30        # still frames before the head angles are given (a second at 30 Hz) ...
-NEUTRAL_MAX_FRAMES = 150       # ... refined over this many (five seconds), then held
+NEUTRAL_MAX_FRAMES = 300       # ... refined over this many (ten seconds), then held
 NEUTRAL_PENDING = "the head's neutral is not known yet: it is taken while the head rests, looking ahead"
 MEASURES: tuple[str, ...] = ("gait.speed_kmh", "reach", "head.flexion", "head.lateral", "head.rotation", "trunk")
 
@@ -1016,26 +1017,32 @@ class MarkerlessBody:
         self._head_raw_window.append(raw)
         if (self.head_neutral == "calibration" and self.neutral_frames < NEUTRAL_MAX_FRAMES
                 and len(window) == window.maxlen and self._head_still()):
-            # The window's oldest frame: the one the whole window after it shows at rest.
-            self._neutral_sum += self._head_raw_window[0]
+            # The window's middle frame: still before and after it (the end of a turn back is not neutral yet).
+            self._neutral_sum += self._head_raw_window[len(self._head_raw_window) // 2]
             self.neutral_frames += 1
             if self.neutral_frames >= NEUTRAL_MIN_FRAMES:
                 self._set_neutral(_mean_rotation(self._neutral_sum[None]))
         return self._head_filter
 
     def _head_still(self) -> bool:
-        """The head at rest near upright over the last HEAD_STILL_S: the mean angles of the window's two halves
-        differ by less than HEAD_STILL_DEG on every axis (a turn at 60 deg/s moves them 15 degrees apart; a single
+        """The head at rest near upright over the last HEAD_STILL_S: the mean angles of the window's thirds
+        differ by less than HEAD_STILL_DEG on every axis (a turn at 60 deg/s moves them 12 degrees apart; a single
         sensor's face noise, several degrees a frame, averages out) and lie within NEUTRAL_NEAR_DEG of upright."""
         window = np.array(self._head_window)
-        half = len(window) // 2
-        first, second = window[:half].mean(axis=0), window[half:].mean(axis=0)
-        if np.abs(second - first).max() >= HEAD_STILL_DEG:
+        third = len(window) // 3
+        means = np.array([window[:third].mean(axis=0), window[third:-third].mean(axis=0),
+                          window[-third:].mean(axis=0)])
+        # Beyond what the frames' own scatter makes of the thirds' means (a single sensor's unfused face).
+        scatter = np.sqrt(np.mean([window[:third].var(axis=0), window[third:-third].var(axis=0),
+                                   window[-third:].var(axis=0)], axis=0))
+        allowed = np.maximum(HEAD_STILL_DEG, HEAD_STILL_SIGMAS * scatter * np.sqrt(2.0 / third))
+        if (means.max(axis=0) - means.min(axis=0) >= allowed).any():
             return False
+        middle = means[1]
         if self.neutral is None:
-            return bool(np.abs(second).max() < NEUTRAL_NEAR_DEG)
-        # Refined only by rests at the neutral found (a head held bent is not neutral).
-        return bool(np.abs(_wrapped(second - _yxz(self.neutral))).max() < NEUTRAL_REFINE_DEG)
+            return bool(np.abs(middle).max() < NEUTRAL_NEAR_DEG)
+        # Refined only by rests near the neutral found (a head held bent is not neutral).
+        return bool(np.abs(_wrapped(middle - _yxz(self.neutral))).max() < NEUTRAL_REFINE_DEG)
 
     def _set_neutral(self, neutral: np.ndarray) -> None:
         first = self.neutral is None
