@@ -20,7 +20,6 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
-from scipy.spatial.transform import Rotation
 
 from mocap.parameters.smoothness import sparc
 
@@ -32,8 +31,10 @@ MIN_MOVEMENT_DEG = 10.0    # ... and counts if it went at least this far before 
 def head_angles_deg(torso_world: np.ndarray, head_world: np.ndarray, body_axes: np.ndarray) -> np.ndarray:
     """(flexion, lateral, rotation) in degrees; ``body_axes`` has forward, left, up as its columns."""
     relative = body_axes.T @ torso_world.T @ head_world @ body_axes
-    flexion, lateral, rotation = Rotation.from_matrix(relative).as_euler("YXZ", degrees=True)
-    return np.array([flexion, -lateral, rotation]) + 0.0      # + 0.0: no negative zero
+    # relative = Ry(flexion) Rx(lateral) Rz(rotation), in closed form (scipy's as_euler costs 0.14 ms a frame)
+    lateral = np.arcsin(np.clip(-relative[1, 2], -1.0, 1.0))
+    flexion, rotation = np.arctan2(relative[0, 2], relative[2, 2]), np.arctan2(relative[1, 0], relative[1, 1])
+    return np.degrees(np.array([flexion, -lateral, rotation])) + 0.0      # + 0.0: no negative zero
 
 
 @dataclass

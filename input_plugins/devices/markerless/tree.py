@@ -249,6 +249,12 @@ class TreeNode:
         self.close()
         factory = FUSER_FACTORIES.get(self.fuser_name)
         self.fuser = factory(self.rate_hz) if factory else make_fuser(self.fuser_name, self.rate_hz)
+        if hasattr(self.fuser, "set_sensor_position"):
+            # A hidden limb's depth is corrected along each sensor's line of sight when the fuser knows where the
+            # sensor stands (the rig's pose of each cell; a node's cells are placed by that node's own fuser).
+            for spec in self.specs:
+                if spec.get("role") == "cell" and "position_m" in spec:
+                    self.fuser.set_sensor_position(str(spec["cell"]), spec["position_m"])
         try:
             for spec in self.specs:
                 full = self.child_spec(spec)
