@@ -14,3 +14,9 @@ def recordings_mocap() -> Path | None:
     folder = os.environ.get("MAGUPTA_RECORDINGS", "")
     mocap = Path(folder) / "mocap"
     return mocap if folder and mocap.is_dir() else None
+
+
+def recordings_path(folder: str) -> Path:
+    """``$MAGUPTA_RECORDINGS/<folder>`` (images, kinect ...); a path that does not exist when the variable is unset."""
+    root = os.environ.get("MAGUPTA_RECORDINGS", "")
+    return Path(root or "MAGUPTA_RECORDINGS-is-not-set") / folder

@@ -15,6 +15,7 @@ from bench import (
     haptics,
     input_layer,
     interaction,
+    markerless,
     optical,
     session_logging,
     soak,
@@ -27,7 +28,7 @@ BENCHMARKS = {"frame_time": frame_time.run, "input_layer": input_layer.run, "spe
               "session_logging": session_logging.run, "biosignals": biosignals.run,
               "calibration": calibration.run, "tracking": tracking.run, "optical": optical.run,
               "haptics": haptics.run, "station": station.run, "interaction": interaction.run,
-              "aruco": aruco.run}
+              "aruco": aruco.run, "markerless": markerless.run}
 OPT_IN = {"soak": soak.run}      # an hour of game time: `python -m bench soak`
 
 

@@ -32,9 +32,9 @@ thresholds were tuned on ``TUNING_SEEDS`` (0-7); only ``REPORT_SEEDS`` (100-119)
    overlap of the walk-through's sensors; both pairs scored) and the plain 5.4.4.2 walk-through's short overlap,
    error in cm and degrees against the simulator's true sensor poses; and from a ChArUco board
    (`input_plugins.devices.markerless.charuco_extrinsics`) rendered for the wide-area rig's cameras.
-5. **MediaPipe** on ``../shared/data/images``: MediaPipe's own expected landmarks of its sample image (median
+5. **MediaPipe** on ``$MAGUPTA_RECORDINGS/images``: MediaPipe's own expected landmarks of its sample image (median
    normalised error; skipped with the reason when the images or mediapipe are absent).
-6. **KERAAL** (``../shared/data/kinect``): the Kinect against the optical system (and BlazePose) on the same trial,
+6. **KERAAL** (``$MAGUPTA_RECORDINGS/kinect``): the Kinect against the optical system (and BlazePose) on the same trial,
    time-aligned (`mocap.markerless.keraal`): the mini-games' measures and positions (bias, RMS, r, peaks).
 7. **the game's measures** (`bench.markerless_measures`): the same simulated motions (reaches, head movements,
    treadmill walking) seen by the wide-area rig (three simulated sensors, fused, `MarkerlessBody`) and by the
@@ -57,6 +57,7 @@ from typing import Any
 import numpy as np
 from tqdm import tqdm
 
+from bench import recordings_path
 from mocap.markerless.fusion import FilteredFuser, ThesisFuser
 from mocap.markerless.fusion.patient import PatientSelector
 from mocap.markerless.fusion.views import centre_xy
@@ -70,9 +71,8 @@ from mocap.markerless.simulate.scenarios import (
     wide_area_lab,
 )
 
-SHARED = Path(__file__).resolve().parents[1].parent / "shared" / "data"
-IMAGES = SHARED / "images"
-KINECT = SHARED / "kinect"
+IMAGES = recordings_path("images")         # the real recordings: set MAGUPTA_RECORDINGS (see bench/__init__.py)
+KINECT = recordings_path("kinect")
 J = len(JOINTS)
 # Each fuser from the frame rate and the sensors' positions (lab axes, as the rig believes them). ``filtered`` is what
 # the rigs' tree builds today (`input_plugins.devices.markerless.tree.make_fuser`: no positions); the same fuser told
@@ -555,7 +555,7 @@ def cli_detect() -> dict[str, Any]:
     from mocap.markerless.mediapipe_pose import mediapipe_missing
     sample = IMAGES / "mediapipe_samples_pose_test_image.jpg"
     if not sample.is_file():
-        return {"skipped": f"the shared test images are absent ({IMAGES})"}
+        return {"skipped": f"the test images are absent ({IMAGES}): set MAGUPTA_RECORDINGS to a folder with images/"}
     missing = mediapipe_missing()
     if missing:
         return {"skipped": f"mediapipe unavailable: {missing}"}
@@ -766,7 +766,7 @@ def mediapipe_images() -> dict[str, Any]:
     sample = IMAGES / "mediapipe_samples_pose_test_image.jpg"
     expected_file = IMAGES / "mediapipe_samples_pose_test_image_expected_landmarks.json"
     if not (sample.is_file() and expected_file.is_file()):
-        return {"skipped": f"the shared test images are absent ({IMAGES})"}
+        return {"skipped": f"the test images are absent ({IMAGES}): set MAGUPTA_RECORDINGS to a folder with images/"}
     missing = mediapipe_missing()
     if missing:
         return {"skipped": f"mediapipe unavailable: {missing}"}
@@ -795,7 +795,8 @@ def mediapipe_images() -> dict[str, Any]:
 # --- 6. KERAAL --------------------------------------------------------------------------------------------------------
 def keraal() -> dict[str, Any]:
     if not KINECT.is_dir():
-        return {"skipped": f"the shared Kinect recordings are absent ({KINECT})"}
+        return {"skipped": f"the Kinect recordings are absent ({KINECT}): "
+                           "set MAGUPTA_RECORDINGS to a folder with kinect/"}
     from mocap.markerless.keraal import KeraalError, compare_folder
     try:
         comparison = compare_folder(KINECT)
