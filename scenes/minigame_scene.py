@@ -55,6 +55,8 @@ class MiniGameScene(Scene):
             notify=services.notices.post, keys=KeyReader(services.controls),
             previous=dict(services.results.get(game, {})), unmeasured={})
         self.unmeasured_ever: dict[str, str] = {}      # every signal the rig could not measure during this game
+        self.unmeasured_s: dict[str, float] = {}       # ... and for how long (game seconds)
+        self.scene_s = 0.0                             # game seconds since the game's scene opened
         self._refresh_unmeasured()
         if services.haptics is not None:
             # Connected before start(), so a game may ask for feedback from its first line.
@@ -139,6 +141,9 @@ class MiniGameScene(Scene):
             self.paused = not self.paused
         missing = self._refresh_unmeasured()
         self._show_unmeasured(missing)
+        self.scene_s += dt_s
+        for signal in self.game_services.unmeasured:
+            self.unmeasured_s[signal] = self.unmeasured_s.get(signal, 0.0) + dt_s
         if missing:
             self.lost_s += dt_s
             self._show_status("")
@@ -199,8 +204,12 @@ class MiniGameScene(Scene):
             result = MiniGameResult(success=False, aborted=True, artifacts=dict(self.game_services.rewards.counts))
         if error:
             result.summary = [error] + list(result.summary)
-        if self.unmeasured_ever:
-            result.summary = [notice_line(self.unmeasured_ever)] + list(result.summary)
+        # The end screen names what went unmeasured for much of the game: a measure only waiting its first
+        # seconds (a markerless head's neutral is taken at the first rest) was measured, and is not named.
+        mostly = {signal: reason for signal, reason in self.unmeasured_ever.items()
+                  if self.active_s == 0.0 or self.unmeasured_s.get(signal, 0.0) >= 0.5 * self.scene_s}
+        if mostly:
+            result.summary = [notice_line(mostly)] + list(result.summary)
             if self.active_s == 0.0:
                 result.measures = {}          # never played: its zeros would be numbers the rig never measured
         award = services.rules.grant(services.inventory, result.artifacts, source=self.game_id,

@@ -136,3 +136,20 @@ def test_a_marker_rig_changes_nothing():
         assert not any("Not measured" in line for line in result.summary)
     finally:
         scene.exit()
+
+
+def test_a_measure_only_waiting_its_first_seconds_is_not_named_at_the_end():
+    waiting = "the head's neutral is not known yet: it is taken while the head rests, looking ahead"
+    services, scene, frames = start("three_wind_gods", {"head.rotation": waiting})
+    try:
+        frames(30)                                                                # one second without rotation
+        publish(services.bus, three_cells(measures={}))                          # the neutral is known now
+        frames(150)
+        services.controls.inject("back")
+        frames(1)
+        result = services.flow.requests[-1][1]["result"]
+        assert not any("Not measured" in line for line in result.summary)
+        ended = [e for e in services.session.events if e["kind"] == "minigame_end"][-1]
+        assert ended["unmeasured"] == {"head.rotation_deg": waiting}             # the log still has it
+    finally:
+        scene.exit()
