@@ -74,9 +74,9 @@ from mocap.markerless.simulate.scenarios import (
 IMAGES = recordings_path("images")         # the real recordings: set MAGUPTA_RECORDINGS (see bench/__init__.py)
 KINECT = recordings_path("kinect")
 J = len(JOINTS)
-# Each fuser from the frame rate and the sensors' positions (lab axes, as the rig believes them). ``filtered`` is what
-# the rigs' tree builds today (`input_plugins.devices.markerless.tree.make_fuser`: no positions); the same fuser told
-# where the sensors stand carries a hidden limb's correction along each joint's line of sight.
+# Each fuser from the frame rate and the sensors' positions (lab axes, as the rig believes them). ``filtered`` is the
+# fuser without them (a recording whose sensors' places are unknown); told where the sensors stand, as the rigs' tree
+# does from each cell's ``position_m``, it carries a hidden limb's correction along each joint's line of sight.
 FUSERS: dict[str, Any] = {
     "filtered": lambda rate_hz, positions: FilteredFuser(rate_hz=rate_hz),
     "thesis": lambda rate_hz, positions: ThesisFuser(),
