@@ -129,6 +129,7 @@ class ThreeWindGods(MiniGame):
         self.unheard: tuple[str, ...] = ()      # the axes the rig cannot measure, as last painted
         hud.panel(-1.2, 1.2, -0.98, -0.5)
         self.dots_root = hud.root.attachNewNode("dots")
+        self.dots: list[DirectFrame] = []
         self.scale_label = hud.text("", (-1.1, -0.9), align="left", scale=0.066)
         self.scale_bar = hud.bar((-0.2, -0.92), (1.3, 0.07), vertical=False)
         self.scale_bar.set_marker(0.999)
@@ -173,7 +174,11 @@ class ThreeWindGods(MiniGame):
         self._draw_dots()
 
     def _draw_dots(self):
-        self.dots_root.getChildren().detach()
+        # Destroyed, not detached: DirectGUI's registry keeps a detached frame for good (the hour-long soak counted
+        # every dot of every melody drawn, dozens a game).
+        for dot in self.dots:
+            dot.destroy()
+        self.dots = []
         notes = self.level.notes
         width = 0.16
         for i, axis in enumerate(notes):
@@ -184,6 +189,7 @@ class ThreeWindGods(MiniGame):
             dot = DirectFrame(parent=self.dots_root, frameColor=colour if played or self.phase == "listen" or hint
                               else (0.4, 0.4, 0.4, 1), frameSize=(-size, size, -size, size),
                               pos=((i - (len(notes) - 1) / 2) * width, 0, -0.62))
+            self.dots.append(dot)
             if not played and self.phase == "play":
                 dot.setColorScale(0.55, 0.55, 0.55, 1) if i != self.level.position else None
 

@@ -491,3 +491,25 @@ def test_calibration_assistant_records_suggests_and_stores_a_skeleton(app, monke
     assert app.flow.state == "Configure"
     press(app, "back")
     assert app.flow.state == "Ship"
+
+
+def test_wind_gods_redraw_their_melody_without_leaving_widgets_behind(app):
+    """Each drawing of the melody's dots destroys the last one's: detached, they stayed in DirectGUI's registry (the
+    hour-long soak counted dozens a game)."""
+    from direct.gui.DirectGuiBase import DirectGuiWidget
+    app.settings["three_wind_gods"] = {"start_length": 3}
+    widgets = []
+    for _ in range(2):
+        start_game(app, "three_wind_gods")
+        game = app.scene.game
+        for _ in range(600):
+            if game.phase == "play":
+                break
+            step(app, 1)
+        assert game.phase == "play"             # the dots were drawn for the listening, then again for the play
+        step(app, 10)
+        to_ship(app)
+        step(app, 3)
+        widgets.append(len(DirectGuiWidget.guiDict))     # on the ship after each game (its notices come and go)
+    assert widgets[1] == widgets[0]
+    del app.settings["three_wind_gods"]
