@@ -16,7 +16,7 @@ from __future__ import annotations
 
 from typing import Any
 
-from game.hud import GREEN, GREY, HIGHLIGHT, WHITE, YELLOW
+from game.hud import GREEN, GREY, HIGHLIGHT, WHITE, YELLOW, destroy_widgets
 from game.measurement import DEMO_S, MEASURE_S, Measurement, demo_pose
 from profiles.parameters import PARAMETERS, goal_from_baseline
 from scenes.configure_fields import SIGNED_CHARS, Field, FieldError, limits, unit_text, with_unit
@@ -319,4 +319,5 @@ class GoalsPanel:
         if self.measuring is not None:
             self.scene.show_measuring(False)
             self.measuring = None
+        destroy_widgets(self.root)     # its panels: removing the node leaves them in DirectGUI's registry
         self.root.removeNode()

@@ -20,7 +20,7 @@ from typing import Any
 
 from panda3d.core import Geom, GeomNode, GeomTristrips, GeomVertexData, GeomVertexFormat, GeomVertexWriter, NodePath
 
-from game.hud import GREEN, GREY, HIGHLIGHT, WHITE, YELLOW
+from game.hud import GREEN, GREY, HIGHLIGHT, WHITE, YELLOW, destroy_widgets
 from haptics.layout import AXES, LayoutError, TactorLayout, TactorPlacement, bone_axis
 from haptics.modes.saltation import fit_calibration_factor
 from profiles.profile import HAPTICS_MODES, copy_plain
@@ -176,6 +176,7 @@ class HapticsPanel:
 
     # --- drawing -------------------------------------------------------------------------------------------------
     def _build_page(self) -> None:
+        destroy_widgets(self.page_root)     # the last page's panels (removing them leaves them in DirectGUI's registry)
         for child in self.page_root.getChildren():
             child.removeNode()
         self.row_texts: list[tuple[Any, Any]] = []
@@ -438,6 +439,7 @@ class HapticsPanel:
         if controls.consume("select"):
             if name in ("Settings", "Tactors"):
                 self.save()
+                destroy_widgets(self.root)     # its panels: removing the node leaves them in DirectGUI's registry
                 self.root.removeNode()
                 return False
             if name == "Speed calibration":
@@ -451,6 +453,7 @@ class HapticsPanel:
                 self.trial_state = "ready"          # the trial is dropped; Esc again leaves
                 self.paint()
                 return True
+            destroy_widgets(self.root)     # its panels: removing the node leaves them in DirectGUI's registry
             self.root.removeNode()
             return False
         self.paint()

@@ -10,7 +10,7 @@ from __future__ import annotations
 from typing import Any
 
 from game.body_pointer import TECHNIQUE_LABELS
-from game.hud import GREY, HIGHLIGHT, WHITE, YELLOW
+from game.hud import GREY, HIGHLIGHT, WHITE, YELLOW, destroy_widgets
 from profiles.errors import ProfileError
 from profiles.profile import INTERACTION_DWELL_RANGE_S, INTERACTION_HANDS, INTERACTION_TECHNIQUES, interaction_settings
 from scenes.configure_goals import BAND, PANEL_TOP, ROW_BAND, fit_to_screen, move_row
@@ -121,5 +121,6 @@ class InteractionPanel:
                 return True
         elif not controls.consume("back"):
             return True
+        destroy_widgets(self.root)     # its panels: removing the node leaves them in DirectGUI's registry
         self.root.removeNode()
         return False

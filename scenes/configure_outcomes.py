@@ -11,7 +11,7 @@ from __future__ import annotations
 
 import datetime as _dt
 
-from game.hud import GREEN, GREY, HIGHLIGHT, WHITE, YELLOW
+from game.hud import GREEN, GREY, HIGHLIGHT, WHITE, YELLOW, destroy_widgets
 from profiles.outcomes import INSTRUMENTS, OutcomeError, pre_post
 from scenes.configure_fields import FieldError
 from scenes.configure_goals import ERROR, PANEL_TOP, ROW_BAND, fit_to_screen, move_row
@@ -236,4 +236,5 @@ class OutcomesPanel:
         return True
 
     def close(self) -> None:
+        destroy_widgets(self.root)     # its panels: removing the node leaves them in DirectGUI's registry
         self.root.removeNode()

@@ -6,7 +6,7 @@ take. Up/Down pick a setting, Left/Right change it within its range, Enter saves
 """
 from __future__ import annotations
 
-from game.hud import GREY, HIGHLIGHT, WHITE, YELLOW
+from game.hud import GREY, HIGHLIGHT, WHITE, YELLOW, destroy_widgets
 from game.parameters import resolve
 from scenes.configure_goals import BAND, PANEL_TOP, ROW_BAND, fit_to_screen, move_row
 
@@ -88,5 +88,6 @@ class SettingsPanel:
             self.save()
         elif not controls.consume("back"):
             return True
+        destroy_widgets(self.root)     # its panels: removing the node leaves them in DirectGUI's registry
         self.root.removeNode()
         return False

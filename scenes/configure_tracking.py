@@ -10,7 +10,7 @@ instead of numbers (`scenes.minigame_scene`).
 """
 from __future__ import annotations
 
-from game.hud import AMBER, GREEN, GREY, WHITE, YELLOW
+from game.hud import AMBER, GREEN, GREY, WHITE, YELLOW, destroy_widgets
 from game.markerless_measures import LABELS, SIGNALS, is_markerless, measure_of, rig_measures
 from scenes.configure_goals import PANEL_TOP, fit_to_screen
 
@@ -109,6 +109,7 @@ class TrackingPanel:
         controls = self.services.controls
         self.paint()
         if controls.consume("select") or controls.consume("back"):
+            destroy_widgets(self.root)     # its panels: removing the node leaves them in DirectGUI's registry
             self.root.removeNode()
             return False
         return True

@@ -501,3 +501,26 @@ def test_nothing_overlaps_and_everything_is_on_screen(tmp_path, aspect):
         assert screen.profile.outcomes[0]["value"] == 119
     finally:
         screen.close()
+
+
+# --- nothing left behind -----------------------------------------------------------------------------------------
+@pytest.mark.parametrize("entry, panel", [("lantern_lift", "editor"), ("baselines", "baselines"),
+                                          ("outcomes", "outcomes"), ("interaction", "interaction"),
+                                          ("tracking", "tracking"), ("haptics", "haptics")])
+def test_opening_and_closing_a_panel_leaves_no_widget_behind(tmp_path, entry, panel):
+    """Each panel's frames are destroyed when it closes: removing its node left them in DirectGUI's registry (the
+    hour-long soak counted the settings' and the baselines' frames, round after round)."""
+    from direct.gui.DirectGuiBase import DirectGuiWidget
+    screen = Screen(tmp_path, minigames=discover([BUILTIN_DIR], use_entry_points=False).games)
+    try:
+        widgets_before = len(DirectGuiWidget.guiDict)
+        for _ in range(2):
+            screen.choose(entry)
+            assert getattr(screen.scene, panel) is not None
+            if entry == "haptics":
+                screen.press("arrow_right", "arrow_right")      # other pages, built and torn down
+            screen.press("escape")
+            assert getattr(screen.scene, panel) is None
+            assert len(DirectGuiWidget.guiDict) == widgets_before
+    finally:
+        screen.close()
