@@ -12,7 +12,7 @@ One JSON object on stdout: the fit (rms, inliers), B's pose before and after, an
 (a sensor is assumed level across its view; a large roll means it is not, or the walk was too short).
 
 >>> import numpy as np
->>> from input_plugins.devices.markerless.cells import lab_from_sensor
+>>> from input_plugins.devices.markerless.geometry import lab_from_sensor
 >>> pose_of(lab_from_sensor([3.0, 1.25, 1.3], 180.0, -10.0))
 {'position_m': [3.0, 1.25, 1.3], 'yaw_deg': 180.0, 'pitch_deg': -10.0, 'roll_deg': 0.0}
 >>> text = "tree:\\n  - cell: k1   # left\\n    type: simulated_depth_sensor\\n    yaw_deg: 0\\n"
@@ -39,7 +39,7 @@ import numpy as np
 import yaml
 
 from durable.atomic import atomic_write_text
-from input_plugins.devices.markerless.cells import lab_from_sensor
+from input_plugins.devices.markerless.geometry import lab_from_sensor
 from mocap.markerless.csv_io import CellCsvError, read_long_csv
 from mocap.markerless.extrinsics import ExtrinsicsError, estimate_extrinsics
 

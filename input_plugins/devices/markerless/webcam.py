@@ -125,7 +125,7 @@ def pinhole_K(width: int, height: int, fov_h_deg: float) -> np.ndarray:
 
 def camera_to_lab_from_pose(position_m: Sequence[float], yaw_deg: float, pitch_deg: float) -> np.ndarray:
     """4×4: OpenCV camera axes (x right, y down, z along the view; m) -> lab m, for a camera placed as a cell."""
-    from input_plugins.devices.markerless.cells import lab_from_sensor
+    from input_plugins.devices.markerless.geometry import lab_from_sensor
     lab_from = lab_from_sensor(list(position_m), float(yaw_deg), float(pitch_deg))
     out = np.eye(4)
     out[:3, :3] = lab_from[:3, :3] @ _SENSOR_FROM_OPENCV
