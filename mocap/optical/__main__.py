@@ -6,6 +6,7 @@
                                       [--floor LFRAME_DIR --solve-intrinsics --background DIR]
     python -m mocap.optical reconstruct CAMERAS.yaml FRAMES_DIR --rate HZ --out POINTS.c3d [--background DIR
                                         --no-tracking]
+    python -m mocap.optical check CAMERAS.yaml FRAMES_DIR [--background DIR --max-frames N]
 
 Try every step without hardware::
 
@@ -14,6 +15,7 @@ Try every step without hardware::
         --out /tmp/lab/calibrated.yaml --floor /tmp/lab/lframe --background /tmp/lab/background
     python -m mocap.optical reconstruct /tmp/lab/calibrated.yaml /tmp/lab/frames --rate 60 \\
         --out /tmp/lab/points.c3d --background /tmp/lab/background
+    python -m mocap.optical check /tmp/lab/calibrated.yaml /tmp/lab/frames --background /tmp/lab/background
 
 Each prints one JSON object on stdout; progress goes to stderr (tqdm). Bad input (a camera file with a
 non-rotation R, a camera missing from the frames folder, frames of another size, wand frames that do not
@@ -57,6 +59,24 @@ def _reconstruct(args: argparse.Namespace) -> dict[str, Any]:
     try:
         return reconstruct_folder(args.cameras, args.frames_dir, args.rate, args.out, options=options,
                                   background_dir=args.background, progress=progress, track=not args.no_tracking)
+    finally:
+        for bar in bars:
+            bar.close()
+
+
+def _check(args: argparse.Namespace) -> dict[str, Any]:
+    from tqdm import tqdm
+
+    from mocap.optical.check import check_folder
+    bars: list[Any] = []
+
+    def progress(done: int, total: int) -> None:
+        if not bars:
+            bars.append(tqdm(total=total, desc="check", unit="frame", file=sys.stderr, leave=False))
+        bars[0].update(done - bars[0].n)
+    try:
+        return check_folder(args.cameras, args.frames_dir, background_dir=args.background,
+                            max_frames=args.max_frames, progress=progress)
     finally:
         for bar in bars:
             bar.close()
@@ -119,6 +139,18 @@ def _parser() -> argparse.ArgumentParser:
     rec.add_argument("--no-tracking", action="store_true",
                      help="every frame alone (by default each frame is helped by the points of the frames before)")
     rec.set_defaults(run=_reconstruct)
+
+    chk = commands.add_parser(
+        "check", help="name a camera bumped since calibration (its reprojection error against the others rose)",
+        description="Reconstruct frames of a session (or a wand waved again) with the camera file and judge each "
+        "camera against the triangulation of the others: a camera whose error is above 3 x its calibration's "
+        "reprojection error (the file's calibration: report) and above 0.5 px is named. Exit status 1 when one is.")
+    chk.add_argument("cameras", help="the calibrated camera file (YAML)")
+    chk.add_argument("frames_dir", help="frames: FRAMES_DIR/<camera>/<frame:06d>.png")
+    chk.add_argument("--background", default=None, help="frames of the empty room, to mask static reflections")
+    chk.add_argument("--max-frames", type=_positive(int), default=200,
+                     help="the first N frames are read (default 200)")
+    chk.set_defaults(run=_check)
     return parser
 
 
@@ -141,7 +173,7 @@ def main(argv: Sequence[str] | None = None) -> int:
               "it can be written", file=sys.stderr)
         return 2
     print(json.dumps(result))
-    return 0
+    return 1 if args.command == "check" and result.get("bumped") else 0
 
 
 if __name__ == "__main__":
