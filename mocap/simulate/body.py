@@ -73,14 +73,30 @@ class Body:
         return [-1 if s.parent is None else self._index[s.parent] for s in self.segments]
 
 
-def random_body(rng: np.random.Generator, height_m: float | None = None) -> Body:
-    """A subject between 1.50 and 1.95 m with jittered proportions (left and right alike, as in people)."""
-    height = float(height_m if height_m is not None else rng.uniform(1.50, 1.95))
+def random_body(rng: np.random.Generator, height_m: float | None = None, *,
+                height_range_m: tuple[float, float] = (1.50, 1.95), proportion_jitter: float = PROPORTION_JITTER,
+                joint_jitter: float = 0.0) -> Body:
+    """A subject between 1.50 and 1.95 m with jittered proportions (left and right alike, as in people).
+
+    The keywords widen the population (`mocap.simulate.worlds`): ``height_range_m`` (children to tall adults),
+    ``proportion_jitter`` (each limb's size, uniform ±), and ``joint_jitter``: hip and shoulder widths vary by up to
+    that fraction, and knees, ankles, elbows and wrists sit off their parent bone's line by up to a fifth of it
+    times the bone's length, as real joint centres do. The defaults draw exactly what they always drew.
+
+    >>> wide = random_body(np.random.default_rng(1), height_range_m=(1.05, 1.45), proportion_jitter=0.15,
+    ...                    joint_jitter=0.15)
+    >>> 1.05 <= wide.height_m <= 1.45
+    True
+    """
+    low, high = height_range_m
+    if not 0.5 <= low <= high <= 2.5:
+        raise ValueError(f"height_range_m {height_range_m} is not a range of human heights in metres (0.5-2.5)")
+    height = float(height_m if height_m is not None else rng.uniform(low, high))
     scale_by_limb: dict[str, float] = {}
     segments = []
     for name, parent, offset, bone, radius in _SEGMENTS_BY_HEIGHT:
         limb = _limb(name)
-        scale = scale_by_limb.setdefault(limb, 1.0 + rng.uniform(-PROPORTION_JITTER, PROPORTION_JITTER))
+        scale = scale_by_limb.setdefault(limb, 1.0 + rng.uniform(-proportion_jitter, proportion_jitter))
         segments.append(Segment(name, parent, np.array(offset) * height * _parent_scale(parent, scale_by_limb),
                                 np.array(bone) * height * scale, radius * height / 1.75))
     # Joint offsets must follow the parent's actual bone length, or limbs would come apart.
@@ -92,9 +108,33 @@ def random_body(rng: np.random.Generator, height_m: float | None = None) -> Body
             s.offset_m = by_name["lower_torso"].bone_m.copy()
         elif s.parent == "upper_torso" and s.name == "head":
             s.offset_m = by_name["upper_torso"].bone_m.copy()
+    if joint_jitter > 0:
+        _shift_joints(segments, by_name, rng, joint_jitter)
     hip_to_ankle = by_name["thigh_l"].offset_m[2] + by_name["thigh_l"].bone_m[2] + by_name["shank_l"].bone_m[2]
     root_height = -hip_to_ankle + ANKLE_HEIGHT * height
     return Body(height, segments, float(root_height))
+
+
+def _shift_joints(segments: list[Segment], by_name: dict[str, Segment], rng: np.random.Generator,
+                  jitter: float) -> None:
+    """Move joint centres off the idealised lines, the same on both sides (the right side mirrors the left)."""
+    mirror = np.array([1.0, -1.0, 1.0])
+    for s in segments:
+        if s.name.endswith("_r") or s.parent is None or s.name in ("upper_torso", "head"):
+            continue
+        if s.parent in ("lower_torso", "upper_torso"):        # hip and shoulder: a wider or narrower girdle
+            shift = s.offset_m * rng.uniform(-jitter, jitter, size=3)
+        else:                                                 # knee, ankle, elbow, wrist: off the bone's line
+            bone = by_name[s.parent].bone_m
+            axis = bone / np.linalg.norm(bone)
+            sideways = rng.normal(size=3)
+            sideways -= axis * (sideways @ axis)
+            sideways *= rng.uniform(0, 0.2 * jitter) * np.linalg.norm(bone) / np.linalg.norm(sideways)
+            shift = sideways
+        s.offset_m = s.offset_m + shift
+        twin = by_name.get(s.name[:-2] + "_r") if s.name.endswith("_l") else None
+        if twin is not None:
+            twin.offset_m = twin.offset_m + shift * mirror
 
 
 def _limb(name: str) -> str:
