@@ -2,8 +2,8 @@
 
     python -m mocap.optical simulate --cameras N --out DIR [--seconds S --rate HZ --seed K --width W --height H
                                      --markers M --motion gym|walk|... --lframe-frames N]
-    python -m mocap.optical calibrate WAND_DIR --wand-mm L --intrinsics CAMERAS.yaml --out CAMERAS.yaml
-                                      [--floor LFRAME_DIR --solve-intrinsics --background DIR]
+    python -m mocap.optical calibrate WAND_DIR --wand-mm L [--intrinsics CAMERAS.yaml | --fov-deg DEG]
+                                      --out CAMERAS.yaml [--floor LFRAME_DIR --solve-intrinsics --background DIR]
     python -m mocap.optical reconstruct CAMERAS.yaml FRAMES_DIR --rate HZ --out POINTS.c3d [--background DIR
                                         --no-tracking]
     python -m mocap.optical check CAMERAS.yaml FRAMES_DIR [--background DIR --max-frames N]
@@ -41,7 +41,7 @@ def _calibrate(args: argparse.Namespace) -> dict[str, Any]:
     from mocap.optical.wand import calibrate_folder
     return calibrate_folder(args.wand_dir, args.wand_mm, args.intrinsics, args.out,
                             solve_intrinsics=args.solve_intrinsics, floor_dir=args.floor,
-                            background_dir=args.background, progress=True)
+                            background_dir=args.background, progress=True, fov_deg=args.fov_deg)
 
 
 def _reconstruct(args: argparse.Namespace) -> dict[str, Any]:
@@ -119,7 +119,11 @@ def _parser() -> argparse.ArgumentParser:
     cal = commands.add_parser("calibrate", help="wand calibration: extrinsics (and intrinsics) from wand frames")
     cal.add_argument("wand_dir", help="wand frames: WAND_DIR/<camera>/<frame:06d>.png")
     cal.add_argument("--wand-mm", type=float, required=True, help="the distance between the wand's markers (mm)")
-    cal.add_argument("--intrinsics", required=True, help="camera file with each camera's K and dist")
+    cal.add_argument("--intrinsics", default=None,
+                     help="camera file with each camera's K and dist; without it K and dist are solved from the "
+                     "wand (cameras: WAND_DIR's sub-folders), starting from a --fov-deg lens")
+    cal.add_argument("--fov-deg", type=_positive(float), default=65.0,
+                     help="without --intrinsics: the lenses' nominal horizontal field of view (default 65)")
     cal.add_argument("--out", required=True, help="the calibrated camera file to write")
     cal.add_argument("--floor", default=None, help="L-frame frames (same layout) that put the floor at z = 0")
     cal.add_argument("--solve-intrinsics", action="store_true", help="refine f, cx, cy, k1, k2 as well")

@@ -104,7 +104,8 @@ def _set_intrinsic(name: str, K: np.ndarray, dist: np.ndarray, value: np.ndarray
 def bundle_adjust(problem: BundleProblem, solve_intrinsics: bool = False, length_sd_mm: float | None = None,
                   loss: str = "soft_l1", f_scale_px: float = 1.0, max_nfev: int | None = None,
                   tolerance: float = 1e-10, step_tolerance: float = 1e-12,
-                  intrinsics: tuple[str, ...] = DEFAULT_INTRINSICS) -> BundleProblem:
+                  intrinsics: tuple[str, ...] = DEFAULT_INTRINSICS,
+                  prior_sd: dict[str, float] | None = None) -> BundleProblem:
     """The problem with cameras and points moved to minimise reprojection error under the length constraints.
 
     ``intrinsics``: which of `INTRINSIC_NAMES` move with ``solve_intrinsics``. ``length_sd_mm``: how tightly the
@@ -113,6 +114,9 @@ def bundle_adjust(problem: BundleProblem, solve_intrinsics: bool = False, length
     (each observation touches one camera and one point) keeps a thousand frames cheap; ``x_scale='jac'``
     balances radians, millimetres and pixels. ``step_tolerance``: LSMR's, for each step; its default (1e-6)
     leaves steps so rough on this ill-conditioned problem that the solver takes thousands of them, 1e-12 tens.
+    ``prior_sd``: per free intrinsic (a name of ``intrinsics``) the SD of a soft prior at its starting value, a
+    residual (value - start) / SD per camera: a parameter the data pin loosely (k2, when the wand rarely reaches
+    the image's corners) stays near its start instead of wandering off with another.
     """
     if length_sd_mm is None:
         length_sd_mm = LENGTH_SD_MM
@@ -128,6 +132,10 @@ def bundle_adjust(problem: BundleProblem, solve_intrinsics: bool = False, length
     n_free = len(free)
     n_intr = n_free * n_cam
     aspect = problem.K[:, 1, 1] / problem.K[:, 0, 0]
+    priors = [(k, float(sd)) for k, name in enumerate(free) for key, sd in (prior_sd or {}).items() if key == name]
+    bad = [key for key, sd in (prior_sd or {}).items() if not (np.isfinite(sd) and sd > 0)]
+    if bad:
+        raise ValueError(f"bundle_adjust: prior_sd[{bad[0]!r}]: not a positive SD; fix: give a positive number")
 
     def unpack(x: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
         rotvec = problem.rotvec.copy()
@@ -150,16 +158,21 @@ def bundle_adjust(problem: BundleProblem, solve_intrinsics: bool = False, length
         K, dist, rotvec, t_mm, points = unpack(x)
         reproj = project(K[cam], dist[cam], rotvec[cam], t_mm[cam], points[pt]) - problem.px
         lengths = np.linalg.norm(points[pairs[:, 0]] - points[pairs[:, 1]], axis=1)
-        return np.concatenate([reproj.ravel(), (lengths - problem.lengths_mm) / length_sd_mm])
+        parts = [reproj.ravel(), (lengths - problem.lengths_mm) / length_sd_mm]
+        if priors:
+            intr = x[n_pose:n_pose + n_intr].reshape(-1, n_free)
+            parts.extend((intr[:, k] - intr0[:, k]) / sd for k, sd in priors)
+        return np.concatenate(parts)
 
     x0 = [np.concatenate([problem.rotvec[moving], problem.t_mm[moving]], axis=1).ravel()]
     if free:
         x0.append(np.stack([_get_intrinsic(n, problem.K, problem.dist) for n in free], axis=1).ravel())
     x0.append(problem.points_mm.ravel())
     start = np.concatenate(x0)
+    intr0 = start[n_pose:n_pose + n_intr].reshape(-1, n_free) if free else np.zeros((n_cam, 0))
 
     m = len(cam)
-    sparsity = lil_matrix((2 * m + len(pairs), len(start)), dtype=np.int8)
+    sparsity = lil_matrix((2 * m + len(pairs) + n_cam * len(priors), len(start)), dtype=np.int8)
     rows = np.arange(m)
     for k in range(3):
         sparsity[2 * rows, n_pose + n_intr + 3 * pt + k] = 1
@@ -173,6 +186,8 @@ def bundle_adjust(problem: BundleProblem, solve_intrinsics: bool = False, length
     for k in range(n_free):
         sparsity[2 * rows, n_pose + n_free * cam + k] = 1
         sparsity[2 * rows + 1, n_pose + n_free * cam + k] = 1
+    for p, (k, _) in enumerate(priors):
+        sparsity[2 * m + len(pairs) + n_cam * p + np.arange(n_cam), n_pose + n_free * np.arange(n_cam) + k] = 1
 
     result = least_squares(fun, start, jac_sparsity=sparsity.tocsr(), method="trf", loss=loss, f_scale=f_scale_px,
                            x_scale="jac", xtol=tolerance, ftol=tolerance, gtol=tolerance, max_nfev=max_nfev,

@@ -453,7 +453,8 @@ def _start_poses(nrm: np.ndarray, seen: np.ndarray, names: Sequence[str], wand_m
 def calibrate_wand(observations: WandObservation, intrinsics: Sequence[Camera], wand_mm: float,
                    solve_intrinsics: bool = False, floor: LFrame | StandingSubject | None = None,
                    max_frames: int = MAX_FRAMES, min_frames: int = MIN_FRAMES,
-                   intrinsics_solved: tuple[str, ...] = WAND_INTRINSICS) -> WandCalibration:
+                   intrinsics_solved: tuple[str, ...] = WAND_INTRINSICS,
+                   intrinsics_prior_sd: dict[str, float] | None = None) -> WandCalibration:
     """Cameras (poses, and intrinsics if ``solve_intrinsics``) from wand observations; ``intrinsics`` give K and
     dist (the starting values when solving them) and are matched to the observations by name."""
     started = time.perf_counter()
@@ -496,7 +497,8 @@ def calibrate_wand(observations: WandObservation, intrinsics: Sequence[Camera], 
     problem = bundle_adjust(problem, solve_intrinsics=False, max_nfev=50, f_scale_px=START_SCALE_PX,
                             tolerance=1e-6, step_tolerance=1e-8)
     if solve_intrinsics:
-        problem = bundle_adjust(problem, solve_intrinsics=True, max_nfev=50, intrinsics=intrinsics_solved)
+        problem = bundle_adjust(problem, solve_intrinsics=True, max_nfev=50, intrinsics=intrinsics_solved,
+                                prior_sd=intrinsics_prior_sd)
     # The pairing of ends again, from the solution; then without what still does not fit.
     solved_cams = _cameras_from(cams, problem)
     nrm = _normalised(solved_cams, px)
@@ -513,7 +515,7 @@ def calibrate_wand(observations: WandObservation, intrinsics: Sequence[Camera], 
     problem = replace(problem, cam=problem.cam[keep], pt=problem.pt[keep], px=problem.px[keep],
                       pairs=problem.pairs[views >= 2], lengths_mm=problem.lengths_mm[views >= 2])
     problem = bundle_adjust(problem, solve_intrinsics=solve_intrinsics, tolerance=FINAL_TOLERANCE,
-                            intrinsics=intrinsics_solved)
+                            intrinsics=intrinsics_solved, prior_sd=intrinsics_prior_sd)
     solved_cams = _cameras_from(cams, problem)
 
     residual = np.linalg.norm(problem.residuals_px(), axis=1)
@@ -914,18 +916,75 @@ def centre_error_mm(solved: Sequence[Camera], truth: Sequence[Camera]) -> np.nda
     return np.asarray(np.linalg.norm(a @ R[0].T + t[0] - b, axis=1))
 
 
+# --- intrinsics without a camera file ------------------------------------------------------------------------------
+
+NOMINAL_FOV_DEG = 65.0      # the horizontal field of view the focal length starts from (a PS3 Eye's wide setting)
+# The soft prior of a calibration from nominal intrinsics: k2 only. On 10 s of simulated wand (seeds 0-1) k2 ran
+# off to 0.1-1.0 (truth within ±0.05) with k1 pulled along: the wand seldom reaches the image's corners, where k2
+# shows. Held at 0 with SD 0.05 the other parameters came out as with k2 left out, and k2 stays plausible.
+NOMINAL_PRIOR_SD = {"k2": 0.05}
+
+
+def nominal_intrinsics(name: str, width: int, height: int, fov_deg: float = NOMINAL_FOV_DEG) -> Camera:
+    """A camera with the focal length of a ``fov_deg`` lens across ``width`` (square pixels), the principal point
+    at the image's centre, no distortion, and no pose (R = I, t = 0): the start of a calibration of intrinsics.
+
+    >>> cam = nominal_intrinsics("cam1", 1280, 1024)
+    >>> round(float(cam.K[0, 0]), 1), float(cam.K[0, 2]), float(cam.K[1, 2]), cam.dist.tolist()
+    (1004.6, 639.5, 511.5, [0.0, 0.0, 0.0, 0.0, 0.0])
+    """
+    if not (np.isfinite(fov_deg) and 10.0 <= fov_deg <= 150.0):
+        raise WandCalibrationError(f"--fov-deg: {fov_deg!r}; fix: give the lens' horizontal field of view in "
+                                   "degrees, between 10 and 150 (e.g. 65 for a PS3 Eye's wide setting)")
+    f = (width / 2) / np.tan(np.radians(fov_deg) / 2)
+    K = np.array([[f, 0.0, (width - 1) / 2], [0.0, f, (height - 1) / 2], [0.0, 0.0, 1.0]])
+    return Camera(name, width, height, K, np.zeros(5), np.eye(3), np.zeros(3))
+
+
+def intrinsics_summary(camera: Camera) -> dict[str, float]:
+    """f (px), cx, cy (px), k1, k2 of a camera, rounded for a report."""
+    return {"f_px": round(float(camera.K[0, 0]), 2), "cx_px": round(float(camera.K[0, 2]), 2),
+            "cy_px": round(float(camera.K[1, 2]), 2), "k1": round(float(camera.dist[0]), 5),
+            "k2": round(float(camera.dist[1]), 5)}
+
+
+def _cameras_from_folder(wand_dir: Path, fov_deg: float) -> list[Camera]:
+    """One nominal camera per sub-folder of ``wand_dir`` that holds frames, sized by its first frame."""
+    from mocap.optical.frames import FrameFolder, FrameFolderError
+
+    if not wand_dir.is_dir():
+        raise FrameFolderError(wand_dir, "no such folder", "give the folder that holds one sub-folder per camera "
+                               "(DIR/<camera name>/<frame:06d>.png)")
+    names = sorted(p.name for p in wand_dir.iterdir() if p.is_dir() and any(p.glob("[0-9]*.png")))
+    if len(names) < 2:
+        raise FrameFolderError(wand_dir, f"{len(names)} camera folder(s) with frames",
+                               "record each camera's wand frames into DIR/<camera name>/<frame:06d>.png (two "
+                               "cameras or more), or give --intrinsics CAMERAS.yaml to name them")
+    folder = FrameFolder(wand_dir, names)
+    first = folder.read(folder.indices[0]) if folder.indices else []
+    if not first:
+        raise FrameFolderError(wand_dir, "no frame that every camera has",
+                               "record the same frame numbers in every camera's folder")
+    return [nominal_intrinsics(name, image.shape[1], image.shape[0], fov_deg)
+            for name, image in zip(names, first, strict=True)]
+
+
 # --- the command line's work ----------------------------------------------------------------------------------------
 
-def calibrate_folder(wand_dir: Path | str, wand_mm: float, intrinsics_path: Path | str, out_path: Path | str,
+def calibrate_folder(wand_dir: Path | str, wand_mm: float, intrinsics_path: Path | str | None, out_path: Path | str,
                      solve_intrinsics: bool = False, floor_dir: Path | str | None = None,
-                     background_dir: Path | str | None = None, progress: bool = True) -> dict[str, Any]:
+                     background_dir: Path | str | None = None, progress: bool = True,
+                     fov_deg: float = NOMINAL_FOV_DEG) -> dict[str, Any]:
     """Calibrate from a folder of wand frames (``WAND_DIR/<camera>/<frame:06d>.png``) and write the camera file
     atomically, the report under its ``calibration:`` key; returns the report with ``out`` and ``cameras``.
 
     ``floor_dir``: a folder of frames of the still L-frame (same layout; up to `L_FRAME_FRAMES` of them, their
     mean; the L-frame of `mocap.optical.simulate.l_frame_points_mm`) to put the floor at z = 0 and the axes.
     ``background_dir``: frames of the empty room (same layout), whose bright spots (reflections) are masked in
-    the wand's and the L-frame's frames (`mocap.optical.blobs.reflection_mask`)."""
+    the wand's and the L-frame's frames (`mocap.optical.blobs.reflection_mask`). ``intrinsics_path`` None: the
+    cameras are the folder's sub-folders (sorted by name), their sizes those of their first frames, and K and dist
+    are solved from the wand (`nominal_intrinsics` of ``fov_deg`` the start, k2 held by a prior); the report's
+    ``intrinsics`` gives what was found."""
     from mocap.optical.blobs import BlobOptions, detect_blobs, reflection_mask
     from mocap.optical.cameras import load_camera_file, save_cameras
     from mocap.optical.frames import FrameFolder
@@ -935,7 +994,12 @@ def calibrate_folder(wand_dir: Path | str, wand_mm: float, intrinsics_path: Path
         _check_wand_mm(wand_mm)
     except WandCalibrationError as exc:
         raise WandCalibrationError(f"{wand_dir}: {exc}") from None
-    cams, extra = load_camera_file(intrinsics_path)
+    prior: dict[str, float] | None = None
+    if intrinsics_path is None:
+        cams, extra = _cameras_from_folder(Path(wand_dir), fov_deg), {"units": "mm"}
+        solve_intrinsics, prior = True, dict(NOMINAL_PRIOR_SD)
+    else:
+        cams, extra = load_camera_file(intrinsics_path)
     folder = FrameFolder(wand_dir, cams)
     options = [BlobOptions()] * len(cams)
     if background_dir is not None:
@@ -950,10 +1014,15 @@ def calibrate_folder(wand_dir: Path | str, wand_mm: float, intrinsics_path: Path
             [detect_blobs(image, o).centres_px for image, o in zip(l_folder.read(index), options, strict=True)]
             for index in list(l_folder.indices)[:L_FRAME_FRAMES]])
     try:
-        calibration = calibrate_wand(observations, cams, wand_mm, solve_intrinsics=solve_intrinsics, floor=floor)
+        calibration = calibrate_wand(observations, cams, wand_mm, solve_intrinsics=solve_intrinsics, floor=floor,
+                                     intrinsics_prior_sd=prior)
     except WandCalibrationError as exc:
         raise WandCalibrationError(f"{wand_dir}: {exc}") from None
     report = calibration.report()
+    report["intrinsics_from"] = (str(intrinsics_path) if intrinsics_path is not None
+                                 else f"the wand (start: a {fov_deg:g} deg lens)")
+    if solve_intrinsics:
+        report["intrinsics"] = {c.name: intrinsics_summary(c) for c in calibration.cameras}
     kept = {k: v for k, v in extra.items() if k not in ("calibration", "extrinsics", "cameras")}
     save_cameras(out_path, calibration.cameras, extra={**kept, "calibration": report})
     return {**report, "cameras": len(calibration.cameras), "out": str(out_path)}

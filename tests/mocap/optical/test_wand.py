@@ -19,6 +19,7 @@ from mocap.optical.wand import (
     calibrate_wand,
     centre_error_mm,
     marker_observations,
+    nominal_intrinsics,
     set_world,
     triangulate_unlabelled,
 )
@@ -201,6 +202,25 @@ def test_intrinsics_are_solved_when_asked():
     assert centre_error_mm(calibration.cameras, truth).max() < 50
 
 
+def test_intrinsics_from_a_nominal_lens():
+    """No camera file: f from a 65 deg lens, the principal point at the centre, no distortion; the wand finds
+    K and k1 (k2 held near 0 by its prior, as `calibrate_folder` does without --intrinsics)."""
+    truth = ring_of_cameras(4, seed=2)
+    observations = observe(truth, wand_motion(10.0, 30.0, WAND_MM, seed=2), seed=2)
+    nominal = [nominal_intrinsics(c.name, c.width, c.height) for c in truth]
+    calibration = calibrate_wand(observations, nominal, WAND_MM, solve_intrinsics=True,
+                                 intrinsics_prior_sd={"k2": 0.05})
+    assert max(calibration.reprojection_px.values()) <= 0.3
+    start = np.abs([s.K[0, 0] - t.K[0, 0] for s, t in zip(nominal, truth, strict=True)])
+    solved = np.abs([s.K[0, 0] - t.K[0, 0] for s, t in zip(calibration.cameras, truth, strict=True)])
+    assert solved.max() < 10 and solved.mean() < start.mean() / 3       # here 2-6 px, from 4-26 px
+    for cam, true in zip(calibration.cameras, truth, strict=True):
+        assert abs(cam.K[0, 2] - true.K[0, 2]) < 6 and abs(cam.K[1, 2] - true.K[1, 2]) < 6
+        assert abs(cam.dist[0] - true.dist[0]) < 0.03 and abs(cam.dist[1]) < 0.05
+    # Loosely pinned: the centres some 7-25 mm off (1-2 mm with the intrinsics given)
+    assert centre_error_mm(calibration.cameras, truth).max() < 40
+
+
 def test_a_camera_that_rarely_sees_the_wand_keeps_its_frames(rig):
     truth, _, observations, _ = rig
     px = observations.centres_px.copy()
@@ -274,3 +294,21 @@ def test_calibrate_folder_writes_the_camera_file(tmp_path):
     with pytest.raises(WandCalibrationError, match=r"wand: wand_mm: 0.0 is not a positive length"):
         calibrate_folder(summary["wand_dir"], 0.0, summary["intrinsics"], tmp_path / "never.yaml", progress=False)
     assert not (tmp_path / "never.yaml").exists()
+
+
+def test_calibrate_folder_without_intrinsics_solves_them(tmp_path):
+    summary = write_simulation(tmp_path / "sim", cameras=4, seconds=0.05, rate_hz=30.0, width=640, height=512,
+                               wand_seconds=4.0, seed=5, progress=False, l_frame_shots=1)
+    out = tmp_path / "calibrated.yaml"
+    result = calibrate_folder(summary["wand_dir"], WAND_MM, None, out, background_dir=summary["background_dir"],
+                              progress=False)
+    assert result["solve_intrinsics"] and result["intrinsics_from"].startswith("the wand")
+    truth = load_cameras(summary["cameras"])
+    cameras, extra = load_camera_file(out)
+    assert [c.name for c in cameras] == [c.name for c in truth] and extra["units"] == "mm"
+    assert set(result["intrinsics"]) == {c.name for c in truth}
+    for solved, true in zip(cameras, truth, strict=True):
+        assert (solved.width, solved.height) == (640, 512)
+        assert abs(solved.K[0, 0] - true.K[0, 0]) < 10           # from a 65 deg start, 2-3 % (10-15 px) off
+        assert result["intrinsics"][solved.name]["f_px"] == round(float(solved.K[0, 0]), 2)
+    assert max(result["reprojection_px"].values()) < 0.5
