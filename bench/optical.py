@@ -17,8 +17,9 @@ same run:
    SD; baseline: each camera's essential matrix to the first alone (RANSAC, recoverPose, scaled by the wand),
    no bundle adjustment.
 3. **Time per frame**, 40 markers at 60 Hz, 4 cameras, rendered 1280×1024 images, pinned to one core: 2D (all four
-   images) + 3D, median; the skeleton tracker's own time per frame on the same points, and the ratio; the 2D
-   baseline a plain full-image ``cv2.connectedComponentsWithStats`` with centroids.
+   images in one batch, ``detect_blobs_many``) + 3D, median; the skeleton tracker's own time per frame on the same
+   points, and the ratio; the same 2D one image at a time (``detect_blobs``, as each camera's process runs it);
+   the 2D baseline a plain full-image ``cv2.connectedComponentsWithStats`` with centroids.
 4. **End to end**, the simulated cameras -> points -> skeleton tracker (true skeleton, as the tracking benchmark
    tracks): labelling F1 on the tracking benchmark's labelling trials (its seeds 100-104, 20 s, gym and free
    motion alternating), walking speed bias and SD of the last 10 strides on its walking trials (1-6 km/h, 30 s);
@@ -44,7 +45,7 @@ from tqdm import tqdm
 
 from bench.tracking import CLEAN, LAB, _exact, _marker_index, _recaptured, _round
 from mocap.horn import align
-from mocap.optical.blobs import BlobOptions, detect_blobs
+from mocap.optical.blobs import BlobOptions, detect_blobs, detect_blobs_many
 from mocap.optical.cameras import Camera
 from mocap.optical.reconstruct import Reconstructor
 from mocap.optical.simulate import ring_of_cameras, simulate_blobs, visible_centres, wand_motion
@@ -332,11 +333,11 @@ def time_per_frame(frames: int = 120, seed: int = 100, width: int = WIDTH, heigh
     reconstructor = Reconstructor(cameras)
     R, t = _rigid_to_truth(cameras, truth)
     tracker = Tracker(TrackingModel.from_skeleton(truth_skeleton(trial.body, trial.layout)))
-    ms_2d, ms_3d, ms_base, ms_track, acc = [], [], [], [], _new()
+    ms_2d, ms_3d, ms_base, ms_track, ms_single, acc = [], [], [], [], [], _new()
     with one_core():
         for f in _bar(range(frames), "2D + 3D, one core", frames):
             started = time.perf_counter()
-            views = [detect_blobs(image, o).centres_px for image, o in zip(images[f], options, strict=True)]
+            views = [b.centres_px for b in detect_blobs_many(images[f], options)]
             middle = time.perf_counter()
             points = reconstructor.reconstruct(views).points_mm
             done = time.perf_counter()
@@ -346,6 +347,10 @@ def time_per_frame(frames: int = 120, seed: int = 100, width: int = WIDTH, heigh
             for image in images[f]:
                 components_baseline(image)
             ms_base.append((time.perf_counter() - started) * 1000)
+            started = time.perf_counter()          # the same 2D an image at a time (as each camera process does)
+            for image, o in zip(images[f], options, strict=True):
+                detect_blobs(image, o)
+            ms_single.append((time.perf_counter() - started) * 1000)
             started = time.perf_counter()
             tracker.step(points)
             ms_track.append((time.perf_counter() - started) * 1000)
@@ -362,6 +367,7 @@ def time_per_frame(frames: int = 120, seed: int = 100, width: int = WIDTH, heigh
             "optical_over_tracker_median": _round(np.median(total) / tracker_ms, 3),
             "baseline_connected_components_ms_four_images_median": _round(np.median(ms_base), 3),
             "baseline_over_ours_2d": _round(np.median(ms_base) / np.median(ms_2d), 2),
+            "ms_2d_one_image_at_a_time_median": _round(np.median(ms_single), 3),
             "rendered_images_3d": _figures(acc), "goal_ms": 4.0}
 
 

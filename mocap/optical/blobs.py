@@ -38,7 +38,8 @@ as `cv2.projectPoints` gives them; `mocap.optical.cameras.Camera.undistort_px` u
 """
 from __future__ import annotations
 
-from collections.abc import Callable
+import threading
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 
 import cv2
@@ -140,7 +141,7 @@ def detect_blobs(image: np.ndarray, options: BlobOptions = DEFAULT_OPTIONS) -> B
     image = _check_image(image)
     stats = _new_stats()
     height, width = image.shape
-    _, binary = cv2.threshold(image, options.threshold, 255, cv2.THRESH_BINARY)
+    binary = _threshold(image, options.threshold, 0)
     found = cv2.findNonZero(binary)
     if found is None:
         return _empty(stats)
@@ -184,6 +185,137 @@ def detect_blobs(image: np.ndarray, options: BlobOptions = DEFAULT_OPTIONS) -> B
     return Blobs(centres[rows], np.concatenate([k.area for k in kept]).astype(np.float64)[rows],
                  np.concatenate([k.peak for k in kept]).astype(np.float64)[rows],
                  np.concatenate([k.split for k in kept])[rows], stats)
+
+
+def detect_blobs_many(images: Sequence[np.ndarray], options: BlobOptions | Sequence[BlobOptions] = DEFAULT_OPTIONS
+                      ) -> list[Blobs]:
+    """`detect_blobs` of several images (a frame's cameras) in one batch: the same blobs, centres equal to
+    ~1e-9 px (the moments are summed with the images stacked), at about half the time for four images.
+
+    Past the threshold every step is a few dozen numpy calls on a few thousand pixels, so its cost is the calls,
+    not the pixels: the images' bright pixels are stacked (image k's rows below image k-1's, a dark row between)
+    and labelled, measured and judged at once. Oblong blobs (two markers merged, a marker seen obliquely: a few
+    a frame) are then handled image by image. ``options``: one for all images, or one per image (each with its
+    own ``mask``); images whose other settings differ are done one by one.
+
+    >>> import numpy as np
+    >>> image = np.zeros((40, 60), np.uint8)
+    >>> image[10:14, 20:24] = 200
+    >>> [len(b) for b in detect_blobs_many([image, image[::-1].copy(), np.zeros((30, 30), np.uint8)])]
+    [1, 1, 0]
+    >>> detect_blobs_many([image])[0].centres_px.tolist()
+    [[21.5, 11.5]]
+    """
+    count_images = len(images)
+    per = [options] * count_images if isinstance(options, BlobOptions) else list(options)
+    if len(per) != count_images:
+        raise ValueError(f"detect_blobs_many: {len(per)} options for {count_images} images; fix: one BlobOptions "
+                         "for all, or one per image")
+    if count_images == 0:
+        return []
+    if per[0].refine_splits or any(_settings(o) != _settings(per[0]) for o in per[1:]):
+        return [detect_blobs(image, o) for image, o in zip(images, per, strict=True)]
+    first = per[0]
+    stats = [_new_stats() for _ in range(count_images)]
+    checked, binaries, pixel_x, pixel_y, pixel_light = [], [], [], [], []
+    offsets = np.zeros(count_images + 1, dtype=np.int64)
+    for k, (image, o) in enumerate(zip(images, per, strict=True)):
+        image = _check_image(image)
+        checked.append(image)
+        binary = _threshold(image, first.threshold, k)
+        binaries.append(binary)
+        offsets[k + 1] = offsets[k] + image.shape[0] + 2         # two dark rows between images: never adjacent
+        found = cv2.findNonZero(binary)
+        if found is None:
+            continue
+        xs, ys = np.asarray(found, dtype=np.int32).reshape(-1, 2).T
+        if o.mask is not None:
+            if o.mask.shape != image.shape:
+                raise ValueError(f"BlobOptions.mask: shape {o.mask.shape}, image {image.shape}; fix: a mask made "
+                                 "from this camera's images")
+            keep = ~o.mask[ys, xs]
+            stats[k]["masked_px"] = int(len(xs) - np.count_nonzero(keep))
+            xs, ys = xs[keep], ys[keep]
+        stats[k]["bright_px"] = len(xs)
+        if len(xs):
+            pixel_light.append(image.reshape(-1).take(ys * image.shape[1] + xs))
+            pixel_x.append(xs)
+            pixel_y.append(ys + np.int32(offsets[k]))
+    if not pixel_x:
+        return [_empty(st) for st in stats]
+    xs = np.concatenate(pixel_x)
+    ys = np.concatenate(pixel_y)
+    light = np.concatenate(pixel_light)
+    labels, count = _label(xs, ys)
+    order = np.argsort(labels, kind="stable")
+    labels, xs, ys, light = labels.take(order), xs.take(order), ys.take(order), light.take(order)
+    starts = np.searchsorted(labels, np.arange(1, count))
+    measured = _measure(starts, xs, ys, light, first.threshold)
+    # Components are labelled in raster order of the stack: image k's come after image k-1's, contiguous.
+    owner = np.searchsorted(offsets, ys.take(starts), side="right") - 1
+    measured.centres_px[:, 1] -= offsets[owner]
+    small = measured.area < first.min_area_px
+    large = measured.area > first.max_area_px
+    sized = ~small & ~large
+    round_ = sized & (measured.elongation <= first.round_elongation) & (measured.fill >= first.min_fill)
+    oblong = sized & ~round_
+    tallies = np.stack([np.bincount(owner, minlength=count_images),
+                        np.bincount(owner, weights=small, minlength=count_images),
+                        np.bincount(owner, weights=large, minlength=count_images),
+                        np.bincount(owner, weights=oblong, minlength=count_images)]).astype(int)
+    bounds = np.searchsorted(owner, np.arange(count_images + 1))      # image k: components bounds[k]:bounds[k+1]
+    out = []
+    for k in range(count_images):
+        st = stats[k]
+        st["components"], st["too_small"], st["too_large"], st["oblong"] = (int(v) for v in tallies[:, k])
+        a, b = int(bounds[k]), int(bounds[k + 1])
+        if a == b:
+            out.append(_empty(st))
+            continue
+        mine = slice(a, b)
+        kept = [measured.keep(np.flatnonzero(round_[mine]) + a)]
+        if st["oblong"]:
+            p0 = int(starts[a])
+            p1 = int(starts[b]) if b < len(starts) else len(xs)
+            own = _Measured(measured.centres_px[mine], measured.area[mine], measured.peak[mine],
+                            measured.split[mine], measured.elongation[mine], measured.fill[mine])
+            first_px = starts[mine] - p0
+            last_px = np.append(first_px[1:], p1 - p0)
+            kept.extend(_oblong(checked[k], binaries[k], oblong[mine], own, first_px, last_px, xs[p0:p1],
+                                ys[p0:p1] - np.int32(offsets[k]), light[p0:p1], per[k], st))
+        centres = np.concatenate([piece.centres_px for piece in kept])
+        rows = np.argsort(centres[:, 1], kind="stable")
+        out.append(Blobs(centres[rows], np.concatenate([piece.area for piece in kept]).astype(np.float64)[rows],
+                         np.concatenate([piece.peak for piece in kept]).astype(np.float64)[rows],
+                         np.concatenate([piece.split for piece in kept])[rows], st))
+    return out
+
+
+_BUFFERS = threading.local()      # per thread (the wand's frames are read by a thread pool): {(slot, shape): image}
+
+
+def _threshold(image: np.ndarray, threshold: int, slot: int) -> np.ndarray:
+    """The thresholded image (255 above ``threshold``), written into a buffer kept for this thread, slot and size:
+    a fresh 1.3 MB array a call is fresh pages the kernel maps on first touch, which cost more than the
+    threshold itself (4 images at once: 2.7 ms a threshold instead of 0.6 on a busy machine). The buffer is
+    overwritten by the next call with the same slot; callers use it before then."""
+    buffers = getattr(_BUFFERS, "images", None)
+    if buffers is None:
+        buffers = _BUFFERS.images = {}
+    key = (slot, image.shape)
+    binary = buffers.get(key)
+    if binary is None:
+        binary = buffers[key] = np.empty(image.shape, np.uint8)
+    cv2.threshold(image, threshold, 255, cv2.THRESH_BINARY, dst=binary)
+    return binary
+
+
+def _settings(options: BlobOptions) -> tuple[object, ...]:
+    """Everything of ``options`` but the mask."""
+    return tuple(getattr(options, name) for name in _SETTINGS)
+
+
+_SETTINGS = [name for name in BlobOptions.__dataclass_fields__ if name != "mask"]
 
 
 def _label(xs: np.ndarray, ys: np.ndarray) -> tuple[np.ndarray, int]:

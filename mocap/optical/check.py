@@ -39,7 +39,7 @@ def check_folder(cameras_path: Path | str, frames_dir: Path | str, background_di
 
     Raises `mocap.optical.cameras.CameraFileError` / `mocap.optical.frames.FrameFolderError` for bad input, and
     ValueError when the frames show too few markers to judge the cameras (the fix in the message)."""
-    from mocap.optical.blobs import BlobOptions, detect_blobs, reflection_mask
+    from mocap.optical.blobs import BlobOptions, detect_blobs_many, reflection_mask
     from mocap.optical.cameras import load_camera_file
     from mocap.optical.frames import FrameFolder
     from mocap.optical.reconstruct import SequentialReconstructor
@@ -63,7 +63,7 @@ def check_folder(cameras_path: Path | str, frames_dir: Path | str, background_di
     sequence = SequentialReconstructor(cameras)
     blobs, frames = [], []
     for k, index in enumerate(indices):
-        centres = [detect_blobs(image, options[c]).centres_px for c, image in enumerate(folder.read(index))]
+        centres = [blobs.centres_px for blobs in detect_blobs_many(folder.read(index), options)]
         frames.append(sequence.reconstruct(centres, step=index - indices[k - 1] if k else 1))
         blobs.append(centres)
         if progress is not None:

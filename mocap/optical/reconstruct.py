@@ -278,6 +278,10 @@ class Reconstructor:
             t_ij = tj - R_ij @ ti
             # u_j^T F u_i = 0 for undistorted pixels u_i in camera i and u_j in camera j
             self._F[(i, j)] = self._K_inv[j].T @ _skew(t_ij) @ R_ij @ self._K_inv[i]
+        self._pair_i = np.array([i for i, _ in self.pairs], dtype=np.int64)
+        self._pair_j = np.array([j for _, j in self.pairs], dtype=np.int64)
+        self._F_stack = np.stack([self._F[pair] for pair in self.pairs]) if self.pairs else np.zeros((0, 3, 3))
+        self._F_t = np.ascontiguousarray(np.swapaxes(self._F_stack, 1, 2))
 
     # -- public ---------------------------------------------------------------------------------------------------
 
@@ -611,24 +615,32 @@ class Reconstructor:
     # -- steps ----------------------------------------------------------------------------------------------------
 
     def _seeds(self, undistorted: list[np.ndarray]) -> tuple[np.ndarray, np.ndarray]:
-        """All blob pairs of all camera pairs within the epipolar gate: (s, C) blob table and their distances."""
+        """All blob pairs of all camera pairs within the epipolar gate: (s, C) blob table and their distances.
+
+        Every camera pair at once, on the padded table of all cameras' blobs (NaN rows compare false): one
+        (pairs, blobs, blobs) array of symmetric epipolar distances instead of a loop of small matrices, whose
+        per-call cost was most of this step's time. Seeds come pair by pair, in `pairs` order."""
         count = len(self.cameras)
-        rows, costs = [], []
-        homogeneous = [_homogeneous(u) for u in undistorted]
-        for i, j in self.pairs:
-            if not len(undistorted[i]) or not len(undistorted[j]):
-                continue
-            distance = self._epipolar(i, j, homogeneous[i], homogeneous[j])
-            a, b = np.nonzero(distance <= self.options.max_epipolar_px)
-            if not len(a):
-                continue
-            block = np.full((len(a), count), -1, dtype=np.int64)
-            block[:, i], block[:, j] = a, b
-            rows.append(block)
-            costs.append(distance[a, b])
-        if not rows:
+        size = max(len(u) for u in undistorted)
+        if size == 0:
             return np.zeros((0, count), dtype=np.int64), np.zeros(0)
-        return np.concatenate(rows), np.concatenate(costs)
+        table = np.full((count, size, 3), np.nan)
+        table[..., 2] = 1.0
+        for c, u in enumerate(undistorted):
+            table[c, :len(u), :2] = u
+        hi, hj = table[self._pair_i], table[self._pair_j]                  # (P, n, 3)
+        lines_j = hi @ self._F_t                                            # epipolar lines in j of i's blobs
+        lines_i = hj @ self._F_stack                                        # ... in i of j's blobs
+        algebraic = np.abs(lines_j @ np.swapaxes(hj, 1, 2))                 # (P, n_i, n_j): u_j^T F u_i
+        dj = algebraic / np.maximum(np.hypot(lines_j[..., 0], lines_j[..., 1]), 1e-12)[:, :, None]
+        di = algebraic / np.maximum(np.hypot(lines_i[..., 0], lines_i[..., 1]), 1e-12)[:, None, :]
+        distance = np.maximum(di, dj)
+        p, a, b = np.nonzero(distance <= self.options.max_epipolar_px)
+        rows = np.full((len(p), count), -1, dtype=np.int64)
+        index = np.arange(len(p))
+        rows[index, self._pair_i[p]] = a
+        rows[index, self._pair_j[p]] = b
+        return rows, distance[p, a, b]
 
     def _gather(self, table: np.ndarray, blobs: np.ndarray) -> np.ndarray:
         """(m, C) blob indices -> (m, C, 2) undistorted pixels, NaN where -1."""
@@ -1152,7 +1164,7 @@ def reconstruct_folder(cameras_path: Path | str, frames_dir: Path | str, rate_hz
     messages name the file, the field and the fix). ``ms_per_frame`` is the median of 2D (blobs) + 3D per frame,
     image decoding left out.
     """
-    from mocap.optical.blobs import BlobOptions, detect_blobs, reflection_mask
+    from mocap.optical.blobs import BlobOptions, detect_blobs_many, reflection_mask
     from mocap.optical.cameras import load_cameras
     from mocap.optical.frames import FrameFolder
 
@@ -1175,7 +1187,7 @@ def reconstruct_folder(cameras_path: Path | str, frames_dir: Path | str, rate_hz
     for k, index in enumerate(indices):
         images = folder.read(index)
         started = time.perf_counter()
-        centres = [detect_blobs(image, blob_options[c]).centres_px for c, image in enumerate(images)]
+        centres = [blobs.centres_px for blobs in detect_blobs_many(images, blob_options)]
         middle = time.perf_counter()
         if sequence is None:
             frame = reconstructor.reconstruct(centres)

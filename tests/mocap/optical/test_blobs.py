@@ -227,3 +227,39 @@ def test_on_the_simulated_rig_centres_are_within_the_noise():
         errors.extend(near[near < 0.5])
     assert found >= 0.97 * seen
     assert np.median(errors) < 0.05 and np.percentile(errors, 95) < 0.15
+
+
+def test_a_batch_of_images_gives_each_image_its_own_blobs() -> None:
+    """detect_blobs_many: what detect_blobs finds image by image (centres, areas, splits and counts), whatever the
+    images' sizes and masks; blobs at the bottom of one image and the top of the next stay apart."""
+    from mocap.optical.blobs import BlobOptions, detect_blobs, detect_blobs_many
+    from mocap.optical.simulate import render, ring_of_cameras
+    rng = np.random.default_rng(3)
+    cameras = ring_of_cameras(3, 640, 512, seed=3)
+    points = rng.uniform([-1400, -1400, 0], [1400, 1400, 2000], (60, 3))
+    images = [render(c, points, rng=rng, reflections=np.array([[100.0, 100.0, 4.0, 250.0]])) for c in cameras]
+    edge = np.zeros((40, 50), np.uint8)
+    edge[-3:, 10:14] = 200                           # touching the bottom edge ...
+    images.append(edge)
+    images.append(edge[::-1].copy())                 # ... and the next image's top
+    images.append(np.zeros((20, 20), np.uint8))      # nothing at all
+    mask = np.zeros((512, 640), bool)
+    mask[90:111, 90:111] = True
+    options = [BlobOptions(mask=mask), BlobOptions(), BlobOptions(mask=mask), BlobOptions(), BlobOptions(),
+               BlobOptions()]
+    batch = detect_blobs_many(images, options)
+    assert len(batch) == len(images)
+    for image, option, found in zip(images, options, batch, strict=True):
+        alone = detect_blobs(image, option)
+        assert found.stats == alone.stats
+        assert np.allclose(found.centres_px, alone.centres_px, atol=1e-9)
+        assert np.array_equal(found.areas_px, alone.areas_px) and np.array_equal(found.split, alone.split)
+    assert batch[0].stats["masked_px"] > 0 and batch[1].stats["masked_px"] == 0
+    assert sum(b.stats["split"] for b in batch) > 0          # 60 markers: some overlap and are split
+    assert [len(b) for b in batch[3:]] == [1, 1, 0]
+
+
+def test_a_batch_refuses_a_wrong_number_of_options() -> None:
+    from mocap.optical.blobs import BlobOptions, detect_blobs_many
+    with pytest.raises(ValueError, match="2 options for 1 images; fix"):
+        detect_blobs_many([np.zeros((5, 5), np.uint8)], [BlobOptions(), BlobOptions()])
