@@ -246,7 +246,8 @@ def run(seeds: str = "report", worlds: list[str] | None = None, per_world: int |
         rows_of[world].append(row)
         every.append(row)
     for world in chosen:
-        out["worlds"][world] = _world_figures(world, rows_of[world])
+        if rows_of[world]:
+            out["worlds"][world] = _world_figures(world, rows_of[world])
     out["seconds_against_marker_frames"] = _time_fit(every)
     out["goals"] = _goals(out["worlds"])
     out["real"] = real(real_set)
