@@ -106,9 +106,27 @@ def _track_once(skeleton, trial: WorldTrial, points: np.ndarray, identity: np.nd
             "markers": len(session.model.marker_names)}
 
 
-def _track(world: str, seed: int, trial: WorldTrial, result: Calibration, seconds: float) -> dict:
+def _cli_track(skeleton_path: Path, points: np.ndarray, rate_hz: float, folder: Path) -> dict:
+    """The user's own path: the take written as an anonymous C3D and tracked by ``python -m mocap track``."""
+    import subprocess
+
+    from mocap.io import write_c3d
+    take = folder / "take.c3d"
+    write_c3d(take, [f"M{c:03d}" for c in range(points.shape[1])], points, rate_hz)
+    done = subprocess.run([sys.executable, "-m", "mocap", "track", str(skeleton_path), str(take),
+                           "--out", str(folder / "labelled.c3d")], capture_output=True, text=True, check=False,
+                          env={**os.environ, "OPENBLAS_NUM_THREADS": "1"})
+    if done.returncode != 0:
+        return {"ok": False, "returncode": done.returncode, "stderr": done.stderr[-300:]}
+    summary = json.loads(done.stdout)
+    return {"ok": True, "ms_median": summary["ms_per_frame"]["median"], "ms_p99": summary["ms_per_frame"]["p99"],
+            "labelled_fraction": summary["labelled_fraction"], "frames": summary["frames"]}
+
+
+def _track(world: str, seed: int, trial: WorldTrial, result: Calibration, seconds: float,
+           cli: bool = False) -> dict:
     """Track a second take of the subject with the calibrated skeleton, as `python -m mocap track` does, and with
-    the true skeleton as the baseline."""
+    the true skeleton as the baseline; with ``cli``, also through ``python -m mocap track`` itself."""
     from mocap.skeleton import load_skeleton
     assert result.skeleton is not None
     take = world_trial(world, seed, seconds=seconds, take=1)
@@ -120,15 +138,19 @@ def _track(world: str, seed: int, trial: WorldTrial, result: Calibration, second
         path = Path(folder) / "skeleton.yaml"
         result.skeleton.save(path)
         skeleton = load_skeleton(path)
-    calibrated = _track_once(skeleton, take, points, identity, _marker_truth(trial, result), str(path))
+        calibrated = _track_once(skeleton, take, points, identity, _marker_truth(trial, result), str(path))
+        by_cli = _cli_track(path, points, take.rate_hz, Path(folder)) if cli else None
     truth = truth_skeleton(take.body, take.layout)
     by_name = {name: k for k, name in enumerate(take.layout.names)}
     baseline = _track_once(truth, take, points, identity, by_name, "truth")
-    return {"calibrated": calibrated, "true_skeleton": baseline,
-            "ms_median_over_true_skeleton": round(calibrated["ms_median"] / max(1e-9, baseline["ms_median"]), 2)}
+    out = {"calibrated": calibrated, "true_skeleton": baseline,
+           "ms_median_over_true_skeleton": round(calibrated["ms_median"] / max(1e-9, baseline["ms_median"]), 2)}
+    if by_cli is not None:
+        out["python_m_mocap_track"] = by_cli
+    return out
 
 
-def _subject(world: str, seed: int, track_s: float) -> dict:
+def _subject(world: str, seed: int, track_s: float, cli: bool = False) -> dict:
     taken: dict[str, Any] = {}
     with _world_subjects(world, taken):
         row = calibration_bench._subject(seed)
@@ -140,7 +162,7 @@ def _subject(world: str, seed: int, track_s: float) -> dict:
                 "us_per_marker_frame": round(1e6 * row["seconds"] / (frames * markers), 1),
                 "problems": [p[:160] for p in row["problems"][:3]], "lacked_motion": result.lacked_motion})
     if result.ok and result.skeleton is not None:
-        row["tracking"] = _track(world, seed, trial, result, track_s)
+        row["tracking"] = _track(world, seed, trial, result, track_s, cli)
     return row
 
 
@@ -162,6 +184,9 @@ def _world_figures(world: str, rows: list[dict]) -> dict:
                            "true_skeleton_f1_median": pooled("f1", "true_skeleton"),
                            "true_skeleton_ms_median": pooled("ms_median", "true_skeleton"),
                            "true_skeleton_ms_p99": pooled("ms_p99", "true_skeleton")}
+        by_cli = [t["python_m_mocap_track"] for t in tracked if "python_m_mocap_track" in t]
+        if by_cli:
+            out["tracking"]["python_m_mocap_track"] = by_cli[0]
     else:
         out["tracking"] = {"trials": 0, "why": "no calibration was accepted"}
     out["per_trial"] = rows
@@ -242,7 +267,9 @@ def run(seeds: str = "report", worlds: list[str] | None = None, per_world: int |
     jobs = [(w, s) for w in chosen for s in pool[:count]]
     rows_of: dict[str, list[dict]] = {w: [] for w in chosen}
     for world, seed in tqdm(jobs, desc="worlds", file=sys.stderr):
-        row = _subject(world, seed, track_s)
+        # The first subject of each world tracked with an accepted skeleton is also tracked by the command line.
+        cli = not any("tracking" in r for r in rows_of[world])
+        row = _subject(world, seed, track_s, cli)
         rows_of[world].append(row)
         every.append(row)
     for world in chosen:
@@ -252,7 +279,9 @@ def run(seeds: str = "report", worlds: list[str] | None = None, per_world: int |
     out["goals"] = _goals(out["worlds"])
     out["real"] = real(real_set)
     out["bench_seconds"] = round(time.perf_counter() - started, 1)
-    return out
+    # Plain Python numbers throughout, so that `python -m bench`'s json.dumps takes it as it is.
+    plain: dict = json.loads(json.dumps(out, default=_json_default))
+    return plain
 
 
 def _goals(worlds: dict[str, dict]) -> dict:
@@ -288,7 +317,7 @@ def main(argv: list[str] | None = None) -> int:
                         help="real recordings: bench.calibration's, every one, or none")
     args = parser.parse_args(argv)
     worlds = [w.strip() for w in args.worlds.split(",") if w.strip()] or None
-    print(json.dumps(run(args.seeds, worlds, args.per_world, args.track_s, args.real), default=_json_default))
+    print(json.dumps(run(args.seeds, worlds, args.per_world, args.track_s, args.real)))
     return 0
 
 

@@ -19,7 +19,7 @@ True
 from __future__ import annotations
 
 import zlib
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 
 import numpy as np
 
@@ -61,7 +61,6 @@ class World:
     ghosts_per_s: float = 2.0
     ghost_life_s: tuple[float, float] = (0.02, 0.4)
     static_reflections: int = 0
-    tags: tuple[str, ...] = field(default=())
 
     def __post_init__(self) -> None:
         if self.marker_set not in BUILDERS:
