@@ -202,3 +202,47 @@ def world_trial(world: World | str, seed: int, seconds: float | None = None, tak
     return WorldTrial(w.rate_hz, points, identity, body, layout, motion, centres_m * 1000.0, captured.positions_mm,
                       world=w, take=take, exact_mm=exact, skin_mm=skin_m * 1000.0, plate_of=plate_of,
                       ghost_frames=np.array([int(np.isfinite(g[:, 0]).sum()) for g in captured.ghosts_mm], dtype=int))
+
+
+def main(argv: list[str] | None = None) -> int:
+    """``python -m mocap.simulate.worlds [WORLD --seed N --take K --seconds S --out PREFIX]``: without a world,
+    the worlds as JSON; with one, its trial as PREFIX.c3d (anonymous channels, as `python -m mocap simulate`
+    writes) and PREFIX.truth.npz / .yaml, to run ``python -m mocap calibrate`` and ``track`` on."""
+    import argparse
+    import json
+    import sys
+    from pathlib import Path
+
+    from mocap.io import write_c3d
+    from mocap.simulate.trial import save_truth
+    parser = argparse.ArgumentParser(prog="python -m mocap.simulate.worlds", description=main.__doc__)
+    parser.add_argument("world", nargs="?", help=f"one of {', '.join(WORLDS)}")
+    parser.add_argument("--seed", type=int, default=TUNING_SEEDS[0])
+    parser.add_argument("--take", type=int, default=0, help="0: the calibration trial; 1, 2 ...: later takes")
+    parser.add_argument("--seconds", type=float, default=None, help="default: the world's length")
+    parser.add_argument("--out", help="prefix of the files to write")
+    args = parser.parse_args(argv)
+    if args.world is None:
+        print(json.dumps({name: w.summary() for name, w in WORLDS.items()}, indent=1))
+        return 0
+    if args.out is None:
+        parser.error("--out PREFIX is needed to write a world's trial")
+    try:
+        trial = world_trial(args.world, args.seed, args.seconds, args.take)
+    except ValueError as error:
+        print(f"worlds: {error}", file=sys.stderr)
+        return 2
+    prefix = Path(args.out)
+    prefix.parent.mkdir(parents=True, exist_ok=True)
+    c3d = prefix.with_name(prefix.name + ".c3d")
+    write_c3d(c3d, [f"M{c:03d}" for c in range(trial.points_mm.shape[1])], trial.points_mm, trial.rate_hz)
+    npz, yml = save_truth(trial, prefix)
+    print(json.dumps({"c3d": str(c3d), "truth": [str(npz), str(yml)], "world": args.world, "seed": args.seed,
+                      "take": args.take, "frames": int(trial.points_mm.shape[0]), "rate_hz": trial.rate_hz,
+                      "markers": len(trial.layout.names), "height_m": round(trial.body.height_m, 3),
+                      "motion": trial.motion.label}))
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

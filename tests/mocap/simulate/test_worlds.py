@@ -178,3 +178,19 @@ def test_a_world_trial_goes_through_calibration():
     assert result.fragments is not None
     # The scoring of bench/calibration reads these: every channel's identity is a marker, a ghost or empty.
     assert set(np.unique(trial.identity)) <= set(range(len(trial.layout.names))) | {-1, -2}
+
+
+def test_command_line_lists_the_worlds_and_writes_a_trial(tmp_path, capsys):
+    import json
+
+    from mocap.io import read_points
+    from mocap.simulate.worlds import main
+    assert main([]) == 0
+    assert set(json.loads(capsys.readouterr().out)) == set(WORLDS)
+    assert main(["clusters_200hz", "--seed", str(TUNING_SEEDS[0]), "--seconds", "1", "--take", "1",
+                 "--out", str(tmp_path / "w")]) == 0
+    written = json.loads(capsys.readouterr().out)
+    data = read_points(written["c3d"])
+    assert data.rate_hz == 200.0 and data.frames == 200 and written["markers"] == 52
+    assert main(["atlantis", "--out", str(tmp_path / "x")]) == 2
+    assert "unknown world 'atlantis'" in capsys.readouterr().err
