@@ -25,6 +25,7 @@ this runs on (say how loaded it was); compare the ratios.
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import json
 import os
 import sys
@@ -41,7 +42,7 @@ from tqdm import tqdm
 
 from bench import RECORDINGS_SKIPPED, recordings_mocap
 from bench import calibration as calibration_bench
-from mocap.calibrate.outcome import Calibration
+from mocap.calibrate.outcome import Calibration, CalibrationOptions
 from mocap.simulate.markers import soma_corruption
 from mocap.simulate.score import LabelScore
 from mocap.simulate.trial import shuffle_channels
@@ -63,8 +64,18 @@ def _world_subjects(world: str, taken: dict[str, Any]):
         taken["trial"] = world_trial(world, seed)
         return taken["trial"]
 
-    def calibrate(*args: Any, **kwargs: Any) -> Calibration:
-        taken["result"] = real_calibrate(*args, **kwargs)
+    def calibrate(data: Any, options: CalibrationOptions | None = None) -> Calibration:
+        # The stages' progress calls, timed: where a calibration spends its seconds (the options are otherwise
+        # the defaults bench.calibration uses).
+        stamps: list[tuple[str, float]] = []
+        options = options or CalibrationOptions()
+        options = dataclasses.replace(options, progress=lambda stage, _: stamps.append((stage, time.perf_counter())))
+        started = time.perf_counter()
+        taken["result"] = real_calibrate(data, options)
+        ended = time.perf_counter()
+        marks = [("screening the trial", started)] + stamps + [("end", ended)]
+        taken["stage_seconds"] = {stage: round(marks[k + 1][1] - at, 2)
+                                  for k, (stage, at) in enumerate(marks[:-1]) if stage != "done"}
         return taken["result"]
 
     with mock.patch.object(calibration_bench, "simulate_trial", simulate), \
@@ -160,7 +171,8 @@ def _subject(world: str, seed: int, track_s: float, cli: bool = False) -> dict:
     row.update({"frames": frames, "markers": markers, "height_m": round(trial.body.height_m, 3),
                 "budget_s": round(BUDGET_MS_PER_FRAME * frames / 1000.0, 1),
                 "us_per_marker_frame": round(1e6 * row["seconds"] / (frames * markers), 1),
-                "problems": [p[:160] for p in row["problems"][:3]], "lacked_motion": result.lacked_motion})
+                "problems": [p[:160] for p in row["problems"][:3]], "lacked_motion": result.lacked_motion,
+                "stage_seconds": taken.get("stage_seconds", {})})
     if result.ok and result.skeleton is not None:
         row["tracking"] = _track(world, seed, trial, result, track_s, cli)
     return row
