@@ -152,6 +152,51 @@ def calibrations(seeds: tuple[int, ...], wand_s: float = WAND_S, width: int = WI
     return sets, summary
 
 
+def self_calibrations(seeds: tuple[int, ...], wand_s: float = WAND_S) -> tuple[list[tuple[list[Camera], list[Camera]]],
+                                                                                dict[str, Any]]:
+    """Goal 2 without intrinsics: the same wand as `calibrations`, K and dist solved with the poses from nominal
+    intrinsics (a 65° lens, centred principal point, no distortion; `mocap.optical.wand.nominal_intrinsics`), as
+    ``calibrate`` does without ``--intrinsics``. Per camera the recovered intrinsics against the simulator's."""
+    from input_plugins.devices.optical.simulated import WAND_MM
+    from mocap.optical.wand import NOMINAL_PRIOR_SD, WandObservation, calibrate_wand, nominal_intrinsics
+    sets, rows, cameras_rows = [], [], []
+    for seed in _bar(seeds, "wand calibration, intrinsics solved"):
+        truth = ring_of_cameras(4, WIDTH, HEIGHT, seed=seed)
+        px = _wand_px(truth, wand_s, seed)
+        nominal = [nominal_intrinsics(c.name, c.width, c.height) for c in truth]
+        started = time.perf_counter()
+        result = calibrate_wand(WandObservation([c.name for c in truth], px), nominal, WAND_MM,
+                                solve_intrinsics=True, intrinsics_prior_sd=dict(NOMINAL_PRIOR_SD))
+        seconds = time.perf_counter() - started
+        error = centre_error_mm(result.cameras, truth)
+        for solved, start, true in zip(result.cameras, nominal, truth, strict=True):
+            cameras_rows.append({
+                "seed": seed, "camera": true.name,
+                "f_px": [_round(solved.K[0, 0], 2), _round(true.K[0, 0], 2)],
+                "cx_px": [_round(solved.K[0, 2], 2), _round(true.K[0, 2], 2)],
+                "cy_px": [_round(solved.K[1, 2], 2), _round(true.K[1, 2], 2)],
+                "k1": [_round(solved.dist[0], 4), _round(true.dist[0], 4)],
+                "k2": [_round(solved.dist[1], 4), _round(true.dist[1], 4)],
+                "start_f_error_px": _round(abs(start.K[0, 0] - true.K[0, 0]), 2)})
+        rows.append({"seed": seed, "centre_error_mm_max": _round(error.max(), 2),
+                     "reprojection_px_max": _round(max(result.reprojection_px.values()), 4),
+                     "seconds": _round(seconds, 2)})
+        sets.append((truth, result.cameras))
+
+    def worst(key: str) -> float:
+        return _round(max(abs(r[key][0] - r[key][1]) for r in cameras_rows), 4)
+    summary = {"seeds": list(seeds), "wand_s": wand_s, "start": "65° lens, centred principal point, no distortion",
+               "f_error_px_max": worst("f_px"), "cx_error_px_max": worst("cx_px"), "cy_error_px_max": worst("cy_px"),
+               "k1_error_max": worst("k1"), "k2_error_max": worst("k2"),
+               "f_error_px_median": _round(np.median([abs(r["f_px"][0] - r["f_px"][1]) for r in cameras_rows]), 2),
+               "start_f_error_px_median": _round(np.median([r["start_f_error_px"] for r in cameras_rows]), 2),
+               "centre_error_mm_max": _round(max(r["centre_error_mm_max"] for r in rows), 2),
+               "centre_error_mm_per_seed": [r["centre_error_mm_max"] for r in rows],
+               "reprojection_px_max": _round(max(r["reprojection_px_max"] for r in rows), 4),
+               "per_camera": cameras_rows}
+    return sets, summary
+
+
 # --- 1. 3D points -------------------------------------------------------------------------------------------------
 def _views(truth: list[Camera], markers: np.ndarray, capsules: Any, rng: np.random.Generator,
            noise_px: float = NOISE_PX) -> tuple[list[np.ndarray], np.ndarray]:
@@ -520,10 +565,14 @@ def run() -> dict[str, Any]:
         "points_3d": reconstruction_accuracy(sets, seeds),
         "points_3d_noise_floor_true_cameras": noise_floor(),
         "wand_calibration": wand,
+        "wand_calibration_intrinsics_solved": None,
         "time_per_frame": time_per_frame(cameras=sets[0][1]),
         "end_to_end": {"labelling": end_to_end_labelling(sets, seeds), "walking_speed": end_to_end_walking(sets),
                        "walking_six_cameras": walking_six_cameras()},
     }
+    self_sets, self_summary = self_calibrations(seeds)
+    self_summary["points_3d"] = reconstruction_accuracy(self_sets, seeds, seconds=4.0)["calibrated_aligned"]
+    result["wand_calibration_intrinsics_solved"] = self_summary
     result["seconds"] = _round(time.perf_counter() - started, 1)
     return result
 

@@ -32,9 +32,11 @@ from typing import Any
 
 def _simulate(args: argparse.Namespace) -> dict[str, Any]:
     from mocap.optical.simulate import write_simulation
+    from mocap.optical.wand import wand_spacing
     return write_simulation(args.out, cameras=args.cameras, seconds=args.seconds, rate_hz=args.rate, seed=args.seed,
                             width=args.width, height=args.height, motion=args.motion, markers=args.markers,
-                            l_frame_shots=args.lframe_frames, progress=True)
+                            l_frame_shots=args.lframe_frames, progress=True,
+                            wand_mm=wand_spacing(args.wand_mm, "--wand-mm"))
 
 
 def _calibrate(args: argparse.Namespace) -> dict[str, Any]:
@@ -111,6 +113,9 @@ def _parser() -> argparse.ArgumentParser:
     sim.add_argument("--width", type=_positive(int), default=1280, help="image width (px)")
     sim.add_argument("--height", type=_positive(int), default=1024, help="image height (px)")
     sim.add_argument("--markers", type=_positive(int), default=40)
+    sim.add_argument("--wand-mm", default="500",
+                     help="the simulated wand: a length (two markers, default 500) or two spacings (three markers, "
+                     "e.g. 150,350)")
     sim.add_argument("--motion", default="gym", help="gym, free, walk, reach or head (mocap.simulate)")
     sim.add_argument("--lframe-frames", type=_positive(int), default=60,
                      help="still L-frame frames, each with fresh noise (default 60: the calibration averages them)")
@@ -118,7 +123,9 @@ def _parser() -> argparse.ArgumentParser:
 
     cal = commands.add_parser("calibrate", help="wand calibration: extrinsics (and intrinsics) from wand frames")
     cal.add_argument("wand_dir", help="wand frames: WAND_DIR/<camera>/<frame:06d>.png")
-    cal.add_argument("--wand-mm", type=float, required=True, help="the distance between the wand's markers (mm)")
+    cal.add_argument("--wand-mm", required=True,
+                     help="a two-marker wand: the distance between its markers (mm), e.g. 500; a three-marker "
+                     "wand: its two unequal spacings from one end, e.g. 150,350")
     cal.add_argument("--intrinsics", default=None,
                      help="camera file with each camera's K and dist; without it K and dist are solved from the "
                      "wand (cameras: WAND_DIR's sub-folders), starting from a --fov-deg lens")

@@ -417,6 +417,22 @@ def wand_motion(seconds: float = 10.0, rate_hz: float = 60.0, wand_mm: float = 5
     return np.stack([mid - half_wand, mid + half_wand], axis=1)
 
 
+def wand_markers_mm(ends_mm: np.ndarray, spacing_mm: Sequence[float]) -> np.ndarray:
+    """The markers of a wand along its ends ``ends_mm`` (frames, 2, 3) (from `wand_motion` with ``wand_mm`` the
+    spacings' sum): (frames, len(spacing_mm) + 1, 3), from the first end, the distances between neighbours
+    ``spacing_mm``. A three-marker wand has two unequal spacings, so its ends are told apart.
+
+    >>> ends = wand_motion(1.0, 10.0, wand_mm=500.0)
+    >>> markers = wand_markers_mm(ends, (150.0, 350.0))
+    >>> markers.shape, np.round(np.linalg.norm(np.diff(markers, axis=1), axis=2)[0], 6).tolist()
+    ((10, 3, 3), [150.0, 350.0])
+    """
+    spacing = np.asarray(spacing_mm, dtype=float)
+    along = np.concatenate([[0.0], np.cumsum(spacing)]) / spacing.sum()
+    ends = np.asarray(ends_mm, dtype=float)
+    return np.asarray(ends[:, :1] + along[None, :, None] * (ends[:, 1:2] - ends[:, :1]))
+
+
 L_FRAME_MM = np.array([[0.0, 0.0, 0.0], [300.0, 0.0, 0.0], [750.0, 0.0, 0.0], [0.0, 500.0, 0.0]])
 
 
@@ -442,7 +458,7 @@ L_FRAME_SHOTS = 60       # still L-frame frames written (one gives the world fra
 def write_simulation(out_dir: Path | str, cameras: int = 4, seconds: float = 2.0, rate_hz: float = 60.0,
                      seed: int = 0, width: int = 1280, height: int = 1024, motion: str = "gym", markers: int = 40,
                      reflections: int = 3, noise_sd: float = 2.0, centroid_noise_px: float = 0.2,
-                     wand_mm: float = 500.0,
+                     wand_mm: float | Sequence[float] = 500.0,
                      wand_seconds: float | None = None, progress: bool = True,
                      l_frame_shots: int = L_FRAME_SHOTS) -> dict[str, Any]:
     """Write a simulated capture session into ``out_dir``, so every step can be tried without hardware:
@@ -456,12 +472,13 @@ def write_simulation(out_dir: Path | str, cameras: int = 4, seconds: float = 2.0
       projections, NaN where unseen), ``visible``, ``reflections_px`` (cameras, k, 4: u, v, radius, peak),
       ``marker_names``, ``camera_names``, ``joint_centres_mm``; ``background/<cam>/000000.png``: the empty
       room, its reflections alone, as a system records it to mask them (the reference's 3.1.2);
-    - ``wand/<cam>/...``: a ``wand_mm`` wand waved through the volume for ``wand_seconds`` (default ``seconds``),
+    - ``wand/<cam>/...``: a ``wand_mm`` wand waved through the volume for ``wand_seconds`` (default ``seconds``;
+      ``wand_mm`` one length for two markers, or two unequal spacings for a three-marker wand, `wand_markers_mm`),
       the room's reflections masked as before a real calibration; ``lframe/<cam>/<frame:06d>.png``: the still
       L-frame on the floor (`l_frame_points_mm`), ``l_frame_shots`` frames of fresh sensor and centroid noise
       (`mocap.optical.wand.calibrate_folder` averages up to 60: one frame puts the world 5-20 mm off, 60 about
-      2 mm); ``wand_truth.npz``: ``points_mm`` (frames, 2, 3), ``wand_mm``, ``rate_hz``,
-      ``centres_px``, ``l_frame_points_mm``.
+      2 mm); ``wand_truth.npz``: ``points_mm`` (frames, markers, 3), ``wand_mm`` (the length, or the spacings),
+      ``rate_hz``, ``centres_px``, ``l_frame_points_mm``.
 
     Returns a summary (paths, frames, markers, how often a marker is seen by two or more cameras, render time).
     Progress goes to stderr (tqdm). Frames are PNG-encoded on a few threads: noisy IR images barely compress
@@ -500,12 +517,14 @@ def write_simulation(out_dir: Path | str, cameras: int = 4, seconds: float = 2.0
     parents = trial.body.parent_index()
     rng = np.random.default_rng(seed + 7919)
     spots = [static_reflections(c, reflections, rng=rng) for c in rig]
-    wand = wand_motion(wand_seconds if wand_seconds is not None else seconds, rate_hz, wand_mm, seed=seed)
+    spacing = tuple(float(v) for v in np.atleast_1d(np.asarray(wand_mm, dtype=float)))
+    wand = wand_markers_mm(wand_motion(wand_seconds if wand_seconds is not None else seconds, rate_hz,
+                                       sum(spacing), seed=seed), spacing)
     frames, wand_frames = len(exact), len(wand)
     shots = max(1, int(l_frame_shots))
     total = (frames + wand_frames + 1 + shots) * len(rig)
     centres = np.full((frames, len(rig), exact.shape[1], 2), np.nan)
-    wand_centres = np.full((wand_frames, len(rig), 2, 2), np.nan)
+    wand_centres = np.full((wand_frames, len(rig), wand.shape[1], 2), np.nan)
     render_s: list[float] = []
     bar = tqdm(total=total, desc="simulate", unit="image", disable=not progress, leave=False)
     with _FrameWriter(bar) as writer:
@@ -536,7 +555,8 @@ def write_simulation(out_dir: Path | str, cameras: int = 4, seconds: float = 2.0
     np.savez_compressed(out / "truth.npz", points_mm=exact, rate_hz=rate_hz, centres_px=centres, visible=visible,
                         reflections_px=np.array(spots), marker_names=np.array(trial.layout.names),
                         camera_names=np.array(names), joint_centres_mm=trial.joint_centres_mm)
-    np.savez_compressed(out / "wand_truth.npz", points_mm=wand, wand_mm=wand_mm, rate_hz=rate_hz,
+    np.savez_compressed(out / "wand_truth.npz", points_mm=wand, rate_hz=rate_hz,
+                        wand_mm=spacing[0] if len(spacing) == 1 else np.array(spacing),
                         centres_px=wand_centres, l_frame_points_mm=l_frame, camera_names=np.array(names))
     seen_by = visible.sum(axis=1)
     return {
@@ -546,7 +566,7 @@ def write_simulation(out_dir: Path | str, cameras: int = 4, seconds: float = 2.0
         "background_dir": str(out / "background"),
         "camera_count": len(rig), "width": width, "height": height, "rate_hz": rate_hz, "seed": seed,
         "motion": motion, "frames": frames, "markers": int(exact.shape[1]), "wand_frames": wand_frames,
-        "wand_mm": wand_mm, "l_frame_frames": shots,
+        "wand_mm": spacing[0] if len(spacing) == 1 else list(spacing), "l_frame_frames": shots,
         "seen_by_2_or_more": round(float((seen_by >= 2).mean()), 4),
         "markers_per_image": round(float(visible.sum() / max(1, frames * len(rig))), 2),
         "render_ms_per_image": round(1e3 * float(np.median(render_s)), 3) if render_s else 0.0,

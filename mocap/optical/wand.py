@@ -88,10 +88,16 @@ class WandCalibrationError(ValueError):
 @dataclass
 class WandObservation:
     """The wand's two ends as seen: ``centres_px`` (frames, cameras, 2, 2) DISTORTED px, in no particular end
-    order per view, NaN where a camera did not see exactly the two ends."""
+    order per view, NaN where a camera did not see exactly the two ends.
+
+    A three-marker wand (`order_three`) tells its ends apart: ``ordered`` True, the first end in every view the
+    one at ``spacing_mm[0]`` from the middle marker, whose blobs are ``middle_px`` (frames, cameras, 2)."""
     camera_names: list[str]
     centres_px: np.ndarray
     frame_index: np.ndarray | None = None      # (frames,) the source frame numbers (default 0, 1, ...)
+    ordered: bool = False
+    middle_px: np.ndarray | None = None
+    spacing_mm: tuple[float, ...] | None = None    # three-marker wand: (first end to middle, middle to last end)
 
     def __post_init__(self) -> None:
         self.centres_px = np.asarray(self.centres_px, dtype=float)
@@ -101,6 +107,14 @@ class WandObservation:
                 "fix: give per frame and camera the two ends' pixel coordinates (NaN when not seen)")
         if self.frame_index is None:
             self.frame_index = np.arange(len(self.centres_px))
+        if self.middle_px is not None:
+            self.middle_px = np.asarray(self.middle_px, dtype=float)
+            if self.middle_px.shape != self.centres_px.shape[:2] + (2,) or self.spacing_mm is None \
+                    or len(self.spacing_mm) != 2:
+                raise WandCalibrationError(
+                    f"middle_px: shape {self.middle_px.shape} (spacing_mm {self.spacing_mm}), expected "
+                    f"{self.centres_px.shape[:2] + (2,)} with two spacings; fix: give the middle marker per frame "
+                    "and camera, and the wand's two spacings (mm)")
 
     @property
     def seen(self) -> np.ndarray:
@@ -150,7 +164,7 @@ class WandCalibration:
     wand_length_sd_mm: float                 # from free triangulation with the solved cameras
     wand_length_mean_mm: float
     frames_used: int
-    observations_used: dict[str, int] = field(default_factory=dict)   # wand ends per camera in the adjustment
+    observations_used: dict[str, int] = field(default_factory=dict)   # wand markers per camera in the adjustment
     frames_seen: dict[str, int] = field(default_factory=dict)         # frames each camera saw both ends in
     rms_px: float = float("nan")
     seconds: float = float("nan")
@@ -178,13 +192,77 @@ class WandCalibration:
         return out
 
 
+# --- the wand ---------------------------------------------------------------------------------------------------------
+
+MIN_SPACING_CONTRAST = 0.1   # a three-marker wand's spacings must differ by this share of its length
+COLLINEAR_PX = 1.5           # the middle blob may lie this far off the line of the ends (or 2 % of their distance)
+
+
+def wand_spacing(wand_mm: float | Sequence[float], where: str = "wand_mm") -> tuple[float, ...]:
+    """The wand's spacings (mm): one length (two markers), or the first end to the middle marker and the middle
+    to the last end (three markers, unequal so the ends are told apart). Refused with the fix otherwise.
+
+    >>> wand_spacing(500), wand_spacing("150,350"), wand_spacing([150.0, 350.0])
+    ((500.0,), (150.0, 350.0), (150.0, 350.0))
+    """
+    try:
+        if isinstance(wand_mm, str):
+            values = tuple(float(v) for v in wand_mm.split(","))
+        else:
+            values = tuple(float(v) for v in np.atleast_1d(np.asarray(wand_mm, dtype=float)))
+    except ValueError:
+        values = ()
+    fix = ("fix: give the distance between the centres of a two-marker wand's markers in mm (e.g. 500), or a "
+           "three-marker wand's two spacings from one end (e.g. 150,350: end, 150 mm to the middle marker, "
+           "350 mm to the other end)")
+    if len(values) not in (1, 2) or not all(np.isfinite(v) and v > 0 for v in values):
+        raise WandCalibrationError(f"{where}: {wand_mm!r} is not a positive length or two; {fix}")
+    if len(values) == 2 and abs(values[0] - values[1]) < MIN_SPACING_CONTRAST * sum(values):
+        raise WandCalibrationError(
+            f"{where}: spacings {values[0]:g} and {values[1]:g} mm are too alike to tell the wand's ends apart "
+            f"(they must differ by {MIN_SPACING_CONTRAST:.0%} of the length); fix: move the middle marker off "
+            "the centre, e.g. a third of the way along")
+    return values
+
+
+def order_three(centres_px: np.ndarray, spacing_mm: tuple[float, float]) -> np.ndarray | None:
+    """Three blobs (3, 2) of a three-marker wand as (first end, middle, last end), or None when they are not
+    one: not on a line, or the middle split too evenly to tell the ends apart. The image keeps the markers' order
+    along the wand, and nearly their ratio: the first end is the one at ``spacing_mm[0]`` from the middle.
+
+    >>> order_three(np.array([[100.0, 0], [0, 0], [30, 0]]), (150.0, 350.0)).tolist()
+    [[0.0, 0.0], [30.0, 0.0], [100.0, 0.0]]
+    >>> order_three(np.array([[100.0, 0], [0, 0], [30, 20]]), (150.0, 350.0)) is None    # off the line
+    True
+    """
+    p = np.asarray(centres_px, dtype=float).reshape(3, 2)
+    d = np.linalg.norm(p[:, None] - p[None], axis=2)
+    i, j = np.unravel_index(int(np.argmax(d)), d.shape)
+    k = 3 - i - j
+    length = d[i, j]
+    if not length > 0:
+        return None
+    axis = (p[j] - p[i]) / length
+    off = abs(float(axis[0] * (p[k, 1] - p[i, 1]) - axis[1] * (p[k, 0] - p[i, 0])))
+    if off > max(COLLINEAR_PX, 0.02 * length):
+        return None
+    near_i = d[i, k] / length                        # where the middle lies, from end i
+    short = min(spacing_mm) / sum(spacing_mm)         # ... and where it should, from the end nearer it
+    if abs(min(near_i, 1 - near_i) - short) > abs(0.5 - short) / 2:
+        return None                                   # too even (or too far off) to say which end is which
+    near_end, far_end = (i, j) if near_i < 0.5 else (j, i)
+    first, last = (near_end, far_end) if spacing_mm[0] <= spacing_mm[1] else (far_end, near_end)
+    return p[[first, k, last]]
+
+
 # --- observations ---------------------------------------------------------------------------------------------------
 
 def wand_observations(frame_folder: Any, cameras: Sequence[Camera], options: Any = None,
-                      progress: bool = True) -> WandObservation:
+                      progress: bool = True, spacing_mm: Sequence[float] | None = None) -> WandObservation:
     """The wand's ends in every frame of a `mocap.optical.frames.FrameFolder` (B's `detect_blobs`; ``options``
     its `BlobOptions`, one for all cameras or a list, one per camera — each with its reflection mask); a view
-    keeps its two blobs only when it holds exactly two."""
+    keeps its two blobs only when it holds exactly two. ``spacing_mm`` of a three-marker wand (two spacings, see
+    `wand_spacing`): a view keeps exactly three blobs that `order_three` orders, the ends in order."""
     from tqdm import tqdm
 
     from mocap.optical.blobs import BlobOptions, detect_blobs
@@ -192,16 +270,22 @@ def wand_observations(frame_folder: Any, cameras: Sequence[Camera], options: Any
     per_camera = list(options) if isinstance(options, list | tuple) else [options] * len(cameras)
     per_camera = [o if o is not None else BlobOptions() for o in per_camera]
     indices = list(frame_folder.indices)
+    spacing = wand_spacing(spacing_mm) if spacing_mm is not None else (1.0,)
+    three = len(spacing) == 2
 
     def ends(index: int) -> np.ndarray:
-        found = np.full((len(cameras), 2, 2), np.nan)
+        found = np.full((len(cameras), 3 if three else 2, 2), np.nan)
         for c, image in enumerate(frame_folder.read(index)):
             centres = detect_blobs(image, per_camera[c]).centres_px
-            if len(centres) == 2:
+            if three and len(centres) == 3:
+                markers = order_three(centres, (spacing[0], spacing[1]))
+                if markers is not None:
+                    found[c] = markers
+            elif not three and len(centres) == 2:
                 found[c] = centres
         return found
 
-    out = np.full((len(indices), len(cameras), 2, 2), np.nan)
+    out = np.full((len(indices), len(cameras), 3 if three else 2, 2), np.nan)
     # Decoding the PNGs is most of the work, and OpenCV lets go of the GIL for it: a few threads.
     with ThreadPoolExecutor(max_workers=max(1, min(4, os.cpu_count() or 1))) as pool:
         bar = tqdm(total=len(indices), desc="wand frames", unit="frame", disable=not progress, leave=False)
@@ -209,6 +293,9 @@ def wand_observations(frame_folder: Any, cameras: Sequence[Camera], options: Any
             out[k] = found
             bar.update()
         bar.close()
+    if three:
+        return WandObservation([c.name for c in cameras], out[:, :, [0, 2]], np.asarray(indices), ordered=True,
+                               middle_px=out[:, :, 1], spacing_mm=spacing)
     return WandObservation([c.name for c in cameras], out, np.asarray(indices))
 
 
@@ -466,6 +553,11 @@ def calibrate_wand(observations: WandObservation, intrinsics: Sequence[Camera], 
                                    "wand frames an entry (K, dist) in the camera file")
     cams = [by_name[n] for n in observations.camera_names]
     names = observations.camera_names
+    if observations.spacing_mm is not None and abs(sum(observations.spacing_mm) - wand_mm) > 1e-6 * wand_mm:
+        raise WandCalibrationError(f"wand_mm: {wand_mm:g} mm, but the observations' wand has spacings "
+                                   f"{observations.spacing_mm}; fix: give the spacings' sum as wand_mm")
+    # A three-marker wand's ends come in order: nothing to pair.
+    order = _keep_order if observations.ordered else _order_ends
     seen = observations.seen
     counts = seen.sum(axis=0)
     few = [f"{n} ({k})" for n, k in zip(names, counts, strict=True) if k < min_frames]
@@ -482,16 +574,16 @@ def calibrate_wand(observations: WandObservation, intrinsics: Sequence[Camera], 
     focal = float(np.mean([c.K[0, 0] for c in cams]))
     poses, reference = _start_poses(nrm, seen, names, wand_mm, RANSAC_PX / focal, min_frames)
 
-    ordered = _order_ends(poses, nrm)
+    ordered = order(poses, nrm)
     points = _triangulate(poses, ordered.transpose(0, 2, 1, 3).reshape(-1, len(cams), 2)).reshape(-1, 2, 3)
     # Resection and intersection by turns: each camera's pose from the points (PnP), the points from the poses,
     # the ends' pairing from the points (a wand along an epipolar line of the frame's first camera was paired by
     # luck), the scale from the wand. Cheap, and it leaves the adjustment a fraction of a pixel to do.
     for _ in range(START_ROUNDS):
-        ordered = _order_ends(poses, nrm, points)
+        ordered = order(poses, nrm, points)
         points = _triangulate(poses, ordered.transpose(0, 2, 1, 3).reshape(-1, len(cams), 2)).reshape(-1, 2, 3)
         poses, points = _resect(poses, reference, ordered, points, wand_mm)
-    ordered = _order_ends(poses, nrm, points)
+    ordered = order(poses, nrm, points)
     points = _triangulate(poses, ordered.transpose(0, 2, 1, 3).reshape(-1, len(cams), 2)).reshape(-1, 2, 3)
     problem = _problem(cams, poses, reference, px, _swaps(nrm, ordered), seen, points, wand_mm)
     problem = bundle_adjust(problem, solve_intrinsics=False, max_nfev=50, f_scale_px=START_SCALE_PX,
@@ -502,7 +594,7 @@ def calibrate_wand(observations: WandObservation, intrinsics: Sequence[Camera], 
     # The pairing of ends again, from the solution; then without what still does not fit.
     solved_cams = _cameras_from(cams, problem)
     nrm = _normalised(solved_cams, px)
-    ordered = _order_ends(_poses(solved_cams), nrm, problem.points_mm.reshape(-1, 2, 3))
+    ordered = order(_poses(solved_cams), nrm, problem.points_mm.reshape(-1, 2, 3))
     problem = _problem(solved_cams, _poses(solved_cams), reference, px, _swaps(nrm, ordered), seen,
                        problem.points_mm.reshape(-1, 2, 3), wand_mm)
     residual = np.linalg.norm(problem.residuals_px(), axis=1)
@@ -514,6 +606,9 @@ def calibrate_wand(observations: WandObservation, intrinsics: Sequence[Camera], 
     keep &= views[frame] >= 2
     problem = replace(problem, cam=problem.cam[keep], pt=problem.pt[keep], px=problem.px[keep],
                       pairs=problem.pairs[views >= 2], lengths_mm=problem.lengths_mm[views >= 2])
+    if observations.middle_px is not None and observations.spacing_mm is not None:
+        problem = _with_middle(problem, observations.middle_px[usable], seen & (views >= 2)[:, None],
+                               observations.spacing_mm)
     problem = bundle_adjust(problem, solve_intrinsics=solve_intrinsics, tolerance=FINAL_TOLERANCE,
                             intrinsics=intrinsics_solved, prior_sd=intrinsics_prior_sd)
     solved_cams = _cameras_from(cams, problem)
@@ -529,11 +624,43 @@ def calibrate_wand(observations: WandObservation, intrinsics: Sequence[Camera], 
     return WandCalibration(
         cameras=world_cams, reprojection_px=reprojection,
         wand_length_sd_mm=float(np.std(lengths)), wand_length_mean_mm=float(np.mean(lengths)),
-        frames_used=int(len(np.unique(problem.pt // 2))), observations_used=used,
+        frames_used=int(len(np.unique(problem.pt[problem.pt < 2 * len(seen)] // 2))), observations_used=used,
         frames_seen=observations.counts(), rms_px=problem.rms_px,
         seconds=time.perf_counter() - started,
         world="l_frame" if isinstance(floor, LFrame) else "standing_subject" if floor is not None else "cameras_up",
         floor_fit_mm=floor_fit, solve_intrinsics=solve_intrinsics)
+
+
+def _keep_order(poses: np.ndarray, nrm: np.ndarray, points: np.ndarray | None = None) -> np.ndarray:
+    """`_order_ends` for ends that come in order (a three-marker wand's): as they are."""
+    return nrm
+
+
+def _with_middle(problem: BundleProblem, middle_px: np.ndarray, seen: np.ndarray, spacing_mm: tuple[float, ...]
+                 ) -> BundleProblem:
+    """A three-marker wand's middle marker added to the problem: per frame a point (after the ends' 2 F),
+    starting on the line of its ends at the first spacing, its views within `GATE_PX` of that start, and its
+    distances to both ends as lengths."""
+    frames = seen.shape[0]
+    ends = problem.points_mm[:2 * frames].reshape(frames, 2, 3)
+    share = spacing_mm[0] / sum(spacing_mm)
+    middle = ends[:, 0] + share * (ends[:, 1] - ends[:, 0])
+    f_idx, c_idx = np.nonzero(seen & np.isfinite(middle_px).all(axis=2))
+    if not len(f_idx):
+        return problem
+    trial = replace(problem, cam=c_idx, pt=2 * frames + f_idx, px=middle_px[f_idx, c_idx],
+                    points_mm=np.concatenate([problem.points_mm, middle]))
+    near = np.linalg.norm(trial.residuals_px(), axis=1) < GATE_PX
+    f_idx, c_idx = f_idx[near], c_idx[near]
+    used = np.unique(f_idx)
+    pairs = np.concatenate([np.stack([2 * used, 2 * frames + used], axis=1),
+                            np.stack([2 * frames + used, 2 * used + 1], axis=1)])
+    lengths = np.concatenate([np.full(len(used), spacing_mm[0]), np.full(len(used), spacing_mm[1])])
+    return replace(problem, points_mm=np.concatenate([problem.points_mm, middle]),
+                   cam=np.concatenate([problem.cam, c_idx]), pt=np.concatenate([problem.pt, 2 * frames + f_idx]),
+                   px=np.concatenate([problem.px, middle_px[f_idx, c_idx]]),
+                   pairs=np.concatenate([problem.pairs, pairs]), lengths_mm=np.concatenate([problem.lengths_mm,
+                                                                                            lengths]))
 
 
 def _decimate(seen: np.ndarray, max_frames: int, per_camera: int) -> np.ndarray:
@@ -971,7 +1098,8 @@ def _cameras_from_folder(wand_dir: Path, fov_deg: float) -> list[Camera]:
 
 # --- the command line's work ----------------------------------------------------------------------------------------
 
-def calibrate_folder(wand_dir: Path | str, wand_mm: float, intrinsics_path: Path | str | None, out_path: Path | str,
+def calibrate_folder(wand_dir: Path | str, wand_mm: float | Sequence[float] | str, intrinsics_path: Path | str | None,
+                     out_path: Path | str,
                      solve_intrinsics: bool = False, floor_dir: Path | str | None = None,
                      background_dir: Path | str | None = None, progress: bool = True,
                      fov_deg: float = NOMINAL_FOV_DEG) -> dict[str, Any]:
@@ -991,7 +1119,7 @@ def calibrate_folder(wand_dir: Path | str, wand_mm: float, intrinsics_path: Path
     from mocap.optical.simulate import l_frame_points_mm
 
     try:
-        _check_wand_mm(wand_mm)
+        spacing = wand_spacing(wand_mm)
     except WandCalibrationError as exc:
         raise WandCalibrationError(f"{wand_dir}: {exc}") from None
     prior: dict[str, float] | None = None
@@ -1006,7 +1134,8 @@ def calibrate_folder(wand_dir: Path | str, wand_mm: float, intrinsics_path: Path
         empty = FrameFolder(background_dir, cams)
         images = [empty.read(index) for index in list(empty.indices)[:BACKGROUND_FRAMES]]
         options = [BlobOptions(mask=reflection_mask([frame[c] for frame in images])) for c in range(len(cams))]
-    observations = wand_observations(folder, cams, options, progress=progress)
+    observations = wand_observations(folder, cams, options, progress=progress,
+                                     spacing_mm=spacing if len(spacing) == 2 else None)
     floor: LFrame | None = None
     if floor_dir is not None:
         l_folder = FrameFolder(floor_dir, cams)
@@ -1014,11 +1143,12 @@ def calibrate_folder(wand_dir: Path | str, wand_mm: float, intrinsics_path: Path
             [detect_blobs(image, o).centres_px for image, o in zip(l_folder.read(index), options, strict=True)]
             for index in list(l_folder.indices)[:L_FRAME_FRAMES]])
     try:
-        calibration = calibrate_wand(observations, cams, wand_mm, solve_intrinsics=solve_intrinsics, floor=floor,
-                                     intrinsics_prior_sd=prior)
+        calibration = calibrate_wand(observations, cams, sum(spacing), solve_intrinsics=solve_intrinsics,
+                                     floor=floor, intrinsics_prior_sd=prior)
     except WandCalibrationError as exc:
         raise WandCalibrationError(f"{wand_dir}: {exc}") from None
     report = calibration.report()
+    report["wand_mm"] = spacing[0] if len(spacing) == 1 else list(spacing)
     report["intrinsics_from"] = (str(intrinsics_path) if intrinsics_path is not None
                                  else f"the wand (start: a {fov_deg:g} deg lens)")
     if solve_intrinsics:

@@ -8,7 +8,14 @@ from scipy.spatial.transform import Rotation
 
 from mocap.horn import align
 from mocap.optical.cameras import Camera, load_camera_file, load_cameras
-from mocap.optical.simulate import l_frame_points_mm, ring_of_cameras, simulate_blobs, wand_motion, write_simulation
+from mocap.optical.simulate import (
+    l_frame_points_mm,
+    ring_of_cameras,
+    simulate_blobs,
+    wand_markers_mm,
+    wand_motion,
+    write_simulation,
+)
 from mocap.optical.wand import (
     LFrame,
     StandingSubject,
@@ -20,8 +27,10 @@ from mocap.optical.wand import (
     centre_error_mm,
     marker_observations,
     nominal_intrinsics,
+    order_three,
     set_world,
     triangulate_unlabelled,
+    wand_spacing,
 )
 
 WAND_MM = 500.0
@@ -312,3 +321,70 @@ def test_calibrate_folder_without_intrinsics_solves_them(tmp_path):
         assert abs(solved.K[0, 0] - true.K[0, 0]) < 10           # from a 65 deg start, 2-3 % (10-15 px) off
         assert result["intrinsics"][solved.name]["f_px"] == round(float(solved.K[0, 0]), 2)
     assert max(result["reprojection_px"].values()) < 0.5
+
+
+# --- a three-marker wand -----------------------------------------------------------------------------------------
+
+SPACING = (150.0, 350.0)
+
+
+def observe_three(cameras, ends, seed=0):
+    """A three-marker wand through ``cameras`` as `wand_observations` hands it on: each view's three blobs
+    shuffled, then put in order by `order_three` (NaN where a view is not three ordered blobs); and how many
+    views came out in the wrong order."""
+    rng = np.random.default_rng(seed)
+    markers = wand_markers_mm(ends, SPACING)
+    px = np.full((len(ends), len(cameras), 3, 2), np.nan)
+    wrong = 0
+    for c, cam in enumerate(cameras):
+        seen = np.stack([simulate_blobs(cam, markers[:, k], 0.2, rng=rng) for k in range(3)], axis=1)
+        for f in np.flatnonzero(np.isfinite(seen).all(axis=(1, 2))):
+            ordered = order_three(seen[f][rng.permutation(3)], SPACING)
+            if ordered is not None:
+                px[f, c] = ordered
+                wrong += int(not np.array_equal(ordered, seen[f]))
+    return WandObservation([c.name for c in cameras], px[:, :, [0, 2]], ordered=True, middle_px=px[:, :, 1],
+                           spacing_mm=SPACING), wrong
+
+
+def test_a_three_marker_wand_tells_its_ends_apart_and_calibrates():
+    truth = ring_of_cameras(4, seed=3)
+    observations, wrong = observe_three(truth, wand_motion(8.0, 30.0, sum(SPACING), seed=3), seed=3)
+    assert wrong == 0 and observations.seen.sum() > 0.9 * observations.seen.size
+    calibration = calibrate_wand(observations, placeholders(truth), sum(SPACING))
+    assert centre_error_mm(calibration.cameras, truth).max() < 2.0
+    assert max(calibration.reprojection_px.values()) <= 0.3
+    assert abs(calibration.wand_length_mean_mm - sum(SPACING)) < 0.5
+    # the middle marker is in the adjustment: three markers a view, not two
+    views = observations.seen.sum()
+    assert sum(calibration.observations_used.values()) > 2.9 * views
+
+
+def test_three_blobs_not_on_a_line_or_split_evenly_are_not_a_wand():
+    assert order_three(np.array([[0.0, 0.0], [50.0, 0.4], [100.0, 0.0]]), SPACING) is None      # halfway
+    assert order_three(np.array([[0.0, 0.0], [30.0, 9.0], [100.0, 0.0]]), SPACING) is None      # off the line
+    first, middle, last = order_three(np.array([[100.0, 0.0], [71.0, 0.2], [0.0, 0.0]]), SPACING)
+    assert first.tolist() == [100.0, 0.0] and last.tolist() == [0.0, 0.0]
+    # spacings the other way round: the far end first
+    first, _, _ = order_three(np.array([[100.0, 0.0], [71.0, 0.2], [0.0, 0.0]]), (350.0, 150.0))
+    assert first.tolist() == [0.0, 0.0]
+
+
+@pytest.mark.parametrize(("wand_mm", "words"), [("250,250", "too alike"), ("150,0", "positive"),
+                                                ("1,2,3", "positive"), ("ten", "positive")])
+def test_wand_spacings_that_cannot_work_are_refused(wand_mm, words):
+    with pytest.raises(WandCalibrationError, match=rf"wand_mm: .*{words}.*fix: "):
+        wand_spacing(wand_mm)
+
+
+def test_calibrate_folder_with_a_three_marker_wand(tmp_path):
+    summary = write_simulation(tmp_path / "sim", cameras=4, seconds=0.05, rate_hz=30.0, width=640, height=512,
+                               wand_seconds=2.0, wand_mm=SPACING, seed=4, progress=False, l_frame_shots=1)
+    wand = np.load(summary["wand_truth"])
+    assert wand["points_mm"].shape == (60, 3, 3) and wand["wand_mm"].tolist() == list(SPACING)
+    out = tmp_path / "calibrated.yaml"
+    result = calibrate_folder(summary["wand_dir"], "150,350", summary["intrinsics"], out,
+                              background_dir=summary["background_dir"], progress=False)
+    assert result["wand_mm"] == list(SPACING) and max(result["reprojection_px"].values()) < 0.5
+    cameras = load_cameras(out)
+    assert centre_error_mm(cameras, load_cameras(summary["cameras"])).max() < 10
