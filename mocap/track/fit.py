@@ -61,6 +61,54 @@ def fit_about(pivot: np.ndarray, local: np.ndarray, observed: np.ndarray, prior:
     return minimal_rotation(predicted.sum(axis=0), seen.sum(axis=0)) @ prior
 
 
+def minimal_rotations(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """`minimal_rotation` for (n, 3) pairs of directions at once."""
+    a = a / np.linalg.norm(a, axis=1, keepdims=True)
+    b = b / np.linalg.norm(b, axis=1, keepdims=True)
+    axis = np.cross(a, b)
+    s = np.linalg.norm(axis, axis=1)
+    c = np.einsum("ni,ni->n", a, b)
+    k = _skew(axis / np.where(s < 1e-9, 1.0, s)[:, None])
+    out = np.eye(3) + s[:, None, None] * k + (1 - c)[:, None, None] * (k @ k)
+    for n in np.flatnonzero(s < 1e-9):           # (anti)parallel: the loop form handles the half turn
+        out[n] = minimal_rotation(a[n], b[n])
+    return out
+
+
+def fit_about_all(pivot: np.ndarray, local: np.ndarray, observed: np.ndarray, group: np.ndarray,
+                  prior: np.ndarray) -> np.ndarray:
+    """`fit_about` for several segments at once: ``pivot`` (n, 3) and ``prior`` (n, 3, 3) per segment, ``local``
+    and ``observed`` (m, 3) per marker, ``group`` (m,) the segment (0..n-1) each marker belongs to. One batched
+    SVD instead of one per segment; segments whose markers leave the twist open fall back to the prior's twist.
+
+    >>> import numpy as np
+    >>> from scipy.spatial.transform import Rotation
+    >>> turns = Rotation.from_rotvec([[0.2, 0.1, -0.4], [1.0, 0, 0]]).as_matrix()
+    >>> local = np.array([[0, 100.0, 0], [30, 200, 10], [0, 0, 150.0]])
+    >>> group = np.array([0, 0, 1])
+    >>> pivots = np.array([[1.0, 2, 3], [4, 5, 6]])
+    >>> seen = pivots[group] + np.einsum("mij,mj->mi", turns[group], local)
+    >>> fitted = fit_about_all(pivots, local, seen, group, np.tile(np.eye(3), (2, 1, 1)))
+    >>> bool(np.allclose(fitted[0], turns[0])), bool(np.allclose(fitted[1] @ local[2], turns[1] @ local[2]))
+    (True, True)
+    """
+    n = len(pivot)
+    seen = observed - pivot[group]
+    # Sums over each segment's markers as one product with a (segment, marker) indicator matrix.
+    member = np.zeros((n, len(group)))
+    member[group, np.arange(len(group))] = 1.0
+    covariance = (member @ (seen[:, :, None] * local[:, None, :]).reshape(-1, 9)).reshape(n, 3, 3)
+    u, singular, vt = np.linalg.svd(covariance)
+    flip = np.linalg.det(u @ vt) < 0
+    u[flip, :, 2] *= -1
+    rotation = u @ vt
+    line = (member.sum(axis=1) < 2) | ~(singular[:, 1] > DEGENERATE * singular[:, 0])
+    if line.any():
+        predicted = member @ (prior[group] @ local[:, :, None])[:, :, 0]
+        rotation[line] = minimal_rotations(predicted[line], (member @ seen)[line]) @ prior[line]
+    return rotation
+
+
 def fit_free(local: np.ndarray, observed: np.ndarray, prior: np.ndarray, prior_origin: np.ndarray
              ) -> tuple[np.ndarray, np.ndarray]:
     """Rotation and origin of a free segment (the root) from its seen markers, with ``observed ≈ o + R @ local``."""
@@ -78,6 +126,12 @@ def fit_free(local: np.ndarray, observed: np.ndarray, prior: np.ndarray, prior_o
         a, b = (local[-1] - local[0]) @ prior.T, observed[-1] - observed[0]
         rotation = minimal_rotation(a, b) @ prior
     return rotation, oc - rotation @ lc
+
+
+# A vector's cross-product matrix, flattened row by row: which component goes where, and with which sign (negated:
+# the final fit's Jacobian blocks are -[v]x).
+_SKEW_INDEX = np.array([0, 2, 1, 2, 0, 0, 1, 0, 0])
+_MINUS_SKEW_SIGN = -np.array([0.0, -1, 1, 1, 0, -1, -1, 1, 0])
 
 
 def _skew(v: np.ndarray) -> np.ndarray:
@@ -177,7 +231,7 @@ def rotate_all(delta: np.ndarray, world: np.ndarray) -> np.ndarray:
 
 def log_all(rotations: np.ndarray) -> np.ndarray:
     """(S, 3, 3) rotations -> (S, 3) rotation vectors (batched matrix logarithm, for angles below 180 degrees)."""
-    cosine = np.clip((np.trace(rotations, axis1=1, axis2=2) - 1) / 2, -1.0, 1.0)
+    cosine = np.clip((rotations[:, 0, 0] + rotations[:, 1, 1] + rotations[:, 2, 2] - 1) / 2, -1.0, 1.0)
     angle = np.arccos(cosine)
     axis = np.stack([rotations[:, 2, 1] - rotations[:, 1, 2], rotations[:, 0, 2] - rotations[:, 2, 0],
                      rotations[:, 1, 0] - rotations[:, 0, 1]], axis=1)
@@ -208,13 +262,15 @@ def refine_posture(model: TrackingModel, world: np.ndarray, root_origin: np.ndar
     diagonal = np.diag_indices(width)
     jacobian = np.zeros((3 * model.markers, width))
     jacobian[np.arange(3 * model.markers), width - 3 + np.tile(np.arange(3), model.markers)] = 1.0
+    offset = model.offset_mm[:, :, None]
+    local = model.marker_local_mm[:, :, None]
     for _ in range(iterations):
-        origin = model.origins_from_world(world, root_origin)
-        own = np.einsum("mij,mj->mi", world[seg], model.marker_local_mm)
+        joint_vector = (world[model._parent_or_self] @ offset)[:, :, 0]
+        origin = root_origin + model._ancestry @ joint_vector
+        own = (world[seg] @ local)[:, :, 0]
         residual = (origin[seg] + own - seen_mm)[seen].ravel()
-        joint_vector = np.einsum("sij,sj->si", world[model._parent_or_self], model.offset_mm)
-        jacobian.flat[own_index] = -_skew(own).ravel()
-        jacobian.flat[chain_index] = -_skew(joint_vector[chain_child]).ravel()
+        jacobian.flat[own_index] = (own[:, _SKEW_INDEX] * _MINUS_SKEW_SIGN).ravel()
+        jacobian.flat[chain_index] = (joint_vector[chain_child][:, _SKEW_INDEX] * _MINUS_SKEW_SIGN).ravel()
         used = jacobian[rows]
         lhs = used.T @ used
         lhs[diagonal] += prior_mm_per_rad ** 2
@@ -234,9 +290,9 @@ def _pull_to_joints(model: TrackingModel, world: np.ndarray, target: np.ndarray,
     frame; steps d move it to e + d_k - d_p (`TrackingModel.joint_difference`). A joint prior, not a world one:
     a hand whose forearm turned keeps its wrist angle, rather than being held where the prediction put it."""
     parent = model._parent_or_self
-    expected = np.einsum("sij,sjk->sik", np.einsum("sij,skj->sik", world[parent], target[parent]), target)
+    expected = world[parent] @ target[parent].transpose(0, 2, 1) @ target
     expected[model.root] = target[model.root]
-    error = log_all(np.einsum("sij,skj->sik", world, expected)).ravel()
+    error = log_all(world @ expected.transpose(0, 2, 1)).ravel()
     rotations = len(error)
     lhs[:rotations, :rotations] += pull * model.joint_difference_gram
     rhs[:rotations] -= pull * (error @ model.joint_difference)

@@ -39,15 +39,16 @@ class InverseKinematics:
 
     def __init__(self, model: TrackingModel) -> None:
         self.model = model
-        self.joint_seen: list[np.ndarray | None] = [None] * model.segments   # last joint rotation seen whole
+        self.joint_seen = np.tile(np.eye(3), (model.segments, 1, 1))            # last joint rotation seen whole
+        self.joint_ever_seen = np.zeros(model.segments, dtype=bool)             # ... if it ever was
         self.joint_age = np.zeros(model.segments, dtype=int)                   # ... this many frames ago
         self.joint_motion = JointMotion(twist_axes(model))
 
     def remember(self, relative: np.ndarray, both: np.ndarray) -> None:
         """After a frame: joint rotations (S, 3, 3), and ``both`` (S,) where both sides of the joint were
         measured."""
-        for k in np.flatnonzero(both):
-            self.joint_seen[k] = relative[k]
+        self.joint_seen[both] = relative[both]
+        self.joint_ever_seen |= both
         self.joint_age = np.where(both, 0, self.joint_age + 1)
         self.joint_motion.update(relative, both)
 
@@ -91,9 +92,9 @@ class InverseKinematics:
 
     def joint_prior(self, k: int, predicted: np.ndarray) -> JointPrior:
         """Joint ``k`` as last seen whole (else as predicted), held as firmly as its learned motion allows."""
-        seen = self.joint_seen[k]
         twist, swing = self.joint_motion.weights_mm_per_rad(k, int(self.joint_age[k]) + 1)
-        return JointPrior(seen if seen is not None else predicted, self.joint_motion.axes[k], twist, swing)
+        return JointPrior(self.joint_seen[k] if self.joint_ever_seen[k] else predicted, self.joint_motion.axes[k],
+                          twist, swing)
 
 
 def twist_axes(model: TrackingModel) -> np.ndarray:

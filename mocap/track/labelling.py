@@ -28,11 +28,19 @@ from __future__ import annotations
 
 import numpy as np
 
+from mocap.track.fit import fit_about_all
 from mocap.track.inverse_kinematics import InverseKinematics
 from mocap.track.model import TrackingModel
 from mocap.track.posture import MEASURED, Estimate
 from mocap.track.segment_fit import SegmentFitter
-from mocap.track.tolerances import PAIR_TOL_MM, REACQUIRE_FRAMES, REACQUIRE_MAX_TURN_DEG
+from mocap.track.tolerances import (
+    PAIR_TOL_MM,
+    PRUNE_DEG,
+    REACQUIRE_FRAMES,
+    REACQUIRE_MAX_TURN_DEG,
+    SEARCH_SHELL_TOL_MM,
+    SKIP_FIT_MM,
+)
 
 
 class AdjacentPairs:
@@ -68,39 +76,144 @@ class LabellingPass:
         self.fitter = fitter
         self.inverse_kinematics = inverse_kinematics
         self.adjacent = AdjacentPairs(model, fitter)
-        self.order = list(range(model.segments))           # the skeleton lists parents first
+        self._has_children = np.array([bool(c) for c in model.children])
+        self._has_markers = np.array([len(m) > 0 for m in model.segment_markers])
 
     def run(self, points: np.ndarray, world: np.ndarray, origin: np.ndarray, marker_unseen: np.ndarray,
             last_world: np.ndarray | None, target: np.ndarray | None) -> Estimate:
         """Label ``points`` (n, 3) from the predicted posture (``world``, ``origin``). ``marker_unseen`` counts the
         frames each marker has gone unlabelled; ``last_world`` is the last frame's posture; inverse kinematics
-        writes what it solves into ``target``, the final fit's pull."""
+        writes what it solves into ``target``, the final fit's pull.
+
+        The tree is walked a level at a time (a level's segments hang only on segments already fitted): the
+        level's joints follow their parents at once, the segments whose every marker has a point beyond doubt
+        are taken (and posed) together, and only the rest go through the per-segment hypothesis search."""
         model = self.model
         state = Estimate(model, world, origin, len(points))
         predicted_markers = model.marker_positions(world, origin)
         distance = np.linalg.norm(predicted_markers[:, None, :] - points[None, :, :], axis=2) if len(points) \
             else np.zeros((model.markers, 0))
         self.fitter.prepare(points, distance)
+        quick, partial, far = self._easy_segments(distance)
         done = np.zeros(model.segments, dtype=bool)
-        for k in self.order:
-            if done[k]:
+        for level in model.levels:
+            todo = level[~done[level]]
+            if not len(todo):
                 continue
-            p = model.parent[k]
-            if p >= 0:
-                # The joint follows the parent as fitted now; the segment keeps its predicted joint rotation.
-                self._follow_parent(state, k, world[p].T @ world[k])
-            pivot = state.origin[k] if p >= 0 else None
-            fitted = self.fitter.fit_segment(state, k, points, distance, pivot, gated=True, prior=state.world[k].copy())
-            done[k] = True
-            if not fitted and p >= 0:
-                # Its children come later in the order and follow whatever this segment becomes.
-                for child in model.children[k]:
-                    if self.inverse_kinematics.solve(state, k, child, points, distance, self.fitter, last_world,
-                                                      target):
-                        done[child] = True
+            inner = todo[model.parent[todo] >= 0]
+            if len(inner):
+                # The joints follow the parents as fitted now; the segments keep their predicted joint rotations.
+                self._follow_parents(state, inner, world)
+            taken = self._take_easy(state, todo[quick[todo]], partial, far, points)
+            done[taken] = True
+            for k in todo[~done[todo]]:
+                p = model.parent[k]
+                pivot = state.origin[k] if p >= 0 else None
+                fitted = self.fitter.fit_segment(state, k, points, distance, pivot, gated=True,
+                                                 prior=state.world[k].copy())
+                done[k] = True
+                if not fitted and p >= 0:
+                    # Its children come in the next level and follow whatever this segment becomes.
+                    for child in model.children[k]:
+                        if self.inverse_kinematics.solve(state, k, child, points, distance, self.fitter,
+                                                          last_world, target):
+                            done[child] = True
         self._reacquire(state, points, marker_unseen)
         self.adjacent.check(state)
         return state
+
+    def _easy_segments(self, distance: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """The usual case, checked for all segments at once: (S,) segments whose every marker either has a point
+        beyond doubt (`SegmentFitter.prepare`) or no point within the gate at all (hidden), with at least one of
+        the first kind, whose points keep the segment's distance table; (S,) which of them have a hidden marker;
+        (S,) which have children and a point SKIP_FIT_MM or more from its prediction. For such a segment the
+        hypothesis search has one hypothesis, these points, so it is skipped."""
+        model = self.model
+        easy = self.fitter.easy
+        none = np.zeros(model.segments, dtype=bool)
+        if easy is None or distance.shape[1] < 2:
+            return none, none, none
+        seen = easy >= 0
+        hidden = ~seen & (distance.min(axis=1) >= self.fitter.gate_mm)
+        count = model.segments
+        quick = np.bincount(model.marker_segment[~seen & ~hidden], minlength=count) == 0
+        quick &= np.bincount(model.marker_segment[seen], minlength=count) > 0
+        first, second = easy[model.pair_first], easy[model.pair_second]
+        both = (first >= 0) & (second >= 0)
+        miss = np.abs(self.fitter.pair[first[both], second[both]] - model.pair_table_mm[both]) > PAIR_TOL_MM
+        quick &= np.bincount(model.pair_segment[both][miss], minlength=count) == 0
+        partial = quick & (np.bincount(model.marker_segment[hidden], minlength=count) > 0)
+        off = np.flatnonzero(seen)
+        off = off[distance[off, easy[off]] >= SKIP_FIT_MM]
+        far = (np.bincount(model.marker_segment[off], minlength=count) > 0) & self._has_children
+        return quick, partial, far
+
+    def _take_easy(self, state: Estimate, segments: np.ndarray, partial: np.ndarray, far_segments: np.ndarray,
+                   points: np.ndarray) -> np.ndarray:
+        """Label ``segments`` (of one level, each quick in `_easy_segments`) with their points beyond doubt, unless
+        a segment fitted before took one of them. As the per-segment fit would: a segment with children is posed
+        from its points when its prediction misses by SKIP_FIT_MM or more (its children turn about its distal
+        joints; the final fit poses the rest), and a segment with hidden markers is posed and must lie within
+        PRUNE_DEG of its prediction. Returns the segments taken; the others go through the full search."""
+        if not len(segments):
+            return segments
+        model, easy = self.model, self.fitter.easy
+        assert easy is not None
+        wanted = np.zeros(model.segments, dtype=bool)
+        wanted[segments] = True
+        markers = np.flatnonzero(wanted[model.marker_segment] & (easy >= 0))
+        clash = state.claimed[easy[markers]]
+        if clash.any():
+            wanted[model.marker_segment[markers[clash]]] = False
+            segments = segments[wanted[segments]]
+            markers = markers[wanted[model.marker_segment[markers]]]
+            if not len(segments):
+                return segments
+        far = far_segments[segments]
+        posed = far | partial[segments]
+        accept = np.ones(len(segments), dtype=bool)
+        if posed.any():
+            chosen_segments = segments[posed]
+            prior = state.world[chosen_segments]
+            rotation = np.empty((len(chosen_segments), 3, 3))
+            root_origin = {}
+            root = model.parent[chosen_segments] < 0
+            for n in np.flatnonzero(root):
+                k = chosen_segments[n]
+                mine = markers[model.marker_segment[markers] == k]
+                rotation[n], root_origin[n] = self.fitter.pose(None, model.marker_local_mm[mine], points[easy[mine]],
+                                                               prior[n], state.origin[k])
+            if (~root).any():
+                inner = chosen_segments[~root]
+                slot = np.full(model.segments, -1)
+                slot[inner] = np.arange(len(inner))
+                mine = markers[slot[model.marker_segment[markers]] >= 0]
+                rotation[~root] = fit_about_all(state.origin[inner], model.marker_local_mm[mine], points[easy[mine]],
+                                                slot[model.marker_segment[mine]], prior[~root])
+            turned = np.degrees(np.arccos(np.clip((np.einsum("nij,nij->n", rotation, prior) - 1) / 2, -1.0, 1.0)))
+            accept[posed] = ~partial[chosen_segments] | (turned <= PRUNE_DEG)
+            write = far[posed] & accept[posed]
+            state.world[chosen_segments[write]] = rotation[write]
+            for n, origin in root_origin.items():
+                if write[n]:
+                    state.origin[chosen_segments[n]] = origin
+        if not accept.all():
+            segments = segments[accept]
+            kept = np.zeros(model.segments, dtype=bool)
+            kept[segments] = True
+            markers = markers[kept[model.marker_segment[markers]]]
+        chosen = easy[markers]
+        state.status[segments] = MEASURED
+        state.labels[markers] = chosen
+        state.claimed[chosen] = True
+        return segments
+
+    def _follow_parents(self, state: Estimate, segments: np.ndarray, predicted: np.ndarray) -> None:
+        """``segments`` (of one level) keep their predicted joint rotations under their parents as fitted now."""
+        p = self.model.parent[segments]
+        relative = predicted[p].transpose(0, 2, 1) @ predicted[segments]
+        state.world[segments] = state.world[p] @ relative
+        state.origin[segments] = state.origin[p] + (state.world[p] @ self.model.offset_mm[segments][:, :, None])[..., 0]
 
     def _follow_parent(self, state: Estimate, k: int, relative: np.ndarray) -> None:
         p = self.model.parent[k]
@@ -124,6 +237,14 @@ class LabellingPass:
             got = int((mine >= 0).sum())
             stale_markers = int((marker_unseen[markers] >= REACQUIRE_FRAMES).sum())
             if got == len(markers) or stale_markers == 0 or got >= 2 + stale_markers:
+                continue
+            # The search needs got + 1 markers (and two): besides its own, a point no one took on one of its
+            # markers' shells around the joint. Without one the search cannot succeed, so it is not run.
+            pivot = state.origin[p] + state.world[p] @ model.offset_mm[k]
+            free = points[~state.claimed] - pivot
+            shell = np.abs(np.sqrt(np.einsum("ni,ni->n", free, free))[None, :] - model.radius_mm[markers][:, None])
+            on_shell = int((shell < SEARCH_SHELL_TOL_MM).any(axis=0).sum())
+            if on_shell == 0 or on_shell + got < 2:
                 continue
             kept = (state.world[k].copy(), state.status[k], mine.copy())
             state.release(markers)

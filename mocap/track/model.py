@@ -105,6 +105,13 @@ class TrackingModel:
     chain_children: np.ndarray = field(default_factory=lambda: np.zeros(0, int))
     jacobian_layout: tuple = ()
     _parent_or_self: np.ndarray = field(default_factory=lambda: np.zeros(0, int), repr=False)
+    levels: list[np.ndarray] = field(default_factory=list, repr=False)   # segments by depth, the root(s) first
+    # Every segment's distance table as flat arrays (marker pairs on one segment, first < second), so one frame's
+    # table checks run as one array operation across segments.
+    pair_first: np.ndarray = field(default_factory=lambda: np.zeros(0, int), repr=False)
+    pair_second: np.ndarray = field(default_factory=lambda: np.zeros(0, int), repr=False)
+    pair_segment: np.ndarray = field(default_factory=lambda: np.zeros(0, int), repr=False)
+    pair_table_mm: np.ndarray = field(default_factory=lambda: np.zeros(0), repr=False)
     _ancestry: np.ndarray = field(default_factory=lambda: np.zeros((0, 0)), repr=False)
     joint_difference: np.ndarray = field(default_factory=lambda: np.zeros((0, 0)), repr=False)
     joint_difference_gram: np.ndarray = field(default_factory=lambda: np.zeros((0, 0)), repr=False)
@@ -133,6 +140,25 @@ class TrackingModel:
         self.jacobian_layout = (blocks(np.arange(self.markers), self.marker_segment),
                                 blocks(self.chain_markers, self.chain_parents), self.chain_children, width)
         self._parent_or_self = np.where(self.parent < 0, np.arange(self.segments), self.parent)
+        # Segments by their depth in the tree: a level's segments hang only on the level above, so forward
+        # kinematics and the labelling pass handle a whole level in one array operation.
+        depth = np.zeros(self.segments, dtype=int)
+        for k in range(self.segments):
+            c = k
+            while self.parent[c] >= 0:
+                depth[k] += 1
+                c = int(self.parent[c])
+        self.levels = [np.flatnonzero(depth == d) for d in range(int(depth.max()) + 1)]
+        first, second = [], []
+        for markers in self.segment_markers:
+            low, high = np.triu_indices(len(markers), 1)
+            first.append(markers[low])
+            second.append(markers[high])
+        self.pair_first = np.concatenate(first).astype(int)
+        self.pair_second = np.concatenate(second).astype(int)
+        self.pair_segment = self.marker_segment[self.pair_first]
+        self.pair_table_mm = np.linalg.norm(self.marker_local_mm[self.pair_first]
+                                            - self.marker_local_mm[self.pair_second], axis=1)
         # (3S, 3S): a step in world rotations (3 per segment) changes joint k's rotation by d_k - d_parent; the
         # root's own row is its world rotation. The final fit's joint prior is built from it.
         self.joint_difference = np.eye(3 * self.segments)
@@ -158,20 +184,18 @@ class TrackingModel:
         """
         world = np.empty_like(relative)
         origin = np.empty((self.segments, 3))
-        for k in range(self.segments):
-            p = self.parent[k]
-            if p < 0:
-                world[k] = root_rotation
-                origin[k] = root_position_mm
-            else:
-                world[k] = world[p] @ relative[k]
-                origin[k] = origin[p] + world[p] @ self.offset_mm[k]
+        world[self.levels[0]] = root_rotation
+        origin[self.levels[0]] = root_position_mm
+        for level in self.levels[1:]:
+            p = self.parent[level]
+            world[level] = world[p] @ relative[level]
+            origin[level] = origin[p] + (world[p] @ self.offset_mm[level][:, :, None])[:, :, 0]
         return world, origin
 
     def marker_positions(self, world: np.ndarray, origin: np.ndarray) -> np.ndarray:
         """(M, 3) world positions of every marker for a pose."""
         seg = self.marker_segment
-        return origin[seg] + np.einsum("mij,mj->mi", world[seg], self.marker_local_mm)
+        return origin[seg] + (world[seg] @ self.marker_local_mm[:, :, None])[:, :, 0]
 
     def poi_positions(self, world: np.ndarray, origin: np.ndarray) -> np.ndarray:
         """(P, 3) world positions of every point of interest (reference 4.3.3)."""
@@ -180,13 +204,13 @@ class TrackingModel:
 
     def relative_from_world(self, world: np.ndarray) -> np.ndarray:
         """Joint rotations (S, 3, 3) from world rotations; the root's entry stays its world rotation."""
-        relative = np.einsum("sji,sjk->sik", world[self._parent_or_self], world)
+        relative = world[self._parent_or_self].transpose(0, 2, 1) @ world
         relative[self.root] = world[self.root]
         return relative
 
     def origins_from_world(self, world: np.ndarray, root_origin_mm: np.ndarray) -> np.ndarray:
         """(S, 3) origins from world rotations: the root's origin plus the joint vectors down each chain."""
-        joint_vector = np.einsum("sij,sj->si", world[self._parent_or_self], self.offset_mm)
+        joint_vector = (world[self._parent_or_self] @ self.offset_mm[:, :, None])[:, :, 0]
         return root_origin_mm + self._ancestry @ joint_vector
 
 

@@ -37,7 +37,6 @@ True
 from __future__ import annotations
 
 import numpy as np
-from scipy.spatial.transform import Rotation
 
 from mocap.track.fit import refine_posture
 from mocap.track.inverse_kinematics import InverseKinematics
@@ -46,6 +45,7 @@ from mocap.track.labelling import LabellingPass
 from mocap.track.model import TrackingModel
 from mocap.track.posture import INVERSE_KINEMATICS, MEASURED, PREDICTED, Estimate, TrackedFrame
 from mocap.track.predict import PosturePredictor
+from mocap.track.rotations import matrices_from_quaternions, quaternions_from_matrices
 from mocap.track.search import CloudSearch
 from mocap.track.segment_fit import SegmentFitter
 from mocap.track.tolerances import (
@@ -144,7 +144,7 @@ class Tracker:
         both = self._has_parent & measured & measured[self._parent_or_self]
         self.inverse_kinematics.remember(frame.relative, both)
         if frame.tracking:
-            quats = Rotation.from_matrix(frame.relative).as_quat()
+            quats = quaternions_from_matrices(frame.relative)
             # A segment seen by fewer than two markers (or not at all) has a joint rotation partly guessed: it is
             # predicted to hold still rather than to keep turning, or its unseen twist would drift away.
             seen = np.bincount(self.model.marker_segment[frame.observed], minlength=self.model.segments)
@@ -154,7 +154,7 @@ class Tracker:
 
     def _predicted_pose(self) -> tuple[np.ndarray, np.ndarray]:
         quats, root_position = self.predictor.predict()
-        relative = Rotation.from_quat(quats).as_matrix()
+        relative = matrices_from_quaternions(quats)
         return self.model.forward(relative, relative[self._root], root_position)
 
     def _guess(self, points: int) -> Estimate:
