@@ -379,15 +379,20 @@ def time_per_frame(frames: int = 120, seed: int = 100, width: int = WIDTH, heigh
     R, t = _rigid_to_truth(cameras, truth)
     tracker = Tracker(TrackingModel.from_skeleton(truth_skeleton(trial.body, trial.layout)))
     ms_2d, ms_3d, ms_base, ms_track, ms_single, acc = [], [], [], [], [], _new()
+    cpu_2d: list[float] = []
+    cpu_3d: list[float] = []
+    cpu_track: list[float] = []
     with one_core():
         for f in _bar(range(frames), "2D + 3D, one core", frames):
-            started = time.perf_counter()
+            started, cpu_started = time.perf_counter(), time.thread_time()
             views = [b.centres_px for b in detect_blobs_many(images[f], options)]
-            middle = time.perf_counter()
+            middle, cpu_middle = time.perf_counter(), time.thread_time()
             points = reconstructor.reconstruct(views).points_mm
-            done = time.perf_counter()
+            done, cpu_done = time.perf_counter(), time.thread_time()
             ms_2d.append((middle - started) * 1000)
             ms_3d.append((done - middle) * 1000)
+            cpu_2d.append((cpu_middle - cpu_started) * 1000)
+            cpu_3d.append((cpu_done - cpu_middle) * 1000)
             started = time.perf_counter()
             for image in images[f]:
                 components_baseline(image)
@@ -396,9 +401,10 @@ def time_per_frame(frames: int = 120, seed: int = 100, width: int = WIDTH, heigh
             for image, o in zip(images[f], options, strict=True):
                 detect_blobs(image, o)
             ms_single.append((time.perf_counter() - started) * 1000)
-            started = time.perf_counter()
+            started, cpu_started = time.perf_counter(), time.thread_time()
             tracker.step(points)
             ms_track.append((time.perf_counter() - started) * 1000)
+            cpu_track.append((time.thread_time() - cpu_started) * 1000)
             seen_by = sum(visible_centres(c, exact[f], capsules[f])[1].astype(int) for c in truth)
             _score(points @ R.T + t, exact[f], seen_by >= 2, acc)
     total = np.array(ms_2d) + np.array(ms_3d)
@@ -413,6 +419,13 @@ def time_per_frame(frames: int = 120, seed: int = 100, width: int = WIDTH, heigh
             "baseline_connected_components_ms_four_images_median": _round(np.median(ms_base), 3),
             "baseline_over_ours_2d": _round(np.median(ms_base) / np.median(ms_2d), 2),
             "ms_2d_one_image_at_a_time_median": _round(np.median(ms_single), 3),
+            # CPU time of the thread (time.thread_time): on a busy machine wall time adds the time the process
+            # waited for a core; this does not (cache and memory contention still count).
+            "cpu_ms_2d_median": _round(np.median(cpu_2d), 3), "cpu_ms_3d_median": _round(np.median(cpu_3d), 3),
+            "cpu_ms_2d_plus_3d_median": _round(np.median(np.array(cpu_2d) + np.array(cpu_3d)), 3),
+            "cpu_tracker_ms_median": _round(np.median(cpu_track), 3),
+            "cpu_optical_over_tracker_median": _round(np.median(np.array(cpu_2d) + np.array(cpu_3d))
+                                                      / np.median(cpu_track), 3),
             "rendered_images_3d": _figures(acc), "goal_ms": 4.0}
 
 

@@ -38,6 +38,7 @@ as `cv2.projectPoints` gives them; `mocap.optical.cameras.Camera.undistort_px` u
 """
 from __future__ import annotations
 
+import functools
 import threading
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
@@ -310,6 +311,7 @@ def _threshold(image: np.ndarray, threshold: int, slot: int) -> np.ndarray:
     return binary
 
 
+@functools.lru_cache(maxsize=64)     # BlobOptions hash by identity (eq=False): one tuple per options object
 def _settings(options: BlobOptions) -> tuple[object, ...]:
     """Everything of ``options`` but the mask."""
     return tuple(getattr(options, name) for name in _SETTINGS)

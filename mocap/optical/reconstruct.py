@@ -159,25 +159,33 @@ _SMALL_MATCHING = 12     # edges of a group up to which the matching is searched
 
 def _small_matching(edges: list[tuple[float, int, int]]) -> list[tuple[int, int]]:
     """Maximum-cardinality, least-cost matching of a few (cost, u, v) edges, sorted by cost, by exhaustive
-    depth-first search."""
-    best: list[Any] = [0, 0.0, []]
+    depth-first search (each edge taken, then left out; the first best found kept).
 
-    def search(i: int, used: set[int], picked: list[tuple[int, int]], total: float) -> None:
-        if len(picked) > best[0] or (len(picked) == best[0] and total < best[1]):
-            best[:] = [len(picked), total, picked.copy()]
-        if i == len(edges) or len(picked) + len(edges) - i < best[0]:
+    The blobs used are one integer's bits, not a set: the search runs a few hundred steps a frame, and set
+    updates and ``len`` calls were most of its time (a quarter of the 3D step's)."""
+    count = len(edges)
+    bit = {node: 1 << k for k, node in enumerate(sorted({n for _, u, v in edges for n in (u, v)}))}
+    masks = [bit[u] | bit[v] for _, u, v in edges]
+    costs = [cost for cost, _, _ in edges]
+    best_count, best_total = 0, 0.0
+    best_picked: tuple[int, ...] = ()
+    picked: list[int] = []
+
+    def search(i: int, used: int, taken: int, total: float) -> None:
+        nonlocal best_count, best_total, best_picked
+        if taken > best_count or (taken == best_count and total < best_total):
+            best_count, best_total, best_picked = taken, total, tuple(picked)
+        if i == count or taken + count - i < best_count:
             return
-        cost, u, v = edges[i]
-        if u not in used and v not in used:
-            used.update((u, v))
-            picked.append((u, v))
-            search(i + 1, used, picked, total + cost)
+        mask = masks[i]
+        if not used & mask:
+            picked.append(i)
+            search(i + 1, used | mask, taken + 1, total + costs[i])
             picked.pop()
-            used.difference_update((u, v))
-        search(i + 1, used, picked, total)
+        search(i + 1, used, taken, total)
 
-    search(0, set(), [], 0.0)
-    return list(best[2])
+    search(0, 0, 0, 0.0)
+    return [(edges[i][1], edges[i][2]) for i in best_picked]
 
 
 def _grow_matching(edges: list[tuple[float, int, int]], graph: dict[int, dict[int, tuple[float, int]]],

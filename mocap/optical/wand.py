@@ -198,7 +198,7 @@ MIN_SPACING_CONTRAST = 0.1   # a three-marker wand's spacings must differ by thi
 COLLINEAR_PX = 1.5           # the middle blob may lie this far off the line of the ends (or 2 % of their distance)
 
 
-def wand_spacing(wand_mm: float | Sequence[float], where: str = "wand_mm") -> tuple[float, ...]:
+def wand_spacing(wand_mm: float | Sequence[float] | str, where: str = "wand_mm") -> tuple[float, ...]:
     """The wand's spacings (mm): one length (two markers), or the first end to the middle marker and the middle
     to the last end (three markers, unequal so the ends are told apart). Refused with the fix otherwise.
 
