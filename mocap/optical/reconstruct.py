@@ -944,13 +944,19 @@ class Reconstructor:
         offsets = np.concatenate([[0], np.cumsum(sizes)])
         cams = np.sort(np.argsort(seeds < 0, axis=1, kind="stable")[:, :2], axis=1)     # the two cameras of a seed
         rows = np.arange(len(seeds))
-        a = (seeds[rows, cams[:, 0]] + offsets[cams[:, 0]]).tolist()
-        b = (seeds[rows, cams[:, 1]] + offsets[cams[:, 1]]).tolist()
+        a_nodes = seeds[rows, cams[:, 0]] + offsets[cams[:, 0]]
+        b_nodes = seeds[rows, cams[:, 1]] + offsets[cams[:, 1]]
+        # A seed whose two blobs have no other seed is a group of its own, matched as it is: most seeds are, and
+        # they are taken in one array operation; the graph is built of the rest only (same groups, same order).
+        degree = np.bincount(np.concatenate([a_nodes, b_nodes]), minlength=int(offsets[-1]))
+        alone = (degree[a_nodes] == 1) & (degree[b_nodes] == 1)
+        picked: list[int] = rows[alone].tolist()
+        shared = ~alone
         graph: dict[int, dict[int, tuple[float, int]]] = {}
-        for u, v, d, k in zip(a, b, cost.tolist(), rows.tolist(), strict=True):
+        for u, v, d, k in zip(a_nodes[shared].tolist(), b_nodes[shared].tolist(), cost[shared].tolist(),
+                              rows[shared].tolist(), strict=True):
             graph.setdefault(u, {})[v] = (d, k)
             graph.setdefault(v, {})[u] = (d, k)
-        picked: list[int] = []
         seen: set[int] = set()
         for start in graph:
             if start in seen:
