@@ -151,3 +151,17 @@ def test_simulate_help_says_how_big_a_run_gets(capsys) -> None:
         main(["simulate", "--help"])
     text = " ".join(capsys.readouterr().out.split())
     assert "GB" in text and "default 2" in text
+
+
+def test_a_three_marker_wand_with_even_spacings_is_refused(tmp_path, capsys) -> None:
+    (tmp_path / "wand" / "cam1").mkdir(parents=True)
+    status = main(["calibrate", str(tmp_path / "wand"), "--wand-mm", "250,250", "--out", str(tmp_path / "c.yaml")])
+    one_line_error(capsys.readouterr().err, "calibrate:", "too alike", "fix:")
+    assert status == 2 and not (tmp_path / "c.yaml").exists()
+
+
+def test_calibrate_without_intrinsics_needs_camera_folders(tmp_path, capsys) -> None:
+    (tmp_path / "wand").mkdir()
+    status = main(["calibrate", str(tmp_path / "wand"), "--wand-mm", "500", "--out", str(tmp_path / "c.yaml")])
+    one_line_error(capsys.readouterr().err, "calibrate:", "0 camera folder(s)", "--intrinsics")
+    assert status == 2
