@@ -37,6 +37,7 @@ if TYPE_CHECKING:
     from mocap.skeleton import Skeleton
     from mocap.track.session import TrackingSession
     from mocap.track.tracker import TrackedFrame
+    from mocap.track.worker import SessionProcess, TrackedResult
 
 log = logging.getLogger(__name__)
 
@@ -130,16 +131,23 @@ class SimulatedMarkers(FollowsPatient, Filter):
 
 
 class MocapTrackerNode(Filter):
-    """The skeleton tracker on a ``mocap.points`` stream; emits the movement signals and ``mocap.pose``."""
+    """The skeleton tracker on a ``mocap.points`` stream; emits the movement signals and ``mocap.pose``.
+
+    On a live clock the tracking runs in a child process (`mocap.track.worker.SessionProcess`): the graph thread
+    hands each frame over and emits what has come back at its next poll, so the tracker's Python never holds the
+    game's interpreter (and its render thread). On a stepped clock (tests, ``--autoplay``) each frame is waited
+    for, so a scripted run sees the same signals on any machine; ``process: false`` tracks in this process."""
     type_name = "mocap_tracker"
     description = "tracks a calibrated skeleton in mocap.points; emits gait, reach, head and pose signals"
     params = {"skeleton": Param(str, "", "skeleton YAML; empty: the one a simulated_markers input calibrates"),
               "walking_direction": Param(list, [], "treadmill direction in lab axes (default: where the subject "
                                                    "faced at calibration)"),
-              "floor_mm": Param(float, 0.0, "floor height in lab coordinates")}
+              "floor_mm": Param(float, 0.0, "floor height in lab coordinates"),
+              "process": Param(bool, True, "track in a child process (false: in the graph's thread)")}
 
     def open(self) -> None:
-        self.session: TrackingSession | None = None
+        self.session: TrackingSession | SessionProcess | None = None
+        self._announced = False
         if self.config["skeleton"]:
             from mocap.skeleton import SkeletonFileError, load_skeleton
             try:
@@ -147,13 +155,32 @@ class MocapTrackerNode(Filter):
             except SkeletonFileError as error:
                 raise NodeError(f"mocap_tracker: {error}") from error
 
+    def close(self) -> None:
+        remote = self._remote()
+        if remote is not None:
+            remote.close()
+        self.session = None
+
+    def _remote(self) -> SessionProcess | None:
+        """The child process tracking for this node, if it tracks in one."""
+        from mocap.track.worker import SessionProcess
+        session = getattr(self, "session", None)
+        return session if isinstance(session, SessionProcess) else None
+
     def _start(self, skeleton: Skeleton, source: str) -> None:
         from mocap.track.session import TrackingSession
         direction = self.config["walking_direction"] or None
+        self._skeleton_doc = skeleton.to_dict()
+        if self.config["process"]:
+            from mocap.track.model import TrackingModel
+            from mocap.track.worker import SessionProcess
+            TrackingModel.from_skeleton(skeleton, source)      # a skeleton it cannot track is refused here, now
+            self.session = SessionProcess(self._skeleton_doc, source=source, walking_direction=direction,
+                                          floor_mm=self.config["floor_mm"], history_frames=LIVE_HISTORY_FRAMES)
+            return
         # Live tracking runs for hours: keep the summary's last minute of frames, not every frame.
         self.session = TrackingSession(skeleton, source=source, walking_direction=direction,
                                        floor_mm=self.config["floor_mm"], history_frames=LIVE_HISTORY_FRAMES)
-        self._skeleton_doc = skeleton.to_dict()
 
     def on_sample(self, sample: Sample) -> None:
         if sample.stream == SKELETON:
@@ -172,8 +199,37 @@ class MocapTrackerNode(Filter):
         if self.session is None:
             self.dropped += 1          # points before any skeleton: nothing to track them with
             return
+        remote = self._remote()
+        if remote is None:
+            self._track_here(self.session, sample)
+            return
+        from input_plugins.clock import SteppedClock
+        stepped = isinstance(self.context.clock, SteppedClock)
+        self._emit_results(remote.submit(sample.time_s, sample.value, wait=stepped))
+
+    def poll(self, now_s: float) -> None:
+        remote = self._remote()
+        if remote is not None:
+            if remote.error and not remote.alive:
+                raise NodeError(f"mocap_tracker: {remote.error}")     # the graph reopens the node
+            self._emit_results(remote.results())
+
+    def _emit_results(self, results: list[TrackedResult]) -> None:
+        for result in results:
+            if result.dropped:
+                self.dropped += 1
+                continue
+            for name, value in result.values.items():
+                self.emit(Sample(result.time_s, name, value, unit_of(name)))
+            if result.pose is not None:
+                self.emit(Sample(result.time_s, "mocap.pose", result.pose))
+            self._announce(result.time_s)
+
+    def _track_here(self, session: TrackingSession | SessionProcess, sample: Sample) -> None:
+        from mocap.track.session import TrackingSession
+        assert isinstance(session, TrackingSession)
         try:
-            frame, values = self.session.feed(sample.time_s, sample.value)
+            frame, values = session.feed(sample.time_s, sample.value)
         except Exception:            # a tracking bug must not take the marker source down with it
             if not self.dropped:
                 log.exception("mocap_tracker: a frame failed; it is dropped (and counted)")
@@ -185,9 +241,14 @@ class MocapTrackerNode(Filter):
         for name, value in values.items():
             self.emit(Sample(sample.time_s, name, value, unit_of(name)))
         if frame.tracking:
-            self.emit(Sample(sample.time_s, "mocap.pose", pose_message(self.session, frame)))
-        if self.session.frames == 1:
-            self.emit(Sample(sample.time_s, SKELETON, self._skeleton_doc))
+            self.emit(Sample(sample.time_s, "mocap.pose", session.pose_message(frame)))
+        self._announce(sample.time_s)
+
+    def _announce(self, time_s: float) -> None:
+        """After the first tracked frame: the skeleton, for the avatar."""
+        if not self._announced:
+            self._announced = True
+            self.emit(Sample(time_s, SKELETON, self._skeleton_doc))
 
     def stats(self) -> dict:
         out = super().stats()
@@ -197,11 +258,5 @@ class MocapTrackerNode(Filter):
 
 
 def pose_message(session: TrackingSession, frame: TrackedFrame) -> dict[str, Any]:
-    """The posture for the avatar: root position (m, lab axes) and every segment's joint rotation as a
-    quaternion (x, y, z, w) in lab axes; plain lists, so it crosses the TCP wire."""
-    from scipy.spatial.transform import Rotation
-    quats = Rotation.from_matrix(frame.relative).as_quat()
-    names = session.model.segment_names
-    return {"root_m": [round(float(v) / 1000, 5) for v in frame.origin_mm[session.model.root]],
-            "joints": {name: [round(float(v), 6) for v in q] for name, q in zip(names, quats, strict=False)}}
-
+    """The posture for the avatar (`mocap.track.session.TrackingSession.pose_message`)."""
+    return session.pose_message(frame)

@@ -28,6 +28,7 @@ from mocap.parameters.movement import MovementParameters
 from mocap.poi import ensure_standard_pois
 from mocap.skeleton import Skeleton
 from mocap.track.model import TrackingModel
+from mocap.track.rotations import quaternions_from_matrices
 from mocap.track.tracker import TrackedFrame, Tracker
 
 MISMATCH_FRACTION = 0.3     # below this share of markers labelled over a whole file, the skeleton is suspect
@@ -71,6 +72,14 @@ class TrackingSession:
         if np.isfinite(frame.residual_mm):
             self._residuals.append(frame.residual_mm)
         return frame, values
+
+    def pose_message(self, frame: TrackedFrame) -> dict[str, Any]:
+        """The posture for the avatar: root position (m, lab axes) and every segment's joint rotation as a
+        quaternion (x, y, z, w) in lab axes; plain lists, so it crosses a pipe or the TCP wire."""
+        quats = quaternions_from_matrices(frame.relative)
+        return {"root_m": [round(float(v) / 1000, 5) for v in frame.origin_mm[self.model.root]],
+                "joints": {name: [round(float(v), 6) for v in q]
+                           for name, q in zip(self.model.segment_names, quats, strict=False)}}
 
     def summary(self) -> dict[str, Any]:
         ms = np.array(self.milliseconds) if self.milliseconds else np.zeros(1)
