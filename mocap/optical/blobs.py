@@ -146,12 +146,13 @@ def detect_blobs(image: np.ndarray, options: BlobOptions = DEFAULT_OPTIONS) -> B
     found = cv2.findNonZero(binary)
     if found is None:
         return _empty(stats)
-    xs, ys = np.asarray(found, dtype=np.int32).reshape(-1, 2).T.copy()
+    found = found.reshape(-1, 2)
+    xs, ys = found[:, 0].copy(), found[:, 1].copy()
     if options.mask is not None:
         if options.mask.shape != image.shape:
             raise ValueError(f"BlobOptions.mask: shape {options.mask.shape}, image {image.shape}; fix: a mask made "
                              "from this camera's images")
-        keep = ~options.mask[ys, xs]
+        keep = ~_flat_mask(options).take(ys * np.int32(width) + xs)
         stats["masked_px"] = int(len(xs) - np.count_nonzero(keep))
         xs = xs[keep]
         ys = ys[keep]
@@ -229,17 +230,19 @@ def detect_blobs_many(images: Sequence[np.ndarray], options: BlobOptions | Seque
         found = cv2.findNonZero(binary)
         if found is None:
             continue
-        xs, ys = np.asarray(found, dtype=np.int32).reshape(-1, 2).T
+        found = found.reshape(-1, 2)
+        xs, ys = found[:, 0].copy(), found[:, 1].copy()
+        flat = ys * np.int32(image.shape[1]) + xs          # one flat index for the mask and the luminance
         if o.mask is not None:
             if o.mask.shape != image.shape:
                 raise ValueError(f"BlobOptions.mask: shape {o.mask.shape}, image {image.shape}; fix: a mask made "
                                  "from this camera's images")
-            keep = ~o.mask[ys, xs]
+            keep = ~_flat_mask(o).take(flat)
             stats[k]["masked_px"] = int(len(xs) - np.count_nonzero(keep))
-            xs, ys = xs[keep], ys[keep]
+            xs, ys, flat = xs[keep], ys[keep], flat[keep]
         stats[k]["bright_px"] = len(xs)
         if len(xs):
-            pixel_light.append(image.reshape(-1).take(ys * image.shape[1] + xs))
+            pixel_light.append(image.reshape(-1).take(flat))
             pixel_x.append(xs)
             pixel_y.append(ys + np.int32(offsets[k]))
     if not pixel_x:
@@ -309,6 +312,13 @@ def _threshold(image: np.ndarray, threshold: int, slot: int) -> np.ndarray:
         binary = buffers[key] = np.empty(image.shape, np.uint8)
     cv2.threshold(image, threshold, 255, cv2.THRESH_BINARY, dst=binary)
     return binary
+
+
+@functools.lru_cache(maxsize=64)     # BlobOptions hash by identity (eq=False): one per options object
+def _flat_mask(options: BlobOptions) -> np.ndarray:
+    """The options' mask as one flat row (1D ``take`` is cheaper than 2D fancy indexing)."""
+    assert options.mask is not None
+    return np.ascontiguousarray(options.mask).reshape(-1)
 
 
 @functools.lru_cache(maxsize=64)     # BlobOptions hash by identity (eq=False): one tuple per options object
