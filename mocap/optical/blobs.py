@@ -146,8 +146,8 @@ def detect_blobs(image: np.ndarray, options: BlobOptions = DEFAULT_OPTIONS) -> B
     found = cv2.findNonZero(binary)
     if found is None:
         return _empty(stats)
-    found = found.reshape(-1, 2)
-    xs, ys = found[:, 0].copy(), found[:, 1].copy()
+    pixels = np.asarray(found, dtype=np.int32).reshape(-1, 2)
+    xs, ys = pixels[:, 0].copy(), pixels[:, 1].copy()
     if options.mask is not None:
         if options.mask.shape != image.shape:
             raise ValueError(f"BlobOptions.mask: shape {options.mask.shape}, image {image.shape}; fix: a mask made "
@@ -230,8 +230,8 @@ def detect_blobs_many(images: Sequence[np.ndarray], options: BlobOptions | Seque
         found = cv2.findNonZero(binary)
         if found is None:
             continue
-        found = found.reshape(-1, 2)
-        xs, ys = found[:, 0].copy(), found[:, 1].copy()
+        pixels = np.asarray(found, dtype=np.int32).reshape(-1, 2)
+        xs, ys = pixels[:, 0].copy(), pixels[:, 1].copy()
         flat = ys * np.int32(image.shape[1]) + xs          # one flat index for the mask and the luminance
         if o.mask is not None:
             if o.mask.shape != image.shape:

@@ -27,18 +27,24 @@ def turned(camera, degrees):
 
 
 def markers(seed=0):
-    """(FRAMES, 30, 3) mm: markers drifting in the middle of the volume, where every camera sees them."""
+    """(FRAMES, 30, 3) mm: markers drifting in the middle of the volume in pairs 60-100 mm apart (a body's
+    neighbours: a hidden marker's projection lands near its partner's blob)."""
     rng = np.random.default_rng(seed)
-    start = rng.uniform([-1000, -1000, 300], [1000, 1000, 1700], (30, 3))
+    start = rng.uniform([-1000, -1000, 300], [1000, 1000, 1700], (15, 3))
+    offset = rng.normal(size=(15, 3))
+    offset *= rng.uniform(60, 100, (15, 1)) / np.linalg.norm(offset, axis=1, keepdims=True)
+    start = np.concatenate([start, start + offset])
     velocity = rng.normal(scale=8.0, size=(30, 3))
     return start[None] + np.arange(FRAMES)[:, None, None] * velocity[None]
 
 
-def write_frames(root: Path, cameras, points, seed=0) -> Path:
+def write_frames(root: Path, cameras, points, seed=0, hidden=1 / 3) -> Path:
+    """Rendered frames, each camera missing a random ``hidden`` share of the markers (as a body hides them)."""
     rng = np.random.default_rng(seed)
     for f, frame in enumerate(points):
         for camera in cameras:
-            write_frame(root, camera.name, f, render(camera, frame, rng=rng, centroid_noise_px=0.1))
+            seen = rng.random(len(frame)) >= hidden
+            write_frame(root, camera.name, f, render(camera, frame[seen], rng=rng, centroid_noise_px=0.1))
     return root
 
 
@@ -75,7 +81,8 @@ def test_an_untouched_rig_passes(lab) -> None:
     result = check_folder(lab / "cameras.yaml", lab / "still")
     assert result["ok"] and result["bumped"] == []
     assert max(c["error_px"] for c in result["cameras"].values()) < 0.5
-    assert result["points_seen_by_3"] >= 10 * FRAMES
+    assert result["points_seen_by_3"] >= 5 * FRAMES
+    assert min(c["matched"] for c in result["cameras"].values()) >= 5 * FRAMES
 
 
 def test_a_file_without_a_calibration_report_uses_the_default(lab, tmp_path) -> None:
