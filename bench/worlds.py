@@ -266,7 +266,7 @@ def _real_one(path: Path, up: str) -> dict:
 
 
 def run(seeds: str = "report", worlds: list[str] | None = None, per_world: int | None = None,
-        track_s: float = TRACK_S, real_set: str = "bench") -> dict:
+        track_s: float = TRACK_S, real_set: str = "bench", skip: int = 0) -> dict:
     chosen = worlds or list(WORLDS)
     unknown = [w for w in chosen if w not in WORLDS]
     if unknown:
@@ -276,7 +276,9 @@ def run(seeds: str = "report", worlds: list[str] | None = None, per_world: int |
     started = time.perf_counter()
     out: dict[str, Any] = {"seeds": seeds, "per_world": count, "worlds": {}}
     every: list[dict] = []
-    jobs = [(w, s) for w in chosen for s in pool[:count]]
+    used = pool[skip:skip + count]          # ``skip``: continue a run on the next seeds of the set
+    out["seeds_used"] = [used[0], used[-1]] if used else []
+    jobs = [(w, s) for w in chosen for s in used]
     rows_of: dict[str, list[dict]] = {w: [] for w in chosen}
     for world, seed in tqdm(jobs, desc="worlds", file=sys.stderr):
         # The first subject of each world tracked with an accepted skeleton is also tracked by the command line.
@@ -324,12 +326,14 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--worlds", default="", help=f"comma-separated, of: {', '.join(WORLDS)} (default: all)")
     parser.add_argument("--per-world", type=int, default=None, help="subjects per world "
                         "(default $MAGUPTA_WORLDS_PER_WORLD or 1)")
+    parser.add_argument("--skip", type=int, default=0, help="leave out the first N seeds of the set (to extend "
+                        "an earlier run with the next ones)")
     parser.add_argument("--track-s", type=float, default=TRACK_S, help="length of the tracked take, seconds")
     parser.add_argument("--real", choices=("bench", "all", "none"), default="bench",
                         help="real recordings: bench.calibration's, every one, or none")
     args = parser.parse_args(argv)
     worlds = [w.strip() for w in args.worlds.split(",") if w.strip()] or None
-    print(json.dumps(run(args.seeds, worlds, args.per_world, args.track_s, args.real)))
+    print(json.dumps(run(args.seeds, worlds, args.per_world, args.track_s, args.real, args.skip)))
     return 0
 
 
