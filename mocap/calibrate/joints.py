@@ -29,6 +29,8 @@ True
 """
 from __future__ import annotations
 
+import hashlib
+from collections import OrderedDict
 from dataclasses import dataclass
 from typing import NamedTuple
 
@@ -195,7 +197,7 @@ def closed_forms(a_mm: np.ndarray, b_mm: np.ndarray, frames: np.ndarray,
     pose: list[tuple[np.ndarray, np.ndarray, np.ndarray] | None] = []
     for points in (a_mm, b_mm):
         if points.shape[1] >= 3:
-            pose.append(poses(points, rigid_shape(points)))
+            pose.append(segment_poses(points))
         else:
             pose.append(None)
     out = []
@@ -239,6 +241,28 @@ def closed_forms(a_mm: np.ndarray, b_mm: np.ndarray, frames: np.ndarray,
             centres[~valid[frames]] = np.nan          # no pose in that frame: no joint rather than a guess
             out.append((centres, name))
     return out
+
+
+_POSES: OrderedDict[bytes, tuple[np.ndarray, np.ndarray, np.ndarray]] = OrderedDict()
+POSE_CACHE = 64            # segments' poses kept: the topology search asks for each segment's with every neighbour
+
+
+def segment_poses(points_mm: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """`rigid.poses` of a segment's points (frames, points, 3) in its own average shape. The topology search and
+    the joint placement fit the same segment against each of its neighbours, so the answer is kept by the points'
+    contents (a digest: the same points give the same poses, whoever asks)."""
+    key = hashlib.blake2b(np.ascontiguousarray(points_mm).tobytes(), digest_size=16).digest() + \
+        bytes(str(points_mm.shape), "ascii")
+    if key in _POSES:
+        _POSES.move_to_end(key)
+        return _POSES[key]
+    found = poses(points_mm, rigid_shape(points_mm))
+    for array in found:
+        array.setflags(write=False)         # shared between callers: none may change it
+    _POSES[key] = found
+    if len(_POSES) > POSE_CACHE:
+        _POSES.popitem(last=False)
+    return found
 
 
 def within_reach(mean_distance_mm: np.ndarray, own_markers: int, reach_mm: float = MAX_REACH_MM) -> bool:

@@ -42,22 +42,56 @@ def pair_stats(positions_mm: np.ndarray) -> PairStats:
 
 
 def cross_stats(a_mm: np.ndarray, b_mm: np.ndarray) -> PairStats:
-    """Statistics for every track of ``a_mm`` against every track of ``b_mm`` (both (frames, tracks, 3))."""
-    overlap = np.zeros((a_mm.shape[1], b_mm.shape[1]), dtype=int)
+    """Statistics for every track of ``a_mm`` against every track of ``b_mm`` (both (frames, tracks, 3)).
+
+    The count of shared frames and the sum of squared distances (|a|² + |b|² - 2 a·b) are matrix products over
+    the frames; the distances themselves are taken in blocks of frames small enough to stay in cache, with the
+    deviations from the root-mean-square distance summed alongside (a shifted sum: the variance keeps its
+    precision even for a perfectly rigid pair). Each block of frames measures only the tracks seen in it, so the
+    cost grows with the pairs that coexist, linearly with the frames.
+    """
+    frames = a_mm.shape[0]
+    seen_a = np.isfinite(a_mm).all(axis=2)
+    seen_b = np.isfinite(b_mm).all(axis=2)
+    a = np.ascontiguousarray(np.where(seen_a[:, :, None], a_mm, 0.0).transpose(2, 0, 1))   # (3, frames, tracks)
+    b = np.ascontiguousarray(np.where(seen_b[:, :, None], b_mm, 0.0).transpose(2, 0, 1))
+    wa, wb = seen_a.astype(float), seen_b.astype(float)
+    count = wa.T @ wb
+    squares = (wa * (a ** 2).sum(axis=0)).T @ wb + wa.T @ (wb * (b ** 2).sum(axis=0))
+    squares -= 2.0 * sum(a[k].T @ b[k] for k in range(3))
+    with np.errstate(invalid="ignore", divide="ignore"):
+        shift = np.sqrt(np.maximum(np.where(count > 0, squares / count, 0.0), 0.0))
+    total = np.zeros(count.shape)
+    deviation = np.zeros(count.shape)
+    # Fragments live for seconds: a block of frames holds few of them, so each block measures only those.
+    block = 64
+    for first in range(0, frames, block):
+        rows = slice(first, first + block)
+        ia = np.flatnonzero(seen_a[rows].any(axis=0))
+        ib = np.flatnonzero(seen_b[rows].any(axis=0))
+        if not len(ia) or not len(ib):
+            continue
+        x, y = a[:, rows][:, :, ia], b[:, rows][:, :, ib]
+        step = x[0, :, :, None] - y[0, :, None, :]
+        d = step * step
+        for k in (1, 2):
+            np.subtract(x[k, :, :, None], y[k, :, None, :], out=step)
+            step *= step
+            d += step
+        np.sqrt(d, out=d)
+        both = wa[rows][:, ia, None] * wb[rows][:, None, ib]
+        d *= both
+        cell = np.ix_(ia, ib)
+        total[cell] += d.sum(axis=0)
+        d -= shift[cell]
+        d *= both
+        deviation[cell] += (d * d).sum(axis=0)
+    overlap = np.rint(count).astype(int)
+    ok = overlap >= MIN_OVERLAP_FRAMES
     mean = np.full(overlap.shape, np.nan)
     sd = np.full(overlap.shape, np.nan)
-    for i in range(a_mm.shape[1]):
-        d = np.linalg.norm(a_mm[:, i:i + 1] - b_mm, axis=2)
-        valid = np.isfinite(d)
-        n = valid.sum(axis=0)
-        overlap[i] = n
-        with np.errstate(invalid="ignore", divide="ignore"):
-            s = np.where(valid, d, 0.0).sum(axis=0)
-            m = s / n
-            v = np.where(valid, (d - m) ** 2, 0.0).sum(axis=0) / n
-        ok = n >= MIN_OVERLAP_FRAMES
-        mean[i, ok] = m[ok]
-        sd[i, ok] = np.sqrt(v[ok])
+    mean[ok] = total[ok] / count[ok]
+    sd[ok] = np.sqrt(np.maximum(deviation[ok] / count[ok] - (mean[ok] - shift[ok]) ** 2, 0.0))
     return PairStats(overlap, mean, sd)
 
 

@@ -18,7 +18,7 @@ from dataclasses import dataclass, field
 import numpy as np
 from scipy.optimize import linear_sum_assignment
 
-from mocap.calibrate.template_tree import parents
+from mocap.calibrate.template_tree import canonical, parents, template_shapes
 from mocap.poi import JOINT_POIS
 
 _UP, _DOWN, _LEFT, _RIGHT, _FORWARD = (0.0, 0.0, 1.0), (0.0, 0.0, -1.0), (0.0, 1.0, 0.0), (0.0, -1.0, 0.0), \
@@ -39,6 +39,7 @@ TEMPLATES: dict[str, dict[str, tuple[str | None, tuple[float, float, float]]]] =
 }
 # The upper body may be captured with the pelvis too (a seated patient): the same names plus one bone.
 MATCHABLE = dict(TEMPLATES, upper_body_pelvis={**TEMPLATES["upper_body"], "lower_torso": ("upper_torso", _DOWN)})
+_SHAPES = template_shapes(MATCHABLE)
 
 
 SIDE_COST = 0.5      # a left bone whose joint lies on the body's right costs up to this much ...
@@ -178,9 +179,11 @@ def name_segments(edges: list[tuple[int, int]], count: int, joint_at: Callable[[
     also weighs bone lengths, since the directions alone cannot tell a still elbow from a still wrist.
     """
     tree = _Tree(edges, count, joint_at, distal_point, up, facing)
-    exact = tree.read(None, departures=False)
-    if exact.template is not None:
-        return exact
+    # An exact reading exists only for a tree shaped like a template: for any other the search is skipped.
+    if canonical(edges, count) in _SHAPES:
+        exact = tree.read(None, departures=False)
+        if exact.template is not None:
+            return exact
     first = tree.read(None, departures=True)
     height_mm = tree.height_mm(first)
     return tree.read(height_mm, departures=True) if height_mm else first
@@ -287,24 +290,22 @@ class _Heading:
         self.left = np.cross(tree.up, forward)
         self.frame = np.stack([forward, self.left, tree.up])
         self.readings: dict[tuple[int, int, str], _Reading] = {}
+        self.geometry: dict[tuple[int, int], tuple[np.ndarray, float, float]] = {}
+        self.unit = {bone: np.array(d) / np.linalg.norm(d) for bone, (_, d) in template.items()}
 
     def bone_cost(self, u: int, parent: int, held: tuple[str, ...], kids_u: list[int]) -> float:
         """How far segment u, holding the bones ``held``, departs from them: direction, side and length."""
         if parent < 0:
             return 0.0
-        joints, template, children, height_mm = self.tree.joints, self.template, self.children, self.height_mm
+        children, height_mm = self.children, self.height_mm
         v = held[0]
         cost = 0.0
-        start = joints[(parent, u)]
-        end = np.mean([joints[(u, w)] for w in kids_u], axis=0) if kids_u else self.tree.distal[u]
-        direction = self.frame @ (end - start)
-        norm = np.linalg.norm(direction)
+        direction, norm, lateral = self._geometry(u, parent, kids_u)
         if norm > 1e-9:
-            cost += 1.0 - float(direction @ np.array(template[v][1]) / norm / np.linalg.norm(template[v][1]))
+            cost += 1.0 - float(direction @ self.unit[v])
         side = 1.0 if v.endswith("_l") else -1.0 if v.endswith("_r") else 0.0
         if side:
-            lateral = float(self.left @ (start - self.tree.middle))
-            cost += SIDE_COST * float(np.clip(-side * lateral / SIDE_MM, 0.0, 1.0))
+            cost += SIDE_COST * min(1.0, max(0.0, -side * lateral / SIDE_MM))
         # Lengths are compared only along a row of bones, whose end is the last one's distal joint.
         in_a_row = all(len(children.get(b, [])) == 1 for b in held[:-1])
         if height_mm and kids_u and in_a_row and all(b in BONE_LENGTH for b in held):
@@ -312,6 +313,21 @@ class _Heading:
             off = abs(np.log(norm / expected)) if norm > 1e-9 else np.inf
             cost += LENGTH_COST * float(min(1.0, off / np.log(LENGTH_RATIO)))
         return cost
+
+    def _geometry(self, u: int, parent: int, kids_u: list[int]) -> tuple[np.ndarray, float, float]:
+        """Segment u seen from ``parent`` in this heading's body frame: its unit direction from the proximal joint
+        to its distal end, that length, and how far left of the body's middle its proximal joint lies. The same
+        for every bone it may hold, so computed once (the matching asks for it thousands of times)."""
+        key = (u, parent)
+        if key not in self.geometry:
+            joints = self.tree.joints
+            start = joints[(parent, u)]
+            end = np.mean([joints[(u, w)] for w in kids_u], axis=0) if kids_u else self.tree.distal[u]
+            direction = self.frame @ (end - start)
+            norm = float(np.linalg.norm(direction))
+            unit = direction / norm if norm > 1e-9 else direction
+            self.geometry[key] = (unit, norm, float(self.left @ (start - self.tree.middle)))
+        return self.geometry[key]
 
     def match(self, u: int, parent: int, v: str) -> _Reading:
         """The cheapest reading of u's subtree (seen from ``parent``) with u's proximal end at bone v."""
