@@ -16,16 +16,30 @@ from calibration. Measured:
 - **real recordings**: calibrate on the first part with the file's labels, track the rest with labels hidden
   (channels shuffled every frame), and check the tracker's labels against the file's.
 
-``MAGUPTA_TRACKING_SUBJECTS`` sets how many subjects the labelling and angle figures use (default 10).
+- **calibrated skeletons, the user's path**: subjects of two worlds the tracker was not tuned on
+  (`mocap.simulate.worlds`: the thesis suit in a clinic at 60 Hz, 36 markers; CAST-style plates at 100 Hz,
+  52 markers; report seeds only), calibrated by `mocap.calibrate.pipeline.calibrate` from their first take and
+  tracked on a second 30 s take through `TrackingSession.feed` (tracker and movement parameters, as
+  `python -m mocap track` and the game run it): ms per frame median and p99 against the per-frame least-squares IK
+  baseline timed in the same run on the same skeleton, and labelling F1 on the world's own take and under the SOMA
+  corruption above.
+
+``MAGUPTA_TRACKING_SUBJECTS`` sets how many subjects the labelling and angle figures use (default 10);
+``MAGUPTA_TRACKING_CALIBRATED`` how many calibrated subjects per world (default 1; a refused calibration is
+skipped, counted, and the next report seed tried, at most three per subject wanted).
 """
 from __future__ import annotations
 
 import os
+import sys
 import time
+from collections import Counter
+from pathlib import Path
 
 import numpy as np
 from scipy.optimize import least_squares
 from scipy.spatial.transform import Rotation
+from tqdm import tqdm
 
 from bench import RECORDINGS_SKIPPED, recordings_mocap
 from mocap.io import PointData, read_points
@@ -144,19 +158,24 @@ def baseline_ik_ms(frames: int = 240) -> dict:
     trial = simulate_trial(seed=400, motion="gym", seconds=frames / 60.0 + 1.0, artefacts=CLEAN)
     skeleton = truth_skeleton(trial.body, trial.layout)
     model = TrackingModel.from_skeleton(skeleton)
-    index = _marker_index(model, trial)
     world, origin = truth_posture(trial, skeleton)
+    return _least_squares_ik(model, trial.markers_mm[:, _marker_index(model, trial)], world, origin, frames)
+
+
+def _least_squares_ik(model, labelled_mm, world, origin, frames: int) -> dict:
+    """Time scipy's least squares per frame on ``labelled_mm`` (frames, model markers, 3; NaN where hidden), from
+    frame 60 on, started at the true pose of frame 60; angle errors against ``world``."""
     start = np.concatenate([origin[60, model.root],
                             Rotation.from_matrix(model.relative_from_world(world[60])).as_rotvec().ravel()])
 
     def residual(x, seen):
         relative = Rotation.from_rotvec(x[3:].reshape(-1, 3)).as_matrix()
         w, o = model.forward(relative, relative[model.root], x[:3])
-        return (model.marker_positions(w, o) - seen).ravel()
+        return np.nan_to_num((model.marker_positions(w, o) - seen).ravel())    # a hidden marker pulls nowhere
 
     x, ms, errors = start, [], []
     for f in range(60, 60 + frames):
-        seen = trial.markers_mm[f][index]
+        seen = labelled_mm[f]
         began = time.perf_counter()
         x = least_squares(residual, x, args=(seen,), method="lm", max_nfev=200).x
         ms.append((time.perf_counter() - began) * 1000)
@@ -164,7 +183,7 @@ def baseline_ik_ms(frames: int = 240) -> dict:
         errors.append(angle_between_deg(relative[1:], model.relative_from_world(world[f])[1:]))
     e = np.array(errors)
     return {"frames": frames, "ms_median": _round(np.median(ms), 3), "ms_p99": _round(np.percentile(ms, 99), 3),
-            "angle_rmse_deg": _round(np.sqrt(np.mean(e ** 2)), 3)}
+            "angle_rmse_deg": _round(np.sqrt(np.mean(e ** 2)), 3), "_ms": ms}
 
 
 def walking() -> dict:
@@ -280,12 +299,110 @@ def real_recordings() -> dict:
     return out
 
 
+CALIBRATED_WORLDS = ("thesis36_lab_60hz", "clusters_100hz")      # 36 and 52 markers
+TRACKED_S = 30.0
+BASELINE_FRAMES = 60
+
+
+def _calibrated_subject(world: str, seed: int):
+    """Calibrate take 0 of ``seed`` in ``world`` as a user would; the skeleton (None when refused) and, per
+    skeleton marker name, the simulator's marker it was found to be (from the fragments the calibration used)."""
+    from mocap.calibrate.pipeline import calibrate
+    from mocap.simulate.worlds import world_trial
+    trial = world_trial(world, seed, take=0)
+    result = calibrate(PointData(Path(f"{world} seed {seed}"), trial.rate_hz, [], trial.points_mm))
+    if not result.ok or result.skeleton is None or result.fragments is None or result.fragment_marker is None:
+        return None, {}, result
+    truth = {}
+    for f, m in enumerate(result.fragment_marker):
+        if m >= 0:
+            channel = result.fragments.source_channel[:, f]
+            frames = np.flatnonzero(channel >= 0)
+            truth[result.marker_names[m]] = int(Counter(trial.identity[frames, channel[frames]]).most_common(1)[0][0])
+    return result.skeleton, truth, result
+
+
+def _session_run(skeleton, trial, index):
+    """Feed every frame through `TrackingSession` (the user's path); ms per frame and the labelling score."""
+    session = TrackingSession(skeleton, trial.rate_hz, source="calibrated")
+    score = LabelScore()
+    for k, points in enumerate(trial.points_mm):
+        frame, _ = session.feed(k / trial.rate_hz, points)
+        score.add(frame.labels, trial.identity[k], index)
+    return session, score
+
+
+def calibrated_skeletons(per_world: int) -> dict:
+    """Tracking with skeletons the project calibrated, on worlds it was not tuned on (report seeds)."""
+    from mocap.simulate.worlds import REPORT_SEEDS, world_trial
+    out: dict = {}
+    for world in CALIBRATED_WORLDS:
+        ms, baseline_ms, f1_own, f1_soma, refused, subjects = [], [], LabelScore(), LabelScore(), [], []
+        seeds = iter(REPORT_SEEDS)
+        tries = 0
+        with tqdm(total=per_world, desc=f"calibrated {world}", file=sys.stderr, leave=False) as bar:
+            while len(subjects) < per_world and tries < 3 * per_world:
+                seed = next(seeds)
+                tries += 1
+                skeleton, truth, result = _calibrated_subject(world, seed)
+                if skeleton is None:
+                    refused.append(seed)
+                    continue
+                trial = world_trial(world, seed, seconds=TRACKED_S, take=1)
+                model = TrackingModel.from_skeleton(skeleton)
+                index = [truth.get(n, -99) for n in model.marker_names]
+                session, score = _session_run(skeleton, trial, index)
+                ms += list(session.milliseconds)
+                _merge(f1_own, score)
+                # The baseline on the same skeleton and take: scipy's least squares on the true labels.
+                labelled = np.full((trial.markers_mm.shape[0], model.markers, 3), np.nan)
+                known = [m for m, i in enumerate(index) if i >= 0]
+                labelled[:, known] = trial.markers_mm[:, [index[m] for m in known]]
+                world_rot, origin = _tracked_pose(model, trial, 60 + BASELINE_FRAMES)
+                baseline_ms += _least_squares_ik(model, labelled, world_rot, origin, BASELINE_FRAMES)["_ms"]
+                exact = trial.exact_mm if trial.exact_mm is not None else trial.markers_mm
+                markers, ghosts = soma_corruption(exact, trial.rate_hz, np.random.default_rng(seed))
+                _, score = _session_run(skeleton, _recaptured(trial, markers, ghosts, seed), index)
+                _merge(f1_soma, score)
+                subjects.append({"seed": seed, "markers": model.markers, "rate_hz": trial.rate_hz,
+                                 "calibration_error_mm2": _round(result.error_mm2, 1),
+                                 "reinitialisations": session.tracker.reinitialisations})
+                bar.update()
+        entry = {"subjects": subjects, "refused_calibrations": refused}
+        if ms:
+            ours = {"median": _round(np.median(ms), 3), "p99": _round(np.percentile(ms, 99), 3), "frames": len(ms)}
+            base = {"median": _round(np.median(baseline_ms), 3), "p99": _round(np.percentile(baseline_ms, 99), 3)}
+            entry.update({"ms_per_frame_session": ours, "ms_per_frame_baseline_least_squares_ik": base,
+                          "baseline_over_session_median": _round(base["median"] / ours["median"], 2),
+                          "f1_own_take": _round(f1_own.f1), "f1_soma": _round(f1_soma.f1),
+                          "precision_soma": _round(f1_soma.precision), "recall_soma": _round(f1_soma.recall)})
+        out[world] = entry
+    return out
+
+
+def _merge(total: LabelScore, part: LabelScore) -> None:
+    total.true_positive += part.true_positive
+    total.false_positive += part.false_positive
+    total.false_negative += part.false_negative
+    total.swaps += part.swaps
+    total.marker_frames += part.marker_frames
+
+
+def _tracked_pose(model, trial, frames: int):
+    """The baseline's start and angle reference: the tracker's own posture over the first ``frames`` frames (the
+    simulator's posture belongs to another skeleton than the calibrated one)."""
+    tracker = Tracker(model)
+    posed = [tracker.step(points) for points in trial.points_mm[:frames]]
+    return np.array([f.world for f in posed]), np.array([f.origin_mm for f in posed])
+
+
 def run() -> dict:
     subjects = int(os.environ.get("MAGUPTA_TRACKING_SUBJECTS", "10"))
     label_figures, label_ms = labelling(subjects)
     angle_figures, angle_ms = joint_angles(subjects)
     ms = np.array(label_ms + angle_ms)
     baseline = baseline_ik_ms()
+    baseline.pop("_ms")
     ours = {"ms_median": _round(np.median(ms), 3), "ms_p99": _round(np.percentile(ms, 99), 3), "frames": len(ms)}
     return {
         "labelling_soma": label_figures,
@@ -301,4 +418,6 @@ def run() -> dict:
         "head_angles_random_layout": head(None),
         "reach_height": reach(),
         "real_recordings": real_recordings(),
+        "calibrated_skeletons_unseen_worlds": calibrated_skeletons(
+            int(os.environ.get("MAGUPTA_TRACKING_CALIBRATED", "1"))),
     }
