@@ -7,9 +7,9 @@ blocks as a sound card delivers them and processed at that pace, each block taki
 here (so the decoding, started 60 ms into the silence, delays the command when it outlasts the rest of
 the hangover); the audio-only figure leaves the processing time out. Speed is
 audio time over processing time (x real time, one thread), compared with the energy segmentation
-alone timed over the same audio in the same run. The thresholds were fitted on the separate tuning set
-of ``bench/speech_tuning.py`` (other voices, rates, words and noise); its figures are reported apart,
-as that fit measured them.
+alone timed over the same audio in the same run. The classifier and its per-word thresholds were fitted
+on the separate tuning set of ``bench/speech_tuning.py`` (other voices, rates, words and noise); its
+figures (on voices held out of the classifier's training) are reported apart, as that fit measured them.
 """
 from __future__ import annotations
 

@@ -1,22 +1,27 @@
-"""The speech recogniser's tuning set, and the fit of its per-word thresholds on it.
+"""The speech recogniser's tuning set, and the fit of its classifier and per-word thresholds on it.
 
 Nothing here is scored by the benchmark (``bench/speech.py``): other espeak-ng voices (no "en", "en-gb",
 "en-us", "en+m3", "en+f3"), other rates (125, 150, 190, 230 words a minute, not 140, 175, 210), other near
-words and other sentences (none of "light", "top", "leg", "no", "lift", "hello", ...), other noise levels,
-gains and noise seeds. The fit keeps, per command, the two thresholds (log-likelihood ratio per frame
-against the phone loop and against the near words) that recognise the most of that command while
-giving at most its share of false commands (the issue's targets, 1 in 48 near-word and 1 in 96 other
-utterances, as rates, shared out between the four words), then sits in the middle of the gap to the
-nearest rejected utterance so that a small shift in the voices does not flip a decision.
+words and other sentences (none of "light", "top", "leg", "no", "lift", "hello", ..., nor a word that
+sounds like one of them), other noise levels, gains and noise seeds. The near words are the ones chosen
+by hand (``NEAR``) and, from the dictionary's words one phone edit away from a command, the common English
+ones (``NEIGHBOURS``): the classifier must learn a command from everything that is nearly it.
 
-    python -m bench.speech_tuning            # the tuning set's figures with the current thresholds (JSON)
-    python -m bench.speech_tuning --write    # refit, write input_plugins/plugins/speech_thresholds.py
+The fit (``--write``) trains the classifier (``speech_classifier``: a logistic model over the sound and
+pocketsphinx's ratios) on every tuning utterance, and sets each command's probability threshold on the
+probabilities of voices the model was *not* trained on (five folds, two voices held out in each): the
+threshold recognises the most of that command while giving at most its share of false commands (the
+issue's targets, 1 in 48 near-word and 1 in 96 other utterances, as rates, shared out between the four
+words), then sits in the middle of the gap to the nearest rejected utterance so that a small shift in
+the voices does not flip a decision. The figures it stores (``TUNING``) are those held-out ones.
+
+    python -m bench.speech_tuning            # the tuning set's figures with the bundled model (JSON; in-sample)
+    python -m bench.speech_tuning --write    # refit, write speech_classifier_weights.py and speech_thresholds.py
 """
 from __future__ import annotations
 
 import argparse
 import json
-import math
 import sys
 from dataclasses import dataclass
 from pathlib import Path
@@ -24,8 +29,9 @@ from pathlib import Path
 import numpy as np
 
 from input_plugins.plugins.speech import CommandSpotter
+from input_plugins.plugins.speech_classifier import CLASSES, NONE, LogisticModel
 from input_plugins.plugins.speech_recogniser import COMMANDS
-from input_plugins.plugins.speech_thresholds import THRESHOLDS, Threshold
+from input_plugins.plugins.speech_thresholds import THRESHOLDS, TUNING, Threshold
 
 VOICES = ["en-gb-scotland", "en-gb-x-rp", "en-029", "en-us-nyc", "en-gb-x-gbcwmd", "en-us+m7", "en+f2", "en+m1",
           "en-us+f4", "en+m6"]
@@ -33,6 +39,14 @@ RATES = [125, 150, 190, 230]
 NEAR = ["lest", "let", "loft", "theft", "lag", "log", "bright", "fight", "ride", "rate", "white", "night", "might",
         "tight", "rice", "step", "stock", "spot", "shop", "stomp", "stops", "drop", "so", "low", "though", "toe",
         "show", "goal", "grow", "oh", "goat", "ago"]
+# The dictionary's common words one phone edit from a command (speech_recogniser.near_pronunciations),
+# less the benchmark's words and their homophones (light/lite, top, leg, no/know, lift).
+NEIGHBOURS = ["cleft", "deft", "heft", "laughed", "leapt", "lent", "lefty",
+              "bite", "sight", "height", "kite", "rat", "rout", "rise", "rhyme", "rights", "writer", "wrote",
+              "root", "rot", "rut", "trite", "fright",
+              "atop", "slop", "star", "steep", "stoop", "stopped", "stopper", "swap",
+              "beau", "dough", "foe", "hoe", "joe", "mow", "row", "sew", "woe", "yo", "glow", "goes", "goo", "guy",
+              "ego"]
 OTHER = ["turn left please", "I want to go home", "don't stop me now", "the right answer", "thank you",
          "good morning", "what time is it", "I am tired", "seven", "water", "okay", "maybe later", "coffee",
          "where are we", "four five six"]
@@ -42,7 +56,11 @@ GAINS = (1.0, 0.5)
 # shared out equally between the four words.
 MAX_FALSE_NEAR_RATE = 1 / 48
 MAX_FALSE_OTHER_RATE = 1 / 96
-THRESHOLDS_PY = Path(__file__).resolve().parents[1] / "input_plugins" / "plugins" / "speech_thresholds.py"
+FOLDS = 5                       # voices held out two at a time
+PENALTY = 30.0                  # the classifier's L2 penalty, chosen by the held-out voices' figures
+PLUGINS = Path(__file__).resolve().parents[1] / "input_plugins" / "plugins"
+THRESHOLDS_PY = PLUGINS / "speech_thresholds.py"
+WEIGHTS_PY = PLUGINS / "speech_classifier_weights.py"
 
 
 @dataclass(frozen=True)
@@ -56,7 +74,7 @@ class Case:
 
     @property
     def kind(self) -> str:
-        return "command" if self.text in COMMANDS else "near" if self.text in NEAR else "other"
+        return "command" if self.text in COMMANDS else "near" if self.text in NEAR + NEIGHBOURS else "other"
 
 
 def cases() -> list[Case]:
@@ -64,17 +82,18 @@ def cases() -> list[Case]:
     found = []
     for voice in VOICES:
         for rate in RATES:
-            for i, text in enumerate(list(COMMANDS) + NEAR + OTHER):
+            for i, text in enumerate(list(COMMANDS) + NEAR + OTHER + NEIGHBOURS):
                 found.append(Case(text, voice, rate, NOISE_RMS[(i + rate) % 2], GAINS[(i // 2 + rate) % 2],
                                   seed=1000 + 7 * i + rate))
     return found
 
 
 def collect(all_cases: list[Case], progress: bool = True) -> list[dict]:
-    """Decode every case; one record per decoded utterance with its ratios (the thresholds do not matter)."""
+    """Decode every case; one record per decoded utterance with what the classifier reads (``features``;
+    None for a case that gave no utterance short enough to decode)."""
     from bench.speech import in_room, say
     from input_plugins.plugins.speech_recogniser import CommandRecogniser
-    recogniser = CommandRecogniser({w: Threshold(-math.inf, -math.inf) for w in COMMANDS})
+    recogniser = CommandRecogniser()
     records = []
     iterator = all_cases
     if progress:
@@ -86,29 +105,50 @@ def collect(all_cases: list[Case], progress: bool = True) -> list[dict]:
         spotter = CommandSpotter(recogniser=recogniser)
         spotter.process(audio)
         spotter.flush()
-        for verdict in spotter.verdicts:
-            records.append({"case": case, "best": verdict.best, "phone": verdict.llr_phone, "near": verdict.llr_near})
+        records += [{"case": case, "features": verdict.features} for verdict in spotter.verdicts]
         if not spotter.verdicts:
-            records.append({"case": case, "best": None, "phone": -math.inf, "near": -math.inf})
+            records.append({"case": case, "features": None})
     recogniser.close()
     return records
 
 
-def _accepted(record: dict, thresholds: dict[str, Threshold]) -> bool:
-    best = record["best"]
-    if best is None:
-        return False
-    threshold = thresholds[best]
-    return record["phone"] >= threshold.phone and record["near"] >= threshold.near
+def _label(case: Case) -> int:
+    return CLASSES.index(case.text) if case.text in COMMANDS else NONE
 
 
-def evaluate(records: list[dict], thresholds: dict[str, Threshold]) -> dict:
-    """The figures the benchmark reports, on the tuning set."""
-    by_case: dict[Case, list[str]] = {}
-    for record in records:
-        words = by_case.setdefault(record["case"], [])
-        if _accepted(record, thresholds):
-            words.append(record["best"])
+def _table(records: list[dict]) -> tuple[list[dict], np.ndarray, np.ndarray, np.ndarray]:
+    """The records that have features, their features, their classes and their voices."""
+    kept = [r for r in records if r["features"] is not None]
+    x = np.array([r["features"] for r in kept])
+    return kept, x, np.array([_label(r["case"]) for r in kept]), np.array([r["case"].voice for r in kept])
+
+
+def held_out_probabilities(records: list[dict], penalty: float = PENALTY) -> tuple[list[dict], np.ndarray]:
+    """Each utterance's class probabilities from a model trained without its voice (and one other)."""
+    kept, x, labels, voices = _table(records)
+    probabilities = np.zeros((len(kept), len(CLASSES)))
+    for fold in range(FOLDS):
+        held = np.isin(voices, [v for i, v in enumerate(VOICES) if i % FOLDS == fold])
+        probabilities[held] = LogisticModel.fit(x[~held], labels[~held], penalty).probabilities(x[held])
+    return kept, probabilities
+
+
+def _accepted(probabilities: np.ndarray, thresholds: dict[str, Threshold]) -> list[str | None]:
+    words: list[str | None] = []
+    for p in probabilities:
+        top = int(np.argmax(p))
+        word = CLASSES[top]
+        words.append(word if word is not None and p[top] >= thresholds[word].probability else None)
+    return words
+
+
+def evaluate(records: list[dict], probabilities: np.ndarray, thresholds: dict[str, Threshold]) -> dict:
+    """The figures the benchmark reports, on the tuning set (``probabilities`` for the records with features)."""
+    by_case: dict[Case, list[str]] = {r["case"]: [] for r in records}
+    kept = [r for r in records if r["features"] is not None]
+    for record, word in zip(kept, _accepted(probabilities, thresholds), strict=True):
+        if word is not None:
+            by_case[record["case"]].append(word)
     hits = {w: 0 for w in COMMANDS}
     trials = {w: 0 for w in COMMANDS}
     false = {"near": 0, "other": 0}
@@ -125,70 +165,80 @@ def evaluate(records: list[dict], thresholds: dict[str, Threshold]) -> dict:
             "false_commands_other_words": f"{false['other']}/{counted['other']} utterances"}
 
 
-def fit(records: list[dict]) -> dict[str, Threshold]:
+def fit_thresholds(records: list[dict], probabilities: np.ndarray) -> dict[str, Threshold]:
+    """Per command, the probability threshold that recognises the most of it within its share of false
+    commands, on held-out probabilities (``probabilities`` for the records with features)."""
+    kept = [r for r in records if r["features"] is not None]
     counts = {kind: len({r["case"] for r in records if r["case"].kind == kind}) for kind in ("near", "other")}
     budget = {"near": int(MAX_FALSE_NEAR_RATE * counts["near"] / len(COMMANDS)),
               "other": int(MAX_FALSE_OTHER_RATE * counts["other"] / len(COMMANDS))}
+    # Another command heard as this one counts against the near-word share: it is as wrong.
+    kinds = np.array(["near" if r["case"].kind == "command" else r["case"].kind for r in kept])
+    texts = np.array([r["case"].text for r in kept])
     fitted = {}
-    for word in COMMANDS:
-        mine = [r for r in records if r["best"] == word and math.isfinite(r["phone"]) and math.isfinite(r["near"])]
-        positive = np.array([(r["phone"], r["near"]) for r in mine if r["case"].text == word]).reshape(-1, 2)
-        negatives = {kind: np.array([(r["phone"], r["near"]) for r in mine
-                                     if r["case"].text != word and r["case"].kind in (kind, "command")
-                                     and (kind == "near" or r["case"].kind == "other")]).reshape(-1, 2)
-                     for kind in ("near", "other")}
-        if not len(positive):
-            fitted[word] = THRESHOLDS[word]
-            continue
-        best: tuple | None = None
-        for phone in np.unique(positive[:, 0]):
-            for near in np.unique(positive[:, 1]):
-                false = {kind: int(((n[:, 0] >= phone) & (n[:, 1] >= near)).sum()) for kind, n in negatives.items()}
-                if any(false[kind] > budget[kind] for kind in false):
-                    continue
-                hits = int(((positive[:, 0] >= phone) & (positive[:, 1] >= near)).sum())
-                key = (hits, -sum(false.values()), phone + near)
-                if best is None or key > best[0]:
-                    best = (key, phone, near)
-        if best is None:
-            fitted[word] = THRESHOLDS[word]
-            continue
-        _, phone, near = best
-        negative = np.concatenate(list(negatives.values()))
-        fitted[word] = Threshold(_midway(phone, negative[:, 0], positive[:, 0]),
-                                 _midway(near, negative[:, 1], positive[:, 1]))
+    for k, word in enumerate(CLASSES[:NONE]):
+        assert word is not None
+        mine = probabilities.argmax(axis=1) == k
+        p = probabilities[:, k]
+        positive, negative = mine & (texts == word), mine & (texts != word)
+        best_threshold, best_hits = 1.0, -1
+        for threshold in np.unique(np.append(p[positive], 1.0)):
+            passed = p >= threshold
+            if any(int((passed & negative & (kinds == kind)).sum()) > budget[kind] for kind in budget):
+                continue
+            hits = int((passed & positive).sum())
+            if hits > best_hits:
+                best_threshold, best_hits = float(threshold), hits
+        below = p[mine & (p < best_threshold)]
+        fitted[word] = Threshold(round((best_threshold + float(below.max())) / 2 if len(below) else best_threshold, 4))
     return fitted
 
 
-def _midway(threshold: float, negative: np.ndarray, positive: np.ndarray) -> float:
-    """Halfway between the lowest accepted positive at ``threshold`` and the highest value below it."""
-    below = np.concatenate([negative[negative < threshold], positive[positive < threshold]])
-    if not len(below):
-        return round(float(threshold) - 1.0, 2)
-    return round(float((threshold + below.max()) / 2), 2)
+def fit(records: list[dict], penalty: float = PENALTY) -> tuple[LogisticModel, dict[str, Threshold], dict]:
+    """The model on every tuning utterance, the thresholds and figures from the held-out voices."""
+    kept, probabilities = held_out_probabilities(records, penalty)
+    thresholds = fit_thresholds(records, probabilities)
+    figures = evaluate(records, probabilities, thresholds)
+    _, x, labels, _ = _table(records)
+    return LogisticModel.fit(x, labels, penalty), thresholds, figures
 
 
-def write_thresholds(thresholds: dict[str, Threshold], figures: dict) -> None:
+def write(model: LogisticModel, thresholds: dict[str, Threshold], figures: dict) -> None:
+    header = ("The speech classifier's weights, written by ``python -m bench.speech_tuning --write`` from the\n"
+              "tuning set only (see bench/speech_tuning.py); do not edit by hand.\n")
+    WEIGHTS_PY.write_text(model.to_source(header), encoding="utf-8")
     text = THRESHOLDS_PY.read_text(encoding="utf-8")
     head = text[: text.index("THRESHOLDS: dict")]
     body = "THRESHOLDS: dict[str, Threshold] = {\n"
-    body += "".join(f'    "{w}": Threshold(phone={t.phone!r}, near={t.near!r}),\n' for w, t in thresholds.items())
-    body += "}\n\n# The tuning set's figures with these thresholds (python -m bench.speech_tuning).\n"
+    body += "".join(f'    "{w}": Threshold(probability={t.probability!r}),\n' for w, t in thresholds.items())
+    body += "}\n\n# The tuning set's figures with these thresholds, on voices held out of the model's training\n"
+    body += "# (python -m bench.speech_tuning --write).\n"
     body += f"TUNING: dict = {json.dumps(figures, indent=4)}\n"
     THRESHOLDS_PY.write_text(head + body, encoding="utf-8")
 
 
 def main(argv: list[str]) -> int:
     parser = argparse.ArgumentParser(prog="python -m bench.speech_tuning", description=__doc__.split("\n")[0])
-    parser.add_argument("--write", action="store_true", help="refit and write speech_thresholds.py")
+    parser.add_argument("--write", action="store_true",
+                        help="refit, write speech_classifier_weights.py and speech_thresholds.py")
     args = parser.parse_args(argv)
     records = collect(cases())
-    thresholds = fit(records) if args.write else THRESHOLDS
-    figures = evaluate(records, thresholds)
     if args.write:
-        write_thresholds(thresholds, figures)
-    print(json.dumps({"thresholds": {w: t._asdict() for w, t in thresholds.items()}, "tuning_set": figures},
-                     indent=2))
+        model, thresholds, figures = fit(records)
+        write(model, thresholds, figures)
+        result = {"thresholds": {w: t._asdict() for w, t in thresholds.items()},
+                  "tuning_set_held_out_voices": figures}
+    else:
+        from input_plugins.plugins.speech_classifier import load_model
+        model = load_model()
+        if model is None:
+            print("bench.speech_tuning: no classifier yet; run with --write", file=sys.stderr)
+            return 2
+        kept, x, _, _ = _table(records)
+        result = {"thresholds": {w: t._asdict() for w, t in THRESHOLDS.items()},
+                  "tuning_set_in_sample": evaluate(records, model.probabilities(x), THRESHOLDS),
+                  "tuning_set_held_out_voices (stored by the fit)": TUNING}
+    print(json.dumps(result, indent=2))
     return 0
 
 

@@ -4,9 +4,10 @@ Audio comes from the microphone (``sounddevice``) when one exists, or from a WAV
 
 1. ``speech_segmenter``: energy finds each utterance (what was said between silences);
 2. ``speech_recogniser``: the utterance is decoded against the command grammar, the dictionary's near
-   words and a free phone loop; a command is accepted only when its log-likelihood ratios against both
-   pass that word's thresholds. Anything longer than :data:`MAX_COMMAND_S` is a sentence, not a command,
-   and is not decoded at all ("please turn left" is no command; "left" alone is).
+   words and a free phone loop, and a classifier (``speech_classifier``) weighs those decodes' ratios
+   with the utterance's sound; a command is accepted only when it is the classifier's most probable
+   class and its probability passes that word's threshold. Anything longer than :data:`MAX_COMMAND_S`
+   is a sentence, not a command, and is not decoded at all ("please turn left" is no command; "left" alone is).
 
 A command is known :data:`~input_plugins.plugins.speech_segmenter.HANGOVER_S` after the word ends, plus
 the decoding time. Recognition runs in a worker thread of its own, fed through a bounded queue, so
@@ -243,7 +244,7 @@ def _thresholds(config: dict) -> dict[str, Threshold]:
     try:
         return {word: Threshold(**values) for word, values in config.items()}
     except TypeError as exc:
-        raise NodeError(f"speech: thresholds must map a word to {{phone: …, near: …}}, not {config!r}") from exc
+        raise NodeError(f"speech: thresholds must map a word to {{probability: …}}, not {config!r}") from exc
 
 
 class SpeechSource(Source):
@@ -253,7 +254,7 @@ class SpeechSource(Source):
     params = {"wav": Param(str, "", "read this WAV instead of the microphone"),
               "realtime": Param(bool, True, "play a WAV at its own pace, recognised in a worker thread "
                                             "(False: the whole file at once, in the poll)"),
-              "thresholds": Param(dict, {}, "per-word thresholds, e.g. {go: {phone: -20, near: -5}}"),
+              "thresholds": Param(dict, {}, "per-word thresholds, e.g. {go: {probability: 0.8}}"),
               "stream": Param(str, "speech.command", "the stream name of the commands")}
 
     @classmethod

@@ -1,4 +1,4 @@
-"""Is an utterance one of the commands? Three decodes of the same audio and two log-likelihood ratios.
+"""Is an utterance one of the commands? Three decodes of the same audio, then a classifier over them and the sound.
 
 One pocketsphinx decoder (the bundled en-us model, offline) decodes the utterance three times:
 
@@ -8,11 +8,15 @@ One pocketsphinx decoder (the bundled en-us model, offline) decodes the utteranc
 - a **free phone loop** (every phone after any phone, equally likely): the garbage model, the best
   the audio can be explained by speech that is no word in particular.
 
-The confidence of the grammar's best command is the log-likelihood ratio per frame against each of
-the other two; a command is accepted only when both pass that word's thresholds (``thresholds``,
-fitted by ``python -m bench.speech_tuning`` on voices, rates and words the benchmark does not use).
+The grammar's best command gets two log-likelihood ratios per frame, against each of the other two.
 All senones are scored in every frame (``compallsen``) so that the three decodes' path scores are
-normalised alike and their difference is a true ratio.
+normalised alike and their difference is a true ratio. On its own the ratio is not enough: the en-us
+model hears espeak-ng's "left" as "lift" and its "go" as "no", so a threshold that keeps "lift" and
+"no" out keeps "left" and "go" out too. The second stage (``speech_classifier``) weighs the ratios with
+the utterance's own sound and gives each command a probability; a command is accepted when it is the
+most probable class (of the four and "none") and its probability reaches that word's threshold. The
+model and the thresholds are fitted by ``python -m bench.speech_tuning --write`` on voices, rates and
+words the benchmark does not use.
 
 >>> recogniser = CommandRecogniser()
 >>> recogniser.recognise(np.zeros(8000, dtype=np.int16)).word is None
@@ -23,12 +27,15 @@ from __future__ import annotations
 
 import math
 import tempfile
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from functools import lru_cache
 from pathlib import Path
 
 import numpy as np
 
+from input_plugins.plugins.speech_classifier import CLASSES, NONE, LogisticModel, decoder_features, load_model
+from input_plugins.plugins.speech_features import utterance_features
+from input_plugins.plugins.speech_segmenter import FRAME_SAMPLES, SPEECH_RMS_MIN
 from input_plugins.plugins.speech_thresholds import THRESHOLDS, Threshold
 
 COMMANDS = {"left": "L EH F T", "right": "R AY T", "stop": "S T AA P", "go": "G OW"}
@@ -84,14 +91,20 @@ class Verdict:
     llr_near: float             # per frame, command grammar against the best near word
     near: str                   # that near word's phones
     frames: int
+    classified: str | None = None   # the classifier's most probable class (None: "none", or no model)
+    probability: float = math.nan   # its probability
+    features: np.ndarray | None = field(default=None, repr=False, compare=False)   # what the classifier read
 
 
 class CommandRecogniser:
     """``recognise(audio)`` for one utterance of 16 kHz int16 audio, silence around it included."""
 
-    def __init__(self, thresholds: dict[str, Threshold] | None = None) -> None:
+    def __init__(self, thresholds: dict[str, Threshold] | None = None,
+                 model: LogisticModel | None = None) -> None:
+        """``model``: the classifier (default: the bundled one; without one no command is accepted)."""
         from pocketsphinx import Decoder
         self.thresholds = {**THRESHOLDS, **(thresholds or {})}
+        self.model = model if model is not None else load_model()
         unknown = sorted(set(self.thresholds) - set(COMMANDS))
         if unknown:
             raise ValueError(f"speech: thresholds for unknown words {unknown}; the words are {list(COMMANDS)}")
@@ -125,20 +138,40 @@ class CommandRecogniser:
     def recognise(self, audio: np.ndarray) -> Verdict:
         audio = np.ascontiguousarray(audio, dtype=np.int16)
         frames = max(1, len(audio) * FRAMES_PER_S // 16000)
-        best, command = self._decode("commands", audio)
+        hypothesis, command = self._decode("commands", audio)
+        best: str | None = hypothesis
         near, near_score = self._decode("near", audio)
         _, phone_score = self._decode("phones", audio)
+        near_phones = self._near_phones.get(near, near)
         if best not in COMMANDS or not math.isfinite(command):
-            return Verdict(None, None, -math.inf, -math.inf, self._near_phones.get(near, near), frames)
-        llr_phone = (command - phone_score) / frames
-        llr_near = (command - near_score) / frames if math.isfinite(near_score) else math.inf
-        threshold = self.thresholds[best]
-        accepted = llr_phone >= threshold.phone and llr_near >= threshold.near
-        return Verdict(best if accepted else None, best, llr_phone, llr_near,
-                       self._near_phones.get(near, near), frames)
+            best, llr_phone, llr_near = None, -math.inf, -math.inf
+        else:
+            llr_phone = (command - phone_score) / frames
+            llr_near = (command - near_score) / frames if math.isfinite(near_score) else math.inf
+        features = np.concatenate([utterance_features(audio), decoder_features(best, llr_phone, llr_near)])
+        if self.model is None or best is None or not _loud_enough(audio):
+            # Without a model, when the grammar itself found no command, or when nothing in the audio is
+            # loud enough to be speech (the segmenter's own floor), nothing is accepted.
+            return Verdict(None, best, llr_phone, llr_near, near_phones, frames, features=features)
+        probabilities = self.model.probabilities(features)[0]
+        top = int(np.argmax(probabilities))
+        classified = CLASSES[top]
+        accepted = classified is not None and top != NONE \
+            and probabilities[top] >= self.thresholds[classified].probability
+        return Verdict(classified if accepted else None, best, llr_phone, llr_near, near_phones, frames,
+                       classified, float(probabilities[top]), features)
 
     def close(self) -> None:
         self._folder.cleanup()
+
+
+def _loud_enough(audio: np.ndarray) -> bool:
+    """Whether some 10 ms of the audio is as loud as the segmenter asks of speech."""
+    usable = len(audio) - len(audio) % FRAME_SAMPLES
+    if not usable:
+        return False
+    frames = audio[:usable].astype(np.float64).reshape(-1, FRAME_SAMPLES)
+    return bool(np.sqrt((frames ** 2).mean(axis=1)).max() > SPEECH_RMS_MIN)
 
 
 def _uniform_phone_lm() -> str:

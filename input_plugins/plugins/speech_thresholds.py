@@ -1,9 +1,10 @@
 """Per-word acceptance thresholds of the speech recogniser, written by ``python -m bench.speech_tuning``.
 
-Each command is accepted when its log-likelihood ratio per frame against the free phone loop is at least
-``phone`` and against the best near word at least ``near`` (see ``speech_recogniser``). The values were
-fitted on the tuning set of ``bench/speech_tuning.py`` only (other voices, rates, words and noise than the
-benchmark's); ``TUNING`` keeps that fit's own figures.
+A command is accepted when the classifier (``speech_classifier``) finds it the most probable class and
+its probability is at least ``probability``. The values were fitted on the tuning set of
+``bench/speech_tuning.py`` only (other voices, rates, words and noise than the benchmark's), on the
+probabilities of voices held out of the model's training (cross-validation by voice), not on the
+model's own training utterances; ``TUNING`` keeps that fit's own figures.
 """
 from __future__ import annotations
 
@@ -11,25 +12,25 @@ from typing import NamedTuple
 
 
 class Threshold(NamedTuple):
-    phone: float
-    near: float
+    probability: float
 
 
 THRESHOLDS: dict[str, Threshold] = {
-    "left": Threshold(phone=3.05, near=-1.88),
-    "right": Threshold(phone=12.69, near=-1.57),
-    "stop": Threshold(phone=-8.8, near=-5.29),
-    "go": Threshold(phone=1.97, near=-5.43),
+    "left": Threshold(probability=0.8217),
+    "right": Threshold(probability=0.9056),
+    "stop": Threshold(probability=0.9249),
+    "go": Threshold(probability=0.9471),
 }
 
-# The tuning set's figures with these thresholds (python -m bench.speech_tuning).
+# The tuning set's figures with these thresholds, on voices held out of the model's training
+# (python -m bench.speech_tuning --write).
 TUNING: dict = {
     "recognised": {
-        "left": "10/40",
-        "right": "22/40",
-        "stop": "13/40",
-        "go": "14/40"
+        "left": "29/40",
+        "right": "25/40",
+        "stop": "25/40",
+        "go": "10/40"
     },
-    "false_commands_near_words": "21/1280 utterances",
-    "false_commands_other_words": "1/600 utterances"
+    "false_commands_near_words": "55/3120 utterances",
+    "false_commands_other_words": "0/600 utterances"
 }

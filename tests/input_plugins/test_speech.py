@@ -22,15 +22,15 @@ from input_plugins.plugins.speech import (
 )
 from input_plugins.plugins.speech_recogniser import CommandRecogniser
 from input_plugins.plugins.speech_segmenter import RATE_HZ
+from input_plugins.plugins.speech_thresholds import Threshold
 
 pytestmark = pytest.mark.skipif(shutil.which("espeak-ng") is None,
                                 reason="espeak-ng is not installed (make test installs it: apt-get install espeak-ng)")
 
-# Known misses, reported by `python -m bench speech`: the bundled model scores espeak-ng's "go" no better
-# against the phone loop and the near words ("no", "so", "goal") than those words themselves, and en-us's
-# "left" no better than "let" or "lest", so the thresholds that keep the near words out keep these out too.
-# Strict: a test fails once its word is recognised, and the list must shrink.
-MISSED = {("go", "en"), ("go", "en-us"), ("left", "en-us")}
+# Known misses, reported by `python -m bench speech`: the classifier's probability for espeak-ng's "go"
+# stays below its threshold (the tuning set's "dough", "goal", "glow" and "low" sit as high), and en-us's
+# "right" just below its own. Strict: a test fails once its word is recognised, and the list must shrink.
+MISSED = {("go", "en"), ("go", "en-us"), ("right", "en-us")}
 
 
 def commands(voice, *words):
@@ -139,7 +139,26 @@ def test_a_verdict_depends_on_its_utterance_alone(tmp_path, recogniser):
     for text in ["banana", "stop", "please turn the lights on"]:
         recogniser.recognise(with_room(load_wav_16k(say(tmp_path, text, "en+f3"))))
     again = recogniser.recognise(audio)
-    assert (again.word, again.llr_phone, again.llr_near) == (first.word, first.llr_phone, first.llr_near)
+    assert (again.word, again.llr_phone, again.llr_near, again.probability) == \
+        (first.word, first.llr_phone, first.llr_near, first.probability)
+
+
+def test_thresholds_of_another_shape_are_a_clear_error(tmp_path):
+    path = write_wav(tmp_path / "quiet.wav", np.zeros(RATE_HZ, dtype=np.int16))
+    source = SpeechSource({"wav": str(path), "thresholds": {"go": {"phone": -20, "near": -5}}}, Context())
+    with pytest.raises(NodeError, match="probability"):
+        source.open()
+
+
+def test_a_stricter_threshold_turns_a_command_away(tmp_path):
+    """The per-word threshold is what decides: above any probability, nothing passes."""
+    audio = with_room(load_wav_16k(say(tmp_path, "right")))
+    strict = CommandRecogniser({"right": Threshold(probability=1.01)})
+    try:
+        verdict = strict.recognise(audio)
+    finally:
+        strict.close()
+    assert verdict.classified == "right" and verdict.word is None
 
 
 def test_the_speech_source_puts_commands_on_the_bus(tmp_path):

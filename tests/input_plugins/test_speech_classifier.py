@@ -1,0 +1,89 @@
+"""The speech recogniser's second stage: the utterance's features and the logistic model (no espeak-ng needed)."""
+import numpy as np
+import pytest
+
+from input_plugins.plugins import speech_classifier
+from input_plugins.plugins.speech_classifier import CLASSES, NONE, LogisticModel, decoder_features, load_model
+from input_plugins.plugins.speech_features import FEATURES, utterance_features
+
+
+def _chirp(seconds=0.4, start_hz=300.0, end_hz=1200.0, rate=16000):
+    """A voiced sound whose pitch glides: twenty harmonics, so that every mel band holds some of it."""
+    t = np.arange(int(seconds * rate)) / rate
+    phase = 2 * np.pi * (start_hz * t + (end_hz - start_hz) * t ** 2 / (2 * seconds)) / 4
+    return 3000 * sum(np.sin(k * phase) / k for k in range(1, 21))
+
+
+def _in_quiet(word, seed=0):
+    rng = np.random.default_rng(seed)
+    pad = np.zeros(3200)
+    return np.concatenate([pad, word, pad]) + rng.normal(0, 5, len(word) + 6400)
+
+
+def test_features_do_not_depend_on_the_gain_and_little_on_the_silence_around_the_word():
+    word = _chirp()
+    loud = utterance_features(_in_quiet(word))
+    quiet = utterance_features(_in_quiet(word) * 0.25)
+    padded = utterance_features(np.concatenate([np.zeros(4000), _in_quiet(word)]))
+    other_sound = utterance_features(_in_quiet(_chirp(0.4, 1200, 300)))
+    assert loud.shape == (FEATURES,)
+    assert np.abs(loud - quiet).max() < 1e-6 * np.abs(loud).max()
+    # The noise floor added under the word is drawn afresh for a longer recording: it moves the quiet
+    # parts' cepstra a little, far less than another sound does.
+    assert np.abs(loud - padded).max() < 0.3 * np.abs(loud - other_sound).max()
+    assert np.array_equal(loud, utterance_features(_in_quiet(word)))      # the same audio, the same numbers
+
+
+def test_features_tell_a_rising_sweep_from_a_falling_one_and_a_long_word_from_a_short_one():
+    rising = utterance_features(_in_quiet(_chirp(0.4, 300, 1200)))
+    falling = utterance_features(_in_quiet(_chirp(0.4, 1200, 300)))
+    long = utterance_features(_in_quiet(_chirp(0.8, 300, 1200)))
+    assert np.abs(rising - falling).max() > 1.0
+    assert long[-1] - rising[-1] == pytest.approx(np.log(2), abs=0.1)     # the log duration
+
+
+def test_decoder_features_place_each_commands_ratios_in_its_own_slot_and_clip_infinities():
+    go = decoder_features("go", 4.0, -2.0)
+    assert list(go[9:12]) == [1.0, 4.0, -2.0] and not go[:9].any()
+    assert not decoder_features(None, -np.inf, -np.inf).any()
+    assert decoder_features("left", np.inf, -np.inf)[:3].tolist() == [1.0, 30.0, -30.0]
+
+
+def test_the_model_learns_five_classes_and_says_so_in_probabilities():
+    rng = np.random.default_rng(3)
+    centres = rng.normal(0, 4, (len(CLASSES), 6))
+    labels = np.repeat(np.arange(len(CLASSES)), 40)
+    x = centres[labels] + rng.normal(0, 1, (len(labels), 6))
+    model = LogisticModel.fit(x, labels, penalty=1.0)
+    p = model.probabilities(centres)
+    assert np.allclose(p.sum(axis=1), 1.0)
+    assert list(p.argmax(axis=1)) == list(range(len(CLASSES)))
+    with pytest.raises(ValueError, match="not 7"):
+        model.probabilities(np.zeros((1, 7)))
+
+
+def test_the_model_written_as_source_loads_back_the_same(tmp_path, monkeypatch):
+    import importlib.util
+    rng = np.random.default_rng(4)
+    labels = np.arange(100) % len(CLASSES)
+    x = rng.normal(0, 1, (100, 4)) + labels[:, None]
+    model = LogisticModel.fit(x, labels, penalty=1.0)
+    path = tmp_path / "weights.py"
+    path.write_text(model.to_source("test weights"), encoding="utf-8")
+    spec = importlib.util.spec_from_file_location("weights", path)
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    monkeypatch.setitem(__import__("sys").modules, "input_plugins.plugins.speech_classifier_weights", module)
+    monkeypatch.setattr("input_plugins.plugins.speech_classifier_weights", module, raising=False)
+    loaded = load_model()
+    assert np.allclose(loaded.probabilities(x), model.probabilities(x), atol=1e-4)
+    module.WEIGHTS = module.WEIGHTS[:-1]
+    with pytest.raises(ValueError, match="speech_tuning --write"):
+        load_model()
+
+
+def test_the_bundled_model_reads_what_the_recogniser_gives_it():
+    model = load_model()
+    assert model is not None, "speech_classifier_weights.py is missing: python -m bench.speech_tuning --write"
+    assert model.weights.shape == (FEATURES + 3 * NONE, len(CLASSES))
+    assert speech_classifier.CLASSES[NONE] is None
