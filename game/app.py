@@ -22,6 +22,7 @@ from panda3d.core import ClockObject, Filename, loadPrcFileData
 
 from game.inputs import GameInputs
 from game.scene_services import SceneServices
+from game.screen_fit import fit_2d_layer
 from input_plugins.bus import BusReader
 from profiles.datadir import DEMO_PATIENT_ID
 from profiles.session_log import SessionLog
@@ -92,8 +93,9 @@ class MaguptaApp:
         self.options = options
         self.scenes = scenes
         self.base = ShowBase(windowType="offscreen" if options.headless else None)
-        self.render, self.aspect2d, self.camera = self.base.render, self.base.aspect2d, self.base.camera
-        self.aspect = self.base.getAspectRatio()
+        self.render, self.camera = self.base.render, self.base.camera
+        # Screens are laid out for 16:9; a narrower screen shows the whole 2D layer, fitted to its width.
+        self.aspect2d, self.aspect = fit_2d_layer(self.base.aspect2d, self.base.getAspectRatio())
         self.base.disableMouse()
         self.base.camLens.setFov(70)
         self.base.camLens.setNearFar(0.1, 2000)

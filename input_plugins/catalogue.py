@@ -47,6 +47,16 @@ CATALOGUE: dict[str, SignalInfo] = {
 }
 
 
+def signal_label(name: str) -> str:
+    """What a person reads for ``name``: its description up to the first comma, or the name itself.
+
+    >>> signal_label("emg.trapezius_left.rms_uv"), signal_label("my.own.signal")
+    ('left upper trapezius EMG', 'my.own.signal')
+    """
+    info = CATALOGUE.get(name)
+    return info.description.split(",")[0].split(" (")[0].strip() if info else name
+
+
 def unit_of(name: str) -> str:
     """The unit of a catalogued signal, or '' for an uncatalogued one."""
     info = CATALOGUE.get(name)

@@ -19,11 +19,15 @@ from game.body_status import body_status
 from game.markerless_measures import notice_line, unmeasured
 from game.minigame_api import KeyReader, MiniGameResult, MiniGameServices, MovementLog, RewardCollector
 from game.parameters import resolve
+from input_plugins.catalogue import signal_label
 from profiles.parameters import PARAMETERS
 from scenes.base import Scene
 
 log = logging.getLogger(__name__)
 CELEBRATE_S = 1.5     # the finished game stays on screen this long before the results
+STATUS_TEXT = 0.1     # the middle panel's message (sensor lost, paused): read from across the room
+STATUS_WIDTH = 2.6    # its lines wrap at this width (aspect2d units: inside a 16:10 screen's 3.2)
+STATUS_MARGIN = 0.05
 
 
 class MiniGameScene(Scene):
@@ -73,8 +77,9 @@ class MiniGameScene(Scene):
         # Under the title, right: clear of the games' side panels and their bottom lines.
         self.body_line = self.hud.text("", (services.aspect - 0.08, 0.9), align="right", scale=0.066,
                                        fg=(1, 0.6, 0.6, 1))
-        self.status = self.hud.text("", (0, 0.1), scale=0.12, fg=(1, 0.85, 0.2, 1))
-        self.status_panel = self.hud.panel(-1.2, 1.2, -0.05, 0.28, colour=(0, 0, 0, 0.8))
+        self.status = self.hud.text("", (0, 0.1), scale=STATUS_TEXT, fg=(1, 0.85, 0.2, 1),
+                                    wordwrap=STATUS_WIDTH / STATUS_TEXT)
+        self.status_panel = self.hud.panel(-STATUS_WIDTH / 2, STATUS_WIDTH / 2, -0.05, 0.28, colour=(0, 0, 0, 0.8))
         self.status_panel.hide()
         self.status.reparentTo(self.status_panel)
         self.unmeasured_panel = self.hud.panel(-1.35, 1.35, -0.34, 0.32, colour=(0, 0, 0, 0.85))
@@ -124,8 +129,18 @@ class MiniGameScene(Scene):
         self.unmeasured_panel.show()
 
     def _show_status(self, text: str) -> None:
+        """``text`` on the dark panel in the middle (wrapped; the panel grows to hold it), or no panel when empty."""
+        if text == self.status.getText():
+            return
         self.status.setText(text)
-        self.status_panel.show() if text else self.status_panel.hide()
+        bounds = self.status.getTightBounds(self.status_panel) if text else None
+        if bounds is None:
+            self.status_panel.hide()
+            return
+        low, high = bounds
+        self.status_panel["frameSize"] = (-STATUS_WIDTH / 2 - STATUS_MARGIN, STATUS_WIDTH / 2 + STATUS_MARGIN,
+                                          low.z - STATUS_MARGIN, high.z + STATUS_MARGIN)
+        self.status_panel.show()
 
     def update(self, dt_s):
         super().update(dt_s)
@@ -151,7 +166,8 @@ class MiniGameScene(Scene):
         lost = services.bus.lost([s for s in self.game.signals if s not in self.game_services.unmeasured])
         if lost:
             self.lost_s += dt_s
-            self._show_status("Sensor lost: " + ", ".join(lost) + "\nwaiting for it to return")
+            self._show_status("Sensor lost: " + ", ".join(signal_label(s) for s in lost) +
+                              "\nwaiting for it to return")
             return                                # the game's clock stops until the signal returns
         if self.paused:
             self._show_status("Paused: press P to go on")

@@ -121,11 +121,16 @@ class ThreeWindGods(MiniGame):
         hud = self.services.hud
         hud.title(self.name)
         self.level_text = hud.text("", (-1.35, 0.62), scale=0.08)
-        self.phase_text = hud.text("", (0.35, 0.62), scale=0.085, fg=(1, 0.9, 0.3, 1))
+        # In the bottom panel, between the melody's dots and the range bar: over the sky it crossed the gods' heads.
+        self.phase_text = hud.text("", (0, -0.775), scale=0.075, fg=(1, 0.9, 0.3, 1))
         self.words = {}
-        for axis in AXES:   # big word under each pipe: which movement each god wants
-            self.words[axis] = hud.text(GOD_WORDS[axis], (PIPE_X[axis] * 0.33, -0.35), scale=0.1,
-                                        fg=(*GOD_COLOURS[axis], 1))
+        for axis in AXES:   # big word under each pipe: which movement each god wants, on a dark card (the blue
+            # "Turn" was lost against its own pipe)
+            word = hud.text(GOD_WORDS[axis], (PIPE_X[axis] * 0.33, -0.35), scale=0.1, fg=(*GOD_COLOURS[axis], 1))
+            word.textNode.setCardColor(0, 0, 0, 0.7)
+            word.textNode.setCardAsMargin(0.25, 0.25, 0.12, 0.08)
+            word.textNode.setCardDecal(True)
+            self.words[axis] = word
         self.unheard: tuple[str, ...] = ()      # the axes the rig cannot measure, as last painted
         hud.panel(-1.2, 1.2, -0.98, -0.5)
         self.dots_root = hud.root.attachNewNode("dots")
