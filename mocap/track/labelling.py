@@ -27,6 +27,7 @@ True
 from __future__ import annotations
 
 import numpy as np
+from scipy.spatial.distance import cdist
 
 from mocap.track.fit import fit_about_all
 from mocap.track.inverse_kinematics import InverseKinematics
@@ -91,8 +92,7 @@ class LabellingPass:
         model = self.model
         state = Estimate(model, world, origin, len(points))
         predicted_markers = model.marker_positions(world, origin)
-        distance = np.linalg.norm(predicted_markers[:, None, :] - points[None, :, :], axis=2) if len(points) \
-            else np.zeros((model.markers, 0))
+        distance = cdist(predicted_markers, points) if len(points) else np.zeros((model.markers, 0))
         self.fitter.prepare(points, distance)
         quick, partial, far = self._easy_segments(distance)
         done = np.zeros(model.segments, dtype=bool)

@@ -37,6 +37,7 @@ True
 from __future__ import annotations
 
 import numpy as np
+from scipy.spatial.distance import cdist
 
 from mocap.track.fit import refine_posture
 from mocap.track.inverse_kinematics import InverseKinematics
@@ -98,7 +99,7 @@ class Tracker:
         cloud = np.asarray(points_mm, dtype=float).reshape(-1, 3)
         keep = np.flatnonzero(np.isfinite(cloud).all(axis=1))
         points = cloud[keep]
-        self.fitter.pair = np.sqrt(((points[:, None, :] - points[None, :, :]) ** 2).sum(axis=2))
+        self.fitter.pair = cdist(points, points)
         result, searched = self._estimate(points)
         self._final_fit(result, points)
         frame = self._finish(result, points, keep, searched)
