@@ -16,21 +16,21 @@ class Threshold(NamedTuple):
 
 
 THRESHOLDS: dict[str, Threshold] = {
-    "left": Threshold(probability=0.8217),
-    "right": Threshold(probability=0.9056),
-    "stop": Threshold(probability=0.9249),
-    "go": Threshold(probability=0.9471),
+    "left": Threshold(probability=0.7897),
+    "right": Threshold(probability=0.8785),
+    "stop": Threshold(probability=0.8698),
+    "go": Threshold(probability=0.9581),
 }
 
 # The tuning set's figures with these thresholds, on voices held out of the model's training
 # (python -m bench.speech_tuning --write).
 TUNING: dict = {
     "recognised": {
-        "left": "29/40",
-        "right": "25/40",
-        "stop": "25/40",
-        "go": "10/40"
+        "left": "30/40",
+        "right": "26/40",
+        "stop": "27/40",
+        "go": "11/40"
     },
-    "false_commands_near_words": "55/3120 utterances",
+    "false_commands_near_words": "58/3120 utterances",
     "false_commands_other_words": "0/600 utterances"
 }

@@ -28,9 +28,9 @@ pytestmark = pytest.mark.skipif(shutil.which("espeak-ng") is None,
                                 reason="espeak-ng is not installed (make test installs it: apt-get install espeak-ng)")
 
 # Known misses, reported by `python -m bench speech`: the classifier's probability for espeak-ng's "go"
-# stays below its threshold (the tuning set's "dough", "goal", "glow" and "low" sit as high), and en-us's
-# "right" just below its own. Strict: a test fails once its word is recognised, and the list must shrink.
-MISSED = {("go", "en"), ("go", "en-us"), ("right", "en-us")}
+# stays below its threshold (the tuning set's "dough", "goal", "glow" and "low" sit as high). Strict: a
+# test fails once its word is recognised, and the list must shrink.
+MISSED = {("go", "en"), ("go", "en-us")}
 
 
 def commands(voice, *words):
