@@ -22,13 +22,14 @@ from bench import (
     speech,
     station,
     tracking,
+    worlds,
 )
 
 BENCHMARKS = {"frame_time": frame_time.run, "input_layer": input_layer.run, "speech": speech.run,
               "session_logging": session_logging.run, "biosignals": biosignals.run,
               "calibration": calibration.run, "tracking": tracking.run, "optical": optical.run,
               "haptics": haptics.run, "station": station.run, "interaction": interaction.run,
-              "aruco": aruco.run, "markerless": markerless.run}
+              "aruco": aruco.run, "markerless": markerless.run, "worlds": worlds.run}
 OPT_IN = {"soak": soak.run}      # an hour of game time: `python -m bench soak`
 
 
