@@ -1,5 +1,9 @@
 """The speech tuning set and its fit: what it holds out from the benchmark, and thresholds that keep to the budget."""
+import shutil
+from pathlib import Path
+
 import numpy as np
+import pytest
 
 from bench import speech, speech_tuning
 from bench.speech_tuning import Case, evaluate, fit_thresholds
@@ -48,3 +52,26 @@ def test_fitted_thresholds_keep_each_words_false_commands_within_its_share():
     assert figures["false_commands_near_words"] == f"{false_near}/200 utterances"
     hits = int(figures["recognised"]["go"].split("/")[0])
     assert 0 < hits < 200           # the budget costs some "go"s: the near words overlap them
+
+
+@pytest.mark.skipif(shutil.which("espeak-ng") is None, reason="espeak-ng is not installed (make test installs it)")
+def test_collect_gives_what_the_bundled_model_reads_and_the_fit_writes_a_model_that_loads(tmp_path, monkeypatch):
+    from input_plugins.plugins.speech_classifier import load_model
+    from input_plugins.plugins.speech_features import FEATURES
+    chosen = [c for c in speech_tuning.cases() if c.rate == 190 and c.voice in speech_tuning.VOICES[:5]
+              and c.text in ("left", "go", "lest", "dough", "seven")]
+    records = speech_tuning.collect(chosen, progress=False)
+    assert {r["case"] for r in records} == set(chosen)
+    assert all(r["features"].shape == (FEATURES + 12,) for r in records if r["features"] is not None)
+    assert load_model().weights.shape[0] == FEATURES + 12
+    monkeypatch.setattr(speech_tuning, "WEIGHTS_PY", tmp_path / "weights.py")
+    monkeypatch.setattr(speech_tuning, "THRESHOLDS_PY", tmp_path / "thresholds.py")
+    from input_plugins.plugins import speech_thresholds
+    (tmp_path / "thresholds.py").write_text(Path(speech_thresholds.__file__).read_text(encoding="utf-8"),
+                                            encoding="utf-8")
+    model, thresholds, figures = speech_tuning.fit(records)
+    speech_tuning.write(model, thresholds, figures)
+    assert "WEIGHTS = [" in (tmp_path / "weights.py").read_text(encoding="utf-8")
+    written = (tmp_path / "thresholds.py").read_text(encoding="utf-8")
+    assert all(f'"{w}": Threshold(probability=' in written for w in ("left", "right", "stop", "go"))
+    assert set(figures["recognised"]) == {"left", "right", "stop", "go"}
