@@ -24,6 +24,7 @@ from __future__ import annotations
 
 import multiprocessing
 import os
+import time
 from dataclasses import dataclass, field
 from multiprocessing.connection import Connection
 from typing import Any
@@ -34,6 +35,7 @@ MAX_IN_FLIGHT = 6            # frames handed over and not yet tracked: beyond th
 SUMMARY_EVERY = 60           # the child sends its summary this often (frames), for stats() without a round trip
 START_TIMEOUT_S = 60.0       # a stepped run waits this long for the first frame (the child imports numpy/scipy)
 FRAME_TIMEOUT_S = 10.0       # ... and this long for any later one
+SUMMARY_TIMEOUT_S = 5.0      # stats() waits this long for the child's current summary
 PARENT_CHECK_S = 0.5
 
 
@@ -69,6 +71,8 @@ class SessionProcess:
         self.frames = 0               # frames the child has tracked
         self.error = ""
         self._summary: dict[str, Any] = {}
+        self._summary_answered = False
+        self._pending: list[TrackedResult] = []    # results received while waiting for a summary
 
     @property
     def pid(self) -> int | None:
@@ -96,7 +100,7 @@ class SessionProcess:
         self.submitted += 1
         if not wait:
             return self.results()
-        out: list[TrackedResult] = []
+        out, self._pending = self._pending, []
         timeout = START_TIMEOUT_S if self.frames == 0 else FRAME_TIMEOUT_S
         try:
             while self.in_flight > 0 and self.alive:
@@ -110,7 +114,7 @@ class SessionProcess:
 
     def results(self) -> list[TrackedResult]:
         """Every result the child has sent so far, without waiting."""
-        out: list[TrackedResult] = []
+        out, self._pending = self._pending, []
         try:
             while self._conn.poll(0):
                 out += self._receive_one()
@@ -127,14 +131,33 @@ class SessionProcess:
             if summary is not None:
                 self._summary = summary
             return [result]
+        if kind == "summary":
+            self._summary = body[0]
+            self._summary_answered = True
+            return []
         if kind == "error":
             self.error = str(body[0])
         return []
 
-    def summary(self) -> dict[str, Any]:
-        """The child's `TrackingSession.summary` as of its last report, with what the parent skipped."""
+    def summary(self, timeout_s: float = SUMMARY_TIMEOUT_S) -> dict[str, Any]:
+        """The child's `TrackingSession.summary`, with what the parent skipped: asked for now, so it counts every
+        frame handed over so far (results that arrive meanwhile wait in :meth:`results`); the last one it sent
+        when the child does not answer within ``timeout_s``."""
+        self._ask_summary(timeout_s)
         return {**self._summary, "skipped_frames": self.skipped, "in_flight": self.in_flight,
                 "process_pid": self.pid, **({"process_error": self.error} if self.error else {})}
+
+    def _ask_summary(self, timeout_s: float) -> None:
+        if not self.alive:
+            return
+        self._summary_answered = False
+        try:
+            self._conn.send(("summary",))
+            deadline = time.monotonic() + timeout_s
+            while not self._summary_answered and self._conn.poll(max(0.0, deadline - time.monotonic())):
+                self._pending += self._receive_one()
+        except (EOFError, OSError, ValueError) as error:
+            self.error = f"the tracker process is gone ({error.__class__.__name__})"
 
     def close(self) -> None:
         try:
@@ -170,6 +193,12 @@ def _child_main(conn: Connection, skeleton_doc: dict[str, Any], options: dict[st
             return
         if message[0] == "stop":
             return
+        if message[0] == "summary":          # asked for: answered after every frame handed over before it
+            try:
+                conn.send(("summary", session.summary()))
+            except (OSError, ValueError):
+                return
+            continue
         _, time_s, points = message
         try:
             frame, values = session.feed(time_s, points)
