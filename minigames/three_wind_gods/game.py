@@ -121,8 +121,6 @@ class ThreeWindGods(MiniGame):
         hud = self.services.hud
         hud.title(self.name)
         self.level_text = hud.text("", (-1.35, 0.62), scale=0.08)
-        # In the bottom panel, between the melody's dots and the range bar: over the sky it crossed the gods' heads.
-        self.phase_text = hud.text("", (0, -0.775), scale=0.075, fg=(1, 0.9, 0.3, 1))
         self.words = {}
         for axis in AXES:   # big word under each pipe: which movement each god wants, on a dark card (the blue
             # "Turn" was lost against its own pipe)
@@ -133,6 +131,9 @@ class ThreeWindGods(MiniGame):
             self.words[axis] = word
         self.unheard: tuple[str, ...] = ()      # the axes the rig cannot measure, as last painted
         hud.panel(-1.2, 1.2, -0.98, -0.5)
+        # In the bottom panel (made after it, so drawn over it), between the melody's dots and the range bar: over
+        # the sky it crossed the gods' heads.
+        self.phase_text = hud.text("", (0, -0.775), scale=0.075, fg=(1, 0.9, 0.3, 1))
         self.dots_root = hud.root.attachNewNode("dots")
         self.dots: list[DirectFrame] = []
         self.scale_label = hud.text("", (-1.1, -0.9), align="left", scale=0.066)
