@@ -17,6 +17,7 @@ from mocap.calibrate.joint_tree import (
     Estimates,
     Mended,
     Segment,
+    estimate_of,
     joint_at_frames,
     neighbours,
     segment_track,
@@ -67,20 +68,10 @@ def name_tree(frag: np.ndarray, segments: list[Segment], edges: list[Edge], esti
     if any(not np.isfinite(joint_at_frames(estimates, a, b, frag.shape[0])[:, 0]).any() for a, b in edges):
         return Naming(None, [f"segment_{u + 1}" for u in range(len(segments))], 0, np.inf, "none")
 
+    tpose = joints_in_tpose(frag, segments, edges, estimates, reference)
+
     def joint_at(a: int, b: int) -> np.ndarray:
-        centres = (estimates.get((a, b)) or estimates[(b, a)]).centres_mm
-        valid = np.flatnonzero(np.isfinite(centres[:, 0]))
-        nearest = int(valid[np.argmin(np.abs(valid - reference))])
-        # A joint placed only after the T-pose is carried back to it on a segment seen in both frames, so that
-        # a bone's two ends are in one pose (an ankle taken mid-squat points the shank forwards). The segment's
-        # other joints are its points too: a two-marker shank is carried on its knee.
-        for u, other in ((a, b), (b, a)):
-            points = [segment_track(frag, segments[u])] + [
-                joint_at_frames(estimates, u, w, frag.shape[0])[:, None] for w in neighbours(edges, u) if w != other]
-            carried = _carried(np.concatenate(points, axis=1), nearest, reference, centres[nearest])
-            if carried is not None:
-                return carried
-        return centres[nearest]
+        return tpose[(a, b)] if (a, b) in tpose else tpose[(b, a)]
 
     def distal_point(u: int) -> np.ndarray:
         track = segment_track(frag, segments[u])
@@ -89,6 +80,76 @@ def name_tree(frag: np.ndarray, segments: list[Segment], edges: list[Edge], esti
 
     return name_segments(edges, len(segments), joint_at, distal_point, np.array(options.up, float),
                          np.array(options.facing, float))
+
+
+def joints_in_tpose(frag: np.ndarray, segments: list[Segment], edges: list[Edge], estimates: Estimates,
+                    reference: int) -> dict[Edge, np.ndarray]:
+    """Each joint (every edge placed in some frame) where it was in the T-pose frame ``reference``: carried back
+    to it when it was placed only in other frames, else (nothing to carry it on) where it was nearest the T-pose.
+
+    >>> from mocap.calibrate.joints import JointEstimate
+    >>> frag = np.array([[[0, 0, 0], [100, 0, 0], [0, 100, 0]], [[500, 0, 0], [500, 100, 0], [400, 0, 0]]], float)
+    >>> centres = np.array([[np.nan] * 3, [500.0, 50.0, 0.0]])          # placed only after a quarter turn
+    >>> joint = JointEstimate(centres, 0.0, "", 0.0, 0.0, "", np.zeros(0))
+    >>> (joints_in_tpose(frag, [[[0], [1], [2]], [[0]]], [(0, 1)], {(0, 1): joint}, 0)[(0, 1)].round(6) + 0.0).tolist()
+    [50.0, 0.0, 0.0]
+    """
+    frames = frag.shape[0]
+    tracks = [segment_track(frag, segment) for segment in segments]
+
+    def nearest_placed(a: int, b: int) -> int:
+        centres = estimate_of(estimates, a, b).centres_mm
+        valid = np.flatnonzero(np.isfinite(centres[:, 0]))
+        return int(valid[np.argmin(np.abs(valid - reference))])
+
+    def carried(a: int, b: int, known: dict[Edge, np.ndarray] | None) -> np.ndarray | None:
+        """The joint a-b carried back to the T-pose on a or b. Without ``known``, from the frame nearest the T-pose
+        it was placed in, on the points seen in both; with it, from the nearest frame that has three points in
+        common with the T-pose, where the joints already in ``known`` count as seen (at those positions)."""
+        centres = estimate_of(estimates, a, b).centres_mm
+        nearest = nearest_placed(a, b)
+        if nearest == reference:
+            return centres[reference]
+        for u, other in ((a, b), (b, a)):
+            others = [w for w in neighbours(edges, u) if w != other]
+            then = np.concatenate([tracks[u]] + [joint_at_frames(estimates, u, w, frames)[:, None] for w in others],
+                                  axis=1)
+            there = then[reference].copy()
+            frame = nearest
+            if known is not None:
+                for i, w in enumerate(others, start=tracks[u].shape[1]):
+                    there[i] = known.get((u, w), known.get((w, u), there[i]))
+                common = (np.isfinite(then[:, :, 0]) & np.isfinite(there[:, 0])).sum(axis=1)
+                usable = np.flatnonzero((common >= 3) & np.isfinite(centres[:, 0]))
+                if not len(usable):
+                    continue
+                frame = int(usable[np.argmin(np.abs(usable - reference))])
+            point = _carried(np.stack([then[frame], there]), 0, 1, centres[frame])
+            if point is not None:
+                return point
+        return None
+
+    # A joint placed only after the T-pose is carried back to it on a segment seen in both frames, so that a
+    # bone's two ends are in one pose (an ankle taken mid-squat points the shank forwards; legs placed only after
+    # the subject stepped a metre away are on no side of the body). The segment's other joints are its points
+    # too: a two-marker shank is carried on its knee. A segment seen in the T-pose by fewer than three points is
+    # carried on the joints already carried to it, passing the T-pose down the tree (a pelvis of two markers seen
+    # there, whose waist and hips were placed only later, is carried on the waist carried on the chest).
+    tpose: dict[Edge, np.ndarray] = {}
+    for passes in range(len(edges) + 1):
+        known = dict(tpose)     # the first pass carries on the T-pose frame's own points alone
+        for a, b in edges:
+            if (a, b) not in tpose:
+                point = carried(a, b, known if passes else None)
+                if point is not None:
+                    tpose[(a, b)] = point
+        if passes and len(tpose) == len(known):
+            break
+
+    for a, b in edges:
+        if (a, b) not in tpose:
+            tpose[(a, b)] = estimate_of(estimates, a, b).centres_mm[nearest_placed(a, b)]
+    return tpose
 
 
 def _carried(track: np.ndarray, frame: int, reference: int, point: np.ndarray) -> np.ndarray | None:

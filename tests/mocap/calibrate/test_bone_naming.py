@@ -1,0 +1,37 @@
+"""The naming's T-pose: joints placed only after it are carried back to it, down the tree if need be."""
+import numpy as np
+
+from mocap.calibrate.bone_naming import joints_in_tpose
+from mocap.calibrate.joints import JointEstimate
+
+QUARTER_TURN = np.array([[0.0, -1.0, 0.0], [1.0, 0.0, 0.0], [0.0, 0.0, 1.0]])
+STEP_MM = np.array([1000.0, 0.0, 0.0])
+
+
+def _placed_after_the_tpose(point_mm):
+    """A joint estimate placed only in frame 1, after the subject turned a quarter and stepped a metre."""
+    centres = np.array([[np.nan] * 3, QUARTER_TURN @ point_mm + STEP_MM])
+    return JointEstimate(centres, 0.0, "sphere fit", 0.0, 0.0, "", np.zeros(0))
+
+
+def test_a_joint_of_two_marker_segments_is_carried_on_the_joint_carried_before_it():
+    # A chain: a chest of three markers, a pelvis of two, a thigh of two, in the T-pose (frame 0) and after a
+    # turn and a step (frame 1). Waist and hip were placed only in frame 1; in the T-pose the pelvis and thigh
+    # show two points each, too few to carry the hip back on, until the waist is carried back on the chest.
+    tpose = np.array([[0, 0, 1000], [100, 0, 1000], [0, 100, 1000], [50, 0, 800], [0, 50, 700], [30, 0, 400],
+                      [0, 30, 300]], float)
+    frag = np.stack([tpose, tpose @ QUARTER_TURN.T + STEP_MM])
+    segments = [[[0], [1], [2]], [[3], [4]], [[5], [6]]]
+    waist, hip = np.array([0.0, 0.0, 900.0]), np.array([0.0, 0.0, 500.0])
+    estimates = {(0, 1): _placed_after_the_tpose(waist), (1, 2): _placed_after_the_tpose(hip)}
+    placed = joints_in_tpose(frag, segments, [(0, 1), (1, 2)], estimates, reference=0)
+    assert np.allclose(placed[(0, 1)], waist, atol=1e-6)
+    assert np.allclose(placed[(1, 2)], hip, atol=1e-6)
+
+
+def test_a_joint_with_nothing_to_carry_it_stays_where_it_was_placed_nearest_the_tpose():
+    tpose = np.array([[50, 0, 800], [0, 50, 700], [30, 0, 400], [0, 30, 300]], float)
+    frag = np.stack([tpose, tpose @ QUARTER_TURN.T + STEP_MM])
+    hip = np.array([0.0, 0.0, 500.0])
+    placed = joints_in_tpose(frag, [[[0], [1]], [[2], [3]]], [(0, 1)], {(0, 1): _placed_after_the_tpose(hip)}, 0)
+    assert np.allclose(placed[(0, 1)], QUARTER_TURN @ hip + STEP_MM)
