@@ -43,6 +43,12 @@ def name_bones(trial: Trial, mended: Mended, edges: list[Edge],
     segments = mended.segments
     naming = name_tree(trial.frag_mm, segments, edges, mended.estimates, trial.reference_frame, options)
     info = NamingInfo(naming.template)
+    crossed = legs_cross_arms(naming.names, edges, mended.estimates, trial.frag_mm.shape[0])
+    if crossed is not None:
+        info.problems.append(f"the legs' left and right disagree with the arms': the hip named left lay on the side "
+                             f"of the shoulder named right in {crossed:.0%} of the frames where both hips and both "
+                             "shoulders were placed, so the sides cannot be told; start the trial in a T-pose with "
+                             "every marker in view")
     if naming.template is None:
         unnamed = (f"the {len(segments)} segments found do not form a body the game knows (full body 15, upper "
                    "body 8 or 9, one arm 4), so no bone can be named")
@@ -59,6 +65,42 @@ def name_bones(trial: Trial, mended: Mended, edges: list[Edge],
                                  "is the usual cause; keep every marker in view and repeat the gym motion moving "
                                  "each joint on its own")
     return naming, info
+
+
+# The legs point the same way in the T-pose and are told apart only by where their joints lie: they are checked
+# against the arms (told apart by their own directions) in the body's own frame, at the same instants.
+CROSSED_SHARE = 0.5     # more frames with the hips crossed against the shoulders than not: the names contradict
+
+
+def legs_cross_arms(names: list[str], edges: list[Edge], estimates: Estimates, frames: int) -> float | None:
+    """The share of frames in which the hip named left lies right of the one named right, as seen along the line
+    from the right shoulder to the left, when that is most frames (None otherwise, or without both arms and legs).
+    Each frame compares joints placed in that frame, so no pose is mixed with another.
+
+    >>> from mocap.calibrate.joints import JointEstimate
+    >>> def at(x, y): return JointEstimate(np.array([[x, y, 0.0]]), 0.0, "", 0.0, 0.0, "", np.zeros(0))
+    >>> names = ["upper_torso", "upper_arm_l", "upper_arm_r", "lower_torso", "thigh_l", "thigh_r"]
+    >>> joints = {(0, 1): at(0, 200), (0, 2): at(0, -200), (0, 3): at(0, 0), (3, 4): at(0, -100), (3, 5): at(0, 100)}
+    >>> legs_cross_arms(names, list(joints), joints, 1)
+    1.0
+    >>> joints[(3, 4)], joints[(3, 5)] = at(0, 100), at(0, -100)
+    >>> legs_cross_arms(names, list(joints), joints, 1) is None
+    True
+    """
+    index = {name: u for u, name in enumerate(names)}
+    pairs = [("upper_arm_l", "upper_torso"), ("upper_arm_r", "upper_torso"), ("thigh_l", "lower_torso"),
+             ("thigh_r", "lower_torso")]
+    if not all(a in index and b in index and ((index[a], index[b]) in edges or (index[b], index[a]) in edges)
+               for a, b in pairs):
+        return None
+    shoulder_l, shoulder_r, hip_l, hip_r = (joint_at_frames(estimates, index[a], index[b], frames) for a, b in pairs)
+    together = np.isfinite(shoulder_l[:, 0]) & np.isfinite(shoulder_r[:, 0]) & np.isfinite(hip_l[:, 0]) \
+        & np.isfinite(hip_r[:, 0])
+    if not together.any():
+        return None
+    along = np.einsum("ij,ij->i", (hip_l - hip_r)[together], (shoulder_l - shoulder_r)[together])
+    share = float(np.mean(along < 0))
+    return share if share > CROSSED_SHARE else None
 
 
 def name_tree(frag: np.ndarray, segments: list[Segment], edges: list[Edge], estimates: Estimates, reference: int,

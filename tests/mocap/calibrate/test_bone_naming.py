@@ -1,7 +1,7 @@
 """The naming's T-pose: joints placed only after it are carried back to it, down the tree if need be."""
 import numpy as np
 
-from mocap.calibrate.bone_naming import joints_in_tpose
+from mocap.calibrate.bone_naming import joints_in_tpose, legs_cross_arms
 from mocap.calibrate.joints import JointEstimate
 
 QUARTER_TURN = np.array([[0.0, -1.0, 0.0], [1.0, 0.0, 0.0], [0.0, 0.0, 1.0]])
@@ -35,3 +35,24 @@ def test_a_joint_with_nothing_to_carry_it_stays_where_it_was_placed_nearest_the_
     hip = np.array([0.0, 0.0, 500.0])
     placed = joints_in_tpose(frag, [[[0], [1]], [[2], [3]]], [(0, 1)], {(0, 1): _placed_after_the_tpose(hip)}, 0)
     assert np.allclose(placed[(0, 1)], QUARTER_TURN @ hip + STEP_MM)
+
+
+def _turning(point_mm, frames=8):
+    """A joint of a subject turning on the spot through a full circle, one estimate per frame."""
+    angles = np.linspace(0, 2 * np.pi, frames, endpoint=False)
+    turns = np.stack([[[np.cos(a), -np.sin(a), 0], [np.sin(a), np.cos(a), 0], [0, 0, 1]] for a in angles])
+    return JointEstimate(turns @ np.asarray(point_mm, float), 0.0, "sphere fit", 0.0, 0.0, "", np.zeros(0))
+
+
+BODY = ["upper_torso", "upper_arm_l", "upper_arm_r", "lower_torso", "thigh_l", "thigh_r"]
+EDGES = [(0, 1), (0, 2), (0, 3), (3, 4), (3, 5)]
+
+
+def test_legs_named_against_the_arms_are_caught_whichever_way_the_subject_faces():
+    shoulders = {(0, 1): _turning([0, 180, 1400]), (0, 2): _turning([0, -180, 1400]), (0, 3): _turning([0, 0, 1000])}
+    right = shoulders | {(3, 4): _turning([0, 100, 900]), (3, 5): _turning([0, -100, 900])}
+    crossed = shoulders | {(3, 4): _turning([0, -100, 900]), (3, 5): _turning([0, 100, 900])}
+    assert legs_cross_arms(BODY, EDGES, right, 8) is None
+    assert legs_cross_arms(BODY, EDGES, crossed, 8) == 1.0
+    # Without legs (an upper body) there is nothing to check.
+    assert legs_cross_arms(BODY[:3], EDGES[:2], shoulders, 8) is None
