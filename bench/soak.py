@@ -154,11 +154,15 @@ def memory_summary(samples: list[dict], warm_up_s: float) -> dict[str, Any]:
 def container_summary(samples: list[dict], key: str, warm_up_s: float) -> dict[str, Any]:
     """Per container of ``key`` ("queues" or "buffers"): ``[max over the first tenth, max over the last]`` after
     warm-up, and those that grow (median of the last tenth above the first tenth's maximum) with their rate in
-    items per game hour. A container missing from a sample counts as empty there.
+    items per game hour. A container missing from a sample counts as empty there. One that grows but has a bound
+    (a deque's ``maxlen``, in the samples' ``bounds``) it stays within is ``filling_to_bound`` instead: it cannot
+    grow without limit.
 
-    >>> s = [{"game_s": t, "queues": {"q": 3, "log": t}} for t in range(0, 101, 10)]
-    >>> container_summary(s, "queues", 0)["growing"]
-    {'log': 3600.0}
+    >>> s = [{"game_s": t, "queues": {"q": 3, "log": t, "recent": t}, "bounds": {"recent": 500}}
+    ...      for t in range(0, 101, 10)]
+    >>> summary = container_summary(s, "queues", 0)
+    >>> summary["growing"], summary["filling_to_bound"]
+    ({'log': 3600.0}, {'recent': {'per_hour': 3600.0, 'bound': 500}})
     """
     first, last = windows(samples, warm_up_s)
     names = sorted({name for s in first + last for name in s.get(key, {})})
@@ -171,7 +175,13 @@ def container_summary(samples: list[dict], key: str, warm_up_s: float) -> dict[s
             span_s = statistics.median(s["game_s"] for s in last) - statistics.median(s["game_s"] for s in first)
             rate = (statistics.median(late) - statistics.median(early)) / span_s * 3600 if span_s > 0 else None
             growing[name] = None if rate is None else round(rate, 1)
-    return {"maxima_first_last": maxima, "growing": growing}
+    bounds: dict[str, int] = {}
+    for sample in samples:
+        bounds.update(sample.get("bounds", {}))
+    filling = {name: {"per_hour": rate, "bound": bounds[name]} for name, rate in growing.items()
+               if name in bounds and maxima[name][1] <= bounds[name]}
+    growing = {name: rate for name, rate in growing.items() if name not in filling}
+    return {"maxima_first_last": maxima, "growing": growing, "filling_to_bound": filling}
 
 
 # --- the files -----------------------------------------------------------------------------------------------

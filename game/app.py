@@ -371,7 +371,7 @@ class MaguptaApp:
             self.recorder.close()
         self.save_inventory()
         self.session.close({"frames": self._frames, "points": self.inventory.points(self.rules),
-                            "tablets": list(self.inventory.tablets), "notices": self.notices.all,
+                            "tablets": list(self.inventory.tablets), "notices": list(self.notices.all),
                             "refused_transitions": self.flow.refusals})
         self.base.taskMgr.stop()
 

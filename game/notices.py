@@ -31,6 +31,7 @@ BASE_S = 2.5              # every notice stays this long ...
 PER_CHARACTER_S = 0.04    # ... plus reading time for its length ...
 LONGEST_S = 5.5           # ... but never longer than this
 MAX_WAITING = 6           # a flood of notices keeps only the newest this many waiting
+KEPT_NOTICES = 200        # the summary of a session keeps its last this many notices
 MARGIN = 0.1              # between the band's text and the screen's sides
 COLOUR = (1, 0.85, 0.3, 1)
 BACKING = (0.3, 0.08, 0.02, 0.92)
@@ -84,7 +85,9 @@ class NoticeBoard:
         self.root.setBin("gui-popup", 50)
         self.aspect = aspect
         self.width = 2 * (aspect - MARGIN)
-        self.all: list[str] = []      # every notice of the session (also written to the session log)
+        # The session's last notices, for its summary (each is also written to the session log when posted);
+        # bounded, so a session left running for days does not keep them all.
+        self.all: deque[str] = deque(maxlen=KEPT_NOTICES)
         self.waiting: deque[str] = deque()
         self.shown: _Shown | None = None
         self._scenes = 0

@@ -75,12 +75,31 @@ def _walkable(value: Any) -> bool:
         and not module.startswith(_NOT_WALKED)
 
 
+def container_bounds(roots: dict[str, Any], max_depth: int = MAX_DEPTH, skip: tuple = ()) -> dict[str, int]:
+    """``{"root.attr": maxlen}`` for every deque with a bound among the containers :func:`container_sizes` finds
+    (a container that fills up to its bound is not growing without limit).
+
+    >>> import collections
+    >>> class Log: pass
+    >>> log = Log(); log.recent = collections.deque(maxlen=5); log.all = []
+    >>> container_bounds({"log": log})
+    {'log.recent': 5}
+    """
+    return {path: bound for path, bound in _walk(roots, max_depth, skip)[1].items()}
+
+
 def container_sizes(roots: dict[str, Any], max_depth: int = MAX_DEPTH, skip: tuple = ()) -> dict[str, int]:
     """``{"root.attr.attr": size}`` for every container reachable from ``roots`` through attributes (and the items
     of small lists and dicts), each object once, named by its shortest path (the walk is breadth-first, so a
     node reached early through a long path is still walked from its short one). Objects in ``skip`` are not
     entered (e.g. the app, which every service points back to)."""
+    return _walk(roots, max_depth, skip)[0]
+
+
+def _walk(roots: dict[str, Any], max_depth: int, skip: tuple) -> tuple[dict[str, int], dict[str, int]]:
+    """The sizes of :func:`container_sizes` and the bounds of :func:`container_bounds`, in one walk."""
     sizes: dict[str, int] = {}
+    bounds: dict[str, int] = {}
     seen: set[int] = {id(value) for value in skip}
     todo: collections.deque[tuple[str, Any, int]] = collections.deque(
         (name, root, 0) for name, root in roots.items() if root is not None)
@@ -92,6 +111,8 @@ def container_sizes(roots: dict[str, Any], max_depth: int = MAX_DEPTH, skip: tup
         size = _size(value)
         if size is not None:
             sizes[path] = size
+            if isinstance(value, collections.deque) and value.maxlen is not None:
+                bounds[path] = value.maxlen
             if depth < max_depth and size <= MAX_ITEMS and isinstance(value, (list, dict)):
                 items = value.items() if isinstance(value, dict) else enumerate(value)
                 for key, item in items:
@@ -100,7 +121,7 @@ def container_sizes(roots: dict[str, Any], max_depth: int = MAX_DEPTH, skip: tup
                         todo.append((f"{path}.{label}", item, depth + 1))
         elif depth < max_depth and _walkable(value):
             todo.extend((f"{path}.{name}", attribute, depth + 1) for name, attribute in list(vars(value).items()))
-    return sizes
+    return sizes, bounds
 
 
 def live_instances(objects: list) -> dict[str, int]:
@@ -155,13 +176,13 @@ class SoakProbe:
                   "session_recorder": getattr(session_data, "recorder", None)}
         game = {"session_data": session_data, "session": app.session, "notices": app.notices, "timer": app.timer,
                 "flow": app.flow, "controls": app.controls}
-        sizes = container_sizes({**inputs, **game}, skip=(app,))   # one walk: what both share counts once
+        sizes, bounds = _walk({**inputs, **game}, MAX_DEPTH, (app,))   # one walk: what both share counts once
         queues = {k: v for k, v in sizes.items() if k.split(".", 1)[0] in inputs}
         objects = gc.get_objects()
         return {"game_s": round(game_s, 3), "wall_s": round(time.monotonic() - self._started_wall, 3),
                 "rss_mb": round(rss_mb(), 2), "python_objects": len(objects), "live": live_instances(objects),
                 "panda": self.panda_counts(), "probe_ms": round((time.perf_counter() - started) * 1000, 2),
-                "queues": queues, "buffers": {k: v for k, v in sizes.items() if k not in queues}}
+                "queues": queues, "buffers": {k: v for k, v in sizes.items() if k not in queues}, "bounds": bounds}
 
     def panda_counts(self) -> dict[str, int]:
         """What Panda3D holds: nodes in the 3-D and 2-D scene graphs, DirectGUI widgets not yet destroyed (removing

@@ -48,7 +48,7 @@ def test_it_fades_out_in_game_time_and_the_next_follows(board):
     assert board.showing == "Input hydra is back"
     run(board, notice_seconds("Input hydra is back") + DT_S)
     assert board.showing is None and board.root.getNumChildren() == 0
-    assert board.all == ["Input hydra lost: no device; retrying", "Input hydra is back"]
+    assert list(board.all) == ["Input hydra lost: no device; retrying", "Input hydra is back"]
 
 
 def test_no_notice_stays_longer_than_a_few_seconds(board):
@@ -103,3 +103,13 @@ def test_every_scene_entered_clears_what_the_last_one_posted():
     second.enter()
     assert services.notices.showing is None
     second.exit()
+
+
+def test_a_session_keeps_only_its_last_notices():
+    """Every notice goes to the session log when posted; the board keeps the last ones for the summary, so a
+    session left running for days does not hold them all (the hour-long soak saw the list grow)."""
+    from game.notices import KEPT_NOTICES
+    board = NoticeBoard(NodePath("aspect2d"), aspect=16 / 9)
+    for number in range(KEPT_NOTICES + 50):
+        board.post(f"notice {number}")
+    assert len(board.all) == KEPT_NOTICES and board.all[-1] == f"notice {KEPT_NOTICES + 49}"
