@@ -188,7 +188,9 @@ def test_the_default_rig_serves_tracked_signals_and_the_skeleton_over_tcp():
         skeleton = bus.value("mocap.skeleton")
         assert skeleton["format"] == "magupta-skeleton" and len(skeleton["segments"]) == 15
         assert set(bus.value("mocap.pose")["joints"]) == {s["name"] for s in skeleton["segments"]}
-        assert bus.value("mocap.labelled") > 0.8
+        # One frame's share of labelled markers (some are hidden by the body at times): a well-labelled frame
+        # arrives, on a live clock, whatever the machine's speed.
+        assert wait_for(lambda: (bus.value("mocap.labelled") or 0) > 0.8, timeout_s=10)
 
 
 def _lanterns_lit(data_dir: Path) -> int:

@@ -170,7 +170,7 @@ def test_a_lost_sensor_pauses_the_game_clock_and_it_resumes(app):
     paused_at = game.time_left_s
     step(app, 30)
     assert game.time_left_s == paused_at
-    assert "Sensor lost" in app.scene.status.getText() and "reach.left.height_m" in app.scene.status.getText()
+    assert "Sensor lost" in app.scene.status.getText() and "left wrist height" in app.scene.status.getText()
     app.simulator.plug()
     step(app, 10)
     assert game.time_left_s < paused_at
@@ -411,7 +411,9 @@ def test_a_baseline_is_measured_on_the_ship_and_a_goal_captured(app):
     app.controls.hold("head_rot_right", False)
     step(app, 90)
     measured = scene.measuring.result()
-    assert 100 < measured < 140
+    # The simulated head turns at 60 deg/s: 1 s left reaches +60, then right it stops at its -80 limit, an arc of
+    # 140 deg; what the tracker measures of it is within a few degrees (141.1 or 139.x, by the tests run before).
+    assert abs(measured - 140) < 8
     press(app, "select")                          # keep it as the baseline
     profile = app.profile
     assert profile.baselines["cervical_rotation_deg"] == measured
