@@ -26,9 +26,8 @@ AXES = {"x": (1.0, 0.0, 0.0), "y": (0.0, 1.0, 0.0), "z": (0.0, 0.0, 1.0)}
 
 
 def _simulate(args: argparse.Namespace) -> int:
-    from mocap.io import write_c3d
     from mocap.simulate.markers import Artefacts
-    from mocap.simulate.trial import save_truth, simulate_trial
+    from mocap.simulate.trial import save_trial, simulate_trial
     artefacts = Artefacts(noise_sd_mm=args.noise_mm, occlusion_fraction=args.occlusion, ghosts_per_s=args.ghosts,
                           soft_tissue_mm=args.soft_tissue_mm)
     try:
@@ -38,11 +37,7 @@ def _simulate(args: argparse.Namespace) -> int:
     except ValueError as error:
         print(f"simulate: {error}", file=sys.stderr)
         return 2
-    prefix = Path(args.out)
-    prefix.parent.mkdir(parents=True, exist_ok=True)
-    c3d = prefix.with_name(prefix.name + ".c3d")
-    write_c3d(c3d, [f"M{c:03d}" for c in range(trial.points_mm.shape[1])], trial.points_mm, trial.rate_hz)
-    npz, yml = save_truth(trial, prefix)
+    c3d, npz, yml = save_trial(trial, Path(args.out))
     print(json.dumps({"c3d": str(c3d), "truth": [str(npz), str(yml)], "frames": int(trial.points_mm.shape[0]),
                       "channels": int(trial.points_mm.shape[1]), "markers": len(trial.layout.names),
                       "height_m": round(trial.body.height_m, 3), "motion": trial.motion.label}))

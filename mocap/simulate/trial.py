@@ -134,6 +134,18 @@ def shuffle_channels(markers_mm: np.ndarray, ghosts_mm: list[np.ndarray],
     return points, identity
 
 
+def save_trial(trial: Trial, prefix: Path) -> tuple[Path, Path, Path]:
+    """``PREFIX.c3d`` (the anonymous points a tracker would send: channels ``M000``..., no labels) and the truth of
+    :func:`save_truth`; returns the three paths. The folder is made if missing."""
+    from mocap.io import write_c3d
+    prefix = Path(prefix)
+    prefix.parent.mkdir(parents=True, exist_ok=True)
+    c3d = prefix.with_name(prefix.name + ".c3d")
+    write_c3d(c3d, [f"M{c:03d}" for c in range(trial.points_mm.shape[1])], trial.points_mm, trial.rate_hz)
+    npz, yml = save_truth(trial, prefix)
+    return c3d, npz, yml
+
+
 def save_truth(trial: Trial, prefix: Path) -> tuple[Path, Path]:
     """``PREFIX.truth.npz`` (arrays) and ``PREFIX.truth.yaml`` (the subject, readable); returns both paths."""
     prefix = Path(prefix)

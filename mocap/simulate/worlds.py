@@ -213,8 +213,7 @@ def main(argv: list[str] | None = None) -> int:
     import sys
     from pathlib import Path
 
-    from mocap.io import write_c3d
-    from mocap.simulate.trial import save_truth
+    from mocap.simulate.trial import save_trial
     parser = argparse.ArgumentParser(prog="python -m mocap.simulate.worlds", description=main.__doc__)
     parser.add_argument("world", nargs="?", help=f"one of {', '.join(WORLDS)}")
     parser.add_argument("--seed", type=int, default=TUNING_SEEDS[0])
@@ -232,11 +231,7 @@ def main(argv: list[str] | None = None) -> int:
     except ValueError as error:
         print(f"worlds: {error}", file=sys.stderr)
         return 2
-    prefix = Path(args.out)
-    prefix.parent.mkdir(parents=True, exist_ok=True)
-    c3d = prefix.with_name(prefix.name + ".c3d")
-    write_c3d(c3d, [f"M{c:03d}" for c in range(trial.points_mm.shape[1])], trial.points_mm, trial.rate_hz)
-    npz, yml = save_truth(trial, prefix)
+    c3d, npz, yml = save_trial(trial, Path(args.out))
     print(json.dumps({"c3d": str(c3d), "truth": [str(npz), str(yml)], "world": args.world, "seed": args.seed,
                       "take": args.take, "frames": int(trial.points_mm.shape[0]), "rate_hz": trial.rate_hz,
                       "markers": len(trial.layout.names), "height_m": round(trial.body.height_m, 3),
