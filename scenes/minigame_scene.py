@@ -28,6 +28,7 @@ CELEBRATE_S = 1.5     # the finished game stays on screen this long before the r
 STATUS_TEXT = 0.1     # the middle panel's message (sensor lost, paused): read from across the room
 STATUS_WIDTH = 2.6    # its lines wrap at this width (aspect2d units: inside a 16:10 screen's 3.2)
 STATUS_MARGIN = 0.05
+STATUS_BIN_ORDER = 40  # in the gui-popup bin, under the notices (50)
 
 
 class MiniGameScene(Scene):
@@ -82,6 +83,8 @@ class MiniGameScene(Scene):
         self.status_panel = self.hud.panel(-STATUS_WIDTH / 2, STATUS_WIDTH / 2, -0.05, 0.28, colour=(0, 0, 0, 0.8))
         self.status_panel.hide()
         self.status.reparentTo(self.status_panel)
+        # Over everything the game and its services put up later (the haptics figure covered its words).
+        self.status_panel.setBin("gui-popup", STATUS_BIN_ORDER)
         self.unmeasured_panel = self.hud.panel(-1.35, 1.35, -0.34, 0.32, colour=(0, 0, 0, 0.85))
         self.unmeasured_text = self.hud.text("", (0, 0.2), scale=0.075, fg=(1, 0.85, 0.2, 1), wordwrap=2.5 / 0.075,
                                              parent=self.unmeasured_panel)
