@@ -30,14 +30,26 @@ import logging
 import os
 import threading
 import weakref
-from typing import TYPE_CHECKING
-
-if TYPE_CHECKING:
-    from durable.appender import Appender
+from pathlib import Path
+from typing import Protocol
 
 log = logging.getLogger(__name__)
 
 TICK_S = 0.1        # how often the thread looks: an appender's deadlines are met to within this
+
+
+class Maintained(Protocol):
+    """What the syncer needs of a file it keeps (`durable.Appender` is one); named here so that the syncer does
+    not import the appender that imports it."""
+
+    path: Path
+
+    @property
+    def closed(self) -> bool: ...
+
+    def maintain(self, lead_s: float = 0.0) -> None: ...
+
+    def sync(self) -> None: ...
 
 
 class Syncer:
@@ -46,7 +58,7 @@ class Syncer:
     def __init__(self, tick_s: float = TICK_S, auto_start: bool = True) -> None:
         self.tick_s = tick_s
         self.auto_start = auto_start
-        self._appenders: weakref.WeakSet[Appender] = weakref.WeakSet()
+        self._appenders: weakref.WeakSet[Maintained] = weakref.WeakSet()
         self._lock = threading.Lock()
         self._thread: threading.Thread | None = None
         self._stop = threading.Event()
@@ -57,17 +69,17 @@ class Syncer:
     def running(self) -> bool:
         return self._thread is not None and self._thread.is_alive()
 
-    def add(self, appender: Appender) -> None:
+    def add(self, appender: Maintained) -> None:
         with self._lock:
             self._appenders.add(appender)
         if self.auto_start and not self.running:
             self.start()
 
-    def discard(self, appender: Appender) -> None:
+    def discard(self, appender: Maintained) -> None:
         with self._lock:
             self._appenders.discard(appender)
 
-    def appenders(self) -> list[Appender]:
+    def appenders(self) -> list[Maintained]:
         with self._lock:
             return list(self._appenders)
 
