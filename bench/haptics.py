@@ -30,9 +30,10 @@ from typing import Any
 import numpy as np
 from tqdm import tqdm
 
-from haptics import HapticOutput, TactorCommand
+from haptics import TactorCommand
 from haptics.devices.board_protocol import SET
 from haptics.devices.vibrotactor_board import VibrotactorBoard
+from haptics.rig_output import output_from_config
 
 ROOT = Path(__file__).resolve().parent.parent
 FRAME_S = 1 / 60
@@ -167,7 +168,7 @@ def _errors(commands: list[TactorCommand], onsets: list[list[float]]) -> dict[st
 
 def onset_jitter_ours(process: bool = False) -> dict[str, Any]:
     twin = _Twin("board")
-    out = HapticOutput.from_config([{"type": "vibrotactor_board", "name": "sleeve", "port": twin.address}],
+    out = output_from_config([{"type": "vibrotactor_board", "name": "sleeve", "port": twin.address}],
                                    "bench", process=process, run_folder=tempfile.mkdtemp())
     out.start()
     time.sleep(0.2)
@@ -244,7 +245,7 @@ def request_to_wire(kind: str, loaded: bool, n: int, process: bool = False) -> d
     twin = _Twin("board" if kind == "pty" else "player")
     entry = ({"type": "vibrotactor_board", "name": "sleeve", "port": twin.address} if kind == "pty" else
              {"type": "bhaptics", "name": "sleeve", "url": twin.address})
-    out = HapticOutput.from_config([entry], "bench", process=process, run_folder=tempfile.mkdtemp())
+    out = output_from_config([entry], "bench", process=process, run_folder=tempfile.mkdtemp())
     out.start()
     time.sleep(0.3)
     spacing = 0.025 if kind == "pty" else 0.25     # bHaptics: the on and the off each keep 100 ms per position

@@ -14,8 +14,8 @@ for `stall_s` the output thread turns everything off by itself (the loop is stuc
 A killed process is covered by the devices themselves: the board's watchdog stops its motors 100 ms after the
 host falls silent, bHaptics frames and vest puffs end on their own.
 
-For real hardware `from_config` puts all of this in a child process (`haptics.process`, same calls), where the
-game's GIL cannot delay it.
+For real hardware `haptics.rig_output.output_from_config` puts all of this in a child process (`haptics.process`,
+same calls), where the game's GIL cannot delay it.
 
 A device that fails is reported lost (a log line, `stats`) and reopened with the input layer's backoff while the
 others go on. In tests, `step` runs one turn of the thread on a stepped clock:
@@ -141,6 +141,16 @@ class _DeviceState:
         self.reopening: threading.Thread | None = None
 
 
+def outputs_list(outputs: Sequence[Mapping[str, Any]] | None, source: str) -> list[Mapping[str, Any]]:
+    """A rig file's ``outputs:`` as a list (none: empty); OutputConfigError naming ``source`` when it is not one."""
+    if outputs is None:
+        return []
+    if not isinstance(outputs, (list, tuple)):
+        raise OutputConfigError(f"{source}: outputs must be a list of devices, e.g. "
+                                f"[{{type: simulated_haptics, name: sleeve, tactors: 12}}], not {outputs!r}")
+    return list(outputs)
+
+
 def build_devices(outputs: Sequence[Mapping[str, Any]], source: str) -> list[HapticDevice]:
     """The devices of a rig's ``outputs:`` list, every entry validated; OutputConfigError naming ``source``."""
     devices = [build_device(entry, i, source) for i, entry in enumerate(outputs)]
@@ -192,27 +202,10 @@ class HapticOutput:
 
     # --- building -------------------------------------------------------------------------------------------
     @classmethod
-    def from_config(cls, outputs: Sequence[Mapping[str, Any]] | None, source: str, process: bool | str = "auto",
-                    **options: Any) -> HapticOutput:
-        """The output of a rig file's ``outputs:`` list (``source``: the file, for error messages).
-
-        ``process=True``: the output thread and the devices run in a child process (`haptics.process`), out of
-        reach of the game's GIL and at real-time priority where the OS grants it, and everything stops the moment
-        the game process dies. ``"auto"`` (the default): so when any device is real hardware (neither
-        ``simulated_haptics`` nor a twin); simulated devices and twins stay in this process, where tests step them
-        and read the twins. ``False``: always in this process."""
-        if outputs is None:
-            outputs = []
-        if not isinstance(outputs, (list, tuple)):
-            raise OutputConfigError(f"{source}: outputs must be a list of devices, e.g. "
-                                    f"[{{type: simulated_haptics, name: sleeve, tactors: 12}}], not {outputs!r}")
-        if process == "auto":
-            process = any(isinstance(o, Mapping) and o.get("type") != "simulated_haptics" and not o.get("twin")
-                          for o in outputs)
-        if process:
-            from haptics.process import ProcessOutput
-            return ProcessOutput(outputs, source, **options)
-        return cls(build_devices(outputs, source), **options)
+    def from_config(cls, outputs: Sequence[Mapping[str, Any]] | None, source: str, **options: Any) -> HapticOutput:
+        """The output of a rig file's ``outputs:`` list in this process (``source``: the file, for error
+        messages). `haptics.rig_output.output_from_config` also decides whether it runs in a child process."""
+        return cls(build_devices(outputs_list(outputs, source), source), **options)
 
     def device(self, name: str) -> HapticDevice:
         for d in self.devices:

@@ -3,7 +3,7 @@ that the game's frame loop holding the GIL cannot delay a pulse, the thread can 
 OS grants it (nothing else runs in there), and a game process that dies (even by SIGKILL) turns every motor off at
 once: the child sees its pipe close.
 
-``HapticOutput.from_config(outputs, source, process=True)`` returns a `ProcessOutput`, with the same calls.
+``haptics.rig_output.output_from_config(outputs, source, process=True)`` returns a `ProcessOutput`, with the same calls.
 ``submit``, ``heartbeat`` and ``all_off`` write one message each straight into a non-blocking pipe from the
 caller's thread (a write of less than PIPE_BUF bytes is atomic: whole, or refused and counted as dropped), so no
 thread of ours waits for the game's GIL on the way; ``state`` and ``stats`` are the child's, at most `REPORT_S`
@@ -57,7 +57,8 @@ def _child(outputs: list[dict[str, Any]], source: str, options: dict[str, Any], 
            outbox: Connection) -> None:
     """The child: a threaded HapticOutput driven by the parent's messages until they stop."""
     signal.signal(signal.SIGINT, signal.SIG_IGN)          # Ctrl-C is the parent's; we stop when it closes us
-    options = {"realtime": True, **options, "process": False}
+    options = {"realtime": True, **options}
+    options.pop("process", None)
     out = HapticOutput.from_config(outputs, source, **options)
     rows: list[tuple[float, str, int, float, float, str]] = []
     lock = threading.Lock()

@@ -119,9 +119,9 @@ def build_haptics(options: AppOptions) -> Any:
     if not isinstance(outputs, list):
         raise RigError(path, data.get("__line__"), "`outputs:` must be a list of haptic devices, e.g. "
                        "[{type: simulated_haptics, name: sleeve, tactors: 12}]")
-    from haptics.output import HapticOutput
+    from haptics.rig_output import output_from_config
     try:
-        return HapticOutput.from_config([_plain(entry) for entry in outputs], source=str(path))
+        return output_from_config([_plain(entry) for entry in outputs], source=str(path))
     except (ValueError, TypeError, KeyError) as exc:
         line = next((e.get("__line__") for e in outputs if isinstance(e, dict)), None)
         raise RigError(path, line, f"outputs: {exc}") from exc

@@ -13,7 +13,7 @@ from __future__ import annotations
 import random
 from typing import Any
 
-from haptics.devices.thirdspace_vest import (
+from haptics.devices.thirdspace_protocol import (
     KEY_TABLE_BYTES,
     PRODUCT_ID,
     REPORT_BYTES,

@@ -14,7 +14,7 @@ from game.avatar import Avatar, load_skeleton
 from game.haptics_contacts import BodyContacts, touchable
 from game.haptics_service import CONTACT_RENEW_S, HapticsService
 from game.minigame_api import HapticsApi, MiniGameServices, MovementLog
-from haptics.output import HapticOutput
+from haptics.rig_output import output_from_config
 from input_plugins.bus import BusReader, SignalBus
 from input_plugins.clock import SteppedClock
 from minigames.temple_of_magupta.game import TempleOfMagupta
@@ -36,7 +36,7 @@ class Rig:
 
     def __init__(self) -> None:
         self.now_s = 10.0
-        self.output = HapticOutput.from_config(SLEEVE, "rigs/test.yaml", clock=lambda: self.now_s,
+        self.output = output_from_config(SLEEVE, "rigs/test.yaml", clock=lambda: self.now_s,
                                                run_folder=tempfile.mkdtemp())
         self.rows: list[tuple] = []
         self.service = HapticsService(self.output, Profile.new("P-0042"), record=lambda *row: self.rows.append(row),

@@ -13,7 +13,7 @@ from game.avatar import Avatar, load_skeleton
 from game.haptics_service import HapticsService
 from game.minigame_api import HapticsApi
 from game.session_data import HAPTICS_COLUMNS, SessionData
-from haptics.output import HapticOutput
+from haptics.rig_output import output_from_config
 from profiles.profile import Profile
 
 SLEEVE = [{"type": "simulated_haptics", "name": "sleeve", "tactors": 12}]
@@ -31,7 +31,7 @@ class Rig:
     def __init__(self, profile: Profile | None = None, record=None) -> None:
         self.now_s = 100.0
         # its own run folder: the emergency-stop flag and the registry of running outputs are not the machine's
-        self.output = HapticOutput.from_config(SLEEVE, "rigs/test.yaml", clock=lambda: self.now_s,
+        self.output = output_from_config(SLEEVE, "rigs/test.yaml", clock=lambda: self.now_s,
                                                run_folder=tempfile.mkdtemp())
         self.events: list[tuple[str, dict]] = []
         self.notices: list[str] = []

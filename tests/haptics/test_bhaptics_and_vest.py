@@ -9,11 +9,12 @@ from haptics.devices.bhaptics import HOLD_MS, BHapticsPlayer
 from haptics.devices.bhaptics_twin import PlayerTwin
 from haptics.devices.thirdspace_twin import VestTwinBus, twin_tables
 from haptics.devices.thirdspace_vest import ThirdSpaceVest, load_tables, unconfirmed_vest_report
+from haptics.rig_output import output_from_config
 from tests.haptics.helpers import wait_for
 
 
 def test_pulses_reach_the_player_twin_within_its_rate(tmp_path):
-    out = HapticOutput.from_config([{"type": "bhaptics", "name": "vest", "twin": True}], "t.yaml",
+    out = output_from_config([{"type": "bhaptics", "name": "vest", "twin": True}], "t.yaml",
                                    run_folder=tmp_path)
     with out:
         player = out.device("vest").player_twin
@@ -69,16 +70,16 @@ def test_one_submission_per_position_every_100_ms_on_a_stepped_clock():
 
 def test_only_loopback_unless_allowed():
     with pytest.raises(OutputConfigError, match="not on this machine"):
-        HapticOutput.from_config([{"type": "bhaptics", "url": "ws://10.1.2.3:15881/v2/feedbacks"}], "rigs/r.yaml")
+        output_from_config([{"type": "bhaptics", "url": "ws://10.1.2.3:15881/v2/feedbacks"}], "rigs/r.yaml")
     with pytest.raises(OutputConfigError, match="positions"):
-        HapticOutput.from_config([{"type": "bhaptics", "positions": ["Tail"]}], "rigs/r.yaml")
+        output_from_config([{"type": "bhaptics", "positions": ["Tail"]}], "rigs/r.yaml")
     arm = BHapticsPlayer("arm", 0, config={"positions": ["ForearmR"]})
     assert arm.tactor_count == 6
 
 
 def test_a_player_that_goes_away_is_lost_and_found_again(tmp_path):
     with PlayerTwin() as player:
-        out = HapticOutput.from_config([{"type": "bhaptics", "name": "vest", "url": player.url}], "t.yaml",
+        out = output_from_config([{"type": "bhaptics", "name": "vest", "url": player.url}], "t.yaml",
                                        run_folder=tmp_path, process=False)
         out.start()
         assert out.stats()["lost"] == []
@@ -97,7 +98,7 @@ def test_a_player_that_goes_away_is_lost_and_found_again(tmp_path):
 
 
 def test_the_vest_puffs_cells_through_the_unconfirmed_layout(tmp_path):
-    out = HapticOutput.from_config([{"type": "thirdspace_vest", "name": "vest", "twin": True}], "t.yaml",
+    out = output_from_config([{"type": "thirdspace_vest", "name": "vest", "twin": True}], "t.yaml",
                                    run_folder=tmp_path)
     with out:
         vest = out.device("vest")

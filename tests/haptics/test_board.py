@@ -8,7 +8,7 @@ import textwrap
 
 import pytest
 
-from haptics import HapticOutput, TactorCommand
+from haptics import TactorCommand
 from haptics.devices.board_protocol import (
     PING,
     PONG,
@@ -21,6 +21,7 @@ from haptics.devices.board_protocol import (
     encode,
 )
 from haptics.devices.board_twin import BoardPty, BoardTwin
+from haptics.rig_output import output_from_config
 from input_plugins.devices.twin import PTY_POLL_S
 from tests.haptics.helpers import wait_for
 
@@ -75,7 +76,7 @@ def test_the_carrier_is_250_hz_with_the_intensity_as_its_on_share():
 
 
 def test_pulses_reach_the_twin_over_a_real_pty(tmp_path):
-    out = HapticOutput.from_config([{"type": "vibrotactor_board", "name": "sleeve", "twin": True,
+    out = output_from_config([{"type": "vibrotactor_board", "name": "sleeve", "twin": True,
                                      "max_intensity": 0.8}], "test.yaml", run_folder=tmp_path)
     sent = []
     out.on_command = lambda *row: sent.append(row)
@@ -92,7 +93,7 @@ def test_pulses_reach_the_twin_over_a_real_pty(tmp_path):
 
 
 def test_a_board_that_disappears_is_lost_and_reopened(tmp_path):
-    out = HapticOutput.from_config([{"type": "vibrotactor_board", "name": "sleeve", "twin": True},
+    out = output_from_config([{"type": "vibrotactor_board", "name": "sleeve", "twin": True},
                                     {"type": "simulated_haptics", "name": "vest", "tactors": 8}], "test.yaml",
                                    run_folder=tmp_path)
     with out:
@@ -106,7 +107,7 @@ def test_a_board_that_disappears_is_lost_and_reopened(tmp_path):
 def test_a_board_that_does_not_answer_is_reported(tmp_path):
     master, slave = os.openpty()
     try:
-        out = HapticOutput.from_config([{"type": "vibrotactor_board", "name": "sleeve", "port": os.ttyname(slave)}],
+        out = output_from_config([{"type": "vibrotactor_board", "name": "sleeve", "port": os.ttyname(slave)}],
                                        "test.yaml", run_folder=tmp_path, process=False)
         out.start(thread=False)
         assert out.stats()["lost"] == ["sleeve"]
@@ -119,9 +120,9 @@ def test_a_board_that_does_not_answer_is_reported(tmp_path):
 
 HOST = textwrap.dedent("""
     import sys, time
-    from haptics import HapticOutput, TactorCommand
-    out = HapticOutput.from_config([{"type": "vibrotactor_board", "name": "sleeve", "port": sys.argv[1]}],
-                                   "kill-test", run_folder=sys.argv[2], process=sys.argv[3] == "process")
+    from haptics import TactorCommand, from_config
+    out = from_config([{"type": "vibrotactor_board", "name": "sleeve", "port": sys.argv[1]}],
+                      "kill-test", run_folder=sys.argv[2], process=sys.argv[3] == "process")
     out.start()
     out.submit([TactorCommand("sleeve", t, 0.6, 600_000.0, "test") for t in range(12)])
     print(out.stats().get("process", {}).get("pid", 0), flush=True)
@@ -186,7 +187,7 @@ def test_with_the_output_in_its_own_process_a_killed_game_stops_the_motors_at_on
 def test_reopening_a_silent_board_does_not_hold_up_the_other_devices(tmp_path):
     master, slave = os.openpty()                      # a port that exists but never answers
     try:
-        out = HapticOutput.from_config([{"type": "vibrotactor_board", "name": "sleeve", "port": os.ttyname(slave)},
+        out = output_from_config([{"type": "vibrotactor_board", "name": "sleeve", "port": os.ttyname(slave)},
                                         {"type": "simulated_haptics", "name": "vest", "tactors": 8}], "test.yaml",
                                        run_folder=tmp_path, process=False)
         with out:

@@ -6,10 +6,11 @@ import subprocess
 import sys
 import textwrap
 
-from haptics import HapticOutput, TactorCommand
+from haptics import TactorCommand
 from haptics.__main__ import main
 from haptics.devices.board_protocol import SET, STOP_ALL
 from haptics.devices.board_twin import BoardPty, BoardTwin
+from haptics.rig_output import output_from_config
 from tests.haptics.helpers import wait_for
 
 ROOT = os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
@@ -63,7 +64,7 @@ def test_list_says_what_works_here(capsys, tmp_path):
 
 
 def test_stop_from_another_terminal_reaches_a_running_output(capsys, tmp_path):
-    out = HapticOutput.from_config([{"type": "simulated_haptics", "name": "sleeve"}], "t.yaml", run_folder=tmp_path)
+    out = output_from_config([{"type": "simulated_haptics", "name": "sleeve"}], "t.yaml", run_folder=tmp_path)
     with out:
         sleeve = out.device("sleeve")
         out.submit([TactorCommand("sleeve", 0, 0.9, 60_000.0, "test")])
@@ -86,7 +87,7 @@ def test_a_stop_that_reaches_no_running_output_says_so(capsys, tmp_path):
 
 
 def test_a_stuck_frame_loop_is_caught_by_the_output_thread(tmp_path):
-    out = HapticOutput.from_config([{"type": "simulated_haptics", "name": "sleeve"}], "t.yaml", run_folder=tmp_path)
+    out = output_from_config([{"type": "simulated_haptics", "name": "sleeve"}], "t.yaml", run_folder=tmp_path)
     with out:
         sleeve = out.device("sleeve")
         out.submit([TactorCommand("sleeve", 2, 0.5, 60_000.0, "test")])
@@ -99,9 +100,9 @@ def test_a_stuck_frame_loop_is_caught_by_the_output_thread(tmp_path):
 
 CRASHING_HOST = textwrap.dedent("""
     import sys, time
-    from haptics import HapticOutput, TactorCommand
-    out = HapticOutput.from_config([{"type": "vibrotactor_board", "name": "sleeve", "port": sys.argv[1]}],
-                                   "crash-test", run_folder=sys.argv[2])
+    from haptics import TactorCommand, from_config
+    out = from_config([{"type": "vibrotactor_board", "name": "sleeve", "port": sys.argv[1]}],
+                      "crash-test", run_folder=sys.argv[2])
     out.start()
     out.submit([TactorCommand("sleeve", t, 0.6, 600_000.0, "test") for t in range(12)])
     deadline = time.monotonic() + 20

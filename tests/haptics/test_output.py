@@ -8,6 +8,7 @@ from haptics import HapticOutput, OutputConfigError, TactorCommand
 from haptics.devices.base import DeviceError
 from haptics.devices.simulated import SimulatedHaptics
 from haptics.modes.saltation import saltation_commands
+from haptics.rig_output import output_from_config
 from haptics.safety import release_stop, request_stop
 from tests.haptics.helpers import wait_for
 
@@ -23,7 +24,7 @@ class Clock:
 @pytest.fixture
 def rig(tmp_path):
     clock = Clock()
-    out = HapticOutput.from_config([{"type": "simulated_haptics", "name": "sleeve", "tactors": 12},
+    out = output_from_config([{"type": "simulated_haptics", "name": "sleeve", "tactors": 12},
                                     {"type": "simulated_haptics", "name": "vest", "tactors": 8, "max_duty": 0.5}],
                                    "test.yaml", clock=clock, run_folder=tmp_path)
     sent = []
@@ -98,7 +99,7 @@ def test_heartbeats_keep_it_going(rig):
 
 def test_intensity_and_duty_limits(tmp_path):
     clock = Clock()
-    out = HapticOutput.from_config([{"type": "simulated_haptics", "name": "s", "tactors": 2, "max_intensity": 0.8,
+    out = output_from_config([{"type": "simulated_haptics", "name": "s", "tactors": 2, "max_intensity": 0.8,
                                      "max_intensity_per_tactor": {1: 0.3}, "max_duty": 0.5}], "t.yaml",
                                    clock=clock, run_folder=tmp_path)
     out.start(thread=False)
@@ -209,7 +210,7 @@ def test_bad_commands_are_counted_not_raised(rig):
 
 
 def test_a_full_inbox_drops_and_counts(tmp_path):
-    out = HapticOutput.from_config([{"type": "simulated_haptics"}], "t.yaml", queue_size=5, clock=Clock(),
+    out = output_from_config([{"type": "simulated_haptics"}], "t.yaml", queue_size=5, clock=Clock(),
                                    run_folder=tmp_path)
     out.submit([TactorCommand("simulated_haptics", 0, 0.5, 10.0, "cue")] * 8)
     assert out.stats()["dropped"] == 3 and out.stats()["pending"] == 5
@@ -232,25 +233,25 @@ def test_the_emergency_stop_flag_stops_and_refuses_until_released(rig, tmp_path)
 
 def test_config_errors_name_the_file_and_the_fix():
     with pytest.raises(OutputConfigError, match=r"rigs/x.yaml: outputs\[0\].type 'buzzer' is not a haptic device"):
-        HapticOutput.from_config([{"type": "buzzer"}], "rigs/x.yaml")
+        output_from_config([{"type": "buzzer"}], "rigs/x.yaml")
     with pytest.raises(OutputConfigError, match="max_duty 1.5 must be a fraction"):
-        HapticOutput.from_config([{"type": "simulated_haptics", "max_duty": 1.5}], "rigs/x.yaml")
+        output_from_config([{"type": "simulated_haptics", "max_duty": 1.5}], "rigs/x.yaml")
     for process in (False, True):
         with pytest.raises(OutputConfigError, match=r"rigs/x.yaml: outputs: haptic devices named twice"):
-            HapticOutput.from_config([{"type": "simulated_haptics"}, {"type": "simulated_haptics"}], "rigs/x.yaml",
+            output_from_config([{"type": "simulated_haptics"}, {"type": "simulated_haptics"}], "rigs/x.yaml",
                                      process=process)
         with pytest.raises(OutputConfigError, match=r"rigs/x.yaml: outputs\[1\] must be a mapping"):
-            HapticOutput.from_config([{"type": "simulated_haptics"}, None], "rigs/x.yaml", process=process)
+            output_from_config([{"type": "simulated_haptics"}, None], "rigs/x.yaml", process=process)
     with pytest.raises(OutputConfigError, match=r"outputs\[0\] \(simulated_haptics\): history -1 must be within"):
-        HapticOutput.from_config([{"type": "simulated_haptics", "history": -1}], "rigs/x.yaml")
+        output_from_config([{"type": "simulated_haptics", "history": -1}], "rigs/x.yaml")
     with pytest.raises(OutputConfigError, match=r"outputs\[0\] \(thirdspace_vest\): key_index 999 must be within"):
-        HapticOutput.from_config([{"type": "thirdspace_vest", "key_index": 999}], "rigs/x.yaml")
+        output_from_config([{"type": "thirdspace_vest", "key_index": 999}], "rigs/x.yaml")
     with pytest.raises(OutputConfigError, match=r"refire_ms -5.0 must be within"):
-        HapticOutput.from_config([{"type": "thirdspace_vest", "refire_ms": -5}], "rigs/x.yaml")
+        output_from_config([{"type": "thirdspace_vest", "refire_ms": -5}], "rigs/x.yaml")
 
 
 def test_the_thread_runs_and_close_turns_everything_off(tmp_path):
-    out = HapticOutput.from_config([{"type": "simulated_haptics", "name": "sleeve"}], "t.yaml", run_folder=tmp_path)
+    out = output_from_config([{"type": "simulated_haptics", "name": "sleeve"}], "t.yaml", run_folder=tmp_path)
     with out:
         out.submit([TactorCommand("sleeve", 5, 0.6, 60_000.0, "test")])
         sim = out.device("sleeve")

@@ -1,21 +1,22 @@
 """The output in a process of its own: the same calls, the heartbeat across the pipe, the choice of "auto"."""
-from haptics import HapticOutput, TactorCommand
+from haptics import TactorCommand
 from haptics.process import ProcessOutput
+from haptics.rig_output import output_from_config
 from tests.haptics.helpers import wait_for
 
 
 def test_auto_puts_real_hardware_in_a_process_and_keeps_simulations_here():
-    assert isinstance(HapticOutput.from_config([{"type": "vibrotactor_board", "port": "/dev/ttyACM0"}], "r.yaml"),
+    assert isinstance(output_from_config([{"type": "vibrotactor_board", "port": "/dev/ttyACM0"}], "r.yaml"),
                       ProcessOutput)
-    assert not isinstance(HapticOutput.from_config([{"type": "vibrotactor_board", "twin": True}], "r.yaml"),
+    assert not isinstance(output_from_config([{"type": "vibrotactor_board", "twin": True}], "r.yaml"),
                           ProcessOutput)
-    assert not isinstance(HapticOutput.from_config([{"type": "simulated_haptics"}], "r.yaml"), ProcessOutput)
-    assert isinstance(HapticOutput.from_config([{"type": "simulated_haptics"}], "r.yaml", process=True),
+    assert not isinstance(output_from_config([{"type": "simulated_haptics"}], "r.yaml"), ProcessOutput)
+    assert isinstance(output_from_config([{"type": "simulated_haptics"}], "r.yaml", process=True),
                       ProcessOutput)
 
 
 def test_commands_records_heartbeat_and_stop_across_the_pipe(tmp_path):
-    out = HapticOutput.from_config([{"type": "vibrotactor_board", "name": "sleeve", "twin": True},
+    out = output_from_config([{"type": "vibrotactor_board", "name": "sleeve", "twin": True},
                                     {"type": "simulated_haptics", "name": "vest", "tactors": 8}], "r.yaml",
                                    process=True, run_folder=tmp_path)
     sent = []
@@ -42,7 +43,7 @@ def test_commands_records_heartbeat_and_stop_across_the_pipe(tmp_path):
 
 
 def test_an_output_process_that_dies_is_started_again(tmp_path):
-    out = HapticOutput.from_config([{"type": "simulated_haptics", "name": "vest", "tactors": 8}], "r.yaml",
+    out = output_from_config([{"type": "simulated_haptics", "name": "vest", "tactors": 8}], "r.yaml",
                                    process=True, run_folder=tmp_path)
     out.start()
     try:

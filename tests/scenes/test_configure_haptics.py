@@ -8,7 +8,7 @@ import yaml
 
 from game.haptics_service import HapticsService
 from haptics.modes.saltation import fit_calibration_factor
-from haptics.output import HapticOutput
+from haptics.rig_output import output_from_config
 from scenes.configure_haptics import CALIBRATION_SPEEDS_M_S, PAGES
 from tests.scenes.screen_layout import assert_readable
 from tests.scenes.test_configure import PATIENT, Screen
@@ -23,7 +23,7 @@ class HapticsScreen(Screen):
         self.now_s = 50.0
         self.output = None
         if device:
-            self.output = HapticOutput.from_config([{"type": "simulated_haptics", "name": "sleeve", "tactors": 12}],
+            self.output = output_from_config([{"type": "simulated_haptics", "name": "sleeve", "tactors": 12}],
                                                    "rigs/test.yaml", clock=lambda: self.now_s,
                                                    run_folder=tmp_path / "haptics-run")
             self.output.start(thread=False)
