@@ -46,6 +46,8 @@ from dataclasses import dataclass, field
 import cv2
 import numpy as np
 
+from mocap.optical import kernels
+
 
 @dataclass
 class Blobs:
@@ -139,6 +141,128 @@ def _check_image(image: np.ndarray) -> np.ndarray:
 
 def detect_blobs(image: np.ndarray, options: BlobOptions = DEFAULT_OPTIONS) -> Blobs:
     """The markers' blobs in an 8-bit grey image (h, w); see the module docstring for the method."""
+    return _detect([image], [options])[0]
+
+
+def detect_blobs_many(images: Sequence[np.ndarray], options: BlobOptions | Sequence[BlobOptions] = DEFAULT_OPTIONS
+                      ) -> list[Blobs]:
+    """`detect_blobs` of several images (a frame's cameras) in one batch: the same blobs, centres equal to
+    ~1e-9 px, in less time than one image at a time.
+
+    Past the threshold every step works on a few thousand pixels: the images' bright pixels are stacked (image
+    k's rows below image k-1's, two dark rows between) and labelled and measured at once by one compiled call
+    (`mocap.optical.kernels.label_and_measure`), so the per-call overhead is paid once a frame, not once an
+    image. Oblong blobs (two markers merged, a marker seen obliquely: a few a frame) are then handled image by
+    image. ``options``: one for all images, or one per image (each with its own ``mask``); images whose other
+    settings differ are done one by one.
+
+    >>> import numpy as np
+    >>> image = np.zeros((40, 60), np.uint8)
+    >>> image[10:14, 20:24] = 200
+    >>> [len(b) for b in detect_blobs_many([image, image[::-1].copy(), np.zeros((30, 30), np.uint8)])]
+    [1, 1, 0]
+    >>> detect_blobs_many([image])[0].centres_px.tolist()
+    [[21.5, 11.5]]
+    """
+    count_images = len(images)
+    per = [options] * count_images if isinstance(options, BlobOptions) else list(options)
+    if len(per) != count_images:
+        raise ValueError(f"detect_blobs_many: {len(per)} options for {count_images} images; fix: one BlobOptions "
+                         "for all, or one per image")
+    if count_images == 0:
+        return []
+    if any(_settings(o) != _settings(per[0]) for o in per[1:]):
+        return [_detect([image], [o])[0] for image, o in zip(images, per, strict=True)]
+    return _detect(images, per)
+
+
+_NO_MASK = np.zeros(0, np.bool_)
+
+
+def _detect(images: Sequence[np.ndarray], per: Sequence[BlobOptions]) -> list[Blobs]:
+    """The blobs of images whose options differ in their masks only (`detect_blobs_many`)."""
+    count_images = len(images)
+    first = per[0]
+    stats = [_new_stats() for _ in range(count_images)]
+    checked, binaries, found = [], [], []
+    offsets = np.zeros(count_images + 1, dtype=np.int64)
+    for k, (image, o) in enumerate(zip(images, per, strict=True)):
+        image = _check_image(image)
+        if o.mask is not None and o.mask.shape != image.shape:
+            raise ValueError(f"BlobOptions.mask: shape {o.mask.shape}, image {image.shape}; fix: a mask made "
+                             "from this camera's images")
+        checked.append(image)
+        binary = _threshold(image, first.threshold, k)
+        binaries.append(binary)
+        offsets[k + 1] = offsets[k] + image.shape[0] + 2         # two dark rows between images: never adjacent
+        found.append(cv2.findNonZero(binary))
+    total = sum(0 if f is None else len(f) for f in found)
+    xs = np.empty(total, np.int32)
+    ys = np.empty(total, np.int32)
+    light = np.empty(total, np.uint8)
+    at = 0
+    for k, (image, o, pixels) in enumerate(zip(checked, per, found, strict=True)):
+        if pixels is None:
+            continue
+        mask = _NO_MASK if o.mask is None else _flat_mask(o)
+        end = kernels.gather_pixels(pixels.reshape(-1, 2), image, mask, int(offsets[k]), xs, ys, light, at)
+        stats[k]["masked_px"] = len(pixels) - (end - at)
+        stats[k]["bright_px"] = end - at
+        at = end
+    if at == 0:
+        return [_empty(st) for st in stats]
+    xs, ys, light = xs[:at], ys[:at], light[:at]
+    _, starts, area, peak, owner, centres, elongation, fill, order, _ = kernels.label_and_measure(
+        xs, ys, light, offsets, first.threshold)
+    small = area < first.min_area_px
+    large = area > first.max_area_px
+    sized = ~small & ~large
+    round_ = sized & (elongation <= first.round_elongation) & (fill >= first.min_fill)
+    oblong = sized & ~round_
+    tallies = np.stack([np.bincount(owner, minlength=count_images),
+                        np.bincount(owner, weights=small, minlength=count_images),
+                        np.bincount(owner, weights=large, minlength=count_images),
+                        np.bincount(owner, weights=oblong, minlength=count_images)]).astype(int).T.tolist()
+    bounds = np.searchsorted(owner, np.arange(count_images + 1)).tolist()   # image k: bounds[k]:bounds[k+1]
+    if any(tally[3] for tally in tallies):
+        xs, ys, light = xs.take(order), ys.take(order), light.take(order)
+    out = []
+    for k in range(count_images):
+        st = stats[k]
+        st["components"], st["too_small"], st["too_large"], st["oblong"] = tallies[k]
+        a, b = bounds[k], bounds[k + 1]
+        if a == b:
+            out.append(_empty(st))
+            continue
+        if not st["oblong"]:
+            keep = np.flatnonzero(round_[a:b]) + a
+            centre = centres[keep]
+            rows = np.argsort(centre[:, 1], kind="stable")
+            out.append(Blobs(centre[rows], area.take(keep[rows]).astype(np.float64),
+                             peak.take(keep[rows]).astype(np.float64), np.zeros(len(keep), bool), st))
+            continue
+        mine = slice(a, b)
+        split = np.zeros(b - a, bool)
+        kept = [_Found(centres[mine][round_[mine]], area[mine][round_[mine]], peak[mine][round_[mine]],
+                       split[round_[mine]])]
+        p0 = int(starts[a])
+        p1 = int(starts[b]) if b < len(starts) else len(xs)
+        own = _Measured(centres[mine], area[mine], peak[mine], split, elongation[mine], fill[mine])
+        first_px = starts[mine] - p0
+        last_px = np.append(first_px[1:], p1 - p0)
+        kept.extend(_oblong(checked[k], binaries[k], oblong[mine], own, first_px, last_px, xs[p0:p1],
+                            ys[p0:p1] - np.int32(offsets[k]), light[p0:p1], per[k], st))
+        centre = np.concatenate([piece.centres_px for piece in kept])
+        rows = np.argsort(centre[:, 1], kind="stable")
+        out.append(Blobs(centre[rows], np.concatenate([piece.area for piece in kept]).astype(np.float64)[rows],
+                         np.concatenate([piece.peak for piece in kept]).astype(np.float64)[rows],
+                         np.concatenate([piece.split for piece in kept])[rows], st))
+    return out
+
+
+def _detect_arrays(image: np.ndarray, options: BlobOptions = DEFAULT_OPTIONS) -> Blobs:
+    """`detect_blobs` in numpy alone (``_label``, ``_measure``): the reference the compiled path is tested
+    against."""
     image = _check_image(image)
     stats = _new_stats()
     height, width = image.shape
@@ -187,112 +311,6 @@ def detect_blobs(image: np.ndarray, options: BlobOptions = DEFAULT_OPTIONS) -> B
     return Blobs(centres[rows], np.concatenate([k.area for k in kept]).astype(np.float64)[rows],
                  np.concatenate([k.peak for k in kept]).astype(np.float64)[rows],
                  np.concatenate([k.split for k in kept])[rows], stats)
-
-
-def detect_blobs_many(images: Sequence[np.ndarray], options: BlobOptions | Sequence[BlobOptions] = DEFAULT_OPTIONS
-                      ) -> list[Blobs]:
-    """`detect_blobs` of several images (a frame's cameras) in one batch: the same blobs, centres equal to
-    ~1e-9 px (the moments are summed with the images stacked), at about half the time for four images.
-
-    Past the threshold every step is a few dozen numpy calls on a few thousand pixels, so its cost is the calls,
-    not the pixels: the images' bright pixels are stacked (image k's rows below image k-1's, a dark row between)
-    and labelled, measured and judged at once. Oblong blobs (two markers merged, a marker seen obliquely: a few
-    a frame) are then handled image by image. ``options``: one for all images, or one per image (each with its
-    own ``mask``); images whose other settings differ are done one by one.
-
-    >>> import numpy as np
-    >>> image = np.zeros((40, 60), np.uint8)
-    >>> image[10:14, 20:24] = 200
-    >>> [len(b) for b in detect_blobs_many([image, image[::-1].copy(), np.zeros((30, 30), np.uint8)])]
-    [1, 1, 0]
-    >>> detect_blobs_many([image])[0].centres_px.tolist()
-    [[21.5, 11.5]]
-    """
-    count_images = len(images)
-    per = [options] * count_images if isinstance(options, BlobOptions) else list(options)
-    if len(per) != count_images:
-        raise ValueError(f"detect_blobs_many: {len(per)} options for {count_images} images; fix: one BlobOptions "
-                         "for all, or one per image")
-    if count_images == 0:
-        return []
-    if per[0].refine_splits or any(_settings(o) != _settings(per[0]) for o in per[1:]):
-        return [detect_blobs(image, o) for image, o in zip(images, per, strict=True)]
-    first = per[0]
-    stats = [_new_stats() for _ in range(count_images)]
-    checked, binaries, pixel_x, pixel_y, pixel_light = [], [], [], [], []
-    offsets = np.zeros(count_images + 1, dtype=np.int64)
-    for k, (image, o) in enumerate(zip(images, per, strict=True)):
-        image = _check_image(image)
-        checked.append(image)
-        binary = _threshold(image, first.threshold, k)
-        binaries.append(binary)
-        offsets[k + 1] = offsets[k] + image.shape[0] + 2         # two dark rows between images: never adjacent
-        found = cv2.findNonZero(binary)
-        if found is None:
-            continue
-        pixels = np.asarray(found, dtype=np.int32).reshape(-1, 2)
-        xs, ys = pixels[:, 0].copy(), pixels[:, 1].copy()
-        flat = ys * np.int32(image.shape[1]) + xs          # one flat index for the mask and the luminance
-        if o.mask is not None:
-            if o.mask.shape != image.shape:
-                raise ValueError(f"BlobOptions.mask: shape {o.mask.shape}, image {image.shape}; fix: a mask made "
-                                 "from this camera's images")
-            keep = ~_flat_mask(o).take(flat)
-            stats[k]["masked_px"] = int(len(xs) - np.count_nonzero(keep))
-            xs, ys, flat = xs[keep], ys[keep], flat[keep]
-        stats[k]["bright_px"] = len(xs)
-        if len(xs):
-            pixel_light.append(image.reshape(-1).take(flat))
-            pixel_x.append(xs)
-            pixel_y.append(ys + np.int32(offsets[k]))
-    if not pixel_x:
-        return [_empty(st) for st in stats]
-    xs = np.concatenate(pixel_x)
-    ys = np.concatenate(pixel_y)
-    light = np.concatenate(pixel_light)
-    labels, count = _label(xs, ys)
-    order = np.argsort(labels, kind="stable")
-    labels, xs, ys, light = labels.take(order), xs.take(order), ys.take(order), light.take(order)
-    starts = np.searchsorted(labels, np.arange(1, count))
-    measured = _measure(starts, xs, ys, light, first.threshold)
-    # Components are labelled in raster order of the stack: image k's come after image k-1's, contiguous.
-    owner = np.searchsorted(offsets, ys.take(starts), side="right") - 1
-    measured.centres_px[:, 1] -= offsets[owner]
-    small = measured.area < first.min_area_px
-    large = measured.area > first.max_area_px
-    sized = ~small & ~large
-    round_ = sized & (measured.elongation <= first.round_elongation) & (measured.fill >= first.min_fill)
-    oblong = sized & ~round_
-    tallies = np.stack([np.bincount(owner, minlength=count_images),
-                        np.bincount(owner, weights=small, minlength=count_images),
-                        np.bincount(owner, weights=large, minlength=count_images),
-                        np.bincount(owner, weights=oblong, minlength=count_images)]).astype(int)
-    bounds = np.searchsorted(owner, np.arange(count_images + 1))      # image k: components bounds[k]:bounds[k+1]
-    out = []
-    for k in range(count_images):
-        st = stats[k]
-        st["components"], st["too_small"], st["too_large"], st["oblong"] = (int(v) for v in tallies[:, k])
-        a, b = int(bounds[k]), int(bounds[k + 1])
-        if a == b:
-            out.append(_empty(st))
-            continue
-        mine = slice(a, b)
-        kept = [measured.keep(np.flatnonzero(round_[mine]) + a)]
-        if st["oblong"]:
-            p0 = int(starts[a])
-            p1 = int(starts[b]) if b < len(starts) else len(xs)
-            own = _Measured(measured.centres_px[mine], measured.area[mine], measured.peak[mine],
-                            measured.split[mine], measured.elongation[mine], measured.fill[mine])
-            first_px = starts[mine] - p0
-            last_px = np.append(first_px[1:], p1 - p0)
-            kept.extend(_oblong(checked[k], binaries[k], oblong[mine], own, first_px, last_px, xs[p0:p1],
-                                ys[p0:p1] - np.int32(offsets[k]), light[p0:p1], per[k], st))
-        centres = np.concatenate([piece.centres_px for piece in kept])
-        rows = np.argsort(centres[:, 1], kind="stable")
-        out.append(Blobs(centres[rows], np.concatenate([piece.area for piece in kept]).astype(np.float64)[rows],
-                         np.concatenate([piece.peak for piece in kept]).astype(np.float64)[rows],
-                         np.concatenate([piece.split for piece in kept])[rows], st))
-    return out
 
 
 _BUFFERS = threading.local()      # per thread (the wand's frames are read by a thread pool): {(slot, shape): image}

@@ -86,6 +86,7 @@ from typing import Any
 import cv2
 import numpy as np
 
+from mocap.optical import kernels
 from mocap.optical.cameras import Camera
 
 _UNDISTORT_CRITERIA = (cv2.TERM_CRITERIA_COUNT | cv2.TERM_CRITERIA_EPS, 20, 1e-12)
@@ -154,6 +155,7 @@ class _Candidates:
     sq_px2: np.ndarray     # (m,) sum of squared residuals over the views used
 
 
+_NO_BOUND = np.zeros(3)
 _SMALL_MATCHING = 12     # edges of a group up to which the matching is searched exhaustively
 
 
@@ -290,6 +292,14 @@ class Reconstructor:
         self._pair_j = np.array([j for _, j in self.pairs], dtype=np.int64)
         self._F_stack = np.stack([self._F[pair] for pair in self.pairs]) if self.pairs else np.zeros((0, 3, 3))
         self._F_t = np.ascontiguousarray(np.swapaxes(self._F_stack, 1, 2))
+
+    @property
+    def _bounds(self) -> tuple[np.ndarray, np.ndarray, bool]:
+        """``options.bounds_mm`` as the kernels take it: low, high and whether there are bounds."""
+        bounds = self.options.bounds_mm
+        if bounds is None:
+            return _NO_BOUND, _NO_BOUND, False
+        return np.asarray(bounds[0], dtype=float), np.asarray(bounds[1], dtype=float), True
 
     # -- public ---------------------------------------------------------------------------------------------------
 
@@ -632,6 +642,17 @@ class Reconstructor:
         size = max(len(u) for u in undistorted)
         if size == 0:
             return np.zeros((0, count), dtype=np.int64), np.zeros(0)
+        seeds, distance = kernels.epipolar_seeds(self._table(undistorted), np.array([len(u) for u in undistorted]),
+                                                 self._pair_i, self._pair_j, self._F_stack,
+                                                 float(self.options.max_epipolar_px))
+        return np.asarray(seeds), np.asarray(distance)
+
+    def _seeds_arrays(self, undistorted: list[np.ndarray]) -> tuple[np.ndarray, np.ndarray]:
+        """`_seeds` in numpy: the reference the compiled kernel is tested against."""
+        count = len(self.cameras)
+        size = max(len(u) for u in undistorted)
+        if size == 0:
+            return np.zeros((0, count), dtype=np.int64), np.zeros(0)
         table = np.full((count, size, 3), np.nan)
         table[..., 2] = 1.0
         for c, u in enumerate(undistorted):
@@ -656,6 +677,11 @@ class Reconstructor:
         return table[np.arange(table.shape[0])[None, :], index]
 
     def _dlt(self, px: np.ndarray, mask: np.ndarray) -> np.ndarray:
+        """Batched linear triangulation (compiled: `mocap.optical.kernels.dlt`; `_dlt_arrays` is the reference)."""
+        return np.asarray(kernels.dlt(np.ascontiguousarray(px, dtype=float), np.ascontiguousarray(mask, dtype=bool),
+                                      self._K_inv, self._P_norm, self._scale_mm))
+
+    def _dlt_arrays(self, px: np.ndarray, mask: np.ndarray) -> np.ndarray:
         """Batched linear triangulation: (m, C, 2) undistorted px with a (m, C) mask -> (m, 3) mm.
 
         The DLT's equations ``(x P3 - P1) X = 0``, ``(y P3 - P2) X = 0`` with the point's last coordinate fixed at
@@ -681,6 +707,14 @@ class Reconstructor:
 
     def _refine(self, px: np.ndarray, mask: np.ndarray, X: np.ndarray,
                 iterations: int | None = None) -> tuple[np.ndarray, np.ndarray]:
+        """Batched Gauss-Newton (compiled: `mocap.optical.kernels.refine`; `_refine_arrays` is the reference)."""
+        steps = self.options.refine_iterations if iterations is None else iterations
+        X, error = kernels.refine(np.ascontiguousarray(px, dtype=float), np.ascontiguousarray(mask, dtype=bool),
+                                  np.ascontiguousarray(X, dtype=float), int(steps), self._P_px)
+        return np.asarray(X), np.asarray(error)
+
+    def _refine_arrays(self, px: np.ndarray, mask: np.ndarray, X: np.ndarray,
+                       iterations: int | None = None) -> tuple[np.ndarray, np.ndarray]:
         """Batched Gauss-Newton on the reprojection error in pixels -> points (m, 3) and residuals (m, C).
 
         The normal equations of all points come from two matrix products: with rows P0, P1, P2 of a camera's
@@ -712,6 +746,11 @@ class Reconstructor:
         return X, error
 
     def _valid(self, X: np.ndarray, mask: np.ndarray) -> np.ndarray:
+        """In front of every camera used (and inside the bounds when given); compiled (`_valid_arrays`)."""
+        return np.asarray(kernels.valid(np.ascontiguousarray(X, dtype=float), np.ascontiguousarray(mask, dtype=bool),
+                                        self._P_norm, self._scale_mm, *self._bounds))
+
+    def _valid_arrays(self, X: np.ndarray, mask: np.ndarray) -> np.ndarray:
         """In front of every camera used (and inside the bounds when given)."""
         depth = np.einsum("cij,mj->mci", self._P_norm[:, :, :3], X / self._scale_mm)[..., 2] + self._P_norm[:, 2, 3]
         ok = np.all((depth > 0) | ~mask, axis=1) & np.all(np.isfinite(X), axis=1)
@@ -736,7 +775,15 @@ class Reconstructor:
         return ok
 
     def _extend(self, seeds: np.ndarray, seed_mm: np.ndarray, undistorted: list[np.ndarray]) -> np.ndarray:
-        """Each seed takes, in every other camera, the nearest blob within the reprojection gate."""
+        """Each seed takes, in every other camera, the nearest blob within the reprojection gate (compiled:
+        `mocap.optical.kernels.extend_seeds`; `_extend_arrays` is the reference)."""
+        return np.asarray(kernels.extend_seeds(np.ascontiguousarray(seeds, dtype=np.int64),
+                                               np.ascontiguousarray(seed_mm, dtype=float), self._table(undistorted),
+                                               np.array([len(u) for u in undistorted]), self._P_px,
+                                               float(self.options.max_reprojection_px)))
+
+    def _extend_arrays(self, seeds: np.ndarray, seed_mm: np.ndarray, undistorted: list[np.ndarray]) -> np.ndarray:
+        """`_extend` in numpy."""
         blobs = seeds.copy()
         P = self._P_px
         h = np.einsum("cij,mj->mci", P[:, :, :3], seed_mm) + P[None, :, :, 3]
@@ -790,10 +837,28 @@ class Reconstructor:
         gate = self.options.max_reprojection_px if gate_px is None else gate_px
         if not len(blobs):
             return _concatenate([], count), np.zeros(0, dtype=bool)
+        steps = self.options.refine_iterations if iterations is None else iterations
+        start = np.zeros((0, 3)) if start_mm is None else np.ascontiguousarray(start_mm, dtype=float)
+        out, X, _, views, sq, rms, ok = kernels.fit_rows(
+            np.ascontiguousarray(table, dtype=float), np.ascontiguousarray(blobs, dtype=np.int64), start,
+            start_mm is not None, int(steps), iterations is None, float(gate), int(min_views), bool(drop_views),
+            self._K_inv, self._P_norm, self._scale_mm, self._P_px, *self._bounds)
+        return _Candidates(out, X, rms, views, sq), np.asarray(ok)
+
+    def _fit_all_arrays(self, table: np.ndarray, blobs: np.ndarray, min_views: int,
+                        start_mm: np.ndarray | None = None, gate_px: float | None = None,
+                        iterations: int | None = None, drop_views: bool = True) -> tuple[_Candidates, np.ndarray]:
+        """`_fit_all` in numpy (`_dlt_arrays`, `_refine_arrays`): the reference the compiled kernel is tested
+        against."""
+        count = len(self.cameras)
+        gate = self.options.max_reprojection_px if gate_px is None else gate_px
+        if not len(blobs):
+            return _concatenate([], count), np.zeros(0, dtype=bool)
         blobs = blobs.copy()
         px = self._gather(table, blobs)
         mask = blobs >= 0
-        X, error = self._refine(px, mask, self._dlt(px, mask) if start_mm is None else start_mm, iterations)
+        start = self._dlt_arrays(px, mask) if start_mm is None else start_mm
+        X, error = self._refine_arrays(px, mask, start, iterations)
         for _ in range(count if drop_views else 0):
             worst = np.argmax(np.where(mask, error, -1.0), axis=1)
             rows = np.arange(len(blobs))
@@ -802,13 +867,14 @@ class Reconstructor:
                 break
             blobs[rows[bad], worst[bad]] = -1
             mask = blobs >= 0
-            start = self._dlt(px[bad], mask[bad]) if iterations is None else X[bad]
-            Xb, eb = self._refine(px[bad], mask[bad], start, iterations)
+            start = self._dlt_arrays(px[bad], mask[bad]) if iterations is None else X[bad]
+            Xb, eb = self._refine_arrays(px[bad], mask[bad], start, iterations)
             X[bad], error[bad] = Xb, eb
         views = mask.sum(axis=1)
         sq = (np.where(mask, error, 0.0) ** 2).sum(axis=1)
         rms = np.sqrt(sq / np.maximum(views, 1))
-        ok = (views >= min_views) & np.all(~mask | (error <= gate), axis=1) & (rms <= gate) & self._valid(X, mask)
+        ok = ((views >= min_views) & np.all(~mask | (error <= gate), axis=1) & (rms <= gate)
+              & self._valid_arrays(X, mask))
         return _Candidates(blobs, X, rms, views, sq), np.asarray(ok)
 
     @staticmethod
