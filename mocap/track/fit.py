@@ -16,6 +16,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from mocap.track import kernels
 from mocap.track.model import TrackingModel
 
 DEGENERATE = 0.002     # second singular value (a squared extent) below this share of the first: (nearly) a line
@@ -243,6 +244,23 @@ def log_all(rotations: np.ndarray) -> np.ndarray:
 def refine_posture(model: TrackingModel, world: np.ndarray, root_origin: np.ndarray, seen_mm: np.ndarray,
                    seen: np.ndarray, iterations: int = 2, prior_mm_per_rad: float = 2.0,
                    target: np.ndarray | None = None, target_mm_per_rad: float = 0.0) -> tuple[np.ndarray, np.ndarray]:
+    """Step 5's final fit (`refine_posture_arrays`, compiled: `mocap.track.kernels.refine`)."""
+    if not seen.any():
+        return world, model.origins_from_world(world, root_origin)
+    pull = target_mm_per_rad ** 2 if target is not None and target_mm_per_rad > 0 else 0.0
+    return kernels.refine(np.ascontiguousarray(world, dtype=float), np.asarray(root_origin, dtype=float),
+                          np.ascontiguousarray(seen_mm, dtype=float), np.asarray(seen, dtype=np.bool_),
+                          int(iterations), float(prior_mm_per_rad) ** 2,
+                          world if target is None else np.ascontiguousarray(target, dtype=float), pull,
+                          model.marker_segment, model.marker_local_mm, model.offset_mm, model._parent_or_self,
+                          model.chain_start, model.chain_parents, model.chain_children, model._ancestry,
+                          model.joint_difference, model.joint_difference_gram, model.root)
+
+
+def refine_posture_arrays(model: TrackingModel, world: np.ndarray, root_origin: np.ndarray, seen_mm: np.ndarray,
+                          seen: np.ndarray, iterations: int = 2, prior_mm_per_rad: float = 2.0,
+                          target: np.ndarray | None = None, target_mm_per_rad: float = 0.0
+                          ) -> tuple[np.ndarray, np.ndarray]:
     """Step 5's final fit: all segment rotations and the root position at once, by Gauss-Newton on the labelled
     markers' distances from their model positions (the model alignment error of reference 4.2.4.1).
 

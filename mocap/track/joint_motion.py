@@ -23,8 +23,11 @@ True
 """
 from __future__ import annotations
 
+from collections import deque
+
 import numpy as np
 
+from mocap.track import kernels
 from mocap.track.fit import log_all
 
 LEARNING = 0.02             # exponential forgetting per frame: the rates follow the last few seconds of motion
@@ -38,13 +41,15 @@ class JointMotion:
     """Per joint (one row per segment, the root's ignored), the RMS change per frame of twist and of swing,
     measured over ``lag_frames``."""
 
+    compiled = True         # `mocap.track.kernels.joint_motion_step`; False: the array form (the reference)
+
     def __init__(self, axes: np.ndarray, learning: float = LEARNING, lag_frames: int = LAG_FRAMES) -> None:
         norms = np.linalg.norm(axes, axis=1, keepdims=True)
         self.axes = np.where(norms > 1e-9, axes / np.where(norms > 1e-9, norms, 1.0), [[0.0, 0.0, 1.0]])
         self.learning = learning
         self._mean_square = np.full((len(axes), 2), np.radians(START_RATE_DEG) ** 2)
         self.lag = lag_frames
-        self._history: list[tuple[np.ndarray, np.ndarray]] = []      # (relative, tracked) of the last lag frames
+        self._history: deque[tuple[np.ndarray, np.ndarray]] = deque()   # (relative, tracked) of the last lag frames
 
     @property
     def rate_rad(self) -> np.ndarray:
@@ -56,7 +61,11 @@ class JointMotion:
         self._history.append((relative.copy(), tracked.copy()))
         if len(self._history) <= self.lag:
             return
-        before, was_tracked = self._history.pop(0)
+        before, was_tracked = self._history.popleft()
+        if self.compiled:
+            kernels.joint_motion_step(before, was_tracked, relative, tracked, self.axes, self._mean_square,
+                                      self.learning, self.lag)
+            return
         both = tracked & was_tracked
         if not both.any():
             return

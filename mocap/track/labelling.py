@@ -29,6 +29,7 @@ from __future__ import annotations
 import numpy as np
 from scipy.spatial.distance import cdist
 
+from mocap.track import kernels
 from mocap.track.fit import fit_about_all
 from mocap.track.inverse_kinematics import InverseKinematics
 from mocap.track.model import TrackingModel
@@ -95,17 +96,15 @@ class LabellingPass:
         distance = cdist(predicted_markers, points) if len(points) else np.zeros((model.markers, 0))
         self.fitter.prepare(points, distance)
         quick, partial, far = self._easy_segments(distance)
+        easy = self.fitter.easy
+        if easy is None or not len(points):
+            easy = np.full(model.markers, -1, dtype=np.int64)
         done = np.zeros(model.segments, dtype=bool)
         for level in model.levels:
             todo = level[~done[level]]
             if not len(todo):
                 continue
-            inner = todo[model.parent[todo] >= 0]
-            if len(inner):
-                # The joints follow the parents as fitted now; the segments keep their predicted joint rotations.
-                self._follow_parents(state, inner, world)
-            taken = self._take_easy(state, todo[quick[todo]], partial, far, points)
-            done[taken] = True
+            done[self._level_step(state, todo, quick, partial, far, easy, points, world)] = True
             for k in todo[~done[todo]]:
                 p = model.parent[k]
                 pivot = state.origin[k] if p >= 0 else None
@@ -122,12 +121,44 @@ class LabellingPass:
         self.adjacent.check(state)
         return state
 
+    def _level_step(self, state: Estimate, todo: np.ndarray, quick: np.ndarray, partial: np.ndarray,
+                    far: np.ndarray, easy: np.ndarray, points: np.ndarray, predicted: np.ndarray) -> np.ndarray:
+        """One level before its searches: the joints follow their parents as fitted now (the segments keep their
+        predicted joint rotations), and the quick segments are taken and posed; returns those taken. Compiled
+        (`mocap.track.kernels.level_step`); `_level_step_arrays` is the array form."""
+        model = self.model
+        taken = kernels.level_step(todo, quick, partial, far, easy, points, predicted, state.world, state.origin,
+                                   state.status, state.labels, state.claimed, model.parent, model.offset_mm,
+                                   model.segment_start, model.segment_marker, model.marker_local_mm, PRUNE_DEG,
+                                   MEASURED)
+        return todo[taken]
+
+    def _level_step_arrays(self, state: Estimate, todo: np.ndarray, quick: np.ndarray, partial: np.ndarray,
+                           far: np.ndarray, easy: np.ndarray, points: np.ndarray, predicted: np.ndarray
+                           ) -> np.ndarray:
+        """`_level_step` in array form, one numpy operation per step (the reference)."""
+        inner = todo[self.model.parent[todo] >= 0]
+        if len(inner):
+            self._follow_parents(state, inner, predicted)
+        return self._take_easy(state, todo[quick[todo]], partial, far, points)
+
     def _easy_segments(self, distance: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """The usual case, checked for all segments at once: (S,) segments whose every marker either has a point
         beyond doubt (`SegmentFitter.prepare`) or no point within the gate at all (hidden), with at least one of
         the first kind, whose points keep the segment's distance table; (S,) which of them have a hidden marker;
         (S,) which have children and a point SKIP_FIT_MM or more from its prediction. For such a segment the
         hypothesis search has one hypothesis, these points, so it is skipped."""
+        model = self.model
+        easy = self.fitter.easy
+        none = np.zeros(model.segments, dtype=bool)
+        if easy is None or distance.shape[1] < 2:
+            return none, none, none
+        return kernels.easy_segments(distance, easy, self.fitter.pair, self.fitter.gate_mm, PAIR_TOL_MM, SKIP_FIT_MM,
+                                     model.marker_segment, model.pair_first, model.pair_second, model.pair_table_mm,
+                                     self._has_children, model.segments)
+
+    def _easy_segments_arrays(self, distance: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """`_easy_segments` in array form (the reference the compiled one is tested against)."""
         model = self.model
         easy = self.fitter.easy
         none = np.zeros(model.segments, dtype=bool)

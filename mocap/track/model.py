@@ -103,6 +103,9 @@ class TrackingModel:
     chain_markers: np.ndarray = field(default_factory=lambda: np.zeros(0, int))
     chain_parents: np.ndarray = field(default_factory=lambda: np.zeros(0, int))
     chain_children: np.ndarray = field(default_factory=lambda: np.zeros(0, int))
+    chain_start: np.ndarray = field(default_factory=lambda: np.zeros(0, np.int64))
+    segment_start: np.ndarray = field(default_factory=lambda: np.zeros(0, np.int64), repr=False)
+    segment_marker: np.ndarray = field(default_factory=lambda: np.zeros(0, np.int64), repr=False)
     jacobian_layout: tuple = ()
     _parent_or_self: np.ndarray = field(default_factory=lambda: np.zeros(0, int), repr=False)
     levels: list[np.ndarray] = field(default_factory=list, repr=False)   # segments by depth, the root(s) first
@@ -129,6 +132,8 @@ class TrackingModel:
                 c = int(self.parent[c])
         self.chain_markers, self.chain_parents, self.chain_children = (np.array(v, dtype=int)
                                                                       for v in (rows, parents, children))
+        # Marker m's joints are chain entries chain_start[m]:chain_start[m + 1] (the compiled final fit reads them).
+        self.chain_start = np.searchsorted(self.chain_markers, np.arange(self.markers + 1)).astype(np.int64)
         # Where the 3x3 blocks of the final fit's Jacobian go (rows: marker xyz; columns: segment rotations, then
         # the root's translation), as flat indices into a (3M, 3S + 3) array.
         width = 3 * self.segments + 3
@@ -149,6 +154,9 @@ class TrackingModel:
                 depth[k] += 1
                 c = int(self.parent[c])
         self.levels = [np.flatnonzero(depth == d) for d in range(int(depth.max()) + 1)]
+        # The segments' marker lists as one array: segment k's markers are segment_marker[segment_start[k]:...[k + 1]].
+        self.segment_start = np.cumsum([0] + [len(m) for m in self.segment_markers]).astype(np.int64)
+        self.segment_marker = np.concatenate(self.segment_markers).astype(np.int64)
         first, second = [], []
         for markers in self.segment_markers:
             low, high = np.triu_indices(len(markers), 1)

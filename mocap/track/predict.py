@@ -17,10 +17,14 @@ from __future__ import annotations
 
 import numpy as np
 
+from mocap.track import kernels
+
 ALPHA = 0.5        # the same smoothing as frame-to-frame correspondence: follows limb accelerations at 60 Hz
 
 
 class PosturePredictor:
+    compiled = True         # `mocap.track.kernels.smooth`; False: the array form (the reference)
+
     def __init__(self, segments: int, alpha: float = ALPHA) -> None:
         self.gain = alpha / (1 - alpha)
         self.alpha = alpha
@@ -43,7 +47,13 @@ class PosturePredictor:
         quats = np.asarray(quats, float).reshape(self.segments, 4).copy()
         if self._q1 is None or self._q2 is None or self._p1 is None or self._p2 is None:
             self._q1, self._q2 = quats.copy(), quats.copy()
-            self._p1 = self._p2 = np.asarray(root_position_mm, float).copy()
+            self._p1 = np.asarray(root_position_mm, float).copy()
+            self._p2 = self._p1.copy()
+            return
+        if self.compiled:
+            kernels.smooth(self._q1, self._q2, self._p1, self._p2, quats,
+                           np.asarray(root_position_mm, dtype=float), self.alpha,
+                           np.zeros(self.segments, dtype=np.bool_) if hold is None else hold)
             return
         # q and -q are the same rotation: keep the sign nearest the smoothed one, or the average flips.
         flip = np.einsum("si,si->s", quats, self._q1) < 0
@@ -55,6 +65,12 @@ class PosturePredictor:
         self._p2 = a * self._p1 + (1 - a) * self._p2
         if hold is not None and hold.any():
             self._q1[hold] = self._q2[hold] = quats[hold]
+
+    def state(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """Both smoothings of the quaternions (S, 4) and of the root position (3,), for a compiled prediction."""
+        if self._q1 is None or self._q2 is None or self._p1 is None or self._p2 is None:
+            raise RuntimeError("nothing to predict from: update() first (see ready)")
+        return self._q1, self._q2, self._p1, self._p2
 
     def predict(self) -> tuple[np.ndarray, np.ndarray]:
         """(S, 4) unit quaternions and the root position one frame ahead."""

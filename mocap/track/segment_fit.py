@@ -15,6 +15,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from mocap.track import kernels
 from mocap.track.fit import fit_about, fit_free
 from mocap.track.model import TrackingModel
 from mocap.track.posture import MEASURED, Estimate, angle_deg
@@ -51,7 +52,7 @@ class SegmentFitter:
 
     def prepare(self, points: np.ndarray, distance: np.ndarray) -> None:
         """Before a gated pass: each marker's unambiguous point, from (marker, point) predicted distances."""
-        self.easy = unambiguous(distance)
+        self.easy = kernels.unambiguous(distance, CLOSE_MM, RIVAL_MM) if distance.size else unambiguous(distance)
         self.easy_points = points
 
     def candidates(self, markers: np.ndarray, points: np.ndarray, distance: np.ndarray | None,

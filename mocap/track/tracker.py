@@ -39,6 +39,7 @@ from __future__ import annotations
 import numpy as np
 from scipy.spatial.distance import cdist
 
+from mocap.track import kernels
 from mocap.track.fit import refine_posture
 from mocap.track.inverse_kinematics import InverseKinematics
 from mocap.track.joint_motion import JointMotion
@@ -67,6 +68,7 @@ class Tracker:
 
     def __init__(self, model: TrackingModel, gate_mm: float = GATE_MM,
                  smoothing_mm_per_rad: float = SMOOTHING_MM_PER_RAD) -> None:
+        kernels.warm_up()           # the compiled kernels, before the first frame (once per process)
         self.model = model
         self.smoothing_mm_per_rad = smoothing_mm_per_rad
         self._target: np.ndarray | None = None
@@ -83,6 +85,7 @@ class Tracker:
         self._root = int(np.flatnonzero(model.parent < 0)[0])
         self._has_parent = model.parent >= 0
         self._parent_or_self = np.where(self._has_parent, model.parent, np.arange(model.segments))
+        self._order = np.concatenate(model.levels).astype(np.int64)          # parents first
 
     @property
     def gate_mm(self) -> float:
@@ -145,7 +148,8 @@ class Tracker:
         both = self._has_parent & measured & measured[self._parent_or_self]
         self.inverse_kinematics.remember(frame.relative, both)
         if frame.tracking:
-            quats = quaternions_from_matrices(frame.relative)
+            quats = kernels.quaternions_from_matrices(frame.relative) if self.predictor.compiled \
+                else quaternions_from_matrices(frame.relative)
             # A segment seen by fewer than two markers (or not at all) has a joint rotation partly guessed: it is
             # predicted to hold still rather than to keep turning, or its unseen twist would drift away.
             seen = np.bincount(self.model.marker_segment[frame.observed], minlength=self.model.segments)
@@ -154,6 +158,10 @@ class Tracker:
             self.predictor.update(quats, frame.origin_mm[self._root], hold=(seen < 2) | guessed)
 
     def _predicted_pose(self) -> tuple[np.ndarray, np.ndarray]:
+        if self.predictor.compiled:
+            model = self.model
+            return kernels.predict_pose(*self.predictor.state(), self.predictor.gain, self._order, model.parent,
+                                        model.offset_mm, self._root)
         quats, root_position = self.predictor.predict()
         relative = matrices_from_quaternions(quats)
         return self.model.forward(relative, relative[self._root], root_position)

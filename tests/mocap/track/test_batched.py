@@ -63,7 +63,7 @@ def test_the_quick_path_labels_and_poses_as_the_per_segment_search_does(monkeypa
     from mocap.simulate.markers import Artefacts
     from mocap.track.labelling import LabellingPass
     from mocap.track.tracker import Tracker
-    trial = simulate_trial(seed=7, motion="free", seconds=3.0,
+    trial = simulate_trial(seed=7, motion="free", seconds=6.0,
                            artefacts=Artefacts(occlusion_fraction=0.08, ghosts_per_s=2.0))
     model = TrackingModel.from_skeleton(truth_skeleton(trial.body, trial.layout))
     quick = Tracker(model)
