@@ -177,6 +177,17 @@ def detect_blobs_many(images: Sequence[np.ndarray], options: BlobOptions | Seque
 
 
 _NO_MASK = np.zeros(0, np.bool_)
+_PIXELS = threading.local()      # per thread: the bright pixels' x, y and grey level, reused frame after frame
+
+
+def _pixel_buffers(needed: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """This thread's arrays for the bright pixels, at least ``needed`` long (a fresh array a frame is fresh
+    pages the kernel maps on first touch, which costs more than filling them)."""
+    buffers = getattr(_PIXELS, "arrays", None)
+    if buffers is None or len(buffers[0]) < needed:
+        size = max(needed + needed // 2, 1 << 16)
+        buffers = _PIXELS.arrays = (np.empty(size, np.int32), np.empty(size, np.int32), np.empty(size, np.uint8))
+    return buffers
 
 
 def _detect(images: Sequence[np.ndarray], per: Sequence[BlobOptions]) -> list[Blobs]:
@@ -184,7 +195,7 @@ def _detect(images: Sequence[np.ndarray], per: Sequence[BlobOptions]) -> list[Bl
     count_images = len(images)
     first = per[0]
     stats = [_new_stats() for _ in range(count_images)]
-    checked, binaries, found = [], [], []
+    checked = []
     offsets = np.zeros(count_images + 1, dtype=np.int64)
     for k, (image, o) in enumerate(zip(images, per, strict=True)):
         image = _check_image(image)
@@ -192,23 +203,21 @@ def _detect(images: Sequence[np.ndarray], per: Sequence[BlobOptions]) -> list[Bl
             raise ValueError(f"BlobOptions.mask: shape {o.mask.shape}, image {image.shape}; fix: a mask made "
                              "from this camera's images")
         checked.append(image)
-        binary = _threshold(image, first.threshold, k)
-        binaries.append(binary)
         offsets[k + 1] = offsets[k] + image.shape[0] + 2         # two dark rows between images: never adjacent
-        found.append(cv2.findNonZero(binary))
-    total = sum(0 if f is None else len(f) for f in found)
-    xs = np.empty(total, np.int32)
-    ys = np.empty(total, np.int32)
-    light = np.empty(total, np.uint8)
-    at = 0
-    for k, (image, o, pixels) in enumerate(zip(checked, per, found, strict=True)):
-        if pixels is None:
-            continue
-        mask = _NO_MASK if o.mask is None else _flat_mask(o)
-        end = kernels.gather_pixels(pixels.reshape(-1, 2), image, mask, int(offsets[k]), xs, ys, light, at)
-        stats[k]["masked_px"] = len(pixels) - (end - at)
-        stats[k]["bright_px"] = end - at
-        at = end
+    xs, ys, light = _pixel_buffers(0)
+    while True:
+        at = 0
+        for k, (image, o) in enumerate(zip(checked, per, strict=True)):
+            flat = image.reshape(-1)
+            mask = _NO_MASK if o.mask is None else _flat_mask(o)
+            end, hidden = kernels.bright_pixels(flat, flat[:len(flat) // 8 * 8].view(np.uint64), image.shape[1],
+                                                first.threshold, mask, int(offsets[k]), xs, ys, light, at)
+            stats[k]["masked_px"] = hidden
+            stats[k]["bright_px"] = end - at
+            at = end
+        if at <= len(xs):
+            break
+        xs, ys, light = _pixel_buffers(at)              # more bright pixels than ever before: again, in bigger arrays
     if at == 0:
         return [_empty(st) for st in stats]
     xs, ys, light = xs[:at], ys[:at], light[:at]
@@ -250,7 +259,7 @@ def _detect(images: Sequence[np.ndarray], per: Sequence[BlobOptions]) -> list[Bl
         own = _Measured(centres[mine], area[mine], peak[mine], split, elongation[mine], fill[mine])
         first_px = starts[mine] - p0
         last_px = np.append(first_px[1:], p1 - p0)
-        kept.extend(_oblong(checked[k], binaries[k], oblong[mine], own, first_px, last_px, xs[p0:p1],
+        kept.extend(_oblong(checked[k], None, oblong[mine], own, first_px, last_px, xs[p0:p1],
                             ys[p0:p1] - np.int32(offsets[k]), light[p0:p1], per[k], st))
         centre = np.concatenate([piece.centres_px for piece in kept])
         rows = np.argsort(centre[:, 1], kind="stable")
@@ -305,7 +314,8 @@ def _detect_arrays(image: np.ndarray, options: BlobOptions = DEFAULT_OPTIONS) ->
     stats["oblong"] = int(np.count_nonzero(oblong))
     if stats["oblong"]:
         ends = np.append(starts[1:], len(xs))
-        kept.extend(_oblong(image, binary, oblong, measured, starts, ends, xs, ys, luminance, options, stats))
+        kept.extend(_oblong(image, binary, oblong, measured, starts, ends, xs, ys, luminance, options, stats,
+                             compiled=False))
     centres = np.concatenate([k.centres_px for k in kept])
     rows = np.argsort(centres[:, 1], kind="stable")
     return Blobs(centres[rows], np.concatenate([k.area for k in kept]).astype(np.float64)[rows],
@@ -370,11 +380,12 @@ def _label(xs: np.ndarray, ys: np.ndarray) -> tuple[np.ndarray, int]:
     return labels[row, column], int(count)
 
 
-def _oblong(image: np.ndarray, binary: np.ndarray, oblong: np.ndarray, measured: _Measured, first: np.ndarray,
+def _oblong(image: np.ndarray, binary: np.ndarray | None, oblong: np.ndarray, measured: _Measured, first: np.ndarray,
             last: np.ndarray, xs: np.ndarray, ys: np.ndarray, luminance: np.ndarray, options: BlobOptions,
-            stats: dict[str, int]) -> list[_Found]:
+            stats: dict[str, int], compiled: bool = True) -> list[_Found]:
     """The components that are not one round marker: split into two, kept as one marker seen obliquely or
-    smeared, or rejected as an odd shape."""
+    smeared, or rejected as an odd shape. ``compiled``: the pairs' moments by `mocap.optical.kernels.split_pairs`
+    (else by `_split_pairs`, the numpy reference)."""
     kept: list[_Found] = []
     tried = np.zeros(len(first), bool)
     if options.split:
@@ -383,8 +394,18 @@ def _oblong(image: np.ndarray, binary: np.ndarray, oblong: np.ndarray, measured:
         # The dark level, for the light a blob has above it: a sparse sample of the image is enough.
         background = float(np.median(image[::32, ::32]))
         chosen = np.flatnonzero(tried)
-        pairs, split, lit = _split_pairs(image, binary, first[chosen], last[chosen], xs, ys, luminance, background,
-                                         options)
+        if compiled:
+            centres, areas, peaks, split, pixels, pixel_starts = kernels.split_pairs(
+                image, options.threshold, first[chosen], last[chosen], xs, ys, luminance, background,
+                options.min_split_ratio, options.min_area_px, MIN_SHARE, EXTENT_SLACK_PX, EXTENT_SLACK,
+                options.refine_splits)
+            pairs = _Found(centres, areas, peaks, np.ones(len(areas), bool))
+            lit = ([pixels[pixel_starts[j]:pixel_starts[j + 1]] for j in range(len(chosen))]
+                   if options.refine_splits else [])
+        else:
+            assert binary is not None, "the numpy reference needs the thresholded image"
+            pairs, split, lit = _split_pairs(image, binary, first[chosen], last[chosen], xs, ys, luminance,
+                                             background, options)
         for j in np.flatnonzero(split) if options.refine_splits else []:
             rows, columns = np.divmod(lit[j], image.shape[1])
             refined = _refine_two(columns, rows, image.reshape(-1)[lit[j]], background,

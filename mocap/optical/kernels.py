@@ -30,23 +30,46 @@ from numba import njit
 
 # --- 2D: bright pixels -> 8-connected components and their moments -------------------------------------------------
 @njit(cache=True)
-def gather_pixels(found: np.ndarray, image: np.ndarray, mask: np.ndarray, row_offset: int, xs: np.ndarray,
-                  ys: np.ndarray, light: np.ndarray, at: int) -> int:
-    """Append the pixels of ``found`` (``cv2.findNonZero``'s x, y as (n, 2), raster order) that ``mask`` (flat
-    bool, or empty for none) does not hide to ``xs``, ``ys`` (+ ``row_offset``) and ``light`` (their grey level
-    in ``image``) from index ``at``; returns the index after the last one written."""
-    width = image.shape[1]
-    masked = mask.size > 0
-    for k in range(found.shape[0]):
-        x = found[k, 0]
-        y = found[k, 1]
-        if masked and mask[y * width + x]:
-            continue
-        xs[at] = x
-        ys[at] = y + row_offset
-        light[at] = image[y, x]
-        at += 1
-    return at
+def bright_pixels(flat: np.ndarray, words: np.ndarray, width: int, threshold: int, mask: np.ndarray,
+                  row_offset: int, xs: np.ndarray, ys: np.ndarray, light: np.ndarray, at: int) -> tuple[int, int]:
+    """The pixels of a flat 8-bit image brighter than ``threshold``, in raster order, appended to ``xs``, ``ys``
+    (+ ``row_offset``) and ``light`` from index ``at`` unless ``mask`` (flat bool, or empty) hides them: the
+    threshold, `cv2.findNonZero` and the mask in one pass over the image, without writing a thresholded copy.
+
+    ``words`` is the image's first ``8 * (flat.size // 8)`` bytes seen as 64-bit words: eight pixels are tested
+    at once (a byte b > t when b has its top bit set or b + 127 - t carries into it; a carry between bytes only
+    flags a word that holds a bright pixel anyway), and only words with a bright pixel are looked at byte by
+    byte. Returns the index after the last pixel (written while it fits in ``xs``: a larger value asks for
+    bigger arrays) and how many bright pixels the mask hid."""
+    top = np.uint64(0x8080808080808080)
+    carry = np.uint64((127 - threshold) if threshold < 128 else 0) * np.uint64(0x0101010101010101)
+    capacity = xs.shape[0]
+    masked = mask.shape[0] > 0
+    hidden = 0
+    blocks = words.shape[0] // 4
+    for block in range(blocks + 1):
+        if block < blocks:
+            word_a, word_b = words[4 * block], words[4 * block + 1]
+            word_c, word_d = words[4 * block + 2], words[4 * block + 3]
+            any_bright = (((word_a + carry) | word_a) | ((word_b + carry) | word_b)
+                          | ((word_c + carry) | word_c) | ((word_d + carry) | word_d))
+            if not any_bright & top:
+                continue
+            begin, end = 32 * block, 32 * block + 32
+        else:
+            begin, end = 32 * blocks, flat.shape[0]      # the tail the blocks leave
+        for k in range(begin, end):
+            if flat[k] > threshold:
+                if masked and mask[k]:
+                    hidden += 1
+                    continue
+                if at < capacity:
+                    y = k // width
+                    xs[at] = k - y * width
+                    ys[at] = y + row_offset
+                    light[at] = flat[k]
+                at += 1
+    return at, hidden
 
 
 @njit(cache=True)
@@ -195,6 +218,129 @@ def label_and_measure(xs: np.ndarray, ys: np.ndarray, light: np.ndarray, offsets
         order[cursor[c]] = k
         cursor[c] += 1
     return labels, starts, sizes, peak, image_of, centres, elongation, fill, order, sums
+
+
+@njit(cache=True)
+def split_pairs(image: np.ndarray, threshold: int, first: np.ndarray, last: np.ndarray, xs: np.ndarray,
+                ys: np.ndarray, luminance: np.ndarray, background: float, min_split_ratio: float, min_area_px: int,
+                min_share: float, slack_px: float, slack: float, want_pixels: bool
+                ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """`mocap.optical.blobs._split_pairs` run by run (see there for the two-marker mixture's moments): each
+    run's pixels ``first[j]:last[j]`` and their dark 4-neighbours (grey level at most ``threshold``), their
+    light above ``background``, moments to the third order about the run's first pixel, and the checks.
+    Returns the centres (2k, 2), areas (2k), peaks (2k), which runs split (k), and when ``want_pixels`` each
+    run's pixels and rim as flat indices (own pixels, then the rim in increasing order) with their starts."""
+    height, width_px = image.shape
+    flat = image.reshape(-1)
+    size = height * width_px
+    count = first.shape[0]
+    centres = np.zeros((2 * count, 2))
+    areas = np.zeros(2 * count, np.int64)
+    peaks = np.zeros(2 * count, np.uint8)
+    ok = np.zeros(count, np.bool_)
+    total_pixels = 0
+    for j in range(count):
+        total_pixels += 5 * (last[j] - first[j])
+    lit = np.empty(total_pixels if want_pixels else 0, np.int64)
+    lit_starts = np.zeros(count + 1, np.int64)
+    steps = np.array([-width_px, -1, 1, width_px])
+    at = 0
+    for j in range(count):
+        n = last[j] - first[j]
+        rim = np.empty(4 * n, np.int64)
+        m = 0
+        for k in range(first[j], last[j]):
+            own = ys[k] * width_px + xs[k]
+            for step in steps:
+                near = own + step
+                if 0 <= near < size and flat[near] <= threshold:
+                    rim[m] = near
+                    m += 1
+        rim = np.unique(rim[:m])
+        x0, y0 = xs[first[j]], ys[first[j]]
+        s = np.zeros(10)
+        for e in range(n + rim.shape[0]):
+            if e < n:
+                pixel = ys[first[j] + e] * width_px + xs[first[j] + e]
+            else:
+                pixel = rim[e - n]
+            py_, px_ = pixel // width_px, pixel % width_px
+            x = float(px_ - x0)
+            y = float(py_ - y0)
+            light = flat[pixel] - background
+            lx, ly = light * x, light * y
+            lxx, lxy, lyy = lx * x, lx * y, ly * y
+            s[0] += light
+            s[1] += lx
+            s[2] += ly
+            s[3] += lxx
+            s[4] += lxy
+            s[5] += lyy
+            s[6] += lxx * x
+            s[7] += lxx * y
+            s[8] += lxy * y
+            s[9] += lyy * y
+            if want_pixels:
+                lit[at] = pixel
+                at += 1
+        lit_starts[j + 1] = at
+        total = s[0]
+        if not total > 0:
+            continue
+        mx, my = s[1] / total, s[2] / total
+        mxx, mxy, myy = s[3] / total, s[4] / total, s[5] / total
+        cxx = mxx - mx * mx
+        cxy = mxy - mx * my
+        cyy = myy - my * my
+        half = 0.5 * (cxx + cyy)
+        root = np.sqrt(max(0.25 * (cxx - cyy) ** 2 + cxy * cxy, 0.0))
+        spread = 2.0 * root
+        across = half - root
+        if not (spread > 0 and across > 0):
+            continue
+        angle = 0.5 * np.arctan2(2.0 * cxy, cxx - cyy)
+        ax, ay = np.cos(angle), np.sin(angle)
+        m30 = s[6] / total - 3 * mx * mxx + 2 * mx ** 3
+        m21 = s[7] / total - 2 * mx * mxy - my * mxx + 2 * mx * mx * my
+        m12 = s[8] / total - 2 * my * mxy - mx * myy + 2 * mx * my * my
+        m03 = s[9] / total - 3 * my * myy + 2 * my ** 3
+        skew = ax ** 3 * m30 + 3 * ax * ax * ay * m21 + 3 * ax * ay * ay * m12 + ay ** 3 * m03
+        q = 1.0 / (4.0 + skew * skew / spread ** 3)
+        distance = np.sqrt(spread / q)
+        lean = np.sqrt(max(1.0 - 4.0 * q, 0.0))
+        share = 0.5 * (1.0 + lean) if skew > 0 else 0.5 * (1.0 - lean)
+        if not (min(share, 1.0 - share) >= min_share and distance >= min_split_ratio * 2.0 * np.sqrt(across)):
+            continue
+        if not (np.isfinite(distance) and np.isfinite(mx) and np.isfinite(my)):
+            continue
+        ox, oy = x0 + mx, y0 + my
+        c0x, c0y = ox - (1.0 - share) * distance * ax, oy - (1.0 - share) * distance * ay
+        c1x, c1y = ox + share * distance * ax, oy + share * distance * ay
+        centres[2 * j, 0], centres[2 * j, 1] = c0x, c0y
+        centres[2 * j + 1, 0], centres[2 * j + 1, 1] = c1x, c1y
+        low_along, high_along, low_side, high_side = np.inf, -np.inf, np.inf, -np.inf
+        low_x, low_y, high_x, high_y = xs[first[j]], ys[first[j]], xs[first[j]], ys[first[j]]
+        for k in range(first[j], last[j]):
+            x, y = xs[k], ys[k]
+            px, py = x - c0x, y - c0y
+            qx, qy = x - c1x, y - c1y
+            owner = 2 * j + (1 if qx * qx + qy * qy < px * px + py * py else 0)
+            areas[owner] += 1
+            if luminance[k] > peaks[owner]:
+                peaks[owner] = luminance[k]
+            bx, by = x - ox, y - oy
+            along = bx * ax + by * ay
+            side = by * ax - bx * ay
+            low_along, high_along = min(low_along, along), max(high_along, along)
+            low_side, high_side = min(low_side, side), max(high_side, side)
+            low_x, high_x = min(low_x, x), max(high_x, x)
+            low_y, high_y = min(low_y, y), max(high_y, y)
+        length = high_along - low_along
+        across_px = high_side - low_side
+        ok[j] = (min(areas[2 * j], areas[2 * j + 1]) >= min_area_px
+                 and abs(length - (distance + across_px)) <= max(slack_px, slack * length)
+                 and low_x > 0 and low_y > 0 and high_x < width_px - 1 and high_y < height - 1)
+    return centres, areas, peaks, ok, lit[:at].copy(), lit_starts
 
 
 # --- 3D: linear triangulation and Gauss-Newton refinement, row by row -----------------------------------------------
@@ -501,12 +647,14 @@ def extend_seeds(seeds: np.ndarray, seed_mm: np.ndarray, table: np.ndarray, size
 def warm_up() -> float:
     """Compile (or load from the cache) every kernel on a small case; returns the CPU seconds it took."""
     started = time.process_time()
-    found = np.array([[1, 1], [2, 1], [1, 2]], np.int32)
     image = np.full((4, 4), 100, np.uint8)
     xs, ys, light = np.empty(3, np.int32), np.empty(3, np.int32), np.empty(3, np.uint8)
     for mask in (np.zeros(0, np.bool_), np.zeros(16, np.bool_)):
-        gather_pixels(found, image, mask, 0, xs, ys, light, 0)
+        bright_pixels(image.reshape(-1), image.reshape(-1).view(np.uint64), 4, 60, mask, 0, xs, ys, light, 0)
     label_and_measure(xs, ys, light, np.zeros(1, np.int64), 60)
+    for want in (False, True):
+        split_pairs(image, 60, np.array([0]), np.array([3]), xs, ys, light, 4.0,
+                    0.5, 3, 0.1, 1.5, 0.2, want)
     cameras = 2
     P = np.tile(np.hstack([np.eye(3), np.array([[0.0], [0.0], [1.0]])]), (cameras, 1, 1))
     K_inv = np.tile(np.eye(3), (cameras, 1, 1))

@@ -100,3 +100,28 @@ def test_seeds_candidates_and_fits_match_the_numpy_forms(bounds) -> None:
             assert np.allclose(fitted.points_mm[passed], reference.points_mm[passed], rtol=0, atol=1e-8)
             assert np.allclose(fitted.sq_px2[passed], reference.sq_px2[passed], rtol=0, atol=1e-8)
         assert passed.sum() > 10 and (~passed).sum() > 0
+
+
+@pytest.mark.parametrize("threshold", [0, 1, 60, 126, 127, 128, 200, 254])
+def test_bright_pixels_are_the_thresholded_images_nonzero_pixels(threshold: int) -> None:
+    """Eight pixels a word at once: every threshold (the carry trick differs above 127), an image whose size is
+    no multiple of eight, a mask."""
+    rng = np.random.default_rng(threshold)
+    image = rng.integers(0, 256, (37, 53)).astype(np.uint8)
+    flat = image.reshape(-1)
+    mask = rng.random(flat.size) < 0.3
+    size = flat.size
+    xs, ys, light = np.empty(size, np.int32), np.empty(size, np.int32), np.empty(size, np.uint8)
+    end, hidden = kernels.bright_pixels(flat, flat[:size // 8 * 8].view(np.uint64), 53, threshold, mask, 5, xs, ys,
+                                        light, 0)
+    bright = np.flatnonzero(flat > threshold)
+    shown = bright[~mask[bright]]
+    assert end == len(shown) and hidden == len(bright) - len(shown)
+    assert np.array_equal(ys[:end].astype(np.int64) * 53 + xs[:end] - 5 * 53, shown)
+    assert np.array_equal(light[:end], flat[shown])
+
+
+def test_more_bright_pixels_than_the_buffers_hold_are_all_counted() -> None:
+    image = np.full((400, 300), 200, np.uint8)                  # 120 000 bright pixels: one lamp
+    blobs = detect_blobs(image)
+    assert blobs.stats["bright_px"] == 120_000 and blobs.stats["too_large"] == 1 and len(blobs) == 0
