@@ -17,8 +17,10 @@ same run:
    SD; baseline: each camera's essential matrix to the first alone (RANSAC, recoverPose, scaled by the wand),
    no bundle adjustment.
 3. **Time per frame**, 40 markers at 60 Hz, 4 cameras, rendered 1280×1024 images, pinned to one core: 2D (all four
-   images in one batch, ``detect_blobs_many``) + 3D, median; the skeleton tracker's own time per frame on the same
-   points, and the ratio; the same 2D one image at a time (``detect_blobs``, as each camera's process runs it);
+   images in one batch, ``detect_blobs_many``) + 3D, median and p95, wall and CPU time of the thread (the numba
+   kernels of `mocap.optical.kernels` compiled or loaded from the cache first, and that time reported); the
+   skeleton tracker's own time per frame on the same points, and the ratio; the same 2D one image at a time
+   (``detect_blobs``, as each camera's process runs it);
    the 2D baseline a plain full-image ``cv2.connectedComponentsWithStats`` with centroids.
 4. **End to end**, the simulated cameras -> points -> skeleton tracker (true skeleton, as the tracking benchmark
    tracks): labelling F1 on the tracking benchmark's labelling trials (its seeds 100-104, 20 s, gym and free
@@ -378,6 +380,8 @@ def time_per_frame(frames: int = 120, seed: int = 100, width: int = WIDTH, heigh
     reconstructor = Reconstructor(cameras)
     R, t = _rigid_to_truth(cameras, truth)
     tracker = Tracker(TrackingModel.from_skeleton(truth_skeleton(trial.body, trial.layout)))
+    from mocap.optical import kernels
+    compile_s = kernels.warm_up()               # compiled (or loaded from numba's cache) before the first frame
     ms_2d, ms_3d, ms_base, ms_track, ms_single, acc = [], [], [], [], [], _new()
     cpu_2d: list[float] = []
     cpu_3d: list[float] = []
@@ -423,7 +427,11 @@ def time_per_frame(frames: int = 120, seed: int = 100, width: int = WIDTH, heigh
             # waited for a core; this does not (cache and memory contention still count).
             "cpu_ms_2d_median": _round(np.median(cpu_2d), 3), "cpu_ms_3d_median": _round(np.median(cpu_3d), 3),
             "cpu_ms_2d_plus_3d_median": _round(np.median(np.array(cpu_2d) + np.array(cpu_3d)), 3),
+            "cpu_ms_2d_p95": _round(np.percentile(cpu_2d, 95), 3),
+            "cpu_ms_3d_p95": _round(np.percentile(cpu_3d, 95), 3),
+            "cpu_ms_2d_plus_3d_p95": _round(np.percentile(np.array(cpu_2d) + np.array(cpu_3d), 95), 3),
             "cpu_tracker_ms_median": _round(np.median(cpu_track), 3),
+            "kernels_warm_up_cpu_s": _round(compile_s, 2),
             "cpu_optical_over_tracker_median": _round(np.median(np.array(cpu_2d) + np.array(cpu_3d))
                                                       / np.median(cpu_track), 3),
             "rendered_images_3d": _figures(acc), "goal_ms": 4.0}

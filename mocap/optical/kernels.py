@@ -585,9 +585,14 @@ def epipolar_seeds(table: np.ndarray, sizes: np.ndarray, pair_i: np.ndarray, pai
     rows = np.full((capacity, C), -1, np.int64)
     distance = np.empty(capacity)
     count = 0
+    norm_i = np.empty(table.shape[1])
     for p in range(pair_i.shape[0]):
         i, j = pair_i[p], pair_j[p]
         f = F[p]
+        for b in range(sizes[j]):                            # the lines in i of j's blobs: their lengths
+            u, v = table[j, b, 0], table[j, b, 1]
+            norm_i[b] = max(np.hypot(f[0, 0] * u + f[1, 0] * v + f[2, 0],
+                                     f[0, 1] * u + f[1, 1] * v + f[2, 1]), 1e-12)
         for a in range(sizes[i]):
             x, y = table[i, a, 0], table[i, a, 1]
             l0 = f[0, 0] * x + f[0, 1] * y + f[0, 2]        # the line in j of blob a of i
@@ -595,11 +600,8 @@ def epipolar_seeds(table: np.ndarray, sizes: np.ndarray, pair_i: np.ndarray, pai
             l2 = f[2, 0] * x + f[2, 1] * y + f[2, 2]
             norm_j = max(np.hypot(l0, l1), 1e-12)
             for b in range(sizes[j]):
-                u, v = table[j, b, 0], table[j, b, 1]
-                algebraic = abs(l0 * u + l1 * v + l2)
-                m0 = f[0, 0] * u + f[1, 0] * v + f[2, 0]    # the line in i of blob b of j
-                m1 = f[0, 1] * u + f[1, 1] * v + f[2, 1]
-                d = max(algebraic / max(np.hypot(m0, m1), 1e-12), algebraic / norm_j)
+                algebraic = abs(l0 * table[j, b, 0] + l1 * table[j, b, 1] + l2)
+                d = algebraic / min(norm_i[b], norm_j)           # the larger of the two distances
                 if d <= gate_px:
                     if count == capacity:
                         capacity *= 2
