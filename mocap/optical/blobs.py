@@ -1,10 +1,11 @@
 """Blobs: an IR camera image (8-bit grey) to the luminance-weighted centres of its markers (chapter 3.1.2).
 
-The image is thresholded, and only the pixels above the threshold are touched after that (`cv2.findNonZero`):
-40 markers cover a few thousand of a 1280×1024 image's 1.3 million pixels, and a full-image labelling pass
+The image is read once for its pixels above the threshold, and only those are touched after that: 40 markers
+cover a few thousand of a 1280×1024 image's 1.3 million pixels, and a full-image labelling pass
 (`cv2.connectedComponentsWithStats`) costs ten to twenty times what all the rest does. The bright pixels' exact
-8-connected components come from labelling a compacted image (`_label`), every component's moments from one
-`np.add.reduceat`, and a component that is round and of a marker's size is a marker: its centre the centroid of
+8-connected components and every component's moments come from compiled loops (`mocap.optical.kernels`; the
+numpy form, `_label` on a compacted image and `_measure` by one `np.add.reduceat`, is kept as the reference,
+`_detect_arrays`), and a component that is round and of a marker's size is a marker: its centre the centroid of
 its pixels weighted by how far they rise above the threshold (a pixel just over it weighs almost nothing, so
 noise that tips an edge pixel in or out moves the centre little).
 
