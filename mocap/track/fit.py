@@ -172,6 +172,21 @@ def solve_two_segments(pivot: np.ndarray, parent: np.ndarray, inner_prior: np.nd
                        outer_prior: np.ndarray, outer_local: np.ndarray, observed: np.ndarray,
                        inner_joint: JointPrior, outer_joint: JointPrior,
                        iterations: int = 8) -> tuple[np.ndarray, np.ndarray, float]:
+    """`solve_two_segments_arrays`, compiled (`mocap.track.kernels.solve_two_segments`)."""
+    def c(a: np.ndarray) -> np.ndarray:
+        return np.ascontiguousarray(a, dtype=float)
+    return kernels.solve_two_segments(c(pivot), c(parent), c(inner_prior), c(child_offset), c(outer_prior),
+                                      c(outer_local), c(observed), c(inner_joint.relative), c(inner_joint.axis),
+                                      float(inner_joint.twist_mm_per_rad), float(inner_joint.swing_mm_per_rad),
+                                      c(outer_joint.relative), c(outer_joint.axis),
+                                      float(outer_joint.twist_mm_per_rad), float(outer_joint.swing_mm_per_rad),
+                                      int(iterations))
+
+
+def solve_two_segments_arrays(pivot: np.ndarray, parent: np.ndarray, inner_prior: np.ndarray,
+                              child_offset: np.ndarray, outer_prior: np.ndarray, outer_local: np.ndarray,
+                              observed: np.ndarray, inner_joint: JointPrior, outer_joint: JointPrior,
+                              iterations: int = 8) -> tuple[np.ndarray, np.ndarray, float]:
     """Inverse kinematics for an occluded inner segment whose child (the end effector) is seen.
 
     The inner segment turns about ``pivot`` (its proximal joint, placed by ``parent``, the parent's world

@@ -579,6 +579,176 @@ def matrices_from_quaternions(quaternions: np.ndarray) -> np.ndarray:
     return out
 
 
+# --- one segment's hypotheses ----------------------------------------------------------------------------
+@njit(cache=True)
+def pose(pivot: np.ndarray, has_pivot: bool, local: np.ndarray, seen: np.ndarray, prior: np.ndarray,
+         prior_origin: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """`mocap.track.segment_fit.SegmentFitter.pose`: about the pivot when there is one, else free."""
+    if has_pivot:
+        return fit_about(pivot, local, seen, prior), pivot.copy()
+    return fit_free(local, seen, prior, prior_origin)
+
+
+@njit(cache=True)
+def best_fit(slots_in: np.ndarray, chosen_in: np.ndarray, lengths: np.ndarray, local: np.ndarray,
+             points: np.ndarray, markers: np.ndarray, distance: np.ndarray, has_distance: bool, pivot: np.ndarray,
+             has_pivot: bool, gated: bool, prior: np.ndarray, prior_origin: np.ndarray, least: int,
+             max_turn_deg: float, residual_mm: float, prune_deg: float, single_gate_mm: float,
+             angle_mm_per_deg: float) -> tuple[int, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """`mocap.track.segment_fit.SegmentFitter._best_fit` on hypotheses given as rows (``slots_in``: marker slots
+    in the segment's list, ``chosen_in``: point indices, ``lengths``: how many of each row are used). Returns the
+    markers kept by the best (0: none), its rotation and origin, its slots and points."""
+    best_count, best_score = 0, np.inf
+    best_rotation = prior.copy()
+    best_origin = prior_origin.copy()
+    best_slots = np.zeros(0, dtype=np.int64)
+    best_chosen = np.zeros(0, dtype=np.int64)
+    seen_local = np.empty((slots_in.shape[1], 3))
+    seen_points = np.empty((slots_in.shape[1], 3))
+    arm = np.empty(3)
+    for h in range(len(lengths)):
+        count = lengths[h]
+        if count < least or (best_count > 0 and count < best_count):
+            break
+        slots = slots_in[h, :count].copy()
+        chosen = chosen_in[h, :count].copy()
+        rotation = prior
+        origin = prior_origin
+        miss = np.zeros(0)
+        while count >= least:
+            for n in range(count):
+                seen_local[n] = local[slots[n]]
+                seen_points[n] = points[chosen[n]]
+            rotation, origin = pose(pivot, has_pivot, seen_local[:count], seen_points[:count], prior, prior_origin)
+            miss = np.empty(count)
+            worst = 0
+            for n in range(count):
+                _apply(rotation, seen_local[n], arm)
+                total = 0.0
+                for i in range(3):
+                    d = origin[i] + arm[i] - seen_points[n, i]
+                    total += d * d
+                miss[n] = np.sqrt(total)
+                if miss[n] > miss[worst]:
+                    worst = n
+            if miss[worst] <= residual_mm:
+                break
+            for n in range(worst, count - 1):
+                slots[n] = slots[n + 1]
+                chosen[n] = chosen[n + 1]
+            count -= 1
+        if count < least or count == 0:
+            continue
+        turned = angle_deg(rotation, prior)
+        if turned > max_turn_deg:
+            continue          # a re-acquired segment must not flip: a symmetric pair fits half a turn round
+        if gated and turned > prune_deg and count < len(markers):
+            continue          # pruned against the prediction; a fully seen segment is believed instead
+        if gated and count == 1 and has_distance and distance[markers[slots[0]], chosen[0]] > single_gate_mm:
+            continue          # a lone marker has no distance table to vouch for it: it must be near
+        total = 0.0
+        for n in range(count):
+            total += miss[n] ** 2
+        score = np.sqrt(total / count) + angle_mm_per_deg * turned
+        if best_count == 0 or count > best_count or score < best_score:
+            best_count, best_score = count, score
+            best_rotation, best_origin = rotation, origin
+            best_slots, best_chosen = slots[:count].copy(), chosen[:count].copy()
+    return best_count, best_rotation, best_origin, best_slots, best_chosen
+
+
+@njit(cache=True)
+def _weight_gram(world: np.ndarray, axis: np.ndarray, twist: float, swing: float, out: np.ndarray) -> None:
+    """W^T W of `mocap.track.fit.JointPrior.weight` (twist along the joint's axis, swing across it)."""
+    u = np.empty(3)
+    _apply(world, axis, u)
+    w = np.empty((3, 3))
+    for i in range(3):
+        for j in range(3):
+            along = u[i] * u[j]
+            w[i, j] = twist * along + swing * ((1.0 if i == j else 0.0) - along)
+    _t_mul(w, w, out)
+
+
+@njit(cache=True)
+def solve_two_segments(pivot: np.ndarray, parent: np.ndarray, inner_prior: np.ndarray, child_offset: np.ndarray,
+                       outer_prior: np.ndarray, outer_local: np.ndarray, observed: np.ndarray,
+                       inner_relative: np.ndarray, inner_axis: np.ndarray, inner_twist: float, inner_swing: float,
+                       outer_relative: np.ndarray, outer_axis: np.ndarray, outer_twist: float, outer_swing: float,
+                       iterations: int) -> tuple[np.ndarray, np.ndarray, float]:
+    """`mocap.track.fit.solve_two_segments` (Gauss-Newton on both world rotations against the joint priors),
+    the normal equations summed per marker."""
+    inner, outer = inner_prior.copy(), outer_prior.copy()
+    count = len(outer_local)
+    arm = np.empty(3)
+    reach = np.empty((count, 3))
+    residual = np.empty((count, 3))
+    a = np.empty((3, 3))
+    b = np.empty((3, 3))
+    w2 = np.empty((3, 3))
+    error = np.empty(3)
+    turn = np.empty((3, 3))
+    for _ in range(iterations):
+        _apply(inner, child_offset, arm)
+        for n in range(count):
+            _apply(outer, outer_local[n], reach[n])
+            for i in range(3):
+                residual[n, i] = pivot[i] + arm[i] + reach[n, i] - observed[n, i]
+        lhs = np.zeros((6, 6))
+        rhs = np.zeros(6)
+        for n in range(count):
+            _add_block(lhs, 0, 0, arm, arm)
+            _add_block(lhs, 0, 3, arm, reach[n])
+            _add_block(lhs, 3, 0, reach[n], arm)
+            _add_block(lhs, 3, 3, reach[n], reach[n])
+            r = residual[n]
+            rhs[0] -= arm[1] * r[2] - arm[2] * r[1]
+            rhs[1] -= arm[2] * r[0] - arm[0] * r[2]
+            rhs[2] -= arm[0] * r[1] - arm[1] * r[0]
+            v = reach[n]
+            rhs[3] -= v[1] * r[2] - v[2] * r[1]
+            rhs[4] -= v[2] * r[0] - v[0] * r[2]
+            rhs[5] -= v[0] * r[1] - v[1] * r[0]
+        # The inner joint: inner = exp(e) parent rel, so a step d moves its error to e + d.
+        _mul(parent, inner_relative, a)
+        _mul_t(inner, a, b)
+        _log(b, error)
+        _weight_gram(inner, inner_axis, inner_twist, inner_swing, w2)
+        for i in range(3):
+            for j in range(3):
+                lhs[i, j] += w2[i, j]
+                rhs[i] -= w2[i, j] * error[j]
+        # The outer joint: outer = exp(e) inner rel, so steps (d_inner, d_outer) move its error to
+        # e + d_outer - d_inner.
+        _mul(inner, outer_relative, a)
+        _mul_t(outer, a, b)
+        _log(b, error)
+        _weight_gram(outer, outer_axis, outer_twist, outer_swing, w2)
+        for i in range(3):
+            for j in range(3):
+                lhs[i, j] += w2[i, j]
+                lhs[3 + i, 3 + j] += w2[i, j]
+                lhs[i, 3 + j] -= w2[i, j]
+                lhs[3 + i, j] -= w2[i, j]
+                rhs[i] += w2[i, j] * error[j]
+                rhs[3 + i] -= w2[i, j] * error[j]
+        step = np.linalg.solve(lhs, rhs)
+        _rodrigues(step[:3], turn)
+        _mul(turn, inner.copy(), inner)
+        _rodrigues(step[3:], turn)
+        _mul(turn, outer.copy(), outer)
+        if np.abs(step).max() < 1e-6:
+            break
+    _apply(inner, child_offset, arm)
+    total = 0.0
+    for n in range(count):
+        _apply(outer, outer_local[n], reach[n])
+        for i in range(3):
+            d = pivot[i] + arm[i] + reach[n, i] - observed[n, i]
+            total += d * d
+    return inner, outer, np.sqrt(total / count)
+
+
 # --- prediction and what is learned after a frame ---------------------------------------------------------
 @njit(cache=True)
 def smooth(q1: np.ndarray, q2: np.ndarray, p1: np.ndarray, p2: np.ndarray, quats: np.ndarray,
@@ -694,6 +864,14 @@ def warm_up() -> float:
     fit_about(np.zeros(3), local[:2], points[:2], np.eye(3))
     fit_free(local, points, np.eye(3), np.zeros(3))
     angle_deg(np.eye(3), np.eye(3))
+    slots = np.array([[0, 1, 2, 3]], dtype=np.int64)
+    lengths = np.array([4], dtype=np.int64)
+    for has_pivot in (True, False):
+        pose(np.zeros(3), has_pivot, local, points, np.eye(3), np.zeros(3))
+        best_fit(slots, slots, lengths, local, points, seg, distance, has_pivot, np.zeros(3), has_pivot, has_pivot,
+                 np.eye(3), np.zeros(3), 1, np.inf, 15.0, 12.0, 30.0, 0.2)
+    solve_two_segments(np.zeros(3), np.eye(3), np.eye(3), offset[1], np.eye(3), local[2:], points[2:], np.eye(3),
+                       offset[1], 1.0, 1.0, np.eye(3), offset[1], 1.0, 1.0, 8)
     q = np.array([[0.0, 0, 0, 1], [0, 0, 0, 1]])
     smooth(q.copy(), q.copy(), np.zeros(3), np.zeros(3), q, np.zeros(3), 0.5, both)
     predict_pose(q, q, np.zeros(3), np.zeros(3), 1.0, np.array([0, 1], dtype=np.int64), parent, offset, 0)

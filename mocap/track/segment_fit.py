@@ -43,7 +43,11 @@ class SegmentFitter:
     """Poses one segment at a time into an `Estimate`; `Tracker` sets ``pair`` every frame and the labelling pass
     calls ``prepare`` with its prediction's distances."""
 
+    compiled = True         # poses and the hypotheses' fits by `mocap.track.kernels`; False: the array forms
+
     def __init__(self, model: TrackingModel, gate_mm: float) -> None:
+        self._no_pivot = np.zeros(3)
+        self._no_distance = np.zeros((1, 1))
         self.model = model
         self.gate_mm = gate_mm
         self.pair = np.zeros((0, 0))                # this frame's point-to-point distances (mm)
@@ -204,7 +208,35 @@ class SegmentFitter:
                   points: np.ndarray, distance: np.ndarray | None, pivot: np.ndarray | None, gated: bool,
                   prior: np.ndarray, least: int, max_turn_deg: float) -> _Fit | None:
         """Fit the leading hypotheses, dropping the worst marker until the rest fit; the most markers, then the best
-        score, wins."""
+        score, wins (compiled: `mocap.track.kernels.best_fit`; `_best_fit_arrays` is the array form)."""
+        if not self.compiled:
+            return self._best_fit_arrays(state, k, hypotheses, local, points, distance, pivot, gated, prior, least,
+                                         max_turn_deg)
+        leading = hypotheses[:8]
+        if not leading:
+            return None
+        markers = self.model.segment_markers[k]
+        width = max(len(h[0]) for h in leading)
+        slots = np.zeros((len(leading), width), dtype=np.int64)
+        chosen = np.zeros((len(leading), width), dtype=np.int64)
+        lengths = np.array([len(h[0]) for h in leading], dtype=np.int64)
+        for row, (hypothesis_slots, hypothesis_chosen, _) in enumerate(leading):
+            slots[row, :len(hypothesis_slots)] = hypothesis_slots
+            chosen[row, :len(hypothesis_chosen)] = hypothesis_chosen
+        count, rotation, origin, best_slots, best_chosen = kernels.best_fit(
+            slots, chosen, lengths, np.ascontiguousarray(local, dtype=float), points, markers,
+            self._no_distance if distance is None else distance, distance is not None,
+            self._no_pivot if pivot is None else pivot, pivot is not None, gated, np.ascontiguousarray(prior),
+            state.origin[k].copy(), least, float(max_turn_deg), RESIDUAL_MM, PRUNE_DEG, SINGLE_GATE_MM,
+            ANGLE_MM_PER_DEG)
+        if count == 0:
+            return None
+        return count, 0.0, rotation, origin, best_slots.tolist(), best_chosen.tolist()
+
+    def _best_fit_arrays(self, state: Estimate, k: int, hypotheses: list[Hypothesis], local: np.ndarray,
+                         points: np.ndarray, distance: np.ndarray | None, pivot: np.ndarray | None, gated: bool,
+                         prior: np.ndarray, least: int, max_turn_deg: float) -> _Fit | None:
+        """`_best_fit` in array form (the reference)."""
         markers = self.model.segment_markers[k]
         best: _Fit | None = None
         for hypothesis_slots, hypothesis_chosen, _ in hypotheses[:8]:
@@ -256,6 +288,10 @@ class SegmentFitter:
     def pose(self, pivot: np.ndarray | None, local: np.ndarray, seen: np.ndarray, prior: np.ndarray,
              prior_origin: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Rotation and the origin of the marker frame ``local`` (the pivot when there is one)."""
+        if self.compiled:
+            return kernels.pose(self._no_pivot if pivot is None else pivot, pivot is not None,
+                                np.ascontiguousarray(local, dtype=float), np.ascontiguousarray(seen, dtype=float),
+                                np.ascontiguousarray(prior, dtype=float), np.asarray(prior_origin, dtype=float))
         if pivot is None:
             return fit_free(local, seen, prior, prior_origin)
         return fit_about(pivot, local, seen, prior), pivot

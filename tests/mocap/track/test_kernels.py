@@ -60,6 +60,20 @@ def test_the_single_segment_fits_match_the_array_forms_lines_and_lone_markers_in
         assert np.allclose(rotation, expected[0], atol=1e-9) and np.allclose(origin, expected[1], atol=1e-6)
 
 
+def test_the_compiled_inverse_kinematics_matches_the_array_form():
+    from mocap.track.fit import JointPrior, solve_two_segments, solve_two_segments_arrays
+    rng = np.random.default_rng(5)
+    parent, inner, outer, rel_inner, rel_outer = Rotation.random(5, random_state=6).as_matrix()
+    joints = (JointPrior(rel_inner, np.array([0.0, 0, 1]), 3.0, 40.0), JointPrior(rel_outer, np.array([0, 1.0, 0]),
+                                                                                    10.0, 20.0))
+    local = rng.normal(scale=50.0, size=(3, 3))
+    observed = np.array([0, 0, 300.0]) + local + rng.normal(scale=20.0, size=(3, 3))
+    args = (np.zeros(3), parent, inner, np.array([0, 0, 250.0]), outer, local, observed, *joints)
+    compiled, arrays = solve_two_segments(*args), solve_two_segments_arrays(*args)
+    assert np.allclose(compiled[0], arrays[0], atol=1e-9) and np.allclose(compiled[1], arrays[1], atol=1e-9)
+    assert compiled[2] == pytest.approx(arrays[2], abs=1e-6)
+
+
 def test_quaternion_kernels_match_the_array_forms():
     rotations = Rotation.from_rotvec(np.vstack([np.zeros(3), np.diag([np.pi - 1e-6] * 3),
                                                 Rotation.random(100, random_state=3).as_rotvec()])).as_matrix()
@@ -70,7 +84,9 @@ def test_quaternion_kernels_match_the_array_forms():
 
 def _use_array_forms(monkeypatch):
     """Every place the frame loop calls a kernel, back to the array form it replaced."""
+    import mocap.track.inverse_kinematics as inverse_kinematics
     import mocap.track.tracker as tracker_module
+    from mocap.track.fit import solve_two_segments_arrays
     from mocap.track.joint_motion import JointMotion
     from mocap.track.labelling import LabellingPass
     from mocap.track.predict import PosturePredictor
@@ -83,14 +99,31 @@ def _use_array_forms(monkeypatch):
     monkeypatch.setattr(LabellingPass, "_easy_segments", LabellingPass._easy_segments_arrays)
     monkeypatch.setattr(SegmentFitter, "prepare", prepare)
     monkeypatch.setattr(tracker_module, "refine_posture", refine_posture_arrays)
+    monkeypatch.setattr(SegmentFitter, "compiled", False)
+    monkeypatch.setattr(inverse_kinematics, "solve_two_segments", solve_two_segments_arrays)
     monkeypatch.setattr(PosturePredictor, "compiled", False)
     monkeypatch.setattr(JointMotion, "compiled", False)
 
 
-def test_the_compiled_tracker_labels_and_poses_every_frame_as_the_array_forms(monkeypatch):
-    from mocap.track.tracker import Tracker
-    trial = simulate_trial(seed=8, motion="gym", seconds=8.0,
-                           artefacts=Artefacts(occlusion_fraction=0.08, ghosts_per_s=2.0))
+def _ghosts_and_occlusion():
+    return simulate_trial(seed=8, motion="gym", seconds=8.0,
+                          artefacts=Artefacts(occlusion_fraction=0.08, ghosts_per_s=2.0))
+
+
+def _forearm_dropout():
+    from mocap.simulate.trial import shuffle_channels
+    trial = simulate_trial(seed=24, motion="free", seconds=6.0,
+                           artefacts=Artefacts(noise_sd_mm=1.0, occlusion_fraction=0.0, ghosts_per_s=0.0))
+    markers = trial.markers_mm.copy()
+    markers[150:180, trial.layout.segment_index == trial.body.index("forearm_l")] = np.nan
+    trial.points_mm, trial.identity = shuffle_channels(markers, [], np.random.default_rng(1))
+    return trial
+
+
+@pytest.mark.parametrize("make_trial", [_ghosts_and_occlusion, _forearm_dropout])
+def test_the_compiled_tracker_labels_and_poses_every_frame_as_the_array_forms(monkeypatch, make_trial):
+    from mocap.track.tracker import INVERSE_KINEMATICS, Tracker
+    trial = make_trial()
     model = TrackingModel.from_skeleton(truth_skeleton(trial.body, trial.layout))
     compiled = Tracker(model)
     fast = [compiled.step(points) for points in trial.points_mm]
@@ -102,3 +135,5 @@ def test_the_compiled_tracker_labels_and_poses_every_frame_as_the_array_forms(mo
         assert np.array_equal(a.status, b.status)
         assert np.allclose(a.world, b.world, atol=1e-9) and np.allclose(a.origin_mm, b.origin_mm, atol=1e-6)
     assert compiled.reinitialisations == reference.reinitialisations
+    if make_trial is _forearm_dropout:
+        assert any((frame.status == INVERSE_KINEMATICS).any() for frame in fast)     # solved by IK
