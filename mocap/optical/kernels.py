@@ -374,11 +374,12 @@ def _solve3(A: np.ndarray, b: np.ndarray, out: np.ndarray) -> bool:
 
 @njit(cache=True)
 def _dlt_row(px: np.ndarray, mask: np.ndarray, r: int, K_inv: np.ndarray, P_norm: np.ndarray, scale_mm: float,
-             out: np.ndarray) -> None:
+             out: np.ndarray, N: np.ndarray, rhs: np.ndarray, X: np.ndarray) -> None:
     """`mocap.optical.reconstruct.Reconstructor._dlt` of row ``r``: the DLT's 3x3 normal equations (the point's
-    last coordinate fixed at 1) on normalised image coordinates, into ``out`` (3,) mm."""
-    N = np.zeros((3, 3))
-    rhs = np.zeros(3)
+    last coordinate fixed at 1) on normalised image coordinates, into ``out`` (3,) mm. ``N`` (3, 3), ``rhs`` and
+    ``X`` (3,) are scratch space (an array allocated per row costs more than the row's arithmetic)."""
+    N[:] = 0.0
+    rhs[:] = 0.0
     for c in range(mask.shape[1]):
         if not mask[r, c]:
             continue
@@ -403,7 +404,6 @@ def _dlt_row(px: np.ndarray, mask: np.ndarray, r: int, K_inv: np.ndarray, P_norm
     N[1, 0], N[2, 0], N[2, 1] = N[0, 1], N[0, 2], N[1, 2]
     for k in range(3):
         N[k, k] += 1e-12
-    X = np.empty(3)
     if not _solve3(N, rhs, X):
         X[:] = np.nan
     for k in range(3):
@@ -412,14 +412,11 @@ def _dlt_row(px: np.ndarray, mask: np.ndarray, r: int, K_inv: np.ndarray, P_norm
 
 @njit(cache=True)
 def _refine_row(px: np.ndarray, mask: np.ndarray, r: int, X: np.ndarray, iterations: int, P_px: np.ndarray,
-                error: np.ndarray) -> None:
+                error: np.ndarray, JTJ: np.ndarray, JTr: np.ndarray, step: np.ndarray) -> None:
     """`mocap.optical.reconstruct.Reconstructor._refine` of row ``r``: Gauss-Newton steps on the reprojection
     error in pixels, ``X`` (3,) in place, then each view's residual into ``error`` (C,) (inf for a view behind
-    its camera, 0 where not seen)."""
+    its camera, 0 where not seen). ``JTJ`` (3, 3), ``JTr`` and ``step`` (3,) are scratch space."""
     C = mask.shape[1]
-    JTJ = np.empty((3, 3))
-    JTr = np.empty(3)
-    step = np.empty(3)
     for _ in range(iterations):
         JTJ[:] = 0.0
         JTr[:] = 0.0
@@ -463,8 +460,9 @@ def _refine_row(px: np.ndarray, mask: np.ndarray, r: int, X: np.ndarray, iterati
 def dlt(px: np.ndarray, mask: np.ndarray, K_inv: np.ndarray, P_norm: np.ndarray, scale_mm: float) -> np.ndarray:
     """(m, C, 2) undistorted px with a (m, C) mask -> (m, 3) mm, as ``Reconstructor._dlt``."""
     X = np.empty((px.shape[0], 3))
+    N, rhs, point = np.empty((3, 3)), np.empty(3), np.empty(3)
     for r in range(px.shape[0]):
-        _dlt_row(px, mask, r, K_inv, P_norm, scale_mm, X[r])
+        _dlt_row(px, mask, r, K_inv, P_norm, scale_mm, X[r], N, rhs, point)
     return X
 
 
@@ -474,8 +472,9 @@ def refine(px: np.ndarray, mask: np.ndarray, X: np.ndarray, iterations: int, P_p
     """Points (m, 3) and residuals (m, C) after ``iterations`` Gauss-Newton steps, as ``Reconstructor._refine``."""
     X = X.copy()
     error = np.empty(mask.shape)
+    JTJ, JTr, step = np.empty((3, 3)), np.empty(3), np.empty(3)
     for r in range(px.shape[0]):
-        _refine_row(px, mask, r, X[r], iterations, P_px, error[r])
+        _refine_row(px, mask, r, X[r], iterations, P_px, error[r], JTJ, JTr, step)
     return X, error
 
 
@@ -534,12 +533,14 @@ def fit_rows(table: np.ndarray, blobs: np.ndarray, start_mm: np.ndarray, use_sta
     sq = np.zeros(m)
     rms = np.zeros(m)
     ok = np.zeros(m, np.bool_)
+    N, rhs, point = np.empty((3, 3)), np.empty(3), np.empty(3)
+    JTJ, JTr, step = np.empty((3, 3)), np.empty(3), np.empty(3)
     for r in range(m):
         if use_start:
             X[r] = start_mm[r]
         else:
-            _dlt_row(px, mask, r, K_inv, P_norm, scale_mm, X[r])
-        _refine_row(px, mask, r, X[r], iterations, P_px, error[r])
+            _dlt_row(px, mask, r, K_inv, P_norm, scale_mm, X[r], N, rhs, point)
+        _refine_row(px, mask, r, X[r], iterations, P_px, error[r], JTJ, JTr, step)
         n = 0
         for c in range(C):
             n += mask[r, c]
@@ -555,8 +556,8 @@ def fit_rows(table: np.ndarray, blobs: np.ndarray, start_mm: np.ndarray, use_sta
             mask[r, worst] = False
             n -= 1
             if restart_dlt:
-                _dlt_row(px, mask, r, K_inv, P_norm, scale_mm, X[r])
-            _refine_row(px, mask, r, X[r], iterations, P_px, error[r])
+                _dlt_row(px, mask, r, K_inv, P_norm, scale_mm, X[r], N, rhs, point)
+            _refine_row(px, mask, r, X[r], iterations, P_px, error[r], JTJ, JTr, step)
         total = 0.0
         within = True
         for c in range(C):
@@ -586,6 +587,7 @@ def epipolar_seeds(table: np.ndarray, sizes: np.ndarray, pair_i: np.ndarray, pai
     distance = np.empty(capacity)
     count = 0
     norm_i = np.empty(table.shape[1])
+    loose = gate_px * (1.0 + 1e-9)          # a multiplication's rounding never drops a pair the division keeps
     for p in range(pair_i.shape[0]):
         i, j = pair_i[p], pair_j[p]
         f = F[p]
@@ -601,7 +603,10 @@ def epipolar_seeds(table: np.ndarray, sizes: np.ndarray, pair_i: np.ndarray, pai
             norm_j = max(np.hypot(l0, l1), 1e-12)
             for b in range(sizes[j]):
                 algebraic = abs(l0 * table[j, b, 0] + l1 * table[j, b, 1] + l2)
-                d = algebraic / min(norm_i[b], norm_j)           # the larger of the two distances
+                shorter = min(norm_i[b], norm_j)                # its distance is the larger of the two
+                if algebraic > loose * shorter:                 # far from the line: no division needed
+                    continue
+                d = algebraic / shorter
                 if d <= gate_px:
                     if count == capacity:
                         capacity *= 2
