@@ -2,6 +2,7 @@
 recordings with their labels hidden.
 
     python -m bench.worlds [--seeds report|tuning] [--worlds a,b] [--per-world N] [--track-s S] [--real SET]
+                           [--skip N] [--workers 1|2]
 
 Per world (a marker set at a rate: what one kind of lab records), over N subjects:
 
@@ -32,6 +33,7 @@ import sys
 import tempfile
 import time
 from collections import Counter
+from concurrent.futures import ProcessPoolExecutor
 from contextlib import contextmanager
 from pathlib import Path
 from typing import Any
@@ -266,7 +268,7 @@ def _real_one(path: Path, up: str) -> dict:
 
 
 def run(seeds: str = "report", worlds: list[str] | None = None, per_world: int | None = None,
-        track_s: float = TRACK_S, real_set: str = "bench", skip: int = 0) -> dict:
+        track_s: float = TRACK_S, real_set: str = "bench", skip: int = 0, workers: int = 1) -> dict:
     chosen = worlds or list(WORLDS)
     unknown = [w for w in chosen if w not in WORLDS]
     if unknown:
@@ -274,18 +276,30 @@ def run(seeds: str = "report", worlds: list[str] | None = None, per_world: int |
     pool = REPORT_SEEDS if seeds == "report" else TUNING_SEEDS
     count = per_world if per_world is not None else int(os.environ.get("MAGUPTA_WORLDS_PER_WORLD", "1"))
     started = time.perf_counter()
-    out: dict[str, Any] = {"seeds": seeds, "per_world": count, "worlds": {}}
+    out: dict[str, Any] = {"seeds": seeds, "per_world": count, "workers": workers, "worlds": {}}
     every: list[dict] = []
     used = pool[skip:skip + count]          # ``skip``: continue a run on the next seeds of the set
     out["seeds_used"] = [used[0], used[-1]] if used else []
     jobs = [(w, s) for w in chosen for s in used]
     rows_of: dict[str, list[dict]] = {w: [] for w in chosen}
-    for world, seed in tqdm(jobs, desc="worlds", file=sys.stderr):
-        # The first subject of each world tracked with an accepted skeleton is also tracked by the command line.
-        cli = not any("tracking" in r for r in rows_of[world])
-        row = _subject(world, seed, track_s, cli)
-        rows_of[world].append(row)
-        every.append(row)
+    if workers > 1:
+        # Subjects in parallel processes: only the first seed of each world is also tracked by the command line
+        # (which subject is the first accepted is not known in advance), and each one's seconds include the other
+        # workers' load, as the ratio to simulating the same trial does.
+        with ProcessPoolExecutor(max_workers=workers) as executor:
+            futures = [executor.submit(_subject, w, s, track_s, s == used[0]) for w, s in jobs]
+            for future in tqdm(futures, desc="worlds", file=sys.stderr):
+                future.result()
+        for (world, _), future in zip(jobs, futures, strict=True):
+            rows_of[world].append(future.result())
+            every.append(future.result())
+    else:
+        for world, seed in tqdm(jobs, desc="worlds", file=sys.stderr):
+            # The first subject of each world tracked with an accepted skeleton is also tracked by the command line.
+            cli = not any("tracking" in r for r in rows_of[world])
+            row = _subject(world, seed, track_s, cli)
+            rows_of[world].append(row)
+            every.append(row)
     for world in chosen:
         if rows_of[world]:
             out["worlds"][world] = _world_figures(world, rows_of[world])
@@ -331,9 +345,12 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--track-s", type=float, default=TRACK_S, help="length of the tracked take, seconds")
     parser.add_argument("--real", choices=("bench", "all", "none"), default="bench",
                         help="real recordings: bench.calibration's, every one, or none")
+    parser.add_argument("--workers", type=int, default=1, choices=(1, 2), help="subjects calibrated in parallel "
+                        "processes (at most 2: the machine has two cores)")
     args = parser.parse_args(argv)
     worlds = [w.strip() for w in args.worlds.split(",") if w.strip()] or None
-    print(json.dumps(run(args.seeds, worlds, args.per_world, args.track_s, args.real, args.skip)))
+    print(json.dumps(run(args.seeds, worlds, args.per_world, args.track_s, args.real, args.skip,
+                          args.workers)))
     return 0
 
 

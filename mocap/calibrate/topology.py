@@ -138,7 +138,7 @@ def drop_unconfirmed(frag: np.ndarray, segments: list[Segment], edges: list[Edge
         neighbours_seen = [seen[w].any(axis=1) for w in neighbours(edges, u)]
         keep = [g for k, g in enumerate(seg)
                 if all((seen[u][:, k] & other).sum() >= min_overlap for other in neighbours_seen)
-                and not _rigid_with_a_neighbour(tracks, edges, u, k, long_frames, rigid_mm)]
+                and not _rigid_with_a_neighbour(tracks, edges, u, k, long_frames, rigid_mm, min_overlap)]
         if len(keep) < 2:
             keep = seg
         dropped += [f for g in seg if g not in keep for f in g]
@@ -147,7 +147,7 @@ def drop_unconfirmed(frag: np.ndarray, segments: list[Segment], edges: list[Edge
 
 
 def _rigid_with_a_neighbour(tracks: list[np.ndarray], edges: list[Edge], u: int, k: int,
-                            long_frames: int | None, rigid_mm: float | None) -> bool:
+                            long_frames: int | None, rigid_mm: float | None, min_overlap: int = 10) -> bool:
     """Is the brief track k of segment u (``tracks``: each segment's marker tracks) as rigid with a neighbouring
     segment as with its own? Then the joint between was still while it was seen, and it could be on either (a
     marker seen only in the T-pose is as rigid with the segment beside its own as with its own)."""
@@ -155,7 +155,7 @@ def _rigid_with_a_neighbour(tracks: list[np.ndarray], edges: list[Edge], u: int,
         return False
     track = tracks[u][:, k]
     if np.isfinite(track[:, 0]).sum() >= long_frames:
-        return False
+        return _closer_to_a_neighbour(tracks, edges, u, k, min_overlap)
     for w in neighbours(edges, u):
         others = tracks[w]
         spreads = []
@@ -167,3 +167,38 @@ def _rigid_with_a_neighbour(tracks: list[np.ndarray], edges: list[Edge], u: int,
         if len(spreads) >= 2 and np.median(spreads) <= rigid_mm:
             return True
     return False
+
+
+def _closer_to_a_neighbour(tracks: list[np.ndarray], edges: list[Edge], u: int, k: int, min_overlap: int) -> bool:
+    """Is track k of segment u more rigid with a neighbouring segment than with its own, over the frames it
+    shares with each? A track's length does not prove which segment it is on: in a routine done part by part a
+    track lives for seconds while only other joints move, and a fragment of a thigh marker seen then is as rigid
+    with the pelvis as with the thigh. What decides is the motion it saw: on its own segment the distances to
+    the segment's other markers vary by the skin's slide only, while those to a neighbour's vary with the joint
+    wherever that joint moved. So a track whose distances vary less to a neighbour's markers (the median SD over
+    the pairs seen together for ``min_overlap`` frames) than to its own segment's is not on it.
+
+    >>> t = np.linspace(0, 6, 400)
+    >>> hinge = np.stack([np.cos(t), np.sin(t), 0 * t], axis=1) * 100    # the neighbour's marker turns
+    >>> fixed = np.array([[0.0, 0, 0], [50, 0, 0]])                      # two markers of segment 0
+    >>> a = np.repeat(fixed[None], 400, axis=0)
+    >>> b = np.stack([hinge, hinge * 1.5], axis=1)                        # segment 1, turning about the origin
+    >>> wrong = a.copy(); wrong[:, 1] = hinge * 1.2                       # 0's second track moves with 1
+    >>> _closer_to_a_neighbour([wrong, b], [(0, 1)], 0, 1, 10), _closer_to_a_neighbour([a, b], [(0, 1)], 0, 1, 10)
+    (True, False)
+    """
+    track = tracks[u][:, k:k + 1]
+    own_others = np.delete(tracks[u], k, axis=1)
+    own = _median_sd(track, own_others, min_overlap)
+    if not np.isfinite(own):
+        return False
+    return any(_median_sd(track, tracks[w], min_overlap) < own for w in neighbours(edges, u))
+
+
+def _median_sd(track: np.ndarray, others: np.ndarray, min_overlap: int) -> float:
+    """The median SD of distance from ``track`` (frames, 1, 3) to each of ``others`` seen with it long enough."""
+    if others.shape[1] == 0:
+        return float("nan")
+    stats = ms.cross_stats(track, others)
+    sd = stats.sd_mm[0][(stats.overlap[0] >= min_overlap) & np.isfinite(stats.sd_mm[0])]
+    return float(np.median(sd)) if len(sd) else float("nan")
