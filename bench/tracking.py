@@ -20,9 +20,9 @@ from calibration. Measured:
   (`mocap.simulate.worlds`: the thesis suit in a clinic at 60 Hz, 36 markers; CAST-style plates at 100 Hz,
   52 markers; report seeds only), calibrated by `mocap.calibrate.pipeline.calibrate` from their first take and
   tracked on a second 30 s take through `TrackingSession.feed` (tracker and movement parameters, as
-  `python -m mocap track` and the game run it): ms per frame median and p99 against the per-frame least-squares IK
-  baseline timed in the same run on the same skeleton, and labelling F1 on the world's own take and under the SOMA
-  corruption above.
+  `python -m mocap track` and the game run it): ms per frame median and p99 (wall, and CPU by `time.process_time`)
+  against the per-frame least-squares IK baseline timed in the same run on the same skeleton, and labelling F1 on
+  the world's own take and under the SOMA corruption above.
 
 ``MAGUPTA_TRACKING_SUBJECTS`` sets how many subjects the labelling and angle figures use (default 10);
 ``MAGUPTA_TRACKING_CALIBRATED`` how many calibrated subjects per world (default 1; a refused calibration is
@@ -48,6 +48,7 @@ from mocap.simulate.markers import Artefacts, soma_corruption
 from mocap.simulate.score import LabelScore, angle_between_deg
 from mocap.simulate.trial import shuffle_channels, simulate_trial
 from mocap.simulate.truth import truth_posture, truth_skeleton
+from mocap.track import kernels
 from mocap.track.model import TrackingModel
 from mocap.track.session import TrackingSession
 from mocap.track.tracker import Tracker
@@ -322,12 +323,16 @@ def _calibrated_subject(world: str, seed: int):
     return result.skeleton, truth, result
 
 
-def _session_run(skeleton, trial, index):
-    """Feed every frame through `TrackingSession` (the user's path); ms per frame and the labelling score."""
+def _session_run(skeleton, trial, index, cpu_ms=None):
+    """Feed every frame through `TrackingSession` (the user's path); ms per frame and the labelling score.
+    ``cpu_ms`` (a list) gets each frame's CPU milliseconds (`time.process_time`: what one core spent on it)."""
     session = TrackingSession(skeleton, trial.rate_hz, source="calibrated")
     score = LabelScore()
     for k, points in enumerate(trial.points_mm):
+        began = time.process_time()
         frame, _ = session.feed(k / trial.rate_hz, points)
+        if cpu_ms is not None:
+            cpu_ms.append((time.process_time() - began) * 1000)
         score.add(frame.labels, trial.identity[k], index)
     return session, score
 
@@ -337,7 +342,7 @@ def calibrated_skeletons(per_world: int) -> dict:
     from mocap.simulate.worlds import REPORT_SEEDS, world_trial
     out: dict = {}
     for world in CALIBRATED_WORLDS:
-        ms, baseline_ms, f1_own, f1_soma, refused, subjects = [], [], LabelScore(), LabelScore(), [], []
+        ms, cpu_ms, baseline_ms, f1_own, f1_soma, refused, subjects = [], [], [], LabelScore(), LabelScore(), [], []
         seeds = iter(REPORT_SEEDS)
         tries = 0
         with tqdm(total=per_world, desc=f"calibrated {world}", file=sys.stderr, leave=False) as bar:
@@ -351,7 +356,7 @@ def calibrated_skeletons(per_world: int) -> dict:
                 trial = world_trial(world, seed, seconds=TRACKED_S, take=1)
                 model = TrackingModel.from_skeleton(skeleton)
                 index = [truth.get(n, -99) for n in model.marker_names]
-                session, score = _session_run(skeleton, trial, index)
+                session, score = _session_run(skeleton, trial, index, cpu_ms)
                 ms += list(session.milliseconds)
                 _merge(f1_own, score)
                 # The baseline on the same skeleton and take: scipy's least squares on the true labels.
@@ -372,7 +377,9 @@ def calibrated_skeletons(per_world: int) -> dict:
         if ms:
             ours = {"median": _round(np.median(ms), 3), "p99": _round(np.percentile(ms, 99), 3), "frames": len(ms)}
             base = {"median": _round(np.median(baseline_ms), 3), "p99": _round(np.percentile(baseline_ms, 99), 3)}
-            entry.update({"ms_per_frame_session": ours, "ms_per_frame_baseline_least_squares_ik": base,
+            cpu = {"median": _round(np.median(cpu_ms), 3), "p99": _round(np.percentile(cpu_ms, 99), 3)}
+            entry.update({"ms_per_frame_session": ours, "cpu_ms_per_frame_session": cpu,
+                          "ms_per_frame_baseline_least_squares_ik": base,
                           "baseline_over_session_median": _round(base["median"] / ours["median"], 2),
                           "f1_own_take": _round(f1_own.f1), "f1_soma": _round(f1_soma.f1),
                           "precision_soma": _round(f1_soma.precision), "recall_soma": _round(f1_soma.recall)})
@@ -397,6 +404,8 @@ def _tracked_pose(model, trial, frames: int):
 
 
 def run() -> dict:
+    # The tracker's compiled kernels load (or, the first time on a machine, compile) before any frame is timed.
+    warm_up_s = kernels.warm_up()
     subjects = int(os.environ.get("MAGUPTA_TRACKING_SUBJECTS", "10"))
     label_figures, label_ms = labelling(subjects)
     angle_figures, angle_ms = joint_angles(subjects)
@@ -411,7 +420,8 @@ def run() -> dict:
             "random_layout": dropout(max(2, subjects // 2)),
             # The layout to sew when forearms get hidden: three markers fix the hand whatever the forearm does.
             "three_marker_hands": dropout(max(2, subjects // 2), fixed_markers={"hand_l": 3, "hand_r": 3})},
-        "time_per_frame": {"tracker": ours, "baseline_least_squares_ik": baseline,
+        "time_per_frame": {"tracker": ours, "compiled_kernels_warm_up_cpu_s": _round(warm_up_s, 2),
+                           "baseline_least_squares_ik": baseline,
                            "baseline_over_tracker_median": _round(baseline["ms_median"] / ours["ms_median"], 2)},
         "walking_speed": walking(),
         "head_angles_head_band": head(HEAD_BAND),

@@ -24,7 +24,8 @@ along the joints, up and down the tree; no prediction is trusted until that work
 
 This module runs the frame loop and the final fit; the steps live in `labelling` (steps 2-4 down the tree),
 `segment_fit` (one segment's hypotheses, pruning and fit), `inverse_kinematics` (step 4), `search`
-(re-initialisation) and `tolerances` (every gate). `TrackedFrame` and the status codes come from `posture`.
+(re-initialisation) and `tolerances` (every gate); `kernels` compiles their per-frame arithmetic. `TrackedFrame`
+and the status codes come from `posture`.
 
 >>> from mocap.simulate.trial import simulate_trial
 >>> from mocap.simulate.truth import truth_skeleton

@@ -33,7 +33,8 @@ import numpy as np
 
 MAX_IN_FLIGHT = 6            # frames handed over and not yet tracked: beyond this a new frame is skipped
 SUMMARY_EVERY = 60           # the child sends its summary this often (frames), for stats() without a round trip
-START_TIMEOUT_S = 60.0       # a stepped run waits this long for the first frame (the child imports numpy/scipy)
+START_TIMEOUT_S = 180.0      # a stepped run waits this long for the first frame (the child imports numpy/scipy;
+                             # the first run on a machine also compiles the tracker's kernels, about 30 s)
 FRAME_TIMEOUT_S = 10.0       # ... and this long for any later one
 SUMMARY_TIMEOUT_S = 5.0      # stats() waits this long for the child's current summary
 PARENT_CHECK_S = 0.5
