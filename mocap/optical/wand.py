@@ -70,7 +70,11 @@ from mocap.optical.cameras import Camera
 BACKGROUND_FRAMES = 30   # empty-room frames a reflection mask is built from
 L_FRAME_FRAMES = 60      # frames of a still L-frame averaged (one second at 60 Hz)
 MIN_FRAMES = 20          # frames a camera must see both ends in (and share with another camera) to be solved
-MAX_FRAMES = 400         # frames kept for the adjustment: 20 s at 60 Hz holds far more than the poses need
+# Frames kept for the adjustment (30 s at 60 Hz). The cameras' error falls as 1/sqrt(frames): the solution is
+# the data's maximum-likelihood optimum (started at the true cameras the adjustment lands on the same ones), so
+# every frame counts. Tuning seeds 0-2, 40 s at 30 Hz: 400 of 1200 frames put the worst centre 0.87 mm off on
+# average, all 1200 0.56 mm, for twice the time (2 s a calibration).
+MAX_FRAMES = 1800
 RANSAC_PX = 1.5          # epipolar threshold of the start, px (centroids are good to ~0.2 px; the start is rough)
 GATE_PX = 3.0            # an observation further than this from the first solution is left out of the second
 FINAL_TOLERANCE = 1e-8   # the adjustment's ftol/xtol/gtol: tighter moves the cameras by hundredths of a mm
@@ -732,12 +736,48 @@ def wand_lengths_mm(cameras: Sequence[Camera], observations: WandObservation) ->
     fewer than two did."""
     nrm = _normalised(cameras, observations.centres_px)
     poses = _poses(cameras)
-    ordered = _order_ends(poses, nrm)
-    points = _triangulate(poses, ordered.transpose(0, 2, 1, 3).reshape(-1, len(cameras), 2)).reshape(-1, 2, 3)
-    ordered = _order_ends(poses, nrm, points)          # the epipolar start can mispair a wand along an epipolar line
-    flat = ordered.transpose(0, 2, 1, 3).reshape(-1, len(cameras), 2)
-    points = _refine(poses, flat, _triangulate(poses, flat)).reshape(-1, 2, 3)
+    if observations.ordered:
+        flat = nrm.transpose(0, 2, 1, 3).reshape(-1, len(cameras), 2)
+        points = _refine(poses, flat, _triangulate(poses, flat)).reshape(-1, 2, 3)
+    elif len(cameras) <= MAX_PAIRING_CAMERAS:
+        points = _best_pairing(poses, nrm)
+    else:
+        ordered = _order_ends(poses, nrm)
+        points = _triangulate(poses, ordered.transpose(0, 2, 1, 3).reshape(-1, len(cameras), 2)).reshape(-1, 2, 3)
+        ordered = _order_ends(poses, nrm, points)      # the epipolar start can mispair a wand along an epipolar line
+        flat = ordered.transpose(0, 2, 1, 3).reshape(-1, len(cameras), 2)
+        points = _refine(poses, flat, _triangulate(poses, flat)).reshape(-1, 2, 3)
     return np.asarray(np.linalg.norm(points[:, 0] - points[:, 1], axis=1))
+
+
+MAX_PAIRING_CAMERAS = 8      # up to this many cameras every pairing of a frame's ends is tried (2^(c-1) of them)
+
+
+def _best_pairing(poses: np.ndarray, nrm: np.ndarray) -> np.ndarray:
+    """(frames, 2, 3) the wand's ends triangulated with, per frame, the pairing of its views' ends that reprojects
+    best of all 2^(c-1) (the first camera's order fixed: swapping every view at once is the same pairing).
+    Epipolar pairing from one camera, then by the points' reprojection, can settle on a wrong pairing when the
+    wand lies along an epipolar line: seed 9 of the tuning set had two such frames 22 and 28 mm short, which
+    took the free length's SD from 0.9 to 2.2 mm with the TRUE cameras."""
+    frames, n_cam = nrm.shape[:2]
+    seen = np.isfinite(nrm).all(axis=(2, 3))
+    best_error = np.full(frames, np.inf)
+    best = np.full((frames, 2, 3), np.nan)
+    for pattern in itertools.product((False, True), repeat=n_cam - 1):
+        swap = np.array((False, *pattern))
+        trial = np.where(swap[None, :, None, None], nrm[:, :, ::-1], nrm)
+        flat = trial.transpose(0, 2, 1, 3).reshape(-1, n_cam, 2)
+        points = _refine(poses, flat, _triangulate(poses, flat)).reshape(frames, 2, 3)
+        x = np.einsum("cij,fej->feci", poses[:, :, :3], points) + poses[None, None, :, :, 3]
+        with np.errstate(invalid="ignore", divide="ignore"):
+            proj = x[..., :2] / x[..., 2:3]                                  # (frames, 2 ends, cameras, 2)
+        residual = np.linalg.norm(proj - trial.transpose(0, 2, 1, 3), axis=3)     # (frames, 2, cameras)
+        error = np.where(seen[:, None, :], residual, 0.0).sum(axis=(1, 2))
+        error = np.where(np.isfinite(points).all(axis=(1, 2)) & np.isfinite(error), error, np.inf)
+        better = error < best_error
+        best_error[better] = error[better]
+        best[better] = points[better]
+    return best
 
 
 # --- the world frame ------------------------------------------------------------------------------------------------

@@ -388,3 +388,17 @@ def test_calibrate_folder_with_a_three_marker_wand(tmp_path):
     assert result["wand_mm"] == list(SPACING) and max(result["reprojection_px"].values()) < 0.5
     cameras = load_cameras(out)
     assert centre_error_mm(cameras, load_cameras(summary["cameras"])).max() < 10
+
+
+def test_free_wand_length_on_a_wand_along_epipolar_lines_by_chance():
+    """Seed 9 of the tuning set: two frames of 300 were paired wrongly by epipolar distance from one camera and
+    came out 22 and 28 mm short with the TRUE cameras (the length SD 2.2 mm instead of 0.9)."""
+    from mocap.optical.wand import wand_lengths_mm
+    truth = ring_of_cameras(4, 1280, 1024, seed=9)
+    ends = wand_motion(10.0, 30.0, wand_mm=WAND_MM, seed=9)
+    rng = np.random.default_rng(16)
+    px = np.full((len(ends), 4, 2, 2), np.nan)
+    for c, cam in enumerate(truth):
+        px[:, c] = simulate_blobs(cam, ends.reshape(-1, 3), 0.2, rng=rng).reshape(len(ends), 2, 2)
+    lengths = wand_lengths_mm(truth, WandObservation([c.name for c in truth], px))
+    assert np.abs(lengths - WAND_MM).max() < 5.0 and np.std(lengths) < 1.2
