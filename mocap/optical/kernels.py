@@ -651,6 +651,38 @@ def extend_seeds(seeds: np.ndarray, seed_mm: np.ndarray, table: np.ndarray, size
     return blobs
 
 
+@njit(cache=True)
+def nearest_blobs(X: np.ndarray, gate_mm: np.ndarray, views: np.ndarray, table: np.ndarray, sizes: np.ndarray,
+                  P_px: np.ndarray, focal_px: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Per point (k, 3) and camera: the blob of ``table`` (C, n, 2) nearest the point's projection, the squared
+    distance (px², 1e18 for a camera with no blobs, as the padding of the numpy form) and the squared gate (the
+    3D ``gate_mm`` at the point's depth; 0 behind the camera, -1 where ``views`` is False), as
+    ``Reconstructor._nearest_blobs_arrays``."""
+    k, C = X.shape[0], table.shape[0]
+    nearest = np.zeros((k, C), np.int64)
+    best = np.empty((k, C))
+    gate2 = np.empty((k, C))
+    for r in range(k):
+        for c in range(C):
+            h0 = P_px[c, 0, 0] * X[r, 0] + P_px[c, 0, 1] * X[r, 1] + P_px[c, 0, 2] * X[r, 2] + P_px[c, 0, 3]
+            h1 = P_px[c, 1, 0] * X[r, 0] + P_px[c, 1, 1] * X[r, 1] + P_px[c, 1, 2] * X[r, 2] + P_px[c, 1, 3]
+            z = P_px[c, 2, 0] * X[r, 0] + P_px[c, 2, 1] * X[r, 1] + P_px[c, 2, 2] * X[r, 2] + P_px[c, 2, 3]
+            in_front = z > 0
+            depth = z if in_front else 1.0
+            pu, pv = h0 / depth, h1 / depth
+            g = (focal_px[c] * gate_mm[r] / depth) ** 2 if in_front else 0.0
+            gate2[r, c] = g if views[r, c] else -1.0
+            lowest, index = 1e18, 0
+            for b in range(sizes[c]):
+                du, dv = pu - table[c, b, 0], pv - table[c, b, 1]
+                d2 = du * du + dv * dv
+                if d2 < lowest:
+                    lowest, index = d2, b
+            nearest[r, c] = index
+            best[r, c] = lowest
+    return nearest, best, gate2
+
+
 def warm_up() -> float:
     """Compile (or load from the cache) every kernel on a small case; returns the CPU seconds it took."""
     started = time.process_time()
@@ -679,4 +711,5 @@ def warm_up() -> float:
     sizes = np.ones(cameras, np.int64)
     seeds, _ = epipolar_seeds(table, sizes, np.array([0]), np.array([1]), np.zeros((1, 3, 3)), 2.0)
     extend_seeds(blobs, X, table, sizes, P, 1.5)
+    nearest_blobs(X, np.ones(1), mask, table, sizes, P, np.ones(cameras))
     return time.process_time() - started

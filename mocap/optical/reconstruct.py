@@ -449,23 +449,8 @@ class Reconstructor:
         if not len(rows) or table.shape[1] < 2:
             return nothing
         X = predicted[rows]
-        P = self._P_px
-        h = np.einsum("cij,mj->mci", P[:, :, :3], X) + P[None, :, :, 3]
-        in_front = h[..., 2] > 0
-        depth = np.where(in_front, h[..., 2], 1.0)
-        projected = h[..., :2] / depth[..., None]
-        # the 3D gate as pixels at the prediction's depth in each camera
-        gate2 = (self._focal_px[None, :] * gate_mm[rows][:, None] / depth) ** 2 * in_front
-        if views is not None:
-            gate2 = np.where(views[rows], gate2, -1.0)
-        # (k, C, blobs) squared distances on the padded table (its NaN padding far away): one array operation
-        # for all cameras instead of a loop over them
-        blobs_px = np.nan_to_num(table, nan=1e9)
-        du = projected[:, :, 0, None] - blobs_px[None, :, :, 0]
-        dv = projected[:, :, 1, None] - blobs_px[None, :, :, 1]
-        d2 = du * du + dv * dv
-        nearest = np.argmin(d2, axis=2)                                          # (k, C)
-        best = np.take_along_axis(d2, nearest[..., None], axis=2)[..., 0]
+        nearest, best, gate2 = self._nearest_blobs(table, np.array([len(u) for u in undistorted]), X, gate_mm[rows],
+                                                   None if views is None else views[rows])
         r, c = np.nonzero(best <= gate2)
         # one blob, one prediction: of the predictions that take the same blob, the nearest keeps it
         key = c * table.shape[1] + nearest[r, c]
@@ -494,6 +479,42 @@ class Reconstructor:
             keep = ~self._better_partner(table, chosen, self.options.veto_px)
             chosen, match = self._select(chosen, keep), match[keep]
         return chosen, match
+
+    def _nearest_blobs(self, table: np.ndarray, sizes: np.ndarray, X: np.ndarray, gate_mm: np.ndarray,
+                       views: np.ndarray | None) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Per predicted point (k, 3) and camera: the blob (of camera c's first ``sizes[c]``) nearest its
+        projection, that squared distance and the squared gate in pixels (the 3D gate at the point's depth; 0
+        behind the camera, -1 in a camera ``views`` (k, C) leaves out). Compiled
+        (`mocap.optical.kernels.nearest_blobs`; `_nearest_blobs_arrays` is the reference)."""
+        chosen = np.ones((len(X), len(self.cameras)), dtype=bool) if views is None else np.asarray(views, dtype=bool)
+        nearest, best, gate2 = kernels.nearest_blobs(np.ascontiguousarray(X, dtype=float),
+                                                     np.ascontiguousarray(gate_mm, dtype=float),
+                                                     np.ascontiguousarray(chosen), table,
+                                                     np.asarray(sizes, dtype=np.int64), self._P_px,
+                                                     self._focal_px)
+        return np.asarray(nearest), np.asarray(best), np.asarray(gate2)
+
+    def _nearest_blobs_arrays(self, table: np.ndarray, X: np.ndarray, gate_mm: np.ndarray, views: np.ndarray | None
+                              ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """`_nearest_blobs` in numpy."""
+        P = self._P_px
+        h = np.einsum("cij,mj->mci", P[:, :, :3], X) + P[None, :, :, 3]
+        in_front = h[..., 2] > 0
+        depth = np.where(in_front, h[..., 2], 1.0)
+        projected = h[..., :2] / depth[..., None]
+        # the 3D gate as pixels at the prediction's depth in each camera
+        gate2 = (self._focal_px[None, :] * gate_mm[:, None] / depth) ** 2 * in_front
+        if views is not None:
+            gate2 = np.where(views, gate2, -1.0)
+        # (k, C, blobs) squared distances on the padded table (its NaN padding far away): one array operation
+        # for all cameras instead of a loop over them
+        blobs_px = np.nan_to_num(table, nan=1e9)
+        du = projected[:, :, 0, None] - blobs_px[None, :, :, 0]
+        dv = projected[:, :, 1, None] - blobs_px[None, :, :, 1]
+        d2 = du * du + dv * dv
+        nearest = np.argmin(d2, axis=2)                                          # (k, C)
+        best = np.take_along_axis(d2, nearest[..., None], axis=2)[..., 0]
+        return nearest, best, gate2
 
     def _better_partner(self, table: np.ndarray, points: _Candidates, veto_px: float) -> np.ndarray:
         """Two-view points one of whose blobs lies nearer the epipolar line of another blob of the other camera

@@ -125,3 +125,28 @@ def test_more_bright_pixels_than_the_buffers_hold_are_all_counted() -> None:
     image = np.full((400, 300), 200, np.uint8)                  # 120 000 bright pixels: one lamp
     blobs = detect_blobs(image)
     assert blobs.stats["bright_px"] == 120_000 and blobs.stats["too_large"] == 1 and len(blobs) == 0
+
+
+def test_predictions_take_the_nearest_blobs_as_the_numpy_form_does() -> None:
+    """The sequential first pass: each prediction's nearest blob per camera and its gate, a camera left out,
+    one with no blobs, and predictions behind a camera."""
+    reconstructor = Reconstructor(CAMERAS)
+    rng = np.random.default_rng(9)
+    views = frame_of_blobs(rng)
+    views[2] = views[2][:0]
+    undistorted = reconstructor.undistort(views)
+    table = reconstructor._table(undistorted)
+    sizes = np.array([len(u) for u in undistorted])
+    X = np.vstack([rng.uniform([-1500, -1500, 0], [1500, 1500, 2000], (30, 3)),
+                   [CAMERAS[0].centre_mm * 2.0]])                          # behind camera 0
+    gate = rng.uniform(5.0, 60.0, len(X))
+    seen = rng.random((len(X), len(CAMERAS))) < 0.8
+    for chosen in (None, seen):
+        found = reconstructor._nearest_blobs(table, sizes, X, gate, chosen)
+        reference = reconstructor._nearest_blobs_arrays(table, X, gate, chosen)
+        near = reference[1] < 1e17                             # cameras with blobs
+        assert near.sum() > 60 and (~near).sum() > 0
+        assert np.array_equal(found[0][near], reference[0][near])
+        assert np.allclose(found[1][near], reference[1][near], rtol=1e-12, atol=1e-9)
+        assert np.array_equal(found[1] <= found[2], reference[1] <= reference[2])
+        assert np.allclose(found[2], reference[2], rtol=1e-12, atol=0)
