@@ -16,6 +16,10 @@ $(STAMP): pyproject.toml
 	$(PYTHON) -m venv $(VENV)
 	$(PY) -m pip install --quiet --disable-pip-version-check -e '.[test]'
 	$(MEDIAPIPE)
+	@# The tracker's and the optical front end's compiled kernels (numba), once per machine: without this the
+	@# first game or test to track a frame would wait for the compiler (about half a minute).
+	$(PY) -c "from mocap.track import kernels as t; from mocap.optical import kernels as o; \
+	  print(f'compiled the tracking and optical kernels in {t.warm_up() + o.warm_up():.0f} s CPU')"
 	touch $(STAMP)
 
 setup: $(STAMP)
