@@ -82,7 +82,11 @@ class CameraWorker:
         module_name, _, class_name = GRABBERS[spec["source"]].partition(":")
         grabber_class = getattr(importlib.import_module(module_name), class_name)
         self.grabber: Grabber = grabber_class(self.camera, spec)
+        from mocap.optical import kernels
         from mocap.optical.blobs import BlobOptions, reflection_mask
+        # The 2D's compiled kernels loaded (or compiled, once per machine) before the hello, while the parent waits
+        # for every camera to open (startup_s), not on the first frame, where the silence would lose the camera.
+        kernels.warm_up()
         self.options = BlobOptions(**spec.get("blob_options", {}))
         background = getattr(self.grabber, "background", None)
         if callable(background):
