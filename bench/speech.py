@@ -40,17 +40,18 @@ SEED = 1
 
 
 @lru_cache(maxsize=4096)
-def _say_cached(text: str, voice: str, rate: int) -> bytes:
+def _say_cached(text: str, voice: str, rate: int, pitch: int | None) -> bytes:
     with tempfile.TemporaryDirectory() as folder:
         path = Path(folder) / "w.wav"
-        subprocess.run(["espeak-ng", "-v", voice, "-s", str(rate), "-w", str(path), text], check=True,
+        pitch_args = [] if pitch is None else ["-p", str(pitch)]
+        subprocess.run(["espeak-ng", "-v", voice, "-s", str(rate), *pitch_args, "-w", str(path), text], check=True,
                        capture_output=True)
         return load_wav_16k(path).tobytes()
 
 
-def say(text: str, voice: str, rate: int) -> np.ndarray:
-    """``text`` spoken by espeak-ng, as 16 kHz float samples."""
-    return np.frombuffer(_say_cached(text, voice, rate), dtype=np.int16).astype(np.float64)
+def say(text: str, voice: str, rate: int, pitch: int | None = None) -> np.ndarray:
+    """``text`` spoken by espeak-ng, as 16 kHz float samples (``pitch``: espeak-ng's -p, 0-99; None: the voice's)."""
+    return np.frombuffer(_say_cached(text, voice, rate, pitch), dtype=np.int16).astype(np.float64)
 
 
 def in_room(word: np.ndarray, noise_rms: float = NOISE_RMS, seed: int = SEED) -> tuple[np.ndarray, int]:

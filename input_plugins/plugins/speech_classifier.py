@@ -41,6 +41,12 @@ def decoder_features(best: str | None, llr_phone: float, llr_near: float) -> np.
     return features
 
 
+def verdict_features(audio: np.ndarray, best: str | None, llr_phone: float, llr_near: float) -> np.ndarray:
+    """What the classifier reads of one utterance: its sound and pocketsphinx's decodes of it."""
+    from input_plugins.plugins.speech_features import utterance_features
+    return np.concatenate([utterance_features(audio), decoder_features(best, llr_phone, llr_near)])
+
+
 @dataclass(frozen=True)
 class LogisticModel:
     """Softmax regression on standardised features: ``probabilities(x)[i, k]`` for class ``CLASSES[k]``."""

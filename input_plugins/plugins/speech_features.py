@@ -10,14 +10,15 @@ word heard only in the noisy one must not be told by the room). Then mel-frequen
 around it), so that the word and not the room around it is described; the cepstral mean taken out
 (the microphone's and the room's colour), the first coefficient replaced by the frame's energy against
 the loudest frame (the gain does not matter), linearly resampled to :data:`STEPS` steps, with the
-step-to-step differences and the word's log duration beside them.
+step-to-step differences, the first and last :data:`EDGE_FRAMES` frames as they are (where a word's
+consonants are) and the word's log duration beside them.
 
 >>> import numpy as np
 >>> tone = 3000 * np.sin(np.arange(8000) / 5)
 >>> utterance_features(np.concatenate([np.zeros(3200), tone, np.zeros(3200)])).shape == (FEATURES,)
 True
 >>> utterance_features(np.zeros(100)).shape      # shorter than one window: all zeros, not an error
-(404,)
+(612,)
 """
 from __future__ import annotations
 
@@ -35,7 +36,8 @@ STEPS = 16
 SPEECH_DB = 35.0                # frames this far below the loudest are the room, not the word
 NOISE_FLOOR_DB = 30.0           # the room is made at least this loud against the word's loudest part
 ABOVE_ROOM_DB = 6.0             # ... and so are frames less than this above the room's level
-FEATURES = STEPS * CEPSTRA + (STEPS - 1) * CEPSTRA + 1
+EDGE_FRAMES = 8                 # the word's first and last 80 ms, frame by frame
+FEATURES = STEPS * CEPSTRA + (STEPS - 1) * CEPSTRA + 2 * EDGE_FRAMES * CEPSTRA + 1
 
 
 def _mel(hz: np.ndarray) -> np.ndarray:
@@ -89,22 +91,34 @@ def with_noise_floor(audio: np.ndarray, below_peak_db: float = NOISE_FLOOR_DB) -
 
 
 def utterance_features(audio: np.ndarray, steps: int = STEPS, kept: int = CEPSTRA,
-                       floor_db: float | None = NOISE_FLOOR_DB) -> np.ndarray:
+                       floor_db: float | None = NOISE_FLOOR_DB, edge_frames: int = EDGE_FRAMES) -> np.ndarray:
     """The :data:`FEATURES` numbers that describe one utterance (zeros for one too short to have any);
-    ``steps``, ``kept`` (cepstra) and ``floor_db`` other than the defaults are for trying other shapes."""
+    ``steps``, ``kept`` (cepstra), ``floor_db`` and ``edge_frames`` other than the defaults are for trying
+    other shapes."""
+    size = steps * kept + (steps - 1) * kept + 2 * edge_frames * kept + 1
     cepstra, log_energy = cepstrum(audio if floor_db is None else with_noise_floor(audio, floor_db))
     if not len(cepstra):
-        return np.zeros(steps * kept + (steps - 1) * kept + 1)
+        return np.zeros(size)
     to_log = np.log(10.0) / 10.0
     room = float(np.percentile(log_energy, 10))
     word = np.flatnonzero(log_energy > max(log_energy.max() - SPEECH_DB * to_log, room + ABOVE_ROOM_DB * to_log))
     if not len(word):
         word = np.array([int(np.argmax(log_energy))])
     first, last = int(word[0]), int(word[-1]) + 1
-    cepstra, log_energy = cepstra[first:last], log_energy[first:last]
+    cepstra, log_energy = cepstra[first:last, :kept], log_energy[first:last]
     cepstra = cepstra - cepstra.mean(axis=0)
     cepstra[:, 0] = log_energy - log_energy.max()
     at = np.linspace(0.0, len(cepstra) - 1, steps)
     fixed = np.stack([np.interp(at, np.arange(len(cepstra)), cepstra[:, k]) for k in range(kept)], axis=1)
     duration_s = (last - first) * HOP_SAMPLES / RATE_HZ
-    return np.concatenate([fixed.ravel(), np.diff(fixed, axis=0).ravel(), [np.log(duration_s)]])
+    return np.concatenate([fixed.ravel(), np.diff(fixed, axis=0).ravel(), _edge(cepstra, edge_frames, start=True),
+                           _edge(cepstra, edge_frames, start=False), [np.log(duration_s)]])
+
+
+def _edge(cepstra: np.ndarray, frames: int, start: bool) -> np.ndarray:
+    """The first (or last) ``frames`` frames as they are, not resampled (a word shorter than that is
+    padded with its own edge frame): a consonant's burst or nasal lasts a few frames, and a resampled
+    word smears it ("go" and "dough", "go" and "goal" differ only there)."""
+    edge = cepstra[:frames] if start else cepstra[-frames:]
+    pad = np.repeat(edge[-1:] if start else edge[:1], frames - len(edge), axis=0)
+    return (np.concatenate([edge, pad]) if start else np.concatenate([pad, edge])).ravel()

@@ -33,8 +33,7 @@ from pathlib import Path
 
 import numpy as np
 
-from input_plugins.plugins.speech_classifier import CLASSES, NONE, LogisticModel, decoder_features, load_model
-from input_plugins.plugins.speech_features import utterance_features
+from input_plugins.plugins.speech_classifier import CLASSES, NONE, LogisticModel, load_model, verdict_features
 from input_plugins.plugins.speech_segmenter import FRAME_SAMPLES, SPEECH_RMS_MIN
 from input_plugins.plugins.speech_thresholds import THRESHOLDS, Threshold
 
@@ -148,7 +147,7 @@ class CommandRecogniser:
         else:
             llr_phone = (command - phone_score) / frames
             llr_near = (command - near_score) / frames if math.isfinite(near_score) else math.inf
-        features = np.concatenate([utterance_features(audio), decoder_features(best, llr_phone, llr_near)])
+        features = verdict_features(audio, best, llr_phone, llr_near)
         if self.model is None or best is None or not _loud_enough(audio):
             # Without a model, when the grammar itself found no command, or when nothing in the audio is
             # loud enough to be speech (the segmenter's own floor), nothing is accepted.

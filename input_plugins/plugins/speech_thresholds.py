@@ -16,21 +16,21 @@ class Threshold(NamedTuple):
 
 
 THRESHOLDS: dict[str, Threshold] = {
-    "left": Threshold(probability=0.7897),
-    "right": Threshold(probability=0.8785),
-    "stop": Threshold(probability=0.8698),
-    "go": Threshold(probability=0.9581),
+    "left": Threshold(probability=0.9775),
+    "right": Threshold(probability=0.9716),
+    "stop": Threshold(probability=0.9349),
+    "go": Threshold(probability=0.9478),
 }
 
 # The tuning set's figures with these thresholds, on voices held out of the model's training
 # (python -m bench.speech_tuning --write).
 TUNING: dict = {
     "recognised": {
-        "left": "30/40",
-        "right": "26/40",
-        "stop": "27/40",
-        "go": "11/40"
+        "left": "32/60",
+        "right": "32/60",
+        "stop": "45/60",
+        "go": "31/60"
     },
-    "false_commands_near_words": "58/3120 utterances",
-    "false_commands_other_words": "0/600 utterances"
+    "false_commands_near_words": "39/2490 utterances",
+    "false_commands_other_words": "0/450 utterances"
 }

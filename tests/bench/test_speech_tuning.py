@@ -75,3 +75,42 @@ def test_collect_gives_what_the_bundled_model_reads_and_the_fit_writes_a_model_t
     written = (tmp_path / "thresholds.py").read_text(encoding="utf-8")
     assert all(f'"{w}": Threshold(probability=' in written for w in ("left", "right", "stop", "go"))
     assert set(figures["recognised"]) == {"left", "right", "stop", "go"}
+
+
+def test_the_tuning_set_varies_pitch_and_says_each_command_twice_per_voice_and_rate():
+    tuning = speech_tuning.cases()
+    assert len({c.pitch for c in tuning}) == len(speech_tuning.PITCHES)
+    for voice in speech_tuning.VOICES:
+        for rate in {c.rate for c in tuning if c.voice == voice}:
+            said = [c for c in tuning if c.voice == voice and c.rate == rate and c.text == "go"]
+            assert len(said) == 2 and said[0].pitch != said[1].pitch
+
+
+def test_perturbed_copies_keep_the_decodes_and_change_the_sound():
+    rng = np.random.default_rng(5)
+    t = np.arange(6000) / 16000
+    audio = (3000 * np.sin(2 * np.pi * 220 * t * (1 + t))).astype(np.int16)
+    audio = np.concatenate([np.zeros(3200, np.int16), audio, np.zeros(3200, np.int16)])
+    audio = (audio + rng.normal(0, 20, len(audio))).astype(np.int16)
+    from input_plugins.plugins.speech_classifier import verdict_features
+    record = {"audio": audio, "best": "go", "llr_phone": 2.0, "llr_near": -1.0}
+    record["features"] = verdict_features(audio, "go", 2.0, -1.0)
+    tables = speech_tuning.perturbed_features([record, {"audio": None, "features": np.arange(3.0)}][:1])
+    assert len(tables) == len(speech_tuning.PERTURBATIONS)
+    for table in tables:
+        assert table.shape == (1, len(record["features"]))
+        assert np.array_equal(table[0, -12:], record["features"][-12:])          # the same decodes
+        assert np.abs(table[0, :-12] - record["features"][:-12]).max() > 0.1      # another sound
+
+
+@pytest.mark.skipif(shutil.which("espeak-ng") is None, reason="espeak-ng is not installed (make test installs it)")
+def test_the_cache_gives_back_the_decodes_it_kept(tmp_path):
+    chosen = [c for c in speech_tuning.cases() if c.voice == speech_tuning.VOICES[1] and c.text in ("go", "seven")][:2]
+    first = speech_tuning.collect(chosen, progress=False, cache=tmp_path)
+    assert list(tmp_path.glob("*.pickle"))
+    again = speech_tuning.collect(chosen, progress=False, cache=tmp_path)
+    assert [r["case"] for r in again] == [r["case"] for r in first]
+    for a, b in zip(first, again, strict=True):
+        assert (a["features"] is None) == (b["features"] is None)
+        if a["features"] is not None:
+            assert np.array_equal(a["features"], b["features"]) and a["best"] == b["best"]

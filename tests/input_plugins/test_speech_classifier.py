@@ -87,3 +87,18 @@ def test_the_bundled_model_reads_what_the_recogniser_gives_it():
     assert model is not None, "speech_classifier_weights.py is missing: python -m bench.speech_tuning --write"
     assert model.weights.shape == (FEATURES + 3 * NONE, len(CLASSES))
     assert speech_classifier.CLASSES[NONE] is None
+
+
+def test_the_words_first_and_last_frames_are_kept_as_they_are_and_a_short_word_is_padded():
+    from input_plugins.plugins.speech_features import CEPSTRA, EDGE_FRAMES, STEPS, _edge
+    frames = np.arange(3 * CEPSTRA, dtype=float).reshape(3, CEPSTRA)        # a word of three frames
+    first, last = _edge(frames, 5, start=True).reshape(5, CEPSTRA), _edge(frames, 5, start=False).reshape(5, CEPSTRA)
+    assert np.array_equal(first[:3], frames) and np.array_equal(first[3:], frames[[2, 2]])
+    assert np.array_equal(last[2:], frames) and np.array_equal(last[:2], frames[[0, 0]])
+    assert np.isfinite(utterance_features(_in_quiet(_chirp(0.05)))).all()
+    rising = utterance_features(_in_quiet(_chirp(0.4, 300, 1200)))
+    late = utterance_features(_in_quiet(np.concatenate([_chirp(0.4, 300, 1200), _chirp(0.06, 3000, 3000)])))
+    begins = STEPS * CEPSTRA + (STEPS - 1) * CEPSTRA
+    start, end = slice(begins, begins + EDGE_FRAMES * CEPSTRA), slice(begins + EDGE_FRAMES * CEPSTRA, -1)
+    # A sound added at the end changes the last frames far more than the first.
+    assert np.abs(late[end] - rising[end]).max() > 3 * np.abs(late[start] - rising[start]).max()
