@@ -568,6 +568,26 @@ def end_to_end_walking(sets: list[tuple[list[Camera], list[Camera]]], speeds: tu
     return out
 
 
+def precision_bound(seeds: tuple[int, ...], seconds: float = 10.0, every: int = 2) -> dict[str, Any]:
+    """The Cramér-Rao bound of goal 1 (`mocap.optical.precision`): the ring's empty volume, and the benchmark's own
+    markers with the views that see them (the body hides some), for the same subjects and frames as goal 1. No
+    estimator does better on average; the goal's 0.5 mm is compared with it."""
+    from input_plugins.devices.optical.simulated import trial_markers_and_capsules
+    from mocap.optical.precision import error_bound_mm, fisher_information, rig_bound
+    squared, empty = [], []
+    for seed in _bar(seeds, "error bound"):
+        ring = ring_of_cameras(4, WIDTH, HEIGHT, seed=seed)
+        empty.append(rig_bound(ring, NOISE_PX).rmse_mm)
+        trial = simulate_trial(seed=seed, motion="free", seconds=seconds, markers=40)
+        exact, capsules = trial_markers_and_capsules(trial)
+        for f in range(0, len(exact), every):
+            seen = np.stack([visible_centres(c, exact[f], capsules[f])[1] for c in ring], axis=1)
+            bound = error_bound_mm(fisher_information(ring, exact[f], NOISE_PX, seen))
+            squared.append(bound[np.isfinite(bound)] ** 2)
+    return {"empty_volume_rmse_mm": _round(float(np.mean(empty)), 4),
+            "markers_rmse_mm": _round(float(np.sqrt(np.mean(np.concatenate(squared)))), 4), "noise_px": NOISE_PX}
+
+
 def walking_six_cameras(speed: float = 2.0, seconds: float = 30.0, seed: int = 100) -> dict[str, Any]:
     """One walking trial through six wand-calibrated cameras: what two more cameras do where four leave a foot
     hidden at the same phase of every stride."""
@@ -586,6 +606,8 @@ def run() -> dict[str, Any]:
         "points_3d": reconstruction_accuracy(sets, seeds),
         "points_3d_noise_floor_true_cameras": noise_floor(),
         "wand_calibration": wand,
+        "wand_calibration_20s": calibrations(seeds, wand_s=2 * WAND_S)[1],
+        "points_3d_error_bound": precision_bound(seeds),
         "wand_calibration_intrinsics_solved": None,
         "time_per_frame": time_per_frame(cameras=sets[0][1]),
         "end_to_end": {"labelling": end_to_end_labelling(sets, seeds), "walking_speed": end_to_end_walking(sets),
