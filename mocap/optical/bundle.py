@@ -31,9 +31,10 @@ from scipy.optimize import least_squares
 from scipy.sparse import lil_matrix
 from scipy.spatial.transform import Rotation
 
-# Intrinsic parameters that can be solved per camera: f (fx, fy keeping the starting aspect), the principal point,
-# the radial and tangential distortion.
-INTRINSIC_NAMES = ("f", "cx", "cy", "k1", "k2", "p1", "p2")
+# Intrinsic parameters that can be solved per camera: f (fx, and fy keeping the starting aspect), the principal
+# point, the radial and tangential distortion, and the aspect fy / fx (fy on its own). Solved in this order, so
+# "aspect" comes after "f" whatever order they are asked in.
+INTRINSIC_NAMES = ("f", "cx", "cy", "k1", "k2", "p1", "p2", "aspect")
 DEFAULT_INTRINSICS = ("f", "cx", "cy", "k1", "k2")
 # How tightly the lengths hold, as a residual (length error / this). A wand is rigid to far better, but on 20 s
 # of simulated wand a tighter figure moved the cameras by under 0.01 mm and cost five times the solver's time (the
@@ -88,13 +89,15 @@ def project(K: np.ndarray, dist: np.ndarray, rotvec: np.ndarray, t_mm: np.ndarra
 
 def _get_intrinsic(name: str, K: np.ndarray, dist: np.ndarray) -> np.ndarray:
     return {"f": K[:, 0, 0], "cx": K[:, 0, 2], "cy": K[:, 1, 2], "k1": dist[:, 0], "k2": dist[:, 1],
-            "p1": dist[:, 2], "p2": dist[:, 3]}[name]
+            "p1": dist[:, 2], "p2": dist[:, 3], "aspect": K[:, 1, 1] / K[:, 0, 0]}[name]
 
 
 def _set_intrinsic(name: str, K: np.ndarray, dist: np.ndarray, value: np.ndarray, aspect: np.ndarray) -> None:
     if name == "f":
         K[:, 0, 0] = value
         K[:, 1, 1] = value * aspect
+    elif name == "aspect":          # fy / fx, set after f (`INTRINSIC_NAMES`' order)
+        K[:, 1, 1] = K[:, 0, 0] * value
     elif name in ("cx", "cy"):
         K[:, 1 if name == "cy" else 0, 2] = value
     else:
@@ -128,7 +131,7 @@ def bundle_adjust(problem: BundleProblem, solve_intrinsics: bool = False, length
     unknown = [n for n in intrinsics if n not in INTRINSIC_NAMES]
     if unknown:
         raise ValueError(f"bundle_adjust: intrinsics: {unknown[0]!r} unknown; fix: choose from {INTRINSIC_NAMES}")
-    free = tuple(intrinsics) if solve_intrinsics else ()
+    free = tuple(n for n in INTRINSIC_NAMES if n in intrinsics) if solve_intrinsics else ()
     n_free = len(free)
     n_intr = n_free * n_cam
     aspect = problem.K[:, 1, 1] / problem.K[:, 0, 0]

@@ -8,7 +8,7 @@ The steps, as the low-cost open-source mocap rigs and the commercial ones do it:
    (``cv2.findEssentialMat``, RANSAC) and ``cv2.recoverPose``; which end is which is unknown, so both pairings of
    each frame go into RANSAC and the epipolar geometry picks. Scale per pair from the wand's length; the pairs
    are chained from a reference camera along the maximum spanning tree of shared frames.
-3. **Bundle adjustment** (`mocap.optical.bundle`): poses (+ f, cx, cy, k1, k2 with ``solve_intrinsics``) and the
+3. **Bundle adjustment** (`mocap.optical.bundle`): poses (+ fx, fy, cx, cy, k1, k2 with ``solve_intrinsics``) and the
    wand's end points, the wand's length as a residual, a robust loss; the ends' pairing is re-decided from the
    first solution and the adjustment run again without the observations that still do not fit.
 4. **World frame.** From an `LFrame` (markers on the floor at known positions) or a `StandingSubject` (the floor
@@ -78,7 +78,12 @@ MAX_FRAMES = 1800
 RANSAC_PX = 1.5          # epipolar threshold of the start, px (centroids are good to ~0.2 px; the start is rough)
 GATE_PX = 3.0            # an observation further than this from the first solution is left out of the second
 FINAL_TOLERANCE = 1e-8   # the adjustment's ftol/xtol/gtol: tighter moves the cameras by hundredths of a mm
-WAND_INTRINSICS = ("f", "cx", "cy", "k1", "k2")   # what ``solve_intrinsics`` moves
+# What ``solve_intrinsics`` moves: OpenCV's fx and fy (f and the aspect fy / fx, as cv2.calibrateCamera solves
+# them), the principal point, k1 and k2. The simulated cameras' fy differs from fx by up to 0.2 % (about 1 px at
+# the image's edge); held at 1 that misfit was worth several millimetres of camera centre. Tuning seeds 0-9, 10 s
+# from nominal intrinsics: worst centre 3.9-24.7 mm a seed without the aspect, 2.8-9.2 mm with it; p1 and p2 as
+# well did no better (3.5-9.7 mm) for a third more time.
+WAND_INTRINSICS = ("f", "cx", "cy", "k1", "k2", "aspect")
 L_FRAME_TOLERANCE_MM = 10.0  # the L-frame's distances as triangulated may differ from its model's by this much
 LENGTH_SPREAD_OK = 0.05  # a pair's start is trusted when its wand lengths agree this well (median deviation)
 START_ROUNDS = 3         # resection-intersection rounds before the adjustment
@@ -1109,8 +1114,9 @@ def nominal_intrinsics(name: str, width: int, height: int, fov_deg: float = NOMI
 
 
 def intrinsics_summary(camera: Camera) -> dict[str, float]:
-    """f (px), cx, cy (px), k1, k2 of a camera, rounded for a report."""
-    return {"f_px": round(float(camera.K[0, 0]), 2), "cx_px": round(float(camera.K[0, 2]), 2),
+    """f (px, fx), fy (px), cx, cy (px), k1, k2 of a camera, rounded for a report."""
+    return {"f_px": round(float(camera.K[0, 0]), 2), "fy_px": round(float(camera.K[1, 1]), 2),
+            "cx_px": round(float(camera.K[0, 2]), 2),
             "cy_px": round(float(camera.K[1, 2]), 2), "k1": round(float(camera.dist[0]), 5),
             "k2": round(float(camera.dist[1]), 5)}
 

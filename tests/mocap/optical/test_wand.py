@@ -7,6 +7,7 @@ import pytest
 from scipy.spatial.transform import Rotation
 
 from mocap.horn import align
+from mocap.optical.bundle import BundleProblem, bundle_adjust, project
 from mocap.optical.cameras import Camera, load_camera_file, load_cameras
 from mocap.optical.simulate import (
     l_frame_points_mm,
@@ -228,6 +229,33 @@ def test_intrinsics_from_a_nominal_lens():
         assert abs(cam.dist[0] - true.dist[0]) < 0.03 and abs(cam.dist[1]) < 0.05
     # Loosely pinned: the centres some 7-25 mm off (1-2 mm with the intrinsics given)
     assert centre_error_mm(calibration.cameras, truth).max() < 40
+
+
+def test_fy_is_solved_apart_from_fx():
+    """The simulated cameras' fy differs from fx by up to 0.2 %: started square, "aspect" finds it (noise-free
+    wand: exactly), in whatever order the names come; f alone leaves the misfit."""
+    truth = ring_of_cameras(4, seed=4)
+    ends = wand_motion(4.0, 30.0, WAND_MM, seed=4)
+    K = np.stack([c.K for c in truth])
+    dist = np.stack([c.dist[:5] for c in truth])
+    rotvec = Rotation.from_matrix(np.stack([c.R for c in truth])).as_rotvec()
+    t_mm = np.stack([c.t for c in truth])
+    points = ends.reshape(-1, 3)
+    cam, pt = np.repeat(np.arange(4), len(points)), np.tile(np.arange(len(points)), 4)
+    px = project(K[cam], dist[cam], rotvec[cam], t_mm[cam], points[pt])
+    pairs = np.stack([np.arange(len(ends)) * 2, np.arange(len(ends)) * 2 + 1], axis=1)
+    square = K.copy()
+    square[:, 1, 1] = square[:, 0, 0]
+    start = BundleProblem(square, dist, rotvec, t_mm, points, cam, pt, px, pairs, np.full(len(ends), WAND_MM))
+    true_aspect = K[:, 1, 1] / K[:, 0, 0]
+    assert np.abs(true_aspect - 1).max() > 1e-3
+    for names in (("f", "cx", "cy", "aspect"), ("aspect", "f", "cx", "cy")):
+        solved = bundle_adjust(start, solve_intrinsics=True, intrinsics=names)
+        assert np.abs(solved.K[:, 1, 1] / solved.K[:, 0, 0] - true_aspect).max() < 1e-6
+        assert np.abs(solved.K[:, 0, 0] - K[:, 0, 0]).max() < 1e-3 and solved.rms_px < 1e-4
+    held = bundle_adjust(start, solve_intrinsics=True, intrinsics=("f", "cx", "cy"))
+    assert held.rms_px > 100 * solved.rms_px
+    assert np.allclose(held.K[:, 1, 1], held.K[:, 0, 0])
 
 
 def test_a_camera_that_rarely_sees_the_wand_keeps_its_frames(rig):
