@@ -57,3 +57,10 @@ def test_six_cameras_walk(monkeypatch):
     monkeypatch.setattr(optical, "WAND_S", 6.0)
     figures = optical.walking_six_cameras(speed=3.0, seconds=3.0)
     assert figures["cameras"] == 6 and figures["strides"] >= 1
+
+
+def test_the_error_bound_is_worse_on_a_body_than_in_the_empty_volume():
+    """The body hides markers from some cameras, so the bound on its markers is above the empty ring's."""
+    bound = optical.precision_bound((100,), seconds=1.0, every=15)
+    assert 0.9 < bound["empty_volume_rmse_mm"] < 1.3          # the ring of four at 0.2 px
+    assert bound["markers_rmse_mm"] > bound["empty_volume_rmse_mm"]
