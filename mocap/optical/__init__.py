@@ -8,6 +8,9 @@
 - `mocap.optical.blobs`: 2D: threshold, connected components, luminance-weighted centroids, merged-blob splitting.
 - `mocap.optical.reconstruct`: 3D: epipolar correspondence, triangulation, reprojection gate, ghost rejection.
 - `mocap.optical.wand`: wand calibration by bundle adjustment; the floor from an L-frame.
+- `mocap.optical.check`: a camera bumped since calibration, named.
+- `mocap.optical.precision`: the Cramér-Rao bound of a rig's 3D points, and the best placement of its cameras.
+- `mocap.optical.kernels`: the compiled (numba) per-frame loops of the 2D and 3D; the numpy forms stay as reference.
 - `mocap.optical.targets`, `mocap.optical.desp`: rigid targets by distance tables and maximum clique, Horn, DESP.
 - ``python -m mocap.optical``: ``reconstruct``, ``calibrate`` and ``simulate`` from the command line.
 
