@@ -66,7 +66,7 @@ OTHER = ["turn left please", "I want to go home", "don't stop me now", "the righ
 NOISE_RMS = (30.0, 80.0)
 GAINS = (1.0, 0.5)
 # The issue's targets as rates (at most 1 false command in 48 near-word and in 96 other utterances),
-# shared out equally between the four words.
+# shared by the four words (fit_thresholds).
 MAX_FALSE_NEAR_RATE = 1 / 48
 MAX_FALSE_OTHER_RATE = 1 / 96
 FOLDS = 5                       # voices held out four at a time
@@ -278,31 +278,55 @@ def evaluate(records: list[dict], probabilities: np.ndarray, thresholds: dict[st
 
 
 def fit_thresholds(records: list[dict], probabilities: np.ndarray) -> dict[str, Threshold]:
-    """Per command, the probability threshold that recognises the most of it within its share of false
-    commands, on held-out probabilities (``probabilities`` for the records with features)."""
+    """Per command, a probability threshold, on held-out probabilities (``probabilities`` for the records
+    with features). The issue's budget of false commands is shared by the four words, not split evenly:
+    the thresholds are lowered one recognised utterance at a time, always for the word recognised least
+    so far (as a share of its utterances), while the words' false commands together stay within the
+    budget; a word whose next step would break it stays where it is. The issue asks every word to be
+    recognised, so the word that lags gets the budget first (split evenly, "go", whose neighbours are
+    many, kept a threshold so high that it was rarely heard while "left" had budget to spare)."""
     kept = [r for r in records if r["features"] is not None]
     counts = {kind: len({r["case"] for r in records if r["case"].kind == kind}) for kind in ("near", "other")}
-    budget = {"near": int(MAX_FALSE_NEAR_RATE * counts["near"] / len(COMMANDS)),
-              "other": int(MAX_FALSE_OTHER_RATE * counts["other"] / len(COMMANDS))}
-    # Another command heard as this one counts against the near-word share: it is as wrong.
+    budget = {"near": int(MAX_FALSE_NEAR_RATE * counts["near"]), "other": int(MAX_FALSE_OTHER_RATE * counts["other"])}
+    # Another command heard as this one counts against the near-word budget: it is as wrong.
     kinds = np.array(["near" if r["case"].kind == "command" else r["case"].kind for r in kept])
     texts = np.array([r["case"].text for r in kept])
+    top = probabilities.argmax(axis=1)
+    words = [w for w in CLASSES[:NONE] if w is not None]
+    mine = {w: top == k for k, w in enumerate(words)}
+    p = {w: probabilities[:, k] for k, w in enumerate(words)}
+    steps = {w: np.sort(np.unique(p[w][mine[w] & (texts == w)]))[::-1] for w in words}
+    said = {w: max(1, int((texts == w).sum())) for w in words}
+    taken = {w: 0 for w in words}           # how many of its steps each word has gone down
+
+    def threshold(word: str, step: int) -> float:
+        return float(steps[word][step - 1]) if step else 1.0
+
+    def false(word: str, step: int) -> dict[str, int]:
+        passed = mine[word] & (p[word] >= threshold(word, step)) & (texts != word)
+        return {kind: int((passed & (kinds == kind)).sum()) for kind in budget}
+
+    def hits(word: str) -> int:
+        return int((mine[word] & (p[word] >= threshold(word, taken[word])) & (texts == word)).sum())
+
+    spent = {w: false(w, 0) for w in words}
+    stuck: set[str] = set()
+    while True:
+        open_words = [w for w in words if w not in stuck and taken[w] < len(steps[w])]
+        if not open_words:
+            break
+        word = min(open_words, key=lambda w: hits(w) / said[w])
+        trial = false(word, taken[word] + 1)
+        if any(sum(spent[w][kind] for w in words if w != word) + trial[kind] > budget[kind] for kind in budget):
+            stuck.add(word)
+            continue
+        taken[word] += 1
+        spent[word] = trial
     fitted = {}
-    for k, word in enumerate(CLASSES[:NONE]):
-        assert word is not None
-        mine = probabilities.argmax(axis=1) == k
-        p = probabilities[:, k]
-        positive, negative = mine & (texts == word), mine & (texts != word)
-        best_threshold, best_hits = 1.0, -1
-        for threshold in np.unique(np.append(p[positive], 1.0)):
-            passed = p >= threshold
-            if any(int((passed & negative & (kinds == kind)).sum()) > budget[kind] for kind in budget):
-                continue
-            hits = int((passed & positive).sum())
-            if hits > best_hits:
-                best_threshold, best_hits = float(threshold), hits
-        below = p[mine & (p < best_threshold)]
-        fitted[word] = Threshold(round((best_threshold + float(below.max())) / 2 if len(below) else best_threshold, 4))
+    for word in words:
+        chosen = threshold(word, taken[word])
+        below = p[word][mine[word] & (p[word] < chosen)]
+        fitted[word] = Threshold(round((chosen + float(below.max())) / 2 if len(below) else chosen, 4))
     return fitted
 
 

@@ -16,21 +16,21 @@ class Threshold(NamedTuple):
 
 
 THRESHOLDS: dict[str, Threshold] = {
-    "left": Threshold(probability=0.9775),
-    "right": Threshold(probability=0.9716),
-    "stop": Threshold(probability=0.9349),
-    "go": Threshold(probability=0.9478),
+    "left": Threshold(probability=0.9505),
+    "right": Threshold(probability=0.9429),
+    "stop": Threshold(probability=0.9744),
+    "go": Threshold(probability=0.9345),
 }
 
 # The tuning set's figures with these thresholds, on voices held out of the model's training
 # (python -m bench.speech_tuning --write).
 TUNING: dict = {
     "recognised": {
-        "left": "32/60",
-        "right": "32/60",
-        "stop": "45/60",
-        "go": "31/60"
+        "left": "36/60",
+        "right": "35/60",
+        "stop": "39/60",
+        "go": "33/60"
     },
-    "false_commands_near_words": "39/2490 utterances",
+    "false_commands_near_words": "51/2490 utterances",
     "false_commands_other_words": "0/450 utterances"
 }

@@ -40,10 +40,10 @@ def _records(n_per_kind=200, seed=0):
     return records, np.array(rows)
 
 
-def test_fitted_thresholds_keep_each_words_false_commands_within_its_share():
+def test_fitted_thresholds_keep_the_words_false_commands_together_within_the_budget():
     records, probabilities = _records()
     thresholds = fit_thresholds(records, probabilities)
-    near_budget = int(speech_tuning.MAX_FALSE_NEAR_RATE * 200 / 4)
+    near_budget = int(speech_tuning.MAX_FALSE_NEAR_RATE * 200)
     mine = probabilities.argmax(axis=1) == 3
     near = np.array([r["case"].text == "mow" for r in records])
     false_near = int((mine & near & (probabilities[:, 3] >= thresholds["go"].probability)).sum())
@@ -52,6 +52,26 @@ def test_fitted_thresholds_keep_each_words_false_commands_within_its_share():
     assert figures["false_commands_near_words"] == f"{false_near}/200 utterances"
     hits = int(figures["recognised"]["go"].split("/")[0])
     assert 0 < hits < 200           # the budget costs some "go"s: the near words overlap them
+
+
+def test_the_word_recognised_least_gets_the_budget_first():
+    """Two words with the same near words against them: the one that starts behind is lowered first,
+    so the budget ends shared and neither is left at zero."""
+    rng = np.random.default_rng(1)
+    records, rows = [], []
+    for word, k in (("go", 3), ("stop", 2)):
+        for i in range(60):
+            records.append({"case": Case(word, speech_tuning.VOICES[i % 10], 125, 30.0, 1.0, i), "features": 0})
+            rows.append(np.eye(len(CLASSES))[k] * rng.uniform(0.5, 0.9) + 0.01)
+        for i in range(240):
+            records.append({"case": Case("mow" if k == 3 else "slop", speech_tuning.VOICES[i % 10], 125, 30.0, 1.0,
+                                         1000 + i), "features": 0})
+            rows.append(np.eye(len(CLASSES))[k] * rng.uniform(0.4, 0.8) + 0.01)
+    probabilities = np.array(rows) / np.array(rows).sum(axis=1, keepdims=True)
+    figures = evaluate(records, probabilities, fit_thresholds(records, probabilities))
+    go, stop = (int(figures["recognised"][w].split("/")[0]) for w in ("go", "stop"))
+    assert go > 0 and stop > 0 and abs(go - stop) <= 15
+    assert int(figures["false_commands_near_words"].split("/")[0]) <= int(speech_tuning.MAX_FALSE_NEAR_RATE * 480)
 
 
 @pytest.mark.skipif(shutil.which("espeak-ng") is None, reason="espeak-ng is not installed (make test installs it)")

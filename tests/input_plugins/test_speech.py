@@ -28,10 +28,9 @@ pytestmark = pytest.mark.skipif(shutil.which("espeak-ng") is None,
                                 reason="espeak-ng is not installed (make test installs it: apt-get install espeak-ng)")
 
 # Known misses, reported by `python -m bench speech`: the classifier's probability for espeak-ng en's "go"
-# and en-us's "right" stays below its threshold (the tuning set's "dough", "goal", "note" and "bright",
-# "rite"-like neighbours sit as high). Strict: a test fails once its word is recognised, and the list
-# must shrink.
-MISSED = {("go", "en"), ("right", "en-us")}
+# at 175 words a minute stays below its threshold (the tuning set's "dough", "goal" and "note" sit as
+# high). Strict: a test fails once its word is recognised, and the list must shrink.
+MISSED = {("go", "en")}
 
 
 def commands(voice, *words):
