@@ -123,12 +123,24 @@ def windows(samples: list[dict], warm_up_s: float) -> tuple[list[dict], list[dic
 
 
 def memory_summary(samples: list[dict], warm_up_s: float) -> dict[str, Any]:
-    """The thinned curve ``[game_s, rss_mb]`` and the growth of the median after warm-up, last tenth vs first.
+    """The thinned curve ``[game_s, rss_mb]`` and the growth of the median after warm-up, last tenth vs first. The
+    memory is the game's process and its children's (``children_rss_mb``: the tracker's process), so memory moved
+    into a child is still counted; the game's process alone is given beside it.
 
-    >>> s = [{"game_s": t, "rss_mb": 100.0 + (t >= 50) * 2} for t in range(0, 101, 10)]
-    >>> memory_summary(s, 0)["growth_pct"]
-    2.0
+    >>> s = [{"game_s": t, "rss_mb": 100.0 + (t >= 50) * 2, "children_rss_mb": 100.0} for t in range(0, 101, 10)]
+    >>> summary = memory_summary(s, 0)
+    >>> summary["growth_pct"], summary["game_process_only"]["growth_pct"]
+    (1.0, 2.0)
     """
+    own = _memory_growth(samples, warm_up_s)
+    samples = [{**s, "rss_mb": s["rss_mb"] + s.get("children_rss_mb", 0.0)} for s in samples]
+    summary = _memory_growth(samples, warm_up_s)
+    summary["game_process_only"] = {k: own[k] for k in ("first_median_mb", "last_median_mb", "growth_pct")
+                                    if k in own}
+    return summary
+
+
+def _memory_growth(samples: list[dict], warm_up_s: float) -> dict[str, Any]:
     first, last = windows(samples, warm_up_s)
     at_exit = [s["rss_mb"] for s in samples if s.get("at_exit")]
     samples = [s for s in samples if not s.get("at_exit")]

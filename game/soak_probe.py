@@ -3,7 +3,8 @@
 The soak benchmark (``python -m bench soak``) runs the game with ``main.py --soak-stats FILE``; every
 ``every_s`` game seconds this writes one line to FILE::
 
-    {"game_s": 10.0, "rss_mb": 412.3, "python_objects": 812345, "live": {"scenes.ship.ShipScene": 1, ...},
+    {"game_s": 10.0, "rss_mb": 412.3, "children_rss_mb": 180.4, "python_objects": 812345,
+     "live": {"scenes.ship.ShipScene": 1, ...},
      "panda": {"render_nodes": 120, "gui_widgets": 40, "vertex_data_kb": 6470, ...},
      "queues": {"graph.nodes.3:mocap_tracker.session.milliseconds": 600, ...},
      "buffers": {"timer.logic_ms.ship": 300, ...}}
@@ -28,6 +29,7 @@ from __future__ import annotations
 import collections
 import gc
 import json
+import os
 import queue
 import time
 from pathlib import Path
@@ -50,6 +52,47 @@ def rss_mb() -> float:
             if line.startswith("VmRSS:"):
                 return int(line.split()[1]) * 1024 / 1e6
         raise RuntimeError("no psutil and no VmRSS in /proc/self/status: cannot measure memory") from None
+
+
+def children_rss_mb() -> float:
+    """The resident memory in MB of this process's children, theirs included (the tracker's process, a camera's),
+    so that memory moved out of the game's process is still counted; 0 when there are none."""
+    try:
+        import psutil
+        total = 0.0
+        for child in psutil.Process().children(recursive=True):
+            try:
+                total += child.memory_info().rss / 1e6
+            except psutil.Error:        # it ended between the listing and the look
+                continue
+        return total
+    except ImportError:
+        return _children_rss_mb_from_proc()
+
+
+def _children_rss_mb_from_proc() -> float:
+    """`children_rss_mb` from ``/proc`` (no psutil): every process whose chain of parents reaches this one."""
+    parents: dict[int, int] = {}
+    rss: dict[int, float] = {}
+    for folder in Path("/proc").iterdir():
+        if not folder.name.isdigit():
+            continue
+        try:
+            status = (folder / "status").read_text().splitlines()
+        except OSError:
+            continue
+        fields = dict(line.split(":", 1) for line in status if ":" in line)
+        pid = int(folder.name)
+        parents[pid] = int(fields.get("PPid", "0").strip() or 0)
+        rss[pid] = int(fields.get("VmRSS", "0 kB").split()[0]) * 1024 / 1e6
+    me, total = os.getpid(), 0.0
+    for pid in parents:
+        ancestor, seen = parents[pid], 0
+        while ancestor not in (0, 1, me) and ancestor in parents and seen < 64:
+            ancestor, seen = parents[ancestor], seen + 1
+        if ancestor == me and pid != me:
+            total += rss[pid]
+    return total
 
 
 def _module_of(value: Any) -> str:
@@ -180,7 +223,8 @@ class SoakProbe:
         queues = {k: v for k, v in sizes.items() if k.split(".", 1)[0] in inputs}
         objects = gc.get_objects()
         return {"game_s": round(game_s, 3), "wall_s": round(time.monotonic() - self._started_wall, 3),
-                "rss_mb": round(rss_mb(), 2), "python_objects": len(objects), "live": live_instances(objects),
+                "rss_mb": round(rss_mb(), 2), "children_rss_mb": round(children_rss_mb(), 2),
+                "python_objects": len(objects), "live": live_instances(objects),
                 "panda": self.panda_counts(), "probe_ms": round((time.perf_counter() - started) * 1000, 2),
                 "queues": queues, "buffers": {k: v for k, v in sizes.items() if k not in queues}, "bounds": bounds}
 
