@@ -96,10 +96,18 @@ def origins(world: np.ndarray, root_origin: np.ndarray, offset: np.ndarray, pare
             ancestry: np.ndarray) -> np.ndarray:
     """`TrackingModel.origins_from_world`: the root's origin plus the joint vectors down each chain."""
     segments = len(offset)
-    joint_vector = np.empty((segments, 3))
+    out = np.empty((segments, 3))
+    _origins_into(world, root_origin, offset, parent_or_self, ancestry, np.empty((segments, 3)), out)
+    return out
+
+
+@njit(cache=True)
+def _origins_into(world: np.ndarray, root_origin: np.ndarray, offset: np.ndarray, parent_or_self: np.ndarray,
+                  ancestry: np.ndarray, joint_vector: np.ndarray, out: np.ndarray) -> None:
+    """`origins` into ``out``, each joint vector (a segment's offset turned by its parent) left in ``joint_vector``."""
+    segments = len(offset)
     for k in range(segments):
         _apply(world[parent_or_self[k]], offset[k], joint_vector[k])
-    out = np.empty((segments, 3))
     for c in range(segments):
         for i in range(3):
             total = 0.0
@@ -107,7 +115,6 @@ def origins(world: np.ndarray, root_origin: np.ndarray, offset: np.ndarray, pare
                 if ancestry[c, j] != 0.0:
                     total += ancestry[c, j] * joint_vector[j, i]
             out[c, i] = root_origin[i] + total
-    return out
 
 
 @njit(cache=True)
@@ -140,16 +147,8 @@ def refine(world: np.ndarray, root_origin: np.ndarray, seen_mm: np.ndarray, seen
     error = np.empty(3 * segments)
     step_rotation = np.empty((3, 3))
     for _ in range(iterations):
-        for k in range(segments):
-            _apply(world[parent_or_self[k]], offset[k], joint_vector[k])
         origin = np.empty((segments, 3))
-        for c in range(segments):
-            for i in range(3):
-                total = 0.0
-                for j in range(segments):
-                    if ancestry[c, j] != 0.0:
-                        total += ancestry[c, j] * joint_vector[j, i]
-                origin[c, i] = root_origin[i] + total
+        _origins_into(world, root_origin, offset, parent_or_self, ancestry, joint_vector, origin)
         lhs = np.zeros((width, width))
         rhs = np.zeros(width)
         t = width - 3
