@@ -657,6 +657,17 @@ def best_fit(slots_in: np.ndarray, chosen_in: np.ndarray, lengths: np.ndarray, l
 
 
 @njit(cache=True)
+def _joint_error(parent: np.ndarray, relative: np.ndarray, child: np.ndarray, axis: np.ndarray, twist: float,
+                 swing: float, a: np.ndarray, b: np.ndarray, error: np.ndarray, w2: np.ndarray) -> None:
+    """A joint's rotation error (the log of child^T parent relative) into ``error``, its weights into ``w2``;
+    ``a`` and ``b`` are scratch."""
+    _mul(parent, relative, a)
+    _mul_t(child, a, b)
+    _log(b, error)
+    _weight_gram(child, axis, twist, swing, w2)
+
+
+@njit(cache=True)
 def _weight_gram(world: np.ndarray, axis: np.ndarray, twist: float, swing: float, out: np.ndarray) -> None:
     """W^T W of `mocap.track.fit.JointPrior.weight` (twist along the joint's axis, swing across it)."""
     u = np.empty(3)
@@ -709,20 +720,14 @@ def solve_two_segments(pivot: np.ndarray, parent: np.ndarray, inner_prior: np.nd
             rhs[4] -= v[2] * r[0] - v[0] * r[2]
             rhs[5] -= v[0] * r[1] - v[1] * r[0]
         # The inner joint: inner = exp(e) parent rel, so a step d moves its error to e + d.
-        _mul(parent, inner_relative, a)
-        _mul_t(inner, a, b)
-        _log(b, error)
-        _weight_gram(inner, inner_axis, inner_twist, inner_swing, w2)
+        _joint_error(parent, inner_relative, inner, inner_axis, inner_twist, inner_swing, a, b, error, w2)
         for i in range(3):
             for j in range(3):
                 lhs[i, j] += w2[i, j]
                 rhs[i] -= w2[i, j] * error[j]
         # The outer joint: outer = exp(e) inner rel, so steps (d_inner, d_outer) move its error to
         # e + d_outer - d_inner.
-        _mul(inner, outer_relative, a)
-        _mul_t(outer, a, b)
-        _log(b, error)
-        _weight_gram(outer, outer_axis, outer_twist, outer_swing, w2)
+        _joint_error(inner, outer_relative, outer, outer_axis, outer_twist, outer_swing, a, b, error, w2)
         for i in range(3):
             for j in range(3):
                 lhs[i, j] += w2[i, j]
