@@ -221,10 +221,15 @@ class SoakProbe:
                 "flow": app.flow, "controls": app.controls}
         sizes, bounds = _walk({**inputs, **game}, MAX_DEPTH, (app,))   # one walk: what both share counts once
         queues = {k: v for k, v in sizes.items() if k.split(".", 1)[0] in inputs}
+        resident_mb, children_mb = rss_mb(), children_rss_mb()     # memory as the game holds it, before collecting
+        # A scene left behind in a reference cycle waits for the collector's oldest generation, which can take
+        # minutes of play: without a full collection first, such garbage counts as alive and looks like a leak.
+        # After it, only what something still holds is counted.
+        collected = gc.collect()
         objects = gc.get_objects()
         return {"game_s": round(game_s, 3), "wall_s": round(time.monotonic() - self._started_wall, 3),
-                "rss_mb": round(rss_mb(), 2), "children_rss_mb": round(children_rss_mb(), 2),
-                "python_objects": len(objects), "live": live_instances(objects),
+                "rss_mb": round(resident_mb, 2), "children_rss_mb": round(children_mb, 2),
+                "python_objects": len(objects), "garbage_collected": collected, "live": live_instances(objects),
                 "panda": self.panda_counts(), "probe_ms": round((time.perf_counter() - started) * 1000, 2),
                 "queues": queues, "buffers": {k: v for k, v in sizes.items() if k not in queues}, "bounds": bounds}
 
