@@ -128,8 +128,11 @@ def drop_unconfirmed(frag: np.ndarray, segments: list[Segment], edges: list[Edge
     forearm marker. On the wrong segment it pulls the joint next to it off by centimetres. So a track stays only
     if it shares ``min_overlap`` frames with each neighbour in the tree and, when ``long_frames`` and ``rigid_mm``
     are given, if a track seen for less than ``long_frames`` is not as rigid with a neighbour as with its own
-    segment (`_rigid_with_a_neighbour`); and only on a segment that keeps two tracks (otherwise all stay).
-    Returns the segments and the fragments taken off."""
+    segment (`_rigid_with_a_neighbour`), and, whatever its length, if it is not more rigid with a neighbour than
+    with its own segment; then, among the tracks left, one whose segment the motion it saw cannot decide (not
+    clearly more rigid with its own segment's every marker than with a neighbour's) is taken off too. All this
+    only on a segment that keeps two tracks (otherwise all stay). Returns the segments and the fragments taken
+    off."""
     dropped: list[int] = []
     tracks = [ms.combine(frag, seg) for seg in segments]
     seen = [np.isfinite(t[:, :, 0]) for t in tracks]
@@ -143,6 +146,17 @@ def drop_unconfirmed(frag: np.ndarray, segments: list[Segment], edges: list[Edge
             keep = seg
         dropped += [f for g in seg if g not in keep for f in g]
         kept.append(keep)
+    if long_frames is None or rigid_mm is None:
+        return kept, dropped
+    # Then, among the tracks left (a track moved with the neighbour would make its segment's worst pair look
+    # loose), those whose segment the motion they saw cannot decide.
+    tracks = [ms.combine(frag, seg) for seg in kept]
+    for u, seg in enumerate(kept):
+        keep = [g for k, g in enumerate(seg) if not _closer_to_a_neighbour(tracks, edges, u, k, min_overlap,
+                                                                             undecided=True)]
+        if len(keep) >= 2:
+            dropped += [f for g in seg if g not in keep for f in g]
+            kept[u] = keep
     return kept, dropped
 
 
@@ -169,14 +183,19 @@ def _rigid_with_a_neighbour(tracks: list[np.ndarray], edges: list[Edge], u: int,
     return False
 
 
-def _closer_to_a_neighbour(tracks: list[np.ndarray], edges: list[Edge], u: int, k: int, min_overlap: int) -> bool:
-    """Is track k of segment u more rigid with a neighbouring segment than with its own, over the frames it
-    shares with each? A track's length does not prove which segment it is on: in a routine done part by part a
-    track lives for seconds while only other joints move, and a fragment of a thigh marker seen then is as rigid
-    with the pelvis as with the thigh. What decides is the motion it saw: on its own segment the distances to
-    the segment's other markers vary by the skin's slide only, while those to a neighbour's vary with the joint
-    wherever that joint moved. So a track whose distances vary less to a neighbour's markers (the median SD over
-    the pairs seen together for ``min_overlap`` frames) than to its own segment's is not on it.
+def _closer_to_a_neighbour(tracks: list[np.ndarray], edges: list[Edge], u: int, k: int, min_overlap: int,
+                           undecided: bool = False) -> bool:
+    """Is track k of segment u more rigid with a neighbouring segment than with its own (or, ``undecided``, not
+    clearly less), over the frames it shares with each? A track's length does not prove which segment it is on: in a
+    routine done part by part a track lives for seconds while only other joints move, and a fragment of a thigh
+    marker seen then is as rigid with the pelvis as with the thigh. What decides is the motion it saw: on its own
+    segment the distances to the segment's other markers vary by the skin's slide only, while those to a neighbour's
+    vary with the joint wherever that joint moved. So a track whose distances vary less to a neighbour's markers
+    (the median SD over the pairs seen together for ``min_overlap`` frames) than to its own segment's (the median)
+    is not on it. And a track is decided for its segment only if they vary more to the neighbour's than to *every*
+    one of its own segment's markers (the worst own pair, ``undecided``): otherwise the joint between did not move
+    enough, while the track was seen, to tell the two apart (a thigh fragment seen while the hip stayed still is as
+    rigid with the pelvis as with the thigh, within the noise), and it is to be given to neither.
 
     >>> t = np.linspace(0, 6, 400)
     >>> hinge = np.stack([np.cos(t), np.sin(t), 0 * t], axis=1) * 100    # the neighbour's marker turns
@@ -188,17 +207,21 @@ def _closer_to_a_neighbour(tracks: list[np.ndarray], edges: list[Edge], u: int, 
     (True, False)
     """
     track = tracks[u][:, k:k + 1]
-    own_others = np.delete(tracks[u], k, axis=1)
-    own = _median_sd(track, own_others, min_overlap)
-    if not np.isfinite(own):
+    own = _sds(track, np.delete(tracks[u], k, axis=1), min_overlap)
+    if not len(own):
         return False
-    return any(_median_sd(track, tracks[w], min_overlap) < own for w in neighbours(edges, u))
+    limit = float(own.max() if undecided else np.median(own))
+    for w in neighbours(edges, u):
+        to_neighbour = _sds(track, tracks[w], min_overlap)
+        if len(to_neighbour) and (float(np.median(to_neighbour)) <= limit if undecided
+                                  else float(np.median(to_neighbour)) < limit):
+            return True
+    return False
 
 
-def _median_sd(track: np.ndarray, others: np.ndarray, min_overlap: int) -> float:
-    """The median SD of distance from ``track`` (frames, 1, 3) to each of ``others`` seen with it long enough."""
+def _sds(track: np.ndarray, others: np.ndarray, min_overlap: int) -> np.ndarray:
+    """The SDs of distance from ``track`` (frames, 1, 3) to each of ``others`` seen with it long enough."""
     if others.shape[1] == 0:
-        return float("nan")
+        return np.zeros(0)
     stats = ms.cross_stats(track, others)
-    sd = stats.sd_mm[0][(stats.overlap[0] >= min_overlap) & np.isfinite(stats.sd_mm[0])]
-    return float(np.median(sd)) if len(sd) else float("nan")
+    return stats.sd_mm[0][(stats.overlap[0] >= min_overlap) & np.isfinite(stats.sd_mm[0])]

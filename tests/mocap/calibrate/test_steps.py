@@ -372,6 +372,30 @@ def test_a_long_track_that_moves_with_the_neighbouring_segment_is_taken_off_howe
     assert kept == [[[0], [1], [2]], [[3], [4], [5]]]
 
 
+def test_a_long_track_seen_only_while_its_joint_was_still_is_given_to_neither_segment():
+    # A thigh fragment seen for 380 frames (longer than ``long_frames``) while the hip stayed still, put on the
+    # pelvis: its distances vary by the noise alone to both segments' markers (here a little less to the
+    # pelvis's, as chance had it on a report seed), so its segment cannot be decided and it goes to the pool. The
+    # pelvis's and the thigh's own tracks, which saw the hip move, stay.
+    from mocap.calibrate.topology import drop_unconfirmed
+    frames = 600
+    rng = np.random.default_rng(11)
+    t = np.arange(frames)
+    angle = np.radians(np.where((t > 400) & (t < 520), 35.0 * np.sin((t - 400) / 12.0), 0.0))   # the hip's block
+    thigh = np.stack([np.stack([d * np.sin(angle), np.full(frames, y), -d * np.cos(angle)], axis=1)
+                      for d, y in ((150.0, 30.0), (250.0, -20.0), (350.0, 10.0))], axis=1)
+    frag = np.full((frames, 7, 3), np.nan)
+    frag[:, 0:3] = [[0, 0, 100], [120, 40, 110], [-60, 90, 90]]    # pelvis, still
+    frag[:, 3:6] = thigh
+    frag[:380, 6] = thigh[:380, 1] + [0, 15, 0]                    # seen only while the hip was still
+    frag += rng.normal(0, 0.5, frag.shape)
+    frag[:, 6] += 0.8 * rng.normal(0, 0.5, (frames, 3))             # a little more skin on the thigh's own track
+    segments = [[[0], [1], [2], [6]], [[3], [4], [5]]]
+    kept, dropped = drop_unconfirmed(frag, segments, [(0, 1)], min_overlap=60, long_frames=300, rigid_mm=3.0)
+    assert dropped == [6]
+    assert kept == [[[0], [1], [2]], [[3], [4], [5]]]
+
+
 def test_a_link_is_undone_when_a_linked_mate_keeps_a_different_distance_from_each_part():
     # Marker X (0-99) wrongly linked to marker Y (150-249); their mate M was itself broken in two, so no single
     # fragment of it saw both parts, but its linked track did: 100 mm from X, 120 mm from Y.
