@@ -10,6 +10,7 @@ again, and a tree they rank differently replaces the first one.
 """
 from __future__ import annotations
 
+import warnings
 from collections import Counter
 from dataclasses import dataclass, field
 from typing import Any
@@ -19,10 +20,11 @@ from scipy.sparse.csgraph import shortest_path
 
 from mocap.calibrate import marker_sets as ms
 from mocap.calibrate.bone_naming import name_tree
-from mocap.calibrate.joint_tree import Edge, Estimates, Segment
-from mocap.calibrate.joints import JointEstimate, Pieces, estimate_joint, topology_cost
+from mocap.calibrate.joint_tree import Edge, Estimates, Segment, estimate_of
+from mocap.calibrate.joints import JointEstimate, Pieces, estimate_joint, joint_cost, topology_cost
 from mocap.calibrate.noise import Trial
 from mocap.calibrate.outcome import CalibrationOptions
+from mocap.calibrate.skeleton_fit import fit_skeleton
 from mocap.calibrate.template_tree import canonical, cheapest_tree_shaped_like
 from mocap.calibrate.topology import BODY_SHAPES, Topology, spanning_tree
 
@@ -48,19 +50,19 @@ def place_joints(trial: Trial, body: Topology, options: CalibrationOptions) -> t
     """Every joint of ``body``'s tree placed, and the tree rebuilt where the joints found first rank the segments'
     neighbours differently (``options``: the up and facing hints, to read either tree as a body)."""
     frag, segments, costs, edges = trial.frag_mm, body.segments, body.costs, body.edges
-    estimates = estimate_all_joints(frag, segments, edges)
+    reference = trial.reference_frame
+    estimates = joints_of_tree(frag, segments, edges, reference)
     # Two-marker segments make formula 3.4 too free to rank joints: once the first joints are known they are
     # points of their segments too, and the costs between segments near each other in the tree are measured again.
     costs = costs_with_joints(frag, segments, edges, estimates, costs)
     cheapest = spanning_tree(costs)
     again = cheapest_tree_shaped_like(costs, cheapest, BODY_SHAPES)
-    reference = trial.reference_frame
     found: list[str] = []
     if again is None and canonical(edges, len(segments)) not in BODY_SHAPES and \
             set(map(frozenset, cheapest)) != set(map(frozenset, edges)):
         # Neither tree has a body's shape (a joint that never moved): the one read nearer a body is kept, for
         # the costs measured again can hang a limb on the wrong neighbour as easily as mend one.
-        rebuilt = estimate_all_joints(frag, segments, cheapest)
+        rebuilt = joints_of_tree(frag, segments, cheapest, reference, estimates)
         if name_tree(frag, segments, cheapest, rebuilt, reference, options).cost < \
                 name_tree(frag, segments, edges, estimates, reference, options).cost:
             found.append("the joints found first ranked the segments' neighbours differently; the tree was "
@@ -70,9 +72,74 @@ def place_joints(trial: Trial, body: Topology, options: CalibrationOptions) -> t
         found.append("the joints found first ranked the segments' neighbours differently; the tree was rebuilt "
                      "with them")
         edges = again
-        estimates = estimate_all_joints(frag, segments, edges)
+        estimates = joints_of_tree(frag, segments, edges, reference, estimates)
     info = JointPlacementInfo(len(estimates), sum(trusted(e) for e in estimates.values()), bool(found), found)
     return Placed(edges, estimates), info
+
+
+def joints_of_tree(frag: np.ndarray, segments: list[Segment], edges: list[Edge], reference: int,
+                   start: Estimates | None = None) -> Estimates:
+    """Every joint of the tree (`estimate_all_joints`); those no rigid closed form vouches for (`trusted`) placed
+    again by one rigid skeleton fitted to every frame (`skeleton_fit`), all of them when no segment has three
+    markers.
+
+    A joint is a point of both its segments, so two markers and the joint fix a segment; but pair by pair, between
+    two segments of two markers each, nothing holds the joint except four distances, and formula 3.4's minimum
+    wanders along their valleys (measured on `sparse_120hz` tuning seed 3101 with its true tree: joints 52 mm off
+    the truth at the median, 255 mm at p95; after the skeleton fit 3.1 and 7.8 mm). A joint a closed form placed
+    well is kept as it was: the fit sees each track whole, and a track linked to two markers across a gap (which
+    the closed forms see in pieces) pulls it off. ``reference``: the T-pose frame, the shape's pose. ``start``:
+    fitted joints of a tree fitted before (another tree, or these segments before some fragments moved), where no
+    segment has three markers: the joints the trees share start the fit from them."""
+    if all(len(seg) < 3 for seg in segments):
+        # No pose to place any joint in pair by pair, and formula 3.4's minimum is no better a start for the fit
+        # than the point between the two segments' markers (measured on `sparse_120hz` 3101: joints 3.0 / 10.2 mm
+        # median / p95 after the fit from formula 3.4, 3.3 / 12.5 from the midpoints, at a fifth of the time).
+        first = {e: estimate_of(start, *e) if start is not None and (e in start or e[::-1] in start)
+                 and estimate_of(start, *e).initialiser == SKELETON_FIT else between(frag, segments, *e)
+                 for e in edges}
+        return fitted_joints(frag, segments, edges, first, reference)
+    estimates = estimate_all_joints(frag, segments, edges)
+    if all(trusted(e) for e in estimates.values()) or \
+            any(not np.isfinite(e.centres_mm[:, 0]).any() for e in estimates.values()):
+        return estimates            # every joint rigid in a posed segment already, or one never placed at all
+    fitted = fitted_joints(frag, segments, edges, estimates, reference)
+    return {e: estimates[e] if trusted(estimates[e]) else fitted[e] for e in edges}
+
+
+def between(frag: np.ndarray, segments: list[Segment], a: int, b: int) -> JointEstimate:
+    """The fit's first guess at a joint of two segments with no pose: midway between their markers' centres."""
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", RuntimeWarning)      # frames where a segment is unseen: NaN, as meant
+        centre_a = np.nanmean(ms.combine(frag, segments[a]), axis=1)
+        centre_b = np.nanmean(ms.combine(frag, segments[b]), axis=1)
+    centres = 0.5 * (centre_a + centre_b)
+    return JointEstimate(centres, np.inf, "midway between the segments", np.inf, np.inf,
+                         "none (no segment has three markers)", np.zeros(0))
+
+
+def fitted_joints(frag: np.ndarray, segments: list[Segment], edges: list[Edge], estimates: Estimates,
+                  reference: int) -> Estimates:
+    """The joints of the tree placed by the rigid skeleton fitted to every frame, started from ``estimates``;
+    each keeps its first estimate's costs beside formula 3.4's cost at the fitted centres."""
+    tracks = [ms.combine(frag, seg) for seg in segments]
+    degree = Counter(u for e in edges for u in e)
+    root = max(range(len(segments)), key=lambda u: (degree[u], tracks[u].shape[1]))
+    fitted = fit_skeleton(tracks, edges, {e: estimate_of(estimates, *e).centres_mm for e in edges}, root,
+                          reference)
+    out: Estimates = {}
+    for (a, b), first in ((e, estimate_of(estimates, *e)) for e in edges):
+        centres = fitted.centres_mm[(a, b)]
+        markers = np.concatenate([tracks[a], tracks[b]], axis=1)
+        placed = np.isfinite(centres[:, 0])
+        mask = np.isfinite(markers[placed][:, :, 0])
+        cost, _, mean = joint_cost(centres[placed], np.nan_to_num(markers[placed]), mask)
+        out[(a, b)] = JointEstimate(centres, cost, SKELETON_FIT, first.local_cost, first.closed_form_cost,
+                                    first.closed_form, mean)
+    return out
+
+
+SKELETON_FIT = "rigid skeleton fit (every joint a point of both segments)"
 
 
 def estimate_all_joints(frag: np.ndarray, segments: list[Segment], edges: list[Edge]) -> Estimates:

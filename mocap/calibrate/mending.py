@@ -49,7 +49,7 @@ def mend_fragments(trial: Trial, segments: list[Segment], placed: Placed) -> tup
         moved += count
     if moved:
         # Looked up on the module, so that a test may stand in for the estimate.
-        estimates = joint_placement.estimate_all_joints(frag, segments, edges)
+        estimates = joint_placement.joints_of_tree(frag, segments, edges, trial.reference_frame, estimates)
 
     unplaced = [e for e in edges if not np.isfinite(estimate_of(estimates, *e).centres_mm[:, 0]).any()]
     if unplaced:

@@ -19,8 +19,9 @@ Per frame:
    their model positions.
 
 When most markers go unlabelled (the body left the volume, a long occlusion) the tracker searches the whole cloud
-for a segment with three or more markers (the clique search without a prediction) and grows the skeleton from it
-along the joints, up and down the tree; no prediction is trusted until that works.
+for a segment with three or more markers (the clique search without a prediction), or two adjacent segments of two
+and their joint, and grows the skeleton from it along the joints, up and down the tree; no prediction is trusted
+until that works.
 
 This module runs the frame loop and the final fit; the steps live in `labelling` (steps 2-4 down the tree),
 `segment_fit` (one segment's hypotheses, pruning and fit), `inverse_kinematics` (step 4), `search`

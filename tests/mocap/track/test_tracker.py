@@ -135,3 +135,20 @@ def test_a_layout_of_names_only_cannot_be_tracked():
     skeleton = Skeleton([Segment("torso", None, None, [Marker("t1", None)])])
     with pytest.raises(SkeletonFileError, match="calibrate"):
         TrackingModel.from_skeleton(skeleton, "layout.yaml")
+
+
+def test_a_body_of_two_marker_segments_is_found_by_a_joint_and_followed():
+    # A sparse set (two markers a segment) has no segment of three for the cloud search to start from: two
+    # adjacent segments and the joint they share are the anchor (two markers and the joint fix a segment).
+    from mocap.simulate.worlds import TUNING_SEEDS, world_trial
+    trial = world_trial("sparse_120hz", TUNING_SEEDS[0], seconds=3.0)
+    model = TrackingModel.from_skeleton(truth_skeleton(trial.body, trial.layout))
+    assert max(len(m) for m in model.segment_markers) == 2
+    tracker = Tracker(model)
+    frames = [tracker.step(p) for p in trial.points_mm]
+    assert tracker.reinitialisations >= 1
+    index = [trial.layout.names.index(n) for n in model.marker_names]
+    score = LabelScore()
+    for f, frame in enumerate(frames):
+        score.add(frame.labels, trial.identity[f], index)
+    assert score.precision > 0.99 and score.recall > 0.9, (score.precision, score.recall)
