@@ -21,6 +21,7 @@ The figures it stores (``TUNING``) are those held-out ones.
     python -m bench.speech_tuning            # the tuning set's figures with the bundled model (JSON; in-sample)
     python -m bench.speech_tuning --write    # refit, write speech_classifier_weights.py and speech_thresholds.py
     python -m bench.speech_tuning --write --cache /tmp/speech-decodes   # keep the decodes for the next fit
+    python -m bench.speech_tuning --write --model neural   # the network instead (not the bundled one)
 """
 from __future__ import annotations
 
@@ -28,6 +29,7 @@ import argparse
 import json
 import pickle
 import sys
+from collections.abc import Callable
 from dataclasses import astuple, dataclass
 from pathlib import Path
 from typing import Any
@@ -35,7 +37,14 @@ from typing import Any
 import numpy as np
 
 from input_plugins.plugins.speech import CommandSpotter
-from input_plugins.plugins.speech_classifier import CLASSES, NONE, LogisticModel, verdict_features
+from input_plugins.plugins.speech_classifier import (
+    CLASSES,
+    NONE,
+    Classifier,
+    LogisticModel,
+    NeuralModel,
+    verdict_features,
+)
 from input_plugins.plugins.speech_recogniser import COMMANDS
 from input_plugins.plugins.speech_thresholds import THRESHOLDS, TUNING, Threshold
 
@@ -73,7 +82,16 @@ FOLDS = 5                       # voices held out four at a time
 # Speed perturbations of the training audio (resampling ratios): 8 % faster and higher, 8 % slower and
 # lower. On the tuning set's held-out voices they doubled the "go"s recognised within the same budget.
 PERTURBATIONS = ((12, 13), (13, 12))
-PENALTY = 10.0                  # the classifier's L2 penalty: of 3, 10, 30, 100 the most commands on held-out voices
+# The classifiers the fit can train (--model): the bundled one is the logistic model (of L2 penalties 3,
+# 10, 30, 100, 10 gave the most commands on held-out voices). The network (32 tanh units, penalty 3; 64
+# units at 10 did as well) recognised 178 of the tuning set's 240 commands on held-out voices against the
+# logistic model's 143, within the same false-command budget; on the benchmark it recognised every command
+# 11 times in 12 but gave 3 false commands in the 48 near words and 4 in the 96 others (the logistic
+# model: 1 and 0), so it is not the bundled one.
+MODELS: dict[str, Callable[[np.ndarray, np.ndarray], Classifier]] = {
+    "logistic": lambda x, labels: LogisticModel.fit(x, labels, penalty=10.0),
+    "neural": lambda x, labels: NeuralModel.fit(x, labels, hidden=32, penalty=3.0),
+}
 PLUGINS = Path(__file__).resolve().parents[1] / "input_plugins" / "plugins"
 THRESHOLDS_PY = PLUGINS / "speech_thresholds.py"
 WEIGHTS_PY = PLUGINS / "speech_classifier_weights.py"
@@ -227,12 +245,11 @@ def perturbed_features(kept: list[dict]) -> list[np.ndarray]:
     return tables
 
 
-def _fit(x: np.ndarray, perturbed: list[np.ndarray], labels: np.ndarray, penalty: float) -> LogisticModel:
-    return LogisticModel.fit(np.concatenate([x, *perturbed]), np.concatenate([labels] * (1 + len(perturbed))),
-                             penalty)
+def _fit(x: np.ndarray, perturbed: list[np.ndarray], labels: np.ndarray, kind: str) -> Classifier:
+    return MODELS[kind](np.concatenate([x, *perturbed]), np.concatenate([labels] * (1 + len(perturbed))))
 
 
-def held_out_probabilities(records: list[dict], penalty: float = PENALTY) -> tuple[list[dict], np.ndarray]:
+def held_out_probabilities(records: list[dict], kind: str = "logistic") -> tuple[list[dict], np.ndarray]:
     """Each utterance's class probabilities from a model trained without its voice (and those of its fold),
     on the other voices' utterances and their perturbed copies; the held-out ones are scored as heard."""
     kept, x, labels, voices = _table(records)
@@ -240,7 +257,7 @@ def held_out_probabilities(records: list[dict], penalty: float = PENALTY) -> tup
     probabilities = np.zeros((len(kept), len(CLASSES)))
     for fold in range(FOLDS):
         held = np.isin(voices, [v for i, v in enumerate(VOICES) if i % FOLDS == fold])
-        model = _fit(x[~held], [p[~held] for p in perturbed], labels[~held], penalty)
+        model = _fit(x[~held], [p[~held] for p in perturbed], labels[~held], kind)
         probabilities[held] = model.probabilities(x[held])
     return kept, probabilities
 
@@ -330,16 +347,16 @@ def fit_thresholds(records: list[dict], probabilities: np.ndarray) -> dict[str, 
     return fitted
 
 
-def fit(records: list[dict], penalty: float = PENALTY) -> tuple[LogisticModel, dict[str, Threshold], dict]:
+def fit(records: list[dict], kind: str = "logistic") -> tuple[Classifier, dict[str, Threshold], dict]:
     """The model on every tuning utterance, the thresholds and figures from the held-out voices."""
-    kept, probabilities = held_out_probabilities(records, penalty)
+    kept, probabilities = held_out_probabilities(records, kind)
     thresholds = fit_thresholds(records, probabilities)
     figures = evaluate(records, probabilities, thresholds)
     kept, x, labels, _ = _table(records)
-    return _fit(x, perturbed_features(kept), labels, penalty), thresholds, figures
+    return _fit(x, perturbed_features(kept), labels, kind), thresholds, figures
 
 
-def write(model: LogisticModel, thresholds: dict[str, Threshold], figures: dict) -> None:
+def write(model: Classifier, thresholds: dict[str, Threshold], figures: dict) -> None:
     header = ("The speech classifier's weights, written by ``python -m bench.speech_tuning --write`` from the\n"
               "tuning set only (see bench/speech_tuning.py); do not edit by hand.\n")
     WEIGHTS_PY.write_text(model.to_source(header), encoding="utf-8")
@@ -359,6 +376,8 @@ def main(argv: list[str]) -> int:
                         help="refit, write speech_classifier_weights.py and speech_thresholds.py")
     parser.add_argument("--cache", type=Path, default=None,
                         help="a folder keeping the decodes, read back on the next run (pocketsphinx is the slow part)")
+    parser.add_argument("--model", choices=sorted(MODELS), default="logistic",
+                        help="the classifier to fit (the bundled one is logistic)")
     parser.add_argument("--voices", default="",
                         help="only decode these voices (comma-separated) into --cache, and fit nothing")
     args = parser.parse_args(argv)
@@ -370,7 +389,7 @@ def main(argv: list[str]) -> int:
         return 0
     records = collect(cases(), cache=args.cache)
     if args.write:
-        model, thresholds, figures = fit(records)
+        model, thresholds, figures = fit(records, args.model)
         write(model, thresholds, figures)
         result = {"thresholds": {w: t._asdict() for w, t in thresholds.items()},
                   "tuning_set_held_out_voices": figures}

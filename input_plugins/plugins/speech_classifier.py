@@ -1,20 +1,24 @@
 """The second stage of the speech recogniser: which command, if any, an utterance is, as probabilities.
 
-A multinomial logistic model over five classes (the four commands and "none") reads the utterance's
-sound (``speech_features``: its cepstrum resampled to a fixed length) and what pocketsphinx made of it
-(the command grammar's best word and its two log-likelihood ratios per frame, against the free phone
-loop and against the dictionary's near words). pocketsphinx's en-us model alone hears espeak-ng's "left"
-as "lift" and its "go" as "no" or "so", so thresholds on its ratios that keep the near words out keep
-most commands out too; the model weighs the same evidence together with the sound itself.
+A multinomial logistic model (:class:`LogisticModel`, the bundled one) over five classes (the four
+commands and "none") reads the utterance's sound (``speech_features``: its cepstrum resampled to a fixed
+length) and what pocketsphinx made of it (the command grammar's best word and its two log-likelihood
+ratios per frame, against the free phone loop and against the dictionary's near words). pocketsphinx's
+en-us model alone hears espeak-ng's "left" as "lift" and its "go" as "no" or "so", so thresholds on its
+ratios that keep the near words out keep most commands out too; the model weighs the same evidence
+together with the sound itself. :class:`NeuralModel` (one hidden layer of tanh units) reads the same
+features; on the tuning set's held-out voices it recognised more commands within the same false-command
+budget, but on the benchmark it gave more false commands, so it is there to be fitted
+(``python -m bench.speech_tuning --write --model neural``), not bundled.
 
 It is trained by ``python -m bench.speech_tuning --write`` on the tuning set only (other voices, rates,
 words and noise than the benchmark's) and written to ``speech_classifier_weights.py``, a Python module
-so that it is bundled with the package like any other source.
+so that it is bundled with the package like any other source; :func:`load_model` reads either kind.
 
 >>> import numpy as np
 >>> rng = np.random.default_rng(0)
 >>> x = np.concatenate([rng.normal(0, 1, (50, 3)), rng.normal(3, 1, (50, 3))])
->>> model = LogisticModel.fit(x, np.repeat([0, 4], 50), penalty=1.0)
+>>> model = NeuralModel.fit(x, np.repeat([0, 4], 50), hidden=4, penalty=1.0)
 >>> p = model.probabilities(np.array([[0.0, 0.0, 0.0], [3.0, 3.0, 3.0]]))
 >>> p.shape, bool(p[0, 0] > 0.9), bool(p[1, 4] > 0.9)
 ((2, 5), True, True)
@@ -23,12 +27,21 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from typing import Any, Protocol
 
 import numpy as np
 
 CLASSES = ("left", "right", "stop", "go", None)
 NONE = len(CLASSES) - 1
 RATIO_LIMIT = 30.0              # per-frame ratios beyond this say no more (and -inf says "no command")
+
+
+class Classifier(Protocol):
+    """What the recogniser asks of a model: each class's probability for each row of features."""
+
+    def probabilities(self, x: np.ndarray) -> np.ndarray: ...
+
+    def to_source(self, header: str) -> str: ...
 
 
 def decoder_features(best: str | None, llr_phone: float, llr_near: float) -> np.ndarray:
@@ -68,8 +81,7 @@ class LogisticModel:
         n, d = z.shape
         k = len(CLASSES)
         onehot = np.eye(k)[labels]
-        counts = np.bincount(labels, minlength=k).astype(np.float64)
-        weight = (n / (np.count_nonzero(counts) * np.maximum(counts, 1.0)))[labels]
+        weight = _class_weights(labels)
 
         def loss(theta: np.ndarray) -> tuple[float, np.ndarray]:
             w, b = theta[:d * k].reshape(d, k), theta[d * k:]
@@ -90,14 +102,88 @@ class LogisticModel:
 
     def to_source(self, header: str) -> str:
         """The model as a Python module (``header`` is its docstring), loaded back by :func:`load_model`."""
-        def rows(a: np.ndarray) -> str:
-            values = [repr(float(f"{v:.6g}")) for v in np.ravel(a)]
-            lines = [", ".join(values[i:i + 8]) for i in range(0, len(values), 8)]
-            return "[\n    " + ",\n    ".join(lines) + ",\n]"
         return (f'"""{header}"""\n\n'
                 f"SHAPE = {tuple(self.weights.shape)!r}\n"
-                f"MEAN = {rows(self.mean)}\nSCALE = {rows(self.scale)}\n"
-                f"WEIGHTS = {rows(self.weights)}\nBIAS = {rows(self.bias)}\n")
+                f"MEAN = {_rows(self.mean)}\nSCALE = {_rows(self.scale)}\n"
+                f"WEIGHTS = {_rows(self.weights)}\nBIAS = {_rows(self.bias)}\n")
+
+
+def _class_weights(labels: np.ndarray) -> np.ndarray:
+    """Each example's weight so that every class weighs as much as any other however many examples it has
+    (the tuning set holds far more words that are no command than commands)."""
+    counts = np.bincount(labels, minlength=len(CLASSES)).astype(np.float64)
+    return np.asarray((len(labels) / (np.count_nonzero(counts) * np.maximum(counts, 1.0)))[labels])
+
+
+@dataclass(frozen=True)
+class NeuralModel:
+    """One hidden layer of tanh units on standardised features, a softmax over the classes:
+    ``probabilities(x)[i, k]`` for class ``CLASSES[k]``."""
+    mean: np.ndarray
+    scale: np.ndarray
+    hidden_weights: np.ndarray  # features × hidden units
+    hidden_bias: np.ndarray     # hidden units
+    weights: np.ndarray         # hidden units × classes
+    bias: np.ndarray            # classes
+
+    @classmethod
+    def fit(cls, x: np.ndarray, labels: np.ndarray, hidden: int, penalty: float, seed: int = 0,
+            max_iterations: int = 500) -> NeuralModel:
+        """Maximum likelihood with an L2 ``penalty`` on both layers' weights (scipy's L-BFGS from a
+        random start drawn with ``seed``), each class weighing as much as any other."""
+        from scipy.optimize import minimize
+        x = np.asarray(x, dtype=np.float64)
+        labels = np.asarray(labels, dtype=int)
+        mean, scale = x.mean(axis=0), x.std(axis=0) + 1e-6
+        z = (x - mean) / scale
+        n, d = z.shape
+        k = len(CLASSES)
+        onehot = np.eye(k)[labels]
+        weight = _class_weights(labels)
+        shapes = [(d, hidden), (hidden,), (hidden, k), (k,)]
+        cuts = np.cumsum([math.prod(shape) for shape in shapes])[:-1]
+
+        def unpack(theta: np.ndarray) -> list[np.ndarray]:
+            return [part.reshape(shape) for part, shape in zip(np.split(theta, cuts), shapes, strict=True)]
+
+        def loss(theta: np.ndarray) -> tuple[float, np.ndarray]:
+            w1, b1, w2, b2 = unpack(theta)
+            h = np.tanh(z @ w1 + b1)
+            p = _softmax(h @ w2 + b2)
+            value = -(weight * np.log(p[np.arange(n), labels] + 1e-12)).sum() / n \
+                + penalty / 2 * ((w1 ** 2).sum() + (w2 ** 2).sum()) / n
+            g = (p - onehot) * weight[:, None] / n
+            gh = (g @ w2.T) * (1.0 - h ** 2)
+            return float(value), np.concatenate([(z.T @ gh + penalty * w1 / n).ravel(), gh.sum(axis=0),
+                                                 (h.T @ g + penalty * w2 / n).ravel(), g.sum(axis=0)])
+
+        rng = np.random.default_rng(seed)
+        start = np.concatenate([rng.normal(0.0, 1.0 / math.sqrt(d), d * hidden), np.zeros(hidden),
+                                rng.normal(0.0, 1.0 / math.sqrt(hidden), hidden * k), np.zeros(k)])
+        theta = minimize(loss, start, jac=True, method="L-BFGS-B", options={"maxiter": max_iterations}).x
+        return cls(mean, scale, *unpack(theta))
+
+    def probabilities(self, x: np.ndarray) -> np.ndarray:
+        x = np.atleast_2d(np.asarray(x, dtype=np.float64))
+        if x.shape[1] != len(self.mean):
+            raise ValueError(f"speech: the classifier takes {len(self.mean)} features, not {x.shape[1]}; "
+                             "re-fit it with `python -m bench.speech_tuning --write`")
+        hidden = np.tanh(((x - self.mean) / self.scale) @ self.hidden_weights + self.hidden_bias)
+        return _softmax(hidden @ self.weights + self.bias)
+
+    def to_source(self, header: str) -> str:
+        """The model as a Python module (``header`` is its docstring), loaded back by :func:`load_model`."""
+        return (f'"""{header}"""\n\nKIND = "neural"\n'
+                f"SHAPE = {tuple(self.hidden_weights.shape) + (self.weights.shape[1],)!r}\n"
+                f"MEAN = {_rows(self.mean)}\nSCALE = {_rows(self.scale)}\n"
+                f"HIDDEN_WEIGHTS = {_rows(self.hidden_weights)}\nHIDDEN_BIAS = {_rows(self.hidden_bias)}\n"
+                f"WEIGHTS = {_rows(self.weights)}\nBIAS = {_rows(self.bias)}\n")
+
+
+def _rows(a: np.ndarray) -> str:
+    values = [repr(float(f"{v:.6g}")) for v in np.ravel(a)]
+    lines = [", ".join(values[i:i + 8]) for i in range(0, len(values), 8)]
+    return "[\n    " + ",\n    ".join(lines) + ",\n]"
 
 
 def _softmax(scores: np.ndarray) -> np.ndarray:
@@ -106,15 +192,25 @@ def _softmax(scores: np.ndarray) -> np.ndarray:
     return np.asarray(e / e.sum(axis=1, keepdims=True))
 
 
-def load_model() -> LogisticModel | None:
+def load_model() -> LogisticModel | NeuralModel | None:
     """The bundled model, or None before the first ``python -m bench.speech_tuning --write``."""
     try:
         from input_plugins.plugins import speech_classifier_weights as stored
     except ImportError:
         return None
-    shape = tuple(stored.SHAPE)
-    if math.prod(shape) != len(stored.WEIGHTS) or shape[1] != len(CLASSES):
-        raise ValueError("speech: speech_classifier_weights.py is damaged (its shape does not match its weights); "
+    damaged = ValueError("speech: speech_classifier_weights.py is damaged (its shape does not match its weights); "
                          "re-fit it with `python -m bench.speech_tuning --write`")
-    return LogisticModel(np.array(stored.MEAN), np.array(stored.SCALE),
-                         np.array(stored.WEIGHTS).reshape(shape), np.array(stored.BIAS))
+    values: dict[str, Any] = vars(stored)      # either kind's names: the module holds one of them
+    shape = tuple(values["SHAPE"])
+    mean, scale, weights, bias = (np.array(values[name]) for name in ("MEAN", "SCALE", "WEIGHTS", "BIAS"))
+    if values.get("KIND", "logistic") == "neural":
+        features, hidden, classes = shape
+        hidden_weights, hidden_bias = np.array(values["HIDDEN_WEIGHTS"]), np.array(values["HIDDEN_BIAS"])
+        if classes != len(CLASSES) or hidden_weights.size != features * hidden or weights.size != hidden * classes \
+                or mean.size != features:
+            raise damaged
+        return NeuralModel(mean, scale, hidden_weights.reshape(features, hidden), hidden_bias,
+                           weights.reshape(hidden, classes), bias)
+    if math.prod(shape) != weights.size or shape[1] != len(CLASSES):
+        raise damaged
+    return LogisticModel(mean, scale, weights.reshape(shape), bias)

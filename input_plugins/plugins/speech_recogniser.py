@@ -33,7 +33,7 @@ from pathlib import Path
 
 import numpy as np
 
-from input_plugins.plugins.speech_classifier import CLASSES, NONE, LogisticModel, load_model, verdict_features
+from input_plugins.plugins.speech_classifier import CLASSES, NONE, Classifier, load_model, verdict_features
 from input_plugins.plugins.speech_segmenter import FRAME_SAMPLES, SPEECH_RMS_MIN
 from input_plugins.plugins.speech_thresholds import THRESHOLDS, Threshold
 
@@ -99,7 +99,7 @@ class CommandRecogniser:
     """``recognise(audio)`` for one utterance of 16 kHz int16 audio, silence around it included."""
 
     def __init__(self, thresholds: dict[str, Threshold] | None = None,
-                 model: LogisticModel | None = None) -> None:
+                 model: Classifier | None = None) -> None:
         """``model``: the classifier (default: the bundled one; without one no command is accepted)."""
         from pocketsphinx import Decoder
         self.thresholds = {**THRESHOLDS, **(thresholds or {})}

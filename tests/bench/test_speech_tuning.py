@@ -71,7 +71,8 @@ def test_the_word_recognised_least_gets_the_budget_first():
     figures = evaluate(records, probabilities, fit_thresholds(records, probabilities))
     go, stop = (int(figures["recognised"][w].split("/")[0]) for w in ("go", "stop"))
     assert go > 0 and stop > 0 and abs(go - stop) <= 15
-    assert int(figures["false_commands_near_words"].split("/")[0]) <= int(speech_tuning.MAX_FALSE_NEAR_RATE * 480)
+    budget = int(speech_tuning.MAX_FALSE_NEAR_RATE * 480)
+    assert int(figures["false_commands_near_words"].split("/")[0]) <= budget
 
 
 @pytest.mark.skipif(shutil.which("espeak-ng") is None, reason="espeak-ng is not installed (make test installs it)")
@@ -83,7 +84,7 @@ def test_collect_gives_what_the_bundled_model_reads_and_the_fit_writes_a_model_t
     records = speech_tuning.collect(chosen, progress=False)
     assert {r["case"] for r in records} == set(chosen)
     assert all(r["features"].shape == (FEATURES + 12,) for r in records if r["features"] is not None)
-    assert load_model().weights.shape[0] == FEATURES + 12
+    assert load_model().mean.shape == (FEATURES + 12,)
     monkeypatch.setattr(speech_tuning, "WEIGHTS_PY", tmp_path / "weights.py")
     monkeypatch.setattr(speech_tuning, "THRESHOLDS_PY", tmp_path / "thresholds.py")
     from input_plugins.plugins import speech_thresholds

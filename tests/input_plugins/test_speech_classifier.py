@@ -1,9 +1,16 @@
-"""The speech recogniser's second stage: the utterance's features and the logistic model (no espeak-ng needed)."""
+"""The speech recogniser's second stage: the utterance's features and its models (no espeak-ng needed)."""
 import numpy as np
 import pytest
 
 from input_plugins.plugins import speech_classifier
-from input_plugins.plugins.speech_classifier import CLASSES, NONE, LogisticModel, decoder_features, load_model
+from input_plugins.plugins.speech_classifier import (
+    CLASSES,
+    NONE,
+    LogisticModel,
+    NeuralModel,
+    decoder_features,
+    load_model,
+)
 from input_plugins.plugins.speech_features import FEATURES, utterance_features
 
 
@@ -49,12 +56,17 @@ def test_decoder_features_place_each_commands_ratios_in_its_own_slot_and_clip_in
     assert decoder_features("left", np.inf, -np.inf)[:3].tolist() == [1.0, 30.0, -30.0]
 
 
-def test_the_model_learns_five_classes_and_says_so_in_probabilities():
+FITS = {"logistic": lambda x, labels: LogisticModel.fit(x, labels, penalty=1.0),
+        "neural": lambda x, labels: NeuralModel.fit(x, labels, hidden=8, penalty=1.0)}
+
+
+@pytest.mark.parametrize("kind", FITS)
+def test_the_model_learns_five_classes_and_says_so_in_probabilities(kind):
     rng = np.random.default_rng(3)
     centres = rng.normal(0, 4, (len(CLASSES), 6))
     labels = np.repeat(np.arange(len(CLASSES)), 40)
     x = centres[labels] + rng.normal(0, 1, (len(labels), 6))
-    model = LogisticModel.fit(x, labels, penalty=1.0)
+    model = FITS[kind](x, labels)
     p = model.probabilities(centres)
     assert np.allclose(p.sum(axis=1), 1.0)
     assert list(p.argmax(axis=1)) == list(range(len(CLASSES)))
@@ -62,12 +74,23 @@ def test_the_model_learns_five_classes_and_says_so_in_probabilities():
         model.probabilities(np.zeros((1, 7)))
 
 
-def test_the_model_written_as_source_loads_back_the_same(tmp_path, monkeypatch):
+def test_the_network_separates_classes_that_no_line_does():
+    """Two classes in opposite quadrants (exclusive or): the logistic model cannot tell them, the network can."""
+    rng = np.random.default_rng(6)
+    x = rng.uniform(-1, 1, (400, 2))
+    labels = np.where(x[:, 0] * x[:, 1] > 0, 0, NONE)
+    linear = (LogisticModel.fit(x, labels, penalty=1.0).probabilities(x).argmax(axis=1) == labels).mean()
+    network = (NeuralModel.fit(x, labels, hidden=8, penalty=0.1).probabilities(x).argmax(axis=1) == labels).mean()
+    assert linear < 0.7 < 0.9 < network
+
+
+@pytest.mark.parametrize("kind", FITS)
+def test_the_model_written_as_source_loads_back_the_same(tmp_path, monkeypatch, kind):
     import importlib.util
     rng = np.random.default_rng(4)
     labels = np.arange(100) % len(CLASSES)
     x = rng.normal(0, 1, (100, 4)) + labels[:, None]
-    model = LogisticModel.fit(x, labels, penalty=1.0)
+    model = FITS[kind](x, labels)
     path = tmp_path / "weights.py"
     path.write_text(model.to_source("test weights"), encoding="utf-8")
     spec = importlib.util.spec_from_file_location("weights", path)
@@ -76,6 +99,7 @@ def test_the_model_written_as_source_loads_back_the_same(tmp_path, monkeypatch):
     monkeypatch.setitem(__import__("sys").modules, "input_plugins.plugins.speech_classifier_weights", module)
     monkeypatch.setattr("input_plugins.plugins.speech_classifier_weights", module, raising=False)
     loaded = load_model()
+    assert type(loaded) is type(model)
     assert np.allclose(loaded.probabilities(x), model.probabilities(x), atol=1e-4)
     module.WEIGHTS = module.WEIGHTS[:-1]
     with pytest.raises(ValueError, match="speech_tuning --write"):
@@ -85,7 +109,8 @@ def test_the_model_written_as_source_loads_back_the_same(tmp_path, monkeypatch):
 def test_the_bundled_model_reads_what_the_recogniser_gives_it():
     model = load_model()
     assert model is not None, "speech_classifier_weights.py is missing: python -m bench.speech_tuning --write"
-    assert model.weights.shape == (FEATURES + 3 * NONE, len(CLASSES))
+    assert model.mean.shape == (FEATURES + 3 * NONE,)
+    assert model.probabilities(np.zeros(FEATURES + 3 * NONE)).shape == (1, len(CLASSES))
     assert speech_classifier.CLASSES[NONE] is None
 
 
