@@ -79,18 +79,18 @@ def place_joints(trial: Trial, body: Topology, options: CalibrationOptions) -> t
 
 def joints_of_tree(frag: np.ndarray, segments: list[Segment], edges: list[Edge], reference: int,
                    start: Estimates | None = None) -> Estimates:
-    """Every joint of the tree (`estimate_all_joints`); those no rigid closed form vouches for (`trusted`) placed
-    again by one rigid skeleton fitted to every frame (`skeleton_fit`), all of them when no segment has three
-    markers.
+    """Every joint of the tree: pair by pair (`estimate_all_joints`) where some segment has three markers, else
+    by one rigid skeleton fitted to every frame (`skeleton_fit`).
 
     A joint is a point of both its segments, so two markers and the joint fix a segment; but pair by pair, between
     two segments of two markers each, nothing holds the joint except four distances, and formula 3.4's minimum
     wanders along their valleys (measured on `sparse_120hz` tuning seed 3101 with its true tree: joints 52 mm off
-    the truth at the median, 255 mm at p95; after the skeleton fit 3.1 and 7.8 mm). A joint a closed form placed
-    well is kept as it was: the fit sees each track whole, and a track linked to two markers across a gap (which
-    the closed forms see in pieces) pulls it off. ``reference``: the T-pose frame, the shape's pose. ``start``:
-    fitted joints of a tree fitted before (another tree, or these segments before some fragments moved), where no
-    segment has three markers: the joints the trees share start the fit from them."""
+    the truth at the median, 255 mm at p95; after the skeleton fit 3.1 and 7.8 mm). Where some segment has three
+    markers the pair-by-pair joints stay: placing their untrusted joints by the fit too lowered Plug-in Gait's
+    errors (296-597 mm² to 63-302 on `plugin_gait_120hz`) but let a skeleton whose clusters were impure pass the
+    scoring (`plugin_gait_100hz_steps`, a report seed): the poor joint was all that refused it. ``reference``: the
+    T-pose frame, the shape's pose. ``start``: fitted joints of a tree fitted before (another tree, or these
+    segments before some fragments moved): the joints the trees share start the fit from them."""
     if all(len(seg) < 3 for seg in segments):
         # No pose to place any joint in pair by pair, and formula 3.4's minimum is no better a start for the fit
         # than the point between the two segments' markers (measured on `sparse_120hz` 3101: joints 3.0 / 10.2 mm
@@ -99,12 +99,7 @@ def joints_of_tree(frag: np.ndarray, segments: list[Segment], edges: list[Edge],
                  and estimate_of(start, *e).initialiser == SKELETON_FIT else between(frag, segments, *e)
                  for e in edges}
         return fitted_joints(frag, segments, edges, first, reference)
-    estimates = estimate_all_joints(frag, segments, edges)
-    if all(trusted(e) for e in estimates.values()) or \
-            any(not np.isfinite(e.centres_mm[:, 0]).any() for e in estimates.values()):
-        return estimates            # every joint rigid in a posed segment already, or one never placed at all
-    fitted = fitted_joints(frag, segments, edges, estimates, reference)
-    return {e: estimates[e] if trusted(estimates[e]) else fitted[e] for e in edges}
+    return estimate_all_joints(frag, segments, edges)
 
 
 def between(frag: np.ndarray, segments: list[Segment], a: int, b: int) -> JointEstimate:
