@@ -22,7 +22,8 @@ from mocap.calibrate.joint_tree import (
     neighbours,
     segment_track,
 )
-from mocap.calibrate.naming import Naming, name_segments
+from mocap.calibrate.marker_sets import robust_sd_mm
+from mocap.calibrate.naming import Naming, name_segments, spoken
 from mocap.calibrate.noise import Trial
 from mocap.calibrate.outcome import CalibrationOptions
 from mocap.horn import align
@@ -52,19 +53,51 @@ def name_bones(trial: Trial, mended: Mended, edges: list[Edge],
     if naming.template is None:
         unnamed = (f"the {len(segments)} segments found do not form a body the game knows (full body 15, upper "
                    "body 8 or 9, one arm 4), so no bone can be named")
-        reading = naming.describe()
+        reading = naming.describe(joined_spread_mm(trial, segments, naming), trial.rigid_mm)
         info.lacked_motion = naming.lacking()
         if options.allow_unnamed:
             info.warnings.append(f"{unnamed}; bones are numbered" + (f"; {reading}" if reading else ""))
         elif reading:
-            what = ("repeat the gym motion moving each of those joints through its range on its own, with every "
-                    "marker in view") if info.lacked_motion else "keep every marker in view and repeat the gym motion"
-            info.problems.append(f"{unnamed}; {reading}; {what}")
+            # The specific parts first, for the therapist who has to act on them; a body read with parts joined
+            # or missing stays refused, for the game drives its avatar and its reach and gait measures from
+            # every joint centre of a template (`mocap.poi.JOINT_POIS`: the wrist is the hand's own joint).
+            what = (f"move {_spoken_list([spoken(j) for j in info.lacked_motion])} through "
+                    f"{'its' if len(info.lacked_motion) == 1 else 'their'} range on "
+                    f"{'its' if len(info.lacked_motion) == 1 else 'their'} own, with every marker in view, and "
+                    "calibrate again") if info.lacked_motion else \
+                "keep every marker in view and repeat the gym motion"
+            info.problems.append(f"{reading}; {what} ({unnamed})")
         else:
             info.problems.append(f"{unnamed}: a part split in two by an occlusion, or two parts that moved as one, "
                                  "is the usual cause; keep every marker in view and repeat the gym motion moving "
                                  "each joint on its own")
     return naming, info
+
+
+def joined_spread_mm(trial: Trial, segments: list[Segment], naming: Naming) -> dict[int, float]:
+    """For each segment the nearest reading says holds several bones: how much its markers' distances to each
+    other varied over the trial (the largest robust spread, `marker_sets.robust_sd_mm`, of the pairs seen together
+    for a second or more), the motion the calibration measured across the joints inside it."""
+    out = {}
+    for u, bones in naming.held.items():
+        if len(bones) < 2:
+            continue
+        track = segment_track(trial.frag_mm, segments[u])
+        shared, spread = robust_sd_mm(track, track)
+        together = (shared >= max(1, int(trial.rate_hz))) & np.isfinite(spread) & ~np.eye(len(spread), dtype=bool)
+        if together.any():
+            out[u] = float(np.max(spread[together]))
+    return out
+
+
+def _spoken_list(words: list[str]) -> str:
+    """``["the waist", "the left wrist"]`` -> ``the waist and the left wrist``.
+
+    >>> _spoken_list(["waist", "left wrist", "right wrist"])
+    'the waist, the left wrist and the right wrist'
+    """
+    said = [f"the {w}" for w in words]
+    return said[0] if len(said) == 1 else ", ".join(said[:-1]) + " and " + said[-1]
 
 
 # The legs point the same way in the T-pose and are told apart only by where their joints lie: they are checked
@@ -115,13 +148,19 @@ def name_tree(frag: np.ndarray, segments: list[Segment], edges: list[Edge], esti
     def joint_at(a: int, b: int) -> np.ndarray:
         return tpose[(a, b)] if (a, b) in tpose else tpose[(b, a)]
 
-    def distal_point(u: int) -> np.ndarray:
+    def end_markers(u: int) -> np.ndarray:
+        """Segment u's markers in the frame nearest the T-pose that shows any of them."""
         track = segment_track(frag, segments[u])
-        valid = np.flatnonzero(np.isfinite(track[:, :, 0]).any(axis=1))
-        return np.nanmean(track[valid[np.argmin(np.abs(valid - reference))]], axis=0)
+        seen = np.isfinite(track[:, :, 0])
+        valid = np.flatnonzero(seen.any(axis=1))
+        frame = valid[np.argmin(np.abs(valid - reference))]
+        return track[frame][seen[frame]]
+
+    def distal_point(u: int) -> np.ndarray:
+        return end_markers(u).mean(axis=0)
 
     return name_segments(edges, len(segments), joint_at, distal_point, np.array(options.up, float),
-                         np.array(options.facing, float))
+                         np.array(options.facing, float), end_markers)
 
 
 def joints_in_tpose(frag: np.ndarray, segments: list[Segment], edges: list[Edge], estimates: Estimates,

@@ -12,7 +12,7 @@ heading unique, and without them the ``facing`` hint (where the patient faces th
 """
 from __future__ import annotations
 
-from collections.abc import Callable
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -55,6 +55,14 @@ BONE_LENGTH = {"lower_torso": 0.11, "upper_arm_l": 0.186, "forearm_l": 0.146, "u
                "forearm_r": 0.146, "thigh_l": 0.245, "shank_l": 0.246, "thigh_r": 0.245, "shank_r": 0.246}
 LENGTH_COST = 0.5    # a bone this far off its length costs this much in full ...
 LENGTH_RATIO = 1.5   # ... once 1.5 times (or two thirds of) what the height says
+# An end segment has no distal joint to measure its length by, but its markers say how far it reaches from its
+# proximal joint: a row of bones that ends above a joint of the template (a forearm, the hand not found) holds
+# nothing beyond that joint, and one that ends in a last bone (forearm and hand) has markers beyond the joint above
+# it. A reach on the wrong side of that joint is weighed on the length's scale (LENGTH_COST, LENGTH_RATIO): it is
+# what tells a hand joined to its forearm from a hand no segment holds, which point the same way. Nor does any
+# marker lie past the far end of the row's last bone (the fingertips, the toes, the top of the head: Winter 2009's
+# hand, foot and neck-to-vertex lengths as fractions of height), which tells a forearm and hand from a hand alone.
+END_LENGTH = {"hand_l": 0.108, "hand_r": 0.108, "foot_l": 0.152, "foot_r": 0.152, "head": 0.182}
 _NEVER = 1e5         # the price of a departure an exact reading may not make
 _IMPOSSIBLE = 1e12   # an assignment that cannot be
 JOINT_OF = {segment: joint for joint, segment in JOINT_POIS.items()}   # a bone -> the joint at its proximal end
@@ -106,23 +114,31 @@ class Naming:
         joints = self.still_joints + [JOINT_OF[bone] for bone in self.missing if template[bone][0] in found]
         return sorted(joints, key=list(JOINT_POIS).index)          # head to foot, as a therapist reads a body
 
-    def describe(self) -> str:
-        """What the nearest reading says, for a refusal (empty when there is none worth telling).
+    def describe(self, spread_mm: Mapping[int, float] | None = None, rigid_mm: float | None = None) -> str:
+        """What the nearest reading says, for a refusal (empty when there is none worth telling): each part that
+        could not be told from its neighbour and the joint between them that has to move, each part no segment
+        holds, each segment that holds no bone. ``spread_mm`` (per segment: how much its markers' distances varied,
+        as the calibration measured it) and ``rigid_mm`` (the spread under which markers count as one rigid part)
+        say how little a joint inside a segment moved.
 
         >>> Naming(None, ["segment_1", "segment_2", "segment_3"], 0, 3.0, "none", "one_arm",
-        ...        {0: ("upper_torso",), 1: ("upper_arm_l", "forearm_l")}, [], ["hand_l"], [-1, 0, 1]).describe()
-        'read as one arm: the left elbow lacked motion (the left upper arm and forearm moved as one); no segment \
-holds the left hand (the left wrist lacked motion, or the hand carried no markers)'
+        ...        {0: ("upper_torso",), 1: ("upper_arm_l", "forearm_l")}, [], ["hand_l"], [-1, 0, 1]).describe(
+        ...        {1: 0.84}, 1.5)
+        'read as one arm: the left forearm could not be told from the upper arm: the left elbow barely moved (the \
+distances between the markers of both varied by 0.8 mm at most; the calibration tells parts apart from 1.5 mm); \
+no segment holds the left hand (the left wrist barely moved, or the hand carried too few markers in view)'
         """
         if not self.credible or self.nearest is None:
             return ""
+        spread_mm = spread_mm or {}
         parts = []
-        still = [(JOINT_OF[bone], bones) for bones in self.held.values() for bone in bones[1:]]
-        if len(still) == 1:
-            parts.append(f"the {spoken(still[0][0])} lacked motion (the {_spoken_bones(still[0][1])} moved as one)")
-        elif still:
-            parts.append("these joints lacked motion: " + ", ".join(
-                f"the {spoken(joint)} (the {_spoken_bones(bones)} moved as one)" for joint, bones in still))
+        for u, bones in self.held.items():
+            for above, bone in zip(bones, bones[1:], strict=False):
+                measured = (f" (the distances between the markers of both varied by {spread_mm[u]:.1f} mm at "
+                            f"most; the calibration tells parts apart from {rigid_mm:.1f} mm)"
+                            ) if u in spread_mm and rigid_mm else ""
+                parts.append(f"the {spoken(bone)} could not be told from the {spoken(above, sided=False)}: the "
+                             f"{spoken(JOINT_OF[bone])} barely moved{measured}")
         for u in self.extra:
             up = self.parents[u] if u < len(self.parents) else -1
             where = f" beside the {spoken(self.held[up][-1])}" if up in self.held else ""
@@ -132,8 +148,8 @@ holds the left hand (the left wrist lacked motion, or the hand carried no marker
         template = MATCHABLE[self.nearest]
         for bone in self.missing:
             if template[bone][0] in found:
-                parts.append(f"no segment holds the {spoken(bone)} (the {spoken(JOINT_OF[bone])} lacked motion, "
-                             f"or the {spoken(bone, sided=False)} carried no markers)")
+                parts.append(f"no segment holds the {spoken(bone)} (the {spoken(JOINT_OF[bone])} barely moved, "
+                             f"or the {spoken(bone, sided=False)} carried too few markers in view)")
             else:
                 parts.append(f"no segment holds the {spoken(bone)}")
         return f"read as {spoken(self.nearest.replace('_pelvis', ''))}: " + "; ".join(parts)
@@ -143,12 +159,6 @@ def spoken(name: str, sided: bool = True) -> str:
     """``upper_arm_l`` -> ``left upper arm``, for messages a therapist reads."""
     base, side = (name[:-2], {"_l": "left ", "_r": "right "}[name[-2:]]) if name.endswith(("_l", "_r")) else (name, "")
     return (side if sided else "") + base.replace("_", " ")
-
-
-def _spoken_bones(bones: tuple[str, ...]) -> str:
-    """``("thigh_l", "shank_l")`` -> ``left thigh and shank``."""
-    words = [spoken(bones[0])] + [spoken(b, sided=False) for b in bones[1:]]
-    return ", ".join(words[:-1]) + " and " + words[-1]
 
 
 def _children(template: dict) -> dict[str | None, list[str]]:
@@ -168,17 +178,20 @@ def _rows(children: dict, bone: str, longest: int) -> list[tuple[str, ...]]:
 
 
 def name_segments(edges: list[tuple[int, int]], count: int, joint_at: Callable[[int, int], np.ndarray],
-                  distal_point: Callable[[int], np.ndarray], up: np.ndarray, facing: np.ndarray) -> Naming:
+                  distal_point: Callable[[int], np.ndarray], up: np.ndarray, facing: np.ndarray,
+                  end_markers: Callable[[int], np.ndarray] | None = None) -> Naming:
     """Name ``count`` segments connected by ``edges``.
 
     ``joint_at(a, b)`` gives the T-pose position of the joint between two segments, ``distal_point(u)`` the
-    centroid of an end segment's markers. A tree that matches a template only with segments holding several bones,
-    segments holding none or bones missing gets no names, but its nearest reading (see `Naming`). A tree shaped
-    like a template is only ever read exactly: a bone's T-pose direction is measured too loosely to prefer
-    departures to it. The nearest reading is made twice: the first gives the subject's height, by which the second
-    also weighs bone lengths, since the directions alone cannot tell a still elbow from a still wrist.
+    centroid of an end segment's markers, ``end_markers(u)`` (optional) those markers, (n, 3), in the T-pose: how
+    far they reach tells an end segment holding two bones from one whose last bone is missing. A tree that matches
+    a template only with segments holding several bones, segments holding none or bones missing gets no names, but
+    its nearest reading (see `Naming`). A tree shaped like a template is only ever read exactly: a bone's T-pose
+    direction is measured too loosely to prefer departures to it. The nearest reading is made twice: the first
+    gives the subject's height, by which the second also weighs bone lengths (and end segments' reach), since the
+    directions alone cannot tell a still elbow from a still wrist, nor a still wrist from a hand not found.
     """
-    tree = _Tree(edges, count, joint_at, distal_point, up, facing)
+    tree = _Tree(edges, count, joint_at, distal_point, up, facing, end_markers)
     # An exact reading exists only for a tree shaped like a template: for any other the search is skipped.
     if canonical(edges, count) in _SHAPES:
         exact = tree.read(None, departures=False)
@@ -193,7 +206,8 @@ class _Tree:
     """The calibrated tree, its joints in the T-pose, and its readings against the templates."""
 
     def __init__(self, edges: list[tuple[int, int]], count: int, joint_at: Callable[[int, int], np.ndarray],
-                 distal_point: Callable[[int], np.ndarray], up: np.ndarray, facing: np.ndarray) -> None:
+                 distal_point: Callable[[int], np.ndarray], up: np.ndarray, facing: np.ndarray,
+                 end_markers: Callable[[int], np.ndarray] | None = None) -> None:
         self.count = count
         self.neighbours: dict[int, list[int]] = {u: [] for u in range(count)}
         for a, b in edges:
@@ -205,6 +219,8 @@ class _Tree:
         self.joints = {(a, b): np.asarray(joint_at(a, b), float) for a, b in edges}
         self.joints.update({(b, a): p for (a, b), p in list(self.joints.items())})
         self.distal = {u: np.asarray(distal_point(u), float) for u in range(count) if len(self.neighbours[u]) <= 1}
+        self.end_markers = {u: np.asarray(end_markers(u), float).reshape(-1, 3) for u in self.distal} \
+            if end_markers is not None else {}
         # Left and right legs point the same way in the T-pose: only which side of the body their joints are on
         # tells them apart, measured from the body's middle (the mean of all joints).
         self.middle = np.mean([self.joints[e] for e in edges], axis=0) if edges else np.zeros(3)
@@ -312,7 +328,37 @@ class _Heading:
             expected = height_mm * sum(BONE_LENGTH[b] for b in held)
             off = abs(np.log(norm / expected)) if norm > 1e-9 else np.inf
             cost += LENGTH_COST * float(min(1.0, off / np.log(LENGTH_RATIO)))
+        elif height_mm and not kids_u and in_a_row:
+            cost += self._reach_cost(u, parent, held, height_mm)
         return cost
+
+    def _reach_cost(self, u: int, parent: int, held: tuple[str, ...], height_mm: float) -> float:
+        """An end segment's markers against the joint that closes its row of bones (see END_LENGTH's note):
+        beyond it when the row ends above a joint; short of it, or past the last bone's far end, when the row ends
+        in a last bone."""
+        last_has_children = bool(self.children.get(held[-1]))
+        measured = held if last_has_children else held[:-1]
+        if not all(b in BONE_LENGTH for b in measured):
+            return 0.0
+        reach = self._reach_mm(u, parent)
+        if reach is None:
+            return 0.0
+        joint_mm = height_mm * sum(BONE_LENGTH[b] for b in measured)
+        if last_has_children:
+            off = np.log(reach / joint_mm)
+        else:
+            short = np.log(joint_mm / reach) if measured else 0.0
+            past = np.log(reach / (joint_mm + height_mm * END_LENGTH[held[-1]])) if held[-1] in END_LENGTH else 0.0
+            off = max(short, past)
+        return LENGTH_COST * float(min(1.0, max(0.0, off) / np.log(LENGTH_RATIO)))
+
+    def _reach_mm(self, u: int, parent: int) -> float | None:
+        """How far end segment u's farthest marker lies from its proximal joint in the T-pose (None: unknown)."""
+        markers = self.tree.end_markers.get(u)
+        if markers is None or not len(markers):
+            return None
+        reach = float(np.max(np.linalg.norm(markers - self.tree.joints[(parent, u)], axis=1)))
+        return reach if reach > 1e-9 else None
 
     def _geometry(self, u: int, parent: int, kids_u: list[int]) -> tuple[np.ndarray, float, float]:
         """Segment u seen from ``parent`` in this heading's body frame: its unit direction from the proximal joint

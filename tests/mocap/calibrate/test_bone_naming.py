@@ -56,3 +56,24 @@ def test_legs_named_against_the_arms_are_caught_whichever_way_the_subject_faces(
     assert legs_cross_arms(BODY, EDGES, crossed, 8) == 1.0
     # Without legs (an upper body) there is nothing to check.
     assert legs_cross_arms(BODY[:3], EDGES[:2], shoulders, 8) is None
+
+
+def test_the_spread_of_a_segment_holding_two_bones_is_what_its_markers_measured():
+    # Three markers, the third turning slightly about a joint between it and the other two: the spread reported
+    # for the joined segment is that pair's, and a segment holding one bone gets none.
+    from mocap.calibrate.bone_naming import joined_spread_mm
+    from mocap.calibrate.naming import Naming
+    from mocap.calibrate.noise import Trial
+    frames = 240
+    angle = np.deg2rad(3.0) * np.sin(np.linspace(0, 4 * np.pi, frames))
+    frag = np.zeros((frames, 4, 3))
+    frag[:, 1] = [100.0, 0.0, 0.0]
+    frag[:, 2] = np.stack([100 + 80 * np.cos(angle), 80 * np.sin(angle), np.zeros(frames)], axis=1)
+    frag[:, 3] = [0.0, 300.0, 0.0]
+    trial = Trial(frag, 60.0, [0, 1, 2, 3], {}, 0.2, 1.0, 300, 0, False)
+    naming = Naming(None, ["segment_1", "segment_2"], 1, 1.0, "none", "one_arm",
+                    {0: ("forearm_l", "hand_l"), 1: ("upper_arm_l",)}, [], [], [1, -1])
+    spread = joined_spread_mm(trial, [[[0], [1], [2]], [[3]]], naming)
+    assert list(spread) == [0]
+    swing_mm = np.ptp(np.linalg.norm(frag[:, 2] - frag[:, 0], axis=1))
+    assert 0.1 * swing_mm < spread[0] < swing_mm

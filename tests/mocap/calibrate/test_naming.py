@@ -12,14 +12,17 @@ def trial():
     return simulate_trial(seed=3, seconds=2.0)
 
 
-def _name(trial, still: tuple[str, ...] = (), blade_on: str | None = None):
+def _name(trial, still: tuple[str, ...] = (), blade_on: str | None = None, reach: bool = False,
+          unmarked: tuple[str, ...] = ()):
     """Name the true T-pose tree of ``trial`` as calibration would see it when the proximal joints of the bones
     in ``still`` (simulator names: ``shank_l`` for the left knee) never moved, so each bone is one segment with
-    its parent; ``blade_on`` puts a segment holding no bone (a shoulder blade) above that bone."""
+    its parent; ``blade_on`` puts a segment holding no bone (a shoulder blade) above that bone; ``reach`` hands the
+    naming each end segment's markers; the bones in ``unmarked`` carried no markers, so no segment holds them."""
     body = trial.body
     parent = body.parent_index()
     centres, markers = trial.joint_centres_mm[0], trial.markers_mm[0]
     top = list(range(len(parent)))
+    gone = {body.index(b) for b in unmarked}
 
     def find(k: int) -> int:
         while top[k] != k:
@@ -27,16 +30,16 @@ def _name(trial, still: tuple[str, ...] = (), blade_on: str | None = None):
         return k
     for bone in still:
         top[body.index(bone)] = find(parent[body.index(bone)])
-    groups = sorted({find(k) for k in range(len(parent))})
+    groups = sorted({find(k) for k in range(len(parent)) if k not in gone})
     node = {g: n for n, g in enumerate(groups)}
     joints = {}
     for child, p in enumerate(parent):
-        if p >= 0 and find(child) != find(p):
+        if p >= 0 and child not in gone and find(child) != find(p):
             joints[(node[find(p)], node[find(child)])] = centres[child]
     count = len(groups)
-    distal = {node[g]: np.nanmean(markers[np.isin(trial.layout.segment_index,
-                                                  [k for k in range(len(parent)) if find(k) == g])], axis=0)
-              for g in groups}
+    on = {node[g]: markers[np.isin(trial.layout.segment_index,
+                                   [k for k in range(len(parent)) if find(k) == g and k not in gone])] for g in groups}
+    distal = {u: np.nanmean(points, axis=0) for u, points in on.items()}
     if blade_on:
         arm = node[find(body.index(blade_on))]
         (torso, _), shoulder = next(((e, c) for e, c in joints.items() if e[1] == arm))
@@ -44,11 +47,12 @@ def _name(trial, still: tuple[str, ...] = (), blade_on: str | None = None):
         joints[(torso, count)] = shoulder + np.array([0.0, 0.0, -60.0])
         joints[(count, arm)] = shoulder
         distal[count] = shoulder
+        on[count] = shoulder[None]
         count += 1
     joints.update({(b, a): c for (a, b), c in list(joints.items())})
     edges = [e for e in joints if e[0] < e[1]]
     return name_segments(edges, count, lambda a, b: joints[(a, b)], lambda u: distal[u], np.array([0, 0, 1.0]),
-                         np.array([1.0, 0, 0]))
+                         np.array([1.0, 0, 0]), (lambda u: on[u]) if reach else None)
 
 
 def test_a_tree_shaped_like_the_body_is_named_exactly_and_has_nothing_to_tell(trial):
@@ -73,7 +77,29 @@ def test_the_length_of_a_bone_tells_a_still_elbow_from_a_still_wrist(trial):
     # Both leave an arm of two segments, pointing the same way: only the upper one's length differs.
     elbow, wrist = _name(trial, ("forearm_l",)), _name(trial, ("hand_l",))
     assert elbow.lacking() == ["elbow_l"] and wrist.lacking() == ["wrist_l"]
-    assert "the left elbow lacked motion (the left upper arm and forearm moved as one)" in elbow.describe()
+    assert "the left forearm could not be told from the upper arm: the left elbow barely moved" in elbow.describe()
+
+
+@pytest.mark.parametrize("side", ["l", "r"])
+def test_how_far_an_end_segment_reaches_tells_a_hand_joined_to_its_forearm_from_a_hand_not_found(trial, side):
+    # Both leave the arm ending in one segment pointing the same way: only the markers past the wrist differ.
+    joined = _name(trial, (f"hand_{side}",), reach=True)
+    assert (f"forearm_{side}", f"hand_{side}") in joined.held.values() and joined.missing == []
+    assert f"the {'left' if side == 'l' else 'right'} hand could not be told from the forearm" in joined.describe()
+    unmarked = _name(trial, unmarked=(f"hand_{side}",), reach=True)
+    assert unmarked.missing == [f"hand_{side}"] and (f"forearm_{side}",) in unmarked.held.values()
+    assert unmarked.lacking() == [f"wrist_{side}"]          # it may have lacked motion, or carried no markers
+
+
+@pytest.mark.parametrize("still", [("hand_l", "upper_torso"), ("foot_r",), ("hand_l", "hand_r")])
+def test_the_reach_of_end_segments_leaves_every_joined_reading_right(trial, still):
+    naming = _name(trial, still, reach=True)
+    assert naming.missing == [] and naming.extra == []
+    joined = {bones for bones in naming.held.values() if len(bones) > 1}
+    simulator_to_template = {"upper_torso": ("upper_torso", "lower_torso")}
+    expected = {simulator_to_template.get(b, (trial.body.segments[trial.body.parent_index()[trial.body.index(b)]].name,
+                                              b)) for b in still}
+    assert {tuple(sorted(b)) for b in joined} == {tuple(sorted(b)) for b in expected}
 
 
 def test_a_segment_holding_no_bone_is_told_apart_from_a_still_joint(trial):

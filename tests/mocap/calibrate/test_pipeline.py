@@ -84,8 +84,9 @@ def test_joints_the_patient_kept_still_are_named_in_the_refusal():
     assert not result.ok
     assert sorted(result.summary()["lacked_motion"]) == ["elbow_r", "knee_l"]
     told = " ".join(result.problems)
-    assert "the left knee (the left thigh and shank moved as one)" in told
-    assert "the right elbow (the right upper arm and forearm moved as one)" in told
+    assert "the left shank could not be told from the thigh: the left knee barely moved" in told
+    assert "the right forearm could not be told from the upper arm: the right elbow barely moved" in told
+    assert "move the right elbow and the left knee through their range on their own" in told
 
 
 def test_a_short_trial_and_too_few_markers_are_refused():
