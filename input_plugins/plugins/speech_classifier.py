@@ -74,14 +74,10 @@ class LogisticModel:
         as much as any other however many examples it has (the tuning set holds far more words that are
         no command than commands)."""
         from scipy.optimize import minimize
-        x = np.asarray(x, dtype=np.float64)
         labels = np.asarray(labels, dtype=int)
-        mean, scale = x.mean(axis=0), x.std(axis=0) + 1e-6
-        z = (x - mean) / scale
+        mean, scale, z, onehot, weight = _training_set(x, labels)
         n, d = z.shape
         k = len(CLASSES)
-        onehot = np.eye(k)[labels]
-        weight = _class_weights(labels)
 
         def loss(theta: np.ndarray) -> tuple[float, np.ndarray]:
             w, b = theta[:d * k].reshape(d, k), theta[d * k:]
@@ -108,6 +104,14 @@ class LogisticModel:
                 f"WEIGHTS = {_rows(self.weights)}\nBIAS = {_rows(self.bias)}\n")
 
 
+def _training_set(x: np.ndarray, labels: np.ndarray) -> tuple[np.ndarray, ...]:
+    """What both models fit on: the features' mean and scale, the standardised features, the labels one-hot and
+    each example's class weight."""
+    x = np.asarray(x, dtype=np.float64)
+    mean, scale = x.mean(axis=0), x.std(axis=0) + 1e-6
+    return mean, scale, (x - mean) / scale, np.eye(len(CLASSES))[labels], _class_weights(labels)
+
+
 def _class_weights(labels: np.ndarray) -> np.ndarray:
     """Each example's weight so that every class weighs as much as any other however many examples it has
     (the tuning set holds far more words that are no command than commands)."""
@@ -132,14 +136,10 @@ class NeuralModel:
         """Maximum likelihood with an L2 ``penalty`` on both layers' weights (scipy's L-BFGS from a
         random start drawn with ``seed``), each class weighing as much as any other."""
         from scipy.optimize import minimize
-        x = np.asarray(x, dtype=np.float64)
         labels = np.asarray(labels, dtype=int)
-        mean, scale = x.mean(axis=0), x.std(axis=0) + 1e-6
-        z = (x - mean) / scale
+        mean, scale, z, onehot, weight = _training_set(x, labels)
         n, d = z.shape
         k = len(CLASSES)
-        onehot = np.eye(k)[labels]
-        weight = _class_weights(labels)
         shapes = [(d, hidden), (hidden,), (hidden, k), (k,)]
         cuts = np.cumsum([math.prod(shape) for shape in shapes])[:-1]
 
