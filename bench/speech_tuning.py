@@ -11,17 +11,21 @@ a command from everything that is nearly it.
 
 The fit (``--write``) trains the classifier (``speech_classifier``: a logistic model over the sound and
 pocketsphinx's ratios) on every tuning utterance and its speed-perturbed copies (``PERTURBATIONS``),
-and sets each command's probability threshold on the probabilities of voices the model was *not*
-trained on (five folds, four voices held out in each): the threshold recognises the most of that
-command while giving at most its share of false commands (the issue's targets, 1 in 48 near-word and
-1 in 96 other utterances, as rates, shared out between the four words), then sits in the middle of the
-gap to the nearest rejected utterance so that a small shift in the voices does not flip a decision.
-The figures it stores (``TUNING``) are those held-out ones.
+and sets each command's probability threshold on out-of-fold probabilities: each utterance's from a
+model trained without its voice *and*, for a word that is no command, without its word (``fold_split``:
+five voice folds times five word groups, homophones and texts sharing a word in one group), as the
+benchmark's voices and near words are unheard. The threshold recognises the most of that command while
+giving at most its share of false commands (the issue's targets, 1 in 48 near-word and 1 in 96 other
+utterances, as rates, shared out between the four words), then sits in the middle of the gap to the
+nearest rejected utterance so that a small shift in the voices does not flip a decision. The figures
+it stores (``TUNING``) are those out-of-fold ones; ``--compare`` gives them for each model, and the
+model to bundle is the one that recognises the most commands there.
 
     python -m bench.speech_tuning            # the tuning set's figures with the bundled model (JSON; in-sample)
     python -m bench.speech_tuning --write    # refit, write speech_classifier_weights.py and speech_thresholds.py
     python -m bench.speech_tuning --write --cache /tmp/speech-decodes   # keep the decodes for the next fit
     python -m bench.speech_tuning --write --model neural   # the network instead (not the bundled one)
+    python -m bench.speech_tuning --compare --cache /tmp/speech-decodes  # each model's held-out figures, the choice
 """
 from __future__ import annotations
 
@@ -42,6 +46,7 @@ from input_plugins.plugins.speech_classifier import (
     NONE,
     Classifier,
     LogisticModel,
+    MeanModel,
     NeuralModel,
     verdict_features,
 )
@@ -69,9 +74,30 @@ NEIGHBOURS = ["cleft", "deft", "heft", "laughed", "leapt", "lent", "lefty",
 # ("mow" alone had one; added after the first fit of the cepstrum's edge frames heard the benchmark's
 # "no" as "go"). Last in the list, so that the other cases keep their noise and seeds.
 NASAL = ["note", "nose", "known", "moan", "nope"]
+# The dictionary's words one more phone edit away (speech_recogniser.near_pronunciations' one-edit words
+# not above, and common words two edits from a command): the "none" class of a fit on the hand-chosen
+# near words alone had heard few sounds near a command but those, so a near word it had never heard
+# (the benchmark's are all of that kind) was as likely to pass as not. Last in the lists, as NASAL.
+FAR = ["ripe", "rife", "riot", "rye", "writ", "wrought", "goad", "goer", "leafed", "ow", "rile", "rhine", "ergo",
+       "felt", "gift", "soft", "raft", "lost", "west", "best", "lend", "wide", "wine", "wife", "knife", "try",
+       "pride", "fry", "ice", "lied", "stuff", "stack", "stall", "sock", "stamp", "strap", "steam", "cop", "pop",
+       "mop", "hop", "chop", "stab", "start", "stay", "slip", "sleep", "gold", "ghost", "home", "phone", "snow",
+       "blow", "slow", "bowl", "coal", "hole", "bone", "zone", "road", "boat", "coat", "code", "oak", "own",
+       "grown"]
+# Short everyday words that are no command (OTHER's sentences are mostly longer than a command and never
+# decoded), and short phrases with a command inside other words, which must not give it.
+SHORT = ["wait", "help", "yeah", "sorry", "again", "ready", "fine", "good", "cool", "sure", "done", "next", "back",
+         "up", "down", "hi", "bye", "what", "why", "ouch", "wow", "alright", "eight", "ten", "apple", "table",
+         "walk", "look", "here", "jump"]
+PHRASES = ["go ahead", "go away", "right away", "stop there", "keep going", "go faster", "move right",
+           "that's right", "I left my keys", "don't go", "stop playing", "go back", "all right then",
+           "left and right", "we stopped"]
 OTHER = ["turn left please", "I want to go home", "don't stop me now", "the right answer", "thank you",
          "good morning", "what time is it", "I am tired", "seven", "water", "okay", "maybe later", "coffee",
          "where are we", "four five six"]
+NEAR_WORDS = NEAR + NEIGHBOURS + NASAL + FAR
+# Every text, in the order that gives each its noise, gain and seed: new ones go at the end.
+TEXTS = list(COMMANDS) + NEAR + OTHER + NEIGHBOURS + NASAL + FAR + SHORT + PHRASES
 NOISE_RMS = (30.0, 80.0)
 GAINS = (1.0, 0.5)
 # The issue's targets as rates (at most 1 false command in 48 near-word and in 96 other utterances),
@@ -79,6 +105,12 @@ GAINS = (1.0, 0.5)
 MAX_FALSE_NEAR_RATE = 1 / 48
 MAX_FALSE_OTHER_RATE = 1 / 96
 FOLDS = 5                       # voices held out four at a time
+# The words that are no command, held out a fifth at a time with each voice fold (fold_split): the
+# benchmark's near words and sentences are words the classifier never heard, so the held-out figures
+# the thresholds are set on must be of words the fold's model never heard. With voices alone held out,
+# every held-out near word had been trained on in other voices, and the figures rewarded a model for
+# remembering words (the network's 178 of 240 commands there gave 3/48 and 4/96 false on the benchmark).
+WORD_GROUPS = 5
 # Speed perturbations of the training audio (resampling ratios): 8 % faster and higher, 8 % slower and
 # lower. On the tuning set's held-out voices they doubled the "go"s recognised within the same budget.
 PERTURBATIONS = ((12, 13), (13, 12))
@@ -88,10 +120,16 @@ PERTURBATIONS = ((12, 13), (13, 12))
 # logistic model's 143, within the same false-command budget; on the benchmark it recognised every command
 # 11 times in 12 but gave 3 false commands in the 48 near words and 4 in the 96 others (the logistic
 # model: 1 and 0), so it is not the bundled one.
+MODEL_SETTINGS: dict[str, dict[str, float]] = {"logistic": {"penalty": 10.0}, "neural": {"hidden": 32, "penalty": 3.0}}
 MODELS: dict[str, Callable[[np.ndarray, np.ndarray], Classifier]] = {
-    "logistic": lambda x, labels: LogisticModel.fit(x, labels, penalty=10.0),
-    "neural": lambda x, labels: NeuralModel.fit(x, labels, hidden=32, penalty=3.0),
+    "logistic": lambda x, labels: LogisticModel.fit(x, labels, **MODEL_SETTINGS["logistic"]),
+    "neural": lambda x, labels: NeuralModel.fit(x, labels, hidden=int(MODEL_SETTINGS["neural"]["hidden"]),
+                                                penalty=MODEL_SETTINGS["neural"]["penalty"]),
 }
+# Fixed combinations the choice may also make (compare): the mean of the two models' probabilities. Its
+# held-out probabilities are the mean of theirs (the same folds, fits that start from fixed seeds).
+COMBINATIONS: dict[str, tuple[str, ...]] = {"mean": ("logistic", "neural")}
+MODELS["mean"] = lambda x, labels: MeanModel(tuple(MODELS[part](x, labels) for part in COMBINATIONS["mean"]))
 PLUGINS = Path(__file__).resolve().parents[1] / "input_plugins" / "plugins"
 THRESHOLDS_PY = PLUGINS / "speech_thresholds.py"
 WEIGHTS_PY = PLUGINS / "speech_classifier_weights.py"
@@ -109,7 +147,7 @@ class Case:
 
     @property
     def kind(self) -> str:
-        return "command" if self.text in COMMANDS else "near" if self.text in NEAR + NEIGHBOURS + NASAL else "other"
+        return "command" if self.text in COMMANDS else "near" if self.text in NEAR_WORDS else "other"
 
 
 def cases() -> list[Case]:
@@ -120,7 +158,7 @@ def cases() -> list[Case]:
         # those for the ten that vary them (other sexes, pitches and accents than theirs).
         for rate in RATES[1 - v % 2::2][: 2 if v < 10 else 1]:
             r = RATES.index(rate)
-            for i, text in enumerate(list(COMMANDS) + NEAR + OTHER + NEIGHBOURS + NASAL):
+            for i, text in enumerate(TEXTS):
                 found.append(Case(text, voice, rate, NOISE_RMS[(i + rate) % 2], GAINS[(i // 2 + rate) % 2],
                                   seed=1000 + 7 * i + rate, pitch=PITCHES[(v + r) % len(PITCHES)]))
             for i, text in enumerate(COMMANDS):     # each command a second time, at another pitch and noise
@@ -249,16 +287,107 @@ def _fit(x: np.ndarray, perturbed: list[np.ndarray], labels: np.ndarray, kind: s
     return MODELS[kind](np.concatenate([x, *perturbed]), np.concatenate([labels] * (1 + len(perturbed))))
 
 
-def held_out_probabilities(records: list[dict], kind: str = "logistic") -> tuple[list[dict], np.ndarray]:
-    """Each utterance's class probabilities from a model trained without its voice (and those of its fold),
-    on the other voices' utterances and their perturbed copies; the held-out ones are scored as heard."""
-    kept, x, labels, voices = _table(records)
-    perturbed = perturbed_features(kept)
-    probabilities = np.zeros((len(kept), len(CLASSES)))
+def _pronunciations() -> dict[str, set[tuple[str, ...]]]:
+    """The bundled dictionary's pronunciations of each word (lower case, without the "(2)" of a variant)."""
+    from pocketsphinx import get_model_path
+    found: dict[str, set[tuple[str, ...]]] = {}
+    with open(get_model_path("en-us/cmudict-en-us.dict"), encoding="utf-8") as handle:
+        for line in handle:
+            parts = line.split("#")[0].split()
+            if len(parts) > 1:
+                found.setdefault(parts[0].split("(")[0].lower(), set()).add(tuple(parts[1:]))
+    return found
+
+
+def word_groups(texts: list[str] | np.ndarray) -> dict[str, int]:
+    """Each text that is no command, in one of :data:`WORD_GROUPS` groups for the cross-validation.
+
+    Texts that share a word that is no command ("good", "good morning") or a word's pronunciation
+    (homophones: "so" and "sew", "toe" and "tow") are in the same group, so that a held-out text is not
+    heard in training under another spelling or inside another sentence. The linked texts are dealt
+    out largest first, each to the group holding the fewest texts so far.
+
+    >>> groups = word_groups(["so", "sew", "good", "good morning", "left", "rat"])
+    >>> groups["so"] == groups["sew"], groups["good"] == groups["good morning"], "left" in groups
+    (True, True, False)
+    """
+    spoken = _pronunciations()
+    unique = list(dict.fromkeys(str(t) for t in texts if t not in COMMANDS))
+    parent = list(range(len(unique)))
+
+    def root(i: int) -> int:
+        while parent[i] != i:
+            parent[i] = parent[parent[i]]
+            i = parent[i]
+        return i
+
+    owner: dict[object, int] = {}
+    for i, text in enumerate(unique):
+        for word in text.lower().replace(",", " ").split():
+            if word in COMMANDS:
+                continue            # every fold trains on the commands
+            for key in [("word", word)] + [("phones", p) for p in spoken.get(word, ())]:
+                if key in owner:
+                    parent[root(i)] = root(owner[key])
+                else:
+                    owner[key] = i
+    linked: dict[int, list[str]] = {}
+    for i, text in enumerate(unique):
+        linked.setdefault(root(i), []).append(text)
+    sizes = [0] * WORD_GROUPS
+    groups: dict[str, int] = {}
+    for members in sorted(linked.values(), key=len, reverse=True):     # stable: the lists' order breaks ties
+        g = sizes.index(min(sizes))
+        sizes[g] += len(members)
+        groups.update((text, g) for text in members)
+    return groups
+
+
+def fold_split(texts: list[str] | np.ndarray, voices: list[str] | np.ndarray) -> list[tuple[np.ndarray, np.ndarray]]:
+    """The cross-validation's folds, as (trained, held) masks over utterances given by their texts and voices:
+    one fold for each pair of a voice fold (:data:`FOLDS`, ``VOICES[i]`` in fold ``i % FOLDS``) and a word
+    group (:func:`word_groups`). Held: the voice fold's utterances of that group's words, and a share of
+    its commands (every command record of the voice fold in exactly one word group's fold); trained: the
+    other voices' commands and their words outside that group. So a held-out near word is a word no
+    training utterance of its fold contained, said by a voice the fold never heard, as the benchmark's are.
+
+    >>> texts, voices = ["go", "mow", "seven"] * 5, [v for v in VOICES[:5] for _ in range(3)]
+    >>> splits = fold_split(texts, voices)
+    >>> len(splits) == FOLDS * WORD_GROUPS, int(sum(held.sum() for _, held in splits)) == len(texts)
+    (True, True)
+    """
+    unknown = sorted(set(map(str, voices)) - set(VOICES))
+    if unknown:
+        raise ValueError(f"speech tuning: voices {unknown} are not in bench/speech_tuning.py's VOICES")
+    texts, voices = np.asarray(texts), np.asarray(voices)
+    groups = word_groups(texts)
+    voice_fold = np.array([VOICES.index(str(v)) % FOLDS for v in voices])
+    command = np.isin(texts, list(COMMANDS))
+    group = np.array([groups.get(str(t), -1) for t in texts])
     for fold in range(FOLDS):
-        held = np.isin(voices, [v for i, v in enumerate(VOICES) if i % FOLDS == fold])
-        model = _fit(x[~held], [p[~held] for p in perturbed], labels[~held], kind)
-        probabilities[held] = model.probabilities(x[held])
+        mine = np.flatnonzero(command & (voice_fold == fold))
+        group[mine] = np.arange(len(mine)) % WORD_GROUPS
+    return [((voice_fold != fold) & (command | (group != g)), (voice_fold == fold) & (group == g))
+            for fold in range(FOLDS) for g in range(WORD_GROUPS)]
+
+
+def held_out_probabilities(records: list[dict], kind: str = "logistic",
+                           progress: bool = False) -> tuple[list[dict], np.ndarray]:
+    """Each utterance's class probabilities from a model trained without its voice (and those of its voice
+    fold) and, for a word that is no command, without its word (and those of its word group: :func:`fold_split`),
+    on the remaining utterances and their perturbed copies; the held-out ones are scored as heard."""
+    kept, x, labels, voices = _table(records)
+    texts = np.array([r["case"].text for r in kept])
+    perturbed = perturbed_features(kept)
+    probabilities = np.full((len(kept), len(CLASSES)), np.nan)
+    splits = fold_split(texts, voices)
+    if progress:
+        from tqdm import tqdm
+        splits = tqdm(splits, desc=f"speech tuning folds ({kind})", file=sys.stderr)
+    for trained, held in splits:
+        if held.any():
+            model = _fit(x[trained], [p[trained] for p in perturbed], labels[trained], kind)
+            probabilities[held] = model.probabilities(x[held])
     return kept, probabilities
 
 
@@ -347,9 +476,51 @@ def fit_thresholds(records: list[dict], probabilities: np.ndarray) -> dict[str, 
     return fitted
 
 
-def fit(records: list[dict], kind: str = "logistic") -> tuple[Classifier, dict[str, Threshold], dict]:
-    """The model on every tuning utterance, the thresholds and figures from the held-out voices."""
-    kept, probabilities = held_out_probabilities(records, kind)
+def _held_out_cached(records: list[dict], kind: str, cache: Path | None,
+                     progress: bool = False) -> np.ndarray:
+    """:func:`held_out_probabilities`, kept in ``cache`` (the folds' fits are the slow part after the decodes)
+    under a name that changes with the utterances, their features, the folds and the model's settings."""
+    if kind in COMBINATIONS:
+        return np.mean([_held_out_cached(records, part, cache, progress) for part in COMBINATIONS[kind]], axis=0)
+    kept, x, _, _ = _table(records)
+    path = None
+    if cache is not None:
+        import hashlib
+        digest = hashlib.sha1(repr(([astuple(r["case"]) for r in kept], FOLDS, WORD_GROUPS, PERTURBATIONS,
+                                    MODEL_SETTINGS[kind])).encode() + x.tobytes()).hexdigest()[:16]
+        path = Path(cache) / f"held_out_{kind}_{digest}.npy"
+        if path.exists():
+            return np.asarray(np.load(path))
+    _, probabilities = held_out_probabilities(records, kind, progress)
+    if path is not None:
+        path.parent.mkdir(parents=True, exist_ok=True)
+        np.save(path, probabilities)
+    return probabilities
+
+
+def _recognised(figures: dict) -> int:
+    return sum(int(str(v).split("/")[0]) for v in figures["recognised"].values())
+
+
+def compare(records: list[dict], cache: Path | None = None, progress: bool = False) -> dict:
+    """Each classifier's (and combination's) figures on the held-out voices and words, its thresholds set
+    there as the fit sets them, and the one that recognises the most commands within the false-command
+    budget (which every fit keeps to): the choice of model, made on the tuning set alone."""
+    found = {}
+    for kind in MODELS:
+        probabilities = _held_out_cached(records, kind, cache, progress)
+        thresholds = fit_thresholds(records, probabilities)
+        figures = evaluate(records, probabilities, thresholds)
+        found[kind] = {"commands_recognised": _recognised(figures), **figures,
+                       "thresholds": {w: t.probability for w, t in thresholds.items()}}
+    return {"held_out_voices_and_words": found,
+            "chosen": max(found, key=lambda k: found[k]["commands_recognised"])}
+
+
+def fit(records: list[dict], kind: str = "logistic",
+        cache: Path | None = None) -> tuple[Classifier, dict[str, Threshold], dict]:
+    """The model on every tuning utterance, the thresholds and figures from the held-out voices and words."""
+    probabilities = _held_out_cached(records, kind, cache, progress=cache is not None)
     thresholds = fit_thresholds(records, probabilities)
     figures = evaluate(records, probabilities, thresholds)
     kept, x, labels, _ = _table(records)
@@ -364,8 +535,8 @@ def write(model: Classifier, thresholds: dict[str, Threshold], figures: dict) ->
     head = text[: text.index("THRESHOLDS: dict")]
     body = "THRESHOLDS: dict[str, Threshold] = {\n"
     body += "".join(f'    "{w}": Threshold(probability={t.probability!r}),\n' for w, t in thresholds.items())
-    body += "}\n\n# The tuning set's figures with these thresholds, on voices held out of the model's training\n"
-    body += "# (python -m bench.speech_tuning --write).\n"
+    body += "}\n\n# The tuning set's figures with these thresholds, on voices and words held out of the model's\n"
+    body += "# training (python -m bench.speech_tuning --write).\n"
     body += f"TUNING: dict = {json.dumps(figures, indent=4)}\n"
     THRESHOLDS_PY.write_text(head + body, encoding="utf-8")
 
@@ -378,6 +549,8 @@ def main(argv: list[str]) -> int:
                         help="a folder keeping the decodes, read back on the next run (pocketsphinx is the slow part)")
     parser.add_argument("--model", choices=sorted(MODELS), default="logistic",
                         help="the classifier to fit (the bundled one is logistic)")
+    parser.add_argument("--compare", action="store_true",
+                        help="every model's held-out figures, and the one that recognises the most commands")
     parser.add_argument("--voices", default="",
                         help="only decode these voices (comma-separated) into --cache, and fit nothing")
     args = parser.parse_args(argv)
@@ -388,11 +561,14 @@ def main(argv: list[str]) -> int:
         collect(sorted((c for c in cases() if c.voice in chosen), key=lambda c: order[c.rate]), cache=args.cache)
         return 0
     records = collect(cases(), cache=args.cache)
+    if args.compare:
+        print(json.dumps(compare(records, args.cache, progress=True), indent=2))
+        return 0
     if args.write:
-        model, thresholds, figures = fit(records, args.model)
+        model, thresholds, figures = fit(records, args.model, args.cache)
         write(model, thresholds, figures)
         result = {"thresholds": {w: t._asdict() for w, t in thresholds.items()},
-                  "tuning_set_held_out_voices": figures}
+                  "tuning_set_held_out_voices_and_words": figures}
     else:
         from input_plugins.plugins.speech_classifier import load_model
         model = load_model()
@@ -402,7 +578,7 @@ def main(argv: list[str]) -> int:
         kept, x, _, _ = _table(records)
         result = {"thresholds": {w: t._asdict() for w, t in THRESHOLDS.items()},
                   "tuning_set_in_sample": evaluate(records, model.probabilities(x), THRESHOLDS),
-                  "tuning_set_held_out_voices (stored by the fit)": TUNING}
+                  "tuning_set_held_out_voices_and_words (stored by the fit)": TUNING}
     print(json.dumps(result, indent=2))
     return 0
 

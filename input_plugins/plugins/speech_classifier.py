@@ -192,15 +192,55 @@ def _softmax(scores: np.ndarray) -> np.ndarray:
     return np.asarray(e / e.sum(axis=1, keepdims=True))
 
 
-def load_model() -> LogisticModel | NeuralModel | None:
+@dataclass(frozen=True)
+class MeanModel:
+    """The mean of several models' probabilities (a fixed combination: nothing of it is fitted but its parts).
+
+    >>> rng = np.random.default_rng(0)
+    >>> x = np.concatenate([rng.normal(0, 1, (50, 3)), rng.normal(3, 1, (50, 3))])
+    >>> labels = np.repeat([0, 4], 50)
+    >>> mean = MeanModel((LogisticModel.fit(x, labels, penalty=1.0), NeuralModel.fit(x, labels, hidden=4, penalty=1.0)))
+    >>> origin = np.zeros((1, 3))
+    >>> p = mean.probabilities(origin)
+    >>> bool(np.allclose(p, (mean.parts[0].probabilities(origin) + mean.parts[1].probabilities(origin)) / 2))
+    True
+    """
+    parts: tuple[LogisticModel | NeuralModel, ...]
+
+    def probabilities(self, x: np.ndarray) -> np.ndarray:
+        return np.asarray(np.mean([part.probabilities(x) for part in self.parts], axis=0))
+
+    def to_source(self, header: str) -> str:
+        """The parts' modules in one, each name prefixed with ``PART<i>_``; loaded back by :func:`load_model`."""
+        text = f'"""{header}"""\n\nKIND = "mean"\nPARTS = {len(self.parts)}\n'
+        for i, part in enumerate(self.parts):
+            body = part.to_source("").split("\n", 2)[2]            # without its (empty) docstring
+            text += "".join(f"PART{i}_{line}\n" if line[:1].isupper() else f"{line}\n"
+                            for line in body.rstrip("\n").split("\n"))
+        return text
+
+
+def load_model() -> LogisticModel | NeuralModel | MeanModel | None:
     """The bundled model, or None before the first ``python -m bench.speech_tuning --write``."""
     try:
         from input_plugins.plugins import speech_classifier_weights as stored
     except ImportError:
         return None
+    return _from_values(vars(stored))     # either kind's names: the module holds one of them
+
+
+def _from_values(values: dict[str, Any]) -> LogisticModel | NeuralModel | MeanModel:
     damaged = ValueError("speech: speech_classifier_weights.py is damaged (its shape does not match its weights); "
                          "re-fit it with `python -m bench.speech_tuning --write`")
-    values: dict[str, Any] = vars(stored)      # either kind's names: the module holds one of them
+    if values.get("KIND") == "mean":
+        parts = []
+        for i in range(int(values["PARTS"])):
+            prefix = f"PART{i}_"
+            part = _from_values({k[len(prefix):]: v for k, v in values.items() if k.startswith(prefix)})
+            if isinstance(part, MeanModel):
+                raise damaged
+            parts.append(part)
+        return MeanModel(tuple(parts))
     shape = tuple(values["SHAPE"])
     mean, scale, weights, bias = (np.array(values[name]) for name in ("MEAN", "SCALE", "WEIGHTS", "BIAS"))
     if values.get("KIND", "logistic") == "neural":

@@ -135,3 +135,62 @@ def test_the_cache_gives_back_the_decodes_it_kept(tmp_path):
         assert (a["features"] is None) == (b["features"] is None)
         if a["features"] is not None:
             assert np.array_equal(a["features"], b["features"]) and a["best"] == b["best"]
+
+
+def test_the_folds_hold_each_word_out_of_its_folds_training_with_its_voices_and_homophones():
+    """The out-of-fold probability of a word that is no command comes from a model that never heard that
+    word, nor a word in the same text or one that sounds the same, nor the voice saying it."""
+    from input_plugins.plugins.speech_recogniser import COMMANDS
+    tuning = speech_tuning.cases()
+    texts, voices = np.array([c.text for c in tuning]), np.array([c.voice for c in tuning])
+    splits = speech_tuning.fold_split(texts, voices)
+    assert len(splits) == speech_tuning.FOLDS * speech_tuning.WORD_GROUPS
+    spoken = speech_tuning._pronunciations()
+
+    def words(chosen):
+        return {w for t in chosen for w in t.lower().split()} - set(COMMANDS)
+
+    times_held = np.zeros(len(tuning), dtype=int)
+    for trained, held in splits:
+        assert held.any() and trained.any() and not (trained & held).any()
+        times_held += held
+        assert not set(voices[held]) & set(voices[trained])
+        held_words, trained_words = words(set(texts[held])), words(set(texts[trained]))
+        assert held_words and not held_words & trained_words
+        sounds = {p for w in trained_words for p in spoken.get(w, ())}
+        assert not {p for w in held_words for p in spoken.get(w, ())} & sounds
+        assert set(texts[held]) & set(COMMANDS) and set(texts[trained]) >= set(COMMANDS)
+    assert (times_held == 1).all()          # every utterance, commands too, held out exactly once
+    groups = speech_tuning.word_groups(texts)
+    assert groups["so"] == groups["sew"] and groups["good"] == groups["good morning"]
+
+
+def test_a_word_group_the_fold_held_out_is_missing_from_that_folds_model(monkeypatch):
+    """held_out_probabilities fits each fold on its trained utterances only: a spy model records what it got."""
+    seen = []
+
+    class Spy:
+        def __init__(self, x):
+            self.rows = {tuple(r) for r in x}
+
+        def probabilities(self, x):
+            assert not any(tuple(r) in self.rows for r in x)       # nothing held out was trained on
+            return np.full((len(x), len(CLASSES)), 1 / len(CLASSES))
+
+    def fit(x, labels):
+        seen.append(len(x))
+        return Spy(x)
+
+    monkeypatch.setitem(speech_tuning.MODELS, "spy", fit)
+    monkeypatch.setattr(speech_tuning, "perturbed_features", lambda kept: [])
+    records = [{"case": Case(text, voice, 125, 30.0, 1.0, i), "features": np.array([i, 0.0])}
+               for i, (text, voice) in enumerate((t, v) for v in speech_tuning.VOICES for t in ("go", "mow", "seven",
+                                                                                               "rat", "okay"))]
+    _, probabilities = speech_tuning.held_out_probabilities(records, "spy")
+    assert not np.isnan(probabilities).any() and len(seen) <= speech_tuning.FOLDS * speech_tuning.WORD_GROUPS
+
+
+def test_the_fold_helpers_examples_run():
+    import doctest
+    failures, tried = doctest.testmod(speech_tuning)
+    assert tried > 0 and failures == 0

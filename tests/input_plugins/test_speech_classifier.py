@@ -7,6 +7,7 @@ from input_plugins.plugins.speech_classifier import (
     CLASSES,
     NONE,
     LogisticModel,
+    MeanModel,
     NeuralModel,
     decoder_features,
     load_model,
@@ -57,7 +58,8 @@ def test_decoder_features_place_each_commands_ratios_in_its_own_slot_and_clip_in
 
 
 FITS = {"logistic": lambda x, labels: LogisticModel.fit(x, labels, penalty=1.0),
-        "neural": lambda x, labels: NeuralModel.fit(x, labels, hidden=8, penalty=1.0)}
+        "neural": lambda x, labels: NeuralModel.fit(x, labels, hidden=8, penalty=1.0),
+        "mean": lambda x, labels: MeanModel((FITS["logistic"](x, labels), FITS["neural"](x, labels)))}
 
 
 @pytest.mark.parametrize("kind", FITS)
@@ -101,7 +103,11 @@ def test_the_model_written_as_source_loads_back_the_same(tmp_path, monkeypatch, 
     loaded = load_model()
     assert type(loaded) is type(model)
     assert np.allclose(loaded.probabilities(x), model.probabilities(x), atol=1e-4)
-    module.WEIGHTS = module.WEIGHTS[:-1]
+    if kind == "mean":
+        assert [type(part) for part in loaded.parts] == [LogisticModel, NeuralModel]
+        module.PART1_WEIGHTS = module.PART1_WEIGHTS[:-1]
+    else:
+        module.WEIGHTS = module.WEIGHTS[:-1]
     with pytest.raises(ValueError, match="speech_tuning --write"):
         load_model()
 
@@ -109,7 +115,8 @@ def test_the_model_written_as_source_loads_back_the_same(tmp_path, monkeypatch, 
 def test_the_bundled_model_reads_what_the_recogniser_gives_it():
     model = load_model()
     assert model is not None, "speech_classifier_weights.py is missing: python -m bench.speech_tuning --write"
-    assert model.mean.shape == (FEATURES + 3 * NONE,)
+    first = model.parts[0] if isinstance(model, MeanModel) else model
+    assert first.mean.shape == (FEATURES + 3 * NONE,)
     assert model.probabilities(np.zeros(FEATURES + 3 * NONE)).shape == (1, len(CLASSES))
     assert speech_classifier.CLASSES[NONE] is None
 
