@@ -44,9 +44,10 @@ from input_plugins.plugins.speech import CommandSpotter
 from input_plugins.plugins.speech_classifier import (
     CLASSES,
     NONE,
+    RULES,
     Classifier,
+    CombinedModel,
     LogisticModel,
-    MeanModel,
     NeuralModel,
     verdict_features,
 )
@@ -126,10 +127,13 @@ MODELS: dict[str, Callable[[np.ndarray, np.ndarray], Classifier]] = {
     "neural": lambda x, labels: NeuralModel.fit(x, labels, hidden=int(MODEL_SETTINGS["neural"]["hidden"]),
                                                 penalty=MODEL_SETTINGS["neural"]["penalty"]),
 }
-# Fixed combinations the choice may also make (compare): the mean of the two models' probabilities. Its
-# held-out probabilities are the mean of theirs (the same folds, fits that start from fixed seeds).
-COMBINATIONS: dict[str, tuple[str, ...]] = {"mean": ("logistic", "neural")}
-MODELS["mean"] = lambda x, labels: MeanModel(tuple(MODELS[part](x, labels) for part in COMBINATIONS["mean"]))
+# Fixed combinations the choice may also make (compare), each a rule of speech_classifier.RULES over the
+# two models: the mean of their probabilities, and the least of them (both must agree). Their held-out
+# probabilities are the rule over the models' own (the same folds, fits that start from fixed seeds).
+COMBINATIONS: dict[str, tuple[str, ...]] = {"mean": ("logistic", "neural"), "least": ("logistic", "neural")}
+for _rule, _parts in COMBINATIONS.items():
+    MODELS[_rule] = lambda x, labels, rule=_rule, parts=_parts: CombinedModel(
+        tuple(MODELS[part](x, labels) for part in parts), rule)
 PLUGINS = Path(__file__).resolve().parents[1] / "input_plugins" / "plugins"
 THRESHOLDS_PY = PLUGINS / "speech_thresholds.py"
 WEIGHTS_PY = PLUGINS / "speech_classifier_weights.py"
@@ -481,7 +485,8 @@ def _held_out_cached(records: list[dict], kind: str, cache: Path | None,
     """:func:`held_out_probabilities`, kept in ``cache`` (the folds' fits are the slow part after the decodes)
     under a name that changes with the utterances, their features, the folds and the model's settings."""
     if kind in COMBINATIONS:
-        return np.mean([_held_out_cached(records, part, cache, progress) for part in COMBINATIONS[kind]], axis=0)
+        return np.asarray(RULES[kind](np.array([_held_out_cached(records, part, cache, progress)
+                                                for part in COMBINATIONS[kind]])))
     kept, x, _, _ = _table(records)
     path = None
     if cache is not None:

@@ -192,27 +192,42 @@ def _softmax(scores: np.ndarray) -> np.ndarray:
     return np.asarray(e / e.sum(axis=1, keepdims=True))
 
 
+# How a combination reads its parts' probabilities: their mean, or the least of them (every part must give a
+# command at least the threshold: both must agree).
+RULES = {"mean": lambda p: np.mean(p, axis=0), "least": lambda p: np.min(p, axis=0)}
+
+
 @dataclass(frozen=True)
-class MeanModel:
-    """The mean of several models' probabilities (a fixed combination: nothing of it is fitted but its parts).
+class CombinedModel:
+    """A fixed combination of models' probabilities (nothing of it is fitted but its parts): their mean, or
+    for ``rule="least"`` the least each class is given by any part, so that a command passes its threshold
+    only when every part agrees.
 
     >>> rng = np.random.default_rng(0)
     >>> x = np.concatenate([rng.normal(0, 1, (50, 3)), rng.normal(3, 1, (50, 3))])
     >>> labels = np.repeat([0, 4], 50)
-    >>> mean = MeanModel((LogisticModel.fit(x, labels, penalty=1.0), NeuralModel.fit(x, labels, hidden=4, penalty=1.0)))
+    >>> parts = (LogisticModel.fit(x, labels, penalty=1.0), NeuralModel.fit(x, labels, hidden=4, penalty=1.0))
     >>> origin = np.zeros((1, 3))
-    >>> p = mean.probabilities(origin)
-    >>> bool(np.allclose(p, (mean.parts[0].probabilities(origin) + mean.parts[1].probabilities(origin)) / 2))
+    >>> p = CombinedModel(parts).probabilities(origin)
+    >>> bool(np.allclose(p, (parts[0].probabilities(origin) + parts[1].probabilities(origin)) / 2))
+    True
+    >>> least = CombinedModel(parts, "least").probabilities(origin)
+    >>> bool((least <= parts[0].probabilities(origin)).all() and (least <= parts[1].probabilities(origin)).all())
     True
     """
     parts: tuple[LogisticModel | NeuralModel, ...]
+    rule: str = "mean"
+
+    def __post_init__(self) -> None:
+        if self.rule not in RULES:
+            raise ValueError(f"speech: no combination rule {self.rule!r}; the rules are {sorted(RULES)}")
 
     def probabilities(self, x: np.ndarray) -> np.ndarray:
-        return np.asarray(np.mean([part.probabilities(x) for part in self.parts], axis=0))
+        return np.asarray(RULES[self.rule](np.array([part.probabilities(x) for part in self.parts])))
 
     def to_source(self, header: str) -> str:
         """The parts' modules in one, each name prefixed with ``PART<i>_``; loaded back by :func:`load_model`."""
-        text = f'"""{header}"""\n\nKIND = "mean"\nPARTS = {len(self.parts)}\n'
+        text = f'"""{header}"""\n\nKIND = "combined"\nRULE = {self.rule!r}\nPARTS = {len(self.parts)}\n'
         for i, part in enumerate(self.parts):
             body = part.to_source("").split("\n", 2)[2]            # without its (empty) docstring
             text += "".join(f"PART{i}_{line}\n" if line[:1].isupper() else f"{line}\n"
@@ -220,7 +235,7 @@ class MeanModel:
         return text
 
 
-def load_model() -> LogisticModel | NeuralModel | MeanModel | None:
+def load_model() -> LogisticModel | NeuralModel | CombinedModel | None:
     """The bundled model, or None before the first ``python -m bench.speech_tuning --write``."""
     try:
         from input_plugins.plugins import speech_classifier_weights as stored
@@ -229,18 +244,18 @@ def load_model() -> LogisticModel | NeuralModel | MeanModel | None:
     return _from_values(vars(stored))     # either kind's names: the module holds one of them
 
 
-def _from_values(values: dict[str, Any]) -> LogisticModel | NeuralModel | MeanModel:
+def _from_values(values: dict[str, Any]) -> LogisticModel | NeuralModel | CombinedModel:
     damaged = ValueError("speech: speech_classifier_weights.py is damaged (its shape does not match its weights); "
                          "re-fit it with `python -m bench.speech_tuning --write`")
-    if values.get("KIND") == "mean":
+    if values.get("KIND") == "combined":
         parts = []
         for i in range(int(values["PARTS"])):
             prefix = f"PART{i}_"
             part = _from_values({k[len(prefix):]: v for k, v in values.items() if k.startswith(prefix)})
-            if isinstance(part, MeanModel):
+            if isinstance(part, CombinedModel):
                 raise damaged
             parts.append(part)
-        return MeanModel(tuple(parts))
+        return CombinedModel(tuple(parts), str(values["RULE"]))
     shape = tuple(values["SHAPE"])
     mean, scale, weights, bias = (np.array(values[name]) for name in ("MEAN", "SCALE", "WEIGHTS", "BIAS"))
     if values.get("KIND", "logistic") == "neural":

@@ -6,8 +6,8 @@ from input_plugins.plugins import speech_classifier
 from input_plugins.plugins.speech_classifier import (
     CLASSES,
     NONE,
+    CombinedModel,
     LogisticModel,
-    MeanModel,
     NeuralModel,
     decoder_features,
     load_model,
@@ -59,7 +59,8 @@ def test_decoder_features_place_each_commands_ratios_in_its_own_slot_and_clip_in
 
 FITS = {"logistic": lambda x, labels: LogisticModel.fit(x, labels, penalty=1.0),
         "neural": lambda x, labels: NeuralModel.fit(x, labels, hidden=8, penalty=1.0),
-        "mean": lambda x, labels: MeanModel((FITS["logistic"](x, labels), FITS["neural"](x, labels)))}
+        "mean": lambda x, labels: CombinedModel((FITS["logistic"](x, labels), FITS["neural"](x, labels))),
+        "least": lambda x, labels: CombinedModel((FITS["logistic"](x, labels), FITS["neural"](x, labels)), "least")}
 
 
 @pytest.mark.parametrize("kind", FITS)
@@ -70,7 +71,10 @@ def test_the_model_learns_five_classes_and_says_so_in_probabilities(kind):
     x = centres[labels] + rng.normal(0, 1, (len(labels), 6))
     model = FITS[kind](x, labels)
     p = model.probabilities(centres)
-    assert np.allclose(p.sum(axis=1), 1.0)
+    if kind == "least":         # the least of each class's probabilities: at most 1 together
+        assert (p.sum(axis=1) <= 1.0 + 1e-9).all() and (p >= 0).all()
+    else:
+        assert np.allclose(p.sum(axis=1), 1.0)
     assert list(p.argmax(axis=1)) == list(range(len(CLASSES)))
     with pytest.raises(ValueError, match="not 7"):
         model.probabilities(np.zeros((1, 7)))
@@ -103,7 +107,8 @@ def test_the_model_written_as_source_loads_back_the_same(tmp_path, monkeypatch, 
     loaded = load_model()
     assert type(loaded) is type(model)
     assert np.allclose(loaded.probabilities(x), model.probabilities(x), atol=1e-4)
-    if kind == "mean":
+    if kind in ("mean", "least"):
+        assert loaded.rule == kind
         assert [type(part) for part in loaded.parts] == [LogisticModel, NeuralModel]
         module.PART1_WEIGHTS = module.PART1_WEIGHTS[:-1]
     else:
@@ -115,7 +120,7 @@ def test_the_model_written_as_source_loads_back_the_same(tmp_path, monkeypatch, 
 def test_the_bundled_model_reads_what_the_recogniser_gives_it():
     model = load_model()
     assert model is not None, "speech_classifier_weights.py is missing: python -m bench.speech_tuning --write"
-    first = model.parts[0] if isinstance(model, MeanModel) else model
+    first = model.parts[0] if isinstance(model, CombinedModel) else model
     assert first.mean.shape == (FEATURES + 3 * NONE,)
     assert model.probabilities(np.zeros(FEATURES + 3 * NONE)).shape == (1, len(CLASSES))
     assert speech_classifier.CLASSES[NONE] is None
