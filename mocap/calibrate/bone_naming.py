@@ -23,7 +23,7 @@ from mocap.calibrate.joint_tree import (
     segment_track,
 )
 from mocap.calibrate.marker_sets import robust_sd_mm
-from mocap.calibrate.naming import Naming, name_segments, spoken
+from mocap.calibrate.naming import TPOSE_BONE_DEG, Naming, name_segments, spoken
 from mocap.calibrate.noise import Trial
 from mocap.calibrate.outcome import CalibrationOptions
 from mocap.horn import align
@@ -50,6 +50,8 @@ def name_bones(trial: Trial, mended: Mended, edges: list[Edge],
                              f"of the shoulder named right in {crossed:.0%} of the frames where both hips and both "
                              "shoulders were placed, so the sides cannot be told; start the trial in a T-pose with "
                              "every marker in view")
+    if naming.template is not None and not naming.stands_in_tpose():
+        info.problems.append(off_tpose_problem(naming))
     if naming.template is None:
         unnamed = (f"the {len(segments)} segments found do not form a body the game knows (full body 15, upper "
                    "body 8 or 9, one arm 4), so no bone can be named")
@@ -72,6 +74,22 @@ def name_bones(trial: Trial, mended: Mended, edges: list[Edge],
                                  "is the usual cause; keep every marker in view and repeat the gym motion moving "
                                  "each joint on its own")
     return naming, info
+
+
+def off_tpose_problem(naming: Naming) -> str:
+    """Why an exact reading whose bones mostly point away from the T-pose is refused, worst bones first.
+
+    >>> off_tpose_problem(Naming("one_arm", [], 0, 0.0, "none", tpose_angles_deg={"upper_arm_l": 88.0,
+    ...                   "forearm_l": 91.0, "hand_l": 30.0}))[:100]
+    'the bones were read as one arm but do not stand as in a T-pose: 1 of 3 point within 45° of their T-p'
+    """
+    angles = naming.tpose_angles_deg
+    within = sum(1 for a in angles.values() if a <= TPOSE_BONE_DEG)
+    worst = ", ".join(f"{spoken(bone)} {a:.0f}°" for bone, a in sorted(angles.items(), key=lambda x: -x[1])[:4])
+    return (f"the bones were read as {spoken(naming.template or '')} but do not stand as in a T-pose: {within} of "
+            f"{len(angles)} point within {TPOSE_BONE_DEG:.0f}° of their T-pose direction in the frame read as the "
+            f"T-pose (the fullest of the first second; worst: {worst}), so their names would be a guess; start the "
+            "trial in a T-pose, arms out to the sides, with every marker in view")
 
 
 def joined_spread_mm(trial: Trial, segments: list[Segment], naming: Naming) -> dict[int, float]:

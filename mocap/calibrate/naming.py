@@ -63,6 +63,10 @@ LENGTH_RATIO = 1.5   # ... once 1.5 times (or two thirds of) what the height say
 # marker lie past the far end of the row's last bone (the fingertips, the toes, the top of the head: Winter 2009's
 # hand, foot and neck-to-vertex lengths as fractions of height), which tells a forearm and hand from a hand alone.
 END_LENGTH = {"hand_l": 0.108, "hand_r": 0.108, "foot_l": 0.152, "foot_r": 0.152, "head": 0.182}
+# The templates' T-pose directions are the body's axes (up, down, left, right, forward): a bone within 45 degrees of
+# its own is nearer it than any direction perpendicular to it, so it points as in the T-pose; a reading in which most
+# bones do not was made in some other posture.
+TPOSE_BONE_DEG = 45.0
 _NEVER = 1e5         # the price of a departure an exact reading may not make
 _IMPOSSIBLE = 1e12   # an assignment that cannot be
 JOINT_OF = {segment: joint for joint, segment in JOINT_POIS.items()}   # a bone -> the joint at its proximal end
@@ -83,6 +87,23 @@ class Naming:
     extra: list[int] = field(default_factory=list)
     missing: list[str] = field(default_factory=list)
     parents: list[int] = field(default_factory=list)     # per segment in the reading's tree (-1: the root)
+    heading: int = 0                                      # eighths of a turn "forward" was turned from the hint
+    tpose_angles_deg: dict[str, float] = field(default_factory=dict)   # an exact reading's bones off the T-pose
+
+    def stands_in_tpose(self) -> bool:
+        """Whether most bones of an exact reading point as in a T-pose: within `TPOSE_BONE_DEG` of their template
+        direction. The reading compares directions in the T-pose frame; when that frame holds another posture (a
+        trial that never started in the T-pose), the cheapest reading still names every bone, but by chance.
+
+        >>> Naming("one_arm", [], 0, 0.0, "none", tpose_angles_deg={"upper_arm_l": 10.0, "forearm_l": 80.0,
+        ...        "hand_l": 30.0}).stands_in_tpose()
+        True
+        >>> Naming("one_arm", [], 0, 0.0, "none", tpose_angles_deg={"upper_arm_l": 90.0, "forearm_l": 80.0,
+        ...        "hand_l": 30.0}).stands_in_tpose()
+        False
+        """
+        angles = list(self.tpose_angles_deg.values())
+        return not angles or bool(np.mean(np.array(angles) <= TPOSE_BONE_DEG) > 0.5)
 
     @property
     def still_joints(self) -> list[str]:
@@ -94,9 +115,31 @@ class Naming:
         return [JOINT_OF[bone] for bones in self.held.values() for bone in bones[1:]]
 
     @property
+    def girdles(self) -> list[int]:
+        """Extra segments read as shoulder girdles: on each side, the first segment holding no bone that lies next
+        to the segment holding that side's upper arm (above it, or hanging beside it). A real body has a girdle on
+        each side (clavicle and scapula) that the template lacks; acromion markers ride it, and it moves on the
+        thorax whenever the arm rises past the shoulder's height.
+
+        >>> Naming(None, [], 0, 0.0, "none", "full_body", {0: ("upper_torso",), 1: ("upper_arm_l",)}, [2, 3],
+        ...        [], [-1, 0, 1, 1]).girdles
+        [2]
+        """
+        arm_of = {u: bones[0][-1] for u, bones in self.held.items() if bones[0] in ("upper_arm_l", "upper_arm_r")}
+        found: dict[str, int] = {}
+        for u in self.extra:
+            up = self.parents[u] if u < len(self.parents) else -1
+            below = [w for w, p in enumerate(self.parents) if p == u]
+            sides = [arm_of[w] for w in [up, *below] if w in arm_of]
+            for side in sides:
+                found.setdefault(side, u)
+        return sorted(set(found.values()))
+
+    @property
     def departures(self) -> int:
-        """How far the nearest reading is from its template: bones held together, segments extra, bones missing."""
-        return len(self.still_joints) + len(self.extra) + len(self.missing)
+        """How far the nearest reading is from its template: bones held together, segments extra (a shoulder
+        girdle is the body's own, not a departure), bones missing."""
+        return len(self.still_joints) + len(self.extra) - len(self.girdles) + len(self.missing)
 
     @property
     def credible(self) -> bool:
@@ -196,6 +239,7 @@ def name_segments(edges: list[tuple[int, int]], count: int, joint_at: Callable[[
     if canonical(edges, count) in _SHAPES:
         exact = tree.read(None, departures=False)
         if exact.template is not None:
+            exact.tpose_angles_deg = tree.tpose_angles_deg(exact)
             return exact
     first = tree.read(None, departures=True)
     height_mm = tree.height_mm(first)
@@ -247,6 +291,22 @@ class _Tree:
                    for length in [self.length_mm(u, parent[u])] if length]
         return float(np.median(guesses)) if len(guesses) >= 2 else None
 
+    def tpose_angles_deg(self, naming: Naming) -> dict[str, float]:
+        """For each bone of an exact ``naming`` but the root, the angle between the direction its segment points in
+        the T-pose frame and the template's T-pose direction for that bone (degrees)."""
+        if naming.nearest is None:
+            return {}
+        reading = _Heading(self, MATCHABLE[naming.nearest], naming.heading, None, (_NEVER,) * 3)
+        out = {}
+        for u, parent in enumerate(naming.parents):
+            if parent < 0:
+                continue
+            bone = naming.names[u]
+            unit, norm, _ = reading._geometry(u, parent, [w for w in self.neighbours[u] if w != parent])
+            if norm > 1e-9:
+                out[bone] = float(np.degrees(np.arccos(np.clip(unit @ reading.unit[bone], -1.0, 1.0))))
+        return out
+
     def read(self, height_mm: float | None, departures: bool) -> Naming:
         """The cheapest reading against every template; with ``departures`` False, exact readings only."""
         count, neighbours = self.count, self.neighbours
@@ -283,7 +343,7 @@ class _Tree:
                 parent = parents(neighbours, root)
                 best = Naming(public if exact else None, names, root, cost, "feet" if feet else "facing hint",
                               template_name, held, sorted(extra), sorted(missing, key=list(template).index),
-                              [parent[u] for u in range(count)])
+                              [parent[u] for u in range(count)], heading)
         return best
 
 

@@ -13,14 +13,18 @@ def trial():
 
 
 def _name(trial, still: tuple[str, ...] = (), blade_on: str | None = None, reach: bool = False,
-          unmarked: tuple[str, ...] = ()):
+          unmarked: tuple[str, ...] = (), turn: np.ndarray | None = None):
     """Name the true T-pose tree of ``trial`` as calibration would see it when the proximal joints of the bones
     in ``still`` (simulator names: ``shank_l`` for the left knee) never moved, so each bone is one segment with
     its parent; ``blade_on`` puts a segment holding no bone (a shoulder blade) above that bone; ``reach`` hands the
-    naming each end segment's markers; the bones in ``unmarked`` carried no markers, so no segment holds them."""
+    naming each end segment's markers; the bones in ``unmarked`` carried no markers, so no segment holds them;
+    ``turn`` (a rotation) turns the whole body before it is read: a subject not upright in the frame read as the
+    T-pose."""
     body = trial.body
     parent = body.parent_index()
     centres, markers = trial.joint_centres_mm[0], trial.markers_mm[0]
+    if turn is not None:
+        centres, markers = centres @ turn.T, markers @ turn.T
     top = list(range(len(parent)))
     gone = {body.index(b) for b in unmarked}
 
@@ -60,6 +64,20 @@ def test_a_tree_shaped_like_the_body_is_named_exactly_and_has_nothing_to_tell(tr
     assert naming.template == "full_body"
     assert sorted(naming.names) == sorted(trial.body.names)
     assert naming.lacking() == [] and naming.describe() == ""
+
+
+def test_the_bones_of_an_exact_reading_point_as_in_the_tpose(trial):
+    naming = _name(trial)
+    assert naming.stands_in_tpose()
+    assert max(naming.tpose_angles_deg.values()) < 45.0 and len(naming.tpose_angles_deg) == 14
+
+
+def test_a_body_lying_down_in_the_frame_read_as_the_tpose_is_not_taken_for_a_tpose(trial):
+    # Lying on the back, head forward: the tree keeps the body's shape and some exact reading is always cheapest,
+    # but its bones point a quarter turn from where a T-pose puts them (a trial that began kneeling or lying).
+    supine = np.array([[0.0, 0.0, 1.0], [0.0, 1.0, 0.0], [-1.0, 0.0, 0.0]])
+    naming = _name(trial, turn=supine)
+    assert naming.template is not None and not naming.stands_in_tpose()
 
 
 @pytest.mark.parametrize("still, joints", [(("shank_l",), ["knee_l"]), (("forearm_r",), ["elbow_r"]),
@@ -116,3 +134,20 @@ def test_a_tree_far_from_every_template_is_not_read(trial):
                            lambda u: np.array([0.0, 100.0 * u, -50.0]), np.array([0, 0, 1.0]), np.array([1.0, 0, 0]))
     assert naming.template is None
     assert not naming.credible and naming.lacking() == [] and naming.describe() == ""
+
+
+def test_a_shoulder_girdle_beside_each_upper_arm_is_the_bodys_own_not_a_departure():
+    from mocap.calibrate.naming import Naming
+    # The nimblephysics freeform trial's reading: acromion markers on a segment of their own beside each upper arm,
+    # three joints joined, a forearm in two pieces. Girdles elsewhere (beside a thigh) would still depart.
+    held = {0: ("upper_torso",), 1: ("head",), 2: ("upper_arm_l",), 3: ("forearm_l", "hand_l"), 4: ("upper_arm_r",),
+            5: ("forearm_r", "hand_r"), 6: ("lower_torso",), 7: ("thigh_l", "shank_l"), 8: ("foot_l",),
+            9: ("thigh_r",), 10: ("shank_r",), 11: ("foot_r",)}
+    parents = [-1, 0, 0, 14, 0, 4, 0, 6, 7, 6, 9, 10, 4, 2, 2]
+    naming = Naming(None, [f"segment_{u + 1}" for u in range(15)], 0, 1.0, "none", "full_body", held, [12, 13, 14],
+                    [], parents)
+    assert naming.girdles == [12, 13] and naming.departures == 4 and naming.credible
+    assert naming.lacking() == ["wrist_l", "wrist_r", "knee_l"]
+    beside_thighs = Naming(None, naming.names, 0, 1.0, "none", "full_body", held, [12, 13, 14], [],
+                           [-1, 0, 0, 14, 0, 4, 0, 6, 7, 6, 9, 10, 7, 9, 2])
+    assert beside_thighs.girdles == [14] and beside_thighs.departures == 5

@@ -225,3 +225,16 @@ def test_a_joint_never_estimable_refuses_the_skeleton_with_what_to_do(clean_tria
     result = calibrate(PointData(Path("clean.c3d"), clean_trial.rate_hz, [], clean_trial.points_mm))
     assert not result.ok and result.skeleton is None
     assert "1 joint(s) could not be placed" in result.problems[0] and "keep every marker in view" in result.problems[0]
+
+
+def test_a_real_trial_that_never_stood_in_a_tpose_is_refused_not_named_by_chance(shared_data):
+    # pyCGM's movement trial (2.7 s, a descent, arms hanging still) gives a tree shaped like an upper body with a
+    # pelvis, and its cheapest reading named the legs as arms: only the bones' directions say no T-pose was held.
+    from bench.real_labels import is_model_output
+    data = read_points(shared_data / "mocap" / "pycgm_Test_Movement_trial.c3d")
+    cameras_saw = [k for k, label in enumerate(data.labels) if not is_model_output(label)]
+    data = PointData(data.path, data.rate_hz, [data.labels[k] for k in cameras_saw], data.points_mm[:, cameras_saw],
+                     data.units)
+    result = calibrate(data, CalibrationOptions(up=(0.0, 0.0, 1.0), rigid_mm=8.0))
+    assert not result.ok
+    assert any("do not stand as in a T-pose" in problem for problem in result.problems)
