@@ -2,11 +2,16 @@
 
 Names follow the full-body template (`mocap.calibrate.naming`). Markers on a joint go to the bone they sit on, as
 Plug-in-Gait defines them: the femoral epicondyles (KNE, KNI) on the thigh, the malleoli (ANK) on the shank, the
-humeral epicondyles (ELB, IEL) on the upper arm, the acromion markers (SHO, FSH, BSH) on the thorax. Such markers
+humeral epicondyles (ELB, IEL) on the upper arm, the acromion markers (SHO, FSH, BSH) on the thorax. Besides
+Plug-in-Gait and the nimblephysics suit it knows the cluster set of auto-marker-label (Clouthier et al. 2021: plates
+of four on each limb segment, a back plate and a pelvis plate) and the ISB landmarks with three-marker clusters of
+biobuddy's functional trials, by the same rule. Such markers
 move with both bones a little, so even a perfect clustering may disagree with this map for one of them.
 
 >>> part_of("Nick01:LKNE"), part_of("RFIN"), part_of("*152"), part_of("LHipAngles")
 ('thigh_l', 'hand_r', None, None)
+>>> part_of("LUAPA"), part_of("RHD"), part_of("LBUL"), part_of("RAMR1"), part_of("RLM"), part_of("OCC")
+('upper_arm_l', 'head', 'upper_torso', 'upper_arm_r', 'shank_r', 'head')
 >>> is_model_output("LFEO"), is_model_output("LFHD")
 (True, False)
 
@@ -23,10 +28,16 @@ import numpy as np
 
 from mocap.calibrate.marker_sets import pair_stats
 
-# Unsided marker names of Plug-in-Gait and of the nimblephysics "Nick" suit.
+# Unsided marker names of Plug-in-Gait and of the nimblephysics "Nick" suit, then of auto-marker-label's cluster set
+# (front and back of the head; the back plate, upper/lower left/right, on the thorax) and of ISB landmarks (the
+# vertex, occiput and sellion; the suprasternal notch and the sternum).
 _CENTRAL = {"LFHD": "head", "RFHD": "head", "LBHD": "head", "RBHD": "head", "ARIEL": "head",
             "C7": "upper_torso", "T10": "upper_torso", "CLAV": "upper_torso", "STRN": "upper_torso",
-            "RBAK": "upper_torso"}
+            "RBAK": "upper_torso",
+            "FHD": "head", "BHD": "head", "LBUL": "upper_torso", "LBLL": "upper_torso", "LBUR": "upper_torso",
+            "LBLR": "upper_torso", "PVUL": "lower_torso", "PVLL": "lower_torso", "PVLR": "lower_torso",
+            "PVUR": "lower_torso",
+            "HV": "head", "OCC": "head", "SEL": "head", "SUP": "upper_torso", "STR": "upper_torso"}
 # Sided names without their L/R prefix.
 _SIDED = {
     "SHO": "upper_torso", "FSH": "upper_torso", "BSH": "upper_torso",
@@ -37,6 +48,21 @@ _SIDED = {
     "THI": "thigh", "HIP": "thigh", "KNE": "thigh", "KNI": "thigh",
     "TIB": "shank", "SHN": "shank", "ANK": "shank",
     "HEE": "foot", "HEL": "foot", "TOE": "foot", "MT1": "foot", "MT5": "foot",
+    # auto-marker-label: plates of four (proximal/distal, anterior/posterior) on each limb segment, the acromion,
+    # the radial and ulnar styloids, the lateral malleolus and three foot markers.
+    "HD": "head", "AC": "upper_torso",
+    **{f"{seg}{corner}": part for seg, part in (("UA", "upper_arm"), ("FA", "forearm"), ("TH", "thigh"),
+                                                ("SH", "shank")) for corner in ("PA", "PP", "DP", "DA")},
+    "RAD": "forearm", "ULN": "forearm", "HAND": "hand", "ANL": "shank", "FTB": "foot", "FTM": "foot", "FTF": "foot",
+    # ISB landmarks (biobuddy): temple, acromion, humeral and femoral epicondyles, styloids, metacarpal heads and
+    # fingertip, spines of the pelvis, greater trochanter, malleoli (lateral, sphyrion), tibial tuberosity,
+    # calcaneus, metatarsal heads and toe tip; its technical clusters of three (one misspelt RAMR1 in the file).
+    "TEMP": "head", "A": "upper_torso", "LHE": "upper_arm", "MHE": "upper_arm", "US": "forearm", "RS": "forearm",
+    "HMH2": "hand", "HMH5": "hand", "FT3": "hand", "ASIS": "lower_torso", "PSIS": "lower_torso", "GT": "thigh",
+    "LFE": "thigh", "MFE": "thigh", "LM": "shank", "SPH": "shank", "ATT": "shank", "CAL": "foot", "MFH1": "foot",
+    "MFH5": "foot", "TT2": "foot",
+    **{f"{cluster}{k}": part for cluster, part in (("ARM", "upper_arm"), ("AMR", "upper_arm"), ("FARM", "forearm"),
+                                                   ("THI", "thigh"), ("LEG", "shank")) for k in "123"},
 }
 # Plug-in-Gait's bone axes (origin, anterior, lateral, proximal per bone): model outputs stored as points.
 _PIG_BONE = re.compile(r"^(PEL|HED|TRX|[LR](FE|TI|FO|TO|CL|HU|RA|HN))[OALP]$")
@@ -49,7 +75,7 @@ def part_of(label: str) -> str | None:
         return _CENTRAL[name]
     if len(name) > 1 and name[0] in "LR" and name[1:] in _SIDED:
         part = _SIDED[name[1:]]
-        return part if part in ("upper_torso", "lower_torso") else f"{part}_{name[0].lower()}"
+        return part if part in ("upper_torso", "lower_torso", "head") else f"{part}_{name[0].lower()}"
     return None
 
 
