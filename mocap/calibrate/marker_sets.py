@@ -95,11 +95,17 @@ def cross_stats(a_mm: np.ndarray, b_mm: np.ndarray) -> PairStats:
     return PairStats(overlap, mean, sd)
 
 
-def robust_sd_mm(a_mm: np.ndarray, b_mm: np.ndarray, outlying: float = 0.2) -> tuple[np.ndarray, np.ndarray]:
+def robust_sd_mm(a_mm: np.ndarray, b_mm: np.ndarray, outlying: float = 0.2,
+                 brief_frames: int | None = None) -> tuple[np.ndarray, np.ndarray]:
     """Frames shared and a spread of distance for every track of ``a_mm`` against every track of ``b_mm`` (both
     (frames, tracks, 3)) that ignores the worst ``outlying`` fraction of the shared frames: the deviation from
     the median distance below which the rest lie, scaled to equal the SD for Gaussian noise. A track that ran
     onto a reflection for its last frames leaves its pair rigid by this measure, where the SD would not.
+
+    ``brief_frames``: ignore no more than this many of a pair's shared frames either. A wrong link spoils a
+    brief run of frames, but a joint moved in one part of a routine done part by part moves in a fifth of the
+    trial or less, and a spread that ignores a fifth of the frames cannot see it (Plug-in Gait's thigh and shank,
+    2 400 frames together, read 1.8 mm by a fifth and 8.7 mm by half a second).
 
     >>> t = np.linspace(0, 6, 200)[:, None]
     >>> a = np.stack([np.cos(t), np.sin(t), 0 * t], axis=2)[:, 0][:, None] * 100
@@ -112,10 +118,11 @@ def robust_sd_mm(a_mm: np.ndarray, b_mm: np.ndarray, outlying: float = 0.2) -> t
     d = np.linalg.norm(a_mm[:, :, None] - b_mm[:, None, :], axis=3)
     shared = np.isfinite(d).sum(axis=0)
     spread = np.full(shared.shape, np.nan)
-    scale = float(ndtri(1 - outlying / 2))       # where a Gaussian puts that quantile of |deviation|
     for i, j in zip(*np.nonzero(shared >= MIN_OVERLAP_FRAMES), strict=True):
         dij = d[:, i, j][np.isfinite(d[:, i, j])]
-        spread[i, j] = np.quantile(np.abs(dij - np.median(dij)), 1 - outlying) / scale
+        share = outlying if brief_frames is None else min(outlying, brief_frames / len(dij))
+        scale = float(ndtri(1 - share / 2))      # where a Gaussian puts that quantile of |deviation|
+        spread[i, j] = np.quantile(np.abs(dij - np.median(dij)), 1 - share) / scale
     return shared, spread
 
 

@@ -98,11 +98,12 @@ def _merge_siblings(segments: list[Segment], tracks: list[np.ndarray], costs: np
 
 
 def merge_to_template(frag: np.ndarray, segments: list[Segment], costs: np.ndarray, rigid_mm: float,
-                      cache: JointCache | None = None) -> tuple[list[Segment], np.ndarray]:
+                      cache: JointCache | None = None, brief_frames: int | None = None
+                      ) -> tuple[list[Segment], np.ndarray]:
     """More segments than the largest template: merge, one pair at a time, the never-coexisting siblings that
     agree best on their shared joint (no threshold: two parts of one segment split by an occlusion of all its
     markers are exactly that, and two real segments always coexist), or two coexisting segments that move
-    rigidly together."""
+    rigidly together (`rigid_together`; ``brief_frames``: the most frames a wrong link may spoil)."""
     largest = max(len(t) for t in TEMPLATES.values())
     cache = {} if cache is None else cache      # merging two segments leaves every other pair's joint as it was
     while len(segments) > largest:
@@ -116,14 +117,12 @@ def merge_to_template(frag: np.ndarray, segments: list[Segment], costs: np.ndarr
                 if (present[x] & present[y]).sum() >= 10:
                     # Seen together: one segment only if they move rigidly with each other (a marker set the
                     # clustering left apart because of one bad fragment; the rigid model settles duplicates).
-                    # The spread ignores a fifth of the shared frames: a track that ran onto a reflection at its
-                    # end must not keep two halves of a segment apart.
-                    weight, sd = ms.robust_sd_mm(tracks[x], tracks[y])
-                    ok = np.isfinite(sd) & (weight >= 10)     # a head seen by halves meets itself briefly
-                    if ok.any():
-                        score = float(np.median(sd[ok]))     # the median: one bad fragment must not decide
-                        if score < rigid_mm and (best is None or score < best[0]):
-                            best = (score, x, y, -1)
+                    score = rigid_together(tracks[x], tracks[y], rigid_mm, brief_frames)
+                    if score is not None and (best is None or score < best[0]):
+                        best = (score, x, y, -1)
+                    again = seen_again(segments[x], segments[y], tracks[x], tracks[y], rigid_mm)
+                    if again is not None and (best is None or again[0] < best[0]):
+                        best = (again[0], x, y, -2)
                     continue
                 near = np.flatnonzero(adjacency[x] | adjacency[y])
                 shared = np.flatnonzero(np.isfinite(costs[x]) & np.isfinite(costs[y]))
@@ -140,7 +139,11 @@ def merge_to_template(frag: np.ndarray, segments: list[Segment], costs: np.ndarr
         if best is None:
             break
         _, x, y, p = best
-        if p < 0:
+        if p == -2:     # one piece's markers are the other's, seen again under new tracks
+            again = seen_again(segments[x], segments[y], tracks[x], tracks[y], rigid_mm)
+            assert again is not None
+            joined = again[1]
+        elif p < 0:
             joined = segments[x] + segments[y]
         else:       # pieces seen at different times: the same markers under two tracks, joined where they agree
             joined = join_pieces(segments[x], segments[y], _joint_sides(cache, segments, tracks, p, x)[1],
@@ -149,6 +152,92 @@ def merge_to_template(frag: np.ndarray, segments: list[Segment], costs: np.ndarr
         merged = [seg for k, seg in enumerate(segments) if k not in (x, y)] + [joined]
         segments, costs = topology_with_sibling_merge(frag, merged, cache)
     return segments, costs
+
+
+def rigid_together(a_mm: np.ndarray, b_mm: np.ndarray, rigid_mm: float, brief_frames: int | None = None
+                   ) -> float | None:
+    """How rigidly two coexisting segments' tracks (``a_mm``, ``b_mm``: (frames, tracks, 3)) move together, when
+    they do as one segment: the overlap-weighted mean spread of their cross pairs; None when they do not.
+
+    Rigid as the clustering means it (`marker_sets.cluster_segments`): the mean spread under ``rigid_mm`` and
+    every pair within twice that, for a segment is rigid in every pair of its markers. A marker on a joint's axis
+    (Plug-in Gait's knee, ankle and elbow markers sit on the epicondyles and malleoli) keeps its distance to
+    every marker of the next segment too, so a median over the pairs reads a thigh and its shank, an upper arm and
+    its forearm, as one. The spread ignores the frames a wrong link spoils (a track that ran onto a reflection at
+    its end must not keep two halves of a segment apart: benchmark seed 5's foot), but at most ``brief_frames``
+    of them (`marker_sets.robust_sd_mm`): the joint between two segments may have moved in a fifth of the
+    trial only.
+
+    >>> angle = np.where(np.arange(400) < 340, 0.0, np.linspace(0, 1.2, 400))   # the joint turns late
+    >>> thigh = np.tile([[[100.0, 0, 0], [0, 100, 50]]], (400, 1, 1))
+    >>> shank = np.zeros((400, 2, 3))                        # [0]: a marker on the axis the shank turns about
+    >>> shank[:, 1] = np.stack([-80 * np.sin(angle), 80 * np.cos(angle), 0 * angle], axis=1)
+    >>> rigid_together(thigh, shank, 2.5, brief_frames=20) is None       # the last 60 frames show the joint
+    True
+    >>> rigid_together(thigh, shank, 2.5) is None                        # a fifth of the frames ignored: hidden
+    False
+    """
+    weight, sd = ms.robust_sd_mm(a_mm, b_mm, brief_frames=brief_frames)
+    ok = np.isfinite(sd) & (weight >= 10)     # a head seen by halves meets itself briefly
+    if not ok.any():
+        return None
+    mean = float(np.average(sd[ok], weights=weight[ok]))
+    return mean if mean < rigid_mm and float(sd[ok].max()) <= 2 * rigid_mm else None
+
+
+def seen_again(x: Segment, y: Segment, x_mm: np.ndarray, y_mm: np.ndarray, rigid_mm: float,
+               min_overlap: int = 60) -> tuple[float, Segment] | None:
+    """Two coexisting segments that are one, the markers of the smaller seen again under tracks of their own: the
+    worst disagreement (mm) and the joined segment, or None.
+
+    A marker hidden and seen again comes back as a new track, which the marker merging joins to the old one only
+    when it is rigid with its mates within the noise; with the skin sliding under it (Plug-in Gait's heel, toe and
+    shank markers, 8 mm of soft tissue) it is not, and a piece of one segment is left beside the rest of it
+    (`plugin_gait_100hz_steps` tuning seeds 3101 and 3102: a shank in two pieces of the same two markers, a toe
+    marker on its own). Each of the smaller piece's tracks (``x_mm``/``y_mm``: each piece's tracks, (frames,
+    tracks, 3)) is then one of the other piece's markers: never seen together with it, at the same distance (within
+    `marker_sets.AGREE_MM`) from every track seen with both for ``min_overlap`` frames, and with a spread of
+    distance to each of them that differs from that marker's own by less than ``rigid_mm`` (the same marker
+    slides on the same skin; a marker of a neighbouring segment varies with the joint). No rigidity threshold
+    decides, so the skin's slide does not keep the pieces apart.
+
+    >>> t = np.linspace(0, 6, 300)[:, None]
+    >>> heel = np.stack([300 * np.sin(t), 200 * np.cos(t), 0 * t], axis=2)[:, 0]
+    >>> toe = heel + [180.0, 0, 20]
+    >>> piece = np.full((300, 2, 3), np.nan); piece[:, 0] = heel; piece[:150, 1] = toe[:150]
+    >>> toe_again = np.full((300, 1, 3), np.nan); toe_again[170:, 0] = toe[170:]
+    >>> worst, joined = seen_again([[0], [1]], [[2]], piece, toe_again, 2.5)
+    >>> round(worst, 6), joined
+    (0.0, [[0], [1, 2]])
+    """
+    small, large, small_mm, large_mm = (x, y, x_mm, y_mm) if len(x) <= len(y) else (y, x, y_mm, x_mm)
+    both = np.concatenate([small_mm, large_mm], axis=1)
+    stats = ms.pair_stats(both)
+    seen = stats.overlap >= min_overlap
+    offset = len(small)
+    twins: dict[int, int] = {}
+    worst = 0.0
+    for i in range(len(small)):
+        best: tuple[float, int] | None = None
+        for j in range(offset, offset + len(large)):
+            if j - offset in twins.values() or stats.overlap[i, j] >= ms.MIN_OVERLAP_FRAMES:
+                continue
+            mates = np.flatnonzero(seen[i] & seen[j])
+            mates = mates[(mates != i) & (mates != j)]
+            if not len(mates):
+                continue
+            apart = float(np.max(np.abs(stats.mean_mm[i, mates] - stats.mean_mm[j, mates])))
+            slide = float(np.max(np.abs(stats.sd_mm[i, mates] - stats.sd_mm[j, mates])))
+            if apart < ms.AGREE_MM and slide < rigid_mm and (best is None or apart < best[0]):
+                best = (apart, j - offset)
+        if best is None:
+            return None
+        twins[i] = best[1]
+        worst = max(worst, best[0])
+    joined = [list(g) for g in large]
+    for i, j in twins.items():
+        joined[j] = sorted(joined[j] + list(small[i]))
+    return worst, joined
 
 
 def _joint_sides(cache: JointCache, segments: list[Segment], tracks: list[np.ndarray], p: int,

@@ -26,6 +26,9 @@ from mocap.calibrate.segment_merging import JointCache, merge_to_template, topol
 from mocap.calibrate.template_tree import cheapest_tree_shaped_like, template_shapes
 
 BODY_SHAPES = template_shapes(MATCHABLE)   # the tree shapes a body can have: full body, upper body, one arm
+# A wrong link spoils no more than this of a track before the linker or the fragments' screening cuts it: as
+# long as the shortest fragment the calibration uses (`marker_sets.MIN_FRAGMENT_S`).
+WRONG_LINK_S = ms.MIN_FRAGMENT_S
 
 
 @dataclass
@@ -51,7 +54,8 @@ def find_topology(trial: Trial, segments: list[Segment], markers: ms.MarkerGroup
     joint_cache: JointCache = {}       # joint costs and distances by segment contents, shared by every merge below
     segments, costs = topology_with_sibling_merge(frag, segments, joint_cache)
     segments, costs = one_body(frag, segments, costs, pool)
-    segments, costs = merge_to_template(frag, segments, costs, trial.rigid_mm, joint_cache)
+    segments, costs = merge_to_template(frag, segments, costs, trial.rigid_mm, joint_cache,
+                                        brief_frames=int(round(WRONG_LINK_S * trial.rate_hz)))
     # Merging recomputes the joint costs: check again that one body remains, never dropping a part silently.
     segments, costs = one_body(frag, segments, costs, pool)
     if len(segments) < 2:

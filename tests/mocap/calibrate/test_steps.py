@@ -424,3 +424,69 @@ def test_a_link_that_would_swap_two_markers_of_a_segment_is_seen():
     assert marker_links._turned_over(tracks, present, first, mates, 0, 2, 9, 12, np.eye(3))
     tracks[12:, 3] = [52, 0, 0]         # the same way round: a plain link
     assert not marker_links._turned_over(tracks, np.isfinite(tracks[:, :, 0]), first, mates, 0, 2, 9, 12, np.eye(3))
+
+
+def _knee_block(frames: int, block: slice, rng: np.random.Generator) -> tuple[np.ndarray, np.ndarray]:
+    """A still thigh (THI, and KNE on the knee's axis) and a shank (TIB, ANK) that flexes in one block only, as
+    a leg does in a routine done part by part; 0.5 mm of noise."""
+    angle = np.zeros(frames)
+    steps = block.stop - block.start
+    angle[block] = np.radians(60.0) * np.sin(np.linspace(0, np.pi, steps))
+    knee = np.array([0.0, 0.0, 0.0])                 # the knee's axis is y, through the origin
+    thigh = np.tile([[[20.0, 60.0, 250.0], [0.0, 50.0, 0.0]]], (frames, 1, 1))   # THI; KNE on the axis
+    shank = np.stack([knee + np.stack([d * np.sin(angle) + x * np.cos(angle), np.full(frames, y),
+                                       -d * np.cos(angle) + x * np.sin(angle)], axis=1)
+                      for d, x, y in ((220.0, 30.0, 55.0), (400.0, 0.0, 45.0))], axis=1)      # TIB, ANK
+    return thigh + rng.normal(0, 0.5, thigh.shape), shank + rng.normal(0, 0.5, shank.shape)
+
+
+def test_a_thigh_and_its_shank_are_not_one_segment_when_the_knee_moved_in_one_block_only():
+    # Plug-in Gait's knee marker sits on the knee's axis, so its distances to the shank's markers hardly vary:
+    # with the knee flexed in a sixth of the trial, the median of the cross pairs, each ignoring a fifth of the
+    # frames, read the thigh and shank as rigid (a wrong merge on plugin_gait tuning seeds 3102 of both worlds).
+    from mocap.calibrate.segment_merging import rigid_together
+    thigh, shank = _knee_block(1200, slice(900, 1100), np.random.default_rng(3))
+    assert rigid_together(thigh, shank, 2.5, brief_frames=60) is None
+    assert rigid_together(thigh[:, :1], thigh[:, 1:], 2.5, brief_frames=60) is not None     # THI with KNE: rigid
+
+
+def test_two_halves_of_a_segment_are_one_though_a_track_ran_onto_a_reflection_at_its_end():
+    # Benchmark seed 5: a foot in pieces, one track of which ran onto a reflection for its last 16 frames of the
+    # ~110 the pieces shared; the spread ignores that brief run, so the halves are still one segment.
+    from mocap.calibrate.segment_merging import rigid_together
+    rng = np.random.default_rng(5)
+    frames = 110
+    t = np.linspace(0, 3, frames)[:, None]
+    centre = np.stack([300 * np.sin(t), 200 * np.cos(t), 50 * t], axis=2)[:, 0][:, None]
+    half_a = centre + np.array([[[0.0, 0, 0], [120, 0, 0]]]) + rng.normal(0, 0.5, (frames, 2, 3))
+    half_b = centre + np.array([[[60.0, 40, 0]]]) + rng.normal(0, 0.5, (frames, 1, 3))
+    half_b[-16:] += [300.0, 0, 0]
+    assert rigid_together(half_a, half_b, 2.5, brief_frames=30) is not None
+    assert rigid_together(half_a, half_b, 2.5, brief_frames=5) is None
+
+
+def test_a_marker_seen_again_beside_its_segment_is_joined_to_it_though_the_skin_slides_more_than_the_noise():
+    # Plug-in Gait's toe marker, hidden and seen again under a new track: with the skin sliding under the foot
+    # (its distance to the heel varies by ~3 mm, over the 2.5 mm the clustering calls rigid) the new track stays a
+    # piece of its own. It is the toe marker again: never seen with the old toe track, and at the same distance
+    # from the heel with the same spread. A shank marker seen at the same time is not, at another distance and
+    # moving with the ankle.
+    from mocap.calibrate.segment_merging import seen_again
+    rng = np.random.default_rng(4)
+    frames = 900
+    t = np.linspace(0, 12, frames)
+    heel = np.stack([400 * np.sin(t / 3), 300 * np.cos(t / 3), 20 * np.sin(t)], axis=1)
+    slide = 4.0 * np.sin(t * 1.7)[:, None] * [1.0, 0, 0]                   # the skin under the toe marker
+    toe = heel + [190.0, 0, 30] + slide
+    ankle = heel + np.stack([40 * np.cos(t), 20 * np.sin(t), 90 + 30 * np.sin(t * 0.8)], axis=1)   # the ankle moves
+    foot = np.full((frames, 2, 3), np.nan)
+    foot[:, 0] = heel + rng.normal(0, 0.5, (frames, 3))
+    foot[:400, 1] = toe[:400] + rng.normal(0, 0.5, (400, 3))
+    toe_again = np.full((frames, 1, 3), np.nan)
+    toe_again[430:, 0] = toe[430:] + rng.normal(0, 0.5, (470, 3))
+    shank = np.full((frames, 1, 3), np.nan)
+    shank[430:, 0] = ankle[430:] + rng.normal(0, 0.5, (470, 3))
+    assert np.std(np.linalg.norm(toe - heel, axis=1)) > 2.5
+    again = seen_again([[0], [1]], [[2]], foot, toe_again, 2.5)
+    assert again is not None and again[1] == [[0], [1, 2]]
+    assert seen_again([[0], [1]], [[3]], foot, shank, 2.5) is None
