@@ -88,12 +88,14 @@ class Naming:
     missing: list[str] = field(default_factory=list)
     parents: list[int] = field(default_factory=list)     # per segment in the reading's tree (-1: the root)
     heading: int = 0                                      # eighths of a turn "forward" was turned from the hint
-    tpose_angles_deg: dict[str, float] = field(default_factory=dict)   # an exact reading's bones off the T-pose
+    tpose_angles_deg: dict[str, float] = field(default_factory=dict)   # each held bone's angle off the T-pose
+    at_shoulder: list[int] = field(default_factory=list)   # extra segments joined at an upper arm's shoulder end
 
     def stands_in_tpose(self) -> bool:
-        """Whether most bones of an exact reading point as in a T-pose: within `TPOSE_BONE_DEG` of their template
-        direction. The reading compares directions in the T-pose frame; when that frame holds another posture (a
-        trial that never started in the T-pose), the cheapest reading still names every bone, but by chance.
+        """Whether most bones of a reading point as in a T-pose: within `TPOSE_BONE_DEG` of their template
+        direction (a segment holding a row of bones: its first). The reading compares directions in the T-pose
+        frame; when that frame holds another posture (a trial that never started in the T-pose), the cheapest
+        reading still names every bone, but by chance.
 
         >>> Naming("one_arm", [], 0, 0.0, "none", tpose_angles_deg={"upper_arm_l": 10.0, "forearm_l": 80.0,
         ...        "hand_l": 30.0}).stands_in_tpose()
@@ -116,22 +118,23 @@ class Naming:
 
     @property
     def girdles(self) -> list[int]:
-        """Extra segments read as shoulder girdles: on each side, the first segment holding no bone that lies next
-        to the segment holding that side's upper arm (above it, or hanging beside it). A real body has a girdle on
-        each side (clavicle and scapula) that the template lacks; acromion markers ride it, and it moves on the
+        """Extra segments read as shoulder girdles: on each side, the first segment holding no bone that lies at
+        the shoulder end of the segment holding that side's upper arm (`at_shoulder`). A real body has a girdle
+        on each side (clavicle and scapula) that the template lacks; acromion markers ride it, and it moves on the
         thorax whenever the arm rises past the shoulder's height.
 
         >>> Naming(None, [], 0, 0.0, "none", "full_body", {0: ("upper_torso",), 1: ("upper_arm_l",)}, [2, 3],
-        ...        [], [-1, 0, 1, 1]).girdles
+        ...        [], [-1, 0, 1, 1], at_shoulder=[2, 3]).girdles
         [2]
         """
         arm_of = {u: bones[0][-1] for u, bones in self.held.items() if bones[0] in ("upper_arm_l", "upper_arm_r")}
         found: dict[str, int] = {}
         for u in self.extra:
+            if u not in self.at_shoulder:
+                continue
             up = self.parents[u] if u < len(self.parents) else -1
             below = [w for w, p in enumerate(self.parents) if p == u]
-            sides = [arm_of[w] for w in [up, *below] if w in arm_of]
-            for side in sides:
+            for side in [arm_of[w] for w in [up, *below] if w in arm_of]:
                 found.setdefault(side, u)
         return sorted(set(found.values()))
 
@@ -143,8 +146,9 @@ class Naming:
 
     @property
     def credible(self) -> bool:
-        """A reading close enough to its template to say what went wrong (at most a third of it departs)."""
-        return (self.template is None and self.nearest is not None
+        """A reading close enough to its template to say what went wrong (at most a third of it departs), made in
+        a T-pose (`stands_in_tpose`: in another posture its bones are matched by chance)."""
+        return (self.template is None and self.nearest is not None and self.stands_in_tpose()
                 and self.departures <= max(2, len(MATCHABLE[self.nearest]) // 3))
 
     def lacking(self) -> list[str]:
@@ -243,7 +247,10 @@ def name_segments(edges: list[tuple[int, int]], count: int, joint_at: Callable[[
             return exact
     first = tree.read(None, departures=True)
     height_mm = tree.height_mm(first)
-    return tree.read(height_mm, departures=True) if height_mm else first
+    nearest = tree.read(height_mm, departures=True) if height_mm else first
+    nearest.tpose_angles_deg = tree.tpose_angles_deg(nearest)
+    nearest.at_shoulder = tree.at_shoulder(nearest)
+    return nearest
 
 
 class _Tree:
@@ -292,19 +299,41 @@ class _Tree:
         return float(np.median(guesses)) if len(guesses) >= 2 else None
 
     def tpose_angles_deg(self, naming: Naming) -> dict[str, float]:
-        """For each bone of an exact ``naming`` but the root, the angle between the direction its segment points in
-        the T-pose frame and the template's T-pose direction for that bone (degrees)."""
+        """For each segment of ``naming`` holding a bone, but the root, the angle between the direction it points in
+        the T-pose frame and the template's T-pose direction for its (first) bone, in degrees."""
         if naming.nearest is None:
             return {}
         reading = _Heading(self, MATCHABLE[naming.nearest], naming.heading, None, (_NEVER,) * 3)
         out = {}
         for u, parent in enumerate(naming.parents):
-            if parent < 0:
+            if parent < 0 or u not in naming.held:
                 continue
-            bone = naming.names[u]
+            bone = naming.held[u][0]            # a segment holding a row of bones points along its first
             unit, norm, _ = reading._geometry(u, parent, [w for w in self.neighbours[u] if w != parent])
             if norm > 1e-9:
                 out[bone] = float(np.degrees(np.arccos(np.clip(unit @ reading.unit[bone], -1.0, 1.0))))
+        return out
+
+    def at_shoulder(self, naming: Naming) -> list[int]:
+        """The extra segments of ``naming`` joined to a segment holding an upper arm at its shoulder end: above it
+        (between it and the trunk), or hanging from it at a joint nearer its proximal joint than its distal one."""
+        arms = {u for u, bones in naming.held.items() if bones[0] in ("upper_arm_l", "upper_arm_r")}
+        out = []
+        for u in naming.extra:
+            for arm in (a for a in self.neighbours[u] if a in arms):
+                up = naming.parents[arm]
+                down = [w for w in self.neighbours[arm] if w not in (u, up)]
+                if up == u:
+                    out.append(u)
+                    break
+                if up < 0 or not down:
+                    continue
+                joint = self.joints[(u, arm)]
+                to_shoulder = float(np.linalg.norm(joint - self.joints[(up, arm)]))
+                to_elbow = min(float(np.linalg.norm(joint - self.joints[(w, arm)])) for w in down)
+                if to_shoulder < to_elbow:
+                    out.append(u)
+                    break
         return out
 
     def read(self, height_mm: float | None, departures: bool) -> Naming:

@@ -139,15 +139,15 @@ def test_a_tree_far_from_every_template_is_not_read(trial):
 def test_a_shoulder_girdle_beside_each_upper_arm_is_the_bodys_own_not_a_departure():
     from mocap.calibrate.naming import Naming
     # The nimblephysics freeform trial's reading: acromion markers on a segment of their own beside each upper arm,
-    # three joints joined, a forearm in two pieces. Girdles elsewhere (beside a thigh) would still depart.
+    # three joints joined, a forearm in two pieces.
     held = {0: ("upper_torso",), 1: ("head",), 2: ("upper_arm_l",), 3: ("forearm_l", "hand_l"), 4: ("upper_arm_r",),
             5: ("forearm_r", "hand_r"), 6: ("lower_torso",), 7: ("thigh_l", "shank_l"), 8: ("foot_l",),
             9: ("thigh_r",), 10: ("shank_r",), 11: ("foot_r",)}
     parents = [-1, 0, 0, 14, 0, 4, 0, 6, 7, 6, 9, 10, 4, 2, 2]
     naming = Naming(None, [f"segment_{u + 1}" for u in range(15)], 0, 1.0, "none", "full_body", held, [12, 13, 14],
-                    [], parents)
+                    [], parents, at_shoulder=[12, 13])
     assert naming.girdles == [12, 13] and naming.departures == 4 and naming.credible
     assert naming.lacking() == ["wrist_l", "wrist_r", "knee_l"]
-    beside_thighs = Naming(None, naming.names, 0, 1.0, "none", "full_body", held, [12, 13, 14], [],
-                           [-1, 0, 0, 14, 0, 4, 0, 6, 7, 6, 9, 10, 7, 9, 2])
-    assert beside_thighs.girdles == [14] and beside_thighs.departures == 5
+    # The same segments joined to the arms nearer the elbow than the shoulder are pieces, not girdles.
+    at_elbows = Naming(None, naming.names, 0, 1.0, "none", "full_body", held, [12, 13, 14], [], parents)
+    assert at_elbows.girdles == [] and at_elbows.departures == 6 and not at_elbows.credible
