@@ -9,28 +9,29 @@ seeds. The near words are the ones chosen by hand (``NEAR``, ``NASAL``) and, fro
 one phone edit away from a command, the common English ones (``NEIGHBOURS``): the classifier must learn
 a command from everything that is nearly it.
 
-The fit (``--write``) trains the classifier (``speech_classifier``: a logistic model over the sound and
-pocketsphinx's ratios) on every tuning utterance and its speed-perturbed copies (``PERTURBATIONS``),
-and sets each command's probability threshold on out-of-fold probabilities: each utterance's from a
-model trained without its voice *and*, for a word that is no command, without its word (``fold_split``:
-five voice folds times five word groups, homophones and texts sharing a word in one group), as the
-benchmark's voices and near words are unheard. The threshold recognises the most of that command while
-giving at most its share of false commands (the issue's targets, 1 in 48 near-word and 1 in 96 other
-utterances, as rates, shared out between the four words), then sits in the middle of the gap to the
-nearest rejected utterance so that a small shift in the voices does not flip a decision. The figures
-it stores (``TUNING``) are those out-of-fold ones; ``--compare`` gives them for each model, and the
-model to bundle is the one that recognises the most commands there.
+The fit (``--write``) trains the classifier (``speech_classifier``: the mean of a logistic model's and a
+small network's probabilities over the sound and pocketsphinx's ratios) on every tuning utterance and its
+speed-perturbed copies (``PERTURBATIONS``), and sets each command's probability threshold on out-of-fold
+probabilities: each utterance's from a model trained without its voice *and*, for a word that is no command,
+without its word (``fold_split``: five voice folds times five word groups, homophones and texts sharing a
+word in one group), as the benchmark's voices and near words are unheard. The threshold recognises the most
+of that command while giving at most its share of false commands (the issue's targets, 1 in 48 near-word and
+1 in 96 other utterances, as rates, shared out between the four words), then sits in the middle of the gap
+to the nearest rejected utterance so that a small shift in the voices does not flip a decision. The figures
+it stores (``TUNING``) are those out-of-fold ones; ``--compare`` gives them for each model, and the model to
+bundle is the one that recognises the most commands there.
 
     python -m bench.speech_tuning            # the tuning set's figures with the bundled model (JSON; in-sample)
     python -m bench.speech_tuning --write    # refit, write speech_classifier_weights.py and speech_thresholds.py
     python -m bench.speech_tuning --write --cache /tmp/speech-decodes   # keep the decodes for the next fit
-    python -m bench.speech_tuning --write --model neural   # the network instead (not the bundled one)
+    python -m bench.speech_tuning --write --model neural   # the network alone (not the bundled one)
     python -m bench.speech_tuning --compare --cache /tmp/speech-decodes  # each model's held-out figures, the choice
 """
 from __future__ import annotations
 
 import argparse
 import json
+import math
 import pickle
 import sys
 from collections.abc import Callable
@@ -115,12 +116,12 @@ WORD_GROUPS = 5
 # Speed perturbations of the training audio (resampling ratios): 8 % faster and higher, 8 % slower and
 # lower. On the tuning set's held-out voices they doubled the "go"s recognised within the same budget.
 PERTURBATIONS = ((12, 13), (13, 12))
-# The classifiers the fit can train (--model): the bundled one is the logistic model (of L2 penalties 3,
-# 10, 30, 100, 10 gave the most commands on held-out voices). The network (32 tanh units, penalty 3; 64
-# units at 10 did as well) recognised 178 of the tuning set's 240 commands on held-out voices against the
-# logistic model's 143, within the same false-command budget; on the benchmark it recognised every command
-# 11 times in 12 but gave 3 false commands in the 48 near words and 4 in the 96 others (the logistic
-# model: 1 and 0), so it is not the bundled one.
+# The classifiers the fit can train (--model), each with its L2 penalty (logistic: of 3, 10, 30, 100, 10
+# gave the most commands on held-out voices; the network: 32 tanh units at 3, 64 at 10 did as well), and
+# the fixed combinations of the two (COMBINATIONS). The bundled one is the one compare() chooses: on voices
+# AND words held out, the mean of the two recognised 137 of the tuning set's 240 commands within the
+# budget, the network 125, both-must-agree 131, the logistic model 103. (On voices alone held out, the
+# network's 178 against the logistic model's 143 came with 3/48 and 4/96 false commands on the benchmark.)
 MODEL_SETTINGS: dict[str, dict[str, float]] = {"logistic": {"penalty": 10.0}, "neural": {"hidden": 32, "penalty": 3.0}}
 MODELS: dict[str, Callable[[np.ndarray, np.ndarray], Classifier]] = {
     "logistic": lambda x, labels: LogisticModel.fit(x, labels, **MODEL_SETTINGS["logistic"]),
@@ -476,7 +477,14 @@ def fit_thresholds(records: list[dict], probabilities: np.ndarray) -> dict[str, 
     for word in words:
         chosen = threshold(word, taken[word])
         below = p[word][mine[word] & (p[word] < chosen)]
-        fitted[word] = Threshold(round((chosen + float(below.max())) / 2 if len(below) else chosen, 4))
+        if not len(below):
+            fitted[word] = Threshold(round(chosen, 4) if round(chosen, 4) <= chosen else chosen)
+            continue
+        # Four decimals, rounded up so that the rounding cannot let in the rejected utterance below (it
+        # did: a near word with a probability a hair under the middle of a narrow gap passed), and never
+        # above the lowest one accepted.
+        middle = math.ceil((chosen + float(below.max())) / 2 * 1e4) / 1e4
+        fitted[word] = Threshold(middle if middle <= chosen else chosen)
     return fitted
 
 
@@ -552,8 +560,8 @@ def main(argv: list[str]) -> int:
                         help="refit, write speech_classifier_weights.py and speech_thresholds.py")
     parser.add_argument("--cache", type=Path, default=None,
                         help="a folder keeping the decodes, read back on the next run (pocketsphinx is the slow part)")
-    parser.add_argument("--model", choices=sorted(MODELS), default="logistic",
-                        help="the classifier to fit (the bundled one is logistic)")
+    parser.add_argument("--model", choices=sorted(MODELS), default="mean",
+                        help="the classifier to fit (the bundled one, chosen by --compare, is mean)")
     parser.add_argument("--compare", action="store_true",
                         help="every model's held-out figures, and the one that recognises the most commands")
     parser.add_argument("--voices", default="",

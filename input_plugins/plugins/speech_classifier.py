@@ -1,19 +1,19 @@
 """The second stage of the speech recogniser: which command, if any, an utterance is, as probabilities.
 
-A multinomial logistic model (:class:`LogisticModel`, the bundled one) over five classes (the four
-commands and "none") reads the utterance's sound (``speech_features``: its cepstrum resampled to a fixed
-length) and what pocketsphinx made of it (the command grammar's best word and its two log-likelihood
-ratios per frame, against the free phone loop and against the dictionary's near words). pocketsphinx's
-en-us model alone hears espeak-ng's "left" as "lift" and its "go" as "no" or "so", so thresholds on its
-ratios that keep the near words out keep most commands out too; the model weighs the same evidence
-together with the sound itself. :class:`NeuralModel` (one hidden layer of tanh units) reads the same
-features; on the tuning set's held-out voices it recognised more commands within the same false-command
-budget, but on the benchmark it gave more false commands, so it is there to be fitted
-(``python -m bench.speech_tuning --write --model neural``), not bundled.
+Two models over five classes (the four commands and "none"), a multinomial logistic model
+(:class:`LogisticModel`) and a network with one hidden layer of tanh units (:class:`NeuralModel`), read the
+utterance's sound (``speech_features``: its cepstrum resampled to a fixed length) and what pocketsphinx
+made of it (the command grammar's best word and its two log-likelihood ratios per frame, against the
+free phone loop and against the dictionary's near words). pocketsphinx's en-us model alone hears
+espeak-ng's "left" as "lift" and its "go" as "no" or "so", so thresholds on its ratios that keep the near
+words out keep most commands out too; the models weigh the same evidence together with the sound itself.
+The bundled classifier is the mean of the two models' probabilities (:class:`CombinedModel`): on the
+tuning set's voices and words held out of training it recognised more commands within the false-command
+budget than either model alone or both-must-agree (``python -m bench.speech_tuning --compare``).
 
 It is trained by ``python -m bench.speech_tuning --write`` on the tuning set only (other voices, rates,
 words and noise than the benchmark's) and written to ``speech_classifier_weights.py``, a Python module
-so that it is bundled with the package like any other source; :func:`load_model` reads either kind.
+so that it is bundled with the package like any other source; :func:`load_model` reads every kind.
 
 >>> import numpy as np
 >>> rng = np.random.default_rng(0)

@@ -84,7 +84,8 @@ def test_collect_gives_what_the_bundled_model_reads_and_the_fit_writes_a_model_t
     records = speech_tuning.collect(chosen, progress=False)
     assert {r["case"] for r in records} == set(chosen)
     assert all(r["features"].shape == (FEATURES + 12,) for r in records if r["features"] is not None)
-    assert load_model().mean.shape == (FEATURES + 12,)
+    bundled = load_model()
+    assert all(part.mean.shape == (FEATURES + 12,) for part in getattr(bundled, "parts", (bundled,)))
     monkeypatch.setattr(speech_tuning, "WEIGHTS_PY", tmp_path / "weights.py")
     monkeypatch.setattr(speech_tuning, "THRESHOLDS_PY", tmp_path / "thresholds.py")
     from input_plugins.plugins import speech_thresholds
