@@ -3,8 +3,8 @@
 A command is accepted when the classifier (``speech_classifier``) finds it the most probable class and
 its probability is at least ``probability``. The values were fitted on the tuning set of
 ``bench/speech_tuning.py`` only (other voices, rates, words and noise than the benchmark's), on the
-probabilities of voices and words held out of the model's training (cross-validation by voice and by
-word), not on the model's own training utterances; ``TUNING`` keeps that fit's own figures.
+probabilities of voices held out of the model's training (cross-validation by voice), not on the
+model's own training utterances; ``TUNING`` keeps that fit's own figures.
 """
 from __future__ import annotations
 
@@ -16,21 +16,21 @@ class Threshold(NamedTuple):
 
 
 THRESHOLDS: dict[str, Threshold] = {
-    "left": Threshold(probability=0.9845),
-    "right": Threshold(probability=0.9435),
-    "stop": Threshold(probability=0.9801617291389966),
-    "go": Threshold(probability=0.9223),
+    "left": Threshold(probability=0.9505),
+    "right": Threshold(probability=0.9429),
+    "stop": Threshold(probability=0.9744),
+    "go": Threshold(probability=0.9345),
 }
 
-# The tuning set's figures with these thresholds, on voices and words held out of the model's
-# training (python -m bench.speech_tuning --write).
+# The tuning set's figures with these thresholds, on voices held out of the model's training
+# (python -m bench.speech_tuning --write).
 TUNING: dict = {
     "recognised": {
-        "left": "33/60",
+        "left": "36/60",
         "right": "35/60",
-        "stop": "34/60",
-        "go": "35/60"
+        "stop": "39/60",
+        "go": "33/60"
     },
-    "false_commands_near_words": "93/4470 utterances",
-    "false_commands_other_words": "5/1800 utterances"
+    "false_commands_near_words": "51/2490 utterances",
+    "false_commands_other_words": "0/450 utterances"
 }
