@@ -20,6 +20,9 @@ from mocap.calibrate.noise import Trial
 from mocap.calibrate.outcome import CalibrationOptions
 
 LARGE_SEGMENT_MM = 600.0     # no single body part carries markers farther apart than this
+# Two markers of one segment may vary in distance by up to this many times the rigid threshold (the skin's slide),
+# the most the clustering lets a pair within a segment vary (`marker_sets.cluster_segments`).
+PAIR_LIMIT = 2.0
 POOL_WARNING_FRACTION = 0.15  # of all captured marker-frames left unused: reflections or ghosts, say so
 
 
@@ -59,6 +62,13 @@ def score(trial: Trial, assembled: Assembled, names: list[str], markers: ms.Mark
                              f"{options.max_segment_error_mm2:g} mm² a usable segment needs: {listed}; a joint next "
                              "to them is misplaced, or two of their markers were confused while hidden: keep those "
                              "markers in view and repeat the gym motion moving those joints through their range")
+    for child, parent, spread_mm in unmoved_joints(trial.frag_mm, assembled.segments, assembled.parent,
+                                                   trial.rigid_mm, int(trial.rate_hz)):
+        info.problems.append(f"{names[child]} could not be told from {names[parent]}: the joint between them "
+                             f"barely moved (the distances between the markers of both varied by {spread_mm:.1f} "
+                             f"mm at most, as little as two markers of one part may; the calibration tells parts "
+                             f"apart beyond {PAIR_LIMIT * trial.rigid_mm:.1f} mm); move that joint through its "
+                             "range in the gym motion and calibrate again")
     info.pool = Counter(markers.pool.values())
     info.warnings = _warnings(trial.frag_mm, markers.pool, info.pool, len(skeleton.marker_names),
                               assembled.segments, names, visible_per_frame)
@@ -72,6 +82,34 @@ def score(trial: Trial, assembled: Assembled, names: list[str], markers: ms.Mark
                              f"{', '.join(worst) or 'all segments alike'}; repeat the gym motion moving those "
                              "joints through their full range, and check their markers are firmly attached")
     return info
+
+
+def unmoved_joints(frag_mm: np.ndarray, segments: list[Segment], parent: list[int], rigid_mm: float,
+                   min_overlap: int) -> list[tuple[int, int, float]]:
+    """The joints no motion supports: (child, parent, the largest SD of distance between their markers) for each
+    segment whose every marker kept its distance to every marker of its parent segment (pairs seen together for
+    ``min_overlap`` frames) within what two markers of one segment may vary, `PAIR_LIMIT` times ``rigid_mm``. The
+    two could then be one part split by the noise: a Plug-in Gait hand of the finger marker and the wrist bar
+    beside a forearm of one marker, in a trial whose wrist hardly moved, varied by 3.3 mm at most against a
+    threshold of 2.5 and was accepted as two parts with the wrist's markers on the hand.
+
+    >>> t = np.linspace(0, 6, 300)
+    >>> turn = np.stack([np.cos(t), np.sin(t), 0 * t], axis=1)
+    >>> frag = np.stack([0 * turn + [-50, 0, 0], 0 * turn + [0, -50, 0], 100 * turn, 150 * turn], axis=1)
+    >>> unmoved_joints(frag, [[[0], [1]], [[2], [3]]], [-1, 0], 2.5, 10)              # the joint turned
+    []
+    >>> unmoved_joints(frag, [[[0], [1]], [[2]], [[3]]], [-1, 0, 1], 2.5, 10)         # 2 and 3 moved as one
+    [(2, 1, 0.0)]
+    """
+    found = []
+    for child, up in enumerate(parent):
+        if up < 0:
+            continue
+        stats = ms.cross_stats(ms.combine(frag_mm, segments[child]), ms.combine(frag_mm, segments[up]))
+        seen = (stats.overlap >= min_overlap) & np.isfinite(stats.sd_mm)
+        if seen.any() and float(stats.sd_mm[seen].max()) <= PAIR_LIMIT * rigid_mm:
+            found.append((child, up, round(float(stats.sd_mm[seen].max()), 3)))
+    return found
 
 
 def _warnings(frag: np.ndarray, pool: dict[int, str], pool_counts: Counter[str], marker_count: int,

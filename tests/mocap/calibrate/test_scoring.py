@@ -1,0 +1,37 @@
+"""Scoring refuses a joint no motion supports: two segments whose markers all kept their distances."""
+import numpy as np
+
+from mocap.calibrate.scoring import unmoved_joints
+
+FRAMES = 300
+T = np.linspace(0, 6, FRAMES)
+RNG = np.random.default_rng(5)
+
+
+def about_z(radius_mm: float, swing_rad: float) -> np.ndarray:
+    angle = swing_rad * np.sin(T)
+    return (np.stack([radius_mm * np.cos(angle), radius_mm * np.sin(angle), np.zeros(FRAMES)], axis=1)
+            + RNG.normal(0, 0.5, (FRAMES, 3)))
+
+
+def fixed(x: float, y: float, z: float) -> np.ndarray:
+    return np.repeat([[x, y, z]], FRAMES, axis=0) + RNG.normal(0, 0.5, (FRAMES, 3))
+
+
+def test_a_joint_that_turned_is_supported() -> None:
+    frag = np.stack([fixed(-50, 0, 0), fixed(0, -50, 0), about_z(100, 0.8), about_z(150, 0.8)], axis=1)
+    assert unmoved_joints(frag, [[[0], [1]], [[2], [3]]], [-1, 0], 2.5, 30) == []
+
+
+def test_a_wrist_that_barely_moved_is_not() -> None:
+    """A forearm of one marker, and a 'hand' of the wrist bar and the finger marker: the wrist turned 1°."""
+    frag = np.stack([fixed(-250, 0, 0), about_z(30, 0.02), about_z(-30, 0.02), about_z(80, 0.02)], axis=1)
+    found = unmoved_joints(frag, [[[0]], [[1], [2], [3]]], [-1, 0], 2.5, 30)
+    assert [(child, parent) for child, parent, _ in found] == [(1, 0)]
+    assert found[0][2] < 5.0
+
+
+def test_pairs_seen_together_too_briefly_prove_nothing() -> None:
+    frag = np.stack([fixed(-250, 0, 0), about_z(30, 0.02)], axis=1)
+    frag[20:, 0] = np.nan
+    assert unmoved_joints(frag, [[[0]], [[1]]], [-1, 0], 2.5, 30) == []
