@@ -564,7 +564,7 @@ def main(argv: list[str]) -> int:
     parser.add_argument("--cache", type=Path, default=None,
                         help="a folder keeping the decodes, read back on the next run (pocketsphinx is the slow part)")
     parser.add_argument("--model", choices=sorted(MODELS), default="logistic",
-                        help="the classifier to fit (the bundled one is logistic; --compare chose mean)")
+                        help="the classifier to fit (the bundled one is logistic; --compare ranks them)")
     parser.add_argument("--compare", action="store_true",
                         help="every model's held-out figures, and the one that recognises the most commands")
     parser.add_argument("--voices", default="",
@@ -594,7 +594,7 @@ def main(argv: list[str]) -> int:
         kept, x, _, _ = _table(records)
         result = {"thresholds": {w: t._asdict() for w, t in THRESHOLDS.items()},
                   "tuning_set_in_sample": evaluate(records, model.probabilities(x), THRESHOLDS),
-                  "tuning_set_held_out_voices_and_words (stored by the fit)": TUNING}
+                  "tuning_set_held_out (stored by the fit; speech_thresholds.py says what was held out)": TUNING}
     print(json.dumps(result, indent=2))
     return 0
 

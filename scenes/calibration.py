@@ -18,6 +18,7 @@ from game.calibration_session import TRIAL_S, TRIALS
 from game.hud import GREEN, GREY, HIGHLIGHT, WHITE, YELLOW
 from game.skeleton_replay import SkeletonReplay
 from mocap.calibrate.naming import spoken
+from mocap.calibrate.scoring import POOR_FIT
 from mocap.poi import JOINT_POIS
 from scenes.base import Scene
 
@@ -40,7 +41,7 @@ def short_reason(result) -> str:
     problem = result.problems[0]
     if result.lacked_motion and len(result.lacked_motion) < len(JOINT_POIS):
         first = "did not move: " + ", ".join(spoken(joint) for joint in result.lacked_motion)
-    elif result.skeleton is not None and np.isfinite(result.error_mm2) and "worst: " in problem:
+    elif result.skeleton is not None and np.isfinite(result.error_mm2) and problem.startswith(POOR_FIT):
         worst = problem.split("worst: ")[-1].split(";")[0]
         names = ", ".join(part.split(" (")[0] for part in worst.split(", ") if part)
         return f"markers fit within {rms_mm(result):.0f} mm only" + (f" (worst: {names})" if names else "")

@@ -70,9 +70,10 @@ def name_bones(trial: Trial, mended: Mended, edges: list[Edge],
                 "keep every marker in view and repeat the gym motion"
             info.problems.append(f"{reading}; {what} ({unnamed})")
         elif naming.nearest is not None and not naming.stands_in_tpose():
-            info.problems.append(f"{unnamed}; nor can the nearest reading say which joints lacked motion: its bones "
-                                 f"{tpose_reading(naming)}; start the trial in a T-pose, arms out to the sides, with "
-                                 "every marker in view, then move each joint on its own")
+            info.problems.append(f"did not start in a T-pose (arms out to the sides); {unnamed}, nor can the nearest "
+                                 f"reading say which joints lacked motion: {tpose_reading(naming)}; start the trial "
+                                 "in a T-pose, arms out to the sides, with every marker in view, then move each "
+                                 "joint on its own")
         else:
             info.problems.append(f"{unnamed}: a part split in two by an occlusion, or two parts that moved as one, "
                                  "is the usual cause; keep every marker in view and repeat the gym motion moving "
@@ -81,23 +82,29 @@ def name_bones(trial: Trial, mended: Mended, edges: list[Edge],
 
 
 def off_tpose_problem(naming: Naming) -> str:
-    """Why an exact reading whose bones mostly point away from the T-pose is refused, worst bones first.
+    """Why an exact reading whose bones mostly point away from the T-pose is refused: what to do first (the
+    calibration table shows the text up to its first semicolon), then the bones farthest off.
 
     >>> off_tpose_problem(Naming("one_arm", [], 0, 0.0, "none", tpose_angles_deg={"upper_arm_l": 88.0,
     ...                   "forearm_l": 91.0, "hand_l": 30.0}))[:100]
-    'the bones were read as one arm but do not stand as in a T-pose: 1 of 3 point within 45° of their T-p'
+    'did not start in a T-pose (arms out to the sides); the bones were read as one arm, but only 1 of 3 p'
     """
-    return (f"the bones were read as {spoken(naming.template or '')} but {tpose_reading(naming)}, so their names "
-            "would be a guess; start the trial in a T-pose, arms out to the sides, with every marker in view")
+    return (f"did not start in a T-pose (arms out to the sides); the bones were read as "
+            f"{spoken(naming.template or '')}, but {tpose_reading(naming)}, so their names would be a guess; start "
+            "the trial in a T-pose, arms out to the sides, with every marker in view")
 
 
 def tpose_reading(naming: Naming) -> str:
-    """How far a reading's bones stood from a T-pose, worst first, for a refusal."""
+    """How far a reading's bones stood from a T-pose, farthest first, for a refusal.
+
+    >>> tpose_reading(Naming("one_arm", [], 0, 0.0, "none", tpose_angles_deg={"upper_arm_l": 88.0}))[:60]
+    'only 0 of 1 point within 45° of their T-pose direction in th'
+    """
     angles = naming.tpose_angles_deg
     within = sum(1 for a in angles.values() if a <= TPOSE_BONE_DEG)
-    worst = ", ".join(f"{spoken(bone)} {a:.0f}°" for bone, a in sorted(angles.items(), key=lambda x: -x[1])[:4])
-    return (f"do not stand as in a T-pose: {within} of {len(angles)} point within {TPOSE_BONE_DEG:.0f}° of their "
-            f"T-pose direction in the frame read as the T-pose (the fullest of the first second; worst: {worst})")
+    farthest = ", ".join(f"{spoken(bone)} {a:.0f}°" for bone, a in sorted(angles.items(), key=lambda x: -x[1])[:4])
+    return (f"only {within} of {len(angles)} point within {TPOSE_BONE_DEG:.0f}° of their T-pose direction in the "
+            f"frame read as the T-pose (the fullest of the first second; farthest off: {farthest})")
 
 
 def joined_spread_mm(trial: Trial, segments: list[Segment], naming: Naming) -> dict[int, float]:

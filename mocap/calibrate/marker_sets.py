@@ -26,6 +26,9 @@ MIN_FRAGMENT_S = 0.5        # shorter fragments are too short to place: usually 
 STATIONARY_MM = 5.0         # a fragment that moves less than this over a second or more is a reflection in the room
 MERGE_MM = 30.0             # formula 3.1 distance under which two fragments may be one marker
 AGREE_MM = 4.0              # one marker is at the same distance (within this) from every rigid mate
+# Two markers of one segment may vary in distance by up to this many times the rigid threshold (the skin's slide):
+# the clustering's pair limit, which merging and scoring read as the same bound.
+PAIR_LIMIT = 2.0
 
 
 @dataclass
@@ -120,7 +123,7 @@ def robust_sd_mm(a_mm: np.ndarray, b_mm: np.ndarray, outlying: float = 0.2,
     spread = np.full(shared.shape, np.nan)
     for i, j in zip(*np.nonzero(shared >= MIN_OVERLAP_FRAMES), strict=True):
         dij = d[:, i, j][np.isfinite(d[:, i, j])]
-        share = outlying if brief_frames is None else min(outlying, brief_frames / len(dij))
+        share = outlying if brief_frames is None else min(outlying, max(1, brief_frames) / len(dij))
         scale = float(ndtri(1 - share / 2))      # where a Gaussian puts that quantile of |deviation|
         spread[i, j] = np.quantile(np.abs(dij - np.median(dij)), 1 - share) / scale
     return shared, spread
@@ -189,7 +192,7 @@ def cluster_segments(stats: PairStats, rigid_mm: float, min_overlap: int = 60) -
         sub_w = w_sum[np.ix_(ids, ids)]
         with np.errstate(invalid="ignore", divide="ignore"):
             mean = np.where(sub_w > 0, sd_sum[np.ix_(ids, ids)] / sub_w, np.inf)
-        mean[sd_max[np.ix_(ids, ids)] > 2 * rigid_mm] = np.inf
+        mean[sd_max[np.ix_(ids, ids)] > PAIR_LIMIT * rigid_mm] = np.inf
         np.fill_diagonal(mean, np.inf)
         a, b = np.unravel_index(np.argmin(mean), mean.shape)
         if mean[a, b] >= rigid_mm:

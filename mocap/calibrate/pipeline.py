@@ -99,7 +99,9 @@ class StageReport:
         if self.refusal is not None and self.refusal.still:
             result.lacked_motion = list(JOINT_POIS)
         elif self.naming is not None:
-            result.lacked_motion = self.naming.lacked_motion
+            result.lacked_motion = list(self.naming.lacked_motion)
+        if self.scoring is not None and not (self.refusal is not None and self.refusal.still):
+            result.lacked_motion += [j for j in self.scoring.unmoved if j not in result.lacked_motion]
         if self.assembled is not None and self.assembly is not None:
             result.skeleton = self.assembled.skeleton
             result.error_mm2 = self.assembly.error_mm2

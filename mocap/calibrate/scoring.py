@@ -16,13 +16,17 @@ import numpy as np
 from mocap.calibrate import marker_sets as ms
 from mocap.calibrate.assembly import Assembled
 from mocap.calibrate.joint_tree import Segment
+from mocap.calibrate.naming import JOINT_OF, spoken
 from mocap.calibrate.noise import Trial
 from mocap.calibrate.outcome import CalibrationOptions
 
 LARGE_SEGMENT_MM = 600.0     # no single body part carries markers farther apart than this
-# Two markers of one segment may vary in distance by up to this many times the rigid threshold (the skin's slide),
-# the most the clustering lets a pair within a segment vary (`marker_sets.cluster_segments`).
-PAIR_LIMIT = 2.0
+# A joint is called unmoved only from markers far enough from it that a turn of this much would have changed their
+# distances by more than two markers of one segment may vary: a marker on the joint's axis keeps its distances
+# however far the joint turns.
+MIN_TURN_DEG = 10.0
+# The opening of the skeleton-fit refusal: the calibration table reads such a refusal as a fit, not as its words.
+POOR_FIT = "the skeleton fits the markers with an error of"
 POOL_WARNING_FRACTION = 0.15  # of all captured marker-frames left unused: reflections or ghosts, say so
 
 
@@ -33,6 +37,7 @@ class ScoringInfo:
     poor: int                  # segments fitting their markers worse than a usable segment does
     problems: list[str] = field(default_factory=list)
     warnings: list[str] = field(default_factory=list)
+    unmoved: list[str] = field(default_factory=list)   # joints (`mocap.poi.JOINT_POIS`) no motion supports
 
 
 def score(trial: Trial, assembled: Assembled, names: list[str], markers: ms.MarkerGroups,
@@ -62,13 +67,18 @@ def score(trial: Trial, assembled: Assembled, names: list[str], markers: ms.Mark
                              f"{options.max_segment_error_mm2:g} mm² a usable segment needs: {listed}; a joint next "
                              "to them is misplaced, or two of their markers were confused while hidden: keep those "
                              "markers in view and repeat the gym motion moving those joints through their range")
-    for child, parent, spread_mm in unmoved_joints(trial.frag_mm, assembled.segments, assembled.parent,
+    joints_mm = [assembled.joint_centres_mm.get(name) for name in names]
+    for child, parent, spread_mm in unmoved_joints(trial.frag_mm, assembled.segments, assembled.parent, joints_mm,
                                                    trial.rigid_mm, int(trial.rate_hz)):
-        info.problems.append(f"{names[child]} could not be told from {names[parent]}: the joint between them "
-                             f"barely moved (the distances between the markers of both varied by {spread_mm:.1f} "
-                             f"mm at most, as little as two markers of one part may; the calibration tells parts "
-                             f"apart beyond {PAIR_LIMIT * trial.rigid_mm:.1f} mm); move that joint through its "
-                             "range in the gym motion and calibrate again")
+        joint = JOINT_OF.get(names[child])
+        if joint is not None:
+            info.unmoved.append(joint)
+        what = f"the {spoken(joint)}" if joint is not None else "the joint"
+        info.problems.append(f"{what} barely moved: the {spoken(names[child])} could not be told from the "
+                             f"{spoken(names[parent])} (the distances between their markers away from the joint "
+                             f"varied by {spread_mm:.1f} mm at most, as little as two markers of one part may; the "
+                             f"calibration tells parts apart beyond {ms.PAIR_LIMIT * trial.rigid_mm:.1f} mm); move "
+                             f"{what} through its range in the gym motion and calibrate again")
     info.pool = Counter(markers.pool.values())
     info.warnings = _warnings(trial.frag_mm, markers.pool, info.pool, len(skeleton.marker_names),
                               assembled.segments, names, visible_per_frame)
@@ -77,39 +87,65 @@ def score(trial: Trial, assembled: Assembled, names: list[str], markers: ms.Mark
                  for u, e in sorted(zip(order, fit["per_segment"], strict=True),
                                     key=lambda x: -np.nan_to_num(x[1], nan=1e9))
                  if not np.isfinite(e) or e > options.max_error_mm2][:4]
-        info.problems.append(f"the skeleton fits the markers with an error of {fit['error']:.0f} mm² (formula "
+        info.problems.append(f"{POOR_FIT} {fit['error']:.0f} mm² (formula "
                              f"4.2), above the {options.max_error_mm2:g} mm² a usable skeleton needs; worst: "
                              f"{', '.join(worst) or 'all segments alike'}; repeat the gym motion moving those "
                              "joints through their full range, and check their markers are firmly attached")
     return info
 
 
-def unmoved_joints(frag_mm: np.ndarray, segments: list[Segment], parent: list[int], rigid_mm: float,
+def unmoved_joints(frag_mm: np.ndarray, segments: list[Segment], parent: list[int],
+                   joints_mm: list[np.ndarray | None], rigid_mm: float,
                    min_overlap: int) -> list[tuple[int, int, float]]:
     """The joints no motion supports: (child, parent, the largest SD of distance between their markers) for each
-    segment whose every marker kept its distance to every marker of its parent segment (pairs seen together for
-    ``min_overlap`` frames) within what two markers of one segment may vary, `PAIR_LIMIT` times ``rigid_mm``. The
-    two could then be one part split by the noise: a Plug-in Gait hand of the finger marker and the wrist bar
-    beside a forearm of one marker, in a trial whose wrist hardly moved, varied by 3.3 mm at most against a
-    threshold of 2.5 and was accepted as two parts with the wrist's markers on the hand.
+    segment whose markers kept their distances to its parent segment's (pairs seen together for ``min_overlap``
+    frames) within what two markers of one segment may vary, `marker_sets.PAIR_LIMIT` times ``rigid_mm``. The two
+    could then be one part split by the noise: a Plug-in Gait hand of the finger marker and the wrist bar beside a
+    forearm of one marker, in a trial whose wrist hardly moved, varied by 3.3 mm at most against a threshold of 2.5
+    and was accepted as two parts with the wrist's markers on the hand.
+
+    Only markers far enough from the joint (``joints_mm[child]``, per frame; None or NaN: not known) to show a turn
+    of `MIN_TURN_DEG` are read: a marker on the joint's axis (an epicondyle, a malleolus) keeps its distances however
+    far the joint turns. A joint with no such marker on one side gets no verdict.
 
     >>> t = np.linspace(0, 6, 300)
     >>> turn = np.stack([np.cos(t), np.sin(t), 0 * t], axis=1)
     >>> frag = np.stack([0 * turn + [-50, 0, 0], 0 * turn + [0, -50, 0], 100 * turn, 150 * turn], axis=1)
-    >>> unmoved_joints(frag, [[[0], [1]], [[2], [3]]], [-1, 0], 2.5, 10)              # the joint turned
+    >>> at_origin = np.zeros((300, 3))
+    >>> unmoved_joints(frag, [[[0], [1]], [[2], [3]]], [-1, 0], [None, at_origin], 2.5, 10)     # the joint turned
     []
-    >>> unmoved_joints(frag, [[[0], [1]], [[2]], [[3]]], [-1, 0, 1], 2.5, 10)         # 2 and 3 moved as one
+    >>> unmoved_joints(frag, [[[0], [1]], [[2]], [[3]]], [-1, 0, 1], [None, at_origin, at_origin], 2.5, 10)
     [(2, 1, 0.0)]
+    >>> near_axis = np.stack([0 * turn + [6, 0, 0], 100 * turn], axis=1)   # one marker 6 mm from the joint
+    >>> unmoved_joints(near_axis, [[[0]], [[1]]], [-1, 0], [None, at_origin], 2.5, 10)    # cannot tell: no verdict
+    []
     """
+    reach_mm = ms.PAIR_LIMIT * rigid_mm / np.radians(MIN_TURN_DEG)
     found = []
     for child, up in enumerate(parent):
         if up < 0:
             continue
-        stats = ms.cross_stats(ms.combine(frag_mm, segments[child]), ms.combine(frag_mm, segments[up]))
+        a_mm, b_mm = ms.combine(frag_mm, segments[child]), ms.combine(frag_mm, segments[up])
+        joint = joints_mm[child] if child < len(joints_mm) else None
+        if joint is not None and np.isfinite(joint).any():
+            a_mm, b_mm = (tracks[:, _away_from(tracks, joint, reach_mm)] for tracks in (a_mm, b_mm))
+        if a_mm.shape[1] == 0 or b_mm.shape[1] == 0:
+            continue
+        stats = ms.cross_stats(a_mm, b_mm)
         seen = (stats.overlap >= min_overlap) & np.isfinite(stats.sd_mm)
-        if seen.any() and float(stats.sd_mm[seen].max()) <= PAIR_LIMIT * rigid_mm:
+        if seen.any() and float(stats.sd_mm[seen].max()) <= ms.PAIR_LIMIT * rigid_mm:
             found.append((child, up, round(float(stats.sd_mm[seen].max()), 3)))
     return found
+
+
+def _away_from(tracks_mm: np.ndarray, joint_mm: np.ndarray, reach_mm: float) -> np.ndarray:
+    """Which of ``tracks_mm`` (frames, markers, 3) lie, by their median over the frames both are known, farther
+    than ``reach_mm`` from the joint ``joint_mm`` (frames, 3); a track never seen with the joint counts as far."""
+    distance = np.linalg.norm(tracks_mm - joint_mm[:, None, :], axis=2)
+    known = np.isfinite(distance)
+    median = np.array([np.median(distance[known[:, m], m]) if known[:, m].any() else np.inf
+                       for m in range(tracks_mm.shape[1])])
+    return np.asarray(median > reach_mm)
 
 
 def _warnings(frag: np.ndarray, pool: dict[int, str], pool_counts: Counter[str], marker_count: int,

@@ -182,7 +182,7 @@ def rigid_together(a_mm: np.ndarray, b_mm: np.ndarray, rigid_mm: float, brief_fr
     if not ok.any():
         return None
     mean = float(np.average(sd[ok], weights=weight[ok]))
-    return mean if mean < rigid_mm and float(sd[ok].max()) <= 2 * rigid_mm else None
+    return mean if mean < rigid_mm and float(sd[ok].max()) <= ms.PAIR_LIMIT * rigid_mm else None
 
 
 def seen_again(x: Segment, y: Segment, x_mm: np.ndarray, y_mm: np.ndarray, rigid_mm: float,

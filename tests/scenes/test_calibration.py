@@ -29,3 +29,19 @@ def test_a_trial_where_nothing_moved_says_so_in_its_own_words():
     result = _refused("all markers moved as one rigid body: no joint moved in this trial; record a gym motion",
                       list(JOINT_POIS))
     assert short_reason(result) == "all markers moved as one rigid body: no joint moved in this trial"
+
+
+def test_a_joint_no_motion_supports_reads_as_did_not_move() -> None:
+    result = _refused("the right wrist barely moved: the right hand could not be told from the right forearm (the "
+                      "distances ... varied by 3.1 mm at most ...); move the right wrist through its range in the gym "
+                      "motion and calibrate again", ["wrist_r"], skeleton=object(), error_mm2=3.0)
+    assert short_reason(result) == "did not move: right wrist"
+
+
+def test_a_trial_not_started_in_a_t_pose_says_so_not_that_the_markers_fit_poorly() -> None:
+    # An exact reading refused for its posture still has a skeleton fitting its markers well.
+    result = _refused("did not start in a T-pose (arms out to the sides); the bones were read as full body, but only "
+                      "1 of 8 point within 45° of their T-pose direction in the frame read as the T-pose (the fullest "
+                      "of the first second; farthest off: head 141°); start the trial in a T-pose", [],
+                      skeleton=object(), error_mm2=28.0)
+    assert short_reason(result) == "did not start in a T-pose (arms out to the sides)"

@@ -237,4 +237,4 @@ def test_a_real_trial_that_never_stood_in_a_tpose_is_refused_not_named_by_chance
                      data.units)
     result = calibrate(data, CalibrationOptions(up=(0.0, 0.0, 1.0), rigid_mm=8.0))
     assert not result.ok
-    assert any("do not stand as in a T-pose" in problem for problem in result.problems)
+    assert any(problem.startswith("did not start in a T-pose") for problem in result.problems)

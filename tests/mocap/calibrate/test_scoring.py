@@ -6,6 +6,7 @@ from mocap.calibrate.scoring import unmoved_joints
 FRAMES = 300
 T = np.linspace(0, 6, FRAMES)
 RNG = np.random.default_rng(5)
+AT_ORIGIN = np.zeros((FRAMES, 3))     # the joint, about which the child turns
 
 
 def about_z(radius_mm: float, swing_rad: float) -> np.ndarray:
@@ -20,13 +21,13 @@ def fixed(x: float, y: float, z: float) -> np.ndarray:
 
 def test_a_joint_that_turned_is_supported() -> None:
     frag = np.stack([fixed(-50, 0, 0), fixed(0, -50, 0), about_z(100, 0.8), about_z(150, 0.8)], axis=1)
-    assert unmoved_joints(frag, [[[0], [1]], [[2], [3]]], [-1, 0], 2.5, 30) == []
+    assert unmoved_joints(frag, [[[0], [1]], [[2], [3]]], [-1, 0], [None, AT_ORIGIN], 2.5, 30) == []
 
 
 def test_a_wrist_that_barely_moved_is_not() -> None:
     """A forearm of one marker, and a 'hand' of the wrist bar and the finger marker: the wrist turned 1°."""
     frag = np.stack([fixed(-250, 0, 0), about_z(30, 0.02), about_z(-30, 0.02), about_z(80, 0.02)], axis=1)
-    found = unmoved_joints(frag, [[[0]], [[1], [2], [3]]], [-1, 0], 2.5, 30)
+    found = unmoved_joints(frag, [[[0]], [[1], [2], [3]]], [-1, 0], [None, AT_ORIGIN], 2.5, 30)
     assert [(child, parent) for child, parent, _ in found] == [(1, 0)]
     assert found[0][2] < 5.0
 
@@ -34,4 +35,13 @@ def test_a_wrist_that_barely_moved_is_not() -> None:
 def test_pairs_seen_together_too_briefly_prove_nothing() -> None:
     frag = np.stack([fixed(-250, 0, 0), about_z(30, 0.02)], axis=1)
     frag[20:, 0] = np.nan
-    assert unmoved_joints(frag, [[[0]], [[1]]], [-1, 0], 2.5, 30) == []
+    assert unmoved_joints(frag, [[[0]], [[1]]], [-1, 0], [None, AT_ORIGIN], 2.5, 30) == []
+
+
+def test_a_marker_on_the_joints_axis_gives_no_verdict_on_a_joint_that_turned_far() -> None:
+    """A parent of one marker 6 mm from the joint (an epicondyle) keeps its distances to a child turning ±60°."""
+    frag = np.stack([fixed(6, 0, 0), about_z(100, 1.05), about_z(160, 1.05)], axis=1)
+    assert unmoved_joints(frag, [[[0]], [[1], [2]]], [-1, 0], [None, AT_ORIGIN], 2.5, 30) == []
+    # Without knowing where the joint is, the same pairs read as a joint that never moved.
+    assert [(c, p) for c, p, _ in unmoved_joints(frag, [[[0]], [[1], [2]]], [-1, 0], [None, None], 2.5, 30)] == [(1, 0)]
+
