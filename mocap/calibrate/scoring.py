@@ -73,12 +73,13 @@ def score(trial: Trial, assembled: Assembled, names: list[str], markers: ms.Mark
         joint = JOINT_OF.get(names[child])
         if joint is not None:
             info.unmoved.append(joint)
-        what = f"the {spoken(joint)}" if joint is not None else "the joint"
-        info.problems.append(f"{what} barely moved: the {spoken(names[child])} could not be told from the "
-                             f"{spoken(names[parent])} (the distances between their markers away from the joint "
-                             f"varied by {spread_mm:.1f} mm at most, as little as two markers of one part may; the "
+        what = f"the {spoken(joint)}" if joint is not None else "a joint"
+        info.problems.append(f"{what} barely moved: {_part(names[child])} could not be told from "
+                             f"{_part(names[parent])} (the distances between their markers varied by "
+                             f"{spread_mm:.1f} mm at most, as little as two markers of one part may; the "
                              f"calibration tells parts apart beyond {ms.PAIR_LIMIT * trial.rigid_mm:.1f} mm); move "
-                             f"{what} through its range in the gym motion and calibrate again")
+                             f"{what if joint is not None else 'that joint'} through its range in the gym motion and "
+                             "calibrate again")
     info.pool = Counter(markers.pool.values())
     info.warnings = _warnings(trial.frag_mm, markers.pool, info.pool, len(skeleton.marker_names),
                               assembled.segments, names, visible_per_frame)
@@ -104,9 +105,10 @@ def unmoved_joints(frag_mm: np.ndarray, segments: list[Segment], parent: list[in
     forearm of one marker, in a trial whose wrist hardly moved, varied by 3.3 mm at most against a threshold of 2.5
     and was accepted as two parts with the wrist's markers on the hand.
 
-    Only markers far enough from the joint (``joints_mm[child]``, per frame; None or NaN: not known) to show a turn
-    of `MIN_TURN_DEG` are read: a marker on the joint's axis (an epicondyle, a malleolus) keeps its distances however
-    far the joint turns. A joint with no such marker on one side gets no verdict.
+    Every pair is evidence of motion; but a marker on the joint's axis (an epicondyle, a malleolus) keeps its
+    distances however far the joint turns, so when one side has no marker farther from the joint
+    (``joints_mm[child]``, per frame; None or NaN: not known) than a turn of `MIN_TURN_DEG` needs to show beyond
+    the pair limit, the joint gets no verdict.
 
     >>> t = np.linspace(0, 6, 300)
     >>> turn = np.stack([np.cos(t), np.sin(t), 0 * t], axis=1)
@@ -126,16 +128,25 @@ def unmoved_joints(frag_mm: np.ndarray, segments: list[Segment], parent: list[in
         if up < 0:
             continue
         a_mm, b_mm = ms.combine(frag_mm, segments[child]), ms.combine(frag_mm, segments[up])
-        joint = joints_mm[child] if child < len(joints_mm) else None
-        if joint is not None and np.isfinite(joint).any():
-            a_mm, b_mm = (tracks[:, _away_from(tracks, joint, reach_mm)] for tracks in (a_mm, b_mm))
-        if a_mm.shape[1] == 0 or b_mm.shape[1] == 0:
-            continue
         stats = ms.cross_stats(a_mm, b_mm)
         seen = (stats.overlap >= min_overlap) & np.isfinite(stats.sd_mm)
-        if seen.any() and float(stats.sd_mm[seen].max()) <= ms.PAIR_LIMIT * rigid_mm:
-            found.append((child, up, round(float(stats.sd_mm[seen].max()), 3)))
+        if not seen.any() or float(stats.sd_mm[seen].max()) > ms.PAIR_LIMIT * rigid_mm:
+            continue        # some pair shows the joint turning: every pair is evidence of motion, none against it
+        joint = joints_mm[child] if child < len(joints_mm) else None
+        if joint is not None and np.isfinite(joint).any() and not all(
+                _away_from(tracks, joint, reach_mm).any() for tracks in (a_mm, b_mm)):
+            continue        # one side only has markers on the joint's axis: their stillness says nothing
+        found.append((child, up, round(float(stats.sd_mm[seen].max()), 3)))
     return found
+
+
+def _part(name: str) -> str:
+    """A segment in a sentence: ``the right hand``, or ``segment 2`` for one no bone was named for.
+
+    >>> _part("hand_r"), _part("segment_2")
+    ('the right hand', 'segment 2')
+    """
+    return spoken(name) if name.startswith("segment_") else f"the {spoken(name)}"
 
 
 def _away_from(tracks_mm: np.ndarray, joint_mm: np.ndarray, reach_mm: float) -> np.ndarray:
