@@ -98,10 +98,10 @@ class StageReport:
             result.rigid_mm = self.noise.rigid_mm
         if self.refusal is not None and self.refusal.still:
             result.lacked_motion = list(JOINT_POIS)
-        elif self.naming is not None:
-            result.lacked_motion = list(self.naming.lacked_motion)
-        if self.scoring is not None and not (self.refusal is not None and self.refusal.still):
-            result.lacked_motion += [j for j in self.scoring.unmoved if j not in result.lacked_motion]
+        else:       # the naming's joints, then those the scoring found no motion for, each once
+            named = self.naming.lacked_motion if self.naming is not None else []
+            unmoved = self.scoring.unmoved if self.scoring is not None else []
+            result.lacked_motion = list(dict.fromkeys([*named, *unmoved]))
         if self.assembled is not None and self.assembly is not None:
             result.skeleton = self.assembled.skeleton
             result.error_mm2 = self.assembly.error_mm2
