@@ -338,7 +338,8 @@ class Director:
             self.shot("recording")
             self.step = 1
         elif self.step == 1 and session.finished:
-            self.step, self.frames = 4, 0       # the last result is painted on the next frame
+            session.wait_for_replays()          # as the calibrations: tracking the skeletons costs no game time
+            self.step, self.frames = 4, 0       # the last result and its skeleton are painted on the next frame
         elif self.step == 4 and self.frames >= 2:
             self.shot("results")
             self.app.controls.inject("select" if session.best() is not None else "back")

@@ -174,6 +174,10 @@ class CalibrationScene(Scene):
             elif problem is not None:
                 self.pane_label.setText(f"{shown.source}: the skeleton cannot be shown")
                 self.services.session.event("calibration_replay_failed", trial=shown.source, problem=problem)
+            elif shown is not None:
+                # Its tracking is queued behind any calibration still running: say so, not "what the cameras
+                # see" over an empty pane.
+                self.pane_label.setText(f"{shown.source}: tracking its skeleton\nto show it here ...")
             else:
                 self.pane_label.setText("what the cameras see")
         if self.replay is None:

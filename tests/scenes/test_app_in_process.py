@@ -448,8 +448,6 @@ def test_a_game_that_fails_to_start_goes_to_the_results_with_a_notice(app):
 
 
 def test_calibration_assistant_records_suggests_and_stores_a_skeleton(app, monkeypatch):
-    import time
-
     import scenes.calibration as calibration
     monkeypatch.setattr(calibration, "SCRIPTED_TRIALS", 1)
     to_ship(app)
@@ -462,18 +460,19 @@ def test_calibration_assistant_records_suggests_and_stores_a_skeleton(app, monke
     step(app, 60)
     assert scene.session.recording is not None and "Trial 1 of 1" in scene.status.getText()
     assert sum(not p.isHidden() for p in scene.points) >= 30           # the tracker's points are drawn
-    deadline = time.monotonic() + 120
-    while not scene.session.finished and time.monotonic() < deadline:
+    while scene.session.recording is not None:
         step(app, 5)
+    scene.session.wait()    # the calibration thread: waited for, so no wall-clock budget decides the test
     assert scene.session.finished
     step(app, 1)        # the calibration thread may finish between two frames: the status is painted on the next
     result = scene.session.results[0]
     assert result.ok, result.problems
     assert "Suggested: trial 1" in scene.status.getText()
     # The suggested skeleton tracks its trial on screen (once tracked, in the background), bone by bone, among the
-    # markers it identified.
-    while scene.replay is None and time.monotonic() < deadline:
-        step(app, 5)
+    # markers it identified. Until its tracking is done the pane says so rather than "what the cameras see".
+    if scene.replay is None:
+        assert scene.pane_label.getText().startswith("trial 1: tracking its skeleton")
+    scene.session.wait_for_replays()
     step(app, 2)
     assert scene.replayed is result
     assert scene.pane_label.getText().startswith("calibrated skeleton, trial 1\nfollows ")
