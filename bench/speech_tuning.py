@@ -1,13 +1,18 @@
 """The speech recogniser's tuning set, and the fit of its classifier and per-word thresholds on it.
 
-Nothing here is scored by the benchmark (``bench/speech.py``): other espeak-ng voices (no "en", "en-gb",
-"en-us", nor any voice with the variants +m3 or +f3 of the benchmark's "en+m3" and "en+f3"; twenty
-accents, sexes and variants, each heard at a pitch of its own), other rates (125, 150, 190, 230 words a
-minute, not 140, 175, 210), other near words and other sentences (none of "light", "top", "leg", "no",
-"lift", "hello", ..., nor a word that sounds like one of them), other noise levels, gains and noise
-seeds. The near words are the ones chosen by hand (``NEAR``, ``NASAL``) and, from the dictionary's words
-one phone edit away from a command, the common English ones (``NEIGHBOURS``): the classifier must learn
-a command from everything that is nearly it.
+Nothing here is scored by the benchmark (``bench/speech.py``): other voices (no "en", "en-gb", "en-us",
+nor any voice with the variants +m3 or +f3 of the benchmark's "en+m3" and "en+f3"), other rates (125,
+150, 190, 230 words a minute, not 140, 175, 210), other near words and other sentences (none of "light",
+"top", "leg", "no", "lift", "hello", ..., nor a word that sounds like one of them), other noise levels,
+gains and noise seeds. The voices are of two kinds of synthesis (``VOICES``): espeak-ng's formant voices,
+every English dialect with a spread of its variants (``ESPEAK_VOICES``: sexes, the klatt voices, croak,
+whisper and the named ones), each heard at a pitch of its own; and MBROLA's diphone voices
+(``MBROLA_VOICES``), cut from recordings of real speakers, spoken through espeak-ng. The benchmark's
+four voices are all of the first kind, but a classifier that has heard only that kind learns its
+voices, not the words (fitted on twenty of them, it recognised "left" 9 times of 12 in four others).
+The near words are the ones chosen by hand (``NEAR``, ``NASAL``) and, from the dictionary's words one
+phone edit away from a command, the common English ones (``NEIGHBOURS``): the classifier must learn a
+command from everything that is nearly it.
 
 The fit (``--write``) trains the classifier (``speech_classifier``: a logistic model, a small network, or
 the mean of their probabilities, over the sound and pocketsphinx's ratios) on every tuning utterance and its
@@ -19,14 +24,18 @@ of that command while giving at most its share of false commands (the issue's ta
 1 in 96 other utterances, as rates, shared out between the four words), then sits in the middle of the gap
 to the nearest rejected utterance so that a small shift in the voices does not flip a decision. The figures
 it stores (``TUNING``) are those out-of-fold ones; ``--compare`` gives them for each model and names the one
-that recognises the most commands there. (The bundled model is still the logistic one of the earlier fit,
-on voices alone held out: the one chosen so did worse on the benchmark; see MODELS.)
+that recognises the most commands there (see MODELS for the rule the bundled model is chosen by).
+
+The MBROLA voices need the Debian packages ``mbrola`` and ``mbrola-us1``, ``mbrola-us2``, ``mbrola-us3``,
+``mbrola-en1`` (in Debian's contrib and non-free sections); a decode that needs one that is missing stops
+with the package's name. Decodes already in ``--cache`` need neither.
 
     python -m bench.speech_tuning            # the tuning set's figures with the bundled model (JSON; in-sample)
     python -m bench.speech_tuning --write    # refit, write speech_classifier_weights.py and speech_thresholds.py
     python -m bench.speech_tuning --write --cache /tmp/speech-decodes   # keep the decodes for the next fit
     python -m bench.speech_tuning --write --model neural   # the network alone (not the bundled one)
     python -m bench.speech_tuning --compare --cache /tmp/speech-decodes  # each model's held-out figures, the choice
+    python -m bench.speech_tuning --compare --compare-models logistic --cache /tmp/speech-decodes   # one model's
 """
 from __future__ import annotations
 
@@ -34,7 +43,10 @@ import argparse
 import json
 import math
 import pickle
+import shutil
+import subprocess
 import sys
+import tempfile
 from collections.abc import Callable
 from dataclasses import astuple, dataclass
 from pathlib import Path
@@ -56,10 +68,29 @@ from input_plugins.plugins.speech_classifier import (
 from input_plugins.plugins.speech_recogniser import COMMANDS
 from input_plugins.plugins.speech_thresholds import THRESHOLDS, TUNING, Threshold
 
-VOICES = ["en-gb-scotland", "en-gb-x-rp", "en-029", "en-us-nyc", "en-gb-x-gbcwmd", "en-us+m7", "en+f2", "en+m1",
-          "en-us+f4", "en+m6",
-          "en-gb-x-gbclan", "en-gb-x-rp+f1", "en-gb-scotland+f5", "en-029+f4", "en-us-nyc+m2", "en+klatt",
-          "en-us+m5", "en+f5", "en-gb-x-gbcwmd+f2", "en-us+m4"]
+# espeak-ng's voices: every English dialect it has with variants of each kind. The first twenty were
+# the tuning set until 2026-12-18 (their order gives their rates, pitches and folds, so it stays). The
+# next eight deal the variants not used above out over the eight dialects in turn, one each, in the order
+# m8, klatt2-6, croak, whisper. Variants that pocketsphinx's command grammar could not tell apart are
+# left out (fewer than three of the four commands at 150 words a minute decoded as themselves, where
+# chance is one: a voice that does not say the words, not a hard one); all eight passed. The named
+# variants dealt on in the same way (whisperf, Andy, Annie, Gene, Michael, aunty, edward, max, quincy,
+# rob, robert, steph, grandpa, grandma, linda pass the check; Lee, norbert, travis, zac and shelby do
+# not) are not in yet: with them the decodes and the 25 fold fits are twice as long, more than one
+# session's shared cores hold. None is a benchmark voice or carries its +m3 or +f3.
+ESPEAK_VOICES = ["en-gb-scotland", "en-gb-x-rp", "en-029", "en-us-nyc", "en-gb-x-gbcwmd", "en-us+m7", "en+f2",
+                 "en+m1", "en-us+f4", "en+m6",
+                 "en-gb-x-gbclan", "en-gb-x-rp+f1", "en-gb-scotland+f5", "en-029+f4", "en-us-nyc+m2", "en+klatt",
+                 "en-us+m5", "en+f5", "en-gb-x-gbcwmd+f2", "en-us+m4",
+                 "en-gb-scotland+m8", "en-gb-x-gbclan+klatt2", "en-gb-x-rp+klatt3", "en-gb-x-gbcwmd+klatt4",
+                 "en-029+klatt5", "en-us-nyc+klatt6", "en+croak", "en-us+whisper"]
+# MBROLA's English diphone voices (three American, one British; women and men) and the Debian package
+# each needs besides ``mbrola``. Each is heard at two rates and at the pitches the others are, and with its
+# copies it is one voice: held out whole by its fold (fold_split), as the benchmark's voices are unheard.
+MBROLA_VOICES = {"mb-us1": "mbrola-us1", "mb-us2": "mbrola-us2", "mb-us3": "mbrola-us3", "mb-en1": "mbrola-en1"}
+# Last, so that the voices before keep their folds; VOICES[i] is in voice fold i % FOLDS, so the four
+# MBROLA voices fall in four different folds.
+VOICES = ESPEAK_VOICES + list(MBROLA_VOICES)
 RATES = [125, 150, 190, 230]
 PITCHES = (None, 30, 70)        # espeak-ng's -p, cycled over voice and rate: a voice is heard high and low
 NEAR = ["lest", "let", "loft", "theft", "lag", "log", "bright", "fight", "ride", "rate", "white", "night", "might",
@@ -125,6 +156,15 @@ PERTURBATIONS = ((12, 13), (13, 12))
 # in the same run) it did worse on the issue's goal (left 10, right 12, stop 9, go 8 of 12, 0/48 and 0/96
 # false, against 9/11/10/10 with 1/48 and 0/96), so the bundled model is still the logistic one, fitted on
 # voices alone held out (its thresholds and TUNING figures are that fit's).
+# The rule for the refit on the broader tuning set (28 espeak-ng and 4 MBROLA voices, 2026-12-18), written
+# down before its benchmark run: the candidate is the model of --compare that recognises the most commands
+# on voices and words held out, among the models whose 25 fold fits were run on that set. Only the
+# logistic model's were: on half as many utterances again, the network's fits (a 624 x 32 layer, 500
+# L-BFGS steps each) take hours on this machine's shared cores, and "mean" and "least" need them. So the candidate is
+# the logistic model refitted on the broader set, with thresholds set on its held-out probabilities. It
+# replaces the bundled weights and thresholds unless, on one benchmark run beside one of the bundled ones
+# in the same session, it meets fewer of the goal's six terms (each command >= 11/12, <= 1/48, <= 1/96),
+# or as many with a larger total shortfall (commands short of 11, plus false commands over 1).
 MODEL_SETTINGS: dict[str, dict[str, float]] = {"logistic": {"penalty": 10.0}, "neural": {"hidden": 32, "penalty": 3.0}}
 MODELS: dict[str, Callable[[np.ndarray, np.ndarray], Classifier]] = {
     "logistic": lambda x, labels: LogisticModel.fit(x, labels, **MODEL_SETTINGS["logistic"]),
@@ -163,8 +203,9 @@ def cases() -> list[Case]:
     found = []
     for v, voice in enumerate(VOICES):
         # Two rates for each of the first ten voices (slow and fast: every rate in five voices), the first of
-        # those for the ten that vary them (other sexes, pitches and accents than theirs).
-        for rate in RATES[1 - v % 2::2][: 2 if v < 10 else 1]:
+        # those for the others that vary them (other sexes, pitches and accents than theirs); two for each
+        # MBROLA voice, the other kind of synthesis, which has four voices only.
+        for rate in RATES[1 - v % 2::2][: 2 if v < 10 or voice in MBROLA_VOICES else 1]:
             r = RATES.index(rate)
             for i, text in enumerate(TEXTS):
                 found.append(Case(text, voice, rate, NOISE_RMS[(i + rate) % 2], GAINS[(i // 2 + rate) % 2],
@@ -173,6 +214,34 @@ def cases() -> list[Case]:
                 found.append(Case(text, voice, rate, NOISE_RMS[(i + rate + 1) % 2], GAINS[(i // 2 + rate + 1) % 2],
                                   seed=5000 + 7 * i + rate, pitch=PITCHES[(v + r + 1) % len(PITCHES)]))
     return found
+
+
+class MissingVoice(RuntimeError):
+    """espeak-ng cannot speak a tuning voice; the message names the Debian packages to install."""
+
+
+def require_voice(voice: str) -> None:
+    """Raise :class:`MissingVoice`, naming the Debian packages to install, when espeak-ng cannot speak ``voice``
+    (an MBROLA voice needs the ``mbrola`` program and the voice's own package, :data:`MBROLA_VOICES`).
+
+    >>> require_voice("en-us+m7") if shutil.which("espeak-ng") else None
+    """
+    if shutil.which("espeak-ng") is None:
+        raise MissingVoice(f"speech tuning: espeak-ng is not installed, so voice {voice} cannot be decoded: "
+                           "apt-get install espeak-ng")
+    if voice not in MBROLA_VOICES:
+        return
+    missing = [] if shutil.which("mbrola") else ["mbrola"]
+    with tempfile.TemporaryDirectory() as folder:
+        spoken = subprocess.run(["espeak-ng", "-v", voice, "-w", str(Path(folder) / "go.wav"), "go"],
+                                capture_output=True, check=False)
+    if spoken.returncode != 0:
+        missing.append(MBROLA_VOICES[voice])
+    if missing:
+        packages = " ".join(dict.fromkeys(missing))
+        raise MissingVoice(f"speech tuning: espeak-ng cannot speak the MBROLA voice {voice}: install the Debian "
+                           f"package(s) {packages} (apt-get install {packages}; they are in Debian's contrib and "
+                           "non-free sections), or run with a --cache that already holds that voice's decodes")
 
 
 def collect(all_cases: list[Case], progress: bool = True, cache: Path | None = None) -> list[dict]:
@@ -185,6 +254,7 @@ def collect(all_cases: list[Case], progress: bool = True, cache: Path | None = N
     recogniser = CommandRecogniser()
     recogniser.model = None     # the decodes alone: the bundled model (perhaps of other features) is not asked
     stored: dict[str, dict[Case, list[dict]]] = {}
+    checked: set[str] = set()       # voices espeak-ng was found to speak (require_voice)
     records = []
     iterator = all_cases
     if progress:
@@ -195,6 +265,9 @@ def collect(all_cases: list[Case], progress: bool = True, cache: Path | None = N
             stored[case.voice] = _read_cache(cache, case.voice)
         found = stored.get(case.voice, {}).get(case)
         if found is None:
+            if case.voice not in checked:
+                require_voice(case.voice)
+                checked.add(case.voice)
             found = _decode_case(case, recogniser)
             if cache is not None:
                 stored[case.voice][case] = found
@@ -518,12 +591,14 @@ def _recognised(figures: dict) -> int:
     return sum(int(str(v).split("/")[0]) for v in figures["recognised"].values())
 
 
-def compare(records: list[dict], cache: Path | None = None, progress: bool = False) -> dict:
+def compare(records: list[dict], cache: Path | None = None, progress: bool = False,
+            kinds: list[str] | None = None) -> dict:
     """Each classifier's (and combination's) figures on the held-out voices and words, its thresholds set
     there as the fit sets them, and the one that recognises the most commands within the false-command
-    budget (which every fit keeps to): the choice of model, made on the tuning set alone."""
+    budget (which every fit keeps to): the choice of model, made on the tuning set alone. ``kinds``: the
+    models to compare (default: every one of :data:`MODELS`)."""
     found = {}
-    for kind in MODELS:
+    for kind in kinds or list(MODELS):
         probabilities = _held_out_cached(records, kind, cache, progress)
         thresholds = fit_thresholds(records, probabilities)
         figures = evaluate(records, probabilities, thresholds)
@@ -567,9 +642,22 @@ def main(argv: list[str]) -> int:
                         help="the classifier to fit (the bundled one is logistic; --compare ranks them)")
     parser.add_argument("--compare", action="store_true",
                         help="every model's held-out figures, and the one that recognises the most commands")
+    parser.add_argument("--compare-models", default="",
+                        help="with --compare, only these models (comma-separated, of: " + ", ".join(MODELS) + ")")
     parser.add_argument("--voices", default="",
                         help="only decode these voices (comma-separated) into --cache, and fit nothing")
     args = parser.parse_args(argv)
+    kinds = [k for k in args.compare_models.split(",") if k]
+    if set(kinds) - set(MODELS):
+        parser.error(f"--compare-models: {sorted(set(kinds) - set(MODELS))} are not of {sorted(MODELS)}")
+    try:
+        return _run(args, kinds)
+    except MissingVoice as error:
+        print(error, file=sys.stderr)
+        return 2
+
+
+def _run(args: argparse.Namespace, kinds: list[str]) -> int:
     if args.voices:
         chosen = set(args.voices.split(","))
         # Every voice at one rate before any at the next: a run cut short still holds every voice.
@@ -578,7 +666,7 @@ def main(argv: list[str]) -> int:
         return 0
     records = collect(cases(), cache=args.cache)
     if args.compare:
-        print(json.dumps(compare(records, args.cache, progress=True), indent=2))
+        print(json.dumps(compare(records, args.cache, progress=True, kinds=kinds), indent=2))
         return 0
     if args.write:
         model, thresholds, figures = fit(records, args.model, args.cache)

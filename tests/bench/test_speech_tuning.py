@@ -18,6 +18,38 @@ def test_the_tuning_set_shares_no_voice_rate_or_word_with_the_benchmark():
     assert not words & set(speech.NEAR + speech.OTHER)
     assert not words & {"lite", "know", "lift", "leg", "top"}          # nor the benchmark's words' homophones
     assert len({(c.noise_rms, c.gain) for c in tuning}) > 1 and len({c.seed for c in tuning}) > 100
+    for voice in {c.voice for c in tuning}:       # nor a benchmark voice's variant, in any dialect
+        dialect, *variant = voice.split("+")
+        assert not set(variant) & {"m3", "f3"}, voice
+        assert voice not in {"en-gb", "en-uk"}, voice                  # "en" under another name
+
+
+def test_the_tuning_set_holds_both_kinds_of_voice_each_mbrola_voice_held_out_whole():
+    """MBROLA's diphone voices beside espeak-ng's formant ones, each at two rates and several pitches, and
+    each in a voice fold of its own: its copies are one voice, never split between training and held-out."""
+    tuning = speech_tuning.cases()
+    mbrola = set(speech_tuning.MBROLA_VOICES)
+    assert mbrola <= {c.voice for c in tuning} and len(speech_tuning.ESPEAK_VOICES) >= 28
+    assert not mbrola & set(speech_tuning.ESPEAK_VOICES) and len(set(speech_tuning.VOICES)) == len(speech_tuning.VOICES)
+    for voice in mbrola:
+        said = [c for c in tuning if c.voice == voice]
+        assert len({c.rate for c in said}) == 2 and len({c.pitch for c in said}) > 1
+    assert len({speech_tuning.VOICES.index(v) % speech_tuning.FOLDS for v in mbrola}) == len(mbrola)
+    texts, voices = np.array([c.text for c in tuning]), np.array([c.voice for c in tuning])
+    for trained, held in speech_tuning.fold_split(texts, voices):
+        for voice in mbrola & set(voices[held]):
+            assert not (trained & (voices == voice)).any()
+
+
+@pytest.mark.skipif(shutil.which("espeak-ng") is None, reason="espeak-ng is not installed (make test installs it)")
+def test_a_missing_mbrola_voice_names_the_package_to_install(monkeypatch, capsys):
+    monkeypatch.setattr(speech_tuning, "MBROLA_VOICES", {"mb-xx9": "mbrola-xx9"})
+    with pytest.raises(speech_tuning.MissingVoice, match="mbrola-xx9"):
+        speech_tuning.require_voice("mb-xx9")
+    speech_tuning.require_voice(speech_tuning.ESPEAK_VOICES[0])          # an espeak-ng voice needs no package
+    chosen = [Case("go", "mb-xx9", 150, 30.0, 1.0, 1)]
+    with pytest.raises(speech_tuning.MissingVoice, match="apt-get install .*mbrola-xx9"):
+        speech_tuning.collect(chosen, progress=False)
 
 
 def _records(n_per_kind=200, seed=0):
