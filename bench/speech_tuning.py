@@ -69,28 +69,30 @@ from input_plugins.plugins.speech_recogniser import COMMANDS
 from input_plugins.plugins.speech_thresholds import THRESHOLDS, TUNING, Threshold
 
 # espeak-ng's voices: every English dialect it has with variants of each kind. The first twenty were
-# the tuning set until 2026-12-18 (their order gives their rates, pitches and folds, so it stays). The
-# next eight deal the variants not used above out over the eight dialects in turn, one each, in the order
-# m8, klatt2-6, croak, whisper. Variants that pocketsphinx's command grammar could not tell apart are
-# left out (fewer than three of the four commands at 150 words a minute decoded as themselves, where
-# chance is one: a voice that does not say the words, not a hard one); all eight passed. The named
-# variants dealt on in the same way (whisperf, Andy, Annie, Gene, Michael, aunty, edward, max, quincy,
-# rob, robert, steph, grandpa, grandma, linda pass the check; Lee, norbert, travis, zac and shelby do
-# not) are not in yet: with them the decodes and the 25 fold fits are twice as long, more than one
-# session's shared cores hold. None is a benchmark voice or carries its +m3 or +f3.
+# the tuning set until 2026-12-18. The rest deal the variants not used by those out over the eight
+# dialects in turn (m8, klatt2-6, croak, whisper, whisperf, then the named ones), less those that
+# pocketsphinx's command grammar could not tell apart: of the four commands at 150 words a minute, fewer
+# than three decoded as themselves (chance is one), which is a voice that does not say the words, not a
+# hard one (en-029+Lee, en-gb-x-gbclan+norbert, en+travis, en-us+zac, en-gb-x-rp+shelby). None is a
+# benchmark voice or carries its +m3 or +f3.
 ESPEAK_VOICES = ["en-gb-scotland", "en-gb-x-rp", "en-029", "en-us-nyc", "en-gb-x-gbcwmd", "en-us+m7", "en+f2",
                  "en+m1", "en-us+f4", "en+m6",
                  "en-gb-x-gbclan", "en-gb-x-rp+f1", "en-gb-scotland+f5", "en-029+f4", "en-us-nyc+m2", "en+klatt",
                  "en-us+m5", "en+f5", "en-gb-x-gbcwmd+f2", "en-us+m4",
                  "en-gb-scotland+m8", "en-gb-x-gbclan+klatt2", "en-gb-x-rp+klatt3", "en-gb-x-gbcwmd+klatt4",
-                 "en-029+klatt5", "en-us-nyc+klatt6", "en+croak", "en-us+whisper"]
+                 "en-029+klatt5", "en-us-nyc+klatt6", "en+croak", "en-us+whisper",
+                 "en-gb-scotland+whisperf", "en-gb-x-gbclan+Andy", "en-gb-x-rp+Annie", "en-gb-x-gbcwmd+Gene",
+                 "en-us-nyc+Michael", "en+aunty", "en-us+edward", "en-gb-scotland+max", "en-gb-x-rp+quincy",
+                 "en-gb-x-gbcwmd+rob", "en-029+robert", "en-us-nyc+steph", "en-gb-scotland+grandpa",
+                 "en-gb-x-gbclan+grandma", "en-gb-x-gbcwmd+linda"]
 # MBROLA's English diphone voices (three American, one British; women and men) and the Debian package
 # each needs besides ``mbrola``. Each is heard at two rates and at the pitches the others are, and with its
 # copies it is one voice: held out whole by its fold (fold_split), as the benchmark's voices are unheard.
 MBROLA_VOICES = {"mb-us1": "mbrola-us1", "mb-us2": "mbrola-us2", "mb-us3": "mbrola-us3", "mb-en1": "mbrola-en1"}
-# Last, so that the voices before keep their folds; VOICES[i] is in voice fold i % FOLDS, so the four
-# MBROLA voices fall in four different folds.
-VOICES = ESPEAK_VOICES + list(MBROLA_VOICES)
+# In the order they were added: a voice's place gives its rates, pitches and fold (VOICES[i] is in voice
+# fold i % FOLDS), so a voice added later goes last and the others keep theirs. The four MBROLA voices
+# fall in four different folds.
+VOICES = ESPEAK_VOICES[:28] + list(MBROLA_VOICES) + ESPEAK_VOICES[28:]
 RATES = [125, 150, 190, 230]
 PITCHES = (None, 30, 70)        # espeak-ng's -p, cycled over voice and rate: a voice is heard high and low
 NEAR = ["lest", "let", "loft", "theft", "lag", "log", "bright", "fight", "ride", "rate", "white", "night", "might",
@@ -156,15 +158,16 @@ PERTURBATIONS = ((12, 13), (13, 12))
 # in the same run) it did worse on the goal (left 10, right 12, stop 9, go 8 of 12, 0/48 and 0/96
 # false, against 9/11/10/10 with 1/48 and 0/96), so the bundled model is still the logistic one, fitted on
 # voices alone held out (its thresholds and TUNING figures are that fit's).
-# The rule for the refit on the broader tuning set (28 espeak-ng and 4 MBROLA voices, 2026-12-18), written
+# The rule for the refit on the broader tuning set (43 espeak-ng and 4 MBROLA voices, 2026-12-18), written
 # down before its benchmark run: the candidate is the model of --compare that recognises the most commands
 # on voices and words held out, among the models whose 25 fold fits were run on that set. Only the
-# logistic model's were: on half as many utterances again, the network's fits (a 624 x 32 layer, 500
-# L-BFGS steps each) take hours on this machine's shared cores, and "mean" and "least" need them. So the candidate is
-# the logistic model refitted on the broader set, with thresholds set on its held-out probabilities. It
-# replaces the bundled weights and thresholds unless, on one benchmark run beside one of the bundled ones
-# in the same session, it meets fewer of the goal's six terms (each command >= 11/12, <= 1/48, <= 1/96),
-# or as many with a larger total shortfall (commands short of 11, plus false commands over 1).
+# logistic model's were: on twice the utterances, the network's fits (a 624 x 32 layer, 500 L-BFGS
+# steps each) take hours on this machine's shared cores, and "mean" and "least" need them. So the
+# candidate is the logistic model refitted on the broader set, with thresholds set on its held-out
+# probabilities. It replaces the bundled weights and thresholds unless, on one benchmark run beside one
+# of the bundled ones in the same session, it meets fewer of the goal's six terms (each command >= 11/12,
+# <= 1/48, <= 1/96), or as many with a larger total shortfall (commands short of 11, plus false commands
+# over 1).
 MODEL_SETTINGS: dict[str, dict[str, float]] = {"logistic": {"penalty": 10.0}, "neural": {"hidden": 32, "penalty": 3.0}}
 MODELS: dict[str, Callable[[np.ndarray, np.ndarray], Classifier]] = {
     "logistic": lambda x, labels: LogisticModel.fit(x, labels, **MODEL_SETTINGS["logistic"]),

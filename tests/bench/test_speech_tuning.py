@@ -29,7 +29,7 @@ def test_the_tuning_set_holds_both_kinds_of_voice_each_mbrola_voice_held_out_who
     each in a voice fold of its own: its copies are one voice, never split between training and held-out."""
     tuning = speech_tuning.cases()
     mbrola = set(speech_tuning.MBROLA_VOICES)
-    assert mbrola <= {c.voice for c in tuning} and len(speech_tuning.ESPEAK_VOICES) >= 28
+    assert mbrola <= {c.voice for c in tuning} and len(speech_tuning.ESPEAK_VOICES) >= 40
     assert not mbrola & set(speech_tuning.ESPEAK_VOICES) and len(set(speech_tuning.VOICES)) == len(speech_tuning.VOICES)
     for voice in mbrola:
         said = [c for c in tuning if c.voice == voice]
