@@ -4,14 +4,18 @@
     naming.names                 # per segment: "thigh_l", ... or "segment_3" when no template fits
     info.problems                # why no bone could be named, and what to record instead
 
-The tree is read in the T-pose: each joint, and each end segment's markers, where they were in that frame.
+The tree is read in the T-pose: each joint, and each end segment's markers, where they were in that frame. A full
+body's shape names every bone but for the mirror, and its left and right are then taken from the knees over the
+whole trial (`sided_by_knees`), so a trial that never stood in a T-pose (kneeling, lying) is named too.
 """
 from __future__ import annotations
 
+import dataclasses
 from dataclasses import dataclass, field
 
 import numpy as np
 
+from mocap.calibrate.body_sides import SideEvidence, sides_from_knees
 from mocap.calibrate.joint_tree import (
     Edge,
     Estimates,
@@ -44,13 +48,15 @@ def name_bones(trial: Trial, mended: Mended, edges: list[Edge],
     segments = mended.segments
     naming = name_tree(trial.frag_mm, segments, edges, mended.estimates, trial.reference_frame, options)
     info = NamingInfo(naming.template)
+    if naming.template == "full_body":
+        naming = sided_by_knees(naming, edges, mended.estimates, trial.frag_mm.shape[0], trial.rate_hz, info)
     crossed = legs_cross_arms(naming.names, edges, mended.estimates, trial.frag_mm.shape[0])
     if crossed is not None:
         info.problems.append(f"the legs' left and right disagree with the arms': the hip named left lay on the side "
                              f"of the shoulder named right in {crossed:.0%} of the frames where both hips and both "
                              "shoulders were placed, so the sides cannot be told; start the trial in a T-pose with "
                              "every marker in view")
-    if naming.template is not None and not naming.stands_in_tpose():
+    if naming.template not in (None, "full_body") and not naming.stands_in_tpose():
         info.problems.append(off_tpose_problem(naming))
     if naming.template is None:
         unnamed = (f"the {len(segments)} segments found do not form a body the game knows (full body 15, upper "
@@ -79,6 +85,46 @@ def name_bones(trial: Trial, mended: Mended, edges: list[Edge],
                                  "is the usual cause; keep every marker in view and repeat the gym motion moving "
                                  "each joint on its own")
     return naming, info
+
+
+def sided_by_knees(naming: Naming, edges: list[Edge], estimates: Estimates, frames: int, rate_hz: float,
+                   info: NamingInfo) -> Naming:
+    """An exact full-body reading with its left and right taken from the knees over the whole trial
+    (`body_sides.sides_from_knees`), not from one frame read as the T-pose. The tree's shape alone names every
+    bone but for the mirror, which the knees tell in any posture; a reading of the T-pose, where the trial starts in
+    one, must agree with them. Problems go to ``info``: the knees and the T-pose disagree (refused: one of two
+    readings that each claim evidence is wrong, and a side named wrong is worse than a refusal), or neither tells
+    (no T-pose, and the knees never bent: those knees are the joints that lacked motion). A T-pose reading the knees
+    cannot check is kept, with a warning."""
+    sides = sides_from_knees(naming.names, edges, estimates, frames, rate_hz)
+    in_tpose = naming.stands_in_tpose()
+    if sides.told:
+        names = sides.swap(naming.names)
+        if in_tpose and names != naming.names:
+            turned = [what for what, swapped in (("legs", sides.legs_swapped), ("arms", sides.arms_swapped))
+                      if swapped]
+            info.problems.append(
+                "the T-pose and the knees disagree on left and right: read in the T-pose the "
+                f"{' and the '.join(turned)} are the other way round from what the bent knees say "
+                f"({_shares(sides)}); start the trial in a T-pose facing one way, with every marker in view, and "
+                "bend both knees once")
+            return naming
+        held = {u: tuple(sides.swap(list(bones))) for u, bones in naming.held.items()}
+        angles = {sides.swap([bone])[0]: a for bone, a in naming.tpose_angles_deg.items()}
+        return dataclasses.replace(naming, names=names, held=held, tpose_angles_deg=angles, sides_from="knees")
+    if in_tpose:
+        info.warnings.append(f"left and right were read from the T-pose alone: {sides.missing}")
+        return naming
+    info.problems.append(f"{off_tpose_problem(naming)}; nor could the knees tell the sides: {sides.missing}")
+    info.lacked_motion = list(sides.unbent)
+    return naming
+
+
+def _shares(sides: SideEvidence) -> str:
+    """The knees' votes, for a message: ``the hip named left lay left in 3% and 2% of the knees' bent frames``."""
+    knees = [f"{sides.share_left[k]:.0%}" for k in ("knee_l", "knee_r") if k in sides.share_left]
+    return (f"the hip the T-pose named left lay left in {' and '.join(knees)} of the knees' bent frames, the "
+            f"shoulder in {sides.share_left.get('shoulders', float('nan')):.0%}")
 
 
 def off_tpose_problem(naming: Naming) -> str:
