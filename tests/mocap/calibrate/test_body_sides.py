@@ -64,7 +64,13 @@ def _sides(joints: dict, names=NAMES):
 UPRIGHT = np.eye(3)                                     # forward x, left y, up z
 PRONE = np.array([[0, 0, -1.0], [0, 1, 0], [1, 0, 0]])  # face down, head towards +x: forward is the floor
 MIRROR = np.diag([1.0, -1.0, 1.0])
-SWAPPED = [n[:-2] + {"_l": "_r", "_r": "_l"}[n[-2:]] if n[-2:] in ("_l", "_r") else n for n in NAMES]
+
+
+def _swapped(names: list[str]) -> list[str]:
+    return [n[:-2] + {"_l": "_r", "_r": "_l"}[n[-2:]] if n[-2:] in ("_l", "_r") else n for n in names]
+
+
+SWAPPED = _swapped(NAMES)
 
 
 def test_a_prone_subject_bending_the_knees_names_its_sides():
@@ -153,10 +159,14 @@ def test_limbs_read_as_legs_that_are_shorter_than_the_arms_tell_no_side():
 
 
 @pytest.mark.slow
-def test_the_real_kneel_to_prone_trial_is_named_right_by_its_knees(shared_data):
+def test_the_real_kneel_to_prone_trial_is_named_right_by_its_knees(shared_data, monkeypatch):
     # auto-marker-label's KneeltoProne01: kneeling down to lying prone, never in a T-pose. Its 15 labelled parts
     # are found; the names, told from the knees, must be the labels' wherever the naming accepts them.
+    import dataclasses
+
     from bench.real_labels import is_model_output, part_of
+    from mocap.calibrate import pipeline
+    from mocap.calibrate.bone_naming import name_bones
     from mocap.calibrate.pipeline import CalibrationOptions, calibrate
     from mocap.io import PointData, read_points
 
@@ -164,6 +174,8 @@ def test_the_real_kneel_to_prone_trial_is_named_right_by_its_knees(shared_data):
     keep = [k for k, label in enumerate(data.labels) if not is_model_output(label)]
     labels = [data.labels[k] for k in keep]
     data = PointData(data.path, data.rate_hz, labels, data.points_mm[:, keep], data.units)
+    given = []          # what the naming stage was handed, to read it again mirrored and in another lab frame
+    monkeypatch.setattr(pipeline, "name_bones", lambda *args: given.append(args) or name_bones(*args))
     result = calibrate(data, CalibrationOptions(up=(0.0, 0.0, 1.0), rigid_mm=8.0))
     naming = result.stages["naming"]
     assert naming.template == "full_body"
@@ -179,3 +191,15 @@ def test_the_real_kneel_to_prone_trial_is_named_right_by_its_knees(shared_data):
     named = {result.skeleton.segments[u].name: c.most_common(1)[0][0] for u, c in parts.items()}
     assert len(named) == 15
     assert all(name == part for name, part in named.items()), named
+
+    # The same stage inputs mirrored (x -> -x) get the mirrored names; turned into a Y-up lab, with the options
+    # still saying Z-up, the same names.
+    trial, mended, edges, options = given[0]
+    names = name_bones(*given[0])[0].names
+    for transform, expected in ((np.diag([-1.0, 1.0, 1.0]), _swapped(names)),
+                                (np.array([[1, 0, 0], [0, 0, -1.0], [0, 1, 0]]), names)):
+        moved = dataclasses.replace(trial, frag_mm=trial.frag_mm @ transform.T)
+        estimates = {e: dataclasses.replace(j, centres_mm=j.centres_mm @ transform.T)
+                     for e, j in mended.estimates.items()}
+        read, info = name_bones(moved, dataclasses.replace(mended, estimates=estimates), edges, options)
+        assert read.names == expected and not info.problems
