@@ -115,7 +115,9 @@ def sided_by_knees(naming: Naming, edges: list[Edge], estimates: Estimates, fram
     if in_tpose:
         info.warnings.append(f"left and right were read from the T-pose alone: {sides.missing}")
         return naming
-    info.problems.append(f"{off_tpose_problem(naming)}; nor could the knees tell the sides: {sides.missing}")
+    # The calibration table shows the text up to its first semicolon: both ways out are named there.
+    info.problems.append(f"left could not be told from right (start in a T-pose, or bend both knees once); "
+                         f"{off_tpose_problem(naming)}; nor could the knees tell the sides: {sides.missing}")
     info.lacked_motion = list(sides.unbent)
     return naming
 

@@ -116,7 +116,9 @@ def test_knees_that_never_bent_tell_no_side_and_a_trial_without_a_tpose_is_refus
     lying = Naming("full_body", list(NAMES), 0, 0.0, "feet", tpose_angles_deg={n: 90.0 for n in NAMES[1:]})
     info = NamingInfo("full_body")
     sided_by_knees(lying, EDGES, _estimates(joints), 200, RATE_HZ, info)
-    assert len(info.problems) == 1 and info.problems[0].startswith("did not start in a T-pose")
+    assert len(info.problems) == 1
+    assert info.problems[0].startswith("left could not be told from right (start in a T-pose, or bend both knees")
+    assert "did not start in a T-pose" in info.problems[0]
     assert "nor could the knees tell the sides: the left knee and the right knee never bent" in info.problems[0]
     assert info.lacked_motion == ["knee_l", "knee_r"]
 
