@@ -24,13 +24,15 @@ of that command while giving at most its share of false commands (the issue's ta
 1 in 96 other utterances, as rates, shared out between the four words), then sits in the middle of the gap
 to the nearest rejected utterance so that a small shift in the voices does not flip a decision. The figures
 it stores (``TUNING``) are those out-of-fold ones; ``--compare`` gives them for each model and names the one
-that recognises the most commands there (see MODELS for the rule the bundled model is chosen by).
+that recognises the most commands there (see MODELS for the rule the bundled model is chosen by: the
+bundled one is still the logistic model fitted on the first twenty espeak-ng voices, voices held out; its
+refit on this broader set did worse on the benchmark).
 
 The MBROLA voices need the Debian packages ``mbrola`` and ``mbrola-us1``, ``mbrola-us2``, ``mbrola-us3``,
 ``mbrola-en1`` (in Debian's contrib and non-free sections); a decode that needs one that is missing stops
 with the package's name. Decodes already in ``--cache`` need neither.
 
-    python -m bench.speech_tuning            # the tuning set's figures with the bundled model (JSON; in-sample)
+    python -m bench.speech_tuning            # the tuning set's figures with the bundled model (JSON)
     python -m bench.speech_tuning --write    # refit, write speech_classifier_weights.py and speech_thresholds.py
     python -m bench.speech_tuning --write --cache /tmp/speech-decodes   # keep the decodes for the next fit
     python -m bench.speech_tuning --write --model neural   # the network alone (not the bundled one)
@@ -168,6 +170,15 @@ PERTURBATIONS = ((12, 13), (13, 12))
 # of the bundled ones in the same session, it meets fewer of the goal's six terms (each command >= 11/12,
 # <= 1/48, <= 1/96), or as many with a larger total shortfall (commands short of 11, plus false commands
 # over 1).
+# What came of it (one benchmark run each, the same session): the refit recognised left 7, right 6, stop
+# 7, go 5 of 12 with 0/48 and 1/96 false commands (two of the six terms, shortfall 19), the bundled model
+# 9, 11, 10, 10 with 1/48 and 0/96 (three terms, shortfall 4). So the bundled weights, thresholds and
+# TUNING figures are still those of the twenty-voice fit, and what --write fits on this set is not what
+# is bundled. On this set, voices and words held out, the refit recognised 160 of 488 commands within the
+# budget, at thresholds of 0.990-0.998; the bundled model, on the voices it never heard, recognises 65 of
+# the 23 new espeak-ng voices' 184 commands and 1 of the MBROLA voices' 64. The sound the logistic model
+# reads does not carry from one voice to another: more kinds of voice in training made its classes overlap
+# so that the false-command budget pushed every threshold up, instead of teaching it the words.
 MODEL_SETTINGS: dict[str, dict[str, float]] = {"logistic": {"penalty": 10.0}, "neural": {"hidden": 32, "penalty": 3.0}}
 MODELS: dict[str, Callable[[np.ndarray, np.ndarray], Classifier]] = {
     "logistic": lambda x, labels: LogisticModel.fit(x, labels, **MODEL_SETTINGS["logistic"]),
@@ -684,7 +695,8 @@ def _run(args: argparse.Namespace, kinds: list[str]) -> int:
             return 2
         kept, x, _, _ = _table(records)
         result = {"thresholds": {w: t._asdict() for w, t in THRESHOLDS.items()},
-                  "tuning_set_in_sample": evaluate(records, model.probabilities(x), THRESHOLDS),
+                  "tuning_set_bundled_model (in-sample on the voices it was fitted on)": evaluate(
+                      records, model.probabilities(x), THRESHOLDS),
                   "tuning_set_held_out (stored by the fit; speech_thresholds.py says what was held out)": TUNING}
     print(json.dumps(result, indent=2))
     return 0
