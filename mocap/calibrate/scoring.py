@@ -16,9 +16,11 @@ import numpy as np
 from mocap.calibrate import marker_sets as ms
 from mocap.calibrate.assembly import Assembled
 from mocap.calibrate.joint_tree import Segment
+from mocap.calibrate.marker_sides import across_joints, unplaced
 from mocap.calibrate.naming import JOINT_OF, spoken
 from mocap.calibrate.noise import Trial
 from mocap.calibrate.outcome import CalibrationOptions
+from mocap.skeleton import Skeleton
 
 LARGE_SEGMENT_MM = 600.0     # no single body part carries markers farther apart than this
 # A joint is called unmoved only from markers far enough from it that a turn of this much would have changed their
@@ -67,6 +69,7 @@ def score(trial: Trial, assembled: Assembled, names: list[str], markers: ms.Mark
                              f"{options.max_segment_error_mm2:g} mm² a usable segment needs: {listed}; a joint next "
                              "to them is misplaced, or two of their markers were confused while hidden: keep those "
                              "markers in view and repeat the gym motion moving those joints through their range")
+    info.problems += _misplaced_markers(skeleton, turn_reach_mm(trial.rigid_mm))
     joints_mm = [assembled.joint_centres_mm.get(name) for name in names]
     for child, parent, spread_mm in unmoved_joints(trial.frag_mm, assembled.segments, assembled.parent, joints_mm,
                                                    trial.rigid_mm, int(trial.rate_hz)):
@@ -122,7 +125,7 @@ def unmoved_joints(frag_mm: np.ndarray, segments: list[Segment], parent: list[in
     >>> unmoved_joints(near_axis, [[[0]], [[1]]], [-1, 0], [None, at_origin], 2.5, 10)    # cannot tell: no verdict
     []
     """
-    reach_mm = ms.PAIR_LIMIT * rigid_mm / np.radians(MIN_TURN_DEG)
+    reach_mm = turn_reach_mm(rigid_mm)
     found = []
     for child, up in enumerate(parent):
         if up < 0:
@@ -138,6 +141,35 @@ def unmoved_joints(frag_mm: np.ndarray, segments: list[Segment], parent: list[in
             continue        # one side only has markers on the joint's axis: their stillness says nothing
         found.append((child, up, round(float(stats.sd_mm[seen].max()), 3)))
     return found
+
+
+def turn_reach_mm(rigid_mm: float) -> float:
+    """How far from a joint a marker must lie for a turn of `MIN_TURN_DEG` to change its distances by more than
+    two markers of one segment may vary (`marker_sets.PAIR_LIMIT` times ``rigid_mm``): nearer, it sits on the
+    joint's axis and cannot tell the two sides apart.
+
+    >>> round(turn_reach_mm(2.5), 1)
+    28.6
+    """
+    return float(ms.PAIR_LIMIT * rigid_mm / np.radians(MIN_TURN_DEG))
+
+
+def _misplaced_markers(skeleton: Skeleton, reach_mm: float) -> list[str]:
+    """The problems of markers lying past a joint of their segment, or with no place on it (`marker_sides`)."""
+    problems = []
+    for m in across_joints(skeleton, reach_mm):
+        joint = JOINT_OF.get(m.joint_segment)
+        what = f"the {spoken(joint)}" if joint is not None else "the joint"
+        problems.append(f"marker {m.marker} on {_part(m.segment)} lies {m.past_mm:.0f} mm past {what}, where "
+                        f"{_part(m.neighbour)} is: a marker of {_part(m.neighbour)} that kept its distances to "
+                        f"{_part(m.segment)}'s markers, most likely seen only while {what} was still; move {what} "
+                        "through its range while every marker is in view and calibrate again")
+    for segment, marker in unplaced(skeleton):
+        problems.append(f"marker {marker} on {_part(segment)} has no place on it: it was never seen with enough of "
+                        f"{_part(segment)}'s markers at once to be placed, so only its distances put it there and it "
+                        "may belong to the next part; keep that part's markers in view together for a few seconds "
+                        "and calibrate again")
+    return problems
 
 
 def _part(name: str) -> str:
