@@ -86,6 +86,7 @@ def score(trial: Trial, assembled: Assembled, names: list[str], markers: ms.Mark
     info.pool = Counter(markers.pool.values())
     info.warnings = _warnings(trial.frag_mm, markers.pool, info.pool, len(skeleton.marker_names),
                               assembled.segments, names, visible_per_frame)
+    info.warnings += _unplaced_markers(skeleton)
     if not np.isfinite(fit["error"]) or fit["error"] > options.max_error_mm2:
         worst = [f"{names[u]} ({e:.0f} mm²)" if np.isfinite(e) else names[u]
                  for u, e in sorted(zip(order, fit["per_segment"], strict=True),
@@ -155,7 +156,7 @@ def turn_reach_mm(rigid_mm: float) -> float:
 
 
 def _misplaced_markers(skeleton: Skeleton, reach_mm: float) -> list[str]:
-    """The problems of markers lying past a joint of their segment, or with no place on it (`marker_sides`)."""
+    """The problems of markers lying past a joint of their segment (`marker_sides.across_joints`)."""
     problems = []
     for m in across_joints(skeleton, reach_mm):
         joint = JOINT_OF.get(m.joint_segment)
@@ -164,12 +165,15 @@ def _misplaced_markers(skeleton: Skeleton, reach_mm: float) -> list[str]:
                         f"{_part(m.neighbour)} is: a marker of {_part(m.neighbour)} that kept its distances to "
                         f"{_part(m.segment)}'s markers, most likely seen only while {what} was still; move {what} "
                         "through its range while every marker is in view and calibrate again")
-    for segment, marker in unplaced(skeleton):
-        problems.append(f"marker {marker} on {_part(segment)} has no place on it: it was never seen with enough of "
-                        f"{_part(segment)}'s markers at once to be placed, so only its distances put it there and it "
-                        "may belong to the next part; keep that part's markers in view together for a few seconds "
-                        "and calibrate again")
     return problems
+
+
+def _unplaced_markers(skeleton: Skeleton) -> list[str]:
+    """Warnings for markers with no place on their segment (`marker_sides.unplaced`). Not a refusal: right
+    calibrations have them too (benchmark seeds 1 and 5: a marker track seen only apart from its segment's)."""
+    return [f"marker {marker} on {_part(segment)} has no place on it: it was never seen with enough of "
+            f"{_part(segment)}'s markers at once to be placed, so only its distances put it there, it may belong "
+            "to the next part, and its fit was never checked" for segment, marker in unplaced(skeleton)]
 
 
 def _part(name: str) -> str:
