@@ -161,10 +161,13 @@ def _misplaced_markers(skeleton: Skeleton, reach_mm: float) -> list[str]:
     for m in across_joints(skeleton, reach_mm):
         joint = JOINT_OF.get(m.joint_segment)
         what = f"the {spoken(joint)}" if joint is not None else "the joint"
+        # Either the marker is the neighbour's or the joint is misplaced along the bone: the shape cannot say
+        # which (thesis36_lab_60hz tuning seed 3131 is the second: a knee placed short, a bone 86 % off).
         problems.append(f"marker {m.marker} on {_part(m.segment)} lies {m.past_mm:.0f} mm past {what}, where "
-                        f"{_part(m.neighbour)} is: a marker of {_part(m.neighbour)} that kept its distances to "
-                        f"{_part(m.segment)}'s markers, most likely seen only while {what} was still; move {what} "
-                        "through its range while every marker is in view and calibrate again")
+                        f"{_part(m.neighbour)} is: either it is a marker of {_part(m.neighbour)} that kept its "
+                        f"distances to {_part(m.segment)}'s markers while {what} was still, or {what} was placed "
+                        f"that far off; move {what} through its range while every marker is in view and calibrate "
+                        "again")
     return problems
 
 
