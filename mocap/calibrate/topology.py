@@ -23,6 +23,7 @@ from mocap.calibrate.naming import MATCHABLE
 from mocap.calibrate.noise import Trial
 from mocap.calibrate.refusal import Refused, no_motion
 from mocap.calibrate.segment_merging import JointCache, merge_to_template, topology_with_sibling_merge
+from mocap.calibrate.shoulder_girdle import cheapest_girdled_body, girdles_in, without_girdles
 from mocap.calibrate.template_tree import cheapest_tree_shaped_like, template_shapes
 
 BODY_SHAPES = template_shapes(MATCHABLE)   # the tree shapes a body can have: full body, upper body, one arm
@@ -70,6 +71,9 @@ def find_topology(trial: Trial, segments: list[Segment], markers: ms.MarkerGroup
         info.warnings.append(f"the cheapest joints did not form a body; {swapped} joint(s) were exchanged for the "
                              "next cheapest that do")
         edges = shaped
+    elif shaped is None:
+        segments, costs, edges = set_girdles_aside(segments, costs, edges, pool, info)
+        info.segments = len(segments)
 
     segments, unconfirmed = drop_unconfirmed(frag, segments, edges, int(trial.rate_hz), trial.long_frames,
                                              trial.rigid_mm)
@@ -77,6 +81,32 @@ def find_topology(trial: Trial, segments: list[Segment], markers: ms.MarkerGroup
         pool[f] = "seen only while a neighbouring part was hidden, so it could be on either"
     info.unconfirmed = len(unconfirmed)
     return Topology(segments, costs, edges), info
+
+
+GIRDLE_POOLED = "on a shoulder girdle (it moves on the thorax on its own; the template has no bone for it)"
+
+
+def set_girdles_aside(segments: list[Segment], costs: np.ndarray, edges: list[Edge], pool: dict[int, str],
+                      info: TopologyInfo) -> tuple[list[Segment], np.ndarray, list[Edge]]:
+    """A tree no template's shape is near, read as a body whose arms hang on shoulder girdles
+    (`shoulder_girdle`): the girdles' markers go to the pool and each arm hangs on the thorax, so the tree has a
+    template's shape. Unchanged when no such body is within reach of the spanning tree."""
+    girdled = cheapest_girdled_body(costs, edges, [len(seg) for seg in segments])
+    girdles = girdles_in(girdled, len(segments)) if girdled is not None else []
+    if girdled is None or not girdles:
+        return segments, costs, edges
+    joined, kept = without_girdles(girdled, len(segments), girdles)
+    if not all(np.isfinite(costs[kept[a], kept[b]]) for a, b in joined):
+        return segments, costs, edges          # an arm too far from the thorax to be joined to it
+    for g in girdles:
+        for f in (f for track in segments[g] for f in track):
+            pool[f] = GIRDLE_POOLED
+    swapped = len(set(map(frozenset, girdled)) - set(map(frozenset, edges)))
+    info.exchanged = swapped
+    info.warnings.append(f"{len(girdles)} segment(s) between the thorax and an upper arm were read as shoulder "
+                         f"girdles and set aside, and each arm joined to the thorax; {swapped} joint(s) were "
+                         "exchanged for the next cheapest to form that body")
+    return [segments[u] for u in kept], costs[np.ix_(kept, kept)], joined
 
 
 def spanning_tree(costs: np.ndarray) -> list[Edge]:
