@@ -26,12 +26,10 @@ cheapest girdled tree of PronetoRun01 without this made it the thorax).
 """
 from __future__ import annotations
 
-import heapq
-
 import numpy as np
 
 from mocap.calibrate.naming import MATCHABLE
-from mocap.calibrate.template_tree import MAX_SWAPS, MAX_TRIES, canonical, parents, template_shapes
+from mocap.calibrate.template_tree import MAX_SWAPS, MAX_TRIES, canonical, cheapest_tree_shaped_like, template_shapes
 
 ARM_ROW = 3                       # upper arm, forearm, hand: the bones of a branch below a girdle
 HUB_TRACKS = 3                    # markers that fix a frame: the thorax holds its four joints in it
@@ -73,48 +71,10 @@ def cheapest_girdled_body(costs: np.ndarray, tree: list[tuple[int, int]], tracks
     """
     count = len(costs)
 
-    def body(edges: list[tuple[int, int]]) -> bool:
-        if canonical(edges, count) not in GIRDLED_SHAPES:
-            return False
+    def thorax_holds_its_joints(edges: list[tuple[int, int]]) -> bool:
         degree = np.bincount(np.ravel(edges), minlength=count)
         return tracks[int(np.argmax(degree))] >= HUB_TRACKS
-    start = tuple(sorted((min(e), max(e)) for e in tree))
-    if body(list(start)):
-        return list(start)
-    candidates = [(a, b) for a in range(count) for b in range(a + 1, count) if np.isfinite(costs[a, b])]
-    queue = [(float(sum(costs[a, b] for a, b in start)), 0, start)]
-    seen = {frozenset(start)}
-    for _ in range(max_tries):
-        if not queue:
-            break
-        cost, swaps, edges = heapq.heappop(queue)
-        if swaps and body(list(edges)):
-            return list(edges)
-        if swaps >= max_swaps:
-            continue
-        for a, b in candidates:
-            if (a, b) in edges:
-                continue
-            for removed in _path(edges, a, b, count):
-                swapped = tuple(sorted({*edges} - {removed} | {(a, b)}))
-                if frozenset(swapped) not in seen:
-                    seen.add(frozenset(swapped))
-                    heapq.heappush(queue, (cost + costs[a, b] - costs[removed], swaps + 1, swapped))
-    return None
-
-
-def _path(edges: tuple[tuple[int, int], ...], a: int, b: int, count: int) -> list[tuple[int, int]]:
-    """The tree's edges from ``a`` to ``b``: those an edge a-b may replace."""
-    near: list[list[int]] = [[] for _ in range(count)]
-    for x, y in edges:
-        near[x].append(y)
-        near[y].append(x)
-    parent = parents(near, a)
-    path, node = [], b
-    while parent.get(node, -1) >= 0:
-        path.append((min(node, parent[node]), max(node, parent[node])))
-        node = parent[node]
-    return path
+    return cheapest_tree_shaped_like(costs, tree, GIRDLED_SHAPES, max_swaps, max_tries, accept=thorax_holds_its_joints)
 
 
 def girdles_in(edges: list[tuple[int, int]], count: int) -> list[int]:

@@ -21,7 +21,7 @@ shape (its unrooted tree, compared by canonical form) is a template's is returne
 from __future__ import annotations
 
 import heapq
-from collections.abc import Mapping, Sequence
+from collections.abc import Callable, Mapping, Sequence
 
 import numpy as np
 
@@ -72,13 +72,18 @@ def template_shapes(templates: dict[str, dict[str, tuple]]) -> set[str]:
 
 
 def cheapest_tree_shaped_like(costs: np.ndarray, tree: list[tuple[int, int]], shapes: set[str],
-                              max_swaps: int = MAX_SWAPS, max_tries: int = MAX_TRIES
+                              max_swaps: int = MAX_SWAPS, max_tries: int = MAX_TRIES,
+                              accept: Callable[[list[tuple[int, int]]], bool] | None = None
                               ) -> list[tuple[int, int]] | None:
     """The spanning tree of least total cost within ``max_swaps`` edge swaps of ``tree`` whose shape is in
-    ``shapes`` (None if there is none). ``costs`` is the symmetric joint-cost matrix, inf where no joint can be."""
+    ``shapes`` and that ``accept`` (a further test of the tree, if given) passes; None if there is none. ``costs``
+    is the symmetric joint-cost matrix, inf where no joint can be."""
     count = len(costs)
+
+    def fits(edges: list[tuple[int, int]]) -> bool:
+        return canonical(edges, count) in shapes and (accept is None or accept(edges))
     start = frozenset(_edge(*e) for e in tree)
-    if canonical(list(start), count) in shapes:
+    if fits(list(start)):
         return list(start)
     candidates = [(a, b) for a in range(count) for b in range(a + 1, count) if np.isfinite(costs[a, b])]
 
@@ -91,7 +96,7 @@ def cheapest_tree_shaped_like(costs: np.ndarray, tree: list[tuple[int, int]], sh
         cost, swaps, edges = heapq.heappop(queue)
         tries += 1
         current = frozenset(edges)
-        if swaps and canonical(edges, count) in shapes:
+        if swaps and fits(edges):
             return edges
         if swaps >= max_swaps:
             continue
