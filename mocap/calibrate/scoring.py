@@ -163,8 +163,9 @@ def _misplaced_markers(skeleton: Skeleton, reach_mm: float) -> list[str]:
         what = f"the {spoken(joint)}" if joint is not None else "the joint"
         # Either the marker is the neighbour's or the joint is misplaced along the bone: the shape cannot say
         # which (thesis36_lab_60hz tuning seed 3131 is the second: a knee placed short, a bone 86 % off).
-        problems.append(f"marker {m.marker} on {_part(m.segment)} lies {m.past_mm:.0f} mm past {what}, where "
-                        f"{_part(m.neighbour)} is: either it is a marker of {_part(m.neighbour)} that kept its "
+        # The calibration table shows the text to its first semicolon: the part and the joint, in words.
+        problems.append(f"a marker of {_part(m.segment)} lies {m.past_mm:.0f} mm past {what}; {m.marker} lies "
+                        f"where {_part(m.neighbour)} is: either it is a marker of {_part(m.neighbour)} that kept its "
                         f"distances to {_part(m.segment)}'s markers while {what} was still, or {what} was placed "
                         f"that far off; move {what} through its range while every marker is in view and calibrate "
                         "again")

@@ -83,3 +83,15 @@ def test_a_marker_never_seen_with_three_of_its_segments_points_has_no_place() ->
     skeleton = Skeleton([Segment("forearm_l", None, None, markers)])
     assert unplaced(skeleton) == [("forearm_l", "forearm_l_4")]
     assert across_joints(skeleton, REACH_MM) == []       # a root has no bone axis to judge
+
+
+def test_the_refusal_names_the_part_and_the_joint_in_words_before_its_first_semicolon() -> None:
+    """The calibration table shows a refusal to its first semicolon: the part and the joint, not a marker's id."""
+    from mocap.calibrate.scoring import _misplaced_markers
+    hand_back = about_wrist(np.array([0.0, 20.0, -60.0])) + RNG.normal(0, 0.5, (FRAMES, 3))
+    hand_back[: FRAMES // 2] = np.nan
+    forearm = [on_forearm([30, 0, -80], 6.0), on_forearm([-25, 10, -170], 6.0), on_forearm([0, 30, -120], 6.0)]
+    (problem,) = _misplaced_markers(forearm_skeleton(forearm + [hand_back]), REACH_MM)
+    first = problem.split(";")[0]
+    assert first.startswith("a marker of the left forearm lies ") and first.endswith(" mm past the left wrist")
+    assert len(first) <= 70 and "forearm_l_4 lies where the left hand is" in problem
