@@ -6,7 +6,8 @@
 Every joint is estimated best-supported first, and a joint found becomes a virtual marker of both its segments
 (`estimate_all_joints`). Two-marker segments make formula 3.4 too free to rank joints: once the first joints are
 known they are points of their segments too, the costs between segments near each other in the tree are measured
-again, and a tree they rank differently replaces the first one.
+again, and a tree they rank differently replaces the first one where they prefer it by more than the first costs
+did (`evidence_against`): the topology may have kept a dearer tree for a reason (a shoulder girdle set aside).
 """
 from __future__ import annotations
 
@@ -68,13 +69,40 @@ def place_joints(trial: Trial, body: Topology, options: CalibrationOptions) -> t
             found.append("the joints found first ranked the segments' neighbours differently; the tree was "
                          "rebuilt with them")
             edges, estimates = cheapest, rebuilt
-    elif again is not None and set(map(frozenset, again)) != set(map(frozenset, edges)):
+    elif again is not None and set(map(frozenset, again)) != set(map(frozenset, edges)) and \
+            evidence_against(body.costs, costs, edges, again) > 0:
         found.append("the joints found first ranked the segments' neighbours differently; the tree was rebuilt "
                      "with them")
         edges = again
         estimates = joints_of_tree(frag, segments, edges, reference, estimates)
     info = JointPlacementInfo(len(estimates), sum(trusted(e) for e in estimates.values()), bool(found), found)
     return Placed(edges, estimates), info
+
+
+def evidence_against(first: np.ndarray, again: np.ndarray, tree: list[Edge], other: list[Edge]) -> float:
+    """What the costs measured again with the first joints say against ``tree`` (the topology's) and for
+    ``other``, beyond what the first costs said: how much more the second costs prefer ``other`` than the first
+    did (mm², summed over the joints where the trees differ), and nothing unless they prefer it at all.
+
+    The topology chose its tree knowing the first costs, for a reason they cannot give (a body's shape, a shoulder
+    girdle set aside). Measuring again adds the joints found as points of their segments, so a joint the tree
+    wrongly holds (an arm hung on the lower torso, a head hub between two-marker segments) costs hundreds of mm²
+    more; where the costs barely move the new measurement says nothing new, and the difference the topology
+    overruled is no reason to undo it.
+
+    >>> first = np.array([[np.inf, 1.0, 5.0], [1.0, np.inf, 2.0], [5.0, 2.0, np.inf]])
+    >>> tree, other = [(0, 2), (1, 2)], [(0, 1), (1, 2)]         # the topology kept the dearer joint 0-2 ...
+    >>> evidence_against(first, first, tree, other)               # ... and nothing measured since says otherwise
+    0.0
+    >>> again = first.copy(); again[0, 2] = again[2, 0] = 40.0    # 0-2 measured again with a third point: no joint
+    >>> evidence_against(first, again, tree, other)
+    35.0
+    """
+    def total(costs: np.ndarray, edges: list[Edge]) -> float:
+        return float(sum(costs[a, b] for a, b in edges))
+    preferred_now = total(again, tree) - total(again, other)
+    preferred_before = total(first, tree) - total(first, other)
+    return max(0.0, preferred_now - max(0.0, preferred_before))
 
 
 def joints_of_tree(frag: np.ndarray, segments: list[Segment], edges: list[Edge], reference: int,
