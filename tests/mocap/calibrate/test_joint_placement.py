@@ -99,3 +99,13 @@ def _as_costs(case: dict) -> tuple[np.ndarray, np.ndarray, list, list]:
 def test_the_evidence_against_a_tree_is_what_measuring_again_added(case, rebuild):
     first, again, tree, rebuilt = _as_costs(case)
     assert (evidence_against(first, again, tree, rebuilt) > 0) == rebuild
+
+
+@pytest.mark.slow
+def test_the_real_prone_to_run_trial_keeps_the_labels_tree_the_topology_found(shared_data):
+    # With its girdle set aside PronetoRun01's topology joins what the labels join; its costs measured again still
+    # prefer the head as the hub, as the first costs did, and say nothing new against the thorax's joints.
+    from tests.mocap.calibrate.test_topology_girdle import LABELS_TREE, prone_to_run_topology
+    trial, options, body, _, parts = prone_to_run_topology(shared_data)
+    placed, info = place_joints(trial, body, options)
+    assert {frozenset((parts[a], parts[b])) for a, b in placed.edges} == LABELS_TREE and not info.rebuilt

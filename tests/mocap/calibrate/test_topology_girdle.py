@@ -4,6 +4,7 @@ from collections import Counter
 import numpy as np
 import pytest
 
+from mocap.calibrate.naming import TEMPLATES
 from mocap.calibrate.shoulder_girdle import cheapest_girdled_body, girdles_in
 from mocap.calibrate.template_tree import canonical
 from mocap.calibrate.topology import BODY_SHAPES, GIRDLE_POOLED, TopologyInfo, set_girdles_aside, spanning_tree
@@ -87,15 +88,13 @@ def test_a_body_away_from_any_girdled_shape_is_left_as_it_was():
     assert kept is segments and edges == tree and not pool
 
 
-@pytest.mark.slow
-def test_the_real_prone_to_run_trial_gets_the_labels_tree(shared_data):
-    # auto-marker-label's PronetoRun01 (lying prone, then running): its 15 labelled parts and the left acromion
-    # marker alone. The topology must join what the labels join.
+def prone_to_run_topology(shared_data):
+    """auto-marker-label's PronetoRun01 (lying prone, then running) through the topology: the trial, the body,
+    the topology's record, and the labelled part of each segment (the majority of its marker-frames)."""
     from bench.real_labels import is_model_output, part_of
     from mocap.calibrate.clustering import segments_of
     from mocap.calibrate.linking import link_frames
     from mocap.calibrate.marker_merging import merge_marker_sets
-    from mocap.calibrate.naming import TEMPLATES
     from mocap.calibrate.noise import measure_noise
     from mocap.calibrate.pipeline import CalibrationOptions
     from mocap.calibrate.topology import find_topology
@@ -118,8 +117,17 @@ def test_the_real_prone_to_run_trial_gets_the_labels_tree(shared_data):
             channel = fragments.source_channel[:, f]
             seen.update(part_of(labels[c]) for c in channel[channel >= 0])
         return seen.most_common(1)[0][0]
-    parts = [part(seg) for seg in body.segments]
+    return trial, options, body, info, [part(seg) for seg in body.segments]
+
+
+LABELS_TREE = {frozenset((bone, parent)) for bone, (parent, _) in TEMPLATES["full_body"].items() if parent}
+
+
+@pytest.mark.slow
+def test_the_real_prone_to_run_trial_gets_the_labels_tree(shared_data):
+    # auto-marker-label's PronetoRun01 (lying prone, then running): its 15 labelled parts and the left acromion
+    # marker alone. The topology must join what the labels join.
+    _, _, body, info, parts = prone_to_run_topology(shared_data)
     assert sorted(parts) == sorted(TEMPLATES["full_body"])
-    truth = {frozenset((bone, parent)) for bone, (parent, _) in TEMPLATES["full_body"].items() if parent}
-    assert {frozenset((parts[a], parts[b])) for a, b in body.edges} == truth
+    assert {frozenset((parts[a], parts[b])) for a, b in body.edges} == LABELS_TREE
     assert info.exchanged == 2
