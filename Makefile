@@ -9,10 +9,6 @@ ARGS   ?=
 # opencv-python-headless the project uses (both own the `cv2` package). It is installed without its declared
 # dependencies; the ones it needs (absl-py, attrs, flatbuffers, protobuf < 5) are in pyproject.toml.
 MEDIAPIPE := $(PY) -m pip install --quiet --disable-pip-version-check --no-deps 'mediapipe==0.10.14'
-# openWakeWord 0.5.1's wheel bundles Google's speech embedding (ONNX), which the speech commands' classifier
-# reads. Only its feature networks are used, run by onnxruntime (in pyproject.toml); it is installed without
-# its declared tflite-runtime and scikit-learn, which that path never imports.
-OPENWAKEWORD := $(PY) -m pip install --quiet --disable-pip-version-check --no-deps 'openwakeword==0.5.1'
 
 .PHONY: play test check lint bench setup system-deps clean
 
@@ -20,7 +16,6 @@ $(STAMP): pyproject.toml
 	$(PYTHON) -m venv $(VENV)
 	$(PY) -m pip install --quiet --disable-pip-version-check -e '.[test]'
 	$(MEDIAPIPE)
-	$(OPENWAKEWORD)
 	@# The tracker's and the optical front end's compiled kernels (numba), once per machine: without this the
 	@# first game or test to track a frame would wait for the compiler (about half a minute).
 	$(PY) -c "from mocap.track import kernels as t; from mocap.optical import kernels as o; \

@@ -65,10 +65,8 @@ from input_plugins.plugins.speech_classifier import (
     CombinedModel,
     LogisticModel,
     NeuralModel,
-    mean_probabilities,
-    verdict_table,
+    verdict_features,
 )
-from input_plugins.plugins.speech_embedding import OFFSETS_SAMPLES
 from input_plugins.plugins.speech_recogniser import COMMANDS
 from input_plugins.plugins.speech_thresholds import THRESHOLDS, TUNING, Threshold
 
@@ -181,20 +179,19 @@ PERTURBATIONS = ((12, 13), (13, 12))
 # the 23 new espeak-ng voices' 184 commands and 1 of the MBROLA voices' 64. The sound the logistic model
 # reads does not carry from one voice to another: more kinds of voice in training made its classes overlap
 # so that the false-command budget pushed every threshold up, instead of teaching it the words.
-# The sound as Google's speech embedding describes it (speech_embedding; 2026-12-18, evening), with the
-# same decodes, folds and budget: the logistic model recognised 305-309 of the 488 commands on voices and
-# words held out without the speed copies (the cepstrum's: 160 with them), 327 with them; the network 327
-# without. A first benchmark run of the logistic fit with the speed copies gave left 10, right 7, stop 10,
-# go 11 of 12 with 1/48 and 3/96 false (two terms, shortfall 8: worse than the bundled model by the rule
-# above). Its misses were the right word at probabilities 0.51-0.96 under thresholds of 0.97-0.98, and
-# its false commands "lift" heard as "left". Reading the window also moved 40 ms either way (half the
-# network's step) and averaging the three, trained on all three: 309 -> 338 held out (without the speed
-# copies). The candidate, written down before its benchmark run, is that logistic model with the speed
-# copies and the moved windows; the same rule decides. What came of it: 345 of 488 held out (thresholds
-# 0.914-0.951, within 188/9089 near and 23/3660 other false commands), and on the benchmark left 10, right
-# 8, stop 11, go 8 of 12 with 1/48 and 6/96 false (two terms, shortfall 12) against the bundled model's
-# 9, 11, 10, 10, 1/48, 0/96 in the same session: the bundled model stays. All six false commands were the
-# benchmark's "lift" heard as "left" (p 0.92-0.99); every missed command was its own class below its threshold.
+# The sound as Google's speech embedding describes it (10d335e, taken back by the commit after it): the
+# network bundled as ONNX in openWakeWord 0.5.1's wheel, trained on real speech, over a 1.28 s window on
+# the word, with the same decodes, folds and budget. The logistic model recognised 305-309 of the 488
+# commands on voices and words held out without the speed copies, 327 with them (the network: 327
+# without), and 345 when the window was also read 40 ms earlier and later (half the network's step),
+# trained on all three and the three probabilities averaged. On the benchmark, one run of each beside
+# the bundled model's in the same session: with the speed copies, left 10, right 7, stop 10, go 11 of 12,
+# 1/48 and 3/96 false; with the moved windows too (the candidate written down before its run), 10, 8, 11,
+# 8 with 1/48 and 6/96 (two of the six terms, shortfall 12, against the bundled model's three and 4). So
+# the bundled model stays. All six false commands were the benchmark's "lift" heard as "left" (p
+# 0.92-0.99; the tuning set has no word one vowel from "left" but "lefty" and "lest"); every missed command
+# was heard as its own class, below its threshold (0.51-0.93 against 0.91-0.95). The gain on held-out
+# tuning voices (espeak-ng variants and MBROLA) did not carry to espeak-ng's four default voices.
 MODEL_SETTINGS: dict[str, dict[str, float]] = {"logistic": {"penalty": 10.0}, "neural": {"hidden": 32, "penalty": 3.0}}
 MODELS: dict[str, Callable[[np.ndarray, np.ndarray], Classifier]] = {
     "logistic": lambda x, labels: LogisticModel.fit(x, labels, **MODEL_SETTINGS["logistic"]),
@@ -309,28 +306,9 @@ def collect(all_cases: list[Case], progress: bool = True, cache: Path | None = N
             _write_cache(cache, voice, decoded)
     recogniser.close()
     for record in records:
-        record["features"] = None
-    heard = [r for r in records if r["audio"] is not None]
-    for record, row in zip(heard, _features_of(heard, [r["audio"] for r in heard], progress), strict=True):
-        record["features"] = row
+        record["features"] = None if record["audio"] is None else verdict_features(
+            record["audio"], record["best"], record["llr_phone"], record["llr_near"])
     return records
-
-
-def _features_of(records: list[dict], audios: list[np.ndarray], progress: bool = False,
-                 offset: int = 0) -> np.ndarray:
-    """What the classifier reads of each record, for ``audios`` (the records' own, or copies of them played
-    faster or slower) with the records' decodes and the sound's window moved by ``offset`` samples: a batch
-    of 256 at a time through the embedding network."""
-    rows = []
-    starts = range(0, len(records), 256)
-    if progress:
-        from tqdm import tqdm
-        starts = tqdm(starts, desc="speech features", file=sys.stderr)
-    for start in starts:
-        chunk = records[start:start + 256]
-        rows.append(verdict_table(audios[start:start + 256],
-                                  [(r["best"], r["llr_phone"], r["llr_near"]) for r in chunk], offset))
-    return np.concatenate(rows) if rows else np.zeros((0, 0))
 
 
 class _KeepingAudio:
@@ -398,37 +376,19 @@ def _table(records: list[dict]) -> tuple[list[dict], np.ndarray, np.ndarray, np.
 def perturbed_features(kept: list[dict]) -> list[np.ndarray]:
     """For each of :data:`PERTURBATIONS`, the features of every record's audio played that much faster or
     slower (higher or lower voice, shorter or longer vowels), with the same decodes: more speakers for the
-    sound's part of the model than espeak-ng has voices; then, for each of ``OFFSETS_SAMPLES`` but the first,
-    the features with the sound's window moved that far. Records without audio get their own features. The
-    tables are kept in the records, so a second call (the fit after its folds) gives them back at once."""
+    sound's part of the model than espeak-ng has voices. Records without audio get their own features."""
     from scipy.signal import resample_poly
-    if kept and all("perturbed" in r for r in kept):     # the fit asks again for the folds' tables
-        return [np.array([r["perturbed"][k] for r in kept]) for k in range(len(kept[0]["perturbed"]))]
     tables = []
-    heard = [i for i, r in enumerate(kept) if r.get("audio") is not None]
     for up, down in PERTURBATIONS:
-        table = np.array([r["features"] for r in kept])
-        if heard:
-            played = [np.clip(resample_poly(np.asarray(kept[i]["audio"], dtype=np.float64), up, down), -32768, 32767)
-                      for i in heard]
-            table[heard] = _features_of([kept[i] for i in heard], played)
-        tables.append(table)
-    # The same audio with the sound's window moved half the embedding's step either way: copies to train on,
-    # and the further views the recogniser averages (speech_embedding.OFFSETS_SAMPLES).
-    for offset in OFFSETS_SAMPLES[1:]:
-        table = np.array([r["features"] for r in kept])
-        if heard:
-            table[heard] = _features_of([kept[i] for i in heard], [kept[i]["audio"] for i in heard], offset=offset)
-        tables.append(table)
-    for i, record in enumerate(kept):
-        record["perturbed"] = [table[i] for table in tables]
+        rows = []
+        for record in kept:
+            if record.get("audio") is None:
+                rows.append(record["features"])
+                continue
+            audio = np.clip(resample_poly(np.asarray(record["audio"], dtype=np.float64), up, down), -32768, 32767)
+            rows.append(verdict_features(audio, record["best"], record["llr_phone"], record["llr_near"]))
+        tables.append(np.array(rows))
     return tables
-
-
-def views(x: np.ndarray, copies: list[np.ndarray]) -> list[np.ndarray]:
-    """The tables the recogniser averages for each utterance: its features as heard, and those of its window
-    moved (the last copies of :func:`perturbed_features`)."""
-    return [x, *copies[len(PERTURBATIONS):]]
 
 
 def _fit(x: np.ndarray, perturbed: list[np.ndarray], labels: np.ndarray, kind: str) -> Classifier:
@@ -535,7 +495,7 @@ def held_out_probabilities(records: list[dict], kind: str = "logistic",
     for trained, held in splits:
         if held.any():
             model = _fit(x[trained], [p[trained] for p in perturbed], labels[trained], kind)
-            probabilities[held] = mean_probabilities(model, [v[held] for v in views(x, perturbed)])
+            probabilities[held] = model.probabilities(x[held])
     return kept, probabilities
 
 
@@ -643,7 +603,7 @@ def _held_out_cached(records: list[dict], kind: str, cache: Path | None,
     if cache is not None:
         import hashlib
         digest = hashlib.sha1(repr(([astuple(r["case"]) for r in kept], FOLDS, WORD_GROUPS, PERTURBATIONS,
-                                    OFFSETS_SAMPLES, MODEL_SETTINGS[kind])).encode() + x.tobytes()).hexdigest()[:16]
+                                    MODEL_SETTINGS[kind])).encode() + x.tobytes()).hexdigest()[:16]
         path = Path(cache) / f"held_out_{kind}_{digest}.npy"
         if path.exists():
             return np.asarray(np.load(path))
@@ -747,10 +707,9 @@ def _run(args: argparse.Namespace, kinds: list[str]) -> int:
             print("bench.speech_tuning: no classifier yet; run with --write", file=sys.stderr)
             return 2
         kept, x, _, _ = _table(records)
-        seen = mean_probabilities(model, views(x, perturbed_features(kept)))
         result = {"thresholds": {w: t._asdict() for w, t in THRESHOLDS.items()},
                   "tuning_set_bundled_model (in-sample on the voices it was fitted on)": evaluate(
-                      records, seen, THRESHOLDS),
+                      records, model.probabilities(x), THRESHOLDS),
                   "tuning_set_held_out (stored by the fit; speech_thresholds.py says what was held out)": TUNING}
     print(json.dumps(result, indent=2))
     return 0

@@ -2,8 +2,7 @@
 
 Two models over five classes (the four commands and "none"), a multinomial logistic model
 (:class:`LogisticModel`) and a network with one hidden layer of tanh units (:class:`NeuralModel`), read the
-utterance's sound (``speech_embedding``: Google's speech embedding of a window on the word, read where it
-falls and moved half a step either way, the three views' probabilities averaged) and what pocketsphinx
+utterance's sound (``speech_features``: its cepstrum resampled to a fixed length) and what pocketsphinx
 made of it (the command grammar's best word and its two log-likelihood ratios per frame, against the
 free phone loop and against the dictionary's near words). pocketsphinx's en-us model alone hears
 espeak-ng's "left" as "lift" and its "go" as "no" or "so", so thresholds on its ratios that keep the near
@@ -58,34 +57,9 @@ def decoder_features(best: str | None, llr_phone: float, llr_near: float) -> np.
 
 
 def verdict_features(audio: np.ndarray, best: str | None, llr_phone: float, llr_near: float) -> np.ndarray:
-    """What the classifier reads of one utterance: its sound (Google's speech embedding, ``speech_embedding``)
-    and pocketsphinx's decodes of it."""
-    return verdict_table([audio], [(best, llr_phone, llr_near)])[0]
-
-
-def verdict_table(utterances: list[np.ndarray], decodes: list[tuple[str | None, float, float]],
-                  offset_samples: int = 0) -> np.ndarray:
-    """:func:`verdict_features` of many utterances at once (the embedding network runs them in one batch);
-    ``decodes``: each one's (best, llr_phone, llr_near); ``offset_samples``: the sound's window moved that far
-    (``speech_embedding.OFFSETS_SAMPLES``)."""
-    from input_plugins.plugins.speech_embedding import embeddings
-    decoded = np.array([decoder_features(*d) for d in decodes]).reshape(len(decodes), 3 * NONE)
-    return np.hstack([embeddings(utterances, offset_samples), decoded])
-
-
-def verdict_views(audio: np.ndarray, best: str | None, llr_phone: float, llr_near: float) -> np.ndarray:
-    """The features of one utterance with its window at each of ``speech_embedding.OFFSETS_SAMPLES`` (the
-    first: where it is): the rows whose probabilities :func:`mean_probabilities` averages."""
-    from input_plugins.plugins.speech_embedding import OFFSETS_SAMPLES
-    return np.vstack([verdict_table([audio], [(best, llr_phone, llr_near)], offset) for offset in OFFSETS_SAMPLES])
-
-
-def mean_probabilities(model: Classifier, views: list[np.ndarray] | np.ndarray) -> np.ndarray:
-    """Each class's probability as the mean over the views of the same utterances (``views``: one table of
-    features per window offset, or the rows of one utterance's :func:`verdict_views`)."""
-    if isinstance(views, np.ndarray) and views.ndim == 2:
-        return np.asarray(model.probabilities(views).mean(axis=0, keepdims=True))
-    return np.asarray(np.mean([model.probabilities(v) for v in views], axis=0))
+    """What the classifier reads of one utterance: its sound and pocketsphinx's decodes of it."""
+    from input_plugins.plugins.speech_features import utterance_features
+    return np.concatenate([utterance_features(audio), decoder_features(best, llr_phone, llr_near)])
 
 
 @dataclass(frozen=True)

@@ -33,14 +33,7 @@ from pathlib import Path
 
 import numpy as np
 
-from input_plugins.plugins.speech_classifier import (
-    CLASSES,
-    NONE,
-    Classifier,
-    load_model,
-    mean_probabilities,
-    verdict_views,
-)
+from input_plugins.plugins.speech_classifier import CLASSES, NONE, Classifier, load_model, verdict_features
 from input_plugins.plugins.speech_segmenter import FRAME_SAMPLES, SPEECH_RMS_MIN
 from input_plugins.plugins.speech_thresholds import THRESHOLDS, Threshold
 
@@ -99,8 +92,7 @@ class Verdict:
     frames: int
     classified: str | None = None   # the classifier's most probable class (None: "none", or no model)
     probability: float = math.nan   # its probability
-    # what the classifier read (None: it was not asked)
-    features: np.ndarray | None = field(default=None, repr=False, compare=False)
+    features: np.ndarray | None = field(default=None, repr=False, compare=False)   # what the classifier read
 
 
 class CommandRecogniser:
@@ -155,13 +147,12 @@ class CommandRecogniser:
         else:
             llr_phone = (command - phone_score) / frames
             llr_near = (command - near_score) / frames if math.isfinite(near_score) else math.inf
+        features = verdict_features(audio, best, llr_phone, llr_near)
         if self.model is None or best is None or not _loud_enough(audio):
             # Without a model, when the grammar itself found no command, or when nothing in the audio is
-            # loud enough to be speech (the segmenter's own floor), nothing is accepted (nor embedded).
-            return Verdict(None, best, llr_phone, llr_near, near_phones, frames)
-        views = verdict_views(audio, best, llr_phone, llr_near)
-        features = views[0]
-        probabilities = mean_probabilities(self.model, views)[0]
+            # loud enough to be speech (the segmenter's own floor), nothing is accepted.
+            return Verdict(None, best, llr_phone, llr_near, near_phones, frames, features=features)
+        probabilities = self.model.probabilities(features)[0]
         top = int(np.argmax(probabilities))
         classified = CLASSES[top]
         accepted = classified is not None and top != NONE \

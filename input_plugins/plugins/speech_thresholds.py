@@ -16,21 +16,21 @@ class Threshold(NamedTuple):
 
 
 THRESHOLDS: dict[str, Threshold] = {
-    "left": Threshold(probability=0.9137),
-    "right": Threshold(probability=0.9345),
-    "stop": Threshold(probability=0.9511),
-    "go": Threshold(probability=0.9399),
+    "left": Threshold(probability=0.9505),
+    "right": Threshold(probability=0.9429),
+    "stop": Threshold(probability=0.9744),
+    "go": Threshold(probability=0.9345),
 }
 
-# The tuning set's figures with these thresholds, on voices and words held out of the model's
-# training (python -m bench.speech_tuning --write).
+# The tuning set's figures with these thresholds, on voices held out of the model's training
+# (python -m bench.speech_tuning --write).
 TUNING: dict = {
     "recognised": {
-        "left": "87/122",
-        "right": "87/122",
-        "stop": "86/122",
-        "go": "85/122"
+        "left": "36/60",
+        "right": "35/60",
+        "stop": "39/60",
+        "go": "33/60"
     },
-    "false_commands_near_words": "188/9089 utterances",
-    "false_commands_other_words": "23/3660 utterances"
+    "false_commands_near_words": "51/2490 utterances",
+    "false_commands_other_words": "0/450 utterances"
 }

@@ -110,7 +110,7 @@ def test_the_word_recognised_least_gets_the_budget_first():
 @pytest.mark.skipif(shutil.which("espeak-ng") is None, reason="espeak-ng is not installed (make test installs it)")
 def test_collect_gives_what_the_bundled_model_reads_and_the_fit_writes_a_model_that_loads(tmp_path, monkeypatch):
     from input_plugins.plugins.speech_classifier import load_model
-    from input_plugins.plugins.speech_embedding import FEATURES
+    from input_plugins.plugins.speech_features import FEATURES
     chosen = [c for c in speech_tuning.cases() if c.rate == 190 and c.voice in speech_tuning.VOICES[:5]
               and c.text in ("left", "go", "lest", "dough", "seven")]
     records = speech_tuning.collect(chosen, progress=False)
@@ -150,10 +150,7 @@ def test_perturbed_copies_keep_the_decodes_and_change_the_sound():
     record = {"audio": audio, "best": "go", "llr_phone": 2.0, "llr_near": -1.0}
     record["features"] = verdict_features(audio, "go", 2.0, -1.0)
     tables = speech_tuning.perturbed_features([record, {"audio": None, "features": np.arange(3.0)}][:1])
-    from input_plugins.plugins.speech_embedding import OFFSETS_SAMPLES
-    # the speed perturbations, then the window moved either way (the views the recogniser averages too)
-    assert len(tables) == len(speech_tuning.PERTURBATIONS) + len(OFFSETS_SAMPLES) - 1
-    assert [len(v) for v in speech_tuning.views(np.zeros((1, 3)), tables)] == [1] * len(OFFSETS_SAMPLES)
+    assert len(tables) == len(speech_tuning.PERTURBATIONS)
     for table in tables:
         assert table.shape == (1, len(record["features"]))
         assert np.array_equal(table[0, -12:], record["features"][-12:])          # the same decodes

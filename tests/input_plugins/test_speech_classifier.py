@@ -11,10 +11,8 @@ from input_plugins.plugins.speech_classifier import (
     NeuralModel,
     decoder_features,
     load_model,
-    mean_probabilities,
-    verdict_views,
 )
-from input_plugins.plugins.speech_embedding import FEATURES, OFFSETS_SAMPLES
+from input_plugins.plugins.speech_features import FEATURES, utterance_features
 
 
 def _chirp(seconds=0.4, start_hz=300.0, end_hz=1200.0, rate=16000):
@@ -28,6 +26,28 @@ def _in_quiet(word, seed=0):
     rng = np.random.default_rng(seed)
     pad = np.zeros(3200)
     return np.concatenate([pad, word, pad]) + rng.normal(0, 5, len(word) + 6400)
+
+
+def test_features_do_not_depend_on_the_gain_and_little_on_the_silence_around_the_word():
+    word = _chirp()
+    loud = utterance_features(_in_quiet(word))
+    quiet = utterance_features(_in_quiet(word) * 0.25)
+    padded = utterance_features(np.concatenate([np.zeros(4000), _in_quiet(word)]))
+    other_sound = utterance_features(_in_quiet(_chirp(0.4, 1200, 300)))
+    assert loud.shape == (FEATURES,)
+    assert np.abs(loud - quiet).max() < 1e-6 * np.abs(loud).max()
+    # The noise floor added under the word is drawn afresh for a longer recording: it moves the quiet
+    # parts' cepstra a little, far less than another sound does.
+    assert np.abs(loud - padded).max() < 0.3 * np.abs(loud - other_sound).max()
+    assert np.array_equal(loud, utterance_features(_in_quiet(word)))      # the same audio, the same numbers
+
+
+def test_features_tell_a_rising_sweep_from_a_falling_one_and_a_long_word_from_a_short_one():
+    rising = utterance_features(_in_quiet(_chirp(0.4, 300, 1200)))
+    falling = utterance_features(_in_quiet(_chirp(0.4, 1200, 300)))
+    long = utterance_features(_in_quiet(_chirp(0.8, 300, 1200)))
+    assert np.abs(rising - falling).max() > 1.0
+    assert long[-1] - rising[-1] == pytest.approx(np.log(2), abs=0.1)     # the log duration
 
 
 def test_decoder_features_place_each_commands_ratios_in_its_own_slot_and_clip_infinities():
@@ -106,18 +126,16 @@ def test_the_bundled_model_reads_what_the_recogniser_gives_it():
     assert speech_classifier.CLASSES[NONE] is None
 
 
-def test_an_utterance_is_read_in_three_windows_and_their_probabilities_averaged():
-    audio = np.clip(_in_quiet(_chirp(0.4)), -32768, 32767).astype(np.int16)
-    views = verdict_views(audio, "go", 3.0, 1.0)
-    assert views.shape == (len(OFFSETS_SAMPLES), FEATURES + 3 * NONE)
-    assert np.all(views[:, -3:] == views[0, -3:])                       # one decode, three windows on it
-    assert np.abs(views[1, :FEATURES] - views[0, :FEATURES]).max() > 0.1
-
-    class Fixed:
-        def probabilities(self, x):
-            first = np.atleast_2d(x)[:, :1]
-            return np.hstack([first, 1.0 - first, np.zeros((len(first), 3))])
-    rows = np.array([[0.2], [0.4], [0.9]])
-    assert mean_probabilities(Fixed(), rows)[0, :2] == pytest.approx([0.5, 0.5])
-    tables = [np.array([[0.0], [1.0]]), np.array([[1.0], [1.0]])]
-    assert mean_probabilities(Fixed(), tables)[:, 0] == pytest.approx([0.5, 1.0])
+def test_the_words_first_and_last_frames_are_kept_as_they_are_and_a_short_word_is_padded():
+    from input_plugins.plugins.speech_features import CEPSTRA, EDGE_FRAMES, STEPS, _edge
+    frames = np.arange(3 * CEPSTRA, dtype=float).reshape(3, CEPSTRA)        # a word of three frames
+    first, last = _edge(frames, 5, start=True).reshape(5, CEPSTRA), _edge(frames, 5, start=False).reshape(5, CEPSTRA)
+    assert np.array_equal(first[:3], frames) and np.array_equal(first[3:], frames[[2, 2]])
+    assert np.array_equal(last[2:], frames) and np.array_equal(last[:2], frames[[0, 0]])
+    assert np.isfinite(utterance_features(_in_quiet(_chirp(0.05)))).all()
+    rising = utterance_features(_in_quiet(_chirp(0.4, 300, 1200)))
+    late = utterance_features(_in_quiet(np.concatenate([_chirp(0.4, 300, 1200), _chirp(0.06, 3000, 3000)])))
+    begins = STEPS * CEPSTRA + (STEPS - 1) * CEPSTRA
+    start, end = slice(begins, begins + EDGE_FRAMES * CEPSTRA), slice(begins + EDGE_FRAMES * CEPSTRA, -1)
+    # A sound added at the end changes the last frames far more than the first.
+    assert np.abs(late[end] - rising[end]).max() > 3 * np.abs(late[start] - rising[start]).max()
