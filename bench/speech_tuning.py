@@ -189,7 +189,7 @@ PERTURBATIONS = ((12, 13), (13, 12))
 # 1/48 and 3/96 false; with the moved windows too (the candidate written down before its run), 10, 8, 11,
 # 8 with 1/48 and 6/96 (two of the six terms, shortfall 12, against the bundled model's three and 4). So
 # the bundled model stays. All six false commands were the benchmark's "lift" heard as "left" (p
-# 0.92-0.99; the tuning set has no word one vowel from "left" but "lefty" and "lest"); every missed command
+# 0.92-0.99; of the tuning set's words one vowel from "left", loft and laughed, none has its IH); every missed command
 # was heard as its own class, below its threshold (0.51-0.93 against 0.91-0.95). The gain on held-out
 # tuning voices (espeak-ng variants and MBROLA) did not carry to espeak-ng's four default voices.
 MODEL_SETTINGS: dict[str, dict[str, float]] = {"logistic": {"penalty": 10.0}, "neural": {"hidden": 32, "penalty": 3.0}}
