@@ -28,6 +28,9 @@ TEMPLATE_NAMES = {"full_body": "full body", "upper_body": "upper body", "one_arm
 MAX_POINTS = 64            # marker spheres kept ready (a 36-marker suit plus ghosts)
 PAUSE_S = 2.0              # between two trials, to get back into the T-pose
 PHASE_S = 2.5              # each part of the demonstrated gym motion
+# The table's reason, at most this long: with "trial N: refused: " before it, the panel's width at 16:9 (seen at
+# 1024x576: 80 characters end at about nine tenths of it). The refusals' first clauses are written to fit.
+REASON_CHARS = 80
 REFUSED_BONES = (0.95, 0.35, 0.2, 1)    # a refused skeleton: warm like the table's refusal, apart from the markers
 
 
@@ -47,7 +50,10 @@ def short_reason(result) -> str:
         return f"markers fit within {rms_mm(result):.0f} mm only" + (f" (worst: {names})" if names else "")
     else:
         first = problem.split(";")[0]
-    return first if len(first) <= 70 else first[:67] + "..."
+    if len(first) <= REASON_CHARS:
+        return first
+    # Cut at a word, so that the line never ends in half a word ("the T-..."), and say it was cut.
+    return first[:REASON_CHARS - 3].rsplit(" ", 1)[0].rstrip(" ,(:") + "..."
 
 
 def gym_demo_pose(t_s: float) -> dict:
@@ -114,7 +120,8 @@ class CalibrationScene(Scene):
         hud.panel(-services.aspect + 0.08, services.aspect - 0.08, -0.97, -0.36)
         self.status = hud.text("", (-services.aspect + 0.16, -0.46), align="left", scale=0.08, fg=WHITE,
                                wordwrap=2 * services.aspect / 0.085)
-        self.rows = [hud.text("", (-services.aspect + 0.16, -0.6 - 0.085 * i), align="left", scale=0.066)
+        # Four rows, the last a line's height clear of the key hint below them.
+        self.rows = [hud.text("", (-services.aspect + 0.16, -0.59 - 0.08 * i), align="left", scale=0.066)
                      for i in range(4)]
         self.hint = hud.text("", (0, -0.92), fg=GREY, scale=0.066)
         self._paint()

@@ -103,9 +103,10 @@ def sided_by_knees(naming: Naming, edges: list[Edge], estimates: Estimates, fram
         if in_tpose and names != naming.names:
             turned = [what for what, swapped in (("legs", sides.legs_swapped), ("arms", sides.arms_swapped))
                       if swapped]
+            # The calibration table shows the text up to its first semicolon: the conflict and the way out.
             info.problems.append(
-                "the T-pose and the knees disagree on left and right: read in the T-pose the "
-                f"{' and the '.join(turned)} are the other way round from what the bent knees say "
+                "the T-pose and the knees disagree on left and right (bend both knees once); read in "
+                f"the T-pose the {' and the '.join(turned)} are the other way round from what the bent knees say "
                 f"({_shares(sides)}); start the trial in a T-pose facing one way, with every marker in view, and "
                 "bend both knees once")
             return naming

@@ -45,3 +45,14 @@ def test_a_trial_not_started_in_a_t_pose_says_so_not_that_the_markers_fit_poorly
                       "of the first second; farthest off: head 141°); start the trial in a T-pose", [],
                       skeleton=object(), error_mm2=28.0)
     assert short_reason(result) == "did not start in a T-pose (arms out to the sides)"
+
+
+def test_a_long_reason_is_cut_at_a_word_and_the_ways_out_of_the_side_refusals_are_kept_whole() -> None:
+    long = _refused("the 16 segments found do not form a body the game knows (full body 15, upper body 8, one arm 4); "
+                    "segment_6 beside the right upper arm holds no bone", [])
+    cut = short_reason(long)
+    assert cut.endswith("...") and len(cut) <= 80
+    assert long.problems[0].startswith(cut[:-3]) and long.problems[0][len(cut) - 3] == " "   # a whole word
+    for problem in ("left could not be told from right (start in a T-pose, or bend both knees once); did not start",
+                    "the T-pose and the knees disagree on left and right (bend both knees once); read in the T-pose"):
+        assert short_reason(_refused(problem, [])) == problem.split(";")[0]
