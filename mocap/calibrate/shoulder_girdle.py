@@ -50,7 +50,6 @@ def _girdled(bones: dict[str, tuple], sides: tuple[str, ...]) -> dict[str, tuple
 GIRDLED_SHAPES = template_shapes({f"{name}+{'+'.join(sides)}": _girdled(bones, sides)
                                   for name, bones in MATCHABLE.items() if "upper_arm_r" in bones
                                   for sides in (("l",), ("r",), ("l", "r"))})
-PLAIN_SHAPES = template_shapes(MATCHABLE)
 
 
 def cheapest_girdled_body(costs: np.ndarray, tree: list[tuple[int, int]], tracks: list[int],
