@@ -98,12 +98,14 @@ def _merge_siblings(segments: list[Segment], tracks: list[np.ndarray], costs: np
 
 
 def merge_to_template(frag: np.ndarray, segments: list[Segment], costs: np.ndarray, rigid_mm: float,
-                      cache: JointCache | None = None, brief_frames: int | None = None
-                      ) -> tuple[list[Segment], np.ndarray]:
+                      cache: JointCache | None = None, brief_frames: int | None = None,
+                      second_frames: int = 60) -> tuple[list[Segment], np.ndarray]:
     """More segments than the largest template: merge, one pair at a time, the never-coexisting siblings that
     agree best on their shared joint (no threshold: two parts of one segment split by an occlusion of all its
     markers are exactly that, and two real segments always coexist), or two coexisting segments that move
-    rigidly together (`rigid_together`; ``brief_frames``: the most frames a wrong link may spoil)."""
+    rigidly together (`rigid_together`; ``brief_frames``: the most frames a wrong link may spoil), or one piece
+    seen again under new tracks (`seen_again`, on pairs seen together for ``second_frames``: a second of the
+    trial, as the clustering counts evidence)."""
     largest = max(len(t) for t in TEMPLATES.values())
     cache = {} if cache is None else cache      # merging two segments leaves every other pair's joint as it was
     while len(segments) > largest:
@@ -120,7 +122,8 @@ def merge_to_template(frag: np.ndarray, segments: list[Segment], costs: np.ndarr
                     score = rigid_together(tracks[x], tracks[y], rigid_mm, brief_frames)
                     if score is not None and (best is None or score < best[0]):
                         best = (score, x, y, -1)
-                    again = seen_again(segments[x], segments[y], tracks[x], tracks[y], rigid_mm)
+                    again = seen_again(segments[x], segments[y], tracks[x], tracks[y], rigid_mm,
+                                       second_frames)
                     if again is not None and (best is None or again[0] < best[0]):
                         best = (again[0], x, y, -2)
                     continue
@@ -140,7 +143,7 @@ def merge_to_template(frag: np.ndarray, segments: list[Segment], costs: np.ndarr
             break
         _, x, y, p = best
         if p == -2:     # one piece's markers are the other's, seen again under new tracks
-            again = seen_again(segments[x], segments[y], tracks[x], tracks[y], rigid_mm)
+            again = seen_again(segments[x], segments[y], tracks[x], tracks[y], rigid_mm, second_frames)
             assert again is not None
             joined = again[1]
         elif p < 0:

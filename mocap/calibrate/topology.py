@@ -56,7 +56,8 @@ def find_topology(trial: Trial, segments: list[Segment], markers: ms.MarkerGroup
     segments, costs = topology_with_sibling_merge(frag, segments, joint_cache)
     segments, costs = one_body(frag, segments, costs, pool)
     segments, costs = merge_to_template(frag, segments, costs, trial.rigid_mm, joint_cache,
-                                        brief_frames=int(round(WRONG_LINK_S * trial.rate_hz)))
+                                        brief_frames=int(round(WRONG_LINK_S * trial.rate_hz)),
+                                        second_frames=int(trial.rate_hz))
     # Merging recomputes the joint costs: check again that one body remains, never dropping a part silently.
     segments, costs = one_body(frag, segments, costs, pool)
     if len(segments) < 2:
