@@ -81,10 +81,20 @@ def name_bones(trial: Trial, mended: Mended, edges: list[Edge],
                                  "in a T-pose, arms out to the sides, with every marker in view, then move each "
                                  "joint on its own")
         else:
-            info.problems.append(f"{unnamed}: a part split in two by an occlusion, or two parts that moved as one, "
-                                 "is the usual cause; keep every marker in view and repeat the gym motion moving "
-                                 "each joint on its own")
+            info.problems.append(no_body_problem(len(segments), unnamed))
     return naming, info
+
+
+def no_body_problem(segments: int, unnamed: str) -> str:
+    """The refusal of segments that form no body and tell nothing more. The calibration table shows its first
+    clause only (`scenes.calibration.REASON_CHARS`), so that clause says what and why in a line.
+
+    >>> no_body_problem(16, "...").split(";")[0]
+    'no body the game knows in the 16 segments found (a part split, or two joined)'
+    """
+    return (f"no body the game knows in the {segments} segments found (a part split, or two joined); {unnamed}: a "
+            "part split in two by an occlusion, or two parts that moved as one, is the usual cause; keep every "
+            "marker in view and repeat the gym motion moving each joint on its own")
 
 
 def sided_by_knees(naming: Naming, edges: list[Edge], estimates: Estimates, frames: int, rate_hz: float,

@@ -55,7 +55,10 @@ def score(trial: Trial, assembled: Assembled, names: list[str], markers: ms.Mark
     if loose:
         listed = ", ".join(f"{marker} on {segment} ({d:.0f} mm)" for marker, segment, d in
                            sorted(loose, key=lambda x: -x[2])[:4])
-        info.problems.append(f"{len(loose)} marker(s) do not move rigidly with the segment they were put on: "
+        # The lead is the calibration table's line (`scenes.calibration.REASON_CHARS`): which parts, in words.
+        parts = _spoken_parts([segment for _, segment, _ in sorted(loose, key=lambda x: -x[2])])
+        info.problems.append(f"{len(loose)} marker(s) not rigid with their segment: on {parts}; "
+                             f"{len(loose)} marker(s) do not move rigidly with the segment they were put on: "
                              f"{listed}; either a marker of another body part was taken for one of this segment's, "
                              "or the marker is loose: check it is firmly attached and repeat the gym motion")
     # The mean over the body hides one bad segment: a joint misplaced beside one segment (two of its markers
@@ -65,7 +68,10 @@ def score(trial: Trial, assembled: Assembled, names: list[str], markers: ms.Mark
     info.poor = len(poor)
     if poor and np.isfinite(fit["error"]) and fit["error"] <= options.max_error_mm2:
         listed = ", ".join(f"{name} ({e:.0f} mm²)" for name, e in sorted(poor, key=lambda x: -x[1])[:4])
-        info.problems.append(f"{len(poor)} segment(s) fit their markers worse than the "
+        parts = _spoken_parts([name for name, _ in sorted(poor, key=lambda x: -x[1])])
+        info.problems.append(f"{parts} fit{'s' if len(poor) == 1 else ''} {'its' if len(poor) == 1 else 'their'} "
+                             "markers poorly; "
+                             f"{len(poor)} segment(s) fit their markers worse than the "
                              f"{options.max_segment_error_mm2:g} mm² a usable segment needs: {listed}; a joint next "
                              "to them is misplaced, or two of their markers were confused while hidden: keep those "
                              "markers in view and repeat the gym motion moving those joints through their range")
@@ -178,6 +184,19 @@ def _unplaced_markers(skeleton: Skeleton) -> list[str]:
     return [f"marker {marker} on {_part(segment)} has no place on it: it was never seen with enough of "
             f"{_part(segment)}'s markers at once to be placed, so only its distances put it there, it may belong "
             "to the next part, and its fit was never checked" for segment, marker in unplaced(skeleton)]
+
+
+def _spoken_parts(segments: list[str], most: int = 2) -> str:
+    """Up to ``most`` segments (each once, in the order given) in words, and how many more.
+
+    >>> _spoken_parts(["foot_r", "thigh_r", "foot_r", "shank_r"]), _spoken_parts(["hand_l", "hand_r"])
+    ('the right foot, the right thigh and 1 more', 'the left hand and the right hand')
+    """
+    unique = list(dict.fromkeys(segments))
+    named = [_part(name) for name in unique[:most]]
+    if len(unique) > most:
+        return ", ".join(named) + f" and {len(unique) - most} more"
+    return " and ".join(named)
 
 
 def _part(name: str) -> str:

@@ -3,6 +3,7 @@ from types import SimpleNamespace
 
 import numpy as np
 
+from mocap.calibrate.bone_naming import no_body_problem
 from mocap.poi import JOINT_POIS
 from scenes.calibration import short_reason
 
@@ -56,3 +57,9 @@ def test_a_long_reason_is_cut_at_a_word_and_the_ways_out_of_the_side_refusals_ar
     for problem in ("left could not be told from right (start in a T-pose, or bend both knees once); did not start",
                     "the T-pose and the knees disagree on left and right (bend both knees once); read in the T-pose"):
         assert short_reason(_refused(problem, [])) == problem.split(";")[0]
+
+
+def test_segments_that_form_no_body_are_refused_in_a_line_the_table_shows_whole() -> None:
+    problem = no_body_problem(16, "the 16 segments found do not form a body the game knows (full body 15, ...)")
+    shown = short_reason(_refused(problem, []))
+    assert not shown.endswith("...") and "16 segments" in shown and "split" in shown

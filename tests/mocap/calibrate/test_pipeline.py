@@ -7,6 +7,7 @@ import numpy as np
 import pytest
 
 from mocap.__main__ import main
+from mocap.calibrate.naming import spoken
 from mocap.calibrate.pipeline import CalibrationOptions, calibrate
 from mocap.io import PointData, read_points, write_c3d
 from mocap.poi import JOINT_POIS
@@ -209,6 +210,9 @@ def test_one_segment_fitting_worse_than_its_limit_refuses_the_skeleton(clean_tri
     assert not strict.ok
     assert any(f"1 segment(s) fit their markers worse than the {limit:g} mm²" in p and worst in p
                for p in strict.problems), strict.problems
+    # Its lead, the line the calibration table shows, names the segment in words and fits that line.
+    lead = next(p for p in strict.problems if worst in p).split(";")[0]
+    assert lead == f"the {spoken(worst)} fits its markers poorly" and len(lead) <= 80, lead
 
 
 def test_a_joint_never_estimable_refuses_the_skeleton_with_what_to_do(clean_trial, monkeypatch):
