@@ -16,6 +16,7 @@ import numpy as np
 from mocap.calibrate import marker_sets as ms
 from mocap.calibrate.assembly import Assembled
 from mocap.calibrate.joint_tree import Segment
+from mocap.calibrate.joints import MAX_REACH_MM
 from mocap.calibrate.marker_sides import across_joints, unplaced
 from mocap.calibrate.naming import JOINT_OF, spoken
 from mocap.calibrate.noise import Trial
@@ -75,6 +76,7 @@ def score(trial: Trial, assembled: Assembled, names: list[str], markers: ms.Mark
                              f"{options.max_segment_error_mm2:g} mm² a usable segment needs: {listed}; a joint next "
                              "to them is misplaced, or two of their markers were confused while hidden: keep those "
                              "markers in view and repeat the gym motion moving those joints through their range")
+    info.problems += _joints_out_of_reach(skeleton)
     info.problems += _misplaced_markers(skeleton, turn_reach_mm(trial.rigid_mm))
     joints_mm = [assembled.joint_centres_mm.get(name) for name in names]
     for child, parent, spread_mm in unmoved_joints(trial.frag_mm, assembled.segments, assembled.parent, joints_mm,
@@ -159,6 +161,45 @@ def turn_reach_mm(rigid_mm: float) -> float:
     28.6
     """
     return float(ms.PAIR_LIMIT * rigid_mm / np.radians(MIN_TURN_DEG))
+
+
+def _joints_out_of_reach(skeleton: Skeleton, reach_mm: float = MAX_REACH_MM) -> list[str]:
+    """The problems of joints placed farther from a segment's nearest marker than a long bone reaches, the bound
+    every joint estimated pair by pair obeys (`joints.within_reach`). A joint fitted with the whole skeleton
+    (two-marker segments) has no such bound, and a joint that barely turned leaves its centre free to run off:
+    `sparse_120hz` tuning seed 3107 was accepted with the left ankle 0.8 m from the foot.
+
+    >>> from mocap.skeleton import Marker, Segment as Bone
+    >>> shank = Bone("shank_l", None, None, [Marker("s1", np.array([0.0, 0, -100]))])
+    >>> foot = Bone("foot_l", "shank_l", np.array([0.0, 0, -420]), [Marker("f1", np.array([0.0, 800, 0]))])
+    >>> _joints_out_of_reach(Skeleton([shank, foot], [], {}, None, np.zeros(3)))[0].split(";")[0]
+    "the left ankle was not found: 800 mm from the left foot's markers"
+    >>> foot.joint_offset_mm = np.array([0.0, 0, -200]); foot.markers[0].position_mm = np.array([0.0, 80, 0])
+    >>> _joints_out_of_reach(Skeleton([shank, foot], [], {}, None, np.zeros(3)))
+    []
+    """
+    problems = []
+    by_name = {segment.name: segment for segment in skeleton.segments}
+    for segment in skeleton.segments:
+        parent = by_name.get(segment.parent) if segment.parent is not None else None
+        if parent is None or segment.joint_offset_mm is None:
+            continue
+        sides = [(segment, [m.position_mm for m in segment.markers if m.position_mm is not None]),
+                 (parent, [m.position_mm - segment.joint_offset_mm for m in parent.markers
+                           if m.position_mm is not None])]
+        for side, positions in sides:
+            if not positions:
+                continue
+            nearest_mm = float(min(np.linalg.norm(p) for p in positions))
+            if nearest_mm > reach_mm:
+                joint = JOINT_OF.get(segment.name)
+                what = f"the {spoken(joint)}" if joint is not None else "a joint"
+                problems.append(f"{what} was not found: {nearest_mm:.0f} mm from {_part(side.name)}'s markers; "
+                                f"farther than a bone reaches ({reach_mm:g} mm), so it barely turned or its markers "
+                                f"were hidden while it did: move {what} through its range with every marker in view "
+                                "and calibrate again")
+                break
+    return problems
 
 
 def _misplaced_markers(skeleton: Skeleton, reach_mm: float) -> list[str]:

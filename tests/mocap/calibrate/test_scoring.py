@@ -1,7 +1,13 @@
-"""Scoring refuses a joint no motion supports: two segments whose markers all kept their distances."""
+"""Scoring refuses a joint no motion supports (two segments whose markers all kept their distances), and a joint
+placed out of a bone's reach of its segment's markers."""
+from pathlib import Path
+
 import numpy as np
 
+from mocap.calibrate.pipeline import calibrate
 from mocap.calibrate.scoring import unmoved_joints
+from mocap.io import PointData
+from mocap.simulate.worlds import world_trial
 
 FRAMES = 300
 T = np.linspace(0, 6, FRAMES)
@@ -45,3 +51,12 @@ def test_a_marker_on_the_joints_axis_gives_no_verdict_on_a_joint_that_turned_far
     # Without knowing where the joint is, the same pairs read as a joint that never moved.
     assert [(c, p) for c, p, _ in unmoved_joints(frag, [[[0]], [[1], [2]]], [-1, 0], [None, None], 2.5, 30)] == [(1, 0)]
 
+
+
+def test_a_two_marker_skeleton_with_an_ankle_fitted_far_from_the_foot_is_refused_naming_it() -> None:
+    # Tuning seed 3107 of two markers a segment: the whole-skeleton fit put the left ankle 0.7-0.8 m from the
+    # foot's markers, and the skeleton was accepted with its names right.
+    trial = world_trial("sparse_120hz", 3107)
+    result = calibrate(PointData(Path("sparse.c3d"), trial.rate_hz, [], trial.points_mm))
+    assert not result.ok
+    assert any(p.startswith("the left ankle was not found: ") for p in result.problems), result.problems
