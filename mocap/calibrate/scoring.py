@@ -58,7 +58,7 @@ def score(trial: Trial, assembled: Assembled, names: list[str], markers: ms.Mark
                            sorted(loose, key=lambda x: -x[2])[:4])
         # The lead is the calibration table's line (`scenes.calibration.REASON_CHARS`): which parts, in words.
         parts = _spoken_parts([segment for _, segment, _ in sorted(loose, key=lambda x: -x[2])])
-        info.problems.append(f"{len(loose)} marker(s) not rigid with their segment: on {parts}; "
+        info.problems.append(f"{len(loose)} marker(s) loose on {parts}; "
                              f"{len(loose)} marker(s) do not move rigidly with the segment they were put on: "
                              f"{listed}; either a marker of another body part was taken for one of this segment's, "
                              "or the marker is loose: check it is firmly attached and repeat the gym motion")
