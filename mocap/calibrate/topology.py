@@ -165,9 +165,10 @@ def drop_unconfirmed(frag: np.ndarray, segments: list[Segment], edges: list[Edge
     are given, if a track seen for less than ``long_frames`` is not as rigid with a neighbour as with its own
     segment (`_rigid_with_a_neighbour`), and, whatever its length, if it is not more rigid with a neighbour than
     with its own segment; then, among the tracks left, one whose segment the motion it saw cannot decide (not
-    clearly more rigid with its own segment's every marker than with a neighbour's) is taken off too. All this
-    only on a segment that keeps two tracks (otherwise all stay). Returns the segments and the fragments taken
-    off."""
+    clearly more rigid with its own segment's every marker than with a neighbour's, or rigid with a neighbour as
+    the clustering means rigid: `_spread_to_neighbours`) is taken off too, those rigid with a neighbour the most
+    rigid first. All this only while a segment keeps two tracks (otherwise all stay). Returns the segments and the
+    fragments taken off."""
     dropped: list[int] = []
     tracks = [ms.combine(frag, seg) for seg in segments]
     seen = [np.isfinite(t[:, :, 0]) for t in tracks]
@@ -187,11 +188,20 @@ def drop_unconfirmed(frag: np.ndarray, segments: list[Segment], edges: list[Edge
     # loose), those whose segment the motion they saw cannot decide.
     tracks = [ms.combine(frag, seg) for seg in kept]
     for u, seg in enumerate(kept):
-        keep = [g for k, g in enumerate(seg) if not _closer_to_a_neighbour(tracks, edges, u, k, min_overlap,
-                                                                             undecided=True)]
-        if len(keep) >= 2:
-            dropped += [f for g in seg if g not in keep for f in g]
-            kept[u] = keep
+        undecided = [k for k in range(len(seg)) if _closer_to_a_neighbour(tracks, edges, u, k, min_overlap,
+                                                                          undecided=True)]
+        # A track rigid with a neighbour as the clustering means rigid is undecided too: those go as well, the most
+        # rigid with a neighbour first, as long as two tracks stay (a segment whose joint never moved keeps its
+        # markers, and scoring says the joint barely moved).
+        still = sorted((spread, k) for k in range(len(seg)) if k not in undecided
+                       for spread in [_spread_to_neighbours(tracks, edges, u, k, min_overlap)] if spread < rigid_mm)
+        room = len(seg) - len(undecided) - 2          # tracks that may still go, two staying
+        if room < 0:
+            continue
+        off = set(undecided) | {k for _, k in still[:room]}
+        keep = [g for k, g in enumerate(seg) if k not in off]
+        dropped += [f for g in seg if g not in keep for f in g]
+        kept[u] = keep
     return kept, dropped
 
 
@@ -252,6 +262,30 @@ def _closer_to_a_neighbour(tracks: list[np.ndarray], edges: list[Edge], u: int, 
                                   else float(np.median(to_neighbour)) < limit):
             return True
     return False
+
+
+def _spread_to_neighbours(tracks: list[np.ndarray], edges: list[Edge], u: int, k: int, min_overlap: int
+                          ) -> float:
+    """How much track k of segment u moved against its neighbouring segments: the least, over the neighbours, of
+    the median SD of its distances to their markers (pairs seen together for ``min_overlap`` frames); inf when it
+    was seen with none. Under the clustering's ``rigid_mm`` it was rigid with that neighbour: the joint between
+    barely moved while it was seen, and however much more rigid it is with its own segment the difference is the
+    skin's and the noise's, not the joint's (`thesis36_lab_60hz` tuning seed 3116: an upper-arm marker seen only
+    in the last 7.6 s, while the elbow turned 10°, varied by 0.85 mm to a forearm marker and 0.94 mm to the upper
+    arm's, and was accepted on the forearm).
+
+    >>> t = np.linspace(0, 6, 400)
+    >>> still = np.repeat([[[0.0, 0, 0], [50, 0, 0]]], 400, axis=0)               # segment 0
+    >>> turning = np.stack([np.cos(t), np.sin(t), 0 * t], axis=1)[:, None] * 100   # segment 1's marker
+    >>> round(_spread_to_neighbours([still, turning], [(0, 1)], 0, 1, 10)) > 10
+    True
+    >>> _spread_to_neighbours([still, still[:, :1] + [0, 80, 0]], [(0, 1)], 0, 1, 10)   # the joint was still
+    0.0
+    """
+    track = tracks[u][:, k:k + 1]
+    spreads = [float(np.median(to_neighbour)) for w in neighbours(edges, u)
+               if len(to_neighbour := _sds(track, tracks[w], min_overlap))]
+    return min(spreads) if spreads else np.inf
 
 
 def _sds(track: np.ndarray, others: np.ndarray, min_overlap: int) -> np.ndarray:

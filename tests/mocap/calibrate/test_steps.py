@@ -396,6 +396,28 @@ def test_a_long_track_seen_only_while_its_joint_was_still_is_given_to_neither_se
     assert kept == [[[0], [1], [2]], [[3], [4], [5]]]
 
 
+def test_a_track_rigid_with_the_neighbouring_segment_goes_though_its_own_is_more_rigid_still():
+    # thesis36_lab_60hz tuning seed 3116: an upper-arm marker seen (for longer than a brief track) only after the
+    # elbow had stopped turning was put on the forearm. Its distances varied by the noise alone to both segments'
+    # markers, a little less to the forearm's (the upper arm's skin slid more), so "more rigid with its own
+    # segment" kept it. Rigid with the neighbour as the clustering means rigid, it is undecided: it goes, and the
+    # forearm keeps its two tracks.
+    from mocap.calibrate.topology import drop_unconfirmed
+    frames = 600
+    rng = np.random.default_rng(5)
+    angle = np.radians(np.where(np.arange(frames) < 200, 40.0 * np.sin(np.arange(frames) / 15.0), 0.0))
+    forearm = np.stack([np.stack([d * np.cos(angle), d * np.sin(angle), np.full(frames, z)], axis=1)
+                        for d, z in ((150.0, 10.0), (250.0, -10.0))], axis=1)
+    frag = np.full((frames, 5, 3), np.nan)
+    frag[:, 0:2] = forearm + rng.normal(0, 0.3, (frames, 2, 3))
+    frag[220:, 2] = np.array([-200.0, 40, 0]) + rng.normal(0, 0.3, (frames - 220, 3))     # the upper arm's
+    frag[:, 3:5] = np.array([[-150.0, 20, 0], [-250, -20, 10]]) + rng.normal(0, 0.8, (frames, 2, 3))
+    segments = [[[0], [1], [2]], [[3], [4]]]
+    kept, dropped = drop_unconfirmed(frag, segments, [(0, 1)], min_overlap=60, long_frames=300, rigid_mm=3.0)
+    assert dropped == [2]
+    assert kept == [[[0], [1]], [[3], [4]]]
+
+
 def test_a_link_is_undone_when_a_linked_mate_keeps_a_different_distance_from_each_part():
     # Marker X (0-99) wrongly linked to marker Y (150-249); their mate M was itself broken in two, so no single
     # fragment of it saw both parts, but its linked track did: 100 mm from X, 120 mm from Y.
