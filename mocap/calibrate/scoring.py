@@ -95,7 +95,12 @@ def score(trial: Trial, assembled: Assembled, names: list[str], markers: ms.Mark
     info.warnings = _warnings(trial.frag_mm, markers.pool, info.pool, len(skeleton.marker_names),
                               assembled.segments, names, visible_per_frame)
     info.warnings += _unplaced_markers(skeleton)
-    if not np.isfinite(fit["error"]) or fit["error"] > options.max_error_mm2:
+    if not np.isfinite(fit["error"]):
+        # Formula 4.2 found no frame to score (`fit_error`): "an error of inf mm²" says nothing to act on.
+        info.problems.append(f"the skeleton could not be fitted to any frame; no frame showed every joint placed and "
+                             f"three markers of {_part(names[order[0]])}: repeat the gym motion with every marker in "
+                             "view, moving each joint through its range")
+    elif fit["error"] > options.max_error_mm2:
         worst = [f"{names[u]} ({e:.0f} mm²)" if np.isfinite(e) else names[u]
                  for u, e in sorted(zip(order, fit["per_segment"], strict=True),
                                     key=lambda x: -np.nan_to_num(x[1], nan=1e9))

@@ -4,9 +4,12 @@ from pathlib import Path
 
 import numpy as np
 
+from mocap.calibrate import assembly, fit_error
 from mocap.calibrate.pipeline import calibrate
 from mocap.calibrate.scoring import unmoved_joints
 from mocap.io import PointData
+from mocap.simulate.markers import Artefacts
+from mocap.simulate.trial import simulate_trial
 from mocap.simulate.worlds import world_trial
 
 FRAMES = 300
@@ -60,3 +63,14 @@ def test_a_two_marker_skeleton_with_an_ankle_fitted_far_from_the_foot_is_refused
     result = calibrate(PointData(Path("sparse.c3d"), trial.rate_hz, [], trial.points_mm))
     assert not result.ok
     assert any(p.startswith("the left ankle was not found: ") for p in result.problems), result.problems
+
+
+def test_a_skeleton_no_frame_could_score_says_so_not_an_infinite_error(monkeypatch) -> None:
+    # Formula 4.2 finds no frame to score (a joint the rigid model could not place, or no frame with three markers
+    # of the root): the refusal says what, not "an error of inf mm²".
+    monkeypatch.setattr(assembly, "fit_error", lambda *args, **kwargs: fit_error._failed(args[4]))
+    trial = simulate_trial(seed=1, seconds=8.0, artefacts=Artefacts(occlusion_fraction=0.0, ghosts_per_s=0.0))
+    result = calibrate(PointData(Path("clean.c3d"), trial.rate_hz, [], trial.points_mm))
+    assert not result.ok
+    assert result.problems[0].startswith("the skeleton could not be fitted to any frame; "), result.problems
+    assert not any("inf mm²" in p for p in result.problems)
