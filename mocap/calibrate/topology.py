@@ -190,14 +190,15 @@ def drop_unconfirmed(frag: np.ndarray, segments: list[Segment], edges: list[Edge
     for u, seg in enumerate(kept):
         undecided = [k for k in range(len(seg)) if _closer_to_a_neighbour(tracks, edges, u, k, min_overlap,
                                                                           undecided=True)]
+        room = len(seg) - len(undecided) - 2          # tracks that may still go, two staying
+        if room < 0:
+            continue
         # A track rigid with a neighbour as the clustering means rigid is undecided too: those go as well, the most
         # rigid with a neighbour first, as long as two tracks stay (a segment whose joint never moved keeps its
         # markers, and scoring says the joint barely moved).
         still = sorted((spread, k) for k in range(len(seg)) if k not in undecided
-                       for spread in [_spread_to_neighbours(tracks, edges, u, k, min_overlap)] if spread < rigid_mm)
-        room = len(seg) - len(undecided) - 2          # tracks that may still go, two staying
-        if room < 0:
-            continue
+                       for spread in [_spread_to_neighbours(tracks, edges, u, k, min_overlap)] if spread < rigid_mm
+                       ) if room else []
         off = set(undecided) | {k for _, k in still[:room]}
         keep = [g for k, g in enumerate(seg) if k not in off]
         dropped += [f for g in seg if g not in keep for f in g]
